@@ -1,0 +1,38 @@
+# Two commands do everything on a fresh machine:  make demo  and  make test.
+# Every process started from here keeps ROS traffic on loopback and on its own domain.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+OUT    ?= out
+
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export ROS_DOMAIN_ID ?= 57
+export PYTHONDONTWRITEBYTECODE := 1
+
+STAMP := $(VENV)/.ckcm-installed
+
+.PHONY: venv demo test paper bench colcon clean
+
+$(STAMP): requirements.txt setup.py setup.cfg package.xml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -r requirements.txt
+	$(BIN)/pip install -q -e .
+	touch $@
+
+venv: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/ckcm-demo --out $(OUT)/demo
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q test
+
+paper: $(STAMP)
+	$(BIN)/ckcm-paper --out $(OUT)/paper
+
+bench: $(STAMP)
+	for b in bench/bench_*.py; do $(BIN)/python $$b || exit 1; done
+
+clean:
+	rm -rf build install log $(OUT) .pytest_cache

@@ -1,0 +1,29 @@
+"""Test-wide settings: ROS traffic stays on loopback, and every test that starts ROS gets its own domain."""
+import itertools
+import os
+
+import pytest
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("ROS_DOMAIN_ID", "57")
+
+# Tests that start ROS processes take a fresh domain each, so a straggler from one test
+# can never talk to the next. CKCM_TEST_DOMAIN_BASE lets parallel runs stay apart.
+_BASE = int(os.environ.get("CKCM_TEST_DOMAIN_BASE", "100"))
+_domains = itertools.cycle(range(_BASE, _BASE + 40))
+
+
+@pytest.fixture
+def ros_domain() -> int:
+    """A ROS domain id of this test's own."""
+    return next(_domains)
+
+
+@pytest.fixture
+def ros_env(ros_domain) -> dict:
+    """Environment for child processes: loopback discovery on this test's domain."""
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = str(ros_domain)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
