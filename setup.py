@@ -22,7 +22,6 @@ setup(
     maintainer_email="ckcm_ros@example.com",
     description="6-DOF closed-kinematic-chain end-effector (Nguyen & Pooran 1989) for ROS 2 Jazzy",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "kinematics_node = ckcm_ros.nodes.kinematics:main",
