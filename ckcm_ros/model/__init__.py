@@ -1,0 +1,17 @@
+"""The numeric core of ckcm_ros: the CKCM end-effector of Nguyen & Pooran (1989), pure numpy, batched.
+
+Modules, in the order of the paper:
+
+* `params`     -- `CkcmParams`, eq (58) and the documented defaults (no ROS import anywhere in this package)
+* `geometry`   -- eqs (1)-(4), (19), (32)-(36): joints, rotation, angular velocity, quaternions
+* `kinematics` -- eqs (9)-(11), (18), (26)-(31): IK, Jacobians, FK by Newton-Raphson, workspace
+* `dynamics`   -- eqs (37)-(57): D, h, G from the energies (39), (43), corrected per NOTES.md
+* `ckcm`       -- `CkcmModel`, the interface the nodes and tools use
+* `trajectory` -- eq (55): the ellipse with its time law, and limit-respecting point-to-point moves
+"""
+from .ckcm import CkcmModel
+from .dynamics import ForceSplit
+from .kinematics import FKResult, WorkspaceReport
+from .params import CkcmParams
+
+__all__ = ["CkcmModel", "CkcmParams", "FKResult", "ForceSplit", "WorkspaceReport"]

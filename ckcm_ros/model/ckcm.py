@@ -1,0 +1,176 @@
+"""`CkcmModel`: one end-effector's kinematics and dynamics behind one small interface.
+
+| method | paper |
+|---|---|
+| `inverse_kinematics` | eqs (9)-(11) |
+| `jacobian` | eqs (26)-(27) |
+| `link_angles`, `link_angle_jacobian` | eqs (28)-(31) |
+| `forward_kinematics` | Newton-Raphson (the paper's ref [3]) |
+| `check_workspace` | stroke, joint angle, near-singular J |
+| `mass_matrix`, `velocity_term`, `gravity_term` | D, h, G of eq (45) |
+| `cartesian_forces` | eq (45) split into its terms |
+| `actuator_forces` | eq (56) corrected: F = J^T tau (virtual work), so tau = J^-T F; eq (57) with simplified=True |
+| `forward_dynamics` | phiddot = D^-1 (J^T tau - h - G) |
+
+Poses phi = (x, y, z, alpha, beta, gamma) [m, rad], rates are Euler-angle rates; all arrays batched.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import dynamics as dyn
+from .geometry import attachment_points
+from .kinematics import FKResult, LegState, WorkspaceReport, check_workspace, forward_kinematics, leg_state
+from .params import CkcmParams
+
+Array = np.ndarray
+
+
+class CkcmModel:
+    """Kinematics and Lagrangian dynamics of the CKCM end-effector for one parameter set.
+
+    >>> model = CkcmModel(CkcmParams.paper())
+    >>> phi = model.home_pose()
+    >>> bool(np.allclose(model.forward_kinematics(model.inverse_kinematics(phi)), phi))
+    True
+    """
+
+    def __init__(self, params: CkcmParams | None = None, link_model: str = "paper",
+                 platform_inertia: str = "paper") -> None:
+        if link_model not in dyn.LINK_MODELS:
+            raise ValueError(f"link_model must be one of {dyn.LINK_MODELS}, got {link_model!r}")
+        if platform_inertia not in dyn.PLATFORM_INERTIAS:
+            raise ValueError(f"platform_inertia must be one of {dyn.PLATFORM_INERTIAS}, got {platform_inertia!r}")
+        self.params = params if params is not None else CkcmParams.paper()
+        self.link_model = link_model
+        self.platform_inertia = platform_inertia
+        p = self.params
+        self.a, self.b = attachment_points(p.r_A, p.r_B, p.theta_A, p.theta_B)
+        self._mp = dyn.MassProperties(m=p.m, M=p.M, d0=p.d0, d1=p.d1, inertia=np.asarray(p.I),
+                                      g=np.asarray(p.g))
+
+    def __repr__(self) -> str:
+        return f"CkcmModel(link_model={self.link_model!r}, platform_inertia={self.platform_inertia!r}, {self.params})"
+
+    def with_params(self, **changes) -> "CkcmModel":
+        """The same model options with some parameters changed."""
+        return CkcmModel(self.params.replace(**changes), self.link_model, self.platform_inertia)
+
+    def with_gravity(self, g) -> "CkcmModel":
+        """The same model under another gravity vector in {B} (a tilted slave arm)."""
+        return self.with_params(g=tuple(np.asarray(g, dtype=float)))
+
+    def home_pose(self) -> Array:
+        """The home pose: payload centroid at (0, 0, z_home), platforms parallel."""
+        return np.array([0.0, 0.0, self.params.z_home, 0.0, 0.0, 0.0])
+
+    # -- kinematics ------------------------------------------------------------------------------
+    def legs(self, phi: Array) -> LegState:
+        """All leg quantities at phi (shared by the methods below)."""
+        return leg_state(self.a, self.b, phi)
+
+    def inverse_kinematics(self, phi: Array) -> Array:
+        """Eqs (9)-(11): actuator lengths (..., 6) [m]."""
+        return self.legs(phi).l
+
+    def jacobian(self, phi: Array) -> Array:
+        """Eqs (26)-(27): J = dl/dphi (..., 6, 6)."""
+        return self.legs(phi).J
+
+    def link_angles(self, phi: Array) -> Array:
+        """Eq (28): link elevation angles theta_i (..., 6) [rad]."""
+        return self.legs(phi).theta
+
+    def link_angle_jacobian(self, phi: Array) -> Array:
+        """Eqs (30)-(31): dtheta/dphi (..., 6, 6)."""
+        return self.legs(phi).T
+
+    def actuator_velocities(self, phi: Array, phid: Array) -> Array:
+        """Eq (26): ldot = J phidot."""
+        return dyn._mv(self.jacobian(phi), np.asarray(phid, dtype=float))
+
+    def actuator_accelerations(self, phi: Array, phid: Array, phidd: Array) -> Array:
+        """lddot = J phiddot + Jdot phidot."""
+        legs = self.legs(phi)
+        return dyn._mv(legs.J, np.asarray(phidd, dtype=float)) + dyn.leg_rates(legs, np.asarray(phid, float)).ldd0
+
+    def forward_kinematics(self, lengths: Array, guess: Array | None = None, full_output: bool = False,
+                           tol: float = 1e-12, max_iter: int = 30) -> Array | FKResult:
+        """Pose from actuator lengths by Newton-Raphson, starting at ``guess`` (default: home pose).
+
+        Returns the pose (..., 6); with ``full_output`` an `FKResult` with convergence information.
+        Never raises and never returns NaN (a failed solve keeps its last finite iterate).
+        """
+        lengths = np.asarray(lengths, dtype=float)
+        guess = self.home_pose() if guess is None else np.asarray(guess, dtype=float)
+        result = forward_kinematics(self.a, self.b, lengths, guess, tol=tol, max_iter=max_iter)
+        return result if full_output else result.pose
+
+    def check_workspace(self, phi: Array) -> WorkspaceReport:
+        """Which limit each pose violates: stroke, universal-joint angle, near-singular J."""
+        phi = np.asarray(phi, dtype=float)
+        finite = np.all(np.isfinite(phi), axis=-1)
+        p = self.params
+        legs = self.legs(np.where(finite[..., None], phi, self.home_pose()))
+        return check_workspace(legs, finite, p.l_min, p.l_max, p.joint_angle_max, p.cond_max)
+
+    def workspace_reasons(self, phi: Array) -> list[str]:
+        """Why one pose is outside the workspace (empty list when it is inside)."""
+        p = self.params
+        limits = {"l_min": p.l_min, "l_max": p.l_max, "joint_angle_max": p.joint_angle_max, "cond_max": p.cond_max}
+        return self.check_workspace(phi).reasons(limits)
+
+    # -- dynamics --------------------------------------------------------------------------------
+    def mass_matrix(self, phi: Array) -> Array:
+        """D(phi) (..., 6, 6)."""
+        return dyn.mass_matrix(self.legs(phi), self._mp, self.link_model, self.platform_inertia)
+
+    def velocity_term(self, phi: Array, phid: Array) -> Array:
+        """h(phi, phidot) (..., 6): centrifugal and Coriolis forces."""
+        return dyn.velocity_term(self.legs(phi), phid, self._mp, self.link_model, self.platform_inertia)
+
+    def gravity_term(self, phi: Array) -> Array:
+        """G(phi) (..., 6)."""
+        return dyn.gravity_term(self.legs(phi), self._mp)
+
+    def kinetic_energy(self, phi: Array, phid: Array) -> Array:
+        """K (eq 39, corrected) (...,) [J]."""
+        return dyn.kinetic_energy(self.legs(phi), phid, self._mp, self.link_model, self.platform_inertia)
+
+    def potential_energy(self, phi: Array) -> Array:
+        """P (eq 43, any gravity vector) (...,) [J]."""
+        return dyn.potential_energy(self.legs(phi), self.b, phi, self._mp)
+
+    def _split(self, legs: LegState, phid: Array, phidd: Array, simplified: bool) -> dyn.ForceSplit:
+        phid = np.asarray(phid, dtype=float)
+        phidd = np.asarray(phidd, dtype=float)
+        D = dyn.mass_matrix(legs, self._mp, self.link_model, self.platform_inertia)
+        inertial = dyn._mv(D, phidd)
+        if simplified:
+            velocity = np.zeros(np.broadcast_shapes(inertial.shape, phid.shape))
+        else:
+            velocity = dyn.velocity_term(legs, phid, self._mp, self.link_model, self.platform_inertia)
+        gravity = np.broadcast_to(dyn.gravity_term(legs, self._mp), inertial.shape)
+        return dyn.ForceSplit(inertial, velocity, gravity, inertial + velocity + gravity)
+
+    def cartesian_forces(self, phi: Array, phid: Array, phidd: Array, simplified: bool = False) -> dyn.ForceSplit:
+        """Eq (45) split into inertial, velocity-product and gravity terms (eq 57 if ``simplified``)."""
+        return self._split(self.legs(phi), phid, phidd, simplified)
+
+    def actuator_forces(self, phi: Array, phid: Array, phidd: Array, simplified: bool = False) -> dyn.ForceSplit:
+        """Actuator forces tau [N] per term: F = J^T tau (virtual work), tau = J^-T F (eq 56 corrected)."""
+        legs = self.legs(phi)
+        F = self._split(legs, phid, phidd, simplified)
+        Jt = np.swapaxes(legs.J, -1, -2)
+        stacked = np.stack(F, axis=-1)                                   # (..., 6, 4)
+        tau = np.linalg.solve(Jt, stacked)
+        return dyn.ForceSplit(*np.moveaxis(tau, -1, 0))
+
+    def forward_dynamics(self, phi: Array, phid: Array, tau: Array) -> Array:
+        """phiddot = D^-1 (J^T tau - h - G) for actuator forces tau (..., 6)."""
+        legs = self.legs(phi)
+        rhs = (dyn._mtv(legs.J, np.asarray(tau, dtype=float))
+               - dyn.velocity_term(legs, phid, self._mp, self.link_model, self.platform_inertia)
+               - dyn.gravity_term(legs, self._mp))
+        D = dyn.mass_matrix(legs, self._mp, self.link_model, self.platform_inertia)
+        return np.linalg.solve(D, rhs[..., None])[..., 0]

@@ -1,0 +1,197 @@
+"""Leg kinematics: inverse kinematics, Jacobians, forward kinematics and the workspace check.
+
+| function | paper |
+|---|---|
+| `leg_state` | eqs (8)-(11): q_i = R a_i + d - b_i, l_i = abs(q_i); dq_i/dphi (the U of eq 52, corrected) |
+| `ik_squared_lengths` | eq (18), the expanded closed form used as a cross-check of eq (11) |
+| `LegState.J` | eqs (26)-(27): J = dl/dphi, ldot = J phidot |
+| `LegState.theta`, `LegState.T` | eqs (28)-(31): link elevation and its Jacobian t_ik (eq 31e corrected) |
+| `forward_kinematics` | not in the paper (its ref [3]): Newton-Raphson on l(phi) = l* |
+| `check_workspace` | stroke, universal-joint angle and near-singular J per pose |
+
+The rotational columns use the identity dR/deta_k R^T = [V_k]x (V of eq 34), so
+dq_i/deta = [V_k x R a_i]_k and dl_i/deta = (R a_i x u_i)^T V; this equals eqs (27d)-(27f) with the
+misprints of NOTES.md corrected.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from .geometry import euler_rate_matrix, rotation_zyx
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True)
+class LegState:
+    """Everything about the six legs at a batch of poses phi (..., 6)."""
+
+    eta: Array  # (..., 3) Euler angles (alpha, beta, gamma)
+    R: Array    # (..., 3, 3) orientation of {A} in {B} (eq 19)
+    V: Array    # (..., 3, 3) Euler-rate matrix (eq 34)
+    Ra: Array   # (..., 6, 3) payload joints relative to A, in {B}
+    q: Array    # (..., 6, 3) leg vectors (eq 9)
+    l: Array    # (..., 6)    lengths (eq 11)
+    u: Array    # (..., 6, 3) unit leg directions q / l
+    U: Array    # (..., 6, 3, 6) dq_i/dphi
+    J: Array    # (..., 6, 6) dl/dphi (eqs 26-27)
+
+    @property
+    def theta(self) -> Array:
+        """Eq (28): elevation of each link above the base plane, tan(theta) = q_z / q_p."""
+        return np.arctan2(self.q[..., 2], np.hypot(self.q[..., 0], self.q[..., 1]))
+
+    @property
+    def dudphi(self) -> Array:
+        """du_i/dphi = (I - u u^T) U / l, (..., 6, 3, 6)."""
+        return (self.U - self.u[..., :, None] * self.J[..., :, None, :]) / self.l[..., None, None]
+
+    @property
+    def T(self) -> Array:
+        """Eqs (30)-(31): thetadot = T phidot with t_ik = (dq_iz/dphi_k - c_i3 c_ik) / q_ip; (..., 6, 6)."""
+        cos_theta = np.hypot(self.u[..., 0], self.u[..., 1])
+        return self.dudphi[..., 2, :] / cos_theta[..., None]
+
+
+def leg_state(a: Array, b: Array, phi: Array) -> LegState:
+    """Eqs (8)-(11) and (26)-(27) for joints a (6, 3) in {A}, b (6, 3) in {B} and poses phi (..., 6)."""
+    phi = np.asarray(phi, dtype=float)
+    R = rotation_zyx(phi[..., 3:6])
+    V = euler_rate_matrix(phi[..., 3:6])
+    Ra = np.matmul(R[..., None, :, :], a[:, :, None])[..., 0]        # (..., 6, 3)
+    q = Ra + phi[..., None, 0:3] - b
+    l = np.sqrt(np.sum(q * q, axis=-1))
+    u = q / l[..., None]
+    # dq/deta_k = V_k x Ra  ->  (..., 6, 3, 3) with k last
+    dq_deta = np.cross(np.swapaxes(V, -1, -2)[..., None, :, :], Ra[..., :, None, :], axis=-1)
+    dq_deta = np.swapaxes(dq_deta, -1, -2)
+    eye = np.broadcast_to(np.eye(3), dq_deta.shape)
+    U = np.concatenate([eye, dq_deta], axis=-1)
+    J = np.matmul(u[..., :, None, :], U)[..., 0, :]
+    return LegState(eta=phi[..., 3:6], R=R, V=V, Ra=Ra, q=q, l=l, u=u, U=U, J=J)
+
+
+def ik_squared_lengths(a: Array, b: Array, r_A: float, r_B: float, phi: Array) -> Array:
+    """Eq (18): l_i^2 expanded with a_iz = b_iz = 0 (eqs 13-17); a cross-check of eq (11)."""
+    phi = np.asarray(phi, dtype=float)
+    R = rotation_zyx(phi[..., 3:6])
+    x, y, z = phi[..., 0:1], phi[..., 1:2], phi[..., 2:3]
+    ra = R[..., :, 0:1] * a[:, 0] + R[..., :, 1:2] * a[:, 1]            # (..., 3, 6): r_k1 a_ix + r_k2 a_iy
+    return (x ** 2 + y ** 2 + z ** 2 + r_A ** 2 + r_B ** 2
+            + 2.0 * ra[..., 0, :] * (x - b[:, 0]) + 2.0 * ra[..., 1, :] * (y - b[:, 1])
+            + 2.0 * ra[..., 2, :] * z - 2.0 * (x * b[:, 0] + y * b[:, 1]))
+
+
+class FKResult(NamedTuple):
+    """Outcome of `forward_kinematics` per pose."""
+
+    pose: Array        # (..., 6) the solution, or the last finite iterate where not converged
+    converged: Array   # (...,) bool
+    iterations: Array  # (...,) Newton steps taken
+    residual: Array    # (...,) max abs(l(pose) - l*) [m]
+
+
+def forward_kinematics(a: Array, b: Array, lengths: Array, guess: Array, tol: float = 1e-12,
+                       max_iter: int = 30) -> FKResult:
+    """Newton-Raphson on l(phi) = l*: phi <- phi - J^-1 (l(phi) - l*) (the method of the paper's ref [3]).
+
+    Never raises and never returns NaN: a pose whose iteration breaks down (singular J, non-finite step)
+    keeps its last finite iterate and reports ``converged = False``.
+    """
+    target = np.asarray(lengths, dtype=float)
+    phi = np.array(np.broadcast_to(guess, target.shape), dtype=float)
+    batch = target.shape[:-1]
+    converged = np.zeros(batch, dtype=bool)
+    failed = ~np.all(np.isfinite(target), axis=-1) | ~np.all(np.isfinite(phi), axis=-1)
+    iterations = np.zeros(batch, dtype=int)
+    residual = np.full(batch, np.inf)
+    phi = np.where(failed[..., None], 0.0, phi)
+    for _ in range(max_iter + 1):
+        legs = leg_state(a, b, phi)
+        err = legs.l - np.where(failed[..., None], legs.l, target)
+        residual = np.where(failed, residual, np.max(np.abs(err), axis=-1))
+        converged = ~failed & (residual <= tol)
+        active = ~failed & ~converged
+        if not np.any(active) or np.all(iterations[active] >= max_iter):
+            break
+        with np.errstate(all="ignore"):
+            try:
+                step = np.linalg.solve(legs.J, err[..., None])[..., 0]
+            except np.linalg.LinAlgError:
+                step = np.stack([_safe_solve(Jk, ek) for Jk, ek in
+                                 zip(legs.J.reshape(-1, 6, 6), err.reshape(-1, 6))]).reshape(err.shape)
+        bad = active & ~np.all(np.isfinite(step), axis=-1)
+        failed |= bad
+        move = active & ~bad & (iterations < max_iter)
+        phi = np.where(move[..., None], phi - step, phi)
+        iterations = iterations + move
+    return FKResult(pose=phi, converged=converged, iterations=iterations, residual=residual)
+
+
+def _safe_solve(J: Array, e: Array) -> Array:
+    """Solve one system; a singular J gives a non-finite step (the caller marks the pose failed)."""
+    try:
+        return np.linalg.solve(J, e)
+    except np.linalg.LinAlgError:
+        return np.full(6, np.nan)
+
+
+@dataclass(frozen=True)
+class WorkspaceReport:
+    """Which limit each pose violates (True = violated), and the figures behind it."""
+
+    finite: Array        # (...,) the pose has no NaN / Inf
+    stroke: Array        # (...,) some actuator length outside [l_min, l_max]
+    joint_angle: Array   # (...,) some universal joint beyond joint_angle_max
+    singular: Array      # (...,) cond(J) > cond_max (near-singular)
+    lengths: Array       # (..., 6)
+    joint_angles: Array  # (..., 6, 2) angle at the base joint and at the payload joint [rad]
+    cond: Array          # (...,)
+
+    @property
+    def ok(self) -> Array:
+        """True where the pose is inside the workspace."""
+        return self.finite & ~self.stroke & ~self.joint_angle & ~self.singular
+
+    def reasons(self, limits: dict[str, float] | None = None) -> list[str]:
+        """Human-readable violations of a single pose (empty when it is fine)."""
+        if np.ndim(self.ok) != 0:
+            raise ValueError("reasons() describes one pose; index the report first")
+        if not self.finite:
+            return ["pose is not finite"]
+        limits = limits or {}
+        out = []
+        if self.stroke:
+            out.append("actuator stroke exceeded: lengths "
+                       + ", ".join(f"{v:.4f}" for v in self.lengths) + " m"
+                       + (f" (limits {limits['l_min']:.4f}..{limits['l_max']:.4f} m)" if 'l_min' in limits else ""))
+        if self.joint_angle:
+            out.append(f"universal-joint angle {np.degrees(np.max(self.joint_angles)):.1f} deg exceeds the limit"
+                       + (f" {np.degrees(limits['joint_angle_max']):.1f} deg" if 'joint_angle_max' in limits else ""))
+        if self.singular:
+            out.append(f"near-singular pose: Jacobian condition number {self.cond:.3g}"
+                       + (f" > {limits['cond_max']:.3g}" if 'cond_max' in limits else ""))
+        return out
+
+    def __getitem__(self, index) -> "WorkspaceReport":
+        return WorkspaceReport(*(getattr(self, f)[index] for f in self.__dataclass_fields__))
+
+
+def check_workspace(legs: LegState, finite: Array, l_min: float, l_max: float, joint_angle_max: float,
+                    cond_max: float) -> WorkspaceReport:
+    """Per pose: stroke limits, joint angles (link vs platform normals) and the condition number of J."""
+    base_angle = np.arccos(np.clip(np.abs(legs.u[..., 2]), 0.0, 1.0))
+    normal_A = legs.R[..., :, 2]                                           # z axis of {A} in {B}
+    top_angle = np.arccos(np.clip(np.abs(np.sum(legs.u * normal_A[..., None, :], axis=-1)), 0.0, 1.0))
+    with np.errstate(all="ignore"):
+        cond = np.where(finite, np.linalg.cond(np.where(finite[..., None, None], legs.J, np.eye(6))), np.inf)
+    angles = np.stack([base_angle, top_angle], axis=-1)
+    return WorkspaceReport(
+        finite=finite,
+        stroke=finite & np.any((legs.l < l_min) | (legs.l > l_max), axis=-1),
+        joint_angle=finite & np.any(angles > joint_angle_max, axis=(-1, -2)),
+        singular=finite & ~(cond <= cond_max),
+        lengths=legs.l, joint_angles=angles, cond=cond)
