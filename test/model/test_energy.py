@@ -1,0 +1,76 @@
+"""Energy conservation of the forward dynamics (RK4 in the test, small steps), for every model option.
+
+With tau = 0 the only forces are inertial and gravitational, so the reference energy (reference.py,
+independent of the model) must stay constant: K with g = 0, K + P with gravity.
+"""
+import numpy as np
+import pytest
+
+from ckcm_ros.model import CkcmModel
+from model_states import GRAVITIES
+from reference import ReferenceModel
+
+DURATION = 1.0
+DT = 2e-3
+
+
+def _rk4(model, phi, phid, duration=DURATION, dt=DT):
+    """Integrate phidd = forward_dynamics(phi, phid, 0) with classical RK4; returns the states at every step."""
+    tau = np.zeros_like(phi)
+
+    def f(x):
+        return np.concatenate([x[..., 6:], model.forward_dynamics(x[..., :6], x[..., 6:], tau)], axis=-1)
+
+    x = np.concatenate([phi, phid], axis=-1)
+    out = [x]
+    for _ in range(int(round(duration / dt))):
+        k1 = f(x)
+        k2 = f(x + 0.5 * dt * k1)
+        k3 = f(x + 0.5 * dt * k2)
+        k4 = f(x + dt * k3)
+        x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out.append(x)
+    return np.array(out)
+
+
+def _initial(model):
+    """Two states inside the workspace with a lively motion (translation, all three Euler rates)."""
+    home = model.home_pose()
+    phi = home + np.array([[0.03, -0.02, 0.02, 0.05, -0.04, 0.03],
+                           [-0.04, 0.03, -0.03, -0.08, 0.06, -0.05]])
+    assert np.all(model.check_workspace(phi).ok)
+    phid = np.array([[0.05, -0.08, 0.04, 0.3, -0.2, 0.25],
+                     [-0.06, 0.02, -0.05, -0.2, 0.3, 0.4]])
+    return phi, phid
+
+
+def test_kinetic_energy_conserved_without_gravity(params, option):
+    model = CkcmModel(params.replace(g=(0.0, 0.0, 0.0)), link_model=option[0], platform_inertia=option[1])
+    ref = ReferenceModel.from_params(params, option[0], option[1], g=(0.0, 0.0, 0.0))
+    phi, phid = _initial(model)
+    traj = _rk4(model, phi, phid)
+    K = ref.kinetic_energy(traj[..., :6], traj[..., 6:])
+    drift = np.max(np.abs(K - K[0]), axis=0) / K[0]
+    assert np.all(drift < 1e-8), drift
+    # the motion is not trivial: the payload really moved and the rates changed
+    assert np.all(np.abs(traj[-1, :, :6] - traj[0, :, :6]).max(axis=-1) > 0.01)
+    assert np.all(np.abs(traj[-1, :, 6:] - traj[0, :, 6:]).max(axis=-1) > 1e-3)
+    # the model's own energy tells the same story
+    np.testing.assert_allclose(model.kinetic_energy(traj[..., :6], traj[..., 6:]), K, rtol=1e-10)
+
+
+@pytest.mark.parametrize("gname", sorted(GRAVITIES))
+def test_total_energy_conserved_with_gravity(params, option, gname):
+    g = GRAVITIES[gname]
+    model = CkcmModel(params.replace(g=g), link_model=option[0], platform_inertia=option[1])
+    ref = ReferenceModel.from_params(params, option[0], option[1], g=g)
+    phi, phid = _initial(model)
+    phid = phid + np.array([0.0, 0.0, 1.5, 0.0, 0.0, 0.0])  # thrown upwards: rises, stops, falls back
+    traj = _rk4(model, phi, phid)
+    K = ref.kinetic_energy(traj[..., :6], traj[..., 6:])
+    P = ref.potential_energy(traj[..., :6]).real
+    E = K + P
+    drift = np.max(np.abs(E - E[0]), axis=0) / np.max(K, axis=0)
+    assert np.all(drift < 1e-8), drift
+    # energy really was exchanged between K and P (gravity did work)
+    assert np.all(np.ptp(P, axis=0) > 0.5 * np.max(K, axis=0))
