@@ -139,32 +139,32 @@ class CkcmModel:
 
     def potential_energy(self, phi: Array) -> Array:
         """P (eq 43, any gravity vector) (...,) [J]."""
-        return dyn.potential_energy(self.legs(phi), self.b, phi, self._mp)
+        return dyn.potential_energy(self.legs(phi), self.b, self._mp)
 
-    def _split(self, legs: LegState, phid: Array, phidd: Array, simplified: bool) -> dyn.ForceSplit:
+    def _split(self, legs: LegState, phid: Array, phidd: Array, simplified: bool) -> Array:
+        """The terms of eq (45) as columns (..., 6, 4): inertial, velocity products, gravity, total."""
         phid = np.asarray(phid, dtype=float)
         phidd = np.asarray(phidd, dtype=float)
         D = dyn.mass_matrix(legs, self._mp, self.link_model, self.platform_inertia)
         inertial = dyn._mv(D, phidd)
-        if simplified:
-            velocity = np.zeros(np.broadcast_shapes(inertial.shape, phid.shape))
-        else:
-            velocity = dyn.velocity_term(legs, phid, self._mp, self.link_model, self.platform_inertia)
-        gravity = np.broadcast_to(dyn.gravity_term(legs, self._mp), inertial.shape)
-        return dyn.ForceSplit(inertial, velocity, gravity, inertial + velocity + gravity)
+        terms = np.zeros(inertial.shape + (4,))
+        terms[..., 0] = inertial
+        if not simplified:
+            terms[..., 1] = dyn.velocity_term(legs, phid, self._mp, self.link_model, self.platform_inertia)
+        terms[..., 2] = dyn.gravity_term(legs, self._mp)
+        terms[..., 3] = terms[..., 0] + terms[..., 1] + terms[..., 2]
+        return terms
 
     def cartesian_forces(self, phi: Array, phid: Array, phidd: Array, simplified: bool = False) -> dyn.ForceSplit:
         """Eq (45) split into inertial, velocity-product and gravity terms (eq 57 if ``simplified``)."""
-        return self._split(self.legs(phi), phid, phidd, simplified)
+        terms = self._split(self.legs(phi), phid, phidd, simplified)
+        return dyn.ForceSplit(terms[..., 0], terms[..., 1], terms[..., 2], terms[..., 3])
 
     def actuator_forces(self, phi: Array, phid: Array, phidd: Array, simplified: bool = False) -> dyn.ForceSplit:
         """Actuator forces tau [N] per term: F = J^T tau (virtual work), tau = J^-T F (eq 56 corrected)."""
         legs = self.legs(phi)
-        F = self._split(legs, phid, phidd, simplified)
-        Jt = np.swapaxes(legs.J, -1, -2)
-        stacked = np.stack(F, axis=-1)                                   # (..., 6, 4)
-        tau = np.linalg.solve(Jt, stacked)
-        return dyn.ForceSplit(*np.moveaxis(tau, -1, 0))
+        tau = np.linalg.solve(legs.J.swapaxes(-1, -2), self._split(legs, phid, phidd, simplified))
+        return dyn.ForceSplit(tau[..., 0], tau[..., 1], tau[..., 2], tau[..., 3])
 
     def forward_dynamics(self, phi: Array, phid: Array, tau: Array) -> Array:
         """phiddot = D^-1 (J^T tau - h - G) for actuator forces tau (..., 6)."""

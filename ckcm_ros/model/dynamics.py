@@ -17,8 +17,7 @@ energies themselves. Each part of the kinetic energy is a quadratic form of a ve
 For a true Jacobian A = dp/dphi with constant weight the velocity product is A^T W (Adot phidot), with
 Adot phidot the acceleration of p at phiddot = 0; the link elevation term has the weight m l_ci^2(phi),
 which adds 2 m l_ci d1 ldot thetadot T_i - m l_ci d1 thetadot^2 J_i (the d1 terms of eq 48); the rotation
-term is not a Jacobian (omega is no derivative of a position) and takes the general form
-h = Wdot^T I omega - [dW_j etadot]_j I omega + W^T I (Wdot etadot).
+term is not a Jacobian (omega is no derivative of a position): see `RotationTerms`.
 
 Potential (eq 43 for any gravity vector g in {B}): P = -M g.d - m sum_i g.p_ci, so
 G = -M (g, 0) - m sum_i (dp_ci/dphi)^T g, which is eq (53) corrected when g = (0, 0, -g0).
@@ -30,8 +29,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .geometry import euler_rate_matrix_partials, rotation_partials
-from .kinematics import LegState
+from .kinematics import _EYE3, LegState, rowdot, skew
 
 Array = np.ndarray
 
@@ -61,23 +59,12 @@ class MassProperties:
 
 
 def _mv(A: Array, v: Array) -> Array:
-    return np.matmul(A, v[..., None])[..., 0]
+    return (A @ v[..., None])[..., 0]
 
 
 def _mtv(A: Array, v: Array) -> Array:
     """A^T v for stacks of matrices."""
-    return np.matmul(v[..., None, :], A)[..., 0, :]
-
-
-def rotation_velocity_matrix(legs: LegState, platform_inertia: str) -> tuple[Array, Array]:
-    """W(eta) with omega = W etadot, and its partials dW/deta_k ((..., 3, 3, 3), k first)."""
-    V = legs.V
-    dV = euler_rate_matrix_partials(legs.eta)
-    if platform_inertia == "paper":
-        return V, dV
-    Rt = np.swapaxes(legs.R, -1, -2)
-    dRt = np.swapaxes(rotation_partials(legs.eta), -1, -2)
-    return np.matmul(Rt, V), np.matmul(dRt, V[..., None, :, :]) + np.matmul(Rt[..., None, :, :], dV)
+    return (v[..., None, :] @ A)[..., 0, :]
 
 
 def com_jacobians(legs: LegState, mp: MassProperties) -> Array:
@@ -85,48 +72,83 @@ def com_jacobians(legs: LegState, mp: MassProperties) -> Array:
     return mp.d0 * legs.dudphi + mp.d1 * legs.U
 
 
+class RotationTerms:
+    """The payload rotation energy 1/2 w^T diag(I) w with w = W etadot (eq 39, last sum).
+
+    ``"paper"``: W = V, w the base-frame omega of eq (32). ``"body"``: W = R^T V, w in the payload frame.
+    The velocity product is h = W^T (I wdot0 + s w x I w) with wdot0 the part of wdot at etaddot = 0:
+    s = +1 for the body frame (Euler's equations) and s = -1 for the base-frame form of the paper
+    (its structure constants have the opposite sign).
+    """
+
+    def __init__(self, legs: LegState, platform_inertia: str) -> None:
+        o = legs.orientation
+        self.body = platform_inertia == "body"
+        self._Rt = o.R.swapaxes(-1, -2) if self.body else None
+        self.W = self._Rt @ o.V if self.body else o.V
+
+    def mass_block(self, inertia: Array) -> Array:
+        """W^T diag(I) W, the rotational block of D (eq 47 corrected)."""
+        return (self.W.swapaxes(-1, -2) * inertia) @ self.W
+
+    def velocity_term(self, omega: Array, omegad0: Array, inertia: Array) -> Array:
+        """Centrifugal and gyroscopic generalised forces on (alpha, beta, gamma), from the base-frame
+        omega = V etadot and its velocity-product rate omegad0 = Vdot etadot."""
+        if self.body:
+            omega, omegad0 = _mv(self._Rt, omega), _mv(self._Rt, omegad0)
+        gyro = _mv(skew(omega), inertia * omega)
+        return _mtv(self.W, inertia * omegad0 + gyro if self.body else inertia * omegad0 - gyro)
+
+    def energy(self, etad: Array, inertia: Array) -> Array:
+        w = _mv(self.W, etad)
+        return 0.5 * rowdot(w, inertia * w)
+
+
 def mass_matrix(legs: LegState, mp: MassProperties, link_model: str, platform_inertia: str) -> Array:
     """D(phi) of eq (45) (eqs 46-47 corrected), (..., 6, 6), symmetric positive definite."""
     if link_model == "paper":
         lc = mp.d0 + mp.d1 * legs.l
         T, J = legs.T, legs.J
-        Tw = T * (mp.m * lc * lc)[..., None]
-        D = np.matmul(np.swapaxes(Tw, -1, -2), T) + (mp.m * mp.d1 ** 2) * np.matmul(np.swapaxes(J, -1, -2), J)
+        D = (T.swapaxes(-1, -2) * (mp.m * lc * lc)[..., None, :]) @ T \
+            + (mp.m * mp.d1 ** 2) * (J.swapaxes(-1, -2) @ J)
     else:
         A = com_jacobians(legs, mp).reshape(legs.l.shape[:-1] + (18, 6))
-        D = mp.m * np.matmul(np.swapaxes(A, -1, -2), A)
-    W, _ = rotation_velocity_matrix(legs, platform_inertia)
-    D[..., 0:3, 0:3] += mp.M * np.eye(3)
-    D[..., 3:6, 3:6] += np.matmul(np.swapaxes(W, -1, -2) * mp.inertia, W)
+        D = mp.m * (A.swapaxes(-1, -2) @ A)
+    D[..., 0:3, 0:3] += mp.M * _EYE3
+    D[..., 3:6, 3:6] += RotationTerms(legs, platform_inertia).mass_block(mp.inertia)
     return D
 
 
-@dataclass(frozen=True)
 class LegRates:
-    """Leg rates at (phi, phidot) and the accelerations they produce when phiddot = 0."""
+    """Leg rates at (phi, phidot) and the accelerations they produce when phiddot = 0.
 
-    ldot: Array     # (..., 6)
-    udot: Array     # (..., 6, 3)
-    qdd0: Array     # (..., 6, 3) velocity-product part of qddot
-    ldd0: Array     # (..., 6)
-    udd0: Array     # (..., 6, 3)
+    qddot_i = xddot + omegadot x R a_i + omega x (omega x R a_i); l = abs(q); u = q / l:
+    lddot = u.qddot + l abs(udot)^2 and uddot = (qddot - 2 udot ldot - u lddot) / l.
+    """
+
+    def __init__(self, legs: LegState, phid: Array) -> None:
+        o = legs.orientation
+        etad = phid[..., 3:6]
+        #: base-frame angular velocity (eq 32) and the velocity-product part of its rate (eq 35)
+        self.omega = omega = o.omega(etad)
+        self.omegad0 = omegad0 = o.omega_dot_bias(etad)
+        w_x_Ra = -_mv(legs.skew_Ra, omega[..., None, :])                     # omega x R a_i
+        qdot = phid[..., None, 0:3] + w_x_Ra
+        #: velocity-product part of qddot (..., 6, 3)
+        self.qdd0 = -_mv(legs.skew_Ra, omegad0[..., None, :]) - w_x_Ra @ skew(omega)
+        #: ldot (..., 6) (eq 26)
+        self.ldot = rowdot(legs.u, qdot)
+        l = legs.l[..., None]
+        #: udot (..., 6, 3)
+        self.udot = (qdot - legs.u * self.ldot[..., None]) / l
+        #: velocity-product parts of lddot and uddot
+        self.ldd0 = rowdot(legs.u, self.qdd0) + legs.l * rowdot(self.udot, self.udot)
+        self.udd0 = (self.qdd0 - 2.0 * self.udot * self.ldot[..., None] - legs.u * self.ldd0[..., None]) / l
 
 
 def leg_rates(legs: LegState, phid: Array) -> LegRates:
-    """Differentiate q_i = R a_i + d - b_i twice: qddot = xddot + omegadot x Ra + omega x (omega x Ra)."""
-    etad = phid[..., 3:6]
-    omega = _mv(legs.V, etad)
-    Vdot = np.einsum("...kij,...k->...ij", euler_rate_matrix_partials(legs.eta), etad)
-    omegad0 = _mv(Vdot, etad)
-    w = omega[..., None, :]
-    qdot = phid[..., None, 0:3] + np.cross(w, legs.Ra)
-    qdd0 = np.cross(omegad0[..., None, :], legs.Ra) + np.cross(w, np.cross(w, legs.Ra))
-    ldot = np.sum(legs.u * qdot, axis=-1)
-    l = legs.l[..., None]
-    udot = (qdot - legs.u * ldot[..., None]) / l
-    ldd0 = np.sum(legs.u * qdd0, axis=-1) + legs.l * np.sum(udot * udot, axis=-1)
-    udd0 = (qdd0 - 2.0 * udot * ldot[..., None] - legs.u * ldd0[..., None]) / l
-    return LegRates(ldot=ldot, udot=udot, qdd0=qdd0, ldd0=ldd0, udd0=udd0)
+    """Leg rates at (phi, phidot), see `LegRates`."""
+    return LegRates(legs, np.asarray(phid, dtype=float))
 
 
 def velocity_term(legs: LegState, phid: Array, mp: MassProperties, link_model: str,
@@ -136,29 +158,23 @@ def velocity_term(legs: LegState, phid: Array, mp: MassProperties, link_model: s
     rates = leg_rates(legs, phid)
     if link_model == "paper":
         lc = mp.d0 + mp.d1 * legs.l
-        cos_t = np.hypot(legs.u[..., 0], legs.u[..., 1])
-        thetad = rates.udot[..., 2] / cos_t
-        thetadd0 = (rates.udd0[..., 2] + legs.u[..., 2] * thetad ** 2) / cos_t
-        wT = mp.m * (lc * lc * thetadd0 + 2.0 * lc * mp.d1 * rates.ldot * thetad)
-        wJ = mp.m * (mp.d1 ** 2 * rates.ldd0 - lc * mp.d1 * thetad ** 2)
+        thetad = rates.udot[..., 2] / legs.cos_theta
+        thetadd0 = (rates.udd0[..., 2] + legs.u[..., 2] * thetad ** 2) / legs.cos_theta
+        wT = mp.m * lc * (lc * thetadd0 + 2.0 * mp.d1 * rates.ldot * thetad)
+        wJ = mp.m * mp.d1 * (mp.d1 * rates.ldd0 - lc * thetad ** 2)
         h = _mtv(legs.T, wT) + _mtv(legs.J, wJ)
     else:
         pdd0 = mp.d0 * rates.udd0 + mp.d1 * rates.qdd0
-        A = com_jacobians(legs, mp)
-        h = mp.m * np.sum(np.matmul(pdd0[..., :, None, :], A)[..., 0, :], axis=-2)
-    etad = phid[..., 3:6]
-    W, dW = rotation_velocity_matrix(legs, platform_inertia)
-    Iw = mp.inertia * _mv(W, etad)
-    Wdot = np.einsum("...kij,...k->...ij", dW, etad)
-    dW_etad = np.matmul(dW, etad[..., None, :, None])[..., 0]        # (..., j, 3): dW_j etadot
-    h_rot = _mtv(Wdot, Iw) - np.sum(dW_etad * Iw[..., None, :], axis=-1) + _mtv(W, mp.inertia * _mv(Wdot, etad))
-    return np.concatenate([h[..., 0:3], h[..., 3:6] + h_rot], axis=-1)
+        A = com_jacobians(legs, mp).reshape(legs.l.shape[:-1] + (18, 6))
+        h = mp.m * _mtv(A, pdd0.reshape(pdd0.shape[:-2] + (18,)))
+    h[..., 3:6] += RotationTerms(legs, platform_inertia).velocity_term(rates.omega, rates.omegad0, mp.inertia)
+    return h
 
 
 def gravity_term(legs: LegState, mp: MassProperties) -> Array:
     """G(phi) of eq (45) (eqs 53-54 corrected), for the gravity vector g in {B}."""
     A = com_jacobians(legs, mp)
-    G = -mp.m * np.sum(np.matmul(mp.g, A), axis=-2)
+    G = -mp.m * np.add.reduce(mp.g @ A, axis=-2)
     G[..., 0:3] -= mp.M * mp.g
     return G
 
@@ -171,17 +187,16 @@ def kinetic_energy(legs: LegState, phid: Array, mp: MassProperties, link_model: 
         lc = mp.d0 + mp.d1 * legs.l
         thetad = _mv(legs.T, phid)
         ldot = _mv(legs.J, phid)
-        links = 0.5 * mp.m * np.sum(lc * lc * thetad ** 2 + mp.d1 ** 2 * ldot ** 2, axis=-1)
+        links = 0.5 * mp.m * np.add.reduce(lc * lc * thetad ** 2 + mp.d1 ** 2 * ldot ** 2, axis=-1)
     else:
-        pdot = np.matmul(com_jacobians(legs, mp), phid[..., None, :, None])[..., 0]
-        links = 0.5 * mp.m * np.sum(pdot * pdot, axis=(-1, -2))
-    W, _ = rotation_velocity_matrix(legs, platform_inertia)
-    omega = _mv(W, phid[..., 3:6])
-    return links + 0.5 * mp.M * np.sum(phid[..., 0:3] ** 2, axis=-1) + 0.5 * np.sum(mp.inertia * omega ** 2, axis=-1)
+        pdot = com_jacobians(legs, mp) @ phid[..., None, :, None]
+        links = 0.5 * mp.m * np.add.reduce(pdot * pdot, axis=(-1, -2, -3))
+    rotation = RotationTerms(legs, platform_inertia).energy(phid[..., 3:6], mp.inertia)
+    return links + 0.5 * mp.M * rowdot(phid[..., 0:3], phid[..., 0:3]) + rotation
 
 
-def potential_energy(legs: LegState, b: Array, phi: Array, mp: MassProperties) -> Array:
+def potential_energy(legs: LegState, b: Array, mp: MassProperties) -> Array:
     """P of eq (43) for any gravity vector: -M g.d - m sum_i g.p_ci, (...,)."""
     lc = mp.d0 + mp.d1 * legs.l
     p_c = b + lc[..., None] * legs.u
-    return -mp.M * np.sum(mp.g * np.asarray(phi)[..., 0:3], axis=-1) - mp.m * np.sum(p_c @ mp.g, axis=-1)
+    return -mp.M * (legs.phi[..., 0:3] @ mp.g) - mp.m * np.add.reduce(p_c @ mp.g, axis=-1)

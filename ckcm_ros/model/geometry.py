@@ -4,8 +4,8 @@
 |---|---|
 | `attachment_angles` | eqs (1)-(2): Lambda_i, lambda_i |
 | `attachment_points` | eqs (3)-(4): A_i in {A}, B_i in {B} |
-| `rotation_zyx`, `rotation_partials` | eq (19) and its derivatives by alpha, beta, gamma |
-| `euler_rate_matrix`, `euler_rate_matrix_partials` | eq (34) (the non-zero block of V) and eq (36) |
+| `Orientation` | eq (19) R, eq (34) V and the velocity-product part of eq (35), from shared factors |
+| `rotation_zyx`, `euler_rate_matrix` | eq (19), eq (34) (the non-zero block of V) |
 | `omega_from_euler_rates` ... `euler_accel_from_angular` | eqs (32)-(35) and their inverses |
 | `quaternion_from_euler`, `euler_from_quaternion` | the wire format (x, y, z, w) <-> eq (19) angles |
 
@@ -40,92 +40,93 @@ def attachment_points(r_A: float, r_B: float, theta_A: float, theta_B: float) ->
     return a, b
 
 
-def _trig(eta: Array):
-    eta = np.asarray(eta, dtype=float)
-    c, s = np.cos(eta), np.sin(eta)
-    return c[..., 0], s[..., 0], c[..., 1], s[..., 1], c[..., 2], s[..., 2]
+# Elementary rotations and their derivatives, gathered from one table [c, s, -c, -s, 0, 1] per angle:
+# Rz(alpha), Ry(beta), Rx(gamma), dRz/dalpha, dRy/dbeta (row by row, as flat indices angle * 6 + entry).
+_C, _S, _NC, _NS, _O, _I = range(6)
+_FACTOR_INDEX = np.array([
+    [_C, _NS, _O, _S, _C, _O, _O, _O, _I],                       # Rz(alpha)
+    [6 + _C, _O, 6 + _S, _O, _I, _O, 6 + _NS, _O, 6 + _C],        # Ry(beta)
+    [_I, _O, _O, _O, 12 + _C, 12 + _NS, _O, 12 + _S, 12 + _C],    # Rx(gamma)
+    [_NS, _NC, _O, _C, _NS, _O, _O, _O, _O],                      # dRz/dalpha
+    [6 + _NS, _O, 6 + _C, _O, _O, _O, 6 + _NC, _O, 6 + _NS],      # dRy/dbeta
+])
 
 
-def _mat(rows) -> Array:
-    """Assemble a (..., 3, 3) array from nine broadcastable entries given row by row."""
-    entries = np.broadcast_arrays(*[np.asarray(e, dtype=float) for row in rows for e in row])
-    return np.stack(entries, axis=-1).reshape(entries[0].shape + (3, 3))
+class Orientation:
+    """Eq (19) and eqs (32)-(35) at a batch of Euler angles eta (..., 3), sharing one set of factors."""
+
+    def __init__(self, eta: Array) -> None:
+        eta = np.asarray(eta, dtype=float)
+        c, s = np.cos(eta), np.sin(eta)
+        table = np.empty(eta.shape + (6,))
+        table[..., _C], table[..., _S], table[..., _NC], table[..., _NS] = c, s, -c, -s
+        table[..., _O], table[..., _I] = 0.0, 1.0
+        flat = table.reshape(eta.shape[:-1] + (18,))
+        factors = flat[..., _FACTOR_INDEX].reshape(eta.shape[:-1] + (5, 3, 3))
+        Rz, Ry, Rx, dRz, dRy = (factors[..., k, :, :] for k in range(5))
+        RzRy = Rz @ Ry
+        #: eq (19): R = Rz(alpha) Ry(beta) Rx(gamma)
+        self.R = RzRy @ Rx
+        # eq (34): the columns of V are z_B, Rz y_B and Rz Ry x_B (the three rotation axes in {B})
+        V = np.empty(eta.shape[:-1] + (3, 3))
+        V[..., :, 0] = (0.0, 0.0, 1.0)
+        V[..., :, 1] = Rz[..., :, 1]
+        V[..., :, 2] = RzRy[..., :, 0]
+        #: eq (34): base-frame angular velocity omega = V etadot
+        self.V = V
+        # derivatives of the non-constant columns of V (the Q_k of eq 36)
+        self._dv1_dalpha = dRz[..., :, 1]
+        self._dv2_dalpha = (dRz @ Ry[..., :, 0:1])[..., 0]
+        self._dv2_dbeta = (Rz @ dRy[..., :, 0:1])[..., 0]
+
+    def omega(self, etad: Array) -> Array:
+        """Eq (32): omega = V etadot."""
+        return _matvec(self.V, etad)
+
+    def omega_dot_bias(self, etad: Array) -> Array:
+        """The velocity-product part of eq (35): Vdot etadot, so that omegadot = V etaddot + Vdot etadot."""
+        etad = np.asarray(etad, dtype=float)
+        ad, bd, gd = etad[..., 0:1], etad[..., 1:2], etad[..., 2:3]
+        return ad * (bd * self._dv1_dalpha + gd * self._dv2_dalpha) + (bd * gd) * self._dv2_dbeta
 
 
 def rotation_zyx(eta: Array) -> Array:
     """Eq (19): R = Rz(alpha) Ry(beta) Rx(gamma), the orientation of {A} in {B}; (..., 3, 3)."""
-    ca, sa, cb, sb, cg, sg = _trig(eta)
-    return _mat([[ca * cb, ca * sb * sg - sa * cg, ca * sb * cg + sa * sg],
-                 [sa * cb, sa * sb * sg + ca * cg, sa * sb * cg - ca * sg],
-                 [-sb, cb * sg, cb * cg]])
-
-
-def rotation_partials(eta: Array) -> Array:
-    """dR/d(alpha, beta, gamma) of eq (19); (..., 3, 3, 3) with the angle index first."""
-    ca, sa, cb, sb, cg, sg = _trig(eta)
-    z = np.zeros_like(ca)
-    d_alpha = _mat([[-sa * cb, -sa * sb * sg - ca * cg, -sa * sb * cg + ca * sg],
-                    [ca * cb, ca * sb * sg - sa * cg, ca * sb * cg + sa * sg],
-                    [z, z, z]])
-    d_beta = _mat([[-ca * sb, ca * cb * sg, ca * cb * cg],
-                   [-sa * sb, sa * cb * sg, sa * cb * cg],
-                   [-cb, -sb * sg, -sb * cg]])
-    d_gamma = _mat([[z, ca * sb * cg + sa * sg, -ca * sb * sg + sa * cg],
-                    [z, sa * sb * cg - ca * sg, -sa * sb * sg - ca * cg],
-                    [z, cb * cg, -cb * sg]])
-    return np.stack([d_alpha, d_beta, d_gamma], axis=-3)
+    return Orientation(eta).R
 
 
 def euler_rate_matrix(eta: Array) -> Array:
     """Eq (34): the 3x3 block V with base-frame angular velocity omega = V (alphadot, betadot, gammadot)."""
-    ca, sa, cb, sb, _, _ = _trig(eta)
-    z, one = np.zeros_like(ca), np.ones_like(ca)
-    return _mat([[z, -sa, ca * cb],
-                 [z, ca, sa * cb],
-                 [one, z, -sb]])
-
-
-def euler_rate_matrix_partials(eta: Array) -> Array:
-    """dV/d(alpha, beta, gamma), the Q_k of eq (36) rearranged; (..., 3, 3, 3), angle index first."""
-    ca, sa, cb, sb, _, _ = _trig(eta)
-    z = np.zeros_like(ca)
-    d_alpha = _mat([[z, -ca, -sa * cb], [z, -sa, ca * cb], [z, z, z]])
-    d_beta = _mat([[z, z, -ca * sb], [z, z, -sa * sb], [z, z, -cb]])
-    return np.stack([d_alpha, d_beta, np.zeros_like(d_alpha)], axis=-3)
+    return Orientation(eta).V
 
 
 def _matvec(A: Array, v: Array) -> Array:
-    return np.matmul(A, np.asarray(v, dtype=float)[..., None])[..., 0]
+    return (A @ np.asarray(v, dtype=float)[..., None])[..., 0]
 
 
 def omega_from_euler_rates(eta: Array, etad: Array) -> Array:
     """Eq (32): base-frame angular velocity from the Euler-angle rates."""
-    return _matvec(euler_rate_matrix(eta), etad)
+    return Orientation(eta).omega(etad)
 
 
 def euler_rates_from_omega(eta: Array, omega: Array) -> Array:
     """Inverse of eq (32) (singular at cos(beta) = 0)."""
-    ca, sa, cb, sb, _, _ = _trig(eta)
-    omega = np.asarray(omega, dtype=float)
+    eta, omega = np.asarray(eta, dtype=float), np.asarray(omega, dtype=float)
+    ca, sa, cb, sb = np.cos(eta[..., 0]), np.sin(eta[..., 0]), np.cos(eta[..., 1]), np.sin(eta[..., 1])
     wx, wy, wz = omega[..., 0], omega[..., 1], omega[..., 2]
     gammad = (ca * wx + sa * wy) / cb
     return np.stack([wz + sb * gammad, -sa * wx + ca * wy, gammad], axis=-1)
 
 
-def euler_rate_matrix_dot(eta: Array, etad: Array) -> Array:
-    """dV/dt = sum_k dV/deta_k etad_k (the velocity-product part of eq 35)."""
-    return np.einsum("...kij,...k->...ij", euler_rate_matrix_partials(eta), np.asarray(etad, dtype=float))
-
-
 def angular_accel_from_euler(eta: Array, etad: Array, etadd: Array) -> Array:
-    """Eq (35): d(omega)/dt = V etadd + Vdot etad."""
-    return _matvec(euler_rate_matrix(eta), etadd) + _matvec(euler_rate_matrix_dot(eta, etad), etad)
+    """Eq (35): d(omega)/dt = V etaddot + Vdot etadot."""
+    o = Orientation(eta)
+    return o.omega(etadd) + o.omega_dot_bias(etad)
 
 
 def euler_accel_from_angular(eta: Array, etad: Array, omegad: Array) -> Array:
-    """Inverse of eq (35): etadd = V^-1 (omegadot - Vdot etad)."""
-    rhs = np.asarray(omegad, dtype=float) - _matvec(euler_rate_matrix_dot(eta, etad), etad)
-    return euler_rates_from_omega(eta, rhs)
+    """Inverse of eq (35): etaddot = V^-1 (omegadot - Vdot etadot)."""
+    return euler_rates_from_omega(eta, np.asarray(omegad, dtype=float) - Orientation(eta).omega_dot_bias(etad))
 
 
 def quaternion_from_euler(eta: Array) -> Array:

@@ -20,58 +20,93 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .geometry import euler_rate_matrix, rotation_zyx
+from .geometry import Orientation, rotation_zyx
 
 Array = np.ndarray
 
 
-@dataclass(frozen=True)
+def rowdot(x: Array, y: Array) -> Array:
+    """Dot products along the last axis of two stacks of vectors."""
+    return (x[..., None, :] @ y[..., :, None])[..., 0, 0]
+
+
+_SKEW_INDEX = np.array([6, 5, 1, 2, 6, 3, 4, 0, 6])    # into (v0, v1, v2, -v0, -v1, -v2, 0)
+
+
+def skew(v: Array) -> Array:
+    """[v]x, the matrix with skew(v) @ w == cross(v, w); (..., 3, 3)."""
+    ext = np.concatenate([v, -v, np.zeros(v.shape[:-1] + (1,))], axis=-1)
+    return ext[..., _SKEW_INDEX].reshape(v.shape[:-1] + (3, 3))
+
+
+class lazy:
+    """A read-once attribute: computed on first access, then stored on the instance (no lock, unlike
+    functools.cached_property on Python 3.11, which costs more than the small numpy work it guards)."""
+
+    def __init__(self, fn) -> None:
+        self.fn, self.name, self.__doc__ = fn, fn.__name__, fn.__doc__
+
+    def __get__(self, obj, cls=None):
+        if obj is None:
+            return self
+        value = obj.__dict__[self.name] = self.fn(obj)
+        return value
+
+
+_EYE3 = np.eye(3)
+
+
 class LegState:
-    """Everything about the six legs at a batch of poses phi (..., 6)."""
+    """Everything about the six legs at a batch of poses phi (..., 6); shared by all model terms."""
 
-    eta: Array  # (..., 3) Euler angles (alpha, beta, gamma)
-    R: Array    # (..., 3, 3) orientation of {A} in {B} (eq 19)
-    V: Array    # (..., 3, 3) Euler-rate matrix (eq 34)
-    Ra: Array   # (..., 6, 3) payload joints relative to A, in {B}
-    q: Array    # (..., 6, 3) leg vectors (eq 9)
-    l: Array    # (..., 6)    lengths (eq 11)
-    u: Array    # (..., 6, 3) unit leg directions q / l
-    U: Array    # (..., 6, 3, 6) dq_i/dphi
-    J: Array    # (..., 6, 6) dl/dphi (eqs 26-27)
+    def __init__(self, a: Array, b: Array, phi: Array) -> None:
+        phi = np.asarray(phi, dtype=float)
+        self.phi = phi
+        #: eq (19) R and eq (34) V
+        self.orientation = Orientation(phi[..., 3:6])
+        R, V = self.orientation.R, self.orientation.V
+        #: payload joints relative to A, in {B}: R a_i
+        self.Ra = a @ R.swapaxes(-1, -2)
+        #: eq (9): leg vectors q_i = R a_i + d - b_i, (..., 6, 3)
+        self.q = self.Ra + (phi[..., None, 0:3] - b)
+        #: eq (11): lengths (..., 6)
+        self.l = np.sqrt(rowdot(self.q, self.q))
+        #: unit leg directions
+        self.u = self.q / self.l[..., None]
+        #: [R a_i]x, so that omega x R a_i = -skew_Ra @ omega
+        self.skew_Ra = skew(self.Ra)
+        #: dq_i/dphi (..., 6, 3, 6): identity for x, y, z and V_k x R a_i for the angles (U of eq 52, corrected)
+        U = np.empty(self.q.shape + (6,))
+        U[..., 0:3] = _EYE3
+        U[..., 3:6] = -(self.skew_Ra @ V[..., None, :, :])
+        self.U = U
+        #: eqs (26)-(27): J = dl/dphi = u^T U, (..., 6, 6)
+        self.J = (self.u[..., None, :] @ U)[..., 0, :]
 
-    @property
+    @lazy
     def theta(self) -> Array:
         """Eq (28): elevation of each link above the base plane, tan(theta) = q_z / q_p."""
         return np.arctan2(self.q[..., 2], np.hypot(self.q[..., 0], self.q[..., 1]))
 
-    @property
+    @lazy
+    def cos_theta(self) -> Array:
+        """cos(theta_i) = q_ip / l_i (eq 29)."""
+        return np.hypot(self.u[..., 0], self.u[..., 1])
+
+    @lazy
     def dudphi(self) -> Array:
         """du_i/dphi = (I - u u^T) U / l, (..., 6, 3, 6)."""
         return (self.U - self.u[..., :, None] * self.J[..., :, None, :]) / self.l[..., None, None]
 
-    @property
+    @lazy
     def T(self) -> Array:
         """Eqs (30)-(31): thetadot = T phidot with t_ik = (dq_iz/dphi_k - c_i3 c_ik) / q_ip; (..., 6, 6)."""
-        cos_theta = np.hypot(self.u[..., 0], self.u[..., 1])
-        return self.dudphi[..., 2, :] / cos_theta[..., None]
+        return self.dudphi[..., 2, :] / self.cos_theta[..., None]
 
 
 def leg_state(a: Array, b: Array, phi: Array) -> LegState:
     """Eqs (8)-(11) and (26)-(27) for joints a (6, 3) in {A}, b (6, 3) in {B} and poses phi (..., 6)."""
-    phi = np.asarray(phi, dtype=float)
-    R = rotation_zyx(phi[..., 3:6])
-    V = euler_rate_matrix(phi[..., 3:6])
-    Ra = np.matmul(R[..., None, :, :], a[:, :, None])[..., 0]        # (..., 6, 3)
-    q = Ra + phi[..., None, 0:3] - b
-    l = np.sqrt(np.sum(q * q, axis=-1))
-    u = q / l[..., None]
-    # dq/deta_k = V_k x Ra  ->  (..., 6, 3, 3) with k last
-    dq_deta = np.cross(np.swapaxes(V, -1, -2)[..., None, :, :], Ra[..., :, None, :], axis=-1)
-    dq_deta = np.swapaxes(dq_deta, -1, -2)
-    eye = np.broadcast_to(np.eye(3), dq_deta.shape)
-    U = np.concatenate([eye, dq_deta], axis=-1)
-    J = np.matmul(u[..., :, None, :], U)[..., 0, :]
-    return LegState(eta=phi[..., 3:6], R=R, V=V, Ra=Ra, q=q, l=l, u=u, U=U, J=J)
+    return LegState(a, b, phi)
 
 
 def ik_squared_lengths(a: Array, b: Array, r_A: float, r_B: float, phi: Array) -> Array:
@@ -184,8 +219,8 @@ def check_workspace(legs: LegState, finite: Array, l_min: float, l_max: float, j
                     cond_max: float) -> WorkspaceReport:
     """Per pose: stroke limits, joint angles (link vs platform normals) and the condition number of J."""
     base_angle = np.arccos(np.clip(np.abs(legs.u[..., 2]), 0.0, 1.0))
-    normal_A = legs.R[..., :, 2]                                           # z axis of {A} in {B}
-    top_angle = np.arccos(np.clip(np.abs(np.sum(legs.u * normal_A[..., None, :], axis=-1)), 0.0, 1.0))
+    normal_A = legs.orientation.R[..., :, 2]                                           # z axis of {A} in {B}
+    top_angle = np.arccos(np.clip(np.abs(rowdot(legs.u, normal_A[..., None, :])), 0.0, 1.0))
     with np.errstate(all="ignore"):
         cond = np.where(finite, np.linalg.cond(np.where(finite[..., None, None], legs.J, np.eye(6))), np.inf)
     angles = np.stack([base_angle, top_angle], axis=-1)
