@@ -247,3 +247,24 @@ def test_params_enter_the_dynamics(rng):
         ref = ReferenceModel.from_params(p, "paper", "body")
         phi = random_poses(model, rng, 2)
         assert _rel_err(model.mass_matrix(phi), ref.mass_matrix(phi), 0.0) < 1e-9, change
+
+
+def test_near_vertical_leg(params, option, rng):
+    """A leg 1 mm from vertical (inside the workspace): theta_i bends on the mm scale, the model must still agree.
+
+    Leg 3 has a_3 and b_3 both at 120 deg, so shifting the payload by (b_3 - a_3) makes it vertical; we stop
+    1 mm short. The reference step is scaled to that 1 mm.
+    """
+    model, ref = _pair(params, option, "tilted")
+    a, b = ref.points
+    phi = model.home_pose()
+    phi[:2] += (b[2, :2] - a[2, :2]) * (1.0 - 1e-3 / np.linalg.norm(b[2, :2] - a[2, :2]))
+    assert model.check_workspace(phi).ok
+    from reference import leg_vectors
+    assert np.hypot(*leg_vectors(phi, a, b)[2, :2]) == pytest.approx(1e-3)
+    phid = random_rates(rng, 1, 0.2, 0.6)[0]
+    phidd = random_rates(rng, 1, 1.0, 3.0)[0]
+    F_ref = ref.generalized_force(phi, phid, phidd, step=1e-5)
+    split = model.cartesian_forces(phi, phid, phidd)
+    assert _rel_err(split.total, F_ref, 1e-6) < 1e-7
+    assert _rel_err(model.mass_matrix(phi), ref.mass_matrix(phi), 0.0) < 1e-9
