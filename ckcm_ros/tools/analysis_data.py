@@ -1,0 +1,196 @@
+"""Load the CKCM topics of a bag into numpy time series, one :class:`ArmData` per arm namespace.
+
+Topics are grouped by their namespace prefix (the topic contract, docs/topics): ``/left/setpoint`` and
+``/left/kinematics_node/status`` belong to arm ``/left``; a bag of a single un-namespaced arm gives arm
+``/``. Messages are decoded with the installed message classes and converted with the same
+:mod:`ckcm_ros.ros.convert` functions the nodes use; a message that does not convert is counted in
+``ArmData.undecodable`` and skipped.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ckcm_ros.bag import msgdefs
+from ckcm_ros.bag.metadata import BagError
+from ckcm_ros.bag.reader import BagReader
+
+#: relative topic -> (series key, expected type)
+SERIES_TOPICS = {
+    "master/pose": ("master", "geometry_msgs/msg/PoseStamped"),
+    "setpoint": ("setpoint", "trajectory_msgs/msg/MultiDOFJointTrajectory"),
+    "platform/pose": ("pose", "geometry_msgs/msg/PoseStamped"),
+    "actuator/command": ("command", "sensor_msgs/msg/JointState"),
+    "actuator/state": ("state", "sensor_msgs/msg/JointState"),
+    "actuator/force_terms": ("force_terms", "std_msgs/msg/Float64MultiArray"),
+}
+STATUS_TYPE = "diagnostic_msgs/msg/DiagnosticStatus"
+
+
+@dataclass
+class Series:
+    """Samples of one topic: receive (log) times, header stamps [ns] and named value arrays."""
+
+    log_time: list = field(default_factory=list)
+    stamp: list = field(default_factory=list)
+    values: dict = field(default_factory=dict)
+
+    def append(self, log_time: int, stamp: int, **values) -> None:
+        self.log_time.append(log_time)
+        self.stamp.append(stamp)
+        for k, v in values.items():
+            self.values.setdefault(k, []).append(v)
+
+    def finish(self) -> None:
+        """Lists -> arrays (int64 times, float64 values)."""
+        self.log_time = np.asarray(self.log_time, dtype=np.int64)
+        self.stamp = np.asarray(self.stamp, dtype=np.int64)
+        self.values = {k: np.asarray(v, dtype=float) for k, v in self.values.items()}
+
+    def __len__(self) -> int:
+        return len(self.log_time)
+
+
+@dataclass
+class ArmData:
+    """Everything recorded for one arm namespace."""
+
+    namespace: str
+    series: dict = field(default_factory=dict)      # key -> Series
+    events: list = field(default_factory=list)      # status events as dicts
+    undecodable: dict = field(default_factory=dict)  # topic -> (count, first reason)
+
+    def get(self, key: str) -> Series | None:
+        s = self.series.get(key)
+        return s if s is not None and len(s) else None
+
+
+def classify(topic: str, msgtype: str) -> tuple[str, str] | None:
+    """``(namespace, key)`` of a CKCM topic, key in SERIES_TOPICS values or ``'status'``; else None."""
+    for rel, (key, expected) in SERIES_TOPICS.items():
+        if (topic == "/" + rel or topic.endswith("/" + rel)) and msgtype == expected:
+            return topic[: -len(rel) - 1] or "/", key
+    if topic.endswith("/status") and msgtype == STATUS_TYPE:
+        node = topic[: -len("/status")]
+        ns = node.rsplit("/", 1)[0]
+        return ns or "/", "status"
+    return None
+
+
+class Progress:
+    """A one-line progress bar on stderr for long bags (no dependency; throttled to 5 Hz)."""
+
+    def __init__(self, total: int, label: str, enabled: bool) -> None:
+        self.total, self.label, self.enabled = max(total, 1), label, enabled and total > 0
+        self._last = 0.0
+
+    def update(self, n: int) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if now - self._last < 0.2 and n < self.total:
+            return
+        self._last = now
+        frac = min(n / self.total, 1.0)
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}% ({n}/{self.total})")
+        sys.stderr.flush()
+
+    def close(self, n: int) -> None:
+        if self.enabled:
+            self._last = 0.0
+            self.update(self.total if n >= self.total else n)
+            sys.stderr.write("\n")
+
+
+def _convert(key: str, msg):
+    """Decode one message into (stamp_ns, values) with the nodes' converters."""
+    from ckcm_ros.ros import convert
+
+    if key in ("master", "pose"):
+        stamp, phi = convert.pose_stamped_from_msg(msg, msg.header.frame_id)
+        return stamp, {"phi": phi}
+    if key == "setpoint":
+        joint = msg.joint_names[0] if len(msg.joint_names) == 1 else ""
+        stamp, phi, phid, _ = convert.setpoint_from_msg(msg, msg.header.frame_id, joint)
+        return stamp, {"phi": phi, "phid": phid}
+    if key in ("command", "state"):
+        stamp, vals = convert.joint_state_from_msg(msg)
+        return stamp, vals
+    if key == "force_terms":
+        data = np.asarray(msg.data, dtype=float)
+        if data.size != 24 or not np.all(np.isfinite(data)):
+            raise convert.InputError(f"force_terms has {data.size} values (expected 4 x 6 finite)")
+        return 0, {"terms": data.reshape(4, 6)}
+    raise KeyError(key)
+
+
+def load_bag(bag_dir: Path, progress: bool = True) -> tuple[dict[str, ArmData], dict]:
+    """Read a bag; returns ``({namespace: ArmData}, bag_info)``. Raises BagError for a bad bag."""
+    from rclpy.serialization import deserialize_message
+
+    reader = BagReader(Path(bag_dir))
+    wanted: dict[str, tuple[str, str]] = {}
+    for name, info in reader.topics.items():
+        where = classify(name, msgdefs.normalize_type(info.type) if info.type else "")
+        if where is None:
+            continue
+        try:
+            msgdefs.message_class(info.type)
+        except msgdefs.UnknownMessageType:
+            raise BagError(f"{reader.path}: topic {name} has message type {info.type!r} "
+                           "that is not installed here") from None
+        wanted[name] = where
+    arms: dict[str, ArmData] = {}
+    for ns, _ in wanted.values():
+        arms.setdefault(ns, ArmData(namespace=ns))
+    total = sum(reader.topics[t].message_count for t in wanted)
+    bar = Progress(total, f"analysing {Path(bag_dir).name}", enabled=progress and total >= 20000)
+    n = 0
+    first_log = None
+    for m in reader.messages(list(wanted)):
+        n += 1
+        if n % 1000 == 0:
+            bar.update(n)
+        first_log = m.log_time if first_log is None else min(first_log, m.log_time)
+        ns, key = wanted[m.topic]
+        arm = arms[ns]
+        try:
+            msg = deserialize_message(m.data, msgdefs.message_class(m.msgtype))
+        except Exception as exc:  # malformed CDR: rclpy raises several types
+            _bad(arm, m.topic, f"CDR decode failed ({type(exc).__name__})")
+            continue
+        if key == "status":
+            arm.events.append({
+                "log_time": m.log_time, "node": m.topic[: -len("/status")], "level": _level(msg.level),
+                "message": msg.message, "values": {kv.key: kv.value for kv in msg.values}})
+            continue
+        try:
+            stamp, values = _convert(key, msg)
+        except ValueError as exc:  # convert.InputError
+            _bad(arm, m.topic, str(exc))
+            continue
+        arm.series.setdefault(key, Series()).append(m.log_time, stamp, **values)
+    bar.close(n)
+    for arm in arms.values():
+        for s in arm.series.values():
+            s.finish()
+        arm.events.sort(key=lambda e: e["log_time"])
+    md = reader.metadata
+    info = {"bag": str(bag_dir), "messages": md.message_count, "duration_s": md.duration / 1e9,
+            "start_ns": md.starting_time, "topics": len(md.topics), "analysed_messages": n,
+            "first_log_ns": first_log if first_log is not None else md.starting_time}
+    return arms, info
+
+
+def _level(value) -> int:
+    return value[0] if isinstance(value, (bytes, bytearray)) else int(value)
+
+
+def _bad(arm: ArmData, topic: str, reason: str) -> None:
+    count, first = arm.undecodable.get(topic, (0, reason))
+    arm.undecodable[topic] = (count + 1, first)

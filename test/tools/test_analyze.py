@@ -1,0 +1,158 @@
+"""ckcm-analyze on synthetic runs written offline with the bag writer.
+
+The run is built from the model (ellipse of eq 55, IK, J, actuator force split) and the measured pose
+is the setpoint displaced by a KNOWN error (a translation and a rotation about a known axis), so the
+expected tracking error follows from geometry, not from the code under test. Events, limits and loop
+timing are likewise injected with known values.
+"""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rclpy.serialization import serialize_message
+
+from ckcm_ros.bag.mcap_writer import BagWriter
+from ckcm_ros.model import CkcmModel, CkcmParams
+from ckcm_ros.model.trajectory import EllipseTrajectory
+from ckcm_ros.ros import convert
+from ckcm_ros.tools.analyze import analyze_bag
+
+DT = 0.01                       # control step [s]
+POS_ERR = 0.002                 # injected position error [m]
+ANG_ERR = 0.004                 # injected orientation error [rad], about the base z axis
+LATENCY_NS = 3_000_000          # setpoint -> command receive latency [ns]
+
+
+def _status(name, event, level=0, **values):
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+    return DiagnosticStatus(level=bytes([level]), name=name, message=f"{event} {values}",
+                            values=[KeyValue(key="event", value=event)] +
+                            [KeyValue(key=k, value=str(v)) for k, v in values.items()])
+
+
+def write_run(bag: Path, namespaces=("/left",), steps=300, overspeed=False) -> dict:
+    """A recorded run per arm namespace; returns what was injected."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+    model = CkcmModel(CkcmParams.paper())
+    traj = EllipseTrajectory(model, v_max=0.1)
+    t = np.linspace(0.0, traj.duration, steps)
+    phi, phid, phidd = traj.sample(t)
+    lengths = model.inverse_kinematics(phi)
+    speeds = model.actuator_velocities(phi, phid)
+    if overspeed:
+        speeds = speeds.copy()
+        speeds[steps // 2, 2] = 0.5                    # one command over v_max on act3
+    split = model.actuator_forces(phi, phid, phidd)
+    # measured pose: setpoint shifted by POS_ERR along (1,1,1)/sqrt3, rotated by ANG_ERR about base z
+    meas = phi.copy()
+    meas[:, :3] += POS_ERR / math.sqrt(3.0)
+    meas[:, 3] += ANG_ERR        # alpha is the rotation about base z: R = Rz(a + e) Ry Rx = Rz(e) R
+    t0 = 1_700_000_000_000_000_000
+    w = BagWriter(bag, chunk_size=64 * 1024)
+    for ns in namespaces:
+        frame = f"{ns.strip('/')}/ckcm_base" if ns != "/" else "ckcm_base"
+        joint = f"{ns.strip('/')}/ckcm_payload"
+        pre = "" if ns == "/" else ns
+        ids = {k: w.add_topic(f"{pre}/{k}", ty) for k, ty in (
+            ("setpoint", "trajectory_msgs/msg/MultiDOFJointTrajectory"),
+            ("platform/pose", "geometry_msgs/msg/PoseStamped"),
+            ("actuator/command", "sensor_msgs/msg/JointState"),
+            ("actuator/force_terms", "std_msgs/msg/Float64MultiArray"),
+            ("kinematics_node/status", "diagnostic_msgs/msg/DiagnosticStatus"))}
+        for i in range(steps):
+            stamp = int(round(t[i] * 1e9))
+            rx = t0 + stamp
+            w.write(ids["setpoint"], serialize_message(convert.setpoint_to_msg(
+                stamp, frame, joint, phi[i], phid[i], phidd[i])), rx)
+            w.write(ids["actuator/command"], serialize_message(convert.joint_state_to_msg(
+                stamp, lengths[i], speeds[i], split.total[i])), rx + LATENCY_NS)
+            terms = np.stack([split.inertial[i], split.velocity[i], split.gravity[i], split.total[i]])
+            fm = Float64MultiArray(data=terms.ravel().tolist())
+            fm.layout.dim = [MultiArrayDimension(label="term", size=4, stride=24),
+                             MultiArrayDimension(label="actuator", size=6, stride=6)]
+            w.write(ids["actuator/force_terms"], serialize_message(fm), rx + LATENCY_NS)
+            w.write(ids["platform/pose"], serialize_message(convert.pose_stamped_to_msg(stamp, frame, meas[i])),
+                    rx + 2 * LATENCY_NS)
+        node = f"{pre}/kinematics_node"
+        for i, (ev, lvl, vals) in enumerate([("mode", 0, {"mode": "autonomous"}),
+                                             ("rejected", 1, {"input": "goal_pose", "reason": "outside workspace"}),
+                                             ("rejected", 1, {"input": "goal_pose", "reason": "outside workspace"}),
+                                             ("mode", 0, {"mode": "idle"})]):
+            w.write(ids["kinematics_node/status"], serialize_message(_status(node, ev, lvl, **vals)),
+                    t0 + int(i * 1e8))
+    w.close()
+    return {"lengths": lengths, "speeds": speeds, "forces": split}
+
+
+def test_tracking_limits_forces_events_timing(tmp_path):
+    inj = write_run(tmp_path / "run")
+    out = analyze_bag(tmp_path / "run", tmp_path / "out", plots=True)
+    arm = out["arms"]["/left"]
+    tr = arm["tracking"]
+    assert tr["matched"] == 300 and tr["method"] == "equal stamps"
+    assert tr["position_m"]["rms"] == pytest.approx(POS_ERR, rel=1e-6)
+    assert tr["position_m"]["peak"] == pytest.approx(POS_ERR, rel=1e-6)
+    assert tr["orientation_rad"]["rms"] == pytest.approx(ANG_ERR, rel=1e-5)
+    cmd = arm["actuators"]["command"]
+    assert cmd["length_max_m"] == pytest.approx(inj["lengths"].max())
+    assert cmd["speed_peak_mps"] == pytest.approx(np.abs(inj["speeds"]).max())
+    assert cmd["speed_violations"] == 0 and cmd["stroke_violations"] == 0
+    fs = arm["forces"]
+    assert len(fs["table"]) == 5
+    first = fs["table"][0]
+    np.testing.assert_allclose(first["total"], inj["forces"].total[0])
+    np.testing.assert_allclose(np.add(np.add(first["inertial"], first["velocity"]), first["gravity"]),
+                               first["total"], atol=1e-9)
+    ev = arm["events"]
+    assert [m["mode"] for m in ev["mode_changes"]] == ["autonomous", "idle"]
+    assert ev["rejected"]["goal_pose"]["count"] == 2
+    assert ev["rejected"]["goal_pose"]["reasons"] == ["outside workspace"]
+    lat = arm["timing"]["setpoint_to_command"]
+    assert lat["p50_ms"] == pytest.approx(LATENCY_NS / 1e6)
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "## Arm `/left`" in report and "outside workspace" in report
+    pngs = sorted(p.name for p in (tmp_path / "out").glob("*.png"))
+    assert pngs == ["left_actuators.png", "left_forces.png", "left_timing.png", "left_tracking.png"]
+    json.dumps(out)   # the summary is plain data
+
+
+def test_two_arms_and_violation(tmp_path):
+    write_run(tmp_path / "run", namespaces=("/left", "/right"), steps=120, overspeed=True)
+    out = analyze_bag(tmp_path / "run", tmp_path / "out", plots=False)
+    assert sorted(out["arms"]) == ["/left", "/right"]
+    for arm in out["arms"].values():
+        assert arm["actuators"]["command"]["speed_violations"] == 1
+        assert arm["actuators"]["command"]["speed_peak_mps"] == pytest.approx(0.5)
+    assert not list((tmp_path / "out").glob("*.png"))
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "ckcm_ros.tools.analyze", *map(str, args)],
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_cli_bad_input(tmp_path):
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "junk.mcap").write_bytes(b"not an mcap file at all")
+    write_run(tmp_path / "run", steps=50)
+    mcap = next((tmp_path / "run").glob("*.mcap"))
+    data = mcap.read_bytes()
+    (tmp_path / "cut").mkdir()
+    (tmp_path / "cut" / "metadata.yaml").write_text((tmp_path / "run" / "metadata.yaml").read_text())
+    (tmp_path / "cut" / mcap.name).write_bytes(data[: len(data) // 2])
+    for target, word in ((tmp_path / "missing", "missing"), (tmp_path / "empty", "metadata.yaml"),
+                         (tmp_path / "junk.mcap", "not an MCAP"), (tmp_path / "cut", "truncated")):
+        r = _cli(target, "--out", tmp_path / "o")
+        assert r.returncode != 0, target
+        assert "Traceback" not in r.stderr
+        assert word in r.stderr and str(target.name) in r.stderr, r.stderr
+        assert not (tmp_path / "o").exists()
+    r = _cli(tmp_path / "run", "--out", tmp_path / "o", "--no-plots")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "o" / "report.md").is_file()
