@@ -132,10 +132,11 @@ class LegRates:
         #: base-frame angular velocity (eq 32) and the velocity-product part of its rate (eq 35)
         self.omega = omega = o.omega(etad)
         self.omegad0 = omegad0 = o.omega_dot_bias(etad)
-        w_x_Ra = -_mv(legs.skew_Ra, omega[..., None, :])                     # omega x R a_i
+        skew_w_t = skew(omega).swapaxes(-1, -2)
+        w_x_Ra = legs.Ra @ skew_w_t                                          # omega x R a_i
         qdot = phid[..., None, 0:3] + w_x_Ra
         #: velocity-product part of qddot (..., 6, 3)
-        self.qdd0 = -_mv(legs.skew_Ra, omegad0[..., None, :]) - w_x_Ra @ skew(omega)
+        self.qdd0 = legs.Ra @ skew(omegad0).swapaxes(-1, -2) + w_x_Ra @ skew_w_t
         #: ldot (..., 6) (eq 26)
         self.ldot = rowdot(legs.u, qdot)
         l = legs.l[..., None]
@@ -173,8 +174,9 @@ def velocity_term(legs: LegState, phid: Array, mp: MassProperties, link_model: s
 
 def gravity_term(legs: LegState, mp: MassProperties) -> Array:
     """G(phi) of eq (45) (eqs 53-54 corrected), for the gravity vector g in {B}."""
-    A = com_jacobians(legs, mp)
-    G = -mp.m * np.add.reduce(mp.g @ A, axis=-2)
+    gU = legs.project(mp.g)                                   # g^T dq_i/dphi
+    gA = (mp.d0 / legs.l)[..., None] * (gU - (legs.u @ mp.g)[..., None] * legs.J) + mp.d1 * gU
+    G = -mp.m * np.add.reduce(gA, axis=-2)
     G[..., 0:3] -= mp.M * mp.g
     return G
 

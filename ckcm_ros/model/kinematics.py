@@ -27,7 +27,18 @@ Array = np.ndarray
 
 def rowdot(x: Array, y: Array) -> Array:
     """Dot products along the last axis of two stacks of vectors."""
-    return (x[..., None, :] @ y[..., :, None])[..., 0, 0]
+    return np.add.reduce(x * y, axis=-1)
+
+
+def cross(x: Array, y: Array) -> Array:
+    """Cross products along the last axis (elementwise: faster than np.cross on small stacks)."""
+    x0, x1, x2 = x[..., 0], x[..., 1], x[..., 2]
+    y0, y1, y2 = y[..., 0], y[..., 1], y[..., 2]
+    out = np.empty(np.broadcast_shapes(x.shape, y.shape))
+    out[..., 0] = x1 * y2 - x2 * y1
+    out[..., 1] = x2 * y0 - x0 * y2
+    out[..., 2] = x0 * y1 - x1 * y0
+    return out
 
 
 _SKEW_INDEX = np.array([6, 5, 1, 2, 6, 3, 4, 0, 6])    # into (v0, v1, v2, -v0, -v1, -v2, 0)
@@ -73,15 +84,28 @@ class LegState:
         self.l = np.sqrt(rowdot(self.q, self.q))
         #: unit leg directions
         self.u = self.q / self.l[..., None]
-        #: [R a_i]x, so that omega x R a_i = -skew_Ra @ omega
-        self.skew_Ra = skew(self.Ra)
-        #: dq_i/dphi (..., 6, 3, 6): identity for x, y, z and V_k x R a_i for the angles (U of eq 52, corrected)
+        #: eqs (26)-(27): J = dl/dphi = u^T dq/dphi, (..., 6, 6)
+        self.J = self.project(self.u)
+
+    def project(self, n: Array) -> Array:
+        """n_i^T dq_i/dphi for vectors n (3,) or (..., 6, 3): (..., 6, 6) = [n_i, (R a_i x n_i)^T V].
+
+        dq_i/dphi is the identity for x, y, z and V_k x R a_i for the angles (the U of eq 52, corrected).
+        """
+        n = np.asarray(n, dtype=float)
+        V = self.orientation.V
+        out = np.empty(self.l.shape + (6,))
+        out[..., 0:3] = n
+        out[..., 3:6] = cross(self.Ra, n) @ V
+        return out
+
+    @lazy
+    def U(self) -> Array:
+        """dq_i/dphi (..., 6, 3, 6)."""
         U = np.empty(self.q.shape + (6,))
         U[..., 0:3] = _EYE3
-        U[..., 3:6] = -(self.skew_Ra @ V[..., None, :, :])
-        self.U = U
-        #: eqs (26)-(27): J = dl/dphi = u^T U, (..., 6, 6)
-        self.J = (self.u[..., None, :] @ U)[..., 0, :]
+        U[..., 3:6] = -(skew(self.Ra) @ self.orientation.V[..., None, :, :])
+        return U
 
     @lazy
     def theta(self) -> Array:
@@ -101,7 +125,8 @@ class LegState:
     @lazy
     def T(self) -> Array:
         """Eqs (30)-(31): thetadot = T phidot with t_ik = (dq_iz/dphi_k - c_i3 c_ik) / q_ip; (..., 6, 6)."""
-        return self.dudphi[..., 2, :] / self.cos_theta[..., None]
+        dqz = self.project(_EYE3[2])
+        return (dqz - self.u[..., 2:3] * self.J) / (self.l * self.cos_theta)[..., None]
 
 
 def leg_state(a: Array, b: Array, phi: Array) -> LegState:
