@@ -131,7 +131,9 @@ def euler_accel_from_angular(eta: Array, etad: Array, omegad: Array) -> Array:
 
 def quaternion_from_euler(eta: Array) -> Array:
     """Unit quaternion (x, y, z, w) of R = Rz(alpha) Ry(beta) Rx(gamma) (eq 19)."""
-    ca, sa, cb, sb, cg, sg = _trig(0.5 * np.asarray(eta, dtype=float))
+    half = 0.5 * np.asarray(eta, dtype=float)
+    c, s = np.cos(half), np.sin(half)
+    ca, cb, cg, sa, sb, sg = c[..., 0], c[..., 1], c[..., 2], s[..., 0], s[..., 1], s[..., 2]
     return np.stack([ca * cb * sg - sa * sb * cg,
                      ca * sb * cg + sa * cb * sg,
                      sa * cb * cg - ca * sb * sg,
