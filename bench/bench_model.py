@@ -1,0 +1,152 @@
+#!/usr/bin/env python3
+"""Benchmark of the model library (issue 2, "Performance"), with a 6x6 numpy.linalg.solve as the yardstick.
+
+Measures, on this machine and in the same run:
+
+* single-pose full inverse dynamics: ``model.actuator_forces(phi, phid, phidd)`` (IK + J + D + h + G + tau),
+  microseconds per call, for every (link_model, platform_inertia) option       -- target <= 50 us
+* batched inverse dynamics at N = 10,000 poses: poses/s                          -- target >= 200,000 /s
+* forward kinematics from a neighbouring pose to 1e-12 m: Newton iterations      -- target <= 5
+* batched forward kinematics at N = 10,000: solves/s                              -- target >= 50,000 /s
+* the same figures for a 6x6 ``numpy.linalg.solve`` (single call and batched), and the ratios.
+
+Every figure is the median of several repeats after a warm-up, timed with ``time.perf_counter``.
+
+    python bench/bench_model.py [--quick] [--json OUT]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+import time
+
+import numpy as np
+
+from ckcm_ros.model import CkcmModel, CkcmParams
+
+N_BATCH = 10_000
+OPTIONS = [("paper", "paper"), ("paper", "body"), ("point_mass", "paper"), ("point_mass", "body")]
+#: a neighbouring pose: up to 1 cm and 0.02 rad away (one 100 Hz cycle at 17 cm/s moves 1.7 mm)
+NEIGHBOUR = np.array([0.01] * 3 + [0.02] * 3)
+
+
+def median_time(fn, calls: int, repeats: int) -> float:
+    """Median over ``repeats`` of the mean wall time of one call of ``fn`` over ``calls`` calls [s]."""
+    fn()  # warm-up
+    samples = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        samples.append((time.perf_counter() - t0) / calls)
+    return statistics.median(samples)
+
+
+def valid_states(model: CkcmModel, n: int, rng: np.random.Generator):
+    """n random valid poses around home, with rates and accelerations."""
+    home = model.home_pose()
+    phi = np.empty((0, 6))
+    while len(phi) < n:
+        cand = home + rng.uniform(-1, 1, (2 * n, 6)) * np.array([0.15] * 3 + [0.25] * 3)
+        phi = np.vstack([phi, cand[model.check_workspace(cand).ok]])
+    phi = phi[:n]
+    phid = rng.normal(size=(n, 6)) * np.array([0.1] * 3 + [0.3] * 3)
+    phidd = rng.normal(size=(n, 6)) * np.array([1.0] * 3 + [3.0] * 3)
+    return phi, phid, phidd
+
+
+def run(quick: bool) -> dict:
+    repeats = 3 if quick else 7
+    single_calls = 300 if quick else 2000
+    batch_calls = 1 if quick else 3
+    rng = np.random.default_rng(1989)
+    params = CkcmParams.paper()
+    results: dict = {"machine": platform.platform(), "python": sys.version.split()[0], "numpy": np.__version__,
+                     "quick": quick, "repeats": repeats, "n_batch": N_BATCH}
+
+    # yardstick: 6x6 numpy.linalg.solve, single and batched
+    A = rng.normal(size=(N_BATCH, 6, 6)) + 6 * np.eye(6)
+    rhs = rng.normal(size=(N_BATCH, 6, 1))
+    t_solve = median_time(lambda: np.linalg.solve(A[0], rhs[0]), single_calls, repeats)
+    t_solve_batch = median_time(lambda: np.linalg.solve(A, rhs), batch_calls, repeats)
+    results["solve6_single_us"] = t_solve * 1e6
+    results["solve6_batch_per_s"] = N_BATCH / t_solve_batch
+
+    # inverse dynamics
+    inv = {}
+    for lm, pi in OPTIONS:
+        model = CkcmModel(params, link_model=lm, platform_inertia=pi)
+        phi, phid, phidd = valid_states(model, N_BATCH, rng)
+        one = (phi[0], phid[0], phidd[0])
+        t1 = median_time(lambda: model.actuator_forces(*one), single_calls, repeats)
+        tb = median_time(lambda: model.actuator_forces(phi, phid, phidd), batch_calls, repeats)
+        inv[f"{lm}/{pi}"] = {"single_us": t1 * 1e6, "single_ratio_to_solve6": t1 / t_solve,
+                             "batch_poses_per_s": N_BATCH / tb,
+                             "batch_ratio_to_solve6": (N_BATCH / tb) / results["solve6_batch_per_s"]}
+    results["inverse_dynamics"] = inv
+
+    # forward kinematics from a neighbouring pose
+    model = CkcmModel(params)
+    phi, _, _ = valid_states(model, N_BATCH, rng)
+    lengths = model.inverse_kinematics(phi)
+    guess = phi + rng.uniform(-1, 1, phi.shape) * NEIGHBOUR
+    res = model.forward_kinematics(lengths, guess=guess, full_output=True)
+    true_err = np.max(np.abs(model.inverse_kinematics(res.pose) - lengths), axis=-1)
+    t_fk1 = median_time(lambda: model.forward_kinematics(lengths[0], guess=guess[0]), single_calls // 3, repeats)
+    t_fkb = median_time(lambda: model.forward_kinematics(lengths, guess=guess), batch_calls, repeats)
+    results["fk"] = {
+        "neighbour_offset": NEIGHBOUR.tolist(),
+        "converged_fraction": float(np.mean(res.converged)),
+        "iterations_max": int(np.max(res.iterations)),
+        "iterations_median": float(np.median(res.iterations)),
+        "residual_max_m": float(np.max(true_err)),
+        "single_us": t_fk1 * 1e6, "single_ratio_to_solve6": t_fk1 / t_solve,
+        "batch_solves_per_s": N_BATCH / t_fkb,
+        "batch_ratio_to_solve6": (N_BATCH / t_fkb) / results["solve6_batch_per_s"],
+    }
+    targets = {
+        "inverse_dynamics_single_us<=50": all(v["single_us"] <= 50 for v in inv.values()),
+        "inverse_dynamics_batch>=200k/s": all(v["batch_poses_per_s"] >= 200_000 for v in inv.values()),
+        "fk_iterations<=5": results["fk"]["iterations_max"] <= 5 and results["fk"]["residual_max_m"] <= 1e-12,
+        "fk_batch>=50k/s": results["fk"]["batch_solves_per_s"] >= 50_000,
+    }
+    results["targets_met"] = targets
+    return results
+
+
+def report(r: dict) -> str:
+    lines = [f"numpy.linalg.solve 6x6: {r['solve6_single_us']:.2f} us/call, "
+             f"{r['solve6_batch_per_s']:,.0f} solves/s batched (N = {r['n_batch']:,})",
+             "inverse dynamics (IK + J + D + h + G + tau), model.actuator_forces:"]
+    for name, v in r["inverse_dynamics"].items():
+        lines.append(f"  {name:18s} single {v['single_us']:7.1f} us ({v['single_ratio_to_solve6']:5.1f} x solve)   "
+                     f"batched {v['batch_poses_per_s']:>11,.0f} poses/s ({v['batch_ratio_to_solve6']:.3f} x solve)")
+    f = r["fk"]
+    lines += [f"forward kinematics from a neighbouring pose (+-{f['neighbour_offset'][0]} m, "
+              f"+-{f['neighbour_offset'][3]} rad):",
+              f"  iterations max {f['iterations_max']}, median {f['iterations_median']:.0f}; "
+              f"residual max {f['residual_max_m']:.1e} m; converged {100 * f['converged_fraction']:.1f} %",
+              f"  single {f['single_us']:.1f} us ({f['single_ratio_to_solve6']:.1f} x solve);  batched "
+              f"{f['batch_solves_per_s']:,.0f} solves/s ({f['batch_ratio_to_solve6']:.3f} x solve)",
+              "targets: " + ", ".join(f"{k} {'OK' if ok else 'MISSED'}" for k, ok in r["targets_met"].items())]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats (a few seconds)")
+    ap.add_argument("--json", metavar="OUT", help="also write the figures as JSON to OUT")
+    args = ap.parse_args(argv)
+    r = run(args.quick)
+    print(report(r))
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(r, fh, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
