@@ -1,0 +1,101 @@
+"""Talking to running ckcm_ros nodes from a tool or a test: parameters, services, status events, waiting.
+
+Everything goes through standard interfaces only: ``rcl_interfaces/srv/SetParameters`` on
+``<node>/set_parameters`` (what ``ros2 param set`` uses), ``std_srvs/srv/Trigger`` services, and the node's
+``~/status`` events (diagnostic_msgs/DiagnosticStatus, transient-local so a late subscriber sees the
+recent history).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping, Optional
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
+from rcl_interfaces.srv import SetParameters
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
+
+from ckcm_ros.ros import qos
+
+
+def spin_until(node: Node, predicate: Callable[[], bool], timeout: float, step: float = 0.01) -> bool:
+    """Spin ``node`` until ``predicate()`` is true or ``timeout`` seconds of wall time have passed."""
+    deadline = time.monotonic() + timeout
+    while True:
+        if predicate():
+            return True
+        if time.monotonic() >= deadline:
+            return False
+        rclpy.spin_once(node, timeout_sec=step)
+
+
+def _call(node: Node, client, request, timeout: float):
+    if not client.wait_for_service(timeout_sec=timeout):
+        raise TimeoutError(f"service {client.srv_name} not available after {timeout:g} s")
+    future = client.call_async(request)
+    if not spin_until(node, future.done, timeout):
+        raise TimeoutError(f"service {client.srv_name} did not answer within {timeout:g} s")
+    return future.result()
+
+
+def set_parameters(node: Node, target: str, values: Mapping[str, Any], timeout: float = 5.0) -> list[tuple[bool, str]]:
+    """Set parameters of the node ``target`` (fully qualified, e.g. ``/left/kinematics_node``).
+
+    Returns one (successful, reason) per parameter, in the order given.
+    """
+    client = node.create_client(SetParameters, f"{target}/set_parameters")
+    try:
+        req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
+        res = _call(node, client, req, timeout)
+        return [(r.successful, r.reason) for r in res.results]
+    finally:
+        node.destroy_client(client)
+
+
+def trigger(node: Node, service: str, timeout: float = 5.0) -> tuple[bool, str]:
+    """Call a std_srvs/Trigger service; returns (success, message)."""
+    client = node.create_client(Trigger, service)
+    try:
+        res = _call(node, client, Trigger.Request(), timeout)
+        return res.success, res.message
+    finally:
+        node.destroy_client(client)
+
+
+@dataclass
+class Event:
+    """One ``~/status`` event."""
+
+    node: str
+    level: int
+    message: str
+    values: dict
+    wall: float = field(default_factory=time.time)
+
+    @property
+    def kind(self) -> str:
+        return self.values.get("event", "")
+
+
+class StatusLog:
+    """Collects the ``~/status`` events of the given nodes (fully qualified names)."""
+
+    def __init__(self, node: Node, targets: list[str]) -> None:
+        self.events: list[Event] = []
+        self._subs = [node.create_subscription(DiagnosticStatus, f"{t}/status",
+                                               lambda m, t=t: self._on(t, m), qos.STATUS) for t in targets]
+
+    def _on(self, target: str, msg: DiagnosticStatus) -> None:
+        self.events.append(Event(target, int.from_bytes(msg.level, "little") if isinstance(msg.level, bytes)
+                                 else int(msg.level), msg.message, {kv.key: kv.value for kv in msg.values}))
+
+    def find(self, node: str, kind: str, since: float = 0.0, **values: str) -> Optional[Event]:
+        """The first event of ``node`` of this kind received at or after wall time ``since``, matching values."""
+        for e in self.events:
+            if e.node == node and e.kind == kind and e.wall >= since and \
+                    all(e.values.get(k) == v for k, v in values.items()):
+                return e
+        return None

@@ -1,0 +1,192 @@
+"""Start the nodes of one or more arms as separate processes, exactly as ``ros2 run`` would, and stop them cleanly.
+
+One place for how an arm is started (used by ``ckcm-demo``, the launch file's twin in ``launch/``, the node
+tests and the benchmarks)::
+
+    <bin>/kinematics_node --ros-args -r __ns:=/left -r /clock:=/left/clock -p use_sim_time:=true \
+        -p frame_prefix:=left/ --params-file <config>/ckcm_params.yaml --params-file <config>/kinematics_node.yaml
+
+``<bin>`` is the directory of the console scripts (next to ``sys.executable`` in a venv, or
+``install/ckcm_ros/lib/ckcm_ros`` after ``colcon build``), ``<config>`` the package's share directory
+``share/ckcm_ros/config`` when the package is in the ament index, otherwise the repository's ``config/``.
+
+No rclpy import here: this module only builds command lines and manages child processes.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Mapping, Optional, Sequence
+
+#: The three executables of one arm, in start order (the simulation owns the clock, so it comes first).
+NODES: tuple[str, ...] = ("actuator_sim_node", "inverse_dynamics_node", "kinematics_node")
+#: The default arm namespaces of a dual-arm set-up.
+ARMS: tuple[str, ...] = ("left", "right")
+#: Domain used when the caller has no ROS_DOMAIN_ID.
+DEFAULT_DOMAIN = 57
+
+
+def bin_dir() -> Path:
+    """Directory of the console scripts of the running interpreter (``<venv>/bin``)."""
+    return Path(sys.executable).parent
+
+
+def config_dir() -> Path:
+    """``share/ckcm_ros/config`` if ckcm_ros is in the ament index, else the repository's ``config/``."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+        try:
+            share = Path(get_package_share_directory("ckcm_ros")) / "config"
+            if (share / "ckcm_params.yaml").is_file():
+                return share
+        except (PackageNotFoundError, OSError):   # not indexed, or no AMENT_PREFIX_PATH at all
+            pass
+    except ImportError:
+        pass
+    repo = Path(__file__).resolve().parents[2] / "config"
+    if (repo / "ckcm_params.yaml").is_file():
+        return repo
+    raise FileNotFoundError("cannot find ckcm_params.yaml: ckcm_ros is neither in the ament index nor in a source tree")
+
+
+def ros_env(domain: Optional[int] = None, base: Optional[Mapping[str, str]] = None) -> dict[str, str]:
+    """Environment for child processes: loopback discovery, the given (or the caller's, or a fixed) domain."""
+    env = dict(os.environ if base is None else base)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    if domain is not None:
+        env["ROS_DOMAIN_ID"] = str(domain)
+    env.setdefault("ROS_DOMAIN_ID", str(DEFAULT_DOMAIN))
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def _ros_value(value) -> str:
+    """A parameter value in the YAML syntax ``-p name:=value`` takes."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_ros_value(v) for v in value) + "]"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def arm_ros_args(arm: str, node: str, params: Optional[Mapping[str, object]] = None,
+                 config: Optional[Path] = None, sim_time: bool = True) -> list[str]:
+    """The ``--ros-args`` of ``node`` in namespace ``/<arm>`` (empty ``arm``: no namespace, no prefix)."""
+    config = config_dir() if config is None else Path(config)
+    args = ["--ros-args"]
+    if arm:
+        args += ["-r", f"__ns:=/{arm}", "-r", f"/clock:=/{arm}/clock", "-p", f"frame_prefix:={arm}/"]
+    args += ["-p", f"use_sim_time:={_ros_value(sim_time)}", "--params-file", str(config / "ckcm_params.yaml")]
+    node_file = config / f"{node}.yaml"
+    if node_file.is_file():
+        args += ["--params-file", str(node_file)]
+    for name, value in (params or {}).items():
+        args += ["-p", f"{name}:={_ros_value(value)}"]
+    return args
+
+
+def node_command(arm: str, node: str, params: Optional[Mapping[str, object]] = None,
+                 bindir: Optional[Path] = None, config: Optional[Path] = None, sim_time: bool = True) -> list[str]:
+    """Full command line of one node, as ``ros2 run ckcm_ros <node> --ros-args ...`` would execute it."""
+    exe = Path(bindir or bin_dir()) / node
+    return [str(exe)] + arm_ros_args(arm, node, params, config, sim_time)
+
+
+def _die_with_parent() -> None:  # pragma: no cover - runs in the child
+    """Child-side: get SIGTERM if the parent dies, so a killed demo leaves no stragglers (Linux only)."""
+    os.setsid()
+    try:
+        import ctypes
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)   # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+@dataclass
+class Child:
+    """One started process with its log file."""
+
+    name: str
+    cmd: list[str]
+    proc: subprocess.Popen
+    log: Optional[Path] = None
+
+    @property
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def log_tail(self, lines: int = 20) -> str:
+        if self.log is None or not self.log.is_file():
+            return ""
+        return "\n".join(self.log.read_text(errors="replace").splitlines()[-lines:])
+
+
+@dataclass
+class ProcessGroup:
+    """Children started together and stopped together: SIGINT, wait, then SIGTERM, then SIGKILL."""
+
+    env: dict[str, str]
+    log_dir: Optional[Path] = None
+    children: list[Child] = field(default_factory=list)
+
+    def start(self, name: str, cmd: Sequence[str]) -> Child:
+        log = None
+        out = subprocess.DEVNULL
+        if self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            log = self.log_dir / f"{name}.log"
+            out = open(log, "wb")
+        try:
+            proc = subprocess.Popen(list(cmd), env=self.env, stdin=subprocess.DEVNULL, stdout=out,
+                                    stderr=subprocess.STDOUT, preexec_fn=_die_with_parent)
+        finally:
+            if out is not subprocess.DEVNULL:
+                out.close()
+        child = Child(name, list(cmd), proc, log)
+        self.children.append(child)
+        return child
+
+    def start_arm(self, arm: str, params: Optional[Mapping[str, Mapping[str, object]]] = None,
+                  nodes: Iterable[str] = NODES, bindir: Optional[Path] = None,
+                  config: Optional[Path] = None) -> list[Child]:
+        """Start the nodes of one arm; ``params[node]`` adds ``-p`` overrides for that node."""
+        params = params or {}
+        return [self.start(f"{arm or 'root'}_{n}", node_command(arm, n, params.get(n), bindir, config))
+                for n in nodes]
+
+    def dead(self) -> list[Child]:
+        """Children that have exited."""
+        return [c for c in self.children if not c.alive]
+
+    def stop(self, children: Optional[Iterable[Child]] = None, timeout: float = 10.0) -> dict[str, int]:
+        """Stop children (default: all, in reverse start order): SIGINT, wait, escalate. Returns exit codes."""
+        todo = list(reversed(self.children)) if children is None else list(children)
+        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+            running = [c for c in todo if c.alive]
+            if not running:
+                break
+            for c in running:
+                try:
+                    c.proc.send_signal(sig)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + wait
+            for c in running:
+                try:
+                    c.proc.wait(max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
+        return {c.name: c.proc.returncode for c in todo}
+
+    def __enter__(self) -> "ProcessGroup":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
