@@ -1,0 +1,245 @@
+"""actuator_sim_node: the simulated end-effector and its six ball-screw / stepper actuators; owns the clock.
+
+Subscribes ``actuator/command``; publishes ``/clock``, ``actuator/state`` (length = IK, rate = J phidot,
+effort = applied force), ``platform/pose``, ``platform/markers``.
+
+Physics: the state is (phi, phidot) in pose space; every control period ``dt`` the commanded forces are
+held (zero-order hold), saturated at f_max, and ``model.forward_dynamics`` (phiddot = D^-1 (J^T tau - h - G))
+is integrated with ``substeps`` classical RK4 steps. After each substep the actuator limits act: a leg at
+a stroke end-stop stops (inelastic), a leg faster than v_max (1 + speed_margin) is slowed to it. The plant
+model may differ from the controller's (``link_model``, ``platform_inertia``, ``plant_mass_scale``) to
+study model mismatch; seeded sensor noise and a command latency (whole steps) are optional.
+
+Time: lockstep (default) publishes clock t_k, state(t_k), pose(t_k), then waits for the command stamped
+t_k and integrates to t_{k+1}; if it does not arrive within ``lockstep_timeout`` (wall clock) that is
+reported and the last command is used. Time starts once the first command has arrived (until then
+step 0 is re-published), so a run does not depend on start-up order. ``lockstep: false`` steps on a wall
+timer at ``realtime_factor`` x real time with whatever command is latest.
+"""
+from __future__ import annotations
+
+from collections import deque
+from typing import Any, Mapping, Optional
+
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rosgraph_msgs.msg import Clock as ClockMsg
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import MarkerArray
+
+from ckcm_ros.model import CkcmModel
+from ckcm_ros.ros import qos
+from ckcm_ros.ros.convert import (InputError, joint_state_from_msg, joint_state_to_msg, ns_to_stamp,
+                                  pose_stamped_to_msg)
+from ckcm_ros.ros.diagnostics import OK, WARN
+from ckcm_ros.ros.markers import platform_markers
+from ckcm_ros.ros.node import CkcmNode, guarded, run
+from ckcm_ros.ros.parameters import Param
+
+
+def _pose_or_empty(value) -> Optional[str]:
+    return None if len(value) in (0, 6) else "initial_pose needs 6 values (x, y, z, alpha, beta, gamma) or none"
+
+
+PARAMS: tuple[Param, ...] = (
+    Param("dt", float, 0.001, "control period = clock step", "s", 1e-5, 0.1, read_only=True),
+    Param("substeps", int, 1, "RK4 steps per control period", "1", 1, 1000),
+    Param("lockstep", bool, True, "advance only when the command for the current step has arrived",
+          read_only=True),
+    Param("lockstep_timeout", float, 0.5, "longest wait for a command (wall clock), then step with the last one",
+          "s", 0.001, 60.0),
+    Param("realtime_factor", float, 1.0, "free-running speed relative to the wall clock", "1", 0.001, 100.0,
+          read_only=True),
+    Param("link_model", str, "paper", "plant link model", choices=("paper", "point_mass"), read_only=True),
+    Param("platform_inertia", str, "paper", "plant platform inertia convention", choices=("paper", "body"),
+          read_only=True),
+    Param("plant_mass_scale", float, 1.0, "scales the plant's m, m1, M, I (model mismatch)", "1", 0.01, 100.0,
+          read_only=True),
+    Param("speed_margin", float, 0.05, "plant speed limit is ckcm.v_max (1 + speed_margin)", "1", 0.0, 10.0),
+    Param("noise_position", float, 0.0, "std of the length sensor noise", "m", 0.0, 1.0),
+    Param("noise_velocity", float, 0.0, "std of the rate sensor noise", "m/s", 0.0, 10.0),
+    Param("noise_force", float, 0.0, "std of the force sensor noise", "N", 0.0, 1e5),
+    Param("noise_seed", int, 0, "seed of the sensor noise generator", "1", 0, 2**31 - 1, read_only=True),
+    Param("command_latency", float, 0.0, "a command acts this much later (rounded to whole steps)", "s",
+          0.0, 1.0, read_only=True),
+    Param("initial_pose", list, [], "start pose (x, y, z, alpha, beta, gamma); empty = home pose", "m, rad",
+          read_only=True, check=_pose_or_empty),
+    Param("marker_rate", float, 30.0, "platform/markers rate (sim time)", "Hz", 0.1, 1000.0),
+)
+
+
+class ActuatorSimNode(CkcmNode):
+    """Integrates the platform dynamics under the commanded actuator forces and publishes the clock."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("actuator_sim_node", PARAMS, **kwargs)
+        c = self.cfg
+        p = self.machine
+        s = c["plant_mass_scale"]
+        plant = p.replace(m=p.m * s, m1=p.m1 * s, M=p.M * s, I=tuple(v * s for v in p.I))
+        self.model = CkcmModel(plant, c["link_model"], c["platform_inertia"])
+        self.dt_ns = int(round(c["dt"] * 1e9))
+        self.rng = np.random.default_rng(c["noise_seed"])
+        phi0 = np.array(c["initial_pose"], dtype=float) if c["initial_pose"] else self.model.home_pose()
+        ws = self.model.check_workspace(phi0)
+        if not bool(ws.ok):
+            raise ValueError("initial_pose outside the workspace: " + "; ".join(self.model.workspace_reasons(phi0)))
+        self.phi, self.phid = phi0, np.zeros(6)
+        self.t_ns = 0
+        self.tau = np.zeros(6)                       # force applied over the current step
+        self.latest_cmd: Optional[np.ndarray] = None
+        self.delay: deque = deque()
+        self.delay_steps = int(round(c["command_latency"] / c["dt"]))
+        self.awaiting: Optional[int] = None
+        self.wait_since = 0
+        self.started = False
+        self.timed_out = False
+        self.limits = {"endstop": False, "speed_limit": False, "saturated": False}
+        self.next_marker = 0
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+
+        self.clock_pub = self.create_publisher(ClockMsg, "/clock", qos.CONTROL)
+        self.state_pub = self.create_publisher(JointState, "actuator/state", qos.CONTROL)
+        self.pose_pub = self.create_publisher(PoseStamped, "platform/pose", qos.CONTROL)
+        self.marker_pub = self.create_publisher(MarkerArray, "platform/markers", qos.MARKERS)
+        self.create_subscription(JointState, "actuator/command", self.on_command, qos.CONTROL)
+        if c["lockstep"]:
+            self.create_timer(0.005, self.lockstep_watchdog, clock=self.steady)
+        else:
+            self.create_timer(c["dt"] / c["realtime_factor"], self.free_run, clock=self.steady)
+        self.publish_step()
+
+    def summary(self) -> dict:
+        return {"sim_time": f"{self.t_ns * 1e-9:.6f}", "started": self.started,
+                **{k: v for k, v in self.limits.items()}}
+
+    # -- commands -----------------------------------------------------------------------------------
+    @guarded("actuator/command")
+    def on_command(self, msg: JointState) -> None:
+        t, d = joint_state_from_msg(msg, ("position", "velocity", "effort"))
+        self.latest_cmd = d["effort"]
+        if not self.cfg["lockstep"]:
+            self.started = True
+            return
+        if self.awaiting is None or t != self.awaiting:
+            self.report.count("late_commands" if self.awaiting is not None and t < self.awaiting
+                              else "unexpected_commands")
+            return
+        self.started = True
+        if self.timed_out:
+            self.timed_out = False
+            self.report.event("resumed", "commands arrive in lockstep again", OK, input="actuator/command")
+        self.step(d["effort"])
+
+    def lockstep_watchdog(self) -> None:
+        if self.awaiting is None:
+            return
+        waited = (self.steady.now().nanoseconds - self.wait_since) * 1e-9
+        if not self.started:
+            if waited > 0.2:                          # nobody listening yet: say step 0 again
+                self.publish_step()
+            return
+        if waited > self.cfg["lockstep_timeout"]:
+            self.report.count("lockstep_timeouts")
+            if not self.timed_out:
+                self.timed_out = True
+                self.report.event("lockstep_timeout", f"no command for t = {self.t_ns * 1e-9:.6f} s within "
+                                  f"{self.cfg['lockstep_timeout']} s: stepping with the last command", WARN,
+                                  input="actuator/command")
+            self.step(self.latest_cmd)
+
+    def free_run(self) -> None:
+        if self.started:
+            self.step(self.latest_cmd)
+
+    # -- physics ------------------------------------------------------------------------------------
+    def step(self, command: np.ndarray) -> None:
+        """Hold ``command`` (after the latency line and saturation) for one period, then publish t_{k+1}."""
+        self.awaiting = None
+        self.delay.append(np.array(command, dtype=float))
+        while len(self.delay) <= self.delay_steps:     # first command: fill the latency line with it
+            self.delay.appendleft(self.delay[0])
+        tau = self.delay.popleft()
+        f_max = self.model.params.f_max
+        self._flag("saturated", bool(np.any(np.abs(tau) > f_max)), f"actuator force saturated at {f_max:g} N")
+        self.tau = np.clip(tau, -f_max, f_max)
+        h = self.cfg["dt"] / self.cfg["substeps"]
+        for _ in range(self.cfg["substeps"]):
+            self.phi, self.phid = self._rk4(self.phi, self.phid, self.tau, h)
+            self.phi, self.phid = self._limits(self.phi, self.phid)
+        self.t_ns += self.dt_ns
+        self.publish_step()
+
+    def _rk4(self, phi: np.ndarray, phid: np.ndarray, tau: np.ndarray, h: float):
+        """One classical Runge-Kutta step of (phi, phidot)' = (phidot, forward_dynamics)."""
+        fd = self.model.forward_dynamics
+        k1v, k1a = phid, fd(phi, phid, tau)
+        k2v = phid + 0.5 * h * k1a
+        k2a = fd(phi + 0.5 * h * k1v, k2v, tau)
+        k3v = phid + 0.5 * h * k2a
+        k3a = fd(phi + 0.5 * h * k2v, k3v, tau)
+        k4v = phid + h * k3a
+        k4a = fd(phi + h * k3v, k4v, tau)
+        return (phi + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v),
+                phid + h / 6.0 * (k1a + 2 * k2a + 2 * k3a + k4a))
+
+    def _limits(self, phi: np.ndarray, phid: np.ndarray):
+        """Stroke end-stops (inelastic) and the speed limit, acting on the leg lengths and rates."""
+        p = self.model.params
+        legs = self.model.legs(phi)
+        length, rate = legs.l, legs.J @ phid
+        v_lim = p.v_max * (1.0 + self.cfg["speed_margin"])
+        low, high = length < p.l_min, length > p.l_max
+        stop = (low & (rate < 0)) | (high & (rate > 0))
+        fast = np.abs(rate) > v_lim
+        self._flag("endstop", bool(np.any(low | high)), "an actuator is at a stroke end-stop")
+        self._flag("speed_limit", bool(np.any(fast)), f"an actuator is at its speed limit {v_lim:g} m/s")
+        if np.any(low | high):
+            phi = self.model.forward_kinematics(np.clip(length, p.l_min, p.l_max), guess=phi)
+            legs = self.model.legs(phi)
+        if np.any(stop | fast | low | high):
+            rate = np.where(stop, 0.0, np.clip(rate, -v_lim, v_lim))
+            phid = np.linalg.solve(legs.J, rate)
+        return phi, phid
+
+    def _flag(self, key: str, on: bool, text: str) -> None:
+        if on:
+            self.report.count(f"{key}_substeps")
+        if on != self.limits[key]:
+            self.limits[key] = on
+            self.report.event(key if on else f"{key}_cleared", text if on else f"{key} cleared", WARN if on else OK)
+
+    # -- outputs ------------------------------------------------------------------------------------
+    def publish_step(self) -> None:
+        """Clock, state and pose for the current time (in that order), markers at marker_rate."""
+        t = self.t_ns
+        legs = self.model.legs(self.phi)
+        length, rate = legs.l, legs.J @ self.phid
+        c = self.cfg
+        if c["noise_position"] > 0 or c["noise_velocity"] > 0 or c["noise_force"] > 0:
+            length = length + self.rng.normal(0.0, c["noise_position"], 6)
+            rate = rate + self.rng.normal(0.0, c["noise_velocity"], 6)
+            effort = self.tau + self.rng.normal(0.0, c["noise_force"], 6)
+        else:
+            effort = self.tau
+        if not (np.all(np.isfinite(length)) and np.all(np.isfinite(rate)) and np.all(np.isfinite(self.phi))):
+            self.report.event("error", "simulation state is not finite: not published", WARN)
+            return
+        self.clock_pub.publish(ClockMsg(clock=ns_to_stamp(t)))
+        self.state_pub.publish(joint_state_to_msg(t, length, rate, effort))
+        self.pose_pub.publish(pose_stamped_to_msg(t, self.base_frame, self.phi))
+        if t >= self.next_marker:
+            self.marker_pub.publish(platform_markers(self.model, self.phi, t, self.base_frame))
+            self.next_marker = t + int(1e9 / c["marker_rate"])
+        if c["lockstep"]:
+            self.awaiting = t
+            self.wait_since = self.steady.now().nanoseconds
+
+
+def main(args: Optional[list[str]] = None) -> None:
+    raise SystemExit(run(ActuatorSimNode, args))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,261 @@
+"""inverse_dynamics_node: computed-torque control of the six actuators.
+
+Subscribes ``setpoint`` and ``actuator/state``; publishes ``actuator/command`` (sensor_msgs/JointState
+act1..act6: position = commanded length, velocity = commanded rate, effort = force) and
+``actuator/force_terms`` (4 x 6: inertial, velocity products, gravity, total).
+
+For every measured state stamped t_k the node waits for the setpoint stamped t_k (lockstep: exactly one
+command per step), then
+
+    phi, phidot   <- forward kinematics of the measured lengths (warm-started), J^-1 ldot       (eqs 26-27)
+    a             =  phidd_d + Kd (phid_d - phid) + Kp (phi_d - phi)                     (computed torque)
+    tau           =  J^-T [ D a + h + G ]          at the state predicted for mid-step    (eqs 45, 56; 57)
+
+The command is held (zero-order hold) over the control period; evaluating the dynamics at the predicted
+mid-step state makes the mean plant acceleration over the step equal ``a`` to second order, which is
+what keeps the nominal closed loop at sub-micrometre tracking error.
+
+Faults: no ``actuator/state`` for ``state_timeout`` (wall clock) -> feedback stops, the node publishes the
+safe hold command (gravity compensation at the last measured pose) and reports ``stale``; when states
+return it reports ``resumed`` and ramps the feedback back in over ``resume_ramp``. A missing setpoint
+stream (``setpoint_timeout``, sim time) -> hold the last setpoint pose at rest, reported.
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping, Optional
+
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from ckcm_ros.model import CkcmModel, ForceSplit
+from ckcm_ros.ros import qos
+from ckcm_ros.ros.convert import (InputError, all_finite, force_terms_to_msg, joint_state_from_msg,
+                                  joint_state_to_msg, setpoint_from_msg, wrap_angle)
+from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
+from ckcm_ros.ros.node import CkcmNode, guarded, run
+from ckcm_ros.ros.parameters import Param
+
+PARAMS: tuple[Param, ...] = (
+    Param("kp_linear", float, 3600.0, "position gain Kp on x, y, z", "1/s^2", 0.0, 1e7),
+    Param("kd_linear", float, 120.0, "velocity gain Kd on x, y, z", "1/s", 0.0, 1e5),
+    Param("kp_angular", float, 3600.0, "position gain Kp on alpha, beta, gamma", "1/s^2", 0.0, 1e7),
+    Param("kd_angular", float, 120.0, "velocity gain Kd on alpha, beta, gamma", "1/s", 0.0, 1e5),
+    Param("feedback", bool, True, "use the measured state (false: pure feedforward at the setpoint)"),
+    Param("simplified", bool, False, "use the paper's simplified eq 57 (velocity products dropped)"),
+    Param("midpoint", bool, True, "evaluate the dynamics at the predicted mid-step state (zero-order hold)"),
+    Param("link_model", str, "paper", "controller's link model", choices=("paper", "point_mass")),
+    Param("platform_inertia", str, "paper", "controller's platform inertia convention", choices=("paper", "body")),
+    Param("state_timeout", float, 0.25, "actuator/state older than this (wall clock) is a fault", "s", 0.005, 60.0),
+    Param("setpoint_timeout", float, 0.1, "setpoint older than this (node clock) is held at rest", "s", 0.001, 60.0),
+    Param("resume_ramp", float, 0.1, "time to ramp the feedback back in after a fault", "s", 0.0, 10.0),
+    Param("fk_tolerance", float, 1e-9, "largest accepted forward-kinematics residual", "m", 1e-14, 1e-3),
+)
+
+_KEEP_SETPOINTS = 16
+
+
+class InverseDynamicsNode(CkcmNode):
+    """Setpoint + measured state -> actuator forces, one command per measured state."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("inverse_dynamics_node", PARAMS, **kwargs)
+        self._build_model()
+        self.setpoints: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self.sp_period: Optional[int] = None
+        self.sp_stale = False
+        self.no_wait = False                        # a setpoint went missing: stop waiting until one arrives
+        self.measured: Optional[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = None  # t, lengths, phi, phid
+        self.dt_ns = 0
+        self.pending: Optional[int] = None
+        self.last_cmd: Optional[tuple[int, JointState]] = None
+        self.last_state_wall: Optional[int] = None
+        self.stale = False
+        self.ramp_from: Optional[int] = None
+        self.clipped = False
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+
+        self.cmd_pub = self.create_publisher(JointState, "actuator/command", qos.CONTROL)
+        self.terms_pub = self.create_publisher(Float64MultiArray, "actuator/force_terms", qos.CONTROL)
+        self.create_subscription(MultiDOFJointTrajectory, "setpoint", self.on_setpoint, qos.CONTROL)
+        self.create_subscription(JointState, "actuator/state", self.on_state, qos.CONTROL)
+        self.create_timer(0.02, self.watchdog, clock=self.steady)
+
+    def _build_model(self) -> None:
+        self.model = CkcmModel(self.machine, self.cfg["link_model"], self.cfg["platform_inertia"])
+        c = self.cfg
+        self.kp = np.array([c["kp_linear"]] * 3 + [c["kp_angular"]] * 3)
+        self.kd = np.array([c["kd_linear"]] * 3 + [c["kd_angular"]] * 3)
+
+    def apply_parameters(self, changes: Mapping[str, Any], machine_changed: bool) -> None:
+        self._build_model()
+
+    def summary(self) -> dict:
+        return {"state": "stale" if self.stale else "feedback" if self.cfg["feedback"] else "feedforward",
+                "setpoint_stale": self.sp_stale, "clipped": self.clipped,
+                "last_command_stamp_ns": -1 if self.last_cmd is None else self.last_cmd[0]}
+
+    # -- inputs -------------------------------------------------------------------------------------
+    @guarded("setpoint")
+    def on_setpoint(self, msg: MultiDOFJointTrajectory) -> None:
+        t, phi, phid, phidd = setpoint_from_msg(msg, self.base_frame, self.payload_frame)
+        if self.setpoints:
+            latest = max(self.setpoints)
+            if t < latest:
+                self.report.event("time_jump", "setpoint stream went back in time: forgetting older setpoints",
+                                  WARN, input="setpoint")
+                self.setpoints.clear()
+            elif t > latest:
+                self.sp_period = t - latest
+        self.setpoints[t] = (phi, phid, phidd)
+        while len(self.setpoints) > _KEEP_SETPOINTS:
+            del self.setpoints[min(self.setpoints)]
+        self.no_wait = False
+        if self.sp_stale:
+            self.sp_stale = False
+            self.report.event("resumed", "setpoint stream back", OK, input="setpoint")
+        self.try_compute()
+
+    @guarded("actuator/state")
+    def on_state(self, msg: JointState) -> None:
+        t, d = joint_state_from_msg(msg, ("position", "velocity"))
+        if self.measured is not None and t == self.measured[0]:
+            if self.last_cmd is not None and self.last_cmd[0] == t:   # a repeated state: repeat the answer
+                self.cmd_pub.publish(self.last_cmd[1])
+            return
+        guess = self.measured[2] if self.measured is not None else (
+            self.setpoints[max(self.setpoints)][0] if self.setpoints else self.model.home_pose())
+        fk = self.model.forward_kinematics(d["position"], guess, full_output=True)
+        if not bool(fk.converged) and not float(fk.residual) <= self.cfg["fk_tolerance"]:
+            raise InputError(f"actuator lengths have no forward-kinematics solution (residual {float(fk.residual):.3g} m)")
+        phi = fk.pose
+        phid = np.linalg.solve(self.model.jacobian(phi), d["velocity"])
+        if not all_finite(phi, phid):
+            raise InputError("measured state maps to a non-finite pose or rate")
+        if self.measured is not None and t < self.measured[0]:
+            self.report.event("time_jump", "actuator/state went back in time: restarting", WARN,
+                              input="actuator/state")
+            self.setpoints.clear()
+            self.dt_ns = 0
+        elif self.measured is not None:
+            self.dt_ns = t - self.measured[0]
+        if self.pending is not None and self.pending != t:
+            self.report.count("missed_cycles")        # the previous state never got its setpoint
+            self.no_wait = True
+        self.measured = (t, d["position"], phi, phid)
+        self.last_state_wall = self.steady.now().nanoseconds
+        if self.stale:
+            self.stale = False
+            self.ramp_from = t
+            self.report.event("resumed", "actuator/state back: feedback ramps in", OK, input="actuator/state")
+        self.pending = t
+        self.try_compute()
+
+    # -- the control law ----------------------------------------------------------------------------
+    def _setpoint_for(self, t: int) -> Optional[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """The setpoint for t: exact, extrapolated from the latest one, held (stale), or None = wait."""
+        if t in self.setpoints:
+            return self.setpoints[t]
+        if not self.setpoints:
+            return None
+        older = [s for s in self.setpoints if s <= t]
+        latest = max(older) if older else max(self.setpoints)
+        age = t - latest
+        phi, phid, phidd = self.setpoints[latest]
+        if age > int(self.cfg["setpoint_timeout"] * 1e9):
+            if not self.sp_stale:
+                self.sp_stale = True
+                self.report.event("stale", "setpoint stream stale: holding the last setpoint pose", WARN,
+                                  input="setpoint")
+            return phi, np.zeros(6), np.zeros(6)
+        due = self.sp_period is not None and age >= self.sp_period - self.sp_period // 100
+        if due and not self.no_wait and age > 0:
+            return None                               # the setpoint for t is still on its way
+        h = age * 1e-9                                # constant-acceleration extrapolation
+        return phi + phid * h + 0.5 * phidd * h * h, phid + phidd * h, phidd
+
+    def try_compute(self) -> None:
+        if self.pending is None or self.measured is None:
+            return
+        sp = self._setpoint_for(self.pending)
+        if sp is None:
+            return
+        self.pending = None
+        self.command(self.measured, sp)
+
+    def command(self, measured, sp) -> None:
+        t, _, phi, phid = measured
+        phi_d, phid_d, phidd_d = sp
+        a = phidd_d.copy()
+        gain = self._feedback_gain(t)
+        if gain > 0.0:
+            e = phi_d - phi
+            e[3:] = wrap_angle(e[3:])
+            a += gain * (self.kd * (phid_d - phid) + self.kp * e)
+        if self.cfg["midpoint"] and 0 < self.dt_ns < 1e9:
+            h = 0.5 * self.dt_ns * 1e-9
+            phi_c, phid_c = phi + phid * h + 0.5 * a * h * h, phid + a * h
+        else:
+            phi_c, phid_c = phi, phid
+        if not self.cfg["feedback"]:
+            phi_c, phid_c = phi_d, phid_d
+        split = self.model.actuator_forces(phi_c, phid_c, a, simplified=self.cfg["simplified"])
+        legs = self.model.legs(phi_d)
+        self.publish(t, legs.l, legs.J @ phid_d, split)
+
+    def _feedback_gain(self, t: int) -> float:
+        if not self.cfg["feedback"]:
+            return 0.0
+        if self.ramp_from is None or self.cfg["resume_ramp"] <= 0.0:
+            return 1.0
+        k = (t - self.ramp_from) * 1e-9 / self.cfg["resume_ramp"]
+        if k >= 1.0:
+            self.ramp_from = None
+            return 1.0
+        return max(0.0, k)
+
+    def publish(self, t: int, length: np.ndarray, rate: np.ndarray, split: ForceSplit) -> None:
+        tau = np.asarray(split.total)
+        if not all_finite(length, rate, tau, *split):
+            self.report.event("error", "non-finite command suppressed", ERROR)
+            return
+        f_max = self.machine.f_max
+        clipped = bool(np.any(np.abs(tau) > f_max))
+        if clipped:
+            self.report.count("clipped_commands")
+            tau = np.clip(tau, -f_max, f_max)
+        if clipped != self.clipped:
+            self.clipped = clipped
+            self.report.event("clamped" if clipped else "unclamped",
+                              f"actuator force clipped to f_max = {f_max:g} N" if clipped else "forces within f_max",
+                              WARN if clipped else OK)
+        msg = joint_state_to_msg(t, length, rate, tau)
+        self.cmd_pub.publish(msg)
+        self.terms_pub.publish(force_terms_to_msg(split))
+        self.last_cmd = (t, msg)
+
+    # -- fault handling -----------------------------------------------------------------------------
+    def watchdog(self) -> None:
+        if self.last_state_wall is None or self.measured is None:
+            return
+        age = (self.steady.now().nanoseconds - self.last_state_wall) * 1e-9
+        if age <= self.cfg["state_timeout"]:
+            return
+        t, lengths, phi, _ = self.measured
+        if not self.stale:
+            self.stale = True
+            self.pending = None
+            self.report.event("stale", f"actuator/state stale ({age:.3f} s): feedback stopped, holding gravity "
+                              "compensation at the last measured pose", ERROR, input="actuator/state")
+        hold = self.model.actuator_forces(phi, np.zeros(6), np.zeros(6), simplified=self.cfg["simplified"])
+        self.publish(t, lengths, np.zeros(6), hold)
+
+
+def main(args: Optional[list[str]] = None) -> None:
+    raise SystemExit(run(InverseDynamicsNode, args))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,285 @@
+"""kinematics_node: traded control (hold / teleop / autonomous) producing the payload setpoint.
+
+Subscribes ``master/pose``, ``goal_pose``, ``goal_path``, ``platform/pose``; publishes ``setpoint``
+(trajectory_msgs/MultiDOFJointTrajectory, one point) and ``~/status``; service ``~/run_ellipse``
+(std_srvs/Trigger) queues the paper's ellipse (eq 55) as the autonomous goal.
+
+Timing: with ``use_sim_time`` the setpoint for time t_k is computed when the simulation's measured pose
+stamped t_k arrives (so exactly one setpoint per simulation step, whatever the transport does); without
+sim time a wall timer runs at ``rate``. The setpoint carries the acceleration to hold over the coming
+control period (its mean), so that a zero-order-hold force reproduces the velocity one step later.
+
+Every mode is a function of the current setpoint state (pose, velocity, acceleration), so a mode switch
+never jumps: hold and a stale master stream brake at the actuator limits (model.teleop.MotionLimiter);
+autonomous first brakes to rest, then runs a rest-to-rest profile (model.trajectory) from the pose
+reached.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping, Optional
+
+import numpy as np
+from geometry_msgs.msg import PoseArray, PoseStamped
+from rclpy.clock import Clock, ClockType
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from ckcm_ros.model import CkcmModel
+from ckcm_ros.model.teleop import MotionLimiter, MotionState, clamp_to_workspace
+from ckcm_ros.model.trajectory import EllipseTrajectory, PathTrajectory, PoseMove
+from ckcm_ros.ros import qos
+from ckcm_ros.ros.convert import (InputError, pose_array_from_msg, pose_stamped_from_msg, setpoint_to_msg,
+                                  stamp_to_ns)
+from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
+from ckcm_ros.ros.node import CkcmNode, guarded, run
+from ckcm_ros.ros.parameters import Param
+
+MODES = ("hold", "teleop", "autonomous")
+
+PARAMS: tuple[Param, ...] = (
+    Param("mode", str, "hold", "traded-control mode, changeable at run time", choices=MODES),
+    Param("rate", float, 1000.0, "setpoint rate (sim time: at most one setpoint per measured pose)", "Hz",
+          1.0, 10000.0),
+    Param("teleop_timeout", float, 0.1, "master stream older than this is stale: smooth stop", "s", 0.001, 10.0),
+    Param("master_max_future", float, 0.05, "reject master poses stamped further ahead of the clock", "s",
+          0.0, 10.0),
+    Param("speed_fraction", float, 0.9, "fraction of ckcm.v_max used for planning and teleop", "1", 0.01, 1.0),
+    Param("accel_fraction", float, 0.9, "fraction of ckcm.a_max used for planning and teleop", "1", 0.01, 1.0),
+    Param("max_path_length", int, 1000, "largest accepted goal_path", "poses", 1, 100000),
+    Param("path_check_samples", int, 16, "workspace checks per straight segment of a goal", "1", 1, 1000),
+    Param("ellipse_v_max", float, 0.17, "peak actuator speed of the ellipse of ~/run_ellipse", "m/s", 0.001, 10.0),
+)
+
+
+@dataclass
+class Plan:
+    """An autonomous goal: the trajectory segments to run once the setpoint is at rest."""
+
+    kind: str                          # "pose", "path" or "ellipse"
+    goal: np.ndarray                   # final pose, or the path (N, 6)
+    segments: list = None              # filled when started
+    t0: Optional[int] = None           # start time [ns]
+    done: bool = False
+
+
+class KinematicsNode(CkcmNode):
+    """Traded-control state machine: the setpoint is the only state, every mode continues from it."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("kinematics_node", PARAMS, **kwargs)
+        self.mode = self.cfg["mode"]
+        self._build_model()
+        self.state: Optional[MotionState] = None          # the setpoint, None until platform/pose arrives
+        self.t_last: Optional[int] = None                 # stamp of the last published setpoint [ns]
+        self.master: Optional[tuple[int, np.ndarray]] = None
+        self.master_stale = True
+        self.clamped = False
+        self.plan: Optional[Plan] = None
+        self.braking_for_plan = False
+
+        self.pub = self.create_publisher(MultiDOFJointTrajectory, "setpoint", qos.CONTROL)
+        self.create_subscription(PoseStamped, "platform/pose", self.on_platform_pose, qos.CONTROL)
+        self.create_subscription(PoseStamped, "master/pose", self.on_master, qos.INPUT)
+        self.create_subscription(PoseStamped, "goal_pose", self.on_goal_pose, qos.INPUT)
+        self.create_subscription(PoseArray, "goal_path", self.on_goal_path, qos.INPUT)
+        self.create_service(Trigger, "~/run_ellipse", self.on_run_ellipse)
+        self.sim_time = bool(self.get_parameter("use_sim_time").value)
+        self.timer = None
+        if not self.sim_time:
+            self.timer = self.create_timer(1.0 / self.cfg["rate"], self.on_timer,
+                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.report.event("mode", f"started in mode {self.mode}", OK, mode=self.mode)
+
+    # -- configuration ------------------------------------------------------------------------------
+    def _build_model(self) -> None:
+        self.model = CkcmModel(self.machine)
+        p = self.machine
+        self.v_lim = self.cfg["speed_fraction"] * p.v_max
+        self.a_lim = self.cfg["accel_fraction"] * p.a_max
+        self.limiter = MotionLimiter(self.model, self.v_lim, self.a_lim)
+        self.period_ns = int(round(1e9 / self.cfg["rate"]))
+
+    def apply_parameters(self, changes: Mapping[str, Any], machine_changed: bool) -> None:
+        self._build_model()
+        if "rate" in changes and self.timer is not None:
+            self.timer.cancel()
+            self.timer = self.create_timer(1.0 / self.cfg["rate"], self.on_timer,
+                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if "mode" in changes and changes["mode"] != self.mode:
+            old, self.mode = self.mode, changes["mode"]
+            if self.mode == "autonomous" and self.plan is not None and not self.plan.done:
+                self.plan.segments, self.plan.t0 = None, None      # (re)start from the current setpoint
+            self.report.event("mode", f"mode {old} -> {self.mode}", OK, mode=self.mode, previous=old)
+
+    def summary(self) -> dict:
+        return {"mode": self.mode, "master_stale": self.master_stale, "clamped": self.clamped,
+                "plan": "none" if self.plan is None else (self.plan.kind + (" done" if self.plan.done else ""))}
+
+    # -- inputs -------------------------------------------------------------------------------------
+    @guarded("platform/pose")
+    def on_platform_pose(self, msg: PoseStamped) -> None:
+        t, phi = pose_stamped_from_msg(msg, self.base_frame)
+        if self.state is None:
+            if not bool(self.model.check_workspace(phi).ok):
+                raise InputError("measured pose is outside the workspace: "
+                                 + "; ".join(self.model.workspace_reasons(phi)))
+            self.state = MotionState.at_rest(phi)
+            self.report.event("initialised", "setpoint initialised from platform/pose", OK, mode=self.mode)
+        if self.sim_time:
+            if self.t_last is not None and t < self.t_last:
+                self.report.event("time_jump", "clock went backwards: setpoint re-initialised from platform/pose",
+                                  WARN, input="platform/pose")
+                self.state, self.t_last, self.master = MotionState.at_rest(phi), None, None
+            if self.t_last is None or t - self.t_last >= self.period_ns - self.period_ns // 100:
+                self.tick(t)
+
+    def on_timer(self) -> None:
+        if self.state is not None:
+            self.tick(self.get_clock().now().nanoseconds)
+
+    @guarded("master/pose")
+    def on_master(self, msg: PoseStamped) -> None:
+        t, phi = pose_stamped_from_msg(msg, self.base_frame)
+        now = self._now()
+        if self.master is not None and t < self.master[0]:
+            raise InputError(f"master stream went back in time ({(self.master[0] - t) * 1e-9:.6f} s "
+                             "before the last accepted pose)")
+        if t > now + int(self.cfg["master_max_future"] * 1e9):
+            raise InputError(f"master pose stamped {(t - now) * 1e-9:.6f} s in the future")
+        if t < now - int(self.cfg["teleop_timeout"] * 1e9):
+            raise InputError(f"master pose is stale ({(now - t) * 1e-9:.6f} s old)")
+        self.master = (t, phi)
+
+    @guarded("goal_pose")
+    def on_goal_pose(self, msg: PoseStamped) -> None:
+        _, goal = pose_stamped_from_msg(msg, self.base_frame)
+        self._check_goal(goal[None])
+        self._set_plan(Plan("pose", goal))
+
+    @guarded("goal_path")
+    def on_goal_path(self, msg: PoseArray) -> None:
+        path = pose_array_from_msg(msg, self.base_frame, self.cfg["max_path_length"])
+        self._check_goal(path)
+        self._set_plan(Plan("path", path))
+
+    def on_run_ellipse(self, request, response):
+        ellipse = EllipseTrajectory(self.model, self.cfg["ellipse_v_max"])
+        self._set_plan(Plan("ellipse", ellipse.end))
+        response.success = True
+        response.message = f"ellipse queued: {ellipse.duration:.3f} s at peak actuator speed " \
+                           f"{self.cfg['ellipse_v_max']} m/s"
+        return response
+
+    def _check_goal(self, poses: np.ndarray) -> None:
+        """Reject a goal if a pose of it, or of the straight segments between them, leaves the workspace."""
+        n = self.cfg["path_check_samples"]
+        s = np.linspace(0.0, 1.0, n + 1)[1:, None]
+        pts = [poses[:1]] + [poses[i] + s * (poses[i + 1] - poses[i]) for i in range(len(poses) - 1)]
+        ws = self.model.check_workspace(np.concatenate(pts))
+        if not bool(np.all(ws.ok)):
+            first = int(np.argmin(ws.ok))
+            where = "goal" if len(poses) == 1 else f"path near sample {first}"
+            raise InputError(f"{where} outside the workspace: " + "; ".join(ws[first].reasons(
+                {"l_min": self.machine.l_min, "l_max": self.machine.l_max,
+                 "joint_angle_max": self.machine.joint_angle_max, "cond_max": self.machine.cond_max})))
+
+    def _set_plan(self, plan: Plan) -> None:
+        self.plan = plan
+        self.report.event("goal", f"{plan.kind} goal accepted" + ("" if self.mode == "autonomous" else
+                                                               f" (runs when mode is autonomous, now {self.mode})"),
+                          OK, mode=self.mode, goal=plan.kind)
+
+    # -- the cycle ----------------------------------------------------------------------------------
+    def _now(self) -> int:
+        return self.get_clock().now().nanoseconds if self.t_last is None else max(
+            self.t_last, self.get_clock().now().nanoseconds)
+
+    def tick(self, t: int) -> None:
+        """Advance the setpoint to time t, choose its acceleration for the next period, publish it."""
+        if self.t_last is not None and t > self.t_last:
+            self.state = self.state.advance((t - self.t_last) * 1e-9)
+        self.t_last = t
+        dt = self.period_ns * 1e-9
+        if self.mode == "teleop":
+            self.state = self.limiter.step(self.state, self._teleop_target(t), dt)
+        elif self.mode == "autonomous":
+            self.state = self._autonomous(t, dt)
+        else:
+            self.state = self.limiter.step(self.state, None, dt)
+        s = self.state
+        if not (np.all(np.isfinite(s.phi)) and np.all(np.isfinite(s.phid)) and np.all(np.isfinite(s.phidd))):
+            self.report.event("error", "non-finite setpoint suppressed; holding", ERROR)
+            self.state = MotionState.at_rest(np.nan_to_num(s.phi))
+            return
+        self.pub.publish(setpoint_to_msg(t, self.base_frame, self.payload_frame, s.phi, s.phid, s.phidd))
+
+    def _teleop_target(self, t: int) -> Optional[np.ndarray]:
+        fresh = self.master is not None and t - self.master[0] <= int(self.cfg["teleop_timeout"] * 1e9)
+        if not fresh:
+            if not self.master_stale:
+                self.report.event("stale", "master stream stale: stopping smoothly", WARN, mode=self.mode,
+                                  input="master/pose")
+                self.master_stale = True
+            return None
+        if self.master_stale:
+            self.master_stale = False
+            self.report.event("resumed", "following master/pose", OK, mode=self.mode, input="master/pose")
+        target, clamped = clamp_to_workspace(self.model, self.state.phi, self.master[1])
+        if clamped != self.clamped:
+            self.clamped = clamped
+            self.report.event("clamped" if clamped else "unclamped",
+                              "master pose outside the workspace: clamped to its boundary" if clamped
+                              else "master pose back inside the workspace", WARN if clamped else OK,
+                              mode=self.mode, input="master/pose")
+        return target
+
+    def _autonomous(self, t: int, dt: float) -> MotionState:
+        plan = self.plan
+        if plan is None or plan.done:
+            return self.limiter.step(self.state, None, dt)
+        if plan.segments is None:                     # start from rest at the current setpoint
+            if not self.limiter.at_rest(self.state, tol=1e-6):
+                return self.limiter.step(self.state, None, dt)
+            try:
+                plan.segments = self._plan_segments(plan, self.state.phi)
+            except (InputError, ValueError) as err:
+                plan.done = True
+                self.report.rejected("goal_path" if plan.kind == "path" else "goal_pose",
+                                     f"cannot start the {plan.kind} goal from the current pose: {err}")
+                return self.limiter.step(self.state, None, dt)
+            plan.t0 = t
+        tau = (t - plan.t0) * 1e-9
+        for seg in plan.segments:
+            if tau <= seg.duration:
+                break
+            tau -= seg.duration
+        else:
+            plan.done = True
+            self.report.event("reached", f"{plan.kind} goal reached", OK, mode=self.mode, goal=plan.kind)
+            return MotionState.at_rest(plan.segments[-1].end if plan.segments else self.state.phi)
+        phi, phid, _ = seg.sample(np.array(tau))
+        # the acceleration held over the coming period: its mean, (v(t + dt) - v(t)) / dt
+        _, phid_next, _ = seg.sample(np.array(min(tau + dt, seg.duration)))
+        return MotionState(phi, phid, (phid_next - phid) / dt)
+
+    def _plan_segments(self, plan: Plan, start: np.ndarray) -> list:
+        v, a = self.v_lim, self.a_lim
+        first = plan.goal if plan.kind == "pose" else plan.goal[0]
+        if plan.kind == "ellipse":
+            ellipse = EllipseTrajectory(self.model, self.cfg["ellipse_v_max"])
+            first = ellipse.sample(np.array(0.0))[0]
+        self._check_goal(np.stack([start, first]))    # the approach from where we are
+        if plan.kind == "pose":
+            return [PoseMove(self.model, start, plan.goal, v, a)]
+        if plan.kind == "path":
+            return list(PathTrajectory(self.model, plan.goal, start, v, a).segments)
+        return [PoseMove(self.model, start, first, v, a), ellipse]
+
+
+def main(args: Optional[list[str]] = None) -> None:
+    raise SystemExit(run(KinematicsNode, args))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,229 @@
+"""Message <-> numpy conversions with validation: the only place that knows message layouts.
+
+Every ``*_from_msg`` function either returns finite float64 arrays or raises :class:`InputError` with a
+reason a user can act on (which field, which value). Nothing here touches node state, so a rejected
+message changes nothing.
+
+Conventions (see docs/nodes.md): pose phi = (x, y, z, alpha, beta, gamma) with R = Rz(alpha) Ry(beta)
+Rx(gamma) (paper eq 19); quaternions (x, y, z, w) on the wire; angular velocity and acceleration on the
+wire are base-frame vectors (REP 103), converted to and from Euler-angle rates with the model's
+geometry helpers (eq 32).
+"""
+from __future__ import annotations
+
+import math
+from typing import Iterable, Optional, Sequence
+
+import numpy as np
+
+from ckcm_ros.model import ForceSplit
+from ckcm_ros.model.geometry import (angular_accel_from_euler, euler_accel_from_angular,
+                                     euler_from_quaternion, euler_rates_from_omega,
+                                     omega_from_euler_rates, quaternion_from_euler)
+
+#: Actuator joint names in the paper's order (attachment points of eqs 1-4).
+ACTUATOR_NAMES: tuple[str, ...] = tuple(f"act{i}" for i in range(1, 7))
+#: Tolerance on |q| - 1 within which a quaternion is silently renormalised.
+QUAT_TOLERANCE = 1e-3
+#: Row labels of ``actuator/force_terms``.
+FORCE_TERMS: tuple[str, ...] = ("inertial", "velocity", "gravity", "total")
+
+
+class InputError(ValueError):
+    """An input message was rejected; ``str(err)`` is the reason."""
+
+
+# --------------------------------------------------------------------------------------- time
+def stamp_to_ns(stamp) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int):
+    """Integer nanoseconds -> builtin_interfaces/Time."""
+    from builtin_interfaces.msg import Time
+
+    sec, nsec = divmod(int(ns), 1_000_000_000)
+    return Time(sec=sec, nanosec=nsec)
+
+
+# --------------------------------------------------------------------------------------- checks
+def _finite(name: str, values: Iterable[float]) -> np.ndarray:
+    a = np.asarray(list(values), dtype=float)
+    bad = ~np.isfinite(a)
+    if bad.any():
+        raise InputError(f"{name} contains a non-finite value ({a[bad][0]})")
+    return a
+
+
+def check_frame(header, expected: str, what: str = "header.frame_id") -> None:
+    """Reject a message whose frame_id is not ``expected`` (an empty frame_id is rejected too)."""
+    if header.frame_id != expected:
+        raise InputError(f"unknown {what} {header.frame_id!r} (expected {expected!r})")
+
+
+def quaternion_array(q, name: str = "orientation") -> np.ndarray:
+    """geometry_msgs/Quaternion -> unit (x, y, z, w); renormalised within QUAT_TOLERANCE, else rejected."""
+    a = _finite(name, (q.x, q.y, q.z, q.w))
+    n = float(np.linalg.norm(a))
+    if abs(n - 1.0) > QUAT_TOLERANCE:
+        raise InputError(f"{name} is not a unit quaternion (|q| = {n:.6g}, allowed 1 +- {QUAT_TOLERANCE:g})")
+    return a / n
+
+
+# --------------------------------------------------------------------------------------- poses
+def pose_from_msg(pose, name: str = "pose") -> np.ndarray:
+    """geometry_msgs/Pose -> phi (6,) = (x, y, z, alpha, beta, gamma)."""
+    p = _finite(name + ".position", (pose.position.x, pose.position.y, pose.position.z))
+    q = quaternion_array(pose.orientation, name + ".orientation")
+    return np.concatenate([p, euler_from_quaternion(q)])
+
+
+def pose_to_msg(phi: np.ndarray):
+    """phi (6,) -> geometry_msgs/Pose."""
+    from geometry_msgs.msg import Point, Pose, Quaternion
+
+    q = quaternion_from_euler(np.asarray(phi[3:6], dtype=float))
+    return Pose(position=Point(x=float(phi[0]), y=float(phi[1]), z=float(phi[2])),
+                orientation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])))
+
+
+def pose_stamped_from_msg(msg, frame: str) -> tuple[int, np.ndarray]:
+    """geometry_msgs/PoseStamped in ``frame`` -> (stamp_ns, phi)."""
+    check_frame(msg.header, frame)
+    return stamp_to_ns(msg.header.stamp), pose_from_msg(msg.pose)
+
+
+def pose_stamped_to_msg(stamp_ns: int, frame: str, phi: np.ndarray):
+    from geometry_msgs.msg import PoseStamped
+    from std_msgs.msg import Header
+
+    return PoseStamped(header=Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame), pose=pose_to_msg(phi))
+
+
+def pose_array_from_msg(msg, frame: str, max_len: int) -> np.ndarray:
+    """geometry_msgs/PoseArray -> (N, 6); rejects a wrong frame, an empty or an oversized path."""
+    check_frame(msg.header, frame)
+    n = len(msg.poses)
+    if n == 0:
+        raise InputError("goal_path is empty")
+    if n > max_len:
+        raise InputError(f"goal_path has {n} poses, more than max_path_length = {max_len}")
+    return np.stack([pose_from_msg(p, f"poses[{i}]") for i, p in enumerate(msg.poses)])
+
+
+# --------------------------------------------------------------------------------------- setpoint
+def setpoint_to_msg(stamp_ns: int, frame: str, joint: str, phi: np.ndarray, phid: np.ndarray,
+                    phidd: np.ndarray):
+    """Pose, Euler rates and Euler accelerations -> trajectory_msgs/MultiDOFJointTrajectory (one point).
+
+    The twist carries the base-frame angular velocity (eq 32) and the acceleration its time derivative.
+    """
+    from builtin_interfaces.msg import Duration
+    from geometry_msgs.msg import Quaternion, Transform, Twist, Vector3
+    from std_msgs.msg import Header
+    from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+    eta, etad, etadd = phi[3:6], phid[3:6], phidd[3:6]
+    omega = omega_from_euler_rates(eta, etad)
+    omegad = angular_accel_from_euler(eta, etad, etadd)
+    q = quaternion_from_euler(eta)
+
+    def vec(v) -> Vector3:
+        return Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+    point = MultiDOFJointTrajectoryPoint(
+        transforms=[Transform(translation=vec(phi[:3]),
+                              rotation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])))],
+        velocities=[Twist(linear=vec(phid[:3]), angular=vec(omega))],
+        accelerations=[Twist(linear=vec(phidd[:3]), angular=vec(omegad))],
+        time_from_start=Duration(sec=0, nanosec=0))
+    return MultiDOFJointTrajectory(header=Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame),
+                                   joint_names=[joint], points=[point])
+
+
+def setpoint_from_msg(msg, frame: str, joint: str) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """MultiDOFJointTrajectory -> (stamp_ns, phi, phid, phidd) with Euler rates/accelerations."""
+    check_frame(msg.header, frame)
+    if list(msg.joint_names) != [joint]:
+        raise InputError(f"setpoint joint_names {list(msg.joint_names)} (expected [{joint!r}])")
+    if len(msg.points) != 1:
+        raise InputError(f"setpoint has {len(msg.points)} points (expected 1)")
+    pt = msg.points[0]
+    if len(pt.transforms) != 1 or len(pt.velocities) != 1 or len(pt.accelerations) != 1:
+        raise InputError("setpoint point needs exactly one transform, velocity and acceleration")
+    tr, tw, ac = pt.transforms[0], pt.velocities[0], pt.accelerations[0]
+    x = _finite("setpoint translation", (tr.translation.x, tr.translation.y, tr.translation.z))
+    eta = euler_from_quaternion(quaternion_array(tr.rotation, "setpoint rotation"))
+    v = _finite("setpoint linear velocity", (tw.linear.x, tw.linear.y, tw.linear.z))
+    w = _finite("setpoint angular velocity", (tw.angular.x, tw.angular.y, tw.angular.z))
+    a = _finite("setpoint linear acceleration", (ac.linear.x, ac.linear.y, ac.linear.z))
+    wd = _finite("setpoint angular acceleration", (ac.angular.x, ac.angular.y, ac.angular.z))
+    etad = euler_rates_from_omega(eta, w)
+    etadd = euler_accel_from_angular(eta, etad, wd)
+    out = (np.concatenate([x, eta]), np.concatenate([v, etad]), np.concatenate([a, etadd]))
+    for name, arr in zip(("pose", "Euler rates", "Euler accelerations"), out):
+        if not np.all(np.isfinite(arr)):  # near the Euler singularity beta = +-pi/2
+            raise InputError(f"setpoint {name} not representable (orientation too close to beta = +-90 deg)")
+    return (stamp_to_ns(msg.header.stamp),) + out
+
+
+# --------------------------------------------------------------------------------------- actuators
+def joint_state_to_msg(stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
+                       effort: Sequence[float], names: Sequence[str] = ACTUATOR_NAMES):
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Header
+
+    return JointState(header=Header(stamp=ns_to_stamp(stamp_ns)), name=list(names),
+                      position=[float(v) for v in position], velocity=[float(v) for v in velocity],
+                      effort=[float(v) for v in effort])
+
+
+def joint_state_from_msg(msg, fields: Sequence[str] = ("position", "velocity", "effort"),
+                         names: Sequence[str] = ACTUATOR_NAMES) -> tuple[int, dict[str, np.ndarray]]:
+    """sensor_msgs/JointState -> (stamp_ns, {field: (6,) array in act1..act6 order}).
+
+    The names must be exactly the six actuators (any order); each requested field must have one finite
+    value per name.
+    """
+    got = list(msg.name)
+    if len(got) != len(names) or sorted(got) != sorted(names):
+        raise InputError(f"expected the {len(names)} actuators {', '.join(names)}, got {len(got)} names {got[:8]}")
+    order = [got.index(n) for n in names]
+    out = {}
+    for f in fields:
+        vals = list(getattr(msg, f))
+        if len(vals) != len(names):
+            raise InputError(f"{f} has {len(vals)} values for {len(names)} actuators")
+        out[f] = _finite(f, (vals[i] for i in order))
+    return stamp_to_ns(msg.header.stamp), out
+
+
+def force_terms_to_msg(split: ForceSplit):
+    """ForceSplit of actuator forces -> std_msgs/Float64MultiArray, 4 x 6 row-major (rows FORCE_TERMS)."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+
+    rows = np.stack([np.asarray(getattr(split, t), dtype=float) for t in FORCE_TERMS])
+    n = rows.shape[1]
+    layout = MultiArrayLayout(dim=[MultiArrayDimension(label="term", size=len(FORCE_TERMS), stride=rows.size),
+                                   MultiArrayDimension(label="actuator", size=n, stride=n)], data_offset=0)
+    return Float64MultiArray(layout=layout, data=rows.ravel().tolist())
+
+
+def force_terms_from_msg(msg) -> dict[str, np.ndarray]:
+    """Inverse of :func:`force_terms_to_msg` (used by tools and tests)."""
+    dims = [(d.label, d.size) for d in msg.layout.dim]
+    if dims != [("term", len(FORCE_TERMS)), ("actuator", len(ACTUATOR_NAMES))]:
+        raise InputError(f"unexpected force_terms layout {dims}")
+    a = np.asarray(msg.data, dtype=float).reshape(len(FORCE_TERMS), len(ACTUATOR_NAMES))
+    return dict(zip(FORCE_TERMS, a))
+
+
+def all_finite(*arrays: Optional[np.ndarray]) -> bool:
+    """True if every given array is finite (the last guard before publishing)."""
+    return all(a is None or bool(np.all(np.isfinite(a))) for a in arrays)
+
+
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Wrap angles to (-pi, pi]."""
+    return np.asarray(a) - 2 * math.pi * np.round(np.asarray(a) / (2 * math.pi))

@@ -1,0 +1,127 @@
+"""`CkcmNode`: what every ckcm_ros node shares, so that each node file only holds its own logic.
+
+* parameters: ``frame_prefix`` + the machine parameters ``ckcm.<field>`` + the node's own table, declared
+  from the tables of :mod:`ckcm_ros.ros.parameters` and validated in one on-set-parameters callback;
+* frames ``<prefix>ckcm_base`` / ``<prefix>ckcm_payload``;
+* a :class:`~ckcm_ros.ros.diagnostics.Reporter` (``~/status`` events, 1 Hz ``/diagnostics``);
+* :func:`run`: init, spin, clean exit (status 0) on Ctrl-C and on SIGTERM / external shutdown.
+"""
+from __future__ import annotations
+
+import functools
+import sys
+from typing import Any, Callable, Mapping, Optional
+
+import rclpy
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from ckcm_ros.model import CkcmParams
+from ckcm_ros.ros.convert import InputError
+from ckcm_ros.ros.diagnostics import ERROR, WARN, Reporter
+from ckcm_ros.ros.parameters import Param, ckcm_params_from, ckcm_table, declare, validate_changes
+
+#: Parameters every node has besides ``ckcm.*``.
+COMMON_PARAMS: tuple[Param, ...] = (
+    Param("frame_prefix", str, "", "prefix of the frames ckcm_base / ckcm_payload (e.g. `left/` for a second arm)",
+          read_only=True),
+)
+
+
+class CkcmNode(Node):
+    """Base class: declares parameters from tables, owns frames and the reporter."""
+
+    def __init__(self, name: str, table: tuple[Param, ...], **kwargs: Any) -> None:
+        super().__init__(name, **kwargs)
+        self._tables = COMMON_PARAMS + ckcm_table() + tuple(table)
+        self.cfg: dict[str, Any] = declare(self, self._tables)
+        self.machine: CkcmParams = ckcm_params_from(self.cfg)   # ValueError names a bad field
+        prefix = self.cfg["frame_prefix"]
+        self.base_frame = prefix + "ckcm_base"
+        self.payload_frame = prefix + "ckcm_payload"
+        self.report = Reporter(self, self.summary)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    # -- hooks for subclasses -----------------------------------------------------------------------
+    def summary(self) -> dict:
+        """Values added to every /diagnostics message (mode, last stamp, ...)."""
+        return {}
+
+    def check_parameters(self, new_cfg: Mapping[str, Any], changes: Mapping[str, Any]) -> Optional[str]:
+        """Node-specific validation of a parameter change (cross-parameter rules); reason or None."""
+        return None
+
+    def apply_parameters(self, changes: Mapping[str, Any], machine_changed: bool) -> None:
+        """Act on an accepted parameter change (``self.cfg`` / ``self.machine`` are already updated)."""
+
+    # -- the single on-set-parameters callback ----------------------------------------------------
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        changes = {p.name: (list(p.value) if p.type_.name.endswith("ARRAY") else p.value) for p in params}
+        ours = {k: v for k, v in changes.items() if k in self.cfg}
+        reason = validate_changes(self._tables, ours)
+        machine = self.machine
+        new_cfg = {**self.cfg, **ours}
+        if reason is None and any(k.startswith("ckcm.") for k in ours):
+            try:
+                machine = ckcm_params_from(new_cfg)
+            except ValueError as err:
+                reason = str(err)
+        if reason is None:
+            reason = self.check_parameters(new_cfg, ours)
+        if reason is not None:
+            self.report.counters["rejected/parameters"] += 1
+            self.report.event("rejected", f"parameter change rejected: {reason}", WARN,
+                              input="parameters", reason=reason)
+            return SetParametersResult(successful=False, reason=reason)
+        machine_changed = machine is not self.machine
+        self.cfg, self.machine = new_cfg, machine
+        if ours:
+            self.apply_parameters(ours, machine_changed)
+        return SetParametersResult(successful=True)
+
+
+def guarded(topic: str):
+    """Decorate a subscription callback: an InputError is a rejected input (WARN, counter, ``rejected``
+    event), any other exception an ERROR event; either way the node keeps running and its state is
+    unchanged (callbacks validate everything before they modify anything)."""
+    def decorate(fn):
+        @functools.wraps(fn)
+        def wrapper(self, msg):
+            try:
+                return fn(self, msg)
+            except Exception as err:  # noqa: BLE001 - a node never dies on input
+                if not self.context.ok():          # shutting down (Ctrl-C / SIGTERM) mid-callback
+                    return None
+                if isinstance(err, InputError):
+                    self.report.rejected(topic, str(err))
+                else:
+                    self.report.counters[f"errors/{topic}"] += 1
+                    self.report.event("error", f"{topic}: {type(err).__name__}: {err}", ERROR, input=topic)
+            return None
+        return wrapper
+    return decorate
+
+
+def run(factory: Callable[[], Node], args: Optional[list[str]] = None) -> int:
+    """Init rclpy, build the node, spin; Ctrl-C and SIGTERM end with status 0, a bad configuration with 2."""
+    rclpy.init(args=args)
+    node = None
+    status = 0
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as err:   # invalid parameters at start-up: one clear line, no traceback
+        print(f"error: {err}", file=sys.stderr)
+        status = 2
+    except Exception:
+        if node is None or node.context.ok():
+            raise                  # a real bug: keep the traceback
+        # else: a signal shut the context down while a timer callback was publishing
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status

@@ -1,0 +1,222 @@
+"""Helpers for the node tests: real node processes (the console scripts) and a real rclpy probe node.
+
+``Arm`` starts the three executables as ``ros2 run`` would (``.venv/bin/<exe> --ros-args ...``) on the
+test's own ROS domain; ``Probe`` is an rclpy node in the test process, spun by a background executor,
+that records every message of the topics it is asked to watch and can publish and set parameters.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable, Iterable, Optional
+
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from ckcm_ros.ros import qos
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+CONFIG = ROOT / "config"
+
+
+def exe(name: str) -> str:
+    path = BIN / name
+    return str(path) if path.exists() else name
+
+
+class Proc:
+    """One node process; its output goes to a file so that a full pipe can never block it."""
+
+    def __init__(self, name: str, args: list[str], env: dict, logdir: Path) -> None:
+        self.name = name
+        self.log_path = logdir / f"{name}.log"
+        self.log = open(self.log_path, "w")
+        self.popen = subprocess.Popen([exe(name), "--ros-args", *args], env=env, stdout=self.log,
+                                      stderr=subprocess.STDOUT)
+
+    def text(self) -> str:
+        if not self.log.closed:
+            self.log.flush()
+        return self.log_path.read_text()
+
+    def pause(self) -> None:
+        self.popen.send_signal(signal.SIGSTOP)
+
+    def resume(self) -> None:
+        self.popen.send_signal(signal.SIGCONT)
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
+        if self.popen.poll() is None:
+            self.popen.send_signal(signal.SIGCONT)
+            self.popen.send_signal(sig)
+            try:
+                self.popen.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait()
+        self.log.close()
+        return self.popen.returncode
+
+
+def node_args(extra: Iterable[str] = (), sim_time: bool = True, node_yaml: Optional[str] = None) -> list[str]:
+    args = ["--params-file", str(CONFIG / "ckcm_params.yaml")]
+    if node_yaml:
+        args += ["--params-file", str(CONFIG / node_yaml)]
+    if sim_time:
+        args += ["-p", "use_sim_time:=true"]
+    return args + list(extra)
+
+
+class Arm:
+    """The three nodes of one arm as separate processes."""
+
+    def __init__(self, env: dict, logdir: Path, sim: Iterable[str] = (), kin: Iterable[str] = (),
+                 idyn: Iterable[str] = (), ns: str = "") -> None:
+        self.procs: dict[str, Proc] = {}
+        remap = ["-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"] if ns else []
+        for name, extra, yaml_file in (("actuator_sim_node", sim, "actuator_sim_node.yaml"),
+                                       ("inverse_dynamics_node", idyn, "inverse_dynamics_node.yaml"),
+                                       ("kinematics_node", kin, "kinematics_node.yaml")):
+            self.procs[name] = Proc(name, remap + node_args(extra, node_yaml=yaml_file), env, logdir)
+
+    def __getitem__(self, name: str) -> Proc:
+        return self.procs[name]
+
+    def stop(self) -> dict[str, int]:
+        return {name: p.stop() for name, p in reversed(list(self.procs.items()))}
+
+    def assert_clean_exit(self) -> None:
+        codes = self.stop()
+        for name, code in codes.items():
+            text = self.procs[name].text()
+            assert code == 0, f"{name} exited with {code}:\n{text[-3000:]}"
+            assert "Traceback" not in text, f"{name} printed a traceback:\n{text[-3000:]}"
+
+
+class Probe:
+    """An rclpy node in the test process that records topics, publishes, and sets parameters."""
+
+    def __init__(self, domain: int, name: str = "probe") -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = Node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.msgs: dict[str, list] = {}
+        self.pubs: dict[str, Any] = {}
+        self._lock = threading.Lock()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            while self.context.ok():
+                self.executor.spin_once(timeout_sec=0.05)
+        except Exception:  # noqa: BLE001 - context shut down under us
+            pass
+
+    def watch(self, topic: str, msg_type, profile=qos.CONTROL) -> list:
+        box: list = []
+        self.msgs[topic] = box
+
+        def cb(msg, box=box):
+            box.append((time.monotonic(), msg))
+        with self._lock:
+            self.node.create_subscription(msg_type, topic, cb, profile)
+        return box
+
+    def publisher(self, topic: str, msg_type, profile=qos.INPUT):
+        if topic not in self.pubs:
+            with self._lock:
+                self.pubs[topic] = self.node.create_publisher(msg_type, topic, profile)
+        return self.pubs[topic]
+
+    def publish(self, topic: str, msg, profile=qos.INPUT) -> None:
+        self.publisher(topic, type(msg), profile).publish(msg)
+
+    def wait_for(self, predicate: Callable[[], Any], timeout: float = 20.0, what: str = "condition") -> Any:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            value = predicate()
+            if value:
+                return value
+            time.sleep(0.02)
+        raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+    def wait_subscribers(self, topic: str, n: int = 1, timeout: float = 20.0) -> None:
+        pub = self.pubs[topic]
+        self.wait_for(lambda: pub.get_subscription_count() >= n, timeout, f"a subscriber on {topic}")
+
+    def set_parameters(self, node_name: str, values: dict, timeout: float = 10.0):
+        """Call <node>/set_parameters through the standard service; returns the list of results."""
+        from rcl_interfaces.srv import SetParameters
+
+        client = self.node.create_client(SetParameters, f"{node_name}/set_parameters")
+        assert client.wait_for_service(timeout), f"no parameter service for {node_name}"
+        req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
+        future = client.call_async(req)
+        end = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < end:
+            time.sleep(0.01)
+        assert future.done(), "set_parameters timed out"
+        return future.result().results
+
+    def call_trigger(self, service: str, timeout: float = 10.0):
+        from std_srvs.srv import Trigger
+
+        client = self.node.create_client(Trigger, service)
+        assert client.wait_for_service(timeout), f"no service {service}"
+        future = client.call_async(Trigger.Request())
+        end = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < end:
+            time.sleep(0.01)
+        assert future.done(), f"{service} timed out"
+        return future.result()
+
+    def close(self) -> None:
+        self.context.try_shutdown()
+        self._thread.join(2.0)
+
+
+def events(box: list, event: Optional[str] = None) -> list[dict]:
+    """The ~/status messages of a recorded box as dicts of their values (+ 'level', 'message')."""
+    out = []
+    for _, msg in box:
+        d = {kv.key: kv.value for kv in msg.values}
+        d["level"], d["message"] = msg.level, msg.message
+        if event is None or d.get("event") == event:
+            out.append(d)
+    return out
+
+
+def stamp(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def finite_msg(msg) -> bool:
+    """True if every float field of a (nested) message is finite."""
+    for name in msg.get_fields_and_field_types():
+        v = getattr(msg, name)
+        if isinstance(v, float):
+            if not np.isfinite(v):
+                return False
+        elif hasattr(v, "get_fields_and_field_types"):
+            if not finite_msg(v):
+                return False
+        elif isinstance(v, (list, tuple)) or (hasattr(v, "__len__") and not isinstance(v, (str, bytes))):
+            for item in v:
+                if isinstance(item, float):
+                    if not np.isfinite(item):
+                        return False
+                elif hasattr(item, "get_fields_and_field_types") and not finite_msg(item):
+                    return False
+    return True
