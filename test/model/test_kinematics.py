@@ -176,10 +176,11 @@ def _provably_unreachable(lengths, a, b):
     return np.any(lengths < 0) or np.any(np.abs(lengths[:, None] - lengths[None]) > bound + 1e-9)
 
 
-@pytest.mark.parametrize("case", ["ten_times", "negative", "one_short_one_long"])
+@pytest.mark.parametrize("case", ["ten_times", "ten_times_uneven", "negative", "one_short_one_long"])
 def test_fk_reports_unreachable_lengths(kmodel, points, case):
     home_l = kmodel.inverse_kinematics(kmodel.home_pose())
-    lengths = {"ten_times": 10 * home_l * np.array([1.0, 1.3, 0.7, 1.2, 0.8, 1.1]),
+    lengths = {"ten_times": 10 * home_l,
+               "ten_times_uneven": 10 * home_l * np.array([1.0, 1.3, 0.7, 1.2, 0.8, 1.1]),
                "negative": -home_l,
                "one_short_one_long": home_l * np.array([0.05, 3.0, 1, 1, 1, 1])}[case]
     assert _provably_unreachable(lengths, *points)
