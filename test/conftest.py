@@ -10,7 +10,7 @@ os.environ.setdefault("ROS_DOMAIN_ID", "57")
 # Tests that start ROS processes take a fresh domain each, so a straggler from one test
 # can never talk to the next. CKCM_TEST_DOMAIN_BASE lets parallel runs stay apart.
 _BASE = int(os.environ.get("CKCM_TEST_DOMAIN_BASE", "100"))
-_domains = itertools.cycle(range(_BASE, _BASE + 40))
+_domains = itertools.cycle(range(_BASE, min(_BASE + 30, 233)))  # ids above 232 do not work
 
 
 @pytest.fixture
