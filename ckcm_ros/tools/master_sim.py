@@ -94,7 +94,7 @@ def main(args: Optional[list[str]] = None) -> int:
         pass
     finally:
         if node is not None:
-            node.get_logger().info(f"published {node.sent} master/pose samples")
+            print(f"master_sim: published {node.sent} master/pose samples", file=sys.stderr)
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
