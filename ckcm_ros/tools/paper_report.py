@@ -1,0 +1,406 @@
+"""The markdown report of the paper reproduction: published numbers beside ours, assumptions, verdicts.
+
+Deterministic: the text depends on the study's numbers and settings only (no dates, no timings, no paths).
+Verdicts use fixed, stated rules (`VERDICT_RULES`) so a reader can check every one against its figure.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .paper_data import (CLAIMED_INERTIAL_SHARES, CLAIMED_VELOCITY_SHARE, TABLE_1, TABLE_2, TABLES,
+                         published_shares)
+from .paper_study import LINK_MODELS, READINGS, SPEEDS, SWEEP_SPEED, Study, SweepResult, relative_change, trend
+
+HOLDS, DIFFERENT, FAILS = "holds", "holds with a different figure", "does not hold"
+
+VERDICT_RULES = (
+    "Durations: *holds* if both durations are within 10 % of the printed 3 s and 0.5 s.",
+    "Velocity-product share (about 1 % at both speeds): *holds* if the largest peak share over the six "
+    "actuators is between 0.5 % and 2 % at both speeds; *holds with a different figure* if it stays below "
+    "2 % at both speeds; *does not hold* if it exceeds 2 % at either speed.",
+    "Inertial share (about 1 % slow, about 100 % fast): *holds* if the largest peak share is within a factor "
+    "2 of 1 % (slow) and of 100 % (fast); *holds with a different figure* if it still grows from below 2 % to "
+    "above 30 %; otherwise *does not hold*.",
+    "Eq (57) error (about 1 % at most): *holds* if the largest error relative to the peak total force is "
+    "at most 2 % at both speeds; otherwise *does not hold* (with the figure).",
+    "Guidelines of Figs 8-11: *holds* if, for both link models, the peak force of all six actuators moves "
+    "strictly monotonically in the paper's direction over the swept range; *holds with a different figure* if "
+    "every actuator ends up in the paper's direction (largest vs smallest value) but some not monotonically; "
+    "*does not hold* if some actuator ends up against it.",
+)
+
+
+# ----------------------------------------------------------------------------------------------- formatting
+def num(x: float) -> str:
+    """A force the way the paper prints it: 4 significant digits, scientific outside [0.01, 1e4)."""
+    x = float(x)
+    if not math.isfinite(x):
+        return "-"
+    if x == 0.0 or abs(x) < 5e-13:
+        return "0"
+    if abs(x) >= 1e4 or abs(x) < 1e-2:
+        return f"{x:.3e}"
+    return f"{x:.4g}"
+
+
+def pct(x: float) -> str:
+    """A share as a percentage."""
+    x = 100.0 * float(x)
+    if not math.isfinite(x):
+        return "-"
+    return f"{x:.2e} %" if 0.0 < abs(x) < 0.01 else f"{x:.3g} %"
+
+
+def _row(cells) -> str:
+    return "| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |"
+
+
+def _table(header, rows) -> list[str]:
+    return [_row(header), _row(["---"] * len(header))] + [_row(r) for r in rows]
+
+
+# ----------------------------------------------------------------------------------------------- verdicts
+def velocity_verdict(slow: float, fast: float) -> str:
+    if max(slow, fast) > 0.02:
+        return FAILS
+    return HOLDS if min(slow, fast) >= 0.005 else DIFFERENT
+
+
+def inertial_verdict(slow: float, fast: float) -> str:
+    lo, hi = CLAIMED_INERTIAL_SHARES
+    if lo / 2 <= slow <= 2 * lo and hi / 2 <= fast <= 2 * hi:
+        return HOLDS
+    return DIFFERENT if slow < 0.02 and fast > 0.3 else FAILS
+
+
+def error_verdict(slow: float, fast: float) -> str:
+    return HOLDS if max(slow, fast) <= 0.02 else FAILS
+
+
+def guideline_verdict(result: SweepResult) -> tuple[str, dict, dict]:
+    """(verdict, link model -> per-actuator strict trend, link model -> per-actuator relative change)."""
+    want = result.spec.expected
+    trends = {lm: trend(result.values, result.peaks[lm]) for lm in LINK_MODELS}
+    changes = {lm: relative_change(result.peaks[lm]) for lm in LINK_MODELS}
+    if any(np.any(np.sign(changes[lm]) != want) for lm in LINK_MODELS):
+        return FAILS, trends, changes
+    if all(np.all(trends[lm] == want) for lm in LINK_MODELS):
+        return HOLDS, trends, changes
+    return DIFFERENT, trends, changes
+
+
+# ----------------------------------------------------------------------------------------------- sections
+def _max_share(study: Study, speed: float, lm: str, attr: str, reading: str = "speed") -> float:
+    return float(np.max(getattr(study.share[(speed, reading, lm)], attr)))
+
+
+def _assumptions(study: Study) -> list[str]:
+    p = study.params
+    deg = 180.0 / math.pi
+    lines = ["## Model, parameters and assumptions", "",
+             "Parameters of eq (58): "
+             f"m = {p.m:g} kg, m1 = {p.m1:g} kg, M = {p.M:g} kg, r_A = {p.r_A:g} m, r_B = {p.r_B:g} m, "
+             f"theta_A = {p.theta_A * deg:g} deg, theta_B = {p.theta_B * deg:g} deg.", "",
+             "What the paper does not give, with the documented defaults of `CkcmParams.paper()` "
+             "(none of them was tuned to match the paper):", "",
+             f"* link stationary length l_s = {p.l_s:g} m (so d0 = l_s/2 = {p.d0:g} m, d1 = m1/(2m) = {p.d1:g});",
+             f"* platform inertias I = ({', '.join(f'{v:g}' for v in p.I)}) kg m^2 (a thin 30 kg disc);",
+             f"* payload home height z_home = {p.z_home:g} m: the ellipse plane is {abs(p.z_home):g} m "
+             f"{'below' if p.z_home < 0 else 'above'} the base (section 4: \"a horizontal plane below the base\"), "
+             "ellipse centred on the base axis, platforms parallel;",
+             f"* gravity g = ({', '.join(f'{v:g}' for v in p.g)}) m/s^2 in the base frame;",
+             "* time law: rest-to-rest quintic s(t/T) = 10 (t/T)^3 - 15 (t/T)^4 + 6 (t/T)^5 along the ellipse, "
+             "starting at (x, y) = (5 cm, 0) and running once around counter-clockwise (`EllipseTrajectory`);",
+             f"* workspace limits for the parameter studies: stroke {p.l_min:g}..{p.l_max:g} m, universal-joint "
+             f"angle <= {p.joint_angle_max * deg:g} deg, Jacobian condition number <= {p.cond_max:g}.", "",
+             "Link models (both are used throughout): `paper` keeps only the elevation rate of each link, as eq (39) "
+             "does; `point_mass` is the same lumped mass with its full velocity (adds the azimuthal rotation of the "
+             "link). Actuator forces are tau = J^-T F (eq 56 corrected: F = J^T tau); tau > 0 pushes "
+             "(extends) the actuator, tau < 0 pulls. With the payload hanging below the base the gravity forces of "
+             "actuators 1, 3, 5 are tensions.", "",
+             "Platform inertia convention (`platform_inertia` = `paper` or `body`): the ellipse is a pure "
+             "translation, so the platform never rotates and the convention cannot matter; measured: the largest "
+             f"difference in any actuator force over the 17 cm/s ellipse is {num(study.inertia_difference)} N.", ""]
+    return lines
+
+
+def _durations(study: Study) -> list[str]:
+    t1 = {r: study.tables[(TABLE_1.name, r, "paper")] for r in READINGS}
+    t2 = {r: study.tables[(TABLE_2.name, r, "paper")] for r in READINGS}
+    ratio = t1["speed"].duration / t2["speed"].duration
+    fit1, fit2 = study.fits[TABLE_1.name], study.fits[TABLE_2.name]
+    ok = all(abs(t["speed"].duration / tab.duration - 1) <= 0.1 for t, tab in ((t1, TABLE_1), (t2, TABLE_2)))
+    lines = ["### Durations: why Tables 1 and 2 cannot both hold", "",
+             "On a fixed path traversed with a fixed time law in T seconds every actuator speed is "
+             "(path derivative) / T, so the peak actuator speed is proportional to 1/T: Vmax = 0.7 and 17 cm/s "
+             f"need durations in the ratio 17/0.7 = {0.17 / 0.007:.2f}, whatever the geometry. The printed 3 s and "
+             "0.5 s are in the ratio 6. We reproduce the **speed reading** (the duration follows from Vmax) for "
+             "every claim, and show the other two readings beside it.", ""]
+    lines += _table(
+        ["", "Table 1 (0.7 cm/s)", "Table 2 (17 cm/s)", "ratio"],
+        [["paper: printed duration", f"{TABLE_1.duration:g} s", f"{TABLE_2.duration:g} s",
+          f"{TABLE_1.duration / TABLE_2.duration:.3g}"],
+         ["ours, speed reading: duration for the peak speed", f"{t1['speed'].duration:.4g} s",
+          f"{t2['speed'].duration:.4g} s", f"{ratio:.4g}"],
+         ["ours, duration reading: peak actuator speed in the printed duration",
+          f"{100 * t1['duration'].peak_speed:.4g} cm/s", f"{100 * t2['duration'].peak_speed:.4g} cm/s",
+          f"{t1['duration'].peak_speed / t2['duration'].peak_speed:.3g}"],
+         ["paper's gravity column fitted as G0 cos(w t): period of one revolution",
+          f"{fit1.period:.4g} s", f"{fit2.period:.4g} s", f"{fit1.period / fit2.period:.4g}"],
+         ["ours, uniform reading (that period, constant rate): peak actuator speed",
+          f"{100 * t1['uniform'].peak_speed:.4g} cm/s", f"{100 * t2['uniform'].peak_speed:.4g} cm/s",
+          f"{t1['uniform'].peak_speed / t2['uniform'].peak_speed:.4g}"]])
+    lines += ["",
+              f"Verdict on the durations (3 s and 0.5 s): **{HOLDS if ok else FAILS}** - ours are "
+              f"{t1['speed'].duration:.4g} s and {t2['speed'].duration:.4g} s with the default geometry; no geometry "
+              "can give both printed durations with the printed speeds on one path.", "",
+              "What the published numbers themselves say (no model involved): both gravity columns follow "
+              f"G0 cos(w t) with G0 = {fit2.amplitude:g} N (rms residual {fit1.rms_residual:.2g} N and "
+              f"{fit2.rms_residual:.2g} N), as a force that varies with x = 5 cm cos(w t) would, and the inertial "
+              "columns are proportional to -cos(w t), as for an ellipse run at constant angular rate. Table 2 is one "
+              f"revolution in {fit2.period:.3g} s that starts at rest (inertial 0 at t = 0) but does not end at rest "
+              f"(inertial {TABLE_2.rows[-1][1]:g} N at t = 0.5 s); Table 1 shows the first 3 s of a revolution of "
+              f"about {fit1.period:.3g} s, which is why it does not return to its starting gravity force. The implied "
+              f"speed ratio {fit1.period / fit2.period:.3g} is close to, but not, 17/0.7 = {0.17 / 0.007:.3g}.", ""]
+    return lines
+
+
+def _reading_note(reading: str) -> str:
+    return {"speed": "speed reading (rest-to-rest, duration from Vmax; rows at the paper's 7 or 6 equally spaced "
+                     "fractions of the path)",
+            "duration": "duration reading (rest-to-rest in the printed 3 s / 0.5 s; rows at the paper's times)",
+            "uniform": "uniform reading (constant rate, fitted revolution period; rows at the paper's times)"}[reading]
+
+
+def _force_tables(study: Study) -> list[str]:
+    lines = ["### Actuator 1 beside the published tables", "",
+             "The paper does not say which actuator its tables show; we put actuator 1 beside them (the other five "
+             "follow below). Columns: inertial D phiddot, velocity products h, gravity G, total, all as actuator "
+             "forces [N]; link model `paper`.", ""]
+    for table in TABLES:
+        lines += [f"#### {table.name}: Vmax = {100 * table.speed:g} cm/s", ""]
+        for reading in READINGS:
+            run = study.tables[(table.name, reading, "paper")]
+            f = run.forces
+            lines += [f"{_reading_note(reading)}; T = {run.duration:.4g} s, peak actuator speed "
+                      f"{100 * run.peak_speed:.4g} cm/s:", ""]
+            rows = []
+            for k, pub in enumerate(table.rows):
+                rows.append([f"{pub[0]:g}", *(num(v) for v in pub[1:]), f"{run.times[k]:.4g}",
+                             num(f.inertial[k, 0]), num(f.velocity[k, 0]), num(f.gravity[k, 0]),
+                             num(f.total[k, 0])])
+            lines += _table(["paper t [s]", "inertial", "vel. prod.", "gravity", "total", "ours t [s]",
+                             "inertial", "vel. prod.", "gravity", "total"], rows)
+            lines += [""]
+    g_ours = study.tables[(TABLE_1.name, "speed", "paper")].forces.gravity[0, 0]
+    valid = [(z, g) for z, ok, g in study.sensitivity if ok]
+    closest = min(valid, key=lambda zg: abs(zg[1] - TABLE_1.rows[0][3]))
+    lines += ["**Where we disagree, and why.** The paper's actuator 1 carries a gravity force of "
+              f"{TABLE_1.rows[0][3]:g} N at t = 0 that averages to about zero over the revolution; ours is "
+              f"{num(g_ours)} N at t = 0 and stays near that value (the payload and the links hang from the "
+              "actuators: a static load that no time law removes). The shapes agree qualitatively: the gravity "
+              "force varies by some 10-20 N around the ellipse and the inertial force alternates in sign; the "
+              "durations and magnitudes do not.", "",
+              "**Sensitivity study (labelled; the defaults above are unchanged).** Which payload home height would "
+              "make the t = 0 gravity force of actuator 1 equal the paper's 20.96 N? Gravity force of actuator 1 at "
+              "(5 cm, 0, z_home):", ""]
+    lines += _table(["z_home [m]", "whole ellipse in workspace", "tau_G1 at t = 0 [N]"],
+                    [[f"{z:g}", "yes" if ok else "no", num(g)] for z, ok, g in study.sensitivity])
+    lines += ["", f"No z_home does: inside the workspace the closest is z_home = {closest[0]:g} m with "
+              f"{num(closest[1])} N; the magnitude never falls below "
+              f"{num(min(abs(g) for _, _, g in study.sensitivity))} N (raising the payload above the base only "
+              "flips the sign). The paper's small, zero-mean gravity column is not reachable by choosing z_home.", ""]
+    for lm in LINK_MODELS:
+        lines += ["<details>", f"<summary>All six actuators, link model <code>{lm}</code>, speed reading</summary>",
+                  ""]
+        for table in TABLES:
+            run = study.tables[(table.name, "speed", lm)]
+            f = run.forces
+            rows = [[f"{run.times[k]:.4g}", i + 1, num(f.inertial[k, i]), num(f.velocity[k, i]),
+                     num(f.gravity[k, i]), num(f.total[k, i])]
+                    for i in range(6) for k in range(run.times.size)]
+            lines += [f"{table.name} (Vmax = {100 * table.speed:g} cm/s, T = {run.duration:.4g} s):", ""]
+            lines += _table(["t [s]", "actuator", "inertial", "vel. prod.", "gravity", "total"], rows) + [""]
+        lines += ["</details>", ""]
+    return lines
+
+
+def _simplification(study: Study) -> list[str]:
+    slow, fast = SPEEDS
+    lines = ["## 2. The simplification claim (eq 57 vs eq 45)", "",
+             "Definitions, per actuator i over the whole path sampled at "
+             f"{study.samples} instants: peak share = max_t |term_i| / max_t |total_i|, RMS share = "
+             "rms_t(term_i) / rms_t(total_i); eq (57) error = max_t |tau_i(45) - tau_i(57)| / max_t |tau_i(45)|. "
+             "Tables give the largest value over the six actuators. The paper's figures are computed the same way "
+             "(peak ratio) from its own printed rows.", ""]
+    header = ["Vmax", "reading", "link model", "velocity share (peak)", "velocity share (RMS)",
+              "inertial share (peak)", "inertial share (RMS)", "eq (57) error"]
+    rows = []
+    for table in TABLES:
+        ps = published_shares(table)
+        rows.append([f"{100 * table.speed:g} cm/s", "paper's table", "-", pct(ps.velocity), "-",
+                     pct(ps.inertial), "-", pct(ps.velocity)])
+        for reading in READINGS:
+            for lm in LINK_MODELS:
+                s = study.share[(table.speed, reading, lm)]
+                rows.append([f"{100 * table.speed:g} cm/s", reading, lm, pct(np.max(s.peak_velocity)),
+                             pct(np.max(s.rms_velocity)), pct(np.max(s.peak_inertial)),
+                             pct(np.max(s.rms_inertial)), pct(np.max(s.simplified_error))])
+    lines += _table(header, rows) + [""]
+    lines += ["Verdicts (speed reading, both link models):", ""]
+    vrows = []
+    for lm in LINK_MODELS:
+        v = [_max_share(study, sp, lm, "peak_velocity") for sp in SPEEDS]
+        i = [_max_share(study, sp, lm, "peak_inertial") for sp in SPEEDS]
+        e = [_max_share(study, sp, lm, "simplified_error") for sp in SPEEDS]
+        vrows += [[f"velocity products about {pct(CLAIMED_VELOCITY_SHARE)} at both speeds", lm,
+                   f"{pct(v[0])} / {pct(v[1])}", velocity_verdict(*v)],
+                  [f"inertial share from about {pct(CLAIMED_INERTIAL_SHARES[0])} to about "
+                   f"{pct(CLAIMED_INERTIAL_SHARES[1])}", lm, f"{pct(i[0])} / {pct(i[1])}", inertial_verdict(*i)],
+                  ["eq (57) error about 1 % at most", lm, f"{pct(e[0])} / {pct(e[1])}", error_verdict(*e)]]
+    lines += _table(["claim", "link model", f"ours at {100 * slow:g} / {100 * fast:g} cm/s", "verdict"], vrows)
+    ratio = (fast / slow) ** 2
+    lines += ["", "Why: the inertial and velocity-product forces at a given point of the path scale exactly as "
+              f"1/T^2, i.e. by (17/0.7)^2 = {ratio:.4g} between the two speeds, while gravity does not change. "
+              "The shares therefore depend mostly on how much static (gravity) load the actuators carry, which is "
+              "where our model and the paper's tables differ most (section 1). The paper's own Table 1 has a "
+              f"velocity share of {pct(published_shares(TABLE_1).velocity)}, not about 1 %. Where the paper's link "
+              "model drops the azimuthal rotation of the links, its velocity products are larger than the full "
+              "point mass's (the d1 q part of a link's centre of mass moves rigidly with the payload under a pure "
+              "translation and has no velocity products at all), so the simplification of eq (57) is safer with "
+              "the fuller link model. The error of eq (57) equals the velocity-product term exactly.", ""]
+    lines += ["<details>", "<summary>Per-actuator shares (speed reading)</summary>", ""]
+    prow = []
+    for sp in SPEEDS:
+        for lm in LINK_MODELS:
+            s = study.share[(sp, "speed", lm)]
+            for i in range(6):
+                prow.append([f"{100 * sp:g} cm/s", lm, i + 1, num(s.peak_total[i]), pct(s.peak_velocity[i]),
+                             pct(s.rms_velocity[i]), pct(s.peak_inertial[i]), pct(s.rms_inertial[i])])
+    lines += _table(["Vmax", "link model", "actuator", "peak total [N]", "velocity (peak)", "velocity (RMS)",
+                     "inertial (peak)", "inertial (RMS)"], prow)
+    lines += ["", "</details>", ""]
+    return lines
+
+
+def _sweeps(study: Study) -> list[str]:
+    lines = ["## 3. The parameter studies (Figs 8-11)", "",
+             f"The ellipse of eq (55) at Vmax = {100 * SWEEP_SPEED:g} cm/s (the duration is recomputed for every "
+             "parameter value, since the geometry changes the Jacobian), every other parameter as in eq (58) and the "
+             "defaults above. Plotted: the peak over the path of |tau_i| for each link pair, solid = `paper` link "
+             "model, dashed = `point_mass`. Values whose ellipse leaves the workspace are flagged and skipped. "
+             "Note on Fig 9: l_ci = d0 + d1 l_i with d1 = m1/(2m) (eq 40), so a larger m1 moves the centroid "
+             "AWAY from the base; the paper's claim (\"closer to the base reduces the forces\") means the forces "
+             "should grow with m1. Note on Fig 8: at fixed m1 a larger m also lowers d1, i.e. it moves the centroid "
+             "toward the base.", ""]
+    for result in study.sweeps:
+        spec = result.spec
+        verdict, trends, changes = guideline_verdict(result)
+        x = result.values * spec.scale
+        lines += [f"### Fig {spec.figure}: {spec.field}", "",
+                  f"![Fig {spec.figure}](paper/fig{spec.figure}_{spec.field}.png)", "",
+                  f"Range: {spec.label} from {x[0]:g} to {x[-1]:g} ({x.size} values); paper's guideline: "
+                  f"{spec.claim}.", ""]
+        flagged = [f"{xv:g} ({why})" for xv, ok, why in zip(x, result.valid, result.reasons) if not ok]
+        lines += [f"Outside the workspace (skipped): {'; '.join(flagged) if flagged else 'none'}.", ""]
+        f_max = study.params.f_max
+        over = [f"{xv:g}" for xv, ok, pk in zip(x, result.valid, result.peaks["point_mass"])
+                if ok and np.max(pk) > f_max]
+        lines += ["Largest condition number of J along the ellipse, per value: "
+                  + ", ".join(f"{xv:g}: {c:.3g}" for xv, c in zip(x, result.cond)) + ". "
+                  f"Values whose peak force exceeds the actuator limit f_max = {f_max:g} N (kept, not skipped): "
+                  f"{', '.join(over) if over else 'none'}. Largest difference between the link models' peak forces: "
+                  f"{pct(np.nanmax(np.abs(result.peaks['point_mass'] / result.peaks['paper'] - 1)))}.", ""]
+        rows = []
+        names = {1: "increasing", -1: "decreasing", 0: "not monotonic"}
+        for lm in LINK_MODELS:
+            for i in range(6):
+                ok = result.valid
+                rows.append([lm, i + 1, num(result.peaks[lm][ok][0, i]), num(result.peaks[lm][ok][-1, i]),
+                             pct(changes[lm][i]), names[int(trends[lm][i])]])
+        lines += _table(["link model", "actuator", f"peak at {x[result.valid][0]:g} [N]",
+                         f"peak at {x[result.valid][-1]:g} [N]", "change", "trend"], rows)
+        lines += ["", f"Verdict: **{verdict}**.", ""]
+    return lines
+
+
+def _summary(study: Study) -> list[str]:
+    rows = []
+    t1 = study.tables[(TABLE_1.name, "speed", "paper")]
+    t2 = study.tables[(TABLE_2.name, "speed", "paper")]
+    dur_ok = abs(t1.duration / 3.0 - 1) <= 0.1 and abs(t2.duration / 0.5 - 1) <= 0.1
+    rows.append(["durations 3 s (0.7 cm/s) and 0.5 s (17 cm/s)", "3 s / 0.5 s",
+                 f"{t1.duration:.4g} s / {t2.duration:.4g} s", HOLDS if dur_ok else FAILS])
+    rows.append(["actuator-1 gravity force at t = 0", f"{TABLE_1.rows[0][3]:g} N",
+                 f"{num(t1.forces.gravity[0, 0])} N", FAILS])
+    for lm in LINK_MODELS:
+        v = [_max_share(study, sp, lm, "peak_velocity") for sp in SPEEDS]
+        i = [_max_share(study, sp, lm, "peak_inertial") for sp in SPEEDS]
+        e = [_max_share(study, sp, lm, "simplified_error") for sp in SPEEDS]
+        v1 = [study.share[(sp, "speed", lm)].peak_velocity[0] for sp in SPEEDS]
+        i1 = [study.share[(sp, "speed", lm)].peak_inertial[0] for sp in SPEEDS]
+        rows.append([f"velocity-product share about 1 % at both speeds ({lm})", "about 1 %",
+                     f"{pct(v[0])} / {pct(v[1])} (actuator 1: {pct(v1[0])} / {pct(v1[1])})",
+                     velocity_verdict(*v)])
+        rows.append([f"inertial share 1 % -> 100 % ({lm})", "1 % -> 100 %",
+                     f"{pct(i[0])} -> {pct(i[1])} (actuator 1: {pct(i1[0])} -> {pct(i1[1])})",
+                     inertial_verdict(*i)])
+        rows.append([f"eq (57) error about 1 % at most ({lm})", "about 1 %", f"{pct(e[0])} / {pct(e[1])}",
+                     error_verdict(*e)])
+    for result in study.sweeps:
+        verdict, trends, changes = guideline_verdict(result)
+        want = result.spec.expected
+        mono = {lm: int(np.sum(trends[lm] == want)) for lm in LINK_MODELS}
+        rows.append([f"Fig {result.spec.figure}: {result.spec.claim}", "-",
+                     "; ".join(f"{lm}: {mono[lm]}/6 monotonic, change {pct(np.min(changes[lm]))} .. "
+                               f"{pct(np.max(changes[lm]))}" for lm in LINK_MODELS), verdict])
+    return ["## Summary of verdicts", ""] + _table(["claim", "paper", "ours", "verdict"], rows) + [
+        "", "Shares are the largest over the six actuators, speed reading, at 0.7 / 17 cm/s; verdict rules:", ""] + [
+        f"* {r}" for r in VERDICT_RULES] + [""]
+
+
+def render(study: Study) -> str:
+    """The whole report as markdown text."""
+    mode = "quick (reduced sweeps, coarse sampling)" if study.quick else "full"
+    lines = ["# Nguyen & Pooran (1989), section 4, reproduced with ckcm_ros.model", "",
+             "Generated by `ckcm-paper --out DIR" + (" --quick" if study.quick else "") + "` "
+             f"({mode}; {study.samples} samples per path); do not edit by hand, regenerate. "
+             "The published numbers are copied from the paper's text; the paper's figures are not available, so "
+             "Figs 8-11 are compared with the guidelines the paper draws from them.", ""]
+    lines += _summary(study)
+    lines += _assumptions(study)
+    lines += ["## 1. Tables 1 and 2", "", "![actuator 1 along the ellipse](paper/tables_actuator1.png)", "",
+              "Actuator 1 along the path (speed reading): lines are ours (solid `paper`, dashed `point_mass` link "
+              "model), circles the published rows; time is normalised by each path's own duration.", ""]
+    lines += _durations(study)
+    lines += _force_tables(study)
+    lines += _simplification(study)
+    lines += _sweeps(study)
+    lines += ["## 4. What the paper's link simplification costs", ""]
+    lines += _link_model_cost(study)
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def _link_model_cost(study: Study) -> list[str]:
+    rows = []
+    for table in TABLES:
+        a = study.share[(table.speed, "speed", "paper")].peak_total
+        b = study.share[(table.speed, "speed", "point_mass")].peak_total
+        da = study.dense[(table.speed, "speed", "paper")].forces
+        db = study.dense[(table.speed, "speed", "point_mass")].forces
+        rows.append([f"{100 * table.speed:g} cm/s", num(np.max(np.abs(db.total - da.total))),
+                     pct(np.max(np.abs(b / a - 1))), num(np.max(np.abs(da.velocity))),
+                     num(np.max(np.abs(db.velocity))), num(np.max(np.abs(da.inertial))),
+                     num(np.max(np.abs(db.inertial)))])
+    sweep_diff = max(float(np.nanmax(np.abs(r.peaks["point_mass"] / r.peaks["paper"] - 1))) for r in study.sweeps)
+    lines = _table(["Vmax", "max |tau(point_mass) - tau(paper)| [N]", "largest change of a peak force",
+                    "max |velocity| paper [N]", "max |velocity| point_mass [N]", "max |inertial| paper [N]",
+                    "max |inertial| point_mass [N]"], rows)
+    lines += ["", "Gravity is identical in both link models (same centres of mass). Dropping the azimuthal link "
+              "rotation (the paper's eq 39) underestimates the inertial forces and overestimates the velocity "
+              "products; at these speeds the peak forces, dominated by gravity, change little. Over all the "
+              f"parameter studies the largest relative difference between the two link models' peak forces is "
+              f"{pct(sweep_diff)}.", ""]
+    return lines
