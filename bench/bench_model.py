@@ -12,7 +12,7 @@ Measures, on this machine and in the same run:
 
 Every figure is the median of several repeats after a warm-up, timed with ``time.perf_counter``.
 
-    python bench/bench_model.py [--quick] [--json OUT]
+    python bench/bench_model.py [--quick] [--json OUT] [--markdown OUT]
 """
 from __future__ import annotations
 
@@ -135,16 +135,47 @@ def report(r: dict) -> str:
     return "\n".join(lines)
 
 
+def markdown(r: dict, command: str) -> str:
+    """The figures as the markdown table of docs/model_bench.md."""
+    ok = lambda key: "met" if r["targets_met"][key] else "**missed**"  # noqa: E731
+    f = r["fk"]
+    rows = ["| figure | measured | ratio to 6x6 `numpy.linalg.solve` | target |", "|---|---|---|---|"]
+    for name, v in r["inverse_dynamics"].items():
+        rows.append(f"| inverse dynamics, single pose, `{name}` | {v['single_us']:.1f} us/call | "
+                    f"{v['single_ratio_to_solve6']:.1f} x slower | <= 50 us: {ok('inverse_dynamics_single_us<=50')} |")
+    for name, v in r["inverse_dynamics"].items():
+        rows.append(f"| inverse dynamics, batched N = {r['n_batch']:,}, `{name}` | {v['batch_poses_per_s']:,.0f} poses/s | "
+                    f"{v['batch_ratio_to_solve6']:.3f} x the solve rate | >= 200,000/s: "
+                    f"{ok('inverse_dynamics_batch>=200k/s')} |")
+    rows += [f"| FK Newton iterations from a neighbouring pose (max / median) | {f['iterations_max']} / "
+             f"{f['iterations_median']:.0f}, residual <= {f['residual_max_m']:.1e} m | - | <= 5 to 1e-12 m: "
+             f"{ok('fk_iterations<=5')} |",
+             f"| FK single solve | {f['single_us']:.1f} us | {f['single_ratio_to_solve6']:.1f} x slower | - |",
+             f"| FK batched N = {r['n_batch']:,} | {f['batch_solves_per_s']:,.0f} solves/s | "
+             f"{f['batch_ratio_to_solve6']:.3f} x the solve rate | >= 50,000/s: {ok('fk_batch>=50k/s')} |",
+             f"| yardstick: 6x6 `numpy.linalg.solve` | {r['solve6_single_us']:.2f} us/call, "
+             f"{r['solve6_batch_per_s']:,.0f} solves/s batched | 1 | - |"]
+    return (f"Command: `{command}`\n\n"
+            f"Machine: {r['machine']}, Python {r['python']}, numpy {r['numpy']}; median of {r['repeats']} repeats "
+            f"after a warm-up; \"neighbouring pose\" = guess within +-{f['neighbour_offset'][0]} m and "
+            f"+-{f['neighbour_offset'][3]} rad of the solution.\n\n" + "\n".join(rows) + "\n")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats (a few seconds)")
     ap.add_argument("--json", metavar="OUT", help="also write the figures as JSON to OUT")
+    ap.add_argument("--markdown", metavar="OUT", help="also write the figures as a markdown table to OUT")
     args = ap.parse_args(argv)
     r = run(args.quick)
     print(report(r))
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(r, fh, indent=2)
+    if args.markdown:
+        command = "python bench/bench_model.py " + " ".join(sys.argv[1:] if argv is None else argv)
+        with open(args.markdown, "w", encoding="utf-8") as fh:
+            fh.write(markdown(r, command.strip()))
     return 0
 
 
