@@ -1,0 +1,264 @@
+"""player: republish a rosbag2 MCAP bag with its original timing and QoS (the options of ``ros2 bag play``).
+
+    player BAG [--rate R] [--loop] [--topics T ...] [--remap FROM:=TO ...] [--clock [HZ]]
+               [--start-offset S] [--delay S] [--wait-for-subscribers N] [--playback-duration S]
+
+Messages are published in log-time order (the receive time the recorder stored) at
+``start + (t - t_first - offset) / rate``; the CDR bytes go out unchanged through serialized
+publishers whose QoS is the one the original publishers offered (``offered_qos_profiles``), or
+rosbag2's default (reliable, volatile, keep-last 10) when the recorded offers disagree. ``--clock``
+publishes ``rosgraph_msgs/Clock`` with the bag time at HZ (default 40, like rosbag2) on ``/clock``
+(remappable). A reader thread decodes chunks ahead so chunk boundaries do not delay publishing.
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from . import msgdefs
+from .metadata import BagError, TopicInfo, qos_from_dict
+from .reader import BagReader
+
+PREFETCH = 20000
+SPIN_NS = 300_000       # finish the last 0.3 ms of each wait by polling the clock
+
+
+def publisher_qos(info: TopicInfo):
+    """QoS for republishing a topic: the recorded offer if all publishers agreed on the policies that
+    matter for compatibility (reliability, durability, deadline, liveliness), else rosbag2's default."""
+    from rclpy.qos import HistoryPolicy, QoSProfile
+
+    keys = ("reliability", "durability", "deadline", "liveliness", "liveliness_lease_duration")
+    offers = info.offered_qos_profiles
+    if offers and all(all(o[k] == offers[0][k] for k in keys) for o in offers):
+        qos = qos_from_dict(offers[0], depth=max(int(offers[0].get("depth") or 0), 100))
+        qos.history = HistoryPolicy.KEEP_LAST
+        return qos
+    return QoSProfile(depth=100)
+
+
+def parse_remaps(items: list[str]) -> dict[str, str]:
+    out = {}
+    for item in items:
+        if ":=" not in item:
+            raise BagError(f"bad --remap {item!r} (expected FROM:=TO)")
+        src, dst = item.split(":=", 1)
+        out[src] = dst
+    return out
+
+
+class _Prefetch:
+    """Reads messages ahead in a thread; ``get()`` returns the next one or None at the end."""
+
+    def __init__(self, reader: BagReader, topics: list[str], start: int | None, stop: int | None) -> None:
+        self._buf: collections.deque = collections.deque()
+        self._space = threading.Semaphore(PREFETCH)
+        self._ready = threading.Semaphore(0)
+        self._cancel = False
+        self._primed = threading.Event()
+        self.error: BagError | None = None
+        self._thread = threading.Thread(target=self._run, args=(reader, topics, start, stop), daemon=True)
+        self._thread.start()
+
+    def _run(self, reader, topics, start, stop) -> None:
+        try:
+            for m in reader.messages(topics, start=start, stop=stop):
+                self._space.acquire()
+                if self._cancel:
+                    return
+                self._buf.append(m)
+                self._ready.release()
+                if len(self._buf) >= PREFETCH // 2:
+                    self._primed.set()
+        except BagError as exc:
+            self.error = exc
+        self._buf.append(None)
+        self._ready.release()
+        self._primed.set()
+
+    def wait_primed(self) -> None:
+        """Block until the buffer is half full (or the bag ends): playback then never waits on reading."""
+        self._primed.wait()
+
+    def get(self):
+        self._ready.acquire()
+        m = self._buf.popleft()
+        self._space.release()
+        return m
+
+    def cancel(self) -> None:
+        self._cancel = True
+        self._space.release()
+
+
+class Player:
+    """Publishes the messages of a bag on a node; ``play()`` returns the per-message lateness [ns]."""
+
+    def __init__(self, node, bag: BagReader, topics: list[str] | None, remap: dict[str, str],
+                 clock_hz: float | None) -> None:
+        from rosgraph_msgs.msg import Clock
+        from rclpy.qos import QoSProfile
+
+        self.node, self.bag = node, bag
+        names = list(bag.topics) if not topics else [t for t in topics if t in bag.topics]
+        if topics:
+            missing = [t for t in topics if t not in bag.topics]
+            if missing:
+                node.get_logger().warning(f"not in the bag: {', '.join(missing)}")
+        self.pubs = {}
+        for name in names:
+            info = bag.topics[name]
+            if info.serialization_format != "cdr":
+                raise BagError(f"{bag.path}: topic {name} uses serialization {info.serialization_format!r} (cdr only)")
+            try:
+                cls = msgdefs.message_class(info.type)
+            except msgdefs.UnknownMessageType:
+                raise BagError(f"{bag.path}: topic {name} has message type {info.type!r} that is not "
+                               "installed here (leave it out with --topics)") from None
+            self.pubs[name] = node.create_publisher(cls, remap.get(name, name), publisher_qos(info))
+        self.clock_pub = None
+        if clock_hz:
+            self.clock_pub = node.create_publisher(Clock, remap.get("/clock", "/clock"), QoSProfile(depth=10))
+            self.clock_period = int(1e9 / clock_hz)
+            self._clock_msg = Clock()
+        self.stopped = threading.Event()
+
+    def wait_for_subscribers(self, n: int, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while any(p.get_subscription_count() < n for p in self.pubs.values()):
+            if time.monotonic() > deadline or self.stopped.is_set():
+                return False
+            time.sleep(0.02)
+        return True
+
+    def _publish_clock(self, bag_ns: int) -> None:
+        self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(bag_ns, 1_000_000_000)
+        self.clock_pub.publish(self._clock_msg)
+
+    def _wait_until(self, target: int, first: int, t0: int, rate: float, state: dict) -> None:
+        """Sleep until perf-counter time ``target`` [ns], publishing /clock meanwhile."""
+        while not self.stopped.is_set():
+            now = time.perf_counter_ns()
+            if self.clock_pub is not None and now - state["clock"] >= self.clock_period:
+                self._publish_clock(first + int((now - t0) * rate))
+                state["clock"] = now
+            left = target - now
+            if left <= 0:
+                return
+            if left > SPIN_NS:
+                step = left - SPIN_NS
+                if self.clock_pub is not None:
+                    step = min(step, self.clock_period)
+                time.sleep(step / 1e9)
+
+    def play_once(self, rate: float, start_offset: float, duration: float | None) -> list[int]:
+        """One pass over the bag; returns the lateness of every publish [ns]."""
+        first = self.bag.metadata.starting_time + int(start_offset * 1e9)
+        stop = first + int(duration * 1e9) if duration else None
+        pre = _Prefetch(self.bag, list(self.pubs), first, stop)
+        pre.wait_primed()
+        late: list[int] = []
+        t0 = time.perf_counter_ns()
+        state = {"clock": t0 - 10**12}
+        try:
+            while not self.stopped.is_set():
+                m = pre.get()
+                if m is None:
+                    break
+                target = t0 + int((m.log_time - first) / rate)
+                self._wait_until(target, first, t0, rate, state)
+                if self.stopped.is_set():
+                    break
+                self.pubs[m.topic].publish(m.data)
+                late.append(time.perf_counter_ns() - target)
+        finally:
+            pre.cancel()
+        if pre.error is not None:
+            raise pre.error
+        return late
+
+    def finish(self, timeout: float = 2.0) -> None:
+        """Let reliable subscribers acknowledge the last messages."""
+        from rclpy.duration import Duration
+
+        for p in self.pubs.values():
+            try:
+                p.wait_for_all_acked(Duration(seconds=timeout))
+            except Exception:  # best effort publishers have nothing to acknowledge
+                pass
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="player", description="Republish a rosbag2 MCAP bag "
+                                 "(the options of `ros2 bag play`).")
+    ap.add_argument("bag", type=Path, help="bag directory (metadata.yaml + .mcap) or one .mcap file")
+    ap.add_argument("-r", "--rate", type=float, default=1.0, help="playback speed factor")
+    ap.add_argument("-l", "--loop", action="store_true", help="play again and again")
+    ap.add_argument("--topics", nargs="+", default=None, help="only these topics")
+    ap.add_argument("-m", "--remap", nargs="+", default=[], help="FROM:=TO topic renames")
+    ap.add_argument("--clock", nargs="?", type=float, const=40.0, default=None, metavar="HZ",
+                    help="publish /clock with the bag time at HZ (default 40)")
+    ap.add_argument("--start-offset", type=float, default=0.0, help="skip the first S seconds of the bag")
+    ap.add_argument("--playback-duration", type=float, default=None, help="play only S seconds of the bag")
+    ap.add_argument("-d", "--delay", type=float, default=0.0, help="wait S seconds before playing")
+    ap.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
+                    help="before playing, wait (up to 30 s) until every topic has N subscribers")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser().parse_args(rclpy.utilities.remove_ros_args(["player", *argv])[1:])
+    if args.rate <= 0:
+        print("player: error: --rate must be positive", file=sys.stderr)
+        return 2
+    try:
+        remap = parse_remaps(args.remap)
+        bag = BagReader(args.bag)
+    except BagError as exc:
+        print(f"player: error: {exc}", file=sys.stderr)
+        return 2
+    sys.setswitchinterval(0.0005)     # the reader thread must not hold the GIL for long
+    rclpy.init(args=["player", *argv], signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("player", start_parameter_services=False)
+    code = 0
+    try:
+        player = Player(node, bag, args.topics, remap, args.clock)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: player.stopped.set())
+        if args.wait_for_subscribers and not player.wait_for_subscribers(args.wait_for_subscribers, 30.0):
+            node.get_logger().warning("not every topic has its subscribers; playing anyway")
+        if args.delay > 0:
+            player.stopped.wait(args.delay)
+        late: list[int] = []
+        while not player.stopped.is_set():
+            late += player.play_once(args.rate, args.start_offset, args.playback_duration)
+            if not args.loop:
+                break
+        player.finish()
+        if late:
+            late.sort()
+            p = lambda q: late[min(int(q * len(late)), len(late) - 1)] / 1e6  # noqa: E731
+            print(f"player: published {len(late)} messages; lateness p50 {p(0.5):.3f} ms, "
+                  f"p99 {p(0.99):.3f} ms, max {late[-1] / 1e6:.3f} ms", flush=True)
+        else:
+            print("player: nothing to publish", flush=True)
+    except BagError as exc:
+        print(f"player: error: {exc}", file=sys.stderr)
+        code = 2
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,314 @@
+"""recorder: record ROS 2 topics into a rosbag2 MCAP bag, with the command line of ``ros2 bag record``.
+
+    recorder -o DIR -a                     # every topic (under the node namespace, if one is given)
+    recorder -o DIR /left/setpoint ...     # named topics (relative names resolve in the node namespace)
+    recorder -o DIR -e '/left/.*' [-x REGEX] [--max-bag-size BYTES] [--max-bag-duration S]
+             [--compression-format none|lz4|zstd] [--polling-interval MS] [--include-hidden-topics]
+    recorder --reindex DIR                 # recover a bag whose recorder was killed (writes metadata.yaml)
+
+How nothing gets lost: every topic has a serialized (raw) subscription whose callback only puts
+``(topic, CDR bytes, receive time, source time, sequence number)`` on an unbounded queue; a writer
+thread drains the queue into :class:`~ckcm_ros.bag.mcap_writer.BagWriter`. The subscription requests
+the QoS its publishers offer (reliable if all are, transient-local if all are, as rosbag2 does) with a
+deep history, so DDS never discards a sample while the executor catches up. Possible losses are
+counted, not hidden: DDS "message lost" events and gaps in a single publisher's sequence numbers are
+reported per topic at the end (and stored in ``metadata.yaml`` ``custom_data``).
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import queue
+import re
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .mcap_writer import BagWriter, available_compressions
+from .metadata import BagError, qos_to_dict
+from . import msgdefs
+
+DEFAULT_DEPTH = 2000
+
+
+@dataclass
+class TopicStats:
+    name: str
+    msgtype: str
+    received: int = 0
+    lost_events: int = 0
+    seq_gaps: int = 0
+    last_seq: int | None = None
+    seq_checked: bool = True     # sequence check valid while a single publisher is seen
+
+
+@dataclass
+class Selection:
+    """Which topics to record (``ros2 bag record`` semantics)."""
+
+    all: bool = False
+    names: list[str] = field(default_factory=list)
+    regex: re.Pattern | None = None
+    exclude: re.Pattern | None = None
+    include_hidden: bool = False
+    namespace: str = "/"
+
+    def matches(self, topic: str) -> bool:
+        if self.exclude is not None and self.exclude.search(topic):
+            return False
+        if topic in self.names:
+            return True
+        if not self.include_hidden and any(part.startswith("_") for part in topic.split("/")):
+            return False
+        if self.regex is not None and self.regex.search(topic):
+            return True
+        if self.all:
+            ns = self.namespace.rstrip("/")
+            return not ns or topic.startswith(ns + "/")
+        return False
+
+
+def _writer_loop(q: "queue.SimpleQueue", writer: BagWriter, stats: list[TopicStats], status: dict) -> None:
+    """Drain the queue into the bag until the ``None`` sentinel; topic registrations come through the
+    same queue so they always precede the topic's first message."""
+    n = 0
+    while True:
+        try:
+            item = q.get(timeout=0.05)
+        except queue.Empty:
+            writer.tick()
+            continue
+        if item is None:
+            break
+        if item[0] == -1:                                  # ("add", ...)
+            _, name, msgtype, offered = item
+            writer.add_topic(name, msgtype, offered)
+            continue
+        tid, data, rx, tx, seq = item
+        writer.write(tid, data, rx, tx)
+        st = stats[tid]
+        st.received += 1
+        if st.seq_checked and seq:
+            if st.last_seq is not None:
+                if seq <= st.last_seq:      # a second publisher or a restart: stop judging gaps
+                    st.seq_checked = False
+                elif seq > st.last_seq + 1:
+                    st.seq_gaps += seq - st.last_seq - 1
+            st.last_seq = seq
+        n += 1
+        if n & 255 == 0:
+            writer.tick()
+            status["backlog"] = max(status.get("backlog", 0), q.qsize())
+
+
+class Recorder:
+    """The recording node: discovery timer, raw subscriptions, queue; the writer runs in a thread."""
+
+    def __init__(self, node, writer: BagWriter, selection: Selection, depth: int, poll_s: float,
+                 discovery: bool = True) -> None:
+        self.node = node
+        self.writer = writer
+        self.selection = selection
+        self.depth = depth
+        self.queue: queue.SimpleQueue = queue.SimpleQueue()
+        self.stats: list[TopicStats] = []
+        self.status: dict = {}
+        self._known: dict[str, int] = {}
+        self._skipped: set[str] = set()
+        self._subs = []
+        self._thread = threading.Thread(target=_writer_loop, args=(self.queue, writer, self.stats, self.status),
+                                        name="bag-writer", daemon=True)
+        self._thread.start()
+        self.discover()
+        self._timer = node.create_timer(poll_s, self.discover) if discovery else None
+
+    def discover(self) -> None:
+        """Subscribe to every selected topic that has publishers and is not recorded yet."""
+        for name, types in self.node.get_topic_names_and_types():
+            if name in self._known or name in self._skipped or not self.selection.matches(name):
+                continue
+            publishers = self.node.get_publishers_info_by_topic(name)
+            if not publishers:
+                continue
+            msgtype = types[0]
+            if len(types) > 1:
+                self.node.get_logger().warning(f"topic {name} has several types {types}; recording {msgtype}")
+            try:
+                cls = msgdefs.message_class(msgtype)
+            except msgdefs.UnknownMessageType:
+                self.node.get_logger().warning(f"not recording {name}: message type {msgtype} is not installed")
+                self._skipped.add(name)
+                continue
+            self._subscribe(name, msgtype, cls, publishers)
+
+    def _subscribe(self, name: str, msgtype: str, cls, publishers) -> None:
+        from rclpy.event_handler import SubscriptionEventCallbacks
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        offered = [p.qos_profile for p in publishers]
+        reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+        latched = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.depth,
+                         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+        tid = len(self.stats)
+        st = TopicStats(name, msgtype)
+        self.stats.append(st)
+        self._known[name] = tid
+        self.queue.put((-1, name, msgtype, [qos_to_dict(q) for q in offered]))
+        put = self.queue.put
+
+        def on_message(data: bytes, info: dict, _tid=tid, _put=put) -> None:
+            _put((_tid, data, info["received_timestamp"] or time.time_ns(),
+                  info["source_timestamp"], info["publication_sequence_number"]))
+
+        def on_lost(event, _st=st) -> None:
+            _st.lost_events += int(getattr(event, "total_count_change", 1) or 1)
+
+        events = SubscriptionEventCallbacks(message_lost=on_lost)
+        try:
+            sub = self.node.create_subscription(cls, name, on_message, qos, raw=True, event_callbacks=events)
+        except Exception:  # rmw without the message-lost event: subscribe without it
+            sub = self.node.create_subscription(cls, name, on_message, qos, raw=True)
+        self._subs.append(sub)
+        self.node.get_logger().info(f"recording {name} [{msgtype}] "
+                                    f"({'reliable' if reliable else 'best effort'}, "
+                                    f"{'transient local' if latched else 'volatile'})")
+
+    def stop(self) -> None:
+        """Stop subscribing, write everything queued and close the bag."""
+        if self._timer is not None:
+            self._timer.cancel()
+        for sub in self._subs:
+            self.node.destroy_subscription(sub)
+        self._subs.clear()
+        self.queue.put(None)
+        self._thread.join()
+        drops = {s.name: {"lost_events": s.lost_events, "sequence_gaps": s.seq_gaps}
+                 for s in self.stats if s.lost_events or s.seq_gaps}
+        self.writer.metadata.custom_data["ckcm_ros.recorder.drops"] = str(sum(
+            d["lost_events"] + d["sequence_gaps"] for d in drops.values()))
+        self.writer.close()
+        self.drops = drops
+
+
+def _default_name() -> str:
+    return datetime.datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="recorder", description="Record ROS 2 topics to a rosbag2 MCAP bag "
+                                 "(the options of `ros2 bag record`).")
+    ap.add_argument("topics", nargs="*", help="topics to record")
+    ap.add_argument("-o", "--output", type=Path, help="bag directory to create (must not exist)")
+    ap.add_argument("-a", "--all", action="store_true", help="record every topic (of the node namespace)")
+    ap.add_argument("-e", "--regex", help="record topics matching this regular expression")
+    ap.add_argument("-x", "--exclude", "--exclude-regex", dest="exclude", help="do not record topics matching")
+    ap.add_argument("--topics", dest="topic_list", nargs="+", default=[], help="topics to record")
+    ap.add_argument("-s", "--storage", default="mcap", choices=["mcap"], help="storage plugin (only mcap)")
+    ap.add_argument("-b", "--max-bag-size", type=int, default=0, help="split files at this size [bytes], 0 = off")
+    ap.add_argument("-d", "--max-bag-duration", type=float, default=0.0, help="split files after S seconds")
+    ap.add_argument("--compression-format", default="none", choices=["none", "lz4", "zstd", ""],
+                    help="MCAP chunk compression (available here: %s)" % ", ".join(available_compressions()))
+    ap.add_argument("--chunk-size", type=int, default=768 * 1024, help="MCAP chunk size [bytes]")
+    ap.add_argument("--flush-interval", type=float, default=1.0,
+                    help="close a chunk at least this often [s] (bounds the loss on a crash)")
+    ap.add_argument("-p", "--polling-interval", type=float, default=100.0, help="topic discovery period [ms]")
+    ap.add_argument("--no-discovery", action="store_true", help="only subscribe to topics present at start")
+    ap.add_argument("--include-hidden-topics", action="store_true", help="also record hidden topics (_name)")
+    ap.add_argument("--qos-depth", type=int, default=DEFAULT_DEPTH, help="subscription history depth")
+    ap.add_argument("--reindex", type=Path, metavar="DIR",
+                    help="recover DIR after a crash: rewrite unfinished .mcap files, write metadata.yaml")
+    return ap
+
+
+def _reindex(path: Path) -> int:
+    from .reader import reindex
+
+    try:
+        md = reindex(path)
+    except BagError as exc:
+        print(f"recorder: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"recorder: reindexed {path}: {md.message_count} messages on {len(md.topics)} topics "
+          f"in {len(md.files)} file(s)")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    argv = sys.argv[1:] if argv is None else argv
+    ros_args = rclpy.utilities.remove_ros_args(["recorder", *argv])[1:]
+    args = build_parser().parse_args(ros_args)
+    if args.reindex is not None:
+        return _reindex(args.reindex)
+    names = list(args.topics) + list(args.topic_list)
+    if not (args.all or args.regex or names):
+        print("recorder: error: nothing to record: give topics, -a or -e REGEX", file=sys.stderr)
+        return 2
+    try:
+        regex = re.compile(args.regex) if args.regex else None
+        exclude = re.compile(args.exclude) if args.exclude else None
+    except re.error as exc:
+        print(f"recorder: error: bad regular expression ({exc})", file=sys.stderr)
+        return 2
+    out = args.output or Path(_default_name())
+    try:
+        writer = BagWriter(out, compression=args.compression_format or "none", chunk_size=args.chunk_size,
+                           max_bag_size=args.max_bag_size, max_bag_duration=args.max_bag_duration,
+                           flush_interval=args.flush_interval)
+    except BagError as exc:
+        print(f"recorder: error: {exc}", file=sys.stderr)
+        return 2
+
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    rclpy.init(args=["recorder", *argv], signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("recorder", start_parameter_services=False)
+    selection = Selection(all=args.all, names=[node.resolve_topic_name(n) for n in names], regex=regex,
+                          exclude=exclude, include_hidden=args.include_hidden_topics,
+                          namespace=node.get_namespace())
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    recorder = Recorder(node, writer, selection, args.qos_depth, args.polling_interval / 1000.0,
+                        discovery=not args.no_discovery)
+    spinner = threading.Thread(target=_spin, args=(executor, stop), name="spin", daemon=True)
+    spinner.start()
+    print(f"recorder: recording to {out} (Ctrl-C to stop)", flush=True)
+    while not stop.wait(0.2):
+        pass
+    executor.shutdown(timeout_sec=1.0)
+    spinner.join(timeout=5.0)
+    recorder.stop()
+    total = sum(s.received for s in recorder.stats)
+    print(f"recorder: wrote {total} messages on {len(recorder.stats)} topics to {out} "
+          f"({len(writer.metadata.files)} file(s))", flush=True)
+    for s in recorder.stats:
+        print(f"  {s.name}: {s.received}", flush=True)
+    if recorder.drops:
+        print(f"recorder: WARNING possible drops: {recorder.drops}", file=sys.stderr, flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+def _spin(executor, stop: threading.Event) -> None:
+    """Spin until the executor is shut down (the experimental EventsExecutor of Jazzy's rclpy wheels
+    fails on raw subscriptions, so this is the standard single-threaded executor)."""
+    try:
+        executor.spin()
+    except Exception as exc:  # an executor error must stop the recording loudly, not hang it
+        print(f"recorder: executor stopped: {exc}", file=sys.stderr)
+    finally:
+        stop.set()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
