@@ -76,20 +76,52 @@ def _ros_value(value) -> str:
     return str(value)
 
 
+@dataclass(frozen=True)
+class NodeSpec:
+    """How one node of one arm is started: the single description behind the command line and the launch file."""
+
+    executable: str
+    namespace: str                                  #: "/left", or "" for the root namespace
+    remappings: tuple[tuple[str, str], ...]         #: (from, to), e.g. ("/clock", "/left/clock")
+    params_files: tuple[Path, ...]                  #: ckcm_params.yaml, then <node>.yaml if it exists
+    parameters: dict                                #: -p overrides, applied after the files
+
+    def ros_args(self) -> list[str]:
+        """``--ros-args`` exactly as ``ros2 run ckcm_ros <exe> --ros-args ...`` takes them."""
+        args = ["--ros-args"]
+        if self.namespace:
+            args += ["-r", f"__ns:={self.namespace}"]
+        for src, dst in self.remappings:
+            args += ["-r", f"{src}:={dst}"]
+        for f in self.params_files:
+            args += ["--params-file", str(f)]
+        for name, value in self.parameters.items():
+            args += ["-p", f"{name}:={_ros_value(value)}"]
+        return args
+
+
+def node_spec(arm: str, node: str, params: Optional[Mapping[str, object]] = None,
+              config: Optional[Path] = None, sim_time: bool = True) -> NodeSpec:
+    """The start-up of ``node`` in namespace ``/<arm>`` with its own clock ``/<arm>/clock`` and frames ``<arm>/...``.
+
+    An empty ``arm`` means no namespace and no frame prefix.
+    """
+    config = config_dir() if config is None else Path(config)
+    files = [config / "ckcm_params.yaml"]
+    if (config / f"{node}.yaml").is_file():
+        files.append(config / f"{node}.yaml")
+    parameters: dict = {"use_sim_time": sim_time}
+    if arm:
+        parameters["frame_prefix"] = f"{arm}/"
+    parameters.update(params or {})
+    return NodeSpec(node, f"/{arm}" if arm else "", (("/clock", f"/{arm}/clock"),) if arm else (),
+                    tuple(files), parameters)
+
+
 def arm_ros_args(arm: str, node: str, params: Optional[Mapping[str, object]] = None,
                  config: Optional[Path] = None, sim_time: bool = True) -> list[str]:
-    """The ``--ros-args`` of ``node`` in namespace ``/<arm>`` (empty ``arm``: no namespace, no prefix)."""
-    config = config_dir() if config is None else Path(config)
-    args = ["--ros-args"]
-    if arm:
-        args += ["-r", f"__ns:=/{arm}", "-r", f"/clock:=/{arm}/clock", "-p", f"frame_prefix:={arm}/"]
-    args += ["-p", f"use_sim_time:={_ros_value(sim_time)}", "--params-file", str(config / "ckcm_params.yaml")]
-    node_file = config / f"{node}.yaml"
-    if node_file.is_file():
-        args += ["--params-file", str(node_file)]
-    for name, value in (params or {}).items():
-        args += ["-p", f"{name}:={_ros_value(value)}"]
-    return args
+    """The ``--ros-args`` of ``node`` in namespace ``/<arm>`` (see :func:`node_spec`)."""
+    return node_spec(arm, node, params, config, sim_time).ros_args()
 
 
 def node_command(arm: str, node: str, params: Optional[Mapping[str, object]] = None,
