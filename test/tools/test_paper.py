@@ -1,0 +1,197 @@
+"""ckcm-paper against physics: time scaling of the force terms, eq (57) vs eq (45), mass linearity, symmetry,
+workspace flagging, and the command end to end (quick run, and the committed report regenerated in full).
+
+No expected output is copied from the tool: every figure is recomputed here from the model, or follows from
+an exact law (forces of a path run in T seconds: inertial and velocity terms ~ 1/T^2, gravity unchanged).
+"""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ckcm_ros.model import CkcmModel, CkcmParams
+from ckcm_ros.model.trajectory import EllipseTrajectory
+from ckcm_ros.tools import paper, paper_data, paper_study
+from ckcm_ros.tools.paper_report import render
+
+REPO = Path(__file__).resolve().parents[2]
+COMMITTED = REPO / "docs" / paper.REPORT_NAME
+S = np.linspace(0.0, 1.0, 301)          # path fractions shared by the runs compared below
+
+
+@pytest.fixture(scope="module")
+def quick_study():
+    return paper_study.run_study(quick=True)
+
+
+def _run_at_fractions(model, trajectory):
+    return paper_study.force_run(model, trajectory, S * trajectory.duration)
+
+
+# ----------------------------------------------------------------------------------------- published data
+@pytest.mark.parametrize("table", paper_data.TABLES, ids=lambda t: t.name)
+def test_published_rows_add_up(table):
+    """The transcription: inertial + velocity + gravity = total in every printed row (to print precision)."""
+    a = table.array
+    assert np.allclose(a[:, 1] + a[:, 2] + a[:, 3], a[:, 4], atol=0.01)
+    assert np.allclose(np.diff(a[:, 0]), table.step)
+    assert a[-1, 0] == pytest.approx(table.duration)
+
+
+def test_uniform_rate_fit_recovers_a_known_rate():
+    w = 2.0 * np.pi / 7.3
+    rows = tuple((t, 0.0, 0.0, 12.0 * np.cos(w * t), 12.0 * np.cos(w * t)) for t in np.arange(0.0, 3.01, 0.5))
+    fit = paper_data.fit_uniform_rate(paper_data.PublishedTable("synthetic", 0.01, 3.0, 0.5, rows))
+    assert fit.period == pytest.approx(7.3, rel=1e-3)
+    assert fit.rms_residual < 0.05
+
+
+# ----------------------------------------------------------------------------------------- time scaling
+def test_duration_is_inversely_proportional_to_peak_speed():
+    model = CkcmModel(CkcmParams.paper())
+    slow, fast = (EllipseTrajectory(model, v) for v in paper_study.SPEEDS)
+    assert slow.duration / fast.duration == pytest.approx(paper_study.SPEEDS[1] / paper_study.SPEEDS[0], rel=1e-9)
+    for trajectory, v in ((slow, paper_study.SPEEDS[0]), (fast, paper_study.SPEEDS[1])):
+        assert paper_study.peak_actuator_speed(model, trajectory, samples=4001) == pytest.approx(v, rel=1e-3)
+
+
+@pytest.mark.parametrize("link_model", paper_study.LINK_MODELS)
+def test_inertial_and_velocity_terms_scale_as_inverse_duration_squared(link_model):
+    """Same path, durations T1 and T2: at the same path fraction D phidd and h scale by (T1/T2)^2, G is equal."""
+    model = CkcmModel(CkcmParams.paper(), link_model=link_model)
+    T1, T2 = 3.0, 0.5
+    a = _run_at_fractions(model, paper_study.ellipse(model, "duration", 0.0, T1)).forces
+    b = _run_at_fractions(model, paper_study.ellipse(model, "duration", 0.0, T2)).forces
+    k = (T1 / T2) ** 2
+    scale = np.max(np.abs(b.inertial))
+    assert scale > 1.0
+    assert np.allclose(b.inertial, k * a.inertial, atol=1e-9 * scale)
+    assert np.allclose(b.velocity, k * a.velocity, atol=1e-9 * scale)
+    assert np.allclose(b.gravity, a.gravity, atol=1e-9)
+
+
+@pytest.mark.parametrize("link_model", paper_study.LINK_MODELS)
+def test_velocity_share_follows_the_speed_ratio_squared(link_model):
+    """peak |h| scales by (v_slow / v_fast)^2 between the speeds, so the slow share is far smaller."""
+    model = CkcmModel(CkcmParams.paper(), link_model=link_model)
+    slow, fast = (paper_study.shares(_run_at_fractions(model, EllipseTrajectory(model, v)))
+                  for v in paper_study.SPEEDS)
+    ratio = (paper_study.SPEEDS[0] / paper_study.SPEEDS[1]) ** 2
+    expected = fast.peak_velocity * ratio * fast.peak_total / slow.peak_total
+    assert np.allclose(slow.peak_velocity, expected, rtol=1e-7)
+    assert np.allclose(slow.peak_inertial, fast.peak_inertial * ratio * fast.peak_total / slow.peak_total, rtol=1e-7)
+    assert np.all(slow.peak_velocity < fast.peak_velocity / 100.0)
+
+
+@pytest.mark.parametrize("link_model", paper_study.LINK_MODELS)
+def test_simplified_model_error_is_exactly_the_velocity_term(link_model):
+    model = CkcmModel(CkcmParams.paper(), link_model=link_model)
+    run = _run_at_fractions(model, EllipseTrajectory(model, paper_study.SPEEDS[1]))
+    assert np.max(np.abs(run.forces.velocity)) > 1e-3
+    assert np.allclose(run.forces.total - run.simplified.total, run.forces.velocity, atol=1e-10)
+    assert np.allclose(run.simplified.inertial + run.simplified.gravity, run.simplified.total, atol=1e-10)
+    s = paper_study.shares(run)
+    assert np.allclose(s.simplified_error, s.peak_velocity, rtol=1e-9)
+
+
+def test_platform_inertia_convention_cannot_matter_on_a_translation(quick_study):
+    model = CkcmModel(CkcmParams.paper())
+    phi, phid, phidd = EllipseTrajectory(model, 0.17).sample(np.linspace(0.0, 2.0, 101))
+    assert np.allclose(phi[:, 3:], 0.0) and np.allclose(phid[:, 3:], 0.0)
+    a, b = (CkcmModel(CkcmParams.paper(), platform_inertia=pi).actuator_forces(phi, phid, phidd).total
+            for pi in ("paper", "body"))
+    assert np.allclose(a, b, atol=1e-9)
+    assert quick_study.inertia_difference < 1e-9
+
+
+# ----------------------------------------------------------------------------------------- mass, symmetry
+@pytest.mark.parametrize("link_model", paper_study.LINK_MODELS)
+def test_forces_are_affine_in_link_mass_at_fixed_centroid(link_model):
+    """With d1 = m1/(2m) fixed every link term of the Lagrangian is linear in m: tau(m) = P + m L exactly."""
+    base = CkcmParams.paper()
+    phi, phid, phidd = EllipseTrajectory(CkcmModel(base), 0.17).sample(np.linspace(0.0, 2.0, 41))
+    tau = [CkcmModel(base.replace(m=m, m1=m * base.m1 / base.m), link_model=link_model)
+           .actuator_forces(phi, phid, phidd).total for m in (10.0, 20.0, 30.0)]
+    assert np.allclose(tau[2] - tau[1], tau[1] - tau[0], atol=1e-8)
+    assert np.max(np.abs(tau[2] - tau[1])) > 1.0
+
+
+def test_gravity_force_is_affine_in_m_at_fixed_m1():
+    """P = M g z + g sum_i (m d0 + m1 l_i / 2) sin(theta_i): the static forces are affine in m (m1 fixed)."""
+    g = [paper_study.gravity_at_start(CkcmParams.paper(m=m)) for m in (10.0, 20.0, 30.0)]
+    assert g[2] - g[1] == pytest.approx(g[1] - g[0], abs=1e-9)
+
+
+def test_mirroring_the_payload_through_the_base_plane_negates_the_static_force(quick_study):
+    for z, _, g in quick_study.sensitivity:
+        assert paper_study.gravity_at_start(CkcmParams.paper(z_home=-z)) == pytest.approx(-g, rel=1e-9)
+
+
+# ----------------------------------------------------------------------------------------- sweeps
+def test_trend_classification():
+    x = np.array([1.0, 2.0, 3.0])
+    peaks = np.array([[1.0, 3.0, 1.0], [2.0, 2.0, 3.0], [3.0, 1.0, 2.0]])
+    assert paper_study.trend(x, peaks).tolist() == [1, -1, 0]
+    assert paper_study.trend(x[::-1], peaks[::-1]).tolist() == [1, -1, 0]
+    assert np.allclose(paper_study.relative_change(peaks), [2.0, -2.0 / 3.0, 1.0])
+
+
+def test_sweep_peaks_match_a_direct_computation(quick_study):
+    for result in quick_study.sweeps:
+        k = int(np.flatnonzero(result.valid)[-1])
+        params = CkcmParams.paper().replace(**{result.spec.field: result.values[k]})
+        model = CkcmModel(params, link_model="point_mass")
+        trajectory = EllipseTrajectory(model, paper_study.SWEEP_SPEED)
+        phi, phid, phidd = trajectory.sample(np.linspace(0.0, trajectory.duration, 4001))
+        direct = np.max(np.abs(model.actuator_forces(phi, phid, phidd).total), axis=0)
+        assert np.allclose(result.peaks["point_mass"][k], direct, rtol=2e-3)
+        assert result.durations[k] == pytest.approx(trajectory.duration)
+
+
+def test_values_outside_the_workspace_are_flagged_and_skipped():
+    spec = paper_study.SweepSpec("x", "z_home", (-0.6, -0.1), "z_home [m]")
+    result = paper_study.run_sweep(spec, CkcmParams.paper(), samples=101)
+    assert result.valid.tolist() == [True, False]
+    assert result.reasons[0] == "" and result.reasons[1]
+    assert np.all(np.isnan(result.peaks["paper"][1])) and np.all(np.isfinite(result.peaks["paper"][0]))
+
+
+def test_quick_study_shares_order(quick_study):
+    """Slow motion: velocity and inertial shares far below the fast case, for both link models."""
+    for lm in paper_study.LINK_MODELS:
+        slow = quick_study.share[(paper_study.SPEEDS[0], "speed", lm)]
+        fast = quick_study.share[(paper_study.SPEEDS[1], "speed", lm)]
+        assert np.all(slow.peak_velocity < fast.peak_velocity / 100.0)
+        assert np.all(slow.peak_inertial < fast.peak_inertial / 100.0)
+
+
+# ----------------------------------------------------------------------------------------- the command
+def test_quick_command_end_to_end_is_deterministic(tmp_path):
+    assert paper.main(["--out", str(tmp_path / "a"), "--quick"]) == 0
+    report = (tmp_path / "a" / paper.REPORT_NAME).read_text()
+    for heading in ("## Summary of verdicts", "## 1. Tables 1 and 2", "## 2. The simplification claim",
+                    "## 3. The parameter studies", "## 4. What the paper's link simplification costs"):
+        assert heading in report
+    for png in ("tables_actuator1.png", "fig8_m.png", "fig9_m1.png", "fig10_theta_A.png", "fig11_theta_B.png"):
+        data = (tmp_path / "a" / paper.FIGURE_DIR / png).read_bytes()
+        assert data.startswith(b"\x89PNG") and f"paper/{png}" in report
+    assert paper.main(["--out", str(tmp_path / "b"), "--quick", "--no-plots"]) == 0
+    assert (tmp_path / "b" / paper.REPORT_NAME).read_text() == report
+
+
+def test_python_m_entry_point():
+    done = subprocess.run([sys.executable, "-m", "ckcm_ros.paper", "--help"], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0 and "--out" in done.stdout
+
+
+def test_committed_report_matches_a_full_regeneration():
+    """docs/paper_reproduction.md is what `ckcm-paper --out docs` writes today (full settings)."""
+    assert COMMITTED.exists(), "run: ckcm-paper --out docs"
+    assert render(paper_study.run_study()) == COMMITTED.read_text(), "stale: regenerate with ckcm-paper --out docs"
+    for name in ("tables_actuator1.png", "fig8_m.png", "fig9_m1.png", "fig10_theta_A.png", "fig11_theta_B.png"):
+        assert (COMMITTED.parent / paper.FIGURE_DIR / name).exists()
