@@ -51,23 +51,26 @@ def main(argv: list[str] | None = None) -> int:
     late = []
     first_ns = time.time_ns()
     start = time.monotonic()
-    for i in range(n):
-        target = start + i * period
-        now = time.monotonic()
-        if target > now:
-            time.sleep(target - now)
-        else:
-            late.append(now - target)
-        stamp = time.time_ns()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
-        msg.header.frame_id = str(i)
-        msg.position[0] = float(i)
-        for k, p in enumerate(pubs):
-            p.publish(msg)
-            counts[k] += 1
+    try:
+        for i in range(n):
+            target = start + i * period
+            now = time.monotonic()
+            if target > now:
+                time.sleep(target - now)
+            else:
+                late.append(now - target)
+            stamp = time.time_ns()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+            msg.header.frame_id = str(i)
+            msg.position[0] = float(i)
+            for k, p in enumerate(pubs):
+                p.publish(msg)
+                counts[k] += 1
+        for p in pubs:
+            p.wait_for_all_acked(rclpy.duration.Duration(seconds=10.0))
+    except (KeyboardInterrupt, RuntimeError):
+        pass      # stopped by a signal: report what was published so far
     last_ns = time.time_ns()
-    for p in pubs:
-        p.wait_for_all_acked(rclpy.duration.Duration(seconds=10.0))
     late.sort()
     out = {"published": dict(zip(args.topics, counts)), "first_ns": first_ns, "last_ns": last_ns,
            "late_ms_p99": (late[int(0.99 * (len(late) - 1))] * 1e3) if late else 0.0,
