@@ -53,7 +53,10 @@ class Reporter:
                                values=_kv({"event": event, **values}))
         self._status_pub.publish(msg)
         log = self.node.get_logger()
-        (log.warning if level >= WARN else log.info)(f"[{event}] {message}")
+        if level >= WARN:   # two call sites: rclpy fixes the severity of each logging call site
+            log.warning(f"[{event}] {message}")
+        else:
+            log.info(f"[{event}] {message}")
 
     def rejected(self, topic: str, reason: str, **values) -> None:
         """An input was rejected: WARN log, ``rejected/<topic>`` counter, ``rejected`` event."""

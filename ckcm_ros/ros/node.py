@@ -14,7 +14,7 @@ from typing import Any, Callable, Mapping, Optional
 
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from ckcm_ros.model import CkcmParams
@@ -55,6 +55,25 @@ class CkcmNode(Node):
     def apply_parameters(self, changes: Mapping[str, Any], machine_changed: bool) -> None:
         """Act on an accepted parameter change (``self.cfg`` / ``self.machine`` are already updated)."""
 
+    # -- every rejected change is reported, whether rclpy (type, range, read-only) or our callback refused it
+    def set_parameters(self, parameter_list):
+        results = super().set_parameters(parameter_list)
+        for p, r in zip(parameter_list, results):
+            self._report_rejection([p], r)
+        return results
+
+    def set_parameters_atomically(self, parameter_list):
+        result = super().set_parameters_atomically(parameter_list)
+        self._report_rejection(parameter_list, result)
+        return result
+
+    def _report_rejection(self, params, result) -> None:
+        if not result.successful:
+            names = ", ".join(p.name for p in params)
+            self.report.counters["rejected/parameters"] += 1
+            self.report.event("rejected", f"parameter change rejected ({names}): {result.reason}", WARN,
+                              input="parameters", parameter=names, reason=result.reason)
+
     # -- the single on-set-parameters callback ----------------------------------------------------
     def _on_set_parameters(self, params) -> SetParametersResult:
         changes = {p.name: (list(p.value) if p.type_.name.endswith("ARRAY") else p.value) for p in params}
@@ -70,9 +89,6 @@ class CkcmNode(Node):
         if reason is None:
             reason = self.check_parameters(new_cfg, ours)
         if reason is not None:
-            self.report.counters["rejected/parameters"] += 1
-            self.report.event("rejected", f"parameter change rejected: {reason}", WARN,
-                              input="parameters", reason=reason)
             return SetParametersResult(successful=False, reason=reason)
         machine_changed = machine is not self.machine
         self.cfg, self.machine = new_cfg, machine
@@ -110,7 +126,9 @@ def run(factory: Callable[[], Node], args: Optional[list[str]] = None) -> int:
     status = 0
     try:
         node = factory()
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as err:   # invalid parameters at start-up: one clear line, no traceback

@@ -146,6 +146,7 @@ def declare(node, table: Iterable[Param]) -> dict[str, Any]:
     converted, as a user would expect. An override that fails validation raises ValueError with
     the reason, so a node never starts with an invalid configuration.
     """
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
     from rclpy.parameter import Parameter
 
     overrides = getattr(node, "_parameter_overrides", {})
@@ -156,7 +157,10 @@ def declare(node, table: Iterable[Param]) -> dict[str, Any]:
             overrides[p.name] = Parameter(p.name, Parameter.Type.DOUBLE, float(ov.value))
         if ov is not None and p.type is list and ov.type_ == Parameter.Type.INTEGER_ARRAY:
             overrides[p.name] = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in ov.value])
-        value = node.declare_parameter(p.name, p.default, _descriptor(p)).value
+        try:
+            value = node.declare_parameter(p.name, p.default, _descriptor(p)).value
+        except (InvalidParameterValueException, InvalidParameterTypeException) as err:
+            raise ValueError(f"invalid parameter {p.name}: {err}") from None
         if p.type is list:
             value = [float(v) for v in value]
         reason = p.validate(value)
