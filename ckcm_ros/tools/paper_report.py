@@ -53,6 +53,10 @@ def pct(x: float) -> str:
     return f"{x:.2e} %" if 0.0 < abs(x) < 0.01 else f"{x:.3g} %"
 
 
+def _list(items) -> str:
+    return ", ".join(str(i) for i in items) if items else "none"
+
+
 def _row(cells) -> str:
     return "| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |"
 
@@ -99,6 +103,9 @@ def _max_share(study: Study, speed: float, lm: str, attr: str, reading: str = "s
 def _assumptions(study: Study) -> list[str]:
     p = study.params
     deg = 180.0 / math.pi
+    g0 = study.tables[(TABLE_1.name, "speed", "paper")].forces.gravity[0]
+    pulling = [i + 1 for i in range(6) if g0[i] < 0]
+    pushing = [i + 1 for i in range(6) if g0[i] >= 0]
     lines = ["## Model, parameters and assumptions", "",
              "Parameters of eq (58): "
              f"m = {p.m:g} kg, m1 = {p.m1:g} kg, M = {p.M:g} kg, r_A = {p.r_A:g} m, r_B = {p.r_B:g} m, "
@@ -118,8 +125,8 @@ def _assumptions(study: Study) -> list[str]:
              "Link models (both are used throughout): `paper` keeps only the elevation rate of each link, as eq (39) "
              "does; `point_mass` is the same lumped mass with its full velocity (adds the azimuthal rotation of the "
              "link). Actuator forces are tau = J^-T F (eq 56 corrected: F = J^T tau); tau > 0 pushes "
-             "(extends) the actuator, tau < 0 pulls. With the payload hanging below the base the gravity forces of "
-             "actuators 1, 3, 5 are tensions.", "",
+             "(extends) the actuator, tau < 0 pulls. At the start of the ellipse the gravity forces pull on actuators "
+             f"{_list(pulling)} and push on actuators {_list(pushing)}.", "",
              "Platform inertia convention (`platform_inertia` = `paper` or `body`): the ellipse is a pure "
              "translation, so the platform never rotates and the convention cannot matter; measured: the largest "
              f"difference in any actuator force over the 17 cm/s ellipse is {num(study.inertia_difference)} N.", ""]
@@ -197,12 +204,16 @@ def _force_tables(study: Study) -> list[str]:
     g_ours = study.tables[(TABLE_1.name, "speed", "paper")].forces.gravity[0, 0]
     valid = [(z, g) for z, ok, g in study.sensitivity if ok]
     closest = min(valid, key=lambda zg: abs(zg[1] - TABLE_1.rows[0][3]))
+    g_path = study.dense[(TABLE_2.speed, "speed", "paper")].forces.gravity[:, 0]
+    g_pub = np.concatenate([t.array[:, 3] for t in TABLES])
     lines += ["**Where we disagree, and why.** The paper's actuator 1 carries a gravity force of "
-              f"{TABLE_1.rows[0][3]:g} N at t = 0 that averages to about zero over the revolution; ours is "
-              f"{num(g_ours)} N at t = 0 and stays near that value (the payload and the links hang from the "
-              "actuators: a static load that no time law removes). The shapes agree qualitatively: the gravity "
-              "force varies by some 10-20 N around the ellipse and the inertial force alternates in sign; the "
-              "durations and magnitudes do not.", "",
+              f"{TABLE_1.rows[0][3]:g} N at t = 0 that averages to about zero over the revolution (published "
+              f"range {num(g_pub.min())} .. {num(g_pub.max())} N); ours is {num(g_ours)} N at t = 0 and stays "
+              f"within {num(g_path.min())} .. {num(g_path.max())} N along the ellipse (mean "
+              f"{num(np.mean(g_path))} N): the payload and the links hang from the actuators, a static load that "
+              "no time law removes. The variation around the ellipse is of a similar size (half-range "
+              f"{num(np.ptp(g_path) / 2)} N ours, {num(np.ptp(g_pub) / 2)} N published); the static part, the "
+              "durations and the inertial magnitudes are not.", "",
               "**Sensitivity study (labelled; the defaults above are unchanged).** Which payload home height would "
               "make the t = 0 gravity force of actuator 1 equal the paper's 20.96 N? Gravity force of actuator 1 at "
               "(5 cm, 0, z_home):", ""]
@@ -262,15 +273,18 @@ def _simplification(study: Study) -> list[str]:
                   ["eq (57) error about 1 % at most", lm, f"{pct(e[0])} / {pct(e[1])}", error_verdict(*e)]]
     lines += _table(["claim", "link model", f"ours at {100 * slow:g} / {100 * fast:g} cm/s", "verdict"], vrows)
     ratio = (fast / slow) ** 2
+    vel_ratio = (np.max(np.abs(study.dense[(fast, "speed", "paper")].forces.velocity))
+                 / np.max(np.abs(study.dense[(fast, "speed", "point_mass")].forces.velocity)))
     lines += ["", "Why: the inertial and velocity-product forces at a given point of the path scale exactly as "
               f"1/T^2, i.e. by (17/0.7)^2 = {ratio:.4g} between the two speeds, while gravity does not change. "
               "The shares therefore depend mostly on how much static (gravity) load the actuators carry, which is "
               "where our model and the paper's tables differ most (section 1). The paper's own Table 1 has a "
-              f"velocity share of {pct(published_shares(TABLE_1).velocity)}, not about 1 %. Where the paper's link "
-              "model drops the azimuthal rotation of the links, its velocity products are larger than the full "
-              "point mass's (the d1 q part of a link's centre of mass moves rigidly with the payload under a pure "
-              "translation and has no velocity products at all), so the simplification of eq (57) is safer with "
-              "the fuller link model. The error of eq (57) equals the velocity-product term exactly.", ""]
+              f"velocity share of {pct(published_shares(TABLE_1).velocity)}, not about 1 %. The paper's link model, "
+              "which drops the azimuthal rotation of the links, gives velocity products "
+              f"{vel_ratio:.3g} times those of the full point mass at 17 cm/s (peak over the actuators); in the "
+              "point-mass model the d1 q part of a link's centre of mass moves rigidly with the payload under a pure "
+              "translation and contributes no velocity products at all. The error of eq (57) equals the "
+              "velocity-product term exactly (tested).", ""]
     lines += ["<details>", "<summary>Per-actuator shares (speed reading)</summary>", ""]
     prow = []
     for sp in SPEEDS:
@@ -394,13 +408,21 @@ def _link_model_cost(study: Study) -> list[str]:
                      pct(np.max(np.abs(b / a - 1))), num(np.max(np.abs(da.velocity))),
                      num(np.max(np.abs(db.velocity))), num(np.max(np.abs(da.inertial))),
                      num(np.max(np.abs(db.inertial)))])
-    sweep_diff = max(float(np.nanmax(np.abs(r.peaks["point_mass"] / r.peaks["paper"] - 1))) for r in study.sweeps)
+    diffs = [(float(np.nanmax(np.abs(r.peaks["point_mass"] / r.peaks["paper"] - 1, where=r.valid[:, None],
+                                        out=np.zeros((r.values.size, 6))), axis=1)[k]), r, k)
+             for r in study.sweeps for k in range(r.values.size)]
+    sweep_diff, where, at = max(diffs, key=lambda d: d[0])
     lines = _table(["Vmax", "max |tau(point_mass) - tau(paper)| [N]", "largest change of a peak force",
                     "max |velocity| paper [N]", "max |velocity| point_mass [N]", "max |inertial| paper [N]",
                     "max |inertial| point_mass [N]"], rows)
-    lines += ["", "Gravity is identical in both link models (same centres of mass). Dropping the azimuthal link "
-              "rotation (the paper's eq 39) underestimates the inertial forces and overestimates the velocity "
-              "products; at these speeds the peak forces, dominated by gravity, change little. Over all the "
-              f"parameter studies the largest relative difference between the two link models' peak forces is "
-              f"{pct(sweep_diff)}.", ""]
+    fast = study.dense[(SPEEDS[1], "speed", "paper")].forces, study.dense[(SPEEDS[1], "speed", "point_mass")].forces
+    inertial = np.max(np.abs(fast[1].inertial)) / np.max(np.abs(fast[0].inertial))
+    velocity = np.max(np.abs(fast[1].velocity)) / np.max(np.abs(fast[0].velocity))
+    gravity = np.max(np.abs(fast[1].gravity - fast[0].gravity))
+    lines += ["", f"Gravity is the same in both link models (same centres of mass; largest difference {num(gravity)} N). "
+              "At 17 cm/s the full point mass has "
+              f"{inertial:.3g} times the peak inertial force and {velocity:.3g} times the peak velocity products of "
+              "the paper's link model (which drops the azimuthal link rotation of eq 39). Over all the parameter "
+              "studies the largest relative difference between the two link models' peak forces is "
+              f"{pct(sweep_diff)} (Fig {where.spec.figure}, {where.spec.field} = {where.values[at] * where.spec.scale:g}).", ""]
     return lines
