@@ -276,15 +276,24 @@ class ReferenceModel:
         eye = np.eye(6)
         return np.stack([np.imag(self.potential_energy(phi + 1j * _CS * eye[j])) / _CS for j in range(6)], -1)
 
-    def generalized_force(self, phi, phid, phidd, step: float = 1e-3):
+    def reference_step(self, phi) -> float:
+        """Finite-difference step for phi: 1e-3, or 2 % of the smallest horizontal leg projection q_ip.
+
+        theta_i bends on the scale of q_ip (a leg near vertical), so the step must be small against it.
+        """
+        q = leg_vectors(np.asarray(phi, dtype=float), *self.points)
+        return float(min(1e-3, 0.02 * np.min(np.hypot(q[..., 0], q[..., 1]))))
+
+    def generalized_force(self, phi, phid, phidd, step: float | None = None):
         """F = d/dt dL/dphidot - dL/dphi, by finite differences of K and P.
 
         d/dt is taken along phi(t) = phi + t phid + t^2/2 phidd, phid(t) = phid + t phidd with a 6th-order
         central stencil in t; dK/dphi_j with the same stencil in phi_j. Returns (..., 6).
-        The truncation error scales as (step / q_ip)^6; with step = 1e-3 and q_ip >= 0.07 m (the legs'
-        horizontal projection in the workspace) it is below 1e-11 relative, rounding about 1e-13.
+        The truncation error scales as (step / q_ip)^6; the default step (`reference_step`) keeps it below
+        1e-10 relative, rounding stays near 1e-12.
         """
         phi = np.asarray(phi, dtype=float)
+        step = self.reference_step(phi) if step is None else step
         phid = np.asarray(phid, dtype=float)
         phidd = np.asarray(phidd, dtype=float)
         speed = max(1.0, float(np.max(np.abs(phid))), float(np.sqrt(np.max(np.abs(phidd)))))
@@ -299,7 +308,7 @@ class ReferenceModel:
                        for j in range(6)], -1)
         return ddt - dK + self.gravity_force(phi)
 
-    def velocity_force(self, phi, phid, step: float = 1e-3):
+    def velocity_force(self, phi, phid, step: float | None = None):
         """The velocity-product part: F(phi, phid, 0) - G(phi)."""
         phi = np.asarray(phi, dtype=float)
         return self.generalized_force(phi, phid, np.zeros_like(phi), step) - self.gravity_force(phi)
