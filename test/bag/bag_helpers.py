@@ -60,11 +60,12 @@ def stop(proc: subprocess.Popen, sig=signal.SIGINT, timeout: float = 20.0) -> tu
         return proc.communicate()
 
 
-def wait_for_line(proc: subprocess.Popen, word: str, timeout: float = 20.0) -> None:
-    """Block until the child's stdout prints a line containing ``word``."""
+def wait_for_line(proc: subprocess.Popen, word: str, timeout: float = 20.0, stream: str = "stdout") -> None:
+    """Block until the child's stdout (or stderr, where ROS logs go) prints a line containing ``word``."""
     deadline = time.monotonic() + timeout
+    pipe = getattr(proc, stream)
     while time.monotonic() < deadline:
-        line = proc.stdout.readline()
+        line = pipe.readline()
         if word in line:
             return
         if not line and proc.poll() is not None:

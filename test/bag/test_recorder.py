@@ -1,0 +1,129 @@
+"""The recorder as a real process, with publishers in other processes."""
+from __future__ import annotations
+
+import signal
+import textwrap
+import time
+
+import pytest
+import yaml
+
+from bag_helpers import (loadgen_result, read_with_mcap, read_with_rosbags, run_cli, start, stop,
+                         wait_for_line)
+from ckcm_ros.bag.metadata import BagMetadata
+
+
+def test_no_loss_two_publisher_processes(tmp_path, ros_env):
+    bag = tmp_path / "run"
+    rec = start(["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "-e", "^/load/"], ros_env)
+    wait_for_line(rec, "recording to")
+    pubs = [start(["-m", "ckcm_ros.bag.loadgen", "--topics", f"/load/p{k}a", f"/load/p{k}b",
+                   "--rate", "1000", "--duration", "2"], ros_env) for k in range(2)]
+    published = {}
+    for p in pubs:
+        out, err = p.communicate(timeout=60)
+        assert p.returncode == 0, err
+        published.update(loadgen_result(out)["published"])
+    time.sleep(0.5)
+    out, err = stop(rec)
+    assert rec.returncode == 0, err
+    assert "possible drops" not in err
+    md = BagMetadata.read(bag)
+    counts = {t.name: t.message_count for t in md.topics}
+    assert counts == published == {t: 2000 for t in published}
+    assert md.custom_data["ckcm_ros.recorder.drops"] == "0"
+    by_mcap = read_with_mcap(bag)
+    by_rosbags, conns = read_with_rosbags(bag)
+    for topic, n in published.items():
+        for decoded in (by_mcap, by_rosbags):
+            msgs = decoded[topic]
+            assert [int(m.header.frame_id) for m in msgs] == list(range(n))
+            assert [m.position[0] for m in msgs] == [float(i) for i in range(n)]
+        assert conns[topic].ext.offered_qos_profiles[0].reliability.name == "RELIABLE"
+
+
+def test_sigkill_then_reindex(tmp_path, ros_env):
+    bag = tmp_path / "killed"
+    rec = start(["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "-e", "^/k/", "--flush-interval", "0.2",
+                 "--compression-format", "lz4"], ros_env)
+    wait_for_line(rec, "recording to")
+    pub = start(["-m", "ckcm_ros.bag.loadgen", "--topics", "/k/a", "--rate", "500", "--duration", "20"], ros_env)
+    wait_for_line(rec, "recording /k/a", stream="stderr")
+    time.sleep(2.0)
+    stop(rec, signal.SIGKILL)
+    stop(pub, signal.SIGINT)
+    assert not (bag / "metadata.yaml").exists()
+    r = run_cli(["-m", "ckcm_ros.bag.player", str(bag)], env=ros_env)
+    assert r.returncode != 0 and "metadata.yaml" in r.stderr and "Traceback" not in r.stderr
+    r = run_cli(["-m", "ckcm_ros.bag.recorder", "--reindex", str(bag)], env=ros_env)
+    assert r.returncode == 0, r.stderr
+    msgs = read_with_mcap(bag)["/k/a"]
+    by_rosbags, _ = read_with_rosbags(bag)
+    # every completed chunk is there: an unbroken prefix of what was published, at most
+    # ~flush-interval short of the kill time
+    assert [int(m.header.frame_id) for m in msgs] == list(range(len(msgs)))
+    assert len(by_rosbags["/k/a"]) == len(msgs) > 200
+
+
+def test_namespace_late_topics_and_latched(tmp_path, ros_env):
+    """``-a`` in namespace /left records /left/* only, topics that appear later, and the history of a
+    transient-local publisher that existed before the recorder (with its offered QoS)."""
+    script = textwrap.dedent("""
+        import sys, time, rclpy
+        from rclpy.qos import QoSProfile, DurabilityPolicy
+        from std_msgs.msg import String
+        rclpy.init(); n = rclpy.create_node('pub')
+        latched = n.create_publisher(String, '/left/status', QoSProfile(depth=5, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        for i in range(3): latched.publish(String(data=f'early {i}'))
+        other = n.create_publisher(String, '/right/x', 10)
+        print('ready', flush=True)
+        sys.stdin.readline()
+        late = n.create_publisher(String, '/left/late', 10)
+        t = time.monotonic()
+        while late.get_subscription_count() == 0 and time.monotonic() - t < 15: time.sleep(0.02)
+        for i in range(5): late.publish(String(data=f'late {i}')); other.publish(String(data='no'))
+        late.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
+        print('done', flush=True)
+        sys.stdin.readline()
+    """)
+    pub = start(["-c", script], ros_env, stdin=__import__("subprocess").PIPE)
+    wait_for_line(pub, "ready")
+    bag = tmp_path / "ns"
+    rec = start(["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "-a", "--ros-args", "-r", "__ns:=/left"], ros_env)
+    wait_for_line(rec, "recording to")
+    time.sleep(1.0)
+    pub.stdin.write("\n")
+    pub.stdin.flush()
+    wait_for_line(pub, "done")
+    time.sleep(0.3)
+    out, err = stop(rec)
+    stop(pub)
+    assert rec.returncode == 0, err
+    decoded, conns = read_with_rosbags(bag)
+    assert [m.data for m in decoded["/left/status"]] == ["early 0", "early 1", "early 2"]
+    assert [m.data for m in decoded["/left/late"]] == [f"late {i}" for i in range(5)]
+    assert "/right/x" not in decoded
+    doc = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    qos = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"][0]
+           for t in doc["topics_with_message_count"]}
+    assert qos["/left/status"]["durability"] == "transient_local"
+    assert qos["/left/late"]["durability"] == "volatile"
+
+
+def test_cli_errors_change_nothing(tmp_path, ros_env):
+    existing = tmp_path / "exists"
+    existing.mkdir()
+    (existing / "a.mcap").write_bytes(b"keep")
+    cases = [
+        (["-o", str(existing), "-a"], "already exists"),
+        (["-o", str(tmp_path / "new")], "nothing to record"),
+        (["-o", str(tmp_path / "new"), "-e", "(["], "regular expression"),
+        (["--reindex", str(tmp_path / "missing")], "missing"),
+        (["--reindex", str(existing)], "a.mcap"),
+    ]
+    for args, word in cases:
+        r = run_cli(["-m", "ckcm_ros.bag.recorder", *args], env=ros_env)
+        assert r.returncode != 0, args
+        assert word in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
+    assert (existing / "a.mcap").read_bytes() == b"keep"
+    assert not (tmp_path / "new").exists()
