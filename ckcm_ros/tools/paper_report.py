@@ -11,7 +11,8 @@ import numpy as np
 
 from .paper_data import (CLAIMED_INERTIAL_SHARES, CLAIMED_VELOCITY_SHARE, TABLE_1, TABLE_2, TABLES,
                          published_shares)
-from .paper_study import LINK_MODELS, READINGS, SPEEDS, SWEEP_SPEED, Study, SweepResult, relative_change, trend
+from .paper_study import (LINK_MODELS, READINGS, SPEEDS, SWEEP_SPEED, Study, SweepResult, monotone_range,
+                          relative_change, trend)
 
 HOLDS, DIFFERENT, FAILS = "holds", "holds with a different figure", "does not hold"
 
@@ -81,6 +82,14 @@ def inertial_verdict(slow: float, fast: float) -> str:
 
 def error_verdict(slow: float, fast: float) -> str:
     return HOLDS if max(slow, fast) <= 0.02 else FAILS
+
+
+def guideline_range(study: Study, result: SweepResult, lm: str) -> str:
+    """Where around eq (58) all six actuators follow the paper's direction, in display units."""
+    spec = result.spec
+    base = getattr(study.params, spec.field)
+    r = monotone_range(result.values, result.peaks[lm], spec.expected, base)
+    return "nowhere next to eq (58)" if r is None else f"{r[0] * spec.scale:g} .. {r[1] * spec.scale:g} {spec.unit}"
 
 
 def guideline_verdict(result: SweepResult) -> tuple[str, dict, dict]:
@@ -322,8 +331,11 @@ def _sweeps(study: Study) -> list[str]:
         f_max = study.params.f_max
         over = [f"{xv:g}" for xv, ok, pk in zip(x, result.valid, result.peaks["point_mass"])
                 if ok and np.max(pk) > f_max]
-        lines += ["Largest condition number of J along the ellipse, per value: "
-                  + ", ".join(f"{xv:g}: {c:.3g}" for xv, c in zip(x, result.cond)) + ". "
+        lines += ["Per value, the largest condition number of J along the ellipse and the duration at "
+                  f"{100 * SWEEP_SPEED:g} cm/s: "
+                  + ", ".join(f"{xv:g}: {c:.3g} / {T:.3g} s" for xv, c, T in zip(x, result.cond, result.durations))
+                  + ". Near a singular geometry the actuators barely move along the ellipse, so the fixed Vmax "
+                  "shortens the path and the inertial forces grow as 1/T^2. "
                   f"Values whose peak force exceeds the actuator limit f_max = {f_max:g} N (kept, not skipped): "
                   f"{', '.join(over) if over else 'none'}. Largest difference between the link models' peak forces: "
                   f"{pct(np.nanmax(np.abs(result.peaks['point_mass'] / result.peaks['paper'] - 1)))}.", ""]
@@ -336,7 +348,9 @@ def _sweeps(study: Study) -> list[str]:
                              pct(changes[lm][i]), names[int(trends[lm][i])]])
         lines += _table(["link model", "actuator", f"peak at {x[result.valid][0]:g} [N]",
                          f"peak at {x[result.valid][-1]:g} [N]", "change", "trend"], rows)
-        lines += ["", f"Verdict: **{verdict}**.", ""]
+        ranges = "; ".join(f"`{lm}`: {guideline_range(study, result, lm)}" for lm in LINK_MODELS)
+        lines += ["", f"All six actuators follow the paper's direction, around eq (58), on: {ranges}. "
+                  f"Verdict: **{verdict}**.", ""]
     return lines
 
 
@@ -368,8 +382,10 @@ def _summary(study: Study) -> list[str]:
         want = result.spec.expected
         mono = {lm: int(np.sum(trends[lm] == want)) for lm in LINK_MODELS}
         rows.append([f"Fig {result.spec.figure}: {result.spec.claim}", "-",
-                     "; ".join(f"{lm}: {mono[lm]}/6 monotonic, change {pct(np.min(changes[lm]))} .. "
-                               f"{pct(np.max(changes[lm]))}" for lm in LINK_MODELS), verdict])
+                     "; ".join(f"{lm}: {mono[lm]}/6 monotonic, all six in the paper's direction on "
+                               f"{guideline_range(study, result, lm)}, change over the range "
+                               f"{pct(np.min(changes[lm]))} .. {pct(np.max(changes[lm]))}"
+                               for lm in LINK_MODELS), verdict])
     return ["## Summary of verdicts", ""] + _table(["claim", "paper", "ours", "verdict"], rows) + [
         "", "Shares are the largest over the six actuators, speed reading, at 0.7 / 17 cm/s; verdict rules:", ""] + [
         f"* {r}" for r in VERDICT_RULES] + [""]

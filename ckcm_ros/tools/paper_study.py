@@ -134,6 +134,7 @@ class SweepSpec:
     scale: float = 1.0   # display value = SI value * scale
     claim: str = ""      # the paper's guideline, in words
     expected: int = +1   # +1: the paper says the peak forces grow with the field, -1: they fall
+    unit: str = ""       # display unit
 
 
 def sweep_specs(quick: bool = False) -> tuple[SweepSpec, ...]:
@@ -144,14 +145,14 @@ def sweep_specs(quick: bool = False) -> tuple[SweepSpec, ...]:
     deg = np.pi / 180.0
     return (
         SweepSpec("8", "m", grid(5.0, 40.0, 15), "link mass m [kg]",
-                  claim="the actuating forces increase with the link mass m", expected=+1),
+                  claim="the actuating forces increase with the link mass m", expected=+1, unit="kg"),
         SweepSpec("9", "m1", grid(0.0, 20.0, 11), "moving-part mass m1 [kg] (centroid l_ci = d0 + m1/(2m) l_i)",
                   claim="moving the link centroid closer to the base (smaller m1) reduces the actuating forces",
-                  expected=+1),
+                  expected=+1, unit="kg"),
         SweepSpec("10", "theta_A", tuple(v * deg for v in grid(10.0, 110.0, 11)), "theta_A [deg]", 1.0 / deg,
-                  claim="reducing theta_A reduces the actuating forces", expected=+1),
+                  claim="reducing theta_A reduces the actuating forces", expected=+1, unit="deg"),
         SweepSpec("11", "theta_B", tuple(v * deg for v in grid(40.0, 115.0, 16)), "theta_B [deg]", 1.0 / deg,
-                  claim="increasing theta_B reduces the actuating forces", expected=-1),
+                  claim="increasing theta_B reduces the actuating forces", expected=-1, unit="deg"),
     )
 
 
@@ -210,6 +211,25 @@ def trend(values: Array, peaks: Array) -> Array:
         return np.zeros(peaks.shape[-1], dtype=int)
     d = np.diff(p, axis=0)
     return np.where(np.all(d > 0, axis=0), 1, np.where(np.all(d < 0, axis=0), -1, 0))
+
+
+def monotone_range(values: Array, peaks: Array, direction: int, around: float) -> tuple[float, float] | None:
+    """The widest interval of the swept values containing the one nearest ``around`` on which every actuator's
+    peak force moves strictly in ``direction`` (+1 up, -1 down) from each value to the next (NaN rows skipped);
+    None when no step next to ``around`` qualifies."""
+    ok = np.all(np.isfinite(peaks), axis=-1)
+    order = np.argsort(np.asarray(values)[ok])
+    x, p = np.asarray(values)[ok][order], peaks[ok][order]
+    if x.size < 2:
+        return None
+    good = np.all(np.sign(np.diff(p, axis=0)) == direction, axis=1)     # step k joins x[k] and x[k + 1]
+    c = int(np.argmin(np.abs(x - around)))
+    lo = hi = c
+    while lo > 0 and good[lo - 1]:
+        lo -= 1
+    while hi < x.size - 1 and good[hi]:
+        hi += 1
+    return None if lo == hi else (float(x[lo]), float(x[hi]))
 
 
 def relative_change(peaks: Array) -> Array:

@@ -140,6 +140,17 @@ def test_trend_classification():
     assert np.allclose(paper_study.relative_change(peaks), [2.0, -2.0 / 3.0, 1.0])
 
 
+def test_monotone_range_around_a_value():
+    x = np.arange(6.0)
+    col = np.array([2.0, 1.0, 2.0, 3.0, 4.0, 3.0])
+    peaks = np.stack([col, col + 1.0], axis=-1)
+    assert paper_study.monotone_range(x, peaks, +1, 2.2) == (1.0, 4.0)
+    assert paper_study.monotone_range(x, peaks, -1, 0.1) == (0.0, 1.0)
+    assert paper_study.monotone_range(x, peaks, -1, 2.0) is None
+    peaks[3, 1] = 10.0                                  # one actuator breaks the step 3 -> 4
+    assert paper_study.monotone_range(x, peaks, +1, 2.0) == (1.0, 3.0)
+
+
 def test_sweep_peaks_match_a_direct_computation(quick_study):
     for result in quick_study.sweeps:
         k = int(np.flatnonzero(result.valid)[-1])
