@@ -1,4 +1,6 @@
 """Fixtures of the model tests: the paper's parameters, every model option, a seeded generator."""
+import os
+
 import numpy as np
 import pytest
 
@@ -13,7 +15,8 @@ def params() -> CkcmParams:
 
 @pytest.fixture
 def rng() -> np.random.Generator:
-    return np.random.default_rng(20261214)
+    """Seeded; CKCM_TEST_SEED=<int> draws other random states (the tests must pass for any seed)."""
+    return np.random.default_rng(int(os.environ.get("CKCM_TEST_SEED", "20261214")))
 
 
 @pytest.fixture(params=OPTIONS, ids=["-".join(o) for o in OPTIONS])
