@@ -231,7 +231,32 @@ def _force_tables(study: Study) -> list[str]:
     lines += ["", f"No z_home does: inside the workspace the closest is z_home = {closest[0]:g} m with "
               f"{num(closest[1])} N; the magnitude never falls below "
               f"{num(min(abs(g) for _, _, g in study.sensitivity))} N (raising the payload above the base only "
-              "flips the sign). The paper's small, zero-mean gravity column is not reachable by choosing z_home.", ""]
+              "flips the sign). The paper's small, zero-mean gravity column is not reachable by choosing z_home. "
+              "The other unknown that enters gravity is l_s (through d0 = l_s/2); the same search for other "
+              "values of l_s (z_home over the grid above, inside the workspace only):", ""]
+    ls_rows = []
+    for l_s in sorted({r[0] for r in study.sensitivity_l_s}):
+        inside = [(z, g) for ls, z, ok, g in study.sensitivity_l_s if ls == l_s and ok]
+        if inside:
+            z, g = min(inside, key=lambda zg: abs(zg[1] - TABLE_1.rows[0][3]))
+            ls_rows.append([f"{l_s:g}", f"{z:g}", num(g), num(min(abs(v) for _, v in inside))])
+        else:
+            ls_rows.append([f"{l_s:g}", "-", "-", "-"])
+    lines += _table(["l_s [m]", "closest z_home [m]", "tau_G1 there [N]", "smallest abs(tau_G1) [N]"], ls_rows)
+    lines += [""]
+    lines += ["Which of our actuators looks most like the published gravity column? Uniform reading at the paper's "
+              "times (link model `paper`): correlation of the shapes and rms difference of the values.", ""]
+    match_rows = []
+    for table in TABLES:
+        pub = table.array[:, 3]
+        ours = study.tables[(table.name, "uniform", "paper")].forces.gravity
+        corr = [float(np.corrcoef(ours[:, i], pub)[0, 1]) for i in range(6)]
+        rms = [float(np.sqrt(np.mean((ours[:, i] - pub) ** 2))) for i in range(6)]
+        match_rows += [[table.name, "correlation", *(f"{c:.3f}" for c in corr)],
+                       [table.name, "rms difference [N]", *(num(r) for r in rms)]]
+    lines += _table(["", "", *(f"act {i + 1}" for i in range(6))], match_rows)
+    lines += ["", "A correlation near +1 with a large rms difference means the same shape on a different static "
+              "level.", ""]
     for lm in LINK_MODELS:
         lines += ["<details>", f"<summary>All six actuators, link model <code>{lm}</code>, speed reading</summary>",
                   ""]

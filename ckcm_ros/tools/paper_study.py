@@ -251,6 +251,7 @@ def gravity_at_start(params: CkcmParams, actuator: int = 0) -> float:
 
 # ------------------------------------------------------------------------------------------ the whole study
 #: actuator rows of the paper's tables: Table 1 has 7 rows (0..3 s), Table 2 has 6 rows (0..0.5 s)
+SENSITIVITY_L_S = (0.0, 0.25, 0.5, 0.75, 1.0)
 SENSITIVITY_Z_HOME = tuple(float(z) for z in np.round(np.arange(-1.2, 1.2001, 0.1), 10) if abs(z) > 1e-9)
 
 
@@ -267,7 +268,20 @@ class Study:
     share: dict           # (speed, reading, link model) -> Shares
     inertia_difference: float  # max abs(tau(body) - tau(paper)) over the 17 cm/s ellipse [N]
     sensitivity: tuple    # ((z_home, ok, tau_G1 at start [N]), ...)
+    sensitivity_l_s: tuple  # ((l_s, z_home, ok, tau_G1 at start [N]), ...) over SENSITIVITY_L_S x SENSITIVITY_Z_HOME
     sweeps: tuple         # SweepResult per figure
+
+
+def z_home_sensitivity(params: CkcmParams) -> tuple:
+    """((z_home, whole ellipse in the workspace, tau_G1 at the start [N]), ...) over SENSITIVITY_Z_HOME:
+    a labelled sensitivity study, never a change of the defaults."""
+    rows = []
+    for z in SENSITIVITY_Z_HOME:
+        p = params.replace(z_home=z)
+        model = CkcmModel(p)
+        probe = ellipse_path(model.home_pose())(np.linspace(0.0, 1.0, 181))[0]
+        rows.append((z, bool(np.all(model.check_workspace(probe).ok)), gravity_at_start(p)))
+    return tuple(rows)
 
 
 def _trajectory(model: CkcmModel, table, reading: str, fit) -> object:
@@ -302,13 +316,10 @@ def run_study(quick: bool = False, samples: int | None = None, params: CkcmParam
     by_inertia = [CkcmModel(params, platform_inertia=pi).actuator_forces(phi, phid, phidd).total
                   for pi in ("paper", "body")]
     inertia_difference = float(np.max(np.abs(by_inertia[1] - by_inertia[0])))
-    sensitivity = []
-    for z in SENSITIVITY_Z_HOME:
-        p = params.replace(z_home=z)
-        model = CkcmModel(p)
-        probe = ellipse_path(model.home_pose())(np.linspace(0.0, 1.0, 181))[0]
-        sensitivity.append((z, bool(np.all(model.check_workspace(probe).ok)), gravity_at_start(p)))
+    sensitivity_l_s = tuple((l_s, *row) for l_s in SENSITIVITY_L_S
+                            for row in z_home_sensitivity(params.replace(l_s=l_s)))
+    sensitivity = z_home_sensitivity(params)
     sweeps = tuple(run_sweep(spec, params, samples=max(201, samples // 4)) for spec in sweep_specs(quick))
     return Study(params=params, quick=quick, samples=samples, fits=fits, tables=tables, dense=dense,
-                 share=share, inertia_difference=inertia_difference, sensitivity=tuple(sensitivity),
-                 sweeps=sweeps)
+                 share=share, inertia_difference=inertia_difference, sensitivity=sensitivity,
+                 sensitivity_l_s=sensitivity_l_s, sweeps=sweeps)

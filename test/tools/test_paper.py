@@ -180,6 +180,33 @@ def test_quick_study_shares_order(quick_study):
         assert np.all(slow.peak_inertial < fast.peak_inertial / 100.0)
 
 
+# ----------------------------------------------------------------------------------------- verdict rules
+def test_verdict_rules_on_their_boundaries():
+    from ckcm_ros.tools import paper_report as r
+    assert r.velocity_verdict(0.01, 0.012) == r.HOLDS
+    assert r.velocity_verdict(1e-5, 0.012) == r.DIFFERENT
+    assert r.velocity_verdict(1e-5, 0.03) == r.FAILS
+    assert r.inertial_verdict(0.01, 1.0) == r.HOLDS
+    assert r.inertial_verdict(0.001, 0.5) == r.DIFFERENT
+    assert r.inertial_verdict(0.05, 0.5) == r.FAILS and r.inertial_verdict(0.001, 0.1) == r.FAILS
+    assert r.error_verdict(0.001, 0.02) == r.HOLDS and r.error_verdict(0.001, 0.021) == r.FAILS
+
+
+def test_guideline_verdict_follows_the_peaks():
+    from ckcm_ros.tools import paper_report as r
+    spec = paper_study.SweepSpec("x", "m", (1.0, 2.0, 3.0), "m", expected=+1)
+    up = np.outer([1.0, 2.0, 3.0], np.ones(6))
+    bumpy = up.copy()
+    bumpy[1, 0] = 3.5
+
+    def result(peaks):
+        return paper_study.SweepResult(spec, np.array(spec.values), np.ones(3, bool), ("",) * 3,
+                                       np.ones(3), np.ones(3), {lm: peaks for lm in paper_study.LINK_MODELS})
+    assert r.guideline_verdict(result(up))[0] == r.HOLDS
+    assert r.guideline_verdict(result(bumpy))[0] == r.DIFFERENT
+    assert r.guideline_verdict(result(up[::-1].copy()))[0] == r.FAILS
+
+
 # ----------------------------------------------------------------------------------------- the command
 def test_quick_command_end_to_end_is_deterministic(tmp_path):
     assert paper.main(["--out", str(tmp_path / "a"), "--quick"]) == 0
