@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 from . import msgdefs
+from .cli import split_ros_args
 from .metadata import BagError, TopicInfo, qos_from_dict
 from .reader import BagReader
 
@@ -215,8 +216,8 @@ def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    argv = sys.argv[1:] if argv is None else argv
-    args = build_parser().parse_args(rclpy.utilities.remove_ros_args(["player", *argv])[1:])
+    own, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(own)
     if args.rate <= 0:
         print("player: error: --rate must be positive", file=sys.stderr)
         return 2
@@ -227,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"player: error: {exc}", file=sys.stderr)
         return 2
     sys.setswitchinterval(0.0005)     # the reader thread must not hold the GIL for long
-    rclpy.init(args=["player", *argv], signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=["player", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("player", start_parameter_services=False)
     code = 0
     try:

@@ -30,6 +30,7 @@ from pathlib import Path
 from .mcap_writer import BagWriter, available_compressions
 from .metadata import BagError, qos_to_dict
 from . import msgdefs
+from .cli import split_ros_args
 
 DEFAULT_DEPTH = 2000
 
@@ -243,9 +244,8 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    argv = sys.argv[1:] if argv is None else argv
-    ros_args = rclpy.utilities.remove_ros_args(["recorder", *argv])[1:]
-    args = build_parser().parse_args(ros_args)
+    own, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(own)
     if args.reindex is not None:
         return _reindex(args.reindex)
     names = list(args.topics) + list(args.topic_list)
@@ -270,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    rclpy.init(args=["recorder", *argv], signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=["recorder", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("recorder", start_parameter_services=False)
     selection = Selection(all=args.all, names=[node.resolve_topic_name(n) for n in names], regex=regex,
                           exclude=exclude, include_hidden=args.include_hidden_topics,

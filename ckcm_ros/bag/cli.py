@@ -1,0 +1,22 @@
+"""Command-line plumbing shared by recorder and player."""
+from __future__ import annotations
+
+
+def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
+    """Split ``argv`` into our own options and the ``--ros-args ... [--]`` part for rclpy.
+
+    rclpy's own helper also strips the deprecated bare ``FROM:=TO`` remap syntax, which would eat the
+    values of ``--remap FROM:=TO``; here only what follows ``--ros-args`` goes to ROS.
+    """
+    own: list[str] = []
+    ros: list[str] = []
+    in_ros = False
+    for arg in argv:
+        if arg == "--ros-args":
+            in_ros = True
+            ros.append(arg)
+        elif in_ros and arg == "--":
+            in_ros = False
+        else:
+            (ros if in_ros else own).append(arg)
+    return own, ros
