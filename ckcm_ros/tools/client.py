@@ -22,21 +22,59 @@ from ckcm_ros.ros import qos
 
 
 def spin_until(node: Node, predicate: Callable[[], bool], timeout: float, step: float = 0.01) -> bool:
-    """Spin ``node`` until ``predicate()`` is true or ``timeout`` seconds of wall time have passed."""
+    """Spin ``node`` until ``predicate()`` is true or ``timeout`` seconds of wall time have passed.
+
+    The node's executor is used if it has one (see :class:`Probe`), else rclpy's global executor.
+    """
     deadline = time.monotonic() + timeout
+    executor = node.executor
     while True:
         if predicate():
             return True
         if time.monotonic() >= deadline:
             return False
-        rclpy.spin_once(node, timeout_sec=step)
+        if executor is not None:
+            executor.spin_once(timeout_sec=step)
+        else:
+            rclpy.spin_once(node, timeout_sec=step)
+
+
+class Probe:
+    """A node in a context of its own on a given domain, for tests and benchmarks that watch other processes."""
+
+    def __init__(self, domain: int, name: str = "ckcm_probe") -> None:
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=int(domain))
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
+        return spin_until(self.node, predicate, timeout)
+
+    def spin_for(self, seconds: float) -> None:
+        spin_until(self.node, lambda: False, seconds)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    def __enter__(self) -> "Probe":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def _call(node: Node, client, request, timeout: float):
-    if not client.wait_for_service(timeout_sec=timeout):
+    deadline = time.monotonic() + timeout
+    if not spin_until(node, client.service_is_ready, timeout):
         raise TimeoutError(f"service {client.srv_name} not available after {timeout:g} s")
     future = client.call_async(request)
-    if not spin_until(node, future.done, timeout):
+    if not spin_until(node, future.done, max(0.0, deadline - time.monotonic())):
         raise TimeoutError(f"service {client.srv_name} did not answer within {timeout:g} s")
     return future.result()
 
