@@ -104,7 +104,7 @@ def force_split(arm: ArmData, t0_log: int, points: int = 5) -> dict | None:
     peak = np.abs(terms).max(axis=0)
     return {"samples": len(ft), "t": t, "terms": terms, "table": table,
             "peak_N": {name: [float(v) for v in peak[k]] for k, name in enumerate(FORCE_TERMS)},
-            "gravity_share": float(np.abs(terms[:, 2]).sum() / max(np.abs(terms[:, 3]).sum(), 1e-12))}
+            "gravity_share": float(np.abs(terms[:, 2]).sum() / max(np.abs(terms[:, :3]).sum(), 1e-12))}
 
 
 def events(arm: ArmData, t0_log: int) -> dict:

@@ -40,7 +40,7 @@ def _arm_label(ns: str) -> str:
 
 def _t0(arm: ArmData) -> tuple[int, int]:
     """Time origins of an arm: first header stamp and first receive time of its series."""
-    stamps = [s.stamp[s.stamp > 0].min() for s in arm.series.values() if len(s) and (s.stamp > 0).any()]
+    stamps = [s.stamp.min() for k, s in arm.series.items() if len(s) and k != "force_terms"]
     logs = [s.log_time.min() for s in arm.series.values() if len(s)] + [e["log_time"] for e in arm.events[:1]]
     return (int(min(stamps)) if stamps else 0), (int(min(logs)) if logs else 0)
 
@@ -74,7 +74,7 @@ def analyze_arm(arm: ArmData, params: CkcmParams, out_dir: Path, plots: bool) ->
     return res, _plain(res), files
 
 
-def _fmt(x, scale: float = 1.0, digits: int = 3) -> str:
+def _fmt(x, scale: float = 1.0, digits: int = 4) -> str:
     try:
         return f"{float(x) * scale:.{digits}g}"
     except (TypeError, ValueError):
@@ -122,7 +122,9 @@ def _markdown(info: dict, params_src: str, arms: dict, files: dict) -> str:
         fs = s["forces"]
         lines += ["### Force split per actuator [N] (feedforward, actuator/force_terms)", ""]
         if fs:
-            lines += [f"Gravity carries {fs['gravity_share']:.0%} of the summed |total| force.", ""]
+            lines += [f"Share of the gravity term in the summed |inertial| + |velocity| + |gravity| "
+                      f"force: {fs['gravity_share']:.0%}. Times are receive times from the start of the arm's "
+                      "recording.", ""]
             for row in fs["table"]:
                 lines += [f"t = {row['t_s']:.3f} s", "",
                           "| term | " + " | ".join(f"act{i}" for i in range(1, 7)) + " |",

@@ -21,7 +21,7 @@ from ckcm_ros.bag.mcap_writer import BagWriter
 from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.model.trajectory import EllipseTrajectory
 from ckcm_ros.ros import convert
-from ckcm_ros.tools.analyze import analyze_bag
+from ckcm_ros.tools.analyze import analyze_bag, main
 
 DT = 0.01                       # control step [s]
 POS_ERR = 0.002                 # injected position error [m]
@@ -132,12 +132,7 @@ def test_two_arms_and_violation(tmp_path):
     assert not list((tmp_path / "out").glob("*.png"))
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "ckcm_ros.tools.analyze", *map(str, args)],
-                          capture_output=True, text=True, timeout=120)
-
-
-def test_cli_bad_input(tmp_path):
+def test_cli_bad_input(tmp_path, capsys):
     (tmp_path / "empty").mkdir()
     (tmp_path / "junk.mcap").write_bytes(b"not an mcap file at all")
     write_run(tmp_path / "run", steps=50)
@@ -148,11 +143,12 @@ def test_cli_bad_input(tmp_path):
     (tmp_path / "cut" / mcap.name).write_bytes(data[: len(data) // 2])
     for target, word in ((tmp_path / "missing", "missing"), (tmp_path / "empty", "metadata.yaml"),
                          (tmp_path / "junk.mcap", "not an MCAP"), (tmp_path / "cut", "truncated")):
-        r = _cli(target, "--out", tmp_path / "o")
-        assert r.returncode != 0, target
-        assert "Traceback" not in r.stderr
-        assert word in r.stderr and str(target.name) in r.stderr, r.stderr
+        assert main([str(target), "--out", str(tmp_path / "o")]) == 2, target
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and word in err and target.name in err, err
         assert not (tmp_path / "o").exists()
-    r = _cli(tmp_path / "run", "--out", tmp_path / "o", "--no-plots")
+    r = subprocess.run([sys.executable, "-m", "ckcm_ros.tools.analyze", str(tmp_path / "run"), "--json",
+                        "--out", str(tmp_path / "o"), "--no-plots"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["arms"]["/left"]["tracking"]["matched"] == 50
     assert (tmp_path / "o" / "report.md").is_file()
