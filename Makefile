@@ -11,7 +11,7 @@ export PYTHONDONTWRITEBYTECODE := 1
 
 STAMP := $(VENV)/.ckcm-installed
 
-.PHONY: venv demo test paper bench colcon clean
+.PHONY: venv demo test paper paper-docs bench clean
 
 $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +30,9 @@ test: $(STAMP)
 
 paper: $(STAMP)
 	$(BIN)/ckcm-paper --out $(OUT)/paper
+
+paper-docs: $(STAMP)
+	$(BIN)/ckcm-paper --out docs
 
 bench: $(STAMP)
 	for b in bench/bench_*.py; do $(BIN)/python $$b || exit 1; done
