@@ -10,7 +10,9 @@ Measures, on this machine and in the same run:
 * batched forward kinematics at N = 10,000: solves/s                              -- target >= 50,000 /s
 * the same figures for a 6x6 ``numpy.linalg.solve`` (single call and batched), and the ratios.
 
-Every figure is the median of several repeats after a warm-up, timed with ``time.perf_counter``.
+Every time is the median over repeats (after a warm-up) of the mean of several calls, timed with
+``time.perf_counter``; the best repeat is reported beside it, because the machine is shared and the
+minimum shows the cost without interference from other processes. Targets are judged on the median.
 
     python bench/bench_model.py [--quick] [--json OUT] [--markdown OUT]
 """
@@ -22,6 +24,7 @@ import platform
 import statistics
 import sys
 import time
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -33,16 +36,24 @@ OPTIONS = [("paper", "paper"), ("paper", "body"), ("point_mass", "paper"), ("poi
 NEIGHBOUR = np.array([0.01] * 3 + [0.02] * 3)
 
 
-def median_time(fn, calls: int, repeats: int) -> float:
-    """Median over ``repeats`` of the mean wall time of one call of ``fn`` over ``calls`` calls [s]."""
-    fn()  # warm-up
+class Timing(NamedTuple):
+    """Wall time of one call [s]: median and best over the repeats."""
+
+    median: float
+    best: float
+
+
+def timing(fn: Callable[[], object], calls: int, repeats: int) -> Timing:
+    """Time ``fn``: ``repeats`` times the mean over ``calls`` calls, after a warm-up."""
+    for _ in range(3):
+        fn()
     samples = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         for _ in range(calls):
             fn()
         samples.append((time.perf_counter() - t0) / calls)
-    return statistics.median(samples)
+    return Timing(statistics.median(samples), min(samples))
 
 
 def valid_states(model: CkcmModel, n: int, rng: np.random.Generator):
@@ -58,10 +69,16 @@ def valid_states(model: CkcmModel, n: int, rng: np.random.Generator):
     return phi, phid, phidd
 
 
+def _figures(single: Timing, batch: Timing, solve1: Timing, solve_n: Timing, unit: str) -> dict:
+    return {"single_us": single.median * 1e6, "single_us_best": single.best * 1e6,
+            "single_ratio_to_solve6": single.median / solve1.median,
+            f"batch_{unit}_per_s": N_BATCH / batch.median, f"batch_{unit}_per_s_best": N_BATCH / batch.best,
+            "batch_ratio_to_solve6": solve_n.median / batch.median}
+
+
 def run(quick: bool) -> dict:
-    repeats = 3 if quick else 7
-    single_calls = 300 if quick else 2000
-    batch_calls = 1 if quick else 3
+    repeats = 5 if quick else 21
+    calls = 100 if quick else 300
     rng = np.random.default_rng(1989)
     params = CkcmParams.paper()
     results: dict = {"machine": platform.platform(), "python": sys.version.split()[0], "numpy": np.__version__,
@@ -70,10 +87,11 @@ def run(quick: bool) -> dict:
     # yardstick: 6x6 numpy.linalg.solve, single and batched
     A = rng.normal(size=(N_BATCH, 6, 6)) + 6 * np.eye(6)
     rhs = rng.normal(size=(N_BATCH, 6, 1))
-    t_solve = median_time(lambda: np.linalg.solve(A[0], rhs[0]), single_calls, repeats)
-    t_solve_batch = median_time(lambda: np.linalg.solve(A, rhs), batch_calls, repeats)
-    results["solve6_single_us"] = t_solve * 1e6
-    results["solve6_batch_per_s"] = N_BATCH / t_solve_batch
+    solve1 = timing(lambda: np.linalg.solve(A[0], rhs[0]), calls, repeats)
+    solve_n = timing(lambda: np.linalg.solve(A, rhs), 1, repeats)
+    results["solve6"] = {"single_us": solve1.median * 1e6, "single_us_best": solve1.best * 1e6,
+                         "batch_solves_per_s": N_BATCH / solve_n.median,
+                         "batch_solves_per_s_best": N_BATCH / solve_n.best}
 
     # inverse dynamics
     inv = {}
@@ -81,11 +99,9 @@ def run(quick: bool) -> dict:
         model = CkcmModel(params, link_model=lm, platform_inertia=pi)
         phi, phid, phidd = valid_states(model, N_BATCH, rng)
         one = (phi[0], phid[0], phidd[0])
-        t1 = median_time(lambda: model.actuator_forces(*one), single_calls, repeats)
-        tb = median_time(lambda: model.actuator_forces(phi, phid, phidd), batch_calls, repeats)
-        inv[f"{lm}/{pi}"] = {"single_us": t1 * 1e6, "single_ratio_to_solve6": t1 / t_solve,
-                             "batch_poses_per_s": N_BATCH / tb,
-                             "batch_ratio_to_solve6": (N_BATCH / tb) / results["solve6_batch_per_s"]}
+        single = timing(lambda: model.actuator_forces(*one), calls, repeats)
+        batch = timing(lambda: model.actuator_forces(phi, phid, phidd), 1, repeats)
+        inv[f"{lm}/{pi}"] = _figures(single, batch, solve1, solve_n, "poses")
     results["inverse_dynamics"] = inv
 
     # forward kinematics from a neighbouring pose
@@ -95,42 +111,41 @@ def run(quick: bool) -> dict:
     guess = phi + rng.uniform(-1, 1, phi.shape) * NEIGHBOUR
     res = model.forward_kinematics(lengths, guess=guess, full_output=True)
     true_err = np.max(np.abs(model.inverse_kinematics(res.pose) - lengths), axis=-1)
-    t_fk1 = median_time(lambda: model.forward_kinematics(lengths[0], guess=guess[0]), single_calls // 3, repeats)
-    t_fkb = median_time(lambda: model.forward_kinematics(lengths, guess=guess), batch_calls, repeats)
-    results["fk"] = {
-        "neighbour_offset": NEIGHBOUR.tolist(),
-        "converged_fraction": float(np.mean(res.converged)),
-        "iterations_max": int(np.max(res.iterations)),
-        "iterations_median": float(np.median(res.iterations)),
-        "residual_max_m": float(np.max(true_err)),
-        "single_us": t_fk1 * 1e6, "single_ratio_to_solve6": t_fk1 / t_solve,
-        "batch_solves_per_s": N_BATCH / t_fkb,
-        "batch_ratio_to_solve6": (N_BATCH / t_fkb) / results["solve6_batch_per_s"],
-    }
-    targets = {
+    single = timing(lambda: model.forward_kinematics(lengths[0], guess=guess[0]), max(1, calls // 3), repeats)
+    batch = timing(lambda: model.forward_kinematics(lengths, guess=guess), 1, repeats)
+    results["fk"] = {"neighbour_offset": NEIGHBOUR.tolist(),
+                     "converged_fraction": float(np.mean(res.converged)),
+                     "iterations_max": int(np.max(res.iterations)),
+                     "iterations_median": float(np.median(res.iterations)),
+                     "residual_max_m": float(np.max(true_err)),
+                     **_figures(single, batch, solve1, solve_n, "solves")}
+    f = results["fk"]
+    results["targets_met"] = {
         "inverse_dynamics_single_us<=50": all(v["single_us"] <= 50 for v in inv.values()),
         "inverse_dynamics_batch>=200k/s": all(v["batch_poses_per_s"] >= 200_000 for v in inv.values()),
-        "fk_iterations<=5": results["fk"]["iterations_max"] <= 5 and results["fk"]["residual_max_m"] <= 1e-12,
-        "fk_batch>=50k/s": results["fk"]["batch_solves_per_s"] >= 50_000,
+        "fk_iterations<=5": f["iterations_max"] <= 5 and f["residual_max_m"] <= 1e-12 and f["converged_fraction"] == 1,
+        "fk_batch>=50k/s": f["batch_solves_per_s"] >= 50_000,
     }
-    results["targets_met"] = targets
     return results
 
 
 def report(r: dict) -> str:
-    lines = [f"numpy.linalg.solve 6x6: {r['solve6_single_us']:.2f} us/call, "
-             f"{r['solve6_batch_per_s']:,.0f} solves/s batched (N = {r['n_batch']:,})",
-             "inverse dynamics (IK + J + D + h + G + tau), model.actuator_forces:"]
+    s = r["solve6"]
+    lines = [f"numpy.linalg.solve 6x6: {s['single_us']:.2f} us/call (best {s['single_us_best']:.2f}), "
+             f"{s['batch_solves_per_s']:,.0f} solves/s batched (N = {r['n_batch']:,})",
+             "inverse dynamics (IK + J + D + h + G + tau), model.actuator_forces, median (best):"]
     for name, v in r["inverse_dynamics"].items():
-        lines.append(f"  {name:18s} single {v['single_us']:7.1f} us ({v['single_ratio_to_solve6']:5.1f} x solve)   "
-                     f"batched {v['batch_poses_per_s']:>11,.0f} poses/s ({v['batch_ratio_to_solve6']:.3f} x solve)")
+        lines.append(f"  {name:18s} single {v['single_us']:6.1f} us ({v['single_us_best']:6.1f}) "
+                     f"= {v['single_ratio_to_solve6']:5.1f} x solve;  batched {v['batch_poses_per_s']:>9,.0f} "
+                     f"poses/s ({v['batch_poses_per_s_best']:,.0f}) = {v['batch_ratio_to_solve6']:.3f} x solve")
     f = r["fk"]
     lines += [f"forward kinematics from a neighbouring pose (+-{f['neighbour_offset'][0]} m, "
               f"+-{f['neighbour_offset'][3]} rad):",
               f"  iterations max {f['iterations_max']}, median {f['iterations_median']:.0f}; "
               f"residual max {f['residual_max_m']:.1e} m; converged {100 * f['converged_fraction']:.1f} %",
-              f"  single {f['single_us']:.1f} us ({f['single_ratio_to_solve6']:.1f} x solve);  batched "
-              f"{f['batch_solves_per_s']:,.0f} solves/s ({f['batch_ratio_to_solve6']:.3f} x solve)",
+              f"  single {f['single_us']:.1f} us ({f['single_us_best']:.1f}) = {f['single_ratio_to_solve6']:.1f} x "
+              f"solve;  batched {f['batch_solves_per_s']:,.0f} solves/s ({f['batch_solves_per_s_best']:,.0f}) "
+              f"= {f['batch_ratio_to_solve6']:.3f} x solve",
               "targets: " + ", ".join(f"{k} {'OK' if ok else 'MISSED'}" for k, ok in r["targets_met"].items())]
     return "\n".join(lines)
 
@@ -138,26 +153,29 @@ def report(r: dict) -> str:
 def markdown(r: dict, command: str) -> str:
     """The figures as the markdown table of docs/model_bench.md."""
     ok = lambda key: "met" if r["targets_met"][key] else "**missed**"  # noqa: E731
-    f = r["fk"]
-    rows = ["| figure | measured | ratio to 6x6 `numpy.linalg.solve` | target |", "|---|---|---|---|"]
+    s, f = r["solve6"], r["fk"]
+    rows = ["| figure | median (best) | ratio to 6x6 `numpy.linalg.solve` | target |", "|---|---|---|---|"]
     for name, v in r["inverse_dynamics"].items():
-        rows.append(f"| inverse dynamics, single pose, `{name}` | {v['single_us']:.1f} us/call | "
-                    f"{v['single_ratio_to_solve6']:.1f} x slower | <= 50 us: {ok('inverse_dynamics_single_us<=50')} |")
+        rows.append(f"| inverse dynamics, single pose, `{name}` | {v['single_us']:.1f} us ({v['single_us_best']:.1f}) "
+                    f"| {v['single_ratio_to_solve6']:.1f} x the solve time | <= 50 us: "
+                    f"{ok('inverse_dynamics_single_us<=50')} |")
     for name, v in r["inverse_dynamics"].items():
-        rows.append(f"| inverse dynamics, batched N = {r['n_batch']:,}, `{name}` | {v['batch_poses_per_s']:,.0f} poses/s | "
-                    f"{v['batch_ratio_to_solve6']:.3f} x the solve rate | >= 200,000/s: "
-                    f"{ok('inverse_dynamics_batch>=200k/s')} |")
+        rows.append(f"| inverse dynamics, batched N = {r['n_batch']:,}, `{name}` | {v['batch_poses_per_s']:,.0f} "
+                    f"poses/s ({v['batch_poses_per_s_best']:,.0f}) | {v['batch_ratio_to_solve6']:.3f} x the solve "
+                    f"rate | >= 200,000/s: {ok('inverse_dynamics_batch>=200k/s')} |")
     rows += [f"| FK Newton iterations from a neighbouring pose (max / median) | {f['iterations_max']} / "
-             f"{f['iterations_median']:.0f}, residual <= {f['residual_max_m']:.1e} m | - | <= 5 to 1e-12 m: "
-             f"{ok('fk_iterations<=5')} |",
-             f"| FK single solve | {f['single_us']:.1f} us | {f['single_ratio_to_solve6']:.1f} x slower | - |",
-             f"| FK batched N = {r['n_batch']:,} | {f['batch_solves_per_s']:,.0f} solves/s | "
-             f"{f['batch_ratio_to_solve6']:.3f} x the solve rate | >= 50,000/s: {ok('fk_batch>=50k/s')} |",
-             f"| yardstick: 6x6 `numpy.linalg.solve` | {r['solve6_single_us']:.2f} us/call, "
-             f"{r['solve6_batch_per_s']:,.0f} solves/s batched | 1 | - |"]
+             f"{f['iterations_median']:.0f}, max residual {f['residual_max_m']:.1e} m, "
+             f"{100 * f['converged_fraction']:.0f} % converged | - | <= 5 to 1e-12 m: {ok('fk_iterations<=5')} |",
+             f"| FK, single solve | {f['single_us']:.1f} us ({f['single_us_best']:.1f}) | "
+             f"{f['single_ratio_to_solve6']:.1f} x the solve time | - |",
+             f"| FK, batched N = {r['n_batch']:,} | {f['batch_solves_per_s']:,.0f} solves/s "
+             f"({f['batch_solves_per_s_best']:,.0f}) | {f['batch_ratio_to_solve6']:.3f} x the solve rate | "
+             f">= 50,000/s: {ok('fk_batch>=50k/s')} |",
+             f"| yardstick: 6x6 `numpy.linalg.solve` | {s['single_us']:.2f} us ({s['single_us_best']:.2f}); "
+             f"{s['batch_solves_per_s']:,.0f} solves/s batched ({s['batch_solves_per_s_best']:,.0f}) | 1 | - |"]
     return (f"Command: `{command}`\n\n"
-            f"Machine: {r['machine']}, Python {r['python']}, numpy {r['numpy']}; median of {r['repeats']} repeats "
-            f"after a warm-up; \"neighbouring pose\" = guess within +-{f['neighbour_offset'][0]} m and "
+            f"Machine: {r['machine']}, Python {r['python']}, numpy {r['numpy']}; {r['repeats']} repeats after a "
+            f"warm-up; \"neighbouring pose\" = guess within +-{f['neighbour_offset'][0]} m and "
             f"+-{f['neighbour_offset'][3]} rad of the solution.\n\n" + "\n".join(rows) + "\n")
 
 
@@ -173,9 +191,9 @@ def main(argv=None) -> int:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(r, fh, indent=2)
     if args.markdown:
-        command = "python bench/bench_model.py " + " ".join(sys.argv[1:] if argv is None else argv)
+        command = " ".join(["python bench/bench_model.py"] + (sys.argv[1:] if argv is None else list(argv)))
         with open(args.markdown, "w", encoding="utf-8") as fh:
-            fh.write(markdown(r, command.strip()))
+            fh.write(markdown(r, command))
     return 0
 
 
