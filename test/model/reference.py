@@ -150,6 +150,22 @@ def elevation_angles(phi, a, b):
     return np.arctan(q[..., 2] / qp)
 
 
+def joint_angles(phi, a, b, payload_side: float):
+    """Universal-joint angles (..., 6, 2) [rad] at the base and at the payload joint of every link.
+
+    Measured from the platform normal on the side the link leaves from: the payload hangs on the side
+    ``payload_side`` (the sign of z_home) of the base, so the base normal is payload_side * z_B and the
+    payload normal facing the base is -payload_side * R z_A. Signed on purpose: a link swung through its
+    platform plate gives an angle above 90 deg.
+    """
+    q = leg_vectors(np.asarray(phi, dtype=float), a, b)
+    u = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    n_A = rotation(np.asarray(phi, dtype=float)[..., 3:])[..., :, 2]
+    base = np.arccos(np.clip(payload_side * u[..., 2], -1.0, 1.0))
+    top = np.arccos(np.clip(payload_side * np.einsum("...ik,...k->...i", u, n_A), -1.0, 1.0))
+    return np.stack([base, top], axis=-1)
+
+
 def directional_rate(f, phi, phid):
     """d/dt f(phi + t phid) at t = 0 by the complex step (exact to rounding for analytic f)."""
     phi = np.asarray(phi, dtype=float)

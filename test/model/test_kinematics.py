@@ -6,8 +6,9 @@ import pytest
 
 from ckcm_ros.model import CkcmModel, geometry
 from model_states import random_poses, random_rates
-from reference import (attachment_points, central_derivative, directional_rate, elevation_angles, lengths_eq11,
-                       lengths_eq18, leg_vectors, quaternion_zyx, rotation, rotation_from_quaternion, vee)
+from reference import (attachment_points, central_derivative, directional_rate, elevation_angles, joint_angles,
+                       lengths_eq11, lengths_eq18, leg_vectors, quaternion_zyx, rotation, rotation_from_quaternion,
+                       vee)
 
 
 @pytest.fixture
@@ -21,12 +22,20 @@ def points(params):
 
 
 def _workspace_grid(model):
-    """A grid over the whole reachable region (positions and tilts), keeping only valid poses."""
+    """A grid over the whole reachable region (positions and tilts), keeping only valid poses.
+
+    Valid = check_workspace says ok *and* no universal joint is beyond its limit by the signed angle of the
+    reference (a link swung through its platform is another assembly mode, see test_workspace_*).
+    """
     z0 = model.params.z_home
-    axes = [np.linspace(-0.3, 0.3, 5), np.linspace(-0.3, 0.3, 5), np.linspace(z0 - 0.45, z0 + 0.3, 6),
-            np.linspace(-0.4, 0.4, 3), np.linspace(-0.3, 0.3, 3), np.linspace(-0.3, 0.3, 3)]
+    axes = [np.linspace(-0.6, 0.6, 7), np.linspace(-0.6, 0.6, 7), np.linspace(z0 - 0.6, z0 + 0.55, 7),
+            np.linspace(-1.2, 1.2, 5), np.linspace(-1.0, 1.0, 5), np.linspace(-1.0, 1.0, 5)]
     grid = np.array(list(itertools.product(*axes)))
-    return grid[model.check_workspace(grid).ok]
+    grid = grid[model.check_workspace(grid).ok]
+    p = model.params
+    a, b = attachment_points(p.r_A, p.r_B, p.theta_A, p.theta_B)
+    signed = joint_angles(grid, a, b, np.sign(p.z_home)).max(axis=(-1, -2))
+    return grid[signed <= p.joint_angle_max]
 
 
 # --------------------------------------------------------------------------- geometry (eqs 1-4, 19)
@@ -147,7 +156,8 @@ def test_link_angle_jacobian_against_exact_derivative(kmodel, points, rng):
 # --------------------------------------------------------------------------- forward kinematics
 def test_fk_round_trip_over_workspace_grid(kmodel, points):
     grid = _workspace_grid(kmodel)
-    assert len(grid) > 200  # the grid really covers a region
+    assert len(grid) > 300  # the grid really covers the region: x, y +-0.6 m, tilts up to 1.2 rad
+    assert np.ptp(grid[:, 0]) >= 1.0 and np.ptp(grid[:, 3]) >= 1.5
     res = kmodel.forward_kinematics(kmodel.inverse_kinematics(grid), full_output=True)
     assert np.all(res.converged)
     np.testing.assert_allclose(res.pose, grid, rtol=0, atol=1e-10)
@@ -209,10 +219,7 @@ def test_workspace_flags_agree_with_physics(kmodel, points, rng):
     a, b = points
     l = lengths_eq11(phi, a, b)
     np.testing.assert_array_equal(rep.stroke, np.any((l < p.l_min) | (l > p.l_max), axis=-1))
-    u = leg_vectors(phi, a, b) / l[..., None]
-    n_A = rotation(phi[:, 3:])[:, :, 2]
-    ang = np.maximum(np.arccos(np.abs(u[..., 2])),
-                     np.arccos(np.clip(np.abs(np.einsum("nik,nk->ni", u, n_A)), 0, 1))).max(-1)
+    ang = joint_angles(phi, a, b, np.sign(p.z_home)).max(axis=(-1, -2))
     np.testing.assert_array_equal(rep.joint_angle, ang > p.joint_angle_max)
     cond = np.linalg.cond(kmodel.jacobian(phi))
     np.testing.assert_allclose(rep.cond, cond, rtol=1e-8)
@@ -221,6 +228,22 @@ def test_workspace_flags_agree_with_physics(kmodel, points, rng):
     # the sample exercises every flag both ways
     for flag in (rep.stroke, rep.joint_angle, rep.singular, rep.ok):
         assert flag.any() and not flag.all()
+
+
+def test_workspace_rejects_links_through_a_platform(kmodel):
+    """A link cannot swing through its platform: the home pose mirrored to the other side of the base (every
+    link pointing away from the side its joint hangs on), or a pose whose tilt flips a link through the payload
+    plate, violates the joint-angle limit although the unsigned angle to the normal looks small."""
+    p = kmodel.params
+    mirrored = kmodel.home_pose() * np.array([1, 1, -1, 1, 1, 1])
+    flipped = kmodel.home_pose() + np.array([0.0, -0.4, 0.35833333, 0.6, 1.0, 1.0])  # (0, -0.4, -0.242, .6, 1, 1)
+    a, b = attachment_points(p.r_A, p.r_B, p.theta_A, p.theta_B)
+    for pose in (mirrored, flipped):
+        assert joint_angles(pose, a, b, np.sign(p.z_home)).max() > np.radians(120)  # physics: through the plate
+        rep = kmodel.check_workspace(pose)
+        assert rep.joint_angle and not rep.ok, pose
+    # and these poses are another assembly mode: det J has the other sign than at home
+    assert np.sign(np.linalg.det(kmodel.jacobian(mirrored))) != np.sign(np.linalg.det(kmodel.jacobian(kmodel.home_pose())))
 
 
 def test_workspace_reasons_name_the_limit(kmodel):
