@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import os
 import signal
 import sys
 import threading
@@ -26,7 +27,9 @@ from .metadata import BagError, TopicInfo, qos_from_dict
 from .reader import BagReader
 
 PREFETCH = 20000
-SPIN_NS = 300_000       # finish the last 0.3 ms of each wait by polling the clock
+SPIN_NS = 100_000       # finish the last 0.1 ms of each wait by polling the clock (sleep overshoots)
+PUBLISHER_DEPTH = 1000  # reliable publishers keep this many unacknowledged messages per topic
+SETTLE_S = 0.3          # after subscribers matched, let discovery settle on their side too
 
 
 def publisher_qos(info: TopicInfo):
@@ -37,10 +40,10 @@ def publisher_qos(info: TopicInfo):
     keys = ("reliability", "durability", "deadline", "liveliness", "liveliness_lease_duration")
     offers = info.offered_qos_profiles
     if offers and all(all(o[k] == offers[0][k] for k in keys) for o in offers):
-        qos = qos_from_dict(offers[0], depth=max(int(offers[0].get("depth") or 0), 100))
+        qos = qos_from_dict(offers[0], depth=max(int(offers[0].get("depth") or 0), PUBLISHER_DEPTH))
         qos.history = HistoryPolicy.KEEP_LAST
         return qos
-    return QoSProfile(depth=100)
+    return QoSProfile(depth=PUBLISHER_DEPTH)
 
 
 def parse_remaps(items: list[str]) -> dict[str, str]:
@@ -128,6 +131,7 @@ class Player:
             self.clock_period = int(1e9 / clock_hz)
             self._clock_msg = Clock()
         self.stopped = threading.Event()
+        self.spin_ns = SPIN_NS
 
     def wait_for_subscribers(self, n: int, timeout: float) -> bool:
         deadline = time.monotonic() + timeout
@@ -135,6 +139,7 @@ class Player:
             if time.monotonic() > deadline or self.stopped.is_set():
                 return False
             time.sleep(0.02)
+        self.stopped.wait(SETTLE_S)
         return True
 
     def _publish_clock(self, bag_ns: int) -> None:
@@ -151,8 +156,8 @@ class Player:
             left = target - now
             if left <= 0:
                 return
-            if left > SPIN_NS:
-                step = left - SPIN_NS
+            if left > self.spin_ns:
+                step = left - self.spin_ns
                 if self.clock_pub is not None:
                     step = min(step, self.clock_period)
                 time.sleep(step / 1e9)
@@ -209,7 +214,19 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("-d", "--delay", type=float, default=0.0, help="wait S seconds before playing")
     ap.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
                     help="before playing, wait (up to 30 s) until every topic has N subscribers")
+    ap.add_argument("--realtime", type=int, nargs="?", const=10, default=None, metavar="PRIO",
+                    help="run with SCHED_FIFO priority PRIO (default 10; needs root or CAP_SYS_NICE): "
+                    "keeps the timing on a loaded machine")
     return ap
+
+
+def set_realtime(priority: int) -> str:
+    """Switch this process to SCHED_FIFO before any thread starts (threads inherit the policy)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        return f"SCHED_FIFO priority {priority}"
+    except (AttributeError, PermissionError, OSError) as exc:
+        return f"normal scheduling (SCHED_FIFO refused: {exc})"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -228,11 +245,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"player: error: {exc}", file=sys.stderr)
         return 2
     sys.setswitchinterval(0.0005)     # the reader thread must not hold the GIL for long
+    sched = set_realtime(args.realtime) if args.realtime is not None else "normal scheduling"
     rclpy.init(args=["player", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("player", start_parameter_services=False)
     code = 0
     try:
         player = Player(node, bag, args.topics, remap, args.clock)
+        if sched.startswith("SCHED_FIFO"):
+            player.spin_ns = 0            # real-time threads sleep precisely; never busy-wait at RT priority
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: player.stopped.set())
         if args.wait_for_subscribers and not player.wait_for_subscribers(args.wait_for_subscribers, 30.0):
@@ -249,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
             late.sort()
             p = lambda q: late[min(int(q * len(late)), len(late) - 1)] / 1e6  # noqa: E731
             print(f"player: published {len(late)} messages; lateness p50 {p(0.5):.3f} ms, "
-                  f"p99 {p(0.99):.3f} ms, max {late[-1] / 1e6:.3f} ms", flush=True)
+                  f"p99 {p(0.99):.3f} ms, max {late[-1] / 1e6:.3f} ms ({sched})", flush=True)
         else:
             print("player: nothing to publish", flush=True)
     except BagError as exc:
