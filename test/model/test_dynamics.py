@@ -268,3 +268,27 @@ def test_near_vertical_leg(params, option, rng):
     split = model.cartesian_forces(phi, phid, phidd)
     assert _rel_err(split.total, F_ref, 1e-6) < 1e-7
     assert _rel_err(model.mass_matrix(phi), ref.mass_matrix(phi), 0.0) < 1e-9
+
+
+@pytest.mark.parametrize("gname", sorted(GRAVITIES))
+def test_statics_by_force_and_moment_balance(params, rng, gname):
+    """Newton-Euler statics, independent of the Lagrangian: with (nearly) massless links the leg forces
+    tau_i u_i (tau > 0 pushes A_i away from B_i) must carry the payload's weight, sum tau_i u_i = -M g, with no
+    net moment about its centroid, sum (R a_i) x tau_i u_i = 0."""
+    p = params.replace(m=1e-6, m1=0.0, g=GRAVITIES[gname])
+    model = CkcmModel(p)
+    ref = ReferenceModel.from_params(p)
+    phi = random_poses(model, rng, N_STATES)
+    tau = model.actuator_forces(phi, np.zeros_like(phi), np.zeros_like(phi)).total
+    a, b = ref.points
+    from reference import leg_vectors, rotation
+    q = leg_vectors(phi, a, b)
+    u = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    leg_force = tau[..., None] * u                                        # (n, 6, 3) on the payload
+    Ra = np.einsum("njk,ik->nij", rotation(phi[:, 3:]), a)
+    weight = p.M * np.asarray(p.g)
+    np.testing.assert_allclose(leg_force.sum(axis=1), -np.broadcast_to(weight, (len(phi), 3)), rtol=0, atol=1e-4)
+    np.testing.assert_allclose(np.cross(Ra, leg_force).sum(axis=1), 0.0, atol=1e-4)
+    if gname == "down":  # at home the hanging payload is held by all six legs in tension
+        home = model.home_pose()
+        assert np.all(model.actuator_forces(home, np.zeros(6), np.zeros(6)).total < 0)
