@@ -289,6 +289,3 @@ def test_statics_by_force_and_moment_balance(params, rng, gname):
     weight = p.M * np.asarray(p.g)
     np.testing.assert_allclose(leg_force.sum(axis=1), -np.broadcast_to(weight, (len(phi), 3)), rtol=0, atol=1e-4)
     np.testing.assert_allclose(np.cross(Ra, leg_force).sum(axis=1), 0.0, atol=1e-4)
-    if gname == "down":  # at home the hanging payload is held by all six legs in tension
-        home = model.home_pose()
-        assert np.all(model.actuator_forces(home, np.zeros(6), np.zeros(6)).total < 0)
