@@ -96,7 +96,7 @@ def test_namespace_late_topics_and_latched(tmp_path, ros_env):
     pub.stdin.flush()
     wait_for_line(pub, "done")
     time.sleep(0.3)
-    out, err = stop(rec)
+    out, err = stop(rec, signal.SIGTERM)          # SIGTERM closes the bag as cleanly as SIGINT
     stop(pub)
     assert rec.returncode == 0, err
     decoded, conns = read_with_rosbags(bag)

@@ -174,3 +174,47 @@ def test_reader_orders_by_log_time_across_files(tmp_path):
     assert got == sorted(int(x) for x in jitter)
     first = next(BagReader(tmp_path / "bag").messages())
     assert int(deserialize_message(first.data, msgdefs.message_class(first.msgtype)).header.frame_id) >= 0
+
+
+def test_reads_zstd_chunks_written_by_rosbags(tmp_path):
+    """rosbag2's MCAP storage can compress chunks with zstd; rosbags writes such a bag too."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    String = store.types["std_msgs/msg/String"]
+    w = Writer(tmp_path / "z", version=9, storage_plugin=StoragePlugin.MCAP)
+    w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    with w:
+        c = w.add_connection("/s", String.__msgtype__, typestore=store)
+        for i in range(50):
+            w.write(c, T0 + i, bytes(store.serialize_cdr(String(data=f"x{i}"), String.__msgtype__)))
+    assert b"zstd" in next((tmp_path / "z").glob("*.mcap")).read_bytes()
+    msgs = list(BagReader(tmp_path / "z").messages())
+    from std_msgs.msg import String as RosString
+    assert [deserialize_message(m.data, RosString).data for m in msgs] == [f"x{i}" for i in range(50)]
+    assert [m.log_time for m in msgs] == [T0 + i for i in range(50)]
+
+
+def test_recorder_counts_sequence_gaps(tmp_path):
+    """The recorder's writer loop reports messages a single publisher sent but DDS never delivered."""
+    import queue
+    from ckcm_ros.bag.recorder import TopicStats, _writer_loop
+
+    w = BagWriter(tmp_path / "bag")
+    q = queue.SimpleQueue()
+    stats = [TopicStats("/a", "sensor_msgs/msg/JointState"), TopicStats("/b", "sensor_msgs/msg/JointState")]
+    q.put((-1, "/a", "sensor_msgs/msg/JointState", []))
+    q.put((-1, "/b", "sensor_msgs/msg/JointState", []))
+    data = serialize_message(_joint_state(0))
+    for seq in (1, 2, 3, 7, 8, 10):            # 4, 5, 6 and 9 lost: 4 gaps
+        q.put((0, data, T0 + seq, T0 + seq, seq))
+    for seq in (1, 1, 2, 2, 3):                # two publishers interleaved: not judged
+        q.put((1, data, T0 + seq, T0 + seq, seq))
+    q.put(None)
+    _writer_loop(q, w, stats, {})
+    w.close()
+    assert (stats[0].received, stats[0].seq_gaps) == (6, 4)
+    assert (stats[1].received, stats[1].seq_gaps, stats[1].seq_checked) == (5, 0, False)
+    assert BagMetadata.read(tmp_path / "bag").message_count == 11
