@@ -10,7 +10,7 @@
     midpoint: true            # dynamics at the predicted mid-step state (zero-order hold)
     link_model: paper         # paper | point_mass (controller model)
     platform_inertia: paper   # paper | body (controller model)
-    state_timeout: 0.25       # [s, wall] actuator/state silence that counts as a fault
+    state_timeout: 1.0        # [s, wall] actuator/state silence that counts as a fault
     setpoint_timeout: 0.1     # [s] setpoint silence after which the last pose is held
     resume_ramp: 0.1          # [s] feedback ramp after a fault
     fk_tolerance: 1.0e-9      # [m] largest accepted forward-kinematics residual

@@ -48,7 +48,7 @@ PARAMS: tuple[Param, ...] = (
     Param("midpoint", bool, True, "evaluate the dynamics at the predicted mid-step state (zero-order hold)"),
     Param("link_model", str, "paper", "controller's link model", choices=("paper", "point_mass")),
     Param("platform_inertia", str, "paper", "controller's platform inertia convention", choices=("paper", "body")),
-    Param("state_timeout", float, 0.25, "actuator/state older than this (wall clock) is a fault", "s", 0.005, 60.0),
+    Param("state_timeout", float, 1.0, "actuator/state older than this (wall clock) is a fault", "s", 0.005, 60.0),
     Param("setpoint_timeout", float, 0.1, "setpoint older than this (node clock) is held at rest", "s", 0.001, 60.0),
     Param("resume_ramp", float, 0.1, "time to ramp the feedback back in after a fault", "s", 0.0, 10.0),
     Param("fk_tolerance", float, 1e-9, "largest accepted forward-kinematics residual", "m", 1e-14, 1e-3),
@@ -238,8 +238,8 @@ class InverseDynamicsNode(CkcmNode):
 
     # -- fault handling -----------------------------------------------------------------------------
     def watchdog(self) -> None:
-        if self.last_state_wall is None or self.measured is None:
-            return
+        if self.last_state_wall is None or self.measured is None or self.last_cmd is None:
+            return                                    # not running yet (the simulation waits for us)
         age = (self.steady.now().nanoseconds - self.last_state_wall) * 1e-9
         if age <= self.cfg["state_timeout"]:
             return

@@ -158,7 +158,11 @@ def declare(node, table: Iterable[Param]) -> dict[str, Any]:
         if ov is not None and p.type is list and ov.type_ == Parameter.Type.INTEGER_ARRAY:
             overrides[p.name] = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in ov.value])
         try:
-            value = node.declare_parameter(p.name, p.default, _descriptor(p)).value
+            # an empty list cannot carry its type: declare it statically typed, unset means empty
+            default = Parameter.Type.DOUBLE_ARRAY if p.type is list and not p.default else p.default
+            value = node.declare_parameter(p.name, default, _descriptor(p)).value
+            if value is None:
+                value = p.default
         except (InvalidParameterValueException, InvalidParameterTypeException) as err:
             raise ValueError(f"invalid parameter {p.name}: {err}") from None
         if p.type is list:

@@ -14,13 +14,14 @@ Per arm it starts the three nodes as separate processes exactly as ``ros2 run`` 
 
 stops every process (SIGINT, wait, escalate), and writes ``DIR/report.md`` with
 :func:`ckcm_ros.tools.analyze.analyze_bag` (tracking error, peak actuator force per term, loop timing) plus the
-demo's own run log. All ROS traffic stays on loopback (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) in the
+demo's own run log (and the figures as JSON in ``DIR/summary.json``). All ROS traffic stays on loopback (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) in the
 caller's ``ROS_DOMAIN_ID`` (57 if unset). Logs of every process are in ``DIR/logs/``.
 """
 from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import os
 import shutil
 import sys
@@ -41,7 +42,7 @@ def parse_args(argv: Optional[list[str]] = None) -> argparse.Namespace:
                     help="arm namespaces (default: left right)")
     ap.add_argument("--task", choices=("ellipse", "teleop", "both"), default="both")
     ap.add_argument("--vmax", type=float, default=0.17, help="peak actuator speed of the ellipse [m/s] (paper: 0.17)")
-    ap.add_argument("--duration", type=float, default=6.0, help="length of the teleop segment [s of sim time]")
+    ap.add_argument("--duration", type=float, default=4.0, help="length of the teleop segment [s of sim time]")
     ap.add_argument("--master-rate", type=float, default=500.0, help="rate of the simulated master arm [Hz]")
     ap.add_argument("--no-record", action="store_true", help="do not start the recorder")
     ap.add_argument("--no-plots", action="store_true", help="report without PNG plots")
@@ -168,8 +169,17 @@ class Demo:
         for c in clients:
             self.node.destroy_client(c)
         self.wait(lambda: all(a in self.clock_ns for a in arms), STARTUP_TIMEOUT, "the simulated clocks")
-        self.wait(lambda: all(self.status.find(f"/{a}/kinematics_node", "initialised") for a in arms),
-                  STARTUP_TIMEOUT, "kinematics_node initialised from platform/pose")
+        from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+        from ckcm_ros.ros import qos
+
+        flowing: set[str] = set()     # a setpoint proves initialisation too, should the event be missed
+        subs = [self.node.create_subscription(MultiDOFJointTrajectory, f"/{a}/setpoint",
+                                              lambda m, a=a: flowing.add(a), qos.CONTROL) for a in arms]
+        self.wait(lambda: all(a in flowing or self.status.find(f"/{a}/kinematics_node", "initialised")
+                              for a in arms), STARTUP_TIMEOUT, "kinematics_node initialised from platform/pose")
+        for sub in subs:
+            self.node.destroy_subscription(sub)
         self.log("all nodes up: " + ", ".join(f"/{a} clock at {self.clock_ns[a] * 1e-9:.3f} s" for a in arms))
 
     def set_mode(self, mode: str) -> None:
@@ -303,6 +313,7 @@ def write_report(args: argparse.Namespace, log: Log, codes: dict, error: Optiona
         body += f"\n**The demo failed:** {error}\n"
     report.write_text(body)
     if result is not None:
+        (out / "summary.json").write_text(json.dumps(result, indent=1, default=str))
         print("\n".join(summary_lines(result)))
     print(f"report: {report}")
     bad = [k for k, v in codes.items() if v not in (0, None)]

@@ -20,6 +20,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile
 
 from ckcm_ros.ros import qos
 
@@ -130,8 +131,10 @@ class Probe:
 
         def cb(msg, box=box):
             box.append((time.monotonic(), msg))
+        deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100000, reliability=profile.reliability,
+                          durability=profile.durability)     # the probe must not lose what it records
         with self._lock:
-            self.node.create_subscription(msg_type, topic, cb, profile)
+            self.node.create_subscription(msg_type, topic, cb, deep)
         return box
 
     def publisher(self, topic: str, msg_type, profile=qos.INPUT):

@@ -1,0 +1,252 @@
+"""The three nodes as real processes in lockstep: tracking accuracy, traded-control modes, faults, shutdown.
+
+Each test starts kinematics_node, inverse_dynamics_node and actuator_sim_node as separate processes (the
+console scripts, as ``ros2 run`` would) on the test's own ROS domain and watches them from an rclpy probe.
+"""
+import signal
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from ckcm_ros.model import CkcmModel, CkcmParams
+from ckcm_ros.model.trajectory import EllipseTrajectory
+from ckcm_ros.ros import convert as cv
+from ckcm_ros.ros import qos
+
+from harness import CONFIG, Arm, Probe, events, finite_msg, stamp
+
+MODEL = CkcmModel(CkcmParams.from_yaml(CONFIG / "ckcm_params.yaml"))
+P = MODEL.params
+KIN, IDN, SIM = "/kinematics_node", "/inverse_dynamics_node", "/actuator_sim_node"
+
+
+@pytest.fixture
+def rig(ros_domain, ros_env, request):
+    """(probe, start) where start(**node_args) launches the arm once the probe watches every topic."""
+    probe = Probe(ros_domain)
+    box = {name: probe.watch(f"{name}/status", DiagnosticStatus, qos.STATUS) for name in (KIN, IDN, SIM)}
+    for topic, mtype in (("setpoint", MultiDOFJointTrajectory), ("actuator/command", JointState),
+                         ("actuator/state", JointState), ("platform/pose", PoseStamped), ("/clock", Clock)):
+        box[topic] = probe.watch(topic, mtype)
+    arms = []
+    logdir = Path(tempfile.mkdtemp(prefix=f"ckcm-{request.node.name[:40]}-"))   # survives other pytest runs
+
+    def start(**kw) -> Arm:
+        arm = Arm(ros_env, logdir, **kw)
+        arms.append(arm)
+        probe.wait_for(lambda: len(box["actuator/command"]) > 5, 60, "the loop to run")
+        return arm
+
+    probe.box = box
+    yield probe, start
+    try:
+        for arm in arms:
+            arm.assert_clean_exit()
+    finally:
+        probe.close()
+
+
+def by_stamp(box) -> dict:
+    return {stamp(m): m for _, m in list(box)}
+
+
+def setpoint_arrays(box):
+    out = []
+    for _, m in list(box):
+        t, phi, phid, phidd = cv.setpoint_from_msg(m, "ckcm_base", "ckcm_payload")
+        out.append((t, phi, phid, phidd))
+    return out
+
+
+def sim_now(probe) -> int:
+    return stamp_clock(probe.box["/clock"][-1][1])
+
+
+def stamp_clock(msg) -> int:
+    return msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+
+
+def set_mode(probe, mode):
+    res = probe.set_parameters(KIN, {"mode": mode})
+    assert res[0].successful, res[0].reason
+
+
+def assert_one_per_step(probe):
+    """Lockstep: one setpoint and one command per simulation step, the same stamps as the states."""
+    states = [stamp(m) for _, m in list(probe.box["actuator/state"])]
+    cmds = [stamp(m) for _, m in list(probe.box["actuator/command"])]
+    sps = [stamp(m) for _, m in list(probe.box["setpoint"])]
+    assert len(sps) == len(set(sps)), "two setpoints for one step"
+    step_cmds = [c for c in cmds]
+    assert len(step_cmds) == len(set(step_cmds)), "two commands for one step"
+    # (the probe discovers each publisher on its own time: compare from when it hears all three)
+    t0 = max(min(states), min(cmds), min(sps))
+    steps = [t for t in states[:-2] if t >= t0]
+    assert len(steps) > 100
+    assert set(steps) <= set(cmds) and set(steps) <= set(sps)
+    assert np.all(np.diff([t for t in states if t >= t0]) == 1_000_000)
+
+
+def test_ellipse_tracking_lockstep(rig):
+    """The paper's ellipse at Vmax = 0.17 m/s, nominal model, lockstep: RMS setpoint-vs-measured <= 1 um."""
+    probe, start = rig
+    ellipse = EllipseTrajectory(MODEL, 0.17)
+    first = ellipse.sample(np.array(0.0))[0]
+    start(sim=["-p", "initial_pose:=[" + ",".join(repr(float(v)) for v in first) + "]"])
+    set_mode(probe, "autonomous")
+    reply = probe.call_trigger(f"{KIN}/run_ellipse")
+    assert reply.success, reply.message
+    probe.wait_for(lambda: events(probe.box[KIN], "reached"), 240, "the ellipse to be reached")
+    time.sleep(0.3)
+    poses = by_stamp(probe.box["platform/pose"])
+    sp = setpoint_arrays(probe.box["setpoint"])
+    err, orient, speeds = [], [], []
+    for t, phi, phid, _ in sp:
+        if t in poses:
+            measured = cv.pose_from_msg(poses[t].pose)
+            err.append(np.linalg.norm(phi[:3] - measured[:3]))
+            orient.append(np.max(np.abs(phi[3:] - measured[3:])))
+            speeds.append(np.max(np.abs(MODEL.actuator_velocities(phi, phid))))
+    moving = np.array(speeds) > 1e-6
+    assert moving.sum() * 1e-3 > 0.9 * ellipse.duration           # the ellipse was really run
+    rms = float(np.sqrt(np.mean(np.square(err))))
+    print(f"ellipse lockstep: {len(err)} steps, RMS {rms * 1e6:.4f} um, peak {max(err) * 1e6:.4f} um, "
+          f"orientation peak {max(orient):.3g} rad, peak actuator speed {max(speeds):.4f} m/s")
+    assert rms <= 1e-6 and max(err) <= 3e-6 and max(orient) < 1e-5
+    assert max(speeds) <= 0.17 * (1 + 1e-3)
+    assert_one_per_step(probe)
+    for name in ("setpoint", "actuator/command", "actuator/state"):
+        assert all(finite_msg(m) for _, m in list(probe.box[name]))
+    assert not events(probe.box[SIM], "lockstep_timeout")
+
+
+def _velocity_steps(sp, t_from, t_to):
+    """Max actuator-space acceleration implied by consecutive setpoint velocities between two stamps."""
+    sel = [(t, phi, phid) for t, phi, phid, _ in sp if t_from <= t <= t_to]
+    acc = [np.max(np.abs(MODEL.jacobian(p1) @ (v1 - v0))) / ((t1 - t0) * 1e-9)
+           for (t0, _, v0), (t1, p1, v1) in zip(sel, sel[1:])]
+    return max(acc) if acc else 0.0
+
+
+def test_modes_transitions_and_teleop(rig):
+    """hold ignores goals, autonomous runs them, a switch mid-motion brakes smoothly, teleop follows
+    the master and stops smoothly (reported) when its stream goes stale."""
+    probe, start = rig
+    start()
+    home = MODEL.home_pose()
+    goal = home + np.array([0.04, 0.0, 0.03, 0.0, 0.0, 0.1])
+    probe.publish("goal_pose", cv.pose_stamped_to_msg(0, "ckcm_base", goal))
+    probe.wait_for(lambda: events(probe.box[KIN], "goal"), 20, "goal accepted")
+    time.sleep(0.5)
+    last = setpoint_arrays(probe.box["setpoint"])[-1]
+    assert np.allclose(last[1], home, atol=1e-12)                  # hold: no motion
+
+    set_mode(probe, "autonomous")
+    probe.wait_for(lambda: np.max(np.abs(setpoint_arrays(probe.box["setpoint"])[-1][2])) > 0.02, 60,
+                   "the move to get going")
+    t_switch = setpoint_arrays(probe.box["setpoint"])[-1][0]
+    set_mode(probe, "hold")                                         # mid-motion
+    probe.wait_for(lambda: np.max(np.abs(setpoint_arrays(probe.box["setpoint"])[-1][2])) < 1e-12, 60,
+                   "the platform to stop in hold")
+    sp = setpoint_arrays(probe.box["setpoint"])
+    assert _velocity_steps(sp, t_switch - 10**8, sp[-1][0]) <= P.a_max * 1.01
+    stopped_at = sp[-1][1]
+    assert not np.allclose(stopped_at, goal, atol=1e-3)              # it stopped on the way
+
+    set_mode(probe, "autonomous")                                   # resumes from where it stopped
+    probe.wait_for(lambda: events(probe.box[KIN], "reached"), 120, "goal reached")
+    time.sleep(0.2)
+    sp = setpoint_arrays(probe.box["setpoint"])
+    assert np.allclose(sp[-1][1], goal, atol=1e-9)
+    assert _velocity_steps(sp, sp[0][0], sp[-1][0]) <= P.a_max * 1.01
+    assert max(np.max(np.abs(MODEL.actuator_velocities(phi, v))) for _, phi, v, _ in sp) <= P.v_max * 1.001
+    measured = cv.pose_from_msg(by_stamp(probe.box["platform/pose"])[sp[-1][0]].pose)
+    assert np.allclose(measured, goal, atol=1e-6)
+
+    # teleop: a master arm 2 cm away, streamed with the simulation's clock
+    set_mode(probe, "teleop")
+    master = goal + np.array([-0.02, 0.01, 0.0, 0.0, 0.05, 0.0])
+    probe.publisher("master/pose", PoseStamped)
+    probe.wait_subscribers("master/pose")
+    t_end = time.monotonic() + 60
+    while time.monotonic() < t_end:
+        probe.publish("master/pose", cv.pose_stamped_to_msg(sim_now(probe), "ckcm_base", master))
+        if np.allclose(setpoint_arrays(probe.box["setpoint"])[-1][1], master, atol=1e-6):
+            break
+        time.sleep(0.005)
+    assert events(probe.box[KIN], "resumed"), "teleop never followed the master"
+    sp = setpoint_arrays(probe.box["setpoint"])
+    assert np.allclose(sp[-1][1], master, atol=1e-6)
+
+    # now move the master and drop the stream mid-motion: smooth stop, reported
+    master2 = master + np.array([0.0, -0.04, 0.0, 0.0, 0.0, 0.0])
+    t_end = time.monotonic() + 60
+    while time.monotonic() < t_end:
+        probe.publish("master/pose", cv.pose_stamped_to_msg(sim_now(probe), "ckcm_base", master2))
+        if np.max(np.abs(setpoint_arrays(probe.box["setpoint"])[-1][2])) > 0.05:
+            break
+        time.sleep(0.005)
+    t_drop = setpoint_arrays(probe.box["setpoint"])[-1][0]
+    probe.wait_for(lambda: events(probe.box[KIN], "stale"), 60, "stale master reported")
+    probe.wait_for(lambda: np.max(np.abs(setpoint_arrays(probe.box["setpoint"])[-1][2])) < 1e-12, 60,
+                   "the teleop stop")
+    sp = setpoint_arrays(probe.box["setpoint"])
+    assert _velocity_steps(sp, t_drop - 10**8, sp[-1][0]) <= P.a_max * 1.01
+    assert not np.allclose(sp[-1][1], master2, atol=1e-3)           # stopped before the target
+    modes = [e["mode"] for e in events(probe.box[KIN], "mode")]
+    assert modes[-4:] == ["autonomous", "hold", "autonomous", "teleop"]
+    assert_one_per_step(probe)
+
+
+def test_stale_actuator_state_hold_and_resume(rig):
+    """SIGSTOP the simulation: inverse dynamics reports, holds gravity compensation at the last measured
+    pose; SIGCONT: it resumes and the command does not jump."""
+    probe, start = rig
+    arm = start()
+    set_mode(probe, "autonomous")
+    goal = MODEL.home_pose() + np.array([0.0, 0.03, 0.0, 0.0, 0.0, 0.0])
+    probe.publish("goal_pose", cv.pose_stamped_to_msg(0, "ckcm_base", goal))
+    probe.wait_for(lambda: np.max(np.abs(setpoint_arrays(probe.box["setpoint"])[-1][2])) > 0.01, 60, "motion")
+    arm["actuator_sim_node"].pause()
+    try:
+        stale = probe.wait_for(lambda: events(probe.box[IDN], "stale"), 20, "stale state reported")
+        assert stale[0]["level"] == DiagnosticStatus.ERROR and stale[0]["input"] == "actuator/state"
+        time.sleep(0.3)
+        last_state = probe.box["actuator/state"][-1][1]
+        hold = probe.box["actuator/command"][-1][1]
+        n_cmd = len(probe.box["actuator/command"])
+    finally:
+        arm["actuator_sim_node"].resume()
+    # the hold command: measured lengths, zero rate, forces that keep the measured pose at rest
+    _, d = cv.joint_state_from_msg(last_state)
+    phi = MODEL.forward_kinematics(d["position"], guess=MODEL.home_pose())
+    assert np.allclose(hold.position, d["position"], atol=1e-12) and np.allclose(hold.velocity, 0.0)
+    assert np.max(np.abs(MODEL.forward_dynamics(phi, np.zeros(6), np.array(hold.effort)))) < 1e-9
+    probe.wait_for(lambda: events(probe.box[IDN], "resumed"), 30, "resume reported")
+    probe.wait_for(lambda: events(probe.box[KIN], "reached"), 120, "goal reached after the fault")
+    cmds = [m for _, m in list(probe.box["actuator/command"])]
+    efforts = np.array([m.effort for m in cmds])
+    jumps = np.max(np.abs(np.diff(efforts, axis=0)), axis=1)
+    around = jumps[max(0, n_cmd - 20):n_cmd + 20]
+    typical = np.median(jumps[jumps > 0]) if np.any(jumps > 0) else 0.0
+    print(f"force step around the fault {around.max():.4g} N, typical {typical:.4g} N")
+    assert around.max() < 5.0                                      # newtons: no jump on resume
+    sp = setpoint_arrays(probe.box["setpoint"])
+    measured = cv.pose_from_msg(by_stamp(probe.box["platform/pose"])[sp[-1][0]].pose)
+    assert np.allclose(measured, goal, atol=1e-6)
+
+
+def test_sigterm_is_a_clean_exit(rig):
+    probe, start = rig
+    arm = start()
+    for name in ("kinematics_node", "inverse_dynamics_node", "actuator_sim_node"):
+        assert arm[name].stop(signal.SIGTERM) == 0, arm[name].text()[-2000:]
+        assert "Traceback" not in arm[name].text()
