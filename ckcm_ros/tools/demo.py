@@ -97,6 +97,7 @@ class Demo:
         self.out: Path = args.out
         self.group = ProcessGroup(ros_env(), self.out / "logs")
         self.masters = []
+        self.probe = None
         self.node = None
         self.clock_ns: dict[str, int] = {}
         self.status = None
@@ -132,14 +133,13 @@ class Demo:
 
     # -- ROS side -----------------------------------------------------------------------------------
     def connect(self) -> None:
-        import rclpy
         from rosgraph_msgs.msg import Clock
         from rclpy.qos import qos_profile_sensor_data
 
-        from ckcm_ros.tools.client import StatusLog
+        from ckcm_ros.tools.client import Probe, StatusLog
 
-        rclpy.init(args=["--ros-args", "--disable-rosout-logs"])
-        self.node = rclpy.create_node("ckcm_demo")
+        self.probe = Probe(int(os.environ["ROS_DOMAIN_ID"]), "ckcm_demo")
+        self.node = self.probe.node
         targets = [f"/{arm}/{n}" for arm in self.args.arms
                    for n in ("kinematics_node", "inverse_dynamics_node", "actuator_sim_node")]
         self.status = StatusLog(self.node, targets)
@@ -242,11 +242,8 @@ class Demo:
         self.check_alive()
 
     def shutdown(self) -> dict[str, int]:
-        if self.node is not None:
-            import rclpy
-
-            self.node.destroy_node()
-            rclpy.try_shutdown()
+        if self.probe is not None:
+            self.probe.close()
         codes = self.group.stop()
         bad = {k: v for k, v in codes.items() if v not in (0, None)}
         self.log("stopped every process" + (f"; non-zero exit codes: {bad}" if bad else " (all exit codes 0)"))

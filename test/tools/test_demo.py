@@ -1,0 +1,68 @@
+"""ckcm-demo end to end (one arm, short teleop segment), and its command-line checks.
+
+The run is a real one: the three node processes, the recorder, the simulated master, the parameter services,
+the bag and its analysis. What is checked comes from the physics or from the run itself: in lockstep with the
+nominal model the platform follows the setpoint far below a millimetre, at rest the gravity feedforward equals
+the static load the model gives for the home pose, and the run log shows every mode of the traded control.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ckcm_ros.model import CkcmModel, CkcmParams
+from ckcm_ros.tools.demo import parse_args
+from ckcm_ros.tools.procs import config_dir
+
+DEMO = Path(sys.executable).parent / "ckcm-demo"
+
+
+@pytest.mark.parametrize("argv", [["--out", "x", "--arms", "left", "left"], ["--out", "x", "--arms", "9x"],
+                                  ["--out", "x", "--vmax", "0"], ["--out", "x", "--duration", "-1"],
+                                  ["--out", "x", "--task", "dance"], []])
+def test_bad_command_lines_are_refused(argv):
+    with pytest.raises(SystemExit) as exc:
+        parse_args(argv)
+    assert exc.value.code == 2
+
+
+def test_demo_one_arm_end_to_end(ros_env, tmp_path):
+    out = tmp_path / "demo"
+    cmd = [str(DEMO), "--out", str(out), "--arms", "left", "--task", "both", "--duration", "1.5"]
+    res = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=400)
+    log = res.stdout + res.stderr
+    assert res.returncode == 0, log
+    report = (out / "report.md").read_text()
+    assert "## Demo run log" in report and "ellipse reached" in report, report
+    assert "Tracking error" in report and "Loop timing" in report, report
+    assert (out / "bag" / "metadata.yaml").is_file()
+    assert not [p for p in (out / "logs").glob("*.log") if "Traceback" in p.read_text()]
+
+    summary = json.loads((out / "summary.json").read_text())
+    arm = summary["arms"]["/left"]
+    tr = arm["tracking"]
+    assert tr["matched"] > 500
+    assert tr["position_m"]["rms"] < 1e-4 and tr["position_m"]["peak"] < 1e-3, tr
+    assert tr["orientation_rad"]["peak"] < 1e-3, tr
+
+    # the first force sample is at rest at home: its gravity row is the static load of the home pose
+    model = CkcmModel(CkcmParams.from_yaml(config_dir() / "ckcm_params.yaml"))
+    home = model.home_pose()
+    static = model.actuator_forces(home, np.zeros(6), np.zeros(6)).gravity
+    first = np.asarray(arm["forces"]["table"][0]["gravity"])
+    assert np.allclose(first, static, rtol=1e-3, atol=0.5), (first, static)
+    peak = arm["forces"]["peak_N"]
+    assert max(peak["inertial"]) > 1.0, "the ellipse at 17 cm/s needs inertial force"
+    assert max(peak["total"]) <= model.params.f_max
+
+    modes = [m["mode"] for m in arm["events"]["mode_changes"] if m["node"].endswith("kinematics_node")]
+    for mode in ("autonomous", "teleop", "hold"):
+        assert mode in modes, modes
+    assert any(w["event"] == "stale" and w["node"].endswith("kinematics_node") for w in arm["events"]["warnings"]), \
+        "stopping the master must be reported as a stale stream"
+    assert not arm["events"]["rejected"], arm["events"]["rejected"]
