@@ -19,7 +19,7 @@ timer at ``realtime_factor`` x real time with whatever command is latest.
 from __future__ import annotations
 
 from collections import deque
-from typing import Any, Mapping, Optional
+from typing import Any, Optional
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -30,12 +30,15 @@ from visualization_msgs.msg import MarkerArray
 
 from ckcm_ros.model import CkcmModel
 from ckcm_ros.ros import qos
-from ckcm_ros.ros.convert import (InputError, joint_state_from_msg, joint_state_to_msg, ns_to_stamp,
+from ckcm_ros.ros.convert import (joint_state_from_msg, joint_state_to_msg, ns_to_stamp,
                                   pose_stamped_to_msg)
 from ckcm_ros.ros.diagnostics import OK, WARN
 from ckcm_ros.ros.markers import platform_markers
 from ckcm_ros.ros.node import CkcmNode, guarded, run
 from ckcm_ros.ros.parameters import Param
+
+
+_WATCHDOG_PERIOD = 0.005   # [s] lockstep wait check
 
 
 def _pose_or_empty(value) -> Optional[str]:
@@ -98,6 +101,7 @@ class ActuatorSimNode(CkcmNode):
         self.limits = {"endstop": False, "speed_limit": False, "saturated": False}
         self.next_marker = 0
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.last_watchdog = self.steady.now().nanoseconds
 
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", qos.CONTROL)
         self.state_pub = self.create_publisher(JointState, "actuator/state", qos.CONTROL)
@@ -105,7 +109,7 @@ class ActuatorSimNode(CkcmNode):
         self.marker_pub = self.create_publisher(MarkerArray, "platform/markers", qos.MARKERS)
         self.create_subscription(JointState, "actuator/command", self.on_command, qos.CONTROL)
         if c["lockstep"]:
-            self.create_timer(0.005, self.lockstep_watchdog, clock=self.steady)
+            self.create_timer(_WATCHDOG_PERIOD, self.lockstep_watchdog, clock=self.steady)
         else:
             self.create_timer(c["dt"] / c["realtime_factor"], self.free_run, clock=self.steady)
         self.publish_step()
@@ -133,9 +137,13 @@ class ActuatorSimNode(CkcmNode):
         self.step(d["effort"])
 
     def lockstep_watchdog(self) -> None:
+        now = self.steady.now().nanoseconds
+        if now - self.last_watchdog > 10 * _WATCHDOG_PERIOD * 1e9:
+            self.wait_since = now     # this process itself was stalled (paused, swapped): not the controller
+        self.last_watchdog = now
         if self.awaiting is None:
             return
-        waited = (self.steady.now().nanoseconds - self.wait_since) * 1e-9
+        waited = (now - self.wait_since) * 1e-9
         if not self.started:
             if waited > 0.2:                          # nobody listening yet: say step 0 again
                 self.publish_step()

@@ -122,6 +122,7 @@ class InverseDynamicsNode(CkcmNode):
     def on_state(self, msg: JointState) -> None:
         t, d = joint_state_from_msg(msg, ("position", "velocity"))
         if self.measured is not None and t == self.measured[0]:
+            self.last_state_wall = self.steady.now().nanoseconds
             if self.last_cmd is not None and self.last_cmd[0] == t:   # a repeated state: repeat the answer
                 self.cmd_pub.publish(self.last_cmd[1])
             return

@@ -92,7 +92,8 @@ def assert_one_per_step(probe):
     steps = [t for t in states[:-2] if t >= t0]
     assert len(steps) > 100
     assert set(steps) <= set(cmds) and set(steps) <= set(sps)
-    assert np.all(np.diff([t for t in states if t >= t0]) == 1_000_000)
+    # step 0 is re-published until the first command arrives; after that every step once, 1 ms apart
+    assert np.all(np.diff([t for t in states if t > 0]) == 1_000_000)
 
 
 def test_ellipse_tracking_lockstep(rig):
@@ -215,6 +216,7 @@ def test_stale_actuator_state_hold_and_resume(rig):
     goal = MODEL.home_pose() + np.array([0.0, 0.03, 0.0, 0.0, 0.0, 0.0])
     probe.publish("goal_pose", cv.pose_stamped_to_msg(0, "ckcm_base", goal))
     probe.wait_for(lambda: np.max(np.abs(setpoint_arrays(probe.box["setpoint"])[-1][2])) > 0.01, 60, "motion")
+    assert not events(probe.box[IDN], "stale")
     arm["actuator_sim_node"].pause()
     try:
         stale = probe.wait_for(lambda: events(probe.box[IDN], "stale"), 20, "stale state reported")
@@ -222,7 +224,6 @@ def test_stale_actuator_state_hold_and_resume(rig):
         time.sleep(0.3)
         last_state = probe.box["actuator/state"][-1][1]
         hold = probe.box["actuator/command"][-1][1]
-        n_cmd = len(probe.box["actuator/command"])
     finally:
         arm["actuator_sim_node"].resume()
     # the hold command: measured lengths, zero rate, forces that keep the measured pose at rest
@@ -232,7 +233,14 @@ def test_stale_actuator_state_hold_and_resume(rig):
     assert np.max(np.abs(MODEL.forward_dynamics(phi, np.zeros(6), np.array(hold.effort)))) < 1e-9
     probe.wait_for(lambda: events(probe.box[IDN], "resumed"), 30, "resume reported")
     probe.wait_for(lambda: events(probe.box[KIN], "reached"), 120, "goal reached after the fault")
-    cmds = [m for _, m in list(probe.box["actuator/command"])]
+    # the control commands: one per step (the hold commands repeat the stamp of the last state)
+    cmds, seen = [], set()
+    for _, m in list(probe.box["actuator/command"]):
+        if stamp(m) not in seen:
+            seen.add(stamp(m))
+            cmds.append(m)
+    assert any(stamp(m) == stamp(hold) for m in cmds)
+    n_cmd = next(i for i, m in enumerate(cmds) if stamp(m) == stamp(hold))
     efforts = np.array([m.effort for m in cmds])
     jumps = np.max(np.abs(np.diff(efforts, axis=0)), axis=1)
     around = jumps[max(0, n_cmd - 20):n_cmd + 20]
