@@ -215,6 +215,7 @@ def test_fk_with_nan_lengths_does_not_raise(kmodel):
 def test_workspace_flags_agree_with_physics(kmodel, points, rng):
     p = kmodel.params
     phi = kmodel.home_pose() + rng.uniform(-1, 1, (400, 6)) * np.array([0.4, 0.4, 0.5, 0.8, 0.8, 0.8])
+    phi = np.vstack([phi, phi[:40] * np.array([1, 1, -1, 1, 1, 1])])  # some mirrored through the base plane
     rep = kmodel.check_workspace(phi)
     a, b = points
     l = lengths_eq11(phi, a, b)
