@@ -289,3 +289,30 @@ def test_statics_by_force_and_moment_balance(params, rng, gname):
     weight = p.M * np.asarray(p.g)
     np.testing.assert_allclose(leg_force.sum(axis=1), -np.broadcast_to(weight, (len(phi), 3)), rtol=0, atol=1e-4)
     np.testing.assert_allclose(np.cross(Ra, leg_force).sum(axis=1), 0.0, atol=1e-4)
+
+
+def test_isotropic_inertia_makes_conventions_agree(params, rng):
+    """With I1 = I2 = I3 the base-frame ("paper") and payload-frame ("body") rotation energies are the same
+    physics (|omega| is frame independent), so D, h, G coincide; with the default anisotropic I they do not."""
+    p = params.replace(I=(2.0, 2.0, 2.0))
+    phi, phid, _ = _states(CkcmModel(p), rng)
+    base, body = CkcmModel(p, platform_inertia="paper"), CkcmModel(p, platform_inertia="body")
+    np.testing.assert_allclose(base.mass_matrix(phi), body.mass_matrix(phi), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(base.velocity_term(phi, phid), body.velocity_term(phi, phid), rtol=1e-10, atol=1e-10)
+    base, body = CkcmModel(params, platform_inertia="paper"), CkcmModel(params, platform_inertia="body")
+    assert np.max(np.abs(base.mass_matrix(phi) - body.mass_matrix(phi))) > 1e-3
+
+
+def test_point_mass_adds_the_azimuth_energy_in_the_model(params, rng):
+    """Model level: K_point_mass - K_paper == 1/2 m sum_i l_ci^2 cos^2(theta_i) psidot_i^2 (NOTES.md)."""
+    phi, phid, _ = _states(CkcmModel(params), rng)
+    K_paper = CkcmModel(params, link_model="paper").kinetic_energy(phi, phid)
+    K_point = CkcmModel(params, link_model="point_mass").kinetic_energy(phi, phid)
+    ref = ReferenceModel.from_params(params)
+    a, b = ref.points
+    from reference import directional_rate, elevation_angles, leg_vectors
+    psid = directional_rate(lambda p: (lambda q: np.arctan(q[..., 1] / q[..., 0]))(leg_vectors(p, a, b)), phi, phid)
+    th = elevation_angles(phi, a, b)
+    extra = 0.5 * params.m * np.sum(ref.link_centre_distance(phi) ** 2 * np.cos(th) ** 2 * psid**2, axis=-1)
+    np.testing.assert_allclose(K_point - K_paper, extra, rtol=1e-9, atol=1e-12)
+    assert np.all(extra > 0)
