@@ -82,14 +82,15 @@ def _sequences(bag: Path) -> dict[str, list[int]]:
     return seqs
 
 
-def bench_loss(work: Path, seconds: float, procs: int, topics: int = 6, rate: float = 1000.0) -> dict:
+def bench_loss(work: Path, seconds: float, procs: int, topics: int = 6, rate: float = 1000.0,
+               depth: int = 1000) -> dict:
     bag = work / "loss"
     rec = _start(["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "-e", "^/bench/"])
     _wait_line(rec, "recording to")
     names = [f"/bench/t{i}" for i in range(topics)]
     groups = [names[k::procs] for k in range(procs)]
     pubs = [_start(["-m", "ckcm_ros.bag.loadgen", "--topics", *g, "--rate", str(rate), "--duration", str(seconds),
-                    "--wait-timeout", "60"]) for g in groups]
+                    "--wait-timeout", "60", "--depth", str(depth)]) for g in groups]
     published, late = {}, []
     for p in pubs:
         out, err = p.communicate(timeout=seconds + 120)
@@ -106,22 +107,27 @@ def bench_loss(work: Path, seconds: float, procs: int, topics: int = 6, rate: fl
     complete = all(sorted(seqs.get(t, [])) == list(range(n)) for t, n in published.items())
     return {"topics": topics, "rate_hz": rate, "seconds": seconds, "publisher_processes": procs,
             "published": published, "recorded": recorded, "equal": recorded == published and complete,
-            "drops_reported": md.custom_data.get("ckcm_ros.recorder.drops"),
+            "drops_reported": md.custom_data.get("ckcm_ros.recorder.drops"), "publisher_depth": depth,
             "publisher_late_fraction": float(np.mean(late))}
 
 
-def bench_write(work: Path, n: int, compression: str = "none") -> dict:
+def bench_write(work: Path, n: int, compression: str = "none", repeats: int = 5) -> dict:
+    """Median and best of ``repeats`` runs (the machine is shared: the median is the honest figure)."""
     payload = bytes(64)
-    bag = work / f"write_{compression}"
-    w = BagWriter(bag, compression=compression)
-    ids = [w.add_topic(f"/w/t{i}", "std_msgs/msg/Float64MultiArray") for i in range(6)]
-    t = time.perf_counter()
-    for i in range(n):
-        w.write(ids[i % 6], payload, T0 + i * 1000, T0 + i * 1000)
-    w.close()
-    dt = time.perf_counter() - t
-    size = sum(f.stat().st_size for f in bag.glob("*.mcap"))
-    return {"messages": n, "seconds": dt, "msg_per_s": n / dt, "compression": compression, "bytes": size}
+    rates, size = [], 0
+    for r in range(repeats):
+        bag = work / f"write_{compression}_{r}"
+        w = BagWriter(bag, compression=compression)
+        ids = [w.add_topic(f"/w/t{i}", "std_msgs/msg/Float64MultiArray") for i in range(6)]
+        t = time.perf_counter()
+        for i in range(n):
+            w.write(ids[i % 6], payload, T0 + i * 1000, T0 + i * 1000)
+        w.close()
+        rates.append(n / (time.perf_counter() - t))
+        size = sum(f.stat().st_size for f in bag.glob("*.mcap"))
+        shutil.rmtree(bag)
+    return {"messages": n, "repeats": repeats, "msg_per_s": float(np.median(rates)), "best_msg_per_s": max(rates),
+            "compression": compression, "bytes": size}
 
 
 def _timing_bag(path: Path, seconds: float, topics: int = 6, rate: float = 1000.0) -> None:
@@ -180,29 +186,32 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="a few seconds per figure")
     ap.add_argument("--only", choices=["loss", "write", "timing"], nargs="+", default=["loss", "write", "timing"])
     ap.add_argument("--procs", type=int, default=2, help="publisher processes of the loss benchmark")
+    ap.add_argument("--depth", type=int, default=1000, help="publisher history depth of the loss benchmark")
     ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = ap.parse_args()
-    loss_s, writes, play_s = (5.0, 200_000, 3.0) if args.quick else (60.0, 1_000_000, 20.0)
+    loss_s, writes, play_s = (5.0, 100_000, 3.0) if args.quick else (60.0, 300_000, 20.0)
     work = Path(tempfile.mkdtemp(prefix="bench_bag_"))
     res: dict = {}
     try:
         if "write" in args.only:
             res["write"] = [bench_write(work, writes, c) for c in ("none", "lz4")]
         if "loss" in args.only:
-            res["loss"] = bench_loss(work, loss_s, args.procs)
+            res["loss"] = bench_loss(work, loss_s, args.procs, depth=args.depth)
         if "timing" in args.only:
             res["timing"] = [bench_timing(work, play_s, rt) for rt in (True, False)]
     finally:
         shutil.rmtree(work, ignore_errors=True)
     print("| figure | value | target |\n|---|---|---|")
     for w in res.get("write", []):
-        print(f"| offline write, 64-byte messages, compression {w['compression']} | "
-              f"{w['msg_per_s']:,.0f} msg/s ({w['messages']:,} messages) | >= 100,000 msg/s |")
+        print(f"| offline write, 64-byte messages, compression {w['compression']} | median "
+              f"{w['msg_per_s']:,.0f} msg/s, best {w['best_msg_per_s']:,.0f} ({w['repeats']} x {w['messages']:,} "
+              f"messages) | >= 100,000 msg/s |")
     if "loss" in res:
         L = res["loss"]
         tot_p, tot_r = sum(L["published"].values()), sum(L["recorded"].values())
         print(f"| loss: {L['topics']} topics x {L['rate_hz']:.0f} Hz x {L['seconds']:.0f} s, "
-              f"{L['publisher_processes']} publisher processes | recorded {tot_r:,} of {tot_p:,} published, "
+              f"{L['publisher_processes']} publisher processes (reliable, keep-last {L['publisher_depth']}, "
+              f"{L['publisher_late_fraction']:.0%} of their ticks late) | recorded {tot_r:,} of {tot_p:,} published, "
               f"per topic equal and complete: {L['equal']} (drops reported: {L['drops_reported']}) | no loss |")
     for T in res.get("timing", []):
         mode = "player --realtime (SCHED_FIFO)" if T["realtime"] else "player, normal scheduling"

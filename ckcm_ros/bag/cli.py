@@ -1,6 +1,8 @@
 """Command-line plumbing shared by recorder and player."""
 from __future__ import annotations
 
+import os
+
 
 def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
     """Split ``argv`` into our own options and the ``--ros-args ... [--]`` part for rclpy.
@@ -20,3 +22,12 @@ def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
         else:
             (ros if in_ros else own).append(arg)
     return own, ros
+
+
+def set_realtime(priority: int) -> str:
+    """Switch this process to SCHED_FIFO before any thread starts (threads inherit the policy)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        return f"SCHED_FIFO priority {priority}"
+    except (AttributeError, PermissionError, OSError) as exc:
+        return f"normal scheduling (SCHED_FIFO refused: {exc})"

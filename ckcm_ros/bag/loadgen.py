@@ -22,7 +22,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--topics", nargs="+", required=True)
     ap.add_argument("--rate", type=float, default=1000.0, help="messages per second per topic")
     ap.add_argument("--duration", type=float, default=5.0, help="seconds of publishing")
-    ap.add_argument("--depth", type=int, default=100)
+    ap.add_argument("--depth", type=int, default=1000,
+                    help="publisher history: a reliable keep-last publisher can resend only this many messages")
     ap.add_argument("--wait-subscribers", type=int, default=1)
     ap.add_argument("--wait-timeout", type=float, default=30.0)
     args = ap.parse_args(argv)

@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from . import msgdefs
-from .cli import split_ros_args
+from .cli import set_realtime, split_ros_args
 from .metadata import BagError, TopicInfo, qos_from_dict
 from .reader import BagReader
 
@@ -104,7 +104,7 @@ class Player:
     """Publishes the messages of a bag on a node; ``play()`` returns the per-message lateness [ns]."""
 
     def __init__(self, node, bag: BagReader, topics: list[str] | None, remap: dict[str, str],
-                 clock_hz: float | None) -> None:
+                 clock_hz: float | None, stopped: threading.Event | None = None) -> None:
         from rosgraph_msgs.msg import Clock
         from rclpy.qos import QoSProfile
 
@@ -130,7 +130,7 @@ class Player:
             self.clock_pub = node.create_publisher(Clock, remap.get("/clock", "/clock"), QoSProfile(depth=10))
             self.clock_period = int(1e9 / clock_hz)
             self._clock_msg = Clock()
-        self.stopped = threading.Event()
+        self.stopped = stopped or threading.Event()
         self.spin_ns = SPIN_NS
 
     def wait_for_subscribers(self, n: int, timeout: float) -> bool:
@@ -220,14 +220,6 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def set_realtime(priority: int) -> str:
-    """Switch this process to SCHED_FIFO before any thread starts (threads inherit the policy)."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        return f"SCHED_FIFO priority {priority}"
-    except (AttributeError, PermissionError, OSError) as exc:
-        return f"normal scheduling (SCHED_FIFO refused: {exc})"
-
 
 def main(argv: list[str] | None = None) -> int:
     import rclpy
@@ -244,17 +236,18 @@ def main(argv: list[str] | None = None) -> int:
     except BagError as exc:
         print(f"player: error: {exc}", file=sys.stderr)
         return 2
+    stopped = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stopped.set())
     sys.setswitchinterval(0.0005)     # the reader thread must not hold the GIL for long
     sched = set_realtime(args.realtime) if args.realtime is not None else "normal scheduling"
     rclpy.init(args=["player", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("player", start_parameter_services=False)
     code = 0
     try:
-        player = Player(node, bag, args.topics, remap, args.clock)
+        player = Player(node, bag, args.topics, remap, args.clock, stopped)
         if sched.startswith("SCHED_FIFO"):
             player.spin_ns = 0            # real-time threads sleep precisely; never busy-wait at RT priority
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: player.stopped.set())
         if args.wait_for_subscribers and not player.wait_for_subscribers(args.wait_for_subscribers, 30.0):
             node.get_logger().warning("not every topic has its subscribers; playing anyway")
         if args.delay > 0:

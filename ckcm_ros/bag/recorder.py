@@ -30,7 +30,7 @@ from pathlib import Path
 from .mcap_writer import BagWriter, available_compressions
 from .metadata import BagError, qos_to_dict
 from . import msgdefs
-from .cli import split_ros_args
+from .cli import set_realtime, split_ros_args
 
 DEFAULT_DEPTH = 2000
 
@@ -221,6 +221,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-discovery", action="store_true", help="only subscribe to topics present at start")
     ap.add_argument("--include-hidden-topics", action="store_true", help="also record hidden topics (_name)")
     ap.add_argument("--qos-depth", type=int, default=DEFAULT_DEPTH, help="subscription history depth")
+    ap.add_argument("--realtime", type=int, nargs="?", const=10, default=None, metavar="PRIO",
+                    help="run with SCHED_FIFO priority PRIO (default 10; needs root or CAP_SYS_NICE) so that "
+                    "DDS and the writer keep up on a loaded machine")
     ap.add_argument("--reindex", type=Path, metavar="DIR",
                     help="recover DIR after a crash: rewrite unfinished .mcap files, write metadata.yaml")
     return ap
@@ -267,6 +270,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"recorder: error: {exc}", file=sys.stderr)
         return 2
 
+    sched = set_realtime(args.realtime) if args.realtime is not None else "normal scheduling"
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -281,7 +285,7 @@ def main(argv: list[str] | None = None) -> int:
                         discovery=not args.no_discovery)
     spinner = threading.Thread(target=_spin, args=(executor, stop), name="spin", daemon=True)
     spinner.start()
-    print(f"recorder: recording to {out} (Ctrl-C to stop)", flush=True)
+    print(f"recorder: recording to {out} ({sched}; Ctrl-C to stop)", flush=True)
     while not stop.wait(0.2):
         pass
     executor.shutdown(timeout_sec=1.0)

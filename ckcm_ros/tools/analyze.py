@@ -211,7 +211,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-plots", action="store_true", help="write the markdown report only")
     ap.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     args = ap.parse_args(argv)
-    out = args.out or args.bag.with_name(args.bag.name.rstrip("/") + "_analysis")
+    bag = args.bag.resolve()
+    out = args.out or bag.with_name(bag.name + "_analysis")
     try:
         summary = analyze_bag(args.bag, out, plots=not args.no_plots, params=args.params)
     except BagError as exc:
