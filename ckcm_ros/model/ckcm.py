@@ -112,7 +112,8 @@ class CkcmModel:
         finite = np.all(np.isfinite(phi), axis=-1)
         p = self.params
         legs = self.legs(np.where(finite[..., None], phi, self.home_pose()))
-        return check_workspace(legs, finite, p.l_min, p.l_max, p.joint_angle_max, p.cond_max)
+        return check_workspace(legs, finite, p.l_min, p.l_max, p.joint_angle_max, p.cond_max,
+                               side=-1.0 if p.z_home < 0 else 1.0)
 
     def workspace_reasons(self, phi: Array) -> list[str]:
         """Why one pose is outside the workspace (empty list when it is inside)."""

@@ -241,11 +241,17 @@ class WorkspaceReport:
 
 
 def check_workspace(legs: LegState, finite: Array, l_min: float, l_max: float, joint_angle_max: float,
-                    cond_max: float) -> WorkspaceReport:
-    """Per pose: stroke limits, joint angles (link vs platform normals) and the condition number of J."""
-    base_angle = np.arccos(np.clip(np.abs(legs.u[..., 2]), 0.0, 1.0))
-    normal_A = legs.orientation.R[..., :, 2]                                           # z axis of {A} in {B}
-    top_angle = np.arccos(np.clip(np.abs(rowdot(legs.u, normal_A[..., None, :])), 0.0, 1.0))
+                    cond_max: float, side: float) -> WorkspaceReport:
+    """Per pose: stroke limits, joint angles and the condition number of J.
+
+    The universal-joint angles are signed: ``side`` is +1 when the payload works above the base, -1 below
+    it (the sign of z_home). A link makes the angle arccos(side u_z) with the base normal on the payload
+    side, and arccos(side u.(R z)) with the payload normal; a link swung through a platform has an angle
+    beyond 90 deg and is rejected, although its lengths may be reachable.
+    """
+    base_angle = np.arccos(np.clip(side * legs.u[..., 2], -1.0, 1.0))
+    normal_A = legs.orientation.R[..., :, 2]                               # z axis of {A} in {B}
+    top_angle = np.arccos(np.clip(side * rowdot(legs.u, normal_A[..., None, :]), -1.0, 1.0))
     with np.errstate(all="ignore"):
         cond = np.where(finite, np.linalg.cond(np.where(finite[..., None, None], legs.J, np.eye(6))), np.inf)
     angles = np.stack([base_angle, top_angle], axis=-1)
