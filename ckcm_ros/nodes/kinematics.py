@@ -72,6 +72,7 @@ class KinematicsNode(CkcmNode):
         self._build_model()
         self.state: Optional[MotionState] = None          # the setpoint, None until platform/pose arrives
         self.t_last: Optional[int] = None                 # stamp of the last published setpoint [ns]
+        self.last_msg: Optional[MultiDOFJointTrajectory] = None
         self.master: Optional[tuple[int, np.ndarray]] = None
         self.master_stale = True
         self.clamped = False
@@ -133,6 +134,8 @@ class KinematicsNode(CkcmNode):
                 self.state, self.t_last, self.master = MotionState.at_rest(phi), None, None
             if self.t_last is None or t - self.t_last >= self.period_ns - self.period_ns // 100:
                 self.tick(t)
+            elif t == self.t_last and self.last_msg is not None:
+                self.pub.publish(self.last_msg)       # the simulation repeats a step: repeat its setpoint
 
     def on_timer(self) -> None:
         if self.state is not None:
@@ -212,7 +215,8 @@ class KinematicsNode(CkcmNode):
             self.report.event("error", "non-finite setpoint suppressed; holding", ERROR)
             self.state = MotionState.at_rest(np.nan_to_num(s.phi))
             return
-        self.pub.publish(setpoint_to_msg(t, self.base_frame, self.payload_frame, s.phi, s.phid, s.phidd))
+        self.last_msg = setpoint_to_msg(t, self.base_frame, self.payload_frame, s.phi, s.phid, s.phidd)
+        self.pub.publish(self.last_msg)
 
     def _teleop_target(self, t: int) -> Optional[np.ndarray]:
         fresh = self.master is not None and t - self.master[0] <= int(self.cfg["teleop_timeout"] * 1e9)
