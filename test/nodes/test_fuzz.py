@@ -56,6 +56,20 @@ def nonfinite_fields(msg, path: str = "") -> list[str]:
     return bad
 
 
+def test_checker_finds_a_nonfinite_float_anywhere():
+    """The output checker itself: top-level arrays, nested messages, sequences of messages."""
+    from sensor_msgs.msg import JointState
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    assert nonfinite_fields(JointState(position=[1.0, 2.0], effort=[0.0])) == []
+    assert nonfinite_fields(JointState(position=[1.0, math.nan])) == ["position"]
+    markers = MarkerArray(markers=[Marker(), Marker()])
+    assert nonfinite_fields(markers) == []
+    markers.markers[1].pose.orientation.w = math.inf
+    markers.markers[0].color.a = math.nan
+    assert nonfinite_fields(markers) == ["markers[0].color.a", "markers[1].pose.orientation.w"]
+
+
 # ------------------------------------------------------------------------------------------- generators
 class Fuzzer:
     """Random messages of every input type, valid ones near the current state, malformed ones of every kind."""
