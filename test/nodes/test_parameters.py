@@ -106,3 +106,15 @@ def test_other_nodes_declare_every_row(context, cls):
 def test_invalid_start_up_value_is_a_clear_error(context):
     with pytest.raises(ValueError, match="kp_linear"):
         inverse_dynamics.InverseDynamicsNode(context=context, cli_args=["--ros-args", "-p", "kp_linear:=-3.0"])
+
+
+def test_docs_tables_are_generated_from_the_tables(tmp_path):
+    """docs/nodes.md carries exactly what the tables render (regenerate with --update)."""
+    doc = CONFIG.parent / "docs" / "nodes.md"
+    copy = tmp_path / "nodes.md"
+    copy.write_text(doc.read_text())
+    assert not P.update_file(str(copy)), "docs/nodes.md is stale: python -m ckcm_ros.ros.parameters --update docs/nodes.md"
+    text = doc.read_text()
+    for table in P.all_tables().values():
+        for p in table:
+            assert f"`{p.name}`" in text
