@@ -16,11 +16,24 @@ FORCE_TERMS = ("inertial", "velocity", "gravity", "total")
 
 
 def rotation_angle(eta_a: np.ndarray, eta_b: np.ndarray) -> np.ndarray:
-    """Angle [rad] of the rotation between two Z-Y-X Euler orientations (eq 19): the geodesic
-    distance arccos((tr(Ra^T Rb) - 1) / 2), batched over the leading axis."""
-    ra, rb = rotation_zyx(eta_a), rotation_zyx(eta_b)
-    tr = np.einsum("...ji,...ji->...", ra, rb)
-    return np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
+    """Angle [rad] of the rotation between two Z-Y-X Euler orientations (eq 19), batched: the geodesic
+    distance theta of R = Ra^T Rb, with cos(theta) = (tr R - 1)/2 and sin(theta) = |axial vector of
+    the skew part of R|, taken with atan2 so that micro-radian errors are resolved."""
+    r = np.swapaxes(rotation_zyx(eta_a), -1, -2) @ rotation_zyx(eta_b)
+    cos = (np.trace(r, axis1=-2, axis2=-1) - 1.0) / 2.0
+    axial = np.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]], -1)
+    return np.arctan2(0.5 * np.linalg.norm(axial, axis=-1), cos)
+
+
+def stamp_time(arm: ArmData, log_times: np.ndarray, t0: int) -> np.ndarray | None:
+    """Receive times -> the arm's stamp time [s since t0] (sim time when the arm runs on /clock),
+    interpolated along the setpoint or command stream; None if the arm has neither."""
+    for key in ("setpoint", "command", "pose"):
+        s = arm.get(key)
+        if s is not None and len(s) > 1:
+            order = np.argsort(s.log_time, kind="stable")
+            return (np.interp(log_times, s.log_time[order], s.stamp[order]) - t0) / 1e9
+    return None
 
 
 def match_stamps(a: Series, b: Series) -> tuple[np.ndarray, np.ndarray, str]:
@@ -90,7 +103,27 @@ def limits(arm: ArmData, params: CkcmParams) -> dict:
     return out
 
 
-def force_split(arm: ArmData, t0_log: int, points: int = 5) -> dict | None:
+def force_times(arm: ArmData, t0: int, t0_log: int) -> tuple[np.ndarray, str]:
+    """Times of the ``actuator/force_terms`` samples (the message has no header): the stamp of the
+    ``actuator/command`` published with it in the same step (paired in order when both topics have
+    the same count, else the command received nearest in time, if 90 % are within half a command
+    period), otherwise the receive time since the start of the recording."""
+    ft, cmd = arm.get("force_terms"), arm.get("command")
+    if cmd is not None and len(cmd) > 1:
+        order = np.argsort(cmd.log_time, kind="stable")
+        cl, cs = cmd.log_time[order], cmd.stamp[order]
+        if len(cl) == len(ft):
+            return (cs[np.argsort(np.argsort(ft.log_time, kind="stable"))] - t0) / 1e9, \
+                "stamp of the actuator/command of the same step"
+        j = np.clip(np.searchsorted(cl, ft.log_time), 1, len(cl) - 1)
+        j = np.where(np.abs(ft.log_time - cl[j - 1]) < np.abs(ft.log_time - cl[j]), j - 1, j)
+        tol = 0.5 * float(np.median(np.diff(cl)))
+        if np.mean(np.abs(ft.log_time - cl[j]) <= tol) >= 0.9:
+            return (cs[j] - t0) / 1e9, "stamp of the actuator/command received nearest in time"
+    return (ft.log_time - t0_log) / 1e9, "receive time since the start of the recording"
+
+
+def force_split(arm: ArmData, t0: int, t0_log: int, points: int = 5) -> dict | None:
     """The force split per actuator (rows inertial, velocity, gravity, total) at ``points`` instants
     evenly spread over the run, like the paper's Tables 1-2, plus per-actuator peaks."""
     ft = arm.get("force_terms")
@@ -98,22 +131,27 @@ def force_split(arm: ArmData, t0_log: int, points: int = 5) -> dict | None:
         return None
     terms = ft.values["terms"]                      # (N, 4, 6)
     idx = np.unique(np.linspace(0, len(ft) - 1, points).round().astype(int))
-    t = (ft.log_time - t0_log) / 1e9
+    t, time_base = force_times(arm, t0, t0_log)
     table = [{"t_s": float(t[i]), **{name: [float(v) for v in terms[i, k]] for k, name in enumerate(FORCE_TERMS)}}
              for i in idx]
     peak = np.abs(terms).max(axis=0)
-    return {"samples": len(ft), "t": t, "terms": terms, "table": table,
+    return {"samples": len(ft), "t": t, "time_base": time_base, "terms": terms, "table": table,
             "peak_N": {name: [float(v) for v in peak[k]] for k, name in enumerate(FORCE_TERMS)},
             "gravity_share": float(np.abs(terms[:, 2]).sum() / max(np.abs(terms[:, :3]).sum(), 1e-12))}
 
 
-def events(arm: ArmData, t0_log: int) -> dict:
-    """Mode changes, rejected inputs (per input topic) and counts per event kind from ``*/status``."""
+def events(arm: ArmData, t0: int, t0_log: int) -> dict:
+    """Mode changes, rejected inputs (per input topic) and counts per event kind from ``*/status``.
+    Event times are on the arm's stamp time axis (the status message has no stamp: its receive time
+    is mapped through the setpoint/command stream), else receive times since the recording start."""
     modes, rejected, counts, warnings = [], {}, {}, []
-    for e in arm.events:
+    logs = np.array([e["log_time"] for e in arm.events], dtype=np.int64)
+    mapped = stamp_time(arm, logs, t0) if len(logs) else None
+    times = mapped if mapped is not None else (logs - t0_log) / 1e9
+    for e, t in zip(arm.events, times):
         kind = e["values"].get("event", "")
         counts[kind] = counts.get(kind, 0) + 1
-        t = (e["log_time"] - t0_log) / 1e9
+        t = float(t)
         if kind == "mode":
             modes.append({"t_s": t, "node": e["node"], "mode": e["values"].get("mode", ""), "message": e["message"]})
         elif kind == "rejected":
@@ -125,7 +163,8 @@ def events(arm: ArmData, t0_log: int) -> dict:
                 r["reasons"].append(reason)
         elif e["level"] >= 1:
             warnings.append({"t_s": t, "node": e["node"], "event": kind, "message": e["message"]})
-    return {"counts": counts, "mode_changes": modes, "rejected": rejected, "warnings": warnings}
+    return {"counts": counts, "mode_changes": modes, "rejected": rejected, "warnings": warnings,
+            "time_base": "stamp time" if mapped is not None else "receive time since the start of the recording"}
 
 
 def _ms(x: np.ndarray) -> dict:
@@ -161,7 +200,7 @@ def timing(arm: ArmData) -> dict:
     if master is not None:
         ml = np.sort(master.log_time)
         j = np.searchsorted(ml, cmd.log_time, side="right") - 1
-        ok = j >= 0
+        ok = (j >= 0) & (cmd.log_time <= ml[-1])     # only while the master streams
         lat = (cmd.log_time[ok] - ml[j[ok]]) / 1e9
         if lat.size:
             out["master_to_command"] = {"matched": int(lat.size), **_ms(lat), "samples": lat}

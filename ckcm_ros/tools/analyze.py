@@ -55,8 +55,8 @@ def analyze_arm(arm: ArmData, params: CkcmParams, out_dir: Path, plots: bool) ->
         "topics": {k: len(s) for k, s in arm.series.items()},
         "tracking": metrics.tracking(arm, t0),
         "actuators": metrics.limits(arm, params),
-        "forces": metrics.force_split(arm, t0_log),
-        "events": metrics.events(arm, t0_log),
+        "forces": metrics.force_split(arm, t0, t0_log),
+        "events": metrics.events(arm, t0, t0_log),
         "timing": metrics.timing(arm),
         "undecodable": {k: {"count": c, "first_reason": r} for k, (c, r) in arm.undecodable.items()},
     }
@@ -123,8 +123,7 @@ def _markdown(info: dict, params_src: str, arms: dict, files: dict) -> str:
         lines += ["### Force split per actuator [N] (feedforward, actuator/force_terms)", ""]
         if fs:
             lines += [f"Share of the gravity term in the summed |inertial| + |velocity| + |gravity| "
-                      f"force: {fs['gravity_share']:.0%}. Times are receive times from the start of the arm's "
-                      "recording.", ""]
+                      f"force: {fs['gravity_share']:.0%}. Time t: {fs['time_base']}.", ""]
             for row in fs["table"]:
                 lines += [f"t = {row['t_s']:.3f} s", "",
                           "| term | " + " | ".join(f"act{i}" for i in range(1, 7)) + " |",
@@ -137,7 +136,8 @@ def _markdown(info: dict, params_src: str, arms: dict, files: dict) -> str:
         ev = s["events"]
         lines += ["### Mode changes and rejected inputs", ""]
         if ev["counts"]:
-            lines += ["Events: " + ", ".join(f"{k or '?'} {v}" for k, v in sorted(ev["counts"].items())), ""]
+            lines += ["Events: " + ", ".join(f"{k or '?'} {v}" for k, v in sorted(ev["counts"].items())) +
+                      f" (times: {ev['time_base']})", ""]
         for m in ev["mode_changes"]:
             lines.append(f"- {m['t_s']:.3f} s `{m['node']}` -> **{m['mode']}**: {m['message']}")
         if ev["mode_changes"]:

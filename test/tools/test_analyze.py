@@ -87,7 +87,7 @@ def write_run(bag: Path, namespaces=("/left",), steps=300, overspeed=False) -> d
             w.write(ids["kinematics_node/status"], serialize_message(_status(node, ev, lvl, **vals)),
                     t0 + int(i * 1e8))
     w.close()
-    return {"lengths": lengths, "speeds": speeds, "forces": split}
+    return {"lengths": lengths, "speeds": speeds, "forces": split, "duration": float(t[-1])}
 
 
 def test_tracking_limits_forces_events_timing(tmp_path):
@@ -109,8 +109,12 @@ def test_tracking_limits_forces_events_timing(tmp_path):
     np.testing.assert_allclose(first["total"], inj["forces"].total[0])
     np.testing.assert_allclose(np.add(np.add(first["inertial"], first["velocity"]), first["gravity"]),
                                first["total"], atol=1e-9)
+    assert fs["table"][-1]["t_s"] == pytest.approx(inj["duration"], abs=1e-9)   # on the command stamps
     ev = arm["events"]
     assert [m["mode"] for m in ev["mode_changes"]] == ["autonomous", "idle"]
+    # status events carry no stamp: their receive times (0 and 0.3 s after the first setpoint's)
+    # map onto the stamp axis through the setpoint stream
+    assert [m["t_s"] for m in ev["mode_changes"]] == pytest.approx([0.0, 0.3], abs=1e-6)
     assert ev["rejected"]["goal_pose"]["count"] == 2
     assert ev["rejected"]["goal_pose"]["reasons"] == ["outside workspace"]
     lat = arm["timing"]["setpoint_to_command"]
