@@ -84,6 +84,8 @@ class ActuatorSimNode(CkcmNode):
         self.model = CkcmModel(plant, c["link_model"], c["platform_inertia"])
         self.dt_ns = int(round(c["dt"] * 1e9))
         self.rng = np.random.default_rng(c["noise_seed"])
+        self.noise_t: Optional[int] = None
+        self.noise = np.zeros((3, 6))
         phi0 = np.array(c["initial_pose"], dtype=float) if c["initial_pose"] else self.model.home_pose()
         ws = self.model.check_workspace(phi0)
         if not bool(ws.ok):
@@ -160,6 +162,8 @@ class ActuatorSimNode(CkcmNode):
     def free_run(self) -> None:
         if self.started:
             self.step(self.latest_cmd)
+        elif self.steady.now().nanoseconds - self.wait_since > 200_000_000:
+            self.publish_step()                       # nobody answering yet: say step 0 again
 
     # -- physics ------------------------------------------------------------------------------------
     def step(self, command: np.ndarray) -> None:
@@ -225,12 +229,11 @@ class ActuatorSimNode(CkcmNode):
         legs = self.model.legs(self.phi)
         length, rate = legs.l, legs.J @ self.phid
         c = self.cfg
-        if c["noise_position"] > 0 or c["noise_velocity"] > 0 or c["noise_force"] > 0:
-            length = length + self.rng.normal(0.0, c["noise_position"], 6)
-            rate = rate + self.rng.normal(0.0, c["noise_velocity"], 6)
-            effort = self.tau + self.rng.normal(0.0, c["noise_force"], 6)
-        else:
-            effort = self.tau
+        if self.noise_t != t:                         # one draw per step, however often it is published
+            self.noise_t = t
+            self.noise = self.rng.normal(0.0, 1.0, (3, 6)) * np.array(
+                [[c["noise_position"]], [c["noise_velocity"]], [c["noise_force"]]])
+        length, rate, effort = length + self.noise[0], rate + self.noise[1], self.tau + self.noise[2]
         if not (np.all(np.isfinite(length)) and np.all(np.isfinite(rate)) and np.all(np.isfinite(self.phi))):
             self.report.event("error", "simulation state is not finite: not published", WARN)
             return
@@ -240,9 +243,9 @@ class ActuatorSimNode(CkcmNode):
         if t >= self.next_marker:
             self.marker_pub.publish(platform_markers(self.model, self.phi, t, self.base_frame))
             self.next_marker = t + int(1e9 / c["marker_rate"])
+        self.wait_since = self.steady.now().nanoseconds
         if c["lockstep"]:
             self.awaiting = t
-            self.wait_since = self.steady.now().nanoseconds
 
 
 def main(args: Optional[list[str]] = None) -> None:

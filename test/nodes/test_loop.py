@@ -258,3 +258,51 @@ def test_sigterm_is_a_clean_exit(rig):
     for name in ("kinematics_node", "inverse_dynamics_node", "actuator_sim_node"):
         assert arm[name].stop(signal.SIGTERM) == 0, arm[name].text()[-2000:]
         assert "Traceback" not in arm[name].text()
+
+
+def _run_states(start, probe, sim_args, until_ns):
+    arm = start(sim=sim_args)
+    probe.wait_for(lambda: probe.box["actuator/state"] and stamp(probe.box["actuator/state"][-1][1]) > until_ns,
+                   120, "simulated time to pass")
+    out = {stamp(m): (tuple(m.position), tuple(m.velocity), tuple(m.effort))
+           for _, m in list(probe.box["actuator/state"]) if stamp(m) <= until_ns}
+    assert arm.stop() == {name: 0 for name in arm.procs}
+    for box in probe.box.values():
+        box.clear()
+    return out
+
+
+def test_lockstep_runs_repeat_bit_for_bit(rig):
+    """Seeded sensor noise and a 10 % heavier plant than the controller's model: two lockstep runs give
+    identical measured states at every step (the chain does not depend on transport timing)."""
+    probe, start = rig
+    args = ["-p", "noise_position:=1e-6", "-p", "noise_velocity:=1e-5", "-p", "noise_seed:=7",
+            "-p", "plant_mass_scale:=1.1"]
+    first = _run_states(start, probe, args, 400_000_000)
+    second = _run_states(start, probe, args, 400_000_000)
+    common = sorted(set(first) & set(second))
+    assert len(common) > 300
+    assert all(first[t] == second[t] for t in common)
+    lengths = np.array([first[t][0] for t in common])
+    assert np.ptp(lengths, axis=0).max() > 1e-7          # the mismatch and the noise did move things
+
+
+def test_free_running_mode_tracks(rig):
+    """lockstep:=false: the simulation steps on a wall timer (here at 0.2 x real time, which this machine
+    sustains) with the newest command; the loop still closes and reaches the goal."""
+    probe, start = rig
+    start(sim=["-p", "lockstep:=false", "-p", "realtime_factor:=0.2"])
+    set_mode(probe, "autonomous")
+    goal = MODEL.home_pose() + np.array([0.02, 0.0, 0.01, 0.0, 0.0, 0.0])
+    probe.publish("goal_pose", cv.pose_stamped_to_msg(0, "ckcm_base", goal))
+    probe.wait_for(lambda: events(probe.box[KIN], "reached"), 120, "goal reached")
+    time.sleep(1.0)
+    poses = by_stamp(probe.box["platform/pose"])
+    sp = setpoint_arrays(probe.box["setpoint"])
+    err = [np.linalg.norm(phi[:3] - cv.pose_from_msg(poses[t].pose)[:3]) for t, phi, _, _ in sp if t in poses]
+    print(f"free-running: {len(err)} steps, RMS {np.sqrt(np.mean(np.square(err))) * 1e6:.2f} um, "
+          f"peak {max(err) * 1e6:.2f} um")
+    assert max(err) < 1e-3
+    assert np.allclose(cv.pose_from_msg(probe.box["platform/pose"][-1][1].pose), goal, atol=1e-4)
+    for name in ("setpoint", "actuator/command", "actuator/state"):
+        assert all(finite_msg(m) for _, m in list(probe.box[name]))
