@@ -135,7 +135,8 @@ class Player:
 
     def wait_for_subscribers(self, n: int, timeout: float) -> bool:
         deadline = time.monotonic() + timeout
-        while any(p.get_subscription_count() < n for p in self.pubs.values()):
+        pubs = [p for name, p in self.pubs.items() if self.bag.topics[name].message_count != 0]
+        while any(p.get_subscription_count() < n for p in pubs):
             if time.monotonic() > deadline or self.stopped.is_set():
                 return False
             time.sleep(0.02)
@@ -213,7 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--playback-duration", type=float, default=None, help="play only S seconds of the bag")
     ap.add_argument("-d", "--delay", type=float, default=0.0, help="wait S seconds before playing")
     ap.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
-                    help="before playing, wait (up to 30 s) until every topic has N subscribers")
+                    help="before playing, wait (up to 30 s) until every topic with messages has N subscribers")
     ap.add_argument("--realtime", type=int, nargs="?", const=10, default=None, metavar="PRIO",
                     help="run with SCHED_FIFO priority PRIO (default 10; needs root or CAP_SYS_NICE): "
                     "keeps the timing on a loaded machine")
