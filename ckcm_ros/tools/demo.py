@@ -29,10 +29,10 @@ import time
 from pathlib import Path
 from typing import Optional
 
-from ckcm_ros.tools.procs import ARMS, DEFAULT_DOMAIN, ProcessGroup, arm_ros_args, bin_dir, ros_env
+from ckcm_ros.tools.procs import ARMS, DEFAULT_DOMAIN, ProcessGroup, arm_ros_args, bin_dir, config_dir, ros_env
 
 #: Wall-clock allowance for start-up (discovery, first platform/pose) [s].
-STARTUP_TIMEOUT = 40.0
+STARTUP_TIMEOUT = 60.0
 
 
 def parse_args(argv: Optional[list[str]] = None) -> argparse.Namespace:
@@ -42,8 +42,8 @@ def parse_args(argv: Optional[list[str]] = None) -> argparse.Namespace:
                     help="arm namespaces (default: left right)")
     ap.add_argument("--task", choices=("ellipse", "teleop", "both"), default="both")
     ap.add_argument("--vmax", type=float, default=0.17, help="peak actuator speed of the ellipse [m/s] (paper: 0.17)")
-    ap.add_argument("--duration", type=float, default=4.0, help="length of the teleop segment [s of sim time]")
-    ap.add_argument("--master-rate", type=float, default=500.0, help="rate of the simulated master arm [Hz]")
+    ap.add_argument("--duration", type=float, default=2.0, help="length of the teleop segment [s of sim time]")
+    ap.add_argument("--master-rate", type=float, default=250.0, help="rate of the simulated master arm [Hz]")
     ap.add_argument("--no-record", action="store_true", help="do not start the recorder")
     ap.add_argument("--no-plots", action="store_true", help="report without PNG plots")
     args = ap.parse_args(argv)
@@ -211,7 +211,7 @@ class Demo:
             self.log(f"/{arm}: {message}")
         t_wall = time.monotonic()
         self.wait(lambda: all(self.status.find(f"/{a}/kinematics_node", "reached", since, goal="ellipse")
-                              for a in self.args.arms), 90.0, "the ellipse to be reached")
+                              for a in self.args.arms), 300.0, "the ellipse to be reached")
         self.log(f"ellipse reached on every arm ({time.monotonic() - t_wall:.1f} s wall)")
 
     def teleop(self) -> None:
@@ -221,15 +221,15 @@ class Demo:
         self.wait(lambda: all(self.status.find(f"/{a}/kinematics_node", "resumed", since) for a in self.args.arms),
                   STARTUP_TIMEOUT, "kinematics_node to follow master/pose")
         self.log(f"following the master arms for {self.args.duration:g} s of simulated time")
-        self.sleep_sim(self.args.duration, timeout=max(60.0, 10 * self.args.duration))
+        self.sleep_sim(self.args.duration, timeout=max(120.0, 60 * self.args.duration))
         since = time.time()
         codes = self.group.stop(self.masters)
         self.log(f"master arms stopped ({codes}): the stream goes stale")
         self.wait(lambda: all(self.status.find(f"/{a}/kinematics_node", "stale", since) for a in self.args.arms),
                   30.0, "kinematics_node to report the stale master stream")
-        self.sleep_sim(1.0, timeout=30.0)
+        self.sleep_sim(0.5, timeout=60.0)          # the smooth stop (braking at the actuator limits)
         self.set_mode("hold")
-        self.sleep_sim(0.5, timeout=30.0)
+        self.sleep_sim(0.2, timeout=60.0)
 
     def run(self) -> None:
         self.start()
@@ -292,7 +292,7 @@ def write_report(args: argparse.Namespace, log: Log, codes: dict, error: Optiona
     if (bag / "metadata.yaml").is_file() and analyzer_available():
         from ckcm_ros.tools.analyze import analyze_bag
         try:
-            result = analyze_bag(bag, out, plots=not args.no_plots)
+            result = analyze_bag(bag, out, plots=not args.no_plots, params=config_dir() / "ckcm_params.yaml")
         except Exception as exc:   # the report must still say what happened
             log(f"analysis of {bag} failed: {type(exc).__name__}: {exc}")
     elif not (bag / "metadata.yaml").is_file():
