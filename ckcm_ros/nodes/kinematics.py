@@ -48,6 +48,8 @@ PARAMS: tuple[Param, ...] = (
     Param("accel_fraction", float, 0.9, "fraction of ckcm.a_max used for planning and teleop", "1", 0.01, 1.0),
     Param("max_path_length", int, 1000, "largest accepted goal_path", "poses", 1, 100000),
     Param("path_check_samples", int, 16, "workspace checks per straight segment of a goal", "1", 1, 1000),
+    Param("tick_on_master", bool, False, "teleop: compute the setpoint when a master pose arrives (at most at "
+          "`rate`) instead of on the measured pose; for latency studies, not repeatable in lockstep"),
     Param("ellipse_v_max", float, 0.17, "peak actuator speed of the ellipse of ~/run_ellipse", "m/s", 0.001, 10.0),
 )
 
@@ -73,6 +75,7 @@ class KinematicsNode(CkcmNode):
         self.state: Optional[MotionState] = None          # the setpoint, None until platform/pose arrives
         self.t_last: Optional[int] = None                 # stamp of the last published setpoint [ns]
         self.last_msg: Optional[MultiDOFJointTrajectory] = None
+        self.input_age = 0                                # age of the master sample of this tick [ns]
         self.master: Optional[tuple[int, np.ndarray]] = None
         self.master_stale = True
         self.clamped = False
@@ -127,7 +130,7 @@ class KinematicsNode(CkcmNode):
                                  + "; ".join(self.model.workspace_reasons(phi)))
             self.state = MotionState.at_rest(phi)
             self.report.event("initialised", "setpoint initialised from platform/pose", OK, mode=self.mode)
-        if self.sim_time:
+        if self.sim_time and not self._master_ticks():
             if self.t_last is not None and t < self.t_last:
                 self.report.event("time_jump", "clock went backwards: setpoint re-initialised from platform/pose",
                                   WARN, input="platform/pose")
@@ -138,8 +141,12 @@ class KinematicsNode(CkcmNode):
                 self.pub.publish(self.last_msg)       # the simulation repeats a step: repeat its setpoint
 
     def on_timer(self) -> None:
-        if self.state is not None:
+        if self.state is not None and not self._master_ticks():
             self.tick(self.get_clock().now().nanoseconds)
+
+    def _master_ticks(self) -> bool:
+        """True while a fresh master stream drives the ticks (``tick_on_master`` in teleop)."""
+        return self.cfg["tick_on_master"] and self.mode == "teleop" and not self.master_stale
 
     @guarded("master/pose")
     def on_master(self, msg: PoseStamped) -> None:
@@ -153,6 +160,11 @@ class KinematicsNode(CkcmNode):
         if t < now - int(self.cfg["teleop_timeout"] * 1e9):
             raise InputError(f"master pose is stale ({(now - t) * 1e-9:.6f} s old)")
         self.master = (t, phi)
+        if self.cfg["tick_on_master"] and self.mode == "teleop" and self.state is not None:
+            tick = max(now, self.t_last or 0)
+            if self.t_last is None or tick - self.t_last >= self.period_ns - self.period_ns // 100 \
+                    or self.master_stale:
+                self.tick(tick)
 
     @guarded("goal_pose")
     def on_goal_pose(self, msg: PoseStamped) -> None:
@@ -204,6 +216,7 @@ class KinematicsNode(CkcmNode):
             self.state = self.state.advance((t - self.t_last) * 1e-9)
         self.t_last = t
         dt = self.period_ns * 1e-9
+        self.input_age = 0
         if self.mode == "teleop":
             self.state = self.limiter.step(self.state, self._teleop_target(t), dt)
         elif self.mode == "autonomous":
@@ -215,7 +228,8 @@ class KinematicsNode(CkcmNode):
             self.report.event("error", "non-finite setpoint suppressed; holding", ERROR)
             self.state = MotionState.at_rest(np.nan_to_num(s.phi))
             return
-        self.last_msg = setpoint_to_msg(t, self.base_frame, self.payload_frame, s.phi, s.phid, s.phidd)
+        self.last_msg = setpoint_to_msg(t, self.base_frame, self.payload_frame, s.phi, s.phid, s.phidd,
+                                        self.input_age)
         self.pub.publish(self.last_msg)
 
     def _teleop_target(self, t: int) -> Optional[np.ndarray]:
@@ -229,6 +243,7 @@ class KinematicsNode(CkcmNode):
         if self.master_stale:
             self.master_stale = False
             self.report.event("resumed", "following master/pose", OK, mode=self.mode, input="master/pose")
+        self.input_age = max(0, t - self.master[0])
         target, clamped = clamp_to_workspace(self.model, self.state.phi, self.master[1])
         if clamped != self.clamped:
             self.clamped = clamped

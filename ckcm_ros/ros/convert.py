@@ -114,10 +114,12 @@ def pose_array_from_msg(msg, frame: str, max_len: int) -> np.ndarray:
 
 # --------------------------------------------------------------------------------------- setpoint
 def setpoint_to_msg(stamp_ns: int, frame: str, joint: str, phi: np.ndarray, phid: np.ndarray,
-                    phidd: np.ndarray):
+                    phidd: np.ndarray, input_age_ns: int = 0):
     """Pose, Euler rates and Euler accelerations -> trajectory_msgs/MultiDOFJointTrajectory (one point).
 
     The twist carries the base-frame angular velocity (eq 32) and the acceleration its time derivative.
+    ``time_from_start`` carries ``input_age_ns``: in teleop the age of the master sample the setpoint
+    follows (stamp minus master stamp), so a latency measurement can match outputs to inputs; else 0.
     """
     from builtin_interfaces.msg import Duration
     from geometry_msgs.msg import Quaternion, Transform, Twist, Vector3
@@ -137,7 +139,7 @@ def setpoint_to_msg(stamp_ns: int, frame: str, joint: str, phi: np.ndarray, phid
                               rotation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])))],
         velocities=[Twist(linear=vec(phid[:3]), angular=vec(omega))],
         accelerations=[Twist(linear=vec(phidd[:3]), angular=vec(omegad))],
-        time_from_start=Duration(sec=0, nanosec=0))
+        time_from_start=Duration(sec=int(input_age_ns) // 1_000_000_000, nanosec=int(input_age_ns) % 1_000_000_000))
     return MultiDOFJointTrajectory(header=Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame),
                                    joint_names=[joint], points=[point])
 

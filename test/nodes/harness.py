@@ -144,7 +144,12 @@ class Probe:
         return self.pubs[topic]
 
     def publish(self, topic: str, msg, profile=qos.INPUT) -> None:
-        self.publisher(topic, type(msg), profile).publish(msg)
+        """Publish; the first time on a topic, wait until a subscriber has matched (volatile QoS)."""
+        new = topic not in self.pubs
+        pub = self.publisher(topic, type(msg), profile)
+        if new:
+            self.wait_subscribers(topic)
+        pub.publish(msg)
 
     def wait_for(self, predicate: Callable[[], Any], timeout: float = 20.0, what: str = "condition") -> Any:
         end = time.monotonic() + timeout

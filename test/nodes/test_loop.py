@@ -178,14 +178,22 @@ def test_modes_transitions_and_teleop(rig):
     probe.publisher("master/pose", PoseStamped)
     probe.wait_subscribers("master/pose")
     t_end = time.monotonic() + 60
+    sent = set()
     while time.monotonic() < t_end:
-        probe.publish("master/pose", cv.pose_stamped_to_msg(sim_now(probe), "ckcm_base", master))
+        t_master = sim_now(probe)
+        sent.add(t_master)
+        probe.publish("master/pose", cv.pose_stamped_to_msg(t_master, "ckcm_base", master))
         if np.allclose(setpoint_arrays(probe.box["setpoint"])[-1][1], master, atol=1e-6):
             break
         time.sleep(0.005)
     assert events(probe.box[KIN], "resumed"), "teleop never followed the master"
     sp = setpoint_arrays(probe.box["setpoint"])
     assert np.allclose(sp[-1][1], master, atol=1e-6)
+    # each teleop setpoint names the master sample it followed: stamp - time_from_start
+    ages = [(stamp(m), m.points[0].time_from_start.sec * 10**9 + m.points[0].time_from_start.nanosec)
+            for _, m in list(probe.box["setpoint"])]
+    ages = [(t, a) for t, a in ages if a > 0]
+    assert len(ages) > 10 and all(t - a in sent for t, a in ages)
 
     # now move the master and drop the stream mid-motion: smooth stop, reported
     master2 = master + np.array([0.0, -0.04, 0.0, 0.0, 0.0, 0.0])
