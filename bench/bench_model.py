@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import sys
@@ -82,7 +83,8 @@ def run(quick: bool) -> dict:
     rng = np.random.default_rng(1989)
     params = CkcmParams.paper()
     results: dict = {"machine": platform.platform(), "python": sys.version.split()[0], "numpy": np.__version__,
-                     "quick": quick, "repeats": repeats, "n_batch": N_BATCH}
+                     "quick": quick, "repeats": repeats, "n_batch": N_BATCH,
+                     "load_average_1min_before": os.getloadavg()[0], "cores": os.cpu_count()}
 
     # yardstick: 6x6 numpy.linalg.solve, single and batched
     A = rng.normal(size=(N_BATCH, 6, 6)) + 6 * np.eye(6)
@@ -119,6 +121,7 @@ def run(quick: bool) -> dict:
                      "iterations_median": float(np.median(res.iterations)),
                      "residual_max_m": float(np.max(true_err)),
                      **_figures(single, batch, solve1, solve_n, "solves")}
+    results["load_average_1min_after"] = os.getloadavg()[0]
     f = results["fk"]
     results["targets_met"] = {
         "inverse_dynamics_single_us<=50": all(v["single_us"] <= 50 for v in inv.values()),
@@ -131,7 +134,9 @@ def run(quick: bool) -> dict:
 
 def report(r: dict) -> str:
     s = r["solve6"]
-    lines = [f"numpy.linalg.solve 6x6: {s['single_us']:.2f} us/call (best {s['single_us_best']:.2f}), "
+    lines = [f"load average {r['load_average_1min_before']:.1f} -> {r['load_average_1min_after']:.1f} "
+             f"on {r['cores']} cores",
+             f"numpy.linalg.solve 6x6: {s['single_us']:.2f} us/call (best {s['single_us_best']:.2f}), "
              f"{s['batch_solves_per_s']:,.0f} solves/s batched (N = {r['n_batch']:,})",
              "inverse dynamics (IK + J + D + h + G + tau), model.actuator_forces, median (best):"]
     for name, v in r["inverse_dynamics"].items():
@@ -174,7 +179,9 @@ def markdown(r: dict, command: str) -> str:
              f"| yardstick: 6x6 `numpy.linalg.solve` | {s['single_us']:.2f} us ({s['single_us_best']:.2f}); "
              f"{s['batch_solves_per_s']:,.0f} solves/s batched ({s['batch_solves_per_s_best']:,.0f}) | 1 | - |"]
     return (f"Command: `{command}`\n\n"
-            f"Machine: {r['machine']}, Python {r['python']}, numpy {r['numpy']}; {r['repeats']} repeats after a "
+            f"Machine: {r['machine']}, {r['cores']} cores, 1-minute load average {r['load_average_1min_before']:.1f} "
+            f"before and {r['load_average_1min_after']:.1f} after the run (other processes sharing the cores); "
+            f"Python {r['python']}, numpy {r['numpy']}; {r['repeats']} repeats after a "
             f"warm-up; \"neighbouring pose\" = guess within +-{f['neighbour_offset'][0]} m and "
             f"+-{f['neighbour_offset'][3]} rad of the solution.\n\n" + "\n".join(rows) + "\n")
 
