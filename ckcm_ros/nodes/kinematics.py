@@ -29,8 +29,7 @@ from ckcm_ros.model import CkcmModel
 from ckcm_ros.model.teleop import MotionLimiter, MotionState, clamp_to_workspace
 from ckcm_ros.model.trajectory import EllipseTrajectory, PathTrajectory, PoseMove
 from ckcm_ros.ros import qos
-from ckcm_ros.ros.convert import (InputError, pose_array_from_msg, pose_stamped_from_msg, setpoint_to_msg,
-                                  stamp_to_ns)
+from ckcm_ros.ros.convert import InputError, pose_array_from_msg, pose_stamped_from_msg, setpoint_to_msg
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.node import CkcmNode, guarded, run
 from ckcm_ros.ros.parameters import Param
@@ -60,7 +59,7 @@ class Plan:
 
     kind: str                          # "pose", "path" or "ellipse"
     goal: np.ndarray                   # final pose, or the path (N, 6)
-    segments: list = None              # filled when started
+    segments: Optional[list] = None    # trajectory segments, filled when the plan starts
     t0: Optional[int] = None           # start time [ns]
     done: bool = False
 

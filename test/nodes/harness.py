@@ -6,7 +6,6 @@ that records every message of the topics it is asked to watch and can publish an
 """
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys

@@ -3,8 +3,7 @@ import math
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import Pose, PoseArray, PoseStamped, Quaternion
-from sensor_msgs.msg import JointState
+from geometry_msgs.msg import PoseArray, Quaternion
 from std_msgs.msg import Header
 
 from ckcm_ros.model import CkcmModel
