@@ -12,16 +12,17 @@ one probe process (this one) on the environment's ROS_DOMAIN_ID (88 if unset), l
   the ``reached`` event every ``setpoint`` and every ``platform/pose`` is recorded and the two are paired by
   equal header stamps (the setpoint for t_k against the pose measured at t_k). Figure: RMS and peak of the
   position distance |p_setpoint - p_measured| (and the rotation angle between the orientations).
-* **loop**: namespace /bench_rt, free-running simulation (``lockstep:=false``, ``realtime_factor`` 1, dt 1 ms),
-  mode ``teleop``; this process publishes ``master/pose`` at 1 kHz on a wall-clock schedule (a smooth path,
-  ckcm_ros.tools.master_sim.master_path, stamped with the newest simulated time seen on platform/pose).
-  Matching a command to the master message that caused it:
+* **loop**: namespace /bench_loop, free-running simulation (``lockstep:=false``, ``realtime_factor`` 1, dt 1 ms),
+  mode ``teleop``, twice: kinematics_node ``tick_on_master:=true`` (a master sample triggers the setpoint, the
+  latency-critical set-up) and ``false`` (the setpoint is computed when platform/pose arrives, sampling the newest
+  master pose). This process publishes ``master/pose`` at 1 kHz on a wall-clock schedule (a smooth path,
+  ckcm_ros.tools.master_sim.master_path), each stamped with the newest simulated time seen on platform/pose,
+  made unique (+1 ns if equal to the previous stamp). Matching a command to the master message that caused it:
 
-  - the *cause* of the command stamped t_k is the master message the kinematics node used at tick t_k. If the
-    setpoint carries the age of that sample in ``points[0].time_from_start`` (t_k - master stamp), the cause is
-    found by stamps (exact); otherwise it is the newest master message published before the setpoint stamped
-    t_k was written (its DDS source timestamp) - the newest one that *could* have been used, so the latency is a
-    lower bound;
+  - the *cause* of the command stamped t_k is the master message the kinematics node used for the setpoint
+    stamped t_k: that setpoint carries the age of the sample in ``points[0].time_from_start`` (t_k - master
+    stamp), and master stamps are unique, so the cause is found by stamps alone (exact). (Fallback for a node
+    without it: the newest master message published before the setpoint's DDS source timestamp, a lower bound.)
   - each master message is credited with the *first* command it caused; latency = that command's DDS reception
     time here minus the wall time just before the master message was published. Master messages superseded
     before any tick used them are counted as ``superseded``.
@@ -38,6 +39,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import struct
 import subprocess
 import sys
 import threading
@@ -71,8 +73,41 @@ def _pct(x: np.ndarray) -> dict:
             "max": float(x.max()), "mean": float(x.mean())}
 
 
+def _raw_stamp(raw: bytes) -> int:
+    """header.stamp of a CDR-serialised message that starts with a std_msgs/Header."""
+    sec, nsec = struct.unpack_from("<iI", raw, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+def _check_raw_setpoint(raw: bytes) -> None:
+    from rclpy.serialization import deserialize_message
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    msg = deserialize_message(raw, MultiDOFJointTrajectory)
+    tfs = msg.points[0].time_from_start
+    sec, nsec = struct.unpack_from("<iI", raw, len(raw) - 8)
+    if raw[:2] != b"\x00\x01" or _raw_stamp(raw) != _stamp(msg) or (sec, nsec) != (tfs.sec, tfs.nanosec):
+        raise RuntimeError("unexpected setpoint CDR layout: cannot read stamps from the raw bytes")
+
+
 def _stamp(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far [s] (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_snapshot(group: ProcessGroup) -> dict[str, float]:
+    out = {"bench (this process)": cpu_seconds(os.getpid())}
+    for c in group.children:
+        try:
+            out[c.name] = cpu_seconds(c.proc.pid)
+        except OSError:
+            pass
+    return out
 
 
 def _diag_counters(msg, ns: str, into: dict) -> None:
@@ -94,25 +129,10 @@ class Arm:
         self.node = self.probe.node
 
     def wait_up(self) -> None:
-        from sensor_msgs.msg import JointState
-
-        from ckcm_ros.ros import qos
-        from ckcm_ros.ros.convert import joint_state_to_msg
         from ckcm_ros.tools.client import StatusLog
 
         self.status = StatusLog(self.node, [f"/{self.ns}/kinematics_node"])
-        up = lambda: self.status.find(f"/{self.ns}/kinematics_node", "initialised")  # noqa: E731
-        self.kicked = False
-        if not self.probe.spin_until(up, 20.0):
-            # Work-around (node_bugs.md #6): a free-running simulation that came up before the kinematics node
-            # never re-publishes step 0; one gravity-compensation command at home starts its clock.
-            home = MODEL.home_pose()
-            tau = MODEL.actuator_forces(home, np.zeros(6), np.zeros(6)).total
-            pub = self.node.create_publisher(JointState, f"/{self.ns}/actuator/command", qos.CONTROL)
-            self.probe.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
-            pub.publish(joint_state_to_msg(0, MODEL.inverse_kinematics(home), np.zeros(6), tau))
-            self.kicked = True
-        if not self.probe.spin_until(up, 70.0):
+        if not self.probe.spin_until(lambda: self.status.find(f"/{self.ns}/kinematics_node", "initialised"), 90.0):
             raise RuntimeError(f"/{self.ns} did not come up: " + " | ".join(c.log_tail(5) for c in self.group.children))
 
     def close(self) -> dict:
@@ -174,11 +194,11 @@ def bench_tracking(lockstep: bool, logs: Path) -> dict:
             "sim_s": (common[-1] - common[0]) * 1e-9 if common else 0.0,
             "position_rms_m": float(np.sqrt(np.mean(pos ** 2))), "position_peak_m": float(pos.max()),
             "orientation_rms_rad": float(np.sqrt(np.mean(ang ** 2))), "orientation_peak_rad": float(ang.max()),
-            "kicked": arm.kicked, "exit_codes": codes}
+            "exit_codes": codes}
 
 
 # ---------------------------------------------------------------------------------------------- 1 kHz loop
-def bench_loop(seconds: float, logs: Path, rate: float = 1000.0) -> dict:
+def bench_loop(seconds: float, logs: Path, rate: float = 1000.0, tick_on_master: bool = True) -> dict:
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
     from sensor_msgs.msg import JointState
@@ -190,7 +210,7 @@ def bench_loop(seconds: float, logs: Path, rate: float = 1000.0) -> dict:
     from ckcm_ros.tools.master_sim import master_path
 
     ns = "bench_loop"
-    arm = Arm(ns, {"lockstep": False, "realtime_factor": 1.0}, {}, logs / ns)
+    arm = Arm(ns, {"lockstep": False, "realtime_factor": 1.0}, {"tick_on_master": tick_on_master}, logs / ns)
     diag: dict = {}
     try:
         arm.wait_up()
@@ -199,25 +219,30 @@ def bench_loop(seconds: float, logs: Path, rate: float = 1000.0) -> dict:
         rec = {"on": False}
         poses, setpoints, commands = [], [], []
 
-        def on_pose(m, info):
-            t = _stamp(m)
+        # raw (CDR) subscriptions keep this probe light: header.stamp is bytes 4..12 of every message (after the
+        # 4-byte encapsulation header), and the setpoint's time_from_start is its last 8 bytes (the last field of
+        # its only point); checked against a full deserialisation of the first setpoint.
+        def on_pose(raw, info):
+            t = _raw_stamp(raw)
             sim_now["ns"] = t
             if rec["on"]:
                 poses.append((t, info["source_timestamp"]))
 
-        def on_sp(m, info):
-            if rec["on"]:
-                tfs = m.points[0].time_from_start if m.points else None
-                age = tfs.sec * 1_000_000_000 + tfs.nanosec if tfs is not None else 0
-                setpoints.append((_stamp(m), info["source_timestamp"], age))
+        def on_sp(raw, info):
+            if not rec["on"]:
+                return
+            if not setpoints:
+                _check_raw_setpoint(raw)
+            sec, nsec = struct.unpack_from("<iI", raw, len(raw) - 8)
+            setpoints.append((_raw_stamp(raw), info["source_timestamp"], sec * 1_000_000_000 + nsec))
 
-        def on_cmd(m, info):
+        def on_cmd(raw, info):
             if rec["on"]:
-                commands.append((_stamp(m), info["received_timestamp"]))
+                commands.append((_raw_stamp(raw), info["received_timestamp"]))
 
-        node.create_subscription(PoseStamped, f"/{ns}/platform/pose", on_pose, _deep_qos())
-        node.create_subscription(MultiDOFJointTrajectory, f"/{ns}/setpoint", on_sp, _deep_qos())
-        node.create_subscription(JointState, f"/{ns}/actuator/command", on_cmd, _deep_qos())
+        node.create_subscription(PoseStamped, f"/{ns}/platform/pose", on_pose, _deep_qos(), raw=True)
+        node.create_subscription(MultiDOFJointTrajectory, f"/{ns}/setpoint", on_sp, _deep_qos(), raw=True)
+        node.create_subscription(JointState, f"/{ns}/actuator/command", on_cmd, _deep_qos(), raw=True)
         node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: _diag_counters(m, ns, diag), 10)
         pub = node.create_publisher(PoseStamped, f"/{ns}/master/pose", qos.INPUT)
         assert arm.probe.spin_until(lambda: pub.get_subscription_count() > 0 and sim_now["ns"] > 0, 30.0)
@@ -226,6 +251,7 @@ def bench_loop(seconds: float, logs: Path, rate: float = 1000.0) -> dict:
         home = MODEL.home_pose()
         stop = threading.Event()
         frame = f"{ns}/ckcm_base"
+        last_stamp = [0]
 
         def publisher() -> None:
             period = 1.0 / rate
@@ -237,7 +263,8 @@ def bench_loop(seconds: float, logs: Path, rate: float = 1000.0) -> dict:
                 delay = target - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
-                t = sim_now["ns"]
+                t = max(sim_now["ns"], last_stamp[0] + 1)     # unique stamps: exact matching
+                last_stamp[0] = t
                 msg = pose_stamped_to_msg(t, frame, master_path(np.array(k * period), home))
                 wall = time.time_ns()
                 pub.publish(msg)
@@ -250,11 +277,13 @@ def bench_loop(seconds: float, logs: Path, rate: float = 1000.0) -> dict:
         assert set_parameters(node, f"/{ns}/kinematics_node", {"mode": "teleop"})[0][0]
         arm.probe.spin_for(1.5)                      # warm-up: fade-in of the master path, caches
         diag_before = {k: dict(v) for k, v in diag.items()}
+        cpu0 = _cpu_snapshot(arm.group)
         rec["on"] = True
         t0 = time.monotonic()
         arm.probe.spin_for(seconds)
         rec["on"] = False
         wall = time.monotonic() - t0
+        cpu1 = _cpu_snapshot(arm.group)
         stop.set()
         thread.join(2.0)
         arm.probe.spin_for(1.2)                      # one more /diagnostics round
@@ -267,21 +296,28 @@ def bench_loop(seconds: float, logs: Path, rate: float = 1000.0) -> dict:
     cmd = dict(commands)                                         # stamp -> reception wall ns
     pose_src = dict(poses)
     sp = sorted(setpoints)
-    exact = any(age > 0 for _, _, age in sp)
-    first_cmd_of: dict[int, int] = {}
-    for t, src, age in sp:
-        if t not in cmd:
-            continue
-        if exact:
-            # the newest master message carrying the stamp the setpoint says it used
-            j = int(np.searchsorted(m_stamp, t - age, side="right")) - 1
-            if j < 0 or m_stamp[j] != t - age:
+
+    def causes(exact: bool) -> dict[int, int]:
+        """master index -> stamp of the first command it caused."""
+        first: dict[int, int] = {}
+        for t, src, age in sp:
+            if t not in cmd:
                 continue
-        else:
-            j = int(np.searchsorted(m_wall, src, side="left")) - 1   # newest published before the setpoint
-            if j < 0:
-                continue
-        first_cmd_of.setdefault(j, t)
+            if exact:     # the master message carrying the stamp the setpoint says it used (stamps are unique)
+                j = int(np.searchsorted(m_stamp, t - age, side="left"))
+                if j >= len(m_stamp) or m_stamp[j] != t - age:
+                    continue
+            else:         # the newest master message published before the setpoint was written
+                j = int(np.searchsorted(m_wall, src, side="left")) - 1
+                if j < 0:
+                    continue
+            first.setdefault(j, t)
+        return first
+
+    first_cmd_of = causes(True)
+    exact = len(first_cmd_of) >= 0.1 * max(1, len(sp))
+    if not exact:         # a kinematics node without time_from_start = input age
+        first_cmd_of = causes(False)
     lat = np.array([(cmd[t] - m_wall[j]) * 1e-6 for j, t in first_cmd_of.items()])
     pipe = np.array([(cmd[t] - pose_src[t]) * 1e-6 for t in cmd if t in pose_src])
     stamps = np.array(sorted(pose_src), dtype=np.int64)
@@ -298,7 +334,10 @@ def bench_loop(seconds: float, logs: Path, rate: float = 1000.0) -> dict:
                 pass
         return total
 
-    return {"seconds": wall, "rate_hz": rate, "masters": len(masters), "commands": len(cmd), "poses": len(pose_src),
+    steps = max(1, len(pose_src))
+    cpu = {k: {"cpu_share": (cpu1[k] - cpu0[k]) / wall, "cpu_ms_per_step": (cpu1[k] - cpu0[k]) * 1e3 / steps}
+           for k in cpu1 if k in cpu0}
+    return {"seconds": wall, "rate_hz": rate, "masters": len(masters), "cpu": cpu, "load_average": os.getloadavg(), "commands": len(cmd), "poses": len(pose_src),
             "sim_steps_per_s": len(pose_src) / wall if wall else 0.0, "sim_dt_ms": dt * 1e-6,
             "matching": "exact (setpoint time_from_start = age of the master sample)" if exact else
                         "newest master published before the setpoint's source timestamp (lower bound)",
@@ -307,7 +346,7 @@ def bench_loop(seconds: float, logs: Path, rate: float = 1000.0) -> dict:
             "steps_without_command": without_cmd, "stamp_gaps": gaps,
             "node_missed_cycles": counter_delta("missed_cycles"),
             "node_lockstep_timeouts": counter_delta("event/lockstep_timeout"),
-            "kicked": arm.kicked, "dead": dead, "exit_codes": codes}
+            "tick_on_master": tick_on_master, "dead": dead, "exit_codes": codes}
 
 
 # ---------------------------------------------------------------------------------------------- one hop
@@ -360,6 +399,11 @@ def bench_hop(seconds: float, rate: float = 1000.0) -> dict:
 
 
 # ---------------------------------------------------------------------------------------------- report
+def r_ns(name: str) -> str:
+    """The arm prefix of a child name ('bench_loop_kinematics_node' -> 'bench_loop_')."""
+    return "bench_loop_" if name.startswith("bench_loop_") else ""
+
+
 def markdown(res: dict, argv: list[str]) -> str:
     lines = [f"Command: `python bench/bench_loop.py {' '.join(argv)}` (ROS_DOMAIN_ID {DOMAIN}, "
              f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end)", ""]
@@ -370,16 +414,22 @@ def markdown(res: dict, argv: list[str]) -> str:
                       f"peak {r['position_peak_m'] * 1e6:.4g} um; orientation RMS {r['orientation_rms_rad'] * 1e6:.4g} "
                       f"urad, peak {r['orientation_peak_rad'] * 1e6:.4g} urad ({r['pairs']} stamp pairs over "
                       f"{r['sim_s']:.2f} s simulated, {r['wall_s']:.1f} s wall)"]
-    r = res.get("loop")
-    if r:
+    for key in ("loop_master_trigger", "loop_pose_trigger"):
+        r = res.get(key)
+        if not r:
+            continue
         m, p = r["master_to_command_ms"], r["pipeline_pose_to_command_ms"]
-        lines += [f"- loop, {r['rate_hz']:.0f} Hz master for {r['seconds']:.1f} s: simulation {r['sim_steps_per_s']:.0f} "
+        trig = "tick_on_master:=true" if r["tick_on_master"] else "tick_on_master:=false"
+        lines += [f"- loop ({trig}), {r['rate_hz']:.0f} Hz master for {r['seconds']:.1f} s: simulation {r['sim_steps_per_s']:.0f} "
                   f"steps/s (dt {r['sim_dt_ms']:.3g} ms); master/pose -> actuator/command p50 {m.get('p50', float('nan')):.3f} ms, "
                   f"p99 {m.get('p99', float('nan')):.3f} ms, max {m.get('max', float('nan')):.3f} ms over {m['n']} master "
                   f"messages ({r['superseded_masters']} superseded; matching: {r['matching']}); pipeline "
                   f"platform/pose -> command p50 {p.get('p50', float('nan')):.3f} ms, p99 {p.get('p99', float('nan')):.3f} ms; "
                   f"steps without a command {r['steps_without_command']}, stamp gaps {r['stamp_gaps']}, node counters: "
-                  f"missed_cycles {r['node_missed_cycles']}, lockstep_timeout {r['node_lockstep_timeouts']}"]
+                  f"missed_cycles {r['node_missed_cycles']}, lockstep_timeout {r['node_lockstep_timeouts']}; CPU per step "
+                  + ", ".join(f"{k.replace(r_ns(k), '')} {v['cpu_ms_per_step']:.2f} ms ({v['cpu_share']:.0%})"
+                              for k, v in r["cpu"].items())
+                  + f"; load average {r['load_average'][0]:.1f}"]
     r = res.get("hop")
     if r:
         h = r["latency_ms"]
@@ -412,8 +462,9 @@ def main(argv: Optional[list[str]] = None) -> int:
             res[key] = bench_tracking(lockstep, args.logs)
             print(markdown({key: res[key]}, argv), flush=True)
     if "loop" in args.only:
-        res["loop"] = bench_loop(seconds, args.logs)
-        print(markdown({"loop": res["loop"]}, argv), flush=True)
+        for key, on_master in (("loop_master_trigger", True), ("loop_pose_trigger", False)):
+            res[key] = bench_loop(seconds, args.logs, tick_on_master=on_master)
+            print(markdown({key: res[key]}, argv), flush=True)
     text = markdown(res, argv)
     print("\n" + text)
     if args.json:
