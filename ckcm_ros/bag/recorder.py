@@ -43,6 +43,7 @@ class TopicStats:
     lost_events: int = 0
     seq_gaps: int = 0
     last_seq: int | None = None
+    last_rx: int = 0             # receive time of the newest written message [ns since epoch]
     seq_checked: bool = True     # sequence check valid while a single publisher is seen
 
 
@@ -92,6 +93,7 @@ def _writer_loop(q: "queue.SimpleQueue", writer: BagWriter, stats: list[TopicSta
         writer.write(tid, data, rx, tx)
         st = stats[tid]
         st.received += 1
+        st.last_rx = rx
         if st.seq_checked and seq:
             if st.last_seq is not None:
                 if seq <= st.last_seq:      # a second publisher or a restart: stop judging gaps
@@ -118,6 +120,7 @@ class Recorder:
         self.stats: list[TopicStats] = []
         self.status: dict = {}
         self._known: dict[str, int] = {}
+        self._drain_count, self._drain_change = -1, 0.0
         self._skipped: set[str] = set()
         self._subs = []
         self._thread = threading.Thread(target=_writer_loop, args=(self.queue, writer, self.stats, self.status),
@@ -179,10 +182,23 @@ class Recorder:
                                     f"({'reliable' if reliable else 'best effort'}, "
                                     f"{'transient local' if latched else 'volatile'})")
 
-    def stop(self) -> None:
-        """Stop subscribing, write everything queued and close the bag."""
+    def drained(self, stop_ns: int, idle_s: float = 0.3) -> bool:
+        """True once everything DDS had received before ``stop_ns`` is written: every topic has either
+        written a message received after ``stop_ns`` or written nothing for ``idle_s`` with the queue empty."""
+        received = sum(s.received for s in self.stats)
+        now = time.monotonic()
+        if received != self._drain_count:
+            self._drain_count, self._drain_change = received, now
+        idle = self.queue.qsize() == 0 and now - self._drain_change >= idle_s
+        return idle or all(s.last_rx >= stop_ns for s in self.stats)
+
+    def stop_discovery(self) -> None:
         if self._timer is not None:
             self._timer.cancel()
+
+    def stop(self) -> None:
+        """Stop subscribing, write everything queued and close the bag."""
+        self.stop_discovery()
         for sub in self._subs:
             self.node.destroy_subscription(sub)
         self._subs.clear()
@@ -221,6 +237,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-discovery", action="store_true", help="only subscribe to topics present at start")
     ap.add_argument("--include-hidden-topics", action="store_true", help="also record hidden topics (_name)")
     ap.add_argument("--qos-depth", type=int, default=DEFAULT_DEPTH, help="subscription history depth")
+    ap.add_argument("--drain-timeout", type=float, default=10.0,
+                    help="on SIGINT/SIGTERM, up to this long [s] to write what DDS already received "
+                    "(a second signal stops at once)")
     ap.add_argument("--realtime", type=int, nargs="?", const=10, default=None, metavar="PRIO",
                     help="run with SCHED_FIFO priority PRIO (default 10; needs root or CAP_SYS_NICE) so that "
                     "DDS and the writer keep up on a loaded machine")
@@ -288,6 +307,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f"recorder: recording to {out} ({sched}; Ctrl-C to stop)", flush=True)
     while not stop.wait(0.2):
         pass
+    # Messages DDS already holds for us are part of the recording: keep spinning until they are written.
+    stop_ns, deadline = time.time_ns(), time.monotonic() + args.drain_timeout
+    recorder.stop_discovery()
+    stop.clear()
+    while not recorder.drained(stop_ns) and time.monotonic() < deadline and not stop.is_set():
+        time.sleep(0.05)
     executor.shutdown(timeout_sec=1.0)
     spinner.join(timeout=5.0)
     recorder.stop()

@@ -2,10 +2,10 @@
 from __future__ import annotations
 
 import signal
+import subprocess
 import textwrap
 import time
 
-import pytest
 import yaml
 
 from bag_helpers import (loadgen_result, read_with_mcap, read_with_rosbags, run_cli, start, stop,
@@ -73,7 +73,8 @@ def test_namespace_late_topics_and_latched(tmp_path, ros_env):
         from rclpy.qos import QoSProfile, DurabilityPolicy
         from std_msgs.msg import String
         rclpy.init(); n = rclpy.create_node('pub')
-        latched = n.create_publisher(String, '/left/status', QoSProfile(depth=5, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        latched = n.create_publisher(String, '/left/status',
+                                     QoSProfile(depth=5, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         for i in range(3): latched.publish(String(data=f'early {i}'))
         other = n.create_publisher(String, '/right/x', 10)
         print('ready', flush=True)
@@ -86,7 +87,7 @@ def test_namespace_late_topics_and_latched(tmp_path, ros_env):
         print('done', flush=True)
         sys.stdin.readline()
     """)
-    pub = start(["-c", script], ros_env, stdin=__import__("subprocess").PIPE)
+    pub = start(["-c", script], ros_env, stdin=subprocess.PIPE)
     wait_for_line(pub, "ready")
     bag = tmp_path / "ns"
     rec = start(["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "-a", "--ros-args", "-r", "__ns:=/left"], ros_env)
@@ -127,3 +128,24 @@ def test_cli_errors_change_nothing(tmp_path, ros_env):
         assert word in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
     assert (existing / "a.mcap").read_bytes() == b"keep"
     assert not (tmp_path / "new").exists()
+
+
+def test_stop_writes_what_dds_already_received(tmp_path, ros_env):
+    """A burst that is acknowledged (so it sits in the recorder's DDS history) right before SIGINT is
+    still recorded completely: the recorder drains DDS before closing the bag."""
+    bag = tmp_path / "burst"
+    rec = start(["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "/burst", "--qos-depth", "10000"], ros_env)
+    wait_for_line(rec, "recording to")
+    pub = start(["-m", "ckcm_ros.bag.loadgen", "--topics", "/burst", "--rate", "1000000", "--duration", "0.006",
+                 "--depth", "10000"], ros_env)
+    line = ""
+    while not line.startswith("{"):
+        line = pub.stdout.readline()
+        assert line or pub.poll() is None, pub.stderr.read()
+    out_rec, err_rec = stop(rec)                 # at once: the recorder is still working through the burst
+    stop(pub)
+    assert rec.returncode == 0, err_rec
+    n = loadgen_result(line)["published"]["/burst"]
+    assert n == 6000
+    msgs = read_with_mcap(bag)["/burst"]
+    assert [int(m.header.frame_id) for m in msgs] == list(range(n))
