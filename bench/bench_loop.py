@@ -7,7 +7,8 @@
 Every figure comes from real processes started as ``ros2 run`` starts them (ckcm_ros.tools.procs), watched by
 one probe process (this one) on the environment's ROS_DOMAIN_ID (88 if unset), loopback discovery only.
 
-* **tracking**: namespace /bench_ls (lockstep) resp. /bench_rt (``lockstep:=false``, real time): mode
+* **tracking**: namespace /bench_ls (lockstep) resp. /bench_rt (``lockstep:=false``, free-running at
+  ``realtime_factor`` 1, and 0.2 to show what a machine that keeps up gives): mode
   ``autonomous``, ``~/run_ellipse`` at ``ellipse_v_max`` = 0.17 m/s (the paper's Vmax, eq 55); from the trigger to
   the ``reached`` event every ``setpoint`` and every ``platform/pose`` is recorded and the two are paired by
   equal header stamps (the setpoint for t_k against the pose measured at t_k). Figure: RMS and peak of the
@@ -141,7 +142,7 @@ class Arm:
 
 
 # ---------------------------------------------------------------------------------------------- tracking
-def bench_tracking(lockstep: bool, logs: Path) -> dict:
+def bench_tracking(lockstep: bool, logs: Path, realtime_factor: float = 1.0) -> dict:
     from geometry_msgs.msg import PoseStamped
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -149,7 +150,8 @@ def bench_tracking(lockstep: bool, logs: Path) -> dict:
     from ckcm_ros.tools.client import set_parameters, trigger
 
     ns = "bench_ls" if lockstep else "bench_rt"
-    arm = Arm(ns, {"lockstep": lockstep}, {"ellipse_v_max": 0.17}, logs / ns)
+    sim = {"lockstep": True} if lockstep else {"lockstep": False, "realtime_factor": realtime_factor}
+    arm = Arm(ns, sim, {"ellipse_v_max": 0.17}, logs / ns)
     try:
         arm.wait_up()
         sp, pose = {}, {}
@@ -189,7 +191,7 @@ def bench_tracking(lockstep: bool, logs: Path) -> dict:
     pos = np.linalg.norm(a[:, :3] - b[:, :3], axis=1)
     ra, rb = rotation_zyx(euler_from_quaternion(a[:, 3:])), rotation_zyx(b[:, 3:])
     ang = np.arccos(np.clip((np.einsum("nij,nij->n", ra, rb) - 1.0) / 2.0, -1.0, 1.0))
-    return {"mode": "lockstep" if lockstep else "real time", "message": message, "pairs": len(common),
+    return {"mode": "lockstep" if lockstep else f"free-running at {realtime_factor:g} x real time", "message": message, "pairs": len(common),
             "setpoints": len(sp), "poses": len(pose), "wall_s": wall,
             "sim_s": (common[-1] - common[0]) * 1e-9 if common else 0.0,
             "position_rms_m": float(np.sqrt(np.mean(pos ** 2))), "position_peak_m": float(pos.max()),
@@ -407,7 +409,7 @@ def r_ns(name: str) -> str:
 def markdown(res: dict, argv: list[str]) -> str:
     lines = [f"Command: `python bench/bench_loop.py {' '.join(argv)}` (ROS_DOMAIN_ID {DOMAIN}, "
              f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end)", ""]
-    for key in ("tracking_lockstep", "tracking_realtime"):
+    for key in ("tracking_lockstep", "tracking_realtime", "tracking_realtime_slow"):
         r = res.get(key)
         if r:
             lines += [f"- ellipse at Vmax 0.17 m/s, {r['mode']}: position RMS {r['position_rms_m'] * 1e6:.4g} um, "
@@ -458,8 +460,9 @@ def main(argv: Optional[list[str]] = None) -> int:
         res["hop"] = bench_hop(3.0 if args.quick else 20.0)
         print(markdown({"hop": res["hop"]}, argv), flush=True)
     if "tracking" in args.only:
-        for key, lockstep in (("tracking_lockstep", True), ("tracking_realtime", False)):
-            res[key] = bench_tracking(lockstep, args.logs)
+        for key, lockstep, factor in (("tracking_lockstep", True, 1.0), ("tracking_realtime", False, 1.0),
+                                      ("tracking_realtime_slow", False, 0.2)):
+            res[key] = bench_tracking(lockstep, args.logs, factor)
             print(markdown({key: res[key]}, argv), flush=True)
     if "loop" in args.only:
         for key, on_master in (("loop_master_trigger", True), ("loop_pose_trigger", False)):
