@@ -101,7 +101,6 @@ class Demo:
         self.node = None
         self.clock_ns: dict[str, int] = {}
         self.status = None
-        self.failures: list[str] = []
 
     # -- processes ----------------------------------------------------------------------------------
     def start(self) -> None:
@@ -159,8 +158,11 @@ class Demo:
                 raise TimeoutError(f"timed out after {timeout:g} s waiting for {what}")
 
     def wait_ready(self) -> None:
-        """Every node answers on its parameter service, and every arm's simulated clock runs."""
+        """Every node answers on its parameter service, every arm's clock ticks, every kinematics node is initialised."""
         from rcl_interfaces.srv import SetParameters
+        from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+        from ckcm_ros.ros import qos
 
         arms = self.args.arms
         clients = [self.node.create_client(SetParameters, f"/{arm}/{n}/set_parameters") for arm in arms
@@ -169,10 +171,6 @@ class Demo:
         for c in clients:
             self.node.destroy_client(c)
         self.wait(lambda: all(a in self.clock_ns for a in arms), STARTUP_TIMEOUT, "the simulated clocks")
-        from trajectory_msgs.msg import MultiDOFJointTrajectory
-
-        from ckcm_ros.ros import qos
-
         flowing: set[str] = set()     # a setpoint proves initialisation too, should the event be missed
         subs = [self.node.create_subscription(MultiDOFJointTrajectory, f"/{a}/setpoint",
                                               lambda m, a=a: flowing.add(a), qos.CONTROL) for a in arms]

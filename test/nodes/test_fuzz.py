@@ -24,7 +24,6 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.tools.procs import NODES, ProcessGroup, config_dir
@@ -257,7 +256,6 @@ def _type(dotted: str):
 
 def test_fuzz_every_input_of_every_node(ros_env, ros_domain, tmp_path: Path):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rclpy.serialization import deserialize_message, serialize_message
 
     from ckcm_ros.ros import qos
