@@ -1,0 +1,47 @@
+"""ckcm_ros.tools.procs: command lines as `ros2 run` takes them, and stopping children (SIGINT, then escalate)."""
+from __future__ import annotations
+
+import signal
+import sys
+import time
+
+from ckcm_ros.tools.procs import ProcessGroup, node_command, ros_env
+
+
+def test_node_command_is_the_ros2_run_command_line(tmp_path):
+    (tmp_path / "ckcm_params.yaml").write_text("/**: {ros__parameters: {}}\n")
+    (tmp_path / "kinematics_node.yaml").write_text("/**: {ros__parameters: {}}\n")
+    cmd = node_command("left", "kinematics_node", {"mode": "teleop", "rate": 500.0, "gains": [1, 2.5]},
+                       bindir=tmp_path / "bin", config=tmp_path)
+    assert cmd == [str(tmp_path / "bin" / "kinematics_node"), "--ros-args", "-r", "__ns:=/left",
+                   "-r", "/clock:=/left/clock",
+                   "--params-file", str(tmp_path / "ckcm_params.yaml"),
+                   "--params-file", str(tmp_path / "kinematics_node.yaml"),
+                   "-p", "use_sim_time:=true", "-p", "frame_prefix:=left/",
+                   "-p", "mode:=teleop", "-p", "rate:=500.0", "-p", "gains:=[1,2.5]"]
+    # a node without its own params file, in the root namespace
+    assert node_command("", "actuator_sim_node", bindir=tmp_path, config=tmp_path)[1:] == [
+        "--ros-args", "--params-file", str(tmp_path / "ckcm_params.yaml"), "-p", "use_sim_time:=true"]
+
+
+def test_ros_env_keeps_traffic_on_loopback():
+    env = ros_env(123, base={"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "PATH": "/bin"})
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST" and env["ROS_DOMAIN_ID"] == "123"
+    assert ros_env(base={"ROS_DOMAIN_ID": "7"})["ROS_DOMAIN_ID"] == "7"
+    assert ros_env(base={})["ROS_DOMAIN_ID"] == "57"
+
+
+def test_stop_sends_sigint_first_and_escalates(tmp_path):
+    group = ProcessGroup(ros_env(), tmp_path)
+    polite = group.start("polite", [sys.executable, "-c", "import time\ntry:\n time.sleep(60)\n"
+                                    "except KeyboardInterrupt:\n print('bye')"])
+    stubborn = group.start("stubborn", [sys.executable, "-c", "import signal, time\n"
+                                        "signal.signal(signal.SIGINT, signal.SIG_IGN)\nprint('up', flush=True)\n"
+                                        "time.sleep(60)"])
+    deadline = time.monotonic() + 10
+    while "up" not in (tmp_path / "stubborn.log").read_text() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    codes = group.stop(timeout=1.0)
+    assert codes["polite"] == 0 and "bye" in polite.log_tail()
+    assert codes["stubborn"] == -signal.SIGTERM
+    assert not polite.alive and not stubborn.alive
