@@ -133,7 +133,8 @@ def test_plays_a_rosbags_bag_with_timing_qos_remap_and_clock(tmp_path, ros_env, 
     rx = np.array([t for _, t in lst.got["/b/pose"]], dtype=np.int64)
     err = (rx - rx[0]) - np.arange(N_POSE) * POSE_DT
     err -= int(np.median(err))
-    assert np.percentile(np.abs(err), 90) < 5e6, err                       # loaded 2-core machine
+    # a wrong rate or offset would be off by 10s to 100s of ms; 20 ms leaves room for a loaded 2-core machine
+    assert np.median(np.abs(err)) < 2e6 and np.percentile(np.abs(err), 90) < 20e6, err
     from rclpy.serialization import deserialize_message
     clocks = [deserialize_message(d, Clock).clock for d, _ in lst.got["/clock"]]
     ns = np.array([c.sec * 10**9 + c.nanosec for c in clocks])
@@ -154,7 +155,7 @@ def test_rate_offset_filter_and_loop(tmp_path, ros_env, listener_factory):
     assert xs == [float(i) for i in range(50, 100)]
     assert lst.got["/a/status"] == []
     rx = [t for _, t in lst.got["/a/pose"]]
-    assert (rx[-1] - rx[0]) / 1e9 == pytest.approx(49 * POSE_DT / 2e9, abs=0.1)
+    assert (rx[-1] - rx[0]) / 1e9 == pytest.approx(49 * POSE_DT / 2e9, abs=0.15)     # 0.49 s, not 0.98 s
     # loop a 0.4 s slice until interrupted: the slice comes again and again
     lst.got["/a/pose"].clear()
     p = start(["-m", "ckcm_ros.bag.player", str(tmp_path / "bag"), "--loop", "--playback-duration", "0.4",
