@@ -173,11 +173,16 @@ def velocity_term(legs: LegState, phid: Array, mp: MassProperties, link_model: s
 
 
 def gravity_term(legs: LegState, mp: MassProperties) -> Array:
-    """G(phi) of eq (45) (eqs 53-54 corrected), for the gravity vector g in {B}."""
-    gU = legs.project(mp.g)                                   # g^T dq_i/dphi
-    gA = (mp.d0 / legs.l)[..., None] * (gU - (legs.u @ mp.g)[..., None] * legs.J) + mp.d1 * gU
-    G = -mp.m * np.add.reduce(gA, axis=-2)
-    G[..., 0:3] -= mp.M * mp.g
+    """G(phi) of eq (45) (eqs 53-54 corrected), for the gravity vector g in {B}.
+
+    G = -M (g, 0) - m sum_i g^T dp_ci/dphi with dp_ci/dphi = (d0 / l_i + d1) dq_i/dphi - d0 u_i J_i / l_i;
+    the sum over the links is taken before the projection g^T dq_i/dphi = [g, (R a_i x g)^T V].
+    """
+    c = mp.m * (mp.d0 / legs.l + mp.d1)                                     # (..., 6)
+    moment = ((c[..., None, :] @ legs.Ra) @ skew(mp.g)) @ legs.orientation.V  # (..., 1, 3)
+    G = _mtv(legs.J, (mp.m * mp.d0) * (legs.u @ mp.g) / legs.l)
+    G[..., 0:3] -= (np.add.reduce(c, axis=-1)[..., None] + mp.M) * mp.g
+    G[..., 3:6] -= moment[..., 0, :]
     return G
 
 

@@ -93,10 +93,9 @@ class LegState:
         dq_i/dphi is the identity for x, y, z and V_k x R a_i for the angles (the U of eq 52, corrected).
         """
         n = np.asarray(n, dtype=float)
-        V = self.orientation.V
         out = np.empty(self.l.shape + (6,))
         out[..., 0:3] = n
-        out[..., 3:6] = cross(self.Ra, n) @ V
+        out[..., 3:6] = (self.Ra @ skew(n) if n.ndim == 1 else cross(self.Ra, n)) @ self.orientation.V
         return out
 
     @lazy
