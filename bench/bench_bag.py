@@ -153,7 +153,9 @@ def bench_timing(work: Path, seconds: float, realtime: bool) -> dict:
     if not src.exists():
         _timing_bag(src, seconds)
     dst = work / f"timing_rx_{int(realtime)}"
-    rec = _start(["-m", "ckcm_ros.bag.recorder", "-o", str(dst), "-e", "^/play/"])
+    # the measuring recorder gets the player's scheduling too, or a SCHED_FIFO player starves it
+    rec = _start(["-m", "ckcm_ros.bag.recorder", "-o", str(dst), "-e", "^/play/",
+                  *(["--realtime"] if realtime else [])])
     _wait_line(rec, "recording to")
     play = subprocess.run([PY, "-m", "ckcm_ros.bag.player", str(src), "--wait-for-subscribers", "1",
                            *(["--realtime"] if realtime else [])],
@@ -171,7 +173,9 @@ def bench_timing(work: Path, seconds: float, realtime: bool) -> dict:
         key = (m.topic, int(deserialize_message(m.data, JointState).header.frame_id))
         pairs.append((sched[key], m.publish_time, m.log_time))
     s, pub, rx = np.array(pairs, dtype=np.int64).T
+    md = BagMetadata.read(dst)
     out = {"realtime": realtime, "messages_scheduled": len(sched), "messages_received": len(pairs),
+           "recorder_drops_reported": md.custom_data.get("ckcm_ros.recorder.drops"),
            "player_report": play.stdout.strip().splitlines()[-1:]}
     for name, t in (("publish", pub), ("receive", rx)):
         err = (t - s).astype(float)
