@@ -33,6 +33,7 @@ from . import msgdefs
 from .cli import set_realtime, split_ros_args
 
 DEFAULT_DEPTH = 2000
+BURST = 256            # messages taken per callback at most (keeps the topics served in turn)
 
 
 @dataclass
@@ -164,10 +165,22 @@ class Recorder:
         self._known[name] = tid
         self.queue.put((-1, name, msgtype, [qos_to_dict(q) for q in offered]))
         put = self.queue.put
+        holder: list = []
 
-        def on_message(data: bytes, info: dict, _tid=tid, _put=put) -> None:
+        def on_message(data: bytes, info: dict, _tid=tid, _put=put, _cls=cls) -> None:
             _put((_tid, data, info["received_timestamp"] or time.time_ns(),
                   info["source_timestamp"], info["publication_sequence_number"]))
+            # Take what else is waiting on this subscription right here: one executor round per burst
+            # instead of per message (the executor's per-callback cost dominates at kHz rates).
+            handle = holder[0].handle
+            with handle:
+                for _ in range(BURST):
+                    taken = handle.take_message(_cls, True)
+                    if taken is None:
+                        break
+                    data, info = taken
+                    _put((_tid, data, info["received_timestamp"] or time.time_ns(),
+                          info["source_timestamp"], info["publication_sequence_number"]))
 
         def on_lost(event, _st=st) -> None:
             _st.lost_events += int(getattr(event, "total_count_change", 1) or 1)
@@ -177,6 +190,7 @@ class Recorder:
             sub = self.node.create_subscription(cls, name, on_message, qos, raw=True, event_callbacks=events)
         except Exception:  # rmw without the message-lost event: subscribe without it
             sub = self.node.create_subscription(cls, name, on_message, qos, raw=True)
+        holder.append(sub)
         self._subs.append(sub)
         self.node.get_logger().info(f"recording {name} [{msgtype}] "
                                     f"({'reliable' if reliable else 'best effort'}, "
