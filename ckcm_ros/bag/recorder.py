@@ -218,10 +218,12 @@ class Recorder:
         self._subs.clear()
         self.queue.put(None)
         self._thread.join()
-        drops = {s.name: {"lost_events": s.lost_events, "sequence_gaps": s.seq_gaps}
+        # Missing messages per topic: the sequence gaps of a single publisher (exact), else the DDS
+        # lost-sample events (they report the same losses, so the two are never added up).
+        drops = {s.name: {"missing": s.seq_gaps if s.seq_checked else s.lost_events,
+                          "sequence_gaps": s.seq_gaps, "lost_events": s.lost_events}
                  for s in self.stats if s.lost_events or s.seq_gaps}
-        self.writer.metadata.custom_data["ckcm_ros.recorder.drops"] = str(sum(
-            d["lost_events"] + d["sequence_gaps"] for d in drops.values()))
+        self.writer.metadata.custom_data["ckcm_ros.recorder.drops"] = str(sum(d["missing"] for d in drops.values()))
         self.writer.close()
         self.drops = drops
 

@@ -149,3 +149,22 @@ def test_stop_writes_what_dds_already_received(tmp_path, ros_env):
     assert n == 6000
     msgs = read_with_mcap(bag)["/burst"]
     assert [int(m.header.frame_id) for m in msgs] == list(range(n))
+
+
+def test_losses_are_reported_not_hidden(tmp_path, ros_env):
+    """With a recording history far too shallow for a burst (--qos-depth 5), DDS drops messages before the
+    recorder takes them; the recorder counts every one of them (sequence gaps) and says so."""
+    bag = tmp_path / "lossy"
+    rec = start(["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "/burst", "--qos-depth", "5"], ros_env)
+    wait_for_line(rec, "recording to")
+    pub = start(["-m", "ckcm_ros.bag.loadgen", "--topics", "/burst", "--rate", "1000000", "--duration", "0.006",
+                 "--depth", "10000"], ros_env)
+    out, _ = pub.communicate(timeout=60)
+    time.sleep(0.5)
+    _, err = stop(rec)
+    assert rec.returncode == 0, err
+    published = loadgen_result(out)["published"]["/burst"]
+    recorded = len(read_with_mcap(bag)["/burst"])
+    drops = int(BagMetadata.read(bag).custom_data["ckcm_ros.recorder.drops"])
+    assert recorded < published and "possible drops" in err
+    assert recorded + drops == published
