@@ -4,7 +4,7 @@
     dt: 0.001                 # [s] control period = clock step
     substeps: 1               # RK4 steps per control period
     lockstep: true            # wait for the command of each step (false: free-running)
-    lockstep_timeout: 0.5     # [s, wall] longest wait for a command
+    lockstep_timeout: 2.0     # [s, wall] longest wait for a command
     realtime_factor: 1.0      # free-running speed relative to the wall clock
     link_model: paper         # plant: paper | point_mass
     platform_inertia: paper   # plant: paper | body

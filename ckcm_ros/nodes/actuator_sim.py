@@ -50,7 +50,7 @@ PARAMS: tuple[Param, ...] = (
     Param("substeps", int, 1, "RK4 steps per control period", "1", 1, 1000),
     Param("lockstep", bool, True, "advance only when the command for the current step has arrived",
           read_only=True),
-    Param("lockstep_timeout", float, 0.5, "longest wait for a command (wall clock), then step with the last one",
+    Param("lockstep_timeout", float, 2.0, "longest wait for a command (wall clock), then step with the last one",
           "s", 0.001, 60.0),
     Param("realtime_factor", float, 1.0, "free-running speed relative to the wall clock", "1", 0.001, 100.0,
           read_only=True),

@@ -2,7 +2,8 @@
 
 Subscribes ``setpoint`` and ``actuator/state``; publishes ``actuator/command`` (sensor_msgs/JointState
 act1..act6: position = commanded length, velocity = commanded rate, effort = force) and
-``actuator/force_terms`` (4 x 6: inertial, velocity products, gravity, total).
+``actuator/force_terms`` (4 x 6: inertial, velocity products, gravity, total of the feedforward, eq 45 or
+57, at the setpoint; while the state is stale: of the hold command).
 
 For every measured state stamped t_k the node waits for the setpoint stamped t_k (lockstep: exactly one
 command per step), then
@@ -202,9 +203,11 @@ class InverseDynamicsNode(CkcmNode):
             phi_c, phid_c = phi, phid
         if not self.cfg["feedback"]:
             phi_c, phid_c = phi_d, phid_d
-        split = self.model.actuator_forces(phi_c, phid_c, a, simplified=self.cfg["simplified"])
+        # one batched model call: [0] the command (computed torque), [1] the feedforward at the setpoint
+        both = self.model.actuator_forces(np.stack([phi_c, phi_d]), np.stack([phid_c, phid_d]),
+                                          np.stack([a, phidd_d]), simplified=self.cfg["simplified"])
         legs = self.model.legs(phi_d)
-        self.publish(t, legs.l, legs.J @ phid_d, split)
+        self.publish(t, legs.l, legs.J @ phid_d, both.total[0], ForceSplit(*(term[1] for term in both)))
 
     def _feedback_gain(self, t: int) -> float:
         if not self.cfg["feedback"]:
@@ -217,9 +220,9 @@ class InverseDynamicsNode(CkcmNode):
             return 1.0
         return max(0.0, k)
 
-    def publish(self, t: int, length: np.ndarray, rate: np.ndarray, split: ForceSplit) -> None:
-        tau = np.asarray(split.total)
-        if not all_finite(length, rate, tau, *split):
+    def publish(self, t: int, length: np.ndarray, rate: np.ndarray, tau: np.ndarray, terms: ForceSplit) -> None:
+        """Publish the command (tau clipped to f_max) and the feedforward force terms."""
+        if not all_finite(length, rate, tau, *terms):
             self.report.event("error", "non-finite command suppressed", ERROR)
             return
         f_max = self.machine.f_max
@@ -234,7 +237,7 @@ class InverseDynamicsNode(CkcmNode):
                               WARN if clipped else OK)
         msg = joint_state_to_msg(t, length, rate, tau)
         self.cmd_pub.publish(msg)
-        self.terms_pub.publish(force_terms_to_msg(split))
+        self.terms_pub.publish(force_terms_to_msg(terms))
         self.last_cmd = (t, msg)
 
     # -- fault handling -----------------------------------------------------------------------------
@@ -251,7 +254,7 @@ class InverseDynamicsNode(CkcmNode):
             self.report.event("stale", f"actuator/state stale ({age:.3f} s): feedback stopped, holding gravity "
                               "compensation at the last measured pose", ERROR, input="actuator/state")
         hold = self.model.actuator_forces(phi, np.zeros(6), np.zeros(6), simplified=self.cfg["simplified"])
-        self.publish(t, lengths, np.zeros(6), hold)
+        self.publish(t, lengths, np.zeros(6), hold.total, hold)
 
 
 def main(args: Optional[list[str]] = None) -> None:
