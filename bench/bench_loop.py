@@ -209,6 +209,8 @@ def bench_loop(seconds: float, logs: Path, rate: float = 1000.0, tick_on_master:
     from ckcm_ros.ros import qos
     from ckcm_ros.ros.convert import pose_stamped_to_msg
     from ckcm_ros.tools.client import set_parameters
+    from rclpy.serialization import serialize_message
+
     from ckcm_ros.tools.master_sim import master_path
 
     ns = "bench_loop"
@@ -255,21 +257,25 @@ def bench_loop(seconds: float, logs: Path, rate: float = 1000.0, tick_on_master:
         frame = f"{ns}/ckcm_base"
         last_stamp = [0]
 
+        # the whole master stream serialised in advance (the loop only patches header.stamp, bytes 4..12), so
+        # that publishing at 1 kHz costs this process as little CPU as possible
+        n_msgs = int((seconds + 10.0) * rate)
+        path = master_path(np.arange(1, n_msgs + 1) / rate, home)
+        stream = [bytearray(serialize_message(pose_stamped_to_msg(0, frame, phi))) for phi in path]
+
         def publisher() -> None:
-            period = 1.0 / rate
             start = time.monotonic()
-            k = 0
-            while not stop.is_set():
-                k += 1
-                target = start + k * period
-                delay = target - time.monotonic()
+            for k, buf in enumerate(stream, start=1):
+                if stop.is_set():
+                    break
+                delay = start + k / rate - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
                 t = max(sim_now["ns"], last_stamp[0] + 1)     # unique stamps: exact matching
                 last_stamp[0] = t
-                msg = pose_stamped_to_msg(t, frame, master_path(np.array(k * period), home))
+                struct.pack_into("<iI", buf, 4, t // 1_000_000_000, t % 1_000_000_000)
                 wall = time.time_ns()
-                pub.publish(msg)
+                pub.publish(bytes(buf))
                 if rec["on"]:
                     masters.append((t, wall))
 
