@@ -281,6 +281,15 @@ def test_stale_actuator_state_hold_and_resume(rig):
     measured = cv.pose_from_msg(by_stamp(probe.box["platform/pose"])[sp[-1][0]].pose)
     assert np.allclose(measured, goal, atol=1e-6)
 
+    # now the simulation dies for good: reported again, the other nodes keep running and exit cleanly
+    sim = arm.procs.pop("actuator_sim_node")
+    assert sim.stop(signal.SIGKILL) == -signal.SIGKILL
+    probe.wait_for(lambda: len(events(probe.box[IDN], "stale")) == 2, 20, "the dead simulation reported")
+    n = len(probe.box["actuator/command"])
+    probe.wait_for(lambda: len(probe.box["actuator/command"]) > n + 5, 10, "the hold command repeated")
+    hold = probe.box["actuator/command"][-1][1]
+    assert np.allclose(hold.velocity, 0.0) and finite_msg(hold)
+
 
 def test_sigterm_is_a_clean_exit(rig):
     probe, start = rig
