@@ -47,7 +47,8 @@ def arm():
     procs = Arm(env, Path(tempfile.mkdtemp(prefix="ckcm-bad-input-")))
     probe.box = box
     try:
-        probe.wait_for(lambda: len(box["actuator/command"]) > 5, 60, "the loop to run")
+        probe.wait_for(lambda: all(len(box[t]) > 5 for t in ("actuator/command", "actuator/state", "setpoint")),
+                       60, "the loop to run")
     except AssertionError:
         procs.stop()
         probe.close()

@@ -44,7 +44,8 @@ def rig(ros_domain, ros_env, request):
     def start(**kw) -> Arm:
         arm = Arm(ros_env, logdir, **kw)
         arms.append(arm)
-        probe.wait_for(lambda: len(box["actuator/command"]) > 5, 60, "the loop to run")
+        loop = ("actuator/command", "actuator/state", "setpoint", "platform/pose")   # the probe hears all
+        probe.wait_for(lambda: all(len(box[t]) > 5 for t in loop), 60, "the loop to run")
         return arm
 
     probe.box = box
