@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import os
 import signal
 import sys
 import threading
@@ -55,6 +56,17 @@ def parse_remaps(items: list[str]) -> dict[str, str]:
     return out
 
 
+def lower_own_priority() -> None:
+    """A real-time (SCHED_FIFO) calling thread drops one priority level: the publishing thread must
+    preempt the reader, never wait for it."""
+    try:
+        if os.sched_getscheduler(0) == os.SCHED_FIFO:
+            prio = os.sched_getparam(0).sched_priority
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(max(prio - 1, 1)))
+    except (AttributeError, OSError):
+        pass
+
+
 class _Prefetch:
     """Reads messages ahead in a thread; ``get()`` returns the next one or None at the end."""
 
@@ -69,6 +81,7 @@ class _Prefetch:
         self._thread.start()
 
     def _run(self, reader, topics, start, stop) -> None:
+        lower_own_priority()
         try:
             for m in reader.messages(topics, start=start, stop=stop):
                 self._space.acquire()
