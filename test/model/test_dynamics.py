@@ -9,7 +9,8 @@ import pytest
 
 from ckcm_ros.model import CkcmModel, CkcmParams
 from model_states import GRAVITIES, OPTIONS, random_poses, random_rates
-from reference import ReferenceModel
+from reference import (ReferenceModel, central_derivative, directional_rate, elevation_angles, leg_vectors,
+                       rotation)
 
 N_STATES = 4
 
@@ -52,7 +53,6 @@ def test_reference_power_balance(params, rng):
                 p = phi[k] + t * phid[k] + 0.5 * t * t * phidd[k]
                 return ref.kinetic_energy(p, phid[k] + t * phidd[k]) + ref.potential_energy(p).real
 
-            from reference import central_derivative
             dE = central_derivative(energy, 0.0, 1.0, dt)
             assert F @ phid[k] == pytest.approx(dE, rel=1e-8, abs=1e-9)
 
@@ -63,7 +63,6 @@ def test_reference_point_mass_adds_azimuth(params, rng):
     phi, phid, _ = _states(model, rng, 3)
     paper = ReferenceModel.from_params(params, "paper")
     point = ReferenceModel.from_params(params, "point_mass")
-    from reference import directional_rate, elevation_angles, leg_vectors
     a, b = paper.points
     psid = directional_rate(lambda p: (lambda q: np.arctan(q[..., 1] / q[..., 0]))(leg_vectors(p, a, b)), phi, phid)
     th = elevation_angles(phi, a, b)
@@ -95,7 +94,6 @@ def test_potential_energy_is_eq43_for_vertical_gravity(params, rng):
     model = CkcmModel(params)
     ref = ReferenceModel.from_params(params)
     phi = random_poses(model, rng, 5)
-    from reference import elevation_angles
     a, b = ref.points
     g0 = 9.81
     P43 = params.M * g0 * phi[:, 2] + params.m * g0 * np.sum(
@@ -229,7 +227,6 @@ def test_simplified_drops_only_velocity_products(params, option, rng):
 def test_actuator_accelerations_are_rate_of_velocities(params, rng):
     model = CkcmModel(params)
     phi, phid, phidd = _states(model, rng)
-    from reference import central_derivative
     dt = 1e-3
     fd = central_derivative(lambda t: model.actuator_velocities(phi + t * phid + 0.5 * t * t * phidd,
                                                                 phid + t * phidd), 0.0, 1.0, dt)
@@ -260,7 +257,6 @@ def test_near_vertical_leg(params, option, rng):
     phi = model.home_pose()
     phi[:2] += (b[2, :2] - a[2, :2]) * (1.0 - 1e-3 / np.linalg.norm(b[2, :2] - a[2, :2]))
     assert model.check_workspace(phi).ok
-    from reference import leg_vectors
     assert np.hypot(*leg_vectors(phi, a, b)[2, :2]) == pytest.approx(1e-3)
     phid = random_rates(rng, 1, 0.2, 0.6)[0]
     phidd = random_rates(rng, 1, 1.0, 3.0)[0]
@@ -281,7 +277,6 @@ def test_statics_by_force_and_moment_balance(params, rng, gname):
     phi = random_poses(model, rng, N_STATES)
     tau = model.actuator_forces(phi, np.zeros_like(phi), np.zeros_like(phi)).total
     a, b = ref.points
-    from reference import leg_vectors, rotation
     q = leg_vectors(phi, a, b)
     u = q / np.linalg.norm(q, axis=-1, keepdims=True)
     leg_force = tau[..., None] * u                                        # (n, 6, 3) on the payload
@@ -310,7 +305,6 @@ def test_point_mass_adds_the_azimuth_energy_in_the_model(params, rng):
     K_point = CkcmModel(params, link_model="point_mass").kinetic_energy(phi, phid)
     ref = ReferenceModel.from_params(params)
     a, b = ref.points
-    from reference import directional_rate, elevation_angles, leg_vectors
     psid = directional_rate(lambda p: (lambda q: np.arctan(q[..., 1] / q[..., 0]))(leg_vectors(p, a, b)), phi, phid)
     th = elevation_angles(phi, a, b)
     extra = 0.5 * params.m * np.sum(ref.link_centre_distance(phi) ** 2 * np.cos(th) ** 2 * psid**2, axis=-1)

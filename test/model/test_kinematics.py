@@ -7,7 +7,7 @@ import pytest
 from ckcm_ros.model import CkcmModel, geometry
 from model_states import random_poses, random_rates
 from reference import (attachment_points, central_derivative, directional_rate, elevation_angles, joint_angles,
-                       lengths_eq11, lengths_eq18, leg_vectors, quaternion_zyx, rotation, rotation_from_quaternion,
+                       lengths_eq11, lengths_eq18, quaternion_zyx, rotation, rotation_from_quaternion,
                        vee)
 
 
@@ -244,7 +244,8 @@ def test_workspace_rejects_links_through_a_platform(kmodel):
         rep = kmodel.check_workspace(pose)
         assert rep.joint_angle and not rep.ok, pose
     # and these poses are another assembly mode: det J has the other sign than at home
-    assert np.sign(np.linalg.det(kmodel.jacobian(mirrored))) != np.sign(np.linalg.det(kmodel.jacobian(kmodel.home_pose())))
+    det = np.linalg.det(kmodel.jacobian(np.stack([mirrored, kmodel.home_pose()])))
+    assert np.sign(det[0]) != np.sign(det[1])
 
 
 def test_workspace_reasons_name_the_limit(kmodel):
