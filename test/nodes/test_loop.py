@@ -154,7 +154,7 @@ def test_ellipse_tracking_lockstep(rig):
 
 def _velocity_steps(sp, t_from, t_to):
     """Max actuator-space acceleration implied by consecutive setpoint velocities between two stamps."""
-    sel = [(t, phi, phid) for t, phi, phid, _ in sp if t_from <= t <= t_to]
+    sel = [(t, phi, phid) for t, phi, phid, _ in sp if t_from <= t <= t_to and t > 0]   # step 0 repeats
     acc = [np.max(np.abs(MODEL.jacobian(p1) @ (v1 - v0))) / ((t1 - t0) * 1e-9)
            for (t0, _, v0), (t1, p1, v1) in zip(sel, sel[1:])]
     return max(acc) if acc else 0.0
