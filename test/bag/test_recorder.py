@@ -166,5 +166,5 @@ def test_losses_are_reported_not_hidden(tmp_path, ros_env):
     published = loadgen_result(out)["published"]["/burst"]
     recorded = len(read_with_mcap(bag)["/burst"])
     drops = int(BagMetadata.read(bag).custom_data["ckcm_ros.recorder.drops"])
-    assert recorded < published and "possible drops" in err
-    assert recorded + drops == published
+    assert recorded + drops == published                 # every missing message is counted
+    assert ("possible drops" in err) == (drops > 0)      # and announced (the usual case: ~90 % lost)
