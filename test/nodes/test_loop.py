@@ -318,8 +318,8 @@ def test_lockstep_runs_repeat_bit_for_bit(rig):
     probe, start = rig
     args = ["-p", "noise_position:=1e-6", "-p", "noise_velocity:=1e-5", "-p", "noise_seed:=7",
             "-p", "plant_mass_scale:=1.1"]
-    first = _run_states(start, probe, args, 400_000_000)
-    second = _run_states(start, probe, args, 400_000_000)
+    first = _run_states(start, probe, args, 1_000_000_000)
+    second = _run_states(start, probe, args, 1_000_000_000)
     common = sorted(set(first) & set(second))
     assert len(common) > 300
     assert all(first[t] == second[t] for t in common)
