@@ -28,6 +28,7 @@ from .reader import BagReader
 
 PREFETCH = 20000
 SPIN_NS = 100_000       # finish the last 0.1 ms of each wait by polling the clock (sleep overshoots)
+LATENESS_SAMPLES = 1_000_000   # the lateness report covers the last million messages (long loops)
 PUBLISHER_DEPTH = 1000  # reliable publishers keep this many unacknowledged messages per topic
 SETTLE_S = 0.3          # after subscribers matched, let discovery settle on their side too
 
@@ -265,16 +266,19 @@ def main(argv: list[str] | None = None) -> int:
             node.get_logger().warning("not every topic has its subscribers; playing anyway")
         if args.delay > 0:
             player.stopped.wait(args.delay)
-        late: list[int] = []
+        late: collections.deque = collections.deque(maxlen=LATENESS_SAMPLES)
+        published = 0
         while not player.stopped.is_set():
-            late += player.play_once(args.rate, args.start_offset, args.playback_duration)
+            one = player.play_once(args.rate, args.start_offset, args.playback_duration)
+            published += len(one)
+            late.extend(one)
             if not args.loop:
                 break
         player.finish()
         if late:
-            late.sort()
+            late = sorted(late)
             p = lambda q: late[min(int(q * len(late)), len(late) - 1)] / 1e6  # noqa: E731
-            print(f"player: published {len(late)} messages; lateness p50 {p(0.5):.3f} ms, "
+            print(f"player: published {published} messages; lateness p50 {p(0.5):.3f} ms, "
                   f"p99 {p(0.99):.3f} ms, max {late[-1] / 1e6:.3f} ms ({sched})", flush=True)
         else:
             print("player: nothing to publish", flush=True)

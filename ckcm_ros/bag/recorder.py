@@ -334,7 +334,8 @@ def main(argv: list[str] | None = None) -> int:
     recorder.stop()
     total = sum(s.received for s in recorder.stats)
     print(f"recorder: wrote {total} messages on {len(recorder.stats)} topics to {out} "
-          f"({len(writer.metadata.files)} file(s))", flush=True)
+          f"({len(writer.metadata.files)} file(s); largest write backlog {recorder.status.get('backlog', 0)} "
+          "messages)", flush=True)
     for s in recorder.stats:
         print(f"  {s.name}: {s.received}", flush=True)
     if recorder.drops:
