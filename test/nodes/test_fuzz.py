@@ -243,8 +243,16 @@ OUTPUTS = {
 }
 #: outputs that must keep coming after the fuzz (the control loop is running)
 LOOP = ("setpoint", "actuator/command", "actuator/state", "platform/pose", "clock")
-INVALID_PARAMETERS = [("mode", "banana"), ("teleop_timeout", -1.0), ("teleop_timeout", math.nan), ("rate", math.inf),
-                      ("speed_fraction", 2.0), ("mode", 3), ("ckcm.m", -5.0), ("ckcm.l_min", 5.0)]
+#: node -> (parameter, invalid value): out of range, non-finite, wrong type, read-only, inconsistent machine
+INVALID_PARAMETERS = {
+    "kinematics_node": [("mode", "banana"), ("teleop_timeout", -1.0), ("teleop_timeout", math.nan),
+                        ("rate", math.inf), ("speed_fraction", 2.0), ("mode", 3), ("ckcm.m", -5.0),
+                        ("ckcm.l_min", 5.0), ("frame_prefix", "right/")],
+    "inverse_dynamics_node": [("kp_linear", -1.0), ("kd_angular", math.nan), ("feedback", "yes"),
+                              ("ckcm.g", [0.0, 0.0]), ("ckcm.I", [1.0, math.inf, 1.0])],
+    "actuator_sim_node": [("substeps", 0), ("dt", 0.01), ("lockstep", False), ("noise_position", -0.1),
+                          ("speed_margin", math.nan)],
+}
 
 
 def _type(dotted: str):
@@ -310,9 +318,10 @@ def test_fuzz_every_input_of_every_node(ros_env, ros_domain, tmp_path: Path):
         assert probe.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 20.0)
 
         # invalid parameter values: refused with a reason, nothing changes
-        for name, value in INVALID_PARAMETERS:
-            (ok, reason), = set_parameters(node, f"/{ARM}/kinematics_node", {name: value})
-            assert not ok and reason, f"{name} := {value!r} accepted"
+        for target, params in INVALID_PARAMETERS.items():
+            for name, value in params:
+                (ok, reason), = set_parameters(node, f"/{ARM}/{target}", {name: value})
+                assert not ok and reason, f"/{ARM}/{target}: {name} := {value!r} accepted"
 
         fuzz = Fuzzer(seed=1234, model=model)
         lengths = model.inverse_kinematics(model.home_pose())
