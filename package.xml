@@ -13,6 +13,7 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
@@ -20,14 +21,17 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- pip-only on most distributions: install with `pip install mcap rosbags` -->
+  <!-- pip-only on most distributions: install with `pip install mcap` (tests: rosbags, mcap-ros2-support) -->
   <exec_depend>python3-mcap-pip</exec_depend>
-  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-rosbags-pip</test_depend>
+  <test_depend>python3-mcap-ros2-support-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
