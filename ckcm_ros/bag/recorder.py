@@ -244,7 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("-s", "--storage", default="mcap", choices=["mcap"], help="storage plugin (only mcap)")
     ap.add_argument("-b", "--max-bag-size", type=int, default=0, help="split files at this size [bytes], 0 = off")
     ap.add_argument("-d", "--max-bag-duration", type=float, default=0.0, help="split files after S seconds")
-    ap.add_argument("--compression-format", default="none", choices=["none", "lz4", "zstd", ""],
+    ap.add_argument("--compression-format", default="none", choices=["none", "lz4", "zstd"],
                     help="MCAP chunk compression (available here: %s)" % ", ".join(available_compressions()))
     ap.add_argument("--chunk-size", type=int, default=768 * 1024, help="MCAP chunk size [bytes]")
     ap.add_argument("--flush-interval", type=float, default=1.0,
@@ -298,7 +298,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = args.output or Path(_default_name())
     try:
-        writer = BagWriter(out, compression=args.compression_format or "none", chunk_size=args.chunk_size,
+        writer = BagWriter(out, compression=args.compression_format, chunk_size=args.chunk_size,
                            max_bag_size=args.max_bag_size, max_bag_duration=args.max_bag_duration,
                            flush_interval=args.flush_interval)
     except BagError as exc:
