@@ -29,7 +29,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .kinematics import _EYE3, LegState, rowdot, skew
+from .kinematics import _EYE3, LegState, cross, rowdot, skew
 
 Array = np.ndarray
 
@@ -112,10 +112,31 @@ def mass_matrix(legs: LegState, mp: MassProperties, link_model: str, platform_in
         D = (T.swapaxes(-1, -2) * (mp.m * lc * lc)[..., None, :]) @ T \
             + (mp.m * mp.d1 ** 2) * (J.swapaxes(-1, -2) @ J)
     else:
-        A = com_jacobians(legs, mp).reshape(legs.l.shape[:-1] + (18, 6))
-        D = mp.m * (A.swapaxes(-1, -2) @ A)
+        D = _point_mass_links(legs, mp)
     D[..., 0:3, 0:3] += mp.M * _EYE3
     D[..., 3:6, 3:6] += RotationTerms(legs, platform_inertia).mass_block(mp.inertia)
+    return D
+
+
+def _point_mass_links(legs: LegState, mp: MassProperties) -> Array:
+    """m sum_i A_i^T A_i for A_i = dp_ci/dphi = P_i dq_i/dphi, P_i = c_i I - e_i u_i u_i^T (c = d0/l + d1, e = d0/l).
+
+    With dq_i/dphi = [I, B_i], B_i = -[R a_i]x V and u_i^T dq_i/dphi = J_i, A_i^T A_i =
+    c_i^2 [[I, B_i], [B_i^T, V^T (abs(R a_i)^2 I - R a_i R a_i^T) V]] + (e_i^2 - 2 c_i e_i) J_i^T J_i,
+    so the sum over the links is taken on 3-vectors and 3x3 matrices before the 6x6 products.
+    """
+    e = mp.d0 / legs.l
+    c = e + mp.d1
+    k = mp.m * c * c
+    V, Ra, J = legs.orientation.V, legs.Ra, legs.J
+    D = (J.swapaxes(-1, -2) * (mp.m * (e * e - 2.0 * c * e))[..., None, :]) @ J
+    k_sum = np.add.reduce(k, axis=-1)[..., None, None]
+    B = -(skew((k[..., None, :] @ Ra)[..., 0, :]) @ V)
+    inner = (k * rowdot(Ra, Ra)).sum(axis=-1)[..., None, None] * _EYE3 - (Ra.swapaxes(-1, -2) * k[..., None, :]) @ Ra
+    D[..., 0:3, 0:3] += k_sum * _EYE3
+    D[..., 0:3, 3:6] += B
+    D[..., 3:6, 0:3] += B.swapaxes(-1, -2)
+    D[..., 3:6, 3:6] += V.swapaxes(-1, -2) @ inner @ V
     return D
 
 
@@ -165,9 +186,13 @@ def velocity_term(legs: LegState, phid: Array, mp: MassProperties, link_model: s
         wJ = mp.m * mp.d1 * (mp.d1 * rates.ldd0 - lc * thetad ** 2)
         h = _mtv(legs.T, wT) + _mtv(legs.J, wJ)
     else:
+        # m sum_i A_i^T pddot0_i = m sum_i (dq_i/dphi)^T P_i pddot0_i, summed over the links first
         pdd0 = mp.d0 * rates.udd0 + mp.d1 * rates.qdd0
-        A = com_jacobians(legs, mp).reshape(legs.l.shape[:-1] + (18, 6))
-        h = mp.m * _mtv(A, pdd0.reshape(pdd0.shape[:-2] + (18,)))
+        e = mp.d0 / legs.l
+        w = (e + mp.d1)[..., None] * pdd0 - (e * rowdot(legs.u, pdd0))[..., None] * legs.u
+        h = np.empty(legs.l.shape[:-1] + (6,))
+        h[..., 0:3] = mp.m * np.add.reduce(w, axis=-2)
+        h[..., 3:6] = mp.m * (np.add.reduce(cross(legs.Ra, w), axis=-2)[..., None, :] @ legs.orientation.V)[..., 0, :]
     h[..., 3:6] += RotationTerms(legs, platform_inertia).velocity_term(rates.omega, rates.omegad0, mp.inertia)
     return h
 
