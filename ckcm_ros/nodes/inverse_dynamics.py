@@ -34,7 +34,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from ckcm_ros.model import CkcmModel, ForceSplit
 from ckcm_ros.ros import qos
 from ckcm_ros.ros.convert import (InputError, all_finite, force_terms_to_msg, joint_state_from_msg,
-                                  joint_state_to_msg, setpoint_from_msg, wrap_angle)
+                                  joint_state_to_msg, require_in_workspace, setpoint_from_msg, wrap_angle)
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.node import CkcmNode, guarded, run
 from ckcm_ros.ros.parameters import Param
@@ -56,6 +56,8 @@ PARAMS: tuple[Param, ...] = (
 )
 
 _KEEP_SETPOINTS = 16
+#: setpoint or measured actuator rates beyond this multiple of ckcm.v_max / ckcm.a_max are input errors
+_IMPLAUSIBLE = 10.0
 
 
 class InverseDynamicsNode(CkcmNode):
@@ -102,6 +104,9 @@ class InverseDynamicsNode(CkcmNode):
     @guarded("setpoint")
     def on_setpoint(self, msg: MultiDOFJointTrajectory) -> None:
         t, phi, phid, phidd = setpoint_from_msg(msg, self.base_frame, self.payload_frame)
+        require_in_workspace(self.model, phi, "setpoint")
+        self._require_plausible("setpoint actuator rates", self.model.actuator_velocities(phi, phid),
+                                self.model.actuator_accelerations(phi, phid, phidd))
         if self.setpoints:
             latest = max(self.setpoints)
             if t < latest:
@@ -133,6 +138,8 @@ class InverseDynamicsNode(CkcmNode):
         if not bool(fk.converged) and not float(fk.residual) <= self.cfg["fk_tolerance"]:
             raise InputError(f"actuator lengths have no forward-kinematics solution (residual {float(fk.residual):.3g} m)")
         phi = fk.pose
+        require_in_workspace(self.model, phi, "measured pose (forward kinematics of actuator/state)")
+        self._require_plausible("measured actuator rates", d["velocity"])
         phid = np.linalg.solve(self.model.jacobian(phi), d["velocity"])
         if not all_finite(phi, phid):
             raise InputError("measured state maps to a non-finite pose or rate")
@@ -154,6 +161,14 @@ class InverseDynamicsNode(CkcmNode):
             self.report.event("resumed", "actuator/state back: feedback ramps in", OK, input="actuator/state")
         self.pending = t
         self.try_compute()
+
+    def _require_plausible(self, what: str, ldot: np.ndarray, lddot: Optional[np.ndarray] = None) -> None:
+        """Reject actuator rates no ball-screw actuator can have (_IMPLAUSIBLE times the machine's limits)."""
+        p = self.machine
+        if np.max(np.abs(ldot)) > _IMPLAUSIBLE * p.v_max or (
+                lddot is not None and np.max(np.abs(lddot)) > _IMPLAUSIBLE * p.a_max):
+            raise InputError(f"{what} beyond {_IMPLAUSIBLE:g} x the actuator limits "
+                             f"(v_max {p.v_max:g} m/s, a_max {p.a_max:g} m/s^2)")
 
     # -- the control law ----------------------------------------------------------------------------
     def _setpoint_for(self, t: int) -> Optional[tuple[np.ndarray, np.ndarray, np.ndarray]]:

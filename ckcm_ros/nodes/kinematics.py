@@ -29,7 +29,8 @@ from ckcm_ros.model import CkcmModel
 from ckcm_ros.model.teleop import MotionLimiter, MotionState, clamp_to_workspace
 from ckcm_ros.model.trajectory import EllipseTrajectory, PathTrajectory, PoseMove
 from ckcm_ros.ros import qos
-from ckcm_ros.ros.convert import InputError, pose_array_from_msg, pose_stamped_from_msg, setpoint_to_msg
+from ckcm_ros.ros.convert import (InputError, pose_array_from_msg, pose_stamped_from_msg, require_in_workspace,
+                                  setpoint_to_msg)
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.node import CkcmNode, guarded, run
 from ckcm_ros.ros.parameters import Param
@@ -124,9 +125,7 @@ class KinematicsNode(CkcmNode):
     def on_platform_pose(self, msg: PoseStamped) -> None:
         t, phi = pose_stamped_from_msg(msg, self.base_frame)
         if self.state is None:
-            if not bool(self.model.check_workspace(phi).ok):
-                raise InputError("measured pose is outside the workspace: "
-                                 + "; ".join(self.model.workspace_reasons(phi)))
+            require_in_workspace(self.model, phi, "measured pose")
             self.state = MotionState.at_rest(phi)
             self.report.event("initialised", "setpoint initialised from platform/pose", OK, mode=self.mode)
         if self.sim_time and not self._master_ticks():
@@ -151,6 +150,8 @@ class KinematicsNode(CkcmNode):
     def on_master(self, msg: PoseStamped) -> None:
         t, phi = pose_stamped_from_msg(msg, self.base_frame)
         now = self._now()
+        if t == 0:                                    # unstamped (e.g. `ros2 topic pub`): taken on arrival
+            t = now
         if self.master is not None and t < self.master[0]:
             raise InputError(f"master stream went back in time ({(self.master[0] - t) * 1e-9:.6f} s "
                              "before the last accepted pose)")
@@ -190,13 +191,11 @@ class KinematicsNode(CkcmNode):
         n = self.cfg["path_check_samples"]
         s = np.linspace(0.0, 1.0, n + 1)[1:, None]
         pts = [poses[:1]] + [poses[i] + s * (poses[i + 1] - poses[i]) for i in range(len(poses) - 1)]
-        ws = self.model.check_workspace(np.concatenate(pts))
-        if not bool(np.all(ws.ok)):
-            first = int(np.argmin(ws.ok))
-            where = "goal" if len(poses) == 1 else f"path near sample {first}"
-            raise InputError(f"{where} outside the workspace: " + "; ".join(ws[first].reasons(
-                {"l_min": self.machine.l_min, "l_max": self.machine.l_max,
-                 "joint_angle_max": self.machine.joint_angle_max, "cond_max": self.machine.cond_max})))
+        pts = np.concatenate(pts)
+        ok = self.model.check_workspace(pts).ok
+        if not bool(np.all(ok)):
+            first = int(np.argmin(ok))
+            require_in_workspace(self.model, pts[first], "goal" if len(poses) == 1 else f"path near sample {first}")
 
     def _set_plan(self, plan: Plan) -> None:
         self.plan = plan

@@ -221,6 +221,13 @@ def force_terms_from_msg(msg) -> dict[str, np.ndarray]:
     return dict(zip(FORCE_TERMS, a))
 
 
+def require_in_workspace(model, phi: np.ndarray, what: str) -> None:
+    """Raise `InputError` naming every limit a pose (6,) violates (stroke, joint angle, near-singular)."""
+    reasons = model.workspace_reasons(phi)
+    if reasons:
+        raise InputError(f"{what} outside the workspace: " + "; ".join(reasons))
+
+
 def all_finite(*arrays: Optional[np.ndarray]) -> bool:
     """True if every given array is finite (the last guard before publishing)."""
     return all(a is None or bool(np.all(np.isfinite(a))) for a in arrays)
