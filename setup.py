@@ -32,6 +32,7 @@ setup(
             "ckcm-demo = ckcm_ros.tools.demo:main",
             "ckcm-analyze = ckcm_ros.tools.analyze:main",
             "ckcm-paper = ckcm_ros.tools.paper:main",
+            "ckcm-master-sim = ckcm_ros.tools.master_sim:main",
         ],
     },
 )
