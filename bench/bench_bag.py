@@ -32,6 +32,7 @@ import numpy as np
 from ckcm_ros.bag.mcap_writer import BagWriter
 from ckcm_ros.bag.metadata import BagMetadata
 from ckcm_ros.bag.reader import BagReader
+from ckcm_ros.tools.procs import wait_for_line
 
 PY = sys.executable
 T0 = 1_700_000_000_000_000_000
@@ -48,18 +49,6 @@ def _env() -> dict:
 def _start(args: list[str], **kw) -> subprocess.Popen:
     return subprocess.Popen([PY, *args], env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True, **kw)
-
-
-def _wait_line(proc: subprocess.Popen, word: str, timeout: float = 30.0, stream: str = "stdout") -> None:
-    deadline = time.monotonic() + timeout
-    pipe = getattr(proc, stream)
-    while time.monotonic() < deadline:
-        line = pipe.readline()
-        if word in line:
-            return
-        if not line and proc.poll() is not None:
-            raise RuntimeError(f"{proc.args} exited: {proc.stderr.read()}")
-    raise RuntimeError(f"no {word!r} from {proc.args}")
 
 
 def _stop(proc: subprocess.Popen, timeout: float = 60.0) -> tuple[str, str]:
@@ -86,7 +75,7 @@ def bench_loss(work: Path, seconds: float, procs: int, topics: int = 6, rate: fl
                depth: int = 1000) -> dict:
     bag = work / "loss"
     rec = _start(["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "-e", "^/bench/"])
-    _wait_line(rec, "recording to")
+    wait_for_line(rec, "recording to")
     names = [f"/bench/t{i}" for i in range(topics)]
     groups = [names[k::procs] for k in range(procs)]
     pubs = [_start(["-m", "ckcm_ros.bag.loadgen", "--topics", *g, "--rate", str(rate), "--duration", str(seconds),
@@ -156,7 +145,7 @@ def bench_timing(work: Path, seconds: float, realtime: bool) -> dict:
     # the measuring recorder gets the player's scheduling too, or a SCHED_FIFO player starves it
     rec = _start(["-m", "ckcm_ros.bag.recorder", "-o", str(dst), "-e", "^/play/",
                   *(["--realtime"] if realtime else [])])
-    _wait_line(rec, "recording to")
+    wait_for_line(rec, "recording to")
     play = subprocess.run([PY, "-m", "ckcm_ros.bag.player", str(src), "--wait-for-subscribers", "1",
                            *(["--realtime"] if realtime else [])],
                           env=_env(), capture_output=True, text=True, timeout=seconds + 120)

@@ -92,7 +92,7 @@ def test_example_fills_and_is_in_workspace(name):
     text = path.read_text()
     send = [line for line in text.splitlines() if line.startswith("# Send")]
     assert len(send) == 1, "one '# Send ...' line saying how to send the example"
-    assert f"ros2 topic pub" in send[0] and f" {topic} {type_name} " in send[0] and f"msg_examples/{name}" in send[0]
+    assert "ros2 topic pub" in send[0] and f" {topic} {type_name} " in send[0] and f"msg_examples/{name}" in send[0]
 
     msg = load(path, type_name)
     assert msg.header.frame_id == "left/ckcm_base"

@@ -75,7 +75,7 @@ class LegState:
         self.phi = phi
         #: eq (19) R and eq (34) V
         self.orientation = Orientation(phi[..., 3:6])
-        R, V = self.orientation.R, self.orientation.V
+        R = self.orientation.R
         #: payload joints relative to A, in {B}: R a_i
         self.Ra = a @ R.swapaxes(-1, -2)
         #: eq (9): leg vectors q_i = R a_i + d - b_i, (..., 6, 3)

@@ -31,6 +31,22 @@ ARMS: tuple[str, ...] = ("left", "right")
 DEFAULT_DOMAIN = 57
 
 
+def wait_for_line(proc: subprocess.Popen, word: str, timeout: float = 30.0, stream: str = "stdout") -> None:
+    """Block until a child started with text pipes prints a line containing ``word`` on ``stream``.
+
+    Raises RuntimeError when the child exits first or ``timeout`` seconds pass.
+    """
+    deadline = time.monotonic() + timeout
+    pipe = getattr(proc, stream)
+    while time.monotonic() < deadline:
+        line = pipe.readline()
+        if word in line:
+            return
+        if not line and proc.poll() is not None:
+            raise RuntimeError(f"{proc.args} exited: {proc.stderr.read()}")
+    raise RuntimeError(f"no {word!r} from {proc.args} within {timeout} s")
+
+
 def bin_dir() -> Path:
     """Directory of the console scripts of the running interpreter (``<venv>/bin``)."""
     return Path(sys.executable).parent

@@ -6,7 +6,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 PY = sys.executable
@@ -58,19 +57,6 @@ def stop(proc: subprocess.Popen, sig=signal.SIGINT, timeout: float = 20.0) -> tu
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         return proc.communicate()
-
-
-def wait_for_line(proc: subprocess.Popen, word: str, timeout: float = 20.0, stream: str = "stdout") -> None:
-    """Block until the child's stdout (or stderr, where ROS logs go) prints a line containing ``word``."""
-    deadline = time.monotonic() + timeout
-    pipe = getattr(proc, stream)
-    while time.monotonic() < deadline:
-        line = pipe.readline()
-        if word in line:
-            return
-        if not line and proc.poll() is not None:
-            raise AssertionError(f"process exited: {proc.stderr.read()}")
-    raise AssertionError(f"no {word!r} within {timeout} s")
 
 
 def loadgen_result(stdout: str) -> dict:
