@@ -91,8 +91,13 @@ class CkcmModel:
 
     def actuator_accelerations(self, phi: Array, phid: Array, phidd: Array) -> Array:
         """lddot = J phiddot + Jdot phidot."""
+        return self.actuator_rates(phi, phid, phidd)[1]
+
+    def actuator_rates(self, phi: Array, phid: Array, phidd: Array) -> tuple[Array, Array]:
+        """(ldot, lddot) from one leg evaluation: ldot = J phidot (eq 26), lddot = J phiddot + Jdot phidot."""
         legs = self.legs(phi)
-        return dyn._mv(legs.J, np.asarray(phidd, dtype=float)) + dyn.leg_rates(legs, np.asarray(phid, float)).ldd0
+        rates = dyn.leg_rates(legs, np.asarray(phid, dtype=float))
+        return rates.ldot, dyn._mv(legs.J, np.asarray(phidd, dtype=float)) + rates.ldd0
 
     def forward_kinematics(self, lengths: Array, guess: Array | None = None, full_output: bool = False,
                            tol: float = 1e-12, max_iter: int = 30) -> Array | FKResult:

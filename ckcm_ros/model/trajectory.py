@@ -62,8 +62,7 @@ def peak_actuator_rates(model: CkcmModel, path: PathFn, samples: int = _PEAK_SAM
     """Peak abs(ldot) and abs(lddot) over all actuators along ``path`` traversed in T = 1 s."""
     probe = TimedPath(path, 1.0)
     phi, phid, phidd = probe.sample(np.linspace(0.0, 1.0, samples))
-    ldot = model.actuator_velocities(phi, phid)
-    lddot = model.actuator_accelerations(phi, phid, phidd)
+    ldot, lddot = model.actuator_rates(phi, phid, phidd)
     return float(np.max(np.abs(ldot))), float(np.max(np.abs(lddot)))
 
 

@@ -105,8 +105,7 @@ class InverseDynamicsNode(CkcmNode):
     def on_setpoint(self, msg: MultiDOFJointTrajectory) -> None:
         t, phi, phid, phidd = setpoint_from_msg(msg, self.base_frame, self.payload_frame)
         require_in_workspace(self.model, phi, "setpoint")
-        self._require_plausible("setpoint actuator rates", self.model.actuator_velocities(phi, phid),
-                                self.model.actuator_accelerations(phi, phid, phidd))
+        self._require_plausible("setpoint actuator rates", *self.model.actuator_rates(phi, phid, phidd))
         if self.setpoints:
             latest = max(self.setpoints)
             if t < latest:
