@@ -137,9 +137,14 @@ class InverseDynamicsNode(CkcmNode):
         if not bool(fk.converged) and not float(fk.residual) <= self.cfg["fk_tolerance"]:
             raise InputError(f"actuator lengths have no forward-kinematics solution (residual {float(fk.residual):.3g} m)")
         phi = fk.pose
-        require_in_workspace(self.model, phi, "measured pose (forward kinematics of actuator/state)")
         self._require_plausible("measured actuator rates", d["velocity"])
-        phid = np.linalg.solve(self.model.jacobian(phi), d["velocity"])
+        J = self.model.jacobian(phi)
+        with np.errstate(all="ignore"):
+            cond = float(np.linalg.cond(J))
+        if not cond <= self.machine.cond_max:        # the measured pose is what it is: only refuse to invert J
+            raise InputError(f"measured pose is near-singular: Jacobian condition number {cond:.3g} > "
+                             f"{self.machine.cond_max:g}")
+        phid = np.linalg.solve(J, d["velocity"])
         if not all_finite(phi, phid):
             raise InputError("measured state maps to a non-finite pose or rate")
         if self.measured is not None and t < self.measured[0]:
