@@ -233,6 +233,9 @@ def test_actuator_accelerations_are_rate_of_velocities(params, rng):
     np.testing.assert_allclose(model.actuator_accelerations(phi, phid, phidd), fd, rtol=1e-8, atol=1e-10)
     np.testing.assert_allclose(model.actuator_velocities(phi, phid),
                                np.einsum("nij,nj->ni", model.jacobian(phi), phid), rtol=1e-12, atol=1e-14)
+    ldot, lddot = model.actuator_rates(phi, phid, phidd)
+    np.testing.assert_allclose(ldot, model.actuator_velocities(phi, phid), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(lddot, fd, rtol=1e-8, atol=1e-10)
 
 
 def test_params_enter_the_dynamics(rng):
