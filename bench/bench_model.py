@@ -157,17 +157,17 @@ def report(r: dict) -> str:
 
 def markdown(r: dict, command: str) -> str:
     """The figures as the markdown table of docs/model_bench.md."""
-    ok = lambda key: "met" if r["targets_met"][key] else "**missed**"  # noqa: E731
+    mark = lambda met: "met" if met else "**missed**"  # noqa: E731
+    ok = lambda key: mark(r["targets_met"][key])  # noqa: E731
     s, f = r["solve6"], r["fk"]
     rows = ["| figure | median (best) | ratio to 6x6 `numpy.linalg.solve` | target |", "|---|---|---|---|"]
     for name, v in r["inverse_dynamics"].items():
         rows.append(f"| inverse dynamics, single pose, `{name}` | {v['single_us']:.1f} us ({v['single_us_best']:.1f}) "
-                    f"| {v['single_ratio_to_solve6']:.1f} x the solve time | <= 50 us: "
-                    f"{ok('inverse_dynamics_single_us<=50')} |")
+                    f"| {v['single_ratio_to_solve6']:.1f} x the solve time | <= 50 us: {mark(v['single_us'] <= 50)} |")
     for name, v in r["inverse_dynamics"].items():
         rows.append(f"| inverse dynamics, batched N = {r['n_batch']:,}, `{name}` | {v['batch_poses_per_s']:,.0f} "
                     f"poses/s ({v['batch_poses_per_s_best']:,.0f}) | {v['batch_ratio_to_solve6']:.3f} x the solve "
-                    f"rate | >= 200,000/s: {ok('inverse_dynamics_batch>=200k/s')} |")
+                    f"rate | >= 200,000/s: {mark(v['batch_poses_per_s'] >= 200_000)} |")
     rows += [f"| FK Newton iterations from a neighbouring pose (max / median) | {f['iterations_max']} / "
              f"{f['iterations_median']:.0f}, max residual {f['residual_max_m']:.1e} m, "
              f"{100 * f['converged_fraction']:.0f} % converged | - | <= 5 to 1e-12 m: {ok('fk_iterations<=5')} |",
