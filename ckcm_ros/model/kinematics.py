@@ -157,8 +157,9 @@ def forward_kinematics(a: Array, b: Array, lengths: Array, guess: Array, tol: fl
                        max_iter: int = 30) -> FKResult:
     """Newton-Raphson on l(phi) = l*: phi <- phi - J^-1 (l(phi) - l*) (the method of the paper's ref [3]).
 
-    Never raises and never returns NaN: a pose whose iteration breaks down (singular J, non-finite step)
-    keeps its last finite iterate and reports ``converged = False``.
+    Never raises and never returns NaN: a pose that does not converge (unreachable lengths, singular J,
+    non-finite step) returns its best iterate (the smallest residual seen, at worst the guess) with
+    ``converged = False``.
     """
     target = np.asarray(lengths, dtype=float)
     phi = np.array(np.broadcast_to(guess, target.shape), dtype=float)
@@ -167,11 +168,15 @@ def forward_kinematics(a: Array, b: Array, lengths: Array, guess: Array, tol: fl
     failed = ~np.all(np.isfinite(target), axis=-1) | ~np.all(np.isfinite(phi), axis=-1)
     iterations = np.zeros(batch, dtype=int)
     residual = np.full(batch, np.inf)
-    phi = np.where(failed[..., None], 0.0, phi)
+    phi = np.where(np.isfinite(phi), phi, 0.0)
+    best_pose, best_residual = phi, np.full(batch, np.inf)
     for _ in range(max_iter + 1):
         legs = leg_state(a, b, phi)
         err = legs.l - np.where(failed[..., None], legs.l, target)
         residual = np.where(failed, residual, np.max(np.abs(err), axis=-1))
+        better = residual < best_residual
+        best_pose = np.where(better[..., None], phi, best_pose)
+        best_residual = np.where(better, residual, best_residual)
         converged = ~failed & (residual <= tol)
         active = ~failed & ~converged
         if not np.any(active) or np.all(iterations[active] >= max_iter):
@@ -187,7 +192,8 @@ def forward_kinematics(a: Array, b: Array, lengths: Array, guess: Array, tol: fl
         move = active & ~bad & (iterations < max_iter)
         phi = np.where(move[..., None], phi - step, phi)
         iterations = iterations + move
-    return FKResult(pose=phi, converged=converged, iterations=iterations, residual=residual)
+    return FKResult(pose=np.where(converged[..., None], phi, best_pose), converged=converged,
+                    iterations=iterations, residual=np.where(converged, residual, best_residual))
 
 
 def _safe_solve(J: Array, e: Array) -> Array:
