@@ -5,7 +5,7 @@
 | `attachment_angles` | eqs (1)-(2): Lambda_i, lambda_i |
 | `attachment_points` | eqs (3)-(4): A_i in {A}, B_i in {B} |
 | `Orientation` | eq (19) R, eq (34) V and the velocity-product part of eq (35), from shared factors |
-| `rotation_zyx`, `euler_rate_matrix` | eq (19), eq (34) (the non-zero block of V) |
+| `rotation_zyx` | eq (19) |
 | `omega_from_euler_rates` ... `euler_accel_from_angular` | eqs (32)-(35) and their inverses |
 | `quaternion_from_euler`, `euler_from_quaternion` | the wire format (x, y, z, w) <-> eq (19) angles |
 
@@ -93,11 +93,6 @@ class Orientation:
 def rotation_zyx(eta: Array) -> Array:
     """Eq (19): R = Rz(alpha) Ry(beta) Rx(gamma), the orientation of {A} in {B}; (..., 3, 3)."""
     return Orientation(eta).R
-
-
-def euler_rate_matrix(eta: Array) -> Array:
-    """Eq (34): the 3x3 block V with base-frame angular velocity omega = V (alphadot, betadot, gammadot)."""
-    return Orientation(eta).V
 
 
 def _matvec(A: Array, v: Array) -> Array:

@@ -4,7 +4,7 @@ import itertools
 import numpy as np
 import pytest
 
-from ckcm_ros.model import CkcmModel, geometry
+from ckcm_ros.model import CkcmModel, geometry, kinematics
 from model_states import random_poses, random_rates
 from reference import (attachment_points, central_derivative, directional_rate, elevation_angles, joint_angles,
                        lengths_eq11, lengths_eq18, quaternion_zyx, rotation, rotation_from_quaternion,
@@ -118,6 +118,9 @@ def test_inverse_kinematics_eq11_and_eq18(params, kmodel, points, rng):
     l11 = lengths_eq11(phi, a, b)
     np.testing.assert_allclose(lengths_eq18(phi, a, b, params.r_A, params.r_B), l11, rtol=1e-12)
     np.testing.assert_allclose(kmodel.inverse_kinematics(phi), l11, rtol=1e-13)
+    # the model's own eq (18), its cross-check of eq (11)
+    np.testing.assert_allclose(np.sqrt(kinematics.ik_squared_lengths(kmodel.a, kmodel.b, params.r_A, params.r_B, phi)),
+                               l11, rtol=1e-12)
     # and the attachment points really sit at the ends of the legs: |R a_i + d - b_i| is the distance
     R = rotation(phi[:, 3:])
     A_world = np.einsum("njk,ik->nij", R, a) + phi[:, None, :3]
