@@ -17,9 +17,8 @@ from typing import Iterable, Optional, Sequence
 import numpy as np
 
 from ckcm_ros.model import ForceSplit
-from ckcm_ros.model.geometry import (angular_accel_from_euler, euler_accel_from_angular,
-                                     euler_from_quaternion, euler_rates_from_omega,
-                                     omega_from_euler_rates, quaternion_from_euler)
+from ckcm_ros.model.geometry import (Orientation, euler_accel_from_angular, euler_from_quaternion,
+                                     euler_rates_from_omega, quaternion_from_euler)
 
 #: Actuator joint names in the paper's order (attachment points of eqs 1-4).
 ACTUATOR_NAMES: tuple[str, ...] = tuple(f"act{i}" for i in range(1, 7))
@@ -127,8 +126,9 @@ def setpoint_to_msg(stamp_ns: int, frame: str, joint: str, phi: np.ndarray, phid
     from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
     eta, etad, etadd = phi[3:6], phid[3:6], phidd[3:6]
-    omega = omega_from_euler_rates(eta, etad)
-    omegad = angular_accel_from_euler(eta, etad, etadd)
+    orientation = Orientation(eta)                                   # eqs (32), (35) from one set of factors
+    omega = orientation.omega(etad)
+    omegad = orientation.omega(etadd) + orientation.omega_dot_bias(etad)
     q = quaternion_from_euler(eta)
 
     def vec(v) -> Vector3:
