@@ -264,14 +264,15 @@ def test_stale_actuator_state_hold_and_resume(rig):
     assert np.max(np.abs(MODEL.forward_dynamics(phi, np.zeros(6), np.array(hold.effort)))) < 1e-9
     probe.wait_for(lambda: events(probe.box[IDN], "resumed"), 30, "resume reported")
     probe.wait_for(lambda: events(probe.box[KIN], "reached"), 120, "goal reached after the fault")
-    # the control commands: one per step (the hold commands repeat the stamp of the last state)
+    # the control commands: one per step. The hold commands (zero rate, gravity compensation only) repeat
+    # the stamp of the last state and can even be the first command seen for it; the hold is meant to
+    # differ from control by the inertial term, so the jump check compares control commands only.
     cmds, seen = [], set()
     for _, m in list(probe.box["actuator/command"]):
-        if stamp(m) not in seen:
+        if stamp(m) not in seen and not np.array_equal(m.effort, hold.effort):
             seen.add(stamp(m))
             cmds.append(m)
-    assert any(stamp(m) == stamp(hold) for m in cmds)
-    n_cmd = next(i for i, m in enumerate(cmds) if stamp(m) == stamp(hold))
+    n_cmd = next(i for i, m in enumerate(cmds) if stamp(m) >= stamp(hold))
     efforts = np.array([m.effort for m in cmds])
     jumps = np.max(np.abs(np.diff(efforts, axis=0)), axis=1)
     around = jumps[max(0, n_cmd - 20):n_cmd + 20]
