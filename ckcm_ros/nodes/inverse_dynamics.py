@@ -58,6 +58,8 @@ PARAMS: tuple[Param, ...] = (
 _KEEP_SETPOINTS = 16
 #: setpoint or measured actuator rates beyond this multiple of ckcm.v_max / ckcm.a_max are input errors
 _IMPLAUSIBLE = 10.0
+#: no mid-step prediction over control periods longer than this (a stalled or jumping stream)
+_MAX_PREDICTION_NS = 100_000_000
 
 
 class InverseDynamicsNode(CkcmNode):
@@ -215,16 +217,23 @@ class InverseDynamicsNode(CkcmNode):
             e = phi_d - phi
             e[3:] = wrap_angle(e[3:])
             a += gain * (self.kd * (phid_d - phid) + self.kp * e)
-        if self.cfg["midpoint"] and 0 < self.dt_ns < 1e9:
-            h = 0.5 * self.dt_ns * 1e-9
+        # The command is held for one control period (the setpoint period; the state period until that is
+        # known), so the mid-step state lies half a period ahead; a gap in the state stream changes nothing.
+        period = self.sp_period if self.sp_period else self.dt_ns
+        if self.cfg["midpoint"] and 0 < period <= _MAX_PREDICTION_NS:
+            h = 0.5 * period * 1e-9
             phi_c, phid_c = phi + phid * h + 0.5 * a * h * h, phid + a * h
         else:
             phi_c, phid_c = phi, phid
         if not self.cfg["feedback"]:
             phi_c, phid_c = phi_d, phid_d
         # one batched model call: [0] the command (computed torque), [1] the feedforward at the setpoint
-        both = self.model.actuator_forces(np.stack([phi_c, phi_d]), np.stack([phid_c, phid_d]),
-                                          np.stack([a, phidd_d]), simplified=self.cfg["simplified"])
+        try:
+            both = self.model.actuator_forces(np.stack([phi_c, phi_d]), np.stack([phid_c, phid_d]),
+                                              np.stack([a, phidd_d]), simplified=self.cfg["simplified"])
+        except np.linalg.LinAlgError:               # the predicted mid-step state is singular: use the measured
+            both = self.model.actuator_forces(np.stack([phi, phi_d]), np.stack([phid, phid_d]),
+                                              np.stack([a, phidd_d]), simplified=self.cfg["simplified"])
         legs = self.model.legs(phi_d)
         self.publish(t, legs.l, legs.J @ phid_d, both.total[0], ForceSplit(*(term[1] for term in both)))
 

@@ -69,17 +69,28 @@ class Probe:
         self.close()
 
 
-def _call(node: Node, client, request, timeout: float):
+def _call(node: Node, client, request, timeout: float, attempt: float = 1.0):
+    """Call a service, re-sending the request every ``attempt`` seconds until ``timeout``.
+
+    A request sent just after discovery can lose its response (the server's reply writer has not yet matched
+    the client's reader), so a call that gets no answer is sent again; the services used here are idempotent
+    (set a parameter, queue the ellipse).
+    """
     deadline = time.monotonic() + timeout
     if not spin_until(node, client.service_is_ready, timeout):
         raise TimeoutError(f"service {client.srv_name} not available after {timeout:g} s")
-    future = client.call_async(request)
-    if not spin_until(node, future.done, max(0.0, deadline - time.monotonic())):
-        raise TimeoutError(f"service {client.srv_name} did not answer within {timeout:g} s")
-    return future.result()
+    while True:
+        future = client.call_async(request)
+        wait = min(attempt, max(0.0, deadline - time.monotonic()))
+        if spin_until(node, future.done, wait):
+            return future.result()
+        client.remove_pending_request(future)
+        if time.monotonic() >= deadline:
+            raise TimeoutError(f"service {client.srv_name} did not answer within {timeout:g} s")
+        attempt *= 2.0
 
 
-def set_parameters(node: Node, target: str, values: Mapping[str, Any], timeout: float = 5.0) -> list[tuple[bool, str]]:
+def set_parameters(node: Node, target: str, values: Mapping[str, Any], timeout: float = 20.0) -> list[tuple[bool, str]]:
     """Set parameters of the node ``target`` (fully qualified, e.g. ``/left/kinematics_node``).
 
     Returns one (successful, reason) per parameter, in the order given.
@@ -93,7 +104,7 @@ def set_parameters(node: Node, target: str, values: Mapping[str, Any], timeout: 
         node.destroy_client(client)
 
 
-def trigger(node: Node, service: str, timeout: float = 5.0) -> tuple[bool, str]:
+def trigger(node: Node, service: str, timeout: float = 20.0) -> tuple[bool, str]:
     """Call a std_srvs/Trigger service; returns (success, message)."""
     client = node.create_client(Trigger, service)
     try:
