@@ -20,7 +20,7 @@ import numpy as np
 
 from . import dynamics as dyn
 from .geometry import attachment_points
-from .kinematics import FKResult, LegState, WorkspaceReport, check_workspace, forward_kinematics, leg_state
+from .kinematics import FKResult, LegState, WorkspaceReport, check_workspace, forward_kinematics
 from .params import CkcmParams
 
 Array = np.ndarray
@@ -67,7 +67,7 @@ class CkcmModel:
     # -- kinematics ------------------------------------------------------------------------------
     def legs(self, phi: Array) -> LegState:
         """All leg quantities at phi (shared by the methods below)."""
-        return leg_state(self.a, self.b, phi)
+        return LegState(self.a, self.b, phi)
 
     def inverse_kinematics(self, phi: Array) -> Array:
         """Eqs (9)-(11): actuator lengths (..., 6) [m]."""

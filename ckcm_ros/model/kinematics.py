@@ -2,7 +2,7 @@
 
 | function | paper |
 |---|---|
-| `leg_state` | eqs (8)-(11): q_i = R a_i + d - b_i, l_i = abs(q_i); dq_i/dphi (the U of eq 52, corrected) |
+| `LegState` | eqs (8)-(11): q_i = R a_i + d - b_i, l_i = abs(q_i); dq_i/dphi (the U of eq 52, corrected) |
 | `ik_squared_lengths` | eq (18), the expanded closed form used as a cross-check of eq (11) |
 | `LegState.J` | eqs (26)-(27): J = dl/dphi, ldot = J phidot |
 | `LegState.theta`, `LegState.T` | eqs (28)-(31): link elevation and its Jacobian t_ik (eq 31e corrected) |
@@ -68,7 +68,10 @@ _EYE3 = np.eye(3)
 
 
 class LegState:
-    """Everything about the six legs at a batch of poses phi (..., 6); shared by all model terms."""
+    """Everything about the six legs at a batch of poses phi (..., 6); shared by all model terms.
+
+    Eqs (8)-(11) and (26)-(27) for joints a (6, 3) in {A}, b (6, 3) in {B}; the rest is computed on first use.
+    """
 
     def __init__(self, a: Array, b: Array, phi: Array) -> None:
         phi = np.asarray(phi, dtype=float)
@@ -128,11 +131,6 @@ class LegState:
         return (dqz - self.u[..., 2:3] * self.J) / (self.l * self.cos_theta)[..., None]
 
 
-def leg_state(a: Array, b: Array, phi: Array) -> LegState:
-    """Eqs (8)-(11) and (26)-(27) for joints a (6, 3) in {A}, b (6, 3) in {B} and poses phi (..., 6)."""
-    return LegState(a, b, phi)
-
-
 def ik_squared_lengths(a: Array, b: Array, r_A: float, r_B: float, phi: Array) -> Array:
     """Eq (18): l_i^2 expanded with a_iz = b_iz = 0 (eqs 13-17); a cross-check of eq (11)."""
     phi = np.asarray(phi, dtype=float)
@@ -171,7 +169,7 @@ def forward_kinematics(a: Array, b: Array, lengths: Array, guess: Array, tol: fl
     phi = np.where(np.isfinite(phi), phi, 0.0)
     best_pose, best_residual = phi, np.full(batch, np.inf)
     for _ in range(max_iter + 1):
-        legs = leg_state(a, b, phi)
+        legs = LegState(a, b, phi)
         err = legs.l - np.where(failed[..., None], legs.l, target)
         residual = np.where(failed, residual, np.max(np.abs(err), axis=-1))
         better = residual < best_residual
