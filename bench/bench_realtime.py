@@ -1,0 +1,764 @@
+"""The real-time loop judged from outside the nodes: from a recorded bag, read with a third-party MCAP reader.
+
+    python bench/bench_realtime.py --quick                            # one arm, four topics, ellipse + 5 s teleop
+    python bench/bench_realtime.py --arms left --json out/rt.json     # one arm, full (60 s teleop)
+    python bench/bench_realtime.py --arms left right --record all     # both arms, every topic recorded, losses
+    python bench/bench_realtime.py --analyze BAG_DIR [--windows FILE] # only the analysis of an existing bag
+
+What runs: per arm the three nodes as separate processes, started as ``ros2 run`` starts them
+(:mod:`ckcm_ros.tools.procs`; ``--arm-cmd composed``: one ``ckcm_arm`` process per arm with the same
+``--ros-args``), free-running (``actuator_sim_node`` ``lockstep:=false``, everything else from config/*.yaml),
+plus one ``recorder`` process recording the four loop topics of every arm (``--record four``:
+``actuator/state``, ``actuator/command``, ``setpoint``, ``platform/pose``) or every topic (``--record all``:
+``recorder -a``). This process only drives the tasks through the nodes' standard interfaces (parameter
+services, ``~/run_ellipse``, ``~/status`` events) and, in teleop, publishes ``master/pose`` at 1 kHz on a wall-clock
+schedule (stamped with the newest simulated time seen on ``platform/pose``, made unique, as bench_loop.py does).
+Every child runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` on its own domain (``BENCH_RT_DOMAIN``, default 91).
+Everything is stopped with SIGINT (the nodes first, then the recorder, which drains what DDS holds).
+
+What is judged, from the bag alone (``publish_time`` of each MCAP message = the DDS source timestamp written by
+the publishing process; ``header.stamp`` = simulated time of the step), per arm and per task window (wall-clock
+interval recorded by this process: ellipse = trigger .. the last ``reached`` event; teleop = the ``--seconds``
+after a 1.5 s warm-up):
+
+* steps per wall second: distinct ``actuator/state`` stamps whose first publication falls in the window,
+  divided by its length (also the slowest full second);
+* own-command fraction: share of those steps for which some ``actuator/command`` carries the same stamp;
+* latency state -> command: publish_time of the first command stamped t_k minus publish_time of the first state
+  stamped t_k (both written on the same machine clock), p50 / p99 / max over the steps that got a command;
+* tracking: |p_setpoint - p_pose| at equal header stamps (setpoint for t_k against the pose measured at t_k),
+  RMS and peak, for the steps of the window;
+* losses: topics that are published once per step (``actuator/state``, ``platform/pose``, ``clock``) must show
+  consecutive stamps (multiples of dt) from their first to their last recorded message: every missing multiple
+  is a message published and not recorded; plus the recorder's own report (``metadata.yaml`` custom_data
+  ``ckcm_ros.recorder.drops``) and the per-topic count of the MCAP files against ``metadata.yaml``.
+* CPU per step: utime + stime of every child (``/proc/<pid>/stat``) at the start and end of each task window,
+  divided by that arm's steps in the window (the recorder and this process: by all arms' steps).
+
+The reader is the ``mcap`` package with ``mcap_ros2`` decoding; ckcm_ros.bag is not used to read.
+Run against another checkout (e.g. a ``git worktree`` of HEAD) with ``PYTHONPATH=<tree> python <tree>/bench/...
+--python-m``: the nodes then start as ``python -m ckcm_ros.nodes.<node>`` instead of the console scripts (which
+import the editable install). ``BENCH_RT_PYTHON_M=1`` does the same.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import struct
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Iterable, Optional, Sequence
+
+import numpy as np
+
+DOMAIN = int(os.environ.get("BENCH_RT_DOMAIN", "91"))
+
+#: The loop topics of one arm (relative to its namespace).
+LOOP_TOPICS = ("actuator/state", "actuator/command", "setpoint", "platform/pose")
+#: Topics published exactly once per simulation step (gaps in their stamps are losses).
+EVERY_STEP = ("actuator/state", "platform/pose", "clock")
+#: Module of each console script, for --python-m.
+NODE_MODULES = {"actuator_sim_node": "ckcm_ros.nodes.actuator_sim",
+                "inverse_dynamics_node": "ckcm_ros.nodes.inverse_dynamics",
+                "kinematics_node": "ckcm_ros.nodes.kinematics",
+                "recorder": "ckcm_ros.bag.recorder",
+                "ckcm_arm": os.environ.get("BENCH_RT_ARM_MODULE", "ckcm_ros.nodes.arm")}
+
+TARGETS = {"steps_per_s": 990.0, "own_command_fraction": 0.995, "latency_p99_ms": 1.0, "tracking_rms_um": 10.0,
+           "lost": 0}
+
+
+# ============================================================================================== analysis (pure)
+def _pct(x) -> dict:
+    x = np.asarray(x, dtype=float)
+    if x.size == 0:
+        return {"n": 0}
+    return {"n": int(x.size), "min": float(x.min()), "p50": float(np.percentile(x, 50)),
+            "p99": float(np.percentile(x, 99)), "max": float(x.max()), "mean": float(x.mean())}
+
+
+def _stamp_ns(msg) -> int:
+    st = msg.header.stamp if hasattr(msg, "header") else msg.clock
+    return int(st.sec) * 1_000_000_000 + int(st.nanosec)
+
+
+class _Series:
+    """One topic: header stamps, publish times and (for poses) positions and quaternions, in file order."""
+
+    def __init__(self) -> None:
+        self.stamp: list[int] = []
+        self.pub: list[int] = []
+        self.log: list[int] = []
+        self.xyz: list[tuple] = []
+        self.quat: list[tuple] = []
+
+    def arrays(self) -> dict:
+        return {"stamp": np.asarray(self.stamp, dtype=np.int64), "pub": np.asarray(self.pub, dtype=np.int64),
+                "log": np.asarray(self.log, dtype=np.int64),
+                "xyz": np.asarray(self.xyz, dtype=float).reshape(-1, 3),
+                "quat": np.asarray(self.quat, dtype=float).reshape(-1, 4)}
+
+
+def _first_by_stamp(s: dict) -> dict:
+    """Per distinct stamp, the first publication (smallest publish_time) and its payload."""
+    if s["stamp"].size == 0:
+        return {"stamp": s["stamp"], "pub": s["pub"], "xyz": s["xyz"], "quat": s["quat"], "repeats": 0}
+    order = np.lexsort((s["pub"], s["stamp"]))
+    st = s["stamp"][order]
+    keep = np.ones(st.size, dtype=bool)
+    keep[1:] = st[1:] != st[:-1]
+    idx = order[keep]
+    out = {"stamp": s["stamp"][idx], "pub": s["pub"][idx], "repeats": int(st.size - idx.size)}
+    out["xyz"] = s["xyz"][idx] if len(s["xyz"]) == len(s["stamp"]) else np.zeros((0, 3))
+    out["quat"] = s["quat"][idx] if len(s["quat"]) == len(s["stamp"]) else np.zeros((0, 4))
+    return out
+
+
+def read_bag(bag_dir: Path, decode_topics: Optional[Iterable[str]] = None) -> tuple[dict, dict, dict]:
+    """Read every .mcap file of ``bag_dir`` with the ``mcap`` reader, decoding with ``mcap_ros2``.
+
+    Returns (series per decoded topic as arrays, message count per topic, publish times per topic). Decoded:
+    ``decode_topics`` if given, else every topic ending in one of LOOP_TOPICS or ``/clock``.
+    """
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    bag_dir = Path(bag_dir)
+    files = _bag_files(bag_dir)
+    wanted = set(decode_topics) if decode_topics is not None else None
+
+    def decode_it(topic: str) -> bool:
+        if wanted is not None:
+            return topic in wanted
+        return topic.endswith("/clock") or topic == "/clock" or any(topic.endswith("/" + t) for t in LOOP_TOPICS)
+
+    factory = DecoderFactory()
+    series: dict[str, _Series] = {}
+    counts: dict[str, int] = {}
+    pubs: dict[str, list[int]] = {}
+    for f in files:
+        with open(f, "rb") as fh:
+            reader = make_reader(fh)
+            decoders: dict[int, object] = {}
+            for schema, channel, message in reader.iter_messages(log_time_order=False):
+                topic = channel.topic
+                counts[topic] = counts.get(topic, 0) + 1
+                pubs.setdefault(topic, []).append(message.publish_time)
+                if not decode_it(topic):
+                    continue
+                dec = decoders.get(channel.id)
+                if dec is None:
+                    dec = decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
+                msg = dec(message.data)
+                s = series.setdefault(topic, _Series())
+                s.stamp.append(_stamp_ns(msg))
+                s.pub.append(message.publish_time)
+                s.log.append(message.log_time)
+                if topic.endswith("/setpoint"):
+                    tr = msg.points[0].transforms[0]
+                    s.xyz.append((tr.translation.x, tr.translation.y, tr.translation.z))
+                    s.quat.append((tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w))
+                elif topic.endswith("/platform/pose"):
+                    p, q = msg.pose.position, msg.pose.orientation
+                    s.xyz.append((p.x, p.y, p.z))
+                    s.quat.append((q.x, q.y, q.z, q.w))
+    return ({k: v.arrays() for k, v in series.items()}, counts,
+            {k: np.asarray(v, dtype=np.int64) for k, v in pubs.items()})
+
+
+def _bag_files(bag_dir: Path) -> list[Path]:
+    md = _metadata(bag_dir)
+    names = (md or {}).get("relative_file_paths") or []
+    files = [bag_dir / n for n in names if (bag_dir / n).is_file()]
+    return files or sorted(bag_dir.glob("*.mcap"))
+
+
+def _metadata(bag_dir: Path) -> Optional[dict]:
+    import yaml
+
+    path = Path(bag_dir) / "metadata.yaml"
+    if not path.is_file():
+        return None
+    return (yaml.safe_load(path.read_text()) or {}).get("rosbag2_bagfile_information")
+
+
+def _gaps(stamps: np.ndarray, dt: int) -> int:
+    """Missing multiples of dt between consecutive distinct stamps."""
+    if stamps.size < 2 or dt <= 0:
+        return 0
+    d = np.diff(np.unique(stamps))
+    return int(np.sum(np.maximum(np.rint(d / dt).astype(np.int64) - 1, 0)))
+
+
+def _quat_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    an = a / np.linalg.norm(a, axis=1, keepdims=True)
+    bn = b / np.linalg.norm(b, axis=1, keepdims=True)
+    return 2.0 * np.arccos(np.clip(np.abs(np.einsum("ni,ni->n", an, bn)), 0.0, 1.0))
+
+
+def _window_figures(ns: str, ser: dict, t0: int, t1: int, dt: int) -> dict:
+    """The loop figures of arm ``ns`` for the steps first published in [t0, t1] (wall ns)."""
+    empty = {"stamp": np.zeros(0, np.int64), "pub": np.zeros(0, np.int64), "xyz": np.zeros((0, 3)),
+             "quat": np.zeros((0, 4)), "log": np.zeros(0, np.int64)}
+    state = _first_by_stamp(ser.get(f"{ns}/actuator/state", empty))
+    cmd = _first_by_stamp(ser.get(f"{ns}/actuator/command", empty))
+    sp = _first_by_stamp(ser.get(f"{ns}/setpoint", empty))
+    pose = _first_by_stamp(ser.get(f"{ns}/platform/pose", empty))
+    sel = (state["pub"] >= t0) & (state["pub"] <= t1)
+    st, st_pub = state["stamp"][sel], state["pub"][sel]
+    seconds = max(1e-9, (t1 - t0) * 1e-9)
+    out: dict = {"wall_s": seconds, "steps": int(st.size), "steps_per_s": st.size / seconds}
+    # slowest full wall second of the window
+    nfull = int(seconds)
+    if nfull >= 1:
+        bins = np.bincount(((st_pub - t0) // 1_000_000_000).astype(np.int64), minlength=nfull)[:nfull]
+        out["steps_per_s_min_1s"] = int(bins.min())
+        out["steps_per_s_max_1s"] = int(bins.max())
+    out["sim_s"] = float((st.max() - st.min()) * 1e-9) if st.size else 0.0
+    out["realtime_factor"] = out["sim_s"] / seconds
+    out["skipped_steps"] = _gaps(st, dt)          # stamps not published at all (0 when the sim steps by dt)
+    out["state_repeats"] = state["repeats"]
+    # own command
+    has = np.isin(st, cmd["stamp"])
+    out["steps_with_own_command"] = int(has.sum())
+    out["own_command_fraction"] = float(has.mean()) if st.size else 0.0
+    csel = (cmd["pub"] >= t0) & (cmd["pub"] <= t1)
+    out["commands"] = int(csel.sum())
+    out["commands_without_state"] = int(np.count_nonzero(~np.isin(cmd["stamp"][csel], state["stamp"])))
+    out["command_repeats"] = cmd["repeats"]
+    # latency state(t_k) -> command(t_k), publish_time to publish_time
+    ci = np.searchsorted(cmd["stamp"], st[has])
+    lat = (cmd["pub"][ci] - st_pub[has]) * 1e-6
+    out["latency_ms"] = _pct(lat)
+    out["negative_latencies"] = int(np.count_nonzero(lat < 0))
+    # command lag in steps: how old the newest command was when each state was published is not in the bag;
+    # what is: the share of steps whose command was published after the next state (a step run on a stale one)
+    if st.size > 1 and has.any():
+        nxt = np.searchsorted(state["stamp"], st[has]) + 1
+        ok = nxt < state["stamp"].size
+        late = cmd["pub"][ci][ok] > state["pub"][nxt[ok]]
+        out["commands_after_next_state"] = int(late.sum())
+    # tracking at equal stamps
+    common, ia, ib = np.intersect1d(sp["stamp"], pose["stamp"], return_indices=True)
+    insel = np.isin(common, st)
+    ia, ib = ia[insel], ib[insel]
+    out["tracking_pairs"] = int(ia.size)
+    if ia.size and sp["xyz"].shape[0] and pose["xyz"].shape[0]:
+        pos = np.linalg.norm(sp["xyz"][ia] - pose["xyz"][ib], axis=1)
+        ang = _quat_angle(sp["quat"][ia], pose["quat"][ib])
+        out["tracking_rms_um"] = float(np.sqrt(np.mean(pos ** 2)) * 1e6)
+        out["tracking_peak_um"] = float(pos.max() * 1e6)
+        out["orientation_rms_urad"] = float(np.sqrt(np.mean(ang ** 2)) * 1e6)
+        out["orientation_peak_urad"] = float(ang.max() * 1e6)
+    return out
+
+
+def analyze(bag_dir, windows: Optional[Sequence[dict]] = None) -> dict:
+    """The figures of a recorded bag, per arm namespace and task window.
+
+    ``windows``: [{"arm": "/left", "task": "ellipse", "t0_ns": wall, "t1_ns": wall}, ...] (publish-time
+    intervals); default: one window "all" per arm over the whole recording. Returns::
+
+        {"bag": ..., "arms": {"/left": {"dt_ns": .., "windows": {"ellipse": {figures}, ...},
+                                        "losses": {topic: {...}}}, ...},
+         "topics": {topic: {"count": n, "metadata_count": m}}, "recorder_drops": "0", "lost_total": n}
+    """
+    bag_dir = Path(bag_dir)
+    ser, counts, pubs = read_bag(bag_dir)
+    md = _metadata(bag_dir) or {}
+    md_counts = {t["topic_metadata"]["name"]: int(t["message_count"]) for t in md.get("topics_with_message_count", [])}
+    arms = sorted({t[: -len("/actuator/state")] for t in ser if t.endswith("/actuator/state")})
+    res: dict = {"bag": str(bag_dir), "arms": {}, "topics": {}}
+    lost_total = 0
+    for ns in arms:
+        state = ser[f"{ns}/actuator/state"]
+        u = np.unique(state["stamp"])
+        dt = int(np.median(np.diff(u))) if u.size > 1 else 0
+        arm: dict = {"dt_ns": dt, "windows": {}, "losses": {}}
+        wins = [w for w in (windows or []) if w["arm"] in (ns, ns.lstrip("/"))]
+        if not wins:
+            wins = [{"arm": ns, "task": "all", "t0_ns": int(state["pub"].min()), "t1_ns": int(state["pub"].max())}]
+        for w in wins:
+            arm["windows"][w["task"]] = _window_figures(ns, ser, int(w["t0_ns"]), int(w["t1_ns"]), dt)
+        for rel in EVERY_STEP:
+            topic = f"{ns}/{rel}"
+            if topic not in ser:
+                continue
+            s = ser[topic]["stamp"]
+            su = np.unique(s)
+            lost = _gaps(su, dt)
+            lost_total += lost
+            arm["losses"][rel] = {"recorded": int(s.size), "distinct_stamps": int(su.size),
+                                  "first_stamp_ns": int(su[0]) if su.size else None,
+                                  "last_stamp_ns": int(su[-1]) if su.size else None, "missing_stamps": lost}
+        # command and force_terms are published together (one pair per computed command); compare counts
+        # over the windows, where both subscriptions certainly exist
+        ft = pubs.get(f"{ns}/actuator/force_terms")
+        if ft is not None and f"{ns}/actuator/command" in pubs:
+            cp = pubs[f"{ns}/actuator/command"]
+            arm["command_vs_force_terms"] = {
+                w["task"]: [int(np.count_nonzero((cp >= w["t0_ns"]) & (cp <= w["t1_ns"]))),
+                            int(np.count_nonzero((ft >= w["t0_ns"]) & (ft <= w["t1_ns"])))] for w in wins}
+        res["arms"][ns] = arm
+    for topic, n in sorted(counts.items()):
+        res["topics"][topic] = {"count": n, "metadata_count": md_counts.get(topic)}
+        if topic in md_counts and md_counts[topic] != n:
+            lost_total += abs(md_counts[topic] - n)
+    zero_pub = [t for t, p in pubs.items() if p.size and int(p.min()) <= 0]
+    res["topics_without_publish_time"] = zero_pub
+    res["recorder_drops"] = (md.get("custom_data") or {}).get("ckcm_ros.recorder.drops")
+    try:
+        lost_total += int(res["recorder_drops"] or 0)
+    except ValueError:
+        pass
+    res["lost_total"] = lost_total
+    return res
+
+
+# ============================================================================================== processes
+def cpu_seconds(pid: int) -> float:
+    """utime + stime of a process so far [s] (Linux /proc/<pid>/stat)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _exe(name: str, python_m: bool) -> list[str]:
+    from ckcm_ros.tools.procs import bin_dir
+
+    if python_m:
+        return [sys.executable, "-m", NODE_MODULES[name]]
+    return [str(bin_dir() / name)]
+
+
+def arm_available(arm_cmd: str, python_m: bool) -> Optional[str]:
+    """None if the arm's executable(s) exist, else why not."""
+    import importlib.util
+
+    from ckcm_ros.tools.procs import NODES, bin_dir
+
+    names = ["ckcm_arm"] if arm_cmd == "composed" else list(NODES)
+    for n in names:
+        if python_m:
+            try:
+                found = importlib.util.find_spec(NODE_MODULES[n]) is not None
+            except ModuleNotFoundError:
+                found = False
+            if not found:
+                return f"module {NODE_MODULES[n]} (for {n}) is not importable"
+        elif not (bin_dir() / n).is_file():
+            return f"executable {bin_dir() / n} does not exist"
+    return None
+
+
+def start_arm(group, arm: str, params: dict, arm_cmd: str = "separate", python_m: bool = False) -> list:
+    """Start one arm: the one place that knows how (``separate``: three node processes as ``ros2 run`` would;
+    ``composed``: one ``ckcm_arm`` process with the same ``--ros-args``: every node's params file and the union of
+    the ``-p`` overrides, which only the node declaring a parameter uses)."""
+    from ckcm_ros.tools.procs import NODES, node_spec
+
+    if arm_cmd == "separate":
+        return [group.start(f"{arm}_{n}", _exe(n, python_m) + node_spec(arm, n, params.get(n)).ros_args())
+                for n in NODES]
+    specs = [node_spec(arm, n, params.get(n)) for n in NODES]
+    files: list = []
+    merged: dict = {}
+    for s in specs:
+        files += [f for f in s.params_files if f not in files]
+        merged.update(s.parameters)
+    from ckcm_ros.tools.procs import NodeSpec
+
+    composed = NodeSpec("ckcm_arm", specs[0].namespace, specs[0].remappings, tuple(files), merged)
+    return [group.start(f"{arm}_ckcm_arm", _exe("ckcm_arm", python_m) + composed.ros_args())]
+
+
+def recorder_command(bag: Path, arms: Sequence[str], record: str, python_m: bool) -> list[str]:
+    cmd = _exe("recorder", python_m) + ["-o", str(bag)]
+    if record == "all":
+        return cmd + ["-a"]
+    return cmd + [f"/{a}/{t}" for a in arms for t in LOOP_TOPICS]
+
+
+def _uptime() -> str:
+    try:
+        return subprocess.run(["uptime"], capture_output=True, text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "load average: %.2f, %.2f, %.2f" % os.getloadavg()
+
+
+def _raw_stamp(raw: bytes) -> int:
+    sec, nsec = struct.unpack_from("<iI", raw, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+class Bench:
+    """The run: recorder + arms, the driver probe, task windows with CPU snapshots."""
+
+    def __init__(self, args, bag: Path, logs: Path) -> None:
+        from ckcm_ros.tools.procs import ProcessGroup, ros_env
+
+        self.args = args
+        self.arms = list(args.arms)
+        self.bag = bag
+        self.group = ProcessGroup(ros_env(DOMAIN), logs)
+        self.windows: list[dict] = []
+        self.cpu: list[dict] = []
+        self.events: list[str] = []
+        self.recorder = None
+        self.arm_children: dict[str, list] = {}
+        self.probe = None
+
+    # -- start / stop ---------------------------------------------------------------------------
+    def start(self) -> None:
+        from ckcm_ros.tools.client import Probe, StatusLog
+
+        self.recorder = self.group.start("recorder", recorder_command(self.bag, self.arms, self.args.record,
+                                                                      self.args.python_m))
+        self._wait_log(self.recorder, "recorder: recording to", 60.0)
+        for a in self.arms:
+            self.arm_children[a] = start_arm(self.group, a, {"actuator_sim_node": {"lockstep": False}},
+                                             self.args.arm_cmd, self.args.python_m)
+        self.probe = Probe(DOMAIN, "bench_realtime")
+        self.node = self.probe.node
+        self.status = StatusLog(self.node, [f"/{a}/kinematics_node" for a in self.arms])
+        for a in self.arms:
+            if not self.probe.spin_until(lambda: self.status.find(f"/{a}/kinematics_node", "initialised"), 120.0):
+                raise RuntimeError(f"/{a} did not come up: " + self._tails())
+        topics = [f"/{a}/{t}" for a in self.arms for t in LOOP_TOPICS]
+
+        def recorded() -> bool:
+            return all(any(i.node_name == "recorder" for i in self.node.get_subscriptions_info_by_topic(t))
+                       for t in topics)
+
+        if not self.probe.spin_until(recorded, 60.0):
+            raise RuntimeError("the recorder did not subscribe to " + ", ".join(topics) + ": " + self._tails())
+        self.probe.spin_for(0.5)
+
+    def _wait_log(self, child, word: str, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if word in child.log_tail(50):
+                return
+            if not child.alive:
+                break
+            time.sleep(0.1)
+        raise RuntimeError(f"{child.name}: no {word!r}: {child.log_tail(20)}")
+
+    def _tails(self) -> str:
+        return " | ".join(f"{c.name}: {c.log_tail(5)}" for c in self.group.children)
+
+    def stop(self) -> dict:
+        if self.probe is not None:
+            self.probe.close()
+            self.probe = None
+        codes = self.group.stop([c for cs in self.arm_children.values() for c in reversed(cs)], timeout=10.0)
+        if self.recorder is not None:
+            codes.update(self.group.stop([self.recorder], timeout=60.0))
+        return codes
+
+    # -- windows --------------------------------------------------------------------------------
+    def snapshot(self) -> dict:
+        out = {"bench": cpu_seconds(os.getpid())}
+        for c in self.group.children:
+            try:
+                out[c.name] = cpu_seconds(c.proc.pid)
+            except OSError:
+                pass
+        return out
+
+    def window(self, task: str, t0: int, t1: int, cpu0: dict, cpu1: dict) -> None:
+        for a in self.arms:
+            self.windows.append({"arm": f"/{a}", "task": task, "t0_ns": t0, "t1_ns": t1})
+        self.cpu.append({"task": task, "t0_ns": t0, "t1_ns": t1, "cpu0": cpu0, "cpu1": cpu1})
+
+    # -- tasks ----------------------------------------------------------------------------------
+    def ellipse(self) -> None:
+        from ckcm_ros.tools.client import set_parameters, trigger
+
+        for a in self.arms:
+            ok = set_parameters(self.node, f"/{a}/kinematics_node", {"mode": "autonomous"})[0]
+            assert ok[0], ok
+        self.probe.spin_for(1.0)                  # braking to rest from whatever came before
+        since = time.time()
+        cpu0, t0 = self.snapshot(), time.time_ns()
+        for a in self.arms:
+            ok, message = trigger(self.node, f"/{a}/kinematics_node/run_ellipse")
+            assert ok, message
+        done = lambda: all(self.status.find(f"/{a}/kinematics_node", "reached", since, goal="ellipse")
+                           for a in self.arms)
+        if not self.probe.spin_until(done, 600.0):
+            raise RuntimeError("ellipse not reached within 600 s: " + self._tails())
+        t1, cpu1 = time.time_ns(), self.snapshot()
+        self.window("ellipse", t0, t1, cpu0, cpu1)
+        self.events.append(f"ellipse: {(t1 - t0) * 1e-9:.1f} s wall")
+
+    def teleop(self, seconds: float, rate: float = 1000.0) -> None:
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.serialization import serialize_message
+
+        from ckcm_ros.model import CkcmModel, CkcmParams
+        from ckcm_ros.ros import qos
+        from ckcm_ros.ros.convert import pose_stamped_to_msg
+        from ckcm_ros.tools.client import set_parameters
+        from ckcm_ros.tools.master_sim import master_path
+        from ckcm_ros.tools.procs import config_dir
+
+        home = CkcmModel(CkcmParams.from_yaml(config_dir() / "ckcm_params.yaml")).home_pose()
+        sim_now = {a: 0 for a in self.arms}
+        subs, pubs = [], {}
+        for a in self.arms:
+            def on_pose(raw, _a=a):
+                sim_now[_a] = _raw_stamp(raw)
+            subs.append(self.node.create_subscription(PoseStamped, f"/{a}/platform/pose", on_pose, 10, raw=True))
+            pubs[a] = self.node.create_publisher(PoseStamped, f"/{a}/master/pose", qos.INPUT)
+        assert self.probe.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values())
+                                     and all(sim_now.values()), 30.0), "no platform/pose or no master/pose reader"
+        n_msgs = int((seconds + 10.0) * rate)
+        path = master_path(np.arange(1, n_msgs + 1) / rate, home)
+        streams = {a: [bytearray(serialize_message(pose_stamped_to_msg(0, f"{a}/ckcm_base", phi))) for phi in path]
+                   for a in self.arms}
+        stop = threading.Event()
+        last = {a: 0 for a in self.arms}
+        sent = {"n": 0, "late": 0}
+
+        def publisher() -> None:
+            start = time.monotonic()
+            for k in range(n_msgs):
+                if stop.is_set():
+                    break
+                delay = start + (k + 1) / rate - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                elif delay < -0.005:
+                    sent["late"] += 1
+                for a in self.arms:
+                    t = max(sim_now[a], last[a] + 1)      # unique stamps
+                    last[a] = t
+                    buf = streams[a][k]
+                    struct.pack_into("<iI", buf, 4, t // 1_000_000_000, t % 1_000_000_000)
+                    pubs[a].publish(bytes(buf))
+                sent["n"] += 1
+
+        thread = threading.Thread(target=publisher, daemon=True)
+        thread.start()
+        self.probe.spin_for(0.3)
+        for a in self.arms:
+            ok = set_parameters(self.node, f"/{a}/kinematics_node", {"mode": "teleop"})[0]
+            assert ok[0], ok
+        self.probe.spin_for(1.5)                  # warm-up: the master path fades in from rest
+        n0 = sent["n"]
+        cpu0, t0 = self.snapshot(), time.time_ns()
+        self.probe.spin_for(seconds)
+        t1, cpu1 = time.time_ns(), self.snapshot()
+        n1 = sent["n"]
+        stop.set()
+        thread.join(2.0)
+        for a in self.arms:
+            set_parameters(self.node, f"/{a}/kinematics_node", {"mode": "hold"})
+        for s in subs:
+            self.node.destroy_subscription(s)
+        self.window("teleop", t0, t1, cpu0, cpu1)
+        self.master_stream = {"rate_hz": rate, "sent_per_arm_in_window": n1 - n0,
+                              "achieved_hz": (n1 - n0) / ((t1 - t0) * 1e-9), "late_ticks_over_5ms": sent["late"]}
+        self.events.append(f"teleop: {(t1 - t0) * 1e-9:.1f} s wall, master {self.master_stream['achieved_hz']:.0f} Hz")
+
+
+def cpu_per_step(cpu: list[dict], res: dict, arms: Sequence[str]) -> dict:
+    """CPU us per simulation step per process and task: the arm's processes by that arm's steps, the
+    recorder and this process by all arms' steps."""
+    out: dict = {}
+    for c in cpu:
+        task = c["task"]
+        steps = {f"/{a}": res["arms"].get(f"/{a}", {}).get("windows", {}).get(task, {}).get("steps", 0) for a in arms}
+        total = sum(steps.values())
+        wall = (c["t1_ns"] - c["t0_ns"]) * 1e-9
+        row = {}
+        for name in c["cpu1"]:
+            if name not in c["cpu0"]:
+                continue
+            used = c["cpu1"][name] - c["cpu0"][name]
+            arm = next((a for a in arms if name.startswith(f"{a}_")), None)
+            n = steps.get(f"/{arm}", 0) if arm else total
+            row[name] = {"cpu_s": used, "cpu_share": used / wall if wall else 0.0,
+                         "us_per_step": used * 1e6 / n if n else None}
+        out[task] = row
+    return out
+
+
+# ============================================================================================== report
+def _verdict(ok: Optional[bool]) -> str:
+    return "-" if ok is None else ("met" if ok else "**missed**")
+
+
+def _f(x, fmt="{:.3g}") -> str:
+    return "n/a" if x is None else fmt.format(x)
+
+
+def markdown(res: dict, cpu: dict, meta: dict) -> str:
+    lines = [f"Command: `{meta['command']}`", "",
+             f"Configuration: arms {', '.join('/' + a for a in meta['arms'])}; {meta['arm_cmd']} processes; "
+             f"recording {meta['record']}; domain {DOMAIN}; {os.cpu_count()} cores; git {meta.get('git', '?')}",
+             f"Load at start: `{meta['uptime_start']}`", f"Load at end: `{meta['uptime_end']}`", "",
+             "| arm | task | figure | target | measured | verdict |", "|---|---|---|---|---|---|"]
+    for ns, arm in res["arms"].items():
+        for task, w in arm["windows"].items():
+            lat = w["latency_ms"]
+            rows = [
+                ("steps per wall second", f">= {TARGETS['steps_per_s']:.0f}",
+                 f"{w['steps_per_s']:.0f} (slowest second {w.get('steps_per_s_min_1s', 'n/a')}; {w['steps']} steps "
+                 f"in {w['wall_s']:.1f} s, sim/wall {w['realtime_factor']:.3f})",
+                 w["steps_per_s"] >= TARGETS["steps_per_s"]),
+                ("steps with a command of their own stamp", f">= {TARGETS['own_command_fraction']:.1%}",
+                 f"{w['own_command_fraction']:.2%} ({w['steps_with_own_command']} of {w['steps']})",
+                 w["own_command_fraction"] >= TARGETS["own_command_fraction"]),
+                ("state -> command latency p50 / p99 / max [ms]", f"p99 <= {TARGETS['latency_p99_ms']:g}",
+                 f"{_f(lat.get('p50'))} / {_f(lat.get('p99'))} / {_f(lat.get('max'))} (n {lat['n']}"
+                 + (f", {w['negative_latencies']} negative" if w["negative_latencies"] else "") + ")",
+                 None if lat["n"] == 0 else lat["p99"] <= TARGETS["latency_p99_ms"]),
+                ("tracking RMS / peak [um] (setpoint vs pose at equal stamps)",
+                 f"RMS <= {TARGETS['tracking_rms_um']:g}",
+                 f"{_f(w.get('tracking_rms_um'))} / {_f(w.get('tracking_peak_um'))} ({w['tracking_pairs']} pairs)",
+                 None if "tracking_rms_um" not in w else w["tracking_rms_um"] <= TARGETS["tracking_rms_um"]),
+            ]
+            row_cpu = cpu.get(task, {})
+            parts = [f"{k.replace(ns.lstrip('/') + '_', '')} {_f(v['us_per_step'], '{:.0f}')}"
+                     for k, v in row_cpu.items() if k.startswith(ns.lstrip("/") + "_")]
+            shared = [f"{k} {_f(v['us_per_step'], '{:.0f}')}" for k, v in row_cpu.items()
+                      if not any(k.startswith(a + "_") for a in meta["arms"])]
+            if parts:
+                rows.append(("CPU per step [us] (arm processes; recorder and bench per step of all arms)", "",
+                             ", ".join(parts + shared), None))
+            for name, target, measured, ok in rows:
+                lines.append(f"| {ns} | {task} | {name} | {target} | {measured} | {_verdict(ok)} |")
+        losses = arm["losses"]
+        desc = ", ".join(f"{t} {v['missing_stamps']} of {v['distinct_stamps'] + v['missing_stamps']}"
+                         for t, v in losses.items())
+        nlost = sum(v["missing_stamps"] for v in losses.values())
+        lines.append(f"| {ns} | whole bag | every-step topics: stamps missing in the bag | 0 | {desc} | "
+                     f"{_verdict(nlost == 0)} |")
+    mism = {t: v for t, v in res["topics"].items() if v["metadata_count"] is not None and v["count"] != v["metadata_count"]}
+    lines.append(f"| all | whole bag | recorder drop report / MCAP count vs metadata.yaml | 0 / equal | "
+                 f"{res['recorder_drops']} / {'equal' if not mism else mism} | "
+                 f"{_verdict(str(res['recorder_drops']) == '0' and not mism)} |")
+    lines.append(f"| all | whole bag | messages lost in total | 0 | {res['lost_total']} | {_verdict(res['lost_total'] == 0)} |")
+    lines.append("")
+    lines.append(f"Recorded: {sum(v['count'] for v in res['topics'].values())} messages on {len(res['topics'])} topics"
+                 + ("; topics without publish_time: " + ", ".join(res["topics_without_publish_time"])
+                    if res["topics_without_publish_time"] else ""))
+    if meta.get("master_stream"):
+        m = meta["master_stream"]
+        lines.append(f"Master stream (per arm): {m['achieved_hz']:.0f} Hz achieved in the window, "
+                     f"{m['late_ticks_over_5ms']} ticks more than 5 ms late")
+    for task, row in cpu.items():
+        lines.append(f"CPU share in {task}: " + ", ".join(f"{k} {v['cpu_share']:.0%}" for k, v in row.items()))
+    return "\n".join(lines) + "\n"
+
+
+# ============================================================================================== main
+def _git_rev() -> str:
+    try:
+        here = Path(__file__).resolve().parent
+        rev = subprocess.run(["git", "-C", str(here), "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, timeout=5).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--", "../ckcm_ros"],
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+        return rev + (" + uncommitted ckcm_ros edits" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "?"
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--arms", nargs="+", default=["left"], help="arm namespaces (default: left)")
+    ap.add_argument("--record", choices=("four", "all"), default="four",
+                    help="four: the loop topics of each arm; all: every topic (recorder -a)")
+    ap.add_argument("--task", choices=("ellipse", "teleop", "both"), default="both")
+    ap.add_argument("--seconds", type=float, help="teleop window length (default 60, --quick 5)")
+    ap.add_argument("--quick", action="store_true", help="short teleop window (development)")
+    ap.add_argument("--json", type=Path, help="write every figure to this JSON file")
+    ap.add_argument("--markdown", type=Path, help="write the table to this file")
+    ap.add_argument("--keep-bag", type=Path, metavar="DIR", help="record to DIR (must not exist) and keep it")
+    ap.add_argument("--logs", type=Path, default=Path("out/bench_realtime_logs"), help="process logs")
+    ap.add_argument("--arm-cmd", choices=("separate", "composed"), default="separate",
+                    help="separate: three node processes per arm; composed: one ckcm_arm process per arm")
+    ap.add_argument("--python-m", action="store_true", default=os.environ.get("BENCH_RT_PYTHON_M") == "1",
+                    help="start the processes as `python -m <module>` (for a PYTHONPATH checkout)")
+    ap.add_argument("--analyze", type=Path, metavar="BAG", help="only analyse this bag")
+    ap.add_argument("--windows", type=Path, help="with --analyze: the windows JSON a run wrote")
+    args = ap.parse_args(argv)
+
+    if args.analyze:
+        wins = json.loads(args.windows.read_text())["windows"] if args.windows else None
+        res = analyze(args.analyze, wins)
+        print(json.dumps(res, indent=1, default=str) if args.json is None else "")
+        if args.json:
+            args.json.write_text(json.dumps(res, indent=1, default=str))
+        meta = {"command": "bench_realtime.py " + " ".join(argv), "arms": [a.lstrip("/") for a in res["arms"]],
+                "arm_cmd": "?", "record": "?", "uptime_start": "-", "uptime_end": "-"}
+        print(markdown(res, {}, meta))
+        return 0
+
+    why = arm_available(args.arm_cmd, args.python_m)
+    if why:
+        print(f"bench_realtime: --arm-cmd {args.arm_cmd}: {why}", file=sys.stderr)
+        return 2
+    seconds = args.seconds or (5.0 if args.quick else 60.0)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ["ROS_DOMAIN_ID"] = str(DOMAIN)
+    tmp = None
+    if args.keep_bag:
+        if args.keep_bag.exists():
+            print(f"bench_realtime: {args.keep_bag} exists", file=sys.stderr)
+            return 2
+        bag = args.keep_bag
+        bag.parent.mkdir(parents=True, exist_ok=True)
+    else:
+        tmp = Path(tempfile.mkdtemp(prefix="bench_rt_"))
+        bag = tmp / "bag"
+    meta = {"command": "python bench/bench_realtime.py " + " ".join(argv), "arms": args.arms,
+            "arm_cmd": args.arm_cmd, "record": args.record, "task": args.task, "teleop_seconds": seconds,
+            "domain": DOMAIN, "python_m": args.python_m, "git": _git_rev(),
+            "uptime_start": _uptime(), "loadavg_start": os.getloadavg()}
+    print(f"bench_realtime: {meta['uptime_start']}; recording to {bag}", flush=True)
+    bench = Bench(args, bag, args.logs)
+    try:
+        bench.start()
+        if args.task in ("ellipse", "both"):
+            bench.ellipse()
+            print("bench_realtime: " + bench.events[-1], flush=True)
+        if args.task in ("teleop", "both"):
+            bench.teleop(seconds)
+            print("bench_realtime: " + bench.events[-1], flush=True)
+        dead = [c.name for c in bench.group.dead()]
+    finally:
+        codes = bench.stop()
+    meta.update({"uptime_end": _uptime(), "loadavg_end": os.getloadavg(), "exit_codes": codes, "died_early": dead,
+                 "master_stream": getattr(bench, "master_stream", None),
+                 "recorder_log_tail": bench.recorder.log_tail(8) if bench.recorder else ""})
+    (bag.parent / f"{bag.name}.windows.json").write_text(json.dumps({"windows": bench.windows}, indent=1))
+    t = time.monotonic()
+    res = analyze(bag, bench.windows)
+    meta["analysis_s"] = time.monotonic() - t
+    cpu = cpu_per_step(bench.cpu, res, args.arms)
+    text = markdown(res, cpu, meta)
+    print("\n" + text + f"\nexit codes {codes}" + (f"; died early: {dead}" if dead else ""), flush=True)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"meta": meta, "analysis": res, "cpu_per_step": cpu,
+                                         "windows": bench.windows, "targets": TARGETS}, indent=1, default=str))
+    if args.markdown:
+        args.markdown.parent.mkdir(parents=True, exist_ok=True)
+        args.markdown.write_text(text)
+    if tmp is not None:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
