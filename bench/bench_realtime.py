@@ -36,9 +36,11 @@ after a 1.5 s warm-up):
   divided by that arm's steps in the window (the recorder and this process: by all arms' steps).
 
 The reader is the ``mcap`` package with ``mcap_ros2`` decoding; ckcm_ros.bag is not used to read.
-Run against another checkout (e.g. a ``git worktree`` of HEAD) with ``PYTHONPATH=<tree> python <tree>/bench/...
---python-m``: the nodes then start as ``python -m ckcm_ros.nodes.<node>`` instead of the console scripts (which
-import the editable install). ``BENCH_RT_PYTHON_M=1`` does the same.
+Run against another checkout (e.g. a ``git worktree`` of HEAD) with ``cd <tree> && PYTHONPATH=<tree>
+<venv>/bin/python bench/bench_realtime.py --python-m``: the nodes then start as ``python -m ckcm_ros.nodes.<node>``
+instead of the console scripts (which import the editable install). Run it from the tree's directory: an
+interpreter puts the current directory first on sys.path, so started from another checkout it imports that
+checkout's ckcm_ros. ``BENCH_RT_PYTHON_M=1`` is the same as ``--python-m``; the report says where ckcm_ros came from.
 """
 from __future__ import annotations
 
@@ -222,7 +224,10 @@ def _window_figures(ns: str, ser: dict, t0: int, t1: int, dt: int) -> dict:
         out["steps_per_s_max_1s"] = int(bins.max())
     out["sim_s"] = float((st.max() - st.min()) * 1e-9) if st.size else 0.0
     out["realtime_factor"] = out["sim_s"] / seconds
-    out["skipped_steps"] = _gaps(st, dt)          # stamps not published at all (0 when the sim steps by dt)
+    # state stamps missing between recorded ones: published and not recorded (the simulation steps by dt), so
+    # with losses the recorded figures of the window come from an incomplete bag
+    out["skipped_steps"] = _gaps(st, dt)
+    out["steps_per_s_incl_missing"] = (st.size + out["skipped_steps"]) / seconds
     out["state_repeats"] = state["repeats"]
     # own command
     has = np.isin(st, cmd["stamp"])
@@ -275,7 +280,7 @@ def analyze(bag_dir, windows: Optional[Sequence[dict]] = None) -> dict:
     md_counts = {t["topic_metadata"]["name"]: int(t["message_count"]) for t in md.get("topics_with_message_count", [])}
     arms = sorted({t[: -len("/actuator/state")] for t in ser if t.endswith("/actuator/state")})
     res: dict = {"bag": str(bag_dir), "arms": {}, "topics": {}}
-    lost_total = 0
+    lost_total = 0          # independent of the recorder: stamp gaps + MCAP count vs metadata.yaml
     for ns in arms:
         state = ser[f"{ns}/actuator/state"]
         u = np.unique(state["stamp"])
@@ -312,11 +317,9 @@ def analyze(bag_dir, windows: Optional[Sequence[dict]] = None) -> dict:
             lost_total += abs(md_counts[topic] - n)
     zero_pub = [t for t, p in pubs.items() if p.size and int(p.min()) <= 0]
     res["topics_without_publish_time"] = zero_pub
+    # the recorder's own count (sequence gaps / DDS lost events over every topic): reported beside the
+    # independent figure, not added to it (both see the same losses)
     res["recorder_drops"] = (md.get("custom_data") or {}).get("ckcm_ros.recorder.drops")
-    try:
-        lost_total += int(res["recorder_drops"] or 0)
-    except ValueError:
-        pass
     res["lost_total"] = lost_total
     return res
 
@@ -602,16 +605,20 @@ def _f(x, fmt="{:.3g}") -> str:
 def markdown(res: dict, cpu: dict, meta: dict) -> str:
     lines = [f"Command: `{meta['command']}`", "",
              f"Configuration: arms {', '.join('/' + a for a in meta['arms'])}; {meta['arm_cmd']} processes; "
-             f"recording {meta['record']}; domain {DOMAIN}; {os.cpu_count()} cores; git {meta.get('git', '?')}",
+             f"recording {meta['record']}; domain {DOMAIN}; {os.cpu_count()} cores; git {meta.get('git', '?')}; "
+             f"ckcm_ros from {meta.get('ckcm_ros', '?')}",
              f"Load at start: `{meta['uptime_start']}`", f"Load at end: `{meta['uptime_end']}`", "",
              "| arm | task | figure | target | measured | verdict |", "|---|---|---|---|---|---|"]
     for ns, arm in res["arms"].items():
         for task, w in arm["windows"].items():
             lat = w["latency_ms"]
+            gap = (f"; **{w['skipped_steps']} state stamps missing in the bag in this window**: "
+                   f"{w['steps_per_s_incl_missing']:.0f} steps/s counting them, the figures below are from an "
+                   "incomplete bag") if w["skipped_steps"] else ""
             rows = [
                 ("steps per wall second", f">= {TARGETS['steps_per_s']:.0f}",
                  f"{w['steps_per_s']:.0f} (slowest second {w.get('steps_per_s_min_1s', 'n/a')}; {w['steps']} steps "
-                 f"in {w['wall_s']:.1f} s, sim/wall {w['realtime_factor']:.3f})",
+                 f"in {w['wall_s']:.1f} s, sim/wall {w['realtime_factor']:.3f}{gap})",
                  w["steps_per_s"] >= TARGETS["steps_per_s"]),
                 ("steps with a command of their own stamp", f">= {TARGETS['own_command_fraction']:.1%}",
                  f"{w['own_command_fraction']:.2%} ({w['steps_with_own_command']} of {w['steps']})",
@@ -645,7 +652,8 @@ def markdown(res: dict, cpu: dict, meta: dict) -> str:
     lines.append(f"| all | whole bag | recorder drop report / MCAP count vs metadata.yaml | 0 / equal | "
                  f"{res['recorder_drops']} / {'equal' if not mism else mism} | "
                  f"{_verdict(str(res['recorder_drops']) == '0' and not mism)} |")
-    lines.append(f"| all | whole bag | messages lost in total | 0 | {res['lost_total']} | {_verdict(res['lost_total'] == 0)} |")
+    lines.append(f"| all | whole bag | messages lost (independent: stamp gaps of every-step topics + count mismatches) "
+                 f"| 0 | {res['lost_total']} | {_verdict(res['lost_total'] == 0)} |")
     lines.append("")
     lines.append(f"Recorded: {sum(v['count'] for v in res['topics'].values())} messages on {len(res['topics'])} topics"
                  + ("; topics without publish_time: " + ", ".join(res["topics_without_publish_time"])
@@ -670,6 +678,13 @@ def _git_rev() -> str:
         return rev + (" + uncommitted ckcm_ros edits" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return "?"
+
+
+def _ckcm_ros_path() -> str:
+    """Where ckcm_ros is imported from (with --python-m the children resolve it the same way: same cwd and env)."""
+    import ckcm_ros
+
+    return str(Path(ckcm_ros.__file__).resolve().parent)
 
 
 def main(argv: Optional[list[str]] = None) -> int:
@@ -723,9 +738,9 @@ def main(argv: Optional[list[str]] = None) -> int:
         bag = tmp / "bag"
     meta = {"command": "python bench/bench_realtime.py " + " ".join(argv), "arms": args.arms,
             "arm_cmd": args.arm_cmd, "record": args.record, "task": args.task, "teleop_seconds": seconds,
-            "domain": DOMAIN, "python_m": args.python_m, "git": _git_rev(),
+            "domain": DOMAIN, "python_m": args.python_m, "git": _git_rev(), "ckcm_ros": _ckcm_ros_path(),
             "uptime_start": _uptime(), "loadavg_start": os.getloadavg()}
-    print(f"bench_realtime: {meta['uptime_start']}; recording to {bag}", flush=True)
+    print(f"bench_realtime: {meta['uptime_start']}; ckcm_ros from {meta['ckcm_ros']}; recording to {bag}", flush=True)
     bench = Bench(args, bag, args.logs)
     try:
         bench.start()
