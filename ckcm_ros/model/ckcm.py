@@ -13,17 +13,22 @@
 | `forward_dynamics` | phiddot = D^-1 (J^T tau - h - G) |
 
 Poses phi = (x, y, z, alpha, beta, gamma) [m, rad], rates are Euler-angle rates; all arrays batched.
+The hot methods call the compiled gufuncs of `kernels` (one code path for a pose and a batch); the
+leg quantities of `legs`, the link angles, the energies and the workspace check use the numpy
+reference implementation (`kinematics`, `dynamics`).
 """
 from __future__ import annotations
 
 import numpy as np
 
 from . import dynamics as dyn
+from . import kernels
 from .geometry import attachment_points
-from .kinematics import FKResult, LegState, WorkspaceReport, check_workspace, forward_kinematics
+from .kinematics import FKResult, LegState, WorkspaceReport, check_workspace
 from .params import CkcmParams
 
 Array = np.ndarray
+_ZERO6 = np.zeros(6)
 
 
 class CkcmModel:
@@ -48,6 +53,12 @@ class CkcmModel:
         self.a, self.b = attachment_points(p.r_A, p.r_B, p.theta_A, p.theta_B)
         self._mp = dyn.MassProperties(m=p.m, M=p.M, d0=p.d0, d1=p.d1, inertia=np.asarray(p.I),
                                       g=np.asarray(p.g))
+        self._c = kernels.constants(self.a, self.b, p.m, p.M, p.d0, p.d1, p.I, p.g)
+        self._opt = kernels.options(link_model, platform_inertia)
+        #: kernels.forces options, indexed by 2 * simplified + actuator
+        self._force_opt = tuple(kernels.options(link_model, platform_inertia, s, a)
+                                for s in (False, True) for a in (False, True))
+        self._home = self.home_pose()
 
     def __repr__(self) -> str:
         return f"CkcmModel(link_model={self.link_model!r}, platform_inertia={self.platform_inertia!r}, {self.params})"
@@ -71,11 +82,11 @@ class CkcmModel:
 
     def inverse_kinematics(self, phi: Array) -> Array:
         """Eqs (9)-(11): actuator lengths (..., 6) [m]."""
-        return self.legs(phi).l
+        return kernels.legs(phi, self._c)[0]
 
     def jacobian(self, phi: Array) -> Array:
         """Eqs (26)-(27): J = dl/dphi (..., 6, 6)."""
-        return self.legs(phi).J
+        return kernels.legs(phi, self._c)[1]
 
     def link_angles(self, phi: Array) -> Array:
         """Eq (28): link elevation angles theta_i (..., 6) [rad]."""
@@ -87,7 +98,7 @@ class CkcmModel:
 
     def actuator_velocities(self, phi: Array, phid: Array) -> Array:
         """Eq (26): ldot = J phidot."""
-        return dyn._mv(self.jacobian(phi), np.asarray(phid, dtype=float))
+        return kernels.rates(phi, phid, _ZERO6, self._c)[0]
 
     def actuator_accelerations(self, phi: Array, phid: Array, phidd: Array) -> Array:
         """lddot = J phiddot + Jdot phidot."""
@@ -95,9 +106,7 @@ class CkcmModel:
 
     def actuator_rates(self, phi: Array, phid: Array, phidd: Array) -> tuple[Array, Array]:
         """(ldot, lddot) from one leg evaluation: ldot = J phidot (eq 26), lddot = J phiddot + Jdot phidot."""
-        legs = self.legs(phi)
-        rates = dyn.leg_rates(legs, np.asarray(phid, dtype=float))
-        return rates.ldot, dyn._mv(legs.J, np.asarray(phidd, dtype=float)) + rates.ldd0
+        return kernels.rates(phi, phid, phidd, self._c)
 
     def forward_kinematics(self, lengths: Array, guess: Array | None = None, full_output: bool = False,
                            tol: float = 1e-12, max_iter: int = 30) -> Array | FKResult:
@@ -106,10 +115,10 @@ class CkcmModel:
         Returns the pose (..., 6); with ``full_output`` an `FKResult` with convergence information.
         Never raises and never returns NaN (a failed solve keeps its last finite iterate).
         """
-        lengths = np.asarray(lengths, dtype=float)
-        guess = self.home_pose() if guess is None else np.asarray(guess, dtype=float)
-        result = forward_kinematics(self.a, self.b, lengths, guess, tol=tol, max_iter=max_iter)
-        return result if full_output else result.pose
+        with np.errstate(all="ignore"):     # diverging iterates of unreachable lengths
+            out = kernels.forward_kinematics(lengths, self._home if guess is None else guess,
+                                             self._c, tol, max_iter)
+        return FKResult(*out) if full_output else out[0]
 
     def check_workspace(self, phi: Array) -> WorkspaceReport:
         """Which limit each pose violates: stroke, universal-joint angle, near-singular J."""
@@ -129,15 +138,15 @@ class CkcmModel:
     # -- dynamics --------------------------------------------------------------------------------
     def mass_matrix(self, phi: Array) -> Array:
         """D(phi) (..., 6, 6)."""
-        return dyn.mass_matrix(self.legs(phi), self._mp, self.link_model, self.platform_inertia)
+        return kernels.mass_matrix(phi, self._c, self._opt)
 
     def velocity_term(self, phi: Array, phid: Array) -> Array:
         """h(phi, phidot) (..., 6): centrifugal and Coriolis forces."""
-        return dyn.velocity_term(self.legs(phi), phid, self._mp, self.link_model, self.platform_inertia)
+        return kernels.velocity_term(phi, phid, self._c, self._opt)
 
     def gravity_term(self, phi: Array) -> Array:
         """G(phi) (..., 6)."""
-        return dyn.gravity_term(self.legs(phi), self._mp)
+        return kernels.gravity_term(phi, self._c)
 
     def kinetic_energy(self, phi: Array, phid: Array) -> Array:
         """K (eq 39, corrected) (...,) [J]."""
@@ -147,36 +156,30 @@ class CkcmModel:
         """P (eq 43, any gravity vector) (...,) [J]."""
         return dyn.potential_energy(self.legs(phi), self.b, self._mp)
 
-    def _split(self, legs: LegState, phid: Array, phidd: Array, simplified: bool) -> Array:
-        """The terms of eq (45) as columns (..., 6, 4): inertial, velocity products, gravity, total."""
-        phid = np.asarray(phid, dtype=float)
-        phidd = np.asarray(phidd, dtype=float)
-        D = dyn.mass_matrix(legs, self._mp, self.link_model, self.platform_inertia)
-        inertial = dyn._mv(D, phidd)
-        terms = np.zeros(inertial.shape + (4,))
-        terms[..., 0] = inertial
-        if not simplified:
-            terms[..., 1] = dyn.velocity_term(legs, phid, self._mp, self.link_model, self.platform_inertia)
-        terms[..., 2] = dyn.gravity_term(legs, self._mp)
-        terms[..., 3] = terms[..., 0] + terms[..., 1] + terms[..., 2]
-        return terms
-
     def cartesian_forces(self, phi: Array, phid: Array, phidd: Array, simplified: bool = False) -> dyn.ForceSplit:
         """Eq (45) split into inertial, velocity-product and gravity terms (eq 57 if ``simplified``)."""
-        terms = self._split(self.legs(phi), phid, phidd, simplified)
-        return dyn.ForceSplit(terms[..., 0], terms[..., 1], terms[..., 2], terms[..., 3])
+        terms = kernels.forces(phi, phid, phidd, self._c, self._force_opt[2 * simplified])
+        return dyn.ForceSplit(*terms[:4])
 
     def actuator_forces(self, phi: Array, phid: Array, phidd: Array, simplified: bool = False) -> dyn.ForceSplit:
-        """Actuator forces tau [N] per term: F = J^T tau (virtual work), tau = J^-T F (eq 56 corrected)."""
-        legs = self.legs(phi)
-        tau = np.linalg.solve(legs.J.swapaxes(-1, -2), self._split(legs, phid, phidd, simplified))
-        return dyn.ForceSplit(tau[..., 0], tau[..., 1], tau[..., 2], tau[..., 3])
+        """Actuator forces tau [N] per term: F = J^T tau (virtual work), tau = J^-T F (eq 56
+        corrected), solved by LU per pose.
+
+        Raises `numpy.linalg.LinAlgError` if J is singular at some pose, as numpy's solve did (the
+        kernel itself marks such a pose and computes the others: `kernels.forces`).
+        """
+        *tau, ok = kernels.forces(phi, phid, phidd, self._c, self._force_opt[2 * simplified + 1])
+        if not ok.all():
+            raise np.linalg.LinAlgError("Singular matrix")
+        return dyn.ForceSplit(*tau)
 
     def forward_dynamics(self, phi: Array, phid: Array, tau: Array) -> Array:
-        """phiddot = D^-1 (J^T tau - h - G) for actuator forces tau (..., 6)."""
-        legs = self.legs(phi)
-        rhs = (dyn._mtv(legs.J, np.asarray(tau, dtype=float))
-               - dyn.velocity_term(legs, phid, self._mp, self.link_model, self.platform_inertia)
-               - dyn.gravity_term(legs, self._mp))
-        D = dyn.mass_matrix(legs, self._mp, self.link_model, self.platform_inertia)
-        return np.linalg.solve(D, rhs[..., None])[..., 0]
+        """phiddot = D^-1 (J^T tau - h - G) for actuator forces tau (..., 6).
+
+        Raises `numpy.linalg.LinAlgError` if D is singular at some pose (`kernels.forward_dynamics`
+        marks it and computes the others).
+        """
+        phidd, ok = kernels.forward_dynamics(phi, phid, tau, self._c, self._opt)
+        if not ok.all():
+            raise np.linalg.LinAlgError("Singular matrix")
+        return phidd

@@ -21,6 +21,10 @@ term is not a Jacobian (omega is no derivative of a position): see `RotationTerm
 
 Potential (eq 43 for any gravity vector g in {B}): P = -M g.d - m sum_i g.p_ci, so
 G = -M (g, 0) - m sum_i (dp_ci/dphi)^T g, which is eq (53) corrected when g = (0, 0, -g0).
+
+This is the reference implementation (pure numpy, batched); the model calls kernels.py for D, h, G,
+the force splits and the forward dynamics, and the tests compare the kernels against these functions.
+The energies here still serve `CkcmModel.kinetic_energy` and `potential_energy`.
 """
 from __future__ import annotations
 

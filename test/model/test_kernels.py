@@ -1,0 +1,145 @@
+"""The compiled kernels (kernels.py) against the numpy reference implementation (kinematics.py,
+dynamics.py), for random states, every model option, a single pose and batch shapes."""
+import numpy as np
+import pytest
+
+from ckcm_ros.model import CkcmModel, kernels
+from ckcm_ros.model import dynamics as dyn
+from ckcm_ros.model.kinematics import LegState, forward_kinematics
+from model_states import GRAVITIES, random_poses, random_rates
+
+LEADING = [(), (5,), (2, 3)]
+RTOL = 1e-10
+
+
+def _close(got, want, name):
+    """Relative agreement: |got - want| <= RTOL (|want| + scale of the quantity)."""
+    scale = np.max(np.abs(want)) if np.size(want) else 1.0
+    np.testing.assert_allclose(got, want, rtol=RTOL, atol=RTOL * scale, err_msg=name)
+
+
+@pytest.fixture(params=sorted(GRAVITIES))
+def setup(request, params, option, rng):
+    """(model, constants, options, phi, phid, phidd, tau) for 6 random valid states (6, 6)."""
+    model = CkcmModel(params.replace(g=GRAVITIES[request.param]), *option)
+    phi = random_poses(model, rng, 6, pos=0.12, ang=0.3)
+    phid = random_rates(rng, 6, 0.3, 1.0)
+    phidd = random_rates(rng, 6, 1.0, 3.0)
+    tau = rng.normal(size=(6, 6)) * 100.0
+    return model, model._c, kernels.options(*option), phi, phid, phidd, tau
+
+
+def _cut(x, lead):
+    return x[: int(np.prod(lead))].reshape(lead + (6,)) if lead else x[0]
+
+
+def _reference(model, phi, phid, phidd, tau):
+    """The numpy reference of every kernel output, by name."""
+    legs, mp = LegState(model.a, model.b, phi), model._mp
+    lm, pi = model.link_model, model.platform_inertia
+    D = dyn.mass_matrix(legs, mp, lm, pi)
+    h = dyn.velocity_term(legs, phid, mp, lm, pi)
+    G = dyn.gravity_term(legs, mp)
+    rates = dyn.leg_rates(legs, phid)
+    F = np.stack([dyn._mv(D, phidd), h, G, dyn._mv(D, phidd) + h + G])
+    Fs = np.stack([F[0], 0.0 * h, G, F[0] + G])
+    Jt = legs.J.swapaxes(-1, -2)[None]
+    act = lambda F: np.linalg.solve(Jt, F[..., None])[..., 0]  # noqa: E731
+    return {"l": legs.l, "J": legs.J, "ldot": rates.ldot,
+            "lddot": dyn._mv(legs.J, phidd) + rates.ldd0,
+            "D": D, "h": h, "G": G, "F": F, "F57": Fs, "tau": act(F), "tau57": act(Fs),
+            "phidd": np.linalg.solve(D, (dyn._mtv(legs.J, tau) - h - G)[..., None])[..., 0]}
+
+
+def _kernels(c, opt, phi, phid, phidd, tau):
+    """The same outputs from the gufuncs."""
+    l, J = kernels.legs(phi, c)
+    ldot, lddot = kernels.rates(phi, phid, phidd, c)
+    out = {"l": l, "J": J, "ldot": ldot, "lddot": lddot, "D": kernels.mass_matrix(phi, c, opt),
+           "h": kernels.velocity_term(phi, phid, c, opt), "G": kernels.gravity_term(phi, c)}
+    for key, simplified, actuator in (("F", 0, 0), ("F57", 1, 0), ("tau", 0, 1), ("tau57", 1, 1)):
+        o = opt.copy()
+        o[2:] = simplified, actuator
+        *terms, ok = kernels.forces(phi, phid, phidd, c, o)
+        assert np.all(ok)
+        out[key] = np.stack(terms)
+    phidd_fd, ok = kernels.forward_dynamics(phi, phid, tau, c, opt)
+    assert np.all(ok)
+    out["phidd"] = phidd_fd
+    return out
+
+
+@pytest.mark.parametrize("lead", LEADING, ids=str)
+def test_kernels_match_numpy_reference(setup, lead):
+    model, c, opt, *states = setup
+    states = [_cut(x, lead) for x in states]
+    want = _reference(model, *states)
+    got = _kernels(c, opt, *states)
+    for name, w in want.items():
+        assert got[name].shape == w.shape, name
+        _close(got[name], w, name)
+
+
+def test_forward_kinematics_matches_reference(setup, rng):
+    model, c, _, phi, *_ = setup
+    lengths = LegState(model.a, model.b, phi).l
+    guess = phi + rng.uniform(-1, 1, phi.shape) * np.array([0.01] * 3 + [0.02] * 3)
+    want = forward_kinematics(model.a, model.b, lengths, guess)
+    pose, conv, it, res = kernels.forward_kinematics(lengths, guess, c, 1e-12, 30)
+    assert np.all(conv) and np.all(conv == want.converged)
+    np.testing.assert_allclose(pose, want.pose, atol=1e-11)
+    assert np.all(np.abs(it - want.iterations) <= 1) and np.all(res <= 1e-12)
+
+
+def test_forward_kinematics_failures_match_reference(setup):
+    """Unreachable, NaN and singular cases: same flags, the best iterate, no NaN, no exception."""
+    model, c, *_ = setup
+    home = model.home_pose()
+    lengths = np.tile(LegState(model.a, model.b, home).l, (4, 1))
+    lengths[0] *= 10.0                 # unreachable
+    lengths[1, 2] = np.nan             # not finite
+    guesses = np.tile(home, (4, 1))
+    guesses[2, 3] = np.inf             # not finite guess
+    want = forward_kinematics(model.a, model.b, lengths, guesses, max_iter=8)
+    with np.errstate(all="ignore"):
+        pose, conv, it, res = kernels.forward_kinematics(lengths, guesses, c, 1e-12, 8)
+    np.testing.assert_array_equal(conv, want.converged)
+    np.testing.assert_array_equal(it, want.iterations)
+    np.testing.assert_allclose(pose, want.pose, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(res, want.residual, rtol=1e-9)
+    assert np.all(np.isfinite(pose)) and not np.any(conv[:3]) and conv[3]
+
+
+def test_singular_pose_is_marked_not_raised(params, option):
+    """One singular pose in a batch: NaN and ok = False there, values for the others; the model
+    raises LinAlgError as numpy's solve did."""
+    model = CkcmModel(params, *option)
+    c, opt = model._c, kernels.options(*option, actuator=True)
+    phi = np.tile(model.home_pose(), (3, 1))
+    phi[1] = 0.0                        # payload in the base plane: u_z = 0, J has a zero column
+    zero = np.zeros_like(phi)
+    *terms, ok = kernels.forces(phi, zero, zero, c, opt)
+    np.testing.assert_array_equal(ok, [True, False, True])
+    assert np.all(np.isfinite(terms[3][[0, 2]])) and np.all(np.isnan(terms[3][1]))
+    with pytest.raises(np.linalg.LinAlgError):
+        model.actuator_forces(phi, zero, zero)
+    massless = c.copy()
+    massless[36:43] = 0.0               # m = M = 0, I = 0: D = 0
+    phidd, ok = kernels.forward_dynamics(phi[[0, 0]], zero[:2], zero[:2],
+                                         np.stack([c, massless]), opt)
+    np.testing.assert_array_equal(ok, [True, False])
+    assert np.all(np.isfinite(phidd[0])) and np.all(np.isnan(phidd[1]))
+
+
+def test_lu_solve_matches_numpy(rng):
+    """The 6x6 LU with partial pivoting: random, badly scaled and permuted systems."""
+    for scale in (1.0, 1e-8, 1e8):
+        A = rng.normal(size=(20, 6, 6)) * scale
+        A[:, [0, 3]] = A[:, [3, 0]] * np.array([1e-6, 1.0])[:, None]
+        x = rng.normal(size=(20, 6))
+        for Ak, xk in zip(A, x):
+            lu, piv, y = Ak.copy(), np.empty(6, np.int64), Ak @ xk
+            assert kernels._lu(lu, piv)
+            kernels._lu_solve(lu, piv, y)
+            np.testing.assert_allclose(y, np.linalg.solve(Ak, Ak @ xk), rtol=1e-8, atol=1e-12)
+    assert not kernels._lu(np.zeros((6, 6)), np.empty(6, np.int64))
