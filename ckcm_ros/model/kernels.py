@@ -53,8 +53,10 @@ def options(link_model: str, platform_inertia: str, simplified: bool = False,
 
 
 # --------------------------------------------------------------------------- single-pose kernels
-# numpy's error model: a zero division gives inf / NaN (marked per pose), never an exception
-_njit = njit(cache=True, error_model="numpy")
+# numpy's error model: a zero division gives inf / NaN (marked per pose), never an exception.
+# The helpers are compiled into each gufunc, whose cache entry holds them; caching the helpers on
+# their own as well made gufuncs loaded from the cache crash (numba 0.68).
+_njit = njit(error_model="numpy")
 
 
 @_njit

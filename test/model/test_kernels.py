@@ -1,5 +1,9 @@
 """The compiled kernels (kernels.py) against the numpy reference implementation (kinematics.py,
 dynamics.py), for random states, every model option, a single pose and batch shapes."""
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -143,3 +147,18 @@ def test_lu_solve_matches_numpy(rng):
             kernels._lu_solve(lu, piv, y)
             np.testing.assert_allclose(y, np.linalg.solve(Ak, Ak @ xk), rtol=1e-8, atol=1e-12)
     assert not kernels._lu(np.zeros((6, 6)), np.empty(6, np.int64))
+
+
+def test_kernels_load_from_a_fresh_cache(tmp_path):
+    """NUMBA_CACHE_DIR is honoured: a cold process fills it, a second one loads from it and gets the
+    same numbers (a bad cache entry crashes the process rather than failing a call)."""
+    code = ("from ckcm_ros.model import CkcmModel; m = CkcmModel(None, 'point_mass', 'body');"
+            " p = m.home_pose() + 0.01; print(m.actuator_forces(p, p, p).total.tolist(),"
+            " m.forward_kinematics(m.inverse_kinematics(p)).tolist())")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    outs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                           timeout=120) for _ in range(2)]
+    for out in outs:
+        assert out.returncode == 0, out.stderr[-2000:]
+    assert outs[0].stdout == outs[1].stdout
+    assert any(tmp_path.rglob("*.nbi"))
