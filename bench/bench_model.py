@@ -4,10 +4,16 @@
 Measures, on this machine and in the same run:
 
 * single-pose full inverse dynamics: ``model.actuator_forces(phi, phid, phidd)`` (IK + J + D + h + G + tau),
-  microseconds per call, for every (link_model, platform_inertia) option       -- target <= 50 us
-* batched inverse dynamics at N = 10,000 poses: poses/s                          -- target >= 200,000 /s
+  for every (link_model, platform_inertia) option                       -- target <= 3 x one 6x6 solve
+* the simplified model of eq (57) (``simplified=True``, velocity products dropped) beside it, single and
+  batched
+* batched inverse dynamics at N = 10,000 poses: poses/s                          -- target >= 1,000,000 /s
 * forward kinematics from a neighbouring pose to 1e-12 m: Newton iterations      -- target <= 5
+* single-pose forward kinematics from a neighbouring pose                -- target <= 6 x one 6x6 solve
 * batched forward kinematics at N = 10,000: solves/s                              -- target >= 50,000 /s
+* single-pose and batched forward dynamics ``model.forward_dynamics(phi, phid, tau)``
+* the import time of the compiled kernels (``ckcm_ros.model.kernels``) in a fresh interpreter: cold
+  (``NUMBA_CACHE_DIR`` a new empty directory: everything compiles) and with that cache warm
 * the same figures for a 6x6 ``numpy.linalg.solve`` (single call and batched), and the ratios.
 
 Every time is the median over repeats (after a warm-up) of the mean of several calls, timed with
@@ -23,7 +29,9 @@ import json
 import os
 import platform
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from typing import Callable, NamedTuple
 
@@ -70,6 +78,18 @@ def valid_states(model: CkcmModel, n: int, rng: np.random.Generator):
     return phi, phid, phidd
 
 
+def import_times() -> dict:
+    """Seconds to import ckcm_ros.model.kernels in a fresh interpreter: cold, then warm (same cache)."""
+    code = "import time; t = time.perf_counter(); import ckcm_ros.model.kernels; print(time.perf_counter() - t)"
+    out = {}
+    with tempfile.TemporaryDirectory(prefix="ckcm_numba_cache_") as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        for name in ("cold", "warm"):
+            run_ = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True)
+            out[f"import_{name}_s"] = float(run_.stdout.split()[-1])
+    return out
+
+
 def _figures(single: Timing, batch: Timing, solve1: Timing, solve_n: Timing, unit: str) -> dict:
     return {"single_us": single.median * 1e6, "single_us_best": single.best * 1e6,
             "single_ratio_to_solve6": single.median / solve1.median,
@@ -104,7 +124,18 @@ def run(quick: bool) -> dict:
         single = timing(lambda: model.actuator_forces(*one), calls, repeats)
         batch = timing(lambda: model.actuator_forces(phi, phid, phidd), 1, repeats)
         inv[f"{lm}/{pi}"] = _figures(single, batch, solve1, solve_n, "poses")
+        single = timing(lambda: model.actuator_forces(*one, simplified=True), calls, repeats)
+        batch = timing(lambda: model.actuator_forces(phi, phid, phidd, simplified=True), 1, repeats)
+        inv[f"{lm}/{pi} eq 57"] = _figures(single, batch, solve1, solve_n, "poses")
     results["inverse_dynamics"] = inv
+
+    # forward dynamics
+    model = CkcmModel(params)
+    phi, phid, _ = valid_states(model, N_BATCH, rng)
+    tau = rng.normal(size=(N_BATCH, 6)) * 100.0
+    single = timing(lambda: model.forward_dynamics(phi[0], phid[0], tau[0]), calls, repeats)
+    batch = timing(lambda: model.forward_dynamics(phi, phid, tau), 1, repeats)
+    results["forward_dynamics"] = _figures(single, batch, solve1, solve_n, "poses")
 
     # forward kinematics from a neighbouring pose
     model = CkcmModel(params)
@@ -121,13 +152,17 @@ def run(quick: bool) -> dict:
                      "iterations_median": float(np.median(res.iterations)),
                      "residual_max_m": float(np.max(true_err)),
                      **_figures(single, batch, solve1, solve_n, "solves")}
+    results["kernels"] = import_times()
     results["load_average_1min_after"] = os.getloadavg()[0]
-    f = results["fk"]
+    f, full = results["fk"], {k: v for k, v in inv.items() if not k.endswith("eq 57")}
     results["targets_met"] = {
-        "inverse_dynamics_single_us<=50": all(v["single_us"] <= 50 for v in inv.values()),
-        "inverse_dynamics_batch>=200k/s": all(v["batch_poses_per_s"] >= 200_000 for v in inv.values()),
+        "inverse_dynamics_single<=3xsolve": all(v["single_ratio_to_solve6"] <= 3 for v in full.values()),
+        "inverse_dynamics_batch>=1M/s": all(v["batch_poses_per_s"] >= 1_000_000 for v in full.values()),
         "fk_iterations<=5": f["iterations_max"] <= 5 and f["residual_max_m"] <= 1e-12 and f["converged_fraction"] == 1,
+        "fk_single<=6xsolve": f["single_ratio_to_solve6"] <= 6,
         "fk_batch>=50k/s": f["batch_solves_per_s"] >= 50_000,
+        "import_cold<=20s": results["kernels"]["import_cold_s"] <= 20,
+        "import_warm<=2s": results["kernels"]["import_warm_s"] <= 2,
     }
     return results
 
@@ -143,8 +178,12 @@ def report(r: dict) -> str:
         lines.append(f"  {name:18s} single {v['single_us']:6.1f} us ({v['single_us_best']:6.1f}) "
                      f"= {v['single_ratio_to_solve6']:5.1f} x solve;  batched {v['batch_poses_per_s']:>9,.0f} "
                      f"poses/s ({v['batch_poses_per_s_best']:,.0f}) = {v['batch_ratio_to_solve6']:.3f} x solve")
-    f = r["fk"]
-    lines += [f"forward kinematics from a neighbouring pose (+-{f['neighbour_offset'][0]} m, "
+    v = r["forward_dynamics"]
+    lines.append(f"forward dynamics: single {v['single_us']:.1f} us ({v['single_us_best']:.1f}) "
+                 f"= {v['single_ratio_to_solve6']:.1f} x solve;  batched {v['batch_poses_per_s']:,.0f} poses/s")
+    f, k = r["fk"], r["kernels"]
+    lines += [f"kernels import: cold {k['import_cold_s']:.1f} s, warm cache {k['import_warm_s']:.2f} s",
+              f"forward kinematics from a neighbouring pose (+-{f['neighbour_offset'][0]} m, "
               f"+-{f['neighbour_offset'][3]} rad):",
               f"  iterations max {f['iterations_max']}, median {f['iterations_median']:.0f}; "
               f"residual max {f['residual_max_m']:.1e} m; converged {100 * f['converged_fraction']:.1f} %",
@@ -163,16 +202,28 @@ def markdown(r: dict, command: str) -> str:
     rows = ["| figure | median (best) | ratio to 6x6 `numpy.linalg.solve` | target |", "|---|---|---|---|"]
     for name, v in r["inverse_dynamics"].items():
         rows.append(f"| inverse dynamics, single pose, `{name}` | {v['single_us']:.1f} us ({v['single_us_best']:.1f}) "
-                    f"| {v['single_ratio_to_solve6']:.1f} x the solve time | <= 50 us: {mark(v['single_us'] <= 50)} |")
+                    f"| {v['single_ratio_to_solve6']:.1f} x the solve time | "
+                    + ("-" if name.endswith("eq 57") else f"<= 3 x: {mark(v['single_ratio_to_solve6'] <= 3)}")
+                    + " |")
     for name, v in r["inverse_dynamics"].items():
         rows.append(f"| inverse dynamics, batched N = {r['n_batch']:,}, `{name}` | {v['batch_poses_per_s']:,.0f} "
                     f"poses/s ({v['batch_poses_per_s_best']:,.0f}) | {v['batch_ratio_to_solve6']:.3f} x the solve "
-                    f"rate | >= 200,000/s: {mark(v['batch_poses_per_s'] >= 200_000)} |")
+                    "rate | " + ("-" if name.endswith("eq 57")
+                                 else f">= 1,000,000/s: {mark(v['batch_poses_per_s'] >= 1_000_000)}") + " |")
+    v, k = r["forward_dynamics"], r["kernels"]
+    rows += [f"| forward dynamics, single pose | {v['single_us']:.1f} us ({v['single_us_best']:.1f}) | "
+             f"{v['single_ratio_to_solve6']:.1f} x the solve time | - |",
+             f"| forward dynamics, batched N = {r['n_batch']:,} | {v['batch_poses_per_s']:,.0f} poses/s "
+             f"({v['batch_poses_per_s_best']:,.0f}) | {v['batch_ratio_to_solve6']:.3f} x the solve rate | - |",
+             f"| import of the compiled kernels, cold cache | {k['import_cold_s']:.1f} s | - | "
+             f"<= 20 s: {ok('import_cold<=20s')} |",
+             f"| import of the compiled kernels, warm cache | {k['import_warm_s']:.2f} s | - | "
+             f"<= 2 s: {ok('import_warm<=2s')} |"]
     rows += [f"| FK Newton iterations from a neighbouring pose (max / median) | {f['iterations_max']} / "
              f"{f['iterations_median']:.0f}, max residual {f['residual_max_m']:.1e} m, "
              f"{100 * f['converged_fraction']:.0f} % converged | - | <= 5 to 1e-12 m: {ok('fk_iterations<=5')} |",
              f"| FK, single solve | {f['single_us']:.1f} us ({f['single_us_best']:.1f}) | "
-             f"{f['single_ratio_to_solve6']:.1f} x the solve time | - |",
+             f"{f['single_ratio_to_solve6']:.1f} x the solve time | <= 6 x: {ok('fk_single<=6xsolve')} |",
              f"| FK, batched N = {r['n_batch']:,} | {f['batch_solves_per_s']:,.0f} solves/s "
              f"({f['batch_solves_per_s_best']:,.0f}) | {f['batch_ratio_to_solve6']:.3f} x the solve rate | "
              f">= 50,000/s: {ok('fk_batch>=50k/s')} |",
