@@ -150,8 +150,8 @@ def test_lu_solve_matches_numpy(rng):
 
 
 def test_kernels_load_from_a_fresh_cache(tmp_path):
-    """NUMBA_CACHE_DIR is honoured: a cold process fills it, a second one loads from it and gets the
-    same numbers (a bad cache entry crashes the process rather than failing a call)."""
+    """NUMBA_CACHE_DIR is honoured: a cold process fills it, a second one loads from it and gets
+    the same numbers (a bad cache entry crashes the process rather than failing a call)."""
     code = ("from ckcm_ros.model import CkcmModel; m = CkcmModel(None, 'point_mass', 'body');"
             " p = m.home_pose() + 0.01; print(m.actuator_forces(p, p, p).total.tolist(),"
             " m.forward_kinematics(m.inverse_kinematics(p)).tolist())")
