@@ -24,6 +24,7 @@ the first control step.
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 from numba import guvectorize, njit
@@ -57,6 +58,9 @@ def options(link_model: str, platform_inertia: str, simplified: bool = False,
 # The helpers are compiled into each gufunc, whose cache entry holds them; caching the helpers on
 # their own as well made gufuncs loaded from the cache crash (numba 0.68).
 _njit = njit(error_model="numpy")
+# Gufuncs loaded from numba's cache still crashed in some processes (segfault in gravity_term under
+# pytest, numba 0.68), so caching is off unless CKCM_NUMBA_CACHE=1: every import compiles (~15 s).
+_CACHE = os.environ.get("CKCM_NUMBA_CACHE") == "1"
 
 
 @_njit
@@ -374,7 +378,7 @@ _F1, _F2, _I1 = "float64[:]", "float64[:, :]", "int64[:]"
 
 
 def _gufunc(types: str, layout: str):
-    return guvectorize(f"void({types})", layout, nopython=True, cache=True)
+    return guvectorize(f"void({types})", layout, nopython=True, cache=_CACHE)
 
 
 @_gufunc(f"{_F1}, {_F1}, {_F1}, {_F2}", "(n),(k)->(n),(n,n)")

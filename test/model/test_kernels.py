@@ -155,7 +155,7 @@ def test_kernels_load_from_a_fresh_cache(tmp_path):
     code = ("from ckcm_ros.model import CkcmModel; m = CkcmModel(None, 'point_mass', 'body');"
             " p = m.home_pose() + 0.01; print(m.actuator_forces(p, p, p).total.tolist(),"
             " m.forward_kinematics(m.inverse_kinematics(p)).tolist())")
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), CKCM_NUMBA_CACHE="1")
     outs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                            timeout=120) for _ in range(2)]
     for out in outs:
