@@ -9,8 +9,9 @@
 from __future__ import annotations
 
 import functools
+import os
 import sys
-from typing import Any, Callable, Mapping, Optional
+from typing import Any, Callable, Mapping, Optional, Sequence
 
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
@@ -119,27 +120,54 @@ def guarded(topic: str):
     return decorate
 
 
-def run(factory: Callable[[], Node], args: Optional[list[str]] = None) -> int:
-    """Init rclpy, build the node, spin; Ctrl-C and SIGTERM end with status 0, a bad configuration with 2."""
+#: ``CKCM_EXECUTOR=single`` selects rclpy's SingleThreadedExecutor instead of the events executor.
+EXECUTOR_ENV = "CKCM_EXECUTOR"
+#: Longest wait of one events-executor turn: how soon a shutdown is noticed without a wake-up.
+_SPIN_PERIOD = 0.1
+
+
+def make_executor():
+    """The executor every ckcm_ros process spins: rclpy's EventsExecutor (3-4 x less CPU per message).
+
+    Its ``spin()`` busy-loops without dispatching in these wheels (measured: no timer fires, 100 % CPU,
+    deaf to SIGINT), so :func:`spin` turns ``spin_once`` instead. ``CKCM_EXECUTOR=single`` falls back
+    to the SingleThreadedExecutor.
+    """
+    if os.environ.get(EXECUTOR_ENV, "events") == "single":
+        return SingleThreadedExecutor()
+    from rclpy.experimental import EventsExecutor
+    return EventsExecutor()
+
+
+def spin(executor, context) -> None:
+    """Dispatch callbacks until the context shuts down (Ctrl-C, SIGTERM, rclpy.shutdown)."""
+    while context.ok():
+        executor.spin_once(timeout_sec=_SPIN_PERIOD)
+
+
+def run(factory: Callable[[], Node | Sequence[Node]], args: Optional[list[str]] = None) -> int:
+    """Init rclpy, build the node(s), spin; Ctrl-C and SIGTERM end with status 0, a bad configuration with 2."""
     rclpy.init(args=args)
-    node = None
+    nodes: list[Node] = []
     status = 0
     try:
-        node = factory()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
+        built = factory()
+        nodes = list(built) if isinstance(built, (list, tuple)) else [built]
+        executor = make_executor()
+        for node in nodes:
+            executor.add_node(node)
+        spin(executor, nodes[0].context)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as err:   # invalid parameters at start-up: one clear line, no traceback
         print(f"error: {err}", file=sys.stderr)
         status = 2
     except Exception:
-        if node is None or node.context.ok():
+        if not nodes or nodes[0].context.ok():
             raise                  # a real bug: keep the traceback
         # else: a signal shut the context down while a timer callback was publishing
     finally:
-        if node is not None:
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
     return status
