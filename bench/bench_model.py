@@ -83,7 +83,7 @@ def import_times() -> dict:
     code = "import time; t = time.perf_counter(); import ckcm_ros.model.kernels; print(time.perf_counter() - t)"
     out = {}
     with tempfile.TemporaryDirectory(prefix="ckcm_numba_cache_") as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache, CKCM_NUMBA_CACHE="1")
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         for name in ("cold", "warm"):
             run_ = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True)
             out[f"import_{name}_s"] = float(run_.stdout.split()[-1])

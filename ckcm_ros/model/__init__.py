@@ -6,10 +6,10 @@ Modules, in the order of the paper:
 * `geometry`   -- eqs (1)-(4), (19), (32)-(36): joints, rotation, angular velocity, quaternions
 * `kinematics` -- eqs (9)-(11), (18), (26)-(31): IK, Jacobians, FK by Newton-Raphson, workspace
 * `dynamics`   -- eqs (37)-(57): D, h, G from the energies (39), (43), corrected per NOTES.md
-* `kernels`    -- the same physics compiled with numba (gufuncs: one pose or any batch), which
-  `CkcmModel` calls; `kinematics` and `dynamics` are the numpy reference it is tested against.
-  Importing compiles the kernels or loads them from numba's cache; `kernels.warm_up()` runs each
-  once, before the first control step.
+* `kernels`    -- the same physics compiled with numba (batch kernels, one pose = a batch of one,
+  any leading shape through `kernels.apply`), which `CkcmModel` calls; `kinematics` and `dynamics`
+  are the numpy reference it is tested against. Importing compiles every kernel (explicit
+  signatures) or loads it from numba's cache, so the first call does not compile.
 * `ckcm`       -- `CkcmModel`, the interface the nodes and tools use
 * `trajectory` -- eq (55): the ellipse with its time law, and limit-respecting point-to-point moves
 """

@@ -9,13 +9,14 @@
 | `check_workspace` | stroke, joint angle, near-singular J |
 | `mass_matrix`, `velocity_term`, `gravity_term` | D, h, G of eq (45) |
 | `cartesian_forces` | eq (45) split into its terms |
-| `actuator_forces` | eq (56) corrected: F = J^T tau (virtual work), so tau = J^-T F; eq (57) with simplified=True |
+| `actuator_forces` | eq (56) corrected: F = J^T tau, tau = J^-T F; eq (57) if simplified |
 | `forward_dynamics` | phiddot = D^-1 (J^T tau - h - G) |
 
-Poses phi = (x, y, z, alpha, beta, gamma) [m, rad], rates are Euler-angle rates; all arrays batched.
-The hot methods call the compiled gufuncs of `kernels` (one code path for a pose and a batch); the
-leg quantities of `legs`, the link angles, the energies and the workspace check use the numpy
-reference implementation (`kinematics`, `dynamics`).
+Poses phi = (x, y, z, alpha, beta, gamma) [m, rad], rates are Euler-angle rates; all arrays
+batched (any leading shape). The hot methods call the compiled batch kernels of `kernels` through
+`kernels.apply` (one code path for a pose and a batch: a pose is a batch of one); the leg
+quantities of `legs`, the link angles, the energies and the workspace check use the numpy reference
+implementation (`kinematics`, `dynamics`).
 """
 from __future__ import annotations
 
@@ -45,7 +46,8 @@ class CkcmModel:
         if link_model not in dyn.LINK_MODELS:
             raise ValueError(f"link_model must be one of {dyn.LINK_MODELS}, got {link_model!r}")
         if platform_inertia not in dyn.PLATFORM_INERTIAS:
-            raise ValueError(f"platform_inertia must be one of {dyn.PLATFORM_INERTIAS}, got {platform_inertia!r}")
+            raise ValueError(f"platform_inertia must be one of {dyn.PLATFORM_INERTIAS}, "
+                             f"got {platform_inertia!r}")
         self.params = params if params is not None else CkcmParams.paper()
         self.link_model = link_model
         self.platform_inertia = platform_inertia
@@ -61,7 +63,8 @@ class CkcmModel:
         self._home = self.home_pose()
 
     def __repr__(self) -> str:
-        return f"CkcmModel(link_model={self.link_model!r}, platform_inertia={self.platform_inertia!r}, {self.params})"
+        return (f"CkcmModel(link_model={self.link_model!r}, "
+                f"platform_inertia={self.platform_inertia!r}, {self.params})")
 
     def with_params(self, **changes) -> "CkcmModel":
         """The same model options with some parameters changed."""
@@ -82,11 +85,11 @@ class CkcmModel:
 
     def inverse_kinematics(self, phi: Array) -> Array:
         """Eqs (9)-(11): actuator lengths (..., 6) [m]."""
-        return kernels.legs(phi, self._c)[0]
+        return kernels.apply(kernels.legs, (phi,), self._c)[0]
 
     def jacobian(self, phi: Array) -> Array:
         """Eqs (26)-(27): J = dl/dphi (..., 6, 6)."""
-        return kernels.legs(phi, self._c)[1]
+        return kernels.apply(kernels.legs, (phi,), self._c)[1]
 
     def link_angles(self, phi: Array) -> Array:
         """Eq (28): link elevation angles theta_i (..., 6) [rad]."""
@@ -98,26 +101,28 @@ class CkcmModel:
 
     def actuator_velocities(self, phi: Array, phid: Array) -> Array:
         """Eq (26): ldot = J phidot."""
-        return kernels.rates(phi, phid, _ZERO6, self._c)[0]
+        return kernels.apply(kernels.rates, (phi, phid, _ZERO6), self._c)[0]
 
     def actuator_accelerations(self, phi: Array, phid: Array, phidd: Array) -> Array:
         """lddot = J phiddot + Jdot phidot."""
         return self.actuator_rates(phi, phid, phidd)[1]
 
     def actuator_rates(self, phi: Array, phid: Array, phidd: Array) -> tuple[Array, Array]:
-        """(ldot, lddot) from one leg evaluation: ldot = J phidot (eq 26), lddot = J phiddot + Jdot phidot."""
-        return kernels.rates(phi, phid, phidd, self._c)
+        """(ldot, lddot) from one leg evaluation: ldot = J phidot (eq 26), lddot = J phiddot
+        + Jdot phidot."""
+        return kernels.apply(kernels.rates, (phi, phid, phidd), self._c)
 
-    def forward_kinematics(self, lengths: Array, guess: Array | None = None, full_output: bool = False,
-                           tol: float = 1e-12, max_iter: int = 30) -> Array | FKResult:
-        """Pose from actuator lengths by Newton-Raphson, starting at ``guess`` (default: home pose).
+    def forward_kinematics(self, lengths: Array, guess: Array | None = None,
+                           full_output: bool = False, tol: float = 1e-12,
+                           max_iter: int = 30) -> Array | FKResult:
+        """Pose from actuator lengths by Newton-Raphson, from ``guess`` (default: home pose).
 
         Returns the pose (..., 6); with ``full_output`` an `FKResult` with convergence information.
         Never raises and never returns NaN (a failed solve keeps its last finite iterate).
         """
-        with np.errstate(all="ignore"):     # diverging iterates of unreachable lengths
-            out = kernels.forward_kinematics(lengths, self._home if guess is None else guess,
-                                             self._c, tol, max_iter)
+        out = kernels.apply(kernels.forward_kinematics,
+                            (lengths, self._home if guess is None else guess), self._c,
+                            float(tol), int(max_iter))
         return FKResult(*out) if full_output else out[0]
 
     def check_workspace(self, phi: Array) -> WorkspaceReport:
@@ -132,43 +137,50 @@ class CkcmModel:
     def workspace_reasons(self, phi: Array) -> list[str]:
         """Why one pose is outside the workspace (empty list when it is inside)."""
         p = self.params
-        limits = {"l_min": p.l_min, "l_max": p.l_max, "joint_angle_max": p.joint_angle_max, "cond_max": p.cond_max}
+        limits = {"l_min": p.l_min, "l_max": p.l_max, "joint_angle_max": p.joint_angle_max,
+                  "cond_max": p.cond_max}
         return self.check_workspace(phi).reasons(limits)
 
     # -- dynamics --------------------------------------------------------------------------------
     def mass_matrix(self, phi: Array) -> Array:
         """D(phi) (..., 6, 6)."""
-        return kernels.mass_matrix(phi, self._c, self._opt)
+        return kernels.apply(kernels.mass_matrix, (phi,), self._c, self._opt)
 
     def velocity_term(self, phi: Array, phid: Array) -> Array:
         """h(phi, phidot) (..., 6): centrifugal and Coriolis forces."""
-        return kernels.velocity_term(phi, phid, self._c, self._opt)
+        return kernels.apply(kernels.velocity_term, (phi, phid), self._c, self._opt)
 
     def gravity_term(self, phi: Array) -> Array:
         """G(phi) (..., 6)."""
-        return kernels.gravity_term(phi, self._c)
+        return kernels.apply(kernels.gravity_term, (phi,), self._c)
 
     def kinetic_energy(self, phi: Array, phid: Array) -> Array:
         """K (eq 39, corrected) (...,) [J]."""
-        return dyn.kinetic_energy(self.legs(phi), phid, self._mp, self.link_model, self.platform_inertia)
+        return dyn.kinetic_energy(self.legs(phi), phid, self._mp, self.link_model,
+                                  self.platform_inertia)
 
     def potential_energy(self, phi: Array) -> Array:
         """P (eq 43, any gravity vector) (...,) [J]."""
         return dyn.potential_energy(self.legs(phi), self.b, self._mp)
 
-    def cartesian_forces(self, phi: Array, phid: Array, phidd: Array, simplified: bool = False) -> dyn.ForceSplit:
-        """Eq (45) split into inertial, velocity-product and gravity terms (eq 57 if ``simplified``)."""
-        terms = kernels.forces(phi, phid, phidd, self._c, self._force_opt[2 * simplified])
+    def cartesian_forces(self, phi: Array, phid: Array, phidd: Array,
+                         simplified: bool = False) -> dyn.ForceSplit:
+        """Eq (45) split into inertial, velocity-product and gravity terms (eq 57 if
+        ``simplified``)."""
+        terms = kernels.apply(kernels.forces, (phi, phid, phidd), self._c,
+                              self._force_opt[2 * simplified])
         return dyn.ForceSplit(*terms[:4])
 
-    def actuator_forces(self, phi: Array, phid: Array, phidd: Array, simplified: bool = False) -> dyn.ForceSplit:
+    def actuator_forces(self, phi: Array, phid: Array, phidd: Array,
+                        simplified: bool = False) -> dyn.ForceSplit:
         """Actuator forces tau [N] per term: F = J^T tau (virtual work), tau = J^-T F (eq 56
         corrected), solved by LU per pose.
 
         Raises `numpy.linalg.LinAlgError` if J is singular at some pose, as numpy's solve did (the
         kernel itself marks such a pose and computes the others: `kernels.forces`).
         """
-        *tau, ok = kernels.forces(phi, phid, phidd, self._c, self._force_opt[2 * simplified + 1])
+        *tau, ok = kernels.apply(kernels.forces, (phi, phid, phidd), self._c,
+                                 self._force_opt[2 * simplified + 1])
         if not ok.all():
             raise np.linalg.LinAlgError("Singular matrix")
         return dyn.ForceSplit(*tau)
@@ -179,7 +191,7 @@ class CkcmModel:
         Raises `numpy.linalg.LinAlgError` if D is singular at some pose (`kernels.forward_dynamics`
         marks it and computes the others).
         """
-        phidd, ok = kernels.forward_dynamics(phi, phid, tau, self._c, self._opt)
+        phidd, ok = kernels.apply(kernels.forward_dynamics, (phi, phid, tau), self._c, self._opt)
         if not ok.all():
             raise np.linalg.LinAlgError("Singular matrix")
         return phidd

@@ -1,9 +1,9 @@
-"""The model at compiled speed: numba single-pose kernels, as gufuncs serving any batch shape.
+"""The model at compiled speed: numba kernels over batches of poses, behind one broadcasting call.
 
 The physics is the one of `kinematics` and `dynamics` (the numpy reference implementation, which
-the tests compare these kernels against); `CkcmModel` calls the gufuncs below.
+the tests compare these kernels against); `CkcmModel` calls the kernels below through `apply`.
 
-| gufunc | paper |
+| kernel | paper |
 |---|---|
 | `legs` | eqs (9)-(11) lengths l, eqs (26)-(27) J = dl/dphi |
 | `rates` | eq (26) ldot = J phidot, lddot = J phiddot + Jdot phidot |
@@ -12,22 +12,28 @@ the tests compare these kernels against); `CkcmModel` calls the gufuncs below.
 | `forward_dynamics` | phiddot = D^-1 (J^T tau - h - G) |
 | `forward_kinematics` | Newton-Raphson on l(phi) = l* (the paper's ref [3]) |
 
-Every gufunc takes one pose (6,) or any leading batch shape (broadcast as numpy does), the machine
-constants ``c`` of `constants` and, for the dynamics, the integer options ``opt`` of `options`.
-A singular matrix never raises: the pose gets non-finite values and ``ok = False``.
+Every kernel takes C-contiguous batches: vectors (N, 6), the machine constants ``c`` of `constants`
+as (1, 46) (one machine) or (N, 46) (one per pose) and, for the dynamics, the integer options
+``opt`` of `options`. It loops over the N poses with work arrays allocated once per call and
+returns new arrays (N, 6), (N, 6, 6) or (N,). `apply` is the only entry point for any other shape:
+it broadcasts the leading dimensions of its arguments as numpy does, flattens them to N (a single
+pose (6,) is N = 1) and gives the outputs that leading shape back. A singular matrix never raises:
+that pose gets non-finite values and ``ok = False``; the rest of the batch is computed.
 
-The signatures are explicit, so importing this module compiles every kernel, or loads it from
-numba's cache (``cache=True``: next to this file, or in ``NUMBA_CACHE_DIR`` / the user-wide cache
-directory when the package directory is read-only). `warm_up` runs each gufunc once; call it before
-the first control step.
+Compilation is eager: the signatures are explicit, so importing this module compiles every kernel
+(about 10-20 s) or loads it from numba's cache (``cache=True`` on every function; about 1 s). The
+cache lives in ``__pycache__`` next to this file, in ``NUMBA_CACHE_DIR`` if set, or in the
+user-wide cache directory (``~/.cache/numba``...) when the package directory is read-only; an
+entry is keyed by this file's modification time, so editing any function here recompiles all of
+them. The first call after import does not compile, so no warm-up call is needed.
 """
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
-from numba import guvectorize, njit
+from numba import njit
+from numba import types as nt
 
 # layout of the constants vector c
 _A, _B, _M_LINK, _M_PAY, _D0, _D1, _INERTIA, _G = 0, 18, 36, 37, 38, 39, 40, 43
@@ -53,14 +59,38 @@ def options(link_model: str, platform_inertia: str, simplified: bool = False,
                      simplified, actuator], dtype=np.int64)
 
 
-# --------------------------------------------------------------------------- single-pose kernels
+def apply(kernel, vectors, c: np.ndarray, *rest):
+    """``kernel(*vectors, c, *rest)`` for vectors (..., 6) and constants c (..., 46) of leading
+    shapes that broadcast together; every output gets that leading shape (none for one pose).
+
+    >>> a, b = np.zeros((6, 3)), np.eye(6)[:, :3]
+    >>> c = constants(a, b, 1.0, 1.0, 0.0, 1.0, (1.0, 1.0, 1.0), (0.0, 0.0, -9.81))
+    >>> l, J = apply(legs, (np.zeros((2, 3, 6)),), c)
+    >>> l.shape, J.shape
+    ((2, 3, 6), (2, 3, 6, 6))
+    """
+    vs = [np.asarray(v, dtype=np.float64) for v in vectors]
+    c = np.asarray(c, dtype=np.float64)
+    if any(v.shape[-1:] != (6,) for v in vs) or c.shape[-1:] != (N_CONSTANTS,):
+        raise ValueError(f"expected vectors (..., 6) and constants (..., {N_CONSTANTS}), got "
+                         f"{[v.shape for v in vs]} and {c.shape}")
+    lead = vs[0].shape[:-1]
+    if c.ndim > 1 or any(v.shape[:-1] != lead for v in vs):
+        lead = np.broadcast_shapes(c.shape[:-1], *(v.shape[:-1] for v in vs))
+        vs = [np.broadcast_to(v, lead + (6,)) for v in vs]
+        c = np.broadcast_to(c, lead + (N_CONSTANTS,)) if c.ndim > 1 else c
+    args = [x.reshape(-1, x.shape[-1]) for x in (*vs, c)]
+    # the kernels take writeable C-contiguous arrays: copy views that are not (broadcasts, ...)
+    out = kernel(*(x if x.flags.c_contiguous and x.flags.writeable else x.copy() for x in args),
+                 *rest)
+    if isinstance(out, tuple):
+        return tuple(o[0] if not lead else o.reshape(lead + o.shape[1:]) for o in out)
+    return out[0] if not lead else out.reshape(lead + out.shape[1:])
+
+
+# --------------------------------------------------------------------------- single-pose helpers
 # numpy's error model: a zero division gives inf / NaN (marked per pose), never an exception.
-# The helpers are compiled into each gufunc, whose cache entry holds them; caching the helpers on
-# their own as well made gufuncs loaded from the cache crash (numba 0.68).
-_njit = njit(error_model="numpy")
-# Gufuncs loaded from numba's cache still crashed in some processes (segfault in gravity_term under
-# pytest, numba 0.68), so caching is off unless CKCM_NUMBA_CACHE=1: every import compiles (~15 s).
-_CACHE = os.environ.get("CKCM_NUMBA_CACHE") == "1"
+_njit = njit(error_model="numpy", cache=True)
 
 
 @_njit
@@ -362,8 +392,9 @@ def _lu_solve(A, piv, x):
 
 @_njit
 def _scratch():
-    """Work arrays of one pose, views of one allocation: R, V, dV, W (3, 3); R a, u (6, 3); l (6,);
-    J, T, D (6, 6); tmp (8, 6) for the short vectors of the kernels."""
+    """Work arrays of one pose, views of one allocation (made once per batch kernel call, reused by
+    every pose): R, V, dV, W (3, 3); R a, u (6, 3); l (6,); J, T, D (6, 6); tmp (8, 6) for the
+    short vectors of the helpers."""
     buf = np.empty(4 * 9 + 2 * 18 + 6 + 3 * 36 + 48)
     R, V, dV, W = (buf[0:9].reshape((3, 3)), buf[9:18].reshape((3, 3)), buf[18:27].reshape((3, 3)),
                    buf[27:36].reshape((3, 3)))
@@ -373,178 +404,218 @@ def _scratch():
     return R, V, dV, W, Ra, l, u, J, T, D, buf[186:234].reshape((8, 6))
 
 
-# --------------------------------------------------------------------------- gufuncs
-_F1, _F2, _I1 = "float64[:]", "float64[:, :]", "int64[:]"
 
 
-def _gufunc(types: str, layout: str):
-    return guvectorize(f"void({types})", layout, nopython=True, cache=_CACHE)
+# --------------------------------------------------------------------------- batch kernels
+_F1, _F2, _F3 = nt.float64[::1], nt.float64[:, ::1], nt.float64[:, :, ::1]
+_I1, _B1 = nt.int64[::1], nt.boolean[::1]
 
 
-@_gufunc(f"{_F1}, {_F1}, {_F1}, {_F2}", "(n),(k)->(n),(n,n)")
-def legs(phi, c, l, J):
-    """Eqs (9)-(11) and (26)-(27): leg lengths l (..., 6) [m] and J = dl/dphi (..., 6, 6)."""
+def _kernel(signature):
+    """An eagerly compiled, cached batch kernel (see the module docstring)."""
+    return njit(signature, error_model="numpy", cache=True)
+
+
+@_njit
+def _row(c, p):
+    """The constants of pose p: c is (1, 46) for one machine or (N, 46) for one per pose."""
+    return c[p if c.shape[0] > 1 else 0]
+
+
+@_kernel(nt.Tuple((_F2, _F3))(_F2, _F2))
+def legs(phi, c):
+    """Eqs (9)-(11) and (26)-(27): leg lengths l (N, 6) [m] and J = dl/dphi (N, 6, 6)."""
+    n = phi.shape[0]
+    l, J = np.empty((n, 6)), np.empty((n, 6, 6))
     R, V, dV, _, Ra, _, u, _, _, _, _ = _scratch()
-    _legs(c, phi, R, V, dV, Ra, l, u, J)
+    for p in range(n):
+        _legs(_row(c, p), phi[p], R, V, dV, Ra, l[p], u, J[p])
+    return l, J
 
 
-@_gufunc(f"{_F1}, {_F1}, {_F1}, {_F1}, {_F1}, {_F1}", "(n),(n),(n),(k)->(n),(n)")
-def rates(phi, phid, phidd, c, ldot, lddot):
-    """Eq (26) ldot = J phidot and lddot = J phiddot + Jdot phidot (`dynamics.LegRates`)."""
+@_kernel(nt.UniTuple(_F2, 2)(_F2, _F2, _F2, _F2))
+def rates(phi, phid, phidd, c):
+    """Eq (26) ldot = J phidot and lddot = J phiddot + Jdot phidot (`dynamics.LegRates`), (N, 6)
+    each."""
+    n = phi.shape[0]
+    ldot, lddot = np.empty((n, 6)), np.empty((n, 6))
     R, V, dV, _, Ra, l, u, J, _, _, tmp = _scratch()
-    _legs(c, phi, R, V, dV, Ra, l, u, J)
     omega, od0, qd, qdd0, udot, udd0 = (tmp[0, 0:3], tmp[1, 0:3], tmp[2, 0:3], tmp[3, 0:3],
                                         tmp[4, 0:3], tmp[5, 0:3])
-    _angular_rates(V, dV, phid, omega, od0)
-    for i in range(6):
-        ldot[i], lddot[i] = _leg_rates(phid, omega, od0, Ra[i], u[i], l[i], qd, qdd0, udot, udd0)
-        for k in range(6):
-            lddot[i] += J[i, k] * phidd[k]
-
-
-@_gufunc(f"{_F1}, {_F1}, {_I1}, {_F2}", "(n),(k),(m)->(n,n)")
-def mass_matrix(phi, c, opt, D):
-    """D(phi) of eq (45) (eqs 46-47 corrected), (..., 6, 6)."""
-    R, V, dV, W, Ra, l, u, J, T, _, tmp = _scratch()
-    _legs(c, phi, R, V, dV, Ra, l, u, J)
-    _rotation_map(opt[_BODY], R, V, W)
-    _mass_matrix(c, opt[_LINK], V, Ra, l, u, J, T, W, D, tmp)
-
-
-@_gufunc(f"{_F1}, {_F1}, {_F1}, {_I1}, {_F1}", "(n),(n),(k),(m)->(n)")
-def velocity_term(phi, phid, c, opt, h):
-    """h(phi, phidot) of eq (45): centrifugal and Coriolis forces (replaces eqs 48-52)."""
-    R, V, dV, W, Ra, l, u, J, T, _, tmp = _scratch()
-    _legs(c, phi, R, V, dV, Ra, l, u, J)
-    _rotation_map(opt[_BODY], R, V, W)
-    if opt[_LINK] == 0:
-        _link_jacobian(V, Ra, l, u, J, T)
-    _velocity_term(c, opt[_LINK], opt[_BODY], phid, R, V, dV, Ra, l, u, J, T, W, h, tmp)
-
-
-@_gufunc(f"{_F1}, {_F1}, {_F1}", "(n),(k)->(n)")
-def gravity_term(phi, c, G):
-    """G(phi) of eq (45) (eqs 53-54 corrected)."""
-    R, V, dV, _, Ra, l, u, J, _, _, _ = _scratch()
-    _legs(c, phi, R, V, dV, Ra, l, u, J)
-    _gravity_term(c, V, Ra, l, u, J, G)
-
-
-@_gufunc(f"{_F1}, {_F1}, {_F1}, {_F1}, {_I1}, {_F1}, {_F1}, {_F1}, {_F1}, boolean[:]",
-         "(n),(n),(n),(k),(m)->(n),(n),(n),(n),()")
-def forces(phi, phid, phidd, c, opt, inertial, velocity, gravity, total, ok):
-    """Eq (45) split into D phiddot, h (zero if opt says simplified: eq 57), G and their sum;
-    with opt's actuator flag each term is tau = J^-T F (eq 56 corrected, solved by LU).
-
-    ok is False where J is singular (the terms are then NaN).
-    """
-    R, V, dV, W, Ra, l, u, J, T, D, tmp = _scratch()
-    _legs(c, phi, R, V, dV, Ra, l, u, J)
-    _rotation_map(opt[_BODY], R, V, W)
-    _mass_matrix(c, opt[_LINK], V, Ra, l, u, J, T, W, D, tmp)
-    if opt[_SIMPLIFIED]:
-        velocity[:] = 0.0
-    else:
-        _velocity_term(c, opt[_LINK], opt[_BODY], phid, R, V, dV, Ra, l, u, J, T, W, velocity, tmp)
-    _gravity_term(c, V, Ra, l, u, J, gravity)
-    for r in range(6):
-        acc = 0.0
-        for s in range(6):
-            acc += D[r, s] * phidd[s]
-        inertial[r] = acc
-        total[r] = acc + velocity[r] + gravity[r]
-    ok[0] = True
-    if opt[_ACTUATOR]:
-        piv = np.empty(6, np.int64)
-        for r in range(6):                                  # J^T, factored in place of D
-            for s in range(6):
-                D[r, s] = J[s, r]
-        ok[0] = _lu(D, piv)
-        for x in (inertial, velocity, gravity, total):
-            if ok[0]:
-                _lu_solve(D, piv, x)
-            else:
-                x[:] = np.nan
-
-
-@_gufunc(f"{_F1}, {_F1}, {_F1}, {_F1}, {_I1}, {_F1}, boolean[:]", "(n),(n),(n),(k),(m)->(n),()")
-def forward_dynamics(phi, phid, tau, c, opt, phidd, ok):
-    """phiddot = D^-1 (J^T tau - h - G) for actuator forces tau; ok False (phiddot NaN) if D is
-    singular."""
-    R, V, dV, W, Ra, l, u, J, T, D, tmp = _scratch()
-    _legs(c, phi, R, V, dV, Ra, l, u, J)
-    _rotation_map(opt[_BODY], R, V, W)
-    piv = np.empty(6, np.int64)
-    _mass_matrix(c, opt[_LINK], V, Ra, l, u, J, T, W, D, tmp)
-    _velocity_term(c, opt[_LINK], opt[_BODY], phid, R, V, dV, Ra, l, u, J, T, W, phidd, tmp)
-    _gravity_term(c, V, Ra, l, u, J, tmp[0])
-    for k in range(6):
-        acc = -phidd[k] - tmp[0, k]
+    for p in range(n):
+        _legs(_row(c, p), phi[p], R, V, dV, Ra, l, u, J)
+        _angular_rates(V, dV, phid[p], omega, od0)
         for i in range(6):
-            acc += J[i, k] * tau[i]
-        phidd[k] = acc
-    ok[0] = _lu(D, piv)
-    if ok[0]:
-        _lu_solve(D, piv, phidd)
-    else:
-        phidd[:] = np.nan
+            ldot[p, i], lddot[p, i] = _leg_rates(phid[p], omega, od0, Ra[i], u[i], l[i], qd, qdd0,
+                                                 udot, udd0)
+            for k in range(6):
+                lddot[p, i] += J[i, k] * phidd[p, k]
+    return ldot, lddot
 
 
-@_gufunc(f"{_F1}, {_F1}, {_F1}, float64, int64, {_F1}, boolean[:], int64[:], {_F1}",
-         "(n),(n),(k),(),()->(n),(),(),()")
-def forward_kinematics(lengths, guess, c, tol, max_iter, pose, converged, iterations, residual):
+@_kernel(_F3(_F2, _F2, _I1))
+def mass_matrix(phi, c, opt):
+    """D(phi) of eq (45) (eqs 46-47 corrected), (N, 6, 6)."""
+    n = phi.shape[0]
+    D = np.empty((n, 6, 6))
+    R, V, dV, W, Ra, l, u, J, T, _, tmp = _scratch()
+    for p in range(n):
+        cp = _row(c, p)
+        _legs(cp, phi[p], R, V, dV, Ra, l, u, J)
+        _rotation_map(opt[_BODY], R, V, W)
+        _mass_matrix(cp, opt[_LINK], V, Ra, l, u, J, T, W, D[p], tmp)
+    return D
+
+
+@_kernel(_F2(_F2, _F2, _F2, _I1))
+def velocity_term(phi, phid, c, opt):
+    """h(phi, phidot) of eq (45): centrifugal and Coriolis forces (replaces eqs 48-52), (N, 6)."""
+    n = phi.shape[0]
+    h = np.empty((n, 6))
+    R, V, dV, W, Ra, l, u, J, T, _, tmp = _scratch()
+    for p in range(n):
+        cp = _row(c, p)
+        _legs(cp, phi[p], R, V, dV, Ra, l, u, J)
+        _rotation_map(opt[_BODY], R, V, W)
+        if opt[_LINK] == 0:
+            _link_jacobian(V, Ra, l, u, J, T)
+        _velocity_term(cp, opt[_LINK], opt[_BODY], phid[p], R, V, dV, Ra, l, u, J, T, W, h[p],
+                       tmp)
+    return h
+
+
+@_kernel(_F2(_F2, _F2))
+def gravity_term(phi, c):
+    """G(phi) of eq (45) (eqs 53-54 corrected), (N, 6)."""
+    n = phi.shape[0]
+    G = np.empty((n, 6))
+    R, V, dV, _, Ra, l, u, J, _, _, _ = _scratch()
+    for p in range(n):
+        cp = _row(c, p)
+        _legs(cp, phi[p], R, V, dV, Ra, l, u, J)
+        _gravity_term(cp, V, Ra, l, u, J, G[p])
+    return G
+
+
+@_kernel(nt.Tuple((_F2, _F2, _F2, _F2, _B1))(_F2, _F2, _F2, _F2, _I1))
+def forces(phi, phid, phidd, c, opt):
+    """Eq (45) split into D phiddot, h (zero if opt says simplified: eq 57), G and their sum,
+    (N, 6) each; with opt's actuator flag each term is tau = J^-T F (eq 56 corrected, solved by
+    LU).
+
+    ok (N,) is False where J is singular (the terms of that pose are then NaN).
+    """
+    n = phi.shape[0]
+    inertial, velocity, gravity, total = (np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)),
+                                          np.empty((n, 6)))
+    ok = np.empty(n, np.bool_)
+    R, V, dV, W, Ra, l, u, J, T, D, tmp = _scratch()
+    piv = np.empty(6, np.int64)
+    for p in range(n):
+        cp, Fi, Fv, Fg, Ft = _row(c, p), inertial[p], velocity[p], gravity[p], total[p]
+        _legs(cp, phi[p], R, V, dV, Ra, l, u, J)
+        _rotation_map(opt[_BODY], R, V, W)
+        _mass_matrix(cp, opt[_LINK], V, Ra, l, u, J, T, W, D, tmp)
+        if opt[_SIMPLIFIED]:
+            Fv[:] = 0.0
+        else:
+            _velocity_term(cp, opt[_LINK], opt[_BODY], phid[p], R, V, dV, Ra, l, u, J, T, W, Fv,
+                           tmp)
+        _gravity_term(cp, V, Ra, l, u, J, Fg)
+        for r in range(6):
+            acc = 0.0
+            for s in range(6):
+                acc += D[r, s] * phidd[p, s]
+            Fi[r] = acc
+            Ft[r] = acc + Fv[r] + Fg[r]
+        ok[p] = True
+        if opt[_ACTUATOR]:
+            for r in range(6):                              # J^T, factored in place of D
+                for s in range(6):
+                    D[r, s] = J[s, r]
+            ok[p] = _lu(D, piv)
+            for x in (Fi, Fv, Fg, Ft):
+                if ok[p]:
+                    _lu_solve(D, piv, x)
+                else:
+                    x[:] = np.nan
+    return inertial, velocity, gravity, total, ok
+
+
+@_kernel(nt.Tuple((_F2, _B1))(_F2, _F2, _F2, _F2, _I1))
+def forward_dynamics(phi, phid, tau, c, opt):
+    """phiddot = D^-1 (J^T tau - h - G) (N, 6) for actuator forces tau; ok (N,) False (phiddot
+    NaN) where D is singular."""
+    n = phi.shape[0]
+    phidd, ok = np.empty((n, 6)), np.empty(n, np.bool_)
+    R, V, dV, W, Ra, l, u, J, T, D, tmp = _scratch()
+    piv, G = np.empty(6, np.int64), np.empty(6)
+    for p in range(n):
+        cp, a = _row(c, p), phidd[p]
+        _legs(cp, phi[p], R, V, dV, Ra, l, u, J)
+        _rotation_map(opt[_BODY], R, V, W)
+        _mass_matrix(cp, opt[_LINK], V, Ra, l, u, J, T, W, D, tmp)
+        _velocity_term(cp, opt[_LINK], opt[_BODY], phid[p], R, V, dV, Ra, l, u, J, T, W, a, tmp)
+        _gravity_term(cp, V, Ra, l, u, J, G)
+        for k in range(6):
+            acc = -a[k] - G[k]
+            for i in range(6):
+                acc += J[i, k] * tau[p, i]
+            a[k] = acc
+        ok[p] = _lu(D, piv)
+        if ok[p]:
+            _lu_solve(D, piv, a)
+        else:
+            a[:] = np.nan
+    return phidd, ok
+
+
+@_kernel(nt.Tuple((_F2, _B1, _I1, _F1))(_F2, _F2, _F2, nt.float64, nt.int64))
+def forward_kinematics(lengths, guess, c, tol, max_iter):
     """Newton-Raphson on l(phi) = l*: phi <- phi - J^-1 (l(phi) - l*), as
     `kinematics.forward_kinematics`: never NaN; a pose that does not converge (non-finite input,
-    singular J, non-finite step, max_iter steps) returns its best iterate, at worst the guess."""
+    singular J, non-finite step, max_iter steps) returns its best iterate, at worst the guess.
+
+    Returns pose (N, 6), converged (N,), iterations (N,) and residual max |l(phi) - l*| (N,).
+    """
+    n = lengths.shape[0]
+    poses, converged = np.empty((n, 6)), np.empty(n, np.bool_)
+    iterations, residual = np.empty(n, np.int64), np.empty(n)
     R, V, dV, _, Ra, l, u, J, _, _, tmp = _scratch()
     best, err, piv = tmp[0], tmp[1], np.empty(6, np.int64)
-    failed = False
-    for k in range(6):
-        failed |= not (math.isfinite(lengths[k]) and math.isfinite(guess[k]))
-        pose[k] = guess[k] if math.isfinite(guess[k]) else 0.0
-        best[k] = pose[k]
-    best_res, res, steps, conv = np.inf, np.inf, 0, False
-    while not failed:
-        _legs(c, pose, R, V, dV, Ra, l, u, J)
-        res = 0.0
+    for p in range(n):
+        cp, pose, target = _row(c, p), poses[p], lengths[p]
+        failed = False
         for k in range(6):
-            err[k] = l[k] - lengths[k]
-            e = abs(err[k])
-            if e > res or e != e:                         # NaN propagates, as in np.max
-                res = e
-        if res < best_res:
-            best_res = res
-            best[:] = pose
-        if res <= tol:
-            conv = True
-            break
-        if steps >= max_iter or not _lu(J, piv):
-            break
-        _lu_solve(J, piv, err)
-        for k in range(6):
-            failed |= not math.isfinite(err[k])
-        if not failed:
+            failed |= not (math.isfinite(target[k]) and math.isfinite(guess[p, k]))
+            pose[k] = guess[p, k] if math.isfinite(guess[p, k]) else 0.0
+            best[k] = pose[k]
+        best_res, res, steps, conv = np.inf, np.inf, 0, False
+        while not failed:
+            _legs(cp, pose, R, V, dV, Ra, l, u, J)
+            res = 0.0
             for k in range(6):
-                pose[k] -= err[k]
-            steps += 1
-    if not conv:
-        pose[:] = best
-        res = best_res
-    converged[0], iterations[0], residual[0] = conv, steps, res
-
-
-def warm_up() -> None:
-    """Run every gufunc once on the paper's geometry (importing has compiled or loaded them)."""
-    from .geometry import attachment_points
-    a, b = attachment_points(0.1, 0.2, 0.5, 1.6)
-    c = constants(a, b, 1.0, 10.0, 0.1, 0.5, (1.0, 1.0, 2.0), (0.0, 0.0, -9.81))
-    phi = np.array([0.0, 0.0, -0.5, 0.0, 0.0, 0.0])
-    opt = options("paper", "paper", actuator=True)
-    l, _ = legs(phi, c)
-    rates(phi, phi, phi, c)
-    mass_matrix(phi, c, opt)
-    velocity_term(phi, phi, c, opt)
-    gravity_term(phi, c)
-    forces(phi, phi, phi, c, opt)
-    forward_dynamics(phi, phi, phi, c, opt)
-    forward_kinematics(l, phi, c, 1e-12, 30)
+                err[k] = l[k] - target[k]
+                e = abs(err[k])
+                if e > res or e != e:                     # NaN propagates, as in np.max
+                    res = e
+            if res < best_res:
+                best_res = res
+                best[:] = pose
+            if res <= tol:
+                conv = True
+                break
+            if steps >= max_iter or not _lu(J, piv):
+                break
+            _lu_solve(J, piv, err)
+            for k in range(6):
+                failed |= not math.isfinite(err[k])
+            if not failed:
+                for k in range(6):
+                    pose[k] -= err[k]
+                steps += 1
+        if not conv:
+            pose[:] = best
+            res = best_res
+        converged[p], iterations[p], residual[p] = conv, steps, res
+    return poses, converged, iterations, residual

@@ -56,18 +56,21 @@ def _reference(model, phi, phid, phidd, tau):
 
 
 def _kernels(c, opt, phi, phid, phidd, tau):
-    """The same outputs from the gufuncs."""
-    l, J = kernels.legs(phi, c)
-    ldot, lddot = kernels.rates(phi, phid, phidd, c)
-    out = {"l": l, "J": J, "ldot": ldot, "lddot": lddot, "D": kernels.mass_matrix(phi, c, opt),
-           "h": kernels.velocity_term(phi, phid, c, opt), "G": kernels.gravity_term(phi, c)}
+    """The same outputs from the kernels, through `kernels.apply`."""
+    run = kernels.apply
+    l, J = run(kernels.legs, (phi,), c)
+    ldot, lddot = run(kernels.rates, (phi, phid, phidd), c)
+    out = {"l": l, "J": J, "ldot": ldot, "lddot": lddot,
+           "D": run(kernels.mass_matrix, (phi,), c, opt),
+           "h": run(kernels.velocity_term, (phi, phid), c, opt),
+           "G": run(kernels.gravity_term, (phi,), c)}
     for key, simplified, actuator in (("F", 0, 0), ("F57", 1, 0), ("tau", 0, 1), ("tau57", 1, 1)):
         o = opt.copy()
         o[2:] = simplified, actuator
-        *terms, ok = kernels.forces(phi, phid, phidd, c, o)
+        *terms, ok = run(kernels.forces, (phi, phid, phidd), c, o)
         assert np.all(ok)
         out[key] = np.stack(terms)
-    phidd_fd, ok = kernels.forward_dynamics(phi, phid, tau, c, opt)
+    phidd_fd, ok = run(kernels.forward_dynamics, (phi, phid, tau), c, opt)
     assert np.all(ok)
     out["phidd"] = phidd_fd
     return out
@@ -89,7 +92,8 @@ def test_forward_kinematics_matches_reference(setup, rng):
     lengths = LegState(model.a, model.b, phi).l
     guess = phi + rng.uniform(-1, 1, phi.shape) * np.array([0.01] * 3 + [0.02] * 3)
     want = forward_kinematics(model.a, model.b, lengths, guess)
-    pose, conv, it, res = kernels.forward_kinematics(lengths, guess, c, 1e-12, 30)
+    pose, conv, it, res = kernels.apply(kernels.forward_kinematics, (lengths, guess), c, 1e-12,
+                                        30)
     assert np.all(conv) and np.all(conv == want.converged)
     np.testing.assert_allclose(pose, want.pose, atol=1e-11)
     assert np.all(np.abs(it - want.iterations) <= 1) and np.all(res <= 1e-12)
@@ -106,7 +110,8 @@ def test_forward_kinematics_failures_match_reference(setup):
     guesses[2, 3] = np.inf             # not finite guess
     want = forward_kinematics(model.a, model.b, lengths, guesses, max_iter=8)
     with np.errstate(all="ignore"):
-        pose, conv, it, res = kernels.forward_kinematics(lengths, guesses, c, 1e-12, 8)
+        pose, conv, it, res = kernels.apply(kernels.forward_kinematics, (lengths, guesses), c,
+                                            1e-12, 8)
     np.testing.assert_array_equal(conv, want.converged)
     np.testing.assert_array_equal(it, want.iterations)
     np.testing.assert_allclose(pose, want.pose, rtol=1e-9, atol=1e-12)
@@ -122,15 +127,15 @@ def test_singular_pose_is_marked_not_raised(params, option):
     phi = np.tile(model.home_pose(), (3, 1))
     phi[1] = 0.0                        # payload in the base plane: u_z = 0, J has a zero column
     zero = np.zeros_like(phi)
-    *terms, ok = kernels.forces(phi, zero, zero, c, opt)
+    *terms, ok = kernels.apply(kernels.forces, (phi, zero, zero), c, opt)
     np.testing.assert_array_equal(ok, [True, False, True])
     assert np.all(np.isfinite(terms[3][[0, 2]])) and np.all(np.isnan(terms[3][1]))
     with pytest.raises(np.linalg.LinAlgError):
         model.actuator_forces(phi, zero, zero)
     massless = c.copy()
     massless[36:43] = 0.0               # m = M = 0, I = 0: D = 0
-    phidd, ok = kernels.forward_dynamics(phi[[0, 0]], zero[:2], zero[:2],
-                                         np.stack([c, massless]), opt)
+    phidd, ok = kernels.apply(kernels.forward_dynamics, (phi[[0, 0]], zero[:2], zero[:2]),
+                              np.stack([c, massless]), opt)
     np.testing.assert_array_equal(ok, [True, False])
     assert np.all(np.isfinite(phidd[0])) and np.all(np.isnan(phidd[1]))
 
@@ -155,7 +160,7 @@ def test_kernels_load_from_a_fresh_cache(tmp_path):
     code = ("from ckcm_ros.model import CkcmModel; m = CkcmModel(None, 'point_mass', 'body');"
             " p = m.home_pose() + 0.01; print(m.actuator_forces(p, p, p).total.tolist(),"
             " m.forward_kinematics(m.inverse_kinematics(p)).tolist())")
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), CKCM_NUMBA_CACHE="1")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
     outs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                            timeout=120) for _ in range(2)]
     for out in outs:
