@@ -27,6 +27,7 @@ setup(
             "kinematics_node = ckcm_ros.nodes.kinematics:main",
             "inverse_dynamics_node = ckcm_ros.nodes.inverse_dynamics:main",
             "actuator_sim_node = ckcm_ros.nodes.actuator_sim:main",
+            "ckcm_arm = ckcm_ros.nodes.arm:main",
             "recorder = ckcm_ros.bag.recorder:main",
             "player = ckcm_ros.bag.player:main",
             "ckcm-demo = ckcm_ros.tools.demo:main",

@@ -106,10 +106,10 @@ class ActuatorSimNode(CkcmNode):
         self.last_watchdog = self.steady.now().nanoseconds
 
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", qos.CONTROL)
-        self.state_pub = self.create_publisher(JointState, "actuator/state", qos.CONTROL)
-        self.pose_pub = self.create_publisher(PoseStamped, "platform/pose", qos.CONTROL)
+        self.state_pub = self.control_publisher(JointState, "actuator/state", qos.CONTROL)
+        self.pose_pub = self.control_publisher(PoseStamped, "platform/pose", qos.CONTROL)
         self.marker_pub = self.create_publisher(MarkerArray, "platform/markers", qos.MARKERS)
-        self.create_subscription(JointState, "actuator/command", self.on_command, qos.CONTROL)
+        self.control_subscription(JointState, "actuator/command", self.on_command, qos.CONTROL)
         if c["lockstep"]:
             self.create_timer(_WATCHDOG_PERIOD, self.lockstep_watchdog, clock=self.steady)
         else:
@@ -238,6 +238,8 @@ class ActuatorSimNode(CkcmNode):
             self.report.event("error", "simulation state is not finite: not published", WARN)
             return
         self.clock_pub.publish(ClockMsg(clock=ns_to_stamp(t)))
+        if self.handover is not None:
+            self.handover.set_time(t)
         self.state_pub.publish(joint_state_to_msg(t, length, rate, effort))
         self.pose_pub.publish(pose_stamped_to_msg(t, self.base_frame, self.phi))
         if t >= self.next_marker:

@@ -82,10 +82,10 @@ class InverseDynamicsNode(CkcmNode):
         self.clipped = False
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
 
-        self.cmd_pub = self.create_publisher(JointState, "actuator/command", qos.CONTROL)
+        self.cmd_pub = self.control_publisher(JointState, "actuator/command", qos.CONTROL)
         self.terms_pub = self.create_publisher(Float64MultiArray, "actuator/force_terms", qos.CONTROL)
-        self.create_subscription(MultiDOFJointTrajectory, "setpoint", self.on_setpoint, qos.CONTROL)
-        self.create_subscription(JointState, "actuator/state", self.on_state, qos.CONTROL)
+        self.control_subscription(MultiDOFJointTrajectory, "setpoint", self.on_setpoint, qos.CONTROL)
+        self.control_subscription(JointState, "actuator/state", self.on_state, qos.CONTROL)
         self.create_timer(0.02, self.watchdog, clock=self.steady)
 
     def _build_model(self) -> None:

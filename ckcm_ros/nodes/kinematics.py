@@ -82,8 +82,8 @@ class KinematicsNode(CkcmNode):
         self.plan: Optional[Plan] = None
         self.braking_for_plan = False
 
-        self.pub = self.create_publisher(MultiDOFJointTrajectory, "setpoint", qos.CONTROL)
-        self.create_subscription(PoseStamped, "platform/pose", self.on_platform_pose, qos.CONTROL)
+        self.pub = self.control_publisher(MultiDOFJointTrajectory, "setpoint", qos.CONTROL)
+        self.control_subscription(PoseStamped, "platform/pose", self.on_platform_pose, qos.CONTROL)
         self.create_subscription(PoseStamped, "master/pose", self.on_master, qos.INPUT)
         self.create_subscription(PoseStamped, "goal_pose", self.on_goal_pose, qos.INPUT)
         self.create_subscription(PoseArray, "goal_path", self.on_goal_path, qos.INPUT)

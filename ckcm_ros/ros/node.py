@@ -21,6 +21,7 @@ from rclpy.node import Node
 from ckcm_ros.model import CkcmParams
 from ckcm_ros.ros.convert import InputError
 from ckcm_ros.ros.diagnostics import ERROR, WARN, Reporter
+from ckcm_ros.ros.handover import Handover, HandoverPublisher
 from ckcm_ros.ros.parameters import Param, ckcm_params_from, ckcm_table, declare, validate_changes
 
 #: Parameters every node has besides ``ckcm.*``.
@@ -33,8 +34,14 @@ COMMON_PARAMS: tuple[Param, ...] = (
 class CkcmNode(Node):
     """Base class: declares parameters from tables, owns frames and the reporter."""
 
-    def __init__(self, name: str, table: tuple[Param, ...], **kwargs: Any) -> None:
+    def __init__(self, name: str, table: tuple[Param, ...], handover: Optional[Handover] = None,
+                 **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
+        #: the in-process control path of a composed arm (None: every topic over DDS)
+        self.handover = handover
+        if handover is not None and self.get_parameter("use_sim_time").value:
+            self._time_source.detach_node()      # no /clock subscription: the simulation sets the clock
+            handover.drive_clock(self.get_clock())
         self._tables = COMMON_PARAMS + ckcm_table() + tuple(table)
         self.cfg: dict[str, Any] = declare(self, self._tables)
         self.machine: CkcmParams = ckcm_params_from(self.cfg)   # ValueError names a bad field
@@ -43,6 +50,21 @@ class CkcmNode(Node):
         self.payload_frame = prefix + "ckcm_payload"
         self.report = Reporter(self, self.summary)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    # -- the control-path topics: over DDS, and in-process in a composed arm ------------------------
+    def control_publisher(self, msg_type, topic: str, qos_profile):
+        """A publisher of a control-path topic; in a composed arm it also hands over in-process."""
+        publisher = self.create_publisher(msg_type, topic, qos_profile)
+        if self.handover is None or not self.handover.carries(topic):
+            return publisher
+        return HandoverPublisher(publisher, self.handover, topic)
+
+    def control_subscription(self, msg_type, topic: str, callback, qos_profile) -> None:
+        """Subscribe a control-path topic: in a composed arm from the process itself, else over DDS."""
+        if self.handover is not None and self.handover.carries(topic):
+            self.handover.subscribe(topic, callback)
+        else:
+            self.create_subscription(msg_type, topic, callback, qos_profile)
 
     # -- hooks for subclasses -----------------------------------------------------------------------
     def summary(self) -> dict:
@@ -139,14 +161,24 @@ def make_executor():
     return EventsExecutor()
 
 
-def spin(executor, context) -> None:
-    """Dispatch callbacks until the context shuts down (Ctrl-C, SIGTERM, rclpy.shutdown)."""
+def spin(executor, context, handover: Optional[Handover] = None) -> None:
+    """Dispatch callbacks until the context shuts down (Ctrl-C, SIGTERM, rclpy.shutdown).
+
+    With a handover, the in-process messages are delivered after every executor turn; the turn does not
+    wait while messages are queued.
+    """
     while context.ok():
-        executor.spin_once(timeout_sec=_SPIN_PERIOD)
+        executor.spin_once(timeout_sec=0.0 if handover is not None and handover.pending else _SPIN_PERIOD)
+        if handover is not None:
+            handover.deliver()
 
 
-def run(factory: Callable[[], Node | Sequence[Node]], args: Optional[list[str]] = None) -> int:
-    """Init rclpy, build the node(s), spin; Ctrl-C and SIGTERM end with status 0, a bad configuration with 2."""
+def run(factory: Callable[[], Node | Sequence[Node]], args: Optional[list[str]] = None,
+        handover: Optional[Handover] = None) -> int:
+    """Init rclpy, build the node(s), spin; Ctrl-C and SIGTERM end with status 0, a bad configuration with 2.
+
+    ``handover``: the in-process control path the nodes were built with (a composed arm).
+    """
     rclpy.init(args=args)
     nodes: list[Node] = []
     status = 0
@@ -156,7 +188,7 @@ def run(factory: Callable[[], Node | Sequence[Node]], args: Optional[list[str]] 
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)
-        spin(executor, nodes[0].context)
+        spin(executor, nodes[0].context, handover)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as err:   # invalid parameters at start-up: one clear line, no traceback

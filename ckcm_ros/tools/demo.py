@@ -44,6 +44,8 @@ def parse_args(argv: Optional[list[str]] = None) -> argparse.Namespace:
     ap.add_argument("--vmax", type=float, default=0.17, help="peak actuator speed of the ellipse [m/s] (paper: 0.17)")
     ap.add_argument("--duration", type=float, default=2.0, help="length of the teleop segment [s of sim time]")
     ap.add_argument("--master-rate", type=float, default=250.0, help="rate of the simulated master arm [Hz]")
+    ap.add_argument("--separate", action="store_true",
+                    help="run each arm as three node processes instead of one composed ckcm_arm process")
     ap.add_argument("--no-record", action="store_true", help="do not start the recorder")
     ap.add_argument("--no-plots", action="store_true", help="report without PNG plots")
     args = ap.parse_args(argv)
@@ -57,6 +59,10 @@ def parse_args(argv: Optional[list[str]] = None) -> argparse.Namespace:
     if not 0.0 < args.duration <= 600.0:
         ap.error("--duration must be in (0, 600] s")
     return args
+
+
+#: How long the recorder may take to write its backlog after SIGINT [s]
+RECORDER_STOP_TIMEOUT = 60.0
 
 
 class Log:
@@ -113,8 +119,9 @@ class Demo:
             else:
                 self.log("recorder not available yet (ckcm_ros.bag.recorder): this run is not recorded")
         for arm in a.arms:
-            self.group.start_arm(arm, {"kinematics_node": {"ellipse_v_max": a.vmax}})
-            self.log(f"started /{arm}: actuator_sim_node, inverse_dynamics_node, kinematics_node")
+            self.group.start_arm(arm, {"kinematics_node": {"ellipse_v_max": a.vmax}}, composed=not a.separate)
+            self.log(f"started /{arm}: actuator_sim_node, inverse_dynamics_node, kinematics_node"
+                     + (" (separate processes)" if a.separate else " (composed: ckcm_arm)"))
 
     def start_masters(self) -> None:
         for arm in self.args.arms:
@@ -242,7 +249,11 @@ class Demo:
     def shutdown(self) -> dict[str, int]:
         if self.probe is not None:
             self.probe.close()
-        codes = self.group.stop()
+        # the arms first; then the recorder, which writes what DDS still holds for it (a lockstep arm
+        # runs faster than the wall clock, so that backlog can take the recorder seconds to write)
+        recorders = [c for c in self.group.children if c.name == "recorder"]
+        codes = self.group.stop([c for c in reversed(self.group.children) if c not in recorders])
+        codes.update(self.group.stop(recorders, timeout=RECORDER_STOP_TIMEOUT))
         bad = {k: v for k, v in codes.items() if v not in (0, None)}
         self.log("stopped every process" + (f"; non-zero exit codes: {bad}" if bad else " (all exit codes 0)"))
         return codes

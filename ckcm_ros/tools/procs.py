@@ -25,6 +25,8 @@ from typing import Iterable, Mapping, Optional, Sequence
 
 #: The three executables of one arm, in start order (the simulation owns the clock, so it comes first).
 NODES: tuple[str, ...] = ("actuator_sim_node", "inverse_dynamics_node", "kinematics_node")
+#: The composed executable of one arm: the three nodes in one process (ckcm_ros.nodes.arm).
+ARM_EXECUTABLE = "ckcm_arm"
 #: The default arm namespaces of a dual-arm set-up.
 ARMS: tuple[str, ...] = ("left", "right")
 #: Domain used when the caller has no ROS_DOMAIN_ID.
@@ -134,6 +136,18 @@ def node_spec(arm: str, node: str, params: Optional[Mapping[str, object]] = None
                     tuple(files), parameters)
 
 
+def composed_spec(arm: str, params: Optional[Mapping[str, Mapping[str, object]]] = None,
+                  config: Optional[Path] = None, sim_time: bool = True) -> NodeSpec:
+    """The start-up of ``ckcm_arm``: the three nodes' params files, their ``-p`` overrides as
+    ``<node>:<name>:=value`` (rcl's node-specific form), so that each override reaches its node only."""
+    specs = [node_spec(arm, n, None, config, sim_time) for n in NODES]
+    files = tuple(dict.fromkeys(f for spec in specs for f in spec.params_files))
+    parameters = dict(specs[0].parameters)
+    for node, overrides in (params or {}).items():
+        parameters.update({f"{node}:{name}": value for name, value in overrides.items()})
+    return NodeSpec(ARM_EXECUTABLE, specs[0].namespace, specs[0].remappings, files, parameters)
+
+
 def arm_ros_args(arm: str, node: str, params: Optional[Mapping[str, object]] = None,
                  config: Optional[Path] = None, sim_time: bool = True) -> list[str]:
     """The ``--ros-args`` of ``node`` in namespace ``/<arm>`` (see :func:`node_spec`)."""
@@ -203,9 +217,16 @@ class ProcessGroup:
 
     def start_arm(self, arm: str, params: Optional[Mapping[str, Mapping[str, object]]] = None,
                   nodes: Iterable[str] = NODES, bindir: Optional[Path] = None,
-                  config: Optional[Path] = None) -> list[Child]:
-        """Start the nodes of one arm; ``params[node]`` adds ``-p`` overrides for that node."""
+                  config: Optional[Path] = None, composed: bool = False) -> list[Child]:
+        """Start the nodes of one arm; ``params[node]`` adds ``-p`` overrides for that node.
+
+        ``composed``: one ``ckcm_arm`` process instead of one process per node.
+        """
         params = params or {}
+        if composed:
+            spec = composed_spec(arm, params, config)
+            return [self.start(f"{arm or 'root'}_{ARM_EXECUTABLE}",
+                               [str(Path(bindir or bin_dir()) / ARM_EXECUTABLE)] + spec.ros_args())]
         return [self.start(f"{arm or 'root'}_{n}", node_command(arm, n, params.get(n), bindir, config))
                 for n in nodes]
 

@@ -76,17 +76,33 @@ def node_args(extra: Iterable[str] = (), sim_time: bool = True, node_yaml: Optio
     return args + list(extra)
 
 
+NODE_YAMLS = (("actuator_sim_node", "actuator_sim_node.yaml"),
+              ("inverse_dynamics_node", "inverse_dynamics_node.yaml"),
+              ("kinematics_node", "kinematics_node.yaml"))
+
+
+def node_specific(node: str, extra: Iterable[str]) -> list[str]:
+    """``-p name:=value`` arguments of one node as rcl's node-specific ``-p node:name:=value``."""
+    extra = list(extra)
+    return [f"{node}:{a}" if i > 0 and extra[i - 1] == "-p" else a for i, a in enumerate(extra)]
+
+
 class Arm:
-    """The three nodes of one arm as separate processes."""
+    """The three nodes of one arm as separate processes, or (``composed``) as one ``ckcm_arm`` process."""
 
     def __init__(self, env: dict, logdir: Path, sim: Iterable[str] = (), kin: Iterable[str] = (),
-                 idyn: Iterable[str] = (), ns: str = "") -> None:
+                 idyn: Iterable[str] = (), ns: str = "", composed: bool = False) -> None:
         self.procs: dict[str, Proc] = {}
         remap = ["-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"] if ns else []
-        for name, extra, yaml_file in (("actuator_sim_node", sim, "actuator_sim_node.yaml"),
-                                       ("inverse_dynamics_node", idyn, "inverse_dynamics_node.yaml"),
-                                       ("kinematics_node", kin, "kinematics_node.yaml")):
-            self.procs[name] = Proc(name, remap + node_args(extra, node_yaml=yaml_file), env, logdir)
+        extras = dict(zip((n for n, _ in NODE_YAMLS), (sim, idyn, kin)))
+        if composed:
+            args = remap + node_args()
+            for name, yaml_file in NODE_YAMLS:
+                args += ["--params-file", str(CONFIG / yaml_file)] + node_specific(name, extras[name])
+            self.procs["ckcm_arm"] = Proc("ckcm_arm", args, env, logdir)
+            return
+        for name, yaml_file in NODE_YAMLS:
+            self.procs[name] = Proc(name, remap + node_args(extras[name], node_yaml=yaml_file), env, logdir)
 
     def __getitem__(self, name: str) -> Proc:
         return self.procs[name]

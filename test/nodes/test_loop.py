@@ -100,12 +100,14 @@ def assert_one_per_step(probe):
     assert np.all(np.diff([t for t in states if t > 0]) == 1_000_000)
 
 
-def test_ellipse_tracking_lockstep(rig):
-    """The paper's ellipse at Vmax = 0.17 m/s, nominal model, lockstep: RMS setpoint-vs-measured <= 1 um."""
+@pytest.mark.parametrize("composed", [False, True], ids=["separate", "composed"])
+def test_ellipse_tracking_lockstep(rig, composed):
+    """The paper's ellipse at Vmax = 0.17 m/s, nominal model, lockstep: RMS setpoint-vs-measured <= 1 um,
+    with the nodes as separate processes and composed in one (the control path handed over in-process)."""
     probe, start = rig
     ellipse = EllipseTrajectory(MODEL, 0.17)
     first = ellipse.sample(np.array(0.0))[0]
-    start(sim=["-p", "initial_pose:=[" + ",".join(repr(float(v)) for v in first) + "]"])
+    start(sim=["-p", "initial_pose:=[" + ",".join(repr(float(v)) for v in first) + "]"], composed=composed)
     set_mode(probe, "autonomous")
     reply = probe.call_trigger(f"{KIN}/run_ellipse")
     assert reply.success, reply.message
@@ -328,11 +330,12 @@ def test_lockstep_runs_repeat_bit_for_bit(rig):
     assert np.ptp(lengths, axis=0).max() > 1e-7          # the mismatch and the noise did move things
 
 
-def test_free_running_mode_tracks(rig):
+@pytest.mark.parametrize("composed", [False, True], ids=["separate", "composed"])
+def test_free_running_mode_tracks(rig, composed):
     """lockstep:=false: the simulation steps on a wall timer (here at 0.2 x real time, which this machine
     sustains) with the newest command; the loop still closes and reaches the goal."""
     probe, start = rig
-    start(sim=["-p", "lockstep:=false", "-p", "realtime_factor:=0.2"])
+    start(sim=["-p", "lockstep:=false", "-p", "realtime_factor:=0.2"], composed=composed)
     set_mode(probe, "autonomous")
     goal = MODEL.home_pose() + np.array([0.02, 0.0, 0.01, 0.0, 0.0, 0.0])
     probe.publish("goal_pose", cv.pose_stamped_to_msg(0, "ckcm_base", goal))

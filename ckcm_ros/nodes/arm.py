@@ -1,0 +1,37 @@
+"""ckcm_arm: the three nodes of one arm composed in one process, the control path handed over in-process.
+
+The same nodes, names, topics, parameters and services as the three separate executables
+(``actuator_sim_node``, ``inverse_dynamics_node``, ``kinematics_node``), started with the same
+``--ros-args`` (one namespace, the machine's params file and each node's own params file, whose keys
+name their node). Inside the process, ``actuator/state``, ``platform/pose``, ``setpoint`` and
+``actuator/command`` go from node to node as message objects (:mod:`ckcm_ros.ros.handover`) and the
+simulation sets the nodes' clocks; every topic is still published over DDS for observers and the
+recorder. What it costs a user: publishers of those four topics outside the process are not heard by the
+arm (the loop is closed inside it), so fault injection on them needs the separate executables.
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+from ckcm_ros.nodes.actuator_sim import ActuatorSimNode
+from ckcm_ros.nodes.inverse_dynamics import InverseDynamicsNode
+from ckcm_ros.nodes.kinematics import KinematicsNode
+from ckcm_ros.ros.handover import Handover
+from ckcm_ros.ros.node import run
+
+
+def build_arm(handover: Handover) -> list:
+    """The three nodes of one arm on one handover; the simulation last, since its first step is published
+    from its constructor and must reach the other two."""
+    controller = InverseDynamicsNode(handover=handover)
+    kinematics = KinematicsNode(handover=handover)
+    return [ActuatorSimNode(handover=handover), controller, kinematics]
+
+
+def main(args: Optional[list[str]] = None) -> None:
+    handover = Handover()
+    raise SystemExit(run(lambda: build_arm(handover), args, handover))
+
+
+if __name__ == "__main__":
+    main()

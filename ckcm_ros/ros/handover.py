@@ -1,0 +1,76 @@
+"""`Handover`: the control path between the nodes of one process, without DDS.
+
+In the composed arm executable (``ckcm_arm``) the three nodes of an arm share a process. The four
+control-path topics (``actuator/state``, ``platform/pose``, ``setpoint``, ``actuator/command``) are still
+published over DDS for observers and the recorder, but the nodes of the process hand each message to
+each other directly: a publish queues the message object for the in-process subscribers, and the spin
+loop (:func:`ckcm_ros.ros.node.spin`) delivers the queue between executor turns. The simulation also
+sets the other nodes' ROS clocks directly, so no node of the process receives ``/clock``.
+
+A node built without a handover (the separate executables) publishes and subscribes as usual.
+"""
+from __future__ import annotations
+
+from collections import deque
+from typing import Any, Callable
+
+from rclpy.time import Time
+
+#: The topics a composed arm hands over in-process (relative to the arm's namespace).
+CONTROL_TOPICS: tuple[str, ...] = ("actuator/state", "platform/pose", "setpoint", "actuator/command")
+
+
+class HandoverPublisher:
+    """A DDS publisher whose messages also reach the in-process subscribers of the same topic."""
+
+    def __init__(self, publisher, handover: "Handover", topic: str) -> None:
+        self._publisher = publisher
+        self._handover = handover
+        self._topic = topic
+
+    def publish(self, msg: Any) -> None:
+        """Publish over DDS, then queue ``msg`` for the in-process subscribers."""
+        self._publisher.publish(msg)
+        self._handover.post(self._topic, msg)
+
+
+class Handover:
+    """In-process subscribers per topic, the queue of messages for them, and the clocks to drive."""
+
+    def __init__(self, topics: tuple[str, ...] = CONTROL_TOPICS) -> None:
+        self.topics = frozenset(topics)
+        self._subscribers: dict[str, list[Callable[[Any], None]]] = {t: [] for t in topics}
+        self._queue: deque = deque()
+        self._clocks: list = []
+
+    def carries(self, topic: str) -> bool:
+        """True if ``topic`` is handed over in-process (its DDS subscription is not created)."""
+        return topic in self.topics
+
+    def subscribe(self, topic: str, callback: Callable[[Any], None]) -> None:
+        self._subscribers[topic].append(callback)
+
+    def post(self, topic: str, msg: Any) -> None:
+        for callback in self._subscribers.get(topic, ()):
+            self._queue.append((callback, msg))
+
+    @property
+    def pending(self) -> bool:
+        return bool(self._queue)
+
+    def deliver(self) -> None:
+        """Deliver the messages queued so far (not those their callbacks queue: the executor gets a turn)."""
+        for _ in range(len(self._queue)):
+            callback, msg = self._queue.popleft()
+            callback(msg)
+
+    def drive_clock(self, clock) -> None:
+        """Let the simulation set this ROS clock (instead of a ``/clock`` subscription)."""
+        self._clocks.append(clock)
+
+    def set_time(self, t_ns: int) -> None:
+        """Set every driven clock to the simulated time ``t_ns``."""
+        if self._clocks:
+            now = Time(nanoseconds=t_ns)
+            for clock in self._clocks:
+                clock.set_ros_time_override(now)
