@@ -58,10 +58,15 @@ class Handover:
     def pending(self) -> bool:
         return bool(self._queue)
 
-    def deliver(self) -> None:
-        """Deliver the messages queued so far (not those their callbacks queue: the executor gets a turn)."""
-        for _ in range(len(self._queue)):
-            callback, msg = self._queue.popleft()
+    def deliver(self, limit: int = 64) -> None:
+        """Deliver queued messages, and those their callbacks queue, until none is left or ``limit`` were
+        delivered: a lockstep loop never empties the queue, and the executor must get its turn (one turn
+        costs about 30 us of CPU even when nothing is ready, so it is not taken after every message)."""
+        queue = self._queue
+        for _ in range(limit):
+            if not queue:
+                return
+            callback, msg = queue.popleft()
             callback(msg)
 
     def drive_clock(self, clock) -> None:

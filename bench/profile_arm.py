@@ -1,0 +1,88 @@
+"""Per-node CPU per control step of one arm, from a profile: the lockstep loop of ``ckcm_arm`` in-process.
+
+    python bench/profile_arm.py [--steps 3000] [--separate-costs] [--top 25] [--executor events|single]
+
+The three nodes are built on one handover exactly as ``ckcm_arm`` builds them (config/*.yaml, sim time,
+lockstep), mode ``autonomous`` runs the paper's ellipse, and the loop is spun for ``--steps`` simulated
+milliseconds under cProfile. Printed: the cumulative time per step of each node's callbacks (the cost that
+node adds to a step: conversion, model, publish), the executor's share, and the top functions. cProfile
+inflates pure-Python code about 1.5-2x; the ratios between nodes and between revisions are the figures.
+Runs on the environment's ROS_DOMAIN_ID (89 if unset), loopback discovery only.
+"""
+from __future__ import annotations
+
+import argparse
+import cProfile
+import os
+import pstats
+import time
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("ROS_DOMAIN_ID", "89")
+
+#: the callbacks whose cumulative time is the node's cost per step (on_command steps the simulation)
+CALLBACKS = {
+    "actuator_sim_node": ("on_command", "free_run", "lockstep_watchdog"),
+    "inverse_dynamics_node": ("on_state", "on_setpoint", "watchdog"),
+    "kinematics_node": ("on_platform_pose", "on_master", "on_timer"),
+}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--top", type=int, default=25)
+    ap.add_argument("--executor", choices=("events", "single"), default="events")
+    args = ap.parse_args()
+    os.environ["CKCM_EXECUTOR"] = args.executor
+
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from ckcm_ros.nodes.arm import build_arm
+    from ckcm_ros.ros.handover import Handover
+    from ckcm_ros.ros.node import make_executor
+    from ckcm_ros.tools.procs import composed_spec
+
+    rclpy.init(args=composed_spec("", {"kinematics_node": {"ellipse_v_max": 0.17}}).ros_args())
+    handover = Handover()
+    sim, controller, kinematics = build_arm(handover)
+    executor = make_executor()
+    for node in (sim, controller, kinematics):
+        executor.add_node(node)
+    kinematics.set_parameters([Parameter("mode", value="autonomous")])
+
+    def turn() -> None:
+        executor.spin_once(timeout_sec=0.0 if handover.pending else 0.1)
+        handover.deliver()
+
+    while sim.t_ns < 50_000_000:             # warm-up: discovery, first steps
+        turn()
+    from std_srvs.srv import Trigger
+    kinematics.on_run_ellipse(Trigger.Request(), Trigger.Response())
+    t_start = sim.t_ns
+    profiler = cProfile.Profile()
+    wall, cpu = time.perf_counter(), time.process_time()
+    profiler.enable()
+    while sim.t_ns - t_start < args.steps * sim.dt_ns:
+        turn()
+    profiler.disable()
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    steps = (sim.t_ns - t_start) // sim.dt_ns
+    stats = pstats.Stats(profiler)
+    print(f"{steps} lockstep steps, executor {args.executor}: {wall / steps * 1e6:.0f} us wall and "
+          f"{cpu / steps * 1e6:.0f} us CPU per step (under cProfile)")
+    per_name: dict[str, float] = {}
+    for (_, _, name), (_, _, _, cum, _) in stats.stats.items():
+        per_name[name] = per_name.get(name, 0.0) + cum
+    print("\n| node | callbacks | us per step (cumulative, profiled) |\n|---|---|---|")
+    for node, names in CALLBACKS.items():
+        cost = sum(per_name.get(n, 0.0) for n in names)
+        print(f"| {node} | {', '.join(names)} | {cost / steps * 1e6:.0f} |")
+    print()
+    stats.sort_stats("tottime").print_stats(args.top)
+    rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    main()
