@@ -32,6 +32,11 @@ Array = np.ndarray
 _ZERO6 = np.zeros(6)
 
 
+def _all(ok) -> bool:
+    """ok.all(), without its reduction cost (1 us) for the numpy bool of a single pose."""
+    return bool(ok) if ok.ndim == 0 else bool(ok.all())
+
+
 class CkcmModel:
     """Kinematics and Lagrangian dynamics of the CKCM end-effector for one parameter set.
 
@@ -181,7 +186,7 @@ class CkcmModel:
         """
         *tau, ok = kernels.apply(kernels.forces, (phi, phid, phidd), self._c,
                                  self._force_opt[2 * simplified + 1])
-        if not ok.all():
+        if not _all(ok):
             raise np.linalg.LinAlgError("Singular matrix")
         return dyn.ForceSplit(*tau)
 
@@ -192,6 +197,6 @@ class CkcmModel:
         marks it and computes the others).
         """
         phidd, ok = kernels.apply(kernels.forward_dynamics, (phi, phid, tau), self._c, self._opt)
-        if not ok.all():
+        if not _all(ok):
             raise np.linalg.LinAlgError("Singular matrix")
         return phidd

@@ -71,26 +71,34 @@ def apply(kernel, vectors, c: np.ndarray, *rest):
     """
     vs = [np.asarray(v, dtype=np.float64) for v in vectors]
     c = np.asarray(c, dtype=np.float64)
-    if any(v.shape[-1:] != (6,) for v in vs) or c.shape[-1:] != (N_CONSTANTS,):
-        raise ValueError(f"expected vectors (..., 6) and constants (..., {N_CONSTANTS}), got "
-                         f"{[v.shape for v in vs]} and {c.shape}")
+    shapes = {v.shape for v in vs}
     lead = vs[0].shape[:-1]
-    if c.ndim > 1 or any(v.shape[:-1] != lead for v in vs):
+    if len(shapes) > 1 or c.ndim > 1 or vs[0].shape[-1:] != (6,) or c.shape != (N_CONSTANTS,):
+        if any(v.shape[-1:] != (6,) for v in vs) or c.shape[-1:] != (N_CONSTANTS,):
+            raise ValueError(f"expected vectors (..., 6) and constants (..., {N_CONSTANTS}), "
+                             f"got {[v.shape for v in vs]} and {c.shape}")
         lead = np.broadcast_shapes(c.shape[:-1], *(v.shape[:-1] for v in vs))
         vs = [np.broadcast_to(v, lead + (6,)) for v in vs]
         c = np.broadcast_to(c, lead + (N_CONSTANTS,)) if c.ndim > 1 else c
-    args = [x.reshape(-1, x.shape[-1]) for x in (*vs, c)]
-    # the kernels take writeable C-contiguous arrays: copy views that are not (broadcasts, ...)
-    out = kernel(*(x if x.flags.c_contiguous and x.flags.writeable else x.copy() for x in args),
-                 *rest)
-    if isinstance(out, tuple):
-        return tuple(o[0] if not lead else o.reshape(lead + o.shape[1:]) for o in out)
-    return out[0] if not lead else out.reshape(lead + out.shape[1:])
-
+    args = [v.reshape(-1, 6) for v in vs]
+    args.append(c.reshape(-1, N_CONSTANTS))
+    for k, x in enumerate(args):    # the kernels take writeable C-contiguous arrays
+        flags = x.flags
+        if not (flags.c_contiguous and flags.writeable):
+            args[k] = x.copy()
+    out = kernel(*args, *rest)
+    if type(out) is not tuple:
+        return out.reshape(lead + out.shape[1:]) if lead else out[0]
+    if lead:
+        return tuple([o.reshape(lead + o.shape[1:]) for o in out])
+    return tuple([o[0] for o in out])
 
 # --------------------------------------------------------------------------- single-pose helpers
 # numpy's error model: a zero division gives inf / NaN (marked per pose), never an exception.
 _njit = njit(error_model="numpy", cache=True)
+# the small helpers called in loops are inlined by numba (a call passes every array as ~10
+# scalars, which cost more than the arithmetic); inlining the large ones too doubles compile time
+_inline = njit(error_model="numpy", cache=True, inline="always")
 
 
 @_njit
@@ -111,7 +119,7 @@ def _orientation(eta, R, V, dV):
     dV[2, 0], dV[2, 1], dV[2, 2] = -ca * sb, -sa * sb, -cb
 
 
-@_njit
+@_inline
 def _cross_V(x0, x1, x2, y0, y1, y2, V, out, row, col):
     """out[row, col:col + 3] = (x cross y)^T V."""
     s0, s1, s2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
@@ -142,14 +150,14 @@ def _link_jacobian(V, Ra, l, u, J, T):
     """Eqs (30)-(31): T_i = (dq_iz/dphi - u_iz J_i) / q_ip, dq_iz/dphi = [e_z, (R a_i x e_z)^T V].
     """
     for i in range(6):
-        den = l[i] * math.hypot(u[i, 0], u[i, 1])
+        den = l[i] * math.sqrt(u[i, 0] * u[i, 0] + u[i, 1] * u[i, 1])
         _cross_V(Ra[i, 0], Ra[i, 1], Ra[i, 2], 0.0, 0.0, 1.0, V, T, i, 3)
         for k in range(6):
             dqz = T[i, k] if k >= 3 else (1.0 if k == 2 else 0.0)
             T[i, k] = (dqz - u[i, 2] * J[i, k]) / den
 
 
-@_njit
+@_inline
 def _rotation_map(body, R, V, W):
     """W of the payload rotation energy 1/2 w^T diag(I) w, w = W etadot: V, or R^T V if body."""
     for j in range(3):
@@ -158,7 +166,7 @@ def _rotation_map(body, R, V, W):
                 else V[j, k]
 
 
-@_njit
+@_inline
 def _add_gram(w, X, D):
     """D += sum_i w_i X_i^T X_i for the rows X_i of X (6, 6); D symmetric."""
     for r in range(6):
@@ -232,14 +240,13 @@ def _mass_matrix(c, link, V, Ra, l, u, J, T, W, D, tmp):
                                 + c[_INERTIA + 2] * W[2, r] * W[2, s])
 
 
-@_njit
-def _cross(x, y, out):
-    out[0] = x[1] * y[2] - x[2] * y[1]
-    out[1] = x[2] * y[0] - x[0] * y[2]
-    out[2] = x[0] * y[1] - x[1] * y[0]
+@_inline
+def _cross(x0, x1, x2, y0, y1, y2):
+    """x cross y from their components (no array views in the loops over the legs)."""
+    return x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
 
 
-@_njit
+@_inline
 def _angular_rates(V, dV, phid, omega, od0):
     """Eq (32) omega = V etadot and the velocity-product part of eq (35), od0 = Vdot etadot."""
     ad, bd, gd = phid[3], phid[4], phid[5]
@@ -248,30 +255,31 @@ def _angular_rates(V, dV, phid, omega, od0):
         od0[j] = ad * (bd * dV[0, j] + gd * dV[1, j]) + bd * gd * dV[2, j]
 
 
-@_njit
-def _leg_rates(phid, omega, od0, ra, ui, li, qd, qdd0, udot, udd0):
-    """Rates of one leg at phiddot = 0 (`dynamics.LegRates`); returns (ldot, lddot0).
+@_inline
+def _leg_rates(phid, omega, od0, Ra, u, l, i, qd, qdd0, udot, udd0):
+    """Rates of leg i at phiddot = 0 (`dynamics.LegRates`); returns (ldot, lddot0).
 
     qdot = xdot + omega x R a, qddot0 = omegadot0 x R a + omega x (omega x R a), ldot = u.qdot,
     udot = (qdot - u ldot) / l, lddot0 = u.qddot0 + l |udot|^2, uddot0 = (qddot0 - 2 udot ldot
     - u lddot0) / l.
     """
-    _cross(omega, ra, qd)
-    _cross(omega, qd, qdd0)
-    _cross(od0, ra, udd0)
+    li, w0, w1, w2 = l[i], omega[0], omega[1], omega[2]
+    qd[0], qd[1], qd[2] = _cross(w0, w1, w2, Ra[i, 0], Ra[i, 1], Ra[i, 2])
+    qdd0[0], qdd0[1], qdd0[2] = _cross(w0, w1, w2, qd[0], qd[1], qd[2])
+    udd0[0], udd0[1], udd0[2] = _cross(od0[0], od0[1], od0[2], Ra[i, 0], Ra[i, 1], Ra[i, 2])
     ldot, ldd0 = 0.0, 0.0
     for j in range(3):
         qd[j] += phid[j]
         qdd0[j] += udd0[j]
-        ldot += ui[j] * qd[j]
-        ldd0 += ui[j] * qdd0[j]
+        ldot += u[i, j] * qd[j]
+        ldd0 += u[i, j] * qdd0[j]
     ud2 = 0.0
     for j in range(3):
-        udot[j] = (qd[j] - ui[j] * ldot) / li
+        udot[j] = (qd[j] - u[i, j] * ldot) / li
         ud2 += udot[j] * udot[j]
     ldd0 += li * ud2
     for j in range(3):
-        udd0[j] = (qdd0[j] - 2.0 * udot[j] * ldot - ui[j] * ldd0) / li
+        udd0[j] = (qdd0[j] - 2.0 * udot[j] * ldot - u[i, j] * ldd0) / li
     return ldot, ldd0
 
 
@@ -285,13 +293,12 @@ def _velocity_term(c, link, body, phid, R, V, dV, Ra, l, u, J, T, W, h, tmp):
     mom[:] = 0.0
     h[:] = 0.0
     for i in range(6):
-        ra, ui = Ra[i], u[i]
-        ldot, ldd0 = _leg_rates(phid, omega, od0, ra, ui, l[i], qd, qdd0, udot, udd0)
+        ldot, ldd0 = _leg_rates(phid, omega, od0, Ra, u, l, i, qd, qdd0, udot, udd0)
         if link == 0:
             lc = d0 + d1 * l[i]
-            cos_t = math.hypot(ui[0], ui[1])
+            cos_t = math.sqrt(u[i, 0] * u[i, 0] + u[i, 1] * u[i, 1])
             thetad = udot[2] / cos_t
-            thetadd0 = (udd0[2] + ui[2] * thetad * thetad) / cos_t
+            thetadd0 = (udd0[2] + u[i, 2] * thetad * thetad) / cos_t
             wT = m * lc * (lc * thetadd0 + 2.0 * d1 * ldot * thetad)
             wJ = m * d1 * (d1 * ldd0 - lc * thetad * thetad)
             for k in range(6):
@@ -302,13 +309,14 @@ def _velocity_term(c, link, body, phid, R, V, dV, Ra, l, u, J, T, W, h, tmp):
             up = 0.0
             for j in range(3):
                 wv[j] = d0 * udd0[j] + d1 * qdd0[j]
-                up += ui[j] * wv[j]
+                up += u[i, j] * wv[j]
             for j in range(3):
-                wv[j] = m * ((e + d1) * wv[j] - e * up * ui[j])
+                wv[j] = m * ((e + d1) * wv[j] - e * up * u[i, j])
                 h[j] += wv[j]
-            _cross(ra, wv, qd)
-            for j in range(3):
-                mom[j] += qd[j]
+            m0, m1, m2 = _cross(Ra[i, 0], Ra[i, 1], Ra[i, 2], wv[0], wv[1], wv[2])
+            mom[0] += m0
+            mom[1] += m1
+            mom[2] += m2
     if link != 0:
         for k in range(3):
             h[3 + k] += mom[0] * V[0, k] + mom[1] * V[1, k] + mom[2] * V[2, k]
@@ -320,7 +328,7 @@ def _velocity_term(c, link, body, phid, R, V, dV, Ra, l, u, J, T, W, h, tmp):
         omega[:], od0[:] = qd, udot
     for j in range(3):
         wv[j] = c[_INERTIA + j] * omega[j]
-    _cross(omega, wv, qdd0)
+    qdd0[0], qdd0[1], qdd0[2] = _cross(omega[0], omega[1], omega[2], wv[0], wv[1], wv[2])
     sign = 1.0 if body else -1.0
     for j in range(3):
         wv[j] = c[_INERTIA + j] * od0[j] + sign * qdd0[j]
@@ -350,7 +358,7 @@ def _gravity_term(c, V, Ra, l, u, J, G):
         G[3 + k] -= s0 * V[0, k] + s1 * V[1, k] + s2 * V[2, k]
 
 
-@_njit
+@_inline
 def _lu(A, piv):
     """In-place LU factorisation with partial pivoting of a 6x6 A; False on an exact zero pivot
     (where LAPACK's getrf reports a singular matrix)."""
@@ -374,7 +382,7 @@ def _lu(A, piv):
     return True
 
 
-@_njit
+@_inline
 def _lu_solve(A, piv, x):
     """x <- A^-1 x for the factors of `_lu`."""
     n = A.shape[0]
@@ -382,12 +390,45 @@ def _lu_solve(A, piv, x):
         if piv[k] != k:
             x[k], x[piv[k]] = x[piv[k]], x[k]
     for r in range(n):
+        a = x[r]
         for s in range(r):
-            x[r] -= A[r, s] * x[s]
+            a -= A[r, s] * x[s]
+        x[r] = a
     for r in range(n - 1, -1, -1):
+        a = x[r]
         for s in range(r + 1, n):
-            x[r] -= A[r, s] * x[s]
-        x[r] /= A[r, r]
+            a -= A[r, s] * x[s]
+        x[r] = a / A[r, r]
+
+
+@_inline
+def _lu_solve3(A, piv, x, y, z):
+    """x, y, z <- A^-1 x, A^-1 y, A^-1 z as `_lu_solve` (the same operations): three independent
+    substitutions in one loop overlap in the pipeline (a substitution alone is latency-bound)."""
+    n = A.shape[0]
+    for k in range(n):
+        q = piv[k]
+        if q != k:
+            x[k], x[q] = x[q], x[k]
+            y[k], y[q] = y[q], y[k]
+            z[k], z[q] = z[q], z[k]
+    for r in range(n):
+        a, b, e = x[r], y[r], z[r]
+        for s in range(r):
+            f = A[r, s]
+            a -= f * x[s]
+            b -= f * y[s]
+            e -= f * z[s]
+        x[r], y[r], z[r] = a, b, e
+    for r in range(n - 1, -1, -1):
+        a, b, e = x[r], y[r], z[r]
+        for s in range(r + 1, n):
+            f = A[r, s]
+            a -= f * x[s]
+            b -= f * y[s]
+            e -= f * z[s]
+        f = A[r, r]
+        x[r], y[r], z[r] = a / f, b / f, e / f
 
 
 @_njit
@@ -416,7 +457,7 @@ def _kernel(signature):
     return njit(signature, error_model="numpy", cache=True)
 
 
-@_njit
+@_inline
 def _row(c, p):
     """The constants of pose p: c is (1, 46) for one machine or (N, 46) for one per pose."""
     return c[p if c.shape[0] > 1 else 0]
@@ -446,8 +487,8 @@ def rates(phi, phid, phidd, c):
         _legs(_row(c, p), phi[p], R, V, dV, Ra, l, u, J)
         _angular_rates(V, dV, phid[p], omega, od0)
         for i in range(6):
-            ldot[p, i], lddot[p, i] = _leg_rates(phid[p], omega, od0, Ra[i], u[i], l[i], qd, qdd0,
-                                                 udot, udd0)
+            ldot[p, i], lddot[p, i] = _leg_rates(phid[p], omega, od0, Ra, u, l, i, qd, qdd0, udot,
+                                                 udd0)
             for k in range(6):
                 lddot[p, i] += J[i, k] * phidd[p, k]
     return ldot, lddot
@@ -534,11 +575,12 @@ def forces(phi, phid, phidd, c, opt):
                 for s in range(6):
                     D[r, s] = J[s, r]
             ok[p] = _lu(D, piv)
-            for x in (Fi, Fv, Fg, Ft):
-                if ok[p]:
-                    _lu_solve(D, piv, x)
-                else:
-                    x[:] = np.nan
+            if ok[p]:                                       # tau is linear in F: sum the terms
+                _lu_solve3(D, piv, Fi, Fv, Fg)
+                for r in range(6):
+                    Ft[r] = Fi[r] + Fv[r] + Fg[r]
+            else:
+                Fi[:], Fv[:], Fg[:], Ft[:] = np.nan, np.nan, np.nan, np.nan
     return inertial, velocity, gravity, total, ok
 
 
