@@ -12,13 +12,11 @@ geometry helpers (eq 32).
 from __future__ import annotations
 
 import math
-from typing import Iterable, Optional, Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 
-from ckcm_ros.model import ForceSplit
-from ckcm_ros.model.geometry import (Orientation, euler_accel_from_angular, euler_from_quaternion,
-                                     euler_rates_from_omega, quaternion_from_euler)
+from ckcm_ros.model import ForceSplit, wire
 
 #: Actuator joint names in the paper's order (attachment points of eqs 1-4).
 ACTUATOR_NAMES: tuple[str, ...] = tuple(f"act{i}" for i in range(1, 7))
@@ -47,12 +45,15 @@ def ns_to_stamp(ns: int):
 
 
 # --------------------------------------------------------------------------------------- checks
-def _finite(name: str, values: Iterable[float]) -> np.ndarray:
-    a = np.asarray(list(values), dtype=float)
-    bad = ~np.isfinite(a)
-    if bad.any():
-        raise InputError(f"{name} contains a non-finite value ({a[bad][0]})")
-    return a
+def _wire_error(name: str, status: int, values: np.ndarray) -> InputError:
+    """The InputError for a failed `ckcm_ros.model.wire` conversion of ``values``."""
+    if status == wire.NOT_FINITE:
+        return InputError(f"{name} contains a non-finite value ({values[~np.isfinite(values)][0]})")
+    if status == wire.NOT_UNIT:
+        n = float(np.linalg.norm(values[3:7]))
+        return InputError(f"{name} orientation is not a unit quaternion (|q| = {n:.6g}, allowed 1 +- "
+                          f"{QUAT_TOLERANCE:g})")
+    return InputError(f"{name} not representable (orientation too close to beta = +-90 deg)")
 
 
 def check_frame(header, expected: str, what: str = "header.frame_id") -> None:
@@ -61,30 +62,28 @@ def check_frame(header, expected: str, what: str = "header.frame_id") -> None:
         raise InputError(f"unknown {what} {header.frame_id!r} (expected {expected!r})")
 
 
-def quaternion_array(q, name: str = "orientation") -> np.ndarray:
-    """geometry_msgs/Quaternion -> unit (x, y, z, w); renormalised within QUAT_TOLERANCE, else rejected."""
-    a = _finite(name, (q.x, q.y, q.z, q.w))
-    n = float(np.linalg.norm(a))
-    if abs(n - 1.0) > QUAT_TOLERANCE:
-        raise InputError(f"{name} is not a unit quaternion (|q| = {n:.6g}, allowed 1 +- {QUAT_TOLERANCE:g})")
-    return a / n
-
-
 # --------------------------------------------------------------------------------------- poses
+def _pose_values(pose) -> np.ndarray:
+    p, q = pose.position, pose.orientation
+    return np.array((p.x, p.y, p.z, q.x, q.y, q.z, q.w))
+
+
 def pose_from_msg(pose, name: str = "pose") -> np.ndarray:
-    """geometry_msgs/Pose -> phi (6,) = (x, y, z, alpha, beta, gamma)."""
-    p = _finite(name + ".position", (pose.position.x, pose.position.y, pose.position.z))
-    q = quaternion_array(pose.orientation, name + ".orientation")
-    return np.concatenate([p, euler_from_quaternion(q)])
+    """geometry_msgs/Pose -> phi (6,) = (x, y, z, alpha, beta, gamma); a quaternion within
+    QUAT_TOLERANCE of unit length is renormalised, else rejected."""
+    values = _pose_values(pose)
+    phi, status = wire.pose_from_wire(values, QUAT_TOLERANCE)
+    if status != wire.OK:
+        raise _wire_error(name, status, values)
+    return phi
 
 
 def pose_to_msg(phi: np.ndarray):
     """phi (6,) -> geometry_msgs/Pose."""
     from geometry_msgs.msg import Point, Pose, Quaternion
 
-    q = quaternion_from_euler(np.asarray(phi[3:6], dtype=float))
-    return Pose(position=Point(x=float(phi[0]), y=float(phi[1]), z=float(phi[2])),
-                orientation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])))
+    x, y, z, qx, qy, qz, qw = wire.pose_to_wire(np.asarray(phi, dtype=float)).tolist()
+    return Pose(position=Point(x=x, y=y, z=z), orientation=Quaternion(x=qx, y=qy, z=qz, w=qw))
 
 
 def pose_stamped_from_msg(msg, frame: str) -> tuple[int, np.ndarray]:
@@ -116,29 +115,23 @@ def setpoint_to_msg(stamp_ns: int, frame: str, joint: str, phi: np.ndarray, phid
                     phidd: np.ndarray, input_age_ns: int = 0):
     """Pose, Euler rates and Euler accelerations -> trajectory_msgs/MultiDOFJointTrajectory (one point).
 
-    The twist carries the base-frame angular velocity (eq 32) and the acceleration its time derivative.
-    ``time_from_start`` carries ``input_age_ns``: in teleop the age of the master sample the setpoint
-    follows (stamp minus master stamp), so a latency measurement can match outputs to inputs; else 0.
+    The twist carries the base-frame angular velocity (eq 32) and the acceleration its time derivative
+    (eq 35). ``time_from_start`` carries ``input_age_ns``: in teleop the age of the master sample the
+    setpoint follows (stamp minus master stamp), so a latency measurement can match outputs to inputs;
+    else 0.
     """
     from builtin_interfaces.msg import Duration
     from geometry_msgs.msg import Quaternion, Transform, Twist, Vector3
     from std_msgs.msg import Header
     from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-    eta, etad, etadd = phi[3:6], phid[3:6], phidd[3:6]
-    orientation = Orientation(eta)                                   # eqs (32), (35) from one set of factors
-    omega = orientation.omega(etad)
-    omegad = orientation.omega(etadd) + orientation.omega_dot_bias(etad)
-    q = quaternion_from_euler(eta)
-
-    def vec(v) -> Vector3:
-        return Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
-
+    w = wire.state_to_wire(phi, phid, phidd).tolist()
     point = MultiDOFJointTrajectoryPoint(
-        transforms=[Transform(translation=vec(phi[:3]),
-                              rotation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])))],
-        velocities=[Twist(linear=vec(phid[:3]), angular=vec(omega))],
-        accelerations=[Twist(linear=vec(phidd[:3]), angular=vec(omegad))],
+        transforms=[Transform(translation=Vector3(x=w[0], y=w[1], z=w[2]),
+                              rotation=Quaternion(x=w[3], y=w[4], z=w[5], w=w[6]))],
+        velocities=[Twist(linear=Vector3(x=w[7], y=w[8], z=w[9]), angular=Vector3(x=w[10], y=w[11], z=w[12]))],
+        accelerations=[Twist(linear=Vector3(x=w[13], y=w[14], z=w[15]),
+                             angular=Vector3(x=w[16], y=w[17], z=w[18]))],
         time_from_start=Duration(sec=int(input_age_ns) // 1_000_000_000, nanosec=int(input_age_ns) % 1_000_000_000))
     return MultiDOFJointTrajectory(header=Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame),
                                    joint_names=[joint], points=[point])
@@ -155,19 +148,13 @@ def setpoint_from_msg(msg, frame: str, joint: str) -> tuple[int, np.ndarray, np.
     if len(pt.transforms) != 1 or len(pt.velocities) != 1 or len(pt.accelerations) != 1:
         raise InputError("setpoint point needs exactly one transform, velocity and acceleration")
     tr, tw, ac = pt.transforms[0], pt.velocities[0], pt.accelerations[0]
-    x = _finite("setpoint translation", (tr.translation.x, tr.translation.y, tr.translation.z))
-    eta = euler_from_quaternion(quaternion_array(tr.rotation, "setpoint rotation"))
-    v = _finite("setpoint linear velocity", (tw.linear.x, tw.linear.y, tw.linear.z))
-    w = _finite("setpoint angular velocity", (tw.angular.x, tw.angular.y, tw.angular.z))
-    a = _finite("setpoint linear acceleration", (ac.linear.x, ac.linear.y, ac.linear.z))
-    wd = _finite("setpoint angular acceleration", (ac.angular.x, ac.angular.y, ac.angular.z))
-    etad = euler_rates_from_omega(eta, w)
-    etadd = euler_accel_from_angular(eta, etad, wd)
-    out = (np.concatenate([x, eta]), np.concatenate([v, etad]), np.concatenate([a, etadd]))
-    for name, arr in zip(("pose", "Euler rates", "Euler accelerations"), out):
-        if not np.all(np.isfinite(arr)):  # near the Euler singularity beta = +-pi/2
-            raise InputError(f"setpoint {name} not representable (orientation too close to beta = +-90 deg)")
-    return (stamp_to_ns(msg.header.stamp),) + out
+    p, q, v, w, a, wd = tr.translation, tr.rotation, tw.linear, tw.angular, ac.linear, ac.angular
+    values = np.array((p.x, p.y, p.z, q.x, q.y, q.z, q.w, v.x, v.y, v.z, w.x, w.y, w.z,
+                       a.x, a.y, a.z, wd.x, wd.y, wd.z))
+    phi, phid, phidd, status = wire.state_from_wire(values, QUAT_TOLERANCE)
+    if status != wire.OK:
+        raise _wire_error("setpoint", status, values)
+    return stamp_to_ns(msg.header.stamp), phi, phid, phidd
 
 
 # --------------------------------------------------------------------------------------- actuators
@@ -177,8 +164,8 @@ def joint_state_to_msg(stamp_ns: int, position: Sequence[float], velocity: Seque
     from std_msgs.msg import Header
 
     return JointState(header=Header(stamp=ns_to_stamp(stamp_ns)), name=list(names),
-                      position=[float(v) for v in position], velocity=[float(v) for v in velocity],
-                      effort=[float(v) for v in effort])
+                      position=np.asarray(position, dtype=float), velocity=np.asarray(velocity, dtype=float),
+                      effort=np.asarray(effort, dtype=float))
 
 
 def joint_state_from_msg(msg, fields: Sequence[str] = ("position", "velocity", "effort"),
@@ -189,15 +176,20 @@ def joint_state_from_msg(msg, fields: Sequence[str] = ("position", "velocity", "
     value per name.
     """
     got = list(msg.name)
-    if len(got) != len(names) or sorted(got) != sorted(names):
+    if got == list(names):
+        order = None                                  # the usual case: already in act1..act6 order
+    elif len(got) != len(names) or sorted(got) != sorted(names):
         raise InputError(f"expected the {len(names)} actuators {', '.join(names)}, got {len(got)} names {got[:8]}")
-    order = [got.index(n) for n in names]
+    else:
+        order = [got.index(n) for n in names]
     out = {}
     for f in fields:
-        vals = list(getattr(msg, f))
-        if len(vals) != len(names):
+        vals = np.array(getattr(msg, f), dtype=float)
+        if vals.shape != (len(names),):
             raise InputError(f"{f} has {len(vals)} values for {len(names)} actuators")
-        out[f] = _finite(f, (vals[i] for i in order))
+        if not np.isfinite(vals).all():
+            raise InputError(f"{f} contains a non-finite value ({vals[~np.isfinite(vals)][0]})")
+        out[f] = vals if order is None else vals[order]
     return stamp_to_ns(msg.header.stamp), out
 
 

@@ -38,12 +38,16 @@ def test_quaternion_renormalised_within_tolerance_rejected_outside():
     q = Quaternion(x=0.0, y=0.0, z=math.sin(0.1), w=math.cos(0.1))
     scale = 1.0 + 0.9e-3
     near = Quaternion(x=q.x * scale, y=q.y * scale, z=q.z * scale, w=q.w * scale)
-    a = cv.quaternion_array(near)
-    assert abs(np.linalg.norm(a) - 1.0) < 1e-15
+    msg = _pose_msg([0, 0, -0.6, 0, 0, 0])
+    msg.pose.orientation = near
+    _, phi = cv.pose_stamped_from_msg(msg, FRAME)
+    assert np.allclose(phi[3:], [0.2, 0.0, 0.0], atol=1e-12)          # the rotation of q, renormalised
     far = Quaternion(x=q.x * 1.002, y=q.y * 1.002, z=q.z * 1.002, w=q.w * 1.002)
-    for bad in (far, Quaternion(x=0.0, y=0.0, z=0.0, w=0.0), Quaternion(x=math.nan, y=0.0, z=0.0, w=1.0)):
-        with pytest.raises(cv.InputError):
-            cv.quaternion_array(bad)
+    for bad, why in ((far, "unit quaternion"), (Quaternion(x=0.0, y=0.0, z=0.0, w=0.0), "unit quaternion"),
+                     (Quaternion(x=math.nan, y=0.0, z=0.0, w=1.0), "non-finite")):
+        msg.pose.orientation = bad
+        with pytest.raises(cv.InputError, match=why):
+            cv.pose_stamped_from_msg(msg, FRAME)
 
 
 def test_path_limits():
