@@ -6,7 +6,8 @@ The three nodes are built on one handover exactly as ``ckcm_arm`` builds them (c
 lockstep), mode ``autonomous`` runs the paper's ellipse, and the loop is spun for ``--steps`` simulated
 milliseconds under cProfile. Printed: the cumulative time per step of each node's callbacks (the cost that
 node adds to a step: conversion, model, publish), the executor's share, and the top functions. cProfile
-inflates pure-Python code about 1.5-2x; the ratios between nodes and between revisions are the figures.
+inflates pure-Python code about 1.5-2x, so the loop first runs ``--steps`` steps without it for the plain CPU
+per step; the profiled shares between nodes say where that goes.
 Runs on the environment's ROS_DOMAIN_ID (89 if unset), loopback discovery only.
 """
 from __future__ import annotations
@@ -60,6 +61,12 @@ def main() -> None:
         turn()
     from std_srvs.srv import Trigger
     kinematics.on_run_ellipse(Trigger.Request(), Trigger.Response())
+    t_start, cpu = sim.t_ns, time.process_time()
+    while sim.t_ns - t_start < args.steps * sim.dt_ns:        # first without the profiler
+        turn()
+    plain = (time.process_time() - cpu) / ((sim.t_ns - t_start) // sim.dt_ns)
+    print(f"{args.steps} lockstep steps, executor {args.executor}: {plain * 1e6:.0f} us CPU per step "
+          "(the three nodes, no profiler)")
     t_start = sim.t_ns
     profiler = cProfile.Profile()
     wall, cpu = time.perf_counter(), time.process_time()
@@ -70,8 +77,7 @@ def main() -> None:
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     steps = (sim.t_ns - t_start) // sim.dt_ns
     stats = pstats.Stats(profiler)
-    print(f"{steps} lockstep steps, executor {args.executor}: {wall / steps * 1e6:.0f} us wall and "
-          f"{cpu / steps * 1e6:.0f} us CPU per step (under cProfile)")
+    print(f"under cProfile: {wall / steps * 1e6:.0f} us wall and {cpu / steps * 1e6:.0f} us CPU per step")
     per_name: dict[str, float] = {}
     for (_, _, name), (_, _, _, cum, _) in stats.stats.items():
         per_name[name] = per_name.get(name, 0.0) + cum

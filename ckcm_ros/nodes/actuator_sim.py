@@ -199,8 +199,7 @@ class ActuatorSimNode(CkcmNode):
     def _limits(self, phi: np.ndarray, phid: np.ndarray):
         """Stroke end-stops (inelastic) and the speed limit, acting on the leg lengths and rates."""
         p = self.model.params
-        legs = self.model.legs(phi)
-        length, rate = legs.l, legs.J @ phid
+        length, rate = self.model.inverse_kinematics(phi), self.model.actuator_velocities(phi, phid)
         v_lim = p.v_max * (1.0 + self.cfg["speed_margin"])
         low, high = length < p.l_min, length > p.l_max
         stop = (low & (rate < 0)) | (high & (rate > 0))
@@ -209,10 +208,9 @@ class ActuatorSimNode(CkcmNode):
         self._flag("speed_limit", bool(np.any(fast)), f"an actuator is at its speed limit {v_lim:g} m/s")
         if np.any(low | high):
             phi = self.model.forward_kinematics(np.clip(length, p.l_min, p.l_max), guess=phi)
-            legs = self.model.legs(phi)
         if np.any(stop | fast | low | high):
             rate = np.where(stop, 0.0, np.clip(rate, -v_lim, v_lim))
-            phid = np.linalg.solve(legs.J, rate)
+            phid = np.linalg.solve(self.model.jacobian(phi), rate)
         return phi, phid
 
     def _flag(self, key: str, on: bool, text: str) -> None:
@@ -226,8 +224,7 @@ class ActuatorSimNode(CkcmNode):
     def publish_step(self) -> None:
         """Clock, state and pose for the current time (in that order), markers at marker_rate."""
         t = self.t_ns
-        legs = self.model.legs(self.phi)
-        length, rate = legs.l, legs.J @ self.phid
+        length, rate = self.model.inverse_kinematics(self.phi), self.model.actuator_velocities(self.phi, self.phid)
         c = self.cfg
         if self.noise_t != t:                         # one draw per step, however often it is published
             self.noise_t = t

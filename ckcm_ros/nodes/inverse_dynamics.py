@@ -234,8 +234,8 @@ class InverseDynamicsNode(CkcmNode):
         except np.linalg.LinAlgError:               # the predicted mid-step state is singular: use the measured
             both = self.model.actuator_forces(np.stack([phi, phi_d]), np.stack([phid, phid_d]),
                                               np.stack([a, phidd_d]), simplified=self.cfg["simplified"])
-        legs = self.model.legs(phi_d)
-        self.publish(t, legs.l, legs.J @ phid_d, both.total[0], ForceSplit(*(term[1] for term in both)))
+        self.publish(t, self.model.inverse_kinematics(phi_d), self.model.actuator_velocities(phi_d, phid_d),
+                     both.total[0], ForceSplit(*(term[1] for term in both)))
 
     def _feedback_gain(self, t: int) -> float:
         if not self.cfg["feedback"]:

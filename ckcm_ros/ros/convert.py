@@ -15,6 +15,12 @@ import math
 from typing import Optional, Sequence
 
 import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import (Point, Pose, PoseStamped, Quaternion, Transform, Twist,
+                               Vector3)
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from ckcm_ros.model import ForceSplit, wire
 
@@ -38,8 +44,6 @@ def stamp_to_ns(stamp) -> int:
 
 def ns_to_stamp(ns: int):
     """Integer nanoseconds -> builtin_interfaces/Time."""
-    from builtin_interfaces.msg import Time
-
     sec, nsec = divmod(int(ns), 1_000_000_000)
     return Time(sec=sec, nanosec=nsec)
 
@@ -80,8 +84,6 @@ def pose_from_msg(pose, name: str = "pose") -> np.ndarray:
 
 def pose_to_msg(phi: np.ndarray):
     """phi (6,) -> geometry_msgs/Pose."""
-    from geometry_msgs.msg import Point, Pose, Quaternion
-
     x, y, z, qx, qy, qz, qw = wire.pose_to_wire(np.asarray(phi, dtype=float)).tolist()
     return Pose(position=Point(x=x, y=y, z=z), orientation=Quaternion(x=qx, y=qy, z=qz, w=qw))
 
@@ -93,9 +95,6 @@ def pose_stamped_from_msg(msg, frame: str) -> tuple[int, np.ndarray]:
 
 
 def pose_stamped_to_msg(stamp_ns: int, frame: str, phi: np.ndarray):
-    from geometry_msgs.msg import PoseStamped
-    from std_msgs.msg import Header
-
     return PoseStamped(header=Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame), pose=pose_to_msg(phi))
 
 
@@ -120,11 +119,6 @@ def setpoint_to_msg(stamp_ns: int, frame: str, joint: str, phi: np.ndarray, phid
     setpoint follows (stamp minus master stamp), so a latency measurement can match outputs to inputs;
     else 0.
     """
-    from builtin_interfaces.msg import Duration
-    from geometry_msgs.msg import Quaternion, Transform, Twist, Vector3
-    from std_msgs.msg import Header
-    from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
-
     w = wire.state_to_wire(phi, phid, phidd).tolist()
     point = MultiDOFJointTrajectoryPoint(
         transforms=[Transform(translation=Vector3(x=w[0], y=w[1], z=w[2]),
@@ -160,9 +154,6 @@ def setpoint_from_msg(msg, frame: str, joint: str) -> tuple[int, np.ndarray, np.
 # --------------------------------------------------------------------------------------- actuators
 def joint_state_to_msg(stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
                        effort: Sequence[float], names: Sequence[str] = ACTUATOR_NAMES):
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Header
-
     return JointState(header=Header(stamp=ns_to_stamp(stamp_ns)), name=list(names),
                       position=np.asarray(position, dtype=float), velocity=np.asarray(velocity, dtype=float),
                       effort=np.asarray(effort, dtype=float))
@@ -195,8 +186,6 @@ def joint_state_from_msg(msg, fields: Sequence[str] = ("position", "velocity", "
 
 def force_terms_to_msg(split: ForceSplit):
     """ForceSplit of actuator forces -> std_msgs/Float64MultiArray, 4 x 6 row-major (rows FORCE_TERMS)."""
-    from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
-
     rows = np.stack([np.asarray(getattr(split, t), dtype=float) for t in FORCE_TERMS])
     n = rows.shape[1]
     layout = MultiArrayLayout(dim=[MultiArrayDimension(label="term", size=len(FORCE_TERMS), stride=rows.size),
