@@ -21,11 +21,15 @@ pose (6,) is N = 1) and gives the outputs that leading shape back. A singular ma
 that pose gets non-finite values and ``ok = False``; the rest of the batch is computed.
 
 Compilation is eager: the signatures are explicit, so importing this module compiles every kernel
-(about 10-20 s) or loads it from numba's cache (``cache=True`` on every function; about 1 s). The
+(12-15 s) or loads it from numba's cache (``cache=True`` on every function; 0.5 s). The
 cache lives in ``__pycache__`` next to this file, in ``NUMBA_CACHE_DIR`` if set, or in the
 user-wide cache directory (``~/.cache/numba``...) when the package directory is read-only; an
 entry is keyed by this file's modification time, so editing any function here recompiles all of
 them. The first call after import does not compile, so no warm-up call is needed.
+
+The kernels are serial (no ``parallel=True``): on the two shared cores they are measured on, a
+second thread adds nothing (two processes together computed as many poses per second as one), and
+a single pose must not start a thread pool. They hold no state, so concurrent calls are safe.
 """
 from __future__ import annotations
 

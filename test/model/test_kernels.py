@@ -140,6 +140,27 @@ def test_singular_pose_is_marked_not_raised(params, option):
     assert np.all(np.isfinite(phidd[0])) and np.all(np.isnan(phidd[1]))
 
 
+def test_apply_broadcasts_and_checks_shapes(model, rng):
+    """`kernels.apply`: read-only and broadcast inputs, constants per pose, the same numbers as one
+    pose at a time; a wrong trailing size raises instead of reading out of bounds."""
+    phi = random_poses(model, rng, 5, pos=0.1, ang=0.2)
+    phi.flags.writeable = False
+    phid, c = rng.normal(size=6), np.stack([model._c] * 5)
+    c[1, 43:46] = 0.0                   # no gravity for pose 1
+    opt = kernels.options(model.link_model, model.platform_inertia)
+    got = kernels.apply(kernels.velocity_term, (phi, phid), c, opt)
+    G = kernels.apply(kernels.gravity_term, (phi,), c)
+    for k in range(5):
+        np.testing.assert_array_equal(got[k], kernels.apply(kernels.velocity_term, (phi[k], phid),
+                                                            c[k], opt))
+        np.testing.assert_array_equal(G[k], kernels.apply(kernels.gravity_term, (phi[k],), c[k]))
+    assert np.all(G[1] == 0.0) and np.all(G[[0, 2]] != 0.0)
+    with pytest.raises(ValueError):
+        kernels.apply(kernels.gravity_term, (phi[:, :5],), model._c)
+    with pytest.raises(ValueError):
+        kernels.apply(kernels.gravity_term, (phi,), model._c[:45])
+
+
 def test_lu_solve_matches_numpy(rng):
     """The 6x6 LU with partial pivoting: random, badly scaled and permuted systems."""
     for scale in (1.0, 1e-8, 1e8):
