@@ -360,24 +360,16 @@ def arm_available(arm_cmd: str, python_m: bool) -> Optional[str]:
 
 
 def start_arm(group, arm: str, params: dict, arm_cmd: str = "separate", python_m: bool = False) -> list:
-    """Start one arm: the one place that knows how (``separate``: three node processes as ``ros2 run`` would;
-    ``composed``: one ``ckcm_arm`` process with the same ``--ros-args``: every node's params file and the union of
-    the ``-p`` overrides, which only the node declaring a parameter uses)."""
-    from ckcm_ros.tools.procs import NODES, node_spec
+    """Start one arm as ``ros2 run`` would: ``separate``, three node processes; ``composed``, one
+    ``ckcm_arm`` process (``ckcm_ros.tools.procs.composed_spec``: every node's params file, each
+    ``-p`` override given to its node only)."""
+    from ckcm_ros.tools.procs import ARM_EXECUTABLE, NODES, composed_spec, node_spec
 
     if arm_cmd == "separate":
         return [group.start(f"{arm}_{n}", _exe(n, python_m) + node_spec(arm, n, params.get(n)).ros_args())
                 for n in NODES]
-    specs = [node_spec(arm, n, params.get(n)) for n in NODES]
-    files: list = []
-    merged: dict = {}
-    for s in specs:
-        files += [f for f in s.params_files if f not in files]
-        merged.update(s.parameters)
-    from ckcm_ros.tools.procs import NodeSpec
-
-    composed = NodeSpec("ckcm_arm", specs[0].namespace, specs[0].remappings, tuple(files), merged)
-    return [group.start(f"{arm}_ckcm_arm", _exe("ckcm_arm", python_m) + composed.ros_args())]
+    spec = composed_spec(arm, params)
+    return [group.start(f"{arm}_{ARM_EXECUTABLE}", _exe(ARM_EXECUTABLE, python_m) + spec.ros_args())]
 
 
 def recorder_command(bag: Path, arms: Sequence[str], record: str, python_m: bool) -> list[str]:
