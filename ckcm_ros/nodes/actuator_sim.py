@@ -113,6 +113,8 @@ class ActuatorSimNode(CkcmNode):
         if c["lockstep"]:
             self.create_timer(_WATCHDOG_PERIOD, self.lockstep_watchdog, clock=self.steady)
         else:
+            self.tick_ns = int(c["dt"] / c["realtime_factor"] * 1e9)
+            self.last_tick = 0
             self.create_timer(c["dt"] / c["realtime_factor"], self.free_run, clock=self.steady)
         self.publish_step()
 
@@ -160,9 +162,17 @@ class ActuatorSimNode(CkcmNode):
             self.step(self.latest_cmd)
 
     def free_run(self) -> None:
+        now = self.steady.now().nanoseconds
         if self.started:
+            # Ticks that queued up while a step overran its period come back to back: take one, skip the
+            # rest, so that an overloaded machine slows simulated time instead of starving every other
+            # callback of the process (services, parameters) behind a growing queue of ticks.
+            if now - self.last_tick < self.tick_ns // 2:
+                self.report.count("skipped_ticks")
+                return
+            self.last_tick = now
             self.step(self.latest_cmd)
-        elif self.steady.now().nanoseconds - self.wait_since > 200_000_000:
+        elif now - self.wait_since > 200_000_000:
             self.publish_step()                       # nobody answering yet: say step 0 again
 
     # -- physics ------------------------------------------------------------------------------------
