@@ -1,13 +1,13 @@
 """Per-node CPU per control step of one arm, from a profile: the lockstep loop of ``ckcm_arm`` in-process.
 
-    python bench/profile_arm.py [--steps 3000] [--separate-costs] [--top 25] [--executor events|single]
+    python bench/profile_arm.py [--top 25] [--executor events|single]
 
 The three nodes are built on one handover exactly as ``ckcm_arm`` builds them (config/*.yaml, sim time,
-lockstep), mode ``autonomous`` runs the paper's ellipse, and the loop is spun for ``--steps`` simulated
-milliseconds under cProfile. Printed: the cumulative time per step of each node's callbacks (the cost that
+lockstep), mode ``autonomous`` runs the paper's ellipse (0.17 m/s) twice: once for the plain CPU per step,
+once under cProfile. Printed: the cumulative time per step of each node's callbacks (the cost that
 node adds to a step: conversion, model, publish), the executor's share, and the top functions. cProfile
-inflates pure-Python code about 1.5-2x, so the loop first runs ``--steps`` steps without it for the plain CPU
-per step; the profiled shares between nodes say where that goes.
+inflates pure-Python code about 1.5-2x: the plain figure is the cost, the profiled shares between nodes say
+where it goes.
 Runs on the environment's ROS_DOMAIN_ID (89 if unset), loopback discovery only.
 """
 from __future__ import annotations
@@ -31,7 +31,6 @@ CALLBACKS = {
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--top", type=int, default=25)
     ap.add_argument("--executor", choices=("events", "single"), default="events")
     args = ap.parse_args()
@@ -60,22 +59,22 @@ def main() -> None:
     while sim.t_ns < 50_000_000:             # warm-up: discovery, first steps
         turn()
     from std_srvs.srv import Trigger
-    kinematics.on_run_ellipse(Trigger.Request(), Trigger.Response())
-    t_start, cpu = sim.t_ns, time.process_time()
-    while sim.t_ns - t_start < args.steps * sim.dt_ns:        # first without the profiler
-        turn()
-    plain = (time.process_time() - cpu) / ((sim.t_ns - t_start) // sim.dt_ns)
-    print(f"{args.steps} lockstep steps, executor {args.executor}: {plain * 1e6:.0f} us CPU per step "
+
+    def ellipse() -> tuple[int, float, float]:
+        """Run the ellipse to its end: (steps, wall s, CPU s)."""
+        kinematics.on_run_ellipse(Trigger.Request(), Trigger.Response())
+        t0, wall, cpu = sim.t_ns, time.perf_counter(), time.process_time()
+        while not kinematics.plan.done:
+            turn()
+        return (sim.t_ns - t0) // sim.dt_ns, time.perf_counter() - wall, time.process_time() - cpu
+
+    steps, _, cpu = ellipse()                 # first without the profiler
+    print(f"ellipse, {steps} lockstep steps, executor {args.executor}: {cpu / steps * 1e6:.0f} us CPU per step "
           "(the three nodes, no profiler)")
-    t_start = sim.t_ns
     profiler = cProfile.Profile()
-    wall, cpu = time.perf_counter(), time.process_time()
     profiler.enable()
-    while sim.t_ns - t_start < args.steps * sim.dt_ns:
-        turn()
+    steps, wall, cpu = ellipse()
     profiler.disable()
-    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-    steps = (sim.t_ns - t_start) // sim.dt_ns
     stats = pstats.Stats(profiler)
     print(f"under cProfile: {wall / steps * 1e6:.0f} us wall and {cpu / steps * 1e6:.0f} us CPU per step")
     per_name: dict[str, float] = {}

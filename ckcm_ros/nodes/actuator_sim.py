@@ -30,8 +30,8 @@ from visualization_msgs.msg import MarkerArray
 
 from ckcm_ros.model import CkcmModel
 from ckcm_ros.ros import qos
-from ckcm_ros.ros.convert import (joint_state_from_msg, joint_state_to_msg, ns_to_stamp,
-                                  pose_stamped_to_msg)
+from ckcm_ros.ros.convert import (MessageRing, joint_state_from_msg, joint_state_to_msg,
+                                  pose_stamped_to_msg, set_stamp)
 from ckcm_ros.ros.diagnostics import OK, WARN
 from ckcm_ros.ros.markers import platform_markers
 from ckcm_ros.ros.node import CkcmNode, guarded, run
@@ -106,6 +106,9 @@ class ActuatorSimNode(CkcmNode):
         self.last_watchdog = self.steady.now().nanoseconds
 
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", qos.CONTROL)
+        self.clock_msgs = MessageRing(ClockMsg)
+        self.state_msgs = MessageRing(lambda: joint_state_to_msg(0, np.zeros(6), np.zeros(6), np.zeros(6)))
+        self.pose_msgs = MessageRing(lambda: pose_stamped_to_msg(0, self.base_frame, np.zeros(6)))
         self.state_pub = self.control_publisher(JointState, "actuator/state", qos.CONTROL)
         self.pose_pub = self.control_publisher(PoseStamped, "platform/pose", qos.CONTROL)
         self.marker_pub = self.create_publisher(MarkerArray, "platform/markers", qos.MARKERS)
@@ -244,11 +247,13 @@ class ActuatorSimNode(CkcmNode):
         if not (np.all(np.isfinite(length)) and np.all(np.isfinite(rate)) and np.all(np.isfinite(self.phi))):
             self.report.event("error", "simulation state is not finite: not published", WARN)
             return
-        self.clock_pub.publish(ClockMsg(clock=ns_to_stamp(t)))
+        clock = self.clock_msgs.next()
+        set_stamp(clock.clock, t)
+        self.clock_pub.publish(clock)
         if self.handover is not None:
             self.handover.set_time(t)
-        self.state_pub.publish(joint_state_to_msg(t, length, rate, effort))
-        self.pose_pub.publish(pose_stamped_to_msg(t, self.base_frame, self.phi))
+        self.state_pub.publish(joint_state_to_msg(t, length, rate, effort, out=self.state_msgs.next()))
+        self.pose_pub.publish(pose_stamped_to_msg(t, self.base_frame, self.phi, out=self.pose_msgs.next()))
         if t >= self.next_marker:
             self.marker_pub.publish(platform_markers(self.model, self.phi, t, self.base_frame))
             self.next_marker = t + int(1e9 / c["marker_rate"])

@@ -33,7 +33,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ckcm_ros.model import CkcmModel, ForceSplit
 from ckcm_ros.ros import qos
-from ckcm_ros.ros.convert import (InputError, all_finite, force_terms_to_msg, joint_state_from_msg,
+from ckcm_ros.ros.convert import (InputError, MessageRing, all_finite, force_terms_to_msg, joint_state_from_msg,
                                   joint_state_to_msg, require_in_workspace, setpoint_from_msg, wrap_angle)
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.node import CkcmNode, guarded, run
@@ -84,6 +84,9 @@ class InverseDynamicsNode(CkcmNode):
 
         self.cmd_pub = self.control_publisher(JointState, "actuator/command", qos.CONTROL)
         self.terms_pub = self.create_publisher(Float64MultiArray, "actuator/force_terms", qos.CONTROL)
+        zero = np.zeros(6)
+        self.cmd_msgs = MessageRing(lambda: joint_state_to_msg(0, zero, zero, zero))
+        self.terms_msgs = MessageRing(lambda: force_terms_to_msg(ForceSplit(zero, zero, zero, zero)))
         self.control_subscription(MultiDOFJointTrajectory, "setpoint", self.on_setpoint, qos.CONTROL)
         self.control_subscription(JointState, "actuator/state", self.on_state, qos.CONTROL)
         self.create_timer(0.02, self.watchdog, clock=self.steady)
@@ -263,9 +266,9 @@ class InverseDynamicsNode(CkcmNode):
             self.report.event("clamped" if clipped else "unclamped",
                               f"actuator force clipped to f_max = {f_max:g} N" if clipped else "forces within f_max",
                               WARN if clipped else OK)
-        msg = joint_state_to_msg(t, length, rate, tau)
+        msg = joint_state_to_msg(t, length, rate, tau, out=self.cmd_msgs.next())
         self.cmd_pub.publish(msg)
-        self.terms_pub.publish(force_terms_to_msg(terms))
+        self.terms_pub.publish(force_terms_to_msg(terms, out=self.terms_msgs.next()))
         self.last_cmd = (t, msg)
 
     # -- fault handling -----------------------------------------------------------------------------

@@ -29,7 +29,7 @@ from ckcm_ros.model import CkcmModel
 from ckcm_ros.model.teleop import MotionLimiter, MotionState, clamp_to_workspace
 from ckcm_ros.model.trajectory import EllipseTrajectory, PathTrajectory, PoseMove
 from ckcm_ros.ros import qos
-from ckcm_ros.ros.convert import (InputError, pose_array_from_msg, pose_stamped_from_msg, require_in_workspace,
+from ckcm_ros.ros.convert import (InputError, MessageRing, pose_array_from_msg, pose_stamped_from_msg, require_in_workspace,
                                   setpoint_to_msg)
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.node import CkcmNode, guarded, run
@@ -83,6 +83,9 @@ class KinematicsNode(CkcmNode):
         self.braking_for_plan = False
 
         self.pub = self.control_publisher(MultiDOFJointTrajectory, "setpoint", qos.CONTROL)
+        zero = np.zeros(6)
+        self.setpoint_msgs = MessageRing(
+            lambda: setpoint_to_msg(0, self.base_frame, self.payload_frame, zero, zero, zero))
         self.control_subscription(PoseStamped, "platform/pose", self.on_platform_pose, qos.CONTROL)
         self.create_subscription(PoseStamped, "master/pose", self.on_master, qos.INPUT)
         self.create_subscription(PoseStamped, "goal_pose", self.on_goal_pose, qos.INPUT)
@@ -227,7 +230,7 @@ class KinematicsNode(CkcmNode):
             self.state = MotionState.at_rest(np.nan_to_num(s.phi))
             return
         self.last_msg = setpoint_to_msg(t, self.base_frame, self.payload_frame, s.phi, s.phid, s.phidd,
-                                        self.input_age)
+                                        self.input_age, out=self.setpoint_msgs.next())
         self.pub.publish(self.last_msg)
 
     def _teleop_target(self, t: int) -> Optional[np.ndarray]:

@@ -11,6 +11,7 @@ geometry helpers (eq 32).
 """
 from __future__ import annotations
 
+import array
 import math
 from typing import Optional, Sequence
 
@@ -46,6 +47,35 @@ def ns_to_stamp(ns: int):
     """Integer nanoseconds -> builtin_interfaces/Time."""
     sec, nsec = divmod(int(ns), 1_000_000_000)
     return Time(sec=sec, nanosec=nsec)
+
+
+def set_stamp(stamp, ns: int) -> None:
+    """Write integer nanoseconds into an existing builtin_interfaces/Time."""
+    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+
+
+def _doubles(values) -> array.array:
+    """A float64 sequence as the array.array a message field holds (no per-element conversion)."""
+    return array.array("d", np.asarray(values, dtype=float).tobytes())
+
+
+class MessageRing:
+    """The outgoing messages of one hot publisher, reused in turn instead of built every step.
+
+    Building a message builds every default sub-message first, which costs more than filling one. A
+    ``*_to_msg(..., out=ring.next())`` call refills a message an earlier call built (its names and
+    frames are kept). ``size`` messages are in turn, so a published message stays intact while it may
+    still wait in a composed arm's handover queue (:mod:`ckcm_ros.ros.handover`).
+    """
+
+    def __init__(self, factory, size: int = 4) -> None:
+        self._msgs = [factory() for _ in range(size)]
+        self._next = 0
+
+    def next(self):
+        msg = self._msgs[self._next]
+        self._next = (self._next + 1) % len(self._msgs)
+        return msg
 
 
 # --------------------------------------------------------------------------------------- checks
@@ -94,8 +124,14 @@ def pose_stamped_from_msg(msg, frame: str) -> tuple[int, np.ndarray]:
     return stamp_to_ns(msg.header.stamp), pose_from_msg(msg.pose)
 
 
-def pose_stamped_to_msg(stamp_ns: int, frame: str, phi: np.ndarray):
-    return PoseStamped(header=Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame), pose=pose_to_msg(phi))
+def pose_stamped_to_msg(stamp_ns: int, frame: str, phi: np.ndarray, out=None):
+    """(stamp, frame, phi) -> geometry_msgs/PoseStamped; ``out``: refill that message (frame kept)."""
+    if out is None:
+        return PoseStamped(header=Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame), pose=pose_to_msg(phi))
+    set_stamp(out.header.stamp, stamp_ns)
+    p, q = out.pose.position, out.pose.orientation
+    p.x, p.y, p.z, q.x, q.y, q.z, q.w = wire.pose_to_wire(np.asarray(phi, dtype=float)).tolist()
+    return out
 
 
 def pose_array_from_msg(msg, frame: str, max_len: int) -> np.ndarray:
@@ -111,15 +147,24 @@ def pose_array_from_msg(msg, frame: str, max_len: int) -> np.ndarray:
 
 # --------------------------------------------------------------------------------------- setpoint
 def setpoint_to_msg(stamp_ns: int, frame: str, joint: str, phi: np.ndarray, phid: np.ndarray,
-                    phidd: np.ndarray, input_age_ns: int = 0):
+                    phidd: np.ndarray, input_age_ns: int = 0, out=None):
     """Pose, Euler rates and Euler accelerations -> trajectory_msgs/MultiDOFJointTrajectory (one point).
 
     The twist carries the base-frame angular velocity (eq 32) and the acceleration its time derivative
     (eq 35). ``time_from_start`` carries ``input_age_ns``: in teleop the age of the master sample the
     setpoint follows (stamp minus master stamp), so a latency measurement can match outputs to inputs;
-    else 0.
+    else 0. ``out``: refill that message (an earlier result; frame and joint kept).
     """
     w = wire.state_to_wire(phi, phid, phidd).tolist()
+    if out is not None:
+        set_stamp(out.header.stamp, stamp_ns)
+        pt = out.points[0]
+        tr, tw, ac = pt.transforms[0], pt.velocities[0], pt.accelerations[0]
+        p, q, v, om, a, omd = tr.translation, tr.rotation, tw.linear, tw.angular, ac.linear, ac.angular
+        (p.x, p.y, p.z, q.x, q.y, q.z, q.w, v.x, v.y, v.z, om.x, om.y, om.z,
+         a.x, a.y, a.z, omd.x, omd.y, omd.z) = w
+        pt.time_from_start.sec, pt.time_from_start.nanosec = divmod(int(input_age_ns), 1_000_000_000)
+        return out
     point = MultiDOFJointTrajectoryPoint(
         transforms=[Transform(translation=Vector3(x=w[0], y=w[1], z=w[2]),
                               rotation=Quaternion(x=w[3], y=w[4], z=w[5], w=w[6]))],
@@ -153,10 +198,14 @@ def setpoint_from_msg(msg, frame: str, joint: str) -> tuple[int, np.ndarray, np.
 
 # --------------------------------------------------------------------------------------- actuators
 def joint_state_to_msg(stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
-                       effort: Sequence[float], names: Sequence[str] = ACTUATOR_NAMES):
-    return JointState(header=Header(stamp=ns_to_stamp(stamp_ns)), name=list(names),
-                      position=np.asarray(position, dtype=float), velocity=np.asarray(velocity, dtype=float),
-                      effort=np.asarray(effort, dtype=float))
+                       effort: Sequence[float], names: Sequence[str] = ACTUATOR_NAMES, out=None):
+    """Lengths, rates, forces -> sensor_msgs/JointState; ``out``: refill that message (names kept)."""
+    if out is None:
+        return JointState(header=Header(stamp=ns_to_stamp(stamp_ns)), name=list(names),
+                          position=_doubles(position), velocity=_doubles(velocity), effort=_doubles(effort))
+    set_stamp(out.header.stamp, stamp_ns)
+    out.position, out.velocity, out.effort = _doubles(position), _doubles(velocity), _doubles(effort)
+    return out
 
 
 def joint_state_from_msg(msg, fields: Sequence[str] = ("position", "velocity", "effort"),
@@ -184,9 +233,13 @@ def joint_state_from_msg(msg, fields: Sequence[str] = ("position", "velocity", "
     return stamp_to_ns(msg.header.stamp), out
 
 
-def force_terms_to_msg(split: ForceSplit):
-    """ForceSplit of actuator forces -> std_msgs/Float64MultiArray, 4 x 6 row-major (rows FORCE_TERMS)."""
+def force_terms_to_msg(split: ForceSplit, out=None):
+    """ForceSplit of actuator forces -> std_msgs/Float64MultiArray, 4 x 6 row-major (rows FORCE_TERMS);
+    ``out``: refill that message (its layout kept)."""
     rows = np.stack([np.asarray(getattr(split, t), dtype=float) for t in FORCE_TERMS])
+    if out is not None:
+        out.data = _doubles(rows.ravel())
+        return out
     n = rows.shape[1]
     layout = MultiArrayLayout(dim=[MultiArrayDimension(label="term", size=len(FORCE_TERMS), stride=rows.size),
                                    MultiArrayDimension(label="actuator", size=n, stride=n)], data_offset=0)
