@@ -18,6 +18,8 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -r requirements.txt
 	$(BIN)/pip install -q -e .
+	# compile the numba kernels once into their cache (a node then starts in about a second)
+	$(BIN)/python -c "import ckcm_ros.model.kernels, ckcm_ros.model.wire"
 	touch $@
 
 venv: $(STAMP)
