@@ -7,6 +7,7 @@
 | `link_angles`, `link_angle_jacobian` | eqs (28)-(31) |
 | `forward_kinematics` | Newton-Raphson (the paper's ref [3]) |
 | `check_workspace` | stroke, joint angle, near-singular J |
+| `measured_state` | pose (Newton-Raphson FK) and rates (eq 26 solved) of measured leg states |
 | `mass_matrix`, `velocity_term`, `gravity_term` | D, h, G of eq (45) |
 | `cartesian_forces` | eq (45) split into its terms |
 | `actuator_forces` | eq (56) corrected: F = J^T tau, tau = J^-T F; eq (57) if simplified |
@@ -15,21 +16,34 @@
 Poses phi = (x, y, z, alpha, beta, gamma) [m, rad], rates are Euler-angle rates; all arrays
 batched (any leading shape). The hot methods call the compiled batch kernels of `kernels` through
 `kernels.apply` (one code path for a pose and a batch: a pose is a batch of one); the leg
-quantities of `legs`, the link angles, the energies and the workspace check use the numpy reference
-implementation (`kinematics`, `dynamics`).
+quantities of `legs`, the link angles and the energies use the numpy reference
+implementation (`kinematics`, `dynamics`). The simulated plant (integrator and actuator limits) is
+`plant.Plant`.
 """
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 
 from . import dynamics as dyn
 from . import kernels
 from .geometry import attachment_points
-from .kinematics import FKResult, LegState, WorkspaceReport, check_workspace
+from .kinematics import FKResult, LegState, WorkspaceReport
 from .params import CkcmParams
 
 Array = np.ndarray
 _ZERO6 = np.zeros(6)
+
+
+class MeasuredState(NamedTuple):
+    """The state behind measured leg lengths and rates (`CkcmModel.measured_state`), per pose."""
+
+    pose: Array        # (..., 6) FK solution, or its best iterate where not converged
+    phid: Array        # (..., 6) J^-1 ldot at pose (non-finite where J is singular)
+    converged: Array   # (...,) bool
+    residual: Array    # (...,) max abs(l(pose) - l*) [m]
+    cond: Array        # (...,) cond(J) at pose (inf where singular)
 
 
 def _all(ok) -> bool:
@@ -66,6 +80,9 @@ class CkcmModel:
         self._force_opt = tuple(kernels.options(link_model, platform_inertia, s, a)
                                 for s in (False, True) for a in (False, True))
         self._home = self.home_pose()
+        #: kernels.workspace bounds and the side of the payload (see kinematics.check_workspace)
+        self._ws_bounds = np.array([p.l_min, p.l_max, p.joint_angle_max, p.cond_max])
+        self._side = -1.0 if p.z_home < 0 else 1.0
 
     def __repr__(self) -> str:
         return (f"CkcmModel(link_model={self.link_model!r}, "
@@ -131,13 +148,19 @@ class CkcmModel:
         return FKResult(*out) if full_output else out[0]
 
     def check_workspace(self, phi: Array) -> WorkspaceReport:
-        """Which limit each pose violates: stroke, universal-joint angle, near-singular J."""
-        phi = np.asarray(phi, dtype=float)
-        finite = np.all(np.isfinite(phi), axis=-1)
-        p = self.params
-        legs = self.legs(np.where(finite[..., None], phi, self.home_pose()))
-        return check_workspace(legs, finite, p.l_min, p.l_max, p.joint_angle_max, p.cond_max,
-                               side=-1.0 if p.z_home < 0 else 1.0)
+        """Which limit each pose violates: stroke, universal-joint angle, near-singular J (as
+        `kinematics.check_workspace`, from one `kernels.workspace` call)."""
+        out = kernels.apply(kernels.workspace, (phi,), self._c, self._home, self._ws_bounds,
+                            self._side)
+        return WorkspaceReport(*out)
+
+    def measured_state(self, lengths: Array, rates: Array, guess: Array, tol: float = 1e-12,
+                       max_iter: int = 30) -> MeasuredState:
+        """Pose and rates from measured actuator lengths and rates (..., 6), in one kernel call:
+        the Newton-Raphson of `forward_kinematics` from ``guess``, then phidot = J^-1 ldot and
+        cond(J) at its pose. Never raises (see `MeasuredState`)."""
+        return MeasuredState(*kernels.apply(kernels.measured_state, (lengths, rates, guess),
+                                            self._c, float(tol), int(max_iter)))
 
     def workspace_reasons(self, phi: Array) -> list[str]:
         """Why one pose is outside the workspace (empty list when it is inside)."""

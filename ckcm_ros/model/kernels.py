@@ -11,6 +11,9 @@ the tests compare these kernels against); `CkcmModel` calls the kernels below th
 | `forces` | eq (45) split into terms, or tau = J^-T F (eq 56 corrected); eq (57) if simplified |
 | `forward_dynamics` | phiddot = D^-1 (J^T tau - h - G) |
 | `forward_kinematics` | Newton-Raphson on l(phi) = l* (the paper's ref [3]) |
+| `workspace` | eqs (9)-(11) l, universal-joint angles, cond(J) of eqs (26)-(27) |
+| `measured_state` | Newton-Raphson FK, then eq (26) solved: phidot = J^-1 ldot, and cond(J) |
+| `plant_step` | RK4 of (phi, phidot)' = (phidot, phiddot), actuator end-stops and speed limit |
 
 Every kernel takes C-contiguous batches: vectors (N, 6), the machine constants ``c`` of `constants`
 as (1, 46) (one machine) or (N, 46) (one per pose) and, for the dynamics, the integer options
@@ -449,6 +452,110 @@ def _scratch():
     return R, V, dV, W, Ra, l, u, J, T, D, buf[186:234].reshape((8, 6))
 
 
+@_njit
+def _forward_dynamics(cp, opt, phi, phid, tau, R, V, dV, W, Ra, l, u, J, T, D, tmp, piv, G, a):
+    """a <- phiddot = D^-1 (J^T tau - h - G) of one pose; False (a NaN) where D is singular."""
+    _legs(cp, phi, R, V, dV, Ra, l, u, J)
+    _rotation_map(opt[_BODY], R, V, W)
+    _mass_matrix(cp, opt[_LINK], V, Ra, l, u, J, T, W, D, tmp)
+    _velocity_term(cp, opt[_LINK], opt[_BODY], phid, R, V, dV, Ra, l, u, J, T, W, a, tmp)
+    _gravity_term(cp, V, Ra, l, u, J, G)
+    for k in range(6):
+        acc = -a[k] - G[k]
+        for i in range(6):
+            acc += J[i, k] * tau[i]
+        a[k] = acc
+    if not _lu(D, piv):
+        a[:] = np.nan
+        return False
+    _lu_solve(D, piv, a)
+    return True
+
+
+@_njit
+def _newton(cp, target, guess, pose, best, err, R, V, dV, Ra, l, u, J, piv, tol, max_iter):
+    """Newton-Raphson on l(phi) = target from guess into pose (guess may be pose): the body of
+    `forward_kinematics` for one pose; returns (converged, steps, residual). J is overwritten."""
+    failed = False
+    for k in range(6):
+        failed |= not (math.isfinite(target[k]) and math.isfinite(guess[k]))
+        pose[k] = guess[k] if math.isfinite(guess[k]) else 0.0
+        best[k] = pose[k]
+    best_res, res, steps, conv = np.inf, np.inf, 0, False
+    while not failed:
+        _legs(cp, pose, R, V, dV, Ra, l, u, J)
+        res = 0.0
+        for k in range(6):
+            err[k] = l[k] - target[k]
+            e = abs(err[k])
+            if e > res or e != e:                     # NaN propagates, as in np.max
+                res = e
+        if res < best_res:
+            best_res = res
+            best[:] = pose
+        if res <= tol:
+            conv = True
+            break
+        if steps >= max_iter or not _lu(J, piv):
+            break
+        _lu_solve(J, piv, err)
+        for k in range(6):
+            failed |= not math.isfinite(err[k])
+        if not failed:
+            for k in range(6):
+                pose[k] -= err[k]
+            steps += 1
+    if not conv:
+        pose[:] = best
+        res = best_res
+    return conv, steps, res
+
+
+_JACOBI_TOL, _JACOBI_SWEEPS = 1e-15, 30
+
+
+@_njit
+def _cond(J, A):
+    """cond(J) = sigma_max / sigma_min (the 2-norm condition number of np.linalg.cond) by one-sided
+    (Hestenes) Jacobi on a copy A of J: plane rotations make the columns of A orthogonal, which is
+    cyclic Jacobi on J^T J without forming it (forming it would square cond and lose the small
+    singular values: relative error eps cond^2); the singular values are then the column norms.
+    Stops when every pair is orthogonal to _JACOBI_TOL relative; inf for a non-finite or singular
+    J.
+    """
+    for r in range(6):
+        for s in range(6):
+            A[r, s] = J[r, s]
+            if not math.isfinite(J[r, s]):
+                return np.inf
+    for _ in range(_JACOBI_SWEEPS):
+        rotated = False
+        for i in range(5):
+            for j in range(i + 1, 6):
+                alpha, beta, gamma = 0.0, 0.0, 0.0
+                for k in range(6):
+                    x, y = A[k, i], A[k, j]
+                    alpha += x * x
+                    beta += y * y
+                    gamma += x * y
+                if abs(gamma) > _JACOBI_TOL * math.sqrt(alpha * beta):
+                    rotated = True
+                    zeta = (beta - alpha) / (2.0 * gamma)
+                    t = 1.0 / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                    cs = 1.0 / math.sqrt(1.0 + t * t)
+                    sn = cs * t if zeta >= 0.0 else -cs * t
+                    for k in range(6):
+                        x, y = A[k, i], A[k, j]
+                        A[k, i], A[k, j] = cs * x - sn * y, sn * x + cs * y
+        if not rotated:
+            break
+    big, small = 0.0, np.inf
+    for k in range(6):
+        ssq = 0.0
+        for r in range(6):
+            ssq += A[r, k] * A[r, k]
+        big, small = max(big, ssq), min(small, ssq)
+    return math.sqrt(big / small) if small > 0.0 else np.inf
 
 
 # --------------------------------------------------------------------------- batch kernels
@@ -597,22 +704,8 @@ def forward_dynamics(phi, phid, tau, c, opt):
     R, V, dV, W, Ra, l, u, J, T, D, tmp = _scratch()
     piv, G = np.empty(6, np.int64), np.empty(6)
     for p in range(n):
-        cp, a = _row(c, p), phidd[p]
-        _legs(cp, phi[p], R, V, dV, Ra, l, u, J)
-        _rotation_map(opt[_BODY], R, V, W)
-        _mass_matrix(cp, opt[_LINK], V, Ra, l, u, J, T, W, D, tmp)
-        _velocity_term(cp, opt[_LINK], opt[_BODY], phid[p], R, V, dV, Ra, l, u, J, T, W, a, tmp)
-        _gravity_term(cp, V, Ra, l, u, J, G)
-        for k in range(6):
-            acc = -a[k] - G[k]
-            for i in range(6):
-                acc += J[i, k] * tau[p, i]
-            a[k] = acc
-        ok[p] = _lu(D, piv)
-        if ok[p]:
-            _lu_solve(D, piv, a)
-        else:
-            a[:] = np.nan
+        ok[p] = _forward_dynamics(_row(c, p), opt, phi[p], phid[p], tau[p], R, V, dV, W, Ra, l, u,
+                                  J, T, D, tmp, piv, G, phidd[p])
     return phidd, ok
 
 
@@ -630,38 +723,133 @@ def forward_kinematics(lengths, guess, c, tol, max_iter):
     R, V, dV, _, Ra, l, u, J, _, _, tmp = _scratch()
     best, err, piv = tmp[0], tmp[1], np.empty(6, np.int64)
     for p in range(n):
-        cp, pose, target = _row(c, p), poses[p], lengths[p]
-        failed = False
-        for k in range(6):
-            failed |= not (math.isfinite(target[k]) and math.isfinite(guess[p, k]))
-            pose[k] = guess[p, k] if math.isfinite(guess[p, k]) else 0.0
-            best[k] = pose[k]
-        best_res, res, steps, conv = np.inf, np.inf, 0, False
-        while not failed:
-            _legs(cp, pose, R, V, dV, Ra, l, u, J)
-            res = 0.0
-            for k in range(6):
-                err[k] = l[k] - target[k]
-                e = abs(err[k])
-                if e > res or e != e:                     # NaN propagates, as in np.max
-                    res = e
-            if res < best_res:
-                best_res = res
-                best[:] = pose
-            if res <= tol:
-                conv = True
-                break
-            if steps >= max_iter or not _lu(J, piv):
-                break
-            _lu_solve(J, piv, err)
-            for k in range(6):
-                failed |= not math.isfinite(err[k])
-            if not failed:
-                for k in range(6):
-                    pose[k] -= err[k]
-                steps += 1
-        if not conv:
-            pose[:] = best
-            res = best_res
-        converged[p], iterations[p], residual[p] = conv, steps, res
+        converged[p], iterations[p], residual[p] = _newton(
+            _row(c, p), lengths[p], guess[p], poses[p], best, err, R, V, dV, Ra, l, u, J, piv, tol,
+            max_iter)
     return poses, converged, iterations, residual
+
+
+@_kernel(nt.Tuple((_B1, _B1, _B1, _B1, _F2, _F3, _F1))(_F2, _F2, _F1, _F1, nt.float64))
+def workspace(phi, c, home, bounds, side):
+    """The workspace check of `kinematics.check_workspace`, bounds = (l_min, l_max,
+    joint_angle_max, cond_max): per pose finite, stroke, joint_angle, singular (N,) (True =
+    violated, False where not finite), lengths (N, 6) (eq 11), the universal-joint angles (N, 6, 2)
+    arccos(side u_z) at the base and arccos(side u.(R e_z)) at the payload, and cond(J) (N,) (inf
+    where not finite). A non-finite pose gets the lengths and angles of ``home``.
+    """
+    n = phi.shape[0]
+    finite, stroke, joint, singular = (np.empty(n, np.bool_), np.empty(n, np.bool_),
+                                       np.empty(n, np.bool_), np.empty(n, np.bool_))
+    lengths, angles, cond = np.empty((n, 6)), np.empty((n, 6, 2)), np.empty(n)
+    R, V, dV, _, Ra, _, u, J, T, _, _ = _scratch()
+    l_min, l_max, angle_max, cond_max = bounds[0], bounds[1], bounds[2], bounds[3]
+    for p in range(n):
+        ok = True
+        for k in range(6):
+            ok &= math.isfinite(phi[p, k])
+        l, a = lengths[p], angles[p]
+        _legs(_row(c, p), phi[p] if ok else home, R, V, dV, Ra, l, u, J)
+        out_stroke, out_joint = False, False
+        for i in range(6):
+            out_stroke |= l[i] < l_min or l[i] > l_max
+            top = u[i, 0] * R[0, 2] + u[i, 1] * R[1, 2] + u[i, 2] * R[2, 2]
+            a[i, 0] = math.acos(min(max(side * u[i, 2], -1.0), 1.0))
+            a[i, 1] = math.acos(min(max(side * top, -1.0), 1.0))
+            out_joint |= a[i, 0] > angle_max or a[i, 1] > angle_max
+        cond[p] = _cond(J, T) if ok else np.inf
+        finite[p], stroke[p], joint[p] = ok, ok and out_stroke, ok and out_joint
+        singular[p] = ok and not cond[p] <= cond_max
+    return finite, stroke, joint, singular, lengths, angles, cond
+
+
+@_kernel(nt.Tuple((_F2, _F2, _B1, _F1, _F1))(_F2, _F2, _F2, _F2, nt.float64, nt.int64))
+def measured_state(lengths, rates, guess, c, tol, max_iter):
+    """The pose and rates from measured leg lengths and rates: the Newton-Raphson of
+    `forward_kinematics` from guess, then J at its pose, cond(J) as in `workspace` and eq (26)
+    solved, phidot = J^-1 ldot (LU).
+
+    Returns pose (N, 6), phidot (N, 6) (NaN where J is singular), converged (N,), residual
+    max |l(pose) - l*| (N,) and cond (N,); phidot is the one of the returned pose, converged or
+    not.
+    """
+    n = lengths.shape[0]
+    poses, phid, converged = np.empty((n, 6)), np.empty((n, 6)), np.empty(n, np.bool_)
+    residual, cond = np.empty(n), np.empty(n)
+    R, V, dV, _, Ra, l, u, J, T, _, tmp = _scratch()
+    best, err, piv = tmp[0], tmp[1], np.empty(6, np.int64)
+    for p in range(n):
+        cp, pose, x = _row(c, p), poses[p], phid[p]
+        converged[p], _, residual[p] = _newton(cp, lengths[p], guess[p], pose, best, err, R, V, dV,
+                                               Ra, l, u, J, piv, tol, max_iter)
+        _legs(cp, pose, R, V, dV, Ra, l, u, J)
+        cond[p] = _cond(J, T)
+        x[:] = rates[p]
+        if _lu(J, piv):
+            _lu_solve(J, piv, x)
+        else:
+            x[:] = np.nan
+    return poses, phid, converged, residual, cond
+
+
+@_kernel(nt.Tuple((_F2, _F2, nt.boolean[:, ::1], nt.boolean[:, ::1]))(
+    _F2, _F2, _F2, _F2, _I1, _F1, nt.float64, nt.int64, nt.float64, nt.int64))
+def plant_step(phi, phid, tau, c, opt, bounds, dt, substeps, tol, max_iter):
+    """``substeps`` classical RK4 steps h = dt / substeps of (phi, phidot)' = (phidot, phiddot)
+    (phiddot of `forward_dynamics`, tau held), each followed by the actuator limits, bounds =
+    (l_min, l_max, v_lim): a leg beyond a stroke end is put back on it (the pose from the
+    Newton-Raphson of `forward_kinematics` on the clipped lengths, from the pose) and stopped if it
+    moves outwards (inelastic); a leg faster than v_lim is slowed to it; then phidot = J^-1 ldot
+    (eq 26; NaN where J is singular).
+
+    Returns phi, phidot (N, 6) and per substep endstop (some leg beyond a stroke end) and
+    speed_limit (some leg faster than v_lim), (N, substeps) each.
+    """
+    n = phi.shape[0]
+    phi_out, phid_out = np.empty((n, 6)), np.empty((n, 6))
+    endstop, fast = np.empty((n, substeps), np.bool_), np.empty((n, substeps), np.bool_)
+    R, V, dV, W, Ra, l, u, J, T, D, tmp = _scratch()
+    piv, kv, ka, work = np.empty(6, np.int64), np.empty((4, 6)), np.empty((4, 6)), np.empty((6, 6))
+    xs, G, target, rate, best, err = work[0], work[1], work[2], work[3], work[4], work[5]
+    l_min, l_max, v_lim = bounds[0], bounds[1], bounds[2]
+    h = dt / substeps
+    for p in range(n):
+        cp, x, v, f = _row(c, p), phi_out[p], phid_out[p], tau[p]
+        x[:], v[:] = phi[p], phid[p]
+        for s in range(substeps):
+            xs[:], kv[0] = x, v
+            for stage in range(4):                  # k_s = (kv[s], ka[s]), one call site
+                _forward_dynamics(cp, opt, xs, kv[stage], f, R, V, dV, W, Ra, l, u, J, T, D, tmp,
+                                  piv, G, ka[stage])
+                if stage < 3:
+                    w = 0.5 * h if stage < 2 else h
+                    for k in range(6):
+                        kv[stage + 1, k] = v[k] + w * ka[stage, k]
+                        xs[k] = x[k] + w * kv[stage, k]
+            for k in range(6):
+                x[k] += h / 6.0 * (kv[0, k] + 2 * kv[1, k] + 2 * kv[2, k] + kv[3, k])
+                v[k] += h / 6.0 * (ka[0, k] + 2 * ka[1, k] + 2 * ka[2, k] + ka[3, k])
+            # the actuator limits (the leg rates as in `rates`)
+            _legs(cp, x, R, V, dV, Ra, l, u, J)
+            omega, od0, qd, qdd0, udot, udd0 = (tmp[0, 0:3], tmp[1, 0:3], tmp[2, 0:3],
+                                                tmp[3, 0:3], tmp[4, 0:3], tmp[5, 0:3])
+            _angular_rates(V, dV, v, omega, od0)
+            at_end, too_fast = False, False
+            for i in range(6):
+                r = _leg_rates(v, omega, od0, Ra, u, l, i, qd, qdd0, udot, udd0)[0]
+                low, high = l[i] < l_min, l[i] > l_max
+                stop = (low and r < 0) or (high and r > 0)
+                at_end |= low or high
+                too_fast |= abs(r) > v_lim
+                target[i] = min(max(l[i], l_min), l_max)
+                rate[i] = 0.0 if stop else min(max(r, -v_lim), v_lim)
+            endstop[p, s], fast[p, s] = at_end, too_fast
+            if at_end:
+                _newton(cp, target, x, x, best, err, R, V, dV, Ra, l, u, J, piv, tol, max_iter)
+            if at_end or too_fast:
+                _legs(cp, x, R, V, dV, Ra, l, u, J)
+                v[:] = rate
+                if _lu(J, piv):
+                    _lu_solve(J, piv, v)
+                else:
+                    v[:] = np.nan
+    return phi_out, phid_out, endstop, fast
