@@ -1,4 +1,4 @@
-"""Energy conservation of the forward dynamics (RK4 in the test, small steps), for every model option.
+"""Energy conservation of the forward dynamics (the RK4 of `Plant`, small steps), for every model option.
 
 With tau = 0 the only forces are inertial and gravitational, so the reference energy (reference.py,
 independent of the model) must stay constant: K with g = 0, K + P with gravity.
@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from ckcm_ros.model import CkcmModel
+from ckcm_ros.model.plant import Plant, PlantState
 from model_states import GRAVITIES
 from reference import ReferenceModel
 
@@ -15,21 +16,15 @@ DT = 2e-3
 
 
 def _rk4(model, phi, phid, duration=DURATION, dt=DT):
-    """Integrate phidd = forward_dynamics(phi, phid, 0) with classical RK4; returns the states at every step."""
-    tau = np.zeros_like(phi)
-
-    def f(x):
-        return np.concatenate([x[..., 6:], model.forward_dynamics(x[..., :6], x[..., 6:], tau)], axis=-1)
-
-    x = np.concatenate([phi, phid], axis=-1)
-    out = [x]
+    """Integrate phidd = forward_dynamics(phi, phid, 0) with the classical RK4 of `Plant` (limits
+    off); returns the states (phi, phid concatenated) at every step."""
+    plant, tau = Plant(model, np.inf, stroke=(0.0, np.inf)), np.zeros_like(phi)
+    state = PlantState(phi, phid)
+    out = [np.concatenate([phi, phid], axis=-1)]
     for _ in range(int(round(duration / dt))):
-        k1 = f(x)
-        k2 = f(x + 0.5 * dt * k1)
-        k3 = f(x + 0.5 * dt * k2)
-        k4 = f(x + dt * k3)
-        x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        out.append(x)
+        state, flags = plant.step(state, tau, dt)
+        assert not np.any(flags.endstop) and not np.any(flags.speed_limit)
+        out.append(np.concatenate([state.phi, state.phid], axis=-1))
     return np.array(out)
 
 
