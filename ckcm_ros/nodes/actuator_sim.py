@@ -29,6 +29,7 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
 from ckcm_ros.model import CkcmModel
+from ckcm_ros.model.plant import Plant, PlantState
 from ckcm_ros.ros import qos
 from ckcm_ros.ros.convert import (MessageRing, joint_state_from_msg, joint_state_to_msg,
                                   pose_stamped_to_msg, set_stamp)
@@ -82,6 +83,7 @@ class ActuatorSimNode(CkcmNode):
         s = c["plant_mass_scale"]
         plant = p.replace(m=p.m * s, m1=p.m1 * s, M=p.M * s, I=tuple(v * s for v in p.I))
         self.model = CkcmModel(plant, c["link_model"], c["platform_inertia"])
+        self.plant = Plant(self.model, plant.v_max * (1.0 + c["speed_margin"]))
         self.dt_ns = int(round(c["dt"] * 1e9))
         self.rng = np.random.default_rng(c["noise_seed"])
         self.noise_t: Optional[int] = None
@@ -189,42 +191,17 @@ class ActuatorSimNode(CkcmNode):
         f_max = self.model.params.f_max
         self._flag("saturated", bool(np.any(np.abs(tau) > f_max)), f"actuator force saturated at {f_max:g} N")
         self.tau = np.clip(tau, -f_max, f_max)
-        h = self.cfg["dt"] / self.cfg["substeps"]
-        for _ in range(self.cfg["substeps"]):
-            self.phi, self.phid = self._rk4(self.phi, self.phid, self.tau, h)
-            self.phi, self.phid = self._limits(self.phi, self.phid)
+        p, c = self.model.params, self.cfg
+        v_lim = p.v_max * (1.0 + c["speed_margin"])
+        self.plant.v_limit = v_lim
+        state, limits = self.plant.step(PlantState(self.phi, self.phid), self.tau, c["dt"],
+                                        c["substeps"])
+        self.phi, self.phid = state.phi, state.phid
+        for endstop, fast in zip(limits.endstop.tolist(), limits.speed_limit.tolist()):
+            self._flag("endstop", endstop, "an actuator is at a stroke end-stop")
+            self._flag("speed_limit", fast, f"an actuator is at its speed limit {v_lim:g} m/s")
         self.t_ns += self.dt_ns
         self.publish_step()
-
-    def _rk4(self, phi: np.ndarray, phid: np.ndarray, tau: np.ndarray, h: float):
-        """One classical Runge-Kutta step of (phi, phidot)' = (phidot, forward_dynamics)."""
-        fd = self.model.forward_dynamics
-        k1v, k1a = phid, fd(phi, phid, tau)
-        k2v = phid + 0.5 * h * k1a
-        k2a = fd(phi + 0.5 * h * k1v, k2v, tau)
-        k3v = phid + 0.5 * h * k2a
-        k3a = fd(phi + 0.5 * h * k2v, k3v, tau)
-        k4v = phid + h * k3a
-        k4a = fd(phi + h * k3v, k4v, tau)
-        return (phi + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v),
-                phid + h / 6.0 * (k1a + 2 * k2a + 2 * k3a + k4a))
-
-    def _limits(self, phi: np.ndarray, phid: np.ndarray):
-        """Stroke end-stops (inelastic) and the speed limit, acting on the leg lengths and rates."""
-        p = self.model.params
-        length, rate = self.model.inverse_kinematics(phi), self.model.actuator_velocities(phi, phid)
-        v_lim = p.v_max * (1.0 + self.cfg["speed_margin"])
-        low, high = length < p.l_min, length > p.l_max
-        stop = (low & (rate < 0)) | (high & (rate > 0))
-        fast = np.abs(rate) > v_lim
-        self._flag("endstop", bool(np.any(low | high)), "an actuator is at a stroke end-stop")
-        self._flag("speed_limit", bool(np.any(fast)), f"an actuator is at its speed limit {v_lim:g} m/s")
-        if np.any(low | high):
-            phi = self.model.forward_kinematics(np.clip(length, p.l_min, p.l_max), guess=phi)
-        if np.any(stop | fast | low | high):
-            rate = np.where(stop, 0.0, np.clip(rate, -v_lim, v_lim))
-            phid = np.linalg.solve(self.model.jacobian(phi), rate)
-        return phi, phid
 
     def _flag(self, key: str, on: bool, text: str) -> None:
         if on:
