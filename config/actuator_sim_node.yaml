@@ -1,5 +1,5 @@
 # actuator_sim_node parameters (ROS params file; works under any namespace). See docs/nodes.md.
-/**/actuator_sim_node:  # this node only (in any namespace): the arm executable ckcm_arm composes three nodes
+/**:
   ros__parameters:
     dt: 0.001                 # [s] control period = clock step
     substeps: 1               # RK4 steps per control period

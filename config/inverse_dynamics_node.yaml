@@ -1,5 +1,5 @@
 # inverse_dynamics_node parameters (ROS params file; works under any namespace). See docs/nodes.md.
-/**/inverse_dynamics_node:  # this node only (in any namespace): the arm executable ckcm_arm composes three nodes
+/**:
   ros__parameters:
     kp_linear: 3600.0         # [1/s^2] position gain on x, y, z
     kd_linear: 120.0          # [1/s] velocity gain on x, y, z

@@ -1,7 +1,7 @@
 # kinematics_node parameters (ROS params file; works under any namespace). Generated defaults, see
 # docs/nodes.md or `python -m ckcm_ros.ros.parameters --markdown`. Use with
 #   kinematics_node --ros-args --params-file config/ckcm_params.yaml --params-file config/kinematics_node.yaml
-/**/kinematics_node:  # this node only (in any namespace): the arm executable ckcm_arm composes three nodes
+/**:
   ros__parameters:
     mode: hold                # hold | teleop | autonomous (change at run time via set_parameters)
     rate: 1000.0              # [Hz] setpoint rate

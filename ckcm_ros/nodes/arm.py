@@ -2,8 +2,8 @@
 
 The same nodes, names, topics, parameters and services as the three separate executables
 (``actuator_sim_node``, ``inverse_dynamics_node``, ``kinematics_node``), started with the same
-``--ros-args`` (one namespace, the machine's params file and each node's own params file, whose keys
-name their node). Inside the process, ``actuator/state``, ``platform/pose``, ``setpoint`` and
+``--ros-args`` (one namespace, the machine's params file and the nodes' params files; a value for one
+node only is given as ``-p <node>:<name>:=<value>``, see docs/nodes.md). Inside the process, ``actuator/state``, ``platform/pose``, ``setpoint`` and
 ``actuator/command`` go from node to node as message objects (:mod:`ckcm_ros.ros.handover`) and the
 simulation sets the nodes' clocks; every topic is still published over DDS for observers and the
 recorder. What it costs a user: publishers of those four topics outside the process are not heard by the

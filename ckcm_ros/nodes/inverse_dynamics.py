@@ -138,18 +138,14 @@ class InverseDynamicsNode(CkcmNode):
             return
         guess = self.measured[2] if self.measured is not None else (
             self.setpoints[max(self.setpoints)][0] if self.setpoints else self.model.home_pose())
-        fk = self.model.forward_kinematics(d["position"], guess, full_output=True)
-        if not bool(fk.converged) and not float(fk.residual) <= self.cfg["fk_tolerance"]:
-            raise InputError(f"actuator lengths have no forward-kinematics solution (residual {float(fk.residual):.3g} m)")
-        phi = fk.pose
         self._require_plausible("measured actuator rates", d["velocity"])
-        J = self.model.jacobian(phi)
-        with np.errstate(all="ignore"):
-            cond = float(np.linalg.cond(J))
-        if not cond <= self.machine.cond_max:        # the measured pose is what it is: only refuse to invert J
-            raise InputError(f"measured pose is near-singular: Jacobian condition number {cond:.3g} > "
+        ms = self.model.measured_state(d["position"], d["velocity"], guess)    # FK, J^-1 ldot, cond(J)
+        if not bool(ms.converged) and not float(ms.residual) <= self.cfg["fk_tolerance"]:
+            raise InputError(f"actuator lengths have no forward-kinematics solution (residual {float(ms.residual):.3g} m)")
+        if not float(ms.cond) <= self.machine.cond_max:   # the measured pose is what it is: only refuse to invert J
+            raise InputError(f"measured pose is near-singular: Jacobian condition number {float(ms.cond):.3g} > "
                              f"{self.machine.cond_max:g}")
-        phid = np.linalg.solve(J, d["velocity"])
+        phi, phid = ms.pose, ms.phid
         if not all_finite(phi, phid):
             raise InputError("measured state maps to a non-finite pose or rate")
         if self.measured is not None and t < self.measured[0]:

@@ -136,13 +136,37 @@ def node_spec(arm: str, node: str, params: Optional[Mapping[str, object]] = None
                     tuple(files), parameters)
 
 
+def shared_node_parameters(files: Iterable[Path]) -> dict[str, dict[str, object]]:
+    """{node: {name: value}} for every parameter that more than one node params file sets.
+
+    The node files are ``/**`` files (they apply to any node that declares a name), so in one process a
+    name two nodes declare (``link_model``: the controller's and the plant's) would reach both from the
+    last file; :func:`composed_spec` gives those to their own node with rcl's ``-p <node>:<name>:=``.
+    """
+    import yaml
+
+    values = {}
+    for f in files:
+        doc = yaml.safe_load(Path(f).read_text()) or {}
+        values[Path(f).stem] = next(iter(doc.values()), {}).get("ros__parameters", {})
+    counts: dict[str, int] = {}
+    for params in values.values():
+        for name in params:
+            counts[name] = counts.get(name, 0) + 1
+    return {node: {k: v for k, v in params.items() if counts[k] > 1} for node, params in values.items()}
+
+
 def composed_spec(arm: str, params: Optional[Mapping[str, Mapping[str, object]]] = None,
                   config: Optional[Path] = None, sim_time: bool = True) -> NodeSpec:
-    """The start-up of ``ckcm_arm``: the three nodes' params files, their ``-p`` overrides as
-    ``<node>:<name>:=value`` (rcl's node-specific form), so that each override reaches its node only."""
+    """The start-up of ``ckcm_arm``: the machine's and the three nodes' params files; the names several
+    nodes share, and every ``params[node]`` override, as ``-p <node>:<name>:=value`` (rcl's
+    node-specific form), so that each reaches its own node only."""
     specs = [node_spec(arm, n, None, config, sim_time) for n in NODES]
     files = tuple(dict.fromkeys(f for spec in specs for f in spec.params_files))
     parameters = dict(specs[0].parameters)
+    node_files = [f for f in files if f.stem in NODES]
+    for node, overrides in shared_node_parameters(node_files).items():
+        parameters.update({f"{node}:{name}": value for name, value in overrides.items()})
     for node, overrides in (params or {}).items():
         parameters.update({f"{node}:{name}": value for name, value in overrides.items()})
     return NodeSpec(ARM_EXECUTABLE, specs[0].namespace, specs[0].remappings, files, parameters)

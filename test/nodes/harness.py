@@ -22,6 +22,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile
 
 from ckcm_ros.ros import qos
+from ckcm_ros.tools.procs import composed_spec
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -96,9 +97,9 @@ class Arm:
         remap = ["-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"] if ns else []
         extras = dict(zip((n for n, _ in NODE_YAMLS), (sim, idyn, kin)))
         if composed:
-            args = remap + node_args()
-            for name, yaml_file in NODE_YAMLS:
-                args += ["--params-file", str(CONFIG / yaml_file)] + node_specific(name, extras[name])
+            args = remap + composed_spec("", config=CONFIG).ros_args()[1:]
+            for name, _ in NODE_YAMLS:
+                args += node_specific(name, extras[name])
             self.procs["ckcm_arm"] = Proc("ckcm_arm", args, env, logdir)
             return
         for name, yaml_file in NODE_YAMLS:

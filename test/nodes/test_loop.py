@@ -303,15 +303,20 @@ def test_sigterm_is_a_clean_exit(rig):
         assert "Traceback" not in arm[name].text()
 
 
-def _run_states(start, probe, sim_args, until_ns):
+def _run_states(start, probe, sim_args, until_ns: int = 0, heard_ns: int = 1_500_000_000):
+    """Run an arm until its states reach ``until_ns`` and the probe has heard ``heard_ns`` of them (it
+    discovers the publisher on its own time, while the loop may already run): {stamp: state}."""
     arm = start(sim=sim_args)
-    probe.wait_for(lambda: probe.box["actuator/state"] and stamp(probe.box["actuator/state"][-1][1]) > until_ns,
-                   120, "simulated time to pass")
-    out = {stamp(m): (tuple(m.position), tuple(m.velocity), tuple(m.effort))
-           for _, m in list(probe.box["actuator/state"]) if stamp(m) <= until_ns}
+    box = probe.box["actuator/state"]
+
+    def done() -> bool:
+        stamps = [stamp(m) for _, m in list(box)]
+        return bool(stamps) and stamps[-1] >= until_ns and stamps[-1] - min(t for t in stamps if t > 0) >= heard_ns
+    probe.wait_for(done, 180, "simulated time to pass")
+    out = {stamp(m): (tuple(m.position), tuple(m.velocity), tuple(m.effort)) for _, m in list(box)}
     assert arm.stop() == {name: 0 for name in arm.procs}
-    for box in probe.box.values():
-        box.clear()
+    for b in probe.box.values():
+        b.clear()
     return out
 
 
@@ -321,8 +326,8 @@ def test_lockstep_runs_repeat_bit_for_bit(rig):
     probe, start = rig
     args = ["-p", "noise_position:=1e-6", "-p", "noise_velocity:=1e-5", "-p", "noise_seed:=7",
             "-p", "plant_mass_scale:=1.1"]
-    first = _run_states(start, probe, args, 1_000_000_000)
-    second = _run_states(start, probe, args, 1_000_000_000)
+    first = _run_states(start, probe, args)
+    second = _run_states(start, probe, args, until_ns=max(first))
     common = sorted(set(first) & set(second))
     assert len(common) > 300
     assert all(first[t] == second[t] for t in common)
