@@ -828,14 +828,12 @@ def plant_step(phi, phid, tau, c, opt, bounds, dt, substeps, tol, max_iter):
             for k in range(6):
                 x[k] += h / 6.0 * (kv[0, k] + 2 * kv[1, k] + 2 * kv[2, k] + kv[3, k])
                 v[k] += h / 6.0 * (ka[0, k] + 2 * ka[1, k] + 2 * ka[2, k] + ka[3, k])
-            # the actuator limits (the leg rates as in `rates`)
-            _legs(cp, x, R, V, dV, Ra, l, u, J)
-            omega, od0, qd, qdd0, udot, udd0 = (tmp[0, 0:3], tmp[1, 0:3], tmp[2, 0:3],
-                                                tmp[3, 0:3], tmp[4, 0:3], tmp[5, 0:3])
-            _angular_rates(V, dV, v, omega, od0)
+            _legs(cp, x, R, V, dV, Ra, l, u, J)      # the actuator limits: l, ldot = J phidot
             at_end, too_fast = False, False
             for i in range(6):
-                r = _leg_rates(v, omega, od0, Ra, u, l, i, qd, qdd0, udot, udd0)[0]
+                r = 0.0
+                for k in range(6):
+                    r += J[i, k] * v[k]
                 low, high = l[i] < l_min, l[i] > l_max
                 stop = (low and r < 0) or (high and r > 0)
                 at_end |= low or high
