@@ -3,7 +3,7 @@ actuator limits, one compiled call per control period (`kernels.plant_step`).
 
 | piece | paper |
 |---|---|
-| `Plant.step` | phiddot = D^-1 (J^T tau - h - G) (eq 45) by classical RK4, tau held (zero-order hold) |
+| `Plant.step` | phiddot = D^-1 (J^T tau - h - G) (eq 45) by classical RK4, tau held |
 | end-stops, speed limit | on the leg lengths (eq 11) and rates (eq 26), phidot = J^-1 ldot |
 
 After every RK4 substep the actuator limits act: a leg beyond a stroke end is put back on it (the

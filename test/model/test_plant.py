@@ -36,7 +36,8 @@ class _NumpyPlant:
 
     def _limits(self, phi, phid):
         p, v_lim = self.model.params, self.v_lim
-        length, rate = self.model.inverse_kinematics(phi), self.model.actuator_velocities(phi, phid)
+        length = self.model.inverse_kinematics(phi)
+        rate = self.model.actuator_velocities(phi, phid)
         low, high = length < p.l_min, length > p.l_max
         stop = (low & (rate < 0)) | (high & (rate > 0))
         fast = np.abs(rate) > v_lim
