@@ -539,12 +539,14 @@ class Bench:
                     pubs[a].publish(bytes(buf))
                 sent["n"] += 1
 
-        thread = threading.Thread(target=publisher, daemon=True)
-        thread.start()
-        self.probe.spin_for(0.3)
+        # teleop first, then the stream (an operator switches over, then moves the master arm): the mode
+        # change must not wait behind a 1 kHz stream in a saturated arm process
         for a in self.arms:
             ok = set_parameters(self.node, f"/{a}/kinematics_node", {"mode": "teleop"})[0]
             assert ok[0], ok
+        thread = threading.Thread(target=publisher, daemon=True)
+        thread.start()
+        self.probe.spin_for(0.3)
         self.probe.spin_for(1.5)                  # warm-up: the master path fades in from rest
         n0 = sent["n"]
         cpu0, t0 = self.snapshot(), time.time_ns()
@@ -554,7 +556,11 @@ class Bench:
         stop.set()
         thread.join(2.0)
         for a in self.arms:
-            set_parameters(self.node, f"/{a}/kinematics_node", {"mode": "hold"})
+            try:
+                set_parameters(self.node, f"/{a}/kinematics_node", {"mode": "hold"})
+            except TimeoutError as err:           # a saturated arm process: say so, keep the figures
+                self.events.append(f"{a}: mode := hold not answered ({err})")
+                print(f"bench_realtime: {self.events[-1]}", flush=True)
         for s in subs:
             self.node.destroy_subscription(s)
         self.window("teleop", t0, t1, cpu0, cpu1)

@@ -35,7 +35,7 @@ from ckcm_ros.ros.convert import (MessageRing, joint_state_from_msg, joint_state
                                   pose_stamped_to_msg, set_stamp)
 from ckcm_ros.ros.diagnostics import OK, WARN
 from ckcm_ros.ros.markers import platform_markers
-from ckcm_ros.ros.node import CkcmNode, guarded, run
+from ckcm_ros.ros.node import CkcmNode, Ticker, guarded, run
 from ckcm_ros.ros.parameters import Param
 
 
@@ -118,13 +118,13 @@ class ActuatorSimNode(CkcmNode):
         if c["lockstep"]:
             self.create_timer(_WATCHDOG_PERIOD, self.lockstep_watchdog, clock=self.steady)
         else:
-            self.tick_ns = int(c["dt"] / c["realtime_factor"] * 1e9)
-            self.last_tick = 0
-            self.create_timer(c["dt"] / c["realtime_factor"], self.free_run, clock=self.steady)
+            # stepped by the spin loop between executor turns, not by an rcl timer (ckcm_ros.ros.node.Ticker)
+            self.tickers.append(Ticker(c["dt"] / c["realtime_factor"], self.free_run))
         self.publish_step()
 
     def summary(self) -> dict:
         return {"sim_time": f"{self.t_ns * 1e-9:.6f}", "started": self.started,
+                "skipped_ticks": sum(t.skipped for t in self.tickers),
                 **{k: v for k, v in self.limits.items()}}
 
     # -- commands -----------------------------------------------------------------------------------
@@ -167,17 +167,9 @@ class ActuatorSimNode(CkcmNode):
             self.step(self.latest_cmd)
 
     def free_run(self) -> None:
-        now = self.steady.now().nanoseconds
         if self.started:
-            # Ticks that queued up while a step overran its period come back to back: take one, skip the
-            # rest, so that an overloaded machine slows simulated time instead of starving every other
-            # callback of the process (services, parameters) behind a growing queue of ticks.
-            if now - self.last_tick < self.tick_ns // 2:
-                self.report.count("skipped_ticks")
-                return
-            self.last_tick = now
             self.step(self.latest_cmd)
-        elif now - self.wait_since > 200_000_000:
+        elif self.steady.now().nanoseconds - self.wait_since > 200_000_000:
             self.publish_step()                       # nobody answering yet: say step 0 again
 
     # -- physics ------------------------------------------------------------------------------------

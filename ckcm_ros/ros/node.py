@@ -11,6 +11,7 @@ from __future__ import annotations
 import functools
 import os
 import sys
+import time
 from typing import Any, Callable, Mapping, Optional, Sequence
 
 import rclpy
@@ -39,6 +40,8 @@ class CkcmNode(Node):
         super().__init__(name, **kwargs)
         #: the in-process control path of a composed arm (None: every topic over DDS)
         self.handover = handover
+        #: wall-clock periodic callbacks that the spin loop runs (see `Ticker`)
+        self.tickers: list[Ticker] = []
         if handover is not None and self.get_parameter("use_sim_time").value:
             self._time_source.detach_node()      # no /clock subscription: the simulation sets the clock
             handover.drive_clock(self.get_clock())
@@ -161,16 +164,52 @@ def make_executor():
     return EventsExecutor()
 
 
-def spin(executor, context, handover: Optional[Handover] = None) -> None:
+class Ticker:
+    """A wall-clock periodic callback run by :func:`spin` itself, between executor turns.
+
+    An rcl timer that is due again as soon as its callback returns (a step that takes about its period)
+    keeps the events executor busy with it and starves services and subscriptions. The spin loop
+    instead alternates: one executor turn, then the tick if it is due. A tick that falls more than one
+    period behind resumes from now (the missed ones are counted in ``skipped``), so an overloaded process
+    runs slower and stays responsive.
+    """
+
+    def __init__(self, period_s: float, callback: Callable[[], None]) -> None:
+        self.period_ns = int(period_s * 1e9)
+        self.callback = callback
+        self.next_ns = time.monotonic_ns() + self.period_ns
+        self.skipped = 0
+
+    def due_in(self, now_ns: int) -> float:
+        """Seconds until the next tick (0 if due)."""
+        return max(0.0, (self.next_ns - now_ns) * 1e-9)
+
+    def run_if_due(self, now_ns: int) -> None:
+        if now_ns < self.next_ns:
+            return
+        late = (now_ns - self.next_ns) // self.period_ns
+        if late:
+            self.skipped += late
+        self.next_ns += (late + 1) * self.period_ns
+        self.callback()
+
+
+def spin(executor, context, handover: Optional[Handover] = None, tickers: Sequence[Ticker] = ()) -> None:
     """Dispatch callbacks until the context shuts down (Ctrl-C, SIGTERM, rclpy.shutdown).
 
-    With a handover, the in-process messages are delivered after every executor turn; the turn does not
-    wait while messages are queued.
+    Each turn: one executor turn (it waits until the next tick at most, and not at all while in-process
+    messages are queued), the handover's deliveries, the due tickers.
     """
     while context.ok():
-        executor.spin_once(timeout_sec=0.0 if handover is not None and handover.pending else _SPIN_PERIOD)
+        now = time.monotonic_ns()
+        wait = min([t.due_in(now) for t in tickers] + [_SPIN_PERIOD])
+        executor.spin_once(timeout_sec=0.0 if handover is not None and handover.pending else wait)
         if handover is not None:
             handover.deliver()
+        if tickers:
+            now = time.monotonic_ns()
+            for ticker in tickers:
+                ticker.run_if_due(now)
 
 
 def run(factory: Callable[[], Node | Sequence[Node]], args: Optional[list[str]] = None,
@@ -188,7 +227,7 @@ def run(factory: Callable[[], Node | Sequence[Node]], args: Optional[list[str]] 
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)
-        spin(executor, nodes[0].context, handover)
+        spin(executor, nodes[0].context, handover, [t for n in nodes for t in getattr(n, "tickers", ())])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as err:   # invalid parameters at start-up: one clear line, no traceback
