@@ -141,6 +141,11 @@ class StatusLog:
         self.events.append(Event(target, int.from_bytes(msg.level, "little") if isinstance(msg.level, bytes)
                                  else int(msg.level), msg.message, {kv.key: kv.value for kv in msg.values}))
 
+    def last(self, node: str, kinds: tuple[str, ...], since: float = 0.0) -> Optional[Event]:
+        """The newest event of ``node`` of one of these kinds received at or after wall time ``since``."""
+        found = [e for e in self.events if e.node == node and e.kind in kinds and e.wall >= since]
+        return found[-1] if found else None
+
     def find(self, node: str, kind: str, since: float = 0.0, **values: str) -> Optional[Event]:
         """The first event of ``node`` of this kind received at or after wall time ``since``, matching values."""
         for e in self.events:

@@ -61,6 +61,8 @@ def parse_args(argv: Optional[list[str]] = None) -> argparse.Namespace:
     return args
 
 
+#: topics the recorder must have subscribed before the first task starts
+RECORDED_FIRST = ("actuator/state", "actuator/command", "actuator/force_terms", "setpoint", "platform/pose")
 #: How long the recorder may take to write its backlog after SIGINT [s]
 RECORDER_STOP_TIMEOUT = 60.0
 
@@ -185,6 +187,10 @@ class Demo:
                               for a in arms), STARTUP_TIMEOUT, "kinematics_node initialised from platform/pose")
         for sub in subs:
             self.node.destroy_subscription(sub)
+        if not self.args.no_record:      # the recording must hold the start at rest, before any task
+            topics = [f"/{a}/{t}" for a in arms for t in RECORDED_FIRST]
+            self.wait(lambda: all(any(i.node_name == "recorder" for i in self.node.get_subscriptions_info_by_topic(t))
+                                  for t in topics), STARTUP_TIMEOUT, "the recorder to subscribe to the loop topics")
         self.log("all nodes up: " + ", ".join(f"/{a} clock at {self.clock_ns[a] * 1e-9:.3f} s" for a in arms))
 
     def set_mode(self, mode: str) -> None:
@@ -220,18 +226,22 @@ class Demo:
         self.log(f"ellipse reached on every arm ({time.monotonic() - t_wall:.1f} s wall)")
 
     def teleop(self) -> None:
-        since = time.time()
+        start = time.time()
         self.start_masters()
         self.set_mode("teleop")
-        self.wait(lambda: all(self.status.find(f"/{a}/kinematics_node", "resumed", since) for a in self.args.arms),
+        self.wait(lambda: all(self.status.find(f"/{a}/kinematics_node", "resumed", start) for a in self.args.arms),
                   STARTUP_TIMEOUT, "kinematics_node to follow master/pose")
         self.log(f"following the master arms for {self.args.duration:g} s of simulated time")
         self.sleep_sim(self.args.duration, timeout=max(120.0, 60 * self.args.duration))
-        since = time.time()
         codes = self.group.stop(self.masters)
         self.log(f"master arms stopped ({codes}): the stream goes stale")
-        self.wait(lambda: all(self.status.find(f"/{a}/kinematics_node", "stale", since) for a in self.args.arms),
-                  30.0, "kinematics_node to report the stale master stream")
+        # the stream is stale once the newest of the kinematics node's stale / resumed events is a stale one
+        # (it may have gone stale just before the master stopped: a lagging master in a fast lockstep run)
+        def stale(a: str) -> bool:
+            e = self.status.last(f"/{a}/kinematics_node", ("stale", "resumed"), start)
+            return e is not None and e.kind == "stale"
+        self.wait(lambda: all(stale(a) for a in self.args.arms), 30.0,
+                  "kinematics_node to report the stale master stream")
         self.sleep_sim(0.5, timeout=60.0)          # the smooth stop (braking at the actuator limits)
         self.set_mode("hold")
         self.sleep_sim(0.2, timeout=60.0)

@@ -99,6 +99,11 @@ def test_executable_from_install_comes_up_and_stops_on_sigint(install, ros_env):
     from diagnostic_msgs.msg import DiagnosticArray
 
     env = sourced_env(install, ros_env)
+    # compile the install's numba kernels into its cache first, as the README says to after a build (a cold
+    # compile takes 20-30 s and is measured by bench/bench_model.py, not here)
+    subprocess.run([sys.executable, "-c", "import ckcm_ros.model.kernels, ckcm_ros.model.wire, ckcm_ros.model; "
+                    "assert 'install' in ckcm_ros.model.__file__, ckcm_ros.model.__file__"],
+                   env=env, cwd=install.parent, check=True, timeout=300)
     share = install / "ckcm_ros" / "share" / "ckcm_ros"
     exe = install / "ckcm_ros" / "lib" / "ckcm_ros" / "kinematics_node"
     cmd = [str(exe), "--ros-args", "-r", "__ns:=/colcon", "-p", "use_sim_time:=true",

@@ -33,13 +33,14 @@ def test_ros_env_keeps_traffic_on_loopback():
 
 def test_stop_sends_sigint_first_and_escalates(tmp_path):
     group = ProcessGroup(ros_env(), tmp_path)
-    polite = group.start("polite", [sys.executable, "-c", "import time\ntry:\n time.sleep(60)\n"
-                                    "except KeyboardInterrupt:\n print('bye')"])
+    polite = group.start("polite", [sys.executable, "-c", "import time\ntry:\n print('up', flush=True)\n"
+                                    " time.sleep(60)\nexcept KeyboardInterrupt:\n print('bye')"])
     stubborn = group.start("stubborn", [sys.executable, "-c", "import signal, time\n"
                                         "signal.signal(signal.SIGINT, signal.SIG_IGN)\nprint('up', flush=True)\n"
                                         "time.sleep(60)"])
     deadline = time.monotonic() + 10
-    while "up" not in (tmp_path / "stubborn.log").read_text() and time.monotonic() < deadline:
+    while not all("up" in (tmp_path / f"{n}.log").read_text() for n in ("polite", "stubborn")) \
+            and time.monotonic() < deadline:       # both inside their handlers before the signal
         time.sleep(0.05)
     codes = group.stop(timeout=1.0)
     assert codes["polite"] == 0 and "bye" in polite.log_tail()
