@@ -33,7 +33,7 @@ from ckcm_ros.model.plant import Plant, PlantState
 from ckcm_ros.ros import qos
 from ckcm_ros.ros.convert import (MessageRing, joint_state_from_msg, joint_state_to_msg,
                                   pose_stamped_to_msg, set_stamp)
-from ckcm_ros.ros.diagnostics import OK, WARN
+from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.markers import platform_markers
 from ckcm_ros.ros.node import CkcmNode, Ticker, guarded, run
 from ckcm_ros.ros.parameters import Param
@@ -188,7 +188,13 @@ class ActuatorSimNode(CkcmNode):
         self.plant.v_limit = v_lim
         state, limits = self.plant.step(PlantState(self.phi, self.phid), self.tau, c["dt"],
                                         c["substeps"])
-        self.phi, self.phid = state.phi, state.phid
+        if np.all(np.isfinite(state.phi)) and np.all(np.isfinite(state.phid)):
+            self.phi, self.phid = state.phi, state.phid
+        else:   # a singular D or J on the way: the simulated platform stops where it was, time goes on
+            self.report.count("nonfinite_steps")
+            self.report.event("error", "integration reached a singular pose: the simulated platform is "
+                              "stopped at its last finite state", ERROR)
+            self.phid = np.zeros(6)
         for endstop, fast in zip(limits.endstop.tolist(), limits.speed_limit.tolist()):
             self._flag("endstop", endstop, "an actuator is at a stroke end-stop")
             self._flag("speed_limit", fast, f"an actuator is at its speed limit {v_lim:g} m/s")
