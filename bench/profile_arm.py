@@ -34,7 +34,6 @@ def main() -> None:
     ap.add_argument("--top", type=int, default=25)
     ap.add_argument("--executor", choices=("events", "single"), default="events")
     args = ap.parse_args()
-    os.environ["CKCM_EXECUTOR"] = args.executor
 
     import rclpy
     from rclpy.parameter import Parameter
@@ -47,7 +46,7 @@ def main() -> None:
     rclpy.init(args=composed_spec("", {"kinematics_node": {"ellipse_v_max": 0.17}}).ros_args())
     handover = Handover()
     sim, controller, kinematics = build_arm(handover)
-    executor = make_executor()
+    executor = make_executor(args.executor)
     for node in (sim, controller, kinematics):
         executor.add_node(node)
     kinematics.set_parameters([Parameter("mode", value="autonomous")])

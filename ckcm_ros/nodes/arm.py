@@ -30,7 +30,7 @@ def build_arm(handover: Handover) -> list:
 
 def main(args: Optional[list[str]] = None) -> None:
     handover = Handover()
-    raise SystemExit(run(lambda: build_arm(handover), args, handover))
+    raise SystemExit(run(lambda: build_arm(handover), args, handover, executor="events"))
 
 
 if __name__ == "__main__":

@@ -151,17 +151,20 @@ EXECUTOR_ENV = "CKCM_EXECUTOR"
 _SPIN_PERIOD = 0.1
 
 
-def make_executor():
-    """The executor every ckcm_ros process spins: rclpy's EventsExecutor (3-4 x less CPU per message).
+def make_executor(kind: str = "single"):
+    """The executor a ckcm_ros process spins: ``kind`` unless ``CKCM_EXECUTOR`` (``single`` | ``events``) says.
 
-    Its ``spin()`` busy-loops without dispatching in these wheels (measured: no timer fires, 100 % CPU,
-    deaf to SIGINT), so :func:`spin` turns ``spin_once`` instead. ``CKCM_EXECUTOR=single`` falls back
-    to the SingleThreadedExecutor.
+    ``single``: rclpy's SingleThreadedExecutor, the default of the node executables. ``events``: rclpy's
+    experimental EventsExecutor, 3-4 x less CPU per message, the default of ``ckcm_arm`` (the real-time
+    set-up). Its ``spin()`` busy-loops without dispatching in these wheels (no timer fires, 100 % CPU, deaf to
+    SIGINT), so :func:`spin` turns ``spin_once``; and one of four runs of the 10,000-message fuzz test saw a
+    separate simulation node stop dispatching under it, which is why the executables, the deployment that
+    faces other people's processes, keep the standard executor.
     """
-    if os.environ.get(EXECUTOR_ENV, "events") == "single":
-        return SingleThreadedExecutor()
-    from rclpy.experimental import EventsExecutor
-    return EventsExecutor()
+    if os.environ.get(EXECUTOR_ENV, kind) == "events":
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    return SingleThreadedExecutor()
 
 
 class Ticker:
@@ -213,10 +216,11 @@ def spin(executor, context, handover: Optional[Handover] = None, tickers: Sequen
 
 
 def run(factory: Callable[[], Node | Sequence[Node]], args: Optional[list[str]] = None,
-        handover: Optional[Handover] = None) -> int:
+        handover: Optional[Handover] = None, executor: str = "single") -> int:
     """Init rclpy, build the node(s), spin; Ctrl-C and SIGTERM end with status 0, a bad configuration with 2.
 
-    ``handover``: the in-process control path the nodes were built with (a composed arm).
+    ``handover``: the in-process control path the nodes were built with (a composed arm); ``executor``: the
+    default kind of :func:`make_executor`.
     """
     rclpy.init(args=args)
     nodes: list[Node] = []
@@ -224,10 +228,10 @@ def run(factory: Callable[[], Node | Sequence[Node]], args: Optional[list[str]] 
     try:
         built = factory()
         nodes = list(built) if isinstance(built, (list, tuple)) else [built]
-        executor = make_executor()
+        spinner = make_executor(executor)
         for node in nodes:
-            executor.add_node(node)
-        spin(executor, nodes[0].context, handover, [t for n in nodes for t in getattr(n, "tickers", ())])
+            spinner.add_node(node)
+        spin(spinner, nodes[0].context, handover, [t for n in nodes for t in getattr(n, "tickers", ())])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as err:   # invalid parameters at start-up: one clear line, no traceback
