@@ -56,7 +56,6 @@ def main(args: Optional[list[str]] = None) -> int:
 
     from ckcm_ros.ros import qos
     from ckcm_ros.ros.convert import pose_stamped_to_msg
-    from ckcm_ros.ros.node import make_executor, spin
 
     class MasterSim(Node):
         def __init__(self) -> None:
@@ -90,9 +89,7 @@ def main(args: Optional[list[str]] = None) -> int:
     node = None
     try:
         node = MasterSim()
-        executor = make_executor()
-        executor.add_node(node)
-        spin(executor, node.context)
+        rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
