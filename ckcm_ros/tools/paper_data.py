@@ -1,6 +1,6 @@
 """The published numbers of Nguyen & Pooran (1989), section 4, and what can be read from them alone.
 
-Tables 1 and 2 are copied from the paper's text (/work/shared/paper); the paper does not say which actuator
+Tables 1 and 2 are copied from the paper's text; the paper does not say which actuator
 they show (presumably actuator 1). Nothing here depends on our model: these are the figures the report puts
 beside ours, and a small analysis of their internal consistency (`published_shares`, `fit_uniform_rate`).
 """
