@@ -83,7 +83,7 @@ class ActuatorSimNode(CkcmNode):
         s = c["plant_mass_scale"]
         plant = p.replace(m=p.m * s, m1=p.m1 * s, M=p.M * s, I=tuple(v * s for v in p.I))
         self.model = CkcmModel(plant, c["link_model"], c["platform_inertia"])
-        self.plant = Plant(self.model, plant.v_max * (1.0 + c["speed_margin"]))
+        self.plant = Plant(self.model, self._v_limit())
         self.dt_ns = int(round(c["dt"] * 1e9))
         self.rng = np.random.default_rng(c["noise_seed"])
         self.noise_t: Optional[int] = None
@@ -183,9 +183,8 @@ class ActuatorSimNode(CkcmNode):
         f_max = self.model.params.f_max
         self._flag("saturated", bool(np.any(np.abs(tau) > f_max)), f"actuator force saturated at {f_max:g} N")
         self.tau = np.clip(tau, -f_max, f_max)
-        p, c = self.model.params, self.cfg
-        v_lim = p.v_max * (1.0 + c["speed_margin"])
-        self.plant.v_limit = v_lim
+        c = self.cfg
+        self.plant.v_limit = v_lim = self._v_limit()     # speed_margin may change at run time
         state, limits = self.plant.step(PlantState(self.phi, self.phid), self.tau, c["dt"],
                                         c["substeps"])
         if np.all(np.isfinite(state.phi)) and np.all(np.isfinite(state.phid)):
@@ -200,6 +199,10 @@ class ActuatorSimNode(CkcmNode):
             self._flag("speed_limit", fast, f"an actuator is at its speed limit {v_lim:g} m/s")
         self.t_ns += self.dt_ns
         self.publish_step()
+
+    def _v_limit(self) -> float:
+        """The plant's leg speed limit: ckcm.v_max (1 + speed_margin)."""
+        return self.model.params.v_max * (1.0 + self.cfg["speed_margin"])
 
     def _flag(self, key: str, on: bool, text: str) -> None:
         if on:

@@ -145,9 +145,9 @@ def guarded(topic: str):
     return decorate
 
 
-#: ``CKCM_EXECUTOR=single`` selects rclpy's SingleThreadedExecutor instead of the events executor.
+#: ``CKCM_EXECUTOR=single`` or ``events`` selects the executor of every process (see `make_executor`).
 EXECUTOR_ENV = "CKCM_EXECUTOR"
-#: Longest wait of one events-executor turn: how soon a shutdown is noticed without a wake-up.
+#: Longest wait of one executor turn: how soon a shutdown is noticed without a wake-up.
 _SPIN_PERIOD = 0.1
 
 
