@@ -9,6 +9,7 @@
     link_model: paper         # plant: paper | point_mass
     platform_inertia: paper   # plant: paper | body
     plant_mass_scale: 1.0     # scales the plant's masses and inertias (model mismatch)
+    plant_payload_scale: 1.0  # scales the plant's payload M and I on top (payload mismatch)
     speed_margin: 0.05        # plant speed limit = ckcm.v_max * (1 + speed_margin)
     noise_position: 0.0       # [m] std of the length sensor noise
     noise_velocity: 0.0       # [m/s] std of the rate sensor noise

@@ -60,6 +60,8 @@ PARAMS: tuple[Param, ...] = (
           read_only=True),
     Param("plant_mass_scale", float, 1.0, "scales the plant's m, m1, M, I (model mismatch)", "1", 0.01, 100.0,
           read_only=True),
+    Param("plant_payload_scale", float, 1.0, "scales the plant's payload M and I on top of plant_mass_scale "
+          "(payload mismatch)", "1", 0.01, 100.0, read_only=True),
     Param("speed_margin", float, 0.05, "plant speed limit is ckcm.v_max (1 + speed_margin)", "1", 0.0, 10.0),
     Param("noise_position", float, 0.0, "std of the length sensor noise", "m", 0.0, 1.0),
     Param("noise_velocity", float, 0.0, "std of the rate sensor noise", "m/s", 0.0, 10.0),
@@ -81,7 +83,8 @@ class ActuatorSimNode(CkcmNode):
         c = self.cfg
         p = self.machine
         s = c["plant_mass_scale"]
-        plant = p.replace(m=p.m * s, m1=p.m1 * s, M=p.M * s, I=tuple(v * s for v in p.I))
+        sp = s * c["plant_payload_scale"]
+        plant = p.replace(m=p.m * s, m1=p.m1 * s, M=p.M * sp, I=tuple(v * sp for v in p.I))
         self.model = CkcmModel(plant, c["link_model"], c["platform_inertia"])
         self.plant = Plant(self.model, self._v_limit())
         self.dt_ns = int(round(c["dt"] * 1e9))

@@ -33,14 +33,17 @@ STATUS_TYPE = "diagnostic_msgs/msg/DiagnosticStatus"
 
 @dataclass
 class Series:
-    """Samples of one topic: receive (log) times, header stamps [ns] and named value arrays."""
+    """Samples of one topic: receive (log) times at the recorder, publish times (the publisher's DDS
+    source timestamps), header stamps [ns] and named value arrays."""
 
     log_time: list = field(default_factory=list)
     stamp: list = field(default_factory=list)
     values: dict = field(default_factory=dict)
+    publish_time: list = field(default_factory=list)
 
-    def append(self, log_time: int, stamp: int, **values) -> None:
+    def append(self, log_time: int, stamp: int, publish_time: int = 0, **values) -> None:
         self.log_time.append(log_time)
+        self.publish_time.append(publish_time)
         self.stamp.append(stamp)
         for k, v in values.items():
             self.values.setdefault(k, []).append(v)
@@ -48,6 +51,7 @@ class Series:
     def finish(self) -> None:
         """Lists -> arrays (int64 times, float64 values)."""
         self.log_time = np.asarray(self.log_time, dtype=np.int64)
+        self.publish_time = np.asarray(self.publish_time, dtype=np.int64)
         self.stamp = np.asarray(self.stamp, dtype=np.int64)
         self.values = {k: np.asarray(v, dtype=float) for k, v in self.values.items()}
 
@@ -166,7 +170,7 @@ def load_bag(bag_dir: Path, progress: bool = True) -> tuple[dict[str, ArmData], 
             continue
         if key == "status":
             arm.events.append({
-                "log_time": m.log_time, "node": m.topic[: -len("/status")], "level": _level(msg.level),
+                "log_time": m.log_time, "publish_time": m.publish_time, "node": m.topic[: -len("/status")], "level": _level(msg.level),
                 "message": msg.message, "values": {kv.key: kv.value for kv in msg.values}})
             continue
         try:
@@ -174,7 +178,7 @@ def load_bag(bag_dir: Path, progress: bool = True) -> tuple[dict[str, ArmData], 
         except ValueError as exc:  # convert.InputError
             _bad(arm, m.topic, str(exc))
             continue
-        arm.series.setdefault(key, Series()).append(m.log_time, stamp, **values)
+        arm.series.setdefault(key, Series()).append(m.log_time, stamp, m.publish_time, **values)
     bar.close(n)
     for arm in arms.values():
         for s in arm.series.values():

@@ -13,6 +13,9 @@ from ckcm_ros.model.geometry import rotation_zyx
 from .analysis_data import ArmData, Series
 
 FORCE_TERMS = ("inertial", "velocity", "gravity", "total")
+#: One display unit per quantity, the same in the report, on the console and in the plots: (unit, factor
+#: from SI). Lengths of actuators stay in m, speeds in m/s, forces in N, times in s.
+UNITS = {"position": ("mm", 1e3), "orientation": ("mrad", 1e3), "latency": ("ms", 1e3)}
 
 
 def rotation_angle(eta_a: np.ndarray, eta_b: np.ndarray) -> np.ndarray:
@@ -75,6 +78,27 @@ def tracking(arm: ArmData, t0: int) -> dict | None:
     return {"matched": int(len(ia)), "method": how, "t": t, "position_error": pos, "orientation_error": ang,
             "position_m": _stats(pos), "orientation_rad": _stats(ang),
             "position_peak_time_s": float(t[np.argmax(pos)]), "orientation_peak_time_s": float(t[np.argmax(ang)])}
+
+
+def tracking_by_mode(track: dict | None, modes: list, first_mode: str | None) -> list[dict]:
+    """The tracking error per segment between the kinematics node's mode changes: ``[{mode, t_start_s,
+    t_end_s, samples, position_m, orientation_rad}]``; the segment before the first change is in
+    ``first_mode`` (the mode told by the status history, else unknown)."""
+    if not track or not track.get("matched"):
+        return []
+    t = track["t"]
+    changes = sorted((m["t_s"], m["mode"]) for m in modes if m["node"].endswith("kinematics_node"))
+    edges = [(-np.inf, first_mode or "unknown")] + changes
+    out = []
+    for k, (start, mode) in enumerate(edges):
+        end = edges[k + 1][0] if k + 1 < len(edges) else np.inf
+        sel = (t >= start) & (t < end)
+        if not np.any(sel):
+            continue
+        out.append({"mode": mode, "t_start_s": float(t[sel][0]), "t_end_s": float(t[sel][-1]),
+                    "samples": int(np.count_nonzero(sel)), "position_m": _stats(track["position_error"][sel]),
+                    "orientation_rad": _stats(track["orientation_error"][sel])})
+    return out
 
 
 def limits(arm: ArmData, params: CkcmParams) -> dict:
@@ -140,15 +164,28 @@ def force_split(arm: ArmData, t0: int, t0_log: int, points: int = 5) -> dict | N
             "gravity_share": float(np.abs(terms[:, 2]).sum() / max(np.abs(terms[:, :3]).sum(), 1e-12))}
 
 
-def events(arm: ArmData, t0: int, t0_log: int) -> dict:
-    """Mode changes, rejected inputs (per input topic) and counts per event kind from ``*/status``.
+def split_history(arm: ArmData, recording_start: int) -> tuple[list, list]:
+    """(history, live) status events. ``~/status`` is transient-local (keep-last, ``qos.STATUS``): on
+    subscribing, the recorder is handed the retained events first, published before the recording began,
+    possibly long before. Those are *history*: published (DDS source timestamp) before the bag's first
+    receive time ``recording_start`` [ns]. An event without a source timestamp counts as live."""
+    history = [e for e in arm.events if 0 < e.get("publish_time", 0) < recording_start]
+    live = [e for e in arm.events if not 0 < e.get("publish_time", 0) < recording_start]
+    return history, live
+
+
+def events(arm: ArmData, t0: int, t0_log: int, recording_start: int = 0) -> dict:
+    """Mode changes, rejected inputs (per input topic) and counts per event kind from ``*/status``, for the
+    events of the run only: the retained history (`split_history`) is summarised apart (counts, last mode,
+    last fault) and never counted as events of the run.
     Event times are on the arm's stamp time axis (the status message has no stamp: its receive time
     is mapped through the setpoint/command stream), else receive times since the recording start."""
     modes, rejected, counts, warnings = [], {}, {}, []
-    logs = np.array([e["log_time"] for e in arm.events], dtype=np.int64)
+    history, live = split_history(arm, recording_start)
+    logs = np.array([e["log_time"] for e in live], dtype=np.int64)
     mapped = stamp_time(arm, logs, t0) if len(logs) else None
     times = mapped if mapped is not None else (logs - t0_log) / 1e9
-    for e, t in zip(arm.events, times):
+    for e, t in zip(live, times):
         kind = e["values"].get("event", "")
         counts[kind] = counts.get(kind, 0) + 1
         t = float(t)
@@ -163,26 +200,57 @@ def events(arm: ArmData, t0: int, t0_log: int) -> dict:
                 r["reasons"].append(reason)
         elif e["level"] >= 1:
             warnings.append({"t_s": t, "node": e["node"], "event": kind, "message": e["message"]})
+    hist_counts: dict = {}
+    for e in history:
+        kind = e["values"].get("event", "")
+        hist_counts[kind] = hist_counts.get(kind, 0) + 1
+    last_mode = next((e for e in reversed(history) if e["values"].get("event") == "mode"), None)
+    last_fault = next((e for e in reversed(history) if e["level"] >= 1), None)
     return {"counts": counts, "mode_changes": modes, "rejected": rejected, "warnings": warnings,
+            "faults": len(warnings) + sum(r["count"] for r in rejected.values()),
+            "history": {"count": len(history), "counts": hist_counts,
+                        "last_mode": None if last_mode is None else last_mode["values"].get("mode", ""),
+                        "last_fault": None if last_fault is None else
+                        f"{last_fault['node']} {last_fault['values'].get('event', '')}: {last_fault['message']}"},
             "time_base": "stamp time" if mapped is not None else "receive time since the start of the recording"}
 
 
 def _ms(x: np.ndarray) -> dict:
     if x.size == 0:
         return {}
-    return {"mean_ms": float(x.mean() * 1e3), "p50_ms": float(np.percentile(x, 50) * 1e3),
+    return {"min_ms": float(x.min() * 1e3), "mean_ms": float(x.mean() * 1e3), "p50_ms": float(np.percentile(x, 50) * 1e3),
             "p99_ms": float(np.percentile(x, 99) * 1e3), "max_ms": float(x.max() * 1e3)}
 
 
+def sent_times(s: Series) -> tuple[np.ndarray, str]:
+    """When each sample was *published*: the publisher's DDS source timestamps when the recorder stored them
+    (every one non-zero), else the recorder's receive times. Receive times are not a measure of the loop:
+    the recorder takes each topic from its own reader, and while it works off a backlog one topic can be
+    received tens of milliseconds after another that was published later."""
+    if len(s) and np.all(s.publish_time > 0):
+        return s.publish_time, "publish time"
+    return s.log_time, "receive time at the recorder"
+
+
 def timing(arm: ArmData) -> dict:
-    """Loop timing: ``actuator/command`` period (stamps and receive times) and its jitter; latency
-    setpoint -> command (same stamp) and master/pose -> command (newest pose received before each command)."""
+    """Loop timing, each on the publish times of the messages (`sent_times`, wall clock):
+
+    * ``command_period``: time between consecutive ``actuator/command`` publications (the controller's pace;
+      its stamps step by the control period ``nominal_s``);
+    * ``setpoint_to_command``: publish time of the command stamped t minus that of the setpoint stamped t
+      (the controller's compute and hand-over time); a negative value is a command computed before the
+      setpoint of its stamp arrived (a held setpoint) and is counted as ``before_setpoint``;
+    * ``master_to_command``: publish time of each command minus that of the newest master/pose published
+      before it (how old the operator's input is when it acts).
+    """
     out: dict = {}
     cmd = arm.get("command")
     if cmd is None:
         return out
+    cmd_t, base = sent_times(cmd)
+    out["time_base"] = base
     if len(cmd) > 2:
-        rx = np.diff(np.sort(cmd.log_time)) / 1e9
+        rx = np.diff(np.sort(cmd_t)) / 1e9
         st = np.diff(np.sort(cmd.stamp)) / 1e9
         nominal = float(np.median(st))
         out["command_period"] = {"nominal_s": nominal, "receive_mean_s": float(rx.mean()),
@@ -192,16 +260,18 @@ def timing(arm: ArmData) -> dict:
                                  "periods": rx}
     sp = arm.get("setpoint")
     if sp is not None:
+        sp_t = sent_times(sp)[0]
         common, ia, ib = np.intersect1d(sp.stamp, cmd.stamp, return_indices=True)
-        lat = (cmd.log_time[ib] - sp.log_time[ia]) / 1e9
+        lat = (cmd_t[ib] - sp_t[ia]) / 1e9
         if lat.size:
-            out["setpoint_to_command"] = {"matched": int(lat.size), **_ms(lat), "samples": lat}
+            out["setpoint_to_command"] = {"matched": int(lat.size), **_ms(lat), "samples": lat,
+                                          "before_setpoint": int(np.count_nonzero(lat < 0))}
     master = arm.get("master")
     if master is not None:
-        ml = np.sort(master.log_time)
-        j = np.searchsorted(ml, cmd.log_time, side="right") - 1
-        ok = (j >= 0) & (cmd.log_time <= ml[-1])     # only while the master streams
-        lat = (cmd.log_time[ok] - ml[j[ok]]) / 1e9
+        ml = np.sort(sent_times(master)[0])
+        j = np.searchsorted(ml, cmd_t, side="right") - 1
+        ok = (j >= 0) & (cmd_t <= ml[-1])     # only while the master streams
+        lat = (cmd_t[ok] - ml[j[ok]]) / 1e9
         if lat.size:
             out["master_to_command"] = {"matched": int(lat.size), **_ms(lat), "samples": lat}
     return out

@@ -45,8 +45,10 @@ def _t0(arm: ArmData) -> tuple[int, int]:
     return (int(min(stamps)) if stamps else 0), (int(min(logs)) if logs else 0)
 
 
-def analyze_arm(arm: ArmData, params: CkcmParams, out_dir: Path, plots: bool) -> tuple[dict, dict, list]:
-    """Metrics (with arrays), the JSON-able summary and the plot files of one arm."""
+def analyze_arm(arm: ArmData, params: CkcmParams, out_dir: Path, plots: bool,
+                recording_start: int = 0) -> tuple[dict, dict, list]:
+    """Metrics (with arrays), the JSON-able summary and the plot files of one arm; ``recording_start``
+    [ns]: the bag's first receive time (status events published before it are history)."""
     from . import analysis_plots as P
 
     t0, t0_log = _t0(arm)
@@ -56,10 +58,12 @@ def analyze_arm(arm: ArmData, params: CkcmParams, out_dir: Path, plots: bool) ->
         "tracking": metrics.tracking(arm, t0),
         "actuators": metrics.limits(arm, params),
         "forces": metrics.force_split(arm, t0, t0_log),
-        "events": metrics.events(arm, t0, t0_log),
+        "events": metrics.events(arm, t0, t0_log, recording_start),
         "timing": metrics.timing(arm),
         "undecodable": {k: {"count": c, "first_reason": r} for k, (c, r) in arm.undecodable.items()},
     }
+    res["tracking_by_mode"] = metrics.tracking_by_mode(res["tracking"], res["events"]["mode_changes"],
+                                                       res["events"]["history"]["last_mode"])
     files = []
     if plots:
         if res["tracking"] and res["tracking"].get("matched"):
@@ -81,10 +85,11 @@ def _fmt(x, scale: float = 1.0, digits: int = 4) -> str:
         return "-"
 
 
-def _markdown(info: dict, params_src: str, arms: dict, files: dict) -> str:
+def _markdown(info: dict, params_src: str, arms: dict, files: dict, preamble: list[str] | None = None) -> str:
     lines = [f"# Run analysis: `{info['bag']}`", "",
              f"{info['messages']} messages on {info['topics']} topics over {info['duration_s']:.2f} s; "
              f"{info['analysed_messages']} CKCM messages analysed. Limits from {params_src}.", ""]
+    lines += list(preamble or [])
     if not arms:
         lines += ["No CKCM topics (setpoint, platform/pose, actuator/*, */status) found in this bag.", ""]
     for ns, s in arms.items():
@@ -92,13 +97,23 @@ def _markdown(info: dict, params_src: str, arms: dict, files: dict) -> str:
         lines += ["Samples: " + ", ".join(f"{k} {v}" for k, v in sorted(s["topics"].items())), ""]
         tr = s["tracking"]
         lines += ["### Tracking error (setpoint vs platform/pose)", ""]
+        pu, ps = metrics.UNITS["position"]
+        ou, os_ = metrics.UNITS["orientation"]
         if tr and tr.get("matched"):
-            lines += [f"{tr['matched']} pairs matched by {tr['method']}.", "",
-                      "| | RMS | peak | peak at [s] |", "|---|---|---|---|",
-                      f"| position [mm] | {_fmt(tr['position_m']['rms'], 1e3)} | {_fmt(tr['position_m']['peak'], 1e3)} "
-                      f"| {tr['position_peak_time_s']:.3f} |",
-                      f"| orientation [mrad] | {_fmt(tr['orientation_rad']['rms'], 1e3)} | "
-                      f"{_fmt(tr['orientation_rad']['peak'], 1e3)} | {tr['orientation_peak_time_s']:.3f} |", ""]
+            lines += [f"{tr['matched']} pairs matched by {tr['method']}. Position error = distance between the "
+                      "setpoint and the measured payload position; orientation error = angle of the rotation "
+                      "between the two orientations.", "",
+                      "| segment | samples | position RMS [" + pu + "] | position peak [" + pu + "] | "
+                      "orientation RMS [" + ou + "] | orientation peak [" + ou + "] |", "|---|---|---|---|---|---|",
+                      f"| whole run (peak at {tr['position_peak_time_s']:.3f} s) | {tr['matched']} | "
+                      f"{_fmt(tr['position_m']['rms'], ps)} | {_fmt(tr['position_m']['peak'], ps)} | "
+                      f"{_fmt(tr['orientation_rad']['rms'], os_)} | {_fmt(tr['orientation_rad']['peak'], os_)} |"]
+            for seg in s.get("tracking_by_mode", []):
+                lines.append(f"| mode {seg['mode']}, {seg['t_start_s']:.3f} .. {seg['t_end_s']:.3f} s | "
+                             f"{seg['samples']} | {_fmt(seg['position_m']['rms'], ps)} | "
+                             f"{_fmt(seg['position_m']['peak'], ps)} | {_fmt(seg['orientation_rad']['rms'], os_)} | "
+                             f"{_fmt(seg['orientation_rad']['peak'], os_)} |")
+            lines.append("")
         else:
             lines += ["Not available (needs both setpoint and platform/pose with matching stamps).", ""]
         act = s["actuators"]
@@ -134,10 +149,18 @@ def _markdown(info: dict, params_src: str, arms: dict, files: dict) -> str:
         else:
             lines += ["No actuator/force_terms recorded.", ""]
         ev = s["events"]
-        lines += ["### Mode changes and rejected inputs", ""]
+        lines += ["### Mode changes and faults during the run", ""]
+        hist = ev["history"]
+        if hist["count"]:
+            lines += [f"**Status history** (not events of this run): {hist['count']} events published before the "
+                      "recording began, handed to the recorder by the transient-local `~/status` history: "
+                      + ", ".join(f"{k or '?'} {v}" for k, v in sorted(hist["counts"].items()))
+                      + f". Last mode then: {hist['last_mode'] or 'not told'}; last fault then: "
+                      f"{hist['last_fault'] or 'none'}. They are not counted below.", ""]
         if ev["counts"]:
-            lines += ["Events: " + ", ".join(f"{k or '?'} {v}" for k, v in sorted(ev["counts"].items())) +
-                      f" (times: {ev['time_base']})", ""]
+            lines += [f"Events of the run: {sum(ev['counts'].values())} ("
+                      + ", ".join(f"{k or '?'} {v}" for k, v in sorted(ev["counts"].items())) +
+                      f"), of which {ev['faults']} faults (WARN/ERROR); times: {ev['time_base']}.", ""]
         for m in ev["mode_changes"]:
             lines.append(f"- {m['t_s']:.3f} s `{m['node']}` -> **{m['mode']}**: {m['message']}")
         if ev["mode_changes"]:
@@ -150,20 +173,33 @@ def _markdown(info: dict, params_src: str, arms: dict, files: dict) -> str:
         for w in ev["warnings"][:20]:
             lines.append(f"- {w['t_s']:.3f} s `{w['node']}` {w['event']}: {w['message']}")
         if not ev["counts"]:
-            lines += ["No status events recorded.", ""]
+            lines += ["No status events during the run.", ""]
         tim = s["timing"]
         lines += ["", "### Loop timing", ""]
+        if tim:
+            lines += [f"Every figure below is on the {tim['time_base']}s of the messages (wall clock), not on "
+                      "the recorder's receive times, which a recorder working off a backlog delays by different "
+                      "amounts per topic.", ""]
         if tim.get("command_period"):
             c = tim["command_period"]
-            lines += [f"actuator/command: nominal step {c['nominal_s'] * 1e3:.3f} ms (stamps), received every "
-                      f"{c['receive_mean_s'] * 1e3:.3f} ms on average, jitter std {c['receive_jitter_std_ms']:.3f} ms, "
-                      f"p99 |deviation| {c['receive_jitter_p99_ms']:.3f} ms, {c['stamp_gaps']} stamp gaps.", ""]
-        for key, name in (("setpoint_to_command", "setpoint -> actuator/command (same stamp)"),
-                          ("master_to_command", "master/pose -> actuator/command (newest pose before)")):
+            lines += [f"- command period: time between consecutive actuator/command publications: mean "
+                      f"{c['receive_mean_s'] * 1e3:.3f} ms, jitter std {c['receive_jitter_std_ms']:.3f} ms, p99 "
+                      f"|deviation| {c['receive_jitter_p99_ms']:.3f} ms; the stamps step by "
+                      f"{c['nominal_s'] * 1e3:.3f} ms (the control period), {c['stamp_gaps']} stamp gaps. A lockstep "
+                      "simulation runs as fast as the loop allows, so the wall-clock period is a speed, not a "
+                      "deadline."]
+        for key, name in (("setpoint_to_command", "setpoint -> command: publish time of the actuator/command "
+                           "stamped t minus that of the setpoint stamped t (the controller's compute and "
+                           "hand-over time)"),
+                          ("master_to_command", "master/pose -> command: publish time of each actuator/command "
+                           "minus that of the newest master/pose published before it (the age of the "
+                           "operator's input when it acts)")):
             if tim.get(key):
                 t = tim[key]
-                lines.append(f"- {name}: median {t['p50_ms']:.3f} ms, p99 {t['p99_ms']:.3f} ms, "
-                             f"max {t['max_ms']:.3f} ms ({t['matched']} pairs)")
+                extra = (f"; {t['before_setpoint']} commands were published before the setpoint of their stamp "
+                         "(computed on a held setpoint)" if t.get("before_setpoint") else "")
+                lines.append(f"- {name}: min {t['min_ms']:.3f} ms, median {t['p50_ms']:.3f} ms, p99 "
+                             f"{t['p99_ms']:.3f} ms, max {t['max_ms']:.3f} ms ({t['matched']} pairs){extra}")
         if not tim:
             lines.append("No actuator/command recorded.")
         if s["undecodable"]:
@@ -176,6 +212,42 @@ def _markdown(info: dict, params_src: str, arms: dict, files: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def summary_lines(result: dict) -> list[str]:
+    """A short console summary of :func:`analyze_bag`'s result, one block per arm, in the report's units."""
+    pu, ps = metrics.UNITS["position"]
+    ou, os_ = metrics.UNITS["orientation"]
+    lines = []
+    for ns, s in result.get("arms", {}).items():
+        lines.append(f"{ns}:")
+        tr = s.get("tracking") or {}
+        if tr.get("matched"):
+            lines.append(f"  tracking  position RMS {_fmt(tr['position_m']['rms'], ps)} {pu}, peak "
+                         f"{_fmt(tr['position_m']['peak'], ps)} {pu}; orientation RMS "
+                         f"{_fmt(tr['orientation_rad']['rms'], os_)} {ou}, peak "
+                         f"{_fmt(tr['orientation_rad']['peak'], os_)} {ou} ({tr['matched']} samples)")
+        forces = (s.get("forces") or {}).get("peak_N") or {}
+        if forces:
+            lines.append("  peak |force| per term [N]: " + ", ".join(
+                f"{term} {max(abs(v) for v in vals):.1f}" for term, vals in forces.items()))
+        ev = s.get("events") or {}
+        if ev:
+            hist = ev.get("history", {}).get("count", 0)
+            lines.append(f"  events    {sum(ev.get('counts', {}).values())} in the run, {ev.get('faults', 0)} "
+                         f"faults, {len(ev.get('mode_changes', []))} mode changes"
+                         + (f" ({hist} history events from before the recording, not counted)" if hist else ""))
+        tim = s.get("timing") or {}
+        c = tim.get("command_period")
+        if c:
+            lines.append(f"  loop      command every {_fmt(c['receive_mean_s'], 1e3)} ms (wall) for a "
+                         f"{_fmt(c['nominal_s'], 1e3)} ms step, {c['stamp_gaps']} stamp gaps")
+        for key in ("setpoint_to_command", "master_to_command"):
+            t = tim.get(key)
+            if t:
+                lines.append(f"  latency   {key.replace('_to_', ' -> ').replace('_', ' ')}: p50 "
+                             f"{_fmt(t['p50_ms'])} ms, p99 {_fmt(t['p99_ms'])} ms")
+    return lines
+
+
 def _load_params(path: Path | None) -> tuple[CkcmParams, str]:
     if path is None:
         return CkcmParams.paper(), "the CkcmParams defaults"
@@ -186,9 +258,10 @@ def _load_params(path: Path | None) -> tuple[CkcmParams, str]:
 
 
 def analyze_bag(bag_dir: Path, out_dir: Path, plots: bool = True, params: Path | None = None,
-                progress: bool = True) -> dict:
+                progress: bool = True, preamble: list[str] | None = None) -> dict:
     """Analyse a bag; write ``out_dir/report.md`` (+ PNG plots) and return the summary
-    ``{"bag": {...}, "arms": {namespace: {...}}, "report": path}``. Raises
+    ``{"bag": {...}, "arms": {namespace: {...}}, "report": path}``. ``preamble``: markdown lines put
+    after the report's first paragraph (the demo's description of the plant). Raises
     :class:`~ckcm_ros.bag.metadata.BagError` for an unreadable bag (nothing is written then)."""
     bag_dir, out_dir = Path(bag_dir), Path(out_dir)
     p, src = _load_params(params)
@@ -196,9 +269,9 @@ def analyze_bag(bag_dir: Path, out_dir: Path, plots: bool = True, params: Path |
     out_dir.mkdir(parents=True, exist_ok=True)
     summary, files = {}, {}
     for ns in sorted(arms):
-        _, summary[ns], files[ns] = analyze_arm(arms[ns], p, out_dir, plots)
+        _, summary[ns], files[ns] = analyze_arm(arms[ns], p, out_dir, plots, info["start_ns"])
     report = out_dir / "report.md"
-    report.write_text(_markdown(info, src, summary, files))
+    report.write_text(_markdown(info, src, summary, files, preamble))
     return {"bag": info, "arms": summary, "report": str(report),
             "plots": [str(f) for fs in files.values() for f in fs]}
 
@@ -223,6 +296,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(summary, indent=2, default=str))
     else:
+        print("\n".join(summary_lines(summary)))
         print(f"report: {summary['report']}")
     return 0
 

@@ -12,6 +12,13 @@ Per arm it starts the three nodes as separate processes exactly as ``ros2 run`` 
    follows it for ``--duration`` seconds of simulated time, then stops the master: the kinematics node reports
    the stale stream and brings the platform to a smooth stop; ``mode := hold``;
 
+The plant (``actuator_sim_node``) is **realistic** by default: the physically exact model (``point_mass`` links,
+``body`` platform inertia) while the controller keeps the paper's model, a payload 3 % heavier than the controller
+believes, sensor noise of the order of real encoders and load cells, and one step of command latency
+(`REALISTIC_PLANT`). Beside the arms, an extra arm ``/nominal`` runs the same ellipse with the **nominal** plant
+(the controller's own model, no noise, no latency: the exact-model check), so that the report puts both tracking
+figures side by side (``--no-check`` leaves it out). ``--nominal`` runs every arm on the nominal plant.
+
 stops every process (SIGINT, wait, escalate), and writes ``DIR/report.md`` with
 :func:`ckcm_ros.tools.analyze.analyze_bag` (tracking error, peak actuator force per term, loop timing) plus the
 demo's own run log (and the figures as JSON in ``DIR/summary.json``). All ROS traffic stays on loopback (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) in the
@@ -29,10 +36,22 @@ import time
 from pathlib import Path
 from typing import Optional
 
-from ckcm_ros.tools.procs import ARMS, DEFAULT_DOMAIN, ProcessGroup, arm_ros_args, bin_dir, config_dir, ros_env
+from ckcm_ros.tools.procs import (ARMS, DEFAULT_DOMAIN, NODES, ProcessGroup, arm_ros_args, bin_dir, config_dir,
+                                  ros_env)
 
 #: Wall-clock allowance for start-up (discovery, first platform/pose) [s].
 STARTUP_TIMEOUT = 60.0
+
+#: actuator_sim_node parameters of the realistic plant: the exact model (full point-mass link kinematics,
+#: body-frame platform inertia), the payload (M, I) 3 % heavier than the controller's, 1 um length noise
+#: (a linear encoder), 0.1 mm/s rate noise (a filtered encoder rate), 1 N force noise (a load cell of a few
+#: kN, 0.05 % of full scale), one 1 ms control period of command latency
+REALISTIC_PLANT = {"link_model": "point_mass", "platform_inertia": "body", "plant_payload_scale": 1.03,
+                   "noise_position": 1e-6, "noise_velocity": 1e-4, "noise_force": 1.0, "command_latency": 0.001}
+#: the nominal plant: the actuator_sim_node defaults, i.e. the controller's own model, no noise, no latency
+NOMINAL_PLANT: dict = {}
+#: namespace of the exact-model check arm that runs the ellipse beside the realistic arms
+CHECK_ARM = "nominal"
 
 
 def parse_args(argv: Optional[list[str]] = None) -> argparse.Namespace:
@@ -46,6 +65,12 @@ def parse_args(argv: Optional[list[str]] = None) -> argparse.Namespace:
     ap.add_argument("--master-rate", type=float, default=250.0, help="rate of the simulated master arm [Hz]")
     ap.add_argument("--separate", action="store_true",
                     help="run each arm as three node processes instead of one composed ckcm_arm process")
+    ap.add_argument("--nominal", action="store_true",
+                    help="nominal plant for every arm (the controller's own model, no noise, no latency): "
+                         "the exact-model check; default: the realistic plant")
+    ap.add_argument("--no-check", action="store_true",
+                    help=f"without the /{CHECK_ARM} arm that runs the ellipse on the nominal plant beside the "
+                         "realistic arms")
     ap.add_argument("--no-record", action="store_true", help="do not start the recorder")
     ap.add_argument("--no-plots", action="store_true", help="report without PNG plots")
     args = ap.parse_args(argv)
@@ -54,6 +79,8 @@ def parse_args(argv: Optional[list[str]] = None) -> argparse.Namespace:
             ap.error(f"--arms: {arm!r} is not a valid ROS namespace name")
     if len(set(args.arms)) != len(args.arms):
         ap.error("--arms: each arm once")
+    if CHECK_ARM in args.arms:
+        ap.error(f"--arms: {CHECK_ARM!r} is the name of the exact-model check arm")
     if not 0.0 < args.vmax <= 1.0:
         ap.error("--vmax must be in (0, 1] m/s")
     if not 0.0 < args.duration <= 600.0:
@@ -78,6 +105,38 @@ class Log:
         line = f"[{time.monotonic() - self.t0:6.1f} s] {text}"
         self.lines.append(line)
         print(line, flush=True)
+
+
+def plant_of(args: argparse.Namespace, arm: str) -> tuple[str, dict]:
+    """(label, actuator_sim_node parameters) of an arm's plant; each arm its own noise seed."""
+    if args.nominal or arm == CHECK_ARM:
+        return "nominal", dict(NOMINAL_PLANT)
+    return "realistic", {**REALISTIC_PLANT, "noise_seed": 1 + args.arms.index(arm)}
+
+
+def check_arm(args: argparse.Namespace) -> bool:
+    """Whether the run has the exact-model check arm (realistic arms, ellipse, not --no-check)."""
+    return not (args.nominal or args.no_check) and args.task in ("ellipse", "both")
+
+
+def arm_config(root: Path, arm: str, overrides: dict) -> Path:
+    """A params directory for one arm: the package's params files, each node file followed by sections
+    ``/<arm>/<node>`` with that node's ``overrides``; returns the directory (``root/<arm>``).
+
+    rcl's node-specific ``-p <node>:<name>:=`` does not reach a node in a namespace, and in the composed arm
+    every ``/**`` file reaches every node (the last one loaded wins); a fully qualified section in the last
+    file does reach its own node only, in a composed arm as in separate processes.
+    """
+    import yaml
+
+    out = root / arm
+    out.mkdir(parents=True, exist_ok=True)
+    sections = yaml.safe_dump({f"/{arm}/{node}": {"ros__parameters": values}
+                               for node, values in overrides.items() if values}, sort_keys=False)
+    for f in sorted(config_dir().glob("*.yaml")):
+        text = f.read_text()
+        (out / f.name).write_text(text + ("\n" + sections if f.stem in NODES else ""))
+    return out
 
 
 def recorder_available() -> bool:
@@ -105,6 +164,9 @@ class Demo:
         self.out: Path = args.out
         self.group = ProcessGroup(ros_env(), self.out / "logs")
         self.masters = []
+        self.retired = []          # children stopped on purpose before the end (masters, the check arm)
+        self.arms = list(args.arms) + ([CHECK_ARM] if check_arm(args) else [])
+        self.arm_children: dict = {}
         self.probe = None
         self.node = None
         self.clock_ns: dict[str, int] = {}
@@ -120,9 +182,12 @@ class Demo:
                 self.log(f"recorder -> {self.out / 'bag'}")
             else:
                 self.log("recorder not available yet (ckcm_ros.bag.recorder): this run is not recorded")
-        for arm in a.arms:
-            self.group.start_arm(arm, {"kinematics_node": {"ellipse_v_max": a.vmax}}, composed=not a.separate)
-            self.log(f"started /{arm}: actuator_sim_node, inverse_dynamics_node, kinematics_node"
+        for arm in self.arms:
+            label, plant = plant_of(a, arm)
+            config = arm_config(self.out / "config", arm, {"kinematics_node": {"ellipse_v_max": a.vmax},
+                                                           "actuator_sim_node": plant})
+            self.arm_children[arm] = self.group.start_arm(arm, config=config, composed=not a.separate)
+            self.log(f"started /{arm}: actuator_sim_node ({label} plant), inverse_dynamics_node, kinematics_node"
                      + (" (separate processes)" if a.separate else " (composed: ckcm_arm)"))
 
     def start_masters(self) -> None:
@@ -130,10 +195,11 @@ class Demo:
             cmd = [sys.executable, "-m", "ckcm_ros.tools.master_sim"] + arm_ros_args(
                 arm, "master_sim", {"rate": self.args.master_rate})
             self.masters.append(self.group.start(f"{arm}_master_sim", cmd))
+        self.retired += self.masters
         self.log(f"simulated master arms publishing master/pose at {self.args.master_rate:g} Hz")
 
     def check_alive(self) -> None:
-        dead = [c for c in self.group.dead() if c not in self.masters or c.proc.returncode not in (0, None)]
+        dead = [c for c in self.group.dead() if c not in self.retired or c.proc.returncode not in (0, None)]
         if dead:
             for c in dead:
                 self.log(f"process {c.name} exited with {c.proc.returncode}; last log lines:\n{c.log_tail()}")
@@ -148,10 +214,10 @@ class Demo:
 
         self.probe = Probe(int(os.environ["ROS_DOMAIN_ID"]), "ckcm_demo")
         self.node = self.probe.node
-        targets = [f"/{arm}/{n}" for arm in self.args.arms
+        targets = [f"/{arm}/{n}" for arm in self.arms
                    for n in ("kinematics_node", "inverse_dynamics_node", "actuator_sim_node")]
         self.status = StatusLog(self.node, targets)
-        for arm in self.args.arms:
+        for arm in self.arms:
             self.node.create_subscription(Clock, f"/{arm}/clock",
                                           lambda m, arm=arm: self.clock_ns.__setitem__(
                                               arm, m.clock.sec * 1_000_000_000 + m.clock.nanosec),
@@ -173,7 +239,7 @@ class Demo:
 
         from ckcm_ros.ros import qos
 
-        arms = self.args.arms
+        arms = self.arms
         clients = [self.node.create_client(SetParameters, f"/{arm}/{n}/set_parameters") for arm in arms
                    for n in ("kinematics_node", "inverse_dynamics_node", "actuator_sim_node")]
         self.wait(lambda: all(c.service_is_ready() for c in clients), STARTUP_TIMEOUT, "the nodes' parameter services")
@@ -193,20 +259,20 @@ class Demo:
                                   for t in topics), STARTUP_TIMEOUT, "the recorder to subscribe to the loop topics")
         self.log("all nodes up: " + ", ".join(f"/{a} clock at {self.clock_ns[a] * 1e-9:.3f} s" for a in arms))
 
-    def set_mode(self, mode: str) -> None:
+    def set_mode(self, mode: str, arms: Optional[list[str]] = None) -> None:
         from ckcm_ros.tools.client import set_parameters
 
-        for arm in self.args.arms:
+        for arm in arms or self.args.arms:
             (ok, reason), = set_parameters(self.node, f"/{arm}/kinematics_node", {"mode": mode})
             if not ok:
                 raise RuntimeError(f"/{arm}: mode {mode} refused: {reason}")
         self.log(f"mode := {mode} (rcl_interfaces/srv/SetParameters on <arm>/kinematics_node/set_parameters)")
 
-    def sleep_sim(self, seconds: float, timeout: float) -> None:
-        """Wait until every arm's simulated clock advanced by ``seconds``."""
+    def sleep_sim(self, seconds: float, timeout: float, arms: Optional[list[str]] = None) -> None:
+        """Wait until every arm's (or each of ``arms``') simulated clock advanced by ``seconds``."""
         start = dict(self.clock_ns)
         ns = int(seconds * 1e9)
-        self.wait(lambda: all(self.clock_ns[a] - start[a] >= ns for a in self.args.arms), timeout,
+        self.wait(lambda: all(self.clock_ns[a] - start[a] >= ns for a in arms or self.args.arms), timeout,
                   f"{seconds:g} s of simulated time")
 
     # -- tasks --------------------------------------------------------------------------------------
@@ -214,16 +280,23 @@ class Demo:
         from ckcm_ros.tools.client import trigger
 
         since = time.time()
-        self.set_mode("autonomous")
-        for arm in self.args.arms:
+        self.set_mode("autonomous", self.arms)
+        for arm in self.arms:
             ok, message = trigger(self.node, f"/{arm}/kinematics_node/run_ellipse")
             if not ok:
                 raise RuntimeError(f"/{arm}: run_ellipse refused: {message}")
             self.log(f"/{arm}: {message}")
         t_wall = time.monotonic()
         self.wait(lambda: all(self.status.find(f"/{a}/kinematics_node", "reached", since, goal="ellipse")
-                              for a in self.args.arms), 300.0, "the ellipse to be reached")
+                              for a in self.arms), 300.0, "the ellipse to be reached")
         self.log(f"ellipse reached on every arm ({time.monotonic() - t_wall:.1f} s wall)")
+        if CHECK_ARM in self.arms:         # the check is done: its lockstep loop would only cost CPU
+            self.sleep_sim(0.2, timeout=60.0, arms=[CHECK_ARM])
+            check = self.arm_children[CHECK_ARM]
+            self.retired += check
+            codes = self.group.stop(check)
+            self.arms.remove(CHECK_ARM)
+            self.log(f"/{CHECK_ARM} (exact-model check) stopped after its ellipse ({codes})")
 
     def teleop(self) -> None:
         start = time.time()
@@ -269,37 +342,73 @@ class Demo:
         return codes
 
 
-def summary_lines(result: dict) -> list[str]:
-    """A compact text summary of :func:`analyze_bag`'s result, one block per arm."""
-    def f(x, scale=1.0, fmt=".3g"):
-        try:
-            return format(float(x) * scale, fmt)
-        except (TypeError, ValueError):
-            return "-"
+def gains() -> dict:
+    """The inverse_dynamics_node gains of the run (the params file; the demo sets none of its own)."""
+    import yaml
 
-    lines = []
+    path = config_dir() / "inverse_dynamics_node.yaml"     # the demo overrides no gain
+    values = yaml.safe_load(path.read_text())["/**"]["ros__parameters"]
+    return {k: values[k] for k in ("kp_linear", "kd_linear", "kp_angular", "kd_angular")}
+
+
+def plant_lines(args: argparse.Namespace) -> list[str]:
+    """The report's statement of the plant of every arm and of the controller gains."""
+    arms = list(args.arms) + ([CHECK_ARM] if check_arm(args) else [])
+    g = gains()
+    lines = ["## The plant and the controller", "",
+             "The controller (`inverse_dynamics_node`) uses the paper's model (`link_model` paper, "
+             "`platform_inertia` paper, the machine parameters of `ckcm_params.yaml`), with the gains "
+             f"Kp = {g['kp_linear']:g} 1/s^2, Kd = {g['kd_linear']:g} 1/s (linear) and Kp = {g['kp_angular']:g} "
+             f"1/s^2, Kd = {g['kd_angular']:g} 1/s (angular). The simulated plant (`actuator_sim_node`) per arm:", ""]
+    for arm in arms:
+        label, p = plant_of(args, arm)
+        if label == "nominal":
+            lines.append(f"- `/{arm}`: **nominal plant (model check)**: the controller's own model, no sensor "
+                         "noise, no command latency. Its tracking error is the numerical error of the loop, "
+                         "not a performance figure.")
+        else:
+            lines.append(f"- `/{arm}`: **realistic plant**: `{p['link_model']}` links and `{p['platform_inertia']}`"
+                         f" platform inertia (the physically exact model), payload mass and inertia x "
+                         f"{p['plant_payload_scale']:g} of the controller's, sensor noise (std) "
+                         f"{p['noise_position'] * 1e3:g} mm on the lengths, {p['noise_velocity'] * 1e3:g} mm/s on "
+                         f"the rates, {p['noise_force']:g} N on the forces, command latency "
+                         f"{p['command_latency'] * 1e3:g} ms (one control period); noise seed {p['noise_seed']}.")
+    return lines + [""]
+
+
+def ellipse_rows(result: dict, args: argparse.Namespace) -> list[tuple[str, str, dict]]:
+    """(arm, plant label, tracking of the autonomous segment) of every arm that ran the ellipse."""
+    rows = []
     for ns, s in result.get("arms", {}).items():
-        lines.append(f"{ns}:")
-        tr = s.get("tracking") or {}
-        if tr.get("matched"):
-            lines.append(f"  tracking  position RMS {f(tr['position_m']['rms'], 1e6)} um, peak "
-                         f"{f(tr['position_m']['peak'], 1e6)} um; orientation RMS {f(tr['orientation_rad']['rms'], 1e6)} "
-                         f"urad, peak {f(tr['orientation_rad']['peak'], 1e6)} urad ({tr['matched']} samples)")
-        forces = (s.get("forces") or {}).get("peak_N") or {}
-        if forces:
-            lines.append("  peak |force| per term [N]: " + ", ".join(
-                f"{term} {max(abs(v) for v in vals):.1f}" for term, vals in forces.items()))
-        tim = s.get("timing") or {}
-        for key in ("command_period", "setpoint_to_command", "master_to_command"):
-            t = tim.get(key)
-            if not t:
-                continue
-            if key == "command_period":
-                lines.append(f"  loop      step {f(t['nominal_s'], 1e3)} ms, received every {f(t['receive_mean_s'], 1e3)} "
-                             f"ms, jitter p99 {f(t['receive_jitter_p99_ms'])} ms, {t['stamp_gaps']} stamp gaps")
-            else:
-                lines.append(f"  latency   {key.replace('_', ' ')}: p50 {f(t['p50_ms'])} ms, p99 {f(t['p99_ms'])} ms")
-    return lines
+        arm = ns.strip("/")
+        if arm not in args.arms and arm != CHECK_ARM:
+            continue
+        segs = [seg for seg in s.get("tracking_by_mode", []) if seg["mode"] == "autonomous"]
+        if segs:
+            rows.append((arm, plant_of(args, arm)[0], segs[0]))
+    return rows
+
+
+def comparison_lines(result: dict, args: argparse.Namespace) -> list[str]:
+    """Nominal (model check) and realistic tracking of the ellipse side by side, in the report's units."""
+    from ckcm_ros.tools.analysis_metrics import UNITS
+
+    (pu, ps), (ou, os_) = UNITS["position"], UNITS["orientation"]
+    rows = ellipse_rows(result, args)
+    if not rows:
+        return []
+    g = gains()
+    lines = ["## Ellipse tracking: nominal and realistic plant side by side", "",
+             f"The ellipse of eq (55) at Vmax {args.vmax:g} m/s (mode autonomous), gains Kp {g['kp_linear']:g} "
+             f"1/s^2, Kd {g['kd_linear']:g} 1/s. Nominal = the exact-model check; realistic = what hardware-like "
+             "tracking looks like with this controller.", "",
+             f"| arm | plant | position RMS [{pu}] | position peak [{pu}] | orientation RMS [{ou}] | "
+             f"orientation peak [{ou}] |", "|---|---|---|---|---|---|"]
+    for arm, label, seg in sorted(rows, key=lambda r: r[1]):
+        lines.append(f"| /{arm} | {label} | {seg['position_m']['rms'] * ps:.4g} | "
+                     f"{seg['position_m']['peak'] * ps:.4g} | {seg['orientation_rad']['rms'] * os_:.4g} | "
+                     f"{seg['orientation_rad']['peak'] * os_:.4g} |")
+    return lines + [""]
 
 
 def write_report(args: argparse.Namespace, log: Log, codes: dict, error: Optional[str]) -> int:
@@ -311,17 +420,25 @@ def write_report(args: argparse.Namespace, log: Log, codes: dict, error: Optiona
     if (bag / "metadata.yaml").is_file() and analyzer_available():
         from ckcm_ros.tools.analyze import analyze_bag
         try:
-            result = analyze_bag(bag, out, plots=not args.no_plots, params=config_dir() / "ckcm_params.yaml")
+            result = analyze_bag(bag, out, plots=not args.no_plots, params=config_dir() / "ckcm_params.yaml",
+                                 preamble=plant_lines(args))
         except Exception as exc:   # the report must still say what happened
             log(f"analysis of {bag} failed: {type(exc).__name__}: {exc}")
     elif not (bag / "metadata.yaml").is_file():
         log("no recorded bag: the report holds the run log only")
     else:
         log("ckcm_ros.tools.analyze not available yet: the report holds the run log only")
-    head = "" if result is not None else "# ckcm-demo run\n\nNo metrics: the run was not recorded or not analysed.\n"
+    head = "# ckcm-demo run\n\nNo metrics: the run was not recorded or not analysed.\n\n" + \
+        "\n".join(plant_lines(args)) + "\n"
     body = report.read_text() if result is not None and report.is_file() else head
+    compare = comparison_lines(result, args) if result is not None else []
+    if compare:              # after the plant, before the first arm's section
+        first, sep, rest = body.partition("\n## Arm ")
+        body = first + "\n".join(compare) + "\n" + sep + rest
     cmd = "ckcm-demo " + " ".join(sys.argv[1:]) if sys.argv[0].endswith("ckcm-demo") else "ckcm-demo"
-    body += "\n## Demo run log\n\n" + f"`{cmd}` (arms {', '.join(args.arms)}, task {args.task}, " \
+    plant = "nominal plant" if args.nominal else "realistic plant" + (
+        f", exact-model check /{CHECK_ARM}" if check_arm(args) else "")
+    body += "\n## Demo run log\n\n" + f"`{cmd}` (arms {', '.join(args.arms)}, {plant}, task {args.task}, " \
             f"Vmax {args.vmax} m/s, teleop {args.duration} s, ROS_DOMAIN_ID {os.environ.get('ROS_DOMAIN_ID')})\n\n"
     body += "```\n" + "\n".join(log.lines) + "\n```\n\n"
     body += "Exit codes: " + ", ".join(f"{k} {v}" for k, v in codes.items()) + "\n"
@@ -330,7 +447,9 @@ def write_report(args: argparse.Namespace, log: Log, codes: dict, error: Optiona
     report.write_text(body)
     if result is not None:
         (out / "summary.json").write_text(json.dumps(result, indent=1, default=str))
+        from ckcm_ros.tools.analyze import summary_lines
         print("\n".join(summary_lines(result)))
+        print("\n".join(line for line in compare if line.startswith("| /")))
     print(f"report: {report}")
     bad = [k for k, v in codes.items() if v not in (0, None)]
     return 1 if error or bad else 0
