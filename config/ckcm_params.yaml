@@ -12,7 +12,7 @@
       theta_A: 0.5235987755982988  # [rad] angle between joints A1 and A2 (eq 2)
       theta_B: 1.6406094968746698  # [rad] angle between joints B1 and B2 (eq 2)
       l_s: 0.5  # [m] length of the stationary part of a link (eq 41, not in the paper)
-      I: [1.75, 1.75, 3.5]  # [kg m^2] principal inertias I1, I2, I3 of the payload platform (eq 24, not in the paper: a thin 30 kg disc of radius 0.48 m)
+      I: [4.21875, 4.21875, 8.4375]  # [kg m^2] principal inertias I1, I2, I3 of the payload platform (eq 24, not in the paper: a thin uniform 30 kg disc of radius 0.75 m, M r^2/4 and M r^2/2, 5 cm beyond the r_A = 0.7 m joint circle)
       g: [0.0, 0.0, -9.81]  # [m/s^2] gravity vector in the base frame {B}
       z_home: -0.6  # [m] home height of the payload centroid in {B} (negative: below the base)
       l_min: 0.35  # [m] shortest actuator length (stroke end)

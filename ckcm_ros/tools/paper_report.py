@@ -5,31 +5,41 @@ Verdicts use fixed, stated rules (`VERDICT_RULES`) so a reader can check every o
 """
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 
 from .paper_data import (CLAIMED_INERTIAL_SHARES, CLAIMED_VELOCITY_SHARE, TABLE_1, TABLE_2, TABLES,
                          published_shares)
-from .paper_study import (LINK_MODELS, READINGS, SPEEDS, SWEEP_SPEED, Study, SweepResult, monotone_range,
-                          relative_change, trend)
+from .paper_study import (LINK_MODELS, READINGS, SINGULAR_SPAN, SPEEDS, SWEEP_SPEED, Study, SweepResult,
+                          monotone_range, relative_change, trend)
 
 HOLDS, DIFFERENT, FAILS = "holds", "holds with a different figure", "does not hold"
 
+#: the figures of ``bench/bench_model.py --json docs/paper/model_bench.json`` (committed beside the report's
+#: figures, so that the report stays a function of committed data): eq (57) against eq (45)
+MODEL_BENCH = Path(__file__).resolve().parents[2] / "docs" / "paper" / "model_bench.json"
+MODEL_BENCH_COMMAND = "python bench/bench_model.py --json docs/paper/model_bench.json"
+
 VERDICT_RULES = (
     "Durations: *holds* if both durations are within 10 % of the printed 3 s and 0.5 s.",
-    "Velocity-product share (about 1 % at both speeds): *holds* if the largest peak share over the six "
-    "actuators is between 0.5 % and 2 % at both speeds; *holds with a different figure* if it stays below "
-    "2 % at both speeds; *does not hold* if it exceeds 2 % at either speed.",
+    "Velocity-product share (about 1 % at both speeds), judged like the paper on its tabulated actuator 1 "
+    "(peak |h_1| / peak |tau_1|): *holds* if it is between 0.5 % and 2 % at both speeds; *holds with a "
+    "different figure* if it stays below 2 % at both speeds; *does not hold* if it exceeds 2 % at either "
+    "speed. The same rule applied to each actuator says for which ones the claim holds.",
     "Inertial share (about 1 % slow, about 100 % fast): *holds* if the largest peak share is within a factor "
     "2 of 1 % (slow) and of 100 % (fast); *holds with a different figure* if it still grows from below 2 % to "
     "above 30 %; otherwise *does not hold*.",
     "Eq (57) error (about 1 % at most): *holds* if the largest error relative to the peak total force is "
     "at most 2 % at both speeds; otherwise *does not hold* (with the figure).",
-    "Guidelines of Figs 8-11: *holds* if, for both link models, the peak force of all six actuators moves "
-    "strictly monotonically in the paper's direction over the swept range; *holds with a different figure* if "
-    "every actuator ends up in the paper's direction (largest vs smallest value) but some not monotonically; "
-    "*does not hold* if some actuator ends up against it.",
+    "Guidelines of Figs 8-11, judged on the fixed-time ellipse and on the values on the design point's side "
+    "of an architecture singularity (theta_A = theta_B), outside the span marked around it: *holds* if, for "
+    "both link models, the peak force of all six actuators moves strictly monotonically in the paper's "
+    "direction; *holds with a different figure* if every actuator ends up in the paper's direction (largest "
+    "vs smallest judged value) but some not monotonically; *does not hold* if some actuator ends up against "
+    "it.",
 )
 
 
@@ -84,24 +94,39 @@ def error_verdict(slow: float, fast: float) -> str:
     return HOLDS if max(slow, fast) <= 0.02 else FAILS
 
 
-def guideline_range(study: Study, result: SweepResult, lm: str) -> str:
+def _judged(result: SweepResult, timing: str, lm: str) -> tuple[np.ndarray, np.ndarray]:
+    """(values, peaks) of the judged values (`SweepResult.judged`) on one timing, for one link model."""
+    ok = result.judged
+    return result.values[ok], result.timed(timing)[lm][ok]
+
+
+def guideline_range(study: Study, result: SweepResult, lm: str, timing: str = "fixed") -> str:
     """Where around eq (58) all six actuators follow the paper's direction, in display units."""
     spec = result.spec
     base = getattr(study.params, spec.field)
-    r = monotone_range(result.values, result.peaks[lm], spec.expected, base)
+    r = monotone_range(*_judged(result, timing, lm), spec.expected, base)
     return "nowhere next to eq (58)" if r is None else f"{r[0] * spec.scale:g} .. {r[1] * spec.scale:g} {spec.unit}"
 
 
-def guideline_verdict(result: SweepResult) -> tuple[str, dict, dict]:
-    """(verdict, link model -> per-actuator strict trend, link model -> per-actuator relative change)."""
+def guideline_verdict(result: SweepResult, timing: str = "fixed") -> tuple[str, dict, dict]:
+    """(verdict, link model -> per-actuator strict trend, link model -> per-actuator relative change), on
+    the judged values of one timing."""
     want = result.spec.expected
-    trends = {lm: trend(result.values, result.peaks[lm]) for lm in LINK_MODELS}
-    changes = {lm: relative_change(result.peaks[lm]) for lm in LINK_MODELS}
+    trends = {lm: trend(*_judged(result, timing, lm)) for lm in LINK_MODELS}
+    changes = {lm: relative_change(_judged(result, timing, lm)[1]) for lm in LINK_MODELS}
     if any(np.any(np.sign(changes[lm]) != want) for lm in LINK_MODELS):
         return FAILS, trends, changes
     if all(np.all(trends[lm] == want) for lm in LINK_MODELS):
         return HOLDS, trends, changes
     return DIFFERENT, trends, changes
+
+
+def velocity_by_actuator(study: Study, lm: str) -> tuple[list, list]:
+    """(actuators on which the velocity-share claim holds (at most 2 % at both speeds), those on which it
+    fails), by the rule of `velocity_verdict` applied per actuator."""
+    slow, fast = (study.share[(sp, "speed", lm)].peak_velocity for sp in SPEEDS)
+    verdicts = [velocity_verdict(slow[i], fast[i]) for i in range(6)]
+    return [i + 1 for i, v in enumerate(verdicts) if v != FAILS], [i + 1 for i, v in enumerate(verdicts) if v == FAILS]
 
 
 # ----------------------------------------------------------------------------------------------- sections
@@ -122,7 +147,9 @@ def _assumptions(study: Study) -> list[str]:
              "What the paper does not give, with the documented defaults of `CkcmParams.paper()` "
              "(none of them was tuned to match the paper):", "",
              f"* link stationary length l_s = {p.l_s:g} m (so d0 = l_s/2 = {p.d0:g} m, d1 = m1/(2m) = {p.d1:g});",
-             f"* platform inertias I = ({', '.join(f'{v:g}' for v in p.I)}) kg m^2 (a thin 30 kg disc);",
+             f"* platform inertias I = ({', '.join(f'{v:g}' for v in p.I)}) kg m^2: a thin uniform {p.M:g} kg disc "
+             f"of radius {math.sqrt(2.0 * p.I[2] / p.M):.3g} m (I3 = M r^2/2, I1 = I2 = M r^2/4), reaching "
+             f"{math.sqrt(2.0 * p.I[2] / p.M) - p.r_A:.2g} m beyond the r_A = {p.r_A:g} m circle its joints sit on;",
              f"* payload home height z_home = {p.z_home:g} m: the ellipse plane is {abs(p.z_home):g} m "
              f"{'below' if p.z_home < 0 else 'above'} the base (section 4: \"a horizontal plane below the base\"), "
              "ellipse centred on the base axis, platforms parallel;",
@@ -172,7 +199,15 @@ def _durations(study: Study) -> list[str]:
               f"Verdict on the durations (3 s and 0.5 s): **{HOLDS if ok else FAILS}** - ours are "
               f"{t1['speed'].duration:.4g} s and {t2['speed'].duration:.4g} s with the default geometry; no geometry "
               "can give both printed durations with the printed speeds on one path.", "",
-              "What the published numbers themselves say (no model involved): both gravity columns follow "
+              "The durations, and the static force of actuator 1, depend on the home height z_home, which the "
+              "paper does not give (our default is "
+              f"{study.params.z_home:g} m); their ratio does not, since it is 17/0.7 = {0.17 / 0.007:.4g} for any "
+              "path and any geometry, against the paper's 3 s / 0.5 s = 6:", ""]
+    lines += _table(["z_home [m]", "duration at 0.7 cm/s [s]", "duration at 17 cm/s [s]", "ratio",
+                     "tau_G1 at t = 0 [N]"],
+                    [[f"{z:g}", f"{slow:.4g}", f"{fast:.4g}", f"{slow / fast:.4g}", num(g)]
+                     for z, slow, fast, g in study.z_home_table])
+    lines += ["", "What the published numbers themselves say (no model involved): both gravity columns follow "
               f"G0 cos(w t) with G0 = {fit2.amplitude:g} N (rms residual {fit1.rms_residual:.2g} N and "
               f"{fit2.rms_residual:.2g} N), as a force that varies with x = 5 cm cos(w t) would, and the inertial "
               "columns are proportional to -cos(w t), as for an ellipse run at constant angular rate. Table 2 is one "
@@ -294,18 +329,47 @@ def _simplification(study: Study) -> list[str]:
                              pct(np.max(s.rms_velocity)), pct(np.max(s.peak_inertial)),
                              pct(np.max(s.rms_inertial)), pct(np.max(s.simplified_error))])
     lines += _table(header, rows) + [""]
-    lines += ["Verdicts (speed reading, both link models):", ""]
+    lines += ["### The velocity-product share, three ways", "",
+              "One share, three metrics on the same data (speed reading): **actuator 1** (peak |h_1| / peak "
+              "|tau_1|, the paper's metric: it tabulates one actuator, presumably actuator 1); the **worst "
+              "actuator** (the largest per-actuator peak share; a lightly loaded actuator has a small peak total, "
+              "so a small h is a large share of it); the **common scale** (the largest |h| of any actuator over "
+              "the largest |tau| of any actuator). The paper's \"about 1 %\" is the first: its Table 2 gives "
+              f"{pct(published_shares(TABLE_2).velocity)} for its one actuator.", ""]
+    mrows = []
+    for sp in SPEEDS:
+        for lm in LINK_MODELS:
+            sh = study.share[(sp, "speed", lm)]
+            worst = int(np.argmax(sh.peak_velocity))
+            mrows.append([f"{100 * sp:g} cm/s", lm, f"{pct(sh.peak_velocity[0])} (peak total "
+                          f"{num(sh.peak_total[0])} N)", f"{pct(sh.peak_velocity[worst])} (actuator {worst + 1}, "
+                          f"peak total {num(sh.peak_total[worst])} N)", pct(sh.common_velocity)])
+    lines += _table(["Vmax", "link model", "actuator 1 (the paper's metric)", "worst actuator",
+                     "common scale"], mrows) + [""]
+    lines += ["Verdicts (speed reading, both link models; the velocity share on actuator 1, the eq (57) error on "
+              "the worst actuator):", ""]
     vrows = []
     for lm in LINK_MODELS:
-        v = [_max_share(study, sp, lm, "peak_velocity") for sp in SPEEDS]
+        v1 = [study.share[(sp, "speed", lm)].peak_velocity[0] for sp in SPEEDS]
         i = [_max_share(study, sp, lm, "peak_inertial") for sp in SPEEDS]
         e = [_max_share(study, sp, lm, "simplified_error") for sp in SPEEDS]
+        holds, fails = velocity_by_actuator(study, lm)
         vrows += [[f"velocity products about {pct(CLAIMED_VELOCITY_SHARE)} at both speeds", lm,
-                   f"{pct(v[0])} / {pct(v[1])}", velocity_verdict(*v)],
+                   f"actuator 1: {pct(v1[0])} / {pct(v1[1])}", f"{velocity_verdict(*v1)} on actuator 1; "
+                   f"below 2 % on actuators {_list(holds)}, above on {_list(fails)}"],
                   [f"inertial share from about {pct(CLAIMED_INERTIAL_SHARES[0])} to about "
                    f"{pct(CLAIMED_INERTIAL_SHARES[1])}", lm, f"{pct(i[0])} / {pct(i[1])}", inertial_verdict(*i)],
                   ["eq (57) error about 1 % at most", lm, f"{pct(e[0])} / {pct(e[1])}", error_verdict(*e)]]
     lines += _table(["claim", "link model", f"ours at {100 * slow:g} / {100 * fast:g} cm/s", "verdict"], vrows)
+    fast_share = study.share[(fast, "speed", "paper")]
+    heavy = [i + 1 for i in np.argsort(-fast_share.peak_total)[:3]]
+    lines += ["", "So the claim **holds for the heavily loaded actuators and fails for the lightly loaded ones**: "
+              f"at 17 cm/s the three with the largest peak force (actuators {_list(sorted(heavy))}) have velocity "
+              "shares of at most "
+              f"{pct(max(fast_share.peak_velocity[i - 1] for i in heavy))}, while a lightly loaded actuator, whose "
+              "total force stays small, sees the same velocity products as a share of several per cent. For the "
+              "force an actuator must be sized for (its peak), the velocity products are about 1 % or less; as "
+              "a relative error of the computed force of every actuator at every instant, they are not.", ""]
     ratio = (fast / slow) ** 2
     vel_ratio = (np.max(np.abs(study.dense[(fast, "speed", "paper")].forces.velocity))
                  / np.max(np.abs(study.dense[(fast, "speed", "point_mass")].forces.velocity)))
@@ -334,18 +398,45 @@ def _simplification(study: Study) -> list[str]:
 
 
 def _sweeps(study: Study) -> list[str]:
+    fixed_T = study.sweeps[0].fixed_duration if study.sweeps else float("nan")
+    e57 = max(float(np.nanmax(np.abs(r.peaks_57[t] / r.timed(t)["paper"] - 1.0)))
+              for r in study.sweeps for t in ("fixed", "retimed"))
+    ok = [r.judged for r in study.sweeps]
+    same = all(np.array_equal(trend(r.values[j], r.peaks_57["fixed"][j]), trend(r.values[j], r.peaks_fixed["paper"][j]))
+               for r, j in zip(study.sweeps, ok))
     lines = ["## 3. The parameter studies (Figs 8-11)", "",
-             f"The ellipse of eq (55) at Vmax = {100 * SWEEP_SPEED:g} cm/s (the duration is recomputed for every "
-             "parameter value, since the geometry changes the Jacobian), every other parameter as in eq (58) and the "
-             "defaults above. Plotted: the peak over the path of |tau_i| for each link pair, solid = `paper` link "
-             "model, dashed = `point_mass`. Values whose ellipse leaves the workspace are flagged and skipped. "
+             "The ellipse of eq (55), every other parameter as in eq (58) and the defaults above, timed two ways: "
+             f"**fixed time** - the same motion for every parameter value, the quintic law in {fixed_T:.4g} s (the "
+             f"duration of the design point at Vmax = {100 * SWEEP_SPEED:g} cm/s); **re-timed** - the duration "
+             f"recomputed for every value so that the peak actuator speed is {100 * SWEEP_SPEED:g} cm/s. A geometry "
+             "that moves the actuators less along the ellipse gets a shorter re-timed path, and its inertial forces "
+             "grow as 1/T^2: re-timing multiplies the peaks near a singular geometry. The paper does not say how "
+             "it timed the studies; its wording (the end-effector \"tracks the path specified in (55)\" with "
+             "only the one parameter changed) reads as the same motion, i.e. fixed time. The verdicts use fixed "
+             "time; the re-timed verdict is shown beside it.", "",
+             "Plotted: the peak over the path of |tau_i| for each link pair on one logarithmic scale per figure, "
+             "solid = `paper` link model, dashed = `point_mass`, thick = fixed time, thin = re-timed. Values whose "
+             "ellipse leaves the workspace are flagged, skipped and shaded grey. theta_A = theta_B is an "
+             "architecture singularity (the joint hexagons are similar; cond J = "
+             f"{_singular_cond(study):.2g} at home): the theta_A sweep crosses it at the eq (58) theta_B, the "
+             "theta_B sweep starts near it at the eq (58) theta_A. The span of "
+             f"+-{math.degrees(SINGULAR_SPAN):g} deg around it is shaded red, and the trends are judged on the "
+             "values on the design point's side of it, outside the span.", "",
+             "Model: the paper says the studies use its simplified model, eq (57). This reproduction uses the full "
+             "eq (45) (the velocity products kept) because the simplification is one of the claims under test "
+             "(section 2), and the full model costs no more here (section 5); with eq (57) instead, the peak "
+             f"forces of the studies change by at most {pct(e57)} (link model `paper`, both timings), and the "
+             "per-actuator trends on the judged values (fixed time) "
+             + ("are the same." if same else "are not all the same."), "",
              "Note on Fig 9: l_ci = d0 + d1 l_i with d1 = m1/(2m) (eq 40), so a larger m1 moves the centroid "
              "AWAY from the base; the paper's claim (\"closer to the base reduces the forces\") means the forces "
              "should grow with m1. Note on Fig 8: at fixed m1 a larger m also lowers d1, i.e. it moves the centroid "
              "toward the base.", ""]
+    names = {1: "increasing", -1: "decreasing", 0: "not monotonic"}
     for result in study.sweeps:
         spec = result.spec
-        verdict, trends, changes = guideline_verdict(result)
+        verdict, trends, changes = guideline_verdict(result, "fixed")
+        re_verdict = guideline_verdict(result, "retimed")[0]
         x = result.values * spec.scale
         lines += [f"### Fig {spec.figure}: {spec.field}", "",
                   f"![Fig {spec.figure}](paper/fig{spec.figure}_{spec.field}.png)", "",
@@ -353,30 +444,48 @@ def _sweeps(study: Study) -> list[str]:
                   f"{spec.claim}.", ""]
         flagged = [f"{xv:g} ({why})" for xv, ok, why in zip(x, result.valid, result.reasons) if not ok]
         lines += [f"Outside the workspace (skipped): {'; '.join(flagged) if flagged else 'none'}.", ""]
+        if np.isfinite(result.singular):
+            sx = result.singular * spec.scale
+            span = math.degrees(SINGULAR_SPAN)
+            lines += [f"Architecture singularity {spec.field} = {spec.singular_with} at {sx:.4g} {spec.unit}: "
+                      f"marked inside {sx - span:.4g} .. {sx + span:.4g} {spec.unit}; judged: "
+                      f"{_list(f'{v:g}' for v in x[result.judged])} {spec.unit}.", ""]
         f_max = study.params.f_max
         over = [f"{xv:g}" for xv, ok, pk in zip(x, result.valid, result.peaks["point_mass"])
                 if ok and np.max(pk) > f_max]
-        lines += ["Per value, the largest condition number of J along the ellipse and the duration at "
-                  f"{100 * SWEEP_SPEED:g} cm/s: "
-                  + ", ".join(f"{xv:g}: {c:.3g} / {T:.3g} s" for xv, c, T in zip(x, result.cond, result.durations))
-                  + ". Near a singular geometry the actuators barely move along the ellipse, so the fixed Vmax "
-                  "shortens the path and the inertial forces grow as 1/T^2. "
-                  f"Values whose peak force exceeds the actuator limit f_max = {f_max:g} N (kept, not skipped): "
-                  f"{', '.join(over) if over else 'none'}. Largest difference between the link models' peak forces: "
-                  f"{pct(np.nanmax(np.abs(result.peaks['point_mass'] / result.peaks['paper'] - 1)))}.", ""]
+        ratio = np.nanmax(result.peaks["paper"], axis=1) / np.nanmax(result.peaks_fixed["paper"], axis=1)
+        lines += ["Per value, the largest condition number of J along the ellipse, the re-timed duration and the "
+                  "ratio of the re-timed to the fixed-time largest peak force (link model `paper`): "
+                  + ", ".join(f"{xv:g}: {c:.3g} / {T:.3g} s / {q:.3g}"
+                              for xv, c, T, q in zip(x, result.cond, result.durations, ratio)) + ". "
+                  f"Re-timed values whose peak force exceeds the actuator limit f_max = {f_max:g} N (kept, not "
+                  f"skipped): {', '.join(over) if over else 'none'}. Largest difference between the link models' "
+                  "peak forces: "
+                  f"{pct(np.nanmax(np.abs(result.peaks['point_mass'] / result.peaks['paper'] - 1)))}. At the eq (58) "
+                  "value both timings are the same motion.", ""]
+        ok = result.judged
         rows = []
-        names = {1: "increasing", -1: "decreasing", 0: "not monotonic"}
         for lm in LINK_MODELS:
             for i in range(6):
-                ok = result.valid
-                rows.append([lm, i + 1, num(result.peaks[lm][ok][0, i]), num(result.peaks[lm][ok][-1, i]),
-                             pct(changes[lm][i]), names[int(trends[lm][i])]])
-        lines += _table(["link model", "actuator", f"peak at {x[result.valid][0]:g} [N]",
-                         f"peak at {x[result.valid][-1]:g} [N]", "change", "trend"], rows)
+                pf, pr = result.peaks_fixed[lm][ok], result.peaks[lm][ok]
+                rows.append([lm, i + 1, num(pf[0, i]), num(pf[-1, i]), pct(changes[lm][i]),
+                             names[int(trends[lm][i])], num(pr[0, i]), num(pr[-1, i])])
+        lo, hi = x[ok][0], x[ok][-1]
+        lines += _table(["link model", "actuator", f"fixed time: peak at {lo:g} [N]", f"at {hi:g} [N]", "change",
+                         "trend", f"re-timed: peak at {lo:g} [N]", f"at {hi:g} [N]"], rows)
         ranges = "; ".join(f"`{lm}`: {guideline_range(study, result, lm)}" for lm in LINK_MODELS)
-        lines += ["", f"All six actuators follow the paper's direction, around eq (58), on: {ranges}. "
-                  f"Verdict: **{verdict}**.", ""]
+        lines += ["", f"Fixed time: all six actuators follow the paper's direction, around eq (58), on: {ranges}. "
+                  f"Verdict: **{verdict}** (re-timed: {re_verdict}).", ""]
     return lines
+
+
+def _singular_cond(study: Study) -> float:
+    """cond J at the home pose of the architecture singularity theta_A = theta_B (eq 58 theta_B)."""
+    from ckcm_ros.model import CkcmModel
+
+    p = study.params.replace(theta_A=study.params.theta_B)
+    model = CkcmModel(p)
+    return float(np.linalg.cond(model.jacobian(model.home_pose())))
 
 
 def _summary(study: Study) -> list[str]:
@@ -393,31 +502,75 @@ def _summary(study: Study) -> list[str]:
         i = [_max_share(study, sp, lm, "peak_inertial") for sp in SPEEDS]
         e = [_max_share(study, sp, lm, "simplified_error") for sp in SPEEDS]
         v1 = [study.share[(sp, "speed", lm)].peak_velocity[0] for sp in SPEEDS]
+        vc = [study.share[(sp, "speed", lm)].common_velocity for sp in SPEEDS]
         i1 = [study.share[(sp, "speed", lm)].peak_inertial[0] for sp in SPEEDS]
+        holds, fails = velocity_by_actuator(study, lm)
         rows.append([f"velocity-product share about 1 % at both speeds ({lm})", "about 1 %",
-                     f"{pct(v[0])} / {pct(v[1])} (actuator 1: {pct(v1[0])} / {pct(v1[1])})",
-                     velocity_verdict(*v)])
+                     f"actuator 1 {pct(v1[0])} / {pct(v1[1])}; common scale {pct(vc[0])} / {pct(vc[1])}; worst "
+                     f"actuator {pct(v[0])} / {pct(v[1])}",
+                     f"{velocity_verdict(*v1)} on actuator 1 (the paper's metric); at most 2 % on actuators "
+                     f"{_list(holds)}, above on {_list(fails)}"])
         rows.append([f"inertial share 1 % -> 100 % ({lm})", "1 % -> 100 %",
                      f"{pct(i[0])} -> {pct(i[1])} (actuator 1: {pct(i1[0])} -> {pct(i1[1])})",
                      inertial_verdict(*i)])
         rows.append([f"eq (57) error about 1 % at most ({lm})", "about 1 %", f"{pct(e[0])} / {pct(e[1])}",
                      error_verdict(*e)])
     for result in study.sweeps:
-        verdict, trends, changes = guideline_verdict(result)
+        verdict, trends, changes = guideline_verdict(result, "fixed")
         want = result.spec.expected
         mono = {lm: int(np.sum(trends[lm] == want)) for lm in LINK_MODELS}
         rows.append([f"Fig {result.spec.figure}: {result.spec.claim}", "-",
-                     "; ".join(f"{lm}: {mono[lm]}/6 monotonic, all six in the paper's direction on "
-                               f"{guideline_range(study, result, lm)}, change over the range "
-                               f"{pct(np.min(changes[lm]))} .. {pct(np.max(changes[lm]))}"
-                               for lm in LINK_MODELS), verdict])
+                     "fixed time, judged range; " + "; ".join(
+                         f"{lm}: {mono[lm]}/6 monotonic, all six in the paper's direction on "
+                         f"{guideline_range(study, result, lm)}, change {pct(np.min(changes[lm]))} .. "
+                         f"{pct(np.max(changes[lm]))}" for lm in LINK_MODELS),
+                     f"{verdict} (re-timed: {guideline_verdict(result, 'retimed')[0]})"])
     return ["## Summary of verdicts", ""] + _table(["claim", "paper", "ours", "verdict"], rows) + [
         "", "Shares are the largest over the six actuators, speed reading, at 0.7 / 17 cm/s; verdict rules:", ""] + [
         f"* {r}" for r in VERDICT_RULES] + [""]
 
 
-def render(study: Study) -> str:
-    """The whole report as markdown text."""
+def load_model_bench(path: Path = MODEL_BENCH) -> dict:
+    """The committed timing figures of the model (``{}`` if there are none)."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+
+
+def _speed(bench: dict) -> list[str]:
+    """Section 5: what eq (57) saves in computation, the paper's argument for it, from measured figures."""
+    lines = ["## 5. The speed of eq (57) against the full model", "",
+             "The paper's argument for eq (57) is computation. Measured with the compiled kernels of "
+             f"`ckcm_ros.model` (`{MODEL_BENCH_COMMAND}`, medians over repeats; single pose = one call, batched = "
+             "one call for N poses):", ""]
+    inv = bench.get("inverse_dynamics", {})
+    rows, single, batched = [], [], []
+    for key in sorted(k for k in inv if not k.endswith(" eq 57")):
+        full, simple = inv[key], inv.get(f"{key} eq 57")
+        if simple is None:
+            continue
+        single.append(1.0 - simple["single_us"] / full["single_us"])
+        batched.append(1.0 - full["batch_poses_per_s"] / simple["batch_poses_per_s"])
+        rows.append([f"`{key}`", f"{full['single_us']:.3g} us", f"{simple['single_us']:.3g} us",
+                     f"{full['single_us'] / simple['single_us']:.3g}", f"{full['batch_poses_per_s']:,.0f}",
+                     f"{simple['batch_poses_per_s']:,.0f}", f"{simple['batch_poses_per_s'] / full['batch_poses_per_s']:.3g}"])
+    if not rows:
+        return lines + [f"Not measured here: `{MODEL_BENCH}` is missing; run `{MODEL_BENCH_COMMAND}`.", ""]
+    lines += _table(["link model / platform inertia", "eq (45) single pose", "eq (57) single pose",
+                     "speed-up", "eq (45) batched [poses/s]", "eq (57) batched [poses/s]", "speed-up"], rows)
+    lines += ["", f"N = {bench.get('n_batch', '?')}, {bench.get('repeats', '?')} repeats, load average "
+              f"{bench.get('load_average_1min_before', float('nan')):.2f} before and "
+              f"{bench.get('load_average_1min_after', float('nan')):.2f} after the run on "
+              f"{bench.get('cores', '?')} cores (a shared machine). Dropping the velocity products saves "
+              f"{pct(min(single))} .. {pct(max(single))} of the time of a single pose (the call, the kinematics and "
+              f"the Jacobian solve dominate it) and {pct(min(batched))} .. {pct(max(batched))} batched. Either is "
+              "far below a 1 ms control period, so this implementation has no need of the simplification.", ""]
+    return lines
+
+
+def render(study: Study, bench: dict | None = None) -> str:
+    """The whole report as markdown text (``bench``: the timing figures, default `load_model_bench`)."""
     mode = "quick (reduced sweeps, coarse sampling)" if study.quick else "full"
     lines = ["# Nguyen & Pooran (1989), section 4, reproduced with ckcm_ros.model", "",
              "Generated by `ckcm-paper --out DIR" + (" --quick" if study.quick else "") + "` "
@@ -436,6 +589,7 @@ def render(study: Study) -> str:
     lines += _sweeps(study)
     lines += ["## 4. What the paper's link simplification costs", ""]
     lines += _link_model_cost(study)
+    lines += _speed(bench if bench is not None else load_model_bench())
     return "\n".join(lines).rstrip() + "\n"
 
 

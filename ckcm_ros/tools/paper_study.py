@@ -104,6 +104,8 @@ class Shares:
     rms_velocity: Array
     simplified_error: Array   # max_t abs(tau_45 - tau_57) / max_t abs(tau_45)
     peak_total: Array         # max_t abs(tau_45) [N]
+    common_velocity: float = float("nan")   # max_(t,i) abs(h_i) / max_(t,i) abs(tau_i): one scale for all six
+    common_inertial: float = float("nan")   # the same for the inertial term
 
 
 def _rms(x: Array) -> Array:
@@ -119,7 +121,9 @@ def shares(run: ForceRun) -> Shares:
     return Shares(peak_inertial=np.max(np.abs(f.inertial), axis=0) / peak,
                   peak_velocity=np.max(np.abs(f.velocity), axis=0) / peak,
                   rms_inertial=_rms(f.inertial) / rms, rms_velocity=_rms(f.velocity) / rms,
-                  simplified_error=error / peak, peak_total=peak)
+                  simplified_error=error / peak, peak_total=peak,
+                  common_velocity=float(np.max(np.abs(f.velocity)) / np.max(peak)),
+                  common_inertial=float(np.max(np.abs(f.inertial)) / np.max(peak)))
 
 
 # ------------------------------------------------------------------------------------------ parameter studies
@@ -135,11 +139,14 @@ class SweepSpec:
     claim: str = ""      # the paper's guideline, in words
     expected: int = +1   # +1: the paper says the peak forces grow with the field, -1: they fall
     unit: str = ""       # display unit
+    singular_with: str = ""   # the field whose value makes the architecture singular when equal to this one
 
 
 def sweep_specs(quick: bool = False) -> tuple[SweepSpec, ...]:
     """Figs 8-11 around eq (58). m >= m1 = 4.4 kg (eq 42 needs m1 <= m); theta_A, theta_B < 120 deg
-    (joint 2 would pass joint 3). ``quick`` keeps 3 values per study for the test suite."""
+    (joint 2 would pass joint 3). theta_A = theta_B is an architecture singularity (the two hexagons are
+    similar, cond J unbounded at home): theta_A sweeps across it, theta_B starts near it (``singular_with``).
+    ``quick`` keeps 3 values per study for the test suite."""
     def grid(lo, hi, n_full):
         return tuple(float(v) for v in np.linspace(lo, hi, 3 if quick else n_full))
     deg = np.pi / 180.0
@@ -150,15 +157,24 @@ def sweep_specs(quick: bool = False) -> tuple[SweepSpec, ...]:
                   claim="moving the link centroid closer to the base (smaller m1) reduces the actuating forces",
                   expected=+1, unit="kg"),
         SweepSpec("10", "theta_A", tuple(v * deg for v in grid(10.0, 110.0, 11)), "theta_A [deg]", 1.0 / deg,
-                  claim="reducing theta_A reduces the actuating forces", expected=+1, unit="deg"),
+                  claim="reducing theta_A reduces the actuating forces", expected=+1, unit="deg",
+                  singular_with="theta_B"),
         SweepSpec("11", "theta_B", tuple(v * deg for v in grid(40.0, 115.0, 16)), "theta_B [deg]", 1.0 / deg,
-                  claim="increasing theta_B reduces the actuating forces", expected=-1, unit="deg"),
+                  claim="increasing theta_B reduces the actuating forces", expected=-1, unit="deg",
+                  singular_with="theta_A"),
     )
+
+
+#: half-width of the span marked around an architecture singularity [rad] (and the values judged are
+#: those on the design point's side of it, beyond this span)
+SINGULAR_SPAN = 10.0 * np.pi / 180.0
 
 
 @dataclass(frozen=True)
 class SweepResult:
-    """Peak actuating force per actuator for each value of one parameter, for each link model."""
+    """Peak actuating force per actuator for each value of one parameter, for each link model, on the ellipse
+    re-timed for every value (peak actuator speed SWEEP_SPEED: ``peaks``) and on the ellipse run in the
+    design point's duration (``peaks_fixed``)."""
 
     spec: SweepSpec
     values: Array                  # (n,) SI
@@ -167,13 +183,35 @@ class SweepResult:
     durations: Array               # (n,) [s] duration at SWEEP_SPEED (nan where flagged)
     cond: Array                    # (n,) largest condition number of J along the ellipse
     peaks: dict = field(default_factory=dict)   # link model -> (n, 6) max_t abs(tau_i) [N] (nan where flagged)
+    peaks_fixed: dict = field(default_factory=dict)   # the same, fixed time (duration of the design point)
+    peaks_57: dict = field(default_factory=dict)      # timing -> (n, 6): eq (57), link model `paper`
+    fixed_duration: float = float("nan")              # [s] the design point's duration at SWEEP_SPEED
+    singular: float = float("nan")                    # the swept value of the architecture singularity
+    design: float = float("nan")                      # the eq (58) value of the swept field
+
+    @property
+    def judged(self) -> Array:
+        """(n,) bool: valid values on the design point's side of the singularity, outside its marked span."""
+        if not np.isfinite(self.singular):
+            return self.valid
+        outside = np.abs(self.values - self.singular) > SINGULAR_SPAN * (1.0 - 1e-9)   # the edges are outside
+        return self.valid & outside & (
+            np.sign(self.values - self.singular) == np.sign(self.design - self.singular))
+
+    def timed(self, timing: str) -> dict:
+        """``peaks`` (timing ``retimed``) or ``peaks_fixed`` (``fixed``)."""
+        return {"retimed": self.peaks, "fixed": self.peaks_fixed}[timing]
+
+
+TIMINGS = ("fixed", "retimed")
 
 
 def run_sweep(spec: SweepSpec, base: CkcmParams, speed: float = SWEEP_SPEED, samples: int = 601) -> SweepResult:
-    """The parameter study of one figure: the ellipse at ``speed`` for every value, both link models.
+    """The parameter study of one figure, both link models, both timings: the ellipse re-timed for every
+    value so that its peak actuator speed is ``speed``, and the ellipse run in the design point's duration
+    at ``speed`` (the same motion for every value). The eq (57) peaks (link model `paper`) beside.
 
-    The duration depends on the kinematics only, so one trajectory serves both link models. A value whose
-    ellipse leaves the workspace (stroke, joint angle, near-singular) is flagged and not evaluated.
+    A value whose ellipse leaves the workspace (stroke, joint angle, near-singular) is flagged and not evaluated.
     """
     n = len(spec.values)
     valid = np.zeros(n, dtype=bool)
@@ -181,6 +219,9 @@ def run_sweep(spec: SweepSpec, base: CkcmParams, speed: float = SWEEP_SPEED, sam
     durations = np.full(n, np.nan)
     cond = np.full(n, np.nan)
     peaks = {lm: np.full((n, 6), np.nan) for lm in LINK_MODELS}
+    fixed = {lm: np.full((n, 6), np.nan) for lm in LINK_MODELS}
+    p57 = {t: np.full((n, 6), np.nan) for t in TIMINGS}
+    fixed_duration = EllipseTrajectory(CkcmModel(base), speed).duration
     for k, value in enumerate(spec.values):
         params = base.replace(**{spec.field: value})
         models = {lm: CkcmModel(params, link_model=lm) for lm in LINK_MODELS}
@@ -196,10 +237,15 @@ def run_sweep(spec: SweepSpec, base: CkcmParams, speed: float = SWEEP_SPEED, sam
         valid[k] = True
         trajectory = EllipseTrajectory(kin, speed)
         durations[k] = trajectory.duration
-        phi, phid, phidd = trajectory.sample(np.linspace(0.0, trajectory.duration, samples))
-        for lm, model in models.items():
-            peaks[lm][k] = np.max(np.abs(model.actuator_forces(phi, phid, phidd).total), axis=0)
-    return SweepResult(spec, np.asarray(spec.values), valid, tuple(reasons), durations, cond, peaks)
+        for timing, traj, out in (("retimed", trajectory, peaks),
+                                  ("fixed", TimedPath(ellipse_path(kin.home_pose()), fixed_duration), fixed)):
+            phi, phid, phidd = traj.sample(np.linspace(0.0, traj.duration, samples))
+            for lm, model in models.items():
+                out[lm][k] = np.max(np.abs(model.actuator_forces(phi, phid, phidd).total), axis=0)
+            p57[timing][k] = np.max(np.abs(kin.actuator_forces(phi, phid, phidd, simplified=True).total), axis=0)
+    singular = getattr(base, spec.singular_with) if spec.singular_with else float("nan")
+    return SweepResult(spec, np.asarray(spec.values), valid, tuple(reasons), durations, cond, peaks, fixed,
+                       p57, fixed_duration, singular, getattr(base, spec.field))
 
 
 def trend(values: Array, peaks: Array) -> Array:
@@ -270,6 +316,7 @@ class Study:
     sensitivity: tuple    # ((z_home, ok, tau_G1 at start [N]), ...)
     sensitivity_l_s: tuple  # ((l_s, z_home, ok, tau_G1 at start [N]), ...) over SENSITIVITY_L_S x SENSITIVITY_Z_HOME
     sweeps: tuple         # SweepResult per figure
+    z_home_table: tuple = ()  # ((z_home, duration at 0.7 cm/s [s], at 17 cm/s [s], tau_G1 at start [N]), ...)
 
 
 def z_home_sensitivity(params: CkcmParams) -> tuple:
@@ -281,6 +328,26 @@ def z_home_sensitivity(params: CkcmParams) -> tuple:
         model = CkcmModel(p)
         probe = ellipse_path(model.home_pose())(np.linspace(0.0, 1.0, 181))[0]
         rows.append((z, bool(np.all(model.check_workspace(probe).ok)), gravity_at_start(p)))
+    return tuple(rows)
+
+
+#: home heights of the dependence table (below the base, inside the workspace for eq 58)
+Z_HOME_TABLE = (-0.4, -0.5, -0.6, -0.7, -0.8, -0.9, -1.0)
+
+
+def z_home_dependence(params: CkcmParams) -> tuple:
+    """((z_home, duration at SPEEDS[0], duration at SPEEDS[1], tau_G1 at the start), ...) over Z_HOME_TABLE,
+    values whose ellipse leaves the workspace left out: what the paper's unstated home height does to the
+    figures the report quotes. The ratio of the two durations is SPEEDS[1] / SPEEDS[0] for every z_home."""
+    rows = []
+    for z in Z_HOME_TABLE:
+        p = params.replace(z_home=z)
+        model = CkcmModel(p)
+        probe = ellipse_path(model.home_pose())(np.linspace(0.0, 1.0, 181))[0]
+        if not np.all(model.check_workspace(probe).ok):
+            continue
+        slow, fast = (EllipseTrajectory(model, v).duration for v in SPEEDS)
+        rows.append((z, slow, fast, gravity_at_start(p)))
     return tuple(rows)
 
 
@@ -322,4 +389,4 @@ def run_study(quick: bool = False, samples: int | None = None, params: CkcmParam
     sweeps = tuple(run_sweep(spec, params, samples=max(201, samples // 4)) for spec in sweep_specs(quick))
     return Study(params=params, quick=quick, samples=samples, fits=fits, tables=tables, dense=dense,
                  share=share, inertia_difference=inertia_difference, sensitivity=sensitivity,
-                 sensitivity_l_s=sensitivity_l_s, sweeps=sweeps)
+                 sensitivity_l_s=sensitivity_l_s, sweeps=sweeps, z_home_table=z_home_dependence(params))

@@ -156,3 +156,70 @@ def test_cli_bad_input(tmp_path, capsys):
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["arms"]["/left"]["tracking"]["matched"] == 50
     assert (tmp_path / "o" / "report.md").is_file()
+
+
+def test_status_history_is_labelled_and_never_counted_as_faults(tmp_path):
+    """~/status is transient-local: the recorder is handed old events (published long before the recording
+    began) first. They are history: summarised apart, never counted as events or faults of the run."""
+    from diagnostic_msgs.msg import DiagnosticStatus  # noqa: F401 (the message type of _status)
+    write_run(tmp_path / "run", steps=60)
+    bag = tmp_path / "run"
+    # a second bag: the same run plus 25 stale/resumed faults published an hour before the recording began
+    from ckcm_ros.bag.reader import BagReader
+    reader = BagReader(bag)
+    first = min(m.log_time for m in reader.messages())
+    w = BagWriter(tmp_path / "late", chunk_size=64 * 1024)
+    ids = {}
+    for m in reader.messages():
+        if m.topic not in ids:
+            ids[m.topic] = w.add_topic(m.topic, m.msgtype)
+        w.write(ids[m.topic], m.data, m.log_time, m.publish_time)
+    old = first - 3600 * 1_000_000_000
+    for k in range(25):
+        ev, lvl = ("stale", 1) if k % 2 == 0 else ("resumed", 0)
+        w.write(ids["/left/kinematics_node/status"], serialize_message(
+            _status("/left/kinematics_node", ev, lvl, input="master/pose")), first + k, old + k * 1_000_000)
+    w.write(ids["/left/kinematics_node/status"], serialize_message(
+        _status("/left/kinematics_node", "mode", 0, mode="teleop")), first + 30, old + 30_000_000)
+    w.close()
+    live = analyze_bag(bag, tmp_path / "a", plots=False)["arms"]["/left"]["events"]
+    late = analyze_bag(tmp_path / "late", tmp_path / "b", plots=False)["arms"]["/left"]["events"]
+    for key in ("counts", "mode_changes", "rejected", "warnings", "faults"):
+        assert late[key] == live[key], key
+    assert late["faults"] == 2                               # the two rejected goal poses of the run
+    assert late["history"]["count"] == 26 and late["history"]["counts"] == {"stale": 13, "resumed": 12, "mode": 1}
+    assert late["history"]["last_mode"] == "teleop" and "stale" in late["history"]["last_fault"]
+    report = (tmp_path / "b" / "report.md").read_text()
+    assert "**Status history** (not events of this run): 26 events" in report
+
+
+def test_latencies_use_publish_times_not_the_recorders_receive_times(tmp_path):
+    """A recorder working off a backlog receives one topic later than another: here every setpoint is
+    received 120 ms late while the commands (published 3 ms after their setpoint) arrive at once. The
+    setpoint -> command latency is still 3 ms, never negative."""
+    from ckcm_ros.bag.reader import BagReader
+    write_run(tmp_path / "run", steps=80)
+    reader = BagReader(tmp_path / "run")
+    w = BagWriter(tmp_path / "skewed", chunk_size=64 * 1024)
+    ids = {}
+    for m in reader.messages():
+        if m.topic not in ids:
+            ids[m.topic] = w.add_topic(m.topic, m.msgtype)
+        late = 120_000_000 if m.topic.endswith("/setpoint") else 0
+        w.write(ids[m.topic], m.data, m.log_time + late, m.log_time)   # publish time = the true send time
+    w.close()
+    timing = analyze_bag(tmp_path / "skewed", tmp_path / "o", plots=False)["arms"]["/left"]["timing"]
+    lat = timing["setpoint_to_command"]
+    assert timing["time_base"] == "publish time"
+    assert lat["min_ms"] == pytest.approx(LATENCY_NS / 1e6) and lat["max_ms"] == pytest.approx(LATENCY_NS / 1e6)
+    assert lat["before_setpoint"] == 0
+    period = timing["command_period"]         # published once per stamp step: the pace is the step
+    assert period["receive_mean_s"] == pytest.approx(period["nominal_s"], rel=1e-3)
+
+
+def test_console_summary(tmp_path, capsys):
+    write_run(tmp_path / "run", steps=50)
+    assert main([str(tmp_path / "run"), "--out", str(tmp_path / "o"), "--no-plots"]) == 0
+    out = capsys.readouterr().out
+    assert "/left:" in out and "tracking  position RMS 2 mm" in out and "report:" in out, out
+    assert "2 faults" in out, out

@@ -31,6 +31,46 @@ def test_bad_command_lines_are_refused(argv):
     assert exc.value.code == 2
 
 
+@pytest.mark.parametrize("nominal", [False, True])
+def test_the_report_states_the_plant(tmp_path, nominal):
+    """Even a run that recorded nothing says which plant each arm had and which gains the controller used."""
+    from ckcm_ros.tools.demo import Log, write_report
+
+    args = parse_args(["--out", str(tmp_path), "--no-record"] + (["--nominal"] if nominal else []))
+    write_report(args, Log(), {}, None)
+    report = (tmp_path / "report.md").read_text()
+    assert "## The plant and the controller" in report and "Kp = 3600 1/s^2" in report
+    if nominal:
+        assert report.count("**nominal plant (model check)**") == 2 and "realistic plant" not in report
+    else:
+        assert report.count("**realistic plant**") == 2 and "/nominal`: **nominal plant (model check)**" in report
+        assert "`point_mass` links and `body` platform inertia" in report and "command latency 1 ms" in report
+
+
+def test_arm_config_reaches_its_own_node_only(tmp_path, ros_domain):
+    """The per-arm params directory: the plant's overrides reach the simulation of the composed arm and not
+    the controller, which declares the same names (link_model, platform_inertia) and keeps the paper's."""
+    import rclpy
+
+    from ckcm_ros.nodes.actuator_sim import ActuatorSimNode
+    from ckcm_ros.nodes.inverse_dynamics import InverseDynamicsNode
+    from ckcm_ros.tools.demo import REALISTIC_PLANT, arm_config
+    from ckcm_ros.tools.procs import composed_spec
+
+    config = arm_config(tmp_path, "left", {"actuator_sim_node": REALISTIC_PLANT})
+    context = rclpy.Context()
+    rclpy.init(args=composed_spec("left", None, config).ros_args(), context=context, domain_id=ros_domain)
+    try:
+        sim, controller = ActuatorSimNode(context=context), InverseDynamicsNode(context=context)
+        assert {k: sim.cfg[k] for k in REALISTIC_PLANT} == REALISTIC_PLANT
+        assert sim.delay_steps == 1 and sim.model.link_model == "point_mass"
+        assert controller.cfg["link_model"] == "paper" and controller.cfg["platform_inertia"] == "paper"
+        sim.destroy_node()
+        controller.destroy_node()
+    finally:
+        context.try_shutdown()
+
+
 def test_demo_one_arm_end_to_end(ros_env, tmp_path):
     out = tmp_path / "demo"
     cmd = [str(DEMO), "--out", str(out), "--arms", "left", "--task", "both", "--duration", "1.5"]
@@ -39,16 +79,24 @@ def test_demo_one_arm_end_to_end(ros_env, tmp_path):
     assert res.returncode == 0, log
     report = (out / "report.md").read_text()
     assert "## Demo run log" in report and "ellipse reached" in report, report
+    assert "`/left`: **realistic plant**" in report and "`/nominal`: **nominal plant (model check)**" in report
+    assert "## Ellipse tracking: nominal and realistic plant side by side" in report
     assert "Tracking error" in report and "Loop timing" in report, report
     assert (out / "bag" / "metadata.yaml").is_file()
     assert not [p for p in (out / "logs").glob("*.log") if "Traceback" in p.read_text()]
 
     summary = json.loads((out / "summary.json").read_text())
+    # the exact-model check: in lockstep with its own model the platform follows the setpoint to round-off
+    check = [s for s in summary["arms"]["/nominal"]["tracking_by_mode"] if s["mode"] == "autonomous"][0]
+    assert check["position_m"]["peak"] < 1e-6 and check["orientation_rad"]["peak"] < 1e-6, check
     arm = summary["arms"]["/left"]
     tr = arm["tracking"]
     assert tr["matched"] > 500
-    assert tr["position_m"]["rms"] < 1e-4 and tr["position_m"]["peak"] < 1e-3, tr
-    assert tr["orientation_rad"]["peak"] < 1e-3, tr
+    # the realistic plant: a heavier payload than the controller's model holds the platform below the
+    # setpoint by about (extra weight) / (mass x Kp): far above round-off, far below a millimetre
+    ellipse = [s for s in arm["tracking_by_mode"] if s["mode"] == "autonomous"][0]
+    assert 1e-6 < ellipse["position_m"]["rms"] < 1e-3 and tr["position_m"]["peak"] < 2e-3, tr
+    assert tr["orientation_rad"]["peak"] < 1e-2, tr
 
     # the first force sample is at rest at home: its gravity row is the static load of the home pose
     model = CkcmModel(CkcmParams.from_yaml(config_dir() / "ckcm_params.yaml"))

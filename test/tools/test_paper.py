@@ -199,12 +199,49 @@ def test_guideline_verdict_follows_the_peaks():
     bumpy = up.copy()
     bumpy[1, 0] = 3.5
 
-    def result(peaks):
+    def result(peaks, fixed=None):
+        both = {lm: peaks for lm in paper_study.LINK_MODELS}
         return paper_study.SweepResult(spec, np.array(spec.values), np.ones(3, bool), ("",) * 3,
-                                       np.ones(3), np.ones(3), {lm: peaks for lm in paper_study.LINK_MODELS})
+                                       np.ones(3), np.ones(3), both,
+                                       both if fixed is None else {lm: fixed for lm in paper_study.LINK_MODELS})
     assert r.guideline_verdict(result(up))[0] == r.HOLDS
     assert r.guideline_verdict(result(bumpy))[0] == r.DIFFERENT
     assert r.guideline_verdict(result(up[::-1].copy()))[0] == r.FAILS
+    # the verdict is on the fixed-time peaks; the re-timed ones are judged apart
+    assert r.guideline_verdict(result(up[::-1].copy(), fixed=up))[0] == r.HOLDS
+    assert r.guideline_verdict(result(up[::-1].copy(), fixed=up), "retimed")[0] == r.FAILS
+
+
+def test_singular_span_is_marked_and_left_out_of_the_judgement():
+    """theta_A = theta_B makes the hexagons similar: J is singular at home. The sweep of theta_A marks it at
+    the eq (58) theta_B and judges only the values on the design point's side, outside the span."""
+    base = CkcmParams.paper()
+    model = CkcmModel(base.replace(theta_A=base.theta_B))
+    assert np.linalg.cond(model.jacobian(model.home_pose())) > 1e12
+    spec = next(s for s in paper_study.sweep_specs() if s.field == "theta_A")
+    values = np.radians([20.0, 30.0, 60.0, 90.0, 100.0, 110.0])
+    result = paper_study.SweepResult(spec, values, np.ones(6, bool), ("",) * 6, np.ones(6), np.ones(6),
+                                     singular=base.theta_B, design=base.theta_A)
+    assert result.judged.tolist() == [True, True, True, False, False, False]
+
+
+def test_velocity_share_three_metrics(quick_study):
+    """Actuator 1, the worst actuator and the common scale, each recomputed here from the force terms, are in
+    the report's table; the paper's metric (one actuator) is named as such."""
+    from ckcm_ros.tools.paper_report import pct
+    text = render(quick_study)
+    assert "| Vmax | link model | actuator 1 (the paper's metric) | worst actuator | common scale |" in text
+    for sp in paper_study.SPEEDS:
+        for lm in paper_study.LINK_MODELS:
+            f = quick_study.dense[(sp, "speed", lm)].forces
+            per = np.max(np.abs(f.velocity), axis=0) / np.max(np.abs(f.total), axis=0)
+            common = np.max(np.abs(f.velocity)) / np.max(np.abs(f.total))
+            worst = int(np.argmax(per))
+            row = (f"| {100 * sp:g} cm/s | {lm} | {pct(per[0])} (peak total ")
+            assert row in text, row
+            assert f"{pct(per[worst])} (actuator {worst + 1}, " in text
+            assert f"| {pct(common)} |" in text
+            assert common <= per[worst]
 
 
 # ----------------------------------------------------------------------------------------- the command
