@@ -542,19 +542,21 @@ def _speed(bench: dict) -> list[str]:
     """Section 5: what eq (57) saves in computation, the paper's argument for it, from measured figures."""
     lines = ["## 5. The speed of eq (57) against the full model", "",
              "The paper's argument for eq (57) is computation. Measured with the compiled kernels of "
-             f"`ckcm_ros.model` (`{MODEL_BENCH_COMMAND}`, medians over repeats; single pose = one call, batched = "
-             "one call for N poses):", ""]
+             f"`ckcm_ros.model` (`{MODEL_BENCH_COMMAND}`; the best of the repeats, the cost without interference "
+             "from the other processes of a shared machine; single pose = one call, batched = one call for N "
+             "poses):", ""]
     inv = bench.get("inverse_dynamics", {})
     rows, single, batched = [], [], []
     for key in sorted(k for k in inv if not k.endswith(" eq 57")):
         full, simple = inv[key], inv.get(f"{key} eq 57")
         if simple is None:
             continue
-        single.append(1.0 - simple["single_us"] / full["single_us"])
-        batched.append(1.0 - full["batch_poses_per_s"] / simple["batch_poses_per_s"])
-        rows.append([f"`{key}`", f"{full['single_us']:.3g} us", f"{simple['single_us']:.3g} us",
-                     f"{full['single_us'] / simple['single_us']:.3g}", f"{full['batch_poses_per_s']:,.0f}",
-                     f"{simple['batch_poses_per_s']:,.0f}", f"{simple['batch_poses_per_s'] / full['batch_poses_per_s']:.3g}"])
+        t45, t57 = full["single_us_best"], simple["single_us_best"]
+        r45, r57 = full["batch_poses_per_s_best"], simple["batch_poses_per_s_best"]
+        single.append(1.0 - t57 / t45)
+        batched.append(1.0 - r45 / r57)
+        rows.append([f"`{key}`", f"{t45:.3g} us", f"{t57:.3g} us", f"{t45 / t57:.3g}", f"{r45:,.0f}",
+                     f"{r57:,.0f}", f"{r57 / r45:.3g}"])
     if not rows:
         return lines + [f"Not measured here: `{MODEL_BENCH}` is missing; run `{MODEL_BENCH_COMMAND}`.", ""]
     lines += _table(["link model / platform inertia", "eq (45) single pose", "eq (57) single pose",
@@ -562,7 +564,7 @@ def _speed(bench: dict) -> list[str]:
     lines += ["", f"N = {bench.get('n_batch', '?')}, {bench.get('repeats', '?')} repeats, load average "
               f"{bench.get('load_average_1min_before', float('nan')):.2f} before and "
               f"{bench.get('load_average_1min_after', float('nan')):.2f} after the run on "
-              f"{bench.get('cores', '?')} cores (a shared machine). Dropping the velocity products saves "
+              f"{bench.get('cores', '?')} cores. Dropping the velocity products saves "
               f"{pct(min(single))} .. {pct(max(single))} of the time of a single pose (the call, the kinematics and "
               f"the Jacobian solve dominate it) and {pct(min(batched))} .. {pct(max(batched))} batched. Either is "
               "far below a 1 ms control period, so this implementation has no need of the simplification.", ""]
