@@ -84,8 +84,8 @@ def plot_actuators(arm: ArmData, params: CkcmParams, t0: int, title: str, path: 
     a2.set_ylabel("speed [m/s]")
     a2.set_xlabel("stamp [s]")
     a1.set_title(f"{title}: actuator lengths and speeds (command -, state --; limits red)")
-    a1.legend(ncol=5, fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
-    a2.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    a1.legend(ncol=5, fontsize=7, loc="upper center", framealpha=0.8)
+    a2.legend(fontsize=7, loc="upper right", framealpha=0.8)
     for ax in (a1, a2):
         ax.grid(alpha=0.3)
     return _save(fig, path)
@@ -103,7 +103,7 @@ def plot_forces(forces: dict, params: CkcmParams, title: str, path: Path) -> Pat
                 ax.axhline(v, color="red", lw=1, label="force limit" if k == 0 else None)
         ax.set_title(f"act{i + 1}", fontsize=9)
         ax.grid(alpha=0.3)
-        if i == 0 or ax.get_legend_handles_labels()[1][len(FORCE_TERMS):]:
+        if i == 0 or len(ax.get_legend_handles_labels()[1]) > len(FORCE_TERMS):   # the terms, + limits
             ax.legend(fontsize=7)
     for ax in axes[1]:
         ax.set_xlabel("time [s]")
