@@ -239,7 +239,8 @@ def timing(arm: ArmData) -> dict:
       its stamps step by the control period ``nominal_s``);
     * ``setpoint_to_command``: publish time of the command stamped t minus that of the setpoint stamped t
       (the controller's compute and hand-over time); a negative value is a command computed before the
-      setpoint of its stamp arrived (a held setpoint) and is counted as ``before_setpoint``;
+      setpoint of its stamp was published (from an earlier setpoint, extrapolated or held), counted as
+      ``before_setpoint``;
     * ``master_to_command``: publish time of each command minus that of the newest master/pose published
       before it (how old the operator's input is when it acts).
     """

@@ -196,8 +196,9 @@ def _markdown(info: dict, params_src: str, arms: dict, files: dict, preamble: li
                            "operator's input when it acts)")):
             if tim.get(key):
                 t = tim[key]
-                extra = (f"; {t['before_setpoint']} commands were published before the setpoint of their stamp "
-                         "(computed on a held setpoint)" if t.get("before_setpoint") else "")
+                extra = (f"; {t['before_setpoint']} commands were published before the setpoint of their "
+                         "stamp (computed from an earlier setpoint, extrapolated or held)"
+                         if t.get("before_setpoint") else "")
                 lines.append(f"- {name}: min {t['min_ms']:.3f} ms, median {t['p50_ms']:.3f} ms, p99 "
                              f"{t['p99_ms']:.3f} ms, max {t['max_ms']:.3f} ms ({t['matched']} pairs){extra}")
         if not tim:
