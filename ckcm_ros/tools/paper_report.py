@@ -362,14 +362,19 @@ def _simplification(study: Study) -> list[str]:
                   ["eq (57) error about 1 % at most", lm, f"{pct(e[0])} / {pct(e[1])}", error_verdict(*e)]]
     lines += _table(["claim", "link model", f"ours at {100 * slow:g} / {100 * fast:g} cm/s", "verdict"], vrows)
     fast_share = study.share[(fast, "speed", "paper")]
-    heavy = [i + 1 for i in np.argsort(-fast_share.peak_total)[:3]]
-    lines += ["", "So the claim **holds for the heavily loaded actuators and fails for the lightly loaded ones**: "
-              f"at 17 cm/s the three with the largest peak force (actuators {_list(sorted(heavy))}) have velocity "
-              "shares of at most "
-              f"{pct(max(fast_share.peak_velocity[i - 1] for i in heavy))}, while a lightly loaded actuator, whose "
-              "total force stays small, sees the same velocity products as a share of several per cent. For the "
-              "force an actuator must be sized for (its peak), the velocity products are about 1 % or less; as "
-              "a relative error of the computed force of every actuator at every instant, they are not.", ""]
+    order = np.argsort(-fast_share.peak_total)
+    heavy, light = sorted(int(i) + 1 for i in order[:3]), sorted(int(i) + 1 for i in order[3:])
+    v_heavy = max(fast_share.peak_velocity[i - 1] for i in heavy)
+    v_light = max(fast_share.peak_velocity[i - 1] for i in light)
+    split = v_heavy <= 0.02 < v_light
+    lines += ["", f"At 17 cm/s (link model `paper`) the three actuators with the largest peak force (actuators "
+              f"{_list(heavy)}) have velocity shares of at most {pct(v_heavy)}, the three lightly loaded ones "
+              f"(actuators {_list(light)}) up to {pct(v_light)}: the same velocity products are a larger share "
+              "of a smaller total. "
+              + ("So the claim **holds for the heavily loaded actuators and fails for the lightly loaded ones**: "
+                 "about 1 % or less of the force an actuator must be sized for (its peak), but not as a relative "
+                 "error of every actuator's computed force." if split else
+                 "The loading does not split the verdict here.")]
     ratio = (fast / slow) ** 2
     vel_ratio = (np.max(np.abs(study.dense[(fast, "speed", "paper")].forces.velocity))
                  / np.max(np.abs(study.dense[(fast, "speed", "point_mass")].forces.velocity)))
