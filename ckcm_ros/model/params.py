@@ -49,8 +49,9 @@ class CkcmParams:
     theta_B: float = _f(math.radians(94.0), "angle between joints B1 and B2 (eq 2)", "rad", 0.0,
                         math.radians(120.0), strict_lo=True)
     l_s: float = _f(0.5, "length of the stationary part of a link (eq 41, not in the paper)", "m", 0.0, 100.0)
-    I: tuple = _f((4.21875, 4.21875, 8.4375), "principal inertias I1, I2, I3 of the payload platform (eq 24, "
-                  "not in the paper: a thin uniform 30 kg disc of radius 0.75 m, M r^2/4 and M r^2/2, 5 cm "
+    I: tuple = _f((4.21875, 4.21875, 8.4375),
+                  "principal inertias I1, I2, I3 of the payload platform (eq 24, not in the "
+                  "paper: a thin uniform 30 kg disc of radius 0.75 m, M r^2/4 and M r^2/2, 5 cm "
                   "beyond the r_A = 0.7 m joint circle)", "kg m^2", 0.0, 1e4, strict_lo=True)
     g: tuple = _f((0.0, 0.0, -9.81), "gravity vector in the base frame {B}", "m/s^2", -100.0, 100.0)
     z_home: float = _f(-0.6, "home height of the payload centroid in {B} (negative: below the base)", "m",

@@ -60,8 +60,9 @@ PARAMS: tuple[Param, ...] = (
           read_only=True),
     Param("plant_mass_scale", float, 1.0, "scales the plant's m, m1, M, I (model mismatch)", "1", 0.01, 100.0,
           read_only=True),
-    Param("plant_payload_scale", float, 1.0, "scales the plant's payload M and I on top of plant_mass_scale "
-          "(payload mismatch)", "1", 0.01, 100.0, read_only=True),
+    Param("plant_payload_scale", float, 1.0,
+          "scales the plant's payload M and I on top of plant_mass_scale (payload mismatch)", "1",
+          0.01, 100.0, read_only=True),
     Param("speed_margin", float, 0.05, "plant speed limit is ckcm.v_max (1 + speed_margin)", "1", 0.0, 10.0),
     Param("noise_position", float, 0.0, "std of the length sensor noise", "m", 0.0, 1.0),
     Param("noise_velocity", float, 0.0, "std of the rate sensor noise", "m/s", 0.0, 10.0),

@@ -1,27 +1,30 @@
 """Status events on ``~/status`` and a 1 Hz ``/diagnostics`` summary of the node's current health.
 
-``~/status`` carries one ``diagnostic_msgs/DiagnosticStatus`` per event (a mode change, a rejected input,
-a stale stream, ...): ``name`` = the node's fully qualified name, ``message`` = human text, ``values`` =
-key ``event`` plus event-specific keys such as ``mode``, ``reason``, ``input``. The same text goes to the
-log (WARN for WARN/ERROR events, INFO otherwise). ``~/status`` is transient-local with a history
-(``qos.STATUS``): a late joiner first receives the *oldest* retained events, so ``ros2 topic echo --once
-~/status`` shows history, not the present. The present is on ``/diagnostics``.
+``~/status`` carries one ``diagnostic_msgs/DiagnosticStatus`` per event (a mode change, a rejected
+input, a stale stream, ...): ``name`` = the node's fully qualified name, ``message`` = human text,
+``values`` = key ``event`` plus event-specific keys such as ``mode``, ``reason``, ``input``. The
+same text goes to the log (WARN for WARN/ERROR events, INFO otherwise). ``~/status`` is
+transient-local with a history (``qos.STATUS``): a late joiner first receives the *oldest* retained
+events, so ``ros2 topic echo --once ~/status`` shows history, not the present. The present is on
+``/diagnostics``.
 
-``/diagnostics`` is the current health, in the style of ``diagnostic_updater``: published on a steady
-(wall-clock) timer, so that it keeps reporting when the simulated clock stops; its level and message
-describe the node *now*:
+``/diagnostics`` is the current health, in the style of ``diagnostic_updater``: published on a
+steady (wall-clock) timer, so that it keeps reporting when the simulated clock stops; its level and
+message describe the node *now*:
 
-* a **condition** is opened by a WARN/ERROR event and closed by its counterpart (`CLOSED_BY`: ``stale`` by
-  ``resumed`` of the same input, ``endstop`` by ``endstop_cleared``, ``clamped`` by ``unclamped``, ...);
-  it counts while it is open;
-* any other WARN/ERROR event (a rejected input or parameter, an error in a callback) is **recent** for
-  `RECENT_S` seconds of wall time and then no longer lowers the level;
-* level = the worst open condition or recent event (OK if none), message = what they say ("ok" if none).
+* a **condition** is opened by a WARN/ERROR event and closed by its counterpart (`CLOSED_BY`:
+  ``stale`` by ``resumed`` of the same input, ``endstop`` by ``endstop_cleared``, ``clamped`` by
+  ``unclamped``, ...); it counts while it is open;
+* any other WARN/ERROR event (a rejected input or parameter, an error in a callback) is **recent**
+  for `RECENT_S` seconds of wall time and then no longer lowers the level;
+* level = the worst open condition or recent event (OK if none), message = what they say ("ok" if
+  none).
 
-Its key-values: the node's summary values (mode, sim time, ...), every counter (``rejected/<topic>``,
-``event/<kind>``, ...), ``conditions`` (the open ones), ``last_fault`` / ``last_fault_age_s`` (the newest
-WARN/ERROR event, however old) and ``last_event``. A late joiner therefore gets the current mode and the
-last fault from the next ``/diagnostics`` message, at most one period later.
+Its key-values: the node's summary values (mode, sim time, ...), every counter
+(``rejected/<topic>``, ``event/<kind>``, ...), ``conditions`` (the open ones), ``last_fault`` /
+``last_fault_age_s`` (the newest WARN/ERROR event, however old) and ``last_event``. A late joiner
+therefore gets the current mode and the last fault from the next ``/diagnostics`` message, at most
+one period later.
 """
 from __future__ import annotations
 
@@ -39,11 +42,12 @@ OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
 ERROR = DiagnosticStatus.ERROR
 
-#: event that opens a condition -> the events that close it (matched on the ``input`` value, if any)
-CLOSED_BY = {"stale": ("resumed",), "lockstep_timeout": ("resumed",), "endstop": ("endstop_cleared",),
-             "speed_limit": ("speed_limit_cleared",), "saturated": ("saturated_cleared",),
-             "clamped": ("unclamped",)}
-#: how long a one-off WARN/ERROR event (rejected input, callback error) keeps the level up [s, wall]
+#: event that opens a condition -> the events that close it (matched on the ``input``, if any)
+CLOSED_BY = {"stale": ("resumed",), "lockstep_timeout": ("resumed",),
+             "endstop": ("endstop_cleared",), "speed_limit": ("speed_limit_cleared",),
+             "saturated": ("saturated_cleared",), "clamped": ("unclamped",)}
+#: how long a one-off WARN/ERROR event (rejected input, callback error) keeps the level up
+#: [s, wall clock]
 RECENT_S = 3.0
 
 
@@ -57,7 +61,8 @@ def _kv(values: dict) -> list[KeyValue]:
 
 
 class Health:
-    """The current health of a node from its events (no ROS): open conditions and recent one-off events.
+    """The current health of a node from its events (no ROS): open conditions and recent one-off
+    events.
 
     >>> h = Health(recent_s=3.0)
     >>> h.event("rejected", WARN, "parameter change rejected", {}, now=0.0); h.level(1.0)
@@ -68,8 +73,9 @@ class Health:
 
     def __init__(self, recent_s: float = RECENT_S) -> None:
         self.recent_s = recent_s
-        self.conditions: dict[tuple[str, str], tuple[int, str]] = {}   # (event, input) -> (level, message)
-        self.recent: list[tuple[float, int, str]] = []                 # (wall time, level, message)
+        #: (event, input) -> (level, message) of the open conditions
+        self.conditions: dict[tuple[str, str], tuple[int, str]] = {}
+        self.recent: list[tuple[float, int, str]] = []      # (wall time, level, message)
         self.last_fault: Optional[tuple[float, str]] = None
         self.last_event = ""
 
@@ -93,8 +99,8 @@ class Health:
         out = list(self.conditions.values())
         if self.recent:
             worst = max(level for _, level, _ in self.recent)
-            out.append((worst, f"{len(self.recent)} fault event(s) in the last {self.recent_s:g} s, newest: "
-                               f"{self.recent[-1][2]}"))
+            out.append((worst, f"{len(self.recent)} fault event(s) in the last "
+                               f"{self.recent_s:g} s, newest: {self.recent[-1][2]}"))
         return out
 
     def level(self, now: float) -> int:
@@ -107,12 +113,14 @@ class Health:
     def values(self, now: float) -> dict:
         fault = "none" if self.last_fault is None else self.last_fault[1]
         age = "-" if self.last_fault is None else f"{now - self.last_fault[0]:.1f}"
-        return {"conditions": ", ".join(f"{e}({i})" if i else e for e, i in self.conditions) or "none",
-                "last_fault": fault, "last_fault_age_s": age, "last_event": self.last_event or "none"}
+        conditions = ", ".join(f"{e}({i})" if i else e for e, i in self.conditions)
+        return {"conditions": conditions or "none", "last_fault": fault, "last_fault_age_s": age,
+                "last_event": self.last_event or "none"}
 
 
 class Reporter:
-    """Owns a node's ``~/status`` publisher, its counters, its `Health` and its ``/diagnostics`` timer."""
+    """Owns a node's ``~/status`` publisher, its counters, its `Health` and its ``/diagnostics``
+    timer."""
 
     def __init__(self, node: Node, summary: Optional[Callable[[], dict]] = None, period: float = 1.0) -> None:
         self.node = node
@@ -126,7 +134,7 @@ class Reporter:
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def event(self, event: str, message: str, level: int = OK, **values) -> None:
-        """Publish one status event, log it, count it as ``event/<event>`` and update the health."""
+        """Publish one status event, log it, count it as ``event/<event>``, update the health."""
         self.counters[f"event/{event}"] += 1
         self.health.event(event, level, message, values, time.monotonic())
         msg = DiagnosticStatus(level=level, name=self._name, message=message,
@@ -148,9 +156,10 @@ class Reporter:
         self.counters[key] += n
 
     def publish_diagnostics(self) -> None:
-        """The 1 Hz health summary: level and message of now, the summary values and every counter."""
+        """The 1 Hz health summary: level and message of now, the summary values, every counter."""
         now = time.monotonic()
-        values = {**self._summary(), **self.health.values(now), **dict(sorted(self.counters.items()))}
+        values = {**self._summary(), **self.health.values(now),
+                  **dict(sorted(self.counters.items()))}
         status = DiagnosticStatus(level=bytes([self.health.level(now)]), name=self._name,
                                   message=self.health.message(now),
                                   hardware_id=self.node.get_namespace(), values=_kv(values))
