@@ -434,7 +434,7 @@ def write_report(args: argparse.Namespace, log: Log, codes: dict, error: Optiona
     compare = comparison_lines(result, args) if result is not None else []
     if compare:              # after the plant, before the first arm's section
         first, sep, rest = body.partition("\n## Arm ")
-        body = first + "\n".join(compare) + "\n" + sep + rest
+        body = first.rstrip("\n") + "\n\n" + "\n".join(compare) + "\n" + sep + rest
     cmd = "ckcm-demo " + " ".join(sys.argv[1:]) if sys.argv[0].endswith("ckcm-demo") else "ckcm-demo"
     plant = "nominal plant" if args.nominal else "realistic plant" + (
         f", exact-model check /{CHECK_ARM}" if check_arm(args) else "")
