@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bag_helpers import run_cli, start, stop
+from .bag_helpers import run_cli, start, stop
 
 T0 = 1_700_000_000_000_000_000
 N_POSE, POSE_DT = 100, 20_000_000          # 100 poses at 50 Hz

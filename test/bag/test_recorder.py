@@ -8,7 +8,7 @@ import time
 
 import yaml
 
-from bag_helpers import loadgen_result, read_with_mcap, read_with_rosbags, run_cli, start, stop
+from .bag_helpers import loadgen_result, read_with_mcap, read_with_rosbags, run_cli, start, stop
 from ckcm_ros.bag.metadata import BagMetadata
 from ckcm_ros.tools.procs import wait_for_line
 

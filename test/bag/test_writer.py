@@ -9,7 +9,7 @@ import pytest
 import yaml
 from rclpy.serialization import deserialize_message, serialize_message
 
-from bag_helpers import QOS_RELIABLE, read_with_mcap, read_with_rosbags
+from .bag_helpers import QOS_RELIABLE, read_with_mcap, read_with_rosbags
 from ckcm_ros.bag import msgdefs
 from ckcm_ros.bag.mcap_writer import BagWriter, available_compressions
 from ckcm_ros.bag.metadata import BagError, BagMetadata

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from ckcm_ros.model import CkcmModel, CkcmParams
-from model_states import OPTIONS
+from .model_states import OPTIONS
 
 
 @pytest.fixture

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from ckcm_ros.model import CkcmModel, geometry
-from model_states import random_poses, random_rates
+from .model_states import random_poses, random_rates
 
 LEADING = [(), (5,), (2, 3)]
 

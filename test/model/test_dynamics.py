@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from ckcm_ros.model import CkcmModel, CkcmParams
-from model_states import GRAVITIES, OPTIONS, random_poses, random_rates
-from reference import (ReferenceModel, central_derivative, directional_rate, elevation_angles, leg_vectors,
+from .model_states import GRAVITIES, OPTIONS, random_poses, random_rates
+from .reference import (ReferenceModel, central_derivative, directional_rate, elevation_angles, leg_vectors,
                        rotation)
 
 N_STATES = 4

@@ -8,8 +8,8 @@ import pytest
 
 from ckcm_ros.model import CkcmModel
 from ckcm_ros.model.plant import Plant, PlantState
-from model_states import GRAVITIES
-from reference import ReferenceModel
+from .model_states import GRAVITIES
+from .reference import ReferenceModel
 
 DURATION = 1.0
 DT = 2e-3

@@ -10,7 +10,7 @@ import pytest
 from ckcm_ros.model import CkcmModel, kernels
 from ckcm_ros.model import dynamics as dyn
 from ckcm_ros.model.kinematics import LegState, forward_kinematics
-from model_states import GRAVITIES, random_poses, random_rates
+from .model_states import GRAVITIES, random_poses, random_rates
 
 LEADING = [(), (5,), (2, 3)]
 RTOL = 1e-10

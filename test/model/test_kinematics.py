@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from ckcm_ros.model import CkcmModel, geometry, kinematics
-from model_states import random_poses, random_rates
-from reference import (attachment_points, central_derivative, directional_rate, elevation_angles, joint_angles,
+from .model_states import random_poses, random_rates
+from .reference import (attachment_points, central_derivative, directional_rate, elevation_angles, joint_angles,
                        lengths_eq11, lengths_eq18, quaternion_zyx, rotation, rotation_from_quaternion,
                        vee)
 

@@ -3,7 +3,7 @@ differences of the lengths along a motion, cond as the workspace check's, a sing
 import numpy as np
 
 from ckcm_ros.model import CkcmModel, kernels
-from model_states import random_poses, random_rates
+from .model_states import random_poses, random_rates
 
 
 def test_round_trip_and_rates(params, rng):

@@ -4,7 +4,7 @@ import pytest
 
 from ckcm_ros.model import CkcmModel
 from ckcm_ros.model.trajectory import EllipseTrajectory, PathTrajectory, PoseMove
-from reference import attachment_points, lengths_eq11
+from .reference import attachment_points, lengths_eq11
 
 FINE = 20001
 

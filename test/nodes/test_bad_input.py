@@ -22,7 +22,7 @@ from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.ros import convert as cv
 from ckcm_ros.ros import qos
 
-from harness import CONFIG, Arm, Probe, events, finite_msg, stamp
+from .harness import CONFIG, Arm, Probe, events, finite_msg, stamp
 
 MODEL = CkcmModel(CkcmParams.from_yaml(CONFIG / "ckcm_params.yaml"))
 HOME = MODEL.home_pose()

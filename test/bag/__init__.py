@@ -1,0 +1,1 @@
+"""Tests of ckcm_ros.bag: the MCAP recorder, player and reader."""

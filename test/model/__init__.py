@@ -1,0 +1,1 @@
+"""Tests of ckcm_ros.model: physics against physics, no ROS."""

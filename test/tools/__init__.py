@@ -1,0 +1,1 @@
+"""Tests of ckcm_ros.tools: demo, analyzer, paper reproduction, process management."""
