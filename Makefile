@@ -25,16 +25,16 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 venv: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/ckcm-demo --out $(OUT)/demo
+	$(BIN)/ckcm_demo --out $(OUT)/demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q test
 
 paper: $(STAMP)
-	$(BIN)/ckcm-paper --out $(OUT)/paper
+	$(BIN)/ckcm_paper --out $(OUT)/paper
 
 paper-docs: $(STAMP)
-	$(BIN)/ckcm-paper --out docs
+	$(BIN)/ckcm_paper --out docs
 
 bench: $(STAMP)
 	for b in bench/bench_*.py; do $(BIN)/python $$b || exit 1; done

@@ -8,9 +8,9 @@
 What runs: per arm the three nodes as separate processes, started as ``ros2 run`` starts them
 (:mod:`ckcm_ros.tools.procs`; ``--arm-cmd composed``: one ``ckcm_arm`` process per arm with the same
 ``--ros-args``), free-running (``actuator_sim_node`` ``lockstep:=false``, everything else from config/*.yaml),
-plus one ``recorder`` process recording the four loop topics of every arm (``--record four``:
+plus one ``ckcm_recorder`` process recording the four loop topics of every arm (``--record four``:
 ``actuator/state``, ``actuator/command``, ``setpoint``, ``platform/pose``) or every topic (``--record all``:
-``recorder -a``). This process only drives the tasks through the nodes' standard interfaces (parameter
+``ckcm_recorder -a``). This process only drives the tasks through the nodes' standard interfaces (parameter
 services, ``~/run_ellipse``, ``~/status`` events) and, in teleop, publishes ``master/pose`` at 1 kHz on a wall-clock
 schedule (stamped with the newest simulated time seen on ``platform/pose``, made unique, as bench_loop.py does).
 Every child runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` on its own domain (``BENCH_RT_DOMAIN``, default 91).
@@ -331,19 +331,24 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def _exe(name: str, python_m: bool) -> list[str]:
-    from ckcm_ros.tools.procs import bin_dir
+def _exe_path(name: str) -> Path:
+    """The console script of node or tool ``name`` (a key of NODE_MODULES)."""
+    from ckcm_ros.tools.procs import EXECUTABLES, bin_dir
 
+    return bin_dir() / {**EXECUTABLES, "recorder": "ckcm_recorder"}.get(name, name)
+
+
+def _exe(name: str, python_m: bool) -> list[str]:
     if python_m:
         return [sys.executable, "-m", NODE_MODULES[name]]
-    return [str(bin_dir() / name)]
+    return [str(_exe_path(name))]
 
 
 def arm_available(arm_cmd: str, python_m: bool) -> Optional[str]:
     """None if the arm's executable(s) exist, else why not."""
     import importlib.util
 
-    from ckcm_ros.tools.procs import NODES, bin_dir
+    from ckcm_ros.tools.procs import NODES
 
     names = ["ckcm_arm"] if arm_cmd == "composed" else list(NODES)
     for n in names:
@@ -354,8 +359,8 @@ def arm_available(arm_cmd: str, python_m: bool) -> Optional[str]:
                 found = False
             if not found:
                 return f"module {NODE_MODULES[n]} (for {n}) is not importable"
-        elif not (bin_dir() / n).is_file():
-            return f"executable {bin_dir() / n} does not exist"
+        elif not _exe_path(n).is_file():
+            return f"executable {_exe_path(n)} does not exist"
     return None
 
 
@@ -690,7 +695,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--arms", nargs="+", default=["left"], help="arm namespaces (default: left)")
     ap.add_argument("--record", choices=("four", "all"), default="four",
-                    help="four: the loop topics of each arm; all: every topic (recorder -a)")
+                    help="four: the loop topics of each arm; all: every topic (ckcm_recorder -a)")
     ap.add_argument("--task", choices=("ellipse", "teleop", "both"), default="both")
     ap.add_argument("--seconds", type=float, help="teleop window length (default 60, --quick 5)")
     ap.add_argument("--quick", action="store_true", help="short teleop window (development)")

@@ -2,7 +2,7 @@
 # 100-1000 Hz, each stamped with the time it was taken on the arm's clock; kinematics_node rejects a sample older
 # than teleop_timeout or ahead of its clock by more than master_max_future. An unstamped sample (stamp 0, as here)
 # is taken at its arrival time, so this file works with `ros2 topic pub` under sim time too. A smooth simulated
-# master: `ros2 run ckcm_ros ckcm-master-sim --ros-args -r __ns:=/left -r /clock:=/left/clock
+# master: `ros2 run ckcm_ros ckcm_master_sim --ros-args -r __ns:=/left -r /clock:=/left/clock
 # -p use_sim_time:=true -p frame_prefix:=left/`.
 # Send: ros2 topic pub -r 100 /left/master/pose geometry_msgs/msg/PoseStamped "$(cat msg_examples/master_pose.yaml)"
 header:

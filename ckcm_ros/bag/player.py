@@ -1,6 +1,6 @@
 """player: republish a rosbag2 MCAP bag with its original timing and QoS (the options of ``ros2 bag play``).
 
-    player BAG [--rate R] [--loop] [--topics T ...] [--remap FROM:=TO ...] [--clock [HZ]]
+    ckcm_player BAG [--rate R] [--loop] [--topics T ...] [--remap FROM:=TO ...] [--clock [HZ]]
                [--start-offset S] [--delay S] [--wait-for-subscribers N] [--playback-duration S]
 
 Messages are published in log-time order (the receive time the recorder stored) at
@@ -214,7 +214,7 @@ class Player:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="player", description="Republish a rosbag2 MCAP bag "
+    ap = argparse.ArgumentParser(prog="ckcm_player", description="Republish a rosbag2 MCAP bag "
                                  "(the options of `ros2 bag play`).")
     ap.add_argument("bag", type=Path, help="bag directory (metadata.yaml + .mcap) or one .mcap file")
     ap.add_argument("-r", "--rate", type=float, default=1.0, help="playback speed factor")

@@ -129,7 +129,7 @@ def scan_mcap(path: Path, allow_truncated: bool = False,
                 if allow_truncated:
                     break
                 raise BagError(f"{path}: truncated or corrupt at byte {offset} of {size} "
-                               f"({type(exc).__name__}); recover with `recorder --reindex "
+                               f"({type(exc).__name__}); recover with `ckcm_recorder --reindex "
                                f"{path.parent}`") from None
             if isinstance(record, Chunk):
                 content.chunks += 1

@@ -1,10 +1,10 @@
 """recorder: record ROS 2 topics into a rosbag2 MCAP bag, with the command line of ``ros2 bag record``.
 
-    recorder -o DIR -a                     # every topic (under the node namespace, if one is given)
-    recorder -o DIR /left/setpoint ...     # named topics (relative names resolve in the node namespace)
-    recorder -o DIR -e '/left/.*' [-x REGEX] [--max-bag-size BYTES] [--max-bag-duration S]
+    ckcm_recorder -o DIR -a                     # every topic (under the node namespace, if one is given)
+    ckcm_recorder -o DIR /left/setpoint ...     # named topics (relative names resolve in the node namespace)
+    ckcm_recorder -o DIR -e '/left/.*' [-x REGEX] [--max-bag-size BYTES] [--max-bag-duration S]
              [--compression-format none|lz4|zstd] [--polling-interval MS] [--include-hidden-topics]
-    recorder --reindex DIR                 # recover a bag whose recorder was killed (writes metadata.yaml)
+    ckcm_recorder --reindex DIR                 # recover a bag whose recorder was killed (writes metadata.yaml)
 
 How nothing gets lost: every topic has a serialized (raw) subscription whose callback only puts
 ``(topic, CDR bytes, receive time, source time, sequence number)`` on an unbounded queue; a writer
@@ -233,7 +233,7 @@ def _default_name() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="recorder", description="Record ROS 2 topics to a rosbag2 MCAP bag "
+    ap = argparse.ArgumentParser(prog="ckcm_recorder", description="Record ROS 2 topics to a rosbag2 MCAP bag "
                                  "(the options of `ros2 bag record`).")
     ap.add_argument("topics", nargs="*", help="topics to record")
     ap.add_argument("-o", "--output", type=Path, help="bag directory to create (must not exist)")

@@ -1,4 +1,4 @@
-"""PNG plots of ckcm-analyze (matplotlib, Agg backend: no display needed)."""
+"""PNG plots of ckcm_analyze (matplotlib, Agg backend: no display needed)."""
 from __future__ import annotations
 
 from pathlib import Path

@@ -1,6 +1,6 @@
-"""ckcm-analyze: offline report of a recorded run (markdown + PNG plots), one section per arm.
+"""ckcm_analyze: offline report of a recorded run (markdown + PNG plots), one section per arm.
 
-    ckcm-analyze BAG [--out DIR] [--params config/ckcm_params.yaml] [--no-plots] [--json]
+    ckcm_analyze BAG [--out DIR] [--params config/ckcm_params.yaml] [--no-plots] [--json]
 
 The report covers the tracking error (setpoint vs measured pose), actuator lengths and speeds against
 their limits, the force split per actuator (the paper's Tables 1-2 laid out for the recorded run),
@@ -204,7 +204,7 @@ def analyze_bag(bag_dir: Path, out_dir: Path, plots: bool = True, params: Path |
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="ckcm-analyze", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="ckcm_analyze", description=__doc__.split("\n\n")[0])
     ap.add_argument("bag", type=Path, help="bag directory (metadata.yaml + .mcap) or one .mcap file")
     ap.add_argument("--out", type=Path, default=None, help="output directory (default: BAG_analysis)")
     ap.add_argument("--params", type=Path, default=None, help="machine parameters (config/ckcm_params.yaml)")
@@ -216,7 +216,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         summary = analyze_bag(args.bag, out, plots=not args.no_plots, params=args.params)
     except BagError as exc:
-        print(f"ckcm-analyze: error: {exc}", file=sys.stderr)
+        print(f"ckcm_analyze: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130

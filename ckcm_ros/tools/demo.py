@@ -1,9 +1,9 @@
-"""ckcm-demo: the main job. Both slave arms, the paper's ellipse, a teleop segment, a recorded bag and a report.
+"""ckcm_demo: the main job. Both slave arms, the paper's ellipse, a teleop segment, a recorded bag and a report.
 
-    ckcm-demo --out DIR [--arms left right] [--task ellipse|teleop|both] [--vmax 0.17] [--duration S]
+    ckcm_demo --out DIR [--arms left right] [--task ellipse|teleop|both] [--vmax 0.17] [--duration S]
 
 Per arm it starts the three nodes as separate processes exactly as ``ros2 run`` would (see
-:mod:`ckcm_ros.tools.procs`), plus one ``recorder -o DIR/bag -a`` for the whole graph, then
+:mod:`ckcm_ros.tools.procs`), plus one ``ckcm_recorder -o DIR/bag -a`` for the whole graph, then
 
 1. **ellipse** (autonomous): ``mode := autonomous`` through the node's standard ``set_parameters`` service,
    ``~/run_ellipse`` (std_srvs/Trigger) queues the paper's eq (55) ellipse at peak actuator speed ``--vmax``;
@@ -20,7 +20,6 @@ caller's ``ROS_DOMAIN_ID`` (57 if unset). Logs of every process are in ``DIR/log
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import os
 import shutil
@@ -36,7 +35,7 @@ STARTUP_TIMEOUT = 60.0
 
 
 def parse_args(argv: Optional[list[str]] = None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="ckcm-demo", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="ckcm_demo", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, required=True, help="output directory (bag/, logs/, report.md, plots)")
     ap.add_argument("--arms", nargs="+", default=list(ARMS), metavar="ARM",
                     help="arm namespaces (default: left right)")
@@ -80,14 +79,6 @@ class Log:
         print(line, flush=True)
 
 
-def recorder_available() -> bool:
-    return (bin_dir() / "recorder").is_file() and importlib.util.find_spec("ckcm_ros.bag.recorder") is not None
-
-
-def analyzer_available() -> bool:
-    return importlib.util.find_spec("ckcm_ros.tools.analyze") is not None
-
-
 def prepare_bag_dir(bag: Path) -> None:
     """The recorder, like ``ros2 bag record -o``, refuses an existing directory: remove an old demo bag only."""
     if not bag.exists():
@@ -114,12 +105,9 @@ class Demo:
     def start(self) -> None:
         a = self.args
         if not a.no_record:
-            if recorder_available():
-                prepare_bag_dir(self.out / "bag")
-                self.group.start("recorder", [str(bin_dir() / "recorder"), "-o", str(self.out / "bag"), "-a"])
-                self.log(f"recorder -> {self.out / 'bag'}")
-            else:
-                self.log("recorder not available yet (ckcm_ros.bag.recorder): this run is not recorded")
+            prepare_bag_dir(self.out / "bag")
+            self.group.start("recorder", [str(bin_dir() / "ckcm_recorder"), "-o", str(self.out / "bag"), "-a"])
+            self.log(f"recorder -> {self.out / 'bag'}")
         for arm in a.arms:
             self.group.start_arm(arm, {"kinematics_node": {"ellipse_v_max": a.vmax}}, composed=not a.separate)
             self.log(f"started /{arm}: actuator_sim_node, inverse_dynamics_node, kinematics_node"
@@ -308,7 +296,7 @@ def write_report(args: argparse.Namespace, log: Log, codes: dict, error: Optiona
     report = out / "report.md"
     bag = out / "bag"
     result = None
-    if (bag / "metadata.yaml").is_file() and analyzer_available():
+    if (bag / "metadata.yaml").is_file():
         from ckcm_ros.tools.analyze import analyze_bag
         try:
             result = analyze_bag(bag, out, plots=not args.no_plots, params=config_dir() / "ckcm_params.yaml")
@@ -318,9 +306,9 @@ def write_report(args: argparse.Namespace, log: Log, codes: dict, error: Optiona
         log("no recorded bag: the report holds the run log only")
     else:
         log("ckcm_ros.tools.analyze not available yet: the report holds the run log only")
-    head = "" if result is not None else "# ckcm-demo run\n\nNo metrics: the run was not recorded or not analysed.\n"
+    head = "" if result is not None else "# ckcm_demo run\n\nNo metrics: the run was not recorded or not analysed.\n"
     body = report.read_text() if result is not None and report.is_file() else head
-    cmd = "ckcm-demo " + " ".join(sys.argv[1:]) if sys.argv[0].endswith("ckcm-demo") else "ckcm-demo"
+    cmd = "ckcm_demo " + " ".join(sys.argv[1:]) if sys.argv[0].endswith("ckcm_demo") else "ckcm_demo"
     body += "\n## Demo run log\n\n" + f"`{cmd}` (arms {', '.join(args.arms)}, task {args.task}, " \
             f"Vmax {args.vmax} m/s, teleop {args.duration} s, ROS_DOMAIN_ID {os.environ.get('ROS_DOMAIN_ID')})\n\n"
     body += "```\n" + "\n".join(log.lines) + "\n```\n\n"
@@ -342,7 +330,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     os.environ.setdefault("ROS_DOMAIN_ID", str(DEFAULT_DOMAIN))
     args.out.mkdir(parents=True, exist_ok=True)
     log = Log()
-    log(f"ckcm-demo: arms {' '.join(args.arms)}, task {args.task}, ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']}, "
+    log(f"ckcm_demo: arms {' '.join(args.arms)}, task {args.task}, ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']}, "
         f"out {args.out}")
     demo = Demo(args, log)
     error = None

@@ -1,6 +1,6 @@
-"""``ckcm-paper``: redo section 4 of Nguyen & Pooran (1989) with `ckcm_ros.model` and write a report.
+"""``ckcm_paper``: redo section 4 of Nguyen & Pooran (1989) with `ckcm_ros.model` and write a report.
 
-    ckcm-paper --out DIR [--quick] [--samples N]
+    ckcm_paper --out DIR [--quick] [--samples N]
     python -m ckcm_ros.paper --out DIR
 
 Writes DIR/paper_reproduction.md and the figures DIR/paper/*.png (the committed copy lives in
@@ -19,7 +19,7 @@ FIGURE_DIR = "paper"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="ckcm-paper", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="ckcm_paper", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, required=True, help="output directory (created if missing)")
     parser.add_argument("--quick", action="store_true", help="reduced sweeps and sampling (for tests)")
     parser.add_argument("--samples", type=int, default=None,
@@ -46,11 +46,11 @@ def generate(out: Path, quick: bool = False, samples: int | None = None, plots: 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.samples is not None and args.samples < 11:
-        print("ckcm-paper: --samples must be at least 11", file=sys.stderr)
+        print("ckcm_paper: --samples must be at least 11", file=sys.stderr)
         return 2
     start = time.monotonic()
     report = generate(args.out, quick=args.quick, samples=args.samples, plots=not args.no_plots)
-    print(f"ckcm-paper: wrote {report} in {time.monotonic() - start:.1f} s")
+    print(f"ckcm_paper: wrote {report} in {time.monotonic() - start:.1f} s")
     return 0
 
 

@@ -1,14 +1,9 @@
 """Start the nodes of one or more arms as separate processes, exactly as ``ros2 run`` would, and stop them cleanly.
 
-One place for how an arm is started (used by ``ckcm-demo``, the launch file's twin in ``launch/``, the node
-tests and the benchmarks)::
-
-    <bin>/kinematics_node --ros-args -r __ns:=/left -r /clock:=/left/clock -p use_sim_time:=true \
-        -p frame_prefix:=left/ --params-file <config>/ckcm_params.yaml --params-file <config>/kinematics_node.yaml
-
-``<bin>`` is the directory of the console scripts (next to ``sys.executable`` in a venv, or
-``install/ckcm_ros/lib/ckcm_ros`` after ``colcon build``), ``<config>`` the package's share directory
-``share/ckcm_ros/config`` when the package is in the ament index, otherwise the repository's ``config/``.
+Used by ``ckcm_demo``, the node tests and the benchmarks. What each process is (executable, ``--ros-args``,
+params files) comes from :mod:`ckcm_ros.ros.startup`, which the launch file uses too; this module adds the
+directory of the console scripts (``<bin>``: next to ``sys.executable`` in a venv, or
+``install/ckcm_ros/lib/ckcm_ros`` after ``colcon build``) and the management of the child processes.
 
 No rclpy import here: this module only builds command lines and manages child processes.
 """
@@ -23,10 +18,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping, Optional, Sequence
 
-#: The three executables of one arm, in start order (the simulation owns the clock, so it comes first).
-NODES: tuple[str, ...] = ("actuator_sim_node", "inverse_dynamics_node", "kinematics_node")
-#: The composed executable of one arm: the three nodes in one process (ckcm_ros.nodes.arm).
-ARM_EXECUTABLE = "ckcm_arm"
+from ckcm_ros.ros.startup import (ARM_EXECUTABLE, EXECUTABLES, NODES, NodeSpec, arm_ros_args, composed_spec,
+                                  config_dir, node_spec, shared_node_parameters)
+
+#: Re-exported from :mod:`ckcm_ros.ros.startup` for the callers that start processes.
+__all__ = ["ARM_EXECUTABLE", "ARMS", "DEFAULT_DOMAIN", "EXECUTABLES", "NODES", "Child", "NodeSpec",
+           "ProcessGroup", "arm_ros_args", "bin_dir", "composed_spec", "config_dir", "node_command",
+           "node_spec", "ros_env", "shared_node_parameters", "wait_for_line"]
+
 #: The default arm namespaces of a dual-arm set-up.
 ARMS: tuple[str, ...] = ("left", "right")
 #: Domain used when the caller has no ROS_DOMAIN_ID.
@@ -54,24 +53,6 @@ def bin_dir() -> Path:
     return Path(sys.executable).parent
 
 
-def config_dir() -> Path:
-    """``share/ckcm_ros/config`` if ckcm_ros is in the ament index, else the repository's ``config/``."""
-    try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-        try:
-            share = Path(get_package_share_directory("ckcm_ros")) / "config"
-            if (share / "ckcm_params.yaml").is_file():
-                return share
-        except (PackageNotFoundError, OSError):   # not indexed, or no AMENT_PREFIX_PATH at all
-            pass
-    except ImportError:
-        pass
-    repo = Path(__file__).resolve().parents[2] / "config"
-    if (repo / "ckcm_params.yaml").is_file():
-        return repo
-    raise FileNotFoundError("cannot find ckcm_params.yaml: ckcm_ros is neither in the ament index nor in a source tree")
-
-
 def ros_env(domain: Optional[int] = None, base: Optional[Mapping[str, str]] = None) -> dict[str, str]:
     """Environment for child processes: loopback discovery, the given (or the caller's, or a fixed) domain."""
     env = dict(os.environ if base is None else base)
@@ -83,105 +64,10 @@ def ros_env(domain: Optional[int] = None, base: Optional[Mapping[str, str]] = No
     return env
 
 
-def _ros_value(value) -> str:
-    """A parameter value in the YAML syntax ``-p name:=value`` takes."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (list, tuple)):
-        return "[" + ",".join(_ros_value(v) for v in value) + "]"
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
-
-
-@dataclass(frozen=True)
-class NodeSpec:
-    """How one node of one arm is started: the single description behind the command line and the launch file."""
-
-    executable: str
-    namespace: str                                  #: "/left", or "" for the root namespace
-    remappings: tuple[tuple[str, str], ...]         #: (from, to), e.g. ("/clock", "/left/clock")
-    params_files: tuple[Path, ...]                  #: ckcm_params.yaml, then <node>.yaml if it exists
-    parameters: dict                                #: -p overrides, applied after the files
-
-    def ros_args(self) -> list[str]:
-        """``--ros-args`` exactly as ``ros2 run ckcm_ros <exe> --ros-args ...`` takes them."""
-        args = ["--ros-args"]
-        if self.namespace:
-            args += ["-r", f"__ns:={self.namespace}"]
-        for src, dst in self.remappings:
-            args += ["-r", f"{src}:={dst}"]
-        for f in self.params_files:
-            args += ["--params-file", str(f)]
-        for name, value in self.parameters.items():
-            args += ["-p", f"{name}:={_ros_value(value)}"]
-        return args
-
-
-def node_spec(arm: str, node: str, params: Optional[Mapping[str, object]] = None,
-              config: Optional[Path] = None, sim_time: bool = True) -> NodeSpec:
-    """The start-up of ``node`` in namespace ``/<arm>`` with its own clock ``/<arm>/clock`` and frames ``<arm>/...``.
-
-    An empty ``arm`` means no namespace and no frame prefix.
-    """
-    config = config_dir() if config is None else Path(config)
-    files = [config / "ckcm_params.yaml"]
-    if (config / f"{node}.yaml").is_file():
-        files.append(config / f"{node}.yaml")
-    parameters: dict = {"use_sim_time": sim_time}
-    if arm:
-        parameters["frame_prefix"] = f"{arm}/"
-    parameters.update(params or {})
-    return NodeSpec(node, f"/{arm}" if arm else "", (("/clock", f"/{arm}/clock"),) if arm else (),
-                    tuple(files), parameters)
-
-
-def shared_node_parameters(files: Iterable[Path]) -> dict[str, dict[str, object]]:
-    """{node: {name: value}} for every parameter that more than one node params file sets.
-
-    The node files are ``/**`` files (they apply to any node that declares a name), so in one process a
-    name two nodes declare (``link_model``: the controller's and the plant's) would reach both from the
-    last file; :func:`composed_spec` gives those to their own node with rcl's ``-p <node>:<name>:=``.
-    """
-    import yaml
-
-    values = {}
-    for f in files:
-        doc = yaml.safe_load(Path(f).read_text()) or {}
-        values[Path(f).stem] = next(iter(doc.values()), {}).get("ros__parameters", {})
-    counts: dict[str, int] = {}
-    for params in values.values():
-        for name in params:
-            counts[name] = counts.get(name, 0) + 1
-    return {node: {k: v for k, v in params.items() if counts[k] > 1} for node, params in values.items()}
-
-
-def composed_spec(arm: str, params: Optional[Mapping[str, Mapping[str, object]]] = None,
-                  config: Optional[Path] = None, sim_time: bool = True) -> NodeSpec:
-    """The start-up of ``ckcm_arm``: the machine's and the three nodes' params files; the names several
-    nodes share, and every ``params[node]`` override, as ``-p <node>:<name>:=value`` (rcl's
-    node-specific form), so that each reaches its own node only."""
-    specs = [node_spec(arm, n, None, config, sim_time) for n in NODES]
-    files = tuple(dict.fromkeys(f for spec in specs for f in spec.params_files))
-    parameters = dict(specs[0].parameters)
-    node_files = [f for f in files if f.stem in NODES]
-    for node, overrides in shared_node_parameters(node_files).items():
-        parameters.update({f"{node}:{name}": value for name, value in overrides.items()})
-    for node, overrides in (params or {}).items():
-        parameters.update({f"{node}:{name}": value for name, value in overrides.items()})
-    return NodeSpec(ARM_EXECUTABLE, specs[0].namespace, specs[0].remappings, files, parameters)
-
-
-def arm_ros_args(arm: str, node: str, params: Optional[Mapping[str, object]] = None,
-                 config: Optional[Path] = None, sim_time: bool = True) -> list[str]:
-    """The ``--ros-args`` of ``node`` in namespace ``/<arm>`` (see :func:`node_spec`)."""
-    return node_spec(arm, node, params, config, sim_time).ros_args()
-
-
 def node_command(arm: str, node: str, params: Optional[Mapping[str, object]] = None,
                  bindir: Optional[Path] = None, config: Optional[Path] = None, sim_time: bool = True) -> list[str]:
-    """Full command line of one node, as ``ros2 run ckcm_ros <node> --ros-args ...`` would execute it."""
-    exe = Path(bindir or bin_dir()) / node
+    """Full command line of node ``node``, as ``ros2 run ckcm_ros <executable> --ros-args ...`` would run it."""
+    exe = Path(bindir or bin_dir()) / EXECUTABLES[node]
     return [str(exe)] + arm_ros_args(arm, node, params, config, sim_time)
 
 

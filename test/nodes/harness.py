@@ -1,6 +1,6 @@
 """Helpers for the node tests: real node processes (the console scripts) and a real rclpy probe node.
 
-``Arm`` starts the three executables as ``ros2 run`` would (``.venv/bin/<exe> --ros-args ...``) on the
+``Arm`` starts the three executables as ``ros2 run`` would (``.venv/bin/ckcm_<node> --ros-args ...``) on the
 test's own ROS domain; ``Probe`` is an rclpy node in the test process, spun by a background executor,
 that records every message of the topics it is asked to watch and can publish and set parameters.
 """
@@ -22,7 +22,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile
 
 from ckcm_ros.ros import qos
-from ckcm_ros.tools.procs import composed_spec
+from ckcm_ros.tools.procs import EXECUTABLES, composed_spec
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -30,8 +30,9 @@ CONFIG = ROOT / "config"
 
 
 def exe(name: str) -> str:
-    path = BIN / name
-    return str(path) if path.exists() else name
+    """The console script that runs node ``name`` (``kinematics_node`` -> ``ckcm_kinematics``) or ``name``."""
+    name = EXECUTABLES.get(name, name)
+    return str(BIN / name) if (BIN / name).exists() else name
 
 
 class Proc:

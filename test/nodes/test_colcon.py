@@ -4,7 +4,7 @@ What a ROS 2 user does on a real Jazzy machine::
 
     colcon build --base-paths <repo>
     . install/setup.sh            # setup.bash on a full ROS install; same hooks
-    ros2 run ckcm_ros kinematics_node --ros-args ...    # = install/ckcm_ros/lib/ckcm_ros/kinematics_node
+    ros2 run ckcm_ros ckcm_kinematics --ros-args ...    # = install/ckcm_ros/lib/ckcm_ros/ckcm_kinematics
 
 The test builds into a temporary directory, checks every console script of setup.py is installed into
 lib/ckcm_ros (setup.cfg's [install] install_scripts) and that the ament index knows the package, then
@@ -66,7 +66,7 @@ def sourced_env(install: Path, base: dict) -> dict:
 def test_install_layout(install):
     lib = install / "ckcm_ros" / "lib" / "ckcm_ros"
     scripts = console_scripts()
-    assert {"kinematics_node", "inverse_dynamics_node", "actuator_sim_node"} <= set(scripts)
+    assert {"ckcm_kinematics", "ckcm_inverse_dynamics", "ckcm_actuator_sim"} <= set(scripts)
     for exe in scripts:
         path = lib / exe
         assert path.is_file(), f"{path} missing (setup.cfg [install] install_scripts)"
@@ -105,7 +105,7 @@ def test_executable_from_install_comes_up_and_stops_on_sigint(install, ros_env):
                     "assert 'install' in ckcm_ros.model.__file__, ckcm_ros.model.__file__"],
                    env=env, cwd=install.parent, check=True, timeout=300)
     share = install / "ckcm_ros" / "share" / "ckcm_ros"
-    exe = install / "ckcm_ros" / "lib" / "ckcm_ros" / "kinematics_node"
+    exe = install / "ckcm_ros" / "lib" / "ckcm_ros" / "ckcm_kinematics"
     cmd = [str(exe), "--ros-args", "-r", "__ns:=/colcon", "-p", "use_sim_time:=true",
            "--params-file", str(share / "config" / "ckcm_params.yaml")]
     if (share / "config" / "kinematics_node.yaml").is_file():

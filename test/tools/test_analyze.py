@@ -1,4 +1,4 @@
-"""ckcm-analyze on synthetic runs written offline with the bag writer.
+"""ckcm_analyze on synthetic runs written offline with the bag writer.
 
 The run is built from the model (ellipse of eq 55, IK, J, actuator force split) and the measured pose
 is the setpoint displaced by a KNOWN error (a translation and a rotation about a known axis), so the

@@ -1,4 +1,4 @@
-"""ckcm-demo end to end (one arm, short teleop segment), and its command-line checks.
+"""ckcm_demo end to end (one arm, short teleop segment), and its command-line checks.
 
 The run is a real one: the three node processes, the recorder, the simulated master, the parameter services,
 the bag and its analysis. What is checked comes from the physics or from the run itself: in lockstep with the
@@ -19,7 +19,7 @@ from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.tools.demo import parse_args
 from ckcm_ros.tools.procs import config_dir
 
-DEMO = Path(sys.executable).parent / "ckcm-demo"
+DEMO = Path(sys.executable).parent / "ckcm_demo"
 
 
 @pytest.mark.parametrize("argv", [["--out", "x", "--arms", "left", "left"], ["--out", "x", "--arms", "9x"],

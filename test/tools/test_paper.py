@@ -1,4 +1,4 @@
-"""ckcm-paper against physics: time scaling of the force terms, eq (57) vs eq (45), mass linearity, symmetry,
+"""ckcm_paper against physics: time scaling of the force terms, eq (57) vs eq (45), mass linearity, symmetry,
 workspace flagging, and the command end to end (quick run, and the committed report regenerated in full).
 
 No expected output is copied from the tool: every figure is recomputed here from the model, or follows from
@@ -228,8 +228,8 @@ def test_python_m_entry_point():
 
 
 def test_committed_report_matches_a_full_regeneration():
-    """docs/paper_reproduction.md is what `ckcm-paper --out docs` writes today (full settings)."""
-    assert COMMITTED.exists(), "run: ckcm-paper --out docs"
-    assert render(paper_study.run_study()) == COMMITTED.read_text(), "stale: regenerate with ckcm-paper --out docs"
+    """docs/paper_reproduction.md is what `ckcm_paper --out docs` writes today (full settings)."""
+    assert COMMITTED.exists(), "run: ckcm_paper --out docs"
+    assert render(paper_study.run_study()) == COMMITTED.read_text(), "stale: regenerate with ckcm_paper --out docs"
     for name in ("tables_actuator1.png", "fig8_m.png", "fig9_m1.png", "fig10_theta_A.png", "fig11_theta_B.png"):
         assert (COMMITTED.parent / paper.FIGURE_DIR / name).exists()

@@ -13,7 +13,7 @@ def test_node_command_is_the_ros2_run_command_line(tmp_path):
     (tmp_path / "kinematics_node.yaml").write_text("/**: {ros__parameters: {}}\n")
     cmd = node_command("left", "kinematics_node", {"mode": "teleop", "rate": 500.0, "gains": [1, 2.5]},
                        bindir=tmp_path / "bin", config=tmp_path)
-    assert cmd == [str(tmp_path / "bin" / "kinematics_node"), "--ros-args", "-r", "__ns:=/left",
+    assert cmd == [str(tmp_path / "bin" / "ckcm_kinematics"), "--ros-args", "-r", "__ns:=/left",
                    "-r", "/clock:=/left/clock",
                    "--params-file", str(tmp_path / "ckcm_params.yaml"),
                    "--params-file", str(tmp_path / "kinematics_node.yaml"),
