@@ -1,6 +1,6 @@
 # kinematics_node parameters (ROS params file; works under any namespace). Generated defaults, see
-# docs/nodes.md or `python -m ckcm_ros.ros.parameters --markdown`. Use with
-#   kinematics_node --ros-args --params-file config/ckcm_params.yaml --params-file config/kinematics_node.yaml
+# docs/nodes.md or `python -m ckcm_ros.tools.param_docs --markdown`. Use with
+#   ckcm_kinematics --ros-args --params-file config/ckcm_params.yaml --params-file config/kinematics_node.yaml
 /**:
   ros__parameters:
     mode: hold                # hold | teleop | autonomous (change at run time via set_parameters)

@@ -10,6 +10,7 @@ from rclpy.parameter import Parameter
 from ckcm_ros.nodes import actuator_sim, inverse_dynamics, kinematics
 from ckcm_ros.ros import parameters as P
 from ckcm_ros.ros.node import COMMON_PARAMS
+from ckcm_ros.tools import param_docs
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 NODES = {"kinematics_node": kinematics, "inverse_dynamics_node": inverse_dynamics,
@@ -113,8 +114,9 @@ def test_docs_tables_are_generated_from_the_tables(tmp_path):
     doc = CONFIG.parent / "docs" / "nodes.md"
     copy = tmp_path / "nodes.md"
     copy.write_text(doc.read_text())
-    assert not P.update_file(str(copy)), "docs/nodes.md is stale: python -m ckcm_ros.ros.parameters --update docs/nodes.md"
+    assert not param_docs.update_file(str(copy)), \
+        "docs/nodes.md is stale: python -m ckcm_ros.tools.param_docs --update docs/nodes.md"
     text = doc.read_text()
-    for table in P.all_tables().values():
+    for table in param_docs.all_tables().values():
         for p in table:
             assert f"`{p.name}`" in text
