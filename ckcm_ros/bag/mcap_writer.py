@@ -87,9 +87,14 @@ class _Topic:
 class BagWriter:
     """Writes messages of registered topics into a new bag directory, splitting files on demand.
 
-    >>> w = BagWriter(Path("/tmp/run1"))                       # doctest: +SKIP
-    >>> t = w.add_topic("/left/setpoint", "trajectory_msgs/msg/MultiDOFJointTrajectory", qos)
-    >>> w.write(t, cdr_bytes, log_time_ns, publish_time_ns); w.close()
+    >>> import tempfile
+    >>> from rclpy.serialization import serialize_message
+    >>> from std_msgs.msg import String
+    >>> w = BagWriter(Path(tempfile.mkdtemp()) / "run1")
+    >>> t = w.add_topic("/chatter", "std_msgs/msg/String")
+    >>> w.write(t, serialize_message(String(data="hello")), log_time=1_000_000_000)
+    >>> w.close().message_count
+    1
     """
 
     def __init__(self, bag_dir: Path, *, compression: str = "none", chunk_size: int = DEFAULT_CHUNK_SIZE,

@@ -169,8 +169,15 @@ def _channel_topic(content: McapContent, channel: Channel) -> TopicInfo:
 class BagReader:
     """Messages of a bag directory (``metadata.yaml`` + files) or of a single ``.mcap`` file.
 
-    >>> bag = BagReader(Path("run1"))                        # doctest: +SKIP
-    >>> for m in bag.messages(["/left/setpoint"]): ...
+    >>> import tempfile
+    >>> from rclpy.serialization import serialize_message
+    >>> from std_msgs.msg import String
+    >>> from ckcm_ros.bag.mcap_writer import BagWriter
+    >>> w = BagWriter(Path(tempfile.mkdtemp()) / "run1")
+    >>> w.write(w.add_topic("/chatter", "std_msgs/msg/String"), serialize_message(String(data="hi")), 42)
+    >>> metadata = w.close()
+    >>> [(m.topic, m.log_time) for m in BagReader(w.bag_dir).messages(["/chatter"])]
+    [('/chatter', 42)]
     """
 
     def __init__(self, path: Path, allow_truncated: bool = False) -> None:
