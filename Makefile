@@ -11,12 +11,12 @@ export PYTHONDONTWRITEBYTECODE := 1
 
 STAMP := $(VENV)/.ckcm-installed
 
-.PHONY: venv demo test paper paper-docs bench clean
+.PHONY: venv demo lint test test-fast paper paper-docs bench clean
 
-$(STAMP): requirements.txt setup.py setup.cfg package.xml
+$(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -r requirements.txt
+	$(BIN)/pip install -q -r requirements.txt -r requirements-dev.txt
 	$(BIN)/pip install -q -e .
 	# compile the numba kernels once into their cache (a node then starts in about a second)
 	$(BIN)/python -c "import ckcm_ros.model.kernels, ckcm_ros.model.wire"
@@ -27,8 +27,20 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/ckcm_demo --out $(OUT)/demo
 
-test: $(STAMP)
-	$(BIN)/python -m pytest -q test
+# The gate: style, types and the ament lint tests (their configuration: pyproject.toml, setup.cfg).
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy
+	$(BIN)/python -m pytest -q -m linter test
+
+# Everything: the gate first, then every test but the lint tests it ran (docs/testing.md).
+test: lint
+	$(BIN)/python -m pytest -q -m "not linter" test
+
+# The pure model and conversion tests only (marker unit): under 30 s.
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -m unit test
 
 paper: $(STAMP)
 	$(BIN)/ckcm_paper --out $(OUT)/paper

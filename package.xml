@@ -27,12 +27,18 @@
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- pip-only on most distributions: install with `pip install mcap` (tests: rosbags, mcap-ros2-support) -->
-  <exec_depend>python3-mcap-pip</exec_depend>
+  <!-- mcap and zstandard (setup.py install_requires) have no rosdep key: rosdep cannot install
+       them. Install them with pip (`pip install mcap zstandard`) into a venv that sees the system
+       site packages: Ubuntu 24.04 refuses a plain pip install (PEP 668). See README.md,
+       "Dependencies". -->
 
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
+  <test_depend>ament_xmllint</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-catkin-pkg-modules</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>
-  <test_depend>python3-mcap-ros2-support-pip</test_depend>
+  <test_depend>mcap-ros2-support</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

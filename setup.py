@@ -9,6 +9,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*", "bench"]),
+    package_data={PACKAGE: ["py.typed"]},   # PEP 561: the package's annotations are for type checkers
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -16,7 +17,9 @@ setup(
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
         (f"share/{PACKAGE}/msg_examples", glob("msg_examples/*")),
     ],
-    install_requires=["setuptools", "numpy", "numba", "PyYAML", "mcap", "matplotlib"],
+    # The Python dependencies at run time; requirements.txt and package.xml name the same
+    # (test/test_packaging.py). rclpy and the messages come from ROS (package.xml), not from here.
+    install_requires=["setuptools", "numpy", "numba", "PyYAML", "mcap", "zstandard", "matplotlib"],
     zip_safe=True,
     maintainer="ckcm_ros developers",
     maintainer_email="ckcm_ros@example.com",
