@@ -109,3 +109,25 @@ def test_every_third_party_import_is_declared():
                 if IMPORT_NAMES.get(top, top) not in declared:
                     missing.setdefault(top, path.relative_to(REPO).as_posix())
     assert not missing, f"imported but declared nowhere (setup.py / package.xml): {missing}"
+
+
+#: Written in pieces so that this file does not match itself.
+OUTSIDE_REFS = re.compile("|".join(["/" + "work/", "/" + "root/", "/" + r"home/\w", r"\.\./" + "shared",
+                                    "NOTES" + r"\.md"]))
+SKIP_DIRS = {".git", ".venv", "build", "install", "log", "out", "__pycache__", ".pytest_cache", ".mypy_cache",
+             ".ruff_cache"}
+
+
+def test_no_machine_paths_and_no_files_outside_the_repo():
+    """Code and docs name no absolute path of a machine, and cite no file outside the repository."""
+    hits = []
+    for path in REPO.rglob("*"):
+        rel = path.relative_to(REPO)
+        if SKIP_DIRS & set(rel.parts) or not path.is_file() or path.suffix in {".png", ".mcap", ".pyc"}:
+            continue
+        if rel.parts[0].endswith(".egg-info"):
+            continue
+        for n, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
+            if OUTSIDE_REFS.search(line):
+                hits.append(f"{rel}:{n}: {line.strip()[:80]}")
+    assert not hits, "\n".join(hits)

@@ -5,7 +5,7 @@ Modules, in the order of the paper:
 * `params`     -- `CkcmParams`, eq (58) and the documented defaults (no ROS import anywhere in this package)
 * `geometry`   -- eqs (1)-(4), (19), (32)-(36): joints, rotation, angular velocity, quaternions
 * `kinematics` -- eqs (9)-(11), (18), (26)-(31): IK, Jacobians, FK by Newton-Raphson, workspace
-* `dynamics`   -- eqs (37)-(57): D, h, G from the energies (39), (43), corrected per NOTES.md
+* `dynamics`   -- eqs (37)-(57): D, h, G from the energies (39), (43) (docs/paper_errata.md)
 * `kernels`    -- the same physics compiled with numba (batch kernels, one pose = a batch of one,
   any leading shape through `kernels.apply`), which `CkcmModel` calls; `kinematics` and `dynamics`
   are the numpy reference it is tested against. Importing compiles every kernel (explicit

@@ -2,7 +2,7 @@
 
 F = d/dt dL/dphidot - dL/dphi = D(phi) phiddot + h(phi, phidot) + G(phi)         (eqs 37, 45)
 
-The paper's printed D, H and G (eqs 46-54) are damaged (NOTES.md); here every term is derived from the
+The paper's printed D, H and G (eqs 46-54) are damaged (docs/paper_errata.md); here every term is derived from the
 energies themselves. Each part of the kinetic energy is a quadratic form of a velocity w = A(phi) phidot:
 
 * payload translation, 1/2 M abs(xdot)^2                                  (eq 39, third sum)
@@ -10,7 +10,7 @@ energies themselves. Each part of the kinetic energy is a quadratic form of a ve
     ``platform_inertia="paper"``: W = V, the base-frame omega of eq (32) with a diagonal inertia;
     ``platform_inertia="body"``:  W = R^T V, omega in the payload frame (exact for any principal inertias).
 * links, lumped as a mass m at l_ci = d0 + d1 l_i from B_i (eqs 40-42):
-    ``link_model="paper"``: 1/2 m (l_ci^2 thetadot_i^2 + d1^2 ldot_i^2)    (eq 39 with the fix of NOTES.md)
+    ``link_model="paper"``: 1/2 m (l_ci^2 thetadot_i^2 + d1^2 ldot_i^2)  (eq 39 fixed, docs/paper_errata.md)
     ``link_model="point_mass"``: 1/2 m abs(pdot_ci)^2 with p_ci = b_i + l_ci u_i, which adds the azimuth
     rate the paper drops: abs(udot)^2 = thetadot^2 + cos^2(theta) psidot^2.
 

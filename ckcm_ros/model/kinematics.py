@@ -11,7 +11,7 @@
 
 The rotational columns use the identity dR/deta_k R^T = [V_k]x (V of eq 34), so
 dq_i/deta = [V_k x R a_i]_k and dl_i/deta = (R a_i x u_i)^T V; this equals eqs (27d)-(27f) with the
-misprints of NOTES.md corrected.
+misprints of docs/paper_errata.md corrected.
 
 This is the reference implementation (pure numpy, batched); the model calls kernels.py, which the
 tests compare against these functions. `LegState` still serves `CkcmModel.legs`, the link angles and

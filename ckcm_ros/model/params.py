@@ -1,7 +1,7 @@
 """Machine parameters of the CKCM end-effector, named with the paper's symbols.
 
 `CkcmParams.paper()` gives the parameter set of eq (58) of Nguyen & Pooran (1989) plus documented
-defaults for what the paper leaves out (see NOTES.md, "What the paper does not say"):
+defaults for what the paper leaves out (see docs/paper_errata.md, "What the paper does not say"):
 
 * ``l_s`` -- length of the stationary part of a link (eq 41: d0 = l_s / 2),
 * ``I``   -- principal inertias of the payload platform (eq 24),

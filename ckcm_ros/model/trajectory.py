@@ -6,7 +6,7 @@ On a fixed path the actuator speeds scale as 1/T and the actuator accelerations 
 (lddot = J phiddot + Jdot phidot, both quadratic in 1/T), so the duration that makes the peak actuator
 speed equal v_max (or the peak acceleration equal a_max) follows from one evaluation at T = 1.
 
-The paper (section 4) leaves the time law along the ellipse open; NOTES.md explains why its Tables 1 and 2
+The paper (section 4) leaves the time law along the ellipse open; docs/paper_errata.md explains why its Tables 1 and 2
 cannot both come from one path scaled in time. Here the duration is whatever makes the peak of
 max_i abs(ldot_i) equal the requested Vmax.
 """

@@ -3,7 +3,7 @@ the simplification claim (eq 57 vs eq 45) and the parameter studies of Figs 8-11
 
 Everything here is computation (numpy, no plotting, no text). The end-effector tracks the ellipse of eq (55)
 around the home pose. Three time laws ("readings") are offered because the paper's Tables 1 and 2 cannot
-both come from one path scaled in time (NOTES.md):
+both come from one path scaled in time (docs/paper_errata.md):
 
 * ``speed``    -- the rest-to-rest ellipse timed so that the peak actuator speed is Vmax
                   (`EllipseTrajectory`); the duration follows (the issue's reading, used for every claim);

@@ -6,7 +6,7 @@ Everything here is deliberately naive: positions are built from the geometry of 
 as the physics says, not in the matrix form of the paper:
 
 * kinetic energy of the links
-    - ``"paper"``      eq (39) as corrected in NOTES.md: 1/2 m (l_ci^2 thetadot_i^2 + d1^2 ldot_i^2)
+    - ``"paper"``      eq (39) as corrected in docs/paper_errata.md: 1/2 m (l_ci^2 thetadot_i^2 + d1^2 ldot_i^2)
     - ``"point_mass"`` 1/2 m |d/dt p_ci|^2 with p_ci = b_i + l_ci q_i / l_i (azimuth rate included)
 * kinetic energy of the payload: 1/2 M |xdot|^2 + 1/2 omega^T diag(I) omega with omega taken from
   omega^ = Rdot R^T (base frame, ``"paper"``, eq 32) or R^T omega (payload frame, ``"body"``)

@@ -58,7 +58,7 @@ def test_reference_power_balance(params, rng):
 
 
 def test_reference_point_mass_adds_azimuth(params, rng):
-    """K_point_mass - K_paper == 1/2 m sum l_ci^2 cos^2(theta_i) psidot_i^2 (NOTES.md), psi the link azimuth."""
+    """K_point_mass - K_paper == 1/2 m sum l_ci^2 cos^2(theta_i) psidot_i^2 (docs/paper_errata.md), psi the link azimuth."""
     model = CkcmModel(params)
     phi, phid, _ = _states(model, rng, 3)
     paper = ReferenceModel.from_params(params, "paper")
@@ -302,7 +302,7 @@ def test_isotropic_inertia_makes_conventions_agree(params, rng):
 
 
 def test_point_mass_adds_the_azimuth_energy_in_the_model(params, rng):
-    """Model level: K_point_mass - K_paper == 1/2 m sum_i l_ci^2 cos^2(theta_i) psidot_i^2 (NOTES.md)."""
+    """Model level: K_point_mass - K_paper == 1/2 m sum_i l_ci^2 cos^2(theta_i) psidot_i^2 (docs/paper_errata.md)."""
     phi, phid, _ = _states(CkcmModel(params), rng)
     K_paper = CkcmModel(params, link_model="paper").kinetic_energy(phi, phid)
     K_point = CkcmModel(params, link_model="point_mass").kinetic_energy(phi, phid)
