@@ -1,4 +1,4 @@
-"""Loop benchmarks of issue 3: ellipse tracking (lockstep and real time), the loop at 1 kHz, one rclpy hop.
+"""Loop benchmarks: ellipse tracking (lockstep and real time), the loop at 1 kHz, one rclpy hop.
 
     python bench/bench_loop.py                 # full: tracking both modes, 60 s loop at 1 kHz, 20 s hop baseline
     python bench/bench_loop.py --quick         # development: 5 s loop, 3 s hop

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Benchmark of the model library (issue 2, "Performance"), with a 6x6 numpy.linalg.solve as the yardstick.
+"""Benchmark of the model library, with a 6x6 numpy.linalg.solve as the yardstick.
 
 Measures, on this machine and in the same run:
 

@@ -6,7 +6,7 @@ around the home pose. Three time laws ("readings") are offered because the paper
 both come from one path scaled in time (docs/paper_errata.md):
 
 * ``speed``    -- the rest-to-rest ellipse timed so that the peak actuator speed is Vmax
-                  (`EllipseTrajectory`); the duration follows (the issue's reading, used for every claim);
+                  (`EllipseTrajectory`); the duration follows (the reading used for every claim);
 * ``duration`` -- the same rest-to-rest ellipse run in the paper's stated durations (3 s and 0.5 s);
 * ``uniform``  -- one revolution at constant angular rate, period fitted to the published gravity
                   column (`paper_data.fit_uniform_rate`): what the published numbers look like.
