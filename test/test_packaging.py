@@ -131,3 +131,18 @@ def test_no_machine_paths_and_no_files_outside_the_repo():
             if OUTSIDE_REFS.search(line):
                 hits.append(f"{rel}:{n}: {line.strip()[:80]}")
     assert not hits, "\n".join(hits)
+
+
+def test_license_file_matches_the_declared_license():
+    root = ET.parse(REPO / "package.xml").getroot()
+    assert root.findtext("license") == ast.literal_eval(setup_keyword("license")) == "Apache-2.0"
+    text = (REPO / "LICENSE").read_text()
+    assert "Apache License" in text and "Version 2.0, January 2004" in text
+
+
+def test_changelog_is_a_ros_changelog_of_this_version():
+    from catkin_pkg.changelog import get_changelog_from_path
+
+    changelog = get_changelog_from_path(str(REPO / "CHANGELOG.rst"), "ckcm_ros")
+    version = ET.parse(REPO / "package.xml").getroot().findtext("version")
+    assert version in [str(v) for v, _date, _content in changelog.foreach_version()]
