@@ -80,7 +80,6 @@ class KinematicsNode(CkcmNode):
         self.master_stale = True
         self.clamped = False
         self.plan: Optional[Plan] = None
-        self.braking_for_plan = False
 
         self.pub = self.control_publisher(MultiDOFJointTrajectory, "setpoint", qos.CONTROL)
         zero = np.zeros(6)

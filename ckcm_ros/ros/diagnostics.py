@@ -64,6 +64,7 @@ class Reporter:
         self.event("rejected", f"rejected {topic}: {reason}", WARN, input=topic, reason=reason, **values)
 
     def count(self, key: str, n: int = 1) -> None:
+        """Add ``n`` to the counter ``key`` (published with every 1 Hz summary)."""
         self.counters[key] += n
 
     def publish_diagnostics(self) -> None:

@@ -96,7 +96,7 @@ class CkcmNode(Node):
     def _report_rejection(self, params, result) -> None:
         if not result.successful:
             names = ", ".join(p.name for p in params)
-            self.report.counters["rejected/parameters"] += 1
+            self.report.count("rejected/parameters")
             self.report.event("rejected", f"parameter change rejected ({names}): {result.reason}", WARN,
                               input="parameters", parameter=names, reason=result.reason)
 
@@ -138,7 +138,7 @@ def guarded(topic: str):
                 if isinstance(err, InputError):
                     self.report.rejected(topic, str(err))
                 else:
-                    self.report.counters[f"errors/{topic}"] += 1
+                    self.report.count(f"errors/{topic}")
                     self.report.event("error", f"{topic}: {type(err).__name__}: {err}", ERROR, input=topic)
             return None
         return wrapper

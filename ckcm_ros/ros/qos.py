@@ -22,15 +22,3 @@ DIAGNOSTICS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=
                          durability=DurabilityPolicy.VOLATILE)
 MARKERS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
-
-#: (topic, profile name) table rendered into docs/nodes.md.
-TABLE = {
-    "CONTROL": CONTROL, "INPUT": INPUT, "STATUS": STATUS, "DIAGNOSTICS": DIAGNOSTICS, "MARKERS": MARKERS,
-}
-
-
-def describe(profile: QoSProfile) -> str:
-    """Short text such as 'reliable, keep-last 10, volatile' for the docs."""
-    rel = "reliable" if profile.reliability == ReliabilityPolicy.RELIABLE else "best-effort"
-    dur = "transient-local" if profile.durability == DurabilityPolicy.TRANSIENT_LOCAL else "volatile"
-    return f"{rel}, keep-last {profile.depth}, {dur}"
