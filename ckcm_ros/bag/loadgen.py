@@ -32,6 +32,8 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
 
+    from ckcm_ros.model.names import ACTUATOR_NAMES
+
     rclpy.init()
     node = rclpy.create_node("loadgen", start_parameter_services=False)
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=args.depth,
@@ -44,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         time.sleep(0.02)
     time.sleep(0.2)   # let the match settle on both sides
-    names = [f"act{i}" for i in range(1, 7)]
+    names = list(ACTUATOR_NAMES)
     msg = JointState(name=names, position=[0.0] * 6, velocity=[0.0] * 6, effort=[0.0] * 6)
     period = 1.0 / args.rate
     n = int(round(args.duration * args.rate))

@@ -24,13 +24,10 @@ from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiAr
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from ckcm_ros.model import ForceSplit, wire
+from ckcm_ros.model.names import ACTUATOR_NAMES, FORCE_TERMS  # re-exported: convert.FORCE_TERMS
 
-#: Actuator joint names in the paper's order (attachment points of eqs 1-4).
-ACTUATOR_NAMES: tuple[str, ...] = tuple(f"act{i}" for i in range(1, 7))
 #: Tolerance on |q| - 1 within which a quaternion is silently renormalised.
 QUAT_TOLERANCE = 1e-3
-#: Row labels of ``actuator/force_terms``.
-FORCE_TERMS: tuple[str, ...] = ("inertial", "velocity", "gravity", "total")
 
 
 class InputError(ValueError):
