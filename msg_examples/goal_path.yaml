@@ -1,5 +1,5 @@
 # Autonomous path for the left arm (mode autonomous): four waypoints around home, each reached rest-to-rest.
-# Send: ros2 topic pub --once /left/goal_path geometry_msgs/msg/PoseArray "$(cat msg_examples/goal_path.yaml)"
+# Send: ros2 topic pub --once /left/goal_path geometry_msgs/msg/PoseArray "$(cat $(ros2 pkg prefix ckcm_ros)/share/ckcm_ros/msg_examples/goal_path.yaml)"
 header:
   frame_id: left/ckcm_base
 poses:

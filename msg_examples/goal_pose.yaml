@@ -1,5 +1,5 @@
 # Autonomous goal for the left arm (mode autonomous): 3 cm forward, 2 cm up, 5 deg yaw from home (z_home = -0.6 m).
-# Send: ros2 topic pub --once /left/goal_pose geometry_msgs/msg/PoseStamped "$(cat msg_examples/goal_pose.yaml)"
+# Send: ros2 topic pub --once /left/goal_pose geometry_msgs/msg/PoseStamped "$(cat $(ros2 pkg prefix ckcm_ros)/share/ckcm_ros/msg_examples/goal_pose.yaml)"
 header:
   frame_id: left/ckcm_base
 pose:

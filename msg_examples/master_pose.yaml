@@ -4,7 +4,7 @@
 # is taken at its arrival time, so this file works with `ros2 topic pub` under sim time too. A smooth simulated
 # master: `ros2 run ckcm_ros ckcm_master_sim --ros-args -r __ns:=/left -r /clock:=/left/clock
 # -p use_sim_time:=true -p frame_prefix:=left/`.
-# Send: ros2 topic pub -r 100 /left/master/pose geometry_msgs/msg/PoseStamped "$(cat msg_examples/master_pose.yaml)"
+# Send: ros2 topic pub -r 100 /left/master/pose geometry_msgs/msg/PoseStamped "$(cat $(ros2 pkg prefix ckcm_ros)/share/ckcm_ros/msg_examples/master_pose.yaml)"
 header:
   frame_id: left/ckcm_base
 pose:
