@@ -1,0 +1,1 @@
+"""What the nodes share: message conversion, QoS, parameters, diagnostics, start-up."""

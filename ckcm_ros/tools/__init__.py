@@ -1,0 +1,1 @@
+"""Tools above the nodes: demo, analyzer, paper reproduction, process management."""
