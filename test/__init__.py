@@ -1,1 +1,1 @@
-"""Tests of ckcm_ros; a package so that the helpers import as modules (``from .harness import Arm``)."""
+"""Tests of ckcm_ros; a package, so that helpers import as modules (``from .harness import X``)."""

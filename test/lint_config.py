@@ -1,8 +1,10 @@
 """The lint configuration as data: ruff's (pyproject.toml) and ament_flake8's (setup.cfg [flake8]).
 
-The ament lint tests take their arguments from here so that ament_flake8, ament_pep257 and ruff check
-the same rules with the same exclusions (test/test_lint_config.py checks that the two files agree).
+The ament lint tests take their arguments from here, so that ament_flake8, ament_pep257 and ruff
+check the same rules with the same exclusions (test/test_lint_config.py checks that the two files
+agree).
 """
+
 from __future__ import annotations
 
 import configparser

@@ -1,4 +1,5 @@
-"""ament_flake8, as ``ros2 pkg create`` generates it, with the configuration that agrees with ruff."""
+"""ament_flake8 as ``ros2 pkg create`` generates it, configured to agree with ruff."""
+
 import pytest
 from ament_flake8.main import main_with_errors
 

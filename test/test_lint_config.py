@@ -1,4 +1,5 @@
-"""ruff (pyproject.toml) and ament_flake8 (setup.cfg [flake8]) are configured to check the same rules."""
+"""ruff (pyproject.toml) and ament_flake8 (setup.cfg [flake8]) check the same rules."""
+
 import pytest
 
 from .lint_config import codes, flake8_config, ruff_config
@@ -8,7 +9,7 @@ pytestmark = pytest.mark.unit
 
 def test_same_line_length_and_docstring_convention():
     ruff, flake8 = ruff_config(), flake8_config()
-    assert int(flake8["max-line-length"]) == ruff["line-length"] == 99   # ament_flake8's default
+    assert int(flake8["max-line-length"]) == ruff["line-length"] == 99  # ament_flake8's default
     assert flake8["docstring-convention"] == ruff["lint"]["pydocstyle"]["convention"]
 
 
@@ -18,7 +19,10 @@ def test_flake8_ignores_what_ruff_ignores():
 
 
 def test_same_per_file_ignores():
-    ruff = {pattern.split("/")[0]: set(c) for pattern, c in ruff_config()["lint"]["per-file-ignores"].items()}
+    ruff = {
+        pattern.split("/")[0]: set(c)
+        for pattern, c in ruff_config()["lint"]["per-file-ignores"].items()
+    }
     flake8 = {}
     for line in flake8_config()["per-file-ignores"].strip().splitlines():
         pattern, listed = line.split(":", 1)
@@ -27,9 +31,16 @@ def test_same_per_file_ignores():
 
 
 def test_plugins_outside_ruffs_rule_set_are_off():
-    """ament_flake8 depends on flake8 plugins whose families ruff does not select: they must be off."""
+    """ament_flake8 depends on plugins of code families ruff does not select: they must be off."""
     selected = set(ruff_config()["lint"]["select"])
     ignored = codes(flake8_config()["extend-ignore"])
-    for family, plugin_codes in {"A": {"A"}, "C4": {"C4"}, "Q": {"Q000", "Q001", "Q002", "Q003"},
-                                 "I1": {"I100", "I101"}, "I2": {"I201", "I202"}}.items():
-        assert family in selected or plugin_codes <= ignored, f"flake8 plugin codes {family} are on"
+    for family, plugin_codes in {
+        "A": {"A"},
+        "C4": {"C4"},
+        "Q": {"Q000", "Q001", "Q002", "Q003"},
+        "I1": {"I100", "I101"},
+        "I2": {"I201", "I202"},
+    }.items():
+        assert family in selected or plugin_codes <= ignored, (
+            f"flake8 plugin codes {family} are on"
+        )

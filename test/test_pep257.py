@@ -1,4 +1,5 @@
 """ament_pep257, as ``ros2 pkg create`` generates it, in the google convention ruff uses too."""
+
 import pytest
 from ament_pep257.main import main
 

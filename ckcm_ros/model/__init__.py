@@ -13,6 +13,7 @@ Modules, in the order of the paper:
 * `ckcm`       -- `CkcmModel`, the interface the nodes and tools use
 * `trajectory` -- eq (55): the ellipse with its time law, and limit-respecting point-to-point moves
 """
+
 from .ckcm import CkcmModel
 from .dynamics import ForceSplit
 from .kinematics import FKResult, WorkspaceReport

@@ -1,48 +1,55 @@
-"""What is started for one arm, with no process or rclpy in sight: executables, ``--ros-args``, params files.
+"""What is started for one arm: executables, ``--ros-args``, params files (no process, no rclpy).
 
-One description of a node's start-up serves the launch file (``launch/ckcm.launch.py``), the process
-manager :mod:`ckcm_ros.tools.procs` (``ckcm_demo``, the node tests, the benchmarks)::
+One description of a node's start-up serves the launch file (``launch/ckcm.launch.py``) and the
+process manager :mod:`ckcm_ros.tools.procs` (``ckcm_demo``, the node tests, the benchmarks)::
 
-    <bin>/ckcm_kinematics --ros-args -r __ns:=/left -r /clock:=/left/clock -p use_sim_time:=true \
-        -p frame_prefix:=left/ --params-file <config>/ckcm_params.yaml --params-file <config>/kinematics_node.yaml
+    <bin>/ckcm_kinematics --ros-args -r __ns:=/left -r /clock:=/left/clock \
+        -p use_sim_time:=true -p frame_prefix:=left/ --params-file <config>/ckcm_params.yaml \
+        --params-file <config>/kinematics_node.yaml
 
-A node is named by its ROS node name (``kinematics_node``: the name in the graph and of its params file
-``config/kinematics_node.yaml``); :data:`EXECUTABLES` gives the console script that runs it. ``<config>``
-is the package's share directory ``share/ckcm_ros/config`` when the package is in the ament index,
-otherwise the repository's ``config/``.
+A node is named by its ROS node name (``kinematics_node``: the name in the graph and of its params
+file ``config/kinematics_node.yaml``); :data:`EXECUTABLES` gives the console script that runs it.
+``<config>`` is the package's share directory ``share/ckcm_ros/config`` when the package is in the
+ament index, otherwise the repository's ``config/``.
 """
+
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Mapping, Optional
 
-#: The three nodes of one arm, by node name, in start order (the simulation owns the clock, so it comes first).
+#: The three nodes of one arm by node name, in start order (the simulation owns the clock: first).
 NODES: tuple[str, ...] = ("actuator_sim_node", "inverse_dynamics_node", "kinematics_node")
 #: The console script (``ros2 run ckcm_ros <executable>``) of each node.
-EXECUTABLES: dict[str, str] = {"actuator_sim_node": "ckcm_actuator_sim",
-                               "inverse_dynamics_node": "ckcm_inverse_dynamics",
-                               "kinematics_node": "ckcm_kinematics"}
+EXECUTABLES: dict[str, str] = {
+    "actuator_sim_node": "ckcm_actuator_sim",
+    "inverse_dynamics_node": "ckcm_inverse_dynamics",
+    "kinematics_node": "ckcm_kinematics",
+}
 #: The composed executable of one arm: the three nodes in one process (ckcm_ros.nodes.arm).
 ARM_EXECUTABLE = "ckcm_arm"
 
 
 def config_dir() -> Path:
-    """``share/ckcm_ros/config`` if ckcm_ros is in the ament index, else the repository's ``config/``."""
+    """``share/ckcm_ros/config`` if ckcm_ros is in the ament index, else the repository's one."""
     try:
         from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
         try:
             share = Path(get_package_share_directory("ckcm_ros")) / "config"
             if (share / "ckcm_params.yaml").is_file():
                 return share
-        except (PackageNotFoundError, OSError):   # not indexed, or no AMENT_PREFIX_PATH at all
+        except (PackageNotFoundError, OSError):  # not indexed, or no AMENT_PREFIX_PATH at all
             pass
     except ImportError:
         pass
     repo = Path(__file__).resolve().parents[2] / "config"
     if (repo / "ckcm_params.yaml").is_file():
         return repo
-    raise FileNotFoundError("cannot find ckcm_params.yaml: ckcm_ros is neither in the ament index nor in a source tree")
+    raise FileNotFoundError(
+        "cannot find ckcm_params.yaml: ckcm_ros is neither in the ament index nor in a source tree"
+    )
 
 
 def _ros_value(value) -> str:
@@ -58,13 +65,13 @@ def _ros_value(value) -> str:
 
 @dataclass(frozen=True)
 class NodeSpec:
-    """How one node of one arm is started: the single description behind the command line and the launch file."""
+    """How one node of one arm is started: one description for command line and launch file."""
 
     executable: str
-    namespace: str                                  #: "/left", or "" for the root namespace
-    remappings: tuple[tuple[str, str], ...]         #: (from, to), e.g. ("/clock", "/left/clock")
-    params_files: tuple[Path, ...]                  #: ckcm_params.yaml, then <node>.yaml if it exists
-    parameters: dict                                #: -p overrides, applied after the files
+    namespace: str  #: "/left", or "" for the root namespace
+    remappings: tuple[tuple[str, str], ...]  #: (from, to), e.g. ("/clock", "/left/clock")
+    params_files: tuple[Path, ...]  #: ckcm_params.yaml, then <node>.yaml if it exists
+    parameters: dict  #: -p overrides, applied after the files
 
     def ros_args(self) -> list[str]:
         """``--ros-args`` exactly as ``ros2 run ckcm_ros <exe> --ros-args ...`` takes them."""
@@ -80,9 +87,14 @@ class NodeSpec:
         return args
 
 
-def node_spec(arm: str, node: str, params: Optional[Mapping[str, object]] = None,
-              config: Optional[Path] = None, sim_time: bool = True) -> NodeSpec:
-    """The start-up of ``node`` in namespace ``/<arm>`` with its own clock ``/<arm>/clock`` and frames ``<arm>/...``.
+def node_spec(
+    arm: str,
+    node: str,
+    params: Mapping[str, object] | None = None,
+    config: Path | None = None,
+    sim_time: bool = True,
+) -> NodeSpec:
+    """The start-up of ``node`` in ``/<arm>``, with clock ``/<arm>/clock`` and frames ``<arm>/``.
 
     An empty ``arm`` means no namespace and no frame prefix.
     """
@@ -94,16 +106,22 @@ def node_spec(arm: str, node: str, params: Optional[Mapping[str, object]] = None
     if arm:
         parameters["frame_prefix"] = f"{arm}/"
     parameters.update(params or {})
-    return NodeSpec(EXECUTABLES[node], f"/{arm}" if arm else "", (("/clock", f"/{arm}/clock"),) if arm else (),
-                    tuple(files), parameters)
+    return NodeSpec(
+        EXECUTABLES[node],
+        f"/{arm}" if arm else "",
+        (("/clock", f"/{arm}/clock"),) if arm else (),
+        tuple(files),
+        parameters,
+    )
 
 
 def shared_node_parameters(files: Iterable[Path]) -> dict[str, dict[str, object]]:
     """{node: {name: value}} for every parameter that more than one node params file sets.
 
-    The node files are ``/**`` files (they apply to any node that declares a name), so in one process a
-    name two nodes declare (``link_model``: the controller's and the plant's) would reach both from the
-    last file; :func:`composed_spec` gives those to their own node with rcl's ``-p <node>:<name>:=``.
+    The node files are ``/**`` files (they apply to any node that declares a name), so in one
+    process a name two nodes declare (``link_model``: the controller's and the plant's) would reach
+    both from the last file; :func:`composed_spec` gives those to their own node with rcl's
+    ``-p <node>:<name>:=``.
     """
     import yaml
 
@@ -115,14 +133,22 @@ def shared_node_parameters(files: Iterable[Path]) -> dict[str, dict[str, object]
     for params in values.values():
         for name in params:
             counts[name] = counts.get(name, 0) + 1
-    return {node: {k: v for k, v in params.items() if counts[k] > 1} for node, params in values.items()}
+    return {
+        node: {k: v for k, v in params.items() if counts[k] > 1} for node, params in values.items()
+    }
 
 
-def composed_spec(arm: str, params: Optional[Mapping[str, Mapping[str, object]]] = None,
-                  config: Optional[Path] = None, sim_time: bool = True) -> NodeSpec:
-    """The start-up of ``ckcm_arm``: the machine's and the three nodes' params files; the names several
-    nodes share, and every ``params[node]`` override, as ``-p <node>:<name>:=value`` (rcl's
-    node-specific form), so that each reaches its own node only."""
+def composed_spec(
+    arm: str,
+    params: Mapping[str, Mapping[str, object]] | None = None,
+    config: Path | None = None,
+    sim_time: bool = True,
+) -> NodeSpec:
+    """The start-up of ``ckcm_arm``: the machine's and the three nodes' params files.
+
+    The names several nodes share, and every ``params[node]`` override, become
+    ``-p <node>:<name>:=value`` (rcl's node-specific form), so that each reaches its own node only.
+    """
     specs = [node_spec(arm, n, None, config, sim_time) for n in NODES]
     files = tuple(dict.fromkeys(f for spec in specs for f in spec.params_files))
     parameters = dict(specs[0].parameters)
@@ -134,7 +160,12 @@ def composed_spec(arm: str, params: Optional[Mapping[str, Mapping[str, object]]]
     return NodeSpec(ARM_EXECUTABLE, specs[0].namespace, specs[0].remappings, files, parameters)
 
 
-def arm_ros_args(arm: str, node: str, params: Optional[Mapping[str, object]] = None,
-                 config: Optional[Path] = None, sim_time: bool = True) -> list[str]:
+def arm_ros_args(
+    arm: str,
+    node: str,
+    params: Mapping[str, object] | None = None,
+    config: Path | None = None,
+    sim_time: bool = True,
+) -> list[str]:
     """The ``--ros-args`` of ``node`` in namespace ``/<arm>`` (see :func:`node_spec`)."""
     return node_spec(arm, node, params, config, sim_time).ros_args()
