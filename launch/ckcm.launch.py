@@ -38,7 +38,8 @@ def _setup(context, *args, **kwargs) -> list:
     actions = [a for arm in arms for a in arm_nodes(arm, config)]
     bag = LaunchConfiguration("record").perform(context)
     if bag:
-        actions.append(Node(package="ckcm_ros", executable="ckcm_recorder", arguments=["-o", bag, "-a"],
+        actions.append(Node(package="ckcm_ros", executable="ckcm_recorder",
+                            arguments=["-o", bag, "-a"],
                             output="screen"))
     return actions
 

@@ -1,5 +1,6 @@
-"""Test-wide settings: ROS traffic stays on loopback, every test that starts ROS gets its own domain, and
-every test carries one of the markers ``unit``, ``ros`` or ``process`` (see docs/testing.md).
+"""Test-wide settings: loopback ROS traffic, a ROS domain per test, and the kind markers.
+
+Every test carries one of the markers ``unit``, ``ros`` or ``process`` (see docs/testing.md).
 """
 import inspect
 import itertools
@@ -34,14 +35,19 @@ def ros_env(ros_domain) -> dict:
     return env
 
 
-# -- markers -------------------------------------------------------------------------------------------
+# -- markers ----------------------------------------------------------------------------------
 KINDS = ("unit", "ros", "process")
-#: Fixtures whose use decides the kind: child processes get ``ros_env``, in-process rclpy a context.
+#: Fixtures that decide the kind: child processes get ``ros_env``, rclpy in-process a context.
 PROCESS_FIXTURES = {"ros_env"}
 ROS_FIXTURES = {"context", "ros_domain"}
-#: Words in a test's source (or its module's) that start a child process or use rclpy in-process.
-PROCESS_WORDS = re.compile(r"\b(subprocess|Popen|ProcessGroup|Arm|run_cli|start_arm|wait_for_line)\b")
-ROS_WORDS = re.compile(r"\b(rclpy\.init|rclpy\.create_node|Context\(|Probe|SingleThreadedExecutor)\b")
+#: Words in the source of a test (or of its fixtures) that start a child process or use rclpy.
+PROCESS_WORDS = re.compile(
+    r"\b(subprocess|Popen|ProcessGroup|Arm|run_cli|start_arm|wait_for_line)\b"
+)
+ROS_WORDS = re.compile(
+    r"\b(rclpy\.init|rclpy\.create_node|Context\(|Probe|SingleThreadedExecutor)\b"
+)
+_GUARD = "_unit_tests_stay_in_process"
 
 
 def _source(obj) -> str:
@@ -52,16 +58,17 @@ def _source(obj) -> str:
 
 
 def _is_ours(func) -> bool:
-    """A fixture of this test suite (pytest's own fixtures say nothing about the kind of a test)."""
-    return os.path.dirname(os.path.abspath(inspect.getfile(func))).startswith(os.path.dirname(__file__))
+    """A fixture of this suite (pytest's own fixtures say nothing about the kind of a test)."""
+    here = os.path.dirname(__file__)
+    return os.path.dirname(os.path.abspath(inspect.getfile(func))).startswith(here)
 
 
 def kind_of(item: pytest.Item) -> str:
     """``unit``, ``ros`` or ``process``: an explicit marker, else the fixtures, else the source.
 
-    The source is the test function's and that of every fixture it uses, so a pure test in a file of
-    process tests stays ``unit``. A test that reaches processes some other way needs an explicit
-    marker; :func:`_unit_tests_stay_in_process` fails it until it has one.
+    The source is the test function's and that of every fixture of this suite it uses, so a pure
+    test in a file of process tests stays ``unit``. A test that reaches processes some other way
+    needs an explicit marker; :func:`_unit_tests_stay_in_process` fails it until it has one.
     """
     explicit = [k for k in KINDS if item.get_closest_marker(k) is not None]
     if explicit:
@@ -69,18 +76,19 @@ def kind_of(item: pytest.Item) -> str:
     fixtures = set(getattr(item, "fixturenames", ()))
     if fixtures & PROCESS_FIXTURES:
         return "process"
-    func = _source(getattr(item, "function", None))
+    source = _source(getattr(item, "function", None))
     defs = getattr(getattr(item, "_fixtureinfo", None), "name2fixturedefs", {})
-    func += "".join(_source(d.func) for name in fixtures - {"_unit_tests_stay_in_process"}
-                    for d in defs.get(name, ()) if _is_ours(d.func))   # e.g. a fixture that starts an Arm
-    if PROCESS_WORDS.search(func):
+    for name in fixtures - {_GUARD}:   # e.g. a module fixture that starts an Arm
+        source += "".join(_source(d.func) for d in defs.get(name, ()) if _is_ours(d.func))
+    if PROCESS_WORDS.search(source):
         return "process"
-    if fixtures & ROS_FIXTURES or ROS_WORDS.search(func):
+    if fixtures & ROS_FIXTURES or ROS_WORDS.search(source):
         return "ros"
     return "unit"
 
 
 def pytest_collection_modifyitems(config, items):
+    """Give every test without one its kind marker (the ament lint tests keep ``linter``)."""
     for item in items:
         if not any(item.get_closest_marker(k) for k in ("linter",) + KINDS):
             item.add_marker(getattr(pytest.mark, kind_of(item)))
@@ -88,13 +96,14 @@ def pytest_collection_modifyitems(config, items):
 
 @pytest.fixture(autouse=True)
 def _unit_tests_stay_in_process(request, monkeypatch):
-    """A ``unit`` test that starts a process or an rclpy context fails: its marker would be wrong."""
+    """A ``unit`` test that starts a process or an rclpy context fails: its marker is wrong."""
     if request.node.get_closest_marker("unit") is None:
         return
 
     def refuse(what):
         def guard(*args, **kwargs):
-            raise AssertionError(f"a test marked unit {what}: mark it ros or process (test/conftest.py)")
+            raise AssertionError(f"a test marked unit {what}: mark it ros or process")
+
         return guard
 
     monkeypatch.setattr(subprocess.Popen, "__init__", refuse("started a child process"))

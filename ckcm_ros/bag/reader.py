@@ -174,7 +174,8 @@ class BagReader:
     >>> from std_msgs.msg import String
     >>> from ckcm_ros.bag.mcap_writer import BagWriter
     >>> w = BagWriter(Path(tempfile.mkdtemp()) / "run1")
-    >>> w.write(w.add_topic("/chatter", "std_msgs/msg/String"), serialize_message(String(data="hi")), 42)
+    >>> topic = w.add_topic("/chatter", "std_msgs/msg/String")
+    >>> w.write(topic, serialize_message(String(data="hi")), 42)
     >>> metadata = w.close()
     >>> [(m.topic, m.log_time) for m in BagReader(w.bag_dir).messages(["/chatter"])]
     [('/chatter', 42)]

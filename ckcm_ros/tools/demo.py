@@ -106,7 +106,8 @@ class Demo:
         a = self.args
         if not a.no_record:
             prepare_bag_dir(self.out / "bag")
-            self.group.start("recorder", [str(bin_dir() / "ckcm_recorder"), "-o", str(self.out / "bag"), "-a"])
+            recorder = [str(bin_dir() / "ckcm_recorder"), "-o", str(self.out / "bag"), "-a"]
+            self.group.start("recorder", recorder)
             self.log(f"recorder -> {self.out / 'bag'}")
         for arm in a.arms:
             self.group.start_arm(arm, {"kinematics_node": {"ellipse_v_max": a.vmax}}, composed=not a.separate)

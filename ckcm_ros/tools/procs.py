@@ -1,9 +1,9 @@
 """Start the nodes of one or more arms as separate processes, exactly as ``ros2 run`` would, and stop them cleanly.
 
-Used by ``ckcm_demo``, the node tests and the benchmarks. What each process is (executable, ``--ros-args``,
-params files) comes from :mod:`ckcm_ros.ros.startup`, which the launch file uses too; this module adds the
-directory of the console scripts (``<bin>``: next to ``sys.executable`` in a venv, or
-``install/ckcm_ros/lib/ckcm_ros`` after ``colcon build``) and the management of the child processes.
+Used by ``ckcm_demo``, the node tests and the benchmarks. What each process is (executable,
+``--ros-args``, params files) comes from :mod:`ckcm_ros.ros.startup`, which the launch file uses
+too; this module adds the directory of the console scripts (``<bin>``: next to ``sys.executable``
+in a venv, or ``install/ckcm_ros/lib/ckcm_ros`` after ``colcon build``) and the child processes.
 
 No rclpy import here: this module only builds command lines and manages child processes.
 """
@@ -18,13 +18,24 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping, Optional, Sequence
 
-from ckcm_ros.ros.startup import (ARM_EXECUTABLE, EXECUTABLES, NODES, NodeSpec, arm_ros_args, composed_spec,
-                                  config_dir, node_spec, shared_node_parameters)
+from ckcm_ros.ros.startup import (
+    ARM_EXECUTABLE,
+    EXECUTABLES,
+    NODES,
+    NodeSpec,
+    arm_ros_args,
+    composed_spec,
+    config_dir,
+    node_spec,
+    shared_node_parameters,
+)
 
-#: Re-exported from :mod:`ckcm_ros.ros.startup` for the callers that start processes.
-__all__ = ["ARM_EXECUTABLE", "ARMS", "DEFAULT_DOMAIN", "EXECUTABLES", "NODES", "Child", "NodeSpec",
-           "ProcessGroup", "arm_ros_args", "bin_dir", "composed_spec", "config_dir", "node_command",
-           "node_spec", "ros_env", "shared_node_parameters", "wait_for_line"]
+#: With the names of :mod:`ckcm_ros.ros.startup`, re-exported for the callers that start processes.
+__all__ = [
+    "ARM_EXECUTABLE", "ARMS", "DEFAULT_DOMAIN", "EXECUTABLES", "NODES", "Child", "NodeSpec",
+    "ProcessGroup", "arm_ros_args", "bin_dir", "composed_spec", "config_dir", "node_command",
+    "node_spec", "ros_env", "shared_node_parameters", "wait_for_line",
+]
 
 #: The default arm namespaces of a dual-arm set-up.
 ARMS: tuple[str, ...] = ("left", "right")
@@ -66,7 +77,7 @@ def ros_env(domain: Optional[int] = None, base: Optional[Mapping[str, str]] = No
 
 def node_command(arm: str, node: str, params: Optional[Mapping[str, object]] = None,
                  bindir: Optional[Path] = None, config: Optional[Path] = None, sim_time: bool = True) -> list[str]:
-    """Full command line of node ``node``, as ``ros2 run ckcm_ros <executable> --ros-args ...`` would run it."""
+    """Full command line of node ``node``, as ``ros2 run ckcm_ros <executable> --ros-args ...``."""
     exe = Path(bindir or bin_dir()) / EXECUTABLES[node]
     return [str(exe)] + arm_ros_args(arm, node, params, config, sim_time)
 

@@ -1,6 +1,6 @@
 """Helpers for the node tests: real node processes (the console scripts) and a real rclpy probe node.
 
-``Arm`` starts the three executables as ``ros2 run`` would (``.venv/bin/ckcm_<node> --ros-args ...``) on the
+``Arm`` starts the three executables as ``ros2 run`` would (``.venv/bin/ckcm_* --ros-args``) on the
 test's own ROS domain; ``Probe`` is an rclpy node in the test process, spun by a background executor,
 that records every message of the topics it is asked to watch and can publish and set parameters.
 """
@@ -30,7 +30,7 @@ CONFIG = ROOT / "config"
 
 
 def exe(name: str) -> str:
-    """The console script that runs node ``name`` (``kinematics_node`` -> ``ckcm_kinematics``) or ``name``."""
+    """The console script of node ``name`` (kinematics_node: ``ckcm_kinematics``), or ``name``."""
     name = EXECUTABLES.get(name, name)
     return str(BIN / name) if (BIN / name).exists() else name
 
