@@ -8,7 +8,7 @@ agree).
 from __future__ import annotations
 
 import configparser
-import sys
+import tomllib
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -18,10 +18,6 @@ LINTED = ("ckcm_ros", "test", "bench", "launch", "setup.py")
 
 def ruff_config() -> dict:
     """``[tool.ruff]`` of pyproject.toml."""
-    if sys.version_info >= (3, 11):
-        import tomllib
-    else:  # pragma: no cover - Python 3.10
-        import tomli as tomllib
     return tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["ruff"]
 
 
