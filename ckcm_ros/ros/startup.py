@@ -21,11 +21,12 @@ from pathlib import Path
 
 #: The three nodes of one arm by node name, in start order (the simulation owns the clock: first).
 NODES: tuple[str, ...] = ("actuator_sim_node", "inverse_dynamics_node", "kinematics_node")
-#: The console script (``ros2 run ckcm_ros <executable>``) of each node.
+#: The console script (``ros2 run ckcm_ros <executable>``) of each node and the simulated master.
 EXECUTABLES: dict[str, str] = {
     "actuator_sim_node": "ckcm_actuator_sim",
     "inverse_dynamics_node": "ckcm_inverse_dynamics",
     "kinematics_node": "ckcm_kinematics",
+    "master_sim": "ckcm_master_sim",
 }
 #: The composed executable of one arm: the three nodes in one process (ckcm_ros.nodes.arm).
 ARM_EXECUTABLE = "ckcm_arm"

@@ -19,6 +19,9 @@ def test_node_command_is_the_ros2_run_command_line(tmp_path):
                    "--params-file", str(tmp_path / "kinematics_node.yaml"),
                    "-p", "use_sim_time:=true", "-p", "frame_prefix:=left/",
                    "-p", "mode:=teleop", "-p", "rate:=500.0", "-p", "gains:=[1,2.5]"]
+    # the simulated master of the demo is started the same way
+    master = node_command("left", "master_sim", bindir=tmp_path, config=tmp_path)
+    assert master[0] == str(tmp_path / "ckcm_master_sim")
     # a node without its own params file, in the root namespace
     assert node_command("", "actuator_sim_node", bindir=tmp_path, config=tmp_path)[1:] == [
         "--ros-args", "--params-file", str(tmp_path / "ckcm_params.yaml"), "-p", "use_sim_time:=true"]
