@@ -11,12 +11,12 @@ export PYTHONDONTWRITEBYTECODE := 1
 
 STAMP := $(VENV)/.ckcm-installed
 
-.PHONY: venv demo test paper paper-docs bench clean
+.PHONY: venv demo lint test test-fast paper paper-docs bench clean
 
-$(STAMP): requirements.txt setup.py setup.cfg package.xml
+$(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -r requirements.txt
+	$(BIN)/pip install -q -r requirements.txt -r requirements-dev.txt
 	$(BIN)/pip install -q -e .
 	# compile the numba kernels once into their cache (a node then starts in about a second)
 	$(BIN)/python -c "import ckcm_ros.model.kernels, ckcm_ros.model.wire"
@@ -25,16 +25,28 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 venv: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/ckcm-demo --out $(OUT)/demo
+	$(BIN)/ckcm_demo --out $(OUT)/demo
 
-test: $(STAMP)
-	$(BIN)/python -m pytest -q test
+# The gate: style, types and the ament lint tests (their configuration: pyproject.toml, setup.cfg).
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy
+	$(BIN)/python -m pytest -q -m linter test
+
+# Everything: the gate first, then every test but the lint tests it ran (docs/testing.md).
+test: lint
+	$(BIN)/python -m pytest -q -m "not linter" test
+
+# The pure model and conversion tests only (marker unit): under 30 s.
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -m unit test
 
 paper: $(STAMP)
-	$(BIN)/ckcm-paper --out $(OUT)/paper
+	$(BIN)/ckcm_paper --out $(OUT)/paper
 
 paper-docs: $(STAMP)
-	$(BIN)/ckcm-paper --out docs
+	$(BIN)/ckcm_paper --out docs
 
 bench: $(STAMP)
 	for b in bench/bench_*.py; do $(BIN)/python $$b || exit 1; done

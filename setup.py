@@ -9,6 +9,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*", "bench"]),
+    package_data={PACKAGE: ["py.typed"]},  # PEP 561: the annotations are for type checkers
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -16,7 +17,9 @@ setup(
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
         (f"share/{PACKAGE}/msg_examples", glob("msg_examples/*")),
     ],
-    install_requires=["setuptools", "numpy", "numba", "PyYAML", "mcap", "matplotlib"],
+    # The Python dependencies at run time; requirements.txt and package.xml name the same
+    # (test/test_packaging.py). rclpy and the messages come from ROS (package.xml), not from here.
+    install_requires=["setuptools", "numpy", "numba", "PyYAML", "mcap", "zstandard", "matplotlib"],
     zip_safe=True,
     maintainer="ckcm_ros developers",
     maintainer_email="ckcm_ros@example.com",
@@ -24,16 +27,16 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "kinematics_node = ckcm_ros.nodes.kinematics:main",
-            "inverse_dynamics_node = ckcm_ros.nodes.inverse_dynamics:main",
-            "actuator_sim_node = ckcm_ros.nodes.actuator_sim:main",
+            "ckcm_kinematics = ckcm_ros.nodes.kinematics:main",
+            "ckcm_inverse_dynamics = ckcm_ros.nodes.inverse_dynamics:main",
+            "ckcm_actuator_sim = ckcm_ros.nodes.actuator_sim:main",
             "ckcm_arm = ckcm_ros.nodes.arm:main",
-            "recorder = ckcm_ros.bag.recorder:main",
-            "player = ckcm_ros.bag.player:main",
-            "ckcm-demo = ckcm_ros.tools.demo:main",
-            "ckcm-analyze = ckcm_ros.tools.analyze:main",
-            "ckcm-paper = ckcm_ros.tools.paper:main",
-            "ckcm-master-sim = ckcm_ros.tools.master_sim:main",
+            "ckcm_recorder = ckcm_ros.bag.recorder:main",
+            "ckcm_player = ckcm_ros.bag.player:main",
+            "ckcm_demo = ckcm_ros.tools.demo:main",
+            "ckcm_analyze = ckcm_ros.tools.analyze:main",
+            "ckcm_paper = ckcm_ros.tools.paper:main",
+            "ckcm_master_sim = ckcm_ros.tools.master_sim:main",
         ],
     },
 )

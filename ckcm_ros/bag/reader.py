@@ -129,7 +129,7 @@ def scan_mcap(path: Path, allow_truncated: bool = False,
                 if allow_truncated:
                     break
                 raise BagError(f"{path}: truncated or corrupt at byte {offset} of {size} "
-                               f"({type(exc).__name__}); recover with `recorder --reindex "
+                               f"({type(exc).__name__}); recover with `ckcm_recorder --reindex "
                                f"{path.parent}`") from None
             if isinstance(record, Chunk):
                 content.chunks += 1
@@ -169,8 +169,16 @@ def _channel_topic(content: McapContent, channel: Channel) -> TopicInfo:
 class BagReader:
     """Messages of a bag directory (``metadata.yaml`` + files) or of a single ``.mcap`` file.
 
-    >>> bag = BagReader(Path("run1"))                        # doctest: +SKIP
-    >>> for m in bag.messages(["/left/setpoint"]): ...
+    >>> import tempfile
+    >>> from rclpy.serialization import serialize_message
+    >>> from std_msgs.msg import String
+    >>> from ckcm_ros.bag.mcap_writer import BagWriter
+    >>> w = BagWriter(Path(tempfile.mkdtemp()) / "run1")
+    >>> topic = w.add_topic("/chatter", "std_msgs/msg/String")
+    >>> w.write(topic, serialize_message(String(data="hi")), 42)
+    >>> metadata = w.close()
+    >>> [(m.topic, m.log_time) for m in BagReader(w.bag_dir).messages(["/chatter"])]
+    [('/chatter', 42)]
     """
 
     def __init__(self, path: Path, allow_truncated: bool = False) -> None:

@@ -3,10 +3,10 @@ the simplification claim (eq 57 vs eq 45) and the parameter studies of Figs 8-11
 
 Everything here is computation (numpy, no plotting, no text). The end-effector tracks the ellipse of eq (55)
 around the home pose. Three time laws ("readings") are offered because the paper's Tables 1 and 2 cannot
-both come from one path scaled in time (NOTES.md):
+both come from one path scaled in time (docs/paper_errata.md):
 
 * ``speed``    -- the rest-to-rest ellipse timed so that the peak actuator speed is Vmax
-                  (`EllipseTrajectory`); the duration follows (the issue's reading, used for every claim);
+                  (`EllipseTrajectory`); the duration follows (the reading used for every claim);
 * ``duration`` -- the same rest-to-rest ellipse run in the paper's stated durations (3 s and 0.5 s);
 * ``uniform``  -- one revolution at constant angular rate, period fitted to the published gravity
                   column (`paper_data.fit_uniform_rate`): what the published numbers look like.
