@@ -181,9 +181,67 @@ def central_derivative(f, x0, direction, step: float):
     return acc / step
 
 
+# ----------------------------------------------------------------------------- Euler-Lagrange
+class EulerLagrange:
+    """The numerical Euler-Lagrange evaluation of any system with ``kinetic_energy(phi, phid)``
+    (quadratic in phid), a complex-safe ``potential_energy(phi)`` and a ``reference_step(phi)``."""
+
+    def mass_matrix(self, phi):
+        """Hessian of K in phidot by exact polarisation (K is a quadratic form in phidot)."""
+        phi = np.asarray(phi, dtype=float)
+        eye = np.eye(6)
+        Kii = np.stack([self.kinetic_energy(phi, np.broadcast_to(eye[i], phi.shape)) for i in range(6)], -1)
+        D = np.zeros(phi.shape[:-1] + (6, 6))
+        for i in range(6):
+            D[..., i, i] = 2.0 * Kii[..., i]
+            for j in range(i + 1, 6):
+                Kij = self.kinetic_energy(phi, np.broadcast_to(eye[i] + eye[j], phi.shape))
+                D[..., i, j] = D[..., j, i] = Kij - Kii[..., i] - Kii[..., j]
+        return D
+
+    def momentum(self, phi, phid):
+        """dK/dphidot = D(phi) phidot (exact for a quadratic form)."""
+        return np.einsum("...ij,...j->...i", self.mass_matrix(phi), np.asarray(phid, dtype=float))
+
+    def gravity_force(self, phi):
+        """dP/dphi by the complex step (exact to rounding)."""
+        phi = np.asarray(phi, dtype=float)
+        eye = np.eye(6)
+        return np.stack([np.imag(self.potential_energy(phi + 1j * _CS * eye[j])) / _CS for j in range(6)], -1)
+
+    def generalized_force(self, phi, phid, phidd, step: float | None = None):
+        """F = d/dt dL/dphidot - dL/dphi, by finite differences of K and P.
+
+        d/dt is taken along phi(t) = phi + t phid + t^2/2 phidd, phid(t) = phid + t phidd with a 6th-order
+        central stencil in t; dK/dphi_j with the same stencil in phi_j. Returns (..., 6).
+        The truncation error scales as (step / q_ip)^6; the default step (`reference_step`) keeps it below
+        1e-10 relative, rounding stays near 1e-12.
+        """
+        phi = np.asarray(phi, dtype=float)
+        step = self.reference_step(phi) if step is None else step
+        phid = np.asarray(phid, dtype=float)
+        phidd = np.asarray(phidd, dtype=float)
+        speed = max(1.0, float(np.max(np.abs(phid))), float(np.sqrt(np.max(np.abs(phidd)))))
+        dt = step / speed
+        ddt = 0.0
+        for o, w in zip(_OFFSETS, _WEIGHTS):
+            t = o * dt
+            ddt = ddt + w * self.momentum(phi + t * phid + 0.5 * t * t * phidd, phid + t * phidd)
+        ddt = ddt / dt
+        eye = np.eye(6)
+        dK = np.stack([central_derivative(lambda p: self.kinetic_energy(p, phid), phi, eye[j], step)
+                       for j in range(6)], -1)
+        return ddt - dK + self.gravity_force(phi)
+
+    def velocity_force(self, phi, phid, step: float | None = None):
+        """The velocity-product part: F(phi, phid, 0) - G(phi)."""
+        phi = np.asarray(phi, dtype=float)
+        return self.generalized_force(phi, phid, np.zeros_like(phi), step) - self.gravity_force(phi)
+
+
 # ----------------------------------------------------------------------------- energies
 @dataclass(frozen=True)
-class ReferenceModel:
+class ReferenceModel(EulerLagrange):
     """Independent energies of the CKCM end-effector (see module docstring)."""
 
     m: float
@@ -232,6 +290,14 @@ class ReferenceModel:
         a, b = self.points
         return self.d0 + self.d1 * lengths_eq11(phi, a, b)
 
+    def reference_step(self, phi) -> float:
+        """Finite-difference step for phi: 1e-3, or 2 % of the smallest horizontal leg projection q_ip.
+
+        theta_i bends on the scale of q_ip (a leg near vertical), so the step must be small against it.
+        """
+        q = leg_vectors(np.asarray(phi, dtype=float), *self.points)
+        return float(min(1e-3, 0.02 * np.min(np.hypot(q[..., 0], q[..., 1]))))
+
     # --- energies
     def kinetic_energy(self, phi, phid):
         """K(phi, phidot) [J], batched over leading dims."""
@@ -268,63 +334,3 @@ class ReferenceModel:
         g = np.asarray(self.g)
         return -self.M * (phi[..., :3] @ g) - self.m * np.sum(self.link_centres(phi) @ g, axis=-1)
 
-    # --- numerical Euler-Lagrange
-    def mass_matrix(self, phi):
-        """Hessian of K in phidot by exact polarisation (K is a quadratic form in phidot)."""
-        phi = np.asarray(phi, dtype=float)
-        eye = np.eye(6)
-        Kii = np.stack([self.kinetic_energy(phi, np.broadcast_to(eye[i], phi.shape)) for i in range(6)], -1)
-        D = np.zeros(phi.shape[:-1] + (6, 6))
-        for i in range(6):
-            D[..., i, i] = 2.0 * Kii[..., i]
-            for j in range(i + 1, 6):
-                Kij = self.kinetic_energy(phi, np.broadcast_to(eye[i] + eye[j], phi.shape))
-                D[..., i, j] = D[..., j, i] = Kij - Kii[..., i] - Kii[..., j]
-        return D
-
-    def momentum(self, phi, phid):
-        """dK/dphidot = D(phi) phidot (exact for a quadratic form)."""
-        return np.einsum("...ij,...j->...i", self.mass_matrix(phi), np.asarray(phid, dtype=float))
-
-    def gravity_force(self, phi):
-        """dP/dphi by the complex step (exact to rounding)."""
-        phi = np.asarray(phi, dtype=float)
-        eye = np.eye(6)
-        return np.stack([np.imag(self.potential_energy(phi + 1j * _CS * eye[j])) / _CS for j in range(6)], -1)
-
-    def reference_step(self, phi) -> float:
-        """Finite-difference step for phi: 1e-3, or 2 % of the smallest horizontal leg projection q_ip.
-
-        theta_i bends on the scale of q_ip (a leg near vertical), so the step must be small against it.
-        """
-        q = leg_vectors(np.asarray(phi, dtype=float), *self.points)
-        return float(min(1e-3, 0.02 * np.min(np.hypot(q[..., 0], q[..., 1]))))
-
-    def generalized_force(self, phi, phid, phidd, step: float | None = None):
-        """F = d/dt dL/dphidot - dL/dphi, by finite differences of K and P.
-
-        d/dt is taken along phi(t) = phi + t phid + t^2/2 phidd, phid(t) = phid + t phidd with a 6th-order
-        central stencil in t; dK/dphi_j with the same stencil in phi_j. Returns (..., 6).
-        The truncation error scales as (step / q_ip)^6; the default step (`reference_step`) keeps it below
-        1e-10 relative, rounding stays near 1e-12.
-        """
-        phi = np.asarray(phi, dtype=float)
-        step = self.reference_step(phi) if step is None else step
-        phid = np.asarray(phid, dtype=float)
-        phidd = np.asarray(phidd, dtype=float)
-        speed = max(1.0, float(np.max(np.abs(phid))), float(np.sqrt(np.max(np.abs(phidd)))))
-        dt = step / speed
-        ddt = 0.0
-        for o, w in zip(_OFFSETS, _WEIGHTS):
-            t = o * dt
-            ddt = ddt + w * self.momentum(phi + t * phid + 0.5 * t * t * phidd, phid + t * phidd)
-        ddt = ddt / dt
-        eye = np.eye(6)
-        dK = np.stack([central_derivative(lambda p: self.kinetic_energy(p, phid), phi, eye[j], step)
-                       for j in range(6)], -1)
-        return ddt - dK + self.gravity_force(phi)
-
-    def velocity_force(self, phi, phid, step: float | None = None):
-        """The velocity-product part: F(phi, phid, 0) - G(phi)."""
-        phi = np.asarray(phi, dtype=float)
-        return self.generalized_force(phi, phid, np.zeros_like(phi), step) - self.gravity_force(phi)

@@ -1,0 +1,236 @@
+"""A grasped rigid-body payload: its generalised force is linear in 10 inertial parameters.
+
+The paper carries a payload of mass M with a diagonal inertia centred on the platform (eqs 24, 39).
+A part grasped by the end-effector is a general rigid body fixed to the payload frame {A}:
+
+* mass M [kg];
+* centre of mass c in {A} [m];
+* inertia tensor I_c about c, in {A} [kg m^2], six entries (ixx, ixy, ixz, iyy, iyz, izz).
+
+Its generalised force on phi = (x, y, z, alpha, beta, gamma) (eq 45 for this body alone) is linear in
+the inertial parameters (Atkeson, An & Hollerbach 1986)
+
+    pi = (M, M c_x, M c_y, M c_z, Oxx, Oxy, Oxz, Oyy, Oyz, Ozz),   I_O = I_c + M (|c|^2 E - c c^T),
+
+with I_O the inertia about the origin of {A}: F_payload = Y(phi, phidot, phiddot, g) pi. The derivation
+(docs/payload.md) is Newton-Euler about the origin of {A}, in {A}: with a = R^T (xddot - g) the
+acceleration of the origin less gravity, w = R^T V etadot the angular velocity (eqs 32, 34) and
+wdot = R^T (V etaddot + Vdot etadot) its rate (eq 35), the wrench the platform exerts on the body is
+
+    f = M a + wdot x (M c) + w x (w x (M c)),       n = I_O wdot + w x (I_O w) + (M c) x a,
+
+and by virtual work (delta x, delta theta_A = R^T V delta eta) its generalised force is
+F = (R f, V^T R n). Every term is linear in pi, which gives Y column by column (`regressor`).
+
+The paper's platform is the special case c = 0, I_c diagonal, with ``platform_inertia="body"``:
+Y pi then equals the platform's share of D phiddot + h + G (tested against `CkcmModel`).
+
+Physical consistency (M >= 0, I_c positive semi-definite and its triangle inequalities) is
+equivalent to a positive semi-definite pseudo-inertia matrix (Wensing, Kim & Slotine 2017)
+
+    P(pi) = [[S, M c], [(M c)^T, M]],   S = tr(I_O)/2 E - I_O   (the second moments of the mass),
+
+which is linear in pi, so `project_physical` is the nearest consistent pi in the Frobenius norm of P.
+A zero payload (nothing grasped) is consistent.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from numba import types as nt
+
+from .kernels import _orientation
+
+Array = np.ndarray
+
+#: entries of pi, in order
+PARAMETER_NAMES = ("mass", "mcx", "mcy", "mcz", "oxx", "oxy", "oxz", "oyy", "oyz", "ozz")
+N_PARAMETERS = len(PARAMETER_NAMES)
+#: the six entries of an inertia tensor, in the order of geometry_msgs/Inertia
+INERTIA_ENTRIES = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+_SYM = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+
+
+def inertia_matrix(entries) -> Array:
+    """The symmetric 3 x 3 tensor of the six entries (ixx, ixy, ixz, iyy, iyz, izz), (..., 3, 3).
+
+    >>> inertia_matrix([1.0, 0.1, 0.0, 2.0, 0.0, 3.0])[0].tolist()
+    [1.0, 0.1, 0.0]
+    """
+    e = np.asarray(entries, dtype=float)
+    out = np.empty(e.shape[:-1] + (3, 3))
+    for k, (i, j) in enumerate(_SYM):
+        out[..., i, j] = out[..., j, i] = e[..., k]
+    return out
+
+
+def inertia_entries(tensor) -> Array:
+    """The six entries (ixx, ixy, ixz, iyy, iyz, izz) of a symmetric tensor (..., 3, 3)."""
+    t = np.asarray(tensor, dtype=float)
+    return np.stack([t[..., i, j] for i, j in _SYM], axis=-1)
+
+
+def _parallel_axis(mass, com) -> Array:
+    """M (|c|^2 E - c c^T): the inertia about the origin of a point mass M at c, (..., 3, 3)."""
+    c = np.asarray(com, dtype=float)
+    mass = np.asarray(mass, dtype=float)[..., None, None]
+    return mass * (np.sum(c * c, axis=-1)[..., None, None] * np.eye(3) - c[..., :, None] * c[..., None, :])
+
+
+@dataclass(frozen=True)
+class RigidPayload:
+    """A rigid body fixed to {A}: ``mass`` [kg], ``com`` c in {A} [m] and ``inertia`` about c in {A}
+    [kg m^2] as (ixx, ixy, ixz, iyy, iyz, izz)."""
+
+    mass: float = 0.0
+    com: tuple = (0.0, 0.0, 0.0)
+    inertia: tuple = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mass", float(self.mass))
+        object.__setattr__(self, "com", tuple(float(v) for v in np.ravel(self.com)))
+        object.__setattr__(self, "inertia", tuple(float(v) for v in np.ravel(self.inertia)))
+        if len(self.com) != 3 or len(self.inertia) != 6:
+            raise ValueError(f"payload: com needs 3 values and inertia 6, got {len(self.com)} and "
+                             f"{len(self.inertia)}")
+        if not np.all(np.isfinite(self.parameters())):
+            raise ValueError("payload: every value must be finite")
+
+    def parameters(self) -> Array:
+        """pi (10,): (M, M c, I_O entries) with I_O = I_c + M (|c|^2 E - c c^T) about the origin."""
+        c = np.asarray(self.com)
+        I_O = inertia_matrix(self.inertia) + _parallel_axis(self.mass, c)
+        return np.concatenate([[self.mass], self.mass * c, inertia_entries(I_O)])
+
+    @classmethod
+    def from_parameters(cls, pi) -> "RigidPayload":
+        """The body of a parameter vector pi (10,); c = 0 where M = 0."""
+        pi = np.asarray(pi, dtype=float)
+        mass = float(pi[0])
+        com = pi[1:4] / mass if mass > 0.0 else np.zeros(3)
+        I_c = inertia_matrix(pi[4:10]) - _parallel_axis(mass, com)
+        return cls(mass, tuple(com), tuple(inertia_entries(I_c)))
+
+    def is_physical(self, tol: float = 1e-12) -> bool:
+        """M >= 0, I_c positive semi-definite and its triangle inequalities (to ``tol``)."""
+        return bool(is_physical(self.parameters(), tol))
+
+
+def pseudo_inertia(pi) -> Array:
+    """P(pi) (..., 4, 4): [[S, M c], [(M c)^T, M]] with S = tr(I_O)/2 E - I_O (linear in pi)."""
+    pi = np.asarray(pi, dtype=float)
+    I_O = inertia_matrix(pi[..., 4:10])
+    P = np.empty(pi.shape[:-1] + (4, 4))
+    P[..., :3, :3] = 0.5 * np.trace(I_O, axis1=-2, axis2=-1)[..., None, None] * np.eye(3) - I_O
+    P[..., :3, 3] = P[..., 3, :3] = pi[..., 1:4]
+    P[..., 3, 3] = pi[..., 0]
+    return P
+
+
+def parameters_from_pseudo_inertia(P) -> Array:
+    """The inverse of `pseudo_inertia`: I_O = tr(S) E - S."""
+    P = np.asarray(P, dtype=float)
+    S = 0.5 * (P[..., :3, :3] + P[..., :3, :3].swapaxes(-1, -2))
+    I_O = np.trace(S, axis1=-2, axis2=-1)[..., None, None] * np.eye(3) - S
+    h = 0.5 * (P[..., :3, 3] + P[..., 3, :3])
+    return np.concatenate([P[..., 3:4, 3], h, inertia_entries(I_O)], axis=-1)
+
+
+def is_physical(pi, tol: float = 1e-12) -> Array:
+    """Physical consistency of pi (..., 10): the smallest eigenvalue of P(pi) >= -tol."""
+    return np.linalg.eigvalsh(pseudo_inertia(pi))[..., 0] >= -tol
+
+
+def project_physical(pi, floor: float = 0.0) -> Array:
+    """The nearest pi (in the Frobenius norm of P) whose pseudo-inertia has eigenvalues >= floor.
+
+    >>> bad = RigidPayload(1.0, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 1.0, 0.0, 3.0)).parameters()
+    >>> bool(is_physical(bad)), bool(is_physical(project_physical(bad)))
+    (False, True)
+    """
+    w, Q = np.linalg.eigh(pseudo_inertia(pi))
+    P = (Q * np.maximum(w, floor)[..., None, :]) @ Q.swapaxes(-1, -2)
+    return parameters_from_pseudo_inertia(P)
+
+
+# --------------------------------------------------------------------------- the regressor
+_V = nt.float64[:, ::1]
+
+
+@njit(nt.float64[:, :, ::1](_V, _V, _V, nt.float64[::1]), error_model="numpy", cache=True)
+def _regressor(phi, phid, phidd, g):
+    """Y (N, 6, 10) for poses phi, rates phid, accelerations phidd (N, 6) and gravity g (3,)."""
+    n = phi.shape[0]
+    Y = np.zeros((n, 6, 10))
+    R, V, dV = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    work = np.empty((6, 3))
+    a, w, wd, ab, wb, wdb = work[0], work[1], work[2], work[3], work[4], work[5]
+    Yb = np.empty((6, 10))
+    VtR = np.empty((3, 3))
+    for p in range(n):
+        _orientation(phi[p, 3:6], R, V, dV)
+        ad, bd, gd = phid[p, 3], phid[p, 4], phid[p, 5]
+        for i in range(3):
+            a[i] = phidd[p, i] - g[i]
+            w[i] = V[i, 0] * ad + V[i, 1] * bd + V[i, 2] * gd
+            # eq (35): V etaddot + Vdot etadot, with the Q_k rows dV of eq (36)
+            wd[i] = (V[i, 0] * phidd[p, 3] + V[i, 1] * phidd[p, 4] + V[i, 2] * phidd[p, 5]
+                     + ad * (bd * dV[0, i] + gd * dV[1, i]) + bd * gd * dV[2, i])
+        for i in range(3):     # into {A}
+            ab[i] = R[0, i] * a[0] + R[1, i] * a[1] + R[2, i] * a[2]
+            wb[i] = R[0, i] * w[0] + R[1, i] * w[1] + R[2, i] * w[2]
+            wdb[i] = R[0, i] * wd[0] + R[1, i] * wd[1] + R[2, i] * wd[2]
+        Yb[:, :] = 0.0
+        w0, w1, w2 = wb[0], wb[1], wb[2]
+        # f: M a + [wdot]x (M c) + [w]x^2 (M c)
+        ww = np.outer(wb, wb)
+        wsq = w0 * w0 + w1 * w1 + w2 * w2
+        for i in range(3):
+            Yb[i, 0] = ab[i]
+            for j in range(3):
+                Yb[i, 1 + j] = ww[i, j] - (wsq if i == j else 0.0)
+        Yb[0, 2] -= wdb[2]
+        Yb[0, 3] += wdb[1]
+        Yb[1, 1] += wdb[2]
+        Yb[1, 3] -= wdb[0]
+        Yb[2, 1] -= wdb[1]
+        Yb[2, 2] += wdb[0]
+        # n: (M c) x a = -[a]x (M c)
+        Yb[3, 2], Yb[3, 3] = ab[2], -ab[1]
+        Yb[4, 1], Yb[4, 3] = -ab[2], ab[0]
+        Yb[5, 1], Yb[5, 2] = ab[1], -ab[0]
+        # n: I_O wdot + w x (I_O w), I_O v = L(v) (oxx, oxy, oxz, oyy, oyz, ozz)
+        x0, x1, x2 = wdb[0], wdb[1], wdb[2]
+        L = ((x0, x1, x2, 0.0, 0.0, 0.0), (0.0, x0, 0.0, x1, x2, 0.0), (0.0, 0.0, x0, 0.0, x1, x2))
+        Lw = ((w0, w1, w2, 0.0, 0.0, 0.0), (0.0, w0, 0.0, w1, w2, 0.0), (0.0, 0.0, w0, 0.0, w1, w2))
+        for k in range(6):
+            Yb[3, 4 + k] = L[0][k] + w1 * Lw[2][k] - w2 * Lw[1][k]
+            Yb[4, 4 + k] = L[1][k] + w2 * Lw[0][k] - w0 * Lw[2][k]
+            Yb[5, 4 + k] = L[2][k] + w0 * Lw[1][k] - w1 * Lw[0][k]
+        # F = (R f, V^T R n)
+        for i in range(3):
+            for j in range(3):
+                VtR[i, j] = V[0, i] * R[0, j] + V[1, i] * R[1, j] + V[2, i] * R[2, j]
+        for k in range(10):
+            for i in range(3):
+                Y[p, i, k] = R[i, 0] * Yb[0, k] + R[i, 1] * Yb[1, k] + R[i, 2] * Yb[2, k]
+                Y[p, 3 + i, k] = VtR[i, 0] * Yb[3, k] + VtR[i, 1] * Yb[4, k] + VtR[i, 2] * Yb[5, k]
+    return Y
+
+
+def regressor(phi, phid, phidd, g) -> Array:
+    """Y (..., 6, 10) with F_payload = Y pi, for phi, phidot, phiddot (..., 6) and gravity g (3,) in
+    {B}. The leading shapes broadcast; a single pose gives (6, 10)."""
+    vs = [np.asarray(v, dtype=np.float64) for v in (phi, phid, phidd)]
+    lead = np.broadcast_shapes(*(v.shape[:-1] for v in vs))
+    args = [np.broadcast_to(v, lead + (6,)).reshape(-1, 6) for v in vs]
+    args = [x if x.flags.writeable and x.flags.c_contiguous else x.copy() for x in args]
+    Y = _regressor(*args, np.ascontiguousarray(g, dtype=np.float64))
+    return Y.reshape(lead + (6, 10))
+
+
+def generalized_force(phi, phid, phidd, g, pi) -> Array:
+    """F_payload = Y pi (..., 6) for parameters pi (10,) or (..., 10)."""
+    return (regressor(phi, phid, phidd, g) @ np.asarray(pi, dtype=float)[..., None])[..., 0]
