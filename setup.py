@@ -34,6 +34,7 @@ setup(
             "ckcm-analyze = ckcm_ros.tools.analyze:main",
             "ckcm-paper = ckcm_ros.tools.paper:main",
             "ckcm-master-sim = ckcm_ros.tools.master_sim:main",
+            "ckcm-identify = ckcm_ros.tools.identify:main",
         ],
     },
 )
