@@ -35,6 +35,7 @@ A zero payload (nothing grasped) is consistent.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,6 +52,7 @@ N_PARAMETERS = len(PARAMETER_NAMES)
 #: the six entries of an inertia tensor, in the order of geometry_msgs/Inertia
 INERTIA_ENTRIES = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 _SYM = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+_SYM_NB = np.array(_SYM, dtype=np.int64)     # the same, for the compiled kernels
 
 
 def inertia_matrix(entries) -> Array:
@@ -129,30 +131,96 @@ def pseudo_inertia(pi) -> Array:
     return P
 
 
-def parameters_from_pseudo_inertia(P) -> Array:
-    """The inverse of `pseudo_inertia`: I_O = tr(S) E - S."""
-    P = np.asarray(P, dtype=float)
-    S = 0.5 * (P[..., :3, :3] + P[..., :3, :3].swapaxes(-1, -2))
-    I_O = np.trace(S, axis1=-2, axis2=-1)[..., None, None] * np.eye(3) - S
-    h = 0.5 * (P[..., :3, 3] + P[..., 3, :3])
-    return np.concatenate([P[..., 3:4, 3], h, inertia_entries(I_O)], axis=-1)
-
-
 def is_physical(pi, tol: float = 1e-12) -> Array:
     """Physical consistency of pi (..., 10): the smallest eigenvalue of P(pi) >= -tol."""
-    return np.linalg.eigvalsh(pseudo_inertia(pi))[..., 0] >= -tol
+    pi = np.asarray(pi, dtype=float)
+    flat = np.ascontiguousarray(pi.reshape(-1, N_PARAMETERS))
+    return (_batch_project(flat, 0.0)[1] >= -tol).reshape(pi.shape[:-1])
 
 
 def project_physical(pi, floor: float = 0.0) -> Array:
-    """The nearest pi (in the Frobenius norm of P) whose pseudo-inertia has eigenvalues >= floor.
+    """The nearest pi (in the Frobenius norm of P) whose pseudo-inertia has eigenvalues >= floor:
+    the eigenvalues of P(pi) clipped at ``floor``; (..., 10).
 
     >>> bad = RigidPayload(1.0, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 1.0, 0.0, 3.0)).parameters()
     >>> bool(is_physical(bad)), bool(is_physical(project_physical(bad)))
     (False, True)
     """
-    w, Q = np.linalg.eigh(pseudo_inertia(pi))
-    P = (Q * np.maximum(w, floor)[..., None, :]) @ Q.swapaxes(-1, -2)
-    return parameters_from_pseudo_inertia(P)
+    pi = np.asarray(pi, dtype=float)
+    flat = np.ascontiguousarray(pi.reshape(-1, N_PARAMETERS))
+    return _batch_project(flat, float(floor))[0].reshape(pi.shape)
+
+
+@njit(error_model="numpy", cache=True)
+def _project(pi, floor, out):
+    """out <- pi projected as `project_physical` (eigenvalues of P(pi) by cyclic Jacobi rotations,
+    clipped at floor); returns the smallest eigenvalue before clipping. out may be pi."""
+    P = np.empty((4, 4))
+    Q = np.eye(4)
+    tr = 0.5 * (pi[4] + pi[7] + pi[9])
+    for k in range(6):
+        i, j = _SYM_NB[k]
+        P[i, j] = P[j, i] = -pi[4 + k]
+    for i in range(3):
+        P[i, i] += tr
+        P[i, 3] = P[3, i] = pi[1 + i]
+    P[3, 3] = pi[0]
+    scale = 0.0
+    for i in range(4):
+        for j in range(4):
+            scale += P[i, j] * P[i, j]
+    for _ in range(30):
+        off = 0.0
+        for i in range(3):
+            for j in range(i + 1, 4):
+                off += P[i, j] * P[i, j]
+        if off <= 1e-32 * scale or off == 0.0:
+            break
+        for p in range(3):
+            for q in range(p + 1, 4):
+                if P[p, q] == 0.0:
+                    continue
+                theta = 0.5 * (P[q, q] - P[p, p]) / P[p, q]
+                t = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                sn = t * c
+                for r in range(4):           # P <- P G, then G^T P, Q <- Q G
+                    prp, prq = P[r, p], P[r, q]
+                    P[r, p], P[r, q] = c * prp - sn * prq, sn * prp + c * prq
+                for r in range(4):
+                    ppr, pqr = P[p, r], P[q, r]
+                    P[p, r], P[q, r] = c * ppr - sn * pqr, sn * ppr + c * pqr
+                for r in range(4):
+                    qrp, qrq = Q[r, p], Q[r, q]
+                    Q[r, p], Q[r, q] = c * qrp - sn * qrq, sn * qrp + c * qrq
+    smallest = P[0, 0]
+    w = np.empty(4)
+    for i in range(4):
+        smallest = min(smallest, P[i, i])
+        w[i] = max(P[i, i], floor)
+    for i in range(4):                       # P <- Q diag(w) Q^T
+        for j in range(4):
+            acc = 0.0
+            for k in range(4):
+                acc += Q[i, k] * w[k] * Q[j, k]
+            P[i, j] = acc
+    tr = P[0, 0] + P[1, 1] + P[2, 2]         # I_O = tr(S) E - S
+    out[0] = P[3, 3]
+    for i in range(3):
+        out[1 + i] = 0.5 * (P[i, 3] + P[3, i])
+    for k in range(6):
+        i, j = _SYM_NB[k]
+        out[4 + k] = (tr if i == j else 0.0) - 0.5 * (P[i, j] + P[j, i])
+    return smallest
+
+
+@njit(error_model="numpy", cache=True)
+def _batch_project(pis, floor):
+    out = np.empty_like(pis)
+    smallest = np.empty(pis.shape[0])
+    for n in range(pis.shape[0]):
+        smallest[n] = _project(pis[n], floor, out[n])
+    return out, smallest
 
 
 # --------------------------------------------------------------------------- the regressor
@@ -224,10 +292,13 @@ def regressor(phi, phid, phidd, g) -> Array:
     """Y (..., 6, 10) with F_payload = Y pi, for phi, phidot, phiddot (..., 6) and gravity g (3,) in
     {B}. The leading shapes broadcast; a single pose gives (6, 10)."""
     vs = [np.asarray(v, dtype=np.float64) for v in (phi, phid, phidd)]
+    g = np.ascontiguousarray(g, dtype=np.float64)
+    if all(v.shape == (6,) and v.flags.c_contiguous and v.flags.writeable for v in vs):
+        return _regressor(vs[0].reshape(1, 6), vs[1].reshape(1, 6), vs[2].reshape(1, 6), g)[0]
     lead = np.broadcast_shapes(*(v.shape[:-1] for v in vs))
     args = [np.broadcast_to(v, lead + (6,)).reshape(-1, 6) for v in vs]
     args = [x if x.flags.writeable and x.flags.c_contiguous else x.copy() for x in args]
-    Y = _regressor(*args, np.ascontiguousarray(g, dtype=np.float64))
+    Y = _regressor(*args, g)
     return Y.reshape(lead + (6, 10))
 
 

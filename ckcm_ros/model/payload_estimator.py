@@ -17,7 +17,7 @@ and a random-walk model of pi. A Kalman filter rather than recursive least squar
 
 Each update is guarded:
 
-* excitation: an update is made only while the step carries information (the largest eigenvalue of
+* excitation: an update is made only while the step carries information (the trace of
   H^T H / sigma^2 in scaled parameters at least ``min_information``); the conditioning of the
   information gathered over a sliding window is reported (`excitation`);
 * bounded steps: one update moves the scaled parameters by at most ``max_step``; a step cut short
@@ -36,12 +36,15 @@ Parameters are scaled by a length L for the covariance, the steps and the condit
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
-from .payload import N_PARAMETERS, project_physical
+from .kernels import _lu, _lu_solve
+from .payload import N_PARAMETERS, _project, project_physical
 
 Array = np.ndarray
 
@@ -87,12 +90,27 @@ class Update(NamedTuple):
     nis: float          # normalised innovation squared of this step (6 on average when consistent)
 
 
+_REASONS = ("", "not_finite", "not_informative")
+# layout of the config vector of the kernel, and of its scalar state
+_R, _DRIFT2, _WINDOW, _CHANGE_WINDOW, _CHANGE, _SETTLE, _MIN_INFO, _MAX_STEP, _PRIOR2 = range(9)
+_NIS_MEAN, _SINCE_RESET, _NIS, _CHANGED = range(4)
+
+
 class PayloadEstimator:
     """The Kalman filter of the module docstring. Not thread-safe; one per controller."""
 
     def __init__(self, config: EstimatorConfig | None = None, estimate=None) -> None:
-        self.config = config or EstimatorConfig()
-        self._s = self.config.scale()
+        self.config = cfg = config or EstimatorConfig()
+        self._s = cfg.scale()
+        self._cfg = np.array([cfg.force_noise ** 2, cfg.drift ** 2, cfg.window, cfg.change_window,
+                              cfg.change_threshold, cfg.settle, cfg.min_information, cfg.max_step,
+                              cfg.prior_std ** 2])
+        self._theta = np.zeros(N_PARAMETERS)
+        self._estimate = np.zeros(N_PARAMETERS)
+        self._P = np.empty((N_PARAMETERS, N_PARAMETERS))
+        self._info = np.empty((N_PARAMETERS, N_PARAMETERS))
+        self._scalars = np.zeros(4)
+        self._eye = np.eye(6)
         self.reset(np.zeros(N_PARAMETERS) if estimate is None else estimate)
 
     def reset(self, estimate=None) -> None:
@@ -101,19 +119,18 @@ class PayloadEstimator:
             pi = np.asarray(estimate, dtype=float).reshape(N_PARAMETERS)
             if not np.all(np.isfinite(pi)):
                 raise ValueError("estimator: the initial estimate must be finite")
-            self._theta = pi / self._s
-            self._estimate = project_physical(pi)
-        self._P = np.eye(N_PARAMETERS) * self.config.prior_std ** 2
-        self._info = np.zeros((N_PARAMETERS, N_PARAMETERS))
-        self._nis_mean = 6.0
-        self._since_reset = 0.0
+            self._theta[:] = pi / self._s
+            self._estimate[:] = project_physical(pi)
+        self._P[:] = np.eye(N_PARAMETERS) * self._cfg[_PRIOR2]
+        self._info[:] = 0.0
+        self._scalars[:] = (6.0, 0.0, 0.0, 0.0)
         self.updates = 0
         self.changes = 0
 
     @property
     def estimate(self) -> Array:
-        """pi (10,), physically consistent."""
-        return self._estimate
+        """pi (10,), physically consistent (a copy)."""
+        return self._estimate.copy()
 
     @property
     def unconstrained(self) -> Array:
@@ -142,44 +159,148 @@ class PayloadEstimator:
         floor = self.config.min_information if min_information is None else min_information
         return np.diag(self._info) >= floor
 
-    def update(self, H, y, dt: float) -> Update:
-        """One filter step with regressor H (6, 10) (actuator space: J^-T Y) and residual y (6,) [N],
-        ``dt`` [s] after the previous step."""
-        cfg = self.config
-        H = np.asarray(H, dtype=float) * self._s
-        y = np.asarray(y, dtype=float)
-        if not (np.all(np.isfinite(H)) and np.all(np.isfinite(y)) and np.isfinite(dt) and dt >= 0.0):
-            return Update(False, "not_finite", False, float("nan"))
-        r = cfg.force_noise ** 2
-        decay = np.exp(-dt / cfg.window)
-        step_info = H.T @ H / r
-        self._info = decay * self._info + step_info
-        self._P = self._P + np.eye(N_PARAMETERS) * (cfg.drift ** 2 * dt)
-        innovation = y - H @ self._theta
-        S = H @ self._P @ H.T + r * np.eye(len(y))
-        nis = float(innovation @ np.linalg.solve(S, innovation))
-        a = 1.0 - np.exp(-dt / cfg.change_window)
-        self._nis_mean += a * (nis - self._nis_mean)
-        changed = (self._since_reset >= cfg.settle
-                   and self._nis_mean > cfg.change_threshold * len(y))
-        if changed:
-            self.changes += 1
-            self._P = np.eye(N_PARAMETERS) * cfg.prior_std ** 2
-            self._nis_mean = float(len(y))
-            self._since_reset = 0.0
-            S = H @ self._P @ H.T + r * np.eye(len(y))
-        if np.linalg.eigvalsh(step_info)[-1] < cfg.min_information:
-            return Update(False, "not_informative", changed, nis)
-        K = np.linalg.solve(S, H @ self._P).T
-        step = K @ innovation
-        biggest = float(np.max(np.abs(step)))
-        if biggest > cfg.max_step:
-            step *= cfg.max_step / biggest
-        else:
-            A = np.eye(N_PARAMETERS) - K @ H       # Joseph form: stays symmetric positive definite
-            self._P = A @ self._P @ A.T + r * (K @ K.T)
-        self._theta = self._theta + step
-        self._estimate = project_physical(self._theta * self._s)
-        self._since_reset += dt
-        self.updates += 1
-        return Update(True, "", changed, nis)
+    def update(self, Y, y, dt: float, J=None) -> Update:
+        """One filter step with the residual y (6,) [N] and its regressor: ``J^-T Y`` for the
+        payload's Y (6, 10) and the Jacobian J (6, 6) (y in actuator forces), or Y itself if J is
+        None; ``dt`` [s] after the previous step. Costs a few microseconds (one compiled kernel)."""
+        code = _kalman_step(self._theta, self._P, self._info, self._scalars, self._estimate,
+                            np.ascontiguousarray(Y, dtype=np.float64),
+                            np.ascontiguousarray(y, dtype=np.float64),
+                            self._eye if J is None else np.ascontiguousarray(J, dtype=np.float64),
+                            float(dt), self._s, self._cfg)
+        changed = bool(self._scalars[_CHANGED])
+        self.changes += changed
+        self.updates += code == 0
+        return Update(code == 0, _REASONS[code], changed, float(self._scalars[_NIS]))
+
+
+@njit(error_model="numpy", cache=True)
+def _kalman_step(theta, P, info, sc, estimate, Y, y, J, dt, s, cfg):
+    """The filter step of `PayloadEstimator.update`, in place; returns the index into _REASONS."""
+    n, m = N_PARAMETERS, 6
+    sc[_CHANGED] = 0.0
+    sc[_NIS] = np.nan
+    if not (np.isfinite(dt) and dt >= 0.0):
+        return 1
+    for i in range(m):
+        if not np.isfinite(y[i]):
+            return 1
+    # H = J^-T Y, scaled: J^T H = Y by LU of J^T
+    A = np.empty((m, m))
+    for i in range(m):
+        for j in range(m):
+            A[i, j] = J[j, i]
+    piv = np.empty(m, dtype=np.int64)
+    if not _lu(A, piv):
+        return 1
+    H = np.empty((m, n))
+    col = np.empty(m)
+    for k in range(n):
+        for i in range(m):
+            col[i] = Y[i, k]
+        _lu_solve(A, piv, col)
+        for i in range(m):
+            H[i, k] = col[i] * s[k]
+            if not np.isfinite(H[i, k]):
+                return 1
+    r = cfg[_R]
+    decay = math.exp(-dt / cfg[_WINDOW])
+    trace_info = 0.0
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0
+            for k in range(m):
+                acc += H[k, i] * H[k, j]
+            info[i, j] = decay * info[i, j] + acc / r
+        trace_info += (H[0, i] ** 2 + H[1, i] ** 2 + H[2, i] ** 2 + H[3, i] ** 2 + H[4, i] ** 2
+                       + H[5, i] ** 2) / r
+    for i in range(n):
+        P[i, i] += cfg[_DRIFT2] * dt
+    e = np.empty(m)
+    for i in range(m):
+        acc = y[i]
+        for k in range(n):
+            acc -= H[i, k] * theta[k]
+        e[i] = acc
+    HP = np.empty((m, n))
+    S = np.empty((m, m))
+    for attempt in range(2):
+        for i in range(m):
+            for j in range(n):
+                acc = 0.0
+                for k in range(n):
+                    acc += H[i, k] * P[k, j]
+                HP[i, j] = acc
+        for i in range(m):
+            for j in range(m):
+                acc = r if i == j else 0.0
+                for k in range(n):
+                    acc += HP[i, k] * H[j, k]
+                S[i, j] = acc
+        if not _lu(S, piv):
+            return 1
+        if attempt == 0:
+            col[:] = e
+            _lu_solve(S, piv, col)
+            nis = 0.0
+            for i in range(m):
+                nis += e[i] * col[i]
+            sc[_NIS] = nis
+            sc[_NIS_MEAN] += (1.0 - math.exp(-dt / cfg[_CHANGE_WINDOW])) * (nis - sc[_NIS_MEAN])
+            if not (sc[_SINCE_RESET] >= cfg[_SETTLE] and sc[_NIS_MEAN] > cfg[_CHANGE] * m):
+                break
+            sc[_CHANGED] = 1.0          # a payload change: the covariance back to the prior
+            sc[_NIS_MEAN] = m
+            sc[_SINCE_RESET] = 0.0
+            for i in range(n):
+                for j in range(n):
+                    P[i, j] = cfg[_PRIOR2] if i == j else 0.0
+    if trace_info < cfg[_MIN_INFO]:
+        return 2
+    # K = P H^T S^-1 = (S^-1 H P)^T
+    K = np.empty((n, m))
+    for j in range(n):
+        for i in range(m):
+            col[i] = HP[i, j]
+        _lu_solve(S, piv, col)
+        for i in range(m):
+            K[j, i] = col[i]
+    step = np.empty(n)
+    biggest = 0.0
+    for j in range(n):
+        acc = 0.0
+        for i in range(m):
+            acc += K[j, i] * e[i]
+        step[j] = acc
+        biggest = max(biggest, abs(acc))
+    if biggest > cfg[_MAX_STEP]:
+        for j in range(n):
+            step[j] *= cfg[_MAX_STEP] / biggest
+    else:                               # Joseph form: (I - K H) P (I - K H)^T + r K K^T
+        IKH = np.empty((n, n))
+        for i in range(n):
+            for j in range(n):
+                acc = 1.0 if i == j else 0.0
+                for k in range(m):
+                    acc -= K[i, k] * H[k, j]
+                IKH[i, j] = acc
+        T = np.zeros((n, n))
+        for i in range(n):
+            for k in range(n):
+                f = IKH[i, k]
+                for j in range(n):
+                    T[i, j] += f * P[k, j]
+        for i in range(n):
+            for j in range(i, n):
+                acc = 0.0
+                for k in range(n):
+                    acc += T[i, k] * IKH[j, k]
+                for k in range(m):
+                    acc += r * K[i, k] * K[j, k]
+                P[i, j] = P[j, i] = acc
+    for j in range(n):
+        theta[j] += step[j]
+        estimate[j] = theta[j] * s[j]
+    _project(estimate, 0.0, estimate)
+    sc[_SINCE_RESET] += dt
+    return 0

@@ -23,14 +23,14 @@ def model():
 
 @pytest.fixture(scope="module")
 def motion(model):
-    """5 s of the excitation: phi, phid, phidd (N, 6), H = J^-T Y (N, 6, 10)."""
+    """5 s of the excitation: phi, phid, phidd (N, 6), Y (N, 6, 10), J (N, 6, 6), H = J^-T Y."""
     exc = excitation(model, period=5.0)
     t = np.arange(0.0, 5.0, DT)
     phi, phid, phidd = exc.sample(t)
     Y = pl.regressor(phi, phid, phidd, np.asarray(model.params.g))
     J = model.jacobian(phi)
     H = np.linalg.solve(np.swapaxes(J, -1, -2), Y)
-    return phi, phid, phidd, H
+    return phi, phid, phidd, Y, J, H
 
 
 def _run(est, H, pi, rng=None, noise=0.0, check=None):
@@ -68,10 +68,13 @@ def test_excitation_stays_inside_the_limits(model):
 
 
 def test_identifies_the_part_within_one_period(motion):
-    *_, H = motion
+    """From no payload, with the forces in actuator space (the node's form: Y and J)."""
+    _, _, _, Y, J, H = motion
+    est = PayloadEstimator()
     consistent = []
-    est = _run(PayloadEstimator(), H, PART.parameters(),
-               check=lambda e: consistent.append(bool(pl.is_physical(e.estimate, tol=1e-9))))
+    for k in range(len(H)):
+        est.update(Y[k], H[k] @ PART.parameters(), DT, J=J[k])
+        consistent.append(bool(pl.is_physical(est.estimate, tol=1e-9)))
     assert all(consistent)
     mass, com, inertia = _errors(est, PART)
     assert mass <= 0.01 and com <= 0.002 and inertia <= 0.10, (mass, com, inertia)
