@@ -37,6 +37,7 @@ setup(
             "ckcm_analyze = ckcm_ros.tools.analyze:main",
             "ckcm_paper = ckcm_ros.tools.paper:main",
             "ckcm_master_sim = ckcm_ros.tools.master_sim:main",
+            "ckcm_identify = ckcm_ros.tools.identify:main",
         ],
     },
 )
