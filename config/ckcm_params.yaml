@@ -19,6 +19,7 @@
       l_max: 1.35  # [m] longest actuator length (stroke end)
       v_max: 0.17  # [m/s] actuator speed limit (the paper's fastest case, 17 cm/s)
       a_max: 2.0  # [m/s^2] actuator acceleration limit
+      j_max: 20.0  # [m/s^3] actuator jerk limit (motion generation: the rate of change of the actuator acceleration)
       f_max: 2000.0  # [N] actuator force limit
       joint_angle_max: 1.2217304763960306  # [rad] universal-joint angle limit, between a link and the normal of the platform it joins
       cond_max: 200.0  # [1] largest Jacobian condition number accepted (near-singular beyond)

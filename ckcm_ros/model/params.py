@@ -59,6 +59,8 @@ class CkcmParams:
     v_max: float = _f(0.17, "actuator speed limit (the paper's fastest case, 17 cm/s)", "m/s", 0.0, 100.0,
                       strict_lo=True)
     a_max: float = _f(2.0, "actuator acceleration limit", "m/s^2", 0.0, 1e4, strict_lo=True)
+    j_max: float = _f(20.0, "actuator jerk limit (motion generation: the rate of change of the "
+                      "actuator acceleration)", "m/s^3", 0.0, 1e6, strict_lo=True)
     f_max: float = _f(2000.0, "actuator force limit", "N", 0.0, 1e7, strict_lo=True)
     joint_angle_max: float = _f(math.radians(70.0), "universal-joint angle limit, between a link and the "
                                 "normal of the platform it joins", "rad", 0.0, math.pi / 2, strict_lo=True)

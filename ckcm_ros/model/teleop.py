@@ -1,109 +1,149 @@
-"""Teleoperation shaping: a rate/acceleration limiter in actuator space and a workspace clamp (pure numpy).
+"""Teleoperation: the master stream as a moving target, followed with jerk-limited motion (pure numpy).
 
-The master arm's pose stream is a target, not a setpoint: it may jump, stall or leave the workspace. The
-:class:`MotionLimiter` turns it into a setpoint that moves towards the target along a straight line in
-pose space with piecewise-constant acceleration, such that the actuator rates ldot = J phidot (eq 26)
-stay within ``v_lim`` and the actuator accelerations J phiddot within ``a_lim`` (the velocity-product
-part Jdot phidot is small at these speeds and is covered by the margin the caller leaves below the
-hardware limits). With no target it brakes to rest at the same limits, which is how a stale master
-stream or a mode change is brought to a smooth stop.
+The master arm's pose stream is a target, not a setpoint: it may jump, stall, jitter or leave the
+workspace. :class:`MasterEstimate` keeps the samples of the last ``window`` seconds and estimates the
+master's pose now and its velocity (a least-squares line through the samples, so jitter of the arrival
+times and dropped samples do not matter as long as the stamps are the sampling times). A window whose
+samples do not lie on a line within ``jump`` (a step of the master, a glitch) gives velocity zero:
+the target is then a pose to stop at, which the time-optimal profile reaches without overshoot.
+
+:class:`TeleopFollower` re-plans every step, from the current setpoint state to that target state
+(pose and velocity, zero acceleration), a time-optimal jerk-limited trajectory (:mod:`.motion`) within
+per-coordinate limits that keep every actuator within its limits through J at the current pose. With
+no target it brakes to rest at the same limits: a stale master stream or a mode change ends in a
+smooth stop.
 
 :func:`clamp_to_workspace` moves an out-of-workspace target back onto the segment from the current pose
 (which is inside) to the target, to the last pose that passes ``CkcmModel.check_workspace``.
 """
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from collections import deque
 from typing import Optional
 
 import numpy as np
 
 from .ckcm import CkcmModel
+from .motion import Limits, Motion, MotionState, Planner, Rest, box_limits, motion_shape, pose_error
 
 Array = np.ndarray
 
 
-@dataclass(frozen=True)
-class MotionState:
-    """A setpoint: pose, Euler rates, and the acceleration held over the next step."""
-
-    phi: Array
-    phid: Array
-    phidd: Array
-
-    @classmethod
-    def at_rest(cls, phi: Array) -> "MotionState":
-        phi = np.array(phi, dtype=float)
-        return cls(phi, np.zeros(6), np.zeros(6))
-
-    def advance(self, dt: float) -> "MotionState":
-        """Constant-acceleration motion over ``dt`` (exact for the limiter's piecewise-constant profile)."""
-        return MotionState(self.phi + self.phid * dt + 0.5 * self.phidd * dt * dt,
-                           self.phid + self.phidd * dt, self.phidd)
+def pose_weights(model: CkcmModel) -> Array:
+    """Scale of the pose coordinates in metres: 1 for x, y, z; the payload joint radius r_A for the
+    angles (a rotation by 1 mrad moves the payload joints by about r_A mm)."""
+    r = model.params.r_A
+    return np.array([1.0, 1.0, 1.0, r, r, r])
 
 
-def stopping_speed(distance: float, a: float, dt: float) -> float:
-    """Largest speed from which braking at ``a`` in steps of ``dt`` ends exactly at ``distance``.
+class MasterEstimate:
+    """The master's pose and velocity from the samples of the last ``window`` seconds.
 
-    The discrete form of sqrt(2 a d): with v_k = a dt k the distance covered while stopping is
-    a dt^2 k (k + 1) / 2, solved for k.
-    """
-    if distance <= 0.0:
-        return 0.0
-    return a * dt * (math.sqrt(0.25 + 2.0 * distance / (a * dt * dt)) - 0.5)
-
-
-class MotionLimiter:
-    """Straight-line approach to a target with actuator speed and acceleration limits.
-
-    >>> model = CkcmModel()
-    >>> lim = MotionLimiter(model, v_lim=0.1, a_lim=1.0)
-    >>> s = MotionState.at_rest(model.home_pose())
-    >>> target = model.home_pose() + np.array([0.01, 0, 0, 0, 0, 0])
-    >>> for _ in range(2000):
-    ...     s = lim.step(s, target, 1e-3).advance(1e-3)
-    >>> bool(np.allclose(s.phi, target, atol=1e-9)) and bool(np.allclose(s.phid, 0.0))
-    True
+    The velocity is the slope of the least-squares line through the samples (per coordinate); if a
+    sample lies further than ``jump`` [m, angles scaled by ``weights``] from that line, the window holds
+    a step rather than a motion and the velocity is zero. The pose now is the latest sample moved on at
+    that velocity for its age (at most one window: a stalled stream is not extrapolated further).
     """
 
-    def __init__(self, model: CkcmModel, v_lim: float, a_lim: float, approach_rate: float = 50.0) -> None:
-        if not (v_lim > 0 and a_lim > 0 and approach_rate > 0):
-            raise ValueError("MotionLimiter needs positive v_lim, a_lim and approach_rate")
-        self.model, self.v_lim, self.a_lim = model, float(v_lim), float(a_lim)
-        self.approach_rate = float(approach_rate)
+    def __init__(self, weights: Array, window: float = 0.02, jump: float = 5e-4) -> None:
+        if not (window > 0.0 and jump > 0.0):
+            raise ValueError("MasterEstimate needs a positive window and jump")
+        self.weights = np.asarray(weights, dtype=float)
+        self.window_ns = int(round(window * 1e9))
+        self.jump = float(jump)
+        self._t: deque[int] = deque()
+        self._p: deque[Array] = deque()
+        self._velocity: Optional[Array] = None
 
-    def step(self, state: MotionState, target: Optional[Array], dt: float) -> MotionState:
-        """The acceleration to hold over the next ``dt`` from ``state``; returns the state with it set.
+    def __len__(self) -> int:
+        return len(self._t)
 
-        ``target`` None means: brake to rest.
-        """
+    def clear(self) -> None:
+        self._t.clear()
+        self._p.clear()
+        self._velocity = None
+
+    def add(self, t_ns: int, phi: Array) -> None:
+        """A sample stamped ``t_ns`` (not older than the latest). Angles are unwrapped against the latest
+        sample, so a master crossing alpha = pi is a continuous motion."""
+        phi = np.asarray(phi, dtype=float)
+        if self._p:
+            phi = self._p[-1] + pose_error(phi, self._p[-1])
+            if t_ns == self._t[-1]:                 # the same instant again: the newer value counts
+                self._t.pop()
+                self._p.pop()
+        self._t.append(int(t_ns))
+        self._p.append(phi)
+        while self._t[0] < t_ns - self.window_ns:
+            self._t.popleft()
+            self._p.popleft()
+        self._velocity = None
+
+    @property
+    def latest(self) -> tuple[int, Array]:
+        return self._t[-1], self._p[-1]
+
+    def velocity(self) -> Array:
+        """The master's velocity over the window (zero with fewer than three samples or a step)."""
+        if self._velocity is None:
+            self._velocity = np.zeros(6)
+            if len(self._t) >= 3:
+                t = (np.array(self._t) - self._t[-1]) * 1e-9
+                p = np.array(self._p)
+                tc = t - t.mean()
+                var = float(tc @ tc)
+                if var > 0.0:
+                    pm = p.mean(axis=0)
+                    v = tc @ (p - pm) / var
+                    residual = (p - pm - tc[:, None] * v) * self.weights
+                    if float(np.max(np.abs(residual))) <= self.jump:
+                        self._velocity = v
+        return self._velocity
+
+    def target(self, t_ns: int) -> tuple[Array, Array]:
+        """(pose, velocity) of the master at ``t_ns``."""
+        t_last, p = self.latest
+        v = self.velocity()
+        age = min(max(0, t_ns - t_last), self.window_ns) * 1e-9
+        return p + v * age, v
+
+
+class TeleopFollower:
+    """Jerk-limited following of a moving target, and braking, within actuator limits through J.
+
+    Every call plans from the current setpoint state (so a mode change or a new target never jumps):
+    the per-coordinate limits are :func:`~.motion.box_limits` at the current pose, shaped along the error
+    to the target, the target velocity and the current velocity (:func:`~.motion.motion_shape`).
+    """
+
+    def __init__(self, model: CkcmModel, limits: Limits) -> None:
+        self.model, self.limits = model, limits
+        self.weights = pose_weights(model)
+        self.planner = Planner()
+
+    def box(self, state: MotionState, *directions: Array) -> tuple[Array, Array, Array]:
+        """Per-coordinate (speed, acceleration, jerk) limits at the state's pose."""
         J = self.model.jacobian(state.phi)
-        v = state.phid
-        if target is None:
-            v_des = np.zeros(6)
-        else:
-            e = np.asarray(target, dtype=float) - state.phi
-            n = float(np.max(np.abs(J @ e)))          # largest actuator travel to the target [m]
-            if n < 1e-12:
-                v_des = np.zeros(6)
-                if float(np.max(np.abs(J @ v))) <= self.a_lim * dt:   # arrived: snap, no residual creep
-                    return MotionState(np.array(target, dtype=float), np.zeros(6), np.zeros(6))
-            else:
-                # cruise at v_lim, brake at a_lim, and settle exponentially in the last
-                # millimetre (rate approach_rate, at most 0.2 / dt), which cannot chatter
-                speed = min(self.v_lim, stopping_speed(n, self.a_lim, dt),
-                            min(self.approach_rate, 0.2 / dt) * n)
-                v_des = e * (speed / n)
-        a = (v_des - v) / dt
-        peak = float(np.max(np.abs(J @ a)))
-        if peak > self.a_lim:
-            a = a * (self.a_lim / peak)
-        return MotionState(state.phi, v, a)
+        shape = motion_shape(self.weights, *directions)
+        return tuple(box_limits(J, lim, shape) for lim in self.limits)
 
-    def at_rest(self, state: MotionState, tol: float = 1e-9) -> bool:
-        """True when every actuator rate is below ``tol`` [m/s]."""
-        return float(np.max(np.abs(self.model.jacobian(state.phi) @ state.phid))) <= tol
+    def follow(self, state: MotionState, target: Array, target_velocity: Array) -> Motion:
+        """The time-optimal trajectory to ``target`` arriving at ``target_velocity`` (clipped into
+        the limits); braking if Ruckig finds none."""
+        goal = state.phi + pose_error(target, state.phi)
+        v, a, j = self.box(state, goal - state.phi, target_velocity, state.phid)
+        tv = np.clip(target_velocity, -0.95 * v, 0.95 * v)
+        try:
+            return self.planner.move(state, goal, tv, v, a, j)
+        except ValueError:
+            return self.stop(state)
+
+    def stop(self, state: MotionState) -> Motion:
+        """Time-optimal jerk-limited braking to rest (rest if already there)."""
+        if state.is_at_rest():
+            return Rest(state.phi)
+        _, a, j = self.box(state, state.phid, state.phidd)
+        return self.planner.stop(state, a, j)
 
 
 def clamp_to_workspace(model: CkcmModel, current: Array, target: Array, samples: int = 32,

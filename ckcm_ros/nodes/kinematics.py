@@ -9,10 +9,21 @@ stamped t_k arrives (so exactly one setpoint per simulation step, whatever the t
 sim time a wall timer runs at ``rate``. The setpoint carries the acceleration to hold over the coming
 control period (its mean), so that a zero-order-hold force reproduces the velocity one step later.
 
-Every mode is a function of the current setpoint state (pose, velocity, acceleration), so a mode switch
-never jumps: hold and a stale master stream brake at the actuator limits (model.teleop.MotionLimiter);
-autonomous first brakes to rest, then runs a rest-to-rest profile (model.trajectory) from the pose
-reached.
+The setpoint moves along one trajectory at a time (model.motion), and every mode plans its next one
+from the current setpoint state (pose, velocity, acceleration), so a mode switch never jumps in pose,
+velocity or acceleration, and the jerk stays within the actuator jerk limit:
+
+* teleop follows the master stream as a moving target (model.teleop: the pose and velocity estimated
+  from the stream, re-planned every step, time-optimal and jerk-limited);
+* hold and a stale master stream brake to rest (jerk-limited, time-optimal);
+* autonomous first brakes to rest, then runs a goal or a path as time-optimal jerk-limited straight
+  rest-to-rest moves (model.motion.JerkLimitedMove); the paper's ellipse keeps its own time law
+  (model.trajectory.EllipseTrajectory), after a jerk-limited move to its start.
+
+The limits are ``speed_fraction``, ``accel_fraction`` and ``jerk_fraction`` of the machine's actuator
+limits ``ckcm.v_max``, ``a_max``, ``j_max``, mapped onto the pose coordinates through J (eq 26) at the
+current pose. A goal equal to the current one within ``goal_tolerance`` is acknowledged and does not
+re-plan.
 """
 from __future__ import annotations
 
@@ -26,8 +37,9 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ckcm_ros.model import CkcmModel
-from ckcm_ros.model.teleop import MotionLimiter, MotionState, clamp_to_workspace
-from ckcm_ros.model.trajectory import EllipseTrajectory, PathTrajectory, PoseMove
+from ckcm_ros.model.motion import Chain, JerkLimitedMove, Limits, Motion, MotionState, Planner, Rest, pose_error
+from ckcm_ros.model.teleop import MasterEstimate, TeleopFollower, clamp_to_workspace, pose_weights
+from ckcm_ros.model.trajectory import EllipseTrajectory
 from ckcm_ros.ros import qos
 from ckcm_ros.ros.convert import (InputError, MessageRing, pose_array_from_msg, pose_stamped_from_msg, require_in_workspace,
                                   setpoint_to_msg)
@@ -45,7 +57,16 @@ PARAMS: tuple[Param, ...] = (
     Param("master_max_future", float, 0.05, "reject master poses stamped further ahead of the clock", "s",
           0.0, 10.0),
     Param("speed_fraction", float, 0.9, "fraction of ckcm.v_max used for planning and teleop", "1", 0.01, 1.0),
-    Param("accel_fraction", float, 0.9, "fraction of ckcm.a_max used for planning and teleop", "1", 0.01, 1.0),
+    Param("accel_fraction", float, 0.9, "fraction of ckcm.a_max used for planning and teleop (the rest "
+          "covers the velocity products Jdot phidot)", "1", 0.01, 1.0),
+    Param("jerk_fraction", float, 0.9, "fraction of ckcm.j_max used for planning and teleop", "1", 0.01, 1.0),
+    Param("master_window", float, 0.02, "teleop: the master velocity is the slope of the samples of this "
+          "window", "s", 0.001, 1.0),
+    Param("master_jump", float, 5e-4, "teleop: a window whose samples stray this far from a line is a "
+          "step of the master (target velocity zero: no overshoot); angles scaled by ckcm.r_A", "m",
+          1e-6, 1.0),
+    Param("goal_tolerance", float, 1e-6, "a goal within this of the current goal (every coordinate, m "
+          "and rad) is acknowledged and not re-planned", "m, rad", 0.0, 0.01),
     Param("max_path_length", int, 1000, "largest accepted goal_path", "poses", 1, 100000),
     Param("path_check_samples", int, 16, "workspace checks per straight segment of a goal", "1", 1, 1000),
     Param("tick_on_master", bool, False, "teleop: compute the setpoint when a master pose arrives (at most at "
@@ -60,9 +81,10 @@ class Plan:
 
     kind: str                          # "pose", "path" or "ellipse"
     goal: np.ndarray                   # final pose, or the path (N, 6)
-    segments: Optional[list] = None    # trajectory segments, filled when the plan starts
+    motion: Optional[Chain] = None     # the trajectory, planned when the plan starts
     t0: Optional[int] = None           # start time [ns]
     done: bool = False
+    repeats: int = 0                   # the same goal received again (acknowledged, not re-planned)
 
 
 class KinematicsNode(CkcmNode):
@@ -73,21 +95,22 @@ class KinematicsNode(CkcmNode):
         self.mode = self.cfg["mode"]
         self._build_model()
         self.state: Optional[MotionState] = None          # the setpoint, None until platform/pose arrives
+        self.motion: Motion = Rest(np.zeros(6))           # the trajectory the setpoint is on ...
+        self.t_motion = 0                                 # ... since this time [ns]
+        self.braking = False                              # self.motion is a stop
         self.t_last: Optional[int] = None                 # stamp of the last published setpoint [ns]
         self.last_msg: Optional[MultiDOFJointTrajectory] = None
         self.input_age = 0                                # age of the master sample of this tick [ns]
-        self.master: Optional[tuple[int, np.ndarray]] = None
         self.master_stale = True
         self.clamped = False
         self.plan: Optional[Plan] = None
-        self.braking_for_plan = False
 
         self.pub = self.control_publisher(MultiDOFJointTrajectory, "setpoint", qos.CONTROL)
         zero = np.zeros(6)
         self.setpoint_msgs = MessageRing(
             lambda: setpoint_to_msg(0, self.base_frame, self.payload_frame, zero, zero, zero))
         self.control_subscription(PoseStamped, "platform/pose", self.on_platform_pose, qos.CONTROL)
-        self.create_subscription(PoseStamped, "master/pose", self.on_master, qos.INPUT)
+        self.create_subscription(PoseStamped, "master/pose", self.on_master, qos.MASTER)
         self.create_subscription(PoseStamped, "goal_pose", self.on_goal_pose, qos.INPUT)
         self.create_subscription(PoseArray, "goal_path", self.on_goal_path, qos.INPUT)
         self.create_service(Trigger, "~/run_ellipse", self.on_run_ellipse)
@@ -101,11 +124,16 @@ class KinematicsNode(CkcmNode):
     # -- configuration ------------------------------------------------------------------------------
     def _build_model(self) -> None:
         self.model = CkcmModel(self.machine)
-        p = self.machine
-        self.v_lim = self.cfg["speed_fraction"] * p.v_max
-        self.a_lim = self.cfg["accel_fraction"] * p.a_max
-        self.limiter = MotionLimiter(self.model, self.v_lim, self.a_lim)
-        self.period_ns = int(round(1e9 / self.cfg["rate"]))
+        p, c = self.machine, self.cfg
+        self.limits = Limits(c["speed_fraction"] * p.v_max, c["accel_fraction"] * p.a_max,
+                             c["jerk_fraction"] * p.j_max)
+        self.follower = TeleopFollower(self.model, self.limits)
+        self.planner = Planner()
+        old = getattr(self, "master", None)
+        self.master = MasterEstimate(pose_weights(self.model), c["master_window"], c["master_jump"])
+        if old is not None and len(old):
+            self.master.add(*old.latest)
+        self.period_ns = int(round(1e9 / c["rate"]))
 
     def apply_parameters(self, changes: Mapping[str, Any], machine_changed: bool) -> None:
         self._build_model()
@@ -116,7 +144,7 @@ class KinematicsNode(CkcmNode):
         if "mode" in changes and changes["mode"] != self.mode:
             old, self.mode = self.mode, changes["mode"]
             if self.mode == "autonomous" and self.plan is not None and not self.plan.done:
-                self.plan.segments, self.plan.t0 = None, None      # (re)start from the current setpoint
+                self.plan.motion, self.plan.t0 = None, None        # (re)start from the current setpoint
             self.report.event("mode", f"mode {old} -> {self.mode}", OK, mode=self.mode, previous=old)
 
     def summary(self) -> dict:
@@ -130,12 +158,15 @@ class KinematicsNode(CkcmNode):
         if self.state is None:
             require_in_workspace(self.model, phi, "measured pose")
             self.state = MotionState.at_rest(phi)
+            self._set_motion(Rest(phi), t)
             self.report.event("initialised", "setpoint initialised from platform/pose", OK, mode=self.mode)
         if self.sim_time and not self._master_ticks():
             if self.t_last is not None and t < self.t_last:
                 self.report.event("time_jump", "clock went backwards: setpoint re-initialised from platform/pose",
                                   WARN, input="platform/pose")
-                self.state, self.t_last, self.master = MotionState.at_rest(phi), None, None
+                self.state, self.t_last = MotionState.at_rest(phi), None
+                self._set_motion(Rest(phi), 0)
+                self.master.clear()
             if self.t_last is None or t - self.t_last >= self.period_ns - self.period_ns // 100:
                 self.tick(t)
             elif t == self.t_last and self.last_msg is not None:
@@ -155,14 +186,14 @@ class KinematicsNode(CkcmNode):
         now = self._now()
         if t == 0:                                    # unstamped (e.g. `ros2 topic pub`): taken on arrival
             t = now
-        if self.master is not None and t < self.master[0]:
-            raise InputError(f"master stream went back in time ({(self.master[0] - t) * 1e-9:.6f} s "
+        if len(self.master) and t < self.master.latest[0]:
+            raise InputError(f"master stream went back in time ({(self.master.latest[0] - t) * 1e-9:.6f} s "
                              "before the last accepted pose)")
         if t > now + int(self.cfg["master_max_future"] * 1e9):
             raise InputError(f"master pose stamped {(t - now) * 1e-9:.6f} s in the future")
         if t < now - int(self.cfg["teleop_timeout"] * 1e9):
             raise InputError(f"master pose is stale ({(now - t) * 1e-9:.6f} s old)")
-        self.master = (t, phi)
+        self.master.add(t, phi)
         if self.cfg["tick_on_master"] and self.mode == "teleop" and self.state is not None:
             tick = max(now, self.t_last or 0)
             if self.t_last is None or tick - self.t_last >= self.period_ns - self.period_ns // 100 \
@@ -183,28 +214,51 @@ class KinematicsNode(CkcmNode):
 
     def on_run_ellipse(self, request, response):
         ellipse = EllipseTrajectory(self.model, self.cfg["ellipse_v_max"])
-        self._set_plan(Plan("ellipse", ellipse.end))
+        queued = self._set_plan(Plan("ellipse", ellipse.end))
         response.success = True
-        response.message = f"ellipse queued: {ellipse.duration:.3f} s at peak actuator speed " \
-                           f"{self.cfg['ellipse_v_max']} m/s"
+        response.message = ("ellipse queued" if queued else "the ellipse is the current goal already") + \
+            f": {ellipse.duration:.3f} s at peak actuator speed {self.cfg['ellipse_v_max']} m/s"
         return response
 
     def _check_goal(self, poses: np.ndarray) -> None:
         """Reject a goal if a pose of it, or of the straight segments between them, leaves the workspace."""
         n = self.cfg["path_check_samples"]
         s = np.linspace(0.0, 1.0, n + 1)[1:, None]
-        pts = [poses[:1]] + [poses[i] + s * (poses[i + 1] - poses[i]) for i in range(len(poses) - 1)]
+        pts = [poses[:1]] + [poses[i] + s * pose_error(poses[i + 1], poses[i]) for i in range(len(poses) - 1)]
         pts = np.concatenate(pts)
         ok = self.model.check_workspace(pts).ok
         if not bool(np.all(ok)):
             first = int(np.argmin(ok))
             require_in_workspace(self.model, pts[first], "goal" if len(poses) == 1 else f"path near sample {first}")
 
-    def _set_plan(self, plan: Plan) -> None:
+    def _same_goal(self, plan: Plan) -> bool:
+        """``plan`` is the current goal again (within ``goal_tolerance``) and that goal still holds: it
+        runs, is waiting, or was reached and the setpoint is still there."""
+        cur = self.plan
+        if cur is None or cur.kind != plan.kind or cur.goal.shape != plan.goal.shape:
+            return False
+        tol = self.cfg["goal_tolerance"]
+        if np.max(np.abs(pose_error(plan.goal, cur.goal))) > tol:
+            return False
+        end = cur.goal if cur.goal.ndim == 1 else cur.goal[-1]
+        return not cur.done or (self.state is not None
+                                and np.max(np.abs(pose_error(end, self.state.phi))) <= tol)
+
+    def _set_plan(self, plan: Plan) -> bool:
+        """Accept a goal (True), or acknowledge the current one received again (False)."""
+        if self._same_goal(plan):
+            self.plan.repeats += 1
+            self.report.count("goals_unchanged")
+            if self.plan.repeats == 1:             # once per goal: a goal streamed at 10 Hz floods nothing
+                self.report.event("goal_unchanged", f"{plan.kind} goal received again: it is the current "
+                                  "goal (not re-planned; further repeats are counted in /diagnostics)",
+                                  OK, mode=self.mode, goal=plan.kind)
+            return False
         self.plan = plan
         self.report.event("goal", f"{plan.kind} goal accepted" + ("" if self.mode == "autonomous" else
                                                                f" (runs when mode is autonomous, now {self.mode})"),
                           OK, mode=self.mode, goal=plan.kind)
+        return True
 
     # -- the cycle ----------------------------------------------------------------------------------
     def _now(self) -> int:
@@ -212,29 +266,46 @@ class KinematicsNode(CkcmNode):
             self.t_last, self.get_clock().now().nanoseconds)
 
     def tick(self, t: int) -> None:
-        """Advance the setpoint to time t, choose its acceleration for the next period, publish it."""
+        """Advance the setpoint to time t along its trajectory, choose the next one, publish the setpoint
+        with the mean acceleration of the coming period."""
         if self.t_last is not None and t > self.t_last:
-            self.state = self.state.advance((t - self.t_last) * 1e-9)
+            self.state = MotionState(*self.motion.sample((t - self.t_motion) * 1e-9))
         self.t_last = t
-        dt = self.period_ns * 1e-9
         self.input_age = 0
         if self.mode == "teleop":
-            self.state = self.limiter.step(self.state, self._teleop_target(t), dt)
+            target = self._teleop_target(t)
+            if target is None:
+                self._brake(t)
+            else:
+                self._set_motion(self.follower.follow(self.state, *target), t)
         elif self.mode == "autonomous":
-            self.state = self._autonomous(t, dt)
+            self._autonomous(t)
         else:
-            self.state = self.limiter.step(self.state, None, dt)
+            self._brake(t)
         s = self.state
-        if not (np.all(np.isfinite(s.phi)) and np.all(np.isfinite(s.phid)) and np.all(np.isfinite(s.phidd))):
+        tau = (t - self.t_motion) * 1e-9
+        dt = self.period_ns * 1e-9
+        phidd = (self.motion.sample(tau + dt)[1] - s.phid) / dt     # held over the coming period
+        if not (np.all(np.isfinite(s.phi)) and np.all(np.isfinite(s.phid)) and np.all(np.isfinite(phidd))):
             self.report.event("error", "non-finite setpoint suppressed; holding", ERROR)
             self.state = MotionState.at_rest(np.nan_to_num(s.phi))
+            self._set_motion(Rest(self.state.phi), t)
             return
-        self.last_msg = setpoint_to_msg(t, self.base_frame, self.payload_frame, s.phi, s.phid, s.phidd,
+        self.last_msg = setpoint_to_msg(t, self.base_frame, self.payload_frame, s.phi, s.phid, phidd,
                                         self.input_age, out=self.setpoint_msgs.next())
         self.pub.publish(self.last_msg)
 
-    def _teleop_target(self, t: int) -> Optional[np.ndarray]:
-        fresh = self.master is not None and t - self.master[0] <= int(self.cfg["teleop_timeout"] * 1e9)
+    def _set_motion(self, motion: Motion, t: int, braking: bool = False) -> None:
+        self.motion, self.t_motion, self.braking = motion, t, braking
+
+    def _brake(self, t: int) -> None:
+        """Stop: a jerk-limited stop from the current state, planned once and then followed."""
+        if not self.braking:
+            self._set_motion(self.follower.stop(self.state), t, braking=True)
+
+    def _teleop_target(self, t: int) -> Optional[tuple[np.ndarray, np.ndarray]]:
+        """(pose, velocity) of the master now, clamped to the workspace; None if the stream is stale."""
+        fresh = len(self.master) and t - self.master.latest[0] <= int(self.cfg["teleop_timeout"] * 1e9)
         if not fresh:
             if not self.master_stale:
                 self.report.event("stale", "master stream stale: stopping smoothly", WARN, mode=self.mode,
@@ -244,57 +315,60 @@ class KinematicsNode(CkcmNode):
         if self.master_stale:
             self.master_stale = False
             self.report.event("resumed", "following master/pose", OK, mode=self.mode, input="master/pose")
-        self.input_age = max(0, t - self.master[0])
-        target, clamped = clamp_to_workspace(self.model, self.state.phi, self.master[1])
+        self.input_age = max(0, t - self.master.latest[0])
+        target, velocity = self.master.target(t)
+        target, clamped = clamp_to_workspace(self.model, self.state.phi, target)
+        if clamped:
+            velocity = np.zeros(6)                    # stop at the boundary
         if clamped != self.clamped:
             self.clamped = clamped
             self.report.event("clamped" if clamped else "unclamped",
                               "master pose outside the workspace: clamped to its boundary" if clamped
                               else "master pose back inside the workspace", WARN if clamped else OK,
                               mode=self.mode, input="master/pose")
-        return target
+        return target, velocity
 
-    def _autonomous(self, t: int, dt: float) -> MotionState:
+    def _autonomous(self, t: int) -> None:
         plan = self.plan
         if plan is None or plan.done:
-            return self.limiter.step(self.state, None, dt)
-        if plan.segments is None:                     # start from rest at the current setpoint
-            if not self.limiter.at_rest(self.state, tol=1e-6):
-                return self.limiter.step(self.state, None, dt)
+            self._brake(t)
+            return
+        if plan.motion is None:                       # start from rest at the current setpoint
+            if not self.state.is_at_rest(1e-9):
+                self._brake(t)
+                return
             try:
-                plan.segments = self._plan_segments(plan, self.state.phi)
+                plan.motion = Chain(self._plan_segments(plan, self.state.phi))
             except (InputError, ValueError) as err:
                 plan.done = True
                 self.report.rejected("goal_path" if plan.kind == "path" else "goal_pose",
                                      f"cannot start the {plan.kind} goal from the current pose: {err}")
-                return self.limiter.step(self.state, None, dt)
+                self._brake(t)
+                return
             plan.t0 = t
-        tau = (t - plan.t0) * 1e-9
-        for seg in plan.segments:
-            if tau <= seg.duration:
-                break
-            tau -= seg.duration
-        else:
+            self._set_motion(plan.motion, t)
+        if (t - plan.t0) * 1e-9 >= plan.motion.duration:
             plan.done = True
             self.report.event("reached", f"{plan.kind} goal reached", OK, mode=self.mode, goal=plan.kind)
-            return MotionState.at_rest(plan.segments[-1].end if plan.segments else self.state.phi)
-        phi, phid, _ = seg.sample(np.array(tau))
-        # the acceleration held over the coming period: its mean, (v(t + dt) - v(t)) / dt
-        _, phid_next, _ = seg.sample(np.array(min(tau + dt, seg.duration)))
-        return MotionState(phi, phid, (phid_next - phid) / dt)
+            self._set_motion(Rest(self.state.phi), t)
 
     def _plan_segments(self, plan: Plan, start: np.ndarray) -> list:
-        v, a = self.v_lim, self.a_lim
+        """The plan's trajectory from ``start``: jerk-limited straight moves (to the ellipse's start,
+        then the ellipse with its own time law)."""
         first = plan.goal if plan.kind == "pose" else plan.goal[0]
         if plan.kind == "ellipse":
             ellipse = EllipseTrajectory(self.model, self.cfg["ellipse_v_max"])
             first = ellipse.sample(np.array(0.0))[0]
         self._check_goal(np.stack([start, first]))    # the approach from where we are
-        if plan.kind == "pose":
-            return [PoseMove(self.model, start, plan.goal, v, a)]
-        if plan.kind == "path":
-            return list(PathTrajectory(self.model, plan.goal, start, v, a).segments)
-        return [PoseMove(self.model, start, first, v, a), ellipse]
+        if plan.kind == "ellipse":
+            return [self._move(start, first), ellipse]
+        moves = []
+        for goal in np.atleast_2d(plan.goal):         # each from where the last one ended
+            moves.append(self._move(moves[-1].end if moves else start, goal))
+        return moves
+
+    def _move(self, start: np.ndarray, goal: np.ndarray) -> JerkLimitedMove:
+        return JerkLimitedMove(self.model, start, goal, self.limits, self.planner)
 
 
 def main(args: Optional[list[str]] = None) -> None:

@@ -20,6 +20,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from ckcm_ros.model import CkcmParams
+from ckcm_ros.ros import qos
 from ckcm_ros.ros.convert import InputError
 from ckcm_ros.ros.diagnostics import ERROR, WARN, Reporter
 from ckcm_ros.ros.handover import Handover, HandoverPublisher
@@ -53,6 +54,17 @@ class CkcmNode(Node):
         self.payload_frame = prefix + "ckcm_payload"
         self.report = Reporter(self, self.summary)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    # -- every topic: a peer with incompatible QoS is reported (ckcm_ros.ros.qos) ----------------------
+    def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
+        kwargs.setdefault("event_callbacks", qos.incompatible_qos_callbacks(
+            self, self.resolve_topic_name(topic), publisher=True))
+        return super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+
+    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
+        kwargs.setdefault("event_callbacks", qos.incompatible_qos_callbacks(
+            self, self.resolve_topic_name(topic), publisher=False))
+        return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
 
     # -- the control-path topics: over DDS, and in-process in a composed arm ------------------------
     def control_publisher(self, msg_type, topic: str, qos_profile):
