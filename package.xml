@@ -29,6 +29,9 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- pip-only on most distributions: install with `pip install mcap` (tests: rosbags, mcap-ros2-support) -->
   <exec_depend>python3-mcap-pip</exec_depend>
+  <!-- Ruckig's Python bindings (jerk-limited motion generation) are on PyPI, not in the ROS or distribution
+       archives (ros-jazzy-ruckig is the C++ library only): the rosdep pip key, `pip install ruckig` -->
+  <exec_depend>python3-ruckig-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>

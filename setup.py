@@ -16,7 +16,7 @@ setup(
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
         (f"share/{PACKAGE}/msg_examples", glob("msg_examples/*")),
     ],
-    install_requires=["setuptools", "numpy", "numba", "PyYAML", "mcap", "matplotlib"],
+    install_requires=["setuptools", "numpy", "numba", "ruckig", "PyYAML", "mcap", "matplotlib"],
     zip_safe=True,
     maintainer="ckcm_ros developers",
     maintainer_email="ckcm_ros@example.com",
