@@ -163,6 +163,10 @@ def run_case(case: Case, kin_params: Optional[dict] = None, domain: Optional[int
             event(kind, message, *args, **values)
         kin.report.event = record_event
         kin.set_parameters([Parameter("mode", value=case.mode)])
+        ruckig_times: list = []
+        planner = getattr(getattr(kin, "follower", None), "planner", None)
+        if planner is not None:                   # Ruckig's own update (calculate), timed alone
+            planner._otg = _TimedRuckig(planner._otg, ruckig_times)
         executor = SingleThreadedExecutor(context=context)
         for node in (sim, controller, kin):
             executor.add_node(node)
@@ -176,7 +180,20 @@ def run_case(case: Case, kin_params: Optional[dict] = None, domain: Optional[int
     finally:
         context.try_shutdown()
     return {"setpoints": sp_rec, "commands": cmd_rec, "tick_s": np.array(tick_times), "model": model,
-            "events": events, "counters": dict(kin.report.counters)}
+            "events": events, "counters": dict(kin.report.counters), "ruckig_s": np.array(ruckig_times)}
+
+
+class _TimedRuckig:
+    """Ruckig with the CPU time of each ``calculate`` recorded (the per-step update of teleop)."""
+
+    def __init__(self, otg, times: list) -> None:
+        self._otg, self._times = otg, times
+
+    def calculate(self, inp, trajectory):
+        t0 = time.thread_time()
+        result = self._otg.calculate(inp, trajectory)
+        self._times.append(time.thread_time() - t0)
+        return result
 
 
 def metrics(case: Case, run: dict) -> dict:
@@ -203,6 +220,10 @@ def metrics(case: Case, run: dict) -> dict:
            "peak_jerk_m_s3": float(jerk.max()),
            "tick_p50_us": float(np.percentile(run["tick_s"], 50) * 1e6),
            "tick_p99_us": float(np.percentile(run["tick_s"], 99) * 1e6)}
+    if len(run["ruckig_s"]):
+        out["ruckig_p50_us"] = float(np.percentile(run["ruckig_s"], 50) * 1e6)
+        out["ruckig_p99_us"] = float(np.percentile(run["ruckig_s"], 99) * 1e6)
+        out["ruckig_max_us"] = float(run["ruckig_s"].max() * 1e6)
     if case.name == "step":
         goal = case.master(np.array(case.seconds))
         x = phi[:, 0] - goal[0]
@@ -223,6 +244,8 @@ def main() -> None:
     ap.add_argument("--case", choices=CASES, nargs="+", default=list(CASES))
     ap.add_argument("--seconds", type=float, default=None, help="shorter runs (development)")
     ap.add_argument("--json", default=None, help="write the figures here")
+    ap.add_argument("--profile", action="store_true",
+                    help="cProfile the runs: the top functions under the kinematics node's tick")
     args = ap.parse_args()
     from ckcm_ros.model import CkcmModel, CkcmParams
     from ckcm_ros.tools.procs import config_dir
@@ -232,11 +255,19 @@ def main() -> None:
     for name in args.case:
         case = make_case(name, home, args.seconds)
         t0 = time.perf_counter()
-        results.append(metrics(case, run_case(case)))
+        if args.profile:
+            import cProfile
+            import pstats
+            profiler = cProfile.Profile()
+            run = profiler.runcall(run_case, case)
+            pstats.Stats(profiler).sort_stats("cumulative").print_callees("tick")
+        else:
+            run = run_case(case)
+        results.append(metrics(case, run))
         results[-1]["wall_s"] = time.perf_counter() - t0
         print(json.dumps(results[-1]), flush=True)
     print("\n| case | d effort max [N] | p99 [N] | tracking / step | peak speed, accel, jerk / limit "
-          "| tick p50, p99 [us] |\n|---|---|---|---|---|---|")
+          "| tick p50, p99 [us] | Ruckig update p50, p99, max [us] |\n|---|---|---|---|---|---|---|")
     for r in results:
         if r["case"] == "step":
             also = (f"within 1 mm {r['reach_1mm_s']:.3f} s after the step, overshoot "
@@ -246,7 +277,9 @@ def main() -> None:
                     f"({r['tracking_start_max_mm']:.4f} mm during it)")
         print(f"| {r['case']} | {r['d_effort_max_N']:.3f} | {r['d_effort_p99_N']:.3f} | {also} | "
               f"{r['peak_speed_ratio']:.3f}, {r['peak_accel_ratio']:.3f}, {r['peak_jerk_ratio']:.3f} | "
-              f"{r['tick_p50_us']:.0f}, {r['tick_p99_us']:.0f} |")
+              f"{r['tick_p50_us']:.0f}, {r['tick_p99_us']:.0f} | "
+              + (f"{r['ruckig_p50_us']:.0f}, {r['ruckig_p99_us']:.0f}, {r['ruckig_max_us']:.0f} |"
+                 if "ruckig_p50_us" in r else "- |"))
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=1)

@@ -79,6 +79,10 @@ class MasterEstimate:
             self._p.popleft()
         self._velocity = None
 
+    def samples(self) -> list[tuple[int, Array]]:
+        """The samples of the window, oldest first."""
+        return list(zip(self._t, self._p))
+
     @property
     def latest(self) -> tuple[int, Array]:
         return self._t[-1], self._p[-1]

@@ -94,6 +94,7 @@ class KinematicsNode(CkcmNode):
         super().__init__("kinematics_node", PARAMS, **kwargs)
         self.mode = self.cfg["mode"]
         self._build_model()
+        self._build_master_estimate()
         self.state: Optional[MotionState] = None          # the setpoint, None until platform/pose arrives
         self.motion: Motion = Rest(np.zeros(6))           # the trajectory the setpoint is on ...
         self.t_motion = 0                                 # ... since this time [ns]
@@ -129,14 +130,20 @@ class KinematicsNode(CkcmNode):
                              c["jerk_fraction"] * p.j_max)
         self.follower = TeleopFollower(self.model, self.limits)
         self.planner = Planner()
-        old = getattr(self, "master", None)
-        self.master = MasterEstimate(pose_weights(self.model), c["master_window"], c["master_jump"])
-        if old is not None and len(old):
-            self.master.add(*old.latest)
         self.period_ns = int(round(1e9 / c["rate"]))
+
+    def _build_master_estimate(self) -> None:
+        """The master estimate, keeping the samples of the one it replaces."""
+        old = getattr(self, "master", None)
+        self.master = MasterEstimate(pose_weights(self.model), self.cfg["master_window"],
+                                     self.cfg["master_jump"])
+        for t, phi in old.samples() if old is not None else ():
+            self.master.add(t, phi)
 
     def apply_parameters(self, changes: Mapping[str, Any], machine_changed: bool) -> None:
         self._build_model()
+        if machine_changed or "master_window" in changes or "master_jump" in changes:
+            self._build_master_estimate()
         if "rate" in changes and self.timer is not None:
             self.timer.cancel()
             self.timer = self.create_timer(1.0 / self.cfg["rate"], self.on_timer,
