@@ -1,33 +1,36 @@
-"""Teleop smoothness figures of issue 10: the three nodes of one arm in lockstep, a scripted master stream.
+"""Teleop smoothness figures of issue 10: the three nodes of one arm in lockstep, a scripted master
+stream.
 
     python bench/bench_teleop.py                  # the three cases, a table for docs/benchmarks.md
     python bench/bench_teleop.py --case step --json out/teleop_step.json
 
-The three nodes are built on one handover in this process, as ``ckcm_arm`` builds them (config/*.yaml,
-sim time, lockstep; the executor is rclpy's SingleThreadedExecutor). The master stream is fed to the
-kinematics node's ``master/pose`` callback from a script: before the node handles the measured pose of
-step t_k, every master sample that has arrived by t_k is delivered. Nothing depends on the wall clock, so
-a run repeats exactly.
+The three nodes are built on one handover in this process, as ``ckcm_arm`` builds them
+(config/*.yaml, sim time, lockstep; the executor is rclpy's SingleThreadedExecutor). The master
+stream is fed to the kinematics node's ``master/pose`` callback from a script: before the node
+handles the measured pose of step t_k, every master sample that has arrived by t_k is delivered.
+Nothing depends on the wall clock, so a run repeats exactly.
 
 Cases (x is the payload's x coordinate in {B}, from the home pose; the other coordinates stay):
 
-* ``smooth``: x(t) = 2 cm (1 - cos(2 pi 0.25 Hz t)), from rest, samples at 250 Hz stamped with their
-  simulated time, 8 s. Figures: d effort, and the setpoint's distance from the master after the first
-  second (the start).
-* ``step``: the master at home for 0.2 s, then 3 cm further in x, at 250 Hz, 2 s. Figures: d effort, the
-  time from the step until the setpoint stays within 1 mm of the master, the overshoot beyond it.
-* ``jitter``: the ``smooth`` motion sampled at 1 kHz, each sample taken 0-1 ms late (uniform, seeded) and
-  stamped with the time it was taken, arriving at the first step at or after that, 1 % of the samples
-  dropped (seeded), 8 s.
+* ``smooth``: x(t) = 2 cm (1 - cos(2 pi 0.25 Hz t)), from rest, samples at 250 Hz stamped with
+  their simulated time, 8 s. Figures: d effort, and the setpoint's distance from the master after
+  the first second (the start).
+* ``step``: the master at home for 0.2 s, then 3 cm further in x, at 250 Hz, 2 s. Figures: d
+  effort, the time from the step until the setpoint stays within 1 mm of the master, the overshoot
+  beyond it.
+* ``jitter``: the ``smooth`` motion sampled at 1 kHz, each sample taken 0-1 ms late (uniform,
+  seeded) and stamped with the time it was taken, arriving at the first step at or after that, 1 %
+  of the samples dropped (seeded), 8 s.
 
-"d effort" is the largest change of any actuator's ``actuator/command`` effort between consecutive steps,
-over the whole case (start included). Also printed: the peak actuator speed, acceleration and jerk of the
-setpoints relative to ``ckcm.v_max``, ``a_max``, ``j_max`` (from the setpoints' phi, phidot and the
-acceleration held over each step, through the model), and the kinematics node's time per step in its
-``tick``: CPU time of this thread (time.thread_time, so that other processes on the machine do not
-count), the p50 and p99 over the case.
+"d effort" is the largest change of any actuator's ``actuator/command`` effort between consecutive
+steps, over the whole case (start included). Also printed: the peak actuator speed, acceleration
+and jerk of the setpoints relative to ``ckcm.v_max``, ``a_max``, ``j_max`` (from the setpoints'
+phi, phidot and the acceleration held over each step, through the model), and the kinematics node's
+time per step in its ``tick``: CPU time of this thread (time.thread_time, so that other processes
+on the machine do not count), the p50 and p99 over the case.
 Runs on the environment's ROS_DOMAIN_ID (90 if unset), loopback discovery only.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -52,9 +55,10 @@ class Case:
     name: str
     seconds: float
     samples: list
-    master: Callable[[np.ndarray], np.ndarray]     # the true master pose at times t [s] (for errors)
-    settle: float = 1.0                            # smooth cases: the start [s]
-    #: (t_ns, fn(kinematics_node)) run before the node handles step t_ns (a mode change, a goal, ...)
+    master: Callable[[np.ndarray], np.ndarray]  # the true master pose at times t [s] (for errors)
+    settle: float = 1.0  # smooth cases: the start [s]
+    #: (t_ns, fn(kinematics_node)) run before the node handles step t_ns (a mode change, a goal,
+    # ...)
     actions: list = field(default_factory=list)
     mode: str = "teleop"
 
@@ -67,6 +71,7 @@ def smooth_path(home: np.ndarray, amplitude: float = 0.02, frequency: float = 0.
         out = np.broadcast_to(home, t.shape + (6,)).copy()
         out[..., 0] += amplitude * (1.0 - np.cos(w * t))
         return out
+
     return path
 
 
@@ -76,6 +81,7 @@ def step_path(home: np.ndarray, size: float = 0.03, at: float = 0.2):
         out = np.broadcast_to(home, t.shape + (6,)).copy()
         out[..., 0] += np.where(t >= at, size, 0.0)
         return out
+
     return path
 
 
@@ -83,7 +89,7 @@ def make_case(name: str, home: np.ndarray, seconds: Optional[float] = None, seed
     if name in ("smooth", "step"):
         path = smooth_path(home) if name == "smooth" else step_path(home)
         seconds = seconds or (8.0 if name == "smooth" else 2.0)
-        stamps = np.arange(0, int(seconds * 1000), 4) * MS                       # 250 Hz
+        stamps = np.arange(0, int(seconds * 1000), 4) * MS  # 250 Hz
         samples = [(int(t), int(t), path(t * 1e-9)) for t in stamps]
         return Case(name, seconds, samples, path)
     if name == "jitter":
@@ -93,7 +99,9 @@ def make_case(name: str, home: np.ndarray, seconds: Optional[float] = None, seed
         n = int(seconds * 1000)
         taken = np.arange(n) * MS + (rng.uniform(0.0, 1.0, n) * MS).astype(np.int64)
         keep = rng.uniform(0.0, 1.0, n) >= 0.01
-        samples = [(int(-(-t // MS) * MS), int(t), path(t * 1e-9)) for t, k in zip(taken, keep) if k]
+        samples = [
+            (int(-(-t // MS) * MS), int(t), path(t * 1e-9)) for t, k in zip(taken, keep) if k
+        ]
         return Case(name, seconds, samples, path)
     raise ValueError(f"unknown case {name!r}")
 
@@ -115,8 +123,11 @@ def run_case(case: Case, kin_params: Optional[dict] = None, domain: Optional[int
     from ckcm_ros.tools.procs import composed_spec
 
     context = rclpy.Context()
-    rclpy.init(args=composed_spec("", {"kinematics_node": dict(kin_params or {})}).ros_args(),
-               context=context, domain_id=int(os.environ["ROS_DOMAIN_ID"]) if domain is None else domain)
+    rclpy.init(
+        args=composed_spec("", {"kinematics_node": dict(kin_params or {})}).ros_args(),
+        context=context,
+        domain_id=int(os.environ["ROS_DOMAIN_ID"]) if domain is None else domain,
+    )
     handover = Handover()
     nodes: dict = {}
     feed = list(case.samples)
@@ -127,7 +138,8 @@ def run_case(case: Case, kin_params: Optional[dict] = None, domain: Optional[int
     cmd_rec: list = []
 
     def deliver_master(msg) -> None:
-        """Runs before the kinematics node sees platform/pose(t_k): the samples that arrived by t_k."""
+        """Runs before the kinematics node sees platform/pose(t_k): the samples that arrived by
+        t_k."""
         t = cv.stamp_to_ns(msg.header.stamp)
         kin = nodes["kin"]
         while fed[1] < len(actions) and actions[fed[1]][0] <= t:
@@ -138,16 +150,20 @@ def run_case(case: Case, kin_params: Optional[dict] = None, domain: Optional[int
             kin.on_master(cv.pose_stamped_to_msg(stamp, kin.base_frame, phi))
             fed[0] += 1
 
-    handover.subscribe("platform/pose", deliver_master)          # first in line
+    handover.subscribe("platform/pose", deliver_master)  # first in line
     try:
         controller = InverseDynamicsNode(handover=handover, context=context)
         kin = KinematicsNode(handover=handover, context=context)
         nodes["kin"] = kin
         sim = ActuatorSimNode(handover=handover, context=context)
-        handover.subscribe("setpoint", lambda m: sp_rec.append(
-            cv.setpoint_from_msg(m, kin.base_frame, kin.payload_frame)))
-        handover.subscribe("actuator/command", lambda m: cmd_rec.append(
-            (cv.stamp_to_ns(m.header.stamp), np.array(m.effort))))
+        handover.subscribe(
+            "setpoint",
+            lambda m: sp_rec.append(cv.setpoint_from_msg(m, kin.base_frame, kin.payload_frame)),
+        )
+        handover.subscribe(
+            "actuator/command",
+            lambda m: cmd_rec.append((cv.stamp_to_ns(m.header.stamp), np.array(m.effort))),
+        )
         tick_times: list = []
         tick = kin.tick
 
@@ -155,17 +171,19 @@ def run_case(case: Case, kin_params: Optional[dict] = None, domain: Optional[int
             t0 = time.thread_time()
             tick(t)
             tick_times.append(time.thread_time() - t0)
+
         kin.tick = timed_tick
         event = kin.report.event
 
         def record_event(kind, message, *args, **values):
             events.append((kind, message, values))
             event(kind, message, *args, **values)
+
         kin.report.event = record_event
         kin.set_parameters([Parameter("mode", value=case.mode)])
         ruckig_times: list = []
         planner = getattr(getattr(kin, "follower", None), "planner", None)
-        if planner is not None:                   # Ruckig's own update (calculate), timed alone
+        if planner is not None:  # Ruckig's own update (calculate), timed alone
             planner._otg = _TimedRuckig(planner._otg, ruckig_times)
         executor = SingleThreadedExecutor(context=context)
         for node in (sim, controller, kin):
@@ -179,8 +197,15 @@ def run_case(case: Case, kin_params: Optional[dict] = None, domain: Optional[int
             node.destroy_node()
     finally:
         context.try_shutdown()
-    return {"setpoints": sp_rec, "commands": cmd_rec, "tick_s": np.array(tick_times), "model": model,
-            "events": events, "counters": dict(kin.report.counters), "ruckig_s": np.array(ruckig_times)}
+    return {
+        "setpoints": sp_rec,
+        "commands": cmd_rec,
+        "tick_s": np.array(tick_times),
+        "model": model,
+        "events": events,
+        "counters": dict(kin.report.counters),
+        "ruckig_s": np.array(ruckig_times),
+    }
 
 
 class _TimedRuckig:
@@ -212,14 +237,19 @@ def metrics(case: Case, run: dict) -> dict:
     t_s = ts * 1e-9
     master = case.master(t_s)
     dist = np.linalg.norm(phi[:, :3] - master[:, :3], axis=1)
-    out = {"case": case.name, "steps": int(len(ts)), "samples_fed": len(case.samples),
-           "d_effort_max_N": float(d_effort.max()), "d_effort_p99_N": float(np.percentile(d_effort, 99)),
-           "peak_speed_ratio": float(np.abs(ldot).max() / p.v_max),
-           "peak_accel_ratio": float(np.abs(lddot).max() / p.a_max),
-           "peak_jerk_ratio": float(jerk.max() / getattr(p, "j_max", np.nan)),   # (nan: before j_max)
-           "peak_jerk_m_s3": float(jerk.max()),
-           "tick_p50_us": float(np.percentile(run["tick_s"], 50) * 1e6),
-           "tick_p99_us": float(np.percentile(run["tick_s"], 99) * 1e6)}
+    out = {
+        "case": case.name,
+        "steps": int(len(ts)),
+        "samples_fed": len(case.samples),
+        "d_effort_max_N": float(d_effort.max()),
+        "d_effort_p99_N": float(np.percentile(d_effort, 99)),
+        "peak_speed_ratio": float(np.abs(ldot).max() / p.v_max),
+        "peak_accel_ratio": float(np.abs(lddot).max() / p.a_max),
+        "peak_jerk_ratio": float(jerk.max() / getattr(p, "j_max", np.nan)),  # (nan: before j_max)
+        "peak_jerk_m_s3": float(jerk.max()),
+        "tick_p50_us": float(np.percentile(run["tick_s"], 50) * 1e6),
+        "tick_p99_us": float(np.percentile(run["tick_s"], 99) * 1e6),
+    }
     if len(run["ruckig_s"]):
         out["ruckig_p50_us"] = float(np.percentile(run["ruckig_s"], 50) * 1e6)
         out["ruckig_p99_us"] = float(np.percentile(run["ruckig_s"], 99) * 1e6)
@@ -244,8 +274,11 @@ def main() -> None:
     ap.add_argument("--case", choices=CASES, nargs="+", default=list(CASES))
     ap.add_argument("--seconds", type=float, default=None, help="shorter runs (development)")
     ap.add_argument("--json", default=None, help="write the figures here")
-    ap.add_argument("--profile", action="store_true",
-                    help="cProfile the runs: the top functions under the kinematics node's tick")
+    ap.add_argument(
+        "--profile",
+        action="store_true",
+        help="cProfile the runs: the top functions under the kinematics node's tick",
+    )
     args = ap.parse_args()
     from ckcm_ros.model import CkcmModel, CkcmParams
     from ckcm_ros.tools.procs import config_dir
@@ -258,6 +291,7 @@ def main() -> None:
         if args.profile:
             import cProfile
             import pstats
+
             profiler = cProfile.Profile()
             run = profiler.runcall(run_case, case)
             pstats.Stats(profiler).sort_stats("cumulative").print_callees("tick")
@@ -266,20 +300,35 @@ def main() -> None:
         results.append(metrics(case, run))
         results[-1]["wall_s"] = time.perf_counter() - t0
         print(json.dumps(results[-1]), flush=True)
-    print("\n| case | d effort max [N] | p99 [N] | tracking / step | peak speed, accel, jerk / limit "
-          "| tick p50, p99 [us] | Ruckig update p50, p99, max [us] |\n|---|---|---|---|---|---|---|")
+    print(
+        "\n| case | d effort max [N] | p99 [N] | tracking / step "
+        "| peak speed, accel, jerk / limit "
+        "| tick p50, p99 [us] | Ruckig update p50, p99, max [us] |\n|---|---|---|---|---|---|---|"
+    )
     for r in results:
         if r["case"] == "step":
-            also = (f"within 1 mm {r['reach_1mm_s']:.3f} s after the step, overshoot "
-                    f"{r['overshoot_mm']:.3f} mm" if r["reach_1mm_s"] is not None else "not reached")
+            also = (
+                f"within 1 mm {r['reach_1mm_s']:.3f} s after the step, overshoot "
+                f"{r['overshoot_mm']:.3f} mm"
+                if r["reach_1mm_s"] is not None
+                else "not reached"
+            )
         else:
-            also = (f"max {r['tracking_after_start_max_mm']:.4f} mm after the first second "
-                    f"({r['tracking_start_max_mm']:.4f} mm during it)")
-        print(f"| {r['case']} | {r['d_effort_max_N']:.3f} | {r['d_effort_p99_N']:.3f} | {also} | "
-              f"{r['peak_speed_ratio']:.3f}, {r['peak_accel_ratio']:.3f}, {r['peak_jerk_ratio']:.3f} | "
-              f"{r['tick_p50_us']:.0f}, {r['tick_p99_us']:.0f} | "
-              + (f"{r['ruckig_p50_us']:.0f}, {r['ruckig_p99_us']:.0f}, {r['ruckig_max_us']:.0f} |"
-                 if "ruckig_p50_us" in r else "- |"))
+            also = (
+                f"max {r['tracking_after_start_max_mm']:.4f} mm after the first second "
+                f"({r['tracking_start_max_mm']:.4f} mm during it)"
+            )
+        print(
+            f"| {r['case']} | {r['d_effort_max_N']:.3f} | {r['d_effort_p99_N']:.3f} | {also} | "
+            f"{r['peak_speed_ratio']:.3f}, {r['peak_accel_ratio']:.3f}, "
+            f"{r['peak_jerk_ratio']:.3f} | "
+            f"{r['tick_p50_us']:.0f}, {r['tick_p99_us']:.0f} | "
+            + (
+                f"{r['ruckig_p50_us']:.0f}, {r['ruckig_p99_us']:.0f}, {r['ruckig_max_us']:.0f} |"
+                if "ruckig_p50_us" in r
+                else "- |"
+            )
+        )
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=1)

@@ -1,27 +1,29 @@
 """Online jerk-limited motion generation in pose coordinates (Ruckig), within the actuator limits.
 
-The setpoint is a state (phi, phidot, phiddot) that only ever moves along a jerk-limited trajectory:
-position, velocity and acceleration are continuous, the jerk is bounded. Trajectories come from Ruckig
-(Berscheid and Kroeger 2021, the online generator MoveIt 2 uses), one degree of freedom per pose
-coordinate of phi = (x, y, z, alpha, beta, gamma), from any current state to a target state.
+The setpoint is a state (phi, phidot, phiddot) that only ever moves along a jerk-limited
+trajectory: position, velocity and acceleration are continuous, the jerk is bounded. Trajectories
+come from Ruckig (Berscheid and Kroeger 2021, the online generator MoveIt 2 uses), one degree of
+freedom per pose coordinate of phi = (x, y, z, alpha, beta, gamma), from any current state to a
+target state.
 
 Ruckig limits each coordinate separately; the machine limits the actuators (``v_max``, ``a_max``,
 ``j_max`` on ldot, lddot, and their rate). Through the Jacobian of eq (26), ldot = J phidot:
 
 * :func:`box_limits` gives per-coordinate limits b (a box) such that every phidot with
   abs(phidot_j) <= b_j keeps every actuator within the limit at the pose where J was evaluated:
-  abs(J phidot)_i <= sum_j abs(J_ij) b_j <= limit. The box is shaped along the motion (the error to the
-  target and the velocities) so that the coordinates that have to move get the budget; the same bound
-  holds for the accelerations (J phiddot) and the jerks (J phidddot).
+  abs(J phidot)_i <= sum_j abs(J_ij) b_j <= limit. The box is shaped along the motion (the error to
+  the target and the velocities) so that the coordinates that have to move get the budget; the same
+  bound holds for the accelerations (J phiddot) and the jerks (J phidddot).
 * :func:`line_limits` gives the exact limits of a straight move phi = p0 + s d: ldot = (J d) s',
   so s' <= v / max abs(J d) over the poses of the segment. :class:`JerkLimitedMove` plans it with
-  Ruckig's phase synchronisation (every coordinate on the same profile, so the move is straight) and
-  then checks the actuator rates of the sampled move including the velocity products
+  Ruckig's phase synchronisation (every coordinate on the same profile, so the move is straight)
+  and then checks the actuator rates of the sampled move including the velocity products
   lddot = J phiddot + Jdot phidot, scaling the limits down where they were exceeded.
 
-The velocity-product part (Jdot phidot, and the corresponding jerk terms) is not part of the box of a
-moving target; the caller leaves a margin below the hardware limits for it (``accel_fraction``).
+The velocity-product part (Jdot phidot, and the corresponding jerk terms) is not part of the box of
+a moving target; the caller leaves a margin below the hardware limits for it (``accel_fraction``).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -65,7 +67,8 @@ class MotionState:
 
 
 def pose_error(target: Array, current: Array) -> Array:
-    """target - current with the angle differences wrapped to (-pi, pi] (FK may return alpha near -pi)."""
+    """target - current with the angle differences wrapped to (-pi, pi] (FK may return alpha near
+    -pi)."""
     e = np.asarray(target, dtype=float) - np.asarray(current, dtype=float)
     e[..., 3:] -= 2.0 * np.pi * np.round(e[..., 3:] / (2.0 * np.pi))
     return e
@@ -83,8 +86,8 @@ def box_limits(J: Array, limit: float, shape: Array) -> Array:
 def motion_shape(weights: Array, *directions: Array, floor: float = 0.05) -> Array:
     """A box shape along the given directions (each scaled to a largest weighted component of 1).
 
-    ``weights`` converts the coordinates to one scale (1 for metres, a radius for radians); ``floor``
-    keeps a share of the budget for every coordinate, so that none has a zero limit.
+    ``weights`` converts the coordinates to one scale (1 for metres, a radius for radians);
+    ``floor`` keeps a share of the budget for every coordinate, so that none has a zero limit.
     """
     shape = np.full(_DOF, floor)
     for d in directions:
@@ -95,10 +98,11 @@ def motion_shape(weights: Array, *directions: Array, floor: float = 0.05) -> Arr
     return shape / weights
 
 
-def line_limits(model: CkcmModel, start: Array, delta: Array, limits: Limits,
-                samples: int = 33) -> float:
-    """The largest rate s' of phi = start + s delta (s in [0, 1]) with every actuator within limits.v:
-    limits.v / max abs(J(phi(s)) delta) over ``samples`` poses of the segment (eq 26)."""
+def line_limits(
+    model: CkcmModel, start: Array, delta: Array, limits: Limits, samples: int = 33
+) -> float:
+    """The largest rate s' of phi = start + s delta (s in [0, 1]) with every actuator within
+    limits.v: limits.v / max abs(J(phi(s)) delta) over ``samples`` poses of the segment (eq 26)."""
     s = np.linspace(0.0, 1.0, samples)[:, None]
     Jd = model.jacobian(start + s * delta) @ delta
     return limits.v / float(np.max(np.abs(Jd)))
@@ -126,7 +130,8 @@ class Rest:
 
 class RuckigMotion:
     """A Ruckig trajectory relative to a target moving at constant velocity from ``origin``:
-    phi(t) = x(t) + origin + velocity t. After its end x is at rest, so phi moves on with the target."""
+    phi(t) = x(t) + origin + velocity t. After its end x is at rest, so phi moves on with the
+    target."""
 
     def __init__(self, trajectory: Trajectory, origin: Array, velocity: Array) -> None:
         self.trajectory = trajectory
@@ -136,7 +141,11 @@ class RuckigMotion:
     def sample(self, t: float) -> tuple[Array, Array, Array]:
         t = max(0.0, float(t))
         x, xd, xdd = self.trajectory.at_time(t)
-        return np.array(x) + self.origin + self.velocity * t, np.array(xd) + self.velocity, np.array(xdd)
+        return (
+            np.array(x) + self.origin + self.velocity * t,
+            np.array(xd) + self.velocity,
+            np.array(xdd),
+        )
 
 
 class Chain:
@@ -148,7 +157,9 @@ class Chain:
         self.duration = float(self.starts[-1])
 
     def sample(self, t: float) -> tuple[Array, Array, Array]:
-        k = int(np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.motions) - 1))
+        k = int(
+            np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.motions) - 1)
+        )
         return self.motions[k].sample(min(t, self.duration) - self.starts[k])
 
 
@@ -162,10 +173,12 @@ class Planner:
         self._otg = Ruckig(_DOF)
         self._inp = InputParameter(_DOF)
 
-    def _calculate(self, state: MotionState, origin: Array, velocity: Array, v: Array, a: Array,
-                   j: Array) -> RuckigMotion:
+    def _calculate(
+        self, state: MotionState, origin: Array, velocity: Array, v: Array, a: Array, j: Array
+    ) -> RuckigMotion:
         """Plan x = phi - origin - velocity t (the frame of the moving target) within the limits
-        abs(phidot) <= v (x' in [-v - velocity, v - velocity]), abs(phiddot) <= a, abs(jerk) <= j."""
+        abs(phidot) <= v (x' in [-v - velocity, v - velocity]), abs(phiddot) <= a, abs(jerk) <=
+        j."""
         inp = self._inp
         inp.current_position = (state.phi - origin).tolist()
         inp.current_velocity = (state.phid - velocity).tolist()
@@ -178,16 +191,24 @@ class Planner:
         trajectory = Trajectory(_DOF)
         try:
             result = self._otg.calculate(inp, trajectory)
-        except RuntimeError as err:            # ruckig.RuckigError: invalid input
+        except RuntimeError as err:  # ruckig.RuckigError: invalid input
             raise ValueError(str(err)) from None
         if result not in (Result.Working, Result.Finished):
             raise ValueError(f"no jerk-limited trajectory ({result})")
         return RuckigMotion(trajectory, origin, velocity)
 
-    def move(self, state: MotionState, target: Array, target_velocity: Optional[Array], v: Array, a: Array,
-             j: Array, straight: bool = False) -> RuckigMotion:
-        """Time-optimal trajectory from ``state`` onto a target that is at ``target`` now and moves at
-        ``target_velocity`` (within (-v, v); None: a fixed pose): it reaches the target with its
+    def move(
+        self,
+        state: MotionState,
+        target: Array,
+        target_velocity: Optional[Array],
+        v: Array,
+        a: Array,
+        j: Array,
+        straight: bool = False,
+    ) -> RuckigMotion:
+        """Time-optimal trajectory from ``state`` onto a target that is at ``target`` now and moves
+        at ``target_velocity`` (within (-v, v); None: a fixed pose): it reaches the target with its
         velocity and zero acceleration, and moves on with it. ``straight``: phase-synchronised, a
         straight line in pose space for a fixed target from rest."""
         inp = self._inp
@@ -196,7 +217,9 @@ class Planner:
         inp.target_position = [0.0] * _DOF
         inp.target_velocity = [0.0] * _DOF
         inp.target_acceleration = [0.0] * _DOF
-        tv = np.zeros(_DOF) if target_velocity is None else np.asarray(target_velocity, dtype=float)
+        tv = (
+            np.zeros(_DOF) if target_velocity is None else np.asarray(target_velocity, dtype=float)
+        )
         return self._calculate(state, np.asarray(target, dtype=float), tv, v, a, j)
 
     def stop(self, state: MotionState, a: Array, j: Array) -> RuckigMotion:
@@ -220,13 +243,19 @@ class JerkLimitedMove:
 
     Planned with Ruckig's phase synchronisation along the segment with the exact limits of
     :func:`line_limits`; the sampled move is then checked against ``limits`` (speed, acceleration
-    with the velocity products, jerk by finite differences) and re-planned with proportionally lower
-    limits where a peak was exceeded (the velocity products make the profile slightly different from
-    the one the straight-line limits predict).
+    with the velocity products, jerk by finite differences) and re-planned with proportionally
+    lower limits where a peak was exceeded (the velocity products make the profile slightly
+    different from the one the straight-line limits predict).
     """
 
-    def __init__(self, model: CkcmModel, start: Array, goal: Array, limits: Limits,
-                 planner: Optional[Planner] = None) -> None:
+    def __init__(
+        self,
+        model: CkcmModel,
+        start: Array,
+        goal: Array,
+        limits: Limits,
+        planner: Optional[Planner] = None,
+    ) -> None:
         self.start = np.array(start, dtype=float)
         self.delta = pose_error(goal, self.start)
         self.end = self.start + self.delta
@@ -239,22 +268,32 @@ class JerkLimitedMove:
         s_v = line_limits(model, self.start, self.delta, limits)
         scale = np.array([s_v, s_v * limits.a / limits.v, s_v * limits.j / limits.v])
         for _ in range(4):
-            motion = planner.move(MotionState.at_rest(self.start), self.end, None, scale[0] * unit,
-                                  scale[1] * unit, scale[2] * unit, straight=True)
+            motion = planner.move(
+                MotionState.at_rest(self.start),
+                self.end,
+                None,
+                scale[0] * unit,
+                scale[1] * unit,
+                scale[2] * unit,
+                straight=True,
+            )
             peaks = self._peaks(model, motion)
             ratio = peaks / np.array(limits)
             if np.all(ratio <= 1.0 + 1e-9):
                 break
             scale = scale / np.maximum(ratio, 1.0) * (1.0 - 1e-3)
         else:
-            raise ValueError("no move within the actuator limits: "
-                             f"peaks {peaks.tolist()} for limits {list(limits)}")
+            raise ValueError(
+                "no move within the actuator limits: "
+                f"peaks {peaks.tolist()} for limits {list(limits)}"
+            )
         self._motion, self.duration = motion, motion.duration
         self.peaks = peaks
 
     @staticmethod
     def _peaks(model: CkcmModel, motion: RuckigMotion) -> Array:
-        """Peak abs(ldot), abs(lddot), abs(d lddot / dt) of every actuator along the sampled move."""
+        """Peak abs(ldot), abs(lddot), abs(d lddot / dt) of every actuator along the sampled
+        move."""
         n = max(50, int(motion.duration * _CHECK_RATE))
         t = np.linspace(0.0, motion.duration, n + 1)
         phi, phid, phidd = (np.array(x) for x in zip(*(motion.sample(ti) for ti in t)))

@@ -1,21 +1,24 @@
-"""Teleoperation: the master stream as a moving target, followed with jerk-limited motion (pure numpy).
+"""Teleoperation: the master stream as a moving target, followed with jerk-limited motion (pure
+numpy).
 
 The master arm's pose stream is a target, not a setpoint: it may jump, stall, jitter or leave the
-workspace. :class:`MasterEstimate` keeps the samples of the last ``window`` seconds and estimates the
-master's pose now and its velocity (a least-squares line through the samples, so jitter of the arrival
-times and dropped samples do not matter as long as the stamps are the sampling times). A window whose
-samples do not lie on a line within ``jump`` (a step of the master, a glitch) gives velocity zero:
-the target is then a pose to stop at, which the time-optimal profile reaches without overshoot.
+workspace. :class:`MasterEstimate` keeps the samples of the last ``window`` seconds and estimates
+the master's pose now and its velocity (a least-squares line through the samples, so jitter of the
+arrival times and dropped samples do not matter as long as the stamps are the sampling times). A
+window whose samples do not lie on a line within ``jump`` (a step of the master, a glitch) gives
+velocity zero: the target is then a pose to stop at, which the time-optimal profile reaches without
+overshoot.
 
 :class:`TeleopFollower` re-plans every step, from the current setpoint state to that target state
-(pose and velocity, zero acceleration), a time-optimal jerk-limited trajectory (:mod:`.motion`) within
-per-coordinate limits that keep every actuator within its limits through J at the current pose. With
-no target it brakes to rest at the same limits: a stale master stream or a mode change ends in a
-smooth stop.
+(pose and velocity, zero acceleration), a time-optimal jerk-limited trajectory (:mod:`.motion`)
+within per-coordinate limits that keep every actuator within its limits through J at the current
+pose. With no target it brakes to rest at the same limits: a stale master stream or a mode change
+ends in a smooth stop.
 
-:func:`clamp_to_workspace` moves an out-of-workspace target back onto the segment from the current pose
-(which is inside) to the target, to the last pose that passes ``CkcmModel.check_workspace``.
+:func:`clamp_to_workspace` moves an out-of-workspace target back onto the segment from the current
+pose (which is inside) to the target, to the last pose that passes ``CkcmModel.check_workspace``.
 """
+
 from __future__ import annotations
 
 from collections import deque
@@ -24,7 +27,16 @@ from typing import Optional
 import numpy as np
 
 from .ckcm import CkcmModel
-from .motion import Limits, Motion, MotionState, Planner, Rest, box_limits, motion_shape, pose_error
+from .motion import (
+    Limits,
+    Motion,
+    MotionState,
+    Planner,
+    Rest,
+    box_limits,
+    motion_shape,
+    pose_error,
+)
 
 Array = np.ndarray
 
@@ -40,9 +52,10 @@ class MasterEstimate:
     """The master's pose and velocity from the samples of the last ``window`` seconds.
 
     The velocity is the slope of the least-squares line through the samples (per coordinate); if a
-    sample lies further than ``jump`` [m, angles scaled by ``weights``] from that line, the window holds
-    a step rather than a motion and the velocity is zero. The pose now is the latest sample moved on at
-    that velocity for its age (at most one window: a stalled stream is not extrapolated further).
+    sample lies further than ``jump`` [m, angles scaled by ``weights``] from that line, the window
+    holds a step rather than a motion and the velocity is zero. The pose now is the latest sample
+    moved on at that velocity for its age (at most one window: a stalled stream is not extrapolated
+    further).
     """
 
     def __init__(self, weights: Array, window: float = 0.02, jump: float = 5e-4) -> None:
@@ -64,12 +77,12 @@ class MasterEstimate:
         self._velocity = None
 
     def add(self, t_ns: int, phi: Array) -> None:
-        """A sample stamped ``t_ns`` (not older than the latest). Angles are unwrapped against the latest
-        sample, so a master crossing alpha = pi is a continuous motion."""
+        """A sample stamped ``t_ns`` (not older than the latest). Angles are unwrapped against the
+        latest sample, so a master crossing alpha = pi is a continuous motion."""
         phi = np.asarray(phi, dtype=float)
         if self._p:
             phi = self._p[-1] + pose_error(phi, self._p[-1])
-            if t_ns == self._t[-1]:                 # the same instant again: the newer value counts
+            if t_ns == self._t[-1]:  # the same instant again: the newer value counts
                 self._t.pop()
                 self._p.pop()
         self._t.append(int(t_ns))
@@ -115,9 +128,10 @@ class MasterEstimate:
 class TeleopFollower:
     """Jerk-limited following of a moving target, and braking, within actuator limits through J.
 
-    Every call plans from the current setpoint state (so a mode change or a new target never jumps):
-    the per-coordinate limits are :func:`~.motion.box_limits` at the current pose, shaped along the error
-    to the target, the target velocity and the current velocity (:func:`~.motion.motion_shape`).
+    Every call plans from the current setpoint state (so a mode change or a new target never
+    jumps): the per-coordinate limits are :func:`~.motion.box_limits` at the current pose, shaped
+    along the error to the target, the target velocity and the current velocity
+    (:func:`~.motion.motion_shape`).
     """
 
     def __init__(self, model: CkcmModel, limits: Limits) -> None:
@@ -150,12 +164,13 @@ class TeleopFollower:
         return self.planner.stop(state, a, j)
 
 
-def clamp_to_workspace(model: CkcmModel, current: Array, target: Array, samples: int = 32,
-                       refine: int = 12) -> tuple[Array, bool]:
+def clamp_to_workspace(
+    model: CkcmModel, current: Array, target: Array, samples: int = 32, refine: int = 12
+) -> tuple[Array, bool]:
     """Return (target or the last workspace pose on the segment current -> target, clamped?).
 
-    ``current`` must be inside the workspace. The segment is sampled (one batched workspace check) and
-    the first crossing refined by bisection.
+    ``current`` must be inside the workspace. The segment is sampled (one batched workspace check)
+    and the first crossing refined by bisection.
     """
     target = np.asarray(target, dtype=float)
     if bool(model.check_workspace(target).ok):
@@ -163,7 +178,7 @@ def clamp_to_workspace(model: CkcmModel, current: Array, target: Array, samples:
     current = np.asarray(current, dtype=float)
     s = np.linspace(0.0, 1.0, samples + 1)[1:]
     ok = model.check_workspace(current + s[:, None] * (target - current)).ok
-    bad = int(np.argmin(ok))                      # first failing sample (the last one fails for sure)
+    bad = int(np.argmin(ok))  # first failing sample (the last one fails for sure)
     lo, hi = (s[bad - 1] if bad > 0 else 0.0), s[bad]
     for _ in range(refine):
         mid = 0.5 * (lo + hi)

@@ -4,26 +4,27 @@ Subscribes ``master/pose``, ``goal_pose``, ``goal_path``, ``platform/pose``; pub
 (trajectory_msgs/MultiDOFJointTrajectory, one point) and ``~/status``; service ``~/run_ellipse``
 (std_srvs/Trigger) queues the paper's ellipse (eq 55) as the autonomous goal.
 
-Timing: with ``use_sim_time`` the setpoint for time t_k is computed when the simulation's measured pose
-stamped t_k arrives (so exactly one setpoint per simulation step, whatever the transport does); without
-sim time a wall timer runs at ``rate``. The setpoint carries the acceleration to hold over the coming
-control period (its mean), so that a zero-order-hold force reproduces the velocity one step later.
+Timing: with ``use_sim_time`` the setpoint for time t_k is computed when the simulation's measured
+pose stamped t_k arrives (so exactly one setpoint per simulation step, whatever the transport
+does); without sim time a wall timer runs at ``rate``. The setpoint carries the acceleration to
+hold over the coming control period (its mean), so that a zero-order-hold force reproduces the
+velocity one step later.
 
 The setpoint moves along one trajectory at a time (model.motion), and every mode plans its next one
-from the current setpoint state (pose, velocity, acceleration), so a mode switch never jumps in pose,
-velocity or acceleration, and the jerk stays within the actuator jerk limit:
+from the current setpoint state (pose, velocity, acceleration), so a mode switch never jumps in
+pose, velocity or acceleration, and the jerk stays within the actuator jerk limit:
 
-* teleop follows the master stream as a moving target (model.teleop: the pose and velocity estimated
-  from the stream, re-planned every step, time-optimal and jerk-limited);
+* teleop follows the master stream as a moving target (model.teleop: the pose and velocity
+  estimated from the stream, re-planned every step, time-optimal and jerk-limited);
 * hold and a stale master stream brake to rest (jerk-limited, time-optimal);
 * autonomous first brakes to rest, then runs a goal or a path as time-optimal jerk-limited straight
   rest-to-rest moves (model.motion.JerkLimitedMove); the paper's ellipse keeps its own time law
   (model.trajectory.EllipseTrajectory), after a jerk-limited move to its start.
 
-The limits are ``speed_fraction``, ``accel_fraction`` and ``jerk_fraction`` of the machine's actuator
-limits ``ckcm.v_max``, ``a_max``, ``j_max``, mapped onto the pose coordinates through J (eq 26) at the
-current pose. A goal equal to the current one within ``goal_tolerance`` is acknowledged and does not
-re-plan.
+The limits are ``speed_fraction``, ``accel_fraction`` and ``jerk_fraction`` of the machine's
+actuator limits ``ckcm.v_max``, ``a_max``, ``j_max``, mapped onto the pose coordinates through J
+(eq 26) at the current pose. A goal equal to the current one within ``goal_tolerance`` is
+acknowledged and does not re-plan.
 """
 from __future__ import annotations
 
@@ -37,7 +38,8 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ckcm_ros.model import CkcmModel
-from ckcm_ros.model.motion import Chain, JerkLimitedMove, Limits, Motion, MotionState, Planner, Rest, pose_error
+from ckcm_ros.model.motion import (Chain, JerkLimitedMove, Limits, Motion, MotionState, Planner,
+                                   Rest, pose_error)
 from ckcm_ros.model.teleop import MasterEstimate, TeleopFollower, clamp_to_workspace, pose_weights
 from ckcm_ros.model.trajectory import EllipseTrajectory
 from ckcm_ros.ros import qos
@@ -57,16 +59,17 @@ PARAMS: tuple[Param, ...] = (
     Param("master_max_future", float, 0.05, "reject master poses stamped further ahead of the clock", "s",
           0.0, 10.0),
     Param("speed_fraction", float, 0.9, "fraction of ckcm.v_max used for planning and teleop", "1", 0.01, 1.0),
-    Param("accel_fraction", float, 0.9, "fraction of ckcm.a_max used for planning and teleop (the rest "
-          "covers the velocity products Jdot phidot)", "1", 0.01, 1.0),
-    Param("jerk_fraction", float, 0.9, "fraction of ckcm.j_max used for planning and teleop", "1", 0.01, 1.0),
-    Param("master_window", float, 0.02, "teleop: the master velocity is the slope of the samples of this "
-          "window", "s", 0.001, 1.0),
-    Param("master_jump", float, 5e-4, "teleop: a window whose samples stray this far from a line is a "
-          "step of the master (target velocity zero: no overshoot); angles scaled by ckcm.r_A", "m",
-          1e-6, 1.0),
-    Param("goal_tolerance", float, 1e-6, "a goal within this of the current goal (every coordinate, m "
-          "and rad) is acknowledged and not re-planned", "m, rad", 0.0, 0.01),
+    Param("accel_fraction", float, 0.9, "fraction of ckcm.a_max used for planning and teleop (the "
+          "rest covers the velocity products Jdot phidot)", "1", 0.01, 1.0),
+    Param("jerk_fraction", float, 0.9, "fraction of ckcm.j_max used for planning and teleop", "1",
+          0.01, 1.0),
+    Param("master_window", float, 0.02, "teleop: the master velocity is the slope of the samples "
+          "of this window", "s", 0.001, 1.0),
+    Param("master_jump", float, 5e-4, "teleop: a window whose samples stray this far from a line "
+          "is a step of the master (target velocity zero: no overshoot); angles scaled by "
+          "ckcm.r_A", "m", 1e-6, 1.0),
+    Param("goal_tolerance", float, 1e-6, "a goal within this of the current goal (every "
+          "coordinate, m and rad) is acknowledged and not re-planned", "m, rad", 0.0, 0.01),
     Param("max_path_length", int, 1000, "largest accepted goal_path", "poses", 1, 100000),
     Param("path_check_samples", int, 16, "workspace checks per straight segment of a goal", "1", 1, 1000),
     Param("tick_on_master", bool, False, "teleop: compute the setpoint when a master pose arrives (at most at "
@@ -84,11 +87,12 @@ class Plan:
     motion: Optional[Chain] = None     # the trajectory, planned when the plan starts
     t0: Optional[int] = None           # start time [ns]
     done: bool = False
-    repeats: int = 0                   # the same goal received again (acknowledged, not re-planned)
+    repeats: int = 0                   # received again (acknowledged, not re-planned)
 
 
 class KinematicsNode(CkcmNode):
-    """Traded-control state machine: the setpoint is the only state, every mode continues from it."""
+    """Traded-control state machine: the setpoint is the only state, every mode continues from
+    it."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("kinematics_node", PARAMS, **kwargs)
@@ -122,7 +126,8 @@ class KinematicsNode(CkcmNode):
                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.report.event("mode", f"started in mode {self.mode}", OK, mode=self.mode)
 
-    # -- configuration ------------------------------------------------------------------------------
+    # -- configuration
+    # ------------------------------------------------------------------------------
     def _build_model(self) -> None:
         self.model = CkcmModel(self.machine)
         p, c = self.machine, self.cfg
@@ -151,14 +156,15 @@ class KinematicsNode(CkcmNode):
         if "mode" in changes and changes["mode"] != self.mode:
             old, self.mode = self.mode, changes["mode"]
             if self.mode == "autonomous" and self.plan is not None and not self.plan.done:
-                self.plan.motion, self.plan.t0 = None, None        # (re)start from the current setpoint
+                self.plan.motion, self.plan.t0 = None, None   # (re)start from the setpoint
             self.report.event("mode", f"mode {old} -> {self.mode}", OK, mode=self.mode, previous=old)
 
     def summary(self) -> dict:
         return {"mode": self.mode, "master_stale": self.master_stale, "clamped": self.clamped,
                 "plan": "none" if self.plan is None else (self.plan.kind + (" done" if self.plan.done else ""))}
 
-    # -- inputs -------------------------------------------------------------------------------------
+    # -- inputs
+    # -------------------------------------------------------------------------------------
     @guarded("platform/pose")
     def on_platform_pose(self, msg: PoseStamped) -> None:
         t, phi = pose_stamped_from_msg(msg, self.base_frame)
@@ -194,8 +200,9 @@ class KinematicsNode(CkcmNode):
         if t == 0:                                    # unstamped (e.g. `ros2 topic pub`): taken on arrival
             t = now
         if len(self.master) and t < self.master.latest[0]:
-            raise InputError(f"master stream went back in time ({(self.master.latest[0] - t) * 1e-9:.6f} s "
-                             "before the last accepted pose)")
+            back = (self.master.latest[0] - t) * 1e-9
+            raise InputError(f"master stream went back in time ({back:.6f} s before the last "
+                             "accepted pose)")
         if t > now + int(self.cfg["master_max_future"] * 1e9):
             raise InputError(f"master pose stamped {(t - now) * 1e-9:.6f} s in the future")
         if t < now - int(self.cfg["teleop_timeout"] * 1e9):
@@ -223,15 +230,18 @@ class KinematicsNode(CkcmNode):
         ellipse = EllipseTrajectory(self.model, self.cfg["ellipse_v_max"])
         queued = self._set_plan(Plan("ellipse", ellipse.end))
         response.success = True
-        response.message = ("ellipse queued" if queued else "the ellipse is the current goal already") + \
-            f": {ellipse.duration:.3f} s at peak actuator speed {self.cfg['ellipse_v_max']} m/s"
+        response.message = ("ellipse queued" if queued else "the ellipse is the current goal "
+                            "already") + f": {ellipse.duration:.3f} s at peak actuator speed " \
+            f"{self.cfg['ellipse_v_max']} m/s"
         return response
 
     def _check_goal(self, poses: np.ndarray) -> None:
-        """Reject a goal if a pose of it, or of the straight segments between them, leaves the workspace."""
+        """Reject a goal if a pose of it, or of the straight segments between them, leaves the
+        workspace."""
         n = self.cfg["path_check_samples"]
         s = np.linspace(0.0, 1.0, n + 1)[1:, None]
-        pts = [poses[:1]] + [poses[i] + s * pose_error(poses[i + 1], poses[i]) for i in range(len(poses) - 1)]
+        pts = [poses[:1]] + [poses[i] + s * pose_error(poses[i + 1], poses[i])
+                             for i in range(len(poses) - 1)]
         pts = np.concatenate(pts)
         ok = self.model.check_workspace(pts).ok
         if not bool(np.all(ok)):
@@ -239,8 +249,8 @@ class KinematicsNode(CkcmNode):
             require_in_workspace(self.model, pts[first], "goal" if len(poses) == 1 else f"path near sample {first}")
 
     def _same_goal(self, plan: Plan) -> bool:
-        """``plan`` is the current goal again (within ``goal_tolerance``) and that goal still holds: it
-        runs, is waiting, or was reached and the setpoint is still there."""
+        """``plan`` is the current goal again (within ``goal_tolerance``) and that goal still
+        holds: it runs, is waiting, or was reached and the setpoint is still there."""
         cur = self.plan
         if cur is None or cur.kind != plan.kind or cur.goal.shape != plan.goal.shape:
             return False
@@ -256,10 +266,10 @@ class KinematicsNode(CkcmNode):
         if self._same_goal(plan):
             self.plan.repeats += 1
             self.report.count("goals_unchanged")
-            if self.plan.repeats == 1:             # once per goal: a goal streamed at 10 Hz floods nothing
-                self.report.event("goal_unchanged", f"{plan.kind} goal received again: it is the current "
-                                  "goal (not re-planned; further repeats are counted in /diagnostics)",
-                                  OK, mode=self.mode, goal=plan.kind)
+            if self.plan.repeats == 1:     # once per goal: a goal streamed at 10 Hz floods nothing
+                self.report.event("goal_unchanged", f"{plan.kind} goal received again: it is the "
+                                  "current goal (not re-planned; further repeats are counted in "
+                                  "/diagnostics)", OK, mode=self.mode, goal=plan.kind)
             return False
         self.plan = plan
         self.report.event("goal", f"{plan.kind} goal accepted" + ("" if self.mode == "autonomous" else
@@ -267,14 +277,15 @@ class KinematicsNode(CkcmNode):
                           OK, mode=self.mode, goal=plan.kind)
         return True
 
-    # -- the cycle ----------------------------------------------------------------------------------
+    # -- the cycle
+    # ----------------------------------------------------------------------------------
     def _now(self) -> int:
         return self.get_clock().now().nanoseconds if self.t_last is None else max(
             self.t_last, self.get_clock().now().nanoseconds)
 
     def tick(self, t: int) -> None:
-        """Advance the setpoint to time t along its trajectory, choose the next one, publish the setpoint
-        with the mean acceleration of the coming period."""
+        """Advance the setpoint to time t along its trajectory, choose the next one, publish the
+        setpoint with the mean acceleration of the coming period."""
         if self.t_last is not None and t > self.t_last:
             self.state = MotionState(*self.motion.sample((t - self.t_motion) * 1e-9))
         self.t_last = t
@@ -293,13 +304,14 @@ class KinematicsNode(CkcmNode):
         tau = (t - self.t_motion) * 1e-9
         dt = self.period_ns * 1e-9
         phidd = (self.motion.sample(tau + dt)[1] - s.phid) / dt     # held over the coming period
-        if not (np.all(np.isfinite(s.phi)) and np.all(np.isfinite(s.phid)) and np.all(np.isfinite(phidd))):
+        if not (np.all(np.isfinite(s.phi)) and np.all(np.isfinite(s.phid))
+                and np.all(np.isfinite(phidd))):
             self.report.event("error", "non-finite setpoint suppressed; holding", ERROR)
             self.state = MotionState.at_rest(np.nan_to_num(s.phi))
             self._set_motion(Rest(self.state.phi), t)
             return
-        self.last_msg = setpoint_to_msg(t, self.base_frame, self.payload_frame, s.phi, s.phid, phidd,
-                                        self.input_age, out=self.setpoint_msgs.next())
+        self.last_msg = setpoint_to_msg(t, self.base_frame, self.payload_frame, s.phi, s.phid,
+                                        phidd, self.input_age, out=self.setpoint_msgs.next())
         self.pub.publish(self.last_msg)
 
     def _set_motion(self, motion: Motion, t: int, braking: bool = False) -> None:
@@ -311,8 +323,10 @@ class KinematicsNode(CkcmNode):
             self._set_motion(self.follower.stop(self.state), t, braking=True)
 
     def _teleop_target(self, t: int) -> Optional[tuple[np.ndarray, np.ndarray]]:
-        """(pose, velocity) of the master now, clamped to the workspace; None if the stream is stale."""
-        fresh = len(self.master) and t - self.master.latest[0] <= int(self.cfg["teleop_timeout"] * 1e9)
+        """(pose, velocity) of the master now, clamped to the workspace; None if the stream is
+        stale."""
+        timeout = int(self.cfg["teleop_timeout"] * 1e9)
+        fresh = len(self.master) and t - self.master.latest[0] <= timeout
         if not fresh:
             if not self.master_stale:
                 self.report.event("stale", "master stream stale: stopping smoothly", WARN, mode=self.mode,
@@ -360,8 +374,8 @@ class KinematicsNode(CkcmNode):
             self._set_motion(Rest(self.state.phi), t)
 
     def _plan_segments(self, plan: Plan, start: np.ndarray) -> list:
-        """The plan's trajectory from ``start``: jerk-limited straight moves (to the ellipse's start,
-        then the ellipse with its own time law)."""
+        """The plan's trajectory from ``start``: jerk-limited straight moves (to the ellipse's
+        start, then the ellipse with its own time law)."""
         first = plan.goal if plan.kind == "pose" else plan.goal[0]
         if plan.kind == "ellipse":
             ellipse = EllipseTrajectory(self.model, self.cfg["ellipse_v_max"])

@@ -55,7 +55,7 @@ class CkcmNode(Node):
         self.report = Reporter(self, self.summary)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-    # -- every topic: a peer with incompatible QoS is reported (ckcm_ros.ros.qos) ----------------------
+    # -- every topic: a peer with incompatible QoS is reported (ckcm_ros.ros.qos) ------------------
     def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
         kwargs.setdefault("event_callbacks", qos.incompatible_qos_callbacks(
             self, self.resolve_topic_name(topic), publisher=True))

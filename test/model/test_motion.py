@@ -1,9 +1,11 @@
-"""Jerk-limited motion generation (model.motion, model.teleop): limits through J, straight time-optimal moves,
-moving-target following without overshoot, braking, the master estimate.
+"""Jerk-limited motion generation (model.motion, model.teleop): limits through J, straight
+time-optimal moves, moving-target following without overshoot, braking, the master estimate.
 
-Actuator speeds, accelerations and jerks are checked from the actuator lengths of inverse kinematics
-(eqs 9-11) differentiated numerically, not through the Jacobian the limits were derived with.
+Actuator speeds, accelerations and jerks are checked from the actuator lengths of inverse
+kinematics (eqs 9-11) differentiated numerically, not through the Jacobian the limits were derived
+with.
 """
+
 import numpy as np
 import pytest
 
@@ -19,7 +21,8 @@ DT = 1e-3
 
 
 def length_rates(phi: np.ndarray, dt: float):
-    """Actuator speed, acceleration and jerk by finite differences of the IK lengths of poses every dt."""
+    """Actuator speed, acceleration and jerk by finite differences of the IK lengths of poses every
+    dt."""
     lengths = MODEL.inverse_kinematics(phi)
     v = np.diff(lengths, axis=0) / dt
     a = np.diff(v, axis=0) / dt
@@ -45,28 +48,33 @@ def test_box_limits_bound_every_actuator_and_are_tight():
         inside = rng.uniform(-1, 1, (500, 6)) * box
         assert np.abs(corners @ J.T).max() <= 0.15 * (1 + 1e-12)
         assert np.abs(inside @ J.T).max() <= 0.15 * (1 + 1e-12)
-        worst = np.sign(J[np.argmax(np.abs(J) @ box)]) * box       # the corner that attains it
+        worst = np.sign(J[np.argmax(np.abs(J) @ box)]) * box  # the corner that attains it
         assert np.abs(J @ worst).max() == pytest.approx(0.15)
 
 
-@pytest.mark.parametrize("delta", [
-    [0.04, -0.03, 0.02, 0.05, -0.04, 0.1],
-    [0.0, 0.0, 0.08, 0.0, 0.0, 0.0],
-    [0.002, 0.0, 0.0, 0.0, 0.0, 0.0],          # short: jerk-limited only
-])
+@pytest.mark.parametrize(
+    "delta",
+    [
+        [0.04, -0.03, 0.02, 0.05, -0.04, 0.1],
+        [0.0, 0.0, 0.08, 0.0, 0.0, 0.0],
+        [0.002, 0.0, 0.0, 0.0, 0.0, 0.0],  # short: jerk-limited only
+    ],
+)
 def test_straight_move_within_limits_time_optimal_and_straight(delta):
     goal = HOME + np.array(delta)
     move = JerkLimitedMove(MODEL, HOME, goal, LIMITS)
     t = np.arange(0.0, move.duration + DT / 2, DT / 4)
     phi, phid, phidd = (np.array(x) for x in zip(*(move.sample(ti) for ti in t)))
     assert np.allclose(phi[0], HOME) and np.allclose(phi[-1], goal, atol=1e-12)
-    assert np.allclose(phid[[0, -1]], 0.0, atol=1e-12) and np.allclose(phidd[[0, -1]], 0.0, atol=1e-9)
-    s = (phi - HOME) @ np.array(delta) / np.dot(delta, delta)        # on the straight segment
+    assert np.allclose(phid[[0, -1]], 0.0, atol=1e-12) and np.allclose(
+        phidd[[0, -1]], 0.0, atol=1e-9
+    )
+    s = (phi - HOME) @ np.array(delta) / np.dot(delta, delta)  # on the straight segment
     assert np.allclose(phi, HOME + s[:, None] * np.array(delta), atol=1e-12)
-    assert np.all(np.diff(s) >= -1e-12)                              # never back
+    assert np.all(np.diff(s) >= -1e-12)  # never back
     v, a, j = length_rates(phi, DT / 4)
     assert v <= LIMITS.v * (1 + 1e-3) and a <= LIMITS.a * (1 + 5e-3) and j <= LIMITS.j * (1 + 2e-2)
-    assert max(v / LIMITS.v, a / LIMITS.a, j / LIMITS.j) > 0.97        # one limit is attained
+    assert max(v / LIMITS.v, a / LIMITS.a, j / LIMITS.j) > 0.97  # one limit is attained
 
 
 def test_move_across_pi_takes_the_short_way():
@@ -96,19 +104,21 @@ def test_step_target_no_overshoot_limits_respected():
     goal = HOME + np.array([0.03, 0.0, 0.0, 0.0, 0.0, 0.0])
     states = follow(follower, MotionState.at_rest(HOME), lambda t: goal, 1500)
     x = np.array([s.phi[0] for s in states]) - HOME[0]
-    assert x.max() <= 0.03 + 1e-9                                   # never beyond the target
+    assert x.max() <= 0.03 + 1e-9  # never beyond the target
     assert np.allclose(states[-1].phi, goal, atol=1e-9) and states[-1].is_at_rest(1e-9)
     v, a, j = length_rates(np.array([s.phi for s in states]), DT)
     assert v <= LIMITS.v * 1.01 and a <= LIMITS.a * 1.01 and j <= LIMITS.j * 1.05
 
 
 def test_moving_target_is_caught_without_passing_it():
-    """A target moving at constant velocity from 2 cm ahead: the follower closes the gap and then moves
-    with it (velocity equal, error zero), and never gets ahead of it."""
+    """A target moving at constant velocity from 2 cm ahead: the follower closes the gap and then
+    moves with it (velocity equal, error zero), and never gets ahead of it."""
     follower = TeleopFollower(MODEL, LIMITS)
     vel = np.array([0.02, -0.01, 0.0, 0.0, 0.0, 0.02])
     start = HOME - np.array([0.02, 0.0, 0.0, 0.0, 0.0, 0.0])
-    states = follow(follower, MotionState.at_rest(start), lambda t: HOME + vel * t, 1500, lambda t: vel)
+    states = follow(
+        follower, MotionState.at_rest(start), lambda t: HOME + vel * t, 1500, lambda t: vel
+    )
     ahead = [(s.phi[0] - (HOME[0] + vel[0] * k * DT)) for k, s in enumerate(states)]
     assert max(ahead) <= 1e-9
     assert abs(ahead[-1]) < 1e-9 and np.allclose(states[-1].phid, vel, atol=1e-9)
@@ -118,12 +128,13 @@ def test_stop_from_full_speed_is_continuous_and_bounded():
     follower = TeleopFollower(MODEL, LIMITS)
     state = MotionState.at_rest(HOME)
     goal = HOME + np.array([0.1, 0.0, 0.0, 0.0, 0.0, 0.0])
-    states = follow(follower, state, lambda t: goal, 300)              # accelerate ...
+    states = follow(follower, state, lambda t: goal, 300)  # accelerate ...
     moving = states[-1]
     assert np.abs(MODEL.actuator_velocities(moving.phi, moving.phid)).max() > 0.5 * LIMITS.v
-    stop = follower.stop(moving)                                      # ... then stop
-    assert np.allclose(np.concatenate(stop.sample(0.0)), np.concatenate(
-        [moving.phi, moving.phid, moving.phidd]))                     # continuous in p, v, a
+    stop = follower.stop(moving)  # ... then stop
+    assert np.allclose(
+        np.concatenate(stop.sample(0.0)), np.concatenate([moving.phi, moving.phid, moving.phidd])
+    )  # continuous in p, v, a
     t = np.arange(0.0, stop.duration + 0.01, DT)
     phi = np.array([stop.sample(ti)[0] for ti in t])
     end = MotionState(*stop.sample(stop.duration))
@@ -137,14 +148,14 @@ def test_master_estimate_velocity_through_jitter_drops_and_pi():
     est = MasterEstimate(pose_weights(MODEL), window=0.02)
     vel = np.array([0.03, 0.0, -0.01, 0.5, 0.0, 0.0])
     p0 = HOME.copy()
-    p0[3] = np.pi - 0.05                                              # crosses alpha = pi
+    p0[3] = np.pi - 0.05  # crosses alpha = pi
     t = 0
     for k in range(200):
         t = k * 1_000_000 + int(rng.uniform(0, 1e6))
         if rng.uniform() < 0.01:
             continue
         p = p0 + vel * t * 1e-9
-        p[3:] -= 2 * np.pi * np.round(p[3:] / (2 * np.pi))            # as a message would carry it
+        p[3:] -= 2 * np.pi * np.round(p[3:] / (2 * np.pi))  # as a message would carry it
         est.add(t, p)
     target, v = est.target(t + 500_000)
     assert np.allclose(v, vel, atol=1e-9)

@@ -1,10 +1,11 @@
-"""Teleop and goals through the three nodes in lockstep (issue 10): smooth commands, limits at every step,
-mode switches without jumps, repeated goals.
+"""Teleop and goals through the three nodes in lockstep (issue 10): smooth commands, limits at
+every step, mode switches without jumps, repeated goals.
 
 The arm runs in this process on a real rclpy executor, composed as ``ckcm_arm`` composes it
-(bench/bench_teleop.py's runner); the master stream and the goals are handed to the kinematics node's
-callbacks just before the step they arrive at, so every run repeats exactly.
+(bench/bench_teleop.py's runner); the master stream and the goals are handed to the kinematics
+node's callbacks just before the step they arrive at, so every run repeats exactly.
 """
+
 from __future__ import annotations
 
 import importlib.util
@@ -26,9 +27,11 @@ MS = 1_000_000
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench_teleop", ROOT / "bench" / "bench_teleop.py")
+    spec = importlib.util.spec_from_file_location(
+        "bench_teleop", ROOT / "bench" / "bench_teleop.py"
+    )
     mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod              # (its dataclasses look their module up)
+    sys.modules[spec.name] = mod  # (its dataclasses look their module up)
     spec.loader.exec_module(mod)
     return mod
 
@@ -44,8 +47,9 @@ def arrays(run):
 
 
 def assert_limits(run):
-    """Every step: actuator speed, acceleration (velocity products included) and jerk within the machine's
-    limits; these bound the change of pose, velocity and acceleration from one step to the next."""
+    """Every step: actuator speed, acceleration (velocity products included) and jerk within the
+    machine's limits; these bound the change of pose, velocity and acceleration from one step to
+    the next."""
     _, phi, phid, phidd = arrays(run)
     ldot, lddot = MODEL.actuator_rates(phi, phid, phidd)
     jerk = np.diff(lddot, axis=0) / 1e-3
@@ -55,10 +59,12 @@ def assert_limits(run):
     return np.abs(ldot).max(axis=1)
 
 
-@pytest.mark.parametrize("name, seconds, d_effort", [("smooth", 2.5, 2.0), ("step", 1.0, 10.0),
-                                                      ("jitter", 2.5, 2.0)])
+@pytest.mark.parametrize(
+    "name, seconds, d_effort", [("smooth", 2.5, 2.0), ("step", 1.0, 10.0), ("jitter", 2.5, 2.0)]
+)
 def test_issue_cases(ros_domain, name, seconds, d_effort):
-    """The figures of issue 10 (shortened): command change per step, tracking, step without overshoot."""
+    """The figures of issue 10 (shortened): command change per step, tracking, step without
+    overshoot."""
     case = bench.make_case(name, HOME, seconds)
     run = bench.run_case(case, domain=ros_domain)
     m = bench.metrics(case, run)
@@ -89,16 +95,17 @@ def goal(pose):
 
 
 def test_mode_switches_at_full_speed_do_not_jump(ros_domain):
-    """Teleop towards a master 8 cm away (full speed), hold mid-way, teleop again, then autonomous to a
-    goal while moving: every switch continues from the setpoint state, within the limits."""
+    """Teleop towards a master 8 cm away (full speed), hold mid-way, teleop again, then autonomous
+    to a goal while moving: every switch continues from the setpoint state, within the limits."""
     far = HOME + np.array([0.12, 0.0, 0.0, 0.0, 0.0, 0.0])
     stamps = np.arange(0, 3000, 4) * MS
     samples = [(int(t), int(t), far) for t in stamps]
     target = HOME + np.array([-0.02, 0.02, 0.0, 0.0, 0.0, 0.05])
     switches = {"hold": 300 * MS, "teleop": 340 * MS, "autonomous": 520 * MS}
     actions = [(t, set_mode(m)) for m, t in switches.items()] + [(500 * MS, goal(target))]
-    case = bench.Case("switch", 3.0, samples, lambda t: np.broadcast_to(far, np.shape(t) + (6,)),
-                      actions=actions)
+    case = bench.Case(
+        "switch", 3.0, samples, lambda t: np.broadcast_to(far, np.shape(t) + (6,)), actions=actions
+    )
     run = bench.run_case(case, domain=ros_domain)
     t, phi, phid, phidd = arrays(run)
     speed = assert_limits(run)
@@ -116,19 +123,26 @@ def test_mode_switches_at_full_speed_do_not_jump(ros_domain):
 
 
 def test_repeated_goal_is_acknowledged_not_replanned(ros_domain):
-    """`ros2 topic pub -r 10 goal_pose ...`: one plan, the goal is reached while the stream goes on."""
+    """`ros2 topic pub -r 10 goal_pose ...`: one plan, the goal is reached while the stream goes
+    on."""
     target = HOME + np.array([0.03, 0.0, -0.02, 0.0, 0.0, 0.05])
     repeats = list(range(0, 2000, 100))
-    case = bench.Case("repeat", 2.0, [], lambda t: np.broadcast_to(HOME, np.shape(t) + (6,)),
-                      actions=[(k * MS + 1, goal(target)) for k in repeats], mode="autonomous")
+    case = bench.Case(
+        "repeat",
+        2.0,
+        [],
+        lambda t: np.broadcast_to(HOME, np.shape(t) + (6,)),
+        actions=[(k * MS + 1, goal(target)) for k in repeats],
+        mode="autonomous",
+    )
     run = bench.run_case(case, domain=ros_domain)
     events = [e[0] for e in run["events"]]
     assert events.count("goal") == 1
-    assert events.count("goal_unchanged") == 1                 # once, the rest is counted
+    assert events.count("goal_unchanged") == 1  # once, the rest is counted
     assert run["counters"]["goals_unchanged"] == len(repeats) - 1
     assert events.count("reached") == 1
     t, phi, phid, _ = arrays(run)
     assert np.allclose(phi[-1], target, atol=1e-9)
     reached_at = t[np.argmax(np.all(np.isclose(phi, target, atol=1e-9), axis=1))]
-    assert reached_at < repeats[-1] * MS                        # reached while the goal kept coming
+    assert reached_at < repeats[-1] * MS  # reached while the goal kept coming
     assert_limits(run)

@@ -1,5 +1,7 @@
-"""Master QoS (issue 10) with the three nodes as real processes: a best-effort master drives teleop, and a
-peer with incompatible QoS on a node's topic is reported on ~/status and /diagnostics (topic, policy)."""
+"""Master QoS (issue 10) with the three nodes as real processes: a best-effort master drives
+teleop, and a peer with incompatible QoS on a node's topic is reported on ~/status and /diagnostics
+(topic, policy)."""
+
 import tempfile
 from pathlib import Path
 
@@ -7,7 +9,13 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -21,15 +29,18 @@ MODEL = CkcmModel(CkcmParams.from_yaml(CONFIG / "ckcm_params.yaml"))
 KIN = "/kinematics_node"
 
 
-@pytest.fixture
+@pytest.fixture(params=[False, True], ids=["separate", "composed"])
 def arm(ros_domain, ros_env, request):
+    """The arm as three processes (SingleThreadedExecutor) and as ckcm_arm (EventsExecutor)."""
     probe = Probe(ros_domain)
-    box = {"status": probe.watch(f"{KIN}/status", DiagnosticStatus, qos.STATUS),
-           "setpoint": probe.watch("setpoint", MultiDOFJointTrajectory),
-           "clock": probe.watch("/clock", Clock),
-           "diagnostics": probe.watch("/diagnostics", DiagnosticArray, qos.DIAGNOSTICS)}
+    box = {
+        "status": probe.watch(f"{KIN}/status", DiagnosticStatus, qos.STATUS),
+        "setpoint": probe.watch("setpoint", MultiDOFJointTrajectory),
+        "clock": probe.watch("/clock", Clock),
+        "diagnostics": probe.watch("/diagnostics", DiagnosticArray, qos.DIAGNOSTICS),
+    }
     logdir = Path(tempfile.mkdtemp(prefix=f"ckcm-{request.node.name[:40]}-"))
-    rig = Arm(ros_env, logdir)
+    rig = Arm(ros_env, logdir, composed=request.param)
     probe.wait_for(lambda: len(box["setpoint"]) > 5, 60, "the loop to run")
     probe.box = box
     yield probe
@@ -52,12 +63,17 @@ def test_best_effort_master_drives_teleop(arm):
     probe = arm
     assert probe.set_parameters(KIN, {"mode": "teleop"})[0].successful
     master = MODEL.home_pose() + np.array([0.01, -0.01, 0.0, 0.0, 0.0, 0.02])
-    probe.publisher("master/pose", PoseStamped, qos_profile_sensor_data)     # best-effort, as drivers do
+    probe.publisher(
+        "master/pose", PoseStamped, qos_profile_sensor_data
+    )  # best-effort, as drivers do
     probe.wait_subscribers("master/pose")
 
     def follow():
-        probe.pubs["master/pose"].publish(cv.pose_stamped_to_msg(sim_now(probe), "ckcm_base", master))
+        probe.pubs["master/pose"].publish(
+            cv.pose_stamped_to_msg(sim_now(probe), "ckcm_base", master)
+        )
         return np.allclose(last_setpoint(probe), master, atol=1e-6)
+
     probe.wait_for(follow, 90, "the setpoint to reach the best-effort master")
     assert events(probe.box["status"], "resumed")
     assert not events(probe.box["status"], "incompatible_qos")
@@ -68,15 +84,24 @@ def test_incompatible_qos_reported_with_topic_and_policy(arm):
     # a best-effort goal publisher: our reliable goal_pose subscription cannot take it
     probe.publisher("goal_pose", PoseStamped, qos_profile_sensor_data)
     # a subscriber that wants transient-local setpoints: our volatile publisher does not offer them
-    latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    latched = QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=1,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
     probe.node.create_subscription(MultiDOFJointTrajectory, "setpoint", lambda m: None, latched)
 
     def reported():
-        found = {(e.get("topic"), e.get("policy"), e.get("peer"))
-                 for e in events(probe.box["status"], "incompatible_qos")}
-        return {("/goal_pose", "RELIABILITY", "publisher"),
-                ("/setpoint", "DURABILITY", "subscriber")} <= found
+        found = {
+            (e.get("topic"), e.get("policy"), e.get("peer"))
+            for e in events(probe.box["status"], "incompatible_qos")
+        }
+        return {
+            ("/goal_pose", "RELIABILITY", "publisher"),
+            ("/setpoint", "DURABILITY", "subscriber"),
+        } <= found
+
     probe.wait_for(reported, 30, "both incompatible peers reported on ~/status")
     e = events(probe.box["status"], "incompatible_qos")[0]
     assert e["level"] == DiagnosticStatus.WARN
@@ -85,8 +110,15 @@ def test_incompatible_qos_reported_with_topic_and_policy(arm):
         for _, arr in list(probe.box["diagnostics"]):
             for st in arr.status:
                 keys = {kv.key for kv in st.values}
-                if st.name == KIN and {"incompatible_qos//goal_pose/RELIABILITY",
-                                       "incompatible_qos//setpoint/DURABILITY"} <= keys:
+                if (
+                    st.name == KIN
+                    and {
+                        "incompatible_qos//goal_pose/RELIABILITY",
+                        "incompatible_qos//setpoint/DURABILITY",
+                    }
+                    <= keys
+                ):
                     return True
         return False
+
     probe.wait_for(in_diagnostics, 30, "the incompatibilities in /diagnostics")
