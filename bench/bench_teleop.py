@@ -279,6 +279,8 @@ def main() -> None:
         action="store_true",
         help="cProfile the runs: the top functions under the kinematics node's tick",
     )
+    ap.add_argument("--profile-callees", default="tick|follow|_teleop_target|target|box|move",
+                    help="with --profile: the functions (regular expression) whose callees to print")
     args = ap.parse_args()
     from ckcm_ros.model import CkcmModel, CkcmParams
     from ckcm_ros.tools.procs import config_dir
@@ -294,7 +296,7 @@ def main() -> None:
 
             profiler = cProfile.Profile()
             run = profiler.runcall(run_case, case)
-            pstats.Stats(profiler).sort_stats("cumulative").print_callees("tick")
+            pstats.Stats(profiler).sort_stats("cumulative").print_callees(args.profile_callees)
         else:
             run = run_case(case)
         results.append(metrics(case, run))

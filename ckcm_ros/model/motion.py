@@ -74,13 +74,15 @@ def pose_error(target: Array, current: Array) -> Array:
     return e
 
 
-def box_limits(J: Array, limit: float, shape: Array) -> Array:
+def box_limits(J: Array, limit, shape: Array) -> Array:
     """Per-coordinate bounds b = c shape with max_i sum_j abs(J_ij) b_j = limit (eq 26 row sums).
 
     Any rate vector inside the box keeps every actuator rate within ``limit`` at the pose of J.
+    ``limit`` may be a sequence (e.g. `Limits`): one box per limit, rows of the result.
     """
     shape = np.asarray(shape, dtype=float)
-    return shape * (limit / float(np.max(np.abs(J) @ shape)))
+    unit = shape / float(np.max(np.abs(J) @ shape))
+    return np.multiply.outer(np.asarray(limit, dtype=float), unit)
 
 
 def motion_shape(weights: Array, *directions: Array, floor: float = 0.05) -> Array:
@@ -89,13 +91,10 @@ def motion_shape(weights: Array, *directions: Array, floor: float = 0.05) -> Arr
     ``weights`` converts the coordinates to one scale (1 for metres, a radius for radians);
     ``floor`` keeps a share of the budget for every coordinate, so that none has a zero limit.
     """
-    shape = np.full(_DOF, floor)
-    for d in directions:
-        dw = np.abs(np.asarray(d, dtype=float)) * weights
-        peak = float(np.max(dw))
-        if peak > 1e-12:
-            shape = shape + dw / peak
-    return shape / weights
+    dw = np.abs(np.array(directions, dtype=float)) * weights
+    peak = np.max(dw, axis=1, keepdims=True)
+    dw = np.divide(dw, peak, out=np.zeros_like(dw), where=peak > 1e-12)
+    return (floor + dw.sum(axis=0)) / weights
 
 
 def line_limits(

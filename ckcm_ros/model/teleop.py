@@ -143,7 +143,7 @@ class TeleopFollower:
         """Per-coordinate (speed, acceleration, jerk) limits at the state's pose."""
         J = self.model.jacobian(state.phi)
         shape = motion_shape(self.weights, *directions)
-        return tuple(box_limits(J, lim, shape) for lim in self.limits)
+        return tuple(box_limits(J, self.limits, shape))
 
     def follow(self, state: MotionState, target: Array, target_velocity: Array) -> Motion:
         """The time-optimal trajectory to ``target`` arriving at ``target_velocity`` (clipped into
