@@ -30,7 +30,15 @@ from dataclasses import dataclass
 from typing import NamedTuple, Optional, Protocol, Sequence
 
 import numpy as np
-from ruckig import ControlInterface, InputParameter, Result, Ruckig, Synchronization, Trajectory
+from ruckig import (
+    ControlInterface,
+    InputParameter,
+    Result,
+    Ruckig,
+    RuckigError,
+    Synchronization,
+    Trajectory,
+)
 
 from .ckcm import CkcmModel
 
@@ -38,6 +46,8 @@ Array = np.ndarray
 _DOF = 6
 #: the smallest per-coordinate limit handed to Ruckig (a coordinate that does not move)
 _TINY = 1e-9
+#: a straight move shorter than this in every coordinate [m, rad] is no move (rounding)
+_NO_MOVE = 1e-12
 #: samples per second (at least 50 per move) at which a planned straight move is checked
 _CHECK_RATE = 1000.0
 
@@ -190,7 +200,7 @@ class Planner:
         trajectory = Trajectory(_DOF)
         try:
             result = self._otg.calculate(inp, trajectory)
-        except RuntimeError as err:  # ruckig.RuckigError: invalid input
+        except RuckigError as err:  # invalid input
             raise ValueError(str(err)) from None
         if result not in (Result.Working, Result.Finished):
             raise ValueError(f"no jerk-limited trajectory ({result})")
@@ -259,8 +269,8 @@ class JerkLimitedMove:
         self.delta = pose_error(goal, self.start)
         self.end = self.start + self.delta
         planner = planner or Planner()
-        if not np.any(self.delta):
-            self._motion: Motion = Rest(self.start)
+        if float(np.max(np.abs(self.delta))) <= _NO_MOVE:
+            self._motion: Motion = Rest(self.end)
             self.duration = 0.0
             return
         unit = np.abs(self.delta)

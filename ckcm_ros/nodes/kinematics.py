@@ -250,9 +250,12 @@ class KinematicsNode(CkcmNode):
 
     def _same_goal(self, plan: Plan) -> bool:
         """``plan`` is the current goal again (within ``goal_tolerance``) and that goal still
-        holds: it runs, is waiting, or was reached and the setpoint is still there."""
+        holds: it runs, is waiting, or (a pose or a path) was reached and the setpoint is still
+        there. A finished ellipse runs again when asked (a closed path ends where it starts)."""
         cur = self.plan
         if cur is None or cur.kind != plan.kind or cur.goal.shape != plan.goal.shape:
+            return False
+        if cur.done and cur.kind == "ellipse":
             return False
         tol = self.cfg["goal_tolerance"]
         if np.max(np.abs(pose_error(plan.goal, cur.goal))) > tol:

@@ -167,3 +167,19 @@ def test_master_estimate_step_gives_zero_velocity():
     for k in range(40):
         est.add(k * 4_000_000, HOME + (np.array([0.03, 0, 0, 0, 0, 0]) if k >= 20 else 0.0))
         assert np.allclose(est.velocity(), 0.0)
+
+
+def test_infeasible_input_is_a_value_error_and_the_follower_brakes_instead():
+    follower = TeleopFollower(MODEL, LIMITS)
+    state = MotionState(HOME, np.array([0.05, 0, 0, 0, 0, 0]), np.zeros(6))
+    v, a, j = follower.box(state, state.phid)
+    with pytest.raises(ValueError):        # a target velocity beyond the limit: Ruckig refuses it
+        follower.planner.move(state, HOME, 2 * v, v, a, j)
+    motion = follower.follow(state, HOME + np.nan, np.zeros(6))     # no plan: a stop, not a crash
+    end = MotionState(*motion.sample(motion.duration))
+    assert end.is_at_rest(1e-12) and np.all(np.isfinite(end.phi))
+
+
+def test_a_move_of_rounding_size_is_no_move():
+    move = JerkLimitedMove(MODEL, HOME, HOME + 1e-17, LIMITS)
+    assert move.duration == 0.0 and np.allclose(move.sample(0.5)[0], HOME)

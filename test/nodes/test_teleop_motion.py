@@ -146,3 +146,43 @@ def test_repeated_goal_is_acknowledged_not_replanned(ros_domain):
     reached_at = t[np.argmax(np.all(np.isclose(phi, target, atol=1e-9), axis=1))]
     assert reached_at < repeats[-1] * MS  # reached while the goal kept coming
     assert_limits(run)
+
+
+def test_ellipse_trigger_while_running_is_acknowledged_and_runs_again_once_done(ros_domain):
+    """~/run_ellipse while the ellipse runs: acknowledged; after `reached`: it runs again (a closed
+    path ends where it starts, so being there is no reason not to)."""
+    from std_srvs.srv import Trigger
+
+    from ckcm_ros.model.motion import JerkLimitedMove, Limits
+    from ckcm_ros.model.trajectory import EllipseTrajectory
+
+    ellipse = EllipseTrajectory(MODEL, 0.17)
+    limits = Limits(0.9 * P.v_max, 0.9 * P.a_max, 0.9 * P.j_max)
+    approach = JerkLimitedMove(MODEL, HOME, ellipse.sample(np.array(0.0))[0], limits)
+    done = int((approach.duration + ellipse.duration + 0.05) * 1e9)
+    replies = []
+
+    def trigger(kin):
+        replies.append(kin.on_run_ellipse(Trigger.Request(), Trigger.Response()))
+
+    case = bench.Case(
+        "ellipse",
+        done * 1e-9 + 0.1,
+        [],
+        lambda t: np.broadcast_to(HOME, np.shape(t) + (6,)),
+        actions=[(1, trigger), (500 * MS, trigger), (done, trigger)],
+        mode="autonomous",
+    )
+    run = bench.run_case(case, domain=ros_domain)
+    kinds = [e[0] for e in run["events"]]
+    assert kinds.count("goal") == 2 and kinds.count("goal_unchanged") == 1
+    assert (
+        kinds.index("goal_unchanged")
+        < kinds.index("reached")
+        < len(kinds) - 1 - kinds[::-1].index("goal")
+    )
+    assert all(r.success for r in replies) and "already" in replies[1].message
+    assert "rejected" not in kinds and run["events"][-1][0] == "goal"     # and it started again
+    _, phi, phid, _ = arrays(run)
+    assert np.max(np.abs(phid[-1])) > 1e-3
+    assert_limits(run)
