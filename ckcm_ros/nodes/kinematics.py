@@ -4,11 +4,10 @@ Subscribes ``master/pose``, ``goal_pose``, ``goal_path``, ``platform/pose``; pub
 (trajectory_msgs/MultiDOFJointTrajectory, one point) and ``~/status``; service ``~/run_ellipse``
 (std_srvs/Trigger) queues the paper's ellipse (eq 55) as the autonomous goal.
 
-Timing: with ``use_sim_time`` the setpoint for time t_k is computed when the simulation's measured
-pose stamped t_k arrives (so exactly one setpoint per simulation step, whatever the transport
-does); without sim time a wall timer runs at ``rate``. The setpoint carries the acceleration to
-hold over the coming control period (its mean), so that a zero-order-hold force reproduces the
-velocity one step later.
+Timing: with ``use_sim_time`` the setpoint for time t_k is computed when the simulation's measured pose
+stamped t_k arrives (so exactly one setpoint per simulation step, whatever the transport does); without
+sim time a wall timer runs at ``rate``. The setpoint carries the acceleration to hold over the coming
+control period (its mean), so that a zero-order-hold force reproduces the velocity one step later.
 
 The setpoint moves along one trajectory at a time (model.motion), and every mode plans its next one
 from the current setpoint state (pose, velocity, acceleration), so a mode switch never jumps in
@@ -91,8 +90,7 @@ class Plan:
 
 
 class KinematicsNode(CkcmNode):
-    """Traded-control state machine: the setpoint is the only state, every mode continues from
-    it."""
+    """Traded-control state machine: the setpoint is the only state, every mode continues from it."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("kinematics_node", PARAMS, **kwargs)
@@ -126,8 +124,7 @@ class KinematicsNode(CkcmNode):
                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.report.event("mode", f"started in mode {self.mode}", OK, mode=self.mode)
 
-    # -- configuration
-    # ------------------------------------------------------------------------------
+    # -- configuration ------------------------------------------------------------------------------
     def _build_model(self) -> None:
         self.model = CkcmModel(self.machine)
         p, c = self.machine, self.cfg
@@ -163,8 +160,7 @@ class KinematicsNode(CkcmNode):
         return {"mode": self.mode, "master_stale": self.master_stale, "clamped": self.clamped,
                 "plan": "none" if self.plan is None else (self.plan.kind + (" done" if self.plan.done else ""))}
 
-    # -- inputs
-    # -------------------------------------------------------------------------------------
+    # -- inputs -------------------------------------------------------------------------------------
     @guarded("platform/pose")
     def on_platform_pose(self, msg: PoseStamped) -> None:
         t, phi = pose_stamped_from_msg(msg, self.base_frame)
@@ -236,8 +232,7 @@ class KinematicsNode(CkcmNode):
         return response
 
     def _check_goal(self, poses: np.ndarray) -> None:
-        """Reject a goal if a pose of it, or of the straight segments between them, leaves the
-        workspace."""
+        """Reject a goal if a pose of it, or of the straight segments between them, leaves the workspace."""
         n = self.cfg["path_check_samples"]
         s = np.linspace(0.0, 1.0, n + 1)[1:, None]
         pts = [poses[:1]] + [poses[i] + s * pose_error(poses[i + 1], poses[i])
@@ -280,8 +275,7 @@ class KinematicsNode(CkcmNode):
                           OK, mode=self.mode, goal=plan.kind)
         return True
 
-    # -- the cycle
-    # ----------------------------------------------------------------------------------
+    # -- the cycle ----------------------------------------------------------------------------------
     def _now(self) -> int:
         return self.get_clock().now().nanoseconds if self.t_last is None else max(
             self.t_last, self.get_clock().now().nanoseconds)
