@@ -27,8 +27,8 @@
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- mcap and zstandard (setup.py install_requires) have no rosdep key: rosdep cannot install
-       them. Install them with pip (`pip install mcap zstandard`) into a venv that sees the system
+  <!-- mcap, zstandard and ruckig (setup.py install_requires) have no rosdep key: rosdep cannot install
+       them. Install them with pip (`pip install mcap zstandard ruckig`) into a venv that sees the system
        site packages: Ubuntu 24.04 refuses a plain pip install (PEP 668). See README.md,
        "Dependencies". -->
 

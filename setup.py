@@ -19,7 +19,7 @@ setup(
     ],
     # The Python dependencies at run time; requirements.txt and package.xml name the same
     # (test/test_packaging.py). rclpy and the messages come from ROS (package.xml), not from here.
-    install_requires=["setuptools", "numpy", "numba", "PyYAML", "mcap", "zstandard", "matplotlib"],
+    install_requires=["setuptools", "numpy", "numba", "ruckig", "PyYAML", "mcap", "zstandard", "matplotlib"],
     zip_safe=True,
     maintainer="ckcm_ros developers",
     maintainer_email="ckcm_ros@example.com",

@@ -27,6 +27,7 @@ ROSDEP_KEYS = {
     "matplotlib": "python3-matplotlib",
     "mcap": None,
     "zstandard": None,
+    "ruckig": None,
     "pytest": "python3-pytest",
     "rosbags": "python3-rosbags-pip",
     "mcap-ros2-support": "mcap-ros2-support",
