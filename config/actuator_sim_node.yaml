@@ -6,8 +6,8 @@
     lockstep: true            # wait for the command of each step (false: free-running)
     lockstep_timeout: 2.0     # [s, wall] longest wait for a command
     realtime_factor: 1.0      # free-running speed relative to the wall clock
-    link_model: paper         # plant: paper | point_mass
-    platform_inertia: paper   # plant: paper | body
+    link_model: point_mass    # plant: point_mass (exact) | paper (eq 39: singular at a vertical link)
+    platform_inertia: body    # plant: body (exact) | paper (base-frame omega, diagonal inertia)
     plant_mass_scale: 1.0     # scales the plant's masses and inertias (model mismatch)
     speed_margin: 0.05        # plant speed limit = ckcm.v_max * (1 + speed_margin)
     noise_position: 0.0       # [m] std of the length sensor noise

@@ -21,4 +21,4 @@
       a_max: 2.0  # [m/s^2] actuator acceleration limit
       f_max: 2000.0  # [N] actuator force limit
       joint_angle_max: 1.2217304763960306  # [rad] universal-joint angle limit, between a link and the normal of the platform it joins
-      cond_max: 200.0  # [1] largest Jacobian condition number accepted (near-singular beyond)
+      cond_max: 200.0  # [1] largest condition number accepted: kappa of the mechanism (unit-free) and cond(V) of the Euler angles (near-singular beyond)

@@ -8,8 +8,8 @@
     feedback: true            # false: pure feedforward at the setpoint
     simplified: false         # true: the paper's eq 57 (velocity products dropped)
     midpoint: true            # dynamics at the predicted mid-step state (zero-order hold)
-    link_model: paper         # paper | point_mass (controller model)
-    platform_inertia: paper   # paper | body (controller model)
+    link_model: point_mass    # point_mass (exact) | paper (eq 39: singular at a vertical link)
+    platform_inertia: body    # body (exact) | paper (base-frame omega, diagonal inertia)
     state_timeout: 1.0        # [s, wall] actuator/state silence that counts as a fault
     setpoint_timeout: 0.1     # [s] setpoint silence after which the last pose is held
     resume_ramp: 0.1          # [s] feedback ramp after a fault

@@ -4,7 +4,8 @@ Modules, in the order of the paper:
 
 * `params`     -- `CkcmParams`, eq (58) and the documented defaults (no ROS import anywhere in this package)
 * `geometry`   -- eqs (1)-(4), (19), (32)-(36): joints, rotation, angular velocity, quaternions
-* `kinematics` -- eqs (9)-(11), (18), (26)-(31): IK, Jacobians, FK by Newton-Raphson, workspace
+* `kinematics` -- eqs (9)-(11), (18), (26)-(31): IK, Jacobians, FK by Newton-Raphson, workspace and
+  the singularity measure kappa
 * `dynamics`   -- eqs (37)-(57): D, h, G from the energies (39), (43), corrected per NOTES.md
 * `kernels`    -- the same physics compiled with numba (batch kernels, one pose = a batch of one,
   any leading shape through `kernels.apply`), which `CkcmModel` calls; `kinematics` and `dynamics`
@@ -13,9 +14,11 @@ Modules, in the order of the paper:
 * `ckcm`       -- `CkcmModel`, the interface the nodes and tools use
 * `trajectory` -- eq (55): the ellipse with its time law, and limit-respecting point-to-point moves
 """
-from .ckcm import CkcmModel
+from .ckcm import CkcmModel, MeasuredState
 from .dynamics import ForceSplit
+from .geometry import wrap_angle
 from .kinematics import FKResult, WorkspaceReport
 from .params import CkcmParams
 
-__all__ = ["CkcmModel", "CkcmParams", "FKResult", "ForceSplit", "WorkspaceReport"]
+__all__ = ["CkcmModel", "CkcmParams", "FKResult", "ForceSplit", "MeasuredState", "WorkspaceReport",
+           "wrap_angle"]

@@ -5,8 +5,8 @@
 | `inverse_kinematics` | eqs (9)-(11) |
 | `jacobian` | eqs (26)-(27) |
 | `link_angles`, `link_angle_jacobian` | eqs (28)-(31) |
-| `forward_kinematics` | Newton-Raphson (the paper's ref [3]) |
-| `check_workspace` | stroke, joint angle, near-singular J |
+| `forward_kinematics` | Newton-Raphson (the paper's ref [3]), judged by the workspace check |
+| `check_workspace` | stroke, joint angle, near-singular mechanism (kappa), Euler-angle singularity, link verticality |
 | `measured_state` | pose (Newton-Raphson FK) and rates (eq 26 solved) of measured leg states |
 | `mass_matrix`, `velocity_term`, `gravity_term` | D, h, G of eq (45) |
 | `cartesian_forces` | eq (45) split into its terms |
@@ -19,6 +19,16 @@ batched (any leading shape). The hot methods call the compiled batch kernels of 
 quantities of `legs`, the link angles and the energies use the numpy reference
 implementation (`kinematics`, `dynamics`). The simulated plant (integrator and actuator limits) is
 `plant.Plant`.
+
+The defaults are the physically exact model: ``link_model="point_mass"`` (each link a point mass
+on its axis, with the azimuth rate) and ``platform_inertia="body"`` (Euler's equations in the
+payload frame). The paper's choices, ``"paper"`` and ``"paper"``, stay available (the paper
+reproduction names them); the ``"paper"`` link model is singular where a link is vertical, so with
+it the workspace check also keeps every link `dynamics.LEG_TILT_MIN` away from the vertical.
+
+Singular poses in a batch: the batch methods never fail for a batch (leading shape not empty); a
+pose whose values cannot be computed gets NaN, marked by `ForceSplit.ok` (or a NaN row of
+phiddot). A single pose (6,) raises `numpy.linalg.LinAlgError` instead, as numpy's solve does.
 """
 from __future__ import annotations
 
@@ -39,16 +49,13 @@ _ZERO6 = np.zeros(6)
 class MeasuredState(NamedTuple):
     """The state behind measured leg lengths and rates (`CkcmModel.measured_state`), per pose."""
 
-    pose: Array        # (..., 6) FK solution, or its best iterate where not converged
+    pose: Array        # (..., 6) FK solution, or its best iterate where not converged; angles in (-pi, pi]
     phid: Array        # (..., 6) J^-1 ldot at pose (non-finite where J is singular)
-    converged: Array   # (...,) bool
+    converged: Array   # (...,) bool: the solve converged *and* the pose is inside the workspace
     residual: Array    # (...,) max abs(l(pose) - l*) [m]
-    cond: Array        # (...,) cond(J) at pose (inf where singular)
-
-
-def _all(ok) -> bool:
-    """ok.all(), without its reduction cost (1 us) for the numpy bool of a single pose."""
-    return bool(ok) if ok.ndim == 0 else bool(ok.all())
+    cond: Array        # (...,) kappa at pose, the mechanism's singularity measure (inf where singular)
+    in_workspace: Array  # (...,) bool: pose passes check_workspace (the stroke within the FK tolerance);
+    #                     False on another assembly mode outside the workspace (e.g. the mirror pose)
 
 
 class CkcmModel:
@@ -60,8 +67,8 @@ class CkcmModel:
     True
     """
 
-    def __init__(self, params: CkcmParams | None = None, link_model: str = "paper",
-                 platform_inertia: str = "paper") -> None:
+    def __init__(self, params: CkcmParams | None = None, link_model: str = "point_mass",
+                 platform_inertia: str = "body") -> None:
         if link_model not in dyn.LINK_MODELS:
             raise ValueError(f"link_model must be one of {dyn.LINK_MODELS}, got {link_model!r}")
         if platform_inertia not in dyn.PLATFORM_INERTIAS:
@@ -81,7 +88,8 @@ class CkcmModel:
                                 for s in (False, True) for a in (False, True))
         self._home = self.home_pose()
         #: kernels.workspace bounds and the side of the payload (see kinematics.check_workspace)
-        self._ws_bounds = np.array([p.l_min, p.l_max, p.joint_angle_max, p.cond_max])
+        self._ws_bounds = np.array([p.l_min, p.l_max, p.joint_angle_max, p.cond_max,
+                                    dyn.LEG_TILT_MIN[link_model]])
         self._side = -1.0 if p.z_home < 0 else 1.0
 
     def __repr__(self) -> str:
@@ -137,19 +145,28 @@ class CkcmModel:
     def forward_kinematics(self, lengths: Array, guess: Array | None = None,
                            full_output: bool = False, tol: float = 1e-12,
                            max_iter: int = 30) -> Array | FKResult:
-        """Pose from actuator lengths by Newton-Raphson, from ``guess`` (default: home pose).
+        """Pose from actuator lengths by Newton-Raphson, from ``guess`` (default: home pose), its
+        angles wrapped into (-pi, pi].
 
-        Returns the pose (..., 6); with ``full_output`` an `FKResult` with convergence information.
-        Never raises and never returns NaN (a failed solve keeps its last finite iterate).
+        Returns the pose (..., 6); with ``full_output`` an `FKResult` with convergence information:
+        Newton finds the assembly mode its guess leads to, so the result is judged by
+        `check_workspace` (the stroke within ``tol``): ``in_workspace`` says whether it passes, and
+        ``converged`` is True only where the solve converged to a pose inside the workspace (never
+        on the mirror pose through the base plane, for example). Never raises and never returns
+        NaN (a failed solve keeps its last finite iterate).
         """
         out = kernels.apply(kernels.forward_kinematics,
                             (lengths, self._home if guess is None else guess), self._c,
-                            float(tol), int(max_iter))
+                            self._ws_bounds, self._side, float(tol), int(max_iter),
+                            bool(full_output))
         return FKResult(*out) if full_output else out[0]
 
     def check_workspace(self, phi: Array) -> WorkspaceReport:
-        """Which limit each pose violates: stroke, universal-joint angle, near-singular J (as
-        `kinematics.check_workspace`, from one `kernels.workspace` call)."""
+        """Which limit each pose violates (as `kinematics.check_workspace`, from one
+        `kernels.workspace` call): stroke, universal-joint angle, near a singularity of the
+        mechanism (kappa > cond_max, `WorkspaceReport.cond`), near the Euler-angle singularity
+        beta = +-90 deg (cond(V) > cond_max), and a link within the link model's verticality margin
+        (`dynamics.LEG_TILT_MIN`: the ``"paper"`` model only)."""
         out = kernels.apply(kernels.workspace, (phi,), self._c, self._home, self._ws_bounds,
                             self._side)
         return WorkspaceReport(*out)
@@ -157,16 +174,18 @@ class CkcmModel:
     def measured_state(self, lengths: Array, rates: Array, guess: Array, tol: float = 1e-12,
                        max_iter: int = 30) -> MeasuredState:
         """Pose and rates from measured actuator lengths and rates (..., 6), in one kernel call:
-        the Newton-Raphson of `forward_kinematics` from ``guess``, then phidot = J^-1 ldot and
-        cond(J) at its pose. Never raises (see `MeasuredState`)."""
+        the Newton-Raphson of `forward_kinematics` from ``guess``, then at its pose the workspace
+        check (``in_workspace``, kappa as ``cond``) and phidot = J^-1 ldot. Never raises (see
+        `MeasuredState`)."""
         return MeasuredState(*kernels.apply(kernels.measured_state, (lengths, rates, guess),
-                                            self._c, float(tol), int(max_iter)))
+                                            self._c, self._ws_bounds, self._side, float(tol),
+                                            int(max_iter)))
 
     def workspace_reasons(self, phi: Array) -> list[str]:
         """Why one pose is outside the workspace (empty list when it is inside)."""
         p = self.params
         limits = {"l_min": p.l_min, "l_max": p.l_max, "joint_angle_max": p.joint_angle_max,
-                  "cond_max": p.cond_max}
+                  "cond_max": p.cond_max, "leg_tilt_min": float(self._ws_bounds[4])}
         return self.check_workspace(phi).reasons(limits)
 
     # -- dynamics --------------------------------------------------------------------------------
@@ -204,22 +223,23 @@ class CkcmModel:
         """Actuator forces tau [N] per term: F = J^T tau (virtual work), tau = J^-T F (eq 56
         corrected), solved by LU per pose.
 
-        Raises `numpy.linalg.LinAlgError` if J is singular at some pose, as numpy's solve did (the
-        kernel itself marks such a pose and computes the others: `kernels.forces`).
+        In a batch, a pose where J is singular gets NaN in every term (`ForceSplit.ok` is False
+        there) and the others their values; a single singular pose (6,) raises
+        `numpy.linalg.LinAlgError`.
         """
         *tau, ok = kernels.apply(kernels.forces, (phi, phid, phidd), self._c,
                                  self._force_opt[2 * simplified + 1])
-        if not _all(ok):
+        if ok.ndim == 0 and not ok:
             raise np.linalg.LinAlgError("Singular matrix")
         return dyn.ForceSplit(*tau)
 
     def forward_dynamics(self, phi: Array, phid: Array, tau: Array) -> Array:
         """phiddot = D^-1 (J^T tau - h - G) for actuator forces tau (..., 6).
 
-        Raises `numpy.linalg.LinAlgError` if D is singular at some pose (`kernels.forward_dynamics`
-        marks it and computes the others).
+        In a batch, a pose where D is singular gets a NaN row and the others their values; a
+        single singular pose (6,) raises `numpy.linalg.LinAlgError`.
         """
         phidd, ok = kernels.apply(kernels.forward_dynamics, (phi, phid, tau), self._c, self._opt)
-        if not _all(ok):
+        if ok.ndim == 0 and not ok:
             raise np.linalg.LinAlgError("Singular matrix")
         return phidd

@@ -8,6 +8,8 @@
 | `rotation_zyx` | eq (19) |
 | `omega_from_euler_rates` ... `euler_accel_from_angular` | eqs (32)-(35) and their inverses |
 | `quaternion_from_euler`, `euler_from_quaternion` | the wire format (x, y, z, w) <-> eq (19) angles |
+| `wrap_angle` | an angle (or angle difference) into (-pi, pi] |
+| `euler_conditioning` | cond(V) of eq (34): how near the angles are to their singularity beta = +-90 deg |
 
 Everything is batched over leading dimensions: ``eta`` is (..., 3) = (alpha, beta, gamma).
 """
@@ -88,6 +90,32 @@ class Orientation:
         etad = np.asarray(etad, dtype=float)
         ad, bd, gd = etad[..., 0:1], etad[..., 1:2], etad[..., 2:3]
         return ad * (bd * self._dv1_dalpha + gd * self._dv2_dalpha) + (bd * gd) * self._dv2_dbeta
+
+
+def wrap_angle(angle: Array) -> Array:
+    """The angle (or difference of angles) into (-pi, pi], elementwise: pi - ((pi - angle) mod 2 pi);
+    an angle already inside is returned exactly.
+
+    >>> wrap_angle(np.array([-3.19, np.pi, -np.pi, 7.0])).round(4).tolist()
+    [3.0932, 3.1416, 3.1416, 0.7168]
+    """
+    angle = np.asarray(angle, dtype=float)
+    inside = (angle > -np.pi) & (angle <= np.pi)
+    return np.where(inside, angle, np.pi - np.mod(np.pi - angle, 2.0 * np.pi))
+
+
+def euler_conditioning(beta: Array) -> Array:
+    """cond(V) of eq (34), the 2-norm condition number of the map omega = V etadot (..,):
+    (1 + abs(sin beta)) / abs(cos beta), 1 at beta = 0 and infinite at beta = +-90 deg.
+
+    V^T V = [[1, 0, -s], [0, 1, 0], [-s, 0, 1]] (s = sin beta) has the eigenvalues 1 - abs(s), 1 and
+    1 + abs(s), so cond(V) = sqrt((1 + abs(s)) / (1 - abs(s))) = (1 + abs(s)) / abs(cos beta). It measures
+    the Euler-angle parametrisation alone (the Jacobian in Euler rates is J = J_omega diag(I, V)), not
+    the mechanism.
+    """
+    beta = np.asarray(beta, dtype=float)
+    with np.errstate(divide="ignore"):
+        return (1.0 + np.abs(np.sin(beta))) / np.abs(np.cos(beta))
 
 
 def rotation_zyx(eta: Array) -> Array:

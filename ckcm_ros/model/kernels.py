@@ -10,9 +10,9 @@ the tests compare these kernels against); `CkcmModel` calls the kernels below th
 | `mass_matrix`, `velocity_term`, `gravity_term` | D, h, G of eq (45) (eqs 46-54 corrected) |
 | `forces` | eq (45) split into terms, or tau = J^-T F (eq 56 corrected); eq (57) if simplified |
 | `forward_dynamics` | phiddot = D^-1 (J^T tau - h - G) |
-| `forward_kinematics` | Newton-Raphson on l(phi) = l* (the paper's ref [3]) |
-| `workspace` | eqs (9)-(11) l, universal-joint angles, cond(J) of eqs (26)-(27) |
-| `measured_state` | Newton-Raphson FK, then eq (26) solved: phidot = J^-1 ldot, and cond(J) |
+| `forward_kinematics` | Newton-Raphson on l(phi) = l* (the paper's ref [3]), judged by `workspace` |
+| `workspace` | eqs (9)-(11) l, universal-joint angles, the singularity measure kappa, cond(V) of eq (34), link tilt (eq 29) |
+| `measured_state` | Newton-Raphson FK, then eq (26) solved: phidot = J^-1 ldot, kappa and the workspace verdict |
 | `plant_step` | RK4 of (phi, phidot)' = (phidot, phiddot), actuator end-stops and speed limit |
 
 Every kernel takes C-contiguous batches: vectors (N, 6), the machine constants ``c`` of `constants`
@@ -558,6 +558,87 @@ def _cond(J, A):
     return math.sqrt(big / small) if small > 0.0 else np.inf
 
 
+@_njit
+def _kappa(c, R, u, K, L):
+    """kappa, the singularity measure of `kinematics.conditioning`: cond(K L^-T) for the rows
+    K_i = [R^T u_i, a_i x R^T u_i] and the Cholesky factor L of the twist metric G_A
+    (`kinematics.twist_metric`, built from c); inf if G_A is not positive definite. K and L are
+    overwritten (L is the work array of `_cond` at the end)."""
+    L[:, :] = 0.0
+    for i in range(6):
+        a0, a1, a2 = c[_A + 3 * i], c[_A + 3 * i + 1], c[_A + 3 * i + 2]
+        # G_A += P_i^T P_i / 6, P_i = [I, -[a_i]x]: the lower triangle of [[I, -[a]x], [[a]x, ...]]
+        L[4, 0] += a2 / 6.0
+        L[5, 0] -= a1 / 6.0
+        L[3, 1] -= a2 / 6.0
+        L[5, 1] += a0 / 6.0
+        L[3, 2] += a1 / 6.0
+        L[4, 2] -= a0 / 6.0
+        a2sum = a0 * a0 + a1 * a1 + a2 * a2
+        L[3, 3] += (a2sum - a0 * a0) / 6.0
+        L[4, 4] += (a2sum - a1 * a1) / 6.0
+        L[5, 5] += (a2sum - a2 * a2) / 6.0
+        L[4, 3] -= a1 * a0 / 6.0
+        L[5, 3] -= a2 * a0 / 6.0
+        L[5, 4] -= a2 * a1 / 6.0
+        w0 = R[0, 0] * u[i, 0] + R[1, 0] * u[i, 1] + R[2, 0] * u[i, 2]
+        w1 = R[0, 1] * u[i, 0] + R[1, 1] * u[i, 1] + R[2, 1] * u[i, 2]
+        w2 = R[0, 2] * u[i, 0] + R[1, 2] * u[i, 1] + R[2, 2] * u[i, 2]
+        K[i, 0], K[i, 1], K[i, 2] = w0, w1, w2
+        K[i, 3], K[i, 4], K[i, 5] = _cross(a0, a1, a2, w0, w1, w2)
+    for j in range(3):
+        L[j, j] = 1.0
+    for j in range(6):                                   # Cholesky G_A = L L^T, in place
+        d = L[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return np.inf
+        L[j, j] = math.sqrt(d)
+        for r in range(j + 1, 6):
+            acc = L[r, j]
+            for k in range(j):
+                acc -= L[r, k] * L[j, k]
+            L[r, j] = acc / L[j, j]
+    for i in range(6):                                   # row i of K L^-T: L x = K_i
+        for r in range(6):
+            acc = K[i, r]
+            for k in range(r):
+                acc -= L[r, k] * K[i, k]
+            K[i, r] = acc / L[r, r]
+    return _cond(K, L)
+
+
+@_njit
+def _judge(cp, phi, bounds, side, slack, R, u, l, K, L, angles, tilt):
+    """The workspace check of one pose whose legs (R, u, l) are filled: bounds = (l_min, l_max,
+    joint_angle_max, cond_max, leg_tilt_min), the stroke widened by ``slack``; fills the joint angles
+    (6, 2) and the tilts cos(theta_i) (6,); returns (stroke, joint_angle, singular, leg_vertical,
+    euler_singular, kappa, euler_cond)."""
+    l_min, l_max, angle_max, cond_max = bounds[0] - slack, bounds[1] + slack, bounds[2], bounds[3]
+    out_stroke, out_joint, vertical = False, False, False
+    for i in range(6):
+        out_stroke |= l[i] < l_min or l[i] > l_max
+        top = u[i, 0] * R[0, 2] + u[i, 1] * R[1, 2] + u[i, 2] * R[2, 2]
+        angles[i, 0] = math.acos(min(max(side * u[i, 2], -1.0), 1.0))
+        angles[i, 1] = math.acos(min(max(side * top, -1.0), 1.0))
+        out_joint |= angles[i, 0] > angle_max or angles[i, 1] > angle_max
+        tilt[i] = math.sqrt(u[i, 0] * u[i, 0] + u[i, 1] * u[i, 1])
+        vertical |= tilt[i] < bounds[4]
+    kappa = _kappa(cp, R, u, K, L)
+    euler_cond = (1.0 + abs(math.sin(phi[4]))) / abs(math.cos(phi[4]))
+    return (out_stroke, out_joint, not kappa <= cond_max, vertical, not euler_cond <= cond_max,
+            kappa, euler_cond)
+
+
+@_inline
+def _wrap_angles(pose):
+    """The angles of a pose into (-pi, pi] (`geometry.wrap_angle`: those inside are kept exactly)."""
+    for k in range(3, 6):
+        if not -math.pi < pose[k] <= math.pi:
+            pose[k] = math.pi - (math.pi - pose[k]) % (2.0 * math.pi)
+
+
 # --------------------------------------------------------------------------- batch kernels
 _F1, _F2, _F3 = nt.float64[::1], nt.float64[:, ::1], nt.float64[:, :, ::1]
 _I1, _B1 = nt.int64[::1], nt.boolean[::1]
@@ -709,86 +790,104 @@ def forward_dynamics(phi, phid, tau, c, opt):
     return phidd, ok
 
 
-@_kernel(nt.Tuple((_F2, _B1, _I1, _F1))(_F2, _F2, _F2, nt.float64, nt.int64))
-def forward_kinematics(lengths, guess, c, tol, max_iter):
+@_kernel(nt.Tuple((_F2, _B1, _I1, _F1, _B1))(_F2, _F2, _F2, _F1, nt.float64, nt.float64,
+                                             nt.int64, nt.boolean))
+def forward_kinematics(lengths, guess, c, bounds, side, tol, max_iter, judge):
     """Newton-Raphson on l(phi) = l*: phi <- phi - J^-1 (l(phi) - l*), as
     `kinematics.forward_kinematics`: never NaN; a pose that does not converge (non-finite input,
-    singular J, non-finite step, max_iter steps) returns its best iterate, at worst the guess.
+    singular J, non-finite step, max_iter steps) returns its best iterate, at worst the guess; the
+    angles are wrapped into (-pi, pi]. With ``judge`` the result gets the check of `workspace`
+    (bounds and side as there, the stroke judged within tol) and converges only if it passes.
 
-    Returns pose (N, 6), converged (N,), iterations (N,) and residual max |l(phi) - l*| (N,).
+    Returns pose (N, 6), converged (N,), iterations (N,), residual max |l(phi) - l*| (N,) and
+    in_workspace (N,) (True everywhere without ``judge``).
     """
     n = lengths.shape[0]
     poses, converged = np.empty((n, 6)), np.empty(n, np.bool_)
-    iterations, residual = np.empty(n, np.int64), np.empty(n)
-    R, V, dV, _, Ra, l, u, J, _, _, tmp = _scratch()
+    iterations, residual, inside = np.empty(n, np.int64), np.empty(n), np.ones(n, np.bool_)
+    R, V, dV, _, Ra, l, u, J, T, D, tmp = _scratch()
     best, err, piv = tmp[0], tmp[1], np.empty(6, np.int64)
+    angles, tilt = np.empty((6, 2)), tmp[2]
     for p in range(n):
+        cp, pose = _row(c, p), poses[p]
         converged[p], iterations[p], residual[p] = _newton(
-            _row(c, p), lengths[p], guess[p], poses[p], best, err, R, V, dV, Ra, l, u, J, piv, tol,
-            max_iter)
-    return poses, converged, iterations, residual
+            cp, lengths[p], guess[p], pose, best, err, R, V, dV, Ra, l, u, J, piv, tol, max_iter)
+        _wrap_angles(pose)
+        if judge:
+            _legs(cp, pose, R, V, dV, Ra, l, u, J)
+            flags = _judge(cp, pose, bounds, side, tol, R, u, l, T, D, angles, tilt)
+            inside[p] = not (flags[0] or flags[1] or flags[2] or flags[3] or flags[4])
+            converged[p] &= inside[p]
+    return poses, converged, iterations, residual, inside
 
 
-@_kernel(nt.Tuple((_B1, _B1, _B1, _B1, _F2, _F3, _F1))(_F2, _F2, _F1, _F1, nt.float64))
+@_kernel(nt.Tuple((_B1, _B1, _B1, _B1, _F2, _F3, _F1, _B1, _B1, _F2, _F1))(
+    _F2, _F2, _F1, _F1, nt.float64))
 def workspace(phi, c, home, bounds, side):
     """The workspace check of `kinematics.check_workspace`, bounds = (l_min, l_max,
-    joint_angle_max, cond_max): per pose finite, stroke, joint_angle, singular (N,) (True =
-    violated, False where not finite), lengths (N, 6) (eq 11), the universal-joint angles (N, 6, 2)
-    arccos(side u_z) at the base and arccos(side u.(R e_z)) at the payload, and cond(J) (N,) (inf
-    where not finite). A non-finite pose gets the lengths and angles of ``home``.
+    joint_angle_max, cond_max, leg_tilt_min): per pose finite, stroke, joint_angle, singular (N,)
+    (True = violated, False where not finite), lengths (N, 6) (eq 11), the universal-joint angles
+    (N, 6, 2) arccos(side u_z) at the base and arccos(side u.(R e_z)) at the payload, kappa (N,)
+    (`_kappa`; inf where not finite), leg_vertical and euler_singular (N,), the link tilts
+    cos(theta_i) (N, 6) and cond(V) (N,) (inf where not finite). A non-finite pose gets the
+    lengths, angles and tilts of ``home``.
     """
     n = phi.shape[0]
     finite, stroke, joint, singular = (np.empty(n, np.bool_), np.empty(n, np.bool_),
                                        np.empty(n, np.bool_), np.empty(n, np.bool_))
+    vertical, euler = np.empty(n, np.bool_), np.empty(n, np.bool_)
     lengths, angles, cond = np.empty((n, 6)), np.empty((n, 6, 2)), np.empty(n)
-    R, V, dV, _, Ra, _, u, J, T, _, _ = _scratch()
-    l_min, l_max, angle_max, cond_max = bounds[0], bounds[1], bounds[2], bounds[3]
+    tilts, euler_cond = np.empty((n, 6)), np.empty(n)
+    R, V, dV, _, Ra, _, u, J, T, D, _ = _scratch()
     for p in range(n):
         ok = True
         for k in range(6):
             ok &= math.isfinite(phi[p, k])
-        l, a = lengths[p], angles[p]
-        _legs(_row(c, p), phi[p] if ok else home, R, V, dV, Ra, l, u, J)
-        out_stroke, out_joint = False, False
-        for i in range(6):
-            out_stroke |= l[i] < l_min or l[i] > l_max
-            top = u[i, 0] * R[0, 2] + u[i, 1] * R[1, 2] + u[i, 2] * R[2, 2]
-            a[i, 0] = math.acos(min(max(side * u[i, 2], -1.0), 1.0))
-            a[i, 1] = math.acos(min(max(side * top, -1.0), 1.0))
-            out_joint |= a[i, 0] > angle_max or a[i, 1] > angle_max
-        cond[p] = _cond(J, T) if ok else np.inf
-        finite[p], stroke[p], joint[p] = ok, ok and out_stroke, ok and out_joint
-        singular[p] = ok and not cond[p] <= cond_max
-    return finite, stroke, joint, singular, lengths, angles, cond
+        cp, pose = _row(c, p), phi[p] if ok else home
+        _legs(cp, pose, R, V, dV, Ra, lengths[p], u, J)
+        flags = _judge(cp, pose, bounds, side, 0.0, R, u, lengths[p], T, D, angles[p], tilts[p])
+        finite[p], stroke[p], joint[p], singular[p] = ok, ok and flags[0], ok and flags[1], \
+            ok and flags[2]
+        vertical[p], euler[p] = ok and flags[3], ok and flags[4]
+        cond[p] = flags[5] if ok else np.inf
+        euler_cond[p] = flags[6] if ok else np.inf
+    return finite, stroke, joint, singular, lengths, angles, cond, vertical, euler, tilts, euler_cond
 
 
-@_kernel(nt.Tuple((_F2, _F2, _B1, _F1, _F1))(_F2, _F2, _F2, _F2, nt.float64, nt.int64))
-def measured_state(lengths, rates, guess, c, tol, max_iter):
+@_kernel(nt.Tuple((_F2, _F2, _B1, _F1, _F1, _B1))(_F2, _F2, _F2, _F2, _F1, nt.float64, nt.float64,
+                                                  nt.int64))
+def measured_state(lengths, rates, guess, c, bounds, side, tol, max_iter):
     """The pose and rates from measured leg lengths and rates: the Newton-Raphson of
-    `forward_kinematics` from guess, then J at its pose, cond(J) as in `workspace` and eq (26)
-    solved, phidot = J^-1 ldot (LU).
+    `forward_kinematics` from guess (angles wrapped into (-pi, pi]), the check of `workspace` at
+    its pose (bounds and side as there, the stroke judged within tol), and eq (26) solved,
+    phidot = J^-1 ldot (LU).
 
-    Returns pose (N, 6), phidot (N, 6) (NaN where J is singular), converged (N,), residual
-    max |l(pose) - l*| (N,) and cond (N,); phidot is the one of the returned pose, converged or
-    not.
+    Returns pose (N, 6), phidot (N, 6) (NaN where J is singular), converged (N,) (the solve
+    converged *and* the pose is inside the workspace), residual max |l(pose) - l*| (N,), kappa
+    (N,) and in_workspace (N,); phidot is the one of the returned pose, converged or not.
     """
     n = lengths.shape[0]
     poses, phid, converged = np.empty((n, 6)), np.empty((n, 6)), np.empty(n, np.bool_)
-    residual, cond = np.empty(n), np.empty(n)
-    R, V, dV, _, Ra, l, u, J, T, _, tmp = _scratch()
+    residual, cond, inside = np.empty(n), np.empty(n), np.empty(n, np.bool_)
+    R, V, dV, _, Ra, l, u, J, T, D, tmp = _scratch()
     best, err, piv = tmp[0], tmp[1], np.empty(6, np.int64)
+    angles, tilt = np.empty((6, 2)), tmp[2]
     for p in range(n):
         cp, pose, x = _row(c, p), poses[p], phid[p]
-        converged[p], _, residual[p] = _newton(cp, lengths[p], guess[p], pose, best, err, R, V, dV,
-                                               Ra, l, u, J, piv, tol, max_iter)
+        conv, _, residual[p] = _newton(cp, lengths[p], guess[p], pose, best, err, R, V, dV, Ra, l,
+                                       u, J, piv, tol, max_iter)
+        _wrap_angles(pose)
         _legs(cp, pose, R, V, dV, Ra, l, u, J)
-        cond[p] = _cond(J, T)
+        flags = _judge(cp, pose, bounds, side, tol, R, u, l, T, D, angles, tilt)
+        cond[p] = flags[5]
+        inside[p] = not (flags[0] or flags[1] or flags[2] or flags[3] or flags[4])
+        converged[p] = conv and inside[p]
         x[:] = rates[p]
         if _lu(J, piv):
             _lu_solve(J, piv, x)
         else:
             x[:] = np.nan
-    return poses, phid, converged, residual, cond
+    return poses, phid, converged, residual, cond, inside
 
 
 @_kernel(nt.Tuple((_F2, _F2, nt.boolean[:, ::1], nt.boolean[:, ::1]))(

@@ -7,7 +7,22 @@
 | `LegState.J` | eqs (26)-(27): J = dl/dphi, ldot = J phidot |
 | `LegState.theta`, `LegState.T` | eqs (28)-(31): link elevation and its Jacobian t_ik (eq 31e corrected) |
 | `forward_kinematics` | not in the paper (its ref [3]): Newton-Raphson on l(phi) = l* |
-| `check_workspace` | stroke, universal-joint angle and near-singular J per pose |
+| `twist_metric`, `conditioning` | the singularity measure kappa of the mechanism (below) |
+| `check_workspace` | stroke, universal-joint angle, near-singular mechanism, Euler-angle singularity, and the
+  link model's verticality margin per pose |
+
+The singularity measure. cond(J) of eq (26) mixes units (dl/dx is 1, dl/dalpha is in m/rad: 2.84 at
+home in m, 1115 in mm) and, since J = J_omega diag(I, V) in Euler rates, it is infinite at the
+parametrisation's singularity beta = +-90 deg although the mechanism is fine there. The measure
+used instead, kappa, is the condition number of the map from a payload twist t = (v, omega) (in
+{B}) to the leg rates, J_omega = [u_i, R a_i x u_i], with twists measured by the root mean square
+speed of the six payload joints, abs(t)_G^2 = 1/6 sum_i abs(v + omega x R a_i)^2 = t^T G t:
+kappa = cond(J_omega G^-1/2) = sqrt(max / min) of abs(ldot) / abs(t)_G over all twists. Both are
+speeds, so kappa is dimensionless and the same in any unit of length; it does not depend on the
+orientation's parametrisation (beta = 90 deg is measured apart by `geometry.euler_conditioning`);
+it is 1 for a mechanism whose legs respond equally to every payload motion and infinite at a
+singularity of the mechanism (some twist moves no leg). In {A} the metric is a constant of the
+machine (`twist_metric`), and J_omega diag(R, R) has the rows [R^T u_i, a_i x R^T u_i].
 
 The rotational columns use the identity dR/deta_k R^T = [V_k]x (V of eq 34), so
 dq_i/deta = [V_k x R a_i]_k and dl_i/deta = (R a_i x u_i)^T V; this equals eqs (27d)-(27f) with the
@@ -24,7 +39,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .geometry import Orientation, rotation_zyx
+from .geometry import Orientation, euler_conditioning, rotation_zyx, wrap_angle
 
 Array = np.ndarray
 
@@ -150,18 +165,24 @@ class FKResult(NamedTuple):
     """Outcome of `forward_kinematics` per pose."""
 
     pose: Array        # (..., 6) the solution, or the last finite iterate where not converged
-    converged: Array   # (...,) bool
+    converged: Array   # (...,) bool: residual <= tol *and* the pose is inside the workspace
     iterations: Array  # (...,) Newton steps taken
     residual: Array    # (...,) max abs(l(pose) - l*) [m]
+    in_workspace: Array  # (...,) bool: the returned pose passes the workspace check
 
 
 def forward_kinematics(a: Array, b: Array, lengths: Array, guess: Array, tol: float = 1e-12,
-                       max_iter: int = 30) -> FKResult:
+                       max_iter: int = 30, workspace=None) -> FKResult:
     """Newton-Raphson on l(phi) = l*: phi <- phi - J^-1 (l(phi) - l*) (the method of the paper's ref [3]).
 
     Never raises and never returns NaN: a pose that does not converge (unreachable lengths, singular J,
     non-finite step) returns its best iterate (the smallest residual seen, at worst the guess) with
-    ``converged = False``.
+    ``converged = False``. The angles of the pose are wrapped into (-pi, pi].
+
+    Six lengths have several solutions (assembly modes: the mirror image through the base plane, and
+    others); Newton finds the one its guess leads to. ``workspace`` (pose (..., 6) -> bool (...,), e.g.
+    ``check_workspace(...).ok``; None accepts every pose) judges the result: ``in_workspace`` says
+    whether it passes, and ``converged`` is True only where it does.
     """
     target = np.asarray(lengths, dtype=float)
     phi = np.array(np.broadcast_to(guess, target.shape), dtype=float)
@@ -194,8 +215,11 @@ def forward_kinematics(a: Array, b: Array, lengths: Array, guess: Array, tol: fl
         move = active & ~bad & (iterations < max_iter)
         phi = np.where(move[..., None], phi - step, phi)
         iterations = iterations + move
-    return FKResult(pose=np.where(converged[..., None], phi, best_pose), converged=converged,
-                    iterations=iterations, residual=np.where(converged, residual, best_residual))
+    pose = np.where(converged[..., None], phi, best_pose)
+    pose[..., 3:6] = wrap_angle(pose[..., 3:6])
+    inside = np.ones(batch, dtype=bool) if workspace is None else np.asarray(workspace(pose), dtype=bool)
+    return FKResult(pose=pose, converged=converged & inside, iterations=iterations,
+                    residual=np.where(converged, residual, best_residual), in_workspace=inside)
 
 
 def _safe_solve(J: Array, e: Array) -> Array:
@@ -206,6 +230,29 @@ def _safe_solve(J: Array, e: Array) -> Array:
         return np.full(6, np.nan)
 
 
+def twist_metric(a: Array) -> Array:
+    """G_A (6, 6): abs(t)_G^2 = t^T G_A t = 1/6 sum_i abs(v + omega x a_i)^2, the mean square speed of the
+    payload joints a (6, 3) for a twist t = (v, omega) given in {A}: the mean of P_i^T P_i with
+    P_i = [I, -[a_i]x]. Positive definite unless the joints are collinear."""
+    P = np.concatenate([np.broadcast_to(_EYE3, (len(a), 3, 3)), -skew(np.asarray(a, dtype=float))], axis=-1)
+    return np.mean(P.swapaxes(-1, -2) @ P, axis=0)
+
+
+def conditioning(legs: LegState) -> Array:
+    """kappa (...,), the singularity measure of the mechanism (module docstring): the condition number of
+    J_omega diag(R, R) = [R^T u_i, a_i x R^T u_i] with twists in the metric `twist_metric` of the joints
+    a_i = R^T (R a_i), by np.linalg.cond; inf where not finite."""
+    R = legs.orientation.R
+    w = legs.u @ R                                   # rows (R^T u_i)^T
+    a = legs.Ra @ R                                  # rows a_i^T (the same for every pose)
+    K = np.concatenate([w, cross(a, w)], axis=-1)
+    L = np.linalg.cholesky(twist_metric(a.reshape(-1, 6, 3)[0]))
+    X = np.linalg.solve(L, K.swapaxes(-1, -2)).swapaxes(-1, -2)   # K L^-T
+    with np.errstate(all="ignore"):
+        finite = np.all(np.isfinite(X), axis=(-1, -2))
+        return np.where(finite, np.linalg.cond(np.where(finite[..., None, None], X, np.eye(6))), np.inf)
+
+
 @dataclass(frozen=True)
 class WorkspaceReport:
     """Which limit each pose violates (True = violated), and the figures behind it."""
@@ -213,15 +260,20 @@ class WorkspaceReport:
     finite: Array        # (...,) the pose has no NaN / Inf
     stroke: Array        # (...,) some actuator length outside [l_min, l_max]
     joint_angle: Array   # (...,) some universal joint beyond joint_angle_max
-    singular: Array      # (...,) cond(J) > cond_max (near-singular)
+    singular: Array      # (...,) kappa > cond_max: near a singularity of the mechanism
     lengths: Array       # (..., 6)
     joint_angles: Array  # (..., 6, 2) angle at the base joint and at the payload joint [rad]
-    cond: Array          # (...,)
+    cond: Array          # (...,) kappa, the mechanism's singularity measure (dimensionless, see above)
+    leg_vertical: Array  # (...,) some link within the link model's verticality margin (`paper` only)
+    euler_singular: Array  # (...,) euler_cond > cond_max: the Euler angles near beta = +-90 deg
+    leg_tilt: Array      # (..., 6) cos(theta_i) of eq (29): 0 for a vertical link, 1 for a level one
+    euler_cond: Array    # (...,) cond(V) of eq (34) (`geometry.euler_conditioning`)
 
     @property
     def ok(self) -> Array:
         """True where the pose is inside the workspace."""
-        return self.finite & ~self.stroke & ~self.joint_angle & ~self.singular
+        return (self.finite & ~self.stroke & ~self.joint_angle & ~self.singular & ~self.leg_vertical
+                & ~self.euler_singular)
 
     def reasons(self, limits: dict[str, float] | None = None) -> list[str]:
         """Human-readable violations of a single pose (empty when it is fine)."""
@@ -239,8 +291,17 @@ class WorkspaceReport:
             out.append(f"universal-joint angle {np.degrees(np.max(self.joint_angles)):.1f} deg exceeds the limit"
                        + (f" {np.degrees(limits['joint_angle_max']):.1f} deg" if 'joint_angle_max' in limits else ""))
         if self.singular:
-            out.append(f"near-singular pose: Jacobian condition number {self.cond:.3g}"
+            out.append(f"near-singular pose: condition number kappa {self.cond:.3g}"
                        + (f" > {limits['cond_max']:.3g}" if 'cond_max' in limits else ""))
+        if self.leg_vertical:
+            leg = int(np.argmin(self.leg_tilt))
+            out.append(f"link {leg + 1} is {np.degrees(np.arcsin(min(self.leg_tilt[leg], 1.0))):.2f} deg from "
+                       "vertical, where the link model is singular"
+                       + (f" (margin {np.degrees(np.arcsin(limits['leg_tilt_min'])):.2f} deg)"
+                          if 'leg_tilt_min' in limits else ""))
+        if self.euler_singular:
+            out.append(f"orientation near the Euler-angle singularity beta = +-90 deg: cond(V) "
+                       f"{self.euler_cond:.3g}" + (f" > {limits['cond_max']:.3g}" if 'cond_max' in limits else ""))
         return out
 
     def __getitem__(self, index) -> "WorkspaceReport":
@@ -248,23 +309,30 @@ class WorkspaceReport:
 
 
 def check_workspace(legs: LegState, finite: Array, l_min: float, l_max: float, joint_angle_max: float,
-                    cond_max: float, side: float) -> WorkspaceReport:
-    """Per pose: stroke limits, joint angles and the condition number of J.
+                    cond_max: float, side: float, leg_tilt_min: float = 0.0) -> WorkspaceReport:
+    """Per pose: stroke limits, joint angles, the mechanism's singularity measure kappa (`conditioning`),
+    the Euler-angle parametrisation's cond(V), and the verticality margin of the link model.
 
     The universal-joint angles are signed: ``side`` is +1 when the payload works above the base, -1 below
     it (the sign of z_home). A link makes the angle arccos(side u_z) with the base normal on the payload
     side, and arccos(side u.(R z)) with the payload normal; a link swung through a platform has an angle
-    beyond 90 deg and is rejected, although its lengths may be reachable.
+    beyond 90 deg and is rejected, although its lengths may be reachable (this is what refuses the mirror
+    assembly mode). ``leg_tilt_min`` refuses a pose where some cos(theta_i) (eq 29) is below it
+    (`dynamics.LEG_TILT_MIN` of the link model; 0 refuses nothing).
     """
     base_angle = np.arccos(np.clip(side * legs.u[..., 2], -1.0, 1.0))
     normal_A = legs.orientation.R[..., :, 2]                               # z axis of {A} in {B}
     top_angle = np.arccos(np.clip(side * rowdot(legs.u, normal_A[..., None, :]), -1.0, 1.0))
-    with np.errstate(all="ignore"):
-        cond = np.where(finite, np.linalg.cond(np.where(finite[..., None, None], legs.J, np.eye(6))), np.inf)
+    cond = np.where(finite, conditioning(legs), np.inf)
+    euler_cond = np.where(finite, euler_conditioning(legs.phi[..., 4]), np.inf)
     angles = np.stack([base_angle, top_angle], axis=-1)
+    tilt = legs.cos_theta
     return WorkspaceReport(
         finite=finite,
         stroke=finite & np.any((legs.l < l_min) | (legs.l > l_max), axis=-1),
         joint_angle=finite & np.any(angles > joint_angle_max, axis=(-1, -2)),
         singular=finite & ~(cond <= cond_max),
-        lengths=legs.l, joint_angles=angles, cond=cond)
+        lengths=legs.l, joint_angles=angles, cond=cond,
+        leg_vertical=finite & np.any(tilt < leg_tilt_min, axis=-1),
+        euler_singular=finite & ~(euler_cond <= cond_max),
+        leg_tilt=tilt, euler_cond=euler_cond)

@@ -183,11 +183,11 @@ def run_sweep(spec: SweepSpec, base: CkcmParams, speed: float = SWEEP_SPEED, sam
     peaks = {lm: np.full((n, 6), np.nan) for lm in LINK_MODELS}
     for k, value in enumerate(spec.values):
         params = base.replace(**{spec.field: value})
-        models = {lm: CkcmModel(params, link_model=lm) for lm in LINK_MODELS}
+        models = {lm: CkcmModel(params, link_model=lm, platform_inertia="paper") for lm in LINK_MODELS}
         kin = models[LINK_MODELS[0]]
         probe = ellipse_path(kin.home_pose())(np.linspace(0.0, 1.0, samples))[0]
         report = kin.check_workspace(probe)
-        cond[k] = float(np.max(report.cond))
+        cond[k] = float(np.max(np.linalg.cond(kin.jacobian(probe))))     # cond(J) in m/rad, as printed
         if not np.all(report.ok):
             worst = int(np.argmin(report.ok))
             reasons.append("; ".join(kin.workspace_reasons(probe[worst])))
@@ -243,7 +243,7 @@ def relative_change(peaks: Array) -> Array:
 
 def gravity_at_start(params: CkcmParams, actuator: int = 0) -> float:
     """Static (gravity) force of one actuator at the first point of the ellipse, (x, y) = (5 cm, 0) [N]."""
-    model = CkcmModel(params)
+    model = CkcmModel(params, link_model="paper", platform_inertia="paper")
     phi = ellipse_path(model.home_pose())(np.zeros(()))[0]
     zero = np.zeros(6)
     return float(model.actuator_forces(phi, zero, zero).gravity[actuator])
@@ -278,7 +278,7 @@ def z_home_sensitivity(params: CkcmParams) -> tuple:
     rows = []
     for z in SENSITIVITY_Z_HOME:
         p = params.replace(z_home=z)
-        model = CkcmModel(p)
+        model = CkcmModel(p, link_model="paper", platform_inertia="paper")
         probe = ellipse_path(model.home_pose())(np.linspace(0.0, 1.0, 181))[0]
         rows.append((z, bool(np.all(model.check_workspace(probe).ok)), gravity_at_start(p)))
     return tuple(rows)
@@ -298,7 +298,7 @@ def run_study(quick: bool = False, samples: int | None = None, params: CkcmParam
     fits = {t.name: fit_uniform_rate(t) for t in TABLES}
     tables, dense, share = {}, {}, {}
     for lm in LINK_MODELS:
-        model = CkcmModel(params, link_model=lm)
+        model = CkcmModel(params, link_model=lm, platform_inertia="paper")
         for table in TABLES:
             for reading in READINGS:
                 trajectory = _trajectory(model, table, reading, fits[table.name])
@@ -311,9 +311,9 @@ def run_study(quick: bool = False, samples: int | None = None, params: CkcmParam
                 run = force_run(model, trajectory, np.linspace(0.0, trajectory.duration, samples))
                 dense[(table.speed, reading, lm)] = run
                 share[(table.speed, reading, lm)] = shares(run)
-    fast = EllipseTrajectory(CkcmModel(params), SPEEDS[1])
+    fast = EllipseTrajectory(CkcmModel(params, link_model="paper", platform_inertia="paper"), SPEEDS[1])
     phi, phid, phidd = fast.sample(np.linspace(0.0, fast.duration, samples))
-    by_inertia = [CkcmModel(params, platform_inertia=pi).actuator_forces(phi, phid, phidd).total
+    by_inertia = [CkcmModel(params, link_model="paper", platform_inertia=pi).actuator_forces(phi, phid, phidd).total
                   for pi in ("paper", "body")]
     inertia_difference = float(np.max(np.abs(by_inertia[1] - by_inertia[0])))
     sensitivity_l_s = tuple((l_s, *row) for l_s in SENSITIVITY_L_S

@@ -166,6 +166,32 @@ def joint_angles(phi, a, b, payload_side: float):
     return np.stack([base, top], axis=-1)
 
 
+def twist_conditioning(phi, a, b):
+    """The singularity measure from its definition (..,): move the payload with a twist (v, omega) in
+    {B} from the pose phi, take the leg rates ldot_i = d/dt abs(R(t) a_i + d(t) - b_i) (R(t) = exp(t
+    [omega]x) R, d(t) = d + t v) by the complex step, and the mean square speed of the payload joints,
+    1/6 sum abs(d/dt (R(t) a_i + d(t)))^2; kappa = sqrt(max / min) of the ratio over all twists, the
+    generalised eigenvalues of the two quadratic forms (built from the six unit twists)."""
+    phi = np.asarray(phi, dtype=float)
+    R, d = rotation(phi[..., 3:]), phi[..., :3]
+    h = 1e-20
+    M, P = np.empty(phi.shape[:-1] + (6, 6)), np.empty(phi.shape[:-1] + (18, 6))
+    for k in range(6):
+        t = np.zeros(6)
+        t[k] = 1.0
+        v, w = t[:3], t[3:]
+        W = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+        Rt = R + 1j * h * (W @ R)                        # exp(i h [w]x) R to first order
+        joints = np.einsum("...jk,ik->...ij", Rt, a) + (d + 1j * h * v)[..., None, :]
+        q = joints - b
+        M[..., :, k] = np.sqrt(np.sum(q * q, axis=-1)).imag / h
+        P[..., :, k] = (joints.imag / h).reshape(phi.shape[:-1] + (18,))
+    G = np.swapaxes(P, -1, -2) @ P / 6.0
+    Linv = np.linalg.inv(np.linalg.cholesky(G))
+    lam = np.linalg.eigvalsh(Linv @ np.swapaxes(M, -1, -2) @ M @ np.swapaxes(Linv, -1, -2))
+    return np.sqrt(lam[..., -1] / lam[..., 0])
+
+
 def directional_rate(f, phi, phid):
     """d/dt f(phi + t phid) at t = 0 by the complex step (exact to rounding for analytic f)."""
     phi = np.asarray(phi, dtype=float)

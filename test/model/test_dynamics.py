@@ -243,23 +243,25 @@ def test_params_enter_the_dynamics(rng):
     base = CkcmParams.paper()
     for change in ({"m": 10.0}, {"m1": 1.0}, {"M": 50.0}, {"I": (1.0, 2.0, 3.0)}, {"l_s": 0.3}):
         p = base.replace(**change)
-        model = CkcmModel(p, platform_inertia="body")
-        ref = ReferenceModel.from_params(p, "paper", "body")
+        model = CkcmModel(p)                           # the defaults: the exact model
+        ref = ReferenceModel.from_params(p, "point_mass", "body")
         phi = random_poses(model, rng, 2)
         assert _rel_err(model.mass_matrix(phi), ref.mass_matrix(phi), 0.0) < 1e-9, change
 
 
 def test_near_vertical_leg(params, option, rng):
-    """A leg 1 mm from vertical (inside the workspace): theta_i bends on the mm scale, the model must still agree.
+    """A leg 1 mm from vertical: theta_i bends on the mm scale, the model must still agree.
 
     Leg 3 has a_3 and b_3 both at 120 deg, so shifting the payload by (b_3 - a_3) makes it vertical; we stop
-    1 mm short. The reference step is scaled to that 1 mm.
+    1 mm short. The reference step is scaled to that 1 mm. The pose is inside the workspace of the exact
+    link model; the paper's is refused there (its verticality margin, test_edges.py), but must still agree.
     """
     model, ref = _pair(params, option, "tilted")
     a, b = ref.points
     phi = model.home_pose()
     phi[:2] += (b[2, :2] - a[2, :2]) * (1.0 - 1e-3 / np.linalg.norm(b[2, :2] - a[2, :2]))
-    assert model.check_workspace(phi).ok
+    rep = model.check_workspace(phi)
+    assert bool(rep.ok) == (option[0] == "point_mass") and bool(rep.leg_vertical) == (option[0] == "paper")
     assert np.hypot(*leg_vectors(phi, a, b)[2, :2]) == pytest.approx(1e-3)
     phid = random_rates(rng, 1, 0.2, 0.6)[0]
     phidd = random_rates(rng, 1, 1.0, 3.0)[0]

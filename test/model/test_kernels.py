@@ -9,7 +9,7 @@ import pytest
 
 from ckcm_ros.model import CkcmModel, kernels
 from ckcm_ros.model import dynamics as dyn
-from ckcm_ros.model.kinematics import LegState, forward_kinematics
+from ckcm_ros.model.kinematics import LegState, check_workspace, forward_kinematics
 from model_states import GRAVITIES, random_poses, random_rates
 
 LEADING = [(), (5,), (2, 3)]
@@ -87,14 +87,29 @@ def test_kernels_match_numpy_reference(setup, lead):
         _close(got[name], w, name)
 
 
+def _fk_workspace(model, tol):
+    """The reference workspace check of an FK result (the stroke judged within tol)."""
+    p, bounds = model.params, model._ws_bounds
+
+    def ok(pose):
+        return check_workspace(LegState(model.a, model.b, pose), np.all(np.isfinite(pose), axis=-1),
+                               p.l_min - tol, p.l_max + tol, p.joint_angle_max, p.cond_max,
+                               model._side, bounds[4]).ok
+    return ok
+
+
+def _fk_kernel(model, lengths, guess, tol, max_iter):
+    return kernels.apply(kernels.forward_kinematics, (lengths, guess), model._c, model._ws_bounds,
+                         model._side, tol, max_iter, True)
+
+
 def test_forward_kinematics_matches_reference(setup, rng):
     model, c, _, phi, *_ = setup
     lengths = LegState(model.a, model.b, phi).l
     guess = phi + rng.uniform(-1, 1, phi.shape) * np.array([0.01] * 3 + [0.02] * 3)
-    want = forward_kinematics(model.a, model.b, lengths, guess)
-    pose, conv, it, res = kernels.apply(kernels.forward_kinematics, (lengths, guess), c, 1e-12,
-                                        30)
-    assert np.all(conv) and np.all(conv == want.converged)
+    want = forward_kinematics(model.a, model.b, lengths, guess, workspace=_fk_workspace(model, 1e-12))
+    pose, conv, it, res, inside = _fk_kernel(model, lengths, guess, 1e-12, 30)
+    assert np.all(conv) and np.all(conv == want.converged) and np.all(inside)
     np.testing.assert_allclose(pose, want.pose, atol=1e-11)
     assert np.all(np.abs(it - want.iterations) <= 1) and np.all(res <= 1e-12)
 
@@ -108,11 +123,12 @@ def test_forward_kinematics_failures_match_reference(setup):
     lengths[1, 2] = np.nan             # not finite
     guesses = np.tile(home, (4, 1))
     guesses[2, 3] = np.inf             # not finite guess
-    want = forward_kinematics(model.a, model.b, lengths, guesses, max_iter=8)
+    want = forward_kinematics(model.a, model.b, lengths, guesses, max_iter=8,
+                              workspace=_fk_workspace(model, 1e-12))
     with np.errstate(all="ignore"):
-        pose, conv, it, res = kernels.apply(kernels.forward_kinematics, (lengths, guesses), c,
-                                            1e-12, 8)
+        pose, conv, it, res, inside = _fk_kernel(model, lengths, guesses, 1e-12, 8)
     np.testing.assert_array_equal(conv, want.converged)
+    np.testing.assert_array_equal(inside, want.in_workspace)
     np.testing.assert_array_equal(it, want.iterations)
     np.testing.assert_allclose(pose, want.pose, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(res, want.residual, rtol=1e-9)
@@ -120,8 +136,8 @@ def test_forward_kinematics_failures_match_reference(setup):
 
 
 def test_singular_pose_is_marked_not_raised(params, option):
-    """One singular pose in a batch: NaN and ok = False there, values for the others; the model
-    raises LinAlgError as numpy's solve did."""
+    """One singular pose in a batch: NaN and ok = False there, values for the others, from the
+    kernel and from the model (`ForceSplit.ok`); a single singular pose raises LinAlgError."""
     model = CkcmModel(params, *option)
     c, opt = model._c, kernels.options(*option, actuator=True)
     phi = np.tile(model.home_pose(), (3, 1))
@@ -130,8 +146,14 @@ def test_singular_pose_is_marked_not_raised(params, option):
     *terms, ok = kernels.apply(kernels.forces, (phi, zero, zero), c, opt)
     np.testing.assert_array_equal(ok, [True, False, True])
     assert np.all(np.isfinite(terms[3][[0, 2]])) and np.all(np.isnan(terms[3][1]))
+    split = model.actuator_forces(phi, zero, zero)
+    np.testing.assert_array_equal(split.ok, [True, False, True])
+    for term, k in zip(split, range(4)):
+        np.testing.assert_array_equal(term[[0, 2]], terms[k][[0, 2]])
+        assert np.all(np.isnan(term[1]))
+    np.testing.assert_array_equal(split.total[0], model.actuator_forces(phi[0], zero[0], zero[0]).total)
     with pytest.raises(np.linalg.LinAlgError):
-        model.actuator_forces(phi, zero, zero)
+        model.actuator_forces(phi[1], zero[1], zero[1])
     massless = c.copy()
     massless[36:43] = 0.0               # m = M = 0, I = 0: D = 0
     phidd, ok = kernels.apply(kernels.forward_dynamics, (phi[[0, 0]], zero[:2], zero[:2]),

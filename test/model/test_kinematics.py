@@ -8,7 +8,7 @@ from ckcm_ros.model import CkcmModel, geometry, kinematics
 from model_states import random_poses, random_rates
 from reference import (attachment_points, central_derivative, directional_rate, elevation_angles, joint_angles,
                        lengths_eq11, lengths_eq18, quaternion_zyx, rotation, rotation_from_quaternion,
-                       vee)
+                       twist_conditioning, vee)
 
 
 @pytest.fixture
@@ -225,10 +225,14 @@ def test_workspace_flags_agree_with_physics(kmodel, points, rng):
     np.testing.assert_array_equal(rep.stroke, np.any((l < p.l_min) | (l > p.l_max), axis=-1))
     ang = joint_angles(phi, a, b, np.sign(p.z_home)).max(axis=(-1, -2))
     np.testing.assert_array_equal(rep.joint_angle, ang > p.joint_angle_max)
-    cond = np.linalg.cond(kmodel.jacobian(phi))
-    np.testing.assert_allclose(rep.cond, cond, rtol=1e-8)
-    np.testing.assert_array_equal(rep.singular, cond > p.cond_max)
-    np.testing.assert_array_equal(rep.ok, ~(rep.stroke | rep.joint_angle | rep.singular))
+    kappa = twist_conditioning(phi, a, b)
+    np.testing.assert_allclose(rep.cond, kappa, rtol=1e-6)
+    np.testing.assert_array_equal(rep.singular, kappa > p.cond_max)
+    cond_V = np.linalg.cond(geometry.Orientation(phi[:, 3:]).V)
+    np.testing.assert_allclose(rep.euler_cond, cond_V, rtol=1e-9)
+    np.testing.assert_array_equal(rep.euler_singular, cond_V > p.cond_max)
+    assert not np.any(rep.leg_vertical)        # the exact link model has no verticality margin
+    np.testing.assert_array_equal(rep.ok, ~(rep.stroke | rep.joint_angle | rep.singular | rep.euler_singular))
     # the sample exercises every flag both ways
     for flag in (rep.stroke, rep.joint_angle, rep.singular, rep.ok):
         assert flag.any() and not flag.all()

@@ -20,6 +20,8 @@ def test_round_trip_and_rates(params, rng):
     fk = model.forward_kinematics(lengths, guess, full_output=True)
     np.testing.assert_array_equal(ms.pose, fk.pose)
     np.testing.assert_array_equal(ms.residual, fk.residual)
+    np.testing.assert_array_equal(ms.in_workspace, fk.in_workspace)
+    assert np.all(ms.in_workspace)
 
 
 def test_rates_match_finite_differences_of_lengths(params):
@@ -51,17 +53,21 @@ def test_single_pose_and_batch_shapes(params, rng):
 
 
 def test_singular_and_unreachable_never_raise():
-    """Joints all at the origins: J has zero rotation columns (phidot NaN, cond inf); non-finite
-    lengths: not converged, the guess back, nothing raised."""
+    """Joints all at the origins: J has zero rotation columns (phidot NaN, kappa inf, so the solved
+    pose is not in the workspace and does not count as converged); non-finite lengths: not
+    converged, the guess back, nothing raised."""
     c = kernels.constants(np.zeros((6, 3)), np.zeros((6, 3)), 1.0, 1.0, 0.0, 0.5, (1, 1, 1),
                           (0, 0, -9.81))
     pose = np.array([0.0, 0.0, 1.0, 0.1, 0.2, 0.3])
     lengths = kernels.apply(kernels.legs, (pose,), c)[0]
-    out = kernels.apply(kernels.measured_state, (lengths, np.ones(6), pose), c, 1e-12, 30)
-    got, phid, converged, residual, cond = out
-    assert converged and residual == 0.0 and np.isinf(cond) and np.all(np.isnan(phid))
+    bounds = np.array([0.1, 10.0, 1.5, 200.0, 0.0])
+    out = kernels.apply(kernels.measured_state, (lengths, np.ones(6), pose), c, bounds, 1.0, 1e-12,
+                        30)
+    got, phid, converged, residual, cond, inside = out
+    assert not converged and not inside and residual == 0.0
+    assert np.isinf(cond) and np.all(np.isnan(phid))
     np.testing.assert_array_equal(got, pose)
     model = CkcmModel()
     ms = model.measured_state(np.full(6, np.nan), np.zeros(6), model.home_pose())
-    assert not ms.converged
+    assert not ms.converged and ms.in_workspace
     np.testing.assert_array_equal(ms.pose, model.home_pose())
