@@ -16,9 +16,9 @@ Modules, in the order of the paper:
 """
 from .ckcm import CkcmModel, MeasuredState
 from .dynamics import ForceSplit
-from .geometry import wrap_angle
+from .geometry import canonical_euler, wrap_angle
 from .kinematics import FKResult, WorkspaceReport
 from .params import CkcmParams
 
 __all__ = ["CkcmModel", "CkcmParams", "FKResult", "ForceSplit", "MeasuredState", "WorkspaceReport",
-           "wrap_angle"]
+           "canonical_euler", "wrap_angle"]

@@ -49,7 +49,7 @@ _ZERO6 = np.zeros(6)
 class MeasuredState(NamedTuple):
     """The state behind measured leg lengths and rates (`CkcmModel.measured_state`), per pose."""
 
-    pose: Array        # (..., 6) FK solution, or its best iterate where not converged; angles in (-pi, pi]
+    pose: Array        # (..., 6) FK solution, or its best iterate where not converged; canonical angles
     phid: Array        # (..., 6) J^-1 ldot at pose (non-finite where J is singular)
     converged: Array   # (...,) bool: the solve converged *and* the pose is inside the workspace
     residual: Array    # (...,) max abs(l(pose) - l*) [m]
@@ -146,7 +146,8 @@ class CkcmModel:
                            full_output: bool = False, tol: float = 1e-12,
                            max_iter: int = 30) -> Array | FKResult:
         """Pose from actuator lengths by Newton-Raphson, from ``guess`` (default: home pose), its
-        angles wrapped into (-pi, pi].
+        angles canonical (`geometry.canonical_euler`: beta in [-pi/2, pi/2], alpha and gamma in
+        (-pi, pi]).
 
         Returns the pose (..., 6); with ``full_output`` an `FKResult` with convergence information:
         Newton finds the assembly mode its guess leads to, so the result is judged by

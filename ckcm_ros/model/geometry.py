@@ -8,7 +8,7 @@
 | `rotation_zyx` | eq (19) |
 | `omega_from_euler_rates` ... `euler_accel_from_angular` | eqs (32)-(35) and their inverses |
 | `quaternion_from_euler`, `euler_from_quaternion` | the wire format (x, y, z, w) <-> eq (19) angles |
-| `wrap_angle` | an angle (or angle difference) into (-pi, pi] |
+| `wrap_angle`, `canonical_euler` | an angle (or angle difference) into (-pi, pi]; the one triple of eq (19) angles of an R |
 | `euler_conditioning` | cond(V) of eq (34): how near the angles are to their singularity beta = +-90 deg |
 
 Everything is batched over leading dimensions: ``eta`` is (..., 3) = (alpha, beta, gamma).
@@ -102,6 +102,23 @@ def wrap_angle(angle: Array) -> Array:
     angle = np.asarray(angle, dtype=float)
     inside = (angle > -np.pi) & (angle <= np.pi)
     return np.where(inside, angle, np.pi - np.mod(np.pi - angle, 2.0 * np.pi))
+
+
+def canonical_euler(eta: Array) -> Array:
+    """Angles (..., 3) of eq (19) for the same R with beta in [-pi/2, pi/2] and alpha, gamma in
+    (-pi, pi]: (alpha + pi, pi - beta, gamma + pi) is the same rotation, so only this half of the beta
+    circle is needed (angles already canonical are returned exactly).
+
+    >>> canonical_euler(np.array([np.pi, np.pi, np.pi])).round(12).tolist()
+    [0.0, 0.0, 0.0]
+    """
+    eta = np.array(eta, dtype=float)
+    beta = wrap_angle(eta[..., 1])
+    flip = np.abs(beta) > 0.5 * np.pi
+    eta[..., 0] = np.where(flip, eta[..., 0] + np.pi, eta[..., 0])
+    eta[..., 1] = np.where(flip, np.pi - beta, beta)
+    eta[..., 2] = np.where(flip, eta[..., 2] + np.pi, eta[..., 2])
+    return wrap_angle(eta)
 
 
 def euler_conditioning(beta: Array) -> Array:

@@ -632,11 +632,19 @@ def _judge(cp, phi, bounds, side, slack, R, u, l, K, L, angles, tilt):
 
 
 @_inline
-def _wrap_angles(pose):
-    """The angles of a pose into (-pi, pi] (`geometry.wrap_angle`: those inside are kept exactly)."""
-    for k in range(3, 6):
-        if not -math.pi < pose[k] <= math.pi:
-            pose[k] = math.pi - (math.pi - pose[k]) % (2.0 * math.pi)
+def _wrap(angle):
+    """`geometry.wrap_angle` of one angle: into (-pi, pi], kept exactly if inside."""
+    return angle if -math.pi < angle <= math.pi else math.pi - (math.pi - angle) % (2.0 * math.pi)
+
+
+@_inline
+def _canonical_angles(pose):
+    """The angles of a pose as `geometry.canonical_euler`: beta in [-pi/2, pi/2], alpha and gamma in
+    (-pi, pi]."""
+    beta = _wrap(pose[4])
+    if abs(beta) > 0.5 * math.pi:             # the same R as (alpha + pi, pi - beta, gamma + pi)
+        pose[3], beta, pose[5] = pose[3] + math.pi, math.pi - beta, pose[5] + math.pi
+    pose[3], pose[4], pose[5] = _wrap(pose[3]), _wrap(beta), _wrap(pose[5])
 
 
 # --------------------------------------------------------------------------- batch kernels
@@ -796,7 +804,7 @@ def forward_kinematics(lengths, guess, c, bounds, side, tol, max_iter, judge):
     """Newton-Raphson on l(phi) = l*: phi <- phi - J^-1 (l(phi) - l*), as
     `kinematics.forward_kinematics`: never NaN; a pose that does not converge (non-finite input,
     singular J, non-finite step, max_iter steps) returns its best iterate, at worst the guess; the
-    angles are wrapped into (-pi, pi]. With ``judge`` the result gets the check of `workspace`
+    angles are canonical (`geometry.canonical_euler`). With ``judge`` the result gets the check of `workspace`
     (bounds and side as there, the stroke judged within tol) and converges only if it passes.
 
     Returns pose (N, 6), converged (N,), iterations (N,), residual max |l(phi) - l*| (N,) and
@@ -812,7 +820,7 @@ def forward_kinematics(lengths, guess, c, bounds, side, tol, max_iter, judge):
         cp, pose = _row(c, p), poses[p]
         converged[p], iterations[p], residual[p] = _newton(
             cp, lengths[p], guess[p], pose, best, err, R, V, dV, Ra, l, u, J, piv, tol, max_iter)
-        _wrap_angles(pose)
+        _canonical_angles(pose)
         if judge:
             _legs(cp, pose, R, V, dV, Ra, l, u, J)
             flags = _judge(cp, pose, bounds, side, tol, R, u, l, T, D, angles, tilt)
@@ -858,7 +866,7 @@ def workspace(phi, c, home, bounds, side):
                                                   nt.int64))
 def measured_state(lengths, rates, guess, c, bounds, side, tol, max_iter):
     """The pose and rates from measured leg lengths and rates: the Newton-Raphson of
-    `forward_kinematics` from guess (angles wrapped into (-pi, pi]), the check of `workspace` at
+    `forward_kinematics` from guess (canonical angles), the check of `workspace` at
     its pose (bounds and side as there, the stroke judged within tol), and eq (26) solved,
     phidot = J^-1 ldot (LU).
 
@@ -876,7 +884,7 @@ def measured_state(lengths, rates, guess, c, bounds, side, tol, max_iter):
         cp, pose, x = _row(c, p), poses[p], phid[p]
         conv, _, residual[p] = _newton(cp, lengths[p], guess[p], pose, best, err, R, V, dV, Ra, l,
                                        u, J, piv, tol, max_iter)
-        _wrap_angles(pose)
+        _canonical_angles(pose)
         _legs(cp, pose, R, V, dV, Ra, l, u, J)
         flags = _judge(cp, pose, bounds, side, tol, R, u, l, T, D, angles, tilt)
         cond[p] = flags[5]

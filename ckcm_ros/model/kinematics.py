@@ -39,7 +39,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .geometry import Orientation, euler_conditioning, rotation_zyx, wrap_angle
+from .geometry import Orientation, canonical_euler, euler_conditioning, rotation_zyx
 
 Array = np.ndarray
 
@@ -177,7 +177,8 @@ def forward_kinematics(a: Array, b: Array, lengths: Array, guess: Array, tol: fl
 
     Never raises and never returns NaN: a pose that does not converge (unreachable lengths, singular J,
     non-finite step) returns its best iterate (the smallest residual seen, at worst the guess) with
-    ``converged = False``. The angles of the pose are wrapped into (-pi, pi].
+    ``converged = False``. The angles of the pose are canonical (`geometry.canonical_euler`: beta in
+    [-pi/2, pi/2], alpha and gamma in (-pi, pi]), so one pose has one FK answer.
 
     Six lengths have several solutions (assembly modes: the mirror image through the base plane, and
     others); Newton finds the one its guess leads to. ``workspace`` (pose (..., 6) -> bool (...,), e.g.
@@ -216,7 +217,7 @@ def forward_kinematics(a: Array, b: Array, lengths: Array, guess: Array, tol: fl
         phi = np.where(move[..., None], phi - step, phi)
         iterations = iterations + move
     pose = np.where(converged[..., None], phi, best_pose)
-    pose[..., 3:6] = wrap_angle(pose[..., 3:6])
+    pose[..., 3:6] = canonical_euler(pose[..., 3:6])
     inside = np.ones(batch, dtype=bool) if workspace is None else np.asarray(workspace(pose), dtype=bool)
     return FKResult(pose=pose, converged=converged & inside, iterations=iterations,
                     residual=np.where(converged, residual, best_residual), in_workspace=inside)
