@@ -227,10 +227,9 @@ class InverseDynamicsNode(CkcmNode):
         if not self.cfg["feedback"]:
             phi_c, phid_c = phi_d, phid_d
         # one batched model call: [0] the command (computed torque), [1] the feedforward at the setpoint
-        try:
-            both = self.model.actuator_forces(np.stack([phi_c, phi_d]), np.stack([phid_c, phid_d]),
-                                              np.stack([a, phidd_d]), simplified=self.cfg["simplified"])
-        except np.linalg.LinAlgError:               # the predicted mid-step state is singular: use the measured
+        both = self.model.actuator_forces(np.stack([phi_c, phi_d]), np.stack([phid_c, phid_d]),
+                                          np.stack([a, phidd_d]), simplified=self.cfg["simplified"])
+        if not both.ok[0]:                          # the predicted mid-step state is singular: use the measured
             both = self.model.actuator_forces(np.stack([phi, phi_d]), np.stack([phid, phid_d]),
                                               np.stack([a, phidd_d]), simplified=self.cfg["simplified"])
         self.publish(t, self.model.inverse_kinematics(phi_d), self.model.actuator_velocities(phi_d, phid_d),
