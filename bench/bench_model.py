@@ -12,8 +12,8 @@ Measures, on this machine and in the same run:
 * single-pose forward kinematics from a neighbouring pose                -- target <= 6 x one 6x6 solve
 * batched forward kinematics at N = 10,000: solves/s                              -- target >= 50,000 /s
 * single-pose and batched forward dynamics ``model.forward_dynamics(phi, phid, tau)``
-* single-pose and batched ``model.measured_state(lengths, rates, guess)`` (FK from a neighbouring pose,
-  phidot, the singularity measure and the workspace verdict) and ``model.check_workspace(phi)``
+* single-pose and batched ``model.measured_state(lengths, rates, guess)`` (FK from a neighbouring
+  pose, phidot, the singularity measure and the workspace verdict) and ``model.check_workspace(phi)``
 * the import time of the compiled kernels (``ckcm_ros.model.kernels``) in a fresh interpreter: cold
   (``NUMBA_CACHE_DIR`` a new empty directory: everything compiles) and with that cache warm
 * the same figures for a 6x6 ``numpy.linalg.solve`` (single call and batched), and the ratios.
@@ -154,7 +154,7 @@ def run(quick: bool) -> dict:
                      "iterations_median": float(np.median(res.iterations)),
                      "residual_max_m": float(np.max(true_err)),
                      **_figures(single, batch, solve1, solve_n, "solves")}
-    # the measured state (what inverse_dynamics_node does per actuator/state) and the workspace check
+    # the measured state (inverse_dynamics_node's per actuator/state) and the workspace check
     rates = rng.normal(size=(N_BATCH, 6)) * 0.05
     single = timing(lambda: model.measured_state(lengths[0], rates[0], guess[0]), calls, repeats)
     batch = timing(lambda: model.measured_state(lengths, rates, guess), 1, repeats)
@@ -194,8 +194,8 @@ def report(r: dict) -> str:
     for name in ("measured_state", "check_workspace"):
         v = r[name]
         lines.append(f"{name}: single {v['single_us']:.1f} us ({v['single_us_best']:.1f}) "
-                     f"= {v['single_ratio_to_solve6']:.1f} x solve;  batched {v['batch_poses_per_s']:,.0f} "
-                     f"poses/s ({v['batch_poses_per_s_best']:,.0f})")
+                     f"= {v['single_ratio_to_solve6']:.1f} x solve;  batched "
+                     f"{v['batch_poses_per_s']:,.0f} poses/s ({v['batch_poses_per_s_best']:,.0f})")
     f, k = r["fk"], r["kernels"]
     lines += [f"kernels import: cold {k['import_cold_s']:.1f} s, warm cache {k['import_warm_s']:.2f} s",
               f"forward kinematics from a neighbouring pose (+-{f['neighbour_offset'][0]} m, "
@@ -207,6 +207,15 @@ def report(r: dict) -> str:
               f"= {f['batch_ratio_to_solve6']:.3f} x solve",
               "targets: " + ", ".join(f"{k} {'OK' if ok else 'MISSED'}" for k, ok in r["targets_met"].items())]
     return "\n".join(lines)
+
+
+def _call_rows(name: str, v: dict, n: int) -> str:
+    """The single-pose and batched rows of one model call in the markdown table."""
+    return (f"| `{name}`, single pose | {v['single_us']:.1f} us ({v['single_us_best']:.1f}) | "
+            f"{v['single_ratio_to_solve6']:.1f} x the solve time | - |\n"
+            f"| `{name}`, batched N = {n:,} | {v['batch_poses_per_s']:,.0f} poses/s "
+            f"({v['batch_poses_per_s_best']:,.0f}) | {v['batch_ratio_to_solve6']:.3f} x the solve "
+            "rate | - |")
 
 
 def markdown(r: dict, command: str) -> str:
@@ -230,11 +239,8 @@ def markdown(r: dict, command: str) -> str:
              f"{v['single_ratio_to_solve6']:.1f} x the solve time | - |",
              f"| forward dynamics, batched N = {r['n_batch']:,} | {v['batch_poses_per_s']:,.0f} poses/s "
              f"({v['batch_poses_per_s_best']:,.0f}) | {v['batch_ratio_to_solve6']:.3f} x the solve rate | - |",
-             *(f"| `{name}`, single pose | {r[name]['single_us']:.1f} us ({r[name]['single_us_best']:.1f}) | "
-               f"{r[name]['single_ratio_to_solve6']:.1f} x the solve time | - |\n"
-               f"| `{name}`, batched N = {r['n_batch']:,} | {r[name]['batch_poses_per_s']:,.0f} poses/s "
-               f"({r[name]['batch_poses_per_s_best']:,.0f}) | {r[name]['batch_ratio_to_solve6']:.3f} x the solve "
-               "rate | - |" for name in ("measured_state", "check_workspace")),
+             *(_call_rows(name, r[name], r["n_batch"])
+               for name in ("measured_state", "check_workspace")),
              f"| import of the compiled kernels, cold cache | {k['import_cold_s']:.1f} s | - | "
              f"<= 20 s: {ok('import_cold<=20s')} |",
              f"| import of the compiled kernels, warm cache | {k['import_warm_s']:.2f} s | - | "

@@ -6,7 +6,7 @@
 | `jacobian` | eqs (26)-(27) |
 | `link_angles`, `link_angle_jacobian` | eqs (28)-(31) |
 | `forward_kinematics` | Newton-Raphson (the paper's ref [3]), judged by the workspace check |
-| `check_workspace` | stroke, joint angle, near-singular mechanism (kappa), Euler-angle singularity, link verticality |
+| `check_workspace` | stroke, joint angle, near-singular (kappa), Euler angles, link verticality |
 | `measured_state` | pose (Newton-Raphson FK) and rates (eq 26 solved) of measured leg states |
 | `mass_matrix`, `velocity_term`, `gravity_term` | D, h, G of eq (45) |
 | `cartesian_forces` | eq (45) split into its terms |
@@ -49,13 +49,14 @@ _ZERO6 = np.zeros(6)
 class MeasuredState(NamedTuple):
     """The state behind measured leg lengths and rates (`CkcmModel.measured_state`), per pose."""
 
-    pose: Array        # (..., 6) FK solution, or its best iterate where not converged; canonical angles
+    pose: Array        # (..., 6) FK solution (canonical angles), or its best iterate
     phid: Array        # (..., 6) J^-1 ldot at pose (non-finite where J is singular)
-    converged: Array   # (...,) bool: the solve converged *and* the pose is inside the workspace
+    converged: Array   # (...,) bool: the solve converged *and* the pose is in the workspace
     residual: Array    # (...,) max abs(l(pose) - l*) [m]
-    cond: Array        # (...,) kappa at pose, the mechanism's singularity measure (inf where singular)
-    in_workspace: Array  # (...,) bool: pose passes check_workspace (the stroke within the FK tolerance);
-    #                     False on another assembly mode outside the workspace (e.g. the mirror pose)
+    cond: Array        # (...,) kappa at pose, the singularity measure (inf where singular)
+    #: (...,) bool: pose passes check_workspace (the stroke within the FK tolerance); False on an
+    #: assembly mode outside the workspace (e.g. the mirror pose through the base plane)
+    in_workspace: Array
 
 
 class CkcmModel:

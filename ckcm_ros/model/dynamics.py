@@ -40,12 +40,13 @@ Array = np.ndarray
 LINK_MODELS = ("paper", "point_mass")
 PLATFORM_INERTIAS = ("paper", "body")
 
-#: The verticality margin of each link model: the smallest cos(theta_i) (eq 29; the sine of the angle
-#: between link i and the vertical) at which the workspace check accepts a pose. The ``"paper"`` model
-#: describes a link by its elevation theta_i alone, which has no derivative where the link is vertical:
-#: T of eq (31) divides by l_i cos(theta_i), and the velocity term gains the centripetal force of the
-#: azimuth rate that the model drops, about m l_ci^2 w_i^2 / (l_i cos(theta_i)) for a link swinging at
-#: w_i [rad/s] (3e5 N at 1 um from a vertical link at the actuator speed limit, NaN on it). A margin
+#: The verticality margin of each link model: the smallest cos(theta_i) (eq 29; the sine of the
+#: angle between link i and the vertical) at which the workspace check accepts a pose. The
+#: ``"paper"`` model describes a link by its elevation theta_i alone, which has no derivative where
+#: the link is vertical: T of eq (31) divides by l_i cos(theta_i), and the velocity term gains the
+#: centripetal force of the azimuth rate that the model drops, about
+#: m l_ci^2 w_i^2 / (l_i cos(theta_i)) for a link swinging at w_i [rad/s] (3e5 N at 1 um from a
+#: vertical link at the actuator speed limit, NaN on it). A margin
 #: of 2 deg (cos(theta) >= sin 2 deg) keeps its disagreement with the exact ``"point_mass"`` forces
 #: near a vertical link (60 N at most, measured with the eq (58) machine at its speed and
 #: acceleration limits) within the one it has anywhere else in the workspace (up to 80 N, 4 % of

@@ -8,8 +8,9 @@
 | `rotation_zyx` | eq (19) |
 | `omega_from_euler_rates` ... `euler_accel_from_angular` | eqs (32)-(35) and their inverses |
 | `quaternion_from_euler`, `euler_from_quaternion` | the wire format (x, y, z, w) <-> eq (19) angles |
-| `wrap_angle`, `canonical_euler` | an angle (or angle difference) into (-pi, pi]; the one triple of eq (19) angles of an R |
-| `euler_conditioning` | cond(V) of eq (34): how near the angles are to their singularity beta = +-90 deg |
+| `wrap_angle` | an angle (or a difference of angles) into (-pi, pi] |
+| `canonical_euler` | the one triple of eq (19) angles of an R with abs(beta) <= pi/2 |
+| `euler_conditioning` | cond(V) of eq (34): the angles' distance from beta = +-90 deg |
 
 Everything is batched over leading dimensions: ``eta`` is (..., 3) = (alpha, beta, gamma).
 """
@@ -93,8 +94,8 @@ class Orientation:
 
 
 def wrap_angle(angle: Array) -> Array:
-    """The angle (or difference of angles) into (-pi, pi], elementwise: pi - ((pi - angle) mod 2 pi);
-    an angle already inside is returned exactly.
+    """The angle (or difference of angles) into (-pi, pi], elementwise:
+    pi - ((pi - angle) mod 2 pi); an angle already inside is returned exactly.
 
     >>> wrap_angle(np.array([-3.19, np.pi, -np.pi, 7.0])).round(4).tolist()
     [3.0932, 3.1416, 3.1416, 0.7168]
@@ -106,8 +107,8 @@ def wrap_angle(angle: Array) -> Array:
 
 def canonical_euler(eta: Array) -> Array:
     """Angles (..., 3) of eq (19) for the same R with beta in [-pi/2, pi/2] and alpha, gamma in
-    (-pi, pi]: (alpha + pi, pi - beta, gamma + pi) is the same rotation, so only this half of the beta
-    circle is needed (angles already canonical are returned exactly).
+    (-pi, pi]: (alpha + pi, pi - beta, gamma + pi) is the same rotation, so only this half of the
+    beta circle is needed (angles already canonical are returned exactly).
 
     >>> canonical_euler(np.array([np.pi, np.pi, np.pi])).round(12).tolist()
     [0.0, 0.0, 0.0]
@@ -125,10 +126,10 @@ def euler_conditioning(beta: Array) -> Array:
     """cond(V) of eq (34), the 2-norm condition number of the map omega = V etadot (..,):
     (1 + abs(sin beta)) / abs(cos beta), 1 at beta = 0 and infinite at beta = +-90 deg.
 
-    V^T V = [[1, 0, -s], [0, 1, 0], [-s, 0, 1]] (s = sin beta) has the eigenvalues 1 - abs(s), 1 and
-    1 + abs(s), so cond(V) = sqrt((1 + abs(s)) / (1 - abs(s))) = (1 + abs(s)) / abs(cos beta). It measures
-    the Euler-angle parametrisation alone (the Jacobian in Euler rates is J = J_omega diag(I, V)), not
-    the mechanism.
+    V^T V = [[1, 0, -s], [0, 1, 0], [-s, 0, 1]] (s = sin beta) has the eigenvalues 1 - abs(s), 1
+    and 1 + abs(s), so cond(V) = sqrt((1 + abs(s)) / (1 - abs(s))) = (1 + abs(s)) / abs(cos beta).
+    It measures the Euler-angle parametrisation alone (the Jacobian in Euler rates is
+    J = J_omega diag(I, V)), not the mechanism.
     """
     beta = np.asarray(beta, dtype=float)
     with np.errstate(divide="ignore"):

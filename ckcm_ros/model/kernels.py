@@ -10,9 +10,9 @@ the tests compare these kernels against); `CkcmModel` calls the kernels below th
 | `mass_matrix`, `velocity_term`, `gravity_term` | D, h, G of eq (45) (eqs 46-54 corrected) |
 | `forces` | eq (45) split into terms, or tau = J^-T F (eq 56 corrected); eq (57) if simplified |
 | `forward_dynamics` | phiddot = D^-1 (J^T tau - h - G) |
-| `forward_kinematics` | Newton-Raphson on l(phi) = l* (the paper's ref [3]), judged by `workspace` |
-| `workspace` | eqs (9)-(11) l, universal-joint angles, the singularity measure kappa, cond(V) of eq (34), link tilt (eq 29) |
-| `measured_state` | Newton-Raphson FK, then eq (26) solved: phidot = J^-1 ldot, kappa and the workspace verdict |
+| `forward_kinematics` | Newton-Raphson on l(phi) = l* (the paper's ref [3]), then `workspace` |
+| `workspace` | eqs (9)-(11) l, joint angles, kappa, cond(V) of eq (34), link tilts (eq 29) |
+| `measured_state` | FK, eq (26) solved (phidot = J^-1 ldot), kappa, the workspace verdict |
 | `plant_step` | RK4 of (phi, phidot)' = (phidot, phiddot), actuator end-stops and speed limit |
 
 Every kernel takes C-contiguous batches: vectors (N, 6), the machine constants ``c`` of `constants`
@@ -612,9 +612,9 @@ def _kappa(c, R, u, K, L):
 @_njit
 def _judge(cp, phi, bounds, side, slack, R, u, l, K, L, angles, tilt):
     """The workspace check of one pose whose legs (R, u, l) are filled: bounds = (l_min, l_max,
-    joint_angle_max, cond_max, leg_tilt_min), the stroke widened by ``slack``; fills the joint angles
-    (6, 2) and the tilts cos(theta_i) (6,); returns (stroke, joint_angle, singular, leg_vertical,
-    euler_singular, kappa, euler_cond)."""
+    joint_angle_max, cond_max, leg_tilt_min), the stroke widened by ``slack``; fills the joint
+    angles (6, 2) and the tilts cos(theta_i) (6,); returns (stroke, joint_angle, singular,
+    leg_vertical, euler_singular, kappa, euler_cond)."""
     l_min, l_max, angle_max, cond_max = bounds[0] - slack, bounds[1] + slack, bounds[2], bounds[3]
     out_stroke, out_joint, vertical = False, False, False
     for i in range(6):
@@ -639,8 +639,8 @@ def _wrap(angle):
 
 @_inline
 def _canonical_angles(pose):
-    """The angles of a pose as `geometry.canonical_euler`: beta in [-pi/2, pi/2], alpha and gamma in
-    (-pi, pi]."""
+    """The angles of a pose as `geometry.canonical_euler`: beta in [-pi/2, pi/2], alpha and gamma
+    in (-pi, pi]."""
     beta = _wrap(pose[4])
     if abs(beta) > 0.5 * math.pi:             # the same R as (alpha + pi, pi - beta, gamma + pi)
         pose[3], beta, pose[5] = pose[3] + math.pi, math.pi - beta, pose[5] + math.pi
@@ -804,8 +804,9 @@ def forward_kinematics(lengths, guess, c, bounds, side, tol, max_iter, judge):
     """Newton-Raphson on l(phi) = l*: phi <- phi - J^-1 (l(phi) - l*), as
     `kinematics.forward_kinematics`: never NaN; a pose that does not converge (non-finite input,
     singular J, non-finite step, max_iter steps) returns its best iterate, at worst the guess; the
-    angles are canonical (`geometry.canonical_euler`). With ``judge`` the result gets the check of `workspace`
-    (bounds and side as there, the stroke judged within tol) and converges only if it passes.
+    angles are canonical (`geometry.canonical_euler`). With ``judge`` the result gets the check
+    of `workspace` (bounds and side as there, the stroke judged within tol) and converges only if
+    it passes.
 
     Returns pose (N, 6), converged (N,), iterations (N,), residual max |l(phi) - l*| (N,) and
     in_workspace (N,) (True everywhere without ``judge``).
@@ -859,7 +860,8 @@ def workspace(phi, c, home, bounds, side):
         vertical[p], euler[p] = ok and flags[3], ok and flags[4]
         cond[p] = flags[5] if ok else np.inf
         euler_cond[p] = flags[6] if ok else np.inf
-    return finite, stroke, joint, singular, lengths, angles, cond, vertical, euler, tilts, euler_cond
+    return (finite, stroke, joint, singular, lengths, angles, cond, vertical, euler, tilts,
+            euler_cond)
 
 
 @_kernel(nt.Tuple((_F2, _F2, _B1, _F1, _F1, _B1))(_F2, _F2, _F2, _F2, _F1, nt.float64, nt.float64,

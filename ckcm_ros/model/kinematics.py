@@ -8,8 +8,7 @@
 | `LegState.theta`, `LegState.T` | eqs (28)-(31): link elevation and its Jacobian t_ik (eq 31e corrected) |
 | `forward_kinematics` | not in the paper (its ref [3]): Newton-Raphson on l(phi) = l* |
 | `twist_metric`, `conditioning` | the singularity measure kappa of the mechanism (below) |
-| `check_workspace` | stroke, universal-joint angle, near-singular mechanism, Euler-angle singularity, and the
-  link model's verticality margin per pose |
+| `check_workspace` | stroke, joint angle, near-singular (kappa), Euler angles, link verticality |
 
 The singularity measure. cond(J) of eq (26) mixes units (dl/dx is 1, dl/dalpha is in m/rad: 2.84 at
 home in m, 1115 in mm) and, since J = J_omega diag(I, V) in Euler rates, it is infinite at the
@@ -177,13 +176,13 @@ def forward_kinematics(a: Array, b: Array, lengths: Array, guess: Array, tol: fl
 
     Never raises and never returns NaN: a pose that does not converge (unreachable lengths, singular J,
     non-finite step) returns its best iterate (the smallest residual seen, at worst the guess) with
-    ``converged = False``. The angles of the pose are canonical (`geometry.canonical_euler`: beta in
-    [-pi/2, pi/2], alpha and gamma in (-pi, pi]), so one pose has one FK answer.
+    ``converged = False``. The angles of the pose are canonical (`geometry.canonical_euler`: beta
+    in [-pi/2, pi/2], alpha and gamma in (-pi, pi]), so one pose has one FK answer.
 
-    Six lengths have several solutions (assembly modes: the mirror image through the base plane, and
-    others); Newton finds the one its guess leads to. ``workspace`` (pose (..., 6) -> bool (...,), e.g.
-    ``check_workspace(...).ok``; None accepts every pose) judges the result: ``in_workspace`` says
-    whether it passes, and ``converged`` is True only where it does.
+    Six lengths have several solutions (assembly modes: the mirror image through the base plane,
+    and others); Newton finds the one its guess leads to. ``workspace`` (pose (..., 6) -> bool
+    (...,), e.g. ``check_workspace(...).ok``; None accepts every pose) judges the result:
+    ``in_workspace`` says whether it passes, and ``converged`` is True only where it does.
     """
     target = np.asarray(lengths, dtype=float)
     phi = np.array(np.broadcast_to(guess, target.shape), dtype=float)
@@ -218,7 +217,8 @@ def forward_kinematics(a: Array, b: Array, lengths: Array, guess: Array, tol: fl
         iterations = iterations + move
     pose = np.where(converged[..., None], phi, best_pose)
     pose[..., 3:6] = canonical_euler(pose[..., 3:6])
-    inside = np.ones(batch, dtype=bool) if workspace is None else np.asarray(workspace(pose), dtype=bool)
+    inside = np.ones(batch, dtype=bool) if workspace is None else \
+        np.asarray(workspace(pose), dtype=bool)
     return FKResult(pose=pose, converged=converged & inside, iterations=iterations,
                     residual=np.where(converged, residual, best_residual), in_workspace=inside)
 
@@ -232,17 +232,18 @@ def _safe_solve(J: Array, e: Array) -> Array:
 
 
 def twist_metric(a: Array) -> Array:
-    """G_A (6, 6): abs(t)_G^2 = t^T G_A t = 1/6 sum_i abs(v + omega x a_i)^2, the mean square speed of the
-    payload joints a (6, 3) for a twist t = (v, omega) given in {A}: the mean of P_i^T P_i with
-    P_i = [I, -[a_i]x]. Positive definite unless the joints are collinear."""
-    P = np.concatenate([np.broadcast_to(_EYE3, (len(a), 3, 3)), -skew(np.asarray(a, dtype=float))], axis=-1)
+    """G_A (6, 6): abs(t)_G^2 = t^T G_A t = 1/6 sum_i abs(v + omega x a_i)^2, the mean square speed
+    of the payload joints a (6, 3) for a twist t = (v, omega) given in {A}: the mean of P_i^T P_i
+    with P_i = [I, -[a_i]x]. Positive definite unless the joints are collinear."""
+    a = np.asarray(a, dtype=float)
+    P = np.concatenate([np.broadcast_to(_EYE3, (len(a), 3, 3)), -skew(a)], axis=-1)
     return np.mean(P.swapaxes(-1, -2) @ P, axis=0)
 
 
 def conditioning(legs: LegState) -> Array:
-    """kappa (...,), the singularity measure of the mechanism (module docstring): the condition number of
-    J_omega diag(R, R) = [R^T u_i, a_i x R^T u_i] with twists in the metric `twist_metric` of the joints
-    a_i = R^T (R a_i), by np.linalg.cond; inf where not finite."""
+    """kappa (...,), the singularity measure of the mechanism (module docstring): the condition
+    number of J_omega diag(R, R) = [R^T u_i, a_i x R^T u_i] with twists in the metric
+    `twist_metric` of the joints a_i = R^T (R a_i), by np.linalg.cond; inf where not finite."""
     R = legs.orientation.R
     w = legs.u @ R                                   # rows (R^T u_i)^T
     a = legs.Ra @ R                                  # rows a_i^T (the same for every pose)
@@ -251,7 +252,8 @@ def conditioning(legs: LegState) -> Array:
     X = np.linalg.solve(L, K.swapaxes(-1, -2)).swapaxes(-1, -2)   # K L^-T
     with np.errstate(all="ignore"):
         finite = np.all(np.isfinite(X), axis=(-1, -2))
-        return np.where(finite, np.linalg.cond(np.where(finite[..., None, None], X, np.eye(6))), np.inf)
+        cond = np.linalg.cond(np.where(finite[..., None, None], X, np.eye(6)))
+        return np.where(finite, cond, np.inf)
 
 
 @dataclass(frozen=True)
@@ -264,17 +266,17 @@ class WorkspaceReport:
     singular: Array      # (...,) kappa > cond_max: near a singularity of the mechanism
     lengths: Array       # (..., 6)
     joint_angles: Array  # (..., 6, 2) angle at the base joint and at the payload joint [rad]
-    cond: Array          # (...,) kappa, the mechanism's singularity measure (dimensionless, see above)
-    leg_vertical: Array  # (...,) some link within the link model's verticality margin (`paper` only)
+    cond: Array          # (...,) kappa, the singularity measure (dimensionless, see above)
+    leg_vertical: Array  # (...,) a link within the link model's verticality margin (`paper`)
     euler_singular: Array  # (...,) euler_cond > cond_max: the Euler angles near beta = +-90 deg
-    leg_tilt: Array      # (..., 6) cos(theta_i) of eq (29): 0 for a vertical link, 1 for a level one
+    leg_tilt: Array      # (..., 6) cos(theta_i) of eq (29): 0 for a vertical link, 1 level
     euler_cond: Array    # (...,) cond(V) of eq (34) (`geometry.euler_conditioning`)
 
     @property
     def ok(self) -> Array:
         """True where the pose is inside the workspace."""
-        return (self.finite & ~self.stroke & ~self.joint_angle & ~self.singular & ~self.leg_vertical
-                & ~self.euler_singular)
+        return (self.finite & ~self.stroke & ~self.joint_angle & ~self.singular
+                & ~self.leg_vertical & ~self.euler_singular)
 
     def reasons(self, limits: dict[str, float] | None = None) -> list[str]:
         """Human-readable violations of a single pose (empty when it is fine)."""
@@ -296,13 +298,15 @@ class WorkspaceReport:
                        + (f" > {limits['cond_max']:.3g}" if 'cond_max' in limits else ""))
         if self.leg_vertical:
             leg = int(np.argmin(self.leg_tilt))
-            out.append(f"link {leg + 1} is {np.degrees(np.arcsin(min(self.leg_tilt[leg], 1.0))):.2f} deg from "
-                       "vertical, where the link model is singular"
+            angle = np.degrees(np.arcsin(min(self.leg_tilt[leg], 1.0)))
+            out.append(f"link {leg + 1} is {angle:.2f} deg from vertical, where the link model is "
+                       "singular"
                        + (f" (margin {np.degrees(np.arcsin(limits['leg_tilt_min'])):.2f} deg)"
                           if 'leg_tilt_min' in limits else ""))
         if self.euler_singular:
-            out.append(f"orientation near the Euler-angle singularity beta = +-90 deg: cond(V) "
-                       f"{self.euler_cond:.3g}" + (f" > {limits['cond_max']:.3g}" if 'cond_max' in limits else ""))
+            out.append("orientation near the Euler-angle singularity beta = +-90 deg: cond(V) "
+                       f"{self.euler_cond:.3g}"
+                       + (f" > {limits['cond_max']:.3g}" if 'cond_max' in limits else ""))
         return out
 
     def __getitem__(self, index) -> "WorkspaceReport":
@@ -311,15 +315,16 @@ class WorkspaceReport:
 
 def check_workspace(legs: LegState, finite: Array, l_min: float, l_max: float, joint_angle_max: float,
                     cond_max: float, side: float, leg_tilt_min: float = 0.0) -> WorkspaceReport:
-    """Per pose: stroke limits, joint angles, the mechanism's singularity measure kappa (`conditioning`),
-    the Euler-angle parametrisation's cond(V), and the verticality margin of the link model.
+    """Per pose: stroke limits, joint angles, the mechanism's singularity measure kappa
+    (`conditioning`), the Euler-angle parametrisation's cond(V), and the verticality margin of the
+    link model.
 
     The universal-joint angles are signed: ``side`` is +1 when the payload works above the base, -1 below
     it (the sign of z_home). A link makes the angle arccos(side u_z) with the base normal on the payload
     side, and arccos(side u.(R z)) with the payload normal; a link swung through a platform has an angle
-    beyond 90 deg and is rejected, although its lengths may be reachable (this is what refuses the mirror
-    assembly mode). ``leg_tilt_min`` refuses a pose where some cos(theta_i) (eq 29) is below it
-    (`dynamics.LEG_TILT_MIN` of the link model; 0 refuses nothing).
+    beyond 90 deg and is rejected, although its lengths may be reachable (this is what refuses the
+    mirror assembly mode). ``leg_tilt_min`` refuses a pose where some cos(theta_i) (eq 29) is below
+    it (`dynamics.LEG_TILT_MIN` of the link model; 0 refuses nothing).
     """
     base_angle = np.arccos(np.clip(side * legs.u[..., 2], -1.0, 1.0))
     normal_A = legs.orientation.R[..., :, 2]                               # z axis of {A} in {B}

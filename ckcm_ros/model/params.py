@@ -8,9 +8,9 @@ defaults for what the paper leaves out (see NOTES.md, "What the paper does not s
 * ``z_home`` -- the home height of the payload: section 4 tracks the ellipse "on a horizontal plane below
   the base platform", so the payload hangs below the base (negative z in the base frame {B}),
 * the actuator limits of a ball-screw / stepper actuator: stroke, speed, acceleration, force, and the
-  universal-joint angle limit, plus a condition-number bound that marks near-singular poses (it bounds
-  the mechanism's dimensionless measure kappa of `kinematics.conditioning` and the Euler angles'
-  cond(V) of `geometry.euler_conditioning`).
+  universal-joint angle limit, plus a condition-number bound that marks near-singular poses (it
+  bounds the mechanism's dimensionless measure kappa of `kinematics.conditioning` and the Euler
+  angles' cond(V) of `geometry.euler_conditioning`).
 
 All values are SI (metres, kilograms, seconds, radians). Invalid values raise `ValueError` naming the field.
 The same values load from ``config/ckcm_params.yaml`` (a ROS 2 params file, keys ``ckcm.<field>``).
@@ -64,8 +64,9 @@ class CkcmParams:
     f_max: float = _f(2000.0, "actuator force limit", "N", 0.0, 1e7, strict_lo=True)
     joint_angle_max: float = _f(math.radians(70.0), "universal-joint angle limit, between a link and the "
                                 "normal of the platform it joins", "rad", 0.0, math.pi / 2, strict_lo=True)
-    cond_max: float = _f(200.0, "largest condition number accepted: kappa of the mechanism (unit-free) and "
-                         "cond(V) of the Euler angles (near-singular beyond)", "1", 1.0, 1e12)
+    cond_max: float = _f(200.0, "largest condition number accepted: kappa of the mechanism "
+                         "(unit-free) and cond(V) of the Euler angles (near-singular beyond)", "1",
+                         1.0, 1e12)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

@@ -183,11 +183,12 @@ def run_sweep(spec: SweepSpec, base: CkcmParams, speed: float = SWEEP_SPEED, sam
     peaks = {lm: np.full((n, 6), np.nan) for lm in LINK_MODELS}
     for k, value in enumerate(spec.values):
         params = base.replace(**{spec.field: value})
-        models = {lm: CkcmModel(params, link_model=lm, platform_inertia="paper") for lm in LINK_MODELS}
+        models = {lm: CkcmModel(params, link_model=lm, platform_inertia="paper")
+                  for lm in LINK_MODELS}
         kin = models[LINK_MODELS[0]]
         probe = ellipse_path(kin.home_pose())(np.linspace(0.0, 1.0, samples))[0]
         report = kin.check_workspace(probe)
-        cond[k] = float(np.max(np.linalg.cond(kin.jacobian(probe))))     # cond(J) in m/rad, as printed
+        cond[k] = float(np.max(np.linalg.cond(kin.jacobian(probe))))   # cond(J) [m/rad], as printed
         if not np.all(report.ok):
             worst = int(np.argmin(report.ok))
             reasons.append("; ".join(kin.workspace_reasons(probe[worst])))
@@ -311,9 +312,11 @@ def run_study(quick: bool = False, samples: int | None = None, params: CkcmParam
                 run = force_run(model, trajectory, np.linspace(0.0, trajectory.duration, samples))
                 dense[(table.speed, reading, lm)] = run
                 share[(table.speed, reading, lm)] = shares(run)
-    fast = EllipseTrajectory(CkcmModel(params, link_model="paper", platform_inertia="paper"), SPEEDS[1])
+    paper = CkcmModel(params, link_model="paper", platform_inertia="paper")
+    fast = EllipseTrajectory(paper, SPEEDS[1])
     phi, phid, phidd = fast.sample(np.linspace(0.0, fast.duration, samples))
-    by_inertia = [CkcmModel(params, link_model="paper", platform_inertia=pi).actuator_forces(phi, phid, phidd).total
+    by_inertia = [CkcmModel(params, link_model="paper", platform_inertia=pi)
+                  .actuator_forces(phi, phid, phidd).total
                   for pi in ("paper", "body")]
     inertia_difference = float(np.max(np.abs(by_inertia[1] - by_inertia[0])))
     sensitivity_l_s = tuple((l_s, *row) for l_s in SENSITIVITY_L_S

@@ -167,10 +167,11 @@ def joint_angles(phi, a, b, payload_side: float):
 
 
 def twist_conditioning(phi, a, b):
-    """The singularity measure from its definition (..,): move the payload with a twist (v, omega) in
-    {B} from the pose phi, take the leg rates ldot_i = d/dt abs(R(t) a_i + d(t) - b_i) (R(t) = exp(t
-    [omega]x) R, d(t) = d + t v) by the complex step, and the mean square speed of the payload joints,
-    1/6 sum abs(d/dt (R(t) a_i + d(t)))^2; kappa = sqrt(max / min) of the ratio over all twists, the
+    """The singularity measure from its definition (..,): move the payload with a twist
+    (v, omega) in {B} from the pose phi, take the leg rates ldot_i = d/dt abs(R(t) a_i + d(t) - b_i)
+    (R(t) = exp(t [omega]x) R, d(t) = d + t v) by the complex step, and the mean square speed of the
+    payload joints, 1/6 sum abs(d/dt (R(t) a_i + d(t)))^2; kappa = sqrt(max / min) of the ratio
+    over all twists, the
     generalised eigenvalues of the two quadratic forms (built from the six unit twists)."""
     phi = np.asarray(phi, dtype=float)
     R, d = rotation(phi[..., 3:]), phi[..., :3]

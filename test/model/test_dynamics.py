@@ -253,15 +253,17 @@ def test_near_vertical_leg(params, option, rng):
     """A leg 1 mm from vertical: theta_i bends on the mm scale, the model must still agree.
 
     Leg 3 has a_3 and b_3 both at 120 deg, so shifting the payload by (b_3 - a_3) makes it vertical; we stop
-    1 mm short. The reference step is scaled to that 1 mm. The pose is inside the workspace of the exact
-    link model; the paper's is refused there (its verticality margin, test_edges.py), but must still agree.
+    1 mm short. The reference step is scaled to that 1 mm. The pose is inside the workspace of the
+    exact link model; the paper's refuses it (its verticality margin, test_edges.py), but must
+    still agree.
     """
     model, ref = _pair(params, option, "tilted")
     a, b = ref.points
     phi = model.home_pose()
     phi[:2] += (b[2, :2] - a[2, :2]) * (1.0 - 1e-3 / np.linalg.norm(b[2, :2] - a[2, :2]))
     rep = model.check_workspace(phi)
-    assert bool(rep.ok) == (option[0] == "point_mass") and bool(rep.leg_vertical) == (option[0] == "paper")
+    paper = option[0] == "paper"
+    assert bool(rep.ok) != paper and bool(rep.leg_vertical) == paper
     assert np.hypot(*leg_vectors(phi, a, b)[2, :2]) == pytest.approx(1e-3)
     phid = random_rates(rng, 1, 0.2, 0.6)[0]
     phidd = random_rates(rng, 1, 1.0, 3.0)[0]

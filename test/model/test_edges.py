@@ -1,6 +1,6 @@
 """The model at its edges (issue 9): vertical legs and the link models, FK on other assembly modes,
 the singularity measure, batches with a singular pose, angle wrapping; against physics (the exact
-link model, the reference IK, the definition of the measure), never against the code's own numbers."""
+link model, the reference IK, the definition of the measure), not the code's own numbers."""
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +16,7 @@ CONFIG = Path(__file__).resolve().parents[2] / "config"
 
 
 def _vertical_pose(params: CkcmParams) -> np.ndarray:
-    """The issue's pose: home translated by (r_B - r_A, 0), which puts leg 1 over its base joint."""
+    """The issue's pose: home translated by (r_B - r_A, 0): leg 1 over its base joint."""
     return np.array([params.r_B - params.r_A, 0.0, params.z_home, 0.0, 0.0, 0.0])
 
 
@@ -34,19 +34,21 @@ def _rates_at_limits(model, phi, rng):
 def _near_vertical(model, tilt, n, rng):
     """n poses (random height and orientation) with one random link at cos(theta) = tilt."""
     home = model.home_pose()
-    phi = np.c_[np.zeros((n, 2)), home[2] + rng.uniform(-0.2, 0.2, n), rng.uniform(-0.3, 0.3, (n, 3))]
+    z = home[2] + rng.uniform(-0.2, 0.2, n)
+    phi = np.c_[np.zeros((n, 2)), z, rng.uniform(-0.3, 0.3, (n, 3))]
     leg = rng.integers(0, 6, n)
     Ra = np.einsum("njk,nk->nj", rotation_zyx(phi[:, 3:]), model.a[leg])
     dirn = rng.normal(size=(n, 2))
     dirn /= np.linalg.norm(dirn, axis=1)[:, None]
     height = np.abs(Ra[:, 2] + phi[:, 2])
-    phi[:, 0:2] = model.b[leg, :2] - Ra[:, :2] + (height * tilt / np.sqrt(1 - tilt ** 2))[:, None] * dirn
+    offset = (height * tilt / np.sqrt(1 - tilt ** 2))[:, None] * dirn
+    phi[:, 0:2] = model.b[leg, :2] - Ra[:, :2] + offset
     return phi
 
 
 # --------------------------------------------------------------------------- vertical legs
 def test_defaults_are_the_exact_model():
-    """The library, the controller's and the plant's defaults are point_mass links and body inertia."""
+    """The library's, the controller's and the plant's defaults: point_mass links, body inertia."""
     model = CkcmModel()
     assert (model.link_model, model.platform_inertia) == ("point_mass", "body")
     for node in ("inverse_dynamics_node", "actuator_sim_node"):
@@ -56,8 +58,8 @@ def test_defaults_are_the_exact_model():
 
 def test_vertical_leg_pose_of_the_issue(params):
     """At the pose and 1 um from it the paper model's forces blow up (its elevation rate has no
-    derivative at a vertical link) while the exact model's stay finite and moderate; the paper model's
-    workspace refuses the pose (verticality margin), the exact model's accepts it."""
+    derivative at a vertical link) while the exact model's stay finite and moderate; the paper
+    model's workspace refuses the pose (verticality margin), the exact model's accepts it."""
     paper, exact = CkcmModel(params, "paper", "paper"), CkcmModel(params, "point_mass", "body")
     phi = _vertical_pose(params)
     q1 = leg_vectors(phi, paper.a, paper.b)[0]
@@ -75,9 +77,10 @@ def test_vertical_leg_pose_of_the_issue(params):
 
 
 def test_accepted_poses_keep_the_paper_model_near_the_exact_one(params, rng):
-    """Near a vertical link, on the accepted side of the margin, the paper model's actuator forces at
-    the actuator limits disagree with the exact ones by no more than 5 % of f_max (the disagreement it
-    has elsewhere in the workspace, where it drops the azimuth rate); inside the margin far more."""
+    """Near a vertical link, on the accepted side of the margin, the paper model's actuator forces
+    at the actuator limits disagree with the exact ones by no more than 5 % of f_max (the
+    disagreement it has elsewhere in the workspace, where it drops the azimuth rate); inside the
+    margin far more."""
     paper, exact = CkcmModel(params, "paper", "body"), CkcmModel(params, "point_mass", "body")
 
     def worst(phi):
@@ -153,14 +156,16 @@ def test_fk_angles_are_wrapped(params, rng):
     phi[:, 3:] = wrap_angle(phi[:, 3:])
     phi = phi[model.check_workspace(phi).ok]
     lengths = model.inverse_kinematics(phi)
-    shift = np.where(rng.random(len(phi)) < 0.5, 2 * np.pi, -2 * np.pi)[:, None] * np.array([0, 0, 0, 1, 0, 1])
+    turns = np.where(rng.random(len(phi)) < 0.5, 2 * np.pi, -2 * np.pi)[:, None]
+    shift = turns * np.array([0, 0, 0, 1, 0, 1])
     for guess in (phi + shift, phi + np.array([0, 0, 0, np.pi, 0, np.pi]) * [1, 1, 1, 1, 0, 1]
                   + np.c_[np.zeros((len(phi), 4)), np.pi - 2 * phi[:, 4], np.zeros(len(phi))]):
         res = model.forward_kinematics(lengths, guess=guess, full_output=True)
         assert np.all(res.converged)
         assert np.all((res.pose[:, [3, 5]] > -np.pi) & (res.pose[:, [3, 5]] <= np.pi))
         assert np.all(np.abs(res.pose[:, 4]) <= np.pi / 2)
-        np.testing.assert_allclose(rotation_zyx(res.pose[:, 3:]), rotation_zyx(phi[:, 3:]), atol=1e-10)
+        np.testing.assert_allclose(rotation_zyx(res.pose[:, 3:]), rotation_zyx(phi[:, 3:]),
+                                   atol=1e-10)
         ms = model.measured_state(lengths, np.zeros_like(lengths), guess)
         np.testing.assert_array_equal(ms.pose, res.pose)
 
@@ -177,19 +182,21 @@ def test_wrap_and_canonical_angles():
     assert np.all(np.abs(c[:, 1]) <= np.pi / 2) and np.all(c[2] == eta[2])
 
 
-# --------------------------------------------------------------------------- the singularity measure
+# --------------------------------------------------------------------- the singularity measure
 def test_kappa_is_unit_free_and_cond_J_is_not(params, rng):
     """The same machine and poses in mm: cond(J) changes (2.84 -> 1115 at home, as the issue says),
     kappa does not, and kappa is the one of its definition (reference.twist_conditioning)."""
     model = CkcmModel(params)
     phi = np.vstack([model.home_pose(),
-                     model.home_pose() + rng.uniform(-1, 1, (30, 6)) * np.r_[.1, .1, .1, .3, .3, .3]])
+                     model.home_pose()
+                     + rng.uniform(-1, 1, (30, 6)) * np.r_[.1, .1, .1, .3, .3, .3]])
     mm = np.array([1e3, 1e3, 1e3, 1, 1, 1])
     c_mm = kernels.constants(model.a * 1e3, model.b * 1e3, params.m, params.M, params.d0 * 1e3,
                              params.d1, params.I, params.g)
     bounds = np.array([0.0, np.inf, np.pi, 1e300, 0.0])
     k_m = model.check_workspace(phi).cond
-    k_mm = kernels.apply(kernels.workspace, (phi * mm,), c_mm, model.home_pose() * mm, bounds, -1.0)[6]
+    k_mm = kernels.apply(kernels.workspace, (phi * mm,), c_mm, model.home_pose() * mm, bounds,
+                         -1.0)[6]
     np.testing.assert_allclose(k_mm, k_m, rtol=1e-9)
     np.testing.assert_allclose(k_m, twist_conditioning(phi, model.a, model.b), rtol=1e-6)
     J_m = model.jacobian(phi[0])
@@ -199,14 +206,15 @@ def test_kappa_is_unit_free_and_cond_J_is_not(params, rng):
 
 
 def test_kappa_ignores_the_euler_angle_singularity(params):
-    """beta = 90 deg is a singularity of the angles, not of the mechanism: the same rotation written
-    two ways has one kappa; at beta = 90 deg cond(J) is infinite and kappa is not, and the workspace
-    says which it is."""
+    """beta = 90 deg is a singularity of the angles, not of the mechanism: the same rotation
+    written two ways has one kappa; at beta = 90 deg cond(J) is infinite and kappa is not, and the
+    workspace says which it is."""
     model = CkcmModel(params)
     phi = model.home_pose() + np.array([0.02, -0.03, 0.05, 0.3, 0.2, -0.1])
     other = phi.copy()
     other[3:] = [phi[3] + np.pi, np.pi - phi[4], phi[5] + np.pi]
-    np.testing.assert_allclose(model.inverse_kinematics(other), model.inverse_kinematics(phi), atol=1e-14)
+    np.testing.assert_allclose(model.inverse_kinematics(other), model.inverse_kinematics(phi),
+                               atol=1e-14)
     rep = model.check_workspace(np.stack([phi, other]))
     assert rep.cond[0] == pytest.approx(rep.cond[1], rel=1e-10)
     assert rep.ok[0] and rep.ok[1]
@@ -215,7 +223,8 @@ def test_kappa_ignores_the_euler_angle_singularity(params):
     rep = model.check_workspace(steep)
     assert np.linalg.cond(model.jacobian(steep)) > 1e12
     assert rep.cond < 50 and not rep.singular and rep.euler_singular
-    assert any("Euler" in r for r in rep.reasons()) and not any("kappa" in r for r in rep.reasons())
+    reasons = rep.reasons()
+    assert any("Euler" in r for r in reasons) and not any("kappa" in r for r in reasons)
 
 
 def test_kappa_finds_the_mechanism_singularity(params):
@@ -227,7 +236,8 @@ def test_kappa_finds_the_mechanism_singularity(params):
     kappa = model.check_workspace(phi).cond
     assert kappa.max() > 1e5 and np.any(model.check_workspace(phi).singular)
     keep = kappa < 1e4
-    np.testing.assert_allclose(kappa[keep], twist_conditioning(phi[keep], model.a, model.b), rtol=1e-5)
+    np.testing.assert_allclose(kappa[keep], twist_conditioning(phi[keep], model.a, model.b),
+                               rtol=1e-5)
 
 
 # --------------------------------------------------------------------------- batches
@@ -242,10 +252,11 @@ def test_batch_with_one_singular_pose(params, rng):
     np.testing.assert_array_equal(split.ok, [True, True, False, True])
     assert all(np.all(np.isnan(term[2])) for term in split)
     for k in (0, 1, 3):
-        np.testing.assert_allclose(split.total[k], model.actuator_forces(phi[k], phid[k], phidd[k]).total,
-                                   rtol=1e-13)
+        one = model.actuator_forces(phi[k], phid[k], phidd[k])
+        np.testing.assert_allclose(split.total[k], one.total, rtol=1e-13)
     with pytest.raises(np.linalg.LinAlgError):
         model.actuator_forces(phi[2], phid[2], phidd[2])
     ms = model.measured_state(model.inverse_kinematics(phi), np.zeros((4, 6)), phi)
-    assert np.all(np.isfinite(ms.pose)) and not ms.in_workspace[2] and np.all(ms.in_workspace[[0, 1, 3]])
+    assert np.all(np.isfinite(ms.pose)) and not ms.in_workspace[2]
+    assert np.all(ms.in_workspace[[0, 1, 3]])
     assert np.isinf(ms.cond[2]) or ms.cond[2] > params.cond_max

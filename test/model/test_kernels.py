@@ -92,8 +92,8 @@ def _fk_workspace(model, tol):
     p, bounds = model.params, model._ws_bounds
 
     def ok(pose):
-        return check_workspace(LegState(model.a, model.b, pose), np.all(np.isfinite(pose), axis=-1),
-                               p.l_min - tol, p.l_max + tol, p.joint_angle_max, p.cond_max,
+        finite = np.all(np.isfinite(pose), axis=-1)
+        return check_workspace(LegState(model.a, model.b, pose), finite, p.l_min - tol, p.l_max + tol, p.joint_angle_max, p.cond_max,
                                model._side, bounds[4]).ok
     return ok
 
@@ -107,7 +107,8 @@ def test_forward_kinematics_matches_reference(setup, rng):
     model, c, _, phi, *_ = setup
     lengths = LegState(model.a, model.b, phi).l
     guess = phi + rng.uniform(-1, 1, phi.shape) * np.array([0.01] * 3 + [0.02] * 3)
-    want = forward_kinematics(model.a, model.b, lengths, guess, workspace=_fk_workspace(model, 1e-12))
+    want = forward_kinematics(model.a, model.b, lengths, guess,
+                              workspace=_fk_workspace(model, 1e-12))
     pose, conv, it, res, inside = _fk_kernel(model, lengths, guess, 1e-12, 30)
     assert np.all(conv) and np.all(conv == want.converged) and np.all(inside)
     np.testing.assert_allclose(pose, want.pose, atol=1e-11)
@@ -151,7 +152,8 @@ def test_singular_pose_is_marked_not_raised(params, option):
     for term, k in zip(split, range(4)):
         np.testing.assert_array_equal(term[[0, 2]], terms[k][[0, 2]])
         assert np.all(np.isnan(term[1]))
-    np.testing.assert_array_equal(split.total[0], model.actuator_forces(phi[0], zero[0], zero[0]).total)
+    one = model.actuator_forces(phi[0], zero[0], zero[0])
+    np.testing.assert_array_equal(split.total[0], one.total)
     with pytest.raises(np.linalg.LinAlgError):
         model.actuator_forces(phi[1], zero[1], zero[1])
     massless = c.copy()

@@ -232,7 +232,8 @@ def test_workspace_flags_agree_with_physics(kmodel, points, rng):
     np.testing.assert_allclose(rep.euler_cond, cond_V, rtol=1e-9)
     np.testing.assert_array_equal(rep.euler_singular, cond_V > p.cond_max)
     assert not np.any(rep.leg_vertical)        # the exact link model has no verticality margin
-    np.testing.assert_array_equal(rep.ok, ~(rep.stroke | rep.joint_angle | rep.singular | rep.euler_singular))
+    refused = rep.stroke | rep.joint_angle | rep.singular | rep.euler_singular
+    np.testing.assert_array_equal(rep.ok, ~refused)
     # the sample exercises every flag both ways
     for flag in (rep.stroke, rep.joint_angle, rep.singular, rep.ok):
         assert flag.any() and not flag.all()

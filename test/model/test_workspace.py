@@ -1,6 +1,7 @@
 """`CkcmModel.check_workspace` (the compiled `kernels.workspace`, kappa by one-sided Jacobi)
 against the numpy reference `kinematics.check_workspace` (np.linalg.cond): random poses in and
-out of the workspace, batch shapes, near-singular, singular and non-finite poses, both link models."""
+out of the workspace, batch shapes, near-singular, singular and non-finite poses, both link
+models."""
 import numpy as np
 import pytest
 
@@ -8,8 +9,8 @@ from ckcm_ros.model import CkcmModel, kernels
 from ckcm_ros.model.dynamics import LEG_TILT_MIN
 from ckcm_ros.model.kinematics import LegState, check_workspace
 
-FIELDS = ("finite", "stroke", "joint_angle", "singular", "leg_vertical", "euler_singular", "lengths",
-          "joint_angles", "cond", "leg_tilt", "euler_cond")
+FIELDS = ("finite", "stroke", "joint_angle", "singular", "leg_vertical", "euler_singular",
+          "lengths", "joint_angles", "cond", "leg_tilt", "euler_cond")
 
 
 def _reference(model, phi):
