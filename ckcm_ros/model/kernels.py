@@ -511,7 +511,9 @@ def _newton(cp, target, guess, pose, best, err, R, V, dV, Ra, l, u, J, piv, tol,
     return conv, steps, res
 
 
-_JACOBI_TOL, _JACOBI_SWEEPS = 1e-15, 30
+#: relative orthogonality at which Jacobi stops (at 1e-15 rounding kept some pairs from ever
+#: passing, so every sweep ran), and the most sweeps (5-7 are needed in the workspace)
+_JACOBI_TOL, _JACOBI_SWEEPS = 1e-14, 30
 
 
 @_njit
@@ -559,33 +561,26 @@ def _cond(J, A):
 
 
 @_njit
-def _kappa(c, R, u, K, L):
-    """kappa, the singularity measure of `kinematics.conditioning`: cond(K L^-T) for the rows
-    K_i = [R^T u_i, a_i x R^T u_i] and the Cholesky factor L of the twist metric G_A
-    (`kinematics.twist_metric`, built from c); inf if G_A is not positive definite. K and L are
-    overwritten (L is the work array of `_cond` at the end)."""
+def _twist_factor(c, L):
+    """L <- the Cholesky factor of the twist metric G_A of the payload joints in c
+    (`kinematics.twist_metric`: the mean of P_i^T P_i, P_i = [I, -[a_i]x]); False if G_A is not
+    positive definite. A constant of the machine: computed once per batch for one machine."""
     L[:, :] = 0.0
     for i in range(6):
         a0, a1, a2 = c[_A + 3 * i], c[_A + 3 * i + 1], c[_A + 3 * i + 2]
-        # G_A += P_i^T P_i / 6, P_i = [I, -[a_i]x]: the lower triangle of [[I, -[a]x], [[a]x, ...]]
+        # the lower triangle of [[I, -[a]x], [[a]x, abs(a)^2 I - a a^T]] / 6
         L[4, 0] += a2 / 6.0
         L[5, 0] -= a1 / 6.0
         L[3, 1] -= a2 / 6.0
         L[5, 1] += a0 / 6.0
         L[3, 2] += a1 / 6.0
         L[4, 2] -= a0 / 6.0
-        a2sum = a0 * a0 + a1 * a1 + a2 * a2
-        L[3, 3] += (a2sum - a0 * a0) / 6.0
-        L[4, 4] += (a2sum - a1 * a1) / 6.0
-        L[5, 5] += (a2sum - a2 * a2) / 6.0
+        L[3, 3] += (a1 * a1 + a2 * a2) / 6.0
+        L[4, 4] += (a0 * a0 + a2 * a2) / 6.0
+        L[5, 5] += (a0 * a0 + a1 * a1) / 6.0
         L[4, 3] -= a1 * a0 / 6.0
         L[5, 3] -= a2 * a0 / 6.0
         L[5, 4] -= a2 * a1 / 6.0
-        w0 = R[0, 0] * u[i, 0] + R[1, 0] * u[i, 1] + R[2, 0] * u[i, 2]
-        w1 = R[0, 1] * u[i, 0] + R[1, 1] * u[i, 1] + R[2, 1] * u[i, 2]
-        w2 = R[0, 2] * u[i, 0] + R[1, 2] * u[i, 1] + R[2, 2] * u[i, 2]
-        K[i, 0], K[i, 1], K[i, 2] = w0, w1, w2
-        K[i, 3], K[i, 4], K[i, 5] = _cross(a0, a1, a2, w0, w1, w2)
     for j in range(3):
         L[j, j] = 1.0
     for j in range(6):                                   # Cholesky G_A = L L^T, in place
@@ -593,27 +588,41 @@ def _kappa(c, R, u, K, L):
         for k in range(j):
             d -= L[j, k] * L[j, k]
         if not d > 0.0:
-            return np.inf
+            return False
         L[j, j] = math.sqrt(d)
         for r in range(j + 1, 6):
             acc = L[r, j]
             for k in range(j):
                 acc -= L[r, k] * L[j, k]
             L[r, j] = acc / L[j, j]
-    for i in range(6):                                   # row i of K L^-T: L x = K_i
-        for r in range(6):
+    return True
+
+
+@_njit
+def _kappa(c, R, u, L, K, A):
+    """kappa, the singularity measure of `kinematics.conditioning`: cond(K L^-T) for the rows
+    K_i = [R^T u_i, a_i x R^T u_i] and the factor L of `_twist_factor`; K and A are work arrays."""
+    for i in range(6):
+        a0, a1, a2 = c[_A + 3 * i], c[_A + 3 * i + 1], c[_A + 3 * i + 2]
+        w0 = R[0, 0] * u[i, 0] + R[1, 0] * u[i, 1] + R[2, 0] * u[i, 2]
+        w1 = R[0, 1] * u[i, 0] + R[1, 1] * u[i, 1] + R[2, 1] * u[i, 2]
+        w2 = R[0, 2] * u[i, 0] + R[1, 2] * u[i, 1] + R[2, 2] * u[i, 2]
+        K[i, 0], K[i, 1], K[i, 2] = w0, w1, w2
+        K[i, 3], K[i, 4], K[i, 5] = _cross(a0, a1, a2, w0, w1, w2)
+        for r in range(6):                               # row i of K L^-T: L x = K_i
             acc = K[i, r]
             for k in range(r):
                 acc -= L[r, k] * K[i, k]
             K[i, r] = acc / L[r, r]
-    return _cond(K, L)
+    return _cond(K, A)
 
 
 @_njit
-def _judge(cp, phi, bounds, side, slack, R, u, l, K, L, angles, tilt):
+def _judge(cp, phi, bounds, side, slack, R, u, l, L, factored, K, A, angles, tilt):
     """The workspace check of one pose whose legs (R, u, l) are filled: bounds = (l_min, l_max,
-    joint_angle_max, cond_max, leg_tilt_min), the stroke widened by ``slack``; fills the joint
-    angles (6, 2) and the tilts cos(theta_i) (6,); returns (stroke, joint_angle, singular,
+    joint_angle_max, cond_max, leg_tilt_min), the stroke widened by ``slack``, L the twist factor
+    (``factored``: `_twist_factor` succeeded); fills the joint angles (6, 2) and the tilts
+    cos(theta_i) (6,); returns (stroke, joint_angle, singular,
     leg_vertical, euler_singular, kappa, euler_cond)."""
     l_min, l_max, angle_max, cond_max = bounds[0] - slack, bounds[1] + slack, bounds[2], bounds[3]
     out_stroke, out_joint, vertical = False, False, False
@@ -625,7 +634,7 @@ def _judge(cp, phi, bounds, side, slack, R, u, l, K, L, angles, tilt):
         out_joint |= angles[i, 0] > angle_max or angles[i, 1] > angle_max
         tilt[i] = math.sqrt(u[i, 0] * u[i, 0] + u[i, 1] * u[i, 1])
         vertical |= tilt[i] < bounds[4]
-    kappa = _kappa(cp, R, u, K, L)
+    kappa = _kappa(cp, R, u, L, K, A) if factored else np.inf
     euler_cond = (1.0 + abs(math.sin(phi[4]))) / abs(math.cos(phi[4]))
     return (out_stroke, out_joint, not kappa <= cond_max, vertical, not euler_cond <= cond_max,
             kappa, euler_cond)
@@ -816,15 +825,19 @@ def forward_kinematics(lengths, guess, c, bounds, side, tol, max_iter, judge):
     iterations, residual, inside = np.empty(n, np.int64), np.empty(n), np.ones(n, np.bool_)
     R, V, dV, _, Ra, l, u, J, T, D, tmp = _scratch()
     best, err, piv = tmp[0], tmp[1], np.empty(6, np.int64)
-    angles, tilt = np.empty((6, 2)), tmp[2]
+    angles, tilt, factor = np.empty((6, 2)), tmp[2], np.empty((6, 6))
+    factored = _twist_factor(c[0], factor)
     for p in range(n):
         cp, pose = _row(c, p), poses[p]
         converged[p], iterations[p], residual[p] = _newton(
             cp, lengths[p], guess[p], pose, best, err, R, V, dV, Ra, l, u, J, piv, tol, max_iter)
         _canonical_angles(pose)
         if judge:
+            if c.shape[0] > 1 and p > 0:
+                factored = _twist_factor(cp, factor)
             _legs(cp, pose, R, V, dV, Ra, l, u, J)
-            flags = _judge(cp, pose, bounds, side, tol, R, u, l, T, D, angles, tilt)
+            flags = _judge(cp, pose, bounds, side, tol, R, u, l, factor, factored, T, D, angles,
+                           tilt)
             inside[p] = not (flags[0] or flags[1] or flags[2] or flags[3] or flags[4])
             converged[p] &= inside[p]
     return poses, converged, iterations, residual, inside
@@ -848,13 +861,18 @@ def workspace(phi, c, home, bounds, side):
     lengths, angles, cond = np.empty((n, 6)), np.empty((n, 6, 2)), np.empty(n)
     tilts, euler_cond = np.empty((n, 6)), np.empty(n)
     R, V, dV, _, Ra, _, u, J, T, D, _ = _scratch()
+    factor = np.empty((6, 6))
+    factored = _twist_factor(c[0], factor)
     for p in range(n):
         ok = True
         for k in range(6):
             ok &= math.isfinite(phi[p, k])
         cp, pose = _row(c, p), phi[p] if ok else home
+        if c.shape[0] > 1 and p > 0:
+            factored = _twist_factor(cp, factor)
         _legs(cp, pose, R, V, dV, Ra, lengths[p], u, J)
-        flags = _judge(cp, pose, bounds, side, 0.0, R, u, lengths[p], T, D, angles[p], tilts[p])
+        flags = _judge(cp, pose, bounds, side, 0.0, R, u, lengths[p], factor, factored, T, D,
+                       angles[p], tilts[p])
         finite[p], stroke[p], joint[p], singular[p] = ok, ok and flags[0], ok and flags[1], \
             ok and flags[2]
         vertical[p], euler[p] = ok and flags[3], ok and flags[4]
@@ -881,14 +899,17 @@ def measured_state(lengths, rates, guess, c, bounds, side, tol, max_iter):
     residual, cond, inside = np.empty(n), np.empty(n), np.empty(n, np.bool_)
     R, V, dV, _, Ra, l, u, J, T, D, tmp = _scratch()
     best, err, piv = tmp[0], tmp[1], np.empty(6, np.int64)
-    angles, tilt = np.empty((6, 2)), tmp[2]
+    angles, tilt, factor = np.empty((6, 2)), tmp[2], np.empty((6, 6))
+    factored = _twist_factor(c[0], factor)
     for p in range(n):
         cp, pose, x = _row(c, p), poses[p], phid[p]
+        if c.shape[0] > 1 and p > 0:
+            factored = _twist_factor(cp, factor)
         conv, _, residual[p] = _newton(cp, lengths[p], guess[p], pose, best, err, R, V, dV, Ra, l,
                                        u, J, piv, tol, max_iter)
         _canonical_angles(pose)
         _legs(cp, pose, R, V, dV, Ra, l, u, J)
-        flags = _judge(cp, pose, bounds, side, tol, R, u, l, T, D, angles, tilt)
+        flags = _judge(cp, pose, bounds, side, tol, R, u, l, factor, factored, T, D, angles, tilt)
         cond[p] = flags[5]
         inside[p] = not (flags[0] or flags[1] or flags[2] or flags[3] or flags[4])
         converged[p] = conv and inside[p]
