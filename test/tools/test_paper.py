@@ -62,7 +62,7 @@ def test_duration_is_inversely_proportional_to_peak_speed():
 @pytest.mark.parametrize("link_model", paper_study.LINK_MODELS)
 def test_inertial_and_velocity_terms_scale_as_inverse_duration_squared(link_model):
     """Same path, durations T1 and T2: at the same path fraction D phidd and h scale by (T1/T2)^2, G is equal."""
-    model = CkcmModel(CkcmParams.paper(), link_model=link_model)
+    model = CkcmModel(CkcmParams.paper(), link_model=link_model, platform_inertia="paper")
     T1, T2 = 3.0, 0.5
     a = _run_at_fractions(model, paper_study.ellipse(model, "duration", 0.0, T1)).forces
     b = _run_at_fractions(model, paper_study.ellipse(model, "duration", 0.0, T2)).forces
@@ -77,7 +77,7 @@ def test_inertial_and_velocity_terms_scale_as_inverse_duration_squared(link_mode
 @pytest.mark.parametrize("link_model", paper_study.LINK_MODELS)
 def test_velocity_share_follows_the_speed_ratio_squared(link_model):
     """peak |h| scales by (v_slow / v_fast)^2 between the speeds, so the slow share is far smaller."""
-    model = CkcmModel(CkcmParams.paper(), link_model=link_model)
+    model = CkcmModel(CkcmParams.paper(), link_model=link_model, platform_inertia="paper")
     slow, fast = (paper_study.shares(_run_at_fractions(model, EllipseTrajectory(model, v)))
                   for v in paper_study.SPEEDS)
     ratio = (paper_study.SPEEDS[0] / paper_study.SPEEDS[1]) ** 2
@@ -89,7 +89,7 @@ def test_velocity_share_follows_the_speed_ratio_squared(link_model):
 
 @pytest.mark.parametrize("link_model", paper_study.LINK_MODELS)
 def test_simplified_model_error_is_exactly_the_velocity_term(link_model):
-    model = CkcmModel(CkcmParams.paper(), link_model=link_model)
+    model = CkcmModel(CkcmParams.paper(), link_model=link_model, platform_inertia="paper")
     run = _run_at_fractions(model, EllipseTrajectory(model, paper_study.SPEEDS[1]))
     assert np.max(np.abs(run.forces.velocity)) > 1e-3
     assert np.allclose(run.forces.total - run.simplified.total, run.forces.velocity, atol=1e-10)
@@ -114,7 +114,8 @@ def test_forces_are_affine_in_link_mass_at_fixed_centroid(link_model):
     """With d1 = m1/(2m) fixed every link term of the Lagrangian is linear in m: tau(m) = P + m L exactly."""
     base = CkcmParams.paper()
     phi, phid, phidd = EllipseTrajectory(CkcmModel(base), 0.17).sample(np.linspace(0.0, 2.0, 41))
-    tau = [CkcmModel(base.replace(m=m, m1=m * base.m1 / base.m), link_model=link_model)
+    tau = [CkcmModel(base.replace(m=m, m1=m * base.m1 / base.m), link_model=link_model,
+                     platform_inertia="paper")
            .actuator_forces(phi, phid, phidd).total for m in (10.0, 20.0, 30.0)]
     assert np.allclose(tau[2] - tau[1], tau[1] - tau[0], atol=1e-8)
     assert np.max(np.abs(tau[2] - tau[1])) > 1.0
@@ -155,7 +156,7 @@ def test_sweep_peaks_match_a_direct_computation(quick_study):
     for result in quick_study.sweeps:
         k = int(np.flatnonzero(result.valid)[-1])
         params = CkcmParams.paper().replace(**{result.spec.field: result.values[k]})
-        model = CkcmModel(params, link_model="point_mass")
+        model = CkcmModel(params, link_model="point_mass", platform_inertia="paper")   # as the study
         trajectory = EllipseTrajectory(model, paper_study.SWEEP_SPEED)
         phi, phid, phidd = trajectory.sample(np.linspace(0.0, trajectory.duration, 4001))
         direct = np.max(np.abs(model.actuator_forces(phi, phid, phidd).total), axis=0)
