@@ -47,8 +47,8 @@ PARAMS: tuple[Param, ...] = (
     Param("feedback", bool, True, "use the measured state (false: pure feedforward at the setpoint)"),
     Param("simplified", bool, False, "use the paper's simplified eq 57 (velocity products dropped)"),
     Param("midpoint", bool, True, "evaluate the dynamics at the predicted mid-step state (zero-order hold)"),
-    Param("link_model", str, "paper", "controller's link model", choices=("paper", "point_mass")),
-    Param("platform_inertia", str, "paper", "controller's platform inertia convention", choices=("paper", "body")),
+    Param("link_model", str, "point_mass", "controller's link model", choices=("paper", "point_mass")),
+    Param("platform_inertia", str, "body", "controller's platform inertia convention", choices=("paper", "body")),
     Param("state_timeout", float, 1.0, "actuator/state older than this (wall clock) is a fault", "s", 0.005, 60.0),
     Param("setpoint_timeout", float, 0.1, "setpoint older than this (node clock) is held at rest", "s", 0.001, 60.0),
     Param("resume_ramp", float, 0.1, "time to ramp the feedback back in after a fault", "s", 0.0, 10.0),
@@ -227,10 +227,9 @@ class InverseDynamicsNode(CkcmNode):
         if not self.cfg["feedback"]:
             phi_c, phid_c = phi_d, phid_d
         # one batched model call: [0] the command (computed torque), [1] the feedforward at the setpoint
-        try:
-            both = self.model.actuator_forces(np.stack([phi_c, phi_d]), np.stack([phid_c, phid_d]),
-                                              np.stack([a, phidd_d]), simplified=self.cfg["simplified"])
-        except np.linalg.LinAlgError:               # the predicted mid-step state is singular: use the measured
+        both = self.model.actuator_forces(np.stack([phi_c, phi_d]), np.stack([phid_c, phid_d]),
+                                          np.stack([a, phidd_d]), simplified=self.cfg["simplified"])
+        if not both.ok[0]:                          # the predicted mid-step state is singular: use the measured
             both = self.model.actuator_forces(np.stack([phi, phi_d]), np.stack([phid, phid_d]),
                                               np.stack([a, phidd_d]), simplified=self.cfg["simplified"])
         self.publish(t, self.model.inverse_kinematics(phi_d), self.model.actuator_velocities(phi_d, phid_d),
