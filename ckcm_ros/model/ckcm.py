@@ -38,9 +38,11 @@ import numpy as np
 
 from . import dynamics as dyn
 from . import kernels
+from . import payload as pl
 from .geometry import attachment_points
 from .kinematics import FKResult, LegState, WorkspaceReport
 from .params import CkcmParams
+from .payload import RigidPayload
 
 Array = np.ndarray
 _ZERO6 = np.zeros(6)
@@ -69,7 +71,7 @@ class CkcmModel:
     """
 
     def __init__(self, params: CkcmParams | None = None, link_model: str = "point_mass",
-                 platform_inertia: str = "body") -> None:
+                 platform_inertia: str = "body", payload: RigidPayload | None = None) -> None:
         if link_model not in dyn.LINK_MODELS:
             raise ValueError(f"link_model must be one of {dyn.LINK_MODELS}, got {link_model!r}")
         if platform_inertia not in dyn.PLATFORM_INERTIAS:
@@ -78,11 +80,14 @@ class CkcmModel:
         self.params = params if params is not None else CkcmParams.paper()
         self.link_model = link_model
         self.platform_inertia = platform_inertia
+        #: the grasped rigid body on the platform (`payload`; none: nothing grasped)
+        self.payload = payload if payload is not None else RigidPayload()
+        self._pi = self.payload.parameters()
         p = self.params
         self.a, self.b = attachment_points(p.r_A, p.r_B, p.theta_A, p.theta_B)
         self._mp = dyn.MassProperties(m=p.m, M=p.M, d0=p.d0, d1=p.d1, inertia=np.asarray(p.I),
                                       g=np.asarray(p.g))
-        self._c = kernels.constants(self.a, self.b, p.m, p.M, p.d0, p.d1, p.I, p.g)
+        self._c = kernels.constants(self.a, self.b, p.m, p.M, p.d0, p.d1, p.I, p.g, self._pi)
         self._opt = kernels.options(link_model, platform_inertia)
         #: kernels.forces options, indexed by 2 * simplified + actuator
         self._force_opt = tuple(kernels.options(link_model, platform_inertia, s, a)
@@ -95,11 +100,17 @@ class CkcmModel:
 
     def __repr__(self) -> str:
         return (f"CkcmModel(link_model={self.link_model!r}, "
-                f"platform_inertia={self.platform_inertia!r}, {self.params})")
+                f"platform_inertia={self.platform_inertia!r}, payload={self.payload}, "
+                f"{self.params})")
 
     def with_params(self, **changes) -> "CkcmModel":
         """The same model options with some parameters changed."""
-        return CkcmModel(self.params.replace(**changes), self.link_model, self.platform_inertia)
+        return CkcmModel(self.params.replace(**changes), self.link_model, self.platform_inertia,
+                         self.payload)
+
+    def with_payload(self, payload: RigidPayload | None) -> "CkcmModel":
+        """The same model carrying another grasped payload (None: nothing grasped)."""
+        return CkcmModel(self.params, self.link_model, self.platform_inertia, payload)
 
     def with_gravity(self, g) -> "CkcmModel":
         """The same model under another gravity vector in {B} (a tilted slave arm)."""
@@ -204,13 +215,15 @@ class CkcmModel:
         return kernels.apply(kernels.gravity_term, (phi,), self._c)
 
     def kinetic_energy(self, phi: Array, phid: Array) -> Array:
-        """K (eq 39, corrected) (...,) [J]."""
-        return dyn.kinetic_energy(self.legs(phi), phid, self._mp, self.link_model,
-                                  self.platform_inertia)
+        """K (eq 39, corrected, and the grasped payload's) (...,) [J]."""
+        return (dyn.kinetic_energy(self.legs(phi), phid, self._mp, self.link_model,
+                                   self.platform_inertia)
+                + pl.kinetic_energy(phi, phid, self._pi))
 
     def potential_energy(self, phi: Array) -> Array:
-        """P (eq 43, any gravity vector) (...,) [J]."""
-        return dyn.potential_energy(self.legs(phi), self.b, self._mp)
+        """P (eq 43, any gravity vector, and the grasped payload's) (...,) [J]."""
+        return (dyn.potential_energy(self.legs(phi), self.b, self._mp)
+                + pl.potential_energy(phi, self.params.g, self._pi))
 
     def cartesian_forces(self, phi: Array, phid: Array, phidd: Array,
                          simplified: bool = False) -> dyn.ForceSplit:

@@ -43,19 +43,23 @@ from numba import njit
 from numba import types as nt
 
 # layout of the constants vector c
-_A, _B, _M_LINK, _M_PAY, _D0, _D1, _INERTIA, _G = 0, 18, 36, 37, 38, 39, 40, 43
-N_CONSTANTS = 46
+_A, _B, _M_LINK, _M_PAY, _D0, _D1, _INERTIA, _G, _PAYLOAD = 0, 18, 36, 37, 38, 39, 40, 43, 46
+N_CONSTANTS = 56
 # layout of the options vector opt
 _LINK, _BODY, _SIMPLIFIED, _ACTUATOR = range(4)
 LINK_MODELS = ("paper", "point_mass")
 PLATFORM_INERTIAS = ("paper", "body")
 
 
-def constants(a, b, m: float, M: float, d0: float, d1: float, inertia, g) -> np.ndarray:
-    """The constants vector c: joints a, b (6, 3) (eqs 3-4), m, M, d0, d1 (eqs 40-42), I (eq 24)
-    and g."""
+def constants(a, b, m: float, M: float, d0: float, d1: float, inertia, g,
+              payload=None) -> np.ndarray:
+    """The constants vector c: joints a, b (6, 3) (eqs 3-4), m, M, d0, d1 (eqs 40-42), I (eq 24),
+    g and the 10 inertial parameters pi of a grasped payload (`payload`; zeros: nothing grasped)."""
+    pi = np.zeros(10) if payload is None else np.ravel(payload)
+    if pi.shape != (10,):
+        raise ValueError(f"payload: expected 10 inertial parameters, got {pi.shape}")
     return np.concatenate([np.ravel(a), np.ravel(b), [m, M, d0, d1], np.ravel(inertia),
-                           np.ravel(g)]).astype(np.float64)
+                           np.ravel(g), pi]).astype(np.float64)
 
 
 def options(link_model: str, platform_inertia: str, simplified: bool = False,
@@ -187,8 +191,9 @@ def _add_gram(w, X, D):
 
 
 @_njit
-def _mass_matrix(c, link, V, Ra, l, u, J, T, W, D, tmp):
-    """D(phi) of eq (45), as `dynamics.mass_matrix` (T is filled here for the paper link model)."""
+def _mass_matrix(c, link, R, V, dV, Ra, l, u, J, T, W, D, tmp):
+    """D(phi) of eq (45), as `dynamics.mass_matrix`, with the grasped payload's share (T is filled
+    here for the paper link model)."""
     m, d0, d1 = c[_M_LINK], c[_D0], c[_D1]
     w = tmp[0]
     D[:, :] = 0.0
@@ -245,6 +250,8 @@ def _mass_matrix(c, link, V, Ra, l, u, J, T, W, D, tmp):
             D[3 + r, 3 + s] += (c[_INERTIA] * W[0, r] * W[0, s]
                                 + c[_INERTIA + 1] * W[1, r] * W[1, s]
                                 + c[_INERTIA + 2] * W[2, r] * W[2, s])
+    if _has_payload(c):
+        _payload_mass(c, R, V, dV, D, tmp[5], tmp[6], tmp[7])
 
 
 @_inline
@@ -341,11 +348,16 @@ def _velocity_term(c, link, body, phid, R, V, dV, Ra, l, u, J, T, W, h, tmp):
         wv[j] = c[_INERTIA + j] * od0[j] + sign * qdd0[j]
     for k in range(3):
         h[3 + k] += W[0, k] * wv[0] + W[1, k] * wv[1] + W[2, k] * wv[2]
+    if _has_payload(c):
+        zero = tmp[6]
+        zero[:] = 0.0
+        _payload_add(c, R, V, dV, 0.0, 0.0, 0.0, phid, zero, h, tmp[7])
 
 
 @_njit
-def _gravity_term(c, V, Ra, l, u, J, G):
-    """G(phi) of eq (45) (eqs 53-54 corrected), as `dynamics.gravity_term`."""
+def _gravity_term(c, R, V, dV, Ra, l, u, J, G, tmp):
+    """G(phi) of eq (45) (eqs 53-54 corrected), as `dynamics.gravity_term`, with the grasped
+    payload's weight."""
     m, d0, d1, g = c[_M_LINK], c[_D0], c[_D1], c[_G:_G + 3]
     G[:] = 0.0
     csum, r0, r1, r2 = 0.0, 0.0, 0.0, 0.0
@@ -363,6 +375,89 @@ def _gravity_term(c, V, Ra, l, u, J, G):
     s0, s1, s2 = r1 * g[2] - r2 * g[1], r2 * g[0] - r0 * g[2], r0 * g[1] - r1 * g[0]
     for k in range(3):
         G[3 + k] -= s0 * V[0, k] + s1 * V[1, k] + s2 * V[2, k]
+    if _has_payload(c):
+        zero = tmp[6]
+        zero[:] = 0.0
+        _payload_add(c, R, V, dV, -g[0], -g[1], -g[2], zero, zero, G, tmp[7])
+
+
+# --------------------------------------------------------------------------- the grasped payload
+@_inline
+def _payload_force(R, V, dV, pi, a0, a1, a2, phid, phidd, F):
+    """F <- the generalised force (R f, V^T R n) of a rigid body pi (`payload`) fixed to {A}, for
+    the acceleration less gravity (a0, a1, a2) of the origin of {A} in {B}, and the Euler rates
+    and accelerations of phid[3:6], phidd[3:6] (eqs 32-35): f = M a + wdot x Mc + w x (w x Mc),
+    n = I_O wdot + w x I_O w + Mc x a, all in {A}."""
+    ad, bd, gd = phid[3], phid[4], phid[5]
+    w0 = w1 = w2 = 0.0
+    x0 = x1 = x2 = 0.0
+    for i in range(3):
+        wi = V[i, 0] * ad + V[i, 1] * bd + V[i, 2] * gd
+        xi = (V[i, 0] * phidd[3] + V[i, 1] * phidd[4] + V[i, 2] * phidd[5]
+              + ad * (bd * dV[0, i] + gd * dV[1, i]) + bd * gd * dV[2, i])
+        # into {A}: column i of R is the image of axis i, so (R^T v)_j = sum_i R[i, j] v_i
+        w0 += R[i, 0] * wi
+        w1 += R[i, 1] * wi
+        w2 += R[i, 2] * wi
+        x0 += R[i, 0] * xi
+        x1 += R[i, 1] * xi
+        x2 += R[i, 2] * xi
+    b0 = R[0, 0] * a0 + R[1, 0] * a1 + R[2, 0] * a2
+    b1 = R[0, 1] * a0 + R[1, 1] * a1 + R[2, 1] * a2
+    b2 = R[0, 2] * a0 + R[1, 2] * a1 + R[2, 2] * a2
+    M, h0, h1, h2 = pi[0], pi[1], pi[2], pi[3]
+    # f = M a + wdot x h + w x (w x h)
+    c0, c1, c2 = _cross(w0, w1, w2, h0, h1, h2)
+    e0, e1, e2 = _cross(w0, w1, w2, c0, c1, c2)
+    d0, d1, d2 = _cross(x0, x1, x2, h0, h1, h2)
+    f0, f1, f2 = M * b0 + d0 + e0, M * b1 + d1 + e1, M * b2 + d2 + e2
+    # n = I_O wdot + w x (I_O w) + h x a
+    oxx, oxy, oxz, oyy, oyz, ozz = pi[4], pi[5], pi[6], pi[7], pi[8], pi[9]
+    i0 = oxx * w0 + oxy * w1 + oxz * w2
+    i1 = oxy * w0 + oyy * w1 + oyz * w2
+    i2 = oxz * w0 + oyz * w1 + ozz * w2
+    g0, g1, g2 = _cross(w0, w1, w2, i0, i1, i2)
+    k0, k1, k2 = _cross(h0, h1, h2, b0, b1, b2)
+    n0 = oxx * x0 + oxy * x1 + oxz * x2 + g0 + k0
+    n1 = oxy * x0 + oyy * x1 + oyz * x2 + g1 + k1
+    n2 = oxz * x0 + oyz * x1 + ozz * x2 + g2 + k2
+    for i in range(3):
+        F[i] = R[i, 0] * f0 + R[i, 1] * f1 + R[i, 2] * f2
+    m0 = R[0, 0] * n0 + R[0, 1] * n1 + R[0, 2] * n2       # R n, then V^T (R n)
+    m1 = R[1, 0] * n0 + R[1, 1] * n1 + R[1, 2] * n2
+    m2 = R[2, 0] * n0 + R[2, 1] * n1 + R[2, 2] * n2
+    for k in range(3):
+        F[3 + k] = V[0, k] * m0 + V[1, k] * m1 + V[2, k] * m2
+
+
+@_inline
+def _has_payload(c):
+    """True if the constants carry a grasped payload (any of its 10 parameters non-zero)."""
+    for k in range(_PAYLOAD, _PAYLOAD + 10):
+        if c[k] != 0.0:
+            return True
+    return False
+
+
+@_njit
+def _payload_add(c, R, V, dV, a0, a1, a2, phid, phidd, out, F):
+    """out += the grasped payload's generalised force (`_payload_force`); F is work space."""
+    _payload_force(R, V, dV, c[_PAYLOAD:_PAYLOAD + 10], a0, a1, a2, phid, phidd, F)
+    for k in range(6):
+        out[k] += F[k]
+
+
+@_njit
+def _payload_mass(c, R, V, dV, D, zero, e, F):
+    """D += the grasped payload's mass matrix: column k is its force at phiddot = e_k, at rest
+    and without gravity (the force is linear in phiddot)."""
+    zero[:] = 0.0
+    for k in range(6):
+        e[:] = 0.0
+        e[k] = 1.0
+        _payload_force(R, V, dV, c[_PAYLOAD:_PAYLOAD + 10], e[0], e[1], e[2], zero, e, F)
+        for r in range(6):
+            D[r, k] += F[r]
 
 
 @_inline
@@ -457,9 +552,9 @@ def _forward_dynamics(cp, opt, phi, phid, tau, R, V, dV, W, Ra, l, u, J, T, D, t
     """a <- phiddot = D^-1 (J^T tau - h - G) of one pose; False (a NaN) where D is singular."""
     _legs(cp, phi, R, V, dV, Ra, l, u, J)
     _rotation_map(opt[_BODY], R, V, W)
-    _mass_matrix(cp, opt[_LINK], V, Ra, l, u, J, T, W, D, tmp)
+    _mass_matrix(cp, opt[_LINK], R, V, dV, Ra, l, u, J, T, W, D, tmp)
     _velocity_term(cp, opt[_LINK], opt[_BODY], phid, R, V, dV, Ra, l, u, J, T, W, a, tmp)
-    _gravity_term(cp, V, Ra, l, u, J, G)
+    _gravity_term(cp, R, V, dV, Ra, l, u, J, G, tmp)
     for k in range(6):
         acc = -a[k] - G[k]
         for i in range(6):
@@ -713,7 +808,7 @@ def mass_matrix(phi, c, opt):
         cp = _row(c, p)
         _legs(cp, phi[p], R, V, dV, Ra, l, u, J)
         _rotation_map(opt[_BODY], R, V, W)
-        _mass_matrix(cp, opt[_LINK], V, Ra, l, u, J, T, W, D[p], tmp)
+        _mass_matrix(cp, opt[_LINK], R, V, dV, Ra, l, u, J, T, W, D[p], tmp)
     return D
 
 
@@ -739,11 +834,11 @@ def gravity_term(phi, c):
     """G(phi) of eq (45) (eqs 53-54 corrected), (N, 6)."""
     n = phi.shape[0]
     G = np.empty((n, 6))
-    R, V, dV, _, Ra, l, u, J, _, _, _ = _scratch()
+    R, V, dV, _, Ra, l, u, J, _, _, tmp = _scratch()
     for p in range(n):
         cp = _row(c, p)
         _legs(cp, phi[p], R, V, dV, Ra, l, u, J)
-        _gravity_term(cp, V, Ra, l, u, J, G[p])
+        _gravity_term(cp, R, V, dV, Ra, l, u, J, G[p], tmp)
     return G
 
 
@@ -765,13 +860,13 @@ def forces(phi, phid, phidd, c, opt):
         cp, Fi, Fv, Fg, Ft = _row(c, p), inertial[p], velocity[p], gravity[p], total[p]
         _legs(cp, phi[p], R, V, dV, Ra, l, u, J)
         _rotation_map(opt[_BODY], R, V, W)
-        _mass_matrix(cp, opt[_LINK], V, Ra, l, u, J, T, W, D, tmp)
+        _mass_matrix(cp, opt[_LINK], R, V, dV, Ra, l, u, J, T, W, D, tmp)
         if opt[_SIMPLIFIED]:
             Fv[:] = 0.0
         else:
             _velocity_term(cp, opt[_LINK], opt[_BODY], phid[p], R, V, dV, Ra, l, u, J, T, W, Fv,
                            tmp)
-        _gravity_term(cp, V, Ra, l, u, J, Fg)
+        _gravity_term(cp, R, V, dV, Ra, l, u, J, Fg, tmp)
         for r in range(6):
             acc = 0.0
             for s in range(6):

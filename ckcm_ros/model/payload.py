@@ -42,6 +42,7 @@ import numpy as np
 from numba import njit
 from numba import types as nt
 
+from .geometry import Orientation
 from .kernels import _orientation
 
 Array = np.ndarray
@@ -305,3 +306,25 @@ def regressor(phi, phid, phidd, g) -> Array:
 def generalized_force(phi, phid, phidd, g, pi) -> Array:
     """F_payload = Y pi (..., 6) for parameters pi (10,) or (..., 10)."""
     return (regressor(phi, phid, phidd, g) @ np.asarray(pi, dtype=float)[..., None])[..., 0]
+
+
+def kinetic_energy(phi, phid, pi) -> Array:
+    """K of the body pi (...,) [J]: 1/2 M |xdot|^2 + xdot . R (w x M c) + 1/2 w^T I_O w, with
+    w = R^T V etadot in {A} (eqs 32, 34)."""
+    phi, phid, pi = (np.asarray(v, dtype=float) for v in (phi, phid, pi))
+    o = Orientation(phi[..., 3:6])
+    Rt = np.swapaxes(o.R, -1, -2)
+    w = (Rt @ o.omega(phid[..., 3:6])[..., None])[..., 0]
+    xdot = phid[..., :3]
+    I_O = inertia_matrix(pi[..., 4:10])
+    v_cross = (o.R @ np.cross(w, pi[..., 1:4])[..., None])[..., 0]
+    return (0.5 * pi[..., 0] * np.sum(xdot * xdot, axis=-1) + np.sum(xdot * v_cross, axis=-1)
+            + 0.5 * np.sum(w * (I_O @ w[..., None])[..., 0], axis=-1))
+
+
+def potential_energy(phi, g, pi) -> Array:
+    """P of the body pi (...,) [J]: -g . (M x + R M c) for gravity g (3,) in {B}."""
+    phi, pi = np.asarray(phi, dtype=float), np.asarray(pi, dtype=float)
+    R = Orientation(phi[..., 3:6]).R
+    moment = pi[..., 0:1] * phi[..., :3] + (R @ pi[..., 1:4, None])[..., 0]
+    return -np.sum(moment * np.asarray(g, dtype=float), axis=-1)
