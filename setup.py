@@ -24,10 +24,10 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "kinematics_node = ckcm_ros.nodes.kinematics:main",
-            "inverse_dynamics_node = ckcm_ros.nodes.inverse_dynamics:main",
-            "actuator_sim_node = ckcm_ros.nodes.actuator_sim:main",
-            "ckcm_arm = ckcm_ros.nodes.arm:main",
+            "kinematics_node = ckcm_ros.nodes:kinematics_main",
+            "inverse_dynamics_node = ckcm_ros.nodes:inverse_dynamics_main",
+            "actuator_sim_node = ckcm_ros.nodes:actuator_sim_main",
+            "ckcm_arm = ckcm_ros.nodes:arm_main",
             "recorder = ckcm_ros.bag.recorder:main",
             "player = ckcm_ros.bag.player:main",
             "ckcm-demo = ckcm_ros.tools.demo:main",

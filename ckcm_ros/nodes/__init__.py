@@ -1,0 +1,36 @@
+"""The nodes of one arm and their executables.
+
+Each entry point installs the quiet stop of :mod:`ckcm_ros.ros.signals` before it imports its node
+(rclpy, numpy and the compiled kernels take about a second), so that a SIGINT or SIGTERM at any moment
+of start-up ends the process with status 0 and no traceback.
+"""
+from __future__ import annotations
+
+import importlib
+
+from ckcm_ros.ros import signals
+
+
+def _start(module: str) -> None:
+    signals.install()
+    importlib.import_module(f"ckcm_ros.nodes.{module}").main()
+
+
+def kinematics_main() -> None:
+    """``kinematics_node``."""
+    _start("kinematics")
+
+
+def inverse_dynamics_main() -> None:
+    """``inverse_dynamics_node``."""
+    _start("inverse_dynamics")
+
+
+def actuator_sim_main() -> None:
+    """``actuator_sim_node``."""
+    _start("actuator_sim")
+
+
+def arm_main() -> None:
+    """``ckcm_arm``: the three nodes in one process."""
+    _start("arm")

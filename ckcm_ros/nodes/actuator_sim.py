@@ -31,7 +31,7 @@ from visualization_msgs.msg import MarkerArray
 from ckcm_ros.model import CkcmModel
 from ckcm_ros.model.plant import Plant, PlantState
 from ckcm_ros.ros import qos
-from ckcm_ros.ros.convert import (MessageRing, joint_state_from_msg, joint_state_to_msg,
+from ckcm_ros.ros.convert import (Implausible, MessageRing, joint_state_from_msg, joint_state_to_msg,
                                   pose_stamped_to_msg, set_stamp)
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.markers import platform_markers
@@ -40,6 +40,8 @@ from ckcm_ros.ros.parameters import Param
 
 
 _WATCHDOG_PERIOD = 0.005   # [s] lockstep wait check
+#: a commanded force beyond this multiple of ckcm.f_max is no command but a fault (not saturated)
+_IMPLAUSIBLE = 10.0
 
 
 def _pose_or_empty(value) -> Optional[str]:
@@ -91,7 +93,8 @@ class ActuatorSimNode(CkcmNode):
         phi0 = np.array(c["initial_pose"], dtype=float) if c["initial_pose"] else self.model.home_pose()
         ws = self.model.check_workspace(phi0)
         if not bool(ws.ok):
-            raise ValueError("initial_pose outside the workspace: " + "; ".join(self.model.workspace_reasons(phi0)))
+            self.config_error("initial_pose outside the workspace: "
+                              + "; ".join(self.model.workspace_reasons(phi0)))
         self.phi, self.phid = phi0, np.zeros(6)
         self.t_ns = 0
         self.tau = np.zeros(6)                       # force applied over the current step
@@ -131,6 +134,12 @@ class ActuatorSimNode(CkcmNode):
     @guarded("actuator/command")
     def on_command(self, msg: JointState) -> None:
         t, d = joint_state_from_msg(msg, ("position", "velocity", "effort"))
+        f_max = self.model.params.f_max
+        worst = float(np.max(np.abs(d["effort"])))
+        if worst > _IMPLAUSIBLE * f_max:
+            raise Implausible(f"commanded force {worst:.6g} N is beyond {_IMPLAUSIBLE:g} x f_max = "
+                              f"{_IMPLAUSIBLE * f_max:g} N: no controller commands that")
+        self.check_stamp(t, "actuator/command")
         self.latest_cmd = d["effort"]
         if not self.cfg["lockstep"]:
             self.started = True
@@ -145,6 +154,7 @@ class ActuatorSimNode(CkcmNode):
             self.report.event("resumed", "commands arrive in lockstep again", OK, input="actuator/command")
         self.step(d["effort"])
 
+    @guarded("lockstep_watchdog")
     def lockstep_watchdog(self) -> None:
         now = self.steady.now().nanoseconds
         if now - self.last_watchdog > 10 * _WATCHDOG_PERIOD * 1e9:
@@ -166,11 +176,19 @@ class ActuatorSimNode(CkcmNode):
                                   input="actuator/command")
             self.step(self.latest_cmd)
 
+    @guarded("free_run")
     def free_run(self) -> None:
         if self.started:
             self.step(self.latest_cmd)
         elif self.steady.now().nanoseconds - self.wait_since > 200_000_000:
             self.publish_step()                       # nobody answering yet: say step 0 again
+
+    def on_fault(self) -> None:
+        """A step failed: the simulated platform stops where it is and waits for the step's command."""
+        self.phid = np.zeros(6)
+        if self.cfg["lockstep"]:
+            self.awaiting = self.t_ns
+            self.wait_since = self.steady.now().nanoseconds
 
     # -- physics ------------------------------------------------------------------------------------
     def step(self, command: np.ndarray) -> None:

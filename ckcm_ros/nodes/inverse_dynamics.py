@@ -16,10 +16,18 @@ The command is held (zero-order hold) over the control period; evaluating the dy
 mid-step state makes the mean plant acceleration over the step equal ``a`` to second order, which is
 what keeps the nominal closed loop at sub-micrometre tracking error.
 
+The control law itself is model code (:mod:`ckcm_ros.model.controller`); this node adapts messages,
+time and faults to it.
+
 Faults: no ``actuator/state`` for ``state_timeout`` (wall clock) -> feedback stops, the node publishes the
 safe hold command (gravity compensation at the last measured pose) and reports ``stale``; when states
-return it reports ``resumed`` and ramps the feedback back in over ``resume_ramp``. A missing setpoint
-stream (``setpoint_timeout``, sim time) -> hold the last setpoint pose at rest, reported.
+return it reports ``resumed`` and ramps the feedback back in over ``resume_ramp``. A silent setpoint
+stream (older than ``setpoint_timeout`` in node time; in lockstep also a state that waits that long on
+the wall clock for its setpoint) -> the setpoint brakes to rest at ckcm.a_max from where the stream
+left it (`controller.Brake`), reported as ``stale`` of ``setpoint``. A measured state no actuator can
+produce (a length step beyond _IMPLAUSIBLE x v_max over the step, a pose step that the measured rates
+do not explain: an assembly-mode change of the forward kinematics) or stamped outside ``stamp_window``
+of the node clock is rejected and counted (``implausible/actuator/state``).
 """
 from __future__ import annotations
 
@@ -32,25 +40,32 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ckcm_ros.model import CkcmModel, ForceSplit
+from ckcm_ros.model import controller as law
+from ckcm_ros.model.controller import Command, Gains, Measured, Setpoint, SetpointBuffer
 from ckcm_ros.ros import qos
-from ckcm_ros.ros.convert import (InputError, MessageRing, all_finite, force_terms_to_msg, joint_state_from_msg,
-                                  joint_state_to_msg, require_in_workspace, setpoint_from_msg, wrap_angle)
+from ckcm_ros.ros.convert import (Implausible, InputError, MessageRing, all_finite, force_terms_to_msg,
+                                  joint_state_from_msg, joint_state_to_msg, require_in_workspace,
+                                  setpoint_from_msg)
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.node import CkcmNode, guarded, run
 from ckcm_ros.ros.parameters import Param
 
 PARAMS: tuple[Param, ...] = (
-    Param("kp_linear", float, 3600.0, "position gain Kp on x, y, z", "1/s^2", 0.0, 1e7),
+    Param("kp_linear", float, 3600.0, "position gain Kp on x, y, z (bounded by stability at "
+          "control_period, see docs/nodes.md)", "1/s^2", 0.0, 1e7),
     Param("kd_linear", float, 120.0, "velocity gain Kd on x, y, z", "1/s", 0.0, 1e5),
     Param("kp_angular", float, 3600.0, "position gain Kp on alpha, beta, gamma", "1/s^2", 0.0, 1e7),
     Param("kd_angular", float, 120.0, "velocity gain Kd on alpha, beta, gamma", "1/s", 0.0, 1e5),
+    Param("control_period", float, 0.001, "the control period the gains must be stable at (the "
+          "simulation's dt)", "s", 1e-5, 0.1, read_only=True),
     Param("feedback", bool, True, "use the measured state (false: pure feedforward at the setpoint)"),
     Param("simplified", bool, False, "use the paper's simplified eq 57 (velocity products dropped)"),
     Param("midpoint", bool, True, "evaluate the dynamics at the predicted mid-step state (zero-order hold)"),
     Param("link_model", str, "paper", "controller's link model", choices=("paper", "point_mass")),
     Param("platform_inertia", str, "paper", "controller's platform inertia convention", choices=("paper", "body")),
     Param("state_timeout", float, 1.0, "actuator/state older than this (wall clock) is a fault", "s", 0.005, 60.0),
-    Param("setpoint_timeout", float, 0.1, "setpoint older than this (node clock) is held at rest", "s", 0.001, 60.0),
+    Param("setpoint_timeout", float, 0.1, "setpoint older than this (node clock) brakes to rest", "s",
+          0.001, 60.0),
     Param("resume_ramp", float, 0.1, "time to ramp the feedback back in after a fault", "s", 0.0, 10.0),
     Param("fk_tolerance", float, 1e-9, "largest accepted forward-kinematics residual", "m", 1e-14, 1e-3),
 )
@@ -58,8 +73,9 @@ PARAMS: tuple[Param, ...] = (
 _KEEP_SETPOINTS = 16
 #: setpoint or measured actuator rates beyond this multiple of ckcm.v_max / ckcm.a_max are input errors
 _IMPLAUSIBLE = 10.0
-#: no mid-step prediction over control periods longer than this (a stalled or jumping stream)
-_MAX_PREDICTION_NS = 100_000_000
+#: a measured length or pose step may exceed what the rates explain by this much (sensor noise) [m, rad]
+_STEP_TOLERANCE = 1e-3
+_GAINS = (("kp_linear", "kd_linear"), ("kp_angular", "kd_angular"))
 
 
 class InverseDynamicsNode(CkcmNode):
@@ -67,14 +83,17 @@ class InverseDynamicsNode(CkcmNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("inverse_dynamics_node", PARAMS, **kwargs)
+        reason = self.check_parameters(self.cfg, self.cfg)
+        if reason is not None:
+            self.config_error(reason)
         self._build_model()
-        self.setpoints: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self.sp_period: Optional[int] = None
+        self.setpoints = SetpointBuffer(self.model, self.machine.a_max, _KEEP_SETPOINTS)
         self.sp_stale = False
         self.no_wait = False                        # a setpoint went missing: stop waiting until one arrives
-        self.measured: Optional[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = None  # t, lengths, phi, phid
+        self.measured: Optional[Measured] = None
         self.dt_ns = 0
         self.pending: Optional[int] = None
+        self.pending_wall = 0                       # when the pending state arrived (wall clock) [ns]
         self.last_cmd: Optional[tuple[int, JointState]] = None
         self.last_state_wall: Optional[int] = None
         self.stale = False
@@ -94,11 +113,21 @@ class InverseDynamicsNode(CkcmNode):
     def _build_model(self) -> None:
         self.model = CkcmModel(self.machine, self.cfg["link_model"], self.cfg["platform_inertia"])
         c = self.cfg
-        self.kp = np.array([c["kp_linear"]] * 3 + [c["kp_angular"]] * 3)
-        self.kd = np.array([c["kd_linear"]] * 3 + [c["kd_angular"]] * 3)
+        self.gains = Gains.of(c["kp_linear"], c["kd_linear"], c["kp_angular"], c["kd_angular"])
+
+    def check_parameters(self, new_cfg: Mapping[str, Any], changes: Mapping[str, Any]) -> Optional[str]:
+        """Gains must keep the sampled loop stable at control_period (`controller.stable_gains`)."""
+        for kp, kd in _GAINS:
+            if kp in changes or kd in changes:
+                reason = law.stable_gains(new_cfg[kp], new_cfg[kd], new_cfg["control_period"],
+                                          law.STABILITY_MARGIN)
+                if reason is not None:
+                    return f"{kp}, {kd}: {reason}"
+        return None
 
     def apply_parameters(self, changes: Mapping[str, Any], machine_changed: bool) -> None:
         self._build_model()
+        self.setpoints.model = self.model
 
     def summary(self) -> dict:
         return {"state": "stale" if self.stale else "feedback" if self.cfg["feedback"] else "feedforward",
@@ -109,19 +138,12 @@ class InverseDynamicsNode(CkcmNode):
     @guarded("setpoint")
     def on_setpoint(self, msg: MultiDOFJointTrajectory) -> None:
         t, phi, phid, phidd = setpoint_from_msg(msg, self.base_frame, self.payload_frame)
+        self.check_stamp(t, "setpoint")
         require_in_workspace(self.model, phi, "setpoint")
         self._require_plausible("setpoint actuator rates", *self.model.actuator_rates(phi, phid, phidd))
-        if self.setpoints:
-            latest = max(self.setpoints)
-            if t < latest:
-                self.report.event("time_jump", "setpoint stream went back in time: forgetting older setpoints",
-                                  WARN, input="setpoint")
-                self.setpoints.clear()
-            elif t > latest:
-                self.sp_period = t - latest
-        self.setpoints[t] = (phi, phid, phidd)
-        while len(self.setpoints) > _KEEP_SETPOINTS:
-            del self.setpoints[min(self.setpoints)]
+        if not self.setpoints.add(t, Setpoint(phi, phid, phidd)):
+            self.report.event("time_jump", "setpoint stream went back in time: forgetting older setpoints",
+                              WARN, input="setpoint")
         self.no_wait = False
         if self.sp_stale:
             self.sp_stale = False
@@ -131,40 +153,54 @@ class InverseDynamicsNode(CkcmNode):
     @guarded("actuator/state")
     def on_state(self, msg: JointState) -> None:
         t, d = joint_state_from_msg(msg, ("position", "velocity"))
-        if self.measured is not None and t == self.measured[0]:
+        last = self.measured
+        if last is not None and t == last.t_ns:
             self.last_state_wall = self.steady.now().nanoseconds
             if self.last_cmd is not None and self.last_cmd[0] == t:   # a repeated state: repeat the answer
                 self.cmd_pub.publish(self.last_cmd[1])
             return
-        guess = self.measured[2] if self.measured is not None else (
-            self.setpoints[max(self.setpoints)][0] if self.setpoints else self.model.home_pose())
-        self._require_plausible("measured actuator rates", d["velocity"])
-        ms = self.model.measured_state(d["position"], d["velocity"], guess)    # FK, J^-1 ldot, cond(J)
+        self.check_stamp(t, "actuator/state")
+        lengths, rates = d["position"], d["velocity"]
+        self._require_plausible("measured actuator rates", rates)
+        forward = last is not None and t > last.t_ns
+        if forward:
+            self._require_step(lengths, last.lengths, (t - last.t_ns) * 1e-9)
+        latest = self.setpoints.latest()
+        guess = last.phi if last is not None else (
+            latest.phi if latest is not None else self.model.home_pose())
+        ms = self.model.measured_state(lengths, rates, guess)    # FK, J^-1 ldot, cond(J)
         if not bool(ms.converged) and not float(ms.residual) <= self.cfg["fk_tolerance"]:
-            raise InputError(f"actuator lengths have no forward-kinematics solution (residual {float(ms.residual):.3g} m)")
+            raise InputError("actuator lengths have no forward-kinematics solution (residual "
+                             f"{float(ms.residual):.3g} m)")
         if not float(ms.cond) <= self.machine.cond_max:   # the measured pose is what it is: only refuse to invert J
             raise InputError(f"measured pose is near-singular: Jacobian condition number {float(ms.cond):.3g} > "
                              f"{self.machine.cond_max:g}")
         phi, phid = ms.pose, ms.phid
         if not all_finite(phi, phid):
             raise InputError("measured state maps to a non-finite pose or rate")
-        if self.measured is not None and t < self.measured[0]:
+        if forward:
+            reason = law.pose_jump(last.phi, last.phid, phi, phid, (t - last.t_ns) * 1e-9,
+                                   _STEP_TOLERANCE, _IMPLAUSIBLE * self.machine.a_max)
+            if reason is not None:
+                raise Implausible(f"assembly-mode change of the forward kinematics: {reason}")
+        if last is not None and t < last.t_ns:
             self.report.event("time_jump", "actuator/state went back in time: restarting", WARN,
                               input="actuator/state")
             self.setpoints.clear()
             self.dt_ns = 0
-        elif self.measured is not None:
-            self.dt_ns = t - self.measured[0]
+        elif last is not None:
+            self.dt_ns = t - last.t_ns
         if self.pending is not None and self.pending != t:
             self.report.count("missed_cycles")        # the previous state never got its setpoint
             self.no_wait = True
-        self.measured = (t, d["position"], phi, phid)
-        self.last_state_wall = self.steady.now().nanoseconds
+        self.measured = Measured(t, lengths, phi, phid)
+        now = self.steady.now().nanoseconds
+        self.last_state_wall = now
         if self.stale:
             self.stale = False
             self.ramp_from = t
             self.report.event("resumed", "actuator/state back: feedback ramps in", OK, input="actuator/state")
-        self.pending = t
+        self.pending, self.pending_wall = t, now
         self.try_compute()
 
     def _require_plausible(self, what: str, ldot: np.ndarray, lddot: Optional[np.ndarray] = None) -> None:
@@ -172,31 +208,27 @@ class InverseDynamicsNode(CkcmNode):
         p = self.machine
         if np.max(np.abs(ldot)) > _IMPLAUSIBLE * p.v_max or (
                 lddot is not None and np.max(np.abs(lddot)) > _IMPLAUSIBLE * p.a_max):
-            raise InputError(f"{what} beyond {_IMPLAUSIBLE:g} x the actuator limits "
-                             f"(v_max {p.v_max:g} m/s, a_max {p.a_max:g} m/s^2)")
+            raise Implausible(f"{what} beyond {_IMPLAUSIBLE:g} x the actuator limits "
+                              f"(v_max {p.v_max:g} m/s, a_max {p.a_max:g} m/s^2)")
+
+    def _require_step(self, lengths: np.ndarray, previous: np.ndarray, dt: float) -> None:
+        """Reject a length step that no actuator at _IMPLAUSIBLE x v_max makes in dt."""
+        step = float(np.max(np.abs(lengths - previous)))
+        allowed = _IMPLAUSIBLE * self.machine.v_max * dt + _STEP_TOLERANCE
+        if step > allowed:
+            raise Implausible(f"actuator length step {step:.6g} m in {dt:.6g} s (at most {allowed:.3g} m)")
 
     # -- the control law ----------------------------------------------------------------------------
-    def _setpoint_for(self, t: int) -> Optional[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """The setpoint for t: exact, extrapolated from the latest one, held (stale), or None = wait."""
-        if t in self.setpoints:
-            return self.setpoints[t]
-        if not self.setpoints:
-            return None
-        older = [s for s in self.setpoints if s <= t]
-        latest = max(older) if older else max(self.setpoints)
-        age = t - latest
-        phi, phid, phidd = self.setpoints[latest]
-        if age > int(self.cfg["setpoint_timeout"] * 1e9):
-            if not self.sp_stale:
-                self.sp_stale = True
-                self.report.event("stale", "setpoint stream stale: holding the last setpoint pose", WARN,
-                                  input="setpoint")
-            return phi, np.zeros(6), np.zeros(6)
-        due = self.sp_period is not None and age >= self.sp_period - self.sp_period // 100
-        if due and not self.no_wait and age > 0:
-            return None                               # the setpoint for t is still on its way
-        h = age * 1e-9                                # constant-acceleration extrapolation
-        return phi + phid * h + 0.5 * phidd * h * h, phid + phidd * h, phidd
+    def _setpoint_for(self, t: int) -> Optional[Setpoint]:
+        """The setpoint for t (see `SetpointBuffer.lookup`); a stale stream is reported once."""
+        found = self.setpoints.lookup(t, int(self.cfg["setpoint_timeout"] * 1e9), wait=not self.no_wait)
+        if found.stale and not self.sp_stale:
+            self._setpoint_stale(f"setpoint stream stale (none for {self.cfg['setpoint_timeout']:g} s)")
+        return found.setpoint
+
+    def _setpoint_stale(self, why: str) -> None:
+        self.sp_stale = True
+        self.report.event("stale", f"{why}: braking to rest from the last setpoint", ERROR, input="setpoint")
 
     def try_compute(self) -> None:
         if self.pending is None or self.measured is None:
@@ -205,36 +237,13 @@ class InverseDynamicsNode(CkcmNode):
         if sp is None:
             return
         self.pending = None
-        self.command(self.measured, sp)
-
-    def command(self, measured, sp) -> None:
-        t, _, phi, phid = measured
-        phi_d, phid_d, phidd_d = sp
-        a = phidd_d.copy()
-        gain = self._feedback_gain(t)
-        if gain > 0.0:
-            e = phi_d - phi
-            e[3:] = wrap_angle(e[3:])
-            a += gain * (self.kd * (phid_d - phid) + self.kp * e)
         # The command is held for one control period (the setpoint period; the state period until that is
         # known), so the mid-step state lies half a period ahead; a gap in the state stream changes nothing.
-        period = self.sp_period if self.sp_period else self.dt_ns
-        if self.cfg["midpoint"] and 0 < period <= _MAX_PREDICTION_NS:
-            h = 0.5 * period * 1e-9
-            phi_c, phid_c = phi + phid * h + 0.5 * a * h * h, phid + a * h
-        else:
-            phi_c, phid_c = phi, phid
-        if not self.cfg["feedback"]:
-            phi_c, phid_c = phi_d, phid_d
-        # one batched model call: [0] the command (computed torque), [1] the feedforward at the setpoint
-        try:
-            both = self.model.actuator_forces(np.stack([phi_c, phi_d]), np.stack([phid_c, phid_d]),
-                                              np.stack([a, phidd_d]), simplified=self.cfg["simplified"])
-        except np.linalg.LinAlgError:               # the predicted mid-step state is singular: use the measured
-            both = self.model.actuator_forces(np.stack([phi, phi_d]), np.stack([phid, phid_d]),
-                                              np.stack([a, phidd_d]), simplified=self.cfg["simplified"])
-        self.publish(t, self.model.inverse_kinematics(phi_d), self.model.actuator_velocities(phi_d, phid_d),
-                     both.total[0], ForceSplit(*(term[1] for term in both)))
+        c = self.cfg
+        cmd = law.computed_torque(self.model, self.measured, sp, self.gains, self._feedback_gain(self.measured.t_ns),
+                                  self.setpoints.period_ns or self.dt_ns, c["midpoint"], c["feedback"],
+                                  c["simplified"])
+        self.publish(self.measured.t_ns, cmd)
 
     def _feedback_gain(self, t: int) -> float:
         if not self.cfg["feedback"]:
@@ -247,9 +256,10 @@ class InverseDynamicsNode(CkcmNode):
             return 1.0
         return max(0.0, k)
 
-    def publish(self, t: int, length: np.ndarray, rate: np.ndarray, tau: np.ndarray, terms: ForceSplit) -> None:
-        """Publish the command (tau clipped to f_max) and the feedforward force terms."""
-        if not all_finite(length, rate, tau, *terms):
+    def publish(self, t: int, cmd: Command) -> None:
+        """Publish the command (tau clipped to f_max) and its force terms."""
+        tau, terms = cmd.tau, cmd.terms
+        if not all_finite(cmd.length, cmd.rate, tau, *terms):
             self.report.event("error", "non-finite command suppressed", ERROR)
             return
         f_max = self.machine.f_max
@@ -262,26 +272,44 @@ class InverseDynamicsNode(CkcmNode):
             self.report.event("clamped" if clipped else "unclamped",
                               f"actuator force clipped to f_max = {f_max:g} N" if clipped else "forces within f_max",
                               WARN if clipped else OK)
-        msg = joint_state_to_msg(t, length, rate, tau, out=self.cmd_msgs.next())
+        msg = joint_state_to_msg(t, cmd.length, cmd.rate, tau, out=self.cmd_msgs.next())
         self.cmd_pub.publish(msg)
         self.terms_pub.publish(force_terms_to_msg(terms, out=self.terms_msgs.next()))
         self.last_cmd = (t, msg)
 
     # -- fault handling -----------------------------------------------------------------------------
+    @guarded("watchdog")
     def watchdog(self) -> None:
         if self.last_state_wall is None or self.measured is None or self.last_cmd is None:
             return                                    # not running yet (the simulation waits for us)
-        age = (self.steady.now().nanoseconds - self.last_state_wall) * 1e-9
+        now = self.steady.now().nanoseconds
+        if self.pending is not None:
+            # a state waits for its setpoint: the loop waits on the setpoint stream, not on the states
+            if (now - self.pending_wall) * 1e-9 > self.cfg["setpoint_timeout"]:
+                if not self.sp_stale:
+                    self._setpoint_stale(f"no setpoint for t = {self.pending * 1e-9:.6f} s within "
+                                         f"{self.cfg['setpoint_timeout']:g} s (wall clock)")
+                self.no_wait = True
+                self.try_compute()
+            return
+        age = (now - self.last_state_wall) * 1e-9
         if age <= self.cfg["state_timeout"]:
             return
-        t, lengths, phi, _ = self.measured
         if not self.stale:
             self.stale = True
-            self.pending = None
             self.report.event("stale", f"actuator/state stale ({age:.3f} s): feedback stopped, holding gravity "
                               "compensation at the last measured pose", ERROR, input="actuator/state")
-        hold = self.model.actuator_forces(phi, np.zeros(6), np.zeros(6), simplified=self.cfg["simplified"])
-        self.publish(t, lengths, np.zeros(6), hold.total, hold)
+        self.hold()
+
+    def hold(self) -> None:
+        """Publish the safe hold command (gravity compensation at the last measured pose)."""
+        if self.measured is not None:
+            self.publish(self.measured.t_ns, law.hold(self.model, self.measured, self.cfg["simplified"]))
+
+    def on_fault(self) -> None:
+        """A callback failed: hold at the last measured pose until the next good state."""
+        self.pending = None
+        self.hold()
 
 
 def main(args: Optional[list[str]] = None) -> None:

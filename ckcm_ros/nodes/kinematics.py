@@ -13,6 +13,13 @@ Every mode is a function of the current setpoint state (pose, velocity, accelera
 never jumps: hold and a stale master stream brake at the actuator limits (model.teleop.MotionLimiter);
 autonomous first brakes to rest, then runs a rest-to-rest profile (model.trajectory) from the pose
 reached.
+
+Faults: a clock jump in either direction (a platform/pose stamp before the last setpoint, or more
+than _MAX_STEP_NS after it) ends every plan, brakes to rest from the measured pose and reports
+``time_jump``; a plan never resumes after one. A goal_path longer than ``max_path_length`` is refused
+from its serialized header before it is deserialized. A platform/pose stamped outside ``stamp_window``
+of the node clock is rejected. In sim time a ``rate`` below the simulation's step rate is refused at
+run time; at start-up it is reported and the node ticks at every step.
 """
 from __future__ import annotations
 
@@ -22,6 +29,7 @@ from typing import Any, Mapping, Optional
 import numpy as np
 from geometry_msgs.msg import PoseArray, PoseStamped
 from rclpy.clock import Clock, ClockType
+from rclpy.serialization import deserialize_message
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -29,13 +37,15 @@ from ckcm_ros.model import CkcmModel
 from ckcm_ros.model.teleop import MotionLimiter, MotionState, clamp_to_workspace
 from ckcm_ros.model.trajectory import EllipseTrajectory, PathTrajectory, PoseMove
 from ckcm_ros.ros import qos
-from ckcm_ros.ros.convert import (InputError, MessageRing, pose_array_from_msg, pose_stamped_from_msg, require_in_workspace,
-                                  setpoint_to_msg)
+from ckcm_ros.ros.convert import (InputError, MessageRing, cdr_pose_array_length, pose_array_from_msg,
+                                  pose_stamped_from_msg, require_in_workspace, setpoint_to_msg)
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.node import CkcmNode, guarded, run
 from ckcm_ros.ros.parameters import Param
 
 MODES = ("hold", "teleop", "autonomous")
+#: a platform/pose stamp more than this after the last setpoint is a forward clock jump
+_MAX_STEP_NS = 100_000_000
 
 PARAMS: tuple[Param, ...] = (
     Param("mode", str, "hold", "traded-control mode, changeable at run time", choices=MODES),
@@ -81,15 +91,17 @@ class KinematicsNode(CkcmNode):
         self.clamped = False
         self.plan: Optional[Plan] = None
         self.braking_for_plan = False
+        self.pose_period: Optional[int] = None          # sim time: the simulation's step [ns]
+        self.last_pose: Optional[int] = None
 
         self.pub = self.control_publisher(MultiDOFJointTrajectory, "setpoint", qos.CONTROL)
         zero = np.zeros(6)
         self.setpoint_msgs = MessageRing(
             lambda: setpoint_to_msg(0, self.base_frame, self.payload_frame, zero, zero, zero))
         self.control_subscription(PoseStamped, "platform/pose", self.on_platform_pose, qos.CONTROL)
-        self.create_subscription(PoseStamped, "master/pose", self.on_master, qos.INPUT)
-        self.create_subscription(PoseStamped, "goal_pose", self.on_goal_pose, qos.INPUT)
-        self.create_subscription(PoseArray, "goal_path", self.on_goal_path, qos.INPUT)
+        self.input_subscription(PoseStamped, "master/pose", self.on_master, qos.INPUT)
+        self.input_subscription(PoseStamped, "goal_pose", self.on_goal_pose, qos.INPUT)
+        self.input_subscription(PoseArray, "goal_path", self.on_goal_path, qos.INPUT, raw=True)
         self.create_service(Trigger, "~/run_ellipse", self.on_run_ellipse)
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
         self.timer = None
@@ -107,6 +119,15 @@ class KinematicsNode(CkcmNode):
         self.limiter = MotionLimiter(self.model, self.v_lim, self.a_lim)
         self.period_ns = int(round(1e9 / self.cfg["rate"]))
 
+    def check_parameters(self, new_cfg: Mapping[str, Any], changes: Mapping[str, Any]) -> Optional[str]:
+        """In sim time every simulation step needs its setpoint: no ``rate`` below the step rate."""
+        if "rate" in changes and self.sim_time and self.pose_period:
+            step_rate = 1e9 / self.pose_period
+            if new_cfg["rate"] < step_rate * 0.99:
+                return (f"rate {new_cfg['rate']:g} Hz is below the simulation's step rate {step_rate:g} Hz "
+                        "(1/dt): in lockstep every step needs its setpoint")
+        return None
+
     def apply_parameters(self, changes: Mapping[str, Any], machine_changed: bool) -> None:
         self._build_model()
         if "rate" in changes and self.timer is not None:
@@ -119,6 +140,11 @@ class KinematicsNode(CkcmNode):
                 self.plan.segments, self.plan.t0 = None, None      # (re)start from the current setpoint
             self.report.event("mode", f"mode {old} -> {self.mode}", OK, mode=self.mode, previous=old)
 
+    def on_fault(self) -> None:
+        """A callback failed: the running plan ends, the next ticks brake to rest."""
+        if self.plan is not None:
+            self.plan.done = True
+
     def summary(self) -> dict:
         return {"mode": self.mode, "master_stale": self.master_stale, "clamped": self.clamped,
                 "plan": "none" if self.plan is None else (self.plan.kind + (" done" if self.plan.done else ""))}
@@ -127,20 +153,49 @@ class KinematicsNode(CkcmNode):
     @guarded("platform/pose")
     def on_platform_pose(self, msg: PoseStamped) -> None:
         t, phi = pose_stamped_from_msg(msg, self.base_frame)
+        self.check_stamp(t, "platform/pose")
+        self._measure_step(t)
         if self.state is None:
             require_in_workspace(self.model, phi, "measured pose")
             self.state = MotionState.at_rest(phi)
             self.report.event("initialised", "setpoint initialised from platform/pose", OK, mode=self.mode)
         if self.sim_time and not self._master_ticks():
-            if self.t_last is not None and t < self.t_last:
-                self.report.event("time_jump", "clock went backwards: setpoint re-initialised from platform/pose",
-                                  WARN, input="platform/pose")
-                self.state, self.t_last, self.master = MotionState.at_rest(phi), None, None
-            if self.t_last is None or t - self.t_last >= self.period_ns - self.period_ns // 100:
+            if self.t_last is not None and (t < self.t_last or t - self.t_last > _MAX_STEP_NS):
+                self._time_jump(t, phi)
+            period = min(self.period_ns, self.pose_period or self.period_ns)
+            if self.t_last is None or t - self.t_last >= period - period // 100:
                 self.tick(t)
             elif t == self.t_last and self.last_msg is not None:
                 self.pub.publish(self.last_msg)       # the simulation repeats a step: repeat its setpoint
 
+    def _measure_step(self, t: int) -> None:
+        """The simulation's step from successive poses; a start-up ``rate`` below it is reported."""
+        if self.last_pose is not None and t > self.last_pose and self.pose_period is None:
+            self.pose_period = t - self.last_pose
+            if self.sim_time and self.period_ns > self.pose_period * 1.01:
+                self.report.event("rate", f"rate {self.cfg['rate']:g} Hz is below the simulation's step "
+                                  f"rate {1e9 / self.pose_period:g} Hz: a setpoint at every step instead",
+                                  ERROR, mode=self.mode)
+        self.last_pose = t
+
+    def _time_jump(self, t: int, phi: np.ndarray) -> None:
+        """The clock jumped: end every plan, brake to rest from the measured pose, never replay.
+
+        The setpoint continues from the measured pose; it keeps the setpoint's velocity only where the
+        platform still is at the setpoint (a clock that jumped under a running platform), else starts
+        at rest (a simulation that restarted)."""
+        direction, jump = ("back", self.t_last - t) if t < self.t_last else ("forward", t - self.t_last)
+        tracking = self.state is not None and float(np.max(np.abs(self.state.phi - phi))) < 1e-3
+        self.state = MotionState(phi, self.state.phid, np.zeros(6)) if tracking else MotionState.at_rest(phi)
+        ended = self.plan is not None and not self.plan.done
+        if self.plan is not None:
+            self.plan.done = True
+        self.t_last, self.master, self.last_pose, self.pose_period = None, None, t, None
+        self.report.event("time_jump", f"clock jumped {direction} by {jump * 1e-9:.6f} s: "
+                          + ("plan ended, " if ended else "") + "braking to rest from the measured pose",
+                          WARN, input="platform/pose", mode=self.mode)
+
+    @guarded("timer")
     def on_timer(self) -> None:
         if self.state is not None and not self._master_ticks():
             self.tick(self.get_clock().now().nanoseconds)
@@ -176,11 +231,15 @@ class KinematicsNode(CkcmNode):
         self._set_plan(Plan("pose", goal))
 
     @guarded("goal_path")
-    def on_goal_path(self, msg: PoseArray) -> None:
-        path = pose_array_from_msg(msg, self.base_frame, self.cfg["max_path_length"])
+    def on_goal_path(self, raw: bytes) -> None:
+        n, limit = cdr_pose_array_length(raw), self.cfg["max_path_length"]
+        if n > limit:                                 # refused before it is deserialized
+            raise InputError(f"goal_path has {n} poses, more than max_path_length = {limit}")
+        path = pose_array_from_msg(deserialize_message(raw, PoseArray), self.base_frame, limit)
         self._check_goal(path)
         self._set_plan(Plan("path", path))
 
+    @guarded("~/run_ellipse")
     def on_run_ellipse(self, request, response):
         ellipse = EllipseTrajectory(self.model, self.cfg["ellipse_v_max"])
         self._set_plan(Plan("ellipse", ellipse.end))

@@ -33,8 +33,29 @@ QUAT_TOLERANCE = 1e-3
 FORCE_TERMS: tuple[str, ...] = ("inertial", "velocity", "gravity", "total")
 
 
+#: Longest text of an input that a rejection quotes (``~/status``, the log): an input's strings are
+#: unbounded, a status event is not.
+QUOTE_LIMIT = 200
+
+
 class InputError(ValueError):
     """An input message was rejected; ``str(err)`` is the reason."""
+
+
+class Implausible(InputError):
+    """An input no actuator or clock can produce (a length jump, an absurd force, a far stamp)."""
+
+
+def bounded(text: str, limit: int = QUOTE_LIMIT) -> str:
+    """``text`` cut to ``limit`` characters, saying how long it was."""
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
+def quote(value, limit: int = 60) -> str:
+    """repr of an input value, bounded (a 10 MB frame_id is quoted by its first characters)."""
+    if isinstance(value, str) and len(value) > limit:
+        return f"{value[:limit]!r}... ({len(value)} characters)"
+    return bounded(repr(value), limit)
 
 
 # --------------------------------------------------------------------------------------- time
@@ -93,7 +114,7 @@ def _wire_error(name: str, status: int, values: np.ndarray) -> InputError:
 def check_frame(header, expected: str, what: str = "header.frame_id") -> None:
     """Reject a message whose frame_id is not ``expected`` (an empty frame_id is rejected too)."""
     if header.frame_id != expected:
-        raise InputError(f"unknown {what} {header.frame_id!r} (expected {expected!r})")
+        raise InputError(f"unknown {what} {quote(header.frame_id)} (expected {expected!r})")
 
 
 # --------------------------------------------------------------------------------------- poses
@@ -132,6 +153,20 @@ def pose_stamped_to_msg(stamp_ns: int, frame: str, phi: np.ndarray, out=None):
     p, q = out.pose.position, out.pose.orientation
     p.x, p.y, p.z, q.x, q.y, q.z, q.w = wire.pose_to_wire(np.asarray(phi, dtype=float)).tolist()
     return out
+
+
+def cdr_pose_array_length(raw: bytes) -> int:
+    """The number of poses of a serialized geometry_msgs/PoseArray (CDR), read from its header
+    without deserializing it: a 100,000-pose path takes seconds to become Python objects."""
+    order = "little" if raw[1:2] == b"\x01" else "big"
+    o = 12                                            # encapsulation (4) + stamp (8)
+    if len(raw) < o + 4:
+        raise InputError(f"goal_path: a message of {len(raw)} bytes is too short for a PoseArray")
+    o += 4 + int.from_bytes(raw[o:o + 4], order)      # frame_id: length, characters
+    o = 4 + (o - 4 + 3) // 4 * 4                      # the sequence length is 4-byte aligned
+    if len(raw) < o + 4:
+        raise InputError(f"goal_path: a message of {len(raw)} bytes ends inside its header")
+    return int.from_bytes(raw[o:o + 4], order)
 
 
 def pose_array_from_msg(msg, frame: str, max_len: int) -> np.ndarray:
@@ -180,7 +215,7 @@ def setpoint_from_msg(msg, frame: str, joint: str) -> tuple[int, np.ndarray, np.
     """MultiDOFJointTrajectory -> (stamp_ns, phi, phid, phidd) with Euler rates/accelerations."""
     check_frame(msg.header, frame)
     if list(msg.joint_names) != [joint]:
-        raise InputError(f"setpoint joint_names {list(msg.joint_names)} (expected [{joint!r}])")
+        raise InputError(f"setpoint joint_names {quote(list(msg.joint_names))} (expected [{joint!r}])")
     if len(msg.points) != 1:
         raise InputError(f"setpoint has {len(msg.points)} points (expected 1)")
     pt = msg.points[0]
@@ -219,7 +254,7 @@ def joint_state_from_msg(msg, fields: Sequence[str] = ("position", "velocity", "
     if got == list(names):
         order = None                                  # the usual case: already in act1..act6 order
     elif len(got) != len(names) or sorted(got) != sorted(names):
-        raise InputError(f"expected the {len(names)} actuators {', '.join(names)}, got {len(got)} names {got[:8]}")
+        raise InputError(f"expected the {len(names)} actuators {', '.join(names)}, got {len(got)} names {quote(got)}")
     else:
         order = [got.index(n) for n in names]
     out = {}

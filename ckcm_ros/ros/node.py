@@ -4,7 +4,14 @@
   from the tables of :mod:`ckcm_ros.ros.parameters` and validated in one on-set-parameters callback;
 * frames ``<prefix>ckcm_base`` / ``<prefix>ckcm_payload``;
 * a :class:`~ckcm_ros.ros.diagnostics.Reporter` (``~/status`` events, 1 Hz ``/diagnostics``);
-* :func:`run`: init, spin, clean exit (status 0) on Ctrl-C and on SIGTERM / external shutdown.
+* :func:`guarded`: the fault boundary of every subscription, timer and service callback;
+* :func:`run`: init, spin, clean exit (status 0) on Ctrl-C and on SIGTERM / external shutdown at any
+  moment; status 2 and one line for a `ConfigError` at start-up.
+
+Parameters at run time: ``ckcm.*`` (the machine) and ``use_sim_time`` are fixed after start-up, so the
+nodes of an arm cannot disagree about the machine or the clock; an integer for a double parameter is
+taken as that double (``ros2 param set /node kp_linear 100``); every refusal is a reason on
+set_parameters and a ``rejected`` event on ``~/status``.
 """
 from __future__ import annotations
 
@@ -20,15 +27,19 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from ckcm_ros.model import CkcmParams
-from ckcm_ros.ros.convert import InputError
+from ckcm_ros.ros.convert import Implausible, InputError, bounded
 from ckcm_ros.ros.diagnostics import ERROR, WARN, Reporter
 from ckcm_ros.ros.handover import Handover, HandoverPublisher
-from ckcm_ros.ros.parameters import Param, ckcm_params_from, ckcm_table, declare, validate_changes
+from ckcm_ros.ros.parameters import (ConfigError, Param, ckcm_params_from, ckcm_table, declare,
+                                     validate_changes)
+from ckcm_ros.ros.signals import StopState
 
 #: Parameters every node has besides ``ckcm.*``.
 COMMON_PARAMS: tuple[Param, ...] = (
     Param("frame_prefix", str, "", "prefix of the frames ckcm_base / ckcm_payload (e.g. `left/` for a second arm)",
           read_only=True),
+    Param("stamp_window", float, 1.0, "measured and commanded stamps further than this from the node "
+          "clock are rejected", "s", 0.001, 3600.0, read_only=True),
 )
 
 
@@ -47,7 +58,11 @@ class CkcmNode(Node):
             handover.drive_clock(self.get_clock())
         self._tables = COMMON_PARAMS + ckcm_table() + tuple(table)
         self.cfg: dict[str, Any] = declare(self, self._tables)
-        self.machine: CkcmParams = ckcm_params_from(self.cfg)   # ValueError names a bad field
+        try:
+            self.machine: CkcmParams = ckcm_params_from(self.cfg)
+        except ValueError as err:                               # names the bad field
+            raise ConfigError(f"invalid machine parameters: {err}") from None
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
         prefix = self.cfg["frame_prefix"]
         self.base_frame = prefix + "ckcm_base"
         self.payload_frame = prefix + "ckcm_payload"
@@ -69,7 +84,34 @@ class CkcmNode(Node):
         else:
             self.create_subscription(msg_type, topic, callback, qos_profile)
 
+    def input_subscription(self, msg_type, topic: str, callback, qos_profile, raw: bool = False) -> None:
+        """Subscribe an input topic; messages the middleware reports lost are counted as
+        ``dropped/<topic>`` (``raw``: the callback gets the serialized message)."""
+        from rclpy.event_handler import SubscriptionEventCallbacks
+
+        def lost(status, key=f"dropped/{topic}") -> None:
+            self.report.count(key, int(status.total_count_change))
+        self.create_subscription(msg_type, topic, callback, qos_profile, raw=raw,
+                                 event_callbacks=SubscriptionEventCallbacks(message_lost=lost))
+
+    # -- checks shared by the nodes -----------------------------------------------------------------
+    def config_error(self, reason: str) -> None:
+        """Refuse to start: ``run`` prints the reason and exits with status 2."""
+        raise ConfigError(f"invalid parameters of {self.get_name()}: {reason}")
+
+    def check_stamp(self, t_ns: int, what: str) -> None:
+        """Reject a stamp further than ``stamp_window`` from the node clock (not before the clock runs:
+        a simulated clock at 0 has not started)."""
+        now = self.get_clock().now().nanoseconds
+        window = int(self.cfg["stamp_window"] * 1e9)
+        if now > 0 and abs(t_ns - now) > window:
+            raise Implausible(f"{what} stamped {(t_ns - now) * 1e-9:+.6f} s from the node clock "
+                              f"(stamp_window {self.cfg['stamp_window']:g} s)")
+
     # -- hooks for subclasses -----------------------------------------------------------------------
+    def on_fault(self) -> None:
+        """A callback raised an unexpected error (already reported): make the platform safe."""
+
     def summary(self) -> dict:
         """Values added to every /diagnostics message (mode, last stamp, ...)."""
         return {}
@@ -83,28 +125,52 @@ class CkcmNode(Node):
 
     # -- every rejected change is reported, whether rclpy (type, range, read-only) or our callback refused it
     def set_parameters(self, parameter_list):
+        parameter_list = self._as_declared(parameter_list)
         results = super().set_parameters(parameter_list)
         for p, r in zip(parameter_list, results):
             self._report_rejection([p], r)
         return results
 
     def set_parameters_atomically(self, parameter_list):
+        parameter_list = self._as_declared(parameter_list)
         result = super().set_parameters_atomically(parameter_list)
         self._report_rejection(parameter_list, result)
         return result
 
+    def _as_declared(self, parameter_list):
+        """An integer (array) for a double (array) parameter of our tables becomes that double (array):
+        ``ros2 param set`` sends 100 as an integer."""
+        from rclpy.parameter import Parameter
+
+        kinds = getattr(self, "_kinds", None)
+        if kinds is None:
+            kinds = self._kinds = {p.name: p.type for p in self._tables}
+        out = []
+        for p in parameter_list:
+            kind = kinds.get(p.name)
+            if kind is float and p.type_ == Parameter.Type.INTEGER:
+                p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+            elif kind is list and p.type_ == Parameter.Type.INTEGER_ARRAY:
+                p = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in p.value])
+            out.append(p)
+        return out
+
     def _report_rejection(self, params, result) -> None:
         if not result.successful:
-            names = ", ".join(p.name for p in params)
+            names = bounded(", ".join(p.name for p in params))
+            reason = bounded(result.reason)
             self.report.counters["rejected/parameters"] += 1
-            self.report.event("rejected", f"parameter change rejected ({names}): {result.reason}", WARN,
-                              input="parameters", parameter=names, reason=result.reason)
+            self.report.event("rejected", f"parameter change rejected ({names}): {reason}", WARN,
+                              input="parameters", parameter=names, reason=reason)
 
     # -- the single on-set-parameters callback ----------------------------------------------------
     def _on_set_parameters(self, params) -> SetParametersResult:
         changes = {p.name: (list(p.value) if p.type_.name.endswith("ARRAY") else p.value) for p in params}
         ours = {k: v for k, v in changes.items() if k in self.cfg}
         reason = validate_changes(self._tables, ours)
+        if "use_sim_time" in changes and changes["use_sim_time"] != self._sim_time:
+            reason = ("use_sim_time can only be set at start-up (the node's clock and the "
+                      "simulation's lockstep depend on it)")
         machine = self.machine
         new_cfg = {**self.cfg, **ours}
         if reason is None and any(k.startswith("ckcm.") for k in ours):
@@ -124,23 +190,39 @@ class CkcmNode(Node):
 
 
 def guarded(topic: str):
-    """Decorate a subscription callback: an InputError is a rejected input (WARN, counter, ``rejected``
-    event), any other exception an ERROR event; either way the node keeps running and its state is
-    unchanged (callbacks validate everything before they modify anything)."""
+    """Decorate a subscription, timer or service callback (named ``topic``): an InputError is a
+    rejected input (WARN, counter, ``rejected`` event; an `Implausible` one also counted as
+    ``implausible/<topic>``), any other exception an ERROR event followed by the node's `on_fault`;
+    either way the node keeps running. Inputs are validated before they modify anything, so a
+    rejected one changes nothing. A service answers a failure with ``success = false`` and the reason
+    (for responses that have those fields). Quoted reasons are bounded (`convert.bounded`)."""
     def decorate(fn):
         @functools.wraps(fn)
-        def wrapper(self, msg):
+        def wrapper(self, *args):
             try:
-                return fn(self, msg)
+                return fn(self, *args)
             except Exception as err:  # noqa: BLE001 - a node never dies on input
                 if not self.context.ok():          # shutting down (Ctrl-C / SIGTERM) mid-callback
                     return None
                 if isinstance(err, InputError):
-                    self.report.rejected(topic, str(err))
+                    reason = bounded(str(err))
+                    if isinstance(err, Implausible):
+                        self.report.count(f"implausible/{topic}")
+                    self.report.rejected(topic, reason)
                 else:
+                    reason = bounded(f"{type(err).__name__}: {err}")
                     self.report.counters[f"errors/{topic}"] += 1
-                    self.report.event("error", f"{topic}: {type(err).__name__}: {err}", ERROR, input=topic)
-            return None
+                    self.report.event("error", f"{topic}: {reason}", ERROR, input=topic)
+                    try:
+                        self.on_fault()
+                    except Exception as inner:  # noqa: BLE001 - reported, the node keeps running
+                        self.report.event("error", bounded(f"{topic}: making safe failed: {inner}"), ERROR)
+                response = args[1] if len(args) == 2 else None
+                if response is not None and hasattr(response, "success"):
+                    response.success = False
+                    if hasattr(response, "message"):
+                        response.message = reason
+                return response
         return wrapper
     return decorate
 
@@ -215,33 +297,56 @@ def spin(executor, context, handover: Optional[Handover] = None, tickers: Sequen
                 ticker.run_if_due(now)
 
 
+#: Longest wait, after an exception in the spin loop, for a signal's shutdown to show on the context.
+_SHUTDOWN_GRACE = 0.5
+
+
+def _stopping(context) -> bool:
+    """True if a stop signal arrived or the context shut down, waiting up to _SHUTDOWN_GRACE for either:
+    rclpy shuts the context down from its signal thread, so an executor call can fail first
+    (``Unable to convert call argument`` in take_message) while ``context.ok()`` is still true."""
+    end = time.monotonic() + _SHUTDOWN_GRACE
+    while not StopState.requested and context.ok():
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.01)                 # a pending Python signal handler runs here
+    return True
+
+
 def run(factory: Callable[[], Node | Sequence[Node]], args: Optional[list[str]] = None,
         handover: Optional[Handover] = None, executor: str = "single") -> int:
-    """Init rclpy, build the node(s), spin; Ctrl-C and SIGTERM end with status 0, a bad configuration with 2.
+    """Init rclpy, build the node(s), spin; Ctrl-C and SIGTERM end with status 0 at any moment, a
+    `ConfigError` at start-up with 2 and one line. An exception from the spin loop that no signal
+    explains is a bug: its traceback is kept (callbacks, timers and services are `guarded`).
 
     ``handover``: the in-process control path the nodes were built with (a composed arm); ``executor``: the
     default kind of :func:`make_executor`.
     """
-    rclpy.init(args=args)
     nodes: list[Node] = []
     status = 0
+    context = None
     try:
-        built = factory()
+        rclpy.init(args=args)
+        context = rclpy.get_default_context()
+        try:
+            built = factory()
+        except ConfigError as err:    # invalid parameters at start-up: one clear line, no traceback
+            print(f"error: {err}", file=sys.stderr)
+            return 2
         nodes = list(built) if isinstance(built, (list, tuple)) else [built]
         spinner = make_executor(executor)
         for node in nodes:
             spinner.add_node(node)
-        spin(spinner, nodes[0].context, handover, [t for n in nodes for t in getattr(n, "tickers", ())])
+        StopState.spinning = True
+        spin(spinner, context, handover, [t for n in nodes for t in getattr(n, "tickers", ())])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as err:   # invalid parameters at start-up: one clear line, no traceback
-        print(f"error: {err}", file=sys.stderr)
-        status = 2
     except Exception:
-        if not nodes or nodes[0].context.ok():
+        if context is None or not _stopping(context):
             raise                  # a real bug: keep the traceback
-        # else: a signal shut the context down while a timer callback was publishing
+        # else: a signal shut the context down under an executor call
     finally:
+        StopState.spinning = False     # a second signal during the clean-up ends the process (status 0)
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -26,6 +26,11 @@ from ckcm_ros.model import CkcmParams
 ParamType = type
 
 
+class ConfigError(Exception):
+    """A node's parameters at start-up are invalid; ``str(err)`` says which and why. Deliberately not
+    a ValueError: numpy's LinAlgError is one, and a fault at run time is no configuration error."""
+
+
 @dataclass(frozen=True)
 class Param:
     """One row of a node's parameter table."""
@@ -94,7 +99,9 @@ class Param:
 def ckcm_table(defaults: Optional[CkcmParams] = None, prefix: str = "ckcm.") -> tuple[Param, ...]:
     """Rows for the machine parameters ``ckcm.<field>`` from ``CkcmParams.field_info()``.
 
-    Scalar fields become doubles, vector fields (``I``, ``g``) double arrays of their length.
+    Scalar fields become doubles, vector fields (``I``, ``g``) double arrays of their length. They are
+    read-only: set at start-up (the same params file for every node of an arm), never under a moving
+    platform, so the nodes of an arm cannot disagree about the machine.
     Cross-field consistency (e.g. ``l_min < l_max``) is checked by constructing ``CkcmParams``,
     see :func:`ckcm_params_from`.
     """
@@ -105,9 +112,10 @@ def ckcm_table(defaults: Optional[CkcmParams] = None, prefix: str = "ckcm.") -> 
         default = values[name]
         if isinstance(default, (list, tuple)):
             rows.append(Param(prefix + name, list, [float(v) for v in default], description, unit,
-                              lo, hi, length=len(default)))
+                              lo, hi, length=len(default), read_only=True))
         else:
-            rows.append(Param(prefix + name, float, float(default), description, unit, lo, hi))
+            rows.append(Param(prefix + name, float, float(default), description, unit, lo, hi,
+                              read_only=True))
     return tuple(rows)
 
 
@@ -143,7 +151,7 @@ def declare(node, table: Iterable[Param]) -> dict[str, Any]:
     """Declare every row on ``node`` and return ``{name: value}`` after overrides.
 
     An override that is an integer for a double parameter (``m: 20`` in a YAML file) is accepted and
-    converted, as a user would expect. An override that fails validation raises ValueError with
+    converted, as a user would expect. An override that fails validation raises ConfigError with
     the reason, so a node never starts with an invalid configuration.
     """
     from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -164,12 +172,12 @@ def declare(node, table: Iterable[Param]) -> dict[str, Any]:
             if value is None:
                 value = p.default
         except (InvalidParameterValueException, InvalidParameterTypeException) as err:
-            raise ValueError(f"invalid parameter {p.name}: {err}") from None
+            raise ConfigError(f"invalid parameter {p.name}: {err}") from None
         if p.type is list:
             value = [float(v) for v in value]
         reason = p.validate(value)
         if reason is not None:
-            raise ValueError(f"invalid parameter {reason}")
+            raise ConfigError(f"invalid parameter {reason}")
         values[p.name] = value
     return values
 

@@ -132,15 +132,7 @@ def test_goals_outside_the_workspace(arm):
     assert "stroke" in r["reason"]
     r = send_and_expect(probe, KIN, "goal_pose", pose(HOME + [0.0, 0.0, 0.0, 0.0, 1.3, 0.0]), "outside")
     assert "angle" in r["reason"] or "stroke" in r["reason"]
-    # near-singular: tighten the condition limit on the running node just above the home pose's figure
-    tilted = HOME + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.3])
-    ws_home, ws_tilted = MODEL.check_workspace(HOME), MODEL.check_workspace(tilted)
-    assert ws_tilted.ok and float(ws_tilted.cond) > float(ws_home.cond) * 1.05
-    limit = 0.5 * (float(ws_home.cond) + float(ws_tilted.cond))
-    assert probe.set_parameters(KIN, {"ckcm.cond_max": limit})[0].successful
-    r = send_and_expect(probe, KIN, "goal_pose", pose(tilted), "outside the workspace")
-    assert "singular" in r["reason"]
-    assert probe.set_parameters(KIN, {"ckcm.cond_max": MODEL.params.cond_max})[0].successful
+    # near-singular goals: test_faults.py (ckcm.cond_max is set at start-up only)
     send_and_expect(probe, KIN, "goal_pose", pose(HOME, 0, "left/ckcm_base"), "frame_id")
 
 
@@ -195,8 +187,8 @@ def test_invalid_parameters_through_the_service(arm):
     probe = arm
     for node, name, value, why in [(KIN, "mode", "fly", "not one of"), (KIN, "rate", 0.0, "rate"),
                                    (KIN, "teleop_timeout", "soon", "type"), (IDN, "kp_linear", -1.0, "kp_linear"),
-                                   (IDN, "ckcm.l_max", 0.2, "l_min"), (SIM, "substeps", 0, "substeps"),
-                                   (SIM, "ckcm.g", [0.0, 0.0], "3 values")]:
+                                   (IDN, "ckcm.l_max", 0.2, "read-only"), (SIM, "substeps", 0, "substeps"),
+                                   (SIM, "ckcm.g", [0.0, 0.0], "read-only")]:
         before = len(rejected(probe, node, "parameters"))
         result = probe.set_parameters(node, {name: value})[0]
         assert not result.successful and why in result.reason, (name, result.reason)

@@ -77,7 +77,7 @@ def test_declared_on_a_real_node_with_overrides_and_rejections(context):
         desc = node.describe_parameter("rate")
         assert desc.floating_point_range[0].from_value == 1.0 and "Hz" in desc.description
         for name, value, why in [("mode", "fly", "not one of"), ("rate", -5.0, "rate"),
-                                 ("ckcm.l_min", 5.0, "l_min"), ("ckcm.g", [0.0, 1.0], "3"),
+                                 ("ckcm.l_min", 5.0, "read-only"), ("ckcm.g", [0.0, 1.0], "read-only"),
                                  ("frame_prefix", "right/", "read-only")]:
             result = node.set_parameters([Parameter(name, value=value)])[0]
             assert not result.successful, name
@@ -104,7 +104,7 @@ def test_other_nodes_declare_every_row(context, cls):
 
 
 def test_invalid_start_up_value_is_a_clear_error(context):
-    with pytest.raises(ValueError, match="kp_linear"):
+    with pytest.raises(P.ConfigError, match="kp_linear"):
         inverse_dynamics.InverseDynamicsNode(context=context, cli_args=["--ros-args", "-p", "kp_linear:=-3.0"])
 
 

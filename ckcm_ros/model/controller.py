@@ -1,0 +1,263 @@
+"""The control law of ``inverse_dynamics_node``: computed torque at the mid-step state, the setpoint
+buffer with its extrapolation, and the braking setpoint of a silent setpoint stream.
+
+| piece | paper |
+|---|---|
+| `computed_torque` | a = phidd_d + Kd (phid_d - phid) + Kp (phi_d - phi); tau = J^-T (D a + h + G) (eqs 45, 56; 57) |
+| `hold` | tau = J^-T G at the measured pose (gravity compensation, eq 43) |
+| `Brake` | phidd = -phid / T with T = max_i abs(ldot_i) / a_max (ldot = J phid, eq 26) |
+| `stable_gains` | Jury criterion of the sampled double integrator under zero-order hold |
+
+The command is held over one control period h (zero-order hold). Evaluating D, h, G at the state
+predicted for mid-step makes the mean plant acceleration over the step equal ``a`` to second order.
+
+Gain bound (`stable_gains`): per axis the linearised error e obeys e'' = -kp e - kd e' with the
+acceleration held over each period h, i.e. x_{k+1} = A x_k with x = (e, e') and
+
+    A = [[1 - kp h^2 / 2, h - kd h^2 / 2], [-kp h, 1 - kd h]],
+    tr A = 2 - kd h - kp h^2 / 2,  det A = 1 - kd h + kp h^2 / 2.
+
+Jury's conditions for z^2 - tr z + det: 1 - tr + det = kp h^2 > 0; 1 + tr + det = 4 - 2 kd h > 0, so
+kd < 2 / h; abs(det) < 1, so kp < 2 kd / h (and kd h < 2 + kp h^2 / 2, implied). The nodes accept
+gains with ``STABILITY_MARGIN`` below both limits.
+
+>>> from ckcm_ros.model import CkcmModel
+>>> model = CkcmModel()
+>>> phi = model.home_pose()
+>>> cmd = hold(model, Measured(0, model.inverse_kinematics(phi), phi, np.zeros(6)))
+>>> bool(np.all(cmd.rate == 0.0))
+True
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from .ckcm import CkcmModel
+from .dynamics import ForceSplit
+
+Array = np.ndarray
+_ZERO6 = np.zeros(6)
+
+#: the nodes accept gains up to this fraction of the stability limits of `stable_gains`
+STABILITY_MARGIN = 0.5
+#: no mid-step prediction over control periods longer than this (a stalled or jumping stream)
+MAX_PREDICTION_NS = 100_000_000
+
+
+def wrap_angle(a: Array) -> Array:
+    """Wrap angles to (-pi, pi]."""
+    return np.asarray(a) - 2 * np.pi * np.round(np.asarray(a) / (2 * np.pi))
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """Desired pose phi, Euler-angle rates phid and accelerations phidd (6,) [m, rad, /s, /s^2]."""
+
+    phi: Array
+    phid: Array
+    phidd: Array
+
+    @classmethod
+    def at_rest(cls, phi: Array) -> "Setpoint":
+        return cls(phi, _ZERO6, _ZERO6)
+
+    def extrapolate(self, h: float) -> "Setpoint":
+        """The state h [s] later at constant acceleration."""
+        return Setpoint(self.phi + self.phid * h + 0.5 * self.phidd * h * h,
+                        self.phid + self.phidd * h, self.phidd)
+
+
+@dataclass(frozen=True)
+class Brake:
+    """A stop to rest from ``start`` at constant Euler-angle deceleration -phid / duration; the
+    duration makes the fastest actuator decelerate at ``a_max`` (ldot = J phid, eq 26)."""
+
+    start: Setpoint
+    duration: float
+
+    @classmethod
+    def of(cls, model: CkcmModel, start: Setpoint, a_max: float) -> "Brake":
+        ldot = model.actuator_velocities(start.phi, start.phid)
+        return cls(start, float(np.max(np.abs(ldot))) / a_max)
+
+    def sample(self, s: float) -> Setpoint:
+        """The braking setpoint s [s] after its start (at rest from ``duration`` on)."""
+        p0, v0 = self.start.phi, self.start.phid
+        if self.duration <= 0.0:
+            return Setpoint.at_rest(p0)
+        s = min(max(s, 0.0), self.duration)
+        decel = -v0 / self.duration
+        if s >= self.duration:
+            return Setpoint.at_rest(p0 + 0.5 * v0 * self.duration)
+        return Setpoint(p0 + v0 * s + 0.5 * decel * s * s, v0 + decel * s, decel)
+
+
+@dataclass(frozen=True)
+class Lookup:
+    """What `SetpointBuffer.lookup` found for a time: a setpoint (None: wait for it) and whether the
+    stream is stale (the setpoint is then a braking one)."""
+
+    setpoint: Optional[Setpoint]
+    stale: bool = False
+
+
+class SetpointBuffer:
+    """The latest ``keep`` setpoints by stamp [ns], the stream's period, and the setpoint for a time:
+    exact, extrapolated at constant acceleration from the latest older one, a braking stop once the
+    stream is older than the timeout, or None while the setpoint for that time is still due."""
+
+    def __init__(self, model: CkcmModel, a_max: float, keep: int = 16) -> None:
+        self.model, self.a_max, self.keep = model, a_max, keep
+        self.setpoints: dict[int, Setpoint] = {}
+        self.period_ns: Optional[int] = None
+        self._brake: Optional[tuple[int, Brake]] = None     # (stamp of the setpoint it starts from, brake)
+
+    def __bool__(self) -> bool:
+        return bool(self.setpoints)
+
+    def latest(self) -> Optional[Setpoint]:
+        return self.setpoints[max(self.setpoints)] if self.setpoints else None
+
+    def clear(self) -> None:
+        self.setpoints.clear()
+        self._brake = None
+
+    def add(self, t: int, sp: Setpoint) -> bool:
+        """Store the setpoint stamped t; False if t is older than the latest (the buffer is cleared
+        first: a stream that goes back in time restarted)."""
+        forward = True
+        if self.setpoints:
+            latest = max(self.setpoints)
+            if t < latest:
+                self.clear()
+                forward = False
+            elif t > latest:
+                self.period_ns = t - latest
+        self.setpoints[t] = sp
+        while len(self.setpoints) > self.keep:
+            del self.setpoints[min(self.setpoints)]
+        return forward
+
+    def lookup(self, t: int, timeout_ns: int, wait: bool = True) -> Lookup:
+        """The setpoint for time t. ``wait``: return None while the setpoint stamped t is due (a
+        full period after the latest), rather than extrapolate."""
+        sp = self.setpoints.get(t)
+        if sp is not None:
+            return Lookup(sp)
+        if not self.setpoints:
+            return Lookup(None)
+        older = [s for s in self.setpoints if s <= t]
+        latest = max(older) if older else max(self.setpoints)
+        age = t - latest
+        if age > timeout_ns:                  # the stream stopped: brake to rest from where it was
+            if self._brake is None or self._brake[0] != latest:
+                start = self.setpoints[latest].extrapolate(timeout_ns * 1e-9)
+                self._brake = (latest, Brake.of(self.model, start, self.a_max))
+            return Lookup(self._brake[1].sample((age - timeout_ns) * 1e-9), stale=True)
+        p = self.period_ns
+        if wait and p is not None and age > 0 and age >= p - p // 100:
+            return Lookup(None)               # the setpoint for t is still on its way
+        return Lookup(self.setpoints[latest].extrapolate(age * 1e-9))
+
+
+@dataclass(frozen=True)
+class Measured:
+    """A measured state: stamp [ns], actuator lengths [m], the pose and Euler rates behind them."""
+
+    t_ns: int
+    lengths: Array
+    phi: Array
+    phid: Array
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Diagonal computed-torque gains Kp [1/s^2] and Kd [1/s] on (x, y, z, alpha, beta, gamma)."""
+
+    kp: Array
+    kd: Array
+
+    @classmethod
+    def of(cls, kp_linear: float, kd_linear: float, kp_angular: float, kd_angular: float) -> "Gains":
+        return cls(np.array([kp_linear] * 3 + [kp_angular] * 3, dtype=float),
+                   np.array([kd_linear] * 3 + [kd_angular] * 3, dtype=float))
+
+
+@dataclass(frozen=True)
+class Command:
+    """Actuator command: lengths [m] and rates [m/s] of the setpoint, force tau [N], and the force
+    terms of the feedforward at the setpoint (or of the hold command)."""
+
+    length: Array
+    rate: Array
+    tau: Array
+    terms: ForceSplit
+
+
+def stable_gains(kp: float, kd: float, h: float, margin: float = 1.0) -> Optional[str]:
+    """None if (kp, kd) keeps the sampled loop of period h [s] stable with ``margin`` (<= 1) of the
+    Jury limits kd < 2 / h, kp < 2 kd / h (module docstring); else the reason."""
+    kd_max = margin * 2.0 / h
+    if kd >= kd_max:
+        return f"kd = {kd:g} 1/s is not below {kd_max:g} 1/s ({margin:g} x 2 / dt at dt = {h:g} s)"
+    kp_max = margin * 2.0 * kd / h
+    if kp >= kp_max:
+        return (f"kp = {kp:g} 1/s^2 is not below {kp_max:g} 1/s^2 ({margin:g} x 2 kd / dt at "
+                f"kd = {kd:g} 1/s, dt = {h:g} s)")
+    return None
+
+
+def pose_jump(phi0: Array, phid0: Array, phi1: Array, phid1: Array, dt: float, tol: float,
+              acc: float) -> Optional[str]:
+    """None if the pose step phi0 -> phi1 over dt [s] is what the measured rates explain (trapezoid,
+    exact at constant acceleration; up to ``tol`` + ``acc`` dt^2 per coordinate); else the reason.
+    A forward kinematics that changed assembly mode between two measurements fails this: its pose
+    jumps while the lengths, and so J^-1 ldot, change little."""
+    d = phi1 - phi0 - 0.5 * (phid0 + phid1) * dt
+    d[3:] = wrap_angle(d[3:])
+    worst = float(np.max(np.abs(d)))
+    allowed = tol + acc * dt * dt
+    if worst > allowed:
+        return (f"the pose stepped {worst:.3g} (m or rad) more than the measured rates explain "
+                f"over {dt:.6g} s (at most {allowed:.3g})")
+    return None
+
+
+def computed_torque(model: CkcmModel, measured: Measured, sp: Setpoint, gains: Gains,
+                    scale: float = 1.0, period_ns: int = 0, midpoint: bool = True,
+                    feedback: bool = True, simplified: bool = False) -> Command:
+    """The command for one control period: feedback scaled by ``scale`` (0..1, the resume ramp),
+    the dynamics at the state predicted for mid-step (``midpoint``, over ``period_ns``), at the
+    setpoint without ``feedback``. Raises `numpy.linalg.LinAlgError` only if J is singular at
+    both the predicted and the measured state."""
+    phi, phid = measured.phi, measured.phid
+    a = sp.phidd.copy()
+    if feedback and scale > 0.0:
+        e = sp.phi - phi
+        e[3:] = wrap_angle(e[3:])
+        a += scale * (gains.kd * (sp.phid - phid) + gains.kp * e)
+    if midpoint and 0 < period_ns <= MAX_PREDICTION_NS:
+        h = 0.5 * period_ns * 1e-9
+        phi_c, phid_c = phi + phid * h + 0.5 * a * h * h, phid + a * h
+    else:
+        phi_c, phid_c = phi, phid
+    if not feedback:
+        phi_c, phid_c = sp.phi, sp.phid
+    # one batched model call: [0] the command (computed torque), [1] the feedforward at the setpoint
+    try:
+        both = model.actuator_forces(np.stack([phi_c, sp.phi]), np.stack([phid_c, sp.phid]),
+                                     np.stack([a, sp.phidd]), simplified=simplified)
+    except np.linalg.LinAlgError:        # the predicted mid-step state is singular: use the measured
+        both = model.actuator_forces(np.stack([phi, sp.phi]), np.stack([phid, sp.phid]),
+                                     np.stack([a, sp.phidd]), simplified=simplified)
+    return Command(model.inverse_kinematics(sp.phi), model.actuator_velocities(sp.phi, sp.phid),
+                   both.total[0], ForceSplit(*(term[1] for term in both)))
+
+
+def hold(model: CkcmModel, measured: Measured, simplified: bool = False) -> Command:
+    """The safe hold: gravity compensation at the measured pose, at rest."""
+    terms = model.actuator_forces(measured.phi, _ZERO6, _ZERO6, simplified=simplified)
+    return Command(measured.lengths, _ZERO6, terms.total, terms)

@@ -1,0 +1,34 @@
+"""How a ckcm_ros process stops on SIGINT / SIGTERM: with status 0, at any moment, without a traceback.
+
+An executable installs `stop_quietly` before its heavy imports (``ckcm_ros.nodes`` entry points).
+While the imports run and rclpy starts, a signal ends the process at once with status 0; once
+:func:`ckcm_ros.ros.node.run` spins, rclpy's own handler shuts the context down and this one only
+notes that a stop was requested, so that an executor call which fails under the shutdown is known to
+be the shutdown. This module imports nothing heavy.
+"""
+from __future__ import annotations
+
+import signal
+
+#: Signals that end a node: Ctrl-C and SIGTERM.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class StopState:
+    """Whether a stop signal arrived, and whether the spin loop runs (then rclpy stops it)."""
+
+    requested = False
+    spinning = False
+
+
+def stop_quietly(signum, frame) -> None:
+    """The Python handler of SIGINT / SIGTERM (see the module docstring)."""
+    StopState.requested = True
+    if not StopState.spinning:
+        raise SystemExit(0)
+
+
+def install() -> None:
+    """Make `stop_quietly` the handler of every stop signal (call from the main thread)."""
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, stop_quietly)
