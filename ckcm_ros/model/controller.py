@@ -217,9 +217,11 @@ def pose_jump(phi0: Array, phid0: Array, phi1: Array, phid1: Array, dt: float, t
     A forward kinematics that changed assembly mode between two measurements fails this: its pose
     jumps while the lengths, and so J^-1 ldot, change little."""
     d = phi1 - phi0 - 0.5 * (phid0 + phid1) * dt
-    d[3:] = wrap_angle(d[3:])
-    worst = float(np.max(np.abs(d)))
     allowed = tol + acc * dt * dt
+    worst = float(np.abs(d).max())
+    if worst > allowed:                    # (the 1 kHz path ends above) an angle may have wrapped
+        d[3:] = wrap_angle(d[3:])
+        worst = float(np.abs(d).max())
     if worst > allowed:
         return (f"the pose stepped {worst:.3g} (m or rad) more than the measured rates explain "
                 f"over {dt:.6g} s (at most {allowed:.3g})")

@@ -213,7 +213,7 @@ class InverseDynamicsNode(CkcmNode):
 
     def _require_step(self, lengths: np.ndarray, previous: np.ndarray, dt: float) -> None:
         """Reject a length step that no actuator at _IMPLAUSIBLE x v_max makes in dt."""
-        step = float(np.max(np.abs(lengths - previous)))
+        step = float(np.abs(lengths - previous).max())
         allowed = _IMPLAUSIBLE * self.machine.v_max * dt + _STEP_TOLERANCE
         if step > allowed:
             raise Implausible(f"actuator length step {step:.6g} m in {dt:.6g} s (at most {allowed:.3g} m)")

@@ -102,7 +102,9 @@ class CkcmNode(Node):
     def check_stamp(self, t_ns: int, what: str) -> None:
         """Reject a stamp further than ``stamp_window`` from the node clock (not before the clock runs:
         a simulated clock at 0 has not started)."""
-        now = self.get_clock().now().nanoseconds
+        clock = self.get_clock().handle          # (Clock.now() builds a Time: 3 x the cost)
+        with clock:
+            now = clock.get_now().nanoseconds
         window = int(self.cfg["stamp_window"] * 1e9)
         if now > 0 and abs(t_ns - now) > window:
             raise Implausible(f"{what} stamped {(t_ns - now) * 1e-9:+.6f} s from the node clock "
