@@ -22,8 +22,8 @@ time and faults to it.
 Faults: no ``actuator/state`` for ``state_timeout`` (wall clock) -> feedback stops, the node publishes the
 safe hold command (gravity compensation at the last measured pose) and reports ``stale``; when states
 return it reports ``resumed`` and ramps the feedback back in over ``resume_ramp``. A silent setpoint
-stream (older than ``setpoint_timeout`` in node time; in lockstep also a state that waits that long on
-the wall clock for its setpoint) -> the setpoint brakes to rest at ckcm.a_max from where the stream
+stream (older than ``setpoint_timeout`` in node time; in lockstep also a state that waits
+``state_timeout`` on the wall clock for its setpoint) -> the setpoint brakes to rest at ckcm.a_max from where the stream
 left it (`controller.Brake`), reported as ``stale`` of ``setpoint``. A measured state no actuator can
 produce (a length step beyond _IMPLAUSIBLE x v_max over the step, a pose step that the measured rates
 do not explain: an assembly-mode change of the forward kinematics) or stamped outside ``stamp_window``
@@ -63,7 +63,8 @@ PARAMS: tuple[Param, ...] = (
     Param("midpoint", bool, True, "evaluate the dynamics at the predicted mid-step state (zero-order hold)"),
     Param("link_model", str, "paper", "controller's link model", choices=("paper", "point_mass")),
     Param("platform_inertia", str, "paper", "controller's platform inertia convention", choices=("paper", "body")),
-    Param("state_timeout", float, 1.0, "actuator/state older than this (wall clock) is a fault", "s", 0.005, 60.0),
+    Param("state_timeout", float, 1.0, "actuator/state older than this (wall clock) is a fault; so is a "
+          "state that waits this long for its setpoint (lockstep)", "s", 0.005, 60.0),
     Param("setpoint_timeout", float, 0.1, "setpoint older than this (node clock) brakes to rest", "s",
           0.001, 60.0),
     Param("resume_ramp", float, 0.1, "time to ramp the feedback back in after a fault", "s", 0.0, 10.0),
@@ -285,10 +286,10 @@ class InverseDynamicsNode(CkcmNode):
         now = self.steady.now().nanoseconds
         if self.pending is not None:
             # a state waits for its setpoint: the loop waits on the setpoint stream, not on the states
-            if (now - self.pending_wall) * 1e-9 > self.cfg["setpoint_timeout"]:
+            if (now - self.pending_wall) * 1e-9 > self.cfg["state_timeout"]:
                 if not self.sp_stale:
                     self._setpoint_stale(f"no setpoint for t = {self.pending * 1e-9:.6f} s within "
-                                         f"{self.cfg['setpoint_timeout']:g} s (wall clock)")
+                                         f"{self.cfg['state_timeout']:g} s (wall clock)")
                 self.no_wait = True
                 self.try_compute()
             return
