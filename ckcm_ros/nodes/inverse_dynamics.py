@@ -292,6 +292,7 @@ class InverseDynamicsNode(CkcmNode):
                                          f"{self.cfg['state_timeout']:g} s (wall clock)")
                 self.no_wait = True
                 self.try_compute()
+                self.last_state_wall = now            # the next state can only follow this answer
             return
         age = (now - self.last_state_wall) * 1e-9
         if age <= self.cfg["state_timeout"]:

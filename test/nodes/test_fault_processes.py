@@ -156,7 +156,10 @@ def test_setpoint_stream_stops_while_free_running(rig):
     dt = np.diff([c[0] for c in cmds]) * 1e-9
     steps = np.abs(np.diff(lengths, axis=0)).max(axis=1)
     v_max = MODEL.params.v_max
-    assert np.all(steps <= 1.05 * v_max * dt + 1e-9), f"commanded-length step {steps.max() * 1e3:.3f} mm"
+    worst = int(np.argmax(steps - v_max * dt))
+    assert np.all(steps <= 1.05 * v_max * dt + 1e-9), (
+        f"commanded-length step {steps[worst] * 1e3:.3f} mm in {dt[worst] * 1e3:.1f} ms at "
+        f"t = {cmds[worst][0] * 1e-9:.3f} s; events {events(probe.box[IDN])}")
     assert np.max(np.abs([c[2] for c in cmds])) < MODEL.params.f_max          # never at f_max
     assert np.max(np.abs(np.diff(lengths[-50:], axis=0))) < 1e-9               # at rest
     assert not [e for e in events(probe.box[IDN], "stale") if e.get("input") == "actuator/state"]
