@@ -8,6 +8,9 @@ buffer with its extrapolation, and the braking setpoint of a silent setpoint str
 | `Brake` | phidd = -phid / T with T = max_i abs(ldot_i) / a_max (ldot = J phid, eq 26) |
 | `stable_gains` | Jury criterion of the sampled double integrator under zero-order hold |
 
+The values of the 1 kHz path (`Setpoint`, `Measured`, `Lookup`, `Command`) are slotted dataclasses,
+not frozen ones (a frozen one costs 3 x to build), and are never modified once built.
+
 The command is held over one control period h (zero-order hold). Evaluating D, h, G at the state
 predicted for mid-step makes the mean plant acceleration over the step equal ``a`` to second order.
 
@@ -52,7 +55,7 @@ def wrap_angle(a: Array) -> Array:
     return np.asarray(a) - 2 * np.pi * np.round(np.asarray(a) / (2 * np.pi))
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Setpoint:
     """Desired pose phi, Euler-angle rates phid and accelerations phidd (6,) [m, rad, /s, /s^2]."""
 
@@ -95,7 +98,7 @@ class Brake:
         return Setpoint(p0 + v0 * s + 0.5 * decel * s * s, v0 + decel * s, decel)
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Lookup:
     """What `SetpointBuffer.lookup` found for a time: a setpoint (None: wait for it) and whether the
     stream is stale (the setpoint is then a braking one)."""
@@ -163,7 +166,7 @@ class SetpointBuffer:
         return Lookup(self.setpoints[latest].extrapolate(age * 1e-9))
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Measured:
     """A measured state: stamp [ns], actuator lengths [m], the pose and Euler rates behind them."""
 
@@ -186,7 +189,7 @@ class Gains:
                    np.array([kd_linear] * 3 + [kd_angular] * 3, dtype=float))
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Command:
     """Actuator command: lengths [m] and rates [m/s] of the setpoint, force tau [N], and the force
     terms of the feedforward at the setpoint (or of the hold command)."""
