@@ -1,9 +1,10 @@
-"""The control law of ``inverse_dynamics_node``: computed torque at the mid-step state, the setpoint
-buffer with its extrapolation, and the braking setpoint of a silent setpoint stream.
+"""The control law of ``inverse_dynamics_node``: computed torque at the mid-step state, the
+setpoint buffer with its extrapolation, and the braking setpoint of a silent setpoint stream.
 
 | piece | paper |
 |---|---|
-| `computed_torque` | a = phidd_d + Kd (phid_d - phid) + Kp (phi_d - phi); tau = J^-T (D a + h + G) (eqs 45, 56; 57) |
+| `computed_torque` | tau = J^-T (D a + h + G) (eqs 45, 56; eq 57 drops h) at the mid-step state |
+| | a = phidd_d + Kd e' + Kp e, e = phi_d - phi (computed torque) |
 | `hold` | tau = J^-T G at the measured pose (gravity compensation, eq 43) |
 | `Brake` | phidd = -phid / T with T = max_i abs(ldot_i) / a_max (ldot = J phid, eq 26) |
 | `stable_gains` | Jury criterion of the sampled double integrator under zero-order hold |
@@ -20,9 +21,9 @@ acceleration held over each period h, i.e. x_{k+1} = A x_k with x = (e, e') and
     A = [[1 - kp h^2 / 2, h - kd h^2 / 2], [-kp h, 1 - kd h]],
     tr A = 2 - kd h - kp h^2 / 2,  det A = 1 - kd h + kp h^2 / 2.
 
-Jury's conditions for z^2 - tr z + det: 1 - tr + det = kp h^2 > 0; 1 + tr + det = 4 - 2 kd h > 0, so
-kd < 2 / h; abs(det) < 1, so kp < 2 kd / h (and kd h < 2 + kp h^2 / 2, implied). The nodes accept
-gains with ``STABILITY_MARGIN`` below both limits.
+Jury's conditions for z^2 - tr z + det: 1 - tr + det = kp h^2 > 0; 1 + tr + det = 4 - 2 kd h > 0,
+so kd < 2 / h; abs(det) < 1, so kp < 2 kd / h (and kd h < 2 + kp h^2 / 2, implied). The nodes
+accept gains with ``STABILITY_MARGIN`` below both limits.
 
 >>> from ckcm_ros.model import CkcmModel
 >>> model = CkcmModel()
@@ -31,6 +32,7 @@ gains with ``STABILITY_MARGIN`` below both limits.
 >>> bool(np.all(cmd.rate == 0.0))
 True
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -69,8 +71,11 @@ class Setpoint:
 
     def extrapolate(self, h: float) -> "Setpoint":
         """The state h [s] later at constant acceleration."""
-        return Setpoint(self.phi + self.phid * h + 0.5 * self.phidd * h * h,
-                        self.phid + self.phidd * h, self.phidd)
+        return Setpoint(
+            self.phi + self.phid * h + 0.5 * self.phidd * h * h,
+            self.phid + self.phidd * h,
+            self.phidd,
+        )
 
 
 @dataclass(frozen=True)
@@ -100,23 +105,26 @@ class Brake:
 
 @dataclass(slots=True)
 class Lookup:
-    """What `SetpointBuffer.lookup` found for a time: a setpoint (None: wait for it) and whether the
-    stream is stale (the setpoint is then a braking one)."""
+    """What `SetpointBuffer.lookup` found for a time: a setpoint (None: wait for it) and whether
+    the stream is stale (the setpoint is then a braking one)."""
 
     setpoint: Optional[Setpoint]
     stale: bool = False
 
 
 class SetpointBuffer:
-    """The latest ``keep`` setpoints by stamp [ns], the stream's period, and the setpoint for a time:
-    exact, extrapolated at constant acceleration from the latest older one, a braking stop once the
-    stream is older than the timeout, or None while the setpoint for that time is still due."""
+    """The latest ``keep`` setpoints by stamp [ns], the stream's period, and the setpoint for a
+    time: exact, extrapolated at constant acceleration from the latest older one, a braking stop
+    once the stream is older than the timeout, or None while the setpoint for that time is still
+    due."""
 
     def __init__(self, model: CkcmModel, a_max: float, keep: int = 16) -> None:
         self.model, self.a_max, self.keep = model, a_max, keep
         self.setpoints: dict[int, Setpoint] = {}
         self.period_ns: Optional[int] = None
-        self._brake: Optional[tuple[int, Brake]] = None     # (stamp of the setpoint it starts from, brake)
+        self._brake: Optional[tuple[int, Brake]] = (
+            None  # (stamp of the setpoint it starts from, brake)
+        )
 
     def __bool__(self) -> bool:
         return bool(self.setpoints)
@@ -155,14 +163,14 @@ class SetpointBuffer:
         older = [s for s in self.setpoints if s <= t]
         latest = max(older) if older else max(self.setpoints)
         age = t - latest
-        if age > timeout_ns:                  # the stream stopped: brake to rest from where it was
+        if age > timeout_ns:  # the stream stopped: brake to rest from where it was
             if self._brake is None or self._brake[0] != latest:
                 start = self.setpoints[latest].extrapolate(timeout_ns * 1e-9)
                 self._brake = (latest, Brake.of(self.model, start, self.a_max))
             return Lookup(self._brake[1].sample((age - timeout_ns) * 1e-9), stale=True)
         p = self.period_ns
         if wait and p is not None and age > 0 and age >= p - p // 100:
-            return Lookup(None)               # the setpoint for t is still on its way
+            return Lookup(None)  # the setpoint for t is still on its way
         return Lookup(self.setpoints[latest].extrapolate(age * 1e-9))
 
 
@@ -184,9 +192,13 @@ class Gains:
     kd: Array
 
     @classmethod
-    def of(cls, kp_linear: float, kd_linear: float, kp_angular: float, kd_angular: float) -> "Gains":
-        return cls(np.array([kp_linear] * 3 + [kp_angular] * 3, dtype=float),
-                   np.array([kd_linear] * 3 + [kd_angular] * 3, dtype=float))
+    def of(
+        cls, kp_linear: float, kd_linear: float, kp_angular: float, kd_angular: float
+    ) -> "Gains":
+        return cls(
+            np.array([kp_linear] * 3 + [kp_angular] * 3, dtype=float),
+            np.array([kd_linear] * 3 + [kd_angular] * 3, dtype=float),
+        )
 
 
 @dataclass(slots=True)
@@ -208,32 +220,45 @@ def stable_gains(kp: float, kd: float, h: float, margin: float = 1.0) -> Optiona
         return f"kd = {kd:g} 1/s is not below {kd_max:g} 1/s ({margin:g} x 2 / dt at dt = {h:g} s)"
     kp_max = margin * 2.0 * kd / h
     if kp >= kp_max:
-        return (f"kp = {kp:g} 1/s^2 is not below {kp_max:g} 1/s^2 ({margin:g} x 2 kd / dt at "
-                f"kd = {kd:g} 1/s, dt = {h:g} s)")
+        return (
+            f"kp = {kp:g} 1/s^2 is not below {kp_max:g} 1/s^2 ({margin:g} x 2 kd / dt at "
+            f"kd = {kd:g} 1/s, dt = {h:g} s)"
+        )
     return None
 
 
-def pose_jump(phi0: Array, phid0: Array, phi1: Array, phid1: Array, dt: float, tol: float,
-              acc: float) -> Optional[str]:
-    """None if the pose step phi0 -> phi1 over dt [s] is what the measured rates explain (trapezoid,
-    exact at constant acceleration; up to ``tol`` + ``acc`` dt^2 per coordinate); else the reason.
-    A forward kinematics that changed assembly mode between two measurements fails this: its pose
-    jumps while the lengths, and so J^-1 ldot, change little."""
+def pose_jump(
+    phi0: Array, phid0: Array, phi1: Array, phid1: Array, dt: float, tol: float, acc: float
+) -> Optional[str]:
+    """None if the pose step phi0 -> phi1 over dt [s] is what the measured rates explain
+    (trapezoid, exact at constant acceleration; up to ``tol`` + ``acc`` dt^2 per coordinate); else
+    the reason. A forward kinematics that changed assembly mode between two measurements fails
+    this: its pose jumps while the lengths, and so J^-1 ldot, change little."""
     d = phi1 - phi0 - 0.5 * (phid0 + phid1) * dt
     allowed = tol + acc * dt * dt
     worst = float(np.abs(d).max())
-    if worst > allowed:                    # (the 1 kHz path ends above) an angle may have wrapped
+    if worst > allowed:  # (the 1 kHz path ends above) an angle may have wrapped
         d[3:] = wrap_angle(d[3:])
         worst = float(np.abs(d).max())
     if worst > allowed:
-        return (f"the pose stepped {worst:.3g} (m or rad) more than the measured rates explain "
-                f"over {dt:.6g} s (at most {allowed:.3g})")
+        return (
+            f"the pose stepped {worst:.3g} (m or rad) more than the measured rates explain "
+            f"over {dt:.6g} s (at most {allowed:.3g})"
+        )
     return None
 
 
-def computed_torque(model: CkcmModel, measured: Measured, sp: Setpoint, gains: Gains,
-                    scale: float = 1.0, period_ns: int = 0, midpoint: bool = True,
-                    feedback: bool = True, simplified: bool = False) -> Command:
+def computed_torque(
+    model: CkcmModel,
+    measured: Measured,
+    sp: Setpoint,
+    gains: Gains,
+    scale: float = 1.0,
+    period_ns: int = 0,
+    midpoint: bool = True,
+    feedback: bool = True,
+    simplified: bool = False,
+) -> Command:
     """The command for one control period: feedback scaled by ``scale`` (0..1, the resume ramp),
     the dynamics at the state predicted for mid-step (``midpoint``, over ``period_ns``), at the
     setpoint without ``feedback``. Raises `numpy.linalg.LinAlgError` only if J is singular at
@@ -251,15 +276,28 @@ def computed_torque(model: CkcmModel, measured: Measured, sp: Setpoint, gains: G
         phi_c, phid_c = phi, phid
     if not feedback:
         phi_c, phid_c = sp.phi, sp.phid
-    # one batched model call: [0] the command (computed torque), [1] the feedforward at the setpoint
+    # one batched model call: [0] the command (computed torque), [1] the feedforward at the
+    # setpoint
     try:
-        both = model.actuator_forces(np.stack([phi_c, sp.phi]), np.stack([phid_c, sp.phid]),
-                                     np.stack([a, sp.phidd]), simplified=simplified)
-    except np.linalg.LinAlgError:        # the predicted mid-step state is singular: use the measured
-        both = model.actuator_forces(np.stack([phi, sp.phi]), np.stack([phid, sp.phid]),
-                                     np.stack([a, sp.phidd]), simplified=simplified)
-    return Command(model.inverse_kinematics(sp.phi), model.actuator_velocities(sp.phi, sp.phid),
-                   both.total[0], ForceSplit(*(term[1] for term in both)))
+        both = model.actuator_forces(
+            np.stack([phi_c, sp.phi]),
+            np.stack([phid_c, sp.phid]),
+            np.stack([a, sp.phidd]),
+            simplified=simplified,
+        )
+    except np.linalg.LinAlgError:  # the predicted mid-step state is singular: use the measured
+        both = model.actuator_forces(
+            np.stack([phi, sp.phi]),
+            np.stack([phid, sp.phid]),
+            np.stack([a, sp.phidd]),
+            simplified=simplified,
+        )
+    return Command(
+        model.inverse_kinematics(sp.phi),
+        model.actuator_velocities(sp.phi, sp.phid),
+        both.total[0],
+        ForceSplit(*(term[1] for term in both)),
+    )
 
 
 def hold(model: CkcmModel, measured: Measured, simplified: bool = False) -> Command:

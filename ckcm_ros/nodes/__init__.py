@@ -1,9 +1,10 @@
 """The nodes of one arm and their executables.
 
 Each entry point installs the quiet stop of :mod:`ckcm_ros.ros.signals` before it imports its node
-(rclpy, numpy and the compiled kernels take about a second), so that a SIGINT or SIGTERM at any moment
-of start-up ends the process with status 0 and no traceback.
+(rclpy, numpy and the compiled kernels take about a second), so that a SIGINT or SIGTERM at any
+moment of start-up ends the process with status 0 and no traceback.
 """
+
 from __future__ import annotations
 
 import importlib

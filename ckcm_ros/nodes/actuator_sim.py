@@ -31,8 +31,8 @@ from visualization_msgs.msg import MarkerArray
 from ckcm_ros.model import CkcmModel
 from ckcm_ros.model.plant import Plant, PlantState
 from ckcm_ros.ros import qos
-from ckcm_ros.ros.convert import (Implausible, MessageRing, joint_state_from_msg, joint_state_to_msg,
-                                  pose_stamped_to_msg, set_stamp)
+from ckcm_ros.ros.convert import (Implausible, MessageRing, joint_state_from_msg,
+                                  joint_state_to_msg, pose_stamped_to_msg, set_stamp)
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.markers import platform_markers
 from ckcm_ros.ros.node import CkcmNode, Ticker, guarded, run
@@ -137,8 +137,8 @@ class ActuatorSimNode(CkcmNode):
         f_max = self.model.params.f_max
         worst = float(np.max(np.abs(d["effort"])))
         if worst > _IMPLAUSIBLE * f_max:
-            raise Implausible(f"commanded force {worst:.6g} N is beyond {_IMPLAUSIBLE:g} x f_max = "
-                              f"{_IMPLAUSIBLE * f_max:g} N: no controller commands that")
+            raise Implausible(f"commanded force {worst:.6g} N is beyond {_IMPLAUSIBLE:g} x "
+                              f"f_max = {_IMPLAUSIBLE * f_max:g} N: no controller commands that")
         self.check_stamp(t, "actuator/command")
         self.latest_cmd = d["effort"]
         if not self.cfg["lockstep"]:
@@ -184,7 +184,7 @@ class ActuatorSimNode(CkcmNode):
             self.publish_step()                       # nobody answering yet: say step 0 again
 
     def on_fault(self) -> None:
-        """A step failed: the simulated platform stops where it is and waits for the step's command."""
+        """A step failed: the simulated platform stops where it is and waits for the command."""
         self.phid = np.zeros(6)
         if self.cfg["lockstep"]:
             self.awaiting = self.t_ns

@@ -1,34 +1,36 @@
 """inverse_dynamics_node: computed-torque control of the six actuators.
 
-Subscribes ``setpoint`` and ``actuator/state``; publishes ``actuator/command`` (sensor_msgs/JointState
-act1..act6: position = commanded length, velocity = commanded rate, effort = force) and
-``actuator/force_terms`` (4 x 6: inertial, velocity products, gravity, total of the feedforward, eq 45 or
-57, at the setpoint; while the state is stale: of the hold command).
+Subscribes ``setpoint`` and ``actuator/state``; publishes ``actuator/command``
+(sensor_msgs/JointState act1..act6: position = commanded length, velocity = commanded rate,
+effort = force) and ``actuator/force_terms`` (4 x 6: inertial, velocity products, gravity, total
+of the feedforward, eq 45 or 57, at the setpoint; while the state is stale: of the hold command).
 
-For every measured state stamped t_k the node waits for the setpoint stamped t_k (lockstep: exactly one
-command per step), then
+For every measured state stamped t_k the node waits for the setpoint stamped t_k (lockstep: exactly
+one command per step), then
 
-    phi, phidot   <- forward kinematics of the measured lengths (warm-started), J^-1 ldot       (eqs 26-27)
-    a             =  phidd_d + Kd (phid_d - phid) + Kp (phi_d - phi)                     (computed torque)
-    tau           =  J^-T [ D a + h + G ]          at the state predicted for mid-step    (eqs 45, 56; 57)
+    phi, phidot <- forward kinematics of the measured lengths (warm-started), J^-1 ldot (eqs 26-27)
+    a           =  phidd_d + Kd (phid_d - phid) + Kp (phi_d - phi)             (computed torque)
+    tau         =  J^-T [ D a + h + G ]  at the state predicted for mid-step   (eqs 45, 56; 57)
 
-The command is held (zero-order hold) over the control period; evaluating the dynamics at the predicted
-mid-step state makes the mean plant acceleration over the step equal ``a`` to second order, which is
-what keeps the nominal closed loop at sub-micrometre tracking error.
+The command is held (zero-order hold) over the control period; evaluating the dynamics at the
+predicted mid-step state makes the mean plant acceleration over the step equal ``a`` to second
+order, which is what keeps the nominal closed loop at sub-micrometre tracking error.
 
-The control law itself is model code (:mod:`ckcm_ros.model.controller`); this node adapts messages,
-time and faults to it.
+The control law itself is model code (:mod:`ckcm_ros.model.controller`); this node adapts
+messages, time and faults to it.
 
-Faults: no ``actuator/state`` for ``state_timeout`` (wall clock) -> feedback stops, the node publishes the
-safe hold command (gravity compensation at the last measured pose) and reports ``stale``; when states
-return it reports ``resumed`` and ramps the feedback back in over ``resume_ramp``. A silent setpoint
-stream (older than ``setpoint_timeout`` in node time; in lockstep also a state that waits
-``state_timeout`` on the wall clock for its setpoint) -> the setpoint brakes to rest at ckcm.a_max from where the stream
-left it (`controller.Brake`), reported as ``stale`` of ``setpoint``. A measured state no actuator can
-produce (a length step beyond _IMPLAUSIBLE x v_max over the step, a pose step that the measured rates
-do not explain: an assembly-mode change of the forward kinematics) or stamped outside ``stamp_window``
-of the node clock is rejected and counted (``implausible/actuator/state``).
+Faults: no ``actuator/state`` for ``state_timeout`` (wall clock) -> feedback stops, the node
+publishes the safe hold command (gravity compensation at the last measured pose) and reports
+``stale``; when states return it reports ``resumed`` and ramps the feedback back in over
+``resume_ramp``. A silent setpoint stream (older than ``setpoint_timeout`` in node time; in
+lockstep also a state that waits ``state_timeout`` on the wall clock for its setpoint) -> the
+setpoint brakes to rest at ckcm.a_max from where the stream left it (`controller.Brake`),
+reported as ``stale`` of ``setpoint``. A measured state no actuator can produce (a length step
+beyond _IMPLAUSIBLE x v_max over the step, a pose step that the measured rates do not explain: an
+assembly-mode change of the forward kinematics) or stamped outside ``stamp_window`` of the node
+clock is rejected and counted (``implausible/actuator/state``).
 """
+
 from __future__ import annotations
 
 from typing import Any, Mapping, Optional
@@ -43,38 +45,111 @@ from ckcm_ros.model import CkcmModel, ForceSplit
 from ckcm_ros.model import controller as law
 from ckcm_ros.model.controller import Command, Gains, Measured, Setpoint, SetpointBuffer
 from ckcm_ros.ros import qos
-from ckcm_ros.ros.convert import (Implausible, InputError, MessageRing, all_finite, force_terms_to_msg,
-                                  joint_state_from_msg, joint_state_to_msg, require_in_workspace,
-                                  setpoint_from_msg)
+from ckcm_ros.ros.convert import (
+    Implausible,
+    InputError,
+    MessageRing,
+    all_finite,
+    force_terms_to_msg,
+    joint_state_from_msg,
+    joint_state_to_msg,
+    require_in_workspace,
+    setpoint_from_msg,
+)
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.node import CkcmNode, guarded, run
 from ckcm_ros.ros.parameters import Param
 
 PARAMS: tuple[Param, ...] = (
-    Param("kp_linear", float, 3600.0, "position gain Kp on x, y, z (bounded by stability at "
-          "control_period, see docs/nodes.md)", "1/s^2", 0.0, 1e7),
+    Param(
+        "kp_linear",
+        float,
+        3600.0,
+        "position gain Kp on x, y, z (bounded by stability at control_period, see docs/nodes.md)",
+        "1/s^2",
+        0.0,
+        1e7,
+    ),
     Param("kd_linear", float, 120.0, "velocity gain Kd on x, y, z", "1/s", 0.0, 1e5),
-    Param("kp_angular", float, 3600.0, "position gain Kp on alpha, beta, gamma", "1/s^2", 0.0, 1e7),
+    Param(
+        "kp_angular", float, 3600.0, "position gain Kp on alpha, beta, gamma", "1/s^2", 0.0, 1e7
+    ),
     Param("kd_angular", float, 120.0, "velocity gain Kd on alpha, beta, gamma", "1/s", 0.0, 1e5),
-    Param("control_period", float, 0.001, "the control period the gains must be stable at (the "
-          "simulation's dt)", "s", 1e-5, 0.1, read_only=True),
-    Param("feedback", bool, True, "use the measured state (false: pure feedforward at the setpoint)"),
-    Param("simplified", bool, False, "use the paper's simplified eq 57 (velocity products dropped)"),
-    Param("midpoint", bool, True, "evaluate the dynamics at the predicted mid-step state (zero-order hold)"),
+    Param(
+        "control_period",
+        float,
+        0.001,
+        "the control period the gains must be stable at (the simulation's dt)",
+        "s",
+        1e-5,
+        0.1,
+        read_only=True,
+    ),
+    Param(
+        "feedback", bool, True, "use the measured state (false: pure feedforward at the setpoint)"
+    ),
+    Param(
+        "simplified", bool, False, "use the paper's simplified eq 57 (velocity products dropped)"
+    ),
+    Param(
+        "midpoint",
+        bool,
+        True,
+        "evaluate the dynamics at the predicted mid-step state (zero-order hold)",
+    ),
     Param("link_model", str, "paper", "controller's link model", choices=("paper", "point_mass")),
-    Param("platform_inertia", str, "paper", "controller's platform inertia convention", choices=("paper", "body")),
-    Param("state_timeout", float, 1.0, "actuator/state older than this (wall clock) is a fault; so is a "
-          "state that waits this long for its setpoint (lockstep)", "s", 0.005, 60.0),
-    Param("setpoint_timeout", float, 0.1, "setpoint older than this (node clock) brakes to rest", "s",
-          0.001, 60.0),
-    Param("resume_ramp", float, 0.1, "time to ramp the feedback back in after a fault", "s", 0.0, 10.0),
-    Param("fk_tolerance", float, 1e-9, "largest accepted forward-kinematics residual", "m", 1e-14, 1e-3),
+    Param(
+        "platform_inertia",
+        str,
+        "paper",
+        "controller's platform inertia convention",
+        choices=("paper", "body"),
+    ),
+    Param(
+        "state_timeout",
+        float,
+        1.0,
+        "actuator/state older than this (wall clock) is a fault; so is a "
+        "state that waits this long for its setpoint (lockstep)",
+        "s",
+        0.005,
+        60.0,
+    ),
+    Param(
+        "setpoint_timeout",
+        float,
+        0.1,
+        "setpoint older than this (node clock) brakes to rest",
+        "s",
+        0.001,
+        60.0,
+    ),
+    Param(
+        "resume_ramp",
+        float,
+        0.1,
+        "time to ramp the feedback back in after a fault",
+        "s",
+        0.0,
+        10.0,
+    ),
+    Param(
+        "fk_tolerance",
+        float,
+        1e-9,
+        "largest accepted forward-kinematics residual",
+        "m",
+        1e-14,
+        1e-3,
+    ),
 )
 
 _KEEP_SETPOINTS = 16
-#: setpoint or measured actuator rates beyond this multiple of ckcm.v_max / ckcm.a_max are input errors
+#: setpoint or measured actuator rates beyond this multiple of ckcm.v_max / ckcm.a_max are input
+#: errors
 _IMPLAUSIBLE = 10.0
-#: a measured length or pose step may exceed what the rates explain by this much (sensor noise) [m, rad]
+#: a measured length or pose step may exceed what the rates explain by this much (sensor noise)
+#: [m, rad]
 _STEP_TOLERANCE = 1e-3
 _GAINS = (("kp_linear", "kd_linear"), ("kp_angular", "kd_angular"))
 
@@ -90,11 +165,11 @@ class InverseDynamicsNode(CkcmNode):
         self._build_model()
         self.setpoints = SetpointBuffer(self.model, self.machine.a_max, _KEEP_SETPOINTS)
         self.sp_stale = False
-        self.no_wait = False                        # a setpoint went missing: stop waiting until one arrives
+        self.no_wait = False  # a setpoint went missing: stop waiting until one arrives
         self.measured: Optional[Measured] = None
         self.dt_ns = 0
         self.pending: Optional[int] = None
-        self.pending_wall = 0                       # when the pending state arrived (wall clock) [ns]
+        self.pending_wall = 0  # when the pending state arrived (wall clock) [ns]
         self.last_cmd: Optional[tuple[int, JointState]] = None
         self.last_state_wall: Optional[int] = None
         self.stale = False
@@ -103,11 +178,17 @@ class InverseDynamicsNode(CkcmNode):
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
 
         self.cmd_pub = self.control_publisher(JointState, "actuator/command", qos.CONTROL)
-        self.terms_pub = self.create_publisher(Float64MultiArray, "actuator/force_terms", qos.CONTROL)
+        self.terms_pub = self.create_publisher(
+            Float64MultiArray, "actuator/force_terms", qos.CONTROL
+        )
         zero = np.zeros(6)
         self.cmd_msgs = MessageRing(lambda: joint_state_to_msg(0, zero, zero, zero))
-        self.terms_msgs = MessageRing(lambda: force_terms_to_msg(ForceSplit(zero, zero, zero, zero)))
-        self.control_subscription(MultiDOFJointTrajectory, "setpoint", self.on_setpoint, qos.CONTROL)
+        self.terms_msgs = MessageRing(
+            lambda: force_terms_to_msg(ForceSplit(zero, zero, zero, zero))
+        )
+        self.control_subscription(
+            MultiDOFJointTrajectory, "setpoint", self.on_setpoint, qos.CONTROL
+        )
         self.control_subscription(JointState, "actuator/state", self.on_state, qos.CONTROL)
         self.create_timer(0.02, self.watchdog, clock=self.steady)
 
@@ -116,12 +197,15 @@ class InverseDynamicsNode(CkcmNode):
         c = self.cfg
         self.gains = Gains.of(c["kp_linear"], c["kd_linear"], c["kp_angular"], c["kd_angular"])
 
-    def check_parameters(self, new_cfg: Mapping[str, Any], changes: Mapping[str, Any]) -> Optional[str]:
-        """Gains must keep the sampled loop stable at control_period (`controller.stable_gains`)."""
+    def check_parameters(
+        self, new_cfg: Mapping[str, Any], changes: Mapping[str, Any]
+    ) -> Optional[str]:
+        """Gains keep the sampled loop stable at control_period (`controller.stable_gains`)."""
         for kp, kd in _GAINS:
             if kp in changes or kd in changes:
-                reason = law.stable_gains(new_cfg[kp], new_cfg[kd], new_cfg["control_period"],
-                                          law.STABILITY_MARGIN)
+                reason = law.stable_gains(
+                    new_cfg[kp], new_cfg[kd], new_cfg["control_period"], law.STABILITY_MARGIN
+                )
                 if reason is not None:
                     return f"{kp}, {kd}: {reason}"
         return None
@@ -131,20 +215,33 @@ class InverseDynamicsNode(CkcmNode):
         self.setpoints.model = self.model
 
     def summary(self) -> dict:
-        return {"state": "stale" if self.stale else "feedback" if self.cfg["feedback"] else "feedforward",
-                "setpoint_stale": self.sp_stale, "clipped": self.clipped,
-                "last_command_stamp_ns": -1 if self.last_cmd is None else self.last_cmd[0]}
+        return {
+            "state": "stale"
+            if self.stale
+            else "feedback"
+            if self.cfg["feedback"]
+            else "feedforward",
+            "setpoint_stale": self.sp_stale,
+            "clipped": self.clipped,
+            "last_command_stamp_ns": -1 if self.last_cmd is None else self.last_cmd[0],
+        }
 
-    # -- inputs -------------------------------------------------------------------------------------
+    # -- inputs -----------------------------------------------------------------------------------
     @guarded("setpoint")
     def on_setpoint(self, msg: MultiDOFJointTrajectory) -> None:
         t, phi, phid, phidd = setpoint_from_msg(msg, self.base_frame, self.payload_frame)
         self.check_stamp(t, "setpoint")
         require_in_workspace(self.model, phi, "setpoint")
-        self._require_plausible("setpoint actuator rates", *self.model.actuator_rates(phi, phid, phidd))
+        self._require_plausible(
+            "setpoint actuator rates", *self.model.actuator_rates(phi, phid, phidd)
+        )
         if not self.setpoints.add(t, Setpoint(phi, phid, phidd)):
-            self.report.event("time_jump", "setpoint stream went back in time: forgetting older setpoints",
-                              WARN, input="setpoint")
+            self.report.event(
+                "time_jump",
+                "setpoint stream went back in time: forgetting older setpoints",
+                WARN,
+                input="setpoint",
+            )
         self.no_wait = False
         if self.sp_stale:
             self.sp_stale = False
@@ -157,7 +254,9 @@ class InverseDynamicsNode(CkcmNode):
         last = self.measured
         if last is not None and t == last.t_ns:
             self.last_state_wall = self.steady.now().nanoseconds
-            if self.last_cmd is not None and self.last_cmd[0] == t:   # a repeated state: repeat the answer
+            if (
+                self.last_cmd is not None and self.last_cmd[0] == t
+            ):  # a repeated state: repeat the answer
                 self.cmd_pub.publish(self.last_cmd[1])
             return
         self.check_stamp(t, "actuator/state")
@@ -167,32 +266,53 @@ class InverseDynamicsNode(CkcmNode):
         if forward:
             self._require_step(lengths, last.lengths, (t - last.t_ns) * 1e-9)
         latest = self.setpoints.latest()
-        guess = last.phi if last is not None else (
-            latest.phi if latest is not None else self.model.home_pose())
-        ms = self.model.measured_state(lengths, rates, guess)    # FK, J^-1 ldot, cond(J)
+        guess = (
+            last.phi
+            if last is not None
+            else (latest.phi if latest is not None else self.model.home_pose())
+        )
+        ms = self.model.measured_state(lengths, rates, guess)  # FK, J^-1 ldot, cond(J)
         if not bool(ms.converged) and not float(ms.residual) <= self.cfg["fk_tolerance"]:
-            raise InputError("actuator lengths have no forward-kinematics solution (residual "
-                             f"{float(ms.residual):.3g} m)")
-        if not float(ms.cond) <= self.machine.cond_max:   # the measured pose is what it is: only refuse to invert J
-            raise InputError(f"measured pose is near-singular: Jacobian condition number {float(ms.cond):.3g} > "
-                             f"{self.machine.cond_max:g}")
+            raise InputError(
+                "actuator lengths have no forward-kinematics solution (residual "
+                f"{float(ms.residual):.3g} m)"
+            )
+        if (
+            not float(ms.cond) <= self.machine.cond_max
+        ):  # the measured pose is what it is: only refuse to invert J
+            raise InputError(
+                "measured pose is near-singular: Jacobian condition number "
+                f"{float(ms.cond):.3g} > "
+                f"{self.machine.cond_max:g}"
+            )
         phi, phid = ms.pose, ms.phid
         if not all_finite(phi, phid):
             raise InputError("measured state maps to a non-finite pose or rate")
         if forward:
-            reason = law.pose_jump(last.phi, last.phid, phi, phid, (t - last.t_ns) * 1e-9,
-                                   _STEP_TOLERANCE, _IMPLAUSIBLE * self.machine.a_max)
+            reason = law.pose_jump(
+                last.phi,
+                last.phid,
+                phi,
+                phid,
+                (t - last.t_ns) * 1e-9,
+                _STEP_TOLERANCE,
+                _IMPLAUSIBLE * self.machine.a_max,
+            )
             if reason is not None:
                 raise Implausible(f"assembly-mode change of the forward kinematics: {reason}")
         if last is not None and t < last.t_ns:
-            self.report.event("time_jump", "actuator/state went back in time: restarting", WARN,
-                              input="actuator/state")
+            self.report.event(
+                "time_jump",
+                "actuator/state went back in time: restarting",
+                WARN,
+                input="actuator/state",
+            )
             self.setpoints.clear()
             self.dt_ns = 0
         elif last is not None:
             self.dt_ns = t - last.t_ns
         if self.pending is not None and self.pending != t:
-            self.report.count("missed_cycles")        # the previous state never got its setpoint
+            self.report.count("missed_cycles")  # the previous state never got its setpoint
             self.no_wait = True
         self.measured = Measured(t, lengths, phi, phid)
         now = self.steady.now().nanoseconds
@@ -200,36 +320,51 @@ class InverseDynamicsNode(CkcmNode):
         if self.stale:
             self.stale = False
             self.ramp_from = t
-            self.report.event("resumed", "actuator/state back: feedback ramps in", OK, input="actuator/state")
+            self.report.event(
+                "resumed", "actuator/state back: feedback ramps in", OK, input="actuator/state"
+            )
         self.pending, self.pending_wall = t, now
         self.try_compute()
 
-    def _require_plausible(self, what: str, ldot: np.ndarray, lddot: Optional[np.ndarray] = None) -> None:
-        """Reject actuator rates no ball-screw actuator can have (_IMPLAUSIBLE times the machine's limits)."""
+    def _require_plausible(
+        self, what: str, ldot: np.ndarray, lddot: Optional[np.ndarray] = None
+    ) -> None:
+        """Reject actuator rates no ball-screw actuator has (_IMPLAUSIBLE times the limits)."""
         p = self.machine
         if np.max(np.abs(ldot)) > _IMPLAUSIBLE * p.v_max or (
-                lddot is not None and np.max(np.abs(lddot)) > _IMPLAUSIBLE * p.a_max):
-            raise Implausible(f"{what} beyond {_IMPLAUSIBLE:g} x the actuator limits "
-                              f"(v_max {p.v_max:g} m/s, a_max {p.a_max:g} m/s^2)")
+            lddot is not None and np.max(np.abs(lddot)) > _IMPLAUSIBLE * p.a_max
+        ):
+            raise Implausible(
+                f"{what} beyond {_IMPLAUSIBLE:g} x the actuator limits "
+                f"(v_max {p.v_max:g} m/s, a_max {p.a_max:g} m/s^2)"
+            )
 
     def _require_step(self, lengths: np.ndarray, previous: np.ndarray, dt: float) -> None:
         """Reject a length step that no actuator at _IMPLAUSIBLE x v_max makes in dt."""
         step = float(np.abs(lengths - previous).max())
         allowed = _IMPLAUSIBLE * self.machine.v_max * dt + _STEP_TOLERANCE
         if step > allowed:
-            raise Implausible(f"actuator length step {step:.6g} m in {dt:.6g} s (at most {allowed:.3g} m)")
+            raise Implausible(
+                f"actuator length step {step:.6g} m in {dt:.6g} s (at most {allowed:.3g} m)"
+            )
 
-    # -- the control law ----------------------------------------------------------------------------
+    # -- the control law --------------------------------------------------------------------------
     def _setpoint_for(self, t: int) -> Optional[Setpoint]:
         """The setpoint for t (see `SetpointBuffer.lookup`); a stale stream is reported once."""
-        found = self.setpoints.lookup(t, int(self.cfg["setpoint_timeout"] * 1e9), wait=not self.no_wait)
+        found = self.setpoints.lookup(
+            t, int(self.cfg["setpoint_timeout"] * 1e9), wait=not self.no_wait
+        )
         if found.stale and not self.sp_stale:
-            self._setpoint_stale(f"setpoint stream stale (none for {self.cfg['setpoint_timeout']:g} s)")
+            self._setpoint_stale(
+                f"setpoint stream stale (none for {self.cfg['setpoint_timeout']:g} s)"
+            )
         return found.setpoint
 
     def _setpoint_stale(self, why: str) -> None:
         self.sp_stale = True
-        self.report.event("stale", f"{why}: braking to rest from the last setpoint", ERROR, input="setpoint")
+        self.report.event(
+            "stale", f"{why}: braking to rest from the last setpoint", ERROR, input="setpoint"
+        )
 
     def try_compute(self) -> None:
         if self.pending is None or self.measured is None:
@@ -238,12 +373,21 @@ class InverseDynamicsNode(CkcmNode):
         if sp is None:
             return
         self.pending = None
-        # The command is held for one control period (the setpoint period; the state period until that is
-        # known), so the mid-step state lies half a period ahead; a gap in the state stream changes nothing.
+        # The command is held for one control period (the setpoint period; the state period until
+        # that is known), so the mid-step state lies half a period ahead; a gap in the state stream
+        # changes nothing.
         c = self.cfg
-        cmd = law.computed_torque(self.model, self.measured, sp, self.gains, self._feedback_gain(self.measured.t_ns),
-                                  self.setpoints.period_ns or self.dt_ns, c["midpoint"], c["feedback"],
-                                  c["simplified"])
+        cmd = law.computed_torque(
+            self.model,
+            self.measured,
+            sp,
+            self.gains,
+            self._feedback_gain(self.measured.t_ns),
+            self.setpoints.period_ns or self.dt_ns,
+            c["midpoint"],
+            c["feedback"],
+            c["simplified"],
+        )
         self.publish(self.measured.t_ns, cmd)
 
     def _feedback_gain(self, t: int) -> float:
@@ -270,43 +414,56 @@ class InverseDynamicsNode(CkcmNode):
             tau = np.clip(tau, -f_max, f_max)
         if clipped != self.clipped:
             self.clipped = clipped
-            self.report.event("clamped" if clipped else "unclamped",
-                              f"actuator force clipped to f_max = {f_max:g} N" if clipped else "forces within f_max",
-                              WARN if clipped else OK)
+            self.report.event(
+                "clamped" if clipped else "unclamped",
+                f"actuator force clipped to f_max = {f_max:g} N"
+                if clipped
+                else "forces within f_max",
+                WARN if clipped else OK,
+            )
         msg = joint_state_to_msg(t, cmd.length, cmd.rate, tau, out=self.cmd_msgs.next())
         self.cmd_pub.publish(msg)
         self.terms_pub.publish(force_terms_to_msg(terms, out=self.terms_msgs.next()))
         self.last_cmd = (t, msg)
 
-    # -- fault handling -----------------------------------------------------------------------------
+    # -- fault handling ---------------------------------------------------------------------------
     @guarded("watchdog")
     def watchdog(self) -> None:
         if self.last_state_wall is None or self.measured is None or self.last_cmd is None:
-            return                                    # not running yet (the simulation waits for us)
+            return  # not running yet (the simulation waits for us)
         now = self.steady.now().nanoseconds
         if self.pending is not None:
-            # a state waits for its setpoint: the loop waits on the setpoint stream, not on the states
+            # a state waits for its setpoint: the loop waits on the setpoint stream, not on states
             if (now - self.pending_wall) * 1e-9 > self.cfg["state_timeout"]:
                 if not self.sp_stale:
-                    self._setpoint_stale(f"no setpoint for t = {self.pending * 1e-9:.6f} s within "
-                                         f"{self.cfg['state_timeout']:g} s (wall clock)")
+                    self._setpoint_stale(
+                        f"no setpoint for t = {self.pending * 1e-9:.6f} s within "
+                        f"{self.cfg['state_timeout']:g} s (wall clock)"
+                    )
                 self.no_wait = True
                 self.try_compute()
-                self.last_state_wall = now            # the next state can only follow this answer
+                self.last_state_wall = now  # the next state can only follow this answer
             return
         age = (now - self.last_state_wall) * 1e-9
         if age <= self.cfg["state_timeout"]:
             return
         if not self.stale:
             self.stale = True
-            self.report.event("stale", f"actuator/state stale ({age:.3f} s): feedback stopped, holding gravity "
-                              "compensation at the last measured pose", ERROR, input="actuator/state")
+            self.report.event(
+                "stale",
+                f"actuator/state stale ({age:.3f} s): feedback stopped, holding gravity "
+                "compensation at the last measured pose",
+                ERROR,
+                input="actuator/state",
+            )
         self.hold()
 
     def hold(self) -> None:
         """Publish the safe hold command (gravity compensation at the last measured pose)."""
         if self.measured is not None:
-            self.publish(self.measured.t_ns, law.hold(self.model, self.measured, self.cfg["simplified"]))
+            self.publish(
+                self.measured.t_ns, law.hold(self.model, self.measured, self.cfg["simplified"])
+            )
 
     def on_fault(self) -> None:
         """A callback failed: hold at the last measured pose until the next good state."""

@@ -16,10 +16,10 @@ reached.
 
 Faults: a clock jump in either direction (a platform/pose stamp before the last setpoint, or more
 than _MAX_STEP_NS after it) ends every plan, brakes to rest from the measured pose and reports
-``time_jump``; a plan never resumes after one. A goal_path longer than ``max_path_length`` is refused
-from its serialized header before it is deserialized. A platform/pose stamped outside ``stamp_window``
-of the node clock is rejected. In sim time a ``rate`` below the simulation's step rate is refused at
-run time; at start-up it is reported and the node ticks at every step.
+``time_jump``; a plan never resumes after one. A goal_path longer than ``max_path_length`` is
+refused from its serialized header before it is deserialized. A platform/pose stamped outside
+``stamp_window`` of the node clock is rejected. In sim time a ``rate`` below the simulation's step
+rate is refused at run time; at start-up it is reported and the node ticks at every step.
 """
 from __future__ import annotations
 
@@ -37,8 +37,9 @@ from ckcm_ros.model import CkcmModel
 from ckcm_ros.model.teleop import MotionLimiter, MotionState, clamp_to_workspace
 from ckcm_ros.model.trajectory import EllipseTrajectory, PathTrajectory, PoseMove
 from ckcm_ros.ros import qos
-from ckcm_ros.ros.convert import (InputError, MessageRing, cdr_pose_array_length, pose_array_from_msg,
-                                  pose_stamped_from_msg, require_in_workspace, setpoint_to_msg)
+from ckcm_ros.ros.convert import (InputError, MessageRing, cdr_pose_array_length,
+                                  pose_array_from_msg, pose_stamped_from_msg, require_in_workspace,
+                                  setpoint_to_msg)
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.node import CkcmNode, guarded, run
 from ckcm_ros.ros.parameters import Param
@@ -119,13 +120,14 @@ class KinematicsNode(CkcmNode):
         self.limiter = MotionLimiter(self.model, self.v_lim, self.a_lim)
         self.period_ns = int(round(1e9 / self.cfg["rate"]))
 
-    def check_parameters(self, new_cfg: Mapping[str, Any], changes: Mapping[str, Any]) -> Optional[str]:
-        """In sim time every simulation step needs its setpoint: no ``rate`` below the step rate."""
+    def check_parameters(self, new_cfg: Mapping[str, Any],
+                         changes: Mapping[str, Any]) -> Optional[str]:
+        """In sim time every simulation step needs a setpoint: no ``rate`` below the step rate."""
         if "rate" in changes and self.sim_time and self.pose_period:
             step_rate = 1e9 / self.pose_period
             if new_cfg["rate"] < step_rate * 0.99:
-                return (f"rate {new_cfg['rate']:g} Hz is below the simulation's step rate {step_rate:g} Hz "
-                        "(1/dt): in lockstep every step needs its setpoint")
+                return (f"rate {new_cfg['rate']:g} Hz is below the simulation's step rate "
+                        f"{step_rate:g} Hz (1/dt): in lockstep every step needs its setpoint")
         return None
 
     def apply_parameters(self, changes: Mapping[str, Any], machine_changed: bool) -> None:
@@ -169,30 +171,34 @@ class KinematicsNode(CkcmNode):
                 self.pub.publish(self.last_msg)       # the simulation repeats a step: repeat its setpoint
 
     def _measure_step(self, t: int) -> None:
-        """The simulation's step from successive poses; a start-up ``rate`` below it is reported."""
+        """The simulation's step from successive poses; a start-up ``rate`` below it is
+        reported."""
         if self.last_pose is not None and t > self.last_pose and self.pose_period is None:
             self.pose_period = t - self.last_pose
             if self.sim_time and self.period_ns > self.pose_period * 1.01:
-                self.report.event("rate", f"rate {self.cfg['rate']:g} Hz is below the simulation's step "
-                                  f"rate {1e9 / self.pose_period:g} Hz: a setpoint at every step instead",
-                                  ERROR, mode=self.mode)
+                self.report.event("rate", f"rate {self.cfg['rate']:g} Hz is below the "
+                                  f"simulation's step rate {1e9 / self.pose_period:g} Hz: a "
+                                  "setpoint at every step instead", ERROR, mode=self.mode)
         self.last_pose = t
 
     def _time_jump(self, t: int, phi: np.ndarray) -> None:
         """The clock jumped: end every plan, brake to rest from the measured pose, never replay.
 
-        The setpoint continues from the measured pose; it keeps the setpoint's velocity only where the
-        platform still is at the setpoint (a clock that jumped under a running platform), else starts
-        at rest (a simulation that restarted)."""
-        direction, jump = ("back", self.t_last - t) if t < self.t_last else ("forward", t - self.t_last)
+        The setpoint continues from the measured pose; it keeps the setpoint's velocity only where
+        the platform still is at the setpoint (a clock that jumped under a running platform), else
+        starts at rest (a simulation that restarted)."""
+        back = t < self.t_last
+        direction, jump = ("back", self.t_last - t) if back else ("forward", t - self.t_last)
         tracking = self.state is not None and float(np.max(np.abs(self.state.phi - phi))) < 1e-3
-        self.state = MotionState(phi, self.state.phid, np.zeros(6)) if tracking else MotionState.at_rest(phi)
+        self.state = (MotionState(phi, self.state.phid, np.zeros(6)) if tracking
+                      else MotionState.at_rest(phi))
         ended = self.plan is not None and not self.plan.done
         if self.plan is not None:
             self.plan.done = True
         self.t_last, self.master, self.last_pose, self.pose_period = None, None, t, None
         self.report.event("time_jump", f"clock jumped {direction} by {jump * 1e-9:.6f} s: "
-                          + ("plan ended, " if ended else "") + "braking to rest from the measured pose",
+                          + ("plan ended, " if ended else "")
+                          + "braking to rest from the measured pose",
                           WARN, input="platform/pose", mode=self.mode)
 
     @guarded("timer")

@@ -215,7 +215,8 @@ def setpoint_from_msg(msg, frame: str, joint: str) -> tuple[int, np.ndarray, np.
     """MultiDOFJointTrajectory -> (stamp_ns, phi, phid, phidd) with Euler rates/accelerations."""
     check_frame(msg.header, frame)
     if list(msg.joint_names) != [joint]:
-        raise InputError(f"setpoint joint_names {quote(list(msg.joint_names))} (expected [{joint!r}])")
+        raise InputError(f"setpoint joint_names {quote(list(msg.joint_names))} "
+                         f"(expected [{joint!r}])")
     if len(msg.points) != 1:
         raise InputError(f"setpoint has {len(msg.points)} points (expected 1)")
     pt = msg.points[0]
@@ -254,7 +255,8 @@ def joint_state_from_msg(msg, fields: Sequence[str] = ("position", "velocity", "
     if got == list(names):
         order = None                                  # the usual case: already in act1..act6 order
     elif len(got) != len(names) or sorted(got) != sorted(names):
-        raise InputError(f"expected the {len(names)} actuators {', '.join(names)}, got {len(got)} names {quote(got)}")
+        raise InputError(f"expected the {len(names)} actuators {', '.join(names)}, got "
+                         f"{len(got)} names {quote(got)}")
     else:
         order = [got.index(n) for n in names]
     out = {}

@@ -5,13 +5,13 @@
 * frames ``<prefix>ckcm_base`` / ``<prefix>ckcm_payload``;
 * a :class:`~ckcm_ros.ros.diagnostics.Reporter` (``~/status`` events, 1 Hz ``/diagnostics``);
 * :func:`guarded`: the fault boundary of every subscription, timer and service callback;
-* :func:`run`: init, spin, clean exit (status 0) on Ctrl-C and on SIGTERM / external shutdown at any
-  moment; status 2 and one line for a `ConfigError` at start-up.
+* :func:`run`: init, spin, clean exit (status 0) on Ctrl-C and on SIGTERM / external shutdown at
+  any moment; status 2 and one line for a `ConfigError` at start-up.
 
-Parameters at run time: ``ckcm.*`` (the machine) and ``use_sim_time`` are fixed after start-up, so the
-nodes of an arm cannot disagree about the machine or the clock; an integer for a double parameter is
-taken as that double (``ros2 param set /node kp_linear 100``); every refusal is a reason on
-set_parameters and a ``rejected`` event on ``~/status``.
+Parameters at run time: ``ckcm.*`` (the machine) and ``use_sim_time`` are fixed after start-up, so
+the nodes of an arm cannot disagree about the machine or the clock; an integer for a double
+parameter is taken as that double (``ros2 param set /node kp_linear 100``); every refusal is a
+reason on set_parameters and a ``rejected`` event on ``~/status``.
 """
 from __future__ import annotations
 
@@ -38,8 +38,8 @@ from ckcm_ros.ros.signals import StopState
 COMMON_PARAMS: tuple[Param, ...] = (
     Param("frame_prefix", str, "", "prefix of the frames ckcm_base / ckcm_payload (e.g. `left/` for a second arm)",
           read_only=True),
-    Param("stamp_window", float, 1.0, "measured and commanded stamps further than this from the node "
-          "clock are rejected", "s", 0.001, 3600.0, read_only=True),
+    Param("stamp_window", float, 1.0, "measured and commanded stamps further than this from the "
+          "node clock are rejected", "s", 0.001, 3600.0, read_only=True),
 )
 
 
@@ -84,7 +84,8 @@ class CkcmNode(Node):
         else:
             self.create_subscription(msg_type, topic, callback, qos_profile)
 
-    def input_subscription(self, msg_type, topic: str, callback, qos_profile, raw: bool = False) -> None:
+    def input_subscription(self, msg_type, topic: str, callback, qos_profile,
+                           raw: bool = False) -> None:
         """Subscribe an input topic; messages the middleware reports lost are counted as
         ``dropped/<topic>`` (``raw``: the callback gets the serialized message)."""
         from rclpy.event_handler import SubscriptionEventCallbacks
@@ -94,14 +95,14 @@ class CkcmNode(Node):
         self.create_subscription(msg_type, topic, callback, qos_profile, raw=raw,
                                  event_callbacks=SubscriptionEventCallbacks(message_lost=lost))
 
-    # -- checks shared by the nodes -----------------------------------------------------------------
+    # -- checks shared by the nodes --------------------------------------------------------------
     def config_error(self, reason: str) -> None:
         """Refuse to start: ``run`` prints the reason and exits with status 2."""
         raise ConfigError(f"invalid parameters of {self.get_name()}: {reason}")
 
     def check_stamp(self, t_ns: int, what: str) -> None:
-        """Reject a stamp further than ``stamp_window`` from the node clock (not before the clock runs:
-        a simulated clock at 0 has not started)."""
+        """Reject a stamp further than ``stamp_window`` from the node clock (not before the clock
+        runs: a simulated clock at 0 has not started)."""
         clock = self.get_clock().handle          # (Clock.now() builds a Time: 3 x the cost)
         with clock:
             now = clock.get_now().nanoseconds
@@ -140,8 +141,8 @@ class CkcmNode(Node):
         return result
 
     def _as_declared(self, parameter_list):
-        """An integer (array) for a double (array) parameter of our tables becomes that double (array):
-        ``ros2 param set`` sends 100 as an integer."""
+        """An integer (array) for a double (array) parameter of our tables becomes that double
+        (array): ``ros2 param set`` sends 100 as an integer."""
         from rclpy.parameter import Parameter
 
         kinds = getattr(self, "_kinds", None)
@@ -196,8 +197,9 @@ def guarded(topic: str):
     rejected input (WARN, counter, ``rejected`` event; an `Implausible` one also counted as
     ``implausible/<topic>``), any other exception an ERROR event followed by the node's `on_fault`;
     either way the node keeps running. Inputs are validated before they modify anything, so a
-    rejected one changes nothing. A service answers a failure with ``success = false`` and the reason
-    (for responses that have those fields). Quoted reasons are bounded (`convert.bounded`)."""
+    rejected one changes nothing. A service answers a failure with ``success = false`` and the
+    reason (for responses that have those fields). Quoted reasons are bounded
+    (`convert.bounded`)."""
     def decorate(fn):
         @functools.wraps(fn)
         def wrapper(self, *args):
@@ -218,7 +220,8 @@ def guarded(topic: str):
                     try:
                         self.on_fault()
                     except Exception as inner:  # noqa: BLE001 - reported, the node keeps running
-                        self.report.event("error", bounded(f"{topic}: making safe failed: {inner}"), ERROR)
+                        self.report.event(
+                            "error", bounded(f"{topic}: making safe failed: {inner}"), ERROR)
                 response = args[1] if len(args) == 2 else None
                 if response is not None and hasattr(response, "success"):
                     response.success = False
@@ -299,13 +302,14 @@ def spin(executor, context, handover: Optional[Handover] = None, tickers: Sequen
                 ticker.run_if_due(now)
 
 
-#: Longest wait, after an exception in the spin loop, for a signal's shutdown to show on the context.
+#: Longest wait, after an exception in the spin loop, for a signal's shutdown to show on the
+#: context.
 _SHUTDOWN_GRACE = 0.5
 
 
 def _stopping(context) -> bool:
-    """True if a stop signal arrived or the context shut down, waiting up to _SHUTDOWN_GRACE for either:
-    rclpy shuts the context down from its signal thread, so an executor call can fail first
+    """True if a stop signal arrived or the context shut down, waiting up to _SHUTDOWN_GRACE for
+    either: rclpy shuts the context down from its signal thread, so an executor call can fail first
     (``Unable to convert call argument`` in take_message) while ``context.ok()`` is still true."""
     end = time.monotonic() + _SHUTDOWN_GRACE
     while not StopState.requested and context.ok():
@@ -332,7 +336,7 @@ def run(factory: Callable[[], Node | Sequence[Node]], args: Optional[list[str]] 
         context = rclpy.get_default_context()
         try:
             built = factory()
-        except ConfigError as err:    # invalid parameters at start-up: one clear line, no traceback
+        except ConfigError as err:    # invalid parameters at start-up: one line, no traceback
             print(f"error: {err}", file=sys.stderr)
             return 2
         nodes = list(built) if isinstance(built, (list, tuple)) else [built]
@@ -348,7 +352,7 @@ def run(factory: Callable[[], Node | Sequence[Node]], args: Optional[list[str]] 
             raise                  # a real bug: keep the traceback
         # else: a signal shut the context down under an executor call
     finally:
-        StopState.spinning = False     # a second signal during the clean-up ends the process (status 0)
+        StopState.spinning = False     # a second signal in the clean-up exits at once (status 0)
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()

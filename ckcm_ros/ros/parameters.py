@@ -27,8 +27,9 @@ ParamType = type
 
 
 class ConfigError(Exception):
-    """A node's parameters at start-up are invalid; ``str(err)`` says which and why. Deliberately not
-    a ValueError: numpy's LinAlgError is one, and a fault at run time is no configuration error."""
+    """A node's parameters at start-up are invalid; ``str(err)`` says which and why. Deliberately
+    not a ValueError: numpy's LinAlgError is one, and a fault at run time is no configuration
+    error."""
 
 
 @dataclass(frozen=True)
@@ -99,9 +100,9 @@ class Param:
 def ckcm_table(defaults: Optional[CkcmParams] = None, prefix: str = "ckcm.") -> tuple[Param, ...]:
     """Rows for the machine parameters ``ckcm.<field>`` from ``CkcmParams.field_info()``.
 
-    Scalar fields become doubles, vector fields (``I``, ``g``) double arrays of their length. They are
-    read-only: set at start-up (the same params file for every node of an arm), never under a moving
-    platform, so the nodes of an arm cannot disagree about the machine.
+    Scalar fields become doubles, vector fields (``I``, ``g``) double arrays of their length. They
+    are read-only: set at start-up (the same params file for every node of an arm), never under a
+    moving platform, so the nodes of an arm cannot disagree about the machine.
     Cross-field consistency (e.g. ``l_min < l_max``) is checked by constructing ``CkcmParams``,
     see :func:`ckcm_params_from`.
     """

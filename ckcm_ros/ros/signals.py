@@ -1,11 +1,13 @@
-"""How a ckcm_ros process stops on SIGINT / SIGTERM: with status 0, at any moment, without a traceback.
+"""How a ckcm_ros process stops on SIGINT / SIGTERM: with status 0, at any moment, without a
+traceback.
 
 An executable installs `stop_quietly` before its heavy imports (``ckcm_ros.nodes`` entry points).
 While the imports run and rclpy starts, a signal ends the process at once with status 0; once
 :func:`ckcm_ros.ros.node.run` spins, rclpy's own handler shuts the context down and this one only
-notes that a stop was requested, so that an executor call which fails under the shutdown is known to
-be the shutdown. This module imports nothing heavy.
+notes that a stop was requested, so that an executor call which fails under the shutdown is known
+to be the shutdown. This module imports nothing heavy.
 """
+
 from __future__ import annotations
 
 import signal

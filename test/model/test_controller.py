@@ -1,6 +1,7 @@
 """`model.controller`: the control law of inverse_dynamics_node, tested against physics.
 
-* the gain bound against the spectral radius of the sampled loop (integrated exactly, not the closed
+* the gain bound against the spectral radius of the sampled loop (integrated exactly, not the
+closed
   form of the docstring);
 * computed torque closing the loop on the RK4 plant (`Plant`): the error decays;
 * the braking setpoint: no velocity jump at its start, the fastest actuator decelerates at a_max
@@ -8,6 +9,7 @@
 * the setpoint buffer: exact constant-acceleration extrapolation, waiting while a setpoint is due;
 * an assembly-mode change of the forward kinematics is refused by `pose_jump`.
 """
+
 import numpy as np
 import pytest
 
@@ -17,8 +19,8 @@ from ckcm_ros.model.plant import Plant, PlantState
 
 
 def _sampled_loop_radius(kp: float, kd: float, h: float) -> float:
-    """Spectral radius of one period of e'' = u, u = -kp e - kd e' held over h, built column by column
-    by integrating the double integrator exactly from unit initial states."""
+    """Spectral radius of one period of e'' = u, u = -kp e - kd e' held over h, built column by
+    column by integrating the double integrator exactly from unit initial states."""
     cols = []
     for e, v in ((1.0, 0.0), (0.0, 1.0)):
         u = -kp * e - kd * v
@@ -37,8 +39,8 @@ def test_gain_bound_is_the_stability_limit(h):
         assert _sampled_loop_radius(1.01 * kp_lim, kd, h) > 1.0
     assert law.stable_gains(1.0, 1.01 * kd_lim, h) is not None
     assert _sampled_loop_radius(1.0, 1.01 * kd_lim, h) > 1.0
-    assert law.stable_gains(3600.0, 120.0, 1e-3, law.STABILITY_MARGIN) is None     # the defaults
-    assert "kp" in law.stable_gains(1e7, 120.0, 1e-3, law.STABILITY_MARGIN)       # issue 9's 1e7
+    assert law.stable_gains(3600.0, 120.0, 1e-3, law.STABILITY_MARGIN) is None  # the defaults
+    assert "kp" in law.stable_gains(1e7, 120.0, 1e-3, law.STABILITY_MARGIN)  # issue 9's 1e7
 
 
 @pytest.fixture
@@ -51,16 +53,22 @@ def _measure(model, t, state):
 
 
 def test_computed_torque_closes_the_loop_on_the_plant(model):
-    """From 1 mm and 10 mrad off a resting setpoint, 0.3 s of computed torque on the RK4 plant brings the
-    error below 1 um; without feedback it does not move towards the setpoint."""
+    """From 1 mm and 10 mrad off a resting setpoint, 0.3 s of computed torque on the RK4 plant
+    brings the error below 1 um; without feedback it does not move towards the setpoint."""
     dt, gains = 1e-3, law.Gains.of(3600.0, 120.0, 3600.0, 120.0)
     target = law.Setpoint.at_rest(model.home_pose())
     plant = Plant(model, v_limit=np.inf)
     for feedback in (True, False):
         state = PlantState(model.home_pose() + np.array([1e-3, 0, 0, 0, 0.01, 0]), np.zeros(6))
         for k in range(300):
-            cmd = law.computed_torque(model, _measure(model, k, state), target, gains,
-                                      period_ns=1_000_000, feedback=feedback)
+            cmd = law.computed_torque(
+                model,
+                _measure(model, k, state),
+                target,
+                gains,
+                period_ns=1_000_000,
+                feedback=feedback,
+            )
             state, _ = plant.step(state, cmd.tau, dt)
         err = float(np.max(np.abs(state.phi - target.phi)))
         assert (err < 1e-6) if feedback else (err > 1e-4)
@@ -69,26 +77,35 @@ def test_computed_torque_closes_the_loop_on_the_plant(model):
 def test_zero_error_command_is_the_feedforward(model):
     phi = model.home_pose() + np.array([0.01, 0.0, 0.02, 0.0, 0.05, 0.0])
     sp = law.Setpoint(phi, np.array([0.01, 0, 0, 0, 0, 0.02]), np.array([0.1, 0, 0, 0, 0, 0]))
-    cmd = law.computed_torque(model, law.Measured(0, model.inverse_kinematics(phi), phi, sp.phid), sp,
-                              law.Gains.of(3600.0, 120.0, 3600.0, 120.0), midpoint=False)
+    cmd = law.computed_torque(
+        model,
+        law.Measured(0, model.inverse_kinematics(phi), phi, sp.phid),
+        sp,
+        law.Gains.of(3600.0, 120.0, 3600.0, 120.0),
+        midpoint=False,
+    )
     assert np.allclose(cmd.tau, cmd.terms.total, rtol=1e-12, atol=1e-9)
     assert np.allclose(cmd.length, model.inverse_kinematics(phi))
 
 
 def test_brake_is_continuous_and_at_the_acceleration_limit(model):
     a_max = model.params.a_max
-    start = law.Setpoint(model.home_pose(), np.array([0.1, -0.05, 0.03, 0.0, 0.1, 0.0]), np.zeros(6))
+    start = law.Setpoint(
+        model.home_pose(), np.array([0.1, -0.05, 0.03, 0.0, 0.1, 0.0]), np.zeros(6)
+    )
     brake = law.Brake.of(model, start, a_max)
     assert brake.duration > 0
-    assert np.array_equal(brake.sample(0.0).phid, start.phid)             # no velocity jump
+    assert np.array_equal(brake.sample(0.0).phid, start.phid)  # no velocity jump
     h = 1e-4
     s = np.arange(0.0, brake.duration + 5 * h, h)
     lengths = np.array([model.inverse_kinematics(brake.sample(x).phi) for x in s])
     rate = np.diff(lengths, axis=0) / h
     acc = np.diff(rate, axis=0) / h
     inside = s[1:-1] < brake.duration - 2 * h
-    assert np.max(np.abs(acc[inside])) == pytest.approx(a_max, rel=0.05)  # the fastest leg at a_max
-    assert np.abs(rate[-1]).max() < 1e-9                                   # at rest
+    assert np.max(np.abs(acc[inside])) == pytest.approx(
+        a_max, rel=0.05
+    )  # the fastest leg at a_max
+    assert np.abs(rate[-1]).max() < 1e-9  # at rest
     end = brake.sample(brake.duration + 1.0)
     assert np.allclose(end.phi, start.phi + 0.5 * start.phid * brake.duration)
     assert not np.any(end.phid) and not np.any(end.phidd)
@@ -100,15 +117,15 @@ def test_buffer_extrapolates_waits_and_brakes(model):
     ms = 1_000_000
     assert buf.add(0, sp) and buf.add(ms, sp.extrapolate(1e-3)) and buf.period_ns == ms
     assert buf.lookup(ms, 100 * ms).setpoint is not None
-    assert buf.lookup(2 * ms, 100 * ms).setpoint is None                    # due: wait for it
+    assert buf.lookup(2 * ms, 100 * ms).setpoint is None  # due: wait for it
     got = buf.lookup(2 * ms, 100 * ms, wait=False).setpoint
     want = sp.extrapolate(2e-3)
     assert np.allclose(got.phi, want.phi, atol=1e-15) and np.allclose(got.phid, want.phid)
     stale = buf.lookup(ms + 101 * ms, 100 * ms, wait=False)
     assert stale.stale and np.all(np.abs(stale.setpoint.phid) < np.abs(sp.extrapolate(0.101).phid))
     later = buf.lookup(ms + 10_000 * ms, 100 * ms, wait=False)
-    assert later.stale and not np.any(later.setpoint.phid)                 # braked to rest
-    assert not buf.add(0, sp) and len(buf.setpoints) == 1                   # back in time: restarted
+    assert later.stale and not np.any(later.setpoint.phid)  # braked to rest
+    assert not buf.add(0, sp) and len(buf.setpoints) == 1  # back in time: restarted
 
 
 def test_pose_jump_refuses_another_assembly_mode(model):
@@ -117,7 +134,7 @@ def test_pose_jump_refuses_another_assembly_mode(model):
     phi0 = model.home_pose()
     lengths = model.inverse_kinematics(phi0)
     mirror = phi0.copy()
-    mirror[2] = -phi0[2]                                  # the same lengths above the base platform
+    mirror[2] = -phi0[2]  # the same lengths above the base platform
     assert np.allclose(model.inverse_kinematics(mirror), lengths, atol=1e-9)
     ms = model.measured_state(lengths, np.zeros(6), mirror)
     assert bool(ms.converged) and abs(float(ms.pose[2]) - mirror[2]) < 1e-9
@@ -126,5 +143,9 @@ def test_pose_jump_refuses_another_assembly_mode(model):
     plant = Plant(model, v_limit=np.inf)
     hold = model.actuator_forces(phi0, zero, zero).total
     state, _ = plant.step(PlantState(phi0, np.array([0.1, 0, 0, 0, 0, 0.1])), hold * 1.5, 1e-3)
-    assert law.pose_jump(phi0, np.array([0.1, 0, 0, 0, 0, 0.1]), state.phi, state.phid, 1e-3,
-                         1e-3, 20.0) is None
+    assert (
+        law.pose_jump(
+            phi0, np.array([0.1, 0, 0, 0, 0, 0.1]), state.phi, state.phid, 1e-3, 1e-3, 20.0
+        )
+        is None
+    )

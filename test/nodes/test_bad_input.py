@@ -187,7 +187,8 @@ def test_invalid_parameters_through_the_service(arm):
     probe = arm
     for node, name, value, why in [(KIN, "mode", "fly", "not one of"), (KIN, "rate", 0.0, "rate"),
                                    (KIN, "teleop_timeout", "soon", "type"), (IDN, "kp_linear", -1.0, "kp_linear"),
-                                   (IDN, "ckcm.l_max", 0.2, "read-only"), (SIM, "substeps", 0, "substeps"),
+                                   (IDN, "ckcm.l_max", 0.2, "read-only"),
+                                   (SIM, "substeps", 0, "substeps"),
                                    (SIM, "ckcm.g", [0.0, 0.0], "read-only")]:
         before = len(rejected(probe, node, "parameters"))
         result = probe.set_parameters(node, {name: value})[0]

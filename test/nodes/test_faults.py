@@ -1,11 +1,12 @@
 """The fault boundary of the nodes (issue 9), on real rclpy nodes of the test process.
 
 Each node is built in its own rclpy context and its callbacks are called with real messages (as the
-executor would call them): a fault inside a timer is reported and the node keeps running; implausible
-states, commands and stamps are refused and counted; run-time parameter abuse is refused with a
-reason; a clock jump ends the plan; rejections quote bounded text; a huge goal_path is refused from
-its header.
+executor would call them): a fault inside a timer is reported and the node keeps running;
+implausible states, commands and stamps are refused and counted; run-time parameter abuse is
+refused with a reason; a clock jump ends the plan; rejections quote bounded text; a huge goal_path
+is refused from its header.
 """
+
 import time
 
 import numpy as np
@@ -43,14 +44,16 @@ def make(context):
         node = cls(context=context, cli_args=["--ros-args", *args])
         nodes.append(node)
         return node
+
     yield build
     for node in nodes:
         node.destroy_node()
 
 
 def _state(t, phi, phid=np.zeros(6)):
-    return cv.joint_state_to_msg(t, MODEL.inverse_kinematics(phi), MODEL.actuator_velocities(phi, phid),
-                                 np.zeros(6))
+    return cv.joint_state_to_msg(
+        t, MODEL.inverse_kinematics(phi), MODEL.actuator_velocities(phi, phid), np.zeros(6)
+    )
 
 
 def _setpoint(t, phi, phid=np.zeros(6)):
@@ -61,22 +64,23 @@ def _last_event(node):
     return node.report.last_message
 
 
-# -- the fault boundary -----------------------------------------------------------------------------
+# -- the fault boundary ---------------------------------------------------------------------------
 def test_fault_in_a_timer_is_reported_and_the_node_holds(make, monkeypatch):
     """A LinAlgError (a ValueError) in the watchdog timer used to end the node with status 2."""
     node = make(InverseDynamicsNode, "-p", "state_timeout:=0.005", "-p", "use_sim_time:=true")
     node.on_setpoint(_setpoint(0, HOME))
     node.on_state(_state(0, HOME))
     assert node.last_cmd is not None
-    node.last_state_wall -= 10**9                       # the state stream went silent a second ago
+    node.last_state_wall -= 10**9  # the state stream went silent a second ago
 
     def singular(*args, **kwargs):
         raise np.linalg.LinAlgError("Singular matrix")
+
     monkeypatch.setattr(node.model, "actuator_forces", singular)
-    node.watchdog()                                     # does not raise
+    node.watchdog()  # does not raise
     assert node.report.counters["errors/watchdog"] == 1
     monkeypatch.undo()
-    node.watchdog()                                     # the hold command goes out again
+    node.watchdog()  # the hold command goes out again
     assert node.stale and node.report.counters["errors/watchdog"] == 1
 
 
@@ -86,23 +90,28 @@ def test_service_fault_is_a_failed_response(make, monkeypatch):
 
     def broken(*args, **kwargs):
         raise np.linalg.LinAlgError("Singular matrix")
+
     monkeypatch.setattr("ckcm_ros.nodes.kinematics.EllipseTrajectory", broken)
     response = node.on_run_ellipse(Trigger.Request(), Trigger.Response())
     assert response.success is False and "LinAlgError" in response.message
 
 
-# -- plausibility -------------------------------------------------------------------------------------
+# -- plausibility ---------------------------------------------------------------------------------
 def test_implausible_states_are_refused_and_counted(make):
-    node = make(InverseDynamicsNode, "-p", "use_sim_time:=true")          # clock at 0: not started
+    node = make(InverseDynamicsNode, "-p", "use_sim_time:=true")  # clock at 0: not started
     node.on_setpoint(_setpoint(0, HOME))
     node.on_state(_state(0, HOME))
-    jump = cv.joint_state_to_msg(MS, MODEL.inverse_kinematics(HOME) + np.array([0.05, 0, 0, 0, 0, 0]),
-                                 np.zeros(6), np.zeros(6))
+    jump = cv.joint_state_to_msg(
+        MS,
+        MODEL.inverse_kinematics(HOME) + np.array([0.05, 0, 0, 0, 0, 0]),
+        np.zeros(6),
+        np.zeros(6),
+    )
     before = node.last_cmd
-    node.on_state(jump)                                  # one actuator 5 cm off within 1 ms
+    node.on_state(jump)  # one actuator 5 cm off within 1 ms
     assert node.report.counters["implausible/actuator/state"] == 1
     assert node.measured.t_ns == 0 and node.last_cmd is before
-    far = _state(5000 * 10**9, HOME)                     # a clock running: the node's wall clock
+    far = _state(5000 * 10**9, HOME)  # a clock running: the node's wall clock
     node2 = make(InverseDynamicsNode)
     node2.on_state(far)
     assert node2.report.counters["implausible/actuator/state"] == 1 and node2.measured is None
@@ -117,7 +126,7 @@ def test_absurd_command_is_not_saturation(make):
     cmd = cv.joint_state_to_msg(sim.t_ns, lengths, np.zeros(6), np.full(6, 1e308))
     sim.on_command(cmd)
     assert sim.report.counters["implausible/actuator/command"] == 1
-    assert sim.latest_cmd is None and sim.t_ns == 0     # not taken, time did not advance
+    assert sim.latest_cmd is None and sim.t_ns == 0  # not taken, time did not advance
 
 
 def test_pose_stamped_far_ahead_does_not_finish_a_goal(make):
@@ -130,11 +139,13 @@ def test_pose_stamped_far_ahead_does_not_finish_a_goal(make):
     assert not kin.plan.done
 
 
-# -- parameters --------------------------------------------------------------------------------------
+# -- parameters -----------------------------------------------------------------------------------
 def test_integer_for_a_double_at_start_up_and_at_run_time(make):
     node = make(InverseDynamicsNode, "-p", "kp_linear:=100", "-p", "kd_linear:=20")
     assert node.cfg["kp_linear"] == 100.0 and node.get_parameter("kp_linear").value == 100.0
-    result = node.set_parameters([Parameter("kp_linear", Parameter.Type.INTEGER, 400)])[0]  # ros2 param set
+    result = node.set_parameters([Parameter("kp_linear", Parameter.Type.INTEGER, 400)])[
+        0
+    ]  # ros2 param set
     assert result.successful, result.reason
     assert node.get_parameter("kp_linear").value == 400.0 and node.cfg["kp_linear"] == 400.0
 
@@ -146,13 +157,17 @@ def test_unstable_gains_are_refused(make):
     assert node.gains.kp[0] == 3600.0
     assert "kp_linear" in _last_event(node)
     with pytest.raises(Exception, match="kd_angular"):
-        make(InverseDynamicsNode, "-p", "kd_angular:=1500.0")       # not below 0.5 x 2 / dt at start-up
+        make(InverseDynamicsNode, "-p", "kd_angular:=1500.0")  # not below 0.5 x 2 / dt at start-up
 
 
 def test_machine_and_clock_fixed_after_start(make):
     node = make(InverseDynamicsNode)
-    for name, value in (("ckcm.f_max", 1e7), ("ckcm.v_max", 100.0), ("ckcm.a_max", 1e4),
-                        ("use_sim_time", True)):
+    for name, value in (
+        ("ckcm.f_max", 1e7),
+        ("ckcm.v_max", 100.0),
+        ("ckcm.a_max", 1e4),
+        ("use_sim_time", True),
+    ):
         result = node.set_parameters([Parameter(name, value=value)])[0]
         assert not result.successful, name
         assert name in _last_event(node)
@@ -169,46 +184,54 @@ def test_rate_below_the_step_rate_is_refused_in_sim_time(make):
     slow = make(KinematicsNode, "-p", "use_sim_time:=true", "-p", "rate:=100.0")
     for k in range(5):
         slow.on_platform_pose(cv.pose_stamped_to_msg(k * MS, "ckcm_base", HOME))
-    assert slow.report.counters["event/rate"] == 1 and slow.t_last == 4 * MS   # a setpoint every step
+    assert (
+        slow.report.counters["event/rate"] == 1 and slow.t_last == 4 * MS
+    )  # a setpoint every step
 
 
 def test_near_singular_goal_with_a_tight_condition_limit(make):
     tilted = HOME + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.3])
-    limit = 0.5 * (float(MODEL.check_workspace(HOME).cond) + float(MODEL.check_workspace(tilted).cond))
+    limit = 0.5 * (
+        float(MODEL.check_workspace(HOME).cond) + float(MODEL.check_workspace(tilted).cond)
+    )
     kin = make(KinematicsNode, "-p", f"ckcm.cond_max:={limit}")
     kin.on_goal_pose(cv.pose_stamped_to_msg(0, "ckcm_base", tilted))
     assert kin.report.counters["rejected/goal_pose"] == 1 and "singular" in _last_event(kin)
 
 
-# -- clock jumps --------------------------------------------------------------------------------------
-@pytest.mark.parametrize("jump_ns", [-10**9, 10 * 10**9])
+# -- clock jumps ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("jump_ns", [-(10**9), 10 * 10**9])
 def test_clock_jump_ends_the_plan_and_never_replays(make, jump_ns):
     kin = make(KinematicsNode, "-p", "use_sim_time:=true", "-p", "mode:=autonomous")
     sent = []
-    kin.pub.publish = lambda msg: sent.append(cv.setpoint_from_msg(msg, "ckcm_base", "ckcm_payload"))
+    kin.pub.publish = lambda msg: sent.append(
+        cv.setpoint_from_msg(msg, "ckcm_base", "ckcm_payload")
+    )
     goal = HOME + np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0])
     t0 = 2 * 10**9
     kin.on_platform_pose(cv.pose_stamped_to_msg(t0 - MS, "ckcm_base", HOME))
     kin.on_goal_pose(cv.pose_stamped_to_msg(0, "ckcm_base", goal))
-    for k in range(300):                                 # 0.3 s of the move (the platform follows)
+    for k in range(300):  # 0.3 s of the move (the platform follows)
         kin.on_platform_pose(cv.pose_stamped_to_msg(t0 + k * MS, "ckcm_base", sent[-1][1]))
     moving = sent[-1]
     assert np.max(np.abs(moving[2])) > 0.01
     restart = t0 + 299 * MS + jump_ns
-    measured = HOME if jump_ns < 0 else moving[1]       # a restarted simulation is back at home
+    measured = HOME if jump_ns < 0 else moving[1]  # a restarted simulation is back at home
     n = len(sent)
-    for k in range(3000):                                # 3 s more: never the old motion again
+    for k in range(3000):  # 3 s more: never the old motion again
         kin.on_platform_pose(cv.pose_stamped_to_msg(restart + k * MS, "ckcm_base", measured))
         measured = sent[-1][1]
     assert kin.report.counters["event/time_jump"] == 1 and kin.plan.done
     after = np.array([s[1] for s in sent[n:]])
     steps = np.abs(np.diff(MODEL.inverse_kinematics(after), axis=0))
-    assert np.max(steps) <= MODEL.params.v_max * 1e-3    # no commanded jump: legs below v_max dt
-    assert np.max(np.abs(sent[-1][2])) == 0.0             # braked to rest
-    assert np.max(np.abs(after[-1] - after[0])) < 0.01   # and stays there: no replay of the 5 cm move
+    assert np.max(steps) <= MODEL.params.v_max * 1e-3  # no commanded jump: legs below v_max dt
+    assert np.max(np.abs(sent[-1][2])) == 0.0  # braked to rest
+    assert (
+        np.max(np.abs(after[-1] - after[0])) < 0.01
+    )  # and stays there: no replay of the 5 cm move
 
 
-# -- unbounded inputs ---------------------------------------------------------------------------------
+# -- unbounded inputs -----------------------------------------------------------------------------
 def test_rejection_quotes_bounded_text(make):
     kin = make(KinematicsNode)
     huge = "x" * 10_000_000
@@ -227,7 +250,9 @@ def test_huge_goal_path_is_refused_from_its_header(make):
     assert kin.report.counters["rejected/goal_path"] == 1 and "100000 poses" in _last_event(kin)
     start = time.perf_counter()
     deserialize_message(raw, PoseArray)
-    assert refuse < 0.01 * (time.perf_counter() - start)     # never deserialized
-    ok = serialize_message(PoseArray(header=Header(frame_id="ckcm_base"), poses=[cv.pose_to_msg(HOME)]))
+    assert refuse < 0.01 * (time.perf_counter() - start)  # never deserialized
+    ok = serialize_message(
+        PoseArray(header=Header(frame_id="ckcm_base"), poses=[cv.pose_to_msg(HOME)])
+    )
     kin.on_goal_path(ok)
     assert kin.plan is not None and kin.plan.kind == "path"

@@ -77,7 +77,8 @@ def test_declared_on_a_real_node_with_overrides_and_rejections(context):
         desc = node.describe_parameter("rate")
         assert desc.floating_point_range[0].from_value == 1.0 and "Hz" in desc.description
         for name, value, why in [("mode", "fly", "not one of"), ("rate", -5.0, "rate"),
-                                 ("ckcm.l_min", 5.0, "read-only"), ("ckcm.g", [0.0, 1.0], "read-only"),
+                                 ("ckcm.l_min", 5.0, "read-only"),
+                                 ("ckcm.g", [0.0, 1.0], "read-only"),
                                  ("frame_prefix", "right/", "read-only")]:
             result = node.set_parameters([Parameter(name, value=value)])[0]
             assert not result.successful, name
