@@ -78,11 +78,12 @@ class CkcmNode(Node):
         return HandoverPublisher(publisher, self.handover, topic)
 
     def control_subscription(self, msg_type, topic: str, callback, qos_profile) -> None:
-        """Subscribe a control-path topic: in a composed arm from the process itself, else over DDS."""
+        """Subscribe a control-path topic: in a composed arm from the process itself, else over DDS
+        (lost messages counted, see `input_subscription`)."""
         if self.handover is not None and self.handover.carries(topic):
             self.handover.subscribe(topic, callback)
         else:
-            self.create_subscription(msg_type, topic, callback, qos_profile)
+            self.input_subscription(msg_type, topic, callback, qos_profile)
 
     def input_subscription(self, msg_type, topic: str, callback, qos_profile,
                            raw: bool = False) -> None:

@@ -5,7 +5,8 @@ An executable installs `stop_quietly` before its heavy imports (``ckcm_ros.nodes
 While the imports run and rclpy starts, a signal ends the process at once with status 0; once
 :func:`ckcm_ros.ros.node.run` spins, rclpy's own handler shuts the context down and this one only
 notes that a stop was requested, so that an executor call which fails under the shutdown is known
-to be the shutdown. This module imports nothing heavy.
+to be the shutdown. This module imports nothing heavy. What remains uncovered is the interpreter's
+own start (about 0.1 s before the entry point's first line), where Python's default handlers act.
 """
 
 from __future__ import annotations

@@ -22,6 +22,7 @@ from ckcm_ros.nodes.actuator_sim import ActuatorSimNode
 from ckcm_ros.nodes.inverse_dynamics import InverseDynamicsNode
 from ckcm_ros.nodes.kinematics import KinematicsNode
 from ckcm_ros.ros import convert as cv
+from ckcm_ros.ros.parameters import ConfigError
 
 MODEL = CkcmModel()
 HOME = MODEL.home_pose()
@@ -156,7 +157,7 @@ def test_unstable_gains_are_refused(make):
     assert not result.successful and "2 kd / dt" in result.reason
     assert node.gains.kp[0] == 3600.0
     assert "kp_linear" in _last_event(node)
-    with pytest.raises(Exception, match="kd_angular"):
+    with pytest.raises(ConfigError, match="kd_angular"):
         make(InverseDynamicsNode, "-p", "kd_angular:=1500.0")  # not below 0.5 x 2 / dt at start-up
 
 
