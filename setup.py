@@ -27,10 +27,10 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "ckcm_kinematics = ckcm_ros.nodes.kinematics:main",
-            "ckcm_inverse_dynamics = ckcm_ros.nodes.inverse_dynamics:main",
-            "ckcm_actuator_sim = ckcm_ros.nodes.actuator_sim:main",
-            "ckcm_arm = ckcm_ros.nodes.arm:main",
+            "ckcm_kinematics = ckcm_ros.nodes:kinematics_main",
+            "ckcm_inverse_dynamics = ckcm_ros.nodes:inverse_dynamics_main",
+            "ckcm_actuator_sim = ckcm_ros.nodes:actuator_sim_main",
+            "ckcm_arm = ckcm_ros.nodes:arm_main",
             "ckcm_recorder = ckcm_ros.bag.recorder:main",
             "ckcm_player = ckcm_ros.bag.player:main",
             "ckcm_demo = ckcm_ros.tools.demo:main",

@@ -41,6 +41,7 @@ from ruckig import (
 )
 
 from .ckcm import CkcmModel
+from .geometry import wrap_angle
 
 Array = np.ndarray
 _DOF = 6
@@ -80,7 +81,7 @@ def pose_error(target: Array, current: Array) -> Array:
     """target - current with the angle differences wrapped to (-pi, pi] (FK may return alpha near
     -pi)."""
     e = np.asarray(target, dtype=float) - np.asarray(current, dtype=float)
-    e[..., 3:] -= 2.0 * np.pi * np.round(e[..., 3:] / (2.0 * np.pi))
+    e[..., 3:] = wrap_angle(e[..., 3:])
     return e
 
 

@@ -1,1 +1,37 @@
-"""The node executables of one arm: thin ROS shells around ckcm_ros.model."""
+"""The nodes of one arm and their executables.
+
+Each entry point installs the quiet stop of :mod:`ckcm_ros.ros.signals` before it imports its node
+(rclpy, numpy and the compiled kernels take about a second), so that a SIGINT or SIGTERM at any
+moment of start-up ends the process with status 0 and no traceback.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from ckcm_ros.ros import signals
+
+
+def _start(module: str) -> None:
+    signals.install()
+    importlib.import_module(f"ckcm_ros.nodes.{module}").main()
+
+
+def kinematics_main() -> None:
+    """``ckcm_kinematics``: the kinematics node."""
+    _start("kinematics")
+
+
+def inverse_dynamics_main() -> None:
+    """``ckcm_inverse_dynamics``: the inverse-dynamics node."""
+    _start("inverse_dynamics")
+
+
+def actuator_sim_main() -> None:
+    """``ckcm_actuator_sim``: the simulated actuators."""
+    _start("actuator_sim")
+
+
+def arm_main() -> None:
+    """``ckcm_arm``: the three nodes in one process."""
+    _start("arm")
