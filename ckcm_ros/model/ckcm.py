@@ -80,9 +80,8 @@ class CkcmModel:
         self.params = params if params is not None else CkcmParams.paper()
         self.link_model = link_model
         self.platform_inertia = platform_inertia
-        #: the grasped rigid body on the platform (`payload`; none: nothing grasped)
-        self.payload = payload if payload is not None else RigidPayload()
-        self._pi = self.payload.parameters()
+        # the grasped rigid body on the platform (`payload`; none: nothing grasped)
+        self._pi = (payload if payload is not None else RigidPayload()).parameters()
         p = self.params
         self.a, self.b = attachment_points(p.r_A, p.r_B, p.theta_A, p.theta_B)
         self._mp = dyn.MassProperties(m=p.m, M=p.M, d0=p.d0, d1=p.d1, inertia=np.asarray(p.I),
@@ -111,6 +110,17 @@ class CkcmModel:
     def with_payload(self, payload: RigidPayload | None) -> "CkcmModel":
         """The same model carrying another grasped payload (None: nothing grasped)."""
         return CkcmModel(self.params, self.link_model, self.platform_inertia, payload)
+
+    @property
+    def payload(self) -> RigidPayload:
+        """The grasped payload the dynamics include."""
+        return RigidPayload.from_parameters(self._pi)
+
+    def carry(self, pi: Array) -> None:
+        """Carry the payload of inertial parameters pi (10,) from now on, in place: an adaptive
+        controller changes its payload every step without building a model."""
+        self._pi[:] = pi
+        self._c[kernels.PAYLOAD_SLICE] = self._pi
 
     def with_gravity(self, g) -> "CkcmModel":
         """The same model under another gravity vector in {B} (a tilted slave arm)."""

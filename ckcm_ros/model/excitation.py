@@ -35,6 +35,7 @@ class Excitation:
         self.home = np.asarray(home, dtype=float)
         self.amplitudes = np.asarray(amplitudes, dtype=float)
         self.period = float(period)
+        self.duration = self.period        # one period (model.motion's Motion)
         self._w = 2.0 * np.pi / self.period * np.asarray(HARMONICS, dtype=float)
 
     def sample(self, t) -> tuple[Array, Array, Array]:

@@ -45,6 +45,8 @@ from numba import types as nt
 # layout of the constants vector c
 _A, _B, _M_LINK, _M_PAY, _D0, _D1, _INERTIA, _G, _PAYLOAD = 0, 18, 36, 37, 38, 39, 40, 43, 46
 N_CONSTANTS = 56
+#: where the grasped payload's parameters sit in the constants vector
+PAYLOAD_SLICE = slice(_PAYLOAD, _PAYLOAD + 10)
 # layout of the options vector opt
 _LINK, _BODY, _SIMPLIFIED, _ACTUATOR = range(4)
 LINK_MODELS = ("paper", "point_mass")

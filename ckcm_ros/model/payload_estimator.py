@@ -44,7 +44,7 @@ import numpy as np
 from numba import njit
 
 from .kernels import _lu, _lu_solve
-from .payload import N_PARAMETERS, _project, project_physical
+from .payload import N_PARAMETERS, _project, project_physical, regressor
 
 Array = np.ndarray
 
@@ -304,3 +304,78 @@ def _kalman_step(theta, P, info, sc, estimate, Y, y, J, dt, s, cfg):
     _project(estimate, 0.0, estimate)
     sc[_SINCE_RESET] += dt
     return 0
+
+
+class OnlineIdentification:
+    """Measured states and applied forces, step by step, into a `PayloadEstimator`.
+
+    Between two measured states (t0, phi0, phid0) and (t1, phi1, phid1) the actuators applied one
+    force tau (each control period holds one); the step gives one measurement at its midpoint,
+
+        phi = (phi0 + phi1) / 2,  phid = (phid0 + phid1) / 2,  phiddot = (phid1 - phid0) / dt,
+        y = tau - tau_model(phi, phid, phiddot),  H = J^-T Y(phi, phid, phiddot, g),
+
+    with ``model`` the controller's model without a payload. The filter takes the mean of H and of
+    y over ``window`` seconds: both are linear in phiddot, so the mean uses the rate difference
+    over the whole window, which averages the rate noise a difference over one step amplifies, and
+    it costs one filter step per window. `used` low-passes the estimate into the payload a
+    controller may use (time constant ``handover``), so that switching to it, or a detected grasp
+    or release, changes the forces smoothly.
+    """
+
+    #: steps longer than this [s] are gaps in the stream, not measurements
+    MAX_STEP = 0.05
+
+    def __init__(self, model, estimator: PayloadEstimator, handover: float,
+                 window: float = 0.01) -> None:
+        if model.payload.mass != 0.0:
+            raise ValueError("identification: the model must carry no payload")
+        self.model, self.estimator = model, estimator
+        self.handover, self.window = float(handover), float(window)
+        self._g = np.asarray(model.params.g, dtype=float)
+        self._prev: tuple[int, Array, Array] | None = None
+        self._H, self._y = np.zeros((6, N_PARAMETERS)), np.zeros(6)
+        self._n, self._span = 0, 0.0
+        self._used = estimator.estimate
+
+    def restart(self) -> None:
+        """Forget the previous state and the window (after a gap, a fault or a clock jump)."""
+        self._prev = None
+
+    def step(self, t_ns: int, phi: Array, phid: Array, tau: Array) -> Update | None:
+        """One measured state (t, phi, phid) and the force applied over the step that ended at it;
+        the filter's `Update` when a window closes, else None (the first state, a gap or time
+        going back start a new window)."""
+        prev, self._prev = self._prev, (t_ns, phi, phid)
+        if prev is None or not 0 < t_ns - prev[0] <= self.MAX_STEP * 1e9:
+            self._n, self._span = 0, 0.0
+            return None
+        dt = (t_ns - prev[0]) * 1e-9
+        phi_m, phid_m = 0.5 * (phi + prev[1]), 0.5 * (phid + prev[2])
+        phidd = (phid - prev[2]) / dt
+        model = self.model
+        y = np.asarray(tau, dtype=float) - model.actuator_forces(phi_m, phid_m, phidd).total
+        H = np.linalg.solve(model.jacobian(phi_m).T, regressor(phi_m, phid_m, phidd, self._g))
+        if self._n == 0:
+            self._H[:], self._y[:] = H, y
+        else:
+            self._H += H
+            self._y += y
+        self._n += 1
+        self._span += dt
+        if self._span < self.window * (1.0 - 1e-9):
+            return None
+        n, span = self._n, self._span
+        self._n, self._span = 0, 0.0
+        return self.estimator.update(self._H / n, self._y / n, span)
+
+    def used(self, dt: float) -> Array:
+        """The payload to use now (pi, physically consistent): the estimate, low-passed over
+        ``dt`` [s] since the last call."""
+        a = 1.0 - math.exp(-max(dt, 0.0) / self.handover)
+        self._used = self._used + a * (self.estimator.estimate - self._used)
+        return self._used
+
+    def reset_used(self, pi: Array) -> None:
+        """Start the hand-over from pi (the payload used until now)."""
+        self._used = np.array(pi, dtype=float)

@@ -36,6 +36,7 @@ from ckcm_ros.ros.convert import (Implausible, MessageRing, joint_state_from_msg
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.markers import platform_markers
 from ckcm_ros.ros.node import CkcmNode, Ticker, guarded, run
+from ckcm_ros.ros import payload as payload_params
 from ckcm_ros.ros.parameters import Param
 
 
@@ -75,6 +76,7 @@ PARAMS: tuple[Param, ...] = (
     Param("initial_pose", list, [], "start pose (x, y, z, alpha, beta, gamma); empty = home pose", "m, rad",
           read_only=True, check=_pose_or_empty),
     Param("marker_rate", float, 30.0, "platform/markers rate (sim time)", "Hz", 0.1, 1000.0),
+    *payload_params.PARAMS,   # the part the platform carries; a parameter set grasps or releases
 )
 
 
@@ -88,7 +90,11 @@ class ActuatorSimNode(CkcmNode):
         s = c["plant_mass_scale"]
         sp = s * c["plant_payload_scale"]
         plant = p.replace(m=p.m * s, m1=p.m1 * s, M=p.M * sp, I=tuple(v * sp for v in p.I))
-        self.model = CkcmModel(plant, c["link_model"], c["platform_inertia"])
+        problem = payload_params.check(c)
+        if problem:
+            self.config_error(problem)
+        self.model = CkcmModel(plant, c["link_model"], c["platform_inertia"],
+                               payload_params.from_config(c))
         self.plant = Plant(self.model, self._v_limit())
         self.dt_ns = int(round(c["dt"] * 1e9))
         self.rng = np.random.default_rng(c["noise_seed"])
@@ -128,6 +134,20 @@ class ActuatorSimNode(CkcmNode):
             # stepped by the spin loop between executor turns, not by an rcl timer (ckcm_ros.ros.node.Ticker)
             self.tickers.append(Ticker(c["dt"] / c["realtime_factor"], self.free_run))
         self.publish_step()
+
+    def check_parameters(self, new_cfg, changes) -> Optional[str]:
+        """A grasped payload must be a rigid body."""
+        return payload_params.check(new_cfg) if set(changes) & set(payload_params.NAMES) else None
+
+    def apply_parameters(self, changes, machine_changed: bool) -> None:
+        """A payload change grasps or releases a part: the plant carries it from the next step."""
+        if set(changes) & set(payload_params.NAMES):
+            body = payload_params.from_config(self.cfg)
+            self.model = self.model.with_payload(body)
+            self.plant = Plant(self.model, self._v_limit())
+            self.report.event("payload", f"plant payload {body.mass:g} kg at {body.com} m"
+                              if body.mass > 0 else "plant payload released", OK,
+                              mass=body.mass, com=list(body.com), inertia=list(body.inertia))
 
     def summary(self) -> dict:
         return {"sim_time": f"{self.t_ns * 1e-9:.6f}", "started": self.started,

@@ -36,14 +36,20 @@ from __future__ import annotations
 from typing import Any, Mapping, Optional
 
 import numpy as np
+from geometry_msgs.msg import InertiaStamped
 from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ckcm_ros.model import CkcmModel, ForceSplit
 from ckcm_ros.model import controller as law
 from ckcm_ros.model.controller import Command, Gains, Measured, Setpoint, SetpointBuffer
+from ckcm_ros.model.payload import RigidPayload
+from ckcm_ros.model.payload_estimator import (EstimatorConfig, OnlineIdentification,
+                                              PayloadEstimator)
+from ckcm_ros.ros import payload as payload_params
 from ckcm_ros.ros import qos
 from ckcm_ros.ros.convert import (
     Implausible,
@@ -59,6 +65,9 @@ from ckcm_ros.ros.convert import (
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.node import CkcmNode, guarded, run
 from ckcm_ros.ros.parameters import Param
+
+#: payload_adapt values
+ADAPT_MODES = ("hold", "estimate", "use")
 
 PARAMS: tuple[Param, ...] = (
     Param(
@@ -142,6 +151,17 @@ PARAMS: tuple[Param, ...] = (
         1e-14,
         1e-3,
     ),
+    # the payload: configured (payload.*), estimated online (docs/payload.md)
+    *payload_params.PARAMS,
+    Param("payload_adapt", str, "hold", "hold: use the configured payload; estimate: estimate "
+          "and publish it, do not use it; use: estimate it and use the estimate",
+          choices=ADAPT_MODES),
+    Param("payload_handover", float, 0.5, "time constant of the hand-over to the estimate "
+          "(use), and of following it", "s", 0.01, 60.0),
+    Param("payload_force_noise", float, 1.0, "force noise of each actuator's measurement "
+          "(the estimator's measurement noise)", "N", 1e-6, 1e4),
+    Param("payload_rate", float, 10.0, "payload/inertia rate (wall clock)", "Hz", 0.1, 100.0,
+          read_only=True),
 )
 
 _KEEP_SETPOINTS = 16
@@ -191,16 +211,32 @@ class InverseDynamicsNode(CkcmNode):
         )
         self.control_subscription(JointState, "actuator/state", self.on_state, qos.CONTROL)
         self.create_timer(0.02, self.watchdog, clock=self.steady)
+        self.payload_pub = self.create_publisher(InertiaStamped, "payload/inertia", qos.CONTROL)
+        self.payload_msg = InertiaStamped()
+        self.create_timer(1.0 / self.cfg["payload_rate"], self.publish_payload, clock=self.steady)
+        self.create_service(Trigger, "~/reset_payload", self.on_reset_payload)
 
     def _build_model(self) -> None:
-        self.model = CkcmModel(self.machine, self.cfg["link_model"], self.cfg["platform_inertia"])
         c = self.cfg
+        self.configured = payload_params.from_config(c)
+        self.model = CkcmModel(self.machine, c["link_model"], c["platform_inertia"], self.configured)
         self.gains = Gains.of(c["kp_linear"], c["kd_linear"], c["kp_angular"], c["kd_angular"])
+        old = getattr(self, "ident", None)
+        config = EstimatorConfig(force_noise=c["payload_force_noise"], length_scale=self.machine.r_A)
+        start = old.estimator.estimate if old is not None else self.configured.parameters()
+        self.ident = OnlineIdentification(self.model.with_payload(None),
+                                          PayloadEstimator(config, start), c["payload_handover"])
+        self.ident.reset_used(self.configured.parameters())
 
     def check_parameters(
         self, new_cfg: Mapping[str, Any], changes: Mapping[str, Any]
     ) -> Optional[str]:
-        """Gains keep the sampled loop stable at control_period (`controller.stable_gains`)."""
+        """Gains keep the sampled loop stable at control_period (`controller.stable_gains`); a
+        configured payload is a rigid body."""
+        if set(changes) & set(payload_params.NAMES):
+            reason = payload_params.check(new_cfg)
+            if reason is not None:
+                return reason
         for kp, kd in _GAINS:
             if kp in changes or kd in changes:
                 reason = law.stable_gains(
@@ -224,7 +260,56 @@ class InverseDynamicsNode(CkcmNode):
             "setpoint_stale": self.sp_stale,
             "clipped": self.clipped,
             "last_command_stamp_ns": -1 if self.last_cmd is None else self.last_cmd[0],
+            **self._payload_summary(),
         }
+
+    def _payload_summary(self) -> dict:
+        """The payload in use and the estimate with its one-sigma uncertainty (/diagnostics)."""
+        est = self.ident.estimator
+        body, std = RigidPayload.from_parameters(est.estimate), est.std
+        return {
+            "payload_adapt": self.cfg["payload_adapt"],
+            "payload_used_mass": f"{self.model.payload.mass:.6g}",
+            "payload_mass": f"{body.mass:.6g}",
+            "payload_mass_std": f"{std[0]:.3g}",
+            "payload_com": " ".join(f"{v:.6g}" for v in body.com),
+            "payload_first_moment_std": " ".join(f"{v:.3g}" for v in std[1:4]),
+            "payload_inertia_std": " ".join(f"{v:.3g}" for v in std[4:]),
+            "payload_excitation_cond": f"{est.excitation():.3g}",
+            "payload_updates": est.updates,
+            "payload_changes": est.changes,
+        }
+
+    @guarded("payload/inertia")
+    def publish_payload(self) -> None:
+        """payload/inertia: the estimate (estimate, use) or the configured payload (hold)."""
+        adapt = self.cfg["payload_adapt"] != "hold"
+        body = RigidPayload.from_parameters(self.ident.estimator.estimate) if adapt else (
+            self.configured)
+        t = self.measured.t_ns if self.measured is not None else 0
+        self.payload_pub.publish(payload_params.to_msg(t, self.payload_frame, body,
+                                                       self.payload_msg))
+
+    @guarded("~/reset_payload")
+    def on_reset_payload(self, request, response):
+        """The estimate back to the configured payload, its covariance to the prior."""
+        self.ident.estimator.reset(self.configured.parameters())
+        self.ident.restart()
+        self.report.event("payload_reset", "payload estimate reset to the configured payload", OK)
+        response.success, response.message = True, "payload estimate reset"
+        return response
+
+    def _identify(self, t: int, phi: np.ndarray, phid: np.ndarray, tau: np.ndarray) -> None:
+        """One step of the online identification, and the payload the controller uses now."""
+        adapt = self.cfg["payload_adapt"]
+        if adapt == "hold":
+            return
+        update = self.ident.step(t, phi, phid, tau)
+        if update is not None and update.changed:
+            self.report.event("payload_change", "payload change detected: the estimate "
+                              "follows the new payload", WARN)
+        if adapt == "use":
+            self.model.carry(self.ident.used(self.dt_ns * 1e-9))
 
     # -- inputs -----------------------------------------------------------------------------------
     @guarded("setpoint")
@@ -250,7 +335,7 @@ class InverseDynamicsNode(CkcmNode):
 
     @guarded("actuator/state")
     def on_state(self, msg: JointState) -> None:
-        t, d = joint_state_from_msg(msg, ("position", "velocity"))
+        t, d = joint_state_from_msg(msg, ("position", "velocity", "effort"))
         last = self.measured
         if last is not None and t == last.t_ns:
             self.last_state_wall = self.steady.now().nanoseconds
@@ -315,6 +400,7 @@ class InverseDynamicsNode(CkcmNode):
             self.report.count("missed_cycles")  # the previous state never got its setpoint
             self.no_wait = True
         self.measured = Measured(t, lengths, phi, phid)
+        self._identify(t, phi, phid, d["effort"])
         now = self.steady.now().nanoseconds
         self.last_state_wall = now
         if self.stale:

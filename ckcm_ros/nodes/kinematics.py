@@ -45,6 +45,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ckcm_ros.model import CkcmModel
+from ckcm_ros.model.excitation import excitation
 from ckcm_ros.model.motion import (Chain, JerkLimitedMove, Limits, Motion, MotionState, Planner,
                                    Rest, pose_error)
 from ckcm_ros.model.teleop import MasterEstimate, TeleopFollower, clamp_to_workspace, pose_weights
@@ -85,6 +86,8 @@ PARAMS: tuple[Param, ...] = (
     Param("tick_on_master", bool, False, "teleop: compute the setpoint when a master pose arrives (at most at "
           "`rate`) instead of on the measured pose; for latency studies, not repeatable in lockstep"),
     Param("ellipse_v_max", float, 0.17, "peak actuator speed of the ellipse of ~/run_ellipse", "m/s", 0.001, 10.0),
+    Param("excitation_period", float, 5.0, "period of the payload-identification excitation of "
+          "~/run_excitation (model.excitation)", "s", 1.0, 600.0),
 )
 
 
@@ -92,7 +95,7 @@ PARAMS: tuple[Param, ...] = (
 class Plan:
     """An autonomous goal: the trajectory segments to run once the setpoint is at rest."""
 
-    kind: str                          # "pose", "path" or "ellipse"
+    kind: str                          # "pose", "path", "ellipse" or "excitation"
     goal: np.ndarray                   # final pose, or the path (N, 6)
     motion: Optional[Chain] = None     # the trajectory, planned when the plan starts
     t0: Optional[int] = None           # start time [ns]
@@ -130,6 +133,7 @@ class KinematicsNode(CkcmNode):
         self.input_subscription(PoseStamped, "goal_pose", self.on_goal_pose, qos.INPUT)
         self.input_subscription(PoseArray, "goal_path", self.on_goal_path, qos.INPUT, raw=True)
         self.create_service(Trigger, "~/run_ellipse", self.on_run_ellipse)
+        self.create_service(Trigger, "~/run_excitation", self.on_run_excitation)
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
         self.timer = None
         if not self.sim_time:
@@ -297,6 +301,16 @@ class KinematicsNode(CkcmNode):
             f"{self.cfg['ellipse_v_max']} m/s"
         return response
 
+    @guarded("~/run_excitation")
+    def on_run_excitation(self, request, response):
+        """Queue the payload-identification excitation (model.excitation) as the autonomous goal."""
+        exc = excitation(self.model, self.cfg["excitation_period"])
+        queued = self._set_plan(Plan("excitation", exc.sample(exc.period)[0]))
+        response.success = True
+        response.message = ("excitation queued" if queued else "the excitation is the current "
+                            "goal already") + f": {exc.period:g} s about the home pose"
+        return response
+
     def _check_goal(self, poses: np.ndarray) -> None:
         """Reject a goal if a pose of it, or of the straight segments between them, leaves the workspace."""
         n = self.cfg["path_check_samples"]
@@ -316,7 +330,7 @@ class KinematicsNode(CkcmNode):
         cur = self.plan
         if cur is None or cur.kind != plan.kind or cur.goal.shape != plan.goal.shape:
             return False
-        if cur.done and cur.kind == "ellipse":
+        if cur.done and cur.kind in ("ellipse", "excitation"):
             return False
         tol = self.cfg["goal_tolerance"]
         if np.max(np.abs(pose_error(plan.goal, cur.goal))) > tol:
@@ -437,15 +451,19 @@ class KinematicsNode(CkcmNode):
             self._set_motion(Rest(self.state.phi), t)
 
     def _plan_segments(self, plan: Plan, start: np.ndarray) -> list:
-        """The plan's trajectory from ``start``: jerk-limited straight moves (to the ellipse's
-        start, then the ellipse with its own time law)."""
+        """The plan's trajectory from ``start``: jerk-limited straight moves (to the start of the
+        ellipse or the excitation, then that trajectory with its own time law)."""
         first = plan.goal if plan.kind == "pose" else plan.goal[0]
+        timed = None                                  # a trajectory with its own time law
         if plan.kind == "ellipse":
-            ellipse = EllipseTrajectory(self.model, self.cfg["ellipse_v_max"])
-            first = ellipse.sample(np.array(0.0))[0]
+            timed = EllipseTrajectory(self.model, self.cfg["ellipse_v_max"])
+        elif plan.kind == "excitation":
+            timed = excitation(self.model, self.cfg["excitation_period"])
+        if timed is not None:
+            first = timed.sample(np.array(0.0))[0]
         self._check_goal(np.stack([start, first]))    # the approach from where we are
-        if plan.kind == "ellipse":
-            return [self._move(start, first), ellipse]
+        if timed is not None:
+            return [self._move(start, first), timed]
         moves = []
         for goal in np.atleast_2d(plan.goal):         # each from where the last one ended
             moves.append(self._move(moves[-1].end if moves else start, goal))
