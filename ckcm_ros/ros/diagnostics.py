@@ -126,6 +126,8 @@ class Reporter:
         self.node = node
         self.counters: Counter[str] = Counter()
         self.health = Health()
+        #: the text of the newest event (introspection; /diagnostics reports the health instead)
+        self.last_message = ""
         self._summary = summary or (lambda: {})
         self._name = node.get_fully_qualified_name()
         self._status_pub = node.create_publisher(DiagnosticStatus, "~/status", qos.STATUS)
@@ -136,6 +138,7 @@ class Reporter:
     def event(self, event: str, message: str, level: int = OK, **values) -> None:
         """Publish one status event, log it, count it as ``event/<event>``, update the health."""
         self.counters[f"event/{event}"] += 1
+        self.last_message = message
         self.health.event(event, level, message, values, time.monotonic())
         msg = DiagnosticStatus(level=level, name=self._name, message=message,
                                hardware_id=self.node.get_namespace(),

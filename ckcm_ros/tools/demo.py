@@ -47,6 +47,8 @@ STARTUP_TIMEOUT = 60.0
 #: kN, 0.05 % of full scale), one 1 ms control period of command latency
 REALISTIC_PLANT = {"link_model": "point_mass", "platform_inertia": "body", "plant_payload_scale": 1.03,
                    "noise_position": 1e-6, "noise_velocity": 1e-4, "noise_force": 1.0, "command_latency": 0.001}
+#: inverse_dynamics_node parameters beside the realistic plant: the controller keeps the paper's model
+REALISTIC_CONTROLLER = {"link_model": "paper", "platform_inertia": "paper"}
 #: the nominal plant: the actuator_sim_node defaults, i.e. the controller's own model, no noise, no latency
 NOMINAL_PLANT: dict = {}
 #: namespace of the exact-model check arm that runs the ellipse beside the realistic arms
@@ -173,8 +175,10 @@ class Demo:
             self.log(f"recorder -> {self.out / 'bag'}")
         for arm in self.arms:
             label, plant = plant_of(a, arm)
+            controller = REALISTIC_CONTROLLER if label == "realistic" else {}
             config = arm_config(self.out / "config", arm, {"kinematics_node": {"ellipse_v_max": a.vmax},
-                                                           "actuator_sim_node": plant})
+                                                           "actuator_sim_node": plant,
+                                                           "inverse_dynamics_node": controller})
             self.arm_children[arm] = self.group.start_arm(arm, config=config, composed=not a.separate)
             self.log(f"started /{arm}: actuator_sim_node ({label} plant), inverse_dynamics_node, kinematics_node"
                      + (" (separate processes)" if a.separate else " (composed: ckcm_arm)"))
@@ -345,8 +349,9 @@ def plant_lines(args: argparse.Namespace) -> list[str]:
     arms = list(args.arms) + ([CHECK_ARM] if check_arm(args) else [])
     g = gains()
     lines = ["## The plant and the controller", "",
-             "The controller (`inverse_dynamics_node`) uses the paper's model (`link_model` paper, "
-             "`platform_inertia` paper, the machine parameters of `ckcm_params.yaml`), with the gains "
+             "The controller (`inverse_dynamics_node`) of a realistic arm uses the paper's model (`link_model` "
+             "paper, `platform_inertia` paper; on a nominal arm it shares the plant's exact model), the machine "
+             "parameters of `ckcm_params.yaml` and the gains "
              f"Kp = {g['kp_linear']:g} 1/s^2, Kd = {g['kd_linear']:g} 1/s (linear) and Kp = {g['kp_angular']:g} "
              f"1/s^2, Kd = {g['kd_angular']:g} 1/s (angular). The simulated plant (`actuator_sim_node`) per arm:", ""]
     for arm in arms:

@@ -227,9 +227,11 @@ def test_clock_jump_ends_the_plan_and_never_replays(make, jump_ns):
     steps = np.abs(np.diff(MODEL.inverse_kinematics(after), axis=0))
     assert np.max(steps) <= MODEL.params.v_max * 1e-3  # no commanded jump: legs below v_max dt
     assert np.max(np.abs(sent[-1][2])) == 0.0  # braked to rest
-    assert (
-        np.max(np.abs(after[-1] - after[0])) < 0.01
-    )  # and stays there: no replay of the 5 cm move
+    # the 5 cm move is never replayed: after the jump the setpoint only brakes (its speed never
+    # grows; a forward jump under a moving platform stops from that speed), then stays at rest
+    speed = np.array([np.linalg.norm(s[2]) for s in sent[n:]])
+    assert np.all(np.diff(speed) <= 1e-12)
+    assert np.max(np.abs(np.diff(after[-500:], axis=0))) == 0.0
 
 
 # -- unbounded inputs -----------------------------------------------------------------------------

@@ -41,7 +41,7 @@ def arm(ros_domain, ros_env, request):
     }
     logdir = Path(tempfile.mkdtemp(prefix=f"ckcm-{request.node.name[:40]}-"))
     rig = Arm(ros_env, logdir, composed=request.param)
-    probe.wait_for(lambda: len(box["setpoint"]) > 5, 60, "the loop to run")
+    probe.wait_for(lambda: len(box["setpoint"]) > 5 and len(box["clock"]) > 0, 60, "the loop to run")
     probe.box = box
     yield probe
     try:

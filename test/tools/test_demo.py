@@ -54,10 +54,11 @@ def test_arm_config_reaches_its_own_node_only(tmp_path, ros_domain):
 
     from ckcm_ros.nodes.actuator_sim import ActuatorSimNode
     from ckcm_ros.nodes.inverse_dynamics import InverseDynamicsNode
-    from ckcm_ros.tools.demo import REALISTIC_PLANT, arm_config
+    from ckcm_ros.tools.demo import REALISTIC_CONTROLLER, REALISTIC_PLANT, arm_config
     from ckcm_ros.tools.procs import composed_spec
 
-    config = arm_config(tmp_path, "left", {"actuator_sim_node": REALISTIC_PLANT})
+    config = arm_config(tmp_path, "left", {"actuator_sim_node": REALISTIC_PLANT,
+                                           "inverse_dynamics_node": REALISTIC_CONTROLLER})
     context = rclpy.Context()
     rclpy.init(args=composed_spec("left", None, config).ros_args(), context=context, domain_id=ros_domain)
     try:
