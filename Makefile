@@ -5,7 +5,10 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= out
 
-export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+# config/fastdds_loopback.xml binds every DDS socket to 127.0.0.1 (docs/networking.md); the profile
+# decides the reach (SYSTEM_DEFAULT), a robot network names its own profile here instead.
+export ROS_AUTOMATIC_DISCOVERY_RANGE := SYSTEM_DEFAULT
+export FASTRTPS_DEFAULT_PROFILES_FILE ?= $(CURDIR)/config/fastdds_loopback.xml
 export ROS_DOMAIN_ID ?= 57
 export PYTHONDONTWRITEBYTECODE := 1
 

@@ -32,15 +32,14 @@ import numpy as np
 from ckcm_ros.bag.mcap_writer import BagWriter
 from ckcm_ros.bag.metadata import BagMetadata
 from ckcm_ros.bag.reader import BagReader
-from ckcm_ros.tools.procs import wait_for_line
+from ckcm_ros.tools.procs import confine_to_loopback, wait_for_line
 
 PY = sys.executable
 T0 = 1_700_000_000_000_000_000
 
 
 def _env() -> dict:
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env = confine_to_loopback(dict(os.environ))
     env.setdefault("ROS_DOMAIN_ID", "66")
     env["PYTHONUNBUFFERED"] = "1"
     return env

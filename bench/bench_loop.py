@@ -52,7 +52,7 @@ import numpy as np
 
 from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.model.geometry import rotation_zyx
-from ckcm_ros.tools.procs import ProcessGroup, config_dir, ros_env
+from ckcm_ros.tools.procs import ProcessGroup, config_dir, confine_to_loopback, ros_env
 
 DOMAIN = int(os.environ.get("ROS_DOMAIN_ID", "88"))
 MODEL = CkcmModel(CkcmParams.from_yaml(config_dir() / "ckcm_params.yaml"))
@@ -460,7 +460,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     ap.add_argument("--logs", type=Path, default=Path("out/bench_loop_logs"), help="node logs")
     args = ap.parse_args(argv)
     seconds = args.seconds or (5.0 if args.quick else 60.0)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    confine_to_loopback(os.environ)
     res: dict = {}
     if "hop" in args.only:
         res["hop"] = bench_hop(3.0 if args.quick else 20.0)

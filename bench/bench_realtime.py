@@ -13,7 +13,7 @@ plus one ``recorder`` process recording the four loop topics of every arm (``--r
 ``recorder -a``). This process only drives the tasks through the nodes' standard interfaces (parameter
 services, ``~/run_ellipse``, ``~/status`` events) and, in teleop, publishes ``master/pose`` at 1 kHz on a wall-clock
 schedule (stamped with the newest simulated time seen on ``platform/pose``, made unique, as bench_loop.py does).
-Every child runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` on its own domain (``BENCH_RT_DOMAIN``, default 91).
+Every child runs with the loopback Fast DDS profile (docs/networking.md) on its own domain (``BENCH_RT_DOMAIN``, default 91).
 Everything is stopped with SIGINT (the nodes first, then the recorder, which drains what DDS holds).
 
 What is judged, from the bag alone (``publish_time`` of each MCAP message = the DDS source timestamp written by
@@ -722,7 +722,8 @@ def main(argv: Optional[list[str]] = None) -> int:
         print(f"bench_realtime: --arm-cmd {args.arm_cmd}: {why}", file=sys.stderr)
         return 2
     seconds = args.seconds or (5.0 if args.quick else 60.0)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    from ckcm_ros.tools.procs import confine_to_loopback
+    confine_to_loopback(os.environ)
     os.environ["ROS_DOMAIN_ID"] = str(DOMAIN)
     tmp = None
     if args.keep_bag:

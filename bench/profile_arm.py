@@ -18,7 +18,9 @@ import os
 import pstats
 import time
 
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+from ckcm_ros.tools.procs import confine_to_loopback
+
+confine_to_loopback(os.environ)
 os.environ.setdefault("ROS_DOMAIN_ID", "89")
 
 #: the callbacks whose cumulative time is the node's cost per step (on_command steps the simulation)

@@ -4,7 +4,10 @@ import os
 
 import pytest
 
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+from ckcm_ros.tools.procs import confine_to_loopback
+
+# Every participant of the tests (this process and its children) binds to 127.0.0.1 only.
+confine_to_loopback(os.environ, force=True)
 os.environ.setdefault("ROS_DOMAIN_ID", "57")
 
 # Tests that start ROS processes take a fresh domain each, so a straggler from one test
@@ -21,9 +24,8 @@ def ros_domain() -> int:
 
 @pytest.fixture
 def ros_env(ros_domain) -> dict:
-    """Environment for child processes: loopback discovery on this test's domain."""
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    """Environment for child processes: the loopback profile on this test's domain."""
+    env = confine_to_loopback(dict(os.environ), force=True)
     env["ROS_DOMAIN_ID"] = str(ros_domain)
     env["PYTHONUNBUFFERED"] = "1"
     return env

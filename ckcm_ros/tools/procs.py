@@ -21,7 +21,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Mapping, Optional, Sequence
+from typing import Iterable, Mapping, MutableMapping, Optional, Sequence
 
 #: The three executables of one arm, in start order (the simulation owns the clock, so it comes first).
 NODES: tuple[str, ...] = ("actuator_sim_node", "inverse_dynamics_node", "kinematics_node")
@@ -31,6 +31,10 @@ ARM_EXECUTABLE = "ckcm_arm"
 ARMS: tuple[str, ...] = ("left", "right")
 #: Domain used when the caller has no ROS_DOMAIN_ID.
 DEFAULT_DOMAIN = 57
+#: Fast DDS 2.x (Jazzy) reads its default XML profiles from the file this variable names.
+PROFILE_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
+#: The loopback-only profile in the config directory.
+LOOPBACK_PROFILE = "fastdds_loopback.xml"
 
 
 def wait_for_line(proc: subprocess.Popen, word: str, timeout: float = 30.0, stream: str = "stdout") -> None:
@@ -72,10 +76,29 @@ def config_dir() -> Path:
     raise FileNotFoundError("cannot find ckcm_params.yaml: ckcm_ros is neither in the ament index nor in a source tree")
 
 
+def confine_to_loopback(env: MutableMapping[str, str], force: bool = False) -> MutableMapping[str, str]:
+    """Point ``env`` at the loopback-only Fast DDS profile (``config/fastdds_loopback.xml``).
+
+    The profile binds every UDP socket to 127.0.0.1 and discovers by unicast to 127.0.0.1
+    (docs/networking.md). A profile the caller already names in ``FASTRTPS_DEFAULT_PROFILES_FILE``
+    (a robot network's) is kept unless ``force``. ``ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT``
+    lets that profile decide the reach: with ``LOCALHOST`` rmw_fastrtps adds a discovery locator on
+    the any-address of its own, which opens sockets on 0.0.0.0 and on the network interface.
+    """
+    if force or not env.get(PROFILE_ENV):
+        profile = config_dir() / LOOPBACK_PROFILE
+        if not profile.is_file():
+            raise FileNotFoundError(f"{profile}: the loopback Fast DDS profile is not installed")
+        env[PROFILE_ENV] = str(profile)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
+    return env
+
+
 def ros_env(domain: Optional[int] = None, base: Optional[Mapping[str, str]] = None) -> dict[str, str]:
-    """Environment for child processes: loopback discovery, the given (or the caller's, or a fixed) domain."""
+    """Environment for child processes: the loopback profile (:func:`confine_to_loopback`), the given
+    (or the caller's, or a fixed) domain."""
     env = dict(os.environ if base is None else base)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    confine_to_loopback(env)
     if domain is not None:
         env["ROS_DOMAIN_ID"] = str(domain)
     env.setdefault("ROS_DOMAIN_ID", str(DEFAULT_DOMAIN))
