@@ -69,14 +69,18 @@ def lower_own_priority() -> None:
 
 
 class _Prefetch:
-    """Reads messages ahead in a thread; ``get()`` returns the next one or None at the end."""
+    """Reads messages ahead in a thread; ``get()`` returns the next one, or None at the end of the bag,
+    on a read error (then in ``error``) or once ``stopped`` is set. The reader always ends the buffer
+    with None, whatever happens to it, and every wait here also watches ``stopped``."""
 
-    def __init__(self, reader: BagReader, topics: list[str], start: int | None, stop: int | None) -> None:
+    def __init__(self, reader: BagReader, topics: list[str], start: int | None, stop: int | None,
+                 stopped: threading.Event) -> None:
         self._buf: collections.deque = collections.deque()
         self._space = threading.Semaphore(PREFETCH)
         self._ready = threading.Semaphore(0)
         self._cancel = False
         self._primed = threading.Event()
+        self._stopped = stopped
         self.error: BagError | None = None
         self._thread = threading.Thread(target=self._run, args=(reader, topics, start, stop), daemon=True)
         self._thread.start()
@@ -94,16 +98,22 @@ class _Prefetch:
                     self._primed.set()
         except BagError as exc:
             self.error = exc
-        self._buf.append(None)
-        self._ready.release()
-        self._primed.set()
+        except Exception as exc:  # noqa: BLE001 - a reader bug must end playback, not hang it
+            self.error = BagError(f"{reader.path}: read failed ({type(exc).__name__}: {exc})")
+        finally:
+            self._buf.append(None)
+            self._ready.release()
+            self._primed.set()
 
     def wait_primed(self) -> None:
         """Block until the buffer is half full (or the bag ends): playback then never waits on reading."""
-        self._primed.wait()
+        while not self._primed.wait(0.1) and not self._stopped.is_set():
+            pass
 
     def get(self):
-        self._ready.acquire()
+        while not self._ready.acquire(timeout=0.1):
+            if self._stopped.is_set():
+                return None
         m = self._buf.popleft()
         self._space.release()
         return m
@@ -180,7 +190,7 @@ class Player:
         """One pass over the bag; returns the lateness of every publish [ns]."""
         first = self.bag.metadata.starting_time + int(start_offset * 1e9)
         stop = first + int(duration * 1e9) if duration else None
-        pre = _Prefetch(self.bag, list(self.pubs), first, stop)
+        pre = _Prefetch(self.bag, list(self.pubs), first, stop, self.stopped)
         pre.wait_primed()
         late: list[int] = []
         t0 = time.perf_counter_ns()
@@ -198,17 +208,19 @@ class Player:
                 late.append(time.perf_counter_ns() - target)
         finally:
             pre.cancel()
-        if pre.error is not None:
+        if pre.error is not None and not self.stopped.is_set():   # the damage was reached
             raise pre.error
         return late
 
     def finish(self, timeout: float = 2.0) -> None:
-        """Let reliable subscribers acknowledge the last messages."""
+        """Let reliable subscribers acknowledge the last messages: ``timeout`` seconds for all
+        publishers together, a quarter of it once stopped by a signal."""
         from rclpy.duration import Duration
 
+        deadline = time.monotonic() + (timeout / 4 if self.stopped.is_set() else timeout)
         for p in self.pubs.values():
             try:
-                p.wait_for_all_acked(Duration(seconds=timeout))
+                p.wait_for_all_acked(Duration(seconds=max(deadline - time.monotonic(), 0.0)))
             except Exception:  # best effort publishers have nothing to acknowledge
                 pass
 
@@ -234,7 +246,6 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-
 def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -246,10 +257,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         remap = parse_remaps(args.remap)
-        bag = BagReader(args.bag)
+        bag = BagReader(args.bag)             # a single .mcap file is scanned here: may take a while
     except BagError as exc:
         print(f"player: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:                 # SIGINT while opening the bag: nothing was published
+        return 130
     stopped = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stopped.set())

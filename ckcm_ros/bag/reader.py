@@ -2,9 +2,12 @@
 
 The files are read sequentially, record by record, with ``mcap``'s record parser; chunks are
 decompressed here (zstd through ``zstandard`` or ``backports.zstd``, lz4) so a bag never depends on the
-optional decompressors of the ``mcap`` package. A file without its footer (the recorder was killed)
-is an error for :class:`BagReader` unless ``allow_truncated=True``; :func:`reindex` recovers such a
-bag: it rewrites every unfinished file from its complete chunks and writes ``metadata.yaml``.
+optional decompressors of the ``mcap`` package. A file cut inside its data section (the recorder was killed, the disk filled up) is an error for
+:class:`BagReader` unless ``allow_truncated=True``; a file cut after its data section (inside the
+summary or the footer) still holds every message and is read in full. Whatever the damage, a reader
+raises :class:`BagError` with one line naming the file, never a parser's exception. :func:`reindex`
+recovers a damaged bag: it rewrites every unfinished file from its complete chunks and writes
+``metadata.yaml``.
 """
 from __future__ import annotations
 
@@ -15,7 +18,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Iterator
 
-from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
@@ -73,6 +75,7 @@ class McapContent:
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
     complete: bool = False              # footer and closing magic present
+    data_end: bool = False              # the data section is whole (a cut came after it, if at all)
     chunks: int = 0
     truncated_at: int | None = None     # byte offset where an incomplete record starts
 
@@ -89,7 +92,10 @@ def _chunk_records(chunk: Chunk, path: Path) -> list:
         chunk = Chunk(compression="", data=data, message_start_time=chunk.message_start_time,
                       message_end_time=chunk.message_end_time, uncompressed_crc=chunk.uncompressed_crc,
                       uncompressed_size=len(data))
-    return breakup_chunk(chunk)
+    try:
+        return breakup_chunk(chunk)
+    except Exception as exc:  # noqa: BLE001 - any parser failure on these bytes means a corrupt chunk
+        raise BagError(f"{path}: corrupt chunk ({type(exc).__name__})") from None
 
 
 def scan_mcap(path: Path, allow_truncated: bool = False,
@@ -99,7 +105,8 @@ def scan_mcap(path: Path, allow_truncated: bool = False,
     is updated as the scan goes; once exhausted, ``content.complete`` tells whether the footer was there.
 
     Raises :class:`BagError` naming the file for a missing, empty, non-MCAP or (unless
-    ``allow_truncated``) truncated file.
+    ``allow_truncated``) truncated file. A cut after the DataEnd record (in the summary or footer)
+    loses no message: the scan ends there without an error, ``content.complete`` stays False.
     """
     path = Path(path)
     try:
@@ -123,14 +130,16 @@ def scan_mcap(path: Path, allow_truncated: bool = False,
             try:
                 record = next(records)
             except StopIteration:
+                if not (content.complete or content.data_end):   # ends on a record boundary
+                    content.truncated_at = offset
+                    if not allow_truncated:
+                        raise _cut(path, offset, size, "no footer") from None
                 break
-            except (McapError, EOFError, ValueError, OSError, UnicodeDecodeError) as exc:
+            except Exception as exc:  # noqa: BLE001 - McapError, struct.error, EOFError, ...: all mean cut
                 content.truncated_at = offset
-                if allow_truncated:
+                if allow_truncated or content.data_end:
                     break
-                raise BagError(f"{path}: truncated or corrupt at byte {offset} of {size} "
-                               f"({type(exc).__name__}); recover with `recorder --reindex "
-                               f"{path.parent}`") from None
+                raise _cut(path, offset, size, type(exc).__name__) from None
             if isinstance(record, Chunk):
                 content.chunks += 1
                 for inner in _chunk_records(record, path):
@@ -140,9 +149,14 @@ def scan_mcap(path: Path, allow_truncated: bool = False,
             elif isinstance(record, Footer):
                 content.complete = True
             elif isinstance(record, DataEnd):
-                continue
+                content.data_end = True
             else:
                 yield from _handle(content, record)
+
+
+def _cut(path: Path, offset: int, size: int, why: str) -> BagError:
+    return BagError(f"{path}: truncated or corrupt at byte {offset} of {size} ({why}); "
+                    f"recover with `recorder --reindex {path.parent}`")
 
 
 def _handle(content: McapContent, record) -> Iterator[tuple[McapContent, object]]:
@@ -202,8 +216,18 @@ class BagReader:
                  stop: int | None = None) -> Iterator[BagMessage]:
         """Messages in log-time order (merged across chunks and files), optionally filtered by topic
         name and by log time ``start <= t < stop`` [ns]."""
-        wanted = set(topics) if topics is not None else None
         heap: list[tuple[int, int, BagMessage]] = []
+        try:
+            yield from self._merged(heap, set(topics) if topics is not None else None, start, stop)
+        except BagError:   # a damaged file: what was read before the damage still comes out first
+            while heap:
+                yield heapq.heappop(heap)[2]
+            raise
+        while heap:
+            yield heapq.heappop(heap)[2]
+
+    def _merged(self, heap: list, wanted: set | None, start: int | None,
+                stop: int | None) -> Iterator[BagMessage]:
         counter = itertools.count()
         for path in self.files:
             for content, record in scan_mcap(path, self.allow_truncated):
@@ -224,8 +248,6 @@ class BagReader:
                 # Writers append in arrival order; a small window restores strict log-time order.
                 while len(heap) > 4096:
                     yield heapq.heappop(heap)[2]
-        while heap:
-            yield heapq.heappop(heap)[2]
 
     def message_count(self) -> int:
         return self.metadata.message_count
@@ -285,25 +307,37 @@ def _rewrite_complete(src: Path, dst: Path) -> None:
 
 
 def reindex(bag_dir: Path) -> BagMetadata:
-    """Recover a bag whose recorder died: rewrite each unfinished ``*.mcap`` from its complete chunks
-    (the original is kept as ``<file>.truncated``) and write ``metadata.yaml`` from the files' content.
-    Refuses to touch a directory that already has a ``metadata.yaml``."""
+    """Recover a damaged bag (its recorder died, its disk filled up, a copy was cut short): rewrite each
+    unfinished ``*.mcap`` from its complete chunks (the original is kept as ``<file>.truncated``) and
+    write ``metadata.yaml`` from the files' content (keeping the ``custom_data`` of an existing one).
+    Refuses to touch a directory whose ``metadata.yaml`` exists and whose files are all complete."""
     bag_dir = Path(bag_dir)
     if not bag_dir.is_dir():
         raise BagError(f"{bag_dir}: no such bag directory")
-    if (bag_dir / METADATA_FILE).exists():
-        raise BagError(f"{bag_dir / METADATA_FILE}: already exists; the bag needs no reindexing")
     files = sorted(bag_dir.glob("*.mcap"), key=lambda p: (len(p.stem), p.stem))
     if not files:
         raise BagError(f"{bag_dir}: no .mcap files to reindex")
+    unfinished = {path for path in files if not scan_status(path).complete}
     merged = BagMetadata()
+    if (bag_dir / METADATA_FILE).exists():
+        if not unfinished:
+            raise BagError(f"{bag_dir / METADATA_FILE}: already exists and every file is complete; "
+                           "the bag needs no reindexing")
+        try:
+            merged.custom_data = dict(BagMetadata.read(bag_dir).custom_data)
+        except BagError:
+            pass          # unreadable metadata: rebuilt from the files alone
     topics: dict[str, TopicInfo] = {}
     for path in files:
-        if not scan_status(path).complete:
+        if path in unfinished:
             fixed = path.with_suffix(".mcap.recovering")
             if fixed.exists():
                 fixed.unlink()
-            _rewrite_complete(path, fixed)
+            try:
+                _rewrite_complete(path, fixed)
+            except OSError as exc:      # e.g. the disk is still full: leave the original untouched
+                fixed.unlink(missing_ok=True)
+                raise BagError(f"{fixed}: cannot write the recovered copy ({exc.strerror})") from None
             os.replace(path, path.with_suffix(".mcap.truncated"))
             os.replace(fixed, path)
         part = summarize(path)
