@@ -9,15 +9,23 @@ Crash safety: the MCAP library builds each chunk in memory and hands it to our u
 :class:`_OsFile` in one ``write`` as soon as it is complete, so after a SIGKILL every finished chunk is
 in the file. A chunk is also closed after ``flush_interval`` seconds so at most that much is lost;
 :func:`ckcm_ros.bag.reader.reindex` rebuilds ``metadata.yaml`` of such a bag.
+
+A failed write (disk full, file too large, I/O error) raises :class:`BagWriteError` and ends the
+recording: the file is cut back to its last whole record, closed by an empty summary (DataEnd and
+Footer, 42 bytes) if that still fits, and ``close()`` writes ``metadata.yaml`` from what the files
+really hold. Such a bag plays as it is; ``recorder --reindex`` gives its last file a full index.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from mcap.writer import CompressionType, Writer
+from mcap.data_stream import RecordBuilder
+from mcap.records import DataEnd, Footer
+from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
 from . import msgdefs
 from .metadata import BagError, BagMetadata, FileInfo, TopicInfo, dump_qos_profiles
@@ -43,22 +51,46 @@ def available_compressions() -> list[str]:
     return out
 
 
+def _empty_summary() -> bytes:
+    """DataEnd and a Footer without summary, then the closing magic: ends a file validly."""
+    builder = RecordBuilder()
+    DataEnd(data_section_crc=0).write(builder)
+    Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(builder)
+    return builder.end() + MCAP0_MAGIC
+
+
 _COMPRESSION = {"none": CompressionType.NONE, "lz4": CompressionType.LZ4, "zstd": CompressionType.ZSTD}
 
 
+class BagWriteError(BagError):
+    """Writing the bag failed (``ENOSPC``, ``EFBIG``, ``EIO``, ...); the recording cannot go on."""
+
+
 class _OsFile:
-    """A minimal unbuffered binary file: every ``write`` goes straight to the kernel (survives SIGKILL)."""
+    """A minimal unbuffered binary file: every ``write`` goes straight to the kernel (survives SIGKILL).
+    A ``write`` that fails part-way is undone (the file is cut back to where it began), so the file
+    always ends on a whole record."""
 
     def __init__(self, path: Path) -> None:
+        self.path = path
         self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         self._pos = 0
 
     def write(self, data) -> int:
         view = memoryview(data)
-        while view:
-            n = os.write(self._fd, view)
-            view = view[n:]
-            self._pos += n
+        start = self._pos
+        try:
+            while view:
+                n = os.write(self._fd, view)
+                view = view[n:]
+                self._pos += n
+        except OSError:
+            self._pos = start
+            try:
+                os.ftruncate(self._fd, start)
+            except OSError:
+                pass
+            raise
         return len(data)
 
     def tell(self) -> int:
@@ -121,21 +153,41 @@ class BagWriter:
         self._current: FileInfo | None = None
         self._last_flush = time.monotonic()
         self._closed = False
+        self.error: BagWriteError | None = None
         self._open_file()
 
     # ---------------------------------------------------------------- files
+    def _failed(self, exc: OSError) -> BagWriteError:
+        """Record the first write failure: no more writes; ``close()`` will keep what is on disk."""
+        if self.error is None:
+            where = self._file.path if self._file is not None else self.bag_dir
+            self.error = BagWriteError(f"{where}: write failed ({exc.strerror or exc})")
+        return self.error
+
+    @contextlib.contextmanager
+    def _writing(self):
+        """Around everything that writes: refuse after a failure, turn an OSError into one."""
+        if self.error is not None:
+            raise self.error
+        try:
+            yield
+        except OSError as exc:
+            raise self._failed(exc) from None
+
     def _open_file(self) -> None:
         index = len(self.metadata.files)
         name = f"{self.bag_dir.name}_{index}.mcap"
-        self._file = _OsFile(self.bag_dir / name)
-        self._mcap = Writer(self._file, chunk_size=self.chunk_size, compression=_COMPRESSION[self.compression])
-        self._mcap.start(profile=PROFILE, library=LIBRARY)
         self._current = FileInfo(path=name)
         self.metadata.files.append(self._current)
-        self._schemas = {}
-        for topic in self._topics:
-            self._register(topic)
-        self._mcap.flush()     # header, schemas and channels are on disk before any message
+        with self._writing():
+            self._file = _OsFile(self.bag_dir / name)
+            self._mcap = Writer(self._file, chunk_size=self.chunk_size,
+                                compression=_COMPRESSION[self.compression])
+            self._mcap.start(profile=PROFILE, library=LIBRARY)
+            self._schemas = {}
+            for topic in self._topics:
+                self._register(topic)
+            self._mcap.flush()     # header, schemas and channels are on disk before any message
 
     def _register(self, topic: _Topic) -> None:
         assert self._mcap is not None
@@ -162,7 +214,8 @@ class BagWriter:
 
     def split(self) -> None:
         """Close the current file and continue in ``<name>_<i+1>.mcap``."""
-        self._finish_file()
+        with self._writing():
+            self._finish_file()
         self._open_file()
 
     # ---------------------------------------------------------------- topics and messages
@@ -182,9 +235,10 @@ class BagWriter:
         info = TopicInfo(name=name, type=msgtype, serialization_format=serialization_format,
                          offered_qos_profiles=list(offered_qos_profiles or []), type_description_hash=type_hash)
         topic = _Topic(info=info, definition=definition)
-        self._topics.append(topic)
-        self.metadata.topics.append(info)
-        self._register(topic)
+        with self._writing():
+            self._topics.append(topic)
+            self.metadata.topics.append(info)
+            self._register(topic)
         return len(self._topics) - 1
 
     def write(self, topic: int, data: bytes, log_time: int, publish_time: int | None = None) -> None:
@@ -194,7 +248,9 @@ class BagWriter:
             self.split()
             cur = self._current
         t = self._topics[topic]
-        self._mcap.add_message(t.channel, log_time, data, log_time if publish_time is None else publish_time)
+        with self._writing():
+            self._mcap.add_message(t.channel, log_time, data,
+                                   log_time if publish_time is None else publish_time)
         t.message_count += 1
         if cur.message_count == 0 or log_time < cur.starting_time:
             if cur.message_count:
@@ -213,12 +269,12 @@ class BagWriter:
         """Close the open chunk if it is older than ``flush_interval`` (call regularly)."""
         now = time.monotonic()
         if now - self._last_flush >= self.flush_interval:
-            self._mcap.flush()
-            self._last_flush = now
+            self.flush()
 
     def flush(self) -> None:
         """Close the open chunk now and hand it to the OS."""
-        self._mcap.flush()
+        with self._writing():
+            self._mcap.flush()
         self._last_flush = time.monotonic()
 
     # ---------------------------------------------------------------- summary
@@ -233,13 +289,43 @@ class BagWriter:
             md.duration = max(f.starting_time + f.duration for f in used) - md.starting_time
 
     def close(self) -> BagMetadata:
-        """Finish the current file and write ``metadata.yaml``. Safe to call twice."""
-        if not self._closed:
-            self._closed = True
-            self._finish_file()
-            self._update_summary()
-            self.metadata.write(self.bag_dir)
-        return self.metadata
+        """Finish the current file and write ``metadata.yaml``. Safe to call twice. After a write
+        failure, keep what the files hold (see the module docstring); :class:`BagWriteError` if even
+        ``metadata.yaml`` cannot be written."""
+        if self._closed:
+            return self.metadata
+        self._closed = True
+        if self.error is None:
+            try:
+                self._finish_file()
+                self._update_summary()
+                self.metadata.write(self.bag_dir)
+                return self.metadata
+            except OSError as exc:
+                self._failed(exc)
+        return self._close_failed()
+
+    def _close_failed(self) -> BagMetadata:
+        from .reader import describe_files
+
+        f = self._file
+        if f is not None:
+            if f.tell() > 0:                  # the header is there: end the file validly if it fits
+                with contextlib.suppress(OSError):
+                    f.write(_empty_summary())
+            f.close()
+        self._mcap = self._file = None
+        files = [self.bag_dir / info.path for info in self.metadata.files]
+        md = describe_files([p for p in files if p.is_file() and p.stat().st_size > 0])
+        md.custom_data = dict(self.metadata.custom_data, **{"ckcm_ros.recorder.error": str(self.error)})
+        self.metadata = md
+        try:
+            md.write(self.bag_dir)
+        except OSError as exc:
+            raise BagWriteError(f"{self.error}; {self.bag_dir / 'metadata.yaml'} not written either "
+                                f"({exc.strerror}): run `recorder --reindex {self.bag_dir}` once there "
+                                "is room") from None
+        return md
 
     def __enter__(self) -> "BagWriter":
         return self

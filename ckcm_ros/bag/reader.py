@@ -76,6 +76,7 @@ class McapContent:
     channels: dict[int, Channel] = field(default_factory=dict)
     complete: bool = False              # footer and closing magic present
     data_end: bool = False              # the data section is whole (a cut came after it, if at all)
+    indexed: bool = False               # the footer points to a summary (chunk indexes, statistics)
     chunks: int = 0
     truncated_at: int | None = None     # byte offset where an incomplete record starts
 
@@ -148,6 +149,7 @@ def scan_mcap(path: Path, allow_truncated: bool = False,
                 content.profile = record.profile
             elif isinstance(record, Footer):
                 content.complete = True
+                content.indexed = record.summary_start != 0
             elif isinstance(record, DataEnd):
                 content.data_end = True
             else:
@@ -308,7 +310,7 @@ def _rewrite_complete(src: Path, dst: Path) -> None:
 
 def reindex(bag_dir: Path) -> BagMetadata:
     """Recover a damaged bag (its recorder died, its disk filled up, a copy was cut short): rewrite each
-    unfinished ``*.mcap`` from its complete chunks (the original is kept as ``<file>.truncated``) and
+    unfinished ``*.mcap`` (cut short, or closed without a summary) from its complete chunks (the original is kept as ``<file>.truncated``) and
     write ``metadata.yaml`` from the files' content (keeping the ``custom_data`` of an existing one).
     Refuses to touch a directory whose ``metadata.yaml`` exists and whose files are all complete."""
     bag_dir = Path(bag_dir)
@@ -317,30 +319,40 @@ def reindex(bag_dir: Path) -> BagMetadata:
     files = sorted(bag_dir.glob("*.mcap"), key=lambda p: (len(p.stem), p.stem))
     if not files:
         raise BagError(f"{bag_dir}: no .mcap files to reindex")
-    unfinished = {path for path in files if not scan_status(path).complete}
-    merged = BagMetadata()
+    unfinished = {path for path in files if not scan_status(path).indexed}
+    custom_data: dict = {}
     if (bag_dir / METADATA_FILE).exists():
         if not unfinished:
             raise BagError(f"{bag_dir / METADATA_FILE}: already exists and every file is complete; "
                            "the bag needs no reindexing")
         try:
-            merged.custom_data = dict(BagMetadata.read(bag_dir).custom_data)
+            custom_data = dict(BagMetadata.read(bag_dir).custom_data)
         except BagError:
             pass          # unreadable metadata: rebuilt from the files alone
+    for path in sorted(unfinished):
+        fixed = path.with_suffix(".mcap.recovering")
+        if fixed.exists():
+            fixed.unlink()
+        try:
+            _rewrite_complete(path, fixed)
+        except OSError as exc:      # e.g. the disk is still full: leave the original untouched
+            fixed.unlink(missing_ok=True)
+            raise BagError(f"{fixed}: cannot write the recovered copy ({exc.strerror})") from None
+        os.replace(path, path.with_suffix(".mcap.truncated"))
+        os.replace(fixed, path)
+    merged = describe_files(files)
+    merged.custom_data = custom_data
+    merged.write(bag_dir)
+    return merged
+
+
+def describe_files(files: list[Path]) -> BagMetadata:
+    """Bag metadata of the MCAP ``files`` of one bag (in order) from their content; a file cut short
+    counts with what it holds."""
+    merged = BagMetadata()
     topics: dict[str, TopicInfo] = {}
     for path in files:
-        if path in unfinished:
-            fixed = path.with_suffix(".mcap.recovering")
-            if fixed.exists():
-                fixed.unlink()
-            try:
-                _rewrite_complete(path, fixed)
-            except OSError as exc:      # e.g. the disk is still full: leave the original untouched
-                fixed.unlink(missing_ok=True)
-                raise BagError(f"{fixed}: cannot write the recovered copy ({exc.strerror})") from None
-            os.replace(path, path.with_suffix(".mcap.truncated"))
-            os.replace(fixed, path)
-        part = summarize(path)
+        part = summarize(path, allow_truncated=True)
         merged.files.extend(part.files)
         for t in part.topics:
             if t.name in topics:
@@ -353,7 +365,6 @@ def reindex(bag_dir: Path) -> BagMetadata:
     if used:
         merged.starting_time = min(f.starting_time for f in used)
         merged.duration = max(f.starting_time + f.duration for f in used) - merged.starting_time
-    merged.write(bag_dir)
     return merged
 
 

@@ -27,7 +27,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .mcap_writer import BagWriter, available_compressions
+from .mcap_writer import BagWriter, BagWriteError, available_compressions
 from .metadata import BagError, qos_to_dict
 from . import msgdefs
 from .cli import set_realtime, split_ros_args
@@ -45,6 +45,7 @@ class TopicStats:
     seq_gaps: int = 0
     last_seq: int | None = None
     last_rx: int = 0             # receive time of the newest written message [ns since epoch]
+    last_write: float = 0.0      # time.monotonic() of that write
     seq_checked: bool = True     # sequence check valid while a single publisher is seen
 
 
@@ -74,9 +75,19 @@ class Selection:
         return False
 
 
-def _writer_loop(q: "queue.SimpleQueue", writer: BagWriter, stats: list[TopicStats], status: dict) -> None:
+def _writer_loop(q: "queue.SimpleQueue", writer: BagWriter, stats: list[TopicStats], status: dict,
+                 on_error) -> None:
     """Drain the queue into the bag until the ``None`` sentinel; topic registrations come through the
-    same queue so they always precede the topic's first message."""
+    same queue so they always precede the topic's first message. A write failure (disk full) ends
+    the loop: it is kept in ``status["error"]`` and ``on_error()`` stops the recording."""
+    try:
+        _write_all(q, writer, stats, status)
+    except BagWriteError as exc:
+        status["error"] = exc
+        on_error()
+
+
+def _write_all(q: "queue.SimpleQueue", writer: BagWriter, stats: list[TopicStats], status: dict) -> None:
     n = 0
     while True:
         try:
@@ -95,6 +106,9 @@ def _writer_loop(q: "queue.SimpleQueue", writer: BagWriter, stats: list[TopicSta
         st = stats[tid]
         st.received += 1
         st.last_rx = rx
+        st.last_write = time.monotonic()
+        if rx > status["newest_rx"]:
+            status["newest_rx"] = rx
         if st.seq_checked and seq:
             if st.last_seq is not None:
                 if seq <= st.last_seq:      # a second publisher or a restart: stop judging gaps
@@ -112,20 +126,20 @@ class Recorder:
     """The recording node: discovery timer, raw subscriptions, queue; the writer runs in a thread."""
 
     def __init__(self, node, writer: BagWriter, selection: Selection, depth: int, poll_s: float,
-                 discovery: bool = True) -> None:
+                 discovery: bool = True, on_error=lambda: None) -> None:
         self.node = node
         self.writer = writer
         self.selection = selection
         self.depth = depth
         self.queue: queue.SimpleQueue = queue.SimpleQueue()
         self.stats: list[TopicStats] = []
-        self.status: dict = {}
+        self.status: dict = {"newest_rx": 0}
         self._known: dict[str, int] = {}
-        self._drain_count, self._drain_change = -1, 0.0
+        self._drain_from = (0, 0.0)          # (time.time_ns(), time.monotonic()) of the stop
         self._skipped: set[str] = set()
         self._subs = []
-        self._thread = threading.Thread(target=_writer_loop, args=(self.queue, writer, self.stats, self.status),
-                                        name="bag-writer", daemon=True)
+        self._thread = threading.Thread(target=_writer_loop, name="bag-writer", daemon=True,
+                                        args=(self.queue, writer, self.stats, self.status, on_error))
         self._thread.start()
         self.discover()
         self._timer = node.create_timer(poll_s, self.discover) if discovery else None
@@ -196,15 +210,27 @@ class Recorder:
                                     f"({'reliable' if reliable else 'best effort'}, "
                                     f"{'transient local' if latched else 'volatile'})")
 
-    def drained(self, stop_ns: int, idle_s: float = 0.3) -> bool:
-        """True once everything DDS had received before ``stop_ns`` is written: every topic has either
-        written a message received after ``stop_ns`` or written nothing for ``idle_s`` with the queue empty."""
-        received = sum(s.received for s in self.stats)
+    @property
+    def error(self) -> BagWriteError | None:
+        """The write failure that ended the recording, if any."""
+        return self.status.get("error")
+
+    def begin_drain(self) -> None:
+        """Mark the stop: :meth:`drained` judges what was received before this moment."""
+        self.stop_discovery()
+        self._drain_from = (time.time_ns(), time.monotonic())
+
+    def drained(self, idle_s: float = 0.3) -> bool:
+        """True once everything DDS had received before :meth:`begin_drain` is written. Per topic:
+        it has written a message received after the stop, or it has written nothing for ``idle_s``
+        (counted from the stop at the earliest) while the writer is caught up (queue empty, or a
+        message of any topic received after the stop written). So a publisher that is alive but
+        quiet (a ``~/status`` topic) no longer holds the recorder for the whole drain timeout."""
+        stop_ns, stop_mono = self._drain_from
         now = time.monotonic()
-        if received != self._drain_count:
-            self._drain_count, self._drain_change = received, now
-        idle = self.queue.qsize() == 0 and now - self._drain_change >= idle_s
-        return idle or all(s.last_rx >= stop_ns for s in self.stats)
+        caught_up = self.queue.qsize() == 0 or self.status["newest_rx"] >= stop_ns
+        return all(s.last_rx >= stop_ns or (caught_up and now - max(s.last_write, stop_mono) >= idle_s)
+                   for s in self.stats)
 
     def stop_discovery(self) -> None:
         if self._timer is not None:
@@ -317,21 +343,34 @@ def main(argv: list[str] | None = None) -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     recorder = Recorder(node, writer, selection, args.qos_depth, args.polling_interval / 1000.0,
-                        discovery=not args.no_discovery)
+                        discovery=not args.no_discovery, on_error=stop.set)
     spinner = threading.Thread(target=_spin, args=(executor, stop), name="spin", daemon=True)
     spinner.start()
     print(f"recorder: recording to {out} ({sched}; Ctrl-C to stop)", flush=True)
     while not stop.wait(0.2):
         pass
     # Messages DDS already holds for us are part of the recording: keep spinning until they are written.
-    stop_ns, deadline = time.time_ns(), time.monotonic() + args.drain_timeout
-    recorder.stop_discovery()
+    deadline = time.monotonic() + args.drain_timeout
+    recorder.begin_drain()
     stop.clear()
-    while not recorder.drained(stop_ns) and time.monotonic() < deadline and not stop.is_set():
+    while (recorder.error is None and not recorder.drained() and time.monotonic() < deadline
+           and not stop.is_set()):
         time.sleep(0.05)
     executor.shutdown(timeout_sec=1.0)
     spinner.join(timeout=5.0)
-    recorder.stop()
+    try:
+        recorder.stop()
+    except BagWriteError as exc:           # not even metadata.yaml could be written
+        print(f"recorder: error: {exc}", file=sys.stderr, flush=True)
+        return 1
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    if recorder.error is not None:
+        md = writer.metadata
+        print(f"recorder: error: {recorder.error}; recording stopped: {md.message_count} messages kept "
+              f"in {out} (metadata.yaml written)", file=sys.stderr, flush=True)
+        return 1
     total = sum(s.received for s in recorder.stats)
     print(f"recorder: wrote {total} messages on {len(recorder.stats)} topics to {out} "
           f"({len(writer.metadata.files)} file(s); largest write backlog {recorder.status.get('backlog', 0)} "
@@ -340,8 +379,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {s.name}: {s.received}", flush=True)
     if recorder.drops:
         print(f"recorder: WARNING possible drops: {recorder.drops}", file=sys.stderr, flush=True)
-    node.destroy_node()
-    rclpy.try_shutdown()
     return 0
 
 

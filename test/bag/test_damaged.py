@@ -164,15 +164,16 @@ def test_player_stops_on_a_signal_while_playing_a_cut_bag(bag, tmp_path, ros_env
     d = cut_copy(bag, tmp_path / "cut", _cuts(bag)["message index"])
     from diagnostic_msgs.msg import DiagnosticStatus
     lst = Listener(ros_domain, {COMMAND: (JointState, False), STATUS: (DiagnosticStatus, True)})
+    p = start(["-m", "ckcm_ros.bag.player", str(d), "--rate", "0.02", "--wait-for-subscribers", "1"],
+              ros_env)
     try:
-        p = start(["-m", "ckcm_ros.bag.player", str(d), "--rate", "0.02", "--wait-for-subscribers", "1"],
-                  ros_env)
         lst.wait(COMMAND, 1, timeout=60)
         assert lst.got[COMMAND], "the player never published"
         t = time.monotonic()
         out, err = stop(p, sig, timeout=10)
         took = time.monotonic() - t
     finally:
+        stop(p, signal.SIGKILL)
         lst.close()
     assert p.returncode == 0, err
     assert took < 2.0, took

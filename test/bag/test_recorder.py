@@ -172,3 +172,34 @@ def test_losses_are_reported_not_hidden(tmp_path, ros_env):
     head = int(messages[0].header.frame_id)
     assert recorded + drops + head == published          # every countable missing message is counted
     assert ("possible drops" in err) == (drops > 0)      # and announced (the usual case: ~90 % lost)
+
+
+def test_stops_within_2_s_while_publishers_are_alive(tmp_path, ros_env):
+    """SIGINT/SIGTERM with a busy topic and a quiet one (alive, publishing every 10 s, like a
+    ``~/status``): the recorder writes what it has and exits 0 within 2 s, not after its 10 s
+    drain timeout; what it wrote is an unbroken prefix of the busy topic."""
+    for k, sig in enumerate((signal.SIGINT, signal.SIGTERM)):
+        bag = tmp_path / f"live{k}"
+        rec = start(["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "-e", "^/live/"], ros_env)
+        wait_for_line(rec, "recording to")
+        pubs = [start(["-m", "ckcm_ros.bag.loadgen", "--topics", "/live/busy", "--rate", "200",
+                       "--duration", "120"], ros_env),
+                start(["-m", "ckcm_ros.bag.loadgen", "--topics", "/live/quiet", "--rate", "0.1",
+                       "--duration", "120"], ros_env)]
+        try:
+            wanted = {"recording /live/busy", "recording /live/quiet"}
+            while wanted:                           # in either order
+                line = rec.stderr.readline()
+                assert line or rec.poll() is None, rec.stderr.read()
+                wanted = {w for w in wanted if w not in line}
+            time.sleep(1.0)                         # let the busy topic run for a while
+            t = time.monotonic()
+            out, err = stop(rec, sig)
+            took = time.monotonic() - t
+        finally:
+            for p in pubs:
+                stop(p)
+        assert rec.returncode == 0, err
+        assert took < 2.0, (sig, took)
+        busy = [int(m.header.frame_id) for m in read_with_mcap(bag)["/live/busy"]]
+        assert len(busy) > 50 and busy == list(range(busy[0], busy[0] + len(busy)))
