@@ -88,6 +88,7 @@ class _OsFile:
             self._pos = start
             try:
                 os.ftruncate(self._fd, start)
+                os.lseek(self._fd, start, os.SEEK_SET)
             except OSError:
                 pass
             raise
