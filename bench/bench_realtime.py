@@ -13,7 +13,8 @@ plus one ``recorder`` process recording the four loop topics of every arm (``--r
 ``recorder -a``). This process only drives the tasks through the nodes' standard interfaces (parameter
 services, ``~/run_ellipse``, ``~/status`` events) and, in teleop, publishes ``master/pose`` at 1 kHz on a wall-clock
 schedule (stamped with the newest simulated time seen on ``platform/pose``, made unique, as bench_loop.py does).
-Every child runs with the loopback Fast DDS profile (docs/networking.md) on its own domain (``BENCH_RT_DOMAIN``, default 91).
+Every child runs with the loopback Fast DDS profile (docs/networking.md) on its own domain
+(``BENCH_RT_DOMAIN``, default 91).
 Everything is stopped with SIGINT (the nodes first, then the recorder, which drains what DDS holds).
 
 What is judged, from the bag alone (``publish_time`` of each MCAP message = the DDS source timestamp written by

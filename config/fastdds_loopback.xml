@@ -1,8 +1,8 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
   Fast DDS profile that keeps all ROS 2 traffic of ckcm_ros on this machine (docs/networking.md).
-  Used through FASTRTPS_DEFAULT_PROFILES_FILE together with ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT
-  (with LOCALHOST, rmw_fastrtps adds an any-address discovery locator of its own).
+  Used through FASTRTPS_DEFAULT_PROFILES_FILE together with
+  ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT (with LOCALHOST, rmw_fastrtps adds an any-address discovery locator of its own).
   - UDPv4 only on the loopback interface (interface whitelist) and shared memory;
     the builtin transports (UDP on every interface) are off.
   - Discovery by unicast to 127.0.0.1 only: no multicast sockets; every participant of the domain

@@ -67,8 +67,8 @@ class BagWriteError(BagError):
 
 
 class _OsFile:
-    """A minimal unbuffered binary file: every ``write`` goes straight to the kernel (survives SIGKILL).
-    A ``write`` that fails part-way is undone (the file is cut back to where it began), so the file
+    """A minimal unbuffered binary file: every ``write`` goes straight to the kernel (survives a
+    SIGKILL). A ``write`` that fails part-way is undone (the file is cut back to where it began), so the file
     always ends on a whole record."""
 
     def __init__(self, path: Path) -> None:
@@ -159,7 +159,7 @@ class BagWriter:
 
     # ---------------------------------------------------------------- files
     def _failed(self, exc: OSError) -> BagWriteError:
-        """Record the first write failure: no more writes; ``close()`` will keep what is on disk."""
+        """Record the first write failure: no more writes; ``close()`` keeps what is on disk."""
         if self.error is None:
             where = self._file.path if self._file is not None else self.bag_dir
             self.error = BagWriteError(f"{where}: write failed ({exc.strerror or exc})")
@@ -291,8 +291,8 @@ class BagWriter:
 
     def close(self) -> BagMetadata:
         """Finish the current file and write ``metadata.yaml``. Safe to call twice. After a write
-        failure, keep what the files hold (see the module docstring); :class:`BagWriteError` if even
-        ``metadata.yaml`` cannot be written."""
+        failure, keep what the files hold (see the module docstring); :class:`BagWriteError` if
+        even ``metadata.yaml`` cannot be written."""
         if self._closed:
             return self.metadata
         self._closed = True
@@ -311,21 +311,22 @@ class BagWriter:
 
         f = self._file
         if f is not None:
-            if f.tell() > 0:                  # the header is there: end the file validly if it fits
+            if f.tell() > 0:          # the header is there: end the file validly if it fits
                 with contextlib.suppress(OSError):
                     f.write(_empty_summary())
             f.close()
         self._mcap = self._file = None
         files = [self.bag_dir / info.path for info in self.metadata.files]
         md = describe_files([p for p in files if p.is_file() and p.stat().st_size > 0])
-        md.custom_data = dict(self.metadata.custom_data, **{"ckcm_ros.recorder.error": str(self.error)})
+        md.custom_data = dict(self.metadata.custom_data)
+        md.custom_data["ckcm_ros.recorder.error"] = str(self.error)
         self.metadata = md
         try:
             md.write(self.bag_dir)
         except OSError as exc:
-            raise BagWriteError(f"{self.error}; {self.bag_dir / 'metadata.yaml'} not written either "
-                                f"({exc.strerror}): run `recorder --reindex {self.bag_dir}` once there "
-                                "is room") from None
+            raise BagWriteError(f"{self.error}; {self.bag_dir / 'metadata.yaml'} not written "
+                                f"either ({exc.strerror}): run `recorder --reindex "
+                                f"{self.bag_dir}` once there is room") from None
         return md
 
     def __enter__(self) -> "BagWriter":

@@ -69,9 +69,9 @@ def lower_own_priority() -> None:
 
 
 class _Prefetch:
-    """Reads messages ahead in a thread; ``get()`` returns the next one, or None at the end of the bag,
-    on a read error (then in ``error``) or once ``stopped`` is set. The reader always ends the buffer
-    with None, whatever happens to it, and every wait here also watches ``stopped``."""
+    """Reads messages ahead in a thread; ``get()`` returns the next one, or None at the end of the
+    bag, on a read error (then in ``error``) or once ``stopped`` is set. The reader always ends the
+    buffer with None, whatever happens to it, and every wait here also watches ``stopped``."""
 
     def __init__(self, reader: BagReader, topics: list[str], start: int | None, stop: int | None,
                  stopped: threading.Event) -> None:
@@ -257,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         remap = parse_remaps(args.remap)
-        bag = BagReader(args.bag)             # a single .mcap file is scanned here: may take a while
+        bag = BagReader(args.bag)         # a single .mcap file is scanned here: may take a while
     except BagError as exc:
         print(f"player: error: {exc}", file=sys.stderr)
         return 2

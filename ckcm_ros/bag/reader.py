@@ -2,8 +2,8 @@
 
 The files are read sequentially, record by record, with ``mcap``'s record parser; chunks are
 decompressed here (zstd through ``zstandard`` or ``backports.zstd``, lz4) so a bag never depends on the
-optional decompressors of the ``mcap`` package. A file cut inside its data section (the recorder was killed, the disk filled up) is an error for
-:class:`BagReader` unless ``allow_truncated=True``; a file cut after its data section (inside the
+optional decompressors of the ``mcap`` package. A file cut inside its data section (the
+recorder was killed, the disk filled up) is an error for :class:`BagReader` unless ``allow_truncated=True``; a file cut after its data section (inside the
 summary or the footer) still holds every message and is read in full. Whatever the damage, a reader
 raises :class:`BagError` with one line naming the file, never a parser's exception. :func:`reindex`
 recovers a damaged bag: it rewrites every unfinished file from its complete chunks and writes
@@ -75,8 +75,8 @@ class McapContent:
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
     complete: bool = False              # footer and closing magic present
-    data_end: bool = False              # the data section is whole (a cut came after it, if at all)
-    indexed: bool = False               # the footer points to a summary (chunk indexes, statistics)
+    data_end: bool = False              # the data section is whole (any cut came after it)
+    indexed: bool = False               # the footer points to a summary (chunk indexes, ...)
     chunks: int = 0
     truncated_at: int | None = None     # byte offset where an incomplete record starts
 
@@ -95,7 +95,7 @@ def _chunk_records(chunk: Chunk, path: Path) -> list:
                       uncompressed_size=len(data))
     try:
         return breakup_chunk(chunk)
-    except Exception as exc:  # noqa: BLE001 - any parser failure on these bytes means a corrupt chunk
+    except Exception as exc:  # noqa: BLE001 - any parser failure here means a corrupt chunk
         raise BagError(f"{path}: corrupt chunk ({type(exc).__name__})") from None
 
 
@@ -136,7 +136,7 @@ def scan_mcap(path: Path, allow_truncated: bool = False,
                     if not allow_truncated:
                         raise _cut(path, offset, size, "no footer") from None
                 break
-            except Exception as exc:  # noqa: BLE001 - McapError, struct.error, EOFError, ...: all mean cut
+            except Exception as exc:  # noqa: BLE001 - McapError, struct.error, ...: all mean cut
                 content.truncated_at = offset
                 if allow_truncated or content.data_end:
                     break
@@ -309,10 +309,11 @@ def _rewrite_complete(src: Path, dst: Path) -> None:
 
 
 def reindex(bag_dir: Path) -> BagMetadata:
-    """Recover a damaged bag (its recorder died, its disk filled up, a copy was cut short): rewrite each
-    unfinished ``*.mcap`` (cut short, or closed without a summary) from its complete chunks (the original is kept as ``<file>.truncated``) and
-    write ``metadata.yaml`` from the files' content (keeping the ``custom_data`` of an existing one).
-    Refuses to touch a directory whose ``metadata.yaml`` exists and whose files are all complete."""
+    """Recover a damaged bag (its recorder died, its disk filled up, a copy was cut short): rewrite
+    each unfinished ``*.mcap`` (cut short, or closed without a summary) from its complete chunks
+    (the original is kept as ``<file>.truncated``) and write ``metadata.yaml`` from the files'
+    content (keeping the ``custom_data`` of an existing one). Refuses to touch a directory whose
+    ``metadata.yaml`` exists and whose files are all complete."""
     bag_dir = Path(bag_dir)
     if not bag_dir.is_dir():
         raise BagError(f"{bag_dir}: no such bag directory")
@@ -323,8 +324,8 @@ def reindex(bag_dir: Path) -> BagMetadata:
     custom_data: dict = {}
     if (bag_dir / METADATA_FILE).exists():
         if not unfinished:
-            raise BagError(f"{bag_dir / METADATA_FILE}: already exists and every file is complete; "
-                           "the bag needs no reindexing")
+            raise BagError(f"{bag_dir / METADATA_FILE}: already exists and every file is "
+                           "complete; the bag needs no reindexing")
         try:
             custom_data = dict(BagMetadata.read(bag_dir).custom_data)
         except BagError:
@@ -347,8 +348,8 @@ def reindex(bag_dir: Path) -> BagMetadata:
 
 
 def describe_files(files: list[Path]) -> BagMetadata:
-    """Bag metadata of the MCAP ``files`` of one bag (in order) from their content; a file cut short
-    counts with what it holds."""
+    """Bag metadata of the MCAP ``files`` of one bag (in order) from their content; a file cut
+    short counts with what it holds."""
     merged = BagMetadata()
     topics: dict[str, TopicInfo] = {}
     for path in files:

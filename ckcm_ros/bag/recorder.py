@@ -76,7 +76,7 @@ class Selection:
 
 
 def _writer_loop(q: "queue.SimpleQueue", writer: BagWriter, stats: list[TopicStats], status: dict,
-                 on_error) -> None:
+                 on_error=lambda: None) -> None:
     """Drain the queue into the bag until the ``None`` sentinel; topic registrations come through the
     same queue so they always precede the topic's first message. A write failure (disk full) ends
     the loop: it is kept in ``status["error"]`` and ``on_error()`` stops the recording."""
@@ -87,7 +87,8 @@ def _writer_loop(q: "queue.SimpleQueue", writer: BagWriter, stats: list[TopicSta
         on_error()
 
 
-def _write_all(q: "queue.SimpleQueue", writer: BagWriter, stats: list[TopicStats], status: dict) -> None:
+def _write_all(q: "queue.SimpleQueue", writer: BagWriter, stats: list[TopicStats],
+               status: dict) -> None:
     n = 0
     while True:
         try:
@@ -107,7 +108,7 @@ def _write_all(q: "queue.SimpleQueue", writer: BagWriter, stats: list[TopicStats
         st.received += 1
         st.last_rx = rx
         st.last_write = time.monotonic()
-        if rx > status["newest_rx"]:
+        if rx > status.get("newest_rx", 0):
             status["newest_rx"] = rx
         if st.seq_checked and seq:
             if st.last_seq is not None:
@@ -139,7 +140,8 @@ class Recorder:
         self._skipped: set[str] = set()
         self._subs = []
         self._thread = threading.Thread(target=_writer_loop, name="bag-writer", daemon=True,
-                                        args=(self.queue, writer, self.stats, self.status, on_error))
+                                        args=(self.queue, writer, self.stats, self.status,
+                                              on_error))
         self._thread.start()
         self.discover()
         self._timer = node.create_timer(poll_s, self.discover) if discovery else None
@@ -229,7 +231,8 @@ class Recorder:
         stop_ns, stop_mono = self._drain_from
         now = time.monotonic()
         caught_up = self.queue.qsize() == 0 or self.status["newest_rx"] >= stop_ns
-        return all(s.last_rx >= stop_ns or (caught_up and now - max(s.last_write, stop_mono) >= idle_s)
+        return all(s.last_rx >= stop_ns
+                   or (caught_up and now - max(s.last_write, stop_mono) >= idle_s)
                    for s in self.stats)
 
     def stop_discovery(self) -> None:
@@ -368,8 +371,8 @@ def main(argv: list[str] | None = None) -> int:
         rclpy.try_shutdown()
     if recorder.error is not None:
         md = writer.metadata
-        print(f"recorder: error: {recorder.error}; recording stopped: {md.message_count} messages kept "
-              f"in {out} (metadata.yaml written)", file=sys.stderr, flush=True)
+        print(f"recorder: error: {recorder.error}; recording stopped: {md.message_count} messages "
+              f"kept in {out} (metadata.yaml written)", file=sys.stderr, flush=True)
         return 1
     total = sum(s.received for s in recorder.stats)
     print(f"recorder: wrote {total} messages on {len(recorder.stats)} topics to {out} "

@@ -14,9 +14,9 @@ Per arm it starts the three nodes as separate processes exactly as ``ros2 run`` 
 
 stops every process (SIGINT, wait, escalate), and writes ``DIR/report.md`` with
 :func:`ckcm_ros.tools.analyze.analyze_bag` (tracking error, peak actuator force per term, loop timing) plus the
-demo's own run log (and the figures as JSON in ``DIR/summary.json``). All ROS traffic stays on loopback
-(the Fast DDS profile ``config/fastdds_loopback.xml``, docs/networking.md) in the caller's ``ROS_DOMAIN_ID``
-(57 if unset). Logs of every process are in ``DIR/logs/``.
+demo's own run log (and the figures as JSON in ``DIR/summary.json``). All ROS traffic stays on
+loopback (the Fast DDS profile ``config/fastdds_loopback.xml``, docs/networking.md) in the caller's
+``ROS_DOMAIN_ID`` (57 if unset). Logs of every process are in ``DIR/logs/``.
 """
 from __future__ import annotations
 
@@ -30,8 +30,8 @@ import time
 from pathlib import Path
 from typing import Optional
 
-from ckcm_ros.tools.procs import (ARMS, DEFAULT_DOMAIN, ProcessGroup, arm_ros_args, bin_dir, config_dir,
-                                  confine_to_loopback, ros_env)
+from ckcm_ros.tools.procs import (ARMS, DEFAULT_DOMAIN, ProcessGroup, arm_ros_args, bin_dir,
+                                  config_dir, confine_to_loopback, ros_env)
 
 #: Wall-clock allowance for start-up (discovery, first platform/pose) [s].
 STARTUP_TIMEOUT = 60.0

@@ -76,7 +76,8 @@ def config_dir() -> Path:
     raise FileNotFoundError("cannot find ckcm_params.yaml: ckcm_ros is neither in the ament index nor in a source tree")
 
 
-def confine_to_loopback(env: MutableMapping[str, str], force: bool = False) -> MutableMapping[str, str]:
+def confine_to_loopback(env: MutableMapping[str, str],
+                        force: bool = False) -> MutableMapping[str, str]:
     """Point ``env`` at the loopback-only Fast DDS profile (``config/fastdds_loopback.xml``).
 
     The profile binds every UDP socket to 127.0.0.1 and discovers by unicast to 127.0.0.1
@@ -95,8 +96,8 @@ def confine_to_loopback(env: MutableMapping[str, str], force: bool = False) -> M
 
 
 def ros_env(domain: Optional[int] = None, base: Optional[Mapping[str, str]] = None) -> dict[str, str]:
-    """Environment for child processes: the loopback profile (:func:`confine_to_loopback`), the given
-    (or the caller's, or a fixed) domain."""
+    """Environment for child processes: the loopback profile (:func:`confine_to_loopback`), the
+    given (or the caller's, or a fixed) domain."""
     env = dict(os.environ if base is None else base)
     confine_to_loopback(env)
     if domain is not None:

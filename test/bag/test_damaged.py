@@ -1,5 +1,5 @@
-"""Bags cut short (a copy interrupted, a disk that filled up): every tool recovers what the file holds
-or stops with one line naming the file, and the player always stops on a signal."""
+"""Bags cut short (a copy interrupted, a disk that filled up): every tool recovers what the file
+holds or stops with one line naming the file, and the player always stops on a signal."""
 from __future__ import annotations
 
 import shutil
@@ -112,7 +112,7 @@ def test_every_cut_point_in_the_last_30kb(bag, tmp_path):
         ids = command_numbers(d)
         assert ids == list(range(len(ids))), cut
         assert len(ids) == N or cut < data_whole
-        assert len(ids) > N - 200, (cut, len(ids))          # at most the last 16 KiB chunks are lost
+        assert len(ids) > N - 200, (cut, len(ids))     # at most the last 16 KiB chunks are lost
         assert BagReader(d).message_count() == md.message_count >= len(ids)
         shutil.rmtree(d)
     assert outcomes["read"] > 0 and outcomes["refused"] > 0, outcomes
@@ -129,7 +129,8 @@ def _cuts(bag: Path) -> dict[str, int]:
 def test_clis_on_cut_bags_say_one_line(bag, tmp_path, ros_env):
     for region, cut in _cuts(bag).items():
         d = cut_copy(bag, tmp_path / region.replace(" ", "_"), cut)
-        for args in (["-m", "ckcm_ros.tools.analyze", str(d), "--no-plots", "--out", str(tmp_path / "a")],
+        analyze = ["-m", "ckcm_ros.tools.analyze", str(d), "--no-plots", "--out", str(tmp_path / "a")]
+        for args in (analyze,
                      ["-m", "ckcm_ros.bag.player", str(d), "--rate", "20"],
                      ["-m", "ckcm_ros.bag.recorder", "--reindex", str(d)]):
             r = run_cli(args, env=ros_env, timeout=90)
@@ -138,7 +139,8 @@ def test_clis_on_cut_bags_say_one_line(bag, tmp_path, ros_env):
             assert r.returncode == 0 or (r.returncode == 2 and len(errors) == 1
                                          and "run_0.mcap" in errors[0]), (region, args, r.stderr)
         # after --reindex every tool reads the bag; the content is the original's, decoded elsewhere
-        assert run_cli(["-m", "ckcm_ros.bag.player", str(d), "--rate", "20"], env=ros_env).returncode == 0
+        r = run_cli(["-m", "ckcm_ros.bag.player", str(d), "--rate", "20"], env=ros_env)
+        assert r.returncode == 0, r.stderr
         ids = frame_ids(read_with_mcap(d)[COMMAND])
         assert ids == list(range(len(ids))) and len(ids) > N - 200, region
 
@@ -164,8 +166,8 @@ def test_player_stops_on_a_signal_while_playing_a_cut_bag(bag, tmp_path, ros_env
     d = cut_copy(bag, tmp_path / "cut", _cuts(bag)["message index"])
     from diagnostic_msgs.msg import DiagnosticStatus
     lst = Listener(ros_domain, {COMMAND: (JointState, False), STATUS: (DiagnosticStatus, True)})
-    p = start(["-m", "ckcm_ros.bag.player", str(d), "--rate", "0.02", "--wait-for-subscribers", "1"],
-              ros_env)
+    p = start(["-m", "ckcm_ros.bag.player", str(d), "--rate", "0.02",
+               "--wait-for-subscribers", "1"], ros_env)
     try:
         lst.wait(COMMAND, 1, timeout=60)
         assert lst.got[COMMAND], "the player never published"

@@ -30,8 +30,8 @@ def _state(i: int):
 
 
 def full_disk_after(monkeypatch, budget: int) -> None:
-    """``os.write`` in the writer on a disk with room for ``budget`` bytes of the file: a write that
-    does not fit writes what fits, the next one fails with ENOSPC (space freed by truncating the
+    """``os.write`` in the writer on a disk with room for ``budget`` bytes of the file: a write
+    that does not fit writes what fits, the next one fails with ENOSPC (space freed by truncating the
     file is free again, as on a real file system)."""
     real = os.write
 
@@ -64,11 +64,11 @@ def test_writer_stops_loudly_and_keeps_a_readable_bag(tmp_path, monkeypatch, bud
     on_disk = BagMetadata.read(bag)
     assert on_disk.message_count == md.message_count > 0
     assert "No space left" in on_disk.custom_data["ckcm_ros.recorder.error"]
-    ids = [int(m.header.frame_id) for m in read_with_mcap(bag)["/a"]]     # a reader written elsewhere
+    ids = [int(m.header.frame_id) for m in read_with_mcap(bag)["/a"]]   # a reader from elsewhere
     assert ids == list(range(len(ids))) and len(ids) == md.message_count <= written
     assert sum(1 for _ in BagReader(bag).messages()) == len(ids)            # plays as it is
     monkeypatch.undo()                                                      # room again
-    assert reindex(bag).message_count == len(ids)                           # and reindexes in place
+    assert reindex(bag).message_count == len(ids)                       # and reindexes in place
     assert [int(m.header.frame_id) for m in read_with_mcap(bag)["/a"]] == ids
 
 
@@ -102,14 +102,15 @@ def _limit_file_size(limit: int):
 
 def test_recorder_process_over_its_file_size_limit(tmp_path, ros_env):
     """The recorder's writes fail (EFBIG) while a publisher goes on: it stops by itself with one
-    error line and exit code 1, the bag is readable and has its metadata.yaml, and --reindex works."""
+    error line and exit code 1, the bag is readable and has its metadata.yaml, and --reindex
+    works."""
     import subprocess
     import sys
 
     bag = tmp_path / "big"
     limit = 1_500_000
-    rec = subprocess.Popen([sys.executable, "-m", "ckcm_ros.bag.recorder", "-o", str(bag), "/full/a",
-                            "--chunk-size", "65536"], env=ros_env, stdout=subprocess.PIPE,
+    rec = subprocess.Popen([sys.executable, "-m", "ckcm_ros.bag.recorder", "-o", str(bag),
+                            "/full/a", "--chunk-size", "65536"], env=ros_env, stdout=subprocess.PIPE,
                            stderr=subprocess.PIPE, text=True, preexec_fn=_limit_file_size(limit))
     pub = None
     try:

@@ -16,7 +16,7 @@ pytestmark = pytest.mark.skipif(shutil.which("ss") is None, reason="needs `ss` (
 
 
 def udp_addresses(pid: int) -> list[str]:
-    """Local addresses (without port) of every UDP socket of process ``pid``, as `ss` reports them."""
+    """Local addresses (no port) of every UDP socket of process ``pid``, as `ss` reports them."""
     out = subprocess.run(["ss", "-H", "-u", "-a", "-n", "-p"], capture_output=True, text=True,
                          check=True).stdout
     return [line.split()[3].rsplit(":", 1)[0].strip("[]") for line in out.splitlines()
@@ -43,7 +43,7 @@ def seen_by(ctx_node, name: str) -> bool:
 
 @pytest.fixture
 def probe(ros_domain):
-    """A participant of the test process itself on the test's domain (with the loopback profile)."""
+    """A participant of the test process itself on the test's domain (loopback profile)."""
     import rclpy
 
     ctx = rclpy.Context()
@@ -59,7 +59,7 @@ def test_node_binds_udp_on_loopback_only_and_is_discovered(tmp_path, ros_env, pr
     with ProcessGroup(ros_env, tmp_path) as group:
         child = group.start("sim", node_command("", "actuator_sim_node"))
         # discovery across processes still works with unicast-to-loopback discovery
-        wait_for(lambda: seen_by(probe, "actuator_sim_node"), what="discovery of actuator_sim_node")
+        wait_for(lambda: seen_by(probe, "actuator_sim_node"), what="discovery of the node")
         addresses = udp_addresses(child.proc.pid)
         assert len(addresses) >= 3, addresses            # metatraffic + user unicast + output
         assert non_loopback(addresses) == [], addresses

@@ -26,7 +26,8 @@ def test_node_command_is_the_ros2_run_command_line(tmp_path):
 
 def test_ros_env_keeps_traffic_on_loopback():
     env = ros_env(123, base={"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "PATH": "/bin"})
-    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT" and env["ROS_DOMAIN_ID"] == "123"
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
+    assert env["ROS_DOMAIN_ID"] == "123"
     assert env["FASTRTPS_DEFAULT_PROFILES_FILE"].endswith("fastdds_loopback.xml")
     assert ros_env(base={"ROS_DOMAIN_ID": "7"})["ROS_DOMAIN_ID"] == "7"
     assert ros_env(base={})["ROS_DOMAIN_ID"] == "57"
