@@ -5,7 +5,10 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= out
 
+# config/fastdds_loopback.xml binds the DDS sockets to 127.0.0.1 (docs/networking.md); a robot network
+# names its own profile here instead.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export FASTRTPS_DEFAULT_PROFILES_FILE ?= $(CURDIR)/config/fastdds_loopback.xml
 export ROS_DOMAIN_ID ?= 57
 export PYTHONDONTWRITEBYTECODE := 1
 

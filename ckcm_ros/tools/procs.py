@@ -16,7 +16,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Mapping, Optional, Sequence
+from typing import Iterable, Mapping, MutableMapping, Optional, Sequence
 
 from ckcm_ros.ros.startup import (
     ARM_EXECUTABLE,
@@ -41,6 +41,10 @@ __all__ = [
 ARMS: tuple[str, ...] = ("left", "right")
 #: Domain used when the caller has no ROS_DOMAIN_ID.
 DEFAULT_DOMAIN = 57
+#: Fast DDS 2.x (Jazzy) reads its default XML profiles from the file this variable names.
+PROFILE_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
+#: The loopback-only profile in the config directory.
+LOOPBACK_PROFILE = "fastdds_loopback.xml"
 
 
 def wait_for_line(proc: subprocess.Popen, word: str, timeout: float = 30.0, stream: str = "stdout") -> None:
@@ -64,10 +68,31 @@ def bin_dir() -> Path:
     return Path(sys.executable).parent
 
 
-def ros_env(domain: Optional[int] = None, base: Optional[Mapping[str, str]] = None) -> dict[str, str]:
-    """Environment for child processes: loopback discovery, the given (or the caller's, or a fixed) domain."""
-    env = dict(os.environ if base is None else base)
+def confine_to_loopback(env: MutableMapping[str, str],
+                        force: bool = False) -> MutableMapping[str, str]:
+    """Point ``env`` at the loopback-only Fast DDS profile (``config/fastdds_loopback.xml``), with
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.
+
+    The profile binds the discovery and user sockets to 127.0.0.1 and discovers by unicast to
+    127.0.0.1 (docs/networking.md). A profile the caller already names in
+    ``FASTRTPS_DEFAULT_PROFILES_FILE`` (a robot network's) is kept unless ``force``. Every process
+    the project starts keeps the discovery range LOCALHOST; under it rmw_fastrtps adds two sockets
+    of its own beside the profile's (docs/networking.md says which).
+    """
+    if force or not env.get(PROFILE_ENV):
+        profile = config_dir() / LOOPBACK_PROFILE
+        if not profile.is_file():
+            raise FileNotFoundError(f"{profile}: the loopback Fast DDS profile is not installed")
+        env[PROFILE_ENV] = str(profile)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return env
+
+
+def ros_env(domain: Optional[int] = None, base: Optional[Mapping[str, str]] = None) -> dict[str, str]:
+    """Environment for child processes: the loopback profile (:func:`confine_to_loopback`), the
+    given (or the caller's, or a fixed) domain."""
+    env = dict(os.environ if base is None else base)
+    confine_to_loopback(env)
     if domain is not None:
         env["ROS_DOMAIN_ID"] = str(domain)
     env.setdefault("ROS_DOMAIN_ID", str(DEFAULT_DOMAIN))
