@@ -1,4 +1,5 @@
 """ament_python build of ckcm_ros: CKCM (Stewart-platform) end-effector nodes and tools."""
+
 from glob import glob
 
 from setuptools import find_packages, setup
@@ -19,7 +20,16 @@ setup(
     ],
     # The Python dependencies at run time; requirements.txt and package.xml name the same
     # (test/test_packaging.py). rclpy and the messages come from ROS (package.xml), not from here.
-    install_requires=["setuptools", "numpy", "numba", "ruckig", "PyYAML", "mcap", "zstandard", "matplotlib"],
+    install_requires=[
+        "setuptools",
+        "numpy",
+        "numba",
+        "ruckig",
+        "PyYAML",
+        "mcap",
+        "zstandard",
+        "matplotlib",
+    ],
     zip_safe=True,
     maintainer="ckcm_ros developers",
     maintainer_email="ckcm_ros@example.com",

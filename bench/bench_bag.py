@@ -14,6 +14,7 @@
 
 Runs on the ROS_DOMAIN_ID of the environment with loopback discovery; prints a markdown table.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -46,8 +47,15 @@ def _env() -> dict:
 
 
 def _start(args: list[str], **kw) -> subprocess.Popen:
-    return subprocess.Popen([PY, *args], env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True, **kw)
+    return subprocess.Popen(
+        [PY, *args],
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        **kw,
+    )
 
 
 def _stop(proc: subprocess.Popen, timeout: float = 60.0) -> tuple[str, str]:
@@ -66,19 +74,44 @@ def _sequences(bag: Path) -> dict[str, list[int]]:
 
     seqs: dict[str, list[int]] = {}
     for m in BagReader(bag).messages():
-        seqs.setdefault(m.topic, []).append(int(deserialize_message(m.data, JointState).header.frame_id))
+        seqs.setdefault(m.topic, []).append(
+            int(deserialize_message(m.data, JointState).header.frame_id)
+        )
     return seqs
 
 
-def bench_loss(work: Path, seconds: float, procs: int, topics: int = 6, rate: float = 1000.0,
-               depth: int = 1000) -> dict:
+def bench_loss(
+    work: Path,
+    seconds: float,
+    procs: int,
+    topics: int = 6,
+    rate: float = 1000.0,
+    depth: int = 1000,
+) -> dict:
     bag = work / "loss"
     rec = _start(["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "-e", "^/bench/"])
     wait_for_line(rec, "recording to")
     names = [f"/bench/t{i}" for i in range(topics)]
     groups = [names[k::procs] for k in range(procs)]
-    pubs = [_start(["-m", "ckcm_ros.bag.loadgen", "--topics", *g, "--rate", str(rate), "--duration", str(seconds),
-                    "--wait-timeout", "60", "--depth", str(depth)]) for g in groups]
+    pubs = [
+        _start(
+            [
+                "-m",
+                "ckcm_ros.bag.loadgen",
+                "--topics",
+                *g,
+                "--rate",
+                str(rate),
+                "--duration",
+                str(seconds),
+                "--wait-timeout",
+                "60",
+                "--depth",
+                str(depth),
+            ]
+        )
+        for g in groups
+    ]
     published, late = {}, []
     for p in pubs:
         out, err = p.communicate(timeout=seconds + 120)
@@ -93,10 +126,18 @@ def bench_loss(work: Path, seconds: float, procs: int, topics: int = 6, rate: fl
     recorded = {t.name: t.message_count for t in md.topics}
     seqs = _sequences(bag)
     complete = all(sorted(seqs.get(t, [])) == list(range(n)) for t, n in published.items())
-    return {"topics": topics, "rate_hz": rate, "seconds": seconds, "publisher_processes": procs,
-            "published": published, "recorded": recorded, "equal": recorded == published and complete,
-            "drops_reported": md.custom_data.get("ckcm_ros.recorder.drops"), "publisher_depth": depth,
-            "publisher_late_fraction": float(np.mean(late))}
+    return {
+        "topics": topics,
+        "rate_hz": rate,
+        "seconds": seconds,
+        "publisher_processes": procs,
+        "published": published,
+        "recorded": recorded,
+        "equal": recorded == published and complete,
+        "drops_reported": md.custom_data.get("ckcm_ros.recorder.drops"),
+        "publisher_depth": depth,
+        "publisher_late_fraction": float(np.mean(late)),
+    }
 
 
 def bench_write(work: Path, n: int, compression: str = "none", repeats: int = 5) -> dict:
@@ -114,8 +155,14 @@ def bench_write(work: Path, n: int, compression: str = "none", repeats: int = 5)
         rates.append(n / (time.perf_counter() - t))
         size = sum(f.stat().st_size for f in bag.glob("*.mcap"))
         shutil.rmtree(bag)
-    return {"messages": n, "repeats": repeats, "msg_per_s": float(np.median(rates)), "best_msg_per_s": max(rates),
-            "compression": compression, "bytes": size}
+    return {
+        "messages": n,
+        "repeats": repeats,
+        "msg_per_s": float(np.median(rates)),
+        "best_msg_per_s": max(rates),
+        "compression": compression,
+        "bytes": size,
+    }
 
 
 def _timing_bag(path: Path, seconds: float, topics: int = 6, rate: float = 1000.0) -> None:
@@ -123,12 +170,19 @@ def _timing_bag(path: Path, seconds: float, topics: int = 6, rate: float = 1000.
     from sensor_msgs.msg import JointState
 
     rng = np.random.default_rng(0)
-    msg = JointState(name=[f"act{i}" for i in range(1, 7)], position=[0.0] * 6, velocity=[0.0] * 6,
-                     effort=[0.0] * 6)
+    msg = JointState(
+        name=[f"act{i}" for i in range(1, 7)],
+        position=[0.0] * 6,
+        velocity=[0.0] * 6,
+        effort=[0.0] * 6,
+    )
     period = int(1e9 / rate)
     phases = rng.integers(0, period, topics)
-    events = sorted((int(T0 + i * period + phases[k]), k, i) for k in range(topics)
-                    for i in range(int(seconds * rate)))
+    events = sorted(
+        (int(T0 + i * period + phases[k]), k, i)
+        for k in range(topics)
+        for i in range(int(seconds * rate))
+    )
     with BagWriter(path) as w:
         ids = [w.add_topic(f"/play/t{k}", "sensor_msgs/msg/JointState") for k in range(topics)]
         for t, k, i in events:
@@ -142,12 +196,33 @@ def bench_timing(work: Path, seconds: float, realtime: bool) -> dict:
         _timing_bag(src, seconds)
     dst = work / f"timing_rx_{int(realtime)}"
     # the measuring recorder gets the player's scheduling too, or a SCHED_FIFO player starves it
-    rec = _start(["-m", "ckcm_ros.bag.recorder", "-o", str(dst), "-e", "^/play/",
-                  *(["--realtime"] if realtime else [])])
+    rec = _start(
+        [
+            "-m",
+            "ckcm_ros.bag.recorder",
+            "-o",
+            str(dst),
+            "-e",
+            "^/play/",
+            *(["--realtime"] if realtime else []),
+        ]
+    )
     wait_for_line(rec, "recording to")
-    play = subprocess.run([PY, "-m", "ckcm_ros.bag.player", str(src), "--wait-for-subscribers", "1",
-                           *(["--realtime"] if realtime else [])],
-                          env=_env(), capture_output=True, text=True, timeout=seconds + 120)
+    play = subprocess.run(
+        [
+            PY,
+            "-m",
+            "ckcm_ros.bag.player",
+            str(src),
+            "--wait-for-subscribers",
+            "1",
+            *(["--realtime"] if realtime else []),
+        ],
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=seconds + 120,
+    )
     time.sleep(1.0)
     _stop(rec)
     sched: dict[tuple[str, int], int] = {}
@@ -162,23 +237,39 @@ def bench_timing(work: Path, seconds: float, realtime: bool) -> dict:
         pairs.append((sched[key], m.publish_time, m.log_time))
     s, pub, rx = np.array(pairs, dtype=np.int64).T
     md = BagMetadata.read(dst)
-    out = {"realtime": realtime, "messages_scheduled": len(sched), "messages_received": len(pairs),
-           "recorder_drops_reported": md.custom_data.get("ckcm_ros.recorder.drops"),
-           "player_report": play.stdout.strip().splitlines()[-1:]}
+    out = {
+        "realtime": realtime,
+        "messages_scheduled": len(sched),
+        "messages_received": len(pairs),
+        "recorder_drops_reported": md.custom_data.get("ckcm_ros.recorder.drops"),
+        "player_report": play.stdout.strip().splitlines()[-1:],
+    }
     for name, t in (("publish", pub), ("receive", rx)):
         err = (t - s).astype(float)
         a = np.abs(err - np.median(err)) / 1e6
-        out[name] = {"p50_ms": float(np.percentile(a, 50)), "p99_ms": float(np.percentile(a, 99)),
-                     "max_ms": float(a.max())}
+        out[name] = {
+            "p50_ms": float(np.percentile(a, 50)),
+            "p99_ms": float(np.percentile(a, 99)),
+            "max_ms": float(a.max()),
+        }
     return out
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="a few seconds per figure")
-    ap.add_argument("--only", choices=["loss", "write", "timing"], nargs="+", default=["loss", "write", "timing"])
-    ap.add_argument("--procs", type=int, default=2, help="publisher processes of the loss benchmark")
-    ap.add_argument("--depth", type=int, default=1000, help="publisher history depth of the loss benchmark")
+    ap.add_argument(
+        "--only",
+        choices=["loss", "write", "timing"],
+        nargs="+",
+        default=["loss", "write", "timing"],
+    )
+    ap.add_argument(
+        "--procs", type=int, default=2, help="publisher processes of the loss benchmark"
+    )
+    ap.add_argument(
+        "--depth", type=int, default=1000, help="publisher history depth of the loss benchmark"
+    )
     ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = ap.parse_args()
     loss_s, writes, play_s = (5.0, 100_000, 3.0) if args.quick else (60.0, 300_000, 20.0)
@@ -195,24 +286,32 @@ def main() -> int:
         shutil.rmtree(work, ignore_errors=True)
     print("| figure | value | target |\n|---|---|---|")
     for w in res.get("write", []):
-        print(f"| offline write, 64-byte messages, compression {w['compression']} | median "
-              f"{w['msg_per_s']:,.0f} msg/s, best {w['best_msg_per_s']:,.0f} ({w['repeats']} x {w['messages']:,} "
-              f"messages) | >= 100,000 msg/s |")
+        print(
+            f"| offline write, 64-byte messages, compression {w['compression']} | median "
+            f"{w['msg_per_s']:,.0f} msg/s, best {w['best_msg_per_s']:,.0f} ({w['repeats']} x {w['messages']:,} "
+            f"messages) | >= 100,000 msg/s |"
+        )
     if "loss" in res:
         L = res["loss"]
         tot_p, tot_r = sum(L["published"].values()), sum(L["recorded"].values())
-        print(f"| loss: {L['topics']} topics x {L['rate_hz']:.0f} Hz x {L['seconds']:.0f} s, "
-              f"{L['publisher_processes']} publisher processes (reliable, keep-last {L['publisher_depth']}, "
-              f"{L['publisher_late_fraction']:.0%} of their ticks late) | recorded {tot_r:,} of {tot_p:,} published, "
-              f"per topic equal and complete: {L['equal']} (drops reported: {L['drops_reported']}) | no loss |")
+        print(
+            f"| loss: {L['topics']} topics x {L['rate_hz']:.0f} Hz x {L['seconds']:.0f} s, "
+            f"{L['publisher_processes']} publisher processes (reliable, keep-last {L['publisher_depth']}, "
+            f"{L['publisher_late_fraction']:.0%} of their ticks late) | recorded {tot_r:,} of {tot_p:,} published, "
+            f"per topic equal and complete: {L['equal']} (drops reported: {L['drops_reported']}) | no loss |"
+        )
     for T in res.get("timing", []):
         mode = "player --realtime (SCHED_FIFO)" if T["realtime"] else "player, normal scheduling"
-        for name, what in (("publish", "publish time (DDS source timestamp)"),
-                           ("receive", "receive time at the recorder")):
+        for name, what in (
+            ("publish", "publish time (DDS source timestamp)"),
+            ("receive", "receive time at the recorder"),
+        ):
             e = T[name]
-            print(f"| timing error, {mode}, {what}; 6 topics x 1 kHz, {T['messages_received']:,} of "
-                  f"{T['messages_scheduled']:,} received | p50 {e['p50_ms']:.3f} ms, p99 {e['p99_ms']:.3f} ms, "
-                  f"max {e['max_ms']:.3f} ms | p99 <= 1 ms |")
+            print(
+                f"| timing error, {mode}, {what}; 6 topics x 1 kHz, {T['messages_received']:,} of "
+                f"{T['messages_scheduled']:,} received | p50 {e['p50_ms']:.3f} ms, p99 {e['p99_ms']:.3f} ms, "
+                f"max {e['max_ms']:.3f} ms | p99 <= 1 ms |"
+            )
     if args.json:
         args.json.write_text(json.dumps(res, indent=2))
     return 0

@@ -35,6 +35,7 @@ one probe process (this one) on the environment's ROS_DOMAIN_ID (88 if unset), l
 * **hop**: a second process publishes geometry_msgs/PoseStamped at 1 kHz with the wall time in header.stamp;
   latency = DDS reception time here minus that stamp (one rclpy hop between two processes, same QoS as the loop).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -46,7 +47,6 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Optional
 
 import numpy as np
 
@@ -62,16 +62,25 @@ def _deep_qos():
     """Reliable keep-last 5000: the probe may lag a little behind a 1 kHz stream without losing samples."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=5000,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
 
 
 def _pct(x: np.ndarray) -> dict:
     x = np.asarray(x, dtype=float)
     if x.size == 0:
         return {"n": 0}
-    return {"n": int(x.size), "p50": float(np.percentile(x, 50)), "p99": float(np.percentile(x, 99)),
-            "max": float(x.max()), "mean": float(x.mean())}
+    return {
+        "n": int(x.size),
+        "p50": float(np.percentile(x, 50)),
+        "p99": float(np.percentile(x, 99)),
+        "max": float(x.max()),
+        "mean": float(x.mean()),
+    }
 
 
 def _raw_stamp(raw: bytes) -> int:
@@ -87,7 +96,11 @@ def _check_raw_setpoint(raw: bytes) -> None:
     msg = deserialize_message(raw, MultiDOFJointTrajectory)
     tfs = msg.points[0].time_from_start
     sec, nsec = struct.unpack_from("<iI", raw, len(raw) - 8)
-    if raw[:2] != b"\x00\x01" or _raw_stamp(raw) != _stamp(msg) or (sec, nsec) != (tfs.sec, tfs.nanosec):
+    if (
+        raw[:2] != b"\x00\x01"
+        or _raw_stamp(raw) != _stamp(msg)
+        or (sec, nsec) != (tfs.sec, tfs.nanosec)
+    ):
         raise RuntimeError("unexpected setpoint CDR layout: cannot read stamps from the raw bytes")
 
 
@@ -120,12 +133,16 @@ def _diag_counters(msg, ns: str, into: dict) -> None:
 class Arm:
     """One arm's three node processes plus the probe subscriptions of a benchmark."""
 
-    def __init__(self, ns: str, sim_params: dict, kin_params: Optional[dict] = None, logs: Optional[Path] = None):
+    def __init__(
+        self, ns: str, sim_params: dict, kin_params: dict | None = None, logs: Path | None = None
+    ):
         from ckcm_ros.tools.client import Probe
 
         self.ns = ns
         self.group = ProcessGroup(ros_env(DOMAIN), logs)
-        self.group.start_arm(ns, {"actuator_sim_node": sim_params, "kinematics_node": kin_params or {}})
+        self.group.start_arm(
+            ns, {"actuator_sim_node": sim_params, "kinematics_node": kin_params or {}}
+        )
         self.probe = Probe(DOMAIN, f"bench_probe_{ns}")
         self.node = self.probe.node
 
@@ -133,8 +150,13 @@ class Arm:
         from ckcm_ros.tools.client import StatusLog
 
         self.status = StatusLog(self.node, [f"/{self.ns}/kinematics_node"])
-        if not self.probe.spin_until(lambda: self.status.find(f"/{self.ns}/kinematics_node", "initialised"), 90.0):
-            raise RuntimeError(f"/{self.ns} did not come up: " + " | ".join(c.log_tail(5) for c in self.group.children))
+        if not self.probe.spin_until(
+            lambda: self.status.find(f"/{self.ns}/kinematics_node", "initialised"), 90.0
+        ):
+            raise RuntimeError(
+                f"/{self.ns} did not come up: "
+                + " | ".join(c.log_tail(5) for c in self.group.children)
+            )
 
     def close(self) -> dict:
         self.probe.close()
@@ -150,7 +172,9 @@ def bench_tracking(lockstep: bool, logs: Path, realtime_factor: float = 1.0) -> 
     from ckcm_ros.tools.client import set_parameters, trigger
 
     ns = "bench_ls" if lockstep else "bench_rt"
-    sim = {"lockstep": True} if lockstep else {"lockstep": False, "realtime_factor": realtime_factor}
+    sim = (
+        {"lockstep": True} if lockstep else {"lockstep": False, "realtime_factor": realtime_factor}
+    )
     arm = Arm(ns, sim, {"ellipse_v_max": 0.17}, logs / ns)
     try:
         arm.wait_up()
@@ -160,14 +184,25 @@ def bench_tracking(lockstep: bool, logs: Path, realtime_factor: float = 1.0) -> 
         def on_sp(m):
             if record["on"]:
                 tr = m.points[0].transforms[0]
-                sp[_stamp(m)] = np.array([tr.translation.x, tr.translation.y, tr.translation.z,
-                                          tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w])
+                sp[_stamp(m)] = np.array(
+                    [
+                        tr.translation.x,
+                        tr.translation.y,
+                        tr.translation.z,
+                        tr.rotation.x,
+                        tr.rotation.y,
+                        tr.rotation.z,
+                        tr.rotation.w,
+                    ]
+                )
 
         def on_pose(m):
             if record["on"]:
                 pose[_stamp(m)] = pose_from_msg(m.pose)
 
-        arm.node.create_subscription(MultiDOFJointTrajectory, f"/{ns}/setpoint", on_sp, _deep_qos())
+        arm.node.create_subscription(
+            MultiDOFJointTrajectory, f"/{ns}/setpoint", on_sp, _deep_qos()
+        )
         arm.node.create_subscription(PoseStamped, f"/{ns}/platform/pose", on_pose, _deep_qos())
         assert set_parameters(arm.node, f"/{ns}/kinematics_node", {"mode": "autonomous"})[0][0]
         since = time.time()
@@ -175,8 +210,10 @@ def bench_tracking(lockstep: bool, logs: Path, realtime_factor: float = 1.0) -> 
         ok, message = trigger(arm.node, f"/{ns}/kinematics_node/run_ellipse")
         assert ok, message
         t0 = time.monotonic()
-        if not arm.probe.spin_until(lambda: arm.status.find(f"/{ns}/kinematics_node", "reached", since,
-                                                            goal="ellipse"), 300.0):
+        if not arm.probe.spin_until(
+            lambda: arm.status.find(f"/{ns}/kinematics_node", "reached", since, goal="ellipse"),
+            300.0,
+        ):
             raise RuntimeError(f"/{ns}: ellipse not reached in 300 s")
         wall = time.monotonic() - t0
         arm.probe.spin_for(0.3)
@@ -191,30 +228,44 @@ def bench_tracking(lockstep: bool, logs: Path, realtime_factor: float = 1.0) -> 
     pos = np.linalg.norm(a[:, :3] - b[:, :3], axis=1)
     ra, rb = rotation_zyx(euler_from_quaternion(a[:, 3:])), rotation_zyx(b[:, 3:])
     ang = np.arccos(np.clip((np.einsum("nij,nij->n", ra, rb) - 1.0) / 2.0, -1.0, 1.0))
-    return {"mode": "lockstep" if lockstep else f"free-running at {realtime_factor:g} x real time", "message": message, "pairs": len(common),
-            "setpoints": len(sp), "poses": len(pose), "wall_s": wall,
-            "sim_s": (common[-1] - common[0]) * 1e-9 if common else 0.0,
-            "position_rms_m": float(np.sqrt(np.mean(pos ** 2))), "position_peak_m": float(pos.max()),
-            "orientation_rms_rad": float(np.sqrt(np.mean(ang ** 2))), "orientation_peak_rad": float(ang.max()),
-            "exit_codes": codes}
+    return {
+        "mode": "lockstep" if lockstep else f"free-running at {realtime_factor:g} x real time",
+        "message": message,
+        "pairs": len(common),
+        "setpoints": len(sp),
+        "poses": len(pose),
+        "wall_s": wall,
+        "sim_s": (common[-1] - common[0]) * 1e-9 if common else 0.0,
+        "position_rms_m": float(np.sqrt(np.mean(pos**2))),
+        "position_peak_m": float(pos.max()),
+        "orientation_rms_rad": float(np.sqrt(np.mean(ang**2))),
+        "orientation_peak_rad": float(ang.max()),
+        "exit_codes": codes,
+    }
 
 
 # ---------------------------------------------------------------------------------------------- 1 kHz loop
-def bench_loop(seconds: float, logs: Path, rate: float = 1000.0, tick_on_master: bool = True) -> dict:
+def bench_loop(
+    seconds: float, logs: Path, rate: float = 1000.0, tick_on_master: bool = True
+) -> dict:
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
+    from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
     from ckcm_ros.ros import qos
     from ckcm_ros.ros.convert import pose_stamped_to_msg
     from ckcm_ros.tools.client import set_parameters
-    from rclpy.serialization import serialize_message
-
     from ckcm_ros.tools.master_sim import master_path
 
     ns = "bench_loop"
-    arm = Arm(ns, {"lockstep": False, "realtime_factor": 1.0}, {"tick_on_master": tick_on_master}, logs / ns)
+    arm = Arm(
+        ns,
+        {"lockstep": False, "realtime_factor": 1.0},
+        {"tick_on_master": tick_on_master},
+        logs / ns,
+    )
     diag: dict = {}
     try:
         arm.wait_up()
@@ -238,20 +289,32 @@ def bench_loop(seconds: float, logs: Path, rate: float = 1000.0, tick_on_master:
             if not setpoints:
                 _check_raw_setpoint(raw)
             sec, nsec = struct.unpack_from("<iI", raw, len(raw) - 8)
-            setpoints.append((_raw_stamp(raw), info["source_timestamp"], sec * 1_000_000_000 + nsec))
+            setpoints.append(
+                (_raw_stamp(raw), info["source_timestamp"], sec * 1_000_000_000 + nsec)
+            )
 
         def on_cmd(raw, info):
             if rec["on"]:
                 commands.append((_raw_stamp(raw), info["received_timestamp"]))
 
-        node.create_subscription(PoseStamped, f"/{ns}/platform/pose", on_pose, _deep_qos(), raw=True)
-        node.create_subscription(MultiDOFJointTrajectory, f"/{ns}/setpoint", on_sp, _deep_qos(), raw=True)
-        node.create_subscription(JointState, f"/{ns}/actuator/command", on_cmd, _deep_qos(), raw=True)
-        node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: _diag_counters(m, ns, diag), 10)
+        node.create_subscription(
+            PoseStamped, f"/{ns}/platform/pose", on_pose, _deep_qos(), raw=True
+        )
+        node.create_subscription(
+            MultiDOFJointTrajectory, f"/{ns}/setpoint", on_sp, _deep_qos(), raw=True
+        )
+        node.create_subscription(
+            JointState, f"/{ns}/actuator/command", on_cmd, _deep_qos(), raw=True
+        )
+        node.create_subscription(
+            DiagnosticArray, "/diagnostics", lambda m: _diag_counters(m, ns, diag), 10
+        )
         pub = node.create_publisher(PoseStamped, f"/{ns}/master/pose", qos.INPUT)
-        assert arm.probe.spin_until(lambda: pub.get_subscription_count() > 0 and sim_now["ns"] > 0, 30.0)
+        assert arm.probe.spin_until(
+            lambda: pub.get_subscription_count() > 0 and sim_now["ns"] > 0, 30.0
+        )
 
-        masters: list[tuple[int, int]] = []      # (stamp, wall ns just before publish)
+        masters: list[tuple[int, int]] = []  # (stamp, wall ns just before publish)
         home = MODEL.home_pose()
         stop = threading.Event()
         frame = f"{ns}/ckcm_base"
@@ -271,7 +334,7 @@ def bench_loop(seconds: float, logs: Path, rate: float = 1000.0, tick_on_master:
                 delay = start + k / rate - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
-                t = max(sim_now["ns"], last_stamp[0] + 1)     # unique stamps: exact matching
+                t = max(sim_now["ns"], last_stamp[0] + 1)  # unique stamps: exact matching
                 last_stamp[0] = t
                 struct.pack_into("<iI", buf, 4, t // 1_000_000_000, t % 1_000_000_000)
                 wall = time.time_ns()
@@ -281,9 +344,9 @@ def bench_loop(seconds: float, logs: Path, rate: float = 1000.0, tick_on_master:
 
         thread = threading.Thread(target=publisher, daemon=True)
         thread.start()
-        arm.probe.spin_for(0.3)                      # a stream exists before teleop starts
+        arm.probe.spin_for(0.3)  # a stream exists before teleop starts
         assert set_parameters(node, f"/{ns}/kinematics_node", {"mode": "teleop"})[0][0]
-        arm.probe.spin_for(1.5)                      # warm-up: fade-in of the master path, caches
+        arm.probe.spin_for(1.5)  # warm-up: fade-in of the master path, caches
         diag_before = {k: dict(v) for k, v in diag.items()}
         cpu0 = _cpu_snapshot(arm.group)
         rec["on"] = True
@@ -294,28 +357,28 @@ def bench_loop(seconds: float, logs: Path, rate: float = 1000.0, tick_on_master:
         cpu1 = _cpu_snapshot(arm.group)
         stop.set()
         thread.join(2.0)
-        arm.probe.spin_for(1.2)                      # one more /diagnostics round
+        arm.probe.spin_for(1.2)  # one more /diagnostics round
         dead = [c.name for c in arm.group.dead()]
     finally:
         codes = arm.close()
 
     m_stamp = np.array([s for s, _ in masters], dtype=np.int64)
     m_wall = np.array([w for _, w in masters], dtype=np.int64)
-    cmd = dict(commands)                                         # stamp -> reception wall ns
+    cmd = dict(commands)  # stamp -> reception wall ns
     pose_src = dict(poses)
     sp = sorted(setpoints)
 
     def causes(exact: bool) -> dict[int, int]:
-        """master index -> stamp of the first command it caused."""
+        """Master index -> stamp of the first command it caused."""
         first: dict[int, int] = {}
         for t, src, age in sp:
             if t not in cmd:
                 continue
-            if exact:     # the master message carrying the stamp the setpoint says it used (stamps are unique)
+            if exact:  # the master message carrying the stamp the setpoint says it used (stamps are unique)
                 j = int(np.searchsorted(m_stamp, t - age, side="left"))
                 if j >= len(m_stamp) or m_stamp[j] != t - age:
                     continue
-            else:         # the newest master message published before the setpoint was written
+            else:  # the newest master message published before the setpoint was written
                 j = int(np.searchsorted(m_wall, src, side="left")) - 1
                 if j < 0:
                     continue
@@ -324,7 +387,7 @@ def bench_loop(seconds: float, logs: Path, rate: float = 1000.0, tick_on_master:
 
     first_cmd_of = causes(True)
     exact = len(first_cmd_of) >= 0.1 * max(1, len(sp))
-    if not exact:         # a kinematics node without time_from_start = input age
+    if not exact:  # a kinematics node without time_from_start = input age
         first_cmd_of = causes(False)
     lat = np.array([(cmd[t] - m_wall[j]) * 1e-6 for j, t in first_cmd_of.items()])
     pipe = np.array([(cmd[t] - pose_src[t]) * 1e-6 for t in cmd if t in pose_src])
@@ -343,18 +406,38 @@ def bench_loop(seconds: float, logs: Path, rate: float = 1000.0, tick_on_master:
         return total
 
     steps = max(1, len(pose_src))
-    cpu = {k: {"cpu_share": (cpu1[k] - cpu0[k]) / wall, "cpu_ms_per_step": (cpu1[k] - cpu0[k]) * 1e3 / steps}
-           for k in cpu1 if k in cpu0}
-    return {"seconds": wall, "rate_hz": rate, "masters": len(masters), "cpu": cpu, "load_average": os.getloadavg(), "commands": len(cmd), "poses": len(pose_src),
-            "sim_steps_per_s": len(pose_src) / wall if wall else 0.0, "sim_dt_ms": dt * 1e-6,
-            "matching": "exact (setpoint time_from_start = age of the master sample)" if exact else
-                        "newest master published before the setpoint's source timestamp (lower bound)",
-            "master_to_command_ms": _pct(lat), "superseded_masters": int(len(masters) - len(first_cmd_of)),
-            "pipeline_pose_to_command_ms": _pct(pipe),
-            "steps_without_command": without_cmd, "stamp_gaps": gaps,
-            "node_missed_cycles": counter_delta("missed_cycles"),
-            "node_lockstep_timeouts": counter_delta("event/lockstep_timeout"),
-            "tick_on_master": tick_on_master, "dead": dead, "exit_codes": codes}
+    cpu = {
+        k: {
+            "cpu_share": (cpu1[k] - cpu0[k]) / wall,
+            "cpu_ms_per_step": (cpu1[k] - cpu0[k]) * 1e3 / steps,
+        }
+        for k in cpu1
+        if k in cpu0
+    }
+    return {
+        "seconds": wall,
+        "rate_hz": rate,
+        "masters": len(masters),
+        "cpu": cpu,
+        "load_average": os.getloadavg(),
+        "commands": len(cmd),
+        "poses": len(pose_src),
+        "sim_steps_per_s": len(pose_src) / wall if wall else 0.0,
+        "sim_dt_ms": dt * 1e-6,
+        "matching": "exact (setpoint time_from_start = age of the master sample)"
+        if exact
+        else "newest master published before the setpoint's source timestamp (lower bound)",
+        "master_to_command_ms": _pct(lat),
+        "superseded_masters": int(len(masters) - len(first_cmd_of)),
+        "pipeline_pose_to_command_ms": _pct(pipe),
+        "steps_without_command": without_cmd,
+        "stamp_gaps": gaps,
+        "node_missed_cycles": counter_delta("missed_cycles"),
+        "node_lockstep_timeouts": counter_delta("event/lockstep_timeout"),
+        "tick_on_master": tick_on_master,
+        "dead": dead,
+        "exit_codes": codes,
+    }
 
 
 # ---------------------------------------------------------------------------------------------- one hop
@@ -395,15 +478,25 @@ def bench_hop(seconds: float, rate: float = 1000.0) -> dict:
     lat: list[float] = []
     with Probe(DOMAIN, "bench_hop_probe") as probe:
         probe.node.create_subscription(
-            PoseStamped, "/bench_hop/pose", lambda m, info: lat.append((info["received_timestamp"] - _stamp(m)) * 1e-6),
-            _deep_qos())
-        child = subprocess.Popen([sys.executable, __file__, "--hop-publisher", str(seconds), str(rate)],
-                                 env=ros_env(DOMAIN))
+            PoseStamped,
+            "/bench_hop/pose",
+            lambda m, info: lat.append((info["received_timestamp"] - _stamp(m)) * 1e-6),
+            _deep_qos(),
+        )
+        child = subprocess.Popen(
+            [sys.executable, __file__, "--hop-publisher", str(seconds), str(rate)],
+            env=ros_env(DOMAIN),
+        )
         while child.poll() is None:
             probe.spin_for(0.1)
         probe.spin_for(0.3)
-    return {"seconds": seconds, "rate_hz": rate, "sent": int(seconds * rate), "received": len(lat),
-            "latency_ms": _pct(np.array(lat))}
+    return {
+        "seconds": seconds,
+        "rate_hz": rate,
+        "sent": int(seconds * rate),
+        "received": len(lat),
+        "latency_ms": _pct(np.array(lat)),
+    }
 
 
 # ---------------------------------------------------------------------------------------------- report
@@ -413,49 +506,67 @@ def r_ns(name: str) -> str:
 
 
 def markdown(res: dict, argv: list[str]) -> str:
-    lines = [f"Command: `python bench/bench_loop.py {' '.join(argv)}` (ROS_DOMAIN_ID {DOMAIN}, "
-             f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end)", ""]
+    lines = [
+        f"Command: `python bench/bench_loop.py {' '.join(argv)}` (ROS_DOMAIN_ID {DOMAIN}, "
+        f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end)",
+        "",
+    ]
     for key in ("tracking_lockstep", "tracking_realtime", "tracking_realtime_slow"):
         r = res.get(key)
         if r:
-            lines += [f"- ellipse at Vmax 0.17 m/s, {r['mode']}: position RMS {r['position_rms_m'] * 1e6:.4g} um, "
-                      f"peak {r['position_peak_m'] * 1e6:.4g} um; orientation RMS {r['orientation_rms_rad'] * 1e6:.4g} "
-                      f"urad, peak {r['orientation_peak_rad'] * 1e6:.4g} urad ({r['pairs']} stamp pairs over "
-                      f"{r['sim_s']:.2f} s simulated, {r['wall_s']:.1f} s wall)"]
+            lines += [
+                f"- ellipse at Vmax 0.17 m/s, {r['mode']}: position RMS {r['position_rms_m'] * 1e6:.4g} um, "
+                f"peak {r['position_peak_m'] * 1e6:.4g} um; orientation RMS {r['orientation_rms_rad'] * 1e6:.4g} "
+                f"urad, peak {r['orientation_peak_rad'] * 1e6:.4g} urad ({r['pairs']} stamp pairs over "
+                f"{r['sim_s']:.2f} s simulated, {r['wall_s']:.1f} s wall)"
+            ]
     for key in ("loop_master_trigger", "loop_pose_trigger"):
         r = res.get(key)
         if not r:
             continue
         m, p = r["master_to_command_ms"], r["pipeline_pose_to_command_ms"]
         trig = "tick_on_master:=true" if r["tick_on_master"] else "tick_on_master:=false"
-        lines += [f"- loop ({trig}), {r['rate_hz']:.0f} Hz master for {r['seconds']:.1f} s: simulation {r['sim_steps_per_s']:.0f} "
-                  f"steps/s (dt {r['sim_dt_ms']:.3g} ms); master/pose -> actuator/command p50 {m.get('p50', float('nan')):.3f} ms, "
-                  f"p99 {m.get('p99', float('nan')):.3f} ms, max {m.get('max', float('nan')):.3f} ms over {m['n']} master "
-                  f"messages ({r['superseded_masters']} superseded; matching: {r['matching']}); pipeline "
-                  f"platform/pose -> command p50 {p.get('p50', float('nan')):.3f} ms, p99 {p.get('p99', float('nan')):.3f} ms; "
-                  f"steps without a command {r['steps_without_command']}, stamp gaps {r['stamp_gaps']}, node counters: "
-                  f"missed_cycles {r['node_missed_cycles']}, lockstep_timeout {r['node_lockstep_timeouts']}; CPU per step "
-                  + ", ".join(f"{k.replace(r_ns(k), '')} {v['cpu_ms_per_step']:.2f} ms ({v['cpu_share']:.0%})"
-                              for k, v in r["cpu"].items())
-                  + f"; load average {r['load_average'][0]:.1f}"]
+        lines += [
+            f"- loop ({trig}), {r['rate_hz']:.0f} Hz master for {r['seconds']:.1f} s: simulation {r['sim_steps_per_s']:.0f} "
+            f"steps/s (dt {r['sim_dt_ms']:.3g} ms); master/pose -> actuator/command p50 {m.get('p50', float('nan')):.3f} ms, "
+            f"p99 {m.get('p99', float('nan')):.3f} ms, max {m.get('max', float('nan')):.3f} ms over {m['n']} master "
+            f"messages ({r['superseded_masters']} superseded; matching: {r['matching']}); pipeline "
+            f"platform/pose -> command p50 {p.get('p50', float('nan')):.3f} ms, p99 {p.get('p99', float('nan')):.3f} ms; "
+            f"steps without a command {r['steps_without_command']}, stamp gaps {r['stamp_gaps']}, node counters: "
+            f"missed_cycles {r['node_missed_cycles']}, lockstep_timeout {r['node_lockstep_timeouts']}; CPU per step "
+            + ", ".join(
+                f"{k.replace(r_ns(k), '')} {v['cpu_ms_per_step']:.2f} ms ({v['cpu_share']:.0%})"
+                for k, v in r["cpu"].items()
+            )
+            + f"; load average {r['load_average'][0]:.1f}"
+        ]
     r = res.get("hop")
     if r:
         h = r["latency_ms"]
-        lines += [f"- one rclpy hop between two processes (PoseStamped, {r['rate_hz']:.0f} Hz, {r['seconds']:.0f} s): "
-                  f"p50 {h.get('p50', float('nan')):.3f} ms, p99 {h.get('p99', float('nan')):.3f} ms, max "
-                  f"{h.get('max', float('nan')):.3f} ms, {r['received']}/{r['sent']} received"]
+        lines += [
+            f"- one rclpy hop between two processes (PoseStamped, {r['rate_hz']:.0f} Hz, {r['seconds']:.0f} s): "
+            f"p50 {h.get('p50', float('nan')):.3f} ms, p99 {h.get('p99', float('nan')):.3f} ms, max "
+            f"{h.get('max', float('nan')):.3f} ms, {r['received']}/{r['sent']} received"
+        ]
     return "\n".join(lines) + "\n"
 
 
-def main(argv: Optional[list[str]] = None) -> int:
+def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["--hop-publisher"]:
         hop_publisher(float(argv[1]), float(argv[2]))
         return 0
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="short loop and hop runs (development)")
-    ap.add_argument("--seconds", type=float, help="length of the 1 kHz loop run (default 60, --quick 5)")
-    ap.add_argument("--only", nargs="+", choices=("tracking", "loop", "hop"), default=["tracking", "loop", "hop"])
+    ap.add_argument(
+        "--seconds", type=float, help="length of the 1 kHz loop run (default 60, --quick 5)"
+    )
+    ap.add_argument(
+        "--only",
+        nargs="+",
+        choices=("tracking", "loop", "hop"),
+        default=["tracking", "loop", "hop"],
+    )
     ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     ap.add_argument("--logs", type=Path, default=Path("out/bench_loop_logs"), help="node logs")
     args = ap.parse_args(argv)
@@ -466,8 +577,11 @@ def main(argv: Optional[list[str]] = None) -> int:
         res["hop"] = bench_hop(3.0 if args.quick else 20.0)
         print(markdown({"hop": res["hop"]}, argv), flush=True)
     if "tracking" in args.only:
-        for key, lockstep, factor in (("tracking_lockstep", True, 1.0), ("tracking_realtime", False, 1.0),
-                                      ("tracking_realtime_slow", False, 0.2)):
+        for key, lockstep, factor in (
+            ("tracking_lockstep", True, 1.0),
+            ("tracking_realtime", False, 1.0),
+            ("tracking_realtime_slow", False, 0.2),
+        ):
             res[key] = bench_tracking(lockstep, args.logs, factor)
             print(markdown({key: res[key]}, argv), flush=True)
     if "loop" in args.only:

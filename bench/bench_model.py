@@ -24,6 +24,7 @@ minimum shows the cost without interference from other processes. Targets are ju
 
     python bench/bench_model.py [--quick] [--json OUT] [--markdown OUT]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -35,7 +36,8 @@ import subprocess
 import sys
 import tempfile
 import time
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 
@@ -68,7 +70,7 @@ def timing(fn: Callable[[], object], calls: int, repeats: int) -> Timing:
 
 
 def valid_states(model: CkcmModel, n: int, rng: np.random.Generator):
-    """n random valid poses around home, with rates and accelerations."""
+    """N random valid poses around home, with rates and accelerations."""
     home = model.home_pose()
     phi = np.empty((0, 6))
     while len(phi) < n:
@@ -87,16 +89,22 @@ def import_times() -> dict:
     with tempfile.TemporaryDirectory(prefix="ckcm_numba_cache_") as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         for name in ("cold", "warm"):
-            run_ = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True)
+            run_ = subprocess.run(
+                [sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True
+            )
             out[f"import_{name}_s"] = float(run_.stdout.split()[-1])
     return out
 
 
 def _figures(single: Timing, batch: Timing, solve1: Timing, solve_n: Timing, unit: str) -> dict:
-    return {"single_us": single.median * 1e6, "single_us_best": single.best * 1e6,
-            "single_ratio_to_solve6": single.median / solve1.median,
-            f"batch_{unit}_per_s": N_BATCH / batch.median, f"batch_{unit}_per_s_best": N_BATCH / batch.best,
-            "batch_ratio_to_solve6": solve_n.median / batch.median}
+    return {
+        "single_us": single.median * 1e6,
+        "single_us_best": single.best * 1e6,
+        "single_ratio_to_solve6": single.median / solve1.median,
+        f"batch_{unit}_per_s": N_BATCH / batch.median,
+        f"batch_{unit}_per_s_best": N_BATCH / batch.best,
+        "batch_ratio_to_solve6": solve_n.median / batch.median,
+    }
 
 
 def run(quick: bool) -> dict:
@@ -104,18 +112,28 @@ def run(quick: bool) -> dict:
     calls = 100 if quick else 300
     rng = np.random.default_rng(1989)
     params = CkcmParams.paper()
-    results: dict = {"machine": platform.platform(), "python": sys.version.split()[0], "numpy": np.__version__,
-                     "quick": quick, "repeats": repeats, "n_batch": N_BATCH,
-                     "load_average_1min_before": os.getloadavg()[0], "cores": os.cpu_count()}
+    results: dict = {
+        "machine": platform.platform(),
+        "python": sys.version.split()[0],
+        "numpy": np.__version__,
+        "quick": quick,
+        "repeats": repeats,
+        "n_batch": N_BATCH,
+        "load_average_1min_before": os.getloadavg()[0],
+        "cores": os.cpu_count(),
+    }
 
     # yardstick: 6x6 numpy.linalg.solve, single and batched
     A = rng.normal(size=(N_BATCH, 6, 6)) + 6 * np.eye(6)
     rhs = rng.normal(size=(N_BATCH, 6, 1))
     solve1 = timing(lambda: np.linalg.solve(A[0], rhs[0]), calls, repeats)
     solve_n = timing(lambda: np.linalg.solve(A, rhs), 1, repeats)
-    results["solve6"] = {"single_us": solve1.median * 1e6, "single_us_best": solve1.best * 1e6,
-                         "batch_solves_per_s": N_BATCH / solve_n.median,
-                         "batch_solves_per_s_best": N_BATCH / solve_n.best}
+    results["solve6"] = {
+        "single_us": solve1.median * 1e6,
+        "single_us_best": solve1.best * 1e6,
+        "batch_solves_per_s": N_BATCH / solve_n.median,
+        "batch_solves_per_s_best": N_BATCH / solve_n.best,
+    }
 
     # inverse dynamics
     inv = {}
@@ -127,7 +145,9 @@ def run(quick: bool) -> dict:
         batch = timing(lambda: model.actuator_forces(phi, phid, phidd), 1, repeats)
         inv[f"{lm}/{pi}"] = _figures(single, batch, solve1, solve_n, "poses")
         single = timing(lambda: model.actuator_forces(*one, simplified=True), calls, repeats)
-        batch = timing(lambda: model.actuator_forces(phi, phid, phidd, simplified=True), 1, repeats)
+        batch = timing(
+            lambda: model.actuator_forces(phi, phid, phidd, simplified=True), 1, repeats
+        )
         inv[f"{lm}/{pi} eq 57"] = _figures(single, batch, solve1, solve_n, "poses")
     results["inverse_dynamics"] = inv
 
@@ -146,14 +166,18 @@ def run(quick: bool) -> dict:
     guess = phi + rng.uniform(-1, 1, phi.shape) * NEIGHBOUR
     res = model.forward_kinematics(lengths, guess=guess, full_output=True)
     true_err = np.max(np.abs(model.inverse_kinematics(res.pose) - lengths), axis=-1)
-    single = timing(lambda: model.forward_kinematics(lengths[0], guess=guess[0]), max(1, calls // 3), repeats)
+    single = timing(
+        lambda: model.forward_kinematics(lengths[0], guess=guess[0]), max(1, calls // 3), repeats
+    )
     batch = timing(lambda: model.forward_kinematics(lengths, guess=guess), 1, repeats)
-    results["fk"] = {"neighbour_offset": NEIGHBOUR.tolist(),
-                     "converged_fraction": float(np.mean(res.converged)),
-                     "iterations_max": int(np.max(res.iterations)),
-                     "iterations_median": float(np.median(res.iterations)),
-                     "residual_max_m": float(np.max(true_err)),
-                     **_figures(single, batch, solve1, solve_n, "solves")}
+    results["fk"] = {
+        "neighbour_offset": NEIGHBOUR.tolist(),
+        "converged_fraction": float(np.mean(res.converged)),
+        "iterations_max": int(np.max(res.iterations)),
+        "iterations_median": float(np.median(res.iterations)),
+        "residual_max_m": float(np.max(true_err)),
+        **_figures(single, batch, solve1, solve_n, "solves"),
+    }
     # the measured state (inverse_dynamics_node's per actuator/state) and the workspace check
     rates = rng.normal(size=(N_BATCH, 6)) * 0.05
     single = timing(lambda: model.measured_state(lengths[0], rates[0], guess[0]), calls, repeats)
@@ -166,9 +190,15 @@ def run(quick: bool) -> dict:
     results["load_average_1min_after"] = os.getloadavg()[0]
     f, full = results["fk"], {k: v for k, v in inv.items() if not k.endswith("eq 57")}
     results["targets_met"] = {
-        "inverse_dynamics_single<=3xsolve": all(v["single_ratio_to_solve6"] <= 3 for v in full.values()),
-        "inverse_dynamics_batch>=1M/s": all(v["batch_poses_per_s"] >= 1_000_000 for v in full.values()),
-        "fk_iterations<=5": f["iterations_max"] <= 5 and f["residual_max_m"] <= 1e-12 and f["converged_fraction"] == 1,
+        "inverse_dynamics_single<=3xsolve": all(
+            v["single_ratio_to_solve6"] <= 3 for v in full.values()
+        ),
+        "inverse_dynamics_batch>=1M/s": all(
+            v["batch_poses_per_s"] >= 1_000_000 for v in full.values()
+        ),
+        "fk_iterations<=5": f["iterations_max"] <= 5
+        and f["residual_max_m"] <= 1e-12
+        and f["converged_fraction"] == 1,
         "fk_single<=6xsolve": f["single_ratio_to_solve6"] <= 6,
         "fk_batch>=50k/s": f["batch_solves_per_s"] >= 50_000,
         "import_cold<=20s": results["kernels"]["import_cold_s"] <= 20,
@@ -179,43 +209,56 @@ def run(quick: bool) -> dict:
 
 def report(r: dict) -> str:
     s = r["solve6"]
-    lines = [f"load average {r['load_average_1min_before']:.1f} -> {r['load_average_1min_after']:.1f} "
-             f"on {r['cores']} cores",
-             f"numpy.linalg.solve 6x6: {s['single_us']:.2f} us/call (best {s['single_us_best']:.2f}), "
-             f"{s['batch_solves_per_s']:,.0f} solves/s batched (N = {r['n_batch']:,})",
-             "inverse dynamics (IK + J + D + h + G + tau), model.actuator_forces, median (best):"]
+    lines = [
+        f"load average {r['load_average_1min_before']:.1f} -> {r['load_average_1min_after']:.1f} "
+        f"on {r['cores']} cores",
+        f"numpy.linalg.solve 6x6: {s['single_us']:.2f} us/call (best {s['single_us_best']:.2f}), "
+        f"{s['batch_solves_per_s']:,.0f} solves/s batched (N = {r['n_batch']:,})",
+        "inverse dynamics (IK + J + D + h + G + tau), model.actuator_forces, median (best):",
+    ]
     for name, v in r["inverse_dynamics"].items():
-        lines.append(f"  {name:18s} single {v['single_us']:6.1f} us ({v['single_us_best']:6.1f}) "
-                     f"= {v['single_ratio_to_solve6']:5.1f} x solve;  batched {v['batch_poses_per_s']:>9,.0f} "
-                     f"poses/s ({v['batch_poses_per_s_best']:,.0f}) = {v['batch_ratio_to_solve6']:.3f} x solve")
+        lines.append(
+            f"  {name:18s} single {v['single_us']:6.1f} us ({v['single_us_best']:6.1f}) "
+            f"= {v['single_ratio_to_solve6']:5.1f} x solve;  batched {v['batch_poses_per_s']:>9,.0f} "
+            f"poses/s ({v['batch_poses_per_s_best']:,.0f}) = {v['batch_ratio_to_solve6']:.3f} x solve"
+        )
     v = r["forward_dynamics"]
-    lines.append(f"forward dynamics: single {v['single_us']:.1f} us ({v['single_us_best']:.1f}) "
-                 f"= {v['single_ratio_to_solve6']:.1f} x solve;  batched {v['batch_poses_per_s']:,.0f} poses/s")
+    lines.append(
+        f"forward dynamics: single {v['single_us']:.1f} us ({v['single_us_best']:.1f}) "
+        f"= {v['single_ratio_to_solve6']:.1f} x solve;  batched {v['batch_poses_per_s']:,.0f} poses/s"
+    )
     for name in ("measured_state", "check_workspace"):
         v = r[name]
-        lines.append(f"{name}: single {v['single_us']:.1f} us ({v['single_us_best']:.1f}) "
-                     f"= {v['single_ratio_to_solve6']:.1f} x solve;  batched "
-                     f"{v['batch_poses_per_s']:,.0f} poses/s ({v['batch_poses_per_s_best']:,.0f})")
+        lines.append(
+            f"{name}: single {v['single_us']:.1f} us ({v['single_us_best']:.1f}) "
+            f"= {v['single_ratio_to_solve6']:.1f} x solve;  batched "
+            f"{v['batch_poses_per_s']:,.0f} poses/s ({v['batch_poses_per_s_best']:,.0f})"
+        )
     f, k = r["fk"], r["kernels"]
-    lines += [f"kernels import: cold {k['import_cold_s']:.1f} s, warm cache {k['import_warm_s']:.2f} s",
-              f"forward kinematics from a neighbouring pose (+-{f['neighbour_offset'][0]} m, "
-              f"+-{f['neighbour_offset'][3]} rad):",
-              f"  iterations max {f['iterations_max']}, median {f['iterations_median']:.0f}; "
-              f"residual max {f['residual_max_m']:.1e} m; converged {100 * f['converged_fraction']:.1f} %",
-              f"  single {f['single_us']:.1f} us ({f['single_us_best']:.1f}) = {f['single_ratio_to_solve6']:.1f} x "
-              f"solve;  batched {f['batch_solves_per_s']:,.0f} solves/s ({f['batch_solves_per_s_best']:,.0f}) "
-              f"= {f['batch_ratio_to_solve6']:.3f} x solve",
-              "targets: " + ", ".join(f"{k} {'OK' if ok else 'MISSED'}" for k, ok in r["targets_met"].items())]
+    lines += [
+        f"kernels import: cold {k['import_cold_s']:.1f} s, warm cache {k['import_warm_s']:.2f} s",
+        f"forward kinematics from a neighbouring pose (+-{f['neighbour_offset'][0]} m, "
+        f"+-{f['neighbour_offset'][3]} rad):",
+        f"  iterations max {f['iterations_max']}, median {f['iterations_median']:.0f}; "
+        f"residual max {f['residual_max_m']:.1e} m; converged {100 * f['converged_fraction']:.1f} %",
+        f"  single {f['single_us']:.1f} us ({f['single_us_best']:.1f}) = {f['single_ratio_to_solve6']:.1f} x "
+        f"solve;  batched {f['batch_solves_per_s']:,.0f} solves/s ({f['batch_solves_per_s_best']:,.0f}) "
+        f"= {f['batch_ratio_to_solve6']:.3f} x solve",
+        "targets: "
+        + ", ".join(f"{k} {'OK' if ok else 'MISSED'}" for k, ok in r["targets_met"].items()),
+    ]
     return "\n".join(lines)
 
 
 def _call_rows(name: str, v: dict, n: int) -> str:
     """The single-pose and batched rows of one model call in the markdown table."""
-    return (f"| `{name}`, single pose | {v['single_us']:.1f} us ({v['single_us_best']:.1f}) | "
-            f"{v['single_ratio_to_solve6']:.1f} x the solve time | - |\n"
-            f"| `{name}`, batched N = {n:,} | {v['batch_poses_per_s']:,.0f} poses/s "
-            f"({v['batch_poses_per_s_best']:,.0f}) | {v['batch_ratio_to_solve6']:.3f} x the solve "
-            "rate | - |")
+    return (
+        f"| `{name}`, single pose | {v['single_us']:.1f} us ({v['single_us_best']:.1f}) | "
+        f"{v['single_ratio_to_solve6']:.1f} x the solve time | - |\n"
+        f"| `{name}`, batched N = {n:,} | {v['batch_poses_per_s']:,.0f} poses/s "
+        f"({v['batch_poses_per_s_best']:,.0f}) | {v['batch_ratio_to_solve6']:.3f} x the solve "
+        "rate | - |"
+    )
 
 
 def markdown(r: dict, command: str) -> str:
@@ -223,51 +266,77 @@ def markdown(r: dict, command: str) -> str:
     mark = lambda met: "met" if met else "**missed**"  # noqa: E731
     ok = lambda key: mark(r["targets_met"][key])  # noqa: E731
     s, f = r["solve6"], r["fk"]
-    rows = ["| figure | median (best) | ratio to 6x6 `numpy.linalg.solve` | target |", "|---|---|---|---|"]
+    rows = [
+        "| figure | median (best) | ratio to 6x6 `numpy.linalg.solve` | target |",
+        "|---|---|---|---|",
+    ]
     for name, v in r["inverse_dynamics"].items():
-        rows.append(f"| inverse dynamics, single pose, `{name}` | {v['single_us']:.1f} us ({v['single_us_best']:.1f}) "
-                    f"| {v['single_ratio_to_solve6']:.1f} x the solve time | "
-                    + ("-" if name.endswith("eq 57") else f"<= 3 x: {mark(v['single_ratio_to_solve6'] <= 3)}")
-                    + " |")
+        rows.append(
+            f"| inverse dynamics, single pose, `{name}` | {v['single_us']:.1f} us ({v['single_us_best']:.1f}) "
+            f"| {v['single_ratio_to_solve6']:.1f} x the solve time | "
+            + (
+                "-"
+                if name.endswith("eq 57")
+                else f"<= 3 x: {mark(v['single_ratio_to_solve6'] <= 3)}"
+            )
+            + " |"
+        )
     for name, v in r["inverse_dynamics"].items():
-        rows.append(f"| inverse dynamics, batched N = {r['n_batch']:,}, `{name}` | {v['batch_poses_per_s']:,.0f} "
-                    f"poses/s ({v['batch_poses_per_s_best']:,.0f}) | {v['batch_ratio_to_solve6']:.3f} x the solve "
-                    "rate | " + ("-" if name.endswith("eq 57")
-                                 else f">= 1,000,000/s: {mark(v['batch_poses_per_s'] >= 1_000_000)}") + " |")
+        rows.append(
+            f"| inverse dynamics, batched N = {r['n_batch']:,}, `{name}` | {v['batch_poses_per_s']:,.0f} "
+            f"poses/s ({v['batch_poses_per_s_best']:,.0f}) | {v['batch_ratio_to_solve6']:.3f} x the solve "
+            "rate | "
+            + (
+                "-"
+                if name.endswith("eq 57")
+                else f">= 1,000,000/s: {mark(v['batch_poses_per_s'] >= 1_000_000)}"
+            )
+            + " |"
+        )
     v, k = r["forward_dynamics"], r["kernels"]
-    rows += [f"| forward dynamics, single pose | {v['single_us']:.1f} us ({v['single_us_best']:.1f}) | "
-             f"{v['single_ratio_to_solve6']:.1f} x the solve time | - |",
-             f"| forward dynamics, batched N = {r['n_batch']:,} | {v['batch_poses_per_s']:,.0f} poses/s "
-             f"({v['batch_poses_per_s_best']:,.0f}) | {v['batch_ratio_to_solve6']:.3f} x the solve rate | - |",
-             *(_call_rows(name, r[name], r["n_batch"])
-               for name in ("measured_state", "check_workspace")),
-             f"| import of the compiled kernels, cold cache | {k['import_cold_s']:.1f} s | - | "
-             f"<= 20 s: {ok('import_cold<=20s')} |",
-             f"| import of the compiled kernels, warm cache | {k['import_warm_s']:.2f} s | - | "
-             f"<= 2 s: {ok('import_warm<=2s')} |"]
-    rows += [f"| FK Newton iterations from a neighbouring pose (max / median) | {f['iterations_max']} / "
-             f"{f['iterations_median']:.0f}, max residual {f['residual_max_m']:.1e} m, "
-             f"{100 * f['converged_fraction']:.0f} % converged | - | <= 5 to 1e-12 m: {ok('fk_iterations<=5')} |",
-             f"| FK, single solve | {f['single_us']:.1f} us ({f['single_us_best']:.1f}) | "
-             f"{f['single_ratio_to_solve6']:.1f} x the solve time | <= 6 x: {ok('fk_single<=6xsolve')} |",
-             f"| FK, batched N = {r['n_batch']:,} | {f['batch_solves_per_s']:,.0f} solves/s "
-             f"({f['batch_solves_per_s_best']:,.0f}) | {f['batch_ratio_to_solve6']:.3f} x the solve rate | "
-             f">= 50,000/s: {ok('fk_batch>=50k/s')} |",
-             f"| yardstick: 6x6 `numpy.linalg.solve` | {s['single_us']:.2f} us ({s['single_us_best']:.2f}); "
-             f"{s['batch_solves_per_s']:,.0f} solves/s batched ({s['batch_solves_per_s_best']:,.0f}) | 1 | - |"]
-    return (f"Command: `{command}`\n\n"
-            f"Machine: {r['machine']}, {r['cores']} cores, 1-minute load average {r['load_average_1min_before']:.1f} "
-            f"before and {r['load_average_1min_after']:.1f} after the run (other processes sharing the cores); "
-            f"Python {r['python']}, numpy {r['numpy']}; {r['repeats']} repeats after a "
-            f"warm-up; \"neighbouring pose\" = guess within +-{f['neighbour_offset'][0]} m and "
-            f"+-{f['neighbour_offset'][3]} rad of the solution.\n\n" + "\n".join(rows) + "\n")
+    rows += [
+        f"| forward dynamics, single pose | {v['single_us']:.1f} us ({v['single_us_best']:.1f}) | "
+        f"{v['single_ratio_to_solve6']:.1f} x the solve time | - |",
+        f"| forward dynamics, batched N = {r['n_batch']:,} | {v['batch_poses_per_s']:,.0f} poses/s "
+        f"({v['batch_poses_per_s_best']:,.0f}) | {v['batch_ratio_to_solve6']:.3f} x the solve rate | - |",
+        *(
+            _call_rows(name, r[name], r["n_batch"])
+            for name in ("measured_state", "check_workspace")
+        ),
+        f"| import of the compiled kernels, cold cache | {k['import_cold_s']:.1f} s | - | "
+        f"<= 20 s: {ok('import_cold<=20s')} |",
+        f"| import of the compiled kernels, warm cache | {k['import_warm_s']:.2f} s | - | "
+        f"<= 2 s: {ok('import_warm<=2s')} |",
+    ]
+    rows += [
+        f"| FK Newton iterations from a neighbouring pose (max / median) | {f['iterations_max']} / "
+        f"{f['iterations_median']:.0f}, max residual {f['residual_max_m']:.1e} m, "
+        f"{100 * f['converged_fraction']:.0f} % converged | - | <= 5 to 1e-12 m: {ok('fk_iterations<=5')} |",
+        f"| FK, single solve | {f['single_us']:.1f} us ({f['single_us_best']:.1f}) | "
+        f"{f['single_ratio_to_solve6']:.1f} x the solve time | <= 6 x: {ok('fk_single<=6xsolve')} |",
+        f"| FK, batched N = {r['n_batch']:,} | {f['batch_solves_per_s']:,.0f} solves/s "
+        f"({f['batch_solves_per_s_best']:,.0f}) | {f['batch_ratio_to_solve6']:.3f} x the solve rate | "
+        f">= 50,000/s: {ok('fk_batch>=50k/s')} |",
+        f"| yardstick: 6x6 `numpy.linalg.solve` | {s['single_us']:.2f} us ({s['single_us_best']:.2f}); "
+        f"{s['batch_solves_per_s']:,.0f} solves/s batched ({s['batch_solves_per_s_best']:,.0f}) | 1 | - |",
+    ]
+    return (
+        f"Command: `{command}`\n\n"
+        f"Machine: {r['machine']}, {r['cores']} cores, 1-minute load average {r['load_average_1min_before']:.1f} "
+        f"before and {r['load_average_1min_after']:.1f} after the run (other processes sharing the cores); "
+        f"Python {r['python']}, numpy {r['numpy']}; {r['repeats']} repeats after a "
+        f'warm-up; "neighbouring pose" = guess within +-{f["neighbour_offset"][0]} m and '
+        f"+-{f['neighbour_offset'][3]} rad of the solution.\n\n" + "\n".join(rows) + "\n"
+    )
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats (a few seconds)")
     ap.add_argument("--json", metavar="OUT", help="also write the figures as JSON to OUT")
-    ap.add_argument("--markdown", metavar="OUT", help="also write the figures as a markdown table to OUT")
+    ap.add_argument(
+        "--markdown", metavar="OUT", help="also write the figures as a markdown table to OUT"
+    )
     args = ap.parse_args(argv)
     r = run(args.quick)
     print(report(r))
@@ -275,7 +344,9 @@ def main(argv=None) -> int:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(r, fh, indent=2)
     if args.markdown:
-        command = " ".join(["python bench/bench_model.py"] + (sys.argv[1:] if argv is None else list(argv)))
+        command = " ".join(
+            ["python bench/bench_model.py"] + (sys.argv[1:] if argv is None else list(argv))
+        )
         with open(args.markdown, "w", encoding="utf-8") as fh:
             fh.write(markdown(r, command))
     return 0

@@ -43,6 +43,7 @@ instead of the console scripts (which import the editable install). Run it from 
 interpreter puts the current directory first on sys.path, so started from another checkout it imports that
 checkout's ckcm_ros. ``BENCH_RT_PYTHON_M=1`` is the same as ``--python-m``; the report says where ckcm_ros came from.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -55,8 +56,8 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Iterable, Optional, Sequence
 
 import numpy as np
 
@@ -67,14 +68,21 @@ LOOP_TOPICS = ("actuator/state", "actuator/command", "setpoint", "platform/pose"
 #: Topics published exactly once per simulation step (gaps in their stamps are losses).
 EVERY_STEP = ("actuator/state", "platform/pose", "clock")
 #: Module of each console script, for --python-m.
-NODE_MODULES = {"actuator_sim_node": "ckcm_ros.nodes.actuator_sim",
-                "inverse_dynamics_node": "ckcm_ros.nodes.inverse_dynamics",
-                "kinematics_node": "ckcm_ros.nodes.kinematics",
-                "recorder": "ckcm_ros.bag.recorder",
-                "ckcm_arm": os.environ.get("BENCH_RT_ARM_MODULE", "ckcm_ros.nodes.arm")}
+NODE_MODULES = {
+    "actuator_sim_node": "ckcm_ros.nodes.actuator_sim",
+    "inverse_dynamics_node": "ckcm_ros.nodes.inverse_dynamics",
+    "kinematics_node": "ckcm_ros.nodes.kinematics",
+    "recorder": "ckcm_ros.bag.recorder",
+    "ckcm_arm": os.environ.get("BENCH_RT_ARM_MODULE", "ckcm_ros.nodes.arm"),
+}
 
-TARGETS = {"steps_per_s": 990.0, "own_command_fraction": 0.995, "latency_p99_ms": 1.0, "tracking_rms_um": 10.0,
-           "lost": 0}
+TARGETS = {
+    "steps_per_s": 990.0,
+    "own_command_fraction": 0.995,
+    "latency_p99_ms": 1.0,
+    "tracking_rms_um": 10.0,
+    "lost": 0,
+}
 
 
 # ============================================================================================== analysis (pure)
@@ -82,8 +90,14 @@ def _pct(x) -> dict:
     x = np.asarray(x, dtype=float)
     if x.size == 0:
         return {"n": 0}
-    return {"n": int(x.size), "min": float(x.min()), "p50": float(np.percentile(x, 50)),
-            "p99": float(np.percentile(x, 99)), "max": float(x.max()), "mean": float(x.mean())}
+    return {
+        "n": int(x.size),
+        "min": float(x.min()),
+        "p50": float(np.percentile(x, 50)),
+        "p99": float(np.percentile(x, 99)),
+        "max": float(x.max()),
+        "mean": float(x.mean()),
+    }
 
 
 def _stamp_ns(msg) -> int:
@@ -102,16 +116,25 @@ class _Series:
         self.quat: list[tuple] = []
 
     def arrays(self) -> dict:
-        return {"stamp": np.asarray(self.stamp, dtype=np.int64), "pub": np.asarray(self.pub, dtype=np.int64),
-                "log": np.asarray(self.log, dtype=np.int64),
-                "xyz": np.asarray(self.xyz, dtype=float).reshape(-1, 3),
-                "quat": np.asarray(self.quat, dtype=float).reshape(-1, 4)}
+        return {
+            "stamp": np.asarray(self.stamp, dtype=np.int64),
+            "pub": np.asarray(self.pub, dtype=np.int64),
+            "log": np.asarray(self.log, dtype=np.int64),
+            "xyz": np.asarray(self.xyz, dtype=float).reshape(-1, 3),
+            "quat": np.asarray(self.quat, dtype=float).reshape(-1, 4),
+        }
 
 
 def _first_by_stamp(s: dict) -> dict:
     """Per distinct stamp, the first publication (smallest publish_time) and its payload."""
     if s["stamp"].size == 0:
-        return {"stamp": s["stamp"], "pub": s["pub"], "xyz": s["xyz"], "quat": s["quat"], "repeats": 0}
+        return {
+            "stamp": s["stamp"],
+            "pub": s["pub"],
+            "xyz": s["xyz"],
+            "quat": s["quat"],
+            "repeats": 0,
+        }
     order = np.lexsort((s["pub"], s["stamp"]))
     st = s["stamp"][order]
     keep = np.ones(st.size, dtype=bool)
@@ -123,7 +146,7 @@ def _first_by_stamp(s: dict) -> dict:
     return out
 
 
-def read_bag(bag_dir: Path, decode_topics: Optional[Iterable[str]] = None) -> tuple[dict, dict, dict]:
+def read_bag(bag_dir: Path, decode_topics: Iterable[str] | None = None) -> tuple[dict, dict, dict]:
     """Read every .mcap file of ``bag_dir`` with the ``mcap`` reader, decoding with ``mcap_ros2``.
 
     Returns (series per decoded topic as arrays, message count per topic, publish times per topic). Decoded:
@@ -139,7 +162,11 @@ def read_bag(bag_dir: Path, decode_topics: Optional[Iterable[str]] = None) -> tu
     def decode_it(topic: str) -> bool:
         if wanted is not None:
             return topic in wanted
-        return topic.endswith("/clock") or topic == "/clock" or any(topic.endswith("/" + t) for t in LOOP_TOPICS)
+        return (
+            topic.endswith("/clock")
+            or topic == "/clock"
+            or any(topic.endswith("/" + t) for t in LOOP_TOPICS)
+        )
 
     factory = DecoderFactory()
     series: dict[str, _Series] = {}
@@ -157,7 +184,9 @@ def read_bag(bag_dir: Path, decode_topics: Optional[Iterable[str]] = None) -> tu
                     continue
                 dec = decoders.get(channel.id)
                 if dec is None:
-                    dec = decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
+                    dec = decoders[channel.id] = factory.decoder_for(
+                        channel.message_encoding, schema
+                    )
                 msg = dec(message.data)
                 s = series.setdefault(topic, _Series())
                 s.stamp.append(_stamp_ns(msg))
@@ -171,8 +200,11 @@ def read_bag(bag_dir: Path, decode_topics: Optional[Iterable[str]] = None) -> tu
                     p, q = msg.pose.position, msg.pose.orientation
                     s.xyz.append((p.x, p.y, p.z))
                     s.quat.append((q.x, q.y, q.z, q.w))
-    return ({k: v.arrays() for k, v in series.items()}, counts,
-            {k: np.asarray(v, dtype=np.int64) for k, v in pubs.items()})
+    return (
+        {k: v.arrays() for k, v in series.items()},
+        counts,
+        {k: np.asarray(v, dtype=np.int64) for k, v in pubs.items()},
+    )
 
 
 def _bag_files(bag_dir: Path) -> list[Path]:
@@ -182,7 +214,7 @@ def _bag_files(bag_dir: Path) -> list[Path]:
     return files or sorted(bag_dir.glob("*.mcap"))
 
 
-def _metadata(bag_dir: Path) -> Optional[dict]:
+def _metadata(bag_dir: Path) -> dict | None:
     import yaml
 
     path = Path(bag_dir) / "metadata.yaml"
@@ -207,8 +239,13 @@ def _quat_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _window_figures(ns: str, ser: dict, t0: int, t1: int, dt: int) -> dict:
     """The loop figures of arm ``ns`` for the steps first published in [t0, t1] (wall ns)."""
-    empty = {"stamp": np.zeros(0, np.int64), "pub": np.zeros(0, np.int64), "xyz": np.zeros((0, 3)),
-             "quat": np.zeros((0, 4)), "log": np.zeros(0, np.int64)}
+    empty = {
+        "stamp": np.zeros(0, np.int64),
+        "pub": np.zeros(0, np.int64),
+        "xyz": np.zeros((0, 3)),
+        "quat": np.zeros((0, 4)),
+        "log": np.zeros(0, np.int64),
+    }
     state = _first_by_stamp(ser.get(f"{ns}/actuator/state", empty))
     cmd = _first_by_stamp(ser.get(f"{ns}/actuator/command", empty))
     sp = _first_by_stamp(ser.get(f"{ns}/setpoint", empty))
@@ -220,7 +257,9 @@ def _window_figures(ns: str, ser: dict, t0: int, t1: int, dt: int) -> dict:
     # slowest full wall second of the window
     nfull = int(seconds)
     if nfull >= 1:
-        bins = np.bincount(((st_pub - t0) // 1_000_000_000).astype(np.int64), minlength=nfull)[:nfull]
+        bins = np.bincount(((st_pub - t0) // 1_000_000_000).astype(np.int64), minlength=nfull)[
+            :nfull
+        ]
         out["steps_per_s_min_1s"] = int(bins.min())
         out["steps_per_s_max_1s"] = int(bins.max())
     out["sim_s"] = float((st.max() - st.min()) * 1e-9) if st.size else 0.0
@@ -236,7 +275,9 @@ def _window_figures(ns: str, ser: dict, t0: int, t1: int, dt: int) -> dict:
     out["own_command_fraction"] = float(has.mean()) if st.size else 0.0
     csel = (cmd["pub"] >= t0) & (cmd["pub"] <= t1)
     out["commands"] = int(csel.sum())
-    out["commands_without_state"] = int(np.count_nonzero(~np.isin(cmd["stamp"][csel], state["stamp"])))
+    out["commands_without_state"] = int(
+        np.count_nonzero(~np.isin(cmd["stamp"][csel], state["stamp"]))
+    )
     out["command_repeats"] = cmd["repeats"]
     # latency state(t_k) -> command(t_k), publish_time to publish_time
     ci = np.searchsorted(cmd["stamp"], st[has])
@@ -258,14 +299,14 @@ def _window_figures(ns: str, ser: dict, t0: int, t1: int, dt: int) -> dict:
     if ia.size and sp["xyz"].shape[0] and pose["xyz"].shape[0]:
         pos = np.linalg.norm(sp["xyz"][ia] - pose["xyz"][ib], axis=1)
         ang = _quat_angle(sp["quat"][ia], pose["quat"][ib])
-        out["tracking_rms_um"] = float(np.sqrt(np.mean(pos ** 2)) * 1e6)
+        out["tracking_rms_um"] = float(np.sqrt(np.mean(pos**2)) * 1e6)
         out["tracking_peak_um"] = float(pos.max() * 1e6)
-        out["orientation_rms_urad"] = float(np.sqrt(np.mean(ang ** 2)) * 1e6)
+        out["orientation_rms_urad"] = float(np.sqrt(np.mean(ang**2)) * 1e6)
         out["orientation_peak_urad"] = float(ang.max() * 1e6)
     return out
 
 
-def analyze(bag_dir, windows: Optional[Sequence[dict]] = None) -> dict:
+def analyze(bag_dir, windows: Sequence[dict] | None = None) -> dict:
     """The figures of a recorded bag, per arm namespace and task window.
 
     ``windows``: [{"arm": "/left", "task": "ellipse", "t0_ns": wall, "t1_ns": wall}, ...] (publish-time
@@ -278,10 +319,13 @@ def analyze(bag_dir, windows: Optional[Sequence[dict]] = None) -> dict:
     bag_dir = Path(bag_dir)
     ser, counts, pubs = read_bag(bag_dir)
     md = _metadata(bag_dir) or {}
-    md_counts = {t["topic_metadata"]["name"]: int(t["message_count"]) for t in md.get("topics_with_message_count", [])}
+    md_counts = {
+        t["topic_metadata"]["name"]: int(t["message_count"])
+        for t in md.get("topics_with_message_count", [])
+    }
     arms = sorted({t[: -len("/actuator/state")] for t in ser if t.endswith("/actuator/state")})
     res: dict = {"bag": str(bag_dir), "arms": {}, "topics": {}}
-    lost_total = 0          # independent of the recorder: stamp gaps + MCAP count vs metadata.yaml
+    lost_total = 0  # independent of the recorder: stamp gaps + MCAP count vs metadata.yaml
     for ns in arms:
         state = ser[f"{ns}/actuator/state"]
         u = np.unique(state["stamp"])
@@ -289,9 +333,18 @@ def analyze(bag_dir, windows: Optional[Sequence[dict]] = None) -> dict:
         arm: dict = {"dt_ns": dt, "windows": {}, "losses": {}}
         wins = [w for w in (windows or []) if w["arm"] in (ns, ns.lstrip("/"))]
         if not wins:
-            wins = [{"arm": ns, "task": "all", "t0_ns": int(state["pub"].min()), "t1_ns": int(state["pub"].max())}]
+            wins = [
+                {
+                    "arm": ns,
+                    "task": "all",
+                    "t0_ns": int(state["pub"].min()),
+                    "t1_ns": int(state["pub"].max()),
+                }
+            ]
         for w in wins:
-            arm["windows"][w["task"]] = _window_figures(ns, ser, int(w["t0_ns"]), int(w["t1_ns"]), dt)
+            arm["windows"][w["task"]] = _window_figures(
+                ns, ser, int(w["t0_ns"]), int(w["t1_ns"]), dt
+            )
         for rel in EVERY_STEP:
             topic = f"{ns}/{rel}"
             if topic not in ser:
@@ -300,17 +353,25 @@ def analyze(bag_dir, windows: Optional[Sequence[dict]] = None) -> dict:
             su = np.unique(s)
             lost = _gaps(su, dt)
             lost_total += lost
-            arm["losses"][rel] = {"recorded": int(s.size), "distinct_stamps": int(su.size),
-                                  "first_stamp_ns": int(su[0]) if su.size else None,
-                                  "last_stamp_ns": int(su[-1]) if su.size else None, "missing_stamps": lost}
+            arm["losses"][rel] = {
+                "recorded": int(s.size),
+                "distinct_stamps": int(su.size),
+                "first_stamp_ns": int(su[0]) if su.size else None,
+                "last_stamp_ns": int(su[-1]) if su.size else None,
+                "missing_stamps": lost,
+            }
         # command and force_terms are published together (one pair per computed command); compare counts
         # over the windows, where both subscriptions certainly exist
         ft = pubs.get(f"{ns}/actuator/force_terms")
         if ft is not None and f"{ns}/actuator/command" in pubs:
             cp = pubs[f"{ns}/actuator/command"]
             arm["command_vs_force_terms"] = {
-                w["task"]: [int(np.count_nonzero((cp >= w["t0_ns"]) & (cp <= w["t1_ns"]))),
-                            int(np.count_nonzero((ft >= w["t0_ns"]) & (ft <= w["t1_ns"])))] for w in wins}
+                w["task"]: [
+                    int(np.count_nonzero((cp >= w["t0_ns"]) & (cp <= w["t1_ns"]))),
+                    int(np.count_nonzero((ft >= w["t0_ns"]) & (ft <= w["t1_ns"]))),
+                ]
+                for w in wins
+            }
         res["arms"][ns] = arm
     for topic, n in sorted(counts.items()):
         res["topics"][topic] = {"count": n, "metadata_count": md_counts.get(topic)}
@@ -327,7 +388,7 @@ def analyze(bag_dir, windows: Optional[Sequence[dict]] = None) -> dict:
 
 # ============================================================================================== processes
 def cpu_seconds(pid: int) -> float:
-    """utime + stime of a process so far [s] (Linux /proc/<pid>/stat)."""
+    """Utime + stime of a process so far [s] (Linux /proc/<pid>/stat)."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
@@ -345,7 +406,7 @@ def _exe(name: str, python_m: bool) -> list[str]:
     return [str(_exe_path(name))]
 
 
-def arm_available(arm_cmd: str, python_m: bool) -> Optional[str]:
+def arm_available(arm_cmd: str, python_m: bool) -> str | None:
     """None if the arm's executable(s) exist, else why not."""
     import importlib.util
 
@@ -365,17 +426,26 @@ def arm_available(arm_cmd: str, python_m: bool) -> Optional[str]:
     return None
 
 
-def start_arm(group, arm: str, params: dict, arm_cmd: str = "separate", python_m: bool = False) -> list:
+def start_arm(
+    group, arm: str, params: dict, arm_cmd: str = "separate", python_m: bool = False
+) -> list:
     """Start one arm as ``ros2 run`` would: ``separate``, three node processes; ``composed``, one
     ``ckcm_arm`` process (``ckcm_ros.tools.procs.composed_spec``: every node's params file, each
-    ``-p`` override given to its node only)."""
+    ``-p`` override given to its node only).
+    """
     from ckcm_ros.tools.procs import ARM_EXECUTABLE, NODES, composed_spec, node_spec
 
     if arm_cmd == "separate":
-        return [group.start(f"{arm}_{n}", _exe(n, python_m) + node_spec(arm, n, params.get(n)).ros_args())
-                for n in NODES]
+        return [
+            group.start(
+                f"{arm}_{n}", _exe(n, python_m) + node_spec(arm, n, params.get(n)).ros_args()
+            )
+            for n in NODES
+        ]
     spec = composed_spec(arm, params)
-    return [group.start(f"{arm}_{ARM_EXECUTABLE}", _exe(ARM_EXECUTABLE, python_m) + spec.ros_args())]
+    return [
+        group.start(f"{arm}_{ARM_EXECUTABLE}", _exe(ARM_EXECUTABLE, python_m) + spec.ros_args())
+    ]
 
 
 def recorder_command(bag: Path, arms: Sequence[str], record: str, python_m: bool) -> list[str]:
@@ -389,7 +459,7 @@ def _uptime() -> str:
     try:
         return subprocess.run(["uptime"], capture_output=True, text=True, timeout=5).stdout.strip()
     except (OSError, subprocess.SubprocessError):
-        return "load average: %.2f, %.2f, %.2f" % os.getloadavg()
+        return "load average: {:.2f}, {:.2f}, {:.2f}".format(*os.getloadavg())
 
 
 def _raw_stamp(raw: bytes) -> int:
@@ -418,26 +488,40 @@ class Bench:
     def start(self) -> None:
         from ckcm_ros.tools.client import Probe, StatusLog
 
-        self.recorder = self.group.start("recorder", recorder_command(self.bag, self.arms, self.args.record,
-                                                                      self.args.python_m))
+        self.recorder = self.group.start(
+            "recorder", recorder_command(self.bag, self.arms, self.args.record, self.args.python_m)
+        )
         self._wait_log(self.recorder, "recorder: recording to", 60.0)
         for a in self.arms:
-            self.arm_children[a] = start_arm(self.group, a, {"actuator_sim_node": {"lockstep": False}},
-                                             self.args.arm_cmd, self.args.python_m)
+            self.arm_children[a] = start_arm(
+                self.group,
+                a,
+                {"actuator_sim_node": {"lockstep": False}},
+                self.args.arm_cmd,
+                self.args.python_m,
+            )
         self.probe = Probe(DOMAIN, "bench_realtime")
         self.node = self.probe.node
         self.status = StatusLog(self.node, [f"/{a}/kinematics_node" for a in self.arms])
         for a in self.arms:
-            if not self.probe.spin_until(lambda: self.status.find(f"/{a}/kinematics_node", "initialised"), 120.0):
+            if not self.probe.spin_until(
+                lambda: self.status.find(f"/{a}/kinematics_node", "initialised"), 120.0
+            ):
                 raise RuntimeError(f"/{a} did not come up: " + self._tails())
         topics = [f"/{a}/{t}" for a in self.arms for t in LOOP_TOPICS]
 
         def recorded() -> bool:
-            return all(any(i.node_name == "recorder" for i in self.node.get_subscriptions_info_by_topic(t))
-                       for t in topics)
+            return all(
+                any(
+                    i.node_name == "recorder" for i in self.node.get_subscriptions_info_by_topic(t)
+                )
+                for t in topics
+            )
 
         if not self.probe.spin_until(recorded, 60.0):
-            raise RuntimeError("the recorder did not subscribe to " + ", ".join(topics) + ": " + self._tails())
+            raise RuntimeError(
+                "the recorder did not subscribe to " + ", ".join(topics) + ": " + self._tails()
+            )
         self.probe.spin_for(0.5)
 
     def _wait_log(self, child, word: str, timeout: float) -> None:
@@ -457,7 +541,9 @@ class Bench:
         if self.probe is not None:
             self.probe.close()
             self.probe = None
-        codes = self.group.stop([c for cs in self.arm_children.values() for c in reversed(cs)], timeout=10.0)
+        codes = self.group.stop(
+            [c for cs in self.arm_children.values() for c in reversed(cs)], timeout=10.0
+        )
         if self.recorder is not None:
             codes.update(self.group.stop([self.recorder], timeout=60.0))
         return codes
@@ -484,14 +570,17 @@ class Bench:
         for a in self.arms:
             ok = set_parameters(self.node, f"/{a}/kinematics_node", {"mode": "autonomous"})[0]
             assert ok[0], ok
-        self.probe.spin_for(1.0)                  # braking to rest from whatever came before
+        self.probe.spin_for(1.0)  # braking to rest from whatever came before
         since = time.time()
         cpu0, t0 = self.snapshot(), time.time_ns()
         for a in self.arms:
             ok, message = trigger(self.node, f"/{a}/kinematics_node/run_ellipse")
             assert ok, message
-        done = lambda: all(self.status.find(f"/{a}/kinematics_node", "reached", since, goal="ellipse")
-                           for a in self.arms)
+        def done():
+            return all(
+                    self.status.find(f"/{a}/kinematics_node", "reached", since, goal="ellipse")
+                    for a in self.arms
+                )
         if not self.probe.spin_until(done, 600.0):
             raise RuntimeError("ellipse not reached within 600 s: " + self._tails())
         t1, cpu1 = time.time_ns(), self.snapshot()
@@ -513,16 +602,32 @@ class Bench:
         sim_now = {a: 0 for a in self.arms}
         subs, pubs = [], {}
         for a in self.arms:
+
             def on_pose(raw, _a=a):
                 sim_now[_a] = _raw_stamp(raw)
-            subs.append(self.node.create_subscription(PoseStamped, f"/{a}/platform/pose", on_pose, 10, raw=True))
+
+            subs.append(
+                self.node.create_subscription(
+                    PoseStamped, f"/{a}/platform/pose", on_pose, 10, raw=True
+                )
+            )
             pubs[a] = self.node.create_publisher(PoseStamped, f"/{a}/master/pose", qos.INPUT)
-        assert self.probe.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values())
-                                     and all(sim_now.values()), 30.0), "no platform/pose or no master/pose reader"
+        assert self.probe.spin_until(
+            lambda: (
+                all(p.get_subscription_count() > 0 for p in pubs.values())
+                and all(sim_now.values())
+            ),
+            30.0,
+        ), "no platform/pose or no master/pose reader"
         n_msgs = int((seconds + 10.0) * rate)
         path = master_path(np.arange(1, n_msgs + 1) / rate, home)
-        streams = {a: [bytearray(serialize_message(pose_stamped_to_msg(0, f"{a}/ckcm_base", phi))) for phi in path]
-                   for a in self.arms}
+        streams = {
+            a: [
+                bytearray(serialize_message(pose_stamped_to_msg(0, f"{a}/ckcm_base", phi)))
+                for phi in path
+            ]
+            for a in self.arms
+        }
         stop = threading.Event()
         last = {a: 0 for a in self.arms}
         sent = {"n": 0, "late": 0}
@@ -538,7 +643,7 @@ class Bench:
                 elif delay < -0.005:
                     sent["late"] += 1
                 for a in self.arms:
-                    t = max(sim_now[a], last[a] + 1)      # unique stamps
+                    t = max(sim_now[a], last[a] + 1)  # unique stamps
                     last[a] = t
                     buf = streams[a][k]
                     struct.pack_into("<iI", buf, 4, t // 1_000_000_000, t % 1_000_000_000)
@@ -553,7 +658,7 @@ class Bench:
         thread = threading.Thread(target=publisher, daemon=True)
         thread.start()
         self.probe.spin_for(0.3)
-        self.probe.spin_for(1.5)                  # warm-up: the master path fades in from rest
+        self.probe.spin_for(1.5)  # warm-up: the master path fades in from rest
         n0 = sent["n"]
         cpu0, t0 = self.snapshot(), time.time_ns()
         self.probe.spin_for(seconds)
@@ -564,24 +669,34 @@ class Bench:
         for a in self.arms:
             try:
                 set_parameters(self.node, f"/{a}/kinematics_node", {"mode": "hold"})
-            except TimeoutError as err:           # a saturated arm process: say so, keep the figures
+            except TimeoutError as err:  # a saturated arm process: say so, keep the figures
                 self.events.append(f"{a}: mode := hold not answered ({err})")
                 print(f"bench_realtime: {self.events[-1]}", flush=True)
         for s in subs:
             self.node.destroy_subscription(s)
         self.window("teleop", t0, t1, cpu0, cpu1)
-        self.master_stream = {"rate_hz": rate, "sent_per_arm_in_window": n1 - n0,
-                              "achieved_hz": (n1 - n0) / ((t1 - t0) * 1e-9), "late_ticks_over_5ms": sent["late"]}
-        self.events.append(f"teleop: {(t1 - t0) * 1e-9:.1f} s wall, master {self.master_stream['achieved_hz']:.0f} Hz")
+        self.master_stream = {
+            "rate_hz": rate,
+            "sent_per_arm_in_window": n1 - n0,
+            "achieved_hz": (n1 - n0) / ((t1 - t0) * 1e-9),
+            "late_ticks_over_5ms": sent["late"],
+        }
+        self.events.append(
+            f"teleop: {(t1 - t0) * 1e-9:.1f} s wall, master {self.master_stream['achieved_hz']:.0f} Hz"
+        )
 
 
 def cpu_per_step(cpu: list[dict], res: dict, arms: Sequence[str]) -> dict:
     """CPU us per simulation step per process and task: the arm's processes by that arm's steps, the
-    recorder and this process by all arms' steps."""
+    recorder and this process by all arms' steps.
+    """
     out: dict = {}
     for c in cpu:
         task = c["task"]
-        steps = {f"/{a}": res["arms"].get(f"/{a}", {}).get("windows", {}).get(task, {}).get("steps", 0) for a in arms}
+        steps = {
+            f"/{a}": res["arms"].get(f"/{a}", {}).get("windows", {}).get(task, {}).get("steps", 0)
+            for a in arms
+        }
         total = sum(steps.values())
         wall = (c["t1_ns"] - c["t0_ns"]) * 1e-9
         row = {}
@@ -591,14 +706,17 @@ def cpu_per_step(cpu: list[dict], res: dict, arms: Sequence[str]) -> dict:
             used = c["cpu1"][name] - c["cpu0"][name]
             arm = next((a for a in arms if name.startswith(f"{a}_")), None)
             n = steps.get(f"/{arm}", 0) if arm else total
-            row[name] = {"cpu_s": used, "cpu_share": used / wall if wall else 0.0,
-                         "us_per_step": used * 1e6 / n if n else None}
+            row[name] = {
+                "cpu_s": used,
+                "cpu_share": used / wall if wall else 0.0,
+                "us_per_step": used * 1e6 / n if n else None,
+            }
         out[task] = row
     return out
 
 
 # ============================================================================================== report
-def _verdict(ok: Optional[bool]) -> str:
+def _verdict(ok: bool | None) -> str:
     return "-" if ok is None else ("met" if ok else "**missed**")
 
 
@@ -607,67 +725,129 @@ def _f(x, fmt="{:.3g}") -> str:
 
 
 def markdown(res: dict, cpu: dict, meta: dict) -> str:
-    lines = [f"Command: `{meta['command']}`", "",
-             f"Configuration: arms {', '.join('/' + a for a in meta['arms'])}; {meta['arm_cmd']} processes; "
-             f"recording {meta['record']}; domain {DOMAIN}; {os.cpu_count()} cores; git {meta.get('git', '?')}; "
-             f"ckcm_ros from {meta.get('ckcm_ros', '?')}",
-             f"Load at start: `{meta['uptime_start']}`", f"Load at end: `{meta['uptime_end']}`", "",
-             "| arm | task | figure | target | measured | verdict |", "|---|---|---|---|---|---|"]
+    lines = [
+        f"Command: `{meta['command']}`",
+        "",
+        f"Configuration: arms {', '.join('/' + a for a in meta['arms'])}; {meta['arm_cmd']} processes; "
+        f"recording {meta['record']}; domain {DOMAIN}; {os.cpu_count()} cores; git {meta.get('git', '?')}; "
+        f"ckcm_ros from {meta.get('ckcm_ros', '?')}",
+        f"Load at start: `{meta['uptime_start']}`",
+        f"Load at end: `{meta['uptime_end']}`",
+        "",
+        "| arm | task | figure | target | measured | verdict |",
+        "|---|---|---|---|---|---|",
+    ]
     for ns, arm in res["arms"].items():
         for task, w in arm["windows"].items():
             lat = w["latency_ms"]
-            gap = (f"; **{w['skipped_steps']} state stamps missing in the bag in this window**: "
-                   f"{w['steps_per_s_incl_missing']:.0f} steps/s counting them, the figures below are from an "
-                   "incomplete bag") if w["skipped_steps"] else ""
+            gap = (
+                (
+                    f"; **{w['skipped_steps']} state stamps missing in the bag in this window**: "
+                    f"{w['steps_per_s_incl_missing']:.0f} steps/s counting them, the figures below are from an "
+                    "incomplete bag"
+                )
+                if w["skipped_steps"]
+                else ""
+            )
             rows = [
-                ("steps per wall second", f">= {TARGETS['steps_per_s']:.0f}",
-                 f"{w['steps_per_s']:.0f} (slowest second {w.get('steps_per_s_min_1s', 'n/a')}; {w['steps']} steps "
-                 f"in {w['wall_s']:.1f} s, sim/wall {w['realtime_factor']:.3f}{gap})",
-                 w["steps_per_s"] >= TARGETS["steps_per_s"]),
-                ("steps with a command of their own stamp", f">= {TARGETS['own_command_fraction']:.1%}",
-                 f"{w['own_command_fraction']:.2%} ({w['steps_with_own_command']} of {w['steps']})",
-                 w["own_command_fraction"] >= TARGETS["own_command_fraction"]),
-                ("state -> command latency p50 / p99 / max [ms]", f"p99 <= {TARGETS['latency_p99_ms']:g}",
-                 f"{_f(lat.get('p50'))} / {_f(lat.get('p99'))} / {_f(lat.get('max'))} (n {lat['n']}"
-                 + (f", {w['negative_latencies']} negative" if w["negative_latencies"] else "") + ")",
-                 None if lat["n"] == 0 else lat["p99"] <= TARGETS["latency_p99_ms"]),
-                ("tracking RMS / peak [um] (setpoint vs pose at equal stamps)",
-                 f"RMS <= {TARGETS['tracking_rms_um']:g}",
-                 f"{_f(w.get('tracking_rms_um'))} / {_f(w.get('tracking_peak_um'))} ({w['tracking_pairs']} pairs)",
-                 None if "tracking_rms_um" not in w else w["tracking_rms_um"] <= TARGETS["tracking_rms_um"]),
+                (
+                    "steps per wall second",
+                    f">= {TARGETS['steps_per_s']:.0f}",
+                    f"{w['steps_per_s']:.0f} (slowest second {w.get('steps_per_s_min_1s', 'n/a')}; {w['steps']} steps "
+                    f"in {w['wall_s']:.1f} s, sim/wall {w['realtime_factor']:.3f}{gap})",
+                    w["steps_per_s"] >= TARGETS["steps_per_s"],
+                ),
+                (
+                    "steps with a command of their own stamp",
+                    f">= {TARGETS['own_command_fraction']:.1%}",
+                    f"{w['own_command_fraction']:.2%} ({w['steps_with_own_command']} of {w['steps']})",
+                    w["own_command_fraction"] >= TARGETS["own_command_fraction"],
+                ),
+                (
+                    "state -> command latency p50 / p99 / max [ms]",
+                    f"p99 <= {TARGETS['latency_p99_ms']:g}",
+                    f"{_f(lat.get('p50'))} / {_f(lat.get('p99'))} / {_f(lat.get('max'))} (n {lat['n']}"
+                    + (f", {w['negative_latencies']} negative" if w["negative_latencies"] else "")
+                    + ")",
+                    None if lat["n"] == 0 else lat["p99"] <= TARGETS["latency_p99_ms"],
+                ),
+                (
+                    "tracking RMS / peak [um] (setpoint vs pose at equal stamps)",
+                    f"RMS <= {TARGETS['tracking_rms_um']:g}",
+                    f"{_f(w.get('tracking_rms_um'))} / {_f(w.get('tracking_peak_um'))} ({w['tracking_pairs']} pairs)",
+                    None
+                    if "tracking_rms_um" not in w
+                    else w["tracking_rms_um"] <= TARGETS["tracking_rms_um"],
+                ),
             ]
             row_cpu = cpu.get(task, {})
-            parts = [f"{k.replace(ns.lstrip('/') + '_', '')} {_f(v['us_per_step'], '{:.0f}')}"
-                     for k, v in row_cpu.items() if k.startswith(ns.lstrip("/") + "_")]
-            shared = [f"{k} {_f(v['us_per_step'], '{:.0f}')}" for k, v in row_cpu.items()
-                      if not any(k.startswith(a + "_") for a in meta["arms"])]
+            parts = [
+                f"{k.replace(ns.lstrip('/') + '_', '')} {_f(v['us_per_step'], '{:.0f}')}"
+                for k, v in row_cpu.items()
+                if k.startswith(ns.lstrip("/") + "_")
+            ]
+            shared = [
+                f"{k} {_f(v['us_per_step'], '{:.0f}')}"
+                for k, v in row_cpu.items()
+                if not any(k.startswith(a + "_") for a in meta["arms"])
+            ]
             if parts:
-                rows.append(("CPU per step [us] (arm processes; recorder and bench per step of all arms)", "",
-                             ", ".join(parts + shared), None))
+                rows.append(
+                    (
+                        "CPU per step [us] (arm processes; recorder and bench per step of all arms)",
+                        "",
+                        ", ".join(parts + shared),
+                        None,
+                    )
+                )
             for name, target, measured, ok in rows:
-                lines.append(f"| {ns} | {task} | {name} | {target} | {measured} | {_verdict(ok)} |")
+                lines.append(
+                    f"| {ns} | {task} | {name} | {target} | {measured} | {_verdict(ok)} |"
+                )
         losses = arm["losses"]
-        desc = ", ".join(f"{t} {v['missing_stamps']} of {v['distinct_stamps'] + v['missing_stamps']}"
-                         for t, v in losses.items())
+        desc = ", ".join(
+            f"{t} {v['missing_stamps']} of {v['distinct_stamps'] + v['missing_stamps']}"
+            for t, v in losses.items()
+        )
         nlost = sum(v["missing_stamps"] for v in losses.values())
-        lines.append(f"| {ns} | whole bag | every-step topics: stamps missing in the bag | 0 | {desc} | "
-                     f"{_verdict(nlost == 0)} |")
-    mism = {t: v for t, v in res["topics"].items() if v["metadata_count"] is not None and v["count"] != v["metadata_count"]}
-    lines.append(f"| all | whole bag | recorder drop report / MCAP count vs metadata.yaml | 0 / equal | "
-                 f"{res['recorder_drops']} / {'equal' if not mism else mism} | "
-                 f"{_verdict(str(res['recorder_drops']) == '0' and not mism)} |")
-    lines.append(f"| all | whole bag | messages lost (independent: stamp gaps of every-step topics + count mismatches) "
-                 f"| 0 | {res['lost_total']} | {_verdict(res['lost_total'] == 0)} |")
+        lines.append(
+            f"| {ns} | whole bag | every-step topics: stamps missing in the bag | 0 | {desc} | "
+            f"{_verdict(nlost == 0)} |"
+        )
+    mism = {
+        t: v
+        for t, v in res["topics"].items()
+        if v["metadata_count"] is not None and v["count"] != v["metadata_count"]
+    }
+    lines.append(
+        f"| all | whole bag | recorder drop report / MCAP count vs metadata.yaml | 0 / equal | "
+        f"{res['recorder_drops']} / {'equal' if not mism else mism} | "
+        f"{_verdict(str(res['recorder_drops']) == '0' and not mism)} |"
+    )
+    lines.append(
+        f"| all | whole bag | messages lost (independent: stamp gaps of every-step topics + count mismatches) "
+        f"| 0 | {res['lost_total']} | {_verdict(res['lost_total'] == 0)} |"
+    )
     lines.append("")
-    lines.append(f"Recorded: {sum(v['count'] for v in res['topics'].values())} messages on {len(res['topics'])} topics"
-                 + ("; topics without publish_time: " + ", ".join(res["topics_without_publish_time"])
-                    if res["topics_without_publish_time"] else ""))
+    lines.append(
+        f"Recorded: {sum(v['count'] for v in res['topics'].values())} messages on {len(res['topics'])} topics"
+        + (
+            "; topics without publish_time: " + ", ".join(res["topics_without_publish_time"])
+            if res["topics_without_publish_time"]
+            else ""
+        )
+    )
     if meta.get("master_stream"):
         m = meta["master_stream"]
-        lines.append(f"Master stream (per arm): {m['achieved_hz']:.0f} Hz achieved in the window, "
-                     f"{m['late_ticks_over_5ms']} ticks more than 5 ms late")
+        lines.append(
+            f"Master stream (per arm): {m['achieved_hz']:.0f} Hz achieved in the window, "
+            f"{m['late_ticks_over_5ms']} ticks more than 5 ms late"
+        )
     for task, row in cpu.items():
-        lines.append(f"CPU share in {task}: " + ", ".join(f"{k} {v['cpu_share']:.0%}" for k, v in row.items()))
+        lines.append(
+            f"CPU share in {task}: "
+            + ", ".join(f"{k} {v['cpu_share']:.0%}" for k, v in row.items())
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -675,10 +855,18 @@ def markdown(res: dict, cpu: dict, meta: dict) -> str:
 def _git_rev() -> str:
     try:
         here = Path(__file__).resolve().parent
-        rev = subprocess.run(["git", "-C", str(here), "rev-parse", "--short", "HEAD"], capture_output=True,
-                             text=True, timeout=5).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--", "../ckcm_ros"],
-                               capture_output=True, text=True, timeout=5).stdout.strip()
+        rev = subprocess.run(
+            ["git", "-C", str(here), "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(here), "status", "--porcelain", "--", "../ckcm_ros"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+        ).stdout.strip()
         return rev + (" + uncommitted ckcm_ros edits" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return "?"
@@ -691,23 +879,39 @@ def _ckcm_ros_path() -> str:
     return str(Path(ckcm_ros.__file__).resolve().parent)
 
 
-def main(argv: Optional[list[str]] = None) -> int:
+def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--arms", nargs="+", default=["left"], help="arm namespaces (default: left)")
-    ap.add_argument("--record", choices=("four", "all"), default="four",
-                    help="four: the loop topics of each arm; all: every topic (ckcm_recorder -a)")
+    ap.add_argument(
+        "--record",
+        choices=("four", "all"),
+        default="four",
+        help="four: the loop topics of each arm; all: every topic (ckcm_recorder -a)",
+    )
     ap.add_argument("--task", choices=("ellipse", "teleop", "both"), default="both")
     ap.add_argument("--seconds", type=float, help="teleop window length (default 60, --quick 5)")
     ap.add_argument("--quick", action="store_true", help="short teleop window (development)")
     ap.add_argument("--json", type=Path, help="write every figure to this JSON file")
     ap.add_argument("--markdown", type=Path, help="write the table to this file")
-    ap.add_argument("--keep-bag", type=Path, metavar="DIR", help="record to DIR (must not exist) and keep it")
-    ap.add_argument("--logs", type=Path, default=Path("out/bench_realtime_logs"), help="process logs")
-    ap.add_argument("--arm-cmd", choices=("separate", "composed"), default="separate",
-                    help="separate: three node processes per arm; composed: one ckcm_arm process per arm")
-    ap.add_argument("--python-m", action="store_true", default=os.environ.get("BENCH_RT_PYTHON_M") == "1",
-                    help="start the processes as `python -m <module>` (for a PYTHONPATH checkout)")
+    ap.add_argument(
+        "--keep-bag", type=Path, metavar="DIR", help="record to DIR (must not exist) and keep it"
+    )
+    ap.add_argument(
+        "--logs", type=Path, default=Path("out/bench_realtime_logs"), help="process logs"
+    )
+    ap.add_argument(
+        "--arm-cmd",
+        choices=("separate", "composed"),
+        default="separate",
+        help="separate: three node processes per arm; composed: one ckcm_arm process per arm",
+    )
+    ap.add_argument(
+        "--python-m",
+        action="store_true",
+        default=os.environ.get("BENCH_RT_PYTHON_M") == "1",
+        help="start the processes as `python -m <module>` (for a PYTHONPATH checkout)",
+    )
     ap.add_argument("--analyze", type=Path, metavar="BAG", help="only analyse this bag")
     ap.add_argument("--windows", type=Path, help="with --analyze: the windows JSON a run wrote")
     args = ap.parse_args(argv)
@@ -718,8 +922,14 @@ def main(argv: Optional[list[str]] = None) -> int:
         print(json.dumps(res, indent=1, default=str) if args.json is None else "")
         if args.json:
             args.json.write_text(json.dumps(res, indent=1, default=str))
-        meta = {"command": "bench_realtime.py " + " ".join(argv), "arms": [a.lstrip("/") for a in res["arms"]],
-                "arm_cmd": "?", "record": "?", "uptime_start": "-", "uptime_end": "-"}
+        meta = {
+            "command": "bench_realtime.py " + " ".join(argv),
+            "arms": [a.lstrip("/") for a in res["arms"]],
+            "arm_cmd": "?",
+            "record": "?",
+            "uptime_start": "-",
+            "uptime_end": "-",
+        }
         print(markdown(res, {}, meta))
         return 0
 
@@ -729,6 +939,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         return 2
     seconds = args.seconds or (5.0 if args.quick else 60.0)
     from ckcm_ros.tools.procs import confine_to_loopback
+
     confine_to_loopback(os.environ)
     os.environ["ROS_DOMAIN_ID"] = str(DOMAIN)
     tmp = None
@@ -741,11 +952,24 @@ def main(argv: Optional[list[str]] = None) -> int:
     else:
         tmp = Path(tempfile.mkdtemp(prefix="bench_rt_"))
         bag = tmp / "bag"
-    meta = {"command": "python bench/bench_realtime.py " + " ".join(argv), "arms": args.arms,
-            "arm_cmd": args.arm_cmd, "record": args.record, "task": args.task, "teleop_seconds": seconds,
-            "domain": DOMAIN, "python_m": args.python_m, "git": _git_rev(), "ckcm_ros": _ckcm_ros_path(),
-            "uptime_start": _uptime(), "loadavg_start": os.getloadavg()}
-    print(f"bench_realtime: {meta['uptime_start']}; ckcm_ros from {meta['ckcm_ros']}; recording to {bag}", flush=True)
+    meta = {
+        "command": "python bench/bench_realtime.py " + " ".join(argv),
+        "arms": args.arms,
+        "arm_cmd": args.arm_cmd,
+        "record": args.record,
+        "task": args.task,
+        "teleop_seconds": seconds,
+        "domain": DOMAIN,
+        "python_m": args.python_m,
+        "git": _git_rev(),
+        "ckcm_ros": _ckcm_ros_path(),
+        "uptime_start": _uptime(),
+        "loadavg_start": os.getloadavg(),
+    }
+    print(
+        f"bench_realtime: {meta['uptime_start']}; ckcm_ros from {meta['ckcm_ros']}; recording to {bag}",
+        flush=True,
+    )
     bench = Bench(args, bag, args.logs)
     try:
         bench.start()
@@ -758,20 +982,43 @@ def main(argv: Optional[list[str]] = None) -> int:
         dead = [c.name for c in bench.group.dead()]
     finally:
         codes = bench.stop()
-    meta.update({"uptime_end": _uptime(), "loadavg_end": os.getloadavg(), "exit_codes": codes, "died_early": dead,
-                 "master_stream": getattr(bench, "master_stream", None),
-                 "recorder_log_tail": bench.recorder.log_tail(8) if bench.recorder else ""})
-    (bag.parent / f"{bag.name}.windows.json").write_text(json.dumps({"windows": bench.windows}, indent=1))
+    meta.update(
+        {
+            "uptime_end": _uptime(),
+            "loadavg_end": os.getloadavg(),
+            "exit_codes": codes,
+            "died_early": dead,
+            "master_stream": getattr(bench, "master_stream", None),
+            "recorder_log_tail": bench.recorder.log_tail(8) if bench.recorder else "",
+        }
+    )
+    (bag.parent / f"{bag.name}.windows.json").write_text(
+        json.dumps({"windows": bench.windows}, indent=1)
+    )
     t = time.monotonic()
     res = analyze(bag, bench.windows)
     meta["analysis_s"] = time.monotonic() - t
     cpu = cpu_per_step(bench.cpu, res, args.arms)
     text = markdown(res, cpu, meta)
-    print("\n" + text + f"\nexit codes {codes}" + (f"; died early: {dead}" if dead else ""), flush=True)
+    print(
+        "\n" + text + f"\nexit codes {codes}" + (f"; died early: {dead}" if dead else ""),
+        flush=True,
+    )
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"meta": meta, "analysis": res, "cpu_per_step": cpu,
-                                         "windows": bench.windows, "targets": TARGETS}, indent=1, default=str))
+        args.json.write_text(
+            json.dumps(
+                {
+                    "meta": meta,
+                    "analysis": res,
+                    "cpu_per_step": cpu,
+                    "windows": bench.windows,
+                    "targets": TARGETS,
+                },
+                indent=1,
+                default=str,
+            )
+        )
     if args.markdown:
         args.markdown.parent.mkdir(parents=True, exist_ok=True)
         args.markdown.write_text(text)

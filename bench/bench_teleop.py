@@ -37,8 +37,8 @@ import argparse
 import json
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable, Optional
 
 import numpy as np
 
@@ -85,7 +85,7 @@ def step_path(home: np.ndarray, size: float = 0.03, at: float = 0.2):
     return path
 
 
-def make_case(name: str, home: np.ndarray, seconds: Optional[float] = None, seed: int = 1) -> Case:
+def make_case(name: str, home: np.ndarray, seconds: float | None = None, seed: int = 1) -> Case:
     if name in ("smooth", "step"):
         path = smooth_path(home) if name == "smooth" else step_path(home)
         seconds = seconds or (8.0 if name == "smooth" else 2.0)
@@ -109,7 +109,7 @@ def make_case(name: str, home: np.ndarray, seconds: Optional[float] = None, seed
 CASES = ("smooth", "step", "jitter")
 
 
-def run_case(case: Case, kin_params: Optional[dict] = None, domain: Optional[int] = None) -> dict:
+def run_case(case: Case, kin_params: dict | None = None, domain: int | None = None) -> dict:
     """Run one case in lockstep; returns the recorded setpoints, commands and tick times."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -139,7 +139,8 @@ def run_case(case: Case, kin_params: Optional[dict] = None, domain: Optional[int
 
     def deliver_master(msg) -> None:
         """Runs before the kinematics node sees platform/pose(t_k): the samples that arrived by
-        t_k."""
+        t_k.
+        """
         t = cv.stamp_to_ns(msg.header.stamp)
         kin = nodes["kin"]
         while fed[1] < len(actions) and actions[fed[1]][0] <= t:
@@ -279,8 +280,11 @@ def main() -> None:
         action="store_true",
         help="cProfile the runs: the top functions under the kinematics node's tick",
     )
-    ap.add_argument("--profile-callees", default="tick|follow|_teleop_target|target|box|move",
-                    help="with --profile: the functions (regular expression) whose callees to print")
+    ap.add_argument(
+        "--profile-callees",
+        default="tick|follow|_teleop_target|target|box|move",
+        help="with --profile: the functions (regular expression) whose callees to print",
+    )
     args = ap.parse_args()
     from ckcm_ros.model import CkcmModel, CkcmParams
     from ckcm_ros.tools.procs import config_dir

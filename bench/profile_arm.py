@@ -10,6 +10,7 @@ inflates pure-Python code about 1.5-2x: the plain figure is the cost, the profil
 where it goes.
 Runs on the environment's ROS_DOMAIN_ID (89 if unset), loopback discovery only.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -57,7 +58,7 @@ def main() -> None:
         executor.spin_once(timeout_sec=0.0 if handover.pending else 0.1)
         handover.deliver()
 
-    while sim.t_ns < 50_000_000:             # warm-up: discovery, first steps
+    while sim.t_ns < 50_000_000:  # warm-up: discovery, first steps
         turn()
     from std_srvs.srv import Trigger
 
@@ -69,15 +70,19 @@ def main() -> None:
             turn()
         return (sim.t_ns - t0) // sim.dt_ns, time.perf_counter() - wall, time.process_time() - cpu
 
-    steps, _, cpu = ellipse()                 # first without the profiler
-    print(f"ellipse, {steps} lockstep steps, executor {args.executor}: {cpu / steps * 1e6:.0f} us CPU per step "
-          "(the three nodes, no profiler)")
+    steps, _, cpu = ellipse()  # first without the profiler
+    print(
+        f"ellipse, {steps} lockstep steps, executor {args.executor}: {cpu / steps * 1e6:.0f} us CPU per step "
+        "(the three nodes, no profiler)"
+    )
     profiler = cProfile.Profile()
     profiler.enable()
     steps, wall, cpu = ellipse()
     profiler.disable()
     stats = pstats.Stats(profiler)
-    print(f"under cProfile: {wall / steps * 1e6:.0f} us wall and {cpu / steps * 1e6:.0f} us CPU per step")
+    print(
+        f"under cProfile: {wall / steps * 1e6:.0f} us wall and {cpu / steps * 1e6:.0f} us CPU per step"
+    )
     per_name: dict[str, float] = {}
     for (_, _, name), (_, _, _, cum, _) in stats.stats.items():
         per_name[name] = per_name.get(name, 0.0) + cum

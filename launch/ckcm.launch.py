@@ -9,15 +9,16 @@ Per arm, the three nodes run in namespace ``/<arm>`` with their own simulated cl
 (``share/ckcm_ros/config/ckcm_params.yaml`` + ``<node>.yaml``): exactly what ``ckcm_demo`` starts, because
 both take the start-up of a node from :func:`ckcm_ros.ros.startup.node_spec`.
 """
+
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from ckcm_ros.ros.startup import NODES, node_spec
+from launch import LaunchDescription
 
 
 def arm_nodes(arm: str, config: Path) -> list:
@@ -25,10 +26,17 @@ def arm_nodes(arm: str, config: Path) -> list:
     nodes = []
     for name in NODES:
         spec = node_spec(arm, name, config=config)
-        nodes.append(Node(package="ckcm_ros", executable=spec.executable, namespace=spec.namespace,
-                          remappings=list(spec.remappings),
-                          parameters=[str(f) for f in spec.params_files] + [spec.parameters],
-                          output="screen", emulate_tty=True))
+        nodes.append(
+            Node(
+                package="ckcm_ros",
+                executable=spec.executable,
+                namespace=spec.namespace,
+                remappings=list(spec.remappings),
+                parameters=[str(f) for f in spec.params_files] + [spec.parameters],
+                output="screen",
+                emulate_tty=True,
+            )
+        )
     return nodes
 
 
@@ -38,17 +46,30 @@ def _setup(context, *args, **kwargs) -> list:
     actions = [a for arm in arms for a in arm_nodes(arm, config)]
     bag = LaunchConfiguration("record").perform(context)
     if bag:
-        actions.append(Node(package="ckcm_ros", executable="ckcm_recorder",
-                            arguments=["-o", bag, "-a"],
-                            output="screen"))
+        actions.append(
+            Node(
+                package="ckcm_ros",
+                executable="ckcm_recorder",
+                arguments=["-o", bag, "-a"],
+                output="screen",
+            )
+        )
     return actions
 
 
 def generate_launch_description() -> LaunchDescription:
-    return LaunchDescription([
-        DeclareLaunchArgument("arms", default_value="left right",
-                              description="arm namespaces, separated by spaces or commas"),
-        DeclareLaunchArgument("record", default_value="",
-                              description="bag directory to record every topic into (empty: no recording)"),
-        OpaqueFunction(function=_setup),
-    ])
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(
+                "arms",
+                default_value="left right",
+                description="arm namespaces, separated by spaces or commas",
+            ),
+            DeclareLaunchArgument(
+                "record",
+                default_value="",
+                description="bag directory to record every topic into (empty: no recording)",
+            ),
+            OpaqueFunction(function=_setup),
+        ]
+    )

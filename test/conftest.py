@@ -2,6 +2,7 @@
 
 Every test carries one of the markers ``unit``, ``ros`` or ``process`` (see docs/testing.md).
 """
+
 import inspect
 import itertools
 import os
@@ -80,7 +81,7 @@ def kind_of(item: pytest.Item) -> str:
         return "process"
     source = _source(getattr(item, "function", None))
     defs = getattr(getattr(item, "_fixtureinfo", None), "name2fixturedefs", {})
-    for name in fixtures - {_GUARD}:   # e.g. a module fixture that starts an Arm
+    for name in fixtures - {_GUARD}:  # e.g. a module fixture that starts an Arm
         source += "".join(_source(d.func) for d in defs.get(name, ()) if _is_ours(d.func))
     if PROCESS_WORDS.search(source):
         return "process"

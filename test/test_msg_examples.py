@@ -1,5 +1,7 @@
 """msg_examples/*.yaml: each fills its message type the way `ros2 topic pub` does, names the right topic in its
-"Send:" line, and every pose in it is inside the workspace of the machine in config/ckcm_params.yaml."""
+"Send:" line, and every pose in it is inside the workspace of the machine in config/ckcm_params.yaml.
+"""
+
 from __future__ import annotations
 
 import importlib
@@ -49,7 +51,9 @@ def fill(msg, values: dict):
             cls = message_class(seq.group(1))
             setattr(msg, key, [fill(cls(), v) for v in value])
         else:
-            setattr(msg, key, type(getattr(msg, key))(value) if not isinstance(value, list) else value)
+            setattr(
+                msg, key, type(getattr(msg, key))(value) if not isinstance(value, list) else value
+            )
     return msg
 
 
@@ -57,7 +61,7 @@ def load(path: Path, type_name: str):
     values = yaml.safe_load(path.read_text())
     msg = message_class(type_name)()
     try:
-        from rosidl_runtime_py import set_message_fields   # present on a real ROS install
+        from rosidl_runtime_py import set_message_fields  # present on a real ROS install
     except ImportError:
         return fill(msg, values)
     set_message_fields(msg, values)
@@ -92,7 +96,11 @@ def test_example_fills_and_is_in_workspace(name):
     text = path.read_text()
     send = [line for line in text.splitlines() if line.startswith("# Send")]
     assert len(send) == 1, "one '# Send ...' line saying how to send the example"
-    assert "ros2 topic pub" in send[0] and f" {topic} {type_name} " in send[0] and f"msg_examples/{name}" in send[0]
+    assert (
+        "ros2 topic pub" in send[0]
+        and f" {topic} {type_name} " in send[0]
+        and f"msg_examples/{name}" in send[0]
+    )
 
     msg = load(path, type_name)
     assert msg.header.frame_id == "left/ckcm_base"

@@ -1,4 +1,5 @@
 """Command-line plumbing shared by recorder and player."""
+
 from __future__ import annotations
 
 import os

@@ -9,6 +9,7 @@ Publishing starts once every topic has ``--wait-subscribers`` matched subscripti
 waiting until every message is acknowledged; the last stdout line is a JSON summary
 ``{"published": {topic: n}, "first_ns": ..., "last_ns": ..., "late_ms_p99": ...}``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -22,8 +23,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--topics", nargs="+", required=True)
     ap.add_argument("--rate", type=float, default=1000.0, help="messages per second per topic")
     ap.add_argument("--duration", type=float, default=5.0, help="seconds of publishing")
-    ap.add_argument("--depth", type=int, default=1000,
-                    help="publisher history: a reliable keep-last publisher can resend only this many messages")
+    ap.add_argument(
+        "--depth",
+        type=int,
+        default=1000,
+        help="publisher history: a reliable keep-last publisher can resend only this many messages",
+    )
     ap.add_argument("--wait-subscribers", type=int, default=1)
     ap.add_argument("--wait-timeout", type=float, default=30.0)
     args = ap.parse_args(argv)
@@ -36,8 +41,12 @@ def main(argv: list[str] | None = None) -> int:
 
     rclpy.init()
     node = rclpy.create_node("loadgen", start_parameter_services=False)
-    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=args.depth,
-                     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+    qos = QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=args.depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
     pubs = [node.create_publisher(JointState, t, qos) for t in args.topics]
     deadline = time.monotonic() + args.wait_timeout
     while any(p.get_subscription_count() < args.wait_subscribers for p in pubs):
@@ -45,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps({"error": "no subscriber matched"}), flush=True)
             return 1
         time.sleep(0.02)
-    time.sleep(0.2)   # let the match settle on both sides
+    time.sleep(0.2)  # let the match settle on both sides
     names = list(ACTUATOR_NAMES)
     msg = JointState(name=names, position=[0.0] * 6, velocity=[0.0] * 6, effort=[0.0] * 6)
     period = 1.0 / args.rate
@@ -72,12 +81,16 @@ def main(argv: list[str] | None = None) -> int:
         for p in pubs:
             p.wait_for_all_acked(rclpy.duration.Duration(seconds=10.0))
     except (KeyboardInterrupt, RuntimeError):
-        pass      # stopped by a signal: report what was published so far
+        pass  # stopped by a signal: report what was published so far
     last_ns = time.time_ns()
     late.sort()
-    out = {"published": dict(zip(args.topics, counts)), "first_ns": first_ns, "last_ns": last_ns,
-           "late_ms_p99": (late[int(0.99 * (len(late) - 1))] * 1e3) if late else 0.0,
-           "late_fraction": len(late) / max(n, 1)}
+    out = {
+        "published": dict(zip(args.topics, counts)),
+        "first_ns": first_ns,
+        "last_ns": last_ns,
+        "late_ms_p99": (late[int(0.99 * (len(late) - 1))] * 1e3) if late else 0.0,
+        "late_fraction": len(late) / max(n, 1),
+    }
     print(json.dumps(out), flush=True)
     node.destroy_node()
     rclpy.try_shutdown()

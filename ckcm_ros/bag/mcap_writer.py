@@ -15,6 +15,7 @@ recording: the file is cut back to its last whole record, closed by an empty sum
 Footer, 42 bytes) if that still fits, and ``close()`` writes ``metadata.yaml`` from what the files
 really hold. Such a bag plays as it is; ``ckcm_recorder --reindex`` gives its last file a full index.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -40,11 +41,13 @@ def available_compressions() -> list[str]:
     out = ["none"]
     try:
         import lz4.frame  # noqa: F401
+
         out.append("lz4")
     except ImportError:
         pass
     try:
         import zstandard  # noqa: F401
+
         out.append("zstd")
     except ImportError:
         pass
@@ -59,7 +62,11 @@ def _empty_summary() -> bytes:
     return builder.end() + MCAP0_MAGIC
 
 
-_COMPRESSION = {"none": CompressionType.NONE, "lz4": CompressionType.LZ4, "zstd": CompressionType.ZSTD}
+_COMPRESSION = {
+    "none": CompressionType.NONE,
+    "lz4": CompressionType.LZ4,
+    "zstd": CompressionType.ZSTD,
+}
 
 
 class BagWriteError(BagError):
@@ -69,7 +76,8 @@ class BagWriteError(BagError):
 class _OsFile:
     """A minimal unbuffered binary file: every ``write`` goes straight to the kernel (survives a
     SIGKILL). A ``write`` that fails part-way is undone (the file is cut back to where it began), so the file
-    always ends on a whole record."""
+    always ends on a whole record.
+    """
 
     def __init__(self, path: Path) -> None:
         self.path = path
@@ -113,7 +121,7 @@ class _OsFile:
 class _Topic:
     info: TopicInfo
     definition: str
-    channel: int = 0          # channel id in the current file
+    channel: int = 0  # channel id in the current file
     message_count: int = 0
 
 
@@ -130,17 +138,29 @@ class BagWriter:
     1
     """
 
-    def __init__(self, bag_dir: Path, *, compression: str = "none", chunk_size: int = DEFAULT_CHUNK_SIZE,
-                 max_bag_size: int = 0, max_bag_duration: float = 0.0, flush_interval: float = 1.0,
-                 custom_data: dict | None = None) -> None:
+    def __init__(
+        self,
+        bag_dir: Path,
+        *,
+        compression: str = "none",
+        chunk_size: int = DEFAULT_CHUNK_SIZE,
+        max_bag_size: int = 0,
+        max_bag_duration: float = 0.0,
+        flush_interval: float = 1.0,
+        custom_data: dict | None = None,
+    ) -> None:
         self.bag_dir = Path(bag_dir)
         if self.bag_dir.exists():
-            raise BagError(f"{self.bag_dir}: output directory already exists (refusing to overwrite)")
+            raise BagError(
+                f"{self.bag_dir}: output directory already exists (refusing to overwrite)"
+            )
         if compression not in _COMPRESSION:
             raise BagError(f"unknown compression {compression!r} (choose from none, lz4, zstd)")
         if compression not in available_compressions():
-            raise BagError(f"compression {compression!r} is not available here "
-                           f"(available: {', '.join(available_compressions())})")
+            raise BagError(
+                f"compression {compression!r} is not available here "
+                f"(available: {', '.join(available_compressions())})"
+            )
         try:
             self.bag_dir.mkdir(parents=True)
         except OSError as exc:
@@ -150,8 +170,9 @@ class BagWriter:
         self.max_bag_size = int(max_bag_size)
         self.max_bag_duration_ns = int(max_bag_duration * 1e9)
         self.flush_interval = float(flush_interval)
-        self.metadata = BagMetadata(compression_format="", compression_mode="",
-                                    custom_data=dict(custom_data or {}))
+        self.metadata = BagMetadata(
+            compression_format="", compression_mode="", custom_data=dict(custom_data or {})
+        )
         self._topics: list[_Topic] = []
         self._schemas: dict[str, int] = {}
         self._file: _OsFile | None = None
@@ -187,13 +208,14 @@ class BagWriter:
         self.metadata.files.append(self._current)
         with self._writing():
             self._file = _OsFile(self.bag_dir / name)
-            self._mcap = Writer(self._file, chunk_size=self.chunk_size,
-                                compression=_COMPRESSION[self.compression])
+            self._mcap = Writer(
+                self._file, chunk_size=self.chunk_size, compression=_COMPRESSION[self.compression]
+            )
             self._mcap.start(profile=PROFILE, library=LIBRARY)
             self._schemas = {}
             for topic in self._topics:
                 self._register(topic)
-            self._mcap.flush()     # header, schemas and channels are on disk before any message
+            self._mcap.flush()  # header, schemas and channels are on disk before any message
 
     def _register(self, topic: _Topic) -> None:
         assert self._mcap is not None
@@ -204,9 +226,14 @@ class BagWriter:
             schema = self._mcap.register_schema(info.type, encoding, topic.definition.encode())
             self._schemas[info.type] = schema
         topic.channel = self._mcap.register_channel(
-            info.name, info.serialization_format, schema,
-            {"offered_qos_profiles": dump_qos_profiles(info.offered_qos_profiles),
-             "topic_type_hash": info.type_description_hash})
+            info.name,
+            info.serialization_format,
+            schema,
+            {
+                "offered_qos_profiles": dump_qos_profiles(info.offered_qos_profiles),
+                "topic_type_hash": info.type_description_hash,
+            },
+        )
 
     def _finish_file(self) -> None:
         assert self._mcap is not None and self._file is not None
@@ -225,11 +252,19 @@ class BagWriter:
         self._open_file()
 
     # ---------------------------------------------------------------- topics and messages
-    def add_topic(self, name: str, msgtype: str, offered_qos_profiles: list[dict] | None = None, *,
-                  type_hash: str | None = None, definition: str | None = None,
-                  serialization_format: str = "cdr") -> int:
+    def add_topic(
+        self,
+        name: str,
+        msgtype: str,
+        offered_qos_profiles: list[dict] | None = None,
+        *,
+        type_hash: str | None = None,
+        definition: str | None = None,
+        serialization_format: str = "cdr",
+    ) -> int:
         """Register a topic; returns the handle for :meth:`write`. The ``ros2msg`` definition is
-        looked up from the installed ``.msg`` files unless given (``''`` if the type is unknown)."""
+        looked up from the installed ``.msg`` files unless given (``''`` if the type is unknown).
+        """
         msgtype = msgdefs.normalize_type(msgtype)
         if definition is None:
             try:
@@ -238,8 +273,13 @@ class BagWriter:
                 definition = ""
         if type_hash is None:
             type_hash = msgdefs.type_hash(msgtype)
-        info = TopicInfo(name=name, type=msgtype, serialization_format=serialization_format,
-                         offered_qos_profiles=list(offered_qos_profiles or []), type_description_hash=type_hash)
+        info = TopicInfo(
+            name=name,
+            type=msgtype,
+            serialization_format=serialization_format,
+            offered_qos_profiles=list(offered_qos_profiles or []),
+            type_description_hash=type_hash,
+        )
         topic = _Topic(info=info, definition=definition)
         with self._writing():
             self._topics.append(topic)
@@ -247,7 +287,9 @@ class BagWriter:
             self._register(topic)
         return len(self._topics) - 1
 
-    def write(self, topic: int, data: bytes, log_time: int, publish_time: int | None = None) -> None:
+    def write(
+        self, topic: int, data: bytes, log_time: int, publish_time: int | None = None
+    ) -> None:
         """Append one serialized message (times in ns since epoch)."""
         cur = self._current
         if cur.message_count and self._should_split(log_time):
@@ -255,8 +297,9 @@ class BagWriter:
             cur = self._current
         t = self._topics[topic]
         with self._writing():
-            self._mcap.add_message(t.channel, log_time, data,
-                                   log_time if publish_time is None else publish_time)
+            self._mcap.add_message(
+                t.channel, log_time, data, log_time if publish_time is None else publish_time
+            )
         t.message_count += 1
         if cur.message_count == 0 or log_time < cur.starting_time:
             if cur.message_count:
@@ -267,7 +310,10 @@ class BagWriter:
         cur.message_count += 1
 
     def _should_split(self, log_time: int) -> bool:
-        if self.max_bag_duration_ns and log_time - self._current.starting_time >= self.max_bag_duration_ns:
+        if (
+            self.max_bag_duration_ns
+            and log_time - self._current.starting_time >= self.max_bag_duration_ns
+        ):
             return True
         return bool(self.max_bag_size) and self._file.tell() >= self.max_bag_size
 
@@ -297,7 +343,8 @@ class BagWriter:
     def close(self) -> BagMetadata:
         """Finish the current file and write ``metadata.yaml``. Safe to call twice. After a write
         failure, keep what the files hold (see the module docstring); :class:`BagWriteError` if
-        even ``metadata.yaml`` cannot be written."""
+        even ``metadata.yaml`` cannot be written.
+        """
         if self._closed:
             return self.metadata
         self._closed = True
@@ -316,7 +363,7 @@ class BagWriter:
 
         f = self._file
         if f is not None:
-            if f.tell() > 0:          # the header is there: end the file validly if it fits
+            if f.tell() > 0:  # the header is there: end the file validly if it fits
                 with contextlib.suppress(OSError):
                     f.write(_empty_summary())
             f.close()
@@ -329,12 +376,14 @@ class BagWriter:
         try:
             md.write(self.bag_dir)
         except OSError as exc:
-            raise BagWriteError(f"{self.error}; {self.bag_dir / 'metadata.yaml'} not written "
-                                f"either ({exc.strerror}): run `ckcm_recorder --reindex "
-                                f"{self.bag_dir}` once there is room") from None
+            raise BagWriteError(
+                f"{self.error}; {self.bag_dir / 'metadata.yaml'} not written "
+                f"either ({exc.strerror}): run `ckcm_recorder --reindex "
+                f"{self.bag_dir}` once there is room"
+            ) from None
         return md
 
-    def __enter__(self) -> "BagWriter":
+    def __enter__(self) -> BagWriter:
         return self
 
     def __exit__(self, *exc) -> None:

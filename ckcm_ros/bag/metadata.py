@@ -23,6 +23,7 @@ liveliness, liveliness_lease_duration, avoid_ros_namespace_conventions`` with po
 (version 9) or as rmw enum integers (versions <= 8, stored there as one YAML string). This module is
 ROS-free; ``qos_to_dict``/``qos_from_dict`` convert rclpy ``QoSProfile`` objects by attribute access.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -39,10 +40,28 @@ INFINITE_NS = 2**63 - 1
 # rmw enum values of bags written before version 9 (offered_qos_profiles stored as integers).
 _POLICY_NAMES = {
     "history": {0: "system_default", 1: "keep_last", 2: "keep_all", 3: "unknown"},
-    "reliability": {0: "system_default", 1: "reliable", 2: "best_effort", 3: "unknown", 4: "best_available"},
-    "durability": {0: "system_default", 1: "transient_local", 2: "volatile", 3: "unknown", 4: "best_available"},
-    "liveliness": {0: "system_default", 1: "automatic", 2: "manual_by_node", 3: "manual_by_topic",
-                   4: "unknown", 5: "best_available"},
+    "reliability": {
+        0: "system_default",
+        1: "reliable",
+        2: "best_effort",
+        3: "unknown",
+        4: "best_available",
+    },
+    "durability": {
+        0: "system_default",
+        1: "transient_local",
+        2: "volatile",
+        3: "unknown",
+        4: "best_available",
+    },
+    "liveliness": {
+        0: "system_default",
+        1: "automatic",
+        2: "manual_by_node",
+        3: "manual_by_topic",
+        4: "unknown",
+        5: "best_available",
+    },
 }
 _DURATIONS = ("deadline", "lifespan", "liveliness_lease_duration")
 # Durations rmw implementations used for "infinite" before rmw had RMW_DURATION_INFINITE (Foxy bags).
@@ -70,8 +89,8 @@ class FileInfo:
     """One storage file of a bag (path relative to the bag directory)."""
 
     path: str
-    starting_time: int = 0      # ns since epoch
-    duration: int = 0           # ns
+    starting_time: int = 0  # ns since epoch
+    duration: int = 0  # ns
     message_count: int = 0
 
 
@@ -94,35 +113,45 @@ class BagMetadata:
 
     def to_dict(self) -> dict:
         """The ``metadata.yaml`` mapping (always written as version 9)."""
-        return {ROOT_KEY: {
-            "version": VERSION,
-            "storage_identifier": self.storage_identifier,
-            "duration": {"nanoseconds": int(self.duration)},
-            "starting_time": {"nanoseconds_since_epoch": int(self.starting_time)},
-            "message_count": int(self.message_count),
-            "topics_with_message_count": [
-                {"topic_metadata": {
-                    "name": t.name,
-                    "type": t.type,
-                    "serialization_format": t.serialization_format,
-                    "offered_qos_profiles": [normalize_qos(q) for q in t.offered_qos_profiles],
-                    "type_description_hash": t.type_description_hash,
-                }, "message_count": int(t.message_count)}
-                for t in self.topics
-            ],
-            "compression_format": self.compression_format,
-            "compression_mode": self.compression_mode,
-            "relative_file_paths": [f.path for f in self.files] or list(self.relative_file_paths),
-            "files": [
-                {"path": f.path,
-                 "starting_time": {"nanoseconds_since_epoch": int(f.starting_time)},
-                 "duration": {"nanoseconds": int(f.duration)},
-                 "message_count": int(f.message_count)}
-                for f in self.files
-            ],
-            "custom_data": dict(self.custom_data),
-            "ros_distro": self.ros_distro,
-        }}
+        return {
+            ROOT_KEY: {
+                "version": VERSION,
+                "storage_identifier": self.storage_identifier,
+                "duration": {"nanoseconds": int(self.duration)},
+                "starting_time": {"nanoseconds_since_epoch": int(self.starting_time)},
+                "message_count": int(self.message_count),
+                "topics_with_message_count": [
+                    {
+                        "topic_metadata": {
+                            "name": t.name,
+                            "type": t.type,
+                            "serialization_format": t.serialization_format,
+                            "offered_qos_profiles": [
+                                normalize_qos(q) for q in t.offered_qos_profiles
+                            ],
+                            "type_description_hash": t.type_description_hash,
+                        },
+                        "message_count": int(t.message_count),
+                    }
+                    for t in self.topics
+                ],
+                "compression_format": self.compression_format,
+                "compression_mode": self.compression_mode,
+                "relative_file_paths": [f.path for f in self.files]
+                or list(self.relative_file_paths),
+                "files": [
+                    {
+                        "path": f.path,
+                        "starting_time": {"nanoseconds_since_epoch": int(f.starting_time)},
+                        "duration": {"nanoseconds": int(f.duration)},
+                        "message_count": int(f.message_count),
+                    }
+                    for f in self.files
+                ],
+                "custom_data": dict(self.custom_data),
+                "ros_distro": self.ros_distro,
+            }
+        }
 
     def dump(self) -> str:
         """YAML text of :meth:`to_dict`."""
@@ -137,7 +166,7 @@ class BagMetadata:
         return path
 
     @classmethod
-    def from_dict(cls, data: Any, source: str = METADATA_FILE) -> "BagMetadata":
+    def from_dict(cls, data: Any, source: str = METADATA_FILE) -> BagMetadata:
         """Parse a ``metadata.yaml`` mapping of any rosbag2 version >= 4."""
         try:
             info = data[ROOT_KEY]
@@ -145,22 +174,30 @@ class BagMetadata:
             topics = []
             for entry in info.get("topics_with_message_count") or []:
                 meta = entry["topic_metadata"]
-                topics.append(TopicInfo(
-                    name=str(meta["name"]),
-                    type=str(meta["type"]),
-                    serialization_format=str(meta.get("serialization_format", "cdr")),
-                    offered_qos_profiles=parse_qos_profiles(meta.get("offered_qos_profiles")),
-                    type_description_hash=str(meta.get("type_description_hash") or ""),
-                    message_count=int(entry.get("message_count", 0)),
-                ))
-            files = [FileInfo(path=str(f["path"]),
-                              starting_time=int(f["starting_time"]["nanoseconds_since_epoch"]),
-                              duration=int(f["duration"]["nanoseconds"]),
-                              message_count=int(f["message_count"]))
-                     for f in info.get("files") or []]
+                topics.append(
+                    TopicInfo(
+                        name=str(meta["name"]),
+                        type=str(meta["type"]),
+                        serialization_format=str(meta.get("serialization_format", "cdr")),
+                        offered_qos_profiles=parse_qos_profiles(meta.get("offered_qos_profiles")),
+                        type_description_hash=str(meta.get("type_description_hash") or ""),
+                        message_count=int(entry.get("message_count", 0)),
+                    )
+                )
+            files = [
+                FileInfo(
+                    path=str(f["path"]),
+                    starting_time=int(f["starting_time"]["nanoseconds_since_epoch"]),
+                    duration=int(f["duration"]["nanoseconds"]),
+                    message_count=int(f["message_count"]),
+                )
+                for f in info.get("files") or []
+            ]
             rel = [str(p) for p in info.get("relative_file_paths") or []]
             return cls(
-                topics=topics, files=files, relative_file_paths=rel,
+                topics=topics,
+                files=files,
+                relative_file_paths=rel,
                 starting_time=int(info["starting_time"]["nanoseconds_since_epoch"]),
                 duration=int(info["duration"]["nanoseconds"]),
                 message_count=int(info["message_count"]),
@@ -172,10 +209,12 @@ class BagMetadata:
                 version=version,
             )
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
-            raise BagError(f"{source}: not a rosbag2 metadata file ({type(exc).__name__}: {exc})") from None
+            raise BagError(
+                f"{source}: not a rosbag2 metadata file ({type(exc).__name__}: {exc})"
+            ) from None
 
     @classmethod
-    def read(cls, bag_dir: Path) -> "BagMetadata":
+    def read(cls, bag_dir: Path) -> BagMetadata:
         """Read ``bag_dir/metadata.yaml``; :class:`BagError` naming the file if absent or malformed."""
         path = Path(bag_dir) / METADATA_FILE
         if not path.is_file():
@@ -201,8 +240,17 @@ def _duration(value: Any) -> dict:
 def normalize_qos(profile: dict) -> dict:
     """One QoS mapping in version-9 form (policy names lower-case strings, durations {sec, nsec})."""
     out: dict = {}
-    for key in ("history", "depth", "reliability", "durability", "deadline", "lifespan",
-                "liveliness", "liveliness_lease_duration", "avoid_ros_namespace_conventions"):
+    for key in (
+        "history",
+        "depth",
+        "reliability",
+        "durability",
+        "deadline",
+        "lifespan",
+        "liveliness",
+        "liveliness_lease_duration",
+        "avoid_ros_namespace_conventions",
+    ):
         value = profile.get(key)
         if key in _POLICY_NAMES:
             if isinstance(value, int):
@@ -219,7 +267,8 @@ def normalize_qos(profile: dict) -> dict:
 
 def parse_qos_profiles(value: Any) -> list[dict]:
     """``offered_qos_profiles`` as found in metadata.yaml (a list, v9) or MCAP channel metadata /
-    older metadata (a YAML string) -> list of version-9 mappings."""
+    older metadata (a YAML string) -> list of version-9 mappings.
+    """
     if value is None or value == "":
         return []
     if isinstance(value, str):
@@ -235,7 +284,9 @@ def dump_qos_profiles(profiles: list[dict]) -> str:
     """``offered_qos_profiles`` as the YAML string stored in MCAP channel metadata (rosbag2 Jazzy)."""
     if not profiles:
         return ""
-    return yaml.safe_dump([normalize_qos(p) for p in profiles], sort_keys=False, default_flow_style=False)
+    return yaml.safe_dump(
+        [normalize_qos(p) for p in profiles], sort_keys=False, default_flow_style=False
+    )
 
 
 def _ns(duration: Any) -> int:
@@ -262,8 +313,13 @@ def qos_to_dict(profile: Any) -> dict:
 def qos_from_dict(profile: dict, depth: int | None = None):
     """A version-9 mapping -> rclpy ``QoSProfile`` (imports rclpy). ``depth`` overrides the depth."""
     from rclpy.duration import Duration
-    from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
-                           ReliabilityPolicy)
+    from rclpy.qos import (
+        DurabilityPolicy,
+        HistoryPolicy,
+        LivelinessPolicy,
+        QoSProfile,
+        ReliabilityPolicy,
+    )
 
     p = normalize_qos(profile)
 

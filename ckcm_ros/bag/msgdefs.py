@@ -5,6 +5,7 @@ The ``ros2msg`` schema encoding (rosbag2 ``docs/message_definition_encoding.md``
 ``MSG: <pkg>/<Type>``. Dependencies are visited depth first, in sorted order, each once, which is the
 order rosbag2 produces, so a schema written here is byte-identical to what ``ros2 bag record`` stores.
 """
+
 from __future__ import annotations
 
 import functools
@@ -16,10 +17,25 @@ import sys
 from pathlib import Path
 
 DELIMITER = "=" * 80
-PRIMITIVES = frozenset({
-    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
-    "int32", "uint32", "int64", "uint64", "string", "wstring",
-})
+PRIMITIVES = frozenset(
+    {
+        "bool",
+        "byte",
+        "char",
+        "float32",
+        "float64",
+        "int8",
+        "uint8",
+        "int16",
+        "uint16",
+        "int32",
+        "uint32",
+        "int64",
+        "uint64",
+        "string",
+        "wstring",
+    }
+)
 _TYPE_RE = re.compile(r"^([A-Za-z0-9_]+)/(?:msg/)?([A-Za-z0-9_]+)$")
 
 
@@ -37,7 +53,8 @@ def split_type(msgtype: str) -> tuple[str, str]:
 
 def _share_roots() -> list[Path]:
     """Install prefixes' ``share`` folders: AMENT_PREFIX_PATH, this interpreter's prefix, and the
-    prefix of any site-packages on sys.path (wheels install ``share/`` beside ``lib/``)."""
+    prefix of any site-packages on sys.path (wheels install ``share/`` beside ``lib/``).
+    """
     roots: list[Path] = []
     for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
         if prefix:
@@ -54,7 +71,7 @@ def _share_roots() -> list[Path]:
     return seen
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def share_directory(package: str) -> Path:
     """The ``share/<package>`` folder holding ``msg/*.msg`` (ament index first, then install prefixes)."""
     try:
@@ -86,8 +103,8 @@ def dependencies(text: str, package: str) -> list[str]:
         if not line:
             continue
         ftype = line.split()[0]
-        ftype = re.sub(r"\[.*\]$", "", ftype)          # arrays: Type[], Type[3], Type[<=3]
-        ftype = re.sub(r"<=\d+$", "", ftype)           # bounded strings: string<=10
+        ftype = re.sub(r"\[.*\]$", "", ftype)  # arrays: Type[], Type[3], Type[<=3]
+        ftype = re.sub(r"<=\d+$", "", ftype)  # bounded strings: string<=10
         if ftype in PRIMITIVES:
             continue
         if "/" not in ftype:
@@ -96,7 +113,7 @@ def dependencies(text: str, package: str) -> list[str]:
     return sorted(deps)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def full_definition(msgtype: str) -> str:
     """The complete ``ros2msg`` text of ``msgtype`` (``pkg/msg/Type``) with all its dependencies."""
     seen: set[str] = set()
@@ -117,7 +134,7 @@ def full_definition(msgtype: str) -> str:
     return expand(package, name)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def type_hash(msgtype: str) -> str:
     """The RIHS01 type description hash of ``msgtype`` from the installed ``<Type>.json`` ('' if absent)."""
     package, name = split_type(msgtype)
@@ -132,7 +149,7 @@ def type_hash(msgtype: str) -> str:
     return ""
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def message_class(msgtype: str) -> type:
     """The generated Python class of ``msgtype`` (e.g. ``geometry_msgs.msg.PoseStamped``)."""
     package, name = split_type(msgtype)

@@ -10,6 +10,7 @@ rosbag2's default (reliable, volatile, keep-last 10) when the recorded offers di
 publishes ``rosgraph_msgs/Clock`` with the bag time at HZ (default 40, like rosbag2) on ``/clock``
 (remappable). A reader thread decodes chunks ahead so chunk boundaries do not delay publishing.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -27,21 +28,24 @@ from .metadata import BagError, TopicInfo, qos_from_dict
 from .reader import BagReader
 
 PREFETCH = 20000
-SPIN_NS = 100_000       # finish the last 0.1 ms of each wait by polling the clock (sleep overshoots)
-LATENESS_SAMPLES = 1_000_000   # the lateness report covers the last million messages (long loops)
+SPIN_NS = 100_000  # finish the last 0.1 ms of each wait by polling the clock (sleep overshoots)
+LATENESS_SAMPLES = 1_000_000  # the lateness report covers the last million messages (long loops)
 PUBLISHER_DEPTH = 1000  # reliable publishers keep this many unacknowledged messages per topic
-SETTLE_S = 0.3          # after subscribers matched, let discovery settle on their side too
+SETTLE_S = 0.3  # after subscribers matched, let discovery settle on their side too
 
 
 def publisher_qos(info: TopicInfo):
     """QoS for republishing a topic: the recorded offer if all publishers agreed on the policies that
-    matter for compatibility (reliability, durability, deadline, liveliness), else rosbag2's default."""
+    matter for compatibility (reliability, durability, deadline, liveliness), else rosbag2's default.
+    """
     from rclpy.qos import HistoryPolicy, QoSProfile
 
     keys = ("reliability", "durability", "deadline", "liveliness", "liveliness_lease_duration")
     offers = info.offered_qos_profiles
     if offers and all(all(o[k] == offers[0][k] for k in keys) for o in offers):
-        qos = qos_from_dict(offers[0], depth=max(int(offers[0].get("depth") or 0), PUBLISHER_DEPTH))
+        qos = qos_from_dict(
+            offers[0], depth=max(int(offers[0].get("depth") or 0), PUBLISHER_DEPTH)
+        )
         qos.history = HistoryPolicy.KEEP_LAST
         return qos
     return QoSProfile(depth=PUBLISHER_DEPTH)
@@ -59,7 +63,8 @@ def parse_remaps(items: list[str]) -> dict[str, str]:
 
 def lower_own_priority() -> None:
     """A real-time (SCHED_FIFO) calling thread drops one priority level: the publishing thread must
-    preempt the reader, never wait for it."""
+    preempt the reader, never wait for it.
+    """
     try:
         if os.sched_getscheduler(0) == os.SCHED_FIFO:
             prio = os.sched_getparam(0).sched_priority
@@ -71,10 +76,17 @@ def lower_own_priority() -> None:
 class _Prefetch:
     """Reads messages ahead in a thread; ``get()`` returns the next one, or None at the end of the
     bag, on a read error (then in ``error``) or once ``stopped`` is set. The reader always ends the
-    buffer with None, whatever happens to it, and every wait here also watches ``stopped``."""
+    buffer with None, whatever happens to it, and every wait here also watches ``stopped``.
+    """
 
-    def __init__(self, reader: BagReader, topics: list[str], start: int | None, stop: int | None,
-                 stopped: threading.Event) -> None:
+    def __init__(
+        self,
+        reader: BagReader,
+        topics: list[str],
+        start: int | None,
+        stop: int | None,
+        stopped: threading.Event,
+    ) -> None:
         self._buf: collections.deque = collections.deque()
         self._space = threading.Semaphore(PREFETCH)
         self._ready = threading.Semaphore(0)
@@ -82,7 +94,9 @@ class _Prefetch:
         self._primed = threading.Event()
         self._stopped = stopped
         self.error: BagError | None = None
-        self._thread = threading.Thread(target=self._run, args=(reader, topics, start, stop), daemon=True)
+        self._thread = threading.Thread(
+            target=self._run, args=(reader, topics, start, stop), daemon=True
+        )
         self._thread.start()
 
     def _run(self, reader, topics, start, stop) -> None:
@@ -126,10 +140,17 @@ class _Prefetch:
 class Player:
     """Publishes the messages of a bag on a node; ``play()`` returns the per-message lateness [ns]."""
 
-    def __init__(self, node, bag: BagReader, topics: list[str] | None, remap: dict[str, str],
-                 clock_hz: float | None, stopped: threading.Event | None = None) -> None:
-        from rosgraph_msgs.msg import Clock
+    def __init__(
+        self,
+        node,
+        bag: BagReader,
+        topics: list[str] | None,
+        remap: dict[str, str],
+        clock_hz: float | None,
+        stopped: threading.Event | None = None,
+    ) -> None:
         from rclpy.qos import QoSProfile
+        from rosgraph_msgs.msg import Clock
 
         self.node, self.bag = node, bag
         names = list(bag.topics) if not topics else [t for t in topics if t in bag.topics]
@@ -141,16 +162,24 @@ class Player:
         for name in names:
             info = bag.topics[name]
             if info.serialization_format != "cdr":
-                raise BagError(f"{bag.path}: topic {name} uses serialization {info.serialization_format!r} (cdr only)")
+                raise BagError(
+                    f"{bag.path}: topic {name} uses serialization {info.serialization_format!r} (cdr only)"
+                )
             try:
                 cls = msgdefs.message_class(info.type)
             except msgdefs.UnknownMessageType:
-                raise BagError(f"{bag.path}: topic {name} has message type {info.type!r} that is not "
-                               "installed here (leave it out with --topics)") from None
-            self.pubs[name] = node.create_publisher(cls, remap.get(name, name), publisher_qos(info))
+                raise BagError(
+                    f"{bag.path}: topic {name} has message type {info.type!r} that is not "
+                    "installed here (leave it out with --topics)"
+                ) from None
+            self.pubs[name] = node.create_publisher(
+                cls, remap.get(name, name), publisher_qos(info)
+            )
         self.clock_pub = None
         if clock_hz:
-            self.clock_pub = node.create_publisher(Clock, remap.get("/clock", "/clock"), QoSProfile(depth=10))
+            self.clock_pub = node.create_publisher(
+                Clock, remap.get("/clock", "/clock"), QoSProfile(depth=10)
+            )
             self.clock_period = int(1e9 / clock_hz)
             self._clock_msg = Clock()
         self.stopped = stopped or threading.Event()
@@ -208,13 +237,14 @@ class Player:
                 late.append(time.perf_counter_ns() - target)
         finally:
             pre.cancel()
-        if pre.error is not None and not self.stopped.is_set():   # the damage was reached
+        if pre.error is not None and not self.stopped.is_set():  # the damage was reached
             raise pre.error
         return late
 
     def finish(self, timeout: float = 2.0) -> None:
         """Let reliable subscribers acknowledge the last messages: ``timeout`` seconds for all
-        publishers together, a quarter of it once stopped by a signal."""
+        publishers together, a quarter of it once stopped by a signal.
+        """
         from rclpy.duration import Duration
 
         deadline = time.monotonic() + (timeout / 4 if self.stopped.is_set() else timeout)
@@ -226,23 +256,50 @@ class Player:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="ckcm_player", description="Republish a rosbag2 MCAP bag "
-                                 "(the options of `ros2 bag play`).")
-    ap.add_argument("bag", type=Path, help="bag directory (metadata.yaml + .mcap) or one .mcap file")
+    ap = argparse.ArgumentParser(
+        prog="ckcm_player",
+        description="Republish a rosbag2 MCAP bag (the options of `ros2 bag play`).",
+    )
+    ap.add_argument(
+        "bag", type=Path, help="bag directory (metadata.yaml + .mcap) or one .mcap file"
+    )
     ap.add_argument("-r", "--rate", type=float, default=1.0, help="playback speed factor")
     ap.add_argument("-l", "--loop", action="store_true", help="play again and again")
     ap.add_argument("--topics", nargs="+", default=None, help="only these topics")
     ap.add_argument("-m", "--remap", nargs="+", default=[], help="FROM:=TO topic renames")
-    ap.add_argument("--clock", nargs="?", type=float, const=40.0, default=None, metavar="HZ",
-                    help="publish /clock with the bag time at HZ (default 40)")
-    ap.add_argument("--start-offset", type=float, default=0.0, help="skip the first S seconds of the bag")
-    ap.add_argument("--playback-duration", type=float, default=None, help="play only S seconds of the bag")
+    ap.add_argument(
+        "--clock",
+        nargs="?",
+        type=float,
+        const=40.0,
+        default=None,
+        metavar="HZ",
+        help="publish /clock with the bag time at HZ (default 40)",
+    )
+    ap.add_argument(
+        "--start-offset", type=float, default=0.0, help="skip the first S seconds of the bag"
+    )
+    ap.add_argument(
+        "--playback-duration", type=float, default=None, help="play only S seconds of the bag"
+    )
     ap.add_argument("-d", "--delay", type=float, default=0.0, help="wait S seconds before playing")
-    ap.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
-                    help="before playing, wait (up to 30 s) until every topic with messages has N subscribers")
-    ap.add_argument("--realtime", type=int, nargs="?", const=10, default=None, metavar="PRIO",
-                    help="run with SCHED_FIFO priority PRIO (default 10; needs root or CAP_SYS_NICE): "
-                    "keeps the timing on a loaded machine")
+    ap.add_argument(
+        "--wait-for-subscribers",
+        type=int,
+        default=0,
+        metavar="N",
+        help="before playing, wait (up to 30 s) until every topic with messages has N subscribers",
+    )
+    ap.add_argument(
+        "--realtime",
+        type=int,
+        nargs="?",
+        const=10,
+        default=None,
+        metavar="PRIO",
+        help="run with SCHED_FIFO priority PRIO (default 10; needs root or CAP_SYS_NICE): "
+        "keeps the timing on a loaded machine",
+    )
     return ap
 
 
@@ -257,16 +314,16 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         remap = parse_remaps(args.remap)
-        bag = BagReader(args.bag)         # a single .mcap file is scanned here: may take a while
+        bag = BagReader(args.bag)  # a single .mcap file is scanned here: may take a while
     except BagError as exc:
         print(f"player: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:                 # SIGINT while opening the bag: nothing was published
+    except KeyboardInterrupt:  # SIGINT while opening the bag: nothing was published
         return 130
     stopped = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stopped.set())
-    sys.setswitchinterval(0.0005)     # the reader thread must not hold the GIL for long
+    sys.setswitchinterval(0.0005)  # the reader thread must not hold the GIL for long
     sched = set_realtime(args.realtime) if args.realtime is not None else "normal scheduling"
     rclpy.init(args=["player", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("player", start_parameter_services=False)
@@ -274,8 +331,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         player = Player(node, bag, args.topics, remap, args.clock, stopped)
         if sched.startswith("SCHED_FIFO"):
-            player.spin_ns = 0            # real-time threads sleep precisely; never busy-wait at RT priority
-        if args.wait_for_subscribers and not player.wait_for_subscribers(args.wait_for_subscribers, 30.0):
+            player.spin_ns = 0  # real-time threads sleep precisely; never busy-wait at RT priority
+        if args.wait_for_subscribers and not player.wait_for_subscribers(
+            args.wait_for_subscribers, 30.0
+        ):
             node.get_logger().warning("not every topic has its subscribers; playing anyway")
         if args.delay > 0:
             player.stopped.wait(args.delay)
@@ -291,8 +350,11 @@ def main(argv: list[str] | None = None) -> int:
         if late:
             late = sorted(late)
             p = lambda q: late[min(int(q * len(late)), len(late) - 1)] / 1e6  # noqa: E731
-            print(f"player: published {published} messages; lateness p50 {p(0.5):.3f} ms, "
-                  f"p99 {p(0.99):.3f} ms, max {late[-1] / 1e6:.3f} ms ({sched})", flush=True)
+            print(
+                f"player: published {published} messages; lateness p50 {p(0.5):.3f} ms, "
+                f"p99 {p(0.99):.3f} ms, max {late[-1] / 1e6:.3f} ms ({sched})",
+                flush=True,
+            )
         else:
             print("player: nothing to publish", flush=True)
     except BagError as exc:

@@ -9,14 +9,15 @@ raises :class:`BagError` with one line naming the file, never a parser's excepti
 recovers a damaged bag: it rewrites every unfinished file from its complete chunks and writes
 ``metadata.yaml``.
 """
+
 from __future__ import annotations
 
 import heapq
 import itertools
 import os
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Iterator
 
 from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
@@ -30,7 +31,9 @@ def _zstd_decompress():
     try:
         import zstandard
 
-        return lambda data, size: zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+        return lambda data, size: zstandard.ZstdDecompressor().decompress(
+            data, max_output_size=size
+        )
     except ImportError:
         pass
     try:
@@ -74,33 +77,43 @@ class McapContent:
     profile: str = ""
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
-    complete: bool = False              # footer and closing magic present
-    data_end: bool = False              # the data section is whole (any cut came after it)
-    indexed: bool = False               # the footer points to a summary (chunk indexes, ...)
+    complete: bool = False  # footer and closing magic present
+    data_end: bool = False  # the data section is whole (any cut came after it)
+    indexed: bool = False  # the footer points to a summary (chunk indexes, ...)
     chunks: int = 0
-    truncated_at: int | None = None     # byte offset where an incomplete record starts
+    truncated_at: int | None = None  # byte offset where an incomplete record starts
 
 
 def _chunk_records(chunk: Chunk, path: Path) -> list:
     if chunk.compression:
         decompress = _DECOMPRESS.get(chunk.compression)
         if decompress is None:
-            raise BagError(f"{path}: chunk compression {chunk.compression!r} is not supported here")
+            raise BagError(
+                f"{path}: chunk compression {chunk.compression!r} is not supported here"
+            )
         try:
             data = decompress(chunk.data, chunk.uncompressed_size)
-        except Exception as exc:  # corrupt compressed data: the decompressors raise their own types
+        except (
+            Exception
+        ) as exc:  # corrupt compressed data: the decompressors raise their own types
             raise BagError(f"{path}: corrupt {chunk.compression} chunk ({exc})") from None
-        chunk = Chunk(compression="", data=data, message_start_time=chunk.message_start_time,
-                      message_end_time=chunk.message_end_time, uncompressed_crc=chunk.uncompressed_crc,
-                      uncompressed_size=len(data))
+        chunk = Chunk(
+            compression="",
+            data=data,
+            message_start_time=chunk.message_start_time,
+            message_end_time=chunk.message_end_time,
+            uncompressed_crc=chunk.uncompressed_crc,
+            uncompressed_size=len(data),
+        )
     try:
         return breakup_chunk(chunk)
     except Exception as exc:  # noqa: BLE001 - any parser failure here means a corrupt chunk
         raise BagError(f"{path}: corrupt chunk ({type(exc).__name__})") from None
 
 
-def scan_mcap(path: Path, allow_truncated: bool = False,
-              content: McapContent | None = None) -> Iterator[tuple[McapContent, object]]:
+def scan_mcap(
+    path: Path, allow_truncated: bool = False, content: McapContent | None = None
+) -> Iterator[tuple[McapContent, object]]:
     """Yield ``(content, record)`` for every Schema, Channel, Message and Metadata record of ``path``
     in file order (chunk contents expanded). ``content`` (pass your own to inspect it after the scan)
     is updated as the scan goes; once exhausted, ``content.complete`` tells whether the footer was there.
@@ -131,7 +144,7 @@ def scan_mcap(path: Path, allow_truncated: bool = False,
             try:
                 record = next(records)
             except StopIteration:
-                if not (content.complete or content.data_end):   # ends on a record boundary
+                if not (content.complete or content.data_end):  # ends on a record boundary
                     content.truncated_at = offset
                     if not allow_truncated:
                         raise _cut(path, offset, size, "no footer") from None
@@ -157,8 +170,10 @@ def scan_mcap(path: Path, allow_truncated: bool = False,
 
 
 def _cut(path: Path, offset: int, size: int, why: str) -> BagError:
-    return BagError(f"{path}: truncated or corrupt at byte {offset} of {size} ({why}); "
-                    f"recover with `ckcm_recorder --reindex {path.parent}`")
+    return BagError(
+        f"{path}: truncated or corrupt at byte {offset} of {size} ({why}); "
+        f"recover with `ckcm_recorder --reindex {path.parent}`"
+    )
 
 
 def _handle(content: McapContent, record) -> Iterator[tuple[McapContent, object]]:
@@ -177,9 +192,13 @@ def _channel_topic(content: McapContent, channel: Channel) -> TopicInfo:
         qos = parse_qos_profiles(channel.metadata.get("offered_qos_profiles"))
     except Exception:  # unparseable QoS text: record the topic without offered profiles
         qos = []
-    return TopicInfo(name=channel.topic, type=schema.name if schema else "",
-                     serialization_format=channel.message_encoding, offered_qos_profiles=qos,
-                     type_description_hash=channel.metadata.get("topic_type_hash", ""))
+    return TopicInfo(
+        name=channel.topic,
+        type=schema.name if schema else "",
+        serialization_format=channel.message_encoding,
+        offered_qos_profiles=qos,
+        type_description_hash=channel.metadata.get("topic_type_hash", ""),
+    )
 
 
 class BagReader:
@@ -203,11 +222,15 @@ class BagReader:
         if path.is_dir():
             self.metadata = BagMetadata.read(path)
             if self.metadata.storage_identifier not in ("mcap", ""):
-                raise BagError(f"{path / METADATA_FILE}: storage {self.metadata.storage_identifier!r} "
-                               "is not supported (only mcap)")
+                raise BagError(
+                    f"{path / METADATA_FILE}: storage {self.metadata.storage_identifier!r} "
+                    "is not supported (only mcap)"
+                )
             if self.metadata.compression_mode:
-                raise BagError(f"{path / METADATA_FILE}: rosbag2 {self.metadata.compression_mode}-mode "
-                               "compression is not supported (MCAP chunk compression is)")
+                raise BagError(
+                    f"{path / METADATA_FILE}: rosbag2 {self.metadata.compression_mode}-mode "
+                    "compression is not supported (MCAP chunk compression is)"
+                )
             self.files = [path / p for p in self.metadata.file_paths()]
             if not self.files:
                 raise BagError(f"{path / METADATA_FILE}: lists no storage files")
@@ -222,22 +245,28 @@ class BagReader:
         self.path = path
         self.topics = {t.name: t for t in self.metadata.topics}
 
-    def messages(self, topics: Iterable[str] | None = None, start: int | None = None,
-                 stop: int | None = None) -> Iterator[BagMessage]:
+    def messages(
+        self,
+        topics: Iterable[str] | None = None,
+        start: int | None = None,
+        stop: int | None = None,
+    ) -> Iterator[BagMessage]:
         """Messages in log-time order (merged across chunks and files), optionally filtered by topic
-        name and by log time ``start <= t < stop`` [ns]."""
+        name and by log time ``start <= t < stop`` [ns].
+        """
         heap: list[tuple[int, int, BagMessage]] = []
         try:
             yield from self._merged(heap, set(topics) if topics is not None else None, start, stop)
-        except BagError:   # a damaged file: what was read before the damage still comes out first
+        except BagError:  # a damaged file: what was read before the damage still comes out first
             while heap:
                 yield heapq.heappop(heap)[2]
             raise
         while heap:
             yield heapq.heappop(heap)[2]
 
-    def _merged(self, heap: list, wanted: set | None, start: int | None,
-                stop: int | None) -> Iterator[BagMessage]:
+    def _merged(
+        self, heap: list, wanted: set | None, start: int | None, stop: int | None
+    ) -> Iterator[BagMessage]:
         counter = itertools.count()
         for path in self.files:
             for content, record in scan_mcap(path, self.allow_truncated):
@@ -252,8 +281,13 @@ class BagReader:
                 if (start is not None and t < start) or (stop is not None and t >= stop):
                     continue
                 schema = content.schemas.get(channel.schema_id)
-                msg = BagMessage(channel.topic, schema.name if schema else "", record.data,
-                                 t, record.publish_time)
+                msg = BagMessage(
+                    channel.topic,
+                    schema.name if schema else "",
+                    record.data,
+                    t,
+                    record.publish_time,
+                )
                 heapq.heappush(heap, (t, next(counter), msg))
                 # Writers append in arrival order; a small window restores strict log-time order.
                 while len(heap) > 4096:
@@ -285,8 +319,13 @@ def summarize(path: Path, allow_truncated: bool = False) -> BagMetadata:
     info.message_count = sum(counts.values())
     info.starting_time = first or 0
     info.duration = (last - first) if first is not None else 0
-    return BagMetadata(topics=list(topics.values()), files=[info], starting_time=info.starting_time,
-                       duration=info.duration, message_count=info.message_count)
+    return BagMetadata(
+        topics=list(topics.values()),
+        files=[info],
+        starting_time=info.starting_time,
+        duration=info.duration,
+        message_count=info.message_count,
+    )
 
 
 def _rewrite_complete(src: Path, dst: Path) -> None:
@@ -303,14 +342,24 @@ def _rewrite_complete(src: Path, dst: Path) -> None:
                 writer.start(profile=content.profile or "ros2", library="ckcm_ros-reindex")
                 started = True
             if isinstance(record, Schema) and record.id not in schema_ids:
-                schema_ids[record.id] = writer.register_schema(record.name, record.encoding, record.data)
+                schema_ids[record.id] = writer.register_schema(
+                    record.name, record.encoding, record.data
+                )
             elif isinstance(record, Channel) and record.id not in channel_ids:
                 channel_ids[record.id] = writer.register_channel(
-                    record.topic, record.message_encoding, schema_ids.get(record.schema_id, 0),
-                    dict(record.metadata))
+                    record.topic,
+                    record.message_encoding,
+                    schema_ids.get(record.schema_id, 0),
+                    dict(record.metadata),
+                )
             elif isinstance(record, Message) and record.channel_id in channel_ids:
-                writer.add_message(channel_ids[record.channel_id], record.log_time, record.data,
-                                   record.publish_time, record.sequence)
+                writer.add_message(
+                    channel_ids[record.channel_id],
+                    record.log_time,
+                    record.data,
+                    record.publish_time,
+                    record.sequence,
+                )
         if not started:
             writer.start(profile="ros2", library="ckcm_ros-reindex")
         writer.finish()
@@ -321,7 +370,8 @@ def reindex(bag_dir: Path) -> BagMetadata:
     each unfinished ``*.mcap`` (cut short, or closed without a summary) from its complete chunks
     (the original is kept as ``<file>.truncated``) and write ``metadata.yaml`` from the files'
     content (keeping the ``custom_data`` of an existing one). Refuses to touch a directory whose
-    ``metadata.yaml`` exists and whose files are all complete."""
+    ``metadata.yaml`` exists and whose files are all complete.
+    """
     bag_dir = Path(bag_dir)
     if not bag_dir.is_dir():
         raise BagError(f"{bag_dir}: no such bag directory")
@@ -332,19 +382,21 @@ def reindex(bag_dir: Path) -> BagMetadata:
     custom_data: dict = {}
     if (bag_dir / METADATA_FILE).exists():
         if not unfinished:
-            raise BagError(f"{bag_dir / METADATA_FILE}: already exists and every file is "
-                           "complete; the bag needs no reindexing")
+            raise BagError(
+                f"{bag_dir / METADATA_FILE}: already exists and every file is "
+                "complete; the bag needs no reindexing"
+            )
         try:
             custom_data = dict(BagMetadata.read(bag_dir).custom_data)
         except BagError:
-            pass          # unreadable metadata: rebuilt from the files alone
+            pass  # unreadable metadata: rebuilt from the files alone
     for path in sorted(unfinished):
         fixed = path.with_suffix(".mcap.recovering")
         if fixed.exists():
             fixed.unlink()
         try:
             _rewrite_complete(path, fixed)
-        except OSError as exc:      # e.g. the disk is still full: leave the original untouched
+        except OSError as exc:  # e.g. the disk is still full: leave the original untouched
             fixed.unlink(missing_ok=True)
             raise BagError(f"{fixed}: cannot write the recovered copy ({exc.strerror})") from None
         os.replace(path, path.with_suffix(".mcap.truncated"))
@@ -357,7 +409,8 @@ def reindex(bag_dir: Path) -> BagMetadata:
 
 def describe_files(files: list[Path]) -> BagMetadata:
     """Bag metadata of the MCAP ``files`` of one bag (in order) from their content; a file cut
-    short counts with what it holds."""
+    short counts with what it holds.
+    """
     merged = BagMetadata()
     topics: dict[str, TopicInfo] = {}
     for path in files:

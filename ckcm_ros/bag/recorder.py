@@ -14,6 +14,7 @@ deep history, so DDS never discards a sample while the executor catches up. Poss
 counted, not hidden: DDS "message lost" events and gaps in a single publisher's sequence numbers are
 reported per topic at the end (and stored in ``metadata.yaml`` ``custom_data``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -27,13 +28,13 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .mcap_writer import BagWriter, BagWriteError, available_compressions
-from .metadata import BagError, qos_to_dict
 from . import msgdefs
 from .cli import set_realtime, split_ros_args
+from .mcap_writer import BagWriteError, BagWriter, available_compressions
+from .metadata import BagError, qos_to_dict
 
 DEFAULT_DEPTH = 2000
-BURST = 256            # messages taken per callback at most (keeps the topics served in turn)
+BURST = 256  # messages taken per callback at most (keeps the topics served in turn)
 
 
 @dataclass
@@ -44,9 +45,9 @@ class TopicStats:
     lost_events: int = 0
     seq_gaps: int = 0
     last_seq: int | None = None
-    last_rx: int = 0             # receive time of the newest written message [ns since epoch]
-    last_write: float = 0.0      # time.monotonic() of that write
-    seq_checked: bool = True     # sequence check valid while a single publisher is seen
+    last_rx: int = 0  # receive time of the newest written message [ns since epoch]
+    last_write: float = 0.0  # time.monotonic() of that write
+    seq_checked: bool = True  # sequence check valid while a single publisher is seen
 
 
 @dataclass
@@ -75,11 +76,17 @@ class Selection:
         return False
 
 
-def _writer_loop(q: "queue.SimpleQueue", writer: BagWriter, stats: list[TopicStats], status: dict,
-                 on_error=lambda: None) -> None:
+def _writer_loop(
+    q: queue.SimpleQueue,
+    writer: BagWriter,
+    stats: list[TopicStats],
+    status: dict,
+    on_error=lambda: None,
+) -> None:
     """Drain the queue into the bag until the ``None`` sentinel; topic registrations come through the
     same queue so they always precede the topic's first message. A write failure (disk full) ends
-    the loop: it is kept in ``status["error"]`` and ``on_error()`` stops the recording."""
+    the loop: it is kept in ``status["error"]`` and ``on_error()`` stops the recording.
+    """
     try:
         _write_all(q, writer, stats, status)
     except BagWriteError as exc:
@@ -87,8 +94,9 @@ def _writer_loop(q: "queue.SimpleQueue", writer: BagWriter, stats: list[TopicSta
         on_error()
 
 
-def _write_all(q: "queue.SimpleQueue", writer: BagWriter, stats: list[TopicStats],
-               status: dict) -> None:
+def _write_all(
+    q: queue.SimpleQueue, writer: BagWriter, stats: list[TopicStats], status: dict
+) -> None:
     n = 0
     while True:
         try:
@@ -98,7 +106,7 @@ def _write_all(q: "queue.SimpleQueue", writer: BagWriter, stats: list[TopicStats
             continue
         if item is None:
             break
-        if item[0] == -1:                                  # ("add", ...)
+        if item[0] == -1:  # ("add", ...)
             _, name, msgtype, offered = item
             writer.add_topic(name, msgtype, offered)
             continue
@@ -112,7 +120,7 @@ def _write_all(q: "queue.SimpleQueue", writer: BagWriter, stats: list[TopicStats
             status["newest_rx"] = rx
         if st.seq_checked and seq:
             if st.last_seq is not None:
-                if seq <= st.last_seq:      # a second publisher or a restart: stop judging gaps
+                if seq <= st.last_seq:  # a second publisher or a restart: stop judging gaps
                     st.seq_checked = False
                 elif seq > st.last_seq + 1:
                     st.seq_gaps += seq - st.last_seq - 1
@@ -126,8 +134,16 @@ def _write_all(q: "queue.SimpleQueue", writer: BagWriter, stats: list[TopicStats
 class Recorder:
     """The recording node: discovery timer, raw subscriptions, queue; the writer runs in a thread."""
 
-    def __init__(self, node, writer: BagWriter, selection: Selection, depth: int, poll_s: float,
-                 discovery: bool = True, on_error=lambda: None) -> None:
+    def __init__(
+        self,
+        node,
+        writer: BagWriter,
+        selection: Selection,
+        depth: int,
+        poll_s: float,
+        discovery: bool = True,
+        on_error=lambda: None,
+    ) -> None:
         self.node = node
         self.writer = writer
         self.selection = selection
@@ -136,12 +152,15 @@ class Recorder:
         self.stats: list[TopicStats] = []
         self.status: dict = {"newest_rx": 0}
         self._known: dict[str, int] = {}
-        self._drain_from = (0, 0.0)          # (time.time_ns(), time.monotonic()) of the stop
+        self._drain_from = (0, 0.0)  # (time.time_ns(), time.monotonic()) of the stop
         self._skipped: set[str] = set()
         self._subs = []
-        self._thread = threading.Thread(target=_writer_loop, name="bag-writer", daemon=True,
-                                        args=(self.queue, writer, self.stats, self.status,
-                                              on_error))
+        self._thread = threading.Thread(
+            target=_writer_loop,
+            name="bag-writer",
+            daemon=True,
+            args=(self.queue, writer, self.stats, self.status, on_error),
+        )
         self._thread.start()
         self.discover()
         self._timer = node.create_timer(poll_s, self.discover) if discovery else None
@@ -156,11 +175,15 @@ class Recorder:
                 continue
             msgtype = types[0]
             if len(types) > 1:
-                self.node.get_logger().warning(f"topic {name} has several types {types}; recording {msgtype}")
+                self.node.get_logger().warning(
+                    f"topic {name} has several types {types}; recording {msgtype}"
+                )
             try:
                 cls = msgdefs.message_class(msgtype)
             except msgdefs.UnknownMessageType:
-                self.node.get_logger().warning(f"not recording {name}: message type {msgtype} is not installed")
+                self.node.get_logger().warning(
+                    f"not recording {name}: message type {msgtype} is not installed"
+                )
                 self._skipped.add(name)
                 continue
             self._subscribe(name, msgtype, cls, publishers)
@@ -172,9 +195,12 @@ class Recorder:
         offered = [p.qos_profile for p in publishers]
         reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
         latched = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.depth,
-                         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+        qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=self.depth,
+            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        )
         tid = len(self.stats)
         st = TopicStats(name, msgtype)
         self.stats.append(st)
@@ -184,8 +210,15 @@ class Recorder:
         holder: list = []
 
         def on_message(data: bytes, info: dict, _tid=tid, _put=put, _cls=cls) -> None:
-            _put((_tid, data, info["received_timestamp"] or time.time_ns(),
-                  info["source_timestamp"], info["publication_sequence_number"]))
+            _put(
+                (
+                    _tid,
+                    data,
+                    info["received_timestamp"] or time.time_ns(),
+                    info["source_timestamp"],
+                    info["publication_sequence_number"],
+                )
+            )
             # Take what else is waiting on this subscription right here: one executor round per burst
             # instead of per message (the executor's per-callback cost dominates at kHz rates).
             handle = holder[0].handle
@@ -195,22 +228,33 @@ class Recorder:
                     if taken is None:
                         break
                     data, info = taken
-                    _put((_tid, data, info["received_timestamp"] or time.time_ns(),
-                          info["source_timestamp"], info["publication_sequence_number"]))
+                    _put(
+                        (
+                            _tid,
+                            data,
+                            info["received_timestamp"] or time.time_ns(),
+                            info["source_timestamp"],
+                            info["publication_sequence_number"],
+                        )
+                    )
 
         def on_lost(event, _st=st) -> None:
             _st.lost_events += int(getattr(event, "total_count_change", 1) or 1)
 
         events = SubscriptionEventCallbacks(message_lost=on_lost)
         try:
-            sub = self.node.create_subscription(cls, name, on_message, qos, raw=True, event_callbacks=events)
+            sub = self.node.create_subscription(
+                cls, name, on_message, qos, raw=True, event_callbacks=events
+            )
         except Exception:  # rmw without the message-lost event: subscribe without it
             sub = self.node.create_subscription(cls, name, on_message, qos, raw=True)
         holder.append(sub)
         self._subs.append(sub)
-        self.node.get_logger().info(f"recording {name} [{msgtype}] "
-                                    f"({'reliable' if reliable else 'best effort'}, "
-                                    f"{'transient local' if latched else 'volatile'})")
+        self.node.get_logger().info(
+            f"recording {name} [{msgtype}] "
+            f"({'reliable' if reliable else 'best effort'}, "
+            f"{'transient local' if latched else 'volatile'})"
+        )
 
     @property
     def error(self) -> BagWriteError | None:
@@ -227,13 +271,15 @@ class Recorder:
         it has written a message received after the stop, or it has written nothing for ``idle_s``
         (counted from the stop at the earliest) while the writer is caught up (queue empty, or a
         message of any topic received after the stop written). So a publisher that is alive but
-        quiet (a ``~/status`` topic) no longer holds the recorder for the whole drain timeout."""
+        quiet (a ``~/status`` topic) no longer holds the recorder for the whole drain timeout.
+        """
         stop_ns, stop_mono = self._drain_from
         now = time.monotonic()
         caught_up = self.queue.qsize() == 0 or self.status["newest_rx"] >= stop_ns
-        return all(s.last_rx >= stop_ns
-                   or (caught_up and now - max(s.last_write, stop_mono) >= idle_s)
-                   for s in self.stats)
+        return all(
+            s.last_rx >= stop_ns or (caught_up and now - max(s.last_write, stop_mono) >= idle_s)
+            for s in self.stats
+        )
 
     def stop_discovery(self) -> None:
         if self._timer is not None:
@@ -249,10 +295,18 @@ class Recorder:
         self._thread.join()
         # Missing messages per topic: the sequence gaps of a single publisher (exact), else the DDS
         # lost-sample events (they report the same losses, so the two are never added up).
-        drops = {s.name: {"missing": s.seq_gaps if s.seq_checked else s.lost_events,
-                          "sequence_gaps": s.seq_gaps, "lost_events": s.lost_events}
-                 for s in self.stats if s.lost_events or s.seq_gaps}
-        self.writer.metadata.custom_data["ckcm_ros.recorder.drops"] = str(sum(d["missing"] for d in drops.values()))
+        drops = {
+            s.name: {
+                "missing": s.seq_gaps if s.seq_checked else s.lost_events,
+                "sequence_gaps": s.seq_gaps,
+                "lost_events": s.lost_events,
+            }
+            for s in self.stats
+            if s.lost_events or s.seq_gaps
+        }
+        self.writer.metadata.custom_data["ckcm_ros.recorder.drops"] = str(
+            sum(d["missing"] for d in drops.values())
+        )
         self.writer.close()
         self.drops = drops
 
@@ -262,34 +316,82 @@ def _default_name() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="ckcm_recorder", description="Record ROS 2 topics to a rosbag2 MCAP bag "
-                                 "(the options of `ros2 bag record`).")
+    ap = argparse.ArgumentParser(
+        prog="ckcm_recorder",
+        description="Record ROS 2 topics to a rosbag2 MCAP bag "
+        "(the options of `ros2 bag record`).",
+    )
     ap.add_argument("topics", nargs="*", help="topics to record")
     ap.add_argument("-o", "--output", type=Path, help="bag directory to create (must not exist)")
-    ap.add_argument("-a", "--all", action="store_true", help="record every topic (of the node namespace)")
+    ap.add_argument(
+        "-a", "--all", action="store_true", help="record every topic (of the node namespace)"
+    )
     ap.add_argument("-e", "--regex", help="record topics matching this regular expression")
-    ap.add_argument("-x", "--exclude", "--exclude-regex", dest="exclude", help="do not record topics matching")
+    ap.add_argument(
+        "-x", "--exclude", "--exclude-regex", dest="exclude", help="do not record topics matching"
+    )
     ap.add_argument("--topics", dest="topic_list", nargs="+", default=[], help="topics to record")
-    ap.add_argument("-s", "--storage", default="mcap", choices=["mcap"], help="storage plugin (only mcap)")
-    ap.add_argument("-b", "--max-bag-size", type=int, default=0, help="split files at this size [bytes], 0 = off")
-    ap.add_argument("-d", "--max-bag-duration", type=float, default=0.0, help="split files after S seconds")
-    ap.add_argument("--compression-format", default="none", choices=["none", "lz4", "zstd"],
-                    help="MCAP chunk compression (available here: %s)" % ", ".join(available_compressions()))
+    ap.add_argument(
+        "-s", "--storage", default="mcap", choices=["mcap"], help="storage plugin (only mcap)"
+    )
+    ap.add_argument(
+        "-b",
+        "--max-bag-size",
+        type=int,
+        default=0,
+        help="split files at this size [bytes], 0 = off",
+    )
+    ap.add_argument(
+        "-d", "--max-bag-duration", type=float, default=0.0, help="split files after S seconds"
+    )
+    ap.add_argument(
+        "--compression-format",
+        default="none",
+        choices=["none", "lz4", "zstd"],
+        help="MCAP chunk compression (available here: {})".format(", ".join(available_compressions())),
+    )
     ap.add_argument("--chunk-size", type=int, default=768 * 1024, help="MCAP chunk size [bytes]")
-    ap.add_argument("--flush-interval", type=float, default=1.0,
-                    help="close a chunk at least this often [s] (bounds the loss on a crash)")
-    ap.add_argument("-p", "--polling-interval", type=float, default=100.0, help="topic discovery period [ms]")
-    ap.add_argument("--no-discovery", action="store_true", help="only subscribe to topics present at start")
-    ap.add_argument("--include-hidden-topics", action="store_true", help="also record hidden topics (_name)")
-    ap.add_argument("--qos-depth", type=int, default=DEFAULT_DEPTH, help="subscription history depth")
-    ap.add_argument("--drain-timeout", type=float, default=10.0,
-                    help="on SIGINT/SIGTERM, up to this long [s] to write what DDS already received "
-                    "(a second signal stops at once)")
-    ap.add_argument("--realtime", type=int, nargs="?", const=10, default=None, metavar="PRIO",
-                    help="run with SCHED_FIFO priority PRIO (default 10; needs root or CAP_SYS_NICE) so that "
-                    "DDS and the writer keep up on a loaded machine")
-    ap.add_argument("--reindex", type=Path, metavar="DIR",
-                    help="recover DIR after a crash: rewrite unfinished .mcap files, write metadata.yaml")
+    ap.add_argument(
+        "--flush-interval",
+        type=float,
+        default=1.0,
+        help="close a chunk at least this often [s] (bounds the loss on a crash)",
+    )
+    ap.add_argument(
+        "-p", "--polling-interval", type=float, default=100.0, help="topic discovery period [ms]"
+    )
+    ap.add_argument(
+        "--no-discovery", action="store_true", help="only subscribe to topics present at start"
+    )
+    ap.add_argument(
+        "--include-hidden-topics", action="store_true", help="also record hidden topics (_name)"
+    )
+    ap.add_argument(
+        "--qos-depth", type=int, default=DEFAULT_DEPTH, help="subscription history depth"
+    )
+    ap.add_argument(
+        "--drain-timeout",
+        type=float,
+        default=10.0,
+        help="on SIGINT/SIGTERM, up to this long [s] to write what DDS already received "
+        "(a second signal stops at once)",
+    )
+    ap.add_argument(
+        "--realtime",
+        type=int,
+        nargs="?",
+        const=10,
+        default=None,
+        metavar="PRIO",
+        help="run with SCHED_FIFO priority PRIO (default 10; needs root or CAP_SYS_NICE) so that "
+        "DDS and the writer keep up on a loaded machine",
+    )
+    ap.add_argument(
+        "--reindex",
+        type=Path,
+        metavar="DIR",
+        help="recover DIR after a crash: rewrite unfinished .mcap files, write metadata.yaml",
+    )
     return ap
 
 
@@ -301,8 +403,10 @@ def _reindex(path: Path) -> int:
     except BagError as exc:
         print(f"recorder: error: {exc}", file=sys.stderr)
         return 2
-    print(f"recorder: reindexed {path}: {md.message_count} messages on {len(md.topics)} topics "
-          f"in {len(md.files)} file(s)")
+    print(
+        f"recorder: reindexed {path}: {md.message_count} messages on {len(md.topics)} topics "
+        f"in {len(md.files)} file(s)"
+    )
     return 0
 
 
@@ -327,9 +431,14 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = args.output or Path(_default_name())
     try:
-        writer = BagWriter(out, compression=args.compression_format, chunk_size=args.chunk_size,
-                           max_bag_size=args.max_bag_size, max_bag_duration=args.max_bag_duration,
-                           flush_interval=args.flush_interval)
+        writer = BagWriter(
+            out,
+            compression=args.compression_format,
+            chunk_size=args.chunk_size,
+            max_bag_size=args.max_bag_size,
+            max_bag_duration=args.max_bag_duration,
+            flush_interval=args.flush_interval,
+        )
     except BagError as exc:
         print(f"recorder: error: {exc}", file=sys.stderr)
         return 2
@@ -340,13 +449,25 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(sig, lambda *_: stop.set())
     rclpy.init(args=["recorder", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("recorder", start_parameter_services=False)
-    selection = Selection(all=args.all, names=[node.resolve_topic_name(n) for n in names], regex=regex,
-                          exclude=exclude, include_hidden=args.include_hidden_topics,
-                          namespace=node.get_namespace())
+    selection = Selection(
+        all=args.all,
+        names=[node.resolve_topic_name(n) for n in names],
+        regex=regex,
+        exclude=exclude,
+        include_hidden=args.include_hidden_topics,
+        namespace=node.get_namespace(),
+    )
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    recorder = Recorder(node, writer, selection, args.qos_depth, args.polling_interval / 1000.0,
-                        discovery=not args.no_discovery, on_error=stop.set)
+    recorder = Recorder(
+        node,
+        writer,
+        selection,
+        args.qos_depth,
+        args.polling_interval / 1000.0,
+        discovery=not args.no_discovery,
+        on_error=stop.set,
+    )
     spinner = threading.Thread(target=_spin, args=(executor, stop), name="spin", daemon=True)
     spinner.start()
     print(f"recorder: recording to {out} ({sched}; Ctrl-C to stop)", flush=True)
@@ -356,14 +477,18 @@ def main(argv: list[str] | None = None) -> int:
     deadline = time.monotonic() + args.drain_timeout
     recorder.begin_drain()
     stop.clear()
-    while (recorder.error is None and not recorder.drained() and time.monotonic() < deadline
-           and not stop.is_set()):
+    while (
+        recorder.error is None
+        and not recorder.drained()
+        and time.monotonic() < deadline
+        and not stop.is_set()
+    ):
         time.sleep(0.05)
     executor.shutdown(timeout_sec=1.0)
     spinner.join(timeout=5.0)
     try:
         recorder.stop()
-    except BagWriteError as exc:           # not even metadata.yaml could be written
+    except BagWriteError as exc:  # not even metadata.yaml could be written
         print(f"recorder: error: {exc}", file=sys.stderr, flush=True)
         return 1
     finally:
@@ -371,13 +496,20 @@ def main(argv: list[str] | None = None) -> int:
         rclpy.try_shutdown()
     if recorder.error is not None:
         md = writer.metadata
-        print(f"recorder: error: {recorder.error}; recording stopped: {md.message_count} messages "
-              f"kept in {out} (metadata.yaml written)", file=sys.stderr, flush=True)
+        print(
+            f"recorder: error: {recorder.error}; recording stopped: {md.message_count} messages "
+            f"kept in {out} (metadata.yaml written)",
+            file=sys.stderr,
+            flush=True,
+        )
         return 1
     total = sum(s.received for s in recorder.stats)
-    print(f"recorder: wrote {total} messages on {len(recorder.stats)} topics to {out} "
-          f"({len(writer.metadata.files)} file(s); largest write backlog {recorder.status.get('backlog', 0)} "
-          "messages)", flush=True)
+    print(
+        f"recorder: wrote {total} messages on {len(recorder.stats)} topics to {out} "
+        f"({len(writer.metadata.files)} file(s); largest write backlog {recorder.status.get('backlog', 0)} "
+        "messages)",
+        flush=True,
+    )
     for s in recorder.stats:
         print(f"  {s.name}: {s.received}", flush=True)
     if recorder.drops:
@@ -387,7 +519,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def _spin(executor, stop: threading.Event) -> None:
     """Spin until the executor is shut down (the experimental EventsExecutor of Jazzy's rclpy wheels
-    fails on raw subscriptions, so this is the standard single-threaded executor)."""
+    fails on raw subscriptions, so this is the standard single-threaded executor).
+    """
     try:
         executor.spin()
     except Exception as exc:  # an executor error must stop the recording loudly, not hang it

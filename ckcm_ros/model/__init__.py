@@ -21,5 +21,13 @@ from .geometry import canonical_euler, wrap_angle
 from .kinematics import FKResult, WorkspaceReport
 from .params import CkcmParams
 
-__all__ = ["CkcmModel", "CkcmParams", "FKResult", "ForceSplit", "MeasuredState", "WorkspaceReport",
-           "canonical_euler", "wrap_angle"]
+__all__ = [
+    "CkcmModel",
+    "CkcmParams",
+    "FKResult",
+    "ForceSplit",
+    "MeasuredState",
+    "WorkspaceReport",
+    "canonical_euler",
+    "wrap_angle",
+]

@@ -30,6 +30,7 @@ Singular poses in a batch: the batch methods never fail for a batch (leading sha
 pose whose values cannot be computed gets NaN, marked by `ForceSplit.ok` (or a NaN row of
 phiddot). A single pose (6,) raises `numpy.linalg.LinAlgError` instead, as numpy's solve does.
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple
@@ -51,11 +52,11 @@ _ZERO6 = np.zeros(6)
 class MeasuredState(NamedTuple):
     """The state behind measured leg lengths and rates (`CkcmModel.measured_state`), per pose."""
 
-    pose: Array        # (..., 6) FK solution (canonical angles), or its best iterate
-    phid: Array        # (..., 6) J^-1 ldot at pose (non-finite where J is singular)
-    converged: Array   # (...,) bool: the solve converged *and* the pose is in the workspace
-    residual: Array    # (...,) max abs(l(pose) - l*) [m]
-    cond: Array        # (...,) kappa at pose, the singularity measure (inf where singular)
+    pose: Array  # (..., 6) FK solution (canonical angles), or its best iterate
+    phid: Array  # (..., 6) J^-1 ldot at pose (non-finite where J is singular)
+    converged: Array  # (...,) bool: the solve converged *and* the pose is in the workspace
+    residual: Array  # (...,) max abs(l(pose) - l*) [m]
+    cond: Array  # (...,) kappa at pose, the singularity measure (inf where singular)
     #: (...,) bool: pose passes check_workspace (the stroke within the FK tolerance); False on an
     #: assembly mode outside the workspace (e.g. the mirror pose through the base plane)
     in_workspace: Array
@@ -70,13 +71,20 @@ class CkcmModel:
     True
     """
 
-    def __init__(self, params: CkcmParams | None = None, link_model: str = "point_mass",
-                 platform_inertia: str = "body", payload: RigidPayload | None = None) -> None:
+    def __init__(
+        self,
+        params: CkcmParams | None = None,
+        link_model: str = "point_mass",
+        platform_inertia: str = "body",
+        payload: RigidPayload | None = None,
+    ) -> None:
         if link_model not in dyn.LINK_MODELS:
             raise ValueError(f"link_model must be one of {dyn.LINK_MODELS}, got {link_model!r}")
         if platform_inertia not in dyn.PLATFORM_INERTIAS:
-            raise ValueError(f"platform_inertia must be one of {dyn.PLATFORM_INERTIAS}, "
-                             f"got {platform_inertia!r}")
+            raise ValueError(
+                f"platform_inertia must be one of {dyn.PLATFORM_INERTIAS}, "
+                f"got {platform_inertia!r}"
+            )
         self.params = params if params is not None else CkcmParams.paper()
         self.link_model = link_model
         self.platform_inertia = platform_inertia
@@ -84,30 +92,38 @@ class CkcmModel:
         self._pi = (payload if payload is not None else RigidPayload()).parameters()
         p = self.params
         self.a, self.b = attachment_points(p.r_A, p.r_B, p.theta_A, p.theta_B)
-        self._mp = dyn.MassProperties(m=p.m, M=p.M, d0=p.d0, d1=p.d1, inertia=np.asarray(p.I),
-                                      g=np.asarray(p.g))
+        self._mp = dyn.MassProperties(
+            m=p.m, M=p.M, d0=p.d0, d1=p.d1, inertia=np.asarray(p.I), g=np.asarray(p.g)
+        )
         self._c = kernels.constants(self.a, self.b, p.m, p.M, p.d0, p.d1, p.I, p.g, self._pi)
         self._opt = kernels.options(link_model, platform_inertia)
         #: kernels.forces options, indexed by 2 * simplified + actuator
-        self._force_opt = tuple(kernels.options(link_model, platform_inertia, s, a)
-                                for s in (False, True) for a in (False, True))
+        self._force_opt = tuple(
+            kernels.options(link_model, platform_inertia, s, a)
+            for s in (False, True)
+            for a in (False, True)
+        )
         self._home = self.home_pose()
         #: kernels.workspace bounds and the side of the payload (see kinematics.check_workspace)
-        self._ws_bounds = np.array([p.l_min, p.l_max, p.joint_angle_max, p.cond_max,
-                                    dyn.LEG_TILT_MIN[link_model]])
+        self._ws_bounds = np.array(
+            [p.l_min, p.l_max, p.joint_angle_max, p.cond_max, dyn.LEG_TILT_MIN[link_model]]
+        )
         self._side = -1.0 if p.z_home < 0 else 1.0
 
     def __repr__(self) -> str:
-        return (f"CkcmModel(link_model={self.link_model!r}, "
-                f"platform_inertia={self.platform_inertia!r}, payload={self.payload}, "
-                f"{self.params})")
+        return (
+            f"CkcmModel(link_model={self.link_model!r}, "
+            f"platform_inertia={self.platform_inertia!r}, payload={self.payload}, "
+            f"{self.params})"
+        )
 
-    def with_params(self, **changes) -> "CkcmModel":
+    def with_params(self, **changes) -> CkcmModel:
         """The same model options with some parameters changed."""
-        return CkcmModel(self.params.replace(**changes), self.link_model, self.platform_inertia,
-                         self.payload)
+        return CkcmModel(
+            self.params.replace(**changes), self.link_model, self.platform_inertia, self.payload
+        )
 
-    def with_payload(self, payload: RigidPayload | None) -> "CkcmModel":
+    def with_payload(self, payload: RigidPayload | None) -> CkcmModel:
         """The same model carrying another grasped payload (None: nothing grasped)."""
         return CkcmModel(self.params, self.link_model, self.platform_inertia, payload)
 
@@ -118,11 +134,12 @@ class CkcmModel:
 
     def carry(self, pi: Array) -> None:
         """Carry the payload of inertial parameters pi (10,) from now on, in place: an adaptive
-        controller changes its payload every step without building a model."""
+        controller changes its payload every step without building a model.
+        """
         self._pi[:] = pi
         self._c[kernels.PAYLOAD_SLICE] = self._pi
 
-    def with_gravity(self, g) -> "CkcmModel":
+    def with_gravity(self, g) -> CkcmModel:
         """The same model under another gravity vector in {B} (a tilted slave arm)."""
         return self.with_params(g=tuple(np.asarray(g, dtype=float)))
 
@@ -156,17 +173,23 @@ class CkcmModel:
         return kernels.apply(kernels.rates, (phi, phid, _ZERO6), self._c)[0]
 
     def actuator_accelerations(self, phi: Array, phid: Array, phidd: Array) -> Array:
-        """lddot = J phiddot + Jdot phidot."""
+        """Lddot = J phiddot + Jdot phidot."""
         return self.actuator_rates(phi, phid, phidd)[1]
 
     def actuator_rates(self, phi: Array, phid: Array, phidd: Array) -> tuple[Array, Array]:
         """(ldot, lddot) from one leg evaluation: ldot = J phidot (eq 26), lddot = J phiddot
-        + Jdot phidot."""
+        + Jdot phidot.
+        """
         return kernels.apply(kernels.rates, (phi, phid, phidd), self._c)
 
-    def forward_kinematics(self, lengths: Array, guess: Array | None = None,
-                           full_output: bool = False, tol: float = 1e-12,
-                           max_iter: int = 30) -> Array | FKResult:
+    def forward_kinematics(
+        self,
+        lengths: Array,
+        guess: Array | None = None,
+        full_output: bool = False,
+        tol: float = 1e-12,
+        max_iter: int = 30,
+    ) -> Array | FKResult:
         """Pose from actuator lengths by Newton-Raphson, from ``guess`` (default: home pose), its
         angles canonical (`geometry.canonical_euler`: beta in [-pi/2, pi/2], alpha and gamma in
         (-pi, pi]).
@@ -178,10 +201,16 @@ class CkcmModel:
         on the mirror pose through the base plane, for example). Never raises and never returns
         NaN (a failed solve keeps its last finite iterate).
         """
-        out = kernels.apply(kernels.forward_kinematics,
-                            (lengths, self._home if guess is None else guess), self._c,
-                            self._ws_bounds, self._side, float(tol), int(max_iter),
-                            bool(full_output))
+        out = kernels.apply(
+            kernels.forward_kinematics,
+            (lengths, self._home if guess is None else guess),
+            self._c,
+            self._ws_bounds,
+            self._side,
+            float(tol),
+            int(max_iter),
+            bool(full_output),
+        )
         return FKResult(*out) if full_output else out[0]
 
     def check_workspace(self, phi: Array) -> WorkspaceReport:
@@ -189,26 +218,43 @@ class CkcmModel:
         `kernels.workspace` call): stroke, universal-joint angle, near a singularity of the
         mechanism (kappa > cond_max, `WorkspaceReport.cond`), near the Euler-angle singularity
         beta = +-90 deg (cond(V) > cond_max), and a link within the link model's verticality margin
-        (`dynamics.LEG_TILT_MIN`: the ``"paper"`` model only)."""
-        out = kernels.apply(kernels.workspace, (phi,), self._c, self._home, self._ws_bounds,
-                            self._side)
+        (`dynamics.LEG_TILT_MIN`: the ``"paper"`` model only).
+        """
+        out = kernels.apply(
+            kernels.workspace, (phi,), self._c, self._home, self._ws_bounds, self._side
+        )
         return WorkspaceReport(*out)
 
-    def measured_state(self, lengths: Array, rates: Array, guess: Array, tol: float = 1e-12,
-                       max_iter: int = 30) -> MeasuredState:
+    def measured_state(
+        self, lengths: Array, rates: Array, guess: Array, tol: float = 1e-12, max_iter: int = 30
+    ) -> MeasuredState:
         """Pose and rates from measured actuator lengths and rates (..., 6), in one kernel call:
         the Newton-Raphson of `forward_kinematics` from ``guess``, then at its pose the workspace
         check (``in_workspace``, kappa as ``cond``) and phidot = J^-1 ldot. Never raises (see
-        `MeasuredState`)."""
-        return MeasuredState(*kernels.apply(kernels.measured_state, (lengths, rates, guess),
-                                            self._c, self._ws_bounds, self._side, float(tol),
-                                            int(max_iter)))
+        `MeasuredState`).
+        """
+        return MeasuredState(
+            *kernels.apply(
+                kernels.measured_state,
+                (lengths, rates, guess),
+                self._c,
+                self._ws_bounds,
+                self._side,
+                float(tol),
+                int(max_iter),
+            )
+        )
 
     def workspace_reasons(self, phi: Array) -> list[str]:
         """Why one pose is outside the workspace (empty list when it is inside)."""
         p = self.params
-        limits = {"l_min": p.l_min, "l_max": p.l_max, "joint_angle_max": p.joint_angle_max,
-                  "cond_max": p.cond_max, "leg_tilt_min": float(self._ws_bounds[4])}
+        limits = {
+            "l_min": p.l_min,
+            "l_max": p.l_max,
+            "joint_angle_max": p.joint_angle_max,
+            "cond_max": p.cond_max,
+            "leg_tilt_min": float(self._ws_bounds[4]),
+        }
         return self.check_workspace(phi).reasons(limits)
 
     # -- dynamics --------------------------------------------------------------------------------
@@ -226,25 +272,30 @@ class CkcmModel:
 
     def kinetic_energy(self, phi: Array, phid: Array) -> Array:
         """K (eq 39, corrected, and the grasped payload's) (...,) [J]."""
-        return (dyn.kinetic_energy(self.legs(phi), phid, self._mp, self.link_model,
-                                   self.platform_inertia)
-                + pl.kinetic_energy(phi, phid, self._pi))
+        return dyn.kinetic_energy(
+            self.legs(phi), phid, self._mp, self.link_model, self.platform_inertia
+        ) + pl.kinetic_energy(phi, phid, self._pi)
 
     def potential_energy(self, phi: Array) -> Array:
         """P (eq 43, any gravity vector, and the grasped payload's) (...,) [J]."""
-        return (dyn.potential_energy(self.legs(phi), self.b, self._mp)
-                + pl.potential_energy(phi, self.params.g, self._pi))
+        return dyn.potential_energy(self.legs(phi), self.b, self._mp) + pl.potential_energy(
+            phi, self.params.g, self._pi
+        )
 
-    def cartesian_forces(self, phi: Array, phid: Array, phidd: Array,
-                         simplified: bool = False) -> dyn.ForceSplit:
+    def cartesian_forces(
+        self, phi: Array, phid: Array, phidd: Array, simplified: bool = False
+    ) -> dyn.ForceSplit:
         """Eq (45) split into inertial, velocity-product and gravity terms (eq 57 if
-        ``simplified``)."""
-        terms = kernels.apply(kernels.forces, (phi, phid, phidd), self._c,
-                              self._force_opt[2 * simplified])
+        ``simplified``).
+        """
+        terms = kernels.apply(
+            kernels.forces, (phi, phid, phidd), self._c, self._force_opt[2 * simplified]
+        )
         return dyn.ForceSplit(*terms[:4])
 
-    def actuator_forces(self, phi: Array, phid: Array, phidd: Array,
-                        simplified: bool = False) -> dyn.ForceSplit:
+    def actuator_forces(
+        self, phi: Array, phid: Array, phidd: Array, simplified: bool = False
+    ) -> dyn.ForceSplit:
         """Actuator forces tau [N] per term: F = J^T tau (virtual work), tau = J^-T F (eq 56
         corrected), solved by LU per pose.
 
@@ -252,14 +303,15 @@ class CkcmModel:
         there) and the others their values; a single singular pose (6,) raises
         `numpy.linalg.LinAlgError`.
         """
-        *tau, ok = kernels.apply(kernels.forces, (phi, phid, phidd), self._c,
-                                 self._force_opt[2 * simplified + 1])
+        *tau, ok = kernels.apply(
+            kernels.forces, (phi, phid, phidd), self._c, self._force_opt[2 * simplified + 1]
+        )
         if ok.ndim == 0 and not ok:
             raise np.linalg.LinAlgError("Singular matrix")
         return dyn.ForceSplit(*tau)
 
     def forward_dynamics(self, phi: Array, phid: Array, tau: Array) -> Array:
-        """phiddot = D^-1 (J^T tau - h - G) for actuator forces tau (..., 6).
+        """Phiddot = D^-1 (J^T tau - h - G) for actuator forces tau (..., 6).
 
         In a batch, a pose where D is singular gets a NaN row and the others their values; a
         single singular pose (6,) raises `numpy.linalg.LinAlgError`.

@@ -36,7 +36,6 @@ True
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 
@@ -62,10 +61,10 @@ class Setpoint:
     phidd: Array
 
     @classmethod
-    def at_rest(cls, phi: Array) -> "Setpoint":
+    def at_rest(cls, phi: Array) -> Setpoint:
         return cls(phi, _ZERO6, _ZERO6)
 
-    def extrapolate(self, h: float) -> "Setpoint":
+    def extrapolate(self, h: float) -> Setpoint:
         """The state h [s] later at constant acceleration."""
         return Setpoint(
             self.phi + self.phid * h + 0.5 * self.phidd * h * h,
@@ -77,13 +76,14 @@ class Setpoint:
 @dataclass(frozen=True)
 class Brake:
     """A stop to rest from ``start`` at constant Euler-angle deceleration -phid / duration; the
-    duration makes the fastest actuator decelerate at ``a_max`` (ldot = J phid, eq 26)."""
+    duration makes the fastest actuator decelerate at ``a_max`` (ldot = J phid, eq 26).
+    """
 
     start: Setpoint
     duration: float
 
     @classmethod
-    def of(cls, model: CkcmModel, start: Setpoint, a_max: float) -> "Brake":
+    def of(cls, model: CkcmModel, start: Setpoint, a_max: float) -> Brake:
         ldot = model.actuator_velocities(start.phi, start.phid)
         return cls(start, float(np.max(np.abs(ldot))) / a_max)
 
@@ -102,9 +102,10 @@ class Brake:
 @dataclass(slots=True)
 class Lookup:
     """What `SetpointBuffer.lookup` found for a time: a setpoint (None: wait for it) and whether
-    the stream is stale (the setpoint is then a braking one)."""
+    the stream is stale (the setpoint is then a braking one).
+    """
 
-    setpoint: Optional[Setpoint]
+    setpoint: Setpoint | None
     stale: bool = False
 
 
@@ -112,20 +113,21 @@ class SetpointBuffer:
     """The latest ``keep`` setpoints by stamp [ns], the stream's period, and the setpoint for a
     time: exact, extrapolated at constant acceleration from the latest older one, a braking stop
     once the stream is older than the timeout, or None while the setpoint for that time is still
-    due."""
+    due.
+    """
 
     def __init__(self, model: CkcmModel, a_max: float, keep: int = 16) -> None:
         self.model, self.a_max, self.keep = model, a_max, keep
         self.setpoints: dict[int, Setpoint] = {}
-        self.period_ns: Optional[int] = None
-        self._brake: Optional[tuple[int, Brake]] = (
+        self.period_ns: int | None = None
+        self._brake: tuple[int, Brake] | None = (
             None  # (stamp of the setpoint it starts from, brake)
         )
 
     def __bool__(self) -> bool:
         return bool(self.setpoints)
 
-    def latest(self) -> Optional[Setpoint]:
+    def latest(self) -> Setpoint | None:
         return self.setpoints[max(self.setpoints)] if self.setpoints else None
 
     def clear(self) -> None:
@@ -134,7 +136,8 @@ class SetpointBuffer:
 
     def add(self, t: int, sp: Setpoint) -> bool:
         """Store the setpoint stamped t; False if t is older than the latest (the buffer is cleared
-        first: a stream that goes back in time restarted)."""
+        first: a stream that goes back in time restarted).
+        """
         forward = True
         if self.setpoints:
             latest = max(self.setpoints)
@@ -150,7 +153,8 @@ class SetpointBuffer:
 
     def lookup(self, t: int, timeout_ns: int, wait: bool = True) -> Lookup:
         """The setpoint for time t. ``wait``: return None while the setpoint stamped t is due (a
-        full period after the latest), rather than extrapolate."""
+        full period after the latest), rather than extrapolate.
+        """
         sp = self.setpoints.get(t)
         if sp is not None:
             return Lookup(sp)
@@ -188,9 +192,7 @@ class Gains:
     kd: Array
 
     @classmethod
-    def of(
-        cls, kp_linear: float, kd_linear: float, kp_angular: float, kd_angular: float
-    ) -> "Gains":
+    def of(cls, kp_linear: float, kd_linear: float, kp_angular: float, kd_angular: float) -> Gains:
         return cls(
             np.array([kp_linear] * 3 + [kp_angular] * 3, dtype=float),
             np.array([kd_linear] * 3 + [kd_angular] * 3, dtype=float),
@@ -200,7 +202,8 @@ class Gains:
 @dataclass(slots=True)
 class Command:
     """Actuator command: lengths [m] and rates [m/s] of the setpoint, force tau [N], and the force
-    terms of the feedforward at the setpoint (or of the hold command)."""
+    terms of the feedforward at the setpoint (or of the hold command).
+    """
 
     length: Array
     rate: Array
@@ -208,9 +211,10 @@ class Command:
     terms: ForceSplit
 
 
-def stable_gains(kp: float, kd: float, h: float, margin: float = 1.0) -> Optional[str]:
+def stable_gains(kp: float, kd: float, h: float, margin: float = 1.0) -> str | None:
     """None if (kp, kd) keeps the sampled loop of period h [s] stable with ``margin`` (<= 1) of the
-    Jury limits kd < 2 / h, kp < 2 kd / h (module docstring); else the reason."""
+    Jury limits kd < 2 / h, kp < 2 kd / h (module docstring); else the reason.
+    """
     kd_max = margin * 2.0 / h
     if kd >= kd_max:
         return f"kd = {kd:g} 1/s is not below {kd_max:g} 1/s ({margin:g} x 2 / dt at dt = {h:g} s)"
@@ -225,11 +229,12 @@ def stable_gains(kp: float, kd: float, h: float, margin: float = 1.0) -> Optiona
 
 def pose_jump(
     phi0: Array, phid0: Array, phi1: Array, phid1: Array, dt: float, tol: float, acc: float
-) -> Optional[str]:
+) -> str | None:
     """None if the pose step phi0 -> phi1 over dt [s] is what the measured rates explain
     (trapezoid, exact at constant acceleration; up to ``tol`` + ``acc`` dt^2 per coordinate); else
     the reason. A forward kinematics that changed assembly mode between two measurements fails
-    this: its pose jumps while the lengths, and so J^-1 ldot, change little."""
+    this: its pose jumps while the lengths, and so J^-1 ldot, change little.
+    """
     d = phi1 - phi0 - 0.5 * (phid0 + phid1) * dt
     allowed = tol + acc * dt * dt
     worst = float(np.abs(d).max())
@@ -258,7 +263,8 @@ def computed_torque(
     """The command for one control period: feedback scaled by ``scale`` (0..1, the resume ramp),
     the dynamics at the state predicted for mid-step (``midpoint``, over ``period_ns``), at the
     setpoint without ``feedback``. Raises `numpy.linalg.LinAlgError` only if J is singular at
-    both the predicted and the measured state."""
+    both the predicted and the measured state.
+    """
     phi, phid = measured.phi, measured.phid
     a = sp.phidd.copy()
     if feedback and scale > 0.0:

@@ -26,6 +26,7 @@ This is the reference implementation (pure numpy, batched); the model calls kern
 the force splits and the forward dynamics, and the tests compare the kernels against these functions.
 The energies here still serve `CkcmModel.kinetic_energy` and `potential_energy`.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -62,9 +63,9 @@ class ForceSplit(NamedTuple):
     every term; `ok` marks the poses that have their values.
     """
 
-    inertial: Array   # D phiddot
-    velocity: Array   # h(phi, phidot): centrifugal and Coriolis
-    gravity: Array    # G(phi)
+    inertial: Array  # D phiddot
+    velocity: Array  # h(phi, phidot): centrifugal and Coriolis
+    gravity: Array  # G(phi)
     total: Array
 
     @property
@@ -81,8 +82,8 @@ class MassProperties:
     M: float
     d0: float
     d1: float
-    inertia: Array   # (3,) principal inertias I1..I3
-    g: Array         # (3,) gravity in {B}
+    inertia: Array  # (3,) principal inertias I1..I3
+    g: Array  # (3,) gravity in {B}
 
 
 def _mv(A: Array, v: Array) -> Array:
@@ -120,7 +121,8 @@ class RotationTerms:
 
     def velocity_term(self, omega: Array, omegad0: Array, inertia: Array) -> Array:
         """Centrifugal and gyroscopic generalised forces on (alpha, beta, gamma), from the base-frame
-        omega = V etadot and its velocity-product rate omegad0 = Vdot etadot."""
+        omega = V etadot and its velocity-product rate omegad0 = Vdot etadot.
+        """
         if self.body:
             omega, omegad0 = _mv(self._Rt, omega), _mv(self._Rt, omegad0)
         gyro = _mv(skew(omega), inertia * omega)
@@ -131,13 +133,16 @@ class RotationTerms:
         return 0.5 * rowdot(w, inertia * w)
 
 
-def mass_matrix(legs: LegState, mp: MassProperties, link_model: str, platform_inertia: str) -> Array:
+def mass_matrix(
+    legs: LegState, mp: MassProperties, link_model: str, platform_inertia: str
+) -> Array:
     """D(phi) of eq (45) (eqs 46-47 corrected), (..., 6, 6), symmetric positive definite."""
     if link_model == "paper":
         lc = mp.d0 + mp.d1 * legs.l
         T, J = legs.T, legs.J
-        D = (T.swapaxes(-1, -2) * (mp.m * lc * lc)[..., None, :]) @ T \
-            + (mp.m * mp.d1 ** 2) * (J.swapaxes(-1, -2) @ J)
+        D = (T.swapaxes(-1, -2) * (mp.m * lc * lc)[..., None, :]) @ T + (mp.m * mp.d1**2) * (
+            J.swapaxes(-1, -2) @ J
+        )
     else:
         D = _point_mass_links(legs, mp)
     D[..., 0:3, 0:3] += mp.M * _EYE3
@@ -146,7 +151,7 @@ def mass_matrix(legs: LegState, mp: MassProperties, link_model: str, platform_in
 
 
 def _point_mass_links(legs: LegState, mp: MassProperties) -> Array:
-    """m sum_i A_i^T A_i for A_i = dp_ci/dphi = P_i dq_i/dphi, P_i = c_i I - e_i u_i u_i^T (c = d0/l + d1, e = d0/l).
+    """M sum_i A_i^T A_i for A_i = dp_ci/dphi = P_i dq_i/dphi, P_i = c_i I - e_i u_i u_i^T (c = d0/l + d1, e = d0/l).
 
     With dq_i/dphi = [I, B_i], B_i = -[R a_i]x V and u_i^T dq_i/dphi = J_i, A_i^T A_i =
     c_i^2 [[I, B_i], [B_i^T, V^T (abs(R a_i)^2 I - R a_i R a_i^T) V]] + (e_i^2 - 2 c_i e_i) J_i^T J_i,
@@ -159,7 +164,9 @@ def _point_mass_links(legs: LegState, mp: MassProperties) -> Array:
     D = (J.swapaxes(-1, -2) * (mp.m * (e * e - 2.0 * c * e))[..., None, :]) @ J
     k_sum = np.add.reduce(k, axis=-1)[..., None, None]
     B = -(skew((k[..., None, :] @ Ra)[..., 0, :]) @ V)
-    inner = (k * rowdot(Ra, Ra)).sum(axis=-1)[..., None, None] * _EYE3 - (Ra.swapaxes(-1, -2) * k[..., None, :]) @ Ra
+    inner = (k * rowdot(Ra, Ra)).sum(axis=-1)[..., None, None] * _EYE3 - (
+        Ra.swapaxes(-1, -2) * k[..., None, :]
+    ) @ Ra
     D[..., 0:3, 0:3] += k_sum * _EYE3
     D[..., 0:3, 3:6] += B
     D[..., 3:6, 0:3] += B.swapaxes(-1, -2)
@@ -181,7 +188,7 @@ class LegRates:
         self.omega = omega = o.omega(etad)
         self.omegad0 = omegad0 = o.omega_dot_bias(etad)
         skew_w_t = skew(omega).swapaxes(-1, -2)
-        w_x_Ra = legs.Ra @ skew_w_t                                          # omega x R a_i
+        w_x_Ra = legs.Ra @ skew_w_t  # omega x R a_i
         qdot = phid[..., None, 0:3] + w_x_Ra
         #: velocity-product part of qddot (..., 6, 3)
         self.qdd0 = legs.Ra @ skew(omegad0).swapaxes(-1, -2) + w_x_Ra @ skew_w_t
@@ -192,7 +199,9 @@ class LegRates:
         self.udot = (qdot - legs.u * self.ldot[..., None]) / l
         #: velocity-product parts of lddot and uddot
         self.ldd0 = rowdot(legs.u, self.qdd0) + legs.l * rowdot(self.udot, self.udot)
-        self.udd0 = (self.qdd0 - 2.0 * self.udot * self.ldot[..., None] - legs.u * self.ldd0[..., None]) / l
+        self.udd0 = (
+            self.qdd0 - 2.0 * self.udot * self.ldot[..., None] - legs.u * self.ldd0[..., None]
+        ) / l
 
 
 def leg_rates(legs: LegState, phid: Array) -> LegRates:
@@ -200,17 +209,18 @@ def leg_rates(legs: LegState, phid: Array) -> LegRates:
     return LegRates(legs, np.asarray(phid, dtype=float))
 
 
-def velocity_term(legs: LegState, phid: Array, mp: MassProperties, link_model: str,
-                  platform_inertia: str) -> Array:
+def velocity_term(
+    legs: LegState, phid: Array, mp: MassProperties, link_model: str, platform_inertia: str
+) -> Array:
     """h(phi, phidot) of eq (45): centrifugal and Coriolis forces (replaces the damaged eqs 48-52)."""
     phid = np.asarray(phid, dtype=float)
     rates = leg_rates(legs, phid)
     if link_model == "paper":
         lc = mp.d0 + mp.d1 * legs.l
         thetad = rates.udot[..., 2] / legs.cos_theta
-        thetadd0 = (rates.udd0[..., 2] + legs.u[..., 2] * thetad ** 2) / legs.cos_theta
+        thetadd0 = (rates.udd0[..., 2] + legs.u[..., 2] * thetad**2) / legs.cos_theta
         wT = mp.m * lc * (lc * thetadd0 + 2.0 * mp.d1 * rates.ldot * thetad)
-        wJ = mp.m * mp.d1 * (mp.d1 * rates.ldd0 - lc * thetad ** 2)
+        wJ = mp.m * mp.d1 * (mp.d1 * rates.ldd0 - lc * thetad**2)
         h = _mtv(legs.T, wT) + _mtv(legs.J, wJ)
     else:
         # m sum_i A_i^T pddot0_i = m sum_i (dq_i/dphi)^T P_i pddot0_i, summed over the links first
@@ -219,8 +229,15 @@ def velocity_term(legs: LegState, phid: Array, mp: MassProperties, link_model: s
         w = (e + mp.d1)[..., None] * pdd0 - (e * rowdot(legs.u, pdd0))[..., None] * legs.u
         h = np.empty(legs.l.shape[:-1] + (6,))
         h[..., 0:3] = mp.m * np.add.reduce(w, axis=-2)
-        h[..., 3:6] = mp.m * (np.add.reduce(cross(legs.Ra, w), axis=-2)[..., None, :] @ legs.orientation.V)[..., 0, :]
-    h[..., 3:6] += RotationTerms(legs, platform_inertia).velocity_term(rates.omega, rates.omegad0, mp.inertia)
+        h[..., 3:6] = (
+            mp.m
+            * (np.add.reduce(cross(legs.Ra, w), axis=-2)[..., None, :] @ legs.orientation.V)[
+                ..., 0, :
+            ]
+        )
+    h[..., 3:6] += RotationTerms(legs, platform_inertia).velocity_term(
+        rates.omega, rates.omegad0, mp.inertia
+    )
     return h
 
 
@@ -230,7 +247,7 @@ def gravity_term(legs: LegState, mp: MassProperties) -> Array:
     G = -M (g, 0) - m sum_i g^T dp_ci/dphi with dp_ci/dphi = (d0 / l_i + d1) dq_i/dphi - d0 u_i J_i / l_i;
     the sum over the links is taken before the projection g^T dq_i/dphi = [g, (R a_i x g)^T V].
     """
-    c = mp.m * (mp.d0 / legs.l + mp.d1)                                     # (..., 6)
+    c = mp.m * (mp.d0 / legs.l + mp.d1)  # (..., 6)
     moment = ((c[..., None, :] @ legs.Ra) @ skew(mp.g)) @ legs.orientation.V  # (..., 1, 3)
     G = _mtv(legs.J, (mp.m * mp.d0) * (legs.u @ mp.g) / legs.l)
     G[..., 0:3] -= (np.add.reduce(c, axis=-1)[..., None] + mp.M) * mp.g
@@ -238,15 +255,16 @@ def gravity_term(legs: LegState, mp: MassProperties) -> Array:
     return G
 
 
-def kinetic_energy(legs: LegState, phid: Array, mp: MassProperties, link_model: str,
-                   platform_inertia: str) -> Array:
+def kinetic_energy(
+    legs: LegState, phid: Array, mp: MassProperties, link_model: str, platform_inertia: str
+) -> Array:
     """K of eq (39) (corrected) for the chosen link model and inertia convention, (...,)."""
     phid = np.asarray(phid, dtype=float)
     if link_model == "paper":
         lc = mp.d0 + mp.d1 * legs.l
         thetad = _mv(legs.T, phid)
         ldot = _mv(legs.J, phid)
-        links = 0.5 * mp.m * np.add.reduce(lc * lc * thetad ** 2 + mp.d1 ** 2 * ldot ** 2, axis=-1)
+        links = 0.5 * mp.m * np.add.reduce(lc * lc * thetad**2 + mp.d1**2 * ldot**2, axis=-1)
     else:
         pdot = com_jacobians(legs, mp) @ phid[..., None, :, None]
         links = 0.5 * mp.m * np.add.reduce(pdot * pdot, axis=(-1, -2, -3))

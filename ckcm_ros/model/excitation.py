@@ -11,9 +11,10 @@ I_O through the angular accelerations and the gyroscopic products (`payload.regr
 The amplitudes are scaled down until the peak actuator speed and acceleration (eq 26) are within
 ``speed_share`` of v_max and a_max, and every sample must pass the workspace check.
 """
+
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -35,7 +36,7 @@ class Excitation:
         self.home = np.asarray(home, dtype=float)
         self.amplitudes = np.asarray(amplitudes, dtype=float)
         self.period = float(period)
-        self.duration = self.period        # one period (model.motion's Motion)
+        self.duration = self.period  # one period (model.motion's Motion)
         self._w = 2.0 * np.pi / self.period * np.asarray(HARMONICS, dtype=float)
 
     def sample(self, t) -> tuple[Array, Array, Array]:
@@ -44,20 +45,23 @@ class Excitation:
         c, s = np.cos(x), np.sin(x)
         u = 1.0 - c
         A, w = self.amplitudes, self._w
-        return (self.home + A * u * u,
-                2.0 * A * w * u * s,
-                2.0 * A * w * w * (s * s + u * c))
+        return (self.home + A * u * u, 2.0 * A * w * u * s, 2.0 * A * w * w * (s * s + u * c))
 
 
-def excitation(model: CkcmModel, period: float = 5.0, speed_share: float = 0.9,
-               amplitudes: Sequence[float] = AMPLITUDES) -> Excitation:
+def excitation(
+    model: CkcmModel,
+    period: float = 5.0,
+    speed_share: float = 0.9,
+    amplitudes: Sequence[float] = AMPLITUDES,
+) -> Excitation:
     """The excitation about the model's home pose, scaled into ``speed_share`` of v_max and a_max.
 
-    Raises ValueError if a sample leaves the workspace."""
+    Raises ValueError if a sample leaves the workspace.
+    """
     p = model.params
     exc = Excitation(model.home_pose(), amplitudes, period)
     t = np.linspace(0.0, period, _SAMPLES)
-    for _ in range(8):      # the peaks are nearly linear in the amplitude: a few rounds converge
+    for _ in range(8):  # the peaks are nearly linear in the amplitude: a few rounds converge
         phi, phid, phidd = exc.sample(t)
         ld, ldd = model.actuator_rates(phi, phid, phidd)
         ratio = max(np.max(np.abs(ld)) / p.v_max, np.max(np.abs(ldd)) / p.a_max) / speed_share
@@ -68,6 +72,8 @@ def excitation(model: CkcmModel, period: float = 5.0, speed_share: float = 0.9,
     outside = np.flatnonzero(~np.asarray(model.check_workspace(phi).ok))
     if outside.size:
         k = int(outside[0])
-        raise ValueError(f"excitation: the trajectory leaves the workspace at t = {t[k]:.3f} s: "
-                         + "; ".join(model.workspace_reasons(phi[k])))
+        raise ValueError(
+            f"excitation: the trajectory leaves the workspace at t = {t[k]:.3f} s: "
+            + "; ".join(model.workspace_reasons(phi[k]))
+        )
     return exc

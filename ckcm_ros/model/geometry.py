@@ -14,6 +14,7 @@
 
 Everything is batched over leading dimensions: ``eta`` is (..., 3) = (alpha, beta, gamma).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -35,7 +36,9 @@ def attachment_angles(theta_A: float, theta_B: float) -> tuple[Array, Array]:
     return base + offset * theta_A, base + offset * theta_B
 
 
-def attachment_points(r_A: float, r_B: float, theta_A: float, theta_B: float) -> tuple[Array, Array]:
+def attachment_points(
+    r_A: float, r_B: float, theta_A: float, theta_B: float
+) -> tuple[Array, Array]:
     """Eqs (3)-(4): joint positions a_i in {A} and b_i in {B}, each (6, 3), z = 0 (eq 15)."""
     lam, Lam = attachment_angles(theta_A, theta_B)
     a = np.stack([r_A * np.cos(lam), r_A * np.sin(lam), np.zeros(6)], axis=-1)
@@ -46,13 +49,15 @@ def attachment_points(r_A: float, r_B: float, theta_A: float, theta_B: float) ->
 # Elementary rotations and their derivatives, gathered from one table [c, s, -c, -s, 0, 1] per angle:
 # Rz(alpha), Ry(beta), Rx(gamma), dRz/dalpha, dRy/dbeta (row by row, as flat indices angle * 6 + entry).
 _C, _S, _NC, _NS, _O, _I = range(6)
-_FACTOR_INDEX = np.array([
-    [_C, _NS, _O, _S, _C, _O, _O, _O, _I],                       # Rz(alpha)
-    [6 + _C, _O, 6 + _S, _O, _I, _O, 6 + _NS, _O, 6 + _C],        # Ry(beta)
-    [_I, _O, _O, _O, 12 + _C, 12 + _NS, _O, 12 + _S, 12 + _C],    # Rx(gamma)
-    [_NS, _NC, _O, _C, _NS, _O, _O, _O, _O],                      # dRz/dalpha
-    [6 + _NS, _O, 6 + _C, _O, _O, _O, 6 + _NC, _O, 6 + _NS],      # dRy/dbeta
-])
+_FACTOR_INDEX = np.array(
+    [
+        [_C, _NS, _O, _S, _C, _O, _O, _O, _I],  # Rz(alpha)
+        [6 + _C, _O, 6 + _S, _O, _I, _O, 6 + _NS, _O, 6 + _C],  # Ry(beta)
+        [_I, _O, _O, _O, 12 + _C, 12 + _NS, _O, 12 + _S, 12 + _C],  # Rx(gamma)
+        [_NS, _NC, _O, _C, _NS, _O, _O, _O, _O],  # dRz/dalpha
+        [6 + _NS, _O, 6 + _C, _O, _O, _O, 6 + _NC, _O, 6 + _NS],  # dRy/dbeta
+    ]
+)
 
 
 class Orientation:
@@ -153,7 +158,12 @@ def omega_from_euler_rates(eta: Array, etad: Array) -> Array:
 def euler_rates_from_omega(eta: Array, omega: Array) -> Array:
     """Inverse of eq (32) (singular at cos(beta) = 0)."""
     eta, omega = np.asarray(eta, dtype=float), np.asarray(omega, dtype=float)
-    ca, sa, cb, sb = np.cos(eta[..., 0]), np.sin(eta[..., 0]), np.cos(eta[..., 1]), np.sin(eta[..., 1])
+    ca, sa, cb, sb = (
+        np.cos(eta[..., 0]),
+        np.sin(eta[..., 0]),
+        np.cos(eta[..., 1]),
+        np.sin(eta[..., 1]),
+    )
     wx, wy, wz = omega[..., 0], omega[..., 1], omega[..., 2]
     gammad = (ca * wx + sa * wy) / cb
     return np.stack([wz + sb * gammad, -sa * wx + ca * wy, gammad], axis=-1)
@@ -167,7 +177,9 @@ def angular_accel_from_euler(eta: Array, etad: Array, etadd: Array) -> Array:
 
 def euler_accel_from_angular(eta: Array, etad: Array, omegad: Array) -> Array:
     """Inverse of eq (35): etaddot = V^-1 (omegadot - Vdot etadot)."""
-    return euler_rates_from_omega(eta, np.asarray(omegad, dtype=float) - Orientation(eta).omega_dot_bias(etad))
+    return euler_rates_from_omega(
+        eta, np.asarray(omegad, dtype=float) - Orientation(eta).omega_dot_bias(etad)
+    )
 
 
 def quaternion_from_euler(eta: Array) -> Array:
@@ -175,10 +187,15 @@ def quaternion_from_euler(eta: Array) -> Array:
     half = 0.5 * np.asarray(eta, dtype=float)
     c, s = np.cos(half), np.sin(half)
     ca, cb, cg, sa, sb, sg = c[..., 0], c[..., 1], c[..., 2], s[..., 0], s[..., 1], s[..., 2]
-    return np.stack([ca * cb * sg - sa * sb * cg,
-                     ca * sb * cg + sa * cb * sg,
-                     sa * cb * cg - ca * sb * sg,
-                     ca * cb * cg + sa * sb * sg], axis=-1)
+    return np.stack(
+        [
+            ca * cb * sg - sa * sb * cg,
+            ca * sb * cg + sa * cb * sg,
+            sa * cb * cg - ca * sb * sg,
+            ca * cb * cg + sa * sb * sg,
+        ],
+        axis=-1,
+    )
 
 
 def euler_from_quaternion(q: Array) -> Array:
@@ -191,4 +208,6 @@ def euler_from_quaternion(q: Array) -> Array:
     r31 = 2.0 * (x * z - w * y)
     r32 = 2.0 * (y * z + w * x)
     r33 = 1.0 - 2.0 * (x * x + y * y)
-    return np.stack([np.arctan2(r21, r11), np.arcsin(np.clip(-r31, -1.0, 1.0)), np.arctan2(r32, r33)], axis=-1)
+    return np.stack(
+        [np.arctan2(r21, r11), np.arcsin(np.clip(-r31, -1.0, 1.0)), np.arctan2(r32, r33)], axis=-1
+    )

@@ -34,6 +34,7 @@ The kernels are serial (no ``parallel=True``): on the two shared cores they are 
 second thread adds nothing (two processes together computed as many poses per second as one), and
 a single pose must not start a thread pool. They hold no state, so concurrent calls are safe.
 """
+
 from __future__ import annotations
 
 import math
@@ -53,23 +54,35 @@ LINK_MODELS = ("paper", "point_mass")
 PLATFORM_INERTIAS = ("paper", "body")
 
 
-def constants(a, b, m: float, M: float, d0: float, d1: float, inertia, g,
-              payload=None) -> np.ndarray:
+def constants(
+    a, b, m: float, M: float, d0: float, d1: float, inertia, g, payload=None
+) -> np.ndarray:
     """The constants vector c: joints a, b (6, 3) (eqs 3-4), m, M, d0, d1 (eqs 40-42), I (eq 24),
-    g and the 10 inertial parameters pi of a grasped payload (`payload`; zeros: nothing grasped)."""
+    g and the 10 inertial parameters pi of a grasped payload (`payload`; zeros: nothing grasped).
+    """
     pi = np.zeros(10) if payload is None else np.ravel(payload)
     if pi.shape != (10,):
         raise ValueError(f"payload: expected 10 inertial parameters, got {pi.shape}")
-    return np.concatenate([np.ravel(a), np.ravel(b), [m, M, d0, d1], np.ravel(inertia),
-                           np.ravel(g), pi]).astype(np.float64)
+    return np.concatenate(
+        [np.ravel(a), np.ravel(b), [m, M, d0, d1], np.ravel(inertia), np.ravel(g), pi]
+    ).astype(np.float64)
 
 
-def options(link_model: str, platform_inertia: str, simplified: bool = False,
-            actuator: bool = False) -> np.ndarray:
+def options(
+    link_model: str, platform_inertia: str, simplified: bool = False, actuator: bool = False
+) -> np.ndarray:
     """The options vector opt: link model and inertia convention (see `dynamics`), eq (57) if
-    ``simplified`` (velocity products dropped), actuator forces tau if ``actuator`` (else F)."""
-    return np.array([LINK_MODELS.index(link_model), PLATFORM_INERTIAS.index(platform_inertia),
-                     simplified, actuator], dtype=np.int64)
+    ``simplified`` (velocity products dropped), actuator forces tau if ``actuator`` (else F).
+    """
+    return np.array(
+        [
+            LINK_MODELS.index(link_model),
+            PLATFORM_INERTIAS.index(platform_inertia),
+            simplified,
+            actuator,
+        ],
+        dtype=np.int64,
+    )
 
 
 def apply(kernel, vectors, c: np.ndarray, *rest):
@@ -88,14 +101,16 @@ def apply(kernel, vectors, c: np.ndarray, *rest):
     lead = vs[0].shape[:-1]
     if len(shapes) > 1 or c.ndim > 1 or vs[0].shape[-1:] != (6,) or c.shape != (N_CONSTANTS,):
         if any(v.shape[-1:] != (6,) for v in vs) or c.shape[-1:] != (N_CONSTANTS,):
-            raise ValueError(f"expected vectors (..., 6) and constants (..., {N_CONSTANTS}), "
-                             f"got {[v.shape for v in vs]} and {c.shape}")
+            raise ValueError(
+                f"expected vectors (..., 6) and constants (..., {N_CONSTANTS}), "
+                f"got {[v.shape for v in vs]} and {c.shape}"
+            )
         lead = np.broadcast_shapes(c.shape[:-1], *(v.shape[:-1] for v in vs))
         vs = [np.broadcast_to(v, lead + (6,)) for v in vs]
         c = np.broadcast_to(c, lead + (N_CONSTANTS,)) if c.ndim > 1 else c
     args = [v.reshape(-1, 6) for v in vs]
     args.append(c.reshape(-1, N_CONSTANTS))
-    for k, x in enumerate(args):    # the kernels take writeable C-contiguous arrays
+    for k, x in enumerate(args):  # the kernels take writeable C-contiguous arrays
         flags = x.flags
         if not (flags.c_contiguous and flags.writeable):
             args[k] = x.copy()
@@ -105,6 +120,7 @@ def apply(kernel, vectors, c: np.ndarray, *rest):
     if lead:
         return tuple([o.reshape(lead + o.shape[1:]) for o in out])
     return tuple([o[0] for o in out])
+
 
 # --------------------------------------------------------------------------- single-pose helpers
 # numpy's error model: a zero division gives inf / NaN (marked per pose), never an exception.
@@ -117,7 +133,8 @@ _inline = njit(error_model="numpy", cache=True, inline="always")
 @_njit
 def _orientation(eta, R, V, dV):
     """Eq (19) R = Rz Ry Rx, eq (34) V, and the rows dV = (dv1/dalpha, dv2/dalpha, dv2/dbeta) of
-    the non-constant columns of V (the Q_k of eq 36)."""
+    the non-constant columns of V (the Q_k of eq 36).
+    """
     ca, sa = math.cos(eta[0]), math.sin(eta[0])
     cb, sb = math.cos(eta[1]), math.sin(eta[1])
     cg, sg = math.cos(eta[2]), math.sin(eta[2])
@@ -147,8 +164,9 @@ def _legs(c, phi, R, V, dV, Ra, l, u, J):
     for i in range(6):
         ssq = 0.0
         for j in range(3):
-            Ra[i, j] = (R[j, 0] * c[_A + 3 * i] + R[j, 1] * c[_A + 3 * i + 1]
-                        + R[j, 2] * c[_A + 3 * i + 2])
+            Ra[i, j] = (
+                R[j, 0] * c[_A + 3 * i] + R[j, 1] * c[_A + 3 * i + 1] + R[j, 2] * c[_A + 3 * i + 2]
+            )
             u[i, j] = Ra[i, j] + phi[j] - c[_B + 3 * i + j]
             ssq += u[i, j] * u[i, j]
         l[i] = math.sqrt(ssq)
@@ -160,8 +178,7 @@ def _legs(c, phi, R, V, dV, Ra, l, u, J):
 
 @_njit
 def _link_jacobian(V, Ra, l, u, J, T):
-    """Eqs (30)-(31): T_i = (dq_iz/dphi - u_iz J_i) / q_ip, dq_iz/dphi = [e_z, (R a_i x e_z)^T V].
-    """
+    """Eqs (30)-(31): T_i = (dq_iz/dphi - u_iz J_i) / q_ip, dq_iz/dphi = [e_z, (R a_i x e_z)^T V]."""
     for i in range(6):
         den = l[i] * math.sqrt(u[i, 0] * u[i, 0] + u[i, 1] * u[i, 1])
         _cross_V(Ra[i, 0], Ra[i, 1], Ra[i, 2], 0.0, 0.0, 1.0, V, T, i, 3)
@@ -175,8 +192,9 @@ def _rotation_map(body, R, V, W):
     """W of the payload rotation energy 1/2 w^T diag(I) w, w = W etadot: V, or R^T V if body."""
     for j in range(3):
         for k in range(3):
-            W[j, k] = (R[0, j] * V[0, k] + R[1, j] * V[1, k] + R[2, j] * V[2, k]) if body \
-                else V[j, k]
+            W[j, k] = (
+                (R[0, j] * V[0, k] + R[1, j] * V[1, k] + R[2, j] * V[2, k]) if body else V[j, k]
+            )
 
 
 @_inline
@@ -195,7 +213,8 @@ def _add_gram(w, X, D):
 @_njit
 def _mass_matrix(c, link, R, V, dV, Ra, l, u, J, T, W, D, tmp):
     """D(phi) of eq (45), as `dynamics.mass_matrix`, with the grasped payload's share (T is filled
-    here for the paper link model)."""
+    here for the paper link model).
+    """
     m, d0, d1 = c[_M_LINK], c[_D0], c[_D1]
     w = tmp[0]
     D[:, :] = 0.0
@@ -230,8 +249,11 @@ def _mass_matrix(c, link, R, V, dV, Ra, l, u, J, T, W, D, tmp):
         for k in range(3):
             # B = -[sum k_i R a_i]x V, column k = -(kr x V_k)
             v0, v1, v2 = V[0, k], V[1, k], V[2, k]
-            b0, b1, b2 = (-(kr[1] * v2 - kr[2] * v1), -(kr[2] * v0 - kr[0] * v2),
-                          -(kr[0] * v1 - kr[1] * v0))
+            b0, b1, b2 = (
+                -(kr[1] * v2 - kr[2] * v1),
+                -(kr[2] * v0 - kr[0] * v2),
+                -(kr[0] * v1 - kr[1] * v0),
+            )
             D[0, 3 + k] += b0
             D[1, 3 + k] += b1
             D[2, 3 + k] += b2
@@ -249,16 +271,18 @@ def _mass_matrix(c, link, R, V, dV, Ra, l, u, J, T, W, D, tmp):
         D[j, j] += c[_M_PAY]
     for r in range(3):
         for s in range(3):
-            D[3 + r, 3 + s] += (c[_INERTIA] * W[0, r] * W[0, s]
-                                + c[_INERTIA + 1] * W[1, r] * W[1, s]
-                                + c[_INERTIA + 2] * W[2, r] * W[2, s])
+            D[3 + r, 3 + s] += (
+                c[_INERTIA] * W[0, r] * W[0, s]
+                + c[_INERTIA + 1] * W[1, r] * W[1, s]
+                + c[_INERTIA + 2] * W[2, r] * W[2, s]
+            )
     if _has_payload(c):
         _payload_mass(c, R, V, dV, D, tmp[5], tmp[6], tmp[7])
 
 
 @_inline
 def _cross(x0, x1, x2, y0, y1, y2):
-    """x cross y from their components (no array views in the loops over the legs)."""
+    """X cross y from their components (no array views in the loops over the legs)."""
     return x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
 
 
@@ -359,8 +383,9 @@ def _velocity_term(c, link, body, phid, R, V, dV, Ra, l, u, J, T, W, h, tmp):
 @_njit
 def _gravity_term(c, R, V, dV, Ra, l, u, J, G, tmp):
     """G(phi) of eq (45) (eqs 53-54 corrected), as `dynamics.gravity_term`, with the grasped
-    payload's weight."""
-    m, d0, d1, g = c[_M_LINK], c[_D0], c[_D1], c[_G:_G + 3]
+    payload's weight.
+    """
+    m, d0, d1, g = c[_M_LINK], c[_D0], c[_D1], c[_G : _G + 3]
     G[:] = 0.0
     csum, r0, r1, r2 = 0.0, 0.0, 0.0, 0.0
     for i in range(6):
@@ -389,14 +414,20 @@ def _payload_force(R, V, dV, pi, a0, a1, a2, phid, phidd, F):
     """F <- the generalised force (R f, V^T R n) of a rigid body pi (`payload`) fixed to {A}, for
     the acceleration less gravity (a0, a1, a2) of the origin of {A} in {B}, and the Euler rates
     and accelerations of phid[3:6], phidd[3:6] (eqs 32-35): f = M a + wdot x Mc + w x (w x Mc),
-    n = I_O wdot + w x I_O w + Mc x a, all in {A}."""
+    n = I_O wdot + w x I_O w + Mc x a, all in {A}.
+    """
     ad, bd, gd = phid[3], phid[4], phid[5]
     w0 = w1 = w2 = 0.0
     x0 = x1 = x2 = 0.0
     for i in range(3):
         wi = V[i, 0] * ad + V[i, 1] * bd + V[i, 2] * gd
-        xi = (V[i, 0] * phidd[3] + V[i, 1] * phidd[4] + V[i, 2] * phidd[5]
-              + ad * (bd * dV[0, i] + gd * dV[1, i]) + bd * gd * dV[2, i])
+        xi = (
+            V[i, 0] * phidd[3]
+            + V[i, 1] * phidd[4]
+            + V[i, 2] * phidd[5]
+            + ad * (bd * dV[0, i] + gd * dV[1, i])
+            + bd * gd * dV[2, i]
+        )
         # into {A}: column i of R is the image of axis i, so (R^T v)_j = sum_i R[i, j] v_i
         w0 += R[i, 0] * wi
         w1 += R[i, 1] * wi
@@ -425,7 +456,7 @@ def _payload_force(R, V, dV, pi, a0, a1, a2, phid, phidd, F):
     n2 = oxz * x0 + oyz * x1 + ozz * x2 + g2 + k2
     for i in range(3):
         F[i] = R[i, 0] * f0 + R[i, 1] * f1 + R[i, 2] * f2
-    m0 = R[0, 0] * n0 + R[0, 1] * n1 + R[0, 2] * n2       # R n, then V^T (R n)
+    m0 = R[0, 0] * n0 + R[0, 1] * n1 + R[0, 2] * n2  # R n, then V^T (R n)
     m1 = R[1, 0] * n0 + R[1, 1] * n1 + R[1, 2] * n2
     m2 = R[2, 0] * n0 + R[2, 1] * n1 + R[2, 2] * n2
     for k in range(3):
@@ -443,8 +474,8 @@ def _has_payload(c):
 
 @_njit
 def _payload_add(c, R, V, dV, a0, a1, a2, phid, phidd, out, F):
-    """out += the grasped payload's generalised force (`_payload_force`); F is work space."""
-    _payload_force(R, V, dV, c[_PAYLOAD:_PAYLOAD + 10], a0, a1, a2, phid, phidd, F)
+    """Out += the grasped payload's generalised force (`_payload_force`); F is work space."""
+    _payload_force(R, V, dV, c[_PAYLOAD : _PAYLOAD + 10], a0, a1, a2, phid, phidd, F)
     for k in range(6):
         out[k] += F[k]
 
@@ -452,12 +483,13 @@ def _payload_add(c, R, V, dV, a0, a1, a2, phid, phidd, out, F):
 @_njit
 def _payload_mass(c, R, V, dV, D, zero, e, F):
     """D += the grasped payload's mass matrix: column k is its force at phiddot = e_k, at rest
-    and without gravity (the force is linear in phiddot)."""
+    and without gravity (the force is linear in phiddot).
+    """
     zero[:] = 0.0
     for k in range(6):
         e[:] = 0.0
         e[k] = 1.0
-        _payload_force(R, V, dV, c[_PAYLOAD:_PAYLOAD + 10], e[0], e[1], e[2], zero, e, F)
+        _payload_force(R, V, dV, c[_PAYLOAD : _PAYLOAD + 10], e[0], e[1], e[2], zero, e, F)
         for r in range(6):
             D[r, k] += F[r]
 
@@ -465,7 +497,8 @@ def _payload_mass(c, R, V, dV, D, zero, e, F):
 @_inline
 def _lu(A, piv):
     """In-place LU factorisation with partial pivoting of a 6x6 A; False on an exact zero pivot
-    (where LAPACK's getrf reports a singular matrix)."""
+    (where LAPACK's getrf reports a singular matrix).
+    """
     n = A.shape[0]
     for k in range(n):
         p, big = k, abs(A[k, k])
@@ -488,7 +521,7 @@ def _lu(A, piv):
 
 @_inline
 def _lu_solve(A, piv, x):
-    """x <- A^-1 x for the factors of `_lu`."""
+    """X <- A^-1 x for the factors of `_lu`."""
     n = A.shape[0]
     for k in range(n):
         if piv[k] != k:
@@ -508,7 +541,8 @@ def _lu_solve(A, piv, x):
 @_inline
 def _lu_solve3(A, piv, x, y, z):
     """x, y, z <- A^-1 x, A^-1 y, A^-1 z as `_lu_solve` (the same operations): three independent
-    substitutions in one loop overlap in the pipeline (a substitution alone is latency-bound)."""
+    substitutions in one loop overlap in the pipeline (a substitution alone is latency-bound).
+    """
     n = A.shape[0]
     for k in range(n):
         q = piv[k]
@@ -539,10 +573,15 @@ def _lu_solve3(A, piv, x, y, z):
 def _scratch():
     """Work arrays of one pose, views of one allocation (made once per batch kernel call, reused by
     every pose): R, V, dV, W (3, 3); R a, u (6, 3); l (6,); J, T, D (6, 6); tmp (8, 6) for the
-    short vectors of the helpers."""
+    short vectors of the helpers.
+    """
     buf = np.empty(4 * 9 + 2 * 18 + 6 + 3 * 36 + 48)
-    R, V, dV, W = (buf[0:9].reshape((3, 3)), buf[9:18].reshape((3, 3)), buf[18:27].reshape((3, 3)),
-                   buf[27:36].reshape((3, 3)))
+    R, V, dV, W = (
+        buf[0:9].reshape((3, 3)),
+        buf[9:18].reshape((3, 3)),
+        buf[18:27].reshape((3, 3)),
+        buf[27:36].reshape((3, 3)),
+    )
     Ra, l, u = buf[36:54].reshape((6, 3)), buf[54:60], buf[60:78].reshape((6, 3))
     J, T = buf[78:114].reshape((6, 6)), buf[114:150].reshape((6, 6))
     D = buf[150:186].reshape((6, 6))
@@ -551,7 +590,7 @@ def _scratch():
 
 @_njit
 def _forward_dynamics(cp, opt, phi, phid, tau, R, V, dV, W, Ra, l, u, J, T, D, tmp, piv, G, a):
-    """a <- phiddot = D^-1 (J^T tau - h - G) of one pose; False (a NaN) where D is singular."""
+    """A <- phiddot = D^-1 (J^T tau - h - G) of one pose; False (a NaN) where D is singular."""
     _legs(cp, phi, R, V, dV, Ra, l, u, J)
     _rotation_map(opt[_BODY], R, V, W)
     _mass_matrix(cp, opt[_LINK], R, V, dV, Ra, l, u, J, T, W, D, tmp)
@@ -572,7 +611,8 @@ def _forward_dynamics(cp, opt, phi, phid, tau, R, V, dV, W, Ra, l, u, J, T, D, t
 @_njit
 def _newton(cp, target, guess, pose, best, err, R, V, dV, Ra, l, u, J, piv, tol, max_iter):
     """Newton-Raphson on l(phi) = target from guess into pose (guess may be pose): the body of
-    `forward_kinematics` for one pose; returns (converged, steps, residual). J is overwritten."""
+    `forward_kinematics` for one pose; returns (converged, steps, residual). J is overwritten.
+    """
     failed = False
     for k in range(6):
         failed |= not (math.isfinite(target[k]) and math.isfinite(guess[k]))
@@ -585,7 +625,7 @@ def _newton(cp, target, guess, pose, best, err, R, V, dV, Ra, l, u, J, piv, tol,
         for k in range(6):
             err[k] = l[k] - target[k]
             e = abs(err[k])
-            if e > res or e != e:                     # NaN propagates, as in np.max
+            if e > res or e != e:  # NaN propagates, as in np.max
                 res = e
         if res < best_res:
             best_res = res
@@ -661,7 +701,8 @@ def _cond(J, A):
 def _twist_factor(c, L):
     """L <- the Cholesky factor of the twist metric G_A of the payload joints in c
     (`kinematics.twist_metric`: the mean of P_i^T P_i, P_i = [I, -[a_i]x]); False if G_A is not
-    positive definite. A constant of the machine: computed once per batch for one machine."""
+    positive definite. A constant of the machine: computed once per batch for one machine.
+    """
     L[:, :] = 0.0
     for i in range(6):
         a0, a1, a2 = c[_A + 3 * i], c[_A + 3 * i + 1], c[_A + 3 * i + 2]
@@ -680,7 +721,7 @@ def _twist_factor(c, L):
         L[5, 4] -= a2 * a1 / 6.0
     for j in range(3):
         L[j, j] = 1.0
-    for j in range(6):                                   # Cholesky G_A = L L^T, in place
+    for j in range(6):  # Cholesky G_A = L L^T, in place
         d = L[j, j]
         for k in range(j):
             d -= L[j, k] * L[j, k]
@@ -698,7 +739,8 @@ def _twist_factor(c, L):
 @_njit
 def _kappa(c, R, u, L, K, A):
     """kappa, the singularity measure of `kinematics.conditioning`: cond(K L^-T) for the rows
-    K_i = [R^T u_i, a_i x R^T u_i] and the factor L of `_twist_factor`; K and A are work arrays."""
+    K_i = [R^T u_i, a_i x R^T u_i] and the factor L of `_twist_factor`; K and A are work arrays.
+    """
     for i in range(6):
         a0, a1, a2 = c[_A + 3 * i], c[_A + 3 * i + 1], c[_A + 3 * i + 2]
         w0 = R[0, 0] * u[i, 0] + R[1, 0] * u[i, 1] + R[2, 0] * u[i, 2]
@@ -706,7 +748,7 @@ def _kappa(c, R, u, L, K, A):
         w2 = R[0, 2] * u[i, 0] + R[1, 2] * u[i, 1] + R[2, 2] * u[i, 2]
         K[i, 0], K[i, 1], K[i, 2] = w0, w1, w2
         K[i, 3], K[i, 4], K[i, 5] = _cross(a0, a1, a2, w0, w1, w2)
-        for r in range(6):                               # row i of K L^-T: L x = K_i
+        for r in range(6):  # row i of K L^-T: L x = K_i
             acc = K[i, r]
             for k in range(r):
                 acc -= L[r, k] * K[i, k]
@@ -720,7 +762,8 @@ def _judge(cp, phi, bounds, side, slack, R, u, l, L, factored, K, A, angles, til
     joint_angle_max, cond_max, leg_tilt_min), the stroke widened by ``slack``, L the twist factor
     (``factored``: `_twist_factor` succeeded); fills the joint angles (6, 2) and the tilts
     cos(theta_i) (6,); returns (stroke, joint_angle, singular,
-    leg_vertical, euler_singular, kappa, euler_cond)."""
+    leg_vertical, euler_singular, kappa, euler_cond).
+    """
     l_min, l_max, angle_max, cond_max = bounds[0] - slack, bounds[1] + slack, bounds[2], bounds[3]
     out_stroke, out_joint, vertical = False, False, False
     for i in range(6):
@@ -733,8 +776,15 @@ def _judge(cp, phi, bounds, side, slack, R, u, l, L, factored, K, A, angles, til
         vertical |= tilt[i] < bounds[4]
     kappa = _kappa(cp, R, u, L, K, A) if factored else np.inf
     euler_cond = (1.0 + abs(math.sin(phi[4]))) / abs(math.cos(phi[4]))
-    return (out_stroke, out_joint, not kappa <= cond_max, vertical, not euler_cond <= cond_max,
-            kappa, euler_cond)
+    return (
+        out_stroke,
+        out_joint,
+        not kappa <= cond_max,
+        vertical,
+        not euler_cond <= cond_max,
+        kappa,
+        euler_cond,
+    )
 
 
 @_inline
@@ -746,9 +796,10 @@ def _wrap(angle):
 @_inline
 def _canonical_angles(pose):
     """The angles of a pose as `geometry.canonical_euler`: beta in [-pi/2, pi/2], alpha and gamma
-    in (-pi, pi]."""
+    in (-pi, pi].
+    """
     beta = _wrap(pose[4])
-    if abs(beta) > 0.5 * math.pi:             # the same R as (alpha + pi, pi - beta, gamma + pi)
+    if abs(beta) > 0.5 * math.pi:  # the same R as (alpha + pi, pi - beta, gamma + pi)
         pose[3], beta, pose[5] = pose[3] + math.pi, math.pi - beta, pose[5] + math.pi
     pose[3], pose[4], pose[5] = _wrap(pose[3]), _wrap(beta), _wrap(pose[5])
 
@@ -783,18 +834,26 @@ def legs(phi, c):
 @_kernel(nt.UniTuple(_F2, 2)(_F2, _F2, _F2, _F2))
 def rates(phi, phid, phidd, c):
     """Eq (26) ldot = J phidot and lddot = J phiddot + Jdot phidot (`dynamics.LegRates`), (N, 6)
-    each."""
+    each.
+    """
     n = phi.shape[0]
     ldot, lddot = np.empty((n, 6)), np.empty((n, 6))
     R, V, dV, _, Ra, l, u, J, _, _, tmp = _scratch()
-    omega, od0, qd, qdd0, udot, udd0 = (tmp[0, 0:3], tmp[1, 0:3], tmp[2, 0:3], tmp[3, 0:3],
-                                        tmp[4, 0:3], tmp[5, 0:3])
+    omega, od0, qd, qdd0, udot, udd0 = (
+        tmp[0, 0:3],
+        tmp[1, 0:3],
+        tmp[2, 0:3],
+        tmp[3, 0:3],
+        tmp[4, 0:3],
+        tmp[5, 0:3],
+    )
     for p in range(n):
         _legs(_row(c, p), phi[p], R, V, dV, Ra, l, u, J)
         _angular_rates(V, dV, phid[p], omega, od0)
         for i in range(6):
-            ldot[p, i], lddot[p, i] = _leg_rates(phid[p], omega, od0, Ra, u, l, i, qd, qdd0, udot,
-                                                 udd0)
+            ldot[p, i], lddot[p, i] = _leg_rates(
+                phid[p], omega, od0, Ra, u, l, i, qd, qdd0, udot, udd0
+            )
             for k in range(6):
                 lddot[p, i] += J[i, k] * phidd[p, k]
     return ldot, lddot
@@ -826,8 +885,7 @@ def velocity_term(phi, phid, c, opt):
         _rotation_map(opt[_BODY], R, V, W)
         if opt[_LINK] == 0:
             _link_jacobian(V, Ra, l, u, J, T)
-        _velocity_term(cp, opt[_LINK], opt[_BODY], phid[p], R, V, dV, Ra, l, u, J, T, W, h[p],
-                       tmp)
+        _velocity_term(cp, opt[_LINK], opt[_BODY], phid[p], R, V, dV, Ra, l, u, J, T, W, h[p], tmp)
     return h
 
 
@@ -853,8 +911,12 @@ def forces(phi, phid, phidd, c, opt):
     ok (N,) is False where J is singular (the terms of that pose are then NaN).
     """
     n = phi.shape[0]
-    inertial, velocity, gravity, total = (np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)),
-                                          np.empty((n, 6)))
+    inertial, velocity, gravity, total = (
+        np.empty((n, 6)),
+        np.empty((n, 6)),
+        np.empty((n, 6)),
+        np.empty((n, 6)),
+    )
     ok = np.empty(n, np.bool_)
     R, V, dV, W, Ra, l, u, J, T, D, tmp = _scratch()
     piv = np.empty(6, np.int64)
@@ -866,8 +928,9 @@ def forces(phi, phid, phidd, c, opt):
         if opt[_SIMPLIFIED]:
             Fv[:] = 0.0
         else:
-            _velocity_term(cp, opt[_LINK], opt[_BODY], phid[p], R, V, dV, Ra, l, u, J, T, W, Fv,
-                           tmp)
+            _velocity_term(
+                cp, opt[_LINK], opt[_BODY], phid[p], R, V, dV, Ra, l, u, J, T, W, Fv, tmp
+            )
         _gravity_term(cp, R, V, dV, Ra, l, u, J, Fg, tmp)
         for r in range(6):
             acc = 0.0
@@ -877,11 +940,11 @@ def forces(phi, phid, phidd, c, opt):
             Ft[r] = acc + Fv[r] + Fg[r]
         ok[p] = True
         if opt[_ACTUATOR]:
-            for r in range(6):                              # J^T, factored in place of D
+            for r in range(6):  # J^T, factored in place of D
                 for s in range(6):
                     D[r, s] = J[s, r]
             ok[p] = _lu(D, piv)
-            if ok[p]:                                       # tau is linear in F: sum the terms
+            if ok[p]:  # tau is linear in F: sum the terms
                 _lu_solve3(D, piv, Fi, Fv, Fg)
                 for r in range(6):
                     Ft[r] = Fi[r] + Fv[r] + Fg[r]
@@ -892,20 +955,43 @@ def forces(phi, phid, phidd, c, opt):
 
 @_kernel(nt.Tuple((_F2, _B1))(_F2, _F2, _F2, _F2, _I1))
 def forward_dynamics(phi, phid, tau, c, opt):
-    """phiddot = D^-1 (J^T tau - h - G) (N, 6) for actuator forces tau; ok (N,) False (phiddot
-    NaN) where D is singular."""
+    """Phiddot = D^-1 (J^T tau - h - G) (N, 6) for actuator forces tau; ok (N,) False (phiddot
+    NaN) where D is singular.
+    """
     n = phi.shape[0]
     phidd, ok = np.empty((n, 6)), np.empty(n, np.bool_)
     R, V, dV, W, Ra, l, u, J, T, D, tmp = _scratch()
     piv, G = np.empty(6, np.int64), np.empty(6)
     for p in range(n):
-        ok[p] = _forward_dynamics(_row(c, p), opt, phi[p], phid[p], tau[p], R, V, dV, W, Ra, l, u,
-                                  J, T, D, tmp, piv, G, phidd[p])
+        ok[p] = _forward_dynamics(
+            _row(c, p),
+            opt,
+            phi[p],
+            phid[p],
+            tau[p],
+            R,
+            V,
+            dV,
+            W,
+            Ra,
+            l,
+            u,
+            J,
+            T,
+            D,
+            tmp,
+            piv,
+            G,
+            phidd[p],
+        )
     return phidd, ok
 
 
-@_kernel(nt.Tuple((_F2, _B1, _I1, _F1, _B1))(_F2, _F2, _F2, _F1, nt.float64, nt.float64,
-                                             nt.int64, nt.boolean))
+@_kernel(
+    nt.Tuple((_F2, _B1, _I1, _F1, _B1))(
+        _F2, _F2, _F2, _F1, nt.float64, nt.float64, nt.int64, nt.boolean
+    )
+)
 def forward_kinematics(lengths, guess, c, bounds, side, tol, max_iter, judge):
     """Newton-Raphson on l(phi) = l*: phi <- phi - J^-1 (l(phi) - l*), as
     `kinematics.forward_kinematics`: never NaN; a pose that does not converge (non-finite input,
@@ -927,21 +1013,26 @@ def forward_kinematics(lengths, guess, c, bounds, side, tol, max_iter, judge):
     for p in range(n):
         cp, pose = _row(c, p), poses[p]
         converged[p], iterations[p], residual[p] = _newton(
-            cp, lengths[p], guess[p], pose, best, err, R, V, dV, Ra, l, u, J, piv, tol, max_iter)
+            cp, lengths[p], guess[p], pose, best, err, R, V, dV, Ra, l, u, J, piv, tol, max_iter
+        )
         _canonical_angles(pose)
         if judge:
             if c.shape[0] > 1 and p > 0:
                 factored = _twist_factor(cp, factor)
             _legs(cp, pose, R, V, dV, Ra, l, u, J)
-            flags = _judge(cp, pose, bounds, side, tol, R, u, l, factor, factored, T, D, angles,
-                           tilt)
+            flags = _judge(
+                cp, pose, bounds, side, tol, R, u, l, factor, factored, T, D, angles, tilt
+            )
             inside[p] = not (flags[0] or flags[1] or flags[2] or flags[3] or flags[4])
             converged[p] &= inside[p]
     return poses, converged, iterations, residual, inside
 
 
-@_kernel(nt.Tuple((_B1, _B1, _B1, _B1, _F2, _F3, _F1, _B1, _B1, _F2, _F1))(
-    _F2, _F2, _F1, _F1, nt.float64))
+@_kernel(
+    nt.Tuple((_B1, _B1, _B1, _B1, _F2, _F3, _F1, _B1, _B1, _F2, _F1))(
+        _F2, _F2, _F1, _F1, nt.float64
+    )
+)
 def workspace(phi, c, home, bounds, side):
     """The workspace check of `kinematics.check_workspace`, bounds = (l_min, l_max,
     joint_angle_max, cond_max, leg_tilt_min): per pose finite, stroke, joint_angle, singular (N,)
@@ -952,8 +1043,12 @@ def workspace(phi, c, home, bounds, side):
     lengths, angles and tilts of ``home``.
     """
     n = phi.shape[0]
-    finite, stroke, joint, singular = (np.empty(n, np.bool_), np.empty(n, np.bool_),
-                                       np.empty(n, np.bool_), np.empty(n, np.bool_))
+    finite, stroke, joint, singular = (
+        np.empty(n, np.bool_),
+        np.empty(n, np.bool_),
+        np.empty(n, np.bool_),
+        np.empty(n, np.bool_),
+    )
     vertical, euler = np.empty(n, np.bool_), np.empty(n, np.bool_)
     lengths, angles, cond = np.empty((n, 6)), np.empty((n, 6, 2)), np.empty(n)
     tilts, euler_cond = np.empty((n, 6)), np.empty(n)
@@ -968,19 +1063,51 @@ def workspace(phi, c, home, bounds, side):
         if c.shape[0] > 1 and p > 0:
             factored = _twist_factor(cp, factor)
         _legs(cp, pose, R, V, dV, Ra, lengths[p], u, J)
-        flags = _judge(cp, pose, bounds, side, 0.0, R, u, lengths[p], factor, factored, T, D,
-                       angles[p], tilts[p])
-        finite[p], stroke[p], joint[p], singular[p] = ok, ok and flags[0], ok and flags[1], \
-            ok and flags[2]
+        flags = _judge(
+            cp,
+            pose,
+            bounds,
+            side,
+            0.0,
+            R,
+            u,
+            lengths[p],
+            factor,
+            factored,
+            T,
+            D,
+            angles[p],
+            tilts[p],
+        )
+        finite[p], stroke[p], joint[p], singular[p] = (
+            ok,
+            ok and flags[0],
+            ok and flags[1],
+            ok and flags[2],
+        )
         vertical[p], euler[p] = ok and flags[3], ok and flags[4]
         cond[p] = flags[5] if ok else np.inf
         euler_cond[p] = flags[6] if ok else np.inf
-    return (finite, stroke, joint, singular, lengths, angles, cond, vertical, euler, tilts,
-            euler_cond)
+    return (
+        finite,
+        stroke,
+        joint,
+        singular,
+        lengths,
+        angles,
+        cond,
+        vertical,
+        euler,
+        tilts,
+        euler_cond,
+    )
 
 
-@_kernel(nt.Tuple((_F2, _F2, _B1, _F1, _F1, _B1))(_F2, _F2, _F2, _F2, _F1, nt.float64, nt.float64,
-                                                  nt.int64))
+@_kernel(
+    nt.Tuple((_F2, _F2, _B1, _F1, _F1, _B1))(
+        _F2, _F2, _F2, _F2, _F1, nt.float64, nt.float64, nt.int64
+    )
+)
 def measured_state(lengths, rates, guess, c, bounds, side, tol, max_iter):
     """The pose and rates from measured leg lengths and rates: the Newton-Raphson of
     `forward_kinematics` from guess (canonical angles), the check of `workspace` at
@@ -1002,8 +1129,9 @@ def measured_state(lengths, rates, guess, c, bounds, side, tol, max_iter):
         cp, pose, x = _row(c, p), poses[p], phid[p]
         if c.shape[0] > 1 and p > 0:
             factored = _twist_factor(cp, factor)
-        conv, _, residual[p] = _newton(cp, lengths[p], guess[p], pose, best, err, R, V, dV, Ra, l,
-                                       u, J, piv, tol, max_iter)
+        conv, _, residual[p] = _newton(
+            cp, lengths[p], guess[p], pose, best, err, R, V, dV, Ra, l, u, J, piv, tol, max_iter
+        )
         _canonical_angles(pose)
         _legs(cp, pose, R, V, dV, Ra, l, u, J)
         flags = _judge(cp, pose, bounds, side, tol, R, u, l, factor, factored, T, D, angles, tilt)
@@ -1018,8 +1146,11 @@ def measured_state(lengths, rates, guess, c, bounds, side, tol, max_iter):
     return poses, phid, converged, residual, cond, inside
 
 
-@_kernel(nt.Tuple((_F2, _F2, nt.boolean[:, ::1], nt.boolean[:, ::1]))(
-    _F2, _F2, _F2, _F2, _I1, _F1, nt.float64, nt.int64, nt.float64, nt.int64))
+@_kernel(
+    nt.Tuple((_F2, _F2, nt.boolean[:, ::1], nt.boolean[:, ::1]))(
+        _F2, _F2, _F2, _F2, _I1, _F1, nt.float64, nt.int64, nt.float64, nt.int64
+    )
+)
 def plant_step(phi, phid, tau, c, opt, bounds, dt, substeps, tol, max_iter):
     """``substeps`` classical RK4 steps h = dt / substeps of (phi, phidot)' = (phidot, phiddot)
     (phiddot of `forward_dynamics`, tau held), each followed by the actuator limits, bounds =
@@ -1044,9 +1175,28 @@ def plant_step(phi, phid, tau, c, opt, bounds, dt, substeps, tol, max_iter):
         x[:], v[:] = phi[p], phid[p]
         for s in range(substeps):
             xs[:], kv[0] = x, v
-            for stage in range(4):                  # k_s = (kv[s], ka[s]), one call site
-                _forward_dynamics(cp, opt, xs, kv[stage], f, R, V, dV, W, Ra, l, u, J, T, D, tmp,
-                                  piv, G, ka[stage])
+            for stage in range(4):  # k_s = (kv[s], ka[s]), one call site
+                _forward_dynamics(
+                    cp,
+                    opt,
+                    xs,
+                    kv[stage],
+                    f,
+                    R,
+                    V,
+                    dV,
+                    W,
+                    Ra,
+                    l,
+                    u,
+                    J,
+                    T,
+                    D,
+                    tmp,
+                    piv,
+                    G,
+                    ka[stage],
+                )
                 if stage < 3:
                     w = 0.5 * h if stage < 2 else h
                     for k in range(6):
@@ -1055,7 +1205,7 @@ def plant_step(phi, phid, tau, c, opt, bounds, dt, substeps, tol, max_iter):
             for k in range(6):
                 x[k] += h / 6.0 * (kv[0, k] + 2 * kv[1, k] + 2 * kv[2, k] + kv[3, k])
                 v[k] += h / 6.0 * (ka[0, k] + 2 * ka[1, k] + 2 * ka[2, k] + ka[3, k])
-            _legs(cp, x, R, V, dV, Ra, l, u, J)      # the actuator limits: l, ldot = J phidot
+            _legs(cp, x, R, V, dV, Ra, l, u, J)  # the actuator limits: l, ldot = J phidot
             at_end, too_fast = False, False
             for i in range(6):
                 r = 0.0

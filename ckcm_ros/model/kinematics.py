@@ -31,6 +31,7 @@ This is the reference implementation (pure numpy, batched); the model calls kern
 tests compare against these functions. `LegState` still serves `CkcmModel.legs`, the link angles and
 the workspace check.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -59,7 +60,7 @@ def cross(x: Array, y: Array) -> Array:
     return out
 
 
-_SKEW_INDEX = np.array([6, 5, 1, 2, 6, 3, 4, 0, 6])    # into (v0, v1, v2, -v0, -v1, -v2, 0)
+_SKEW_INDEX = np.array([6, 5, 1, 2, 6, 3, 4, 0, 6])  # into (v0, v1, v2, -v0, -v1, -v2, 0)
 
 
 def skew(v: Array) -> Array:
@@ -70,7 +71,8 @@ def skew(v: Array) -> Array:
 
 class lazy:
     """A read-once attribute: computed on first access, then stored on the instance (no lock, unlike
-    functools.cached_property on Python 3.11, which costs more than the small numpy work it guards)."""
+    functools.cached_property on Python 3.11, which costs more than the small numpy work it guards).
+    """
 
     def __init__(self, fn) -> None:
         self.fn, self.name, self.__doc__ = fn, fn.__name__, fn.__doc__
@@ -116,7 +118,9 @@ class LegState:
         n = np.asarray(n, dtype=float)
         out = np.empty(self.l.shape + (6,))
         out[..., 0:3] = n
-        out[..., 3:6] = (self.Ra @ skew(n) if n.ndim == 1 else cross(self.Ra, n)) @ self.orientation.V
+        out[..., 3:6] = (
+            self.Ra @ skew(n) if n.ndim == 1 else cross(self.Ra, n)
+        ) @ self.orientation.V
         return out
 
     @lazy
@@ -154,24 +158,39 @@ def ik_squared_lengths(a: Array, b: Array, r_A: float, r_B: float, phi: Array) -
     phi = np.asarray(phi, dtype=float)
     R = rotation_zyx(phi[..., 3:6])
     x, y, z = phi[..., 0:1], phi[..., 1:2], phi[..., 2:3]
-    ra = R[..., :, 0:1] * a[:, 0] + R[..., :, 1:2] * a[:, 1]            # (..., 3, 6): r_k1 a_ix + r_k2 a_iy
-    return (x ** 2 + y ** 2 + z ** 2 + r_A ** 2 + r_B ** 2
-            + 2.0 * ra[..., 0, :] * (x - b[:, 0]) + 2.0 * ra[..., 1, :] * (y - b[:, 1])
-            + 2.0 * ra[..., 2, :] * z - 2.0 * (x * b[:, 0] + y * b[:, 1]))
+    ra = R[..., :, 0:1] * a[:, 0] + R[..., :, 1:2] * a[:, 1]  # (..., 3, 6): r_k1 a_ix + r_k2 a_iy
+    return (
+        x**2
+        + y**2
+        + z**2
+        + r_A**2
+        + r_B**2
+        + 2.0 * ra[..., 0, :] * (x - b[:, 0])
+        + 2.0 * ra[..., 1, :] * (y - b[:, 1])
+        + 2.0 * ra[..., 2, :] * z
+        - 2.0 * (x * b[:, 0] + y * b[:, 1])
+    )
 
 
 class FKResult(NamedTuple):
     """Outcome of `forward_kinematics` per pose."""
 
-    pose: Array        # (..., 6) the solution, or the last finite iterate where not converged
-    converged: Array   # (...,) bool: residual <= tol *and* the pose is inside the workspace
+    pose: Array  # (..., 6) the solution, or the last finite iterate where not converged
+    converged: Array  # (...,) bool: residual <= tol *and* the pose is inside the workspace
     iterations: Array  # (...,) Newton steps taken
-    residual: Array    # (...,) max abs(l(pose) - l*) [m]
+    residual: Array  # (...,) max abs(l(pose) - l*) [m]
     in_workspace: Array  # (...,) bool: the returned pose passes the workspace check
 
 
-def forward_kinematics(a: Array, b: Array, lengths: Array, guess: Array, tol: float = 1e-12,
-                       max_iter: int = 30, workspace=None) -> FKResult:
+def forward_kinematics(
+    a: Array,
+    b: Array,
+    lengths: Array,
+    guess: Array,
+    tol: float = 1e-12,
+    max_iter: int = 30,
+    workspace=None,
+) -> FKResult:
     """Newton-Raphson on l(phi) = l*: phi <- phi - J^-1 (l(phi) - l*) (the method of the paper's ref [3]).
 
     Never raises and never returns NaN: a pose that does not converge (unreachable lengths, singular J,
@@ -208,8 +227,12 @@ def forward_kinematics(a: Array, b: Array, lengths: Array, guess: Array, tol: fl
             try:
                 step = np.linalg.solve(legs.J, err[..., None])[..., 0]
             except np.linalg.LinAlgError:
-                step = np.stack([_safe_solve(Jk, ek) for Jk, ek in
-                                 zip(legs.J.reshape(-1, 6, 6), err.reshape(-1, 6))]).reshape(err.shape)
+                step = np.stack(
+                    [
+                        _safe_solve(Jk, ek)
+                        for Jk, ek in zip(legs.J.reshape(-1, 6, 6), err.reshape(-1, 6))
+                    ]
+                ).reshape(err.shape)
         bad = active & ~np.all(np.isfinite(step), axis=-1)
         failed |= bad
         move = active & ~bad & (iterations < max_iter)
@@ -217,10 +240,18 @@ def forward_kinematics(a: Array, b: Array, lengths: Array, guess: Array, tol: fl
         iterations = iterations + move
     pose = np.where(converged[..., None], phi, best_pose)
     pose[..., 3:6] = canonical_euler(pose[..., 3:6])
-    inside = np.ones(batch, dtype=bool) if workspace is None else \
-        np.asarray(workspace(pose), dtype=bool)
-    return FKResult(pose=pose, converged=converged & inside, iterations=iterations,
-                    residual=np.where(converged, residual, best_residual), in_workspace=inside)
+    inside = (
+        np.ones(batch, dtype=bool)
+        if workspace is None
+        else np.asarray(workspace(pose), dtype=bool)
+    )
+    return FKResult(
+        pose=pose,
+        converged=converged & inside,
+        iterations=iterations,
+        residual=np.where(converged, residual, best_residual),
+        in_workspace=inside,
+    )
 
 
 def _safe_solve(J: Array, e: Array) -> Array:
@@ -234,22 +265,24 @@ def _safe_solve(J: Array, e: Array) -> Array:
 def twist_metric(a: Array) -> Array:
     """G_A (6, 6): abs(t)_G^2 = t^T G_A t = 1/6 sum_i abs(v + omega x a_i)^2, the mean square speed
     of the payload joints a (6, 3) for a twist t = (v, omega) given in {A}: the mean of P_i^T P_i
-    with P_i = [I, -[a_i]x]. Positive definite unless the joints are collinear."""
+    with P_i = [I, -[a_i]x]. Positive definite unless the joints are collinear.
+    """
     a = np.asarray(a, dtype=float)
     P = np.concatenate([np.broadcast_to(_EYE3, (len(a), 3, 3)), -skew(a)], axis=-1)
     return np.mean(P.swapaxes(-1, -2) @ P, axis=0)
 
 
 def conditioning(legs: LegState) -> Array:
-    """kappa (...,), the singularity measure of the mechanism (module docstring): the condition
+    """Kappa (...,), the singularity measure of the mechanism (module docstring): the condition
     number of J_omega diag(R, R) = [R^T u_i, a_i x R^T u_i] with twists in the metric
-    `twist_metric` of the joints a_i = R^T (R a_i), by np.linalg.cond; inf where not finite."""
+    `twist_metric` of the joints a_i = R^T (R a_i), by np.linalg.cond; inf where not finite.
+    """
     R = legs.orientation.R
-    w = legs.u @ R                                   # rows (R^T u_i)^T
-    a = legs.Ra @ R                                  # rows a_i^T (the same for every pose)
+    w = legs.u @ R  # rows (R^T u_i)^T
+    a = legs.Ra @ R  # rows a_i^T (the same for every pose)
     K = np.concatenate([w, cross(a, w)], axis=-1)
     L = np.linalg.cholesky(twist_metric(a.reshape(-1, 6, 3)[0]))
-    X = np.linalg.solve(L, K.swapaxes(-1, -2)).swapaxes(-1, -2)   # K L^-T
+    X = np.linalg.solve(L, K.swapaxes(-1, -2)).swapaxes(-1, -2)  # K L^-T
     with np.errstate(all="ignore"):
         finite = np.all(np.isfinite(X), axis=(-1, -2))
         cond = np.linalg.cond(np.where(finite[..., None, None], X, np.eye(6)))
@@ -260,23 +293,29 @@ def conditioning(legs: LegState) -> Array:
 class WorkspaceReport:
     """Which limit each pose violates (True = violated), and the figures behind it."""
 
-    finite: Array        # (...,) the pose has no NaN / Inf
-    stroke: Array        # (...,) some actuator length outside [l_min, l_max]
-    joint_angle: Array   # (...,) some universal joint beyond joint_angle_max
-    singular: Array      # (...,) kappa > cond_max: near a singularity of the mechanism
-    lengths: Array       # (..., 6)
+    finite: Array  # (...,) the pose has no NaN / Inf
+    stroke: Array  # (...,) some actuator length outside [l_min, l_max]
+    joint_angle: Array  # (...,) some universal joint beyond joint_angle_max
+    singular: Array  # (...,) kappa > cond_max: near a singularity of the mechanism
+    lengths: Array  # (..., 6)
     joint_angles: Array  # (..., 6, 2) angle at the base joint and at the payload joint [rad]
-    cond: Array          # (...,) kappa, the singularity measure (dimensionless, see above)
+    cond: Array  # (...,) kappa, the singularity measure (dimensionless, see above)
     leg_vertical: Array  # (...,) a link within the link model's verticality margin (`paper`)
     euler_singular: Array  # (...,) euler_cond > cond_max: the Euler angles near beta = +-90 deg
-    leg_tilt: Array      # (..., 6) cos(theta_i) of eq (29): 0 for a vertical link, 1 level
-    euler_cond: Array    # (...,) cond(V) of eq (34) (`geometry.euler_conditioning`)
+    leg_tilt: Array  # (..., 6) cos(theta_i) of eq (29): 0 for a vertical link, 1 level
+    euler_cond: Array  # (...,) cond(V) of eq (34) (`geometry.euler_conditioning`)
 
     @property
     def ok(self) -> Array:
         """True where the pose is inside the workspace."""
-        return (self.finite & ~self.stroke & ~self.joint_angle & ~self.singular
-                & ~self.leg_vertical & ~self.euler_singular)
+        return (
+            self.finite
+            & ~self.stroke
+            & ~self.joint_angle
+            & ~self.singular
+            & ~self.leg_vertical
+            & ~self.euler_singular
+        )
 
     def reasons(self, limits: dict[str, float] | None = None) -> list[str]:
         """Human-readable violations of a single pose (empty when it is fine)."""
@@ -287,34 +326,64 @@ class WorkspaceReport:
         limits = limits or {}
         out = []
         if self.stroke:
-            out.append("actuator stroke exceeded: lengths "
-                       + ", ".join(f"{v:.4f}" for v in self.lengths) + " m"
-                       + (f" (limits {limits['l_min']:.4f}..{limits['l_max']:.4f} m)" if 'l_min' in limits else ""))
+            out.append(
+                "actuator stroke exceeded: lengths "
+                + ", ".join(f"{v:.4f}" for v in self.lengths)
+                + " m"
+                + (
+                    f" (limits {limits['l_min']:.4f}..{limits['l_max']:.4f} m)"
+                    if "l_min" in limits
+                    else ""
+                )
+            )
         if self.joint_angle:
-            out.append(f"universal-joint angle {np.degrees(np.max(self.joint_angles)):.1f} deg exceeds the limit"
-                       + (f" {np.degrees(limits['joint_angle_max']):.1f} deg" if 'joint_angle_max' in limits else ""))
+            out.append(
+                f"universal-joint angle {np.degrees(np.max(self.joint_angles)):.1f} deg exceeds the limit"
+                + (
+                    f" {np.degrees(limits['joint_angle_max']):.1f} deg"
+                    if "joint_angle_max" in limits
+                    else ""
+                )
+            )
         if self.singular:
-            out.append(f"near-singular pose: condition number kappa {self.cond:.3g}"
-                       + (f" > {limits['cond_max']:.3g}" if 'cond_max' in limits else ""))
+            out.append(
+                f"near-singular pose: condition number kappa {self.cond:.3g}"
+                + (f" > {limits['cond_max']:.3g}" if "cond_max" in limits else "")
+            )
         if self.leg_vertical:
             leg = int(np.argmin(self.leg_tilt))
             angle = np.degrees(np.arcsin(min(self.leg_tilt[leg], 1.0)))
-            out.append(f"link {leg + 1} is {angle:.2f} deg from vertical, where the link model is "
-                       "singular"
-                       + (f" (margin {np.degrees(np.arcsin(limits['leg_tilt_min'])):.2f} deg)"
-                          if 'leg_tilt_min' in limits else ""))
+            out.append(
+                f"link {leg + 1} is {angle:.2f} deg from vertical, where the link model is "
+                "singular"
+                + (
+                    f" (margin {np.degrees(np.arcsin(limits['leg_tilt_min'])):.2f} deg)"
+                    if "leg_tilt_min" in limits
+                    else ""
+                )
+            )
         if self.euler_singular:
-            out.append("orientation near the Euler-angle singularity beta = +-90 deg: cond(V) "
-                       f"{self.euler_cond:.3g}"
-                       + (f" > {limits['cond_max']:.3g}" if 'cond_max' in limits else ""))
+            out.append(
+                "orientation near the Euler-angle singularity beta = +-90 deg: cond(V) "
+                f"{self.euler_cond:.3g}"
+                + (f" > {limits['cond_max']:.3g}" if "cond_max" in limits else "")
+            )
         return out
 
-    def __getitem__(self, index) -> "WorkspaceReport":
+    def __getitem__(self, index) -> WorkspaceReport:
         return WorkspaceReport(*(getattr(self, f)[index] for f in self.__dataclass_fields__))
 
 
-def check_workspace(legs: LegState, finite: Array, l_min: float, l_max: float, joint_angle_max: float,
-                    cond_max: float, side: float, leg_tilt_min: float = 0.0) -> WorkspaceReport:
+def check_workspace(
+    legs: LegState,
+    finite: Array,
+    l_min: float,
+    l_max: float,
+    joint_angle_max: float,
+    cond_max: float,
+    side: float,
+    leg_tilt_min: float = 0.0,
+) -> WorkspaceReport:
     """Per pose: stroke limits, joint angles, the mechanism's singularity measure kappa
     (`conditioning`), the Euler-angle parametrisation's cond(V), and the verticality margin of the
     link model.
@@ -327,7 +396,7 @@ def check_workspace(legs: LegState, finite: Array, l_min: float, l_max: float, j
     it (`dynamics.LEG_TILT_MIN` of the link model; 0 refuses nothing).
     """
     base_angle = np.arccos(np.clip(side * legs.u[..., 2], -1.0, 1.0))
-    normal_A = legs.orientation.R[..., :, 2]                               # z axis of {A} in {B}
+    normal_A = legs.orientation.R[..., :, 2]  # z axis of {A} in {B}
     top_angle = np.arccos(np.clip(side * rowdot(legs.u, normal_A[..., None, :]), -1.0, 1.0))
     cond = np.where(finite, conditioning(legs), np.inf)
     euler_cond = np.where(finite, euler_conditioning(legs.phi[..., 4]), np.inf)
@@ -338,7 +407,11 @@ def check_workspace(legs: LegState, finite: Array, l_min: float, l_max: float, j
         stroke=finite & np.any((legs.l < l_min) | (legs.l > l_max), axis=-1),
         joint_angle=finite & np.any(angles > joint_angle_max, axis=(-1, -2)),
         singular=finite & ~(cond <= cond_max),
-        lengths=legs.l, joint_angles=angles, cond=cond,
+        lengths=legs.l,
+        joint_angles=angles,
+        cond=cond,
         leg_vertical=finite & np.any(tilt < leg_tilt_min, axis=-1),
         euler_singular=finite & ~(euler_cond <= cond_max),
-        leg_tilt=tilt, euler_cond=euler_cond)
+        leg_tilt=tilt,
+        euler_cond=euler_cond,
+    )

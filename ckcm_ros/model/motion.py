@@ -26,8 +26,9 @@ a moving target; the caller leaves a margin below the hardware limits for it (``
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple, Optional, Protocol, Sequence
+from typing import NamedTuple, Protocol
 
 import numpy as np
 from ruckig import (
@@ -70,7 +71,7 @@ class MotionState:
     phidd: Array
 
     @classmethod
-    def at_rest(cls, phi: Array) -> "MotionState":
+    def at_rest(cls, phi: Array) -> MotionState:
         return cls(np.array(phi, dtype=float), np.zeros(6), np.zeros(6))
 
     def is_at_rest(self, tol: float = 0.0) -> bool:
@@ -78,8 +79,9 @@ class MotionState:
 
 
 def pose_error(target: Array, current: Array) -> Array:
-    """target - current with the angle differences wrapped to (-pi, pi] (FK may return alpha near
-    -pi)."""
+    """Target - current with the angle differences wrapped to (-pi, pi] (FK may return alpha near
+    -pi).
+    """
     e = np.asarray(target, dtype=float) - np.asarray(current, dtype=float)
     e[..., 3:] = wrap_angle(e[..., 3:])
     return e
@@ -112,7 +114,8 @@ def line_limits(
     model: CkcmModel, start: Array, delta: Array, limits: Limits, samples: int = 33
 ) -> float:
     """The largest rate s' of phi = start + s delta (s in [0, 1]) with every actuator within
-    limits.v: limits.v / max abs(J(phi(s)) delta) over ``samples`` poses of the segment (eq 26)."""
+    limits.v: limits.v / max abs(J(phi(s)) delta) over ``samples`` poses of the segment (eq 26).
+    """
     s = np.linspace(0.0, 1.0, samples)[:, None]
     Jd = model.jacobian(start + s * delta) @ delta
     return limits.v / float(np.max(np.abs(Jd)))
@@ -141,7 +144,8 @@ class Rest:
 class RuckigMotion:
     """A Ruckig trajectory relative to a target moving at constant velocity from ``origin``:
     phi(t) = x(t) + origin + velocity t. After its end x is at rest, so phi moves on with the
-    target."""
+    target.
+    """
 
     def __init__(self, trajectory: Trajectory, origin: Array, velocity: Array) -> None:
         self.trajectory = trajectory
@@ -188,7 +192,8 @@ class Planner:
     ) -> RuckigMotion:
         """Plan x = phi - origin - velocity t (the frame of the moving target) within the limits
         abs(phidot) <= v (x' in [-v - velocity, v - velocity]), abs(phiddot) <= a, abs(jerk) <=
-        j."""
+        j.
+        """
         inp = self._inp
         inp.current_position = (state.phi - origin).tolist()
         inp.current_velocity = (state.phid - velocity).tolist()
@@ -211,7 +216,7 @@ class Planner:
         self,
         state: MotionState,
         target: Array,
-        target_velocity: Optional[Array],
+        target_velocity: Array | None,
         v: Array,
         a: Array,
         j: Array,
@@ -220,7 +225,8 @@ class Planner:
         """Time-optimal trajectory from ``state`` onto a target that is at ``target`` now and moves
         at ``target_velocity`` (within (-v, v); None: a fixed pose): it reaches the target with its
         velocity and zero acceleration, and moves on with it. ``straight``: phase-synchronised, a
-        straight line in pose space for a fixed target from rest."""
+        straight line in pose space for a fixed target from rest.
+        """
         inp = self._inp
         inp.control_interface = ControlInterface.Position
         inp.synchronization = Synchronization.Phase if straight else Synchronization.Time
@@ -264,7 +270,7 @@ class JerkLimitedMove:
         start: Array,
         goal: Array,
         limits: Limits,
-        planner: Optional[Planner] = None,
+        planner: Planner | None = None,
     ) -> None:
         self.start = np.array(start, dtype=float)
         self.delta = pose_error(goal, self.start)
@@ -303,7 +309,8 @@ class JerkLimitedMove:
     @staticmethod
     def _peaks(model: CkcmModel, motion: RuckigMotion) -> Array:
         """Peak abs(ldot), abs(lddot), abs(d lddot / dt) of every actuator along the sampled
-        move."""
+        move.
+        """
         n = max(50, int(motion.duration * _CHECK_RATE))
         t = np.linspace(0.0, motion.duration, n + 1)
         phi, phid, phidd = (np.array(x) for x in zip(*(motion.sample(ti) for ti in t)))

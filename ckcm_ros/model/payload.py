@@ -33,6 +33,7 @@ equivalent to a positive semi-definite pseudo-inertia matrix (Wensing, Kim & Slo
 which is linear in pi, so `project_physical` is the nearest consistent pi in the Frobenius norm of P.
 A zero payload (nothing grasped) is consistent.
 """
+
 from __future__ import annotations
 
 import math
@@ -53,7 +54,7 @@ N_PARAMETERS = len(PARAMETER_NAMES)
 #: the six entries of an inertia tensor, in the order of geometry_msgs/Inertia
 INERTIA_ENTRIES = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 _SYM = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
-_SYM_NB = np.array(_SYM, dtype=np.int64)     # the same, for the compiled kernels
+_SYM_NB = np.array(_SYM, dtype=np.int64)  # the same, for the compiled kernels
 
 
 def inertia_matrix(entries) -> Array:
@@ -79,13 +80,16 @@ def _parallel_axis(mass, com) -> Array:
     """M (|c|^2 E - c c^T): the inertia about the origin of a point mass M at c, (..., 3, 3)."""
     c = np.asarray(com, dtype=float)
     mass = np.asarray(mass, dtype=float)[..., None, None]
-    return mass * (np.sum(c * c, axis=-1)[..., None, None] * np.eye(3) - c[..., :, None] * c[..., None, :])
+    return mass * (
+        np.sum(c * c, axis=-1)[..., None, None] * np.eye(3) - c[..., :, None] * c[..., None, :]
+    )
 
 
 @dataclass(frozen=True)
 class RigidPayload:
     """A rigid body fixed to {A}: ``mass`` [kg], ``com`` c in {A} [m] and ``inertia`` about c in {A}
-    [kg m^2] as (ixx, ixy, ixz, iyy, iyz, izz)."""
+    [kg m^2] as (ixx, ixy, ixz, iyy, iyz, izz).
+    """
 
     mass: float = 0.0
     com: tuple = (0.0, 0.0, 0.0)
@@ -96,19 +100,21 @@ class RigidPayload:
         object.__setattr__(self, "com", tuple(float(v) for v in np.ravel(self.com)))
         object.__setattr__(self, "inertia", tuple(float(v) for v in np.ravel(self.inertia)))
         if len(self.com) != 3 or len(self.inertia) != 6:
-            raise ValueError(f"payload: com needs 3 values and inertia 6, got {len(self.com)} and "
-                             f"{len(self.inertia)}")
+            raise ValueError(
+                f"payload: com needs 3 values and inertia 6, got {len(self.com)} and "
+                f"{len(self.inertia)}"
+            )
         if not np.all(np.isfinite(self.parameters())):
             raise ValueError("payload: every value must be finite")
 
     def parameters(self) -> Array:
-        """pi (10,): (M, M c, I_O entries) with I_O = I_c + M (|c|^2 E - c c^T) about the origin."""
+        """Pi (10,): (M, M c, I_O entries) with I_O = I_c + M (|c|^2 E - c c^T) about the origin."""
         c = np.asarray(self.com)
         I_O = inertia_matrix(self.inertia) + _parallel_axis(self.mass, c)
         return np.concatenate([[self.mass], self.mass * c, inertia_entries(I_O)])
 
     @classmethod
-    def from_parameters(cls, pi) -> "RigidPayload":
+    def from_parameters(cls, pi) -> RigidPayload:
         """The body of a parameter vector pi (10,); c = 0 where M = 0."""
         pi = np.asarray(pi, dtype=float)
         mass = float(pi[0])
@@ -154,8 +160,9 @@ def project_physical(pi, floor: float = 0.0) -> Array:
 
 @njit(error_model="numpy", cache=True)
 def _project(pi, floor, out):
-    """out <- pi projected as `project_physical` (eigenvalues of P(pi) by cyclic Jacobi rotations,
-    clipped at floor); returns the smallest eigenvalue before clipping. out may be pi."""
+    """Out <- pi projected as `project_physical` (eigenvalues of P(pi) by cyclic Jacobi rotations,
+    clipped at floor); returns the smallest eigenvalue before clipping. out may be pi.
+    """
     P = np.empty((4, 4))
     Q = np.eye(4)
     tr = 0.5 * (pi[4] + pi[7] + pi[9])
@@ -185,7 +192,7 @@ def _project(pi, floor, out):
                 t = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + math.sqrt(theta * theta + 1.0))
                 c = 1.0 / math.sqrt(t * t + 1.0)
                 sn = t * c
-                for r in range(4):           # P <- P G, then G^T P, Q <- Q G
+                for r in range(4):  # P <- P G, then G^T P, Q <- Q G
                     prp, prq = P[r, p], P[r, q]
                     P[r, p], P[r, q] = c * prp - sn * prq, sn * prp + c * prq
                 for r in range(4):
@@ -199,13 +206,13 @@ def _project(pi, floor, out):
     for i in range(4):
         smallest = min(smallest, P[i, i])
         w[i] = max(P[i, i], floor)
-    for i in range(4):                       # P <- Q diag(w) Q^T
+    for i in range(4):  # P <- Q diag(w) Q^T
         for j in range(4):
             acc = 0.0
             for k in range(4):
                 acc += Q[i, k] * w[k] * Q[j, k]
             P[i, j] = acc
-    tr = P[0, 0] + P[1, 1] + P[2, 2]         # I_O = tr(S) E - S
+    tr = P[0, 0] + P[1, 1] + P[2, 2]  # I_O = tr(S) E - S
     out[0] = P[3, 3]
     for i in range(3):
         out[1 + i] = 0.5 * (P[i, 3] + P[3, i])
@@ -245,9 +252,14 @@ def _regressor(phi, phid, phidd, g):
             a[i] = phidd[p, i] - g[i]
             w[i] = V[i, 0] * ad + V[i, 1] * bd + V[i, 2] * gd
             # eq (35): V etaddot + Vdot etadot, with the Q_k rows dV of eq (36)
-            wd[i] = (V[i, 0] * phidd[p, 3] + V[i, 1] * phidd[p, 4] + V[i, 2] * phidd[p, 5]
-                     + ad * (bd * dV[0, i] + gd * dV[1, i]) + bd * gd * dV[2, i])
-        for i in range(3):     # into {A}
+            wd[i] = (
+                V[i, 0] * phidd[p, 3]
+                + V[i, 1] * phidd[p, 4]
+                + V[i, 2] * phidd[p, 5]
+                + ad * (bd * dV[0, i] + gd * dV[1, i])
+                + bd * gd * dV[2, i]
+            )
+        for i in range(3):  # into {A}
             ab[i] = R[0, i] * a[0] + R[1, i] * a[1] + R[2, i] * a[2]
             wb[i] = R[0, i] * w[0] + R[1, i] * w[1] + R[2, i] * w[2]
             wdb[i] = R[0, i] * wd[0] + R[1, i] * wd[1] + R[2, i] * wd[2]
@@ -273,7 +285,11 @@ def _regressor(phi, phid, phidd, g):
         # n: I_O wdot + w x (I_O w), I_O v = L(v) (oxx, oxy, oxz, oyy, oyz, ozz)
         x0, x1, x2 = wdb[0], wdb[1], wdb[2]
         L = ((x0, x1, x2, 0.0, 0.0, 0.0), (0.0, x0, 0.0, x1, x2, 0.0), (0.0, 0.0, x0, 0.0, x1, x2))
-        Lw = ((w0, w1, w2, 0.0, 0.0, 0.0), (0.0, w0, 0.0, w1, w2, 0.0), (0.0, 0.0, w0, 0.0, w1, w2))
+        Lw = (
+            (w0, w1, w2, 0.0, 0.0, 0.0),
+            (0.0, w0, 0.0, w1, w2, 0.0),
+            (0.0, 0.0, w0, 0.0, w1, w2),
+        )
         for k in range(6):
             Yb[3, 4 + k] = L[0][k] + w1 * Lw[2][k] - w2 * Lw[1][k]
             Yb[4, 4 + k] = L[1][k] + w2 * Lw[0][k] - w0 * Lw[2][k]
@@ -291,7 +307,8 @@ def _regressor(phi, phid, phidd, g):
 
 def regressor(phi, phid, phidd, g) -> Array:
     """Y (..., 6, 10) with F_payload = Y pi, for phi, phidot, phiddot (..., 6) and gravity g (3,) in
-    {B}. The leading shapes broadcast; a single pose gives (6, 10)."""
+    {B}. The leading shapes broadcast; a single pose gives (6, 10).
+    """
     vs = [np.asarray(v, dtype=np.float64) for v in (phi, phid, phidd)]
     g = np.ascontiguousarray(g, dtype=np.float64)
     if all(v.shape == (6,) and v.flags.c_contiguous and v.flags.writeable for v in vs):
@@ -310,7 +327,8 @@ def generalized_force(phi, phid, phidd, g, pi) -> Array:
 
 def kinetic_energy(phi, phid, pi) -> Array:
     """K of the body pi (...,) [J]: 1/2 M |xdot|^2 + xdot . R (w x M c) + 1/2 w^T I_O w, with
-    w = R^T V etadot in {A} (eqs 32, 34)."""
+    w = R^T V etadot in {A} (eqs 32, 34).
+    """
     phi, phid, pi = (np.asarray(v, dtype=float) for v in (phi, phid, pi))
     o = Orientation(phi[..., 3:6])
     Rt = np.swapaxes(o.R, -1, -2)
@@ -318,8 +336,11 @@ def kinetic_energy(phi, phid, pi) -> Array:
     xdot = phid[..., :3]
     I_O = inertia_matrix(pi[..., 4:10])
     v_cross = (o.R @ np.cross(w, pi[..., 1:4])[..., None])[..., 0]
-    return (0.5 * pi[..., 0] * np.sum(xdot * xdot, axis=-1) + np.sum(xdot * v_cross, axis=-1)
-            + 0.5 * np.sum(w * (I_O @ w[..., None])[..., 0], axis=-1))
+    return (
+        0.5 * pi[..., 0] * np.sum(xdot * xdot, axis=-1)
+        + np.sum(xdot * v_cross, axis=-1)
+        + 0.5 * np.sum(w * (I_O @ w[..., None])[..., 0], axis=-1)
+    )
 
 
 def potential_energy(phi, g, pi) -> Array:

@@ -34,6 +34,7 @@ Each update is guarded:
 Parameters are scaled by a length L for the covariance, the steps and the conditioning:
 (M, M c / L, I_O / L^2), all in kg.
 """
+
 from __future__ import annotations
 
 import math
@@ -53,20 +54,27 @@ Array = np.ndarray
 class EstimatorConfig:
     """Noise levels and guards of `PayloadEstimator` (SI units)."""
 
-    force_noise: float = 1.0          # N, standard deviation of each actuator force residual
-    length_scale: float = 0.7         # m, L of the parameter scaling (the payload joint radius)
-    prior_std: float = 20.0           # kg, initial standard deviation of every scaled parameter
-    drift: float = 0.01               # kg / sqrt(s), random walk of every scaled parameter
-    min_information: float = 1.0      # smallest step information (scaled, per sigma^2) that updates
-    max_step: float = 2.0             # kg, largest change of a scaled parameter in one update
-    window: float = 1.0               # s, time constant of the excitation window
-    change_window: float = 0.05       # s, time constant of the mean normalised innovation
-    change_threshold: float = 10.0    # times the expected normalised innovation (the 6 measurements)
-    settle: float = 1.0               # s of updates after a reset before a change can be detected
+    force_noise: float = 1.0  # N, standard deviation of each actuator force residual
+    length_scale: float = 0.7  # m, L of the parameter scaling (the payload joint radius)
+    prior_std: float = 20.0  # kg, initial standard deviation of every scaled parameter
+    drift: float = 0.01  # kg / sqrt(s), random walk of every scaled parameter
+    min_information: float = 1.0  # smallest step information (scaled, per sigma^2) that updates
+    max_step: float = 2.0  # kg, largest change of a scaled parameter in one update
+    window: float = 1.0  # s, time constant of the excitation window
+    change_window: float = 0.05  # s, time constant of the mean normalised innovation
+    change_threshold: float = 10.0  # times the expected normalised innovation (the 6 measurements)
+    settle: float = 1.0  # s of updates after a reset before a change can be detected
 
     def __post_init__(self) -> None:
-        for name in ("force_noise", "length_scale", "prior_std", "window", "change_window",
-                     "change_threshold", "max_step"):
+        for name in (
+            "force_noise",
+            "length_scale",
+            "prior_std",
+            "window",
+            "change_window",
+            "change_threshold",
+            "max_step",
+        ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0.0):
                 raise ValueError(f"estimator: {name} must be finite and > 0, got {value!r}")
@@ -76,7 +84,7 @@ class EstimatorConfig:
                 raise ValueError(f"estimator: {name} must be finite and >= 0, got {value!r}")
 
     def scale(self) -> Array:
-        """s with scaled parameters = pi / s: (1, L, L, L, L^2 x 6)."""
+        """S with scaled parameters = pi / s: (1, L, L, L, L^2 x 6)."""
         L = self.length_scale
         return np.array([1.0, L, L, L] + [L * L] * 6)
 
@@ -84,10 +92,10 @@ class EstimatorConfig:
 class Update(NamedTuple):
     """What one `PayloadEstimator.update` did."""
 
-    updated: bool       # the estimate moved
-    reason: str         # "", "not_finite", "not_informative"
-    changed: bool       # a payload change was detected (the covariance went back to the prior)
-    nis: float          # normalised innovation squared of this step (6 on average when consistent)
+    updated: bool  # the estimate moved
+    reason: str  # "", "not_finite", "not_informative"
+    changed: bool  # a payload change was detected (the covariance went back to the prior)
+    nis: float  # normalised innovation squared of this step (6 on average when consistent)
 
 
 _REASONS = ("", "not_finite", "not_informative")
@@ -102,9 +110,19 @@ class PayloadEstimator:
     def __init__(self, config: EstimatorConfig | None = None, estimate=None) -> None:
         self.config = cfg = config or EstimatorConfig()
         self._s = cfg.scale()
-        self._cfg = np.array([cfg.force_noise ** 2, cfg.drift ** 2, cfg.window, cfg.change_window,
-                              cfg.change_threshold, cfg.settle, cfg.min_information, cfg.max_step,
-                              cfg.prior_std ** 2])
+        self._cfg = np.array(
+            [
+                cfg.force_noise**2,
+                cfg.drift**2,
+                cfg.window,
+                cfg.change_window,
+                cfg.change_threshold,
+                cfg.settle,
+                cfg.min_information,
+                cfg.max_step,
+                cfg.prior_std**2,
+            ]
+        )
         self._theta = np.zeros(N_PARAMETERS)
         self._estimate = np.zeros(N_PARAMETERS)
         self._P = np.empty((N_PARAMETERS, N_PARAMETERS))
@@ -129,7 +147,7 @@ class PayloadEstimator:
 
     @property
     def estimate(self) -> Array:
-        """pi (10,), physically consistent (a copy)."""
+        """Pi (10,), physically consistent (a copy)."""
         return self._estimate.copy()
 
     @property
@@ -149,25 +167,36 @@ class PayloadEstimator:
 
     def excitation(self) -> float:
         """Condition number of the information gathered over the window (scaled parameters);
-        inf until every parameter has been excited."""
+        inf until every parameter has been excited.
+        """
         w = np.linalg.eigvalsh(self._info)
         return float(w[-1] / w[0]) if w[0] > 0.0 else float("inf")
 
     def excited(self, min_information: float | None = None) -> Array:
         """Per parameter (10,): has the window information along it reached ``min_information``
-        (default: the config's)?"""
+        (default: the config's)?
+        """
         floor = self.config.min_information if min_information is None else min_information
         return np.diag(self._info) >= floor
 
     def update(self, Y, y, dt: float, J=None) -> Update:
         """One filter step with the residual y (6,) [N] and its regressor: ``J^-T Y`` for the
         payload's Y (6, 10) and the Jacobian J (6, 6) (y in actuator forces), or Y itself if J is
-        None; ``dt`` [s] after the previous step. Costs a few microseconds (one compiled kernel)."""
-        code = _kalman_step(self._theta, self._P, self._info, self._scalars, self._estimate,
-                            np.ascontiguousarray(Y, dtype=np.float64),
-                            np.ascontiguousarray(y, dtype=np.float64),
-                            self._eye if J is None else np.ascontiguousarray(J, dtype=np.float64),
-                            float(dt), self._s, self._cfg)
+        None; ``dt`` [s] after the previous step. Costs a few microseconds (one compiled kernel).
+        """
+        code = _kalman_step(
+            self._theta,
+            self._P,
+            self._info,
+            self._scalars,
+            self._estimate,
+            np.ascontiguousarray(Y, dtype=np.float64),
+            np.ascontiguousarray(y, dtype=np.float64),
+            self._eye if J is None else np.ascontiguousarray(J, dtype=np.float64),
+            float(dt),
+            self._s,
+            self._cfg,
+        )
         changed = bool(self._scalars[_CHANGED])
         self.changes += changed
         self.updates += code == 0
@@ -212,8 +241,9 @@ def _kalman_step(theta, P, info, sc, estimate, Y, y, J, dt, s, cfg):
             for k in range(m):
                 acc += H[k, i] * H[k, j]
             info[i, j] = decay * info[i, j] + acc / r
-        trace_info += (H[0, i] ** 2 + H[1, i] ** 2 + H[2, i] ** 2 + H[3, i] ** 2 + H[4, i] ** 2
-                       + H[5, i] ** 2) / r
+        trace_info += (
+            H[0, i] ** 2 + H[1, i] ** 2 + H[2, i] ** 2 + H[3, i] ** 2 + H[4, i] ** 2 + H[5, i] ** 2
+        ) / r
     for i in range(n):
         P[i, i] += cfg[_DRIFT2] * dt
     e = np.empty(m)
@@ -249,7 +279,7 @@ def _kalman_step(theta, P, info, sc, estimate, Y, y, J, dt, s, cfg):
             sc[_NIS_MEAN] += (1.0 - math.exp(-dt / cfg[_CHANGE_WINDOW])) * (nis - sc[_NIS_MEAN])
             if not (sc[_SINCE_RESET] >= cfg[_SETTLE] and sc[_NIS_MEAN] > cfg[_CHANGE] * m):
                 break
-            sc[_CHANGED] = 1.0          # a payload change: the covariance back to the prior
+            sc[_CHANGED] = 1.0  # a payload change: the covariance back to the prior
             sc[_NIS_MEAN] = m
             sc[_SINCE_RESET] = 0.0
             for i in range(n):
@@ -276,7 +306,7 @@ def _kalman_step(theta, P, info, sc, estimate, Y, y, J, dt, s, cfg):
     if biggest > cfg[_MAX_STEP]:
         for j in range(n):
             step[j] *= cfg[_MAX_STEP] / biggest
-    else:                               # Joseph form: (I - K H) P (I - K H)^T + r K K^T
+    else:  # Joseph form: (I - K H) P (I - K H)^T + r K K^T
         IKH = np.empty((n, n))
         for i in range(n):
             for j in range(n):
@@ -326,8 +356,9 @@ class OnlineIdentification:
     #: steps longer than this [s] are gaps in the stream, not measurements
     MAX_STEP = 0.05
 
-    def __init__(self, model, estimator: PayloadEstimator, handover: float,
-                 window: float = 0.01) -> None:
+    def __init__(
+        self, model, estimator: PayloadEstimator, handover: float, window: float = 0.01
+    ) -> None:
         if model.payload.mass != 0.0:
             raise ValueError("identification: the model must carry no payload")
         self.model, self.estimator = model, estimator
@@ -345,7 +376,8 @@ class OnlineIdentification:
     def step(self, t_ns: int, phi: Array, phid: Array, tau: Array) -> Update | None:
         """One measured state (t, phi, phid) and the force applied over the step that ended at it;
         the filter's `Update` when a window closes, else None (the first state, a gap or time
-        going back start a new window)."""
+        going back start a new window).
+        """
         prev, self._prev = self._prev, (t_ns, phi, phid)
         if prev is None or not 0 < t_ns - prev[0] <= self.MAX_STEP * 1e9:
             self._n, self._span = 0, 0.0
@@ -371,7 +403,8 @@ class OnlineIdentification:
 
     def used(self, dt: float) -> Array:
         """The payload to use now (pi, physically consistent): the estimate, low-passed over
-        ``dt`` [s] since the last call."""
+        ``dt`` [s] since the last call.
+        """
         a = 1.0 - math.exp(-max(dt, 0.0) / self.handover)
         self._used = self._used + a * (self.estimator.estimate - self._used)
         return self._used

@@ -18,6 +18,7 @@ f_max is the caller's business.
 >>> state.phi.shape, flags.endstop.shape
 ((6,), (2,))
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -42,17 +43,24 @@ class PlantState:
 class PlantLimits:
     """Which actuator limit acted, per substep of a `Plant.step` (..., substeps) bool."""
 
-    endstop: Array       # some leg was beyond a stroke end (and was put back on it)
-    speed_limit: Array   # some leg was faster than v_limit (and was slowed to it)
+    endstop: Array  # some leg was beyond a stroke end (and was put back on it)
+    speed_limit: Array  # some leg was faster than v_limit (and was slowed to it)
 
 
 class Plant:
     """The end-effector ``model`` under actuator forces, with stroke end-stops ``stroke`` (default
     the model's (l_min, l_max)) and the leg speed limit ``v_limit`` [m/s] (settable); (0, inf) and
-    inf switch the limits off. ``fk_tol``, ``fk_max_iter`` are those of the end-stop's FK."""
+    inf switch the limits off. ``fk_tol``, ``fk_max_iter`` are those of the end-stop's FK.
+    """
 
-    def __init__(self, model: CkcmModel, v_limit: float, stroke: tuple[float, float] | None = None,
-                 fk_tol: float = 1e-12, fk_max_iter: int = 30) -> None:
+    def __init__(
+        self,
+        model: CkcmModel,
+        v_limit: float,
+        stroke: tuple[float, float] | None = None,
+        fk_tol: float = 1e-12,
+        fk_max_iter: int = 30,
+    ) -> None:
         p = model.params
         self.model = model
         lo, hi = stroke if stroke is not None else (p.l_min, p.l_max)
@@ -68,13 +76,22 @@ class Plant:
     def v_limit(self, value: float) -> None:
         self._bounds[2] = value
 
-    def step(self, state: PlantState, tau: Array, dt: float, substeps: int = 1
-             ) -> tuple[PlantState, PlantLimits]:
+    def step(
+        self, state: PlantState, tau: Array, dt: float, substeps: int = 1
+    ) -> tuple[PlantState, PlantLimits]:
         """``substeps`` RK4 steps of dt / substeps under actuator forces tau (..., 6) [N] held over
         dt, each followed by the actuator limits; one kernel call. Never raises: a singular D or J
-        makes the state non-finite."""
+        makes the state non-finite.
+        """
         m = self.model
         phi, phid, endstop, fast = kernels.apply(
-            kernels.plant_step, (state.phi, state.phid, tau), m._c, m._opt, self._bounds,
-            float(dt), int(substeps), *self._fk)
+            kernels.plant_step,
+            (state.phi, state.phid, tau),
+            m._c,
+            m._opt,
+            self._bounds,
+            float(dt),
+            int(substeps),
+            *self._fk,
+        )
         return PlantState(phi, phid), PlantLimits(endstop, fast)

@@ -22,7 +22,6 @@ pose (which is inside) to the target, to the last pose that passes ``CkcmModel.c
 from __future__ import annotations
 
 from collections import deque
-from typing import Optional
 
 import numpy as np
 
@@ -43,7 +42,8 @@ Array = np.ndarray
 
 def pose_weights(model: CkcmModel) -> Array:
     """Scale of the pose coordinates in metres: 1 for x, y, z; the payload joint radius r_A for the
-    angles (a rotation by 1 mrad moves the payload joints by about r_A mm)."""
+    angles (a rotation by 1 mrad moves the payload joints by about r_A mm).
+    """
     r = model.params.r_A
     return np.array([1.0, 1.0, 1.0, r, r, r])
 
@@ -66,7 +66,7 @@ class MasterEstimate:
         self.jump = float(jump)
         self._t: deque[int] = deque()
         self._p: deque[Array] = deque()
-        self._velocity: Optional[Array] = None
+        self._velocity: Array | None = None
 
     def __len__(self) -> int:
         return len(self._t)
@@ -78,7 +78,8 @@ class MasterEstimate:
 
     def add(self, t_ns: int, phi: Array) -> None:
         """A sample stamped ``t_ns`` (not older than the latest). Angles are unwrapped against the
-        latest sample, so a master crossing alpha = pi is a continuous motion."""
+        latest sample, so a master crossing alpha = pi is a continuous motion.
+        """
         phi = np.asarray(phi, dtype=float)
         if self._p:
             phi = self._p[-1] + pose_error(phi, self._p[-1])
@@ -147,7 +148,8 @@ class TeleopFollower:
 
     def follow(self, state: MotionState, target: Array, target_velocity: Array) -> Motion:
         """The time-optimal trajectory to ``target`` arriving at ``target_velocity`` (clipped into
-        the limits); braking if Ruckig finds none."""
+        the limits); braking if Ruckig finds none.
+        """
         goal = state.phi + pose_error(target, state.phi)
         v, a, j = self.box(state, goal - state.phi, target_velocity, state.phid)
         tv = np.clip(target_velocity, -0.95 * v, 0.95 * v)

@@ -10,9 +10,10 @@ The paper (section 4) leaves the time law along the ellipse open; docs/paper_err
 cannot both come from one path scaled in time. Here the duration is whatever makes the peak of
 max_i abs(ldot_i) equal the requested Vmax.
 """
+
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -28,9 +29,11 @@ _PEAK_SAMPLES = 4001
 def quintic(tau: Array) -> tuple[Array, Array, Array]:
     """Rest-to-rest time law s(tau) and its first two derivatives with respect to tau."""
     tau = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
-    return (tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau ** 2),
-            30.0 * tau ** 2 * (1.0 - tau) ** 2,
-            60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau))
+    return (
+        tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2),
+        30.0 * tau**2 * (1.0 - tau) ** 2,
+        60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau),
+    )
 
 
 class TimedPath:
@@ -49,8 +52,8 @@ class TimedPath:
         s, ds, dds = quintic(t / self.duration)
         phi, dphi, ddphi = self._path(s)
         sd = (ds / self.duration)[..., None]
-        sdd = (dds / self.duration ** 2)[..., None]
-        return phi, dphi * sd, ddphi * sd ** 2 + dphi * sdd
+        sdd = (dds / self.duration**2)[..., None]
+        return phi, dphi * sd, ddphi * sd**2 + dphi * sdd
 
     @property
     def end(self) -> Array:
@@ -58,7 +61,9 @@ class TimedPath:
         return self._path(np.ones(()))[0]
 
 
-def peak_actuator_rates(model: CkcmModel, path: PathFn, samples: int = _PEAK_SAMPLES) -> tuple[float, float]:
+def peak_actuator_rates(
+    model: CkcmModel, path: PathFn, samples: int = _PEAK_SAMPLES
+) -> tuple[float, float]:
     """Peak abs(ldot) and abs(lddot) over all actuators along ``path`` traversed in T = 1 s."""
     probe = TimedPath(path, 1.0)
     phi, phid, phidd = probe.sample(np.linspace(0.0, 1.0, samples))
@@ -66,7 +71,9 @@ def peak_actuator_rates(model: CkcmModel, path: PathFn, samples: int = _PEAK_SAM
     return float(np.max(np.abs(ldot))), float(np.max(np.abs(lddot)))
 
 
-def limited_duration(model: CkcmModel, path: PathFn, v_max: float | None, a_max: float | None) -> float:
+def limited_duration(
+    model: CkcmModel, path: PathFn, v_max: float | None, a_max: float | None
+) -> float:
     """The shortest duration whose peak actuator speed <= v_max and acceleration <= a_max."""
     v1, a1 = peak_actuator_rates(model, path)
     candidates = [0.0]
@@ -86,7 +93,7 @@ def ellipse_path(center: Array, semi_x: float = 0.05, semi_y: float = 0.025) -> 
         c, sn, z = np.cos(w), np.sin(w), np.zeros_like(w)
         offset = np.stack([semi_x * c, semi_y * sn, z, z, z, z], axis=-1)
         d1 = 2.0 * np.pi * np.stack([-semi_x * sn, semi_y * c, z, z, z, z], axis=-1)
-        d2 = -(2.0 * np.pi) ** 2 * offset
+        d2 = -((2.0 * np.pi) ** 2) * offset
         return center + offset, d1, d2
 
     return path
@@ -98,8 +105,14 @@ class EllipseTrajectory(TimedPath):
     ``v_max`` is the paper's Vmax (0.007 m/s for Table 1, 0.17 m/s for Table 2).
     """
 
-    def __init__(self, model: CkcmModel, v_max: float, center: Array | None = None,
-                 semi_x: float = 0.05, semi_y: float = 0.025) -> None:
+    def __init__(
+        self,
+        model: CkcmModel,
+        v_max: float,
+        center: Array | None = None,
+        semi_x: float = 0.05,
+        semi_y: float = 0.025,
+    ) -> None:
         if not v_max > 0.0:
             raise ValueError(f"v_max must be positive, got {v_max!r}")
         center = model.home_pose() if center is None else np.asarray(center, dtype=float)
@@ -115,7 +128,11 @@ def line_path(start: Array, goal: Array) -> PathFn:
 
     def path(s: Array):
         s = np.asarray(s, dtype=float)[..., None]
-        return start + s * delta, np.broadcast_to(delta, s.shape[:-1] + (6,)), np.zeros(s.shape[:-1] + (6,))
+        return (
+            start + s * delta,
+            np.broadcast_to(delta, s.shape[:-1] + (6,)),
+            np.zeros(s.shape[:-1] + (6,)),
+        )
 
     return path
 
@@ -126,24 +143,44 @@ class PoseMove(TimedPath):
     Limits default to the model's ``v_max`` and ``a_max``; ``min_duration`` keeps tiny moves smooth.
     """
 
-    def __init__(self, model: CkcmModel, start: Array, goal: Array, v_max: float | None = None,
-                 a_max: float | None = None, min_duration: float = 0.0) -> None:
+    def __init__(
+        self,
+        model: CkcmModel,
+        start: Array,
+        goal: Array,
+        v_max: float | None = None,
+        a_max: float | None = None,
+        min_duration: float = 0.0,
+    ) -> None:
         p = model.params
         path = line_path(start, goal)
-        T = limited_duration(model, path, p.v_max if v_max is None else v_max, p.a_max if a_max is None else a_max)
-        super().__init__(path, max(T, min_duration) if np.any(np.asarray(start) != np.asarray(goal)) else 0.0)
+        T = limited_duration(
+            model, path, p.v_max if v_max is None else v_max, p.a_max if a_max is None else a_max
+        )
+        super().__init__(
+            path, max(T, min_duration) if np.any(np.asarray(start) != np.asarray(goal)) else 0.0
+        )
 
 
 class PathTrajectory:
     """A sequence of rest-to-rest `PoseMove` segments from ``start`` through every pose of ``poses``."""
 
-    def __init__(self, model: CkcmModel, poses: Sequence[Array] | Array, start: Array,
-                 v_max: float | None = None, a_max: float | None = None, min_duration: float = 0.0) -> None:
+    def __init__(
+        self,
+        model: CkcmModel,
+        poses: Sequence[Array] | Array,
+        start: Array,
+        v_max: float | None = None,
+        a_max: float | None = None,
+        min_duration: float = 0.0,
+    ) -> None:
         poses = np.atleast_2d(np.asarray(poses, dtype=float))
         if poses.shape[0] == 0 or poses.shape[-1] != 6:
             raise ValueError(f"a path needs at least one 6-vector pose, got shape {poses.shape}")
         starts = np.vstack([np.asarray(start, dtype=float)[None], poses[:-1]])
-        self.segments = [PoseMove(model, s, g, v_max, a_max, min_duration) for s, g in zip(starts, poses)]
+        self.segments = [
+            PoseMove(model, s, g, v_max, a_max, min_duration) for s, g in zip(starts, poses)
+        ]
         self.starts = np.cumsum([0.0] + [seg.duration for seg in self.segments])
         self.duration = float(self.starts[-1])
         self.end = poses[-1]
@@ -151,7 +188,9 @@ class PathTrajectory:
     def sample(self, t: Array) -> tuple[Array, Array, Array]:
         """(phi, phidot, phiddot) at times t, each (..., 6)."""
         t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
-        index = np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.segments) - 1)
+        index = np.clip(
+            np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.segments) - 1
+        )
         out = [np.empty(t.shape + (6,)) for _ in range(3)]
         for k, seg in enumerate(self.segments):
             mask = index == k

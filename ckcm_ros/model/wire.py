@@ -14,6 +14,7 @@ A wire vector is (x, y, z, qx, qy, qz, qw) for a pose, followed by (v, omega, a,
 (19 values). `pose_from_wire` and `state_from_wire` return a status besides the values (see `STATUS`):
 they never raise, so a bad message costs no exception handling in the kernel.
 """
+
 from __future__ import annotations
 
 import math
@@ -22,8 +23,12 @@ import numpy as np
 from numba import njit
 
 #: status codes of the ``*_from_wire`` kernels and what they mean
-STATUS = ("ok", "a value is not finite", "the quaternion is not of unit length",
-          "the orientation is too close to beta = +-90 deg for Euler-angle rates")
+STATUS = (
+    "ok",
+    "a value is not finite",
+    "the quaternion is not of unit length",
+    "the orientation is too close to beta = +-90 deg for Euler-angle rates",
+)
 OK, NOT_FINITE, NOT_UNIT, EULER_SINGULAR = range(4)
 #: |cos(beta)| below this has no representable Euler-angle rates
 _COS_BETA_MIN = 1e-9
@@ -33,7 +38,8 @@ _COS_BETA_MIN = 1e-9
 def pose_from_wire(w, unit_tolerance):
     """Position and quaternion w[0:7] -> (phi (6,), status); within ``unit_tolerance`` of unit length
     the quaternion is normalised first (eq 19 inverted: alpha = atan2(r21, r11), beta = -asin(r31),
-    gamma = atan2(r32, r33))."""
+    gamma = atan2(r32, r33)).
+    """
     phi = np.zeros(6)
     for k in range(7):
         if not math.isfinite(w[k]):
@@ -51,7 +57,7 @@ def pose_from_wire(w, unit_tolerance):
 
 @njit(cache=True)
 def pose_to_wire(phi):
-    """phi (6,) -> position and the unit quaternion (x, y, z, w) of R = Rz Ry Rx (eq 19), (7,)."""
+    """Phi (6,) -> position and the unit quaternion (x, y, z, w) of R = Rz Ry Rx (eq 19), (7,)."""
     out = np.empty(7)
     out[0], out[1], out[2] = phi[0], phi[1], phi[2]
     ca, sa = math.cos(0.5 * phi[3]), math.sin(0.5 * phi[3])
@@ -70,15 +76,18 @@ def _omega_bias(eta, etad):
     ca, sa = math.cos(eta[0]), math.sin(eta[0])
     cb, sb = math.cos(eta[1]), math.sin(eta[1])
     ad, bd, gd = etad[0], etad[1], etad[2]
-    return (-ad * bd * ca + gd * (-ad * sa * cb - bd * ca * sb),
-            -ad * bd * sa + gd * (ad * ca * cb - bd * sa * sb),
-            -gd * bd * cb)
+    return (
+        -ad * bd * ca + gd * (-ad * sa * cb - bd * ca * sb),
+        -ad * bd * sa + gd * (ad * ca * cb - bd * sa * sb),
+        -gd * bd * cb,
+    )
 
 
 @njit(cache=True)
 def state_from_wire(w, unit_tolerance):
     """Wire state w (19,) -> (phi, phid, phidd, status): Euler rates from omega (eq 32 inverted) and
-    Euler accelerations from omegadot (eq 35 inverted), each (6,)."""
+    Euler accelerations from omegadot (eq 35 inverted), each (6,).
+    """
     phid, phidd = np.zeros(6), np.zeros(6)
     phi, status = pose_from_wire(w, unit_tolerance)
     if status != OK:
@@ -112,7 +121,8 @@ def state_from_wire(w, unit_tolerance):
 @njit(cache=True)
 def state_to_wire(phi, phid, phidd):
     """(phi, phid, phidd) -> wire state (19,): omega = V etadot (eq 32), omegadot = V etaddot +
-    Vdot etadot (eq 35)."""
+    Vdot etadot (eq 35).
+    """
     out = np.empty(19)
     out[0:7] = pose_to_wire(phi)
     ca, sa = math.cos(phi[3]), math.sin(phi[3])

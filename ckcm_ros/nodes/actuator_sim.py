@@ -16,67 +16,157 @@ reported and the last command is used. Time starts once the first command has ar
 step 0 is re-published), so a run does not depend on start-up order. ``lockstep: false`` steps on a wall
 timer at ``realtime_factor`` x real time with whatever command is latest.
 """
+
 from __future__ import annotations
 
 from collections import deque
-from typing import Any, Optional
+from typing import Any
 
 import numpy as np
+from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
-from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
 from ckcm_ros.model import CkcmModel
 from ckcm_ros.model.plant import Plant, PlantState
+from ckcm_ros.ros import payload as payload_params
 from ckcm_ros.ros import qos
-from ckcm_ros.ros.convert import (Implausible, MessageRing, joint_state_from_msg,
-                                  joint_state_to_msg, pose_stamped_to_msg, set_stamp)
+from ckcm_ros.ros.convert import (
+    Implausible,
+    MessageRing,
+    joint_state_from_msg,
+    joint_state_to_msg,
+    pose_stamped_to_msg,
+    set_stamp,
+)
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.markers import platform_markers
 from ckcm_ros.ros.node import CkcmNode, Ticker, guarded, run
-from ckcm_ros.ros import payload as payload_params
 from ckcm_ros.ros.parameters import Param
 
-
-_WATCHDOG_PERIOD = 0.005   # [s] lockstep wait check
+_WATCHDOG_PERIOD = 0.005  # [s] lockstep wait check
 #: a commanded force beyond this multiple of ckcm.f_max is no command but a fault (not saturated)
 _IMPLAUSIBLE = 10.0
 
 
-def _pose_or_empty(value) -> Optional[str]:
-    return None if len(value) in (0, 6) else "initial_pose needs 6 values (x, y, z, alpha, beta, gamma) or none"
+def _pose_or_empty(value) -> str | None:
+    return (
+        None
+        if len(value) in (0, 6)
+        else "initial_pose needs 6 values (x, y, z, alpha, beta, gamma) or none"
+    )
 
 
 PARAMS: tuple[Param, ...] = (
     Param("dt", float, 0.001, "control period = clock step", "s", 1e-5, 0.1, read_only=True),
     Param("substeps", int, 1, "RK4 steps per control period", "1", 1, 1000),
-    Param("lockstep", bool, True, "advance only when the command for the current step has arrived",
-          read_only=True),
-    Param("lockstep_timeout", float, 2.0, "longest wait for a command (wall clock), then step with the last one",
-          "s", 0.001, 60.0),
-    Param("realtime_factor", float, 1.0, "free-running speed relative to the wall clock", "1", 0.001, 100.0,
-          read_only=True),
-    Param("link_model", str, "point_mass", "plant link model", choices=("paper", "point_mass"), read_only=True),
-    Param("platform_inertia", str, "body", "plant platform inertia convention", choices=("paper", "body"),
-          read_only=True),
-    Param("plant_mass_scale", float, 1.0, "scales the plant's m, m1, M, I (model mismatch)", "1", 0.01, 100.0,
-          read_only=True),
-    Param("plant_payload_scale", float, 1.0,
-          "scales the plant's payload M and I on top of plant_mass_scale (payload mismatch)", "1",
-          0.01, 100.0, read_only=True),
-    Param("speed_margin", float, 0.05, "plant speed limit is ckcm.v_max (1 + speed_margin)", "1", 0.0, 10.0),
+    Param(
+        "lockstep",
+        bool,
+        True,
+        "advance only when the command for the current step has arrived",
+        read_only=True,
+    ),
+    Param(
+        "lockstep_timeout",
+        float,
+        2.0,
+        "longest wait for a command (wall clock), then step with the last one",
+        "s",
+        0.001,
+        60.0,
+    ),
+    Param(
+        "realtime_factor",
+        float,
+        1.0,
+        "free-running speed relative to the wall clock",
+        "1",
+        0.001,
+        100.0,
+        read_only=True,
+    ),
+    Param(
+        "link_model",
+        str,
+        "point_mass",
+        "plant link model",
+        choices=("paper", "point_mass"),
+        read_only=True,
+    ),
+    Param(
+        "platform_inertia",
+        str,
+        "body",
+        "plant platform inertia convention",
+        choices=("paper", "body"),
+        read_only=True,
+    ),
+    Param(
+        "plant_mass_scale",
+        float,
+        1.0,
+        "scales the plant's m, m1, M, I (model mismatch)",
+        "1",
+        0.01,
+        100.0,
+        read_only=True,
+    ),
+    Param(
+        "plant_payload_scale",
+        float,
+        1.0,
+        "scales the plant's payload M and I on top of plant_mass_scale (payload mismatch)",
+        "1",
+        0.01,
+        100.0,
+        read_only=True,
+    ),
+    Param(
+        "speed_margin",
+        float,
+        0.05,
+        "plant speed limit is ckcm.v_max (1 + speed_margin)",
+        "1",
+        0.0,
+        10.0,
+    ),
     Param("noise_position", float, 0.0, "std of the length sensor noise", "m", 0.0, 1.0),
     Param("noise_velocity", float, 0.0, "std of the rate sensor noise", "m/s", 0.0, 10.0),
     Param("noise_force", float, 0.0, "std of the force sensor noise", "N", 0.0, 1e5),
-    Param("noise_seed", int, 0, "seed of the sensor noise generator", "1", 0, 2**31 - 1, read_only=True),
-    Param("command_latency", float, 0.0, "a command acts this much later (rounded to whole steps)", "s",
-          0.0, 1.0, read_only=True),
-    Param("initial_pose", list, [], "start pose (x, y, z, alpha, beta, gamma); empty = home pose", "m, rad",
-          read_only=True, check=_pose_or_empty),
+    Param(
+        "noise_seed",
+        int,
+        0,
+        "seed of the sensor noise generator",
+        "1",
+        0,
+        2**31 - 1,
+        read_only=True,
+    ),
+    Param(
+        "command_latency",
+        float,
+        0.0,
+        "a command acts this much later (rounded to whole steps)",
+        "s",
+        0.0,
+        1.0,
+        read_only=True,
+    ),
+    Param(
+        "initial_pose",
+        list,
+        [],
+        "start pose (x, y, z, alpha, beta, gamma); empty = home pose",
+        "m, rad",
+        read_only=True,
+        check=_pose_or_empty,
+    ),
     Param("marker_rate", float, 30.0, "platform/markers rate (sim time)", "Hz", 0.1, 1000.0),
-    *payload_params.PARAMS,   # the part the platform carries; a parameter set grasps or releases
+    *payload_params.PARAMS,  # the part the platform carries; a parameter set grasps or releases
 )
 
 
@@ -93,25 +183,32 @@ class ActuatorSimNode(CkcmNode):
         problem = payload_params.check(c)
         if problem:
             self.config_error(problem)
-        self.model = CkcmModel(plant, c["link_model"], c["platform_inertia"],
-                               payload_params.from_config(c))
+        self.model = CkcmModel(
+            plant, c["link_model"], c["platform_inertia"], payload_params.from_config(c)
+        )
         self.plant = Plant(self.model, self._v_limit())
         self.dt_ns = int(round(c["dt"] * 1e9))
         self.rng = np.random.default_rng(c["noise_seed"])
-        self.noise_t: Optional[int] = None
+        self.noise_t: int | None = None
         self.noise = np.zeros((3, 6))
-        phi0 = np.array(c["initial_pose"], dtype=float) if c["initial_pose"] else self.model.home_pose()
+        phi0 = (
+            np.array(c["initial_pose"], dtype=float)
+            if c["initial_pose"]
+            else self.model.home_pose()
+        )
         ws = self.model.check_workspace(phi0)
         if not bool(ws.ok):
-            self.config_error("initial_pose outside the workspace: "
-                              + "; ".join(self.model.workspace_reasons(phi0)))
+            self.config_error(
+                "initial_pose outside the workspace: "
+                + "; ".join(self.model.workspace_reasons(phi0))
+            )
         self.phi, self.phid = phi0, np.zeros(6)
         self.t_ns = 0
-        self.tau = np.zeros(6)                       # force applied over the current step
-        self.latest_cmd: Optional[np.ndarray] = None
+        self.tau = np.zeros(6)  # force applied over the current step
+        self.latest_cmd: np.ndarray | None = None
         self.delay: deque = deque()
         self.delay_steps = int(round(c["command_latency"] / c["dt"]))
-        self.awaiting: Optional[int] = None
+        self.awaiting: int | None = None
         self.wait_since = 0
         self.started = False
         self.timed_out = False
@@ -122,7 +219,9 @@ class ActuatorSimNode(CkcmNode):
 
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", qos.CONTROL)
         self.clock_msgs = MessageRing(ClockMsg)
-        self.state_msgs = MessageRing(lambda: joint_state_to_msg(0, np.zeros(6), np.zeros(6), np.zeros(6)))
+        self.state_msgs = MessageRing(
+            lambda: joint_state_to_msg(0, np.zeros(6), np.zeros(6), np.zeros(6))
+        )
         self.pose_msgs = MessageRing(lambda: pose_stamped_to_msg(0, self.base_frame, np.zeros(6)))
         self.state_pub = self.control_publisher(JointState, "actuator/state", qos.CONTROL)
         self.pose_pub = self.control_publisher(PoseStamped, "platform/pose", qos.CONTROL)
@@ -135,7 +234,7 @@ class ActuatorSimNode(CkcmNode):
             self.tickers.append(Ticker(c["dt"] / c["realtime_factor"], self.free_run))
         self.publish_step()
 
-    def check_parameters(self, new_cfg, changes) -> Optional[str]:
+    def check_parameters(self, new_cfg, changes) -> str | None:
         """A grasped payload must be a rigid body."""
         return payload_params.check(new_cfg) if set(changes) & set(payload_params.NAMES) else None
 
@@ -145,14 +244,24 @@ class ActuatorSimNode(CkcmNode):
             body = payload_params.from_config(self.cfg)
             self.model = self.model.with_payload(body)
             self.plant = Plant(self.model, self._v_limit())
-            self.report.event("payload", f"plant payload {body.mass:g} kg at {body.com} m"
-                              if body.mass > 0 else "plant payload released", OK,
-                              mass=body.mass, com=list(body.com), inertia=list(body.inertia))
+            self.report.event(
+                "payload",
+                f"plant payload {body.mass:g} kg at {body.com} m"
+                if body.mass > 0
+                else "plant payload released",
+                OK,
+                mass=body.mass,
+                com=list(body.com),
+                inertia=list(body.inertia),
+            )
 
     def summary(self) -> dict:
-        return {"sim_time": f"{self.t_ns * 1e-9:.6f}", "started": self.started,
-                "skipped_ticks": sum(t.skipped for t in self.tickers),
-                **{k: v for k, v in self.limits.items()}}
+        return {
+            "sim_time": f"{self.t_ns * 1e-9:.6f}",
+            "started": self.started,
+            "skipped_ticks": sum(t.skipped for t in self.tickers),
+            **{k: v for k, v in self.limits.items()},
+        }
 
     # -- commands -----------------------------------------------------------------------------------
     @guarded("actuator/command")
@@ -161,43 +270,56 @@ class ActuatorSimNode(CkcmNode):
         f_max = self.model.params.f_max
         worst = float(np.max(np.abs(d["effort"])))
         if worst > _IMPLAUSIBLE * f_max:
-            raise Implausible(f"commanded force {worst:.6g} N is beyond {_IMPLAUSIBLE:g} x "
-                              f"f_max = {_IMPLAUSIBLE * f_max:g} N: no controller commands that")
+            raise Implausible(
+                f"commanded force {worst:.6g} N is beyond {_IMPLAUSIBLE:g} x "
+                f"f_max = {_IMPLAUSIBLE * f_max:g} N: no controller commands that"
+            )
         self.check_stamp(t, "actuator/command")
         self.latest_cmd = d["effort"]
         if not self.cfg["lockstep"]:
             self.started = True
             return
         if self.awaiting is None or t != self.awaiting:
-            self.report.count("late_commands" if self.awaiting is not None and t < self.awaiting
-                              else "unexpected_commands")
+            self.report.count(
+                "late_commands"
+                if self.awaiting is not None and t < self.awaiting
+                else "unexpected_commands"
+            )
             return
         self.started = True
         if self.timed_out:
             self.timed_out = False
-            self.report.event("resumed", "commands arrive in lockstep again", OK, input="actuator/command")
+            self.report.event(
+                "resumed", "commands arrive in lockstep again", OK, input="actuator/command"
+            )
         self.step(d["effort"])
 
     @guarded("lockstep_watchdog")
     def lockstep_watchdog(self) -> None:
         now = self.steady.now().nanoseconds
         if now - self.last_watchdog > 10 * _WATCHDOG_PERIOD * 1e9:
-            self.wait_since = now     # this process itself was stalled (paused, swapped): not the controller
+            self.wait_since = (
+                now  # this process itself was stalled (paused, swapped): not the controller
+            )
         self.last_watchdog = now
         if self.awaiting is None:
             return
         waited = (now - self.wait_since) * 1e-9
         if not self.started:
-            if waited > 0.2:                          # nobody listening yet: say step 0 again
+            if waited > 0.2:  # nobody listening yet: say step 0 again
                 self.publish_step()
             return
         if waited > self.cfg["lockstep_timeout"]:
             self.report.count("lockstep_timeouts")
             if not self.timed_out:
                 self.timed_out = True
-                self.report.event("lockstep_timeout", f"no command for t = {self.t_ns * 1e-9:.6f} s within "
-                                  f"{self.cfg['lockstep_timeout']} s: stepping with the last command", WARN,
-                                  input="actuator/command")
+                self.report.event(
+                    "lockstep_timeout",
+                    f"no command for t = {self.t_ns * 1e-9:.6f} s within "
+                    f"{self.cfg['lockstep_timeout']} s: stepping with the last command",
+                    WARN,
+                    input="actuator/command",
+                )
             self.step(self.latest_cmd)
 
     @guarded("free_run")
@@ -205,7 +327,7 @@ class ActuatorSimNode(CkcmNode):
         if self.started:
             self.step(self.latest_cmd)
         elif self.steady.now().nanoseconds - self.wait_since > 200_000_000:
-            self.publish_step()                       # nobody answering yet: say step 0 again
+            self.publish_step()  # nobody answering yet: say step 0 again
 
     def on_fault(self) -> None:
         """A step failed: the simulated platform stops where it is and waits for the command."""
@@ -219,22 +341,31 @@ class ActuatorSimNode(CkcmNode):
         """Hold ``command`` (after the latency line and saturation) for one period, then publish t_{k+1}."""
         self.awaiting = None
         self.delay.append(np.array(command, dtype=float))
-        while len(self.delay) <= self.delay_steps:     # first command: fill the latency line with it
+        while len(self.delay) <= self.delay_steps:  # first command: fill the latency line with it
             self.delay.appendleft(self.delay[0])
         tau = self.delay.popleft()
         f_max = self.model.params.f_max
-        self._flag("saturated", bool(np.any(np.abs(tau) > f_max)), f"actuator force saturated at {f_max:g} N")
+        self._flag(
+            "saturated",
+            bool(np.any(np.abs(tau) > f_max)),
+            f"actuator force saturated at {f_max:g} N",
+        )
         self.tau = np.clip(tau, -f_max, f_max)
         c = self.cfg
-        self.plant.v_limit = v_lim = self._v_limit()     # speed_margin may change at run time
-        state, limits = self.plant.step(PlantState(self.phi, self.phid), self.tau, c["dt"],
-                                        c["substeps"])
+        self.plant.v_limit = v_lim = self._v_limit()  # speed_margin may change at run time
+        state, limits = self.plant.step(
+            PlantState(self.phi, self.phid), self.tau, c["dt"], c["substeps"]
+        )
         if np.all(np.isfinite(state.phi)) and np.all(np.isfinite(state.phid)):
             self.phi, self.phid = state.phi, state.phid
-        else:   # a singular D or J on the way: the simulated platform stops where it was, time goes on
+        else:  # a singular D or J on the way: the simulated platform stops where it was, time goes on
             self.report.count("nonfinite_steps")
-            self.report.event("error", "integration reached a singular pose: the simulated platform is "
-                              "stopped at its last finite state", ERROR)
+            self.report.event(
+                "error",
+                "integration reached a singular pose: the simulated platform is "
+                "stopped at its last finite state",
+                ERROR,
+            )
             self.phid = np.zeros(6)
         for endstop, fast in zip(limits.endstop.tolist(), limits.speed_limit.tolist()):
             self._flag("endstop", endstop, "an actuator is at a stroke end-stop")
@@ -251,20 +382,36 @@ class ActuatorSimNode(CkcmNode):
             self.report.count(f"{key}_substeps")
         if on != self.limits[key]:
             self.limits[key] = on
-            self.report.event(key if on else f"{key}_cleared", text if on else f"{key} cleared", WARN if on else OK)
+            self.report.event(
+                key if on else f"{key}_cleared",
+                text if on else f"{key} cleared",
+                WARN if on else OK,
+            )
 
     # -- outputs ------------------------------------------------------------------------------------
     def publish_step(self) -> None:
         """Clock, state and pose for the current time (in that order), markers at marker_rate."""
         t = self.t_ns
-        length, rate = self.model.inverse_kinematics(self.phi), self.model.actuator_velocities(self.phi, self.phid)
+        length, rate = (
+            self.model.inverse_kinematics(self.phi),
+            self.model.actuator_velocities(self.phi, self.phid),
+        )
         c = self.cfg
-        if self.noise_t != t:                         # one draw per step, however often it is published
+        if self.noise_t != t:  # one draw per step, however often it is published
             self.noise_t = t
             self.noise = self.rng.normal(0.0, 1.0, (3, 6)) * np.array(
-                [[c["noise_position"]], [c["noise_velocity"]], [c["noise_force"]]])
-        length, rate, effort = length + self.noise[0], rate + self.noise[1], self.tau + self.noise[2]
-        if not (np.all(np.isfinite(length)) and np.all(np.isfinite(rate)) and np.all(np.isfinite(self.phi))):
+                [[c["noise_position"]], [c["noise_velocity"]], [c["noise_force"]]]
+            )
+        length, rate, effort = (
+            length + self.noise[0],
+            rate + self.noise[1],
+            self.tau + self.noise[2],
+        )
+        if not (
+            np.all(np.isfinite(length))
+            and np.all(np.isfinite(rate))
+            and np.all(np.isfinite(self.phi))
+        ):
             self.report.event("error", "simulation state is not finite: not published", WARN)
             return
         clock = self.clock_msgs.next()
@@ -272,8 +419,12 @@ class ActuatorSimNode(CkcmNode):
         self.clock_pub.publish(clock)
         if self.handover is not None:
             self.handover.set_time(t)
-        self.state_pub.publish(joint_state_to_msg(t, length, rate, effort, out=self.state_msgs.next()))
-        self.pose_pub.publish(pose_stamped_to_msg(t, self.base_frame, self.phi, out=self.pose_msgs.next()))
+        self.state_pub.publish(
+            joint_state_to_msg(t, length, rate, effort, out=self.state_msgs.next())
+        )
+        self.pose_pub.publish(
+            pose_stamped_to_msg(t, self.base_frame, self.phi, out=self.pose_msgs.next())
+        )
         if t >= self.next_marker:
             self.marker_pub.publish(platform_markers(self.model, self.phi, t, self.base_frame))
             self.next_marker = t + int(1e9 / c["marker_rate"])
@@ -282,7 +433,7 @@ class ActuatorSimNode(CkcmNode):
             self.awaiting = t
 
 
-def main(args: Optional[list[str]] = None) -> None:
+def main(args: list[str] | None = None) -> None:
     raise SystemExit(run(ActuatorSimNode, args))
 
 

@@ -9,9 +9,8 @@ simulation sets the nodes' clocks; every topic is still published over DDS for o
 recorder. What it costs a user: publishers of those four topics outside the process are not heard by the
 arm (the loop is closed inside it), so fault injection on them needs the separate executables.
 """
-from __future__ import annotations
 
-from typing import Optional
+from __future__ import annotations
 
 from ckcm_ros.nodes.actuator_sim import ActuatorSimNode
 from ckcm_ros.nodes.inverse_dynamics import InverseDynamicsNode
@@ -22,13 +21,14 @@ from ckcm_ros.ros.node import run
 
 def build_arm(handover: Handover) -> list:
     """The three nodes of one arm on one handover; the simulation last, since its first step is published
-    from its constructor and must reach the other two."""
+    from its constructor and must reach the other two.
+    """
     controller = InverseDynamicsNode(handover=handover)
     kinematics = KinematicsNode(handover=handover)
     return [ActuatorSimNode(handover=handover), controller, kinematics]
 
 
-def main(args: Optional[list[str]] = None) -> None:
+def main(args: list[str] | None = None) -> None:
     handover = Handover()
     raise SystemExit(run(lambda: build_arm(handover), args, handover, executor="events"))
 

@@ -33,7 +33,8 @@ clock is rejected and counted (``implausible/actuator/state``).
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Optional
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import InertiaStamped
@@ -47,8 +48,11 @@ from ckcm_ros.model import CkcmModel, ForceSplit
 from ckcm_ros.model import controller as law
 from ckcm_ros.model.controller import Command, Gains, Measured, Setpoint, SetpointBuffer
 from ckcm_ros.model.payload import RigidPayload
-from ckcm_ros.model.payload_estimator import (EstimatorConfig, OnlineIdentification,
-                                              PayloadEstimator)
+from ckcm_ros.model.payload_estimator import (
+    EstimatorConfig,
+    OnlineIdentification,
+    PayloadEstimator,
+)
 from ckcm_ros.ros import payload as payload_params
 from ckcm_ros.ros import qos
 from ckcm_ros.ros.convert import (
@@ -106,7 +110,9 @@ PARAMS: tuple[Param, ...] = (
         True,
         "evaluate the dynamics at the predicted mid-step state (zero-order hold)",
     ),
-    Param("link_model", str, "point_mass", "controller's link model", choices=("paper", "point_mass")),
+    Param(
+        "link_model", str, "point_mass", "controller's link model", choices=("paper", "point_mass")
+    ),
     Param(
         "platform_inertia",
         str,
@@ -153,15 +159,42 @@ PARAMS: tuple[Param, ...] = (
     ),
     # the payload: configured (payload.*), estimated online (docs/payload.md)
     *payload_params.PARAMS,
-    Param("payload_adapt", str, "hold", "hold: use the configured payload; estimate: estimate "
-          "and publish it, do not use it; use: estimate it and use the estimate",
-          choices=ADAPT_MODES),
-    Param("payload_handover", float, 0.5, "time constant of the hand-over to the estimate "
-          "(use), and of following it", "s", 0.01, 60.0),
-    Param("payload_force_noise", float, 1.0, "force noise of each actuator's measurement "
-          "(the estimator's measurement noise)", "N", 1e-6, 1e4),
-    Param("payload_rate", float, 10.0, "payload/inertia rate (wall clock)", "Hz", 0.1, 100.0,
-          read_only=True),
+    Param(
+        "payload_adapt",
+        str,
+        "hold",
+        "hold: use the configured payload; estimate: estimate "
+        "and publish it, do not use it; use: estimate it and use the estimate",
+        choices=ADAPT_MODES,
+    ),
+    Param(
+        "payload_handover",
+        float,
+        0.5,
+        "time constant of the hand-over to the estimate (use), and of following it",
+        "s",
+        0.01,
+        60.0,
+    ),
+    Param(
+        "payload_force_noise",
+        float,
+        1.0,
+        "force noise of each actuator's measurement (the estimator's measurement noise)",
+        "N",
+        1e-6,
+        1e4,
+    ),
+    Param(
+        "payload_rate",
+        float,
+        10.0,
+        "payload/inertia rate (wall clock)",
+        "Hz",
+        0.1,
+        100.0,
+        read_only=True,
+    ),
 )
 
 _KEEP_SETPOINTS = 16
@@ -186,14 +219,14 @@ class InverseDynamicsNode(CkcmNode):
         self.setpoints = SetpointBuffer(self.model, self.machine.a_max, _KEEP_SETPOINTS)
         self.sp_stale = False
         self.no_wait = False  # a setpoint went missing: stop waiting until one arrives
-        self.measured: Optional[Measured] = None
+        self.measured: Measured | None = None
         self.dt_ns = 0
-        self.pending: Optional[int] = None
+        self.pending: int | None = None
         self.pending_wall = 0  # when the pending state arrived (wall clock) [ns]
-        self.last_cmd: Optional[tuple[int, JointState]] = None
-        self.last_state_wall: Optional[int] = None
+        self.last_cmd: tuple[int, JointState] | None = None
+        self.last_state_wall: int | None = None
         self.stale = False
-        self.ramp_from: Optional[int] = None
+        self.ramp_from: int | None = None
         self.clipped = False
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
 
@@ -219,20 +252,26 @@ class InverseDynamicsNode(CkcmNode):
     def _build_model(self) -> None:
         c = self.cfg
         self.configured = payload_params.from_config(c)
-        self.model = CkcmModel(self.machine, c["link_model"], c["platform_inertia"], self.configured)
+        self.model = CkcmModel(
+            self.machine, c["link_model"], c["platform_inertia"], self.configured
+        )
         self.gains = Gains.of(c["kp_linear"], c["kd_linear"], c["kp_angular"], c["kd_angular"])
         old = getattr(self, "ident", None)
-        config = EstimatorConfig(force_noise=c["payload_force_noise"], length_scale=self.machine.r_A)
+        config = EstimatorConfig(
+            force_noise=c["payload_force_noise"], length_scale=self.machine.r_A
+        )
         start = old.estimator.estimate if old is not None else self.configured.parameters()
-        self.ident = OnlineIdentification(self.model.with_payload(None),
-                                          PayloadEstimator(config, start), c["payload_handover"])
+        self.ident = OnlineIdentification(
+            self.model.with_payload(None), PayloadEstimator(config, start), c["payload_handover"]
+        )
         self.ident.reset_used(self.configured.parameters())
 
     def check_parameters(
         self, new_cfg: Mapping[str, Any], changes: Mapping[str, Any]
-    ) -> Optional[str]:
+    ) -> str | None:
         """Gains keep the sampled loop stable at control_period (`controller.stable_gains`); a
-        configured payload is a rigid body."""
+        configured payload is a rigid body.
+        """
         if set(changes) & set(payload_params.NAMES):
             reason = payload_params.check(new_cfg)
             if reason is not None:
@@ -284,11 +323,15 @@ class InverseDynamicsNode(CkcmNode):
     def publish_payload(self) -> None:
         """payload/inertia: the estimate (estimate, use) or the configured payload (hold)."""
         adapt = self.cfg["payload_adapt"] != "hold"
-        body = RigidPayload.from_parameters(self.ident.estimator.estimate) if adapt else (
-            self.configured)
+        body = (
+            RigidPayload.from_parameters(self.ident.estimator.estimate)
+            if adapt
+            else (self.configured)
+        )
         t = self.measured.t_ns if self.measured is not None else 0
-        self.payload_pub.publish(payload_params.to_msg(t, self.payload_frame, body,
-                                                       self.payload_msg))
+        self.payload_pub.publish(
+            payload_params.to_msg(t, self.payload_frame, body, self.payload_msg)
+        )
 
     @guarded("~/reset_payload")
     def on_reset_payload(self, request, response):
@@ -306,8 +349,11 @@ class InverseDynamicsNode(CkcmNode):
             return
         update = self.ident.step(t, phi, phid, tau)
         if update is not None and update.changed:
-            self.report.event("payload_change", "payload change detected: the estimate "
-                              "follows the new payload", WARN)
+            self.report.event(
+                "payload_change",
+                "payload change detected: the estimate follows the new payload",
+                WARN,
+            )
         if adapt == "use":
             self.model.carry(self.ident.used(self.dt_ns * 1e-9))
 
@@ -413,7 +459,7 @@ class InverseDynamicsNode(CkcmNode):
         self.try_compute()
 
     def _require_plausible(
-        self, what: str, ldot: np.ndarray, lddot: Optional[np.ndarray] = None
+        self, what: str, ldot: np.ndarray, lddot: np.ndarray | None = None
     ) -> None:
         """Reject actuator rates no ball-screw actuator has (_IMPLAUSIBLE times the limits)."""
         p = self.machine
@@ -435,7 +481,7 @@ class InverseDynamicsNode(CkcmNode):
             )
 
     # -- the control law --------------------------------------------------------------------------
-    def _setpoint_for(self, t: int) -> Optional[Setpoint]:
+    def _setpoint_for(self, t: int) -> Setpoint | None:
         """The setpoint for t (see `SetpointBuffer.lookup`); a stale stream is reported once."""
         found = self.setpoints.lookup(
             t, int(self.cfg["setpoint_timeout"] * 1e9), wait=not self.no_wait
@@ -557,7 +603,7 @@ class InverseDynamicsNode(CkcmNode):
         self.hold()
 
 
-def main(args: Optional[list[str]] = None) -> None:
+def main(args: list[str] | None = None) -> None:
     raise SystemExit(run(InverseDynamicsNode, args))
 
 

@@ -32,10 +32,12 @@ refused from its serialized header before it is deserialized. A platform/pose st
 ``stamp_window`` of the node clock is rejected. In sim time a ``rate`` below the simulation's step
 rate is refused at run time; at start-up it is reported and the node ticks at every step.
 """
+
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping, Optional
+from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseArray, PoseStamped
@@ -46,14 +48,28 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ckcm_ros.model import CkcmModel
 from ckcm_ros.model.excitation import excitation
-from ckcm_ros.model.motion import (Chain, JerkLimitedMove, Limits, Motion, MotionState, Planner,
-                                   Rest, pose_error)
+from ckcm_ros.model.motion import (
+    Chain,
+    JerkLimitedMove,
+    Limits,
+    Motion,
+    MotionState,
+    Planner,
+    Rest,
+    pose_error,
+)
 from ckcm_ros.model.teleop import MasterEstimate, TeleopFollower, clamp_to_workspace, pose_weights
 from ckcm_ros.model.trajectory import EllipseTrajectory
 from ckcm_ros.ros import qos
-from ckcm_ros.ros.convert import (InputError, MessageRing, cdr_pose_array_length,
-                                  pose_array_from_msg, pose_stamped_from_msg, require_in_workspace,
-                                  setpoint_to_msg)
+from ckcm_ros.ros.convert import (
+    InputError,
+    MessageRing,
+    cdr_pose_array_length,
+    pose_array_from_msg,
+    pose_stamped_from_msg,
+    require_in_workspace,
+    setpoint_to_msg,
+)
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.node import CkcmNode, guarded, run
 from ckcm_ros.ros.parameters import Param
@@ -64,30 +80,126 @@ _MAX_STEP_NS = 100_000_000
 
 PARAMS: tuple[Param, ...] = (
     Param("mode", str, "hold", "traded-control mode, changeable at run time", choices=MODES),
-    Param("rate", float, 1000.0, "setpoint rate (sim time: at most one setpoint per measured pose)", "Hz",
-          1.0, 10000.0),
-    Param("teleop_timeout", float, 0.1, "master stream older than this is stale: smooth stop", "s", 0.001, 10.0),
-    Param("master_max_future", float, 0.05, "reject master poses stamped further ahead of the clock", "s",
-          0.0, 10.0),
-    Param("speed_fraction", float, 0.9, "fraction of ckcm.v_max used for planning and teleop", "1", 0.01, 1.0),
-    Param("accel_fraction", float, 0.9, "fraction of ckcm.a_max used for planning and teleop (the "
-          "rest covers the velocity products Jdot phidot)", "1", 0.01, 1.0),
-    Param("jerk_fraction", float, 0.9, "fraction of ckcm.j_max used for planning and teleop", "1",
-          0.01, 1.0),
-    Param("master_window", float, 0.02, "teleop: the master velocity is the slope of the samples "
-          "of this window", "s", 0.001, 1.0),
-    Param("master_jump", float, 5e-4, "teleop: a window whose samples stray this far from a line "
-          "is a step of the master (target velocity zero: no overshoot); angles scaled by "
-          "ckcm.r_A", "m", 1e-6, 1.0),
-    Param("goal_tolerance", float, 1e-6, "a goal within this of the current goal (every "
-          "coordinate, m and rad) is acknowledged and not re-planned", "m, rad", 0.0, 0.01),
+    Param(
+        "rate",
+        float,
+        1000.0,
+        "setpoint rate (sim time: at most one setpoint per measured pose)",
+        "Hz",
+        1.0,
+        10000.0,
+    ),
+    Param(
+        "teleop_timeout",
+        float,
+        0.1,
+        "master stream older than this is stale: smooth stop",
+        "s",
+        0.001,
+        10.0,
+    ),
+    Param(
+        "master_max_future",
+        float,
+        0.05,
+        "reject master poses stamped further ahead of the clock",
+        "s",
+        0.0,
+        10.0,
+    ),
+    Param(
+        "speed_fraction",
+        float,
+        0.9,
+        "fraction of ckcm.v_max used for planning and teleop",
+        "1",
+        0.01,
+        1.0,
+    ),
+    Param(
+        "accel_fraction",
+        float,
+        0.9,
+        "fraction of ckcm.a_max used for planning and teleop (the "
+        "rest covers the velocity products Jdot phidot)",
+        "1",
+        0.01,
+        1.0,
+    ),
+    Param(
+        "jerk_fraction",
+        float,
+        0.9,
+        "fraction of ckcm.j_max used for planning and teleop",
+        "1",
+        0.01,
+        1.0,
+    ),
+    Param(
+        "master_window",
+        float,
+        0.02,
+        "teleop: the master velocity is the slope of the samples of this window",
+        "s",
+        0.001,
+        1.0,
+    ),
+    Param(
+        "master_jump",
+        float,
+        5e-4,
+        "teleop: a window whose samples stray this far from a line "
+        "is a step of the master (target velocity zero: no overshoot); angles scaled by "
+        "ckcm.r_A",
+        "m",
+        1e-6,
+        1.0,
+    ),
+    Param(
+        "goal_tolerance",
+        float,
+        1e-6,
+        "a goal within this of the current goal (every "
+        "coordinate, m and rad) is acknowledged and not re-planned",
+        "m, rad",
+        0.0,
+        0.01,
+    ),
     Param("max_path_length", int, 1000, "largest accepted goal_path", "poses", 1, 100000),
-    Param("path_check_samples", int, 16, "workspace checks per straight segment of a goal", "1", 1, 1000),
-    Param("tick_on_master", bool, False, "teleop: compute the setpoint when a master pose arrives (at most at "
-          "`rate`) instead of on the measured pose; for latency studies, not repeatable in lockstep"),
-    Param("ellipse_v_max", float, 0.17, "peak actuator speed of the ellipse of ~/run_ellipse", "m/s", 0.001, 10.0),
-    Param("excitation_period", float, 5.0, "period of the payload-identification excitation of "
-          "~/run_excitation (model.excitation)", "s", 1.0, 600.0),
+    Param(
+        "path_check_samples",
+        int,
+        16,
+        "workspace checks per straight segment of a goal",
+        "1",
+        1,
+        1000,
+    ),
+    Param(
+        "tick_on_master",
+        bool,
+        False,
+        "teleop: compute the setpoint when a master pose arrives (at most at "
+        "`rate`) instead of on the measured pose; for latency studies, not repeatable in lockstep",
+    ),
+    Param(
+        "ellipse_v_max",
+        float,
+        0.17,
+        "peak actuator speed of the ellipse of ~/run_ellipse",
+        "m/s",
+        0.001,
+        10.0,
+    ),
+    Param(
+        "excitation_period",
+        float,
+        5.0,
+        "period of the payload-identification excitation of ~/run_excitation (model.excitation)",
+        "s",
+        1.0,
+        600.0,
+    ),
 )
 
 
@@ -95,12 +207,12 @@ PARAMS: tuple[Param, ...] = (
 class Plan:
     """An autonomous goal: the trajectory segments to run once the setpoint is at rest."""
 
-    kind: str                          # "pose", "path", "ellipse" or "excitation"
-    goal: np.ndarray                   # final pose, or the path (N, 6)
-    motion: Optional[Chain] = None     # the trajectory, planned when the plan starts
-    t0: Optional[int] = None           # start time [ns]
+    kind: str  # "pose", "path", "ellipse" or "excitation"
+    goal: np.ndarray  # final pose, or the path (N, 6)
+    motion: Chain | None = None  # the trajectory, planned when the plan starts
+    t0: int | None = None  # start time [ns]
     done: bool = False
-    repeats: int = 0                   # received again (acknowledged, not re-planned)
+    repeats: int = 0  # received again (acknowledged, not re-planned)
 
 
 class KinematicsNode(CkcmNode):
@@ -111,23 +223,24 @@ class KinematicsNode(CkcmNode):
         self.mode = self.cfg["mode"]
         self._build_model()
         self._build_master_estimate()
-        self.state: Optional[MotionState] = None          # the setpoint, None until platform/pose arrives
-        self.motion: Motion = Rest(np.zeros(6))           # the trajectory the setpoint is on ...
-        self.t_motion = 0                                 # ... since this time [ns]
-        self.braking = False                              # self.motion is a stop
-        self.t_last: Optional[int] = None                 # stamp of the last published setpoint [ns]
-        self.last_msg: Optional[MultiDOFJointTrajectory] = None
-        self.input_age = 0                                # age of the master sample of this tick [ns]
+        self.state: MotionState | None = None  # the setpoint, None until platform/pose arrives
+        self.motion: Motion = Rest(np.zeros(6))  # the trajectory the setpoint is on ...
+        self.t_motion = 0  # ... since this time [ns]
+        self.braking = False  # self.motion is a stop
+        self.t_last: int | None = None  # stamp of the last published setpoint [ns]
+        self.last_msg: MultiDOFJointTrajectory | None = None
+        self.input_age = 0  # age of the master sample of this tick [ns]
         self.master_stale = True
         self.clamped = False
-        self.plan: Optional[Plan] = None
-        self.pose_period: Optional[int] = None          # sim time: the simulation's step [ns]
-        self.last_pose: Optional[int] = None
+        self.plan: Plan | None = None
+        self.pose_period: int | None = None  # sim time: the simulation's step [ns]
+        self.last_pose: int | None = None
 
         self.pub = self.control_publisher(MultiDOFJointTrajectory, "setpoint", qos.CONTROL)
         zero = np.zeros(6)
         self.setpoint_msgs = MessageRing(
-            lambda: setpoint_to_msg(0, self.base_frame, self.payload_frame, zero, zero, zero))
+            lambda: setpoint_to_msg(0, self.base_frame, self.payload_frame, zero, zero, zero)
+        )
         self.control_subscription(PoseStamped, "platform/pose", self.on_platform_pose, qos.CONTROL)
         self.input_subscription(PoseStamped, "master/pose", self.on_master, qos.MASTER)
         self.input_subscription(PoseStamped, "goal_pose", self.on_goal_pose, qos.INPUT)
@@ -137,16 +250,22 @@ class KinematicsNode(CkcmNode):
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
         self.timer = None
         if not self.sim_time:
-            self.timer = self.create_timer(1.0 / self.cfg["rate"], self.on_timer,
-                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.timer = self.create_timer(
+                1.0 / self.cfg["rate"],
+                self.on_timer,
+                clock=Clock(clock_type=ClockType.STEADY_TIME),
+            )
         self.report.event("mode", f"started in mode {self.mode}", OK, mode=self.mode)
 
     # -- configuration ------------------------------------------------------------------------------
     def _build_model(self) -> None:
         self.model = CkcmModel(self.machine)
         p, c = self.machine, self.cfg
-        self.limits = Limits(c["speed_fraction"] * p.v_max, c["accel_fraction"] * p.a_max,
-                             c["jerk_fraction"] * p.j_max)
+        self.limits = Limits(
+            c["speed_fraction"] * p.v_max,
+            c["accel_fraction"] * p.a_max,
+            c["jerk_fraction"] * p.j_max,
+        )
         self.follower = TeleopFollower(self.model, self.limits)
         self.planner = Planner()
         self.period_ns = int(round(1e9 / c["rate"]))
@@ -154,19 +273,23 @@ class KinematicsNode(CkcmNode):
     def _build_master_estimate(self) -> None:
         """The master estimate, keeping the samples of the one it replaces."""
         old = getattr(self, "master", None)
-        self.master = MasterEstimate(pose_weights(self.model), self.cfg["master_window"],
-                                     self.cfg["master_jump"])
+        self.master = MasterEstimate(
+            pose_weights(self.model), self.cfg["master_window"], self.cfg["master_jump"]
+        )
         for t, phi in old.samples() if old is not None else ():
             self.master.add(t, phi)
 
-    def check_parameters(self, new_cfg: Mapping[str, Any],
-                         changes: Mapping[str, Any]) -> Optional[str]:
+    def check_parameters(
+        self, new_cfg: Mapping[str, Any], changes: Mapping[str, Any]
+    ) -> str | None:
         """In sim time every simulation step needs a setpoint: no ``rate`` below the step rate."""
         if "rate" in changes and self.sim_time and self.pose_period:
             step_rate = 1e9 / self.pose_period
             if new_cfg["rate"] < step_rate * 0.99:
-                return (f"rate {new_cfg['rate']:g} Hz is below the simulation's step rate "
-                        f"{step_rate:g} Hz (1/dt): in lockstep every step needs its setpoint")
+                return (
+                    f"rate {new_cfg['rate']:g} Hz is below the simulation's step rate "
+                    f"{step_rate:g} Hz (1/dt): in lockstep every step needs its setpoint"
+                )
         return None
 
     def apply_parameters(self, changes: Mapping[str, Any], machine_changed: bool) -> None:
@@ -175,13 +298,18 @@ class KinematicsNode(CkcmNode):
             self._build_master_estimate()
         if "rate" in changes and self.timer is not None:
             self.timer.cancel()
-            self.timer = self.create_timer(1.0 / self.cfg["rate"], self.on_timer,
-                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.timer = self.create_timer(
+                1.0 / self.cfg["rate"],
+                self.on_timer,
+                clock=Clock(clock_type=ClockType.STEADY_TIME),
+            )
         if "mode" in changes and changes["mode"] != self.mode:
             old, self.mode = self.mode, changes["mode"]
             if self.mode == "autonomous" and self.plan is not None and not self.plan.done:
-                self.plan.motion, self.plan.t0 = None, None   # (re)start from the setpoint
-            self.report.event("mode", f"mode {old} -> {self.mode}", OK, mode=self.mode, previous=old)
+                self.plan.motion, self.plan.t0 = None, None  # (re)start from the setpoint
+            self.report.event(
+                "mode", f"mode {old} -> {self.mode}", OK, mode=self.mode, previous=old
+            )
 
     def on_fault(self) -> None:
         """A callback failed: the running plan ends, the next ticks brake to rest."""
@@ -189,8 +317,14 @@ class KinematicsNode(CkcmNode):
             self.plan.done = True
 
     def summary(self) -> dict:
-        return {"mode": self.mode, "master_stale": self.master_stale, "clamped": self.clamped,
-                "plan": "none" if self.plan is None else (self.plan.kind + (" done" if self.plan.done else ""))}
+        return {
+            "mode": self.mode,
+            "master_stale": self.master_stale,
+            "clamped": self.clamped,
+            "plan": "none"
+            if self.plan is None
+            else (self.plan.kind + (" done" if self.plan.done else "")),
+        }
 
     # -- inputs -------------------------------------------------------------------------------------
     @guarded("platform/pose")
@@ -202,7 +336,9 @@ class KinematicsNode(CkcmNode):
             require_in_workspace(self.model, phi, "measured pose")
             self.state = MotionState.at_rest(phi)
             self._set_motion(Rest(phi), t)
-            self.report.event("initialised", "setpoint initialised from platform/pose", OK, mode=self.mode)
+            self.report.event(
+                "initialised", "setpoint initialised from platform/pose", OK, mode=self.mode
+            )
         if self.sim_time and not self._master_ticks():
             if self.t_last is not None and (t < self.t_last or t - self.t_last > _MAX_STEP_NS):
                 self._time_jump(t, phi)
@@ -210,17 +346,25 @@ class KinematicsNode(CkcmNode):
             if self.t_last is None or t - self.t_last >= period - period // 100:
                 self.tick(t)
             elif t == self.t_last and self.last_msg is not None:
-                self.pub.publish(self.last_msg)       # the simulation repeats a step: repeat its setpoint
+                self.pub.publish(
+                    self.last_msg
+                )  # the simulation repeats a step: repeat its setpoint
 
     def _measure_step(self, t: int) -> None:
         """The simulation's step from successive poses; a start-up ``rate`` below it is
-        reported."""
+        reported.
+        """
         if self.last_pose is not None and t > self.last_pose and self.pose_period is None:
             self.pose_period = t - self.last_pose
             if self.sim_time and self.period_ns > self.pose_period * 1.01:
-                self.report.event("rate", f"rate {self.cfg['rate']:g} Hz is below the "
-                                  f"simulation's step rate {1e9 / self.pose_period:g} Hz: a "
-                                  "setpoint at every step instead", ERROR, mode=self.mode)
+                self.report.event(
+                    "rate",
+                    f"rate {self.cfg['rate']:g} Hz is below the "
+                    f"simulation's step rate {1e9 / self.pose_period:g} Hz: a "
+                    "setpoint at every step instead",
+                    ERROR,
+                    mode=self.mode,
+                )
         self.last_pose = t
 
     def _time_jump(self, t: int, phi: np.ndarray) -> None:
@@ -228,23 +372,32 @@ class KinematicsNode(CkcmNode):
 
         The setpoint continues from the measured pose; it keeps the setpoint's velocity only where
         the platform still is at the setpoint (a clock that jumped under a running platform), else
-        starts at rest (a simulation that restarted)."""
+        starts at rest (a simulation that restarted).
+        """
         back = t < self.t_last
         direction, jump = ("back", self.t_last - t) if back else ("forward", t - self.t_last)
         tracking = self.state is not None and float(np.max(np.abs(self.state.phi - phi))) < 1e-3
-        self.state = (MotionState(phi, self.state.phid.copy(), np.zeros(6)) if tracking
-                      else MotionState.at_rest(phi))
+        self.state = (
+            MotionState(phi, self.state.phid.copy(), np.zeros(6))
+            if tracking
+            else MotionState.at_rest(phi)
+        )
         ended = self.plan is not None and not self.plan.done
         if self.plan is not None:
             self.plan.done = True
         self.master.clear()
         self.t_last, self.last_pose, self.pose_period = None, t, None
         self.braking = False
-        self._brake(t)                      # a jerk-limited stop from the new state, planned once
-        self.report.event("time_jump", f"clock jumped {direction} by {jump * 1e-9:.6f} s: "
-                          + ("plan ended, " if ended else "")
-                          + "braking to rest from the measured pose",
-                          WARN, input="platform/pose", mode=self.mode)
+        self._brake(t)  # a jerk-limited stop from the new state, planned once
+        self.report.event(
+            "time_jump",
+            f"clock jumped {direction} by {jump * 1e-9:.6f} s: "
+            + ("plan ended, " if ended else "")
+            + "braking to rest from the measured pose",
+            WARN,
+            input="platform/pose",
+            mode=self.mode,
+        )
 
     @guarded("timer")
     def on_timer(self) -> None:
@@ -259,12 +412,13 @@ class KinematicsNode(CkcmNode):
     def on_master(self, msg: PoseStamped) -> None:
         t, phi = pose_stamped_from_msg(msg, self.base_frame)
         now = self._now()
-        if t == 0:                                    # unstamped (e.g. `ros2 topic pub`): taken on arrival
+        if t == 0:  # unstamped (e.g. `ros2 topic pub`): taken on arrival
             t = now
         if len(self.master) and t < self.master.latest[0]:
             back = (self.master.latest[0] - t) * 1e-9
-            raise InputError(f"master stream went back in time ({back:.6f} s before the last "
-                             "accepted pose)")
+            raise InputError(
+                f"master stream went back in time ({back:.6f} s before the last accepted pose)"
+            )
         if t > now + int(self.cfg["master_max_future"] * 1e9):
             raise InputError(f"master pose stamped {(t - now) * 1e-9:.6f} s in the future")
         if t < now - int(self.cfg["teleop_timeout"] * 1e9):
@@ -272,8 +426,11 @@ class KinematicsNode(CkcmNode):
         self.master.add(t, phi)
         if self.cfg["tick_on_master"] and self.mode == "teleop" and self.state is not None:
             tick = max(now, self.t_last or 0)
-            if self.t_last is None or tick - self.t_last >= self.period_ns - self.period_ns // 100 \
-                    or self.master_stale:
+            if (
+                self.t_last is None
+                or tick - self.t_last >= self.period_ns - self.period_ns // 100
+                or self.master_stale
+            ):
                 self.tick(tick)
 
     @guarded("goal_pose")
@@ -285,7 +442,7 @@ class KinematicsNode(CkcmNode):
     @guarded("goal_path")
     def on_goal_path(self, raw: bytes) -> None:
         n, limit = cdr_pose_array_length(raw), self.cfg["max_path_length"]
-        if n > limit:                                 # refused before it is deserialized
+        if n > limit:  # refused before it is deserialized
             raise InputError(f"goal_path has {n} poses, more than max_path_length = {limit}")
         path = pose_array_from_msg(deserialize_message(raw, PoseArray), self.base_frame, limit)
         self._check_goal(path)
@@ -296,9 +453,9 @@ class KinematicsNode(CkcmNode):
         ellipse = EllipseTrajectory(self.model, self.cfg["ellipse_v_max"])
         queued = self._set_plan(Plan("ellipse", ellipse.end))
         response.success = True
-        response.message = ("ellipse queued" if queued else "the ellipse is the current goal "
-                            "already") + f": {ellipse.duration:.3f} s at peak actuator speed " \
-            f"{self.cfg['ellipse_v_max']} m/s"
+        response.message = (
+            "ellipse queued" if queued else "the ellipse is the current goal already"
+        ) + f": {ellipse.duration:.3f} s at peak actuator speed {self.cfg['ellipse_v_max']} m/s"
         return response
 
     @guarded("~/run_excitation")
@@ -307,26 +464,31 @@ class KinematicsNode(CkcmNode):
         exc = excitation(self.model, self.cfg["excitation_period"])
         queued = self._set_plan(Plan("excitation", exc.sample(exc.period)[0]))
         response.success = True
-        response.message = ("excitation queued" if queued else "the excitation is the current "
-                            "goal already") + f": {exc.period:g} s about the home pose"
+        response.message = (
+            "excitation queued" if queued else "the excitation is the current goal already"
+        ) + f": {exc.period:g} s about the home pose"
         return response
 
     def _check_goal(self, poses: np.ndarray) -> None:
         """Reject a goal if a pose of it, or of the straight segments between them, leaves the workspace."""
         n = self.cfg["path_check_samples"]
         s = np.linspace(0.0, 1.0, n + 1)[1:, None]
-        pts = [poses[:1]] + [poses[i] + s * pose_error(poses[i + 1], poses[i])
-                             for i in range(len(poses) - 1)]
+        pts = [poses[:1]] + [
+            poses[i] + s * pose_error(poses[i + 1], poses[i]) for i in range(len(poses) - 1)
+        ]
         pts = np.concatenate(pts)
         ok = self.model.check_workspace(pts).ok
         if not bool(np.all(ok)):
             first = int(np.argmin(ok))
-            require_in_workspace(self.model, pts[first], "goal" if len(poses) == 1 else f"path near sample {first}")
+            require_in_workspace(
+                self.model, pts[first], "goal" if len(poses) == 1 else f"path near sample {first}"
+            )
 
     def _same_goal(self, plan: Plan) -> bool:
         """``plan`` is the current goal again (within ``goal_tolerance``) and that goal still
         holds: it runs, is waiting, or (a pose or a path) was reached and the setpoint is still
-        there. A finished ellipse runs again when asked (a closed path ends where it starts)."""
+        there. A finished ellipse runs again when asked (a closed path ends where it starts).
+        """
         cur = self.plan
         if cur is None or cur.kind != plan.kind or cur.goal.shape != plan.goal.shape:
             return False
@@ -336,33 +498,53 @@ class KinematicsNode(CkcmNode):
         if np.max(np.abs(pose_error(plan.goal, cur.goal))) > tol:
             return False
         end = cur.goal if cur.goal.ndim == 1 else cur.goal[-1]
-        return not cur.done or (self.state is not None
-                                and np.max(np.abs(pose_error(end, self.state.phi))) <= tol)
+        return not cur.done or (
+            self.state is not None and np.max(np.abs(pose_error(end, self.state.phi))) <= tol
+        )
 
     def _set_plan(self, plan: Plan) -> bool:
         """Accept a goal (True), or acknowledge the current one received again (False)."""
         if self._same_goal(plan):
             self.plan.repeats += 1
             self.report.count("goals_unchanged")
-            if self.plan.repeats == 1:     # once per goal: a goal streamed at 10 Hz floods nothing
-                self.report.event("goal_unchanged", f"{plan.kind} goal received again: it is the "
-                                  "current goal (not re-planned; further repeats are counted in "
-                                  "/diagnostics)", OK, mode=self.mode, goal=plan.kind)
+            if self.plan.repeats == 1:  # once per goal: a goal streamed at 10 Hz floods nothing
+                self.report.event(
+                    "goal_unchanged",
+                    f"{plan.kind} goal received again: it is the "
+                    "current goal (not re-planned; further repeats are counted in "
+                    "/diagnostics)",
+                    OK,
+                    mode=self.mode,
+                    goal=plan.kind,
+                )
             return False
         self.plan = plan
-        self.report.event("goal", f"{plan.kind} goal accepted" + ("" if self.mode == "autonomous" else
-                                                               f" (runs when mode is autonomous, now {self.mode})"),
-                          OK, mode=self.mode, goal=plan.kind)
+        self.report.event(
+            "goal",
+            f"{plan.kind} goal accepted"
+            + (
+                ""
+                if self.mode == "autonomous"
+                else f" (runs when mode is autonomous, now {self.mode})"
+            ),
+            OK,
+            mode=self.mode,
+            goal=plan.kind,
+        )
         return True
 
     # -- the cycle ----------------------------------------------------------------------------------
     def _now(self) -> int:
-        return self.get_clock().now().nanoseconds if self.t_last is None else max(
-            self.t_last, self.get_clock().now().nanoseconds)
+        return (
+            self.get_clock().now().nanoseconds
+            if self.t_last is None
+            else max(self.t_last, self.get_clock().now().nanoseconds)
+        )
 
     def tick(self, t: int) -> None:
         """Advance the setpoint to time t along its trajectory, choose the next one, publish the
-        setpoint with the mean acceleration of the coming period."""
+        setpoint with the mean acceleration of the coming period.
+        """
         if self.t_last is not None and t > self.t_last:
             self.state = MotionState(*self.motion.sample((t - self.t_motion) * 1e-9))
         self.t_last = t
@@ -380,15 +562,26 @@ class KinematicsNode(CkcmNode):
         s = self.state
         tau = (t - self.t_motion) * 1e-9
         dt = self.period_ns * 1e-9
-        phidd = (self.motion.sample(tau + dt)[1] - s.phid) / dt     # held over the coming period
-        if not (np.all(np.isfinite(s.phi)) and np.all(np.isfinite(s.phid))
-                and np.all(np.isfinite(phidd))):
+        phidd = (self.motion.sample(tau + dt)[1] - s.phid) / dt  # held over the coming period
+        if not (
+            np.all(np.isfinite(s.phi))
+            and np.all(np.isfinite(s.phid))
+            and np.all(np.isfinite(phidd))
+        ):
             self.report.event("error", "non-finite setpoint suppressed; holding", ERROR)
             self.state = MotionState.at_rest(np.nan_to_num(s.phi))
             self._set_motion(Rest(self.state.phi), t)
             return
-        self.last_msg = setpoint_to_msg(t, self.base_frame, self.payload_frame, s.phi, s.phid,
-                                        phidd, self.input_age, out=self.setpoint_msgs.next())
+        self.last_msg = setpoint_to_msg(
+            t,
+            self.base_frame,
+            self.payload_frame,
+            s.phi,
+            s.phid,
+            phidd,
+            self.input_age,
+            out=self.setpoint_msgs.next(),
+        )
         self.pub.publish(self.last_msg)
 
     def _set_motion(self, motion: Motion, t: int, braking: bool = False) -> None:
@@ -399,31 +592,44 @@ class KinematicsNode(CkcmNode):
         if not self.braking:
             self._set_motion(self.follower.stop(self.state), t, braking=True)
 
-    def _teleop_target(self, t: int) -> Optional[tuple[np.ndarray, np.ndarray]]:
+    def _teleop_target(self, t: int) -> tuple[np.ndarray, np.ndarray] | None:
         """(pose, velocity) of the master now, clamped to the workspace; None if the stream is
-        stale."""
+        stale.
+        """
         timeout = int(self.cfg["teleop_timeout"] * 1e9)
         fresh = len(self.master) and t - self.master.latest[0] <= timeout
         if not fresh:
             if not self.master_stale:
-                self.report.event("stale", "master stream stale: stopping smoothly", WARN, mode=self.mode,
-                                  input="master/pose")
+                self.report.event(
+                    "stale",
+                    "master stream stale: stopping smoothly",
+                    WARN,
+                    mode=self.mode,
+                    input="master/pose",
+                )
                 self.master_stale = True
             return None
         if self.master_stale:
             self.master_stale = False
-            self.report.event("resumed", "following master/pose", OK, mode=self.mode, input="master/pose")
+            self.report.event(
+                "resumed", "following master/pose", OK, mode=self.mode, input="master/pose"
+            )
         self.input_age = max(0, t - self.master.latest[0])
         target, velocity = self.master.target(t)
         target, clamped = clamp_to_workspace(self.model, self.state.phi, target)
         if clamped:
-            velocity = np.zeros(6)                    # stop at the boundary
+            velocity = np.zeros(6)  # stop at the boundary
         if clamped != self.clamped:
             self.clamped = clamped
-            self.report.event("clamped" if clamped else "unclamped",
-                              "master pose outside the workspace: clamped to its boundary" if clamped
-                              else "master pose back inside the workspace", WARN if clamped else OK,
-                              mode=self.mode, input="master/pose")
+            self.report.event(
+                "clamped" if clamped else "unclamped",
+                "master pose outside the workspace: clamped to its boundary"
+                if clamped
+                else "master pose back inside the workspace",
+                WARN if clamped else OK,
+                mode=self.mode,
+                input="master/pose",
+            )
         return target, velocity
 
     def _autonomous(self, t: int) -> None:
@@ -431,7 +637,7 @@ class KinematicsNode(CkcmNode):
         if plan is None or plan.done:
             self._brake(t)
             return
-        if plan.motion is None:                       # start from rest at the current setpoint
+        if plan.motion is None:  # start from rest at the current setpoint
             if not self.state.is_at_rest(1e-9):
                 self._brake(t)
                 return
@@ -439,33 +645,38 @@ class KinematicsNode(CkcmNode):
                 plan.motion = Chain(self._plan_segments(plan, self.state.phi))
             except (InputError, ValueError) as err:
                 plan.done = True
-                self.report.rejected("goal_path" if plan.kind == "path" else "goal_pose",
-                                     f"cannot start the {plan.kind} goal from the current pose: {err}")
+                self.report.rejected(
+                    "goal_path" if plan.kind == "path" else "goal_pose",
+                    f"cannot start the {plan.kind} goal from the current pose: {err}",
+                )
                 self._brake(t)
                 return
             plan.t0 = t
             self._set_motion(plan.motion, t)
         if (t - plan.t0) * 1e-9 >= plan.motion.duration:
             plan.done = True
-            self.report.event("reached", f"{plan.kind} goal reached", OK, mode=self.mode, goal=plan.kind)
+            self.report.event(
+                "reached", f"{plan.kind} goal reached", OK, mode=self.mode, goal=plan.kind
+            )
             self._set_motion(Rest(self.state.phi), t)
 
     def _plan_segments(self, plan: Plan, start: np.ndarray) -> list:
         """The plan's trajectory from ``start``: jerk-limited straight moves (to the start of the
-        ellipse or the excitation, then that trajectory with its own time law)."""
+        ellipse or the excitation, then that trajectory with its own time law).
+        """
         first = plan.goal if plan.kind == "pose" else plan.goal[0]
-        timed = None                                  # a trajectory with its own time law
+        timed = None  # a trajectory with its own time law
         if plan.kind == "ellipse":
             timed = EllipseTrajectory(self.model, self.cfg["ellipse_v_max"])
         elif plan.kind == "excitation":
             timed = excitation(self.model, self.cfg["excitation_period"])
         if timed is not None:
             first = timed.sample(np.array(0.0))[0]
-        self._check_goal(np.stack([start, first]))    # the approach from where we are
+        self._check_goal(np.stack([start, first]))  # the approach from where we are
         if timed is not None:
             return [self._move(start, first), timed]
         moves = []
-        for goal in np.atleast_2d(plan.goal):         # each from where the last one ended
+        for goal in np.atleast_2d(plan.goal):  # each from where the last one ended
             moves.append(self._move(moves[-1].end if moves else start, goal))
         return moves
 
@@ -473,7 +684,7 @@ class KinematicsNode(CkcmNode):
         return JerkLimitedMove(self.model, start, goal, self.limits, self.planner)
 
 
-def main(args: Optional[list[str]] = None) -> None:
+def main(args: list[str] | None = None) -> None:
     raise SystemExit(run(KinematicsNode, args))
 
 

@@ -9,16 +9,16 @@ Rx(gamma) (paper eq 19); quaternions (x, y, z, w) on the wire; angular velocity 
 wire are base-frame vectors (REP 103), converted to and from Euler-angle rates with the model's
 geometry helpers (eq 32).
 """
+
 from __future__ import annotations
 
 import array
 import math
-from typing import Optional, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
-from geometry_msgs.msg import (Point, Pose, PoseStamped, Quaternion, Transform, Twist,
-                               Vector3)
+from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, Transform, Twist, Vector3
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
@@ -49,7 +49,7 @@ def bounded(text: str, limit: int = QUOTE_LIMIT) -> str:
 
 
 def quote(value, limit: int = 60) -> str:
-    """repr of an input value, bounded (a 10 MB frame_id is quoted by its first characters)."""
+    """Repr of an input value, bounded (a 10 MB frame_id is quoted by its first characters)."""
     if isinstance(value, str) and len(value) > limit:
         return f"{value[:limit]!r}... ({len(value)} characters)"
     return bounded(repr(value), limit)
@@ -100,11 +100,15 @@ class MessageRing:
 def _wire_error(name: str, status: int, values: np.ndarray) -> InputError:
     """The InputError for a failed `ckcm_ros.model.wire` conversion of ``values``."""
     if status == wire.NOT_FINITE:
-        return InputError(f"{name} contains a non-finite value ({values[~np.isfinite(values)][0]})")
+        return InputError(
+            f"{name} contains a non-finite value ({values[~np.isfinite(values)][0]})"
+        )
     if status == wire.NOT_UNIT:
         n = float(np.linalg.norm(values[3:7]))
-        return InputError(f"{name} orientation is not a unit quaternion (|q| = {n:.6g}, allowed 1 +- "
-                          f"{QUAT_TOLERANCE:g})")
+        return InputError(
+            f"{name} orientation is not a unit quaternion (|q| = {n:.6g}, allowed 1 +- "
+            f"{QUAT_TOLERANCE:g})"
+        )
     return InputError(f"{name} not representable (orientation too close to beta = +-90 deg)")
 
 
@@ -122,7 +126,8 @@ def _pose_values(pose) -> np.ndarray:
 
 def pose_from_msg(pose, name: str = "pose") -> np.ndarray:
     """geometry_msgs/Pose -> phi (6,) = (x, y, z, alpha, beta, gamma); a quaternion within
-    QUAT_TOLERANCE of unit length is renormalised, else rejected."""
+    QUAT_TOLERANCE of unit length is renormalised, else rejected.
+    """
     values = _pose_values(pose)
     phi, status = wire.pose_from_wire(values, QUAT_TOLERANCE)
     if status != wire.OK:
@@ -131,7 +136,7 @@ def pose_from_msg(pose, name: str = "pose") -> np.ndarray:
 
 
 def pose_to_msg(phi: np.ndarray):
-    """phi (6,) -> geometry_msgs/Pose."""
+    """Phi (6,) -> geometry_msgs/Pose."""
     x, y, z, qx, qy, qz, qw = wire.pose_to_wire(np.asarray(phi, dtype=float)).tolist()
     return Pose(position=Point(x=x, y=y, z=z), orientation=Quaternion(x=qx, y=qy, z=qz, w=qw))
 
@@ -145,7 +150,9 @@ def pose_stamped_from_msg(msg, frame: str) -> tuple[int, np.ndarray]:
 def pose_stamped_to_msg(stamp_ns: int, frame: str, phi: np.ndarray, out=None):
     """(stamp, frame, phi) -> geometry_msgs/PoseStamped; ``out``: refill that message (frame kept)."""
     if out is None:
-        return PoseStamped(header=Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame), pose=pose_to_msg(phi))
+        return PoseStamped(
+            header=Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame), pose=pose_to_msg(phi)
+        )
     set_stamp(out.header.stamp, stamp_ns)
     p, q = out.pose.position, out.pose.orientation
     p.x, p.y, p.z, q.x, q.y, q.z, q.w = wire.pose_to_wire(np.asarray(phi, dtype=float)).tolist()
@@ -154,16 +161,17 @@ def pose_stamped_to_msg(stamp_ns: int, frame: str, phi: np.ndarray, out=None):
 
 def cdr_pose_array_length(raw: bytes) -> int:
     """The number of poses of a serialized geometry_msgs/PoseArray (CDR), read from its header
-    without deserializing it: a 100,000-pose path takes seconds to become Python objects."""
+    without deserializing it: a 100,000-pose path takes seconds to become Python objects.
+    """
     order = "little" if raw[1:2] == b"\x01" else "big"
-    o = 12                                            # encapsulation (4) + stamp (8)
+    o = 12  # encapsulation (4) + stamp (8)
     if len(raw) < o + 4:
         raise InputError(f"goal_path: a message of {len(raw)} bytes is too short for a PoseArray")
-    o += 4 + int.from_bytes(raw[o:o + 4], order)      # frame_id: length, characters
-    o = 4 + (o - 4 + 3) // 4 * 4                      # the sequence length is 4-byte aligned
+    o += 4 + int.from_bytes(raw[o : o + 4], order)  # frame_id: length, characters
+    o = 4 + (o - 4 + 3) // 4 * 4  # the sequence length is 4-byte aligned
     if len(raw) < o + 4:
         raise InputError(f"goal_path: a message of {len(raw)} bytes ends inside its header")
-    return int.from_bytes(raw[o:o + 4], order)
+    return int.from_bytes(raw[o : o + 4], order)
 
 
 def pose_array_from_msg(msg, frame: str, max_len: int) -> np.ndarray:
@@ -178,8 +186,16 @@ def pose_array_from_msg(msg, frame: str, max_len: int) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------- setpoint
-def setpoint_to_msg(stamp_ns: int, frame: str, joint: str, phi: np.ndarray, phid: np.ndarray,
-                    phidd: np.ndarray, input_age_ns: int = 0, out=None):
+def setpoint_to_msg(
+    stamp_ns: int,
+    frame: str,
+    joint: str,
+    phi: np.ndarray,
+    phid: np.ndarray,
+    phidd: np.ndarray,
+    input_age_ns: int = 0,
+    out=None,
+):
     """Pose, Euler rates and Euler accelerations -> trajectory_msgs/MultiDOFJointTrajectory (one point).
 
     The twist carries the base-frame angular velocity (eq 32) and the acceleration its time derivative
@@ -192,28 +208,77 @@ def setpoint_to_msg(stamp_ns: int, frame: str, joint: str, phi: np.ndarray, phid
         set_stamp(out.header.stamp, stamp_ns)
         pt = out.points[0]
         tr, tw, ac = pt.transforms[0], pt.velocities[0], pt.accelerations[0]
-        p, q, v, om, a, omd = tr.translation, tr.rotation, tw.linear, tw.angular, ac.linear, ac.angular
-        (p.x, p.y, p.z, q.x, q.y, q.z, q.w, v.x, v.y, v.z, om.x, om.y, om.z,
-         a.x, a.y, a.z, omd.x, omd.y, omd.z) = w
-        pt.time_from_start.sec, pt.time_from_start.nanosec = divmod(int(input_age_ns), 1_000_000_000)
+        p, q, v, om, a, omd = (
+            tr.translation,
+            tr.rotation,
+            tw.linear,
+            tw.angular,
+            ac.linear,
+            ac.angular,
+        )
+        (
+            p.x,
+            p.y,
+            p.z,
+            q.x,
+            q.y,
+            q.z,
+            q.w,
+            v.x,
+            v.y,
+            v.z,
+            om.x,
+            om.y,
+            om.z,
+            a.x,
+            a.y,
+            a.z,
+            omd.x,
+            omd.y,
+            omd.z,
+        ) = w
+        pt.time_from_start.sec, pt.time_from_start.nanosec = divmod(
+            int(input_age_ns), 1_000_000_000
+        )
         return out
     point = MultiDOFJointTrajectoryPoint(
-        transforms=[Transform(translation=Vector3(x=w[0], y=w[1], z=w[2]),
-                              rotation=Quaternion(x=w[3], y=w[4], z=w[5], w=w[6]))],
-        velocities=[Twist(linear=Vector3(x=w[7], y=w[8], z=w[9]), angular=Vector3(x=w[10], y=w[11], z=w[12]))],
-        accelerations=[Twist(linear=Vector3(x=w[13], y=w[14], z=w[15]),
-                             angular=Vector3(x=w[16], y=w[17], z=w[18]))],
-        time_from_start=Duration(sec=int(input_age_ns) // 1_000_000_000, nanosec=int(input_age_ns) % 1_000_000_000))
-    return MultiDOFJointTrajectory(header=Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame),
-                                   joint_names=[joint], points=[point])
+        transforms=[
+            Transform(
+                translation=Vector3(x=w[0], y=w[1], z=w[2]),
+                rotation=Quaternion(x=w[3], y=w[4], z=w[5], w=w[6]),
+            )
+        ],
+        velocities=[
+            Twist(
+                linear=Vector3(x=w[7], y=w[8], z=w[9]), angular=Vector3(x=w[10], y=w[11], z=w[12])
+            )
+        ],
+        accelerations=[
+            Twist(
+                linear=Vector3(x=w[13], y=w[14], z=w[15]),
+                angular=Vector3(x=w[16], y=w[17], z=w[18]),
+            )
+        ],
+        time_from_start=Duration(
+            sec=int(input_age_ns) // 1_000_000_000, nanosec=int(input_age_ns) % 1_000_000_000
+        ),
+    )
+    return MultiDOFJointTrajectory(
+        header=Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame),
+        joint_names=[joint],
+        points=[point],
+    )
 
 
-def setpoint_from_msg(msg, frame: str, joint: str) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+def setpoint_from_msg(
+    msg, frame: str, joint: str
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     """MultiDOFJointTrajectory -> (stamp_ns, phi, phid, phidd) with Euler rates/accelerations."""
     check_frame(msg.header, frame)
     if list(msg.joint_names) != [joint]:
-        raise InputError(f"setpoint joint_names {quote(list(msg.joint_names))} "
-                         f"(expected [{joint!r}])")
+        raise InputError(
+            f"setpoint joint_names {quote(list(msg.joint_names))} (expected [{joint!r}])"
+        )
     if len(msg.points) != 1:
         raise InputError(f"setpoint has {len(msg.points)} points (expected 1)")
     pt = msg.points[0]
@@ -221,8 +286,29 @@ def setpoint_from_msg(msg, frame: str, joint: str) -> tuple[int, np.ndarray, np.
         raise InputError("setpoint point needs exactly one transform, velocity and acceleration")
     tr, tw, ac = pt.transforms[0], pt.velocities[0], pt.accelerations[0]
     p, q, v, w, a, wd = tr.translation, tr.rotation, tw.linear, tw.angular, ac.linear, ac.angular
-    values = np.array((p.x, p.y, p.z, q.x, q.y, q.z, q.w, v.x, v.y, v.z, w.x, w.y, w.z,
-                       a.x, a.y, a.z, wd.x, wd.y, wd.z))
+    values = np.array(
+        (
+            p.x,
+            p.y,
+            p.z,
+            q.x,
+            q.y,
+            q.z,
+            q.w,
+            v.x,
+            v.y,
+            v.z,
+            w.x,
+            w.y,
+            w.z,
+            a.x,
+            a.y,
+            a.z,
+            wd.x,
+            wd.y,
+            wd.z,
+        )
+    )
     phi, phid, phidd, status = wire.state_from_wire(values, QUAT_TOLERANCE)
     if status != wire.OK:
         raise _wire_error("setpoint", status, values)
@@ -230,19 +316,37 @@ def setpoint_from_msg(msg, frame: str, joint: str) -> tuple[int, np.ndarray, np.
 
 
 # --------------------------------------------------------------------------------------- actuators
-def joint_state_to_msg(stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
-                       effort: Sequence[float], names: Sequence[str] = ACTUATOR_NAMES, out=None):
+def joint_state_to_msg(
+    stamp_ns: int,
+    position: Sequence[float],
+    velocity: Sequence[float],
+    effort: Sequence[float],
+    names: Sequence[str] = ACTUATOR_NAMES,
+    out=None,
+):
     """Lengths, rates, forces -> sensor_msgs/JointState; ``out``: refill that message (names kept)."""
     if out is None:
-        return JointState(header=Header(stamp=ns_to_stamp(stamp_ns)), name=list(names),
-                          position=_doubles(position), velocity=_doubles(velocity), effort=_doubles(effort))
+        return JointState(
+            header=Header(stamp=ns_to_stamp(stamp_ns)),
+            name=list(names),
+            position=_doubles(position),
+            velocity=_doubles(velocity),
+            effort=_doubles(effort),
+        )
     set_stamp(out.header.stamp, stamp_ns)
-    out.position, out.velocity, out.effort = _doubles(position), _doubles(velocity), _doubles(effort)
+    out.position, out.velocity, out.effort = (
+        _doubles(position),
+        _doubles(velocity),
+        _doubles(effort),
+    )
     return out
 
 
-def joint_state_from_msg(msg, fields: Sequence[str] = ("position", "velocity", "effort"),
-                         names: Sequence[str] = ACTUATOR_NAMES) -> tuple[int, dict[str, np.ndarray]]:
+def joint_state_from_msg(
+    msg,
+    fields: Sequence[str] = ("position", "velocity", "effort"),
+    names: Sequence[str] = ACTUATOR_NAMES,
+) -> tuple[int, dict[str, np.ndarray]]:
     """sensor_msgs/JointState -> (stamp_ns, {field: (6,) array in act1..act6 order}).
 
     The names must be exactly the six actuators (any order); each requested field must have one finite
@@ -250,10 +354,12 @@ def joint_state_from_msg(msg, fields: Sequence[str] = ("position", "velocity", "
     """
     got = list(msg.name)
     if got == list(names):
-        order = None                                  # the usual case: already in act1..act6 order
+        order = None  # the usual case: already in act1..act6 order
     elif len(got) != len(names) or sorted(got) != sorted(names):
-        raise InputError(f"expected the {len(names)} actuators {', '.join(names)}, got "
-                         f"{len(got)} names {quote(got)}")
+        raise InputError(
+            f"expected the {len(names)} actuators {', '.join(names)}, got "
+            f"{len(got)} names {quote(got)}"
+        )
     else:
         order = [got.index(n) for n in names]
     out = {}
@@ -269,14 +375,20 @@ def joint_state_from_msg(msg, fields: Sequence[str] = ("position", "velocity", "
 
 def force_terms_to_msg(split: ForceSplit, out=None):
     """ForceSplit of actuator forces -> std_msgs/Float64MultiArray, 4 x 6 row-major (rows FORCE_TERMS);
-    ``out``: refill that message (its layout kept)."""
+    ``out``: refill that message (its layout kept).
+    """
     rows = np.stack([np.asarray(getattr(split, t), dtype=float) for t in FORCE_TERMS])
     if out is not None:
         out.data = _doubles(rows.ravel())
         return out
     n = rows.shape[1]
-    layout = MultiArrayLayout(dim=[MultiArrayDimension(label="term", size=len(FORCE_TERMS), stride=rows.size),
-                                   MultiArrayDimension(label="actuator", size=n, stride=n)], data_offset=0)
+    layout = MultiArrayLayout(
+        dim=[
+            MultiArrayDimension(label="term", size=len(FORCE_TERMS), stride=rows.size),
+            MultiArrayDimension(label="actuator", size=n, stride=n),
+        ],
+        data_offset=0,
+    )
     return Float64MultiArray(layout=layout, data=rows.ravel().tolist())
 
 
@@ -296,7 +408,7 @@ def require_in_workspace(model, phi: np.ndarray, what: str) -> None:
         raise InputError(f"{what} outside the workspace: " + "; ".join(reasons))
 
 
-def all_finite(*arrays: Optional[np.ndarray]) -> bool:
+def all_finite(*arrays: np.ndarray | None) -> bool:
     """True if every given array is finite (the last guard before publishing)."""
     return all(a is None or bool(np.all(np.isfinite(a))) for a in arrays)
 

@@ -26,11 +26,12 @@ Its key-values: the node's summary values (mode, sim time, ...), every counter
 therefore gets the current mode and the last fault from the next ``/diagnostics`` message, at most
 one period later.
 """
+
 from __future__ import annotations
 
 import time
 from collections import Counter
-from typing import Callable, Optional
+from collections.abc import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
@@ -43,9 +44,14 @@ WARN = DiagnosticStatus.WARN
 ERROR = DiagnosticStatus.ERROR
 
 #: event that opens a condition -> the events that close it (matched on the ``input``, if any)
-CLOSED_BY = {"stale": ("resumed",), "lockstep_timeout": ("resumed",),
-             "endstop": ("endstop_cleared",), "speed_limit": ("speed_limit_cleared",),
-             "saturated": ("saturated_cleared",), "clamped": ("unclamped",)}
+CLOSED_BY = {
+    "stale": ("resumed",),
+    "lockstep_timeout": ("resumed",),
+    "endstop": ("endstop_cleared",),
+    "speed_limit": ("speed_limit_cleared",),
+    "saturated": ("saturated_cleared",),
+    "clamped": ("unclamped",),
+}
 #: how long a one-off WARN/ERROR event (rejected input, callback error) keeps the level up
 #: [s, wall clock]
 RECENT_S = 3.0
@@ -75,8 +81,8 @@ class Health:
         self.recent_s = recent_s
         #: (event, input) -> (level, message) of the open conditions
         self.conditions: dict[tuple[str, str], tuple[int, str]] = {}
-        self.recent: list[tuple[float, int, str]] = []      # (wall time, level, message)
-        self.last_fault: Optional[tuple[float, str]] = None
+        self.recent: list[tuple[float, int, str]] = []  # (wall time, level, message)
+        self.last_fault: tuple[float, str] | None = None
         self.last_event = ""
 
     def event(self, event: str, level: int, message: str, values: dict, now: float) -> None:
@@ -99,8 +105,13 @@ class Health:
         out = list(self.conditions.values())
         if self.recent:
             worst = max(level for _, level, _ in self.recent)
-            out.append((worst, f"{len(self.recent)} fault event(s) in the last "
-                               f"{self.recent_s:g} s, newest: {self.recent[-1][2]}"))
+            out.append(
+                (
+                    worst,
+                    f"{len(self.recent)} fault event(s) in the last "
+                    f"{self.recent_s:g} s, newest: {self.recent[-1][2]}",
+                )
+            )
         return out
 
     def level(self, now: float) -> int:
@@ -114,15 +125,22 @@ class Health:
         fault = "none" if self.last_fault is None else self.last_fault[1]
         age = "-" if self.last_fault is None else f"{now - self.last_fault[0]:.1f}"
         conditions = ", ".join(f"{e}({i})" if i else e for e, i in self.conditions)
-        return {"conditions": conditions or "none", "last_fault": fault, "last_fault_age_s": age,
-                "last_event": self.last_event or "none"}
+        return {
+            "conditions": conditions or "none",
+            "last_fault": fault,
+            "last_fault_age_s": age,
+            "last_event": self.last_event or "none",
+        }
 
 
 class Reporter:
     """Owns a node's ``~/status`` publisher, its counters, its `Health` and its ``/diagnostics``
-    timer."""
+    timer.
+    """
 
-    def __init__(self, node: Node, summary: Optional[Callable[[], dict]] = None, period: float = 1.0) -> None:
+    def __init__(
+        self, node: Node, summary: Callable[[], dict] | None = None, period: float = 1.0
+    ) -> None:
         self.node = node
         self.counters: Counter[str] = Counter()
         self.health = Health()
@@ -132,20 +150,25 @@ class Reporter:
         self._name = node.get_fully_qualified_name()
         self._status_pub = node.create_publisher(DiagnosticStatus, "~/status", qos.STATUS)
         self._diag_pub = node.create_publisher(DiagnosticArray, "/diagnostics", qos.DIAGNOSTICS)
-        self._timer = node.create_timer(period, self.publish_diagnostics,
-                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._timer = node.create_timer(
+            period, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
 
     def event(self, event: str, message: str, level: int = OK, **values) -> None:
         """Publish one status event, log it, count it as ``event/<event>``, update the health."""
         self.counters[f"event/{event}"] += 1
         self.last_message = message
         self.health.event(event, level, message, values, time.monotonic())
-        msg = DiagnosticStatus(level=level, name=self._name, message=message,
-                               hardware_id=self.node.get_namespace(),
-                               values=_kv({"event": event, **values}))
+        msg = DiagnosticStatus(
+            level=level,
+            name=self._name,
+            message=message,
+            hardware_id=self.node.get_namespace(),
+            values=_kv({"event": event, **values}),
+        )
         self._status_pub.publish(msg)
         log = self.node.get_logger()
-        if level >= WARN:   # two call sites: rclpy fixes the severity of each logging call site
+        if level >= WARN:  # two call sites: rclpy fixes the severity of each logging call site
             log.warning(f"[{event}] {message}")
         else:
             log.info(f"[{event}] {message}")
@@ -153,7 +176,9 @@ class Reporter:
     def rejected(self, topic: str, reason: str, **values) -> None:
         """An input was rejected: WARN log, ``rejected/<topic>`` counter, ``rejected`` event."""
         self.counters[f"rejected/{topic}"] += 1
-        self.event("rejected", f"rejected {topic}: {reason}", WARN, input=topic, reason=reason, **values)
+        self.event(
+            "rejected", f"rejected {topic}: {reason}", WARN, input=topic, reason=reason, **values
+        )
 
     def count(self, key: str, n: int = 1) -> None:
         """Add ``n`` to the counter ``key`` (published with every 1 Hz summary)."""
@@ -162,11 +187,18 @@ class Reporter:
     def publish_diagnostics(self) -> None:
         """The 1 Hz health summary: level and message of now, the summary values, every counter."""
         now = time.monotonic()
-        values = {**self._summary(), **self.health.values(now),
-                  **dict(sorted(self.counters.items()))}
-        status = DiagnosticStatus(level=bytes([self.health.level(now)]), name=self._name,
-                                  message=self.health.message(now),
-                                  hardware_id=self.node.get_namespace(), values=_kv(values))
+        values = {
+            **self._summary(),
+            **self.health.values(now),
+            **dict(sorted(self.counters.items())),
+        }
+        status = DiagnosticStatus(
+            level=bytes([self.health.level(now)]),
+            name=self._name,
+            message=self.health.message(now),
+            hardware_id=self.node.get_namespace(),
+            values=_kv(values),
+        )
         arr = DiagnosticArray(status=[status])
         arr.header.stamp = self.node.get_clock().now().to_msg()
         self._diag_pub.publish(arr)

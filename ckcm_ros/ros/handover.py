@@ -9,21 +9,28 @@ sets the other nodes' ROS clocks directly, so no node of the process receives ``
 
 A node built without a handover (the separate executables) publishes and subscribes as usual.
 """
+
 from __future__ import annotations
 
 from collections import deque
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from rclpy.time import Time
 
 #: The topics a composed arm hands over in-process (relative to the arm's namespace).
-CONTROL_TOPICS: tuple[str, ...] = ("actuator/state", "platform/pose", "setpoint", "actuator/command")
+CONTROL_TOPICS: tuple[str, ...] = (
+    "actuator/state",
+    "platform/pose",
+    "setpoint",
+    "actuator/command",
+)
 
 
 class HandoverPublisher:
     """A DDS publisher whose messages also reach the in-process subscribers of the same topic."""
 
-    def __init__(self, publisher, handover: "Handover", topic: str) -> None:
+    def __init__(self, publisher, handover: Handover, topic: str) -> None:
         self._publisher = publisher
         self._handover = handover
         self._topic = topic
@@ -61,7 +68,8 @@ class Handover:
     def deliver(self, limit: int = 64) -> None:
         """Deliver queued messages, and those their callbacks queue, until none is left or ``limit`` were
         delivered: a lockstep loop never empties the queue, and the executor must get its turn (one turn
-        costs about 30 us of CPU even when nothing is ready, so it is not taken after every message)."""
+        costs about 30 us of CPU even when nothing is ready, so it is not taken after every message).
+        """
         queue = self._queue
         for _ in range(limit):
             if not queue:

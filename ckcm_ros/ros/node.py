@@ -13,13 +13,15 @@ the nodes of an arm cannot disagree about the machine or the clock; an integer f
 parameter is taken as that double (``ros2 param set /node kp_linear 100``); every refusal is a
 reason on set_parameters and a ``rejected`` event on ``~/status``.
 """
+
 from __future__ import annotations
 
 import functools
 import os
 import sys
 import time
-from typing import Any, Callable, Mapping, Optional, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
@@ -31,37 +33,57 @@ from ckcm_ros.ros import qos
 from ckcm_ros.ros.convert import Implausible, InputError, bounded
 from ckcm_ros.ros.diagnostics import ERROR, WARN, Reporter
 from ckcm_ros.ros.handover import Handover, HandoverPublisher
-from ckcm_ros.ros.parameters import (ConfigError, Param, ckcm_params_from, ckcm_table, declare,
-                                     validate_changes)
+from ckcm_ros.ros.parameters import (
+    ConfigError,
+    Param,
+    ckcm_params_from,
+    ckcm_table,
+    declare,
+    validate_changes,
+)
 from ckcm_ros.ros.signals import StopState
 
 #: Parameters every node has besides ``ckcm.*``.
 COMMON_PARAMS: tuple[Param, ...] = (
-    Param("frame_prefix", str, "", "prefix of the frames ckcm_base / ckcm_payload (e.g. `left/` for a second arm)",
-          read_only=True),
-    Param("stamp_window", float, 1.0, "measured and commanded stamps further than this from the "
-          "node clock are rejected", "s", 0.001, 3600.0, read_only=True),
+    Param(
+        "frame_prefix",
+        str,
+        "",
+        "prefix of the frames ckcm_base / ckcm_payload (e.g. `left/` for a second arm)",
+        read_only=True,
+    ),
+    Param(
+        "stamp_window",
+        float,
+        1.0,
+        "measured and commanded stamps further than this from the node clock are rejected",
+        "s",
+        0.001,
+        3600.0,
+        read_only=True,
+    ),
 )
 
 
 class CkcmNode(Node):
     """Base class: declares parameters from tables, owns frames and the reporter."""
 
-    def __init__(self, name: str, table: tuple[Param, ...], handover: Optional[Handover] = None,
-                 **kwargs: Any) -> None:
+    def __init__(
+        self, name: str, table: tuple[Param, ...], handover: Handover | None = None, **kwargs: Any
+    ) -> None:
         super().__init__(name, **kwargs)
         #: the in-process control path of a composed arm (None: every topic over DDS)
         self.handover = handover
         #: wall-clock periodic callbacks that the spin loop runs (see `Ticker`)
         self.tickers: list[Ticker] = []
         if handover is not None and self.get_parameter("use_sim_time").value:
-            self._time_source.detach_node()      # no /clock subscription: the simulation sets the clock
+            self._time_source.detach_node()  # no /clock subscription: the simulation sets the clock
             handover.drive_clock(self.get_clock())
         self._tables = COMMON_PARAMS + ckcm_table() + tuple(table)
         self.cfg: dict[str, Any] = declare(self, self._tables)
         try:
             self.machine: CkcmParams = ckcm_params_from(self.cfg)
-        except ValueError as err:                               # names the bad field
+        except ValueError as err:  # names the bad field
             raise ConfigError(f"invalid machine parameters: {err}") from None
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         prefix = self.cfg["frame_prefix"]
@@ -72,15 +94,19 @@ class CkcmNode(Node):
 
     # -- every topic: a peer with incompatible QoS is reported (ckcm_ros.ros.qos) ------------------
     def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
-        kwargs.setdefault("event_callbacks", qos.incompatible_qos_callbacks(
-            self, self.resolve_topic_name(topic), publisher=True))
+        kwargs.setdefault(
+            "event_callbacks",
+            qos.incompatible_qos_callbacks(self, self.resolve_topic_name(topic), publisher=True),
+        )
         return super().create_publisher(msg_type, topic, qos_profile, **kwargs)
 
-    def create_subscription(self, msg_type, topic, callback, qos_profile, message_lost=None,
-                            **kwargs):
+    def create_subscription(
+        self, msg_type, topic, callback, qos_profile, message_lost=None, **kwargs
+    ):
         """rclpy's, with incompatible QoS reported (and ``message_lost``, if given, called)."""
-        callbacks = qos.incompatible_qos_callbacks(self, self.resolve_topic_name(topic),
-                                                   publisher=False)
+        callbacks = qos.incompatible_qos_callbacks(
+            self, self.resolve_topic_name(topic), publisher=False
+        )
         if message_lost is not None:
             callbacks.message_lost = message_lost
         kwargs.setdefault("event_callbacks", callbacks)
@@ -96,19 +122,26 @@ class CkcmNode(Node):
 
     def control_subscription(self, msg_type, topic: str, callback, qos_profile) -> None:
         """Subscribe a control-path topic: in a composed arm from the process itself, else over DDS
-        (lost messages counted, see `input_subscription`)."""
+        (lost messages counted, see `input_subscription`).
+        """
         if self.handover is not None and self.handover.carries(topic):
             self.handover.subscribe(topic, callback)
         else:
             self.input_subscription(msg_type, topic, callback, qos_profile)
 
-    def input_subscription(self, msg_type, topic: str, callback, qos_profile,
-                           raw: bool = False) -> None:
+    def input_subscription(
+        self, msg_type, topic: str, callback, qos_profile, raw: bool = False
+    ) -> None:
         """Subscribe an input topic; messages the middleware reports lost are counted as
-        ``dropped/<topic>`` (``raw``: the callback gets the serialized message)."""
+        ``dropped/<topic>`` (``raw``: the callback gets the serialized message).
+        """
+
         def lost(status, key=f"dropped/{topic}") -> None:
             self.report.count(key, int(status.total_count_change))
-        self.create_subscription(msg_type, topic, callback, qos_profile, raw=raw, message_lost=lost)
+
+        self.create_subscription(
+            msg_type, topic, callback, qos_profile, raw=raw, message_lost=lost
+        )
 
     # -- checks shared by the nodes --------------------------------------------------------------
     def config_error(self, reason: str) -> None:
@@ -117,14 +150,17 @@ class CkcmNode(Node):
 
     def check_stamp(self, t_ns: int, what: str) -> None:
         """Reject a stamp further than ``stamp_window`` from the node clock (not before the clock
-        runs: a simulated clock at 0 has not started)."""
-        clock = self.get_clock().handle          # (Clock.now() builds a Time: 3 x the cost)
+        runs: a simulated clock at 0 has not started).
+        """
+        clock = self.get_clock().handle  # (Clock.now() builds a Time: 3 x the cost)
         with clock:
             now = clock.get_now().nanoseconds
         window = int(self.cfg["stamp_window"] * 1e9)
         if now > 0 and abs(t_ns - now) > window:
-            raise Implausible(f"{what} stamped {(t_ns - now) * 1e-9:+.6f} s from the node clock "
-                              f"(stamp_window {self.cfg['stamp_window']:g} s)")
+            raise Implausible(
+                f"{what} stamped {(t_ns - now) * 1e-9:+.6f} s from the node clock "
+                f"(stamp_window {self.cfg['stamp_window']:g} s)"
+            )
 
     # -- hooks for subclasses -----------------------------------------------------------------------
     def on_fault(self) -> None:
@@ -134,7 +170,9 @@ class CkcmNode(Node):
         """Values added to every /diagnostics message (mode, last stamp, ...)."""
         return {}
 
-    def check_parameters(self, new_cfg: Mapping[str, Any], changes: Mapping[str, Any]) -> Optional[str]:
+    def check_parameters(
+        self, new_cfg: Mapping[str, Any], changes: Mapping[str, Any]
+    ) -> str | None:
         """Node-specific validation of a parameter change (cross-parameter rules); reason or None."""
         return None
 
@@ -157,7 +195,8 @@ class CkcmNode(Node):
 
     def _as_declared(self, parameter_list):
         """An integer (array) for a double (array) parameter of our tables becomes that double
-        (array): ``ros2 param set`` sends 100 as an integer."""
+        (array): ``ros2 param set`` sends 100 as an integer.
+        """
         from rclpy.parameter import Parameter
 
         kinds = getattr(self, "_kinds", None)
@@ -178,17 +217,27 @@ class CkcmNode(Node):
             names = bounded(", ".join(p.name for p in params))
             reason = bounded(result.reason)
             self.report.count("rejected/parameters")
-            self.report.event("rejected", f"parameter change rejected ({names}): {reason}", WARN,
-                              input="parameters", parameter=names, reason=reason)
+            self.report.event(
+                "rejected",
+                f"parameter change rejected ({names}): {reason}",
+                WARN,
+                input="parameters",
+                parameter=names,
+                reason=reason,
+            )
 
     # -- the single on-set-parameters callback ----------------------------------------------------
     def _on_set_parameters(self, params) -> SetParametersResult:
-        changes = {p.name: (list(p.value) if p.type_.name.endswith("ARRAY") else p.value) for p in params}
+        changes = {
+            p.name: (list(p.value) if p.type_.name.endswith("ARRAY") else p.value) for p in params
+        }
         ours = {k: v for k, v in changes.items() if k in self.cfg}
         reason = validate_changes(self._tables, ours)
         if "use_sim_time" in changes and changes["use_sim_time"] != self._sim_time:
-            reason = ("use_sim_time can only be set at start-up (the node's clock and the "
-                      "simulation's lockstep depend on it)")
+            reason = (
+                "use_sim_time can only be set at start-up (the node's clock and the "
+                "simulation's lockstep depend on it)"
+            )
         machine = self.machine
         new_cfg = {**self.cfg, **ours}
         if reason is None and any(k.startswith("ckcm.") for k in ours):
@@ -214,14 +263,16 @@ def guarded(topic: str):
     either way the node keeps running. Inputs are validated before they modify anything, so a
     rejected one changes nothing. A service answers a failure with ``success = false`` and the
     reason (for responses that have those fields). Quoted reasons are bounded
-    (`convert.bounded`)."""
+    (`convert.bounded`).
+    """
+
     def decorate(fn):
         @functools.wraps(fn)
         def wrapper(self, *args):
             try:
                 return fn(self, *args)
             except Exception as err:  # noqa: BLE001 - a node never dies on input
-                if not self.context.ok():          # shutting down (Ctrl-C / SIGTERM) mid-callback
+                if not self.context.ok():  # shutting down (Ctrl-C / SIGTERM) mid-callback
                     return None
                 if isinstance(err, InputError):
                     reason = bounded(str(err))
@@ -236,14 +287,17 @@ def guarded(topic: str):
                         self.on_fault()
                     except Exception as inner:  # noqa: BLE001 - reported, the node keeps running
                         self.report.event(
-                            "error", bounded(f"{topic}: making safe failed: {inner}"), ERROR)
+                            "error", bounded(f"{topic}: making safe failed: {inner}"), ERROR
+                        )
                 response = args[1] if len(args) == 2 else None
                 if response is not None and hasattr(response, "success"):
                     response.success = False
                     if hasattr(response, "message"):
                         response.message = reason
                 return response
+
         return wrapper
+
     return decorate
 
 
@@ -265,6 +319,7 @@ def make_executor(kind: str = "single"):
     """
     if os.environ.get(EXECUTOR_ENV, kind) == "events":
         from rclpy.experimental import EventsExecutor
+
         return EventsExecutor()
     return SingleThreadedExecutor()
 
@@ -299,7 +354,9 @@ class Ticker:
         self.callback()
 
 
-def spin(executor, context, handover: Optional[Handover] = None, tickers: Sequence[Ticker] = ()) -> None:
+def spin(
+    executor, context, handover: Handover | None = None, tickers: Sequence[Ticker] = ()
+) -> None:
     """Dispatch callbacks until the context shuts down (Ctrl-C, SIGTERM, rclpy.shutdown).
 
     Each turn: one executor turn (it waits until the next tick at most, and not at all while in-process
@@ -325,17 +382,22 @@ _SHUTDOWN_GRACE = 0.5
 def _stopping(context) -> bool:
     """True if a stop signal arrived or the context shut down, waiting up to _SHUTDOWN_GRACE for
     either: rclpy shuts the context down from its signal thread, so an executor call can fail first
-    (``Unable to convert call argument`` in take_message) while ``context.ok()`` is still true."""
+    (``Unable to convert call argument`` in take_message) while ``context.ok()`` is still true.
+    """
     end = time.monotonic() + _SHUTDOWN_GRACE
     while not StopState.requested and context.ok():
         if time.monotonic() > end:
             return False
-        time.sleep(0.01)                 # a pending Python signal handler runs here
+        time.sleep(0.01)  # a pending Python signal handler runs here
     return True
 
 
-def run(factory: Callable[[], Node | Sequence[Node]], args: Optional[list[str]] = None,
-        handover: Optional[Handover] = None, executor: str = "single") -> int:
+def run(
+    factory: Callable[[], Node | Sequence[Node]],
+    args: list[str] | None = None,
+    handover: Handover | None = None,
+    executor: str = "single",
+) -> int:
     """Init rclpy, build the node(s), spin; Ctrl-C and SIGTERM end with status 0 at any moment, a
     `ConfigError` at start-up with 2 and one line. An exception from the spin loop that no signal
     explains is a bug: its traceback is kept (callbacks, timers and services are `guarded`).
@@ -351,7 +413,7 @@ def run(factory: Callable[[], Node | Sequence[Node]], args: Optional[list[str]] 
         context = rclpy.get_default_context()
         try:
             built = factory()
-        except ConfigError as err:    # invalid parameters at start-up: one line, no traceback
+        except ConfigError as err:  # invalid parameters at start-up: one line, no traceback
             print(f"error: {err}", file=sys.stderr)
             return 2
         nodes = list(built) if isinstance(built, (list, tuple)) else [built]
@@ -364,10 +426,10 @@ def run(factory: Callable[[], Node | Sequence[Node]], args: Optional[list[str]] 
         pass
     except Exception:
         if context is None or not _stopping(context):
-            raise                  # a real bug: keep the traceback
+            raise  # a real bug: keep the traceback
         # else: a signal shut the context down under an executor call
     finally:
-        StopState.spinning = False     # a second signal in the clean-up exits at once (status 0)
+        StopState.spinning = False  # a second signal in the clean-up exits at once (status 0)
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -13,11 +13,13 @@ rows are used to
 The machine parameters ``ckcm.<field>`` come from ``CkcmParams.field_info()`` so that one definition of
 the machine serves every node (see :func:`ckcm_table`).
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
+from typing import Any
 
 from ckcm_ros.model import CkcmParams
 
@@ -28,7 +30,8 @@ ParamType = type
 class ConfigError(Exception):
     """A node's parameters at start-up are invalid; ``str(err)`` says which and why. Deliberately
     not a ValueError: numpy's LinAlgError is one, and a fault at run time is no configuration
-    error."""
+    error.
+    """
 
 
 @dataclass(frozen=True)
@@ -40,14 +43,14 @@ class Param:
     default: Any
     description: str
     unit: str = ""
-    lo: Optional[float] = None
-    hi: Optional[float] = None
-    choices: Optional[tuple[str, ...]] = None
-    length: Optional[int] = None          #: required length of a double array
-    read_only: bool = False               #: only settable at start-up (params file / -p)
-    check: Optional[Callable[[Any], Optional[str]]] = field(default=None, compare=False)
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple[str, ...] | None = None
+    length: int | None = None  #: required length of a double array
+    read_only: bool = False  #: only settable at start-up (params file / -p)
+    check: Callable[[Any], str | None] | None = field(default=None, compare=False)
 
-    def validate(self, value: Any) -> Optional[str]:
+    def validate(self, value: Any) -> str | None:
         """Return None if ``value`` is acceptable, otherwise the reason it is not."""
         if self.type is float:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -96,7 +99,7 @@ class Param:
         return f"[{lo}, {hi}]"
 
 
-def ckcm_table(defaults: Optional[CkcmParams] = None, prefix: str = "ckcm.") -> tuple[Param, ...]:
+def ckcm_table(defaults: CkcmParams | None = None, prefix: str = "ckcm.") -> tuple[Param, ...]:
     """Rows for the machine parameters ``ckcm.<field>`` from ``CkcmParams.field_info()``.
 
     Scalar fields become doubles, vector fields (``I``, ``g``) double arrays of their length. They
@@ -111,18 +114,35 @@ def ckcm_table(defaults: Optional[CkcmParams] = None, prefix: str = "ckcm.") -> 
     for name, (description, unit, lo, hi) in CkcmParams.field_info().items():
         default = values[name]
         if isinstance(default, (list, tuple)):
-            rows.append(Param(prefix + name, list, [float(v) for v in default], description, unit,
-                              lo, hi, length=len(default), read_only=True))
+            rows.append(
+                Param(
+                    prefix + name,
+                    list,
+                    [float(v) for v in default],
+                    description,
+                    unit,
+                    lo,
+                    hi,
+                    length=len(default),
+                    read_only=True,
+                )
+            )
         else:
-            rows.append(Param(prefix + name, float, float(default), description, unit, lo, hi,
-                              read_only=True))
+            rows.append(
+                Param(
+                    prefix + name, float, float(default), description, unit, lo, hi, read_only=True
+                )
+            )
     return tuple(rows)
 
 
 def ckcm_params_from(values: Mapping[str, Any], prefix: str = "ckcm.") -> CkcmParams:
     """Build ``CkcmParams`` from parameter values named ``ckcm.<field>``; raises ValueError naming the field."""
-    d = {k[len(prefix):]: (list(v) if isinstance(v, (list, tuple)) else v)
-         for k, v in values.items() if k.startswith(prefix)}
+    d = {
+        k[len(prefix) :]: (list(v) if isinstance(v, (list, tuple)) else v)
+        for k, v in values.items()
+        if k.startswith(prefix)
+    }
     return CkcmParams.from_dict(d)
 
 
@@ -134,16 +154,25 @@ def _descriptor(p: Param):
         text += " (one of: " + ", ".join(p.choices) + ")"
     d = ParameterDescriptor(description=text, read_only=p.read_only)
     if p.type is float and (p.lo is not None or p.hi is not None):
-        d.floating_point_range = [FloatingPointRange(
-            from_value=-1e300 if p.lo is None else float(p.lo),
-            to_value=1e300 if p.hi is None else float(p.hi), step=0.0)]
+        d.floating_point_range = [
+            FloatingPointRange(
+                from_value=-1e300 if p.lo is None else float(p.lo),
+                to_value=1e300 if p.hi is None else float(p.hi),
+                step=0.0,
+            )
+        ]
     elif p.type is int and (p.lo is not None or p.hi is not None):
-        d.integer_range = [IntegerRange(
-            from_value=-2**62 if p.lo is None else int(p.lo),
-            to_value=2**62 if p.hi is None else int(p.hi), step=1)]
+        d.integer_range = [
+            IntegerRange(
+                from_value=-(2**62) if p.lo is None else int(p.lo),
+                to_value=2**62 if p.hi is None else int(p.hi),
+                step=1,
+            )
+        ]
     elif p.type is list and p.length is not None:
         d.additional_constraints = f"exactly {p.length} values" + (
-            f", each in {p.range_text()}" if p.range_text() else "")
+            f", each in {p.range_text()}" if p.range_text() else ""
+        )
     return d
 
 
@@ -164,10 +193,14 @@ def declare(node, table: Iterable[Param]) -> dict[str, Any]:
         if ov is not None and p.type is float and ov.type_ == Parameter.Type.INTEGER:
             overrides[p.name] = Parameter(p.name, Parameter.Type.DOUBLE, float(ov.value))
         if ov is not None and p.type is list and ov.type_ == Parameter.Type.INTEGER_ARRAY:
-            overrides[p.name] = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in ov.value])
+            overrides[p.name] = Parameter(
+                p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in ov.value]
+            )
         try:
             # an empty list cannot carry its type: declare it statically typed, unset means empty
-            default = Parameter.Type.DOUBLE_ARRAY if p.type is list and not p.default else p.default
+            default = (
+                Parameter.Type.DOUBLE_ARRAY if p.type is list and not p.default else p.default
+            )
             value = node.declare_parameter(p.name, default, _descriptor(p)).value
             if value is None:
                 value = p.default
@@ -182,7 +215,7 @@ def declare(node, table: Iterable[Param]) -> dict[str, Any]:
     return values
 
 
-def validate_changes(table: Iterable[Param], changes: Mapping[str, Any]) -> Optional[str]:
+def validate_changes(table: Iterable[Param], changes: Mapping[str, Any]) -> str | None:
     """Validate a set of changed values against the table; None if all are acceptable."""
     rows = {p.name: p for p in table}
     for name, value in changes.items():
@@ -201,10 +234,14 @@ def validate_changes(table: Iterable[Param], changes: Mapping[str, Any]) -> Opti
 
 def markdown_table(table: Iterable[Param]) -> str:
     """Render a parameter table as GitHub markdown."""
-    lines = ["| parameter | type | default | unit | range | description |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        "| parameter | type | default | unit | range | description |",
+        "|---|---|---|---|---|---|",
+    ]
     for p in table:
-        tname = {float: "double", int: "int", str: "string", bool: "bool", list: "double[]"}[p.type]
+        tname = {float: "double", int: "int", str: "string", bool: "bool", list: "double[]"}[
+            p.type
+        ]
         if p.type is float:
             default = f"{p.default:g}"
         elif p.type is list:
@@ -212,7 +249,11 @@ def markdown_table(table: Iterable[Param]) -> str:
         elif p.type is bool:
             default = str(p.default).lower()
         else:
-            default = (f"`{p.default}`" if p.default else '`""`') if p.type is str else str(p.default)
+            default = (
+                (f"`{p.default}`" if p.default else '`""`') if p.type is str else str(p.default)
+            )
         desc = p.description + (" (start-up only)" if p.read_only else "")
-        lines.append(f"| `{p.name}` | {tname} | {default} | {p.unit} | {p.range_text()} | {desc} |")
+        lines.append(
+            f"| `{p.name}` | {tname} | {default} | {p.unit} | {p.range_text()} | {desc} |"
+        )
     return "\n".join(lines)

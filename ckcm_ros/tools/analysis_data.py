@@ -6,6 +6,7 @@ Topics are grouped by their namespace prefix (the topic contract, docs/topics): 
 :mod:`ckcm_ros.ros.convert` functions the nodes use; a message that does not convert is counted in
 ``ArmData.undecodable`` and skipped.
 """
+
 from __future__ import annotations
 
 import sys
@@ -34,7 +35,8 @@ STATUS_TYPE = "diagnostic_msgs/msg/DiagnosticStatus"
 @dataclass
 class Series:
     """Samples of one topic: receive (log) times at the recorder, publish times (the publisher's DDS
-    source timestamps), header stamps [ns] and named value arrays."""
+    source timestamps), header stamps [ns] and named value arrays.
+    """
 
     log_time: list = field(default_factory=list)
     stamp: list = field(default_factory=list)
@@ -64,8 +66,8 @@ class ArmData:
     """Everything recorded for one arm namespace."""
 
     namespace: str
-    series: dict = field(default_factory=dict)      # key -> Series
-    events: list = field(default_factory=list)      # status events as dicts
+    series: dict = field(default_factory=dict)  # key -> Series
+    events: list = field(default_factory=list)  # status events as dicts
     undecodable: dict = field(default_factory=dict)  # topic -> (count, first reason)
 
     def get(self, key: str) -> Series | None:
@@ -146,8 +148,10 @@ def load_bag(bag_dir: Path, progress: bool = True) -> tuple[dict[str, ArmData], 
         try:
             msgdefs.message_class(info.type)
         except msgdefs.UnknownMessageType:
-            raise BagError(f"{reader.path}: topic {name} has message type {info.type!r} "
-                           "that is not installed here") from None
+            raise BagError(
+                f"{reader.path}: topic {name} has message type {info.type!r} "
+                "that is not installed here"
+            ) from None
         wanted[name] = where
     arms: dict[str, ArmData] = {}
     for ns, _ in wanted.values():
@@ -169,9 +173,16 @@ def load_bag(bag_dir: Path, progress: bool = True) -> tuple[dict[str, ArmData], 
             _bad(arm, m.topic, f"CDR decode failed ({type(exc).__name__})")
             continue
         if key == "status":
-            arm.events.append({
-                "log_time": m.log_time, "publish_time": m.publish_time, "node": m.topic[: -len("/status")], "level": _level(msg.level),
-                "message": msg.message, "values": {kv.key: kv.value for kv in msg.values}})
+            arm.events.append(
+                {
+                    "log_time": m.log_time,
+                    "publish_time": m.publish_time,
+                    "node": m.topic[: -len("/status")],
+                    "level": _level(msg.level),
+                    "message": msg.message,
+                    "values": {kv.key: kv.value for kv in msg.values},
+                }
+            )
             continue
         try:
             stamp, values = _convert(key, msg)
@@ -185,9 +196,15 @@ def load_bag(bag_dir: Path, progress: bool = True) -> tuple[dict[str, ArmData], 
             s.finish()
         arm.events.sort(key=lambda e: e["log_time"])
     md = reader.metadata
-    info = {"bag": str(bag_dir), "messages": md.message_count, "duration_s": md.duration / 1e9,
-            "start_ns": md.starting_time, "topics": len(md.topics), "analysed_messages": n,
-            "first_log_ns": first_log if first_log is not None else md.starting_time}
+    info = {
+        "bag": str(bag_dir),
+        "messages": md.message_count,
+        "duration_s": md.duration / 1e9,
+        "start_ns": md.starting_time,
+        "topics": len(md.topics),
+        "analysed_messages": n,
+        "first_log_ns": first_log if first_log is not None else md.starting_time,
+    }
     return arms, info
 
 

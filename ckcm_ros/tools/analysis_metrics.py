@@ -3,6 +3,7 @@
 All inputs come from :mod:`ckcm_ros.tools.analysis_data`; every function returns plain dicts of
 floats (SI units; times in s, latencies in ms) so the summary can be compared, printed or dumped to JSON.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -21,16 +22,20 @@ UNITS = {"position": ("mm", 1e3), "orientation": ("mrad", 1e3), "latency": ("ms"
 def rotation_angle(eta_a: np.ndarray, eta_b: np.ndarray) -> np.ndarray:
     """Angle [rad] of the rotation between two Z-Y-X Euler orientations (eq 19), batched: the geodesic
     distance theta of R = Ra^T Rb, with cos(theta) = (tr R - 1)/2 and sin(theta) = |axial vector of
-    the skew part of R|, taken with atan2 so that micro-radian errors are resolved."""
+    the skew part of R|, taken with atan2 so that micro-radian errors are resolved.
+    """
     r = np.swapaxes(rotation_zyx(eta_a), -1, -2) @ rotation_zyx(eta_b)
     cos = (np.trace(r, axis1=-2, axis2=-1) - 1.0) / 2.0
-    axial = np.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]], -1)
+    axial = np.stack(
+        [r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]], -1
+    )
     return np.arctan2(0.5 * np.linalg.norm(axial, axis=-1), cos)
 
 
 def stamp_time(arm: ArmData, log_times: np.ndarray, t0: int) -> np.ndarray | None:
     """Receive times -> the arm's stamp time [s since t0] (sim time when the arm runs on /clock),
-    interpolated along the setpoint or command stream; None if the arm has neither."""
+    interpolated along the setpoint or command stream; None if the arm has neither.
+    """
     for key in ("setpoint", "command", "pose"):
         s = arm.get(key)
         if s is not None and len(s) > 1:
@@ -41,7 +46,8 @@ def stamp_time(arm: ArmData, log_times: np.ndarray, t0: int) -> np.ndarray | Non
 
 def match_stamps(a: Series, b: Series) -> tuple[np.ndarray, np.ndarray, str]:
     """Index pairs of samples of ``a`` and ``b`` for the same instant: equal header stamps, or (when
-    fewer than half match, e.g. the sim stamps poses differently) the nearest stamp within half a period."""
+    fewer than half match, e.g. the sim stamps poses differently) the nearest stamp within half a period.
+    """
     common, ia, ib = np.intersect1d(a.stamp, b.stamp, return_indices=True)
     if len(common) >= 0.5 * min(len(a), len(b)):
         return ia, ib, "equal stamps"
@@ -64,7 +70,8 @@ def _stats(x: np.ndarray) -> dict:
 
 def tracking(arm: ArmData, t0: int) -> dict | None:
     """Setpoint vs measured platform pose at the same stamp: position error |p_sp - p| [m] and
-    orientation error (rotation angle between the two orientations) [rad]."""
+    orientation error (rotation angle between the two orientations) [rad].
+    """
     sp, pose = arm.get("setpoint"), arm.get("pose")
     if sp is None or pose is None:
         return None
@@ -75,15 +82,24 @@ def tracking(arm: ArmData, t0: int) -> dict | None:
     pos = np.linalg.norm(a[:, :3] - b[:, :3], axis=1)
     ang = rotation_angle(a[:, 3:], b[:, 3:])
     t = (sp.stamp[ia] - t0) / 1e9
-    return {"matched": int(len(ia)), "method": how, "t": t, "position_error": pos, "orientation_error": ang,
-            "position_m": _stats(pos), "orientation_rad": _stats(ang),
-            "position_peak_time_s": float(t[np.argmax(pos)]), "orientation_peak_time_s": float(t[np.argmax(ang)])}
+    return {
+        "matched": int(len(ia)),
+        "method": how,
+        "t": t,
+        "position_error": pos,
+        "orientation_error": ang,
+        "position_m": _stats(pos),
+        "orientation_rad": _stats(ang),
+        "position_peak_time_s": float(t[np.argmax(pos)]),
+        "orientation_peak_time_s": float(t[np.argmax(ang)]),
+    }
 
 
 def tracking_by_mode(track: dict | None, modes: list, first_mode: str | None) -> list[dict]:
     """The tracking error per segment between the kinematics node's mode changes: ``[{mode, t_start_s,
     t_end_s, samples, position_m, orientation_rad}]``; the segment before the first change is in
-    ``first_mode`` (the mode told by the status history, else unknown)."""
+    ``first_mode`` (the mode told by the status history, else unknown).
+    """
     if not track or not track.get("matched"):
         return []
     t = track["t"]
@@ -95,15 +111,23 @@ def tracking_by_mode(track: dict | None, modes: list, first_mode: str | None) ->
         sel = (t >= start) & (t < end)
         if not np.any(sel):
             continue
-        out.append({"mode": mode, "t_start_s": float(t[sel][0]), "t_end_s": float(t[sel][-1]),
-                    "samples": int(np.count_nonzero(sel)), "position_m": _stats(track["position_error"][sel]),
-                    "orientation_rad": _stats(track["orientation_error"][sel])})
+        out.append(
+            {
+                "mode": mode,
+                "t_start_s": float(t[sel][0]),
+                "t_end_s": float(t[sel][-1]),
+                "samples": int(np.count_nonzero(sel)),
+                "position_m": _stats(track["position_error"][sel]),
+                "orientation_rad": _stats(track["orientation_error"][sel]),
+            }
+        )
     return out
 
 
 def limits(arm: ArmData, params: CkcmParams) -> dict:
     """Actuator lengths, speeds and forces of ``actuator/command`` and ``actuator/state`` against
-    the stroke [l_min, l_max], the speed limit v_max and the force limit f_max."""
+    the stroke [l_min, l_max], the speed limit v_max and the force limit f_max.
+    """
     out = {}
     for key in ("command", "state"):
         s = arm.get(key)
@@ -112,18 +136,29 @@ def limits(arm: ArmData, params: CkcmParams) -> dict:
         pos, vel, eff = s.values["position"], s.values["velocity"], s.values["effort"]
         out[key] = {
             "samples": len(s),
-            "length_min_m": float(pos.min()), "length_max_m": float(pos.max()),
+            "length_min_m": float(pos.min()),
+            "length_max_m": float(pos.max()),
             "stroke_margin_m": float(min(pos.min() - params.l_min, params.l_max - pos.max())),
-            "stroke_violations": int(np.count_nonzero(((pos < params.l_min) | (pos > params.l_max)).any(axis=1))),
+            "stroke_violations": int(
+                np.count_nonzero(((pos < params.l_min) | (pos > params.l_max)).any(axis=1))
+            ),
             "speed_peak_mps": float(np.abs(vel).max()),
             "speed_ratio": float(np.abs(vel).max() / params.v_max),
-            "speed_violations": int(np.count_nonzero((np.abs(vel) > params.v_max * (1 + 1e-9)).any(axis=1))),
+            "speed_violations": int(
+                np.count_nonzero((np.abs(vel) > params.v_max * (1 + 1e-9)).any(axis=1))
+            ),
             "force_peak_N": float(np.abs(eff).max()),
-            "force_violations": int(np.count_nonzero((np.abs(eff) > params.f_max * (1 + 1e-9)).any(axis=1))),
+            "force_violations": int(
+                np.count_nonzero((np.abs(eff) > params.f_max * (1 + 1e-9)).any(axis=1))
+            ),
             "peak_speed_per_actuator_mps": [float(v) for v in np.abs(vel).max(axis=0)],
         }
-    out["limits"] = {"l_min_m": params.l_min, "l_max_m": params.l_max, "v_max_mps": params.v_max,
-                     "f_max_N": params.f_max}
+    out["limits"] = {
+        "l_min_m": params.l_min,
+        "l_max_m": params.l_max,
+        "v_max_mps": params.v_max,
+        "f_max_N": params.f_max,
+    }
     return out
 
 
@@ -131,14 +166,16 @@ def force_times(arm: ArmData, t0: int, t0_log: int) -> tuple[np.ndarray, str]:
     """Times of the ``actuator/force_terms`` samples (the message has no header): the stamp of the
     ``actuator/command`` published with it in the same step (paired in order when both topics have
     the same count, else the command received nearest in time, if 90 % are within half a command
-    period), otherwise the receive time since the start of the recording."""
+    period), otherwise the receive time since the start of the recording.
+    """
     ft, cmd = arm.get("force_terms"), arm.get("command")
     if cmd is not None and len(cmd) > 1:
         order = np.argsort(cmd.log_time, kind="stable")
         cl, cs = cmd.log_time[order], cmd.stamp[order]
         if len(cl) == len(ft):
-            return (cs[np.argsort(np.argsort(ft.log_time, kind="stable"))] - t0) / 1e9, \
-                "stamp of the actuator/command of the same step"
+            return (
+                cs[np.argsort(np.argsort(ft.log_time, kind="stable"))] - t0
+            ) / 1e9, "stamp of the actuator/command of the same step"
         j = np.clip(np.searchsorted(cl, ft.log_time), 1, len(cl) - 1)
         j = np.where(np.abs(ft.log_time - cl[j - 1]) < np.abs(ft.log_time - cl[j]), j - 1, j)
         tol = 0.5 * float(np.median(np.diff(cl)))
@@ -149,26 +186,39 @@ def force_times(arm: ArmData, t0: int, t0_log: int) -> tuple[np.ndarray, str]:
 
 def force_split(arm: ArmData, t0: int, t0_log: int, points: int = 5) -> dict | None:
     """The force split per actuator (rows inertial, velocity, gravity, total) at ``points`` instants
-    evenly spread over the run, like the paper's Tables 1-2, plus per-actuator peaks."""
+    evenly spread over the run, like the paper's Tables 1-2, plus per-actuator peaks.
+    """
     ft = arm.get("force_terms")
     if ft is None:
         return None
-    terms = ft.values["terms"]                      # (N, 4, 6)
+    terms = ft.values["terms"]  # (N, 4, 6)
     idx = np.unique(np.linspace(0, len(ft) - 1, points).round().astype(int))
     t, time_base = force_times(arm, t0, t0_log)
-    table = [{"t_s": float(t[i]), **{name: [float(v) for v in terms[i, k]] for k, name in enumerate(FORCE_TERMS)}}
-             for i in idx]
+    table = [
+        {
+            "t_s": float(t[i]),
+            **{name: [float(v) for v in terms[i, k]] for k, name in enumerate(FORCE_TERMS)},
+        }
+        for i in idx
+    ]
     peak = np.abs(terms).max(axis=0)
-    return {"samples": len(ft), "t": t, "time_base": time_base, "terms": terms, "table": table,
-            "peak_N": {name: [float(v) for v in peak[k]] for k, name in enumerate(FORCE_TERMS)},
-            "gravity_share": float(np.abs(terms[:, 2]).sum() / max(np.abs(terms[:, :3]).sum(), 1e-12))}
+    return {
+        "samples": len(ft),
+        "t": t,
+        "time_base": time_base,
+        "terms": terms,
+        "table": table,
+        "peak_N": {name: [float(v) for v in peak[k]] for k, name in enumerate(FORCE_TERMS)},
+        "gravity_share": float(np.abs(terms[:, 2]).sum() / max(np.abs(terms[:, :3]).sum(), 1e-12)),
+    }
 
 
 def split_history(arm: ArmData, recording_start: int) -> tuple[list, list]:
     """(history, live) status events. ``~/status`` is transient-local (keep-last, ``qos.STATUS``): on
     subscribing, the recorder is handed the retained events first, published before the recording began,
     possibly long before. Those are *history*: published (DDS source timestamp) before the bag's first
-    receive time ``recording_start`` [ns]. An event without a source timestamp counts as live."""
+    receive time ``recording_start`` [ns]. An event without a source timestamp counts as live.
+    """
     history = [e for e in arm.events if 0 < e.get("publish_time", 0) < recording_start]
     live = [e for e in arm.events if not 0 < e.get("publish_time", 0) < recording_start]
     return history, live
@@ -179,7 +229,8 @@ def events(arm: ArmData, t0: int, t0_log: int, recording_start: int = 0) -> dict
     events of the run only: the retained history (`split_history`) is summarised apart (counts, last mode,
     last fault) and never counted as events of the run.
     Event times are on the arm's stamp time axis (the status message has no stamp: its receive time
-    is mapped through the setpoint/command stream), else receive times since the recording start."""
+    is mapped through the setpoint/command stream), else receive times since the recording start.
+    """
     modes, rejected, counts, warnings = [], {}, {}, []
     history, live = split_history(arm, recording_start)
     logs = np.array([e["log_time"] for e in live], dtype=np.int64)
@@ -190,7 +241,14 @@ def events(arm: ArmData, t0: int, t0_log: int, recording_start: int = 0) -> dict
         counts[kind] = counts.get(kind, 0) + 1
         t = float(t)
         if kind == "mode":
-            modes.append({"t_s": t, "node": e["node"], "mode": e["values"].get("mode", ""), "message": e["message"]})
+            modes.append(
+                {
+                    "t_s": t,
+                    "node": e["node"],
+                    "mode": e["values"].get("mode", ""),
+                    "message": e["message"],
+                }
+            )
         elif kind == "rejected":
             key = e["values"].get("input", "?")
             r = rejected.setdefault(key, {"count": 0, "reasons": []})
@@ -206,27 +264,44 @@ def events(arm: ArmData, t0: int, t0_log: int, recording_start: int = 0) -> dict
         hist_counts[kind] = hist_counts.get(kind, 0) + 1
     last_mode = next((e for e in reversed(history) if e["values"].get("event") == "mode"), None)
     last_fault = next((e for e in reversed(history) if e["level"] >= 1), None)
-    return {"counts": counts, "mode_changes": modes, "rejected": rejected, "warnings": warnings,
-            "faults": len(warnings) + sum(r["count"] for r in rejected.values()),
-            "history": {"count": len(history), "counts": hist_counts,
-                        "last_mode": None if last_mode is None else last_mode["values"].get("mode", ""),
-                        "last_fault": None if last_fault is None else
-                        f"{last_fault['node']} {last_fault['values'].get('event', '')}: {last_fault['message']}"},
-            "time_base": "stamp time" if mapped is not None else "receive time since the start of the recording"}
+    return {
+        "counts": counts,
+        "mode_changes": modes,
+        "rejected": rejected,
+        "warnings": warnings,
+        "faults": len(warnings) + sum(r["count"] for r in rejected.values()),
+        "history": {
+            "count": len(history),
+            "counts": hist_counts,
+            "last_mode": None if last_mode is None else last_mode["values"].get("mode", ""),
+            "last_fault": None
+            if last_fault is None
+            else f"{last_fault['node']} {last_fault['values'].get('event', '')}: {last_fault['message']}",
+        },
+        "time_base": "stamp time"
+        if mapped is not None
+        else "receive time since the start of the recording",
+    }
 
 
 def _ms(x: np.ndarray) -> dict:
     if x.size == 0:
         return {}
-    return {"min_ms": float(x.min() * 1e3), "mean_ms": float(x.mean() * 1e3), "p50_ms": float(np.percentile(x, 50) * 1e3),
-            "p99_ms": float(np.percentile(x, 99) * 1e3), "max_ms": float(x.max() * 1e3)}
+    return {
+        "min_ms": float(x.min() * 1e3),
+        "mean_ms": float(x.mean() * 1e3),
+        "p50_ms": float(np.percentile(x, 50) * 1e3),
+        "p99_ms": float(np.percentile(x, 99) * 1e3),
+        "max_ms": float(x.max() * 1e3),
+    }
 
 
 def sent_times(s: Series) -> tuple[np.ndarray, str]:
     """When each sample was *published*: the publisher's DDS source timestamps when the recorder stored them
     (every one non-zero), else the recorder's receive times. Receive times are not a measure of the loop:
     the recorder takes each topic from its own reader, and while it works off a backlog one topic can be
-    received tens of milliseconds after another that was published later."""
+    received tens of milliseconds after another that was published later.
+    """
     if len(s) and np.all(s.publish_time > 0):
         return s.publish_time, "publish time"
     return s.log_time, "receive time at the recorder"
@@ -254,24 +329,31 @@ def timing(arm: ArmData) -> dict:
         rx = np.diff(np.sort(cmd_t)) / 1e9
         st = np.diff(np.sort(cmd.stamp)) / 1e9
         nominal = float(np.median(st))
-        out["command_period"] = {"nominal_s": nominal, "receive_mean_s": float(rx.mean()),
-                                 "receive_jitter_std_ms": float(rx.std() * 1e3),
-                                 "receive_jitter_p99_ms": float(np.percentile(np.abs(rx - rx.mean()), 99) * 1e3),
-                                 "stamp_gaps": int(np.count_nonzero(st > 1.5 * nominal)) if nominal > 0 else 0,
-                                 "periods": rx}
+        out["command_period"] = {
+            "nominal_s": nominal,
+            "receive_mean_s": float(rx.mean()),
+            "receive_jitter_std_ms": float(rx.std() * 1e3),
+            "receive_jitter_p99_ms": float(np.percentile(np.abs(rx - rx.mean()), 99) * 1e3),
+            "stamp_gaps": int(np.count_nonzero(st > 1.5 * nominal)) if nominal > 0 else 0,
+            "periods": rx,
+        }
     sp = arm.get("setpoint")
     if sp is not None:
         sp_t = sent_times(sp)[0]
         common, ia, ib = np.intersect1d(sp.stamp, cmd.stamp, return_indices=True)
         lat = (cmd_t[ib] - sp_t[ia]) / 1e9
         if lat.size:
-            out["setpoint_to_command"] = {"matched": int(lat.size), **_ms(lat), "samples": lat,
-                                          "before_setpoint": int(np.count_nonzero(lat < 0))}
+            out["setpoint_to_command"] = {
+                "matched": int(lat.size),
+                **_ms(lat),
+                "samples": lat,
+                "before_setpoint": int(np.count_nonzero(lat < 0)),
+            }
     master = arm.get("master")
     if master is not None:
         ml = np.sort(sent_times(master)[0])
         j = np.searchsorted(ml, cmd_t, side="right") - 1
-        ok = (j >= 0) & (cmd_t <= ml[-1])     # only while the master streams
+        ok = (j >= 0) & (cmd_t <= ml[-1])  # only while the master streams
         lat = (cmd_t[ok] - ml[j[ok]]) / 1e9
         if lat.size:
             out["master_to_command"] = {"matched": int(lat.size), **_ms(lat), "samples": lat}

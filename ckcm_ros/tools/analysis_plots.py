@@ -1,4 +1,5 @@
 """PNG plots of ckcm_analyze (matplotlib, Agg backend: no display needed)."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -48,7 +49,13 @@ def plot_tracking(track: dict, modes: list, title: str, path: Path) -> Path:
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
     a1.plot(track["t"], track["position_error"] * ps, lw=0.8, label="position error")
     a1.set_ylabel(f"position error [{pu}]")
-    a2.plot(track["t"], track["orientation_error"] * os_, lw=0.8, color="tab:orange", label="orientation error")
+    a2.plot(
+        track["t"],
+        track["orientation_error"] * os_,
+        lw=0.8,
+        color="tab:orange",
+        label="orientation error",
+    )
     a2.set_ylabel(f"orientation error [{ou}]")
     a2.set_xlabel("setpoint stamp [s]")
     _mode_lines((a1, a2), modes)
@@ -103,7 +110,9 @@ def plot_forces(forces: dict, params: CkcmParams, title: str, path: Path) -> Pat
                 ax.axhline(v, color="red", lw=1, label="force limit" if k == 0 else None)
         ax.set_title(f"act{i + 1}", fontsize=9)
         ax.grid(alpha=0.3)
-        if i == 0 or len(ax.get_legend_handles_labels()[1]) > len(FORCE_TERMS):   # the terms, + limits
+        if i == 0 or len(ax.get_legend_handles_labels()[1]) > len(
+            FORCE_TERMS
+        ):  # the terms, + limits
             ax.legend(fontsize=7)
     for ax in axes[1]:
         ax.set_xlabel("time [s]")
@@ -116,10 +125,15 @@ def plot_forces(forces: dict, params: CkcmParams, title: str, path: Path) -> Pat
 def plot_timing(tim: dict, title: str, path: Path) -> Path:
     """Histograms of the command period and of the latencies (publish times, see analysis_metrics.timing)."""
     lu, ls = UNITS["latency"]
-    panels = [(k, v) for k, v in (("command period", tim.get("command_period", {}).get("periods")),
-                                  ("setpoint -> command", tim.get("setpoint_to_command", {}).get("samples")),
-                                  ("master/pose -> command", tim.get("master_to_command", {}).get("samples")))
-              if v is not None and len(v)]
+    panels = [
+        (k, v)
+        for k, v in (
+            ("command period", tim.get("command_period", {}).get("periods")),
+            ("setpoint -> command", tim.get("setpoint_to_command", {}).get("samples")),
+            ("master/pose -> command", tim.get("master_to_command", {}).get("samples")),
+        )
+        if v is not None and len(v)
+    ]
     fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.2), squeeze=False)
     for ax, (name, values) in zip(axes[0], panels):
         ax.hist(np.asarray(values) * ls, bins=60, label=f"{name} ({len(values)})")

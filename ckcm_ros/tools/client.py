@@ -5,11 +5,13 @@ Everything goes through standard interfaces only: ``rcl_interfaces/srv/SetParame
 ``~/status`` events (diagnostic_msgs/DiagnosticStatus, transient-local so a late subscriber sees the
 recent history).
 """
+
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping, Optional
+from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -21,7 +23,9 @@ from std_srvs.srv import Trigger
 from ckcm_ros.ros import qos
 
 
-def spin_until(node: Node, predicate: Callable[[], bool], timeout: float, step: float = 0.01) -> bool:
+def spin_until(
+    node: Node, predicate: Callable[[], bool], timeout: float, step: float = 0.01
+) -> bool:
     """Spin ``node`` until ``predicate()`` is true or ``timeout`` seconds of wall time have passed.
 
     The node's executor is used if it has one (see :class:`Probe`), else rclpy's global executor.
@@ -62,7 +66,7 @@ class Probe:
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 
-    def __enter__(self) -> "Probe":
+    def __enter__(self) -> Probe:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -90,14 +94,18 @@ def _call(node: Node, client, request, timeout: float, attempt: float = 1.0):
         attempt *= 2.0
 
 
-def set_parameters(node: Node, target: str, values: Mapping[str, Any], timeout: float = 20.0) -> list[tuple[bool, str]]:
+def set_parameters(
+    node: Node, target: str, values: Mapping[str, Any], timeout: float = 20.0
+) -> list[tuple[bool, str]]:
     """Set parameters of the node ``target`` (fully qualified, e.g. ``/left/kinematics_node``).
 
     Returns one (successful, reason) per parameter, in the order given.
     """
     client = node.create_client(SetParameters, f"{target}/set_parameters")
     try:
-        req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
+        req = SetParameters.Request(
+            parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+        )
         res = _call(node, client, req, timeout)
         return [(r.successful, r.reason) for r in res.results]
     finally:
@@ -134,22 +142,38 @@ class StatusLog:
 
     def __init__(self, node: Node, targets: list[str]) -> None:
         self.events: list[Event] = []
-        self._subs = [node.create_subscription(DiagnosticStatus, f"{t}/status",
-                                               lambda m, t=t: self._on(t, m), qos.STATUS) for t in targets]
+        self._subs = [
+            node.create_subscription(
+                DiagnosticStatus, f"{t}/status", lambda m, t=t: self._on(t, m), qos.STATUS
+            )
+            for t in targets
+        ]
 
     def _on(self, target: str, msg: DiagnosticStatus) -> None:
-        self.events.append(Event(target, int.from_bytes(msg.level, "little") if isinstance(msg.level, bytes)
-                                 else int(msg.level), msg.message, {kv.key: kv.value for kv in msg.values}))
+        self.events.append(
+            Event(
+                target,
+                int.from_bytes(msg.level, "little")
+                if isinstance(msg.level, bytes)
+                else int(msg.level),
+                msg.message,
+                {kv.key: kv.value for kv in msg.values},
+            )
+        )
 
-    def last(self, node: str, kinds: tuple[str, ...], since: float = 0.0) -> Optional[Event]:
+    def last(self, node: str, kinds: tuple[str, ...], since: float = 0.0) -> Event | None:
         """The newest event of ``node`` of one of these kinds received at or after wall time ``since``."""
         found = [e for e in self.events if e.node == node and e.kind in kinds and e.wall >= since]
         return found[-1] if found else None
 
-    def find(self, node: str, kind: str, since: float = 0.0, **values: str) -> Optional[Event]:
+    def find(self, node: str, kind: str, since: float = 0.0, **values: str) -> Event | None:
         """The first event of ``node`` of this kind received at or after wall time ``since``, matching values."""
         for e in self.events:
-            if e.node == node and e.kind == kind and e.wall >= since and \
-                    all(e.values.get(k) == v for k, v in values.items()):
+            if (
+                e.node == node
+                and e.kind == kind
+                and e.wall >= since
+                and all(e.values.get(k) == v for k, v in values.items())
+            ):
                 return e
         return None

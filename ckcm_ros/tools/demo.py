@@ -25,6 +25,7 @@ demo's own run log (and the figures as JSON in ``DIR/summary.json``). All ROS tr
 loopback (the Fast DDS profile ``config/fastdds_loopback.xml``, docs/networking.md) in the caller's
 ``ROS_DOMAIN_ID`` (57 if unset). Logs of every process are in ``DIR/logs/``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -34,10 +35,18 @@ import shutil
 import sys
 import time
 from pathlib import Path
-from typing import Optional
 
-from ckcm_ros.tools.procs import (ARMS, DEFAULT_DOMAIN, NODES, ProcessGroup, arm_ros_args, bin_dir,
-                                  config_dir, confine_to_loopback, ros_env)
+from ckcm_ros.tools.procs import (
+    ARMS,
+    DEFAULT_DOMAIN,
+    NODES,
+    ProcessGroup,
+    arm_ros_args,
+    bin_dir,
+    config_dir,
+    confine_to_loopback,
+    ros_env,
+)
 
 #: Wall-clock allowance for start-up (discovery, first platform/pose) [s].
 STARTUP_TIMEOUT = 60.0
@@ -46,8 +55,15 @@ STARTUP_TIMEOUT = 60.0
 #: body-frame platform inertia), the payload (M, I) 3 % heavier than the controller's, 1 um length noise
 #: (a linear encoder), 0.1 mm/s rate noise (a filtered encoder rate), 1 N force noise (a load cell of a few
 #: kN, 0.05 % of full scale), one 1 ms control period of command latency
-REALISTIC_PLANT = {"link_model": "point_mass", "platform_inertia": "body", "plant_payload_scale": 1.03,
-                   "noise_position": 1e-6, "noise_velocity": 1e-4, "noise_force": 1.0, "command_latency": 0.001}
+REALISTIC_PLANT = {
+    "link_model": "point_mass",
+    "platform_inertia": "body",
+    "plant_payload_scale": 1.03,
+    "noise_position": 1e-6,
+    "noise_velocity": 1e-4,
+    "noise_force": 1.0,
+    "command_latency": 0.001,
+}
 #: inverse_dynamics_node parameters beside the realistic plant: the controller keeps the paper's model
 REALISTIC_CONTROLLER = {"link_model": "paper", "platform_inertia": "paper"}
 #: the nominal plant: the actuator_sim_node defaults, i.e. the controller's own model, no noise, no latency
@@ -56,23 +72,48 @@ NOMINAL_PLANT: dict = {}
 CHECK_ARM = "nominal"
 
 
-def parse_args(argv: Optional[list[str]] = None) -> argparse.Namespace:
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="ckcm_demo", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", type=Path, required=True, help="output directory (bag/, logs/, report.md, plots)")
-    ap.add_argument("--arms", nargs="+", default=list(ARMS), metavar="ARM",
-                    help="arm namespaces (default: left right)")
+    ap.add_argument(
+        "--out", type=Path, required=True, help="output directory (bag/, logs/, report.md, plots)"
+    )
+    ap.add_argument(
+        "--arms",
+        nargs="+",
+        default=list(ARMS),
+        metavar="ARM",
+        help="arm namespaces (default: left right)",
+    )
     ap.add_argument("--task", choices=("ellipse", "teleop", "both"), default="both")
-    ap.add_argument("--vmax", type=float, default=0.17, help="peak actuator speed of the ellipse [m/s] (paper: 0.17)")
-    ap.add_argument("--duration", type=float, default=2.0, help="length of the teleop segment [s of sim time]")
-    ap.add_argument("--master-rate", type=float, default=250.0, help="rate of the simulated master arm [Hz]")
-    ap.add_argument("--separate", action="store_true",
-                    help="run each arm as three node processes instead of one composed ckcm_arm process")
-    ap.add_argument("--nominal", action="store_true",
-                    help="nominal plant for every arm (the controller's own model, no noise, no latency): "
-                         "the exact-model check; default: the realistic plant")
-    ap.add_argument("--no-check", action="store_true",
-                    help=f"without the /{CHECK_ARM} arm that runs the ellipse on the nominal plant beside the "
-                         "realistic arms")
+    ap.add_argument(
+        "--vmax",
+        type=float,
+        default=0.17,
+        help="peak actuator speed of the ellipse [m/s] (paper: 0.17)",
+    )
+    ap.add_argument(
+        "--duration", type=float, default=2.0, help="length of the teleop segment [s of sim time]"
+    )
+    ap.add_argument(
+        "--master-rate", type=float, default=250.0, help="rate of the simulated master arm [Hz]"
+    )
+    ap.add_argument(
+        "--separate",
+        action="store_true",
+        help="run each arm as three node processes instead of one composed ckcm_arm process",
+    )
+    ap.add_argument(
+        "--nominal",
+        action="store_true",
+        help="nominal plant for every arm (the controller's own model, no noise, no latency): "
+        "the exact-model check; default: the realistic plant",
+    )
+    ap.add_argument(
+        "--no-check",
+        action="store_true",
+        help=f"without the /{CHECK_ARM} arm that runs the ellipse on the nominal plant beside the "
+        "realistic arms",
+    )
     ap.add_argument("--no-record", action="store_true", help="do not start the recorder")
     ap.add_argument("--no-plots", action="store_true", help="report without PNG plots")
     args = ap.parse_args(argv)
@@ -91,7 +132,13 @@ def parse_args(argv: Optional[list[str]] = None) -> argparse.Namespace:
 
 
 #: topics the recorder must have subscribed before the first task starts
-RECORDED_FIRST = ("actuator/state", "actuator/command", "actuator/force_terms", "setpoint", "platform/pose")
+RECORDED_FIRST = (
+    "actuator/state",
+    "actuator/command",
+    "actuator/force_terms",
+    "setpoint",
+    "platform/pose",
+)
 #: How long the recorder may take to write its backlog after SIGINT [s]
 RECORDER_STOP_TIMEOUT = 60.0
 
@@ -133,8 +180,14 @@ def arm_config(root: Path, arm: str, overrides: dict) -> Path:
 
     out = root / arm
     out.mkdir(parents=True, exist_ok=True)
-    sections = yaml.safe_dump({f"/{arm}/{node}": {"ros__parameters": values}
-                               for node, values in overrides.items() if values}, sort_keys=False)
+    sections = yaml.safe_dump(
+        {
+            f"/{arm}/{node}": {"ros__parameters": values}
+            for node, values in overrides.items()
+            if values
+        },
+        sort_keys=False,
+    )
     for f in sorted(config_dir().glob("*.yaml")):
         text = f.read_text()
         (out / f.name).write_text(text + ("\n" + sections if f.stem in NODES else ""))
@@ -146,7 +199,9 @@ def prepare_bag_dir(bag: Path) -> None:
     if not bag.exists():
         return
     if not bag.is_dir() or any(p.suffix not in (".mcap", ".yaml", ".zstd") for p in bag.iterdir()):
-        raise SystemExit(f"error: {bag} exists and does not look like a bag of an earlier demo; remove it first")
+        raise SystemExit(
+            f"error: {bag} exists and does not look like a bag of an earlier demo; remove it first"
+        )
     shutil.rmtree(bag)
 
 
@@ -158,7 +213,7 @@ class Demo:
         self.out: Path = args.out
         self.group = ProcessGroup(ros_env(), self.out / "logs")
         self.masters = []
-        self.retired = []          # children stopped on purpose before the end (masters, the check arm)
+        self.retired = []  # children stopped on purpose before the end (masters, the check arm)
         self.arms = list(args.arms) + ([CHECK_ARM] if check_arm(args) else [])
         self.arm_children: dict = {}
         self.probe = None
@@ -177,51 +232,77 @@ class Demo:
         for arm in self.arms:
             label, plant = plant_of(a, arm)
             controller = REALISTIC_CONTROLLER if label == "realistic" else {}
-            config = arm_config(self.out / "config", arm, {"kinematics_node": {"ellipse_v_max": a.vmax},
-                                                           "actuator_sim_node": plant,
-                                                           "inverse_dynamics_node": controller})
-            self.arm_children[arm] = self.group.start_arm(arm, config=config, composed=not a.separate)
-            self.log(f"started /{arm}: actuator_sim_node ({label} plant), inverse_dynamics_node, kinematics_node"
-                     + (" (separate processes)" if a.separate else " (composed: ckcm_arm)"))
+            config = arm_config(
+                self.out / "config",
+                arm,
+                {
+                    "kinematics_node": {"ellipse_v_max": a.vmax},
+                    "actuator_sim_node": plant,
+                    "inverse_dynamics_node": controller,
+                },
+            )
+            self.arm_children[arm] = self.group.start_arm(
+                arm, config=config, composed=not a.separate
+            )
+            self.log(
+                f"started /{arm}: actuator_sim_node ({label} plant), inverse_dynamics_node, kinematics_node"
+                + (" (separate processes)" if a.separate else " (composed: ckcm_arm)")
+            )
 
     def start_masters(self) -> None:
         for arm in self.args.arms:
             cmd = [sys.executable, "-m", "ckcm_ros.tools.master_sim"] + arm_ros_args(
-                arm, "master_sim", {"rate": self.args.master_rate})
+                arm, "master_sim", {"rate": self.args.master_rate}
+            )
             self.masters.append(self.group.start(f"{arm}_master_sim", cmd))
         self.retired += self.masters
         self.log(f"simulated master arms publishing master/pose at {self.args.master_rate:g} Hz")
 
     def check_alive(self) -> None:
-        dead = [c for c in self.group.dead() if c not in self.retired or c.proc.returncode not in (0, None)]
+        dead = [
+            c
+            for c in self.group.dead()
+            if c not in self.retired or c.proc.returncode not in (0, None)
+        ]
         if dead:
             for c in dead:
-                self.log(f"process {c.name} exited with {c.proc.returncode}; last log lines:\n{c.log_tail()}")
+                self.log(
+                    f"process {c.name} exited with {c.proc.returncode}; last log lines:\n{c.log_tail()}"
+                )
             raise RuntimeError("a process died: " + ", ".join(c.name for c in dead))
 
     # -- ROS side -----------------------------------------------------------------------------------
     def connect(self) -> None:
-        from rosgraph_msgs.msg import Clock
         from rclpy.qos import qos_profile_sensor_data
+        from rosgraph_msgs.msg import Clock
 
         from ckcm_ros.tools.client import Probe, StatusLog
 
         self.probe = Probe(int(os.environ["ROS_DOMAIN_ID"]), "ckcm_demo")
         self.node = self.probe.node
-        targets = [f"/{arm}/{n}" for arm in self.arms
-                   for n in ("kinematics_node", "inverse_dynamics_node", "actuator_sim_node")]
+        targets = [
+            f"/{arm}/{n}"
+            for arm in self.arms
+            for n in ("kinematics_node", "inverse_dynamics_node", "actuator_sim_node")
+        ]
         self.status = StatusLog(self.node, targets)
         for arm in self.arms:
-            self.node.create_subscription(Clock, f"/{arm}/clock",
-                                          lambda m, arm=arm: self.clock_ns.__setitem__(
-                                              arm, m.clock.sec * 1_000_000_000 + m.clock.nanosec),
-                                          qos_profile_sensor_data)
+            self.node.create_subscription(
+                Clock,
+                f"/{arm}/clock",
+                lambda m, arm=arm: self.clock_ns.__setitem__(
+                    arm, m.clock.sec * 1_000_000_000 + m.clock.nanosec
+                ),
+                qos_profile_sensor_data,
+            )
 
     def wait(self, predicate, timeout: float, what: str) -> None:
         from ckcm_ros.tools.client import spin_until
 
         deadline = time.monotonic() + timeout
-        while not spin_until(self.node, predicate, min(1.0, max(0.0, deadline - time.monotonic()))):
+        while not spin_until(
+            self.node, predicate, min(1.0, max(0.0, deadline - time.monotonic()))
+        ):
             self.check_alive()
             if time.monotonic() >= deadline:
                 raise TimeoutError(f"timed out after {timeout:g} s waiting for {what}")
@@ -234,40 +315,81 @@ class Demo:
         from ckcm_ros.ros import qos
 
         arms = self.arms
-        clients = [self.node.create_client(SetParameters, f"/{arm}/{n}/set_parameters") for arm in arms
-                   for n in ("kinematics_node", "inverse_dynamics_node", "actuator_sim_node")]
-        self.wait(lambda: all(c.service_is_ready() for c in clients), STARTUP_TIMEOUT, "the nodes' parameter services")
+        clients = [
+            self.node.create_client(SetParameters, f"/{arm}/{n}/set_parameters")
+            for arm in arms
+            for n in ("kinematics_node", "inverse_dynamics_node", "actuator_sim_node")
+        ]
+        self.wait(
+            lambda: all(c.service_is_ready() for c in clients),
+            STARTUP_TIMEOUT,
+            "the nodes' parameter services",
+        )
         for c in clients:
             self.node.destroy_client(c)
-        self.wait(lambda: all(a in self.clock_ns for a in arms), STARTUP_TIMEOUT, "the simulated clocks")
-        flowing: set[str] = set()     # a setpoint proves initialisation too, should the event be missed
-        subs = [self.node.create_subscription(MultiDOFJointTrajectory, f"/{a}/setpoint",
-                                              lambda m, a=a: flowing.add(a), qos.CONTROL) for a in arms]
-        self.wait(lambda: all(a in flowing or self.status.find(f"/{a}/kinematics_node", "initialised")
-                              for a in arms), STARTUP_TIMEOUT, "kinematics_node initialised from platform/pose")
+        self.wait(
+            lambda: all(a in self.clock_ns for a in arms), STARTUP_TIMEOUT, "the simulated clocks"
+        )
+        flowing: set[str] = (
+            set()
+        )  # a setpoint proves initialisation too, should the event be missed
+        subs = [
+            self.node.create_subscription(
+                MultiDOFJointTrajectory,
+                f"/{a}/setpoint",
+                lambda m, a=a: flowing.add(a),
+                qos.CONTROL,
+            )
+            for a in arms
+        ]
+        self.wait(
+            lambda: all(
+                a in flowing or self.status.find(f"/{a}/kinematics_node", "initialised")
+                for a in arms
+            ),
+            STARTUP_TIMEOUT,
+            "kinematics_node initialised from platform/pose",
+        )
         for sub in subs:
             self.node.destroy_subscription(sub)
-        if not self.args.no_record:      # the recording must hold the start at rest, before any task
+        if not self.args.no_record:  # the recording must hold the start at rest, before any task
             topics = [f"/{a}/{t}" for a in arms for t in RECORDED_FIRST]
-            self.wait(lambda: all(any(i.node_name == "recorder" for i in self.node.get_subscriptions_info_by_topic(t))
-                                  for t in topics), STARTUP_TIMEOUT, "the recorder to subscribe to the loop topics")
-        self.log("all nodes up: " + ", ".join(f"/{a} clock at {self.clock_ns[a] * 1e-9:.3f} s" for a in arms))
+            self.wait(
+                lambda: all(
+                    any(
+                        i.node_name == "recorder"
+                        for i in self.node.get_subscriptions_info_by_topic(t)
+                    )
+                    for t in topics
+                ),
+                STARTUP_TIMEOUT,
+                "the recorder to subscribe to the loop topics",
+            )
+        self.log(
+            "all nodes up: "
+            + ", ".join(f"/{a} clock at {self.clock_ns[a] * 1e-9:.3f} s" for a in arms)
+        )
 
-    def set_mode(self, mode: str, arms: Optional[list[str]] = None) -> None:
+    def set_mode(self, mode: str, arms: list[str] | None = None) -> None:
         from ckcm_ros.tools.client import set_parameters
 
         for arm in arms or self.args.arms:
-            (ok, reason), = set_parameters(self.node, f"/{arm}/kinematics_node", {"mode": mode})
+            ((ok, reason),) = set_parameters(self.node, f"/{arm}/kinematics_node", {"mode": mode})
             if not ok:
                 raise RuntimeError(f"/{arm}: mode {mode} refused: {reason}")
-        self.log(f"mode := {mode} (rcl_interfaces/srv/SetParameters on <arm>/kinematics_node/set_parameters)")
+        self.log(
+            f"mode := {mode} (rcl_interfaces/srv/SetParameters on <arm>/kinematics_node/set_parameters)"
+        )
 
-    def sleep_sim(self, seconds: float, timeout: float, arms: Optional[list[str]] = None) -> None:
+    def sleep_sim(self, seconds: float, timeout: float, arms: list[str] | None = None) -> None:
         """Wait until every arm's (or each of ``arms``') simulated clock advanced by ``seconds``."""
         start = dict(self.clock_ns)
         ns = int(seconds * 1e9)
-        self.wait(lambda: all(self.clock_ns[a] - start[a] >= ns for a in arms or self.args.arms), timeout,
-                  f"{seconds:g} s of simulated time")
+        self.wait(
+            lambda: all(self.clock_ns[a] - start[a] >= ns for a in arms or self.args.arms),
+            timeout,
+            f"{seconds:g} s of simulated time",
+        )
 
     # -- tasks --------------------------------------------------------------------------------------
     def ellipse(self) -> None:
@@ -281,10 +403,16 @@ class Demo:
                 raise RuntimeError(f"/{arm}: run_ellipse refused: {message}")
             self.log(f"/{arm}: {message}")
         t_wall = time.monotonic()
-        self.wait(lambda: all(self.status.find(f"/{a}/kinematics_node", "reached", since, goal="ellipse")
-                              for a in self.arms), 300.0, "the ellipse to be reached")
+        self.wait(
+            lambda: all(
+                self.status.find(f"/{a}/kinematics_node", "reached", since, goal="ellipse")
+                for a in self.arms
+            ),
+            300.0,
+            "the ellipse to be reached",
+        )
         self.log(f"ellipse reached on every arm ({time.monotonic() - t_wall:.1f} s wall)")
-        if CHECK_ARM in self.arms:         # the check is done: its lockstep loop would only cost CPU
+        if CHECK_ARM in self.arms:  # the check is done: its lockstep loop would only cost CPU
             self.sleep_sim(0.2, timeout=60.0, arms=[CHECK_ARM])
             check = self.arm_children[CHECK_ARM]
             self.retired += check
@@ -296,20 +424,30 @@ class Demo:
         start = time.time()
         self.start_masters()
         self.set_mode("teleop")
-        self.wait(lambda: all(self.status.find(f"/{a}/kinematics_node", "resumed", start) for a in self.args.arms),
-                  STARTUP_TIMEOUT, "kinematics_node to follow master/pose")
+        self.wait(
+            lambda: all(
+                self.status.find(f"/{a}/kinematics_node", "resumed", start) for a in self.args.arms
+            ),
+            STARTUP_TIMEOUT,
+            "kinematics_node to follow master/pose",
+        )
         self.log(f"following the master arms for {self.args.duration:g} s of simulated time")
         self.sleep_sim(self.args.duration, timeout=max(120.0, 60 * self.args.duration))
         codes = self.group.stop(self.masters)
         self.log(f"master arms stopped ({codes}): the stream goes stale")
+
         # the stream is stale once the newest of the kinematics node's stale / resumed events is a stale one
         # (it may have gone stale just before the master stopped: a lagging master in a fast lockstep run)
         def stale(a: str) -> bool:
             e = self.status.last(f"/{a}/kinematics_node", ("stale", "resumed"), start)
             return e is not None and e.kind == "stale"
-        self.wait(lambda: all(stale(a) for a in self.args.arms), 30.0,
-                  "kinematics_node to report the stale master stream")
-        self.sleep_sim(0.5, timeout=60.0)          # the smooth stop (braking at the actuator limits)
+
+        self.wait(
+            lambda: all(stale(a) for a in self.args.arms),
+            30.0,
+            "kinematics_node to report the stale master stream",
+        )
+        self.sleep_sim(0.5, timeout=60.0)  # the smooth stop (braking at the actuator limits)
         self.set_mode("hold")
         self.sleep_sim(0.2, timeout=60.0)
 
@@ -332,7 +470,10 @@ class Demo:
         codes = self.group.stop([c for c in reversed(self.group.children) if c not in recorders])
         codes.update(self.group.stop(recorders, timeout=RECORDER_STOP_TIMEOUT))
         bad = {k: v for k, v in codes.items() if v not in (0, None)}
-        self.log("stopped every process" + (f"; non-zero exit codes: {bad}" if bad else " (all exit codes 0)"))
+        self.log(
+            "stopped every process"
+            + (f"; non-zero exit codes: {bad}" if bad else " (all exit codes 0)")
+        )
         return codes
 
 
@@ -340,7 +481,7 @@ def gains() -> dict:
     """The inverse_dynamics_node gains of the run (the params file; the demo sets none of its own)."""
     import yaml
 
-    path = config_dir() / "inverse_dynamics_node.yaml"     # the demo overrides no gain
+    path = config_dir() / "inverse_dynamics_node.yaml"  # the demo overrides no gain
     values = yaml.safe_load(path.read_text())["/**"]["ros__parameters"]
     return {k: values[k] for k in ("kp_linear", "kd_linear", "kp_angular", "kd_angular")}
 
@@ -349,25 +490,33 @@ def plant_lines(args: argparse.Namespace) -> list[str]:
     """The report's statement of the plant of every arm and of the controller gains."""
     arms = list(args.arms) + ([CHECK_ARM] if check_arm(args) else [])
     g = gains()
-    lines = ["## The plant and the controller", "",
-             "The controller (`inverse_dynamics_node`) of a realistic arm uses the paper's model (`link_model` "
-             "paper, `platform_inertia` paper; on a nominal arm it shares the plant's exact model), the machine "
-             "parameters of `ckcm_params.yaml` and the gains "
-             f"Kp = {g['kp_linear']:g} 1/s^2, Kd = {g['kd_linear']:g} 1/s (linear) and Kp = {g['kp_angular']:g} "
-             f"1/s^2, Kd = {g['kd_angular']:g} 1/s (angular). The simulated plant (`actuator_sim_node`) per arm:", ""]
+    lines = [
+        "## The plant and the controller",
+        "",
+        "The controller (`inverse_dynamics_node`) of a realistic arm uses the paper's model (`link_model` "
+        "paper, `platform_inertia` paper; on a nominal arm it shares the plant's exact model), the machine "
+        "parameters of `ckcm_params.yaml` and the gains "
+        f"Kp = {g['kp_linear']:g} 1/s^2, Kd = {g['kd_linear']:g} 1/s (linear) and Kp = {g['kp_angular']:g} "
+        f"1/s^2, Kd = {g['kd_angular']:g} 1/s (angular). The simulated plant (`actuator_sim_node`) per arm:",
+        "",
+    ]
     for arm in arms:
         label, p = plant_of(args, arm)
         if label == "nominal":
-            lines.append(f"- `/{arm}`: **nominal plant (model check)**: the controller's own model, no sensor "
-                         "noise, no command latency. Its tracking error is the numerical error of the loop, "
-                         "not a performance figure.")
+            lines.append(
+                f"- `/{arm}`: **nominal plant (model check)**: the controller's own model, no sensor "
+                "noise, no command latency. Its tracking error is the numerical error of the loop, "
+                "not a performance figure."
+            )
         else:
-            lines.append(f"- `/{arm}`: **realistic plant**: `{p['link_model']}` links and `{p['platform_inertia']}`"
-                         f" platform inertia (the physically exact model), payload mass and inertia x "
-                         f"{p['plant_payload_scale']:g} of the controller's, sensor noise (std) "
-                         f"{p['noise_position'] * 1e3:g} mm on the lengths, {p['noise_velocity'] * 1e3:g} mm/s on "
-                         f"the rates, {p['noise_force']:g} N on the forces, command latency "
-                         f"{p['command_latency'] * 1e3:g} ms (one control period); noise seed {p['noise_seed']}.")
+            lines.append(
+                f"- `/{arm}`: **realistic plant**: `{p['link_model']}` links and `{p['platform_inertia']}`"
+                f" platform inertia (the physically exact model), payload mass and inertia x "
+                f"{p['plant_payload_scale']:g} of the controller's, sensor noise (std) "
+                f"{p['noise_position'] * 1e3:g} mm on the lengths, {p['noise_velocity'] * 1e3:g} mm/s on "
+                f"the rates, {p['noise_force']:g} N on the forces, command latency "
+                f"{p['command_latency'] * 1e3:g} ms (one control period); noise seed {p['noise_seed']}."
+            )
     return lines + [""]
 
 
@@ -393,20 +542,27 @@ def comparison_lines(result: dict, args: argparse.Namespace) -> list[str]:
     if not rows:
         return []
     g = gains()
-    lines = ["## Ellipse tracking: nominal and realistic plant side by side", "",
-             f"The ellipse of eq (55) at Vmax {args.vmax:g} m/s (mode autonomous), gains Kp {g['kp_linear']:g} "
-             f"1/s^2, Kd {g['kd_linear']:g} 1/s. Nominal = the exact-model check; realistic = what hardware-like "
-             "tracking looks like with this controller.", "",
-             f"| arm | plant | position RMS [{pu}] | position peak [{pu}] | orientation RMS [{ou}] | "
-             f"orientation peak [{ou}] |", "|---|---|---|---|---|---|"]
+    lines = [
+        "## Ellipse tracking: nominal and realistic plant side by side",
+        "",
+        f"The ellipse of eq (55) at Vmax {args.vmax:g} m/s (mode autonomous), gains Kp {g['kp_linear']:g} "
+        f"1/s^2, Kd {g['kd_linear']:g} 1/s. Nominal = the exact-model check; realistic = what hardware-like "
+        "tracking looks like with this controller.",
+        "",
+        f"| arm | plant | position RMS [{pu}] | position peak [{pu}] | orientation RMS [{ou}] | "
+        f"orientation peak [{ou}] |",
+        "|---|---|---|---|---|---|",
+    ]
     for arm, label, seg in sorted(rows, key=lambda r: r[1]):
-        lines.append(f"| /{arm} | {label} | {seg['position_m']['rms'] * ps:.4g} | "
-                     f"{seg['position_m']['peak'] * ps:.4g} | {seg['orientation_rad']['rms'] * os_:.4g} | "
-                     f"{seg['orientation_rad']['peak'] * os_:.4g} |")
+        lines.append(
+            f"| /{arm} | {label} | {seg['position_m']['rms'] * ps:.4g} | "
+            f"{seg['position_m']['peak'] * ps:.4g} | {seg['orientation_rad']['rms'] * os_:.4g} | "
+            f"{seg['orientation_rad']['peak'] * os_:.4g} |"
+        )
     return lines + [""]
 
 
-def write_report(args: argparse.Namespace, log: Log, codes: dict, error: Optional[str]) -> int:
+def write_report(args: argparse.Namespace, log: Log, codes: dict, error: str | None) -> int:
     """Analyse the bag into DIR/report.md and append the run log; returns the exit status."""
     out: Path = args.out
     report = out / "report.md"
@@ -414,25 +570,42 @@ def write_report(args: argparse.Namespace, log: Log, codes: dict, error: Optiona
     result = None
     if (bag / "metadata.yaml").is_file():
         from ckcm_ros.tools.analyze import analyze_bag
+
         try:
-            result = analyze_bag(bag, out, plots=not args.no_plots, params=config_dir() / "ckcm_params.yaml",
-                                 preamble=plant_lines(args))
-        except Exception as exc:   # the report must still say what happened
+            result = analyze_bag(
+                bag,
+                out,
+                plots=not args.no_plots,
+                params=config_dir() / "ckcm_params.yaml",
+                preamble=plant_lines(args),
+            )
+        except Exception as exc:  # the report must still say what happened
             log(f"analysis of {bag} failed: {type(exc).__name__}: {exc}")
     else:
         log("no recorded bag: the report holds the run log only")
-    head = "# ckcm_demo run\n\nNo metrics: the run was not recorded or not analysed.\n\n" + \
-        "\n".join(plant_lines(args)) + "\n"
+    head = (
+        "# ckcm_demo run\n\nNo metrics: the run was not recorded or not analysed.\n\n"
+        + "\n".join(plant_lines(args))
+        + "\n"
+    )
     body = report.read_text() if result is not None and report.is_file() else head
     compare = comparison_lines(result, args) if result is not None else []
-    if compare:              # after the plant, before the first arm's section
+    if compare:  # after the plant, before the first arm's section
         first, sep, rest = body.partition("\n## Arm ")
         body = first.rstrip("\n") + "\n\n" + "\n".join(compare) + "\n" + sep + rest
-    cmd = "ckcm_demo " + " ".join(sys.argv[1:]) if sys.argv[0].endswith("ckcm_demo") else "ckcm_demo"
-    plant = "nominal plant" if args.nominal else "realistic plant" + (
-        f", exact-model check /{CHECK_ARM}" if check_arm(args) else "")
-    body += "\n## Demo run log\n\n" + f"`{cmd}` (arms {', '.join(args.arms)}, {plant}, task {args.task}, " \
-            f"Vmax {args.vmax} m/s, teleop {args.duration} s, ROS_DOMAIN_ID {os.environ.get('ROS_DOMAIN_ID')})\n\n"
+    cmd = (
+        "ckcm_demo " + " ".join(sys.argv[1:]) if sys.argv[0].endswith("ckcm_demo") else "ckcm_demo"
+    )
+    plant = (
+        "nominal plant"
+        if args.nominal
+        else "realistic plant" + (f", exact-model check /{CHECK_ARM}" if check_arm(args) else "")
+    )
+    body += (
+        "\n## Demo run log\n\n"
+        + f"`{cmd}` (arms {', '.join(args.arms)}, {plant}, task {args.task}, "
+        f"Vmax {args.vmax} m/s, teleop {args.duration} s, ROS_DOMAIN_ID {os.environ.get('ROS_DOMAIN_ID')})\n\n"
+    )
     body += "```\n" + "\n".join(log.lines) + "\n```\n\n"
     body += "Exit codes: " + ", ".join(f"{k} {v}" for k, v in codes.items()) + "\n"
     if error:
@@ -441,6 +614,7 @@ def write_report(args: argparse.Namespace, log: Log, codes: dict, error: Optiona
     if result is not None:
         (out / "summary.json").write_text(json.dumps(result, indent=1, default=str))
         from ckcm_ros.tools.analyze import summary_lines
+
         print("\n".join(summary_lines(result)))
         print("\n".join(line for line in compare if line.startswith("| /")))
     print(f"report: {report}")
@@ -448,14 +622,16 @@ def write_report(args: argparse.Namespace, log: Log, codes: dict, error: Optiona
     return 1 if error or bad else 0
 
 
-def main(argv: Optional[list[str]] = None) -> int:
+def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     confine_to_loopback(os.environ)
     os.environ.setdefault("ROS_DOMAIN_ID", str(DEFAULT_DOMAIN))
     args.out.mkdir(parents=True, exist_ok=True)
     log = Log()
-    log(f"ckcm_demo: arms {' '.join(args.arms)}, task {args.task}, ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']}, "
-        f"out {args.out}")
+    log(
+        f"ckcm_demo: arms {' '.join(args.arms)}, task {args.task}, ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']}, "
+        f"out {args.out}"
+    )
     demo = Demo(args, log)
     error = None
     try:

@@ -13,6 +13,7 @@ variance, and for the centre of mass and the inertia about it by sampling the pa
 distribution), whether the motion excited every parameter, and plots the estimate over the run
 (the least-squares solution of the data up to each time).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -39,14 +40,14 @@ _SAMPLES = 4000
 class Identification:
     """The batch estimate of one arm."""
 
-    pi: np.ndarray            # (10,) least-squares solution
-    covariance: np.ndarray    # (10, 10)
-    sigma: float              # N, residual standard deviation of one actuator force
-    condition: float          # of the stacked regressor in scaled parameters
-    excited: np.ndarray       # (10,) bool
+    pi: np.ndarray  # (10,) least-squares solution
+    covariance: np.ndarray  # (10, 10)
+    sigma: float  # N, residual standard deviation of one actuator force
+    condition: float  # of the stacked regressor in scaled parameters
+    excited: np.ndarray  # (10,) bool
     samples: int
-    times: np.ndarray         # s, for the running estimate
-    running: np.ndarray       # (len(times), 10)
+    times: np.ndarray  # s, for the running estimate
+    running: np.ndarray  # (len(times), 10)
 
     @property
     def payload(self) -> pl.RigidPayload:
@@ -71,8 +72,8 @@ def regression_data(arm: ArmData, model: CkcmModel, smooth: int = 5):
         if good[k]:
             guess = ms.pose
     s = slice(smooth, len(t) - smooth)
-    span = t[2 * smooth:] - t[:-2 * smooth]
-    phidd = (phid[2 * smooth:] - phid[:-2 * smooth]) / np.where(span > 0, span, np.nan)[:, None]
+    span = t[2 * smooth :] - t[: -2 * smooth]
+    phidd = (phid[2 * smooth :] - phid[: -2 * smooth]) / np.where(span > 0, span, np.nan)[:, None]
     phi, phid, tau, t, good = phi[s], phid[s], tau[s], t[s], good[s]
     good &= np.all(np.isfinite(phidd), axis=-1)
     phi, phid, phidd, tau, t = phi[good], phid[good], phidd[good], tau[good], t[good]
@@ -87,15 +88,16 @@ def identify(t, H, y, length_scale: float, force_noise: float = 1.0) -> Identifi
 
     A parameter counts as excited when its 95 % half-width, scaled by `length_scale` (kg), is at most
     `EXCITED_HALF_WIDTH` for a force noise of the residual's or ``force_noise`` [N], whichever is
-    larger: a noise-free run does not make a weak motion informative."""
-    scale = np.array([1.0] + [length_scale] * 3 + [length_scale ** 2] * 6)
+    larger: a noise-free run does not make a weak motion informative.
+    """
+    scale = np.array([1.0] + [length_scale] * 3 + [length_scale**2] * 6)
     Hs = H * scale
     rows, values = Hs.reshape(-1, 10), y.reshape(-1)
     sv = np.linalg.svd(rows, compute_uv=False)
     theta, *_ = np.linalg.lstsq(rows, values, rcond=None)
     dof = max(rows.shape[0] - 10, 1)
     sigma = float(np.sqrt(np.sum((values - rows @ theta) ** 2) / dof))
-    cov_s = sigma ** 2 * np.linalg.pinv(rows.T @ rows)
+    cov_s = sigma**2 * np.linalg.pinv(rows.T @ rows)
     # excitation: the variance the motion leaves for a force noise of at least force_noise, with
     # the directions it does not reach at all (eigenvalues of H^T H at rounding level) infinite
     w, V = np.linalg.eigh(rows.T @ rows)
@@ -108,9 +110,16 @@ def identify(t, H, y, length_scale: float, force_noise: float = 1.0) -> Identifi
     b = np.cumsum(np.einsum("nki,nk->ni", Hs, y), axis=0)
     picks = np.unique(np.linspace(0, len(t) - 1, _PLOT_POINTS).astype(int))
     running = np.array([np.linalg.lstsq(A[k], b[k], rcond=None)[0] for k in picks]) * scale
-    return Identification(theta * scale, cov_s * np.outer(scale, scale), sigma,
-                          float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf"), excited, len(t),
-                          t[picks], running)
+    return Identification(
+        theta * scale,
+        cov_s * np.outer(scale, scale),
+        sigma,
+        float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf"),
+        excited,
+        len(t),
+        t[picks],
+        running,
+    )
 
 
 def _intervals(ident: Identification, rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -118,36 +127,50 @@ def _intervals(ident: Identification, rng: np.random.Generator) -> dict[str, np.
     draws = rng.multivariate_normal(ident.pi, ident.covariance, size=_SAMPLES, method="eigh")
     mass = draws[:, 0]
     com = draws[:, 1:4] / np.where(np.abs(mass) > 1e-9, mass, np.nan)[:, None]
-    I_c = pl.inertia_entries(pl.inertia_matrix(draws[:, 4:10])
-                             - mass[:, None, None] * (np.sum(com * com, -1)[:, None, None] * np.eye(3)
-                                                      - com[:, :, None] * com[:, None, :]))
-    return {k: np.nanpercentile(v, [2.5, 97.5], axis=0) for k, v in
-            (("mass", mass), ("com", com), ("inertia", I_c))}
+    I_c = pl.inertia_entries(
+        pl.inertia_matrix(draws[:, 4:10])
+        - mass[:, None, None]
+        * (np.sum(com * com, -1)[:, None, None] * np.eye(3) - com[:, :, None] * com[:, None, :])
+    )
+    return {
+        k: np.nanpercentile(v, [2.5, 97.5], axis=0)
+        for k, v in (("mass", mass), ("com", com), ("inertia", I_c))
+    }
 
 
 def report(namespace: str, ident: Identification, rng: np.random.Generator) -> str:
     """The console text of one arm."""
     est = ident.payload
     ci = _intervals(ident, rng)
-    lines = [f"{namespace}: {ident.samples} samples, force residual {ident.sigma:.3g} N, "
-             f"regressor condition {ident.condition:.3g}",
-             f"  mass    {est.mass:10.4f} kg    95 % [{ci['mass'][0]:.4f}, {ci['mass'][1]:.4f}]"]
+    lines = [
+        f"{namespace}: {ident.samples} samples, force residual {ident.sigma:.3g} N, "
+        f"regressor condition {ident.condition:.3g}",
+        f"  mass    {est.mass:10.4f} kg    95 % [{ci['mass'][0]:.4f}, {ci['mass'][1]:.4f}]",
+    ]
     for k, axis in enumerate("xyz"):
-        lines.append(f"  com {axis}   {est.com[k]:10.5f} m     95 % [{ci['com'][0][k]:.5f}, "
-                     f"{ci['com'][1][k]:.5f}]")
+        lines.append(
+            f"  com {axis}   {est.com[k]:10.5f} m     95 % [{ci['com'][0][k]:.5f}, "
+            f"{ci['com'][1][k]:.5f}]"
+        )
     for k, name in enumerate(pl.INERTIA_ENTRIES):
-        lines.append(f"  {name:<7} {est.inertia[k]:10.5f} kg m^2 95 % [{ci['inertia'][0][k]:.5f}, "
-                     f"{ci['inertia'][1][k]:.5f}]  (about the centre of mass, in the payload frame)")
+        lines.append(
+            f"  {name:<7} {est.inertia[k]:10.5f} kg m^2 95 % [{ci['inertia'][0][k]:.5f}, "
+            f"{ci['inertia'][1][k]:.5f}]  (about the centre of mass, in the payload frame)"
+        )
     missing = [n for n, ok in zip(pl.PARAMETER_NAMES, ident.excited) if not ok]
-    lines.append("  excitation: every parameter excited" if not missing else
-                 "  excitation: NOT excited (95 % half-width above "
-                 f"{EXCITED_HALF_WIDTH} kg scaled at the force noise): {', '.join(missing)}")
+    lines.append(
+        "  excitation: every parameter excited"
+        if not missing
+        else "  excitation: NOT excited (95 % half-width above "
+        f"{EXCITED_HALF_WIDTH} kg scaled at the force noise): {', '.join(missing)}"
+    )
     return "\n".join(lines)
 
 
 def plot(namespace: str, ident: Identification, path: Path) -> Path:
     """The running estimate: mass, centre of mass and the inertia entries about the origin."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -175,22 +198,39 @@ def plot(namespace: str, ident: Identification, path: Path) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="ckcm_identify", description=__doc__.split("\n\n")[0])
-    ap.add_argument("bag", type=Path, help="bag directory (metadata.yaml + .mcap) or one .mcap file")
-    ap.add_argument("--params", type=Path, default=None,
-                    help="machine parameters (a params file such as config/ckcm_params.yaml; "
-                         "default: the CkcmParams defaults)")
+    ap.add_argument(
+        "bag", type=Path, help="bag directory (metadata.yaml + .mcap) or one .mcap file"
+    )
+    ap.add_argument(
+        "--params",
+        type=Path,
+        default=None,
+        help="machine parameters (a params file such as config/ckcm_params.yaml; "
+        "default: the CkcmParams defaults)",
+    )
     ap.add_argument("--link-model", default="point_mass", choices=("paper", "point_mass"))
     ap.add_argument("--platform-inertia", default="body", choices=("paper", "body"))
-    ap.add_argument("--smooth", type=int, default=5,
-                    help="samples on each side of the central difference for the accelerations")
-    ap.add_argument("--force-noise", type=float, default=1.0,
-                    help="force noise [N] of the load cells, at least, for judging the excitation")
-    ap.add_argument("--out", type=Path, default=None,
-                    help="directory of the plots (default: BAG_identify)")
+    ap.add_argument(
+        "--smooth",
+        type=int,
+        default=5,
+        help="samples on each side of the central difference for the accelerations",
+    )
+    ap.add_argument(
+        "--force-noise",
+        type=float,
+        default=1.0,
+        help="force noise [N] of the load cells, at least, for judging the excitation",
+    )
+    ap.add_argument(
+        "--out", type=Path, default=None, help="directory of the plots (default: BAG_identify)"
+    )
     args = ap.parse_args(argv)
     try:
         params = CkcmParams.from_yaml(args.params) if args.params else CkcmParams()
-        model = CkcmModel(params, link_model=args.link_model, platform_inertia=args.platform_inertia)
+        model = CkcmModel(
+            params, link_model=args.link_model, platform_inertia=args.platform_inertia
+        )
         arms, _ = load_bag(args.bag, progress=False)
         if not arms:
             raise BagError(f"{args.bag}: no CKCM topics")
@@ -198,8 +238,9 @@ def main(argv: list[str] | None = None) -> int:
         out.mkdir(parents=True, exist_ok=True)
         rng = np.random.default_rng(0)
         for ns in sorted(arms):
-            ident = identify(*regression_data(arms[ns], model, args.smooth), params.r_A,
-                             args.force_noise)
+            ident = identify(
+                *regression_data(arms[ns], model, args.smooth), params.r_A, args.force_noise
+            )
             print(report(ns, ident, rng))
             name = ns.strip("/") or "root"
             print(f"  plot: {plot(ns, ident, out / f'payload_{name}.png')}")

@@ -14,11 +14,11 @@ arm's namespace like a node::
     python -m ckcm_ros.tools.master_sim --ros-args -r __ns:=/left -r /clock:=/left/clock \
         -p use_sim_time:=true -p frame_prefix:=left/ -p rate:=500.0
 """
+
 from __future__ import annotations
 
 import math
 import sys
-from typing import Optional
 
 import numpy as np
 
@@ -30,14 +30,29 @@ AMPLITUDE_POSITION = (0.03, 0.02, 0.01)
 AMPLITUDE_ROTATION = 0.05
 
 
-def master_path(t: np.ndarray, center: np.ndarray, frequency: float = 0.2, fade: float = 1.0,
-                amp_pos=AMPLITUDE_POSITION, amp_rot: float = AMPLITUDE_ROTATION) -> np.ndarray:
+def master_path(
+    t: np.ndarray,
+    center: np.ndarray,
+    frequency: float = 0.2,
+    fade: float = 1.0,
+    amp_pos=AMPLITUDE_POSITION,
+    amp_rot: float = AMPLITUDE_ROTATION,
+) -> np.ndarray:
     """The master pose phi (..., 6) at times t [s] since the stream started (t < 0 gives ``center``)."""
     t = np.maximum(np.asarray(t, dtype=float), 0.0)
     w = 2.0 * math.pi * frequency
     s = quintic(t / fade)[0] if fade > 0 else np.ones_like(t)
-    waves = np.stack([amp_pos[0] * np.sin(w * t), amp_pos[1] * np.sin(2 * w * t), amp_pos[2] * np.sin(0.5 * w * t),
-                      amp_rot * np.sin(w * t), amp_rot * np.sin(2 * w * t), amp_rot * np.sin(0.5 * w * t)], axis=-1)
+    waves = np.stack(
+        [
+            amp_pos[0] * np.sin(w * t),
+            amp_pos[1] * np.sin(2 * w * t),
+            amp_pos[2] * np.sin(0.5 * w * t),
+            amp_rot * np.sin(w * t),
+            amp_rot * np.sin(2 * w * t),
+            amp_rot * np.sin(0.5 * w * t),
+        ],
+        axis=-1,
+    )
     return np.asarray(center, dtype=float) + s[..., None] * waves
 
 
@@ -48,7 +63,7 @@ def default_center() -> np.ndarray:
     return CkcmModel(CkcmParams.from_yaml(config_dir() / "ckcm_params.yaml")).home_pose()
 
 
-def main(args: Optional[list[str]] = None) -> int:
+def main(args: list[str] | None = None) -> int:
     import rclpy
     from geometry_msgs.msg import PoseStamped
     from rclpy.executors import ExternalShutdownException
@@ -65,23 +80,32 @@ def main(args: Optional[list[str]] = None) -> int:
             self.fade = float(self.declare_parameter("fade", 1.0).value)
             self.scale = float(self.declare_parameter("scale", 1.0).value)
             center = list(self.declare_parameter("center", [float("nan")] * 6).value)
-            self.center = default_center() if not np.all(np.isfinite(center)) else np.asarray(center, float)
+            self.center = (
+                default_center() if not np.all(np.isfinite(center)) else np.asarray(center, float)
+            )
             prefix = self.declare_parameter("frame_prefix", "").value
             self.frame = f"{prefix}ckcm_base"
             self.pub = self.create_publisher(PoseStamped, "master/pose", qos.INPUT)
-            self.t0: Optional[int] = None
+            self.t0: int | None = None
             self.sent = 0
             self.timer = self.create_timer(1.0 / self.rate, self.tick)
 
         def tick(self) -> None:
             now = self.get_clock().now().nanoseconds
-            if now == 0:          # simulated clock not running yet
+            if now == 0:  # simulated clock not running yet
                 return
             if self.t0 is None:
                 self.t0 = now
             t = (now - self.t0) * 1e-9
             amp = tuple(self.scale * a for a in AMPLITUDE_POSITION)
-            phi = master_path(np.array(t), self.center, self.frequency, self.fade, amp, self.scale * AMPLITUDE_ROTATION)
+            phi = master_path(
+                np.array(t),
+                self.center,
+                self.frequency,
+                self.fade,
+                amp,
+                self.scale * AMPLITUDE_ROTATION,
+            )
             self.pub.publish(pose_stamped_to_msg(now, self.frame, phi))
             self.sent += 1
 

@@ -7,6 +7,7 @@ Writes DIR/paper_reproduction.md and the figures DIR/paper/*.png (the committed 
 docs/paper_reproduction.md and docs/paper/). The computation is in `paper_study`, the published numbers
 in `paper_data`, the text in `paper_report`, the figures in `paper_plots`.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -20,15 +21,25 @@ FIGURE_DIR = "paper"
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ckcm_paper", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, required=True, help="output directory (created if missing)")
-    parser.add_argument("--quick", action="store_true", help="reduced sweeps and sampling (for tests)")
-    parser.add_argument("--samples", type=int, default=None,
-                        help="samples per path for the shares (default 2001, 401 with --quick)")
+    parser.add_argument(
+        "--out", type=Path, required=True, help="output directory (created if missing)"
+    )
+    parser.add_argument(
+        "--quick", action="store_true", help="reduced sweeps and sampling (for tests)"
+    )
+    parser.add_argument(
+        "--samples",
+        type=int,
+        default=None,
+        help="samples per path for the shares (default 2001, 401 with --quick)",
+    )
     parser.add_argument("--no-plots", action="store_true", help="write the markdown only")
     return parser
 
 
-def generate(out: Path, quick: bool = False, samples: int | None = None, plots: bool = True) -> Path:
+def generate(
+    out: Path, quick: bool = False, samples: int | None = None, plots: bool = True
+) -> Path:
     """Run the study and write the report (and figures) into ``out``; returns the report path."""
     from .paper_report import render
     from .paper_study import run_study
@@ -37,6 +48,7 @@ def generate(out: Path, quick: bool = False, samples: int | None = None, plots: 
     out.mkdir(parents=True, exist_ok=True)
     if plots:
         from .paper_plots import write_figures
+
         write_figures(study, out / FIGURE_DIR)
     report = out / REPORT_NAME
     report.write_text(render(study), encoding="utf-8")

@@ -7,6 +7,7 @@ in a venv, or ``install/ckcm_ros/lib/ckcm_ros`` after ``colcon build``) and the 
 
 No rclpy import here: this module only builds command lines and manages child processes.
 """
+
 from __future__ import annotations
 
 import os
@@ -14,9 +15,9 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterable, Mapping, MutableMapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Mapping, MutableMapping, Optional, Sequence
 
 from ckcm_ros.ros.startup import (
     ARM_EXECUTABLE,
@@ -32,9 +33,23 @@ from ckcm_ros.ros.startup import (
 
 #: With the names of :mod:`ckcm_ros.ros.startup`, re-exported for the callers that start processes.
 __all__ = [
-    "ARM_EXECUTABLE", "ARMS", "DEFAULT_DOMAIN", "EXECUTABLES", "NODES", "Child", "NodeSpec",
-    "ProcessGroup", "arm_ros_args", "bin_dir", "composed_spec", "config_dir", "node_command",
-    "node_spec", "ros_env", "shared_node_parameters", "wait_for_line",
+    "ARM_EXECUTABLE",
+    "ARMS",
+    "DEFAULT_DOMAIN",
+    "EXECUTABLES",
+    "NODES",
+    "Child",
+    "NodeSpec",
+    "ProcessGroup",
+    "arm_ros_args",
+    "bin_dir",
+    "composed_spec",
+    "config_dir",
+    "node_command",
+    "node_spec",
+    "ros_env",
+    "shared_node_parameters",
+    "wait_for_line",
 ]
 
 #: The default arm namespaces of a dual-arm set-up.
@@ -47,7 +62,9 @@ PROFILE_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
 LOOPBACK_PROFILE = "fastdds_loopback.xml"
 
 
-def wait_for_line(proc: subprocess.Popen, word: str, timeout: float = 30.0, stream: str = "stdout") -> None:
+def wait_for_line(
+    proc: subprocess.Popen, word: str, timeout: float = 30.0, stream: str = "stdout"
+) -> None:
     """Block until a child started with text pipes prints a line containing ``word`` on ``stream``.
 
     Raises RuntimeError when the child exits first or ``timeout`` seconds pass.
@@ -68,8 +85,9 @@ def bin_dir() -> Path:
     return Path(sys.executable).parent
 
 
-def confine_to_loopback(env: MutableMapping[str, str],
-                        force: bool = False) -> MutableMapping[str, str]:
+def confine_to_loopback(
+    env: MutableMapping[str, str], force: bool = False
+) -> MutableMapping[str, str]:
     """Point ``env`` at the loopback-only Fast DDS profile (``config/fastdds_loopback.xml``), with
     ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.
 
@@ -88,9 +106,10 @@ def confine_to_loopback(env: MutableMapping[str, str],
     return env
 
 
-def ros_env(domain: Optional[int] = None, base: Optional[Mapping[str, str]] = None) -> dict[str, str]:
+def ros_env(domain: int | None = None, base: Mapping[str, str] | None = None) -> dict[str, str]:
     """Environment for child processes: the loopback profile (:func:`confine_to_loopback`), the
-    given (or the caller's, or a fixed) domain."""
+    given (or the caller's, or a fixed) domain.
+    """
     env = dict(os.environ if base is None else base)
     confine_to_loopback(env)
     if domain is not None:
@@ -100,8 +119,14 @@ def ros_env(domain: Optional[int] = None, base: Optional[Mapping[str, str]] = No
     return env
 
 
-def node_command(arm: str, node: str, params: Optional[Mapping[str, object]] = None,
-                 bindir: Optional[Path] = None, config: Optional[Path] = None, sim_time: bool = True) -> list[str]:
+def node_command(
+    arm: str,
+    node: str,
+    params: Mapping[str, object] | None = None,
+    bindir: Path | None = None,
+    config: Path | None = None,
+    sim_time: bool = True,
+) -> list[str]:
     """Full command line of node ``node``, as ``ros2 run ckcm_ros <executable> --ros-args ...``."""
     exe = Path(bindir or bin_dir()) / EXECUTABLES[node]
     return [str(exe)] + arm_ros_args(arm, node, params, config, sim_time)
@@ -112,7 +137,8 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child
     os.setsid()
     try:
         import ctypes
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)   # PR_SET_PDEATHSIG
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         pass
 
@@ -124,7 +150,7 @@ class Child:
     name: str
     cmd: list[str]
     proc: subprocess.Popen
-    log: Optional[Path] = None
+    log: Path | None = None
 
     @property
     def alive(self) -> bool:
@@ -141,7 +167,7 @@ class ProcessGroup:
     """Children started together and stopped together: SIGINT, wait, then SIGTERM, then SIGKILL."""
 
     env: dict[str, str]
-    log_dir: Optional[Path] = None
+    log_dir: Path | None = None
     children: list[Child] = field(default_factory=list)
 
     def start(self, name: str, cmd: Sequence[str]) -> Child:
@@ -152,8 +178,14 @@ class ProcessGroup:
             log = self.log_dir / f"{name}.log"
             out = open(log, "wb")
         try:
-            proc = subprocess.Popen(list(cmd), env=self.env, stdin=subprocess.DEVNULL, stdout=out,
-                                    stderr=subprocess.STDOUT, preexec_fn=_die_with_parent)
+            proc = subprocess.Popen(
+                list(cmd),
+                env=self.env,
+                stdin=subprocess.DEVNULL,
+                stdout=out,
+                stderr=subprocess.STDOUT,
+                preexec_fn=_die_with_parent,
+            )
         finally:
             if out is not subprocess.DEVNULL:
                 out.close()
@@ -161,9 +193,15 @@ class ProcessGroup:
         self.children.append(child)
         return child
 
-    def start_arm(self, arm: str, params: Optional[Mapping[str, Mapping[str, object]]] = None,
-                  nodes: Iterable[str] = NODES, bindir: Optional[Path] = None,
-                  config: Optional[Path] = None, composed: bool = False) -> list[Child]:
+    def start_arm(
+        self,
+        arm: str,
+        params: Mapping[str, Mapping[str, object]] | None = None,
+        nodes: Iterable[str] = NODES,
+        bindir: Path | None = None,
+        config: Path | None = None,
+        composed: bool = False,
+    ) -> list[Child]:
         """Start the nodes of one arm; ``params[node]`` adds ``-p`` overrides for that node.
 
         ``composed``: one ``ckcm_arm`` process instead of one process per node.
@@ -171,16 +209,24 @@ class ProcessGroup:
         params = params or {}
         if composed:
             spec = composed_spec(arm, params, config)
-            return [self.start(f"{arm or 'root'}_{ARM_EXECUTABLE}",
-                               [str(Path(bindir or bin_dir()) / ARM_EXECUTABLE)] + spec.ros_args())]
-        return [self.start(f"{arm or 'root'}_{n}", node_command(arm, n, params.get(n), bindir, config))
-                for n in nodes]
+            return [
+                self.start(
+                    f"{arm or 'root'}_{ARM_EXECUTABLE}",
+                    [str(Path(bindir or bin_dir()) / ARM_EXECUTABLE)] + spec.ros_args(),
+                )
+            ]
+        return [
+            self.start(f"{arm or 'root'}_{n}", node_command(arm, n, params.get(n), bindir, config))
+            for n in nodes
+        ]
 
     def dead(self) -> list[Child]:
         """Children that have exited."""
         return [c for c in self.children if not c.alive]
 
-    def stop(self, children: Optional[Iterable[Child]] = None, timeout: float = 10.0) -> dict[str, int]:
+    def stop(
+        self, children: Iterable[Child] | None = None, timeout: float = 10.0
+    ) -> dict[str, int]:
         """Stop children (default: all, in reverse start order): SIGINT, wait, escalate. Returns exit codes."""
         todo = list(reversed(self.children)) if children is None else list(children)
         for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
@@ -200,7 +246,7 @@ class ProcessGroup:
                     pass
         return {c.name: c.proc.returncode for c in todo}
 
-    def __enter__(self) -> "ProcessGroup":
+    def __enter__(self) -> ProcessGroup:
         return self
 
     def __exit__(self, *exc) -> None:

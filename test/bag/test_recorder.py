@@ -1,4 +1,5 @@
 """The recorder as a real process, with publishers in other processes."""
+
 from __future__ import annotations
 
 import signal
@@ -8,17 +9,33 @@ import time
 
 import yaml
 
-from .bag_helpers import loadgen_result, read_with_mcap, read_with_rosbags, run_cli, start, stop
 from ckcm_ros.bag.metadata import BagMetadata
 from ckcm_ros.tools.procs import wait_for_line
+
+from .bag_helpers import loadgen_result, read_with_mcap, read_with_rosbags, run_cli, start, stop
 
 
 def test_no_loss_two_publisher_processes(tmp_path, ros_env):
     bag = tmp_path / "run"
     rec = start(["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "-e", "^/load/"], ros_env)
     wait_for_line(rec, "recording to")
-    pubs = [start(["-m", "ckcm_ros.bag.loadgen", "--topics", f"/load/p{k}a", f"/load/p{k}b",
-                   "--rate", "1000", "--duration", "2"], ros_env) for k in range(2)]
+    pubs = [
+        start(
+            [
+                "-m",
+                "ckcm_ros.bag.loadgen",
+                "--topics",
+                f"/load/p{k}a",
+                f"/load/p{k}b",
+                "--rate",
+                "1000",
+                "--duration",
+                "2",
+            ],
+            ros_env,
+        )
+        for k in range(2)
+    ]
     published = {}
     for p in pubs:
         out, err = p.communicate(timeout=60)
@@ -44,10 +61,26 @@ def test_no_loss_two_publisher_processes(tmp_path, ros_env):
 
 def test_sigkill_then_reindex(tmp_path, ros_env):
     bag = tmp_path / "killed"
-    rec = start(["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "-e", "^/k/", "--flush-interval", "0.2",
-                 "--compression-format", "lz4"], ros_env)
+    rec = start(
+        [
+            "-m",
+            "ckcm_ros.bag.recorder",
+            "-o",
+            str(bag),
+            "-e",
+            "^/k/",
+            "--flush-interval",
+            "0.2",
+            "--compression-format",
+            "lz4",
+        ],
+        ros_env,
+    )
     wait_for_line(rec, "recording to")
-    pub = start(["-m", "ckcm_ros.bag.loadgen", "--topics", "/k/a", "--rate", "500", "--duration", "20"], ros_env)
+    pub = start(
+        ["-m", "ckcm_ros.bag.loadgen", "--topics", "/k/a", "--rate", "500", "--duration", "20"],
+        ros_env,
+    )
     wait_for_line(rec, "recording /k/a", stream="stderr")
     time.sleep(2.0)
     stop(rec, signal.SIGKILL)
@@ -67,7 +100,8 @@ def test_sigkill_then_reindex(tmp_path, ros_env):
 
 def test_namespace_late_topics_and_latched(tmp_path, ros_env):
     """``-a`` in namespace /left records /left/* only, topics that appear later, and the history of a
-    transient-local publisher that existed before the recorder (with its offered QoS)."""
+    transient-local publisher that existed before the recorder (with its offered QoS).
+    """
     script = textwrap.dedent("""
         import sys, time, rclpy
         from rclpy.qos import QoSProfile, DurabilityPolicy
@@ -90,14 +124,17 @@ def test_namespace_late_topics_and_latched(tmp_path, ros_env):
     pub = start(["-c", script], ros_env, stdin=subprocess.PIPE)
     wait_for_line(pub, "ready")
     bag = tmp_path / "ns"
-    rec = start(["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "-a", "--ros-args", "-r", "__ns:=/left"], ros_env)
+    rec = start(
+        ["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "-a", "--ros-args", "-r", "__ns:=/left"],
+        ros_env,
+    )
     wait_for_line(rec, "recording to")
     time.sleep(1.0)
     pub.stdin.write("\n")
     pub.stdin.flush()
     wait_for_line(pub, "done")
     time.sleep(0.3)
-    out, err = stop(rec, signal.SIGTERM)          # SIGTERM closes the bag as cleanly as SIGINT
+    out, err = stop(rec, signal.SIGTERM)  # SIGTERM closes the bag as cleanly as SIGINT
     stop(pub)
     assert rec.returncode == 0, err
     decoded, conns = read_with_rosbags(bag)
@@ -105,8 +142,10 @@ def test_namespace_late_topics_and_latched(tmp_path, ros_env):
     assert [m.data for m in decoded["/left/late"]] == [f"late {i}" for i in range(5)]
     assert "/right/x" not in decoded
     doc = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    qos = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"][0]
-           for t in doc["topics_with_message_count"]}
+    qos = {
+        t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"][0]
+        for t in doc["topics_with_message_count"]
+    }
     assert qos["/left/status"]["durability"] == "transient_local"
     assert qos["/left/late"]["durability"] == "volatile"
 
@@ -132,17 +171,33 @@ def test_cli_errors_change_nothing(tmp_path, ros_env):
 
 def test_stop_writes_what_dds_already_received(tmp_path, ros_env):
     """A burst that is acknowledged (so it sits in the recorder's DDS history) right before SIGINT is
-    still recorded completely: the recorder drains DDS before closing the bag."""
+    still recorded completely: the recorder drains DDS before closing the bag.
+    """
     bag = tmp_path / "burst"
-    rec = start(["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "/burst", "--qos-depth", "10000"], ros_env)
+    rec = start(
+        ["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "/burst", "--qos-depth", "10000"], ros_env
+    )
     wait_for_line(rec, "recording to")
-    pub = start(["-m", "ckcm_ros.bag.loadgen", "--topics", "/burst", "--rate", "1000000", "--duration", "0.006",
-                 "--depth", "10000"], ros_env)
+    pub = start(
+        [
+            "-m",
+            "ckcm_ros.bag.loadgen",
+            "--topics",
+            "/burst",
+            "--rate",
+            "1000000",
+            "--duration",
+            "0.006",
+            "--depth",
+            "10000",
+        ],
+        ros_env,
+    )
     line = ""
     while not line.startswith("{"):
         line = pub.stdout.readline()
         assert line or pub.poll() is None, pub.stderr.read()
-    out_rec, err_rec = stop(rec)                 # at once: the recorder is still working through the burst
+    out_rec, err_rec = stop(rec)  # at once: the recorder is still working through the burst
     stop(pub)
     assert rec.returncode == 0, err_rec
     n = loadgen_result(line)["published"]["/burst"]
@@ -153,12 +208,28 @@ def test_stop_writes_what_dds_already_received(tmp_path, ros_env):
 
 def test_losses_are_reported_not_hidden(tmp_path, ros_env):
     """With a recording history far too shallow for a burst (--qos-depth 5), DDS drops messages before the
-    recorder takes them; the recorder counts every one of them (sequence gaps) and says so."""
+    recorder takes them; the recorder counts every one of them (sequence gaps) and says so.
+    """
     bag = tmp_path / "lossy"
-    rec = start(["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "/burst", "--qos-depth", "5"], ros_env)
+    rec = start(
+        ["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "/burst", "--qos-depth", "5"], ros_env
+    )
     wait_for_line(rec, "recording to")
-    pub = start(["-m", "ckcm_ros.bag.loadgen", "--topics", "/burst", "--rate", "1000000", "--duration", "0.006",
-                 "--depth", "10000"], ros_env)
+    pub = start(
+        [
+            "-m",
+            "ckcm_ros.bag.loadgen",
+            "--topics",
+            "/burst",
+            "--rate",
+            "1000000",
+            "--duration",
+            "0.006",
+            "--depth",
+            "10000",
+        ],
+        ros_env,
+    )
     out, _ = pub.communicate(timeout=60)
     time.sleep(0.5)
     _, err = stop(rec)
@@ -170,29 +241,54 @@ def test_losses_are_reported_not_hidden(tmp_path, ros_env):
     # Messages lost before the first one the recorder takes from a publisher look exactly like messages
     # published before the recording began, so only the losses after it are countable (docs/bag.md).
     head = int(messages[0].header.frame_id)
-    assert recorded + drops + head == published          # every countable missing message is counted
-    assert ("possible drops" in err) == (drops > 0)      # and announced (the usual case: ~90 % lost)
+    assert recorded + drops + head == published  # every countable missing message is counted
+    assert ("possible drops" in err) == (drops > 0)  # and announced (the usual case: ~90 % lost)
 
 
 def test_stops_within_2_s_while_publishers_are_alive(tmp_path, ros_env):
     """SIGINT/SIGTERM with a busy topic and a quiet one (alive, publishing every 10 s, like a
     ``~/status``): the recorder writes what it has and exits 0 within 2 s, not after its 10 s
-    drain timeout; what it wrote is an unbroken prefix of the busy topic."""
+    drain timeout; what it wrote is an unbroken prefix of the busy topic.
+    """
     for k, sig in enumerate((signal.SIGINT, signal.SIGTERM)):
         bag = tmp_path / f"live{k}"
         rec = start(["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "-e", "^/live/"], ros_env)
         wait_for_line(rec, "recording to")
-        pubs = [start(["-m", "ckcm_ros.bag.loadgen", "--topics", "/live/busy", "--rate", "200",
-                       "--duration", "120"], ros_env),
-                start(["-m", "ckcm_ros.bag.loadgen", "--topics", "/live/quiet", "--rate", "0.1",
-                       "--duration", "120"], ros_env)]
+        pubs = [
+            start(
+                [
+                    "-m",
+                    "ckcm_ros.bag.loadgen",
+                    "--topics",
+                    "/live/busy",
+                    "--rate",
+                    "200",
+                    "--duration",
+                    "120",
+                ],
+                ros_env,
+            ),
+            start(
+                [
+                    "-m",
+                    "ckcm_ros.bag.loadgen",
+                    "--topics",
+                    "/live/quiet",
+                    "--rate",
+                    "0.1",
+                    "--duration",
+                    "120",
+                ],
+                ros_env,
+            ),
+        ]
         try:
             wanted = {"recording /live/busy", "recording /live/quiet"}
-            while wanted:                           # in either order
+            while wanted:  # in either order
                 line = rec.stderr.readline()
                 assert line or rec.poll() is None, rec.stderr.read()
                 wanted = {w for w in wanted if w not in line}
-            time.sleep(1.0)                         # let the busy topic run for a while
+            time.sleep(1.0)  # let the busy topic run for a while
             t = time.monotonic()
             out, err = stop(rec, sig)
             took = time.monotonic() - t

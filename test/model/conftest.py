@@ -1,10 +1,12 @@
 """Fixtures of the model tests: the paper's parameters, every model option, a seeded generator."""
+
 import os
 
 import numpy as np
 import pytest
 
 from ckcm_ros.model import CkcmModel, CkcmParams
+
 from .model_states import OPTIONS
 
 

@@ -1,4 +1,5 @@
 """Shared test helpers of the model tests: the model options and random valid states."""
+
 import itertools
 
 import numpy as np
@@ -15,9 +16,10 @@ GRAVITIES = {
 }
 
 
-def random_poses(model: CkcmModel, rng: np.random.Generator, n: int, pos: float = 0.08,
-                 ang: float = 0.15) -> np.ndarray:
-    """n poses around home, uniformly within +-pos [m] and +-ang [rad], all passing check_workspace."""
+def random_poses(
+    model: CkcmModel, rng: np.random.Generator, n: int, pos: float = 0.08, ang: float = 0.15
+) -> np.ndarray:
+    """N poses around home, uniformly within +-pos [m] and +-ang [rad], all passing check_workspace."""
     home = model.home_pose()
     out = []
     while len(out) < n:
@@ -27,5 +29,5 @@ def random_poses(model: CkcmModel, rng: np.random.Generator, n: int, pos: float 
 
 
 def random_rates(rng: np.random.Generator, n: int, lin: float, rot: float) -> np.ndarray:
-    """n rate vectors with Gaussian entries of scale lin (translation) and rot (Euler angles)."""
+    """N rate vectors with Gaussian entries of scale lin (translation) and rot (Euler angles)."""
     return rng.normal(size=(n, 6)) * np.array([lin] * 3 + [rot] * 3)

@@ -7,6 +7,7 @@ the velocity taken numerically (complex step), the angular velocity in {A} comes
 
 The generalised force is then the numerical Euler-Lagrange evaluation of reference.py.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -26,7 +27,7 @@ class ReferencePayload(EulerLagrange):
     g: tuple
 
     def centre(self, phi):
-        """p = x + R c, complex-safe and batched."""
+        """P = x + R c, complex-safe and batched."""
         return phi[..., :3] + rotation(phi[..., 3:]) @ np.asarray(self.com)
 
     def kinetic_energy(self, phi, phid):
@@ -34,7 +35,7 @@ class ReferencePayload(EulerLagrange):
         pdot = directional_rate(self.centre, phi, phid)
         R = rotation(phi[..., 3:])
         Rdot = directional_rate(lambda p: rotation(p[..., 3:]), phi, phid)
-        w = vee(np.swapaxes(R, -1, -2) @ Rdot)           # in {A}: w^ = R^T Rdot
+        w = vee(np.swapaxes(R, -1, -2) @ Rdot)  # in {A}: w^ = R^T Rdot
         Iw = np.einsum("ij,...j->...i", np.asarray(self.inertia_c), w)
         return 0.5 * self.mass * np.sum(pdot * pdot, axis=-1) + 0.5 * np.sum(w * Iw, axis=-1)
 

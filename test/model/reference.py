@@ -16,6 +16,7 @@ The generalised force is then obtained by a numerical Euler-Lagrange evaluation,
 F = d/dt dL/dphidot - dL/dphi, using exact polarisation for the (quadratic) dependence on phidot,
 high-order central differences for d/dt and d/dphi, and the complex step for dP/dphi.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -76,9 +77,10 @@ def rotation(eta):
 
 def vee(W):
     """Axial vector of a (numerically) skew matrix: W = w^ -> w."""
-    return 0.5 * np.stack([W[..., 2, 1] - W[..., 1, 2],
-                           W[..., 0, 2] - W[..., 2, 0],
-                           W[..., 1, 0] - W[..., 0, 1]], axis=-1)
+    return 0.5 * np.stack(
+        [W[..., 2, 1] - W[..., 1, 2], W[..., 0, 2] - W[..., 2, 0], W[..., 1, 0] - W[..., 0, 1]],
+        axis=-1,
+    )
 
 
 def quaternion_zyx(eta):
@@ -135,11 +137,17 @@ def lengths_eq18(phi, a, b, r_A: float, r_B: float):
     r = lambda j, k: R[..., j - 1, k - 1][..., None]  # noqa: E731  (r_jk with the paper's indices)
     ax, ay = a[:, 0], a[:, 1]
     bx, by = b[:, 0], b[:, 1]
-    l2 = (x**2 + y**2 + z**2 + r_A**2 + r_B**2
-          + 2 * (r(1, 1) * ax + r(1, 2) * ay) * (x - bx)
-          + 2 * (r(2, 1) * ax + r(2, 2) * ay) * (y - by)
-          + 2 * (r(3, 1) * ax + r(3, 2) * ay) * z
-          - 2 * (x * bx + y * by))
+    l2 = (
+        x**2
+        + y**2
+        + z**2
+        + r_A**2
+        + r_B**2
+        + 2 * (r(1, 1) * ax + r(1, 2) * ay) * (x - bx)
+        + 2 * (r(2, 1) * ax + r(2, 2) * ay) * (y - by)
+        + 2 * (r(3, 1) * ax + r(3, 2) * ay) * z
+        - 2 * (x * bx + y * by)
+    )
     return np.sqrt(l2)
 
 
@@ -172,7 +180,8 @@ def twist_conditioning(phi, a, b):
     (R(t) = exp(t [omega]x) R, d(t) = d + t v) by the complex step, and the mean square speed of the
     payload joints, 1/6 sum abs(d/dt (R(t) a_i + d(t)))^2; kappa = sqrt(max / min) of the ratio
     over all twists, the
-    generalised eigenvalues of the two quadratic forms (built from the six unit twists)."""
+    generalised eigenvalues of the two quadratic forms (built from the six unit twists).
+    """
     phi = np.asarray(phi, dtype=float)
     R, d = rotation(phi[..., 3:]), phi[..., :3]
     h = 1e-20
@@ -182,7 +191,7 @@ def twist_conditioning(phi, a, b):
         t[k] = 1.0
         v, w = t[:3], t[3:]
         W = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-        Rt = R + 1j * h * (W @ R)                        # exp(i h [w]x) R to first order
+        Rt = R + 1j * h * (W @ R)  # exp(i h [w]x) R to first order
         joints = np.einsum("...jk,ik->...ij", Rt, a) + (d + 1j * h * v)[..., None, :]
         q = joints - b
         M[..., :, k] = np.sqrt(np.sum(q * q, axis=-1)).imag / h
@@ -211,13 +220,16 @@ def central_derivative(f, x0, direction, step: float):
 # ----------------------------------------------------------------------------- Euler-Lagrange
 class EulerLagrange:
     """The numerical Euler-Lagrange evaluation of any system with ``kinetic_energy(phi, phid)``
-    (quadratic in phid), a complex-safe ``potential_energy(phi)`` and a ``reference_step(phi)``."""
+    (quadratic in phid), a complex-safe ``potential_energy(phi)`` and a ``reference_step(phi)``.
+    """
 
     def mass_matrix(self, phi):
         """Hessian of K in phidot by exact polarisation (K is a quadratic form in phidot)."""
         phi = np.asarray(phi, dtype=float)
         eye = np.eye(6)
-        Kii = np.stack([self.kinetic_energy(phi, np.broadcast_to(eye[i], phi.shape)) for i in range(6)], -1)
+        Kii = np.stack(
+            [self.kinetic_energy(phi, np.broadcast_to(eye[i], phi.shape)) for i in range(6)], -1
+        )
         D = np.zeros(phi.shape[:-1] + (6, 6))
         for i in range(6):
             D[..., i, i] = 2.0 * Kii[..., i]
@@ -234,7 +246,9 @@ class EulerLagrange:
         """dP/dphi by the complex step (exact to rounding)."""
         phi = np.asarray(phi, dtype=float)
         eye = np.eye(6)
-        return np.stack([np.imag(self.potential_energy(phi + 1j * _CS * eye[j])) / _CS for j in range(6)], -1)
+        return np.stack(
+            [np.imag(self.potential_energy(phi + 1j * _CS * eye[j])) / _CS for j in range(6)], -1
+        )
 
     def generalized_force(self, phi, phid, phidd, step: float | None = None):
         """F = d/dt dL/dphidot - dL/dphi, by finite differences of K and P.
@@ -256,14 +270,21 @@ class EulerLagrange:
             ddt = ddt + w * self.momentum(phi + t * phid + 0.5 * t * t * phidd, phid + t * phidd)
         ddt = ddt / dt
         eye = np.eye(6)
-        dK = np.stack([central_derivative(lambda p: self.kinetic_energy(p, phid), phi, eye[j], step)
-                       for j in range(6)], -1)
+        dK = np.stack(
+            [
+                central_derivative(lambda p: self.kinetic_energy(p, phid), phi, eye[j], step)
+                for j in range(6)
+            ],
+            -1,
+        )
         return ddt - dK + self.gravity_force(phi)
 
     def velocity_force(self, phi, phid, step: float | None = None):
         """The velocity-product part: F(phi, phid, 0) - G(phi)."""
         phi = np.asarray(phi, dtype=float)
-        return self.generalized_force(phi, phid, np.zeros_like(phi), step) - self.gravity_force(phi)
+        return self.generalized_force(phi, phid, np.zeros_like(phi), step) - self.gravity_force(
+            phi
+        )
 
 
 # ----------------------------------------------------------------------------- energies
@@ -285,12 +306,24 @@ class ReferenceModel(EulerLagrange):
     platform_inertia: str = "paper"
 
     @classmethod
-    def from_params(cls, p, link_model="paper", platform_inertia="paper", g=None) -> "ReferenceModel":
+    def from_params(
+        cls, p, link_model="paper", platform_inertia="paper", g=None
+    ) -> ReferenceModel:
         """Take the plain numbers of a CkcmParams (only its field values are used)."""
-        return cls(m=float(p.m), m1=float(p.m1), M=float(p.M), r_A=float(p.r_A), r_B=float(p.r_B),
-                   theta_A=float(p.theta_A), theta_B=float(p.theta_B), l_s=float(p.l_s),
-                   I=tuple(float(v) for v in p.I), g=tuple(float(v) for v in (p.g if g is None else g)),
-                   link_model=link_model, platform_inertia=platform_inertia)
+        return cls(
+            m=float(p.m),
+            m1=float(p.m1),
+            M=float(p.M),
+            r_A=float(p.r_A),
+            r_B=float(p.r_B),
+            theta_A=float(p.theta_A),
+            theta_B=float(p.theta_B),
+            l_s=float(p.l_s),
+            I=tuple(float(v) for v in p.I),
+            g=tuple(float(v) for v in (p.g if g is None else g)),
+            link_model=link_model,
+            platform_inertia=platform_inertia,
+        )
 
     @property
     def points(self):
@@ -298,7 +331,7 @@ class ReferenceModel(EulerLagrange):
 
     @property
     def d0(self) -> float:
-        return self.l_s / 2.0          # eq (41)
+        return self.l_s / 2.0  # eq (41)
 
     @property
     def d1(self) -> float:
@@ -336,7 +369,7 @@ class ReferenceModel(EulerLagrange):
 
         R = rotation(phi[..., 3:])
         Rdot = directional_rate(lambda p: rotation(p[..., 3:]), phi, phid)
-        omega = vee(Rdot @ np.swapaxes(R, -1, -2))           # base frame: omega^ = Rdot R^T
+        omega = vee(Rdot @ np.swapaxes(R, -1, -2))  # base frame: omega^ = Rdot R^T
         if self.platform_inertia == "body":
             omega = np.einsum("...ji,...j->...i", R, omega)  # R^T omega
         elif self.platform_inertia != "paper":
@@ -360,4 +393,3 @@ class ReferenceModel(EulerLagrange):
         phi = np.asarray(phi)
         g = np.asarray(self.g)
         return -self.M * (phi[..., :3] @ g) - self.m * np.sum(self.link_centres(phi) @ g, axis=-1)
-

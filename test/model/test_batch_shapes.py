@@ -1,8 +1,10 @@
 """Batch shapes: every function takes (), (N,) and (N, K) leading dims, and a single pose equals its batch row."""
+
 import numpy as np
 import pytest
 
 from ckcm_ros.model import CkcmModel, geometry
+
 from .model_states import random_poses, random_rates
 
 LEADING = [(), (5,), (2, 3)]
@@ -28,12 +30,12 @@ def _cut(x, lead):
 
 
 def _first(x, lead):
-    return x if lead == () else x.reshape((-1,) + x.shape[len(lead):])[0]
+    return x if lead == () else x.reshape((-1,) + x.shape[len(lead) :])[0]
 
 
 def _model_functions(model):
-    """name -> (callable, arguments used from (phi, phid, phidd, tau, lengths), trailing output shape)."""
-    split = lambda f: (lambda *a: f(*a).total)  # noqa: E731
+    """Name -> (callable, arguments used from (phi, phid, phidd, tau, lengths), trailing output shape)."""
+    split = lambda f: lambda *a: f(*a).total  # noqa: E731
     return {
         "inverse_kinematics": (model.inverse_kinematics, "p", (6,)),
         "jacobian": (model.jacobian, "p", (6, 6)),
@@ -78,15 +80,20 @@ def test_fk_full_output_and_workspace_batch(model, states, lead):
     for field in (rep.ok, rep.stroke, rep.joint_angle, rep.singular, rep.cond):
         assert np.shape(field) == lead
     # a guess of one pose broadcasts over a batch of lengths
-    res2 = model.forward_kinematics(model.inverse_kinematics(phi), guess=model.home_pose(), full_output=True)
+    res2 = model.forward_kinematics(
+        model.inverse_kinematics(phi), guess=model.home_pose(), full_output=True
+    )
     assert res2.pose.shape == lead + (6,) and np.all(res2.converged)
     np.testing.assert_allclose(res2.pose, phi, atol=1e-10)
 
 
 def test_force_split_fields_have_one_shape(model, states):
     phi, phid, phidd, _ = states
-    for split in (model.cartesian_forces(phi, phid, phidd), model.actuator_forces(phi, phid, phidd),
-                  model.actuator_forces(phi, phid, phidd, simplified=True)):
+    for split in (
+        model.cartesian_forces(phi, phid, phidd),
+        model.actuator_forces(phi, phid, phidd),
+        model.actuator_forces(phi, phid, phidd, simplified=True),
+    ):
         for name in ("inertial", "velocity", "gravity", "total"):
             assert getattr(split, name).shape == (2, 3, 6), name
 
@@ -106,7 +113,12 @@ def test_geometry_helpers_batch(rng, lead):
     for name, (fn, args, tail) in cases.items():
         out = fn(*args)
         assert out.shape == lead + tail, name
-        np.testing.assert_allclose(_first(out, lead), fn(*[_first(a, lead) for a in args]), rtol=1e-13,
-                                   atol=1e-15, err_msg=name)
+        np.testing.assert_allclose(
+            _first(out, lead),
+            fn(*[_first(a, lead) for a in args]),
+            rtol=1e-13,
+            atol=1e-15,
+            err_msg=name,
+        )
     q = geometry.quaternion_from_euler(eta)
     assert geometry.euler_from_quaternion(q).shape == lead + (3,)

@@ -20,7 +20,8 @@ from ckcm_ros.model.plant import Plant, PlantState
 
 def _sampled_loop_radius(kp: float, kd: float, h: float) -> float:
     """Spectral radius of one period of e'' = u, u = -kp e - kd e' held over h, built column by
-    column by integrating the double integrator exactly from unit initial states."""
+    column by integrating the double integrator exactly from unit initial states.
+    """
     cols = []
     for e, v in ((1.0, 0.0), (0.0, 1.0)):
         u = -kp * e - kd * v
@@ -54,7 +55,8 @@ def _measure(model, t, state):
 
 def test_computed_torque_closes_the_loop_on_the_plant(model):
     """From 1 mm and 10 mrad off a resting setpoint, 0.3 s of computed torque on the RK4 plant
-    brings the error below 1 um; without feedback it does not move towards the setpoint."""
+    brings the error below 1 um; without feedback it does not move towards the setpoint.
+    """
     dt, gains = 1e-3, law.Gains.of(3600.0, 120.0, 3600.0, 120.0)
     target = law.Setpoint.at_rest(model.home_pose())
     plant = Plant(model, v_limit=np.inf)
@@ -130,7 +132,8 @@ def test_buffer_extrapolates_waits_and_brakes(model):
 
 def test_pose_jump_refuses_another_assembly_mode(model):
     """FK from a far guess lands on another branch (the mirror above the base); the step from the
-    previous pose to it is refused, a real plant step is not."""
+    previous pose to it is refused, a real plant step is not.
+    """
     phi0 = model.home_pose()
     lengths = model.inverse_kinematics(phi0)
     mirror = phi0.copy()

@@ -4,19 +4,27 @@ The reference (reference.py) knows nothing of the model's matrices: it writes K 
 and takes every derivative numerically. Every (link_model, platform_inertia) combination is checked,
 with gravity along -z_B and with a tilted gravity vector.
 """
+
 import numpy as np
 import pytest
 
 from ckcm_ros.model import CkcmModel, CkcmParams
+
 from .model_states import GRAVITIES, OPTIONS, random_poses, random_rates
-from .reference import (ReferenceModel, central_derivative, directional_rate, elevation_angles, leg_vectors,
-                       rotation)
+from .reference import (
+    ReferenceModel,
+    central_derivative,
+    directional_rate,
+    elevation_angles,
+    leg_vectors,
+    rotation,
+)
 
 N_STATES = 4
 
 
 def _rel_err(got, want, floor):
-    """max over the batch of |got - want| / (|want| + floor), norms over the last axis."""
+    """Max over the batch of |got - want| / (|want| + floor), norms over the last axis."""
     got, want = np.asarray(got), np.asarray(want)
     axes = tuple(range(-(want.ndim - 1), 0)) if want.ndim > 1 else (-1,)
     num = np.sqrt(np.sum((got - want) ** 2, axis=axes))
@@ -64,19 +72,27 @@ def test_reference_point_mass_adds_azimuth(params, rng):
     paper = ReferenceModel.from_params(params, "paper")
     point = ReferenceModel.from_params(params, "point_mass")
     a, b = paper.points
-    psid = directional_rate(lambda p: (lambda q: np.arctan(q[..., 1] / q[..., 0]))(leg_vectors(p, a, b)), phi, phid)
+    psid = directional_rate(
+        lambda p: (lambda q: np.arctan(q[..., 1] / q[..., 0]))(leg_vectors(p, a, b)), phi, phid
+    )
     th = elevation_angles(phi, a, b)
     lc = paper.link_centre_distance(phi)
     extra = 0.5 * params.m * np.sum(lc**2 * np.cos(th) ** 2 * psid**2, axis=-1)
-    np.testing.assert_allclose(point.kinetic_energy(phi, phid) - paper.kinetic_energy(phi, phid), extra,
-                               rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(
+        point.kinetic_energy(phi, phid) - paper.kinetic_energy(phi, phid),
+        extra,
+        rtol=1e-10,
+        atol=1e-14,
+    )
 
 
 # --------------------------------------------------------------------------- energies
 def test_kinetic_energy_matches_reference(params, option, rng):
     model, ref = _pair(params, option)
     phi, phid, _ = _states(model, rng)
-    np.testing.assert_allclose(model.kinetic_energy(phi, phid), ref.kinetic_energy(phi, phid), rtol=1e-10)
+    np.testing.assert_allclose(
+        model.kinetic_energy(phi, phid), ref.kinetic_energy(phi, phid), rtol=1e-10
+    )
 
 
 @pytest.mark.parametrize("gname", sorted(GRAVITIES))
@@ -97,10 +113,15 @@ def test_potential_energy_is_eq43_for_vertical_gravity(params, rng):
     a, b = ref.points
     g0 = 9.81
     P43 = params.M * g0 * phi[:, 2] + params.m * g0 * np.sum(
-        ref.link_centre_distance(phi) * np.sin(elevation_angles(phi, a, b)), axis=-1)
+        ref.link_centre_distance(phi) * np.sin(elevation_angles(phi, a, b)), axis=-1
+    )
     np.testing.assert_allclose(ref.potential_energy(phi).real, P43, rtol=1e-12)
-    np.testing.assert_allclose(model.potential_energy(phi) - model.potential_energy(phi[0]), P43 - P43[0],
-                               rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(
+        model.potential_energy(phi) - model.potential_energy(phi[0]),
+        P43 - P43[0],
+        rtol=1e-10,
+        atol=1e-10,
+    )
 
 
 # --------------------------------------------------------------------------- D, h, G
@@ -122,11 +143,16 @@ def test_mass_matrix_is_hessian_of_model_energy(params, option, rng):
     K = lambda v: model.kinetic_energy(phi, np.broadcast_to(v, phi.shape))  # noqa: E731
     for i in range(6):
         for j in range(6):
-            H[:, i, j] = 0.25 * (K(eye[i] + eye[j]) - K(eye[i] - eye[j]) - K(-eye[i] + eye[j]) + K(-eye[i] - eye[j]))
+            H[:, i, j] = 0.25 * (
+                K(eye[i] + eye[j]) - K(eye[i] - eye[j]) - K(-eye[i] + eye[j]) + K(-eye[i] - eye[j])
+            )
     assert _rel_err(model.mass_matrix(phi), H, 0.0) < 1e-10
     phid = random_rates(rng, N_STATES, 0.2, 0.6)
-    np.testing.assert_allclose(model.kinetic_energy(phi, phid),
-                               0.5 * np.einsum("ni,nij,nj->n", phid, model.mass_matrix(phi), phid), rtol=1e-12)
+    np.testing.assert_allclose(
+        model.kinetic_energy(phi, phid),
+        0.5 * np.einsum("ni,nij,nj->n", phid, model.mass_matrix(phi), phid),
+        rtol=1e-12,
+    )
 
 
 @pytest.mark.parametrize("gname", sorted(GRAVITIES))
@@ -136,8 +162,12 @@ def test_gravity_term_is_gradient_of_potential(params, option, rng, gname):
     G_ref = ref.gravity_force(phi)
     assert _rel_err(model.gravity_term(phi), G_ref, 1e-9) < 1e-9
     # with_gravity gives the same model with another gravity vector
-    other = CkcmModel(params, link_model=option[0], platform_inertia=option[1]).with_gravity(GRAVITIES[gname])
-    np.testing.assert_allclose(other.gravity_term(phi), model.gravity_term(phi), rtol=1e-13, atol=1e-12)
+    other = CkcmModel(params, link_model=option[0], platform_inertia=option[1]).with_gravity(
+        GRAVITIES[gname]
+    )
+    np.testing.assert_allclose(
+        other.gravity_term(phi), model.gravity_term(phi), rtol=1e-13, atol=1e-12
+    )
 
 
 def test_velocity_term_matches_euler_lagrange(params, option, rng):
@@ -158,10 +188,16 @@ def test_cartesian_forces_match_euler_lagrange(params, option, rng, gname):
     F_ref = np.stack([ref.generalized_force(phi[k], phid[k], phidd[k]) for k in range(len(phi))])
     split = model.cartesian_forces(phi, phid, phidd)
     assert _rel_err(split.total, F_ref, 1e-6) < 1e-7
-    np.testing.assert_allclose(split.total, split.inertial + split.velocity + split.gravity, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(
+        split.total, split.inertial + split.velocity + split.gravity, rtol=1e-12, atol=1e-9
+    )
     D = model.mass_matrix(phi)
-    np.testing.assert_allclose(split.inertial, np.einsum("nij,nj->ni", D, phidd), rtol=1e-12, atol=1e-9)
-    np.testing.assert_allclose(split.velocity, model.velocity_term(phi, phid), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        split.inertial, np.einsum("nij,nj->ni", D, phidd), rtol=1e-12, atol=1e-9
+    )
+    np.testing.assert_allclose(
+        split.velocity, model.velocity_term(phi, phid), rtol=1e-12, atol=1e-12
+    )
     np.testing.assert_allclose(split.gravity, model.gravity_term(phi), rtol=1e-12, atol=1e-12)
 
 
@@ -169,7 +205,10 @@ def test_options_really_differ(params, rng):
     """The four options are four different models (a switch that does nothing would pass everything else)."""
     model = CkcmModel(params)
     phi, phid, _ = _states(model, rng, 3)
-    Ks = [CkcmModel(params, link_model=lm, platform_inertia=pi).kinetic_energy(phi, phid) for lm, pi in OPTIONS]
+    Ks = [
+        CkcmModel(params, link_model=lm, platform_inertia=pi).kinetic_energy(phi, phid)
+        for lm, pi in OPTIONS
+    ]
     for i in range(len(Ks)):
         for j in range(i + 1, len(Ks)):
             assert np.max(np.abs(Ks[i] - Ks[j])) > 1e-6
@@ -184,11 +223,18 @@ def test_actuator_forces_by_virtual_work(params, option, rng):
     tau = model.actuator_forces(phi, phid, phidd)
     JT = np.swapaxes(model.jacobian(phi), -1, -2)
     for name in ("inertial", "velocity", "gravity", "total"):
-        np.testing.assert_allclose(np.einsum("nij,nj->ni", JT, getattr(tau, name)), getattr(F, name),
-                                   rtol=1e-9, atol=1e-9, err_msg=name)
+        np.testing.assert_allclose(
+            np.einsum("nij,nj->ni", JT, getattr(tau, name)),
+            getattr(F, name),
+            rtol=1e-9,
+            atol=1e-9,
+            err_msg=name,
+        )
     # power: tau . ldot == F . phid
     ldot = model.actuator_velocities(phi, phid)
-    np.testing.assert_allclose(np.sum(tau.total * ldot, -1), np.sum(F.total * phid, -1), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(
+        np.sum(tau.total * ldot, -1), np.sum(F.total * phid, -1), rtol=1e-9, atol=1e-9
+    )
 
 
 def test_forward_dynamics_inverts_inverse_dynamics(params, option, rng):
@@ -221,18 +267,32 @@ def test_simplified_drops_only_velocity_products(params, option, rng):
     np.testing.assert_allclose(simp.total, simp.inertial + simp.gravity, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(simp.inertial, full.inertial, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(simp.gravity, full.gravity, rtol=1e-12, atol=1e-12)
-    assert np.max(np.abs(full.velocity)) > 1e-6  # the full model has a velocity term at these rates
+    assert (
+        np.max(np.abs(full.velocity)) > 1e-6
+    )  # the full model has a velocity term at these rates
 
 
 def test_actuator_accelerations_are_rate_of_velocities(params, rng):
     model = CkcmModel(params)
     phi, phid, phidd = _states(model, rng)
     dt = 1e-3
-    fd = central_derivative(lambda t: model.actuator_velocities(phi + t * phid + 0.5 * t * t * phidd,
-                                                                phid + t * phidd), 0.0, 1.0, dt)
-    np.testing.assert_allclose(model.actuator_accelerations(phi, phid, phidd), fd, rtol=1e-8, atol=1e-10)
-    np.testing.assert_allclose(model.actuator_velocities(phi, phid),
-                               np.einsum("nij,nj->ni", model.jacobian(phi), phid), rtol=1e-12, atol=1e-14)
+    fd = central_derivative(
+        lambda t: model.actuator_velocities(
+            phi + t * phid + 0.5 * t * t * phidd, phid + t * phidd
+        ),
+        0.0,
+        1.0,
+        dt,
+    )
+    np.testing.assert_allclose(
+        model.actuator_accelerations(phi, phid, phidd), fd, rtol=1e-8, atol=1e-10
+    )
+    np.testing.assert_allclose(
+        model.actuator_velocities(phi, phid),
+        np.einsum("nij,nj->ni", model.jacobian(phi), phid),
+        rtol=1e-12,
+        atol=1e-14,
+    )
     ldot, lddot = model.actuator_rates(phi, phid, phidd)
     np.testing.assert_allclose(ldot, model.actuator_velocities(phi, phid), rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(lddot, fd, rtol=1e-8, atol=1e-10)
@@ -243,7 +303,7 @@ def test_params_enter_the_dynamics(rng):
     base = CkcmParams.paper()
     for change in ({"m": 10.0}, {"m1": 1.0}, {"M": 50.0}, {"I": (1.0, 2.0, 3.0)}, {"l_s": 0.3}):
         p = base.replace(**change)
-        model = CkcmModel(p)                           # the defaults: the exact model
+        model = CkcmModel(p)  # the defaults: the exact model
         ref = ReferenceModel.from_params(p, "point_mass", "body")
         phi = random_poses(model, rng, 2)
         assert _rel_err(model.mass_matrix(phi), ref.mass_matrix(phi), 0.0) < 1e-9, change
@@ -277,7 +337,8 @@ def test_near_vertical_leg(params, option, rng):
 def test_statics_by_force_and_moment_balance(params, rng, gname):
     """Newton-Euler statics, independent of the Lagrangian: with (nearly) massless links the leg forces
     tau_i u_i (tau > 0 pushes A_i away from B_i) must carry the payload's weight, sum tau_i u_i = -M g, with no
-    net moment about its centroid, sum (R a_i) x tau_i u_i = 0."""
+    net moment about its centroid, sum (R a_i) x tau_i u_i = 0.
+    """
     p = params.replace(m=1e-6, m1=0.0, g=GRAVITIES[gname])
     model = CkcmModel(p)
     ref = ReferenceModel.from_params(p)
@@ -286,22 +347,32 @@ def test_statics_by_force_and_moment_balance(params, rng, gname):
     a, b = ref.points
     q = leg_vectors(phi, a, b)
     u = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    leg_force = tau[..., None] * u                                        # (n, 6, 3) on the payload
+    leg_force = tau[..., None] * u  # (n, 6, 3) on the payload
     Ra = np.einsum("njk,ik->nij", rotation(phi[:, 3:]), a)
     weight = p.M * np.asarray(p.g)
-    np.testing.assert_allclose(leg_force.sum(axis=1), -np.broadcast_to(weight, (len(phi), 3)), rtol=0, atol=1e-4)
+    np.testing.assert_allclose(
+        leg_force.sum(axis=1), -np.broadcast_to(weight, (len(phi), 3)), rtol=0, atol=1e-4
+    )
     np.testing.assert_allclose(np.cross(Ra, leg_force).sum(axis=1), 0.0, atol=1e-4)
 
 
 def test_isotropic_inertia_makes_conventions_agree(params, rng):
     """With I1 = I2 = I3 the base-frame ("paper") and payload-frame ("body") rotation energies are the same
-    physics (|omega| is frame independent), so D, h, G coincide; with the default anisotropic I they do not."""
+    physics (|omega| is frame independent), so D, h, G coincide; with the default anisotropic I they do not.
+    """
     p = params.replace(I=(2.0, 2.0, 2.0))
     phi, phid, _ = _states(CkcmModel(p), rng)
     base, body = CkcmModel(p, platform_inertia="paper"), CkcmModel(p, platform_inertia="body")
-    np.testing.assert_allclose(base.mass_matrix(phi), body.mass_matrix(phi), rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(base.velocity_term(phi, phid), body.velocity_term(phi, phid), rtol=1e-10, atol=1e-10)
-    base, body = CkcmModel(params, platform_inertia="paper"), CkcmModel(params, platform_inertia="body")
+    np.testing.assert_allclose(
+        base.mass_matrix(phi), body.mass_matrix(phi), rtol=1e-12, atol=1e-12
+    )
+    np.testing.assert_allclose(
+        base.velocity_term(phi, phid), body.velocity_term(phi, phid), rtol=1e-10, atol=1e-10
+    )
+    base, body = (
+        CkcmModel(params, platform_inertia="paper"),
+        CkcmModel(params, platform_inertia="body"),
+    )
     assert np.max(np.abs(base.mass_matrix(phi) - body.mass_matrix(phi))) > 1e-3
 
 
@@ -312,8 +383,14 @@ def test_point_mass_adds_the_azimuth_energy_in_the_model(params, rng):
     K_point = CkcmModel(params, link_model="point_mass").kinetic_energy(phi, phid)
     ref = ReferenceModel.from_params(params)
     a, b = ref.points
-    psid = directional_rate(lambda p: (lambda q: np.arctan(q[..., 1] / q[..., 0]))(leg_vectors(p, a, b)), phi, phid)
+    psid = directional_rate(
+        lambda p: (lambda q: np.arctan(q[..., 1] / q[..., 0]))(leg_vectors(p, a, b)), phi, phid
+    )
     th = elevation_angles(phi, a, b)
-    extra = 0.5 * params.m * np.sum(ref.link_centre_distance(phi) ** 2 * np.cos(th) ** 2 * psid**2, axis=-1)
+    extra = (
+        0.5
+        * params.m
+        * np.sum(ref.link_centre_distance(phi) ** 2 * np.cos(th) ** 2 * psid**2, axis=-1)
+    )
     np.testing.assert_allclose(K_point - K_paper, extra, rtol=1e-9, atol=1e-12)
     assert np.all(extra > 0)

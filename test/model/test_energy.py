@@ -3,11 +3,13 @@
 With tau = 0 the only forces are inertial and gravitational, so the reference energy (reference.py,
 independent of the model) must stay constant: K with g = 0, K + P with gravity.
 """
+
 import numpy as np
 import pytest
 
 from ckcm_ros.model import CkcmModel
 from ckcm_ros.model.plant import Plant, PlantState
+
 from .model_states import GRAVITIES
 from .reference import ReferenceModel
 
@@ -17,7 +19,8 @@ DT = 2e-3
 
 def _rk4(model, phi, phid, duration=DURATION, dt=DT):
     """Integrate phidd = forward_dynamics(phi, phid, 0) with the classical RK4 of `Plant` (limits
-    off); returns the states (phi, phid concatenated) at every step."""
+    off); returns the states (phi, phid concatenated) at every step.
+    """
     plant, tau = Plant(model, np.inf, stroke=(0.0, np.inf)), np.zeros_like(phi)
     state = PlantState(phi, phid)
     out = [np.concatenate([phi, phid], axis=-1)]
@@ -31,16 +34,18 @@ def _rk4(model, phi, phid, duration=DURATION, dt=DT):
 def _initial(model):
     """Two states inside the workspace with a lively motion (translation, all three Euler rates)."""
     home = model.home_pose()
-    phi = home + np.array([[0.03, -0.02, 0.02, 0.05, -0.04, 0.03],
-                           [-0.04, 0.03, -0.03, -0.08, 0.06, -0.05]])
+    phi = home + np.array(
+        [[0.03, -0.02, 0.02, 0.05, -0.04, 0.03], [-0.04, 0.03, -0.03, -0.08, 0.06, -0.05]]
+    )
     assert np.all(model.check_workspace(phi).ok)
-    phid = np.array([[0.05, -0.08, 0.04, 0.3, -0.2, 0.25],
-                     [-0.06, 0.02, -0.05, -0.2, 0.3, 0.4]])
+    phid = np.array([[0.05, -0.08, 0.04, 0.3, -0.2, 0.25], [-0.06, 0.02, -0.05, -0.2, 0.3, 0.4]])
     return phi, phid
 
 
 def test_kinetic_energy_conserved_without_gravity(params, option):
-    model = CkcmModel(params.replace(g=(0.0, 0.0, 0.0)), link_model=option[0], platform_inertia=option[1])
+    model = CkcmModel(
+        params.replace(g=(0.0, 0.0, 0.0)), link_model=option[0], platform_inertia=option[1]
+    )
     ref = ReferenceModel.from_params(params, option[0], option[1], g=(0.0, 0.0, 0.0))
     phi, phid = _initial(model)
     traj = _rk4(model, phi, phid)

@@ -1,5 +1,7 @@
 """The compiled kernels (kernels.py) against the numpy reference implementation (kinematics.py,
-dynamics.py), for random states, every model option, a single pose and batch shapes."""
+dynamics.py), for random states, every model option, a single pose and batch shapes.
+"""
+
 import os
 import subprocess
 import sys
@@ -10,6 +12,7 @@ import pytest
 from ckcm_ros.model import CkcmModel, kernels
 from ckcm_ros.model import dynamics as dyn
 from ckcm_ros.model.kinematics import LegState, check_workspace, forward_kinematics
+
 from .model_states import GRAVITIES, random_poses, random_rates
 
 LEADING = [(), (5,), (2, 3)]
@@ -49,10 +52,20 @@ def _reference(model, phi, phid, phidd, tau):
     Fs = np.stack([F[0], 0.0 * h, G, F[0] + G])
     Jt = legs.J.swapaxes(-1, -2)[None]
     act = lambda F: np.linalg.solve(Jt, F[..., None])[..., 0]  # noqa: E731
-    return {"l": legs.l, "J": legs.J, "ldot": rates.ldot,
-            "lddot": dyn._mv(legs.J, phidd) + rates.ldd0,
-            "D": D, "h": h, "G": G, "F": F, "F57": Fs, "tau": act(F), "tau57": act(Fs),
-            "phidd": np.linalg.solve(D, (dyn._mtv(legs.J, tau) - h - G)[..., None])[..., 0]}
+    return {
+        "l": legs.l,
+        "J": legs.J,
+        "ldot": rates.ldot,
+        "lddot": dyn._mv(legs.J, phidd) + rates.ldd0,
+        "D": D,
+        "h": h,
+        "G": G,
+        "F": F,
+        "F57": Fs,
+        "tau": act(F),
+        "tau57": act(Fs),
+        "phidd": np.linalg.solve(D, (dyn._mtv(legs.J, tau) - h - G)[..., None])[..., 0],
+    }
 
 
 def _kernels(c, opt, phi, phid, phidd, tau):
@@ -60,10 +73,15 @@ def _kernels(c, opt, phi, phid, phidd, tau):
     run = kernels.apply
     l, J = run(kernels.legs, (phi,), c)
     ldot, lddot = run(kernels.rates, (phi, phid, phidd), c)
-    out = {"l": l, "J": J, "ldot": ldot, "lddot": lddot,
-           "D": run(kernels.mass_matrix, (phi,), c, opt),
-           "h": run(kernels.velocity_term, (phi, phid), c, opt),
-           "G": run(kernels.gravity_term, (phi,), c)}
+    out = {
+        "l": l,
+        "J": J,
+        "ldot": ldot,
+        "lddot": lddot,
+        "D": run(kernels.mass_matrix, (phi,), c, opt),
+        "h": run(kernels.velocity_term, (phi, phid), c, opt),
+        "G": run(kernels.gravity_term, (phi,), c),
+    }
     for key, simplified, actuator in (("F", 0, 0), ("F57", 1, 0), ("tau", 0, 1), ("tau57", 1, 1)):
         o = opt.copy()
         o[2:] = simplified, actuator
@@ -93,22 +111,40 @@ def _fk_workspace(model, tol):
 
     def ok(pose):
         finite = np.all(np.isfinite(pose), axis=-1)
-        return check_workspace(LegState(model.a, model.b, pose), finite, p.l_min - tol, p.l_max + tol, p.joint_angle_max, p.cond_max,
-                               model._side, bounds[4]).ok
+        return check_workspace(
+            LegState(model.a, model.b, pose),
+            finite,
+            p.l_min - tol,
+            p.l_max + tol,
+            p.joint_angle_max,
+            p.cond_max,
+            model._side,
+            bounds[4],
+        ).ok
+
     return ok
 
 
 def _fk_kernel(model, lengths, guess, tol, max_iter):
-    return kernels.apply(kernels.forward_kinematics, (lengths, guess), model._c, model._ws_bounds,
-                         model._side, tol, max_iter, True)
+    return kernels.apply(
+        kernels.forward_kinematics,
+        (lengths, guess),
+        model._c,
+        model._ws_bounds,
+        model._side,
+        tol,
+        max_iter,
+        True,
+    )
 
 
 def test_forward_kinematics_matches_reference(setup, rng):
     model, c, _, phi, *_ = setup
     lengths = LegState(model.a, model.b, phi).l
     guess = phi + rng.uniform(-1, 1, phi.shape) * np.array([0.01] * 3 + [0.02] * 3)
-    want = forward_kinematics(model.a, model.b, lengths, guess,
-                              workspace=_fk_workspace(model, 1e-12))
+    want = forward_kinematics(
+        model.a, model.b, lengths, guess, workspace=_fk_workspace(model, 1e-12)
+    )
     pose, conv, it, res, inside = _fk_kernel(model, lengths, guess, 1e-12, 30)
     assert np.all(conv) and np.all(conv == want.converged) and np.all(inside)
     np.testing.assert_allclose(pose, want.pose, atol=1e-11)
@@ -120,12 +156,13 @@ def test_forward_kinematics_failures_match_reference(setup):
     model, c, *_ = setup
     home = model.home_pose()
     lengths = np.tile(LegState(model.a, model.b, home).l, (4, 1))
-    lengths[0] *= 10.0                 # unreachable
-    lengths[1, 2] = np.nan             # not finite
+    lengths[0] *= 10.0  # unreachable
+    lengths[1, 2] = np.nan  # not finite
     guesses = np.tile(home, (4, 1))
-    guesses[2, 3] = np.inf             # not finite guess
-    want = forward_kinematics(model.a, model.b, lengths, guesses, max_iter=8,
-                              workspace=_fk_workspace(model, 1e-12))
+    guesses[2, 3] = np.inf  # not finite guess
+    want = forward_kinematics(
+        model.a, model.b, lengths, guesses, max_iter=8, workspace=_fk_workspace(model, 1e-12)
+    )
     with np.errstate(all="ignore"):
         pose, conv, it, res, inside = _fk_kernel(model, lengths, guesses, 1e-12, 8)
     np.testing.assert_array_equal(conv, want.converged)
@@ -138,11 +175,12 @@ def test_forward_kinematics_failures_match_reference(setup):
 
 def test_singular_pose_is_marked_not_raised(params, option):
     """One singular pose in a batch: NaN and ok = False there, values for the others, from the
-    kernel and from the model (`ForceSplit.ok`); a single singular pose raises LinAlgError."""
+    kernel and from the model (`ForceSplit.ok`); a single singular pose raises LinAlgError.
+    """
     model = CkcmModel(params, *option)
     c, opt = model._c, kernels.options(*option, actuator=True)
     phi = np.tile(model.home_pose(), (3, 1))
-    phi[1] = 0.0                        # payload in the base plane: u_z = 0, J has a zero column
+    phi[1] = 0.0  # payload in the base plane: u_z = 0, J has a zero column
     zero = np.zeros_like(phi)
     *terms, ok = kernels.apply(kernels.forces, (phi, zero, zero), c, opt)
     np.testing.assert_array_equal(ok, [True, False, True])
@@ -157,26 +195,29 @@ def test_singular_pose_is_marked_not_raised(params, option):
     with pytest.raises(np.linalg.LinAlgError):
         model.actuator_forces(phi[1], zero[1], zero[1])
     massless = c.copy()
-    massless[36:43] = 0.0               # m = M = 0, I = 0: D = 0
-    phidd, ok = kernels.apply(kernels.forward_dynamics, (phi[[0, 0]], zero[:2], zero[:2]),
-                              np.stack([c, massless]), opt)
+    massless[36:43] = 0.0  # m = M = 0, I = 0: D = 0
+    phidd, ok = kernels.apply(
+        kernels.forward_dynamics, (phi[[0, 0]], zero[:2], zero[:2]), np.stack([c, massless]), opt
+    )
     np.testing.assert_array_equal(ok, [True, False])
     assert np.all(np.isfinite(phidd[0])) and np.all(np.isnan(phidd[1]))
 
 
 def test_apply_broadcasts_and_checks_shapes(model, rng):
     """`kernels.apply`: read-only and broadcast inputs, constants per pose, the same numbers as one
-    pose at a time; a wrong trailing size raises instead of reading out of bounds."""
+    pose at a time; a wrong trailing size raises instead of reading out of bounds.
+    """
     phi = random_poses(model, rng, 5, pos=0.1, ang=0.2)
     phi.flags.writeable = False
     phid, c = rng.normal(size=6), np.stack([model._c] * 5)
-    c[1, 43:46] = 0.0                   # no gravity for pose 1
+    c[1, 43:46] = 0.0  # no gravity for pose 1
     opt = kernels.options(model.link_model, model.platform_inertia)
     got = kernels.apply(kernels.velocity_term, (phi, phid), c, opt)
     G = kernels.apply(kernels.gravity_term, (phi,), c)
     for k in range(5):
-        np.testing.assert_array_equal(got[k], kernels.apply(kernels.velocity_term, (phi[k], phid),
-                                                            c[k], opt))
+        np.testing.assert_array_equal(
+            got[k], kernels.apply(kernels.velocity_term, (phi[k], phid), c[k], opt)
+        )
         np.testing.assert_array_equal(G[k], kernels.apply(kernels.gravity_term, (phi[k],), c[k]))
     assert np.all(G[1] == 0.0) and np.all(G[[0, 2]] != 0.0)
     with pytest.raises(ValueError):
@@ -201,13 +242,20 @@ def test_lu_solve_matches_numpy(rng):
 
 def test_kernels_load_from_a_fresh_cache(tmp_path):
     """NUMBA_CACHE_DIR is honoured: a cold process fills it, a second one loads from it and gets
-    the same numbers (a bad cache entry crashes the process rather than failing a call)."""
-    code = ("from ckcm_ros.model import CkcmModel; m = CkcmModel(None, 'point_mass', 'body');"
-            " p = m.home_pose() + 0.01; print(m.actuator_forces(p, p, p).total.tolist(),"
-            " m.forward_kinematics(m.inverse_kinematics(p)).tolist())")
+    the same numbers (a bad cache entry crashes the process rather than failing a call).
+    """
+    code = (
+        "from ckcm_ros.model import CkcmModel; m = CkcmModel(None, 'point_mass', 'body');"
+        " p = m.home_pose() + 0.01; print(m.actuator_forces(p, p, p).total.tolist(),"
+        " m.forward_kinematics(m.inverse_kinematics(p)).tolist())"
+    )
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
-    outs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                           timeout=120) for _ in range(2)]
+    outs = [
+        subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120
+        )
+        for _ in range(2)
+    ]
     for out in outs:
         assert out.returncode == 0, out.stderr[-2000:]
     assert outs[0].stdout == outs[1].stdout

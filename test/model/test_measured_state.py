@@ -1,8 +1,11 @@
 """`CkcmModel.measured_state` (`kernels.measured_state`): FK round trip, phidot against finite
-differences of the lengths along a motion, cond as the workspace check's, a singular J."""
+differences of the lengths along a motion, cond as the workspace check's, a singular J.
+"""
+
 import numpy as np
 
 from ckcm_ros.model import CkcmModel, kernels
+
 from .model_states import random_poses, random_rates
 
 
@@ -31,9 +34,10 @@ def test_rates_match_finite_differences_of_lengths(params):
     v, w = np.array([0.1, -0.05, 0.08, 0.4, -0.3, 0.5]), np.array([0.2, 0.1, -0.1, 0.3, 0.2, -0.4])
     e = 1e-6
     for t in np.linspace(0.0, 0.3, 7):
-        pose = lambda s: phi0 + s * v + s * s * w           # noqa: E731
+        pose = lambda s: phi0 + s * v + s * s * w  # noqa: E731
         ldot = (model.inverse_kinematics(pose(t + e)) - model.inverse_kinematics(pose(t - e))) / (
-            2 * e)
+            2 * e
+        )
         ms = model.measured_state(model.inverse_kinematics(pose(t)), ldot, model.home_pose())
         assert ms.converged
         np.testing.assert_allclose(ms.pose, pose(t), atol=1e-10)
@@ -55,14 +59,17 @@ def test_single_pose_and_batch_shapes(params, rng):
 def test_singular_and_unreachable_never_raise():
     """Joints all at the origins: J has zero rotation columns (phidot NaN, kappa inf, so the solved
     pose is not in the workspace and does not count as converged); non-finite lengths: not
-    converged, the guess back, nothing raised."""
-    c = kernels.constants(np.zeros((6, 3)), np.zeros((6, 3)), 1.0, 1.0, 0.0, 0.5, (1, 1, 1),
-                          (0, 0, -9.81))
+    converged, the guess back, nothing raised.
+    """
+    c = kernels.constants(
+        np.zeros((6, 3)), np.zeros((6, 3)), 1.0, 1.0, 0.0, 0.5, (1, 1, 1), (0, 0, -9.81)
+    )
     pose = np.array([0.0, 0.0, 1.0, 0.1, 0.2, 0.3])
     lengths = kernels.apply(kernels.legs, (pose,), c)[0]
     bounds = np.array([0.1, 10.0, 1.5, 200.0, 0.0])
-    out = kernels.apply(kernels.measured_state, (lengths, np.ones(6), pose), c, bounds, 1.0, 1e-12,
-                        30)
+    out = kernels.apply(
+        kernels.measured_state, (lengths, np.ones(6), pose), c, bounds, 1.0, 1e-12, 30
+    )
     got, phid, converged, residual, cond, inside = out
     assert not converged and not inside and residual == 0.0
     assert np.isinf(cond) and np.all(np.isnan(phid))

@@ -22,7 +22,8 @@ DT = 1e-3
 
 def length_rates(phi: np.ndarray, dt: float):
     """Actuator speed, acceleration and jerk by finite differences of the IK lengths of poses every
-    dt."""
+    dt.
+    """
     lengths = MODEL.inverse_kinematics(phi)
     v = np.diff(lengths, axis=0) / dt
     a = np.diff(v, axis=0) / dt
@@ -112,7 +113,8 @@ def test_step_target_no_overshoot_limits_respected():
 
 def test_moving_target_is_caught_without_passing_it():
     """A target moving at constant velocity from 2 cm ahead: the follower closes the gap and then
-    moves with it (velocity equal, error zero), and never gets ahead of it."""
+    moves with it (velocity equal, error zero), and never gets ahead of it.
+    """
     follower = TeleopFollower(MODEL, LIMITS)
     vel = np.array([0.02, -0.01, 0.0, 0.0, 0.0, 0.02])
     start = HOME - np.array([0.02, 0.0, 0.0, 0.0, 0.0, 0.0])
@@ -173,9 +175,9 @@ def test_infeasible_input_is_a_value_error_and_the_follower_brakes_instead():
     follower = TeleopFollower(MODEL, LIMITS)
     state = MotionState(HOME, np.array([0.05, 0, 0, 0, 0, 0]), np.zeros(6))
     v, a, j = follower.box(state, state.phid)
-    with pytest.raises(ValueError):        # a target velocity beyond the limit: Ruckig refuses it
+    with pytest.raises(ValueError):  # a target velocity beyond the limit: Ruckig refuses it
         follower.planner.move(state, HOME, 2 * v, v, a, j)
-    motion = follower.follow(state, HOME + np.nan, np.zeros(6))     # no plan: a stop, not a crash
+    motion = follower.follow(state, HOME + np.nan, np.zeros(6))  # no plan: a stop, not a crash
     end = MotionState(*motion.sample(motion.duration))
     assert end.is_at_rest(1e-12) and np.all(np.isfinite(end.phi))
 

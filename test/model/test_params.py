@@ -1,4 +1,5 @@
 """Parameters: eq (58), validation naming the field, dict and yaml round trips with config/ckcm_params.yaml."""
+
 import dataclasses
 import math
 from pathlib import Path
@@ -11,8 +12,15 @@ from ckcm_ros.model import CkcmModel, CkcmParams
 CONFIG = Path(__file__).resolve().parents[2] / "config" / "ckcm_params.yaml"
 
 #: eq (58) of the paper
-EQ58 = {"m": 20.0, "m1": 4.4, "M": 30.0, "r_A": 0.7, "r_B": 0.8,
-        "theta_A": math.radians(30.0), "theta_B": math.radians(94.0)}
+EQ58 = {
+    "m": 20.0,
+    "m1": 4.4,
+    "M": 30.0,
+    "r_A": 0.7,
+    "r_B": 0.8,
+    "theta_A": math.radians(30.0),
+    "theta_B": math.radians(94.0),
+}
 
 
 def test_paper_is_eq58():
@@ -20,8 +28,8 @@ def test_paper_is_eq58():
     for name, value in EQ58.items():
         assert getattr(p, name) == pytest.approx(value, rel=1e-15), name
     assert p.g == (0.0, 0.0, -9.81)
-    assert p.d0 == pytest.approx(p.l_s / 2)             # eq 41
-    assert p.d1 == pytest.approx(4.4 / (2 * 20.0))       # eq 42
+    assert p.d0 == pytest.approx(p.l_s / 2)  # eq 41
+    assert p.d1 == pytest.approx(4.4 / (2 * 20.0))  # eq 42
     # the documented defaults the paper leaves out are physical
     assert p.l_s > 0 and all(v > 0 for v in p.I) and len(p.I) == 3
     assert p.l_min < p.l_max and p.v_max > 0 and p.a_max > 0 and p.f_max > 0
@@ -48,14 +56,37 @@ def test_home_pose_is_inside_workspace():
 
 
 INVALID = [
-    ("m", -1.0), ("m", 0.0), ("m1", -0.1), ("M", -30.0), ("M", 0.0),
-    ("r_A", 0.0), ("r_B", 0.0), ("r_A", -0.7),
-    ("theta_A", 0.0), ("theta_B", -0.1), ("l_s", -0.5),
-    ("v_max", 0.0), ("v_max", -1.0), ("a_max", 0.0), ("f_max", -1.0), ("joint_angle_max", 0.0),
-    ("m", math.nan), ("M", math.nan), ("r_A", math.nan), ("z_home", math.nan), ("l_max", math.inf),
-    ("cond_max", math.nan), ("v_max", math.nan),
-    ("I", (1.0, 2.0)), ("I", (1.0, 2.0, 3.0, 4.0)), ("I", (1.0, -2.0, 3.0)), ("I", (1.0, math.nan, 3.0)),
-    ("g", (0.0, -9.81)), ("g", (0.0, 0.0, math.nan)), ("g", (0.0, 0.0, 0.0, -9.81)), ("g", "down"),
+    ("m", -1.0),
+    ("m", 0.0),
+    ("m1", -0.1),
+    ("M", -30.0),
+    ("M", 0.0),
+    ("r_A", 0.0),
+    ("r_B", 0.0),
+    ("r_A", -0.7),
+    ("theta_A", 0.0),
+    ("theta_B", -0.1),
+    ("l_s", -0.5),
+    ("v_max", 0.0),
+    ("v_max", -1.0),
+    ("a_max", 0.0),
+    ("f_max", -1.0),
+    ("joint_angle_max", 0.0),
+    ("m", math.nan),
+    ("M", math.nan),
+    ("r_A", math.nan),
+    ("z_home", math.nan),
+    ("l_max", math.inf),
+    ("cond_max", math.nan),
+    ("v_max", math.nan),
+    ("I", (1.0, 2.0)),
+    ("I", (1.0, 2.0, 3.0, 4.0)),
+    ("I", (1.0, -2.0, 3.0)),
+    ("I", (1.0, math.nan, 3.0)),
+    ("g", (0.0, -9.81)),
+    ("g", (0.0, 0.0, math.nan)),
+    ("g", (0.0, 0.0, 0.0, -9.81)),
+    ("g", "down"),
     ("m", "heavy"),
 ]
 

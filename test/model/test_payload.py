@@ -1,10 +1,13 @@
 """The grasped payload against physics: Y pi from a numerical Euler-Lagrange evaluation of its energies,
-the centred special case against the model's own platform terms, and the consistency projection."""
+the centred special case against the model's own platform terms, and the consistency projection.
+"""
+
 import numpy as np
 import pytest
 
 from ckcm_ros.model import CkcmModel
 from ckcm_ros.model import payload as pl
+
 from .model_states import GRAVITIES, random_poses, random_rates
 from .payload_reference import ReferencePayload
 
@@ -14,14 +17,20 @@ PART = pl.RigidPayload(10.0, (0.05, 0.02, -0.03), (0.09, 0.012, -0.008, 0.07, 0.
 
 def _states(params, rng, n=4):
     model = CkcmModel(params)
-    return random_poses(model, rng, n), random_rates(rng, n, 0.2, 0.6), random_rates(rng, n, 1.0, 3.0)
+    return (
+        random_poses(model, rng, n),
+        random_rates(rng, n, 0.2, 0.6),
+        random_rates(rng, n, 1.0, 3.0),
+    )
 
 
 @pytest.mark.parametrize("gname", sorted(GRAVITIES))
 def test_regressor_against_euler_lagrange(params, rng, gname):
     """Y pi == d/dt dL/dphidot - dL/dphi of the body's own kinetic and potential energy."""
     g = np.asarray(GRAVITIES[gname], dtype=float)
-    ref = ReferencePayload(PART.mass, PART.com, tuple(map(tuple, pl.inertia_matrix(PART.inertia))), tuple(g))
+    ref = ReferencePayload(
+        PART.mass, PART.com, tuple(map(tuple, pl.inertia_matrix(PART.inertia))), tuple(g)
+    )
     phi, phid, phidd = _states(params, rng)
     got = pl.generalized_force(phi, phid, phidd, g, PART.parameters())
     for k in range(len(phi)):
@@ -30,17 +39,24 @@ def test_regressor_against_euler_lagrange(params, rng, gname):
 
 
 def test_centred_payload_is_the_models_platform(params, rng):
-    """c = 0 and a diagonal inertia: Y pi is exactly the platform's share of D phiddot + h + G.
+    """C = 0 and a diagonal inertia: Y pi is exactly the platform's share of D phiddot + h + G.
 
     The model is linear in (M, I), so the difference of two models that differ only in the platform's
-    mass and inertia is the force of the difference, whatever the link model."""
+    mass and inertia is the force of the difference, whatever the link model.
+    """
     phi, phid, phidd = _states(params, rng)
     g = np.asarray(params.g, dtype=float)
     for link_model in ("paper", "point_mass"):
-        heavy = CkcmModel(params.replace(M=params.M + 7.0, I=tuple(np.add(params.I, (0.3, 0.5, 0.9)))),
-                          link_model=link_model, platform_inertia="body")
+        heavy = CkcmModel(
+            params.replace(M=params.M + 7.0, I=tuple(np.add(params.I, (0.3, 0.5, 0.9)))),
+            link_model=link_model,
+            platform_inertia="body",
+        )
         light = CkcmModel(params, link_model=link_model, platform_inertia="body")
-        diff = heavy.cartesian_forces(phi, phid, phidd).total - light.cartesian_forces(phi, phid, phidd).total
+        diff = (
+            heavy.cartesian_forces(phi, phid, phidd).total
+            - light.cartesian_forces(phi, phid, phidd).total
+        )
         extra = pl.RigidPayload(7.0, (0.0, 0.0, 0.0), (0.3, 0.0, 0.0, 0.5, 0.0, 0.9))
         got = pl.generalized_force(phi, phid, phidd, g, extra.parameters())
         np.testing.assert_allclose(got, diff, rtol=1e-10, atol=1e-9 * np.max(np.abs(diff)))
@@ -75,8 +91,10 @@ def test_parameters_round_trip_and_parallel_axis():
 
 def test_consistency_is_the_triangle_inequality():
     assert PART.is_physical()
-    assert pl.RigidPayload().is_physical()                      # nothing grasped
-    assert not pl.RigidPayload(1.0, inertia=(0.1, 0, 0, 0.1, 0, 0.25)).is_physical()   # izz > ixx + iyy
+    assert pl.RigidPayload().is_physical()  # nothing grasped
+    assert not pl.RigidPayload(
+        1.0, inertia=(0.1, 0, 0, 0.1, 0, 0.25)
+    ).is_physical()  # izz > ixx + iyy
     assert not pl.RigidPayload(1.0, inertia=(0.1, 0, 0, -0.1, 0, 0.05)).is_physical()
     assert not pl.RigidPayload(-1.0).is_physical()
     # a thin rod along z (ixx = iyy, izz = 0) is the edge of the set, and consistent
@@ -87,7 +105,7 @@ def test_projection(rng):
     pi = PART.parameters()
     np.testing.assert_allclose(pl.project_physical(pi), pi, rtol=1e-12, atol=1e-15)
     for _ in range(50):
-        bad = pi + rng.normal(size=10) * np.array([5, .5, .5, .5, .1, .1, .1, .1, .1, .1])
+        bad = pi + rng.normal(size=10) * np.array([5, 0.5, 0.5, 0.5, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1])
         proj = pl.project_physical(bad)
         assert pl.is_physical(proj, tol=1e-12)
         np.testing.assert_allclose(pl.project_physical(proj), proj, atol=1e-12)
@@ -95,7 +113,9 @@ def test_projection(rng):
         dist = np.linalg.norm(pl.pseudo_inertia(bad) - pl.pseudo_inertia(proj))
         for _ in range(5):
             other = pl.project_physical(bad + rng.normal(size=10) * 0.05)
-            assert np.linalg.norm(pl.pseudo_inertia(bad) - pl.pseudo_inertia(other)) >= dist - 1e-12
+            assert (
+                np.linalg.norm(pl.pseudo_inertia(bad) - pl.pseudo_inertia(other)) >= dist - 1e-12
+            )
 
 
 def test_invalid_payloads_are_refused():

@@ -2,7 +2,9 @@
 filter from no payload, consistency throughout, the guards, and a release.
 
 The measurement is synthesised from the physics the filter does not see: tau = J^-T (F_model + Y pi),
-with the part's own Y checked against Euler-Lagrange in test_payload.py."""
+with the part's own Y checked against Euler-Lagrange in test_payload.py.
+"""
+
 import numpy as np
 import pytest
 
@@ -49,7 +51,9 @@ def _errors(est, truth: pl.RigidPayload):
     mass = abs(got.mass - truth.mass) / truth.mass
     com = float(np.linalg.norm(np.subtract(got.com, truth.com)))
     I_true = pl.inertia_matrix(truth.inertia)
-    inertia = float(np.linalg.norm(pl.inertia_matrix(got.inertia) - I_true) / np.linalg.norm(I_true))
+    inertia = float(
+        np.linalg.norm(pl.inertia_matrix(got.inertia) - I_true) / np.linalg.norm(I_true)
+    )
     return mass, com, inertia
 
 

@@ -1,6 +1,8 @@
 """`plant.Plant` (`kernels.plant_step`) against the integration the simulation node did in numpy
 before it (RK4 of `CkcmModel.forward_dynamics`, then the end-stops and the speed limit), over
-1000 control steps that hit both limits; shapes; the limits off."""
+1000 control steps that hit both limits; shapes; the limits off.
+"""
+
 import numpy as np
 import pytest
 
@@ -31,8 +33,10 @@ class _NumpyPlant:
         k3a = fd(phi + 0.5 * h * k2v, k3v, tau)
         k4v = phid + h * k3a
         k4a = fd(phi + h * k3v, k4v, tau)
-        return (phi + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v),
-                phid + h / 6.0 * (k1a + 2 * k2a + 2 * k3a + k4a))
+        return (
+            phi + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v),
+            phid + h / 6.0 * (k1a + 2 * k2a + 2 * k3a + k4a),
+        )
 
     def _limits(self, phi, phid):
         p, v_lim = self.model.params, self.v_lim
@@ -50,12 +54,13 @@ class _NumpyPlant:
 
 
 def _START(model):
-    return model.home_pose() + np.array([0.0, 0.0, 0.23, 0.0, 0.0, 0.0])    # legs 0.38 m
+    return model.home_pose() + np.array([0.0, 0.0, 0.23, 0.0, 0.0, 0.0])  # legs 0.38 m
 
 
 def _forces(model, k, dt):
     """Gravity compensation plus a push that drives the legs beyond v_max and, from `_START`, to
-    their short stroke ends."""
+    their short stroke ends.
+    """
     phi = _START(model)
     hold = model.actuator_forces(phi, np.zeros(6), np.zeros(6)).total
     t = k * dt
@@ -79,7 +84,7 @@ def test_same_trajectory_as_the_numpy_integration(params, option, substeps):
         np.testing.assert_allclose(state.phid, phid, rtol=0, atol=1e-11, err_msg=f"step {k}")
         np.testing.assert_array_equal(np.c_[flags.endstop, flags.speed_limit], want)
         seen += np.any(want, axis=0)
-    assert np.all(seen > 20), seen                 # both limits acted, many times
+    assert np.all(seen > 20), seen  # both limits acted, many times
 
 
 def test_shapes_and_limits_off(params, rng):

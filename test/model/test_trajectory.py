@@ -1,9 +1,11 @@
 """Trajectories: the ellipse of eq (55) timed to Vmax, and limit-respecting point-to-point moves."""
+
 import numpy as np
 import pytest
 
 from ckcm_ros.model import CkcmModel
 from ckcm_ros.model.trajectory import EllipseTrajectory, PathTrajectory, PoseMove
+
 from .reference import attachment_points, lengths_eq11
 
 FINE = 20001
@@ -22,7 +24,9 @@ def _time_derivative(values, t):
 
 def _actuator_rates_independent(model, phi_of_t, t):
     """ldot, lddot from finite differences in time of the reference IK (eq 11) along phi(t)."""
-    a, b = attachment_points(*(getattr(model.params, k) for k in ("r_A", "r_B", "theta_A", "theta_B")))
+    a, b = attachment_points(
+        *(getattr(model.params, k) for k in ("r_A", "r_B", "theta_A", "theta_B"))
+    )
     l = lengths_eq11(phi_of_t, a, b)
     ld = _time_derivative(l, t)
     ldd = _time_derivative(ld, t[2:-2])
@@ -32,8 +36,12 @@ def _actuator_rates_independent(model, phi_of_t, t):
 def _check_rates_consistent(traj, duration):
     t = np.linspace(0.0, duration, 4001)
     phi, phid, phidd = traj.sample(t)
-    np.testing.assert_allclose(_time_derivative(phi, t), phid[2:-2], rtol=0, atol=1e-6 * np.max(np.abs(phid)))
-    np.testing.assert_allclose(_time_derivative(phid, t), phidd[2:-2], rtol=0, atol=1e-5 * np.max(np.abs(phidd)))
+    np.testing.assert_allclose(
+        _time_derivative(phi, t), phid[2:-2], rtol=0, atol=1e-6 * np.max(np.abs(phid))
+    )
+    np.testing.assert_allclose(
+        _time_derivative(phid, t), phidd[2:-2], rtol=0, atol=1e-5 * np.max(np.abs(phidd))
+    )
 
 
 @pytest.mark.parametrize("v_max", [0.007, 0.17])
@@ -53,7 +61,9 @@ def test_ellipse_eq55(tmodel, v_max):
     np.testing.assert_allclose(phi[0], home + np.array([0.05, 0, 0, 0, 0, 0]), atol=1e-15)
     np.testing.assert_allclose(phi[-1], phi[0], atol=1e-12)
     turn = np.unwrap(np.arctan2(y / 0.025, x / 0.05))
-    assert np.all(np.diff(turn) >= -1e-12) and turn[-1] - turn[0] == pytest.approx(2 * np.pi, abs=1e-9)
+    assert np.all(np.diff(turn) >= -1e-12) and turn[-1] - turn[0] == pytest.approx(
+        2 * np.pi, abs=1e-9
+    )
     # rest to rest
     for k in (0, -1):
         np.testing.assert_allclose(phid[k], 0.0, atol=1e-15)
@@ -86,7 +96,9 @@ def _move_goal(model):
     return model.home_pose() + np.array([0.06, -0.04, 0.05, 0.1, -0.08, 0.05])
 
 
-@pytest.mark.parametrize("limits", [(None, None), (0.05, None), (None, 0.3), (0.02, 0.05), (0.5, 0.1)])
+@pytest.mark.parametrize(
+    "limits", [(None, None), (0.05, None), (None, 0.3), (0.02, 0.05), (0.5, 0.1)]
+)
 def test_pose_move_respects_limits(tmodel, limits):
     v_lim, a_lim = limits
     start, goal = tmodel.home_pose(), _move_goal(tmodel)
@@ -124,7 +136,9 @@ def test_pose_move_zero_length(tmodel):
 
 def test_path_trajectory_visits_every_pose_at_rest(tmodel):
     home = tmodel.home_pose()
-    poses = home + np.array([[0.05, 0, 0, 0, 0, 0], [0.05, 0.05, -0.03, 0, 0.05, 0], [0, 0, 0, 0.1, 0, -0.05]])
+    poses = home + np.array(
+        [[0.05, 0, 0, 0, 0, 0], [0.05, 0.05, -0.03, 0, 0.05, 0], [0, 0, 0, 0.1, 0, -0.05]]
+    )
     path = PathTrajectory(tmodel, poses, home)
     assert path.duration == pytest.approx(sum(s.duration for s in path.segments))
     assert len(path.segments) == 3

@@ -1,7 +1,9 @@
 """`CkcmModel.check_workspace` (the compiled `kernels.workspace`, kappa by one-sided Jacobi)
 against the numpy reference `kinematics.check_workspace` (np.linalg.cond): random poses in and
 out of the workspace, batch shapes, near-singular, singular and non-finite poses, both link
-models."""
+models.
+"""
+
 import numpy as np
 import pytest
 
@@ -9,8 +11,19 @@ from ckcm_ros.model import CkcmModel, kernels
 from ckcm_ros.model.dynamics import LEG_TILT_MIN
 from ckcm_ros.model.kinematics import LegState, check_workspace
 
-FIELDS = ("finite", "stroke", "joint_angle", "singular", "leg_vertical", "euler_singular",
-          "lengths", "joint_angles", "cond", "leg_tilt", "euler_cond")
+FIELDS = (
+    "finite",
+    "stroke",
+    "joint_angle",
+    "singular",
+    "leg_vertical",
+    "euler_singular",
+    "lengths",
+    "joint_angles",
+    "cond",
+    "leg_tilt",
+    "euler_cond",
+)
 
 
 def _reference(model, phi):
@@ -18,9 +31,16 @@ def _reference(model, phi):
     phi = np.asarray(phi, dtype=float)
     finite = np.all(np.isfinite(phi), axis=-1)
     legs = LegState(model.a, model.b, np.where(finite[..., None], phi, model.home_pose()))
-    return check_workspace(legs, finite, p.l_min, p.l_max, p.joint_angle_max, p.cond_max,
-                           side=-1.0 if p.z_home < 0 else 1.0,
-                           leg_tilt_min=LEG_TILT_MIN[model.link_model])
+    return check_workspace(
+        legs,
+        finite,
+        p.l_min,
+        p.l_max,
+        p.joint_angle_max,
+        p.cond_max,
+        side=-1.0 if p.z_home < 0 else 1.0,
+        leg_tilt_min=LEG_TILT_MIN[model.link_model],
+    )
 
 
 def _agree(got, want, cond_rtol=1e-8):
@@ -36,11 +56,14 @@ def _agree(got, want, cond_rtol=1e-8):
     assert np.all(got_cond[~inside] > 1e5)
 
 
-@pytest.fixture(params=[(1.0, "point_mass"), (-1.0, "point_mass"), (-1.0, "paper")],
-                ids=["above", "below", "below-paper"])
+@pytest.fixture(
+    params=[(1.0, "point_mass"), (-1.0, "point_mass"), (-1.0, "paper")],
+    ids=["above", "below", "below-paper"],
+)
 def wmodel(request, params):
     """The payload above the base and below it (side -1), with the exact link model and with the
-    paper's (which adds the verticality margin)."""
+    paper's (which adds the verticality margin).
+    """
     side, link_model = request.param
     return CkcmModel(params.replace(z_home=side * abs(params.z_home)), link_model)
 
@@ -49,7 +72,7 @@ def test_random_poses_in_and_out_of_the_workspace(wmodel, rng):
     phi = wmodel.home_pose() + rng.uniform(-1.0, 1.0, (4000, 6)) * np.array([0.3] * 3 + [1.2] * 3)
     got, want = wmodel.check_workspace(phi), _reference(wmodel, phi)
     _agree(got, want)
-    for f in FIELDS[1:4]:                      # every flag occurs, and so do valid poses
+    for f in FIELDS[1:4]:  # every flag occurs, and so do valid poses
         assert 0 < np.count_nonzero(getattr(got, f)) < len(phi), f
     assert np.any(got.leg_vertical) == (wmodel.link_model == "paper")
     assert 0 < np.count_nonzero(got.ok) < len(phi)
@@ -80,24 +103,36 @@ def test_batch_shapes_and_non_finite_poses(params, rng, lead):
 
 def test_reasons_unchanged(params):
     model = CkcmModel(params)
-    for phi in (model.home_pose(), model.home_pose() + [0, 0, 0.5, 0, 0, 0],
-                model.home_pose() + [0, 0, 0, 2.13, 0, 0], np.full(6, np.nan)):
+    for phi in (
+        model.home_pose(),
+        model.home_pose() + [0, 0, 0.5, 0, 0, 0],
+        model.home_pose() + [0, 0, 0, 2.13, 0, 0],
+        np.full(6, np.nan),
+    ):
         assert model.check_workspace(phi).reasons() == _reference(model, phi).reasons()
         assert model.workspace_reasons(phi) == _reference(model, phi).reasons(
-            {"l_min": model.params.l_min, "l_max": model.params.l_max,
-             "joint_angle_max": model.params.joint_angle_max, "cond_max": model.params.cond_max,
-             "leg_tilt_min": 0.0})
+            {
+                "l_min": model.params.l_min,
+                "l_max": model.params.l_max,
+                "joint_angle_max": model.params.joint_angle_max,
+                "cond_max": model.params.cond_max,
+                "leg_tilt_min": 0.0,
+            }
+        )
 
 
 def test_cond_of_exactly_singular_and_non_finite_jacobians():
     """Joints all at the origins: every leg along the same line, the rotation columns of J are zero
     and the twist metric is singular (kappa inf); a pose at a huge distance overflows J (kappa inf,
-    flagged singular)."""
-    c = kernels.constants(np.zeros((6, 3)), np.zeros((6, 3)), 1.0, 1.0, 0.0, 0.5, (1, 1, 1),
-                          (0, 0, -9.81))
+    flagged singular).
+    """
+    c = kernels.constants(
+        np.zeros((6, 3)), np.zeros((6, 3)), 1.0, 1.0, 0.0, 0.5, (1, 1, 1), (0, 0, -9.81)
+    )
     bounds = np.array([0.1, 10.0, 1.5, 200.0, 0.0])
     home = np.array([0, 0, 1.0, 0, 0, 0])
     phi = np.array([[0, 0, 1.0, 0.1, 0.2, 0.3], [0, 0, 1e308, 0, 0, 0]])
-    finite, _, _, singular, _, _, cond, *_ = kernels.apply(kernels.workspace, (phi,), c, home,
-                                                           bounds, 1.0)
+    finite, _, _, singular, _, _, cond, *_ = kernels.apply(
+        kernels.workspace, (phi,), c, home, bounds, 1.0
+    )
     assert np.all(finite) and np.all(singular) and np.all(np.isinf(cond))

@@ -4,6 +4,7 @@
 test's own ROS domain; ``Probe`` is an rclpy node in the test process, spun by a background executor,
 that records every message of the topics it is asked to watch and can publish and set parameters.
 """
+
 from __future__ import annotations
 
 import signal
@@ -11,8 +12,9 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any, Callable, Iterable, Optional
+from typing import Any
 
 import numpy as np
 import rclpy
@@ -42,8 +44,9 @@ class Proc:
         self.name = name
         self.log_path = logdir / f"{name}.log"
         self.log = open(self.log_path, "w")
-        self.popen = subprocess.Popen([exe(name), "--ros-args", *args], env=env, stdout=self.log,
-                                      stderr=subprocess.STDOUT)
+        self.popen = subprocess.Popen(
+            [exe(name), "--ros-args", *args], env=env, stdout=self.log, stderr=subprocess.STDOUT
+        )
 
     def text(self) -> str:
         if not self.log.closed:
@@ -69,7 +72,9 @@ class Proc:
         return self.popen.returncode
 
 
-def node_args(extra: Iterable[str] = (), sim_time: bool = True, node_yaml: Optional[str] = None) -> list[str]:
+def node_args(
+    extra: Iterable[str] = (), sim_time: bool = True, node_yaml: str | None = None
+) -> list[str]:
     args = ["--params-file", str(CONFIG / "ckcm_params.yaml")]
     if node_yaml:
         args += ["--params-file", str(CONFIG / node_yaml)]
@@ -78,9 +83,11 @@ def node_args(extra: Iterable[str] = (), sim_time: bool = True, node_yaml: Optio
     return args + list(extra)
 
 
-NODE_YAMLS = (("actuator_sim_node", "actuator_sim_node.yaml"),
-              ("inverse_dynamics_node", "inverse_dynamics_node.yaml"),
-              ("kinematics_node", "kinematics_node.yaml"))
+NODE_YAMLS = (
+    ("actuator_sim_node", "actuator_sim_node.yaml"),
+    ("inverse_dynamics_node", "inverse_dynamics_node.yaml"),
+    ("kinematics_node", "kinematics_node.yaml"),
+)
 
 
 def node_specific(node: str, extra: Iterable[str]) -> list[str]:
@@ -92,8 +99,16 @@ def node_specific(node: str, extra: Iterable[str]) -> list[str]:
 class Arm:
     """The three nodes of one arm as separate processes, or (``composed``) as one ``ckcm_arm`` process."""
 
-    def __init__(self, env: dict, logdir: Path, sim: Iterable[str] = (), kin: Iterable[str] = (),
-                 idyn: Iterable[str] = (), ns: str = "", composed: bool = False) -> None:
+    def __init__(
+        self,
+        env: dict,
+        logdir: Path,
+        sim: Iterable[str] = (),
+        kin: Iterable[str] = (),
+        idyn: Iterable[str] = (),
+        ns: str = "",
+        composed: bool = False,
+    ) -> None:
         self.procs: dict[str, Proc] = {}
         remap = ["-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"] if ns else []
         extras = dict(zip((n for n, _ in NODE_YAMLS), (sim, idyn, kin)))
@@ -104,7 +119,9 @@ class Arm:
             self.procs["ckcm_arm"] = Proc("ckcm_arm", args, env, logdir)
             return
         for name, yaml_file in NODE_YAMLS:
-            self.procs[name] = Proc(name, remap + node_args(extras[name], node_yaml=yaml_file), env, logdir)
+            self.procs[name] = Proc(
+                name, remap + node_args(extras[name], node_yaml=yaml_file), env, logdir
+            )
 
     def __getitem__(self, name: str) -> Proc:
         return self.procs[name]
@@ -148,8 +165,13 @@ class Probe:
 
         def cb(msg, box=box):
             box.append((time.monotonic(), msg))
-        deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100000, reliability=profile.reliability,
-                          durability=profile.durability)     # the probe must not lose what it records
+
+        deep = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=100000,
+            reliability=profile.reliability,
+            durability=profile.durability,
+        )  # the probe must not lose what it records
         with self._lock:
             self.node.create_subscription(msg_type, topic, cb, deep)
         return box
@@ -168,7 +190,9 @@ class Probe:
             self.wait_subscribers(topic)
         pub.publish(msg)
 
-    def wait_for(self, predicate: Callable[[], Any], timeout: float = 20.0, what: str = "condition") -> Any:
+    def wait_for(
+        self, predicate: Callable[[], Any], timeout: float = 20.0, what: str = "condition"
+    ) -> Any:
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             value = predicate()
@@ -179,7 +203,9 @@ class Probe:
 
     def wait_subscribers(self, topic: str, n: int = 1, timeout: float = 20.0) -> None:
         pub = self.pubs[topic]
-        self.wait_for(lambda: pub.get_subscription_count() >= n, timeout, f"a subscriber on {topic}")
+        self.wait_for(
+            lambda: pub.get_subscription_count() >= n, timeout, f"a subscriber on {topic}"
+        )
 
     def set_parameters(self, node_name: str, values: dict, timeout: float = 10.0):
         """Call <node>/set_parameters through the standard service; returns the list of results."""
@@ -187,7 +213,9 @@ class Probe:
 
         client = self.node.create_client(SetParameters, f"{node_name}/set_parameters")
         assert client.wait_for_service(timeout), f"no parameter service for {node_name}"
-        req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
+        req = SetParameters.Request(
+            parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+        )
         future = client.call_async(req)
         end = time.monotonic() + timeout
         while not future.done() and time.monotonic() < end:
@@ -212,7 +240,7 @@ class Probe:
         self._thread.join(2.0)
 
 
-def events(box: list, event: Optional[str] = None) -> list[dict]:
+def events(box: list, event: str | None = None) -> list[dict]:
     """The ~/status messages of a recorded box as dicts of their values (+ 'level', 'message')."""
     out = []
     for _, msg in box:
@@ -237,7 +265,9 @@ def finite_msg(msg) -> bool:
         elif hasattr(v, "get_fields_and_field_types"):
             if not finite_msg(v):
                 return False
-        elif isinstance(v, (list, tuple)) or (hasattr(v, "__len__") and not isinstance(v, (str, bytes))):
+        elif isinstance(v, (list, tuple)) or (
+            hasattr(v, "__len__") and not isinstance(v, (str, bytes))
+        ):
             for item in v:
                 if isinstance(item, float):
                     if not np.isfinite(item):

@@ -4,6 +4,7 @@ One arm runs in hold; the probe sends each malformed message to the topic it tar
 that the node reported exactly that rejection on ~/status (with the input topic and a reason), that the
 loop kept running, that nothing moved, and that no output ever carried a NaN.
 """
+
 import math
 import tempfile
 import time
@@ -35,20 +36,35 @@ MARK = 4242 * 1_000_000_000
 @pytest.fixture(scope="module")
 def arm():
     import os
-    domain = int(os.environ.get("CKCM_TEST_DOMAIN_BASE", "100")) + 20      # one of our 40, module-wide
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               PYTHONUNBUFFERED="1")
+
+    domain = int(os.environ.get("CKCM_TEST_DOMAIN_BASE", "100")) + 20  # one of our 40, module-wide
+    env = dict(
+        os.environ,
+        ROS_DOMAIN_ID=str(domain),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        PYTHONUNBUFFERED="1",
+    )
     probe = Probe(domain)
     box = {n: probe.watch(f"{n}/status", DiagnosticStatus, qos.STATUS) for n in (KIN, IDN, SIM)}
-    for topic, mtype in (("setpoint", MultiDOFJointTrajectory), ("actuator/command", JointState),
-                         ("actuator/state", JointState), ("platform/pose", PoseStamped), ("/clock", Clock)):
+    for topic, mtype in (
+        ("setpoint", MultiDOFJointTrajectory),
+        ("actuator/command", JointState),
+        ("actuator/state", JointState),
+        ("platform/pose", PoseStamped),
+        ("/clock", Clock),
+    ):
         box[topic] = probe.watch(topic, mtype)
     box["/diagnostics"] = probe.watch("/diagnostics", DiagnosticArray, qos.DIAGNOSTICS)
     procs = Arm(env, Path(tempfile.mkdtemp(prefix="ckcm-bad-input-")))
     probe.box = box
     try:
-        probe.wait_for(lambda: all(len(box[t]) > 5 for t in ("actuator/command", "actuator/state", "setpoint")),
-                       60, "the loop to run")
+        probe.wait_for(
+            lambda: all(
+                len(box[t]) > 5 for t in ("actuator/command", "actuator/state", "setpoint")
+            ),
+            60,
+            "the loop to run",
+        )
     except AssertionError:
         procs.stop()
         probe.close()
@@ -56,11 +72,17 @@ def arm():
     # a second node sends the bad messages, so that the recording probe only records what the nodes sent
     sender = Probe(domain, "sender")
     probe.send = sender
-    for topic, mtype in (("master/pose", PoseStamped), ("goal_pose", PoseStamped), ("goal_path", PoseArray)):
+    for topic, mtype in (
+        ("master/pose", PoseStamped),
+        ("goal_pose", PoseStamped),
+        ("goal_path", PoseArray),
+    ):
         sender.publisher(topic, mtype)
         sender.wait_subscribers(topic)
     for topic in ("setpoint", "actuator/state", "actuator/command"):
-        sender.publisher(topic, {"setpoint": MultiDOFJointTrajectory}.get(topic, JointState), qos.CONTROL)
+        sender.publisher(
+            topic, {"setpoint": MultiDOFJointTrajectory}.get(topic, JointState), qos.CONTROL
+        )
         sender.wait_subscribers(topic, 2)
     yield probe
     try:
@@ -82,7 +104,9 @@ def rejected(probe, node: str, topic: str) -> list[dict]:
 def send_and_expect(probe, node, topic, msg, why, profile=qos.INPUT):
     before = len(rejected(probe, node, topic))
     probe.send.publish(topic, msg, profile)
-    got = probe.wait_for(lambda: rejected(probe, node, topic)[before:], 20, f"{node} to reject {topic}: {why}")
+    got = probe.wait_for(
+        lambda: rejected(probe, node, topic)[before:], 20, f"{node} to reject {topic}: {why}"
+    )
     assert len(got) == 1, got
     assert why in got[0]["reason"], got[0]["reason"]
     assert got[0]["level"] == DiagnosticStatus.WARN
@@ -107,10 +131,20 @@ def test_master_stream(arm):
     bad = pose(HOME, now_ns(probe))
     bad.pose.orientation.w = math.inf
     send_and_expect(probe, KIN, "master/pose", bad, "non-finite")
-    send_and_expect(probe, KIN, "master/pose", with_quaternion(pose(HOME, now_ns(probe)), (0, 0, 0, 0)),
-                    "unit quaternion")
-    send_and_expect(probe, KIN, "master/pose", with_quaternion(pose(HOME, now_ns(probe)), (0, 0, 0, 1.5)),
-                    "unit quaternion")
+    send_and_expect(
+        probe,
+        KIN,
+        "master/pose",
+        with_quaternion(pose(HOME, now_ns(probe)), (0, 0, 0, 0)),
+        "unit quaternion",
+    )
+    send_and_expect(
+        probe,
+        KIN,
+        "master/pose",
+        with_quaternion(pose(HOME, now_ns(probe)), (0, 0, 0, 1.5)),
+        "unit quaternion",
+    )
     send_and_expect(probe, KIN, "master/pose", pose(HOME, now_ns(probe), "world"), "frame_id")
     send_and_expect(probe, KIN, "master/pose", pose(HOME, now_ns(probe) + 10**9), "future")
     probe.wait_for(lambda: now_ns(probe) > 300_000_000, 60, "0.3 s of simulated time")
@@ -121,16 +155,22 @@ def test_master_stream(arm):
     n = len(rejected(probe, KIN, "master/pose"))
     probe.send.publish("master/pose", ok)
     time.sleep(0.3)
-    assert len(rejected(probe, KIN, "master/pose")) == n, "a quaternion within 1e-3 of unit must be accepted"
+    assert len(rejected(probe, KIN, "master/pose")) == n, (
+        "a quaternion within 1e-3 of unit must be accepted"
+    )
     send_and_expect(probe, KIN, "master/pose", pose(HOME, t - 2_000_000), "back in time")
     assert probe.set_parameters(KIN, {"mode": "hold"})[0].successful
 
 
 def test_goals_outside_the_workspace(arm):
     probe = arm
-    r = send_and_expect(probe, KIN, "goal_pose", pose(HOME + [0, 0, -1.0, 0, 0, 0]), "outside the workspace")
+    r = send_and_expect(
+        probe, KIN, "goal_pose", pose(HOME + [0, 0, -1.0, 0, 0, 0]), "outside the workspace"
+    )
     assert "stroke" in r["reason"]
-    r = send_and_expect(probe, KIN, "goal_pose", pose(HOME + [0.0, 0.0, 0.0, 0.0, 1.3, 0.0]), "outside")
+    r = send_and_expect(
+        probe, KIN, "goal_pose", pose(HOME + [0.0, 0.0, 0.0, 0.0, 1.3, 0.0]), "outside"
+    )
     assert "angle" in r["reason"] or "stroke" in r["reason"]
     # near-singular goals: test_faults.py (ckcm.cond_max is set at start-up only)
     send_and_expect(probe, KIN, "goal_pose", pose(HOME, 0, "left/ckcm_base"), "frame_id")
@@ -146,8 +186,10 @@ def test_paths(arm):
     with_nan = PoseArray(header=Header(frame_id="ckcm_base"), poses=[cv.pose_to_msg(HOME)] * 3)
     with_nan.poses[1].position.y = math.nan
     send_and_expect(probe, KIN, "goal_path", with_nan, "non-finite")
-    outside = PoseArray(header=Header(frame_id="ckcm_base"),
-                        poses=[cv.pose_to_msg(HOME), cv.pose_to_msg(HOME + [0, 0, -1.0, 0, 0, 0])])
+    outside = PoseArray(
+        header=Header(frame_id="ckcm_base"),
+        poses=[cv.pose_to_msg(HOME), cv.pose_to_msg(HOME + [0, 0, -1.0, 0, 0, 0])],
+    )
     send_and_expect(probe, KIN, "goal_path", outside, "outside the workspace")
     wrong = PoseArray(header=Header(frame_id=""), poses=[cv.pose_to_msg(HOME)])
     send_and_expect(probe, KIN, "goal_path", wrong, "frame_id")
@@ -166,17 +208,21 @@ def test_setpoints_states_and_commands(arm):
     send_and_expect(probe, IDN, "setpoint", sp, "frame_id", qos.CONTROL)
 
     lengths = MODEL.inverse_kinematics(HOME)
-    five = cv.joint_state_to_msg(MARK, lengths[:5], np.zeros(5), np.zeros(5), names=cv.ACTUATOR_NAMES[:5])
+    five = cv.joint_state_to_msg(
+        MARK, lengths[:5], np.zeros(5), np.zeros(5), names=cv.ACTUATOR_NAMES[:5]
+    )
     send_and_expect(probe, IDN, "actuator/state", five, "actuators", qos.CONTROL)
     nan = cv.joint_state_to_msg(MARK, lengths, np.zeros(6), np.zeros(6))
     nan.position[2] = math.nan
     send_and_expect(probe, IDN, "actuator/state", nan, "non-finite", qos.CONTROL)
-    names = cv.joint_state_to_msg(MARK, lengths, np.zeros(6), np.zeros(6),
-                                  names=["a", "b", "c", "d", "e", "f"])
+    names = cv.joint_state_to_msg(
+        MARK, lengths, np.zeros(6), np.zeros(6), names=["a", "b", "c", "d", "e", "f"]
+    )
     send_and_expect(probe, IDN, "actuator/state", names, "actuators", qos.CONTROL)
 
-    seven = cv.joint_state_to_msg(MARK, np.zeros(7), np.zeros(7), np.zeros(7),
-                                  names=[f"act{i}" for i in range(1, 8)])
+    seven = cv.joint_state_to_msg(
+        MARK, np.zeros(7), np.zeros(7), np.zeros(7), names=[f"act{i}" for i in range(1, 8)]
+    )
     send_and_expect(probe, SIM, "actuator/command", seven, "actuators", qos.CONTROL)
     nan = cv.joint_state_to_msg(MARK, lengths, np.zeros(6), np.full(6, 100.0))
     nan.effort[0] = -math.inf
@@ -185,15 +231,21 @@ def test_setpoints_states_and_commands(arm):
 
 def test_invalid_parameters_through_the_service(arm):
     probe = arm
-    for node, name, value, why in [(KIN, "mode", "fly", "not one of"), (KIN, "rate", 0.0, "rate"),
-                                   (KIN, "teleop_timeout", "soon", "type"), (IDN, "kp_linear", -1.0, "kp_linear"),
-                                   (IDN, "ckcm.l_max", 0.2, "read-only"),
-                                   (SIM, "substeps", 0, "substeps"),
-                                   (SIM, "ckcm.g", [0.0, 0.0], "read-only")]:
+    for node, name, value, why in [
+        (KIN, "mode", "fly", "not one of"),
+        (KIN, "rate", 0.0, "rate"),
+        (KIN, "teleop_timeout", "soon", "type"),
+        (IDN, "kp_linear", -1.0, "kp_linear"),
+        (IDN, "ckcm.l_max", 0.2, "read-only"),
+        (SIM, "substeps", 0, "substeps"),
+        (SIM, "ckcm.g", [0.0, 0.0], "read-only"),
+    ]:
         before = len(rejected(probe, node, "parameters"))
         result = probe.set_parameters(node, {name: value})[0]
         assert not result.successful and why in result.reason, (name, result.reason)
-        got = probe.wait_for(lambda: rejected(probe, node, "parameters")[before:], 10, f"{node} report")
+        got = probe.wait_for(
+            lambda: rejected(probe, node, "parameters")[before:], 10, f"{node} report"
+        )
         assert name in got[0]["message"]
 
 
@@ -201,11 +253,21 @@ def test_nothing_moved_and_no_nan(arm):
     """After all of the above: the loop still runs, the platform holds home, no output carried a NaN."""
     probe = arm
     n = len(probe.box["actuator/state"])
-    probe.wait_for(lambda: len(probe.box["actuator/state"]) > n + 50, 30, "the loop to keep running")
+    probe.wait_for(
+        lambda: len(probe.box["actuator/state"]) > n + 50, 30, "the loop to keep running"
+    )
     last = probe.box["platform/pose"][-1][1]
     assert np.allclose(cv.pose_from_msg(last.pose), HOME, atol=1e-9)
     for topic in ("setpoint", "actuator/command", "actuator/state", "platform/pose"):
         msgs = [m for _, m in list(probe.box[topic]) if stamp(m) != MARK]
         assert msgs and all(finite_msg(m) for m in msgs), topic
-    probe.wait_for(lambda: any(kv.key == "rejected/master/pose" for _, a in probe.box["/diagnostics"]
-                               for s in a.status for kv in s.values), 10, "counters in /diagnostics")
+    probe.wait_for(
+        lambda: any(
+            kv.key == "rejected/master/pose"
+            for _, a in probe.box["/diagnostics"]
+            for s in a.status
+            for kv in s.values
+        ),
+        10,
+        "counters in /diagnostics",
+    )

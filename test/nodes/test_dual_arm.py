@@ -6,6 +6,7 @@ autonomous mode too (so a leaked goal would move it); each arm runs on its own c
 nobody publishes /clock), every message carries the arm's own frames, and a goal in the other arm's frame is
 rejected.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -13,7 +14,6 @@ import pytest
 
 from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.tools.procs import NODES, ProcessGroup, config_dir
-
 
 ARMS = ("left", "right")
 
@@ -50,19 +50,36 @@ def test_goal_to_left_moves_only_left_and_clocks_are_separate(graph):
     frames = {arm: set() for arm in ARMS}
     clocks = {arm: [] for arm in ARMS}
     for arm in ARMS:
-        node.create_subscription(PoseStamped, f"/{arm}/platform/pose",
-                                 lambda m, arm=arm: (poses[arm].append(pose_stamped_from_msg(m, m.header.frame_id)),
-                                                     frames[arm].add(m.header.frame_id)), qos.CONTROL)
-        node.create_subscription(Clock, f"/{arm}/clock", lambda m, arm=arm: clocks[arm].append(stamp_to_ns(m.clock)),
-                                 qos.CONTROL)
+        node.create_subscription(
+            PoseStamped,
+            f"/{arm}/platform/pose",
+            lambda m, arm=arm: (
+                poses[arm].append(pose_stamped_from_msg(m, m.header.frame_id)),
+                frames[arm].add(m.header.frame_id),
+            ),
+            qos.CONTROL,
+        )
+        node.create_subscription(
+            Clock,
+            f"/{arm}/clock",
+            lambda m, arm=arm: clocks[arm].append(stamp_to_ns(m.clock)),
+            qos.CONTROL,
+        )
     status = StatusLog(node, [f"/{arm}/kinematics_node" for arm in ARMS])
-    ok = probe.spin_until(lambda: all(status.find(f"/{a}/kinematics_node", "initialised") for a in ARMS) and
-                          all(poses[a] for a in ARMS), 60.0)
+    ok = probe.spin_until(
+        lambda: (
+            all(status.find(f"/{a}/kinematics_node", "initialised") for a in ARMS)
+            and all(poses[a] for a in ARMS)
+        ),
+        60.0,
+    )
     assert ok, f"nodes did not come up: {[c.log_tail() for c in group.children]}"
     assert not group.dead()
 
     for arm in ARMS:
-        assert set_parameters(node, f"/{arm}/kinematics_node", {"mode": "autonomous"}) == [(True, "")]
+        assert set_parameters(node, f"/{arm}/kinematics_node", {"mode": "autonomous"}) == [
+            (True, "")
+        ]
     model = CkcmModel(CkcmParams.from_yaml(config_dir() / "ckcm_params.yaml"))
     home = model.home_pose()
     right_before = poses["right"][-1][1].copy()
@@ -70,22 +87,32 @@ def test_goal_to_left_moves_only_left_and_clocks_are_separate(graph):
 
     pub_left = node.create_publisher(PoseStamped, "/left/goal_pose", qos.INPUT)
     pub_right = node.create_publisher(PoseStamped, "/right/goal_pose", qos.INPUT)
-    assert probe.spin_until(lambda: pub_left.get_subscription_count() > 0 and
-                            pub_right.get_subscription_count() > 0, 20.0)
+    assert probe.spin_until(
+        lambda: pub_left.get_subscription_count() > 0 and pub_right.get_subscription_count() > 0,
+        20.0,
+    )
     # the left arm's goal, and the same goal sent to the right arm in the LEFT arm's frame (must be rejected)
     pub_left.publish(pose_stamped_to_msg(0, "left/ckcm_base", goal))
     pub_right.publish(pose_stamped_to_msg(0, "left/ckcm_base", goal))
-    assert probe.spin_until(lambda: status.find("/left/kinematics_node", "reached", goal="pose"), 120.0), \
-        "left arm never reported the goal reached"
-    assert probe.spin_until(lambda: status.find("/right/kinematics_node", "rejected"), 10.0), \
+    assert probe.spin_until(
+        lambda: status.find("/left/kinematics_node", "reached", goal="pose"), 120.0
+    ), "left arm never reported the goal reached"
+    assert probe.spin_until(lambda: status.find("/right/kinematics_node", "rejected"), 10.0), (
         "the right arm did not reject a goal in the left arm's frame"
-    probe.spin_for(1.0)   # let the left platform settle on the goal and the right one show any drift
+    )
+    probe.spin_for(
+        1.0
+    )  # let the left platform settle on the goal and the right one show any drift
 
     left_now, right_now = poses["left"][-1][1], poses["right"][-1][1]
     assert np.max(np.abs(left_now[:3] - goal[:3])) < 1e-3, f"left at {left_now}, goal {goal}"
     assert np.max(np.abs(left_now[3:] - goal[3:])) < 1e-2
-    assert np.max(np.abs(right_now - right_before)) < 1e-4, f"right arm moved: {right_before} -> {right_now}"
-    assert not status.find("/right/kinematics_node", "goal"), "the right arm accepted a goal it was never sent"
+    assert np.max(np.abs(right_now - right_before)) < 1e-4, (
+        f"right arm moved: {right_before} -> {right_now}"
+    )
+    assert not status.find("/right/kinematics_node", "goal"), (
+        "the right arm accepted a goal it was never sent"
+    )
     assert not status.find("/right/kinematics_node", "reached")
 
     # frames: each arm only its own

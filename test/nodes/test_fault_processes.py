@@ -81,7 +81,8 @@ def _stop_and_check(popen: subprocess.Popen, log: Path, sig: int, moment: str) -
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_stop_signal_at_any_moment(name, sig, ros_env, ros_domain, tmp_path):
     """During the imports (0.2 s and 0.6 s after the interpreter is up: the heavy imports take
-    about a second) and once the node is on the graph."""
+    about a second) and once the node is on the graph.
+    """
     yaml = dict(NODE_YAMLS).get(name)
     args = ["--ros-args", *node_args(node_yaml=yaml)]
     expected = {n.strip("/") for n in (KIN, IDN, SIM)} if name == "ckcm_arm" else {name}

@@ -15,6 +15,7 @@ SIGINT afterwards.
 Some inputs are also outputs of another node (platform/pose, setpoint, actuator/state, actuator/command), so the
 fuzzer publishes pre-serialised bytes and the checker skips exactly the byte strings it sent itself.
 """
+
 from __future__ import annotations
 
 import math
@@ -29,11 +30,19 @@ from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.tools.procs import NODES, ProcessGroup, config_dir
 
 ARM = "fuzz"
-TOTAL = 10_500                      # messages sent (>= 10,000)
-RATE = 700.0                        # messages per second: the nodes see (almost) every one
+TOTAL = 10_500  # messages sent (>= 10,000)
+RATE = 700.0  # messages per second: the nodes see (almost) every one
 VALID_SHARE = 0.3
 BAD_FLOATS = (math.nan, math.inf, -math.inf, 1e308, -1e308, 1e-320)
-FRAMES_BAD = ("", "ckcm_base", "left/ckcm_base", "fuzz/ckcm_payload", "map", "x" * 300, "fuzz/ckcm_base ")
+FRAMES_BAD = (
+    "",
+    "ckcm_base",
+    "left/ckcm_base",
+    "fuzz/ckcm_payload",
+    "map",
+    "x" * 300,
+    "fuzz/ckcm_base ",
+)
 
 
 # ------------------------------------------------------------------------------------------- checker
@@ -90,23 +99,30 @@ class Fuzzer:
         return good + self.rng.uniform(-spread, spread)
 
     def stamp(self, valid: bool):
-        from ckcm_ros.ros.convert import ns_to_stamp
         from builtin_interfaces.msg import Time
+
+        from ckcm_ros.ros.convert import ns_to_stamp
 
         if valid:
             return ns_to_stamp(self.now_ns)
         kind = self.rng.randrange(6)
         if kind == 0:
-            return ns_to_stamp(max(0, self.now_ns - int(self.rng.uniform(0.2, 1e4) * 1e9)))   # the past
+            return ns_to_stamp(
+                max(0, self.now_ns - int(self.rng.uniform(0.2, 1e4) * 1e9))
+            )  # the past
         if kind == 1:
-            return ns_to_stamp(self.now_ns + int(self.rng.uniform(0.2, 1e6) * 1e9))           # the future
+            return ns_to_stamp(self.now_ns + int(self.rng.uniform(0.2, 1e6) * 1e9))  # the future
         if kind == 2:
-            return Time(sec=-self.rng.randrange(1, 2**31), nanosec=0)                          # negative
+            return Time(sec=-self.rng.randrange(1, 2**31), nanosec=0)  # negative
         if kind == 3:
-            return Time(sec=self.rng.randrange(0, 2**31), nanosec=self.rng.randrange(10**9, 2**32))  # nanosec overflow
+            return Time(
+                sec=self.rng.randrange(0, 2**31), nanosec=self.rng.randrange(10**9, 2**32)
+            )  # nanosec overflow
         if kind == 4:
             return Time(sec=0, nanosec=0)
-        return ns_to_stamp(self.now_ns + self.rng.randrange(-2_000_000, 2_000_000))         # jitter around now
+        return ns_to_stamp(
+            self.now_ns + self.rng.randrange(-2_000_000, 2_000_000)
+        )  # jitter around now
 
     def header(self, valid: bool):
         from std_msgs.msg import Header
@@ -119,7 +135,9 @@ class Fuzzer:
 
         q = quaternion_from_euler(np.asarray(eta, dtype=float))
         if valid:
-            return tuple(q * (1 + self.rng.uniform(-5e-4, 5e-4)))     # within the renormalising tolerance
+            return tuple(
+                q * (1 + self.rng.uniform(-5e-4, 5e-4))
+            )  # within the renormalising tolerance
         kind = self.rng.randrange(5)
         if kind == 0:
             return (0.0, 0.0, 0.0, 0.0)
@@ -137,16 +155,22 @@ class Fuzzer:
         from geometry_msgs.msg import Point, Pose, Quaternion
 
         if valid:
-            phi = self.home + np.array([self.rng.uniform(-spread, spread) for _ in range(3)] +
-                                       [self.rng.uniform(-0.05, 0.05) for _ in range(3)])
+            phi = self.home + np.array(
+                [self.rng.uniform(-spread, spread) for _ in range(3)]
+                + [self.rng.uniform(-0.05, 0.05) for _ in range(3)]
+            )
             pos = phi[:3]
         else:
-            phi = self.home + np.array([self.rng.uniform(-0.5, 0.5) for _ in range(3)] +
-                                       [self.rng.uniform(-2, 2) for _ in range(3)])
+            phi = self.home + np.array(
+                [self.rng.uniform(-0.5, 0.5) for _ in range(3)]
+                + [self.rng.uniform(-2, 2) for _ in range(3)]
+            )
             pos = [self.f(v, 0.3) for v in phi[:3]]
         q = self.quat(valid or self.rng.random() < 0.5, phi[3:])
-        return Pose(position=Point(x=float(pos[0]), y=float(pos[1]), z=float(pos[2])),
-                    orientation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])))
+        return Pose(
+            position=Point(x=float(pos[0]), y=float(pos[1]), z=float(pos[2])),
+            orientation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])),
+        )
 
     def pose_stamped(self, valid: bool):
         from geometry_msgs.msg import PoseStamped
@@ -160,7 +184,7 @@ class Fuzzer:
             n = self.rng.randrange(1, 6)
         else:
             n = self.rng.choice((0, 0, 1, 3, 1001, 5000))
-        if n > 10:     # oversized: one pose repeated (generating thousands would only cost test time)
+        if n > 10:  # oversized: one pose repeated (generating thousands would only cost test time)
             poses = [self.pose(self.rng.random() < 0.7)] * n
         else:
             poses = [self.pose(valid or self.rng.random() < 0.7) for _ in range(n)]
@@ -171,35 +195,52 @@ class Fuzzer:
         from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
         def vec(scale: float, good: bool) -> Vector3:
-            return Vector3(x=self.f(0.0, scale) if not good else self.rng.uniform(-scale, scale),
-                           y=self.f(0.0, scale) if not good else self.rng.uniform(-scale, scale),
-                           z=self.f(0.0, scale) if not good else self.rng.uniform(-scale, scale))
+            return Vector3(
+                x=self.f(0.0, scale) if not good else self.rng.uniform(-scale, scale),
+                y=self.f(0.0, scale) if not good else self.rng.uniform(-scale, scale),
+                z=self.f(0.0, scale) if not good else self.rng.uniform(-scale, scale),
+            )
 
         pose = self.pose(valid or self.rng.random() < 0.5, spread=0.005)
         good = valid or self.rng.random() < 0.5
-        tr = Transform(translation=Vector3(x=pose.position.x, y=pose.position.y, z=pose.position.z),
-                       rotation=Quaternion(x=pose.orientation.x, y=pose.orientation.y, z=pose.orientation.z,
-                                           w=pose.orientation.w))
+        tr = Transform(
+            translation=Vector3(x=pose.position.x, y=pose.position.y, z=pose.position.z),
+            rotation=Quaternion(
+                x=pose.orientation.x,
+                y=pose.orientation.y,
+                z=pose.orientation.z,
+                w=pose.orientation.w,
+            ),
+        )
         counts = (1, 1, 1) if valid else tuple(self.rng.choice((0, 1, 1, 2)) for _ in range(3))
         point = MultiDOFJointTrajectoryPoint(
-            transforms=[tr] * counts[0], velocities=[Twist(linear=vec(0.01, good), angular=vec(0.02, good))] * counts[1],
-            accelerations=[Twist(linear=vec(0.1, good), angular=vec(0.2, good))] * counts[2])
-        joints = [f"{ARM}/ckcm_payload"] if valid or self.rng.random() < 0.5 else \
-            self.rng.choice(([], ["ckcm_payload"], ["a", "b"], [f"{ARM}/ckcm_payload"] * 2))
+            transforms=[tr] * counts[0],
+            velocities=[Twist(linear=vec(0.01, good), angular=vec(0.02, good))] * counts[1],
+            accelerations=[Twist(linear=vec(0.1, good), angular=vec(0.2, good))] * counts[2],
+        )
+        joints = (
+            [f"{ARM}/ckcm_payload"]
+            if valid or self.rng.random() < 0.5
+            else self.rng.choice(([], ["ckcm_payload"], ["a", "b"], [f"{ARM}/ckcm_payload"] * 2))
+        )
         npoints = 1 if valid or self.rng.random() < 0.5 else self.rng.choice((0, 2, 50))
-        return MultiDOFJointTrajectory(header=self.header(valid), joint_names=joints, points=[point] * npoints)
+        return MultiDOFJointTrajectory(
+            header=self.header(valid), joint_names=joints, points=[point] * npoints
+        )
 
     def joint_state(self, valid: bool, lengths: np.ndarray):
         from sensor_msgs.msg import JointState
 
         names = list(self.names)
         if valid:
-            self.rng.shuffle(names)          # any order is allowed
+            self.rng.shuffle(names)  # any order is allowed
             order = [self.names.index(n) for n in names]
             pos = [float(lengths[i] + self.rng.uniform(-1e-4, 1e-4)) for i in order]
             vel = [self.rng.uniform(-1e-3, 1e-3) for _ in order]
             eff = [self.rng.uniform(0.0, 300.0) for _ in order]
-            return JointState(header=self.header(True), name=names, position=pos, velocity=vel, effort=eff)
+            return JointState(
+                header=self.header(True), name=names, position=pos, velocity=vel, effort=eff
+            )
         kind = self.rng.randrange(6)
         if kind == 0:
             names = names[: self.rng.randrange(0, 6)]
@@ -218,12 +259,17 @@ class Fuzzer:
                 return [0.0] * self.rng.choice((1, 5, 7, 10_000))
             return [self.f(v, 0.01) for v in good]
 
-        return JointState(header=self.header(False), name=names, position=field(list(lengths)),
-                          velocity=field([0.0] * 6), effort=field([200.0] * 6))
+        return JointState(
+            header=self.header(False),
+            name=names,
+            position=field(list(lengths)),
+            velocity=field([0.0] * 6),
+            effort=field([200.0] * 6),
+        )
 
 
 # ------------------------------------------------------------------------------------------- the test
-INPUTS = {   # relative topic -> (type, generator name)
+INPUTS = {  # relative topic -> (type, generator name)
     "master/pose": ("geometry_msgs.msg.PoseStamped", "pose_stamped"),
     "goal_pose": ("geometry_msgs.msg.PoseStamped", "pose_stamped"),
     "goal_path": ("geometry_msgs.msg.PoseArray", "pose_array"),
@@ -245,13 +291,31 @@ OUTPUTS = {
 LOOP = ("setpoint", "actuator/command", "actuator/state", "platform/pose", "clock")
 #: node -> (parameter, invalid value): out of range, non-finite, wrong type, read-only, inconsistent machine
 INVALID_PARAMETERS = {
-    "kinematics_node": [("mode", "banana"), ("teleop_timeout", -1.0), ("teleop_timeout", math.nan),
-                        ("rate", math.inf), ("speed_fraction", 2.0), ("mode", 3), ("ckcm.m", -5.0),
-                        ("ckcm.l_min", 5.0), ("frame_prefix", "right/")],
-    "inverse_dynamics_node": [("kp_linear", -1.0), ("kd_angular", math.nan), ("feedback", "yes"),
-                              ("ckcm.g", [0.0, 0.0]), ("ckcm.I", [1.0, math.inf, 1.0])],
-    "actuator_sim_node": [("substeps", 0), ("dt", 0.01), ("lockstep", False), ("noise_position", -0.1),
-                          ("speed_margin", math.nan)],
+    "kinematics_node": [
+        ("mode", "banana"),
+        ("teleop_timeout", -1.0),
+        ("teleop_timeout", math.nan),
+        ("rate", math.inf),
+        ("speed_fraction", 2.0),
+        ("mode", 3),
+        ("ckcm.m", -5.0),
+        ("ckcm.l_min", 5.0),
+        ("frame_prefix", "right/"),
+    ],
+    "inverse_dynamics_node": [
+        ("kp_linear", -1.0),
+        ("kd_angular", math.nan),
+        ("feedback", "yes"),
+        ("ckcm.g", [0.0, 0.0]),
+        ("ckcm.I", [1.0, math.inf, 1.0]),
+    ],
+    "actuator_sim_node": [
+        ("substeps", 0),
+        ("dt", 0.01),
+        ("lockstep", False),
+        ("noise_position", -0.1),
+        ("speed_margin", math.nan),
+    ],
 }
 
 
@@ -295,32 +359,52 @@ def test_fuzz_every_input_of_every_node(ros_env, ros_domain, tmp_path: Path):
         for s in msg.status:
             if s.name.startswith(f"/{ARM}/"):
                 received[f"diagnostics {s.name}"] += 1
-                counters[s.name] = {kv.key: int(kv.value) for kv in s.values
-                                    if kv.key.startswith(("rejected/", "errors/")) and kv.value.isdigit()}
+                counters[s.name] = {
+                    kv.key: int(kv.value)
+                    for kv in s.values
+                    if kv.key.startswith(("rejected/", "errors/")) and kv.value.isdigit()
+                }
 
     try:
         for topic, dotted in OUTPUTS.items():
             cls = _type(dotted)
             profile = qos.MARKERS if topic == "platform/markers" else qos.CONTROL
-            node.create_subscription(cls, f"/{ARM}/{topic}", lambda raw, t=topic, c=cls: on_output(t, c, raw),
-                                     profile, raw=True)
+            node.create_subscription(
+                cls,
+                f"/{ARM}/{topic}",
+                lambda raw, t=topic, c=cls: on_output(t, c, raw),
+                profile,
+                raw=True,
+            )
         node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, qos.DIAGNOSTICS)
-        for n in NODES:    # status events carry no floats, but check them too
-            node.create_subscription(DiagnosticStatus, f"/{ARM}/{n}/status",
-                                     lambda m: bad.extend(nonfinite_fields(m)), qos.STATUS)
+        for n in NODES:  # status events carry no floats, but check them too
+            node.create_subscription(
+                DiagnosticStatus,
+                f"/{ARM}/{n}/status",
+                lambda m: bad.extend(nonfinite_fields(m)),
+                qos.STATUS,
+            )
         status = StatusLog(node, [f"/{ARM}/kinematics_node"])
-        assert probe.spin_until(lambda: status.find(f"/{ARM}/kinematics_node", "initialised"), 60.0), \
-            [c.log_tail() for c in group.children]
+        assert probe.spin_until(
+            lambda: status.find(f"/{ARM}/kinematics_node", "initialised"), 60.0
+        ), [c.log_tail() for c in group.children]
 
-        pubs = {t: node.create_publisher(_type(d), f"/{ARM}/{t}",
-                                         qos.INPUT if t in ("master/pose", "goal_pose", "goal_path") else qos.CONTROL)
-                for t, (d, _) in INPUTS.items()}
-        assert probe.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 20.0)
+        pubs = {
+            t: node.create_publisher(
+                _type(d),
+                f"/{ARM}/{t}",
+                qos.INPUT if t in ("master/pose", "goal_pose", "goal_path") else qos.CONTROL,
+            )
+            for t, (d, _) in INPUTS.items()
+        }
+        assert probe.spin_until(
+            lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 20.0
+        )
 
         # invalid parameter values: refused with a reason, nothing changes
         for target, params in INVALID_PARAMETERS.items():
             for name, value in params:
-                (ok, reason), = set_parameters(node, f"/{ARM}/{target}", {name: value})
+                ((ok, reason),) = set_parameters(node, f"/{ARM}/{target}", {name: value})
                 assert not ok and reason, f"/{ARM}/{target}: {name} := {value!r} accepted"
 
         fuzz = Fuzzer(seed=1234, model=model)
@@ -339,15 +423,19 @@ def test_fuzz_every_input_of_every_node(ros_env, ros_domain, tmp_path: Path):
             pubs[topic].publish(raw)
             sent_per_topic[topic] += 1
             if i % 1500 == 750:
-                (ok, reason), = set_parameters(node, f"/{ARM}/kinematics_node", {"mode": modes[(i // 1500) % 3]})
+                ((ok, reason),) = set_parameters(
+                    node, f"/{ARM}/kinematics_node", {"mode": modes[(i // 1500) % 3]}
+                )
                 assert ok, reason
             ahead = (i + 1) / RATE - (time.monotonic() - t_start)
             if ahead > 0 or i % 25 == 0:
                 probe.spin_for(max(ahead, 0.0))
             if i % 25 == 0:
                 dead = group.dead()
-                assert not dead, f"{[c.name for c in dead]} died after {i} fuzz messages:\n" + \
-                    "\n".join(c.log_tail(40) for c in dead)
+                assert not dead, (
+                    f"{[c.name for c in dead]} died after {i} fuzz messages:\n"
+                    + "\n".join(c.log_tail(40) for c in dead)
+                )
         fuzz_seconds = time.monotonic() - t_start
         assert sum(sent_per_topic.values()) >= 10_000
 
@@ -357,7 +445,9 @@ def test_fuzz_every_input_of_every_node(ros_env, ros_domain, tmp_path: Path):
         before = Counter(received)
         probe.spin_for(2.5)
         stalled = [t for t in LOOP if received[t] <= before[t]]
-        assert not stalled, f"no longer published after the fuzz: {stalled} (counts {dict(received)})"
+        assert not stalled, (
+            f"no longer published after the fuzz: {stalled} (counts {dict(received)})"
+        )
         for n in NODES:
             key = f"diagnostics /{ARM}/{n}"
             assert received[key] > before[key], f"/{ARM}/{n} stopped publishing /diagnostics"
@@ -365,16 +455,29 @@ def test_fuzz_every_input_of_every_node(ros_env, ros_domain, tmp_path: Path):
         assert not bad, f"non-finite floats published: {bad}"
 
         # every input's rejections were counted, nothing raised unexpectedly
-        owner = {"master/pose": "kinematics_node", "goal_pose": "kinematics_node", "goal_path": "kinematics_node",
-                 "platform/pose": "kinematics_node", "setpoint": "inverse_dynamics_node",
-                 "actuator/state": "inverse_dynamics_node", "actuator/command": "actuator_sim_node"}
+        owner = {
+            "master/pose": "kinematics_node",
+            "goal_pose": "kinematics_node",
+            "goal_path": "kinematics_node",
+            "platform/pose": "kinematics_node",
+            "setpoint": "inverse_dynamics_node",
+            "actuator/state": "inverse_dynamics_node",
+            "actuator/command": "actuator_sim_node",
+        }
         for topic, n in owner.items():
             c = counters.get(f"/{ARM}/{n}", {})
-            assert c.get(f"rejected/{topic}", 0) > 0, f"/{ARM}/{n} counted no rejected {topic}: {c}"
-        errors = {n: {k: v for k, v in c.items() if k.startswith("errors/") and v} for n, c in counters.items()}
+            assert c.get(f"rejected/{topic}", 0) > 0, (
+                f"/{ARM}/{n} counted no rejected {topic}: {c}"
+            )
+        errors = {
+            n: {k: v for k, v in c.items() if k.startswith("errors/") and v}
+            for n, c in counters.items()
+        }
         assert not any(errors.values()), f"unexpected exceptions while handling input: {errors}"
-        print(f"fuzz: {sum(sent_per_topic.values())} messages in {fuzz_seconds:.1f} s {dict(sent_per_topic)}; "
-              f"received {dict(received)}; counters {counters}")
+        print(
+            f"fuzz: {sum(sent_per_topic.values())} messages in {fuzz_seconds:.1f} s {dict(sent_per_topic)}; "
+            f"received {dict(received)}; counters {counters}"
+        )
     finally:
         probe.close()
         codes = group.stop()

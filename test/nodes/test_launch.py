@@ -4,6 +4,7 @@ The launch file needs ``launch`` / ``launch_ros`` (a real Jazzy install); that p
 are not importable. The node start-up it relies on (namespaces, clock remapping, frames, params files) is
 checked everywhere.
 """
+
 from __future__ import annotations
 
 import ast
@@ -31,13 +32,17 @@ def test_node_spec_follows_the_topic_contract(arm):
         spec = node_spec(arm, exe, config=config)
         assert spec.namespace == f"/{arm}"
         assert dict(spec.remappings) == {"/clock": f"/{arm}/clock"}
-        assert spec.parameters["frame_prefix"] == f"{arm}/" and spec.parameters["use_sim_time"] is True
+        assert (
+            spec.parameters["frame_prefix"] == f"{arm}/"
+            and spec.parameters["use_sim_time"] is True
+        )
         assert spec.params_files[0] == config / "ckcm_params.yaml"
         assert all(f.is_file() for f in spec.params_files)
         args = spec.ros_args()
         assert args[:3] == ["--ros-args", "-r", f"__ns:=/{arm}"]
-        assert args.index("-p") > max(i for i, a in enumerate(args) if a == "--params-file"), \
+        assert args.index("-p") > max(i for i, a in enumerate(args) if a == "--params-file"), (
             "-p overrides must come after the params files"
+        )
 
 
 def _load_launch_module():
@@ -50,9 +55,10 @@ def _load_launch_module():
 def test_launch_description_starts_three_nodes_per_arm(monkeypatch):
     pytest.importorskip("launch")
     pytest.importorskip("launch_ros")
-    from launch import LaunchContext
     from launch.actions import DeclareLaunchArgument
     from launch_ros.actions import Node
+
+    from launch import LaunchContext
 
     module = _load_launch_module()
     ld = module.generate_launch_description()
@@ -65,4 +71,4 @@ def test_launch_description_starts_three_nodes_per_arm(monkeypatch):
     actions = module._setup(context)
     assert len(actions) == 6 and all(isinstance(a, Node) for a in actions)
     context.launch_configurations.update({"arms": "left", "record": "/tmp/bag"})
-    assert len(module._setup(context)) == 4    # three nodes + the recorder
+    assert len(module._setup(context)) == 4  # three nodes + the recorder

@@ -3,6 +3,7 @@
 Each test starts kinematics_node, inverse_dynamics_node and actuator_sim_node as separate processes (the
 console scripts, as ``ros2 run`` would) on the test's own ROS domain and watches them from an rclpy probe.
 """
+
 import signal
 import tempfile
 import time
@@ -33,18 +34,33 @@ KIN, IDN, SIM = "/kinematics_node", "/inverse_dynamics_node", "/actuator_sim_nod
 def rig(ros_domain, ros_env, request):
     """(probe, start) where start(**node_args) launches the arm once the probe watches every topic."""
     probe = Probe(ros_domain)
-    box = {name: probe.watch(f"{name}/status", DiagnosticStatus, qos.STATUS) for name in (KIN, IDN, SIM)}
-    for topic, mtype in (("setpoint", MultiDOFJointTrajectory), ("actuator/command", JointState),
-                         ("actuator/state", JointState), ("platform/pose", PoseStamped), ("/clock", Clock),
-                         ("actuator/force_terms", Float64MultiArray)):
+    box = {
+        name: probe.watch(f"{name}/status", DiagnosticStatus, qos.STATUS)
+        for name in (KIN, IDN, SIM)
+    }
+    for topic, mtype in (
+        ("setpoint", MultiDOFJointTrajectory),
+        ("actuator/command", JointState),
+        ("actuator/state", JointState),
+        ("platform/pose", PoseStamped),
+        ("/clock", Clock),
+        ("actuator/force_terms", Float64MultiArray),
+    ):
         box[topic] = probe.watch(topic, mtype)
     arms = []
-    logdir = Path(tempfile.mkdtemp(prefix=f"ckcm-{request.node.name[:40]}-"))   # survives other pytest runs
+    logdir = Path(
+        tempfile.mkdtemp(prefix=f"ckcm-{request.node.name[:40]}-")
+    )  # survives other pytest runs
 
     def start(**kw) -> Arm:
         arm = Arm(ros_env, logdir, **kw)
         arms.append(arm)
-        loop = ("actuator/command", "actuator/state", "setpoint", "platform/pose")   # the probe hears all
+        loop = (
+            "actuator/command",
+            "actuator/state",
+            "setpoint",
+            "platform/pose",
+        )  # the probe hears all
         probe.wait_for(lambda: all(len(box[t]) > 5 for t in loop), 60, "the loop to run")
         return arm
 
@@ -103,11 +119,15 @@ def assert_one_per_step(probe):
 @pytest.mark.parametrize("composed", [False, True], ids=["separate", "composed"])
 def test_ellipse_tracking_lockstep(rig, composed):
     """The paper's ellipse at Vmax = 0.17 m/s, nominal model, lockstep: RMS setpoint-vs-measured <= 1 um,
-    with the nodes as separate processes and composed in one (the control path handed over in-process)."""
+    with the nodes as separate processes and composed in one (the control path handed over in-process).
+    """
     probe, start = rig
     ellipse = EllipseTrajectory(MODEL, 0.17)
     first = ellipse.sample(np.array(0.0))[0]
-    start(sim=["-p", "initial_pose:=[" + ",".join(repr(float(v)) for v in first) + "]"], composed=composed)
+    start(
+        sim=["-p", "initial_pose:=[" + ",".join(repr(float(v)) for v in first) + "]"],
+        composed=composed,
+    )
     set_mode(probe, "autonomous")
     reply = probe.call_trigger(f"{KIN}/run_ellipse")
     assert reply.success, reply.message
@@ -123,10 +143,12 @@ def test_ellipse_tracking_lockstep(rig, composed):
             orient.append(np.max(np.abs(phi[3:] - measured[3:])))
             speeds.append(np.max(np.abs(MODEL.actuator_velocities(phi, phid))))
     moving = np.array(speeds) > 1e-6
-    assert moving.sum() * 1e-3 > 0.9 * ellipse.duration           # the ellipse was really run
+    assert moving.sum() * 1e-3 > 0.9 * ellipse.duration  # the ellipse was really run
     rms = float(np.sqrt(np.mean(np.square(err))))
-    print(f"ellipse lockstep: {len(err)} steps, RMS {rms * 1e6:.4f} um, peak {max(err) * 1e6:.4f} um, "
-          f"orientation peak {max(orient):.3g} rad, peak actuator speed {max(speeds):.4f} m/s")
+    print(
+        f"ellipse lockstep: {len(err)} steps, RMS {rms * 1e6:.4f} um, peak {max(err) * 1e6:.4f} um, "
+        f"orientation peak {max(orient):.3g} rad, peak actuator speed {max(speeds):.4f} m/s"
+    )
     assert rms <= 1e-6 and max(err) <= 3e-6 and max(orient) < 1e-5
     assert max(speeds) <= 0.17 * (1 + 1e-3)
     assert_one_per_step(probe)
@@ -138,7 +160,9 @@ def test_ellipse_tracking_lockstep(rig, composed):
     # force terms: the feedforward of eq 45 at the setpoint, which the command matches when tracking is exact
     terms = [cv.force_terms_from_msg(m) for _, m in list(probe.box["actuator/force_terms"])]
     assert len(terms) > 1000
-    assert np.allclose([f["total"] for f in terms], [f["inertial"] + f["velocity"] + f["gravity"] for f in terms])
+    assert np.allclose(
+        [f["total"] for f in terms], [f["inertial"] + f["velocity"] + f["gravity"] for f in terms]
+    )
     # The command is eq 45 evaluated for the middle of its zero-order-hold step, with the acceleration the
     # setpoint holds over that step; when tracking is exact the measured state is the setpoint's, so the
     # command must equal the model's forces (in this process) at the setpoint's mid-step state.
@@ -150,21 +174,28 @@ def test_ellipse_tracking_lockstep(rig, composed):
     ff = MODEL.actuator_forces(phi_m, phid_m, np.array([a for *_, a in ks])).total
     dev = np.abs(ff - np.array([cmd[t].effort for t, *_ in ks]))
     print(f"|command - eq 45 at the mid-step setpoint| max {dev.max():.3g} N over {len(ks)} steps")
-    assert len(ks) > 100 and dev.max() < 0.01                                  # newtons, out of hundreds
-    assert np.max(np.abs([f["velocity"] for f in terms])) > 0.01          # eq 45 keeps the velocity products
+    assert len(ks) > 100 and dev.max() < 0.01  # newtons, out of hundreds
+    assert (
+        np.max(np.abs([f["velocity"] for f in terms])) > 0.01
+    )  # eq 45 keeps the velocity products
 
 
 def _velocity_steps(sp, t_from, t_to):
     """Max actuator-space acceleration implied by consecutive setpoint velocities between two stamps."""
-    sel = [(t, phi, phid) for t, phi, phid, _ in sp if t_from <= t <= t_to and t > 0]   # step 0 repeats
-    acc = [np.max(np.abs(MODEL.jacobian(p1) @ (v1 - v0))) / ((t1 - t0) * 1e-9)
-           for (t0, _, v0), (t1, p1, v1) in zip(sel, sel[1:])]
+    sel = [
+        (t, phi, phid) for t, phi, phid, _ in sp if t_from <= t <= t_to and t > 0
+    ]  # step 0 repeats
+    acc = [
+        np.max(np.abs(MODEL.jacobian(p1) @ (v1 - v0))) / ((t1 - t0) * 1e-9)
+        for (t0, _, v0), (t1, p1, v1) in zip(sel, sel[1:])
+    ]
     return max(acc) if acc else 0.0
 
 
 def test_modes_transitions_and_teleop(rig):
-    """hold ignores goals, autonomous runs them, a switch mid-motion brakes smoothly, teleop follows
-    the master and stops smoothly (reported) when its stream goes stale."""
+    """Hold ignores goals, autonomous runs them, a switch mid-motion brakes smoothly, teleop follows
+    the master and stops smoothly (reported) when its stream goes stale.
+    """
     probe, start = rig
     start()
     home = MODEL.home_pose()
@@ -173,27 +204,36 @@ def test_modes_transitions_and_teleop(rig):
     probe.wait_for(lambda: events(probe.box[KIN], "goal"), 20, "goal accepted")
     time.sleep(0.5)
     last = setpoint_arrays(probe.box["setpoint"])[-1]
-    assert np.allclose(last[1], home, atol=1e-12)                  # hold: no motion
+    assert np.allclose(last[1], home, atol=1e-12)  # hold: no motion
 
     set_mode(probe, "autonomous")
-    probe.wait_for(lambda: np.max(np.abs(setpoint_arrays(probe.box["setpoint"])[-1][2])) > 0.02, 60,
-                   "the move to get going")
+    probe.wait_for(
+        lambda: np.max(np.abs(setpoint_arrays(probe.box["setpoint"])[-1][2])) > 0.02,
+        60,
+        "the move to get going",
+    )
     t_switch = setpoint_arrays(probe.box["setpoint"])[-1][0]
-    set_mode(probe, "hold")                                         # mid-motion
-    probe.wait_for(lambda: np.max(np.abs(setpoint_arrays(probe.box["setpoint"])[-1][2])) < 1e-12, 60,
-                   "the platform to stop in hold")
+    set_mode(probe, "hold")  # mid-motion
+    probe.wait_for(
+        lambda: np.max(np.abs(setpoint_arrays(probe.box["setpoint"])[-1][2])) < 1e-12,
+        60,
+        "the platform to stop in hold",
+    )
     sp = setpoint_arrays(probe.box["setpoint"])
     assert _velocity_steps(sp, t_switch - 10**8, sp[-1][0]) <= P.a_max * 1.01
     stopped_at = sp[-1][1]
-    assert not np.allclose(stopped_at, goal, atol=1e-3)              # it stopped on the way
+    assert not np.allclose(stopped_at, goal, atol=1e-3)  # it stopped on the way
 
-    set_mode(probe, "autonomous")                                   # resumes from where it stopped
+    set_mode(probe, "autonomous")  # resumes from where it stopped
     probe.wait_for(lambda: events(probe.box[KIN], "reached"), 120, "goal reached")
     time.sleep(0.2)
     sp = setpoint_arrays(probe.box["setpoint"])
     assert np.allclose(sp[-1][1], goal, atol=1e-9)
     assert _velocity_steps(sp, sp[0][0], sp[-1][0]) <= P.a_max * 1.01
-    assert max(np.max(np.abs(MODEL.actuator_velocities(phi, v))) for _, phi, v, _ in sp) <= P.v_max * 1.001
+    assert (
+        max(np.max(np.abs(MODEL.actuator_velocities(phi, v))) for _, phi, v, _ in sp)
+        <= P.v_max * 1.001
+    )
     measured = cv.pose_from_msg(by_stamp(probe.box["platform/pose"])[sp[-1][0]].pose)
     assert np.allclose(measured, goal, atol=1e-6)
 
@@ -215,8 +255,10 @@ def test_modes_transitions_and_teleop(rig):
     sp = setpoint_arrays(probe.box["setpoint"])
     assert np.allclose(sp[-1][1], master, atol=1e-6)
     # each teleop setpoint names the master sample it followed: stamp - time_from_start
-    ages = [(stamp(m), m.points[0].time_from_start.sec * 10**9 + m.points[0].time_from_start.nanosec)
-            for _, m in list(probe.box["setpoint"])]
+    ages = [
+        (stamp(m), m.points[0].time_from_start.sec * 10**9 + m.points[0].time_from_start.nanosec)
+        for _, m in list(probe.box["setpoint"])
+    ]
     ages = [(t, a) for t, a in ages if a > 0]
     assert len(ages) > 10 and all(t - a in sent for t, a in ages)
 
@@ -230,11 +272,14 @@ def test_modes_transitions_and_teleop(rig):
         time.sleep(0.005)
     t_drop = setpoint_arrays(probe.box["setpoint"])[-1][0]
     probe.wait_for(lambda: events(probe.box[KIN], "stale"), 60, "stale master reported")
-    probe.wait_for(lambda: np.max(np.abs(setpoint_arrays(probe.box["setpoint"])[-1][2])) < 1e-12, 60,
-                   "the teleop stop")
+    probe.wait_for(
+        lambda: np.max(np.abs(setpoint_arrays(probe.box["setpoint"])[-1][2])) < 1e-12,
+        60,
+        "the teleop stop",
+    )
     sp = setpoint_arrays(probe.box["setpoint"])
     assert _velocity_steps(sp, t_drop - 10**8, sp[-1][0]) <= P.a_max * 1.01
-    assert not np.allclose(sp[-1][1], master2, atol=1e-3)           # stopped before the target
+    assert not np.allclose(sp[-1][1], master2, atol=1e-3)  # stopped before the target
     modes = [e["mode"] for e in events(probe.box[KIN], "mode")]
     assert modes[-4:] == ["autonomous", "hold", "autonomous", "teleop"]
     assert_one_per_step(probe)
@@ -242,18 +287,23 @@ def test_modes_transitions_and_teleop(rig):
 
 def test_stale_actuator_state_hold_and_resume(rig):
     """SIGSTOP the simulation: inverse dynamics reports, holds gravity compensation at the last measured
-    pose; SIGCONT: it resumes and the command does not jump."""
+    pose; SIGCONT: it resumes and the command does not jump.
+    """
     probe, start = rig
     arm = start()
     set_mode(probe, "autonomous")
     goal = MODEL.home_pose() + np.array([0.0, 0.03, 0.0, 0.0, 0.0, 0.0])
     probe.publish("goal_pose", cv.pose_stamped_to_msg(0, "ckcm_base", goal))
-    probe.wait_for(lambda: np.max(np.abs(setpoint_arrays(probe.box["setpoint"])[-1][2])) > 0.01, 60, "motion")
+    probe.wait_for(
+        lambda: np.max(np.abs(setpoint_arrays(probe.box["setpoint"])[-1][2])) > 0.01, 60, "motion"
+    )
     assert not events(probe.box[IDN], "stale")
     arm["actuator_sim_node"].pause()
     try:
         stale = probe.wait_for(lambda: events(probe.box[IDN], "stale"), 20, "stale state reported")
-        assert stale[0]["level"] == DiagnosticStatus.ERROR and stale[0]["input"] == "actuator/state"
+        assert (
+            stale[0]["level"] == DiagnosticStatus.ERROR and stale[0]["input"] == "actuator/state"
+        )
         time.sleep(0.3)
         last_state = probe.box["actuator/state"][-1][1]
         hold = probe.box["actuator/command"][-1][1]
@@ -262,7 +312,9 @@ def test_stale_actuator_state_hold_and_resume(rig):
     # the hold command: measured lengths, zero rate, forces that keep the measured pose at rest
     _, d = cv.joint_state_from_msg(last_state)
     phi = MODEL.forward_kinematics(d["position"], guess=MODEL.home_pose())
-    assert np.allclose(hold.position, d["position"], atol=1e-12) and np.allclose(hold.velocity, 0.0)
+    assert np.allclose(hold.position, d["position"], atol=1e-12) and np.allclose(
+        hold.velocity, 0.0
+    )
     assert np.max(np.abs(MODEL.forward_dynamics(phi, np.zeros(6), np.array(hold.effort)))) < 1e-9
     probe.wait_for(lambda: events(probe.box[IDN], "resumed"), 30, "resume reported")
     probe.wait_for(lambda: events(probe.box[KIN], "reached"), 120, "goal reached after the fault")
@@ -277,10 +329,10 @@ def test_stale_actuator_state_hold_and_resume(rig):
     n_cmd = next(i for i, m in enumerate(cmds) if stamp(m) >= stamp(hold))
     efforts = np.array([m.effort for m in cmds])
     jumps = np.max(np.abs(np.diff(efforts, axis=0)), axis=1)
-    around = jumps[max(0, n_cmd - 20):n_cmd + 20]
+    around = jumps[max(0, n_cmd - 20) : n_cmd + 20]
     typical = np.median(jumps[jumps > 0]) if np.any(jumps > 0) else 0.0
     print(f"force step around the fault {around.max():.4g} N, typical {typical:.4g} N")
-    assert around.max() < 5.0                                      # newtons: no jump on resume
+    assert around.max() < 5.0  # newtons: no jump on resume
     sp = setpoint_arrays(probe.box["setpoint"])
     measured = cv.pose_from_msg(by_stamp(probe.box["platform/pose"])[sp[-1][0]].pose)
     assert np.allclose(measured, goal, atol=1e-6)
@@ -288,9 +340,13 @@ def test_stale_actuator_state_hold_and_resume(rig):
     # now the simulation dies for good: reported again, the other nodes keep running and exit cleanly
     sim = arm.procs.pop("actuator_sim_node")
     assert sim.stop(signal.SIGKILL) == -signal.SIGKILL
-    probe.wait_for(lambda: len(events(probe.box[IDN], "stale")) == 2, 20, "the dead simulation reported")
+    probe.wait_for(
+        lambda: len(events(probe.box[IDN], "stale")) == 2, 20, "the dead simulation reported"
+    )
     n = len(probe.box["actuator/command"])
-    probe.wait_for(lambda: len(probe.box["actuator/command"]) > n + 5, 10, "the hold command repeated")
+    probe.wait_for(
+        lambda: len(probe.box["actuator/command"]) > n + 5, 10, "the hold command repeated"
+    )
     hold = probe.box["actuator/command"][-1][1]
     assert np.allclose(hold.velocity, 0.0) and finite_msg(hold)
 
@@ -305,13 +361,19 @@ def test_sigterm_is_a_clean_exit(rig):
 
 def _run_states(start, probe, sim_args, until_ns: int = 0, heard_ns: int = 1_500_000_000):
     """Run an arm until its states reach ``until_ns`` and the probe has heard ``heard_ns`` of them (it
-    discovers the publisher on its own time, while the loop may already run): {stamp: state}."""
+    discovers the publisher on its own time, while the loop may already run): {stamp: state}.
+    """
     arm = start(sim=sim_args)
     box = probe.box["actuator/state"]
 
     def done() -> bool:
         stamps = [stamp(m) for _, m in list(box)]
-        return bool(stamps) and stamps[-1] >= until_ns and stamps[-1] - min(t for t in stamps if t > 0) >= heard_ns
+        return (
+            bool(stamps)
+            and stamps[-1] >= until_ns
+            and stamps[-1] - min(t for t in stamps if t > 0) >= heard_ns
+        )
+
     probe.wait_for(done, 180, "simulated time to pass")
     out = {stamp(m): (tuple(m.position), tuple(m.velocity), tuple(m.effort)) for _, m in list(box)}
     assert arm.stop() == {name: 0 for name in arm.procs}
@@ -322,23 +384,33 @@ def _run_states(start, probe, sim_args, until_ns: int = 0, heard_ns: int = 1_500
 
 def test_lockstep_runs_repeat_bit_for_bit(rig):
     """Seeded sensor noise and a 10 % heavier plant than the controller's model: two lockstep runs give
-    identical measured states at every step (the chain does not depend on transport timing)."""
+    identical measured states at every step (the chain does not depend on transport timing).
+    """
     probe, start = rig
-    args = ["-p", "noise_position:=1e-6", "-p", "noise_velocity:=1e-5", "-p", "noise_seed:=7",
-            "-p", "plant_mass_scale:=1.1"]
+    args = [
+        "-p",
+        "noise_position:=1e-6",
+        "-p",
+        "noise_velocity:=1e-5",
+        "-p",
+        "noise_seed:=7",
+        "-p",
+        "plant_mass_scale:=1.1",
+    ]
     first = _run_states(start, probe, args)
     second = _run_states(start, probe, args, until_ns=max(first))
     common = sorted(set(first) & set(second))
     assert len(common) > 300
     assert all(first[t] == second[t] for t in common)
     lengths = np.array([first[t][0] for t in common])
-    assert np.ptp(lengths, axis=0).max() > 1e-7          # the mismatch and the noise did move things
+    assert np.ptp(lengths, axis=0).max() > 1e-7  # the mismatch and the noise did move things
 
 
 @pytest.mark.parametrize("composed", [False, True], ids=["separate", "composed"])
 def test_free_running_mode_tracks(rig, composed):
     """lockstep:=false: the simulation steps on a wall timer (here at 0.2 x real time, which this machine
-    sustains) with the newest command; the loop still closes and reaches the goal."""
+    sustains) with the newest command; the loop still closes and reaches the goal.
+    """
     probe, start = rig
     start(sim=["-p", "lockstep:=false", "-p", "realtime_factor:=0.2"], composed=composed)
     set_mode(probe, "autonomous")
@@ -348,9 +420,15 @@ def test_free_running_mode_tracks(rig, composed):
     time.sleep(1.0)
     poses = by_stamp(probe.box["platform/pose"])
     sp = setpoint_arrays(probe.box["setpoint"])
-    err = [np.linalg.norm(phi[:3] - cv.pose_from_msg(poses[t].pose)[:3]) for t, phi, _, _ in sp if t in poses]
-    print(f"free-running: {len(err)} steps, RMS {np.sqrt(np.mean(np.square(err))) * 1e6:.2f} um, "
-          f"peak {max(err) * 1e6:.2f} um")
+    err = [
+        np.linalg.norm(phi[:3] - cv.pose_from_msg(poses[t].pose)[:3])
+        for t, phi, _, _ in sp
+        if t in poses
+    ]
+    print(
+        f"free-running: {len(err)} steps, RMS {np.sqrt(np.mean(np.square(err))) * 1e6:.2f} um, "
+        f"peak {max(err) * 1e6:.2f} um"
+    )
     assert max(err) < 1e-3
     assert np.allclose(cv.pose_from_msg(probe.box["platform/pose"][-1][1].pose), goal, atol=1e-4)
     for name in ("setpoint", "actuator/command", "actuator/state"):

@@ -1,4 +1,5 @@
 """Parameter tables: validation with reasons, declaration on real rclpy nodes, params files, markdown."""
+
 import math
 from pathlib import Path
 
@@ -13,8 +14,11 @@ from ckcm_ros.ros.node import COMMON_PARAMS
 from ckcm_ros.tools import param_docs
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
-NODES = {"kinematics_node": kinematics, "inverse_dynamics_node": inverse_dynamics,
-         "actuator_sim_node": actuator_sim}
+NODES = {
+    "kinematics_node": kinematics,
+    "inverse_dynamics_node": inverse_dynamics,
+    "actuator_sim_node": actuator_sim,
+}
 
 
 def test_param_validation_reasons():
@@ -34,6 +38,7 @@ def test_param_validation_reasons():
 def test_ckcm_table_follows_field_info_and_cross_checks():
     rows = {r.name: r for r in P.ckcm_table()}
     from ckcm_ros.model import CkcmParams
+
     assert set(rows) == {"ckcm." + k for k in CkcmParams.field_info()}
     assert rows["ckcm.g"].type is list and rows["ckcm.m"].type is float
     values = {r.name: r.default for r in rows.values()}
@@ -50,7 +55,9 @@ def test_params_file_matches_table(node):
     for name, value in values.items():
         assert name in table, f"{node}.yaml sets undeclared parameter {name}"
         assert table[name].validate(value) is None
-        assert value == table[name].default, f"{node}.yaml default of {name} differs from the table"
+        assert value == table[name].default, (
+            f"{node}.yaml default of {name} differs from the table"
+        )
 
 
 def test_markdown_has_every_parameter():
@@ -69,30 +76,45 @@ def context(ros_domain):
 
 
 def test_declared_on_a_real_node_with_overrides_and_rejections(context):
-    node = kinematics.KinematicsNode(context=context, cli_args=[
-        "--ros-args", "-p", "ckcm.m:=25", "-p", "mode:=teleop", "-p", "frame_prefix:=left/"])
+    node = kinematics.KinematicsNode(
+        context=context,
+        cli_args=[
+            "--ros-args",
+            "-p",
+            "ckcm.m:=25",
+            "-p",
+            "mode:=teleop",
+            "-p",
+            "frame_prefix:=left/",
+        ],
+    )
     try:
-        assert node.get_parameter("ckcm.m").value == 25.0          # integer override accepted as double
+        assert node.get_parameter("ckcm.m").value == 25.0  # integer override accepted as double
         assert node.machine.m == 25.0 and node.mode == "teleop"
         assert node.base_frame == "left/ckcm_base"
         desc = node.describe_parameter("rate")
         assert desc.floating_point_range[0].from_value == 1.0 and "Hz" in desc.description
-        for name, value, why in [("mode", "fly", "not one of"), ("rate", -5.0, "rate"),
-                                 ("ckcm.l_min", 5.0, "read-only"),
-                                 ("ckcm.g", [0.0, 1.0], "read-only"),
-                                 ("frame_prefix", "right/", "read-only")]:
+        for name, value, why in [
+            ("mode", "fly", "not one of"),
+            ("rate", -5.0, "rate"),
+            ("ckcm.l_min", 5.0, "read-only"),
+            ("ckcm.g", [0.0, 1.0], "read-only"),
+            ("frame_prefix", "right/", "read-only"),
+        ]:
             result = node.set_parameters([Parameter(name, value=value)])[0]
             assert not result.successful, name
             assert why in result.reason, result.reason
-        assert node.mode == "teleop" and node.machine.l_min == 0.35       # nothing changed
+        assert node.mode == "teleop" and node.machine.l_min == 0.35  # nothing changed
         assert node.set_parameters([Parameter("mode", value="hold")])[0].successful
         assert node.mode == "hold"
-        assert node.report.counters["rejected/parameters"] == 5            # each one reported
+        assert node.report.counters["rejected/parameters"] == 5  # each one reported
     finally:
         node.destroy_node()
 
 
-@pytest.mark.parametrize("cls", [inverse_dynamics.InverseDynamicsNode, actuator_sim.ActuatorSimNode])
+@pytest.mark.parametrize(
+    "cls", [inverse_dynamics.InverseDynamicsNode, actuator_sim.ActuatorSimNode]
+)
 def test_other_nodes_declare_every_row(context, cls):
     node = cls(context=context)
     try:
@@ -107,7 +129,9 @@ def test_other_nodes_declare_every_row(context, cls):
 
 def test_invalid_start_up_value_is_a_clear_error(context):
     with pytest.raises(P.ConfigError, match="kp_linear"):
-        inverse_dynamics.InverseDynamicsNode(context=context, cli_args=["--ros-args", "-p", "kp_linear:=-3.0"])
+        inverse_dynamics.InverseDynamicsNode(
+            context=context, cli_args=["--ros-args", "-p", "kp_linear:=-3.0"]
+        )
 
 
 def test_docs_tables_are_generated_from_the_tables(tmp_path):
@@ -115,8 +139,9 @@ def test_docs_tables_are_generated_from_the_tables(tmp_path):
     doc = CONFIG.parent / "docs" / "nodes.md"
     copy = tmp_path / "nodes.md"
     copy.write_text(doc.read_text())
-    assert not param_docs.update_file(str(copy)), \
+    assert not param_docs.update_file(str(copy)), (
         "docs/nodes.md is stale: python -m ckcm_ros.tools.param_docs --update docs/nodes.md"
+    )
     text = doc.read_text()
     for table in param_docs.all_tables().values():
         for p in table:

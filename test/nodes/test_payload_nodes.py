@@ -1,6 +1,8 @@
 """Payload identification through the nodes, in lockstep: the simulation carries a part, the
 inverse-dynamics node estimates it along the excitation of ~/run_excitation and publishes
-payload/inertia; a reset, a release and a non-physical payload (refused) as parameter changes."""
+payload/inertia; a reset, a release and a non-physical payload (refused) as parameter changes.
+"""
+
 from __future__ import annotations
 
 import tempfile
@@ -17,21 +19,30 @@ from ckcm_ros.ros import qos
 from .harness import Arm, Probe, events
 
 KIN, IDN, SIM = "/kinematics_node", "/inverse_dynamics_node", "/actuator_sim_node"
-PART = {"payload.mass": 10.0, "payload.com": [0.05, 0.02, -0.03],
-        "payload.inertia": [0.0271, 0.0030, -0.0020, 0.0417, 0.0025, 0.0521]}
+PART = {
+    "payload.mass": 10.0,
+    "payload.com": [0.05, 0.02, -0.03],
+    "payload.inertia": [0.0271, 0.0030, -0.0020, 0.0417, 0.0025, 0.0521],
+}
 
 
 def _p(values: dict) -> list[str]:
     out = []
     for k, v in values.items():
-        out += ["-p", f"{k}:={v if not isinstance(v, list) else '[' + ','.join(map(repr, v)) + ']'}"]
+        out += [
+            "-p",
+            f"{k}:={v if not isinstance(v, list) else '[' + ','.join(map(repr, v)) + ']'}",
+        ]
     return out
 
 
 @pytest.fixture
 def rig(ros_domain, ros_env, request):
     probe = Probe(ros_domain)
-    box = {name: probe.watch(f"{name}/status", DiagnosticStatus, qos.STATUS) for name in (KIN, IDN, SIM)}
+    box = {
+        name: probe.watch(f"{name}/status", DiagnosticStatus, qos.STATUS)
+        for name in (KIN, IDN, SIM)
+    }
     box["payload"] = probe.watch("payload/inertia", InertiaStamped)
     box["actuator/state"] = probe.watch("actuator/state", JointState)
     box["platform/pose"] = probe.watch("platform/pose", PoseStamped)
@@ -39,8 +50,11 @@ def rig(ros_domain, ros_env, request):
     logdir = Path(tempfile.mkdtemp(prefix=f"ckcm-{request.node.name[:40]}-"))
     arm = Arm(ros_env, logdir, sim=_p(PART), idyn=["-p", "payload_adapt:=estimate"])
     try:
-        probe.wait_for(lambda: len(box["actuator/state"]) > 5 and len(box["payload"]) > 0, 60,
-                       "the loop to run and payload/inertia to be published")
+        probe.wait_for(
+            lambda: len(box["actuator/state"]) > 5 and len(box["payload"]) > 0,
+            60,
+            "the loop to run and payload/inertia to be published",
+        )
         yield probe
         arm.assert_clean_exit()
     finally:
@@ -54,9 +68,11 @@ def test_estimates_the_part_along_the_excitation(rig):
     assert res[0].successful, res[0].reason
     reply = probe.call_trigger(f"{KIN}/run_excitation")
     assert reply.success, reply.message
-    probe.wait_for(lambda: any(e.get("goal") == "excitation"
-                               for e in events(probe.box[KIN], "reached")), 600,
-                   "the excitation to be reached")
+    probe.wait_for(
+        lambda: any(e.get("goal") == "excitation" for e in events(probe.box[KIN], "reached")),
+        600,
+        "the excitation to be reached",
+    )
     first = len(probe.box["payload"])
     probe.wait_for(lambda: len(probe.box["payload"]) > first + 1, 10, "a fresh payload/inertia")
     msg = probe.box["payload"][-1][1]

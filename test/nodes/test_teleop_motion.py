@@ -49,7 +49,8 @@ def arrays(run):
 def assert_limits(run):
     """Every step: actuator speed, acceleration (velocity products included) and jerk within the
     machine's limits; these bound the change of pose, velocity and acceleration from one step to
-    the next."""
+    the next.
+    """
     _, phi, phid, phidd = arrays(run)
     ldot, lddot = MODEL.actuator_rates(phi, phid, phidd)
     jerk = np.diff(lddot, axis=0) / 1e-3
@@ -64,7 +65,8 @@ def assert_limits(run):
 )
 def test_issue_cases(ros_domain, name, seconds, d_effort):
     """The figures of issue 10 (shortened): command change per step, tracking, step without
-    overshoot."""
+    overshoot.
+    """
     case = bench.make_case(name, HOME, seconds)
     run = bench.run_case(case, domain=ros_domain)
     m = bench.metrics(case, run)
@@ -96,7 +98,8 @@ def goal(pose):
 
 def test_mode_switches_at_full_speed_do_not_jump(ros_domain):
     """Teleop towards a master 8 cm away (full speed), hold mid-way, teleop again, then autonomous
-    to a goal while moving: every switch continues from the setpoint state, within the limits."""
+    to a goal while moving: every switch continues from the setpoint state, within the limits.
+    """
     far = HOME + np.array([0.12, 0.0, 0.0, 0.0, 0.0, 0.0])
     stamps = np.arange(0, 3000, 4) * MS
     samples = [(int(t), int(t), far) for t in stamps]
@@ -124,7 +127,8 @@ def test_mode_switches_at_full_speed_do_not_jump(ros_domain):
 
 def test_repeated_goal_is_acknowledged_not_replanned(ros_domain):
     """`ros2 topic pub -r 10 goal_pose ...`: one plan, the goal is reached while the stream goes
-    on."""
+    on.
+    """
     target = HOME + np.array([0.03, 0.0, -0.02, 0.0, 0.0, 0.05])
     repeats = list(range(0, 2000, 100))
     case = bench.Case(
@@ -150,7 +154,8 @@ def test_repeated_goal_is_acknowledged_not_replanned(ros_domain):
 
 def test_ellipse_trigger_while_running_is_acknowledged_and_runs_again_once_done(ros_domain):
     """~/run_ellipse while the ellipse runs: acknowledged; after `reached`: it runs again (a closed
-    path ends where it starts, so being there is no reason not to)."""
+    path ends where it starts, so being there is no reason not to).
+    """
     from std_srvs.srv import Trigger
 
     from ckcm_ros.model.motion import JerkLimitedMove, Limits
@@ -182,7 +187,7 @@ def test_ellipse_trigger_while_running_is_acknowledged_and_runs_again_once_done(
         < len(kinds) - 1 - kinds[::-1].index("goal")
     )
     assert all(r.success for r in replies) and "already" in replies[1].message
-    assert "rejected" not in kinds and run["events"][-1][0] == "goal"     # and it started again
+    assert "rejected" not in kinds and run["events"][-1][0] == "goal"  # and it started again
     _, phi, phid, _ = arrays(run)
     assert np.max(np.abs(phid[-1])) > 1e-3
     assert_limits(run)

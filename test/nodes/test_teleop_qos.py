@@ -1,6 +1,7 @@
 """Master QoS (issue 10) with the three nodes as real processes: a best-effort master drives
 teleop, and a peer with incompatible QoS on a node's topic is reported on ~/status and /diagnostics
-(topic, policy)."""
+(topic, policy).
+"""
 
 import tempfile
 from pathlib import Path
@@ -41,7 +42,9 @@ def arm(ros_domain, ros_env, request):
     }
     logdir = Path(tempfile.mkdtemp(prefix=f"ckcm-{request.node.name[:40]}-"))
     rig = Arm(ros_env, logdir, composed=request.param)
-    probe.wait_for(lambda: len(box["setpoint"]) > 5 and len(box["clock"]) > 0, 60, "the loop to run")
+    probe.wait_for(
+        lambda: len(box["setpoint"]) > 5 and len(box["clock"]) > 0, 60, "the loop to run"
+    )
     probe.box = box
     yield probe
     try:

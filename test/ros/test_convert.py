@@ -1,4 +1,5 @@
 """Message <-> numpy conversions: validation and physics of the angular-rate conversion (no ROS graph)."""
+
 import math
 
 import numpy as np
@@ -41,10 +42,13 @@ def test_quaternion_renormalised_within_tolerance_rejected_outside():
     msg = _pose_msg([0, 0, -0.6, 0, 0, 0])
     msg.pose.orientation = near
     _, phi = cv.pose_stamped_from_msg(msg, FRAME)
-    assert np.allclose(phi[3:], [0.2, 0.0, 0.0], atol=1e-12)          # the rotation of q, renormalised
+    assert np.allclose(phi[3:], [0.2, 0.0, 0.0], atol=1e-12)  # the rotation of q, renormalised
     far = Quaternion(x=q.x * 1.002, y=q.y * 1.002, z=q.z * 1.002, w=q.w * 1.002)
-    for bad, why in ((far, "unit quaternion"), (Quaternion(x=0.0, y=0.0, z=0.0, w=0.0), "unit quaternion"),
-                     (Quaternion(x=math.nan, y=0.0, z=0.0, w=1.0), "non-finite")):
+    for bad, why in (
+        (far, "unit quaternion"),
+        (Quaternion(x=0.0, y=0.0, z=0.0, w=0.0), "unit quaternion"),
+        (Quaternion(x=math.nan, y=0.0, z=0.0, w=1.0), "non-finite"),
+    ):
         msg.pose.orientation = bad
         with pytest.raises(cv.InputError, match=why):
             cv.pose_stamped_from_msg(msg, FRAME)
@@ -83,11 +87,15 @@ def test_joint_state_names_counts_and_order():
     msg.name = list(reversed(msg.name))
     msg.position = list(reversed(msg.position))
     _, d = cv.joint_state_from_msg(msg)
-    assert np.allclose(d["position"], np.arange(6.0))           # reordered by name
-    five = cv.joint_state_to_msg(7, np.zeros(5), np.zeros(5), np.zeros(5), names=cv.ACTUATOR_NAMES[:5])
+    assert np.allclose(d["position"], np.arange(6.0))  # reordered by name
+    five = cv.joint_state_to_msg(
+        7, np.zeros(5), np.zeros(5), np.zeros(5), names=cv.ACTUATOR_NAMES[:5]
+    )
     with pytest.raises(cv.InputError, match="actuators"):
         cv.joint_state_from_msg(five)
-    wrong = cv.joint_state_to_msg(7, np.zeros(6), np.zeros(6), np.zeros(6), names=[f"j{i}" for i in range(6)])
+    wrong = cv.joint_state_to_msg(
+        7, np.zeros(6), np.zeros(6), np.zeros(6), names=[f"j{i}" for i in range(6)]
+    )
     with pytest.raises(cv.InputError):
         cv.joint_state_from_msg(wrong)
     short = cv.joint_state_to_msg(7, np.zeros(6), np.zeros(6), np.zeros(6))
@@ -114,18 +122,30 @@ def test_refilled_messages_equal_built_ones():
     """A MessageRing message refilled by ``out=`` equals the message built from scratch."""
     rng = np.random.default_rng(5)
     phi, phid, phidd = (rng.uniform(-0.3, 0.3, 6) for _ in range(3))
-    ring = cv.MessageRing(lambda: cv.setpoint_to_msg(0, FRAME, "ckcm_payload", np.zeros(6), np.zeros(6),
-                                                     np.zeros(6)), size=2)
+    ring = cv.MessageRing(
+        lambda: cv.setpoint_to_msg(
+            0, FRAME, "ckcm_payload", np.zeros(6), np.zeros(6), np.zeros(6)
+        ),
+        size=2,
+    )
     built = cv.setpoint_to_msg(123_456_789_012, FRAME, "ckcm_payload", phi, phid, phidd, 5_000_000)
     first = ring.next()
-    assert cv.setpoint_to_msg(123_456_789_012, FRAME, "ckcm_payload", phi, phid, phidd, 5_000_000,
-                              out=first) == built
-    assert ring.next() is not first and ring.next() is first            # taken in turn
+    assert (
+        cv.setpoint_to_msg(
+            123_456_789_012, FRAME, "ckcm_payload", phi, phid, phidd, 5_000_000, out=first
+        )
+        == built
+    )
+    assert ring.next() is not first and ring.next() is first  # taken in turn
     a = rng.uniform(-1, 1, (3, 6))
-    js = cv.joint_state_to_msg(7, *a, out=cv.joint_state_to_msg(0, np.zeros(6), np.zeros(6), np.zeros(6)))
+    js = cv.joint_state_to_msg(
+        7, *a, out=cv.joint_state_to_msg(0, np.zeros(6), np.zeros(6), np.zeros(6))
+    )
     assert js == cv.joint_state_to_msg(7, *a)
     pose = cv.pose_stamped_to_msg(9, FRAME, phi, out=cv.pose_stamped_to_msg(0, FRAME, np.zeros(6)))
     assert pose == cv.pose_stamped_to_msg(9, FRAME, phi)
     split = cv.ForceSplit(*a, a.sum(axis=0))
     empty = cv.ForceSplit(*np.zeros((4, 6)))
-    assert cv.force_terms_to_msg(split, out=cv.force_terms_to_msg(empty)) == cv.force_terms_to_msg(split)
+    assert cv.force_terms_to_msg(split, out=cv.force_terms_to_msg(empty)) == cv.force_terms_to_msg(
+        split
+    )

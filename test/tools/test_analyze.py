@@ -5,6 +5,7 @@ is the setpoint displaced by a KNOWN error (a translation and a rotation about a
 expected tracking error follows from geometry, not from the code under test. Events, limits and loop
 timing are likewise injected with known values.
 """
+
 from __future__ import annotations
 
 import json
@@ -23,22 +24,28 @@ from ckcm_ros.model.trajectory import EllipseTrajectory
 from ckcm_ros.ros import convert
 from ckcm_ros.tools.analyze import analyze_bag, main
 
-DT = 0.01                       # control step [s]
-POS_ERR = 0.002                 # injected position error [m]
-ANG_ERR = 0.004                 # injected orientation error [rad], about the base z axis
-LATENCY_NS = 3_000_000          # setpoint -> command receive latency [ns]
+DT = 0.01  # control step [s]
+POS_ERR = 0.002  # injected position error [m]
+ANG_ERR = 0.004  # injected orientation error [rad], about the base z axis
+LATENCY_NS = 3_000_000  # setpoint -> command receive latency [ns]
 
 
 def _status(name, event, level=0, **values):
     from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-    return DiagnosticStatus(level=bytes([level]), name=name, message=f"{event} {values}",
-                            values=[KeyValue(key="event", value=event)] +
-                            [KeyValue(key=k, value=str(v)) for k, v in values.items()])
+
+    return DiagnosticStatus(
+        level=bytes([level]),
+        name=name,
+        message=f"{event} {values}",
+        values=[KeyValue(key="event", value=event)]
+        + [KeyValue(key=k, value=str(v)) for k, v in values.items()],
+    )
 
 
 def write_run(bag: Path, namespaces=("/left",), steps=300, overspeed=False) -> dict:
     """A recorded run per arm namespace; returns what was injected."""
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
     model = CkcmModel(CkcmParams.paper())
     traj = EllipseTrajectory(model, v_max=0.1)
     t = np.linspace(0.0, traj.duration, steps)
@@ -47,45 +54,73 @@ def write_run(bag: Path, namespaces=("/left",), steps=300, overspeed=False) -> d
     speeds = model.actuator_velocities(phi, phid)
     if overspeed:
         speeds = speeds.copy()
-        speeds[steps // 2, 2] = 0.5                    # one command over v_max on act3
+        speeds[steps // 2, 2] = 0.5  # one command over v_max on act3
     split = model.actuator_forces(phi, phid, phidd)
     # measured pose: setpoint shifted by POS_ERR along (1,1,1)/sqrt3, rotated by ANG_ERR about base z
     meas = phi.copy()
     meas[:, :3] += POS_ERR / math.sqrt(3.0)
-    meas[:, 3] += ANG_ERR        # alpha is the rotation about base z: R = Rz(a + e) Ry Rx = Rz(e) R
+    meas[:, 3] += ANG_ERR  # alpha is the rotation about base z: R = Rz(a + e) Ry Rx = Rz(e) R
     t0 = 1_700_000_000_000_000_000
     w = BagWriter(bag, chunk_size=64 * 1024)
     for ns in namespaces:
         frame = f"{ns.strip('/')}/ckcm_base" if ns != "/" else "ckcm_base"
         joint = f"{ns.strip('/')}/ckcm_payload"
         pre = "" if ns == "/" else ns
-        ids = {k: w.add_topic(f"{pre}/{k}", ty) for k, ty in (
-            ("setpoint", "trajectory_msgs/msg/MultiDOFJointTrajectory"),
-            ("platform/pose", "geometry_msgs/msg/PoseStamped"),
-            ("actuator/command", "sensor_msgs/msg/JointState"),
-            ("actuator/force_terms", "std_msgs/msg/Float64MultiArray"),
-            ("kinematics_node/status", "diagnostic_msgs/msg/DiagnosticStatus"))}
+        ids = {
+            k: w.add_topic(f"{pre}/{k}", ty)
+            for k, ty in (
+                ("setpoint", "trajectory_msgs/msg/MultiDOFJointTrajectory"),
+                ("platform/pose", "geometry_msgs/msg/PoseStamped"),
+                ("actuator/command", "sensor_msgs/msg/JointState"),
+                ("actuator/force_terms", "std_msgs/msg/Float64MultiArray"),
+                ("kinematics_node/status", "diagnostic_msgs/msg/DiagnosticStatus"),
+            )
+        }
         for i in range(steps):
             stamp = int(round(t[i] * 1e9))
             rx = t0 + stamp
-            w.write(ids["setpoint"], serialize_message(convert.setpoint_to_msg(
-                stamp, frame, joint, phi[i], phid[i], phidd[i])), rx)
-            w.write(ids["actuator/command"], serialize_message(convert.joint_state_to_msg(
-                stamp, lengths[i], speeds[i], split.total[i])), rx + LATENCY_NS)
-            terms = np.stack([split.inertial[i], split.velocity[i], split.gravity[i], split.total[i]])
+            w.write(
+                ids["setpoint"],
+                serialize_message(
+                    convert.setpoint_to_msg(stamp, frame, joint, phi[i], phid[i], phidd[i])
+                ),
+                rx,
+            )
+            w.write(
+                ids["actuator/command"],
+                serialize_message(
+                    convert.joint_state_to_msg(stamp, lengths[i], speeds[i], split.total[i])
+                ),
+                rx + LATENCY_NS,
+            )
+            terms = np.stack(
+                [split.inertial[i], split.velocity[i], split.gravity[i], split.total[i]]
+            )
             fm = Float64MultiArray(data=terms.ravel().tolist())
-            fm.layout.dim = [MultiArrayDimension(label="term", size=4, stride=24),
-                             MultiArrayDimension(label="actuator", size=6, stride=6)]
+            fm.layout.dim = [
+                MultiArrayDimension(label="term", size=4, stride=24),
+                MultiArrayDimension(label="actuator", size=6, stride=6),
+            ]
             w.write(ids["actuator/force_terms"], serialize_message(fm), rx + LATENCY_NS)
-            w.write(ids["platform/pose"], serialize_message(convert.pose_stamped_to_msg(stamp, frame, meas[i])),
-                    rx + 2 * LATENCY_NS)
+            w.write(
+                ids["platform/pose"],
+                serialize_message(convert.pose_stamped_to_msg(stamp, frame, meas[i])),
+                rx + 2 * LATENCY_NS,
+            )
         node = f"{pre}/kinematics_node"
-        for i, (ev, lvl, vals) in enumerate([("mode", 0, {"mode": "autonomous"}),
-                                             ("rejected", 1, {"input": "goal_pose", "reason": "outside workspace"}),
-                                             ("rejected", 1, {"input": "goal_pose", "reason": "outside workspace"}),
-                                             ("mode", 0, {"mode": "idle"})]):
-            w.write(ids["kinematics_node/status"], serialize_message(_status(node, ev, lvl, **vals)),
-                    t0 + int(i * 1e8))
+        for i, (ev, lvl, vals) in enumerate(
+            [
+                ("mode", 0, {"mode": "autonomous"}),
+                ("rejected", 1, {"input": "goal_pose", "reason": "outside workspace"}),
+                ("rejected", 1, {"input": "goal_pose", "reason": "outside workspace"}),
+                ("mode", 0, {"mode": "idle"}),
+            ]
+        ):
+            w.write(
+                ids["kinematics_node/status"],
+                serialize_message(_status(node, ev, lvl, **vals)),
+                t0 + int(i * 1e8),
+            )
     w.close()
     return {"lengths": lengths, "speeds": speeds, "forces": split, "duration": float(t[-1])}
 
@@ -107,9 +142,14 @@ def test_tracking_limits_forces_events_timing(tmp_path):
     assert len(fs["table"]) == 5
     first = fs["table"][0]
     np.testing.assert_allclose(first["total"], inj["forces"].total[0])
-    np.testing.assert_allclose(np.add(np.add(first["inertial"], first["velocity"]), first["gravity"]),
-                               first["total"], atol=1e-9)
-    assert fs["table"][-1]["t_s"] == pytest.approx(inj["duration"], abs=1e-9)   # on the command stamps
+    np.testing.assert_allclose(
+        np.add(np.add(first["inertial"], first["velocity"]), first["gravity"]),
+        first["total"],
+        atol=1e-9,
+    )
+    assert fs["table"][-1]["t_s"] == pytest.approx(
+        inj["duration"], abs=1e-9
+    )  # on the command stamps
     ev = arm["events"]
     assert [m["mode"] for m in ev["mode_changes"]] == ["autonomous", "idle"]
     # status events carry no stamp: their receive times (0 and 0.3 s after the first setpoint's)
@@ -122,8 +162,13 @@ def test_tracking_limits_forces_events_timing(tmp_path):
     report = (tmp_path / "out" / "report.md").read_text()
     assert "## Arm `/left`" in report and "outside workspace" in report
     pngs = sorted(p.name for p in (tmp_path / "out").glob("*.png"))
-    assert pngs == ["left_actuators.png", "left_forces.png", "left_timing.png", "left_tracking.png"]
-    json.dumps(out)   # the summary is plain data
+    assert pngs == [
+        "left_actuators.png",
+        "left_forces.png",
+        "left_timing.png",
+        "left_tracking.png",
+    ]
+    json.dumps(out)  # the summary is plain data
 
 
 def test_two_arms_and_violation(tmp_path):
@@ -143,16 +188,35 @@ def test_cli_bad_input(tmp_path, capsys):
     mcap = next((tmp_path / "run").glob("*.mcap"))
     data = mcap.read_bytes()
     (tmp_path / "cut").mkdir()
-    (tmp_path / "cut" / "metadata.yaml").write_text((tmp_path / "run" / "metadata.yaml").read_text())
+    (tmp_path / "cut" / "metadata.yaml").write_text(
+        (tmp_path / "run" / "metadata.yaml").read_text()
+    )
     (tmp_path / "cut" / mcap.name).write_bytes(data[: len(data) // 2])
-    for target, word in ((tmp_path / "missing", "missing"), (tmp_path / "empty", "metadata.yaml"),
-                         (tmp_path / "junk.mcap", "not an MCAP"), (tmp_path / "cut", "truncated")):
+    for target, word in (
+        (tmp_path / "missing", "missing"),
+        (tmp_path / "empty", "metadata.yaml"),
+        (tmp_path / "junk.mcap", "not an MCAP"),
+        (tmp_path / "cut", "truncated"),
+    ):
         assert main([str(target), "--out", str(tmp_path / "o")]) == 2, target
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and word in err and target.name in err, err
         assert not (tmp_path / "o").exists()
-    r = subprocess.run([sys.executable, "-m", "ckcm_ros.tools.analyze", str(tmp_path / "run"), "--json",
-                        "--out", str(tmp_path / "o"), "--no-plots"], capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ckcm_ros.tools.analyze",
+            str(tmp_path / "run"),
+            "--json",
+            "--out",
+            str(tmp_path / "o"),
+            "--no-plots",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["arms"]["/left"]["tracking"]["matched"] == 50
     assert (tmp_path / "o" / "report.md").is_file()
@@ -160,12 +224,15 @@ def test_cli_bad_input(tmp_path, capsys):
 
 def test_status_history_is_labelled_and_never_counted_as_faults(tmp_path):
     """~/status is transient-local: the recorder is handed old events (published long before the recording
-    began) first. They are history: summarised apart, never counted as events or faults of the run."""
+    began) first. They are history: summarised apart, never counted as events or faults of the run.
+    """
     from diagnostic_msgs.msg import DiagnosticStatus  # noqa: F401 (the message type of _status)
+
     write_run(tmp_path / "run", steps=60)
     bag = tmp_path / "run"
     # a second bag: the same run plus 25 stale/resumed faults published an hour before the recording began
     from ckcm_ros.bag.reader import BagReader
+
     reader = BagReader(bag)
     first = min(m.log_time for m in reader.messages())
     w = BagWriter(tmp_path / "late", chunk_size=64 * 1024)
@@ -177,17 +244,29 @@ def test_status_history_is_labelled_and_never_counted_as_faults(tmp_path):
     old = first - 3600 * 1_000_000_000
     for k in range(25):
         ev, lvl = ("stale", 1) if k % 2 == 0 else ("resumed", 0)
-        w.write(ids["/left/kinematics_node/status"], serialize_message(
-            _status("/left/kinematics_node", ev, lvl, input="master/pose")), first + k, old + k * 1_000_000)
-    w.write(ids["/left/kinematics_node/status"], serialize_message(
-        _status("/left/kinematics_node", "mode", 0, mode="teleop")), first + 30, old + 30_000_000)
+        w.write(
+            ids["/left/kinematics_node/status"],
+            serialize_message(_status("/left/kinematics_node", ev, lvl, input="master/pose")),
+            first + k,
+            old + k * 1_000_000,
+        )
+    w.write(
+        ids["/left/kinematics_node/status"],
+        serialize_message(_status("/left/kinematics_node", "mode", 0, mode="teleop")),
+        first + 30,
+        old + 30_000_000,
+    )
     w.close()
     live = analyze_bag(bag, tmp_path / "a", plots=False)["arms"]["/left"]["events"]
     late = analyze_bag(tmp_path / "late", tmp_path / "b", plots=False)["arms"]["/left"]["events"]
     for key in ("counts", "mode_changes", "rejected", "warnings", "faults"):
         assert late[key] == live[key], key
-    assert late["faults"] == 2                               # the two rejected goal poses of the run
-    assert late["history"]["count"] == 26 and late["history"]["counts"] == {"stale": 13, "resumed": 12, "mode": 1}
+    assert late["faults"] == 2  # the two rejected goal poses of the run
+    assert late["history"]["count"] == 26 and late["history"]["counts"] == {
+        "stale": 13,
+        "resumed": 12,
+        "mode": 1,
+    }
     assert late["history"]["last_mode"] == "teleop" and "stale" in late["history"]["last_fault"]
     report = (tmp_path / "b" / "report.md").read_text()
     assert "**Status history** (not events of this run): 26 events" in report
@@ -196,8 +275,10 @@ def test_status_history_is_labelled_and_never_counted_as_faults(tmp_path):
 def test_latencies_use_publish_times_not_the_recorders_receive_times(tmp_path):
     """A recorder working off a backlog receives one topic later than another: here every setpoint is
     received 120 ms late while the commands (published 3 ms after their setpoint) arrive at once. The
-    setpoint -> command latency is still 3 ms, never negative."""
+    setpoint -> command latency is still 3 ms, never negative.
+    """
     from ckcm_ros.bag.reader import BagReader
+
     write_run(tmp_path / "run", steps=80)
     reader = BagReader(tmp_path / "run")
     w = BagWriter(tmp_path / "skewed", chunk_size=64 * 1024)
@@ -206,14 +287,20 @@ def test_latencies_use_publish_times_not_the_recorders_receive_times(tmp_path):
         if m.topic not in ids:
             ids[m.topic] = w.add_topic(m.topic, m.msgtype)
         late = 120_000_000 if m.topic.endswith("/setpoint") else 0
-        w.write(ids[m.topic], m.data, m.log_time + late, m.log_time)   # publish time = the true send time
+        w.write(
+            ids[m.topic], m.data, m.log_time + late, m.log_time
+        )  # publish time = the true send time
     w.close()
-    timing = analyze_bag(tmp_path / "skewed", tmp_path / "o", plots=False)["arms"]["/left"]["timing"]
+    timing = analyze_bag(tmp_path / "skewed", tmp_path / "o", plots=False)["arms"]["/left"][
+        "timing"
+    ]
     lat = timing["setpoint_to_command"]
     assert timing["time_base"] == "publish time"
-    assert lat["min_ms"] == pytest.approx(LATENCY_NS / 1e6) and lat["max_ms"] == pytest.approx(LATENCY_NS / 1e6)
+    assert lat["min_ms"] == pytest.approx(LATENCY_NS / 1e6) and lat["max_ms"] == pytest.approx(
+        LATENCY_NS / 1e6
+    )
     assert lat["before_setpoint"] == 0
-    period = timing["command_period"]         # published once per stamp step: the pace is the step
+    period = timing["command_period"]  # published once per stamp step: the pace is the step
     assert period["receive_mean_s"] == pytest.approx(period["nominal_s"], rel=1e-3)
 
 

@@ -1,4 +1,5 @@
 """bench/bench_realtime.py's analyze() on a small synthetic bag written with mcap_ros2's writer (no ROS, no ckcm_ros.bag)."""
+
 from __future__ import annotations
 
 import importlib.util
@@ -14,13 +15,15 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench_realtime", ROOT / "bench" / "bench_realtime.py")
+    spec = importlib.util.spec_from_file_location(
+        "bench_realtime", ROOT / "bench" / "bench_realtime.py"
+    )
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
 
 
-T0 = 1_700_000_000_000_000_000      # wall ns of the first state
+T0 = 1_700_000_000_000_000_000  # wall ns of the first state
 MS = 1_000_000
 
 
@@ -28,7 +31,7 @@ _SEP = "=" * 80
 
 
 def _msgdef(ts, name: str) -> str:
-    """rosbags' generated definition with ROS 2 builtin_interfaces types instead of its ROS 1 style time/duration."""
+    """Rosbags' generated definition with ROS 2 builtin_interfaces types instead of its ROS 1 style time/duration."""
     text = ts.generate_msgdef(name)[0]
     text = re.sub(r"^time ", "builtin_interfaces/Time ", text, flags=re.M)
     text = re.sub(r"^duration ", "builtin_interfaces/Duration ", text, flags=re.M)
@@ -43,7 +46,8 @@ def _write_bag(path: Path) -> None:
 
     * actuator/state for every step except k = 50 (a loss), published at T0 + 2 ms k;
     * actuator/command for even k, published 0.3 ms after its state (k = 10 twice, the repeat 1 ms later);
-    * setpoint at x = 0.1 for every k, platform/pose at x = 0.1 + 1 um, for every k (even 50)."""
+    * setpoint at x = 0.1 for every k, platform/pose at x = 0.1 + 1 um, for every k (even 50).
+    """
     from mcap_ros2.writer import Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -51,41 +55,94 @@ def _write_bag(path: Path) -> None:
     path.mkdir()
     with open(path / "t.mcap", "wb") as fh:
         w = Writer(fh)
-        sch = {n: w.register_msgdef(n, _msgdef(ts, n))
-               for n in ("sensor_msgs/msg/JointState", "geometry_msgs/msg/PoseStamped",
-                         "trajectory_msgs/msg/MultiDOFJointTrajectory")}
+        sch = {
+            n: w.register_msgdef(n, _msgdef(ts, n))
+            for n in (
+                "sensor_msgs/msg/JointState",
+                "geometry_msgs/msg/PoseStamped",
+                "trajectory_msgs/msg/MultiDOFJointTrajectory",
+            )
+        }
 
         def hdr(k):
             return {"stamp": {"sec": 0, "nanosec": k * MS}, "frame_id": "t/ckcm_base"}
 
         def js(k):
-            return {"header": hdr(k), "name": [f"act{i}" for i in range(1, 7)], "position": [0.8] * 6,
-                    "velocity": [0.0] * 6, "effort": [0.0] * 6}
+            return {
+                "header": hdr(k),
+                "name": [f"act{i}" for i in range(1, 7)],
+                "position": [0.8] * 6,
+                "velocity": [0.0] * 6,
+                "effort": [0.0] * 6,
+            }
 
         def pose(k, x):
-            return {"header": hdr(k), "pose": {"position": {"x": x, "y": 0.0, "z": -0.6},
-                                               "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}
+            return {
+                "header": hdr(k),
+                "pose": {
+                    "position": {"x": x, "y": 0.0, "z": -0.6},
+                    "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                },
+            }
 
         def sp(k):
-            tr = {"translation": {"x": 0.1, "y": 0.0, "z": -0.6}, "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
-            tw = {"linear": {"x": 0.0, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.0}}
-            return {"header": hdr(k), "joint_names": ["t/ckcm_payload"],
-                    "points": [{"transforms": [tr], "velocities": [tw], "accelerations": [tw],
-                                "time_from_start": {"sec": 0, "nanosec": 0}}]}
+            tr = {
+                "translation": {"x": 0.1, "y": 0.0, "z": -0.6},
+                "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+            }
+            tw = {
+                "linear": {"x": 0.0, "y": 0.0, "z": 0.0},
+                "angular": {"x": 0.0, "y": 0.0, "z": 0.0},
+            }
+            return {
+                "header": hdr(k),
+                "joint_names": ["t/ckcm_payload"],
+                "points": [
+                    {
+                        "transforms": [tr],
+                        "velocities": [tw],
+                        "accelerations": [tw],
+                        "time_from_start": {"sec": 0, "nanosec": 0},
+                    }
+                ],
+            }
 
         for k in range(100):
             t = T0 + 2 * MS * k
             if k != 50:
-                w.write_message("/t/actuator/state", sch["sensor_msgs/msg/JointState"], js(k), t + 50_000, t)
-            w.write_message("/t/platform/pose", sch["geometry_msgs/msg/PoseStamped"], pose(k, 0.1 + 1e-6), t + 50_000, t)
-            w.write_message("/t/setpoint", sch["trajectory_msgs/msg/MultiDOFJointTrajectory"], sp(k), t + 200_000,
-                            t + 150_000)
+                w.write_message(
+                    "/t/actuator/state", sch["sensor_msgs/msg/JointState"], js(k), t + 50_000, t
+                )
+            w.write_message(
+                "/t/platform/pose",
+                sch["geometry_msgs/msg/PoseStamped"],
+                pose(k, 0.1 + 1e-6),
+                t + 50_000,
+                t,
+            )
+            w.write_message(
+                "/t/setpoint",
+                sch["trajectory_msgs/msg/MultiDOFJointTrajectory"],
+                sp(k),
+                t + 200_000,
+                t + 150_000,
+            )
             if k % 2 == 0:
-                w.write_message("/t/actuator/command", sch["sensor_msgs/msg/JointState"], js(k), t + 400_000,
-                                t + 300_000)
+                w.write_message(
+                    "/t/actuator/command",
+                    sch["sensor_msgs/msg/JointState"],
+                    js(k),
+                    t + 400_000,
+                    t + 300_000,
+                )
                 if k == 10:
-                    w.write_message("/t/actuator/command", sch["sensor_msgs/msg/JointState"], js(k), t + MS,
-                                    t + 1_300_000)
+                    w.write_message(
+                        "/t/actuator/command",
+                        sch["sensor_msgs/msg/JointState"],
+                        js(k),
+                        t + MS,
+                        t + 1_300_000,
+                    )
         w.finish()
 
 
@@ -99,14 +156,14 @@ def test_analyze_synthetic_bag(tmp_path):
     assert arm["dt_ns"] == MS
     w = arm["windows"]["w"]
     assert w["steps"] == 99 and w["steps_per_s"] == pytest.approx(99 / 0.2, rel=1e-6)
-    assert w["steps_with_own_command"] == 49                 # even k without k = 50
+    assert w["steps_with_own_command"] == 49  # even k without k = 50
     assert w["own_command_fraction"] == pytest.approx(49 / 99)
-    assert w["commands_without_state"] == 1                  # the command stamped 50
+    assert w["commands_without_state"] == 1  # the command stamped 50
     assert w["command_repeats"] == 1
-    lat = w["latency_ms"]                                    # the first of the two commands for k = 10 counts
+    lat = w["latency_ms"]  # the first of the two commands for k = 10 counts
     assert lat["n"] == 49 and lat["p50"] == pytest.approx(0.3) and lat["max"] == pytest.approx(0.3)
     assert w["negative_latencies"] == 0
-    assert w["tracking_pairs"] == 99                         # pose 50 has no state in the window
+    assert w["tracking_pairs"] == 99  # pose 50 has no state in the window
     assert w["tracking_rms_um"] == pytest.approx(1.0, rel=1e-6)
     assert w["tracking_peak_um"] == pytest.approx(1.0, rel=1e-6)
     assert w["skipped_steps"] == 1

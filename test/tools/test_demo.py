@@ -5,6 +5,7 @@ the bag and its analysis. What is checked comes from the physics or from the run
 nominal model the platform follows the setpoint far below a millimetre, at rest the gravity feedforward equals
 the static load the model gives for the home pose, and the run log shows every mode of the traded control.
 """
+
 from __future__ import annotations
 
 import json
@@ -22,9 +23,17 @@ from ckcm_ros.tools.procs import config_dir
 DEMO = Path(sys.executable).parent / "ckcm_demo"
 
 
-@pytest.mark.parametrize("argv", [["--out", "x", "--arms", "left", "left"], ["--out", "x", "--arms", "9x"],
-                                  ["--out", "x", "--vmax", "0"], ["--out", "x", "--duration", "-1"],
-                                  ["--out", "x", "--task", "dance"], []])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--out", "x", "--arms", "left", "left"],
+        ["--out", "x", "--arms", "9x"],
+        ["--out", "x", "--vmax", "0"],
+        ["--out", "x", "--duration", "-1"],
+        ["--out", "x", "--task", "dance"],
+        [],
+    ],
+)
 def test_bad_command_lines_are_refused(argv):
     with pytest.raises(SystemExit) as exc:
         parse_args(argv)
@@ -41,15 +50,25 @@ def test_the_report_states_the_plant(tmp_path, nominal):
     report = (tmp_path / "report.md").read_text()
     assert "## The plant and the controller" in report and "Kp = 3600 1/s^2" in report
     if nominal:
-        assert report.count("**nominal plant (model check)**") == 2 and "realistic plant" not in report
+        assert (
+            report.count("**nominal plant (model check)**") == 2
+            and "realistic plant" not in report
+        )
     else:
-        assert report.count("**realistic plant**") == 2 and "/nominal`: **nominal plant (model check)**" in report
-        assert "`point_mass` links and `body` platform inertia" in report and "command latency 1 ms" in report
+        assert (
+            report.count("**realistic plant**") == 2
+            and "/nominal`: **nominal plant (model check)**" in report
+        )
+        assert (
+            "`point_mass` links and `body` platform inertia" in report
+            and "command latency 1 ms" in report
+        )
 
 
 def test_arm_config_reaches_its_own_node_only(tmp_path, ros_domain):
     """The per-arm params directory: the plant's overrides reach the simulation of the composed arm and not
-    the controller, which declares the same names (link_model, platform_inertia) and keeps the paper's."""
+    the controller, which declares the same names (link_model, platform_inertia) and keeps the paper's.
+    """
     import rclpy
 
     from ckcm_ros.nodes.actuator_sim import ActuatorSimNode
@@ -57,15 +76,23 @@ def test_arm_config_reaches_its_own_node_only(tmp_path, ros_domain):
     from ckcm_ros.tools.demo import REALISTIC_CONTROLLER, REALISTIC_PLANT, arm_config
     from ckcm_ros.tools.procs import composed_spec
 
-    config = arm_config(tmp_path, "left", {"actuator_sim_node": REALISTIC_PLANT,
-                                           "inverse_dynamics_node": REALISTIC_CONTROLLER})
+    config = arm_config(
+        tmp_path,
+        "left",
+        {"actuator_sim_node": REALISTIC_PLANT, "inverse_dynamics_node": REALISTIC_CONTROLLER},
+    )
     context = rclpy.Context()
-    rclpy.init(args=composed_spec("left", None, config).ros_args(), context=context, domain_id=ros_domain)
+    rclpy.init(
+        args=composed_spec("left", None, config).ros_args(), context=context, domain_id=ros_domain
+    )
     try:
         sim, controller = ActuatorSimNode(context=context), InverseDynamicsNode(context=context)
         assert {k: sim.cfg[k] for k in REALISTIC_PLANT} == REALISTIC_PLANT
         assert sim.delay_steps == 1 and sim.model.link_model == "point_mass"
-        assert controller.cfg["link_model"] == "paper" and controller.cfg["platform_inertia"] == "paper"
+        assert (
+            controller.cfg["link_model"] == "paper"
+            and controller.cfg["platform_inertia"] == "paper"
+        )
         sim.destroy_node()
         controller.destroy_node()
     finally:
@@ -80,7 +107,10 @@ def test_demo_one_arm_end_to_end(ros_env, tmp_path):
     assert res.returncode == 0, log
     report = (out / "report.md").read_text()
     assert "## Demo run log" in report and "ellipse reached" in report, report
-    assert "`/left`: **realistic plant**" in report and "`/nominal`: **nominal plant (model check)**" in report
+    assert (
+        "`/left`: **realistic plant**" in report
+        and "`/nominal`: **nominal plant (model check)**" in report
+    )
     assert "## Ellipse tracking: nominal and realistic plant side by side" in report
     assert "Tracking error" in report and "Loop timing" in report, report
     assert (out / "bag" / "metadata.yaml").is_file()
@@ -88,7 +118,9 @@ def test_demo_one_arm_end_to_end(ros_env, tmp_path):
 
     summary = json.loads((out / "summary.json").read_text())
     # the exact-model check: in lockstep with its own model the platform follows the setpoint to round-off
-    check = [s for s in summary["arms"]["/nominal"]["tracking_by_mode"] if s["mode"] == "autonomous"][0]
+    check = [
+        s for s in summary["arms"]["/nominal"]["tracking_by_mode"] if s["mode"] == "autonomous"
+    ][0]
     assert check["position_m"]["peak"] < 1e-6 and check["orientation_rad"]["peak"] < 1e-6, check
     arm = summary["arms"]["/left"]
     tr = arm["tracking"]
@@ -109,11 +141,15 @@ def test_demo_one_arm_end_to_end(ros_env, tmp_path):
     assert max(peak["inertial"]) > 1.0, "the ellipse at 17 cm/s needs inertial force"
     assert max(peak["total"]) <= model.params.f_max
 
-    modes = [m["mode"] for m in arm["events"]["mode_changes"] if m["node"].endswith("kinematics_node")]
+    modes = [
+        m["mode"] for m in arm["events"]["mode_changes"] if m["node"].endswith("kinematics_node")
+    ]
     for mode in ("autonomous", "teleop", "hold"):
         assert mode in modes, modes
-    assert any(w["event"] == "stale" and w["node"].endswith("kinematics_node") for w in arm["events"]["warnings"]), \
-        "stopping the master must be reported as a stale stream"
+    assert any(
+        w["event"] == "stale" and w["node"].endswith("kinematics_node")
+        for w in arm["events"]["warnings"]
+    ), "stopping the master must be reported as a stale stream"
     # Nothing is rejected but master poses that arrive stale: the simulated master is clocked by /clock and
     # its samples reach the kinematics node some wall milliseconds later, which a lockstep simulation that
     # runs faster than the wall clock turns into more than teleop_timeout of simulated time.

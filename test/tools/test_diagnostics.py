@@ -1,6 +1,8 @@
 """/diagnostics is the node's current health (issue 12): a refused parameter raises the level for a while,
 then the level recovers, while the event stays on ~/status and in the counters. A real actuator_sim_node
-in a real rclpy executor; its /diagnostics read by a second node of the same context."""
+in a real rclpy executor; its /diagnostics read by a second node of the same context.
+"""
+
 from __future__ import annotations
 
 import threading
@@ -16,17 +18,17 @@ OK, WARN, ERROR = 0, 1, 2
 def test_health_conditions_open_and_close():
     h = Health(recent_s=2.0)
     h.event("stale", WARN, "actuator/state stale", {"input": "actuator/state"}, now=0.0)
-    h.event("resumed", OK, "setpoint back", {"input": "setpoint"}, now=1.0)       # another input: stays
+    h.event("resumed", OK, "setpoint back", {"input": "setpoint"}, now=1.0)  # another input: stays
     assert h.level(100.0) == WARN and "actuator/state stale" in h.message(100.0)
     h.event("resumed", OK, "actuator/state back", {"input": "actuator/state"}, now=101.0)
     assert h.level(101.0) == OK and h.message(101.0) == "ok"
     h.event("endstop", WARN, "an actuator is at a stroke end-stop", {}, now=102.0)
     h.event("error", ERROR, "non-finite command suppressed", {}, now=102.5)
     assert h.level(103.0) == ERROR
-    assert h.level(105.0) == WARN                      # the one-off error is no longer recent
+    assert h.level(105.0) == WARN  # the one-off error is no longer recent
     h.event("endstop_cleared", OK, "endstop cleared", {}, now=106.0)
     assert h.level(106.0) == OK
-    assert h.values(106.0)["last_fault"].startswith("error:")   # the last fault is still told
+    assert h.values(106.0)["last_fault"].startswith("error:")  # the last fault is still told
 
 
 @pytest.fixture
@@ -50,7 +52,7 @@ def sim_node(ros_domain):
             while context.ok():
                 with lock:
                     executor.spin_once(timeout_sec=0.05)
-        except ExternalShutdownException:       # the fixture shut the context down
+        except ExternalShutdownException:  # the fixture shut the context down
             pass
 
     thread = threading.Thread(target=spin, daemon=True)
@@ -73,9 +75,12 @@ def test_diagnostics_level_recovers_after_a_refused_parameter(sim_node):
     node, listener, lock = sim_node
     seen: list = []
     with lock:
-        listener.create_subscription(DiagnosticArray, "/diagnostics",
-                                     lambda m: seen.extend(s for s in m.status if "actuator_sim" in s.name),
-                                     qos.DIAGNOSTICS)
+        listener.create_subscription(
+            DiagnosticArray,
+            "/diagnostics",
+            lambda m: seen.extend(s for s in m.status if "actuator_sim" in s.name),
+            qos.DIAGNOSTICS,
+        )
 
     def wait(predicate, timeout, what):
         end = time.monotonic() + timeout
@@ -84,18 +89,26 @@ def test_diagnostics_level_recovers_after_a_refused_parameter(sim_node):
             if hit:
                 return hit
             time.sleep(0.02)
-        raise AssertionError(f"timed out waiting for {what}; saw {[(s.level, s.message) for s in seen]}")
+        raise AssertionError(
+            f"timed out waiting for {what}; saw {[(s.level, s.message) for s in seen]}"
+        )
 
     wait(lambda: seen, 30.0, "a first /diagnostics message")
     with lock:
-        result, = node.set_parameters([Parameter("dt", value=0.002)])     # read-only: refused
+        (result,) = node.set_parameters([Parameter("dt", value=0.002)])  # read-only: refused
     assert not result.successful
     mark = len(seen)
-    warn = wait(lambda: [s for s in seen[mark:] if s.level == bytes([WARN])], 30.0, "the WARN of the refused parameter")
+    warn = wait(
+        lambda: [s for s in seen[mark:] if s.level == bytes([WARN])],
+        30.0,
+        "the WARN of the refused parameter",
+    )
     assert "parameter change rejected" in warn[0].message
     n = len(seen)
-    ok = wait(lambda: [s for s in seen[n:] if s.level == bytes([OK])], 30.0, "the level to recover to OK")
+    ok = wait(
+        lambda: [s for s in seen[n:] if s.level == bytes([OK])], 30.0, "the level to recover to OK"
+    )
     values = {kv.key: kv.value for kv in ok[0].values}
     assert ok[0].message == "ok"
-    assert values["rejected/parameters"] == "1"                       # the counter keeps the event
+    assert values["rejected/parameters"] == "1"  # the counter keeps the event
     assert values["last_fault"].startswith("rejected:")

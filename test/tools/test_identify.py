@@ -1,5 +1,7 @@
 """ckcm_identify on runs written offline: the applied forces are the model's plus a known part's, whose
-force is checked against Euler-Lagrange in test/model/test_payload.py."""
+force is checked against Euler-Lagrange in test/model/test_payload.py.
+"""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -29,7 +31,10 @@ def write_run(bag: Path, moving: bool = True, noise: float = 0.0) -> None:
         phid = phidd = np.zeros_like(phi)
     F = pl.generalized_force(phi, phid, phidd, np.asarray(model.params.g), PART.parameters())
     J = model.jacobian(phi)
-    tau = model.actuator_forces(phi, phid, phidd).total + np.linalg.solve(np.swapaxes(J, -1, -2), F[..., None])[..., 0]
+    tau = (
+        model.actuator_forces(phi, phid, phidd).total
+        + np.linalg.solve(np.swapaxes(J, -1, -2), F[..., None])[..., 0]
+    )
     tau = tau + np.random.default_rng(1).normal(scale=noise, size=tau.shape) if noise else tau
     lengths, rates = model.inverse_kinematics(phi), model.actuator_velocities(phi, phid)
     w = BagWriter(bag, chunk_size=256 * 1024)
@@ -37,8 +42,11 @@ def write_run(bag: Path, moving: bool = True, noise: float = 0.0) -> None:
     t0 = 1_700_000_000_000_000_000
     for k in range(len(t)):
         stamp = int(round(t[k] * 1e9))
-        w.write(topic, serialize_message(convert.joint_state_to_msg(stamp, lengths[k], rates[k], tau[k])),
-                t0 + stamp)
+        w.write(
+            topic,
+            serialize_message(convert.joint_state_to_msg(stamp, lengths[k], rates[k], tau[k])),
+            t0 + stamp,
+        )
     w.close()
 
 
@@ -50,7 +58,9 @@ def _value(text: str, label: str) -> float:
 def test_identifies_the_part(tmp_path, capsys):
     """Exact forces, and load cells of 0.01 N: every parameter, the inertia within 10 %."""
     write_run(tmp_path / "run")
-    assert main([str(tmp_path / "run"), "--out", str(tmp_path / "out"), "--force-noise", "0.01"]) == 0
+    assert (
+        main([str(tmp_path / "run"), "--out", str(tmp_path / "out"), "--force-noise", "0.01"]) == 0
+    )
     text = capsys.readouterr().out
     assert _value(text, "mass") == pytest.approx(PART.mass, rel=0.01)
     for k, axis in enumerate("xyz"):

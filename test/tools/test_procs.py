@@ -1,4 +1,5 @@
 """ckcm_ros.tools.procs: command lines as `ros2 run` takes them, and stopping children (SIGINT, then escalate)."""
+
 from __future__ import annotations
 
 import signal
@@ -11,20 +12,46 @@ from ckcm_ros.tools.procs import ProcessGroup, node_command, ros_env
 def test_node_command_is_the_ros2_run_command_line(tmp_path):
     (tmp_path / "ckcm_params.yaml").write_text("/**: {ros__parameters: {}}\n")
     (tmp_path / "kinematics_node.yaml").write_text("/**: {ros__parameters: {}}\n")
-    cmd = node_command("left", "kinematics_node", {"mode": "teleop", "rate": 500.0, "gains": [1, 2.5]},
-                       bindir=tmp_path / "bin", config=tmp_path)
-    assert cmd == [str(tmp_path / "bin" / "ckcm_kinematics"), "--ros-args", "-r", "__ns:=/left",
-                   "-r", "/clock:=/left/clock",
-                   "--params-file", str(tmp_path / "ckcm_params.yaml"),
-                   "--params-file", str(tmp_path / "kinematics_node.yaml"),
-                   "-p", "use_sim_time:=true", "-p", "frame_prefix:=left/",
-                   "-p", "mode:=teleop", "-p", "rate:=500.0", "-p", "gains:=[1,2.5]"]
+    cmd = node_command(
+        "left",
+        "kinematics_node",
+        {"mode": "teleop", "rate": 500.0, "gains": [1, 2.5]},
+        bindir=tmp_path / "bin",
+        config=tmp_path,
+    )
+    assert cmd == [
+        str(tmp_path / "bin" / "ckcm_kinematics"),
+        "--ros-args",
+        "-r",
+        "__ns:=/left",
+        "-r",
+        "/clock:=/left/clock",
+        "--params-file",
+        str(tmp_path / "ckcm_params.yaml"),
+        "--params-file",
+        str(tmp_path / "kinematics_node.yaml"),
+        "-p",
+        "use_sim_time:=true",
+        "-p",
+        "frame_prefix:=left/",
+        "-p",
+        "mode:=teleop",
+        "-p",
+        "rate:=500.0",
+        "-p",
+        "gains:=[1,2.5]",
+    ]
     # the simulated master of the demo is started the same way
     master = node_command("left", "master_sim", bindir=tmp_path, config=tmp_path)
     assert master[0] == str(tmp_path / "ckcm_master_sim")
     # a node without its own params file, in the root namespace
     assert node_command("", "actuator_sim_node", bindir=tmp_path, config=tmp_path)[1:] == [
-        "--ros-args", "--params-file", str(tmp_path / "ckcm_params.yaml"), "-p", "use_sim_time:=true"]
+        "--ros-args",
+        "--params-file",
+        str(tmp_path / "ckcm_params.yaml"),
+        "-p",
+        "use_sim_time:=true",
+    ]
 
 
 def test_ros_env_keeps_traffic_on_loopback():
@@ -38,14 +65,30 @@ def test_ros_env_keeps_traffic_on_loopback():
 
 def test_stop_sends_sigint_first_and_escalates(tmp_path):
     group = ProcessGroup(ros_env(), tmp_path)
-    polite = group.start("polite", [sys.executable, "-c", "import time\ntry:\n print('up', flush=True)\n"
-                                    " time.sleep(60)\nexcept KeyboardInterrupt:\n print('bye')"])
-    stubborn = group.start("stubborn", [sys.executable, "-c", "import signal, time\n"
-                                        "signal.signal(signal.SIGINT, signal.SIG_IGN)\nprint('up', flush=True)\n"
-                                        "time.sleep(60)"])
+    polite = group.start(
+        "polite",
+        [
+            sys.executable,
+            "-c",
+            "import time\ntry:\n print('up', flush=True)\n"
+            " time.sleep(60)\nexcept KeyboardInterrupt:\n print('bye')",
+        ],
+    )
+    stubborn = group.start(
+        "stubborn",
+        [
+            sys.executable,
+            "-c",
+            "import signal, time\n"
+            "signal.signal(signal.SIGINT, signal.SIG_IGN)\nprint('up', flush=True)\n"
+            "time.sleep(60)",
+        ],
+    )
     deadline = time.monotonic() + 10
-    while not all("up" in (tmp_path / f"{n}.log").read_text() for n in ("polite", "stubborn")) \
-            and time.monotonic() < deadline:       # both inside their handlers before the signal
+    while (
+        not all("up" in (tmp_path / f"{n}.log").read_text() for n in ("polite", "stubborn"))
+        and time.monotonic() < deadline
+    ):  # both inside their handlers before the signal
         time.sleep(0.05)
     codes = group.stop(timeout=1.0)
     assert codes["polite"] == 0 and "bye" in polite.log_tail()
