@@ -33,7 +33,7 @@ def read_with_mcap(bag: Path) -> dict[str, list]:
         with open(f, "rb") as fh:
             reader = make_reader(fh, decoder_factories=[DecoderFactory()])
             assert reader.get_header().profile == "ros2"
-            for schema, channel, message, decoded in reader.iter_decoded_messages(
+            for schema, channel, _message, decoded in reader.iter_decoded_messages(
                 log_time_order=True
             ):
                 assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"

@@ -99,7 +99,7 @@ def command_numbers(bag_dir: Path) -> list[int]:
     out = []
     for f in sorted(bag_dir.glob("*.mcap")):
         with open(f, "rb") as fh:
-            for _, channel, message in make_reader(fh).iter_messages(topics=[COMMAND]):
+            for _, _channel, message in make_reader(fh).iter_messages(topics=[COMMAND]):
                 out.append((message.log_time - T0) // 1_000_000)
     return out
 

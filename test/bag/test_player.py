@@ -158,7 +158,7 @@ def _same_cdr(got: list, sent: list) -> bool:
     """Received == sent CDR bytes, up to the alignment padding (< 4 zero bytes) DDS adds on the wire."""
     return len(got) == len(sent) and all(
         g[: len(s)] == s and len(g) - len(s) < 4 and not any(g[len(s) :])
-        for (g, _), s in zip(got, sent)
+        for (g, _), s in zip(got, sent, strict=True)
     )
 
 

@@ -121,7 +121,7 @@ def test_schema_is_full_ros2msg_definition(tmp_path):
             assert head.startswith("MSG: ")
             pkg, name = msgdefs.split_type(head[5:])
             types.update(get_types_from_msg(body, f"{pkg}/msg/{name}"))
-        for name, (consts, fields) in types.items():
+        for name, (_consts, fields) in types.items():
             assert store.fielddefs[name][1] == fields, name
         assert len(parts) > 3
 

@@ -212,7 +212,7 @@ def directional_rate(f, phi, phid):
 def central_derivative(f, x0, direction, step: float):
     """6th-order central difference of f along ``direction`` at x0 (f may return any shape)."""
     acc = 0.0
-    for o, w in zip(_OFFSETS, _WEIGHTS):
+    for o, w in zip(_OFFSETS, _WEIGHTS, strict=True):
         acc = acc + w * f(x0 + o * step * direction)
     return acc / step
 
@@ -265,7 +265,7 @@ class EulerLagrange:
         speed = max(1.0, float(np.max(np.abs(phid))), float(np.sqrt(np.max(np.abs(phidd)))))
         dt = step / speed
         ddt = 0.0
-        for o, w in zip(_OFFSETS, _WEIGHTS):
+        for o, w in zip(_OFFSETS, _WEIGHTS, strict=True):
             t = o * dt
             ddt = ddt + w * self.momentum(phi + t * phid + 0.5 * t * t * phidd, phid + t * phidd)
         ddt = ddt / dt

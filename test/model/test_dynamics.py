@@ -57,9 +57,9 @@ def test_reference_power_balance(params, rng):
             F = ref.generalized_force(phi[k], phid[k], phidd[k])
             dt = 1e-3
 
-            def energy(t):
-                p = phi[k] + t * phid[k] + 0.5 * t * t * phidd[k]
-                return ref.kinetic_energy(p, phid[k] + t * phidd[k]) + ref.potential_energy(p).real
+            def energy(t, ref=ref, p0=phi[k], v0=phid[k], a0=phidd[k]):
+                p = p0 + t * v0 + 0.5 * t * t * a0
+                return ref.kinetic_energy(p, v0 + t * a0) + ref.potential_energy(p).real
 
             dE = central_derivative(energy, 0.0, 1.0, dt)
             assert F @ phid[k] == pytest.approx(dE, rel=1e-8, abs=1e-9)

@@ -187,7 +187,7 @@ def test_singular_pose_is_marked_not_raised(params, option):
     assert np.all(np.isfinite(terms[3][[0, 2]])) and np.all(np.isnan(terms[3][1]))
     split = model.actuator_forces(phi, zero, zero)
     np.testing.assert_array_equal(split.ok, [True, False, True])
-    for term, k in zip(split, range(4)):
+    for term, k in zip(split, range(4), strict=False):
         np.testing.assert_array_equal(term[[0, 2]], terms[k][[0, 2]])
         assert np.all(np.isnan(term[1]))
     one = model.actuator_forces(phi[0], zero[0], zero[0])
@@ -232,7 +232,7 @@ def test_lu_solve_matches_numpy(rng):
         A = rng.normal(size=(20, 6, 6)) * scale
         A[:, [0, 3]] = A[:, [3, 0]] * np.array([1e-6, 1.0])[:, None]
         x = rng.normal(size=(20, 6))
-        for Ak, xk in zip(A, x):
+        for Ak, xk in zip(A, x, strict=True):
             lu, piv, y = Ak.copy(), np.empty(6, np.int64), Ak @ xk
             assert kernels._lu(lu, piv)
             kernels._lu_solve(lu, piv, y)

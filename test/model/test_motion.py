@@ -65,7 +65,7 @@ def test_straight_move_within_limits_time_optimal_and_straight(delta):
     goal = HOME + np.array(delta)
     move = JerkLimitedMove(MODEL, HOME, goal, LIMITS)
     t = np.arange(0.0, move.duration + DT / 2, DT / 4)
-    phi, phid, phidd = (np.array(x) for x in zip(*(move.sample(ti) for ti in t)))
+    phi, phid, phidd = (np.array(x) for x in zip(*(move.sample(ti) for ti in t), strict=True))
     assert np.allclose(phi[0], HOME) and np.allclose(phi[-1], goal, atol=1e-12)
     assert np.allclose(phid[[0, -1]], 0.0, atol=1e-12) and np.allclose(
         phidd[[0, -1]], 0.0, atol=1e-9

@@ -29,7 +29,7 @@ def test_state_to_wire_matches_geometry(phi, phid, phidd):
 def test_state_round_trip(phi, phid, phidd):
     back = wire.state_from_wire(wire.state_to_wire(phi, phid, phidd), 1e-3)
     assert back[3] == wire.OK
-    for got, want in zip(back[:3], (phi, phid, phidd)):
+    for got, want in zip(back[:3], (phi, phid, phidd), strict=True):
         assert np.allclose(got, want, atol=1e-11)
 
 

@@ -111,7 +111,7 @@ class Arm:
     ) -> None:
         self.procs: dict[str, Proc] = {}
         remap = ["-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"] if ns else []
-        extras = dict(zip((n for n, _ in NODE_YAMLS), (sim, idyn, kin)))
+        extras = dict(zip((n for n, _ in NODE_YAMLS), (sim, idyn, kin), strict=True))
         if composed:
             args = remap + composed_spec("", config=CONFIG).ros_args()[1:]
             for name, _ in NODE_YAMLS:

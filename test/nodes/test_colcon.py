@@ -38,7 +38,7 @@ def console_scripts() -> list[str]:
     tree = ast.parse((REPO / "setup.py").read_text())
     for node in ast.walk(tree):
         if isinstance(node, ast.Dict):
-            for k, v in zip(node.keys, node.values):
+            for k, v in zip(node.keys, node.values, strict=True):
                 if isinstance(k, ast.Constant) and k.value == "console_scripts":
                     return [ast.literal_eval(e).split("=")[0].strip() for e in v.elts]
     raise AssertionError("setup.py declares no console_scripts")

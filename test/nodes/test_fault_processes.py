@@ -64,10 +64,12 @@ def _stop_and_check(popen: subprocess.Popen, log: Path, sig: int, moment: str) -
     popen.send_signal(sig)
     try:
         rc = popen.wait(10.0)
-    except subprocess.TimeoutExpired:
+    except subprocess.TimeoutExpired as err:
         popen.kill()
         popen.wait()
-        raise AssertionError(f"no exit within 10 s of {signal.Signals(sig).name} {moment}")
+        raise AssertionError(
+            f"no exit within 10 s of {signal.Signals(sig).name} {moment}"
+        ) from err
     took = time.monotonic() - sent
     text = log.read_text()
     assert rc == 0, f"rc {rc} after {signal.Signals(sig).name} {moment}:\n{text[-2000:]}"
@@ -94,7 +96,7 @@ def test_stop_signal_at_any_moment(name, sig, ros_env, ros_domain, tmp_path):
                 popen = subprocess.Popen(
                     [exe(name), *args], env=ros_env, stdout=out, stderr=subprocess.STDOUT
                 )
-                _wait(lambda: _caught(popen.pid, signal.SIGINT), 10, "the interpreter to start")
+                _wait(lambda popen=popen: _caught(popen.pid, signal.SIGINT), 10, "the interpreter to start")
                 if moment == "running":
                     _wait(
                         lambda: expected <= set(probe.node.get_node_names()), 60, "the node to run"

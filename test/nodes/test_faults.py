@@ -27,6 +27,7 @@ from ckcm_ros.ros.parameters import ConfigError
 MODEL = CkcmModel()
 HOME = MODEL.home_pose()
 MS = 1_000_000
+ZERO6 = np.zeros(6)  # the default velocity of _state and _setpoint (at rest)
 
 
 @pytest.fixture
@@ -51,13 +52,13 @@ def make(context):
         node.destroy_node()
 
 
-def _state(t, phi, phid=np.zeros(6)):
+def _state(t, phi, phid=ZERO6):
     return cv.joint_state_to_msg(
         t, MODEL.inverse_kinematics(phi), MODEL.actuator_velocities(phi, phid), np.zeros(6)
     )
 
 
-def _setpoint(t, phi, phid=np.zeros(6)):
+def _setpoint(t, phi, phid=ZERO6):
     return cv.setpoint_to_msg(t, "ckcm_base", "ckcm_payload", phi, phid, np.zeros(6))
 
 

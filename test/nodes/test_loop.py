@@ -187,7 +187,7 @@ def _velocity_steps(sp, t_from, t_to):
     ]  # step 0 repeats
     acc = [
         np.max(np.abs(MODEL.jacobian(p1) @ (v1 - v0))) / ((t1 - t0) * 1e-9)
-        for (t0, _, v0), (t1, p1, v1) in zip(sel, sel[1:])
+        for (t0, _, v0), (t1, p1, v1) in zip(sel, sel[1:], strict=False)
     ]
     return max(acc) if acc else 0.0
 

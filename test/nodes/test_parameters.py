@@ -9,7 +9,7 @@ import yaml
 from rclpy.parameter import Parameter
 
 from ckcm_ros.nodes import actuator_sim, inverse_dynamics, kinematics
-from ckcm_ros.ros import parameters as P
+from ckcm_ros.ros import parameters
 from ckcm_ros.ros.node import COMMON_PARAMS
 from ckcm_ros.tools import param_docs
 
@@ -22,29 +22,29 @@ NODES = {
 
 
 def test_param_validation_reasons():
-    p = P.Param("rate", float, 1000.0, "rate", "Hz", 1.0, 10000.0)
+    p = parameters.Param("rate", float, 1000.0, "rate", "Hz", 1.0, 10000.0)
     assert p.validate(500.0) is None and p.validate(500) is None
     assert "below the minimum" in p.validate(0.5)
     assert "above the maximum" in p.validate(1e5)
     assert "not finite" in p.validate(math.nan)
     assert "expected a number" in p.validate("fast")
-    m = P.Param("mode", str, "hold", "mode", choices=("hold", "teleop"))
+    m = parameters.Param("mode", str, "hold", "mode", choices=("hold", "teleop"))
     assert "not one of" in m.validate("fly")
-    g = P.Param("ckcm.g", list, [0.0, 0.0, -9.81], "g", "m/s^2", -100, 100, length=3)
+    g = parameters.Param("ckcm.g", list, [0.0, 0.0, -9.81], "g", "m/s^2", -100, 100, length=3)
     assert "expected 3 values" in g.validate([0.0, 1.0])
     assert g.validate([0.0, 0.0, -9.81]) is None
 
 
 def test_ckcm_table_follows_field_info_and_cross_checks():
-    rows = {r.name: r for r in P.ckcm_table()}
+    rows = {r.name: r for r in parameters.ckcm_table()}
     from ckcm_ros.model import CkcmParams
 
     assert set(rows) == {"ckcm." + k for k in CkcmParams.field_info()}
     assert rows["ckcm.g"].type is list and rows["ckcm.m"].type is float
     values = {r.name: r.default for r in rows.values()}
-    assert P.ckcm_params_from(values) == CkcmParams.paper()
+    assert parameters.ckcm_params_from(values) == CkcmParams.paper()
     with pytest.raises(ValueError, match="l_min"):
-        P.ckcm_params_from({**values, "ckcm.l_min": 2.0})
+        parameters.ckcm_params_from({**values, "ckcm.l_min": 2.0})
 
 
 @pytest.mark.parametrize("node", sorted(NODES))
@@ -61,7 +61,7 @@ def test_params_file_matches_table(node):
 
 
 def test_markdown_has_every_parameter():
-    text = P.markdown_table(kinematics.PARAMS)
+    text = parameters.markdown_table(kinematics.PARAMS)
     for p in kinematics.PARAMS:
         assert f"`{p.name}`" in text
     assert text.count("\n") == len(kinematics.PARAMS) + 1
@@ -118,7 +118,7 @@ def test_declared_on_a_real_node_with_overrides_and_rejections(context):
 def test_other_nodes_declare_every_row(context, cls):
     node = cls(context=context)
     try:
-        for p in COMMON_PARAMS + P.ckcm_table():
+        for p in COMMON_PARAMS + parameters.ckcm_table():
             assert node.has_parameter(p.name)
         for p in __import__(cls.__module__, fromlist=["PARAMS"]).PARAMS:
             assert node.has_parameter(p.name)
@@ -128,7 +128,7 @@ def test_other_nodes_declare_every_row(context, cls):
 
 
 def test_invalid_start_up_value_is_a_clear_error(context):
-    with pytest.raises(P.ConfigError, match="kp_linear"):
+    with pytest.raises(parameters.ConfigError, match="kp_linear"):
         inverse_dynamics.InverseDynamicsNode(
             context=context, cli_args=["--ros-args", "-p", "kp_linear:=-3.0"]
         )

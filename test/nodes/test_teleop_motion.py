@@ -84,7 +84,7 @@ def test_issue_cases(ros_domain, name, seconds, d_effort):
 def test_lockstep_run_repeats_exactly(ros_domain):
     case = bench.make_case("jitter", HOME, 0.4)
     first, second = (arrays(bench.run_case(case, domain=ros_domain)) for _ in range(2))
-    for a, b in zip(first, second):
+    for a, b in zip(first, second, strict=True):
         assert np.array_equal(a, b)
 
 
