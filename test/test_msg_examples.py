@@ -1,5 +1,7 @@
-"""msg_examples/*.yaml: each fills its message type the way `ros2 topic pub` does, names the right topic in its
-"Send:" line, and every pose in it is inside the workspace of the machine in config/ckcm_params.yaml.
+"""msg_examples/*.yaml.
+
+Each fills its message type the way `ros2 topic pub` does, names the right topic in its "Send:"
+line, and every pose in it is inside the workspace of the machine in config/ckcm_params.yaml.
 """
 
 from __future__ import annotations
@@ -109,7 +111,8 @@ def test_example_fills_and_is_in_workspace(name):
     assert phis.shape[0] >= 1
     report = model.check_workspace(phis)
     assert np.all(report.ok), [model.check_workspace(phi).reasons() for phi in phis]
-    # a useful example moves the platform: at least one pose differs from home by more than a millimetre
+    # a useful example moves the platform: at least one pose differs from home by more than a
+    # millimetre
     assert np.max(np.abs(phis - model.home_pose())) > 1e-3
 
 

@@ -1,5 +1,7 @@
-"""Bags cut short (a copy interrupted, a disk that filled up): every tool recovers what the file
-holds or stops with one line naming the file, and the player always stops on a signal.
+"""Bags cut short (a copy interrupted, a disk that filled up).
+
+Every tool recovers what the file holds or stops with one line naming the file, and the player
+always stops on a signal.
 """
 
 from __future__ import annotations
@@ -168,7 +170,8 @@ def test_clis_on_cut_bags_say_one_line(bag, tmp_path, ros_env):
             assert r.returncode == 0 or (
                 r.returncode == 2 and len(errors) == 1 and "run_0.mcap" in errors[0]
             ), (region, args, r.stderr)
-        # after --reindex every tool reads the bag; the content is the original's, decoded elsewhere
+        # after --reindex every tool reads the bag; the content is the original's, decoded
+        # elsewhere
         r = run_cli(["-m", "ckcm_ros.bag.player", str(d), "--rate", "20"], env=ros_env)
         assert r.returncode == 0, r.stderr
         ids = frame_ids(read_with_mcap(d)[COMMAND])
@@ -176,8 +179,10 @@ def test_clis_on_cut_bags_say_one_line(bag, tmp_path, ros_env):
 
 
 def test_player_ends_on_a_bag_cut_inside_its_data(bag, tmp_path, ros_env):
-    """The reader thread meets the cut at once; the player publishes what came before and then
-    stops with one line (it used to wait forever for the next message).
+    """The reader thread meets the cut at once.
+
+    The player publishes what came before and then stops with one line (it used to wait forever for
+    the next message).
     """
     d = cut_copy(bag, tmp_path / "cut", _cuts(bag)["message index"])
     p = start(["-m", "ckcm_ros.bag.player", str(d), "--rate", "4"], ros_env)

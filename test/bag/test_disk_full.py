@@ -1,7 +1,8 @@
-"""A disk that fills up under the recorder. Two honest simulations (a real full file system needs
-root): ``os.write`` of the writer failing with ENOSPC once a byte budget is used (after writing
-what still fits, as the kernel does), and the recorder process under RLIMIT_FSIZE, where the kernel
-itself refuses the write with EFBIG.
+"""A disk that fills up under the recorder.
+
+Two honest simulations (a real full file system needs root): ``os.write`` of the writer failing
+with ENOSPC once a byte budget is used (after writing what still fits, as the kernel does), and the
+recorder process under RLIMIT_FSIZE, where the kernel itself refuses the write with EFBIG.
 """
 
 from __future__ import annotations
@@ -34,9 +35,10 @@ def _state(i: int):
 
 
 def full_disk_after(monkeypatch, budget: int) -> None:
-    """``os.write`` in the writer on a disk with room for ``budget`` bytes of the file: a write
-    that does not fit writes what fits, the next one fails with ENOSPC (space freed by truncating the
-    file is free again, as on a real file system).
+    """``os.write`` in the writer on a disk with room for ``budget`` bytes of the file.
+
+    A write that does not fit writes what fits, the next one fails with ENOSPC (space freed by
+    truncating the file is free again, as on a real file system).
     """
     real = os.write
 
@@ -78,8 +80,10 @@ def test_writer_stops_loudly_and_keeps_a_readable_bag(tmp_path, monkeypatch, bud
 
 
 def test_writer_when_not_even_the_footer_fits(tmp_path, monkeypatch):
-    """The failed write took the last byte: the file ends on its last whole record (no footer);
-    the reader says so in one line and reindex recovers it.
+    """The failed write took the last byte.
+
+    The file ends on its last whole record (no footer); the reader says so in one line and reindex
+    recovers it.
     """
     bag = tmp_path / "bag"
     w = BagWriter(bag, chunk_size=8 * 1024)
@@ -108,9 +112,10 @@ def _limit_file_size(limit: int):
 
 
 def test_recorder_process_over_its_file_size_limit(tmp_path, ros_env):
-    """The recorder's writes fail (EFBIG) while a publisher goes on: it stops by itself with one
-    error line and exit code 1, the bag is readable and has its metadata.yaml, and --reindex
-    works.
+    """The recorder's writes fail (EFBIG) while a publisher goes on.
+
+    It stops by itself with one error line and exit code 1, the bag is readable and has its
+    metadata.yaml, and --reindex works.
     """
     import subprocess
     import sys

@@ -99,7 +99,10 @@ def write_rosbags_bag(path: Path, extra_type: bool = False) -> dict:
 
 
 class Listener:
-    """Raw subscriptions in a real executor on the test's own domain; records (bytes, receive time)."""
+    """Raw subscriptions in a real executor on the test's own domain.
+
+    Records (bytes, receive time).
+    """
 
     def __init__(self, domain: int, topics: dict) -> None:
         import rclpy
@@ -198,7 +201,8 @@ def test_plays_a_rosbags_bag_with_timing_qos_remap_and_clock(tmp_path, ros_env, 
     rx = np.array([t for _, t in lst.got["/b/pose"]], dtype=np.int64)
     err = (rx - rx[0]) - np.arange(N_POSE) * POSE_DT
     err -= int(np.median(err))
-    # a wrong rate or offset would be off by 10s to 100s of ms; 20 ms leaves room for a loaded 2-core machine
+    # a wrong rate or offset would be off by 10s to 100s of ms; 20 ms leaves room for a loaded
+    # 2-core machine
     assert np.median(np.abs(err)) < 2e6 and np.percentile(np.abs(err), 90) < 20e6, err
     from rclpy.serialization import deserialize_message
 

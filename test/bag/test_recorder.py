@@ -238,8 +238,9 @@ def test_losses_are_reported_not_hidden(tmp_path, ros_env):
     messages = read_with_mcap(bag)["/burst"]
     recorded = len(messages)
     drops = int(BagMetadata.read(bag).custom_data["ckcm_ros.recorder.drops"])
-    # Messages lost before the first one the recorder takes from a publisher look exactly like messages
-    # published before the recording began, so only the losses after it are countable (docs/bag.md).
+    # Messages lost before the first one the recorder takes from a publisher look exactly like
+    # messages published before the recording began, so only the losses after it are countable
+    # (docs/bag.md).
     head = int(messages[0].header.frame_id)
     assert recorded + drops + head == published  # every countable missing message is counted
     assert ("possible drops" in err) == (drops > 0)  # and announced (the usual case: ~90 % lost)

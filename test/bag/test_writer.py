@@ -151,8 +151,9 @@ def test_refuses_existing_output(tmp_path):
 
 
 def test_completed_chunks_survive_a_crash(tmp_path):
-    """The file as a SIGKILL leaves it (no summary, open chunk never written): every message of
-    every completed chunk is recovered by reindex, and nothing else.
+    """The file as a SIGKILL leaves it (no summary, open chunk never written).
+
+    Every message of every completed chunk is recovered by reindex, and nothing else.
     """
     w = BagWriter(tmp_path / "bag", chunk_size=1 << 30)
     t = w.add_topic("/a", "sensor_msgs/msg/JointState", [QOS_RELIABLE])

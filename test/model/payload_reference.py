@@ -1,7 +1,8 @@
 """Independent energies of a rigid body fixed to the payload frame {A} (for test_payload.py).
 
-Written from the physics, not from ckcm_ros.model.payload: the centre of mass p = x + R c moves with
-the velocity taken numerically (complex step), the angular velocity in {A} comes from R^T Rdot, and
+Written from the physics, not from ckcm_ros.model.payload: the centre of mass p = x + R c moves
+with the velocity taken numerically (complex step), the angular velocity in {A} comes from R^T
+Rdot, and
 
     K = 1/2 M |pdot|^2 + 1/2 w^T I_c w,     P = -M g.p.
 

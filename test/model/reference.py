@@ -161,10 +161,10 @@ def elevation_angles(phi, a, b):
 def joint_angles(phi, a, b, payload_side: float):
     """Universal-joint angles (..., 6, 2) [rad] at the base and at the payload joint of every link.
 
-    Measured from the platform normal on the side the link leaves from: the payload hangs on the side
-    ``payload_side`` (the sign of z_home) of the base, so the base normal is payload_side * z_B and the
-    payload normal facing the base is -payload_side * R z_A. Signed on purpose: a link swung through its
-    platform plate gives an angle above 90 deg.
+    Measured from the platform normal on the side the link leaves from: the payload hangs on the
+    side ``payload_side`` (the sign of z_home) of the base, so the base normal is payload_side *
+    z_B and the payload normal facing the base is -payload_side * R z_A. Signed on purpose: a link
+    swung through its platform plate gives an angle above 90 deg.
     """
     q = leg_vectors(np.asarray(phi, dtype=float), a, b)
     u = q / np.linalg.norm(q, axis=-1, keepdims=True)
@@ -175,12 +175,13 @@ def joint_angles(phi, a, b, payload_side: float):
 
 
 def twist_conditioning(phi, a, b):
-    """The singularity measure from its definition (..,): move the payload with a twist
-    (v, omega) in {B} from the pose phi, take the leg rates ldot_i = d/dt abs(R(t) a_i + d(t) - b_i)
-    (R(t) = exp(t [omega]x) R, d(t) = d + t v) by the complex step, and the mean square speed of the
-    payload joints, 1/6 sum abs(d/dt (R(t) a_i + d(t)))^2; kappa = sqrt(max / min) of the ratio
-    over all twists, the
-    generalised eigenvalues of the two quadratic forms (built from the six unit twists).
+    """The singularity measure from its definition (..,).
+
+    Move the payload with a twist (v, omega) in {B} from the pose phi, take the leg rates ldot_i =
+    d/dt abs(R(t) a_i + d(t) - b_i) (R(t) = exp(t [omega]x) R, d(t) = d + t v) by the complex step,
+    and the mean square speed of the payload joints, 1/6 sum abs(d/dt (R(t) a_i + d(t)))^2; kappa =
+    sqrt(max / min) of the ratio over all twists, the generalised eigenvalues of the two quadratic
+    forms (built from the six unit twists).
     """
     phi = np.asarray(phi, dtype=float)
     R, d = rotation(phi[..., 3:]), phi[..., :3]
@@ -253,10 +254,10 @@ class EulerLagrange:
     def generalized_force(self, phi, phid, phidd, step: float | None = None):
         """F = d/dt dL/dphidot - dL/dphi, by finite differences of K and P.
 
-        d/dt is taken along phi(t) = phi + t phid + t^2/2 phidd, phid(t) = phid + t phidd with a 6th-order
-        central stencil in t; dK/dphi_j with the same stencil in phi_j. Returns (..., 6).
-        The truncation error scales as (step / q_ip)^6; the default step (`reference_step`) keeps it below
-        1e-10 relative, rounding stays near 1e-12.
+        d/dt is taken along phi(t) = phi + t phid + t^2/2 phidd, phid(t) = phid + t phidd with a
+        6th-order central stencil in t; dK/dphi_j with the same stencil in phi_j. Returns (..., 6).
+        The truncation error scales as (step / q_ip)^6; the default step (`reference_step`) keeps
+        it below 1e-10 relative, rounding stays near 1e-12.
         """
         phi = np.asarray(phi, dtype=float)
         step = self.reference_step(phi) if step is None else step
@@ -351,9 +352,12 @@ class ReferenceModel(EulerLagrange):
         return self.d0 + self.d1 * lengths_eq11(phi, a, b)
 
     def reference_step(self, phi) -> float:
-        """Finite-difference step for phi: 1e-3, or 2 % of the smallest horizontal leg projection q_ip.
+        """Finite-difference step for phi.
 
-        theta_i bends on the scale of q_ip (a leg near vertical), so the step must be small against it.
+        1e-3, or 2 % of the smallest horizontal leg projection q_ip.
+
+        theta_i bends on the scale of q_ip (a leg near vertical), so the step must be small against
+        it.
         """
         q = leg_vectors(np.asarray(phi, dtype=float), *self.points)
         return float(min(1e-3, 0.02 * np.min(np.hypot(q[..., 0], q[..., 1]))))

@@ -1,4 +1,7 @@
-"""Batch shapes: every function takes (), (N,) and (N, K) leading dims, and a single pose equals its batch row."""
+"""Batch shapes.
+
+Every function takes (), (N,) and (N, K) leading dims, and a single pose equals its batch row.
+"""
 
 import numpy as np
 import pytest

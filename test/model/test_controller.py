@@ -131,8 +131,9 @@ def test_buffer_extrapolates_waits_and_brakes(model):
 
 
 def test_pose_jump_refuses_another_assembly_mode(model):
-    """FK from a far guess lands on another branch (the mirror above the base); the step from the
-    previous pose to it is refused, a real plant step is not.
+    """FK from a far guess lands on another branch (the mirror above the base).
+
+    The step from the previous pose to it is refused, a real plant step is not.
     """
     phi0 = model.home_pose()
     lengths = model.inverse_kinematics(phi0)

@@ -1,8 +1,10 @@
-"""Dynamics against physics: D, h, G and F from a numerical Euler-Lagrange evaluation of independent energies.
+"""Dynamics against physics.
 
-The reference (reference.py) knows nothing of the model's matrices: it writes K and P from positions
-and takes every derivative numerically. Every (link_model, platform_inertia) combination is checked,
-with gravity along -z_B and with a tilted gravity vector.
+D, h, G and F from a numerical Euler-Lagrange evaluation of independent energies.
+
+The reference (reference.py) knows nothing of the model's matrices: it writes K and P from
+positions and takes every derivative numerically. Every (link_model, platform_inertia) combination
+is checked, with gravity along -z_B and with a tilted gravity vector.
 """
 
 import numpy as np
@@ -48,7 +50,10 @@ def _pair(params, option, gname="down"):
 
 # --------------------------------------------------------------------------- the reference itself
 def test_reference_power_balance(params, rng):
-    """Sanity of the reference: F . phid == d/dt (K + P) along any motion (a wrong EL could not pass)."""
+    """Sanity of the reference.
+
+    F . phid == d/dt (K + P) along any motion (a wrong EL could not pass).
+    """
     for option in OPTIONS:
         _, ref = _pair(params, option, "tilted")
         model = CkcmModel(params, link_model=option[0])
@@ -214,7 +219,7 @@ def test_options_really_differ(params, rng):
             assert np.max(np.abs(Ks[i] - Ks[j])) > 1e-6
 
 
-# --------------------------------------------------------------------------- actuator forces, forward dynamics
+# --------------------------------------------------------------- actuator forces, forward dynamics
 def test_actuator_forces_by_virtual_work(params, option, rng):
     """F = J^T tau for every part of the split."""
     model, _ = _pair(params, option, "tilted")
@@ -245,7 +250,10 @@ def test_forward_dynamics_inverts_inverse_dynamics(params, option, rng):
 
 
 def test_static_holding_forces(params, option, rng):
-    """At rest, the holding forces give zero acceleration and no inertial or velocity part; without them it falls."""
+    """At rest, the holding forces give zero acceleration and no inertial or velocity part.
+
+    Without them it falls.
+    """
     model, _ = _pair(params, option)
     phi = random_poses(model, rng, N_STATES)
     zero = np.zeros_like(phi)
@@ -312,10 +320,10 @@ def test_params_enter_the_dynamics(rng):
 def test_near_vertical_leg(params, option, rng):
     """A leg 1 mm from vertical: theta_i bends on the mm scale, the model must still agree.
 
-    Leg 3 has a_3 and b_3 both at 120 deg, so shifting the payload by (b_3 - a_3) makes it vertical; we stop
-    1 mm short. The reference step is scaled to that 1 mm. The pose is inside the workspace of the
-    exact link model; the paper's refuses it (its verticality margin, test_edges.py), but must
-    still agree.
+    Leg 3 has a_3 and b_3 both at 120 deg, so shifting the payload by (b_3 - a_3) makes it
+    vertical; we stop 1 mm short. The reference step is scaled to that 1 mm. The pose is inside the
+    workspace of the exact link model; the paper's refuses it (its verticality margin,
+    test_edges.py), but must still agree.
     """
     model, ref = _pair(params, option, "tilted")
     a, b = ref.points
@@ -335,9 +343,11 @@ def test_near_vertical_leg(params, option, rng):
 
 @pytest.mark.parametrize("gname", sorted(GRAVITIES))
 def test_statics_by_force_and_moment_balance(params, rng, gname):
-    """Newton-Euler statics, independent of the Lagrangian: with (nearly) massless links the leg forces
-    tau_i u_i (tau > 0 pushes A_i away from B_i) must carry the payload's weight, sum tau_i u_i = -M g, with no
-    net moment about its centroid, sum (R a_i) x tau_i u_i = 0.
+    """Newton-Euler statics, independent of the Lagrangian.
+
+    With (nearly) massless links the leg forces tau_i u_i (tau > 0 pushes A_i away from B_i) must
+    carry the payload's weight, sum tau_i u_i = -M g, with no net moment about its centroid, sum (R
+    a_i) x tau_i u_i = 0.
     """
     p = params.replace(m=1e-6, m1=0.0, g=GRAVITIES[gname])
     model = CkcmModel(p)
@@ -377,7 +387,10 @@ def test_isotropic_inertia_makes_conventions_agree(params, rng):
 
 
 def test_point_mass_adds_the_azimuth_energy_in_the_model(params, rng):
-    """Model level: K_point_mass - K_paper == 1/2 m sum_i l_ci^2 cos^2(theta_i) psidot_i^2 (docs/paper_errata.md)."""
+    """Model level.
+
+    K_point_mass - K_paper == 1/2 m sum_i l_ci^2 cos^2(theta_i) psidot_i^2 (docs/paper_errata.md).
+    """
     phi, phid, _ = _states(CkcmModel(params), rng)
     K_paper = CkcmModel(params, link_model="paper").kinetic_energy(phi, phid)
     K_point = CkcmModel(params, link_model="point_mass").kinetic_energy(phi, phid)

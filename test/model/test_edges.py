@@ -1,6 +1,8 @@
-"""The model at its edges (issue 9): vertical legs and the link models, FK on other assembly modes,
-the singularity measure, batches with a singular pose, angle wrapping; against physics (the exact
-link model, the reference IK, the definition of the measure), not the code's own numbers.
+"""The model at its edges (issue 9).
+
+Vertical legs and the link models, FK on other assembly modes, the singularity measure, batches
+with a singular pose, angle wrapping; against physics (the exact link model, the reference IK, the
+definition of the measure), not the code's own numbers.
 """
 
 from pathlib import Path
@@ -160,8 +162,10 @@ def test_fk_from_the_other_branch_guess_gives_the_pose_once(params):
 
 
 def test_fk_angles_are_wrapped(params, rng):
-    """Guesses 2 pi away in alpha and gamma, and in the other half of the beta circle: the pose has
-    alpha, gamma in (-pi, pi], beta in [-pi/2, pi/2] and the rotation of the true pose.
+    """Guesses 2 pi away in alpha and gamma, and in the other half of the beta circle.
+
+    The pose has alpha, gamma in (-pi, pi], beta in [-pi/2, pi/2] and the rotation of the true
+    pose.
     """
     model = CkcmModel(params)
     phi = model.home_pose() + rng.uniform(-1, 1, (20, 6)) * np.r_[0.1, 0.1, 0.1, 0.3, 0.3, 0.3]
@@ -202,8 +206,10 @@ def test_wrap_and_canonical_angles():
 
 # --------------------------------------------------------------------- the singularity measure
 def test_kappa_is_unit_free_and_cond_J_is_not(params, rng):
-    """The same machine and poses in mm: cond(J) changes (2.84 -> 1115 at home, as the issue says),
-    kappa does not, and kappa is the one of its definition (reference.twist_conditioning).
+    """The same machine and poses in mm.
+
+    cond(J) changes (2.84 -> 1115 at home, as the issue says), kappa does not, and kappa is the one
+    of its definition (reference.twist_conditioning).
     """
     model = CkcmModel(params)
     phi = np.vstack(
@@ -237,9 +243,10 @@ def test_kappa_is_unit_free_and_cond_J_is_not(params, rng):
 
 
 def test_kappa_ignores_the_euler_angle_singularity(params):
-    """Beta = 90 deg is a singularity of the angles, not of the mechanism: the same rotation
-    written two ways has one kappa; at beta = 90 deg cond(J) is infinite and kappa is not, and the
-    workspace says which it is.
+    """Beta = 90 deg is a singularity of the angles, not of the mechanism.
+
+    The same rotation written two ways has one kappa; at beta = 90 deg cond(J) is infinite and
+    kappa is not, and the workspace says which it is.
     """
     model = CkcmModel(params)
     phi = model.home_pose() + np.array([0.02, -0.03, 0.05, 0.3, 0.2, -0.1])
@@ -261,8 +268,9 @@ def test_kappa_ignores_the_euler_angle_singularity(params):
 
 
 def test_kappa_finds_the_mechanism_singularity(params):
-    """The yaw sweep through the hexapod's singularity (test_workspace): kappa passes 1e5 and the
-    definition agrees there.
+    """The yaw sweep through the hexapod's singularity (test_workspace).
+
+    Kappa passes 1e5 and the definition agrees there.
     """
     model = CkcmModel(params)
     phi = np.tile(model.home_pose(), (4001, 1))
@@ -277,8 +285,10 @@ def test_kappa_finds_the_mechanism_singularity(params):
 
 # --------------------------------------------------------------------------- batches
 def test_batch_with_one_singular_pose(params, rng):
-    """One singular pose in a batch: it is NaN and marked, the others get their single-pose values;
-    only a single singular pose raises.
+    """One singular pose in a batch.
+
+    It is NaN and marked, the others get their single-pose values; only a single singular pose
+    raises.
     """
     model = CkcmModel(params)
     phi = model.home_pose() + rng.uniform(-1, 1, (4, 6)) * 0.05

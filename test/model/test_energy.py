@@ -65,10 +65,11 @@ def test_total_energy_conserved_with_gravity(params, option, gname):
     model = CkcmModel(params.replace(g=g), link_model=option[0], platform_inertia=option[1])
     ref = ReferenceModel.from_params(params, option[0], option[1], g=g)
     phi, phid = _initial(model)
-    # Thrown upwards: rises, stops, falls back. With tau = 0 nothing holds the payload, so after about 0.3 s
-    # it falls out of the workspace; that is irrelevant to energy conservation of the equations of motion.
-    # (The lumped links of eq 40 make it fall faster than g: their weight acts with d1 = m1/2m, their
-    # inertia only with d1^2 -- a property of the paper's model, the same in both link models.)
+    # Thrown upwards: rises, stops, falls back. With tau = 0 nothing holds the payload, so after
+    # about 0.3 s it falls out of the workspace; that is irrelevant to energy conservation of the
+    # equations of motion. (The lumped links of eq 40 make it fall faster than g: their weight acts
+    # with d1 = m1/2m, their inertia only with d1^2 -- a property of the paper's model, the same in
+    # both link models.)
     phid = phid + np.array([0.0, 0.0, 1.5, 0.0, 0.0, 0.0])
     traj = _rk4(model, phi, phid)
     K = ref.kinetic_energy(traj[..., :6], traj[..., 6:])

@@ -174,8 +174,10 @@ def test_forward_kinematics_failures_match_reference(setup):
 
 
 def test_singular_pose_is_marked_not_raised(params, option):
-    """One singular pose in a batch: NaN and ok = False there, values for the others, from the
-    kernel and from the model (`ForceSplit.ok`); a single singular pose raises LinAlgError.
+    """One singular pose in a batch.
+
+    NaN and ok = False there, values for the others, from the kernel and from the model
+    (`ForceSplit.ok`); a single singular pose raises LinAlgError.
     """
     model = CkcmModel(params, *option)
     c, opt = model._c, kernels.options(*option, actuator=True)
@@ -204,8 +206,10 @@ def test_singular_pose_is_marked_not_raised(params, option):
 
 
 def test_apply_broadcasts_and_checks_shapes(model, rng):
-    """`kernels.apply`: read-only and broadcast inputs, constants per pose, the same numbers as one
-    pose at a time; a wrong trailing size raises instead of reading out of bounds.
+    """`kernels.apply`.
+
+    read-only and broadcast inputs, constants per pose, the same numbers as one pose at a time; a
+    wrong trailing size raises instead of reading out of bounds.
     """
     phi = random_poses(model, rng, 5, pos=0.1, ang=0.2)
     phi.flags.writeable = False
@@ -241,8 +245,10 @@ def test_lu_solve_matches_numpy(rng):
 
 
 def test_kernels_load_from_a_fresh_cache(tmp_path):
-    """NUMBA_CACHE_DIR is honoured: a cold process fills it, a second one loads from it and gets
-    the same numbers (a bad cache entry crashes the process rather than failing a call).
+    """NUMBA_CACHE_DIR is honoured.
+
+    A cold process fills it, a second one loads from it and gets the same numbers (a bad cache
+    entry crashes the process rather than failing a call).
     """
     code = (
         "from ckcm_ros.model import CkcmModel; m = CkcmModel(None, 'point_mass', 'body');"

@@ -1,4 +1,7 @@
-"""Kinematics and geometry against physics: independent IK (eqs 11 and 18), finite differences, round trips."""
+"""Kinematics and geometry against physics.
+
+Independent IK (eqs 11 and 18), finite differences, round trips.
+"""
 
 import itertools
 
@@ -37,8 +40,9 @@ def points(params):
 def _workspace_grid(model):
     """A grid over the whole reachable region (positions and tilts), keeping only valid poses.
 
-    Valid = check_workspace says ok *and* no universal joint is beyond its limit by the signed angle of the
-    reference (a link swung through its platform is another assembly mode, see test_workspace_*).
+    Valid = check_workspace says ok *and* no universal joint is beyond its limit by the signed
+    angle of the reference (a link swung through its platform is another assembly mode, see
+    test_workspace_*).
     """
     z0 = model.params.z_home
     axes = [
@@ -57,13 +61,14 @@ def _workspace_grid(model):
     return grid[signed <= p.joint_angle_max]
 
 
-# --------------------------------------------------------------------------- geometry (eqs 1-4, 19)
+# -------------------------------------------------------------------------- geometry (eqs 1-4, 19)
 def test_attachment_points(params, points):
     a_m, b_m = geometry.attachment_points(params.r_A, params.r_B, params.theta_A, params.theta_B)
     a, b = points
     np.testing.assert_allclose(a_m, a, atol=1e-15)
     np.testing.assert_allclose(b_m, b, atol=1e-15)
-    # the geometry the paper describes: radii, A1/B1 on the x axes, pairs theta apart, pairs 120 deg apart
+    # the geometry the paper describes: radii, A1/B1 on the x axes, pairs theta apart, pairs 120
+    # deg apart
     np.testing.assert_allclose(np.linalg.norm(a, axis=1), params.r_A)
     np.testing.assert_allclose(np.linalg.norm(b, axis=1), params.r_B)
     ang = lambda p, i, j: np.arccos(p[i] @ p[j] / np.linalg.norm(p[i]) / np.linalg.norm(p[j]))  # noqa: E731
@@ -84,7 +89,8 @@ def test_rotation_is_zyx_composition(rng):
         R @ np.swapaxes(R, -1, -2), np.broadcast_to(np.eye(3), R.shape), atol=1e-14
     )
     np.testing.assert_allclose(np.linalg.det(R), 1.0)
-    # eq (19) printed entries r_31 = -S beta, r_32 = C beta S gamma, r_33 = C beta C gamma (eq 7 corrected)
+    # eq (19) printed entries r_31 = -S beta, r_32 = C beta S gamma, r_33 = C beta C gamma (eq 7
+    # corrected)
     np.testing.assert_allclose(
         R[:, 2],
         np.stack(
@@ -179,7 +185,7 @@ def test_angular_acceleration_is_rate_of_omega(rng):
     )
 
 
-# --------------------------------------------------------------------------- inverse kinematics (eqs 9-11, 18)
+# --------------------------------------------------------------- inverse kinematics (eqs 9-11, 18)
 def test_inverse_kinematics_eq11_and_eq18(params, kmodel, points, rng):
     phi = random_poses(kmodel, rng, 50, pos=0.2, ang=0.3)
     a, b = points
@@ -192,7 +198,8 @@ def test_inverse_kinematics_eq11_and_eq18(params, kmodel, points, rng):
         l11,
         rtol=1e-12,
     )
-    # and the attachment points really sit at the ends of the legs: |R a_i + d - b_i| is the distance
+    # and the attachment points really sit at the ends of the legs: |R a_i + d - b_i| is the
+    # distance
     R = rotation(phi[:, 3:])
     A_world = np.einsum("njk,ik->nij", R, a) + phi[:, None, :3]
     np.testing.assert_allclose(
@@ -218,10 +225,12 @@ def test_jacobian_against_finite_differences(kmodel, rng):
 
 
 def test_link_angle_jacobian_against_exact_derivative(kmodel, points, rng):
-    """Eq (31) as corrected: t_ik = d theta_i / d phi_k, against the complex-step derivative of eq (28).
+    """Eq (31) as corrected.
 
-    (A plain finite difference is not good enough here: a leg can be nearly vertical inside the workspace,
-    q_ip of a few mm, and theta then bends on that scale.)
+    t_ik = d theta_i / d phi_k, against the complex-step derivative of eq (28).
+
+    (A plain finite difference is not good enough here: a leg can be nearly vertical inside the
+    workspace, q_ip of a few mm, and theta then bends on that scale.)
     """
     phi = random_poses(kmodel, rng, 20, pos=0.15, ang=0.25)
     T = kmodel.link_angle_jacobian(phi)
@@ -273,7 +282,10 @@ def test_fk_from_neighbouring_pose_converges_fast(kmodel, points, rng):
 
 
 def _provably_unreachable(lengths, a, b):
-    """|l_i - l_j| <= |a_i - a_j| + |b_i - b_j| (triangle inequality) is necessary for any pose; also l >= 0."""
+    """|l_i - l_j| <= |a_i - a_j| + |b_i - b_j| (triangle inequality) is necessary for any pose.
+
+    Also l >= 0.
+    """
     bound = np.linalg.norm(a[:, None] - a[None], axis=-1) + np.linalg.norm(
         b[:, None] - b[None], axis=-1
     )
@@ -339,9 +351,11 @@ def test_workspace_flags_agree_with_physics(kmodel, points, rng):
 
 
 def test_workspace_rejects_links_through_a_platform(kmodel):
-    """A link cannot swing through its platform: the home pose mirrored to the other side of the base (every
-    link pointing away from the side its joint hangs on), or a pose whose tilt flips a link through the payload
-    plate, violates the joint-angle limit although the unsigned angle to the normal looks small.
+    """A link cannot swing through its platform.
+
+    The home pose mirrored to the other side of the base (every link pointing away from the side
+    its joint hangs on), or a pose whose tilt flips a link through the payload plate, violates the
+    joint-angle limit although the unsigned angle to the normal looks small.
     """
     p = kmodel.params
     mirrored = kmodel.home_pose() * np.array([1, 1, -1, 1, 1, 1])

@@ -1,5 +1,7 @@
-"""`CkcmModel.measured_state` (`kernels.measured_state`): FK round trip, phidot against finite
-differences of the lengths along a motion, cond as the workspace check's, a singular J.
+"""`CkcmModel.measured_state` (`kernels.measured_state`).
+
+FK round trip, phidot against finite differences of the lengths along a motion, cond as the
+workspace check's, a singular J.
 """
 
 import numpy as np
@@ -57,9 +59,11 @@ def test_single_pose_and_batch_shapes(params, rng):
 
 
 def test_singular_and_unreachable_never_raise():
-    """Joints all at the origins: J has zero rotation columns (phidot NaN, kappa inf, so the solved
-    pose is not in the workspace and does not count as converged); non-finite lengths: not
-    converged, the guess back, nothing raised.
+    """Joints all at the origins.
+
+    J has zero rotation columns (phidot NaN, kappa inf, so the solved pose is not in the workspace
+    and does not count as converged); non-finite lengths: not converged, the guess back, nothing
+    raised.
     """
     c = kernels.constants(
         np.zeros((6, 3)), np.zeros((6, 3)), 1.0, 1.0, 0.0, 0.5, (1, 1, 1), (0, 0, -9.81)

@@ -1,5 +1,7 @@
-"""Jerk-limited motion generation (model.motion, model.teleop): limits through J, straight
-time-optimal moves, moving-target following without overshoot, braking, the master estimate.
+"""Jerk-limited motion generation (model.motion, model.teleop).
+
+Limits through J, straight time-optimal moves, moving-target following without overshoot, braking,
+the master estimate.
 
 Actuator speeds, accelerations and jerks are checked from the actuator lengths of inverse
 kinematics (eqs 9-11) differentiated numerically, not through the Jacobian the limits were derived
@@ -112,8 +114,10 @@ def test_step_target_no_overshoot_limits_respected():
 
 
 def test_moving_target_is_caught_without_passing_it():
-    """A target moving at constant velocity from 2 cm ahead: the follower closes the gap and then
-    moves with it (velocity equal, error zero), and never gets ahead of it.
+    """A target moving at constant velocity from 2 cm ahead.
+
+    The follower closes the gap and then moves with it (velocity equal, error zero), and never gets
+    ahead of it.
     """
     follower = TeleopFollower(MODEL, LIMITS)
     vel = np.array([0.02, -0.01, 0.0, 0.0, 0.0, 0.02])

@@ -1,4 +1,7 @@
-"""Parameters: eq (58), validation naming the field, dict and yaml round trips with config/ckcm_params.yaml."""
+"""Parameters.
+
+Eq (58), validation naming the field, dict and yaml round trips with config/ckcm_params.yaml.
+"""
 
 import dataclasses
 import math

@@ -1,5 +1,7 @@
-"""The grasped payload against physics: Y pi from a numerical Euler-Lagrange evaluation of its energies,
-the centred special case against the model's own platform terms, and the consistency projection.
+"""The grasped payload against physics.
+
+Y pi from a numerical Euler-Lagrange evaluation of its energies, the centred special case against
+the model's own platform terms, and the consistency projection.
 """
 
 import numpy as np
@@ -41,8 +43,8 @@ def test_regressor_against_euler_lagrange(params, rng, gname):
 def test_centred_payload_is_the_models_platform(params, rng):
     """C = 0 and a diagonal inertia: Y pi is exactly the platform's share of D phiddot + h + G.
 
-    The model is linear in (M, I), so the difference of two models that differ only in the platform's
-    mass and inertia is the force of the difference, whatever the link model.
+    The model is linear in (M, I), so the difference of two models that differ only in the
+    platform's mass and inertia is the force of the difference, whatever the link model.
     """
     phi, phid, phidd = _states(params, rng)
     g = np.asarray(params.g, dtype=float)
@@ -109,7 +111,8 @@ def test_projection(rng):
         proj = pl.project_physical(bad)
         assert pl.is_physical(proj, tol=1e-12)
         np.testing.assert_allclose(pl.project_physical(proj), proj, atol=1e-12)
-        # nearest: no consistent point of a random sample is closer to the bad one, in the metric of P
+        # nearest: no consistent point of a random sample is closer to the bad one, in the metric
+        # of P
         dist = np.linalg.norm(pl.pseudo_inertia(bad) - pl.pseudo_inertia(proj))
         for _ in range(5):
             other = pl.project_physical(bad + rng.normal(size=10) * 0.05)

@@ -1,6 +1,8 @@
-"""The model carrying a grasped payload: its D, h and G against the regressor (itself checked against
-Euler-Lagrange in test_payload.py), the paper's centred payload as today's model, and energy
-conservation of the product's plant with an off-centre, non-diagonal part.
+"""The model carrying a grasped payload.
+
+Its D, h and G against the regressor (itself checked against Euler-Lagrange in test_payload.py),
+the paper's centred payload as today's model, and energy conservation of the product's plant with
+an off-centre, non-diagonal part.
 """
 
 import numpy as np

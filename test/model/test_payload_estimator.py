@@ -1,8 +1,10 @@
-"""The payload estimator on the product's model: forces of a known part along the excitation, the
-filter from no payload, consistency throughout, the guards, and a release.
+"""The payload estimator on the product's model.
 
-The measurement is synthesised from the physics the filter does not see: tau = J^-T (F_model + Y pi),
-with the part's own Y checked against Euler-Lagrange in test_payload.py.
+Forces of a known part along the excitation, the filter from no payload, consistency throughout,
+the guards, and a release.
+
+The measurement is synthesised from the physics the filter does not see: tau = J^-T (F_model + Y
+pi), with the part's own Y checked against Euler-Lagrange in test_payload.py.
 """
 
 import numpy as np

@@ -81,7 +81,10 @@ def test_ellipse_eq55(tmodel, v_max):
 
 
 def test_ellipse_durations_scale_as_inverse_speed(tmodel):
-    """On one path ldot scales as 1/T: the two paper cases differ in duration by 0.17 / 0.007 (docs/paper_errata.md)."""
+    """On one path ldot scales as 1/T.
+
+    The two paper cases differ in duration by 0.17 / 0.007 (docs/paper_errata.md).
+    """
     slow, fast = EllipseTrajectory(tmodel, 0.007), EllipseTrajectory(tmodel, 0.17)
     assert slow.duration / fast.duration == pytest.approx(0.17 / 0.007, rel=1e-9)
 

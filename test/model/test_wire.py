@@ -34,7 +34,10 @@ def test_state_round_trip(phi, phid, phidd):
 
 
 def test_angular_velocity_is_the_rotation_rate():
-    """Omega from the kernel equals the rotation rate of R(eta(t)) by finite differences: R' R^T = [omega]x."""
+    """Omega from the kernel equals the rotation rate of R(eta(t)) by finite differences.
+
+    R' R^T = [omega]x.
+    """
     eta, etad = np.array([0.3, -0.4, 0.7]), np.array([0.5, -0.2, 0.9])
     h = 1e-6
     dR = (g.rotation_zyx(eta + h * etad) - g.rotation_zyx(eta - h * etad)) / (2 * h)

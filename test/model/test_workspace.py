@@ -122,9 +122,10 @@ def test_reasons_unchanged(params):
 
 
 def test_cond_of_exactly_singular_and_non_finite_jacobians():
-    """Joints all at the origins: every leg along the same line, the rotation columns of J are zero
-    and the twist metric is singular (kappa inf); a pose at a huge distance overflows J (kappa inf,
-    flagged singular).
+    """Joints all at the origins.
+
+    Every leg along the same line, the rotation columns of J are zero and the twist metric is
+    singular (kappa inf); a pose at a huge distance overflows J (kappa inf, flagged singular).
     """
     c = kernels.constants(
         np.zeros((6, 3)), np.zeros((6, 3)), 1.0, 1.0, 0.0, 0.5, (1, 1, 1), (0, 0, -9.81)

@@ -1,8 +1,11 @@
-"""Helpers for the node tests: real node processes (the console scripts) and a real rclpy probe node.
+"""Helpers for the node tests.
+
+Real node processes (the console scripts) and a real rclpy probe node.
 
 ``Arm`` starts the three executables as ``ros2 run`` would (``.venv/bin/ckcm_* --ros-args``) on the
-test's own ROS domain; ``Probe`` is an rclpy node in the test process, spun by a background executor,
-that records every message of the topics it is asked to watch and can publish and set parameters.
+test's own ROS domain; ``Probe`` is an rclpy node in the test process, spun by a background
+executor, that records every message of the topics it is asked to watch and can publish and set
+parameters.
 """
 
 from __future__ import annotations

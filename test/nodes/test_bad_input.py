@@ -1,8 +1,10 @@
-"""Bad input gets a clear error and changes nothing: every rejection case against the running processes.
+"""Bad input gets a clear error and changes nothing.
 
-One arm runs in hold; the probe sends each malformed message to the topic it targets and then checks
-that the node reported exactly that rejection on ~/status (with the input topic and a reason), that the
-loop kept running, that nothing moved, and that no output ever carried a NaN.
+Every rejection case against the running processes.
+
+One arm runs in hold; the probe sends each malformed message to the topic it targets and then
+checks that the node reported exactly that rejection on ~/status (with the input topic and a
+reason), that the loop kept running, that nothing moved, and that no output ever carried a NaN.
 """
 
 import math
@@ -28,8 +30,9 @@ from .harness import CONFIG, Arm, Probe, events, finite_msg, stamp
 MODEL = CkcmModel(CkcmParams.from_yaml(CONFIG / "ckcm_params.yaml"))
 HOME = MODEL.home_pose()
 KIN, IDN, SIM = "/kinematics_node", "/inverse_dynamics_node", "/actuator_sim_node"
-#: stamp of the bad setpoints / states / commands the sender injects (a time this test never reaches), so
-#: that the recording probe can tell them from what the nodes publish on the same topics
+#: stamp of the bad setpoints / states / commands the sender injects (a time this test never
+#: reaches), so that the recording probe can tell them from what the nodes publish on the same
+#: topics
 MARK = 4242 * 1_000_000_000
 
 
@@ -69,7 +72,8 @@ def arm():
         procs.stop()
         probe.close()
         raise
-    # a second node sends the bad messages, so that the recording probe only records what the nodes sent
+    # a second node sends the bad messages, so that the recording probe only records what the nodes
+    # sent
     sender = Probe(domain, "sender")
     probe.send = sender
     for topic, mtype in (
@@ -250,7 +254,10 @@ def test_invalid_parameters_through_the_service(arm):
 
 
 def test_nothing_moved_and_no_nan(arm):
-    """After all of the above: the loop still runs, the platform holds home, no output carried a NaN."""
+    """After all of the above.
+
+    The loop still runs, the platform holds home, no output carried a NaN.
+    """
     probe = arm
     n = len(probe.box["actuator/state"])
     probe.wait_for(

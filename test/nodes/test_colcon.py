@@ -6,10 +6,10 @@ What a ROS 2 user does on a real Jazzy machine::
     . install/setup.sh            # setup.bash on a full ROS install; same hooks
     ros2 run ckcm_ros ckcm_kinematics --ros-args ...    # = install/ckcm_ros/lib/ckcm_ros/ckcm_kinematics
 
-The test builds into a temporary directory, checks every console script of setup.py is installed into
-lib/ckcm_ros (setup.cfg's [install] install_scripts) and that the ament index knows the package, then
-starts one executable in the environment of the sourced install space and checks that it comes up in the
-ROS graph, reports on /diagnostics, and exits with status 0 on SIGINT.
+The test builds into a temporary directory, checks every console script of setup.py is installed
+into lib/ckcm_ros (setup.cfg's [install] install_scripts) and that the ament index knows the
+package, then starts one executable in the environment of the sourced install space and checks that
+it comes up in the ROS graph, reports on /diagnostics, and exits with status 0 on SIGINT.
 """
 
 from __future__ import annotations
@@ -127,8 +127,8 @@ def test_executable_from_install_comes_up_and_stops_on_sigint(install, ros_env):
     from diagnostic_msgs.msg import DiagnosticArray
 
     env = sourced_env(install, ros_env)
-    # compile the install's numba kernels into its cache first, as the README says to after a build (a cold
-    # compile takes 20-30 s and is measured by bench/bench_model.py, not here)
+    # compile the install's numba kernels into its cache first, as the README says to after a build
+    # (a cold compile takes 20-30 s and is measured by bench/bench_model.py, not here)
     subprocess.run(
         [
             sys.executable,

@@ -1,10 +1,10 @@
 """Dual arm: both end-effectors in one ROS graph under /left and /right, no cross-talk.
 
-Six real node processes (three per arm) are started as `ros2 run` would start them. A goal sent to the left arm
-moves the left platform to it and leaves the right platform where it was, although the right arm is in
-autonomous mode too (so a leaked goal would move it); each arm runs on its own clock (/left/clock, /right/clock,
-nobody publishes /clock), every message carries the arm's own frames, and a goal in the other arm's frame is
-rejected.
+Six real node processes (three per arm) are started as `ros2 run` would start them. A goal sent to
+the left arm moves the left platform to it and leaves the right platform where it was, although the
+right arm is in autonomous mode too (so a leaked goal would move it); each arm runs on its own
+clock (/left/clock, /right/clock, nobody publishes /clock), every message carries the arm's own
+frames, and a goal in the other arm's frame is rejected.
 """
 
 from __future__ import annotations
@@ -91,7 +91,8 @@ def test_goal_to_left_moves_only_left_and_clocks_are_separate(graph):
         lambda: pub_left.get_subscription_count() > 0 and pub_right.get_subscription_count() > 0,
         20.0,
     )
-    # the left arm's goal, and the same goal sent to the right arm in the LEFT arm's frame (must be rejected)
+    # the left arm's goal, and the same goal sent to the right arm in the LEFT arm's frame (must be
+    # rejected)
     pub_left.publish(pose_stamped_to_msg(0, "left/ckcm_base", goal))
     pub_right.publish(pose_stamped_to_msg(0, "left/ckcm_base", goal))
     assert probe.spin_until(
@@ -117,7 +118,8 @@ def test_goal_to_left_moves_only_left_and_clocks_are_separate(graph):
 
     # frames: each arm only its own
     assert frames == {"left": {"left/ckcm_base"}, "right": {"right/ckcm_base"}}
-    # clocks: each arm's clock advances on its own, strictly increasing (two sims on one topic would interleave)
+    # clocks: each arm's clock advances on its own, strictly increasing (two sims on one topic
+    # would interleave)
     for arm in ARMS:
         c = np.asarray(clocks[arm])
         assert len(c) > 100 and np.all(np.diff(c) >= 0), f"/{arm}/clock not monotonic"

@@ -1,19 +1,21 @@
 """Fuzz: >= 10,000 random and malformed messages to every input of every node of one running arm.
 
-Inputs (all in /fuzz): master/pose, goal_pose, goal_path, platform/pose (kinematics_node); setpoint,
-actuator/state (inverse_dynamics_node); actuator/command (actuator_sim_node). The messages carry NaN / Inf /
-huge values in any field, zero and non-unit quaternions, unknown frame_ids, empty and oversized arrays, wrong
-joint names and counts, time-travelling and malformed stamps, interleaved with valid ones near the current
-state; the kinematics node's mode is switched and invalid parameter values are offered along the way.
+Inputs (all in /fuzz): master/pose, goal_pose, goal_path, platform/pose (kinematics_node);
+setpoint, actuator/state (inverse_dynamics_node); actuator/command (actuator_sim_node). The
+messages carry NaN / Inf / huge values in any field, zero and non-unit quaternions, unknown
+frame_ids, empty and oversized arrays, wrong joint names and counts, time-travelling and malformed
+stamps, interleaved with valid ones near the current state; the kinematics node's mode is switched
+and invalid parameter values are offered along the way.
 
-Checked: every node process stays alive and keeps publishing (clock, setpoint, command, state, pose, and
-/diagnostics), no node ever publishes a non-finite float on any output (every float of every message is
-checked), every input's rejections are counted in /diagnostics, no input raised an unexpected exception
-(``errors/<topic>`` counters), invalid parameter values are refused with a reason, and every node exits 0 on
-SIGINT afterwards.
+Checked: every node process stays alive and keeps publishing (clock, setpoint, command, state,
+pose, and /diagnostics), no node ever publishes a non-finite float on any output (every float of
+every message is checked), every input's rejections are counted in /diagnostics, no input raised an
+unexpected exception (``errors/<topic>`` counters), invalid parameter values are refused with a
+reason, and every node exits 0 on SIGINT afterwards.
 
-Some inputs are also outputs of another node (platform/pose, setpoint, actuator/state, actuator/command), so the
-fuzzer publishes pre-serialised bytes and the checker skips exactly the byte strings it sent itself.
+Some inputs are also outputs of another node (platform/pose, setpoint, actuator/state,
+actuator/command), so the fuzzer publishes pre-serialised bytes and the checker skips exactly the
+byte strings it sent itself.
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ FRAMES_BAD = (
 )
 
 
-# ------------------------------------------------------------------------------------------- checker
+# ----------------------------------------------------------------------------------------- checker
 def nonfinite_fields(msg, path: str = "") -> list[str]:
     """Paths of every non-finite float in a message (recursing into nested messages and sequences)."""
     bad = []
@@ -78,7 +80,7 @@ def test_checker_finds_a_nonfinite_float_anywhere():
     assert nonfinite_fields(markers) == ["markers[0].color.a", "markers[1].pose.orientation.w"]
 
 
-# ------------------------------------------------------------------------------------------- generators
+# -------------------------------------------------------------------------------------- generators
 class Fuzzer:
     """Random messages of every input type, valid ones near the current state, malformed ones of every kind."""
 
@@ -268,7 +270,7 @@ class Fuzzer:
         )
 
 
-# ------------------------------------------------------------------------------------------- the test
+# ---------------------------------------------------------------------------------------- the test
 INPUTS = {  # relative topic -> (type, generator name)
     "master/pose": ("geometry_msgs.msg.PoseStamped", "pose_stamped"),
     "goal_pose": ("geometry_msgs.msg.PoseStamped", "pose_stamped"),
@@ -289,7 +291,8 @@ OUTPUTS = {
 }
 #: outputs that must keep coming after the fuzz (the control loop is running)
 LOOP = ("setpoint", "actuator/command", "actuator/state", "platform/pose", "clock")
-#: node -> (parameter, invalid value): out of range, non-finite, wrong type, read-only, inconsistent machine
+#: node -> (parameter, invalid value): out of range, non-finite, wrong type, read-only,
+#: inconsistent machine
 INVALID_PARAMETERS = {
     "kinematics_node": [
         ("mode", "banana"),
@@ -439,7 +442,8 @@ def test_fuzz_every_input_of_every_node(ros_env, ros_domain, tmp_path: Path):
         fuzz_seconds = time.monotonic() - t_start
         assert sum(sent_per_topic.values()) >= 10_000
 
-        # after the fuzz: back to a valid state, the loop must keep running and every node keep reporting
+        # after the fuzz: back to a valid state, the loop must keep running and every node keep
+        # reporting
         set_parameters(node, f"/{ARM}/kinematics_node", {"mode": "hold"})
         probe.spin_for(1.0)
         before = Counter(received)

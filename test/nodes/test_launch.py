@@ -1,8 +1,8 @@
 """launch/ckcm.launch.py: starts both arms like ckcm_demo does (one node_spec for both).
 
-The launch file needs ``launch`` / ``launch_ros`` (a real Jazzy install); that part is skipped cleanly where they
-are not importable. The node start-up it relies on (namespaces, clock remapping, frames, params files) is
-checked everywhere.
+The launch file needs ``launch`` / ``launch_ros`` (a real Jazzy install); that part is skipped
+cleanly where they are not importable. The node start-up it relies on (namespaces, clock remapping,
+frames, params files) is checked everywhere.
 """
 
 from __future__ import annotations

@@ -1,7 +1,10 @@
-"""The three nodes as real processes in lockstep: tracking accuracy, traded-control modes, faults, shutdown.
+"""The three nodes as real processes in lockstep.
 
-Each test starts kinematics_node, inverse_dynamics_node and actuator_sim_node as separate processes (the
-console scripts, as ``ros2 run`` would) on the test's own ROS domain and watches them from an rclpy probe.
+Tracking accuracy, traded-control modes, faults, shutdown.
+
+Each test starts kinematics_node, inverse_dynamics_node and actuator_sim_node as separate processes
+(the console scripts, as ``ros2 run`` would) on the test's own ROS domain and watches them from an
+rclpy probe.
 """
 
 import signal
@@ -112,14 +115,17 @@ def assert_one_per_step(probe):
     steps = [t for t in states[:-2] if t >= t0]
     assert len(steps) > 100
     assert set(steps) <= set(cmds) and set(steps) <= set(sps)
-    # step 0 is re-published until the first command arrives; after that every step once, 1 ms apart
+    # step 0 is re-published until the first command arrives; after that every step once, 1 ms
+    # apart
     assert np.all(np.diff([t for t in states if t > 0]) == 1_000_000)
 
 
 @pytest.mark.parametrize("composed", [False, True], ids=["separate", "composed"])
 def test_ellipse_tracking_lockstep(rig, composed):
-    """The paper's ellipse at Vmax = 0.17 m/s, nominal model, lockstep: RMS setpoint-vs-measured <= 1 um,
-    with the nodes as separate processes and composed in one (the control path handed over in-process).
+    """The paper's ellipse at Vmax = 0.17 m/s, nominal model, lockstep.
+
+    RMS setpoint-vs-measured <= 1 um, with the nodes as separate processes and composed in one (the
+    control path handed over in-process).
     """
     probe, start = rig
     ellipse = EllipseTrajectory(MODEL, 0.17)
@@ -154,18 +160,20 @@ def test_ellipse_tracking_lockstep(rig, composed):
     assert_one_per_step(probe)
     for name in ("setpoint", "actuator/command", "actuator/state"):
         assert all(finite_msg(m) for _, m in list(probe.box[name]))
-    # (a lockstep timeout would only mean a process was starved for 2 s on a loaded machine; the step then
-    # uses the previous command, which the figures above already include)
+    # (a lockstep timeout would only mean a process was starved for 2 s on a loaded machine; the
+    # step then uses the previous command, which the figures above already include)
     print(f"lockstep timeouts: {len(events(probe.box[SIM], 'lockstep_timeout'))}")
-    # force terms: the feedforward of eq 45 at the setpoint, which the command matches when tracking is exact
+    # force terms: the feedforward of eq 45 at the setpoint, which the command matches when
+    # tracking is exact
     terms = [cv.force_terms_from_msg(m) for _, m in list(probe.box["actuator/force_terms"])]
     assert len(terms) > 1000
     assert np.allclose(
         [f["total"] for f in terms], [f["inertial"] + f["velocity"] + f["gravity"] for f in terms]
     )
-    # The command is eq 45 evaluated for the middle of its zero-order-hold step, with the acceleration the
-    # setpoint holds over that step; when tracking is exact the measured state is the setpoint's, so the
-    # command must equal the model's forces (in this process) at the setpoint's mid-step state.
+    # The command is eq 45 evaluated for the middle of its zero-order-hold step, with the
+    # acceleration the setpoint holds over that step; when tracking is exact the measured state is
+    # the setpoint's, so the command must equal the model's forces (in this process) at the
+    # setpoint's mid-step state.
     cmd = by_stamp(probe.box["actuator/command"])
     ks = [(t, phi, phid, phidd) for t, phi, phid, phidd in sp if t > 0 and t in cmd][::10]
     h = 0.5e-3
@@ -286,8 +294,10 @@ def test_modes_transitions_and_teleop(rig):
 
 
 def test_stale_actuator_state_hold_and_resume(rig):
-    """SIGSTOP the simulation: inverse dynamics reports, holds gravity compensation at the last measured
-    pose; SIGCONT: it resumes and the command does not jump.
+    """SIGSTOP the simulation.
+
+    Inverse dynamics reports, holds gravity compensation at the last measured pose; SIGCONT: it
+    resumes and the command does not jump.
     """
     probe, start = rig
     arm = start()
@@ -318,9 +328,10 @@ def test_stale_actuator_state_hold_and_resume(rig):
     assert np.max(np.abs(MODEL.forward_dynamics(phi, np.zeros(6), np.array(hold.effort)))) < 1e-9
     probe.wait_for(lambda: events(probe.box[IDN], "resumed"), 30, "resume reported")
     probe.wait_for(lambda: events(probe.box[KIN], "reached"), 120, "goal reached after the fault")
-    # the control commands: one per step. The hold commands (zero rate, gravity compensation only) repeat
-    # the stamp of the last state and can even be the first command seen for it; the hold is meant to
-    # differ from control by the inertial term, so the jump check compares control commands only.
+    # the control commands: one per step. The hold commands (zero rate, gravity compensation only)
+    # repeat the stamp of the last state and can even be the first command seen for it; the hold is
+    # meant to differ from control by the inertial term, so the jump check compares control
+    # commands only.
     cmds, seen = [], set()
     for _, m in list(probe.box["actuator/command"]):
         if stamp(m) not in seen and not np.array_equal(m.effort, hold.effort):
@@ -337,7 +348,8 @@ def test_stale_actuator_state_hold_and_resume(rig):
     measured = cv.pose_from_msg(by_stamp(probe.box["platform/pose"])[sp[-1][0]].pose)
     assert np.allclose(measured, goal, atol=1e-6)
 
-    # now the simulation dies for good: reported again, the other nodes keep running and exit cleanly
+    # now the simulation dies for good: reported again, the other nodes keep running and exit
+    # cleanly
     sim = arm.procs.pop("actuator_sim_node")
     assert sim.stop(signal.SIGKILL) == -signal.SIGKILL
     probe.wait_for(
@@ -383,8 +395,10 @@ def _run_states(start, probe, sim_args, until_ns: int = 0, heard_ns: int = 1_500
 
 
 def test_lockstep_runs_repeat_bit_for_bit(rig):
-    """Seeded sensor noise and a 10 % heavier plant than the controller's model: two lockstep runs give
-    identical measured states at every step (the chain does not depend on transport timing).
+    """Seeded sensor noise and a 10 % heavier plant than the controller's model.
+
+    Two lockstep runs give identical measured states at every step (the chain does not depend on
+    transport timing).
     """
     probe, start = rig
     args = [
@@ -408,8 +422,10 @@ def test_lockstep_runs_repeat_bit_for_bit(rig):
 
 @pytest.mark.parametrize("composed", [False, True], ids=["separate", "composed"])
 def test_free_running_mode_tracks(rig, composed):
-    """lockstep:=false: the simulation steps on a wall timer (here at 0.2 x real time, which this machine
-    sustains) with the newest command; the loop still closes and reaches the goal.
+    """lockstep:=false.
+
+    The simulation steps on a wall timer (here at 0.2 x real time, which this machine sustains)
+    with the newest command; the loop still closes and reaches the goal.
     """
     probe, start = rig
     start(sim=["-p", "lockstep:=false", "-p", "realtime_factor:=0.2"], composed=composed)

@@ -1,4 +1,7 @@
-"""Parameter tables: validation with reasons, declaration on real rclpy nodes, params files, markdown."""
+"""Parameter tables.
+
+Validation with reasons, declaration on real rclpy nodes, params files, markdown.
+"""
 
 import math
 from pathlib import Path

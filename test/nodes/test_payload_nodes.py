@@ -1,6 +1,8 @@
-"""Payload identification through the nodes, in lockstep: the simulation carries a part, the
-inverse-dynamics node estimates it along the excitation of ~/run_excitation and publishes
-payload/inertia; a reset, a release and a non-physical payload (refused) as parameter changes.
+"""Payload identification through the nodes, in lockstep.
+
+The simulation carries a part, the inverse-dynamics node estimates it along the excitation of
+~/run_excitation and publishes payload/inertia; a reset, a release and a non-physical payload
+(refused) as parameter changes.
 """
 
 from __future__ import annotations

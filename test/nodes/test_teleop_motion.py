@@ -1,5 +1,6 @@
-"""Teleop and goals through the three nodes in lockstep (issue 10): smooth commands, limits at
-every step, mode switches without jumps, repeated goals.
+"""Teleop and goals through the three nodes in lockstep (issue 10).
+
+Smooth commands, limits at every step, mode switches without jumps, repeated goals.
 
 The arm runs in this process on a real rclpy executor, composed as ``ckcm_arm`` composes it
 (bench/bench_teleop.py's runner); the master stream and the goals are handed to the kinematics
@@ -47,9 +48,10 @@ def arrays(run):
 
 
 def assert_limits(run):
-    """Every step: actuator speed, acceleration (velocity products included) and jerk within the
-    machine's limits; these bound the change of pose, velocity and acceleration from one step to
-    the next.
+    """Every step.
+
+    Actuator speed, acceleration (velocity products included) and jerk within the machine's limits;
+    these bound the change of pose, velocity and acceleration from one step to the next.
     """
     _, phi, phid, phidd = arrays(run)
     ldot, lddot = MODEL.actuator_rates(phi, phid, phidd)
@@ -64,8 +66,9 @@ def assert_limits(run):
     "name, seconds, d_effort", [("smooth", 2.5, 2.0), ("step", 1.0, 10.0), ("jitter", 2.5, 2.0)]
 )
 def test_issue_cases(ros_domain, name, seconds, d_effort):
-    """The figures of issue 10 (shortened): command change per step, tracking, step without
-    overshoot.
+    """The figures of issue 10 (shortened).
+
+    Command change per step, tracking, step without overshoot.
     """
     case = bench.make_case(name, HOME, seconds)
     run = bench.run_case(case, domain=ros_domain)
@@ -126,8 +129,9 @@ def test_mode_switches_at_full_speed_do_not_jump(ros_domain):
 
 
 def test_repeated_goal_is_acknowledged_not_replanned(ros_domain):
-    """`ros2 topic pub -r 10 goal_pose ...`: one plan, the goal is reached while the stream goes
-    on.
+    """`ros2 topic pub -r 10 goal_pose ...`.
+
+    One plan, the goal is reached while the stream goes on.
     """
     target = HOME + np.array([0.03, 0.0, -0.02, 0.0, 0.0, 0.05])
     repeats = list(range(0, 2000, 100))
@@ -153,8 +157,10 @@ def test_repeated_goal_is_acknowledged_not_replanned(ros_domain):
 
 
 def test_ellipse_trigger_while_running_is_acknowledged_and_runs_again_once_done(ros_domain):
-    """~/run_ellipse while the ellipse runs: acknowledged; after `reached`: it runs again (a closed
-    path ends where it starts, so being there is no reason not to).
+    """~/run_ellipse while the ellipse runs.
+
+    acknowledged; after `reached`: it runs again (a closed path ends where it starts, so being
+    there is no reason not to).
     """
     from std_srvs.srv import Trigger
 

@@ -1,6 +1,7 @@
-"""Master QoS (issue 10) with the three nodes as real processes: a best-effort master drives
-teleop, and a peer with incompatible QoS on a node's topic is reported on ~/status and /diagnostics
-(topic, policy).
+"""Master QoS (issue 10) with the three nodes as real processes.
+
+A best-effort master drives teleop, and a peer with incompatible QoS on a node's topic is reported
+on ~/status and /diagnostics (topic, policy).
 """
 
 import tempfile

@@ -1,4 +1,7 @@
-"""Message <-> numpy conversions: validation and physics of the angular-rate conversion (no ROS graph)."""
+"""Message <-> numpy conversions.
+
+Validation and physics of the angular-rate conversion (no ROS graph).
+"""
 
 import math
 

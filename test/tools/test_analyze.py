@@ -1,9 +1,9 @@
 """ckcm_analyze on synthetic runs written offline with the bag writer.
 
-The run is built from the model (ellipse of eq 55, IK, J, actuator force split) and the measured pose
-is the setpoint displaced by a KNOWN error (a translation and a rotation about a known axis), so the
-expected tracking error follows from geometry, not from the code under test. Events, limits and loop
-timing are likewise injected with known values.
+The run is built from the model (ellipse of eq 55, IK, J, actuator force split) and the measured
+pose is the setpoint displaced by a KNOWN error (a translation and a rotation about a known axis),
+so the expected tracking error follows from geometry, not from the code under test. Events, limits
+and loop timing are likewise injected with known values.
 """
 
 from __future__ import annotations
@@ -56,7 +56,8 @@ def write_run(bag: Path, namespaces=("/left",), steps=300, overspeed=False) -> d
         speeds = speeds.copy()
         speeds[steps // 2, 2] = 0.5  # one command over v_max on act3
     split = model.actuator_forces(phi, phid, phidd)
-    # measured pose: setpoint shifted by POS_ERR along (1,1,1)/sqrt3, rotated by ANG_ERR about base z
+    # measured pose: setpoint shifted by POS_ERR along (1,1,1)/sqrt3, rotated by ANG_ERR about base
+    # z
     meas = phi.copy()
     meas[:, :3] += POS_ERR / math.sqrt(3.0)
     meas[:, 3] += ANG_ERR  # alpha is the rotation about base z: R = Rz(a + e) Ry Rx = Rz(e) R
@@ -223,14 +224,17 @@ def test_cli_bad_input(tmp_path, capsys):
 
 
 def test_status_history_is_labelled_and_never_counted_as_faults(tmp_path):
-    """~/status is transient-local: the recorder is handed old events (published long before the recording
-    began) first. They are history: summarised apart, never counted as events or faults of the run.
+    """~/status is transient-local.
+
+    The recorder is handed old events (published long before the recording began) first. They are
+    history: summarised apart, never counted as events or faults of the run.
     """
     from diagnostic_msgs.msg import DiagnosticStatus  # noqa: F401 (the message type of _status)
 
     write_run(tmp_path / "run", steps=60)
     bag = tmp_path / "run"
-    # a second bag: the same run plus 25 stale/resumed faults published an hour before the recording began
+    # a second bag: the same run plus 25 stale/resumed faults published an hour before the
+    # recording began
     from ckcm_ros.bag.reader import BagReader
 
     reader = BagReader(bag)
@@ -273,9 +277,10 @@ def test_status_history_is_labelled_and_never_counted_as_faults(tmp_path):
 
 
 def test_latencies_use_publish_times_not_the_recorders_receive_times(tmp_path):
-    """A recorder working off a backlog receives one topic later than another: here every setpoint is
-    received 120 ms late while the commands (published 3 ms after their setpoint) arrive at once. The
-    setpoint -> command latency is still 3 ms, never negative.
+    """A recorder working off a backlog receives one topic later than another.
+
+    Here every setpoint is received 120 ms late while the commands (published 3 ms after their
+    setpoint) arrive at once. The setpoint -> command latency is still 3 ms, never negative.
     """
     from ckcm_ros.bag.reader import BagReader
 

@@ -45,7 +45,8 @@ def _write_bag(path: Path) -> None:
     """Arm /t, dt 1 ms, 100 steps, one step every 2 ms of wall time (500 steps/s):
 
     * actuator/state for every step except k = 50 (a loss), published at T0 + 2 ms k;
-    * actuator/command for even k, published 0.3 ms after its state (k = 10 twice, the repeat 1 ms later);
+    * actuator/command for even k, published 0.3 ms after its state (k = 10 twice, the repeat 1 ms
+      later);
     * setpoint at x = 0.1 for every k, platform/pose at x = 0.1 + 1 um, for every k (even 50).
     """
     from mcap_ros2.writer import Writer

@@ -1,9 +1,10 @@
 """ckcm_demo end to end (one arm, short teleop segment), and its command-line checks.
 
-The run is a real one: the three node processes, the recorder, the simulated master, the parameter services,
-the bag and its analysis. What is checked comes from the physics or from the run itself: in lockstep with the
-nominal model the platform follows the setpoint far below a millimetre, at rest the gravity feedforward equals
-the static load the model gives for the home pose, and the run log shows every mode of the traded control.
+The run is a real one: the three node processes, the recorder, the simulated master, the parameter
+services, the bag and its analysis. What is checked comes from the physics or from the run itself:
+in lockstep with the nominal model the platform follows the setpoint far below a millimetre, at
+rest the gravity feedforward equals the static load the model gives for the home pose, and the run
+log shows every mode of the traded control.
 """
 
 from __future__ import annotations
@@ -66,8 +67,10 @@ def test_the_report_states_the_plant(tmp_path, nominal):
 
 
 def test_arm_config_reaches_its_own_node_only(tmp_path, ros_domain):
-    """The per-arm params directory: the plant's overrides reach the simulation of the composed arm and not
-    the controller, which declares the same names (link_model, platform_inertia) and keeps the paper's.
+    """The per-arm params directory.
+
+    The plant's overrides reach the simulation of the composed arm and not the controller, which
+    declares the same names (link_model, platform_inertia) and keeps the paper's.
     """
     import rclpy
 
@@ -117,7 +120,8 @@ def test_demo_one_arm_end_to_end(ros_env, tmp_path):
     assert not [p for p in (out / "logs").glob("*.log") if "Traceback" in p.read_text()]
 
     summary = json.loads((out / "summary.json").read_text())
-    # the exact-model check: in lockstep with its own model the platform follows the setpoint to round-off
+    # the exact-model check: in lockstep with its own model the platform follows the setpoint to
+    # round-off
     check = [
         s for s in summary["arms"]["/nominal"]["tracking_by_mode"] if s["mode"] == "autonomous"
     ][0]
@@ -125,13 +129,15 @@ def test_demo_one_arm_end_to_end(ros_env, tmp_path):
     arm = summary["arms"]["/left"]
     tr = arm["tracking"]
     assert tr["matched"] > 500
-    # the realistic plant: a heavier payload than the controller's model holds the platform below the
-    # setpoint by about (extra weight) / (mass x Kp): far above round-off, far below a millimetre
+    # the realistic plant: a heavier payload than the controller's model holds the platform below
+    # the setpoint by about (extra weight) / (mass x Kp): far above round-off, far below a
+    # millimetre
     ellipse = [s for s in arm["tracking_by_mode"] if s["mode"] == "autonomous"][0]
     assert 1e-6 < ellipse["position_m"]["rms"] < 1e-3 and tr["position_m"]["peak"] < 2e-3, tr
     assert tr["orientation_rad"]["peak"] < 1e-2, tr
 
-    # the first force sample is at rest at home: its gravity row is the static load of the home pose
+    # the first force sample is at rest at home: its gravity row is the static load of the home
+    # pose
     model = CkcmModel(CkcmParams.from_yaml(config_dir() / "ckcm_params.yaml"))
     home = model.home_pose()
     static = model.actuator_forces(home, np.zeros(6), np.zeros(6)).gravity
@@ -150,9 +156,10 @@ def test_demo_one_arm_end_to_end(ros_env, tmp_path):
         w["event"] == "stale" and w["node"].endswith("kinematics_node")
         for w in arm["events"]["warnings"]
     ), "stopping the master must be reported as a stale stream"
-    # Nothing is rejected but master poses that arrive stale: the simulated master is clocked by /clock and
-    # its samples reach the kinematics node some wall milliseconds later, which a lockstep simulation that
-    # runs faster than the wall clock turns into more than teleop_timeout of simulated time.
+    # Nothing is rejected but master poses that arrive stale: the simulated master is clocked by
+    # /clock and its samples reach the kinematics node some wall milliseconds later, which a
+    # lockstep simulation that runs faster than the wall clock turns into more than teleop_timeout
+    # of simulated time.
     rejected = {k: v for k, v in arm["events"]["rejected"].items() if k != "master/pose"}
     assert not rejected, rejected
     master = arm["events"]["rejected"].get("master/pose", {"reasons": []})

@@ -1,6 +1,8 @@
-"""/diagnostics is the node's current health (issue 12): a refused parameter raises the level for a while,
-then the level recovers, while the event stays on ~/status and in the counters. A real actuator_sim_node
-in a real rclpy executor; its /diagnostics read by a second node of the same context.
+"""/diagnostics is the node's current health (issue 12).
+
+A refused parameter raises the level for a while, then the level recovers, while the event stays on
+~/status and in the counters. A real actuator_sim_node in a real rclpy executor; its /diagnostics
+read by a second node of the same context.
 """
 
 from __future__ import annotations

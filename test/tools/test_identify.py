@@ -1,5 +1,7 @@
-"""ckcm_identify on runs written offline: the applied forces are the model's plus a known part's, whose
-force is checked against Euler-Lagrange in test/model/test_payload.py.
+"""ckcm_identify on runs written offline.
+
+The applied forces are the model's plus a known part's, whose force is checked against
+Euler-Lagrange in test/model/test_payload.py.
 """
 
 from __future__ import annotations

@@ -1,4 +1,7 @@
-"""The simulated master arm's path: starts at rest at its centre, stays in the workspace, stays smooth."""
+"""The simulated master arm's path.
+
+Starts at rest at its centre, stays in the workspace, stays smooth.
+"""
 
 from __future__ import annotations
 

@@ -1,7 +1,9 @@
-"""Transport confinement, measured from outside with `ss`: a node started with the project's
-environment (config/fastdds_loopback.xml, discovery range LOCALHOST) binds its discovery and user
-sockets on 127.0.0.1 and is still discovered; rmw_fastrtps's LOCALHOST range adds two sockets of its
-own (one on 0.0.0.0, one on the network interface), where without the profile every socket is wide.
+"""Transport confinement, measured from outside with `ss`.
+
+A node started with the project's environment (config/fastdds_loopback.xml, discovery range
+LOCALHOST) binds its discovery and user sockets on 127.0.0.1 and is still discovered;
+rmw_fastrtps's LOCALHOST range adds two sockets of its own (one on 0.0.0.0, one on the network
+interface), where without the profile every socket is wide.
 """
 
 from __future__ import annotations
@@ -75,8 +77,10 @@ def test_node_binds_udp_on_loopback_only_and_is_discovered(tmp_path, ros_env, pr
 
 
 def test_without_the_profile_the_same_node_listens_beyond_loopback(tmp_path, ros_env):
-    """The measurement above can fail: Fast DDS's default transports (what a node gets without the
-    profile, with rmw's LOCALHOST discovery range) bind to 0.0.0.0 and to the network interface.
+    """The measurement above can fail.
+
+    Fast DDS's default transports (what a node gets without the profile, with rmw's LOCALHOST
+    discovery range) bind to 0.0.0.0 and to the network interface.
     """
     env = dict(ros_env, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     env.pop(PROFILE_ENV)

@@ -1,8 +1,11 @@
-"""ckcm_paper against physics: time scaling of the force terms, eq (57) vs eq (45), mass linearity, symmetry,
-workspace flagging, and the command end to end (quick run, and the committed report regenerated in full).
+"""ckcm_paper against physics.
 
-No expected output is copied from the tool: every figure is recomputed here from the model, or follows from
-an exact law (forces of a path run in T seconds: inertial and velocity terms ~ 1/T^2, gravity unchanged).
+Time scaling of the force terms, eq (57) vs eq (45), mass linearity, symmetry, workspace flagging,
+and the command end to end (quick run, and the committed report regenerated in full).
+
+No expected output is copied from the tool: every figure is recomputed here from the model, or
+follows from an exact law (forces of a path run in T seconds: inertial and velocity terms ~ 1/T^2,
+gravity unchanged).
 """
 
 from __future__ import annotations
@@ -33,10 +36,13 @@ def _run_at_fractions(model, trajectory):
     return paper_study.force_run(model, trajectory, S * trajectory.duration)
 
 
-# ----------------------------------------------------------------------------------------- published data
+# ---------------------------------------------------------------------------------- published data
 @pytest.mark.parametrize("table", paper_data.TABLES, ids=lambda t: t.name)
 def test_published_rows_add_up(table):
-    """The transcription: inertial + velocity + gravity = total in every printed row (to print precision)."""
+    """The transcription.
+
+    Inertial + velocity + gravity = total in every printed row (to print precision).
+    """
     a = table.array
     assert np.allclose(a[:, 1] + a[:, 2] + a[:, 3], a[:, 4], atol=0.01)
     assert np.allclose(np.diff(a[:, 0]), table.step)
@@ -54,7 +60,7 @@ def test_uniform_rate_fit_recovers_a_known_rate():
     assert fit.rms_residual < 0.05
 
 
-# ----------------------------------------------------------------------------------------- time scaling
+# ------------------------------------------------------------------------------------ time scaling
 def test_duration_is_inversely_proportional_to_peak_speed():
     model = CkcmModel(CkcmParams.paper())
     slow, fast = (EllipseTrajectory(model, v) for v in paper_study.SPEEDS)
@@ -69,7 +75,10 @@ def test_duration_is_inversely_proportional_to_peak_speed():
 
 @pytest.mark.parametrize("link_model", paper_study.LINK_MODELS)
 def test_inertial_and_velocity_terms_scale_as_inverse_duration_squared(link_model):
-    """Same path, durations T1 and T2: at the same path fraction D phidd and h scale by (T1/T2)^2, G is equal."""
+    """Same path, durations T1 and T2.
+
+    At the same path fraction D phidd and h scale by (T1/T2)^2, G is equal.
+    """
     model = CkcmModel(CkcmParams.paper(), link_model=link_model, platform_inertia="paper")
     T1, T2 = 3.0, 0.5
     a = _run_at_fractions(model, paper_study.ellipse(model, "duration", 0.0, T1)).forces
@@ -126,10 +135,13 @@ def test_platform_inertia_convention_cannot_matter_on_a_translation(quick_study)
     assert quick_study.inertia_difference < 1e-9
 
 
-# ----------------------------------------------------------------------------------------- mass, symmetry
+# ---------------------------------------------------------------------------------- mass, symmetry
 @pytest.mark.parametrize("link_model", paper_study.LINK_MODELS)
 def test_forces_are_affine_in_link_mass_at_fixed_centroid(link_model):
-    """With d1 = m1/(2m) fixed every link term of the Lagrangian is linear in m: tau(m) = P + m L exactly."""
+    """With d1 = m1/(2m) fixed every link term of the Lagrangian is linear in m.
+
+    tau(m) = P + m L exactly.
+    """
     base = CkcmParams.paper()
     phi, phid, phidd = EllipseTrajectory(CkcmModel(base), 0.17).sample(np.linspace(0.0, 2.0, 41))
     tau = [
@@ -147,7 +159,10 @@ def test_forces_are_affine_in_link_mass_at_fixed_centroid(link_model):
 
 
 def test_gravity_force_is_affine_in_m_at_fixed_m1():
-    """P = M g z + g sum_i (m d0 + m1 l_i / 2) sin(theta_i): the static forces are affine in m (m1 fixed)."""
+    """P = M g z + g sum_i (m d0 + m1 l_i / 2) sin(theta_i).
+
+    The static forces are affine in m (m1 fixed).
+    """
     g = [paper_study.gravity_at_start(CkcmParams.paper(m=m)) for m in (10.0, 20.0, 30.0)]
     assert g[2] - g[1] == pytest.approx(g[1] - g[0], abs=1e-9)
 
@@ -212,7 +227,7 @@ def test_quick_study_shares_order(quick_study):
         assert np.all(slow.peak_inertial < fast.peak_inertial / 100.0)
 
 
-# ----------------------------------------------------------------------------------------- verdict rules
+# ----------------------------------------------------------------------------------- verdict rules
 def test_verdict_rules_on_their_boundaries():
     from ckcm_ros.tools import paper_report as r
 
@@ -255,8 +270,10 @@ def test_guideline_verdict_follows_the_peaks():
 
 
 def test_singular_span_is_marked_and_left_out_of_the_judgement():
-    """theta_A = theta_B makes the hexagons similar: J is singular at home. The sweep of theta_A marks it at
-    the eq (58) theta_B and judges only the values on the design point's side, outside the span.
+    """theta_A = theta_B makes the hexagons similar: J is singular at home.
+
+    The sweep of theta_A marks it at the eq (58) theta_B and judges only the values on the design
+    point's side, outside the span.
     """
     base = CkcmParams.paper()
     model = CkcmModel(base.replace(theta_A=base.theta_B))
@@ -300,7 +317,7 @@ def test_velocity_share_three_metrics(quick_study):
             assert common <= per[worst]
 
 
-# ----------------------------------------------------------------------------------------- the command
+# ------------------------------------------------------------------------------------- the command
 def test_quick_command_end_to_end_is_deterministic(tmp_path):
     assert paper.main(["--out", str(tmp_path / "a"), "--quick"]) == 0
     report = (tmp_path / "a" / paper.REPORT_NAME).read_text()

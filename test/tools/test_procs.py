@@ -1,4 +1,7 @@
-"""ckcm_ros.tools.procs: command lines as `ros2 run` takes them, and stopping children (SIGINT, then escalate)."""
+"""ckcm_ros.tools.procs.
+
+Command lines as `ros2 run` takes them, and stopping children (SIGINT, then escalate).
+"""
 
 from __future__ import annotations
 
