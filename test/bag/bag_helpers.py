@@ -24,7 +24,10 @@ QOS_RELIABLE = {
 
 
 def read_with_mcap(bag: Path) -> dict[str, list]:
-    """Topic -> decoded messages, read with the mcap library and mcap-ros2-support's decoder only."""
+    """Topic -> decoded messages.
+
+    Read with the mcap library and mcap-ros2-support's decoder only.
+    """
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
@@ -67,7 +70,10 @@ def start(args: list[str], env: dict, **kw) -> subprocess.Popen:
 
 
 def stop(proc: subprocess.Popen, sig=signal.SIGINT, timeout: float = 20.0) -> tuple[str, str]:
-    """Signal a child (SIGINT by default), wait and return (stdout, stderr); SIGKILL if it hangs."""
+    """Signal a child (SIGINT by default), wait and return (stdout, stderr).
+
+    SIGKILL if it hangs.
+    """
     if proc.poll() is None:
         proc.send_signal(sig)
     try:

@@ -53,8 +53,10 @@ def _messages(i: int):
 
 @pytest.fixture(scope="module")
 def bag(tmp_path_factory) -> Path:
-    """A bag as the recorder writes it (BagWriter), in 16 KiB chunks so that the last 30 KB hold
-    chunks, their message indexes, the DataEnd record, the summary and the footer.
+    """A bag as the recorder writes it (BagWriter), in 16 KiB chunks.
+
+    The chunk size is such that the last 30 KB hold chunks, their message indexes, the DataEnd
+    record, the summary and the footer.
     """
     path = tmp_path_factory.mktemp("damaged") / "run"
     with BagWriter(path, chunk_size=16 * 1024) as w:
@@ -73,8 +75,10 @@ def bag(tmp_path_factory) -> Path:
 
 
 def summary_start(data: bytes) -> int:
-    """Offset of the summary section, from the footer record (MCAP spec: opcode 0x02, length 20,
-    summary_start u64, summary_offset_start u64, crc u32, then the 8-byte magic).
+    """Offset of the summary section, from the footer record.
+
+    MCAP spec: opcode 0x02, length 20, summary_start u64, summary_offset_start u64, crc u32, then
+    the 8-byte magic.
     """
     opcode, length, start_ = struct.unpack_from("<BQQ", data, len(data) - 8 - 29)
     assert (opcode, length) == (0x02, 20)

@@ -1,5 +1,7 @@
-"""The player as a real process, playing bags written by rosbags (a writer nobody here wrote)
-into a subscriber running in a real rclpy executor in the test process.
+"""The player as a real process, playing bags written by rosbags.
+
+rosbags is a writer nobody here wrote; the bags are played into a subscriber running in a real
+rclpy executor in the test process.
 """
 
 from __future__ import annotations
@@ -158,7 +160,10 @@ def listener_factory(ros_domain):
 
 
 def _same_cdr(got: list, sent: list) -> bool:
-    """Received == sent CDR bytes, up to the alignment padding (< 4 zero bytes) DDS adds on the wire."""
+    """Received == sent CDR bytes.
+
+    Up to the alignment padding (< 4 zero bytes) DDS adds on the wire.
+    """
     return len(got) == len(sent) and all(
         g[: len(s)] == s and len(g) - len(s) < 4 and not any(g[len(s) :])
         for (g, _), s in zip(got, sent, strict=True)

@@ -99,16 +99,19 @@ def test_sigkill_then_reindex(tmp_path, ros_env):
 
 
 def test_namespace_late_topics_and_latched(tmp_path, ros_env):
-    """``-a`` in namespace /left records /left/* only, topics that appear later, and the history of a
-    transient-local publisher that existed before the recorder (with its offered QoS).
+    """``-a`` in namespace /left records /left/* only.
+
+    It also records topics that appear later, and the history of a transient-local publisher that
+    existed before the recorder (with its offered QoS).
     """
     script = textwrap.dedent("""
         import sys, time, rclpy
         from rclpy.qos import QoSProfile, DurabilityPolicy
         from std_msgs.msg import String
         rclpy.init(); n = rclpy.create_node('pub')
-        latched = n.create_publisher(String, '/left/status',
-                                     QoSProfile(depth=5, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        latched = n.create_publisher(
+            String, '/left/status',
+            QoSProfile(depth=5, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         for i in range(3): latched.publish(String(data=f'early {i}'))
         other = n.create_publisher(String, '/right/x', 10)
         print('ready', flush=True)
@@ -170,8 +173,10 @@ def test_cli_errors_change_nothing(tmp_path, ros_env):
 
 
 def test_stop_writes_what_dds_already_received(tmp_path, ros_env):
-    """A burst that is acknowledged (so it sits in the recorder's DDS history) right before SIGINT is
-    still recorded completely: the recorder drains DDS before closing the bag.
+    """A burst acknowledged right before SIGINT is still recorded completely.
+
+    Acknowledged, it sits in the recorder's DDS history: the recorder drains DDS before closing
+    the bag.
     """
     bag = tmp_path / "burst"
     rec = start(
@@ -207,8 +212,10 @@ def test_stop_writes_what_dds_already_received(tmp_path, ros_env):
 
 
 def test_losses_are_reported_not_hidden(tmp_path, ros_env):
-    """With a recording history far too shallow for a burst (--qos-depth 5), DDS drops messages before the
-    recorder takes them; the recorder counts every one of them (sequence gaps) and says so.
+    """A recording history far too shallow for a burst (--qos-depth 5): losses are counted.
+
+    DDS drops messages before the recorder takes them; the recorder counts every one of them
+    (sequence gaps) and says so.
     """
     bag = tmp_path / "lossy"
     rec = start(
@@ -247,9 +254,11 @@ def test_losses_are_reported_not_hidden(tmp_path, ros_env):
 
 
 def test_stops_within_2_s_while_publishers_are_alive(tmp_path, ros_env):
-    """SIGINT/SIGTERM with a busy topic and a quiet one (alive, publishing every 10 s, like a
-    ``~/status``): the recorder writes what it has and exits 0 within 2 s, not after its 10 s
-    drain timeout; what it wrote is an unbroken prefix of the busy topic.
+    """SIGINT/SIGTERM with a busy topic and a quiet one: exit 0 within 2 s.
+
+    The quiet topic is alive, publishing every 10 s, like a ``~/status``. The recorder writes what
+    it has and exits 0 within 2 s, not after its 10 s drain timeout; what it wrote is an unbroken
+    prefix of the busy topic.
     """
     for k, sig in enumerate((signal.SIGINT, signal.SIGTERM)):
         bag = tmp_path / f"live{k}"

@@ -102,8 +102,10 @@ def test_metadata_yaml_is_rosbag2_v9(tmp_path):
 
 
 def test_schema_is_full_ros2msg_definition(tmp_path):
-    """The concatenated schema parses, with rosbags' msg parser, into the same field layout that
-    rosbags' built-in Jazzy typestore has for every type it contains.
+    """The concatenated schema parses, with rosbags' msg parser, into the typestore's layout.
+
+    That is the same field layout that rosbags' built-in Jazzy typestore has for every type it
+    contains.
     """
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -240,7 +242,10 @@ def test_reads_zstd_chunks_written_by_rosbags(tmp_path):
 
 
 def test_recorder_counts_sequence_gaps(tmp_path):
-    """The recorder's writer loop reports messages a single publisher sent but DDS never delivered."""
+    """The recorder's writer loop reports messages a publisher sent but DDS never delivered.
+
+    With a single publisher.
+    """
     import queue
 
     from ckcm_ros.bag.recorder import TopicStats, _writer_loop

@@ -17,7 +17,10 @@ def params() -> CkcmParams:
 
 @pytest.fixture
 def rng() -> np.random.Generator:
-    """Seeded; CKCM_TEST_SEED=<int> draws other random states (the tests must pass for any seed)."""
+    """Seeded random generator.
+
+    CKCM_TEST_SEED=<int> draws other random states (the tests must pass for any seed).
+    """
     return np.random.default_rng(int(os.environ.get("CKCM_TEST_SEED", "20261214")))
 
 

@@ -19,7 +19,10 @@ GRAVITIES = {
 def random_poses(
     model: CkcmModel, rng: np.random.Generator, n: int, pos: float = 0.08, ang: float = 0.15
 ) -> np.ndarray:
-    """N poses around home, uniformly within +-pos [m] and +-ang [rad], all passing check_workspace."""
+    """N poses around home, uniformly within +-pos [m] and +-ang [rad].
+
+    All of them pass check_workspace.
+    """
     home = model.home_pose()
     out = []
     while len(out) < n:

@@ -20,7 +20,7 @@ from .reference import EulerLagrange, directional_rate, rotation, vee
 
 @dataclass(frozen=True)
 class ReferencePayload(EulerLagrange):
-    """A body of mass ``mass`` with centre ``com`` in {A} and inertia ``inertia_c`` (3, 3) about it."""
+    """A body: mass ``mass``, centre ``com`` in {A}, inertia ``inertia_c`` (3, 3) about it."""
 
     mass: float
     com: tuple

@@ -1,4 +1,6 @@
-"""Independent reference physics for the model tests (written from the paper, not from ckcm_ros.model).
+"""Independent reference physics for the model tests.
+
+Written from the paper, not from ckcm_ros.model.
 
 Everything here is deliberately naive: positions are built from the geometry of the paper
 (eqs 1-11, 18, 19, 28, 40-42), rates are taken *numerically* with the complex-step derivative
@@ -6,7 +8,8 @@ Everything here is deliberately naive: positions are built from the geometry of 
 as the physics says, not in the matrix form of the paper:
 
 * kinetic energy of the links
-    - ``"paper"``      eq (39) as corrected in docs/paper_errata.md: 1/2 m (l_ci^2 thetadot_i^2 + d1^2 ldot_i^2)
+    - ``"paper"``      eq (39) as corrected in docs/paper_errata.md:
+      1/2 m (l_ci^2 thetadot_i^2 + d1^2 ldot_i^2)
     - ``"point_mass"`` 1/2 m |d/dt p_ci|^2 with p_ci = b_i + l_ci q_i / l_i (azimuth rate included)
 * kinetic energy of the payload: 1/2 M |xdot|^2 + 1/2 omega^T diag(I) omega with omega taken from
   omega^ = Rdot R^T (base frame, ``"paper"``, eq 32) or R^T omega (payload frame, ``"body"``)
@@ -33,7 +36,10 @@ _WEIGHTS = np.array([-1.0, 9.0, -45.0, 45.0, -9.0, 1.0]) / 60.0
 
 # ----------------------------------------------------------------------------- geometry
 def joint_angles_deg(theta_deg: float) -> np.ndarray:
-    """Angles of the six attachment points in degrees, eqs (1)-(2): 0, t, 120, 120+t, 240, 240+t."""
+    """Angles of the six attachment points in degrees, eqs (1)-(2).
+
+    0, t, 120, 120+t, 240, 240+t.
+    """
     ang = np.zeros(6)
     for i in range(1, 7):
         if i % 2 == 1:
@@ -56,7 +62,10 @@ def attachment_points(r_A: float, r_B: float, theta_A: float, theta_B: float):
 
 
 def _elementary(angle, axis: int):
-    """Rotation by ``angle`` about coordinate axis ``axis`` (0=x, 1=y, 2=z); complex-safe, batched."""
+    """Rotation by ``angle`` about coordinate axis ``axis`` (0=x, 1=y, 2=z).
+
+    Complex-safe, batched.
+    """
     angle = np.asarray(angle)
     c, s = np.cos(angle), np.sin(angle)
     one, zero = np.ones_like(c), np.zeros_like(c)
@@ -130,7 +139,10 @@ def lengths_eq11(phi, a, b):
 
 
 def lengths_eq18(phi, a, b, r_A: float, r_B: float):
-    """l_i from the expanded form, eq (18), using the entries r_jk of eq (19) and a_iz = b_iz = 0."""
+    """l_i from the expanded form, eq (18).
+
+    Using the entries r_jk of eq (19) and a_iz = b_iz = 0.
+    """
     phi = np.asarray(phi, dtype=float)
     x, y, z = phi[..., 0:1], phi[..., 1:2], phi[..., 2:3]
     R = rotation(phi[..., 3:])
@@ -220,8 +232,10 @@ def central_derivative(f, x0, direction, step: float):
 
 # ----------------------------------------------------------------------------- Euler-Lagrange
 class EulerLagrange:
-    """The numerical Euler-Lagrange evaluation of any system with ``kinetic_energy(phi, phid)``
-    (quadratic in phid), a complex-safe ``potential_energy(phi)`` and a ``reference_step(phi)``.
+    """The numerical Euler-Lagrange evaluation of a system given by its energies.
+
+    Any system with ``kinetic_energy(phi, phid)`` (quadratic in phid), a complex-safe
+    ``potential_energy(phi)`` and a ``reference_step(phi)``.
     """
 
     def mass_matrix(self, phi):

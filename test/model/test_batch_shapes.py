@@ -37,7 +37,10 @@ def _first(x, lead):
 
 
 def _model_functions(model):
-    """Name -> (callable, arguments used from (phi, phid, phidd, tau, lengths), trailing output shape)."""
+    """Name -> (callable, arguments, trailing output shape).
+
+    The arguments are those used from (phi, phid, phidd, tau, lengths).
+    """
     split = lambda f: lambda *a: f(*a).total  # noqa: E731
     return {
         "inverse_kinematics": (model.inverse_kinematics, "p", (6,)),

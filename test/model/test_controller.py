@@ -19,8 +19,10 @@ from ckcm_ros.model.plant import Plant, PlantState
 
 
 def _sampled_loop_radius(kp: float, kd: float, h: float) -> float:
-    """Spectral radius of one period of e'' = u, u = -kp e - kd e' held over h, built column by
-    column by integrating the double integrator exactly from unit initial states.
+    """Spectral radius of one period of e'' = u, u = -kp e - kd e' held over h.
+
+    The period map is built column by column by integrating the double integrator exactly from unit
+    initial states.
     """
     cols = []
     for e, v in ((1.0, 0.0), (0.0, 1.0)):
@@ -54,8 +56,10 @@ def _measure(model, t, state):
 
 
 def test_computed_torque_closes_the_loop_on_the_plant(model):
-    """From 1 mm and 10 mrad off a resting setpoint, 0.3 s of computed torque on the RK4 plant
-    brings the error below 1 um; without feedback it does not move towards the setpoint.
+    """Computed torque brings the error from 1 mm and 10 mrad below 1 um.
+
+    From 1 mm and 10 mrad off a resting setpoint, 0.3 s of computed torque on the RK4 plant brings
+    the error below 1 um; without feedback it does not move towards the setpoint.
     """
     dt, gains = 1e-3, law.Gains.of(3600.0, 120.0, 3600.0, 120.0)
     target = law.Setpoint.at_rest(model.home_pose())

@@ -71,7 +71,10 @@ def test_reference_power_balance(params, rng):
 
 
 def test_reference_point_mass_adds_azimuth(params, rng):
-    """K_point_mass - K_paper == 1/2 m sum l_ci^2 cos^2(theta_i) psidot_i^2 (docs/paper_errata.md), psi the link azimuth."""
+    """K_point_mass - K_paper == 1/2 m sum l_ci^2 cos^2(theta_i) psidot_i^2.
+
+    See docs/paper_errata.md; psi is the link azimuth.
+    """
     model = CkcmModel(params)
     phi, phid, _ = _states(model, rng, 3)
     paper = ReferenceModel.from_params(params, "paper")
@@ -140,7 +143,10 @@ def test_mass_matrix_is_hessian_of_reference_energy(params, option, rng):
 
 
 def test_mass_matrix_is_hessian_of_model_energy(params, option, rng):
-    """D == d^2 K / dphid^2 of the model's own kinetic_energy (polarisation is exact for a quadratic form)."""
+    """D == d^2 K / dphid^2 of the model's own kinetic_energy.
+
+    Polarisation is exact for a quadratic form.
+    """
     model, _ = _pair(params, option)
     phi = random_poses(model, rng, N_STATES)
     eye = np.eye(6)
@@ -207,7 +213,10 @@ def test_cartesian_forces_match_euler_lagrange(params, option, rng, gname):
 
 
 def test_options_really_differ(params, rng):
-    """The four options are four different models (a switch that does nothing would pass everything else)."""
+    """The four options are four different models.
+
+    A switch that does nothing would pass everything else.
+    """
     model = CkcmModel(params)
     phi, phid, _ = _states(model, rng, 3)
     Ks = [
@@ -266,7 +275,10 @@ def test_static_holding_forces(params, option, rng):
 
 
 def test_simplified_drops_only_velocity_products(params, option, rng):
-    """simplified=True is eq 57: velocity == 0 and total == inertial + gravity, the rest unchanged."""
+    """simplified=True is eq 57.
+
+    Velocity == 0 and total == inertial + gravity, the rest unchanged.
+    """
     model, _ = _pair(params, option, "tilted")
     phi, phid, phidd = _states(model, rng)
     full = model.actuator_forces(phi, phid, phidd)
@@ -307,7 +319,10 @@ def test_actuator_accelerations_are_rate_of_velocities(params, rng):
 
 
 def test_params_enter_the_dynamics(rng):
-    """Changing m, m1, M, I, l_s changes D as the reference says (the model really reads its parameters)."""
+    """Changing m, m1, M, I, l_s changes D as the reference says.
+
+    The model really reads its parameters.
+    """
     base = CkcmParams.paper()
     for change in ({"m": 10.0}, {"m1": 1.0}, {"M": 50.0}, {"I": (1.0, 2.0, 3.0)}, {"l_s": 0.3}):
         p = base.replace(**change)
@@ -367,8 +382,11 @@ def test_statics_by_force_and_moment_balance(params, rng, gname):
 
 
 def test_isotropic_inertia_makes_conventions_agree(params, rng):
-    """With I1 = I2 = I3 the base-frame ("paper") and payload-frame ("body") rotation energies are the same
-    physics (|omega| is frame independent), so D, h, G coincide; with the default anisotropic I they do not.
+    """With I1 = I2 = I3 the "paper" and "body" rotation energies give the same D, h, G.
+
+    With I1 = I2 = I3 the base-frame ("paper") and payload-frame ("body") rotation energies are the
+    same physics (|omega| is frame independent), so D, h, G coincide; with the default anisotropic
+    I they do not.
     """
     p = params.replace(I=(2.0, 2.0, 2.0))
     phi, phid, _ = _states(CkcmModel(p), rng)

@@ -62,7 +62,9 @@ def test_defaults_are_the_exact_model():
 
 
 def test_vertical_leg_pose_of_the_issue(params):
-    """At the pose and 1 um from it the paper model's forces blow up (its elevation rate has no
+    """At a vertical link the paper model's forces blow up, the exact model's do not.
+
+    At the pose and 1 um from it the paper model's forces blow up (its elevation rate has no
     derivative at a vertical link) while the exact model's stay finite and moderate; the paper
     model's workspace refuses the pose (verticality margin), the exact model's accepts it.
     """
@@ -83,7 +85,9 @@ def test_vertical_leg_pose_of_the_issue(params):
 
 
 def test_accepted_poses_keep_the_paper_model_near_the_exact_one(params, rng):
-    """Near a vertical link, on the accepted side of the margin, the paper model's actuator forces
+    """Near a vertical link, outside the margin, the paper model is within 5 % of f_max.
+
+    Near a vertical link, on the accepted side of the margin, the paper model's actuator forces
     at the actuator limits disagree with the exact ones by no more than 5 % of f_max (the
     disagreement it has elsewhere in the workspace, where it drops the azimuth rate); inside the
     margin far more.
@@ -117,7 +121,9 @@ def test_accepted_poses_keep_the_paper_model_near_the_exact_one(params, rng):
 
 # --------------------------------------------------------------------------- forward kinematics
 def test_fk_from_the_mirror_guess_does_not_report_success(params):
-    """From the mirror image of home through the base plane, Newton solves the lengths exactly on
+    """FK from the mirror image of home through the base plane: not converged.
+
+    From the mirror image of home through the base plane, Newton solves the lengths exactly on
     the mirror pose, which is outside the workspace: converged False, in_workspace False.
     """
     model = CkcmModel(params)
@@ -149,9 +155,10 @@ def test_fk_never_converges_outside_the_workspace(params, rng):
 
 
 def test_fk_from_the_other_branch_guess_gives_the_pose_once(params):
-    """A guess near alpha = beta = gamma = pi, the same R as home written with beta beyond 90 deg
-    (where Newton used to stop, reporting a second pose inside the workspace): the answer is home
-    itself, in canonical angles.
+    """A guess near alpha = beta = gamma = pi gives home itself, in canonical angles.
+
+    The guess is the same R as home written with beta beyond 90 deg (where Newton used to stop,
+    reporting a second pose inside the workspace): the answer is home itself, in canonical angles.
     """
     model = CkcmModel(params)
     home = model.home_pose()

@@ -1,4 +1,6 @@
-"""Energy conservation of the forward dynamics (the RK4 of `Plant`, small steps), for every model option.
+"""Energy conservation of the forward dynamics, for every model option.
+
+The forward dynamics are integrated with the RK4 of `Plant`, in small steps.
 
 With tau = 0 the only forces are inertial and gravitational, so the reference energy (reference.py,
 independent of the model) must stay constant: K with g = 0, K + P with gravity.
@@ -18,8 +20,9 @@ DT = 2e-3
 
 
 def _rk4(model, phi, phid, duration=DURATION, dt=DT):
-    """Integrate phidd = forward_dynamics(phi, phid, 0) with the classical RK4 of `Plant` (limits
-    off); returns the states (phi, phid concatenated) at every step.
+    """Integrate phidd = forward_dynamics(phi, phid, 0) with the classical RK4 of `Plant`.
+
+    The limits are off; returns the states (phi, phid concatenated) at every step.
     """
     plant, tau = Plant(model, np.inf, stroke=(0.0, np.inf)), np.zeros_like(phi)
     state = PlantState(phi, phid)
@@ -32,7 +35,10 @@ def _rk4(model, phi, phid, duration=DURATION, dt=DT):
 
 
 def _initial(model):
-    """Two states inside the workspace with a lively motion (translation, all three Euler rates)."""
+    """Two states inside the workspace with a lively motion.
+
+    Translation and all three Euler rates.
+    """
     home = model.home_pose()
     phi = home + np.array(
         [[0.03, -0.02, 0.02, 0.05, -0.04, 0.03], [-0.04, 0.03, -0.03, -0.08, 0.06, -0.05]]

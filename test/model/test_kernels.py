@@ -1,5 +1,7 @@
-"""The compiled kernels (kernels.py) against the numpy reference implementation (kinematics.py,
-dynamics.py), for random states, every model option, a single pose and batch shapes.
+"""The compiled kernels (kernels.py) against the numpy reference implementation.
+
+The reference is kinematics.py and dynamics.py; for random states, every model option, a single
+pose and batch shapes.
 """
 
 import os

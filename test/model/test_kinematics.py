@@ -131,7 +131,10 @@ def test_quaternion_round_trips(rng):
 
 
 def test_angular_velocity_is_Rdot_RT(rng):
-    """omega_from_euler_rates (eq 32) == vee(Rdot R^T), Rdot by the complex step; and its inverse."""
+    """omega_from_euler_rates (eq 32) == vee(Rdot R^T), and its inverse.
+
+    Rdot by the complex step.
+    """
     eta = np.column_stack(
         [
             rng.uniform(-np.pi, np.pi, 30),
@@ -265,7 +268,10 @@ def test_fk_round_trip_over_workspace_grid(kmodel, points):
 
 
 def test_fk_from_neighbouring_pose_converges_fast(kmodel, points, rng):
-    """From a guess 1 cm / 0.02 rad away (much more than one control cycle) Newton needs <= 5 steps to 1e-12 m."""
+    """From a guess 1 cm / 0.02 rad away Newton needs <= 5 steps to 1e-12 m.
+
+    That is much more than one control cycle away.
+    """
     phi = random_poses(kmodel, rng, 200, pos=0.2, ang=0.3)
     guess = phi + rng.uniform(-1, 1, phi.shape) * np.array([0.01] * 3 + [0.02] * 3)
     lengths = lengths_eq11(phi, *points)

@@ -23,8 +23,9 @@ DT = 1e-3
 
 
 def length_rates(phi: np.ndarray, dt: float):
-    """Actuator speed, acceleration and jerk by finite differences of the IK lengths of poses every
-    dt.
+    """Actuator speed, acceleration and jerk by finite differences.
+
+    Of the IK lengths of poses every dt.
     """
     lengths = MODEL.inverse_kinematics(phi)
     v = np.diff(lengths, axis=0) / dt

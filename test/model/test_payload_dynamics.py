@@ -98,7 +98,10 @@ def test_payload_energies_match_its_mass_matrix(params, rng):
 
 @pytest.mark.parametrize("gname", sorted(GRAVITIES))
 def test_energy_conserved_with_an_off_centre_part(params, gname):
-    """The plant (RK4 of `Plant`, tau = 0) conserves the reference energy of the platform and part."""
+    """The plant (RK4 of `Plant`, tau = 0) conserves the reference energy.
+
+    The energy of the platform and the part.
+    """
     g = GRAVITIES[gname]
     model = CkcmModel(params.replace(g=g), "point_mass", "body", payload=PART)
     ref = ReferenceModel.from_params(params, "point_mass", "body", g=g)

@@ -1,6 +1,8 @@
-"""`plant.Plant` (`kernels.plant_step`) against the integration the simulation node did in numpy
-before it (RK4 of `CkcmModel.forward_dynamics`, then the end-stops and the speed limit), over
-1000 control steps that hit both limits; shapes; the limits off.
+"""`plant.Plant` (`kernels.plant_step`) against the simulation node's former numpy integration.
+
+The integration the simulation node did in numpy before it (RK4 of `CkcmModel.forward_dynamics`,
+then the end-stops and the speed limit), over 1000 control steps that hit both limits; shapes; the
+limits off.
 """
 
 import numpy as np
@@ -58,8 +60,9 @@ def _START(model):
 
 
 def _forces(model, k, dt):
-    """Gravity compensation plus a push that drives the legs beyond v_max and, from `_START`, to
-    their short stroke ends.
+    """Gravity compensation plus a push that drives the legs beyond v_max.
+
+    From `_START`, the push also drives them to their short stroke ends.
     """
     phi = _START(model)
     hold = model.actuator_forces(phi, np.zeros(6), np.zeros(6)).total

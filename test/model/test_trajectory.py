@@ -1,4 +1,7 @@
-"""Trajectories: the ellipse of eq (55) timed to Vmax, and limit-respecting point-to-point moves."""
+"""Trajectories.
+
+The ellipse of eq (55) timed to Vmax, and limit-respecting point-to-point moves.
+"""
 
 import numpy as np
 import pytest

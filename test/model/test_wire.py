@@ -1,4 +1,7 @@
-"""The wire kernels (quaternions, base-frame angular rates) against the numpy geometry of eqs (19), (32), (35)."""
+"""The wire kernels (quaternions, base-frame angular rates) against the numpy geometry.
+
+The geometry of eqs (19), (32), (35).
+"""
 
 import numpy as np
 import pytest

@@ -1,7 +1,8 @@
-"""`CkcmModel.check_workspace` (the compiled `kernels.workspace`, kappa by one-sided Jacobi)
-against the numpy reference `kinematics.check_workspace` (np.linalg.cond): random poses in and
-out of the workspace, batch shapes, near-singular, singular and non-finite poses, both link
-models.
+"""`CkcmModel.check_workspace` against the numpy reference `kinematics.check_workspace`.
+
+The compiled `kernels.workspace` (kappa by one-sided Jacobi) against the numpy reference
+(np.linalg.cond): random poses in and out of the workspace, batch shapes, near-singular, singular
+and non-finite poses, both link models.
 """
 
 import numpy as np
@@ -61,8 +62,9 @@ def _agree(got, want, cond_rtol=1e-8):
     ids=["above", "below", "below-paper"],
 )
 def wmodel(request, params):
-    """The payload above the base and below it (side -1), with the exact link model and with the
-    paper's (which adds the verticality margin).
+    """The payload above the base and below it (side -1).
+
+    With the exact link model and with the paper's (which adds the verticality margin).
     """
     side, link_model = request.param
     return CkcmModel(params.replace(z_home=side * abs(params.z_home)), link_model)

@@ -100,7 +100,10 @@ def node_specific(node: str, extra: Iterable[str]) -> list[str]:
 
 
 class Arm:
-    """The three nodes of one arm as separate processes, or (``composed``) as one ``ckcm_arm`` process."""
+    """The three nodes of one arm as separate processes.
+
+    Or (``composed``) as one ``ckcm_arm`` process.
+    """
 
     def __init__(
         self,
@@ -186,7 +189,10 @@ class Probe:
         return self.pubs[topic]
 
     def publish(self, topic: str, msg, profile=qos.INPUT) -> None:
-        """Publish; the first time on a topic, wait until a subscriber has matched (volatile QoS)."""
+        """Publish a message.
+
+        The first time on a topic, wait until a subscriber has matched (volatile QoS).
+        """
         new = topic not in self.pubs
         pub = self.publisher(topic, type(msg), profile)
         if new:

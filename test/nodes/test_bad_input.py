@@ -248,7 +248,9 @@ def test_invalid_parameters_through_the_service(arm):
         result = probe.set_parameters(node, {name: value})[0]
         assert not result.successful and why in result.reason, (name, result.reason)
         got = probe.wait_for(
-            lambda node=node, before=before: rejected(probe, node, "parameters")[before:], 10, f"{node} report"
+            lambda node=node, before=before: rejected(probe, node, "parameters")[before:],
+            10,
+            f"{node} report",
         )
         assert name in got[0]["message"]
 

@@ -4,7 +4,8 @@ What a ROS 2 user does on a real Jazzy machine::
 
     colcon build --base-paths <repo>
     . install/setup.sh            # setup.bash on a full ROS install; same hooks
-    ros2 run ckcm_ros ckcm_kinematics --ros-args ...    # = install/ckcm_ros/lib/ckcm_ros/ckcm_kinematics
+    ros2 run ckcm_ros ckcm_kinematics --ros-args ...
+    # = install/ckcm_ros/lib/ckcm_ros/ckcm_kinematics
 
 The test builds into a temporary directory, checks every console script of setup.py is installed
 into lib/ckcm_ros (setup.cfg's [install] install_scripts) and that the ament index knows the
@@ -34,7 +35,10 @@ pytestmark = pytest.mark.skipif(
 
 
 def console_scripts() -> list[str]:
-    """Executable names declared in setup.py's entry_points, read from the source (not from any build)."""
+    """Executable names declared in setup.py's entry_points.
+
+    Read from the source (not from any build).
+    """
     tree = ast.parse((REPO / "setup.py").read_text())
     for node in ast.walk(tree):
         if isinstance(node, ast.Dict):
@@ -69,7 +73,10 @@ def install(tmp_path_factory) -> Path:
 
 
 def sourced_env(install: Path, base: dict) -> dict:
-    """The environment after `. install/setup.sh` (what `ros2 run` sees), computed by the real script."""
+    """The environment after `. install/setup.sh` (what `ros2 run` sees).
+
+    Computed by the real script.
+    """
     env = {k: v for k, v in base.items() if k not in ("AMENT_PREFIX_PATH", "COLCON_PREFIX_PATH")}
     out = subprocess.run(
         ["sh", "-c", f". {shlex.quote(str(install / 'setup.sh'))} && env -0"],

@@ -82,8 +82,10 @@ def _stop_and_check(popen: subprocess.Popen, log: Path, sig: int, moment: str) -
 @pytest.mark.parametrize("name", [n for n, _ in NODE_YAMLS] + ["ckcm_arm"])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_stop_signal_at_any_moment(name, sig, ros_env, ros_domain, tmp_path):
-    """During the imports (0.2 s and 0.6 s after the interpreter is up: the heavy imports take
-    about a second) and once the node is on the graph.
+    """A stop signal during the imports and once the node is on the graph.
+
+    During the imports: 0.2 s and 0.6 s after the interpreter is up (the heavy imports take about a
+    second).
     """
     yaml = dict(NODE_YAMLS).get(name)
     args = ["--ros-args", *node_args(node_yaml=yaml)]
@@ -96,7 +98,11 @@ def test_stop_signal_at_any_moment(name, sig, ros_env, ros_domain, tmp_path):
                 popen = subprocess.Popen(
                     [exe(name), *args], env=ros_env, stdout=out, stderr=subprocess.STDOUT
                 )
-                _wait(lambda popen=popen: _caught(popen.pid, signal.SIGINT), 10, "the interpreter to start")
+                _wait(
+                    lambda popen=popen: _caught(popen.pid, signal.SIGINT),
+                    10,
+                    "the interpreter to start",
+                )
                 if moment == "running":
                     _wait(
                         lambda: expected <= set(probe.node.get_node_names()), 60, "the node to run"

@@ -49,7 +49,10 @@ FRAMES_BAD = (
 
 # ----------------------------------------------------------------------------------------- checker
 def nonfinite_fields(msg, path: str = "") -> list[str]:
-    """Paths of every non-finite float in a message (recursing into nested messages and sequences)."""
+    """Paths of every non-finite float in a message.
+
+    Recursing into nested messages and sequences.
+    """
     bad = []
     for name, ftype in msg.get_fields_and_field_types().items():
         value = getattr(msg, name)
@@ -82,7 +85,10 @@ def test_checker_finds_a_nonfinite_float_anywhere():
 
 # -------------------------------------------------------------------------------------- generators
 class Fuzzer:
-    """Random messages of every input type, valid ones near the current state, malformed ones of every kind."""
+    """Random messages of every input type.
+
+    Valid ones near the current state, malformed ones of every kind.
+    """
 
     def __init__(self, seed: int, model: CkcmModel) -> None:
         self.rng = random.Random(seed)
@@ -479,7 +485,8 @@ def test_fuzz_every_input_of_every_node(ros_env, ros_domain, tmp_path: Path):
         }
         assert not any(errors.values()), f"unexpected exceptions while handling input: {errors}"
         print(
-            f"fuzz: {sum(sent_per_topic.values())} messages in {fuzz_seconds:.1f} s {dict(sent_per_topic)}; "
+            f"fuzz: {sum(sent_per_topic.values())} messages in {fuzz_seconds:.1f} s "
+            f"{dict(sent_per_topic)}; "
             f"received {dict(received)}; counters {counters}"
         )
     finally:

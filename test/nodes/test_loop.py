@@ -35,7 +35,10 @@ KIN, IDN, SIM = "/kinematics_node", "/inverse_dynamics_node", "/actuator_sim_nod
 
 @pytest.fixture
 def rig(ros_domain, ros_env, request):
-    """(probe, start) where start(**node_args) launches the arm once the probe watches every topic."""
+    """(probe, start) where start(**node_args) launches the arm.
+
+    The arm is launched once the probe watches every topic.
+    """
     probe = Probe(ros_domain)
     box = {
         name: probe.watch(f"{name}/status", DiagnosticStatus, qos.STATUS)
@@ -102,7 +105,10 @@ def set_mode(probe, mode):
 
 
 def assert_one_per_step(probe):
-    """Lockstep: one setpoint and one command per simulation step, the same stamps as the states."""
+    """Lockstep: one setpoint and one command per simulation step.
+
+    With the same stamps as the states.
+    """
     states = [stamp(m) for _, m in list(probe.box["actuator/state"])]
     cmds = [stamp(m) for _, m in list(probe.box["actuator/command"])]
     sps = [stamp(m) for _, m in list(probe.box["setpoint"])]
@@ -152,7 +158,8 @@ def test_ellipse_tracking_lockstep(rig, composed):
     assert moving.sum() * 1e-3 > 0.9 * ellipse.duration  # the ellipse was really run
     rms = float(np.sqrt(np.mean(np.square(err))))
     print(
-        f"ellipse lockstep: {len(err)} steps, RMS {rms * 1e6:.4f} um, peak {max(err) * 1e6:.4f} um, "
+        f"ellipse lockstep: {len(err)} steps, RMS {rms * 1e6:.4f} um, "
+        f"peak {max(err) * 1e6:.4f} um, "
         f"orientation peak {max(orient):.3g} rad, peak actuator speed {max(speeds):.4f} m/s"
     )
     assert rms <= 1e-6 and max(err) <= 3e-6 and max(orient) < 1e-5
@@ -189,7 +196,10 @@ def test_ellipse_tracking_lockstep(rig, composed):
 
 
 def _velocity_steps(sp, t_from, t_to):
-    """Max actuator-space acceleration implied by consecutive setpoint velocities between two stamps."""
+    """Max actuator-space acceleration implied by consecutive setpoint velocities.
+
+    Between two stamps.
+    """
     sel = [
         (t, phi, phid) for t, phi, phid, _ in sp if t_from <= t <= t_to and t > 0
     ]  # step 0 repeats
@@ -201,7 +211,9 @@ def _velocity_steps(sp, t_from, t_to):
 
 
 def test_modes_transitions_and_teleop(rig):
-    """Hold ignores goals, autonomous runs them, a switch mid-motion brakes smoothly, teleop follows
+    """The traded-control modes.
+
+    Hold ignores goals, autonomous runs them, a switch mid-motion brakes smoothly, teleop follows
     the master and stops smoothly (reported) when its stream goes stale.
     """
     probe, start = rig
@@ -372,8 +384,10 @@ def test_sigterm_is_a_clean_exit(rig):
 
 
 def _run_states(start, probe, sim_args, until_ns: int = 0, heard_ns: int = 1_500_000_000):
-    """Run an arm until its states reach ``until_ns`` and the probe has heard ``heard_ns`` of them (it
-    discovers the publisher on its own time, while the loop may already run): {stamp: state}.
+    """Run an arm until its states reach ``until_ns``; returns {stamp: state}.
+
+    Until, too, the probe has heard ``heard_ns`` of them (it discovers the publisher on its own
+    time, while the loop may already run).
     """
     arm = start(sim=sim_args)
     box = probe.box["actuator/state"]

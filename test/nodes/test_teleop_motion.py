@@ -100,8 +100,10 @@ def goal(pose):
 
 
 def test_mode_switches_at_full_speed_do_not_jump(ros_domain):
-    """Teleop towards a master 8 cm away (full speed), hold mid-way, teleop again, then autonomous
-    to a goal while moving: every switch continues from the setpoint state, within the limits.
+    """Every mode switch continues from the setpoint state, within the limits.
+
+    Teleop towards a master 8 cm away (full speed), hold mid-way, teleop again, then autonomous to
+    a goal while moving: every switch continues from the setpoint state, within the limits.
     """
     far = HOME + np.array([0.12, 0.0, 0.0, 0.0, 0.0, 0.0])
     stamps = np.arange(0, 3000, 4) * MS
@@ -159,7 +161,7 @@ def test_repeated_goal_is_acknowledged_not_replanned(ros_domain):
 def test_ellipse_trigger_while_running_is_acknowledged_and_runs_again_once_done(ros_domain):
     """~/run_ellipse while the ellipse runs.
 
-    acknowledged; after `reached`: it runs again (a closed path ends where it starts, so being
+    Acknowledged; after `reached`: it runs again (a closed path ends where it starts, so being
     there is no reason not to).
     """
     from std_srvs.srv import Trigger

@@ -68,7 +68,10 @@ def test_path_limits():
 
 
 def test_setpoint_angular_velocity_is_the_base_frame_omega():
-    """The wire carries omega with skew(omega) = Rdot R^T (REP 103), checked by finite differences."""
+    """The wire carries omega with skew(omega) = Rdot R^T (REP 103).
+
+    Checked by finite differences.
+    """
     rng = np.random.default_rng(1)
     phi = np.array([0.01, 0.02, -0.6, 0.2, -0.1, 0.3])
     phid = rng.normal(size=6) * 0.3

@@ -1,4 +1,7 @@
-"""bench/bench_realtime.py's analyze() on a small synthetic bag written with mcap_ros2's writer (no ROS, no ckcm_ros.bag)."""
+"""bench/bench_realtime.py's analyze() on a small synthetic bag.
+
+The bag is written with mcap_ros2's writer (no ROS, no ckcm_ros.bag).
+"""
 
 from __future__ import annotations
 
@@ -31,7 +34,10 @@ _SEP = "=" * 80
 
 
 def _msgdef(ts, name: str) -> str:
-    """Rosbags' generated definition with ROS 2 builtin_interfaces types instead of its ROS 1 style time/duration."""
+    """Rosbags' generated definition with ROS 2 builtin_interfaces types.
+
+    Instead of its ROS 1 style time/duration.
+    """
     text = ts.generate_msgdef(name)[0]
     text = re.sub(r"^time ", "builtin_interfaces/Time ", text, flags=re.M)
     text = re.sub(r"^duration ", "builtin_interfaces/Duration ", text, flags=re.M)
@@ -42,7 +48,9 @@ def _msgdef(ts, name: str) -> str:
 
 
 def _write_bag(path: Path) -> None:
-    """Arm /t, dt 1 ms, 100 steps, one step every 2 ms of wall time (500 steps/s):
+    """Write the bag of arm /t: dt 1 ms, 100 steps, one every 2 ms of wall time (500 steps/s).
+
+    It holds:
 
     * actuator/state for every step except k = 50 (a loss), published at T0 + 2 ms k;
     * actuator/command for even k, published 0.3 ms after its state (k = 10 twice, the repeat 1 ms

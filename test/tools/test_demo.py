@@ -43,7 +43,10 @@ def test_bad_command_lines_are_refused(argv):
 
 @pytest.mark.parametrize("nominal", [False, True])
 def test_the_report_states_the_plant(tmp_path, nominal):
-    """Even a run that recorded nothing says which plant each arm had and which gains the controller used."""
+    """Even a run that recorded nothing reports the plants and the controller's gains.
+
+    It says which plant each arm had and which gains the controller used.
+    """
     from ckcm_ros.tools.demo import Log, write_report
 
     args = parse_args(["--out", str(tmp_path), "--no-record"] + (["--nominal"] if nominal else []))

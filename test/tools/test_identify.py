@@ -75,7 +75,10 @@ def test_identifies_the_part(tmp_path, capsys):
 
 
 def test_with_noisy_load_cells(tmp_path, capsys):
-    """1 N of force noise: mass and centre of mass still, the small inertia said to be unexcited."""
+    """1 N of force noise: mass and centre of mass still identified.
+
+    The small inertia is said to be unexcited.
+    """
     write_run(tmp_path / "run", noise=1.0)
     assert main([str(tmp_path / "run"), "--out", str(tmp_path / "out")]) == 0
     text = capsys.readouterr().out

@@ -93,7 +93,10 @@ def test_inertial_and_velocity_terms_scale_as_inverse_duration_squared(link_mode
 
 @pytest.mark.parametrize("link_model", paper_study.LINK_MODELS)
 def test_velocity_share_follows_the_speed_ratio_squared(link_model):
-    """Peak |h| scales by (v_slow / v_fast)^2 between the speeds, so the slow share is far smaller."""
+    """Peak |h| scales by (v_slow / v_fast)^2 between the speeds.
+
+    So the slow share is far smaller.
+    """
     model = CkcmModel(CkcmParams.paper(), link_model=link_model, platform_inertia="paper")
     slow, fast = (
         paper_study.shares(_run_at_fractions(model, EllipseTrajectory(model, v)))
@@ -294,8 +297,10 @@ def test_singular_span_is_marked_and_left_out_of_the_judgement():
 
 
 def test_velocity_share_three_metrics(quick_study):
-    """Actuator 1, the worst actuator and the common scale, each recomputed here from the force terms, are in
-    the report's table; the paper's metric (one actuator) is named as such.
+    """Actuator 1, the worst actuator and the common scale are in the report's table.
+
+    Each is recomputed here from the force terms; the paper's metric (one actuator) is named as
+    such.
     """
     from ckcm_ros.tools.paper_report import pct
 
