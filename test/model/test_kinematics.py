@@ -71,7 +71,10 @@ def test_attachment_points(params, points):
     # deg apart
     np.testing.assert_allclose(np.linalg.norm(a, axis=1), params.r_A)
     np.testing.assert_allclose(np.linalg.norm(b, axis=1), params.r_B)
-    ang = lambda p, i, j: np.arccos(p[i] @ p[j] / np.linalg.norm(p[i]) / np.linalg.norm(p[j]))  # noqa: E731
+
+    def ang(p, i, j):
+        return np.arccos(p[i] @ p[j] / np.linalg.norm(p[i]) / np.linalg.norm(p[j]))
+
     assert ang(a, 0, 1) == pytest.approx(np.radians(30.0)) and ang(b, 0, 1) == pytest.approx(
         np.radians(94.0)
     )

@@ -33,7 +33,10 @@ KIN = "/kinematics_node"
 
 @pytest.fixture(params=[False, True], ids=["separate", "composed"])
 def arm(ros_domain, ros_env, request):
-    """The arm as three processes (SingleThreadedExecutor) and as ckcm_arm (EventsExecutor)."""
+    """The arm as three processes (SingleThreadedExecutor) and as one ckcm_arm process.
+
+    The composed ckcm_arm process runs an EventsExecutor.
+    """
     probe = Probe(ros_domain)
     box = {
         "status": probe.watch(f"{KIN}/status", DiagnosticStatus, qos.STATUS),
