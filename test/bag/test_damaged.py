@@ -1,5 +1,7 @@
-"""Bags cut short (a copy interrupted, a disk that filled up): every tool recovers what the file
-holds or stops with one line naming the file, and the player always stops on a signal.
+"""Bags cut short (a copy interrupted, a disk that filled up).
+
+Every tool recovers what the file holds or stops with one line naming the file, and the player
+always stops on a signal.
 """
 
 from __future__ import annotations
@@ -51,8 +53,10 @@ def _messages(i: int):
 
 @pytest.fixture(scope="module")
 def bag(tmp_path_factory) -> Path:
-    """A bag as the recorder writes it (BagWriter), in 16 KiB chunks so that the last 30 KB hold
-    chunks, their message indexes, the DataEnd record, the summary and the footer.
+    """A bag as the recorder writes it (BagWriter), in 16 KiB chunks.
+
+    The chunk size is such that the last 30 KB hold chunks, their message indexes, the DataEnd
+    record, the summary and the footer.
     """
     path = tmp_path_factory.mktemp("damaged") / "run"
     with BagWriter(path, chunk_size=16 * 1024) as w:
@@ -71,8 +75,10 @@ def bag(tmp_path_factory) -> Path:
 
 
 def summary_start(data: bytes) -> int:
-    """Offset of the summary section, from the footer record (MCAP spec: opcode 0x02, length 20,
-    summary_start u64, summary_offset_start u64, crc u32, then the 8-byte magic).
+    """Offset of the summary section, from the footer record.
+
+    MCAP spec: opcode 0x02, length 20, summary_start u64, summary_offset_start u64, crc u32, then
+    the 8-byte magic.
     """
     opcode, length, start_ = struct.unpack_from("<BQQ", data, len(data) - 8 - 29)
     assert (opcode, length) == (0x02, 20)
@@ -99,7 +105,7 @@ def command_numbers(bag_dir: Path) -> list[int]:
     out = []
     for f in sorted(bag_dir.glob("*.mcap")):
         with open(f, "rb") as fh:
-            for _, channel, message in make_reader(fh).iter_messages(topics=[COMMAND]):
+            for _, _channel, message in make_reader(fh).iter_messages(topics=[COMMAND]):
                 out.append((message.log_time - T0) // 1_000_000)
     return out
 
@@ -168,7 +174,8 @@ def test_clis_on_cut_bags_say_one_line(bag, tmp_path, ros_env):
             assert r.returncode == 0 or (
                 r.returncode == 2 and len(errors) == 1 and "run_0.mcap" in errors[0]
             ), (region, args, r.stderr)
-        # after --reindex every tool reads the bag; the content is the original's, decoded elsewhere
+        # after --reindex every tool reads the bag; the content is the original's, decoded
+        # elsewhere
         r = run_cli(["-m", "ckcm_ros.bag.player", str(d), "--rate", "20"], env=ros_env)
         assert r.returncode == 0, r.stderr
         ids = frame_ids(read_with_mcap(d)[COMMAND])
@@ -176,8 +183,10 @@ def test_clis_on_cut_bags_say_one_line(bag, tmp_path, ros_env):
 
 
 def test_player_ends_on_a_bag_cut_inside_its_data(bag, tmp_path, ros_env):
-    """The reader thread meets the cut at once; the player publishes what came before and then
-    stops with one line (it used to wait forever for the next message).
+    """The reader thread meets the cut at once.
+
+    The player publishes what came before and then stops with one line (it used to wait forever for
+    the next message).
     """
     d = cut_copy(bag, tmp_path / "cut", _cuts(bag)["message index"])
     p = start(["-m", "ckcm_ros.bag.player", str(d), "--rate", "4"], ros_env)

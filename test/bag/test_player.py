@@ -1,5 +1,7 @@
-"""The player as a real process, playing bags written by rosbags (a writer nobody here wrote)
-into a subscriber running in a real rclpy executor in the test process.
+"""The player as a real process, playing bags written by rosbags.
+
+rosbags is a writer nobody here wrote; the bags are played into a subscriber running in a real
+rclpy executor in the test process.
 """
 
 from __future__ import annotations
@@ -99,7 +101,10 @@ def write_rosbags_bag(path: Path, extra_type: bool = False) -> dict:
 
 
 class Listener:
-    """Raw subscriptions in a real executor on the test's own domain; records (bytes, receive time)."""
+    """Raw subscriptions in a real executor on the test's own domain.
+
+    Records (bytes, receive time).
+    """
 
     def __init__(self, domain: int, topics: dict) -> None:
         import rclpy
@@ -155,10 +160,13 @@ def listener_factory(ros_domain):
 
 
 def _same_cdr(got: list, sent: list) -> bool:
-    """Received == sent CDR bytes, up to the alignment padding (< 4 zero bytes) DDS adds on the wire."""
+    """Received == sent CDR bytes.
+
+    Up to the alignment padding (< 4 zero bytes) DDS adds on the wire.
+    """
     return len(got) == len(sent) and all(
         g[: len(s)] == s and len(g) - len(s) < 4 and not any(g[len(s) :])
-        for (g, _), s in zip(got, sent)
+        for (g, _), s in zip(got, sent, strict=True)
     )
 
 
@@ -198,7 +206,8 @@ def test_plays_a_rosbags_bag_with_timing_qos_remap_and_clock(tmp_path, ros_env, 
     rx = np.array([t for _, t in lst.got["/b/pose"]], dtype=np.int64)
     err = (rx - rx[0]) - np.arange(N_POSE) * POSE_DT
     err -= int(np.median(err))
-    # a wrong rate or offset would be off by 10s to 100s of ms; 20 ms leaves room for a loaded 2-core machine
+    # a wrong rate or offset would be off by 10s to 100s of ms; 20 ms leaves room for a loaded
+    # 2-core machine
     assert np.median(np.abs(err)) < 2e6 and np.percentile(np.abs(err), 90) < 20e6, err
     from rclpy.serialization import deserialize_message
 

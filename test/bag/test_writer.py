@@ -102,8 +102,10 @@ def test_metadata_yaml_is_rosbag2_v9(tmp_path):
 
 
 def test_schema_is_full_ros2msg_definition(tmp_path):
-    """The concatenated schema parses, with rosbags' msg parser, into the same field layout that
-    rosbags' built-in Jazzy typestore has for every type it contains.
+    """The concatenated schema parses, with rosbags' msg parser, into the typestore's layout.
+
+    That is the same field layout that rosbags' built-in Jazzy typestore has for every type it
+    contains.
     """
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -121,7 +123,7 @@ def test_schema_is_full_ros2msg_definition(tmp_path):
             assert head.startswith("MSG: ")
             pkg, name = msgdefs.split_type(head[5:])
             types.update(get_types_from_msg(body, f"{pkg}/msg/{name}"))
-        for name, (consts, fields) in types.items():
+        for name, (_consts, fields) in types.items():
             assert store.fielddefs[name][1] == fields, name
         assert len(parts) > 3
 
@@ -151,8 +153,9 @@ def test_refuses_existing_output(tmp_path):
 
 
 def test_completed_chunks_survive_a_crash(tmp_path):
-    """The file as a SIGKILL leaves it (no summary, open chunk never written): every message of
-    every completed chunk is recovered by reindex, and nothing else.
+    """The file as a SIGKILL leaves it (no summary, open chunk never written).
+
+    Every message of every completed chunk is recovered by reindex, and nothing else.
     """
     w = BagWriter(tmp_path / "bag", chunk_size=1 << 30)
     t = w.add_topic("/a", "sensor_msgs/msg/JointState", [QOS_RELIABLE])
@@ -239,7 +242,10 @@ def test_reads_zstd_chunks_written_by_rosbags(tmp_path):
 
 
 def test_recorder_counts_sequence_gaps(tmp_path):
-    """The recorder's writer loop reports messages a single publisher sent but DDS never delivered."""
+    """The recorder's writer loop reports messages a publisher sent but DDS never delivered.
+
+    With a single publisher.
+    """
     import queue
 
     from ckcm_ros.bag.recorder import TopicStats, _writer_loop

@@ -1,4 +1,6 @@
-"""Independent reference physics for the model tests (written from the paper, not from ckcm_ros.model).
+"""Independent reference physics for the model tests.
+
+Written from the paper, not from ckcm_ros.model.
 
 Everything here is deliberately naive: positions are built from the geometry of the paper
 (eqs 1-11, 18, 19, 28, 40-42), rates are taken *numerically* with the complex-step derivative
@@ -6,7 +8,8 @@ Everything here is deliberately naive: positions are built from the geometry of 
 as the physics says, not in the matrix form of the paper:
 
 * kinetic energy of the links
-    - ``"paper"``      eq (39) as corrected in docs/paper_errata.md: 1/2 m (l_ci^2 thetadot_i^2 + d1^2 ldot_i^2)
+    - ``"paper"``      eq (39) as corrected in docs/paper_errata.md:
+      1/2 m (l_ci^2 thetadot_i^2 + d1^2 ldot_i^2)
     - ``"point_mass"`` 1/2 m |d/dt p_ci|^2 with p_ci = b_i + l_ci q_i / l_i (azimuth rate included)
 * kinetic energy of the payload: 1/2 M |xdot|^2 + 1/2 omega^T diag(I) omega with omega taken from
   omega^ = Rdot R^T (base frame, ``"paper"``, eq 32) or R^T omega (payload frame, ``"body"``)
@@ -33,7 +36,10 @@ _WEIGHTS = np.array([-1.0, 9.0, -45.0, 45.0, -9.0, 1.0]) / 60.0
 
 # ----------------------------------------------------------------------------- geometry
 def joint_angles_deg(theta_deg: float) -> np.ndarray:
-    """Angles of the six attachment points in degrees, eqs (1)-(2): 0, t, 120, 120+t, 240, 240+t."""
+    """Angles of the six attachment points in degrees, eqs (1)-(2).
+
+    0, t, 120, 120+t, 240, 240+t.
+    """
     ang = np.zeros(6)
     for i in range(1, 7):
         if i % 2 == 1:
@@ -56,7 +62,10 @@ def attachment_points(r_A: float, r_B: float, theta_A: float, theta_B: float):
 
 
 def _elementary(angle, axis: int):
-    """Rotation by ``angle`` about coordinate axis ``axis`` (0=x, 1=y, 2=z); complex-safe, batched."""
+    """Rotation by ``angle`` about coordinate axis ``axis`` (0=x, 1=y, 2=z).
+
+    Complex-safe, batched.
+    """
     angle = np.asarray(angle)
     c, s = np.cos(angle), np.sin(angle)
     one, zero = np.ones_like(c), np.zeros_like(c)
@@ -130,7 +139,10 @@ def lengths_eq11(phi, a, b):
 
 
 def lengths_eq18(phi, a, b, r_A: float, r_B: float):
-    """l_i from the expanded form, eq (18), using the entries r_jk of eq (19) and a_iz = b_iz = 0."""
+    """l_i from the expanded form, eq (18).
+
+    Using the entries r_jk of eq (19) and a_iz = b_iz = 0.
+    """
     phi = np.asarray(phi, dtype=float)
     x, y, z = phi[..., 0:1], phi[..., 1:2], phi[..., 2:3]
     R = rotation(phi[..., 3:])
@@ -161,10 +173,10 @@ def elevation_angles(phi, a, b):
 def joint_angles(phi, a, b, payload_side: float):
     """Universal-joint angles (..., 6, 2) [rad] at the base and at the payload joint of every link.
 
-    Measured from the platform normal on the side the link leaves from: the payload hangs on the side
-    ``payload_side`` (the sign of z_home) of the base, so the base normal is payload_side * z_B and the
-    payload normal facing the base is -payload_side * R z_A. Signed on purpose: a link swung through its
-    platform plate gives an angle above 90 deg.
+    Measured from the platform normal on the side the link leaves from: the payload hangs on the
+    side ``payload_side`` (the sign of z_home) of the base, so the base normal is payload_side *
+    z_B and the payload normal facing the base is -payload_side * R z_A. Signed on purpose: a link
+    swung through its platform plate gives an angle above 90 deg.
     """
     q = leg_vectors(np.asarray(phi, dtype=float), a, b)
     u = q / np.linalg.norm(q, axis=-1, keepdims=True)
@@ -175,12 +187,13 @@ def joint_angles(phi, a, b, payload_side: float):
 
 
 def twist_conditioning(phi, a, b):
-    """The singularity measure from its definition (..,): move the payload with a twist
-    (v, omega) in {B} from the pose phi, take the leg rates ldot_i = d/dt abs(R(t) a_i + d(t) - b_i)
-    (R(t) = exp(t [omega]x) R, d(t) = d + t v) by the complex step, and the mean square speed of the
-    payload joints, 1/6 sum abs(d/dt (R(t) a_i + d(t)))^2; kappa = sqrt(max / min) of the ratio
-    over all twists, the
-    generalised eigenvalues of the two quadratic forms (built from the six unit twists).
+    """The singularity measure from its definition (..,).
+
+    Move the payload with a twist (v, omega) in {B} from the pose phi, take the leg rates ldot_i =
+    d/dt abs(R(t) a_i + d(t) - b_i) (R(t) = exp(t [omega]x) R, d(t) = d + t v) by the complex step,
+    and the mean square speed of the payload joints, 1/6 sum abs(d/dt (R(t) a_i + d(t)))^2; kappa =
+    sqrt(max / min) of the ratio over all twists, the generalised eigenvalues of the two quadratic
+    forms (built from the six unit twists).
     """
     phi = np.asarray(phi, dtype=float)
     R, d = rotation(phi[..., 3:]), phi[..., :3]
@@ -212,15 +225,17 @@ def directional_rate(f, phi, phid):
 def central_derivative(f, x0, direction, step: float):
     """6th-order central difference of f along ``direction`` at x0 (f may return any shape)."""
     acc = 0.0
-    for o, w in zip(_OFFSETS, _WEIGHTS):
+    for o, w in zip(_OFFSETS, _WEIGHTS, strict=True):
         acc = acc + w * f(x0 + o * step * direction)
     return acc / step
 
 
 # ----------------------------------------------------------------------------- Euler-Lagrange
 class EulerLagrange:
-    """The numerical Euler-Lagrange evaluation of any system with ``kinetic_energy(phi, phid)``
-    (quadratic in phid), a complex-safe ``potential_energy(phi)`` and a ``reference_step(phi)``.
+    """The numerical Euler-Lagrange evaluation of a system given by its energies.
+
+    Any system with ``kinetic_energy(phi, phid)`` (quadratic in phid), a complex-safe
+    ``potential_energy(phi)`` and a ``reference_step(phi)``.
     """
 
     def mass_matrix(self, phi):
@@ -253,10 +268,10 @@ class EulerLagrange:
     def generalized_force(self, phi, phid, phidd, step: float | None = None):
         """F = d/dt dL/dphidot - dL/dphi, by finite differences of K and P.
 
-        d/dt is taken along phi(t) = phi + t phid + t^2/2 phidd, phid(t) = phid + t phidd with a 6th-order
-        central stencil in t; dK/dphi_j with the same stencil in phi_j. Returns (..., 6).
-        The truncation error scales as (step / q_ip)^6; the default step (`reference_step`) keeps it below
-        1e-10 relative, rounding stays near 1e-12.
+        d/dt is taken along phi(t) = phi + t phid + t^2/2 phidd, phid(t) = phid + t phidd with a
+        6th-order central stencil in t; dK/dphi_j with the same stencil in phi_j. Returns (..., 6).
+        The truncation error scales as (step / q_ip)^6; the default step (`reference_step`) keeps
+        it below 1e-10 relative, rounding stays near 1e-12.
         """
         phi = np.asarray(phi, dtype=float)
         step = self.reference_step(phi) if step is None else step
@@ -265,7 +280,7 @@ class EulerLagrange:
         speed = max(1.0, float(np.max(np.abs(phid))), float(np.sqrt(np.max(np.abs(phidd)))))
         dt = step / speed
         ddt = 0.0
-        for o, w in zip(_OFFSETS, _WEIGHTS):
+        for o, w in zip(_OFFSETS, _WEIGHTS, strict=True):
             t = o * dt
             ddt = ddt + w * self.momentum(phi + t * phid + 0.5 * t * t * phidd, phid + t * phidd)
         ddt = ddt / dt
@@ -351,9 +366,12 @@ class ReferenceModel(EulerLagrange):
         return self.d0 + self.d1 * lengths_eq11(phi, a, b)
 
     def reference_step(self, phi) -> float:
-        """Finite-difference step for phi: 1e-3, or 2 % of the smallest horizontal leg projection q_ip.
+        """Finite-difference step for phi.
 
-        theta_i bends on the scale of q_ip (a leg near vertical), so the step must be small against it.
+        1e-3, or 2 % of the smallest horizontal leg projection q_ip.
+
+        theta_i bends on the scale of q_ip (a leg near vertical), so the step must be small against
+        it.
         """
         q = leg_vectors(np.asarray(phi, dtype=float), *self.points)
         return float(min(1e-3, 0.02 * np.min(np.hypot(q[..., 0], q[..., 1]))))

@@ -1,4 +1,7 @@
-"""Batch shapes: every function takes (), (N,) and (N, K) leading dims, and a single pose equals its batch row."""
+"""Batch shapes.
+
+Every function takes (), (N,) and (N, K) leading dims, and a single pose equals its batch row.
+"""
 
 import numpy as np
 import pytest
@@ -34,7 +37,10 @@ def _first(x, lead):
 
 
 def _model_functions(model):
-    """Name -> (callable, arguments used from (phi, phid, phidd, tau, lengths), trailing output shape)."""
+    """Name -> (callable, arguments, trailing output shape).
+
+    The arguments are those used from (phi, phid, phidd, tau, lengths).
+    """
     split = lambda f: lambda *a: f(*a).total  # noqa: E731
     return {
         "inverse_kinematics": (model.inverse_kinematics, "p", (6,)),

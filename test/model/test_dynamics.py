@@ -1,8 +1,10 @@
-"""Dynamics against physics: D, h, G and F from a numerical Euler-Lagrange evaluation of independent energies.
+"""Dynamics against physics.
 
-The reference (reference.py) knows nothing of the model's matrices: it writes K and P from positions
-and takes every derivative numerically. Every (link_model, platform_inertia) combination is checked,
-with gravity along -z_B and with a tilted gravity vector.
+D, h, G and F from a numerical Euler-Lagrange evaluation of independent energies.
+
+The reference (reference.py) knows nothing of the model's matrices: it writes K and P from
+positions and takes every derivative numerically. Every (link_model, platform_inertia) combination
+is checked, with gravity along -z_B and with a tilted gravity vector.
 """
 
 import numpy as np
@@ -48,7 +50,10 @@ def _pair(params, option, gname="down"):
 
 # --------------------------------------------------------------------------- the reference itself
 def test_reference_power_balance(params, rng):
-    """Sanity of the reference: F . phid == d/dt (K + P) along any motion (a wrong EL could not pass)."""
+    """Sanity of the reference.
+
+    F . phid == d/dt (K + P) along any motion (a wrong EL could not pass).
+    """
     for option in OPTIONS:
         _, ref = _pair(params, option, "tilted")
         model = CkcmModel(params, link_model=option[0])
@@ -57,16 +62,19 @@ def test_reference_power_balance(params, rng):
             F = ref.generalized_force(phi[k], phid[k], phidd[k])
             dt = 1e-3
 
-            def energy(t):
-                p = phi[k] + t * phid[k] + 0.5 * t * t * phidd[k]
-                return ref.kinetic_energy(p, phid[k] + t * phidd[k]) + ref.potential_energy(p).real
+            def energy(t, ref=ref, p0=phi[k], v0=phid[k], a0=phidd[k]):
+                p = p0 + t * v0 + 0.5 * t * t * a0
+                return ref.kinetic_energy(p, v0 + t * a0) + ref.potential_energy(p).real
 
             dE = central_derivative(energy, 0.0, 1.0, dt)
             assert F @ phid[k] == pytest.approx(dE, rel=1e-8, abs=1e-9)
 
 
 def test_reference_point_mass_adds_azimuth(params, rng):
-    """K_point_mass - K_paper == 1/2 m sum l_ci^2 cos^2(theta_i) psidot_i^2 (docs/paper_errata.md), psi the link azimuth."""
+    """K_point_mass - K_paper == 1/2 m sum l_ci^2 cos^2(theta_i) psidot_i^2.
+
+    See docs/paper_errata.md; psi is the link azimuth.
+    """
     model = CkcmModel(params)
     phi, phid, _ = _states(model, rng, 3)
     paper = ReferenceModel.from_params(params, "paper")
@@ -135,7 +143,10 @@ def test_mass_matrix_is_hessian_of_reference_energy(params, option, rng):
 
 
 def test_mass_matrix_is_hessian_of_model_energy(params, option, rng):
-    """D == d^2 K / dphid^2 of the model's own kinetic_energy (polarisation is exact for a quadratic form)."""
+    """D == d^2 K / dphid^2 of the model's own kinetic_energy.
+
+    Polarisation is exact for a quadratic form.
+    """
     model, _ = _pair(params, option)
     phi = random_poses(model, rng, N_STATES)
     eye = np.eye(6)
@@ -202,7 +213,10 @@ def test_cartesian_forces_match_euler_lagrange(params, option, rng, gname):
 
 
 def test_options_really_differ(params, rng):
-    """The four options are four different models (a switch that does nothing would pass everything else)."""
+    """The four options are four different models.
+
+    A switch that does nothing would pass everything else.
+    """
     model = CkcmModel(params)
     phi, phid, _ = _states(model, rng, 3)
     Ks = [
@@ -214,7 +228,7 @@ def test_options_really_differ(params, rng):
             assert np.max(np.abs(Ks[i] - Ks[j])) > 1e-6
 
 
-# --------------------------------------------------------------------------- actuator forces, forward dynamics
+# --------------------------------------------------------------- actuator forces, forward dynamics
 def test_actuator_forces_by_virtual_work(params, option, rng):
     """F = J^T tau for every part of the split."""
     model, _ = _pair(params, option, "tilted")
@@ -245,7 +259,10 @@ def test_forward_dynamics_inverts_inverse_dynamics(params, option, rng):
 
 
 def test_static_holding_forces(params, option, rng):
-    """At rest, the holding forces give zero acceleration and no inertial or velocity part; without them it falls."""
+    """At rest, the holding forces give zero acceleration and no inertial or velocity part.
+
+    Without them it falls.
+    """
     model, _ = _pair(params, option)
     phi = random_poses(model, rng, N_STATES)
     zero = np.zeros_like(phi)
@@ -258,7 +275,10 @@ def test_static_holding_forces(params, option, rng):
 
 
 def test_simplified_drops_only_velocity_products(params, option, rng):
-    """simplified=True is eq 57: velocity == 0 and total == inertial + gravity, the rest unchanged."""
+    """simplified=True is eq 57.
+
+    Velocity == 0 and total == inertial + gravity, the rest unchanged.
+    """
     model, _ = _pair(params, option, "tilted")
     phi, phid, phidd = _states(model, rng)
     full = model.actuator_forces(phi, phid, phidd)
@@ -299,7 +319,10 @@ def test_actuator_accelerations_are_rate_of_velocities(params, rng):
 
 
 def test_params_enter_the_dynamics(rng):
-    """Changing m, m1, M, I, l_s changes D as the reference says (the model really reads its parameters)."""
+    """Changing m, m1, M, I, l_s changes D as the reference says.
+
+    The model really reads its parameters.
+    """
     base = CkcmParams.paper()
     for change in ({"m": 10.0}, {"m1": 1.0}, {"M": 50.0}, {"I": (1.0, 2.0, 3.0)}, {"l_s": 0.3}):
         p = base.replace(**change)
@@ -312,10 +335,10 @@ def test_params_enter_the_dynamics(rng):
 def test_near_vertical_leg(params, option, rng):
     """A leg 1 mm from vertical: theta_i bends on the mm scale, the model must still agree.
 
-    Leg 3 has a_3 and b_3 both at 120 deg, so shifting the payload by (b_3 - a_3) makes it vertical; we stop
-    1 mm short. The reference step is scaled to that 1 mm. The pose is inside the workspace of the
-    exact link model; the paper's refuses it (its verticality margin, test_edges.py), but must
-    still agree.
+    Leg 3 has a_3 and b_3 both at 120 deg, so shifting the payload by (b_3 - a_3) makes it
+    vertical; we stop 1 mm short. The reference step is scaled to that 1 mm. The pose is inside the
+    workspace of the exact link model; the paper's refuses it (its verticality margin,
+    test_edges.py), but must still agree.
     """
     model, ref = _pair(params, option, "tilted")
     a, b = ref.points
@@ -335,9 +358,11 @@ def test_near_vertical_leg(params, option, rng):
 
 @pytest.mark.parametrize("gname", sorted(GRAVITIES))
 def test_statics_by_force_and_moment_balance(params, rng, gname):
-    """Newton-Euler statics, independent of the Lagrangian: with (nearly) massless links the leg forces
-    tau_i u_i (tau > 0 pushes A_i away from B_i) must carry the payload's weight, sum tau_i u_i = -M g, with no
-    net moment about its centroid, sum (R a_i) x tau_i u_i = 0.
+    """Newton-Euler statics, independent of the Lagrangian.
+
+    With (nearly) massless links the leg forces tau_i u_i (tau > 0 pushes A_i away from B_i) must
+    carry the payload's weight, sum tau_i u_i = -M g, with no net moment about its centroid, sum (R
+    a_i) x tau_i u_i = 0.
     """
     p = params.replace(m=1e-6, m1=0.0, g=GRAVITIES[gname])
     model = CkcmModel(p)
@@ -357,8 +382,11 @@ def test_statics_by_force_and_moment_balance(params, rng, gname):
 
 
 def test_isotropic_inertia_makes_conventions_agree(params, rng):
-    """With I1 = I2 = I3 the base-frame ("paper") and payload-frame ("body") rotation energies are the same
-    physics (|omega| is frame independent), so D, h, G coincide; with the default anisotropic I they do not.
+    """With I1 = I2 = I3 the "paper" and "body" rotation energies give the same D, h, G.
+
+    With I1 = I2 = I3 the base-frame ("paper") and payload-frame ("body") rotation energies are the
+    same physics (|omega| is frame independent), so D, h, G coincide; with the default anisotropic
+    I they do not.
     """
     p = params.replace(I=(2.0, 2.0, 2.0))
     phi, phid, _ = _states(CkcmModel(p), rng)
@@ -377,7 +405,10 @@ def test_isotropic_inertia_makes_conventions_agree(params, rng):
 
 
 def test_point_mass_adds_the_azimuth_energy_in_the_model(params, rng):
-    """Model level: K_point_mass - K_paper == 1/2 m sum_i l_ci^2 cos^2(theta_i) psidot_i^2 (docs/paper_errata.md)."""
+    """Model level.
+
+    K_point_mass - K_paper == 1/2 m sum_i l_ci^2 cos^2(theta_i) psidot_i^2 (docs/paper_errata.md).
+    """
     phi, phid, _ = _states(CkcmModel(params), rng)
     K_paper = CkcmModel(params, link_model="paper").kinetic_energy(phi, phid)
     K_point = CkcmModel(params, link_model="point_mass").kinetic_energy(phi, phid)

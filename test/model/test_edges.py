@@ -1,6 +1,8 @@
-"""The model at its edges (issue 9): vertical legs and the link models, FK on other assembly modes,
-the singularity measure, batches with a singular pose, angle wrapping; against physics (the exact
-link model, the reference IK, the definition of the measure), not the code's own numbers.
+"""The model at its edges (issue 9).
+
+Vertical legs and the link models, FK on other assembly modes, the singularity measure, batches
+with a singular pose, angle wrapping; against physics (the exact link model, the reference IK, the
+definition of the measure), not the code's own numbers.
 """
 
 from pathlib import Path
@@ -60,7 +62,9 @@ def test_defaults_are_the_exact_model():
 
 
 def test_vertical_leg_pose_of_the_issue(params):
-    """At the pose and 1 um from it the paper model's forces blow up (its elevation rate has no
+    """At a vertical link the paper model's forces blow up, the exact model's do not.
+
+    At the pose and 1 um from it the paper model's forces blow up (its elevation rate has no
     derivative at a vertical link) while the exact model's stay finite and moderate; the paper
     model's workspace refuses the pose (verticality margin), the exact model's accepts it.
     """
@@ -81,7 +85,9 @@ def test_vertical_leg_pose_of_the_issue(params):
 
 
 def test_accepted_poses_keep_the_paper_model_near_the_exact_one(params, rng):
-    """Near a vertical link, on the accepted side of the margin, the paper model's actuator forces
+    """Near a vertical link, outside the margin, the paper model is within 5 % of f_max.
+
+    Near a vertical link, on the accepted side of the margin, the paper model's actuator forces
     at the actuator limits disagree with the exact ones by no more than 5 % of f_max (the
     disagreement it has elsewhere in the workspace, where it drops the azimuth rate); inside the
     margin far more.
@@ -115,7 +121,9 @@ def test_accepted_poses_keep_the_paper_model_near_the_exact_one(params, rng):
 
 # --------------------------------------------------------------------------- forward kinematics
 def test_fk_from_the_mirror_guess_does_not_report_success(params):
-    """From the mirror image of home through the base plane, Newton solves the lengths exactly on
+    """FK from the mirror image of home through the base plane: not converged.
+
+    From the mirror image of home through the base plane, Newton solves the lengths exactly on
     the mirror pose, which is outside the workspace: converged False, in_workspace False.
     """
     model = CkcmModel(params)
@@ -147,9 +155,10 @@ def test_fk_never_converges_outside_the_workspace(params, rng):
 
 
 def test_fk_from_the_other_branch_guess_gives_the_pose_once(params):
-    """A guess near alpha = beta = gamma = pi, the same R as home written with beta beyond 90 deg
-    (where Newton used to stop, reporting a second pose inside the workspace): the answer is home
-    itself, in canonical angles.
+    """A guess near alpha = beta = gamma = pi gives home itself, in canonical angles.
+
+    The guess is the same R as home written with beta beyond 90 deg (where Newton used to stop,
+    reporting a second pose inside the workspace): the answer is home itself, in canonical angles.
     """
     model = CkcmModel(params)
     home = model.home_pose()
@@ -160,8 +169,10 @@ def test_fk_from_the_other_branch_guess_gives_the_pose_once(params):
 
 
 def test_fk_angles_are_wrapped(params, rng):
-    """Guesses 2 pi away in alpha and gamma, and in the other half of the beta circle: the pose has
-    alpha, gamma in (-pi, pi], beta in [-pi/2, pi/2] and the rotation of the true pose.
+    """Guesses 2 pi away in alpha and gamma, and in the other half of the beta circle.
+
+    The pose has alpha, gamma in (-pi, pi], beta in [-pi/2, pi/2] and the rotation of the true
+    pose.
     """
     model = CkcmModel(params)
     phi = model.home_pose() + rng.uniform(-1, 1, (20, 6)) * np.r_[0.1, 0.1, 0.1, 0.3, 0.3, 0.3]
@@ -202,8 +213,10 @@ def test_wrap_and_canonical_angles():
 
 # --------------------------------------------------------------------- the singularity measure
 def test_kappa_is_unit_free_and_cond_J_is_not(params, rng):
-    """The same machine and poses in mm: cond(J) changes (2.84 -> 1115 at home, as the issue says),
-    kappa does not, and kappa is the one of its definition (reference.twist_conditioning).
+    """The same machine and poses in mm.
+
+    cond(J) changes (2.84 -> 1115 at home, as the issue says), kappa does not, and kappa is the one
+    of its definition (reference.twist_conditioning).
     """
     model = CkcmModel(params)
     phi = np.vstack(
@@ -237,9 +250,10 @@ def test_kappa_is_unit_free_and_cond_J_is_not(params, rng):
 
 
 def test_kappa_ignores_the_euler_angle_singularity(params):
-    """Beta = 90 deg is a singularity of the angles, not of the mechanism: the same rotation
-    written two ways has one kappa; at beta = 90 deg cond(J) is infinite and kappa is not, and the
-    workspace says which it is.
+    """Beta = 90 deg is a singularity of the angles, not of the mechanism.
+
+    The same rotation written two ways has one kappa; at beta = 90 deg cond(J) is infinite and
+    kappa is not, and the workspace says which it is.
     """
     model = CkcmModel(params)
     phi = model.home_pose() + np.array([0.02, -0.03, 0.05, 0.3, 0.2, -0.1])
@@ -261,8 +275,9 @@ def test_kappa_ignores_the_euler_angle_singularity(params):
 
 
 def test_kappa_finds_the_mechanism_singularity(params):
-    """The yaw sweep through the hexapod's singularity (test_workspace): kappa passes 1e5 and the
-    definition agrees there.
+    """The yaw sweep through the hexapod's singularity (test_workspace).
+
+    Kappa passes 1e5 and the definition agrees there.
     """
     model = CkcmModel(params)
     phi = np.tile(model.home_pose(), (4001, 1))
@@ -277,8 +292,10 @@ def test_kappa_finds_the_mechanism_singularity(params):
 
 # --------------------------------------------------------------------------- batches
 def test_batch_with_one_singular_pose(params, rng):
-    """One singular pose in a batch: it is NaN and marked, the others get their single-pose values;
-    only a single singular pose raises.
+    """One singular pose in a batch.
+
+    It is NaN and marked, the others get their single-pose values; only a single singular pose
+    raises.
     """
     model = CkcmModel(params)
     phi = model.home_pose() + rng.uniform(-1, 1, (4, 6)) * 0.05

@@ -1,5 +1,7 @@
-"""The compiled kernels (kernels.py) against the numpy reference implementation (kinematics.py,
-dynamics.py), for random states, every model option, a single pose and batch shapes.
+"""The compiled kernels (kernels.py) against the numpy reference implementation.
+
+The reference is kinematics.py and dynamics.py; for random states, every model option, a single
+pose and batch shapes.
 """
 
 import os
@@ -174,8 +176,10 @@ def test_forward_kinematics_failures_match_reference(setup):
 
 
 def test_singular_pose_is_marked_not_raised(params, option):
-    """One singular pose in a batch: NaN and ok = False there, values for the others, from the
-    kernel and from the model (`ForceSplit.ok`); a single singular pose raises LinAlgError.
+    """One singular pose in a batch.
+
+    NaN and ok = False there, values for the others, from the kernel and from the model
+    (`ForceSplit.ok`); a single singular pose raises LinAlgError.
     """
     model = CkcmModel(params, *option)
     c, opt = model._c, kernels.options(*option, actuator=True)
@@ -187,7 +191,7 @@ def test_singular_pose_is_marked_not_raised(params, option):
     assert np.all(np.isfinite(terms[3][[0, 2]])) and np.all(np.isnan(terms[3][1]))
     split = model.actuator_forces(phi, zero, zero)
     np.testing.assert_array_equal(split.ok, [True, False, True])
-    for term, k in zip(split, range(4)):
+    for term, k in zip(split, range(4), strict=False):
         np.testing.assert_array_equal(term[[0, 2]], terms[k][[0, 2]])
         assert np.all(np.isnan(term[1]))
     one = model.actuator_forces(phi[0], zero[0], zero[0])
@@ -204,8 +208,10 @@ def test_singular_pose_is_marked_not_raised(params, option):
 
 
 def test_apply_broadcasts_and_checks_shapes(model, rng):
-    """`kernels.apply`: read-only and broadcast inputs, constants per pose, the same numbers as one
-    pose at a time; a wrong trailing size raises instead of reading out of bounds.
+    """`kernels.apply`.
+
+    read-only and broadcast inputs, constants per pose, the same numbers as one pose at a time; a
+    wrong trailing size raises instead of reading out of bounds.
     """
     phi = random_poses(model, rng, 5, pos=0.1, ang=0.2)
     phi.flags.writeable = False
@@ -232,7 +238,7 @@ def test_lu_solve_matches_numpy(rng):
         A = rng.normal(size=(20, 6, 6)) * scale
         A[:, [0, 3]] = A[:, [3, 0]] * np.array([1e-6, 1.0])[:, None]
         x = rng.normal(size=(20, 6))
-        for Ak, xk in zip(A, x):
+        for Ak, xk in zip(A, x, strict=True):
             lu, piv, y = Ak.copy(), np.empty(6, np.int64), Ak @ xk
             assert kernels._lu(lu, piv)
             kernels._lu_solve(lu, piv, y)
@@ -241,8 +247,10 @@ def test_lu_solve_matches_numpy(rng):
 
 
 def test_kernels_load_from_a_fresh_cache(tmp_path):
-    """NUMBA_CACHE_DIR is honoured: a cold process fills it, a second one loads from it and gets
-    the same numbers (a bad cache entry crashes the process rather than failing a call).
+    """NUMBA_CACHE_DIR is honoured.
+
+    A cold process fills it, a second one loads from it and gets the same numbers (a bad cache
+    entry crashes the process rather than failing a call).
     """
     code = (
         "from ckcm_ros.model import CkcmModel; m = CkcmModel(None, 'point_mass', 'body');"

@@ -1,5 +1,7 @@
-"""Jerk-limited motion generation (model.motion, model.teleop): limits through J, straight
-time-optimal moves, moving-target following without overshoot, braking, the master estimate.
+"""Jerk-limited motion generation (model.motion, model.teleop).
+
+Limits through J, straight time-optimal moves, moving-target following without overshoot, braking,
+the master estimate.
 
 Actuator speeds, accelerations and jerks are checked from the actuator lengths of inverse
 kinematics (eqs 9-11) differentiated numerically, not through the Jacobian the limits were derived
@@ -21,8 +23,9 @@ DT = 1e-3
 
 
 def length_rates(phi: np.ndarray, dt: float):
-    """Actuator speed, acceleration and jerk by finite differences of the IK lengths of poses every
-    dt.
+    """Actuator speed, acceleration and jerk by finite differences.
+
+    Of the IK lengths of poses every dt.
     """
     lengths = MODEL.inverse_kinematics(phi)
     v = np.diff(lengths, axis=0) / dt
@@ -65,7 +68,7 @@ def test_straight_move_within_limits_time_optimal_and_straight(delta):
     goal = HOME + np.array(delta)
     move = JerkLimitedMove(MODEL, HOME, goal, LIMITS)
     t = np.arange(0.0, move.duration + DT / 2, DT / 4)
-    phi, phid, phidd = (np.array(x) for x in zip(*(move.sample(ti) for ti in t)))
+    phi, phid, phidd = (np.array(x) for x in zip(*(move.sample(ti) for ti in t), strict=True))
     assert np.allclose(phi[0], HOME) and np.allclose(phi[-1], goal, atol=1e-12)
     assert np.allclose(phid[[0, -1]], 0.0, atol=1e-12) and np.allclose(
         phidd[[0, -1]], 0.0, atol=1e-9
@@ -112,8 +115,10 @@ def test_step_target_no_overshoot_limits_respected():
 
 
 def test_moving_target_is_caught_without_passing_it():
-    """A target moving at constant velocity from 2 cm ahead: the follower closes the gap and then
-    moves with it (velocity equal, error zero), and never gets ahead of it.
+    """A target moving at constant velocity from 2 cm ahead.
+
+    The follower closes the gap and then moves with it (velocity equal, error zero), and never gets
+    ahead of it.
     """
     follower = TeleopFollower(MODEL, LIMITS)
     vel = np.array([0.02, -0.01, 0.0, 0.0, 0.0, 0.02])

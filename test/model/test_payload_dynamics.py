@@ -1,6 +1,8 @@
-"""The model carrying a grasped payload: its D, h and G against the regressor (itself checked against
-Euler-Lagrange in test_payload.py), the paper's centred payload as today's model, and energy
-conservation of the product's plant with an off-centre, non-diagonal part.
+"""The model carrying a grasped payload.
+
+Its D, h and G against the regressor (itself checked against Euler-Lagrange in test_payload.py),
+the paper's centred payload as today's model, and energy conservation of the product's plant with
+an off-centre, non-diagonal part.
 """
 
 import numpy as np
@@ -96,7 +98,10 @@ def test_payload_energies_match_its_mass_matrix(params, rng):
 
 @pytest.mark.parametrize("gname", sorted(GRAVITIES))
 def test_energy_conserved_with_an_off_centre_part(params, gname):
-    """The plant (RK4 of `Plant`, tau = 0) conserves the reference energy of the platform and part."""
+    """The plant (RK4 of `Plant`, tau = 0) conserves the reference energy.
+
+    The energy of the platform and the part.
+    """
     g = GRAVITIES[gname]
     model = CkcmModel(params.replace(g=g), "point_mass", "body", payload=PART)
     ref = ReferenceModel.from_params(params, "point_mass", "body", g=g)

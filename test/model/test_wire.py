@@ -1,4 +1,7 @@
-"""The wire kernels (quaternions, base-frame angular rates) against the numpy geometry of eqs (19), (32), (35)."""
+"""The wire kernels (quaternions, base-frame angular rates) against the numpy geometry.
+
+The geometry of eqs (19), (32), (35).
+"""
 
 import numpy as np
 import pytest
@@ -29,12 +32,15 @@ def test_state_to_wire_matches_geometry(phi, phid, phidd):
 def test_state_round_trip(phi, phid, phidd):
     back = wire.state_from_wire(wire.state_to_wire(phi, phid, phidd), 1e-3)
     assert back[3] == wire.OK
-    for got, want in zip(back[:3], (phi, phid, phidd)):
+    for got, want in zip(back[:3], (phi, phid, phidd), strict=True):
         assert np.allclose(got, want, atol=1e-11)
 
 
 def test_angular_velocity_is_the_rotation_rate():
-    """Omega from the kernel equals the rotation rate of R(eta(t)) by finite differences: R' R^T = [omega]x."""
+    """Omega from the kernel equals the rotation rate of R(eta(t)) by finite differences.
+
+    R' R^T = [omega]x.
+    """
     eta, etad = np.array([0.3, -0.4, 0.7]), np.array([0.5, -0.2, 0.9])
     h = 1e-6
     dR = (g.rotation_zyx(eta + h * etad) - g.rotation_zyx(eta - h * etad)) / (2 * h)

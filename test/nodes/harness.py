@@ -1,8 +1,11 @@
-"""Helpers for the node tests: real node processes (the console scripts) and a real rclpy probe node.
+"""Helpers for the node tests.
+
+Real node processes (the console scripts) and a real rclpy probe node.
 
 ``Arm`` starts the three executables as ``ros2 run`` would (``.venv/bin/ckcm_* --ros-args``) on the
-test's own ROS domain; ``Probe`` is an rclpy node in the test process, spun by a background executor,
-that records every message of the topics it is asked to watch and can publish and set parameters.
+test's own ROS domain; ``Probe`` is an rclpy node in the test process, spun by a background
+executor, that records every message of the topics it is asked to watch and can publish and set
+parameters.
 """
 
 from __future__ import annotations
@@ -97,7 +100,10 @@ def node_specific(node: str, extra: Iterable[str]) -> list[str]:
 
 
 class Arm:
-    """The three nodes of one arm as separate processes, or (``composed``) as one ``ckcm_arm`` process."""
+    """The three nodes of one arm as separate processes.
+
+    Or (``composed``) as one ``ckcm_arm`` process.
+    """
 
     def __init__(
         self,
@@ -111,7 +117,7 @@ class Arm:
     ) -> None:
         self.procs: dict[str, Proc] = {}
         remap = ["-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"] if ns else []
-        extras = dict(zip((n for n, _ in NODE_YAMLS), (sim, idyn, kin)))
+        extras = dict(zip((n for n, _ in NODE_YAMLS), (sim, idyn, kin), strict=True))
         if composed:
             args = remap + composed_spec("", config=CONFIG).ros_args()[1:]
             for name, _ in NODE_YAMLS:
@@ -183,7 +189,10 @@ class Probe:
         return self.pubs[topic]
 
     def publish(self, topic: str, msg, profile=qos.INPUT) -> None:
-        """Publish; the first time on a topic, wait until a subscriber has matched (volatile QoS)."""
+        """Publish a message.
+
+        The first time on a topic, wait until a subscriber has matched (volatile QoS).
+        """
         new = topic not in self.pubs
         pub = self.publisher(topic, type(msg), profile)
         if new:

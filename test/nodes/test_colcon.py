@@ -4,12 +4,13 @@ What a ROS 2 user does on a real Jazzy machine::
 
     colcon build --base-paths <repo>
     . install/setup.sh            # setup.bash on a full ROS install; same hooks
-    ros2 run ckcm_ros ckcm_kinematics --ros-args ...    # = install/ckcm_ros/lib/ckcm_ros/ckcm_kinematics
+    ros2 run ckcm_ros ckcm_kinematics --ros-args ...
+    # = install/ckcm_ros/lib/ckcm_ros/ckcm_kinematics
 
-The test builds into a temporary directory, checks every console script of setup.py is installed into
-lib/ckcm_ros (setup.cfg's [install] install_scripts) and that the ament index knows the package, then
-starts one executable in the environment of the sourced install space and checks that it comes up in the
-ROS graph, reports on /diagnostics, and exits with status 0 on SIGINT.
+The test builds into a temporary directory, checks every console script of setup.py is installed
+into lib/ckcm_ros (setup.cfg's [install] install_scripts) and that the ament index knows the
+package, then starts one executable in the environment of the sourced install space and checks that
+it comes up in the ROS graph, reports on /diagnostics, and exits with status 0 on SIGINT.
 """
 
 from __future__ import annotations
@@ -34,11 +35,14 @@ pytestmark = pytest.mark.skipif(
 
 
 def console_scripts() -> list[str]:
-    """Executable names declared in setup.py's entry_points, read from the source (not from any build)."""
+    """Executable names declared in setup.py's entry_points.
+
+    Read from the source (not from any build).
+    """
     tree = ast.parse((REPO / "setup.py").read_text())
     for node in ast.walk(tree):
         if isinstance(node, ast.Dict):
-            for k, v in zip(node.keys, node.values):
+            for k, v in zip(node.keys, node.values, strict=True):
                 if isinstance(k, ast.Constant) and k.value == "console_scripts":
                     return [ast.literal_eval(e).split("=")[0].strip() for e in v.elts]
     raise AssertionError("setup.py declares no console_scripts")
@@ -69,7 +73,10 @@ def install(tmp_path_factory) -> Path:
 
 
 def sourced_env(install: Path, base: dict) -> dict:
-    """The environment after `. install/setup.sh` (what `ros2 run` sees), computed by the real script."""
+    """The environment after `. install/setup.sh` (what `ros2 run` sees).
+
+    Computed by the real script.
+    """
     env = {k: v for k, v in base.items() if k not in ("AMENT_PREFIX_PATH", "COLCON_PREFIX_PATH")}
     out = subprocess.run(
         ["sh", "-c", f". {shlex.quote(str(install / 'setup.sh'))} && env -0"],
@@ -127,8 +134,8 @@ def test_executable_from_install_comes_up_and_stops_on_sigint(install, ros_env):
     from diagnostic_msgs.msg import DiagnosticArray
 
     env = sourced_env(install, ros_env)
-    # compile the install's numba kernels into its cache first, as the README says to after a build (a cold
-    # compile takes 20-30 s and is measured by bench/bench_model.py, not here)
+    # compile the install's numba kernels into its cache first, as the README says to after a build
+    # (a cold compile takes 20-30 s and is measured by bench/bench_model.py, not here)
     subprocess.run(
         [
             sys.executable,

@@ -1,6 +1,7 @@
-"""Master QoS (issue 10) with the three nodes as real processes: a best-effort master drives
-teleop, and a peer with incompatible QoS on a node's topic is reported on ~/status and /diagnostics
-(topic, policy).
+"""Master QoS (issue 10) with the three nodes as real processes.
+
+A best-effort master drives teleop, and a peer with incompatible QoS on a node's topic is reported
+on ~/status and /diagnostics (topic, policy).
 """
 
 import tempfile
@@ -32,7 +33,10 @@ KIN = "/kinematics_node"
 
 @pytest.fixture(params=[False, True], ids=["separate", "composed"])
 def arm(ros_domain, ros_env, request):
-    """The arm as three processes (SingleThreadedExecutor) and as ckcm_arm (EventsExecutor)."""
+    """The arm as three processes (SingleThreadedExecutor) and as one ckcm_arm process.
+
+    The composed ckcm_arm process runs an EventsExecutor.
+    """
     probe = Probe(ros_domain)
     box = {
         "status": probe.watch(f"{KIN}/status", DiagnosticStatus, qos.STATUS),
