@@ -1,10 +1,10 @@
 """Load the CKCM topics of a bag into numpy time series, one :class:`ArmData` per arm namespace.
 
-Topics are grouped by their namespace prefix (the topic contract, docs/topics): ``/left/setpoint`` and
-``/left/kinematics_node/status`` belong to arm ``/left``; a bag of a single un-namespaced arm gives arm
-``/``. Messages are decoded with the installed message classes and converted with the same
-:mod:`ckcm_ros.ros.convert` functions the nodes use; a message that does not convert is counted in
-``ArmData.undecodable`` and skipped.
+Topics are grouped by their namespace prefix (the topic contract, docs/topics): ``/left/setpoint``
+and ``/left/kinematics_node/status`` belong to arm ``/left``; a bag of a single un-namespaced arm
+gives arm ``/``. Messages are decoded with the installed message classes and converted with the
+same :mod:`ckcm_ros.ros.convert` functions the nodes use; a message that does not convert is
+counted in ``ArmData.undecodable`` and skipped.
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
 """Figures of merit of one recorded arm: tracking error, actuator limits, force split, events, timing.
 
 All inputs come from :mod:`ckcm_ros.tools.analysis_data`; every function returns plain dicts of
-floats (SI units; times in s, latencies in ms) so the summary can be compared, printed or dumped to JSON.
+floats (SI units; times in s, latencies in ms) so the summary can be compared, printed or dumped to
+JSON.
 """
 
 from __future__ import annotations
@@ -14,8 +15,8 @@ from ckcm_ros.model.geometry import rotation_zyx
 from .analysis_data import ArmData, Series
 
 FORCE_TERMS = ("inertial", "velocity", "gravity", "total")
-#: One display unit per quantity, the same in the report, on the console and in the plots: (unit, factor
-#: from SI). Lengths of actuators stay in m, speeds in m/s, forces in N, times in s.
+#: One display unit per quantity, the same in the report, on the console and in the plots: (unit,
+#: factor from SI). Lengths of actuators stay in m, speeds in m/s, forces in N, times in s.
 UNITS = {"position": ("mm", 1e3), "orientation": ("mrad", 1e3), "latency": ("ms", 1e3)}
 
 
@@ -46,7 +47,8 @@ def stamp_time(arm: ArmData, log_times: np.ndarray, t0: int) -> np.ndarray | Non
 
 def match_stamps(a: Series, b: Series) -> tuple[np.ndarray, np.ndarray, str]:
     """Index pairs of samples of ``a`` and ``b`` for the same instant: equal header stamps, or (when
-    fewer than half match, e.g. the sim stamps poses differently) the nearest stamp within half a period.
+    fewer than half match, e.g. the sim stamps poses differently) the nearest stamp within half a
+    period.
     """
     common, ia, ib = np.intersect1d(a.stamp, b.stamp, return_indices=True)
     if len(common) >= 0.5 * min(len(a), len(b)):
@@ -215,9 +217,10 @@ def force_split(arm: ArmData, t0: int, t0_log: int, points: int = 5) -> dict | N
 
 def split_history(arm: ArmData, recording_start: int) -> tuple[list, list]:
     """(history, live) status events. ``~/status`` is transient-local (keep-last, ``qos.STATUS``): on
-    subscribing, the recorder is handed the retained events first, published before the recording began,
-    possibly long before. Those are *history*: published (DDS source timestamp) before the bag's first
-    receive time ``recording_start`` [ns]. An event without a source timestamp counts as live.
+    subscribing, the recorder is handed the retained events first, published before the recording
+    began, possibly long before. Those are *history*: published (DDS source timestamp) before the
+    bag's first receive time ``recording_start`` [ns]. An event without a source timestamp counts
+    as live.
     """
     history = [e for e in arm.events if 0 < e.get("publish_time", 0) < recording_start]
     live = [e for e in arm.events if not 0 < e.get("publish_time", 0) < recording_start]
@@ -226,8 +229,8 @@ def split_history(arm: ArmData, recording_start: int) -> tuple[list, list]:
 
 def events(arm: ArmData, t0: int, t0_log: int, recording_start: int = 0) -> dict:
     """Mode changes, rejected inputs (per input topic) and counts per event kind from ``*/status``, for the
-    events of the run only: the retained history (`split_history`) is summarised apart (counts, last mode,
-    last fault) and never counted as events of the run.
+    events of the run only: the retained history (`split_history`) is summarised apart (counts,
+    last mode, last fault) and never counted as events of the run.
     Event times are on the arm's stamp time axis (the status message has no stamp: its receive time
     is mapped through the setpoint/command stream), else receive times since the recording start.
     """
@@ -298,9 +301,9 @@ def _ms(x: np.ndarray) -> dict:
 
 def sent_times(s: Series) -> tuple[np.ndarray, str]:
     """When each sample was *published*: the publisher's DDS source timestamps when the recorder stored them
-    (every one non-zero), else the recorder's receive times. Receive times are not a measure of the loop:
-    the recorder takes each topic from its own reader, and while it works off a backlog one topic can be
-    received tens of milliseconds after another that was published later.
+    (every one non-zero), else the recorder's receive times. Receive times are not a measure of the
+    loop: the recorder takes each topic from its own reader, and while it works off a backlog one
+    topic can be received tens of milliseconds after another that was published later.
     """
     if len(s) and np.all(s.publish_time > 0):
         return s.publish_time, "publish time"
@@ -310,14 +313,14 @@ def sent_times(s: Series) -> tuple[np.ndarray, str]:
 def timing(arm: ArmData) -> dict:
     """Loop timing, each on the publish times of the messages (`sent_times`, wall clock):
 
-    * ``command_period``: time between consecutive ``actuator/command`` publications (the controller's pace;
-      its stamps step by the control period ``nominal_s``);
-    * ``setpoint_to_command``: publish time of the command stamped t minus that of the setpoint stamped t
-      (the controller's compute and hand-over time); a negative value is a command computed before the
-      setpoint of its stamp was published (from an earlier setpoint, extrapolated or held), counted as
-      ``before_setpoint``;
-    * ``master_to_command``: publish time of each command minus that of the newest master/pose published
-      before it (how old the operator's input is when it acts).
+    * ``command_period``: time between consecutive ``actuator/command`` publications (the
+      controller's pace; its stamps step by the control period ``nominal_s``);
+    * ``setpoint_to_command``: publish time of the command stamped t minus that of the setpoint
+      stamped t (the controller's compute and hand-over time); a negative value is a command
+      computed before the setpoint of its stamp was published (from an earlier setpoint,
+      extrapolated or held), counted as ``before_setpoint``;
+    * ``master_to_command``: publish time of each command minus that of the newest master/pose
+      published before it (how old the operator's input is when it acts).
     """
     out: dict = {}
     cmd = arm.get("command")

@@ -2,10 +2,10 @@
 
     ckcm_analyze BAG [--out DIR] [--params config/ckcm_params.yaml] [--no-plots] [--json]
 
-The report covers the tracking error (setpoint vs measured pose), actuator lengths and speeds against
-their limits, the force split per actuator (the paper's Tables 1-2 laid out for the recorded run),
-mode changes and rejected inputs from the nodes' ``~/status`` events, and the loop timing. The demo
-calls :func:`analyze_bag` directly.
+The report covers the tracking error (setpoint vs measured pose), actuator lengths and speeds
+against their limits, the force split per actuator (the paper's Tables 1-2 laid out for the
+recorded run), mode changes and rejected inputs from the nodes' ``~/status`` events, and the loop
+timing. The demo calls :func:`analyze_bag` directly.
 """
 
 from __future__ import annotations
@@ -134,22 +134,24 @@ def _markdown(
         ou, os_ = metrics.UNITS["orientation"]
         if tr and tr.get("matched"):
             lines += [
-                f"{tr['matched']} pairs matched by {tr['method']}. Position error = distance between the "
-                "setpoint and the measured payload position; orientation error = angle of the rotation "
-                "between the two orientations.",
+                f"{tr['matched']} pairs matched by {tr['method']}. Position error = distance "
+                "between the setpoint and the measured payload position; orientation error = "
+                "angle of the rotation between the two orientations.",
                 "",
                 "| segment | samples | position RMS [" + pu + "] | position peak [" + pu + "] | "
                 "orientation RMS [" + ou + "] | orientation peak [" + ou + "] |",
                 "|---|---|---|---|---|---|",
                 f"| whole run (peak at {tr['position_peak_time_s']:.3f} s) | {tr['matched']} | "
                 f"{_fmt(tr['position_m']['rms'], ps)} | {_fmt(tr['position_m']['peak'], ps)} | "
-                f"{_fmt(tr['orientation_rad']['rms'], os_)} | {_fmt(tr['orientation_rad']['peak'], os_)} |",
+                f"{_fmt(tr['orientation_rad']['rms'], os_)} | "
+                f"{_fmt(tr['orientation_rad']['peak'], os_)} |",
             ]
             for seg in s.get("tracking_by_mode", []):
                 lines.append(
                     f"| mode {seg['mode']}, {seg['t_start_s']:.3f} .. {seg['t_end_s']:.3f} s | "
                     f"{seg['samples']} | {_fmt(seg['position_m']['rms'], ps)} | "
-                    f"{_fmt(seg['position_m']['peak'], ps)} | {_fmt(seg['orientation_rad']['rms'], os_)} | "
+                    f"{_fmt(seg['position_m']['peak'], ps)} | "
+                    f"{_fmt(seg['orientation_rad']['rms'], os_)} | "
                     f"{_fmt(seg['orientation_rad']['peak'], os_)} |"
                 )
             lines.append("")
@@ -170,17 +172,17 @@ def _markdown(
         rows = [k for k in ("command", "state") if k in act]
         if rows:
             lines += [
-                "| topic | length min..max [m] | stroke margin [mm] | peak speed [m/s] (of limit) | "
-                "peak force [N] | violations stroke/speed/force |",
+                "| topic | length min..max [m] | stroke margin [mm] | peak speed [m/s] (of limit) "
+                "| peak force [N] | violations stroke/speed/force |",
                 "|---|---|---|---|---|---|",
             ]
             for k in rows:
                 a = act[k]
                 lines.append(
                     f"| actuator/{k} | {a['length_min_m']:.4f}..{a['length_max_m']:.4f} | "
-                    f"{a['stroke_margin_m'] * 1e3:.1f} | {a['speed_peak_mps']:.4f} ({a['speed_ratio']:.0%}) | "
-                    f"{a['force_peak_N']:.1f} | {a['stroke_violations']}/{a['speed_violations']}/"
-                    f"{a['force_violations']} |"
+                    f"{a['stroke_margin_m'] * 1e3:.1f} | {a['speed_peak_mps']:.4f} "
+                    f"({a['speed_ratio']:.0%}) | {a['force_peak_N']:.1f} | "
+                    f"{a['stroke_violations']}/{a['speed_violations']}/{a['force_violations']} |"
                 )
             lines.append("")
         else:
@@ -210,8 +212,9 @@ def _markdown(
         hist = ev["history"]
         if hist["count"]:
             lines += [
-                f"**Status history** (not events of this run): {hist['count']} events published before the "
-                "recording began, handed to the recorder by the transient-local `~/status` history: "
+                f"**Status history** (not events of this run): {hist['count']} events published "
+                "before the recording began, handed to the recorder by the transient-local "
+                "`~/status` history: "
                 + ", ".join(f"{k or '?'} {v}" for k, v in sorted(hist["counts"].items()))
                 + f". Last mode then: {hist['last_mode'] or 'not told'}; last fault then: "
                 f"{hist['last_fault'] or 'none'}. They are not counted below.",
@@ -241,20 +244,20 @@ def _markdown(
         lines += ["", "### Loop timing", ""]
         if tim:
             lines += [
-                f"Every figure below is on the {tim['time_base']}s of the messages (wall clock), not on "
-                "the recorder's receive times, which a recorder working off a backlog delays by different "
-                "amounts per topic.",
+                f"Every figure below is on the {tim['time_base']}s of the messages (wall clock), "
+                "not on the recorder's receive times, which a recorder working off a backlog "
+                "delays by different amounts per topic.",
                 "",
             ]
         if tim.get("command_period"):
             c = tim["command_period"]
             lines += [
-                f"- command period: time between consecutive actuator/command publications: mean "
-                f"{c['receive_mean_s'] * 1e3:.3f} ms, jitter std {c['receive_jitter_std_ms']:.3f} ms, p99 "
-                f"|deviation| {c['receive_jitter_p99_ms']:.3f} ms; the stamps step by "
-                f"{c['nominal_s'] * 1e3:.3f} ms (the control period), {c['stamp_gaps']} stamp gaps. A lockstep "
-                "simulation runs as fast as the loop allows, so the wall-clock period is a speed, not a "
-                "deadline."
+                "- command period: time between consecutive actuator/command publications: mean "
+                f"{c['receive_mean_s'] * 1e3:.3f} ms, jitter std {c['receive_jitter_std_ms']:.3f} "
+                f"ms, p99 |deviation| {c['receive_jitter_p99_ms']:.3f} ms; the stamps step by "
+                f"{c['nominal_s'] * 1e3:.3f} ms (the control period), {c['stamp_gaps']} stamp "
+                "gaps. A lockstep simulation runs as fast as the loop allows, so the wall-clock "
+                "period is a speed, not a deadline."
             ]
         for key, name in (
             (
@@ -273,8 +276,8 @@ def _markdown(
             if tim.get(key):
                 t = tim[key]
                 extra = (
-                    f"; {t['before_setpoint']} commands were published before the setpoint of their "
-                    "stamp (computed from an earlier setpoint, extrapolated or held)"
+                    f"; {t['before_setpoint']} commands were published before the setpoint of "
+                    "their stamp (computed from an earlier setpoint, extrapolated or held)"
                     if t.get("before_setpoint")
                     else ""
                 )
@@ -321,8 +324,8 @@ def summary_lines(result: dict) -> list[str]:
         if ev:
             hist = ev.get("history", {}).get("count", 0)
             lines.append(
-                f"  events    {sum(ev.get('counts', {}).values())} in the run, {ev.get('faults', 0)} "
-                f"faults, {len(ev.get('mode_changes', []))} mode changes"
+                f"  events    {sum(ev.get('counts', {}).values())} in the run, "
+                f"{ev.get('faults', 0)} faults, {len(ev.get('mode_changes', []))} mode changes"
                 + (
                     f" ({hist} history events from before the recording, not counted)"
                     if hist
@@ -364,8 +367,8 @@ def analyze_bag(
     preamble: list[str] | None = None,
 ) -> dict:
     """Analyse a bag; write ``out_dir/report.md`` (+ PNG plots) and return the summary
-    ``{"bag": {...}, "arms": {namespace: {...}}, "report": path}``. ``preamble``: markdown lines put
-    after the report's first paragraph (the demo's description of the plant). Raises
+    ``{"bag": {...}, "arms": {namespace: {...}}, "report": path}``. ``preamble``: markdown lines
+    put after the report's first paragraph (the demo's description of the plant). Raises
     :class:`~ckcm_ros.bag.metadata.BagError` for an unreadable bag (nothing is written then).
     """
     bag_dir, out_dir = Path(bag_dir), Path(out_dir)

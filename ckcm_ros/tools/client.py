@@ -1,9 +1,9 @@
 """Talking to running ckcm_ros nodes from a tool or a test: parameters, services, status events, waiting.
 
 Everything goes through standard interfaces only: ``rcl_interfaces/srv/SetParameters`` on
-``<node>/set_parameters`` (what ``ros2 param set`` uses), ``std_srvs/srv/Trigger`` services, and the node's
-``~/status`` events (diagnostic_msgs/DiagnosticStatus, transient-local so a late subscriber sees the
-recent history).
+``<node>/set_parameters`` (what ``ros2 param set`` uses), ``std_srvs/srv/Trigger`` services, and
+the node's ``~/status`` events (diagnostic_msgs/DiagnosticStatus, transient-local so a late
+subscriber sees the recent history).
 """
 
 from __future__ import annotations
@@ -76,9 +76,9 @@ class Probe:
 def _call(node: Node, client, request, timeout: float, attempt: float = 1.0):
     """Call a service, re-sending the request every ``attempt`` seconds until ``timeout``.
 
-    A request sent just after discovery can lose its response (the server's reply writer has not yet matched
-    the client's reader), so a call that gets no answer is sent again; the services used here are idempotent
-    (set a parameter, queue the ellipse).
+    A request sent just after discovery can lose its response (the server's reply writer has not
+    yet matched the client's reader), so a call that gets no answer is sent again; the services
+    used here are idempotent (set a parameter, queue the ellipse).
     """
     deadline = time.monotonic() + timeout
     if not spin_until(node, client.service_is_ready, timeout):

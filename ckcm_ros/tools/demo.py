@@ -1,29 +1,33 @@
 """ckcm_demo: the main job. Both slave arms, the paper's ellipse, a teleop segment, a recorded bag and a report.
 
-    ckcm_demo --out DIR [--arms left right] [--task ellipse|teleop|both] [--vmax 0.17] [--duration S]
+    ckcm_demo --out DIR [--arms left right] [--task ellipse|teleop|both] [--vmax 0.17]
+              [--duration S]
 
 Per arm it starts the three nodes as separate processes exactly as ``ros2 run`` would (see
 :mod:`ckcm_ros.tools.procs`), plus one ``ckcm_recorder -o DIR/bag -a`` for the whole graph, then
 
-1. **ellipse** (autonomous): ``mode := autonomous`` through the node's standard ``set_parameters`` service,
-   ``~/run_ellipse`` (std_srvs/Trigger) queues the paper's eq (55) ellipse at peak actuator speed ``--vmax``;
-   the demo waits for the node's ``reached`` status event;
-2. **teleop**: starts a simulated master arm (:mod:`ckcm_ros.tools.master_sim`) per arm, ``mode := teleop``,
-   follows it for ``--duration`` seconds of simulated time, then stops the master: the kinematics node reports
-   the stale stream and brings the platform to a smooth stop; ``mode := hold``;
+1. **ellipse** (autonomous): ``mode := autonomous`` through the node's standard ``set_parameters``
+   service, ``~/run_ellipse`` (std_srvs/Trigger) queues the paper's eq (55) ellipse at peak
+   actuator speed ``--vmax``; the demo waits for the node's ``reached`` status event;
+2. **teleop**: starts a simulated master arm (:mod:`ckcm_ros.tools.master_sim`) per arm,
+   ``mode := teleop``, follows it for ``--duration`` seconds of simulated time, then stops the
+   master: the kinematics node reports the stale stream and brings the platform to a smooth stop;
+   ``mode := hold``;
 
-The plant (``actuator_sim_node``) is **realistic** by default: the physically exact model (``point_mass`` links,
-``body`` platform inertia) while the controller keeps the paper's model, a payload 3 % heavier than the controller
-believes, sensor noise of the order of real encoders and load cells, and one step of command latency
-(`REALISTIC_PLANT`). Beside the arms, an extra arm ``/nominal`` runs the same ellipse with the **nominal** plant
-(the controller's own model, no noise, no latency: the exact-model check), so that the report puts both tracking
-figures side by side (``--no-check`` leaves it out). ``--nominal`` runs every arm on the nominal plant.
+The plant (``actuator_sim_node``) is **realistic** by default: the physically exact model
+(``point_mass`` links, ``body`` platform inertia) while the controller keeps the paper's model, a
+payload 3 % heavier than the controller believes, sensor noise of the order of real encoders and
+load cells, and one step of command latency (`REALISTIC_PLANT`). Beside the arms, an extra arm
+``/nominal`` runs the same ellipse with the **nominal** plant (the controller's own model, no
+noise, no latency: the exact-model check), so that the report puts both tracking figures side by
+side (``--no-check`` leaves it out). ``--nominal`` runs every arm on the nominal plant.
 
 stops every process (SIGINT, wait, escalate), and writes ``DIR/report.md`` with
-:func:`ckcm_ros.tools.analyze.analyze_bag` (tracking error, peak actuator force per term, loop timing) plus the
-demo's own run log (and the figures as JSON in ``DIR/summary.json``). All ROS traffic stays on
-loopback (the Fast DDS profile ``config/fastdds_loopback.xml``, docs/networking.md) in the caller's
-``ROS_DOMAIN_ID`` (57 if unset). Logs of every process are in ``DIR/logs/``.
+:func:`ckcm_ros.tools.analyze.analyze_bag` (tracking error, peak actuator force per term, loop
+timing) plus the demo's own run log (and the figures as JSON in ``DIR/summary.json``). All ROS
+traffic stays on loopback (the Fast DDS profile ``config/fastdds_loopback.xml``,
+docs/networking.md) in the caller's ``ROS_DOMAIN_ID`` (57 if unset). Logs of every process are in
+``DIR/logs/``.
 """
 
 from __future__ import annotations
@@ -51,10 +55,11 @@ from ckcm_ros.tools.procs import (
 #: Wall-clock allowance for start-up (discovery, first platform/pose) [s].
 STARTUP_TIMEOUT = 60.0
 
-#: actuator_sim_node parameters of the realistic plant: the exact model (full point-mass link kinematics,
-#: body-frame platform inertia), the payload (M, I) 3 % heavier than the controller's, 1 um length noise
-#: (a linear encoder), 0.1 mm/s rate noise (a filtered encoder rate), 1 N force noise (a load cell of a few
-#: kN, 0.05 % of full scale), one 1 ms control period of command latency
+#: actuator_sim_node parameters of the realistic plant: the exact model (full point-mass link
+#: kinematics, body-frame platform inertia), the payload (M, I) 3 % heavier than the controller's,
+#: 1 um length noise (a linear encoder), 0.1 mm/s rate noise (a filtered encoder rate), 1 N force
+#: noise (a load cell of a few kN, 0.05 % of full scale), one 1 ms control period of command
+#: latency
 REALISTIC_PLANT = {
     "link_model": "point_mass",
     "platform_inertia": "body",
@@ -64,9 +69,11 @@ REALISTIC_PLANT = {
     "noise_force": 1.0,
     "command_latency": 0.001,
 }
-#: inverse_dynamics_node parameters beside the realistic plant: the controller keeps the paper's model
+#: inverse_dynamics_node parameters beside the realistic plant: the controller keeps the paper's
+#: model
 REALISTIC_CONTROLLER = {"link_model": "paper", "platform_inertia": "paper"}
-#: the nominal plant: the actuator_sim_node defaults, i.e. the controller's own model, no noise, no latency
+#: the nominal plant: the actuator_sim_node defaults, i.e. the controller's own model, no noise, no
+#: latency
 NOMINAL_PLANT: dict = {}
 #: namespace of the exact-model check arm that runs the ellipse beside the realistic arms
 CHECK_ARM = "nominal"
@@ -172,9 +179,10 @@ def arm_config(root: Path, arm: str, overrides: dict) -> Path:
     """A params directory for one arm: the package's params files, each node file followed by sections
     ``/<arm>/<node>`` with that node's ``overrides``; returns the directory (``root/<arm>``).
 
-    rcl's node-specific ``-p <node>:<name>:=`` does not reach a node in a namespace, and in the composed arm
-    every ``/**`` file reaches every node (the last one loaded wins); a fully qualified section in the last
-    file does reach its own node only, in a composed arm as in separate processes.
+    rcl's node-specific ``-p <node>:<name>:=`` does not reach a node in a namespace, and in the
+    composed arm every ``/**`` file reaches every node (the last one loaded wins); a fully
+    qualified section in the last file does reach its own node only, in a composed arm as in
+    separate processes.
     """
     import yaml
 
@@ -221,7 +229,7 @@ class Demo:
         self.clock_ns: dict[str, int] = {}
         self.status = None
 
-    # -- processes ----------------------------------------------------------------------------------
+    # -- processes --------------------------------------------------------------------------------
     def start(self) -> None:
         a = self.args
         if not a.no_record:
@@ -245,7 +253,8 @@ class Demo:
                 arm, config=config, composed=not a.separate
             )
             self.log(
-                f"started /{arm}: actuator_sim_node ({label} plant), inverse_dynamics_node, kinematics_node"
+                f"started /{arm}: actuator_sim_node ({label} plant), inverse_dynamics_node, "
+                "kinematics_node"
                 + (" (separate processes)" if a.separate else " (composed: ckcm_arm)")
             )
 
@@ -267,11 +276,12 @@ class Demo:
         if dead:
             for c in dead:
                 self.log(
-                    f"process {c.name} exited with {c.proc.returncode}; last log lines:\n{c.log_tail()}"
+                    f"process {c.name} exited with {c.proc.returncode}; last log "
+                    f"lines:\n{c.log_tail()}"
                 )
             raise RuntimeError("a process died: " + ", ".join(c.name for c in dead))
 
-    # -- ROS side -----------------------------------------------------------------------------------
+    # -- ROS side ---------------------------------------------------------------------------------
     def connect(self) -> None:
         from rclpy.qos import qos_profile_sensor_data
         from rosgraph_msgs.msg import Clock
@@ -378,7 +388,8 @@ class Demo:
             if not ok:
                 raise RuntimeError(f"/{arm}: mode {mode} refused: {reason}")
         self.log(
-            f"mode := {mode} (rcl_interfaces/srv/SetParameters on <arm>/kinematics_node/set_parameters)"
+            f"mode := {mode} (rcl_interfaces/srv/SetParameters on "
+            "<arm>/kinematics_node/set_parameters)"
         )
 
     def sleep_sim(self, seconds: float, timeout: float, arms: list[str] | None = None) -> None:
@@ -391,7 +402,7 @@ class Demo:
             f"{seconds:g} s of simulated time",
         )
 
-    # -- tasks --------------------------------------------------------------------------------------
+    # -- tasks ------------------------------------------------------------------------------------
     def ellipse(self) -> None:
         from ckcm_ros.tools.client import trigger
 
@@ -436,8 +447,9 @@ class Demo:
         codes = self.group.stop(self.masters)
         self.log(f"master arms stopped ({codes}): the stream goes stale")
 
-        # the stream is stale once the newest of the kinematics node's stale / resumed events is a stale one
-        # (it may have gone stale just before the master stopped: a lagging master in a fast lockstep run)
+        # the stream is stale once the newest of the kinematics node's stale / resumed events is a
+        # stale one (it may have gone stale just before the master stopped: a lagging master in a
+        # fast lockstep run)
         def stale(a: str) -> bool:
             e = self.status.last(f"/{a}/kinematics_node", ("stale", "resumed"), start)
             return e is not None and e.kind == "stale"
@@ -464,8 +476,9 @@ class Demo:
     def shutdown(self) -> dict[str, int]:
         if self.probe is not None:
             self.probe.close()
-        # the arms first; then the recorder, which writes what DDS still holds for it (a lockstep arm
-        # runs faster than the wall clock, so that backlog can take the recorder seconds to write)
+        # the arms first; then the recorder, which writes what DDS still holds for it (a lockstep
+        # arm runs faster than the wall clock, so that backlog can take the recorder seconds to
+        # write)
         recorders = [c for c in self.group.children if c.name == "recorder"]
         codes = self.group.stop([c for c in reversed(self.group.children) if c not in recorders])
         codes.update(self.group.stop(recorders, timeout=RECORDER_STOP_TIMEOUT))
@@ -493,29 +506,31 @@ def plant_lines(args: argparse.Namespace) -> list[str]:
     lines = [
         "## The plant and the controller",
         "",
-        "The controller (`inverse_dynamics_node`) of a realistic arm uses the paper's model (`link_model` "
-        "paper, `platform_inertia` paper; on a nominal arm it shares the plant's exact model), the machine "
-        "parameters of `ckcm_params.yaml` and the gains "
-        f"Kp = {g['kp_linear']:g} 1/s^2, Kd = {g['kd_linear']:g} 1/s (linear) and Kp = {g['kp_angular']:g} "
-        f"1/s^2, Kd = {g['kd_angular']:g} 1/s (angular). The simulated plant (`actuator_sim_node`) per arm:",
+        "The controller (`inverse_dynamics_node`) of a realistic arm uses the paper's model "
+        "(`link_model` paper, `platform_inertia` paper; on a nominal arm it shares the plant's "
+        "exact model), the machine parameters of `ckcm_params.yaml` and the gains Kp = "
+        f"{g['kp_linear']:g} 1/s^2, Kd = {g['kd_linear']:g} 1/s (linear) and Kp = "
+        f"{g['kp_angular']:g} 1/s^2, Kd = {g['kd_angular']:g} 1/s (angular). The simulated plant "
+        "(`actuator_sim_node`) per arm:",
         "",
     ]
     for arm in arms:
         label, p = plant_of(args, arm)
         if label == "nominal":
             lines.append(
-                f"- `/{arm}`: **nominal plant (model check)**: the controller's own model, no sensor "
-                "noise, no command latency. Its tracking error is the numerical error of the loop, "
-                "not a performance figure."
+                f"- `/{arm}`: **nominal plant (model check)**: the controller's own model, no "
+                "sensor noise, no command latency. Its tracking error is the numerical error of "
+                "the loop, not a performance figure."
             )
         else:
             lines.append(
-                f"- `/{arm}`: **realistic plant**: `{p['link_model']}` links and `{p['platform_inertia']}`"
-                f" platform inertia (the physically exact model), payload mass and inertia x "
-                f"{p['plant_payload_scale']:g} of the controller's, sensor noise (std) "
-                f"{p['noise_position'] * 1e3:g} mm on the lengths, {p['noise_velocity'] * 1e3:g} mm/s on "
-                f"the rates, {p['noise_force']:g} N on the forces, command latency "
-                f"{p['command_latency'] * 1e3:g} ms (one control period); noise seed {p['noise_seed']}."
+                f"- `/{arm}`: **realistic plant**: `{p['link_model']}` links and "
+                f"`{p['platform_inertia']}` platform inertia (the physically exact model), "
+                f"payload mass and inertia x {p['plant_payload_scale']:g} of the controller's, "
+                f"sensor noise (std) {p['noise_position'] * 1e3:g} mm on the lengths, "
+                f"{p['noise_velocity'] * 1e3:g} mm/s on the rates, {p['noise_force']:g} N on the "
+                f"forces, command latency {p['command_latency'] * 1e3:g} ms (one control period); "
+                f"noise seed {p['noise_seed']}."
             )
     return lines + [""]
 
@@ -545,9 +560,9 @@ def comparison_lines(result: dict, args: argparse.Namespace) -> list[str]:
     lines = [
         "## Ellipse tracking: nominal and realistic plant side by side",
         "",
-        f"The ellipse of eq (55) at Vmax {args.vmax:g} m/s (mode autonomous), gains Kp {g['kp_linear']:g} "
-        f"1/s^2, Kd {g['kd_linear']:g} 1/s. Nominal = the exact-model check; realistic = what hardware-like "
-        "tracking looks like with this controller.",
+        f"The ellipse of eq (55) at Vmax {args.vmax:g} m/s (mode autonomous), gains Kp "
+        f"{g['kp_linear']:g} 1/s^2, Kd {g['kd_linear']:g} 1/s. Nominal = the exact-model check; "
+        "realistic = what hardware-like tracking looks like with this controller.",
         "",
         f"| arm | plant | position RMS [{pu}] | position peak [{pu}] | orientation RMS [{ou}] | "
         f"orientation peak [{ou}] |",
@@ -604,7 +619,8 @@ def write_report(args: argparse.Namespace, log: Log, codes: dict, error: str | N
     body += (
         "\n## Demo run log\n\n"
         + f"`{cmd}` (arms {', '.join(args.arms)}, {plant}, task {args.task}, "
-        f"Vmax {args.vmax} m/s, teleop {args.duration} s, ROS_DOMAIN_ID {os.environ.get('ROS_DOMAIN_ID')})\n\n"
+        f"Vmax {args.vmax} m/s, teleop {args.duration} s, ROS_DOMAIN_ID "
+        f"{os.environ.get('ROS_DOMAIN_ID')})\n\n"
     )
     body += "```\n" + "\n".join(log.lines) + "\n```\n\n"
     body += "Exit codes: " + ", ".join(f"{k} {v}" for k, v in codes.items()) + "\n"
@@ -629,8 +645,8 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     log = Log()
     log(
-        f"ckcm_demo: arms {' '.join(args.arms)}, task {args.task}, ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']}, "
-        f"out {args.out}"
+        f"ckcm_demo: arms {' '.join(args.arms)}, task {args.task}, ROS_DOMAIN_ID "
+        f"{os.environ['ROS_DOMAIN_ID']}, out {args.out}"
     )
     demo = Demo(args, log)
     error = None

@@ -86,9 +86,9 @@ def regression_data(arm: ArmData, model: CkcmModel, smooth: int = 5):
 def identify(t, H, y, length_scale: float, force_noise: float = 1.0) -> Identification:
     """Batch least squares of y = H pi over every sample, with the running estimate over time.
 
-    A parameter counts as excited when its 95 % half-width, scaled by `length_scale` (kg), is at most
-    `EXCITED_HALF_WIDTH` for a force noise of the residual's or ``force_noise`` [N], whichever is
-    larger: a noise-free run does not make a weak motion informative.
+    A parameter counts as excited when its 95 % half-width, scaled by `length_scale` (kg), is at
+    most `EXCITED_HALF_WIDTH` for a force noise of the residual's or ``force_noise`` [N], whichever
+    is larger: a noise-free run does not make a weak motion informative.
     """
     scale = np.array([1.0] + [length_scale] * 3 + [length_scale**2] * 6)
     Hs = H * scale

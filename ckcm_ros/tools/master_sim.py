@@ -1,15 +1,15 @@
 """A simulated master arm: publishes ``master/pose`` (geometry_msgs/PoseStamped) along a smooth path.
 
-The path is a Lissajous figure around ``center`` (default: the home pose of config/ckcm_params.yaml), faded in
-from rest with the quintic time law so that the first sample equals ``center`` and the stream starts without a
-jump::
+The path is a Lissajous figure around ``center`` (default: the home pose of
+config/ckcm_params.yaml), faded in from rest with the quintic time law so that the first sample
+equals ``center`` and the stream starts without a jump::
 
     phi(t) = center + s(t / fade) * (A_x sin(w t), A_y sin(2 w t), A_z sin(w t / 2),
                                      A_rot sin(w t), A_rot sin(2 w t), A_rot sin(w t / 2))
 
-with w = 2 pi ``frequency``. Samples are stamped with the node's clock (the arm's simulated ``/clock`` under
-``use_sim_time``, so a run is repeatable) and published every 1 / ``rate`` seconds of that clock. Run it in an
-arm's namespace like a node::
+with w = 2 pi ``frequency``. Samples are stamped with the node's clock (the arm's simulated
+``/clock`` under ``use_sim_time``, so a run is repeatable) and published every 1 / ``rate`` seconds
+of that clock. Run it in an arm's namespace like a node::
 
     python -m ckcm_ros.tools.master_sim --ros-args -r __ns:=/left -r /clock:=/left/clock \
         -p use_sim_time:=true -p frame_prefix:=left/ -p rate:=500.0
@@ -25,7 +25,8 @@ import numpy as np
 from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.model.trajectory import quintic
 
-#: Default path amplitudes: position [m], rotation [rad]; a few centimetres and degrees around home.
+#: Default path amplitudes: position [m], rotation [rad]; a few centimetres and degrees around
+#: home.
 AMPLITUDE_POSITION = (0.03, 0.02, 0.01)
 AMPLITUDE_ROTATION = 0.05
 

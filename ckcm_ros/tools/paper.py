@@ -4,8 +4,8 @@
     python -m ckcm_ros.paper --out DIR
 
 Writes DIR/paper_reproduction.md and the figures DIR/paper/*.png (the committed copy lives in
-docs/paper_reproduction.md and docs/paper/). The computation is in `paper_study`, the published numbers
-in `paper_data`, the text in `paper_report`, the figures in `paper_plots`.
+docs/paper_reproduction.md and docs/paper/). The computation is in `paper_study`, the published
+numbers in `paper_data`, the text in `paper_report`, the figures in `paper_plots`.
 """
 
 from __future__ import annotations

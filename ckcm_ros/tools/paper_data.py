@@ -1,8 +1,9 @@
 """The published numbers of Nguyen & Pooran (1989), section 4, and what can be read from them alone.
 
 Tables 1 and 2 are copied from the paper's text; the paper does not say which actuator
-they show (presumably actuator 1). Nothing here depends on our model: these are the figures the report puts
-beside ours, and a small analysis of their internal consistency (`published_shares`, `fit_uniform_rate`).
+they show (presumably actuator 1). Nothing here depends on our model: these are the figures the
+report puts beside ours, and a small analysis of their internal consistency (`published_shares`,
+`fit_uniform_rate`).
 """
 
 from __future__ import annotations
@@ -63,8 +64,8 @@ TABLE_2 = PublishedTable(
 
 TABLES = (TABLE_1, TABLE_2)
 
-#: section 4.1: "the force contribution from the Coriolis and centrifugal terms remains about 1 %" and the
-#: inertial contribution "jumps from 1 % in Table 1 to about 100 % in Table 2"
+#: section 4.1: "the force contribution from the Coriolis and centrifugal terms remains about 1 %"
+#: and the inertial contribution "jumps from 1 % in Table 1 to about 100 % in Table 2"
 CLAIMED_VELOCITY_SHARE = 0.01
 CLAIMED_INERTIAL_SHARES = (0.01, 1.0)
 
@@ -102,8 +103,9 @@ class UniformRateFit:
 def fit_uniform_rate(table: PublishedTable, grid: int = 200_001) -> UniformRateFit:
     """Least-squares angular rate w of gravity(t) = G0 cos(w t), searched below the Nyquist rate pi / step.
 
-    Deterministic (a fixed grid), no model involved: it only asks whether the published gravity column
-    looks like a component that varies with x = 5 cm cos(w t) on an ellipse run at constant rate.
+    Deterministic (a fixed grid), no model involved: it only asks whether the published gravity
+    column looks like a component that varies with x = 5 cm cos(w t) on an ellipse run at constant
+    rate.
     """
     a = table.array
     t, gravity = a[:, 0], a[:, 3]

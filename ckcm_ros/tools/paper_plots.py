@@ -1,5 +1,6 @@
 """PNG figures of the paper reproduction (matplotlib, Agg backend): the actuator-1 force terms along the
-ellipse beside the published Tables 1-2, and the parameter studies of Figs 8-11 (one panel per link pair).
+ellipse beside the published Tables 1-2, and the parameter studies of Figs 8-11 (one panel per link
+pair).
 """
 
 from __future__ import annotations
@@ -25,9 +26,10 @@ _STYLE = {"paper": "-", "point_mass": "--"}
 def tables_figure(study: Study, path: Path) -> Path:
     """Actuator 1 along the path (speed reading, both link models) beside the published rows.
 
-    One row per table: ours on the left (gravity dashed and thick under the total, so that it shows where the
-    two coincide), the paper's rows on the right on their own scale, the dynamic terms (inertial, velocity
-    products) in the middle on theirs; time normalised by each path's duration; the legend below the panels.
+    One row per table: ours on the left (gravity dashed and thick under the total, so that it shows
+    where the two coincide), the paper's rows on the right on their own scale, the dynamic terms
+    (inertial, velocity products) in the middle on theirs; time normalised by each path's duration;
+    the legend below the panels.
     """
     fig, axes = plt.subplots(2, 3, figsize=(13, 7.2))
     width = {"gravity": 3.0, "total": 1.2, "inertial": 1.2, "velocity": 1.2}
@@ -86,8 +88,9 @@ def tables_figure(study: Study, path: Path) -> Path:
 
 def sweep_figure(result: SweepResult, base_value: float, path: Path) -> Path:
     """Fig 8-11 style: peak abs(tau) of links (1, 2), (3, 4), (5, 6) against the parameter, fixed time (thick)
-    and re-timed (thin), both link models, on one logarithmic y scale for the three panels; the values outside
-    the workspace shaded grey, the span around an architecture singularity red, eq (58) dotted.
+    and re-timed (thin), both link models, on one logarithmic y scale for the three panels; the
+    values outside the workspace shaded grey, the span around an architecture singularity red, eq
+    (58) dotted.
     """
     spec = result.spec
     x = result.values * spec.scale
@@ -150,8 +153,8 @@ def sweep_figure(result: SweepResult, base_value: float, path: Path) -> Path:
         ax.legend(fontsize=6, loc="best")
     axes[0].set_ylabel("peak |actuating force| [N]")
     fig.suptitle(
-        f"Fig {spec.figure}: {spec.claim} (ellipse eq 55; fixed time: the design point's duration at "
-        "17 cm/s; re-timed: peak actuator speed 17 cm/s)",
+        f"Fig {spec.figure}: {spec.claim} (ellipse eq 55; fixed time: the design point's duration "
+        "at 17 cm/s; re-timed: peak actuator speed 17 cm/s)",
         fontsize=9,
     )
     fig.tight_layout()

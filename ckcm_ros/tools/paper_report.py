@@ -1,7 +1,8 @@
 """The markdown report of the paper reproduction: published numbers beside ours, assumptions, verdicts.
 
-Deterministic: the text depends on the study's numbers and settings only (no dates, no timings, no paths).
-Verdicts use fixed, stated rules (`VERDICT_RULES`) so a reader can check every one against its figure.
+Deterministic: the text depends on the study's numbers and settings only (no dates, no timings, no
+paths). Verdicts use fixed, stated rules (`VERDICT_RULES`) so a reader can check every one against
+its figure.
 """
 
 from __future__ import annotations
@@ -35,32 +36,34 @@ from .paper_study import (
 
 HOLDS, DIFFERENT, FAILS = "holds", "holds with a different figure", "does not hold"
 
-#: the figures of ``bench/bench_model.py --json docs/paper/model_bench.json`` (committed beside the report's
-#: figures, so that the report stays a function of committed data): eq (57) against eq (45)
+#: the figures of ``bench/bench_model.py --json docs/paper/model_bench.json`` (committed beside the
+#: report's figures, so that the report stays a function of committed data): eq (57) against eq
+#: (45)
 MODEL_BENCH = Path(__file__).resolve().parents[2] / "docs" / "paper" / "model_bench.json"
 MODEL_BENCH_COMMAND = "python bench/bench_model.py --json docs/paper/model_bench.json"
 
 VERDICT_RULES = (
     "Durations: *holds* if both durations are within 10 % of the printed 3 s and 0.5 s.",
-    "Velocity-product share (about 1 % at both speeds), judged like the paper on its tabulated actuator 1 "
-    "(peak |h_1| / peak |tau_1|): *holds* if it is between 0.5 % and 2 % at both speeds; *holds with a "
-    "different figure* if it stays below 2 % at both speeds; *does not hold* if it exceeds 2 % at either "
-    "speed. The same rule applied to each actuator says for which ones the claim holds.",
-    "Inertial share (about 1 % slow, about 100 % fast): *holds* if the largest peak share is within a factor "
-    "2 of 1 % (slow) and of 100 % (fast); *holds with a different figure* if it still grows from below 2 % to "
-    "above 30 %; otherwise *does not hold*.",
-    "Eq (57) error (about 1 % at most): *holds* if the largest error relative to the peak total force is "
-    "at most 2 % at both speeds; otherwise *does not hold* (with the figure).",
-    "Guidelines of Figs 8-11, judged on the fixed-time ellipse and on the values on the design point's side "
-    "of an architecture singularity (theta_A = theta_B), outside the span marked around it: *holds* if, for "
-    "both link models, the peak force of all six actuators moves strictly monotonically in the paper's "
-    "direction; *holds with a different figure* if every actuator ends up in the paper's direction (largest "
-    "vs smallest judged value) but some not monotonically; *does not hold* if some actuator ends up against "
-    "it.",
+    "Velocity-product share (about 1 % at both speeds), judged like the paper on its tabulated "
+    "actuator 1 (peak |h_1| / peak |tau_1|): *holds* if it is between 0.5 % and 2 % at both "
+    "speeds; *holds with a different figure* if it stays below 2 % at both speeds; *does not "
+    "hold* if it exceeds 2 % at either speed. The same rule applied to each actuator says for "
+    "which ones the claim holds.",
+    "Inertial share (about 1 % slow, about 100 % fast): *holds* if the largest peak share is "
+    "within a factor 2 of 1 % (slow) and of 100 % (fast); *holds with a different figure* if it "
+    "still grows from below 2 % to above 30 %; otherwise *does not hold*.",
+    "Eq (57) error (about 1 % at most): *holds* if the largest error relative to the peak total "
+    "force is at most 2 % at both speeds; otherwise *does not hold* (with the figure).",
+    "Guidelines of Figs 8-11, judged on the fixed-time ellipse and on the values on the design "
+    "point's side of an architecture singularity (theta_A = theta_B), outside the span marked "
+    "around it: *holds* if, for both link models, the peak force of all six actuators moves "
+    "strictly monotonically in the paper's direction; *holds with a different figure* if every "
+    "actuator ends up in the paper's direction (largest vs smallest judged value) but some not "
+    "monotonically; *does not hold* if some actuator ends up against it.",
 )
 
 
-# ----------------------------------------------------------------------------------------------- formatting
+# ------------------------------------------------------------------------------------- formatting
 def num(x: float) -> str:
     """A force the way the paper prints it: 4 significant digits, scientific outside [0.01, 1e4)."""
     x = float(x)
@@ -93,7 +96,7 @@ def _table(header, rows) -> list[str]:
     return [_row(header), _row(["---"] * len(header))] + [_row(r) for r in rows]
 
 
-# ----------------------------------------------------------------------------------------------- verdicts
+# --------------------------------------------------------------------------------------- verdicts
 def velocity_verdict(slow: float, fast: float) -> str:
     if max(slow, fast) > 0.02:
         return FAILS
@@ -154,7 +157,7 @@ def velocity_by_actuator(study: Study, lm: str) -> tuple[list, list]:
     ]
 
 
-# ----------------------------------------------------------------------------------------------- sections
+# --------------------------------------------------------------------------------------- sections
 def _max_share(study: Study, speed: float, lm: str, attr: str, reading: str = "speed") -> float:
     return float(np.max(getattr(study.share[(speed, reading, lm)], attr)))
 
@@ -175,28 +178,34 @@ def _assumptions(study: Study) -> list[str]:
         "What the paper does not give, with the documented defaults of `CkcmParams.paper()` "
         "(none of them was tuned to match the paper):",
         "",
-        f"* link stationary length l_s = {p.l_s:g} m (so d0 = l_s/2 = {p.d0:g} m, d1 = m1/(2m) = {p.d1:g});",
-        f"* platform inertias I = ({', '.join(f'{v:g}' for v in p.I)}) kg m^2: a thin uniform {p.M:g} kg disc "
-        f"of radius {math.sqrt(2.0 * p.I[2] / p.M):.3g} m (I3 = M r^2/2, I1 = I2 = M r^2/4), reaching "
-        f"{math.sqrt(2.0 * p.I[2] / p.M) - p.r_A:.2g} m beyond the r_A = {p.r_A:g} m circle its joints sit on;",
+        f"* link stationary length l_s = {p.l_s:g} m (so d0 = l_s/2 = {p.d0:g} m, d1 = m1/(2m) = "
+        f"{p.d1:g});",
+        f"* platform inertias I = ({', '.join(f'{v:g}' for v in p.I)}) kg m^2: a thin uniform "
+        f"{p.M:g} kg disc of radius {math.sqrt(2.0 * p.I[2] / p.M):.3g} m (I3 = M r^2/2, I1 = I2 "
+        f"= M r^2/4), reaching {math.sqrt(2.0 * p.I[2] / p.M) - p.r_A:.2g} m beyond the r_A = "
+        f"{p.r_A:g} m circle its joints sit on;",
         f"* payload home height z_home = {p.z_home:g} m: the ellipse plane is {abs(p.z_home):g} m "
         f'{"below" if p.z_home < 0 else "above"} the base (section 4: "a horizontal plane below the base"), '
         "ellipse centred on the base axis, platforms parallel;",
         f"* gravity g = ({', '.join(f'{v:g}' for v in p.g)}) m/s^2 in the base frame;",
-        "* time law: rest-to-rest quintic s(t/T) = 10 (t/T)^3 - 15 (t/T)^4 + 6 (t/T)^5 along the ellipse, "
-        "starting at (x, y) = (5 cm, 0) and running once around counter-clockwise (`EllipseTrajectory`);",
-        f"* workspace limits for the parameter studies: stroke {p.l_min:g}..{p.l_max:g} m, universal-joint "
-        f"angle <= {p.joint_angle_max * deg:g} deg, Jacobian condition number <= {p.cond_max:g}.",
+        "* time law: rest-to-rest quintic s(t/T) = 10 (t/T)^3 - 15 (t/T)^4 + 6 (t/T)^5 along the "
+        "ellipse, starting at (x, y) = (5 cm, 0) and running once around counter-clockwise "
+        "(`EllipseTrajectory`);",
+        f"* workspace limits for the parameter studies: stroke {p.l_min:g}..{p.l_max:g} m, "
+        f"universal-joint angle <= {p.joint_angle_max * deg:g} deg, Jacobian condition number <= "
+        f"{p.cond_max:g}.",
         "",
-        "Link models (both are used throughout): `paper` keeps only the elevation rate of each link, as eq (39) "
-        "does; `point_mass` is the same lumped mass with its full velocity (adds the azimuthal rotation of the "
-        "link). Actuator forces are tau = J^-T F (eq 56 corrected: F = J^T tau); tau > 0 pushes "
-        "(extends) the actuator, tau < 0 pulls. At the start of the ellipse the gravity forces pull on actuators "
-        f"{_list(pulling)} and push on actuators {_list(pushing)}.",
+        "Link models (both are used throughout): `paper` keeps only the elevation rate of each "
+        "link, as eq (39) does; `point_mass` is the same lumped mass with its full velocity (adds "
+        "the azimuthal rotation of the link). Actuator forces are tau = J^-T F (eq 56 corrected: "
+        "F = J^T tau); tau > 0 pushes (extends) the actuator, tau < 0 pulls. At the start of the "
+        f"ellipse the gravity forces pull on actuators {_list(pulling)} and push on actuators "
+        f"{_list(pushing)}.",
         "",
-        "Platform inertia convention (`platform_inertia` = `paper` or `body`): the ellipse is a pure "
-        "translation, so the platform never rotates and the convention cannot matter; measured: the largest "
-        f"difference in any actuator force over the 17 cm/s ellipse is {num(study.inertia_difference)} N.",
+        "Platform inertia convention (`platform_inertia` = `paper` or `body`): the ellipse is a "
+        "pure translation, so the platform never rotates and the convention cannot matter; "
+        "measured: the largest difference in any actuator force over the 17 cm/s ellipse is "
+        f"{num(study.inertia_difference)} N.",
         "",
     ]
     return lines
@@ -215,10 +224,10 @@ def _durations(study: Study) -> list[str]:
         "### Durations: why Tables 1 and 2 cannot both hold",
         "",
         "On a fixed path traversed with a fixed time law in T seconds every actuator speed is "
-        "(path derivative) / T, so the peak actuator speed is proportional to 1/T: Vmax = 0.7 and 17 cm/s "
-        f"need durations in the ratio 17/0.7 = {0.17 / 0.007:.2f}, whatever the geometry. The printed 3 s and "
-        "0.5 s are in the ratio 6. We reproduce the **speed reading** (the duration follows from Vmax) for "
-        "every claim, and show the other two readings beside it.",
+        "(path derivative) / T, so the peak actuator speed is proportional to 1/T: Vmax = 0.7 and "
+        f"17 cm/s need durations in the ratio 17/0.7 = {0.17 / 0.007:.2f}, whatever the geometry. "
+        "The printed 3 s and 0.5 s are in the ratio 6. We reproduce the **speed reading** (the "
+        "duration follows from Vmax) for every claim, and show the other two readings beside it.",
         "",
     ]
     lines += _table(
@@ -259,13 +268,14 @@ def _durations(study: Study) -> list[str]:
     lines += [
         "",
         f"Verdict on the durations (3 s and 0.5 s): **{HOLDS if ok else FAILS}** - ours are "
-        f"{t1['speed'].duration:.4g} s and {t2['speed'].duration:.4g} s with the default geometry; no geometry "
-        "can give both printed durations with the printed speeds on one path.",
+        f"{t1['speed'].duration:.4g} s and {t2['speed'].duration:.4g} s with the default "
+        "geometry; no geometry can give both printed durations with the printed speeds on one "
+        "path.",
         "",
-        "The durations, and the static force of actuator 1, depend on the home height z_home, which the "
-        "paper does not give (our default is "
-        f"{study.params.z_home:g} m); their ratio does not, since it is 17/0.7 = {0.17 / 0.007:.4g} for any "
-        "path and any geometry, against the paper's 3 s / 0.5 s = 6:",
+        "The durations, and the static force of actuator 1, depend on the home height z_home, "
+        f"which the paper does not give (our default is {study.params.z_home:g} m); their ratio "
+        f"does not, since it is 17/0.7 = {0.17 / 0.007:.4g} for any path and any geometry, "
+        "against the paper's 3 s / 0.5 s = 6:",
         "",
     ]
     lines += _table(
@@ -283,14 +293,16 @@ def _durations(study: Study) -> list[str]:
     )
     lines += [
         "",
-        "What the published numbers themselves say (no model involved): both gravity columns follow "
-        f"G0 cos(w t) with G0 = {fit2.amplitude:g} N (rms residual {fit1.rms_residual:.2g} N and "
-        f"{fit2.rms_residual:.2g} N), as a force that varies with x = 5 cm cos(w t) would, and the inertial "
-        "columns are proportional to -cos(w t), as for an ellipse run at constant angular rate. Table 2 is one "
-        f"revolution in {fit2.period:.3g} s that starts at rest (inertial 0 at t = 0) but does not end at rest "
-        f"(inertial {TABLE_2.rows[-1][1]:g} N at t = 0.5 s); Table 1 shows the first 3 s of a revolution of "
-        f"about {fit1.period:.3g} s, which is why it does not return to its starting gravity force. The implied "
-        f"speed ratio {fit1.period / fit2.period:.3g} is close to, but not, 17/0.7 = {0.17 / 0.007:.3g}.",
+        "What the published numbers themselves say (no model involved): both gravity columns "
+        f"follow G0 cos(w t) with G0 = {fit2.amplitude:g} N (rms residual {fit1.rms_residual:.2g} "
+        f"N and {fit2.rms_residual:.2g} N), as a force that varies with x = 5 cm cos(w t) would, "
+        "and the inertial columns are proportional to -cos(w t), as for an ellipse run at "
+        f"constant angular rate. Table 2 is one revolution in {fit2.period:.3g} s that starts at "
+        f"rest (inertial 0 at t = 0) but does not end at rest (inertial {TABLE_2.rows[-1][1]:g} N "
+        f"at t = 0.5 s); Table 1 shows the first 3 s of a revolution of about {fit1.period:.3g} "
+        "s, which is why it does not return to its starting gravity force. The implied speed "
+        f"ratio {fit1.period / fit2.period:.3g} is close to, but not, 17/0.7 = "
+        f"{0.17 / 0.007:.3g}.",
         "",
     ]
     return lines
@@ -309,9 +321,9 @@ def _force_tables(study: Study) -> list[str]:
     lines = [
         "### Actuator 1 beside the published tables",
         "",
-        "The paper does not say which actuator its tables show; we put actuator 1 beside them (the other five "
-        "follow below). Columns: inertial D phiddot, velocity products h, gravity G, total, all as actuator "
-        "forces [N]; link model `paper`.",
+        "The paper does not say which actuator its tables show; we put actuator 1 beside them "
+        "(the other five follow below). Columns: inertial D phiddot, velocity products h, gravity "
+        "G, total, all as actuator forces [N]; link model `paper`.",
         "",
     ]
     for table in TABLES:
@@ -360,17 +372,18 @@ def _force_tables(study: Study) -> list[str]:
     g_pub = np.concatenate([t.array[:, 3] for t in TABLES])
     lines += [
         "**Where we disagree, and why.** The paper's actuator 1 carries a gravity force of "
-        f"{TABLE_1.rows[0][3]:g} N at t = 0 that averages to about zero over the revolution (published "
-        f"range {num(g_pub.min())} .. {num(g_pub.max())} N); ours is {num(g_ours)} N at t = 0 and stays "
-        f"within {num(g_path.min())} .. {num(g_path.max())} N along the ellipse (mean "
-        f"{num(np.mean(g_path))} N): the payload and the links hang from the actuators, a static load that "
-        "no time law removes. The variation around the ellipse is of a similar size (half-range "
-        f"{num(np.ptp(g_path) / 2)} N ours, {num(np.ptp(g_pub) / 2)} N published); the static part, the "
-        "durations and the inertial magnitudes are not.",
+        f"{TABLE_1.rows[0][3]:g} N at t = 0 that averages to about zero over the revolution "
+        f"(published range {num(g_pub.min())} .. {num(g_pub.max())} N); ours is {num(g_ours)} N "
+        f"at t = 0 and stays within {num(g_path.min())} .. {num(g_path.max())} N along the "
+        f"ellipse (mean {num(np.mean(g_path))} N): the payload and the links hang from the "
+        "actuators, a static load that no time law removes. The variation around the ellipse is "
+        f"of a similar size (half-range {num(np.ptp(g_path) / 2)} N ours, "
+        f"{num(np.ptp(g_pub) / 2)} N published); the static part, the durations and the inertial "
+        "magnitudes are not.",
         "",
-        "**Sensitivity study (labelled; the defaults above are unchanged).** Which payload home height would "
-        "make the t = 0 gravity force of actuator 1 equal the paper's 20.96 N? Gravity force of actuator 1 at "
-        "(5 cm, 0, z_home):",
+        "**Sensitivity study (labelled; the defaults above are unchanged).** Which payload home "
+        "height would make the t = 0 gravity force of actuator 1 equal the paper's 20.96 N? "
+        "Gravity force of actuator 1 at (5 cm, 0, z_home):",
         "",
     ]
     lines += _table(
@@ -381,10 +394,11 @@ def _force_tables(study: Study) -> list[str]:
         "",
         f"No z_home does: inside the workspace the closest is z_home = {closest[0]:g} m with "
         f"{num(closest[1])} N; the magnitude never falls below "
-        f"{num(min(abs(g) for _, _, g in study.sensitivity))} N (raising the payload above the base only "
-        "flips the sign). The paper's small, zero-mean gravity column is not reachable by choosing z_home. "
-        "The other unknown that enters gravity is l_s (through d0 = l_s/2); the same search for other "
-        "values of l_s (z_home over the grid above, inside the workspace only):",
+        f"{num(min(abs(g) for _, _, g in study.sensitivity))} N (raising the payload above the "
+        "base only flips the sign). The paper's small, zero-mean gravity column is not reachable "
+        "by choosing z_home. The other unknown that enters gravity is l_s (through d0 = l_s/2); "
+        "the same search for other values of l_s (z_home over the grid above, inside the "
+        "workspace only):",
         "",
     ]
     ls_rows = []
@@ -400,8 +414,9 @@ def _force_tables(study: Study) -> list[str]:
     )
     lines += [""]
     lines += [
-        "Which of our actuators looks most like the published gravity column? Uniform reading at the paper's "
-        "times (link model `paper`): correlation of the shapes and rms difference of the values.",
+        "Which of our actuators looks most like the published gravity column? Uniform reading at "
+        "the paper's times (link model `paper`): correlation of the shapes and rms difference of "
+        "the values.",
         "",
     ]
     match_rows = []
@@ -417,8 +432,8 @@ def _force_tables(study: Study) -> list[str]:
     lines += _table(["", "", *(f"act {i + 1}" for i in range(6))], match_rows)
     lines += [
         "",
-        "A correlation near +1 with a large rms difference means the same shape on a different static "
-        "level.",
+        "A correlation near +1 with a large rms difference means the same shape on a different "
+        "static level.",
         "",
     ]
     for lm in LINK_MODELS:
@@ -458,11 +473,11 @@ def _simplification(study: Study) -> list[str]:
     lines = [
         "## 2. The simplification claim (eq 57 vs eq 45)",
         "",
-        "Definitions, per actuator i over the whole path sampled at "
-        f"{study.samples} instants: peak share = max_t |term_i| / max_t |total_i|, RMS share = "
-        "rms_t(term_i) / rms_t(total_i); eq (57) error = max_t |tau_i(45) - tau_i(57)| / max_t |tau_i(45)|. "
-        "Tables give the largest value over the six actuators. The paper's figures are computed the same way "
-        "(peak ratio) from its own printed rows.",
+        f"Definitions, per actuator i over the whole path sampled at {study.samples} instants: "
+        "peak share = max_t |term_i| / max_t |total_i|, RMS share = rms_t(term_i) / "
+        "rms_t(total_i); eq (57) error = max_t |tau_i(45) - tau_i(57)| / max_t |tau_i(45)|. "
+        "Tables give the largest value over the six actuators. The paper's figures are computed "
+        "the same way (peak ratio) from its own printed rows.",
         "",
     ]
     header = [
@@ -509,10 +524,11 @@ def _simplification(study: Study) -> list[str]:
     lines += [
         "### The velocity-product share, three ways",
         "",
-        "One share, three metrics on the same data (speed reading): **actuator 1** (peak |h_1| / peak "
-        "|tau_1|, the paper's metric: it tabulates one actuator, presumably actuator 1); the **worst "
-        "actuator** (the largest per-actuator peak share; a lightly loaded actuator has a small peak total, "
-        "so a small h is a large share of it); the **common scale** (the largest |h| of any actuator over "
+        "One share, three metrics on the same data (speed reading): **actuator 1** (peak |h_1| / "
+        "peak |tau_1|, the paper's metric: it tabulates one actuator, presumably actuator 1); the "
+        "**worst actuator** (the largest per-actuator peak share; a lightly loaded actuator has a "
+        "small peak total, so a small h is a large share of it); the **common scale** (the "
+        "largest |h| of any actuator over "
         'the largest |tau| of any actuator). The paper\'s "about 1 %" is the first: its Table 2 gives '
         f"{pct(published_shares(TABLE_2).velocity)} for its one actuator.",
         "",
@@ -543,8 +559,8 @@ def _simplification(study: Study) -> list[str]:
         mrows,
     ) + [""]
     lines += [
-        "Verdicts (speed reading, both link models; the velocity share on actuator 1, the eq (57) error on "
-        "the worst actuator):",
+        "Verdicts (speed reading, both link models; the velocity share on actuator 1, the eq (57) "
+        "error on the worst actuator):",
         "",
     ]
     vrows = []
@@ -586,14 +602,14 @@ def _simplification(study: Study) -> list[str]:
     split = v_heavy <= 0.02 < v_light
     lines += [
         "",
-        f"At 17 cm/s (link model `paper`) the three actuators with the largest peak force (actuators "
-        f"{_list(heavy)}) have velocity shares of at most {pct(v_heavy)}, the three lightly loaded ones "
-        f"(actuators {_list(light)}) up to {pct(v_light)}: the same velocity products are a larger share "
-        "of a smaller total. "
+        "At 17 cm/s (link model `paper`) the three actuators with the largest peak force "
+        f"(actuators {_list(heavy)}) have velocity shares of at most {pct(v_heavy)}, the three "
+        f"lightly loaded ones (actuators {_list(light)}) up to {pct(v_light)}: the same velocity "
+        "products are a larger share of a smaller total. "
         + (
-            "So the claim **holds for the heavily loaded actuators and fails for the lightly loaded ones**: "
-            "about 1 % or less of the force an actuator must be sized for (its peak), but not as a relative "
-            "error of every actuator's computed force."
+            "So the claim **holds for the heavily loaded actuators and fails for the lightly "
+            "loaded ones**: about 1 % or less of the force an actuator must be sized for (its "
+            "peak), but not as a relative error of every actuator's computed force."
             if split
             else "The loading does not split the verdict here."
         ),
@@ -604,16 +620,17 @@ def _simplification(study: Study) -> list[str]:
     )
     lines += [
         "",
-        "Why: the inertial and velocity-product forces at a given point of the path scale exactly as "
-        f"1/T^2, i.e. by (17/0.7)^2 = {ratio:.4g} between the two speeds, while gravity does not change. "
-        "The shares therefore depend mostly on how much static (gravity) load the actuators carry, which is "
-        "where our model and the paper's tables differ most (section 1). The paper's own Table 1 has a "
-        f"velocity share of {pct(published_shares(TABLE_1).velocity)}, not about 1 %. The paper's link model, "
-        "which drops the azimuthal rotation of the links, gives velocity products "
-        f"{vel_ratio:.3g} times those of the full point mass at 17 cm/s (peak over the actuators); in the "
-        "point-mass model the d1 q part of a link's centre of mass moves rigidly with the payload under a pure "
-        "translation and contributes no velocity products at all. The error of eq (57) equals the "
-        "velocity-product term exactly (tested).",
+        "Why: the inertial and velocity-product forces at a given point of the path scale exactly "
+        f"as 1/T^2, i.e. by (17/0.7)^2 = {ratio:.4g} between the two speeds, while gravity does "
+        "not change. The shares therefore depend mostly on how much static (gravity) load the "
+        "actuators carry, which is where our model and the paper's tables differ most (section "
+        "1). The paper's own Table 1 has a velocity share of "
+        f"{pct(published_shares(TABLE_1).velocity)}, not about 1 %. The paper's link model, which "
+        f"drops the azimuthal rotation of the links, gives velocity products {vel_ratio:.3g} "
+        "times those of the full point mass at 17 cm/s (peak over the actuators); in the "
+        "point-mass model the d1 q part of a link's centre of mass moves rigidly with the payload "
+        "under a pure translation and contributes no velocity products at all. The error of eq "
+        "(57) equals the velocity-product term exactly (tested).",
         "",
     ]
     lines += ["<details>", "<summary>Per-actuator shares (speed reading)</summary>", ""]
@@ -669,36 +686,39 @@ def _sweeps(study: Study) -> list[str]:
     lines = [
         "## 3. The parameter studies (Figs 8-11)",
         "",
-        "The ellipse of eq (55), every other parameter as in eq (58) and the defaults above, timed two ways: "
-        f"**fixed time** - the same motion for every parameter value, the quintic law in {fixed_T:.4g} s (the "
-        f"duration of the design point at Vmax = {100 * SWEEP_SPEED:g} cm/s); **re-timed** - the duration "
-        f"recomputed for every value so that the peak actuator speed is {100 * SWEEP_SPEED:g} cm/s. A geometry "
-        "that moves the actuators less along the ellipse gets a shorter re-timed path, and its inertial forces "
-        "grow as 1/T^2: re-timing multiplies the peaks near a singular geometry. The paper does not say how "
+        "The ellipse of eq (55), every other parameter as in eq (58) and the defaults above, "
+        "timed two ways: **fixed time** - the same motion for every parameter value, the quintic "
+        f"law in {fixed_T:.4g} s (the duration of the design point at Vmax = "
+        f"{100 * SWEEP_SPEED:g} cm/s); **re-timed** - the duration recomputed for every value so "
+        f"that the peak actuator speed is {100 * SWEEP_SPEED:g} cm/s. A geometry that moves the "
+        "actuators less along the ellipse gets a shorter re-timed path, and its inertial forces "
+        "grow as 1/T^2: re-timing multiplies the peaks near a singular geometry. The paper does "
+        "not say how "
         'it timed the studies; its wording (the end-effector "tracks the path specified in (55)" with '
-        "only the one parameter changed) reads as the same motion, i.e. fixed time. The verdicts use fixed "
-        "time; the re-timed verdict is shown beside it.",
+        "only the one parameter changed) reads as the same motion, i.e. fixed time. The verdicts "
+        "use fixed time; the re-timed verdict is shown beside it.",
         "",
-        "Plotted: the peak over the path of |tau_i| for each link pair on one logarithmic scale per figure, "
-        "solid = `paper` link model, dashed = `point_mass`, thick = fixed time, thin = re-timed. Values whose "
-        "ellipse leaves the workspace are flagged, skipped and shaded grey. theta_A = theta_B is an "
-        "architecture singularity (the joint hexagons are similar; cond J = "
-        f"{_singular_cond(study):.2g} at home): the theta_A sweep crosses it at the eq (58) theta_B, the "
-        "theta_B sweep starts near it at the eq (58) theta_A. The span of "
-        f"+-{math.degrees(SINGULAR_SPAN):g} deg around it is shaded red, and the trends are judged on the "
-        "values on the design point's side of it, outside the span.",
+        "Plotted: the peak over the path of |tau_i| for each link pair on one logarithmic scale "
+        "per figure, solid = `paper` link model, dashed = `point_mass`, thick = fixed time, thin "
+        "= re-timed. Values whose ellipse leaves the workspace are flagged, skipped and shaded "
+        "grey. theta_A = theta_B is an architecture singularity (the joint hexagons are similar; "
+        f"cond J = {_singular_cond(study):.2g} at home): the theta_A sweep crosses it at the eq "
+        "(58) theta_B, the theta_B sweep starts near it at the eq (58) theta_A. The span of "
+        f"+-{math.degrees(SINGULAR_SPAN):g} deg around it is shaded red, and the trends are "
+        "judged on the values on the design point's side of it, outside the span.",
         "",
-        "Model: the paper says the studies use its simplified model, eq (57). This reproduction uses the full "
-        "eq (45) (the velocity products kept) because the simplification is one of the claims under test "
-        "(section 2), and the full model costs no more here (section 5); with eq (57) instead, the peak "
-        f"forces of the studies change by at most {pct(e57)} (link model `paper`, both timings), and the "
-        "per-actuator trends on the judged values (fixed time) "
-        + ("are the same." if same else "are not all the same."),
+        "Model: the paper says the studies use its simplified model, eq (57). This reproduction "
+        "uses the full eq (45) (the velocity products kept) because the simplification is one of "
+        "the claims under test (section 2), and the full model costs no more here (section 5); "
+        f"with eq (57) instead, the peak forces of the studies change by at most {pct(e57)} (link "
+        "model `paper`, both timings), and the per-actuator trends on the judged values (fixed "
+        "time) " + ("are the same." if same else "are not all the same."),
         "",
-        "Note on Fig 9: l_ci = d0 + d1 l_i with d1 = m1/(2m) (eq 40), so a larger m1 moves the centroid "
+        "Note on Fig 9: l_ci = d0 + d1 l_i with d1 = m1/(2m) (eq 40), so a larger m1 moves the "
+        "centroid "
         'AWAY from the base; the paper\'s claim ("closer to the base reduces the forces") means the forces '
-        "should grow with m1. Note on Fig 8: at fixed m1 a larger m also lowers d1, i.e. it moves the centroid "
-        "toward the base.",
+        "should grow with m1. Note on Fig 8: at fixed m1 a larger m also lowers d1, i.e. it moves "
+        "the centroid toward the base.",
         "",
     ]
     names = {1: "increasing", -1: "decreasing", 0: "not monotonic"}
@@ -712,8 +732,8 @@ def _sweeps(study: Study) -> list[str]:
             "",
             f"![Fig {spec.figure}](paper/fig{spec.figure}_{spec.field}.png)",
             "",
-            f"Range: {spec.label} from {x[0]:g} to {x[-1]:g} ({x.size} values); paper's guideline: "
-            f"{spec.claim}.",
+            f"Range: {spec.label} from {x[0]:g} to {x[-1]:g} ({x.size} values); paper's "
+            f"guideline: {spec.claim}.",
             "",
         ]
         flagged = [
@@ -727,9 +747,9 @@ def _sweeps(study: Study) -> list[str]:
             sx = result.singular * spec.scale
             span = math.degrees(SINGULAR_SPAN)
             lines += [
-                f"Architecture singularity {spec.field} = {spec.singular_with} at {sx:.4g} {spec.unit}: "
-                f"marked inside {sx - span:.4g} .. {sx + span:.4g} {spec.unit}; judged: "
-                f"{_list(f'{v:g}' for v in x[result.judged])} {spec.unit}.",
+                f"Architecture singularity {spec.field} = {spec.singular_with} at {sx:.4g} "
+                f"{spec.unit}: marked inside {sx - span:.4g} .. {sx + span:.4g} {spec.unit}; "
+                f"judged: {_list(f'{v:g}' for v in x[result.judged])} {spec.unit}.",
                 "",
             ]
         f_max = study.params.f_max
@@ -742,18 +762,19 @@ def _sweeps(study: Study) -> list[str]:
             result.peaks_fixed["paper"], axis=1
         )
         lines += [
-            "Per value, the largest condition number of J along the ellipse, the re-timed duration and the "
-            "ratio of the re-timed to the fixed-time largest peak force (link model `paper`): "
+            "Per value, the largest condition number of J along the ellipse, the re-timed "
+            "duration and the ratio of the re-timed to the fixed-time largest peak force (link "
+            "model `paper`): "
             + ", ".join(
                 f"{xv:g}: {c:.3g} / {T:.3g} s / {q:.3g}"
                 for xv, c, T, q in zip(x, result.cond, result.durations, ratio)
             )
             + ". "
-            f"Re-timed values whose peak force exceeds the actuator limit f_max = {f_max:g} N (kept, not "
-            f"skipped): {', '.join(over) if over else 'none'}. Largest difference between the link models' "
-            "peak forces: "
-            f"{pct(np.nanmax(np.abs(result.peaks['point_mass'] / result.peaks['paper'] - 1)))}. At the eq (58) "
-            "value both timings are the same motion.",
+            f"Re-timed values whose peak force exceeds the actuator limit f_max = {f_max:g} N "
+            f"(kept, not skipped): {', '.join(over) if over else 'none'}. Largest difference "
+            "between the link models' peak forces: "
+            f"{pct(np.nanmax(np.abs(result.peaks['point_mass'] / result.peaks['paper'] - 1)))}. "
+            "At the eq (58) value both timings are the same motion.",
             "",
         ]
         ok = result.judged
@@ -790,8 +811,8 @@ def _sweeps(study: Study) -> list[str]:
         ranges = "; ".join(f"`{lm}`: {guideline_range(study, result, lm)}" for lm in LINK_MODELS)
         lines += [
             "",
-            f"Fixed time: all six actuators follow the paper's direction, around eq (58), on: {ranges}. "
-            f"Verdict: **{verdict}** (re-timed: {re_verdict}).",
+            "Fixed time: all six actuators follow the paper's direction, around eq (58), on: "
+            f"{ranges}. Verdict: **{verdict}** (re-timed: {re_verdict}).",
             "",
         ]
     return lines
@@ -839,10 +860,10 @@ def _summary(study: Study) -> list[str]:
             [
                 f"velocity-product share about 1 % at both speeds ({lm})",
                 "about 1 %",
-                f"actuator 1 {pct(v1[0])} / {pct(v1[1])}; common scale {pct(vc[0])} / {pct(vc[1])}; worst "
-                f"actuator {pct(v[0])} / {pct(v[1])}",
-                f"{velocity_verdict(*v1)} on actuator 1 (the paper's metric); at most 2 % on actuators "
-                f"{_list(holds)}, above on {_list(fails)}",
+                f"actuator 1 {pct(v1[0])} / {pct(v1[1])}; common scale {pct(vc[0])} / "
+                f"{pct(vc[1])}; worst actuator {pct(v[0])} / {pct(v[1])}",
+                f"{velocity_verdict(*v1)} on actuator 1 (the paper's metric); at most 2 % on "
+                f"actuators {_list(holds)}, above on {_list(fails)}",
             ]
         )
         rows.append(
@@ -884,7 +905,8 @@ def _summary(study: Study) -> list[str]:
         + _table(["claim", "paper", "ours", "verdict"], rows)
         + [
             "",
-            "Shares are the largest over the six actuators, speed reading, at 0.7 / 17 cm/s; verdict rules:",
+            "Shares are the largest over the six actuators, speed reading, at 0.7 / 17 cm/s; "
+            "verdict rules:",
             "",
         ]
         + [f"* {r}" for r in VERDICT_RULES]
@@ -906,9 +928,9 @@ def _speed(bench: dict) -> list[str]:
         "## 5. The speed of eq (57) against the full model",
         "",
         "The paper's argument for eq (57) is computation. Measured with the compiled kernels of "
-        f"`ckcm_ros.model` (`{MODEL_BENCH_COMMAND}`; the best of the repeats, the cost without interference "
-        "from the other processes of a shared machine; single pose = one call, batched = one call for N "
-        "poses):",
+        f"`ckcm_ros.model` (`{MODEL_BENCH_COMMAND}`; the best of the repeats, the cost without "
+        "interference from the other processes of a shared machine; single pose = one call, "
+        "batched = one call for N poses):",
         "",
     ]
     inv = bench.get("inverse_dynamics", {})
@@ -955,9 +977,10 @@ def _speed(bench: dict) -> list[str]:
         f"{bench.get('load_average_1min_before', float('nan')):.2f} before and "
         f"{bench.get('load_average_1min_after', float('nan')):.2f} after the run on "
         f"{bench.get('cores', '?')} cores. Dropping the velocity products saves "
-        f"{pct(min(single))} .. {pct(max(single))} of the time of a single pose (the call, the kinematics and "
-        f"the Jacobian solve dominate it) and {pct(min(batched))} .. {pct(max(batched))} batched. Either is "
-        "far below a 1 ms control period, so this implementation has no need of the simplification.",
+        f"{pct(min(single))} .. {pct(max(single))} of the time of a single pose (the call, the "
+        f"kinematics and the Jacobian solve dominate it) and {pct(min(batched))} .. "
+        f"{pct(max(batched))} batched. Either is far below a 1 ms control period, so this "
+        "implementation has no need of the simplification.",
         "",
     ]
     return lines
@@ -971,9 +994,10 @@ def render(study: Study, bench: dict | None = None) -> str:
         "",
         "Generated by `ckcm_paper --out DIR" + (" --quick" if study.quick else "") + "` "
         f"({mode}; {study.samples} samples per path); do not edit by hand: the committed copy "
-        "docs/paper_reproduction.md is regenerated with `ckcm_paper --out docs` (a test checks it is current). "
-        "The published numbers are copied from the paper's text; the paper's figures are not available, so "
-        "Figs 8-11 are compared with the guidelines the paper draws from them.",
+        "docs/paper_reproduction.md is regenerated with `ckcm_paper --out docs` (a test checks it "
+        "is current). The published numbers are copied from the paper's text; the paper's figures "
+        "are not available, so Figs 8-11 are compared with the guidelines the paper draws from "
+        "them.",
         "",
     ]
     lines += _summary(study)
@@ -983,8 +1007,9 @@ def render(study: Study, bench: dict | None = None) -> str:
         "",
         "![actuator 1 along the ellipse](paper/tables_actuator1.png)",
         "",
-        "Actuator 1 along the path (speed reading): lines are ours (solid `paper`, dashed `point_mass` link "
-        "model), circles the published rows; time is normalised by each path's own duration.",
+        "Actuator 1 along the path (speed reading): lines are ours (solid `paper`, dashed "
+        "`point_mass` link model), circles the published rows; time is normalised by each path's "
+        "own duration.",
         "",
     ]
     lines += _durations(study)
@@ -1055,12 +1080,13 @@ def _link_model_cost(study: Study) -> list[str]:
     gravity = np.max(np.abs(fast[1].gravity - fast[0].gravity))
     lines += [
         "",
-        f"Gravity is the same in both link models (same centres of mass; largest difference {num(gravity)} N). "
-        "At 17 cm/s the full point mass has "
-        f"{inertial:.3g} times the peak inertial force and {velocity:.3g} times the peak velocity products of "
-        "the paper's link model (which drops the azimuthal link rotation of eq 39). Over all the parameter "
-        "studies the largest relative difference between the two link models' peak forces is "
-        f"{pct(sweep_diff)} (Fig {where.spec.figure}, {where.spec.field} = {where.values[at] * where.spec.scale:g}).",
+        "Gravity is the same in both link models (same centres of mass; largest difference "
+        f"{num(gravity)} N). At 17 cm/s the full point mass has {inertial:.3g} times the peak "
+        f"inertial force and {velocity:.3g} times the peak velocity products of the paper's link "
+        "model (which drops the azimuthal link rotation of eq 39). Over all the parameter studies "
+        "the largest relative difference between the two link models' peak forces is "
+        f"{pct(sweep_diff)} (Fig {where.spec.figure}, {where.spec.field} = "
+        f"{where.values[at] * where.spec.scale:g}).",
         "",
     ]
     return lines

@@ -1,13 +1,14 @@
 """Section 4 of Nguyen & Pooran (1989) redone with `ckcm_ros.model`: the force tables, the shares behind
 the simplification claim (eq 57 vs eq 45) and the parameter studies of Figs 8-11.
 
-Everything here is computation (numpy, no plotting, no text). The end-effector tracks the ellipse of eq (55)
-around the home pose. Three time laws ("readings") are offered because the paper's Tables 1 and 2 cannot
-both come from one path scaled in time (docs/paper_errata.md):
+Everything here is computation (numpy, no plotting, no text). The end-effector tracks the ellipse
+of eq (55) around the home pose. Three time laws ("readings") are offered because the paper's
+Tables 1 and 2 cannot both come from one path scaled in time (docs/paper_errata.md):
 
 * ``speed``    -- the rest-to-rest ellipse timed so that the peak actuator speed is Vmax
                   (`EllipseTrajectory`); the duration follows (the reading used for every claim);
-* ``duration`` -- the same rest-to-rest ellipse run in the paper's stated durations (3 s and 0.5 s);
+* ``duration`` -- the same rest-to-rest ellipse run in the paper's stated durations (3 s and 0.5
+  s);
 * ``uniform``  -- one revolution at constant angular rate, period fitted to the published gravity
                   column (`paper_data.fit_uniform_rate`): what the published numbers look like.
 
@@ -138,7 +139,7 @@ def shares(run: ForceRun) -> Shares:
     )
 
 
-# ------------------------------------------------------------------------------------------ parameter studies
+# ------------------------------------------------------------------------------- parameter studies
 @dataclass(frozen=True)
 class SweepSpec:
     """One parameter study: the CkcmParams field, its values (SI) and how to show them."""
@@ -158,9 +159,9 @@ class SweepSpec:
 
 def sweep_specs(quick: bool = False) -> tuple[SweepSpec, ...]:
     """Figs 8-11 around eq (58). m >= m1 = 4.4 kg (eq 42 needs m1 <= m); theta_A, theta_B < 120 deg
-    (joint 2 would pass joint 3). theta_A = theta_B is an architecture singularity (the two hexagons are
-    similar, cond J unbounded at home): theta_A sweeps across it, theta_B starts near it (``singular_with``).
-    ``quick`` keeps 3 values per study for the test suite.
+    (joint 2 would pass joint 3). theta_A = theta_B is an architecture singularity (the two
+    hexagons are similar, cond J unbounded at home): theta_A sweeps across it, theta_B starts near
+    it (``singular_with``). ``quick`` keeps 3 values per study for the test suite.
     """
 
     def grid(lo, hi, n_full):
@@ -211,16 +212,16 @@ def sweep_specs(quick: bool = False) -> tuple[SweepSpec, ...]:
     )
 
 
-#: half-width of the span marked around an architecture singularity [rad] (and the values judged are
-#: those on the design point's side of it, beyond this span)
+#: half-width of the span marked around an architecture singularity [rad] (and the values judged
+#: are those on the design point's side of it, beyond this span)
 SINGULAR_SPAN = 10.0 * np.pi / 180.0
 
 
 @dataclass(frozen=True)
 class SweepResult:
     """Peak actuating force per actuator for each value of one parameter, for each link model, on the ellipse
-    re-timed for every value (peak actuator speed SWEEP_SPEED: ``peaks``) and on the ellipse run in the
-    design point's duration (``peaks_fixed``).
+    re-timed for every value (peak actuator speed SWEEP_SPEED: ``peaks``) and on the ellipse run in
+    the design point's duration (``peaks_fixed``).
     """
 
     spec: SweepSpec
@@ -266,10 +267,12 @@ def run_sweep(
     spec: SweepSpec, base: CkcmParams, speed: float = SWEEP_SPEED, samples: int = 601
 ) -> SweepResult:
     """The parameter study of one figure, both link models, both timings: the ellipse re-timed for every
-    value so that its peak actuator speed is ``speed``, and the ellipse run in the design point's duration
-    at ``speed`` (the same motion for every value). The eq (57) peaks (link model `paper`) beside.
+    value so that its peak actuator speed is ``speed``, and the ellipse run in the design point's
+    duration at ``speed`` (the same motion for every value). The eq (57) peaks (link model `paper`)
+    beside.
 
-    A value whose ellipse leaves the workspace (stroke, joint angle, near-singular) is flagged and not evaluated.
+    A value whose ellipse leaves the workspace (stroke, joint angle, near-singular) is flagged and
+    not evaluated.
     """
     n = len(spec.values)
     valid = np.zeros(n, dtype=bool)
@@ -340,8 +343,8 @@ def monotone_range(
     values: Array, peaks: Array, direction: int, around: float
 ) -> tuple[float, float] | None:
     """The widest interval of the swept values containing the one nearest ``around`` on which every actuator's
-    peak force moves strictly in ``direction`` (+1 up, -1 down) from each value to the next (NaN rows skipped);
-    None when no step next to ``around`` qualifies.
+    peak force moves strictly in ``direction`` (+1 up, -1 down) from each value to the next (NaN
+    rows skipped); None when no step next to ``around`` qualifies.
     """
     ok = np.all(np.isfinite(peaks), axis=-1)
     order = np.argsort(np.asarray(values)[ok])
@@ -377,7 +380,7 @@ def gravity_at_start(params: CkcmParams, actuator: int = 0) -> float:
     return float(model.actuator_forces(phi, zero, zero).gravity[actuator])
 
 
-# ------------------------------------------------------------------------------------------ the whole study
+# --------------------------------------------------------------------------------- the whole study
 #: actuator rows of the paper's tables: Table 1 has 7 rows (0..3 s), Table 2 has 6 rows (0..0.5 s)
 SENSITIVITY_L_S = (0.0, 0.25, 0.5, 0.75, 1.0)
 SENSITIVITY_Z_HOME = tuple(
@@ -422,8 +425,9 @@ Z_HOME_TABLE = (-0.4, -0.5, -0.6, -0.7, -0.8, -0.9, -1.0)
 
 def z_home_dependence(params: CkcmParams) -> tuple:
     """((z_home, duration at SPEEDS[0], duration at SPEEDS[1], tau_G1 at the start), ...) over Z_HOME_TABLE,
-    values whose ellipse leaves the workspace left out: what the paper's unstated home height does to the
-    figures the report quotes. The ratio of the two durations is SPEEDS[1] / SPEEDS[0] for every z_home.
+    values whose ellipse leaves the workspace left out: what the paper's unstated home height does
+    to the figures the report quotes. The ratio of the two durations is SPEEDS[1] / SPEEDS[0] for
+    every z_home.
     """
     rows = []
     for z in Z_HOME_TABLE:
