@@ -34,8 +34,9 @@ STATUS_TYPE = "diagnostic_msgs/msg/DiagnosticStatus"
 
 @dataclass
 class Series:
-    """Samples of one topic: receive (log) times at the recorder, publish times (the publisher's DDS
-    source timestamps), header stamps [ns] and named value arrays.
+    """Samples of one topic: receive, publish and header times [ns] and named value arrays.
+
+    Receive (log) times are the recorder's, publish times the publisher's DDS source timestamps.
     """
 
     log_time: list = field(default_factory=list)
@@ -44,6 +45,7 @@ class Series:
     publish_time: list = field(default_factory=list)
 
     def append(self, log_time: int, stamp: int, publish_time: int = 0, **values) -> None:
+        """Add one sample: its times [ns] and its named values."""
         self.log_time.append(log_time)
         self.publish_time.append(publish_time)
         self.stamp.append(stamp)
@@ -71,12 +73,16 @@ class ArmData:
     undecodable: dict = field(default_factory=dict)  # topic -> (count, first reason)
 
     def get(self, key: str) -> Series | None:
+        """The series of ``key`` if it has any samples, else None."""
         s = self.series.get(key)
         return s if s is not None and len(s) else None
 
 
 def classify(topic: str, msgtype: str) -> tuple[str, str] | None:
-    """``(namespace, key)`` of a CKCM topic, key in SERIES_TOPICS values or ``'status'``; else None."""
+    """``(namespace, key)`` of a CKCM topic, else None.
+
+    ``key`` is one of the SERIES_TOPICS values or ``'status'``.
+    """
     for rel, (key, expected) in SERIES_TOPICS.items():
         if (topic == "/" + rel or topic.endswith("/" + rel)) and msgtype == expected:
             return topic[: -len(rel) - 1] or "/", key
@@ -95,6 +101,7 @@ class Progress:
         self._last = 0.0
 
     def update(self, n: int) -> None:
+        """Redraw the bar at ``n`` of ``total`` done (at most every 0.2 s until the end)."""
         if not self.enabled:
             return
         now = time.monotonic()
@@ -107,6 +114,7 @@ class Progress:
         sys.stderr.flush()
 
     def close(self, n: int) -> None:
+        """Draw the final state (``n`` done) and end the line."""
         if self.enabled:
             self._last = 0.0
             self.update(self.total if n >= self.total else n)

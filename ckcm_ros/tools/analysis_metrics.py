@@ -1,4 +1,6 @@
-"""Figures of merit of one recorded arm: tracking error, actuator limits, force split, events, timing.
+"""Figures of merit of one recorded arm.
+
+Tracking error, actuator limits, force split, events and timing.
 
 All inputs come from :mod:`ckcm_ros.tools.analysis_data`; every function returns plain dicts of
 floats (SI units; times in s, latencies in ms) so the summary can be compared, printed or dumped to
@@ -21,9 +23,11 @@ UNITS = {"position": ("mm", 1e3), "orientation": ("mrad", 1e3), "latency": ("ms"
 
 
 def rotation_angle(eta_a: np.ndarray, eta_b: np.ndarray) -> np.ndarray:
-    """Angle [rad] of the rotation between two Z-Y-X Euler orientations (eq 19), batched: the geodesic
-    distance theta of R = Ra^T Rb, with cos(theta) = (tr R - 1)/2 and sin(theta) = |axial vector of
-    the skew part of R|, taken with atan2 so that micro-radian errors are resolved.
+    """Angle [rad] of the rotation between two Z-Y-X Euler orientations (eq 19), batched.
+
+    The geodesic distance theta of R = Ra^T Rb, with cos(theta) = (tr R - 1)/2 and sin(theta) =
+    |axial vector of the skew part of R|, taken with atan2 so that micro-radian errors are
+    resolved.
     """
     r = np.swapaxes(rotation_zyx(eta_a), -1, -2) @ rotation_zyx(eta_b)
     cos = (np.trace(r, axis1=-2, axis2=-1) - 1.0) / 2.0
@@ -34,8 +38,9 @@ def rotation_angle(eta_a: np.ndarray, eta_b: np.ndarray) -> np.ndarray:
 
 
 def stamp_time(arm: ArmData, log_times: np.ndarray, t0: int) -> np.ndarray | None:
-    """Receive times -> the arm's stamp time [s since t0] (sim time when the arm runs on /clock),
-    interpolated along the setpoint or command stream; None if the arm has neither.
+    """Receive times -> the arm's stamp time [s since t0] (sim time when the arm runs on /clock).
+
+    Interpolated along the setpoint or command stream; None if the arm has neither.
     """
     for key in ("setpoint", "command", "pose"):
         s = arm.get(key)
@@ -46,9 +51,10 @@ def stamp_time(arm: ArmData, log_times: np.ndarray, t0: int) -> np.ndarray | Non
 
 
 def match_stamps(a: Series, b: Series) -> tuple[np.ndarray, np.ndarray, str]:
-    """Index pairs of samples of ``a`` and ``b`` for the same instant: equal header stamps, or (when
-    fewer than half match, e.g. the sim stamps poses differently) the nearest stamp within half a
-    period.
+    """Index pairs of samples of ``a`` and ``b`` for the same instant.
+
+    Equal header stamps, or (when fewer than half match, e.g. the sim stamps poses differently) the
+    nearest stamp within half a period.
     """
     common, ia, ib = np.intersect1d(a.stamp, b.stamp, return_indices=True)
     if len(common) >= 0.5 * min(len(a), len(b)):
@@ -71,8 +77,10 @@ def _stats(x: np.ndarray) -> dict:
 
 
 def tracking(arm: ArmData, t0: int) -> dict | None:
-    """Setpoint vs measured platform pose at the same stamp: position error |p_sp - p| [m] and
-    orientation error (rotation angle between the two orientations) [rad].
+    """Setpoint vs measured platform pose at the same stamp.
+
+    Position error |p_sp - p| [m] and orientation error (rotation angle between the two
+    orientations) [rad].
     """
     sp, pose = arm.get("setpoint"), arm.get("pose")
     if sp is None or pose is None:
@@ -98,9 +106,10 @@ def tracking(arm: ArmData, t0: int) -> dict | None:
 
 
 def tracking_by_mode(track: dict | None, modes: list, first_mode: str | None) -> list[dict]:
-    """The tracking error per segment between the kinematics node's mode changes: ``[{mode, t_start_s,
-    t_end_s, samples, position_m, orientation_rad}]``; the segment before the first change is in
-    ``first_mode`` (the mode told by the status history, else unknown).
+    """The tracking error per segment between the kinematics node's mode changes.
+
+    ``[{mode, t_start_s, t_end_s, samples, position_m, orientation_rad}]``; the segment before the
+    first change is in ``first_mode`` (the mode told by the status history, else unknown).
     """
     if not track or not track.get("matched"):
         return []
@@ -127,8 +136,10 @@ def tracking_by_mode(track: dict | None, modes: list, first_mode: str | None) ->
 
 
 def limits(arm: ArmData, params: CkcmParams) -> dict:
-    """Actuator lengths, speeds and forces of ``actuator/command`` and ``actuator/state`` against
-    the stroke [l_min, l_max], the speed limit v_max and the force limit f_max.
+    """Actuator lengths, speeds and forces against their limits.
+
+    Those of ``actuator/command`` and ``actuator/state`` against the stroke [l_min, l_max], the
+    speed limit v_max and the force limit f_max.
     """
     out = {}
     for key in ("command", "state"):
@@ -165,8 +176,10 @@ def limits(arm: ArmData, params: CkcmParams) -> dict:
 
 
 def force_times(arm: ArmData, t0: int, t0_log: int) -> tuple[np.ndarray, str]:
-    """Times of the ``actuator/force_terms`` samples (the message has no header): the stamp of the
-    ``actuator/command`` published with it in the same step (paired in order when both topics have
+    """Times of the ``actuator/force_terms`` samples (the message has no header).
+
+    The stamp of the ``actuator/command`` published with it in the same step (paired in order when
+    both topics have
     the same count, else the command received nearest in time, if 90 % are within half a command
     period), otherwise the receive time since the start of the recording.
     """
@@ -187,8 +200,10 @@ def force_times(arm: ArmData, t0: int, t0_log: int) -> tuple[np.ndarray, str]:
 
 
 def force_split(arm: ArmData, t0: int, t0_log: int, points: int = 5) -> dict | None:
-    """The force split per actuator (rows inertial, velocity, gravity, total) at ``points`` instants
-    evenly spread over the run, like the paper's Tables 1-2, plus per-actuator peaks.
+    """The force split per actuator (rows inertial, velocity, gravity, total), plus peaks.
+
+    At ``points`` instants evenly spread over the run, like the paper's Tables 1-2, plus the
+    per-actuator peaks.
     """
     ft = arm.get("force_terms")
     if ft is None:
@@ -216,11 +231,12 @@ def force_split(arm: ArmData, t0: int, t0_log: int, points: int = 5) -> dict | N
 
 
 def split_history(arm: ArmData, recording_start: int) -> tuple[list, list]:
-    """(history, live) status events. ``~/status`` is transient-local (keep-last, ``qos.STATUS``): on
-    subscribing, the recorder is handed the retained events first, published before the recording
-    began, possibly long before. Those are *history*: published (DDS source timestamp) before the
-    bag's first receive time ``recording_start`` [ns]. An event without a source timestamp counts
-    as live.
+    """(history, live) status events.
+
+    ``~/status`` is transient-local (keep-last, ``qos.STATUS``): on subscribing, the recorder is
+    handed the retained events first, published before the recording began, possibly long before.
+    Those are *history*: published (DDS source timestamp) before the bag's first receive time
+    ``recording_start`` [ns]. An event without a source timestamp counts as live.
     """
     history = [e for e in arm.events if 0 < e.get("publish_time", 0) < recording_start]
     live = [e for e in arm.events if not 0 < e.get("publish_time", 0) < recording_start]
@@ -228,9 +244,10 @@ def split_history(arm: ArmData, recording_start: int) -> tuple[list, list]:
 
 
 def events(arm: ArmData, t0: int, t0_log: int, recording_start: int = 0) -> dict:
-    """Mode changes, rejected inputs (per input topic) and counts per event kind from ``*/status``, for the
-    events of the run only: the retained history (`split_history`) is summarised apart (counts,
-    last mode, last fault) and never counted as events of the run.
+    """Mode changes, rejected inputs (per input topic) and counts per event kind from ``*/status``.
+
+    For the events of the run only: the retained history (`split_history`) is summarised apart
+    (counts, last mode, last fault) and never counted as events of the run.
     Event times are on the arm's stamp time axis (the status message has no stamp: its receive time
     is mapped through the setpoint/command stream), else receive times since the recording start.
     """
@@ -239,7 +256,7 @@ def events(arm: ArmData, t0: int, t0_log: int, recording_start: int = 0) -> dict
     logs = np.array([e["log_time"] for e in live], dtype=np.int64)
     mapped = stamp_time(arm, logs, t0) if len(logs) else None
     times = mapped if mapped is not None else (logs - t0_log) / 1e9
-    for e, t in zip(live, times):
+    for e, t in zip(live, times, strict=True):
         kind = e["values"].get("event", "")
         counts[kind] = counts.get(kind, 0) + 1
         t = float(t)
@@ -279,7 +296,10 @@ def events(arm: ArmData, t0: int, t0_log: int, recording_start: int = 0) -> dict
             "last_mode": None if last_mode is None else last_mode["values"].get("mode", ""),
             "last_fault": None
             if last_fault is None
-            else f"{last_fault['node']} {last_fault['values'].get('event', '')}: {last_fault['message']}",
+            else (
+                f"{last_fault['node']} {last_fault['values'].get('event', '')}: "
+                f"{last_fault['message']}"
+            ),
         },
         "time_base": "stamp time"
         if mapped is not None
@@ -300,10 +320,12 @@ def _ms(x: np.ndarray) -> dict:
 
 
 def sent_times(s: Series) -> tuple[np.ndarray, str]:
-    """When each sample was *published*: the publisher's DDS source timestamps when the recorder stored them
-    (every one non-zero), else the recorder's receive times. Receive times are not a measure of the
-    loop: the recorder takes each topic from its own reader, and while it works off a backlog one
-    topic can be received tens of milliseconds after another that was published later.
+    """When each sample was *published*.
+
+    The publisher's DDS source timestamps when the recorder stored them (every one non-zero), else
+    the recorder's receive times. Receive times are not a measure of the loop: the recorder takes
+    each topic from its own reader, and while it works off a backlog one topic can be received tens
+    of milliseconds after another that was published later.
     """
     if len(s) and np.all(s.publish_time > 0):
         return s.publish_time, "publish time"
@@ -311,7 +333,7 @@ def sent_times(s: Series) -> tuple[np.ndarray, str]:
 
 
 def timing(arm: ArmData) -> dict:
-    """Loop timing, each on the publish times of the messages (`sent_times`, wall clock):
+    """Loop timing, each on the publish times of the messages (`sent_times`, wall clock).
 
     * ``command_period``: time between consecutive ``actuator/command`` publications (the
       controller's pace; its stamps step by the control period ``nominal_s``);

@@ -32,7 +32,7 @@ def _mode_lines(axes, modes: list) -> None:
 
 
 def _plain_axis(ax) -> None:
-    """No offset or power-of-ten factor on the y axis: the tick labels are the values in the axis unit."""
+    """No offset or power-of-ten factor on the y axis: the tick labels are values in its unit."""
     ax.ticklabel_format(axis="y", style="plain", useOffset=False)
 
 
@@ -44,7 +44,7 @@ def _save(fig, path: Path) -> Path:
 
 
 def plot_tracking(track: dict, modes: list, title: str, path: Path) -> Path:
-    """Position and orientation error over time, in the report's units; mode changes as vertical lines."""
+    """Position and orientation error over time, in the report's units; mode changes as lines."""
     (pu, ps), (ou, os_) = UNITS["position"], UNITS["orientation"]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
     a1.plot(track["t"], track["position_error"] * ps, lw=0.8, label="position error")
@@ -123,7 +123,7 @@ def plot_forces(forces: dict, params: CkcmParams, title: str, path: Path) -> Pat
 
 
 def plot_timing(tim: dict, title: str, path: Path) -> Path:
-    """Histograms of the command period and of the latencies (publish times, see analysis_metrics.timing)."""
+    """Histograms of the command period and of the latencies (publish times, see `timing`)."""
     lu, ls = UNITS["latency"]
     panels = [
         (k, v)
@@ -135,7 +135,7 @@ def plot_timing(tim: dict, title: str, path: Path) -> Path:
         if v is not None and len(v)
     ]
     fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.2), squeeze=False)
-    for ax, (name, values) in zip(axes[0], panels):
+    for ax, (name, values) in zip(axes[0], panels, strict=True):
         ax.hist(np.asarray(values) * ls, bins=60, label=f"{name} ({len(values)})")
         ax.set_xlabel(f"{name} [{lu}]")
         ax.set_yscale("log")

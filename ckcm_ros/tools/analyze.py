@@ -51,10 +51,12 @@ def _t0(arm: ArmData) -> tuple[int, int]:
 def analyze_arm(
     arm: ArmData, params: CkcmParams, out_dir: Path, plots: bool, recording_start: int = 0
 ) -> tuple[dict, dict, list]:
-    """Metrics (with arrays), the JSON-able summary and the plot files of one arm; ``recording_start``
-    [ns]: the bag's first receive time (status events published before it are history).
+    """Metrics (with arrays), the JSON-able summary and the plot files of one arm.
+
+    ``recording_start`` [ns]: the bag's first receive time (status events published before it are
+    history).
     """
-    from . import analysis_plots as P
+    from . import analysis_plots
 
     t0, t0_log = _t0(arm)
     label = _arm_label(arm.namespace)
@@ -76,7 +78,7 @@ def analyze_arm(
     if plots:
         if res["tracking"] and res["tracking"].get("matched"):
             files.append(
-                P.plot_tracking(
+                analysis_plots.plot_tracking(
                     res["tracking"],
                     res["events"]["mode_changes"],
                     arm.namespace,
@@ -85,19 +87,21 @@ def analyze_arm(
             )
         if arm.get("command") or arm.get("state"):
             files.append(
-                P.plot_actuators(
+                analysis_plots.plot_actuators(
                     arm, params, t0, arm.namespace, out_dir / f"{label}_actuators.png"
                 )
             )
         if res["forces"]:
             files.append(
-                P.plot_forces(
+                analysis_plots.plot_forces(
                     res["forces"], params, arm.namespace, out_dir / f"{label}_forces.png"
                 )
             )
         if res["timing"]:
             files.append(
-                P.plot_timing(res["timing"], arm.namespace, out_dir / f"{label}_timing.png")
+                analysis_plots.plot_timing(
+                    res["timing"], arm.namespace, out_dir / f"{label}_timing.png"
+                )
             )
     return res, _plain(res), files
 
@@ -298,7 +302,7 @@ def _markdown(
 
 
 def summary_lines(result: dict) -> list[str]:
-    """A short console summary of :func:`analyze_bag`'s result, one block per arm, in the report's units."""
+    """A short console summary of :func:`analyze_bag`'s result, per arm, in report units."""
     pu, ps = metrics.UNITS["position"]
     ou, os_ = metrics.UNITS["orientation"]
     lines = []
@@ -366,8 +370,10 @@ def analyze_bag(
     progress: bool = True,
     preamble: list[str] | None = None,
 ) -> dict:
-    """Analyse a bag; write ``out_dir/report.md`` (+ PNG plots) and return the summary
-    ``{"bag": {...}, "arms": {namespace: {...}}, "report": path}``. ``preamble``: markdown lines
+    """Analyse a bag; write ``out_dir/report.md`` (+ PNG plots) and return the summary.
+
+    The summary is ``{"bag": {...}, "arms": {namespace: {...}}, "report": path}``. ``preamble``:
+    markdown lines
     put after the report's first paragraph (the demo's description of the plant). Raises
     :class:`~ckcm_ros.bag.metadata.BagError` for an unreadable bag (nothing is written then).
     """

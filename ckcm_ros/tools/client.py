@@ -1,4 +1,6 @@
-"""Talking to running ckcm_ros nodes from a tool or a test: parameters, services, status events, waiting.
+"""Talking to running ckcm_ros nodes from a tool or a test.
+
+Parameters, services, status events, waiting.
 
 Everything goes through standard interfaces only: ``rcl_interfaces/srv/SetParameters`` on
 ``<node>/set_parameters`` (what ``ros2 param set`` uses), ``std_srvs/srv/Trigger`` services, and
@@ -44,7 +46,10 @@ def spin_until(
 
 
 class Probe:
-    """A node in a context of its own on a given domain, for tests and benchmarks that watch other processes."""
+    """A node in a context of its own on a given domain.
+
+    For tests and benchmarks that watch other processes.
+    """
 
     def __init__(self, domain: int, name: str = "ckcm_probe") -> None:
         from rclpy.executors import SingleThreadedExecutor
@@ -162,12 +167,18 @@ class StatusLog:
         )
 
     def last(self, node: str, kinds: tuple[str, ...], since: float = 0.0) -> Event | None:
-        """The newest event of ``node`` of one of these kinds received at or after wall time ``since``."""
+        """The newest event of ``node`` of one of these kinds received at or after ``since``.
+
+        ``since`` is a wall time.
+        """
         found = [e for e in self.events if e.node == node and e.kind in kinds and e.wall >= since]
         return found[-1] if found else None
 
     def find(self, node: str, kind: str, since: float = 0.0, **values: str) -> Event | None:
-        """The first event of ``node`` of this kind received at or after wall time ``since``, matching values."""
+        """The first event of ``node`` of this kind matching values received at or after ``since``.
+
+        ``since`` is a wall time.
+        """
         for e in self.events:
             if (
                 e.node == node

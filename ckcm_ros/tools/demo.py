@@ -1,4 +1,6 @@
-"""ckcm_demo: the main job. Both slave arms, the paper's ellipse, a teleop segment, a recorded bag and a report.
+"""ckcm_demo: the main job.
+
+Both slave arms, the paper's ellipse, a teleop segment, a recorded bag and a report.
 
     ckcm_demo --out DIR [--arms left right] [--task ellipse|teleop|both] [--vmax 0.17]
               [--duration S]
@@ -176,8 +178,10 @@ def check_arm(args: argparse.Namespace) -> bool:
 
 
 def arm_config(root: Path, arm: str, overrides: dict) -> Path:
-    """A params directory for one arm: the package's params files, each node file followed by sections
-    ``/<arm>/<node>`` with that node's ``overrides``; returns the directory (``root/<arm>``).
+    """A params directory for one arm; returns the directory (``root/<arm>``).
+
+    The package's params files, each node file followed by sections ``/<arm>/<node>`` with that
+    node's ``overrides``.
 
     rcl's node-specific ``-p <node>:<name>:=`` does not reach a node in a namespace, and in the
     composed arm every ``/**`` file reaches every node (the last one loaded wins); a fully
@@ -203,7 +207,10 @@ def arm_config(root: Path, arm: str, overrides: dict) -> Path:
 
 
 def prepare_bag_dir(bag: Path) -> None:
-    """The recorder, like ``ros2 bag record -o``, refuses an existing directory: remove an old demo bag only."""
+    """Remove an old demo bag only.
+
+    The recorder, like ``ros2 bag record -o``, refuses an existing directory.
+    """
     if not bag.exists():
         return
     if not bag.is_dir() or any(p.suffix not in (".mcap", ".yaml", ".zstd") for p in bag.iterdir()):
@@ -318,7 +325,11 @@ class Demo:
                 raise TimeoutError(f"timed out after {timeout:g} s waiting for {what}")
 
     def wait_ready(self) -> None:
-        """Every node answers on its parameter service, every arm's clock ticks, every kinematics node is initialised."""
+        """Wait until the graph is up.
+
+        Every node answers on its parameter service, every arm's clock ticks, every kinematics
+        node is initialised.
+        """
         from rcl_interfaces.srv import SetParameters
         from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -393,7 +404,7 @@ class Demo:
         )
 
     def sleep_sim(self, seconds: float, timeout: float, arms: list[str] | None = None) -> None:
-        """Wait until every arm's (or each of ``arms``') simulated clock advanced by ``seconds``."""
+        """Wait until the simulated clock of every arm (or of ``arms``) advanced by ``seconds``."""
         start = dict(self.clock_ns)
         ns = int(seconds * 1e9)
         self.wait(
@@ -491,7 +502,7 @@ class Demo:
 
 
 def gains() -> dict:
-    """The inverse_dynamics_node gains of the run (the params file; the demo sets none of its own)."""
+    """The inverse_dynamics_node gains of the run (the params file; the demo sets none itself)."""
     import yaml
 
     path = config_dir() / "inverse_dynamics_node.yaml"  # the demo overrides no gain
@@ -549,7 +560,7 @@ def ellipse_rows(result: dict, args: argparse.Namespace) -> list[tuple[str, str,
 
 
 def comparison_lines(result: dict, args: argparse.Namespace) -> list[str]:
-    """Nominal (model check) and realistic tracking of the ellipse side by side, in the report's units."""
+    """Nominal (model check) and realistic tracking of the ellipse side by side (report units)."""
     from ckcm_ros.tools.analysis_metrics import UNITS
 
     (pu, ps), (ou, os_) = UNITS["position"], UNITS["orientation"]

@@ -157,7 +157,7 @@ def report(namespace: str, ident: Identification, rng: np.random.Generator) -> s
             f"  {name:<7} {est.inertia[k]:10.5f} kg m^2 95 % [{ci['inertia'][0][k]:.5f}, "
             f"{ci['inertia'][1][k]:.5f}]  (about the centre of mass, in the payload frame)"
         )
-    missing = [n for n, ok in zip(pl.PARAMETER_NAMES, ident.excited) if not ok]
+    missing = [n for n, ok in zip(pl.PARAMETER_NAMES, ident.excited, strict=True) if not ok]
     lines.append(
         "  excitation: every parameter excited"
         if not missing

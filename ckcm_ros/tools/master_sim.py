@@ -1,4 +1,6 @@
-"""A simulated master arm: publishes ``master/pose`` (geometry_msgs/PoseStamped) along a smooth path.
+"""A simulated master arm: publishes ``master/pose`` along a smooth path.
+
+The messages are geometry_msgs/PoseStamped.
 
 The path is a Lissajous figure around ``center`` (default: the home pose of
 config/ckcm_params.yaml), faded in from rest with the quintic time law so that the first sample
@@ -39,7 +41,7 @@ def master_path(
     amp_pos=AMPLITUDE_POSITION,
     amp_rot: float = AMPLITUDE_ROTATION,
 ) -> np.ndarray:
-    """The master pose phi (..., 6) at times t [s] since the stream started (t < 0 gives ``center``)."""
+    """The master pose phi (..., 6) at times t [s] since the stream began (``center`` if t < 0)."""
     t = np.maximum(np.asarray(t, dtype=float), 0.0)
     w = 2.0 * math.pi * frequency
     s = quintic(t / fade)[0] if fade > 0 else np.ones_like(t)

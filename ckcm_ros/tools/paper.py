@@ -1,4 +1,4 @@
-"""``ckcm_paper``: redo section 4 of Nguyen & Pooran (1989) with `ckcm_ros.model` and write a report.
+"""``ckcm_paper``: redo section 4 of Nguyen & Pooran (1989) with `ckcm_ros.model`, write a report.
 
     ckcm_paper --out DIR [--quick] [--samples N]
     python -m ckcm_ros.paper --out DIR

@@ -1,4 +1,4 @@
-"""The published numbers of Nguyen & Pooran (1989), section 4, and what can be read from them alone.
+"""The published numbers of Nguyen & Pooran (1989), section 4, and what they alone tell.
 
 Tables 1 and 2 are copied from the paper's text; the paper does not say which actuator
 they show (presumably actuator 1). Nothing here depends on our model: these are the figures the
@@ -17,7 +17,7 @@ Array = np.ndarray
 
 @dataclass(frozen=True)
 class PublishedTable:
-    """One of the paper's force tables: rows (t [s], inertial, velocity products, gravity, total) [N]."""
+    """A force table of the paper: rows t [s], inertial, velocity products, gravity, total [N]."""
 
     name: str
     speed: float  # the stated peak actuator speed Vmax [m/s]
@@ -80,7 +80,7 @@ class PublishedShares:
 
 
 def published_shares(table: PublishedTable) -> PublishedShares:
-    """The paper's own shares, computed from its table the way the report computes ours (peak ratio)."""
+    """The paper's own shares, from its table the way the report computes ours (peak ratio)."""
     a = table.array
     peak_total = np.max(np.abs(a[:, 4]))
     return PublishedShares(
@@ -92,7 +92,7 @@ def published_shares(table: PublishedTable) -> PublishedShares:
 
 @dataclass(frozen=True)
 class UniformRateFit:
-    """gravity(t) ~ G0 cos(w t): the gravity column read as a constant-rate revolution of the ellipse."""
+    """gravity(t) ~ G0 cos(w t): the gravity column read as a constant-rate revolution."""
 
     omega: float  # fitted angular rate [rad/s]
     period: float  # 2 pi / omega: implied time for one revolution [s]
@@ -101,7 +101,7 @@ class UniformRateFit:
 
 
 def fit_uniform_rate(table: PublishedTable, grid: int = 200_001) -> UniformRateFit:
-    """Least-squares angular rate w of gravity(t) = G0 cos(w t), searched below the Nyquist rate pi / step.
+    """Least-squares angular rate w of gravity(t) = G0 cos(w t), below the Nyquist rate pi / step.
 
     Deterministic (a fixed grid), no model involved: it only asks whether the published gravity
     column looks like a component that varies with x = 5 cm cos(w t) on an ellipse run at constant

@@ -1,6 +1,7 @@
-"""PNG figures of the paper reproduction (matplotlib, Agg backend): the actuator-1 force terms along the
-ellipse beside the published Tables 1-2, and the parameter studies of Figs 8-11 (one panel per link
-pair).
+"""PNG figures of the paper reproduction (matplotlib, Agg backend).
+
+The actuator-1 force terms along the ellipse beside the published Tables 1-2, and the parameter
+studies of Figs 8-11 (one panel per link pair).
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ def tables_figure(study: Study, path: Path) -> Path:
     """
     fig, axes = plt.subplots(2, 3, figsize=(13, 7.2))
     width = {"gravity": 3.0, "total": 1.2, "inertial": 1.2, "velocity": 1.2}
-    for row, table in zip(axes, TABLES):
+    for row, table in zip(axes, TABLES, strict=True):
         static, dynamic, paper = row
         for lm in LINK_MODELS:
             run = study.dense[(table.speed, "speed", lm)]
@@ -75,7 +76,7 @@ def tables_figure(study: Study, path: Path) -> Path:
             ax.grid(True, alpha=0.3)
     handles, labels = [], []
     for ax in axes.ravel():
-        for h, lab in zip(*ax.get_legend_handles_labels()):
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
             if lab not in labels:
                 handles.append(h)
                 labels.append(lab)
@@ -87,10 +88,11 @@ def tables_figure(study: Study, path: Path) -> Path:
 
 
 def sweep_figure(result: SweepResult, base_value: float, path: Path) -> Path:
-    """Fig 8-11 style: peak abs(tau) of links (1, 2), (3, 4), (5, 6) against the parameter, fixed time (thick)
-    and re-timed (thin), both link models, on one logarithmic y scale for the three panels; the
-    values outside the workspace shaded grey, the span around an architecture singularity red, eq
-    (58) dotted.
+    """Fig 8-11 style: peak abs(tau) of links (1, 2), (3, 4), (5, 6) against the parameter.
+
+    Fixed time (thick) and re-timed (thin), both link models, on one logarithmic y scale for the
+    three panels; the values outside the workspace shaded grey, the span around an architecture
+    singularity red, eq (58) dotted.
     """
     spec = result.spec
     x = result.values * spec.scale

@@ -1,4 +1,6 @@
-"""The markdown report of the paper reproduction: published numbers beside ours, assumptions, verdicts.
+"""The markdown report of the paper reproduction.
+
+Published numbers beside ours, assumptions, verdicts.
 
 Deterministic: the text depends on the study's numbers and settings only (no dates, no timings, no
 paths). Verdicts use fixed, stated rules (`VERDICT_RULES`) so a reader can check every one against
@@ -65,7 +67,7 @@ VERDICT_RULES = (
 
 # ------------------------------------------------------------------------------------- formatting
 def num(x: float) -> str:
-    """A force the way the paper prints it: 4 significant digits, scientific outside [0.01, 1e4)."""
+    """A force as the paper prints it: 4 significant digits, scientific outside [0.01, 1e4)."""
     x = float(x)
     if not math.isfinite(x):
         return "-"
@@ -115,7 +117,7 @@ def error_verdict(slow: float, fast: float) -> str:
 
 
 def _judged(result: SweepResult, timing: str, lm: str) -> tuple[np.ndarray, np.ndarray]:
-    """(values, peaks) of the judged values (`SweepResult.judged`) on one timing, for one link model."""
+    """(values, peaks) of the judged values (`SweepResult.judged`): one timing, one link model."""
     ok = result.judged
     return result.values[ok], result.timed(timing)[lm][ok]
 
@@ -133,8 +135,10 @@ def guideline_range(study: Study, result: SweepResult, lm: str, timing: str = "f
 
 
 def guideline_verdict(result: SweepResult, timing: str = "fixed") -> tuple[str, dict, dict]:
-    """(verdict, link model -> per-actuator strict trend, link model -> per-actuator relative change), on
-    the judged values of one timing.
+    """The verdict on a guideline, from the judged values of one timing.
+
+    Returns (verdict, link model -> per-actuator strict trend, link model -> per-actuator relative
+    change).
     """
     want = result.spec.expected
     trends = {lm: trend(*_judged(result, timing, lm)) for lm in LINK_MODELS}
@@ -147,8 +151,9 @@ def guideline_verdict(result: SweepResult, timing: str = "fixed") -> tuple[str, 
 
 
 def velocity_by_actuator(study: Study, lm: str) -> tuple[list, list]:
-    """(actuators on which the velocity-share claim holds (at most 2 % at both speeds), those on which it
-    fails), by the rule of `velocity_verdict` applied per actuator.
+    """The actuators on which the velocity-share claim holds, and those on which it fails.
+
+    Holds: at most 2 % at both speeds, by the rule of `velocity_verdict` applied per actuator.
     """
     slow, fast = (study.share[(sp, "speed", lm)].peak_velocity for sp in SPEEDS)
     verdicts = [velocity_verdict(slow[i], fast[i]) for i in range(6)]
@@ -185,8 +190,8 @@ def _assumptions(study: Study) -> list[str]:
         f"= M r^2/4), reaching {math.sqrt(2.0 * p.I[2] / p.M) - p.r_A:.2g} m beyond the r_A = "
         f"{p.r_A:g} m circle its joints sit on;",
         f"* payload home height z_home = {p.z_home:g} m: the ellipse plane is {abs(p.z_home):g} m "
-        f'{"below" if p.z_home < 0 else "above"} the base (section 4: "a horizontal plane below the base"), '
-        "ellipse centred on the base axis, platforms parallel;",
+        f'{"below" if p.z_home < 0 else "above"} the base (section 4: "a horizontal plane below '
+        'the base"), ellipse centred on the base axis, platforms parallel;',
         f"* gravity g = ({', '.join(f'{v:g}' for v in p.g)}) m/s^2 in the base frame;",
         "* time law: rest-to-rest quintic s(t/T) = 10 (t/T)^3 - 15 (t/T)^4 + 6 (t/T)^5 along the "
         "ellipse, starting at (x, y) = (5 cm, 0) and running once around counter-clockwise "
@@ -310,10 +315,16 @@ def _durations(study: Study) -> list[str]:
 
 def _reading_note(reading: str) -> str:
     return {
-        "speed": "speed reading (rest-to-rest, duration from Vmax; rows at the paper's 7 or 6 equally spaced "
-        "fractions of the path)",
-        "duration": "duration reading (rest-to-rest in the printed 3 s / 0.5 s; rows at the paper's times)",
-        "uniform": "uniform reading (constant rate, fitted revolution period; rows at the paper's times)",
+        "speed": (
+            "speed reading (rest-to-rest, duration from Vmax; rows at the paper's 7 or 6 equally "
+            "spaced fractions of the path)"
+        ),
+        "duration": (
+            "duration reading (rest-to-rest in the printed 3 s / 0.5 s; rows at the paper's times)"
+        ),
+        "uniform": (
+            "uniform reading (constant rate, fitted revolution period; rows at the paper's times)"
+        ),
     }[reading]
 
 
@@ -528,9 +539,9 @@ def _simplification(study: Study) -> list[str]:
         "peak |tau_1|, the paper's metric: it tabulates one actuator, presumably actuator 1); the "
         "**worst actuator** (the largest per-actuator peak share; a lightly loaded actuator has a "
         "small peak total, so a small h is a large share of it); the **common scale** (the "
-        "largest |h| of any actuator over "
-        'the largest |tau| of any actuator). The paper\'s "about 1 %" is the first: its Table 2 gives '
-        f"{pct(published_shares(TABLE_2).velocity)} for its one actuator.",
+        "largest |h| of any actuator over the largest |tau| of any actuator). The paper's \"about "
+        f'1 %" is the first: its Table 2 gives {pct(published_shares(TABLE_2).velocity)} for its '
+        "one actuator.",
         "",
     ]
     mrows = []
@@ -681,7 +692,7 @@ def _sweeps(study: Study) -> list[str]:
             trend(r.values[j], r.peaks_57["fixed"][j]),
             trend(r.values[j], r.peaks_fixed["paper"][j]),
         )
-        for r, j in zip(study.sweeps, ok)
+        for r, j in zip(study.sweeps, ok, strict=True)
     )
     lines = [
         "## 3. The parameter studies (Figs 8-11)",
@@ -693,10 +704,9 @@ def _sweeps(study: Study) -> list[str]:
         f"that the peak actuator speed is {100 * SWEEP_SPEED:g} cm/s. A geometry that moves the "
         "actuators less along the ellipse gets a shorter re-timed path, and its inertial forces "
         "grow as 1/T^2: re-timing multiplies the peaks near a singular geometry. The paper does "
-        "not say how "
-        'it timed the studies; its wording (the end-effector "tracks the path specified in (55)" with '
-        "only the one parameter changed) reads as the same motion, i.e. fixed time. The verdicts "
-        "use fixed time; the re-timed verdict is shown beside it.",
+        'not say how it timed the studies; its wording (the end-effector "tracks the path '
+        'specified in (55)" with only the one parameter changed) reads as the same motion, i.e. '
+        "fixed time. The verdicts use fixed time; the re-timed verdict is shown beside it.",
         "",
         "Plotted: the peak over the path of |tau_i| for each link pair on one logarithmic scale "
         "per figure, solid = `paper` link model, dashed = `point_mass`, thick = fixed time, thin "
@@ -715,10 +725,9 @@ def _sweeps(study: Study) -> list[str]:
         "time) " + ("are the same." if same else "are not all the same."),
         "",
         "Note on Fig 9: l_ci = d0 + d1 l_i with d1 = m1/(2m) (eq 40), so a larger m1 moves the "
-        "centroid "
-        'AWAY from the base; the paper\'s claim ("closer to the base reduces the forces") means the forces '
-        "should grow with m1. Note on Fig 8: at fixed m1 a larger m also lowers d1, i.e. it moves "
-        "the centroid toward the base.",
+        "centroid AWAY from the base; the paper's claim (\"closer to the base reduces the "
+        'forces") means the forces should grow with m1. Note on Fig 8: at fixed m1 a larger m '
+        "also lowers d1, i.e. it moves the centroid toward the base.",
         "",
     ]
     names = {1: "increasing", -1: "decreasing", 0: "not monotonic"}
@@ -737,7 +746,9 @@ def _sweeps(study: Study) -> list[str]:
             "",
         ]
         flagged = [
-            f"{xv:g} ({why})" for xv, ok, why in zip(x, result.valid, result.reasons) if not ok
+            f"{xv:g} ({why})"
+            for xv, ok, why in zip(x, result.valid, result.reasons, strict=True)
+            if not ok
         ]
         lines += [
             f"Outside the workspace (skipped): {'; '.join(flagged) if flagged else 'none'}.",
@@ -755,7 +766,7 @@ def _sweeps(study: Study) -> list[str]:
         f_max = study.params.f_max
         over = [
             f"{xv:g}"
-            for xv, ok, pk in zip(x, result.valid, result.peaks["point_mass"])
+            for xv, ok, pk in zip(x, result.valid, result.peaks["point_mass"], strict=True)
             if ok and np.max(pk) > f_max
         ]
         ratio = np.nanmax(result.peaks["paper"], axis=1) / np.nanmax(
@@ -767,7 +778,7 @@ def _sweeps(study: Study) -> list[str]:
             "model `paper`): "
             + ", ".join(
                 f"{xv:g}: {c:.3g} / {T:.3g} s / {q:.3g}"
-                for xv, c, T, q in zip(x, result.cond, result.durations, ratio)
+                for xv, c, T, q in zip(x, result.cond, result.durations, ratio, strict=True)
             )
             + ". "
             f"Re-timed values whose peak force exceeds the actuator limit f_max = {f_max:g} N "
@@ -819,7 +830,7 @@ def _sweeps(study: Study) -> list[str]:
 
 
 def _singular_cond(study: Study) -> float:
-    """Cond J at the home pose of the architecture singularity theta_A = theta_B (eq 58 theta_B)."""
+    """Cond J at home for the architecture singularity theta_A = theta_B (eq 58's theta_B)."""
     from ckcm_ros.model import CkcmModel
 
     p = study.params.replace(theta_A=study.params.theta_B)
@@ -923,7 +934,7 @@ def load_model_bench(path: Path = MODEL_BENCH) -> dict:
 
 
 def _speed(bench: dict) -> list[str]:
-    """Section 5: what eq (57) saves in computation, the paper's argument for it, from measured figures."""
+    """Section 5: what eq (57) saves in computation (the paper's argument for it), as measured."""
     lines = [
         "## 5. The speed of eq (57) against the full model",
         "",
@@ -987,7 +998,10 @@ def _speed(bench: dict) -> list[str]:
 
 
 def render(study: Study, bench: dict | None = None) -> str:
-    """The whole report as markdown text (``bench``: the timing figures, default `load_model_bench`)."""
+    """The whole report as markdown text.
+
+    ``bench``: the timing figures, default `load_model_bench`.
+    """
     mode = "quick (reduced sweeps, coarse sampling)" if study.quick else "full"
     lines = [
         "# Nguyen & Pooran (1989), section 4, reproduced with ckcm_ros.model",

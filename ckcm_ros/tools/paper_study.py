@@ -1,5 +1,7 @@
-"""Section 4 of Nguyen & Pooran (1989) redone with `ckcm_ros.model`: the force tables, the shares behind
-the simplification claim (eq 57 vs eq 45) and the parameter studies of Figs 8-11.
+"""Section 4 of Nguyen & Pooran (1989) redone with `ckcm_ros.model`.
+
+The force tables, the shares behind the simplification claim (eq 57 vs eq 45) and the parameter
+studies of Figs 8-11.
 
 Everything here is computation (numpy, no plotting, no text). The end-effector tracks the ellipse
 of eq (55) around the home pose. Three time laws ("readings") are offered because the paper's
@@ -36,7 +38,7 @@ SWEEP_SPEED = 0.17
 
 
 class UniformEllipse:
-    """Eq (55) at the home pose, one revolution at constant angular rate 2 pi / period (not rest-to-rest)."""
+    """Eq (55) at the home pose: one revolution at the rate 2 pi / period (not rest-to-rest)."""
 
     def __init__(self, model: CkcmModel, period: float) -> None:
         if not period > 0.0:
@@ -52,8 +54,10 @@ class UniformEllipse:
 
 
 def ellipse(model: CkcmModel, reading: str, speed: float, duration: float | None = None):
-    """The timed ellipse of one reading: ``speed`` is Vmax [m/s]; ``duration`` [s] is the paper's stated
-    duration (reading ``duration``) or revolution period (reading ``uniform``).
+    """The timed ellipse of one reading.
+
+    ``speed`` is Vmax [m/s]; ``duration`` [s] is the paper's stated duration (reading ``duration``)
+    or revolution period (reading ``uniform``).
     """
     if reading == "speed":
         return EllipseTrajectory(model, speed)
@@ -103,7 +107,7 @@ def table_times(duration: float, rows: int) -> Array:
 
 @dataclass(frozen=True)
 class Shares:
-    """Per-actuator shares of the terms in the total actuator force over a whole path, each (6,)."""
+    """Per-actuator shares of the terms in the total actuator force over a path, each (6,)."""
 
     peak_inertial: Array
     peak_velocity: Array
@@ -158,7 +162,9 @@ class SweepSpec:
 
 
 def sweep_specs(quick: bool = False) -> tuple[SweepSpec, ...]:
-    """Figs 8-11 around eq (58). m >= m1 = 4.4 kg (eq 42 needs m1 <= m); theta_A, theta_B < 120 deg
+    """Figs 8-11 around eq (58).
+
+    m >= m1 = 4.4 kg (eq 42 needs m1 <= m); theta_A, theta_B < 120 deg
     (joint 2 would pass joint 3). theta_A = theta_B is an architecture singularity (the two
     hexagons are similar, cond J unbounded at home): theta_A sweeps across it, theta_B starts near
     it (``singular_with``). ``quick`` keeps 3 values per study for the test suite.
@@ -183,7 +189,10 @@ def sweep_specs(quick: bool = False) -> tuple[SweepSpec, ...]:
             "m1",
             grid(0.0, 20.0, 11),
             "moving-part mass m1 [kg] (centroid l_ci = d0 + m1/(2m) l_i)",
-            claim="moving the link centroid closer to the base (smaller m1) reduces the actuating forces",
+            claim=(
+                "moving the link centroid closer to the base (smaller m1) reduces the actuating "
+                "forces"
+            ),
             expected=+1,
             unit="kg",
         ),
@@ -219,9 +228,10 @@ SINGULAR_SPAN = 10.0 * np.pi / 180.0
 
 @dataclass(frozen=True)
 class SweepResult:
-    """Peak actuating force per actuator for each value of one parameter, for each link model, on the ellipse
-    re-timed for every value (peak actuator speed SWEEP_SPEED: ``peaks``) and on the ellipse run in
-    the design point's duration (``peaks_fixed``).
+    """Peak actuating force per actuator for each value of one parameter, for each link model.
+
+    On the ellipse re-timed for every value (peak actuator speed SWEEP_SPEED: ``peaks``) and on the
+    ellipse run in the design point's duration (``peaks_fixed``).
     """
 
     spec: SweepSpec
@@ -243,7 +253,7 @@ class SweepResult:
 
     @property
     def judged(self) -> Array:
-        """(n,) bool: valid values on the design point's side of the singularity, outside its marked span."""
+        """(n,) bool: valid values on the design point's side of the singularity, off its span."""
         if not np.isfinite(self.singular):
             return self.valid
         outside = np.abs(self.values - self.singular) > SINGULAR_SPAN * (
@@ -266,10 +276,11 @@ TIMINGS = ("fixed", "retimed")
 def run_sweep(
     spec: SweepSpec, base: CkcmParams, speed: float = SWEEP_SPEED, samples: int = 601
 ) -> SweepResult:
-    """The parameter study of one figure, both link models, both timings: the ellipse re-timed for every
-    value so that its peak actuator speed is ``speed``, and the ellipse run in the design point's
-    duration at ``speed`` (the same motion for every value). The eq (57) peaks (link model `paper`)
-    beside.
+    """The parameter study of one figure, both link models, both timings.
+
+    The ellipse re-timed for every value so that its peak actuator speed is ``speed``, and the
+    ellipse run in the design point's duration at ``speed`` (the same motion for every value). The
+    eq (57) peaks (link model `paper`) beside.
 
     A value whose ellipse leaves the workspace (stroke, joint angle, near-singular) is flagged and
     not evaluated.
@@ -328,8 +339,10 @@ def run_sweep(
 
 
 def trend(values: Array, peaks: Array) -> Array:
-    """Per actuator (columns of ``peaks``, NaN rows skipped): +1 strictly increasing in the value,
-    -1 strictly decreasing, 0 neither (or fewer than two valid values).
+    """Per actuator (columns of ``peaks``, NaN rows skipped): the strict trend in the value.
+
+    +1 strictly increasing in the value, -1 strictly decreasing, 0 neither (or fewer than two valid
+    values).
     """
     ok = np.all(np.isfinite(peaks), axis=-1)
     p = peaks[ok][np.argsort(np.asarray(values)[ok])]
@@ -342,9 +355,11 @@ def trend(values: Array, peaks: Array) -> Array:
 def monotone_range(
     values: Array, peaks: Array, direction: int, around: float
 ) -> tuple[float, float] | None:
-    """The widest interval of the swept values containing the one nearest ``around`` on which every actuator's
-    peak force moves strictly in ``direction`` (+1 up, -1 down) from each value to the next (NaN
-    rows skipped); None when no step next to ``around`` qualifies.
+    """The widest interval of the swept values around ``around`` with a strict trend.
+
+    The interval contains the value nearest ``around``; on it every actuator's peak force moves
+    strictly in ``direction`` (+1 up, -1 down) from each value to the next (NaN rows skipped); None
+    when no step next to ``around`` qualifies.
     """
     ok = np.all(np.isfinite(peaks), axis=-1)
     order = np.argsort(np.asarray(values)[ok])
@@ -373,7 +388,7 @@ def relative_change(peaks: Array) -> Array:
 
 
 def gravity_at_start(params: CkcmParams, actuator: int = 0) -> float:
-    """Static (gravity) force of one actuator at the first point of the ellipse, (x, y) = (5 cm, 0) [N]."""
+    """Static (gravity) force [N] of one actuator at the first ellipse point (x, y) = (5 cm, 0)."""
     model = CkcmModel(params, link_model="paper", platform_inertia="paper")
     phi = ellipse_path(model.home_pose())(np.zeros(()))[0]
     zero = np.zeros(6)
@@ -401,14 +416,18 @@ class Study:
     share: dict  # (speed, reading, link model) -> Shares
     inertia_difference: float  # max abs(tau(body) - tau(paper)) over the 17 cm/s ellipse [N]
     sensitivity: tuple  # ((z_home, ok, tau_G1 at start [N]), ...)
-    sensitivity_l_s: tuple  # ((l_s, z_home, ok, tau_G1 at start [N]), ...) over SENSITIVITY_L_S x SENSITIVITY_Z_HOME
+    # ((l_s, z_home, ok, tau_G1 at start [N]), ...) over SENSITIVITY_L_S x SENSITIVITY_Z_HOME
+    sensitivity_l_s: tuple
     sweeps: tuple  # SweepResult per figure
-    z_home_table: tuple = ()  # ((z_home, duration at 0.7 cm/s [s], at 17 cm/s [s], tau_G1 at start [N]), ...)
+    # ((z_home, duration at 0.7 cm/s [s], at 17 cm/s [s], tau_G1 at start [N]), ...)
+    z_home_table: tuple = ()
 
 
 def z_home_sensitivity(params: CkcmParams) -> tuple:
-    """((z_home, whole ellipse in the workspace, tau_G1 at the start [N]), ...) over SENSITIVITY_Z_HOME:
-    a labelled sensitivity study, never a change of the defaults.
+    """The home height sensitivity: a labelled sensitivity study, never a change of the defaults.
+
+    ((z_home, whole ellipse in the workspace, tau_G1 at the start [N]), ...) over
+    SENSITIVITY_Z_HOME.
     """
     rows = []
     for z in SENSITIVITY_Z_HOME:
@@ -424,10 +443,12 @@ Z_HOME_TABLE = (-0.4, -0.5, -0.6, -0.7, -0.8, -0.9, -1.0)
 
 
 def z_home_dependence(params: CkcmParams) -> tuple:
-    """((z_home, duration at SPEEDS[0], duration at SPEEDS[1], tau_G1 at the start), ...) over Z_HOME_TABLE,
-    values whose ellipse leaves the workspace left out: what the paper's unstated home height does
-    to the figures the report quotes. The ratio of the two durations is SPEEDS[1] / SPEEDS[0] for
-    every z_home.
+    """The figures the report quotes for each home height of Z_HOME_TABLE.
+
+    ((z_home, duration at SPEEDS[0], duration at SPEEDS[1], tau_G1 at the start), ...), values
+    whose ellipse leaves the workspace left out: what the paper's unstated home height does to the
+    figures the report quotes. The ratio of the two durations is SPEEDS[1] / SPEEDS[0] for every
+    z_home.
     """
     rows = []
     for z in Z_HOME_TABLE:
@@ -449,7 +470,7 @@ def _trajectory(model: CkcmModel, table, reading: str, fit) -> object:
 def run_study(
     quick: bool = False, samples: int | None = None, params: CkcmParams | None = None
 ) -> Study:
-    """Section 4 with the eq (58) parameters (``params`` to override) and the documented defaults."""
+    """Section 4 with the eq (58) parameters (``params`` overrides) and the documented defaults."""
     from .paper_data import TABLES, fit_uniform_rate
 
     params = CkcmParams.paper() if params is None else params

@@ -1,4 +1,6 @@
-"""Start the nodes of one or more arms as separate processes, exactly as ``ros2 run`` would, and stop them cleanly.
+"""Start the nodes of one or more arms as separate processes and stop them cleanly.
+
+Each process is started exactly as ``ros2 run`` would.
 
 Used by ``ckcm_demo``, the node tests and the benchmarks. What each process is (executable,
 ``--ros-args``, params files) comes from :mod:`ckcm_ros.ros.startup`, which the launch file uses
@@ -88,8 +90,9 @@ def bin_dir() -> Path:
 def confine_to_loopback(
     env: MutableMapping[str, str], force: bool = False
 ) -> MutableMapping[str, str]:
-    """Point ``env`` at the loopback-only Fast DDS profile (``config/fastdds_loopback.xml``), with
-    ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.
+    """Point ``env`` at the loopback-only Fast DDS profile (``config/fastdds_loopback.xml``).
+
+    With ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.
 
     The profile binds the discovery and user sockets to 127.0.0.1 and discovers by unicast to
     127.0.0.1 (docs/networking.md). A profile the caller already names in
@@ -107,8 +110,10 @@ def confine_to_loopback(
 
 
 def ros_env(domain: int | None = None, base: Mapping[str, str] | None = None) -> dict[str, str]:
-    """Environment for child processes: the loopback profile (:func:`confine_to_loopback`), the
-    given (or the caller's, or a fixed) domain.
+    """Environment for child processes.
+
+    The loopback profile (:func:`confine_to_loopback`), the given (or the caller's, or a fixed)
+    domain.
     """
     env = dict(os.environ if base is None else base)
     confine_to_loopback(env)
@@ -133,7 +138,7 @@ def node_command(
 
 
 def _die_with_parent() -> None:  # pragma: no cover - runs in the child
-    """Child-side: get SIGTERM if the parent dies, so a killed demo leaves no stragglers (Linux only)."""
+    """Child-side: SIGTERM when the parent dies, so a killed demo leaves no stragglers (Linux)."""
     os.setsid()
     try:
         import ctypes
@@ -227,7 +232,10 @@ class ProcessGroup:
     def stop(
         self, children: Iterable[Child] | None = None, timeout: float = 10.0
     ) -> dict[str, int]:
-        """Stop children (default: all, in reverse start order): SIGINT, wait, escalate. Returns exit codes."""
+        """Stop children (default: all, in reverse start order): SIGINT, wait, escalate.
+
+        Returns their exit codes.
+        """
         todo = list(reversed(self.children)) if children is None else list(children)
         for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
             running = [c for c in todo if c.alive]
