@@ -395,6 +395,7 @@ def analyze_bag(
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``ckcm_analyze`` command: analyse a bag, write its report; returns the exit code."""
     ap = argparse.ArgumentParser(prog="ckcm_analyze", description=__doc__.split("\n\n")[0])
     ap.add_argument(
         "bag", type=Path, help="bag directory (metadata.yaml + .mcap) or one .mcap file"

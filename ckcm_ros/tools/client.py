@@ -61,12 +61,15 @@ class Probe:
         self.executor.add_node(self.node)
 
     def spin_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
+        """Spin the probe until ``predicate()`` holds (True) or ``timeout`` [s] passed (False)."""
         return spin_until(self.node, predicate, timeout)
 
     def spin_for(self, seconds: float) -> None:
+        """Spin the probe for ``seconds`` [s]."""
         spin_until(self.node, lambda: False, seconds)
 
     def close(self) -> None:
+        """Destroy the node and shut its context down."""
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
@@ -139,6 +142,7 @@ class Event:
 
     @property
     def kind(self) -> str:
+        """The event kind (the ``event`` value), or an empty string."""
         return self.values.get("event", "")
 
 

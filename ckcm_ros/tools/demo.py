@@ -82,6 +82,7 @@ CHECK_ARM = "nominal"
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The command line of ``ckcm_demo``."""
     ap = argparse.ArgumentParser(prog="ckcm_demo", description=__doc__.split("\n\n")[0])
     ap.add_argument(
         "--out", type=Path, required=True, help="output directory (bag/, logs/, report.md, plots)"
@@ -160,6 +161,7 @@ class Log:
         self.lines: list[str] = []
 
     def __call__(self, text: str) -> None:
+        """Print ``text`` with the time since the start and keep it."""
         line = f"[{time.monotonic() - self.t0:6.1f} s] {text}"
         self.lines.append(line)
         print(line, flush=True)
@@ -238,6 +240,7 @@ class Demo:
 
     # -- processes --------------------------------------------------------------------------------
     def start(self) -> None:
+        """Start the recorder (unless ``--no-record``) and every arm's nodes."""
         a = self.args
         if not a.no_record:
             prepare_bag_dir(self.out / "bag")
@@ -266,6 +269,7 @@ class Demo:
             )
 
     def start_masters(self) -> None:
+        """Start one simulated master arm per arm (retired once stopped)."""
         for arm in self.args.arms:
             cmd = [sys.executable, "-m", "ckcm_ros.tools.master_sim"] + arm_ros_args(
                 arm, "master_sim", {"rate": self.args.master_rate}
@@ -275,6 +279,7 @@ class Demo:
         self.log(f"simulated master arms publishing master/pose at {self.args.master_rate:g} Hz")
 
     def check_alive(self) -> None:
+        """Raise if a process died that should still run or exited with an error."""
         dead = [
             c
             for c in self.group.dead()
@@ -290,6 +295,7 @@ class Demo:
 
     # -- ROS side ---------------------------------------------------------------------------------
     def connect(self) -> None:
+        """Create the probe node, its status log and a clock subscription per arm."""
         from rclpy.qos import qos_profile_sensor_data
         from rosgraph_msgs.msg import Clock
 
@@ -314,6 +320,7 @@ class Demo:
             )
 
     def wait(self, predicate, timeout: float, what: str) -> None:
+        """Spin until ``predicate()`` holds, watching the processes; TimeoutError after timeout."""
         from ckcm_ros.tools.client import spin_until
 
         deadline = time.monotonic() + timeout
@@ -392,6 +399,7 @@ class Demo:
         )
 
     def set_mode(self, mode: str, arms: list[str] | None = None) -> None:
+        """Set the kinematics node's ``mode`` of every arm (or of ``arms``)."""
         from ckcm_ros.tools.client import set_parameters
 
         for arm in arms or self.args.arms:
@@ -415,6 +423,7 @@ class Demo:
 
     # -- tasks ------------------------------------------------------------------------------------
     def ellipse(self) -> None:
+        """Task ellipse: run the paper's ellipse autonomously, wait until every arm reached it."""
         from ckcm_ros.tools.client import trigger
 
         since = time.time()
@@ -443,6 +452,7 @@ class Demo:
             self.log(f"/{CHECK_ARM} (exact-model check) stopped after its ellipse ({codes})")
 
     def teleop(self) -> None:
+        """Task teleop: follow simulated masters, stop them, wait for the stale stream, hold."""
         start = time.time()
         self.start_masters()
         self.set_mode("teleop")
@@ -475,6 +485,7 @@ class Demo:
         self.sleep_sim(0.2, timeout=60.0)
 
     def run(self) -> None:
+        """Start everything, wait until it is ready and run the tasks of ``--task``."""
         self.start()
         self.connect()
         self.wait_ready()
@@ -485,6 +496,7 @@ class Demo:
         self.check_alive()
 
     def shutdown(self) -> dict[str, int]:
+        """Stop every process (the recorder last); returns the exit codes by name."""
         if self.probe is not None:
             self.probe.close()
         # the arms first; then the recorder, which writes what DDS still holds for it (a lockstep
@@ -650,6 +662,7 @@ def write_report(args: argparse.Namespace, log: Log, codes: dict, error: str | N
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``ckcm_demo`` command: run the demo and write its report; returns the exit code."""
     args = parse_args(argv)
     confine_to_loopback(os.environ)
     os.environ.setdefault("ROS_DOMAIN_ID", str(DEFAULT_DOMAIN))

@@ -197,6 +197,7 @@ def plot(namespace: str, ident: Identification, path: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``ckcm_identify`` command: identify the payload from a bag; returns the exit code."""
     ap = argparse.ArgumentParser(prog="ckcm_identify", description=__doc__.split("\n\n")[0])
     ap.add_argument(
         "bag", type=Path, help="bag directory (metadata.yaml + .mcap) or one .mcap file"

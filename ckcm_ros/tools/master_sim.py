@@ -67,6 +67,7 @@ def default_center() -> np.ndarray:
 
 
 def main(args: list[str] | None = None) -> int:
+    """Run the simulated master arm as a node until it is shut down; returns the exit code."""
     import rclpy
     from geometry_msgs.msg import PoseStamped
     from rclpy.executors import ExternalShutdownException

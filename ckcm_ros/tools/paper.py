@@ -20,6 +20,7 @@ FIGURE_DIR = "paper"
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``ckcm_paper``."""
     parser = argparse.ArgumentParser(prog="ckcm_paper", description=__doc__.split("\n\n")[0])
     parser.add_argument(
         "--out", type=Path, required=True, help="output directory (created if missing)"
@@ -56,6 +57,7 @@ def generate(
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``ckcm_paper`` command: write the report; returns the exit code."""
     args = build_parser().parse_args(argv)
     if args.samples is not None and args.samples < 11:
         print("ckcm_paper: --samples must be at least 11", file=sys.stderr)

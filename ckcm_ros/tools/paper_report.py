@@ -100,12 +100,14 @@ def _table(header, rows) -> list[str]:
 
 # --------------------------------------------------------------------------------------- verdicts
 def velocity_verdict(slow: float, fast: float) -> str:
+    """The verdict on the velocity-product share at the two speeds (`VERDICT_RULES`)."""
     if max(slow, fast) > 0.02:
         return FAILS
     return HOLDS if min(slow, fast) >= 0.005 else DIFFERENT
 
 
 def inertial_verdict(slow: float, fast: float) -> str:
+    """The verdict on the inertial share at the two speeds (`VERDICT_RULES`)."""
     lo, hi = CLAIMED_INERTIAL_SHARES
     if lo / 2 <= slow <= 2 * lo and hi / 2 <= fast <= 2 * hi:
         return HOLDS
@@ -113,6 +115,7 @@ def inertial_verdict(slow: float, fast: float) -> str:
 
 
 def error_verdict(slow: float, fast: float) -> str:
+    """The verdict on the eq (57) error at the two speeds (`VERDICT_RULES`)."""
     return HOLDS if max(slow, fast) <= 0.02 else FAILS
 
 

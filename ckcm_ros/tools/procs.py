@@ -159,9 +159,11 @@ class Child:
 
     @property
     def alive(self) -> bool:
+        """Whether the process is still running."""
         return self.proc.poll() is None
 
     def log_tail(self, lines: int = 20) -> str:
+        """The last ``lines`` lines of the process's log file (empty without one)."""
         if self.log is None or not self.log.is_file():
             return ""
         return "\n".join(self.log.read_text(errors="replace").splitlines()[-lines:])
@@ -176,6 +178,7 @@ class ProcessGroup:
     children: list[Child] = field(default_factory=list)
 
     def start(self, name: str, cmd: Sequence[str]) -> Child:
+        """Start ``cmd`` as child ``name``, its output to ``log_dir/<name>.log`` if set."""
         log = None
         out = subprocess.DEVNULL
         if self.log_dir is not None:
