@@ -142,7 +142,7 @@ class Event:
 
     @property
     def kind(self) -> str:
-        """The event kind (the ``event`` value), or an empty string."""
+        """The ``event`` value: what kind of event this is (an empty string if none)."""
         return self.values.get("event", "")
 
 
