@@ -1,9 +1,11 @@
-"""Talking to running ckcm_ros nodes from a tool or a test: parameters, services, status events, waiting.
+"""Talking to running ckcm_ros nodes from a tool or a test.
+
+Parameters, services, status events, waiting.
 
 Everything goes through standard interfaces only: ``rcl_interfaces/srv/SetParameters`` on
-``<node>/set_parameters`` (what ``ros2 param set`` uses), ``std_srvs/srv/Trigger`` services, and the node's
-``~/status`` events (diagnostic_msgs/DiagnosticStatus, transient-local so a late subscriber sees the
-recent history).
+``<node>/set_parameters`` (what ``ros2 param set`` uses), ``std_srvs/srv/Trigger`` services, and
+the node's ``~/status`` events (diagnostic_msgs/DiagnosticStatus, transient-local so a late
+subscriber sees the recent history).
 """
 
 from __future__ import annotations
@@ -44,7 +46,10 @@ def spin_until(
 
 
 class Probe:
-    """A node in a context of its own on a given domain, for tests and benchmarks that watch other processes."""
+    """A node in a context of its own on a given domain.
+
+    For tests and benchmarks that watch other processes.
+    """
 
     def __init__(self, domain: int, name: str = "ckcm_probe") -> None:
         from rclpy.executors import SingleThreadedExecutor
@@ -56,12 +61,15 @@ class Probe:
         self.executor.add_node(self.node)
 
     def spin_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
+        """Spin the probe until ``predicate()`` holds (True) or ``timeout`` [s] passed (False)."""
         return spin_until(self.node, predicate, timeout)
 
     def spin_for(self, seconds: float) -> None:
+        """Spin the probe for ``seconds`` [s]."""
         spin_until(self.node, lambda: False, seconds)
 
     def close(self) -> None:
+        """Destroy the node and shut its context down."""
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
@@ -76,9 +84,9 @@ class Probe:
 def _call(node: Node, client, request, timeout: float, attempt: float = 1.0):
     """Call a service, re-sending the request every ``attempt`` seconds until ``timeout``.
 
-    A request sent just after discovery can lose its response (the server's reply writer has not yet matched
-    the client's reader), so a call that gets no answer is sent again; the services used here are idempotent
-    (set a parameter, queue the ellipse).
+    A request sent just after discovery can lose its response (the server's reply writer has not
+    yet matched the client's reader), so a call that gets no answer is sent again; the services
+    used here are idempotent (set a parameter, queue the ellipse).
     """
     deadline = time.monotonic() + timeout
     if not spin_until(node, client.service_is_ready, timeout):
@@ -134,6 +142,7 @@ class Event:
 
     @property
     def kind(self) -> str:
+        """The ``event`` value: what kind of event this is (an empty string if none)."""
         return self.values.get("event", "")
 
 
@@ -162,12 +171,18 @@ class StatusLog:
         )
 
     def last(self, node: str, kinds: tuple[str, ...], since: float = 0.0) -> Event | None:
-        """The newest event of ``node`` of one of these kinds received at or after wall time ``since``."""
+        """The newest event of ``node`` of one of these kinds received at or after ``since``.
+
+        ``since`` is a wall time.
+        """
         found = [e for e in self.events if e.node == node and e.kind in kinds and e.wall >= since]
         return found[-1] if found else None
 
     def find(self, node: str, kind: str, since: float = 0.0, **values: str) -> Event | None:
-        """The first event of ``node`` of this kind received at or after wall time ``since``, matching values."""
+        """The first event of ``node`` of this kind matching values received at or after ``since``.
+
+        ``since`` is a wall time.
+        """
         for e in self.events:
             if (
                 e.node == node

@@ -86,9 +86,9 @@ def regression_data(arm: ArmData, model: CkcmModel, smooth: int = 5):
 def identify(t, H, y, length_scale: float, force_noise: float = 1.0) -> Identification:
     """Batch least squares of y = H pi over every sample, with the running estimate over time.
 
-    A parameter counts as excited when its 95 % half-width, scaled by `length_scale` (kg), is at most
-    `EXCITED_HALF_WIDTH` for a force noise of the residual's or ``force_noise`` [N], whichever is
-    larger: a noise-free run does not make a weak motion informative.
+    A parameter counts as excited when its 95 % half-width, scaled by `length_scale` (kg), is at
+    most `EXCITED_HALF_WIDTH` for a force noise of the residual's or ``force_noise`` [N], whichever
+    is larger: a noise-free run does not make a weak motion informative.
     """
     scale = np.array([1.0] + [length_scale] * 3 + [length_scale**2] * 6)
     Hs = H * scale
@@ -157,7 +157,7 @@ def report(namespace: str, ident: Identification, rng: np.random.Generator) -> s
             f"  {name:<7} {est.inertia[k]:10.5f} kg m^2 95 % [{ci['inertia'][0][k]:.5f}, "
             f"{ci['inertia'][1][k]:.5f}]  (about the centre of mass, in the payload frame)"
         )
-    missing = [n for n, ok in zip(pl.PARAMETER_NAMES, ident.excited) if not ok]
+    missing = [n for n, ok in zip(pl.PARAMETER_NAMES, ident.excited, strict=True) if not ok]
     lines.append(
         "  excitation: every parameter excited"
         if not missing
@@ -197,6 +197,7 @@ def plot(namespace: str, ident: Identification, path: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``ckcm_identify`` command: identify the payload from a bag; returns the exit code."""
     ap = argparse.ArgumentParser(prog="ckcm_identify", description=__doc__.split("\n\n")[0])
     ap.add_argument(
         "bag", type=Path, help="bag directory (metadata.yaml + .mcap) or one .mcap file"

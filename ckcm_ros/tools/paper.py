@@ -1,11 +1,11 @@
-"""``ckcm_paper``: redo section 4 of Nguyen & Pooran (1989) with `ckcm_ros.model` and write a report.
+"""``ckcm_paper``: redo section 4 of Nguyen & Pooran (1989) with `ckcm_ros.model`, write a report.
 
     ckcm_paper --out DIR [--quick] [--samples N]
     python -m ckcm_ros.paper --out DIR
 
 Writes DIR/paper_reproduction.md and the figures DIR/paper/*.png (the committed copy lives in
-docs/paper_reproduction.md and docs/paper/). The computation is in `paper_study`, the published numbers
-in `paper_data`, the text in `paper_report`, the figures in `paper_plots`.
+docs/paper_reproduction.md and docs/paper/). The computation is in `paper_study`, the published
+numbers in `paper_data`, the text in `paper_report`, the figures in `paper_plots`.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ FIGURE_DIR = "paper"
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``ckcm_paper``."""
     parser = argparse.ArgumentParser(prog="ckcm_paper", description=__doc__.split("\n\n")[0])
     parser.add_argument(
         "--out", type=Path, required=True, help="output directory (created if missing)"
@@ -56,6 +57,7 @@ def generate(
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``ckcm_paper`` command: write the report; returns the exit code."""
     args = build_parser().parse_args(argv)
     if args.samples is not None and args.samples < 11:
         print("ckcm_paper: --samples must be at least 11", file=sys.stderr)
