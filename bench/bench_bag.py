@@ -1,16 +1,18 @@
 """Benchmarks of the bag tools: recording loss, offline write throughput, player timing.
 
-    python bench/bench_bag.py            # full: 6 topics x 1 kHz for 60 s, 1e6 writes, 20 s playback
-    python bench/bench_bag.py --quick    # a few seconds each, for development
+    python bench/bench_bag.py          # full: 6 topics x 1 kHz for 60 s, 1e6 writes, 20 s playback
+    python bench/bench_bag.py --quick  # a few seconds each, for development
 
-* loss: a recorder process records six topics published at 1 kHz each by ``--procs`` loadgen processes
-  (:mod:`ckcm_ros.bag.loadgen`); recorded == published per topic, and every sequence number is present
-  once, checked by reading the bag back.
-* write: ``BagWriter.write`` of small messages (a 64-byte CDR payload) offline, messages per second.
+* loss: a recorder process records six topics published at 1 kHz each by ``--procs`` loadgen
+  processes (:mod:`ckcm_ros.bag.loadgen`); recorded == published per topic, and every sequence
+  number is present once, checked by reading the bag back.
+* write: ``BagWriter.write`` of small messages (a 64-byte CDR payload) offline, messages per
+  second.
 * timing: a bag of six topics at 1 kHz (random phase per topic) is played by the player (with and
-  without ``--realtime``) while the recorder records what arrives; the timing error of message i is its
-  publish time (the DDS source timestamp the recorder stores) minus its scheduled time, relative to the
-  median offset: p50/p99/max over all messages; the same for the recorder's receive time.
+  without ``--realtime``) while the recorder records what arrives; the timing error of message i is
+  its publish time (the DDS source timestamp the recorder stores) minus its scheduled time,
+  relative to the median offset: p50/p99/max over all messages; the same for the recorder's receive
+  time.
 
 Runs on the ROS_DOMAIN_ID of the environment with loopback discovery; prints a markdown table.
 """
@@ -88,6 +90,7 @@ def bench_loss(
     rate: float = 1000.0,
     depth: int = 1000,
 ) -> dict:
+    """The loss figure: loadgen processes publish, a recorder records, the bag is read back."""
     bag = work / "loss"
     rec = _start(["-m", "ckcm_ros.bag.recorder", "-o", str(bag), "-e", "^/bench/"])
     wait_for_line(rec, "recording to")
@@ -141,7 +144,10 @@ def bench_loss(
 
 
 def bench_write(work: Path, n: int, compression: str = "none", repeats: int = 5) -> dict:
-    """Median and best of ``repeats`` runs (the machine is shared: the median is the honest figure)."""
+    """Median and best of ``repeats`` runs.
+
+    The machine is shared: the median is the honest figure.
+    """
     payload = bytes(64)
     rates, size = [], 0
     for r in range(repeats):
@@ -191,6 +197,7 @@ def _timing_bag(path: Path, seconds: float, topics: int = 6, rate: float = 1000.
 
 
 def bench_timing(work: Path, seconds: float, realtime: bool) -> dict:
+    """The timing figure: the player replays 1 kHz topics to a recorder; errors in ms."""
     src = work / "timing_src"
     if not src.exists():
         _timing_bag(src, seconds)
@@ -256,6 +263,7 @@ def bench_timing(work: Path, seconds: float, realtime: bool) -> dict:
 
 
 def main() -> int:
+    """Run the chosen benchmarks and print the markdown table."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="a few seconds per figure")
     ap.add_argument(
@@ -288,17 +296,20 @@ def main() -> int:
     for w in res.get("write", []):
         print(
             f"| offline write, 64-byte messages, compression {w['compression']} | median "
-            f"{w['msg_per_s']:,.0f} msg/s, best {w['best_msg_per_s']:,.0f} ({w['repeats']} x {w['messages']:,} "
-            f"messages) | >= 100,000 msg/s |"
+            f"{w['msg_per_s']:,.0f} msg/s, best {w['best_msg_per_s']:,.0f} "
+            f"({w['repeats']} x {w['messages']:,} messages) | >= 100,000 msg/s |"
         )
     if "loss" in res:
         L = res["loss"]
         tot_p, tot_r = sum(L["published"].values()), sum(L["recorded"].values())
         print(
             f"| loss: {L['topics']} topics x {L['rate_hz']:.0f} Hz x {L['seconds']:.0f} s, "
-            f"{L['publisher_processes']} publisher processes (reliable, keep-last {L['publisher_depth']}, "
-            f"{L['publisher_late_fraction']:.0%} of their ticks late) | recorded {tot_r:,} of {tot_p:,} published, "
-            f"per topic equal and complete: {L['equal']} (drops reported: {L['drops_reported']}) | no loss |"
+            f"{L['publisher_processes']} publisher processes "
+            f"(reliable, keep-last {L['publisher_depth']}, "
+            f"{L['publisher_late_fraction']:.0%} of their ticks late) "
+            f"| recorded {tot_r:,} of {tot_p:,} published, "
+            f"per topic equal and complete: {L['equal']} "
+            f"(drops reported: {L['drops_reported']}) | no loss |"
         )
     for T in res.get("timing", []):
         mode = "player --realtime (SCHED_FIFO)" if T["realtime"] else "player, normal scheduling"
@@ -309,7 +320,8 @@ def main() -> int:
             e = T[name]
             print(
                 f"| timing error, {mode}, {what}; 6 topics x 1 kHz, {T['messages_received']:,} of "
-                f"{T['messages_scheduled']:,} received | p50 {e['p50_ms']:.3f} ms, p99 {e['p99_ms']:.3f} ms, "
+                f"{T['messages_scheduled']:,} received "
+                f"| p50 {e['p50_ms']:.3f} ms, p99 {e['p99_ms']:.3f} ms, "
                 f"max {e['max_ms']:.3f} ms | p99 <= 1 ms |"
             )
     if args.json:

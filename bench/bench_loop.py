@@ -1,39 +1,47 @@
 """Loop benchmarks: ellipse tracking (lockstep and real time), the loop at 1 kHz, one rclpy hop.
 
-    python bench/bench_loop.py                 # full: tracking both modes, 60 s loop at 1 kHz, 20 s hop baseline
-    python bench/bench_loop.py --quick         # development: 5 s loop, 3 s hop
+    python bench/bench_loop.py          # full: tracking both modes, 60 s loop at 1 kHz,
+                                        # 20 s hop baseline
+    python bench/bench_loop.py --quick  # development: 5 s loop, 3 s hop
     python bench/bench_loop.py --seconds 30 --only loop hop --json out/loop.json
 
-Every figure comes from real processes started as ``ros2 run`` starts them (ckcm_ros.tools.procs), watched by
-one probe process (this one) on the environment's ROS_DOMAIN_ID (88 if unset), loopback discovery only.
+Every figure comes from real processes started as ``ros2 run`` starts them (ckcm_ros.tools.procs),
+watched by one probe process (this one) on the environment's ROS_DOMAIN_ID (88 if unset), loopback
+discovery only.
 
-* **tracking**: namespace /bench_ls (lockstep) resp. /bench_rt (``lockstep:=false``, free-running at
-  ``realtime_factor`` 1, and 0.2 to show what a machine that keeps up gives): mode
-  ``autonomous``, ``~/run_ellipse`` at ``ellipse_v_max`` = 0.17 m/s (the paper's Vmax, eq 55); from the trigger to
-  the ``reached`` event every ``setpoint`` and every ``platform/pose`` is recorded and the two are paired by
-  equal header stamps (the setpoint for t_k against the pose measured at t_k). Figure: RMS and peak of the
-  position distance |p_setpoint - p_measured| (and the rotation angle between the orientations).
-* **loop**: namespace /bench_loop, free-running simulation (``lockstep:=false``, ``realtime_factor`` 1, dt 1 ms),
-  mode ``teleop``, twice: kinematics_node ``tick_on_master:=true`` (a master sample triggers the setpoint, the
-  latency-critical set-up) and ``false`` (the setpoint is computed when platform/pose arrives, sampling the newest
-  master pose). This process publishes ``master/pose`` at 1 kHz on a wall-clock schedule (a smooth path,
-  ckcm_ros.tools.master_sim.master_path), each stamped with the newest simulated time seen on platform/pose,
-  made unique (+1 ns if equal to the previous stamp). Matching a command to the master message that caused it:
+* **tracking**: namespace /bench_ls (lockstep) resp. /bench_rt (``lockstep:=false``, free-running
+  at ``realtime_factor`` 1, and 0.2 to show what a machine that keeps up gives): mode
+  ``autonomous``, ``~/run_ellipse`` at ``ellipse_v_max`` = 0.17 m/s (the paper's Vmax, eq 55); from
+  the trigger to the ``reached`` event every ``setpoint`` and every ``platform/pose`` is recorded
+  and the two are paired by equal header stamps (the setpoint for t_k against the pose measured at
+  t_k). Figure: RMS and peak of the position distance |p_setpoint - p_measured| (and the rotation
+  angle between the orientations).
+* **loop**: namespace /bench_loop, free-running simulation (``lockstep:=false``,
+  ``realtime_factor`` 1, dt 1 ms), mode ``teleop``, twice: kinematics_node ``tick_on_master:=true``
+  (a master sample triggers the setpoint, the latency-critical set-up) and ``false`` (the setpoint
+  is computed when platform/pose arrives, sampling the newest master pose). This process publishes
+  ``master/pose`` at 1 kHz on a wall-clock schedule (a smooth path,
+  ckcm_ros.tools.master_sim.master_path), each stamped with the newest simulated time seen on
+  platform/pose, made unique (+1 ns if equal to the previous stamp). Matching a command to the
+  master message that caused it:
 
-  - the *cause* of the command stamped t_k is the master message the kinematics node used for the setpoint
-    stamped t_k: that setpoint carries the age of the sample in ``points[0].time_from_start`` (t_k - master
-    stamp), and master stamps are unique, so the cause is found by stamps alone (exact). (Fallback for a node
-    without it: the newest master message published before the setpoint's DDS source timestamp, a lower bound.)
-  - each master message is credited with the *first* command it caused; latency = that command's DDS reception
-    time here minus the wall time just before the master message was published. Master messages superseded
-    before any tick used them are counted as ``superseded``.
+  - the *cause* of the command stamped t_k is the master message the kinematics node used for the
+    setpoint stamped t_k: that setpoint carries the age of the sample in
+    ``points[0].time_from_start`` (t_k - master stamp), and master stamps are unique, so the cause
+    is found by stamps alone (exact). (Fallback for a node without it: the newest master message
+    published before the setpoint's DDS source timestamp, a lower bound.)
+  - each master message is credited with the *first* command it caused; latency = that command's
+    DDS reception time here minus the wall time just before the master message was published.
+    Master messages superseded before any tick used them are counted as ``superseded``.
 
-  Also reported: the pipeline latency platform/pose(t_k) written -> actuator/command(t_k) received (the
-  loop's own processing and transport, without the sampling wait of a master sample), the achieved step rate,
-  and missed cycles = simulation steps without a command for them (pose stamps with no command of the same
-  stamp) plus the nodes' own ``missed_cycles`` / ``lockstep_timeout`` counters from /diagnostics.
-* **hop**: a second process publishes geometry_msgs/PoseStamped at 1 kHz with the wall time in header.stamp;
-  latency = DDS reception time here minus that stamp (one rclpy hop between two processes, same QoS as the loop).
+  Also reported: the pipeline latency platform/pose(t_k) written -> actuator/command(t_k) received
+  (the loop's own processing and transport, without the sampling wait of a master sample), the
+  achieved step rate, and missed cycles = simulation steps without a command for them (pose stamps
+  with no command of the same stamp) plus the nodes' own ``missed_cycles`` / ``lockstep_timeout``
+  counters from /diagnostics.
+* **hop**: a second process publishes geometry_msgs/PoseStamped at 1 kHz with the wall time in
+  header.stamp; latency = DDS reception time here minus that stamp (one rclpy hop between two
+  processes, same QoS as the loop).
 """
 
 from __future__ import annotations
@@ -59,7 +67,10 @@ MODEL = CkcmModel(CkcmParams.from_yaml(config_dir() / "ckcm_params.yaml"))
 
 
 def _deep_qos():
-    """Reliable keep-last 5000: the probe may lag a little behind a 1 kHz stream without losing samples."""
+    """Reliable keep-last 5000.
+
+    The probe may lag a little behind a 1 kHz stream without losing samples.
+    """
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(
@@ -147,6 +158,7 @@ class Arm:
         self.node = self.probe.node
 
     def wait_up(self) -> None:
+        """Wait until the kinematics node reports ``initialised``, else raise RuntimeError."""
         from ckcm_ros.tools.client import StatusLog
 
         self.status = StatusLog(self.node, [f"/{self.ns}/kinematics_node"])
@@ -159,12 +171,14 @@ class Arm:
             )
 
     def close(self) -> dict:
+        """Close the probe and stop the arm's processes; returns their exit codes by name."""
         self.probe.close()
         return self.group.stop()
 
 
-# ---------------------------------------------------------------------------------------------- tracking
+# ---------------------------------------------------------------------------------------- tracking
 def bench_tracking(lockstep: bool, logs: Path, realtime_factor: float = 1.0) -> dict:
+    """The tracking figure: the ellipse at 0.17 m/s, setpoints against poses of equal stamps."""
     from geometry_msgs.msg import PoseStamped
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -244,10 +258,11 @@ def bench_tracking(lockstep: bool, logs: Path, realtime_factor: float = 1.0) -> 
     }
 
 
-# ---------------------------------------------------------------------------------------------- 1 kHz loop
+# -------------------------------------------------------------------------------------- 1 kHz loop
 def bench_loop(
     seconds: float, logs: Path, rate: float = 1000.0, tick_on_master: bool = True
 ) -> dict:
+    """The 1 kHz loop figure: master/pose -> actuator/command latency, steps, missed cycles."""
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
     from rclpy.serialization import serialize_message
@@ -274,9 +289,10 @@ def bench_loop(
         rec = {"on": False}
         poses, setpoints, commands = [], [], []
 
-        # raw (CDR) subscriptions keep this probe light: header.stamp is bytes 4..12 of every message (after the
-        # 4-byte encapsulation header), and the setpoint's time_from_start is its last 8 bytes (the last field of
-        # its only point); checked against a full deserialisation of the first setpoint.
+        # raw (CDR) subscriptions keep this probe light: header.stamp is bytes 4..12 of every
+        # message (after the 4-byte encapsulation header), and the setpoint's time_from_start is
+        # its last 8 bytes (the last field of its only point); checked against a full
+        # deserialisation of the first setpoint.
         def on_pose(raw, info):
             t = _raw_stamp(raw)
             sim_now["ns"] = t
@@ -320,8 +336,8 @@ def bench_loop(
         frame = f"{ns}/ckcm_base"
         last_stamp = [0]
 
-        # the whole master stream serialised in advance (the loop only patches header.stamp, bytes 4..12), so
-        # that publishing at 1 kHz costs this process as little CPU as possible
+        # the whole master stream serialised in advance (the loop only patches header.stamp, bytes
+        # 4..12), so that publishing at 1 kHz costs this process as little CPU as possible
         n_msgs = int((seconds + 10.0) * rate)
         path = master_path(np.arange(1, n_msgs + 1) / rate, home)
         stream = [bytearray(serialize_message(pose_stamped_to_msg(0, frame, phi))) for phi in path]
@@ -374,7 +390,7 @@ def bench_loop(
         for t, src, age in sp:
             if t not in cmd:
                 continue
-            if exact:  # the master message carrying the stamp the setpoint says it used (stamps are unique)
+            if exact:  # the master message of the stamp the setpoint used (stamps are unique)
                 j = int(np.searchsorted(m_stamp, t - age, side="left"))
                 if j >= len(m_stamp) or m_stamp[j] != t - age:
                     continue
@@ -440,7 +456,7 @@ def bench_loop(
     }
 
 
-# ---------------------------------------------------------------------------------------------- one hop
+# ----------------------------------------------------------------------------------------- one hop
 def hop_publisher(seconds: float, rate: float) -> None:
     """Child process: PoseStamped at ``rate`` with the wall time in header.stamp."""
     import rclpy
@@ -471,6 +487,7 @@ def hop_publisher(seconds: float, rate: float) -> None:
 
 
 def bench_hop(seconds: float, rate: float = 1000.0) -> dict:
+    """The hop baseline: PoseStamped at ``rate`` from a second process, latency here."""
     from geometry_msgs.msg import PoseStamped
 
     from ckcm_ros.tools.client import Probe
@@ -499,13 +516,14 @@ def bench_hop(seconds: float, rate: float = 1000.0) -> dict:
     }
 
 
-# ---------------------------------------------------------------------------------------------- report
+# ------------------------------------------------------------------------------------------ report
 def r_ns(name: str) -> str:
     """The arm prefix of a child name ('bench_loop_kinematics_node' -> 'bench_loop_')."""
     return "bench_loop_" if name.startswith("bench_loop_") else ""
 
 
 def markdown(res: dict, argv: list[str]) -> str:
+    """The figures of ``res`` as a markdown list."""
     lines = [
         f"Command: `python bench/bench_loop.py {' '.join(argv)}` (ROS_DOMAIN_ID {DOMAIN}, "
         f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end)",
@@ -515,9 +533,10 @@ def markdown(res: dict, argv: list[str]) -> str:
         r = res.get(key)
         if r:
             lines += [
-                f"- ellipse at Vmax 0.17 m/s, {r['mode']}: position RMS {r['position_rms_m'] * 1e6:.4g} um, "
-                f"peak {r['position_peak_m'] * 1e6:.4g} um; orientation RMS {r['orientation_rms_rad'] * 1e6:.4g} "
-                f"urad, peak {r['orientation_peak_rad'] * 1e6:.4g} urad ({r['pairs']} stamp pairs over "
+                f"- ellipse at Vmax 0.17 m/s, {r['mode']}: position RMS "
+                f"{r['position_rms_m'] * 1e6:.4g} um, peak {r['position_peak_m'] * 1e6:.4g} um; "
+                f"orientation RMS {r['orientation_rms_rad'] * 1e6:.4g} urad, peak "
+                f"{r['orientation_peak_rad'] * 1e6:.4g} urad ({r['pairs']} stamp pairs over "
                 f"{r['sim_s']:.2f} s simulated, {r['wall_s']:.1f} s wall)"
             ]
     for key in ("loop_master_trigger", "loop_pose_trigger"):
@@ -527,13 +546,16 @@ def markdown(res: dict, argv: list[str]) -> str:
         m, p = r["master_to_command_ms"], r["pipeline_pose_to_command_ms"]
         trig = "tick_on_master:=true" if r["tick_on_master"] else "tick_on_master:=false"
         lines += [
-            f"- loop ({trig}), {r['rate_hz']:.0f} Hz master for {r['seconds']:.1f} s: simulation {r['sim_steps_per_s']:.0f} "
-            f"steps/s (dt {r['sim_dt_ms']:.3g} ms); master/pose -> actuator/command p50 {m.get('p50', float('nan')):.3f} ms, "
-            f"p99 {m.get('p99', float('nan')):.3f} ms, max {m.get('max', float('nan')):.3f} ms over {m['n']} master "
-            f"messages ({r['superseded_masters']} superseded; matching: {r['matching']}); pipeline "
-            f"platform/pose -> command p50 {p.get('p50', float('nan')):.3f} ms, p99 {p.get('p99', float('nan')):.3f} ms; "
-            f"steps without a command {r['steps_without_command']}, stamp gaps {r['stamp_gaps']}, node counters: "
-            f"missed_cycles {r['node_missed_cycles']}, lockstep_timeout {r['node_lockstep_timeouts']}; CPU per step "
+            f"- loop ({trig}), {r['rate_hz']:.0f} Hz master for {r['seconds']:.1f} s: simulation "
+            f"{r['sim_steps_per_s']:.0f} steps/s (dt {r['sim_dt_ms']:.3g} ms); master/pose -> "
+            f"actuator/command p50 {m.get('p50', float('nan')):.3f} ms, p99 "
+            f"{m.get('p99', float('nan')):.3f} ms, max {m.get('max', float('nan')):.3f} ms over "
+            f"{m['n']} master messages ({r['superseded_masters']} superseded; matching: "
+            f"{r['matching']}); pipeline platform/pose -> command p50 "
+            f"{p.get('p50', float('nan')):.3f} ms, p99 {p.get('p99', float('nan')):.3f} ms; steps "
+            f"without a command {r['steps_without_command']}, stamp gaps {r['stamp_gaps']}, node "
+            f"counters: missed_cycles {r['node_missed_cycles']}, lockstep_timeout "
+            f"{r['node_lockstep_timeouts']}; CPU per step "
             + ", ".join(
                 f"{k.replace(r_ns(k), '')} {v['cpu_ms_per_step']:.2f} ms ({v['cpu_share']:.0%})"
                 for k, v in r["cpu"].items()
@@ -544,14 +566,16 @@ def markdown(res: dict, argv: list[str]) -> str:
     if r:
         h = r["latency_ms"]
         lines += [
-            f"- one rclpy hop between two processes (PoseStamped, {r['rate_hz']:.0f} Hz, {r['seconds']:.0f} s): "
-            f"p50 {h.get('p50', float('nan')):.3f} ms, p99 {h.get('p99', float('nan')):.3f} ms, max "
-            f"{h.get('max', float('nan')):.3f} ms, {r['received']}/{r['sent']} received"
+            f"- one rclpy hop between two processes (PoseStamped, {r['rate_hz']:.0f} Hz, "
+            f"{r['seconds']:.0f} s): p50 {h.get('p50', float('nan')):.3f} ms, p99 "
+            f"{h.get('p99', float('nan')):.3f} ms, max {h.get('max', float('nan')):.3f} ms, "
+            f"{r['received']}/{r['sent']} received"
         ]
     return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the chosen benchmarks (or ``--hop-publisher``); print the figures as markdown."""
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["--hop-publisher"]:
         hop_publisher(float(argv[1]), float(argv[2]))

@@ -3,17 +3,19 @@
 
 Measures, on this machine and in the same run:
 
-* single-pose full inverse dynamics: ``model.actuator_forces(phi, phid, phidd)`` (IK + J + D + h + G + tau),
-  for every (link_model, platform_inertia) option                       -- target <= 3 x one 6x6 solve
-* the simplified model of eq (57) (``simplified=True``, velocity products dropped) beside it, single and
-  batched
-* batched inverse dynamics at N = 10,000 poses: poses/s                          -- target >= 1,000,000 /s
-* forward kinematics from a neighbouring pose to 1e-12 m: Newton iterations      -- target <= 5
-* single-pose forward kinematics from a neighbouring pose                -- target <= 6 x one 6x6 solve
-* batched forward kinematics at N = 10,000: solves/s                              -- target >= 50,000 /s
+* single-pose full inverse dynamics: ``model.actuator_forces(phi, phid, phidd)``
+  (IK + J + D + h + G + tau), for every (link_model, platform_inertia) option
+                                                              -- target <= 3 x one 6x6 solve
+* the simplified model of eq (57) (``simplified=True``, velocity products dropped) beside it,
+  single and batched
+* batched inverse dynamics at N = 10,000 poses: poses/s       -- target >= 1,000,000 /s
+* forward kinematics from a neighbouring pose to 1e-12 m: Newton iterations -- target <= 5
+* single-pose forward kinematics from a neighbouring pose     -- target <= 6 x one 6x6 solve
+* batched forward kinematics at N = 10,000: solves/s          -- target >= 50,000 /s
 * single-pose and batched forward dynamics ``model.forward_dynamics(phi, phid, tau)``
 * single-pose and batched ``model.measured_state(lengths, rates, guess)`` (FK from a neighbouring
-  pose, phidot, the singularity measure and the workspace verdict) and ``model.check_workspace(phi)``
+  pose, phidot, the singularity measure and the workspace verdict) and
+  ``model.check_workspace(phi)``
 * the import time of the compiled kernels (``ckcm_ros.model.kernels``) in a fresh interpreter: cold
   (``NUMBA_CACHE_DIR`` a new empty directory: everything compiles) and with that cache warm
 * the same figures for a 6x6 ``numpy.linalg.solve`` (single call and batched), and the ratios.
@@ -83,8 +85,14 @@ def valid_states(model: CkcmModel, n: int, rng: np.random.Generator):
 
 
 def import_times() -> dict:
-    """Seconds to import ckcm_ros.model.kernels in a fresh interpreter: cold, then warm (same cache)."""
-    code = "import time; t = time.perf_counter(); import ckcm_ros.model.kernels; print(time.perf_counter() - t)"
+    """Seconds to import ckcm_ros.model.kernels in a fresh interpreter.
+
+    Cold (a new empty cache), then warm (the same cache).
+    """
+    code = (
+        "import time; t = time.perf_counter(); import ckcm_ros.model.kernels; "
+        "print(time.perf_counter() - t)"
+    )
     out = {}
     with tempfile.TemporaryDirectory(prefix="ckcm_numba_cache_") as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
@@ -108,6 +116,7 @@ def _figures(single: Timing, batch: Timing, solve1: Timing, solve_n: Timing, uni
 
 
 def run(quick: bool) -> dict:
+    """Time every figure of the module docstring; returns them and the targets met."""
     repeats = 5 if quick else 21
     calls = 100 if quick else 300
     rng = np.random.default_rng(1989)
@@ -141,12 +150,27 @@ def run(quick: bool) -> dict:
         model = CkcmModel(params, link_model=lm, platform_inertia=pi)
         phi, phid, phidd = valid_states(model, N_BATCH, rng)
         one = (phi[0], phid[0], phidd[0])
-        single = timing(lambda: model.actuator_forces(*one), calls, repeats)
-        batch = timing(lambda: model.actuator_forces(phi, phid, phidd), 1, repeats)
-        inv[f"{lm}/{pi}"] = _figures(single, batch, solve1, solve_n, "poses")
-        single = timing(lambda: model.actuator_forces(*one, simplified=True), calls, repeats)
+        # the loop's values bound as defaults (timing() calls fn within the iteration anyway)
+        single = timing(lambda model=model, one=one: model.actuator_forces(*one), calls, repeats)
         batch = timing(
-            lambda: model.actuator_forces(phi, phid, phidd, simplified=True), 1, repeats
+            lambda model=model, phi=phi, phid=phid, phidd=phidd: model.actuator_forces(
+                phi, phid, phidd
+            ),
+            1,
+            repeats,
+        )
+        inv[f"{lm}/{pi}"] = _figures(single, batch, solve1, solve_n, "poses")
+        single = timing(
+            lambda model=model, one=one: model.actuator_forces(*one, simplified=True),
+            calls,
+            repeats,
+        )
+        batch = timing(
+            lambda model=model, phi=phi, phid=phid, phidd=phidd: model.actuator_forces(
+                phi, phid, phidd, simplified=True
+            ),
+            1,
+            repeats,
         )
         inv[f"{lm}/{pi} eq 57"] = _figures(single, batch, solve1, solve_n, "poses")
     results["inverse_dynamics"] = inv
@@ -208,6 +232,7 @@ def run(quick: bool) -> dict:
 
 
 def report(r: dict) -> str:
+    """The figures of ``run`` as plain text for the terminal."""
     s = r["solve6"]
     lines = [
         f"load average {r['load_average_1min_before']:.1f} -> {r['load_average_1min_after']:.1f} "
@@ -218,14 +243,16 @@ def report(r: dict) -> str:
     ]
     for name, v in r["inverse_dynamics"].items():
         lines.append(
-            f"  {name:18s} single {v['single_us']:6.1f} us ({v['single_us_best']:6.1f}) "
-            f"= {v['single_ratio_to_solve6']:5.1f} x solve;  batched {v['batch_poses_per_s']:>9,.0f} "
-            f"poses/s ({v['batch_poses_per_s_best']:,.0f}) = {v['batch_ratio_to_solve6']:.3f} x solve"
+            f"  {name:18s} single {v['single_us']:6.1f} us ({v['single_us_best']:6.1f}) = "
+            f"{v['single_ratio_to_solve6']:5.1f} x solve;  batched "
+            f"{v['batch_poses_per_s']:>9,.0f} poses/s ({v['batch_poses_per_s_best']:,.0f}) = "
+            f"{v['batch_ratio_to_solve6']:.3f} x solve"
         )
     v = r["forward_dynamics"]
     lines.append(
-        f"forward dynamics: single {v['single_us']:.1f} us ({v['single_us_best']:.1f}) "
-        f"= {v['single_ratio_to_solve6']:.1f} x solve;  batched {v['batch_poses_per_s']:,.0f} poses/s"
+        f"forward dynamics: single {v['single_us']:.1f} us ({v['single_us_best']:.1f}) = "
+        f"{v['single_ratio_to_solve6']:.1f} x solve;  batched {v['batch_poses_per_s']:,.0f} "
+        "poses/s"
     )
     for name in ("measured_state", "check_workspace"):
         v = r[name]
@@ -239,11 +266,12 @@ def report(r: dict) -> str:
         f"kernels import: cold {k['import_cold_s']:.1f} s, warm cache {k['import_warm_s']:.2f} s",
         f"forward kinematics from a neighbouring pose (+-{f['neighbour_offset'][0]} m, "
         f"+-{f['neighbour_offset'][3]} rad):",
-        f"  iterations max {f['iterations_max']}, median {f['iterations_median']:.0f}; "
-        f"residual max {f['residual_max_m']:.1e} m; converged {100 * f['converged_fraction']:.1f} %",
-        f"  single {f['single_us']:.1f} us ({f['single_us_best']:.1f}) = {f['single_ratio_to_solve6']:.1f} x "
-        f"solve;  batched {f['batch_solves_per_s']:,.0f} solves/s ({f['batch_solves_per_s_best']:,.0f}) "
-        f"= {f['batch_ratio_to_solve6']:.3f} x solve",
+        f"  iterations max {f['iterations_max']}, median {f['iterations_median']:.0f}; residual "
+        f"max {f['residual_max_m']:.1e} m; converged {100 * f['converged_fraction']:.1f} %",
+        f"  single {f['single_us']:.1f} us ({f['single_us_best']:.1f}) = "
+        f"{f['single_ratio_to_solve6']:.1f} x solve;  batched {f['batch_solves_per_s']:,.0f} "
+        f"solves/s ({f['batch_solves_per_s_best']:,.0f}) = {f['batch_ratio_to_solve6']:.3f} x "
+        "solve",
         "targets: "
         + ", ".join(f"{k} {'OK' if ok else 'MISSED'}" for k, ok in r["targets_met"].items()),
     ]
@@ -272,8 +300,8 @@ def markdown(r: dict, command: str) -> str:
     ]
     for name, v in r["inverse_dynamics"].items():
         rows.append(
-            f"| inverse dynamics, single pose, `{name}` | {v['single_us']:.1f} us ({v['single_us_best']:.1f}) "
-            f"| {v['single_ratio_to_solve6']:.1f} x the solve time | "
+            f"| inverse dynamics, single pose, `{name}` | {v['single_us']:.1f} us "
+            f"({v['single_us_best']:.1f}) | {v['single_ratio_to_solve6']:.1f} x the solve time | "
             + (
                 "-"
                 if name.endswith("eq 57")
@@ -283,9 +311,9 @@ def markdown(r: dict, command: str) -> str:
         )
     for name, v in r["inverse_dynamics"].items():
         rows.append(
-            f"| inverse dynamics, batched N = {r['n_batch']:,}, `{name}` | {v['batch_poses_per_s']:,.0f} "
-            f"poses/s ({v['batch_poses_per_s_best']:,.0f}) | {v['batch_ratio_to_solve6']:.3f} x the solve "
-            "rate | "
+            f"| inverse dynamics, batched N = {r['n_batch']:,}, `{name}` | "
+            f"{v['batch_poses_per_s']:,.0f} poses/s ({v['batch_poses_per_s_best']:,.0f}) | "
+            f"{v['batch_ratio_to_solve6']:.3f} x the solve rate | "
             + (
                 "-"
                 if name.endswith("eq 57")
@@ -297,8 +325,9 @@ def markdown(r: dict, command: str) -> str:
     rows += [
         f"| forward dynamics, single pose | {v['single_us']:.1f} us ({v['single_us_best']:.1f}) | "
         f"{v['single_ratio_to_solve6']:.1f} x the solve time | - |",
-        f"| forward dynamics, batched N = {r['n_batch']:,} | {v['batch_poses_per_s']:,.0f} poses/s "
-        f"({v['batch_poses_per_s_best']:,.0f}) | {v['batch_ratio_to_solve6']:.3f} x the solve rate | - |",
+        f"| forward dynamics, batched N = {r['n_batch']:,} | {v['batch_poses_per_s']:,.0f} "
+        f"poses/s ({v['batch_poses_per_s_best']:,.0f}) | {v['batch_ratio_to_solve6']:.3f} x the "
+        "solve rate | - |",
         *(
             _call_rows(name, r[name], r["n_batch"])
             for name in ("measured_state", "check_workspace")
@@ -309,21 +338,25 @@ def markdown(r: dict, command: str) -> str:
         f"<= 2 s: {ok('import_warm<=2s')} |",
     ]
     rows += [
-        f"| FK Newton iterations from a neighbouring pose (max / median) | {f['iterations_max']} / "
-        f"{f['iterations_median']:.0f}, max residual {f['residual_max_m']:.1e} m, "
-        f"{100 * f['converged_fraction']:.0f} % converged | - | <= 5 to 1e-12 m: {ok('fk_iterations<=5')} |",
+        f"| FK Newton iterations from a neighbouring pose (max / median) | {f['iterations_max']} "
+        f"/ {f['iterations_median']:.0f}, max residual {f['residual_max_m']:.1e} m, "
+        f"{100 * f['converged_fraction']:.0f} % converged | - | <= 5 to 1e-12 m: "
+        f"{ok('fk_iterations<=5')} |",
         f"| FK, single solve | {f['single_us']:.1f} us ({f['single_us_best']:.1f}) | "
-        f"{f['single_ratio_to_solve6']:.1f} x the solve time | <= 6 x: {ok('fk_single<=6xsolve')} |",
+        f"{f['single_ratio_to_solve6']:.1f} x the solve time | <= 6 x: "
+        f"{ok('fk_single<=6xsolve')} |",
         f"| FK, batched N = {r['n_batch']:,} | {f['batch_solves_per_s']:,.0f} solves/s "
-        f"({f['batch_solves_per_s_best']:,.0f}) | {f['batch_ratio_to_solve6']:.3f} x the solve rate | "
-        f">= 50,000/s: {ok('fk_batch>=50k/s')} |",
-        f"| yardstick: 6x6 `numpy.linalg.solve` | {s['single_us']:.2f} us ({s['single_us_best']:.2f}); "
-        f"{s['batch_solves_per_s']:,.0f} solves/s batched ({s['batch_solves_per_s_best']:,.0f}) | 1 | - |",
+        f"({f['batch_solves_per_s_best']:,.0f}) | {f['batch_ratio_to_solve6']:.3f} x the solve "
+        f"rate | >= 50,000/s: {ok('fk_batch>=50k/s')} |",
+        f"| yardstick: 6x6 `numpy.linalg.solve` | {s['single_us']:.2f} us "
+        f"({s['single_us_best']:.2f}); {s['batch_solves_per_s']:,.0f} solves/s batched "
+        f"({s['batch_solves_per_s_best']:,.0f}) | 1 | - |",
     ]
     return (
         f"Command: `{command}`\n\n"
-        f"Machine: {r['machine']}, {r['cores']} cores, 1-minute load average {r['load_average_1min_before']:.1f} "
-        f"before and {r['load_average_1min_after']:.1f} after the run (other processes sharing the cores); "
+        f"Machine: {r['machine']}, {r['cores']} cores, 1-minute load average "
+        f"{r['load_average_1min_before']:.1f} before and "
+        f"{r['load_average_1min_after']:.1f} after the run (other processes sharing the cores); "
         f"Python {r['python']}, numpy {r['numpy']}; {r['repeats']} repeats after a "
         f'warm-up; "neighbouring pose" = guess within +-{f["neighbour_offset"][0]} m and '
         f"+-{f['neighbour_offset'][3]} rad of the solution.\n\n" + "\n".join(rows) + "\n"
@@ -331,6 +364,7 @@ def markdown(r: dict, command: str) -> str:
 
 
 def main(argv=None) -> int:
+    """Run the benchmark, print the report, optionally write JSON and markdown."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats (a few seconds)")
     ap.add_argument("--json", metavar="OUT", help="also write the figures as JSON to OUT")

@@ -1,14 +1,14 @@
 """Online payload identification in the closed loop: the figures of docs/benchmarks.md.
 
 The loop is the product's model code without transport, stepped at 1 kHz in lockstep: the plant
-(`model.plant.Plant`, RK4, carrying the part), the computed-torque law (`model.controller`), and the
-identification the inverse-dynamics node runs (`model.payload_estimator.OnlineIdentification`),
+(`model.plant.Plant`, RK4, carrying the part), the computed-torque law (`model.controller`), and
+the identification the inverse-dynamics node runs (`model.payload_estimator.OnlineIdentification`),
 fed with the measured state (forward kinematics of the measured lengths) and the applied forces.
 The motion is the node's autonomous plan: the paper's ellipse at 17 cm/s, a jerk-limited move to
 home, then the excitation of ``~/run_excitation`` (model.excitation, 5 s).
 
-The part: 10 kg at c = (0.05, 0.02, -0.03) m in the payload frame, with the inertia about its centre
-of mass of a 0.2 x 0.15 x 0.1 m block, tilted (non-diagonal). The controller starts from no
+The part: 10 kg at c = (0.05, 0.02, -0.03) m in the payload frame, with the inertia about its
+centre of mass of a 0.2 x 0.15 x 0.1 m block, tilted (non-diagonal). The controller starts from no
 payload.
 
     python bench/bench_payload.py            # every case, a table; --json FILE for the figures
@@ -48,6 +48,8 @@ GAINS = law.Gains.of(3600.0, 120.0, 3600.0, 120.0)
 
 @dataclass
 class Case:
+    """One closed-loop case: identification mode, measurement noise, an optional release."""
+
     name: str
     adapt: str = "estimate"  # hold, estimate or use
     noise_length: float = 0.0  # m
@@ -59,6 +61,8 @@ class Case:
 
 @dataclass
 class Run:
+    """A case's result: per-step estimate, truth and tracking error, detected changes, CPU."""
+
     t: np.ndarray
     estimates: np.ndarray  # (N, 10) pi after each step
     truth: np.ndarray  # (N, 10) the plant's pi
@@ -78,6 +82,7 @@ def motion(model: CkcmModel):
 
 
 def run_case(case: Case, seconds: float | None = None) -> Run:
+    """Run one case in the closed loop: the whole plan and 1 s more, or ``seconds``."""
     params = CkcmParams()
     controller = CkcmModel(params)  # exact model, no payload configured
     plan, start = motion(controller)
@@ -142,10 +147,12 @@ def errors(pi: np.ndarray, truth: pl.RigidPayload) -> dict:
 
 
 def consistent(run: Run) -> bool:
+    """Whether every estimate of the run is physically consistent, to 1e-9."""
     return bool(np.all(pl.is_physical(run.estimates, tol=1e-9)))
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the cases and print their figures as JSON."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", default=None, help="write the figures to this file")
     args = ap.parse_args(argv)

@@ -1,47 +1,58 @@
-"""The real-time loop judged from outside the nodes: from a recorded bag, read with a third-party MCAP reader.
+"""Real-time loop judged from outside the nodes: a recorded bag, read by a third-party MCAP reader.
 
-    python bench/bench_realtime.py --quick                            # one arm, four topics, ellipse + 5 s teleop
-    python bench/bench_realtime.py --arms left --json out/rt.json     # one arm, full (60 s teleop)
-    python bench/bench_realtime.py --arms left right --record all     # both arms, every topic recorded, losses
-    python bench/bench_realtime.py --analyze BAG_DIR [--windows FILE] # only the analysis of an existing bag
+    # one arm, four topics, ellipse + 5 s teleop
+    python bench/bench_realtime.py --quick
+    # one arm, full (60 s teleop)
+    python bench/bench_realtime.py --arms left --json out/rt.json
+    # both arms, every topic recorded, losses
+    python bench/bench_realtime.py --arms left right --record all
+    # only the analysis of an existing bag
+    python bench/bench_realtime.py --analyze BAG_DIR [--windows FILE]
 
 What runs: per arm the three nodes as separate processes, started as ``ros2 run`` starts them
-(:mod:`ckcm_ros.tools.procs`; ``--arm-cmd composed``: one ``ckcm_arm`` process per arm with the same
-``--ros-args``), free-running (``actuator_sim_node`` ``lockstep:=false``, everything else from config/*.yaml),
-plus one ``ckcm_recorder`` process recording the four loop topics of every arm (``--record four``:
-``actuator/state``, ``actuator/command``, ``setpoint``, ``platform/pose``) or every topic (``--record all``:
-``ckcm_recorder -a``). This process only drives the tasks through the nodes' standard interfaces (parameter
-services, ``~/run_ellipse``, ``~/status`` events) and, in teleop, publishes ``master/pose`` at 1 kHz on a wall-clock
-schedule (stamped with the newest simulated time seen on ``platform/pose``, made unique, as bench_loop.py does).
+(:mod:`ckcm_ros.tools.procs`; ``--arm-cmd composed``: one ``ckcm_arm`` process per arm with the
+same ``--ros-args``), free-running (``actuator_sim_node`` ``lockstep:=false``, everything else from
+config/*.yaml), plus one ``ckcm_recorder`` process recording the four loop topics of every arm
+(``--record four``: ``actuator/state``, ``actuator/command``, ``setpoint``, ``platform/pose``) or
+every topic (``--record all``: ``ckcm_recorder -a``). This process only drives the tasks through
+the nodes' standard interfaces (parameter services, ``~/run_ellipse``, ``~/status`` events) and, in
+teleop, publishes ``master/pose`` at 1 kHz on a wall-clock schedule (stamped with the newest
+simulated time seen on ``platform/pose``, made unique, as bench_loop.py does).
 Every child runs with the loopback Fast DDS profile (docs/networking.md) on its own domain
 (``BENCH_RT_DOMAIN``, default 91).
-Everything is stopped with SIGINT (the nodes first, then the recorder, which drains what DDS holds).
+Everything is stopped with SIGINT (the nodes first, then the recorder, which drains what DDS
+holds).
 
-What is judged, from the bag alone (``publish_time`` of each MCAP message = the DDS source timestamp written by
-the publishing process; ``header.stamp`` = simulated time of the step), per arm and per task window (wall-clock
-interval recorded by this process: ellipse = trigger .. the last ``reached`` event; teleop = the ``--seconds``
-after a 1.5 s warm-up):
+What is judged, from the bag alone (``publish_time`` of each MCAP message = the DDS source
+timestamp written by the publishing process; ``header.stamp`` = simulated time of the step), per
+arm and per task window (wall-clock interval recorded by this process: ellipse = trigger .. the
+last ``reached`` event; teleop = the ``--seconds`` after a 1.5 s warm-up):
 
-* steps per wall second: distinct ``actuator/state`` stamps whose first publication falls in the window,
-  divided by its length (also the slowest full second);
-* own-command fraction: share of those steps for which some ``actuator/command`` carries the same stamp;
-* latency state -> command: publish_time of the first command stamped t_k minus publish_time of the first state
-  stamped t_k (both written on the same machine clock), p50 / p99 / max over the steps that got a command;
-* tracking: |p_setpoint - p_pose| at equal header stamps (setpoint for t_k against the pose measured at t_k),
-  RMS and peak, for the steps of the window;
-* losses: topics that are published once per step (``actuator/state``, ``platform/pose``, ``clock``) must show
-  consecutive stamps (multiples of dt) from their first to their last recorded message: every missing multiple
-  is a message published and not recorded; plus the recorder's own report (``metadata.yaml`` custom_data
-  ``ckcm_ros.recorder.drops``) and the per-topic count of the MCAP files against ``metadata.yaml``.
-* CPU per step: utime + stime of every child (``/proc/<pid>/stat``) at the start and end of each task window,
-  divided by that arm's steps in the window (the recorder and this process: by all arms' steps).
+* steps per wall second: distinct ``actuator/state`` stamps whose first publication falls in the
+  window, divided by its length (also the slowest full second);
+* own-command fraction: share of those steps for which some ``actuator/command`` carries the same
+  stamp;
+* latency state -> command: publish_time of the first command stamped t_k minus publish_time of the
+  first state stamped t_k (both written on the same machine clock), p50 / p99 / max over the steps
+  that got a command;
+* tracking: |p_setpoint - p_pose| at equal header stamps (setpoint for t_k against the pose
+  measured at t_k), RMS and peak, for the steps of the window;
+* losses: topics that are published once per step (``actuator/state``, ``platform/pose``,
+  ``clock``) must show consecutive stamps (multiples of dt) from their first to their last recorded
+  message: every missing multiple is a message published and not recorded; plus the recorder's own
+  report (``metadata.yaml`` custom_data ``ckcm_ros.recorder.drops``) and the per-topic count of the
+  MCAP files against ``metadata.yaml``.
+* CPU per step: utime + stime of every child (``/proc/<pid>/stat``) at the start and end of each
+  task window, divided by that arm's steps in the window (the recorder and this process: by all
+  arms' steps).
 
 The reader is the ``mcap`` package with ``mcap_ros2`` decoding; ckcm_ros.bag is not used to read.
-Run against another checkout (e.g. a ``git worktree`` of HEAD) with ``cd <tree> && PYTHONPATH=<tree>
-<venv>/bin/python bench/bench_realtime.py --python-m``: the nodes then start as ``python -m ckcm_ros.nodes.<node>``
-instead of the console scripts (which import the editable install). Run it from the tree's directory: an
-interpreter puts the current directory first on sys.path, so started from another checkout it imports that
-checkout's ckcm_ros. ``BENCH_RT_PYTHON_M=1`` is the same as ``--python-m``; the report says where ckcm_ros came from.
+Run against another checkout (e.g. a ``git worktree`` of HEAD) with ``cd <tree> &&
+PYTHONPATH=<tree> <venv>/bin/python bench/bench_realtime.py --python-m``: the nodes then start as
+``python -m ckcm_ros.nodes.<node>`` instead of the console scripts (which import the editable
+install). Run it from the tree's directory: an interpreter puts the current directory first on
+sys.path, so started from another checkout it imports that checkout's ckcm_ros.
+``BENCH_RT_PYTHON_M=1`` is the same as ``--python-m``; the report says where ckcm_ros came from.
 """
 
 from __future__ import annotations
@@ -85,7 +96,7 @@ TARGETS = {
 }
 
 
-# ============================================================================================== analysis (pure)
+# ================================================================================= analysis (pure)
 def _pct(x) -> dict:
     x = np.asarray(x, dtype=float)
     if x.size == 0:
@@ -106,7 +117,10 @@ def _stamp_ns(msg) -> int:
 
 
 class _Series:
-    """One topic: header stamps, publish times and (for poses) positions and quaternions, in file order."""
+    """One topic in file order.
+
+    Header stamps, publish times and (for poses) positions and quaternions.
+    """
 
     def __init__(self) -> None:
         self.stamp: list[int] = []
@@ -149,8 +163,9 @@ def _first_by_stamp(s: dict) -> dict:
 def read_bag(bag_dir: Path, decode_topics: Iterable[str] | None = None) -> tuple[dict, dict, dict]:
     """Read every .mcap file of ``bag_dir`` with the ``mcap`` reader, decoding with ``mcap_ros2``.
 
-    Returns (series per decoded topic as arrays, message count per topic, publish times per topic). Decoded:
-    ``decode_topics`` if given, else every topic ending in one of LOOP_TOPICS or ``/clock``.
+    Returns (series per decoded topic as arrays, message count per topic, publish times per topic).
+    Decoded: ``decode_topics`` if given, else every topic ending in one of LOOP_TOPICS or
+    ``/clock``.
     """
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
@@ -264,8 +279,8 @@ def _window_figures(ns: str, ser: dict, t0: int, t1: int, dt: int) -> dict:
         out["steps_per_s_max_1s"] = int(bins.max())
     out["sim_s"] = float((st.max() - st.min()) * 1e-9) if st.size else 0.0
     out["realtime_factor"] = out["sim_s"] / seconds
-    # state stamps missing between recorded ones: published and not recorded (the simulation steps by dt), so
-    # with losses the recorded figures of the window come from an incomplete bag
+    # state stamps missing between recorded ones: published and not recorded (the simulation steps
+    # by dt), so with losses the recorded figures of the window come from an incomplete bag
     out["skipped_steps"] = _gaps(st, dt)
     out["steps_per_s_incl_missing"] = (st.size + out["skipped_steps"]) / seconds
     out["state_repeats"] = state["repeats"]
@@ -284,8 +299,9 @@ def _window_figures(ns: str, ser: dict, t0: int, t1: int, dt: int) -> dict:
     lat = (cmd["pub"][ci] - st_pub[has]) * 1e-6
     out["latency_ms"] = _pct(lat)
     out["negative_latencies"] = int(np.count_nonzero(lat < 0))
-    # command lag in steps: how old the newest command was when each state was published is not in the bag;
-    # what is: the share of steps whose command was published after the next state (a step run on a stale one)
+    # command lag in steps: how old the newest command was when each state was published is not in
+    # the bag; what is: the share of steps whose command was published after the next state (a step
+    # run on a stale one)
     if st.size > 1 and has.any():
         nxt = np.searchsorted(state["stamp"], st[has]) + 1
         ok = nxt < state["stamp"].size
@@ -309,12 +325,13 @@ def _window_figures(ns: str, ser: dict, t0: int, t1: int, dt: int) -> dict:
 def analyze(bag_dir, windows: Sequence[dict] | None = None) -> dict:
     """The figures of a recorded bag, per arm namespace and task window.
 
-    ``windows``: [{"arm": "/left", "task": "ellipse", "t0_ns": wall, "t1_ns": wall}, ...] (publish-time
-    intervals); default: one window "all" per arm over the whole recording. Returns::
+    ``windows``: [{"arm": "/left", "task": "ellipse", "t0_ns": wall, "t1_ns": wall}, ...]
+    (publish-time intervals); default: one window "all" per arm over the whole recording. Returns::
 
         {"bag": ..., "arms": {"/left": {"dt_ns": .., "windows": {"ellipse": {figures}, ...},
                                         "losses": {topic: {...}}}, ...},
-         "topics": {topic: {"count": n, "metadata_count": m}}, "recorder_drops": "0", "lost_total": n}
+         "topics": {topic: {"count": n, "metadata_count": m}},
+         "recorder_drops": "0", "lost_total": n}
     """
     bag_dir = Path(bag_dir)
     ser, counts, pubs = read_bag(bag_dir)
@@ -360,8 +377,8 @@ def analyze(bag_dir, windows: Sequence[dict] | None = None) -> dict:
                 "last_stamp_ns": int(su[-1]) if su.size else None,
                 "missing_stamps": lost,
             }
-        # command and force_terms are published together (one pair per computed command); compare counts
-        # over the windows, where both subscriptions certainly exist
+        # command and force_terms are published together (one pair per computed command); compare
+        # counts over the windows, where both subscriptions certainly exist
         ft = pubs.get(f"{ns}/actuator/force_terms")
         if ft is not None and f"{ns}/actuator/command" in pubs:
             cp = pubs[f"{ns}/actuator/command"]
@@ -379,14 +396,14 @@ def analyze(bag_dir, windows: Sequence[dict] | None = None) -> dict:
             lost_total += abs(md_counts[topic] - n)
     zero_pub = [t for t, p in pubs.items() if p.size and int(p.min()) <= 0]
     res["topics_without_publish_time"] = zero_pub
-    # the recorder's own count (sequence gaps / DDS lost events over every topic): reported beside the
-    # independent figure, not added to it (both see the same losses)
+    # the recorder's own count (sequence gaps / DDS lost events over every topic): reported beside
+    # the independent figure, not added to it (both see the same losses)
     res["recorder_drops"] = (md.get("custom_data") or {}).get("ckcm_ros.recorder.drops")
     res["lost_total"] = lost_total
     return res
 
 
-# ============================================================================================== processes
+# ======================================================================================= processes
 def cpu_seconds(pid: int) -> float:
     """Utime + stime of a process so far [s] (Linux /proc/<pid>/stat)."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
@@ -429,9 +446,11 @@ def arm_available(arm_cmd: str, python_m: bool) -> str | None:
 def start_arm(
     group, arm: str, params: dict, arm_cmd: str = "separate", python_m: bool = False
 ) -> list:
-    """Start one arm as ``ros2 run`` would: ``separate``, three node processes; ``composed``, one
-    ``ckcm_arm`` process (``ckcm_ros.tools.procs.composed_spec``: every node's params file, each
-    ``-p`` override given to its node only).
+    """Start one arm as ``ros2 run`` would.
+
+    ``separate``: three node processes; ``composed``: one ``ckcm_arm`` process
+    (``ckcm_ros.tools.procs.composed_spec``: every node's params file, each ``-p`` override given
+    to its node only).
     """
     from ckcm_ros.tools.procs import ARM_EXECUTABLE, NODES, composed_spec, node_spec
 
@@ -449,6 +468,7 @@ def start_arm(
 
 
 def recorder_command(bag: Path, arms: Sequence[str], record: str, python_m: bool) -> list[str]:
+    """The recorder's command line: every topic, or the loop topics of ``arms``."""
     cmd = _exe("recorder", python_m) + ["-o", str(bag)]
     if record == "all":
         return cmd + ["-a"]
@@ -486,6 +506,7 @@ class Bench:
 
     # -- start / stop ---------------------------------------------------------------------------
     def start(self) -> None:
+        """Start the recorder, then the arms; wait until every arm is up and recorded."""
         from ckcm_ros.tools.client import Probe, StatusLog
 
         self.recorder = self.group.start(
@@ -505,7 +526,7 @@ class Bench:
         self.status = StatusLog(self.node, [f"/{a}/kinematics_node" for a in self.arms])
         for a in self.arms:
             if not self.probe.spin_until(
-                lambda: self.status.find(f"/{a}/kinematics_node", "initialised"), 120.0
+                lambda a=a: self.status.find(f"/{a}/kinematics_node", "initialised"), 120.0
             ):
                 raise RuntimeError(f"/{a} did not come up: " + self._tails())
         topics = [f"/{a}/{t}" for a in self.arms for t in LOOP_TOPICS]
@@ -538,6 +559,7 @@ class Bench:
         return " | ".join(f"{c.name}: {c.log_tail(5)}" for c in self.group.children)
 
     def stop(self) -> dict:
+        """Stop the arms, then the recorder (which drains what DDS holds); returns exit codes."""
         if self.probe is not None:
             self.probe.close()
             self.probe = None
@@ -550,6 +572,7 @@ class Bench:
 
     # -- windows --------------------------------------------------------------------------------
     def snapshot(self) -> dict:
+        """CPU seconds (utime + stime) of this process and of every live child, by name."""
         out = {"bench": cpu_seconds(os.getpid())}
         for c in self.group.children:
             try:
@@ -559,12 +582,14 @@ class Bench:
         return out
 
     def window(self, task: str, t0: int, t1: int, cpu0: dict, cpu1: dict) -> None:
+        """Record a task's wall-clock window [ns] for every arm, and its CPU snapshots."""
         for a in self.arms:
             self.windows.append({"arm": f"/{a}", "task": task, "t0_ns": t0, "t1_ns": t1})
         self.cpu.append({"task": task, "t0_ns": t0, "t1_ns": t1, "cpu0": cpu0, "cpu1": cpu1})
 
     # -- tasks ----------------------------------------------------------------------------------
     def ellipse(self) -> None:
+        """The ellipse window: ``~/run_ellipse`` on every arm until each reports it reached."""
         from ckcm_ros.tools.client import set_parameters, trigger
 
         for a in self.arms:
@@ -576,11 +601,13 @@ class Bench:
         for a in self.arms:
             ok, message = trigger(self.node, f"/{a}/kinematics_node/run_ellipse")
             assert ok, message
+
         def done():
             return all(
-                    self.status.find(f"/{a}/kinematics_node", "reached", since, goal="ellipse")
-                    for a in self.arms
-                )
+                self.status.find(f"/{a}/kinematics_node", "reached", since, goal="ellipse")
+                for a in self.arms
+            )
+
         if not self.probe.spin_until(done, 600.0):
             raise RuntimeError("ellipse not reached within 600 s: " + self._tails())
         t1, cpu1 = time.time_ns(), self.snapshot()
@@ -588,6 +615,7 @@ class Bench:
         self.events.append(f"ellipse: {(t1 - t0) * 1e-9:.1f} s wall")
 
     def teleop(self, seconds: float, rate: float = 1000.0) -> None:
+        """The teleop window: ``master/pose`` streamed to every arm at ``rate`` for ``seconds``."""
         from geometry_msgs.msg import PoseStamped
         from rclpy.serialization import serialize_message
 
@@ -650,8 +678,8 @@ class Bench:
                     pubs[a].publish(bytes(buf))
                 sent["n"] += 1
 
-        # teleop first, then the stream (an operator switches over, then moves the master arm): the mode
-        # change must not wait behind a 1 kHz stream in a saturated arm process
+        # teleop first, then the stream (an operator switches over, then moves the master arm): the
+        # mode change must not wait behind a 1 kHz stream in a saturated arm process
         for a in self.arms:
             ok = set_parameters(self.node, f"/{a}/kinematics_node", {"mode": "teleop"})[0]
             assert ok[0], ok
@@ -682,13 +710,15 @@ class Bench:
             "late_ticks_over_5ms": sent["late"],
         }
         self.events.append(
-            f"teleop: {(t1 - t0) * 1e-9:.1f} s wall, master {self.master_stream['achieved_hz']:.0f} Hz"
+            f"teleop: {(t1 - t0) * 1e-9:.1f} s wall, master "
+            f"{self.master_stream['achieved_hz']:.0f} Hz"
         )
 
 
 def cpu_per_step(cpu: list[dict], res: dict, arms: Sequence[str]) -> dict:
-    """CPU us per simulation step per process and task: the arm's processes by that arm's steps, the
-    recorder and this process by all arms' steps.
+    """CPU us per simulation step per process and task.
+
+    The arm's processes by that arm's steps, the recorder and this process by all arms' steps.
     """
     out: dict = {}
     for c in cpu:
@@ -715,7 +745,7 @@ def cpu_per_step(cpu: list[dict], res: dict, arms: Sequence[str]) -> dict:
     return out
 
 
-# ============================================================================================== report
+# ========================================================================================== report
 def _verdict(ok: bool | None) -> str:
     return "-" if ok is None else ("met" if ok else "**missed**")
 
@@ -725,12 +755,13 @@ def _f(x, fmt="{:.3g}") -> str:
 
 
 def markdown(res: dict, cpu: dict, meta: dict) -> str:
+    """The figures of the analysis as the markdown report."""
     lines = [
         f"Command: `{meta['command']}`",
         "",
-        f"Configuration: arms {', '.join('/' + a for a in meta['arms'])}; {meta['arm_cmd']} processes; "
-        f"recording {meta['record']}; domain {DOMAIN}; {os.cpu_count()} cores; git {meta.get('git', '?')}; "
-        f"ckcm_ros from {meta.get('ckcm_ros', '?')}",
+        f"Configuration: arms {', '.join('/' + a for a in meta['arms'])}; {meta['arm_cmd']} "
+        f"processes; recording {meta['record']}; domain {DOMAIN}; {os.cpu_count()} cores; git "
+        f"{meta.get('git', '?')}; ckcm_ros from {meta.get('ckcm_ros', '?')}",
         f"Load at start: `{meta['uptime_start']}`",
         f"Load at end: `{meta['uptime_end']}`",
         "",
@@ -743,8 +774,8 @@ def markdown(res: dict, cpu: dict, meta: dict) -> str:
             gap = (
                 (
                     f"; **{w['skipped_steps']} state stamps missing in the bag in this window**: "
-                    f"{w['steps_per_s_incl_missing']:.0f} steps/s counting them, the figures below are from an "
-                    "incomplete bag"
+                    f"{w['steps_per_s_incl_missing']:.0f} steps/s counting them, the figures "
+                    "below are from an incomplete bag"
                 )
                 if w["skipped_steps"]
                 else ""
@@ -753,20 +784,23 @@ def markdown(res: dict, cpu: dict, meta: dict) -> str:
                 (
                     "steps per wall second",
                     f">= {TARGETS['steps_per_s']:.0f}",
-                    f"{w['steps_per_s']:.0f} (slowest second {w.get('steps_per_s_min_1s', 'n/a')}; {w['steps']} steps "
-                    f"in {w['wall_s']:.1f} s, sim/wall {w['realtime_factor']:.3f}{gap})",
+                    f"{w['steps_per_s']:.0f} (slowest second "
+                    f"{w.get('steps_per_s_min_1s', 'n/a')}; {w['steps']} steps in "
+                    f"{w['wall_s']:.1f} s, sim/wall {w['realtime_factor']:.3f}{gap})",
                     w["steps_per_s"] >= TARGETS["steps_per_s"],
                 ),
                 (
                     "steps with a command of their own stamp",
                     f">= {TARGETS['own_command_fraction']:.1%}",
-                    f"{w['own_command_fraction']:.2%} ({w['steps_with_own_command']} of {w['steps']})",
+                    f"{w['own_command_fraction']:.2%} ({w['steps_with_own_command']} of "
+                    f"{w['steps']})",
                     w["own_command_fraction"] >= TARGETS["own_command_fraction"],
                 ),
                 (
                     "state -> command latency p50 / p99 / max [ms]",
                     f"p99 <= {TARGETS['latency_p99_ms']:g}",
-                    f"{_f(lat.get('p50'))} / {_f(lat.get('p99'))} / {_f(lat.get('max'))} (n {lat['n']}"
+                    f"{_f(lat.get('p50'))} / {_f(lat.get('p99'))} / {_f(lat.get('max'))} (n "
+                    f"{lat['n']}"
                     + (f", {w['negative_latencies']} negative" if w["negative_latencies"] else "")
                     + ")",
                     None if lat["n"] == 0 else lat["p99"] <= TARGETS["latency_p99_ms"],
@@ -774,7 +808,8 @@ def markdown(res: dict, cpu: dict, meta: dict) -> str:
                 (
                     "tracking RMS / peak [um] (setpoint vs pose at equal stamps)",
                     f"RMS <= {TARGETS['tracking_rms_um']:g}",
-                    f"{_f(w.get('tracking_rms_um'))} / {_f(w.get('tracking_peak_um'))} ({w['tracking_pairs']} pairs)",
+                    f"{_f(w.get('tracking_rms_um'))} / {_f(w.get('tracking_peak_um'))} "
+                    f"({w['tracking_pairs']} pairs)",
                     None
                     if "tracking_rms_um" not in w
                     else w["tracking_rms_um"] <= TARGETS["tracking_rms_um"],
@@ -794,7 +829,8 @@ def markdown(res: dict, cpu: dict, meta: dict) -> str:
             if parts:
                 rows.append(
                     (
-                        "CPU per step [us] (arm processes; recorder and bench per step of all arms)",
+                        "CPU per step [us] (arm processes; recorder and bench per step of all "
+                        "arms)",
                         "",
                         ", ".join(parts + shared),
                         None,
@@ -825,12 +861,13 @@ def markdown(res: dict, cpu: dict, meta: dict) -> str:
         f"{_verdict(str(res['recorder_drops']) == '0' and not mism)} |"
     )
     lines.append(
-        f"| all | whole bag | messages lost (independent: stamp gaps of every-step topics + count mismatches) "
-        f"| 0 | {res['lost_total']} | {_verdict(res['lost_total'] == 0)} |"
+        "| all | whole bag | messages lost (independent: stamp gaps of every-step topics + count "
+        f"mismatches) | 0 | {res['lost_total']} | {_verdict(res['lost_total'] == 0)} |"
     )
     lines.append("")
     lines.append(
-        f"Recorded: {sum(v['count'] for v in res['topics'].values())} messages on {len(res['topics'])} topics"
+        f"Recorded: {sum(v['count'] for v in res['topics'].values())} messages on "
+        f"{len(res['topics'])} topics"
         + (
             "; topics without publish_time: " + ", ".join(res["topics_without_publish_time"])
             if res["topics_without_publish_time"]
@@ -851,7 +888,7 @@ def markdown(res: dict, cpu: dict, meta: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-# ============================================================================================== main
+# ============================================================================================ main
 def _git_rev() -> str:
     try:
         here = Path(__file__).resolve().parent
@@ -873,13 +910,17 @@ def _git_rev() -> str:
 
 
 def _ckcm_ros_path() -> str:
-    """Where ckcm_ros is imported from (with --python-m the children resolve it the same way: same cwd and env)."""
+    """Where ckcm_ros is imported from.
+
+    With --python-m the children resolve it the same way: same cwd and env.
+    """
     import ckcm_ros
 
     return str(Path(ckcm_ros.__file__).resolve().parent)
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the tasks and analyse the bag (``--analyze``: only analyse one); print the report."""
     argv = sys.argv[1:] if argv is None else argv
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--arms", nargs="+", default=["left"], help="arm namespaces (default: left)")
@@ -967,7 +1008,8 @@ def main(argv: list[str] | None = None) -> int:
         "loadavg_start": os.getloadavg(),
     }
     print(
-        f"bench_realtime: {meta['uptime_start']}; ckcm_ros from {meta['ckcm_ros']}; recording to {bag}",
+        f"bench_realtime: {meta['uptime_start']}; ckcm_ros from {meta['ckcm_ros']}; recording to "
+        f"{bag}",
         flush=True,
     )
     bench = Bench(args, bag, args.logs)

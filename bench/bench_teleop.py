@@ -1,5 +1,4 @@
-"""Teleop smoothness figures of issue 10: the three nodes of one arm in lockstep, a scripted master
-stream.
+"""Teleop smoothness figures of issue 10: one arm's nodes in lockstep, a scripted master stream.
 
     python bench/bench_teleop.py                  # the three cases, a table for docs/benchmarks.md
     python bench/bench_teleop.py --case step --json out/teleop_step.json
@@ -64,6 +63,7 @@ class Case:
 
 
 def smooth_path(home: np.ndarray, amplitude: float = 0.02, frequency: float = 0.25):
+    """A master path: home plus a raised cosine in x (``amplitude``, ``frequency`` [Hz])."""
     w = 2.0 * np.pi * frequency
 
     def path(t):
@@ -76,6 +76,8 @@ def smooth_path(home: np.ndarray, amplitude: float = 0.02, frequency: float = 0.
 
 
 def step_path(home: np.ndarray, size: float = 0.03, at: float = 0.2):
+    """A master path: home, then a step of ``size`` in x at ``at`` seconds."""
+
     def path(t):
         t = np.asarray(t, dtype=float)
         out = np.broadcast_to(home, t.shape + (6,)).copy()
@@ -86,6 +88,7 @@ def step_path(home: np.ndarray, size: float = 0.03, at: float = 0.2):
 
 
 def make_case(name: str, home: np.ndarray, seconds: float | None = None, seed: int = 1) -> Case:
+    """The case ``name`` (smooth, step or jitter) from ``home``, with its master samples."""
     if name in ("smooth", "step"):
         path = smooth_path(home) if name == "smooth" else step_path(home)
         seconds = seconds or (8.0 if name == "smooth" else 2.0)
@@ -100,7 +103,9 @@ def make_case(name: str, home: np.ndarray, seconds: float | None = None, seed: i
         taken = np.arange(n) * MS + (rng.uniform(0.0, 1.0, n) * MS).astype(np.int64)
         keep = rng.uniform(0.0, 1.0, n) >= 0.01
         samples = [
-            (int(-(-t // MS) * MS), int(t), path(t * 1e-9)) for t, k in zip(taken, keep) if k
+            (int(-(-t // MS) * MS), int(t), path(t * 1e-9))
+            for t, k in zip(taken, keep, strict=True)
+            if k
         ]
         return Case(name, seconds, samples, path)
     raise ValueError(f"unknown case {name!r}")
@@ -138,8 +143,9 @@ def run_case(case: Case, kin_params: dict | None = None, domain: int | None = No
     cmd_rec: list = []
 
     def deliver_master(msg) -> None:
-        """Runs before the kinematics node sees platform/pose(t_k): the samples that arrived by
-        t_k.
+        """Deliver the master samples that arrived by t_k.
+
+        Runs before the kinematics node sees platform/pose(t_k).
         """
         t = cv.stamp_to_ns(msg.header.stamp)
         kin = nodes["kin"]
@@ -271,6 +277,7 @@ def metrics(case: Case, run: dict) -> dict:
 
 
 def main() -> None:
+    """Run the chosen cases; print their figures, one JSON line each, and a table."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", choices=CASES, nargs="+", default=list(CASES))
     ap.add_argument("--seconds", type=float, default=None, help="shorter runs (development)")

@@ -1,13 +1,13 @@
-"""Per-node CPU per control step of one arm, from a profile: the lockstep loop of ``ckcm_arm`` in-process.
+"""Per-node CPU per control step of one arm, profiled: ``ckcm_arm``'s lockstep loop in-process.
 
     python bench/profile_arm.py [--top 25] [--executor events|single]
 
-The three nodes are built on one handover exactly as ``ckcm_arm`` builds them (config/*.yaml, sim time,
-lockstep), mode ``autonomous`` runs the paper's ellipse (0.17 m/s) twice: once for the plain CPU per step,
-once under cProfile. Printed: the cumulative time per step of each node's callbacks (the cost that
-node adds to a step: conversion, model, publish), the executor's share, and the top functions. cProfile
-inflates pure-Python code about 1.5-2x: the plain figure is the cost, the profiled shares between nodes say
-where it goes.
+The three nodes are built on one handover exactly as ``ckcm_arm`` builds them (config/*.yaml, sim
+time, lockstep), mode ``autonomous`` runs the paper's ellipse (0.17 m/s) twice: once for the plain
+CPU per step, once under cProfile. Printed: the cumulative time per step of each node's callbacks
+(the cost that node adds to a step: conversion, model, publish), the executor's share, and the top
+functions. cProfile inflates pure-Python code about 1.5-2x: the plain figure is the cost, the
+profiled shares between nodes say where it goes.
 Runs on the environment's ROS_DOMAIN_ID (89 if unset), loopback discovery only.
 """
 
@@ -24,7 +24,8 @@ from ckcm_ros.tools.procs import confine_to_loopback
 confine_to_loopback(os.environ)
 os.environ.setdefault("ROS_DOMAIN_ID", "89")
 
-#: the callbacks whose cumulative time is the node's cost per step (on_command steps the simulation)
+#: the callbacks whose cumulative time is the node's cost per step (on_command steps the
+#: simulation)
 CALLBACKS = {
     "actuator_sim_node": ("on_command", "free_run", "lockstep_watchdog"),
     "inverse_dynamics_node": ("on_state", "on_setpoint", "watchdog"),
@@ -33,6 +34,7 @@ CALLBACKS = {
 
 
 def main() -> None:
+    """Run the ellipse plain and under cProfile; print the CPU per step and per node."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--top", type=int, default=25)
     ap.add_argument("--executor", choices=("events", "single"), default="events")
@@ -72,8 +74,8 @@ def main() -> None:
 
     steps, _, cpu = ellipse()  # first without the profiler
     print(
-        f"ellipse, {steps} lockstep steps, executor {args.executor}: {cpu / steps * 1e6:.0f} us CPU per step "
-        "(the three nodes, no profiler)"
+        f"ellipse, {steps} lockstep steps, executor {args.executor}: {cpu / steps * 1e6:.0f} us "
+        "CPU per step (the three nodes, no profiler)"
     )
     profiler = cProfile.Profile()
     profiler.enable()
@@ -81,7 +83,8 @@ def main() -> None:
     profiler.disable()
     stats = pstats.Stats(profiler)
     print(
-        f"under cProfile: {wall / steps * 1e6:.0f} us wall and {cpu / steps * 1e6:.0f} us CPU per step"
+        f"under cProfile: {wall / steps * 1e6:.0f} us wall and {cpu / steps * 1e6:.0f} us CPU per "
+        "step"
     )
     per_name: dict[str, float] = {}
     for (_, _, name), (_, _, _, cum, _) in stats.stats.items():
