@@ -8,8 +8,8 @@ import os
 def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
     """Split ``argv`` into our own options and the ``--ros-args ... [--]`` part for rclpy.
 
-    rclpy's own helper also strips the deprecated bare ``FROM:=TO`` remap syntax, which would eat the
-    values of ``--remap FROM:=TO``; here only what follows ``--ros-args`` goes to ROS.
+    rclpy's own helper also strips the deprecated bare ``FROM:=TO`` remap syntax, which would eat
+    the values of ``--remap FROM:=TO``; here only what follows ``--ros-args`` goes to ROS.
     """
     own: list[str] = []
     ros: list[str] = []
@@ -30,5 +30,5 @@ def set_realtime(priority: int) -> str:
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
         return f"SCHED_FIFO priority {priority}"
-    except (AttributeError, PermissionError, OSError) as exc:
+    except (AttributeError, OSError) as exc:  # OSError includes PermissionError
         return f"normal scheduling (SCHED_FIFO refused: {exc})"

@@ -2,9 +2,10 @@
 
     python -m ckcm_ros.bag.loadgen --topics /bench/t0 /bench/t1 --rate 1000 --duration 5
 
-Each message is a ``sensor_msgs/JointState`` (six actuators, the size of ``actuator/command``) whose
-``header.frame_id`` is its sequence number on that topic and whose ``position[0]`` repeats it, so a
-reader can check both the count and the content. The publishers are reliable, keep-last ``--depth``.
+Each message is a ``sensor_msgs/JointState`` (six actuators, the size of ``actuator/command``)
+whose ``header.frame_id`` is its sequence number on that topic and whose ``position[0]`` repeats
+it, so a reader can check both the count and the content. The publishers are reliable, keep-last
+``--depth``.
 Publishing starts once every topic has ``--wait-subscribers`` matched subscriptions and ends with
 waiting until every message is acknowledged; the last stdout line is a JSON summary
 ``{"published": {topic: n}, "first_ns": ..., "last_ns": ..., "late_ms_p99": ...}``.
@@ -19,6 +20,7 @@ import time
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Publish the load the command line asks for; return the exit status (1: no subscriber)."""
     ap = argparse.ArgumentParser(prog="loadgen", description=__doc__.split("\n\n")[0])
     ap.add_argument("--topics", nargs="+", required=True)
     ap.add_argument("--rate", type=float, default=1000.0, help="messages per second per topic")
@@ -27,7 +29,9 @@ def main(argv: list[str] | None = None) -> int:
         "--depth",
         type=int,
         default=1000,
-        help="publisher history: a reliable keep-last publisher can resend only this many messages",
+        help=(
+            "publisher history: a reliable keep-last publisher can resend only this many messages"
+        ),
     )
     ap.add_argument("--wait-subscribers", type=int, default=1)
     ap.add_argument("--wait-timeout", type=float, default=30.0)
@@ -85,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     last_ns = time.time_ns()
     late.sort()
     out = {
-        "published": dict(zip(args.topics, counts)),
+        "published": dict(zip(args.topics, counts, strict=True)),
         "first_ns": first_ns,
         "last_ns": last_ns,
         "late_ms_p99": (late[int(0.99 * (len(late) - 1))] * 1e3) if late else 0.0,

@@ -1,19 +1,21 @@
-"""Write a rosbag2 bag directory: ``metadata.yaml`` plus ``<name>_<i>.mcap`` files in the MCAP ROS 2 profile.
+"""Write a rosbag2 bag directory: ``metadata.yaml`` plus ``<name>_<i>.mcap`` files.
 
-Each file starts with the header profile ``ros2``; every topic is a channel (message encoding ``cdr``,
-metadata ``offered_qos_profiles`` YAML and ``topic_type_hash``) with a schema of encoding ``ros2msg``
-holding the full concatenated message definition (:mod:`ckcm_ros.bag.msgdefs`). Messages carry the
-receive time as log time and the publisher's source time as publish time, as rosbag2 does.
+The ``.mcap`` files follow the MCAP ROS 2 profile. Each file starts with the header profile
+``ros2``; every topic is a channel (message encoding ``cdr``, metadata ``offered_qos_profiles``
+YAML and ``topic_type_hash``) with a schema of encoding ``ros2msg`` holding the full concatenated
+message definition (:mod:`ckcm_ros.bag.msgdefs`). Messages carry the receive time as log time and
+the publisher's source time as publish time, as rosbag2 does.
 
 Crash safety: the MCAP library builds each chunk in memory and hands it to our unbuffered
-:class:`_OsFile` in one ``write`` as soon as it is complete, so after a SIGKILL every finished chunk is
-in the file. A chunk is also closed after ``flush_interval`` seconds so at most that much is lost;
-:func:`ckcm_ros.bag.reader.reindex` rebuilds ``metadata.yaml`` of such a bag.
+:class:`_OsFile` in one ``write`` as soon as it is complete, so after a SIGKILL every finished
+chunk is in the file. A chunk is also closed after ``flush_interval`` seconds so at most that much
+is lost; :func:`ckcm_ros.bag.reader.reindex` rebuilds ``metadata.yaml`` of such a bag.
 
 A failed write (disk full, file too large, I/O error) raises :class:`BagWriteError` and ends the
 recording: the file is cut back to its last whole record, closed by an empty summary (DataEnd and
 Footer, 42 bytes) if that still fits, and ``close()`` writes ``metadata.yaml`` from what the files
-really hold. Such a bag plays as it is; ``ckcm_recorder --reindex`` gives its last file a full index.
+really hold. Such a bag plays as it is; ``ckcm_recorder --reindex`` gives its last file a full
+index.
 """
 
 from __future__ import annotations
@@ -55,7 +57,7 @@ def available_compressions() -> list[str]:
 
 
 def _empty_summary() -> bytes:
-    """DataEnd and a Footer without summary, then the closing magic: ends a file validly."""
+    """Return DataEnd and a Footer without summary, then the closing magic: ends a file validly."""
     builder = RecordBuilder()
     DataEnd(data_section_crc=0).write(builder)
     Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(builder)
@@ -74,9 +76,10 @@ class BagWriteError(BagError):
 
 
 class _OsFile:
-    """A minimal unbuffered binary file: every ``write`` goes straight to the kernel (survives a
-    SIGKILL). A ``write`` that fails part-way is undone (the file is cut back to where it began), so the file
-    always ends on a whole record.
+    """A minimal unbuffered binary file: every ``write`` goes straight to the kernel.
+
+    So what was written survives a SIGKILL. A ``write`` that fails part-way is undone (the file is
+    cut back to where it began), so the file always ends on a whole record.
     """
 
     def __init__(self, path: Path) -> None:
@@ -262,14 +265,16 @@ class BagWriter:
         definition: str | None = None,
         serialization_format: str = "cdr",
     ) -> int:
-        """Register a topic; returns the handle for :meth:`write`. The ``ros2msg`` definition is
-        looked up from the installed ``.msg`` files unless given (``''`` if the type is unknown).
+        """Register a topic; returns the handle for :meth:`write`.
+
+        The ``ros2msg`` definition is looked up from the installed ``.msg`` files unless given
+        (``''`` if the type is unknown).
         """
         msgtype = msgdefs.normalize_type(msgtype)
         if definition is None:
             try:
                 definition = msgdefs.full_definition(msgtype)
-            except msgdefs.UnknownMessageType:
+            except msgdefs.UnknownMessageTypeError:
                 definition = ""
         if type_hash is None:
             type_hash = msgdefs.type_hash(msgtype)
@@ -341,9 +346,10 @@ class BagWriter:
             md.duration = max(f.starting_time + f.duration for f in used) - md.starting_time
 
     def close(self) -> BagMetadata:
-        """Finish the current file and write ``metadata.yaml``. Safe to call twice. After a write
-        failure, keep what the files hold (see the module docstring); :class:`BagWriteError` if
-        even ``metadata.yaml`` cannot be written.
+        """Finish the current file and write ``metadata.yaml``; safe to call twice.
+
+        After a write failure, keep what the files hold (see the module docstring);
+        :class:`BagWriteError` if even ``metadata.yaml`` cannot be written.
         """
         if self._closed:
             return self.metadata

@@ -1,4 +1,4 @@
-"""rosbag2 bag metadata (``metadata.yaml``, format version 9 as written by ROS 2 Jazzy) and QoS profiles.
+"""rosbag2 bag metadata (``metadata.yaml``, format version 9 of ROS 2 Jazzy) and QoS profiles.
 
 Layout (rosbag2_storage ``yaml.hpp``)::
 
@@ -9,19 +9,22 @@ Layout (rosbag2_storage ``yaml.hpp``)::
       starting_time: {nanoseconds_since_epoch: N}
       message_count: N
       topics_with_message_count:
-        - topic_metadata: {name, type, serialization_format, offered_qos_profiles: [..], type_description_hash}
+        - topic_metadata: {name, type, serialization_format, offered_qos_profiles: [..],
+                           type_description_hash}
           message_count: N
       compression_format: ''
       compression_mode: ''
       relative_file_paths: [bag_0.mcap, ...]
-      files: [{path, starting_time: {nanoseconds_since_epoch}, duration: {nanoseconds}, message_count}]
+      files: [{path, starting_time: {nanoseconds_since_epoch}, duration: {nanoseconds},
+               message_count}]
       custom_data: {}
       ros_distro: jazzy
 
-A QoS profile is a mapping ``history, depth, reliability, durability, deadline {sec, nsec}, lifespan,
-liveliness, liveliness_lease_duration, avoid_ros_namespace_conventions`` with policy names as strings
-(version 9) or as rmw enum integers (versions <= 8, stored there as one YAML string). This module is
-ROS-free; ``qos_to_dict``/``qos_from_dict`` convert rclpy ``QoSProfile`` objects by attribute access.
+A QoS profile is a mapping ``history, depth, reliability, durability, deadline {sec, nsec},
+lifespan, liveliness, liveliness_lease_duration, avoid_ros_namespace_conventions`` with policy
+names as strings (version 9) or as rmw enum integers (versions <= 8, stored there as one YAML
+string). This module is ROS-free; ``qos_to_dict``/``qos_from_dict`` convert rclpy ``QoSProfile``
+objects by attribute access.
 """
 
 from __future__ import annotations
@@ -64,7 +67,8 @@ _POLICY_NAMES = {
     },
 }
 _DURATIONS = ("deadline", "lifespan", "liveliness_lease_duration")
-# Durations rmw implementations used for "infinite" before rmw had RMW_DURATION_INFINITE (Foxy bags).
+# Durations rmw implementations used for "infinite" before rmw had RMW_DURATION_INFINITE
+# (Foxy bags).
 _OLD_INFINITE = {(0x7FFFFFFF, 0xFFFFFFFF), (0x7FFFFFFF, 0x7FFFFFFF), (9223372036, 854775807)}
 
 
@@ -215,7 +219,11 @@ class BagMetadata:
 
     @classmethod
     def read(cls, bag_dir: Path) -> BagMetadata:
-        """Read ``bag_dir/metadata.yaml``; :class:`BagError` naming the file if absent or malformed."""
+        """Read ``bag_dir/metadata.yaml``.
+
+        Raises:
+            BagError: naming the file, if it is absent or malformed.
+        """
         path = Path(bag_dir) / METADATA_FILE
         if not path.is_file():
             raise BagError(f"{path}: no such file (not a rosbag2 bag directory)")
@@ -226,7 +234,10 @@ class BagMetadata:
         return cls.from_dict(data, str(path))
 
     def file_paths(self) -> list[str]:
-        """Storage file names in recording order (``files`` if present, else ``relative_file_paths``)."""
+        """Storage file names in recording order.
+
+        From ``files`` if present, else from ``relative_file_paths``.
+        """
         return [f.path for f in self.files] or list(self.relative_file_paths)
 
 
@@ -238,7 +249,10 @@ def _duration(value: Any) -> dict:
 
 
 def normalize_qos(profile: dict) -> dict:
-    """One QoS mapping in version-9 form (policy names lower-case strings, durations {sec, nsec})."""
+    """One QoS mapping in version-9 form.
+
+    Policy names become lower-case strings, durations ``{sec, nsec}``.
+    """
     out: dict = {}
     for key in (
         "history",
@@ -266,8 +280,10 @@ def normalize_qos(profile: dict) -> dict:
 
 
 def parse_qos_profiles(value: Any) -> list[dict]:
-    """``offered_qos_profiles`` as found in metadata.yaml (a list, v9) or MCAP channel metadata /
-    older metadata (a YAML string) -> list of version-9 mappings.
+    """``offered_qos_profiles`` as found in a bag -> list of version-9 mappings.
+
+    The value is a list in metadata.yaml of version 9, a YAML string in MCAP channel metadata and
+    in older metadata.
     """
     if value is None or value == "":
         return []
@@ -281,7 +297,7 @@ def parse_qos_profiles(value: Any) -> list[dict]:
 
 
 def dump_qos_profiles(profiles: list[dict]) -> str:
-    """``offered_qos_profiles`` as the YAML string stored in MCAP channel metadata (rosbag2 Jazzy)."""
+    """``offered_qos_profiles`` as the YAML string of MCAP channel metadata (rosbag2 Jazzy)."""
     if not profiles:
         return ""
     return yaml.safe_dump(
@@ -311,7 +327,10 @@ def qos_to_dict(profile: Any) -> dict:
 
 
 def qos_from_dict(profile: dict, depth: int | None = None):
-    """A version-9 mapping -> rclpy ``QoSProfile`` (imports rclpy). ``depth`` overrides the depth."""
+    """A version-9 mapping -> rclpy ``QoSProfile`` (imports rclpy).
+
+    ``depth``, if given, overrides the depth.
+    """
     from rclpy.duration import Duration
     from rclpy.qos import (
         DurabilityPolicy,

@@ -1,9 +1,11 @@
-"""Message definitions for the MCAP ROS 2 profile: full ``ros2msg`` schema text, type hash, Python class.
+"""Message definitions for the MCAP ROS 2 profile: ``ros2msg`` schema text, type hash, class.
 
-The ``ros2msg`` schema encoding (rosbag2 ``docs/message_definition_encoding.md``) is the top-level
+The full ``ros2msg`` schema text, the type hash and the Python class of a message type. The
+``ros2msg`` schema encoding (rosbag2 ``docs/message_definition_encoding.md``) is the top-level
 ``.msg`` text followed by every dependency, each preceded by a line of 80 ``=`` and a line
-``MSG: <pkg>/<Type>``. Dependencies are visited depth first, in sorted order, each once, which is the
-order rosbag2 produces, so a schema written here is byte-identical to what ``ros2 bag record`` stores.
+``MSG: <pkg>/<Type>``. Dependencies are visited depth first, in sorted order, each once, which is
+the order rosbag2 produces, so a schema written here is byte-identical to what ``ros2 bag record``
+stores.
 """
 
 from __future__ import annotations
@@ -39,21 +41,30 @@ PRIMITIVES = frozenset(
 _TYPE_RE = re.compile(r"^([A-Za-z0-9_]+)/(?:msg/)?([A-Za-z0-9_]+)$")
 
 
-class UnknownMessageType(LookupError):
+class UnknownMessageTypeError(LookupError):
     """A message type whose definition or Python class is not installed here."""
 
 
+# The name before the Error suffix (N818); ckcm_ros/tools still catches it by this name.
+UnknownMessageType = UnknownMessageTypeError
+
+
 def split_type(msgtype: str) -> tuple[str, str]:
-    """``'geometry_msgs/msg/Pose'`` or ``'geometry_msgs/Pose'`` -> ``('geometry_msgs', 'Pose')``."""
+    """Split a type name into package and type.
+
+    ``'geometry_msgs/msg/Pose'`` or ``'geometry_msgs/Pose'`` -> ``('geometry_msgs', 'Pose')``.
+    """
     match = _TYPE_RE.match(msgtype)
     if not match:
-        raise UnknownMessageType(f"message type name not understood: {msgtype!r}")
+        raise UnknownMessageTypeError(f"message type name not understood: {msgtype!r}")
     return match.group(1), match.group(2)
 
 
 def _share_roots() -> list[Path]:
-    """Install prefixes' ``share`` folders: AMENT_PREFIX_PATH, this interpreter's prefix, and the
-    prefix of any site-packages on sys.path (wheels install ``share/`` beside ``lib/``).
+    """Install prefixes' ``share`` folders.
+
+    From AMENT_PREFIX_PATH, this interpreter's prefix, and the prefix of any site-packages on
+    sys.path (wheels install ``share/`` beside ``lib/``).
     """
     roots: list[Path] = []
     for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
@@ -73,7 +84,10 @@ def _share_roots() -> list[Path]:
 
 @functools.cache
 def share_directory(package: str) -> Path:
-    """The ``share/<package>`` folder holding ``msg/*.msg`` (ament index first, then install prefixes)."""
+    """The ``share/<package>`` folder holding ``msg/*.msg``.
+
+    Looked up in the ament index first, then in the install prefixes.
+    """
     try:
         from ament_index_python.packages import get_package_share_directory
 
@@ -85,18 +99,21 @@ def share_directory(package: str) -> Path:
     for root in _share_roots():
         if (root / package / "msg").is_dir():
             return root / package
-    raise UnknownMessageType(f"no installed share directory for package {package!r}")
+    raise UnknownMessageTypeError(f"no installed share directory for package {package!r}")
 
 
 def _msg_file(package: str, name: str, ext: str) -> Path:
     path = share_directory(package) / "msg" / f"{name}{ext}"
     if not path.is_file():
-        raise UnknownMessageType(f"no definition {path}")
+        raise UnknownMessageTypeError(f"no definition {path}")
     return path
 
 
 def dependencies(text: str, package: str) -> list[str]:
-    """Sorted non-primitive field types used in a .msg text, as ``pkg/Type`` (relative ones resolved)."""
+    """Sorted non-primitive field types used in a .msg text, as ``pkg/Type``.
+
+    Relative type names are resolved against ``package``.
+    """
     deps: set[str] = set()
     for line in text.splitlines():
         line = line.split("#", 1)[0].strip()
@@ -115,7 +132,7 @@ def dependencies(text: str, package: str) -> list[str]:
 
 @functools.cache
 def full_definition(msgtype: str) -> str:
-    """The complete ``ros2msg`` text of ``msgtype`` (``pkg/msg/Type``) with all its dependencies."""
+    """The complete ``ros2msg`` text of ``msgtype`` (``pkg/msg/Type``) with all dependencies."""
     seen: set[str] = set()
 
     def expand(package: str, name: str) -> str:
@@ -136,11 +153,14 @@ def full_definition(msgtype: str) -> str:
 
 @functools.cache
 def type_hash(msgtype: str) -> str:
-    """The RIHS01 type description hash of ``msgtype`` from the installed ``<Type>.json`` ('' if absent)."""
+    """The RIHS01 type description hash of ``msgtype``.
+
+    Read from the installed ``<Type>.json``; ``''`` if absent.
+    """
     package, name = split_type(msgtype)
     try:
         data = json.loads(_msg_file(package, name, ".json").read_text())
-    except (UnknownMessageType, OSError, ValueError):
+    except (UnknownMessageTypeError, OSError, ValueError):
         return ""
     full = f"{package}/msg/{name}"
     for entry in data.get("type_hashes", []):
@@ -156,7 +176,7 @@ def message_class(msgtype: str) -> type:
     try:
         return getattr(importlib.import_module(f"{package}.msg"), name)
     except (ImportError, AttributeError):
-        raise UnknownMessageType(f"message type {msgtype} is not installed") from None
+        raise UnknownMessageTypeError(f"message type {msgtype} is not installed") from None
 
 
 def normalize_type(msgtype: str) -> str:

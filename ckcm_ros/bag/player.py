@@ -1,4 +1,6 @@
-"""player: republish a rosbag2 MCAP bag with its original timing and QoS (the options of ``ros2 bag play``).
+"""player: republish a rosbag2 MCAP bag with its original timing and QoS (``ros2 bag play``).
+
+The options are those of ``ros2 bag play``::
 
     ckcm_player BAG [--rate R] [--loop] [--topics T ...] [--remap FROM:=TO ...] [--clock [HZ]]
                [--start-offset S] [--delay S] [--wait-for-subscribers N] [--playback-duration S]
@@ -35,8 +37,10 @@ SETTLE_S = 0.3  # after subscribers matched, let discovery settle on their side 
 
 
 def publisher_qos(info: TopicInfo):
-    """QoS for republishing a topic: the recorded offer if all publishers agreed on the policies that
-    matter for compatibility (reliability, durability, deadline, liveliness), else rosbag2's default.
+    """The QoS for republishing a topic: the recorded offer if publishers agreed, else a default.
+
+    The recorded offer is used if all publishers agreed on the policies that matter for
+    compatibility (reliability, durability, deadline, liveliness), else rosbag2's default.
     """
     from rclpy.qos import HistoryPolicy, QoSProfile
 
@@ -52,6 +56,7 @@ def publisher_qos(info: TopicInfo):
 
 
 def parse_remaps(items: list[str]) -> dict[str, str]:
+    """``FROM:=TO`` items -> ``{FROM: TO}``; :class:`BagError` for an item without ``:=``."""
     out = {}
     for item in items:
         if ":=" not in item:
@@ -62,8 +67,9 @@ def parse_remaps(items: list[str]) -> dict[str, str]:
 
 
 def lower_own_priority() -> None:
-    """A real-time (SCHED_FIFO) calling thread drops one priority level: the publishing thread must
-    preempt the reader, never wait for it.
+    """A real-time (SCHED_FIFO) calling thread drops one priority level.
+
+    The publishing thread must preempt the reader, never wait for it.
     """
     try:
         if os.sched_getscheduler(0) == os.SCHED_FIFO:
@@ -74,9 +80,11 @@ def lower_own_priority() -> None:
 
 
 class _Prefetch:
-    """Reads messages ahead in a thread; ``get()`` returns the next one, or None at the end of the
-    bag, on a read error (then in ``error``) or once ``stopped`` is set. The reader always ends the
-    buffer with None, whatever happens to it, and every wait here also watches ``stopped``.
+    """Reads messages ahead in a thread.
+
+    ``get()`` returns the next one, or None at the end of the bag, on a read error (then in
+    ``error``) or once ``stopped`` is set. The reader always ends the buffer with None, whatever
+    happens to it, and every wait here also watches ``stopped``.
     """
 
     def __init__(
@@ -120,7 +128,10 @@ class _Prefetch:
             self._primed.set()
 
     def wait_primed(self) -> None:
-        """Block until the buffer is half full (or the bag ends): playback then never waits on reading."""
+        """Block until the buffer is half full (or the bag ends).
+
+        Playback then never waits on reading.
+        """
         while not self._primed.wait(0.1) and not self._stopped.is_set():
             pass
 
@@ -138,7 +149,10 @@ class _Prefetch:
 
 
 class Player:
-    """Publishes the messages of a bag on a node; ``play()`` returns the per-message lateness [ns]."""
+    """Publishes the messages of a bag on a node.
+
+    ``play()`` returns the per-message lateness [ns].
+    """
 
     def __init__(
         self,
@@ -163,11 +177,12 @@ class Player:
             info = bag.topics[name]
             if info.serialization_format != "cdr":
                 raise BagError(
-                    f"{bag.path}: topic {name} uses serialization {info.serialization_format!r} (cdr only)"
+                    f"{bag.path}: topic {name} uses serialization "
+                    f"{info.serialization_format!r} (cdr only)"
                 )
             try:
                 cls = msgdefs.message_class(info.type)
-            except msgdefs.UnknownMessageType:
+            except msgdefs.UnknownMessageTypeError:
                 raise BagError(
                     f"{bag.path}: topic {name} has message type {info.type!r} that is not "
                     "installed here (leave it out with --topics)"
@@ -186,6 +201,10 @@ class Player:
         self.spin_ns = SPIN_NS
 
     def wait_for_subscribers(self, n: int, timeout: float) -> bool:
+        """Wait until every topic with messages has ``n`` subscribers, then let discovery settle.
+
+        Returns False on ``timeout`` seconds or once ``stopped`` is set.
+        """
         deadline = time.monotonic() + timeout
         pubs = [p for name, p in self.pubs.items() if self.bag.topics[name].message_count != 0]
         while any(p.get_subscription_count() < n for p in pubs):
@@ -242,8 +261,9 @@ class Player:
         return late
 
     def finish(self, timeout: float = 2.0) -> None:
-        """Let reliable subscribers acknowledge the last messages: ``timeout`` seconds for all
-        publishers together, a quarter of it once stopped by a signal.
+        """Let reliable subscribers acknowledge the last messages.
+
+        ``timeout`` seconds for all publishers together, a quarter of it once stopped by a signal.
         """
         from rclpy.duration import Duration
 
@@ -256,6 +276,7 @@ class Player:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``ckcm_player``."""
     ap = argparse.ArgumentParser(
         prog="ckcm_player",
         description="Republish a rosbag2 MCAP bag (the options of `ros2 bag play`).",
@@ -304,6 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``ckcm_player``; returns the exit status."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 

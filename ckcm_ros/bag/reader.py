@@ -1,11 +1,12 @@
 """Read rosbag2 MCAP bags (ours and ``ros2 bag record``'s), including files cut short by a crash.
 
 The files are read sequentially, record by record, with ``mcap``'s record parser; chunks are
-decompressed here (zstd through ``zstandard`` or ``backports.zstd``, lz4) so a bag never depends on the
-optional decompressors of the ``mcap`` package. A file cut inside its data section (the
-recorder was killed, the disk filled up) is an error for :class:`BagReader` unless ``allow_truncated=True``; a file cut after its data section (inside the
-summary or the footer) still holds every message and is read in full. Whatever the damage, a reader
-raises :class:`BagError` with one line naming the file, never a parser's exception. :func:`reindex`
+decompressed here (zstd through ``zstandard`` or ``backports.zstd``, lz4) so a bag never depends on
+the optional decompressors of the ``mcap`` package. A file cut inside its data section (the
+recorder was killed, the disk filled up) is an error for :class:`BagReader` unless
+``allow_truncated=True``; a file cut after its data section (inside the summary or the footer)
+still holds every message and is read in full. Whatever the damage, a reader raises
+:class:`BagError` with one line naming the file, never a parser's exception. :func:`reindex`
 recovers a damaged bag: it rewrites every unfinished file from its complete chunks and writes
 ``metadata.yaml``.
 """
@@ -93,9 +94,8 @@ def _chunk_records(chunk: Chunk, path: Path) -> list:
             )
         try:
             data = decompress(chunk.data, chunk.uncompressed_size)
-        except (
-            Exception
-        ) as exc:  # corrupt compressed data: the decompressors raise their own types
+        # corrupt compressed data: the decompressors raise their own types
+        except Exception as exc:
             raise BagError(f"{path}: corrupt {chunk.compression} chunk ({exc})") from None
         chunk = Chunk(
             compression="",
@@ -114,9 +114,11 @@ def _chunk_records(chunk: Chunk, path: Path) -> list:
 def scan_mcap(
     path: Path, allow_truncated: bool = False, content: McapContent | None = None
 ) -> Iterator[tuple[McapContent, object]]:
-    """Yield ``(content, record)`` for every Schema, Channel, Message and Metadata record of ``path``
-    in file order (chunk contents expanded). ``content`` (pass your own to inspect it after the scan)
-    is updated as the scan goes; once exhausted, ``content.complete`` tells whether the footer was there.
+    """Yield ``(content, record)`` for every Schema, Channel, Message and Metadata record.
+
+    The records of ``path`` come in file order (chunk contents expanded). ``content`` (pass your
+    own to inspect it after the scan) is updated as the scan goes; once exhausted,
+    ``content.complete`` tells whether the footer was there.
 
     Raises :class:`BagError` naming the file for a missing, empty, non-MCAP or (unless
     ``allow_truncated``) truncated file. A cut after the DataEnd record (in the summary or footer)
@@ -251,8 +253,9 @@ class BagReader:
         start: int | None = None,
         stop: int | None = None,
     ) -> Iterator[BagMessage]:
-        """Messages in log-time order (merged across chunks and files), optionally filtered by topic
-        name and by log time ``start <= t < stop`` [ns].
+        """Messages in log-time order (merged across chunks and files).
+
+        Optionally filtered by topic name and by log time ``start <= t < stop`` [ns].
         """
         heap: list[tuple[int, int, BagMessage]] = []
         try:
@@ -294,6 +297,7 @@ class BagReader:
                     yield heapq.heappop(heap)[2]
 
     def message_count(self) -> int:
+        """The number of messages in the bag, from its metadata."""
         return self.metadata.message_count
 
 
@@ -329,7 +333,7 @@ def summarize(path: Path, allow_truncated: bool = False) -> BagMetadata:
 
 
 def _rewrite_complete(src: Path, dst: Path) -> None:
-    """Copy every complete record of the unfinished MCAP file ``src`` into a finished file ``dst``."""
+    """Copy every complete record of the unfinished MCAP file ``src`` into finished ``dst``."""
     from mcap.writer import CompressionType, Writer
 
     with open(dst, "xb") as out:
@@ -366,11 +370,12 @@ def _rewrite_complete(src: Path, dst: Path) -> None:
 
 
 def reindex(bag_dir: Path) -> BagMetadata:
-    """Recover a damaged bag (its recorder died, its disk filled up, a copy was cut short): rewrite
-    each unfinished ``*.mcap`` (cut short, or closed without a summary) from its complete chunks
-    (the original is kept as ``<file>.truncated``) and write ``metadata.yaml`` from the files'
-    content (keeping the ``custom_data`` of an existing one). Refuses to touch a directory whose
-    ``metadata.yaml`` exists and whose files are all complete.
+    """Recover a damaged bag (its recorder died, its disk filled up, a copy was cut short).
+
+    Rewrite each unfinished ``*.mcap`` (cut short, or closed without a summary) from its complete
+    chunks (the original is kept as ``<file>.truncated``) and write ``metadata.yaml`` from the
+    files' content (keeping the ``custom_data`` of an existing one). Refuses to touch a directory
+    whose ``metadata.yaml`` exists and whose files are all complete.
     """
     bag_dir = Path(bag_dir)
     if not bag_dir.is_dir():
@@ -408,8 +413,9 @@ def reindex(bag_dir: Path) -> BagMetadata:
 
 
 def describe_files(files: list[Path]) -> BagMetadata:
-    """Bag metadata of the MCAP ``files`` of one bag (in order) from their content; a file cut
-    short counts with what it holds.
+    """Bag metadata of the MCAP ``files`` of one bag (in order) from their content.
+
+    A file cut short counts with what it holds.
     """
     merged = BagMetadata()
     topics: dict[str, TopicInfo] = {}

@@ -1,18 +1,25 @@
-"""recorder: record ROS 2 topics into a rosbag2 MCAP bag, with the command line of ``ros2 bag record``.
+"""recorder: record ROS 2 topics into a rosbag2 MCAP bag (the command line of ``ros2 bag record``).
 
-    ckcm_recorder -o DIR -a                     # every topic (under the node namespace, if one is given)
-    ckcm_recorder -o DIR /left/setpoint ...     # named topics (relative names resolve in the node namespace)
+Usage::
+
+    # every topic (under the node namespace, if one is given)
+    ckcm_recorder -o DIR -a
+    # named topics (relative names resolve in the node namespace)
+    ckcm_recorder -o DIR /left/setpoint ...
     ckcm_recorder -o DIR -e '/left/.*' [-x REGEX] [--max-bag-size BYTES] [--max-bag-duration S]
-             [--compression-format none|lz4|zstd] [--polling-interval MS] [--include-hidden-topics]
-    ckcm_recorder --reindex DIR                 # recover a bag whose recorder was killed (writes metadata.yaml)
+             [--compression-format none|lz4|zstd] [--polling-interval MS]
+             [--include-hidden-topics]
+    # recover a bag whose recorder was killed (writes metadata.yaml)
+    ckcm_recorder --reindex DIR
 
 How nothing gets lost: every topic has a serialized (raw) subscription whose callback only puts
 ``(topic, CDR bytes, receive time, source time, sequence number)`` on an unbounded queue; a writer
-thread drains the queue into :class:`~ckcm_ros.bag.mcap_writer.BagWriter`. The subscription requests
-the QoS its publishers offer (reliable if all are, transient-local if all are, as rosbag2 does) with a
-deep history, so DDS never discards a sample while the executor catches up. Possible losses are
-counted, not hidden: DDS "message lost" events and gaps in a single publisher's sequence numbers are
-reported per topic at the end (and stored in ``metadata.yaml`` ``custom_data``).
+thread drains the queue into :class:`~ckcm_ros.bag.mcap_writer.BagWriter`. The subscription
+requests the QoS its publishers offer (reliable if all are, transient-local if all are, as rosbag2
+does) with a deep history, so DDS never discards a sample while the executor catches up. Possible
+losses are counted, not hidden: DDS "message lost" events and gaps in a single publisher's
+sequence numbers are reported per topic at the end (and stored in ``metadata.yaml``
+``custom_data``).
 """
 
 from __future__ import annotations
@@ -39,6 +46,8 @@ BURST = 256  # messages taken per callback at most (keeps the topics served in t
 
 @dataclass
 class TopicStats:
+    """The counts of one recorded topic: received, lost (DDS events, sequence gaps), last write."""
+
     name: str
     msgtype: str
     received: int = 0
@@ -62,6 +71,11 @@ class Selection:
     namespace: str = "/"
 
     def matches(self, topic: str) -> bool:
+        """Whether ``topic`` is to be recorded.
+
+        Not excluded, and named, or (unless hidden) matching the regex or, with ``all``, in the
+        namespace.
+        """
         if self.exclude is not None and self.exclude.search(topic):
             return False
         if topic in self.names:
@@ -83,9 +97,11 @@ def _writer_loop(
     status: dict,
     on_error=lambda: None,
 ) -> None:
-    """Drain the queue into the bag until the ``None`` sentinel; topic registrations come through the
-    same queue so they always precede the topic's first message. A write failure (disk full) ends
-    the loop: it is kept in ``status["error"]`` and ``on_error()`` stops the recording.
+    """Drain the queue into the bag until the ``None`` sentinel.
+
+    Topic registrations come through the same queue so they always precede the topic's first
+    message. A write failure (disk full) ends the loop: it is kept in ``status["error"]`` and
+    ``on_error()`` stops the recording.
     """
     try:
         _write_all(q, writer, stats, status)
@@ -132,7 +148,7 @@ def _write_all(
 
 
 class Recorder:
-    """The recording node: discovery timer, raw subscriptions, queue; the writer runs in a thread."""
+    """The recording node: discovery timer, raw subscriptions, queue; a thread runs the writer."""
 
     def __init__(
         self,
@@ -180,7 +196,7 @@ class Recorder:
                 )
             try:
                 cls = msgdefs.message_class(msgtype)
-            except msgdefs.UnknownMessageType:
+            except msgdefs.UnknownMessageTypeError:
                 self.node.get_logger().warning(
                     f"not recording {name}: message type {msgtype} is not installed"
                 )
@@ -219,8 +235,9 @@ class Recorder:
                     info["publication_sequence_number"],
                 )
             )
-            # Take what else is waiting on this subscription right here: one executor round per burst
-            # instead of per message (the executor's per-callback cost dominates at kHz rates).
+            # Take what else is waiting on this subscription right here: one executor round per
+            # burst instead of per message (the executor's per-callback cost dominates at kHz
+            # rates).
             handle = holder[0].handle
             with handle:
                 for _ in range(BURST):
@@ -267,11 +284,13 @@ class Recorder:
         self._drain_from = (time.time_ns(), time.monotonic())
 
     def drained(self, idle_s: float = 0.3) -> bool:
-        """True once everything DDS had received before :meth:`begin_drain` is written. Per topic:
-        it has written a message received after the stop, or it has written nothing for ``idle_s``
-        (counted from the stop at the earliest) while the writer is caught up (queue empty, or a
-        message of any topic received after the stop written). So a publisher that is alive but
-        quiet (a ``~/status`` topic) no longer holds the recorder for the whole drain timeout.
+        """True once everything DDS had received before :meth:`begin_drain` is written.
+
+        Per topic: it has written a message received after the stop, or it has written nothing for
+        ``idle_s`` (counted from the stop at the earliest) while the writer is caught up (queue
+        empty, or a message of any topic received after the stop written). So a publisher that is
+        alive but quiet (a ``~/status`` topic) no longer holds the recorder for the whole drain
+        timeout.
         """
         stop_ns, stop_mono = self._drain_from
         now = time.monotonic()
@@ -282,6 +301,7 @@ class Recorder:
         )
 
     def stop_discovery(self) -> None:
+        """Stop the discovery timer: no topic is subscribed from now on."""
         if self._timer is not None:
             self._timer.cancel()
 
@@ -316,6 +336,7 @@ def _default_name() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``ckcm_recorder``."""
     ap = argparse.ArgumentParser(
         prog="ckcm_recorder",
         description="Record ROS 2 topics to a rosbag2 MCAP bag "
@@ -348,7 +369,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--compression-format",
         default="none",
         choices=["none", "lz4", "zstd"],
-        help="MCAP chunk compression (available here: {})".format(", ".join(available_compressions())),
+        help=f"MCAP chunk compression (available here: {', '.join(available_compressions())})",
     )
     ap.add_argument("--chunk-size", type=int, default=768 * 1024, help="MCAP chunk size [bytes]")
     ap.add_argument(
@@ -411,6 +432,7 @@ def _reindex(path: Path) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``ckcm_recorder`` (or its ``--reindex``); returns the exit status."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -473,7 +495,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"recorder: recording to {out} ({sched}; Ctrl-C to stop)", flush=True)
     while not stop.wait(0.2):
         pass
-    # Messages DDS already holds for us are part of the recording: keep spinning until they are written.
+    # Messages DDS already holds for us are part of the recording: keep spinning until they are
+    # written.
     deadline = time.monotonic() + args.drain_timeout
     recorder.begin_drain()
     stop.clear()
@@ -506,8 +529,8 @@ def main(argv: list[str] | None = None) -> int:
     total = sum(s.received for s in recorder.stats)
     print(
         f"recorder: wrote {total} messages on {len(recorder.stats)} topics to {out} "
-        f"({len(writer.metadata.files)} file(s); largest write backlog {recorder.status.get('backlog', 0)} "
-        "messages)",
+        f"({len(writer.metadata.files)} file(s); largest write backlog "
+        f"{recorder.status.get('backlog', 0)} messages)",
         flush=True,
     )
     for s in recorder.stats:
@@ -518,8 +541,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _spin(executor, stop: threading.Event) -> None:
-    """Spin until the executor is shut down (the experimental EventsExecutor of Jazzy's rclpy wheels
-    fails on raw subscriptions, so this is the standard single-threaded executor).
+    """Spin until the executor is shut down.
+
+    The experimental EventsExecutor of Jazzy's rclpy wheels fails on raw subscriptions, so this is
+    the standard single-threaded executor.
     """
     try:
         executor.spin()

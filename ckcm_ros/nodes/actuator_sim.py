@@ -1,20 +1,22 @@
-"""actuator_sim_node: the simulated end-effector and its six ball-screw / stepper actuators; owns the clock.
+"""actuator_sim_node: the simulated end-effector and its six ball-screw / stepper actuators.
 
-Subscribes ``actuator/command``; publishes ``/clock``, ``actuator/state`` (length = IK, rate = J phidot,
-effort = applied force), ``platform/pose``, ``platform/markers``.
+It owns the clock. Subscribes ``actuator/command``; publishes ``/clock``, ``actuator/state``
+(length = IK, rate = J phidot, effort = applied force), ``platform/pose``, ``platform/markers``.
 
-Physics: the state is (phi, phidot) in pose space; every control period ``dt`` the commanded forces are
-held (zero-order hold), saturated at f_max, and ``model.forward_dynamics`` (phiddot = D^-1 (J^T tau - h - G))
-is integrated with ``substeps`` classical RK4 steps. After each substep the actuator limits act: a leg at
-a stroke end-stop stops (inelastic), a leg faster than v_max (1 + speed_margin) is slowed to it. The plant
-model may differ from the controller's (``link_model``, ``platform_inertia``, ``plant_mass_scale``) to
-study model mismatch; seeded sensor noise and a command latency (whole steps) are optional.
+Physics: the state is (phi, phidot) in pose space; every control period ``dt`` the commanded forces
+are held (zero-order hold), saturated at f_max, and ``model.forward_dynamics``
+(phiddot = D^-1 (J^T tau - h - G)) is integrated with ``substeps`` classical RK4 steps. After each
+substep the actuator limits act: a leg at a stroke end-stop stops (inelastic), a leg faster than
+v_max (1 + speed_margin) is slowed to it. The plant model may differ from the controller's
+(``link_model``, ``platform_inertia``, ``plant_mass_scale``) to study model mismatch; seeded sensor
+noise and a command latency (whole steps) are optional.
 
-Time: lockstep (default) publishes clock t_k, state(t_k), pose(t_k), then waits for the command stamped
-t_k and integrates to t_{k+1}; if it does not arrive within ``lockstep_timeout`` (wall clock) that is
-reported and the last command is used. Time starts once the first command has arrived (until then
-step 0 is re-published), so a run does not depend on start-up order. ``lockstep: false`` steps on a wall
-timer at ``realtime_factor`` x real time with whatever command is latest.
+Time: lockstep (default) publishes clock t_k, state(t_k), pose(t_k), then waits for the command
+stamped t_k and integrates to t_{k+1}; if it does not arrive within ``lockstep_timeout`` (wall
+clock) that is reported and the last command is used. Time starts once the first command has
+arrived (until then step 0 is re-published), so a run does not depend on start-up order.
+``lockstep: false`` steps on a wall timer at ``realtime_factor`` x real time with whatever command
+is latest.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from ckcm_ros.model.plant import Plant, PlantState
 from ckcm_ros.ros import payload as payload_params
 from ckcm_ros.ros import qos
 from ckcm_ros.ros.convert import (
-    Implausible,
+    ImplausibleInputError,
     MessageRing,
     joint_state_from_msg,
     joint_state_to_msg,
@@ -171,7 +173,7 @@ PARAMS: tuple[Param, ...] = (
 
 
 class ActuatorSimNode(CkcmNode):
-    """Integrates the platform dynamics under the commanded actuator forces and publishes the clock."""
+    """Integrates the platform dynamics under the commanded actuator forces; owns the clock."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("actuator_sim_node", PARAMS, **kwargs)
@@ -230,7 +232,8 @@ class ActuatorSimNode(CkcmNode):
         if c["lockstep"]:
             self.create_timer(_WATCHDOG_PERIOD, self.lockstep_watchdog, clock=self.steady)
         else:
-            # stepped by the spin loop between executor turns, not by an rcl timer (ckcm_ros.ros.node.Ticker)
+            # stepped by the spin loop between executor turns, not by an rcl timer
+            # (ckcm_ros.ros.node.Ticker)
             self.tickers.append(Ticker(c["dt"] / c["realtime_factor"], self.free_run))
         self.publish_step()
 
@@ -256,6 +259,7 @@ class ActuatorSimNode(CkcmNode):
             )
 
     def summary(self) -> dict:
+        """Simulated time, whether it started, skipped ticks and the active actuator limits."""
         return {
             "sim_time": f"{self.t_ns * 1e-9:.6f}",
             "started": self.started,
@@ -263,14 +267,15 @@ class ActuatorSimNode(CkcmNode):
             **{k: v for k, v in self.limits.items()},
         }
 
-    # -- commands -----------------------------------------------------------------------------------
+    # -- commands ---------------------------------------------------------------------------------
     @guarded("actuator/command")
     def on_command(self, msg: JointState) -> None:
+        """Take the commanded forces; in lockstep, the one stamped with the awaited time steps."""
         t, d = joint_state_from_msg(msg, ("position", "velocity", "effort"))
         f_max = self.model.params.f_max
         worst = float(np.max(np.abs(d["effort"])))
         if worst > _IMPLAUSIBLE * f_max:
-            raise Implausible(
+            raise ImplausibleInputError(
                 f"commanded force {worst:.6g} N is beyond {_IMPLAUSIBLE:g} x "
                 f"f_max = {_IMPLAUSIBLE * f_max:g} N: no controller commands that"
             )
@@ -296,11 +301,15 @@ class ActuatorSimNode(CkcmNode):
 
     @guarded("lockstep_watchdog")
     def lockstep_watchdog(self) -> None:
+        """Wall-clock check of lockstep: step 0 is re-published until a command has arrived.
+
+        Without the awaited command for ``lockstep_timeout``, that is reported and the simulation
+        steps with the last command.
+        """
         now = self.steady.now().nanoseconds
         if now - self.last_watchdog > 10 * _WATCHDOG_PERIOD * 1e9:
-            self.wait_since = (
-                now  # this process itself was stalled (paused, swapped): not the controller
-            )
+            # this process itself was stalled (paused, swapped): not the controller
+            self.wait_since = now
         self.last_watchdog = now
         if self.awaiting is None:
             return
@@ -324,6 +333,10 @@ class ActuatorSimNode(CkcmNode):
 
     @guarded("free_run")
     def free_run(self) -> None:
+        """One step of free-running time (``lockstep: false``) with the latest command.
+
+        Until the first command has arrived, step 0 is re-published instead.
+        """
         if self.started:
             self.step(self.latest_cmd)
         elif self.steady.now().nanoseconds - self.wait_since > 200_000_000:
@@ -336,9 +349,12 @@ class ActuatorSimNode(CkcmNode):
             self.awaiting = self.t_ns
             self.wait_since = self.steady.now().nanoseconds
 
-    # -- physics ------------------------------------------------------------------------------------
+    # -- physics ----------------------------------------------------------------------------------
     def step(self, command: np.ndarray) -> None:
-        """Hold ``command`` (after the latency line and saturation) for one period, then publish t_{k+1}."""
+        """Hold ``command`` (after the latency line and saturation) for one period.
+
+        Then publish t_{k+1}.
+        """
         self.awaiting = None
         self.delay.append(np.array(command, dtype=float))
         while len(self.delay) <= self.delay_steps:  # first command: fill the latency line with it
@@ -358,7 +374,9 @@ class ActuatorSimNode(CkcmNode):
         )
         if np.all(np.isfinite(state.phi)) and np.all(np.isfinite(state.phid)):
             self.phi, self.phid = state.phi, state.phid
-        else:  # a singular D or J on the way: the simulated platform stops where it was, time goes on
+        else:
+            # a singular D or J on the way: the simulated platform stops where it was,
+            # time goes on
             self.report.count("nonfinite_steps")
             self.report.event(
                 "error",
@@ -367,7 +385,9 @@ class ActuatorSimNode(CkcmNode):
                 ERROR,
             )
             self.phid = np.zeros(6)
-        for endstop, fast in zip(limits.endstop.tolist(), limits.speed_limit.tolist()):
+        for endstop, fast in zip(
+            limits.endstop.tolist(), limits.speed_limit.tolist(), strict=True
+        ):
             self._flag("endstop", endstop, "an actuator is at a stroke end-stop")
             self._flag("speed_limit", fast, f"an actuator is at its speed limit {v_lim:g} m/s")
         self.t_ns += self.dt_ns
@@ -388,7 +408,7 @@ class ActuatorSimNode(CkcmNode):
                 WARN if on else OK,
             )
 
-    # -- outputs ------------------------------------------------------------------------------------
+    # -- outputs ----------------------------------------------------------------------------------
     def publish_step(self) -> None:
         """Clock, state and pose for the current time (in that order), markers at marker_rate."""
         t = self.t_ns
@@ -434,6 +454,7 @@ class ActuatorSimNode(CkcmNode):
 
 
 def main(args: list[str] | None = None) -> None:
+    """Run the node (console script ``ckcm_actuator_sim``); exits with its status."""
     raise SystemExit(run(ActuatorSimNode, args))
 
 

@@ -1,13 +1,15 @@
-"""ckcm_arm: the three nodes of one arm composed in one process, the control path handed over in-process.
+"""ckcm_arm: the three nodes of one arm composed in one process.
 
-The same nodes, names, topics, parameters and services as the three separate executables
-(``actuator_sim_node``, ``inverse_dynamics_node``, ``kinematics_node``), started with the same
-``--ros-args`` (one namespace, the machine's params file and the nodes' params files; a value for one
-node only is given as ``-p <node>:<name>:=<value>``, see docs/nodes.md). Inside the process, ``actuator/state``, ``platform/pose``, ``setpoint`` and
-``actuator/command`` go from node to node as message objects (:mod:`ckcm_ros.ros.handover`) and the
-simulation sets the nodes' clocks; every topic is still published over DDS for observers and the
-recorder. What it costs a user: publishers of those four topics outside the process are not heard by the
-arm (the loop is closed inside it), so fault injection on them needs the separate executables.
+The control path is handed over in-process. The same nodes, names, topics, parameters and services
+as the three separate executables (``actuator_sim_node``, ``inverse_dynamics_node``,
+``kinematics_node``), started with the same ``--ros-args`` (one namespace, the machine's params
+file and the nodes' params files; a value for one node only is given as
+``-p <node>:<name>:=<value>``, see docs/nodes.md). Inside the process, ``actuator/state``,
+``platform/pose``, ``setpoint`` and ``actuator/command`` go from node to node as message objects
+(:mod:`ckcm_ros.ros.handover`) and the simulation sets the nodes' clocks; every topic is still
+published over DDS for observers and the recorder. What it costs a user: publishers of those four
+topics outside the process are not heard by the arm (the loop is closed inside it), so fault
+injection on them needs the separate executables.
 """
 
 from __future__ import annotations
@@ -20,8 +22,10 @@ from ckcm_ros.ros.node import run
 
 
 def build_arm(handover: Handover) -> list:
-    """The three nodes of one arm on one handover; the simulation last, since its first step is published
-    from its constructor and must reach the other two.
+    """The three nodes of one arm on one handover.
+
+    The simulation is constructed last, since its first step is published from its constructor and
+    must reach the other two.
     """
     controller = InverseDynamicsNode(handover=handover)
     kinematics = KinematicsNode(handover=handover)
@@ -29,6 +33,7 @@ def build_arm(handover: Handover) -> list:
 
 
 def main(args: list[str] | None = None) -> None:
+    """Run the composed arm (console script ``ckcm_arm``); exits with its status."""
     handover = Handover()
     raise SystemExit(run(lambda: build_arm(handover), args, handover, executor="events"))
 

@@ -56,7 +56,7 @@ from ckcm_ros.model.payload_estimator import (
 from ckcm_ros.ros import payload as payload_params
 from ckcm_ros.ros import qos
 from ckcm_ros.ros.convert import (
-    Implausible,
+    ImplausibleInputError,
     InputError,
     MessageRing,
     all_finite,
@@ -269,7 +269,9 @@ class InverseDynamicsNode(CkcmNode):
     def check_parameters(
         self, new_cfg: Mapping[str, Any], changes: Mapping[str, Any]
     ) -> str | None:
-        """Gains keep the sampled loop stable at control_period (`controller.stable_gains`); a
+        """Validate gains and payload; returns the reason for refusing the change, or None.
+
+        Gains keep the sampled loop stable at control_period (`controller.stable_gains`); a
         configured payload is a rigid body.
         """
         if set(changes) & set(payload_params.NAMES):
@@ -286,10 +288,12 @@ class InverseDynamicsNode(CkcmNode):
         return None
 
     def apply_parameters(self, changes: Mapping[str, Any], machine_changed: bool) -> None:
+        """Rebuild model, gains and payload identification from the new parameters."""
         self._build_model()
         self.setpoints.model = self.model
 
     def summary(self) -> dict:
+        """Loop state (stale, feedback, feedforward), setpoint staleness, clipping, payload."""
         return {
             "state": "stale"
             if self.stale
@@ -326,7 +330,7 @@ class InverseDynamicsNode(CkcmNode):
         body = (
             RigidPayload.from_parameters(self.ident.estimator.estimate)
             if adapt
-            else (self.configured)
+            else self.configured
         )
         t = self.measured.t_ns if self.measured is not None else 0
         self.payload_pub.publish(
@@ -360,6 +364,7 @@ class InverseDynamicsNode(CkcmNode):
     # -- inputs -----------------------------------------------------------------------------------
     @guarded("setpoint")
     def on_setpoint(self, msg: MultiDOFJointTrajectory) -> None:
+        """Check a setpoint (stamp, workspace, actuator rates), buffer it and try to compute."""
         t, phi, phid, phidd = setpoint_from_msg(msg, self.base_frame, self.payload_frame)
         self.check_stamp(t, "setpoint")
         require_in_workspace(self.model, phi, "setpoint")
@@ -381,14 +386,16 @@ class InverseDynamicsNode(CkcmNode):
 
     @guarded("actuator/state")
     def on_state(self, msg: JointState) -> None:
+        """Check a measured state, map it to pose space (forward kinematics) and try to compute.
+
+        A repeated state gets the same answer again; a state back in time restarts the loop.
+        """
         t, d = joint_state_from_msg(msg, ("position", "velocity", "effort"))
         last = self.measured
         if last is not None and t == last.t_ns:
             self.last_state_wall = self.steady.now().nanoseconds
-            if (
-                self.last_cmd is not None and self.last_cmd[0] == t
-            ):  # a repeated state: repeat the answer
-                self.cmd_pub.publish(self.last_cmd[1])
+            if self.last_cmd is not None and self.last_cmd[0] == t:
+                self.cmd_pub.publish(self.last_cmd[1])  # a repeated state: repeat the answer
             return
         self.check_stamp(t, "actuator/state")
         lengths, rates = d["position"], d["velocity"]
@@ -408,9 +415,8 @@ class InverseDynamicsNode(CkcmNode):
                 "actuator lengths have no forward-kinematics solution (residual "
                 f"{float(ms.residual):.3g} m)"
             )
-        if (
-            not float(ms.cond) <= self.machine.cond_max
-        ):  # the measured pose is what it is: only refuse to invert J
+        # the measured pose is what it is: only refuse to invert J
+        if not float(ms.cond) <= self.machine.cond_max:
             raise InputError(
                 "measured pose is near-singular: singularity measure kappa "
                 f"{float(ms.cond):.3g} > "
@@ -430,7 +436,9 @@ class InverseDynamicsNode(CkcmNode):
                 _IMPLAUSIBLE * self.machine.a_max,
             )
             if reason is not None:
-                raise Implausible(f"assembly-mode change of the forward kinematics: {reason}")
+                raise ImplausibleInputError(
+                    f"assembly-mode change of the forward kinematics: {reason}"
+                )
         if last is not None and t < last.t_ns:
             self.report.event(
                 "time_jump",
@@ -466,7 +474,7 @@ class InverseDynamicsNode(CkcmNode):
         if np.max(np.abs(ldot)) > _IMPLAUSIBLE * p.v_max or (
             lddot is not None and np.max(np.abs(lddot)) > _IMPLAUSIBLE * p.a_max
         ):
-            raise Implausible(
+            raise ImplausibleInputError(
                 f"{what} beyond {_IMPLAUSIBLE:g} x the actuator limits "
                 f"(v_max {p.v_max:g} m/s, a_max {p.a_max:g} m/s^2)"
             )
@@ -476,7 +484,7 @@ class InverseDynamicsNode(CkcmNode):
         step = float(np.abs(lengths - previous).max())
         allowed = _IMPLAUSIBLE * self.machine.v_max * dt + _STEP_TOLERANCE
         if step > allowed:
-            raise Implausible(
+            raise ImplausibleInputError(
                 f"actuator length step {step:.6g} m in {dt:.6g} s (at most {allowed:.3g} m)"
             )
 
@@ -499,6 +507,7 @@ class InverseDynamicsNode(CkcmNode):
         )
 
     def try_compute(self) -> None:
+        """Compute and publish the command once the pending state has its setpoint."""
         if self.pending is None or self.measured is None:
             return
         sp = self._setpoint_for(self.pending)
@@ -561,6 +570,11 @@ class InverseDynamicsNode(CkcmNode):
     # -- fault handling ---------------------------------------------------------------------------
     @guarded("watchdog")
     def watchdog(self) -> None:
+        """Wall-clock check of the inputs: a stale setpoint stream or actuator/state is reported.
+
+        A state waiting too long for its setpoint is answered without one (braking to rest); a
+        stale actuator/state stops the feedback and holds gravity compensation.
+        """
         if self.last_state_wall is None or self.measured is None or self.last_cmd is None:
             return  # not running yet (the simulation waits for us)
         now = self.steady.now().nanoseconds
@@ -604,6 +618,7 @@ class InverseDynamicsNode(CkcmNode):
 
 
 def main(args: list[str] | None = None) -> None:
+    """Run the node (console script ``ckcm_inverse_dynamics``); exits with its status."""
     raise SystemExit(run(InverseDynamicsNode, args))
 
 

@@ -4,10 +4,11 @@ Subscribes ``master/pose``, ``goal_pose``, ``goal_path``, ``platform/pose``; pub
 (trajectory_msgs/MultiDOFJointTrajectory, one point) and ``~/status``; service ``~/run_ellipse``
 (std_srvs/Trigger) queues the paper's ellipse (eq 55) as the autonomous goal.
 
-Timing: with ``use_sim_time`` the setpoint for time t_k is computed when the simulation's measured pose
-stamped t_k arrives (so exactly one setpoint per simulation step, whatever the transport does); without
-sim time a wall timer runs at ``rate``. The setpoint carries the acceleration to hold over the coming
-control period (its mean), so that a zero-order-hold force reproduces the velocity one step later.
+Timing: with ``use_sim_time`` the setpoint for time t_k is computed when the simulation's measured
+pose stamped t_k arrives (so exactly one setpoint per simulation step, whatever the transport
+does); without sim time a wall timer runs at ``rate``. The setpoint carries the acceleration to
+hold over the coming control period (its mean), so that a zero-order-hold force reproduces the
+velocity one step later.
 
 The setpoint moves along one trajectory at a time (model.motion), and every mode plans its next one
 from the current setpoint state (pose, velocity, acceleration), so a mode switch never jumps in
@@ -216,7 +217,10 @@ class Plan:
 
 
 class KinematicsNode(CkcmNode):
-    """Traded-control state machine: the setpoint is the only state, every mode continues from it."""
+    """Traded-control state machine.
+
+    The setpoint is the only state; every mode continues from it.
+    """
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("kinematics_node", PARAMS, **kwargs)
@@ -257,7 +261,7 @@ class KinematicsNode(CkcmNode):
             )
         self.report.event("mode", f"started in mode {self.mode}", OK, mode=self.mode)
 
-    # -- configuration ------------------------------------------------------------------------------
+    # -- configuration ----------------------------------------------------------------------------
     def _build_model(self) -> None:
         self.model = CkcmModel(self.machine)
         p, c = self.machine, self.cfg
@@ -293,6 +297,7 @@ class KinematicsNode(CkcmNode):
         return None
 
     def apply_parameters(self, changes: Mapping[str, Any], machine_changed: bool) -> None:
+        """Rebuild what the change touches: model, master estimate, timer rate, mode."""
         self._build_model()
         if machine_changed or "master_window" in changes or "master_jump" in changes:
             self._build_master_estimate()
@@ -317,6 +322,7 @@ class KinematicsNode(CkcmNode):
             self.plan.done = True
 
     def summary(self) -> dict:
+        """Mode, master staleness, workspace clamping and the plan (kind, done)."""
         return {
             "mode": self.mode,
             "master_stale": self.master_stale,
@@ -326,9 +332,10 @@ class KinematicsNode(CkcmNode):
             else (self.plan.kind + (" done" if self.plan.done else "")),
         }
 
-    # -- inputs -------------------------------------------------------------------------------------
+    # -- inputs -----------------------------------------------------------------------------------
     @guarded("platform/pose")
     def on_platform_pose(self, msg: PoseStamped) -> None:
+        """The measured pose: initialises the setpoint; with sim time it also drives the ticks."""
         t, phi = pose_stamped_from_msg(msg, self.base_frame)
         self.check_stamp(t, "platform/pose")
         self._measure_step(t)
@@ -346,14 +353,11 @@ class KinematicsNode(CkcmNode):
             if self.t_last is None or t - self.t_last >= period - period // 100:
                 self.tick(t)
             elif t == self.t_last and self.last_msg is not None:
-                self.pub.publish(
-                    self.last_msg
-                )  # the simulation repeats a step: repeat its setpoint
+                # the simulation repeats a step: repeat its setpoint
+                self.pub.publish(self.last_msg)
 
     def _measure_step(self, t: int) -> None:
-        """The simulation's step from successive poses; a start-up ``rate`` below it is
-        reported.
-        """
+        """Measure the simulation step from successive poses; a ``rate`` below it is reported."""
         if self.last_pose is not None and t > self.last_pose and self.pose_period is None:
             self.pose_period = t - self.last_pose
             if self.sim_time and self.period_ns > self.pose_period * 1.01:
@@ -401,6 +405,7 @@ class KinematicsNode(CkcmNode):
 
     @guarded("timer")
     def on_timer(self) -> None:
+        """Wall-timer tick (without sim time), unless the master stream drives the ticks."""
         if self.state is not None and not self._master_ticks():
             self.tick(self.get_clock().now().nanoseconds)
 
@@ -410,6 +415,10 @@ class KinematicsNode(CkcmNode):
 
     @guarded("master/pose")
     def on_master(self, msg: PoseStamped) -> None:
+        """Add a master pose to the teleop estimate (rejected if back in time, future or stale).
+
+        With ``tick_on_master`` in teleop, a master pose also ticks.
+        """
         t, phi = pose_stamped_from_msg(msg, self.base_frame)
         now = self._now()
         if t == 0:  # unstamped (e.g. `ros2 topic pub`): taken on arrival
@@ -435,12 +444,14 @@ class KinematicsNode(CkcmNode):
 
     @guarded("goal_pose")
     def on_goal_pose(self, msg: PoseStamped) -> None:
+        """A goal pose for autonomous mode (checked against the workspace)."""
         _, goal = pose_stamped_from_msg(msg, self.base_frame)
         self._check_goal(goal[None])
         self._set_plan(Plan("pose", goal))
 
     @guarded("goal_path")
     def on_goal_path(self, raw: bytes) -> None:
+        """A goal path for autonomous mode (length limited before deserializing, then checked)."""
         n, limit = cdr_pose_array_length(raw), self.cfg["max_path_length"]
         if n > limit:  # refused before it is deserialized
             raise InputError(f"goal_path has {n} poses, more than max_path_length = {limit}")
@@ -450,6 +461,7 @@ class KinematicsNode(CkcmNode):
 
     @guarded("~/run_ellipse")
     def on_run_ellipse(self, request, response):
+        """Queue the paper's ellipse (eq 55) as the autonomous goal."""
         ellipse = EllipseTrajectory(self.model, self.cfg["ellipse_v_max"])
         queued = self._set_plan(Plan("ellipse", ellipse.end))
         response.success = True
@@ -460,7 +472,7 @@ class KinematicsNode(CkcmNode):
 
     @guarded("~/run_excitation")
     def on_run_excitation(self, request, response):
-        """Queue the payload-identification excitation (model.excitation) as the autonomous goal."""
+        """Queue the payload-identification excitation (model.excitation) as autonomous goal."""
         exc = excitation(self.model, self.cfg["excitation_period"])
         queued = self._set_plan(Plan("excitation", exc.sample(exc.period)[0]))
         response.success = True
@@ -470,7 +482,10 @@ class KinematicsNode(CkcmNode):
         return response
 
     def _check_goal(self, poses: np.ndarray) -> None:
-        """Reject a goal if a pose of it, or of the straight segments between them, leaves the workspace."""
+        """Reject a goal that leaves the workspace.
+
+        Checked are its poses and samples of the straight segments between them.
+        """
         n = self.cfg["path_check_samples"]
         s = np.linspace(0.0, 1.0, n + 1)[1:, None]
         pts = [poses[:1]] + [
@@ -485,9 +500,11 @@ class KinematicsNode(CkcmNode):
             )
 
     def _same_goal(self, plan: Plan) -> bool:
-        """``plan`` is the current goal again (within ``goal_tolerance``) and that goal still
-        holds: it runs, is waiting, or (a pose or a path) was reached and the setpoint is still
-        there. A finished ellipse runs again when asked (a closed path ends where it starts).
+        """Whether ``plan`` is the current goal again and that goal still holds.
+
+        The same goal within ``goal_tolerance``; it holds if it runs, is waiting, or (a pose or a
+        path) was reached and the setpoint is still there. A finished ellipse runs again when asked
+        (a closed path ends where it starts).
         """
         cur = self.plan
         if cur is None or cur.kind != plan.kind or cur.goal.shape != plan.goal.shape:
@@ -533,7 +550,7 @@ class KinematicsNode(CkcmNode):
         )
         return True
 
-    # -- the cycle ----------------------------------------------------------------------------------
+    # -- the cycle --------------------------------------------------------------------------------
     def _now(self) -> int:
         return (
             self.get_clock().now().nanoseconds
@@ -542,8 +559,9 @@ class KinematicsNode(CkcmNode):
         )
 
     def tick(self, t: int) -> None:
-        """Advance the setpoint to time t along its trajectory, choose the next one, publish the
-        setpoint with the mean acceleration of the coming period.
+        """Advance the setpoint to time t along its trajectory, choose the next one, publish.
+
+        The setpoint is published with the mean acceleration of the coming period.
         """
         if self.t_last is not None and t > self.t_last:
             self.state = MotionState(*self.motion.sample((t - self.t_motion) * 1e-9))
@@ -593,9 +611,7 @@ class KinematicsNode(CkcmNode):
             self._set_motion(self.follower.stop(self.state), t, braking=True)
 
     def _teleop_target(self, t: int) -> tuple[np.ndarray, np.ndarray] | None:
-        """(pose, velocity) of the master now, clamped to the workspace; None if the stream is
-        stale.
-        """
+        """The master's (pose, velocity) now, clamped to the workspace; None if it is stale."""
         timeout = int(self.cfg["teleop_timeout"] * 1e9)
         fresh = len(self.master) and t - self.master.latest[0] <= timeout
         if not fresh:
@@ -661,8 +677,10 @@ class KinematicsNode(CkcmNode):
             self._set_motion(Rest(self.state.phi), t)
 
     def _plan_segments(self, plan: Plan, start: np.ndarray) -> list:
-        """The plan's trajectory from ``start``: jerk-limited straight moves (to the start of the
-        ellipse or the excitation, then that trajectory with its own time law).
+        """The plan's trajectory from ``start``: jerk-limited straight moves.
+
+        For the ellipse or the excitation: a move to its start, then that trajectory with its own
+        time law.
         """
         first = plan.goal if plan.kind == "pose" else plan.goal[0]
         timed = None  # a trajectory with its own time law
@@ -685,6 +703,7 @@ class KinematicsNode(CkcmNode):
 
 
 def main(args: list[str] | None = None) -> None:
+    """Run the node (console script ``ckcm_kinematics``); exits with its status."""
     raise SystemExit(run(KinematicsNode, args))
 
 

@@ -1,13 +1,13 @@
 """Message <-> numpy conversions with validation: the only place that knows message layouts.
 
-Every ``*_from_msg`` function either returns finite float64 arrays or raises :class:`InputError` with a
-reason a user can act on (which field, which value). Nothing here touches node state, so a rejected
-message changes nothing.
+Every ``*_from_msg`` function either returns finite float64 arrays or raises :class:`InputError`
+with a reason a user can act on (which field, which value). Nothing here touches node state, so a
+rejected message changes nothing.
 
-Conventions (see docs/nodes.md): pose phi = (x, y, z, alpha, beta, gamma) with R = Rz(alpha) Ry(beta)
-Rx(gamma) (paper eq 19); quaternions (x, y, z, w) on the wire; angular velocity and acceleration on the
-wire are base-frame vectors (REP 103), converted to and from Euler-angle rates with the model's
-geometry helpers (eq 32).
+Conventions (see docs/nodes.md): pose phi = (x, y, z, alpha, beta, gamma) with
+R = Rz(alpha) Ry(beta) Rx(gamma) (paper eq 19); quaternions (x, y, z, w) on the wire; angular
+velocity and acceleration on the wire are base-frame vectors (REP 103), converted to and from
+Euler-angle rates with the model's geometry helpers (eq 32).
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ class InputError(ValueError):
     """An input message was rejected; ``str(err)`` is the reason."""
 
 
-class Implausible(InputError):
+class ImplausibleInputError(InputError):
     """An input no actuator or clock can produce (a length jump, an absurd force, a far stamp)."""
 
 
@@ -82,8 +82,8 @@ class MessageRing:
 
     Building a message builds every default sub-message first, which costs more than filling one. A
     ``*_to_msg(..., out=ring.next())`` call refills a message an earlier call built (its names and
-    frames are kept). ``size`` messages are in turn, so a published message stays intact while it may
-    still wait in a composed arm's handover queue (:mod:`ckcm_ros.ros.handover`).
+    frames are kept). ``size`` messages are in turn, so a published message stays intact while it
+    may still wait in a composed arm's handover queue (:mod:`ckcm_ros.ros.handover`).
     """
 
     def __init__(self, factory, size: int = 4) -> None:
@@ -91,6 +91,7 @@ class MessageRing:
         self._next = 0
 
     def next(self):
+        """The message to refill now: the one used ``size`` calls ago."""
         msg = self._msgs[self._next]
         self._next = (self._next + 1) % len(self._msgs)
         return msg
@@ -125,8 +126,9 @@ def _pose_values(pose) -> np.ndarray:
 
 
 def pose_from_msg(pose, name: str = "pose") -> np.ndarray:
-    """geometry_msgs/Pose -> phi (6,) = (x, y, z, alpha, beta, gamma); a quaternion within
-    QUAT_TOLERANCE of unit length is renormalised, else rejected.
+    """geometry_msgs/Pose -> phi (6,) = (x, y, z, alpha, beta, gamma).
+
+    A quaternion within QUAT_TOLERANCE of unit length is renormalised, else rejected.
     """
     values = _pose_values(pose)
     phi, status = wire.pose_from_wire(values, QUAT_TOLERANCE)
@@ -148,7 +150,10 @@ def pose_stamped_from_msg(msg, frame: str) -> tuple[int, np.ndarray]:
 
 
 def pose_stamped_to_msg(stamp_ns: int, frame: str, phi: np.ndarray, out=None):
-    """(stamp, frame, phi) -> geometry_msgs/PoseStamped; ``out``: refill that message (frame kept)."""
+    """(stamp, frame, phi) -> geometry_msgs/PoseStamped.
+
+    ``out``: refill that message (frame kept).
+    """
     if out is None:
         return PoseStamped(
             header=Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame), pose=pose_to_msg(phi)
@@ -160,8 +165,10 @@ def pose_stamped_to_msg(stamp_ns: int, frame: str, phi: np.ndarray, out=None):
 
 
 def cdr_pose_array_length(raw: bytes) -> int:
-    """The number of poses of a serialized geometry_msgs/PoseArray (CDR), read from its header
-    without deserializing it: a 100,000-pose path takes seconds to become Python objects.
+    """The number of poses of a serialized geometry_msgs/PoseArray (CDR), read from its header.
+
+    It is read without deserializing the message: a 100,000-pose path takes seconds to become
+    Python objects.
     """
     order = "little" if raw[1:2] == b"\x01" else "big"
     o = 12  # encapsulation (4) + stamp (8)
@@ -196,12 +203,13 @@ def setpoint_to_msg(
     input_age_ns: int = 0,
     out=None,
 ):
-    """Pose, Euler rates and Euler accelerations -> trajectory_msgs/MultiDOFJointTrajectory (one point).
+    """Pose, Euler rates and accelerations -> trajectory_msgs/MultiDOFJointTrajectory (one point).
 
-    The twist carries the base-frame angular velocity (eq 32) and the acceleration its time derivative
-    (eq 35). ``time_from_start`` carries ``input_age_ns``: in teleop the age of the master sample the
-    setpoint follows (stamp minus master stamp), so a latency measurement can match outputs to inputs;
-    else 0. ``out``: refill that message (an earlier result; frame and joint kept).
+    The twist carries the base-frame angular velocity (eq 32) and the acceleration its time
+    derivative (eq 35). ``time_from_start`` carries ``input_age_ns``: in teleop the age of the
+    master sample the setpoint follows (stamp minus master stamp), so a latency measurement can
+    match outputs to inputs; else 0. ``out``: refill that message (an earlier result; frame and
+    joint kept).
     """
     w = wire.state_to_wire(phi, phid, phidd).tolist()
     if out is not None:
@@ -273,7 +281,10 @@ def setpoint_to_msg(
 def setpoint_from_msg(
     msg, frame: str, joint: str
 ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
-    """MultiDOFJointTrajectory -> (stamp_ns, phi, phid, phidd) with Euler rates/accelerations."""
+    """A setpoint message -> (stamp_ns, phi, phid, phidd) with Euler rates/accelerations.
+
+    The message is a trajectory_msgs/MultiDOFJointTrajectory of one point.
+    """
     check_frame(msg.header, frame)
     if list(msg.joint_names) != [joint]:
         raise InputError(
@@ -324,7 +335,10 @@ def joint_state_to_msg(
     names: Sequence[str] = ACTUATOR_NAMES,
     out=None,
 ):
-    """Lengths, rates, forces -> sensor_msgs/JointState; ``out``: refill that message (names kept)."""
+    """Lengths, rates, forces -> sensor_msgs/JointState.
+
+    ``out``: refill that message (names kept).
+    """
     if out is None:
         return JointState(
             header=Header(stamp=ns_to_stamp(stamp_ns)),
@@ -349,8 +363,8 @@ def joint_state_from_msg(
 ) -> tuple[int, dict[str, np.ndarray]]:
     """sensor_msgs/JointState -> (stamp_ns, {field: (6,) array in act1..act6 order}).
 
-    The names must be exactly the six actuators (any order); each requested field must have one finite
-    value per name.
+    The names must be exactly the six actuators (any order); each requested field must have one
+    finite value per name.
     """
     got = list(msg.name)
     if got == list(names):
@@ -374,8 +388,10 @@ def joint_state_from_msg(
 
 
 def force_terms_to_msg(split: ForceSplit, out=None):
-    """ForceSplit of actuator forces -> std_msgs/Float64MultiArray, 4 x 6 row-major (rows FORCE_TERMS);
-    ``out``: refill that message (its layout kept).
+    """The force split of actuator forces -> std_msgs/Float64MultiArray.
+
+    A `ForceSplit` becomes 4 x 6 row-major (rows FORCE_TERMS); ``out``: refill that message (its
+    layout kept).
     """
     rows = np.stack([np.asarray(getattr(split, t), dtype=float) for t in FORCE_TERMS])
     if out is not None:
@@ -398,11 +414,14 @@ def force_terms_from_msg(msg) -> dict[str, np.ndarray]:
     if dims != [("term", len(FORCE_TERMS)), ("actuator", len(ACTUATOR_NAMES))]:
         raise InputError(f"unexpected force_terms layout {dims}")
     a = np.asarray(msg.data, dtype=float).reshape(len(FORCE_TERMS), len(ACTUATOR_NAMES))
-    return dict(zip(FORCE_TERMS, a))
+    return dict(zip(FORCE_TERMS, a, strict=True))
 
 
 def require_in_workspace(model, phi: np.ndarray, what: str) -> None:
-    """Raise `InputError` naming every limit a pose (6,) violates (stroke, joint angle, near-singular)."""
+    """Raise `InputError` naming every limit a pose (6,) violates.
+
+    The limits are stroke, joint angle and near-singularity.
+    """
     reasons = model.workspace_reasons(phi)
     if reasons:
         raise InputError(f"{what} outside the workspace: " + "; ".join(reasons))

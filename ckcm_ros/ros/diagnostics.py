@@ -67,8 +67,9 @@ def _kv(values: dict) -> list[KeyValue]:
 
 
 class Health:
-    """The current health of a node from its events (no ROS): open conditions and recent one-off
-    events.
+    """The current health of a node from its events (no ROS).
+
+    It is made of the open conditions and the recent one-off events.
 
     >>> h = Health(recent_s=3.0)
     >>> h.event("rejected", WARN, "parameter change rejected", {}, now=0.0); h.level(1.0)
@@ -86,6 +87,7 @@ class Health:
         self.last_event = ""
 
     def event(self, event: str, level: int, message: str, values: dict, now: float) -> None:
+        """Take an event: it closes conditions, opens one (WARN or worse) or is a recent fault."""
         self.last_event = event
         level = _int(level)
         key = values.get("input", "")
@@ -115,13 +117,16 @@ class Health:
         return out
 
     def level(self, now: float) -> int:
+        """The worst level of the open conditions and recent faults (OK if none)."""
         return max((level for level, _ in self._active(now)), default=_int(OK))
 
     def message(self, now: float) -> str:
+        """The open conditions and recent faults, worst first; ``'ok'`` if none."""
         active = sorted(self._active(now), key=lambda a: -a[0])
         return "; ".join(m for _, m in active) if active else "ok"
 
     def values(self, now: float) -> dict:
+        """Key values for /diagnostics: open conditions, the last fault and its age, last event."""
         fault = "none" if self.last_fault is None else self.last_fault[1]
         age = "-" if self.last_fault is None else f"{now - self.last_fault[0]:.1f}"
         conditions = ", ".join(f"{e}({i})" if i else e for e, i in self.conditions)
@@ -134,9 +139,7 @@ class Health:
 
 
 class Reporter:
-    """Owns a node's ``~/status`` publisher, its counters, its `Health` and its ``/diagnostics``
-    timer.
-    """
+    """Owns a node's ``~/status`` publisher, counters, `Health` and ``/diagnostics`` timer."""
 
     def __init__(
         self, node: Node, summary: Callable[[], dict] | None = None, period: float = 1.0

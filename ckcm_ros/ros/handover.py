@@ -1,11 +1,12 @@
 """`Handover`: the control path between the nodes of one process, without DDS.
 
 In the composed arm executable (``ckcm_arm``) the three nodes of an arm share a process. The four
-control-path topics (``actuator/state``, ``platform/pose``, ``setpoint``, ``actuator/command``) are still
-published over DDS for observers and the recorder, but the nodes of the process hand each message to
-each other directly: a publish queues the message object for the in-process subscribers, and the spin
-loop (:func:`ckcm_ros.ros.node.spin`) delivers the queue between executor turns. The simulation also
-sets the other nodes' ROS clocks directly, so no node of the process receives ``/clock``.
+control-path topics (``actuator/state``, ``platform/pose``, ``setpoint``, ``actuator/command``) are
+still published over DDS for observers and the recorder, but the nodes of the process hand each
+message to each other directly: a publish queues the message object for the in-process
+subscribers, and the spin loop (:func:`ckcm_ros.ros.node.spin`) delivers the queue between
+executor turns. The simulation also sets the other nodes' ROS clocks directly, so no node of the
+process receives ``/clock``.
 
 A node built without a handover (the separate executables) publishes and subscribes as usual.
 """
@@ -42,7 +43,7 @@ class HandoverPublisher:
 
 
 class Handover:
-    """In-process subscribers per topic, the queue of messages for them, and the clocks to drive."""
+    """In-process subscribers per topic, the queue of messages for them and the clocks to drive."""
 
     def __init__(self, topics: tuple[str, ...] = CONTROL_TOPICS) -> None:
         self.topics = frozenset(topics)
@@ -55,20 +56,25 @@ class Handover:
         return topic in self.topics
 
     def subscribe(self, topic: str, callback: Callable[[Any], None]) -> None:
+        """Add an in-process subscriber of ``topic`` (one of the handed-over topics)."""
         self._subscribers[topic].append(callback)
 
     def post(self, topic: str, msg: Any) -> None:
+        """Queue ``msg`` for every in-process subscriber of ``topic``."""
         for callback in self._subscribers.get(topic, ()):
             self._queue.append((callback, msg))
 
     @property
     def pending(self) -> bool:
+        """True while messages wait to be delivered."""
         return bool(self._queue)
 
     def deliver(self, limit: int = 64) -> None:
-        """Deliver queued messages, and those their callbacks queue, until none is left or ``limit`` were
-        delivered: a lockstep loop never empties the queue, and the executor must get its turn (one turn
-        costs about 30 us of CPU even when nothing is ready, so it is not taken after every message).
+        """Deliver queued messages, and those their callbacks queue, up to ``limit`` of them.
+
+        Delivery stops when none is left or ``limit`` were delivered: a lockstep loop never empties
+        the queue, and the executor must get its turn (one turn costs about 30 us of CPU even when
+        nothing is ready, so it is not taken after every message).
         """
         queue = self._queue
         for _ in range(limit):

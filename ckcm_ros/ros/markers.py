@@ -1,8 +1,8 @@
-"""visualization_msgs/MarkerArray of the end-effector: both platforms and the six links (RViz, Foxglove).
+"""visualization_msgs/MarkerArray of the end-effector: both platforms and the six links.
 
-Markers (namespace ``ckcm``, frame = the prefixed ``ckcm_base``): 0 base platform disc (r_B), 1 payload
-platform disc (r_A) at the payload pose, 2 base joint hexagon, 3 payload joint hexagon (line strips),
-4 the six links B_i -> A_i (line list).
+For RViz and Foxglove. Markers (namespace ``ckcm``, frame = the prefixed ``ckcm_base``): 0 base
+platform disc (r_B), 1 payload platform disc (r_A) at the payload pose, 2 base joint hexagon,
+3 payload joint hexagon (line strips), 4 the six links B_i -> A_i (line list).
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
 """`CkcmNode`: what every ckcm_ros node shares, so that each node file only holds its own logic.
 
-* parameters: ``frame_prefix`` + the machine parameters ``ckcm.<field>`` + the node's own table, declared
-  from the tables of :mod:`ckcm_ros.ros.parameters` and validated in one on-set-parameters callback;
+* parameters: ``frame_prefix`` + the machine parameters ``ckcm.<field>`` + the node's own table,
+  declared from the tables of :mod:`ckcm_ros.ros.parameters` and validated in one
+  on-set-parameters callback;
 * frames ``<prefix>ckcm_base`` / ``<prefix>ckcm_payload``;
 * a :class:`~ckcm_ros.ros.diagnostics.Reporter` (``~/status`` events, 1 Hz ``/diagnostics``);
 * :func:`guarded`: the fault boundary of every subscription, timer and service callback;
@@ -30,7 +31,7 @@ from rclpy.node import Node
 
 from ckcm_ros.model import CkcmParams
 from ckcm_ros.ros import qos
-from ckcm_ros.ros.convert import Implausible, InputError, bounded
+from ckcm_ros.ros.convert import ImplausibleInputError, InputError, bounded
 from ckcm_ros.ros.diagnostics import ERROR, WARN, Reporter
 from ckcm_ros.ros.handover import Handover, HandoverPublisher
 from ckcm_ros.ros.parameters import (
@@ -77,7 +78,8 @@ class CkcmNode(Node):
         #: wall-clock periodic callbacks that the spin loop runs (see `Ticker`)
         self.tickers: list[Ticker] = []
         if handover is not None and self.get_parameter("use_sim_time").value:
-            self._time_source.detach_node()  # no /clock subscription: the simulation sets the clock
+            # no /clock subscription: the simulation sets the clock
+            self._time_source.detach_node()
             handover.drive_clock(self.get_clock())
         self._tables = COMMON_PARAMS + ckcm_table() + tuple(table)
         self.cfg: dict[str, Any] = declare(self, self._tables)
@@ -92,8 +94,9 @@ class CkcmNode(Node):
         self.report = Reporter(self, self.summary)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-    # -- every topic: a peer with incompatible QoS is reported (ckcm_ros.ros.qos) ------------------
+    # -- every topic: a peer with incompatible QoS is reported (ckcm_ros.ros.qos) -----------------
     def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
+        """rclpy's, with incompatible QoS reported."""
         kwargs.setdefault(
             "event_callbacks",
             qos.incompatible_qos_callbacks(self, self.resolve_topic_name(topic), publisher=True),
@@ -112,7 +115,7 @@ class CkcmNode(Node):
         kwargs.setdefault("event_callbacks", callbacks)
         return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
 
-    # -- the control-path topics: over DDS, and in-process in a composed arm ------------------------
+    # -- the control-path topics: over DDS, and in-process in a composed arm ----------------------
     def control_publisher(self, msg_type, topic: str, qos_profile):
         """A publisher of a control-path topic; in a composed arm it also hands over in-process."""
         publisher = self.create_publisher(msg_type, topic, qos_profile)
@@ -121,8 +124,10 @@ class CkcmNode(Node):
         return HandoverPublisher(publisher, self.handover, topic)
 
     def control_subscription(self, msg_type, topic: str, callback, qos_profile) -> None:
-        """Subscribe a control-path topic: in a composed arm from the process itself, else over DDS
-        (lost messages counted, see `input_subscription`).
+        """Subscribe a control-path topic.
+
+        In a composed arm from the process itself, else over DDS (lost messages counted, see
+        `input_subscription`).
         """
         if self.handover is not None and self.handover.carries(topic):
             self.handover.subscribe(topic, callback)
@@ -132,8 +137,9 @@ class CkcmNode(Node):
     def input_subscription(
         self, msg_type, topic: str, callback, qos_profile, raw: bool = False
     ) -> None:
-        """Subscribe an input topic; messages the middleware reports lost are counted as
-        ``dropped/<topic>`` (``raw``: the callback gets the serialized message).
+        """Subscribe an input topic; messages the middleware reports lost are counted.
+
+        They count as ``dropped/<topic>`` (``raw``: the callback gets the serialized message).
         """
 
         def lost(status, key=f"dropped/{topic}") -> None:
@@ -149,20 +155,21 @@ class CkcmNode(Node):
         raise ConfigError(f"invalid parameters of {self.get_name()}: {reason}")
 
     def check_stamp(self, t_ns: int, what: str) -> None:
-        """Reject a stamp further than ``stamp_window`` from the node clock (not before the clock
-        runs: a simulated clock at 0 has not started).
+        """Reject a stamp further than ``stamp_window`` from the node clock.
+
+        Not before the clock runs: a simulated clock at 0 has not started.
         """
         clock = self.get_clock().handle  # (Clock.now() builds a Time: 3 x the cost)
         with clock:
             now = clock.get_now().nanoseconds
         window = int(self.cfg["stamp_window"] * 1e9)
         if now > 0 and abs(t_ns - now) > window:
-            raise Implausible(
+            raise ImplausibleInputError(
                 f"{what} stamped {(t_ns - now) * 1e-9:+.6f} s from the node clock "
                 f"(stamp_window {self.cfg['stamp_window']:g} s)"
             )
 
-    # -- hooks for subclasses -----------------------------------------------------------------------
+    # -- hooks for subclasses ---------------------------------------------------------------------
     def on_fault(self) -> None:
         """A callback raised an unexpected error (already reported): make the platform safe."""
 
@@ -173,29 +180,38 @@ class CkcmNode(Node):
     def check_parameters(
         self, new_cfg: Mapping[str, Any], changes: Mapping[str, Any]
     ) -> str | None:
-        """Node-specific validation of a parameter change (cross-parameter rules); reason or None."""
+        """Node-specific validation of a parameter change (cross-parameter rules).
+
+        Returns the reason for refusing it, or None.
+        """
         return None
 
     def apply_parameters(self, changes: Mapping[str, Any], machine_changed: bool) -> None:
-        """Act on an accepted parameter change (``self.cfg`` / ``self.machine`` are already updated)."""
+        """Act on an accepted parameter change.
 
-    # -- every rejected change is reported, whether rclpy (type, range, read-only) or our callback refused it
+        ``self.cfg`` / ``self.machine`` are already updated.
+        """
+
+    # -- every rejected change is reported, refused by rclpy (type, range, read-only) or by us
     def set_parameters(self, parameter_list):
+        """rclpy's, with integers for doubles taken as doubles and every rejection reported."""
         parameter_list = self._as_declared(parameter_list)
         results = super().set_parameters(parameter_list)
-        for p, r in zip(parameter_list, results):
+        for p, r in zip(parameter_list, results, strict=True):
             self._report_rejection([p], r)
         return results
 
     def set_parameters_atomically(self, parameter_list):
+        """rclpy's, with integers for doubles taken as doubles and a rejection reported."""
         parameter_list = self._as_declared(parameter_list)
         result = super().set_parameters_atomically(parameter_list)
         self._report_rejection(parameter_list, result)
         return result
 
     def _as_declared(self, parameter_list):
-        """An integer (array) for a double (array) parameter of our tables becomes that double
-        (array): ``ros2 param set`` sends 100 as an integer.
+        """An integer (array) for a double (array) parameter of ours becomes a double (array).
+
+        ``ros2 param set`` sends 100 as an integer.
         """
         from rclpy.parameter import Parameter
 
@@ -257,13 +273,14 @@ class CkcmNode(Node):
 
 
 def guarded(topic: str):
-    """Decorate a subscription, timer or service callback (named ``topic``): an InputError is a
-    rejected input (WARN, counter, ``rejected`` event; an `Implausible` one also counted as
-    ``implausible/<topic>``), any other exception an ERROR event followed by the node's `on_fault`;
-    either way the node keeps running. Inputs are validated before they modify anything, so a
-    rejected one changes nothing. A service answers a failure with ``success = false`` and the
-    reason (for responses that have those fields). Quoted reasons are bounded
-    (`convert.bounded`).
+    """Decorate a subscription, timer or service callback (named ``topic``): the fault boundary.
+
+    An InputError is a rejected input (WARN, counter, ``rejected`` event; an
+    `ImplausibleInputError` one also counted as ``implausible/<topic>``), any other exception an
+    ERROR event followed by the node's `on_fault`; either way the node keeps running. Inputs are
+    validated before they modify anything, so a rejected one changes nothing. A service answers a
+    failure with ``success = false`` and the reason (for responses that have those fields). Quoted
+    reasons are bounded (`convert.bounded`).
     """
 
     def decorate(fn):
@@ -276,7 +293,7 @@ def guarded(topic: str):
                     return None
                 if isinstance(err, InputError):
                     reason = bounded(str(err))
-                    if isinstance(err, Implausible):
+                    if isinstance(err, ImplausibleInputError):
                         self.report.count(f"implausible/{topic}")
                     self.report.rejected(topic, reason)
                 else:
@@ -301,21 +318,23 @@ def guarded(topic: str):
     return decorate
 
 
-#: ``CKCM_EXECUTOR=single`` or ``events`` selects the executor of every process (see `make_executor`).
+#: ``CKCM_EXECUTOR=single`` or ``events`` selects the executor of every process
+#: (see `make_executor`).
 EXECUTOR_ENV = "CKCM_EXECUTOR"
 #: Longest wait of one executor turn: how soon a shutdown is noticed without a wake-up.
 _SPIN_PERIOD = 0.1
 
 
 def make_executor(kind: str = "single"):
-    """The executor a ckcm_ros process spins: ``kind`` unless ``CKCM_EXECUTOR`` (``single`` | ``events``) says.
+    """The executor a ckcm_ros process spins: ``kind``, unless ``CKCM_EXECUTOR`` says otherwise.
 
-    ``single``: rclpy's SingleThreadedExecutor, the default of the node executables. ``events``: rclpy's
-    experimental EventsExecutor, 3-4 x less CPU per message, the default of ``ckcm_arm`` (the real-time
-    set-up). Its ``spin()`` busy-loops without dispatching in these wheels (no timer fires, 100 % CPU, deaf to
-    SIGINT), so :func:`spin` turns ``spin_once``; and one of four runs of the 10,000-message fuzz test saw a
-    separate simulation node stop dispatching under it, which is why the executables, the deployment that
-    faces other people's processes, keep the standard executor.
+    ``CKCM_EXECUTOR`` is ``single`` or ``events``. ``single``: rclpy's SingleThreadedExecutor, the
+    default of the node executables. ``events``: rclpy's experimental EventsExecutor, 3-4 x less
+    CPU per message, the default of ``ckcm_arm`` (the real-time set-up). Its ``spin()`` busy-loops
+    without dispatching in these wheels (no timer fires, 100 % CPU, deaf to SIGINT), so
+    :func:`spin` turns ``spin_once``; and one of four runs of the 10,000-message fuzz test saw a
+    separate simulation node stop dispatching under it, which is why the executables, the
+    deployment that faces other people's processes, keep the standard executor.
     """
     if os.environ.get(EXECUTOR_ENV, kind) == "events":
         from rclpy.experimental import EventsExecutor
@@ -327,11 +346,11 @@ def make_executor(kind: str = "single"):
 class Ticker:
     """A wall-clock periodic callback run by :func:`spin` itself, between executor turns.
 
-    An rcl timer that is due again as soon as its callback returns (a step that takes about its period)
-    keeps the events executor busy with it and starves services and subscriptions. The spin loop
-    instead alternates: one executor turn, then the tick if it is due. A tick that falls more than one
-    period behind resumes from now (the missed ones are counted in ``skipped``), so an overloaded process
-    runs slower and stays responsive.
+    An rcl timer that is due again as soon as its callback returns (a step that takes about its
+    period) keeps the events executor busy with it and starves services and subscriptions. The spin
+    loop instead alternates: one executor turn, then the tick if it is due. A tick that falls more
+    than one period behind resumes from now (the missed ones are counted in ``skipped``), so an
+    overloaded process runs slower and stays responsive.
     """
 
     def __init__(self, period_s: float, callback: Callable[[], None]) -> None:
@@ -345,6 +364,7 @@ class Ticker:
         return max(0.0, (self.next_ns - now_ns) * 1e-9)
 
     def run_if_due(self, now_ns: int) -> None:
+        """Run the callback if it is due; ticks missed by more than a period are skipped."""
         if now_ns < self.next_ns:
             return
         late = (now_ns - self.next_ns) // self.period_ns
@@ -359,8 +379,8 @@ def spin(
 ) -> None:
     """Dispatch callbacks until the context shuts down (Ctrl-C, SIGTERM, rclpy.shutdown).
 
-    Each turn: one executor turn (it waits until the next tick at most, and not at all while in-process
-    messages are queued), the handover's deliveries, the due tickers.
+    Each turn: one executor turn (it waits until the next tick at most, and not at all while
+    in-process messages are queued), the handover's deliveries, the due tickers.
     """
     while context.ok():
         now = time.monotonic_ns()
@@ -380,9 +400,11 @@ _SHUTDOWN_GRACE = 0.5
 
 
 def _stopping(context) -> bool:
-    """True if a stop signal arrived or the context shut down, waiting up to _SHUTDOWN_GRACE for
-    either: rclpy shuts the context down from its signal thread, so an executor call can fail first
-    (``Unable to convert call argument`` in take_message) while ``context.ok()`` is still true.
+    """True if a stop signal arrived or the context shut down, waiting up to _SHUTDOWN_GRACE.
+
+    It waits for either: rclpy shuts the context down from its signal thread, so an executor call
+    can fail first (``Unable to convert call argument`` in take_message) while ``context.ok()`` is
+    still true.
     """
     end = time.monotonic() + _SHUTDOWN_GRACE
     while not StopState.requested and context.ok():
@@ -398,12 +420,14 @@ def run(
     handover: Handover | None = None,
     executor: str = "single",
 ) -> int:
-    """Init rclpy, build the node(s), spin; Ctrl-C and SIGTERM end with status 0 at any moment, a
-    `ConfigError` at start-up with 2 and one line. An exception from the spin loop that no signal
-    explains is a bug: its traceback is kept (callbacks, timers and services are `guarded`).
+    """Init rclpy, build the node(s), spin; returns the exit status.
 
-    ``handover``: the in-process control path the nodes were built with (a composed arm); ``executor``: the
-    default kind of :func:`make_executor`.
+    Ctrl-C and SIGTERM end with status 0 at any moment, a `ConfigError` at start-up with 2 and one
+    line. An exception from the spin loop that no signal explains is a bug: its traceback is kept
+    (callbacks, timers and services are `guarded`).
+
+    ``handover``: the in-process control path the nodes were built with (a composed arm);
+    ``executor``: the default kind of :func:`make_executor`.
     """
     nodes: list[Node] = []
     status = 0

@@ -1,7 +1,7 @@
 """Node parameters declared from one table per node.
 
-Each node owns a tuple of :class:`Param` rows (name, type, default, range, unit, description). The same
-rows are used to
+Each node owns a tuple of :class:`Param` rows (name, type, default, range, unit, description). The
+same rows are used to
 
 * declare the ROS parameters with a ``ParameterDescriptor`` (description, ``FloatingPointRange`` /
   ``IntegerRange``, read-only flag),
@@ -10,8 +10,8 @@ rows are used to
 * render the markdown tables of ``docs/nodes.md`` and the README (:func:`markdown_table`; the
   generator over every node is ``python -m ckcm_ros.tools.param_docs --markdown``).
 
-The machine parameters ``ckcm.<field>`` come from ``CkcmParams.field_info()`` so that one definition of
-the machine serves every node (see :func:`ckcm_table`).
+The machine parameters ``ckcm.<field>`` come from ``CkcmParams.field_info()`` so that one
+definition of the machine serves every node (see :func:`ckcm_table`).
 """
 
 from __future__ import annotations
@@ -28,9 +28,10 @@ ParamType = type
 
 
 class ConfigError(Exception):
-    """A node's parameters at start-up are invalid; ``str(err)`` says which and why. Deliberately
-    not a ValueError: numpy's LinAlgError is one, and a fault at run time is no configuration
-    error.
+    """A node's parameters at start-up are invalid; ``str(err)`` says which and why.
+
+    Deliberately not a ValueError: numpy's LinAlgError is one, and a fault at run time is no
+    configuration error.
     """
 
 
@@ -137,7 +138,11 @@ def ckcm_table(defaults: CkcmParams | None = None, prefix: str = "ckcm.") -> tup
 
 
 def ckcm_params_from(values: Mapping[str, Any], prefix: str = "ckcm.") -> CkcmParams:
-    """Build ``CkcmParams`` from parameter values named ``ckcm.<field>``; raises ValueError naming the field."""
+    """Build ``CkcmParams`` from parameter values named ``ckcm.<field>``.
+
+    Raises:
+        ValueError: naming the field.
+    """
     d = {
         k[len(prefix) :]: (list(v) if isinstance(v, (list, tuple)) else v)
         for k, v in values.items()
@@ -179,9 +184,9 @@ def _descriptor(p: Param):
 def declare(node, table: Iterable[Param]) -> dict[str, Any]:
     """Declare every row on ``node`` and return ``{name: value}`` after overrides.
 
-    An override that is an integer for a double parameter (``m: 20`` in a YAML file) is accepted and
-    converted, as a user would expect. An override that fails validation raises ConfigError with
-    the reason, so a node never starts with an invalid configuration.
+    An override that is an integer for a double parameter (``m: 20`` in a YAML file) is accepted
+    and converted, as a user would expect. An override that fails validation raises ConfigError
+    with the reason, so a node never starts with an invalid configuration.
     """
     from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
     from rclpy.parameter import Parameter

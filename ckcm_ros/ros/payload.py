@@ -1,9 +1,10 @@
-"""The grasped payload at the ROS edge: its parameters (`payload.*`) and geometry_msgs/InertiaStamped.
+"""The grasped payload at the ROS edge: its parameters and geometry_msgs/InertiaStamped.
 
-Both the simulation (the part it carries) and the inverse dynamics (the part it assumes, and the one
-it estimates) describe a payload the same way: ``payload.mass`` [kg], ``payload.com`` (x, y, z) [m]
-and ``payload.inertia`` (ixx, ixy, ixz, iyy, iyz, izz) [kg m^2] about the centre of mass, all in the
-payload frame {A} (`ckcm_ros.model.payload`, docs/payload.md).
+The parameters are `payload.*`. Both the simulation (the part it carries) and the inverse dynamics
+(the part it assumes, and the one it estimates) describe a payload the same way: ``payload.mass``
+[kg], ``payload.com`` (x, y, z) [m] and ``payload.inertia`` (ixx, ixy, ixz, iyy, iyz, izz)
+[kg m^2] about the centre of mass, all in the payload frame {A} (`ckcm_ros.model.payload`,
+docs/payload.md).
 """
 
 from __future__ import annotations

@@ -76,8 +76,7 @@ MARKERS = QoSProfile(
 
 
 def incompatible_qos_callbacks(node, topic: str, publisher: bool):
-    """Event callbacks that report a peer with incompatible QoS on ``topic`` through
-    ``node.report``.
+    """Event callbacks that report a peer with incompatible QoS on ``topic`` (``node.report``).
 
     ``publisher``: the callbacks of our publisher (a subscriber requests what we do not offer),
     else of our subscription (a publisher offers less than we request).

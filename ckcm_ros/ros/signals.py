@@ -1,5 +1,4 @@
-"""How a ckcm_ros process stops on SIGINT / SIGTERM: with status 0, at any moment, without a
-traceback.
+"""How a ckcm_ros process stops on SIGINT / SIGTERM: status 0, at any moment, no traceback.
 
 An executable installs `stop_quietly` before its heavy imports (``ckcm_ros.nodes`` entry points).
 While the imports run and rclpy starts, a signal ends the process at once with status 0; once
