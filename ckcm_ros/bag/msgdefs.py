@@ -45,9 +45,6 @@ class UnknownMessageTypeError(LookupError):
     """A message type whose definition or Python class is not installed here."""
 
 
-# The name before the Error suffix (N818); ckcm_ros/tools still catches it by this name.
-UnknownMessageType = UnknownMessageTypeError
-
 
 def split_type(msgtype: str) -> tuple[str, str]:
     """Split a type name into package and type.

@@ -155,7 +155,7 @@ def load_bag(bag_dir: Path, progress: bool = True) -> tuple[dict[str, ArmData], 
             continue
         try:
             msgdefs.message_class(info.type)
-        except msgdefs.UnknownMessageType:
+        except msgdefs.UnknownMessageTypeError:
             raise BagError(
                 f"{reader.path}: topic {name} has message type {info.type!r} "
                 "that is not installed here"
