@@ -1,13 +1,17 @@
-"""Launch both CKCM slave-arm end-effectors on a real ROS 2 Jazzy install (not needed in the venv set-up).
+"""Launch both CKCM slave-arm end-effectors on a real ROS 2 Jazzy install.
+
+Not needed in the venv set-up.
 
     ros2 launch ckcm_ros ckcm.launch.py                       # arms left and right
     ros2 launch ckcm_ros ckcm.launch.py arms:=left            # one arm
-    ros2 launch ckcm_ros ckcm.launch.py record:=/tmp/run1     # also record everything (ckcm_recorder -o /tmp/run1 -a)
+    ros2 launch ckcm_ros ckcm.launch.py record:=/tmp/run1     # also record everything
+                                                              # (ckcm_recorder -o /tmp/run1 -a)
 
-Per arm, the three nodes run in namespace ``/<arm>`` with their own simulated clock ``/<arm>/clock``, frames
-``<arm>/ckcm_base`` / ``<arm>/ckcm_payload`` and the params files from the package's share directory
-(``share/ckcm_ros/config/ckcm_params.yaml`` + ``<node>.yaml``): exactly what ``ckcm_demo`` starts, because
-both take the start-up of a node from :func:`ckcm_ros.ros.startup.node_spec`.
+Per arm, the three nodes run in namespace ``/<arm>`` with their own simulated clock
+``/<arm>/clock``, frames ``<arm>/ckcm_base`` / ``<arm>/ckcm_payload`` and the params files from the
+package's share directory (``share/ckcm_ros/config/ckcm_params.yaml`` + ``<node>.yaml``): exactly
+what ``ckcm_demo`` starts, because both take the start-up of a node from
+:func:`ckcm_ros.ros.startup.node_spec`.
 """
 
 from pathlib import Path

@@ -2,7 +2,8 @@
 
 Modules, in the order of the paper:
 
-* `params`     -- `CkcmParams`, eq (58) and the documented defaults (no ROS import anywhere in this package)
+* `params`     -- `CkcmParams`, eq (58) and the documented defaults (no ROS import anywhere in this
+  package)
 * `geometry`   -- eqs (1)-(4), (19), (32)-(36): joints, rotation, angular velocity, quaternions
 * `kinematics` -- eqs (9)-(11), (18), (26)-(31): IK, Jacobians, FK by Newton-Raphson, workspace and
   the singularity measure kappa

@@ -133,8 +133,9 @@ class CkcmModel:
         return RigidPayload.from_parameters(self._pi)
 
     def carry(self, pi: Array) -> None:
-        """Carry the payload of inertial parameters pi (10,) from now on, in place: an adaptive
-        controller changes its payload every step without building a model.
+        """Carry the payload of inertial parameters pi (10,) from now on, in place.
+
+        An adaptive controller changes its payload every step without building a model.
         """
         self._pi[:] = pi
         self._c[kernels.PAYLOAD_SLICE] = self._pi
@@ -177,8 +178,9 @@ class CkcmModel:
         return self.actuator_rates(phi, phid, phidd)[1]
 
     def actuator_rates(self, phi: Array, phid: Array, phidd: Array) -> tuple[Array, Array]:
-        """(ldot, lddot) from one leg evaluation: ldot = J phidot (eq 26), lddot = J phiddot
-        + Jdot phidot.
+        """(ldot, lddot) from one leg evaluation.
+
+        ldot = J phidot (eq 26), lddot = J phiddot + Jdot phidot.
         """
         return kernels.apply(kernels.rates, (phi, phid, phidd), self._c)
 
@@ -190,9 +192,10 @@ class CkcmModel:
         tol: float = 1e-12,
         max_iter: int = 30,
     ) -> Array | FKResult:
-        """Pose from actuator lengths by Newton-Raphson, from ``guess`` (default: home pose), its
-        angles canonical (`geometry.canonical_euler`: beta in [-pi/2, pi/2], alpha and gamma in
-        (-pi, pi]).
+        """Pose from actuator lengths by Newton-Raphson, from ``guess`` (default: home pose).
+
+        Its angles are canonical (`geometry.canonical_euler`: beta in [-pi/2, pi/2], alpha and
+        gamma in (-pi, pi]).
 
         Returns the pose (..., 6); with ``full_output`` an `FKResult` with convergence information:
         Newton finds the assembly mode its guess leads to, so the result is judged by
@@ -214,10 +217,11 @@ class CkcmModel:
         return FKResult(*out) if full_output else out[0]
 
     def check_workspace(self, phi: Array) -> WorkspaceReport:
-        """Which limit each pose violates (as `kinematics.check_workspace`, from one
-        `kernels.workspace` call): stroke, universal-joint angle, near a singularity of the
-        mechanism (kappa > cond_max, `WorkspaceReport.cond`), near the Euler-angle singularity
-        beta = +-90 deg (cond(V) > cond_max), and a link within the link model's verticality margin
+        """Which limit each pose violates, as `kinematics.check_workspace`.
+
+        From one `kernels.workspace` call: stroke, universal-joint angle, near a singularity of the
+        mechanism (kappa > cond_max, `WorkspaceReport.cond`), near the Euler-angle singularity beta
+        = +-90 deg (cond(V) > cond_max), and a link within the link model's verticality margin
         (`dynamics.LEG_TILT_MIN`: the ``"paper"`` model only).
         """
         out = kernels.apply(
@@ -228,8 +232,9 @@ class CkcmModel:
     def measured_state(
         self, lengths: Array, rates: Array, guess: Array, tol: float = 1e-12, max_iter: int = 30
     ) -> MeasuredState:
-        """Pose and rates from measured actuator lengths and rates (..., 6), in one kernel call:
-        the Newton-Raphson of `forward_kinematics` from ``guess``, then at its pose the workspace
+        """Pose and rates from measured actuator lengths and rates (..., 6), in one kernel call.
+
+        The Newton-Raphson of `forward_kinematics` from ``guess``, then at its pose the workspace
         check (``in_workspace``, kappa as ``cond``) and phidot = J^-1 ldot. Never raises (see
         `MeasuredState`).
         """
@@ -285,8 +290,9 @@ class CkcmModel:
     def cartesian_forces(
         self, phi: Array, phid: Array, phidd: Array, simplified: bool = False
     ) -> dyn.ForceSplit:
-        """Eq (45) split into inertial, velocity-product and gravity terms (eq 57 if
-        ``simplified``).
+        """Eq (45) split into inertial, velocity-product and gravity terms.
+
+        Eq (57) if ``simplified``.
         """
         terms = kernels.apply(
             kernels.forces, (phi, phid, phidd), self._c, self._force_opt[2 * simplified]
@@ -296,8 +302,9 @@ class CkcmModel:
     def actuator_forces(
         self, phi: Array, phid: Array, phidd: Array, simplified: bool = False
     ) -> dyn.ForceSplit:
-        """Actuator forces tau [N] per term: F = J^T tau (virtual work), tau = J^-T F (eq 56
-        corrected), solved by LU per pose.
+        """Actuator forces tau [N] per term: tau = J^-T F (eq 56 corrected), by LU per pose.
+
+        From F = J^T tau (virtual work).
 
         In a batch, a pose where J is singular gets NaN in every term (`ForceSplit.ok` is False
         there) and the others their values; a single singular pose (6,) raises

@@ -1,5 +1,7 @@
-"""The control law of ``inverse_dynamics_node``: computed torque at the mid-step state, the
-setpoint buffer with its extrapolation, and the braking setpoint of a silent setpoint stream.
+"""The control law of ``inverse_dynamics_node``.
+
+Computed torque at the mid-step state, the setpoint buffer with its extrapolation, and the braking
+setpoint of a silent setpoint stream.
 
 | piece | paper |
 |---|---|
@@ -62,6 +64,7 @@ class Setpoint:
 
     @classmethod
     def at_rest(cls, phi: Array) -> Setpoint:
+        """The setpoint standing still at pose phi."""
         return cls(phi, _ZERO6, _ZERO6)
 
     def extrapolate(self, h: float) -> Setpoint:
@@ -75,8 +78,9 @@ class Setpoint:
 
 @dataclass(frozen=True)
 class Brake:
-    """A stop to rest from ``start`` at constant Euler-angle deceleration -phid / duration; the
-    duration makes the fastest actuator decelerate at ``a_max`` (ldot = J phid, eq 26).
+    """A stop to rest from ``start`` at constant Euler-angle deceleration -phid / duration.
+
+    The duration makes the fastest actuator decelerate at ``a_max`` (ldot = J phid, eq 26).
     """
 
     start: Setpoint
@@ -84,6 +88,7 @@ class Brake:
 
     @classmethod
     def of(cls, model: CkcmModel, start: Setpoint, a_max: float) -> Brake:
+        """The stop from ``start`` whose fastest actuator decelerates at ``a_max``."""
         ldot = model.actuator_velocities(start.phi, start.phid)
         return cls(start, float(np.max(np.abs(ldot))) / a_max)
 
@@ -101,8 +106,10 @@ class Brake:
 
 @dataclass(slots=True)
 class Lookup:
-    """What `SetpointBuffer.lookup` found for a time: a setpoint (None: wait for it) and whether
-    the stream is stale (the setpoint is then a braking one).
+    """What `SetpointBuffer.lookup` found for a time.
+
+    A setpoint (None: wait for it) and whether the stream is stale (the setpoint is then a braking
+    one).
     """
 
     setpoint: Setpoint | None
@@ -110,10 +117,11 @@ class Lookup:
 
 
 class SetpointBuffer:
-    """The latest ``keep`` setpoints by stamp [ns], the stream's period, and the setpoint for a
-    time: exact, extrapolated at constant acceleration from the latest older one, a braking stop
-    once the stream is older than the timeout, or None while the setpoint for that time is still
-    due.
+    """The latest ``keep`` setpoints by stamp [ns], the stream's period, and a time's setpoint.
+
+    The setpoint for a time is exact, extrapolated at constant acceleration from the latest older
+    one, a braking stop once the stream is older than the timeout, or None while the setpoint for
+    that time is still due.
     """
 
     def __init__(self, model: CkcmModel, a_max: float, keep: int = 16) -> None:
@@ -128,15 +136,18 @@ class SetpointBuffer:
         return bool(self.setpoints)
 
     def latest(self) -> Setpoint | None:
+        """The setpoint with the latest stamp, None if the buffer is empty."""
         return self.setpoints[max(self.setpoints)] if self.setpoints else None
 
     def clear(self) -> None:
+        """Forget every setpoint and the braking stop."""
         self.setpoints.clear()
         self._brake = None
 
     def add(self, t: int, sp: Setpoint) -> bool:
-        """Store the setpoint stamped t; False if t is older than the latest (the buffer is cleared
-        first: a stream that goes back in time restarted).
+        """Store the setpoint stamped t; False if t is older than the latest.
+
+        In that case the buffer is cleared first: a stream that goes back in time restarted.
         """
         forward = True
         if self.setpoints:
@@ -152,8 +163,10 @@ class SetpointBuffer:
         return forward
 
     def lookup(self, t: int, timeout_ns: int, wait: bool = True) -> Lookup:
-        """The setpoint for time t. ``wait``: return None while the setpoint stamped t is due (a
-        full period after the latest), rather than extrapolate.
+        """The setpoint for time t.
+
+        ``wait``: return None while the setpoint stamped t is due (a full period after the latest),
+        rather than extrapolate.
         """
         sp = self.setpoints.get(t)
         if sp is not None:
@@ -193,6 +206,7 @@ class Gains:
 
     @classmethod
     def of(cls, kp_linear: float, kd_linear: float, kp_angular: float, kd_angular: float) -> Gains:
+        """Gains per pose coordinate: the linear ones for x, y, z, the angular ones for angles."""
         return cls(
             np.array([kp_linear] * 3 + [kp_angular] * 3, dtype=float),
             np.array([kd_linear] * 3 + [kd_angular] * 3, dtype=float),
@@ -201,8 +215,9 @@ class Gains:
 
 @dataclass(slots=True)
 class Command:
-    """Actuator command: lengths [m] and rates [m/s] of the setpoint, force tau [N], and the force
-    terms of the feedforward at the setpoint (or of the hold command).
+    """Actuator command: setpoint lengths [m] and rates [m/s], force tau [N] and force terms.
+
+    The force terms are those of the feedforward at the setpoint (or of the hold command).
     """
 
     length: Array
@@ -212,8 +227,9 @@ class Command:
 
 
 def stable_gains(kp: float, kd: float, h: float, margin: float = 1.0) -> str | None:
-    """None if (kp, kd) keeps the sampled loop of period h [s] stable with ``margin`` (<= 1) of the
-    Jury limits kd < 2 / h, kp < 2 kd / h (module docstring); else the reason.
+    """None if (kp, kd) keeps the sampled loop of period h [s] stable; else the reason.
+
+    Stable with ``margin`` (<= 1) of the Jury limits kd < 2 / h, kp < 2 kd / h (module docstring).
     """
     kd_max = margin * 2.0 / h
     if kd >= kd_max:
@@ -230,10 +246,12 @@ def stable_gains(kp: float, kd: float, h: float, margin: float = 1.0) -> str | N
 def pose_jump(
     phi0: Array, phid0: Array, phi1: Array, phid1: Array, dt: float, tol: float, acc: float
 ) -> str | None:
-    """None if the pose step phi0 -> phi1 over dt [s] is what the measured rates explain
-    (trapezoid, exact at constant acceleration; up to ``tol`` + ``acc`` dt^2 per coordinate); else
-    the reason. A forward kinematics that changed assembly mode between two measurements fails
-    this: its pose jumps while the lengths, and so J^-1 ldot, change little.
+    """None if the pose step phi0 -> phi1 over dt [s] is what the measured rates explain.
+
+    Else the reason. The rates explain the step by the trapezoid rule (exact at constant
+    acceleration) up to ``tol`` + ``acc`` dt^2 per coordinate. A forward kinematics that changed
+    assembly mode between two measurements fails this: its pose jumps while the lengths, and so
+    J^-1 ldot, change little.
     """
     d = phi1 - phi0 - 0.5 * (phid0 + phid1) * dt
     allowed = tol + acc * dt * dt
@@ -260,10 +278,11 @@ def computed_torque(
     feedback: bool = True,
     simplified: bool = False,
 ) -> Command:
-    """The command for one control period: feedback scaled by ``scale`` (0..1, the resume ramp),
-    the dynamics at the state predicted for mid-step (``midpoint``, over ``period_ns``), at the
-    setpoint without ``feedback``. Raises `numpy.linalg.LinAlgError` only if J is singular at
-    both the predicted and the measured state.
+    """The command for one control period.
+
+    Feedback scaled by ``scale`` (0..1, the resume ramp), the dynamics at the state predicted for
+    mid-step (``midpoint``, over ``period_ns``), at the setpoint without ``feedback``. Raises
+    `numpy.linalg.LinAlgError` only if J is singular at both the predicted and the measured state.
     """
     phi, phid = measured.phi, measured.phid
     a = sp.phidd.copy()

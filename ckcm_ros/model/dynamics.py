@@ -2,29 +2,33 @@
 
 F = d/dt dL/dphidot - dL/dphi = D(phi) phiddot + h(phi, phidot) + G(phi)         (eqs 37, 45)
 
-The paper's printed D, H and G (eqs 46-54) are damaged (docs/paper_errata.md); here every term is derived from the
-energies themselves. Each part of the kinetic energy is a quadratic form of a velocity w = A(phi) phidot:
+The paper's printed D, H and G (eqs 46-54) are damaged (docs/paper_errata.md); here every term is
+derived from the energies themselves. Each part of the kinetic energy is a quadratic form of a
+velocity w = A(phi) phidot:
 
-* payload translation, 1/2 M abs(xdot)^2                                  (eq 39, third sum)
-* payload rotation, 1/2 omega^T diag(I) omega with omega = W(eta) etadot   (eq 39, last sum; eqs 32-34)
+* payload translation, 1/2 M abs(xdot)^2                              (eq 39, third sum)
+* payload rotation, 1/2 omega^T diag(I) omega, omega = W(eta) etadot  (eq 39, last sum; eqs 32-34)
     ``platform_inertia="paper"``: W = V, the base-frame omega of eq (32) with a diagonal inertia;
-    ``platform_inertia="body"``:  W = R^T V, omega in the payload frame (exact for any principal inertias).
+    ``platform_inertia="body"``:  W = R^T V, omega in the payload frame (exact for any
+      principal inertias).
 * links, lumped as a mass m at l_ci = d0 + d1 l_i from B_i (eqs 40-42):
-    ``link_model="paper"``: 1/2 m (l_ci^2 thetadot_i^2 + d1^2 ldot_i^2)  (eq 39 fixed, docs/paper_errata.md)
-    ``link_model="point_mass"``: 1/2 m abs(pdot_ci)^2 with p_ci = b_i + l_ci u_i, which adds the azimuth
-    rate the paper drops: abs(udot)^2 = thetadot^2 + cos^2(theta) psidot^2.
+    ``link_model="paper"``: 1/2 m (l_ci^2 thetadot_i^2 + d1^2 ldot_i^2)
+      (eq 39 fixed, docs/paper_errata.md)
+    ``link_model="point_mass"``: 1/2 m abs(pdot_ci)^2 with p_ci = b_i + l_ci u_i, which adds the
+      azimuth rate the paper drops: abs(udot)^2 = thetadot^2 + cos^2(theta) psidot^2.
 
-For a true Jacobian A = dp/dphi with constant weight the velocity product is A^T W (Adot phidot), with
-Adot phidot the acceleration of p at phiddot = 0; the link elevation term has the weight m l_ci^2(phi),
-which adds 2 m l_ci d1 ldot thetadot T_i - m l_ci d1 thetadot^2 J_i (the d1 terms of eq 48); the rotation
-term is not a Jacobian (omega is no derivative of a position): see `RotationTerms`.
+For a true Jacobian A = dp/dphi with constant weight the velocity product is A^T W (Adot phidot),
+with Adot phidot the acceleration of p at phiddot = 0; the link elevation term has the weight
+m l_ci^2(phi), which adds 2 m l_ci d1 ldot thetadot T_i - m l_ci d1 thetadot^2 J_i (the d1 terms of
+eq 48); the rotation term is not a Jacobian (omega is no derivative of a position): see
+`RotationTerms`.
 
 Potential (eq 43 for any gravity vector g in {B}): P = -M g.d - m sum_i g.p_ci, so
 G = -M (g, 0) - m sum_i (dp_ci/dphi)^T g, which is eq (53) corrected when g = (0, 0, -g0).
 
 This is the reference implementation (pure numpy, batched); the model calls kernels.py for D, h, G,
-the force splits and the forward dynamics, and the tests compare the kernels against these functions.
-The energies here still serve `CkcmModel.kinetic_energy` and `potential_energy`.
+the force splits and the forward dynamics, and the tests compare the kernels against these
+functions. The energies here still serve `CkcmModel.kinetic_energy` and `potential_energy`.
 """
 
 from __future__ import annotations
@@ -103,32 +107,37 @@ def com_jacobians(legs: LegState, mp: MassProperties) -> Array:
 class RotationTerms:
     """The payload rotation energy 1/2 w^T diag(I) w with w = W etadot (eq 39, last sum).
 
-    ``"paper"``: W = V, w the base-frame omega of eq (32). ``"body"``: W = R^T V, w in the payload frame.
-    The velocity product is h = W^T (I wdot0 + s w x I w) with wdot0 the part of wdot at etaddot = 0:
-    s = +1 for the body frame (Euler's equations) and s = -1 for the base-frame form of the paper
-    (its structure constants have the opposite sign).
+    ``"paper"``: W = V, w the base-frame omega of eq (32). ``"body"``: W = R^T V, w in the payload
+    frame. The velocity product is h = W^T (I wdot0 + s w x I w) with wdot0 the part of wdot at
+    etaddot = 0: s = +1 for the body frame (Euler's equations) and s = -1 for the base-frame form
+    of the paper (its structure constants have the opposite sign).
     """
 
     def __init__(self, legs: LegState, platform_inertia: str) -> None:
         o = legs.orientation
         self.body = platform_inertia == "body"
-        self._Rt = o.R.swapaxes(-1, -2) if self.body else None
-        self.W = self._Rt @ o.V if self.body else o.V
+        self._Rt: Array | None = None
+        self.W = o.V
+        if self.body:
+            self._Rt = o.R.swapaxes(-1, -2)
+            self.W = self._Rt @ o.V
 
     def mass_block(self, inertia: Array) -> Array:
         """W^T diag(I) W, the rotational block of D (eq 47 corrected)."""
         return (self.W.swapaxes(-1, -2) * inertia) @ self.W
 
     def velocity_term(self, omega: Array, omegad0: Array, inertia: Array) -> Array:
-        """Centrifugal and gyroscopic generalised forces on (alpha, beta, gamma), from the base-frame
-        omega = V etadot and its velocity-product rate omegad0 = Vdot etadot.
+        """Centrifugal and gyroscopic generalised forces on (alpha, beta, gamma).
+
+        From the base-frame omega = V etadot and its velocity-product rate omegad0 = Vdot etadot.
         """
-        if self.body:
+        if self._Rt is not None:  # the body frame
             omega, omegad0 = _mv(self._Rt, omega), _mv(self._Rt, omegad0)
         gyro = _mv(skew(omega), inertia * omega)
         return _mtv(self.W, inertia * omegad0 + gyro if self.body else inertia * omegad0 - gyro)
 
     def energy(self, etad: Array, inertia: Array) -> Array:
+        """The rotation energy 1/2 w^T diag(I) w, w = W etadot, for Euler rates etad (..., 3)."""
         w = _mv(self.W, etad)
         return 0.5 * rowdot(w, inertia * w)
 
@@ -151,10 +160,14 @@ def mass_matrix(
 
 
 def _point_mass_links(legs: LegState, mp: MassProperties) -> Array:
-    """M sum_i A_i^T A_i for A_i = dp_ci/dphi = P_i dq_i/dphi, P_i = c_i I - e_i u_i u_i^T (c = d0/l + d1, e = d0/l).
+    """M sum_i A_i^T A_i for A_i = dp_ci/dphi = P_i dq_i/dphi, P_i = c_i I - e_i u_i u_i^T.
 
-    With dq_i/dphi = [I, B_i], B_i = -[R a_i]x V and u_i^T dq_i/dphi = J_i, A_i^T A_i =
-    c_i^2 [[I, B_i], [B_i^T, V^T (abs(R a_i)^2 I - R a_i R a_i^T) V]] + (e_i^2 - 2 c_i e_i) J_i^T J_i,
+    Here c = d0/l + d1 and e = d0/l. With dq_i/dphi = [I, B_i], B_i = -[R a_i]x V and
+    u_i^T dq_i/dphi = J_i,
+
+        A_i^T A_i = c_i^2 [[I, B_i], [B_i^T, V^T (abs(R a_i)^2 I - R a_i R a_i^T) V]]
+                    + (e_i^2 - 2 c_i e_i) J_i^T J_i,
+
     so the sum over the links is taken on 3-vectors and 3x3 matrices before the 6x6 products.
     """
     e = mp.d0 / legs.l
@@ -212,7 +225,10 @@ def leg_rates(legs: LegState, phid: Array) -> LegRates:
 def velocity_term(
     legs: LegState, phid: Array, mp: MassProperties, link_model: str, platform_inertia: str
 ) -> Array:
-    """h(phi, phidot) of eq (45): centrifugal and Coriolis forces (replaces the damaged eqs 48-52)."""
+    """h(phi, phidot) of eq (45): centrifugal and Coriolis forces.
+
+    This replaces the damaged eqs 48-52.
+    """
     phid = np.asarray(phid, dtype=float)
     rates = leg_rates(legs, phid)
     if link_model == "paper":
@@ -244,8 +260,9 @@ def velocity_term(
 def gravity_term(legs: LegState, mp: MassProperties) -> Array:
     """G(phi) of eq (45) (eqs 53-54 corrected), for the gravity vector g in {B}.
 
-    G = -M (g, 0) - m sum_i g^T dp_ci/dphi with dp_ci/dphi = (d0 / l_i + d1) dq_i/dphi - d0 u_i J_i / l_i;
-    the sum over the links is taken before the projection g^T dq_i/dphi = [g, (R a_i x g)^T V].
+    G = -M (g, 0) - m sum_i g^T dp_ci/dphi with
+    dp_ci/dphi = (d0 / l_i + d1) dq_i/dphi - d0 u_i J_i / l_i; the sum over the links is taken
+    before the projection g^T dq_i/dphi = [g, (R a_i x g)^T V].
     """
     c = mp.m * (mp.d0 / legs.l + mp.d1)  # (..., 6)
     moment = ((c[..., None, :] @ legs.Ra) @ skew(mp.g)) @ legs.orientation.V  # (..., 1, 3)

@@ -32,7 +32,9 @@ _SAMPLES = 2001
 class Excitation:
     """phi(t), phidot(t), phiddot(t) of the module docstring, periodic with ``period`` [s]."""
 
-    def __init__(self, home: Sequence[float], amplitudes: Sequence[float], period: float) -> None:
+    def __init__(
+        self, home: Sequence[float] | Array, amplitudes: Sequence[float] | Array, period: float
+    ) -> None:
         self.home = np.asarray(home, dtype=float)
         self.amplitudes = np.asarray(amplitudes, dtype=float)
         self.period = float(period)

@@ -4,10 +4,10 @@
 |---|---|
 | `attachment_angles` | eqs (1)-(2): Lambda_i, lambda_i |
 | `attachment_points` | eqs (3)-(4): A_i in {A}, B_i in {B} |
-| `Orientation` | eq (19) R, eq (34) V and the velocity-product part of eq (35), from shared factors |
+| `Orientation` | eq (19) R, eq (34) V and the velocity-product part of eq (35), shared factors |
 | `rotation_zyx` | eq (19) |
 | `omega_from_euler_rates` ... `euler_accel_from_angular` | eqs (32)-(35) and their inverses |
-| `quaternion_from_euler`, `euler_from_quaternion` | the wire format (x, y, z, w) <-> eq (19) angles |
+| `quaternion_from_euler`, `euler_from_quaternion` | wire format (x, y, z, w) <-> eq (19) angles |
 | `wrap_angle` | an angle (or a difference of angles) into (-pi, pi] |
 | `canonical_euler` | the one triple of eq (19) angles of an R with abs(beta) <= pi/2 |
 | `euler_conditioning` | cond(V) of eq (34): the angles' distance from beta = +-90 deg |
@@ -46,8 +46,9 @@ def attachment_points(
     return a, b
 
 
-# Elementary rotations and their derivatives, gathered from one table [c, s, -c, -s, 0, 1] per angle:
-# Rz(alpha), Ry(beta), Rx(gamma), dRz/dalpha, dRy/dbeta (row by row, as flat indices angle * 6 + entry).
+# Elementary rotations and their derivatives, gathered from one table [c, s, -c, -s, 0, 1] per
+# angle: Rz(alpha), Ry(beta), Rx(gamma), dRz/dalpha, dRy/dbeta (row by row, as flat indices
+# angle * 6 + entry).
 _C, _S, _NC, _NS, _O, _I = range(6)
 _FACTOR_INDEX = np.array(
     [
@@ -61,7 +62,10 @@ _FACTOR_INDEX = np.array(
 
 
 class Orientation:
-    """Eq (19) and eqs (32)-(35) at a batch of Euler angles eta (..., 3), sharing one set of factors."""
+    """Eq (19) and eqs (32)-(35) at a batch of Euler angles eta (..., 3).
+
+    R, V and the velocity-product part share one set of factors.
+    """
 
     def __init__(self, eta: Array) -> None:
         eta = np.asarray(eta, dtype=float)
@@ -92,14 +96,18 @@ class Orientation:
         return _matvec(self.V, etad)
 
     def omega_dot_bias(self, etad: Array) -> Array:
-        """The velocity-product part of eq (35): Vdot etadot, so that omegadot = V etaddot + Vdot etadot."""
+        """The velocity-product part of eq (35): Vdot etadot.
+
+        So omegadot = V etaddot + Vdot etadot.
+        """
         etad = np.asarray(etad, dtype=float)
         ad, bd, gd = etad[..., 0:1], etad[..., 1:2], etad[..., 2:3]
         return ad * (bd * self._dv1_dalpha + gd * self._dv2_dalpha) + (bd * gd) * self._dv2_dbeta
 
 
 def wrap_angle(angle: Array) -> Array:
-    """The angle (or difference of angles) into (-pi, pi], elementwise:
+    """The angle (or difference of angles) into (-pi, pi], elementwise.
+
     pi - ((pi - angle) mod 2 pi); an angle already inside is returned exactly.
 
     >>> wrap_angle(np.array([-3.19, np.pi, -np.pi, 7.0])).round(4).tolist()
@@ -111,9 +119,11 @@ def wrap_angle(angle: Array) -> Array:
 
 
 def canonical_euler(eta: Array) -> Array:
-    """Angles (..., 3) of eq (19) for the same R with beta in [-pi/2, pi/2] and alpha, gamma in
-    (-pi, pi]: (alpha + pi, pi - beta, gamma + pi) is the same rotation, so only this half of the
-    beta circle is needed (angles already canonical are returned exactly).
+    """Angles (..., 3) of eq (19) for the same R in the canonical half of the beta circle.
+
+    Beta in [-pi/2, pi/2] and alpha, gamma in (-pi, pi]: (alpha + pi, pi - beta, gamma + pi) is the
+    same rotation, so only this half of the beta circle is needed (angles already canonical are
+    returned exactly).
 
     >>> canonical_euler(np.array([np.pi, np.pi, np.pi])).round(12).tolist()
     [0.0, 0.0, 0.0]
@@ -128,7 +138,8 @@ def canonical_euler(eta: Array) -> Array:
 
 
 def euler_conditioning(beta: Array) -> Array:
-    """cond(V) of eq (34), the 2-norm condition number of the map omega = V etadot (..,):
+    """cond(V) of eq (34), the 2-norm condition number of the map omega = V etadot (..,).
+
     (1 + abs(sin beta)) / abs(cos beta), 1 at beta = 0 and infinite at beta = +-90 deg.
 
     V^T V = [[1, 0, -s], [0, 1, 0], [-s, 0, 1]] (s = sin beta) has the eigenvalues 1 - abs(s), 1
@@ -199,7 +210,7 @@ def quaternion_from_euler(eta: Array) -> Array:
 
 
 def euler_from_quaternion(q: Array) -> Array:
-    """Z-Y-X Euler angles (alpha, beta, gamma) of a quaternion (x, y, z, w); it is normalised first."""
+    """Z-Y-X Euler angles (alpha, beta, gamma) of a quaternion (x, y, z, w), normalised first."""
     q = np.asarray(q, dtype=float)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]

@@ -57,8 +57,10 @@ PLATFORM_INERTIAS = ("paper", "body")
 def constants(
     a, b, m: float, M: float, d0: float, d1: float, inertia, g, payload=None
 ) -> np.ndarray:
-    """The constants vector c: joints a, b (6, 3) (eqs 3-4), m, M, d0, d1 (eqs 40-42), I (eq 24),
-    g and the 10 inertial parameters pi of a grasped payload (`payload`; zeros: nothing grasped).
+    """The constants vector c of a machine and of its grasped payload.
+
+    Joints a, b (6, 3) (eqs 3-4), m, M, d0, d1 (eqs 40-42), I (eq 24), g and the 10 inertial
+    parameters pi of a grasped payload (`payload`; zeros: nothing grasped).
     """
     pi = np.zeros(10) if payload is None else np.ravel(payload)
     if pi.shape != (10,):
@@ -71,8 +73,10 @@ def constants(
 def options(
     link_model: str, platform_inertia: str, simplified: bool = False, actuator: bool = False
 ) -> np.ndarray:
-    """The options vector opt: link model and inertia convention (see `dynamics`), eq (57) if
-    ``simplified`` (velocity products dropped), actuator forces tau if ``actuator`` (else F).
+    """The options vector opt: link model and inertia convention (see `dynamics`), and two flags.
+
+    Eq (57) if ``simplified`` (velocity products dropped), actuator forces tau if ``actuator``
+    (else F).
     """
     return np.array(
         [
@@ -86,8 +90,10 @@ def options(
 
 
 def apply(kernel, vectors, c: np.ndarray, *rest):
-    """``kernel(*vectors, c, *rest)`` for vectors (..., 6) and constants c (..., 46) of leading
-    shapes that broadcast together; every output gets that leading shape (none for one pose).
+    """``kernel(*vectors, c, *rest)`` for vectors (..., 6) and constants c (..., 46).
+
+    Their leading shapes broadcast together; every output gets that leading shape (none for one
+    pose).
 
     >>> a, b = np.zeros((6, 3)), np.eye(6)[:, :3]
     >>> c = constants(a, b, 1.0, 1.0, 0.0, 1.0, (1.0, 1.0, 1.0), (0.0, 0.0, -9.81))
@@ -132,8 +138,9 @@ _inline = njit(error_model="numpy", cache=True, inline="always")
 
 @_njit
 def _orientation(eta, R, V, dV):
-    """Eq (19) R = Rz Ry Rx, eq (34) V, and the rows dV = (dv1/dalpha, dv2/dalpha, dv2/dbeta) of
-    the non-constant columns of V (the Q_k of eq 36).
+    """Eq (19) R = Rz Ry Rx, eq (34) V, and the rows dV of the non-constant columns of V.
+
+    dV = (dv1/dalpha, dv2/dalpha, dv2/dbeta), the Q_k of eq (36).
     """
     ca, sa = math.cos(eta[0]), math.sin(eta[0])
     cb, sb = math.cos(eta[1]), math.sin(eta[1])
@@ -178,7 +185,10 @@ def _legs(c, phi, R, V, dV, Ra, l, u, J):
 
 @_njit
 def _link_jacobian(V, Ra, l, u, J, T):
-    """Eqs (30)-(31): T_i = (dq_iz/dphi - u_iz J_i) / q_ip, dq_iz/dphi = [e_z, (R a_i x e_z)^T V]."""
+    """Eqs (30)-(31): T_i = (dq_iz/dphi - u_iz J_i) / q_ip.
+
+    With dq_iz/dphi = [e_z, (R a_i x e_z)^T V].
+    """
     for i in range(6):
         den = l[i] * math.sqrt(u[i, 0] * u[i, 0] + u[i, 1] * u[i, 1])
         _cross_V(Ra[i, 0], Ra[i, 1], Ra[i, 2], 0.0, 0.0, 1.0, V, T, i, 3)
@@ -212,8 +222,9 @@ def _add_gram(w, X, D):
 
 @_njit
 def _mass_matrix(c, link, R, V, dV, Ra, l, u, J, T, W, D, tmp):
-    """D(phi) of eq (45), as `dynamics.mass_matrix`, with the grasped payload's share (T is filled
-    here for the paper link model).
+    """D(phi) of eq (45), as `dynamics.mass_matrix`, with the grasped payload's share.
+
+    T is filled here for the paper link model.
     """
     m, d0, d1 = c[_M_LINK], c[_D0], c[_D1]
     w = tmp[0]
@@ -382,8 +393,9 @@ def _velocity_term(c, link, body, phid, R, V, dV, Ra, l, u, J, T, W, h, tmp):
 
 @_njit
 def _gravity_term(c, R, V, dV, Ra, l, u, J, G, tmp):
-    """G(phi) of eq (45) (eqs 53-54 corrected), as `dynamics.gravity_term`, with the grasped
-    payload's weight.
+    """G(phi) of eq (45) (eqs 53-54 corrected), with the grasped payload's weight.
+
+    Computed as `dynamics.gravity_term`.
     """
     m, d0, d1, g = c[_M_LINK], c[_D0], c[_D1], c[_G : _G + 3]
     G[:] = 0.0
@@ -411,10 +423,11 @@ def _gravity_term(c, R, V, dV, Ra, l, u, J, G, tmp):
 # --------------------------------------------------------------------------- the grasped payload
 @_inline
 def _payload_force(R, V, dV, pi, a0, a1, a2, phid, phidd, F):
-    """F <- the generalised force (R f, V^T R n) of a rigid body pi (`payload`) fixed to {A}, for
-    the acceleration less gravity (a0, a1, a2) of the origin of {A} in {B}, and the Euler rates
-    and accelerations of phid[3:6], phidd[3:6] (eqs 32-35): f = M a + wdot x Mc + w x (w x Mc),
-    n = I_O wdot + w x I_O w + Mc x a, all in {A}.
+    """F <- the generalised force (R f, V^T R n) of a rigid body pi (`payload`) fixed to {A}.
+
+    For the acceleration less gravity (a0, a1, a2) of the origin of {A} in {B}, and the Euler rates
+    and accelerations of phid[3:6], phidd[3:6] (eqs 32-35): f = M a + wdot x Mc + w x (w x Mc), n =
+    I_O wdot + w x I_O w + Mc x a, all in {A}.
     """
     ad, bd, gd = phid[3], phid[4], phid[5]
     w0 = w1 = w2 = 0.0
@@ -482,8 +495,10 @@ def _payload_add(c, R, V, dV, a0, a1, a2, phid, phidd, out, F):
 
 @_njit
 def _payload_mass(c, R, V, dV, D, zero, e, F):
-    """D += the grasped payload's mass matrix: column k is its force at phiddot = e_k, at rest
-    and without gravity (the force is linear in phiddot).
+    """D += the grasped payload's mass matrix.
+
+    Column k is its force at phiddot = e_k, at rest and without gravity (the force is linear in
+    phiddot).
     """
     zero[:] = 0.0
     for k in range(6):
@@ -496,8 +511,9 @@ def _payload_mass(c, R, V, dV, D, zero, e, F):
 
 @_inline
 def _lu(A, piv):
-    """In-place LU factorisation with partial pivoting of a 6x6 A; False on an exact zero pivot
-    (where LAPACK's getrf reports a singular matrix).
+    """In-place LU factorisation with partial pivoting of a 6x6 A; False on an exact zero pivot.
+
+    That is where LAPACK's getrf reports a singular matrix.
     """
     n = A.shape[0]
     for k in range(n):
@@ -540,8 +556,10 @@ def _lu_solve(A, piv, x):
 
 @_inline
 def _lu_solve3(A, piv, x, y, z):
-    """x, y, z <- A^-1 x, A^-1 y, A^-1 z as `_lu_solve` (the same operations): three independent
-    substitutions in one loop overlap in the pipeline (a substitution alone is latency-bound).
+    """x, y, z <- A^-1 x, A^-1 y, A^-1 z as `_lu_solve` (the same operations).
+
+    Three independent substitutions in one loop overlap in the pipeline (a substitution alone is
+    latency-bound).
     """
     n = A.shape[0]
     for k in range(n):
@@ -571,9 +589,10 @@ def _lu_solve3(A, piv, x, y, z):
 
 @_njit
 def _scratch():
-    """Work arrays of one pose, views of one allocation (made once per batch kernel call, reused by
-    every pose): R, V, dV, W (3, 3); R a, u (6, 3); l (6,); J, T, D (6, 6); tmp (8, 6) for the
-    short vectors of the helpers.
+    """Work arrays of one pose, views of one allocation (made once per batch kernel call).
+
+    Reused by every pose: R, V, dV, W (3, 3); R a, u (6, 3); l (6,); J, T, D (6, 6); tmp (8, 6) for
+    the short vectors of the helpers.
     """
     buf = np.empty(4 * 9 + 2 * 18 + 6 + 3 * 36 + 48)
     R, V, dV, W = (
@@ -610,8 +629,10 @@ def _forward_dynamics(cp, opt, phi, phid, tau, R, V, dV, W, Ra, l, u, J, T, D, t
 
 @_njit
 def _newton(cp, target, guess, pose, best, err, R, V, dV, Ra, l, u, J, piv, tol, max_iter):
-    """Newton-Raphson on l(phi) = target from guess into pose (guess may be pose): the body of
-    `forward_kinematics` for one pose; returns (converged, steps, residual). J is overwritten.
+    """Newton-Raphson on l(phi) = target from guess into pose (guess may be pose).
+
+    The body of `forward_kinematics` for one pose; returns (converged, steps, residual). J is
+    overwritten.
     """
     failed = False
     for k in range(6):
@@ -655,12 +676,13 @@ _JACOBI_TOL, _JACOBI_SWEEPS = 1e-14, 30
 
 @_njit
 def _cond(J, A):
-    """cond(J) = sigma_max / sigma_min (the 2-norm condition number of np.linalg.cond) by one-sided
-    (Hestenes) Jacobi on a copy A of J: plane rotations make the columns of A orthogonal, which is
-    cyclic Jacobi on J^T J without forming it (forming it would square cond and lose the small
-    singular values: relative error eps cond^2); the singular values are then the column norms.
-    Stops when every pair is orthogonal to _JACOBI_TOL relative; inf for a non-finite or singular
-    J.
+    """cond(J) = sigma_max / sigma_min (the 2-norm condition number of np.linalg.cond).
+
+    By one-sided (Hestenes) Jacobi on a copy A of J: plane rotations make the columns of A
+    orthogonal, which is cyclic Jacobi on J^T J without forming it (forming it would square cond
+    and lose the small singular values: relative error eps cond^2); the singular values are then
+    the column norms. Stops when every pair is orthogonal to _JACOBI_TOL relative; inf for a
+    non-finite or singular J.
     """
     for r in range(6):
         for s in range(6):
@@ -699,9 +721,10 @@ def _cond(J, A):
 
 @_njit
 def _twist_factor(c, L):
-    """L <- the Cholesky factor of the twist metric G_A of the payload joints in c
-    (`kinematics.twist_metric`: the mean of P_i^T P_i, P_i = [I, -[a_i]x]); False if G_A is not
-    positive definite. A constant of the machine: computed once per batch for one machine.
+    """L <- the Cholesky factor of the twist metric G_A of the payload joints in c.
+
+    G_A is `kinematics.twist_metric`: the mean of P_i^T P_i, P_i = [I, -[a_i]x]. False if G_A is
+    not positive definite. A constant of the machine: computed once per batch for one machine.
     """
     L[:, :] = 0.0
     for i in range(6):
@@ -738,8 +761,10 @@ def _twist_factor(c, L):
 
 @_njit
 def _kappa(c, R, u, L, K, A):
-    """kappa, the singularity measure of `kinematics.conditioning`: cond(K L^-T) for the rows
-    K_i = [R^T u_i, a_i x R^T u_i] and the factor L of `_twist_factor`; K and A are work arrays.
+    """kappa, the singularity measure of `kinematics.conditioning`: cond(K L^-T).
+
+    For the rows K_i = [R^T u_i, a_i x R^T u_i] and the factor L of `_twist_factor`; K and A are
+    work arrays.
     """
     for i in range(6):
         a0, a1, a2 = c[_A + 3 * i], c[_A + 3 * i + 1], c[_A + 3 * i + 2]
@@ -758,11 +783,12 @@ def _kappa(c, R, u, L, K, A):
 
 @_njit
 def _judge(cp, phi, bounds, side, slack, R, u, l, L, factored, K, A, angles, tilt):
-    """The workspace check of one pose whose legs (R, u, l) are filled: bounds = (l_min, l_max,
-    joint_angle_max, cond_max, leg_tilt_min), the stroke widened by ``slack``, L the twist factor
-    (``factored``: `_twist_factor` succeeded); fills the joint angles (6, 2) and the tilts
-    cos(theta_i) (6,); returns (stroke, joint_angle, singular,
-    leg_vertical, euler_singular, kappa, euler_cond).
+    """The workspace check of one pose whose legs (R, u, l) are filled.
+
+    bounds = (l_min, l_max, joint_angle_max, cond_max, leg_tilt_min), the stroke widened by
+    ``slack``, L the twist factor (``factored``: `_twist_factor` succeeded); fills the joint angles
+    (6, 2) and the tilts cos(theta_i) (6,); returns (stroke, joint_angle, singular, leg_vertical,
+    euler_singular, kappa, euler_cond).
     """
     l_min, l_max, angle_max, cond_max = bounds[0] - slack, bounds[1] + slack, bounds[2], bounds[3]
     out_stroke, out_joint, vertical = False, False, False
@@ -795,8 +821,9 @@ def _wrap(angle):
 
 @_inline
 def _canonical_angles(pose):
-    """The angles of a pose as `geometry.canonical_euler`: beta in [-pi/2, pi/2], alpha and gamma
-    in (-pi, pi].
+    """The angles of a pose as `geometry.canonical_euler`.
+
+    beta in [-pi/2, pi/2], alpha and gamma in (-pi, pi].
     """
     beta = _wrap(pose[4])
     if abs(beta) > 0.5 * math.pi:  # the same R as (alpha + pi, pi - beta, gamma + pi)
@@ -833,8 +860,9 @@ def legs(phi, c):
 
 @_kernel(nt.UniTuple(_F2, 2)(_F2, _F2, _F2, _F2))
 def rates(phi, phid, phidd, c):
-    """Eq (26) ldot = J phidot and lddot = J phiddot + Jdot phidot (`dynamics.LegRates`), (N, 6)
-    each.
+    """Eq (26) ldot = J phidot and lddot = J phiddot + Jdot phidot (`dynamics.LegRates`).
+
+    Each is (N, 6).
     """
     n = phi.shape[0]
     ldot, lddot = np.empty((n, 6)), np.empty((n, 6))
@@ -904,9 +932,10 @@ def gravity_term(phi, c):
 
 @_kernel(nt.Tuple((_F2, _F2, _F2, _F2, _B1))(_F2, _F2, _F2, _F2, _I1))
 def forces(phi, phid, phidd, c, opt):
-    """Eq (45) split into D phiddot, h (zero if opt says simplified: eq 57), G and their sum,
-    (N, 6) each; with opt's actuator flag each term is tau = J^-T F (eq 56 corrected, solved by
-    LU).
+    """Eq (45) split into D phiddot, h, G and their sum, (N, 6) each.
+
+    h is zero if opt says simplified (eq 57); with opt's actuator flag each term is tau = J^-T F
+    (eq 56 corrected, solved by LU).
 
     ok (N,) is False where J is singular (the terms of that pose are then NaN).
     """
@@ -955,8 +984,9 @@ def forces(phi, phid, phidd, c, opt):
 
 @_kernel(nt.Tuple((_F2, _B1))(_F2, _F2, _F2, _F2, _I1))
 def forward_dynamics(phi, phid, tau, c, opt):
-    """Phiddot = D^-1 (J^T tau - h - G) (N, 6) for actuator forces tau; ok (N,) False (phiddot
-    NaN) where D is singular.
+    """Phiddot = D^-1 (J^T tau - h - G) (N, 6) for actuator forces tau.
+
+    ok (N,) is False (phiddot NaN) where D is singular.
     """
     n = phi.shape[0]
     phidd, ok = np.empty((n, 6)), np.empty(n, np.bool_)
@@ -993,12 +1023,13 @@ def forward_dynamics(phi, phid, tau, c, opt):
     )
 )
 def forward_kinematics(lengths, guess, c, bounds, side, tol, max_iter, judge):
-    """Newton-Raphson on l(phi) = l*: phi <- phi - J^-1 (l(phi) - l*), as
-    `kinematics.forward_kinematics`: never NaN; a pose that does not converge (non-finite input,
+    """Newton-Raphson on l(phi) = l*: phi <- phi - J^-1 (l(phi) - l*).
+
+    As `kinematics.forward_kinematics`: never NaN; a pose that does not converge (non-finite input,
     singular J, non-finite step, max_iter steps) returns its best iterate, at worst the guess; the
-    angles are canonical (`geometry.canonical_euler`). With ``judge`` the result gets the check
-    of `workspace` (bounds and side as there, the stroke judged within tol) and converges only if
-    it passes.
+    angles are canonical (`geometry.canonical_euler`). With ``judge`` the result gets the check of
+    `workspace` (bounds and side as there, the stroke judged within tol) and converges only if it
+    passes.
 
     Returns pose (N, 6), converged (N,), iterations (N,), residual max |l(phi) - l*| (N,) and
     in_workspace (N,) (True everywhere without ``judge``).
@@ -1034,13 +1065,14 @@ def forward_kinematics(lengths, guess, c, bounds, side, tol, max_iter, judge):
     )
 )
 def workspace(phi, c, home, bounds, side):
-    """The workspace check of `kinematics.check_workspace`, bounds = (l_min, l_max,
-    joint_angle_max, cond_max, leg_tilt_min): per pose finite, stroke, joint_angle, singular (N,)
-    (True = violated, False where not finite), lengths (N, 6) (eq 11), the universal-joint angles
-    (N, 6, 2) arccos(side u_z) at the base and arccos(side u.(R e_z)) at the payload, kappa (N,)
-    (`_kappa`; inf where not finite), leg_vertical and euler_singular (N,), the link tilts
-    cos(theta_i) (N, 6) and cond(V) (N,) (inf where not finite). A non-finite pose gets the
-    lengths, angles and tilts of ``home``.
+    """The workspace check of `kinematics.check_workspace`.
+
+    bounds = (l_min, l_max, joint_angle_max, cond_max, leg_tilt_min): per pose finite, stroke,
+    joint_angle, singular (N,) (True = violated, False where not finite), lengths (N, 6) (eq 11),
+    the universal-joint angles (N, 6, 2) arccos(side u_z) at the base and arccos(side u.(R e_z)) at
+    the payload, kappa (N,) (`_kappa`; inf where not finite), leg_vertical and euler_singular (N,),
+    the link tilts cos(theta_i) (N, 6) and cond(V) (N,) (inf where not finite). A non-finite pose
+    gets the lengths, angles and tilts of ``home``.
     """
     n = phi.shape[0]
     finite, stroke, joint, singular = (
@@ -1109,10 +1141,11 @@ def workspace(phi, c, home, bounds, side):
     )
 )
 def measured_state(lengths, rates, guess, c, bounds, side, tol, max_iter):
-    """The pose and rates from measured leg lengths and rates: the Newton-Raphson of
-    `forward_kinematics` from guess (canonical angles), the check of `workspace` at
-    its pose (bounds and side as there, the stroke judged within tol), and eq (26) solved,
-    phidot = J^-1 ldot (LU).
+    """The pose and rates from measured leg lengths and rates.
+
+    The Newton-Raphson of `forward_kinematics` from guess (canonical angles), the check of
+    `workspace` at its pose (bounds and side as there, the stroke judged within tol), and eq (26)
+    solved, phidot = J^-1 ldot (LU).
 
     Returns pose (N, 6), phidot (N, 6) (NaN where J is singular), converged (N,) (the solve
     converged *and* the pose is inside the workspace), residual max |l(pose) - l*| (N,), kappa
@@ -1152,8 +1185,9 @@ def measured_state(lengths, rates, guess, c, bounds, side, tol, max_iter):
     )
 )
 def plant_step(phi, phid, tau, c, opt, bounds, dt, substeps, tol, max_iter):
-    """``substeps`` classical RK4 steps h = dt / substeps of (phi, phidot)' = (phidot, phiddot)
-    (phiddot of `forward_dynamics`, tau held), each followed by the actuator limits, bounds =
+    """``substeps`` classical RK4 steps h = dt / substeps of (phi, phidot)' = (phidot, phiddot).
+
+    phiddot of `forward_dynamics`, tau held; each step is followed by the actuator limits, bounds =
     (l_min, l_max, v_lim): a leg beyond a stroke end is put back on it (the pose from the
     Newton-Raphson of `forward_kinematics` on the clipped lengths, from the pose) and stopped if it
     moves outwards (inelastic); a leg faster than v_lim is slowed to it; then phidot = J^-1 ldot

@@ -2,10 +2,12 @@
 
 | function | paper |
 |---|---|
-| `LegState` | eqs (8)-(11): q_i = R a_i + d - b_i, l_i = abs(q_i); dq_i/dphi (the U of eq 52, corrected) |
+| `LegState` | eqs (8)-(11): q_i = R a_i + d - b_i, l_i = abs(q_i); |
+| | dq_i/dphi (the U of eq 52, corrected) |
 | `ik_squared_lengths` | eq (18), the expanded closed form used as a cross-check of eq (11) |
 | `LegState.J` | eqs (26)-(27): J = dl/dphi, ldot = J phidot |
-| `LegState.theta`, `LegState.T` | eqs (28)-(31): link elevation and its Jacobian t_ik (eq 31e corrected) |
+| `LegState.theta`, `LegState.T` | eqs (28)-(31): link elevation and its Jacobian t_ik |
+| | (eq 31e corrected) |
 | `forward_kinematics` | not in the paper (its ref [3]): Newton-Raphson on l(phi) = l* |
 | `twist_metric`, `conditioning` | the singularity measure kappa of the mechanism (below) |
 | `check_workspace` | stroke, joint angle, near-singular (kappa), Euler angles, link verticality |
@@ -28,8 +30,8 @@ dq_i/deta = [V_k x R a_i]_k and dl_i/deta = (R a_i x u_i)^T V; this equals eqs (
 misprints of docs/paper_errata.md corrected.
 
 This is the reference implementation (pure numpy, batched); the model calls kernels.py, which the
-tests compare against these functions. `LegState` still serves `CkcmModel.legs`, the link angles and
-the workspace check.
+tests compare against these functions. `LegState` still serves `CkcmModel.legs`, the link angles
+and the workspace check.
 """
 
 from __future__ import annotations
@@ -64,14 +66,18 @@ _SKEW_INDEX = np.array([6, 5, 1, 2, 6, 3, 4, 0, 6])  # into (v0, v1, v2, -v0, -v
 
 
 def skew(v: Array) -> Array:
-    """[v]x, the matrix with skew(v) @ w == cross(v, w); (..., 3, 3)."""
+    """[v]x, the cross-product matrix: [v]x @ w == cross(v, w); (..., 3, 3)."""
     ext = np.concatenate([v, -v, np.zeros(v.shape[:-1] + (1,))], axis=-1)
     return ext[..., _SKEW_INDEX].reshape(v.shape[:-1] + (3, 3))
 
 
-class lazy:
-    """A read-once attribute: computed on first access, then stored on the instance (no lock, unlike
-    functools.cached_property on Python 3.11, which costs more than the small numpy work it guards).
+# PEP 8 lets a class that is used as a decorator take a function's name (as property and
+# functools.cached_property do): @lazy reads as the attribute it makes.
+class lazy:  # noqa: N801
+    """A read-once attribute: computed on first access, then stored on the instance.
+
+    No lock, unlike functools.cached_property on Python 3.11, which costs more than the small numpy
+    work it guards.
     """
 
     def __init__(self, fn) -> None:
@@ -90,7 +96,8 @@ _EYE3 = np.eye(3)
 class LegState:
     """Everything about the six legs at a batch of poses phi (..., 6); shared by all model terms.
 
-    Eqs (8)-(11) and (26)-(27) for joints a (6, 3) in {A}, b (6, 3) in {B}; the rest is computed on first use.
+    Eqs (8)-(11) and (26)-(27) for joints a (6, 3) in {A}, b (6, 3) in {B}; the rest is computed on
+    first use.
     """
 
     def __init__(self, a: Array, b: Array, phi: Array) -> None:
@@ -111,9 +118,12 @@ class LegState:
         self.J = self.project(self.u)
 
     def project(self, n: Array) -> Array:
-        """n_i^T dq_i/dphi for vectors n (3,) or (..., 6, 3): (..., 6, 6) = [n_i, (R a_i x n_i)^T V].
+        """n_i^T dq_i/dphi for vectors n (3,) or (..., 6, 3), (..., 6, 6).
 
-        dq_i/dphi is the identity for x, y, z and V_k x R a_i for the angles (the U of eq 52, corrected).
+        n_i^T dq_i/dphi = [n_i, (R a_i x n_i)^T V].
+
+        dq_i/dphi is the identity for x, y, z and V_k x R a_i for the angles (the U of eq 52,
+        corrected).
         """
         n = np.asarray(n, dtype=float)
         out = np.empty(self.l.shape + (6,))
@@ -148,7 +158,10 @@ class LegState:
 
     @lazy
     def T(self) -> Array:
-        """Eqs (30)-(31): thetadot = T phidot with t_ik = (dq_iz/dphi_k - c_i3 c_ik) / q_ip; (..., 6, 6)."""
+        """Eqs (30)-(31): the link elevation Jacobian of thetadot = T phidot; (..., 6, 6).
+
+        t_ik = (dq_iz/dphi_k - c_i3 c_ik) / q_ip.
+        """
         dqz = self.project(_EYE3[2])
         return (dqz - self.u[..., 2:3] * self.J) / (self.l * self.cos_theta)[..., None]
 
@@ -191,12 +204,15 @@ def forward_kinematics(
     max_iter: int = 30,
     workspace=None,
 ) -> FKResult:
-    """Newton-Raphson on l(phi) = l*: phi <- phi - J^-1 (l(phi) - l*) (the method of the paper's ref [3]).
+    """Newton-Raphson on l(phi) = l*: phi <- phi - J^-1 (l(phi) - l*).
 
-    Never raises and never returns NaN: a pose that does not converge (unreachable lengths, singular J,
-    non-finite step) returns its best iterate (the smallest residual seen, at worst the guess) with
-    ``converged = False``. The angles of the pose are canonical (`geometry.canonical_euler`: beta
-    in [-pi/2, pi/2], alpha and gamma in (-pi, pi]), so one pose has one FK answer.
+    This is the method of the paper's ref [3].
+
+    Never raises and never returns NaN: a pose that does not converge (unreachable lengths,
+    singular J, non-finite step) returns its best iterate (the smallest residual seen, at worst the
+    guess) with ``converged = False``. The angles of the pose are canonical
+    (`geometry.canonical_euler`: beta in [-pi/2, pi/2], alpha and gamma in (-pi, pi]), so one pose
+    has one FK answer.
 
     Six lengths have several solutions (assembly modes: the mirror image through the base plane,
     and others); Newton finds the one its guess leads to. ``workspace`` (pose (..., 6) -> bool
@@ -230,7 +246,9 @@ def forward_kinematics(
                 step = np.stack(
                     [
                         _safe_solve(Jk, ek)
-                        for Jk, ek in zip(legs.J.reshape(-1, 6, 6), err.reshape(-1, 6))
+                        for Jk, ek in zip(
+                            legs.J.reshape(-1, 6, 6), err.reshape(-1, 6), strict=True
+                        )
                     ]
                 ).reshape(err.shape)
         bad = active & ~np.all(np.isfinite(step), axis=-1)
@@ -255,7 +273,7 @@ def forward_kinematics(
 
 
 def _safe_solve(J: Array, e: Array) -> Array:
-    """Solve one system; a singular J gives a non-finite step (the caller marks the pose failed)."""
+    """Solve one system; a singular J gives a non-finite step (the caller marks it failed)."""
     try:
         return np.linalg.solve(J, e)
     except np.linalg.LinAlgError:
@@ -263,9 +281,11 @@ def _safe_solve(J: Array, e: Array) -> Array:
 
 
 def twist_metric(a: Array) -> Array:
-    """G_A (6, 6): abs(t)_G^2 = t^T G_A t = 1/6 sum_i abs(v + omega x a_i)^2, the mean square speed
-    of the payload joints a (6, 3) for a twist t = (v, omega) given in {A}: the mean of P_i^T P_i
-    with P_i = [I, -[a_i]x]. Positive definite unless the joints are collinear.
+    """G_A (6, 6): abs(t)_G^2 = t^T G_A t = 1/6 sum_i abs(v + omega x a_i)^2.
+
+    The mean square speed of the payload joints a (6, 3) for a twist t = (v, omega) given in {A}:
+    the mean of P_i^T P_i with P_i = [I, -[a_i]x]. Positive definite unless the joints are
+    collinear.
     """
     a = np.asarray(a, dtype=float)
     P = np.concatenate([np.broadcast_to(_EYE3, (len(a), 3, 3)), -skew(a)], axis=-1)
@@ -273,8 +293,9 @@ def twist_metric(a: Array) -> Array:
 
 
 def conditioning(legs: LegState) -> Array:
-    """Kappa (...,), the singularity measure of the mechanism (module docstring): the condition
-    number of J_omega diag(R, R) = [R^T u_i, a_i x R^T u_i] with twists in the metric
+    """Kappa (...,), the singularity measure of the mechanism (module docstring).
+
+    The condition number of J_omega diag(R, R) = [R^T u_i, a_i x R^T u_i] with twists in the metric
     `twist_metric` of the joints a_i = R^T (R a_i), by np.linalg.cond; inf where not finite.
     """
     R = legs.orientation.R
@@ -338,7 +359,8 @@ class WorkspaceReport:
             )
         if self.joint_angle:
             out.append(
-                f"universal-joint angle {np.degrees(np.max(self.joint_angles)):.1f} deg exceeds the limit"
+                f"universal-joint angle {np.degrees(np.max(self.joint_angles)):.1f} deg "
+                "exceeds the limit"
                 + (
                     f" {np.degrees(limits['joint_angle_max']):.1f} deg"
                     if "joint_angle_max" in limits
@@ -384,16 +406,18 @@ def check_workspace(
     side: float,
     leg_tilt_min: float = 0.0,
 ) -> WorkspaceReport:
-    """Per pose: stroke limits, joint angles, the mechanism's singularity measure kappa
-    (`conditioning`), the Euler-angle parametrisation's cond(V), and the verticality margin of the
-    link model.
+    """Per pose: stroke limits, joint angles, singularity measures and the link verticality margin.
 
-    The universal-joint angles are signed: ``side`` is +1 when the payload works above the base, -1 below
-    it (the sign of z_home). A link makes the angle arccos(side u_z) with the base normal on the payload
-    side, and arccos(side u.(R z)) with the payload normal; a link swung through a platform has an angle
-    beyond 90 deg and is rejected, although its lengths may be reachable (this is what refuses the
-    mirror assembly mode). ``leg_tilt_min`` refuses a pose where some cos(theta_i) (eq 29) is below
-    it (`dynamics.LEG_TILT_MIN` of the link model; 0 refuses nothing).
+    The singularity measures are the mechanism's kappa (`conditioning`) and the Euler-angle
+    parametrisation's cond(V); the verticality margin is that of the link model.
+
+    The universal-joint angles are signed: ``side`` is +1 when the payload works above the base, -1
+    below it (the sign of z_home). A link makes the angle arccos(side u_z) with the base normal on
+    the payload side, and arccos(side u.(R z)) with the payload normal; a link swung through a
+    platform has an angle beyond 90 deg and is rejected, although its lengths may be reachable
+    (this is what refuses the mirror assembly mode). ``leg_tilt_min`` refuses a pose where some
+    cos(theta_i) (eq 29) is below it (`dynamics.LEG_TILT_MIN` of the link model; 0 refuses
+    nothing).
     """
     base_angle = np.arccos(np.clip(side * legs.u[..., 2], -1.0, 1.0))
     normal_A = legs.orientation.R[..., :, 2]  # z axis of {A} in {B}

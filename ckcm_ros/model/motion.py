@@ -31,7 +31,10 @@ from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
 import numpy as np
-from ruckig import (
+
+# ruckig is a compiled extension module (no .py source, no .pyi stubs, no py.typed): mypy cannot
+# find it and types its names as Any; the ignore covers this one import and only that error code.
+from ruckig import (  # type: ignore[import-not-found]
     ControlInterface,
     InputParameter,
     Result,
@@ -72,15 +75,18 @@ class MotionState:
 
     @classmethod
     def at_rest(cls, phi: Array) -> MotionState:
+        """The state standing still at pose phi."""
         return cls(np.array(phi, dtype=float), np.zeros(6), np.zeros(6))
 
     def is_at_rest(self, tol: float = 0.0) -> bool:
+        """True if every rate and acceleration is within ``tol`` of zero."""
         return bool(np.max(np.abs(self.phid)) <= tol and np.max(np.abs(self.phidd)) <= tol)
 
 
 def pose_error(target: Array, current: Array) -> Array:
-    """Target - current with the angle differences wrapped to (-pi, pi] (FK may return alpha near
-    -pi).
+    """Target - current with the angle differences wrapped to (-pi, pi].
+
+    FK may return alpha near -pi.
     """
     e = np.asarray(target, dtype=float) - np.asarray(current, dtype=float)
     e[..., 3:] = wrap_angle(e[..., 3:])
@@ -113,8 +119,10 @@ def motion_shape(weights: Array, *directions: Array, floor: float = 0.05) -> Arr
 def line_limits(
     model: CkcmModel, start: Array, delta: Array, limits: Limits, samples: int = 33
 ) -> float:
-    """The largest rate s' of phi = start + s delta (s in [0, 1]) with every actuator within
-    limits.v: limits.v / max abs(J(phi(s)) delta) over ``samples`` poses of the segment (eq 26).
+    """The largest rate s' of phi = start + s delta (s in [0, 1]) within the speed limit.
+
+    Every actuator within limits.v: limits.v / max abs(J(phi(s)) delta) over ``samples`` poses of
+    the segment (eq 26).
     """
     s = np.linspace(0.0, 1.0, samples)[:, None]
     Jd = model.jacobian(start + s * delta) @ delta
@@ -126,7 +134,9 @@ class Motion(Protocol):
 
     duration: float
 
-    def sample(self, t: float) -> tuple[Array, Array, Array]: ...
+    def sample(self, t: float) -> tuple[Array, Array, Array]:
+        """(phi, phidot, phiddot) at time t [s] from the start."""
+        ...
 
 
 class Rest:
@@ -138,11 +148,13 @@ class Rest:
         self.phi = np.array(phi, dtype=float)
 
     def sample(self, t: float) -> tuple[Array, Array, Array]:
+        """(phi, 0, 0) at any time t."""
         return self.phi.copy(), np.zeros(6), np.zeros(6)
 
 
 class RuckigMotion:
-    """A Ruckig trajectory relative to a target moving at constant velocity from ``origin``:
+    """A Ruckig trajectory relative to a target moving at constant velocity from ``origin``.
+
     phi(t) = x(t) + origin + velocity t. After its end x is at rest, so phi moves on with the
     target.
     """
@@ -153,6 +165,7 @@ class RuckigMotion:
         self.origin, self.velocity = origin, velocity
 
     def sample(self, t: float) -> tuple[Array, Array, Array]:
+        """(phi, phidot, phiddot) at time t [s]; a negative t is taken as 0."""
         t = max(0.0, float(t))
         x, xd, xdd = self.trajectory.at_time(t)
         return (
@@ -171,6 +184,7 @@ class Chain:
         self.duration = float(self.starts[-1])
 
     def sample(self, t: float) -> tuple[Array, Array, Array]:
+        """(phi, phidot, phiddot) at time t [s], from the motion that runs at t."""
         k = int(
             np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.motions) - 1)
         )
@@ -190,9 +204,9 @@ class Planner:
     def _calculate(
         self, state: MotionState, origin: Array, velocity: Array, v: Array, a: Array, j: Array
     ) -> RuckigMotion:
-        """Plan x = phi - origin - velocity t (the frame of the moving target) within the limits
-        abs(phidot) <= v (x' in [-v - velocity, v - velocity]), abs(phiddot) <= a, abs(jerk) <=
-        j.
+        """Plan x = phi - origin - velocity t (the frame of the moving target) within the limits.
+
+        abs(phidot) <= v (x' in [-v - velocity, v - velocity]), abs(phiddot) <= a, abs(jerk) <= j.
         """
         inp = self._inp
         inp.current_position = (state.phi - origin).tolist()
@@ -222,10 +236,12 @@ class Planner:
         j: Array,
         straight: bool = False,
     ) -> RuckigMotion:
-        """Time-optimal trajectory from ``state`` onto a target that is at ``target`` now and moves
-        at ``target_velocity`` (within (-v, v); None: a fixed pose): it reaches the target with its
-        velocity and zero acceleration, and moves on with it. ``straight``: phase-synchronised, a
-        straight line in pose space for a fixed target from rest.
+        """Time-optimal trajectory from ``state`` onto a moving target.
+
+        The target is at ``target`` now and moves at ``target_velocity`` (within (-v, v); None: a
+        fixed pose): the trajectory reaches the target with its velocity and zero acceleration, and
+        moves on with it. ``straight``: phase-synchronised, a straight line in pose space for a
+        fixed target from rest.
         """
         inp = self._inp
         inp.control_interface = ControlInterface.Position
@@ -308,15 +324,19 @@ class JerkLimitedMove:
 
     @staticmethod
     def _peaks(model: CkcmModel, motion: RuckigMotion) -> Array:
-        """Peak abs(ldot), abs(lddot), abs(d lddot / dt) of every actuator along the sampled
-        move.
+        """Peak abs(ldot), abs(lddot), abs(d lddot / dt) of every actuator, (3,).
+
+        Each is the largest over all the actuators and the samples of the move.
         """
         n = max(50, int(motion.duration * _CHECK_RATE))
         t = np.linspace(0.0, motion.duration, n + 1)
-        phi, phid, phidd = (np.array(x) for x in zip(*(motion.sample(ti) for ti in t)))
+        phi, phid, phidd = (
+            np.array(x) for x in zip(*(motion.sample(ti) for ti in t), strict=True)
+        )
         ldot, lddot = model.actuator_rates(phi, phid, phidd)
         jerk = actuator_jerk(lddot, t[1] - t[0])
         return np.array([np.max(np.abs(ldot)), np.max(np.abs(lddot)), np.max(np.abs(jerk))])
 
     def sample(self, t: float) -> tuple[Array, Array, Array]:
+        """(phi, phidot, phiddot) at time t [s], at the end of the move from ``duration`` on."""
         return self._motion.sample(min(t, self.duration))

@@ -5,15 +5,16 @@ defaults for what the paper leaves out (see docs/paper_errata.md, "What the pape
 
 * ``l_s`` -- length of the stationary part of a link (eq 41: d0 = l_s / 2),
 * ``I``   -- principal inertias of the payload platform (eq 24),
-* ``z_home`` -- the home height of the payload: section 4 tracks the ellipse "on a horizontal plane below
-  the base platform", so the payload hangs below the base (negative z in the base frame {B}),
-* the actuator limits of a ball-screw / stepper actuator: stroke, speed, acceleration, force, and the
-  universal-joint angle limit, plus a condition-number bound that marks near-singular poses (it
+* ``z_home`` -- the home height of the payload: section 4 tracks the ellipse "on a horizontal plane
+  below the base platform", so the payload hangs below the base (negative z in the base frame {B}),
+* the actuator limits of a ball-screw / stepper actuator: stroke, speed, acceleration, force, and
+  the universal-joint angle limit, plus a condition-number bound that marks near-singular poses (it
   bounds the mechanism's dimensionless measure kappa of `kinematics.conditioning` and the Euler
   angles' cond(V) of `geometry.euler_conditioning`).
 
-All values are SI (metres, kilograms, seconds, radians). Invalid values raise `ValueError` naming the field.
-The same values load from ``config/ckcm_params.yaml`` (a ROS 2 params file, keys ``ckcm.<field>``).
+All values are SI (metres, kilograms, seconds, radians). Invalid values raise `ValueError` naming
+the field. The same values load from ``config/ckcm_params.yaml`` (a ROS 2 params file, keys
+``ckcm.<field>``).
 """
 
 from __future__ import annotations
@@ -32,7 +33,10 @@ PARAM_NAMESPACE = "ckcm"
 
 
 def _f(default, description: str, unit: str, lo: float, hi: float, *, strict_lo: bool = False):
-    """A dataclass field carrying its description, unit and valid range (used by the ROS bridge)."""
+    """A dataclass field carrying its description, unit and valid range.
+
+    The ROS bridge uses them.
+    """
     meta = {"description": description, "unit": unit, "lo": lo, "hi": hi, "strict_lo": strict_lo}
     if isinstance(default, tuple):
         return field(default=default, metadata=meta)
@@ -145,7 +149,7 @@ class CkcmParams:
                 if len(vec) != 3:
                     raise ValueError(f"CkcmParams.{f.name} must have 3 components, got {len(vec)}")
                 object.__setattr__(self, f.name, vec)
-                values = vec
+                values: tuple[float, ...] = vec
             else:
                 try:
                     scalar = float(value)
@@ -188,7 +192,8 @@ class CkcmParams:
     def from_yaml(cls, path: str | Path) -> CkcmParams:
         """Load from a ROS 2 params file: ``<node or /**>: ros__parameters: ckcm: {field: value}``.
 
-        The first node section holding a ``ckcm`` table is used; a plain ``{field: value}`` file works too.
+        The first node section holding a ``ckcm`` table is used; a plain ``{field: value}`` file
+        works too.
         """
         with open(path, encoding="utf-8") as fh:
             doc = yaml.safe_load(fh) or {}
@@ -202,7 +207,10 @@ class CkcmParams:
         return cls.from_dict(doc)
 
     def to_dict(self) -> dict[str, Any]:
-        """Field name -> value (vectors as lists), the layout of the ``ckcm`` table in the params file."""
+        """Field name -> value (vectors as lists).
+
+        This is the layout of the ``ckcm`` table in the params file.
+        """
         return {
             k: (list(v) if isinstance(v, tuple) else v)
             for k, v in dataclasses.asdict(self).items()
@@ -214,7 +222,10 @@ class CkcmParams:
 
     @classmethod
     def field_info(cls) -> dict[str, tuple[str, str, float, float]]:
-        """Field name -> (description, unit, lower bound, upper bound), for parameter declarations and docs."""
+        """Field name -> (description, unit, lower bound, upper bound).
+
+        For parameter declarations and docs.
+        """
         return {
             f.name: (
                 f.metadata["description"],

@@ -7,15 +7,16 @@ A part grasped by the end-effector is a general rigid body fixed to the payload 
 * centre of mass c in {A} [m];
 * inertia tensor I_c about c, in {A} [kg m^2], six entries (ixx, ixy, ixz, iyy, iyz, izz).
 
-Its generalised force on phi = (x, y, z, alpha, beta, gamma) (eq 45 for this body alone) is linear in
-the inertial parameters (Atkeson, An & Hollerbach 1986)
+Its generalised force on phi = (x, y, z, alpha, beta, gamma) (eq 45 for this body alone) is linear
+in the inertial parameters (Atkeson, An & Hollerbach 1986)
 
     pi = (M, M c_x, M c_y, M c_z, Oxx, Oxy, Oxz, Oyy, Oyz, Ozz),   I_O = I_c + M (|c|^2 E - c c^T),
 
-with I_O the inertia about the origin of {A}: F_payload = Y(phi, phidot, phiddot, g) pi. The derivation
-(docs/payload.md) is Newton-Euler about the origin of {A}, in {A}: with a = R^T (xddot - g) the
-acceleration of the origin less gravity, w = R^T V etadot the angular velocity (eqs 32, 34) and
-wdot = R^T (V etaddot + Vdot etadot) its rate (eq 35), the wrench the platform exerts on the body is
+with I_O the inertia about the origin of {A}: F_payload = Y(phi, phidot, phiddot, g) pi. The
+derivation (docs/payload.md) is Newton-Euler about the origin of {A}, in {A}: with
+a = R^T (xddot - g) the acceleration of the origin less gravity, w = R^T V etadot the angular
+velocity (eqs 32, 34) and wdot = R^T (V etaddot + Vdot etadot) its rate (eq 35), the wrench the
+platform exerts on the body is
 
     f = M a + wdot x (M c) + w x (w x (M c)),       n = I_O wdot + w x (I_O w) + (M c) x a,
 
@@ -30,8 +31,8 @@ equivalent to a positive semi-definite pseudo-inertia matrix (Wensing, Kim & Slo
 
     P(pi) = [[S, M c], [(M c)^T, M]],   S = tr(I_O)/2 E - I_O   (the second moments of the mass),
 
-which is linear in pi, so `project_physical` is the nearest consistent pi in the Frobenius norm of P.
-A zero payload (nothing grasped) is consistent.
+which is linear in pi, so `project_physical` is the nearest consistent pi in the Frobenius norm of
+P. A zero payload (nothing grasped) is consistent.
 """
 
 from __future__ import annotations
@@ -87,8 +88,9 @@ def _parallel_axis(mass, com) -> Array:
 
 @dataclass(frozen=True)
 class RigidPayload:
-    """A rigid body fixed to {A}: ``mass`` [kg], ``com`` c in {A} [m] and ``inertia`` about c in {A}
-    [kg m^2] as (ixx, ixy, ixz, iyy, iyz, izz).
+    """A rigid body fixed to {A}: ``mass`` [kg], ``com`` c in {A} [m] and ``inertia`` about c.
+
+    ``inertia`` is about c in {A} [kg m^2], as (ixx, ixy, ixz, iyy, iyz, izz).
     """
 
     mass: float = 0.0
@@ -108,7 +110,10 @@ class RigidPayload:
             raise ValueError("payload: every value must be finite")
 
     def parameters(self) -> Array:
-        """Pi (10,): (M, M c, I_O entries) with I_O = I_c + M (|c|^2 E - c c^T) about the origin."""
+        """Pi (10,): (M, M c, I_O entries).
+
+        I_O = I_c + M (|c|^2 E - c c^T) is the inertia about the origin.
+        """
         c = np.asarray(self.com)
         I_O = inertia_matrix(self.inertia) + _parallel_axis(self.mass, c)
         return np.concatenate([[self.mass], self.mass * c, inertia_entries(I_O)])
@@ -146,8 +151,9 @@ def is_physical(pi, tol: float = 1e-12) -> Array:
 
 
 def project_physical(pi, floor: float = 0.0) -> Array:
-    """The nearest pi (in the Frobenius norm of P) whose pseudo-inertia has eigenvalues >= floor:
-    the eigenvalues of P(pi) clipped at ``floor``; (..., 10).
+    """The nearest pi (in the Frobenius norm of P) whose pseudo-inertia has eigenvalues >= floor.
+
+    The eigenvalues of P(pi) clipped at ``floor``; (..., 10).
 
     >>> bad = RigidPayload(1.0, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 1.0, 0.0, 3.0)).parameters()
     >>> bool(is_physical(bad)), bool(is_physical(project_physical(bad)))
@@ -160,8 +166,9 @@ def project_physical(pi, floor: float = 0.0) -> Array:
 
 @njit(error_model="numpy", cache=True)
 def _project(pi, floor, out):
-    """Out <- pi projected as `project_physical` (eigenvalues of P(pi) by cyclic Jacobi rotations,
-    clipped at floor); returns the smallest eigenvalue before clipping. out may be pi.
+    """Out <- pi projected as `project_physical`; returns the smallest eigenvalue before clipping.
+
+    The eigenvalues of P(pi) by cyclic Jacobi rotations, clipped at floor. out may be pi.
     """
     P = np.empty((4, 4))
     Q = np.eye(4)
@@ -306,8 +313,9 @@ def _regressor(phi, phid, phidd, g):
 
 
 def regressor(phi, phid, phidd, g) -> Array:
-    """Y (..., 6, 10) with F_payload = Y pi, for phi, phidot, phiddot (..., 6) and gravity g (3,) in
-    {B}. The leading shapes broadcast; a single pose gives (6, 10).
+    """Y (..., 6, 10) with F_payload = Y pi, for phi, phidot, phiddot (..., 6) and gravity g.
+
+    g (3,) is in {B}. The leading shapes broadcast; a single pose gives (6, 10).
     """
     vs = [np.asarray(v, dtype=np.float64) for v in (phi, phid, phidd)]
     g = np.ascontiguousarray(g, dtype=np.float64)
@@ -316,7 +324,7 @@ def regressor(phi, phid, phidd, g) -> Array:
     lead = np.broadcast_shapes(*(v.shape[:-1] for v in vs))
     args = [np.broadcast_to(v, lead + (6,)).reshape(-1, 6) for v in vs]
     args = [x if x.flags.writeable and x.flags.c_contiguous else x.copy() for x in args]
-    Y = _regressor(*args, g)
+    Y = _regressor(args[0], args[1], args[2], g)
     return Y.reshape(lead + (6, 10))
 
 
@@ -326,8 +334,9 @@ def generalized_force(phi, phid, phidd, g, pi) -> Array:
 
 
 def kinetic_energy(phi, phid, pi) -> Array:
-    """K of the body pi (...,) [J]: 1/2 M |xdot|^2 + xdot . R (w x M c) + 1/2 w^T I_O w, with
-    w = R^T V etadot in {A} (eqs 32, 34).
+    """K of the body pi (...,) [J]: 1/2 M |xdot|^2 + xdot . R (w x M c) + 1/2 w^T I_O w.
+
+    With w = R^T V etadot in {A} (eqs 32, 34).
     """
     phi, phid, pi = (np.asarray(v, dtype=float) for v in (phi, phid, pi))
     o = Orientation(phi[..., 3:6])

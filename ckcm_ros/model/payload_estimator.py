@@ -1,7 +1,8 @@
 """Online identification of the grasped payload: a Kalman filter on its 10 inertial parameters.
 
-The measurement is linear in the parameters pi of `payload` (F_payload = Y pi): whatever part of the
-applied actuator forces the known model (platform and links, eq 45 through eq 56) does not explain,
+The measurement is linear in the parameters pi of `payload` (F_payload = Y pi): whatever part of
+the applied actuator forces the known model (platform and links, eq 45 through eq 56) does not
+explain,
 
     y = tau - tau_model(phi, phidot, phiddot) = H pi + v,     H = J^-T Y,
 
@@ -22,10 +23,10 @@ Each update is guarded:
   information gathered over a sliding window is reported (`excitation`);
 * bounded steps: one update moves the scaled parameters by at most ``max_step``; a step cut short
   leaves the covariance as it was (the filter does not claim information it did not take in);
-* projection: the estimate that the filter gives out (`estimate`) is the filter state projected onto
-  the physically consistent set (`payload.project_physical`). The state itself stays unprojected:
-  projecting it would move it where its covariance says it cannot be, a bias the filter, sure of
-  itself by then, would remove only slowly;
+* projection: the estimate that the filter gives out (`estimate`) is the filter state projected
+  onto the physically consistent set (`payload.project_physical`). The state itself stays
+  unprojected: projecting it would move it where its covariance says it cannot be, a bias the
+  filter, sure of itself by then, would remove only slowly;
 * change detection: once ``settle`` seconds of updates have passed since the last reset, a mean
   normalised innovation over ``change_window`` beyond ``change_threshold`` times its expectation
   is a payload change: the covariance goes back to the prior (`reset` keeps the estimate;
@@ -166,23 +167,27 @@ class PayloadEstimator:
         return self._P * np.outer(self._s, self._s)
 
     def excitation(self) -> float:
-        """Condition number of the information gathered over the window (scaled parameters);
-        inf until every parameter has been excited.
+        """Condition number of the information gathered over the window (scaled parameters).
+
+        It is inf until every parameter has been excited.
         """
         w = np.linalg.eigvalsh(self._info)
         return float(w[-1] / w[0]) if w[0] > 0.0 else float("inf")
 
     def excited(self, min_information: float | None = None) -> Array:
-        """Per parameter (10,): has the window information along it reached ``min_information``
-        (default: the config's)?
+        """Per parameter (10,): has the window information along it reached ``min_information``?
+
+        ``min_information`` defaults to the config's.
         """
         floor = self.config.min_information if min_information is None else min_information
         return np.diag(self._info) >= floor
 
     def update(self, Y, y, dt: float, J=None) -> Update:
-        """One filter step with the residual y (6,) [N] and its regressor: ``J^-T Y`` for the
-        payload's Y (6, 10) and the Jacobian J (6, 6) (y in actuator forces), or Y itself if J is
-        None; ``dt`` [s] after the previous step. Costs a few microseconds (one compiled kernel).
+        """One filter step with the residual y (6,) [N] and its regressor.
+
+        The regressor is ``J^-T Y`` for the payload's Y (6, 10) and the Jacobian J (6, 6) (y in
+        actuator forces), or Y itself if J is None; ``dt`` [s] after the previous step. Costs a few
+        microseconds (one compiled kernel).
         """
         code = _kalman_step(
             self._theta,
@@ -374,9 +379,10 @@ class OnlineIdentification:
         self._prev = None
 
     def step(self, t_ns: int, phi: Array, phid: Array, tau: Array) -> Update | None:
-        """One measured state (t, phi, phid) and the force applied over the step that ended at it;
-        the filter's `Update` when a window closes, else None (the first state, a gap or time
-        going back start a new window).
+        """One measured state (t, phi, phid) and the force applied over the step that ended at it.
+
+        Returns the filter's `Update` when a window closes, else None (the first state, a gap or
+        time going back start a new window).
         """
         prev, self._prev = self._prev, (t_ns, phi, phid)
         if prev is None or not 0 < t_ns - prev[0] <= self.MAX_STEP * 1e9:
@@ -402,8 +408,9 @@ class OnlineIdentification:
         return self.estimator.update(self._H / n, self._y / n, span)
 
     def used(self, dt: float) -> Array:
-        """The payload to use now (pi, physically consistent): the estimate, low-passed over
-        ``dt`` [s] since the last call.
+        """The payload to use now (pi, physically consistent).
+
+        The estimate, low-passed over ``dt`` [s] since the last call.
         """
         a = 1.0 - math.exp(-max(dt, 0.0) / self.handover)
         self._used = self._used + a * (self.estimator.estimate - self._used)

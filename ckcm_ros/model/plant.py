@@ -1,5 +1,6 @@
-"""The simulated plant: the forward dynamics integrated under held actuator forces, with the
-actuator limits, one compiled call per control period (`kernels.plant_step`).
+"""The simulated plant: the forward dynamics integrated under held actuator forces.
+
+With the actuator limits, one compiled call per control period (`kernels.plant_step`).
 
 | piece | paper |
 |---|---|
@@ -48,9 +49,11 @@ class PlantLimits:
 
 
 class Plant:
-    """The end-effector ``model`` under actuator forces, with stroke end-stops ``stroke`` (default
-    the model's (l_min, l_max)) and the leg speed limit ``v_limit`` [m/s] (settable); (0, inf) and
-    inf switch the limits off. ``fk_tol``, ``fk_max_iter`` are those of the end-stop's FK.
+    """The end-effector ``model`` under actuator forces, with stroke end-stops and a speed limit.
+
+    The stroke end-stops ``stroke`` (default the model's (l_min, l_max)) and the leg speed limit
+    ``v_limit`` [m/s] (settable); (0, inf) and inf switch the limits off. ``fk_tol``,
+    ``fk_max_iter`` are those of the end-stop's FK.
     """
 
     def __init__(
@@ -79,9 +82,10 @@ class Plant:
     def step(
         self, state: PlantState, tau: Array, dt: float, substeps: int = 1
     ) -> tuple[PlantState, PlantLimits]:
-        """``substeps`` RK4 steps of dt / substeps under actuator forces tau (..., 6) [N] held over
-        dt, each followed by the actuator limits; one kernel call. Never raises: a singular D or J
-        makes the state non-finite.
+        """``substeps`` RK4 steps of dt / substeps under actuator forces tau (..., 6) [N].
+
+        tau is held over dt; each step is followed by the actuator limits; one kernel call. Never
+        raises: a singular D or J makes the state non-finite.
         """
         m = self.model
         phi, phid, endstop, fast = kernels.apply(

@@ -1,5 +1,6 @@
-"""Teleoperation: the master stream as a moving target, followed with jerk-limited motion (pure
-numpy).
+"""Teleoperation: the master stream as a moving target, followed with jerk-limited motion.
+
+Pure numpy.
 
 The master arm's pose stream is a target, not a setpoint: it may jump, stall, jitter or leave the
 workspace. :class:`MasterEstimate` keeps the samples of the last ``window`` seconds and estimates
@@ -41,8 +42,10 @@ Array = np.ndarray
 
 
 def pose_weights(model: CkcmModel) -> Array:
-    """Scale of the pose coordinates in metres: 1 for x, y, z; the payload joint radius r_A for the
-    angles (a rotation by 1 mrad moves the payload joints by about r_A mm).
+    """Scale of the pose coordinates in metres.
+
+    1 for x, y, z; the payload joint radius r_A for the angles (a rotation by 1 mrad moves the
+    payload joints by about r_A mm).
     """
     r = model.params.r_A
     return np.array([1.0, 1.0, 1.0, r, r, r])
@@ -72,13 +75,16 @@ class MasterEstimate:
         return len(self._t)
 
     def clear(self) -> None:
+        """Forget every sample."""
         self._t.clear()
         self._p.clear()
         self._velocity = None
 
     def add(self, t_ns: int, phi: Array) -> None:
-        """A sample stamped ``t_ns`` (not older than the latest). Angles are unwrapped against the
-        latest sample, so a master crossing alpha = pi is a continuous motion.
+        """A sample stamped ``t_ns`` (not older than the latest).
+
+        Angles are unwrapped against the latest sample, so a master crossing alpha = pi is a
+        continuous motion.
         """
         phi = np.asarray(phi, dtype=float)
         if self._p:
@@ -95,10 +101,11 @@ class MasterEstimate:
 
     def samples(self) -> list[tuple[int, Array]]:
         """The samples of the window, oldest first."""
-        return list(zip(self._t, self._p))
+        return list(zip(self._t, self._p, strict=True))
 
     @property
     def latest(self) -> tuple[int, Array]:
+        """The newest sample (stamp [ns], pose)."""
         return self._t[-1], self._p[-1]
 
     def velocity(self) -> Array:
@@ -147,8 +154,9 @@ class TeleopFollower:
         return tuple(box_limits(J, self.limits, shape))
 
     def follow(self, state: MotionState, target: Array, target_velocity: Array) -> Motion:
-        """The time-optimal trajectory to ``target`` arriving at ``target_velocity`` (clipped into
-        the limits); braking if Ruckig finds none.
+        """The time-optimal trajectory to ``target`` arriving at ``target_velocity``.
+
+        The velocity is clipped into the limits; braking if Ruckig finds none.
         """
         goal = state.phi + pose_error(target, state.phi)
         v, a, j = self.box(state, goal - state.phi, target_velocity, state.phid)

@@ -1,14 +1,17 @@
-"""Trajectories: the paper's ellipse (eq 55) and point-to-point pose moves, both inside actuator limits.
+"""Trajectories: the paper's ellipse (eq 55) and point-to-point pose moves.
 
-A trajectory is a geometric path phi(s), s in [0, 1], traversed with the rest-to-rest quintic time law
-s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5, tau = t / T (zero velocity and acceleration at both ends).
-On a fixed path the actuator speeds scale as 1/T and the actuator accelerations as 1/T^2
-(lddot = J phiddot + Jdot phidot, both quadratic in 1/T), so the duration that makes the peak actuator
-speed equal v_max (or the peak acceleration equal a_max) follows from one evaluation at T = 1.
+Both stay inside the actuator limits.
 
-The paper (section 4) leaves the time law along the ellipse open; docs/paper_errata.md explains why its Tables 1 and 2
-cannot both come from one path scaled in time. Here the duration is whatever makes the peak of
-max_i abs(ldot_i) equal the requested Vmax.
+A trajectory is a geometric path phi(s), s in [0, 1], traversed with the rest-to-rest quintic time
+law s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5, tau = t / T (zero velocity and acceleration at both
+ends). On a fixed path the actuator speeds scale as 1/T and the actuator accelerations as 1/T^2
+(lddot = J phiddot + Jdot phidot, both quadratic in 1/T), so the duration that makes the peak
+actuator speed equal v_max (or the peak acceleration equal a_max) follows from one evaluation at
+T = 1.
+
+The paper (section 4) leaves the time law along the ellipse open; docs/paper_errata.md explains why
+its Tables 1 and 2 cannot both come from one path scaled in time. Here the duration is whatever
+makes the peak of max_i abs(ldot_i) equal the requested Vmax.
 """
 
 from __future__ import annotations
@@ -85,7 +88,10 @@ def limited_duration(
 
 
 def ellipse_path(center: Array, semi_x: float = 0.05, semi_y: float = 0.025) -> PathFn:
-    """Eq (55): (x / 5 cm)^2 + (y / 2.5 cm)^2 = 1 around ``center``, starting at (+semi_x, 0), once around."""
+    """Eq (55): (x / 5 cm)^2 + (y / 2.5 cm)^2 = 1 around ``center``, once around.
+
+    The path starts at (+semi_x, 0).
+    """
     center = np.asarray(center, dtype=float)
 
     def path(s: Array):
@@ -100,7 +106,7 @@ def ellipse_path(center: Array, semi_x: float = 0.05, semi_y: float = 0.025) -> 
 
 
 class EllipseTrajectory(TimedPath):
-    """The paper's test path (eq 55) at the home pose, timed so that the peak actuator speed is v_max.
+    """The paper's test path (eq 55) at the home pose, timed so the peak actuator speed is v_max.
 
     ``v_max`` is the paper's Vmax (0.007 m/s for Table 1, 0.17 m/s for Table 2).
     """
@@ -138,9 +144,12 @@ def line_path(start: Array, goal: Array) -> PathFn:
 
 
 class PoseMove(TimedPath):
-    """Rest-to-rest straight move from ``start`` to ``goal`` within the actuator speed and acceleration limits.
+    """Rest-to-rest straight move from ``start`` to ``goal`` within the actuator limits.
 
-    Limits default to the model's ``v_max`` and ``a_max``; ``min_duration`` keeps tiny moves smooth.
+    The limits are those of the actuator speed and acceleration.
+
+    Limits default to the model's ``v_max`` and ``a_max``; ``min_duration`` keeps tiny moves
+    smooth.
     """
 
     def __init__(
@@ -163,7 +172,7 @@ class PoseMove(TimedPath):
 
 
 class PathTrajectory:
-    """A sequence of rest-to-rest `PoseMove` segments from ``start`` through every pose of ``poses``."""
+    """Rest-to-rest `PoseMove` segments from ``start`` through every pose of ``poses``."""
 
     def __init__(
         self,
@@ -179,7 +188,8 @@ class PathTrajectory:
             raise ValueError(f"a path needs at least one 6-vector pose, got shape {poses.shape}")
         starts = np.vstack([np.asarray(start, dtype=float)[None], poses[:-1]])
         self.segments = [
-            PoseMove(model, s, g, v_max, a_max, min_duration) for s, g in zip(starts, poses)
+            PoseMove(model, s, g, v_max, a_max, min_duration)
+            for s, g in zip(starts, poses, strict=True)
         ]
         self.starts = np.cumsum([0.0] + [seg.duration for seg in self.segments])
         self.duration = float(self.starts[-1])
@@ -191,10 +201,10 @@ class PathTrajectory:
         index = np.clip(
             np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.segments) - 1
         )
-        out = [np.empty(t.shape + (6,)) for _ in range(3)]
+        out: list[Array] = [np.empty(t.shape + (6,)) for _ in range(3)]
         for k, seg in enumerate(self.segments):
             mask = index == k
             if np.any(mask):
-                for o, v in zip(out, seg.sample(t[mask] - self.starts[k])):
+                for o, v in zip(out, seg.sample(t[mask] - self.starts[k]), strict=True):
                     o[mask] = v
-        return tuple(out)
+        return out[0], out[1], out[2]

@@ -1,18 +1,20 @@
-"""The wire form of a pose and its rates, at compiled speed: quaternions and base-frame angular rates.
+"""The wire form of a pose and its rates at compiled speed: quaternions, base-frame angular rates.
 
-On the wire (REP 103) a pose is a position and a unit quaternion (x, y, z, w), and its rates are the
-linear and angular velocity and acceleration in {B}; the model works in phi = (x, y, z, alpha, beta,
-gamma) with Euler-angle rates. These numba kernels convert one pose (the nodes convert one message at a
-time); the batched numpy functions of `geometry` are the reference they are tested against.
+On the wire (REP 103) a pose is a position and a unit quaternion (x, y, z, w), and its rates are
+the linear and angular velocity and acceleration in {B}; the model works in phi = (x, y, z, alpha,
+beta, gamma) with Euler-angle rates. These numba kernels convert one pose (the nodes convert one
+message at a time); the batched numpy functions of `geometry` are the reference they are tested
+against.
 
 | kernel | paper |
 |---|---|
 | `pose_from_wire`, `pose_to_wire` | eq (19): Z-Y-X angles <-> quaternion |
-| `state_from_wire`, `state_to_wire` | eqs (32), (35): omega = V etadot, omegadot = V etaddot + Vdot etadot |
+| `state_from_wire`, `state_to_wire` | eqs (32), (35): omega = V etadot, |
+| | omegadot = V etaddot + Vdot etadot |
 
-A wire vector is (x, y, z, qx, qy, qz, qw) for a pose, followed by (v, omega, a, omegadot) for a state
-(19 values). `pose_from_wire` and `state_from_wire` return a status besides the values (see `STATUS`):
-they never raise, so a bad message costs no exception handling in the kernel.
+A wire vector is (x, y, z, qx, qy, qz, qw) for a pose, followed by (v, omega, a, omegadot) for a
+state (19 values). `pose_from_wire` and `state_from_wire` return a status besides the values (see
+`STATUS`): they never raise, so a bad message costs no exception handling in the kernel.
 """
 
 from __future__ import annotations
@@ -36,9 +38,10 @@ _COS_BETA_MIN = 1e-9
 
 @njit(cache=True)
 def pose_from_wire(w, unit_tolerance):
-    """Position and quaternion w[0:7] -> (phi (6,), status); within ``unit_tolerance`` of unit length
-    the quaternion is normalised first (eq 19 inverted: alpha = atan2(r21, r11), beta = -asin(r31),
-    gamma = atan2(r32, r33)).
+    """Position and quaternion w[0:7] -> (phi (6,), status).
+
+    Within ``unit_tolerance`` of unit length the quaternion is normalised first (eq 19 inverted:
+    alpha = atan2(r21, r11), beta = -asin(r31), gamma = atan2(r32, r33)).
     """
     phi = np.zeros(6)
     for k in range(7):
@@ -85,8 +88,10 @@ def _omega_bias(eta, etad):
 
 @njit(cache=True)
 def state_from_wire(w, unit_tolerance):
-    """Wire state w (19,) -> (phi, phid, phidd, status): Euler rates from omega (eq 32 inverted) and
-    Euler accelerations from omegadot (eq 35 inverted), each (6,).
+    """Wire state w (19,) -> (phi, phid, phidd, status).
+
+    Euler rates from omega (eq 32 inverted) and Euler accelerations from omegadot (eq 35 inverted),
+    each (6,).
     """
     phid, phidd = np.zeros(6), np.zeros(6)
     phi, status = pose_from_wire(w, unit_tolerance)
@@ -120,8 +125,9 @@ def state_from_wire(w, unit_tolerance):
 
 @njit(cache=True)
 def state_to_wire(phi, phid, phidd):
-    """(phi, phid, phidd) -> wire state (19,): omega = V etadot (eq 32), omegadot = V etaddot +
-    Vdot etadot (eq 35).
+    """(phi, phid, phidd) -> wire state (19,).
+
+    omega = V etadot (eq 32), omegadot = V etaddot + Vdot etadot (eq 35).
     """
     out = np.empty(19)
     out[0:7] = pose_to_wire(phi)
