@@ -45,7 +45,6 @@ class UnknownMessageTypeError(LookupError):
     """A message type whose definition or Python class is not installed here."""
 
 
-
 def split_type(msgtype: str) -> tuple[str, str]:
     """Split a type name into package and type.
 

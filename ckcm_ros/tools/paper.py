@@ -1,7 +1,7 @@
 """``ckcm_paper``: redo section 4 of Nguyen & Pooran (1989) with `ckcm_ros.model`, write a report.
 
     ckcm_paper --out DIR [--quick] [--samples N]
-    python -m ckcm_ros.paper --out DIR
+    python -m ckcm_ros.tools.paper --out DIR
 
 Writes DIR/paper_reproduction.md and the figures DIR/paper/*.png (the committed copy lives in
 docs/paper_reproduction.md and docs/paper/). The computation is in `paper_study`, the published

@@ -349,7 +349,7 @@ def test_quick_command_end_to_end_is_deterministic(tmp_path):
 
 def test_python_m_entry_point():
     done = subprocess.run(
-        [sys.executable, "-m", "ckcm_ros.paper", "--help"],
+        [sys.executable, "-m", "ckcm_ros.tools.paper", "--help"],
         capture_output=True,
         text=True,
         timeout=60,
