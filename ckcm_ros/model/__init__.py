@@ -14,6 +14,18 @@ Modules, in the order of the paper:
   signatures) or loads it from numba's cache, so the first call does not compile.
 * `ckcm`       -- `CkcmModel`, the interface the nodes and tools use
 * `trajectory` -- eq (55): the ellipse with its time law, and limit-respecting point-to-point moves
+
+Built on them:
+
+* `motion`     -- jerk-limited time-optimal motion (Ruckig), limits mapped through J (eq 26)
+* `teleop`     -- the master stream as a moving target
+* `controller` -- the computed-torque law of the inverse-dynamics node (eqs 45, 56)
+* `plant`      -- the simulated plant: RK4, end-stops and the speed limit
+* `wire`       -- quaternions and angular rates to and from eq (19)'s angles, compiled
+* `names`      -- the force-term and actuator names
+* `payload`    -- a grasped rigid body: its force Y pi, linear in 10 parameters (docs/payload.md)
+* `payload_estimator` -- its online identification (a Kalman filter)
+* `excitation` -- a motion that excites the 10 parameters within the actuator limits
 """
 
 from .ckcm import CkcmModel, MeasuredState

@@ -1,10 +1,11 @@
 """ckcm_arm: the three nodes of one arm composed in one process.
 
 The control path is handed over in-process. The same nodes, names, topics, parameters and services
-as the three separate executables (``actuator_sim_node``, ``inverse_dynamics_node``,
-``kinematics_node``), started with the same ``--ros-args`` (one namespace, the machine's params
-file and the nodes' params files; a value for one node only is given as
-``-p <node>:<name>:=<value>``, see docs/nodes.md). Inside the process, ``actuator/state``,
+as the three separate executables (``ckcm_actuator_sim``, ``ckcm_inverse_dynamics``,
+``ckcm_kinematics``), started with the same ``--ros-args`` (one namespace, the machine's params
+file and the nodes' params files; a value for one node only goes in a params-file section named
+by the node's full name, ``/<namespace>/<node>:``, because rcl's ``-p <node>:<name>:=<value>``
+does not reach a node in a namespace; see docs/nodes.md). Inside the process, ``actuator/state``,
 ``platform/pose``, ``setpoint`` and ``actuator/command`` go from node to node as message objects
 (:mod:`ckcm_ros.ros.handover`) and the simulation sets the nodes' clocks; every topic is still
 published over DDS for observers and the recorder. What it costs a user: publishers of those four
