@@ -140,7 +140,8 @@ def test_executable_from_install_comes_up_and_stops_on_sigint(install, ros_env):
         [
             sys.executable,
             "-c",
-            "import ckcm_ros.model.kernels, ckcm_ros.model.wire, ckcm_ros.model.payload_estimator; "
+            "import ckcm_ros.model.kernels, ckcm_ros.model.wire, "
+            "ckcm_ros.model.payload_estimator; "
             "assert 'install' in ckcm_ros.model.__file__, ckcm_ros.model.__file__",
         ],
         env=env,
