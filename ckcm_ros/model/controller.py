@@ -67,12 +67,17 @@ class Setpoint:
         """The setpoint standing still at pose phi."""
         return cls(phi, _ZERO6, _ZERO6)
 
-    def extrapolate(self, h: float) -> Setpoint:
-        """The state h [s] later at constant acceleration."""
+    def extrapolate(self, h: float, accel_time: float | None = None) -> Setpoint:
+        """The state h [s] later, accelerating for ``accel_time`` [s] and then at constant speed.
+
+        All of h accelerates if ``accel_time`` is None. A setpoint's acceleration holds for its
+        own period only: carried on for longer it would drive the rates past the actuator limits.
+        """
+        ta = h if accel_time is None else min(h, accel_time)
         return Setpoint(
-            self.phi + self.phid * h + 0.5 * self.phidd * h * h,
-            self.phid + self.phidd * h,
-            self.phidd,
+            self.phi + self.phid * h + self.phidd * ta * (h - 0.5 * ta),
+            self.phid + self.phidd * ta,
+            self.phidd if ta >= h else _ZERO6,
         )
 
 
@@ -119,9 +124,9 @@ class Lookup:
 class SetpointBuffer:
     """The latest ``keep`` setpoints by stamp [ns], the stream's period, and a time's setpoint.
 
-    The setpoint for a time is exact, extrapolated at constant acceleration from the latest older
-    one, a braking stop once the stream is older than the timeout, or None while the setpoint for
-    that time is still due.
+    The setpoint for a time is exact, extrapolated (constant acceleration for one period, then
+    constant velocity) from the latest older one, a braking stop once the stream is older than the
+    timeout, or None while the setpoint for that time is still due.
     """
 
     def __init__(self, model: CkcmModel, a_max: float, keep: int = 16) -> None:
@@ -176,15 +181,16 @@ class SetpointBuffer:
         older = [s for s in self.setpoints if s <= t]
         latest = max(older) if older else max(self.setpoints)
         age = t - latest
+        p = self.period_ns
+        hold = (p or 0) * 1e-9  # a setpoint's acceleration lasts its period
         if age > timeout_ns:  # the stream stopped: brake to rest from where it was
             if self._brake is None or self._brake[0] != latest:
-                start = self.setpoints[latest].extrapolate(timeout_ns * 1e-9)
+                start = self.setpoints[latest].extrapolate(timeout_ns * 1e-9, hold)
                 self._brake = (latest, Brake.of(self.model, start, self.a_max))
             return Lookup(self._brake[1].sample((age - timeout_ns) * 1e-9), stale=True)
-        p = self.period_ns
         if wait and p is not None and age > 0 and age >= p - p // 100:
             return Lookup(None)  # the setpoint for t is still on its way
-        return Lookup(self.setpoints[latest].extrapolate(age * 1e-9))
+        return Lookup(self.setpoints[latest].extrapolate(age * 1e-9, hold))
 
 
 @dataclass(slots=True)

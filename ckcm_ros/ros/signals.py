@@ -10,7 +10,9 @@ own start (about 0.1 s before the entry point's first line), where Python's defa
 
 from __future__ import annotations
 
+import os
 import signal
+import sys
 
 #: Signals that end a node: Ctrl-C and SIGTERM.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -24,10 +26,19 @@ class StopState:
 
 
 def stop_quietly(signum, frame) -> None:
-    """The Python handler of SIGINT / SIGTERM (see the module docstring)."""
+    """The Python handler of SIGINT / SIGTERM (see the module docstring).
+
+    Before the spin loop runs nothing needs cleaning up, and an exception could be swallowed where
+    the signal lands (a ``__del__``, a library's compile step): the process ends with ``os._exit``.
+    """
     StopState.requested = True
     if not StopState.spinning:
-        raise SystemExit(0)
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):  # a closed or broken stream: nothing left to flush
+                pass
+        os._exit(0)
 
 
 def install() -> None:

@@ -159,3 +159,23 @@ def test_pose_jump_refuses_another_assembly_mode(model):
         )
         is None
     )
+
+
+def test_extrapolation_accelerates_for_one_period_only(model):
+    """A missing setpoint carries the last one's acceleration for its period, then its speed.
+
+    A long gap does not drive the rates past the actuator limits (a 0.1 s gap at 2 m/s^2 used to
+    add 0.2 m/s).
+    """
+    buf = law.SetpointBuffer(model, model.params.a_max)
+    ms = 1_000_000
+    a = np.full(6, 2.0)
+    first = law.Setpoint(model.home_pose(), np.zeros(6), a)
+    assert buf.add(0, first) and buf.add(ms, first.extrapolate(1e-3))
+    got = buf.lookup(ms + 50 * ms, 100 * ms, wait=False).setpoint
+    np.testing.assert_allclose(got.phid, a * 2e-3)  # the acceleration of the period, no more
+    assert not np.any(got.phidd)
+    # the position integrates that rate profile from the latest setpoint: 1 ms accelerating, then
+    # coasting (50 ms in all)
+    phi1, v1 = model.home_pose() + 0.5 * a * 1e-6, a * 1e-3
+    np.testing.assert_allclose(got.phi, phi1 + v1 * 0.05 + a * 1e-3 * (0.05 - 0.5e-3), atol=1e-12)
