@@ -40,6 +40,26 @@ def exe(name: str) -> str:
     return str(BIN / name) if (BIN / name).exists() else name
 
 
+def wait_until(
+    predicate: Callable[[], Any],
+    timeout: float = 20.0,
+    what: str = "condition",
+    poll: float = 0.02,
+) -> Any:
+    """The first true value of ``predicate``, polled every ``poll`` s.
+
+    AssertionError after ``timeout`` s: an event, not a sleep, decides, so a loaded machine only
+    takes longer.
+    """
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(poll)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
 class Proc:
     """One node process; its output goes to a file so that a full pipe can never block it."""
 
@@ -202,13 +222,7 @@ class Probe:
     def wait_for(
         self, predicate: Callable[[], Any], timeout: float = 20.0, what: str = "condition"
     ) -> Any:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            value = predicate()
-            if value:
-                return value
-            time.sleep(0.02)
-        raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        return wait_until(predicate, timeout, what)
 
     def wait_subscribers(self, topic: str, n: int = 1, timeout: float = 20.0) -> None:
         pub = self.pubs[topic]

@@ -30,7 +30,18 @@ from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.ros import convert as cv
 from ckcm_ros.ros import qos
 
-from .harness import CONFIG, NODE_YAMLS, Arm, Probe, Proc, events, exe, node_args, stamp
+from .harness import (
+    CONFIG,
+    NODE_YAMLS,
+    Arm,
+    Probe,
+    Proc,
+    events,
+    exe,
+    node_args,
+    stamp,
+    wait_until,
+)
 
 MODEL = CkcmModel(CkcmParams.from_yaml(CONFIG / "ckcm_params.yaml"))
 KIN, IDN, SIM = "/kinematics_node", "/inverse_dynamics_node", "/actuator_sim_node"
@@ -50,13 +61,7 @@ def _caught(pid: int, sig: int) -> bool:
 
 
 def _wait(predicate, timeout: float, what: str):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.005)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+    return wait_until(predicate, timeout, what, poll=0.005)
 
 
 def _stop_and_check(popen: subprocess.Popen, log: Path, sig: int, moment: str) -> None:

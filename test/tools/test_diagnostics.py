@@ -8,11 +8,12 @@ read by a second node of the same context.
 from __future__ import annotations
 
 import threading
-import time
 
 import pytest
 
 from ckcm_ros.ros.diagnostics import Health
+
+from ..nodes.harness import wait_until
 
 OK, WARN, ERROR = 0, 1, 2
 
@@ -85,15 +86,10 @@ def test_diagnostics_level_recovers_after_a_refused_parameter(sim_node):
         )
 
     def wait(predicate, timeout, what):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            hit = predicate()
-            if hit:
-                return hit
-            time.sleep(0.02)
-        raise AssertionError(
-            f"timed out waiting for {what}; saw {[(s.level, s.message) for s in seen]}"
-        )
+        try:
+            return wait_until(predicate, timeout, what)
+        except AssertionError as err:
+            raise AssertionError(f"{err}; saw {[(s.level, s.message) for s in seen]}") from None
 
     wait(lambda: seen, 30.0, "a first /diagnostics message")
     with lock:

@@ -12,11 +12,12 @@ import ipaddress
 import os
 import shutil
 import subprocess
-import time
 
 import pytest
 
 from ckcm_ros.tools.procs import PROFILE_ENV, ProcessGroup, node_command
+
+from ..nodes.harness import wait_until
 
 pytestmark = pytest.mark.skipif(shutil.which("ss") is None, reason="needs `ss` (iproute2)")
 
@@ -38,13 +39,7 @@ def non_loopback(addresses: list[str]) -> list[str]:
 
 
 def wait_for(condition, timeout: float = 30.0, what: str = ""):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = condition()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
+    return wait_until(condition, timeout, what, poll=0.05)
 
 
 def seen_by(ctx_node, name: str) -> bool:
