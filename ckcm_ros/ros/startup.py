@@ -15,6 +15,7 @@ ament index, otherwise the repository's ``config/``.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -121,8 +122,7 @@ def shared_node_parameters(files: Iterable[Path]) -> dict[str, dict[str, object]
 
     The node files are ``/**`` files (they apply to any node that declares a name), so in one
     process a name two nodes declare (``link_model``: the controller's and the plant's) would reach
-    both from the last file; :func:`composed_spec` gives those to their own node with rcl's
-    ``-p <node>:<name>:=``.
+    both from the last file; :func:`composed_spec` gives those to their own node.
     """
     import yaml
 
@@ -147,18 +147,51 @@ def composed_spec(
 ) -> NodeSpec:
     """The start-up of ``ckcm_arm``: the machine's and the three nodes' params files.
 
-    The names several nodes share, and every ``params[node]`` override, become
-    ``-p <node>:<name>:=value`` (rcl's node-specific form), so that each reaches its own node only.
+    The names several nodes share, and every ``params[node]`` override, must reach their own node
+    only. Without a namespace they become ``-p <node>:<name>:=value`` (rcl's node-specific form);
+    rcl does not apply that form to a node in a namespace, so there they go into one more params
+    file, loaded last, with a section per node under its full name (``/<arm>/<node>:``), written
+    once into the temporary directory (`overrides_file`).
     """
     specs = [node_spec(arm, n, None, config, sim_time) for n in NODES]
     files = tuple(dict.fromkeys(f for spec in specs for f in spec.params_files))
     parameters = dict(specs[0].parameters)
     node_files = [f for f in files if f.stem in NODES]
-    for node, overrides in shared_node_parameters(node_files).items():
-        parameters.update({f"{node}:{name}": value for name, value in overrides.items()})
-    for node, overrides in (params or {}).items():
-        parameters.update({f"{node}:{name}": value for name, value in overrides.items()})
+    per_node: dict[str, dict[str, object]] = {}
+    for source in (shared_node_parameters(node_files), params or {}):
+        for node, overrides in source.items():
+            per_node.setdefault(node, {}).update(overrides)
+    per_node = {node: values for node, values in per_node.items() if values}
+    if arm and per_node:
+        files = (*files, overrides_file(arm, per_node))
+    else:
+        for node, overrides in per_node.items():
+            parameters.update({f"{node}:{name}": value for name, value in overrides.items()})
     return NodeSpec(ARM_EXECUTABLE, specs[0].namespace, specs[0].remappings, files, parameters)
+
+
+def overrides_file(arm: str, per_node: Mapping[str, Mapping[str, object]]) -> Path:
+    """A params file with a ``/<arm>/<node>:`` section per node.
+
+    It is named by its content, so that the same start-up writes it once.
+    """
+    import hashlib
+    import tempfile
+
+    import yaml
+
+    text = yaml.safe_dump(
+        {f"/{arm}/{node}": {"ros__parameters": dict(values)} for node, values in per_node.items()},
+        sort_keys=True,
+    )
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    path = Path(tempfile.gettempdir()) / f"ckcm_ros-{os.getuid()}" / f"{arm}-{digest}.yaml"
+    if not path.is_file():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(text)
+        tmp.replace(path)
+    return path
 
 
 def arm_ros_args(

@@ -97,3 +97,29 @@ def test_stop_sends_sigint_first_and_escalates(tmp_path):
     assert codes["polite"] == 0 and "bye" in polite.log_tail()
     assert codes["stubborn"] == -signal.SIGTERM
     assert not polite.alive and not stubborn.alive
+
+
+def test_composed_overrides_reach_their_own_node_in_a_namespace(ros_domain):
+    """A value for one node of a composed arm in a namespace reaches that node, and only it.
+
+    rcl's ``-p <node>:<name>:=`` does not reach a node in a namespace: the benchmarks' composed
+    arms used to run in lockstep although they asked for ``lockstep:=false``.
+    """
+    import rclpy
+
+    from ckcm_ros.nodes.actuator_sim import ActuatorSimNode
+    from ckcm_ros.nodes.inverse_dynamics import InverseDynamicsNode
+    from ckcm_ros.tools.procs import composed_spec
+
+    spec = composed_spec("left", {"actuator_sim_node": {"lockstep": False, "link_model": "paper"}})
+    context = rclpy.Context()
+    rclpy.init(args=spec.ros_args(), context=context, domain_id=ros_domain)
+    try:
+        sim, controller = ActuatorSimNode(context=context), InverseDynamicsNode(context=context)
+        assert sim.get_namespace() == "/left"
+        assert sim.cfg["lockstep"] is False and sim.cfg["link_model"] == "paper"
+        assert controller.cfg["link_model"] == "point_mass"  # the controller keeps its own
+        sim.destroy_node()
+        controller.destroy_node()
+    finally:
+        context.try_shutdown()
