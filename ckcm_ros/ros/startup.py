@@ -126,10 +126,14 @@ def shared_node_parameters(files: Iterable[Path]) -> dict[str, dict[str, object]
     """
     import yaml
 
-    values = {}
+    values: dict[str, dict] = {}
     for f in files:
+        node = Path(f).stem
         doc = yaml.safe_load(Path(f).read_text()) or {}
-        values[Path(f).stem] = next(iter(doc.values()), {}).get("ros__parameters", {})
+        values[node] = {}
+        for key, section in doc.items():  # ``/**`` and the sections of this node, in file order
+            if key == "/**" or str(key).rstrip("/").rsplit("/", 1)[-1] == node:
+                values[node].update((section or {}).get("ros__parameters", {}))
     counts: dict[str, int] = {}
     for params in values.values():
         for name in params:
