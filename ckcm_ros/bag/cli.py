@@ -32,3 +32,21 @@ def set_realtime(priority: int) -> str:
         return f"SCHED_FIFO priority {priority}"
     except (AttributeError, OSError) as exc:  # OSError includes PermissionError
         return f"normal scheduling (SCHED_FIFO refused: {exc})"
+
+
+def add_realtime_option(ap, why: str) -> None:
+    """The ``--realtime [PRIO]`` option of the recorder and the player; ``why`` ends its help."""
+    ap.add_argument(
+        "--realtime",
+        type=int,
+        nargs="?",
+        const=10,
+        default=None,
+        metavar="PRIO",
+        help=f"run with SCHED_FIFO priority PRIO (default 10; needs root or CAP_SYS_NICE){why}",
+    )
+
+
+def apply_realtime(priority: int | None) -> str:
+    """The scheduling of ``--realtime``: `set_realtime` if it was given, and what it became."""
+    return set_realtime(priority) if priority is not None else "normal scheduling"

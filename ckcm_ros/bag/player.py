@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 from . import msgdefs
-from .cli import set_realtime, split_ros_args
+from .cli import add_realtime_option, apply_realtime, split_ros_args
 from .metadata import BagError, TopicInfo, qos_from_dict
 from .reader import BagReader
 
@@ -311,16 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="before playing, wait (up to 30 s) until every topic with messages has N subscribers",
     )
-    ap.add_argument(
-        "--realtime",
-        type=int,
-        nargs="?",
-        const=10,
-        default=None,
-        metavar="PRIO",
-        help="run with SCHED_FIFO priority PRIO (default 10; needs root or CAP_SYS_NICE): "
-        "keeps the timing on a loaded machine",
-    )
+    add_realtime_option(ap, ": keeps the timing on a loaded machine")
     return ap
 
 
@@ -346,7 +337,7 @@ def main(argv: list[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stopped.set())
     sys.setswitchinterval(0.0005)  # the reader thread must not hold the GIL for long
-    sched = set_realtime(args.realtime) if args.realtime is not None else "normal scheduling"
+    sched = apply_realtime(args.realtime)
     rclpy.init(args=["player", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("player", start_parameter_services=False)
     code = 0

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import msgdefs
-from .cli import set_realtime, split_ros_args
+from .cli import add_realtime_option, apply_realtime, split_ros_args
 from .mcap_writer import BagWriteError, BagWriter, available_compressions
 from .metadata import BagError, qos_to_dict
 
@@ -397,16 +397,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="on SIGINT/SIGTERM, up to this long [s] to write what DDS already received "
         "(a second signal stops at once)",
     )
-    ap.add_argument(
-        "--realtime",
-        type=int,
-        nargs="?",
-        const=10,
-        default=None,
-        metavar="PRIO",
-        help="run with SCHED_FIFO priority PRIO (default 10; needs root or CAP_SYS_NICE) so that "
-        "DDS and the writer keep up on a loaded machine",
-    )
+    add_realtime_option(ap, " so that DDS and the writer keep up on a loaded machine")
     ap.add_argument(
         "--reindex",
         type=Path,
@@ -465,7 +456,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"recorder: error: {exc}", file=sys.stderr)
         return 2
 
-    sched = set_realtime(args.realtime) if args.realtime is not None else "normal scheduling"
+    sched = apply_realtime(args.realtime)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
