@@ -147,8 +147,8 @@ def run_case(case: Case, kin_params: dict | None = None, domain: int | None = No
 
         Runs before the kinematics node sees platform/pose(t_k).
         """
-        t = cv.stamp_to_ns(msg.header.stamp)
         kin = nodes["kin"]
+        t, _ = kin.pose_wire.decode(msg)
         while fed[1] < len(actions) and actions[fed[1]][0] <= t:
             actions[fed[1]][1](kin)
             fed[1] += 1
@@ -165,12 +165,14 @@ def run_case(case: Case, kin_params: dict | None = None, domain: int | None = No
         sim = ActuatorSimNode(handover=handover, context=context)
         handover.subscribe(
             "setpoint",
-            lambda m: sp_rec.append(cv.setpoint_from_msg(m, kin.base_frame, kin.payload_frame)),
+            lambda m: sp_rec.append(kin.setpoint_wire.decode(m)),
         )
-        handover.subscribe(
-            "actuator/command",
-            lambda m: cmd_rec.append((cv.stamp_to_ns(m.header.stamp), np.array(m.effort))),
-        )
+
+        def record_command(data) -> None:
+            t, d = controller.joints_wire.decode(data, ("effort",))
+            cmd_rec.append((t, d["effort"]))
+
+        handover.subscribe("actuator/command", record_command)
         tick_times: list = []
         tick = kin.tick
 

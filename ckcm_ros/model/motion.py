@@ -26,6 +26,7 @@ a moving target; the caller leaves a margin below the hardware limits for it (``
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol
@@ -180,14 +181,14 @@ class Chain:
 
     def __init__(self, motions: Sequence[Motion]) -> None:
         self.motions = list(motions)
-        self.starts = np.cumsum([0.0] + [m.duration for m in self.motions])
-        self.duration = float(self.starts[-1])
+        self.starts = [0.0]
+        for m in self.motions:
+            self.starts.append(self.starts[-1] + float(m.duration))
+        self.duration = self.starts[-1]
 
     def sample(self, t: float) -> tuple[Array, Array, Array]:
         """(phi, phidot, phiddot) at time t [s], from the motion that runs at t."""
-        k = int(
-            np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.motions) - 1)
-        )
+        k = min(max(bisect.bisect_right(self.starts, t) - 1, 0), len(self.motions) - 1)
         return self.motions[k].sample(min(t, self.duration) - self.starts[k])
 
 

@@ -1,6 +1,6 @@
-"""Trajectories: the paper's ellipse (eq 55) and point-to-point pose moves.
+"""Timed paths: the paper's ellipse (eq 55) within the actuator speed limit.
 
-Both stay inside the actuator limits.
+Point-to-point moves are jerk-limited (:mod:`ckcm_ros.model.motion`).
 
 A trajectory is a geometric path phi(s), s in [0, 1], traversed with the rest-to-rest quintic time
 law s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5, tau = t / T (zero velocity and acceleration at both
@@ -16,7 +16,7 @@ makes the peak of max_i abs(ldot_i) equal the requested Vmax.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 
 import numpy as np
 
@@ -29,9 +29,12 @@ PathFn = Callable[[Array], tuple[Array, Array, Array]]
 _PEAK_SAMPLES = 4001
 
 
-def quintic(tau: Array) -> tuple[Array, Array, Array]:
-    """Rest-to-rest time law s(tau) and its first two derivatives with respect to tau."""
-    tau = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
+def quintic(tau: Array | float) -> tuple[Array, Array, Array]:
+    """Rest-to-rest time law s(tau) and its first two derivatives with respect to tau.
+
+    ``tau`` is clamped to [0, 1]; a float gives floats (the control step samples one time).
+    """
+    tau = np.clip(tau, 0.0, 1.0) if np.ndim(tau) else min(max(float(tau), 0.0), 1.0)
     return (
         tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2),
         30.0 * tau**2 * (1.0 - tau) ** 2,
@@ -46,17 +49,17 @@ class TimedPath:
         self._path = path
         self.duration = float(duration)
 
-    def sample(self, t: Array) -> tuple[Array, Array, Array]:
+    def sample(self, t: Array | float) -> tuple[Array, Array, Array]:
         """(phi, phidot, phiddot) at times t (clamped to [0, duration]), each (..., 6)."""
-        t = np.asarray(t, dtype=float)
         if self.duration <= 0.0:
-            phi, _, _ = self._path(np.ones_like(t))
+            phi, _, _ = self._path(np.ones(np.shape(t)))
             return phi, np.zeros_like(phi), np.zeros_like(phi)
-        s, ds, dds = quintic(t / self.duration)
+        s, ds, dds = quintic(np.divide(t, self.duration) if np.ndim(t) else t / self.duration)
         phi, dphi, ddphi = self._path(s)
-        sd = (ds / self.duration)[..., None]
-        sdd = (dds / self.duration**2)[..., None]
-        return phi, dphi * sd, ddphi * sd**2 + dphi * sdd
+        sd, sdd = ds / self.duration, dds / self.duration**2
+        if np.ndim(sd):
+            sd, sdd = sd[..., None], sdd[..., None]
+        return phi, dphi * sd, ddphi * (sd * sd) + dphi * sdd
 
     @property
     def end(self) -> Array:
@@ -93,14 +96,16 @@ def ellipse_path(center: Array, semi_x: float = 0.05, semi_y: float = 0.025) -> 
     The path starts at (+semi_x, 0).
     """
     center = np.asarray(center, dtype=float)
+    ex = np.array([semi_x, 0.0, 0.0, 0.0, 0.0, 0.0])
+    ey = np.array([0.0, semi_y, 0.0, 0.0, 0.0, 0.0])
+    w0 = 2.0 * np.pi
 
-    def path(s: Array):
-        w = 2.0 * np.pi * np.asarray(s, dtype=float)
-        c, sn, z = np.cos(w), np.sin(w), np.zeros_like(w)
-        offset = np.stack([semi_x * c, semi_y * sn, z, z, z, z], axis=-1)
-        d1 = 2.0 * np.pi * np.stack([-semi_x * sn, semi_y * c, z, z, z, z], axis=-1)
-        d2 = -((2.0 * np.pi) ** 2) * offset
-        return center + offset, d1, d2
+    def path(s: Array | float):
+        w = w0 * np.asarray(s, dtype=float)
+        c, sn = np.cos(w), np.sin(w)
+        offset = np.multiply.outer(c, ex) + np.multiply.outer(sn, ey)
+        d1 = np.multiply.outer(w0 * c, ey) - np.multiply.outer(w0 * sn, ex)
+        return center + offset, d1, (-w0 * w0) * offset
 
     return path
 
@@ -125,86 +130,3 @@ class EllipseTrajectory(TimedPath):
         path = ellipse_path(center, semi_x, semi_y)
         super().__init__(path, limited_duration(model, path, v_max, None))
         self.v_max = float(v_max)
-
-
-def line_path(start: Array, goal: Array) -> PathFn:
-    """The straight segment from start to goal in pose coordinates."""
-    start = np.asarray(start, dtype=float)
-    delta = np.asarray(goal, dtype=float) - start
-
-    def path(s: Array):
-        s = np.asarray(s, dtype=float)[..., None]
-        return (
-            start + s * delta,
-            np.broadcast_to(delta, s.shape[:-1] + (6,)),
-            np.zeros(s.shape[:-1] + (6,)),
-        )
-
-    return path
-
-
-class PoseMove(TimedPath):
-    """Rest-to-rest straight move from ``start`` to ``goal`` within the actuator limits.
-
-    The limits are those of the actuator speed and acceleration.
-
-    Limits default to the model's ``v_max`` and ``a_max``; ``min_duration`` keeps tiny moves
-    smooth.
-    """
-
-    def __init__(
-        self,
-        model: CkcmModel,
-        start: Array,
-        goal: Array,
-        v_max: float | None = None,
-        a_max: float | None = None,
-        min_duration: float = 0.0,
-    ) -> None:
-        p = model.params
-        path = line_path(start, goal)
-        T = limited_duration(
-            model, path, p.v_max if v_max is None else v_max, p.a_max if a_max is None else a_max
-        )
-        super().__init__(
-            path, max(T, min_duration) if np.any(np.asarray(start) != np.asarray(goal)) else 0.0
-        )
-
-
-class PathTrajectory:
-    """Rest-to-rest `PoseMove` segments from ``start`` through every pose of ``poses``."""
-
-    def __init__(
-        self,
-        model: CkcmModel,
-        poses: Sequence[Array] | Array,
-        start: Array,
-        v_max: float | None = None,
-        a_max: float | None = None,
-        min_duration: float = 0.0,
-    ) -> None:
-        poses = np.atleast_2d(np.asarray(poses, dtype=float))
-        if poses.shape[0] == 0 or poses.shape[-1] != 6:
-            raise ValueError(f"a path needs at least one 6-vector pose, got shape {poses.shape}")
-        starts = np.vstack([np.asarray(start, dtype=float)[None], poses[:-1]])
-        self.segments = [
-            PoseMove(model, s, g, v_max, a_max, min_duration)
-            for s, g in zip(starts, poses, strict=True)
-        ]
-        self.starts = np.cumsum([0.0] + [seg.duration for seg in self.segments])
-        self.duration = float(self.starts[-1])
-        self.end = poses[-1]
-
-    def sample(self, t: Array) -> tuple[Array, Array, Array]:
-        """(phi, phidot, phiddot) at times t, each (..., 6)."""
-        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
-        index = np.clip(
-            np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.segments) - 1
-        )
-        out: list[Array] = [np.empty(t.shape + (6,)) for _ in range(3)]
-        for k, seg in enumerate(self.segments):
-            mask = index == k
-            if np.any(mask):
-                for o, v in zip(out, seg.sample(t[mask] - self.starts[k]), strict=True):
-                    o[mask] = v
-        return out[0], out[1], out[2]

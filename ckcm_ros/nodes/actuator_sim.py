@@ -36,12 +36,10 @@ from ckcm_ros.model.plant import Plant, PlantState
 from ckcm_ros.ros import payload as payload_params
 from ckcm_ros.ros import qos
 from ckcm_ros.ros.convert import (
+    ClockWire,
     ImplausibleInputError,
-    MessageRing,
-    joint_state_from_msg,
-    joint_state_to_msg,
-    pose_stamped_to_msg,
-    set_stamp,
+    JointStateWire,
+    PoseStampedWire,
 )
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.markers import platform_markers
@@ -220,11 +218,10 @@ class ActuatorSimNode(CkcmNode):
         self.last_watchdog = self.steady.now().nanoseconds
 
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", qos.CONTROL)
-        self.clock_msgs = MessageRing(ClockMsg)
-        self.state_msgs = MessageRing(
-            lambda: joint_state_to_msg(0, np.zeros(6), np.zeros(6), np.zeros(6))
-        )
-        self.pose_msgs = MessageRing(lambda: pose_stamped_to_msg(0, self.base_frame, np.zeros(6)))
+        # the per-step messages as CDR bytes (ckcm_ros.ros.cdr)
+        self.clock_wire = ClockWire()
+        self.joints_wire = JointStateWire()  # actuator/state out, actuator/command in
+        self.pose_wire = PoseStampedWire(self.base_frame)
         self.state_pub = self.control_publisher(JointState, "actuator/state", qos.CONTROL)
         self.pose_pub = self.control_publisher(PoseStamped, "platform/pose", qos.CONTROL)
         self.marker_pub = self.create_publisher(MarkerArray, "platform/markers", qos.MARKERS)
@@ -271,7 +268,7 @@ class ActuatorSimNode(CkcmNode):
     @guarded("actuator/command")
     def on_command(self, msg: JointState) -> None:
         """Take the commanded forces; in lockstep, the one stamped with the awaited time steps."""
-        t, d = joint_state_from_msg(msg, ("position", "velocity", "effort"))
+        t, d = self.joints_wire.decode(msg)
         f_max = self.model.params.f_max
         worst = float(np.max(np.abs(d["effort"])))
         if worst > _IMPLAUSIBLE * f_max:
@@ -434,17 +431,11 @@ class ActuatorSimNode(CkcmNode):
         ):
             self.report.event("error", "simulation state is not finite: not published", WARN)
             return
-        clock = self.clock_msgs.next()
-        set_stamp(clock.clock, t)
-        self.clock_pub.publish(clock)
+        self.clock_pub.publish(self.clock_wire.encode(t))
         if self.handover is not None:
             self.handover.set_time(t)
-        self.state_pub.publish(
-            joint_state_to_msg(t, length, rate, effort, out=self.state_msgs.next())
-        )
-        self.pose_pub.publish(
-            pose_stamped_to_msg(t, self.base_frame, self.phi, out=self.pose_msgs.next())
-        )
+        self.state_pub.publish(self.joints_wire.encode(t, length, rate, effort))
+        self.pose_pub.publish(self.pose_wire.encode(t, self.phi))
         if t >= self.next_marker:
             self.marker_pub.publish(platform_markers(self.model, self.phi, t, self.base_frame))
             self.next_marker = t + int(1e9 / c["marker_rate"])

@@ -44,7 +44,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from ckcm_ros.model import CkcmModel, ForceSplit
+from ckcm_ros.model import CkcmModel
 from ckcm_ros.model import controller as law
 from ckcm_ros.model.controller import Command, Gains, Measured, Setpoint, SetpointBuffer
 from ckcm_ros.model.payload import RigidPayload
@@ -56,15 +56,13 @@ from ckcm_ros.model.payload_estimator import (
 from ckcm_ros.ros import payload as payload_params
 from ckcm_ros.ros import qos
 from ckcm_ros.ros.convert import (
+    ForceTermsWire,
     ImplausibleInputError,
     InputError,
-    MessageRing,
+    JointStateWire,
+    SetpointWire,
     all_finite,
-    force_terms_to_msg,
-    joint_state_from_msg,
-    joint_state_to_msg,
     require_in_workspace,
-    setpoint_from_msg,
 )
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.node import CkcmNode, guarded, run
@@ -223,7 +221,7 @@ class InverseDynamicsNode(CkcmNode):
         self.dt_ns = 0
         self.pending: int | None = None
         self.pending_wall = 0  # when the pending state arrived (wall clock) [ns]
-        self.last_cmd: tuple[int, JointState] | None = None
+        self.last_cmd: tuple[int, bytes] | None = None  # stamp, CDR bytes
         self.last_state_wall: int | None = None
         self.stale = False
         self.ramp_from: int | None = None
@@ -234,11 +232,10 @@ class InverseDynamicsNode(CkcmNode):
         self.terms_pub = self.create_publisher(
             Float64MultiArray, "actuator/force_terms", qos.CONTROL
         )
-        zero = np.zeros(6)
-        self.cmd_msgs = MessageRing(lambda: joint_state_to_msg(0, zero, zero, zero))
-        self.terms_msgs = MessageRing(
-            lambda: force_terms_to_msg(ForceSplit(zero, zero, zero, zero))
-        )
+        # the per-step messages as CDR bytes (ckcm_ros.ros.cdr)
+        self.joints_wire = JointStateWire()  # actuator/state in, actuator/command out
+        self.terms_wire = ForceTermsWire()
+        self.setpoint_wire = SetpointWire(self.base_frame, self.payload_frame)
         self.control_subscription(
             MultiDOFJointTrajectory, "setpoint", self.on_setpoint, qos.CONTROL
         )
@@ -365,7 +362,7 @@ class InverseDynamicsNode(CkcmNode):
     @guarded("setpoint")
     def on_setpoint(self, msg: MultiDOFJointTrajectory) -> None:
         """Check a setpoint (stamp, workspace, actuator rates), buffer it and try to compute."""
-        t, phi, phid, phidd = setpoint_from_msg(msg, self.base_frame, self.payload_frame)
+        t, phi, phid, phidd = self.setpoint_wire.decode(msg)
         self.check_stamp(t, "setpoint")
         require_in_workspace(self.model, phi, "setpoint")
         self._require_plausible(
@@ -390,7 +387,7 @@ class InverseDynamicsNode(CkcmNode):
 
         A repeated state gets the same answer again; a state back in time restarts the loop.
         """
-        t, d = joint_state_from_msg(msg, ("position", "velocity", "effort"))
+        t, d = self.joints_wire.decode(msg)
         last = self.measured
         if last is not None and t == last.t_ns:
             self.last_state_wall = self.steady.now().nanoseconds
@@ -562,10 +559,10 @@ class InverseDynamicsNode(CkcmNode):
                 else "forces within f_max",
                 WARN if clipped else OK,
             )
-        msg = joint_state_to_msg(t, cmd.length, cmd.rate, tau, out=self.cmd_msgs.next())
-        self.cmd_pub.publish(msg)
-        self.terms_pub.publish(force_terms_to_msg(terms, out=self.terms_msgs.next()))
-        self.last_cmd = (t, msg)
+        data = self.joints_wire.encode(t, cmd.length, cmd.rate, tau)
+        self.cmd_pub.publish(data)
+        self.terms_pub.publish(self.terms_wire.encode(terms))
+        self.last_cmd = (t, data)
 
     # -- fault handling ---------------------------------------------------------------------------
     @guarded("watchdog")

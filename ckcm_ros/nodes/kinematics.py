@@ -64,12 +64,12 @@ from ckcm_ros.model.trajectory import EllipseTrajectory
 from ckcm_ros.ros import qos
 from ckcm_ros.ros.convert import (
     InputError,
-    MessageRing,
+    PoseStampedWire,
+    SetpointWire,
     cdr_pose_array_length,
     pose_array_from_msg,
     pose_stamped_from_msg,
     require_in_workspace,
-    setpoint_to_msg,
 )
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.node import CkcmNode, guarded, run
@@ -232,7 +232,7 @@ class KinematicsNode(CkcmNode):
         self.t_motion = 0  # ... since this time [ns]
         self.braking = False  # self.motion is a stop
         self.t_last: int | None = None  # stamp of the last published setpoint [ns]
-        self.last_msg: MultiDOFJointTrajectory | None = None
+        self.last_msg: bytes | None = None  # the last setpoint, CDR
         self.input_age = 0  # age of the master sample of this tick [ns]
         self.master_stale = True
         self.clamped = False
@@ -241,12 +241,11 @@ class KinematicsNode(CkcmNode):
         self.last_pose: int | None = None
 
         self.pub = self.control_publisher(MultiDOFJointTrajectory, "setpoint", qos.CONTROL)
-        zero = np.zeros(6)
-        self.setpoint_msgs = MessageRing(
-            lambda: setpoint_to_msg(0, self.base_frame, self.payload_frame, zero, zero, zero)
-        )
+        # the per-step messages as CDR bytes (ckcm_ros.ros.cdr)
+        self.setpoint_wire = SetpointWire(self.base_frame, self.payload_frame)
+        self.pose_wire = PoseStampedWire(self.base_frame)  # platform/pose and master/pose in
         self.control_subscription(PoseStamped, "platform/pose", self.on_platform_pose, qos.CONTROL)
-        self.input_subscription(PoseStamped, "master/pose", self.on_master, qos.MASTER)
+        self.input_subscription(PoseStamped, "master/pose", self.on_master, qos.MASTER, raw=True)
         self.input_subscription(PoseStamped, "goal_pose", self.on_goal_pose, qos.INPUT)
         self.input_subscription(PoseArray, "goal_path", self.on_goal_path, qos.INPUT, raw=True)
         self.create_service(Trigger, "~/run_ellipse", self.on_run_ellipse)
@@ -336,7 +335,7 @@ class KinematicsNode(CkcmNode):
     @guarded("platform/pose")
     def on_platform_pose(self, msg: PoseStamped) -> None:
         """The measured pose: initialises the setpoint; with sim time it also drives the ticks."""
-        t, phi = pose_stamped_from_msg(msg, self.base_frame)
+        t, phi = self.pose_wire.decode(msg)
         self.check_stamp(t, "platform/pose")
         self._measure_step(t)
         if self.state is None:
@@ -419,7 +418,7 @@ class KinematicsNode(CkcmNode):
 
         With ``tick_on_master`` in teleop, a master pose also ticks.
         """
-        t, phi = pose_stamped_from_msg(msg, self.base_frame)
+        t, phi = self.pose_wire.decode(msg)
         now = self._now()
         if t == 0:  # unstamped (e.g. `ros2 topic pub`): taken on arrival
             t = now
@@ -590,16 +589,7 @@ class KinematicsNode(CkcmNode):
             self.state = MotionState.at_rest(np.nan_to_num(s.phi))
             self._set_motion(Rest(self.state.phi), t)
             return
-        self.last_msg = setpoint_to_msg(
-            t,
-            self.base_frame,
-            self.payload_frame,
-            s.phi,
-            s.phid,
-            phidd,
-            self.input_age,
-            out=self.setpoint_msgs.next(),
-        )
+        self.last_msg = self.setpoint_wire.encode(t, s.phi, s.phid, phidd, self.input_age)
         self.pub.publish(self.last_msg)
 
     def _set_motion(self, motion: Motion, t: int, braking: bool = False) -> None:

@@ -19,12 +19,16 @@ from collections.abc import Sequence
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, Transform, Twist, Vector3
+from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from ckcm_ros.model import ForceSplit, wire
 from ckcm_ros.model.names import ACTUATOR_NAMES, FORCE_TERMS  # re-exported: convert.FORCE_TERMS
+
+from .cdr import CdrImage
 
 #: Tolerance on |q| - 1 within which a quaternion is silently renormalised.
 QUAT_TOLERANCE = 1e-3
@@ -77,26 +81,6 @@ def _doubles(values) -> array.array:
     return array.array("d", np.asarray(values, dtype=float).tobytes())
 
 
-class MessageRing:
-    """The outgoing messages of one hot publisher, reused in turn instead of built every step.
-
-    Building a message builds every default sub-message first, which costs more than filling one. A
-    ``*_to_msg(..., out=ring.next())`` call refills a message an earlier call built (its names and
-    frames are kept). ``size`` messages are in turn, so a published message stays intact while it
-    may still wait in a composed arm's handover queue (:mod:`ckcm_ros.ros.handover`).
-    """
-
-    def __init__(self, factory, size: int = 4) -> None:
-        self._msgs = [factory() for _ in range(size)]
-        self._next = 0
-
-    def next(self):
-        """The message to refill now: the one used ``size`` calls ago."""
-        msg = self._msgs[self._next]
-        self._next = (self._next + 1) % len(self._msgs)
-        return msg
-
-
 # --------------------------------------------------------------------------------------- checks
 def _wire_error(name: str, status: int, values: np.ndarray) -> InputError:
     """The InputError for a failed `ckcm_ros.model.wire` conversion of ``values``."""
@@ -130,7 +114,11 @@ def pose_from_msg(pose, name: str = "pose") -> np.ndarray:
 
     A quaternion within QUAT_TOLERANCE of unit length is renormalised, else rejected.
     """
-    values = _pose_values(pose)
+    return _pose_from_values(_pose_values(pose), name)
+
+
+def _pose_from_values(values: np.ndarray, name: str) -> np.ndarray:
+    """Position and quaternion (7,) -> phi (6,), checked as `pose_from_msg` says."""
     phi, status = wire.pose_from_wire(values, QUAT_TOLERANCE)
     if status != wire.OK:
         raise _wire_error(name, status, values)
@@ -149,19 +137,11 @@ def pose_stamped_from_msg(msg, frame: str) -> tuple[int, np.ndarray]:
     return stamp_to_ns(msg.header.stamp), pose_from_msg(msg.pose)
 
 
-def pose_stamped_to_msg(stamp_ns: int, frame: str, phi: np.ndarray, out=None):
-    """(stamp, frame, phi) -> geometry_msgs/PoseStamped.
-
-    ``out``: refill that message (frame kept).
-    """
-    if out is None:
-        return PoseStamped(
-            header=Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame), pose=pose_to_msg(phi)
-        )
-    set_stamp(out.header.stamp, stamp_ns)
-    p, q = out.pose.position, out.pose.orientation
-    p.x, p.y, p.z, q.x, q.y, q.z, q.w = wire.pose_to_wire(np.asarray(phi, dtype=float)).tolist()
-    return out
+def pose_stamped_to_msg(stamp_ns: int, frame: str, phi: np.ndarray):
+    """(stamp, frame, phi) -> geometry_msgs/PoseStamped."""
+    return PoseStamped(
+        header=Header(stamp=ns_to_stamp(stamp_ns), frame_id=frame), pose=pose_to_msg(phi)
+    )
 
 
 def cdr_pose_array_length(raw: bytes) -> int:
@@ -201,54 +181,15 @@ def setpoint_to_msg(
     phid: np.ndarray,
     phidd: np.ndarray,
     input_age_ns: int = 0,
-    out=None,
 ):
     """Pose, Euler rates and accelerations -> trajectory_msgs/MultiDOFJointTrajectory (one point).
 
     The twist carries the base-frame angular velocity (eq 32) and the acceleration its time
     derivative (eq 35). ``time_from_start`` carries ``input_age_ns``: in teleop the age of the
     master sample the setpoint follows (stamp minus master stamp), so a latency measurement can
-    match outputs to inputs; else 0. ``out``: refill that message (an earlier result; frame and
-    joint kept).
+    match outputs to inputs; else 0.
     """
     w = wire.state_to_wire(phi, phid, phidd).tolist()
-    if out is not None:
-        set_stamp(out.header.stamp, stamp_ns)
-        pt = out.points[0]
-        tr, tw, ac = pt.transforms[0], pt.velocities[0], pt.accelerations[0]
-        p, q, v, om, a, omd = (
-            tr.translation,
-            tr.rotation,
-            tw.linear,
-            tw.angular,
-            ac.linear,
-            ac.angular,
-        )
-        (
-            p.x,
-            p.y,
-            p.z,
-            q.x,
-            q.y,
-            q.z,
-            q.w,
-            v.x,
-            v.y,
-            v.z,
-            om.x,
-            om.y,
-            om.z,
-            a.x,
-            a.y,
-            a.z,
-            omd.x,
-            omd.y,
-            omd.z,
-        ) = w
-        pt.time_from_start.sec, pt.time_from_start.nanosec = divmod(
-            int(input_age_ns), 1_000_000_000
-        )
-        return out
     point = MultiDOFJointTrajectoryPoint(
         transforms=[
             Transform(
@@ -320,10 +261,17 @@ def setpoint_from_msg(
             wd.z,
         )
     )
+    return _setpoint_from_values(stamp_to_ns(msg.header.stamp), values)
+
+
+def _setpoint_from_values(
+    stamp_ns: int, values: np.ndarray
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """Stamp and the 19 numbers of a setpoint's point -> (stamp_ns, phi, phid, phidd), checked."""
     phi, phid, phidd, status = wire.state_from_wire(values, QUAT_TOLERANCE)
     if status != wire.OK:
         raise _wire_error("setpoint", status, values)
-    return stamp_to_ns(msg.header.stamp), phi, phid, phidd
+    return stamp_ns, phi, phid, phidd
 
 
 # --------------------------------------------------------------------------------------- actuators
@@ -333,27 +281,15 @@ def joint_state_to_msg(
     velocity: Sequence[float],
     effort: Sequence[float],
     names: Sequence[str] = ACTUATOR_NAMES,
-    out=None,
 ):
-    """Lengths, rates, forces -> sensor_msgs/JointState.
-
-    ``out``: refill that message (names kept).
-    """
-    if out is None:
-        return JointState(
-            header=Header(stamp=ns_to_stamp(stamp_ns)),
-            name=list(names),
-            position=_doubles(position),
-            velocity=_doubles(velocity),
-            effort=_doubles(effort),
-        )
-    set_stamp(out.header.stamp, stamp_ns)
-    out.position, out.velocity, out.effort = (
-        _doubles(position),
-        _doubles(velocity),
-        _doubles(effort),
+    """Lengths, rates, forces -> sensor_msgs/JointState."""
+    return JointState(
+        header=Header(stamp=ns_to_stamp(stamp_ns)),
+        name=list(names),
+        position=_doubles(position),
+        velocity=_doubles(velocity),
+        effort=_doubles(effort),
     )
-    return out
 
 
 def joint_state_from_msg(
@@ -381,22 +317,23 @@ def joint_state_from_msg(
         vals = np.array(getattr(msg, f), dtype=float)
         if vals.shape != (len(names),):
             raise InputError(f"{f} has {len(vals)} values for {len(names)} actuators")
-        if not np.isfinite(vals).all():
-            raise InputError(f"{f} contains a non-finite value ({vals[~np.isfinite(vals)][0]})")
-        out[f] = vals if order is None else vals[order]
+        out[f] = _finite(f, vals if order is None else vals[order])
     return stamp_to_ns(msg.header.stamp), out
 
 
-def force_terms_to_msg(split: ForceSplit, out=None):
+def _finite(name: str, values: np.ndarray) -> np.ndarray:
+    """``values``, or `InputError` naming the field and its first non-finite value."""
+    if not np.isfinite(values).all():
+        raise InputError(f"{name} contains a non-finite value ({values[~np.isfinite(values)][0]})")
+    return values
+
+
+def force_terms_to_msg(split: ForceSplit):
     """The force split of actuator forces -> std_msgs/Float64MultiArray.
 
-    A `ForceSplit` becomes 4 x 6 row-major (rows FORCE_TERMS); ``out``: refill that message (its
-    layout kept).
+    A `ForceSplit` becomes 4 x 6 row-major (rows FORCE_TERMS).
     """
     rows = np.stack([np.asarray(getattr(split, t), dtype=float) for t in FORCE_TERMS])
-    if out is not None:
-        out.data = _doubles(rows.ravel())
-        return out
     n = rows.shape[1]
     layout = MultiArrayLayout(
         dim=[
@@ -435,3 +372,120 @@ def all_finite(*arrays: np.ndarray | None) -> bool:
 def wrap_angle(a: np.ndarray) -> np.ndarray:
     """Wrap angles to (-pi, pi]."""
     return np.asarray(a) - 2 * math.pi * np.round(np.asarray(a) / (2 * math.pi))
+
+
+# ------------------------------------------------------------------- the control path as CDR bytes
+class _Wire:
+    """The messages of one control-path topic as CDR bytes (`ckcm_ros.ros.cdr.CdrImage`).
+
+    ``decode`` takes the bytes of a raw subscription (or a message object): bytes of the template's
+    structure are read directly, anything else is deserialized and converted with every check of
+    the ``*_from_msg`` functions.
+    """
+
+    def __init__(self, template) -> None:
+        self.image = CdrImage(template)
+
+    def _parse(self, data) -> tuple[list[int], np.ndarray] | None:
+        """The stamps and values of ``data`` if it has the template's structure, else None."""
+        return self.image.decode(data) if isinstance(data, bytes) else None
+
+    def _message(self, data):
+        """``data`` as a message object (deserialized if it is bytes)."""
+        if not isinstance(data, bytes):
+            return data
+        try:
+            return deserialize_message(data, self.image.msg_type)
+        except Exception as err:  # rclpy raises several types for malformed bytes
+            raise InputError(
+                f"malformed {self.image.msg_type.__name__} ({len(data)} bytes): {err}"
+            ) from None
+
+
+class JointStateWire(_Wire):
+    """actuator/state and actuator/command: sensor_msgs/JointState of the six actuators."""
+
+    FIELDS = ("position", "velocity", "effort")
+
+    def __init__(self, names: Sequence[str] = ACTUATOR_NAMES) -> None:
+        zero = np.zeros(len(names))
+        super().__init__(joint_state_to_msg(0, zero, zero, zero, names))
+        self.names = tuple(names)
+
+    def encode(self, stamp_ns: int, position, velocity, effort) -> bytes:
+        """The bytes of `joint_state_to_msg` (stamp_ns, position, velocity, effort)."""
+        return self.image.encode((stamp_ns,), np.concatenate((position, velocity, effort)))
+
+    def decode(self, data, fields: Sequence[str] = FIELDS) -> tuple[int, dict[str, np.ndarray]]:
+        """As `joint_state_from_msg`."""
+        parsed = self._parse(data)
+        if parsed is None:
+            return joint_state_from_msg(self._message(data), fields, self.names)
+        (stamp,), values = parsed
+        n = len(self.names)
+        rows = {f: values[k * n : (k + 1) * n] for k, f in enumerate(self.FIELDS)}
+        return stamp, {f: _finite(f, rows[f]) for f in fields}
+
+
+class PoseStampedWire(_Wire):
+    """platform/pose: geometry_msgs/PoseStamped in ``frame``."""
+
+    def __init__(self, frame: str) -> None:
+        super().__init__(pose_stamped_to_msg(0, frame, np.zeros(6)))
+        self.frame = frame
+
+    def encode(self, stamp_ns: int, phi: np.ndarray) -> bytes:
+        """The bytes of `pose_stamped_to_msg` (stamp_ns, frame, phi)."""
+        return self.image.encode((stamp_ns,), wire.pose_to_wire(np.asarray(phi, dtype=float)))
+
+    def decode(self, data) -> tuple[int, np.ndarray]:
+        """As `pose_stamped_from_msg`."""
+        parsed = self._parse(data)
+        if parsed is None:
+            return pose_stamped_from_msg(self._message(data), self.frame)
+        (stamp,), values = parsed
+        return stamp, _pose_from_values(values, "pose")
+
+
+class SetpointWire(_Wire):
+    """setpoint: trajectory_msgs/MultiDOFJointTrajectory, one point, ``frame`` and ``joint``."""
+
+    def __init__(self, frame: str, joint: str) -> None:
+        zero = np.zeros(6)
+        super().__init__(setpoint_to_msg(0, frame, joint, zero, zero, zero))
+        self.frame, self.joint = frame, joint
+
+    def encode(self, stamp_ns: int, phi, phid, phidd, input_age_ns: int = 0) -> bytes:
+        """The bytes of `setpoint_to_msg` (stamp_ns, frame, joint, phi, phid, phidd, age)."""
+        return self.image.encode((stamp_ns, input_age_ns), wire.state_to_wire(phi, phid, phidd))
+
+    def decode(self, data) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+        """As `setpoint_from_msg`."""
+        parsed = self._parse(data)
+        if parsed is None:
+            return setpoint_from_msg(self._message(data), self.frame, self.joint)
+        (stamp, _), values = parsed
+        return _setpoint_from_values(stamp, values)
+
+
+class ForceTermsWire(_Wire):
+    """actuator/force_terms: std_msgs/Float64MultiArray, 4 x 6 (see `force_terms_to_msg`)."""
+
+    def __init__(self) -> None:
+        zero = np.zeros(len(ACTUATOR_NAMES))
+        super().__init__(force_terms_to_msg(ForceSplit(zero, zero, zero, zero)))
+
+    def encode(self, split: ForceSplit) -> bytes:
+        """The bytes of `force_terms_to_msg` (split)."""
+        return self.image.encode((), np.concatenate(split))
+
+
+class ClockWire(_Wire):
+    """/clock: rosgraph_msgs/Clock."""
+
+    def __init__(self) -> None:
+        super().__init__(Clock())
+
+    def encode(self, stamp_ns: int) -> bytes:
+        """The bytes of a Clock message at ``stamp_ns``."""
+        return self.image.encode((stamp_ns,), ())

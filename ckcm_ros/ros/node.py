@@ -117,7 +117,11 @@ class CkcmNode(Node):
 
     # -- the control-path topics: over DDS, and in-process in a composed arm ----------------------
     def control_publisher(self, msg_type, topic: str, qos_profile):
-        """A publisher of a control-path topic; in a composed arm it also hands over in-process."""
+        """A publisher of a control-path topic; in a composed arm it also hands over in-process.
+
+        The control path publishes CDR bytes (`ckcm_ros.ros.convert.JointStateWire` and its
+        siblings); its subscribers take raw bytes too.
+        """
         publisher = self.create_publisher(msg_type, topic, qos_profile)
         if self.handover is None or not self.handover.carries(topic):
             return publisher
@@ -132,7 +136,7 @@ class CkcmNode(Node):
         if self.handover is not None and self.handover.carries(topic):
             self.handover.subscribe(topic, callback)
         else:
-            self.input_subscription(msg_type, topic, callback, qos_profile)
+            self.input_subscription(msg_type, topic, callback, qos_profile, raw=True)
 
     def input_subscription(
         self, msg_type, topic: str, callback, qos_profile, raw: bool = False

@@ -1,13 +1,13 @@
 """Trajectories.
 
-The ellipse of eq (55) timed to Vmax, and limit-respecting point-to-point moves.
+The ellipse of eq (55) timed to Vmax.
 """
 
 import numpy as np
 import pytest
 
 from ckcm_ros.model import CkcmModel
-from ckcm_ros.model.trajectory import EllipseTrajectory, PathTrajectory, PoseMove
+from ckcm_ros.model.trajectory import EllipseTrajectory
 
 from .reference import attachment_points, lengths_eq11
 
@@ -96,64 +96,3 @@ def test_ellipse_rejects_bad_speed(tmodel):
     for bad in (0.0, -0.1, float("nan")):
         with pytest.raises(ValueError):
             EllipseTrajectory(tmodel, bad)
-
-
-def _move_goal(model):
-    return model.home_pose() + np.array([0.06, -0.04, 0.05, 0.1, -0.08, 0.05])
-
-
-@pytest.mark.parametrize(
-    "limits", [(None, None), (0.05, None), (None, 0.3), (0.02, 0.05), (0.5, 0.1)]
-)
-def test_pose_move_respects_limits(tmodel, limits):
-    v_lim, a_lim = limits
-    start, goal = tmodel.home_pose(), _move_goal(tmodel)
-    assert tmodel.check_workspace(goal).ok
-    move = PoseMove(tmodel, start, goal, v_max=v_lim, a_max=a_lim)
-    v_max = tmodel.params.v_max if v_lim is None else v_lim
-    a_max = tmodel.params.a_max if a_lim is None else a_lim
-    t = np.linspace(0.0, move.duration, FINE)
-    phi, phid, phidd = move.sample(t)
-    np.testing.assert_allclose(phi[0], start, atol=1e-15)
-    np.testing.assert_allclose(phi[-1], goal, atol=1e-12)
-    for k in (0, -1):
-        np.testing.assert_allclose(phid[k], 0.0, atol=1e-15)
-        np.testing.assert_allclose(phidd[k], 0.0, atol=1e-15)
-    # a straight line in pose space
-    frac = (phi - start) @ (goal - start) / np.sum((goal - start) ** 2)
-    np.testing.assert_allclose(phi, start + frac[:, None] * (goal - start), atol=1e-14)
-    ld, ldd = _actuator_rates_independent(tmodel, phi, t)
-    v_peak, a_peak = np.max(np.abs(ld)), np.max(np.abs(ldd))
-    assert v_peak <= v_max * (1 + 1e-3)
-    assert a_peak <= a_max * (1 + 1e-3)
-    # as fast as allowed: one of the limits is attained
-    assert max(v_peak / v_max, a_peak / a_max) == pytest.approx(1.0, abs=2e-3)
-    _check_rates_consistent(move, move.duration)
-
-
-def test_pose_move_zero_length(tmodel):
-    home = tmodel.home_pose()
-    move = PoseMove(tmodel, home, home)
-    assert move.duration == 0.0
-    phi, phid, phidd = move.sample(np.array([0.0, 1.0]))
-    np.testing.assert_allclose(phi, np.stack([home, home]))
-    assert np.all(phid == 0) and np.all(phidd == 0)
-
-
-def test_path_trajectory_visits_every_pose_at_rest(tmodel):
-    home = tmodel.home_pose()
-    poses = home + np.array(
-        [[0.05, 0, 0, 0, 0, 0], [0.05, 0.05, -0.03, 0, 0.05, 0], [0, 0, 0, 0.1, 0, -0.05]]
-    )
-    path = PathTrajectory(tmodel, poses, home)
-    assert path.duration == pytest.approx(sum(s.duration for s in path.segments))
-    assert len(path.segments) == 3
-    ends = np.cumsum([s.duration for s in path.segments])
-    phi, phid, _ = path.sample(ends)
-    np.testing.assert_allclose(phi, poses, atol=1e-12)
-    np.testing.assert_allclose(phid, 0.0, atol=1e-12)
-    t = np.linspace(0, path.duration, FINE)
-    phi_t, _, _ = path.sample(t)
-    assert np.max(np.abs(np.diff(phi_t, axis=0))) < 1e-3  # continuous
-    ld, _ = _actuator_rates_independent(tmodel, phi_t, t)
-    assert np.max(np.abs(ld)) <= tmodel.params.v_max * (1 + 1e-3)

@@ -206,9 +206,7 @@ def test_near_singular_goal_with_a_tight_condition_limit(make):
 def test_clock_jump_ends_the_plan_and_never_replays(make, jump_ns):
     kin = make(KinematicsNode, "-p", "use_sim_time:=true", "-p", "mode:=autonomous")
     sent = []
-    kin.pub.publish = lambda msg: sent.append(
-        cv.setpoint_from_msg(msg, "ckcm_base", "ckcm_payload")
-    )
+    kin.pub.publish = lambda data: sent.append(kin.setpoint_wire.decode(data))
     goal = HOME + np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0])
     t0 = 2 * 10**9
     kin.on_platform_pose(cv.pose_stamped_to_msg(t0 - MS, "ckcm_base", HOME))

@@ -322,10 +322,14 @@ def test_stale_actuator_state_hold_and_resume(rig):
     assert not events(probe.box[IDN], "stale")
     arm["actuator_sim_node"].pause()
     try:
-        stale = probe.wait_for(lambda: events(probe.box[IDN], "stale"), 20, "stale state reported")
-        assert (
-            stale[0]["level"] == DiagnosticStatus.ERROR and stale[0]["input"] == "actuator/state"
+        # paused between its state and its pose, the simulation leaves a state without its
+        # setpoint, which is reported first (input "setpoint"): wait for the state's own report
+        stale = probe.wait_for(
+            lambda: [e for e in events(probe.box[IDN], "stale") if e["input"] == "actuator/state"],
+            20,
+            "stale state reported",
         )
+        assert stale[0]["level"] == DiagnosticStatus.ERROR
         time.sleep(0.3)
         last_state = probe.box["actuator/state"][-1][1]
         hold = probe.box["actuator/command"][-1][1]

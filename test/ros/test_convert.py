@@ -122,36 +122,3 @@ def test_force_terms_layout_round_trip():
     back = cv.force_terms_from_msg(msg)
     assert np.allclose(back["total"], back["inertial"] + back["velocity"] + back["gravity"])
     assert np.allclose(back["gravity"], split.gravity)
-
-
-def test_refilled_messages_equal_built_ones():
-    """A MessageRing message refilled by ``out=`` equals the message built from scratch."""
-    rng = np.random.default_rng(5)
-    phi, phid, phidd = (rng.uniform(-0.3, 0.3, 6) for _ in range(3))
-    ring = cv.MessageRing(
-        lambda: cv.setpoint_to_msg(
-            0, FRAME, "ckcm_payload", np.zeros(6), np.zeros(6), np.zeros(6)
-        ),
-        size=2,
-    )
-    built = cv.setpoint_to_msg(123_456_789_012, FRAME, "ckcm_payload", phi, phid, phidd, 5_000_000)
-    first = ring.next()
-    assert (
-        cv.setpoint_to_msg(
-            123_456_789_012, FRAME, "ckcm_payload", phi, phid, phidd, 5_000_000, out=first
-        )
-        == built
-    )
-    assert ring.next() is not first and ring.next() is first  # taken in turn
-    a = rng.uniform(-1, 1, (3, 6))
-    js = cv.joint_state_to_msg(
-        7, *a, out=cv.joint_state_to_msg(0, np.zeros(6), np.zeros(6), np.zeros(6))
-    )
-    assert js == cv.joint_state_to_msg(7, *a)
-    pose = cv.pose_stamped_to_msg(9, FRAME, phi, out=cv.pose_stamped_to_msg(0, FRAME, np.zeros(6)))
-    assert pose == cv.pose_stamped_to_msg(9, FRAME, phi)
-    split = cv.ForceSplit(*a, a.sum(axis=0))
-    empty = cv.ForceSplit(*np.zeros((4, 6)))
-    assert cv.force_terms_to_msg(split, out=cv.force_terms_to_msg(empty)) == cv.force_terms_to_msg(
-        split
-    )
