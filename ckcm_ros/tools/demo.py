@@ -25,7 +25,7 @@ noise, no latency: the exact-model check), so that the report puts both tracking
 side (``--no-check`` leaves it out). ``--nominal`` runs every arm on the nominal plant.
 
 stops every process (SIGINT, wait, escalate), and writes ``DIR/report.md`` with
-:func:`ckcm_ros.tools.analyze.analyze_bag` (tracking error, peak actuator force per term, loop
+:func:`ckcm_ros.tools.analysis.cli.analyze_bag` (tracking error, peak actuator force per term, loop
 timing) plus the demo's own run log (and the figures as JSON in ``DIR/summary.json``). All ROS
 traffic stays on loopback (the Fast DDS profile ``config/fastdds_loopback.xml``,
 docs/networking.md) in the caller's ``ROS_DOMAIN_ID`` (57 if unset). Logs of every process are in
@@ -573,7 +573,7 @@ def ellipse_rows(result: dict, args: argparse.Namespace) -> list[tuple[str, str,
 
 def comparison_lines(result: dict, args: argparse.Namespace) -> list[str]:
     """Nominal (model check) and realistic tracking of the ellipse side by side (report units)."""
-    from ckcm_ros.tools.analysis_metrics import UNITS
+    from ckcm_ros.tools.analysis.metrics import UNITS
 
     (pu, ps), (ou, os_) = UNITS["position"], UNITS["orientation"]
     rows = ellipse_rows(result, args)
@@ -607,7 +607,7 @@ def write_report(args: argparse.Namespace, log: Log, codes: dict, error: str | N
     bag = out / "bag"
     result = None
     if (bag / "metadata.yaml").is_file():
-        from ckcm_ros.tools.analyze import analyze_bag
+        from ckcm_ros.tools.analysis.cli import analyze_bag
 
         try:
             result = analyze_bag(
@@ -652,7 +652,7 @@ def write_report(args: argparse.Namespace, log: Log, codes: dict, error: str | N
     report.write_text(body)
     if result is not None:
         (out / "summary.json").write_text(json.dumps(result, indent=1, default=str))
-        from ckcm_ros.tools.analyze import summary_lines
+        from ckcm_ros.tools.analysis.cli import summary_lines
 
         print("\n".join(summary_lines(result)))
         print("\n".join(line for line in compare if line.startswith("| /")))

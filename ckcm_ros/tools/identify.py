@@ -26,7 +26,7 @@ import numpy as np
 from ckcm_ros.bag.metadata import BagError
 from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.model import payload as pl
-from ckcm_ros.tools.analysis_data import ArmData, load_bag
+from ckcm_ros.tools.analysis.data import ArmData, load_bag
 
 #: half-width of the 95 % interval of a normal distribution, in standard deviations
 Z95 = 1.959964

@@ -18,7 +18,7 @@ from rclpy.serialization import serialize_message
 from ckcm_ros.bag.mcap_writer import BagWriter
 from ckcm_ros.bag.metadata import BagError
 from ckcm_ros.bag.reader import BagReader, reindex
-from ckcm_ros.tools.analysis_data import load_bag
+from ckcm_ros.tools.analysis.data import load_bag
 
 from .bag_helpers import QOS_RELIABLE, read_with_mcap, run_cli, start, stop
 
@@ -157,7 +157,7 @@ def test_clis_on_cut_bags_say_one_line(bag, tmp_path, ros_env):
         d = cut_copy(bag, tmp_path / region.replace(" ", "_"), cut)
         analyze = [
             "-m",
-            "ckcm_ros.tools.analyze",
+            "ckcm_ros.tools.analysis",
             str(d),
             "--no-plots",
             "--out",

@@ -22,7 +22,7 @@ from ckcm_ros.bag.mcap_writer import BagWriter
 from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.model.trajectory import EllipseTrajectory
 from ckcm_ros.ros import convert
-from ckcm_ros.tools.analyze import analyze_bag, main
+from ckcm_ros.tools.analysis.cli import analyze_bag, main
 
 DT = 0.01  # control step [s]
 POS_ERR = 0.002  # injected position error [m]
@@ -207,7 +207,7 @@ def test_cli_bad_input(tmp_path, capsys):
         [
             sys.executable,
             "-m",
-            "ckcm_ros.tools.analyze",
+            "ckcm_ros.tools.analysis",
             str(tmp_path / "run"),
             "--json",
             "--out",

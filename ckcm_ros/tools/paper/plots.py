@@ -15,8 +15,8 @@ import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first
 import numpy as np  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
-from .paper_data import TABLES  # noqa: E402
-from .paper_study import LINK_MODELS, SINGULAR_SPAN, Study, SweepResult  # noqa: E402
+from .data import TABLES  # noqa: E402
+from .study import LINK_MODELS, SINGULAR_SPAN, Study, SweepResult  # noqa: E402
 
 #: PNG metadata without the matplotlib version, so that the files depend on the data only
 _META = {"Software": None}

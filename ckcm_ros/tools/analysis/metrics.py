@@ -2,7 +2,7 @@
 
 Tracking error, actuator limits, force split, events and timing.
 
-All inputs come from :mod:`ckcm_ros.tools.analysis_data`; every function returns plain dicts of
+All inputs come from :mod:`ckcm_ros.tools.analysis.data`; every function returns plain dicts of
 floats (SI units; times in s, latencies in ms) so the summary can be compared, printed or dumped to
 JSON.
 """
@@ -14,7 +14,7 @@ import numpy as np
 from ckcm_ros.model import CkcmParams
 from ckcm_ros.model.geometry import rotation_zyx
 
-from .analysis_data import ArmData, Series
+from .data import ArmData, Series
 
 FORCE_TERMS = ("inertial", "velocity", "gravity", "total")
 #: One display unit per quantity, the same in the report, on the console and in the plots: (unit,

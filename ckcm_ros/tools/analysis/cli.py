@@ -1,6 +1,7 @@
 """ckcm_analyze: offline report of a recorded run (markdown + PNG plots), one section per arm.
 
     ckcm_analyze BAG [--out DIR] [--params config/ckcm_params.yaml] [--no-plots] [--json]
+    python -m ckcm_ros.tools.analysis BAG ...
 
 The report covers the tracking error (setpoint vs measured pose), actuator lengths and speeds
 against their limits, the force split per actuator (the paper's Tables 1-2 laid out for the
@@ -20,8 +21,8 @@ import numpy as np
 from ckcm_ros.bag.metadata import BagError
 from ckcm_ros.model import CkcmParams
 
-from . import analysis_metrics as metrics
-from .analysis_data import ArmData, load_bag
+from . import metrics
+from .data import ArmData, load_bag
 
 
 def _plain(value):
@@ -56,7 +57,7 @@ def analyze_arm(
     ``recording_start`` [ns]: the bag's first receive time (status events published before it are
     history).
     """
-    from . import analysis_plots
+    from . import plots as figures
 
     t0, t0_log = _t0(arm)
     label = _arm_label(arm.namespace)
@@ -78,7 +79,7 @@ def analyze_arm(
     if plots:
         if res["tracking"] and res["tracking"].get("matched"):
             files.append(
-                analysis_plots.plot_tracking(
+                figures.plot_tracking(
                     res["tracking"],
                     res["events"]["mode_changes"],
                     arm.namespace,
@@ -87,21 +88,19 @@ def analyze_arm(
             )
         if arm.get("command") or arm.get("state"):
             files.append(
-                analysis_plots.plot_actuators(
+                figures.plot_actuators(
                     arm, params, t0, arm.namespace, out_dir / f"{label}_actuators.png"
                 )
             )
         if res["forces"]:
             files.append(
-                analysis_plots.plot_forces(
+                figures.plot_forces(
                     res["forces"], params, arm.namespace, out_dir / f"{label}_forces.png"
                 )
             )
         if res["timing"]:
             files.append(
-                analysis_plots.plot_timing(
-                    res["timing"], arm.namespace, out_dir / f"{label}_timing.png"
-                )
+                figures.plot_timing(res["timing"], arm.namespace, out_dir / f"{label}_timing.png")
             )
     return res, _plain(res), files
 
@@ -424,7 +423,3 @@ def main(argv: list[str] | None = None) -> int:
         print("\n".join(summary_lines(summary)))
         print(f"report: {summary['report']}")
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

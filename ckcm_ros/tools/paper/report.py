@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .paper_data import (
+from .data import (
     CLAIMED_INERTIAL_SHARES,
     CLAIMED_VELOCITY_SHARE,
     TABLE_1,
@@ -23,7 +23,7 @@ from .paper_data import (
     TABLES,
     published_shares,
 )
-from .paper_study import (
+from .study import (
     LINK_MODELS,
     READINGS,
     SINGULAR_SPAN,
@@ -41,7 +41,7 @@ HOLDS, DIFFERENT, FAILS = "holds", "holds with a different figure", "does not ho
 #: the figures of ``bench/bench_model.py --json docs/paper/model_bench.json`` (committed beside the
 #: report's figures, so that the report stays a function of committed data): eq (57) against eq
 #: (45)
-MODEL_BENCH = Path(__file__).resolve().parents[2] / "docs" / "paper" / "model_bench.json"
+MODEL_BENCH = Path(__file__).resolve().parents[3] / "docs" / "paper" / "model_bench.json"
 MODEL_BENCH_COMMAND = "python bench/bench_model.py --json docs/paper/model_bench.json"
 
 VERDICT_RULES = (

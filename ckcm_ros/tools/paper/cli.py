@@ -4,8 +4,7 @@
     python -m ckcm_ros.tools.paper --out DIR
 
 Writes DIR/paper_reproduction.md and the figures DIR/paper/*.png (the committed copy lives in
-docs/paper_reproduction.md and docs/paper/). The computation is in `paper_study`, the published
-numbers in `paper_data`, the text in `paper_report`, the figures in `paper_plots`.
+docs/paper_reproduction.md and docs/paper/).
 """
 
 from __future__ import annotations
@@ -42,13 +41,13 @@ def generate(
     out: Path, quick: bool = False, samples: int | None = None, plots: bool = True
 ) -> Path:
     """Run the study and write the report (and figures) into ``out``; returns the report path."""
-    from .paper_report import render
-    from .paper_study import run_study
+    from .report import render
+    from .study import run_study
 
     study = run_study(quick=quick, samples=samples)
     out.mkdir(parents=True, exist_ok=True)
     if plots:
-        from .paper_plots import write_figures
+        from .plots import write_figures
 
         write_figures(study, out / FIGURE_DIR)
     report = out / REPORT_NAME
@@ -66,7 +65,3 @@ def main(argv: list[str] | None = None) -> int:
     report = generate(args.out, quick=args.quick, samples=args.samples, plots=not args.no_plots)
     print(f"ckcm_paper: wrote {report} in {time.monotonic() - start:.1f} s")
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

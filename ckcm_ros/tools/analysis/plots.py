@@ -12,8 +12,8 @@ import numpy as np  # noqa: E402
 
 from ckcm_ros.model import CkcmParams  # noqa: E402
 
-from .analysis_data import ArmData  # noqa: E402
-from .analysis_metrics import FORCE_TERMS, UNITS  # noqa: E402
+from .data import ArmData  # noqa: E402
+from .metrics import FORCE_TERMS, UNITS  # noqa: E402
 
 _MODE_COLORS = {"hold": "tab:gray", "autonomous": "tab:green", "teleop": "tab:purple"}
 

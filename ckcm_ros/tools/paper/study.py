@@ -12,7 +12,7 @@ Tables 1 and 2 cannot both come from one path scaled in time (docs/paper_errata.
 * ``duration`` -- the same rest-to-rest ellipse run in the paper's stated durations (3 s and 0.5
   s);
 * ``uniform``  -- one revolution at constant angular rate, period fitted to the published gravity
-                  column (`paper_data.fit_uniform_rate`): what the published numbers look like.
+                  column (`data.fit_uniform_rate`): what the published numbers look like.
 
 Shares are defined per actuator i over the whole path (samples dense in time):
 peak share = max_t abs(term_i) / max_t abs(total_i); RMS share = rms_t(term_i) / rms_t(total_i).
@@ -410,7 +410,7 @@ class Study:
     params: CkcmParams
     quick: bool
     samples: int
-    fits: dict  # published table name -> paper_data.UniformRateFit
+    fits: dict  # published table name -> data.UniformRateFit
     tables: dict  # (table name, reading, link model) -> ForceRun at the table's rows
     dense: dict  # (speed, reading, link model) -> ForceRun on `samples` points
     share: dict  # (speed, reading, link model) -> Shares
@@ -471,7 +471,7 @@ def run_study(
     quick: bool = False, samples: int | None = None, params: CkcmParams | None = None
 ) -> Study:
     """Section 4 with the eq (58) parameters (``params`` overrides) and the documented defaults."""
-    from .paper_data import TABLES, fit_uniform_rate
+    from .data import TABLES, fit_uniform_rate
 
     params = CkcmParams.paper() if params is None else params
     samples = (401 if quick else 2001) if samples is None else int(samples)
