@@ -60,6 +60,7 @@ import numpy as np
 
 from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.model.geometry import rotation_zyx
+from ckcm_ros.ros.vocabulary import Event, Mode
 from ckcm_ros.tools.procs import ProcessGroup, config_dir, confine_to_loopback, ros_env
 
 DOMAIN = int(os.environ.get("ROS_DOMAIN_ID", "88"))
@@ -163,7 +164,7 @@ class Arm:
 
         self.status = StatusLog(self.node, [f"/{self.ns}/kinematics_node"])
         if not self.probe.spin_until(
-            lambda: self.status.find(f"/{self.ns}/kinematics_node", "initialised"), 90.0
+            lambda: self.status.find(f"/{self.ns}/kinematics_node", Event.INITIALISED), 90.0
         ):
             raise RuntimeError(
                 f"/{self.ns} did not come up: "
@@ -218,14 +219,16 @@ def bench_tracking(lockstep: bool, logs: Path, realtime_factor: float = 1.0) -> 
             MultiDOFJointTrajectory, f"/{ns}/setpoint", on_sp, _deep_qos()
         )
         arm.node.create_subscription(PoseStamped, f"/{ns}/platform/pose", on_pose, _deep_qos())
-        assert set_parameters(arm.node, f"/{ns}/kinematics_node", {"mode": "autonomous"})[0][0]
+        assert set_parameters(arm.node, f"/{ns}/kinematics_node", {"mode": Mode.AUTONOMOUS})[0][0]
         since = time.time()
         record["on"] = True
         ok, message = trigger(arm.node, f"/{ns}/kinematics_node/run_ellipse")
         assert ok, message
         t0 = time.monotonic()
         if not arm.probe.spin_until(
-            lambda: arm.status.find(f"/{ns}/kinematics_node", "reached", since, goal="ellipse"),
+            lambda: arm.status.find(
+                f"/{ns}/kinematics_node", Event.REACHED, since, goal="ellipse"
+            ),
             300.0,
         ):
             raise RuntimeError(f"/{ns}: ellipse not reached in 300 s")
@@ -361,7 +364,7 @@ def bench_loop(
         thread = threading.Thread(target=publisher, daemon=True)
         thread.start()
         arm.probe.spin_for(0.3)  # a stream exists before teleop starts
-        assert set_parameters(node, f"/{ns}/kinematics_node", {"mode": "teleop"})[0][0]
+        assert set_parameters(node, f"/{ns}/kinematics_node", {"mode": Mode.TELEOP})[0][0]
         arm.probe.spin_for(1.5)  # warm-up: fade-in of the master path, caches
         diag_before = {k: dict(v) for k, v in diag.items()}
         cpu0 = _cpu_snapshot(arm.group)

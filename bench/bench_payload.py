@@ -37,6 +37,7 @@ from ckcm_ros.model.payload_estimator import (
 )
 from ckcm_ros.model.plant import Plant, PlantState
 from ckcm_ros.model.trajectory import EllipseTrajectory
+from ckcm_ros.ros.vocabulary import PayloadAdapt
 
 DT = 1e-3
 #: the issue's part (inertia about its centre: a 10 kg block 0.2 x 0.15 x 0.1 m, tilted)
@@ -51,7 +52,7 @@ class Case:
     """One closed-loop case: identification mode, measurement noise, an optional release."""
 
     name: str
-    adapt: str = "estimate"  # hold, estimate or use
+    adapt: PayloadAdapt = PayloadAdapt.ESTIMATE
     noise_length: float = 0.0  # m
     noise_rate: float = 0.0  # m/s
     noise_force: float = 0.0  # N
@@ -115,13 +116,13 @@ def run_case(case: Case, seconds: float | None = None) -> Run:
         guess = ms.pose
         measured = law.Measured(int(round(t * 1e9)), lengths, ms.pose, ms.phid)
         c0 = time.process_time()
-        if case.adapt != "hold":
+        if case.adapt != PayloadAdapt.HOLD:
             upd = ident.step(
                 measured.t_ns, ms.pose, ms.phid, tau + rng.normal(0.0, case.noise_force, 6)
             )
             if upd is not None and upd.changed:
                 changes.append(t)
-            if case.adapt == "use":
+            if case.adapt == PayloadAdapt.USE:
                 controller.carry(ident.used(DT))
         cpu += time.process_time() - c0
         sp = law.Setpoint(*plan.sample(t))
@@ -171,7 +172,10 @@ def main(argv: list[str] | None = None) -> int:
         "at_end": errors(noisy.estimates[-1], PART),
         "consistent": consistent(noisy),
     }
-    hold, use = run_case(Case("hold", adapt="hold")), run_case(Case("use", adapt="use"))
+    hold, use = (
+        run_case(Case("hold", adapt=PayloadAdapt.HOLD)),
+        run_case(Case("use", adapt=PayloadAdapt.USE)),
+    )
     skip = int(round(1.0 / DT))
     rms = {
         name: float(np.sqrt(np.mean(r.tracking[skip:] ** 2)))

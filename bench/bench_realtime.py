@@ -72,6 +72,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ckcm_ros.ros.vocabulary import Event, Mode
+
 DOMAIN = int(os.environ.get("BENCH_RT_DOMAIN", "91"))
 
 #: The loop topics of one arm (relative to its namespace).
@@ -526,7 +528,7 @@ class Bench:
         self.status = StatusLog(self.node, [f"/{a}/kinematics_node" for a in self.arms])
         for a in self.arms:
             if not self.probe.spin_until(
-                lambda a=a: self.status.find(f"/{a}/kinematics_node", "initialised"), 120.0
+                lambda a=a: self.status.find(f"/{a}/kinematics_node", Event.INITIALISED), 120.0
             ):
                 raise RuntimeError(f"/{a} did not come up: " + self._tails())
         topics = [f"/{a}/{t}" for a in self.arms for t in LOOP_TOPICS]
@@ -593,7 +595,7 @@ class Bench:
         from ckcm_ros.tools.client import set_parameters, trigger
 
         for a in self.arms:
-            ok = set_parameters(self.node, f"/{a}/kinematics_node", {"mode": "autonomous"})[0]
+            ok = set_parameters(self.node, f"/{a}/kinematics_node", {"mode": Mode.AUTONOMOUS})[0]
             assert ok[0], ok
         self.probe.spin_for(1.0)  # braking to rest from whatever came before
         since = time.time()
@@ -604,7 +606,7 @@ class Bench:
 
         def done():
             return all(
-                self.status.find(f"/{a}/kinematics_node", "reached", since, goal="ellipse")
+                self.status.find(f"/{a}/kinematics_node", Event.REACHED, since, goal="ellipse")
                 for a in self.arms
             )
 
@@ -681,7 +683,7 @@ class Bench:
         # teleop first, then the stream (an operator switches over, then moves the master arm): the
         # mode change must not wait behind a 1 kHz stream in a saturated arm process
         for a in self.arms:
-            ok = set_parameters(self.node, f"/{a}/kinematics_node", {"mode": "teleop"})[0]
+            ok = set_parameters(self.node, f"/{a}/kinematics_node", {"mode": Mode.TELEOP})[0]
             assert ok[0], ok
         thread = threading.Thread(target=publisher, daemon=True)
         thread.start()
@@ -696,7 +698,7 @@ class Bench:
         thread.join(2.0)
         for a in self.arms:
             try:
-                set_parameters(self.node, f"/{a}/kinematics_node", {"mode": "hold"})
+                set_parameters(self.node, f"/{a}/kinematics_node", {"mode": Mode.HOLD})
             except TimeoutError as err:  # a saturated arm process: say so, keep the figures
                 self.events.append(f"{a}: mode := hold not answered ({err})")
                 print(f"bench_realtime: {self.events[-1]}", flush=True)

@@ -41,6 +41,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ckcm_ros.ros.vocabulary import Mode
+
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", "90")
 
@@ -59,7 +61,7 @@ class Case:
     #: (t_ns, fn(kinematics_node)) run before the node handles step t_ns (a mode change, a goal,
     # ...)
     actions: list = field(default_factory=list)
-    mode: str = "teleop"
+    mode: Mode = Mode.TELEOP
 
 
 def smooth_path(home: np.ndarray, amplitude: float = 0.02, frequency: float = 0.25):

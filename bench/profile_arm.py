@@ -19,6 +19,7 @@ import os
 import pstats
 import time
 
+from ckcm_ros.ros.vocabulary import Mode
 from ckcm_ros.tools.procs import confine_to_loopback
 
 confine_to_loopback(os.environ)
@@ -54,7 +55,7 @@ def main() -> None:
     executor = make_executor(args.executor)
     for node in (sim, controller, kinematics):
         executor.add_node(node)
-    kinematics.set_parameters([Parameter("mode", value="autonomous")])
+    kinematics.set_parameters([Parameter("mode", value=Mode.AUTONOMOUS)])
 
     def turn() -> None:
         executor.spin_once(timeout_sec=0.0 if handover.pending else 0.1)

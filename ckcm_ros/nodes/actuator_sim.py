@@ -47,6 +47,7 @@ from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.markers import platform_markers
 from ckcm_ros.ros.node import CkcmNode, Ticker, guarded, run
 from ckcm_ros.ros.parameters import Param
+from ckcm_ros.ros.vocabulary import Event
 
 _WATCHDOG_PERIOD = 0.005  # [s] lockstep wait check
 #: a commanded force beyond this multiple of ckcm.f_max is no command but a fault (not saturated)
@@ -214,7 +215,7 @@ class ActuatorSimNode(CkcmNode):
         self.wait_since = 0
         self.started = False
         self.timed_out = False
-        self.limits = {"endstop": False, "speed_limit": False, "saturated": False}
+        self.limits = {Event.ENDSTOP: False, Event.SPEED_LIMIT: False, Event.SATURATED: False}
         self.next_marker = 0
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.last_watchdog = self.steady.now().nanoseconds
@@ -248,7 +249,7 @@ class ActuatorSimNode(CkcmNode):
             self.model = self.model.with_payload(body)
             self.plant = Plant(self.model, self._v_limit())
             self.report.event(
-                "payload",
+                Event.PAYLOAD,
                 f"plant payload {body.mass:g} kg at {body.com} m"
                 if body.mass > 0
                 else "plant payload released",
@@ -295,7 +296,7 @@ class ActuatorSimNode(CkcmNode):
         if self.timed_out:
             self.timed_out = False
             self.report.event(
-                "resumed", "commands arrive in lockstep again", OK, input="actuator/command"
+                Event.RESUMED, "commands arrive in lockstep again", OK, input="actuator/command"
             )
         self.step(d["effort"])
 
@@ -323,7 +324,7 @@ class ActuatorSimNode(CkcmNode):
             if not self.timed_out:
                 self.timed_out = True
                 self.report.event(
-                    "lockstep_timeout",
+                    Event.LOCKSTEP_TIMEOUT,
                     f"no command for t = {self.t_ns * 1e-9:.6f} s within "
                     f"{self.cfg['lockstep_timeout']} s: stepping with the last command",
                     WARN,
@@ -362,7 +363,7 @@ class ActuatorSimNode(CkcmNode):
         tau = self.delay.popleft()
         f_max = self.model.params.f_max
         self._flag(
-            "saturated",
+            Event.SATURATED,
             bool(np.any(np.abs(tau) > f_max)),
             f"actuator force saturated at {f_max:g} N",
         )
@@ -379,7 +380,7 @@ class ActuatorSimNode(CkcmNode):
             # time goes on
             self.report.count("nonfinite_steps")
             self.report.event(
-                "error",
+                Event.ERROR,
                 "integration reached a singular pose: the simulated platform is "
                 "stopped at its last finite state",
                 ERROR,
@@ -388,8 +389,8 @@ class ActuatorSimNode(CkcmNode):
         for endstop, fast in zip(
             limits.endstop.tolist(), limits.speed_limit.tolist(), strict=True
         ):
-            self._flag("endstop", endstop, "an actuator is at a stroke end-stop")
-            self._flag("speed_limit", fast, f"an actuator is at its speed limit {v_lim:g} m/s")
+            self._flag(Event.ENDSTOP, endstop, "an actuator is at a stroke end-stop")
+            self._flag(Event.SPEED_LIMIT, fast, f"an actuator is at its speed limit {v_lim:g} m/s")
         self.t_ns += self.dt_ns
         self.publish_step()
 
@@ -397,13 +398,13 @@ class ActuatorSimNode(CkcmNode):
         """The plant's leg speed limit: ckcm.v_max (1 + speed_margin)."""
         return self.model.params.v_max * (1.0 + self.cfg["speed_margin"])
 
-    def _flag(self, key: str, on: bool, text: str) -> None:
+    def _flag(self, key: Event, on: bool, text: str) -> None:
         if on:
             self.report.count(f"{key}_substeps")
         if on != self.limits[key]:
             self.limits[key] = on
             self.report.event(
-                key if on else f"{key}_cleared",
+                key if on else Event(f"{key}_cleared"),
                 text if on else f"{key} cleared",
                 WARN if on else OK,
             )
@@ -432,7 +433,7 @@ class ActuatorSimNode(CkcmNode):
             and np.all(np.isfinite(rate))
             and np.all(np.isfinite(self.phi))
         ):
-            self.report.event("error", "simulation state is not finite: not published", WARN)
+            self.report.event(Event.ERROR, "simulation state is not finite: not published", WARN)
             return
         clock = self.clock_msgs.next()
         set_stamp(clock.clock, t)

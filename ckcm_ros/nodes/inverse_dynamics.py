@@ -69,9 +69,7 @@ from ckcm_ros.ros.convert import (
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.node import CkcmNode, guarded, run
 from ckcm_ros.ros.parameters import Param
-
-#: payload_adapt values
-ADAPT_MODES = ("hold", "estimate", "use")
+from ckcm_ros.ros.vocabulary import Event, PayloadAdapt
 
 PARAMS: tuple[Param, ...] = (
     Param(
@@ -162,10 +160,10 @@ PARAMS: tuple[Param, ...] = (
     Param(
         "payload_adapt",
         str,
-        "hold",
+        PayloadAdapt.HOLD,
         "hold: use the configured payload; estimate: estimate "
         "and publish it, do not use it; use: estimate it and use the estimate",
-        choices=ADAPT_MODES,
+        choices=tuple(PayloadAdapt),
     ),
     Param(
         "payload_handover",
@@ -326,7 +324,7 @@ class InverseDynamicsNode(CkcmNode):
     @guarded("payload/inertia")
     def publish_payload(self) -> None:
         """payload/inertia: the estimate (estimate, use) or the configured payload (hold)."""
-        adapt = self.cfg["payload_adapt"] != "hold"
+        adapt = self.cfg["payload_adapt"] != PayloadAdapt.HOLD
         body = (
             RigidPayload.from_parameters(self.ident.estimator.estimate)
             if adapt
@@ -342,23 +340,25 @@ class InverseDynamicsNode(CkcmNode):
         """The estimate back to the configured payload, its covariance to the prior."""
         self.ident.estimator.reset(self.configured.parameters())
         self.ident.restart()
-        self.report.event("payload_reset", "payload estimate reset to the configured payload", OK)
+        self.report.event(
+            Event.PAYLOAD_RESET, "payload estimate reset to the configured payload", OK
+        )
         response.success, response.message = True, "payload estimate reset"
         return response
 
     def _identify(self, t: int, phi: np.ndarray, phid: np.ndarray, tau: np.ndarray) -> None:
         """One step of the online identification, and the payload the controller uses now."""
         adapt = self.cfg["payload_adapt"]
-        if adapt == "hold":
+        if adapt == PayloadAdapt.HOLD:
             return
         update = self.ident.step(t, phi, phid, tau)
         if update is not None and update.changed:
             self.report.event(
-                "payload_change",
+                Event.PAYLOAD_CHANGE,
                 "payload change detected: the estimate follows the new payload",
                 WARN,
             )
-        if adapt == "use":
+        if adapt == PayloadAdapt.USE:
             self.model.carry(self.ident.used(self.dt_ns * 1e-9))
 
     # -- inputs -----------------------------------------------------------------------------------
@@ -373,7 +373,7 @@ class InverseDynamicsNode(CkcmNode):
         )
         if not self.setpoints.add(t, Setpoint(phi, phid, phidd)):
             self.report.event(
-                "time_jump",
+                Event.TIME_JUMP,
                 "setpoint stream went back in time: forgetting older setpoints",
                 WARN,
                 input="setpoint",
@@ -381,7 +381,7 @@ class InverseDynamicsNode(CkcmNode):
         self.no_wait = False
         if self.sp_stale:
             self.sp_stale = False
-            self.report.event("resumed", "setpoint stream back", OK, input="setpoint")
+            self.report.event(Event.RESUMED, "setpoint stream back", OK, input="setpoint")
         self.try_compute()
 
     @guarded("actuator/state")
@@ -441,7 +441,7 @@ class InverseDynamicsNode(CkcmNode):
                 )
         if last is not None and t < last.t_ns:
             self.report.event(
-                "time_jump",
+                Event.TIME_JUMP,
                 "actuator/state went back in time: restarting",
                 WARN,
                 input="actuator/state",
@@ -461,7 +461,7 @@ class InverseDynamicsNode(CkcmNode):
             self.stale = False
             self.ramp_from = t
             self.report.event(
-                "resumed", "actuator/state back: feedback ramps in", OK, input="actuator/state"
+                Event.RESUMED, "actuator/state back: feedback ramps in", OK, input="actuator/state"
             )
         self.pending, self.pending_wall = t, now
         self.try_compute()
@@ -503,7 +503,7 @@ class InverseDynamicsNode(CkcmNode):
     def _setpoint_stale(self, why: str) -> None:
         self.sp_stale = True
         self.report.event(
-            "stale", f"{why}: braking to rest from the last setpoint", ERROR, input="setpoint"
+            Event.STALE, f"{why}: braking to rest from the last setpoint", ERROR, input="setpoint"
         )
 
     def try_compute(self) -> None:
@@ -546,7 +546,7 @@ class InverseDynamicsNode(CkcmNode):
         """Publish the command (tau clipped to f_max) and its force terms."""
         tau, terms = cmd.tau, cmd.terms
         if not all_finite(cmd.length, cmd.rate, tau, *terms):
-            self.report.event("error", "non-finite command suppressed", ERROR)
+            self.report.event(Event.ERROR, "non-finite command suppressed", ERROR)
             return
         f_max = self.machine.f_max
         clipped = bool(np.any(np.abs(tau) > f_max))
@@ -556,7 +556,7 @@ class InverseDynamicsNode(CkcmNode):
         if clipped != self.clipped:
             self.clipped = clipped
             self.report.event(
-                "clamped" if clipped else "unclamped",
+                Event.CLAMPED if clipped else Event.UNCLAMPED,
                 f"actuator force clipped to f_max = {f_max:g} N"
                 if clipped
                 else "forces within f_max",
@@ -596,7 +596,7 @@ class InverseDynamicsNode(CkcmNode):
         if not self.stale:
             self.stale = True
             self.report.event(
-                "stale",
+                Event.STALE,
                 f"actuator/state stale ({age:.3f} s): feedback stopped, holding gravity "
                 "compensation at the last measured pose",
                 ERROR,

@@ -74,13 +74,15 @@ from ckcm_ros.ros.convert import (
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.node import CkcmNode, guarded, run
 from ckcm_ros.ros.parameters import Param
+from ckcm_ros.ros.vocabulary import Event, Mode
 
-MODES = ("hold", "teleop", "autonomous")
 #: a platform/pose stamp more than this after the last setpoint is a forward clock jump
 _MAX_STEP_NS = 100_000_000
 
 PARAMS: tuple[Param, ...] = (
-    Param("mode", str, "hold", "traded-control mode, changeable at run time", choices=MODES),
+    Param(
+        "mode", str, Mode.HOLD, "traded-control mode, changeable at run time", choices=tuple(Mode)
+    ),
     Param(
         "rate",
         float,
@@ -259,7 +261,7 @@ class KinematicsNode(CkcmNode):
                 self.on_timer,
                 clock=Clock(clock_type=ClockType.STEADY_TIME),
             )
-        self.report.event("mode", f"started in mode {self.mode}", OK, mode=self.mode)
+        self.report.event(Event.MODE, f"started in mode {self.mode}", OK, mode=self.mode)
 
     # -- configuration ----------------------------------------------------------------------------
     def _build_model(self) -> None:
@@ -310,10 +312,10 @@ class KinematicsNode(CkcmNode):
             )
         if "mode" in changes and changes["mode"] != self.mode:
             old, self.mode = self.mode, changes["mode"]
-            if self.mode == "autonomous" and self.plan is not None and not self.plan.done:
+            if self.mode == Mode.AUTONOMOUS and self.plan is not None and not self.plan.done:
                 self.plan.motion, self.plan.t0 = None, None  # (re)start from the setpoint
             self.report.event(
-                "mode", f"mode {old} -> {self.mode}", OK, mode=self.mode, previous=old
+                Event.MODE, f"mode {old} -> {self.mode}", OK, mode=self.mode, previous=old
             )
 
     def on_fault(self) -> None:
@@ -344,7 +346,7 @@ class KinematicsNode(CkcmNode):
             self.state = MotionState.at_rest(phi)
             self._set_motion(Rest(phi), t)
             self.report.event(
-                "initialised", "setpoint initialised from platform/pose", OK, mode=self.mode
+                Event.INITIALISED, "setpoint initialised from platform/pose", OK, mode=self.mode
             )
         if self.sim_time and not self._master_ticks():
             if self.t_last is not None and (t < self.t_last or t - self.t_last > _MAX_STEP_NS):
@@ -362,7 +364,7 @@ class KinematicsNode(CkcmNode):
             self.pose_period = t - self.last_pose
             if self.sim_time and self.period_ns > self.pose_period * 1.01:
                 self.report.event(
-                    "rate",
+                    Event.RATE,
                     f"rate {self.cfg['rate']:g} Hz is below the "
                     f"simulation's step rate {1e9 / self.pose_period:g} Hz: a "
                     "setpoint at every step instead",
@@ -394,7 +396,7 @@ class KinematicsNode(CkcmNode):
         self.braking = False
         self._brake(t)  # a jerk-limited stop from the new state, planned once
         self.report.event(
-            "time_jump",
+            Event.TIME_JUMP,
             f"clock jumped {direction} by {jump * 1e-9:.6f} s: "
             + ("plan ended, " if ended else "")
             + "braking to rest from the measured pose",
@@ -411,7 +413,7 @@ class KinematicsNode(CkcmNode):
 
     def _master_ticks(self) -> bool:
         """True while a fresh master stream drives the ticks (``tick_on_master`` in teleop)."""
-        return self.cfg["tick_on_master"] and self.mode == "teleop" and not self.master_stale
+        return self.cfg["tick_on_master"] and self.mode == Mode.TELEOP and not self.master_stale
 
     @guarded("master/pose")
     def on_master(self, msg: PoseStamped) -> None:
@@ -433,7 +435,7 @@ class KinematicsNode(CkcmNode):
         if t < now - int(self.cfg["teleop_timeout"] * 1e9):
             raise InputError(f"master pose is stale ({(now - t) * 1e-9:.6f} s old)")
         self.master.add(t, phi)
-        if self.cfg["tick_on_master"] and self.mode == "teleop" and self.state is not None:
+        if self.cfg["tick_on_master"] and self.mode == Mode.TELEOP and self.state is not None:
             tick = max(now, self.t_last or 0)
             if (
                 self.t_last is None
@@ -526,7 +528,7 @@ class KinematicsNode(CkcmNode):
             self.report.count("goals_unchanged")
             if self.plan.repeats == 1:  # once per goal: a goal streamed at 10 Hz floods nothing
                 self.report.event(
-                    "goal_unchanged",
+                    Event.GOAL_UNCHANGED,
                     f"{plan.kind} goal received again: it is the "
                     "current goal (not re-planned; further repeats are counted in "
                     "/diagnostics)",
@@ -537,11 +539,11 @@ class KinematicsNode(CkcmNode):
             return False
         self.plan = plan
         self.report.event(
-            "goal",
+            Event.GOAL,
             f"{plan.kind} goal accepted"
             + (
                 ""
-                if self.mode == "autonomous"
+                if self.mode == Mode.AUTONOMOUS
                 else f" (runs when mode is autonomous, now {self.mode})"
             ),
             OK,
@@ -567,13 +569,13 @@ class KinematicsNode(CkcmNode):
             self.state = MotionState(*self.motion.sample((t - self.t_motion) * 1e-9))
         self.t_last = t
         self.input_age = 0
-        if self.mode == "teleop":
+        if self.mode == Mode.TELEOP:
             target = self._teleop_target(t)
             if target is None:
                 self._brake(t)
             else:
                 self._set_motion(self.follower.follow(self.state, *target), t)
-        elif self.mode == "autonomous":
+        elif self.mode == Mode.AUTONOMOUS:
             self._autonomous(t)
         else:
             self._brake(t)
@@ -586,7 +588,7 @@ class KinematicsNode(CkcmNode):
             and np.all(np.isfinite(s.phid))
             and np.all(np.isfinite(phidd))
         ):
-            self.report.event("error", "non-finite setpoint suppressed; holding", ERROR)
+            self.report.event(Event.ERROR, "non-finite setpoint suppressed; holding", ERROR)
             self.state = MotionState.at_rest(np.nan_to_num(s.phi))
             self._set_motion(Rest(self.state.phi), t)
             return
@@ -617,7 +619,7 @@ class KinematicsNode(CkcmNode):
         if not fresh:
             if not self.master_stale:
                 self.report.event(
-                    "stale",
+                    Event.STALE,
                     "master stream stale: stopping smoothly",
                     WARN,
                     mode=self.mode,
@@ -628,7 +630,7 @@ class KinematicsNode(CkcmNode):
         if self.master_stale:
             self.master_stale = False
             self.report.event(
-                "resumed", "following master/pose", OK, mode=self.mode, input="master/pose"
+                Event.RESUMED, "following master/pose", OK, mode=self.mode, input="master/pose"
             )
         self.input_age = max(0, t - self.master.latest[0])
         target, velocity = self.master.target(t)
@@ -638,7 +640,7 @@ class KinematicsNode(CkcmNode):
         if clamped != self.clamped:
             self.clamped = clamped
             self.report.event(
-                "clamped" if clamped else "unclamped",
+                Event.CLAMPED if clamped else Event.UNCLAMPED,
                 "master pose outside the workspace: clamped to its boundary"
                 if clamped
                 else "master pose back inside the workspace",
@@ -672,7 +674,7 @@ class KinematicsNode(CkcmNode):
         if (t - plan.t0) * 1e-9 >= plan.motion.duration:
             plan.done = True
             self.report.event(
-                "reached", f"{plan.kind} goal reached", OK, mode=self.mode, goal=plan.kind
+                Event.REACHED, f"{plan.kind} goal reached", OK, mode=self.mode, goal=plan.kind
             )
             self._set_motion(Rest(self.state.phi), t)
 

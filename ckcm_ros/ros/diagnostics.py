@@ -38,6 +38,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from ckcm_ros.ros import qos
+from ckcm_ros.ros.vocabulary import Event
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
@@ -45,12 +46,12 @@ ERROR = DiagnosticStatus.ERROR
 
 #: event that opens a condition -> the events that close it (matched on the ``input``, if any)
 CLOSED_BY = {
-    "stale": ("resumed",),
-    "lockstep_timeout": ("resumed",),
-    "endstop": ("endstop_cleared",),
-    "speed_limit": ("speed_limit_cleared",),
-    "saturated": ("saturated_cleared",),
-    "clamped": ("unclamped",),
+    Event.STALE: (Event.RESUMED,),
+    Event.LOCKSTEP_TIMEOUT: (Event.RESUMED,),
+    Event.ENDSTOP: (Event.ENDSTOP_CLEARED,),
+    Event.SPEED_LIMIT: (Event.SPEED_LIMIT_CLEARED,),
+    Event.SATURATED: (Event.SATURATED_CLEARED,),
+    Event.CLAMPED: (Event.UNCLAMPED,),
 }
 #: how long a one-off WARN/ERROR event (rejected input, callback error) keeps the level up
 #: [s, wall clock]
@@ -180,7 +181,12 @@ class Reporter:
         """An input was rejected: WARN log, ``rejected/<topic>`` counter, ``rejected`` event."""
         self.counters[f"rejected/{topic}"] += 1
         self.event(
-            "rejected", f"rejected {topic}: {reason}", WARN, input=topic, reason=reason, **values
+            Event.REJECTED,
+            f"rejected {topic}: {reason}",
+            WARN,
+            input=topic,
+            reason=reason,
+            **values,
         )
 
     def count(self, key: str, n: int = 1) -> None:

@@ -43,6 +43,7 @@ from ckcm_ros.ros.parameters import (
     validate_changes,
 )
 from ckcm_ros.ros.signals import StopState
+from ckcm_ros.ros.vocabulary import Event
 
 #: Parameters every node has besides ``ckcm.*``.
 COMMON_PARAMS: tuple[Param, ...] = (
@@ -234,7 +235,7 @@ class CkcmNode(Node):
             reason = bounded(result.reason)
             self.report.count("rejected/parameters")
             self.report.event(
-                "rejected",
+                Event.REJECTED,
                 f"parameter change rejected ({names}): {reason}",
                 WARN,
                 input="parameters",
@@ -299,12 +300,12 @@ def guarded(topic: str):
                 else:
                     reason = bounded(f"{type(err).__name__}: {err}")
                     self.report.count(f"errors/{topic}")
-                    self.report.event("error", f"{topic}: {reason}", ERROR, input=topic)
+                    self.report.event(Event.ERROR, f"{topic}: {reason}", ERROR, input=topic)
                     try:
                         self.on_fault()
                     except Exception as inner:  # noqa: BLE001 - reported, the node keeps running
                         self.report.event(
-                            "error", bounded(f"{topic}: making safe failed: {inner}"), ERROR
+                            Event.ERROR, bounded(f"{topic}: making safe failed: {inner}"), ERROR
                         )
                 response = args[1] if len(args) == 2 else None
                 if response is not None and hasattr(response, "success"):

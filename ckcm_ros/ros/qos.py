@@ -37,6 +37,8 @@ from rclpy.qos import (
     qos_policy_name_from_kind,
 )
 
+from ckcm_ros.ros.vocabulary import Event
+
 CONTROL = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=10,
@@ -87,7 +89,7 @@ def incompatible_qos_callbacks(node, topic: str, publisher: bool):
         policy = qos_policy_name_from_kind(info.last_policy_kind)
         node.report.count(f"incompatible_qos/{topic}/{policy}", info.total_count_change)
         node.report.event(
-            "incompatible_qos",
+            Event.INCOMPATIBLE_QOS,
             f"{topic}: a {side} with incompatible QoS ({policy}) is not connected",
             DiagnosticStatus.WARN,
             topic=topic,

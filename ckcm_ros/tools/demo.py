@@ -42,6 +42,7 @@ import sys
 import time
 from pathlib import Path
 
+from ckcm_ros.ros.vocabulary import Event, Mode
 from ckcm_ros.tools.procs import (
     ARMS,
     DEFAULT_DOMAIN,
@@ -372,7 +373,7 @@ class Demo:
         ]
         self.wait(
             lambda: all(
-                a in flowing or self.status.find(f"/{a}/kinematics_node", "initialised")
+                a in flowing or self.status.find(f"/{a}/kinematics_node", Event.INITIALISED)
                 for a in arms
             ),
             STARTUP_TIMEOUT,
@@ -398,7 +399,7 @@ class Demo:
             + ", ".join(f"/{a} clock at {self.clock_ns[a] * 1e-9:.3f} s" for a in arms)
         )
 
-    def set_mode(self, mode: str, arms: list[str] | None = None) -> None:
+    def set_mode(self, mode: Mode, arms: list[str] | None = None) -> None:
         """Set the kinematics node's ``mode`` of every arm (or of ``arms``)."""
         from ckcm_ros.tools.client import set_parameters
 
@@ -427,7 +428,7 @@ class Demo:
         from ckcm_ros.tools.client import trigger
 
         since = time.time()
-        self.set_mode("autonomous", self.arms)
+        self.set_mode(Mode.AUTONOMOUS, self.arms)
         for arm in self.arms:
             ok, message = trigger(self.node, f"/{arm}/kinematics_node/run_ellipse")
             if not ok:
@@ -436,7 +437,7 @@ class Demo:
         t_wall = time.monotonic()
         self.wait(
             lambda: all(
-                self.status.find(f"/{a}/kinematics_node", "reached", since, goal="ellipse")
+                self.status.find(f"/{a}/kinematics_node", Event.REACHED, since, goal="ellipse")
                 for a in self.arms
             ),
             300.0,
@@ -455,10 +456,11 @@ class Demo:
         """Task teleop: follow simulated masters, stop them, wait for the stale stream, hold."""
         start = time.time()
         self.start_masters()
-        self.set_mode("teleop")
+        self.set_mode(Mode.TELEOP)
         self.wait(
             lambda: all(
-                self.status.find(f"/{a}/kinematics_node", "resumed", start) for a in self.args.arms
+                self.status.find(f"/{a}/kinematics_node", Event.RESUMED, start)
+                for a in self.args.arms
             ),
             STARTUP_TIMEOUT,
             "kinematics_node to follow master/pose",
@@ -472,8 +474,8 @@ class Demo:
         # stale one (it may have gone stale just before the master stopped: a lagging master in a
         # fast lockstep run)
         def stale(a: str) -> bool:
-            e = self.status.last(f"/{a}/kinematics_node", ("stale", "resumed"), start)
-            return e is not None and e.kind == "stale"
+            e = self.status.last(f"/{a}/kinematics_node", (Event.STALE, Event.RESUMED), start)
+            return e is not None and e.kind == Event.STALE
 
         self.wait(
             lambda: all(stale(a) for a in self.args.arms),
@@ -481,7 +483,7 @@ class Demo:
             "kinematics_node to report the stale master stream",
         )
         self.sleep_sim(0.5, timeout=60.0)  # the smooth stop (braking at the actuator limits)
-        self.set_mode("hold")
+        self.set_mode(Mode.HOLD)
         self.sleep_sim(0.2, timeout=60.0)
 
     def run(self) -> None:
@@ -565,7 +567,7 @@ def ellipse_rows(result: dict, args: argparse.Namespace) -> list[tuple[str, str,
         arm = ns.strip("/")
         if arm not in args.arms and arm != CHECK_ARM:
             continue
-        segs = [seg for seg in s.get("tracking_by_mode", []) if seg["mode"] == "autonomous"]
+        segs = [seg for seg in s.get("tracking_by_mode", []) if seg["mode"] == Mode.AUTONOMOUS]
         if segs:
             rows.append((arm, plant_of(args, arm)[0], segs[0]))
     return rows

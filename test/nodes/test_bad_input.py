@@ -24,6 +24,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.ros import convert as cv
 from ckcm_ros.ros import qos
+from ckcm_ros.ros.vocabulary import Event, Mode
 
 from .harness import CONFIG, Arm, Probe, events, finite_msg, stamp
 
@@ -102,7 +103,7 @@ def now_ns(probe) -> int:
 
 
 def rejected(probe, node: str, topic: str) -> list[dict]:
-    return [e for e in events(probe.box[node], "rejected") if e.get("input") == topic]
+    return [e for e in events(probe.box[node], Event.REJECTED) if e.get("input") == topic]
 
 
 def send_and_expect(probe, node, topic, msg, why, profile=qos.INPUT):
@@ -128,7 +129,7 @@ def with_quaternion(msg, q):
 
 def test_master_stream(arm):
     probe = arm
-    assert probe.set_parameters(KIN, {"mode": "teleop"})[0].successful
+    assert probe.set_parameters(KIN, {"mode": Mode.TELEOP})[0].successful
     bad = pose(HOME, now_ns(probe))
     bad.pose.position.x = math.nan
     send_and_expect(probe, KIN, "master/pose", bad, "non-finite")
@@ -163,7 +164,7 @@ def test_master_stream(arm):
         "a quaternion within 1e-3 of unit must be accepted"
     )
     send_and_expect(probe, KIN, "master/pose", pose(HOME, t - 2_000_000), "back in time")
-    assert probe.set_parameters(KIN, {"mode": "hold"})[0].successful
+    assert probe.set_parameters(KIN, {"mode": Mode.HOLD})[0].successful
 
 
 def test_goals_outside_the_workspace(arm):

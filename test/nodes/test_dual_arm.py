@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from ckcm_ros.model import CkcmModel, CkcmParams
+from ckcm_ros.ros.vocabulary import Event, Mode
 from ckcm_ros.tools.procs import NODES, ProcessGroup, config_dir
 
 ARMS = ("left", "right")
@@ -68,7 +69,7 @@ def test_goal_to_left_moves_only_left_and_clocks_are_separate(graph):
     status = StatusLog(node, [f"/{arm}/kinematics_node" for arm in ARMS])
     ok = probe.spin_until(
         lambda: (
-            all(status.find(f"/{a}/kinematics_node", "initialised") for a in ARMS)
+            all(status.find(f"/{a}/kinematics_node", Event.INITIALISED) for a in ARMS)
             and all(poses[a] for a in ARMS)
         ),
         60.0,
@@ -77,7 +78,7 @@ def test_goal_to_left_moves_only_left_and_clocks_are_separate(graph):
     assert not group.dead()
 
     for arm in ARMS:
-        assert set_parameters(node, f"/{arm}/kinematics_node", {"mode": "autonomous"}) == [
+        assert set_parameters(node, f"/{arm}/kinematics_node", {"mode": Mode.AUTONOMOUS}) == [
             (True, "")
         ]
     model = CkcmModel(CkcmParams.from_yaml(config_dir() / "ckcm_params.yaml"))
@@ -96,9 +97,9 @@ def test_goal_to_left_moves_only_left_and_clocks_are_separate(graph):
     pub_left.publish(pose_stamped_to_msg(0, "left/ckcm_base", goal))
     pub_right.publish(pose_stamped_to_msg(0, "left/ckcm_base", goal))
     assert probe.spin_until(
-        lambda: status.find("/left/kinematics_node", "reached", goal="pose"), 120.0
+        lambda: status.find("/left/kinematics_node", Event.REACHED, goal="pose"), 120.0
     ), "left arm never reported the goal reached"
-    assert probe.spin_until(lambda: status.find("/right/kinematics_node", "rejected"), 10.0), (
+    assert probe.spin_until(lambda: status.find("/right/kinematics_node", Event.REJECTED), 10.0), (
         "the right arm did not reject a goal in the left arm's frame"
     )
     probe.spin_for(
@@ -111,10 +112,10 @@ def test_goal_to_left_moves_only_left_and_clocks_are_separate(graph):
     assert np.max(np.abs(right_now - right_before)) < 1e-4, (
         f"right arm moved: {right_before} -> {right_now}"
     )
-    assert not status.find("/right/kinematics_node", "goal"), (
+    assert not status.find("/right/kinematics_node", Event.GOAL), (
         "the right arm accepted a goal it was never sent"
     )
-    assert not status.find("/right/kinematics_node", "reached")
+    assert not status.find("/right/kinematics_node", Event.REACHED)
 
     # frames: each arm only its own
     assert frames == {"left": {"left/ckcm_base"}, "right": {"right/ckcm_base"}}

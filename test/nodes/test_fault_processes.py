@@ -29,6 +29,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.ros import convert as cv
 from ckcm_ros.ros import qos
+from ckcm_ros.ros.vocabulary import Event, Mode
 
 from .harness import (
     CONFIG,
@@ -160,7 +161,7 @@ def rig(ros_domain, ros_env, request):
 
 
 def _start_move(probe, goal_offset):
-    assert probe.set_parameters(KIN, {"mode": "autonomous"})[0].successful
+    assert probe.set_parameters(KIN, {"mode": Mode.AUTONOMOUS})[0].successful
     goal = MODEL.home_pose() + np.array(goal_offset)
     probe.publish("goal_pose", cv.pose_stamped_to_msg(0, "ckcm_base", goal))
 
@@ -189,7 +190,7 @@ def test_setpoint_stream_stops_while_free_running(rig):
     killed = time.monotonic()
     arm["kinematics_node"].popen.kill()
     probe.wait_for(
-        lambda: [e for e in events(probe.box[IDN], "stale") if e.get("input") == "setpoint"],
+        lambda: [e for e in events(probe.box[IDN], Event.STALE) if e.get("input") == "setpoint"],
         30,
         "setpoint staleness reported",
     )
@@ -207,7 +208,9 @@ def test_setpoint_stream_stops_while_free_running(rig):
     )
     assert np.max(np.abs([c[2] for c in cmds])) < MODEL.params.f_max  # never at f_max
     assert np.max(np.abs(np.diff(lengths[-50:], axis=0))) < 1e-9  # at rest
-    assert not [e for e in events(probe.box[IDN], "stale") if e.get("input") == "actuator/state"]
+    assert not [
+        e for e in events(probe.box[IDN], Event.STALE) if e.get("input") == "actuator/state"
+    ]
 
 
 def test_setpoint_stream_stops_in_lockstep(rig):
@@ -217,18 +220,18 @@ def test_setpoint_stream_stops_in_lockstep(rig):
     killed = time.monotonic()
     arm["kinematics_node"].popen.kill()
     probe.wait_for(
-        lambda: [e for e in events(probe.box[IDN], "stale") if e.get("input") == "setpoint"],
+        lambda: [e for e in events(probe.box[IDN], Event.STALE) if e.get("input") == "setpoint"],
         30,
         "setpoint staleness reported",
     )
     n = len(_commands_after(probe, killed))
     probe.wait_for(lambda: len(_commands_after(probe, killed)) > n + 300, 60, "300 more commands")
-    stale = [e for e in events(probe.box[IDN], "stale")]
+    stale = [e for e in events(probe.box[IDN], Event.STALE)]
     assert all(e.get("input") == "setpoint" for e in stale), stale
     cmds = _commands_after(probe, killed)
     steps = np.abs(np.diff([c[1] for c in cmds], axis=0)).max(axis=1)
     assert steps.max() <= 1.05 * MODEL.params.v_max * 1e-3 + 1e-9
-    assert not events(probe.box[SIM], "lockstep_timeout")  # the loop never stalled
+    assert not events(probe.box[SIM], Event.LOCKSTEP_TIMEOUT)  # the loop never stalled
 
 
 def test_simulation_restart_mid_move_ends_the_plan(rig):
@@ -240,7 +243,7 @@ def test_simulation_restart_mid_move_ends_the_plan(rig):
     name, yaml = NODE_YAMLS[0]
     (logdir / "restart").mkdir()
     arm.procs[name] = Proc(name, node_args(node_yaml=yaml), env, logdir / "restart")
-    probe.wait_for(lambda: events(probe.box[KIN], "time_jump"), 60, "time_jump reported")
+    probe.wait_for(lambda: events(probe.box[KIN], Event.TIME_JUMP), 60, "time_jump reported")
     probe.wait_for(
         lambda: len(_commands_after(probe, restarted)) > 2000, 120, "2 s after the restart"
     )
@@ -256,4 +259,4 @@ def test_simulation_restart_mid_move_ends_the_plan(rig):
     assert np.max(np.abs([c[2] for c in cmds])) < MODEL.params.f_max
     home = MODEL.inverse_kinematics(MODEL.home_pose())
     assert np.max(np.abs(cmds[-1][1] - home)) < 1e-3  # no replay of the move
-    assert not [e for e in events(probe.box[KIN], "reached")]
+    assert not [e for e in events(probe.box[KIN], Event.REACHED)]

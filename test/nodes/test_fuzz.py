@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ckcm_ros.model import CkcmModel, CkcmParams
+from ckcm_ros.ros.vocabulary import Event, Mode
 from ckcm_ros.tools.procs import NODES, ProcessGroup, config_dir
 
 ARM = "fuzz"
@@ -395,7 +396,7 @@ def test_fuzz_every_input_of_every_node(ros_env, ros_domain, tmp_path: Path):
             )
         status = StatusLog(node, [f"/{ARM}/kinematics_node"])
         assert probe.spin_until(
-            lambda: status.find(f"/{ARM}/kinematics_node", "initialised"), 60.0
+            lambda: status.find(f"/{ARM}/kinematics_node", Event.INITIALISED), 60.0
         ), [c.log_tail() for c in group.children]
 
         pubs = {
@@ -418,7 +419,7 @@ def test_fuzz_every_input_of_every_node(ros_env, ros_domain, tmp_path: Path):
 
         fuzz = Fuzzer(seed=1234, model=model)
         lengths = model.inverse_kinematics(model.home_pose())
-        modes = ["teleop", "autonomous", "hold"]
+        modes = [Mode.TELEOP, Mode.AUTONOMOUS, Mode.HOLD]
         sent_per_topic = Counter()
         t_start = time.monotonic()
         for i in range(TOTAL):
@@ -450,7 +451,7 @@ def test_fuzz_every_input_of_every_node(ros_env, ros_domain, tmp_path: Path):
 
         # after the fuzz: back to a valid state, the loop must keep running and every node keep
         # reporting
-        set_parameters(node, f"/{ARM}/kinematics_node", {"mode": "hold"})
+        set_parameters(node, f"/{ARM}/kinematics_node", {"mode": Mode.HOLD})
         probe.spin_for(1.0)
         before = Counter(received)
         probe.spin_for(2.5)

@@ -25,6 +25,7 @@ from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.model.trajectory import EllipseTrajectory
 from ckcm_ros.ros import convert as cv
 from ckcm_ros.ros import qos
+from ckcm_ros.ros.vocabulary import Event, Mode
 
 from .harness import CONFIG, Arm, Probe, events, finite_msg, stamp
 
@@ -140,10 +141,10 @@ def test_ellipse_tracking_lockstep(rig, composed):
         sim=["-p", "initial_pose:=[" + ",".join(repr(float(v)) for v in first) + "]"],
         composed=composed,
     )
-    set_mode(probe, "autonomous")
+    set_mode(probe, Mode.AUTONOMOUS)
     reply = probe.call_trigger(f"{KIN}/run_ellipse")
     assert reply.success, reply.message
-    probe.wait_for(lambda: events(probe.box[KIN], "reached"), 240, "the ellipse to be reached")
+    probe.wait_for(lambda: events(probe.box[KIN], Event.REACHED), 240, "the ellipse to be reached")
     time.sleep(0.3)
     poses = by_stamp(probe.box["platform/pose"])
     sp = setpoint_arrays(probe.box["setpoint"])
@@ -169,7 +170,7 @@ def test_ellipse_tracking_lockstep(rig, composed):
         assert all(finite_msg(m) for _, m in list(probe.box[name]))
     # (a lockstep timeout would only mean a process was starved for 2 s on a loaded machine; the
     # step then uses the previous command, which the figures above already include)
-    print(f"lockstep timeouts: {len(events(probe.box[SIM], 'lockstep_timeout'))}")
+    print(f"lockstep timeouts: {len(events(probe.box[SIM], Event.LOCKSTEP_TIMEOUT))}")
     # force terms: the feedforward of eq 45 at the setpoint, which the command matches when
     # tracking is exact
     terms = [cv.force_terms_from_msg(m) for _, m in list(probe.box["actuator/force_terms"])]
@@ -221,19 +222,19 @@ def test_modes_transitions_and_teleop(rig):
     home = MODEL.home_pose()
     goal = home + np.array([0.04, 0.0, 0.03, 0.0, 0.0, 0.1])
     probe.publish("goal_pose", cv.pose_stamped_to_msg(0, "ckcm_base", goal))
-    probe.wait_for(lambda: events(probe.box[KIN], "goal"), 20, "goal accepted")
+    probe.wait_for(lambda: events(probe.box[KIN], Event.GOAL), 20, "goal accepted")
     time.sleep(0.5)
     last = setpoint_arrays(probe.box["setpoint"])[-1]
     assert np.allclose(last[1], home, atol=1e-12)  # hold: no motion
 
-    set_mode(probe, "autonomous")
+    set_mode(probe, Mode.AUTONOMOUS)
     probe.wait_for(
         lambda: np.max(np.abs(setpoint_arrays(probe.box["setpoint"])[-1][2])) > 0.02,
         60,
         "the move to get going",
     )
     t_switch = setpoint_arrays(probe.box["setpoint"])[-1][0]
-    set_mode(probe, "hold")  # mid-motion
+    set_mode(probe, Mode.HOLD)  # mid-motion
     probe.wait_for(
         lambda: np.max(np.abs(setpoint_arrays(probe.box["setpoint"])[-1][2])) < 1e-12,
         60,
@@ -244,8 +245,8 @@ def test_modes_transitions_and_teleop(rig):
     stopped_at = sp[-1][1]
     assert not np.allclose(stopped_at, goal, atol=1e-3)  # it stopped on the way
 
-    set_mode(probe, "autonomous")  # resumes from where it stopped
-    probe.wait_for(lambda: events(probe.box[KIN], "reached"), 120, "goal reached")
+    set_mode(probe, Mode.AUTONOMOUS)  # resumes from where it stopped
+    probe.wait_for(lambda: events(probe.box[KIN], Event.REACHED), 120, "goal reached")
     time.sleep(0.2)
     sp = setpoint_arrays(probe.box["setpoint"])
     assert np.allclose(sp[-1][1], goal, atol=1e-9)
@@ -258,7 +259,7 @@ def test_modes_transitions_and_teleop(rig):
     assert np.allclose(measured, goal, atol=1e-6)
 
     # teleop: a master arm 2 cm away, streamed with the simulation's clock
-    set_mode(probe, "teleop")
+    set_mode(probe, Mode.TELEOP)
     master = goal + np.array([-0.02, 0.01, 0.0, 0.0, 0.05, 0.0])
     probe.publisher("master/pose", PoseStamped)
     probe.wait_subscribers("master/pose")
@@ -271,7 +272,7 @@ def test_modes_transitions_and_teleop(rig):
         if np.allclose(setpoint_arrays(probe.box["setpoint"])[-1][1], master, atol=1e-6):
             break
         time.sleep(0.005)
-    assert events(probe.box[KIN], "resumed"), "teleop never followed the master"
+    assert events(probe.box[KIN], Event.RESUMED), "teleop never followed the master"
     sp = setpoint_arrays(probe.box["setpoint"])
     assert np.allclose(sp[-1][1], master, atol=1e-6)
     # each teleop setpoint names the master sample it followed: stamp - time_from_start
@@ -291,7 +292,7 @@ def test_modes_transitions_and_teleop(rig):
             break
         time.sleep(0.005)
     t_drop = setpoint_arrays(probe.box["setpoint"])[-1][0]
-    probe.wait_for(lambda: events(probe.box[KIN], "stale"), 60, "stale master reported")
+    probe.wait_for(lambda: events(probe.box[KIN], Event.STALE), 60, "stale master reported")
     probe.wait_for(
         lambda: np.max(np.abs(setpoint_arrays(probe.box["setpoint"])[-1][2])) < 1e-12,
         60,
@@ -300,8 +301,8 @@ def test_modes_transitions_and_teleop(rig):
     sp = setpoint_arrays(probe.box["setpoint"])
     assert _velocity_steps(sp, t_drop - 10**8, sp[-1][0]) <= P.a_max * 1.01
     assert not np.allclose(sp[-1][1], master2, atol=1e-3)  # stopped before the target
-    modes = [e["mode"] for e in events(probe.box[KIN], "mode")]
-    assert modes[-4:] == ["autonomous", "hold", "autonomous", "teleop"]
+    modes = [e["mode"] for e in events(probe.box[KIN], Event.MODE)]
+    assert modes[-4:] == [Mode.AUTONOMOUS, Mode.HOLD, Mode.AUTONOMOUS, Mode.TELEOP]
     assert_one_per_step(probe)
 
 
@@ -313,16 +314,18 @@ def test_stale_actuator_state_hold_and_resume(rig):
     """
     probe, start = rig
     arm = start()
-    set_mode(probe, "autonomous")
+    set_mode(probe, Mode.AUTONOMOUS)
     goal = MODEL.home_pose() + np.array([0.0, 0.03, 0.0, 0.0, 0.0, 0.0])
     probe.publish("goal_pose", cv.pose_stamped_to_msg(0, "ckcm_base", goal))
     probe.wait_for(
         lambda: np.max(np.abs(setpoint_arrays(probe.box["setpoint"])[-1][2])) > 0.01, 60, "motion"
     )
-    assert not events(probe.box[IDN], "stale")
+    assert not events(probe.box[IDN], Event.STALE)
     arm["actuator_sim_node"].pause()
     try:
-        stale = probe.wait_for(lambda: events(probe.box[IDN], "stale"), 20, "stale state reported")
+        stale = probe.wait_for(
+            lambda: events(probe.box[IDN], Event.STALE), 20, "stale state reported"
+        )
         assert (
             stale[0]["level"] == DiagnosticStatus.ERROR and stale[0]["input"] == "actuator/state"
         )
@@ -338,8 +341,10 @@ def test_stale_actuator_state_hold_and_resume(rig):
         hold.velocity, 0.0
     )
     assert np.max(np.abs(MODEL.forward_dynamics(phi, np.zeros(6), np.array(hold.effort)))) < 1e-9
-    probe.wait_for(lambda: events(probe.box[IDN], "resumed"), 30, "resume reported")
-    probe.wait_for(lambda: events(probe.box[KIN], "reached"), 120, "goal reached after the fault")
+    probe.wait_for(lambda: events(probe.box[IDN], Event.RESUMED), 30, "resume reported")
+    probe.wait_for(
+        lambda: events(probe.box[KIN], Event.REACHED), 120, "goal reached after the fault"
+    )
     # the control commands: one per step. The hold commands (zero rate, gravity compensation only)
     # repeat the stamp of the last state and can even be the first command seen for it; the hold is
     # meant to differ from control by the inertial term, so the jump check compares control
@@ -365,7 +370,7 @@ def test_stale_actuator_state_hold_and_resume(rig):
     sim = arm.procs.pop("actuator_sim_node")
     assert sim.stop(signal.SIGKILL) == -signal.SIGKILL
     probe.wait_for(
-        lambda: len(events(probe.box[IDN], "stale")) == 2, 20, "the dead simulation reported"
+        lambda: len(events(probe.box[IDN], Event.STALE)) == 2, 20, "the dead simulation reported"
     )
     n = len(probe.box["actuator/command"])
     probe.wait_for(
@@ -443,10 +448,10 @@ def test_free_running_mode_tracks(rig, composed):
     """
     probe, start = rig
     start(sim=["-p", "lockstep:=false", "-p", "realtime_factor:=0.2"], composed=composed)
-    set_mode(probe, "autonomous")
+    set_mode(probe, Mode.AUTONOMOUS)
     goal = MODEL.home_pose() + np.array([0.02, 0.0, 0.01, 0.0, 0.0, 0.0])
     probe.publish("goal_pose", cv.pose_stamped_to_msg(0, "ckcm_base", goal))
-    probe.wait_for(lambda: events(probe.box[KIN], "reached"), 120, "goal reached")
+    probe.wait_for(lambda: events(probe.box[KIN], Event.REACHED), 120, "goal reached")
     time.sleep(1.0)
     poses = by_stamp(probe.box["platform/pose"])
     sp = setpoint_arrays(probe.box["setpoint"])

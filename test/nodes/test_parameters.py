@@ -93,7 +93,7 @@ def test_declared_on_a_real_node_with_overrides_and_rejections(context):
     )
     try:
         assert node.get_parameter("ckcm.m").value == 25.0  # integer override accepted as double
-        assert node.machine.m == 25.0 and node.mode == "teleop"
+        assert node.machine.m == 25.0 and node.mode == "teleop"  # the wire strings of Mode
         assert node.base_frame == "left/ckcm_base"
         desc = node.describe_parameter("rate")
         assert desc.floating_point_range[0].from_value == 1.0 and "Hz" in desc.description

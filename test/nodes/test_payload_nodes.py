@@ -17,6 +17,7 @@ from geometry_msgs.msg import InertiaStamped, PoseStamped
 from sensor_msgs.msg import JointState
 
 from ckcm_ros.ros import qos
+from ckcm_ros.ros.vocabulary import Event, Mode
 
 from .harness import Arm, Probe, events
 
@@ -66,12 +67,12 @@ def rig(ros_domain, ros_env, request):
 
 def test_estimates_the_part_along_the_excitation(rig):
     probe = rig
-    res = probe.set_parameters(KIN, {"mode": "autonomous"})
+    res = probe.set_parameters(KIN, {"mode": Mode.AUTONOMOUS})
     assert res[0].successful, res[0].reason
     reply = probe.call_trigger(f"{KIN}/run_excitation")
     assert reply.success, reply.message
     probe.wait_for(
-        lambda: any(e.get("goal") == "excitation" for e in events(probe.box[KIN], "reached")),
+        lambda: any(e.get("goal") == "excitation" for e in events(probe.box[KIN], Event.REACHED)),
         600,
         "the excitation to be reached",
     )
@@ -85,7 +86,7 @@ def test_estimates_the_part_along_the_excitation(rig):
     # a reset goes back to the configured payload (none) and starts over
     reply = probe.call_trigger(f"{IDN}/reset_payload")
     assert reply.success, reply.message
-    probe.wait_for(lambda: events(probe.box[IDN], "payload_reset"), 10, "the reset event")
+    probe.wait_for(lambda: events(probe.box[IDN], Event.PAYLOAD_RESET), 10, "the reset event")
 
 
 def test_release_and_a_non_physical_payload(rig):
@@ -94,4 +95,4 @@ def test_release_and_a_non_physical_payload(rig):
     assert not bad[0].successful and "rigid body" in bad[0].reason
     ok = probe.set_parameters(SIM, {"payload.mass": 0.0})
     assert ok[0].successful, ok[0].reason
-    probe.wait_for(lambda: events(probe.box[SIM], "payload"), 10, "the release event")
+    probe.wait_for(lambda: events(probe.box[SIM], Event.PAYLOAD), 10, "the release event")

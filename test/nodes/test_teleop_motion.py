@@ -19,6 +19,7 @@ from rclpy.parameter import Parameter
 
 from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.ros import convert as cv
+from ckcm_ros.ros.vocabulary import Event, Mode
 
 ROOT = Path(__file__).resolve().parents[2]
 MODEL = CkcmModel(CkcmParams.from_yaml(ROOT / "config" / "ckcm_params.yaml"))
@@ -109,7 +110,7 @@ def test_mode_switches_at_full_speed_do_not_jump(ros_domain):
     stamps = np.arange(0, 3000, 4) * MS
     samples = [(int(t), int(t), far) for t in stamps]
     target = HOME + np.array([-0.02, 0.02, 0.0, 0.0, 0.0, 0.05])
-    switches = {"hold": 300 * MS, "teleop": 340 * MS, "autonomous": 520 * MS}
+    switches = {Mode.HOLD: 300 * MS, Mode.TELEOP: 340 * MS, Mode.AUTONOMOUS: 520 * MS}
     actions = [(t, set_mode(m)) for m, t in switches.items()] + [(500 * MS, goal(target))]
     case = bench.Case(
         "switch", 3.0, samples, lambda t: np.broadcast_to(far, np.shape(t) + (6,)), actions=actions
@@ -126,7 +127,7 @@ def test_mode_switches_at_full_speed_do_not_jump(ros_domain):
         assert np.abs(J @ (phid[k] - phid[k - 1])).max() <= P.a_max * 1e-3 * 1.01
         assert np.abs(J @ (phidd[k] - phidd[k - 1])).max() <= P.j_max * 1e-3 * 1.01
     kinds = [e[0] for e in run["events"]]
-    assert "reached" in kinds
+    assert Event.REACHED in kinds
     assert np.allclose(phi[-1], target, atol=1e-9) and np.allclose(phid[-1], 0.0)
 
 
@@ -143,14 +144,14 @@ def test_repeated_goal_is_acknowledged_not_replanned(ros_domain):
         [],
         lambda t: np.broadcast_to(HOME, np.shape(t) + (6,)),
         actions=[(k * MS + 1, goal(target)) for k in repeats],
-        mode="autonomous",
+        mode=Mode.AUTONOMOUS,
     )
     run = bench.run_case(case, domain=ros_domain)
     events = [e[0] for e in run["events"]]
-    assert events.count("goal") == 1
-    assert events.count("goal_unchanged") == 1  # once, the rest is counted
+    assert events.count(Event.GOAL) == 1
+    assert events.count(Event.GOAL_UNCHANGED) == 1  # once, the rest is counted
     assert run["counters"]["goals_unchanged"] == len(repeats) - 1
-    assert events.count("reached") == 1
+    assert events.count(Event.REACHED) == 1
     t, phi, phid, _ = arrays(run)
     assert np.allclose(phi[-1], target, atol=1e-9)
     reached_at = t[np.argmax(np.all(np.isclose(phi, target, atol=1e-9), axis=1))]
@@ -184,18 +185,19 @@ def test_ellipse_trigger_while_running_is_acknowledged_and_runs_again_once_done(
         [],
         lambda t: np.broadcast_to(HOME, np.shape(t) + (6,)),
         actions=[(1, trigger), (500 * MS, trigger), (done, trigger)],
-        mode="autonomous",
+        mode=Mode.AUTONOMOUS,
     )
     run = bench.run_case(case, domain=ros_domain)
     kinds = [e[0] for e in run["events"]]
-    assert kinds.count("goal") == 2 and kinds.count("goal_unchanged") == 1
+    assert kinds.count(Event.GOAL) == 2 and kinds.count(Event.GOAL_UNCHANGED) == 1
     assert (
-        kinds.index("goal_unchanged")
-        < kinds.index("reached")
-        < len(kinds) - 1 - kinds[::-1].index("goal")
+        kinds.index(Event.GOAL_UNCHANGED)
+        < kinds.index(Event.REACHED)
+        < len(kinds) - 1 - kinds[::-1].index(Event.GOAL)
     )
     assert all(r.success for r in replies) and "already" in replies[1].message
-    assert "rejected" not in kinds and run["events"][-1][0] == "goal"  # and it started again
+    # and it started again
+    assert Event.REJECTED not in kinds and run["events"][-1][0] == Event.GOAL
     _, phi, phid, _ = arrays(run)
     assert np.max(np.abs(phid[-1])) > 1e-3
     assert_limits(run)

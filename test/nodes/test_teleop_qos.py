@@ -24,6 +24,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.ros import convert as cv
 from ckcm_ros.ros import qos
+from ckcm_ros.ros.vocabulary import Event, Mode
 
 from .harness import CONFIG, Arm, Probe, events
 
@@ -68,7 +69,7 @@ def last_setpoint(probe) -> np.ndarray:
 
 def test_best_effort_master_drives_teleop(arm):
     probe = arm
-    assert probe.set_parameters(KIN, {"mode": "teleop"})[0].successful
+    assert probe.set_parameters(KIN, {"mode": Mode.TELEOP})[0].successful
     master = MODEL.home_pose() + np.array([0.01, -0.01, 0.0, 0.0, 0.0, 0.02])
     probe.publisher(
         "master/pose", PoseStamped, qos_profile_sensor_data
@@ -82,8 +83,8 @@ def test_best_effort_master_drives_teleop(arm):
         return np.allclose(last_setpoint(probe), master, atol=1e-6)
 
     probe.wait_for(follow, 90, "the setpoint to reach the best-effort master")
-    assert events(probe.box["status"], "resumed")
-    assert not events(probe.box["status"], "incompatible_qos")
+    assert events(probe.box["status"], Event.RESUMED)
+    assert not events(probe.box["status"], Event.INCOMPATIBLE_QOS)
 
 
 def test_incompatible_qos_reported_with_topic_and_policy(arm):
@@ -102,7 +103,7 @@ def test_incompatible_qos_reported_with_topic_and_policy(arm):
     def reported():
         found = {
             (e.get("topic"), e.get("policy"), e.get("peer"))
-            for e in events(probe.box["status"], "incompatible_qos")
+            for e in events(probe.box["status"], Event.INCOMPATIBLE_QOS)
         }
         return {
             ("/goal_pose", "RELIABILITY", "publisher"),
@@ -110,7 +111,7 @@ def test_incompatible_qos_reported_with_topic_and_policy(arm):
         } <= found
 
     probe.wait_for(reported, 30, "both incompatible peers reported on ~/status")
-    e = events(probe.box["status"], "incompatible_qos")[0]
+    e = events(probe.box["status"], Event.INCOMPATIBLE_QOS)[0]
     assert e["level"] == DiagnosticStatus.WARN
 
     def in_diagnostics():

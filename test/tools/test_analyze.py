@@ -22,6 +22,7 @@ from ckcm_ros.bag.mcap_writer import BagWriter
 from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.model.trajectory import EllipseTrajectory
 from ckcm_ros.ros import convert
+from ckcm_ros.ros.vocabulary import Event, Mode
 from ckcm_ros.tools.analysis.cli import analyze_bag, main
 
 DT = 0.01  # control step [s]
@@ -109,7 +110,7 @@ def write_run(bag: Path, namespaces=("/left",), steps=300, overspeed=False) -> d
                 rx + 2 * LATENCY_NS,
             )
         node = f"{pre}/kinematics_node"
-        for i, (ev, lvl, vals) in enumerate(
+        for i, (ev, lvl, vals) in enumerate(  # the wire strings of ckcm_ros.ros.vocabulary
             [
                 ("mode", 0, {"mode": "autonomous"}),
                 ("rejected", 1, {"input": "goal_pose", "reason": "outside workspace"}),
@@ -247,7 +248,7 @@ def test_status_history_is_labelled_and_never_counted_as_faults(tmp_path):
         w.write(ids[m.topic], m.data, m.log_time, m.publish_time)
     old = first - 3600 * 1_000_000_000
     for k in range(25):
-        ev, lvl = ("stale", 1) if k % 2 == 0 else ("resumed", 0)
+        ev, lvl = (Event.STALE, 1) if k % 2 == 0 else (Event.RESUMED, 0)
         w.write(
             ids["/left/kinematics_node/status"],
             serialize_message(_status("/left/kinematics_node", ev, lvl, input="master/pose")),
@@ -256,7 +257,7 @@ def test_status_history_is_labelled_and_never_counted_as_faults(tmp_path):
         )
     w.write(
         ids["/left/kinematics_node/status"],
-        serialize_message(_status("/left/kinematics_node", "mode", 0, mode="teleop")),
+        serialize_message(_status("/left/kinematics_node", Event.MODE, 0, mode=Mode.TELEOP)),
         first + 30,
         old + 30_000_000,
     )
@@ -267,11 +268,14 @@ def test_status_history_is_labelled_and_never_counted_as_faults(tmp_path):
         assert late[key] == live[key], key
     assert late["faults"] == 2  # the two rejected goal poses of the run
     assert late["history"]["count"] == 26 and late["history"]["counts"] == {
-        "stale": 13,
-        "resumed": 12,
-        "mode": 1,
+        Event.STALE: 13,
+        Event.RESUMED: 12,
+        Event.MODE: 1,
     }
-    assert late["history"]["last_mode"] == "teleop" and "stale" in late["history"]["last_fault"]
+    assert (
+        late["history"]["last_mode"] == Mode.TELEOP
+        and Event.STALE in late["history"]["last_fault"]
+    )
     report = (tmp_path / "b" / "report.md").read_text()
     assert "**Status history** (not events of this run): 26 events" in report
 

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from ckcm_ros.model import CkcmModel, CkcmParams
+from ckcm_ros.ros.vocabulary import Event, Mode
 from ckcm_ros.tools.demo import parse_args
 from ckcm_ros.tools.procs import config_dir
 
@@ -126,7 +127,7 @@ def test_demo_one_arm_end_to_end(ros_env, tmp_path):
     # the exact-model check: in lockstep with its own model the platform follows the setpoint to
     # round-off
     check = [
-        s for s in summary["arms"]["/nominal"]["tracking_by_mode"] if s["mode"] == "autonomous"
+        s for s in summary["arms"]["/nominal"]["tracking_by_mode"] if s["mode"] == Mode.AUTONOMOUS
     ][0]
     assert check["position_m"]["peak"] < 1e-6 and check["orientation_rad"]["peak"] < 1e-6, check
     arm = summary["arms"]["/left"]
@@ -135,7 +136,7 @@ def test_demo_one_arm_end_to_end(ros_env, tmp_path):
     # the realistic plant: a heavier payload than the controller's model holds the platform below
     # the setpoint by about (extra weight) / (mass x Kp): far above round-off, far below a
     # millimetre
-    ellipse = [s for s in arm["tracking_by_mode"] if s["mode"] == "autonomous"][0]
+    ellipse = [s for s in arm["tracking_by_mode"] if s["mode"] == Mode.AUTONOMOUS][0]
     assert 1e-6 < ellipse["position_m"]["rms"] < 1e-3 and tr["position_m"]["peak"] < 2e-3, tr
     assert tr["orientation_rad"]["peak"] < 1e-2, tr
 
@@ -153,10 +154,10 @@ def test_demo_one_arm_end_to_end(ros_env, tmp_path):
     modes = [
         m["mode"] for m in arm["events"]["mode_changes"] if m["node"].endswith("kinematics_node")
     ]
-    for mode in ("autonomous", "teleop", "hold"):
+    for mode in (Mode.AUTONOMOUS, Mode.TELEOP, Mode.HOLD):
         assert mode in modes, modes
     assert any(
-        w["event"] == "stale" and w["node"].endswith("kinematics_node")
+        w["event"] == Event.STALE and w["node"].endswith("kinematics_node")
         for w in arm["events"]["warnings"]
     ), "stopping the master must be reported as a stale stream"
     # Nothing is rejected but master poses that arrive stale: the simulated master is clocked by

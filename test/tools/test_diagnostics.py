@@ -12,6 +12,7 @@ import threading
 import pytest
 
 from ckcm_ros.ros.diagnostics import Health
+from ckcm_ros.ros.vocabulary import Event
 
 from ..nodes.harness import wait_until
 
@@ -20,16 +21,17 @@ OK, WARN, ERROR = 0, 1, 2
 
 def test_health_conditions_open_and_close():
     h = Health(recent_s=2.0)
-    h.event("stale", WARN, "actuator/state stale", {"input": "actuator/state"}, now=0.0)
-    h.event("resumed", OK, "setpoint back", {"input": "setpoint"}, now=1.0)  # another input: stays
+    h.event(Event.STALE, WARN, "actuator/state stale", {"input": "actuator/state"}, now=0.0)
+    # another input: the condition stays
+    h.event(Event.RESUMED, OK, "setpoint back", {"input": "setpoint"}, now=1.0)
     assert h.level(100.0) == WARN and "actuator/state stale" in h.message(100.0)
-    h.event("resumed", OK, "actuator/state back", {"input": "actuator/state"}, now=101.0)
+    h.event(Event.RESUMED, OK, "actuator/state back", {"input": "actuator/state"}, now=101.0)
     assert h.level(101.0) == OK and h.message(101.0) == "ok"
-    h.event("endstop", WARN, "an actuator is at a stroke end-stop", {}, now=102.0)
-    h.event("error", ERROR, "non-finite command suppressed", {}, now=102.5)
+    h.event(Event.ENDSTOP, WARN, "an actuator is at a stroke end-stop", {}, now=102.0)
+    h.event(Event.ERROR, ERROR, "non-finite command suppressed", {}, now=102.5)
     assert h.level(103.0) == ERROR
     assert h.level(105.0) == WARN  # the one-off error is no longer recent
-    h.event("endstop_cleared", OK, "endstop cleared", {}, now=106.0)
+    h.event(Event.ENDSTOP_CLEARED, OK, "endstop cleared", {}, now=106.0)
     assert h.level(106.0) == OK
     assert h.values(106.0)["last_fault"].startswith("error:")  # the last fault is still told
 

@@ -20,6 +20,7 @@ import numpy as np
 
 from ckcm_ros.bag.metadata import BagError
 from ckcm_ros.model import CkcmParams
+from ckcm_ros.model.names import FORCE_TERMS
 
 from . import metrics
 from .data import ArmData, load_bag
@@ -205,7 +206,7 @@ def _markdown(
                     "| term | " + " | ".join(f"act{i}" for i in range(1, 7)) + " |",
                     "|---|" + "---|" * 6,
                 ]
-                for term in metrics.FORCE_TERMS:
+                for term in FORCE_TERMS:
                     lines.append(f"| {term} | " + " | ".join(f"{v:.1f}" for v in row[term]) + " |")
                 lines.append("")
         else:

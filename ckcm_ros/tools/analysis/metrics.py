@@ -13,10 +13,11 @@ import numpy as np
 
 from ckcm_ros.model import CkcmParams
 from ckcm_ros.model.geometry import rotation_zyx
+from ckcm_ros.model.names import FORCE_TERMS
+from ckcm_ros.ros.vocabulary import Event
 
 from .data import ArmData, Series
 
-FORCE_TERMS = ("inertial", "velocity", "gravity", "total")
 #: One display unit per quantity, the same in the report, on the console and in the plots: (unit,
 #: factor from SI). Lengths of actuators stay in m, speeds in m/s, forces in N, times in s.
 UNITS = {"position": ("mm", 1e3), "orientation": ("mrad", 1e3), "latency": ("ms", 1e3)}
@@ -260,7 +261,7 @@ def events(arm: ArmData, t0: int, t0_log: int, recording_start: int = 0) -> dict
         kind = e["values"].get("event", "")
         counts[kind] = counts.get(kind, 0) + 1
         t = float(t)
-        if kind == "mode":
+        if kind == Event.MODE:
             modes.append(
                 {
                     "t_s": t,
@@ -269,7 +270,7 @@ def events(arm: ArmData, t0: int, t0_log: int, recording_start: int = 0) -> dict
                     "message": e["message"],
                 }
             )
-        elif kind == "rejected":
+        elif kind == Event.REJECTED:
             key = e["values"].get("input", "?")
             r = rejected.setdefault(key, {"count": 0, "reasons": []})
             r["count"] += 1
@@ -282,7 +283,9 @@ def events(arm: ArmData, t0: int, t0_log: int, recording_start: int = 0) -> dict
     for e in history:
         kind = e["values"].get("event", "")
         hist_counts[kind] = hist_counts.get(kind, 0) + 1
-    last_mode = next((e for e in reversed(history) if e["values"].get("event") == "mode"), None)
+    last_mode = next(
+        (e for e in reversed(history) if e["values"].get("event") == Event.MODE), None
+    )
     last_fault = next((e for e in reversed(history) if e["level"] >= 1), None)
     return {
         "counts": counts,

@@ -11,11 +11,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ckcm_ros.model import CkcmParams  # noqa: E402
+from ckcm_ros.model.names import FORCE_TERMS  # noqa: E402
+from ckcm_ros.ros.vocabulary import Mode  # noqa: E402
 
 from .data import ArmData  # noqa: E402
-from .metrics import FORCE_TERMS, UNITS  # noqa: E402
+from .metrics import UNITS  # noqa: E402
 
-_MODE_COLORS = {"hold": "tab:gray", "autonomous": "tab:green", "teleop": "tab:purple"}
+_MODE_COLORS = {Mode.HOLD: "tab:gray", Mode.AUTONOMOUS: "tab:green", Mode.TELEOP: "tab:purple"}
 
 
 def _mode_lines(axes, modes: list) -> None:

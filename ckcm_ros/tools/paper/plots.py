@@ -15,12 +15,13 @@ import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first
 import numpy as np  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
+from ckcm_ros.model.names import FORCE_TERMS  # noqa: E402
+
 from .data import TABLES  # noqa: E402
 from .study import LINK_MODELS, SINGULAR_SPAN, Study, SweepResult  # noqa: E402
 
 #: PNG metadata without the matplotlib version, so that the files depend on the data only
 _META = {"Software": None}
-_TERMS = ("inertial", "velocity", "gravity", "total")
 _STYLE = {"paper": "-", "point_mass": "--"}
 
 
@@ -39,7 +40,7 @@ def tables_figure(study: Study, path: Path) -> Path:
         for lm in LINK_MODELS:
             run = study.dense[(table.speed, "speed", lm)]
             s = run.times / run.duration
-            for k, term in enumerate(_TERMS):
+            for k, term in enumerate(FORCE_TERMS):
                 ax = dynamic if term in ("inertial", "velocity") else static
                 style = (0, (4, 2)) if term == "gravity" and lm == "paper" else _STYLE[lm]
                 ax.plot(
@@ -52,7 +53,7 @@ def tables_figure(study: Study, path: Path) -> Path:
                     label=f"{term}, ours ({lm} links)",
                 )
         pub = table.array
-        for k, term in enumerate(_TERMS):
+        for k, term in enumerate(FORCE_TERMS):
             paper.plot(
                 pub[:, 0] / table.duration,
                 pub[:, k + 1],
