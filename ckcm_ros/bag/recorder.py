@@ -12,14 +12,14 @@ Usage::
     # recover a bag whose recorder was killed (writes metadata.yaml)
     ckcm_recorder --reindex DIR
 
-How nothing gets lost: every topic has a serialized (raw) subscription whose callback only puts
-``(topic, CDR bytes, receive time, source time, sequence number)`` on an unbounded queue; a writer
-thread drains the queue into :class:`~ckcm_ros.bag.mcap_writer.BagWriter`. The subscription
-requests the QoS its publishers offer (reliable if all are, transient-local if all are, as rosbag2
-does) with a deep history, so DDS never discards a sample while the executor catches up. Possible
-losses are counted, not hidden: DDS "message lost" events and gaps in a single publisher's
-sequence numbers are reported per topic at the end (and stored in ``metadata.yaml``
-``custom_data``).
+How nothing gets lost: every topic has a serialized (raw) subscription; a take thread
+(:class:`_TakeLoop`) waits on them and puts ``(topic, CDR bytes, receive time, source time,
+sequence number)`` on an unbounded queue; a writer thread drains the queue into
+:class:`~ckcm_ros.bag.mcap_writer.BagWriter`. The subscription requests the QoS its publishers
+offer (reliable if all are, transient-local if all are, as rosbag2 does) with a deep history, so
+DDS never discards a sample while the take thread catches up. Possible losses are counted, not
+hidden: DDS "message lost" events and gaps in a single publisher's sequence numbers are reported
+per topic at the end (and stored in ``metadata.yaml`` ``custom_data``).
 """
 
 from __future__ import annotations
@@ -178,6 +178,7 @@ class Recorder:
             args=(self.queue, writer, self.stats, self.status, on_error),
         )
         self._thread.start()
+        self._taken = _TakeLoop(node.context, self.queue, on_error)
         self.discover()
         self._timer = node.create_timer(poll_s, self.discover) if discovery else None
 
@@ -222,51 +223,24 @@ class Recorder:
         self.stats.append(st)
         self._known[name] = tid
         self.queue.put((-1, name, msgtype, [qos_to_dict(q) for q in offered]))
-        put = self.queue.put
-        holder: list = []
-
-        def on_message(data: bytes, info: dict, _tid=tid, _put=put, _cls=cls) -> None:
-            _put(
-                (
-                    _tid,
-                    data,
-                    info["received_timestamp"] or time.time_ns(),
-                    info["source_timestamp"],
-                    info["publication_sequence_number"],
-                )
-            )
-            # Take what else is waiting on this subscription right here: one executor round per
-            # burst instead of per message (the executor's per-callback cost dominates at kHz
-            # rates).
-            handle = holder[0].handle
-            with handle:
-                for _ in range(BURST):
-                    taken = handle.take_message(_cls, True)
-                    if taken is None:
-                        break
-                    data, info = taken
-                    _put(
-                        (
-                            _tid,
-                            data,
-                            info["received_timestamp"] or time.time_ns(),
-                            info["source_timestamp"],
-                            info["publication_sequence_number"],
-                        )
-                    )
+        feed = _Feed(tid, cls)
 
         def on_lost(event, _st=st) -> None:
             _st.lost_events += int(getattr(event, "total_count_change", 1) or 1)
 
         events = SubscriptionEventCallbacks(message_lost=on_lost)
+        group = self._taken.group
         try:
             sub = self.node.create_subscription(
-                cls, name, on_message, qos, raw=True, event_callbacks=events
+                cls, name, _never, qos, raw=True, event_callbacks=events, callback_group=group
             )
         except Exception:  # rmw without the message-lost event: subscribe without it
-            sub = self.node.create_subscription(cls, name, on_message, qos, raw=True)
-        holder.append(sub)
+            sub = self.node.create_subscription(
+                cls, name, _never, qos, raw=True, callback_group=group
+            )
+        feed.sub = sub
         self._subs.append(sub)
+        self._taken.add(feed)
         self.node.get_logger().info(
             f"recording {name} [{msgtype}] "
             f"({'reliable' if reliable else 'best effort'}, "
@@ -308,6 +282,7 @@ class Recorder:
     def stop(self) -> None:
         """Stop subscribing, write everything queued and close the bag."""
         self.stop_discovery()
+        self._taken.stop()
         for sub in self._subs:
             self.node.destroy_subscription(sub)
         self._subs.clear()
@@ -329,6 +304,122 @@ class Recorder:
         )
         self.writer.close()
         self.drops = drops
+
+
+def _never(_msg) -> None:
+    """The callback of a recorded topic: never called, `_TakeLoop` takes its messages."""
+    raise AssertionError("recorded topics are taken by the take loop")
+
+
+@dataclass
+class _Feed:
+    """A recorded topic for the take loop: its index in the stats, message class, subscription."""
+
+    tid: int
+    cls: type
+    sub: object = None
+
+
+class _TakeLoop:
+    """A thread that waits on the recorded subscriptions and takes their messages in bursts.
+
+    An rclpy executor costs about 300 us of CPU per message that arrives alone (it rebuilds its
+    wait set from every entity of the node and dispatches through generators), and its faster
+    EventsExecutor cannot pass a message's info (the source timestamp and sequence number the bag
+    needs) to a raw subscription. This loop keeps one wait set of the recorded subscriptions only
+    and takes ``(CDR bytes, info)`` pairs itself. The executor still runs the node's discovery
+    timer and the subscriptions' message-lost events (callback group :class:`_TakenElsewhere`).
+    New subscriptions join the wait set within ``WAIT_NS``; DDS holds their messages meanwhile.
+    """
+
+    WAIT_NS = 50_000_000
+
+    def __init__(self, context, out: queue.SimpleQueue, on_error=lambda: None) -> None:
+        from rclpy.callback_groups import ReentrantCallbackGroup
+        from rclpy.subscription import Subscription
+
+        class _TakenElsewhere(ReentrantCallbackGroup):
+            def can_execute(self, entity) -> bool:
+                return not isinstance(entity, Subscription) and super().can_execute(entity)
+
+            def beginning_execution(self, entity) -> bool:
+                return not isinstance(entity, Subscription) and super().beginning_execution(entity)
+
+        self.group = _TakenElsewhere()
+        self._context = context
+        self._out = out
+        self._feeds: list[_Feed] = []
+        self._stop = threading.Event()
+        self._on_error = on_error
+        self._thread = threading.Thread(target=self._guarded, name="bag-take", daemon=True)
+        self._thread.start()
+
+    def add(self, feed: _Feed) -> None:
+        """Take the messages of ``feed`` from now on."""
+        self._feeds = [*self._feeds, feed]  # replaced, never changed: the loop reads it lock-free
+
+    def stop(self) -> None:
+        """Stop taking (before the subscriptions are destroyed)."""
+        self._stop.set()
+        self._thread.join()
+
+    def _guarded(self) -> None:
+        """Run the loop; a failure stops the recording loudly (one line), it does not hang it."""
+        try:
+            self._run()
+        except Exception as exc:
+            print(f"recorder: taking messages failed: {exc}", file=sys.stderr, flush=True)
+            self._on_error()
+
+    def _run(self) -> None:
+        from contextlib import ExitStack
+
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+        feeds: list[_Feed] = []
+        wait_set = None
+        with ExitStack() as held:
+            while not self._stop.is_set():
+                if self._feeds is not feeds:  # a topic was added: a new wait set
+                    held.close()
+                    feeds = self._feeds
+                    for f in feeds:
+                        held.enter_context(f.sub.handle)
+                    held.enter_context(self._context.handle)
+                    wait_set = (
+                        _rclpy.WaitSet(len(feeds), 0, 0, 0, 0, 0, self._context.handle)
+                        if feeds
+                        else None
+                    )
+                if wait_set is None:
+                    self._stop.wait(self.WAIT_NS * 1e-9)
+                    continue
+                wait_set.clear_entities()
+                for f in feeds:
+                    wait_set.add_subscription(f.sub.handle)
+                wait_set.wait(self.WAIT_NS)
+                ready = wait_set.get_ready_entities("subscription")
+                for f in feeds:
+                    if f.sub.handle.pointer in ready:
+                        self._take(f)
+
+    def _take(self, feed: _Feed) -> None:
+        """Queue what waits on ``feed``'s subscription, up to BURST messages."""
+        take, put, cls, tid = feed.sub.handle.take_message, self._out.put, feed.cls, feed.tid
+        for _ in range(BURST):
+            taken = take(cls, True)
+            if taken is None:
+                return
+            data, info = taken
+            put(
+                (
+                    tid,
+                    data,
+                    info["received_timestamp"] or time.time_ns(),
+                    info["source_timestamp"],
+                    info["publication_sequence_number"],
+                )
+            )
 
 
 def _default_name() -> str:
@@ -532,10 +623,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _spin(executor, stop: threading.Event) -> None:
-    """Spin until the executor is shut down.
+    """Spin until the executor is shut down (the discovery timer and the message-lost events).
 
-    The experimental EventsExecutor of Jazzy's rclpy wheels fails on raw subscriptions, so this is
-    the standard single-threaded executor.
+    The recorded messages themselves are taken by :class:`_TakeLoop`.
     """
     try:
         executor.spin()

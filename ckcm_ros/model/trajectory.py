@@ -23,13 +23,14 @@ import numpy as np
 from .ckcm import CkcmModel
 
 Array = np.ndarray
-PathFn = Callable[[Array], tuple[Array, Array, Array]]
+#: a path: s (an array, or a float for one sample) -> (phi, dphi/ds, d2phi/ds2), each (..., 6)
+PathFn = Callable[[Array | float], tuple[Array, Array, Array]]
 
 #: samples of s used to find the peak actuator speed and acceleration of a path
 _PEAK_SAMPLES = 4001
 
 
-def quintic(tau: Array | float) -> tuple[Array, Array, Array]:
+def quintic(tau: Array | float) -> tuple[Array | float, Array | float, Array | float]:
     """Rest-to-rest time law s(tau) and its first two derivatives with respect to tau.
 
     ``tau`` is clamped to [0, 1]; a float gives floats (the control step samples one time).
@@ -58,7 +59,7 @@ class TimedPath:
         phi, dphi, ddphi = self._path(s)
         sd, sdd = ds / self.duration, dds / self.duration**2
         if np.ndim(sd):
-            sd, sdd = sd[..., None], sdd[..., None]
+            sd, sdd = np.asarray(sd)[..., None], np.asarray(sdd)[..., None]
         return phi, dphi * sd, ddphi * (sd * sd) + dphi * sdd
 
     @property

@@ -218,13 +218,13 @@ class ActuatorSimNode(CkcmNode):
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.last_watchdog = self.steady.now().nanoseconds
 
-        self.clock_pub = self.create_publisher(ClockMsg, "/clock", qos.CONTROL)
+        self.clock_pub = self.create_publisher(ClockMsg, "/clock", qos.CONTROL_OUT)
         # the per-step messages as CDR bytes (ckcm_ros.ros.cdr)
         self.clock_wire = ClockWire()
         self.joints_wire = JointStateWire()  # actuator/state out, actuator/command in
         self.pose_wire = PoseStampedWire(self.base_frame)
-        self.state_pub = self.control_publisher(JointState, "actuator/state", qos.CONTROL)
-        self.pose_pub = self.control_publisher(PoseStamped, "platform/pose", qos.CONTROL)
+        self.state_pub = self.control_publisher(JointState, "actuator/state", qos.CONTROL_OUT)
+        self.pose_pub = self.control_publisher(PoseStamped, "platform/pose", qos.CONTROL_OUT)
         self.marker_pub = self.create_publisher(MarkerArray, "platform/markers", qos.MARKERS)
         self.control_subscription(JointState, "actuator/command", self.on_command, qos.CONTROL)
         if c["lockstep"]:

@@ -226,9 +226,9 @@ class InverseDynamicsNode(CkcmNode):
         self.clipped = False
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
 
-        self.cmd_pub = self.control_publisher(JointState, "actuator/command", qos.CONTROL)
+        self.cmd_pub = self.control_publisher(JointState, "actuator/command", qos.CONTROL_OUT)
         self.terms_pub = self.create_publisher(
-            Float64MultiArray, "actuator/force_terms", qos.CONTROL
+            Float64MultiArray, "actuator/force_terms", qos.CONTROL_OUT
         )
         # the per-step messages as CDR bytes (ckcm_ros.ros.cdr)
         self.joints_wire = JointStateWire()  # actuator/state in, actuator/command out

@@ -242,7 +242,7 @@ class KinematicsNode(CkcmNode):
         self.pose_period: int | None = None  # sim time: the simulation's step [ns]
         self.last_pose: int | None = None
 
-        self.pub = self.control_publisher(MultiDOFJointTrajectory, "setpoint", qos.CONTROL)
+        self.pub = self.control_publisher(MultiDOFJointTrajectory, "setpoint", qos.CONTROL_OUT)
         # the per-step messages as CDR bytes (ckcm_ros.ros.cdr)
         self.setpoint_wire = SetpointWire(self.base_frame, self.payload_frame)
         self.pose_wire = PoseStampedWire(self.base_frame)  # platform/pose and master/pose in

@@ -4,6 +4,11 @@
   keep-last 10, volatile. Lockstep must not lose a message; at most one or two messages are in
   flight per step, so a depth of 10 never drops one, and keep-last bounds the memory if a
   subscriber stalls.
+* ``CONTROL_OUT``: the same for the publishers of those topics (and ``actuator/force_terms``), with
+  a history of 1000 messages (1 s of the loop). A reliable writer keeps every message that a reader
+  has not acknowledged yet only up to its depth: with 10, a recorder that falls 10 ms behind (a
+  disk write, a scheduler hiccup) loses messages. Depth is no part of QoS compatibility, so this
+  changes no match; it costs about 0.3 MB per topic.
 * ``MASTER`` (master/pose): best-effort, keep-last 10, volatile. A best-effort subscription matches
   both reliable publishers (``ros2 topic pub``, the default of most nodes) and best-effort ones
   (sensor drivers, ``SensorDataQoS``); a reliable one would lock the latter out. The trade-off:
@@ -42,6 +47,12 @@ from ckcm_ros.ros.vocabulary import Event
 CONTROL = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+CONTROL_OUT = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
