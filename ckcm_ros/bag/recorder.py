@@ -326,24 +326,30 @@ class _TakeLoop:
     An rclpy executor costs about 300 us of CPU per message that arrives alone (it rebuilds its
     wait set from every entity of the node and dispatches through generators), and its faster
     EventsExecutor cannot pass a message's info (the source timestamp and sequence number the bag
-    needs) to a raw subscription. This loop keeps one wait set of the recorded subscriptions only
-    and takes ``(CDR bytes, info)`` pairs itself. The executor still runs the node's discovery
-    timer and the subscriptions' message-lost events (callback group :class:`_TakenElsewhere`).
-    New subscriptions join the wait set within ``WAIT_NS``; DDS holds their messages meanwhile.
+    needs) to a raw subscription. This loop keeps one wait set of the recorded subscriptions and
+    their events (message lost) and takes ``(CDR bytes, info)`` pairs itself; the executor runs
+    only the node's discovery timer. (An executor must not wait on a subscription's events while
+    another thread takes its messages: rmw wakes event waiters on every sample, and the executor
+    spun at 100 % CPU.) New subscriptions join the wait set within ``WAIT_NS``; DDS holds their
+    messages meanwhile.
     """
 
     WAIT_NS = 50_000_000
 
     def __init__(self, context, out: queue.SimpleQueue, on_error=lambda: None) -> None:
-        from rclpy.callback_groups import ReentrantCallbackGroup
-        from rclpy.subscription import Subscription
+        from rclpy.callback_groups import CallbackGroup
 
-        class _TakenElsewhere(ReentrantCallbackGroup):
+        class _TakenElsewhere(CallbackGroup):
+            """Executors run nothing of this group: the take loop serves it."""
+
             def can_execute(self, entity) -> bool:
-                return not isinstance(entity, Subscription) and super().can_execute(entity)
+                return False
 
             def beginning_execution(self, entity) -> bool:
-                return not isinstance(entity, Subscription) and super().beginning_execution(entity)
+                return False
+
+            def ending_execution(self, entity) -> None:
+                pass
 
         self.group = _TakenElsewhere()
         self._context = context
@@ -383,11 +389,14 @@ class _TakeLoop:
                 if self._feeds is not feeds:  # a topic was added: a new wait set
                     held.close()
                     feeds = self._feeds
+                    events = [h for f in feeds for h in f.sub.event_handlers]
                     for f in feeds:
                         held.enter_context(f.sub.handle)
+                    for h in events:
+                        held.enter_context(h)
                     held.enter_context(self._context.handle)
                     wait_set = (
-                        _rclpy.WaitSet(len(feeds), 0, 0, 0, 0, 0, self._context.handle)
+                        _rclpy.WaitSet(len(feeds), 0, 0, 0, 0, len(events), self._context.handle)
                         if feeds
                         else None
                     )
@@ -397,11 +406,18 @@ class _TakeLoop:
                 wait_set.clear_entities()
                 for f in feeds:
                     wait_set.add_subscription(f.sub.handle)
+                for h in events:
+                    h.add_to_wait_set(wait_set)
                 wait_set.wait(self.WAIT_NS)
                 ready = wait_set.get_ready_entities("subscription")
                 for f in feeds:
                     if f.sub.handle.pointer in ready:
                         self._take(f)
+                for h in events:
+                    if h.is_ready(wait_set):
+                        taken = h.take_data()
+                        if taken:
+                            h.callback(taken)
 
     def _take(self, feed: _Feed) -> None:
         """Queue what waits on ``feed``'s subscription, up to BURST messages."""
@@ -623,7 +639,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _spin(executor, stop: threading.Event) -> None:
-    """Spin until the executor is shut down (the discovery timer and the message-lost events).
+    """Spin until the executor is shut down (the discovery timer).
 
     The recorded messages themselves are taken by :class:`_TakeLoop`.
     """
