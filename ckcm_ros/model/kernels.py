@@ -101,6 +101,9 @@ def apply(kernel, vectors, c: np.ndarray, *rest):
     >>> l.shape, J.shape
     ((2, 3, 6), (2, 3, 6, 6))
     """
+    if _one_pose(vectors, c):  # the control step's case, without the general checks
+        out = kernel(*[v.reshape(1, 6) for v in vectors], c.reshape(1, N_CONSTANTS), *rest)
+        return tuple([o[0] for o in out]) if type(out) is tuple else out[0]
     vs = [np.asarray(v, dtype=np.float64) for v in vectors]
     c = np.asarray(c, dtype=np.float64)
     shapes = {v.shape for v in vs}
@@ -126,6 +129,14 @@ def apply(kernel, vectors, c: np.ndarray, *rest):
     if lead:
         return tuple([o.reshape(lead + o.shape[1:]) for o in out])
     return tuple([o[0] for o in out])
+
+
+def _one_pose(vectors, c) -> bool:
+    """True if every vector is one writeable float64 (6,) array and c one constants vector."""
+    for v in (*vectors, c):
+        if type(v) is not np.ndarray or v.dtype != np.float64 or not v.flags.writeable:
+            return False
+    return c.shape == (N_CONSTANTS,) and all(v.shape == (6,) for v in vectors)
 
 
 # --------------------------------------------------------------------------- single-pose helpers

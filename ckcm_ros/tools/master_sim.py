@@ -44,7 +44,7 @@ def master_path(
     """The master pose phi (..., 6) at times t [s] since the stream began (``center`` if t < 0)."""
     t = np.maximum(np.asarray(t, dtype=float), 0.0)
     w = 2.0 * math.pi * frequency
-    s = quintic(t / fade)[0] if fade > 0 else np.ones_like(t)
+    s = np.asarray(quintic(t / fade)[0]) if fade > 0 else np.ones_like(t)
     waves = np.stack(
         [
             amp_pos[0] * np.sin(w * t),
