@@ -41,7 +41,7 @@ setup(
             "ckcm_inverse_dynamics = ckcm_ros.nodes:inverse_dynamics_main",
             "ckcm_actuator_sim = ckcm_ros.nodes:actuator_sim_main",
             "ckcm_arm = ckcm_ros.nodes:arm_main",
-            "ckcm_recorder = ckcm_ros.bag.recorder:main",
+            "ckcm_recorder = ckcm_ros.bag:recorder_main",
             "ckcm_player = ckcm_ros.bag.player:main",
             "ckcm_demo = ckcm_ros.tools.demo:main",
             "ckcm_analyze = ckcm_ros.tools.analyze:main",

@@ -35,6 +35,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ckcm_ros.ros import signals
+
 from . import msgdefs
 from .cli import add_realtime_option, apply_realtime, split_ros_args
 from .mcap_writer import BagWriteError, BagWriter, available_compressions
@@ -431,6 +433,7 @@ def main(argv: list[str] | None = None) -> int:
     own, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(own)
     if args.reindex is not None:
+        signals.default_actions()  # a reindex cut short must not end with status 0
         return _reindex(args.reindex)
     names = list(args.topics) + list(args.topic_list)
     if not (args.all or args.regex or names):
@@ -443,6 +446,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"recorder: error: bad regular expression ({exc})", file=sys.stderr)
         return 2
     out = args.output or Path(_default_name())
+    # From the first file written on, a stop signal ends the recording as a complete bag.
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     try:
         writer = BagWriter(
             out,
@@ -457,9 +464,6 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     sched = apply_realtime(args.realtime)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
     rclpy.init(args=["recorder", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("recorder", start_parameter_services=False)
     selection = Selection(

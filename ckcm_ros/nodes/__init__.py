@@ -1,20 +1,18 @@
 """The nodes of one arm and their executables.
 
-Each entry point installs the quiet stop of :mod:`ckcm_ros.ros.signals` before it imports its node
-(rclpy, numpy and the compiled kernels take about a second), so that a SIGINT or SIGTERM at any
-moment of start-up ends the process with status 0 and no traceback.
+Each entry point runs its node through :func:`ckcm_ros.ros.signals.start`: the quiet stop is
+installed before the node's module is imported (rclpy, numpy and the compiled kernels take about a
+second), so that a SIGINT or SIGTERM at any moment of start-up ends the process with status 0
+and no traceback, and the process ends as soon as the node has shut down.
 """
 
 from __future__ import annotations
-
-import importlib
 
 from ckcm_ros.ros import signals
 
 
 def _start(module: str) -> None:
-    signals.install()
-    importlib.import_module(f"ckcm_ros.nodes.{module}").main()
+    signals.start(f"ckcm_ros.nodes.{module}")
 
 
 def kinematics_main() -> None:

@@ -1,18 +1,28 @@
 """How a ckcm_ros process stops on SIGINT / SIGTERM: status 0, at any moment, no traceback.
 
-An executable installs `stop_quietly` before its heavy imports (``ckcm_ros.nodes`` entry points).
-While the imports run and rclpy starts, a signal ends the process at once with status 0; once
+An executable runs through :func:`start`, which installs `stop_quietly` before it imports the
+executable's module (rclpy, numpy and the compiled kernels take about a second). While the imports
+run and rclpy starts, a signal ends the process at once with status 0; once
 :func:`ckcm_ros.ros.node.run` spins, rclpy's own handler shuts the context down and this one only
 notes that a stop was requested, so that an executor call which fails under the shutdown is known
-to be the shutdown. This module imports nothing heavy. What remains uncovered is the interpreter's
-own start (about 0.1 s before the entry point's first line), where Python's default handlers act.
+to be the shutdown. When ``main`` returns, everything ROS is released (nodes destroyed, context
+shut down, a bag closed), and the process ends at once with its status: the interpreter's own
+teardown of numpy, numba and rclpy would take another 0.3 s on an idle machine and more than 1 s
+on a loaded one, beyond the 2 s a stop may take. This module imports nothing heavy.
+
+What remains uncovered is the interpreter's own start, before the first line of the entry point
+(about 45 ms from the exec on an idle machine, most of it the site packages): Python's default
+actions apply there (SIGINT: killed by the signal, or a KeyboardInterrupt traceback once Python's
+own handler is in; SIGTERM: killed by the signal).
 """
 
 from __future__ import annotations
 
+import importlib
 import os
 import signal
 import sys
+from typing import NoReturn
 
 #: Signals that end a node: Ctrl-C and SIGTERM.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -33,15 +43,46 @@ def stop_quietly(signum, frame) -> None:
     """
     StopState.requested = True
     if not StopState.spinning:
-        for stream in (sys.stdout, sys.stderr):
-            try:
-                stream.flush()
-            except (OSError, ValueError):  # a closed or broken stream: nothing left to flush
-                pass
-        os._exit(0)
+        exit_now(0)
+
+
+def exit_now(status: int) -> NoReturn:
+    """End the process with ``status`` now: stdout and stderr flushed, no interpreter teardown."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed or broken stream: nothing left to flush
+            pass
+    os._exit(status)
 
 
 def install() -> None:
     """Make `stop_quietly` the handler of every stop signal (call from the main thread)."""
     for sig in STOP_SIGNALS:
         signal.signal(sig, stop_quietly)
+
+
+def start(module: str) -> NoReturn:
+    """Run the ``main()`` of ``module`` as an executable (a console script's entry point).
+
+    The quiet stop is installed before ``module`` is imported; the status ``main`` returns or
+    raises (SystemExit) ends the process at once (`exit_now`, see the module docstring). Any other
+    exception keeps its traceback and status 1, as Python gives them.
+    """
+    install()
+    try:
+        status = importlib.import_module(module).main()
+    except SystemExit as done:
+        status = done.code
+    if status is None or isinstance(status, int):
+        exit_now(status or 0)
+    raise SystemExit(status)  # a message instead of a status: Python prints it, status 1
+
+
+def default_actions() -> None:
+    """Give every stop signal its default action back: the process ends, killed by the signal.
+
+    For work that must not report success when it is cut short (``ckcm_recorder --reindex``).
+    """
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, signal.SIG_DFL)

@@ -1,17 +1,18 @@
 """Faults of issue 9 reproduced from outside, on the real executables.
 
-* every node exits 0, within 2 s and without a traceback, on SIGINT or SIGTERM during its imports
-and
-  while it runs;
+* every node exits 0, within 2 s and without a traceback, on SIGINT or SIGTERM at random moments
+  while messages flow through it and at random moments of its start-up (its imports); so does
+  ``ckcm_arm``, and the recorder, which leaves no bag or a complete one;
 * the setpoint stream stops (kinematics_node killed) while free-running: inverse_dynamics_node
-brakes
-  to rest (no commanded-length step, no command at f_max) and blames the setpoint stream; in
-  lockstep it reports setpoint staleness, never actuator/state;
+  brakes to rest (no commanded-length step, no command at f_max) and blames the setpoint stream;
+  in lockstep it reports setpoint staleness, never actuator/state;
 * the simulation restarts mid-move (its clock starts again): the plan ends, ``time_jump`` is
-reported,
-  the old motion never replays.
+  reported, the old motion never replays.
 """
 
+import os
+import random
+import shutil
 import signal
 import subprocess
 import tempfile
@@ -64,62 +65,130 @@ def _wait(predicate, timeout: float, what: str):
     return wait_until(predicate, timeout, what, poll=0.005)
 
 
-def _stop_and_check(popen: subprocess.Popen, log: Path, sig: int, moment: str) -> None:
-    sent = time.monotonic()
-    popen.send_signal(sig)
+def _check_stop(popen: subprocess.Popen, log: Path, sig: int, sent: float, moment: str) -> None:
+    """The process signalled ``sig`` at ``sent`` exits 0 within STOP_WITHIN, with no traceback."""
+    name = signal.Signals(sig).name
     try:
-        rc = popen.wait(10.0)
+        rc = popen.wait(max(0.0, sent + 10.0 - time.monotonic()))
     except subprocess.TimeoutExpired as err:
         popen.kill()
         popen.wait()
-        raise AssertionError(
-            f"no exit within 10 s of {signal.Signals(sig).name} {moment}"
-        ) from err
+        raise AssertionError(f"no exit within 10 s of {name} {moment}") from err
     took = time.monotonic() - sent
     text = log.read_text()
-    assert rc == 0, f"rc {rc} after {signal.Signals(sig).name} {moment}:\n{text[-2000:]}"
-    assert "Traceback" not in text, (
-        f"traceback after {signal.Signals(sig).name} {moment}:\n{text[-2000:]}"
-    )
-    assert took < STOP_WITHIN, f"{took:.2f} s to exit after {signal.Signals(sig).name} {moment}"
+    assert rc == 0, f"rc {rc} after {name} {moment}:\n{text[-2000:]}"
+    assert "Traceback" not in text, f"traceback after {name} {moment}:\n{text[-2000:]}"
+    assert took < STOP_WITHIN, f"{took:.2f} s to exit after {name} {moment}"
 
 
-@pytest.mark.parametrize("name", [n for n, _ in NODE_YAMLS] + ["ckcm_arm"])
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_stop_signal_at_any_moment(name, sig, ros_env, ros_domain, tmp_path):
-    """A stop signal during the imports and once the node is on the graph.
+def _seeded(name: str) -> random.Random:
+    """The test's random moments: ``CKCM_TEST_SEED`` draws others (it must pass for any)."""
+    return random.Random(f"{os.environ.get('CKCM_TEST_SEED', '20261214')}-{name}")
 
-    During the imports: 0.2 s and 0.6 s after the interpreter is up (the heavy imports take about a
-    second).
+
+#: output topic of each node executable: its messages show that the loop runs through it
+OUTPUT = {
+    "kinematics_node": ("setpoint", MultiDOFJointTrajectory),
+    "inverse_dynamics_node": ("actuator/command", JointState),
+    "actuator_sim_node": ("actuator/state", JointState),
+}
+#: arms started; each of its three nodes is stopped once
+FLOW_STOPS = 30
+#: the arms are started until this much wall time has passed [s] (fewer on a slow machine)
+FLOW_BUDGET = 120.0
+
+
+def test_stop_signal_at_random_moments_while_messages_flow(ros_env, ros_domain, tmp_path):
+    """SIGINT or SIGTERM at a random moment of a running loop: status 0 within 2 s, no traceback.
+
+    Each arm's three executables are stopped, each at its own moment drawn within 0.3 s after the
+    output of every node shows that messages flow through it (a callback, a publish or a take is
+    then under way at almost any moment). The simulation runs free, so that messages keep flowing
+    through the nodes still running.
     """
-    yaml = dict(NODE_YAMLS).get(name)
-    args = ["--ros-args", *node_args(node_yaml=yaml)]
-    expected = {n.strip("/") for n in (KIN, IDN, SIM)} if name == "ckcm_arm" else {name}
+    draw = _seeded("flow")
     probe = Probe(ros_domain)
+    flowed = dict.fromkeys(OUTPUT, 0)
+
+    def counter(name):
+        return lambda _msg: flowed.__setitem__(name, flowed[name] + 1)
+
+    for name, (topic, mtype) in OUTPUT.items():
+        probe.node.create_subscription(mtype, topic, counter(name), qos.CONTROL)
+    end = time.monotonic() + FLOW_BUDGET
+    stops = 0
     try:
-        for moment in ("0.2 s into start-up", "0.6 s into start-up", "running"):
-            log = tmp_path / f"{name}-{sig}-{moment[:3]}.log"
-            with open(log, "w") as out:
-                popen = subprocess.Popen(
-                    [exe(name), *args], env=ros_env, stdout=out, stderr=subprocess.STDOUT
-                )
+        while stops < FLOW_STOPS and (stops == 0 or time.monotonic() < end):
+            (tmp_path / str(stops)).mkdir()
+            arm = Arm(ros_env, tmp_path / str(stops), sim=["-p", "lockstep:=false"])
+            try:
+                seen = dict(flowed)
                 _wait(
-                    lambda popen=popen: _caught(popen.pid, signal.SIGINT),
-                    10,
-                    "the interpreter to start",
+                    lambda seen=seen: all(flowed[n] > seen[n] + 2 for n in OUTPUT),
+                    60,
+                    f"messages through every node (arm {stops})",
                 )
-                if moment == "running":
-                    _wait(
-                        lambda: expected <= set(probe.node.get_node_names()), 60, "the node to run"
-                    )
-                else:
-                    time.sleep(
-                        float(moment.split()[0])
-                    )  # the moment itself is the input of this test
-                    assert popen.poll() is None
-                _stop_and_check(popen, log, sig, moment)
+                flowing = time.monotonic()
+                sent = []
+                for moment, name in sorted((draw.uniform(0.0, 0.3), n) for n in OUTPUT):
+                    time.sleep(max(0.0, flowing + moment - time.monotonic()))  # the input
+                    proc, sig = arm[name], draw.choice((signal.SIGINT, signal.SIGTERM))
+                    assert proc.popen.poll() is None, proc.text()[-2000:]
+                    proc.popen.send_signal(sig)
+                    sent.append((proc, sig, time.monotonic(), f"{moment:.3f} s into the flow"))
+                for proc, sig, at, moment in sent:
+                    _check_stop(proc.popen, proc.log_path, sig, at, f"{moment} (arm {stops})")
+            finally:
+                arm.stop()
+            stops += 1
     finally:
         probe.close()
+    print(f"{stops} stops of each node while messages flowed")
+
+
+#: start-up moments are drawn within this of the exec [s] (the heavy imports take about a second)
+START_UP = 1.5
+#: stop signals sent to each executable during its start-up
+START_UP_STOPS = 8
+
+
+@pytest.mark.parametrize("name", [n for n, _ in NODE_YAMLS] + ["ckcm_arm", "ckcm_recorder"])
+def test_stop_signal_at_random_moments_of_start_up(name, ros_env, tmp_path):
+    """SIGINT or SIGTERM at a random moment of start-up: status 0 within 2 s, no traceback.
+
+    The moment is drawn from the interpreter's first START_UP seconds, from the instant the quiet
+    stop is installed (both signals caught: Python itself catches only SIGINT); before it, in the
+    interpreter's own start, Python's default actions apply (ckcm_ros/ros/signals.py). A recorder
+    stopped that early leaves no bag or a complete one.
+    """
+    draw = _seeded(name)
+    bag = tmp_path / "bag"
+    if name == "ckcm_recorder":
+        args = ["-o", str(bag), "-a"]
+    else:
+        args = ["--ros-args", *node_args(node_yaml=dict(NODE_YAMLS).get(name))]
+    for k in range(START_UP_STOPS):
+        log = tmp_path / f"{name}-{k}.log"
+        with open(log, "w") as out:
+            started = time.monotonic()
+            popen = subprocess.Popen(
+                [exe(name), *args], env=ros_env, stdout=out, stderr=subprocess.STDOUT
+            )
+            _wait(
+                lambda popen=popen: _caught(popen.pid, signal.SIGTERM),
+                10,
+                "the quiet stop to be installed",
+            )
+            quiet = time.monotonic() - started
+            moment = started + draw.uniform(quiet, START_UP)
+            time.sleep(max(0.0, moment - time.monotonic()))  # the moment is the test's input
+            sig = draw.choice((signal.SIGINT, signal.SIGTERM))
+            popen.send_signal(sig)
+            sent = time.monotonic()
+            _check_stop(popen, log, sig, sent, f"{sent - started:.3f} s into start-up")
+        if bag.exists():
+            assert (bag / "metadata.yaml").exists(), f"a bag without metadata after stop {k}"
+            shutil.rmtree(bag)
 
 
 @pytest.fixture
