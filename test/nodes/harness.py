@@ -5,7 +5,7 @@ Real node processes (the console scripts) and a real rclpy probe node.
 ``Arm`` starts the three executables as ``ros2 run`` would (``.venv/bin/ckcm_* --ros-args``) on the
 test's own ROS domain; ``Probe`` is an rclpy node in the test process, spun by a background
 executor, that records every message of the topics it is asked to watch and can publish and set
-parameters.
+parameters; it can also host a node of the package in its executor (``Probe.host``).
 """
 
 from __future__ import annotations
@@ -174,6 +174,7 @@ class Probe:
         self.executor.add_node(self.node)
         self.msgs: dict[str, list] = {}
         self.pubs: dict[str, Any] = {}
+        self.hosted: list[Node] = []
         self._lock = threading.Lock()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -258,9 +259,23 @@ class Probe:
         assert future.done(), f"{service} timed out"
         return future.result()
 
+    def host(self, factory: Callable[[rclpy.Context], Node]) -> Node:
+        """Build a node in the probe's context (``factory(context)``), spun by its executor.
+
+        A node of the package under test then runs in a real executor, its callbacks called by
+        rclpy for real messages.
+        """
+        with self._lock:
+            node = factory(self.context)
+            self.hosted.append(node)
+        self.executor.add_node(node)
+        return node
+
     def close(self) -> None:
         self.context.try_shutdown()
         self._thread.join(2.0)
+        for node in self.hosted:
+            node.destroy_node()
 
 
 def events(box: list, event: str | None = None) -> list[dict]:

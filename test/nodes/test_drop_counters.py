@@ -1,10 +1,10 @@
 """Malformed inputs are counted, in /diagnostics (issue 9: count what is dropped).
 
-Each node runs in a real rclpy executor, alone, on a simulated clock that has not started (no stamp
-is judged, no loop runs); a sender node of the same context publishes malformed messages to each of
-its inputs, one at a time: wrong array lengths, NaN, infinities, unknown names and frames, an empty
-path. A listener reads the node's /diagnostics: ``rejected/<topic>`` counts every one of them and
-nothing else, and no callback failed (``errors/<topic>``).
+Each node runs alone in a real rclpy executor (the probe's: `Probe.host`), on a simulated clock
+that has not started (no stamp is judged, no loop runs); the probe publishes malformed messages to
+each of its inputs, one at a time: wrong array lengths, NaN, infinities, unknown names and frames,
+an empty path. The probe reads the node's /diagnostics: ``rejected/<topic>`` counts every one of
+them and nothing else, and no callback failed (``errors/<topic>``).
 
 What the middleware loses before a callback sees it is counted as ``dropped/<topic>`` from rclpy's
 ``message_lost`` event. rmw_fastrtps raises that event for samples that never reached the
@@ -16,17 +16,12 @@ event), so that case has no counter (docs/nodes.md).
 from __future__ import annotations
 
 import math
-import threading
 from collections import Counter
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseArray, PoseStamped
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import MultiDOFJointTrajectory
+from geometry_msgs.msg import PoseArray
 
 from ckcm_ros.model import CkcmModel
 from ckcm_ros.nodes.actuator_sim import ActuatorSimNode
@@ -35,7 +30,7 @@ from ckcm_ros.nodes.kinematics import KinematicsNode
 from ckcm_ros.ros import convert as cv
 from ckcm_ros.ros import qos
 
-from .harness import wait_until
+from .harness import Probe, wait_until
 
 MODEL = CkcmModel()
 HOME = MODEL.home_pose()
@@ -81,13 +76,12 @@ STATES = [
     _state(efforts=_with(ZERO6, 5, -math.inf)),
     _state(names=["a", "b", "c", "d", "e", "f"]),
 ]
-#: node class -> (topic, message type, QoS, malformed messages)
+#: node class -> (topic, QoS, malformed messages)
 CASES = {
     InverseDynamicsNode: [
-        ("actuator/state", JointState, qos.CONTROL, STATES),
+        ("actuator/state", qos.CONTROL, STATES),
         (
             "setpoint",
-            MultiDOFJointTrajectory,
             qos.CONTROL,
             [_setpoint(_with(HOME, 0, math.nan)), _setpoint(points=2), _setpoint(points=0)],
         ),
@@ -95,7 +89,6 @@ CASES = {
     ActuatorSimNode: [
         (
             "actuator/command",
-            JointState,
             qos.CONTROL,
             [
                 _state(np.zeros(7), np.zeros(7), np.zeros(7), [f"act{i}" for i in range(1, 8)]),
@@ -107,7 +100,6 @@ CASES = {
     KinematicsNode: [
         (
             "master/pose",
-            PoseStamped,
             qos.MASTER,
             [
                 _pose(_with(HOME, 1, math.nan)),
@@ -115,55 +107,25 @@ CASES = {
                 _pose(_with(HOME, 3, -math.inf)),
             ],
         ),
-        ("goal_pose", PoseStamped, qos.INPUT, [_pose(_with(HOME, 2, math.inf))]),
-        ("goal_path", PoseArray, qos.INPUT, [_path(), _path(HOME, _with(HOME, 0, math.nan))]),
-        ("platform/pose", PoseStamped, qos.CONTROL, [_pose(_with(HOME, 4, math.nan))]),
+        ("goal_pose", qos.INPUT, [_pose(_with(HOME, 2, math.inf))]),
+        ("goal_path", qos.INPUT, [_path(), _path(HOME, _with(HOME, 0, math.nan))]),
+        ("platform/pose", qos.CONTROL, [_pose(_with(HOME, 4, math.nan))]),
     ],
 }
 
 
-@pytest.fixture
-def spun(ros_domain):
-    """Build a node in a fresh context spun by a real executor, with a sender and a listener."""
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=ros_domain)
-    executor = SingleThreadedExecutor(context=context)
-    lock = threading.Lock()
-    nodes = []
-
-    def spin():
-        try:
-            while context.ok():
-                with lock:
-                    executor.spin_once(timeout_sec=0.05)
-        except ExternalShutdownException:  # the fixture shut the context down
-            pass
-
-    def build(cls):
-        args = [] if cls is ActuatorSimNode else ["--ros-args", "-p", "use_sim_time:=true"]
-        with lock:
-            node = cls(context=context, cli_args=args)
-            helper = rclpy.create_node("sender", context=context)
-            for n in (node, helper):
-                executor.add_node(n)
-                nodes.append(n)
-        return node, helper
-
-    thread = threading.Thread(target=spin, daemon=True)
-    thread.start()
-    try:
-        yield build, lock
-    finally:
-        context.try_shutdown()
-        thread.join(5.0)
-        for n in nodes:
-            n.destroy_node()
-
-
 @pytest.mark.parametrize("cls", list(CASES), ids=lambda c: c.__name__)
-def test_malformed_inputs_are_counted_in_diagnostics(spun, cls):
-    build, lock = spun
-    node, helper = build(cls)
+def test_malformed_inputs_are_counted_in_diagnostics(ros_domain, cls):
+    probe = Probe(ros_domain)
+    try:
+        _count_malformed(probe, cls)
+    finally:
+        probe.close()
+
+
+def _count_malformed(probe: Probe, cls) -> None:
+    args = [] if cls is ActuatorSimNode else ["--ros-args", "-p", "use_sim_time:=true"]
+    node = probe.host(lambda context: cls(context=context, cli_args=args))
     name = node.get_fully_qualified_name()
     diagnostics: list[dict] = []
 
@@ -172,19 +134,15 @@ def test_malformed_inputs_are_counted_in_diagnostics(spun, cls):
             if status.name == name:
                 diagnostics.append({kv.key: kv.value for kv in status.values})
 
-    with lock:
-        helper.create_subscription(
-            DiagnosticArray, "/diagnostics", on_diagnostics, qos.DIAGNOSTICS
-        )
+    probe.node.create_subscription(
+        DiagnosticArray, "/diagnostics", on_diagnostics, qos.DIAGNOSTICS
+    )
     sent: Counter[str] = Counter()
-    for topic, mtype, profile, messages in CASES[cls]:
-        with lock:
-            pub = helper.create_publisher(mtype, topic, profile)
-        wait_until(lambda pub=pub: pub.get_subscription_count() > 0, 20, f"{topic} to match")
+    for topic, profile, messages in CASES[cls]:
         for k, msg in enumerate(messages):
             key = f"rejected/{topic}"
             before = node.report.counters[key]
-            pub.publish(msg)
+            probe.publish(topic, msg, profile)
             sent[key] += 1
             wait_until(
                 lambda key=key, before=before: node.report.counters[key] > before,
