@@ -10,6 +10,7 @@ setpoint of a silent setpoint stream.
 | `hold` | tau = J^-T G at the measured pose (gravity compensation, eq 43) |
 | `Brake` | phidd = -phid / T with T = max_i abs(ldot_i) / a_max (ldot = J phid, eq 26) |
 | `stable_gains` | Jury criterion of the sampled double integrator under zero-order hold |
+| `outside_workspace` | a measured pose the machine cannot take (`check_workspace`, eqs 11, 29) |
 
 The values of the 1 kHz path (`Setpoint`, `Measured`, `Lookup`, `Command`) are slotted dataclasses,
 not frozen ones (a frozen one costs 3 x to build), and are never modified once built.
@@ -37,11 +38,11 @@ True
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .ckcm import CkcmModel
+from .ckcm import CkcmModel, MeasuredState
 from .dynamics import ForceSplit
 from .geometry import wrap_angle
 
@@ -52,6 +53,9 @@ _ZERO6 = np.zeros(6)
 STABILITY_MARGIN = 0.5
 #: no mid-step prediction over control periods longer than this (a stalled or jumping stream)
 MAX_PREDICTION_NS = 100_000_000
+#: a measured actuator length may lie this far beyond a stroke end (a length sensor's error at an
+#: end-stop) [m]; the other workspace limits of a measured pose are strict
+STROKE_SLACK = 1e-4
 
 
 @dataclass(slots=True)
@@ -271,6 +275,29 @@ def pose_jump(
             f"over {dt:.6g} s (at most {allowed:.3g})"
         )
     return None
+
+
+def outside_workspace(model: CkcmModel, ms: MeasuredState) -> str | None:
+    """None if the pose of a measured state is one the machine can take; else why not.
+
+    The machine cannot take a pose outside the workspace (`CkcmModel.check_workspace`): its
+    actuators end at their strokes, its universal joints at joint_angle_max, and a pose beyond
+    either has valid-looking lengths only on another assembly mode of the forward kinematics (the
+    mirror pose through the base, a leg swung through a platform) or from a faulty sensor. The
+    verdict is the one the forward kinematics already made (``ms.in_workspace``); only when it
+    refuses the pose is the stroke judged again, with STROKE_SLACK for the sensor at an end-stop.
+    """
+    if bool(ms.in_workspace):
+        return None
+    report = model.check_workspace(ms.pose)
+    p = model.params
+    beyond = bool(
+        np.any(report.lengths < p.l_min - STROKE_SLACK)
+        or np.any(report.lengths > p.l_max + STROKE_SLACK)
+    )
+    if bool(replace(report, stroke=report.stroke & beyond).ok):
+        return None
+    return "measured pose outside the workspace: " + "; ".join(model.workspace_reasons(ms.pose))
 
 
 def computed_torque(

@@ -27,8 +27,9 @@ lockstep also a state that waits ``state_timeout`` on the wall clock for its set
 setpoint brakes to rest at ckcm.a_max from where the stream left it (`controller.Brake`),
 reported as ``stale`` of ``setpoint``. A measured state no actuator can produce (a length step
 beyond _IMPLAUSIBLE x v_max over the step, a pose step that the measured rates do not explain: an
-assembly-mode change of the forward kinematics) or stamped outside ``stamp_window`` of the node
-clock is rejected and counted (``implausible/actuator/state``).
+assembly-mode change of the forward kinematics; a pose outside the workspace,
+`controller.outside_workspace`) or stamped outside ``stamp_window`` of the node clock is rejected
+and counted (``implausible/actuator/state``).
 """
 
 from __future__ import annotations
@@ -422,6 +423,8 @@ class InverseDynamicsNode(CkcmNode):
                 f"{float(ms.cond):.3g} > "
                 f"{self.machine.cond_max:g}"
             )
+        if (outside := law.outside_workspace(self.model, ms)) is not None:
+            raise ImplausibleInputError(outside)
         phi, phid = ms.pose, ms.phid
         if not all_finite(phi, phid):
             raise InputError("measured state maps to a non-finite pose or rate")

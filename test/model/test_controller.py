@@ -7,7 +7,10 @@ closed
 * the braking setpoint: no velocity jump at its start, the fastest actuator decelerates at a_max
   (finite differences of the leg lengths), at rest at the end;
 * the setpoint buffer: exact constant-acceleration extrapolation, waiting while a setpoint is due;
-* an assembly-mode change of the forward kinematics is refused by `pose_jump`.
+* an assembly-mode change of the forward kinematics is refused by `pose_jump`;
+* a measured pose the machine cannot take (a universal joint beyond its limit, a length beyond
+  its stroke by more than a sensor's error, the mirror assembly mode) is refused by
+  `outside_workspace`, judged on the reference geometry.
 """
 
 import numpy as np
@@ -16,6 +19,8 @@ import pytest
 from ckcm_ros.model import CkcmModel
 from ckcm_ros.model import controller as law
 from ckcm_ros.model.plant import Plant, PlantState
+
+from .reference import joint_angles, lengths_eq11
 
 
 def _sampled_loop_radius(kp: float, kd: float, h: float) -> float:
@@ -179,3 +184,59 @@ def test_extrapolation_accelerates_for_one_period_only(model):
     # coasting (50 ms in all)
     phi1, v1 = model.home_pose() + 0.5 * a * 1e-6, a * 1e-3
     np.testing.assert_allclose(got.phi, phi1 + v1 * 0.05 + a * 1e-3 * (0.05 - 0.5e-3), atol=1e-12)
+
+
+def _bisect(f, lo: float, hi: float) -> float:
+    """The root of f in [lo, hi] (f(lo) < 0 < f(hi)) to 1e-12."""
+    while hi - lo > 1e-12:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if f(mid) < 0 else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def test_outside_workspace_refuses_poses_the_machine_cannot_take(model):
+    """Measured lengths that forward kinematics solves exactly, of poses beyond the limits.
+
+    The limits come from the reference geometry: the yaw at which a universal joint reaches
+    joint_angle_max, the x offset at which a leg reaches l_max.
+    """
+    p, home, zero = model.params, model.home_pose(), np.zeros(6)
+    side = np.sign(p.z_home)
+
+    def measured(phi):
+        lengths = lengths_eq11(phi, model.a, model.b)
+        ms = model.measured_state(lengths, zero, phi)
+        assert ms.residual <= 1e-12  # valid lengths of this very pose
+        return lengths, law.outside_workspace(model, ms)
+
+    assert measured(home)[1] is None
+
+    def yawed(gamma):
+        return home + np.r_[0, 0, 0, 0, 0, gamma]
+
+    edge = _bisect(
+        lambda g: joint_angles(yawed(g), model.a, model.b, side).max() - p.joint_angle_max, 0, 1
+    )
+    assert measured(yawed(edge - 1e-3))[1] is None
+    lengths, reason = measured(yawed(edge + 1e-3))
+    assert np.all((lengths > p.l_min) & (lengths < p.l_max))  # only the joint is beyond its limit
+    assert "universal-joint angle" in reason
+
+    def shifted(x):
+        return home + np.r_[x, 0, 0, 0, 0, 0]
+
+    end = _bisect(lambda x: lengths_eq11(shifted(x), model.a, model.b).max() - p.l_max, 0, 1)
+    slack = law.STROKE_SLACK
+    for beyond, refused in ((0.5 * slack, False), (2 * slack, True)):
+        x = _bisect(
+            lambda x, b=beyond: lengths_eq11(shifted(x), model.a, model.b).max() - p.l_max - b,
+            end,
+            1,
+        )
+        assert not model.check_workspace(shifted(x)).ok  # beyond the stroke, strictly
+        _, reason = measured(shifted(x))
+        assert (reason is not None and "stroke" in reason) == refused, (beyond, reason)
+
+    mirror = home * np.r_[1, 1, -1, 1, 1, 1]  # the same lengths above the base
+    _, reason = measured(mirror)
+    assert reason is not None and "universal-joint angle" in reason
