@@ -175,7 +175,10 @@ class SetpointBuffer:
         """The setpoint for time t.
 
         ``wait``: return None while the setpoint stamped t is due (a full period after the latest),
-        rather than extrapolate.
+        rather than extrapolate. A time before every setpoint (the stream is ahead of the measured
+        states) gets the earliest setpoint extrapolated back to it, if that is at most the timeout
+        back; further back none (``wait``) or the earliest setpoint as it is: extrapolated back
+        over a long gap, a setpoint leaves the workspace or overflows.
         """
         sp = self.setpoints.get(t)
         if sp is not None:
@@ -183,7 +186,12 @@ class SetpointBuffer:
         if not self.setpoints:
             return Lookup(None)
         older = [s for s in self.setpoints if s <= t]
-        latest = max(older) if older else max(self.setpoints)
+        if not older:
+            earliest = min(self.setpoints)
+            if earliest - t <= timeout_ns:
+                return Lookup(self.setpoints[earliest].extrapolate((t - earliest) * 1e-9))
+            return Lookup(None if wait else self.setpoints[earliest])
+        latest = max(older)
         age = t - latest
         p = self.period_ns
         hold = (p or 0) * 1e-9  # a setpoint's acceleration lasts its period

@@ -186,6 +186,29 @@ def test_extrapolation_accelerates_for_one_period_only(model):
     np.testing.assert_allclose(got.phi, phi1 + v1 * 0.05 + a * 1e-3 * (0.05 - 0.5e-3), atol=1e-12)
 
 
+def test_a_time_before_every_setpoint_is_not_extrapolated_far_back(model):
+    """A measured state older than the whole setpoint stream (the stream is ahead of it).
+
+    Within the timeout it gets the earliest setpoint's motion taken back to it (constant
+    acceleration); further back it waits, or without waiting gets the earliest setpoint itself:
+    extrapolating the stream back over the gap (here 50 years, a fuzzed stamp) would leave the
+    workspace and overflow.
+    """
+    buf = law.SetpointBuffer(model, model.params.a_max)
+    ms = 1_000_000
+    first = law.Setpoint(model.home_pose(), np.full(6, 0.1), np.full(6, 0.5))
+    assert buf.add(10 * ms, first) and buf.add(11 * ms, first.extrapolate(1e-3))
+    back = buf.lookup(8 * ms, 100 * ms).setpoint  # 2 ms before the first
+    h = -2e-3
+    np.testing.assert_allclose(back.phi, first.phi + first.phid * h + 0.5 * first.phidd * h * h)
+    np.testing.assert_allclose(back.phid, first.phid + first.phidd * h)
+    far = -50 * 365 * 86_400 * 10**9
+    assert buf.lookup(far, 100 * ms).setpoint is None
+    got = buf.lookup(far, 100 * ms, wait=False).setpoint
+    assert np.array_equal(got.phi, first.phi) and np.array_equal(got.phid, first.phid)
+    assert model.check_workspace(got.phi).ok
+
+
 def _bisect(f, lo: float, hi: float) -> float:
     """The root of f in [lo, hi] (f(lo) < 0 < f(hi)) to 1e-12."""
     while hi - lo > 1e-12:
