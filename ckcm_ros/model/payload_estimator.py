@@ -24,7 +24,10 @@ Each update is guarded:
 * bounded steps: one update moves the scaled parameters by at most ``max_step``; a step cut short
   leaves the covariance as it was (the filter does not claim information it did not take in);
 * projection: the estimate that the filter gives out (`estimate`) is the filter state projected
-  onto the physically consistent set (`payload.project_physical`). The state itself stays
+  onto the strictly physically consistent set (`payload.project_physical` with the eigenvalues of
+  the pseudo-inertia at least CONSISTENCY_FLOOR: M > 0, I_c positive definite, strict triangle
+  inequalities, whatever the measurements; the closed set would leave an estimate pushed outside
+  on its boundary, a body with no mass or a zero principal moment). The state itself stays
   unprojected: projecting it would move it where its covariance says it cannot be, a bias the
   filter, sure of itself by then, would remove only slowly;
 * change detection: once ``settle`` seconds of updates have passed since the last reset, a mean
@@ -49,6 +52,9 @@ from .kernels import _lu, _lu_solve
 from .payload import N_PARAMETERS, _project, project_physical, regressor
 
 Array = np.ndarray
+#: smallest eigenvalue of the pseudo-inertia of an estimate [kg, kg m^2]: far above rounding, far
+#: below anything the figures resolve (an absent payload is estimated as 1e-9 kg)
+CONSISTENCY_FLOOR = 1e-9
 
 
 @dataclass(frozen=True)
@@ -139,7 +145,7 @@ class PayloadEstimator:
             if not np.all(np.isfinite(pi)):
                 raise ValueError("estimator: the initial estimate must be finite")
             self._theta[:] = pi / self._s
-            self._estimate[:] = project_physical(pi)
+            self._estimate[:] = project_physical(pi, CONSISTENCY_FLOOR)
         self._P[:] = np.eye(N_PARAMETERS) * self._cfg[_PRIOR2]
         self._info[:] = 0.0
         self._scalars[:] = (6.0, 0.0, 0.0, 0.0)
@@ -148,7 +154,7 @@ class PayloadEstimator:
 
     @property
     def estimate(self) -> Array:
-        """Pi (10,), physically consistent (a copy)."""
+        """Pi (10,), strictly physically consistent (a copy; see CONSISTENCY_FLOOR)."""
         return self._estimate.copy()
 
     @property
@@ -336,7 +342,7 @@ def _kalman_step(theta, P, info, sc, estimate, Y, y, J, dt, s, cfg):
     for j in range(n):
         theta[j] += step[j]
         estimate[j] = theta[j] * s[j]
-    _project(estimate, 0.0, estimate)
+    _project(estimate, CONSISTENCY_FLOOR, estimate)
     sc[_SINCE_RESET] += dt
     return 0
 

@@ -13,7 +13,11 @@ import pytest
 from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.model import payload as pl
 from ckcm_ros.model.excitation import excitation
-from ckcm_ros.model.payload_estimator import EstimatorConfig, PayloadEstimator
+from ckcm_ros.model.payload_estimator import (
+    CONSISTENCY_FLOOR,
+    EstimatorConfig,
+    PayloadEstimator,
+)
 
 DT = 1e-3
 #: the issue's test part: 10 kg at c = (0.05, 0.02, -0.03) m with a non-diagonal inertia
@@ -105,9 +109,18 @@ def test_detects_a_release(motion):
     assert abs(est.estimate[0]) <= 0.01 * PART.mass
 
 
+def _strictly_rigid(pi) -> bool:
+    """A rigid body with mass: M > 0, I_c positive definite, strict triangle inequalities."""
+    body = pl.RigidPayload.from_parameters(pi)
+    moments = np.linalg.eigvalsh(pl.inertia_matrix(body.inertia))  # ascending
+    return body.mass > 0.0 and moments[0] > 0.0 and moments[0] + moments[1] > moments[2]
+
+
 def test_guards(motion):
     *_, H = motion
     est = PayloadEstimator()
+    assert _strictly_rigid(est.estimate)  # from no payload: the floor's tiny body
+    assert est.estimate[0] <= 1e-6
     before = est.estimate.copy()
     assert est.update(H[100], np.full(6, np.nan), DT).reason == "not_finite"
     assert est.update(np.zeros((6, 10)), np.zeros(6), DT).reason == "not_informative"
@@ -116,8 +129,10 @@ def test_guards(motion):
     cfg = est.config
     est.update(H[2000], np.full(6, 1e9), DT)
     assert np.max(np.abs((est.unconstrained - before) / cfg.scale())) <= cfg.max_step * (1 + 1e-9)
-    assert pl.is_physical(est.estimate, tol=1e-9)
-    np.testing.assert_allclose(est.estimate, pl.project_physical(est.unconstrained))
+    assert pl.is_physical(est.estimate, tol=1e-9) and _strictly_rigid(est.estimate)
+    np.testing.assert_allclose(
+        est.estimate, pl.project_physical(est.unconstrained, CONSISTENCY_FLOOR)
+    )
     est.reset(PART.parameters())
     np.testing.assert_allclose(est.estimate, PART.parameters(), rtol=1e-12)
     with pytest.raises(ValueError, match="force_noise"):
