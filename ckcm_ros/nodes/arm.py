@@ -6,14 +6,22 @@ as the three separate executables (``ckcm_actuator_sim``, ``ckcm_inverse_dynamic
 file and the nodes' params files; a value for one node only goes in a params-file section named
 by the node's full name, ``/<namespace>/<node>:``, because rcl's ``-p <node>:<name>:=<value>``
 does not reach a node in a namespace; see docs/nodes.md). Inside the process, ``actuator/state``,
-``platform/pose``, ``setpoint`` and ``actuator/command`` go from node to node as message objects
-(:mod:`ckcm_ros.ros.handover`) and the simulation sets the nodes' clocks; every topic is still
-published over DDS for observers and the recorder. What it costs a user: publishers of those four
-topics outside the process are not heard by the arm (the loop is closed inside it), so fault
+``platform/pose``, ``setpoint`` and ``actuator/command`` go from node to node as their serialized
+bytes (:mod:`ckcm_ros.ros.handover`) and the simulation sets the nodes' clocks; every topic is
+still published over DDS for observers and the recorder. What it costs a user: publishers of those
+four topics outside the process are not heard by the arm (the loop is closed inside it), so fault
 injection on them needs the separate executables.
+
+Publication: unless ``RMW_FASTRTPS_PUBLICATION_MODE`` says otherwise, the process publishes
+asynchronously (:data:`PUBLICATION_MODE`): a publish queues the message and a Fast DDS thread sends
+it, so the sends to the recorder and other readers (about 60 us each on a loaded two-core machine,
+six per step) leave the control thread for the other core. The sending then costs more CPU in all
+(measured in docs/loop_bench.md), and the messages leave a few microseconds later.
 """
 
 from __future__ import annotations
+
+import os
 
 from ckcm_ros.nodes.actuator_sim import ActuatorSimNode
 from ckcm_ros.nodes.inverse_dynamics import InverseDynamicsNode
@@ -33,8 +41,13 @@ def build_arm(handover: Handover) -> list:
     return [ActuatorSimNode(handover=handover), controller, kinematics]
 
 
+#: rmw_fastrtps's publication mode for the composed arm (the environment variable overrides it)
+PUBLICATION_MODE = ("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS")
+
+
 def main(args: list[str] | None = None) -> None:
     """Run the composed arm (console script ``ckcm_arm``); exits with its status."""
+    os.environ.setdefault(*PUBLICATION_MODE)
     handover = Handover()
     raise SystemExit(run(lambda: build_arm(handover), args, handover, executor="events"))
 
