@@ -505,6 +505,8 @@ class Bench:
         self.recorder = None
         self.arm_children: dict[str, list] = {}
         self.probe = None
+        #: the per-node parameters of every arm (the configuration a user runs, free-running)
+        self.arm_params: dict = {"actuator_sim_node": {"lockstep": False}}
 
     # -- start / stop ---------------------------------------------------------------------------
     def start(self) -> None:
@@ -519,7 +521,7 @@ class Bench:
             self.arm_children[a] = start_arm(
                 self.group,
                 a,
-                {"actuator_sim_node": {"lockstep": False}},
+                self.arm_params,
                 self.args.arm_cmd,
                 self.args.python_m,
             )
@@ -590,8 +592,11 @@ class Bench:
         self.cpu.append({"task": task, "t0_ns": t0, "t1_ns": t1, "cpu0": cpu0, "cpu1": cpu1})
 
     # -- tasks ----------------------------------------------------------------------------------
-    def ellipse(self) -> None:
-        """The ellipse window: ``~/run_ellipse`` on every arm until each reports it reached."""
+    def ellipse(self, goal: str = "ellipse") -> None:
+        """A goal's window: ``~/run_<goal>`` on every arm until each reports it reached.
+
+        ``goal``: ``ellipse`` (the paper's, at ``ellipse_v_max``) or ``excitation``.
+        """
         from ckcm_ros.tools.client import set_parameters, trigger
 
         for a in self.arms:
@@ -601,20 +606,20 @@ class Bench:
         since = time.time()
         cpu0, t0 = self.snapshot(), time.time_ns()
         for a in self.arms:
-            ok, message = trigger(self.node, f"/{a}/kinematics_node/run_ellipse")
+            ok, message = trigger(self.node, f"/{a}/kinematics_node/run_{goal}")
             assert ok, message
 
         def done():
             return all(
-                self.status.find(f"/{a}/kinematics_node", Event.REACHED, since, goal="ellipse")
+                self.status.find(f"/{a}/kinematics_node", Event.REACHED, since, goal=goal)
                 for a in self.arms
             )
 
         if not self.probe.spin_until(done, 600.0):
-            raise RuntimeError("ellipse not reached within 600 s: " + self._tails())
+            raise RuntimeError(f"{goal} not reached within 600 s: " + self._tails())
         t1, cpu1 = time.time_ns(), self.snapshot()
-        self.window("ellipse", t0, t1, cpu0, cpu1)
-        self.events.append(f"ellipse: {(t1 - t0) * 1e-9:.1f} s wall")
+        self.window(goal, t0, t1, cpu0, cpu1)
+        self.events.append(f"{goal}: {(t1 - t0) * 1e-9:.1f} s wall")
 
     def teleop(self, seconds: float, rate: float = 1000.0) -> None:
         """The teleop window: ``master/pose`` streamed to every arm at ``rate`` for ``seconds``."""
