@@ -1,6 +1,6 @@
 """Per-node CPU per control step of one arm, profiled: ``ckcm_arm``'s lockstep loop in-process.
 
-    python bench/profile_arm.py [--top 25] [--executor events|single]
+    python bench/profile_arm.py [--top 25] [--executor events|single] [--payload-adapt use]
 
 The three nodes are built on one handover exactly as ``ckcm_arm`` builds them (config/*.yaml, sim
 time, lockstep), mode ``autonomous`` runs the paper's ellipse (0.17 m/s) twice: once for the plain
@@ -39,6 +39,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--top", type=int, default=25)
     ap.add_argument("--executor", choices=("events", "single"), default="events")
+    ap.add_argument(
+        "--payload-adapt",
+        choices=("hold", "estimate", "use"),
+        default="hold",
+        help="inverse_dynamics_node's payload_adapt (estimate, use: the identification runs)",
+    )
     args = ap.parse_args()
 
     import rclpy
@@ -49,7 +55,15 @@ def main() -> None:
     from ckcm_ros.ros.node import make_executor
     from ckcm_ros.tools.procs import composed_spec
 
-    rclpy.init(args=composed_spec("", {"kinematics_node": {"ellipse_v_max": 0.17}}).ros_args())
+    rclpy.init(
+        args=composed_spec(
+            "",
+            {
+                "kinematics_node": {"ellipse_v_max": 0.17},
+                "inverse_dynamics_node": {"payload_adapt": args.payload_adapt},
+            },
+        ).ros_args()
+    )
     handover = Handover()
     sim, controller, kinematics = build_arm(handover)
     executor = make_executor(args.executor)
@@ -75,7 +89,8 @@ def main() -> None:
 
     steps, _, cpu = ellipse()  # first without the profiler
     print(
-        f"ellipse, {steps} lockstep steps, executor {args.executor}: {cpu / steps * 1e6:.0f} us "
+        f"ellipse, {steps} lockstep steps, executor {args.executor}, payload_adapt "
+        f"{args.payload_adapt}: {cpu / steps * 1e6:.0f} us "
         "CPU per step (the three nodes, no profiler)"
     )
     profiler = cProfile.Profile()
