@@ -327,6 +327,8 @@ def guarded(topic: str):
 #: (see `make_executor`).
 EXECUTOR_ENV = "CKCM_EXECUTOR"
 #: Longest wait of one executor turn: how soon a shutdown is noticed without a wake-up.
+#: executor turns per spin-loop turn while the handover has messages queued (see `spin`)
+_BUSY_TURNS = 2
 _SPIN_PERIOD = 0.1
 
 
@@ -384,13 +386,20 @@ def spin(
 ) -> None:
     """Dispatch callbacks until the context shuts down (Ctrl-C, SIGTERM, rclpy.shutdown).
 
-    Each turn: one executor turn (it waits until the next tick at most, and not at all while
-    in-process messages are queued), the handover's deliveries, the due tickers.
+    Each turn: one executor turn (it waits until the next tick at most), the handover's
+    deliveries, the due tickers. While in-process messages are queued (a lockstep loop always has
+    some), the executor gets ``_BUSY_TURNS`` turns that do not wait: an events executor takes one
+    event per turn, and with one turn per step its events (timers, master samples, service
+    requests: several hundred per second) piled up behind the control path on a loaded machine, so
+    that a ``set_parameters`` request waited up to 20 s.
     """
     while context.ok():
-        now = time.monotonic_ns()
-        wait = min([t.due_in(now) for t in tickers] + [_SPIN_PERIOD])
-        executor.spin_once(timeout_sec=0.0 if handover is not None and handover.pending else wait)
+        if handover is not None and handover.pending:
+            for _ in range(_BUSY_TURNS):
+                executor.spin_once(timeout_sec=0.0)
+        else:
+            now = time.monotonic_ns()
+            executor.spin_once(timeout_sec=min([t.due_in(now) for t in tickers] + [_SPIN_PERIOD]))
         if handover is not None:
             handover.deliver()
         if tickers:
