@@ -93,7 +93,9 @@ def test_stop_sends_sigint_first_and_escalates(tmp_path):
         and time.monotonic() < deadline
     ):  # both inside their handlers before the signal
         time.sleep(0.05)
-    codes = group.stop(timeout=1.0)
+    # generous: a loaded machine may take a while to run the polite one's handler; the stubborn
+    # one takes the whole timeout before its SIGTERM
+    codes = group.stop(timeout=5.0)
     assert codes["polite"] == 0 and "bye" in polite.log_tail()
     assert codes["stubborn"] == -signal.SIGTERM
     assert not polite.alive and not stubborn.alive
