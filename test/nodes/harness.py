@@ -271,6 +271,12 @@ class Probe:
         self.executor.add_node(node)
         return node
 
+    def __enter__(self) -> Probe:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
     def close(self) -> None:
         self.context.try_shutdown()
         self._thread.join(2.0)

@@ -40,11 +40,8 @@ def _beyond(phi: np.ndarray) -> bool:
 
 
 def test_measured_state_outside_the_workspace_is_refused_and_the_node_holds(ros_domain):
-    probe = Probe(ros_domain)
-    try:
+    with Probe(ros_domain) as probe:
         _turn_out_of_the_workspace(probe)
-    finally:
-        probe.close()
 
 
 def _turn_out_of_the_workspace(probe: Probe) -> None:

@@ -140,11 +140,8 @@ def _rigid_body_problem(msg: InertiaStamped) -> str | None:
 
 
 def test_payload_estimate_stays_a_rigid_body_under_a_state_fuzz(ros_domain):
-    probe = Probe(ros_domain)
-    try:
+    with Probe(ros_domain) as probe:
         _fuzz(probe)
-    finally:
-        probe.close()
 
 
 def _fuzz(probe: Probe) -> None:

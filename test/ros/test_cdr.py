@@ -28,16 +28,17 @@ def _state():
     return HOME + RNG.uniform(-0.02, 0.02, 6), RNG.uniform(-0.1, 0.1, 6), RNG.uniform(-1, 1, 6)
 
 
+def _wires():
+    """The wires of actuator/state, platform/pose and setpoint in FRAME (for JOINT)."""
+    return cv.JointStateWire(), cv.PoseStampedWire(FRAME), cv.SetpointWire(FRAME, JOINT)
+
+
 def _stamp():
     return int(RNG.integers(0, 2**31 - 1)) * 1_000_000_000 + int(RNG.integers(0, 10**9))
 
 
 def test_encoded_bytes_are_the_typed_messages():
-    joints, pose, setpoint = (
-        cv.JointStateWire(),
-        cv.PoseStampedWire(FRAME),
-        cv.SetpointWire(FRAME, JOINT),
-    )
+    joints, pose, setpoint = _wires()
     for _ in range(50):
         t, age = _stamp(), int(RNG.integers(0, 10**10))
         a = RNG.uniform(-1e3, 1e3, (4, 6))
@@ -59,11 +60,7 @@ def test_encoded_bytes_are_the_typed_messages():
 
 def test_rclpy_bytes_read_back_as_the_typed_converters_read_them():
     """The padding bytes that rclpy leaves as its buffer held them must not matter."""
-    joints, pose, setpoint = (
-        cv.JointStateWire(),
-        cv.PoseStampedWire(FRAME),
-        cv.SetpointWire(FRAME, JOINT),
-    )
+    joints, pose, setpoint = _wires()
     for _ in range(50):
         t = _stamp()
         phi, phid, phidd = _state()
