@@ -87,17 +87,17 @@ def test_stop_sends_sigint_first_and_escalates(tmp_path):
             "time.sleep(60)",
         ],
     )
-    deadline = time.monotonic() + 10
-    while (
-        not all("up" in (tmp_path / f"{n}.log").read_text() for n in ("polite", "stubborn"))
-        and time.monotonic() < deadline
-    ):  # both inside their handlers before the signal
+    deadline = time.monotonic() + 60
+    while not all("up" in (tmp_path / f"{n}.log").read_text() for n in ("polite", "stubborn")):
+        # both inside their handlers before the signal
+        assert time.monotonic() < deadline, "the children did not start within 60 s"
         time.sleep(0.05)
-    # generous: a loaded machine may take a while to run the polite one's handler; the stubborn
-    # one takes the whole timeout before its SIGTERM
-    codes = group.stop(timeout=5.0)
-    assert codes["polite"] == 0 and "bye" in polite.log_tail()
-    assert codes["stubborn"] == -signal.SIGTERM
+    # The polite child ends on its SIGINT however slowly a loaded machine runs its handler: the
+    # timeout bounds a hang, and stop() returns as soon as the child has exited.
+    assert group.stop([polite], timeout=60.0) == {"polite": 0}
+    assert "bye" in polite.log_tail()
+    # The stubborn one ignores SIGINT, so it reaches SIGTERM after the timeout whatever the load.
+    assert group.stop([stubborn], timeout=0.2) == {"stubborn": -signal.SIGTERM}
     assert not polite.alive and not stubborn.alive
 
 
