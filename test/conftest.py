@@ -30,6 +30,17 @@ def ros_domain() -> int:
 
 
 @pytest.fixture
+def context(ros_domain):
+    """An rclpy context of its own on this test's domain, shut down after the test."""
+    import rclpy
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    yield ctx
+    ctx.try_shutdown()
+
+
+@pytest.fixture
 def ros_env(ros_domain) -> dict:
     """Environment for child processes: the loopback profile on this test's domain."""
     env = confine_to_loopback(dict(os.environ), force=True)

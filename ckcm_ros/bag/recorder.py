@@ -13,8 +13,8 @@ Usage::
     ckcm_recorder --reindex DIR
 
 How nothing gets lost: every topic has a serialized (raw) subscription; a take thread
-(:class:`_TakeLoop`) waits on them and puts ``(topic, CDR bytes, receive time, source time,
-sequence number)`` on an unbounded queue; a writer thread drains the queue into
+(:class:`~ckcm_ros.ros.take_loop.TakeLoop`) waits on them and puts ``(topic, CDR bytes, receive
+time, source time, sequence number)`` on an unbounded queue; a writer thread drains the queue into
 :class:`~ckcm_ros.bag.mcap_writer.BagWriter`. The subscription requests the QoS its publishers
 offer (reliable if all are, transient-local if all are, as rosbag2 does) with a deep history, so
 DDS never discards a sample while the take thread catches up. Possible losses are counted, not
@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ckcm_ros.ros import signals
+from ckcm_ros.ros.take_loop import TakeLoop
 
 from . import msgdefs
 from .cli import add_realtime_option, apply_realtime, split_ros_args
@@ -180,7 +181,12 @@ class Recorder:
             args=(self.queue, writer, self.stats, self.status, on_error),
         )
         self._thread.start()
-        self._taken = _TakeLoop(node.context, self.queue, on_error)
+
+        def take_failed(exc: Exception) -> None:
+            print(f"recorder: taking messages failed: {exc}", file=sys.stderr, flush=True)
+            on_error()
+
+        self._taken = TakeLoop(node.context, "bag-take", take_failed)
         self.discover()
         self._timer = node.create_timer(poll_s, self.discover) if discovery else None
 
@@ -225,7 +231,6 @@ class Recorder:
         self.stats.append(st)
         self._known[name] = tid
         self.queue.put((-1, name, msgtype, [qos_to_dict(q) for q in offered]))
-        feed = _Feed(tid, cls)
 
         def on_lost(event, _st=st) -> None:
             _st.lost_events += int(getattr(event, "total_count_change", 1) or 1)
@@ -240,9 +245,8 @@ class Recorder:
             sub = self.node.create_subscription(
                 cls, name, _never, qos, raw=True, callback_group=group
             )
-        feed.sub = sub
         self._subs.append(sub)
-        self._taken.add(feed)
+        self._taken.add(sub, _taker(self.queue, cls, tid))
         self.node.get_logger().info(
             f"recording {name} [{msgtype}] "
             f"({'reliable' if reliable else 'best effort'}, "
@@ -309,123 +313,18 @@ class Recorder:
 
 
 def _never(_msg) -> None:
-    """The callback of a recorded topic: never called, `_TakeLoop` takes its messages."""
+    """The callback of a recorded topic: never called, the take loop takes its messages."""
     raise AssertionError("recorded topics are taken by the take loop")
 
 
-@dataclass
-class _Feed:
-    """A recorded topic for the take loop: its index in the stats, message class, subscription."""
+def _taker(out: queue.SimpleQueue, cls, tid: int):
+    """The take function of one recorded topic: queue what waits, up to BURST messages."""
+    put = out.put
 
-    tid: int
-    cls: type
-    sub: object = None
-
-
-class _TakeLoop:
-    """A thread that waits on the recorded subscriptions and takes their messages in bursts.
-
-    An rclpy executor costs about 300 us of CPU per message that arrives alone (it rebuilds its
-    wait set from every entity of the node and dispatches through generators), and its faster
-    EventsExecutor cannot pass a message's info (the source timestamp and sequence number the bag
-    needs) to a raw subscription. This loop keeps one wait set of the recorded subscriptions and
-    their events (message lost) and takes ``(CDR bytes, info)`` pairs itself; the executor runs
-    only the node's discovery timer. (An executor must not wait on a subscription's events while
-    another thread takes its messages: rmw wakes event waiters on every sample, and the executor
-    spun at 100 % CPU.) New subscriptions join the wait set within ``WAIT_NS``; DDS holds their
-    messages meanwhile.
-    """
-
-    WAIT_NS = 50_000_000
-
-    def __init__(self, context, out: queue.SimpleQueue, on_error=lambda: None) -> None:
-        from rclpy.callback_groups import CallbackGroup
-
-        class _TakenElsewhere(CallbackGroup):
-            """Executors run nothing of this group: the take loop serves it."""
-
-            def can_execute(self, entity) -> bool:
-                return False
-
-            def beginning_execution(self, entity) -> bool:
-                return False
-
-            def ending_execution(self, entity) -> None:
-                pass
-
-        self.group = _TakenElsewhere()
-        self._context = context
-        self._out = out
-        self._feeds: list[_Feed] = []
-        self._stop = threading.Event()
-        self._on_error = on_error
-        self._thread = threading.Thread(target=self._guarded, name="bag-take", daemon=True)
-        self._thread.start()
-
-    def add(self, feed: _Feed) -> None:
-        """Take the messages of ``feed`` from now on."""
-        self._feeds = [*self._feeds, feed]  # replaced, never changed: the loop reads it lock-free
-
-    def stop(self) -> None:
-        """Stop taking (before the subscriptions are destroyed)."""
-        self._stop.set()
-        self._thread.join()
-
-    def _guarded(self) -> None:
-        """Run the loop; a failure stops the recording loudly (one line), it does not hang it."""
-        try:
-            self._run()
-        except Exception as exc:
-            print(f"recorder: taking messages failed: {exc}", file=sys.stderr, flush=True)
-            self._on_error()
-
-    def _run(self) -> None:
-        from contextlib import ExitStack
-
-        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-
-        feeds: list[_Feed] = []
-        wait_set = None
-        with ExitStack() as held:
-            while not self._stop.is_set():
-                if self._feeds is not feeds:  # a topic was added: a new wait set
-                    held.close()
-                    feeds = self._feeds
-                    events = [h for f in feeds for h in f.sub.event_handlers]
-                    for f in feeds:
-                        held.enter_context(f.sub.handle)
-                    for h in events:
-                        held.enter_context(h)
-                    held.enter_context(self._context.handle)
-                    wait_set = (
-                        _rclpy.WaitSet(len(feeds), 0, 0, 0, 0, len(events), self._context.handle)
-                        if feeds
-                        else None
-                    )
-                if wait_set is None:
-                    self._stop.wait(self.WAIT_NS * 1e-9)
-                    continue
-                wait_set.clear_entities()
-                for f in feeds:
-                    wait_set.add_subscription(f.sub.handle)
-                for h in events:
-                    h.add_to_wait_set(wait_set)
-                wait_set.wait(self.WAIT_NS)
-                ready = wait_set.get_ready_entities("subscription")
-                for f in feeds:
-                    if f.sub.handle.pointer in ready:
-                        self._take(f)
-                for h in events:
-                    if h.is_ready(wait_set):
-                        taken = h.take_data()
-                        if taken:
-                            h.callback(taken)
-
-    def _take(self, feed: _Feed) -> None:
-        """Queue what waits on ``feed``'s subscription, up to BURST messages."""
-        take, put, cls, tid = feed.sub.handle.take_message, self._out.put, feed.cls, feed.tid
+    def take(sub) -> None:
+        take_message = sub.handle.take_message
         for _ in range(BURST):
-            taken = take(cls, True)
+            taken = take_message(cls, True)
             if taken is None:
                 return
             data, info = taken
@@ -438,6 +337,8 @@ class _TakeLoop:
                     info["publication_sequence_number"],
                 )
             )
+
+    return take
 
 
 def _default_name() -> str:
@@ -645,7 +546,7 @@ def main(argv: list[str] | None = None) -> int:
 def _spin(executor, stop: threading.Event) -> None:
     """Spin until the executor is shut down (the discovery timer).
 
-    The recorded messages themselves are taken by :class:`_TakeLoop`.
+    The recorded messages themselves are taken by a :class:`~ckcm_ros.ros.take_loop.TakeLoop`.
     """
     try:
         executor.spin()

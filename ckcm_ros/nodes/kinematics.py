@@ -247,7 +247,7 @@ class KinematicsNode(CkcmNode):
         self.setpoint_wire = SetpointWire(self.base_frame, self.payload_frame)
         self.pose_wire = PoseStampedWire(self.base_frame)  # platform/pose and master/pose in
         self.control_subscription(PoseStamped, "platform/pose", self.on_platform_pose, qos.CONTROL)
-        self.input_subscription(PoseStamped, "master/pose", self.on_master, qos.MASTER, raw=True)
+        self.control_subscription(PoseStamped, "master/pose", self.on_master, qos.MASTER)
         self.input_subscription(PoseStamped, "goal_pose", self.on_goal_pose, qos.INPUT)
         self.input_subscription(PoseArray, "goal_path", self.on_goal_path, qos.INPUT, raw=True)
         self.create_service(Trigger, "~/run_ellipse", self.on_run_ellipse)

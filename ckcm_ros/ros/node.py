@@ -20,13 +20,20 @@ from __future__ import annotations
 import functools
 import os
 import sys
+import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
+from contextlib import AbstractContextManager, nullcontext
 from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import (
+    ExternalShutdownException,
+    ShutdownException,
+    SingleThreadedExecutor,
+    TimeoutException,
+)
 from rclpy.node import Node
 
 from ckcm_ros.model import CkcmParams
@@ -43,6 +50,7 @@ from ckcm_ros.ros.parameters import (
     validate_changes,
 )
 from ckcm_ros.ros.signals import StopState
+from ckcm_ros.ros.take_loop import TakeLoop
 from ckcm_ros.ros.vocabulary import Event
 
 #: Parameters every node has besides ``ckcm.*``.
@@ -76,6 +84,8 @@ class CkcmNode(Node):
         super().__init__(name, **kwargs)
         #: the in-process control path of a composed arm (None: every topic over DDS)
         self.handover = handover
+        #: control-path subscriptions over DDS: `run` has a take loop serve them (see `spin`)
+        self.control_subscriptions: list = []
         #: wall-clock periodic callbacks that the spin loop runs (see `Ticker`)
         self.tickers: list[Ticker] = []
         if handover is not None and self.get_parameter("use_sim_time").value:
@@ -137,11 +147,11 @@ class CkcmNode(Node):
         if self.handover is not None and self.handover.carries(topic):
             self.handover.subscribe(topic, callback)
         else:
-            self.input_subscription(msg_type, topic, callback, qos_profile, raw=True)
+            self.control_subscriptions.append(
+                self.input_subscription(msg_type, topic, callback, qos_profile, raw=True)
+            )
 
-    def input_subscription(
-        self, msg_type, topic: str, callback, qos_profile, raw: bool = False
-    ) -> None:
+    def input_subscription(self, msg_type, topic: str, callback, qos_profile, raw: bool = False):
         """Subscribe an input topic; messages the middleware reports lost are counted.
 
         They count as ``dropped/<topic>`` (``raw``: the callback gets the serialized message).
@@ -150,7 +160,7 @@ class CkcmNode(Node):
         def lost(status, key=f"dropped/{topic}") -> None:
             self.report.count(key, int(status.total_count_change))
 
-        self.create_subscription(
+        return self.create_subscription(
             msg_type, topic, callback, qos_profile, raw=raw, message_lost=lost
         )
 
@@ -382,7 +392,11 @@ class Ticker:
 
 
 def spin(
-    executor, context, handover: Handover | None = None, tickers: Sequence[Ticker] = ()
+    executor,
+    context,
+    handover: Handover | None = None,
+    tickers: Sequence[Ticker] = (),
+    lock: AbstractContextManager | None = None,
 ) -> None:
     """Dispatch callbacks until the context shuts down (Ctrl-C, SIGTERM, rclpy.shutdown).
 
@@ -392,20 +406,84 @@ def spin(
     event per turn, and with one turn per step its events (timers, master samples, service
     requests: several hundred per second) piled up behind the control path on a loaded machine, so
     that a ``set_parameters`` request waited up to 20 s.
+
+    ``lock``: a take loop serves the control path from another thread (see `run`); the executor's
+    callbacks and the tickers run under this lock, as the take loop's callbacks do.
     """
+    serialized = lock if lock is not None else nullcontext()
     while context.ok():
         if handover is not None and handover.pending:
             for _ in range(_BUSY_TURNS):
                 executor.spin_once(timeout_sec=0.0)
         else:
             now = time.monotonic_ns()
-            executor.spin_once(timeout_sec=min([t.due_in(now) for t in tickers] + [_SPIN_PERIOD]))
+            timeout = min([t.due_in(now) for t in tickers] + [_SPIN_PERIOD])
+            if lock is None:
+                executor.spin_once(timeout_sec=timeout)
+            else:
+                _locked_turn(executor, timeout, lock)
         if handover is not None:
             handover.deliver()
         if tickers:
             now = time.monotonic_ns()
-            for ticker in tickers:
-                ticker.run_if_due(now)
+            with serialized:
+                for ticker in tickers:
+                    ticker.run_if_due(now)
+
+
+def _locked_turn(executor, timeout_sec: float, lock: AbstractContextManager) -> None:
+    """One turn of a SingleThreadedExecutor whose callback runs under ``lock``.
+
+    rclpy's own ``spin_once`` (wait for a ready callback, run it, raise what it raised), with the
+    run under the lock.
+    """
+    try:
+        handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=timeout_sec)
+    except (ShutdownException, TimeoutException, ExternalShutdownException):
+        return
+    with lock:
+        handler()
+    if handler.exception() is not None:
+        raise handler.exception()
+
+
+#: messages one take of a control-path subscription runs at most (keeps the others served)
+_CONTROL_BURST = 16
+
+
+def _dispatch(sub) -> None:
+    """The take loop's work for a control-path subscription: run its callback on what waits."""
+    take, msg_type, raw, callback = sub.handle.take_message, sub.msg_type, sub.raw, sub.callback
+    for _ in range(_CONTROL_BURST):
+        taken = take(msg_type, raw)
+        if taken is None:
+            return
+        callback(taken[0])
+
+
+def _control_take_loop(
+    nodes: Sequence[Node], context, tickers: Sequence[Ticker], failures: list[Exception]
+) -> tuple[TakeLoop, AbstractContextManager]:
+    """A take loop for the control path of ``nodes``, their ``/clock`` and ``tickers``; its lock.
+
+    rclpy's SingleThreadedExecutor costs about 300 us of CPU per lone message; the separate
+    executables receive four to five control messages per step (``/clock`` included), more than
+    the step has. The loop takes them for a fraction of that (`ckcm_ros.ros.take_loop`). A failure
+    of the loop itself (callbacks are `guarded`) is kept in ``failures`` and shuts the context
+    down, so that `run` ends and re-raises it.
+    """
+
+    def failed(exc: Exception) -> None:
+        failures.append(exc)
+        context.try_shutdown()
+
+    lock = threading.Lock()
+    loop = TakeLoop(context, "control-take", failed, lock, tickers)
+    for node in nodes:
+        clock = [s for s in node.subscriptions if s.topic_name == "/clock"]
+        for sub in [*getattr(node, "control_subscriptions", ()), *clock]:
+            loop.adopt(sub, _dispatch)
+    return loop, lock
 
 
 #: Longest wait, after an exception in the spin loop, for a signal's shutdown to show on the
@@ -446,6 +524,8 @@ def run(
     nodes: list[Node] = []
     status = 0
     context = None
+    taker: TakeLoop | None = None
+    failures: list[Exception] = []
     try:
         rclpy.init(args=args)
         context = rclpy.get_default_context()
@@ -456,18 +536,27 @@ def run(
             return 2
         nodes = list(built) if isinstance(built, (list, tuple)) else [built]
         spinner = make_executor(executor)
+        lock = None
+        tickers = [t for n in nodes for t in getattr(n, "tickers", ())]
+        if handover is None and isinstance(spinner, SingleThreadedExecutor):
+            taker, lock = _control_take_loop(nodes, context, tickers, failures)
+            tickers = []  # the take loop runs them
         for node in nodes:
             spinner.add_node(node)
         StopState.spinning = True
-        spin(spinner, context, handover, [t for n in nodes for t in getattr(n, "tickers", ())])
+        spin(spinner, context, handover, tickers, lock)
+        if failures:
+            raise failures[0]
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
-        if context is None or not _stopping(context):
+        if failures or context is None or not _stopping(context):
             raise  # a real bug: keep the traceback
         # else: a signal shut the context down under an executor call
     finally:
         StopState.spinning = False  # a second signal in the clean-up exits at once (status 0)
+        if taker is not None:
+            taker.stop()
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -11,7 +11,6 @@ import time
 
 import numpy as np
 import pytest
-import rclpy
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
@@ -28,14 +27,6 @@ MODEL = CkcmModel()
 HOME = MODEL.home_pose()
 MS = 1_000_000
 ZERO6 = np.zeros(6)  # the default velocity of _state and _setpoint (at rest)
-
-
-@pytest.fixture
-def context(ros_domain):
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=ros_domain)
-    yield ctx
-    ctx.try_shutdown()
 
 
 @pytest.fixture

@@ -7,7 +7,6 @@ import math
 from pathlib import Path
 
 import pytest
-import rclpy
 import yaml
 from rclpy.parameter import Parameter
 
@@ -68,14 +67,6 @@ def test_markdown_has_every_parameter():
     for p in kinematics.PARAMS:
         assert f"`{p.name}`" in text
     assert text.count("\n") == len(kinematics.PARAMS) + 1
-
-
-@pytest.fixture
-def context(ros_domain):
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=ros_domain)
-    yield ctx
-    ctx.try_shutdown()
 
 
 def test_declared_on_a_real_node_with_overrides_and_rejections(context):

@@ -1,0 +1,76 @@
+"""The take loop serves its subscriptions in order, under its lock; the executor never does."""
+
+import threading
+import time
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from std_msgs.msg import Int64
+
+from ckcm_ros.ros import qos
+from ckcm_ros.ros.node import Ticker
+from ckcm_ros.ros.take_loop import TakeLoop
+
+N = 200
+
+
+def test_take_loop_serves_its_subscriptions_and_the_executor_does_not(context):
+    node = rclpy.create_node("take_loop_test", context=context)
+    lock = threading.Lock()
+    got: list[int] = []
+    held: list[bool] = []
+    done = threading.Event()
+    ticks = threading.Event()
+    failures: list[Exception] = []
+
+    def take(sub) -> None:
+        held.append(lock.locked())
+        while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+            got.append(taken[0].data)
+        if len(got) >= N:
+            done.set()
+
+    ticker = Ticker(0.001, ticks.set)
+    loop = TakeLoop(context, "test-take", failures.append, lock, [ticker])
+    executor_ran: list[object] = []
+    sub = node.create_subscription(
+        Int64, "numbers", executor_ran.append, qos.CONTROL_OUT, callback_group=loop.group
+    )
+    loop.add(sub, take)
+    pub = node.create_publisher(Int64, "numbers", qos.CONTROL_OUT)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        deadline = time.monotonic() + 30
+        while pub.get_subscription_count() < 1:
+            assert time.monotonic() < deadline, "the subscription was never matched"
+            executor.spin_once(timeout_sec=0.01)
+        for k in range(N):
+            pub.publish(Int64(data=k))
+        while not done.is_set():  # the executor spins all along: it must leave them alone
+            assert time.monotonic() < deadline, f"the take loop took {len(got)} of {N}"
+            executor.spin_once(timeout_sec=0.01)
+        assert got == list(range(N))
+        assert executor_ran == []
+        assert held and all(held)  # every take ran under the lock
+        assert ticks.wait(30)  # the ticker ran in the loop's thread
+        assert not failures
+    finally:
+        loop.stop()
+        executor.shutdown()
+        node.destroy_node()
+    assert not loop._thread.is_alive()
+
+
+def test_adopt_moves_an_existing_subscription_out_of_the_executor(context):
+    node = rclpy.create_node("take_loop_adopt", context=context)
+    sub = node.create_subscription(Int64, "numbers", lambda _m: None, 10)
+    loop = TakeLoop(context, "test-adopt", lambda exc: None)
+    try:
+        loop.adopt(sub, lambda s: None)
+        assert sub.callback_group is loop.group
+        assert all(h.callback_group is loop.group for h in sub.event_handlers)
+        assert not SingleThreadedExecutor(context=context).can_execute(sub)
+    finally:
+        loop.stop()
+        node.destroy_node()
