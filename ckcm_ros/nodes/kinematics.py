@@ -28,7 +28,9 @@ acknowledged and does not re-plan.
 
 Faults: a clock jump in either direction (a platform/pose stamp before the last setpoint, or more
 than _MAX_STEP_NS after it) ends every plan, brakes to rest from the measured pose and reports
-``time_jump``; a plan never resumes after one. A goal_path longer than ``max_path_length`` is
+``time_jump``; a plan never resumes after one. A node that missed more than _MAX_STEP_NS of poses
+(starved of CPU) cannot tell that from a forward jump and brakes the same way; the event gives
+the wall time since its last tick, which then matches the jump. A goal_path longer than ``max_path_length`` is
 refused from its serialized header before it is deserialized. A platform/pose stamped outside
 ``stamp_window`` of the node clock is rejected. In sim time a ``rate`` below the simulation's step
 rate is refused at run time; at start-up it is reported and the node ticks at every step.
@@ -36,6 +38,7 @@ rate is refused at run time; at start-up it is reported and the node ticks at ev
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -241,6 +244,7 @@ class KinematicsNode(CkcmNode):
         self.plan: Plan | None = None
         self.pose_period: int | None = None  # sim time: the simulation's step [ns]
         self.last_pose: int | None = None
+        self.tick_wall = 0  # time.monotonic_ns() of the last tick on platform/pose
 
         self.pub = self.control_publisher(MultiDOFJointTrajectory, "setpoint", qos.CONTROL_OUT)
         # the per-step messages as CDR bytes (ckcm_ros.ros.cdr)
@@ -353,6 +357,7 @@ class KinematicsNode(CkcmNode):
             period = min(self.period_ns, self.pose_period or self.period_ns)
             if self.t_last is None or t - self.t_last >= period - period // 100:
                 self.tick(t)
+                self.tick_wall = time.monotonic_ns()
             elif t == self.t_last and self.last_msg is not None:
                 # the simulation repeats a step: repeat its setpoint
                 self.pub.publish(self.last_msg)
@@ -381,6 +386,7 @@ class KinematicsNode(CkcmNode):
         """
         back = t < self.t_last
         direction, jump = ("back", self.t_last - t) if back else ("forward", t - self.t_last)
+        wall = (time.monotonic_ns() - self.tick_wall) * 1e-9
         tracking = self.state is not None and float(np.max(np.abs(self.state.phi - phi))) < 1e-3
         self.state = (
             MotionState(phi, self.state.phid.copy(), np.zeros(6))
@@ -396,7 +402,8 @@ class KinematicsNode(CkcmNode):
         self._brake(t)  # a jerk-limited stop from the new state, planned once
         self.report.event(
             Event.TIME_JUMP,
-            f"clock jumped {direction} by {jump * 1e-9:.6f} s: "
+            f"clock jumped {direction} by {jump * 1e-9:.6f} s (platform/pose, after {wall:.3f} s "
+            "of wall time: a forward jump that matches it is poses this node missed): "
             + ("plan ended, " if ended else "")
             + "braking to rest from the measured pose",
             WARN,
