@@ -73,7 +73,10 @@ def test_stop_sends_sigint_first_and_escalates(tmp_path):
         [
             sys.executable,
             "-c",
-            "import time\ntry:\n print('up', flush=True)\n"
+            # its own SIGINT handler: a child of a background job starts with SIGINT ignored,
+            # and Python then installs none (a loaded run started with `&` failed on that)
+            "import signal, time\nsignal.signal(signal.SIGINT, signal.default_int_handler)\n"
+            "try:\n print('up', flush=True)\n"
             " time.sleep(60)\nexcept KeyboardInterrupt:\n print('bye')",
         ],
     )
