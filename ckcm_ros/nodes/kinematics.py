@@ -30,10 +30,10 @@ Faults: a clock jump in either direction (a platform/pose stamp before the last 
 than _MAX_STEP_NS after it) ends every plan, brakes to rest from the measured pose and reports
 ``time_jump``; a plan never resumes after one. A node that missed more than _MAX_STEP_NS of poses
 (starved of CPU) cannot tell that from a forward jump and brakes the same way; the event gives
-the wall time since its last tick, which then matches the jump. A goal_path longer than ``max_path_length`` is
-refused from its serialized header before it is deserialized. A platform/pose stamped outside
-``stamp_window`` of the node clock is rejected. In sim time a ``rate`` below the simulation's step
-rate is refused at run time; at start-up it is reported and the node ticks at every step.
+the wall time since its last tick. A goal_path longer than ``max_path_length`` is refused from its
+serialized header before it is deserialized. A platform/pose stamped outside ``stamp_window`` of
+the node clock is rejected. In sim time a ``rate`` below the simulation's step rate is refused at
+run time; at start-up it is reported and the node ticks at every step.
 """
 
 from __future__ import annotations

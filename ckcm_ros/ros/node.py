@@ -480,7 +480,8 @@ def _control_take_loop(
     lock = threading.Lock()
     loop = TakeLoop(context, "control-take", failed, lock, tickers)
     for node in nodes:
-        clock = [s for s in node.subscriptions if s.topic_name == "/clock"]
+        clock_topic = node.resolve_topic_name("/clock")  # remapped per arm
+        clock = [s for s in node.subscriptions if s.topic_name == clock_topic]
         for sub in [*getattr(node, "control_subscriptions", ()), *clock]:
             loop.adopt(sub, _dispatch)
     return loop, lock

@@ -74,3 +74,21 @@ def test_adopt_moves_an_existing_subscription_out_of_the_executor(context):
     finally:
         loop.stop()
         node.destroy_node()
+
+
+def test_a_node_process_takes_its_control_path_and_its_remapped_clock(context):
+    """``run`` gives the control subscriptions and ``/clock`` (remapped per arm) to a take loop."""
+    from ckcm_ros.nodes.kinematics import KinematicsNode
+    from ckcm_ros.ros.node import _control_take_loop
+
+    node = KinematicsNode(
+        context=context,
+        cli_args=["--ros-args", "-r", "/clock:=/left/clock", "-p", "use_sim_time:=true"],
+    )
+    loop, _lock = _control_take_loop([node], context, [], [])
+    try:
+        taken = {s.topic_name for s in node.subscriptions if s.callback_group is loop.group}
+        assert taken == {"/left/clock", "/platform/pose", "/master/pose"}
+    finally:
+        loop.stop()
+        node.destroy_node()
