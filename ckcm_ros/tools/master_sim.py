@@ -2,9 +2,9 @@
 
 The messages are geometry_msgs/PoseStamped.
 
-The path is a Lissajous figure around ``center`` (default: the home pose of
-config/ckcm_params.yaml), faded in from rest with the quintic time law so that the first sample
-equals ``center`` and the stream starts without a jump::
+The path is a Lissajous figure around ``center`` (default: the home pose of the machine, the
+``ckcm.*`` parameters of config/ckcm_params.yaml), faded in from rest with the quintic time law so
+that the first sample equals ``center`` and the stream starts without a jump::
 
     phi(t) = center + s(t / fade) * (A_x sin(w t), A_y sin(2 w t), A_z sin(w t / 2),
                                      A_rot sin(w t), A_rot sin(2 w t), A_rot sin(w t / 2))
@@ -23,9 +23,14 @@ import math
 import sys
 
 import numpy as np
+from geometry_msgs.msg import PoseStamped
 
-from ckcm_ros.model import CkcmModel, CkcmParams
+from ckcm_ros.model import CkcmModel
 from ckcm_ros.model.trajectory import quintic
+from ckcm_ros.ros import qos
+from ckcm_ros.ros.convert import pose_stamped_to_msg
+from ckcm_ros.ros.node import CkcmNode, guarded, run
+from ckcm_ros.ros.parameters import Param
 
 #: Default path amplitudes: position [m], rotation [rad]; a few centimetres and degrees around
 #: home.
@@ -59,74 +64,79 @@ def master_path(
     return np.asarray(center, dtype=float) + s[..., None] * waves
 
 
-def default_center() -> np.ndarray:
-    """Home pose of the machine in the package's ckcm_params.yaml."""
-    from ckcm_ros.tools.procs import config_dir
-
-    return CkcmModel(CkcmParams.from_yaml(config_dir() / "ckcm_params.yaml")).home_pose()
+def _pose_or_empty(value) -> str | None:
+    return None if len(value) in (0, 6) else "center needs 6 values (x, y, z, alpha, beta, gamma)"
 
 
-def main(args: list[str] | None = None) -> int:
-    """Run the simulated master arm as a node until it is shut down; returns the exit code."""
-    import rclpy
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.executors import ExternalShutdownException
-    from rclpy.node import Node
+PARAMS: tuple[Param, ...] = (
+    Param(
+        "rate", float, 500.0, "master/pose rate (node clock)", "Hz", 1.0, 10_000.0, read_only=True
+    ),
+    Param("frequency", float, 0.2, "base frequency of the path", "Hz", 0.0, 10.0, read_only=True),
+    Param("fade", float, 1.0, "fade-in time from rest (0: none)", "s", 0.0, 60.0, read_only=True),
+    Param("scale", float, 1.0, "scale of the path's amplitudes", "", 0.0, 10.0, read_only=True),
+    Param(
+        "center",
+        list,
+        [],
+        "centre of the path (x, y, z, alpha, beta, gamma); empty = the machine's home pose",
+        "m, rad",
+        read_only=True,
+        check=_pose_or_empty,
+    ),
+)
 
-    from ckcm_ros.ros import qos
-    from ckcm_ros.ros.convert import pose_stamped_to_msg
 
-    class MasterSim(Node):
-        def __init__(self) -> None:
-            super().__init__("master_sim")
-            self.rate = float(self.declare_parameter("rate", 500.0).value)
-            self.frequency = float(self.declare_parameter("frequency", 0.2).value)
-            self.fade = float(self.declare_parameter("fade", 1.0).value)
-            self.scale = float(self.declare_parameter("scale", 1.0).value)
-            center = list(self.declare_parameter("center", [float("nan")] * 6).value)
-            self.center = (
-                default_center() if not np.all(np.isfinite(center)) else np.asarray(center, float)
-            )
-            prefix = self.declare_parameter("frame_prefix", "").value
-            self.frame = f"{prefix}ckcm_base"
-            self.pub = self.create_publisher(PoseStamped, "master/pose", qos.INPUT)
-            self.t0: int | None = None
-            self.sent = 0
-            self.timer = self.create_timer(1.0 / self.rate, self.tick)
+class MasterSimNode(CkcmNode):
+    """Publishes the master path on ``master/pose`` at ``rate``, stamped with the node clock."""
 
-        def tick(self) -> None:
-            now = self.get_clock().now().nanoseconds
-            if now == 0:  # simulated clock not running yet
-                return
-            if self.t0 is None:
-                self.t0 = now
-            t = (now - self.t0) * 1e-9
-            amp = tuple(self.scale * a for a in AMPLITUDE_POSITION)
-            phi = master_path(
-                np.array(t),
-                self.center,
-                self.frequency,
-                self.fade,
-                amp,
-                self.scale * AMPLITUDE_ROTATION,
-            )
-            self.pub.publish(pose_stamped_to_msg(now, self.frame, phi))
-            self.sent += 1
+    def __init__(self, **kwargs) -> None:
+        super().__init__("master_sim", PARAMS, **kwargs)
+        c = self.cfg
+        self.center = (
+            np.array(c["center"], dtype=float)
+            if c["center"]
+            else CkcmModel(self.machine).home_pose()
+        )
+        self.pub = self.create_publisher(PoseStamped, "master/pose", qos.INPUT)
+        self.t0: int | None = None
+        self.sent = 0
+        self.create_timer(1.0 / c["rate"], self.tick)
 
-    rclpy.init(args=args if args is not None else sys.argv)
-    node = None
-    try:
-        node = MasterSim()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            print(f"master_sim: published {node.sent} master/pose samples", file=sys.stderr)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    def summary(self) -> dict:
+        """Samples published so far."""
+        return {"sent": self.sent}
+
+    @guarded("timer")
+    def tick(self) -> None:
+        """Publish the path's pose at the node clock's time (nothing before the clock runs)."""
+        now = self.get_clock().now().nanoseconds
+        if now == 0:  # simulated clock not running yet
+            return
+        if self.t0 is None:
+            self.t0 = now
+        c = self.cfg
+        phi = master_path(
+            np.array((now - self.t0) * 1e-9),
+            self.center,
+            c["frequency"],
+            c["fade"],
+            tuple(c["scale"] * a for a in AMPLITUDE_POSITION),
+            c["scale"] * AMPLITUDE_ROTATION,
+        )
+        self.pub.publish(pose_stamped_to_msg(now, self.base_frame, phi))
+        self.sent += 1
+
+    def destroy_node(self) -> None:
+        """Say how many samples went out (the demo's log shows it)."""
+        print(f"master_sim: published {self.sent} master/pose samples", file=sys.stderr)
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the simulated master arm (console script ``ckcm_master_sim``); exits with its status."""
+    raise SystemExit(run(MasterSimNode, args))
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()

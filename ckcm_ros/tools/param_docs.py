@@ -19,12 +19,14 @@ def all_tables() -> dict[str, tuple[Param, ...]]:
     """Every node's own table, keyed by node name (the machine parameters under "every node")."""
     from ckcm_ros.nodes import actuator_sim, inverse_dynamics, kinematics
     from ckcm_ros.ros.node import COMMON_PARAMS
+    from ckcm_ros.tools import master_sim
 
     return {
         "every node": COMMON_PARAMS + ckcm_table(),
         "kinematics_node": kinematics.PARAMS,
         "inverse_dynamics_node": inverse_dynamics.PARAMS,
         "actuator_sim_node": actuator_sim.PARAMS,
+        "master_sim": master_sim.PARAMS,
     }
 
 
