@@ -402,8 +402,8 @@ class KinematicsNode(CkcmNode):
         self._brake(t)  # a jerk-limited stop from the new state, planned once
         self.report.event(
             Event.TIME_JUMP,
-            f"clock jumped {direction} by {jump * 1e-9:.6f} s (platform/pose, after {wall:.3f} s "
-            "of wall time: a forward jump that matches it is poses this node missed): "
+            f"clock jumped {direction} by {jump * 1e-9:.6f} s on platform/pose ({wall:.3f} s of "
+            "wall time since the last tick): "
             + ("plan ended, " if ended else "")
             + "braking to rest from the measured pose",
             WARN,

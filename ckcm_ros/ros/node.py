@@ -23,7 +23,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
-from contextlib import AbstractContextManager, nullcontext
+from contextlib import AbstractContextManager
 from typing import Any
 
 import rclpy
@@ -407,10 +407,9 @@ def spin(
     requests: several hundred per second) piled up behind the control path on a loaded machine, so
     that a ``set_parameters`` request waited up to 20 s.
 
-    ``lock``: a take loop serves the control path from another thread (see `run`); the executor's
-    callbacks and the tickers run under this lock, as the take loop's callbacks do.
+    ``lock``: a take loop serves the control path and the tickers from another thread (see `run`);
+    the executor's callbacks run under this lock, as the take loop's callbacks do.
     """
-    serialized = lock if lock is not None else nullcontext()
     while context.ok():
         if handover is not None and handover.pending:
             for _ in range(_BUSY_TURNS):
@@ -426,9 +425,8 @@ def spin(
             handover.deliver()
         if tickers:
             now = time.monotonic_ns()
-            with serialized:
-                for ticker in tickers:
-                    ticker.run_if_due(now)
+            for ticker in tickers:
+                ticker.run_if_due(now)
 
 
 def _locked_turn(executor, timeout_sec: float, lock: AbstractContextManager) -> None:
