@@ -100,6 +100,26 @@ def stamp_clock(msg) -> int:
     return msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
 
 
+def reached_and_received(probe, timeout: float, what: str) -> None:
+    """Wait for ``reached``, then for the probe to hold the final setpoint and its stamp's pose.
+
+    ``~/status`` and the control topics reach the probe on different subscriptions: on a loaded
+    machine ``reached`` can arrive before the last setpoints do. The final setpoint is at rest
+    (every setpoint of the move before it has a velocity).
+    """
+    probe.wait_for(lambda: events(probe.box[KIN], Event.REACHED), timeout, what)
+
+    def final_received() -> bool:
+        if not probe.box["setpoint"]:
+            return False
+        t, _, phid, _ = cv.setpoint_from_msg(
+            probe.box["setpoint"][-1][1], "ckcm_base", "ckcm_payload"
+        )
+        return not np.any(phid) and any(stamp(m) == t for _, m in list(probe.box["platform/pose"]))
+
+    probe.wait_for(final_received, 60, f"{what}: the final setpoint and its pose")
+
+
 def set_mode(probe, mode):
     res = probe.set_parameters(KIN, {"mode": mode})
     assert res[0].successful, res[0].reason
@@ -144,8 +164,7 @@ def test_ellipse_tracking_lockstep(rig, composed):
     set_mode(probe, Mode.AUTONOMOUS)
     reply = probe.call_trigger(f"{KIN}/run_ellipse")
     assert reply.success, reply.message
-    probe.wait_for(lambda: events(probe.box[KIN], Event.REACHED), 240, "the ellipse to be reached")
-    time.sleep(0.3)
+    reached_and_received(probe, 240, "the ellipse to be reached")
     poses = by_stamp(probe.box["platform/pose"])
     sp = setpoint_arrays(probe.box["setpoint"])
     err, orient, speeds = [], [], []
@@ -246,8 +265,7 @@ def test_modes_transitions_and_teleop(rig):
     assert not np.allclose(stopped_at, goal, atol=1e-3)  # it stopped on the way
 
     set_mode(probe, Mode.AUTONOMOUS)  # resumes from where it stopped
-    probe.wait_for(lambda: events(probe.box[KIN], Event.REACHED), 120, "goal reached")
-    time.sleep(0.2)
+    reached_and_received(probe, 120, "goal reached")
     sp = setpoint_arrays(probe.box["setpoint"])
     assert np.allclose(sp[-1][1], goal, atol=1e-9)
     assert _velocity_steps(sp, sp[0][0], sp[-1][0]) <= P.a_max * 1.01
@@ -346,9 +364,7 @@ def test_stale_actuator_state_hold_and_resume(rig):
     )
     assert np.max(np.abs(MODEL.forward_dynamics(phi, np.zeros(6), np.array(hold.effort)))) < 1e-9
     probe.wait_for(lambda: events(probe.box[IDN], Event.RESUMED), 30, "resume reported")
-    probe.wait_for(
-        lambda: events(probe.box[KIN], Event.REACHED), 120, "goal reached after the fault"
-    )
+    reached_and_received(probe, 120, "goal reached after the fault")
     # the control commands: one per step. The hold commands (zero rate, gravity compensation only)
     # repeat the stamp of the last state and can even be the first command seen for it; the hold is
     # meant to differ from control by the inertial term, so the jump check compares control
@@ -455,8 +471,7 @@ def test_free_running_mode_tracks(rig, composed):
     set_mode(probe, Mode.AUTONOMOUS)
     goal = MODEL.home_pose() + np.array([0.02, 0.0, 0.01, 0.0, 0.0, 0.0])
     probe.publish("goal_pose", cv.pose_stamped_to_msg(0, "ckcm_base", goal))
-    probe.wait_for(lambda: events(probe.box[KIN], Event.REACHED), 120, "goal reached")
-    time.sleep(1.0)
+    reached_and_received(probe, 120, "goal reached")
     poses = by_stamp(probe.box["platform/pose"])
     sp = setpoint_arrays(probe.box["setpoint"])
     err = [
