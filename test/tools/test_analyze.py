@@ -319,3 +319,28 @@ def test_console_summary(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "/left:" in out and "tracking  position RMS 2 mm" in out and "report:" in out, out
     assert "2 faults" in out, out
+
+
+def test_mode_changes_at_the_same_time_keep_their_order():
+    """A lockstep arm starts in hold and switches before its clock moves: both at one stamp.
+
+    Sorted by (time, mode name), "hold" came after "autonomous" and the whole run counted as hold
+    (a loaded run of the demo test failed on that).
+    """
+    from ckcm_ros.tools.analysis.metrics import tracking_by_mode
+
+    t = np.arange(0.0, 1.0, 1e-3)
+    track = {
+        "matched": t.size,
+        "t": t,
+        "position_error": np.zeros(t.size),
+        "orientation_error": np.zeros(t.size),
+    }
+    node = "/nominal/kinematics_node"
+    modes = [
+        {"t_s": 0.034, "node": node, "mode": Mode.HOLD},
+        {"t_s": 0.034, "node": node, "mode": Mode.AUTONOMOUS},
+    ]
+    segments = tracking_by_mode(track, modes, None)
+    assert [s["mode"] for s in segments] == ["unknown", Mode.AUTONOMOUS]
+    assert segments[-1]["samples"] == np.count_nonzero(t >= 0.034)

@@ -115,7 +115,12 @@ def tracking_by_mode(track: dict | None, modes: list, first_mode: str | None) ->
     if not track or not track.get("matched"):
         return []
     t = track["t"]
-    changes = sorted((m["t_s"], m["mode"]) for m in modes if m["node"].endswith("kinematics_node"))
+    # by time only, stable: changes at the same time keep the order they were published in (a
+    # lockstep arm whose clock has not moved yet starts in hold and switches at the same stamp)
+    changes = sorted(
+        ((m["t_s"], m["mode"]) for m in modes if m["node"].endswith("kinematics_node")),
+        key=lambda change: change[0],
+    )
     edges = [(-np.inf, first_mode or "unknown")] + changes
     out = []
     for k, (start, mode) in enumerate(edges):
