@@ -206,9 +206,10 @@ def test_plays_a_rosbags_bag_with_timing_qos_remap_and_clock(tmp_path, ros_env, 
     rx = np.array([t for _, t in lst.got["/b/pose"]], dtype=np.int64)
     err = (rx - rx[0]) - np.arange(N_POSE) * POSE_DT
     err -= int(np.median(err))
-    # a wrong rate or offset would be off by 10s to 100s of ms; 20 ms leaves room for a loaded
-    # 2-core machine
-    assert np.median(np.abs(err)) < 2e6 and np.percentile(np.abs(err), 90) < 20e6, err
+    # a wrong rate or offset would be off by 10s to 100s of ms; 10 ms (median) and 20 ms (90 %)
+    # leave room for a loaded 2-core machine (a loaded run measured a median of 2.4 ms); the
+    # player's timing figure itself is measured by bench/bench_bag.py
+    assert np.median(np.abs(err)) < 10e6 and np.percentile(np.abs(err), 90) < 20e6, err
     from rclpy.serialization import deserialize_message
 
     clocks = [deserialize_message(d, Clock).clock for d, _ in lst.got["/clock"]]
