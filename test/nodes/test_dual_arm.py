@@ -102,9 +102,16 @@ def test_goal_to_left_moves_only_left_and_clocks_are_separate(graph):
     assert probe.spin_until(lambda: status.find("/right/kinematics_node", Event.REJECTED), 10.0), (
         "the right arm did not reject a goal in the left arm's frame"
     )
-    probe.spin_for(
-        1.0
-    )  # let the left platform settle on the goal and the right one show any drift
+    # let the left platform settle on the goal and the right one show any drift: half a second of
+    # each arm's own time, and enough of its clock samples to see two sims interleave (the probe's
+    # readers keep the last 10, so a loaded probe sees a fraction of the 1 kHz clock)
+    since = {arm: clocks[arm][-1] if clocks[arm] else 0 for arm in ARMS}
+    assert probe.spin_until(
+        lambda: all(
+            len(clocks[a]) > 100 and clocks[a][-1] >= since[a] + 500_000_000 for a in ARMS
+        ),
+        120.0,
+    ), f"the clocks did not advance: {since} -> " + str({a: clocks[a][-1] for a in ARMS})
 
     left_now, right_now = poses["left"][-1][1], poses["right"][-1][1]
     assert np.max(np.abs(left_now[:3] - goal[:3])) < 1e-3, f"left at {left_now}, goal {goal}"

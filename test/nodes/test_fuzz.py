@@ -454,14 +454,12 @@ def test_fuzz_every_input_of_every_node(ros_env, ros_domain, tmp_path: Path):
         set_parameters(node, f"/{ARM}/kinematics_node", {"mode": Mode.HOLD})
         probe.spin_for(1.0)
         before = Counter(received)
-        probe.spin_for(2.5)
-        stalled = [t for t in LOOP if received[t] <= before[t]]
+        watched = [*LOOP, *(f"diagnostics /{ARM}/{n}" for n in NODES)]
+        probe.spin_until(lambda: all(received[t] > before[t] for t in watched), 30.0)
+        stalled = [t for t in watched if received[t] <= before[t]]
         assert not stalled, (
             f"no longer published after the fuzz: {stalled} (counts {dict(received)})"
         )
-        for n in NODES:
-            key = f"diagnostics /{ARM}/{n}"
-            assert received[key] > before[key], f"/{ARM}/{n} stopped publishing /diagnostics"
         assert not group.dead(), [c.name for c in group.dead()]
         assert not bad, f"non-finite floats published: {bad}"
 
