@@ -479,6 +479,16 @@ class ForceTermsWire(_Wire):
         """The bytes of `force_terms_to_msg` (split)."""
         return self.image.encode((), np.concatenate(split))
 
+    def decode(self, data) -> np.ndarray:
+        """As `force_terms_from_msg`, the terms as rows of one (4, 6) array; all finite."""
+        parsed = self._parse(data)
+        if parsed is None:
+            terms = force_terms_from_msg(self._message(data))
+            values = np.concatenate([terms[k] for k in FORCE_TERMS])
+        else:
+            values = parsed[1]
+        return _finite("force_terms", values).reshape(len(FORCE_TERMS), len(ACTUATOR_NAMES))
+
 
 class ClockWire(_Wire):
     """/clock: rosgraph_msgs/Clock."""

@@ -108,6 +108,25 @@ def test_other_structures_take_the_typed_path_with_its_checks():
     assert joints.decode(cv.joint_state_to_msg(9, *a))[0] == 9
 
 
+def test_force_terms_read_back_on_both_paths():
+    """The tools read actuator/force_terms as rows inertial, velocity, gravity, total (4, 6)."""
+    terms = cv.ForceTermsWire()
+    a = RNG.uniform(-1e3, 1e3, (4, 6))
+    msg = cv.force_terms_to_msg(ForceSplit(*a))
+    data = serialize_message(msg)
+    assert terms.image.decode(data) is not None  # rclpy's bytes take the direct path
+    np.testing.assert_array_equal(terms.decode(data), a)
+    np.testing.assert_array_equal(terms.decode(msg), a)  # a message object: the typed path
+    msg.layout.dim[0].label = "terms"  # another structure: the typed path and its layout check
+    data = serialize_message(msg)
+    assert terms.image.decode(data) is None
+    with pytest.raises(cv.InputError, match="unexpected force_terms layout"):
+        terms.decode(data)
+    a[3, 2] = math.nan
+    with pytest.raises(cv.InputError, match="force_terms contains a non-finite value"):
+        terms.decode(terms.encode(ForceSplit(*a)))
+
+
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
 def test_non_finite_values_are_rejected_on_the_direct_path(bad):
     joints, setpoint = cv.JointStateWire(), cv.SetpointWire(FRAME, JOINT)

@@ -2,9 +2,12 @@
 
 Topics are grouped by their namespace prefix (the topic contract, docs/topics): ``/left/setpoint``
 and ``/left/kinematics_node/status`` belong to arm ``/left``; a bag of a single un-namespaced arm
-gives arm ``/``. Messages are decoded with the installed message classes and converted with the
-same :mod:`ckcm_ros.ros.convert` functions the nodes use; a message that does not convert is
-counted in ``ArmData.undecodable`` and skipped.
+gives arm ``/``. Messages are decoded as the nodes decode them: the control-path topics with the
+CDR readers of :mod:`ckcm_ros.ros.convert` (``*Wire``, one per topic, built from the topic's first
+message that converts: every message of that structure is read straight from its bytes, any other
+is deserialized and converted with all the checks of the ``*_from_msg`` functions, in the frame of
+that first message), the status with the installed message classes. A message that does not
+convert is counted in ``ArmData.undecodable`` and skipped.
 """
 
 from __future__ import annotations
@@ -121,26 +124,33 @@ class Progress:
             sys.stderr.write("\n")
 
 
-def _convert(key: str, msg):
-    """Decode one message into (stamp_ns, values) with the nodes' converters."""
+def _wire(key: str, first):
+    """The CDR reader of a series topic, for messages of the structure of its ``first`` message."""
     from ckcm_ros.ros import convert
 
     if key in ("master", "pose"):
-        stamp, phi = convert.pose_stamped_from_msg(msg, msg.header.frame_id)
+        return convert.PoseStampedWire(first.header.frame_id)
+    if key == "setpoint":
+        joint = first.joint_names[0] if len(first.joint_names) == 1 else ""
+        return convert.SetpointWire(first.header.frame_id, joint)
+    if key in ("command", "state"):
+        return convert.JointStateWire()
+    if key == "force_terms":
+        return convert.ForceTermsWire()
+    raise KeyError(key)
+
+
+def _convert(key: str, wire, data) -> tuple[int, dict]:
+    """Decode one message (CDR bytes or a message object) into (stamp_ns, values)."""
+    if key in ("master", "pose"):
+        stamp, phi = wire.decode(data)
         return stamp, {"phi": phi}
     if key == "setpoint":
-        joint = msg.joint_names[0] if len(msg.joint_names) == 1 else ""
-        stamp, phi, phid, _ = convert.setpoint_from_msg(msg, msg.header.frame_id, joint)
+        stamp, phi, phid, _ = wire.decode(data)
         return stamp, {"phi": phi, "phid": phid}
     if key in ("command", "state"):
-        stamp, vals = convert.joint_state_from_msg(msg)
-        return stamp, vals
-    if key == "force_terms":
-        data = np.asarray(msg.data, dtype=float)
-        if data.size != 24 or not np.all(np.isfinite(data)):
-            raise convert.InputError(f"force_terms has {data.size} values (expected 4 x 6 finite)")
-        return 0, {"terms": data.reshape(4, 6)}
-    raise KeyError(key)
+        return wire.decode(data)
+    return 0, {"terms": wire.decode(data)}  # force_terms
 
 
 def load_bag(bag_dir: Path, progress: bool = True) -> tuple[dict[str, ArmData], dict]:
@@ -168,6 +178,7 @@ def load_bag(bag_dir: Path, progress: bool = True) -> tuple[dict[str, ArmData], 
     bar = Progress(total, f"analysing {Path(bag_dir).name}", enabled=progress and total >= 20000)
     n = 0
     first_log = None
+    wires: dict = {}  # series topic -> its CDR reader, from its first message that converts
     for m in reader.messages(list(wanted)):
         n += 1
         if n % 1000 == 0:
@@ -175,28 +186,33 @@ def load_bag(bag_dir: Path, progress: bool = True) -> tuple[dict[str, ArmData], 
         first_log = m.log_time if first_log is None else min(first_log, m.log_time)
         ns, key = wanted[m.topic]
         arm = arms[ns]
+        data = m.data if isinstance(m.data, bytes) else bytes(m.data)
+        wire = wires.get(m.topic)
+        if wire is None:  # a status message, or the first message of a series topic
+            try:
+                data = deserialize_message(data, msgdefs.message_class(m.msgtype))
+            except Exception as exc:  # malformed CDR: rclpy raises several types
+                _bad(arm, m.topic, f"CDR decode failed ({type(exc).__name__})")
+                continue
+            if key == "status":
+                arm.events.append(
+                    {
+                        "log_time": m.log_time,
+                        "publish_time": m.publish_time,
+                        "node": m.topic[: -len("/status")],
+                        "level": _level(data.level),
+                        "message": data.message,
+                        "values": {kv.key: kv.value for kv in data.values},
+                    }
+                )
+                continue
+            wire = _wire(key, data)
         try:
-            msg = deserialize_message(m.data, msgdefs.message_class(m.msgtype))
-        except Exception as exc:  # malformed CDR: rclpy raises several types
-            _bad(arm, m.topic, f"CDR decode failed ({type(exc).__name__})")
-            continue
-        if key == "status":
-            arm.events.append(
-                {
-                    "log_time": m.log_time,
-                    "publish_time": m.publish_time,
-                    "node": m.topic[: -len("/status")],
-                    "level": _level(msg.level),
-                    "message": msg.message,
-                    "values": {kv.key: kv.value for kv in msg.values},
-                }
-            )
-            continue
-        try:
-            stamp, values = _convert(key, msg)
+            stamp, values = _convert(key, wire, data)
         except ValueError as exc:  # convert.InputError
             _bad(arm, m.topic, str(exc))
             continue
+        wires.setdefault(m.topic, wire)
         arm.series.setdefault(key, Series()).append(m.log_time, stamp, m.publish_time, **values)
     bar.close(n)
     for arm in arms.values():
