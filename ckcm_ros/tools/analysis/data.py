@@ -97,10 +97,14 @@ def classify(topic: str, msgtype: str) -> tuple[str, str] | None:
 
 
 class Progress:
-    """A one-line progress bar on stderr for long bags (no dependency; throttled to 5 Hz)."""
+    """A one-line progress bar on stderr for long bags (no dependency; throttled to 5 Hz).
+
+    Drawn on a terminal only: in a log file each redraw would be a line of its own.
+    """
 
     def __init__(self, total: int, label: str, enabled: bool) -> None:
-        self.total, self.label, self.enabled = max(total, 1), label, enabled and total > 0
+        self.total, self.label = max(total, 1), label
+        self.enabled = enabled and total > 0 and sys.stderr.isatty()
         self._last = 0.0
 
     def update(self, n: int) -> None:
