@@ -130,6 +130,40 @@ def trigger(node: Node, service: str, timeout: float = 20.0) -> tuple[bool, str]
         node.destroy_client(client)
 
 
+class LatestClock:
+    """The newest time of a clock topic (rosgraph_msgs/Clock), read when asked.
+
+    A simulated clock ticks at the step rate (1 kHz per arm), and rclpy's executor costs about
+    300 us of CPU per message that arrives alone: a tool that only needs "how far has the arm's
+    time got" would spend a third of a core per arm on it, taken from the arms it watches. This
+    subscription belongs to a callback group that no executor runs or waits on
+    (`ckcm_ros.ros.take_loop.TakenElsewhere`); DDS keeps the newest samples (best effort, keep
+    last 5) and :meth:`ns` takes them.
+    """
+
+    def __init__(self, node: Node, topic: str) -> None:
+        from rclpy.qos import qos_profile_sensor_data
+        from rosgraph_msgs.msg import Clock
+
+        from ckcm_ros.ros.take_loop import TakenElsewhere
+
+        self._sub = node.create_subscription(
+            Clock, topic, _never_called, qos_profile_sensor_data, callback_group=TakenElsewhere()
+        )
+        self._ns: int | None = None
+
+    def ns(self) -> int | None:
+        """The clock's newest time [ns], or None before its first message."""
+        take, msg_type = self._sub.handle.take_message, self._sub.msg_type
+        while (taken := take(msg_type, False)) is not None:
+            self._ns = taken[0].clock.sec * 1_000_000_000 + taken[0].clock.nanosec
+        return self._ns
+
+
+def _never_called(msg) -> None:  # pragma: no cover - the subscription's group runs nothing
+    raise AssertionError("LatestClock's subscription is taken by LatestClock.ns only")
+
+
 @dataclass
 class Event:
     """One ``~/status`` event."""

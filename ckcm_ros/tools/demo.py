@@ -236,7 +236,7 @@ class Demo:
         self.arm_children: dict = {}
         self.probe = None
         self.node = None
-        self.clock_ns: dict[str, int] = {}
+        self.clocks: dict = {}  # arm -> its client.LatestClock
         self.status = None
 
     # -- processes --------------------------------------------------------------------------------
@@ -297,10 +297,7 @@ class Demo:
     # -- ROS side ---------------------------------------------------------------------------------
     def connect(self) -> None:
         """Create the probe node, its status log and a clock subscription per arm."""
-        from rclpy.qos import qos_profile_sensor_data
-        from rosgraph_msgs.msg import Clock
-
-        from ckcm_ros.tools.client import Probe, StatusLog
+        from ckcm_ros.tools.client import LatestClock, Probe, StatusLog
 
         self.probe = Probe(int(os.environ["ROS_DOMAIN_ID"]), "ckcm_demo")
         self.node = self.probe.node
@@ -310,15 +307,11 @@ class Demo:
             for n in ("kinematics_node", "inverse_dynamics_node", "actuator_sim_node")
         ]
         self.status = StatusLog(self.node, targets)
-        for arm in self.arms:
-            self.node.create_subscription(
-                Clock,
-                f"/{arm}/clock",
-                lambda m, arm=arm: self.clock_ns.__setitem__(
-                    arm, m.clock.sec * 1_000_000_000 + m.clock.nanosec
-                ),
-                qos_profile_sensor_data,
-            )
+        self.clocks = {arm: LatestClock(self.node, f"/{arm}/clock") for arm in self.arms}
+
+    def clock(self, arm: str) -> int | None:
+        """The newest simulated time [ns] of ``arm`` (None before its first step)."""
+        return self.clocks[arm].ns()
 
     def wait(self, predicate, timeout: float, what: str) -> None:
         """Spin until ``predicate()`` holds, watching the processes; TimeoutError after timeout."""
@@ -357,7 +350,9 @@ class Demo:
         for c in clients:
             self.node.destroy_client(c)
         self.wait(
-            lambda: all(a in self.clock_ns for a in arms), STARTUP_TIMEOUT, "the simulated clocks"
+            lambda: all(self.clock(a) is not None for a in arms),
+            STARTUP_TIMEOUT,
+            "the simulated clocks",
         )
         flowing: set[str] = (
             set()
@@ -396,7 +391,7 @@ class Demo:
             )
         self.log(
             "all nodes up: "
-            + ", ".join(f"/{a} clock at {self.clock_ns[a] * 1e-9:.3f} s" for a in arms)
+            + ", ".join(f"/{a} clock at {self.clock(a) * 1e-9:.3f} s" for a in arms)
         )
 
     def set_mode(self, mode: Mode, arms: list[str] | None = None) -> None:
@@ -414,10 +409,11 @@ class Demo:
 
     def sleep_sim(self, seconds: float, timeout: float, arms: list[str] | None = None) -> None:
         """Wait until the simulated clock of every arm (or of ``arms``) advanced by ``seconds``."""
-        start = dict(self.clock_ns)
+        arms = arms or self.args.arms
+        start = {a: self.clock(a) for a in arms}
         ns = int(seconds * 1e9)
         self.wait(
-            lambda: all(self.clock_ns[a] - start[a] >= ns for a in arms or self.args.arms),
+            lambda: all(self.clock(a) - start[a] >= ns for a in arms),
             timeout,
             f"{seconds:g} s of simulated time",
         )

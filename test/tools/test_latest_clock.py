@@ -1,0 +1,40 @@
+"""`client.LatestClock`: the newest time of a clock topic, no executor callback per message."""
+
+import time
+
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
+
+from ckcm_ros.ros.convert import ns_to_stamp
+from ckcm_ros.tools.client import LatestClock
+
+pytestmark = pytest.mark.ros
+
+
+def test_latest_clock_reads_the_newest_time_and_the_executor_never_runs_it(context):
+    node = rclpy.create_node("latest_clock_test", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        clock = LatestClock(node, "/arm/clock")
+        pub = node.create_publisher(Clock, "/arm/clock", qos_profile_sensor_data)
+        deadline = time.monotonic() + 30
+        while pub.get_subscription_count() < 1:
+            assert time.monotonic() < deadline, "the subscription was never matched"
+            executor.spin_once(timeout_sec=0.01)
+        assert clock.ns() is None  # nothing published yet
+        last = 0
+        for k in range(1, 201):  # more than DDS keeps (5): the newest one counts
+            last = k * 1_000_000 + 7
+            pub.publish(Clock(clock=ns_to_stamp(last)))
+        # the executor spins all along: a callback of the subscription would raise in it
+        while clock.ns() != last:
+            assert time.monotonic() < deadline, f"newest time {clock.ns()}, published {last}"
+            executor.spin_once(timeout_sec=0.01)
+        assert clock.ns() == last  # and it stays the newest when nothing new came
+    finally:
+        executor.shutdown()
+        node.destroy_node()
