@@ -1,4 +1,4 @@
-"""Teleop smoothness figures of issue 10: one arm's nodes in lockstep, a scripted master stream.
+"""Teleop smoothness figures: one arm's nodes in lockstep, a scripted master stream.
 
     python bench/bench_teleop.py                  # the three cases, a table for docs/benchmarks.md
     python bench/bench_teleop.py --case step --json out/teleop_step.json
