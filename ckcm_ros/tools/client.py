@@ -11,6 +11,7 @@ subscriber sees the recent history).
 from __future__ import annotations
 
 import time
+import weakref
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -102,6 +103,24 @@ def _call(node: Node, client, request, timeout: float, attempt: float = 1.0):
         attempt *= 2.0
 
 
+#: the service clients of each node, kept for its lifetime (see `client`)
+_CLIENTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def client(node: Node, srv_type, service: str):
+    """The client of ``node`` for ``service``, created on first use and kept with the node.
+
+    A new client must be discovered by the server before a call gets through, and the first
+    request after discovery can lose its response (see `_call`), which costs a re-send a second
+    later; a kept client is matched once.
+    """
+    clients = _CLIENTS.setdefault(node, {})
+    key = (srv_type, service)
+    if key not in clients:
+        clients[key] = node.create_client(srv_type, service)
+    return clients[key]
+
+
 def set_parameters(
     node: Node, target: str, values: Mapping[str, Any], timeout: float = 20.0
 ) -> list[tuple[bool, str]]:
@@ -109,25 +128,17 @@ def set_parameters(
 
     Returns one (successful, reason) per parameter, in the order given.
     """
-    client = node.create_client(SetParameters, f"{target}/set_parameters")
-    try:
-        req = SetParameters.Request(
-            parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
-        )
-        res = _call(node, client, req, timeout)
-        return [(r.successful, r.reason) for r in res.results]
-    finally:
-        node.destroy_client(client)
+    req = SetParameters.Request(
+        parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+    )
+    res = _call(node, client(node, SetParameters, f"{target}/set_parameters"), req, timeout)
+    return [(r.successful, r.reason) for r in res.results]
 
 
 def trigger(node: Node, service: str, timeout: float = 20.0) -> tuple[bool, str]:
     """Call a std_srvs/Trigger service; returns (success, message)."""
-    client = node.create_client(Trigger, service)
-    try:
-        res = _call(node, client, Trigger.Request(), timeout)
-        return res.success, res.message
-    finally:
-        node.destroy_client(client)
+    res = _call(node, client(node, Trigger, service), Trigger.Request(), timeout)
+    return res.success, res.message
 
 
 class LatestClock:

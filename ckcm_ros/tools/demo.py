@@ -328,27 +328,27 @@ class Demo:
     def wait_ready(self) -> None:
         """Wait until the graph is up.
 
-        Every node answers on its parameter service, every arm's clock ticks, every kinematics
-        node is initialised.
+        Every node's parameter service and every ``run_ellipse`` is ready (their clients are kept
+        for the tasks), every arm's clock ticks, every kinematics node is initialised.
         """
         from rcl_interfaces.srv import SetParameters
+        from std_srvs.srv import Trigger
         from trajectory_msgs.msg import MultiDOFJointTrajectory
 
         from ckcm_ros.ros import qos
+        from ckcm_ros.tools.client import client
 
         arms = self.arms
-        clients = [
-            self.node.create_client(SetParameters, f"/{arm}/{n}/set_parameters")
+        clients = [  # kept: the mode changes and the ellipse go through them
+            client(self.node, SetParameters, f"/{arm}/{n}/set_parameters")
             for arm in arms
             for n in ("kinematics_node", "inverse_dynamics_node", "actuator_sim_node")
-        ]
+        ] + [client(self.node, Trigger, f"/{arm}/kinematics_node/run_ellipse") for arm in arms]
         self.wait(
             lambda: all(c.service_is_ready() for c in clients),
             STARTUP_TIMEOUT,
-            "the nodes' parameter services",
+            "the nodes' services",
         )
-        for c in clients:
-            self.node.destroy_client(c)
         self.wait(
             lambda: all(self.clock(a) is not None for a in arms),
             STARTUP_TIMEOUT,

@@ -1,15 +1,20 @@
-"""`client.LatestClock`: the newest time of a clock topic, no executor callback per message."""
+"""`ckcm_ros.tools.client` against real nodes in one rclpy executor.
+
+`LatestClock` reads the newest time of a clock topic without an executor callback per message;
+`set_parameters` and `trigger` keep one client per node and service.
+"""
 
 import time
 
 import pytest
 import rclpy
+from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 
 from ckcm_ros.ros.convert import ns_to_stamp
-from ckcm_ros.tools.client import LatestClock
+from ckcm_ros.tools import client as cl
 
 pytestmark = pytest.mark.ros
 
@@ -19,7 +24,7 @@ def test_latest_clock_reads_the_newest_time_and_the_executor_never_runs_it(conte
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     try:
-        clock = LatestClock(node, "/arm/clock")
+        clock = cl.LatestClock(node, "/arm/clock")
         pub = node.create_publisher(Clock, "/arm/clock", qos_profile_sensor_data)
         deadline = time.monotonic() + 30
         while pub.get_subscription_count() < 1:
@@ -38,3 +43,25 @@ def test_latest_clock_reads_the_newest_time_and_the_executor_never_runs_it(conte
     finally:
         executor.shutdown()
         node.destroy_node()
+
+
+def test_a_nodes_service_clients_are_kept_across_calls(context):
+    target = rclpy.create_node("client_target", context=context)
+    target.declare_parameter("gain", 1.0)
+    caller = rclpy.create_node("client_caller", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(target)
+    executor.add_node(caller)
+    try:
+        for value in (2.0, 3.0, 4.0):
+            assert cl.set_parameters(caller, "/client_target", {"gain": value}) == [(True, "")]
+            assert target.get_parameter("gain").value == value
+        assert cl.set_parameters(caller, "/client_target", {"gain": "high"})[0][0] is False
+        assert len(cl._CLIENTS[caller]) == 1  # one client for every call
+        assert cl.client(caller, SetParameters, "/client_target/set_parameters") is next(
+            iter(cl._CLIENTS[caller].values())
+        )
+    finally:
+        executor.shutdown()
+        caller.destroy_node()
+        target.destroy_node()
