@@ -94,7 +94,7 @@ def markdown(runs: list[dict], baseline: float) -> str:
     head = "| run | rc | wall | x faster than {:g} s | {} | CPU (all processes) | load |"
     lines = [
         head.format(baseline, " | ".join(names)),
-        "|" + "---|" * (6 + len(names) - 1),
+        "|" + "---|" * (6 + len(names)),
     ]
     for k, r in enumerate(runs, 1):
         ph = " | ".join(f"{r['phases_s'][n]:.1f} s" if n in r["phases_s"] else "-" for n in names)
