@@ -165,9 +165,11 @@ class LatestClock:
 
     def ns(self) -> int | None:
         """The clock's newest time [ns], or None before its first message."""
+        from ckcm_ros.ros.convert import stamp_to_ns
+
         take, msg_type = self._sub.handle.take_message, self._sub.msg_type
         while (taken := take(msg_type, False)) is not None:
-            self._ns = taken[0].clock.sec * 1_000_000_000 + taken[0].clock.nanosec
+            self._ns = stamp_to_ns(taken[0].clock)
         return self._ns
 
 
