@@ -128,33 +128,37 @@ class Progress:
             sys.stderr.write("\n")
 
 
-def _wire(key: str, first):
-    """The CDR reader of a series topic, for messages of the structure of its ``first`` message."""
+def _reader(key: str, first):
+    """``read(data) -> (stamp_ns, values)`` of a series topic, from its ``first`` message.
+
+    ``read`` takes CDR bytes or a message object and decodes them with the topic's CDR reader
+    (`ckcm_ros.ros.convert`), built for the structure (frame, joint) of ``first``.
+    """
     from ckcm_ros.ros import convert
 
     if key in ("master", "pose"):
-        return convert.PoseStampedWire(first.header.frame_id)
+        pose = convert.PoseStampedWire(first.header.frame_id)
+
+        def read_pose(data):
+            stamp, phi = pose.decode(data)
+            return stamp, {"phi": phi}
+
+        return read_pose
     if key == "setpoint":
         joint = first.joint_names[0] if len(first.joint_names) == 1 else ""
-        return convert.SetpointWire(first.header.frame_id, joint)
+        setpoint = convert.SetpointWire(first.header.frame_id, joint)
+
+        def read_setpoint(data):
+            stamp, phi, phid, _ = setpoint.decode(data)
+            return stamp, {"phi": phi, "phid": phid}
+
+        return read_setpoint
     if key in ("command", "state"):
-        return convert.JointStateWire()
+        return convert.JointStateWire().decode
     if key == "force_terms":
-        return convert.ForceTermsWire()
+        terms = convert.ForceTermsWire()
+        return lambda data: (0, {"terms": terms.decode(data)})
     raise KeyError(key)
-
-
-def _convert(key: str, wire, data) -> tuple[int, dict]:
-    """Decode one message (CDR bytes or a message object) into (stamp_ns, values)."""
-    if key in ("master", "pose"):
-        stamp, phi = wire.decode(data)
-        return stamp, {"phi": phi}
-    if key == "setpoint":
-        stamp, phi, phid, _ = wire.decode(data)
-        return stamp, {"phi": phi, "phid": phid}
-    if key in ("command", "state"):
-        return wire.decode(data)
-    return 0, {"terms": wire.decode(data)}  # force_terms
 
 
 def load_bag(bag_dir: Path, progress: bool = True) -> tuple[dict[str, ArmData], dict]:
@@ -182,7 +186,7 @@ def load_bag(bag_dir: Path, progress: bool = True) -> tuple[dict[str, ArmData], 
     bar = Progress(total, f"analysing {Path(bag_dir).name}", enabled=progress and total >= 20000)
     n = 0
     first_log = None
-    wires: dict = {}  # series topic -> its CDR reader, from its first message that converts
+    readers: dict = {}  # series topic -> its `_reader`, from its first message that converts
     for m in reader.messages(list(wanted)):
         n += 1
         if n % 1000 == 0:
@@ -190,9 +194,9 @@ def load_bag(bag_dir: Path, progress: bool = True) -> tuple[dict[str, ArmData], 
         first_log = m.log_time if first_log is None else min(first_log, m.log_time)
         ns, key = wanted[m.topic]
         arm = arms[ns]
-        data = m.data if isinstance(m.data, bytes) else bytes(m.data)
-        wire = wires.get(m.topic)
-        if wire is None:  # a status message, or the first message of a series topic
+        data = m.data
+        read = readers.get(m.topic)
+        if read is None:  # a status message, or the first message of a series topic
             try:
                 data = deserialize_message(data, msgdefs.message_class(m.msgtype))
             except Exception as exc:  # malformed CDR: rclpy raises several types
@@ -210,13 +214,13 @@ def load_bag(bag_dir: Path, progress: bool = True) -> tuple[dict[str, ArmData], 
                     }
                 )
                 continue
-            wire = _wire(key, data)
+            read = _reader(key, data)
         try:
-            stamp, values = _convert(key, wire, data)
+            stamp, values = read(data)
         except ValueError as exc:  # convert.InputError
             _bad(arm, m.topic, str(exc))
             continue
-        wires.setdefault(m.topic, wire)
+        readers.setdefault(m.topic, read)
         arm.series.setdefault(key, Series()).append(m.log_time, stamp, m.publish_time, **values)
     bar.close(n)
     for arm in arms.values():
