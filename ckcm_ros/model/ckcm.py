@@ -47,6 +47,7 @@ from .payload import RigidPayload
 
 Array = np.ndarray
 _ZERO6 = np.zeros(6)
+_EYE6 = np.eye(6)
 
 
 class MeasuredState(NamedTuple):
@@ -264,16 +265,18 @@ class CkcmModel:
 
     # -- dynamics --------------------------------------------------------------------------------
     def mass_matrix(self, phi: Array) -> Array:
-        """D(phi) (..., 6, 6)."""
-        return kernels.apply(kernels.mass_matrix, (phi,), self._c, self._opt)
+        """D(phi) (..., 6, 6): column k is the inertial term of eq (45) at phiddot = e_k."""
+        phi = np.asarray(phi, dtype=np.float64)[..., None, :]
+        columns = self.cartesian_forces(phi, _ZERO6, _EYE6, simplified=True).inertial
+        return np.ascontiguousarray(np.swapaxes(columns, -1, -2))
 
     def velocity_term(self, phi: Array, phid: Array) -> Array:
-        """h(phi, phidot) (..., 6): centrifugal and Coriolis forces."""
-        return kernels.apply(kernels.velocity_term, (phi, phid), self._c, self._opt)
+        """h(phi, phidot) (..., 6): centrifugal and Coriolis forces (the term of eq 45)."""
+        return self.cartesian_forces(phi, phid, _ZERO6).velocity
 
     def gravity_term(self, phi: Array) -> Array:
-        """G(phi) (..., 6)."""
-        return kernels.apply(kernels.gravity_term, (phi,), self._c)
+        """G(phi) (..., 6) (the term of eq 45)."""
+        return self.cartesian_forces(phi, _ZERO6, _ZERO6, simplified=True).gravity
 
     def kinetic_energy(self, phi: Array, phid: Array) -> Array:
         """K (eq 39, corrected, and the grasped payload's) (...,) [J]."""

@@ -7,8 +7,8 @@ the tests compare these kernels against); `CkcmModel` calls the kernels below th
 |---|---|
 | `legs` | eqs (9)-(11) lengths l, eqs (26)-(27) J = dl/dphi |
 | `rates` | eq (26) ldot = J phidot, lddot = J phiddot + Jdot phidot |
-| `mass_matrix`, `velocity_term`, `gravity_term` | D, h, G of eq (45) (eqs 46-54 corrected) |
-| `forces` | eq (45) split into terms, or tau = J^-T F (eq 56 corrected); eq (57) if simplified |
+| `forces` | eq (45) split into D phiddot, h and G (eqs 46-54 corrected), or tau = J^-T F (eq 56 |
+| | corrected); eq (57) if simplified. D itself is the inertial term at phiddot = e_k, column k |
 | `forward_dynamics` | phiddot = D^-1 (J^T tau - h - G) |
 | `forward_kinematics` | Newton-Raphson on l(phi) = l* (the paper's ref [3]), then `workspace` |
 | `workspace` | eqs (9)-(11) l, joint angles, kappa, cond(V) of eq (34), link tilts (eq 29) |
@@ -24,7 +24,7 @@ pose (6,) is N = 1) and gives the outputs that leading shape back. A singular ma
 that pose gets non-finite values and ``ok = False``; the rest of the batch is computed.
 
 Compilation is eager: the signatures are explicit, so importing this module compiles every kernel
-(12-15 s) or loads it from numba's cache (``cache=True`` on every function; 0.5 s). The
+(about 13 s of CPU) or loads it from numba's cache (``cache=True`` on every function; 0.5 s). The
 cache lives in ``__pycache__`` next to this file, in ``NUMBA_CACHE_DIR`` if set, or in the
 user-wide cache directory (``~/.cache/numba``...) when the package directory is read-only; an
 entry is keyed by this file's modification time, so editing any function here recompiles all of
@@ -38,6 +38,7 @@ a single pose must not start a thread pool. They hold no state, so concurrent ca
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -141,13 +142,22 @@ def _one_pose(vectors, c) -> bool:
 
 # --------------------------------------------------------------------------- single-pose helpers
 # numpy's error model: a zero division gives inf / NaN (marked per pose), never an exception.
-_njit = njit(error_model="numpy", cache=True)
-# the small helpers called in loops are inlined by numba (a call passes every array as ~10
-# scalars, which cost more than the arithmetic); inlining the large ones too doubles compile time
-_inline = njit(error_model="numpy", cache=True, inline="always")
+# LLVM inlines the small helpers into their callers by itself; numba's own inlining (inline=
+# "always") was measured to add 4 s to the cold compile and nothing to the speed. The helpers are
+# called only from compiled code, so they get no Python wrappers (1 s less to compile).
+_HELPER: dict[str, Any] = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
+#: the decorator of a helper of the compiled code (`payload` and `wire` use it too)
+helper = njit(error_model="numpy", cache=True, **_HELPER)
 
 
-@_njit
+@helper
+def _copy(src, dst):
+    """Dst <- src, vectors of one length (compiles in a tenth of the time of ``dst[:] = src``)."""
+    for k in range(dst.shape[0]):
+        dst[k] = src[k]
+
+
+@helper
 def _orientation(eta, R, V, dV):
     """Eq (19) R = Rz Ry Rx, eq (34) V, and the rows dV of the non-constant columns of V.
 
@@ -167,7 +177,7 @@ def _orientation(eta, R, V, dV):
     dV[2, 0], dV[2, 1], dV[2, 2] = -ca * sb, -sa * sb, -cb
 
 
-@_inline
+@helper
 def _cross_V(x0, x1, x2, y0, y1, y2, V, out, row, col):
     """out[row, col:col + 3] = (x cross y)^T V."""
     s0, s1, s2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
@@ -175,7 +185,7 @@ def _cross_V(x0, x1, x2, y0, y1, y2, V, out, row, col):
         out[row, col + k] = s0 * V[0, k] + s1 * V[1, k] + s2 * V[2, k]
 
 
-@_njit
+@helper
 def _legs(c, phi, R, V, dV, Ra, l, u, J):
     """Eqs (9)-(11) and (26)-(27): R a_i, l_i, u_i = q_i / l_i, J_i = [u_i, (R a_i x u_i)^T V]."""
     _orientation(phi[3:6], R, V, dV)
@@ -194,7 +204,7 @@ def _legs(c, phi, R, V, dV, Ra, l, u, J):
         _cross_V(Ra[i, 0], Ra[i, 1], Ra[i, 2], u[i, 0], u[i, 1], u[i, 2], V, J, i, 3)
 
 
-@_njit
+@helper
 def _link_jacobian(V, Ra, l, u, J, T):
     """Eqs (30)-(31): T_i = (dq_iz/dphi - u_iz J_i) / q_ip.
 
@@ -208,7 +218,7 @@ def _link_jacobian(V, Ra, l, u, J, T):
             T[i, k] = (dqz - u[i, 2] * J[i, k]) / den
 
 
-@_inline
+@helper
 def _rotation_map(body, R, V, W):
     """W of the payload rotation energy 1/2 w^T diag(I) w, w = W etadot: V, or R^T V if body."""
     for j in range(3):
@@ -218,7 +228,7 @@ def _rotation_map(body, R, V, W):
             )
 
 
-@_inline
+@helper
 def _add_gram(w, X, D):
     """D += sum_i w_i X_i^T X_i for the rows X_i of X (6, 6); D symmetric."""
     for r in range(6):
@@ -231,7 +241,7 @@ def _add_gram(w, X, D):
                 D[s, r] += acc
 
 
-@_njit
+@helper
 def _mass_matrix(c, link, R, V, dV, Ra, l, u, J, T, W, D, tmp):
     """D(phi) of eq (45), as `dynamics.mass_matrix`, with the grasped payload's share.
 
@@ -302,13 +312,13 @@ def _mass_matrix(c, link, R, V, dV, Ra, l, u, J, T, W, D, tmp):
         _payload_mass(c, R, V, dV, D, tmp[5], tmp[6], tmp[7])
 
 
-@_inline
+@helper
 def _cross(x0, x1, x2, y0, y1, y2):
     """X cross y from their components (no array views in the loops over the legs)."""
     return x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
 
 
-@_inline
+@helper
 def _angular_rates(V, dV, phid, omega, od0):
     """Eq (32) omega = V etadot and the velocity-product part of eq (35), od0 = Vdot etadot."""
     ad, bd, gd = phid[3], phid[4], phid[5]
@@ -317,7 +327,7 @@ def _angular_rates(V, dV, phid, omega, od0):
         od0[j] = ad * (bd * dV[0, j] + gd * dV[1, j]) + bd * gd * dV[2, j]
 
 
-@_inline
+@helper
 def _leg_rates(phid, omega, od0, Ra, u, l, i, qd, qdd0, udot, udd0):
     """Rates of leg i at phiddot = 0 (`dynamics.LegRates`); returns (ldot, lddot0).
 
@@ -345,7 +355,7 @@ def _leg_rates(phid, omega, od0, Ra, u, l, i, qd, qdd0, udot, udd0):
     return ldot, ldd0
 
 
-@_njit
+@helper
 def _velocity_term(c, link, body, phid, R, V, dV, Ra, l, u, J, T, W, h, tmp):
     """h(phi, phidot) of eq (45), as `dynamics.velocity_term`; T must be filled if link == 0."""
     m, d0, d1 = c[_M_LINK], c[_D0], c[_D1]
@@ -387,7 +397,8 @@ def _velocity_term(c, link, body, phid, R, V, dV, Ra, l, u, J, T, W, h, tmp):
         for j in range(3):
             qd[j] = R[0, j] * omega[0] + R[1, j] * omega[1] + R[2, j] * omega[2]
             udot[j] = R[0, j] * od0[0] + R[1, j] * od0[1] + R[2, j] * od0[2]
-        omega[:], od0[:] = qd, udot
+        _copy(qd, omega)
+        _copy(udot, od0)
     for j in range(3):
         wv[j] = c[_INERTIA + j] * omega[j]
     qdd0[0], qdd0[1], qdd0[2] = _cross(omega[0], omega[1], omega[2], wv[0], wv[1], wv[2])
@@ -402,7 +413,7 @@ def _velocity_term(c, link, body, phid, R, V, dV, Ra, l, u, J, T, W, h, tmp):
         _payload_add(c, R, V, dV, 0.0, 0.0, 0.0, phid, zero, h, tmp[7])
 
 
-@_njit
+@helper
 def _gravity_term(c, R, V, dV, Ra, l, u, J, G, tmp):
     """G(phi) of eq (45) (eqs 53-54 corrected), with the grasped payload's weight.
 
@@ -432,7 +443,7 @@ def _gravity_term(c, R, V, dV, Ra, l, u, J, G, tmp):
 
 
 # --------------------------------------------------------------------------- the grasped payload
-@_inline
+@helper
 def _payload_force(R, V, dV, pi, a0, a1, a2, phid, phidd, F):
     """F <- the generalised force (R f, V^T R n) of a rigid body pi (`payload`) fixed to {A}.
 
@@ -487,7 +498,7 @@ def _payload_force(R, V, dV, pi, a0, a1, a2, phid, phidd, F):
         F[3 + k] = V[0, k] * m0 + V[1, k] * m1 + V[2, k] * m2
 
 
-@_inline
+@helper
 def _has_payload(c):
     """True if the constants carry a grasped payload (any of its 10 parameters non-zero)."""
     for k in range(_PAYLOAD, _PAYLOAD + 10):
@@ -496,7 +507,7 @@ def _has_payload(c):
     return False
 
 
-@_njit
+@helper
 def _payload_add(c, R, V, dV, a0, a1, a2, phid, phidd, out, F):
     """Out += the grasped payload's generalised force (`_payload_force`); F is work space."""
     _payload_force(R, V, dV, c[_PAYLOAD : _PAYLOAD + 10], a0, a1, a2, phid, phidd, F)
@@ -504,7 +515,7 @@ def _payload_add(c, R, V, dV, a0, a1, a2, phid, phidd, out, F):
         out[k] += F[k]
 
 
-@_njit
+@helper
 def _payload_mass(c, R, V, dV, D, zero, e, F):
     """D += the grasped payload's mass matrix.
 
@@ -520,7 +531,7 @@ def _payload_mass(c, R, V, dV, D, zero, e, F):
             D[r, k] += F[r]
 
 
-@_inline
+@helper
 def _lu(A, piv):
     """In-place LU factorisation with partial pivoting of a 6x6 A; False on an exact zero pivot.
 
@@ -546,7 +557,7 @@ def _lu(A, piv):
     return True
 
 
-@_inline
+@helper
 def _lu_solve(A, piv, x):
     """X <- A^-1 x for the factors of `_lu`."""
     n = A.shape[0]
@@ -565,7 +576,7 @@ def _lu_solve(A, piv, x):
         x[r] = a / A[r, r]
 
 
-@_inline
+@helper
 def _lu_solve3(A, piv, x, y, z):
     """x, y, z <- A^-1 x, A^-1 y, A^-1 z as `_lu_solve` (the same operations).
 
@@ -598,7 +609,7 @@ def _lu_solve3(A, piv, x, y, z):
         x[r], y[r], z[r] = a / f, b / f, e / f
 
 
-@_njit
+@helper
 def _scratch():
     """Work arrays of one pose, views of one allocation (made once per batch kernel call).
 
@@ -618,7 +629,7 @@ def _scratch():
     return R, V, dV, W, Ra, l, u, J, T, D, buf[186:234].reshape((8, 6))
 
 
-@_njit
+@helper
 def _forward_dynamics(cp, opt, phi, phid, tau, R, V, dV, W, Ra, l, u, J, T, D, tmp, piv, G, a):
     """A <- phiddot = D^-1 (J^T tau - h - G) of one pose; False (a NaN) where D is singular."""
     _legs(cp, phi, R, V, dV, Ra, l, u, J)
@@ -638,7 +649,7 @@ def _forward_dynamics(cp, opt, phi, phid, tau, R, V, dV, W, Ra, l, u, J, T, D, t
     return True
 
 
-@_njit
+@helper
 def _newton(cp, target, guess, pose, best, err, R, V, dV, Ra, l, u, J, piv, tol, max_iter):
     """Newton-Raphson on l(phi) = target from guess into pose (guess may be pose).
 
@@ -661,7 +672,7 @@ def _newton(cp, target, guess, pose, best, err, R, V, dV, Ra, l, u, J, piv, tol,
                 res = e
         if res < best_res:
             best_res = res
-            best[:] = pose
+            _copy(pose, best)
         if res <= tol:
             conv = True
             break
@@ -675,7 +686,7 @@ def _newton(cp, target, guess, pose, best, err, R, V, dV, Ra, l, u, J, piv, tol,
                 pose[k] -= err[k]
             steps += 1
     if not conv:
-        pose[:] = best
+        _copy(best, pose)
         res = best_res
     return conv, steps, res
 
@@ -685,7 +696,7 @@ def _newton(cp, target, guess, pose, best, err, R, V, dV, Ra, l, u, J, piv, tol,
 _JACOBI_TOL, _JACOBI_SWEEPS = 1e-14, 30
 
 
-@_njit
+@helper
 def _cond(J, A):
     """cond(J) = sigma_max / sigma_min (the 2-norm condition number of np.linalg.cond).
 
@@ -730,7 +741,7 @@ def _cond(J, A):
     return math.sqrt(big / small) if small > 0.0 else np.inf
 
 
-@_njit
+@helper
 def _twist_factor(c, L):
     """L <- the Cholesky factor of the twist metric G_A of the payload joints in c.
 
@@ -770,7 +781,7 @@ def _twist_factor(c, L):
     return True
 
 
-@_njit
+@helper
 def _kappa(c, R, u, L, K, A):
     """kappa, the singularity measure of `kinematics.conditioning`: cond(K L^-T).
 
@@ -792,7 +803,7 @@ def _kappa(c, R, u, L, K, A):
     return _cond(K, A)
 
 
-@_njit
+@helper
 def _judge(cp, phi, bounds, side, slack, R, u, l, L, factored, K, A, angles, tilt):
     """The workspace check of one pose whose legs (R, u, l) are filled.
 
@@ -824,13 +835,13 @@ def _judge(cp, phi, bounds, side, slack, R, u, l, L, factored, K, A, angles, til
     )
 
 
-@_inline
+@helper
 def _wrap(angle):
     """`geometry.wrap_angle` of one angle: into (-pi, pi], kept exactly if inside."""
     return angle if -math.pi < angle <= math.pi else math.pi - (math.pi - angle) % (2.0 * math.pi)
 
 
-@_inline
+@helper
 def _canonical_angles(pose):
     """The angles of a pose as `geometry.canonical_euler`.
 
@@ -852,7 +863,7 @@ def _kernel(signature):
     return njit(signature, error_model="numpy", cache=True)
 
 
-@_inline
+@helper
 def _row(c, p):
     """The constants of pose p: c is (1, 46) for one machine or (N, 46) for one per pose."""
     return c[p if c.shape[0] > 1 else 0]
@@ -896,49 +907,6 @@ def rates(phi, phid, phidd, c):
             for k in range(6):
                 lddot[p, i] += J[i, k] * phidd[p, k]
     return ldot, lddot
-
-
-@_kernel(_F3(_F2, _F2, _I1))
-def mass_matrix(phi, c, opt):
-    """D(phi) of eq (45) (eqs 46-47 corrected), (N, 6, 6)."""
-    n = phi.shape[0]
-    D = np.empty((n, 6, 6))
-    R, V, dV, W, Ra, l, u, J, T, _, tmp = _scratch()
-    for p in range(n):
-        cp = _row(c, p)
-        _legs(cp, phi[p], R, V, dV, Ra, l, u, J)
-        _rotation_map(opt[_BODY], R, V, W)
-        _mass_matrix(cp, opt[_LINK], R, V, dV, Ra, l, u, J, T, W, D[p], tmp)
-    return D
-
-
-@_kernel(_F2(_F2, _F2, _F2, _I1))
-def velocity_term(phi, phid, c, opt):
-    """h(phi, phidot) of eq (45): centrifugal and Coriolis forces (replaces eqs 48-52), (N, 6)."""
-    n = phi.shape[0]
-    h = np.empty((n, 6))
-    R, V, dV, W, Ra, l, u, J, T, _, tmp = _scratch()
-    for p in range(n):
-        cp = _row(c, p)
-        _legs(cp, phi[p], R, V, dV, Ra, l, u, J)
-        _rotation_map(opt[_BODY], R, V, W)
-        if opt[_LINK] == 0:
-            _link_jacobian(V, Ra, l, u, J, T)
-        _velocity_term(cp, opt[_LINK], opt[_BODY], phid[p], R, V, dV, Ra, l, u, J, T, W, h[p], tmp)
-    return h
-
-
-@_kernel(_F2(_F2, _F2))
-def gravity_term(phi, c):
-    """G(phi) of eq (45) (eqs 53-54 corrected), (N, 6)."""
-    n = phi.shape[0]
-    G = np.empty((n, 6))
-    R, V, dV, _, Ra, l, u, J, _, _, tmp = _scratch()
-    for p in range(n):
-        cp = _row(c, p)
-        _legs(cp, phi[p], R, V, dV, Ra, l, u, J)
-        _gravity_term(cp, R, V, dV, Ra, l, u, J, G[p], tmp)
-    return G
 
 
 @_kernel(nt.Tuple((_F2, _F2, _F2, _F2, _B1))(_F2, _F2, _F2, _F2, _I1))
@@ -1182,7 +1150,7 @@ def measured_state(lengths, rates, guess, c, bounds, side, tol, max_iter):
         cond[p] = flags[5]
         inside[p] = not (flags[0] or flags[1] or flags[2] or flags[3] or flags[4])
         converged[p] = conv and inside[p]
-        x[:] = rates[p]
+        _copy(rates[p], x)
         if _lu(J, piv):
             _lu_solve(J, piv, x)
         else:
@@ -1217,9 +1185,11 @@ def plant_step(phi, phid, tau, c, opt, bounds, dt, substeps, tol, max_iter):
     h = dt / substeps
     for p in range(n):
         cp, x, v, f = _row(c, p), phi_out[p], phid_out[p], tau[p]
-        x[:], v[:] = phi[p], phid[p]
+        _copy(phi[p], x)
+        _copy(phid[p], v)
         for s in range(substeps):
-            xs[:], kv[0] = x, v
+            _copy(x, xs)
+            _copy(v, kv[0])
             for stage in range(4):  # k_s = (kv[s], ka[s]), one call site
                 _forward_dynamics(
                     cp,
@@ -1267,7 +1237,7 @@ def plant_step(phi, phid, tau, c, opt, bounds, dt, substeps, tol, max_iter):
                 _newton(cp, target, x, x, best, err, R, V, dV, Ra, l, u, J, piv, tol, max_iter)
             if at_end or too_fast:
                 _legs(cp, x, R, V, dV, Ra, l, u, J)
-                v[:] = rate
+                _copy(rate, v)
                 if _lu(J, piv):
                     _lu_solve(J, piv, v)
                 else:

@@ -45,7 +45,7 @@ from numba import njit
 from numba import types as nt
 
 from .geometry import Orientation
-from .kernels import _orientation
+from .kernels import _orientation, helper
 
 Array = np.ndarray
 
@@ -164,7 +164,10 @@ def project_physical(pi, floor: float = 0.0) -> Array:
     return _batch_project(flat, float(floor))[0].reshape(pi.shape)
 
 
-@njit(error_model="numpy", cache=True)
+_F1, _F2 = nt.float64[::1], nt.float64[:, ::1]
+
+
+@helper
 def _project(pi, floor, out):
     """Out <- pi projected as `project_physical`; returns the smallest eigenvalue before clipping.
 
@@ -229,8 +232,9 @@ def _project(pi, floor, out):
     return smallest
 
 
-@njit(error_model="numpy", cache=True)
+@njit(nt.Tuple((_F2, _F1))(_F2, nt.float64), error_model="numpy", cache=True)
 def _batch_project(pis, floor):
+    """Every row of pis (N, 10) projected by `_project`, and the smallest eigenvalues (N,)."""
     out = np.empty_like(pis)
     smallest = np.empty(pis.shape[0])
     for n in range(pis.shape[0]):
@@ -239,10 +243,16 @@ def _batch_project(pis, floor):
 
 
 # --------------------------------------------------------------------------- the regressor
-_V = nt.float64[:, ::1]
+@helper
+def _inertia_columns(v0, v1, v2, L):
+    """L (3, 6) <- L(v) with I_O v = L(v) (oxx, oxy, oxz, oyy, oyz, ozz)."""
+    L[:, :] = 0.0
+    L[0, 0], L[0, 1], L[0, 2] = v0, v1, v2
+    L[1, 1], L[1, 3], L[1, 4] = v0, v1, v2
+    L[2, 2], L[2, 4], L[2, 5] = v0, v1, v2
 
 
-@njit(nt.float64[:, :, ::1](_V, _V, _V, nt.float64[::1]), error_model="numpy", cache=True)
+@njit(nt.float64[:, :, ::1](_F2, _F2, _F2, _F1), error_model="numpy", cache=True)
 def _regressor(phi, phid, phidd, g):
     """Y (N, 6, 10) for poses phi, rates phid, accelerations phidd (N, 6) and gravity g (3,)."""
     n = phi.shape[0]
@@ -250,7 +260,7 @@ def _regressor(phi, phid, phidd, g):
     R, V, dV = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     work = np.empty((6, 3))
     a, w, wd, ab, wb, wdb = work[0], work[1], work[2], work[3], work[4], work[5]
-    Yb = np.empty((6, 10))
+    Yb, Lx, Lw = np.empty((6, 10)), np.empty((3, 6)), np.empty((3, 6))
     VtR = np.empty((3, 3))
     for p in range(n):
         _orientation(phi[p, 3:6], R, V, dV)
@@ -273,12 +283,11 @@ def _regressor(phi, phid, phidd, g):
         Yb[:, :] = 0.0
         w0, w1, w2 = wb[0], wb[1], wb[2]
         # f: M a + [wdot]x (M c) + [w]x^2 (M c)
-        ww = np.outer(wb, wb)
         wsq = w0 * w0 + w1 * w1 + w2 * w2
         for i in range(3):
             Yb[i, 0] = ab[i]
             for j in range(3):
-                Yb[i, 1 + j] = ww[i, j] - (wsq if i == j else 0.0)
+                Yb[i, 1 + j] = wb[i] * wb[j] - (wsq if i == j else 0.0)
         Yb[0, 2] -= wdb[2]
         Yb[0, 3] += wdb[1]
         Yb[1, 1] += wdb[2]
@@ -289,18 +298,15 @@ def _regressor(phi, phid, phidd, g):
         Yb[3, 2], Yb[3, 3] = ab[2], -ab[1]
         Yb[4, 1], Yb[4, 3] = -ab[2], ab[0]
         Yb[5, 1], Yb[5, 2] = ab[1], -ab[0]
-        # n: I_O wdot + w x (I_O w), I_O v = L(v) (oxx, oxy, oxz, oyy, oyz, ozz)
+        # n: I_O wdot + w x (I_O w); column k of L(v) is what parameter 4 + k contributes to I_O v
         x0, x1, x2 = wdb[0], wdb[1], wdb[2]
-        L = ((x0, x1, x2, 0.0, 0.0, 0.0), (0.0, x0, 0.0, x1, x2, 0.0), (0.0, 0.0, x0, 0.0, x1, x2))
-        Lw = (
-            (w0, w1, w2, 0.0, 0.0, 0.0),
-            (0.0, w0, 0.0, w1, w2, 0.0),
-            (0.0, 0.0, w0, 0.0, w1, w2),
-        )
+        _inertia_columns(x0, x1, x2, Lx)
+        _inertia_columns(w0, w1, w2, Lw)
         for k in range(6):
-            Yb[3, 4 + k] = L[0][k] + w1 * Lw[2][k] - w2 * Lw[1][k]
-            Yb[4, 4 + k] = L[1][k] + w2 * Lw[0][k] - w0 * Lw[2][k]
-            Yb[5, 4 + k] = L[2][k] + w0 * Lw[1][k] - w1 * Lw[0][k]
+            c0, c1, c2 = Lw[0, k], Lw[1, k], Lw[2, k]
+            Yb[3, 4 + k] = Lx[0, k] + w1 * c2 - w2 * c1
+            Yb[4, 4 + k] = Lx[1, k] + w2 * c0 - w0 * c2
+            Yb[5, 4 + k] = Lx[2, k] + w0 * c1 - w1 * c0
         # F = (R f, V^T R n)
         for i in range(3):
             for j in range(3):

@@ -47,8 +47,9 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+from numba import types as nt
 
-from .kernels import _lu, _lu_solve
+from .kernels import _copy, _lu, _lu_solve
 from .payload import N_PARAMETERS, _project, project_physical, regressor
 
 Array = np.ndarray
@@ -214,7 +215,14 @@ class PayloadEstimator:
         return Update(code == 0, _REASONS[code], changed, float(self._scalars[_NIS]))
 
 
-@njit(error_model="numpy", cache=True)
+_F1, _F2 = nt.float64[::1], nt.float64[:, ::1]
+
+
+@njit(
+    nt.int64(_F1, _F2, _F2, _F1, _F1, _F2, _F1, _F2, nt.float64, _F1, _F1),
+    error_model="numpy",
+    cache=True,
+)
 def _kalman_step(theta, P, info, sc, estimate, Y, y, J, dt, s, cfg):
     """The filter step of `PayloadEstimator.update`, in place; returns the index into _REASONS."""
     n, m = N_PARAMETERS, 6
@@ -281,7 +289,7 @@ def _kalman_step(theta, P, info, sc, estimate, Y, y, J, dt, s, cfg):
         if not _lu(S, piv):
             return 1
         if attempt == 0:
-            col[:] = e
+            _copy(e, col)
             _lu_solve(S, piv, col)
             nis = 0.0
             for i in range(m):

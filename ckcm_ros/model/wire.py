@@ -14,7 +14,9 @@ against.
 
 A wire vector is (x, y, z, qx, qy, qz, qw) for a pose, followed by (v, omega, a, omegadot) for a
 state (19 values). `pose_from_wire` and `state_from_wire` return a status besides the values (see
-`STATUS`): they never raise, so a bad message costs no exception handling in the kernel.
+`STATUS`): they never raise, so a bad message costs no exception handling in the kernel. They
+compile at import, for any float64 vector (a message's read-only or strided view too), so the first
+message a node converts does not compile.
 """
 
 from __future__ import annotations
@@ -23,6 +25,9 @@ import math
 
 import numpy as np
 from numba import njit
+from numba import types as nt
+
+from .kernels import helper
 
 #: status codes of the ``*_from_wire`` kernels and what they mean
 STATUS = (
@@ -34,9 +39,11 @@ STATUS = (
 OK, NOT_FINITE, NOT_UNIT, EULER_SINGULAR = range(4)
 #: |cos(beta)| below this has no representable Euler-angle rates
 _COS_BETA_MIN = 1e-9
+# every kernel compiles at import, for any float64 vector: contiguous or not, writeable or not
+_IN, _OUT = nt.Array(nt.float64, 1, "A", readonly=True), nt.float64[::1]
 
 
-@njit(cache=True)
+@njit(nt.Tuple((_OUT, nt.int64))(_IN, nt.float64), cache=True)
 def pose_from_wire(w, unit_tolerance):
     """Position and quaternion w[0:7] -> (phi (6,), status).
 
@@ -58,7 +65,7 @@ def pose_from_wire(w, unit_tolerance):
     return phi, OK
 
 
-@njit(cache=True)
+@njit(_OUT(_IN), cache=True)
 def pose_to_wire(phi):
     """Phi (6,) -> position and the unit quaternion (x, y, z, w) of R = Rz Ry Rx (eq 19), (7,)."""
     out = np.empty(7)
@@ -73,7 +80,7 @@ def pose_to_wire(phi):
     return out
 
 
-@njit(cache=True)
+@helper
 def _omega_bias(eta, etad):
     """Vdot etadot, the velocity-product part of eq (35), for Euler angles eta and rates etad."""
     ca, sa = math.cos(eta[0]), math.sin(eta[0])
@@ -86,7 +93,7 @@ def _omega_bias(eta, etad):
     )
 
 
-@njit(cache=True)
+@njit(nt.Tuple((_OUT, _OUT, _OUT, nt.int64))(_IN, nt.float64), cache=True)
 def state_from_wire(w, unit_tolerance):
     """Wire state w (19,) -> (phi, phid, phidd, status).
 
@@ -123,21 +130,29 @@ def state_from_wire(w, unit_tolerance):
     return phi, phid, phidd, OK
 
 
-@njit(cache=True)
+@helper
+def _rates_to_wire(ca, sa, cb, sb, rates, b0, b1, b2, out, base):
+    """Out[base:base + 6] <- (linear, V etarates + (b0, b1, b2)) of eq (32) or (35)."""
+    out[base], out[base + 1], out[base + 2] = rates[0], rates[1], rates[2]
+    ad, bd, gd = rates[3], rates[4], rates[5]
+    out[base + 3] = -bd * sa + gd * ca * cb + b0
+    out[base + 4] = bd * ca + gd * sa * cb + b1
+    out[base + 5] = ad - gd * sb + b2
+
+
+@njit(_OUT(_IN, _IN, _IN), cache=True)
 def state_to_wire(phi, phid, phidd):
     """(phi, phid, phidd) -> wire state (19,).
 
     omega = V etadot (eq 32), omegadot = V etaddot + Vdot etadot (eq 35).
     """
     out = np.empty(19)
-    out[0:7] = pose_to_wire(phi)
+    pose = pose_to_wire(phi)
+    for k in range(7):  # a loop: an array slice assignment costs 2 s to compile
+        out[k] = pose[k]
     ca, sa = math.cos(phi[3]), math.sin(phi[3])
     cb, sb = math.cos(phi[4]), math.sin(phi[4])
     b0, b1, b2 = _omega_bias(phi[3:6], phid[3:6])
-    for base, rates, bias in ((7, phid, (0.0, 0.0, 0.0)), (13, phidd, (b0, b1, b2))):
-        out[base], out[base + 1], out[base + 2] = rates[0], rates[1], rates[2]
-        ad, bd, gd = rates[3], rates[4], rates[5]
-        out[base + 3] = -bd * sa + gd * ca * cb + bias[0]
-        out[base + 4] = bd * ca + gd * sa * cb + bias[1]
-        out[base + 5] = ad - gd * sb + bias[2]
+    _rates_to_wire(ca, sa, cb, sb, phid, 0.0, 0.0, 0.0, out, 7)
+    _rates_to_wire(ca, sa, cb, sb, phidd, b0, b1, b2, out, 13)
     return out

@@ -10,6 +10,7 @@ import sys
 
 import numpy as np
 import pytest
+from numba import njit
 
 from ckcm_ros.model import CkcmModel, kernels
 from ckcm_ros.model import dynamics as dyn
@@ -70,8 +71,11 @@ def _reference(model, phi, phid, phidd, tau):
     }
 
 
-def _kernels(c, opt, phi, phid, phidd, tau):
-    """The same outputs from the kernels, through `kernels.apply`."""
+def _kernels(model, c, opt, phi, phid, phidd, tau):
+    """The same outputs from the kernels, through `kernels.apply`.
+
+    D, h and G through the model, which takes them from the terms of `kernels.forces`.
+    """
     run = kernels.apply
     l, J = run(kernels.legs, (phi,), c)
     ldot, lddot = run(kernels.rates, (phi, phid, phidd), c)
@@ -80,9 +84,9 @@ def _kernels(c, opt, phi, phid, phidd, tau):
         "J": J,
         "ldot": ldot,
         "lddot": lddot,
-        "D": run(kernels.mass_matrix, (phi,), c, opt),
-        "h": run(kernels.velocity_term, (phi, phid), c, opt),
-        "G": run(kernels.gravity_term, (phi,), c),
+        "D": model.mass_matrix(phi),
+        "h": model.velocity_term(phi, phid),
+        "G": model.gravity_term(phi),
     }
     for key, simplified, actuator in (("F", 0, 0), ("F57", 1, 0), ("tau", 0, 1), ("tau57", 1, 1)):
         o = opt.copy()
@@ -101,7 +105,7 @@ def test_kernels_match_numpy_reference(setup, lead):
     model, c, opt, *states = setup
     states = [_cut(x, lead) for x in states]
     want = _reference(model, *states)
-    got = _kernels(c, opt, *states)
+    got = _kernels(model, c, opt, *states)
     for name, w in want.items():
         assert got[name].shape == w.shape, name
         _close(got[name], w, name)
@@ -217,19 +221,27 @@ def test_apply_broadcasts_and_checks_shapes(model, rng):
     phi.flags.writeable = False
     phid, c = rng.normal(size=6), np.stack([model._c] * 5)
     c[1, 43:46] = 0.0  # no gravity for pose 1
-    opt = kernels.options(model.link_model, model.platform_inertia)
-    got = kernels.apply(kernels.velocity_term, (phi, phid), c, opt)
-    G = kernels.apply(kernels.gravity_term, (phi,), c)
+    opt, zero = kernels.options(model.link_model, model.platform_inertia), np.zeros(6)
+    _, h, G, _, _ = kernels.apply(kernels.forces, (phi, phid, zero), c, opt)
     for k in range(5):
-        np.testing.assert_array_equal(
-            got[k], kernels.apply(kernels.velocity_term, (phi[k], phid), c[k], opt)
-        )
-        np.testing.assert_array_equal(G[k], kernels.apply(kernels.gravity_term, (phi[k],), c[k]))
+        _, hk, Gk, _, _ = kernels.apply(kernels.forces, (phi[k], phid, zero), c[k], opt)
+        np.testing.assert_array_equal(h[k], hk)
+        np.testing.assert_array_equal(G[k], Gk)
     assert np.all(G[1] == 0.0) and np.all(G[[0, 2]] != 0.0)
     with pytest.raises(ValueError):
-        kernels.apply(kernels.gravity_term, (phi[:, :5],), model._c)
+        kernels.apply(kernels.legs, (phi[:, :5],), model._c)
     with pytest.raises(ValueError):
-        kernels.apply(kernels.gravity_term, (phi,), model._c[:45])
+        kernels.apply(kernels.legs, (phi,), model._c[:45])
+
+
+@njit
+def _lu_solve(A, b):
+    """(factored, A^-1 b) by the kernels' LU helpers, which only compiled code can call."""
+    piv = np.empty(6, np.int64)
+    ok = kernels._lu(A, piv)
+    if ok:
+        kernels._lu_solve(A, piv, b)
+    return ok, b
 
 
 def test_lu_solve_matches_numpy(rng):
@@ -239,11 +251,10 @@ def test_lu_solve_matches_numpy(rng):
         A[:, [0, 3]] = A[:, [3, 0]] * np.array([1e-6, 1.0])[:, None]
         x = rng.normal(size=(20, 6))
         for Ak, xk in zip(A, x, strict=True):
-            lu, piv, y = Ak.copy(), np.empty(6, np.int64), Ak @ xk
-            assert kernels._lu(lu, piv)
-            kernels._lu_solve(lu, piv, y)
+            ok, y = _lu_solve(Ak.copy(), Ak @ xk)
+            assert ok
             np.testing.assert_allclose(y, np.linalg.solve(Ak, Ak @ xk), rtol=1e-8, atol=1e-12)
-    assert not kernels._lu(np.zeros((6, 6)), np.empty(6, np.int64))
+    assert not _lu_solve(np.zeros((6, 6)), np.ones(6))[0]
 
 
 def test_kernels_load_from_a_fresh_cache(tmp_path):

@@ -1,0 +1,46 @@
+"""Every compiled function of the model compiles at import, so no control step ever compiles.
+
+A numba function without explicit signatures compiles at its first call (0.1-2 s with a cold
+cache): in a node that is a control step. So each one that Python calls has its signatures and
+refuses to compile more; the helpers that only compiled code calls have no Python entry at all.
+"""
+
+import numba
+import numpy as np
+import pytest
+
+from ckcm_ros.model import kernels, payload, payload_estimator, wire
+
+MODULES = (kernels, payload, payload_estimator, wire)
+
+
+def _dispatchers():
+    for module in MODULES:
+        for name, obj in vars(module).items():
+            own = getattr(obj, "__module__", None) == module.__name__
+            if own and isinstance(obj, numba.core.registry.CPUDispatcher):
+                yield f"{module.__name__}.{name}", obj
+
+
+def test_every_python_entry_is_compiled_at_import():
+    found = dict(_dispatchers())
+    assert len(found) > 20  # the walk sees the kernels
+    for name, f in found.items():
+        if f.targetoptions.get("no_cpython_wrapper"):
+            continue  # a helper: compiled code calls it, Python cannot
+        assert f.signatures, f"{name} has no signature: it would compile at its first call"
+        with pytest.raises(TypeError, match="No matching definition"):
+            f(*([np.zeros(3, dtype=np.int64)] * len(f.signatures[0])))
+
+
+def test_wire_kernels_take_read_only_and_strided_vectors():
+    """Messages give read-only and strided views; they take the compiled signatures."""
+    w = np.zeros((19, 2))
+    w[6] = 1.0
+    view = w[:, 0]
+    view.flags.writeable = False
+    phi, status = wire.pose_from_wire(view[:7], 1e-6)
+    assert status == wire.OK and np.all(phi == 0.0)
+    assert wire.state_from_wire(view, 1e-6)[3] == wire.OK
+    pose = wire.state_to_wire(view[:6], view[6:12], view[12:18])[:7]
+    np.testing.assert_array_equal(pose, [0, 0, 0, 0, 0, 0, 1])
