@@ -16,8 +16,9 @@ Measures, on this machine and in the same run:
 * single-pose and batched ``model.measured_state(lengths, rates, guess)`` (FK from a neighbouring
   pose, phidot, the singularity measure and the workspace verdict) and
   ``model.check_workspace(phi)``
-* the import time of the compiled kernels (``ckcm_ros.model.kernels``) in a fresh interpreter: cold
-  (``NUMBA_CACHE_DIR`` a new empty directory: everything compiles) and with that cache warm
+* a node's start up to its constructor: a fresh interpreter that imports the inverse-dynamics node
+  (rclpy, the model and everything numba compiles), timed from outside, cold (``NUMBA_CACHE_DIR``
+  a new empty directory: everything compiles) and with that cache warm
 * the same figures for a 6x6 ``numpy.linalg.solve`` (single call and batched), and the ratios.
 
 Every time is the median over repeats (after a warm-up) of the mean of several calls, timed with
@@ -84,23 +85,23 @@ def valid_states(model: CkcmModel, n: int, rng: np.random.Generator):
     return phi, phid, phidd
 
 
-def import_times() -> dict:
-    """Seconds to import ckcm_ros.model.kernels in a fresh interpreter.
+#: the node whose module imports every compiled function (the wire kernels and the estimator too)
+NODE_MODULE = "ckcm_ros.nodes.inverse_dynamics"
 
-    Cold (a new empty cache), then warm (the same cache).
+
+def import_times() -> dict:
+    """Wall seconds of a fresh interpreter that imports NODE_MODULE, timed from outside.
+
+    Cold (a new empty numba cache), then warm (the same cache). The import is a node's start up
+    to its constructor: rclpy, the model and everything numba compiles.
     """
-    code = (
-        "import time; t = time.perf_counter(); import ckcm_ros.model.kernels; "
-        "print(time.perf_counter() - t)"
-    )
     out = {}
     with tempfile.TemporaryDirectory(prefix="ckcm_numba_cache_") as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         for name in ("cold", "warm"):
-            run_ = subprocess.run(
-                [sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True
-            )
-            out[f"import_{name}_s"] = float(run_.stdout.split()[-1])
+            t = time.perf_counter()
+            subprocess.run([sys.executable, "-c", f"import {NODE_MODULE}"], env=env, check=True)
+            out[f"import_{name}_s"] = time.perf_counter() - t
     return out
 
 
@@ -263,7 +264,8 @@ def report(r: dict) -> str:
         )
     f, k = r["fk"], r["kernels"]
     lines += [
-        f"kernels import: cold {k['import_cold_s']:.1f} s, warm cache {k['import_warm_s']:.2f} s",
+        f"import of {NODE_MODULE}: cold {k['import_cold_s']:.1f} s, "
+        f"warm cache {k['import_warm_s']:.2f} s",
         f"forward kinematics from a neighbouring pose (+-{f['neighbour_offset'][0]} m, "
         f"+-{f['neighbour_offset'][3]} rad):",
         f"  iterations max {f['iterations_max']}, median {f['iterations_median']:.0f}; residual "
@@ -332,9 +334,9 @@ def markdown(r: dict, command: str) -> str:
             _call_rows(name, r[name], r["n_batch"])
             for name in ("measured_state", "check_workspace")
         ),
-        f"| import of the compiled kernels, cold cache | {k['import_cold_s']:.1f} s | - | "
+        f"| a node's imports (`{NODE_MODULE}`), cold cache | {k['import_cold_s']:.1f} s | - | "
         f"<= 20 s: {ok('import_cold<=20s')} |",
-        f"| import of the compiled kernels, warm cache | {k['import_warm_s']:.2f} s | - | "
+        f"| a node's imports, warm cache | {k['import_warm_s']:.2f} s | - | "
         f"<= 2 s: {ok('import_warm<=2s')} |",
     ]
     rows += [

@@ -151,6 +151,14 @@ helper = njit(error_model="numpy", cache=True, **_HELPER)
 
 
 @helper
+def _zero(X):
+    """X <- 0 for a matrix X."""
+    for r in range(X.shape[0]):
+        for s in range(X.shape[1]):
+            X[r, s] = 0.0
+
+
+@helper
 def _copy(src, dst):
     """Dst <- src, vectors of one length (compiles in a tenth of the time of ``dst[:] = src``)."""
     for k in range(dst.shape[0]):
@@ -249,7 +257,7 @@ def _mass_matrix(c, link, R, V, dV, Ra, l, u, J, T, W, D, tmp):
     """
     m, d0, d1 = c[_M_LINK], c[_D0], c[_D1]
     w = tmp[0]
-    D[:, :] = 0.0
+    _zero(D)
     if link == 0:
         _link_jacobian(V, Ra, l, u, J, T)
         for i in range(6):
@@ -262,7 +270,7 @@ def _mass_matrix(c, link, R, V, dV, Ra, l, u, J, T, W, D, tmp):
         # m sum_i A_i^T A_i, A_i = (c_i I - e_i u_i u_i^T) dq_i/dphi (dynamics._point_mass_links)
         ksum, kr, inner = 0.0, tmp[1, 0:3], tmp[2:5, 0:3]
         kr[:] = 0.0
-        inner[:, :] = 0.0
+        _zero(inner)
         for i in range(6):
             e = d0 / l[i]
             ci = e + d1
@@ -748,7 +756,7 @@ def _twist_factor(c, L):
     G_A is `kinematics.twist_metric`: the mean of P_i^T P_i, P_i = [I, -[a_i]x]. False if G_A is
     not positive definite. A constant of the machine: computed once per batch for one machine.
     """
-    L[:, :] = 0.0
+    _zero(L)
     for i in range(6):
         a0, a1, a2 = c[_A + 3 * i], c[_A + 3 * i + 1], c[_A + 3 * i + 2]
         # the lower triangle of [[I, -[a]x], [[a]x, abs(a)^2 I - a a^T]] / 6

@@ -45,7 +45,7 @@ from numba import njit
 from numba import types as nt
 
 from .geometry import Orientation
-from .kernels import _orientation, helper
+from .kernels import _orientation, _zero, helper
 
 Array = np.ndarray
 
@@ -246,7 +246,7 @@ def _batch_project(pis, floor):
 @helper
 def _inertia_columns(v0, v1, v2, L):
     """L (3, 6) <- L(v) with I_O v = L(v) (oxx, oxy, oxz, oyy, oyz, ozz)."""
-    L[:, :] = 0.0
+    _zero(L)
     L[0, 0], L[0, 1], L[0, 2] = v0, v1, v2
     L[1, 1], L[1, 3], L[1, 4] = v0, v1, v2
     L[2, 2], L[2, 4], L[2, 5] = v0, v1, v2
@@ -280,7 +280,7 @@ def _regressor(phi, phid, phidd, g):
             ab[i] = R[0, i] * a[0] + R[1, i] * a[1] + R[2, i] * a[2]
             wb[i] = R[0, i] * w[0] + R[1, i] * w[1] + R[2, i] * w[2]
             wdb[i] = R[0, i] * wd[0] + R[1, i] * wd[1] + R[2, i] * wd[2]
-        Yb[:, :] = 0.0
+        _zero(Yb)
         w0, w1, w2 = wb[0], wb[1], wb[2]
         # f: M a + [wdot]x (M c) + [w]x^2 (M c)
         wsq = w0 * w0 + w1 * w1 + w2 * w2
