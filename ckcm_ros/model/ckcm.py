@@ -61,6 +61,7 @@ class MeasuredState(NamedTuple):
     #: (...,) bool: pose passes check_workspace (the stroke within the FK tolerance); False on an
     #: assembly mode outside the workspace (e.g. the mirror pose through the base plane)
     in_workspace: Array
+    iterations: Array  # (...,) Newton steps taken
 
 
 class CkcmModel:
@@ -205,17 +206,12 @@ class CkcmModel:
         on the mirror pose through the base plane, for example). Never raises and never returns
         NaN (a failed solve keeps its last finite iterate).
         """
-        out = kernels.apply(
-            kernels.forward_kinematics,
-            (lengths, self._home if guess is None else guess),
-            self._c,
-            self._ws_bounds,
-            self._side,
-            float(tol),
-            int(max_iter),
-            bool(full_output),
+        ms = self.measured_state(
+            lengths, _ZERO6, self._home if guess is None else guess, tol, max_iter
         )
-        return FKResult(*out) if full_output else out[0]
+        if not full_output:
+            return ms.pose
+        return FKResult(ms.pose, ms.converged, ms.iterations, ms.residual, ms.in_workspace)
 
     def check_workspace(self, phi: Array) -> WorkspaceReport:
         """Which limit each pose violates, as `kinematics.check_workspace`.

@@ -10,9 +10,9 @@ the tests compare these kernels against); `CkcmModel` calls the kernels below th
 | `forces` | eq (45) split into D phiddot, h and G (eqs 46-54 corrected), or tau = J^-T F (eq 56 |
 | | corrected); eq (57) if simplified. D itself is the inertial term at phiddot = e_k, column k |
 | `forward_dynamics` | phiddot = D^-1 (J^T tau - h - G) |
-| `forward_kinematics` | Newton-Raphson on l(phi) = l* (the paper's ref [3]), then `workspace` |
 | `workspace` | eqs (9)-(11) l, joint angles, kappa, cond(V) of eq (34), link tilts (eq 29) |
-| `measured_state` | FK, eq (26) solved (phidot = J^-1 ldot), kappa, the workspace verdict |
+| `measured_state` | FK: Newton-Raphson on l(phi) = l* (the paper's ref [3]), then the |
+| | `workspace` verdict, kappa and eq (26) solved (phidot = J^-1 ldot) |
 | `plant_step` | RK4 of (phi, phidot)' = (phidot, phiddot), actuator end-stops and speed limit |
 
 Every kernel takes C-contiguous batches: vectors (N, 6), the machine constants ``c`` of `constants`
@@ -661,8 +661,8 @@ def _forward_dynamics(cp, opt, phi, phid, tau, R, V, dV, W, Ra, l, u, J, T, D, t
 def _newton(cp, target, guess, pose, best, err, R, V, dV, Ra, l, u, J, piv, tol, max_iter):
     """Newton-Raphson on l(phi) = target from guess into pose (guess may be pose).
 
-    The body of `forward_kinematics` for one pose; returns (converged, steps, residual). J is
-    overwritten.
+    The forward kinematics of one pose (`measured_state`); returns (converged, steps, residual).
+    J is overwritten.
     """
     failed = False
     for k in range(6):
@@ -1005,48 +1005,6 @@ def forward_dynamics(phi, phid, tau, c, opt):
 
 
 @_kernel(
-    nt.Tuple((_F2, _B1, _I1, _F1, _B1))(
-        _F2, _F2, _F2, _F1, nt.float64, nt.float64, nt.int64, nt.boolean
-    )
-)
-def forward_kinematics(lengths, guess, c, bounds, side, tol, max_iter, judge):
-    """Newton-Raphson on l(phi) = l*: phi <- phi - J^-1 (l(phi) - l*).
-
-    As `kinematics.forward_kinematics`: never NaN; a pose that does not converge (non-finite input,
-    singular J, non-finite step, max_iter steps) returns its best iterate, at worst the guess; the
-    angles are canonical (`geometry.canonical_euler`). With ``judge`` the result gets the check of
-    `workspace` (bounds and side as there, the stroke judged within tol) and converges only if it
-    passes.
-
-    Returns pose (N, 6), converged (N,), iterations (N,), residual max |l(phi) - l*| (N,) and
-    in_workspace (N,) (True everywhere without ``judge``).
-    """
-    n = lengths.shape[0]
-    poses, converged = np.empty((n, 6)), np.empty(n, np.bool_)
-    iterations, residual, inside = np.empty(n, np.int64), np.empty(n), np.ones(n, np.bool_)
-    R, V, dV, _, Ra, l, u, J, T, D, tmp = _scratch()
-    best, err, piv = tmp[0], tmp[1], np.empty(6, np.int64)
-    angles, tilt, factor = np.empty((6, 2)), tmp[2], np.empty((6, 6))
-    factored = _twist_factor(c[0], factor)
-    for p in range(n):
-        cp, pose = _row(c, p), poses[p]
-        converged[p], iterations[p], residual[p] = _newton(
-            cp, lengths[p], guess[p], pose, best, err, R, V, dV, Ra, l, u, J, piv, tol, max_iter
-        )
-        _canonical_angles(pose)
-        if judge:
-            if c.shape[0] > 1 and p > 0:
-                factored = _twist_factor(cp, factor)
-            _legs(cp, pose, R, V, dV, Ra, l, u, J)
-            flags = _judge(
-                cp, pose, bounds, side, tol, R, u, l, factor, factored, T, D, angles, tilt
-            )
-            inside[p] = not (flags[0] or flags[1] or flags[2] or flags[3] or flags[4])
-            converged[p] &= inside[p]
-    return poses, converged, iterations, residual, inside
-
-
-@_kernel(
     nt.Tuple((_B1, _B1, _B1, _B1, _F2, _F3, _F1, _B1, _B1, _F2, _F1))(
         _F2, _F2, _F1, _F1, nt.float64
     )
@@ -1123,24 +1081,29 @@ def workspace(phi, c, home, bounds, side):
 
 
 @_kernel(
-    nt.Tuple((_F2, _F2, _B1, _F1, _F1, _B1))(
+    nt.Tuple((_F2, _F2, _B1, _F1, _F1, _B1, _I1))(
         _F2, _F2, _F2, _F2, _F1, nt.float64, nt.float64, nt.int64
     )
 )
 def measured_state(lengths, rates, guess, c, bounds, side, tol, max_iter):
-    """The pose and rates from measured leg lengths and rates.
+    """The pose and rates from measured leg lengths and rates: forward kinematics.
 
-    The Newton-Raphson of `forward_kinematics` from guess (canonical angles), the check of
-    `workspace` at its pose (bounds and side as there, the stroke judged within tol), and eq (26)
-    solved, phidot = J^-1 ldot (LU).
+    Newton-Raphson on l(phi) = l*, phi <- phi - J^-1 (l(phi) - l*), from guess, as
+    `kinematics.forward_kinematics`: never NaN; a pose that does not converge (non-finite input,
+    singular J, non-finite step, max_iter steps) returns its best iterate, at worst the guess; the
+    angles are canonical (`geometry.canonical_euler`). Then the check of `workspace` at its pose
+    (bounds and side as there, the stroke judged within tol), and eq (26) solved, phidot = J^-1
+    ldot (LU).
 
     Returns pose (N, 6), phidot (N, 6) (NaN where J is singular), converged (N,) (the solve
     converged *and* the pose is inside the workspace), residual max |l(pose) - l*| (N,), kappa
-    (N,) and in_workspace (N,); phidot is the one of the returned pose, converged or not.
+    (N,), in_workspace (N,) and the Newton iterations (N,); phidot is the one of the returned
+    pose, converged or not.
     """
     n = lengths.shape[0]
     poses, phid, converged = np.empty((n, 6)), np.empty((n, 6)), np.empty(n, np.bool_)
     residual, cond, inside = np.empty(n), np.empty(n), np.empty(n, np.bool_)
+    iterations = np.empty(n, np.int64)
     R, V, dV, _, Ra, l, u, J, T, D, tmp = _scratch()
     best, err, piv = tmp[0], tmp[1], np.empty(6, np.int64)
     angles, tilt, factor = np.empty((6, 2)), tmp[2], np.empty((6, 6))
@@ -1149,7 +1112,7 @@ def measured_state(lengths, rates, guess, c, bounds, side, tol, max_iter):
         cp, pose, x = _row(c, p), poses[p], phid[p]
         if c.shape[0] > 1 and p > 0:
             factored = _twist_factor(cp, factor)
-        conv, _, residual[p] = _newton(
+        conv, iterations[p], residual[p] = _newton(
             cp, lengths[p], guess[p], pose, best, err, R, V, dV, Ra, l, u, J, piv, tol, max_iter
         )
         _canonical_angles(pose)
@@ -1163,7 +1126,7 @@ def measured_state(lengths, rates, guess, c, bounds, side, tol, max_iter):
             _lu_solve(J, piv, x)
         else:
             x[:] = np.nan
-    return poses, phid, converged, residual, cond, inside
+    return poses, phid, converged, residual, cond, inside, iterations
 
 
 @_kernel(
@@ -1176,7 +1139,7 @@ def plant_step(phi, phid, tau, c, opt, bounds, dt, substeps, tol, max_iter):
 
     phiddot of `forward_dynamics`, tau held; each step is followed by the actuator limits, bounds =
     (l_min, l_max, v_lim): a leg beyond a stroke end is put back on it (the pose from the
-    Newton-Raphson of `forward_kinematics` on the clipped lengths, from the pose) and stopped if it
+    Newton-Raphson of `measured_state` on the clipped lengths, from the pose) and stopped if it
     moves outwards (inelastic); a leg faster than v_lim is slowed to it; then phidot = J^-1 ldot
     (eq 26; NaN where J is singular).
 

@@ -132,16 +132,17 @@ def _fk_workspace(model, tol):
 
 
 def _fk_kernel(model, lengths, guess, tol, max_iter):
-    return kernels.apply(
-        kernels.forward_kinematics,
-        (lengths, guess),
+    """(pose, converged, iterations, residual, in_workspace) of `kernels.measured_state`."""
+    pose, _, conv, res, _, inside, it = kernels.apply(
+        kernels.measured_state,
+        (lengths, np.zeros_like(lengths), guess),
         model._c,
         model._ws_bounds,
         model._side,
         tol,
         max_iter,
-        True,
     )
+    return pose, conv, it, res, inside
 
 
 def test_forward_kinematics_matches_reference(setup, rng):

@@ -74,7 +74,7 @@ def test_singular_and_unreachable_never_raise():
     out = kernels.apply(
         kernels.measured_state, (lengths, np.ones(6), pose), c, bounds, 1.0, 1e-12, 30
     )
-    got, phid, converged, residual, cond, inside = out
+    got, phid, converged, residual, cond, inside, _ = out
     assert not converged and not inside and residual == 0.0
     assert np.isinf(cond) and np.all(np.isnan(phid))
     np.testing.assert_array_equal(got, pose)
