@@ -174,7 +174,9 @@ def _project(pi, floor, out):
     The eigenvalues of P(pi) by cyclic Jacobi rotations, clipped at floor. out may be pi.
     """
     P = np.empty((4, 4))
-    Q = np.eye(4)
+    Q = np.zeros((4, 4))
+    for i in range(4):
+        Q[i, i] = 1.0
     tr = 0.5 * (pi[4] + pi[7] + pi[9])
     for k in range(6):
         i, j = _SYM_NB[k]
@@ -235,7 +237,7 @@ def _project(pi, floor, out):
 @njit(nt.Tuple((_F2, _F1))(_F2, nt.float64), error_model="numpy", cache=True)
 def _batch_project(pis, floor):
     """Every row of pis (N, 10) projected by `_project`, and the smallest eigenvalues (N,)."""
-    out = np.empty_like(pis)
+    out = np.empty((pis.shape[0], pis.shape[1]))
     smallest = np.empty(pis.shape[0])
     for n in range(pis.shape[0]):
         smallest[n] = _project(pis[n], floor, out[n])
