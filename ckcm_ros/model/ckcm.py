@@ -157,11 +157,16 @@ class CkcmModel:
 
     def inverse_kinematics(self, phi: Array) -> Array:
         """Eqs (9)-(11): actuator lengths (..., 6) [m]."""
-        return kernels.apply(kernels.legs, (phi,), self._c)[0]
+        return kernels.apply(kernels.legs, (phi, _ZERO6, _ZERO6), self._c)[0]
 
     def jacobian(self, phi: Array) -> Array:
         """Eqs (26)-(27): J = dl/dphi (..., 6, 6)."""
-        return kernels.apply(kernels.legs, (phi,), self._c)[1]
+        return kernels.apply(kernels.legs, (phi, _ZERO6, _ZERO6), self._c)[1]
+
+    def actuator_state(self, phi: Array, phid: Array) -> tuple[Array, Array]:
+        """(l, ldot) from one leg evaluation: eqs (9)-(11) and eq (26) ldot = J phidot."""
+        l, _, ldot, _ = kernels.apply(kernels.legs, (phi, phid, _ZERO6), self._c)
+        return l, ldot
 
     def link_angles(self, phi: Array) -> Array:
         """Eq (28): link elevation angles theta_i (..., 6) [rad]."""
@@ -173,7 +178,7 @@ class CkcmModel:
 
     def actuator_velocities(self, phi: Array, phid: Array) -> Array:
         """Eq (26): ldot = J phidot."""
-        return kernels.apply(kernels.rates, (phi, phid, _ZERO6), self._c)[0]
+        return kernels.apply(kernels.legs, (phi, phid, _ZERO6), self._c)[2]
 
     def actuator_accelerations(self, phi: Array, phid: Array, phidd: Array) -> Array:
         """Lddot = J phiddot + Jdot phidot."""
@@ -184,7 +189,7 @@ class CkcmModel:
 
         ldot = J phidot (eq 26), lddot = J phiddot + Jdot phidot.
         """
-        return kernels.apply(kernels.rates, (phi, phid, phidd), self._c)
+        return kernels.apply(kernels.legs, (phi, phid, phidd), self._c)[2:]
 
     def forward_kinematics(
         self,

@@ -356,8 +356,7 @@ def computed_torque(
         if not both.ok[0]:
             raise np.linalg.LinAlgError("J is singular at the predicted and the measured state")
     return Command(
-        model.inverse_kinematics(sp.phi),
-        model.actuator_velocities(sp.phi, sp.phid),
+        *model.actuator_state(sp.phi, sp.phid),
         both.total[0],
         ForceSplit(*(term[1] for term in both)),
     )

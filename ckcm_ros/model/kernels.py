@@ -5,8 +5,8 @@ the tests compare these kernels against); `CkcmModel` calls the kernels below th
 
 | kernel | paper |
 |---|---|
-| `legs` | eqs (9)-(11) lengths l, eqs (26)-(27) J = dl/dphi |
-| `rates` | eq (26) ldot = J phidot, lddot = J phiddot + Jdot phidot |
+| `legs` | eqs (9)-(11) lengths l, eqs (26)-(27) J = dl/dphi, eq (26) ldot = J phidot, lddot = |
+| | J phiddot + Jdot phidot |
 | `forces` | eq (45) split into D phiddot, h and G (eqs 46-54 corrected), or tau = J^-T F (eq 56 |
 | | corrected); eq (57) if simplified. D itself is the inertial term at phiddot = e_k, column k |
 | `forward_dynamics` | phiddot = D^-1 (J^T tau - h - G) |
@@ -98,7 +98,8 @@ def apply(kernel, vectors, c: np.ndarray, *rest):
 
     >>> a, b = np.zeros((6, 3)), np.eye(6)[:, :3]
     >>> c = constants(a, b, 1.0, 1.0, 0.0, 1.0, (1.0, 1.0, 1.0), (0.0, 0.0, -9.81))
-    >>> l, J = apply(legs, (np.zeros((2, 3, 6)),), c)
+    >>> z = np.zeros(6)
+    >>> l, J, ldot, lddot = apply(legs, (np.zeros((2, 3, 6)), z, z), c)
     >>> l.shape, J.shape
     ((2, 3, 6), (2, 3, 6, 6))
     """
@@ -877,26 +878,17 @@ def _row(c, p):
     return c[p if c.shape[0] > 1 else 0]
 
 
-@_kernel(nt.Tuple((_F2, _F3))(_F2, _F2))
-def legs(phi, c):
-    """Eqs (9)-(11) and (26)-(27): leg lengths l (N, 6) [m] and J = dl/dphi (N, 6, 6)."""
-    n = phi.shape[0]
-    l, J = np.empty((n, 6)), np.empty((n, 6, 6))
-    R, V, dV, _, Ra, _, u, _, _, _, _ = _scratch()
-    for p in range(n):
-        _legs(_row(c, p), phi[p], R, V, dV, Ra, l[p], u, J[p])
-    return l, J
+@_kernel(nt.Tuple((_F2, _F3, _F2, _F2))(_F2, _F2, _F2, _F2))
+def legs(phi, phid, phidd, c):
+    """Leg lengths, Jacobian and rates: each (N, 6) but J (N, 6, 6).
 
-
-@_kernel(nt.UniTuple(_F2, 2)(_F2, _F2, _F2, _F2))
-def rates(phi, phid, phidd, c):
-    """Eq (26) ldot = J phidot and lddot = J phiddot + Jdot phidot (`dynamics.LegRates`).
-
-    Each is (N, 6).
+    Eqs (9)-(11) lengths l [m], eqs (26)-(27) J = dl/dphi, eq (26) ldot = J phidot and lddot =
+    J phiddot + Jdot phidot (`dynamics.LegRates`).
     """
     n = phi.shape[0]
+    l, J = np.empty((n, 6)), np.empty((n, 6, 6))
     ldot, lddot = np.empty((n, 6)), np.empty((n, 6))
-    R, V, dV, _, Ra, l, u, J, _, _, tmp = _scratch()
+    R, V, dV, _, Ra, _, u, _, _, _, tmp = _scratch()
     omega, od0, qd, qdd0, udot, udd0 = (
         tmp[0, 0:3],
         tmp[1, 0:3],
@@ -906,15 +898,16 @@ def rates(phi, phid, phidd, c):
         tmp[5, 0:3],
     )
     for p in range(n):
-        _legs(_row(c, p), phi[p], R, V, dV, Ra, l, u, J)
+        lp, Jp = l[p], J[p]
+        _legs(_row(c, p), phi[p], R, V, dV, Ra, lp, u, Jp)
         _angular_rates(V, dV, phid[p], omega, od0)
         for i in range(6):
             ldot[p, i], lddot[p, i] = _leg_rates(
-                phid[p], omega, od0, Ra, u, l, i, qd, qdd0, udot, udd0
+                phid[p], omega, od0, Ra, u, lp, i, qd, qdd0, udot, udd0
             )
             for k in range(6):
-                lddot[p, i] += J[i, k] * phidd[p, k]
-    return ldot, lddot
+                lddot[p, i] += Jp[i, k] * phidd[p, k]
+    return l, J, ldot, lddot
 
 
 @_kernel(nt.Tuple((_F2, _F2, _F2, _F2, _B1))(_F2, _F2, _F2, _F2, _I1))

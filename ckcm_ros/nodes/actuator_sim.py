@@ -410,10 +410,7 @@ class ActuatorSimNode(CkcmNode):
     def publish_step(self) -> None:
         """Clock, state and pose for the current time (in that order), markers at marker_rate."""
         t = self.t_ns
-        length, rate = (
-            self.model.inverse_kinematics(self.phi),
-            self.model.actuator_velocities(self.phi, self.phid),
-        )
+        length, rate = self.model.actuator_state(self.phi, self.phid)
         c = self.cfg
         if self.noise_t != t:  # one draw per step, however often it is published
             self.noise_t = t

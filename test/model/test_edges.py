@@ -244,7 +244,7 @@ def test_kappa_is_unit_free_and_cond_J_is_not(params, rng):
     np.testing.assert_allclose(k_mm, k_m, rtol=1e-9)
     np.testing.assert_allclose(k_m, twist_conditioning(phi, model.a, model.b), rtol=1e-6)
     J_m = model.jacobian(phi[0])
-    J_mm = kernels.apply(kernels.legs, (phi[0] * mm,), c_mm)[1]
+    J_mm = kernels.apply(kernels.legs, (phi[0] * mm, np.zeros(6), np.zeros(6)), c_mm)[1]
     assert np.linalg.cond(J_m) == pytest.approx(2.84, abs=0.01)
     assert np.linalg.cond(J_mm) == pytest.approx(1115, rel=0.01)
 

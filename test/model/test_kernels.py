@@ -77,8 +77,7 @@ def _kernels(model, c, opt, phi, phid, phidd, tau):
     D, h and G through the model, which takes them from the terms of `kernels.forces`.
     """
     run = kernels.apply
-    l, J = run(kernels.legs, (phi,), c)
-    ldot, lddot = run(kernels.rates, (phi, phid, phidd), c)
+    l, J, ldot, lddot = run(kernels.legs, (phi, phid, phidd), c)
     out = {
         "l": l,
         "J": J,
@@ -230,9 +229,9 @@ def test_apply_broadcasts_and_checks_shapes(model, rng):
         np.testing.assert_array_equal(G[k], Gk)
     assert np.all(G[1] == 0.0) and np.all(G[[0, 2]] != 0.0)
     with pytest.raises(ValueError):
-        kernels.apply(kernels.legs, (phi[:, :5],), model._c)
+        kernels.apply(kernels.legs, (phi[:, :5], zero, zero), model._c)
     with pytest.raises(ValueError):
-        kernels.apply(kernels.legs, (phi,), model._c[:45])
+        kernels.apply(kernels.legs, (phi, zero, zero), model._c[:45])
 
 
 @njit

@@ -69,7 +69,7 @@ def test_singular_and_unreachable_never_raise():
         np.zeros((6, 3)), np.zeros((6, 3)), 1.0, 1.0, 0.0, 0.5, (1, 1, 1), (0, 0, -9.81)
     )
     pose = np.array([0.0, 0.0, 1.0, 0.1, 0.2, 0.3])
-    lengths = kernels.apply(kernels.legs, (pose,), c)[0]
+    lengths = kernels.apply(kernels.legs, (pose, np.zeros(6), np.zeros(6)), c)[0]
     bounds = np.array([0.1, 10.0, 1.5, 200.0, 0.0])
     out = kernels.apply(
         kernels.measured_state, (lengths, np.ones(6), pose), c, bounds, 1.0, 1e-12, 30
