@@ -45,7 +45,7 @@ from numba import njit
 from numba import types as nt
 
 from .geometry import Orientation
-from .kernels import _orientation, _zero, helper
+from .kernels import _F1, _F2, _orientation, _zero, helper
 
 Array = np.ndarray
 
@@ -162,9 +162,6 @@ def project_physical(pi, floor: float = 0.0) -> Array:
     pi = np.asarray(pi, dtype=float)
     flat = np.ascontiguousarray(pi.reshape(-1, N_PARAMETERS))
     return _batch_project(flat, float(floor))[0].reshape(pi.shape)
-
-
-_F1, _F2 = nt.float64[::1], nt.float64[:, ::1]
 
 
 @helper

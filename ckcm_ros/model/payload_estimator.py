@@ -49,7 +49,7 @@ import numpy as np
 from numba import njit
 from numba import types as nt
 
-from .kernels import _copy, _lu, _lu_solve
+from .kernels import _F1, _F2, _copy, _lu, _lu_solve
 from .payload import N_PARAMETERS, _project, project_physical, regressor
 
 Array = np.ndarray
@@ -213,9 +213,6 @@ class PayloadEstimator:
         self.changes += changed
         self.updates += code == 0
         return Update(code == 0, _REASONS[code], changed, float(self._scalars[_NIS]))
-
-
-_F1, _F2 = nt.float64[::1], nt.float64[:, ::1]
 
 
 @njit(

@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 from numba import types as nt
 
-from .kernels import helper
+from .kernels import _copy, helper
 
 #: status codes of the ``*_from_wire`` kernels and what they mean
 STATUS = (
@@ -147,9 +147,7 @@ def state_to_wire(phi, phid, phidd):
     omega = V etadot (eq 32), omegadot = V etaddot + Vdot etadot (eq 35).
     """
     out = np.empty(19)
-    pose = pose_to_wire(phi)
-    for k in range(7):  # a loop: an array slice assignment costs 2 s to compile
-        out[k] = pose[k]
+    _copy(pose_to_wire(phi), out[0:7])
     ca, sa = math.cos(phi[3]), math.sin(phi[3])
     cb, sb = math.cos(phi[4]), math.sin(phi[4])
     b0, b1, b2 = _omega_bias(phi[3:6], phid[3:6])
