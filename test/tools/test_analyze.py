@@ -344,3 +344,22 @@ def test_mode_changes_at_the_same_time_keep_their_order():
     segments = tracking_by_mode(track, modes, None)
     assert [s["mode"] for s in segments] == ["unknown", Mode.AUTONOMOUS]
     assert segments[-1]["samples"] == np.count_nonzero(t >= 0.034)
+
+
+def test_event_times_follow_publish_times_through_a_recorder_backlog():
+    """A status event is placed on the stamp axis by its publish time, not by when it was received.
+
+    The recorder took the setpoints 5 s late (a backlog) and the status message at once: on receive
+    times the mode change would land at the stamp of a setpoint received then, 5 s early.
+    """
+    from ckcm_ros.tools.analysis.data import ArmData, Series
+    from ckcm_ros.tools.analysis.metrics import stamp_time
+
+    arm, setpoint = ArmData("/left"), Series()
+    for k in range(11):  # one setpoint a second, published at stamp time, received 5 s later
+        setpoint.append(log_time=(k + 5) * 10**9, stamp=k * 10**9, publish_time=k * 10**9)
+    setpoint.finish()
+    arm.series["setpoint"] = setpoint
+    published = np.array([7 * 10**9])
+    np.testing.assert_allclose(stamp_time(arm, published, 0), [7.0])
+    np.testing.assert_allclose(stamp_time(arm, published, 0, "log_time"), [2.0])

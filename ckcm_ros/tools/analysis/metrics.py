@@ -38,16 +38,21 @@ def rotation_angle(eta_a: np.ndarray, eta_b: np.ndarray) -> np.ndarray:
     return np.arctan2(0.5 * np.linalg.norm(axial, axis=-1), cos)
 
 
-def stamp_time(arm: ArmData, log_times: np.ndarray, t0: int) -> np.ndarray | None:
-    """Receive times -> the arm's stamp time [s since t0] (sim time when the arm runs on /clock).
+def stamp_time(
+    arm: ArmData, times: np.ndarray, t0: int, clock: str = "publish_time"
+) -> np.ndarray | None:
+    """Publish (or receive) times -> the arm's stamp time [s since t0] (sim time on /clock).
 
-    Interpolated along the setpoint or command stream; None if the arm has neither.
+    Interpolated along the setpoint or command stream on the same ``clock`` (``"publish_time"`` or
+    ``"log_time"``); None if the arm has neither. On publish times a recorder's backlog, which
+    delays one topic's receive times more than another's, does not move the result.
     """
     for key in ("setpoint", "command", "pose"):
         s = arm.get(key)
         if s is not None and len(s) > 1:
-            order = np.argsort(s.log_time, kind="stable")
-            return (np.interp(log_times, s.log_time[order], s.stamp[order]) - t0) / 1e9
+            at = getattr(s, clock)
+            order = np.argsort(at, kind="stable")
+            return (np.interp(times, at[order], s.stamp[order]) - t0) / 1e9
     return None
 
 
@@ -254,13 +259,16 @@ def events(arm: ArmData, t0: int, t0_log: int, recording_start: int = 0) -> dict
 
     For the events of the run only: the retained history (`split_history`) is summarised apart
     (counts, last mode, last fault) and never counted as events of the run.
-    Event times are on the arm's stamp time axis (the status message has no stamp: its receive time
+    Event times are on the arm's stamp time axis (the status message has no stamp: its publish time
     is mapped through the setpoint/command stream), else receive times since the recording start.
     """
     modes, rejected, counts, warnings = [], {}, {}, []
     history, live = split_history(arm, recording_start)
     logs = np.array([e["log_time"] for e in live], dtype=np.int64)
-    mapped = stamp_time(arm, logs, t0) if len(logs) else None
+    published = np.array([e["publish_time"] for e in live], dtype=np.int64)
+    clock = "publish_time" if np.all(published > 0) else "log_time"  # a recorder without them
+    at = published if clock == "publish_time" else logs
+    mapped = stamp_time(arm, at, t0, clock) if len(logs) else None
     times = mapped if mapped is not None else (logs - t0_log) / 1e9
     for e, t in zip(live, times, strict=True):
         kind = e["values"].get("event", "")
