@@ -9,6 +9,8 @@ Measures, on this machine and in the same run:
 * the simplified model of eq (57) (``simplified=True``, velocity products dropped) beside it,
   single and batched
 * batched inverse dynamics at N = 10,000 poses: poses/s       -- target >= 1,000,000 /s
+  (`kernels.apply` splits a batch across the cores, ``kernels.THREADS``; the same batch in one
+  thread is reported beside it)
 * forward kinematics from a neighbouring pose to 1e-12 m: Newton iterations -- target <= 5
 * single-pose forward kinematics from a neighbouring pose     -- target <= 6 x one 6x6 solve
 * batched forward kinematics at N = 10,000: solves/s          -- target >= 50,000 /s
@@ -44,7 +46,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ckcm_ros.model import CkcmModel, CkcmParams
+from ckcm_ros.model import CkcmModel, CkcmParams, kernels
 
 N_BATCH = 10_000
 OPTIONS = [("paper", "paper"), ("paper", "body"), ("point_mass", "paper"), ("point_mass", "body")]
@@ -161,6 +163,16 @@ def run(quick: bool) -> dict:
             repeats,
         )
         inv[f"{lm}/{pi}"] = _figures(single, batch, solve1, solve_n, "poses")
+        threads, kernels.THREADS = kernels.THREADS, 1  # the same batch in the calling thread
+        serial = timing(
+            lambda model=model, phi=phi, phid=phid, phidd=phidd: model.actuator_forces(
+                phi, phid, phidd
+            ),
+            1,
+            repeats,
+        )
+        kernels.THREADS = threads
+        inv[f"{lm}/{pi}"]["batch_poses_per_s_one_thread"] = N_BATCH / serial.median
         single = timing(
             lambda model=model, one=one: model.actuator_forces(*one, simplified=True),
             calls,
@@ -248,6 +260,11 @@ def report(r: dict) -> str:
             f"{v['single_ratio_to_solve6']:5.1f} x solve;  batched "
             f"{v['batch_poses_per_s']:>9,.0f} poses/s ({v['batch_poses_per_s_best']:,.0f}) = "
             f"{v['batch_ratio_to_solve6']:.3f} x solve"
+            + (
+                f"; one thread {v['batch_poses_per_s_one_thread']:,.0f}"
+                if "batch_poses_per_s_one_thread" in v
+                else ""
+            )
         )
     v = r["forward_dynamics"]
     lines.append(
@@ -314,8 +331,13 @@ def markdown(r: dict, command: str) -> str:
     for name, v in r["inverse_dynamics"].items():
         rows.append(
             f"| inverse dynamics, batched N = {r['n_batch']:,}, `{name}` | "
-            f"{v['batch_poses_per_s']:,.0f} poses/s ({v['batch_poses_per_s_best']:,.0f}) | "
-            f"{v['batch_ratio_to_solve6']:.3f} x the solve rate | "
+            f"{v['batch_poses_per_s']:,.0f} poses/s ({v['batch_poses_per_s_best']:,.0f})"
+            + (
+                f"; one thread {v['batch_poses_per_s_one_thread']:,.0f}"
+                if "batch_poses_per_s_one_thread" in v
+                else ""
+            )
+            + f" | {v['batch_ratio_to_solve6']:.3f} x the solve rate | "
             + (
                 "-"
                 if name.endswith("eq 57")

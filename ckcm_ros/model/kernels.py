@@ -30,19 +30,30 @@ user-wide cache directory (``~/.cache/numba``...) when the package directory is 
 entry is keyed by this file's modification time, so editing any function here recompiles all of
 them. The first call after import does not compile, so no warm-up call is needed.
 
-The kernels are serial (no ``parallel=True``): on the two shared cores they are measured on, a
-second thread adds nothing (two processes together computed as many poses per second as one), and
-a single pose must not start a thread pool. They hold no state, so concurrent calls are safe.
+Each kernel is serial (no ``parallel=True``, whose thread pool a single pose would wake) and
+releases the GIL. `apply` splits a batch of at least `SPLIT_MIN` poses into one contiguous share
+per core the process may use (``os.sched_getaffinity``, so ``taskset`` limits it) and runs the
+shares in a pool of threads; a smaller batch, and so every control step, runs in the calling
+thread. The kernels hold no state, so concurrent calls are safe.
 """
 
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
 from numba import njit
 from numba import types as nt
+
+#: batches of at least this many poses are split across the cores (`_run`)
+SPLIT_MIN = 2048
+#: the threads of a split batch: the cores this process may run on (``taskset`` limits them);
+#: 1 runs every batch in the calling thread
+THREADS = len(os.sched_getaffinity(0))
+_POOL: ThreadPoolExecutor | None = None
 
 # layout of the constants vector c
 _A, _B, _M_LINK, _M_PAY, _D0, _D1, _INERTIA, _G, _PAYLOAD = 0, 18, 36, 37, 38, 39, 40, 43, 46
@@ -125,12 +136,41 @@ def apply(kernel, vectors, c: np.ndarray, *rest):
         flags = x.flags
         if not (flags.c_contiguous and flags.writeable):
             args[k] = x.copy()
-    out = kernel(*args, *rest)
+    out = _run(kernel, args, rest)
     if type(out) is not tuple:
         return out.reshape(lead + out.shape[1:]) if lead else out[0]
     if lead:
         return tuple([o.reshape(lead + o.shape[1:]) for o in out])
     return tuple([o[0] for o in out])
+
+
+def _run(kernel, args: list, rest: tuple):
+    """``kernel(*args, *rest)``, a batch of at least `SPLIT_MIN` poses split across the cores.
+
+    The kernels release the GIL (``nogil``), so each thread of the pool computes one contiguous
+    share of the poses; the outputs are joined in order and equal those of one call. A batch of
+    fewer poses (every control step) runs in the calling thread and never starts the pool.
+    """
+    n = args[0].shape[0]
+    if n < SPLIT_MIN or THREADS < 2:
+        return kernel(*args, *rest)
+    bounds = np.linspace(0, n, THREADS + 1).astype(int)
+    shares = [
+        [a if a.shape[0] != n else a[lo:hi] for a in args]
+        for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)
+    ]
+    parts = list(_pool().map(lambda share: kernel(*share, *rest), shares))
+    if type(parts[0]) is not tuple:
+        return np.concatenate(parts)
+    return tuple(np.concatenate(outs) for outs in zip(*parts, strict=True))
+
+
+def _pool() -> ThreadPoolExecutor:
+    """The worker threads of `_run`, started by the first batch that needs them."""
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(THREADS, thread_name_prefix="ckcm_kernels")
+    return _POOL
 
 
 def _one_pose(vectors, c) -> bool:
@@ -869,7 +909,7 @@ _I1, _B1 = nt.int64[::1], nt.boolean[::1]
 
 def _kernel(signature):
     """An eagerly compiled, cached batch kernel (see the module docstring)."""
-    return njit(signature, error_model="numpy", cache=True)
+    return njit(signature, error_model="numpy", cache=True, nogil=True)
 
 
 @helper

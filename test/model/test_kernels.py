@@ -15,6 +15,7 @@ from numba import njit
 from ckcm_ros.model import CkcmModel, kernels
 from ckcm_ros.model import dynamics as dyn
 from ckcm_ros.model.kinematics import LegState, check_workspace, forward_kinematics
+from ckcm_ros.model.plant import Plant, PlantState
 
 from .model_states import GRAVITIES, random_poses, random_rates
 
@@ -232,6 +233,57 @@ def test_apply_broadcasts_and_checks_shapes(model, rng):
         kernels.apply(kernels.legs, (phi[:, :5], zero, zero), model._c)
     with pytest.raises(ValueError):
         kernels.apply(kernels.legs, (phi, zero, zero), model._c[:45])
+
+
+def _every_call(model, phi, phid, tau):
+    """The outputs of every model call that goes through `kernels.apply`, for a batch."""
+    return [
+        kernels.apply(kernels.legs, (phi, phid, tau), model._c),
+        model.actuator_forces(phi, phid, tau),
+        model.forward_dynamics(phi, phid, tau),
+        model.check_workspace(phi),
+        model.measured_state(model.inverse_kinematics(phi) + 1e-6, phid, phi),
+        Plant(model, v_limit=0.5).step(PlantState(phi, phid), tau, 1e-3, 2),
+    ]
+
+
+def _flat(x):
+    """The arrays of a (nested) result: tuples, named tuples and dataclasses."""
+    if isinstance(x, np.ndarray):
+        return [x]
+    if hasattr(x, "__dataclass_fields__"):
+        x = [getattr(x, f) for f in x.__dataclass_fields__]
+    return [a for item in x for a in _flat(item)]
+
+
+def test_a_batch_split_across_threads_equals_one_call(model, rng, monkeypatch):
+    """`kernels.apply` splits a big batch into shares per thread: the same numbers, in order.
+
+    Three threads, so the shares are uneven and a thread count this machine may not have; the
+    constants per pose are split with the vectors. A batch below `SPLIT_MIN` never starts the pool.
+    """
+    n = kernels.SPLIT_MIN + 5
+    phi = random_poses(model, rng, n, pos=0.1, ang=0.2)
+    phid, tau = random_rates(rng, n, 0.3, 1.0), rng.normal(size=(n, 6)) * 100.0
+    monkeypatch.setattr(kernels, "THREADS", 1)
+    serial = _flat(_every_call(model, phi, phid, tau))
+    monkeypatch.setattr(kernels, "THREADS", 3)
+    split = _flat(_every_call(model, phi, phid, tau))
+    assert len(split) == len(serial) > 20
+    for got, want in zip(split, serial, strict=True):
+        np.testing.assert_array_equal(got, want)
+    c = np.stack([model._c] * n)
+    c[1::2, 43:46] = 0.0  # no gravity for every other pose
+    opt, zero = kernels.options(model.link_model, model.platform_inertia), np.zeros((n, 6))
+    G = kernels.apply(kernels.forces, (phi, zero, zero), c, opt)[2]
+    np.testing.assert_array_equal(G, kernels.forces(phi, zero, zero, c, opt)[2])
+    assert np.all(G[1::2] == 0.0) and np.all(np.any(G[::2] != 0.0, axis=1))
+
+    def no_pool():
+        raise AssertionError("a batch below SPLIT_MIN started the thread pool")
+
+    monkeypatch.setattr(kernels, "_pool", no_pool)
+    _every_call(model, phi[: n - 6], phid[: n - 6], tau[: n - 6])
 
 
 @njit
