@@ -247,8 +247,9 @@ def _legs(c, phi, R, V, dV, Ra, l, u, J):
             u[i, j] = Ra[i, j] + phi[j] - c[_B + 3 * i + j]
             ssq += u[i, j] * u[i, j]
         l[i] = math.sqrt(ssq)
+        inv = 1.0 / l[i]
         for j in range(3):
-            u[i, j] /= l[i]
+            u[i, j] *= inv
             J[i, j] = u[i, j]
         _cross_V(Ra[i, 0], Ra[i, 1], Ra[i, 2], u[i, 0], u[i, 1], u[i, 2], V, J, i, 3)
 
@@ -260,11 +261,11 @@ def _link_jacobian(V, Ra, l, u, J, T):
     With dq_iz/dphi = [e_z, (R a_i x e_z)^T V].
     """
     for i in range(6):
-        den = l[i] * math.sqrt(u[i, 0] * u[i, 0] + u[i, 1] * u[i, 1])
+        inv = 1.0 / (l[i] * math.sqrt(u[i, 0] * u[i, 0] + u[i, 1] * u[i, 1]))
         _cross_V(Ra[i, 0], Ra[i, 1], Ra[i, 2], 0.0, 0.0, 1.0, V, T, i, 3)
         for k in range(6):
             dqz = T[i, k] if k >= 3 else (1.0 if k == 2 else 0.0)
-            T[i, k] = (dqz - u[i, 2] * J[i, k]) / den
+            T[i, k] = (dqz - u[i, 2] * J[i, k]) * inv
 
 
 @helper
@@ -309,7 +310,8 @@ def _mass_matrix(c, link, R, V, dV, Ra, l, u, J, T, W, D, tmp):
         _add_gram(w, J, D)
     else:
         # m sum_i A_i^T A_i, A_i = (c_i I - e_i u_i u_i^T) dq_i/dphi (dynamics._point_mass_links)
-        ksum, kr, inner = 0.0, tmp[1, 0:3], tmp[2:5, 0:3]
+        # inner is T[0:3, 0:3] (T is the paper links' only), a C-contiguous matrix as all others
+        ksum, kr, inner = 0.0, tmp[1, 0:3], T
         kr[:] = 0.0
         _zero(inner)
         for i in range(6):
@@ -318,7 +320,7 @@ def _mass_matrix(c, link, R, V, dV, Ra, l, u, J, T, W, D, tmp):
             w[i] = m * (e * e - 2.0 * ci * e)
             k = m * ci * ci
             ksum += k
-            ra2 = Ra[i, 0] ** 2 + Ra[i, 1] ** 2 + Ra[i, 2] ** 2
+            ra2 = Ra[i, 0] * Ra[i, 0] + Ra[i, 1] * Ra[i, 1] + Ra[i, 2] * Ra[i, 2]
             for j in range(3):
                 kr[j] += k * Ra[i, j]
                 inner[j, j] += k * ra2
@@ -394,13 +396,13 @@ def _leg_rates(phid, omega, od0, Ra, u, l, i, qd, qdd0, udot, udd0):
         qdd0[j] += udd0[j]
         ldot += u[i, j] * qd[j]
         ldd0 += u[i, j] * qdd0[j]
-    ud2 = 0.0
+    ud2, inv = 0.0, 1.0 / li
     for j in range(3):
-        udot[j] = (qd[j] - u[i, j] * ldot) / li
+        udot[j] = (qd[j] - u[i, j] * ldot) * inv
         ud2 += udot[j] * udot[j]
     ldd0 += li * ud2
     for j in range(3):
-        udd0[j] = (qdd0[j] - 2.0 * udot[j] * ldot - u[i, j] * ldd0) / li
+        udd0[j] = (qdd0[j] - 2.0 * udot[j] * ldot - u[i, j] * ldd0) * inv
     return ldot, ldd0
 
 
@@ -417,9 +419,9 @@ def _velocity_term(c, link, body, phid, R, V, dV, Ra, l, u, J, T, W, h, tmp):
         ldot, ldd0 = _leg_rates(phid, omega, od0, Ra, u, l, i, qd, qdd0, udot, udd0)
         if link == 0:
             lc = d0 + d1 * l[i]
-            cos_t = math.sqrt(u[i, 0] * u[i, 0] + u[i, 1] * u[i, 1])
-            thetad = udot[2] / cos_t
-            thetadd0 = (udd0[2] + u[i, 2] * thetad * thetad) / cos_t
+            inv = 1.0 / math.sqrt(u[i, 0] * u[i, 0] + u[i, 1] * u[i, 1])  # 1 / cos(theta_i)
+            thetad = udot[2] * inv
+            thetadd0 = (udd0[2] + u[i, 2] * thetad * thetad) * inv
             wT = m * lc * (lc * thetadd0 + 2.0 * d1 * ldot * thetad)
             wJ = m * d1 * (d1 * ldd0 - lc * thetad * thetad)
             for k in range(6):
@@ -472,12 +474,13 @@ def _gravity_term(c, R, V, dV, Ra, l, u, J, G, tmp):
     G[:] = 0.0
     csum, r0, r1, r2 = 0.0, 0.0, 0.0, 0.0
     for i in range(6):
-        ci = m * (d0 / l[i] + d1)
+        e = d0 / l[i]
+        ci = m * (e + d1)
         csum += ci
         r0 += ci * Ra[i, 0]
         r1 += ci * Ra[i, 1]
         r2 += ci * Ra[i, 2]
-        wg = m * d0 * (u[i, 0] * g[0] + u[i, 1] * g[1] + u[i, 2] * g[2]) / l[i]
+        wg = m * e * (u[i, 0] * g[0] + u[i, 1] * g[1] + u[i, 2] * g[2])
         for k in range(6):
             G[k] += wg * J[i, k]
     for j in range(3):
@@ -598,8 +601,9 @@ def _lu(A, piv):
         if p != k:
             for s in range(n):
                 A[k, s], A[p, s] = A[p, s], A[k, s]
+        inv = 1.0 / A[k, k]
         for r in range(k + 1, n):
-            f = A[r, k] / A[k, k]
+            f = A[r, k] * inv
             A[r, k] = f
             for s in range(k + 1, n):
                 A[r, s] -= f * A[k, s]
@@ -622,7 +626,7 @@ def _lu_solve(A, piv, x):
         a = x[r]
         for s in range(r + 1, n):
             a -= A[r, s] * x[s]
-        x[r] = a / A[r, r]
+        x[r] = a * (1.0 / A[r, r])  # as `_lu_solve3`
 
 
 @helper
@@ -654,8 +658,8 @@ def _lu_solve3(A, piv, x, y, z):
             a -= f * x[s]
             b -= f * y[s]
             e -= f * z[s]
-        f = A[r, r]
-        x[r], y[r], z[r] = a / f, b / f, e / f
+        f = 1.0 / A[r, r]
+        x[r], y[r], z[r] = a * f, b * f, e * f
 
 
 @helper
