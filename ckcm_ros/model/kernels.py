@@ -173,6 +173,15 @@ def _pool() -> ThreadPoolExecutor:
     return _POOL
 
 
+def _forget_pool() -> None:
+    """In a forked child: the parent's pool threads do not exist there, so start a new pool."""
+    global _POOL
+    _POOL = None
+
+
+os.register_at_fork(after_in_child=_forget_pool)
+
+
 def _one_pose(vectors, c) -> bool:
     """True if every vector is one writeable float64 (6,) array and c one constants vector."""
     for v in (*vectors, c):

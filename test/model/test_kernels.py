@@ -5,6 +5,8 @@ pose and batch shapes.
 """
 
 import os
+import select
+import signal
 import subprocess
 import sys
 
@@ -284,6 +286,36 @@ def test_a_batch_split_across_threads_equals_one_call(model, rng, monkeypatch):
 
     monkeypatch.setattr(kernels, "_pool", no_pool)
     _every_call(model, phi[: n - 6], phid[: n - 6], tau[: n - 6])
+
+
+def test_a_forked_child_splits_batches_too(params, rng, monkeypatch):
+    """A child forked after the pool started gets a pool of its own: the parent's threads are gone.
+
+    With the parent's pool object, the child's first split batch would wait forever.
+    """
+    model, n = CkcmModel(params), kernels.SPLIT_MIN + 1
+    monkeypatch.setattr(kernels, "THREADS", 2)  # split on a one-core machine too
+    phi = random_poses(model, rng, n, pos=0.1, ang=0.2)
+    want = model.actuator_forces(phi, np.zeros((n, 6)), np.zeros((n, 6))).total
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: compute, report, leave without running the parent's cleanup
+        ok = np.array_equal(
+            model.actuator_forces(phi, np.zeros((n, 6)), np.zeros((n, 6))).total, want
+        )
+        os.write(write, b"1" if ok else b"0")
+        os._exit(0)
+    os.close(write)
+    ready: list = []
+    try:
+        ready, _, _ = select.select([read], [], [], 60.0)
+        assert ready, "the forked child's split batch did not finish within 60 s"
+        assert os.read(read, 1) == b"1"
+    finally:
+        if not ready:
+            os.kill(pid, signal.SIGKILL)
+        os.waitpid(pid, 0)
+        os.close(read)
 
 
 @njit
