@@ -715,7 +715,7 @@ def _sweeps(study: Study) -> list[str]:
         "per figure, solid = `paper` link model, dashed = `point_mass`, thick = fixed time, thin "
         "= re-timed. Values whose ellipse leaves the workspace are flagged, skipped and shaded "
         "grey. theta_A = theta_B is an architecture singularity (the joint hexagons are similar; "
-        f"cond J = {_singular_cond(study):.2g} at home): the theta_A sweep crosses it at the eq "
+        f"{_singular_cond_text(study)} at home): the theta_A sweep crosses it at the eq "
         "(58) theta_B, the theta_B sweep starts near it at the eq (58) theta_A. The span of "
         f"+-{math.degrees(SINGULAR_SPAN):g} deg around it is shaded red, and the trends are "
         "judged on the values on the design point's side of it, outside the span.",
@@ -832,13 +832,18 @@ def _sweeps(study: Study) -> list[str]:
     return lines
 
 
-def _singular_cond(study: Study) -> float:
-    """Cond J at home for the architecture singularity theta_A = theta_B (eq 58's theta_B)."""
+def _singular_cond_text(study: Study) -> str:
+    """Cond J at home for the architecture singularity theta_A = theta_B (eq 58's theta_B).
+
+    Beyond 1e12 the figure is round-off (J is singular in exact arithmetic, and its size changes
+    by orders of magnitude with the last bits of J), so only the bound is stated.
+    """
     from ckcm_ros.model import CkcmModel
 
     p = study.params.replace(theta_A=study.params.theta_B)
     model = CkcmModel(p)
-    return float(np.linalg.cond(model.jacobian(model.home_pose())))
+    cond = float(np.linalg.cond(model.jacobian(model.home_pose())))
+    return "cond J > 1e12, singular to round-off," if cond > 1e12 else f"cond J = {cond:.2g}"
 
 
 def _summary(study: Study) -> list[str]:
