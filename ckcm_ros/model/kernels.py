@@ -30,17 +30,19 @@ user-wide cache directory (``~/.cache/numba``...) when the package directory is 
 entry is keyed by this file's modification time, so editing any function here recompiles all of
 them. The first call after import does not compile, so no warm-up call is needed.
 
-Each kernel is serial (no ``parallel=True``, whose thread pool a single pose would wake) and
-releases the GIL. `apply` splits a batch of at least `SPLIT_MIN` poses into one contiguous share
-per core the process may use (``os.sched_getaffinity``, so ``taskset`` limits it) and runs the
-shares in a pool of threads; a smaller batch, and so every control step, runs in the calling
-thread. The kernels hold no state, so concurrent calls are safe.
+Each kernel is serial (no ``parallel=True``, whose thread pool a single pose would wake) and holds
+the GIL. `apply` splits a batch of at least `SPLIT_MIN` poses into one contiguous share per core
+the process may use (``os.sched_getaffinity``, so ``taskset`` limits it) and runs the shares in a
+pool of threads, with a twin of the kernel that releases the GIL; the twin compiles (about 1-5 s,
+then from the cache) at the first split batch. A smaller batch, and so every control step, runs the
+kernel itself in the calling thread. The kernels hold no state, so concurrent calls are safe.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import types
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -147,9 +149,12 @@ def apply(kernel, vectors, c: np.ndarray, *rest):
 def _run(kernel, args: list, rest: tuple):
     """``kernel(*args, *rest)``, a batch of at least `SPLIT_MIN` poses split across the cores.
 
-    The kernels release the GIL (``nogil``), so each thread of the pool computes one contiguous
-    share of the poses; the outputs are joined in order and equal those of one call. A batch of
-    fewer poses (every control step) runs in the calling thread and never starts the pool.
+    Each thread of the pool computes one contiguous share of the poses with the kernel's twin that
+    releases the GIL (`_releasing`); the outputs are joined in order and equal those of one call. A
+    batch of fewer poses (every control step) runs the kernel itself in the calling thread, which
+    keeps the GIL: a GIL-releasing kernel in a control step lets any other Python thread of the
+    process in mid-step (measured: p99 of three single-pose calls 150 -> 340-410 us beside a thread
+    with 200 us of work per millisecond).
     """
     n = args[0].shape[0]
     if n < SPLIT_MIN or THREADS < 2:
@@ -159,7 +164,8 @@ def _run(kernel, args: list, rest: tuple):
         [a if a.shape[0] != n else a[lo:hi] for a in args]
         for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)
     ]
-    parts = list(_pool().map(lambda share: kernel(*share, *rest), shares))
+    twin = _releasing(kernel)
+    parts = list(_pool().map(lambda share: twin(*share, *rest), shares))
     if type(parts[0]) is not tuple:
         return np.concatenate(parts)
     return tuple(np.concatenate(outs) for outs in zip(*parts, strict=True))
@@ -921,8 +927,35 @@ _I1, _B1 = nt.int64[::1], nt.boolean[::1]
 
 
 def _kernel(signature):
-    """An eagerly compiled, cached batch kernel (see the module docstring)."""
-    return njit(signature, error_model="numpy", cache=True, nogil=True)
+    """An eagerly compiled, cached batch kernel (see the module docstring); it holds the GIL."""
+
+    def compiled(f):
+        kernel = njit(signature, error_model="numpy", cache=True)(f)
+        _SOURCES[kernel] = (f, signature)
+        return kernel
+
+    return compiled
+
+
+#: the Python function and signature of each kernel, for its twin that releases the GIL
+_SOURCES: dict = {}
+_RELEASING: dict = {}
+
+
+def _releasing(kernel):
+    """The twin of a kernel that releases the GIL, for the shares of a split batch (`_run`).
+
+    The same function under another name (so another cache entry), with ``nogil``. Compiled, or
+    loaded from the cache, at the first split batch of that kernel, never at import: a node's start
+    does not pay for it, and no control step reaches it.
+    """
+    twin = _RELEASING.get(kernel)
+    if twin is None:
+        f, signature = _SOURCES[kernel]
+        g = types.FunctionType(f.__code__, f.__globals__, f.__name__ + "_releasing")
+        g.__qualname__, g.__doc__ = g.__name__, f.__doc__
+        twin = _RELEASING[kernel] = njit(signature, error_model="numpy", cache=True, nogil=True)(g)
+    return twin
 
 
 @helper
