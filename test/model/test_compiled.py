@@ -3,6 +3,8 @@
 A numba function without explicit signatures compiles at its first call (0.1-2 s with a cold
 cache): in a node that is a control step. So each one that Python calls has its signatures and
 refuses to compile more; the helpers that only compiled code calls have no Python entry at all.
+The one exception are the kernels' twins that release the GIL: they compile at the first batch
+that `kernels.apply` splits across threads, which no control step makes.
 """
 
 import numba
@@ -31,6 +33,18 @@ def test_every_python_entry_is_compiled_at_import():
         assert f.signatures, f"{name} has no signature: it would compile at its first call"
         with pytest.raises(TypeError, match="No matching definition"):
             f(*([np.zeros(3, dtype=np.int64)] * len(f.signatures[0])))
+
+
+def test_control_kernels_hold_the_gil_and_only_their_twins_release_it():
+    """Control steps' kernels keep the GIL; only the split shares' twins release it."""
+    assert len(kernels._SOURCES) >= 6
+    for kernel in kernels._SOURCES:
+        assert not kernel.targetoptions.get("nogil"), kernel.py_func.__name__
+        twin = kernels._releasing(kernel)
+        assert twin is kernels._releasing(kernel)  # compiled once
+        assert twin.targetoptions.get("nogil") and twin.signatures == kernel.signatures
+        with pytest.raises(TypeError, match="No matching definition"):
+            twin(*([np.zeros(3, dtype=np.int64)] * len(twin.signatures[0])))
 
 
 def test_wire_kernels_take_read_only_and_strided_vectors():
