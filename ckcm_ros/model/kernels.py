@@ -930,13 +930,15 @@ def _kernel(signature):
     """An eagerly compiled, cached batch kernel (see the module docstring); it holds the GIL."""
 
     def compiled(f):
-        kernel = njit(signature, error_model="numpy", cache=True)(f)
+        kernel = njit(signature, **_KERNEL)(f)
         _SOURCES[kernel] = (f, signature)
         return kernel
 
     return compiled
 
 
+#: the options of every kernel and of its twin
+_KERNEL: dict[str, Any] = {"error_model": "numpy", "cache": True}
 #: the Python function and signature of each kernel, for its twin that releases the GIL
 _SOURCES: dict = {}
 _RELEASING: dict = {}
@@ -954,7 +956,7 @@ def _releasing(kernel):
         f, signature = _SOURCES[kernel]
         g = types.FunctionType(f.__code__, f.__globals__, f.__name__ + "_releasing")
         g.__qualname__, g.__doc__ = g.__name__, f.__doc__
-        twin = _RELEASING[kernel] = njit(signature, error_model="numpy", cache=True, nogil=True)(g)
+        twin = _RELEASING[kernel] = njit(signature, nogil=True, **_KERNEL)(g)
     return twin
 
 
