@@ -167,15 +167,20 @@ def test_ellipse_tracking_lockstep(rig, composed):
     reached_and_received(probe, 240, "the ellipse to be reached")
     poses = by_stamp(probe.box["platform/pose"])
     sp = setpoint_arrays(probe.box["setpoint"])
-    err, orient, speeds = [], [], []
+    err, orient, speeds, stamps = [], [], [], []
     for t, phi, phid, _ in sp:
         if t in poses:
             measured = cv.pose_from_msg(poses[t].pose)
             err.append(np.linalg.norm(phi[:3] - measured[:3]))
             orient.append(np.max(np.abs(phi[3:] - measured[3:])))
             speeds.append(np.max(np.abs(MODEL.actuator_velocities(phi, phid))))
-    moving = np.array(speeds) > 1e-6
-    assert moving.sum() * 1e-3 > 0.9 * ellipse.duration  # the ellipse was really run
+            stamps.append(t)
+    # the ellipse was really run: the moving steps the probe holds span its duration. (Not their
+    # count: on a loaded machine the probe, one rclpy executor on six 1 kHz topics, falls more than
+    # the publishers' 1000 kept messages behind and misses some; the nodes do not.)
+    moving = np.array(stamps)[np.array(speeds) > 1e-6]
+    assert len(moving) > 500
+    assert (moving.max() - moving.min()) * 1e-9 > 0.9 * ellipse.duration
     rms = float(np.sqrt(np.mean(np.square(err))))
     print(
         f"ellipse lockstep: {len(err)} steps, RMS {rms * 1e6:.4f} um, "
