@@ -928,19 +928,12 @@ _I1, _B1 = nt.int64[::1], nt.boolean[::1]
 
 def _kernel(signature):
     """An eagerly compiled, cached batch kernel (see the module docstring); it holds the GIL."""
-
-    def compiled(f):
-        kernel = njit(signature, **_KERNEL)(f)
-        _SOURCES[kernel] = (f, signature)
-        return kernel
-
-    return compiled
+    return njit(signature, **_KERNEL)
 
 
 #: the options of every kernel and of its twin
 _KERNEL: dict[str, Any] = {"error_model": "numpy", "cache": True}
-#: the Python function and signature of each kernel, for its twin that releases the GIL
-_SOURCES: dict = {}
+#: each kernel's twin that releases the GIL, once made
 _RELEASING: dict = {}
 
 
@@ -953,10 +946,11 @@ def _releasing(kernel):
     """
     twin = _RELEASING.get(kernel)
     if twin is None:
-        f, signature = _SOURCES[kernel]
+        f = kernel.py_func
         g = types.FunctionType(f.__code__, f.__globals__, f.__name__ + "_releasing")
         g.__qualname__, g.__doc__ = g.__name__, f.__doc__
-        twin = _RELEASING[kernel] = njit(signature, nogil=True, **_KERNEL)(g)
+        signatures = kernel.nopython_signatures
+        twin = _RELEASING[kernel] = njit(signatures, nogil=True, **_KERNEL)(g)
     return twin
 
 

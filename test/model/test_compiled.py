@@ -37,8 +37,8 @@ def test_every_python_entry_is_compiled_at_import():
 
 def test_control_kernels_hold_the_gil_and_only_their_twins_release_it():
     """Control steps' kernels keep the GIL; only the split shares' twins release it."""
-    assert len(kernels._SOURCES) >= 6
-    for kernel in kernels._SOURCES:
+    every = (kernels.legs, kernels.forces, kernels.forward_dynamics, kernels.workspace)
+    for kernel in (*every, kernels.measured_state, kernels.plant_step):
         assert not kernel.targetoptions.get("nogil"), kernel.py_func.__name__
         twin = kernels._releasing(kernel)
         assert twin is kernels._releasing(kernel)  # compiled once
