@@ -14,7 +14,11 @@ What runs: per arm the three nodes as separate processes, started as ``ros2 run`
 same ``--ros-args``), free-running (``actuator_sim_node`` ``lockstep:=false``, everything else from
 config/*.yaml), plus one ``ckcm_recorder`` process recording the four loop topics of every arm
 (``--record four``: ``actuator/state``, ``actuator/command``, ``setpoint``, ``platform/pose``) or
-every topic (``--record all``: ``ckcm_recorder -a``). This process only drives the tasks through
+every topic (``--record all``: ``ckcm_recorder -a``). With ``--in-arm`` (composed arms only) each
+arm records its own topics in-process instead (``ckcm_arm -o <bag>/<arm>``, with ``--record four``
+only the loop topics) and ``ckcm_recorder`` records, with ``--record all``, the topics of the other
+processes (``<bag>/others``: every topic except those the arms publish); the analysis reads the
+bags together. This process only drives the tasks through
 the nodes' standard interfaces (parameter services, ``~/run_ellipse``, ``~/status`` events) and, in
 teleop, publishes ``master/pose`` at 1 kHz on a wall-clock schedule (stamped with the newest
 simulated time seen on ``platform/pose``, made unique, as bench_loop.py does).
@@ -162,8 +166,10 @@ def _first_by_stamp(s: dict) -> dict:
     return out
 
 
-def read_bag(bag_dir: Path, decode_topics: Iterable[str] | None = None) -> tuple[dict, dict, dict]:
-    """Read every .mcap file of ``bag_dir`` with the ``mcap`` reader, decoding with ``mcap_ros2``.
+def read_bag(
+    bag_dirs: Sequence[Path], decode_topics: Iterable[str] | None = None
+) -> tuple[dict, dict, dict]:
+    """Read every .mcap file of the bags ``bag_dirs`` with the ``mcap`` reader (``mcap_ros2``).
 
     Returns (series per decoded topic as arrays, message count per topic, publish times per topic).
     Decoded: ``decode_topics`` if given, else every topic ending in one of LOOP_TOPICS or
@@ -172,8 +178,7 @@ def read_bag(bag_dir: Path, decode_topics: Iterable[str] | None = None) -> tuple
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
-    bag_dir = Path(bag_dir)
-    files = _bag_files(bag_dir)
+    files = [f for b in bag_dirs for f in _bag_files(Path(b))]
     wanted = set(decode_topics) if decode_topics is not None else None
 
     def decode_it(topic: str) -> bool:
@@ -324,8 +329,16 @@ def _window_figures(ns: str, ser: dict, t0: int, t1: int, dt: int) -> dict:
     return out
 
 
+def bags_of(bag_dir: Path) -> list[Path]:
+    """The bags of a run: ``bag_dir`` itself, or (``--in-arm``) the bags in it."""
+    bag_dir = Path(bag_dir)
+    if (bag_dir / "metadata.yaml").is_file() or any(bag_dir.glob("*.mcap")):
+        return [bag_dir]
+    return sorted(d for d in bag_dir.iterdir() if d.is_dir())
+
+
 def analyze(bag_dir, windows: Sequence[dict] | None = None) -> dict:
-    """The figures of a recorded bag, per arm namespace and task window.
+    """The figures of a recorded bag (or of the bags in ``bag_dir``), per arm and task window.
 
     ``windows``: [{"arm": "/left", "task": "ellipse", "t0_ns": wall, "t1_ns": wall}, ...]
     (publish-time intervals); default: one window "all" per arm over the whole recording. Returns::
@@ -335,15 +348,16 @@ def analyze(bag_dir, windows: Sequence[dict] | None = None) -> dict:
          "topics": {topic: {"count": n, "metadata_count": m}},
          "recorder_drops": "0", "lost_total": n}
     """
-    bag_dir = Path(bag_dir)
-    ser, counts, pubs = read_bag(bag_dir)
-    md = _metadata(bag_dir) or {}
-    md_counts = {
-        t["topic_metadata"]["name"]: int(t["message_count"])
-        for t in md.get("topics_with_message_count", [])
-    }
+    bags = bags_of(bag_dir)
+    ser, counts, pubs = read_bag(bags)
+    mds = [_metadata(b) or {} for b in bags]
+    md_counts: dict[str, int] = {}
+    for md in mds:
+        for t in md.get("topics_with_message_count", []):
+            name = t["topic_metadata"]["name"]
+            md_counts[name] = md_counts.get(name, 0) + int(t["message_count"])
     arms = sorted({t[: -len("/actuator/state")] for t in ser if t.endswith("/actuator/state")})
-    res: dict = {"bag": str(bag_dir), "arms": {}, "topics": {}}
+    res: dict = {"bag": [str(b) for b in bags], "arms": {}, "topics": {}}
     lost_total = 0  # independent of the recorder: stamp gaps + MCAP count vs metadata.yaml
     for ns in arms:
         state = ser[f"{ns}/actuator/state"]
@@ -400,7 +414,8 @@ def analyze(bag_dir, windows: Sequence[dict] | None = None) -> dict:
     res["topics_without_publish_time"] = zero_pub
     # the recorder's own count (sequence gaps / DDS lost events over every topic): reported beside
     # the independent figure, not added to it (both see the same losses)
-    res["recorder_drops"] = (md.get("custom_data") or {}).get("ckcm_ros.recorder.drops")
+    drops = [(md.get("custom_data") or {}).get("ckcm_ros.recorder.drops") for md in mds]
+    res["recorder_drops"] = None if None in drops else str(sum(int(d) for d in drops))
     res["lost_total"] = lost_total
     return res
 
@@ -410,6 +425,14 @@ def cpu_seconds(pid: int) -> float:
     """Utime + stime of a process so far [s] (Linux /proc/<pid>/stat)."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def child_pids(pid: int) -> list[int]:
+    """The child processes of ``pid`` (Linux /proc/<pid>/task/*/children)."""
+    out: list[int] = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        out += [int(x) for x in (task / "children").read_text().split()]
+    return out
 
 
 def _exe_path(name: str) -> Path:
@@ -446,13 +469,18 @@ def arm_available(arm_cmd: str, python_m: bool) -> str | None:
 
 
 def start_arm(
-    group, arm: str, params: dict, arm_cmd: str = "separate", python_m: bool = False
+    group,
+    arm: str,
+    params: dict,
+    arm_cmd: str = "separate",
+    python_m: bool = False,
+    options: Sequence[str] = (),
 ) -> list:
     """Start one arm as ``ros2 run`` would.
 
     ``separate``: three node processes; ``composed``: one ``ckcm_arm`` process
     (``ckcm_ros.tools.procs.composed_spec``: every node's params file, each ``-p`` override given
-    to its node only).
+    to its node only), with ``options`` before its ``--ros-args``.
     """
     from ckcm_ros.tools.procs import ARM_EXECUTABLE, NODES, composed_spec, node_spec
 
@@ -465,16 +493,34 @@ def start_arm(
         ]
     spec = composed_spec(arm, params)
     return [
-        group.start(f"{arm}_{ARM_EXECUTABLE}", _exe(ARM_EXECUTABLE, python_m) + spec.ros_args())
+        group.start(
+            f"{arm}_{ARM_EXECUTABLE}",
+            _exe(ARM_EXECUTABLE, python_m) + list(options) + spec.ros_args(),
+        )
     ]
 
 
-def recorder_command(bag: Path, arms: Sequence[str], record: str, python_m: bool) -> list[str]:
-    """The recorder's command line: every topic, or the loop topics of ``arms``."""
+def recorder_command(
+    bag: Path, arms: Sequence[str], record: str, python_m: bool, in_arm: bool = False
+) -> list[str]:
+    """The recorder's command line: every topic, or the loop topics of ``arms``.
+
+    ``in_arm``: every topic except those the arms publish and record themselves (everything in
+    their namespaces but ``master/pose``, and ``/diagnostics``).
+    """
     cmd = _exe("recorder", python_m) + ["-o", str(bag)]
+    if in_arm:
+        names = "|".join(arms)
+        return cmd + ["-a", "-x", f"^/({names})/(?!master/pose$)|^/diagnostics$"]
     if record == "all":
         return cmd + ["-a"]
     return cmd + [f"/{a}/{t}" for a in arms for t in LOOP_TOPICS]
+
+
+def arm_record_options(bag: Path, arm: str, record: str) -> list[str]:
+    """``ckcm_arm``'s options to record its own topics (``--in-arm``) into ``<bag>/<arm>``."""
+    topics = ["--topics", *LOOP_TOPICS] if record == "four" else []
+    return ["-o", str(bag / arm), *topics]
 
 
 def _uptime() -> str:
@@ -513,10 +559,21 @@ class Bench:
         """Start the recorder, then the arms; wait until every arm is up and recorded."""
         from ckcm_ros.tools.client import Probe, StatusLog
 
-        self.recorder = self.group.start(
-            "recorder", recorder_command(self.bag, self.arms, self.args.record, self.args.python_m)
-        )
-        self._wait_log(self.recorder, "recorder: recording to", 60.0)
+        in_arm = self.args.in_arm
+        if in_arm:
+            self.bag.mkdir(parents=True)
+        if not in_arm or self.args.record == "all":
+            self.recorder = self.group.start(
+                "recorder",
+                recorder_command(
+                    self.bag / "others" if in_arm else self.bag,
+                    self.arms,
+                    self.args.record,
+                    self.args.python_m,
+                    in_arm,
+                ),
+            )
+            self._wait_log(self.recorder, "recorder: recording to", 60.0)
         for a in self.arms:
             self.arm_children[a] = start_arm(
                 self.group,
@@ -524,6 +581,7 @@ class Bench:
                 self.arm_params,
                 self.args.arm_cmd,
                 self.args.python_m,
+                arm_record_options(self.bag, a, self.args.record) if in_arm else (),
             )
         self.probe = Probe(DOMAIN, "bench_realtime")
         self.node = self.probe.node
@@ -533,7 +591,8 @@ class Bench:
                 lambda a=a: self.status.find(f"/{a}/kinematics_node", Event.INITIALISED), 120.0
             ):
                 raise RuntimeError(f"/{a} did not come up: " + self._tails())
-        topics = [f"/{a}/{t}" for a in self.arms for t in LOOP_TOPICS]
+        # the loop topics over DDS (a recorder of its own records them with --in-arm)
+        topics = [] if in_arm else [f"/{a}/{t}" for a in self.arms for t in LOOP_TOPICS]
 
         def recorded() -> bool:
             return all(
@@ -581,6 +640,8 @@ class Bench:
         for c in self.group.children:
             try:
                 out[c.name] = cpu_seconds(c.proc.pid)
+                for k, pid in enumerate(child_pids(c.proc.pid)):  # ckcm_arm -o: its bag writer
+                    out[f"{c.name}_child{k or ''}"] = cpu_seconds(pid)
             except OSError:
                 pass
         return out
@@ -955,6 +1016,12 @@ def main(argv: list[str] | None = None) -> int:
         help="separate: three node processes per arm; composed: one ckcm_arm process per arm",
     )
     ap.add_argument(
+        "--in-arm",
+        action="store_true",
+        help="with --arm-cmd composed: each arm records its own topics in-process (ckcm_arm -o); "
+        "with --record all, ckcm_recorder records those of the other processes",
+    )
+    ap.add_argument(
         "--python-m",
         action="store_true",
         default=os.environ.get("BENCH_RT_PYTHON_M") == "1",
@@ -981,6 +1048,9 @@ def main(argv: list[str] | None = None) -> int:
         print(markdown(res, {}, meta))
         return 0
 
+    if args.in_arm and args.arm_cmd != "composed":
+        print("bench_realtime: --in-arm needs --arm-cmd composed", file=sys.stderr)
+        return 2
     why = arm_available(args.arm_cmd, args.python_m)
     if why:
         print(f"bench_realtime: --arm-cmd {args.arm_cmd}: {why}", file=sys.stderr)
@@ -1004,7 +1074,7 @@ def main(argv: list[str] | None = None) -> int:
         "command": "python bench/bench_realtime.py " + " ".join(argv),
         "arms": args.arms,
         "arm_cmd": args.arm_cmd,
-        "record": args.record,
+        "record": args.record + (" in-arm" if args.in_arm else ""),
         "task": args.task,
         "teleop_seconds": seconds,
         "domain": DOMAIN,

@@ -17,12 +17,26 @@ asynchronously (:data:`PUBLICATION_MODE`): a publish queues the message and a Fa
 it, so the sends to the recorder and other readers (about 60 us each on a loaded two-core machine,
 six per step) leave the control thread for the other core. The sending then costs more CPU in all
 (measured in docs/loop_bench.md), and the messages leave a few microseconds later.
+
+Recording: ``ckcm_arm -o BAG [--topics T ...] --ros-args ...`` records the topics the arm's nodes
+publish (all of them, or those named) into the rosbag2 MCAP bag ``BAG``, in-process
+(:mod:`ckcm_ros.bag.feed`): the messages still go out over DDS, but no recorder has to receive
+them, which takes those sends out of the control step. Topics from other processes (the master
+arm's ``master/pose``, ``/rosout``) need ``ckcm_recorder``; the two bags read together.
 """
 
 from __future__ import annotations
 
+import argparse
 import os
+import sys
+from pathlib import Path
 
+from rclpy.utilities import remove_ros_args
+
+from ckcm_ros.bag.feed import Feed
+from ckcm_ros.bag.metadata import BagError
+from ckcm_ros.bag.recording import Recording
 from ckcm_ros.nodes.actuator_sim import ActuatorSimNode
 from ckcm_ros.nodes.inverse_dynamics import InverseDynamicsNode
 from ckcm_ros.nodes.kinematics import KinematicsNode
@@ -45,11 +59,50 @@ def build_arm(handover: Handover) -> list:
 PUBLICATION_MODE = ("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS")
 
 
+def parse_options(argv: list[str]) -> argparse.Namespace:
+    """The options of ``ckcm_arm`` before ``--ros-args`` (``argv`` without the program name)."""
+    ap = argparse.ArgumentParser(
+        prog="ckcm_arm",
+        description="The three nodes of one arm in one process (then --ros-args, as the nodes).",
+    )
+    ap.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        help="record the topics the arm publishes to this rosbag2 MCAP bag (must not exist), "
+        "in-process: no recorder needs them over DDS",
+    )
+    ap.add_argument(
+        "--topics",
+        nargs="+",
+        default=[],
+        help="with -o: only these topics (relative names are in the arm's namespace)",
+    )
+    opts = ap.parse_args(argv)
+    if opts.topics and opts.output is None:
+        ap.error("--topics needs -o")
+    return opts
+
+
 def main(args: list[str] | None = None) -> None:
     """Run the composed arm (console script ``ckcm_arm``); exits with its status."""
+    argv = sys.argv if args is None else args
+    opts = parse_options(remove_ros_args(argv)[1:])
     os.environ.setdefault(*PUBLICATION_MODE)
-    handover = Handover()
-    raise SystemExit(run(lambda: build_arm(handover), args, handover, executor="events"))
+    recording = None
+    if opts.output is not None:
+        try:
+            recording = Recording(Feed(opts.output), opts.topics)
+        except BagError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            raise SystemExit(2) from None
+    handover = Handover(recording=recording)
+    try:
+        status = run(lambda: build_arm(handover), args, handover, executor="events")
+    finally:
+        if recording is not None:
+            recording.feed.close()
+    raise SystemExit(status)
 
 
 if __name__ == "__main__":

@@ -8,6 +8,10 @@ subscribers, and the spin loop (:func:`ckcm_ros.ros.node.spin`) delivers the que
 executor turns. The simulation also sets the other nodes' ROS clocks directly, so no node of the
 process receives ``/clock``.
 
+A composed arm started with ``-o BAG`` also records its nodes' topics in-process: the handover
+then holds the recording (`ckcm_ros.bag.recording.Recording`), every publisher of the nodes hands
+its messages to it, and the spin loop flushes it after each turn.
+
 A node built without a handover (the separate executables) publishes and subscribes as usual.
 """
 
@@ -45,8 +49,10 @@ class HandoverPublisher:
 class Handover:
     """In-process subscribers per topic, the queue of messages for them and the clocks to drive."""
 
-    def __init__(self, topics: tuple[str, ...] = CONTROL_TOPICS) -> None:
+    def __init__(self, topics: tuple[str, ...] = CONTROL_TOPICS, recording=None) -> None:
         self.topics = frozenset(topics)
+        #: the arm's own bag (`ckcm_ros.bag.recording.Recording`), or None
+        self.recording = recording
         self._subscribers: dict[str, list[Callable[[Any], None]]] = {t: [] for t in topics}
         self._queue: deque = deque()
         self._clocks: list = []

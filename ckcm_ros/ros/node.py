@@ -107,12 +107,20 @@ class CkcmNode(Node):
 
     # -- every topic: a peer with incompatible QoS is reported (ckcm_ros.ros.qos) -----------------
     def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
-        """rclpy's, with incompatible QoS reported."""
+        """rclpy's, with incompatible QoS reported; in a recording composed arm, also recorded.
+
+        rclpy's own publishers (``/parameter_events``), made before the handover is set, are not
+        recorded in-process.
+        """
         kwargs.setdefault(
             "event_callbacks",
             qos.incompatible_qos_callbacks(self, self.resolve_topic_name(topic), publisher=True),
         )
-        return super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+        publisher = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+        handover = getattr(self, "handover", None)
+        if handover is None or handover.recording is None:
+            return publisher
+        return handover.recording.tap(self, publisher)
 
     def create_subscription(
         self, msg_type, topic, callback, qos_profile, message_lost=None, **kwargs
@@ -423,6 +431,8 @@ def spin(
                 _locked_turn(executor, timeout, lock)
         if handover is not None:
             handover.deliver()
+            if handover.recording is not None:
+                handover.recording.feed.flush()
         if tickers:
             now = time.monotonic_ns()
             for ticker in tickers:

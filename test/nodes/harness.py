@@ -63,12 +63,17 @@ def wait_until(
 class Proc:
     """One node process; its output goes to a file so that a full pipe can never block it."""
 
-    def __init__(self, name: str, args: list[str], env: dict, logdir: Path) -> None:
+    def __init__(
+        self, name: str, args: list[str], env: dict, logdir: Path, options: Iterable[str] = ()
+    ) -> None:
         self.name = name
         self.log_path = logdir / f"{name}.log"
         self.log = open(self.log_path, "w")
         self.popen = subprocess.Popen(
-            [exe(name), "--ros-args", *args], env=env, stdout=self.log, stderr=subprocess.STDOUT
+            [exe(name), *options, "--ros-args", *args],
+            env=env,
+            stdout=self.log,
+            stderr=subprocess.STDOUT,
         )
 
     def text(self) -> str:
@@ -122,7 +127,7 @@ def node_specific(node: str, extra: Iterable[str]) -> list[str]:
 class Arm:
     """The three nodes of one arm as separate processes.
 
-    Or (``composed``) as one ``ckcm_arm`` process.
+    Or (``composed``) as one ``ckcm_arm`` process, with ``options`` before its ``--ros-args``.
     """
 
     def __init__(
@@ -134,6 +139,7 @@ class Arm:
         idyn: Iterable[str] = (),
         ns: str = "",
         composed: bool = False,
+        options: Iterable[str] = (),
     ) -> None:
         self.procs: dict[str, Proc] = {}
         remap = ["-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"] if ns else []
@@ -142,7 +148,7 @@ class Arm:
             args = remap + composed_spec("", config=CONFIG).ros_args()[1:]
             for name, _ in NODE_YAMLS:
                 args += node_specific(name, extras[name])
-            self.procs["ckcm_arm"] = Proc("ckcm_arm", args, env, logdir)
+            self.procs["ckcm_arm"] = Proc("ckcm_arm", args, env, logdir, options)
             return
         for name, yaml_file in NODE_YAMLS:
             self.procs[name] = Proc(
