@@ -21,7 +21,10 @@ processes (``<bag>/others``: every topic except those the arms publish); the ana
 bags together. This process only drives the tasks through
 the nodes' standard interfaces (parameter services, ``~/run_ellipse``, ``~/status`` events) and, in
 teleop, publishes ``master/pose`` at 1 kHz on a wall-clock schedule (stamped with the newest
-simulated time seen on ``platform/pose``, made unique, as bench_loop.py does).
+simulated time of the arm's ``/clock``, made unique, as bench_loop.py does; the clock is taken by
+:class:`~ckcm_ros.tools.client.LatestClock` in the publishing thread, as ``ckcm_demo`` takes it,
+so that this stand-in for the master arm, which shares the two cores, costs no executor turn per
+step).
 Every child runs with the loopback Fast DDS profile (docs/networking.md) on its own domain
 (``BENCH_RT_DOMAIN``, default 91).
 Everything is stopped with SIGINT (the nodes first, then the recorder, which drains what DDS
@@ -530,11 +533,6 @@ def _uptime() -> str:
         return "load average: {:.2f}, {:.2f}, {:.2f}".format(*os.getloadavg())
 
 
-def _raw_stamp(raw: bytes) -> int:
-    sec, nsec = struct.unpack_from("<iI", raw, 4)
-    return sec * 1_000_000_000 + nsec
-
-
 class Bench:
     """The run: recorder + arms, the driver probe, task windows with CPU snapshots."""
 
@@ -690,31 +688,23 @@ class Bench:
         from ckcm_ros.model import CkcmModel, CkcmParams
         from ckcm_ros.ros import qos
         from ckcm_ros.ros.convert import pose_stamped_to_msg
-        from ckcm_ros.tools.client import set_parameters
+        from ckcm_ros.tools.client import LatestClock, set_parameters
         from ckcm_ros.tools.master_sim import master_path
         from ckcm_ros.tools.procs import config_dir
 
         home = CkcmModel(CkcmParams.from_yaml(config_dir() / "ckcm_params.yaml")).home_pose()
-        sim_now = {a: 0 for a in self.arms}
-        subs, pubs = [], {}
-        for a in self.arms:
-
-            def on_pose(raw, _a=a):
-                sim_now[_a] = _raw_stamp(raw)
-
-            subs.append(
-                self.node.create_subscription(
-                    PoseStamped, f"/{a}/platform/pose", on_pose, 10, raw=True
-                )
-            )
-            pubs[a] = self.node.create_publisher(PoseStamped, f"/{a}/master/pose", qos.INPUT)
+        clocks = {a: LatestClock(self.node, f"/{a}/clock") for a in self.arms}
+        pubs = {
+            a: self.node.create_publisher(PoseStamped, f"/{a}/master/pose", qos.INPUT)
+            for a in self.arms
+        }
         assert self.probe.spin_until(
             lambda: (
                 all(p.get_subscription_count() > 0 for p in pubs.values())
-                and all(sim_now.values())
+                and all(c.ns() for c in clocks.values())
             ),
             30.0,
-        ), "no platform/pose or no master/pose reader"
+        ), "no clock or no master/pose reader"
         n_msgs = int((seconds + 10.0) * rate)
         path = master_path(np.arange(1, n_msgs + 1) / rate, home)
         streams = {
@@ -739,7 +729,7 @@ class Bench:
                 elif delay < -0.005:
                     sent["late"] += 1
                 for a in self.arms:
-                    t = max(sim_now[a], last[a] + 1)  # unique stamps
+                    t = max(clocks[a].ns() or 0, last[a] + 1)  # unique stamps
                     last[a] = t
                     buf = streams[a][k]
                     struct.pack_into("<iI", buf, 4, t // 1_000_000_000, t % 1_000_000_000)
@@ -768,8 +758,6 @@ class Bench:
             except TimeoutError as err:  # a saturated arm process: say so, keep the figures
                 self.events.append(f"{a}: mode := hold not answered ({err})")
                 print(f"bench_realtime: {self.events[-1]}", flush=True)
-        for s in subs:
-            self.node.destroy_subscription(s)
         self.window("teleop", t0, t1, cpu0, cpu1)
         self.master_stream = {
             "rate_hz": rate,

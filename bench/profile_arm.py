@@ -1,13 +1,15 @@
 """Per-node CPU per control step of one arm, profiled: ``ckcm_arm``'s lockstep loop in-process.
 
     python bench/profile_arm.py [--top 25] [--executor events|single] [--payload-adapt use]
+                                [--record BAG]
 
 The three nodes are built on one handover exactly as ``ckcm_arm`` builds them (config/*.yaml, sim
 time, lockstep), mode ``autonomous`` runs the paper's ellipse (0.17 m/s) twice: once for the plain
 CPU per step, once under cProfile. Printed: the cumulative time per step of each node's callbacks
 (the cost that node adds to a step: conversion, model, publish), the executor's share, and the top
 functions. cProfile inflates pure-Python code about 1.5-2x: the plain figure is the cost, the
-profiled shares between nodes say where it goes.
+profiled shares between nodes say where it goes. ``--record BAG``: the arm records every topic
+in-process, as ``ckcm_arm -o BAG`` does; the bag writer's CPU (another process) is printed apart.
 Runs on the environment's ROS_DOMAIN_ID (89 if unset), loopback discovery only.
 """
 
@@ -18,6 +20,7 @@ import cProfile
 import os
 import pstats
 import time
+from pathlib import Path
 
 from ckcm_ros.ros.vocabulary import Mode
 from ckcm_ros.tools.procs import confine_to_loopback
@@ -45,11 +48,14 @@ def main() -> None:
         default="hold",
         help="inverse_dynamics_node's payload_adapt (estimate, use: the identification runs)",
     )
+    ap.add_argument("--record", type=Path, metavar="BAG", help="record in-process to BAG")
     args = ap.parse_args()
 
     import rclpy
     from rclpy.parameter import Parameter
 
+    from ckcm_ros.bag.feed import Feed
+    from ckcm_ros.bag.recording import Recording
     from ckcm_ros.nodes.arm import build_arm
     from ckcm_ros.ros.handover import Handover
     from ckcm_ros.ros.node import make_executor
@@ -64,7 +70,8 @@ def main() -> None:
             },
         ).ros_args()
     )
-    handover = Handover()
+    recording = Recording(Feed(args.record)) if args.record else None
+    handover = Handover(recording=recording)
     sim, controller, kinematics = build_arm(handover)
     executor = make_executor(args.executor)
     for node in (sim, controller, kinematics):
@@ -74,6 +81,8 @@ def main() -> None:
     def turn() -> None:
         executor.spin_once(timeout_sec=0.0 if handover.pending else 0.1)
         handover.deliver()
+        if recording is not None:
+            recording.feed.flush()
 
     while sim.t_ns < 50_000_000:  # warm-up: discovery, first steps
         turn()
@@ -111,7 +120,17 @@ def main() -> None:
         print(f"| {node} | {', '.join(names)} | {cost / steps * 1e6:.0f} |")
     print()
     stats.sort_stats("tottime").print_stats(args.top)
+    for node in (sim, controller, kinematics):
+        node.destroy_node()
     rclpy.shutdown()
+    if recording is not None:
+        recording.feed.close()
+        t = os.times()
+        writer = t.children_user + t.children_system
+        print(
+            f"the bag writer (all steps, warm-up included): {writer:.2f} s CPU, "
+            f"{recording.feed.backlog_max} bytes held back at most"
+        )
 
 
 if __name__ == "__main__":

@@ -13,7 +13,6 @@ Euler-angle rates with the model's geometry helpers (eq 32).
 from __future__ import annotations
 
 import array
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -365,13 +364,13 @@ def require_in_workspace(model, phi: np.ndarray, what: str) -> None:
 
 
 def all_finite(*arrays: np.ndarray | None) -> bool:
-    """True if every given array is finite (the last guard before publishing)."""
-    return all(a is None or bool(np.all(np.isfinite(a))) for a in arrays)
+    """True if every given array (None: skipped) is finite (the last guard before publishing).
 
-
-def wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Wrap angles to (-pi, pi]."""
-    return np.asarray(a) - 2 * math.pi * np.round(np.asarray(a) / (2 * math.pi))
+    One check over all of them: the control step calls it with nine small vectors, and a numpy
+    reduction per vector cost about 5 us each.
+    """
+    given = [np.ravel(a) for a in arrays if a is not None]
+    return not given or bool(np.isfinite(np.concatenate(given)).all())
 
 
 # ------------------------------------------------------------------- the control path as CDR bytes

@@ -122,3 +122,15 @@ def test_force_terms_layout_round_trip():
     back = cv.force_terms_from_msg(msg)
     assert np.allclose(back["total"], back["inertial"] + back["velocity"] + back["gravity"])
     assert np.allclose(back["gravity"], split.gravity)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_all_finite_finds_one_bad_value_anywhere(bad):
+    arrays = [np.zeros(6), np.ones(3), np.full((2, 3), 2.0), np.float64(4.0)]
+    assert cv.all_finite(*arrays) and cv.all_finite(None, *arrays, None)
+    for k, a in enumerate(arrays):
+        for i in range(np.size(a)):
+            spoiled = [np.array(x, dtype=float, copy=True) for x in arrays]
+            spoiled[k].reshape(-1)[i] = bad
+            assert not cv.all_finite(*spoiled), (k, i)
+    assert cv.all_finite() and cv.all_finite(None)
