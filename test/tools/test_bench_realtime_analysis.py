@@ -47,8 +47,11 @@ def _msgdef(ts, name: str) -> str:
     return text
 
 
-def _write_bag(path: Path) -> None:
+def _write_bag(path: Path, split: bool = False) -> None:
     """Write the bag of arm /t: dt 1 ms, 100 steps, one every 2 ms of wall time (500 steps/s).
+
+    ``split``: as two bags in ``path`` (``a``: state and pose, ``b``: setpoint and command), as
+    ``bench_realtime.py --in-arm`` leaves an arm's bag beside the recorder's.
 
     It holds:
 
@@ -61,104 +64,119 @@ def _write_bag(path: Path) -> None:
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_JAZZY)
-    path.mkdir()
-    with open(path / "t.mcap", "wb") as fh:
-        w = Writer(fh)
-        sch = {
-            n: w.register_msgdef(n, _msgdef(ts, n))
-            for n in (
-                "sensor_msgs/msg/JointState",
-                "geometry_msgs/msg/PoseStamped",
-                "trajectory_msgs/msg/MultiDOFJointTrajectory",
-            )
+    dirs = [path / "a", path / "b"] if split else [path]
+    files = []
+    for d in dirs:
+        d.mkdir(parents=True)
+        files.append(open(d / "t.mcap", "wb"))  # noqa: SIM115 - closed below
+    writers = [Writer(f) for f in files]
+    wa, wb = writers[0], writers[-1]
+    names = (
+        "sensor_msgs/msg/JointState",
+        "geometry_msgs/msg/PoseStamped",
+        "trajectory_msgs/msg/MultiDOFJointTrajectory",
+    )
+    schemas = {id(x): {n: x.register_msgdef(n, _msgdef(ts, n)) for n in names} for x in writers}
+
+    class _Routed:
+        """Each topic to its bag's writer."""
+
+        def write_message(self, topic, schema_name, msg, log, pub):
+            x = wa if topic.endswith(("/actuator/state", "/platform/pose")) else wb
+            x.write_message(topic, schemas[id(x)][schema_name], msg, log, pub)
+
+    w = _Routed()
+    sch = {n: n for n in names}
+
+    def hdr(k):
+        return {"stamp": {"sec": 0, "nanosec": k * MS}, "frame_id": "t/ckcm_base"}
+
+    def js(k):
+        return {
+            "header": hdr(k),
+            "name": [f"act{i}" for i in range(1, 7)],
+            "position": [0.8] * 6,
+            "velocity": [0.0] * 6,
+            "effort": [0.0] * 6,
         }
 
-        def hdr(k):
-            return {"stamp": {"sec": 0, "nanosec": k * MS}, "frame_id": "t/ckcm_base"}
+    def pose(k, x):
+        return {
+            "header": hdr(k),
+            "pose": {
+                "position": {"x": x, "y": 0.0, "z": -0.6},
+                "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+            },
+        }
 
-        def js(k):
-            return {
-                "header": hdr(k),
-                "name": [f"act{i}" for i in range(1, 7)],
-                "position": [0.8] * 6,
-                "velocity": [0.0] * 6,
-                "effort": [0.0] * 6,
-            }
+    def sp(k):
+        tr = {
+            "translation": {"x": 0.1, "y": 0.0, "z": -0.6},
+            "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+        }
+        tw = {
+            "linear": {"x": 0.0, "y": 0.0, "z": 0.0},
+            "angular": {"x": 0.0, "y": 0.0, "z": 0.0},
+        }
+        return {
+            "header": hdr(k),
+            "joint_names": ["t/ckcm_payload"],
+            "points": [
+                {
+                    "transforms": [tr],
+                    "velocities": [tw],
+                    "accelerations": [tw],
+                    "time_from_start": {"sec": 0, "nanosec": 0},
+                }
+            ],
+        }
 
-        def pose(k, x):
-            return {
-                "header": hdr(k),
-                "pose": {
-                    "position": {"x": x, "y": 0.0, "z": -0.6},
-                    "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
-                },
-            }
-
-        def sp(k):
-            tr = {
-                "translation": {"x": 0.1, "y": 0.0, "z": -0.6},
-                "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
-            }
-            tw = {
-                "linear": {"x": 0.0, "y": 0.0, "z": 0.0},
-                "angular": {"x": 0.0, "y": 0.0, "z": 0.0},
-            }
-            return {
-                "header": hdr(k),
-                "joint_names": ["t/ckcm_payload"],
-                "points": [
-                    {
-                        "transforms": [tr],
-                        "velocities": [tw],
-                        "accelerations": [tw],
-                        "time_from_start": {"sec": 0, "nanosec": 0},
-                    }
-                ],
-            }
-
-        for k in range(100):
-            t = T0 + 2 * MS * k
-            if k != 50:
-                w.write_message(
-                    "/t/actuator/state", sch["sensor_msgs/msg/JointState"], js(k), t + 50_000, t
-                )
+    for k in range(100):
+        t = T0 + 2 * MS * k
+        if k != 50:
             w.write_message(
-                "/t/platform/pose",
-                sch["geometry_msgs/msg/PoseStamped"],
-                pose(k, 0.1 + 1e-6),
-                t + 50_000,
-                t,
+                "/t/actuator/state", sch["sensor_msgs/msg/JointState"], js(k), t + 50_000, t
             )
+        w.write_message(
+            "/t/platform/pose",
+            sch["geometry_msgs/msg/PoseStamped"],
+            pose(k, 0.1 + 1e-6),
+            t + 50_000,
+            t,
+        )
+        w.write_message(
+            "/t/setpoint",
+            sch["trajectory_msgs/msg/MultiDOFJointTrajectory"],
+            sp(k),
+            t + 200_000,
+            t + 150_000,
+        )
+        if k % 2 == 0:
             w.write_message(
-                "/t/setpoint",
-                sch["trajectory_msgs/msg/MultiDOFJointTrajectory"],
-                sp(k),
-                t + 200_000,
-                t + 150_000,
+                "/t/actuator/command",
+                sch["sensor_msgs/msg/JointState"],
+                js(k),
+                t + 400_000,
+                t + 300_000,
             )
-            if k % 2 == 0:
+            if k == 10:
                 w.write_message(
                     "/t/actuator/command",
                     sch["sensor_msgs/msg/JointState"],
                     js(k),
-                    t + 400_000,
-                    t + 300_000,
+                    t + MS,
+                    t + 1_300_000,
                 )
-                if k == 10:
-                    w.write_message(
-                        "/t/actuator/command",
-                        sch["sensor_msgs/msg/JointState"],
-                        js(k),
-                        t + MS,
-                        t + 1_300_000,
-                    )
-        w.finish()
+    for x, f in zip(writers, files, strict=True):
+        x.finish()
+        f.close()
 
 
-def test_analyze_synthetic_bag(tmp_path):
+@pytest.mark.parametrize("split", [False, True], ids=["one bag", "two bags"])
+def test_analyze_synthetic_bag(tmp_path, split):
     bench = _bench()
     bag = tmp_path / "bag"
-    _write_bag(bag)
+    _write_bag(bag, split)
     windows = [{"arm": "/t", "task": "w", "t0_ns": T0, "t1_ns": T0 + 200 * MS - 1}]
     res = bench.analyze(bag, windows)
     arm = res["arms"]["/t"]
