@@ -408,7 +408,11 @@ class ActuatorSimNode(CkcmNode):
 
     # -- outputs ----------------------------------------------------------------------------------
     def publish_step(self) -> None:
-        """Clock, state and pose for the current time (in that order), markers at marker_rate."""
+        """Markers (at marker_rate), then clock, state and pose of the current time, in that order.
+
+        The markers go first: their message takes about as long to build as the rest of the step's
+        publishing, and after the state they delayed its command (the p99 of state -> command).
+        """
         t = self.t_ns
         length, rate = self.model.actuator_state(self.phi, self.phid)
         c = self.cfg
@@ -429,14 +433,14 @@ class ActuatorSimNode(CkcmNode):
         ):
             self.report.event(Event.ERROR, "simulation state is not finite: not published", WARN)
             return
+        if t >= self.next_marker:
+            self.marker_pub.publish(platform_markers(self.model, self.phi, t, self.base_frame))
+            self.next_marker = t + int(1e9 / c["marker_rate"])
         self.clock_pub.publish(self.clock_wire.encode(t))
         if self.handover is not None:
             self.handover.set_time(t)
         self.state_pub.publish(self.joints_wire.encode(t, length, rate, effort))
         self.pose_pub.publish(self.pose_wire.encode(t, self.phi))
-        if t >= self.next_marker:
-            self.marker_pub.publish(platform_markers(self.model, self.phi, t, self.base_frame))
-            self.next_marker = t + int(1e9 / c["marker_rate"])
         self.wait_since = self.steady.now().nanoseconds
         if c["lockstep"]:
             self.awaiting = t

@@ -36,7 +36,7 @@ from rclpy.executors import (
 )
 from rclpy.node import Node
 
-from ckcm_ros.model import CkcmParams
+from ckcm_ros.model import CkcmParams, kernels
 from ckcm_ros.ros import qos
 from ckcm_ros.ros.convert import ImplausibleInputError, InputError, bounded
 from ckcm_ros.ros.diagnostics import ERROR, WARN, Reporter
@@ -408,17 +408,23 @@ def spin(
 ) -> None:
     """Dispatch callbacks until the context shuts down (Ctrl-C, SIGTERM, rclpy.shutdown).
 
-    Each turn: one executor turn (it waits until the next tick at most), the handover's
-    deliveries, the due tickers. While in-process messages are queued (a lockstep loop always has
-    some), the executor gets ``_BUSY_TURNS`` turns that do not wait: an events executor takes one
-    event per turn, and with one turn per step its events (timers, master samples, service
-    requests: several hundred per second) piled up behind the control path on a loaded machine, so
-    that a ``set_parameters`` request waited up to 20 s.
+    Each turn: the handover's deliveries, one executor turn (it waits until the next tick at most),
+    the due tickers. The deliveries come first, so a free-running step's chain (state and pose,
+    setpoint, command) runs to its end before the executor's events (master samples, timers,
+    service requests) get their turn: they no longer sit between a state and its command. While
+    in-process messages are still queued (a lockstep loop always has some), the executor gets
+    ``_BUSY_TURNS`` turns that do not wait: an events executor takes one event per turn, and with
+    one turn per step its events (several hundred per second) piled up behind the control path on
+    a loaded machine, so that a ``set_parameters`` request waited up to 20 s.
 
     ``lock``: a take loop serves the control path and the tickers from another thread (see `run`);
     the executor's callbacks run under this lock, as the take loop's callbacks do.
     """
     while context.ok():
+        if handover is not None:
+            handover.deliver()
+            if handover.recording is not None:
+                handover.recording.feed.flush()
         if handover is not None and handover.pending:
             for _ in range(_BUSY_TURNS):
                 executor.spin_once(timeout_sec=0.0)
@@ -429,10 +435,6 @@ def spin(
                 executor.spin_once(timeout_sec=timeout)
             else:
                 _locked_turn(executor, timeout, lock)
-        if handover is not None:
-            handover.deliver()
-            if handover.recording is not None:
-                handover.recording.feed.flush()
         if tickers:
             now = time.monotonic_ns()
             for ticker in tickers:
@@ -530,6 +532,10 @@ def run(
     ``handover``: the in-process control path the nodes were built with (a composed arm);
     ``executor``: the default kind of :func:`make_executor`.
     """
+    # A node process computes every batch (a goal path's checks) in its own thread: the other core
+    # belongs to the other arm, DDS and the bag writer, and a split batch would compile the
+    # kernels' twins inside the control loop at the first one after an install (0.85 s measured).
+    kernels.THREADS = 1
     nodes: list[Node] = []
     status = 0
     context = None
