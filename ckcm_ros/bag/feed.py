@@ -1,7 +1,7 @@
 """A bag fed through a pipe by the process whose messages it records (``ckcm_arm -o BAG``).
 
 A recorder in another process receives every message over DDS, and on a two-core machine those
-sends cost the composed arm about a third of its control step (docs/loop_bench.md). The arm
+sends cost the composed arm a quarter to a third of its control step (docs/loop_bench.md). The arm
 records its own topics instead: its publishers hand each message's CDR bytes to a :class:`Feed`
 together with the time of the publish, and the feed passes them through a pipe to a writer process
 (:func:`main`, ``python -m ckcm_ros.bag.feed BAG``) that writes the rosbag2 MCAP bag with
@@ -83,7 +83,7 @@ class Feed:
         os.set_blocking(self._fd, False)
         self._buf = bytearray()
         self._topics = 0
-        #: messages and topics that could not be delivered (the writer is gone), and why
+        #: messages that could not be delivered (the writer is gone), and why
         self.lost = 0
         self.error: str | None = None
         #: the most bytes ever held back for a later flush (the writer lagging behind)
