@@ -40,6 +40,7 @@ from ckcm_ros.ros.convert import (
     ImplausibleInputError,
     JointStateWire,
     PoseStampedWire,
+    all_finite,
 )
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.markers import platform_markers
@@ -370,7 +371,7 @@ class ActuatorSimNode(CkcmNode):
         state, limits = self.plant.step(
             PlantState(self.phi, self.phid), self.tau, c["dt"], c["substeps"]
         )
-        if np.all(np.isfinite(state.phi)) and np.all(np.isfinite(state.phid)):
+        if all_finite(state.phi, state.phid):
             self.phi, self.phid = state.phi, state.phid
         else:
             # a singular D or J on the way: the simulated platform stops where it was,
@@ -426,11 +427,7 @@ class ActuatorSimNode(CkcmNode):
             rate + self.noise[1],
             self.tau + self.noise[2],
         )
-        if not (
-            np.all(np.isfinite(length))
-            and np.all(np.isfinite(rate))
-            and np.all(np.isfinite(self.phi))
-        ):
+        if not all_finite(length, rate, self.phi):
             self.report.event(Event.ERROR, "simulation state is not finite: not published", WARN)
             return
         if t >= self.next_marker:

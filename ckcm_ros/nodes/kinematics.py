@@ -69,6 +69,7 @@ from ckcm_ros.ros.convert import (
     InputError,
     PoseStampedWire,
     SetpointWire,
+    all_finite,
     cdr_pose_array_length,
     pose_array_from_msg,
     pose_stamped_from_msg,
@@ -589,11 +590,7 @@ class KinematicsNode(CkcmNode):
         tau = (t - self.t_motion) * 1e-9
         dt = self.period_ns * 1e-9
         phidd = (self.motion.sample(tau + dt)[1] - s.phid) / dt  # held over the coming period
-        if not (
-            np.all(np.isfinite(s.phi))
-            and np.all(np.isfinite(s.phid))
-            and np.all(np.isfinite(phidd))
-        ):
+        if not all_finite(s.phi, s.phid, phidd):
             self.report.event(Event.ERROR, "non-finite setpoint suppressed; holding", ERROR)
             self.state = MotionState.at_rest(np.nan_to_num(s.phi))
             self._set_motion(Rest(self.state.phi), t)
