@@ -81,8 +81,6 @@ def main() -> None:
     def turn() -> None:
         executor.spin_once(timeout_sec=0.0 if handover.pending else 0.1)
         handover.deliver()
-        if recording is not None:
-            recording.feed.flush()
 
     while sim.t_ns < 50_000_000:  # warm-up: discovery, first steps
         turn()

@@ -423,8 +423,6 @@ def spin(
     while context.ok():
         if handover is not None:
             handover.deliver()
-            if handover.recording is not None:
-                handover.recording.feed.flush()
         if handover is not None and handover.pending:
             for _ in range(_BUSY_TURNS):
                 executor.spin_once(timeout_sec=0.0)
