@@ -9,9 +9,12 @@ together with the time of the publish, and the feed passes them through a pipe t
 never holds the control thread's GIL.
 
 The control thread never waits for the writer: :meth:`Feed.flush` writes what the pipe takes
-without blocking and keeps the rest in memory for the next flush. Nothing is dropped unless the
-writer process is gone (its disk filled up, say); then the feed counts what it could not deliver in
-``lost`` and says why in ``error``.
+without blocking and keeps the rest in memory for the next flush. The spin loop calls
+:meth:`Feed.send`, which flushes only once `BATCH_BYTES` are held or `BATCH_NS` have passed since
+the last write: a write per control step woke the writer process every step and cost the arm a
+tenth of its step (docs/loop_bench.md). Nothing is dropped unless the writer process is gone (its
+disk filled up, say); then the feed counts what it could not deliver in ``lost`` and says why in
+``error``.
 
 The writer ignores SIGINT and SIGTERM (a Ctrl-C in a terminal reaches the whole process group): it
 writes until the pipe closes, when the feeding process ends or dies, then closes the bag
@@ -47,6 +50,11 @@ _END = 0xFFFE
 DROPS_KEY = "ckcm_ros.recorder.drops"
 #: the pipe's buffer the feed asks for [bytes] (Linux: up to /proc/sys/fs/pipe-max-size, 1 MiB)
 PIPE_SIZE = 1 << 20
+#: `Feed.send` writes once the feed holds this many bytes (about 15 control steps of the four
+#: control-path topics) ...
+BATCH_BYTES = 32 << 10
+#: ... or once this long [ns] has passed since the last write
+BATCH_NS = 20_000_000
 _STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 _F_SETPIPE_SZ = 1031  # fcntl.F_SETPIPE_SZ (Linux), not exported by Python 3.11's fcntl
 
@@ -88,6 +96,7 @@ class Feed:
         self.error: str | None = None
         #: the most bytes ever held back for a later flush (the writer lagging behind)
         self.backlog_max = 0
+        self._flushed_ns = time.monotonic_ns()
 
     def add_topic(self, name: str, msgtype: str, qos: dict) -> int:
         """Register a topic (``qos``: the offered profile, :func:`metadata.qos_to_dict`)."""
@@ -105,8 +114,19 @@ class Feed:
         self._buf += _FRAME.pack(len(data), topic, t_ns)
         self._buf += data
 
+    @property
+    def held(self) -> int:
+        """Bytes held for a later write."""
+        return len(self._buf)
+
+    def send(self) -> None:
+        """`flush` if `BATCH_BYTES` are held or `BATCH_NS` passed since the last flush."""
+        if len(self._buf) >= BATCH_BYTES or time.monotonic_ns() - self._flushed_ns >= BATCH_NS:
+            self.flush()
+
     def flush(self) -> None:
         """Write to the pipe what it takes now, without waiting; the rest waits for the next."""
+        self._flushed_ns = time.monotonic_ns()
         if not self._buf or self.error is not None:
             return
         try:
@@ -117,7 +137,7 @@ class Feed:
             self._fail(f"the bag writer ended ({exc.strerror}); recording stopped")
             return
         del self._buf[:n]
-        if len(self._buf) > self.backlog_max:
+        if self.held > self.backlog_max:
             self.backlog_max = len(self._buf)
 
     def _fail(self, why: str) -> None:

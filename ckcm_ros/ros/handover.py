@@ -10,7 +10,7 @@ process receives ``/clock``.
 
 A composed arm started with ``-o BAG`` also records its nodes' topics in-process: the handover
 then holds the recording (`ckcm_ros.bag.recording.Recording`), every publisher of the nodes hands
-its messages to it, and each delivery ends by flushing it.
+its messages to it, and each delivery ends by sending it on (`Feed.send`: in batches).
 
 A node built without a handover (the separate executables) publishes and subscribes as usual.
 """
@@ -81,7 +81,8 @@ class Handover:
         Delivery stops when none is left or ``limit`` were delivered: a lockstep loop never empties
         the queue, and the executor must get its turn (one turn costs about 30 us of CPU even when
         nothing is ready, so it is not taken after every message). Then what the delivered
-        callbacks published goes to the recording, if the arm records (without waiting).
+        callbacks published goes to the recording, if the arm records (without waiting, in batches:
+        `ckcm_ros.bag.feed.Feed.send`).
         """
         queue = self._queue
         for _ in range(limit):
@@ -90,7 +91,7 @@ class Handover:
             callback, msg = queue.popleft()
             callback(msg)
         if self.recording is not None:
-            self.recording.feed.flush()
+            self.recording.feed.send()
 
     def drive_clock(self, clock) -> None:
         """Let the simulation set this ROS clock (instead of a ``/clock`` subscription)."""

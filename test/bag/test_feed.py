@@ -15,6 +15,7 @@ from mcap.reader import make_reader
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
+from ckcm_ros.bag import feed as feed_module
 from ckcm_ros.bag.feed import DROPS_KEY, Feed
 from ckcm_ros.bag.metadata import BagError, BagMetadata
 
@@ -63,6 +64,32 @@ def test_messages_topics_and_times_reach_the_bag(tmp_path):
         "/b": "reliable",
     }
     assert meta.custom_data[DROPS_KEY] == "0"
+
+
+def test_send_writes_in_batches_of_bytes_or_of_time(tmp_path, monkeypatch):
+    bag = tmp_path / "bag"
+    feed = Feed(bag)
+    t = feed.add_topic("/a", "std_msgs/msg/String", QOS_RELIABLE)
+    data = _strings(1, size=1000)[0]
+    monkeypatch.setattr(feed_module, "BATCH_NS", 10**18)  # only the bytes count
+    feed.add(t, data, T0)
+    feed.send()
+    assert feed.held > 0  # one message: held for the batch
+    k = 1
+    while feed.held + len(data) < feed_module.BATCH_BYTES:
+        feed.add(t, data, T0 + k)
+        feed.send()
+        assert feed.held > 0
+        k += 1
+    feed.add(t, data, T0 + k)
+    feed.send()
+    assert feed.held == 0  # a full batch went to the pipe (1 MiB, the writer reading)
+    monkeypatch.setattr(feed_module, "BATCH_NS", 0)  # only the time counts
+    feed.add(t, data, T0 + k + 1)
+    feed.send()
+    assert feed.held == 0
+    assert feed.close() == 0
+    assert len(read_with_mcap(bag)["/a"]) == k + 2
 
 
 def test_an_existing_directory_is_refused_and_nothing_starts(tmp_path):
