@@ -366,11 +366,12 @@ def require_in_workspace(model, phi: np.ndarray, what: str) -> None:
 def all_finite(*arrays: np.ndarray | None) -> bool:
     """True if every given array (None: skipped) is finite (the last guard before publishing).
 
-    One check over all of them: the control step calls it with nine small vectors, and a numpy
-    reduction per vector cost about 5 us each.
+    One check over all of them, flattened by the concatenation itself: the control step calls it
+    with nine small vectors, and a numpy reduction per vector cost about 5 us each (a ``ravel``
+    per vector another 0.5 us: 9.0 -> 4.5 us for nine, ``timeit``).
     """
-    given = [np.ravel(a) for a in arrays if a is not None]
-    return not given or bool(np.isfinite(np.concatenate(given)).all())
+    given = [a for a in arrays if a is not None]
+    return not given or bool(np.isfinite(np.concatenate(given, axis=None)).all())
 
 
 # ------------------------------------------------------------------- the control path as CDR bytes
