@@ -108,14 +108,18 @@ class Orientation:
 def wrap_angle(angle: Array) -> Array:
     """The angle (or difference of angles) into (-pi, pi], elementwise.
 
-    pi - ((pi - angle) mod 2 pi); an angle already inside is returned exactly.
+    pi - ((pi - angle) mod 2 pi); an angle already inside is returned exactly, and one that the
+    modulo rounds to 2 pi (just above pi) becomes pi.
 
     >>> wrap_angle(np.array([-3.19, np.pi, -np.pi, 7.0])).round(4).tolist()
     [3.0932, 3.1416, 3.1416, 0.7168]
     """
     angle = np.asarray(angle, dtype=float)
+    if angle.ndim == 1 and angle.size <= 6 and all(-np.pi < a <= np.pi for a in angle.tolist()):
+        return angle.copy()  # the control step's case, a pose's angles inside: 2.5 us, not 13
     inside = (angle > -np.pi) & (angle <= np.pi)
-    return np.where(inside, angle, np.pi - np.mod(np.pi - angle, 2.0 * np.pi))
+    m = np.mod(np.pi - angle, 2.0 * np.pi)  # rounds up to 2 pi just above pi: then pi
+    return np.where(inside, angle, np.where(m < 2.0 * np.pi, np.pi - m, np.pi))
 
 
 def canonical_euler(eta: Array) -> Array:

@@ -906,7 +906,10 @@ def _judge(cp, phi, bounds, side, slack, R, u, l, L, factored, K, A, angles, til
 @helper
 def _wrap(angle):
     """`geometry.wrap_angle` of one angle: into (-pi, pi], kept exactly if inside."""
-    return angle if -math.pi < angle <= math.pi else math.pi - (math.pi - angle) % (2.0 * math.pi)
+    if -math.pi < angle <= math.pi:
+        return angle
+    m = (math.pi - angle) % (2.0 * math.pi)
+    return math.pi - m if m < 2.0 * math.pi else math.pi
 
 
 @helper

@@ -211,6 +211,23 @@ def test_wrap_and_canonical_angles():
     assert np.all(np.abs(c[:, 1]) <= np.pi / 2) and np.all(c[2] == eta[2])
 
 
+def test_wrap_angle_of_one_pose_equals_the_batch_and_is_a_copy(rng):
+    # a pose's three angles take a shortcut when inside; a batch (2-D) never does
+    edges = [np.pi, -np.pi, np.nextafter(-np.pi, 0.0), np.nextafter(np.pi, 4.0), 0.0, 7.0]
+    vectors = [rng.uniform(-10.0, 10.0, 3) for _ in range(200)]
+    vectors += [rng.uniform(-3.0, 3.0, 3) for _ in range(200)]
+    vectors += [np.array([a, b, 0.1]) for a in edges for b in edges]
+    for v in vectors:
+        w = wrap_angle(v)
+        np.testing.assert_array_equal(w, wrap_angle(v[None, :])[0])
+        assert w is not v and np.all((w > -np.pi) & (w <= np.pi))
+        w[0] = 99.0
+        assert v[0] != 99.0
+    # the kernels' wrap of one angle (its Python source: the helper has no compiled wrapper)
+    for a in np.concatenate([np.array(edges), *vectors]):
+        assert kernels._wrap.py_func(float(a)) == wrap_angle(np.array([[a]]))[0, 0]
+
+
 # --------------------------------------------------------------------- the singularity measure
 def test_kappa_is_unit_free_and_cond_J_is_not(params, rng):
     """The same machine and poses in mm.
