@@ -102,11 +102,10 @@ def ellipse_path(center: Array, semi_x: float = 0.05, semi_y: float = 0.025) -> 
     w0 = 2.0 * np.pi
 
     def path(s: Array | float):
-        w = w0 * np.asarray(s, dtype=float)
+        w = w0 * np.asarray(s, dtype=float)[..., None]
         c, sn = np.cos(w), np.sin(w)
-        offset = np.multiply.outer(c, ex) + np.multiply.outer(sn, ey)
-        d1 = np.multiply.outer(w0 * c, ey) - np.multiply.outer(w0 * sn, ex)
-        return center + offset, d1, (-w0 * w0) * offset
+        offset = c * ex + sn * ey
+        return center + offset, w0 * (c * ey - sn * ex), (-w0 * w0) * offset
 
     return path
 
