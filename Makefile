@@ -22,7 +22,7 @@ $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
 	$(BIN)/pip install -q -r requirements.txt -r requirements-dev.txt
 	$(BIN)/pip install -q -e .
 	# compile the numba kernels once into their cache (a node then starts in about a second)
-	$(BIN)/python -c "import ckcm_ros.model.kernels, ckcm_ros.model.wire, ckcm_ros.model.payload_estimator"
+	$(BIN)/python -c "import ckcm_ros.model.kernels, ckcm_ros.model.wire, ckcm_ros.model.payload_estimator, ckcm_ros.model.teleop"
 	touch $@
 
 venv: $(STAMP)

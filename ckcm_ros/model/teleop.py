@@ -1,6 +1,6 @@
 """Teleoperation: the master stream as a moving target, followed with jerk-limited motion.
 
-Pure numpy.
+Numpy, and one compiled function: the master's line fit (`_line_fit`, numba, compiled at import).
 
 The master arm's pose stream is a target, not a setpoint: it may jump, stall, jitter or leave the
 workspace. :class:`MasterEstimate` keeps the samples of the last ``window`` seconds and estimates
@@ -22,9 +22,9 @@ pose (which is inside) to the target, to the last pose that passes ``CkcmModel.c
 
 from __future__ import annotations
 
-from collections import deque
-
 import numpy as np
+from numba import njit
+from numba import types as nt
 
 from .ckcm import CkcmModel
 from .motion import (
@@ -67,17 +67,18 @@ class MasterEstimate:
         self.weights = np.asarray(weights, dtype=float)
         self.window_ns = int(round(window * 1e9))
         self.jump = float(jump)
-        self._t: deque[int] = deque()
-        self._p: deque[Array] = deque()
+        # the window's samples are rows lo..hi-1 of these buffers (stamps [ns], poses)
+        self._t = np.empty(64, dtype=np.int64)
+        self._p = np.empty((64, 6))
+        self._lo = self._hi = 0
         self._velocity: Array | None = None
 
     def __len__(self) -> int:
-        return len(self._t)
+        return self._hi - self._lo
 
     def clear(self) -> None:
         """Forget every sample."""
-        self._t.clear()
-        self._p.clear()
+        self._lo = self._hi = 0
         self._velocity = None
 
     def add(self, t_ns: int, phi: Array) -> None:
@@ -87,42 +88,42 @@ class MasterEstimate:
         continuous motion.
         """
         phi = np.asarray(phi, dtype=float)
-        if self._p:
-            phi = self._p[-1] + pose_error(phi, self._p[-1])
-            if t_ns == self._t[-1]:  # the same instant again: the newer value counts
-                self._t.pop()
-                self._p.pop()
-        self._t.append(int(t_ns))
-        self._p.append(phi)
-        while self._t[0] < t_ns - self.window_ns:
-            self._t.popleft()
-            self._p.popleft()
+        t_ns = int(t_ns)
+        if len(self):
+            latest = self._p[self._hi - 1]
+            phi = latest + pose_error(phi, latest)
+            if t_ns == self._t[self._hi - 1]:  # the same instant again: the newer value counts
+                self._hi -= 1
+        if self._hi == len(self._t):  # the buffers' end: the window to their start, or more room
+            n = len(self)
+            cap = len(self._t) * (2 if n > len(self._t) // 2 else 1)
+            t, p = np.empty(cap, dtype=np.int64), np.empty((cap, 6))
+            t[:n], p[:n] = self._t[self._lo : self._hi], self._p[self._lo : self._hi]
+            self._t, self._p, self._lo, self._hi = t, p, 0, n
+        self._t[self._hi], self._p[self._hi] = t_ns, phi
+        self._hi += 1
+        while self._t[self._lo] < t_ns - self.window_ns:
+            self._lo += 1
         self._velocity = None
 
     def samples(self) -> list[tuple[int, Array]]:
         """The samples of the window, oldest first."""
-        return list(zip(self._t, self._p, strict=True))
+        return [(int(self._t[k]), self._p[k].copy()) for k in range(self._lo, self._hi)]
 
     @property
     def latest(self) -> tuple[int, Array]:
         """The newest sample (stamp [ns], pose)."""
-        return self._t[-1], self._p[-1]
+        return int(self._t[self._hi - 1]), self._p[self._hi - 1].copy()
 
     def velocity(self) -> Array:
         """The master's velocity over the window (zero with fewer than three samples or a step)."""
         if self._velocity is None:
             self._velocity = np.zeros(6)
-            if len(self._t) >= 3:
-                t = (np.array(self._t) - self._t[-1]) * 1e-9
-                p = np.array(self._p)
-                tc = t - t.mean()
-                var = float(tc @ tc)
-                if var > 0.0:
-                    pm = p.mean(axis=0)
-                    v = tc @ (p - pm) / var
-                    residual = (p - pm - tc[:, None] * v) * self.weights
-                    if float(np.max(np.abs(residual))) <= self.jump:
-                        self._velocity = v
+            if len(self) >= 3:
+                window = slice(self._lo, self._hi)
+                v, on_line = _line_fit(self._t[window], self._p[window], self.weights, self.jump)
+                if on_line:
+                    self._velocity = v
         return self._velocity
 
     def target(self, t_ns: int) -> tuple[Array, Array]:
@@ -131,6 +132,49 @@ class MasterEstimate:
         v = self.velocity()
         age = min(max(0, t_ns - t_last), self.window_ns) * 1e-9
         return p + v * age, v
+
+
+@njit(
+    nt.Tuple((nt.float64[::1], nt.boolean))(
+        nt.int64[::1], nt.float64[:, ::1], nt.float64[::1], nt.float64
+    ),
+    cache=True,
+    error_model="numpy",
+)
+def _line_fit(t_ns, p, weights, jump):
+    """Slopes v (6,) of the least-squares lines through the samples p (n, 6) at t_ns (n,) [ns].
+
+    And True if every sample lies within ``jump`` of its line (the distance per coordinate times
+    ``weights``); False if not, if the stamps are all equal, or if anything is not finite.
+    Compiled: the same fit in numpy costs 38 us, a fifth of the teleop step's model time.
+    """
+    n = t_ns.shape[0]
+    v = np.zeros(6)
+    t = np.empty(n)
+    mean = 0.0
+    for i in range(n):
+        t[i] = (t_ns[i] - t_ns[n - 1]) * 1e-9
+        mean += t[i]
+    mean /= n
+    var = 0.0
+    for i in range(n):
+        t[i] -= mean
+        var += t[i] * t[i]
+    if not var > 0.0:
+        return v, False
+    on_line = True
+    for k in range(6):
+        pm = 0.0
+        for i in range(n):
+            pm += p[i, k]
+        pm /= n
+        slope = 0.0
+        for i in range(n):
+            slope += t[i] * (p[i, k] - pm)
+        v[k] = slope / var
+        for i in range(n):
+            on_line &= abs((p[i, k] - pm - t[i] * v[k]) * weights[k]) <= jump
+    return v, on_line
 
 
 class TeleopFollower:

@@ -11,9 +11,9 @@ import numba
 import numpy as np
 import pytest
 
-from ckcm_ros.model import kernels, payload, payload_estimator, wire
+from ckcm_ros.model import kernels, payload, payload_estimator, teleop, wire
 
-MODULES = (kernels, payload, payload_estimator, wire)
+MODULES = (kernels, payload, payload_estimator, teleop, wire)
 
 
 def _dispatchers():

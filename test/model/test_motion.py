@@ -169,6 +169,49 @@ def test_master_estimate_velocity_through_jitter_drops_and_pi():
     assert np.allclose(pose_error(target, p0 + vel * (t + 500_000) * 1e-9), 0.0, atol=1e-12)
 
 
+@pytest.mark.parametrize("window, period_ns", [(0.02, 1_000_000), (0.5, 1_000_000), (0.02, 7e6)])
+def test_master_estimate_velocity_is_the_least_squares_slope_of_the_window(window, period_ns):
+    """Against numpy's polyfit over the samples of the window, as stamps come and go.
+
+    A 0.5 s window holds 500 samples: the estimate's buffers grow; the others move along them.
+    """
+    rng = np.random.default_rng(11)
+    weights = pose_weights(MODEL)
+    est = MasterEstimate(weights, window=window, jump=1.0)
+    kept: list[tuple[int, np.ndarray]] = []
+    t = 10**9
+    for k in range(1500):
+        t += int(period_ns * rng.uniform(0.5, 1.5))
+        p = (
+            HOME
+            + 0.01 * rng.normal(size=6) * 1e-3
+            + np.r_[0.02, -0.01, 0.0, 0.1, 0.0, 0.2] * t * 1e-9
+        )
+        est.add(t, p)
+        kept = [(s, q) for s, q in kept if s >= t - int(round(window * 1e9))] + [(t, p)]
+        if len(kept) >= 3 and (k % 97 == 0 or k > 1490):
+            ts = np.array([s for s, _ in kept], dtype=float) * 1e-9
+            ps = np.array([q for _, q in kept])
+            slope = np.polyfit(ts - ts[-1], ps, 1)[0]
+            np.testing.assert_allclose(est.velocity(), slope, rtol=1e-6, atol=1e-9)
+            assert [s for s, _ in est.samples()] == [s for s, _ in kept]
+            np.testing.assert_allclose(est.latest[1], p, rtol=0, atol=1e-15)
+
+
+def test_master_estimate_jump_is_the_largest_weighted_distance_from_the_line():
+    weights = pose_weights(MODEL)
+    for k in range(6):
+        for scale, moving in ((0.99, True), (1.01, False)):
+            est = MasterEstimate(weights, window=0.02, jump=5e-4)
+            for i in range(21):
+                p = HOME + np.r_[0.01, 0, 0, 0, 0, 0] * i * 1e-3
+                if i == 10:  # one sample off its line by d: the fitted line moves by d / 21 there
+                    p = p.copy()
+                    p[k] += scale * 5e-4 / weights[k] / (1.0 - 1.0 / 21.0)
+                est.add(10**9 + i * 1_000_000, p)
+            assert (np.abs(est.velocity()[0]) > 0) == moving, (k, scale)
+
+
 def test_master_estimate_step_gives_zero_velocity():
     est = MasterEstimate(pose_weights(MODEL), window=0.02)
     for k in range(40):
