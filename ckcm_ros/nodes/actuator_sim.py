@@ -43,7 +43,7 @@ from ckcm_ros.ros.convert import (
     all_finite,
 )
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
-from ckcm_ros.ros.markers import platform_markers
+from ckcm_ros.ros.markers import MarkerWire
 from ckcm_ros.ros.node import CkcmNode, Ticker, guarded, run
 from ckcm_ros.ros.parameters import Param
 from ckcm_ros.ros.vocabulary import Event
@@ -224,6 +224,7 @@ class ActuatorSimNode(CkcmNode):
         self.clock_wire = ClockWire()
         self.joints_wire = JointStateWire()  # actuator/state out, actuator/command in
         self.pose_wire = PoseStampedWire(self.base_frame)
+        self.marker_wire = MarkerWire(self.model, self.base_frame)
         self.state_pub = self.control_publisher(JointState, "actuator/state", qos.CONTROL_OUT)
         self.pose_pub = self.control_publisher(PoseStamped, "platform/pose", qos.CONTROL_OUT)
         self.marker_pub = self.create_publisher(MarkerArray, "platform/markers", qos.MARKERS)
@@ -411,8 +412,9 @@ class ActuatorSimNode(CkcmNode):
     def publish_step(self) -> None:
         """Markers (at marker_rate), then clock, state and pose of the current time, in that order.
 
-        The markers go first: their message takes about as long to build as the rest of the step's
-        publishing, and after the state they delayed its command (the p99 of state -> command).
+        The markers go first: after the state they delayed its command (the p99 of state ->
+        command) when their message object took about as long to build as the rest of the step's
+        publishing (now CDR bytes, `MarkerWire`).
         """
         t = self.t_ns
         length, rate = self.model.actuator_state(self.phi, self.phid)
@@ -431,7 +433,7 @@ class ActuatorSimNode(CkcmNode):
             self.report.event(Event.ERROR, "simulation state is not finite: not published", WARN)
             return
         if t >= self.next_marker:
-            self.marker_pub.publish(platform_markers(self.model, self.phi, t, self.base_frame))
+            self.marker_pub.publish(self.marker_wire.encode(self.model, self.phi, t))
             self.next_marker = t + int(1e9 / c["marker_rate"])
         self.clock_pub.publish(self.clock_wire.encode(t))
         if self.handover is not None:
