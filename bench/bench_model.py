@@ -18,9 +18,9 @@ Measures, on this machine and in the same run:
 * single-pose and batched ``model.measured_state(lengths, rates, guess)`` (FK from a neighbouring
   pose, phidot, the singularity measure and the workspace verdict) and
   ``model.check_workspace(phi)``
-* a node's start up to its constructor: a fresh interpreter that imports the inverse-dynamics node
-  (rclpy, the model and everything numba compiles), timed from outside, cold (``NUMBA_CACHE_DIR``
-  a new empty directory: everything compiles) and with that cache warm
+* a node's start up to its constructor: a fresh interpreter that imports the inverse-dynamics and
+  the kinematics nodes (rclpy, the model and everything numba compiles), timed from outside, cold
+  (``NUMBA_CACHE_DIR`` a new empty directory: everything compiles) and with that cache warm
 * the same figures for a 6x6 ``numpy.linalg.solve`` (single call and batched), and the ratios.
 
 Every time is the median over repeats (after a warm-up) of the mean of several calls, timed with
@@ -87,8 +87,10 @@ def valid_states(model: CkcmModel, n: int, rng: np.random.Generator):
     return phi, phid, phidd
 
 
-#: the node whose module imports every compiled function (the wire kernels and the estimator too)
-NODE_MODULE = "ckcm_ros.nodes.inverse_dynamics"
+#: the nodes whose modules import every compiled function between them: the kernels, the wire
+#: kernels and the payload estimator (inverse dynamics), the master's line fit (kinematics); one
+#: import of both is a node's start at its worst
+NODE_MODULE = "ckcm_ros.nodes.inverse_dynamics, ckcm_ros.nodes.kinematics"
 
 
 def import_times() -> dict:
