@@ -146,7 +146,8 @@ def _line_fit(t_ns, p, weights, jump):
 
     And True if every sample lies within ``jump`` of its line (the distance per coordinate times
     ``weights``); False if not, if the stamps are all equal, or if anything is not finite.
-    Compiled: the same fit in numpy costs 38 us, a fifth of the teleop step's model time.
+    Compiled: the same fit in numpy cost 38 us a step (`timeit`), a tenth of the teleop step's
+    samples in a profile (docs/loop_bench.md).
     """
     n = t_ns.shape[0]
     v = np.zeros(6)
