@@ -100,7 +100,6 @@ class MarkerWire:
 
     def __init__(self, model: CkcmModel, frame: str) -> None:
         self.image = CdrImage(platform_markers(model, model.home_pose(), 0, frame))
-        self.frame = frame
 
     def encode(self, model: CkcmModel, phi: np.ndarray, stamp_ns: int) -> bytes:
         """The bytes of `platform_markers` (model, phi, stamp_ns, frame)."""
