@@ -9,12 +9,12 @@ together with the time of the publish, and the feed passes them through a pipe t
 never holds the control thread's GIL.
 
 The control thread never waits for the writer: :meth:`Feed.flush` writes what the pipe takes
-without blocking and keeps the rest in memory for the next flush. The spin loop calls
-:meth:`Feed.send`, which flushes only once `BATCH_BYTES` are held or `BATCH_NS` have passed since
-the last write: a write per control step woke the writer process every step and cost the arm a
-tenth of its step (docs/loop_bench.md). Nothing is dropped unless the writer process is gone (its
-disk filled up, say); then the feed counts what it could not deliver in ``lost`` and says why in
-``error``.
+without blocking and keeps the rest in memory for the next flush. Each delivery of the arm's
+handover calls :meth:`Feed.send`, which flushes only once `BATCH_BYTES` are held or `BATCH_NS`
+have passed since the last write: a write per control step woke the writer process every step and
+cost the arm a tenth of its step (docs/loop_bench.md). Nothing is dropped unless the writer process
+is gone (its disk filled up, say); then the feed counts what it could not deliver in ``lost`` and
+says why in ``error``.
 
 The writer ignores SIGINT and SIGTERM (a Ctrl-C in a terminal reaches the whole process group): it
 writes until the pipe closes, when the feeding process ends or dies, then closes the bag
@@ -137,7 +137,7 @@ class Feed:
             self._fail(f"the bag writer ended ({exc.strerror}); recording stopped")
             return
         del self._buf[:n]
-        if self.held > self.backlog_max:
+        if len(self._buf) > self.backlog_max:
             self.backlog_max = len(self._buf)
 
     def _fail(self, why: str) -> None:
