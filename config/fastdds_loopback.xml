@@ -7,9 +7,6 @@
     the builtin transports (UDP on every interface) are off.
   - Discovery by unicast to 127.0.0.1 only: no multicast sockets; every participant of the domain
     on this host is probed (participant ids 0 .. maxInitialPeersRange-1).
-  - No defaultUnicastLocatorList: user data then gets the default locators of the transports above,
-    shared memory first and UDP on the whitelisted 127.0.0.1 (a list naming UDP 127.0.0.1 sent every
-    message over UDP; Fast DDS 2.14 has no shared-memory locator kind to name).
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -34,6 +31,9 @@
           <transport_id>ckcm_loopback_udp</transport_id>
         </userTransports>
         <useBuiltinTransports>false</useBuiltinTransports>
+        <defaultUnicastLocatorList>
+          <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+        </defaultUnicastLocatorList>
         <builtin>
           <metatrafficUnicastLocatorList>
             <locator><udpv4><address>127.0.0.1</address></udpv4></locator>

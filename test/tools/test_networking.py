@@ -12,7 +12,6 @@ import ipaddress
 import os
 import shutil
 import subprocess
-import time
 
 import pytest
 
@@ -89,45 +88,3 @@ def test_without_the_profile_the_same_node_listens_beyond_loopback(tmp_path, ros
         assert "0.0.0.0" in wide, wide
         assert child.alive, child.log_tail()
     assert os.environ[PROFILE_ENV] == ros_env[PROFILE_ENV]  # the tests' own participants too
-
-
-def udp_datagrams_sent() -> int:
-    """UDP datagrams sent by this network namespace so far (``/proc/net/snmp``, OutDatagrams)."""
-    lines = [line.split() for line in open("/proc/net/snmp") if line.startswith("Udp:")]
-    return int(lines[1][lines[0].index("OutDatagrams")])
-
-
-def test_user_data_between_processes_takes_shared_memory(tmp_path, ros_env, probe):
-    """A free-running arm's 1 kHz state reaches another process without a UDP datagram each.
-
-    With a user-data locator list of UDP 127.0.0.1 only (the profile before 2026-12-24) every
-    message was at least one datagram; through shared memory only discovery and heartbeats are.
-    """
-    from rclpy.executors import SingleThreadedExecutor
-    from sensor_msgs.msg import JointState
-
-    from ckcm_ros.ros import qos
-
-    received = []
-    probe.create_subscription(
-        JointState, "/actuator/state", lambda m: received.append(1), qos.CONTROL, raw=True
-    )
-    executor = SingleThreadedExecutor(context=probe.context)
-    executor.add_node(probe)
-
-    def spin_until(n: int) -> bool:
-        deadline = time.monotonic() + 0.2  # one spin_once takes one message
-        while time.monotonic() < deadline and len(received) < n:
-            executor.spin_once(timeout_sec=0.01)
-        return len(received) >= n
-
-    with ProcessGroup(ros_env, tmp_path) as group:
-        # the composed arm, free-running in hold: its nodes hand the loop over in-process and
-        # publish it over DDS, here to the probe
-        group.start_arm("", {"actuator_sim_node": {"lockstep": False}}, composed=True)
-        wait_for(lambda: spin_until(1), timeout=60.0, what="the first actuator/state")
-        first, sent = len(received), udp_datagrams_sent()
-        wait_for(lambda: spin_until(first + 2000), timeout=120.0, what="2000 more states")
-        datagrams, messages = udp_datagrams_sent() - sent, len(received) - first
-    executor.shutdown()
-    assert datagrams < messages / 2, (datagrams, messages)  # over UDP: 2 a message
