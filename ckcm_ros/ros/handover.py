@@ -75,12 +75,15 @@ class Handover:
         """True while messages wait to be delivered."""
         return bool(self._queue)
 
-    def deliver(self, limit: int = 64) -> None:
+    def deliver(self, limit: int = 8) -> None:
         """Deliver queued messages, and those their callbacks queue, up to ``limit`` of them.
 
         Delivery stops when none is left or ``limit`` were delivered: a lockstep loop never empties
-        the queue, and the executor must get its turn (one turn costs about 30 us of CPU even when
-        nothing is ready, so it is not taken after every message). Then what the delivered
+        the queue, and the executor must get its turns (`ckcm_ros.ros.node.spin` gives it two
+        after each delivery). A step is four messages, so the default gives the executor a turn
+        per step: its events (``master/pose`` at up to 1 kHz, service requests) keep up with a
+        lockstep arm. With 64 (16 steps) a 250 Hz master stream outran the turns, and a service
+        request waited behind hundreds of its events for seconds. Then what the delivered
         callbacks published goes to the recording, if the arm records (without waiting, in batches:
         `ckcm_ros.bag.feed.Feed.send`).
         """

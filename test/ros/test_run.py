@@ -55,3 +55,76 @@ def test_the_handover_chain_runs_before_the_executors_events(context):
         executor.shutdown()
         node.destroy_node()
     assert order == ["a", "b", "timer"]
+
+
+def test_a_chain_that_never_ends_still_gives_the_executor_a_turn_per_step(context):
+    """A lockstep arm's handover is never empty; the executor's events must keep up with it.
+
+    A chain of four messages per "step" runs for ever, and a message arrives every other step
+    (a 500 Hz master stream beside a lockstep arm at 1 kHz of simulated time: each arrival is an
+    event of its own). After 100 steps a probe message arrives: its callback must run within a
+    few steps. The executor gets two turns per delivery of two steps, so nothing queues up. When
+    a delivery covered 16 steps, the turns fell behind the arrivals, the probe waited behind
+    their backlog for hundreds of steps, and in a lockstep demo a service request waited seconds.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.experimental import EventsExecutor
+    from std_msgs.msg import Int32
+
+    from ckcm_ros.ros.handover import Handover
+    from ckcm_ros.ros.node import spin
+    from ckcm_ros.tools.client import spin_until
+
+    probe_at, max_steps = 100, 2000
+    node = rclpy.create_node("turns", context=context)
+    steps = [0]
+    got: list[int] = []
+    handled: list[int] = []
+
+    def on_probe(_msg) -> None:
+        handled.append(steps[0])
+        context.try_shutdown()
+
+    node.create_subscription(Int32, "stream", lambda m: got.append(m.data), 10)
+    node.create_subscription(Int32, "probe", on_probe, 10)
+    stream = node.create_publisher(Int32, "stream", 10)
+    probe = node.create_publisher(Int32, "probe", 10)
+    topics = ("a", "b", "c", "d")
+    handover = Handover(topics=topics)
+
+    def relay(k: int):
+        def on_message(msg) -> None:
+            if k == len(topics) - 1:  # the end of a step
+                steps[0] += 1
+                if steps[0] % 2 == 0:
+                    stream.publish(Int32(data=steps[0]))
+                if steps[0] == probe_at:
+                    probe.publish(Int32(data=0))
+                if steps[0] >= max_steps:
+                    context.try_shutdown()
+                    return
+            handover.post(topics[(k + 1) % len(topics)], msg)
+
+        return on_message
+
+    for k, topic in enumerate(topics):
+        handover.subscribe(topic, relay(k))
+    assert spin_until(
+        node,
+        lambda: stream.get_subscription_count() == 1 and probe.get_subscription_count() == 1,
+        10.0,
+    )
+    executor = EventsExecutor(context=context)
+    executor.add_node(node)
+    handover.post("a", b"")
+    try:
+        spin(executor, context, handover)
+    except ExternalShutdownException:  # shut down under a turn
+        pass
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+    assert got, "no stream message was taken"
+    assert handled, f"the probe sent at step {probe_at} was not handled in {steps[0]} steps"
+    assert handled[0] - probe_at <= 10, f"the probe sent at step {probe_at} ran at {handled[0]}"
