@@ -363,3 +363,60 @@ def test_event_times_follow_publish_times_through_a_recorder_backlog():
     published = np.array([7 * 10**9])
     np.testing.assert_allclose(stamp_time(arm, published, 0), [7.0])
     np.testing.assert_allclose(stamp_time(arm, published, 0, "log_time"), [2.0])
+
+
+def _split(run: Path, first: Path, second: Path, in_first) -> None:
+    """Copy a bag's messages into two bags, each topic into one of them (``in_first(name)``)."""
+    from ckcm_ros.bag.reader import BagReader
+
+    reader = BagReader(run)
+    writers = {True: BagWriter(first), False: BagWriter(second)}
+    ids = {}
+    for name, info in reader.topics.items():
+        w = writers[bool(in_first(name))]
+        ids[name] = (w, w.add_topic(name, info.type))
+    for m in reader.messages():
+        w, topic = ids[m.topic]
+        w.write(topic, m.data, m.log_time, m.publish_time)
+    for w in writers.values():
+        w.close()
+
+
+def _arms(result: dict) -> dict:
+    """The per-arm summaries of an analysis, without the plot paths (they name the out dir)."""
+    return json.loads(json.dumps(result["arms"], default=str))
+
+
+def test_bags_read_together_give_the_analysis_of_one_bag(tmp_path):
+    """An arm recorded in-process beside the recorder's bag: the same figures as one bag."""
+    write_run(tmp_path / "run", namespaces=("/left", "/right"), steps=120)
+    _split(tmp_path / "run", tmp_path / "arm", tmp_path / "rest", lambda t: "status" not in t)
+    one = analyze_bag(tmp_path / "run", tmp_path / "one", plots=False, workers=1)
+    two = analyze_bag([tmp_path / "rest", tmp_path / "arm"], tmp_path / "two", plots=False)
+    assert _arms(two) == _arms(one)
+    assert two["bag"]["analysed_messages"] == one["bag"]["analysed_messages"]
+    assert two["bag"]["messages"] == one["bag"]["messages"]
+    assert two["bag"]["first_log_ns"] == one["bag"]["first_log_ns"]
+    # the split was real: the events came from one bag, everything else from the other
+    assert all(a["events"]["faults"] == 2 and a["tracking"] for a in two["arms"].values())
+
+
+def test_the_arms_analysed_side_by_side_match_one_process(tmp_path):
+    write_run(tmp_path / "run", namespaces=("/left", "/right"), steps=120)
+    one = analyze_bag(tmp_path / "run", tmp_path / "one", plots=True, workers=1)
+    two = analyze_bag(tmp_path / "run", tmp_path / "two", plots=True, workers=2)
+    assert _arms(two) == _arms(one)
+    assert [Path(p).name for p in two["plots"]] == [Path(p).name for p in one["plots"]]
+    assert all(Path(p).parent == tmp_path / "two" for p in two["plots"])
+    assert sorted(p.name for p in (tmp_path / "two").iterdir()) == sorted(
+        p.name for p in (tmp_path / "one").iterdir()
+    )
+
+
+def test_a_topic_in_two_bags_read_together_is_refused(tmp_path, capsys):
+    write_run(tmp_path / "a", steps=20)
+    write_run(tmp_path / "b", steps=20)
+    assert main([str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "in two of the bags" in err and "/left/setpoint" in err
+    assert not (tmp_path / "o").exists()

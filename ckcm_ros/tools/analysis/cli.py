@@ -1,7 +1,10 @@
 """ckcm_analyze: offline report of a recorded run (markdown + PNG plots), one section per arm.
 
-    ckcm_analyze BAG [--out DIR] [--params config/ckcm_params.yaml] [--no-plots] [--json]
+    ckcm_analyze BAG [BAG ...] [--out DIR] [--params config/ckcm_params.yaml] [--no-plots] [--json]
     python -m ckcm_ros.tools.analysis BAG ...
+
+Several bags are read together as one run: the bags of composed arms that recorded themselves
+(``ckcm_arm -o``) beside the recorder's bag of the rest of the graph.
 
 The report covers the tracking error (setpoint vs measured pose), actuator lengths and speeds
 against their limits, the force split per actuator (the paper's Tables 1-2 laid out for the
@@ -12,8 +15,14 @@ timing. The demo calls :func:`analyze_bag` directly.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
+import multiprocessing
+import os
+import shutil
 import sys
+import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +32,7 @@ from ckcm_ros.model import CkcmParams
 from ckcm_ros.model.names import FORCE_TERMS
 
 from . import metrics
-from .data import ArmData, load_bag
+from .data import ArmData, arm_namespaces, load_bag, open_bags
 
 
 def _plain(value):
@@ -363,45 +372,83 @@ def _load_params(path: Path | None) -> tuple[CkcmParams, str]:
 
 
 def analyze_bag(
-    bag_dir: Path,
+    bags: Path | Sequence[Path],
     out_dir: Path,
     plots: bool = True,
     params: Path | None = None,
     progress: bool = True,
     preamble: list[str] | None = None,
+    workers: int | None = None,
 ) -> dict:
-    """Analyse a bag; write ``out_dir/report.md`` (+ PNG plots) and return the summary.
+    """Analyse a bag (or several of one run); write ``out_dir/report.md`` (+ PNG plots).
 
-    The summary is ``{"bag": {...}, "arms": {namespace: {...}}, "report": path}``. ``preamble``:
-    markdown lines
-    put after the report's first paragraph (the demo's description of the plant). Raises
-    :class:`~ckcm_ros.bag.metadata.BagError` for an unreadable bag (nothing is written then).
+    Returns the summary: ``{"bag": {...}, "arms": {namespace: {...}}, "report": path}``.
+    ``preamble``: markdown lines put after the report's first paragraph (the demo's description
+    of the plant). ``workers``: processes that analyse the arms side by side (default: one per
+    arm, at most two per core; 1: all in this process); the plots go to ``out_dir`` once every
+    arm is done. Raises :class:`~ckcm_ros.bag.metadata.BagError` for an unreadable bag (nothing is
+    written then).
     """
-    bag_dir, out_dir = Path(bag_dir), Path(out_dir)
+    out_dir = Path(out_dir)
     p, src = _load_params(params)
-    arms, info = load_bag(bag_dir, progress=progress)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    summary, files = {}, {}
-    for ns in sorted(arms):
-        _, summary[ns], files[ns] = analyze_arm(arms[ns], p, out_dir, plots, info["start_ns"])
+    readers = open_bags(bags)
+    namespaces = sorted(arm_namespaces(readers))
+    if workers is None:
+        workers = min(len(namespaces), 2 * (os.cpu_count() or 1))
+    stage = Path(tempfile.mkdtemp(prefix="ckcm_analyze_"))  # the plots, until every arm is done
+    try:
+        job = functools.partial(_analyze_arms, bags, p, stage, plots)
+        if workers <= 1:
+            done = [job(None, progress)]
+        else:  # forked: the children have every module already and send back the summaries only
+            with multiprocessing.get_context("fork").Pool(workers) as pool:
+                done = pool.starmap(job, [([ns], False) for ns in namespaces], chunksize=1)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        files = {
+            ns: [Path(shutil.move(f, out_dir / f.name)) for f in fs]
+            for d in done
+            for ns, fs in d[2].items()
+        }
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    info = dict(done[0][0], analysed_messages=sum(d[0]["analysed_messages"] for d in done))
+    info["first_log_ns"] = min(d[0]["first_log_ns"] for d in done)
+    summary = {ns: s for d in done for ns, s in d[1].items()}
     report = out_dir / "report.md"
     report.write_text(_markdown(info, src, summary, files, preamble))
     return {
         "bag": info,
         "arms": summary,
         "report": str(report),
-        "plots": [str(f) for fs in files.values() for f in fs],
+        "plots": [str(f) for ns in sorted(files) for f in files[ns]],
     }
+
+
+def _analyze_arms(
+    bags, params: CkcmParams, out_dir: Path, plots: bool, namespaces, progress: bool
+) -> tuple[dict, dict, dict]:
+    """Load and analyse the arms ``namespaces`` (None: all); ``(bag info, summaries, plots)``."""
+    arms, info = load_bag(bags, progress=progress, namespaces=namespaces)
+    summary, files = {}, {}
+    for ns in sorted(arms):
+        _, summary[ns], files[ns] = analyze_arm(arms[ns], params, out_dir, plots, info["start_ns"])
+    return info, summary, files
 
 
 def main(argv: list[str] | None = None) -> int:
     """The ``ckcm_analyze`` command: analyse a bag, write its report; returns the exit code."""
     ap = argparse.ArgumentParser(prog="ckcm_analyze", description=__doc__.split("\n\n")[0])
     ap.add_argument(
-        "bag", type=Path, help="bag directory (metadata.yaml + .mcap) or one .mcap file"
+        "bag",
+        type=Path,
+        nargs="+",
+        help="bag directory (metadata.yaml + .mcap) or one .mcap file; several: read together",
     )
     ap.add_argument(
-        "--out", type=Path, default=None, help="output directory (default: BAG_analysis)"
+        "--out",
+        type=Path,
+        default=None,
+        help="output directory (default: BAG_analysis, of the first BAG)",
     )
     ap.add_argument(
         "--params", type=Path, default=None, help="machine parameters (config/ckcm_params.yaml)"
@@ -409,7 +456,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-plots", action="store_true", help="write the markdown report only")
     ap.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     args = ap.parse_args(argv)
-    bag = args.bag.resolve()
+    bag = args.bag[0].resolve()
     out = args.out or bag.with_name(bag.name + "_analysis")
     try:
         summary = analyze_bag(args.bag, out, plots=not args.no_plots, params=args.params)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -161,11 +162,79 @@ def _reader(key: str, first):
     raise KeyError(key)
 
 
-def load_bag(bag_dir: Path, progress: bool = True) -> tuple[dict[str, ArmData], dict]:
-    """Read a bag; returns ``({namespace: ArmData}, bag_info)``. Raises BagError for a bad bag."""
-    from rclpy.serialization import deserialize_message
+def load_bag(
+    bags: Path | Sequence[Path], progress: bool = True, namespaces: Collection[str] | None = None
+) -> tuple[dict[str, ArmData], dict]:
+    """Read a bag, or several read together; returns ``({namespace: ArmData}, bag_info)``.
 
-    reader = BagReader(Path(bag_dir))
+    Several bags are those of one run: each composed arm's own (``ckcm_arm -o``) beside the
+    recorder's of the rest of the graph. A topic may be in one of them only. ``namespaces``: read
+    the topics of these arms only (a bag without any is not scanned). Raises BagError for a bad
+    bag or a topic found in two.
+    """
+    readers = open_bags(bags)
+    dirs = [r.path for r in readers]
+    wanted = [
+        {t: w for t, w in _wanted(r).items() if namespaces is None or w[0] in namespaces}
+        for r in readers
+    ]
+    seen: dict[str, Path] = {}
+    for d, w in zip(dirs, wanted, strict=True):
+        for name in w:
+            if name in seen:
+                raise BagError(
+                    f"topic {name} is in two of the bags read together: {seen[name]} and {d}"
+                )
+            seen[name] = d
+    arms: dict[str, ArmData] = {}
+    for w in wanted:
+        for ns, _ in w.values():
+            arms.setdefault(ns, ArmData(namespace=ns))
+    total = sum(r.topics[t].message_count for r, w in zip(readers, wanted, strict=True) for t in w)
+    label = dirs[0].name + (f" and {len(dirs) - 1} more" if len(dirs) > 1 else "")
+    bar = Progress(total, f"analysing {label}", enabled=progress and total >= 20000)
+    n = 0
+    first_logs = []
+    for reader, w in zip(readers, wanted, strict=True):
+        if not w:
+            continue
+        n, first_log = _read_series(reader, w, arms, bar, n)
+        if first_log is not None:
+            first_logs.append(first_log)
+    bar.close(n)
+    for arm in arms.values():
+        for s in arm.series.values():
+            s.finish()
+        arm.events.sort(key=lambda e: e["log_time"])
+    mds = [r.metadata for r in readers]
+    start_ns = min(md.starting_time for md in mds)
+    info = {
+        "bag": ", ".join(str(d) for d in dirs),
+        "messages": sum(md.message_count for md in mds),
+        "duration_s": (max(md.starting_time + md.duration for md in mds) - start_ns) / 1e9,
+        "start_ns": start_ns,
+        "topics": sum(len(md.topics) for md in mds),
+        "analysed_messages": n,
+        "first_log_ns": min(first_logs) if first_logs else start_ns,
+    }
+    return arms, info
+
+
+def open_bags(bags: Path | Sequence[Path]) -> list[BagReader]:
+    """Readers of one bag or of several (BagError for none or a bad one)."""
+    dirs = [Path(bags)] if isinstance(bags, (str, Path)) else [Path(b) for b in bags]
+    if not dirs:
+        raise BagError("no bag to read")
+    return [BagReader(d) for d in dirs]
+
+
+def arm_namespaces(readers: Sequence[BagReader]) -> set[str]:
+    """The arm namespaces that have CKCM topics in the bags (from their metadata only)."""
+    return {ns for r in readers for ns, _ in _wanted(r).values()}
+
+
+def _wanted(reader: BagReader) -> dict[str, tuple[str, str]]:
+    """The CKCM topics of a bag: topic -> ``(namespace, key)``; BagError for a type not here."""
     wanted: dict[str, tuple[str, str]] = {}
     for name, info in reader.topics.items():
         where = classify(name, msgdefs.normalize_type(info.type) if info.type else "")
@@ -179,12 +248,18 @@ def load_bag(bag_dir: Path, progress: bool = True) -> tuple[dict[str, ArmData], 
                 "that is not installed here"
             ) from None
         wanted[name] = where
-    arms: dict[str, ArmData] = {}
-    for ns, _ in wanted.values():
-        arms.setdefault(ns, ArmData(namespace=ns))
-    total = sum(reader.topics[t].message_count for t in wanted)
-    bar = Progress(total, f"analysing {Path(bag_dir).name}", enabled=progress and total >= 20000)
-    n = 0
+    return wanted
+
+
+def _read_series(
+    reader: BagReader, wanted: dict, arms: dict[str, ArmData], bar: Progress, n: int
+) -> tuple[int, int | None]:
+    """Add the messages of the ``wanted`` topics to ``arms``, counting on from ``n``.
+
+    Returns the count and the first log time [ns] (None for no message).
+    """
+    from rclpy.serialization import deserialize_message
+
     first_log = None
     readers: dict = {}  # series topic -> its `_reader`, from its first message that converts
     for m in reader.messages(list(wanted)):
@@ -222,22 +297,7 @@ def load_bag(bag_dir: Path, progress: bool = True) -> tuple[dict[str, ArmData], 
             continue
         readers.setdefault(m.topic, read)
         arm.series.setdefault(key, Series()).append(m.log_time, stamp, m.publish_time, **values)
-    bar.close(n)
-    for arm in arms.values():
-        for s in arm.series.values():
-            s.finish()
-        arm.events.sort(key=lambda e: e["log_time"])
-    md = reader.metadata
-    info = {
-        "bag": str(bag_dir),
-        "messages": md.message_count,
-        "duration_s": md.duration / 1e9,
-        "start_ns": md.starting_time,
-        "topics": len(md.topics),
-        "analysed_messages": n,
-        "first_log_ns": first_log if first_log is not None else md.starting_time,
-    }
-    return arms, info
+    return n, first_log
 
 
 def _level(value) -> int:
