@@ -511,10 +511,11 @@ def recorder_command(
     ``in_arm``: every topic except those the arms publish and record themselves (everything in
     their namespaces but ``master/pose``, and ``/diagnostics``).
     """
+    from ckcm_ros.tools.procs import rest_of_graph
+
     cmd = _exe("recorder", python_m) + ["-o", str(bag)]
     if in_arm:
-        names = "|".join(arms)
-        return cmd + ["-a", "-x", f"^/({names})/(?!master/pose$)|^/diagnostics$"]
+        return cmd + rest_of_graph(arms)
     if record == "all":
         return cmd + ["-a"]
     return cmd + [f"/{a}/{t}" for a in arms for t in LOOP_TOPICS]

@@ -11,9 +11,10 @@ Per arm it starts the three nodes as separate processes exactly as ``ros2 run`` 
 1. **ellipse** (autonomous): ``mode := autonomous`` through the node's standard ``set_parameters``
    service, ``~/run_ellipse`` (std_srvs/Trigger) queues the paper's eq (55) ellipse at peak
    actuator speed ``--vmax``; the demo waits for the node's ``reached`` status event;
-2. **teleop**: starts a simulated master arm (:mod:`ckcm_ros.tools.master_sim`) per arm,
+2. **teleop**: streams a simulated master arm per arm on ``master/pose`` (the path of
+   :mod:`ckcm_ros.tools.master_sim`, published by the demo itself on each arm's simulated clock),
    ``mode := teleop``, follows it for ``--duration`` seconds of simulated time, then stops the
-   master: the kinematics node reports the stale stream and brings the platform to a smooth stop;
+   stream: the kinematics node reports it stale and brings the platform to a smooth stop;
    ``mode := hold``;
 
 The plant (``actuator_sim_node``) is **realistic** by default: the physically exact model
@@ -48,13 +49,16 @@ from ckcm_ros.tools.procs import (
     DEFAULT_DOMAIN,
     NODES,
     ProcessGroup,
-    arm_ros_args,
     bin_dir,
     config_dir,
     confine_to_loopback,
+    rest_of_graph,
     ros_env,
 )
 
+#: Wall-clock period of the demo's look at the arms' clocks for due master samples [s]: a
+#: lockstep arm runs slower than the wall clock here, so one look usually finds one sample due
+MASTER_TICK = 0.01
 #: Wall-clock allowance for start-up (discovery, first platform/pose) [s].
 STARTUP_TIMEOUT = 60.0
 
@@ -139,6 +143,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         ap.error("--vmax must be in (0, 1] m/s")
     if not 0.0 < args.duration <= 600.0:
         ap.error("--duration must be in (0, 600] s")
+    if not 1.0 <= args.master_rate <= 10_000.0:  # master_sim's range of `rate`
+        ap.error("--master-rate must be in [1, 10000] Hz")
     return args
 
 
@@ -209,6 +215,22 @@ def arm_config(root: Path, arm: str, overrides: dict) -> Path:
     return out
 
 
+def records_in_arm(args: argparse.Namespace) -> bool:
+    """Whether each arm records its own topics: composed arms (no ``--separate``), recording."""
+    return not (args.separate or args.no_record)
+
+
+def run_bags(args: argparse.Namespace) -> list[Path]:
+    """Every bag of the run (``bag_dirs`` of its arms, the check arm's included)."""
+    arms = list(args.arms) + ([CHECK_ARM] if check_arm(args) else [])
+    return bag_dirs(args.out, arms if records_in_arm(args) else [])
+
+
+def bag_dirs(out: Path, arms: list[str]) -> list[Path]:
+    """The run's bags: the recorder's ``out/bag``, then each arm's own ``out/bag_<arm>``."""
+    return [out / "bag"] + [out / f"bag_{arm}" for arm in arms]
+
+
 def prepare_bag_dir(bag: Path) -> None:
     """Remove an old demo bag only.
 
@@ -230,8 +252,9 @@ class Demo:
         self.args, self.log = args, log
         self.out: Path = args.out
         self.group = ProcessGroup(ros_env(), self.out / "logs")
-        self.masters = []
-        self.retired = []  # children stopped on purpose before the end (masters, the check arm)
+        self.masters: dict = {}  # arm -> (its master/pose publisher, its MasterStream)
+        self.master_timer = None
+        self.retired = []  # children stopped on purpose before the end (the check arm)
         self.arms = list(args.arms) + ([CHECK_ARM] if check_arm(args) else [])
         self.arm_children: dict = {}
         self.probe = None
@@ -240,14 +263,27 @@ class Demo:
         self.status = None
 
     # -- processes --------------------------------------------------------------------------------
+    def in_arm(self) -> bool:
+        """Whether each arm records its own topics (:func:`records_in_arm`)."""
+        return records_in_arm(self.args)
+
     def start(self) -> None:
         """Start the recorder (unless ``--no-record``) and every arm's nodes."""
         a = self.args
         if not a.no_record:
-            prepare_bag_dir(self.out / "bag")
-            recorder = [str(bin_dir() / "ckcm_recorder"), "-o", str(self.out / "bag"), "-a"]
+            for bag in run_bags(a):
+                prepare_bag_dir(bag)
+            topics = rest_of_graph(self.arms) if self.in_arm() else ["-a"]
+            recorder = [str(bin_dir() / "ckcm_recorder"), "-o", str(self.out / "bag"), *topics]
             self.group.start("recorder", recorder)
-            self.log(f"recorder -> {self.out / 'bag'}")
+            self.log(
+                f"recorder -> {self.out / 'bag'}"
+                + (
+                    f"; each arm records its own topics in-process -> {self.out}/bag_<arm>"
+                    if self.in_arm()
+                    else ""
+                )
+            )
         for arm in self.arms:
             label, plant = plant_of(a, arm)
             controller = REALISTIC_CONTROLLER if label == "realistic" else {}
@@ -261,7 +297,10 @@ class Demo:
                 },
             )
             self.arm_children[arm] = self.group.start_arm(
-                arm, config=config, composed=not a.separate
+                arm,
+                config=config,
+                composed=not a.separate,
+                options=["-o", str(self.out / f"bag_{arm}")] if self.in_arm() else (),
             )
             self.log(
                 f"started /{arm}: actuator_sim_node ({label} plant), inverse_dynamics_node, "
@@ -270,14 +309,28 @@ class Demo:
             )
 
     def start_masters(self) -> None:
-        """Start one simulated master arm per arm (retired once stopped)."""
-        for arm in self.args.arms:
-            cmd = [sys.executable, "-m", "ckcm_ros.tools.master_sim"] + arm_ros_args(
-                arm, "master_sim", {"rate": self.args.master_rate}
-            )
-            self.masters.append(self.group.start(f"{arm}_master_sim", cmd))
-        self.retired += self.masters
+        """Stream the simulated master arms: ``--master-rate`` samples per simulated second.
+
+        A timer of the demo's node (every ``MASTER_TICK`` of wall time) reads each arm's
+        simulated clock and publishes the samples that fell due since its last look, each
+        stamped with its time on the cadence (:class:`~ckcm_ros.tools.master_sim.MasterStream`).
+        """
+
+        def tick() -> None:
+            from ckcm_ros.ros.convert import pose_stamped_to_msg
+
+            for arm, (pub, stream) in self.masters.items():
+                for stamp, phi in stream.samples(self.clock(arm) or 0):
+                    pub.publish(pose_stamped_to_msg(stamp, f"{arm}/ckcm_base", phi))
+
+        self.master_timer = self.node.create_timer(MASTER_TICK, tick)
         self.log(f"simulated master arms publishing master/pose at {self.args.master_rate:g} Hz")
+
+    def stop_masters(self) -> None:
+        """Stop the master streams (their publishers stay: the stream just ends)."""
+        self.node.destroy_timer(self.master_timer)
+        sent = ", ".join(f"/{a} {stream.sent}" for a, (_, stream) in self.masters.items())
+        self.log(f"master arms stopped after {sent} samples: the stream goes stale")
 
     def check_alive(self) -> None:
         """Raise if a process died that should still run or exited with an error."""
@@ -308,6 +361,8 @@ class Demo:
         ]
         self.status = StatusLog(self.node, targets)
         self.clocks = {arm: LatestClock(self.node, f"/{arm}/clock") for arm in self.arms}
+        if self.args.task in ("teleop", "both"):  # the publishers early: discovered by the task
+            self.masters = master_streams(self.node, self.args)
 
     def clock(self, arm: str) -> int | None:
         """The newest simulated time [ns] of ``arm`` (None before its first step)."""
@@ -376,7 +431,8 @@ class Demo:
         )
         for sub in subs:
             self.node.destroy_subscription(sub)
-        if not self.args.no_record:  # the recording must hold the start at rest, before any task
+        if not (self.in_arm() or self.args.no_record):
+            # the recording must hold the start at rest, before any task
             topics = [f"/{a}/{t}" for a in arms for t in RECORDED_FIRST]
             self.wait(
                 lambda: all(
@@ -463,11 +519,10 @@ class Demo:
         )
         self.log(f"following the master arms for {self.args.duration:g} s of simulated time")
         self.sleep_sim(self.args.duration, timeout=max(120.0, 60 * self.args.duration))
-        codes = self.group.stop(self.masters)
-        self.log(f"master arms stopped ({codes}): the stream goes stale")
+        self.stop_masters()
 
         # the stream is stale once the newest of the kinematics node's stale / resumed events is a
-        # stale one (it may have gone stale just before the master stopped: a lagging master in a
+        # stale one (it may have gone stale just before the stream stopped: a lagging stream in a
         # fast lockstep run)
         def stale(a: str) -> bool:
             e = self.status.last(f"/{a}/kinematics_node", (Event.STALE, Event.RESUMED), start)
@@ -509,6 +564,25 @@ class Demo:
             + (f"; non-zero exit codes: {bad}" if bad else " (all exit codes 0)")
         )
         return codes
+
+
+def master_streams(node, args: argparse.Namespace) -> dict:
+    """Per arm: its ``master/pose`` publisher and a MasterStream around the home pose."""
+    from geometry_msgs.msg import PoseStamped
+
+    from ckcm_ros.model import CkcmModel, CkcmParams
+    from ckcm_ros.ros import qos
+    from ckcm_ros.tools.master_sim import MasterStream, stream_config
+
+    home = CkcmModel(CkcmParams.from_yaml(config_dir() / "ckcm_params.yaml")).home_pose()
+    cfg = stream_config(rate=args.master_rate)
+    return {
+        arm: (
+            node.create_publisher(PoseStamped, f"/{arm}/master/pose", qos.INPUT),
+            MasterStream(home, cfg),
+        )
+        for arm in args.arms
+    }
 
 
 def gains() -> dict:
@@ -602,21 +676,25 @@ def write_report(args: argparse.Namespace, log: Log, codes: dict, error: str | N
     """Analyse the bag into DIR/report.md and append the run log; returns the exit status."""
     out: Path = args.out
     report = out / "report.md"
-    bag = out / "bag"
+    bags = [b for b in run_bags(args) if (b / "metadata.yaml").is_file()]
+    missing = [b.name for b in run_bags(args) if b not in bags]
+    if bags and missing:
+        log(f"not recorded (no metadata.yaml): {', '.join(missing)}; analysing the rest")
     result = None
-    if (bag / "metadata.yaml").is_file():
+    if bags:
         from ckcm_ros.tools.analysis.cli import analyze_bag
 
         try:
             result = analyze_bag(
-                bag,
+                bags,
                 out,
                 plots=not args.no_plots,
                 params=config_dir() / "ckcm_params.yaml",
                 preamble=plant_lines(args),
             )
         except Exception as exc:  # the report must still say what happened
-            log(f"analysis of {bag} failed: {type(exc).__name__}: {exc}")
+            names = ", ".join(b.name for b in bags)
+            log(f"analysis of {names} failed: {type(exc).__name__}: {exc}")
     else:
         log("no recorded bag: the report holds the run log only")
     head = (

@@ -10,8 +10,8 @@ that the first sample equals ``center`` and the stream starts without a jump::
                                      A_rot sin(w t), A_rot sin(2 w t), A_rot sin(w t / 2))
 
 with w = 2 pi ``frequency``. Samples are stamped with the node's clock (the arm's simulated
-``/clock`` under ``use_sim_time``, so a run is repeatable) and published every 1 / ``rate`` seconds
-of that clock. Run it in an arm's namespace like a node::
+``/clock`` under ``use_sim_time``, so a run is repeatable), one every 1 / ``rate`` seconds of that
+clock (:class:`MasterStream`). Run it in an arm's namespace like a node::
 
     python -m ckcm_ros.tools.master_sim --ros-args -r __ns:=/left -r /clock:=/left/clock \
         -p use_sim_time:=true -p frame_prefix:=left/ -p rate:=500.0
@@ -87,49 +87,86 @@ PARAMS: tuple[Param, ...] = (
 )
 
 
-class MasterSimNode(CkcmNode):
-    """Publishes the master path on ``master/pose`` at ``rate``, stamped with the node clock."""
+class MasterStream:
+    """The master path sampled on a clock: one sample every ``1 / rate`` seconds of that clock.
 
-    def __init__(self, **kwargs) -> None:
-        super().__init__("master_sim", PARAMS, **kwargs)
-        c = self.cfg
-        self.center = (
-            np.array(c["center"], dtype=float)
-            if c["center"]
-            else CkcmModel(self.machine).home_pose()
-        )
-        self.pub = self.create_publisher(PoseStamped, "master/pose", qos.INPUT)
+    The samples are stamped on the cadence ``t0 + k / rate``, ``t0`` the clock's time at the
+    first; :meth:`samples` gives those that fell due since the last call. The node below calls it
+    on its timer, the demo on each arm's simulated clock, which it reads when it looks
+    (`ckcm_ros.tools.client.LatestClock`): then a call may cover several periods.
+    """
+
+    #: the most samples one call gives: after a longer gap only the newest are sent
+    MAX_BURST = 10
+
+    def __init__(self, center: np.ndarray, cfg: dict) -> None:
+        self.center = np.asarray(center, dtype=float)
+        self.cfg = cfg
+        self.period_ns = int(round(1e9 / cfg["rate"]))
         self.t0: int | None = None
+        self.next: int | None = None  # stamp of the next sample [ns]
         self.sent = 0
-        self.create_timer(1.0 / c["rate"], self.tick)
 
-    def summary(self) -> dict:
-        """Samples published so far."""
-        return {"sent": self.sent}
+    def samples(self, now: int) -> list[tuple[int, np.ndarray]]:
+        """The samples ``(stamp [ns], phi (6,))`` due at clock time ``now`` [ns], oldest first.
 
-    @guarded("timer")
-    def tick(self) -> None:
-        """Publish the path's pose at the node clock's time (nothing before the clock runs)."""
-        now = self.get_clock().now().nanoseconds
-        if now == 0:  # simulated clock not running yet
-            return
+        None before the clock runs (``now`` 0), nor twice for the same stamp.
+        """
+        if now <= 0:
+            return []
         if self.t0 is None:
-            self.t0 = now
+            self.t0 = self.next = now
+        assert self.next is not None
+        if now < self.next:
+            return []
+        k = (now - self.next) // self.period_ns  # periods past the next stamp
+        skip = max(0, k + 1 - self.MAX_BURST)
+        stamps = self.next + self.period_ns * np.arange(skip, k + 1, dtype=np.int64)
+        self.next = int(stamps[-1]) + self.period_ns
+        self.sent += len(stamps)
         c = self.cfg
-        phi = master_path(
-            np.array((now - self.t0) * 1e-9),
+        path = master_path(
+            (stamps - self.t0) * 1e-9,
             self.center,
             c["frequency"],
             c["fade"],
             tuple(c["scale"] * a for a in AMPLITUDE_POSITION),
             c["scale"] * AMPLITUDE_ROTATION,
         )
-        self.pub.publish(pose_stamped_to_msg(now, self.base_frame, phi))
-        self.sent += 1
+        return list(zip(stamps.tolist(), path, strict=True))
+
+
+def stream_config(**values) -> dict:
+    """The stream's parameters: the defaults of ``PARAMS``, then ``values``."""
+    return {p.name: p.default for p in PARAMS} | values
+
+
+class MasterSimNode(CkcmNode):
+    """Publishes the master path on ``master/pose`` at ``rate``, stamped with the node clock."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("master_sim", PARAMS, **kwargs)
+        c = self.cfg
+        center = np.array(c["center"], dtype=float) if c["center"] else None
+        if center is None:
+            center = CkcmModel(self.machine).home_pose()
+        self.stream = MasterStream(center, dict(c))
+        self.pub = self.create_publisher(PoseStamped, "master/pose", qos.INPUT)
+        self.create_timer(1.0 / c["rate"], self.tick)
+
+    def summary(self) -> dict:
+        """Samples published so far."""
+        return {"sent": self.stream.sent}
+
+    @guarded("timer")
+    def tick(self) -> None:
+        """Publish the samples due at the node clock's time (nothing before the clock runs)."""
+        for stamp, phi in self.stream.samples(self.get_clock().now().nanoseconds):
+            self.pub.publish(pose_stamped_to_msg(stamp, self.base_frame, phi))
 
     def destroy_node(self) -> None:
         """Say how many samples went out (the demo's log shows it)."""
-        print(f"master_sim: published {self.sent} master/pose samples", file=sys.stderr)
+        print(f"master_sim: published {self.stream.sent} master/pose samples", file=sys.stderr)
         super().destroy_node()
 
 

@@ -49,6 +49,7 @@ __all__ = [
     "config_dir",
     "node_command",
     "node_spec",
+    "rest_of_graph",
     "ros_env",
     "shared_node_parameters",
     "wait_for_line",
@@ -80,6 +81,16 @@ def wait_for_line(
         if not line and proc.poll() is not None:
             raise RuntimeError(f"{proc.args} exited: {proc.stderr.read()}")
     raise RuntimeError(f"no {word!r} from {proc.args} within {timeout} s")
+
+
+def rest_of_graph(arms: Sequence[str]) -> list[str]:
+    """``ckcm_recorder``'s topic options beside arms that record themselves (``ckcm_arm -o``).
+
+    Every topic except those the arms publish and record in-process: everything in their
+    namespaces but ``master/pose`` (the master arm's), and ``/diagnostics``.
+    """
+    names = "|".join(arms)
+    return ["-a", "-x", f"^/({names})/(?!master/pose$)|^/diagnostics$"]
 
 
 def bin_dir() -> Path:
@@ -209,10 +220,12 @@ class ProcessGroup:
         bindir: Path | None = None,
         config: Path | None = None,
         composed: bool = False,
+        options: Sequence[str] = (),
     ) -> list[Child]:
         """Start the nodes of one arm; ``params[node]`` adds ``-p`` overrides for that node.
 
-        ``composed``: one ``ckcm_arm`` process instead of one process per node.
+        ``composed``: one ``ckcm_arm`` process instead of one process per node, with ``options``
+        (``ckcm_arm``'s own, such as ``-o BAG``) before its ``--ros-args``.
         """
         params = params or {}
         if composed:
@@ -220,9 +233,11 @@ class ProcessGroup:
             return [
                 self.start(
                     f"{arm or 'root'}_{ARM_EXECUTABLE}",
-                    [str(Path(bindir or bin_dir()) / ARM_EXECUTABLE)] + spec.ros_args(),
+                    [str(Path(bindir or bin_dir()) / ARM_EXECUTABLE), *options] + spec.ros_args(),
                 )
             ]
+        if options:
+            raise ValueError("options are ckcm_arm's: they need composed=True")
         return [
             self.start(f"{arm or 'root'}_{n}", node_command(arm, n, params.get(n), bindir, config))
             for n in nodes

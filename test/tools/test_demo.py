@@ -1,10 +1,10 @@
 """ckcm_demo end to end (one arm, short teleop segment), and its command-line checks.
 
-The run is a real one: the three node processes, the recorder, the simulated master, the parameter
-services, the bag and its analysis. What is checked comes from the physics or from the run itself:
-in lockstep with the nominal model the platform follows the setpoint far below a millimetre, at
-rest the gravity feedforward equals the static load the model gives for the home pose, and the run
-log shows every mode of the traded control.
+The run is a real one: the composed arm's process, the recorder, the demo's master stream, the
+parameter services, the bags and their analysis. What is checked comes from the physics or from
+the run itself: in lockstep with the nominal model the platform follows the setpoint far below a
+millimetre, at rest the gravity feedforward equals the static load the model gives for the home
+pose, and the run log shows every mode of the traded control.
 """
 
 from __future__ import annotations
@@ -120,7 +120,9 @@ def test_demo_one_arm_end_to_end(ros_env, tmp_path):
     )
     assert "## Ellipse tracking: nominal and realistic plant side by side" in report
     assert "Tracking error" in report and "Loop timing" in report, report
-    assert (out / "bag" / "metadata.yaml").is_file()
+    # each composed arm recorded its own topics; the recorder the rest (the master streams)
+    for bag in ("bag", "bag_left", "bag_nominal"):
+        assert (out / bag / "metadata.yaml").is_file(), bag
     assert not [p for p in (out / "logs").glob("*.log") if "Traceback" in p.read_text()]
 
     summary = json.loads((out / "summary.json").read_text())
@@ -133,6 +135,8 @@ def test_demo_one_arm_end_to_end(ros_env, tmp_path):
     arm = summary["arms"]["/left"]
     tr = arm["tracking"]
     assert tr["matched"] > 500
+    # master/pose from the recorder's bag met the commands of the arm's own bag
+    assert arm["timing"]["master_to_command"]["matched"] > 100, arm["timing"]
     # the realistic plant: a heavier payload than the controller's model holds the platform below
     # the setpoint by about (extra weight) / (mass x Kp): far above round-off, far below a
     # millimetre
@@ -160,10 +164,10 @@ def test_demo_one_arm_end_to_end(ros_env, tmp_path):
         w["event"] == Event.STALE and w["node"].endswith("kinematics_node")
         for w in arm["events"]["warnings"]
     ), "stopping the master must be reported as a stale stream"
-    # Nothing is rejected but master poses that arrive stale: the simulated master is clocked by
-    # /clock and its samples reach the kinematics node some wall milliseconds later, which a
-    # lockstep simulation that runs faster than the wall clock turns into more than teleop_timeout
-    # of simulated time.
+    # Nothing is rejected but master poses that arrive stale: the demo stamps the master samples
+    # with the arm's clock as it last read it, and they reach the kinematics node some wall
+    # milliseconds later, which a lockstep simulation that runs faster than the wall clock can turn
+    # into more than teleop_timeout of simulated time.
     rejected = {k: v for k, v in arm["events"]["rejected"].items() if k != "master/pose"}
     assert not rejected, rejected
     master = arm["events"]["rejected"].get("master/pose", {"reasons": []})
