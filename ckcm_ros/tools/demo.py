@@ -5,8 +5,11 @@ Both slave arms, the paper's ellipse, a teleop segment, a recorded bag and a rep
     ckcm_demo --out DIR [--arms left right] [--task ellipse|teleop|both] [--vmax 0.17]
               [--duration S]
 
-Per arm it starts the three nodes as separate processes exactly as ``ros2 run`` would (see
-:mod:`ckcm_ros.tools.procs`), plus one ``ckcm_recorder -o DIR/bag -a`` for the whole graph, then
+Per arm it starts the three nodes composed in one ``ckcm_arm`` process (``--separate``: three
+processes) exactly as ``ros2 run`` would (see :mod:`ckcm_ros.tools.procs`). Each composed arm
+records its own topics in-process (``ckcm_arm -o DIR/bag_<arm>``) and one ``ckcm_recorder -o
+DIR/bag`` records the rest of the graph (:func:`~ckcm_ros.tools.procs.rest_of_graph`; with
+``--separate``, every topic), then
 
 1. **ellipse** (autonomous): ``mode := autonomous`` through the node's standard ``set_parameters``
    service, ``~/run_ellipse`` (std_srvs/Trigger) queues the paper's eq (55) ellipse at peak
@@ -25,12 +28,12 @@ load cells, and one step of command latency (`REALISTIC_PLANT`). Beside the arms
 noise, no latency: the exact-model check), so that the report puts both tracking figures side by
 side (``--no-check`` leaves it out). ``--nominal`` runs every arm on the nominal plant.
 
-stops every process (SIGINT, wait, escalate), and writes ``DIR/report.md`` with
-:func:`ckcm_ros.tools.analysis.cli.analyze_bag` (tracking error, peak actuator force per term, loop
-timing) plus the demo's own run log (and the figures as JSON in ``DIR/summary.json``). All ROS
-traffic stays on loopback (the Fast DDS profile ``config/fastdds_loopback.xml``,
-docs/networking.md) in the caller's ``ROS_DOMAIN_ID`` (57 if unset). Logs of every process are in
-``DIR/logs/``.
+Then it stops every process (SIGINT, wait, escalate), writes ``DIR/report.md`` from the bags read
+together with :func:`ckcm_ros.tools.analysis.cli.analyze_bag` (tracking error, peak actuator force
+per term, loop timing) plus the demo's own run log (and the figures as JSON in
+``DIR/summary.json``). All ROS traffic stays on loopback (the Fast DDS profile
+``config/fastdds_loopback.xml``, docs/networking.md) in the caller's ``ROS_DOMAIN_ID`` (57 if
+unset). Logs of every process are in ``DIR/logs/``.
 """
 
 from __future__ import annotations
