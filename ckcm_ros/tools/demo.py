@@ -146,8 +146,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         ap.error("--vmax must be in (0, 1] m/s")
     if not 0.0 < args.duration <= 600.0:
         ap.error("--duration must be in (0, 600] s")
-    if not 1.0 <= args.master_rate <= 10_000.0:  # master_sim's range of `rate`
-        ap.error("--master-rate must be in [1, 10000] Hz")
+    from ckcm_ros.tools.master_sim import PARAMS as MASTER_PARAMS
+
+    why = next(p for p in MASTER_PARAMS if p.name == "rate").validate(args.master_rate)
+    if why is not None:
+        ap.error(f"--master-rate: {why}")
     return args
 
 

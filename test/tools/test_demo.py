@@ -32,6 +32,7 @@ DEMO = Path(sys.executable).parent / "ckcm_demo"
         ["--out", "x", "--arms", "9x"],
         ["--out", "x", "--vmax", "0"],
         ["--out", "x", "--duration", "-1"],
+        ["--out", "x", "--master-rate", "0"],
         ["--out", "x", "--task", "dance"],
         [],
     ],
