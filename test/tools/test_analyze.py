@@ -420,3 +420,27 @@ def test_a_topic_in_two_bags_read_together_is_refused(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "in two of the bags" in err and "/left/setpoint" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_the_workers_end_beside_a_sigterm_handler_that_only_asks_to_stop(tmp_path):
+    """A node process's SIGTERM handler only asks its loop to stop; forked workers inherit it.
+
+    The pool still ends: its workers leave once the tasks are done, and are terminated with the
+    default action otherwise. (It waited for ever in a test run whose process had such a handler.)
+    Run in a child process, so that a hang fails the test instead of stopping the suite.
+    """
+    write_run(tmp_path / "run", namespaces=("/left", "/right"), steps=60)
+    code = (
+        "import signal, sys; from pathlib import Path;"
+        "from ckcm_ros.tools.analysis.cli import analyze_bag;"
+        "signal.signal(signal.SIGTERM, lambda *_: None);"
+        "out = analyze_bag(Path(sys.argv[1]), Path(sys.argv[2]), plots=False, workers=2);"
+        "print(sorted(out['arms']))"
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path / "run"), str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert res.returncode == 0 and res.stdout.strip() == "['/left', '/right']", res.stderr

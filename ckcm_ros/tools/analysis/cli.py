@@ -20,6 +20,7 @@ import json
 import multiprocessing
 import os
 import shutil
+import signal
 import sys
 import tempfile
 from collections.abc import Sequence
@@ -401,8 +402,15 @@ def analyze_bag(
         if workers <= 1:
             done = [job(None, progress)]
         else:  # forked: the children have every module already and send back the summaries only
-            with multiprocessing.get_context("fork").Pool(workers) as pool:
+            pool = multiprocessing.get_context("fork").Pool(workers, _worker_signals)
+            try:
                 done = pool.starmap(job, [([ns], False) for ns in namespaces], chunksize=1)
+                pool.close()  # the workers end on their own once the tasks are done
+            except BaseException:
+                pool.terminate()
+                raise
+            finally:
+                pool.join()
         out_dir.mkdir(parents=True, exist_ok=True)
         files = {
             ns: [Path(shutil.move(f, out_dir / f.name)) for f in fs]
@@ -422,6 +430,16 @@ def analyze_bag(
         "report": str(report),
         "plots": [str(f) for ns in sorted(files) for f in files[ns]],
     }
+
+
+def _worker_signals() -> None:
+    """A worker's signals: SIGTERM ends it (the pool's terminate), Ctrl-C is the parent's.
+
+    A fork inherits the parent's handlers: a node's SIGTERM handler (`ckcm_ros.ros.signals`) only
+    asks its spin loop to stop, and a pool waiting for its workers to end would wait for ever.
+    """
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _analyze_arms(
