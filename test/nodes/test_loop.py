@@ -357,8 +357,12 @@ def test_stale_actuator_state_hold_and_resume(rig):
         )
         assert stale[0]["level"] == DiagnosticStatus.ERROR
         time.sleep(0.3)
-        last_state = probe.box["actuator/state"][-1][1]
         hold = probe.box["actuator/command"][-1][1]
+        # the hold carries the stamp of the state it holds: the simulation's last, or the one
+        # before if the stop came between its sends of the last state to the probe and to the node
+        states = [m for _, m in list(probe.box["actuator/state"])]
+        last_state = by_stamp(probe.box["actuator/state"])[stamp(hold)]
+        assert stamp(last_state) in [stamp(m) for m in states[-2:]]
     finally:
         arm["actuator_sim_node"].resume()
     # the hold command: measured lengths, zero rate, forces that keep the measured pose at rest
