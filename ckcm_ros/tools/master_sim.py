@@ -110,7 +110,7 @@ class MasterStream:
     def samples(self, now: int) -> list[tuple[int, np.ndarray]]:
         """The samples ``(stamp [ns], phi (6,))`` due at clock time ``now`` [ns], oldest first.
 
-        None before the clock runs (``now`` 0), nor twice for the same stamp.
+        Empty before the clock runs (``now`` 0); no stamp comes twice.
         """
         if now <= 0:
             return []
@@ -147,9 +147,11 @@ class MasterSimNode(CkcmNode):
     def __init__(self, **kwargs) -> None:
         super().__init__("master_sim", PARAMS, **kwargs)
         c = self.cfg
-        center = np.array(c["center"], dtype=float) if c["center"] else None
-        if center is None:
-            center = CkcmModel(self.machine).home_pose()
+        center = (
+            np.array(c["center"], dtype=float)
+            if c["center"]
+            else CkcmModel(self.machine).home_pose()
+        )
         self.stream = MasterStream(center, dict(c))
         self.pub = self.create_publisher(PoseStamped, "master/pose", qos.INPUT)
         self.create_timer(1.0 / c["rate"], self.tick)
