@@ -38,6 +38,7 @@ True
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -131,11 +132,17 @@ class SetpointBuffer:
     The setpoint for a time is exact, extrapolated (constant acceleration for one period, then
     constant velocity) from the latest older one, a braking stop once the stream is older than the
     timeout, or None while the setpoint for that time is still due.
+
+    The period is the shortest gap between the buffered stamps: a stream that resumes after a gap
+    (its node stalled, its messages were dropped) keeps its own period. Taken from the last gap
+    alone, the period after a 50 ms stall would carry the latest setpoint's acceleration on for
+    50 ms, to 0.1 m/s beyond its speed.
     """
 
     def __init__(self, model: CkcmModel, a_max: float, keep: int = 16) -> None:
         self.model, self.a_max, self.keep = model, a_max, keep
-        self.setpoints: dict[int, Setpoint] = {}
+        self.setpoints: dict[int, Setpoint] = {}  # in stamp order (see `add`)
+        self._gaps: deque[int] = deque(maxlen=keep - 1)  # between consecutive buffered stamps
         self.period_ns: int | None = None
         self._brake: tuple[int, Brake] | None = (
             None  # (stamp of the setpoint it starts from, brake)
@@ -149,8 +156,9 @@ class SetpointBuffer:
         return self.setpoints[max(self.setpoints)] if self.setpoints else None
 
     def clear(self) -> None:
-        """Forget every setpoint and the braking stop."""
+        """Forget every setpoint and the braking stop (the period stays)."""
         self.setpoints.clear()
+        self._gaps.clear()
         self._brake = None
 
     def add(self, t: int, sp: Setpoint) -> bool:
@@ -160,15 +168,16 @@ class SetpointBuffer:
         """
         forward = True
         if self.setpoints:
-            latest = max(self.setpoints)
+            latest = next(reversed(self.setpoints))
             if t < latest:
                 self.clear()
                 forward = False
             elif t > latest:
-                self.period_ns = t - latest
-        self.setpoints[t] = sp
-        while len(self.setpoints) > self.keep:
-            del self.setpoints[min(self.setpoints)]
+                self._gaps.append(t - latest)  # the oldest gap leaves with the oldest setpoint
+                self.period_ns = min(self._gaps)
+        self.setpoints[t] = sp  # t is the latest: the keys stay in stamp order
+        if len(self.setpoints) > self.keep:
+            del self.setpoints[next(iter(self.setpoints))]
         return forward
 
     def lookup(self, t: int, timeout_ns: int, wait: bool = True) -> Lookup:

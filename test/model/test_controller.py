@@ -186,6 +186,31 @@ def test_extrapolation_accelerates_for_one_period_only(model):
     np.testing.assert_allclose(got.phi, phi1 + v1 * 0.05 + a * 1e-3 * (0.05 - 0.5e-3), atol=1e-12)
 
 
+def test_a_stream_that_resumes_after_a_gap_keeps_its_period(model):
+    """A 1 kHz stream that stalls for 50 ms, sends one more (accelerating) setpoint and stops.
+
+    The gap is not the stream's period: the extrapolation from that last setpoint accelerates for
+    1 ms, and the actuator rates of what follows (extrapolation, then the brake) stay within the
+    last setpoint's rates plus a_max x 1 ms, measured on the lengths themselves.
+    """
+    buf = law.SetpointBuffer(model, model.params.a_max)
+    ms = 1_000_000
+    a = np.array([2.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    start = law.Setpoint(model.home_pose(), np.zeros(6), a)
+    for k in range(10):
+        assert buf.add(k * ms, start.extrapolate(k * 1e-3))
+    last = start.extrapolate(0.059)
+    assert buf.add(59 * ms, last)
+    assert buf.period_ns == ms
+    found = [buf.lookup(t, 100 * ms, wait=False).setpoint for t in range(59 * ms, 459 * ms, ms)]
+    lengths = np.array([model.inverse_kinematics(sp.phi) for sp in found])
+    rates = np.abs(np.diff(lengths, axis=0)) / 1e-3
+    last_rates = np.abs(model.actuator_velocities(last.phi, last.phid))
+    bound = last_rates.max() + model.params.a_max * 1e-3
+    assert rates.max() <= bound * 1.01, (rates.max(), bound)
+    assert rates[-1].max() < 1e-9  # braked to rest
+
+
 def test_a_time_before_every_setpoint_is_not_extrapolated_far_back(model):
     """A measured state older than the whole setpoint stream (the stream is ahead of it).
 
