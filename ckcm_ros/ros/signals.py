@@ -10,6 +10,11 @@ shut down, a bag closed), and the process ends at once with its status: the inte
 teardown of numpy, numba and rclpy would take another 0.3 s on an idle machine and more than 1 s
 on a loaded one, beyond the 2 s a stop may take. This module imports nothing heavy.
 
+SIGUSR1 writes the Python stack of every thread to stderr and the process goes on
+(:mod:`faulthandler`, from the signal handler itself, so it works while the main thread is stuck in
+C code): ``ckcm_ros.tools.procs`` sends it to a child that a stop left running, before it kills
+the child, so that the child's log says where it hung.
+
 What remains uncovered is the interpreter's own start, before the first line of the entry point
 (about 45 ms from the exec on an idle machine, most of it the site packages): Python's default
 actions apply there (SIGINT: killed by the signal, or a KeyboardInterrupt traceback once Python's
@@ -18,6 +23,7 @@ own handler is in; SIGTERM: killed by the signal).
 
 from __future__ import annotations
 
+import faulthandler
 import importlib
 import os
 import signal
@@ -26,6 +32,8 @@ from typing import NoReturn
 
 #: Signals that end a node: Ctrl-C and SIGTERM.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: The signal that makes a process write the stacks of its threads to stderr.
+STACKS_SIGNAL = signal.SIGUSR1
 
 
 class StopState:
@@ -57,9 +65,13 @@ def exit_now(status: int) -> NoReturn:
 
 
 def install() -> None:
-    """Make `stop_quietly` the handler of every stop signal (call from the main thread)."""
+    """Make `stop_quietly` the handler of every stop signal, and `STACKS_SIGNAL` dump the stacks.
+
+    Call from the main thread.
+    """
     for sig in STOP_SIGNALS:
         signal.signal(sig, stop_quietly)
+    faulthandler.register(STACKS_SIGNAL, all_threads=True)
 
 
 def start(module: str) -> NoReturn:

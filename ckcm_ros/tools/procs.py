@@ -21,6 +21,7 @@ from collections.abc import Iterable, Mapping, MutableMapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ckcm_ros.ros.signals import STACKS_SIGNAL
 from ckcm_ros.ros.startup import (
     ARM_EXECUTABLE,
     EXECUTABLES,
@@ -47,6 +48,7 @@ __all__ = [
     "bin_dir",
     "composed_spec",
     "config_dir",
+    "kill_hung",
     "node_command",
     "node_spec",
     "rest_of_graph",
@@ -180,9 +182,40 @@ class Child:
         return "\n".join(self.log.read_text(errors="replace").splitlines()[-lines:])
 
 
+#: How long a hung child gets to write its stacks (`STACKS_SIGNAL`) before it is killed.
+STACKS_GRACE = 1.0
+
+
+def signal_and_wait(procs: Iterable[subprocess.Popen], sig: int, wait: float) -> None:
+    """Send ``sig`` to those of ``procs`` still running; wait up to ``wait`` s for them to end."""
+    running = [p for p in procs if p.poll() is None]
+    for p in running:
+        try:
+            p.send_signal(sig)
+        except ProcessLookupError:  # ended in between
+            pass
+    deadline = time.monotonic() + wait
+    for p in running:
+        try:
+            p.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            pass
+
+
+def kill_hung(procs: Iterable[subprocess.Popen]) -> None:
+    """Kill those of ``procs`` that a stop left running, after they wrote their threads' stacks.
+
+    A ckcm_ros executable writes them to its stderr on `STACKS_SIGNAL`
+    (:mod:`ckcm_ros.ros.signals`), so the log of a process that hung says where.
+    """
+    procs = list(procs)
+    signal_and_wait(procs, STACKS_SIGNAL, STACKS_GRACE)
+    signal_and_wait(procs, signal.SIGKILL, 3.0)
+
+
 @dataclass
 class ProcessGroup:
-    """Children started together and stopped together: SIGINT, wait, then SIGTERM, then SIGKILL."""
+    """Children started together and stopped together: SIGINT, wait, SIGTERM, then `kill_hung`."""
 
     env: dict[str, str]
     log_dir: Path | None = None
@@ -255,21 +288,9 @@ class ProcessGroup:
         Returns their exit codes.
         """
         todo = list(reversed(self.children)) if children is None else list(children)
-        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
-            running = [c for c in todo if c.alive]
-            if not running:
-                break
-            for c in running:
-                try:
-                    c.proc.send_signal(sig)
-                except ProcessLookupError:
-                    pass
-            deadline = time.monotonic() + wait
-            for c in running:
-                try:
-                    c.proc.wait(max(0.0, deadline - time.monotonic()))
-                except subprocess.TimeoutExpired:
-                    pass
+        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0)):
+            signal_and_wait([c.proc for c in todo], sig, wait)
+        kill_hung([c.proc for c in todo])
         return {c.name: c.proc.returncode for c in todo}
 
     def __enter__(self) -> ProcessGroup:

@@ -27,7 +27,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile
 
 from ckcm_ros.ros import qos
-from ckcm_ros.tools.procs import EXECUTABLES, composed_spec
+from ckcm_ros.tools.procs import EXECUTABLES, composed_spec, kill_hung
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -94,8 +94,7 @@ class Proc:
             try:
                 self.popen.wait(timeout)
             except subprocess.TimeoutExpired:
-                self.popen.kill()
-                self.popen.wait()
+                kill_hung([self.popen])  # its stacks in the log, then SIGKILL
         self.log.close()
         return self.popen.returncode
 

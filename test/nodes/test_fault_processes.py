@@ -31,6 +31,7 @@ from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.ros import convert as cv
 from ckcm_ros.ros import qos
 from ckcm_ros.ros.vocabulary import Event, Mode
+from ckcm_ros.tools.procs import kill_hung
 
 from .harness import (
     CONFIG,
@@ -72,9 +73,10 @@ def _check_stop(popen: subprocess.Popen, log: Path, sig: int, sent: float, momen
     try:
         rc = popen.wait(max(0.0, sent + 10.0 - time.monotonic()))
     except subprocess.TimeoutExpired as err:
-        popen.kill()
-        popen.wait()
-        raise AssertionError(f"no exit within 10 s of {name} {moment}") from err
+        kill_hung([popen])
+        raise AssertionError(
+            f"no exit within 10 s of {name} {moment}; its stacks:\n{log.read_text()[-4000:]}"
+        ) from err
     took = time.monotonic() - sent
     text = log.read_text()
     assert rc == 0, f"rc {rc} after {name} {moment}:\n{text[-2000:]}"
@@ -190,6 +192,40 @@ def test_stop_signal_at_random_moments_of_start_up(name, ros_env, tmp_path):
         if bag.exists():
             assert (bag / "metadata.yaml").exists(), f"a bag without metadata after stop {k}"
             shutil.rmtree(bag)
+
+
+def test_the_stacks_signal_writes_every_threads_stack_and_the_node_goes_on(ros_env, tmp_path):
+    """SIGUSR1 (what a stop that hangs gets before SIGKILL): the stacks in the log, no exit.
+
+    Sent until the stacks show the thread of the take loop, which the node starts once it spins.
+    """
+    from ckcm_ros.ros.signals import STACKS_SIGNAL
+
+    name, yaml = "kinematics_node", dict(NODE_YAMLS)["kinematics_node"]
+    log = tmp_path / f"{name}.log"
+    with open(log, "w") as out:
+        popen = subprocess.Popen(
+            [exe(name), "--ros-args", *node_args(node_yaml=yaml)],
+            env=ros_env,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+        )
+        try:
+            _wait(lambda: "started in mode" in log.read_text(), 30, "the node to start")
+
+            def dumped() -> bool:
+                assert popen.poll() is None, log.read_text()[-2000:]
+                popen.send_signal(STACKS_SIGNAL)
+                return "take_loop.py" in log.read_text()
+
+            wait_until(dumped, 30, "the take loop's stack in the log", poll=0.2)
+            text = log.read_text()
+            assert "Current thread 0x" in text and "Thread 0x" in text, text[-2000:]
+            assert popen.poll() is None, text[-2000:]
+            popen.send_signal(signal.SIGINT)
+            assert popen.wait(10) == 0, log.read_text()[-2000:]
+        finally:
+            kill_hung([popen])
 
 
 @pytest.fixture
