@@ -49,7 +49,7 @@ from ckcm_ros.ros.parameters import (
     declare,
     validate_changes,
 )
-from ckcm_ros.ros.signals import StopState
+from ckcm_ros.ros.signals import StopState, ros_released
 from ckcm_ros.ros.take_loop import TakeLoop
 from ckcm_ros.ros.vocabulary import Event
 
@@ -573,4 +573,5 @@ def run(
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
+        ros_released()
     return status

@@ -10,6 +10,13 @@ shut down, a bag closed), and the process ends at once with its status: the inte
 teardown of numpy, numba and rclpy would take another 0.3 s on an idle machine and more than 1 s
 on a loaded one, beyond the 2 s a stop may take. This module imports nothing heavy.
 
+A process that a stop signal reached while it spins and that is still running STOP_DEADLINE
+seconds later writes the Python stack of every thread to stderr and ends with status 1
+(:func:`faulthandler.dump_traceback_later`, a watchdog thread of its own that needs no Python
+code to run): a stop that hangs somewhere in the shutdown of rclpy or DDS still ends, and says
+where. :func:`ckcm_ros.ros.node.run` lifts the deadline (`ros_released`) once everything ROS is
+released, so that closing a bag afterwards is not cut short.
+
 SIGUSR1 writes the Python stack of every thread to stderr and the process goes on
 (:mod:`faulthandler`, from the signal handler itself, so it works while the main thread is stuck in
 C code): ``ckcm_ros.tools.procs`` sends it to a child that a stop left running, before it kills
@@ -34,6 +41,8 @@ from typing import NoReturn
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 #: The signal that makes a process write the stacks of its threads to stderr.
 STACKS_SIGNAL = signal.SIGUSR1
+#: Longest a process may take to end after a stop signal reached its spin loop [s].
+STOP_DEADLINE = 5.0
 
 
 class StopState:
@@ -48,10 +57,18 @@ def stop_quietly(signum, frame) -> None:
 
     Before the spin loop runs nothing needs cleaning up, and an exception could be swallowed where
     the signal lands (a ``__del__``, a library's compile step): the process ends with ``os._exit``.
+    Once it runs, the first stop signal starts the STOP_DEADLINE watchdog.
     """
-    StopState.requested = True
     if not StopState.spinning:
         exit_now(0)
+    if not StopState.requested:  # the first stop signal starts the deadline
+        faulthandler.dump_traceback_later(STOP_DEADLINE, exit=True)
+    StopState.requested = True
+
+
+def ros_released() -> None:
+    """Everything ROS is released: the STOP_DEADLINE watchdog, if a stop started it, is lifted."""
+    faulthandler.cancel_dump_traceback_later()
 
 
 def exit_now(status: int) -> NoReturn:
