@@ -44,6 +44,9 @@ last ``reached`` event; teleop = the ``--seconds`` after a 1.5 s warm-up):
   that got a command;
 * tracking: |p_setpoint - p_pose| at equal header stamps (setpoint for t_k against the pose
   measured at t_k), RMS and peak, for the steps of the window;
+* commanded jumps: the commanded lengths' steps from one command stamp to the next against
+  ``ckcm.v_max`` over the stamps' interval (``analysis.metrics.length_steps``: a step beyond
+  1.05 x v_max is a jump), peak ratio and count;
 * losses: topics that are published once per step (``actuator/state``, ``platform/pose``,
   ``clock``) must show consecutive stamps (multiples of dt) from their first to their last recorded
   message: every missing multiple is a message published and not recorded; plus the recorder's own
@@ -80,6 +83,7 @@ from pathlib import Path
 import numpy as np
 
 from ckcm_ros.ros.vocabulary import Event, Mode
+from ckcm_ros.tools.analysis.metrics import length_steps
 
 DOMAIN = int(os.environ.get("BENCH_RT_DOMAIN", "91"))
 
@@ -128,7 +132,7 @@ def _stamp_ns(msg) -> int:
 class _Series:
     """One topic in file order.
 
-    Header stamps, publish times and (for poses) positions and quaternions.
+    Header stamps, publish times, for poses positions and quaternions, for commands the lengths.
     """
 
     def __init__(self) -> None:
@@ -137,6 +141,7 @@ class _Series:
         self.log: list[int] = []
         self.xyz: list[tuple] = []
         self.quat: list[tuple] = []
+        self.lengths: list[tuple] = []
 
     def arrays(self) -> dict:
         return {
@@ -145,6 +150,7 @@ class _Series:
             "log": np.asarray(self.log, dtype=np.int64),
             "xyz": np.asarray(self.xyz, dtype=float).reshape(-1, 3),
             "quat": np.asarray(self.quat, dtype=float).reshape(-1, 4),
+            "lengths": np.asarray(self.lengths, dtype=float) if self.lengths else np.zeros((0, 6)),
         }
 
 
@@ -156,6 +162,7 @@ def _first_by_stamp(s: dict) -> dict:
             "pub": s["pub"],
             "xyz": s["xyz"],
             "quat": s["quat"],
+            "lengths": s["lengths"],
             "repeats": 0,
         }
     order = np.lexsort((s["pub"], s["stamp"]))
@@ -166,6 +173,7 @@ def _first_by_stamp(s: dict) -> dict:
     out = {"stamp": s["stamp"][idx], "pub": s["pub"][idx], "repeats": int(st.size - idx.size)}
     out["xyz"] = s["xyz"][idx] if len(s["xyz"]) == len(s["stamp"]) else np.zeros((0, 3))
     out["quat"] = s["quat"][idx] if len(s["quat"]) == len(s["stamp"]) else np.zeros((0, 4))
+    out["lengths"] = s["lengths"][idx] if len(s["lengths"]) == len(s["stamp"]) else np.zeros(0)
     return out
 
 
@@ -225,6 +233,8 @@ def read_bag(
                     p, q = msg.pose.position, msg.pose.orientation
                     s.xyz.append((p.x, p.y, p.z))
                     s.quat.append((q.x, q.y, q.z, q.w))
+                elif topic.endswith("/actuator/command"):
+                    s.lengths.append(tuple(msg.position))
     return (
         {k: v.arrays() for k, v in series.items()},
         counts,
@@ -262,13 +272,14 @@ def _quat_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return 2.0 * np.arccos(np.clip(np.abs(np.einsum("ni,ni->n", an, bn)), 0.0, 1.0))
 
 
-def _window_figures(ns: str, ser: dict, t0: int, t1: int, dt: int) -> dict:
+def _window_figures(ns: str, ser: dict, t0: int, t1: int, dt: int, v_max: float) -> dict:
     """The loop figures of arm ``ns`` for the steps first published in [t0, t1] (wall ns)."""
     empty = {
         "stamp": np.zeros(0, np.int64),
         "pub": np.zeros(0, np.int64),
         "xyz": np.zeros((0, 3)),
         "quat": np.zeros((0, 4)),
+        "lengths": np.zeros(0),
         "log": np.zeros(0, np.int64),
     }
     state = _first_by_stamp(ser.get(f"{ns}/actuator/state", empty))
@@ -304,6 +315,11 @@ def _window_figures(ns: str, ser: dict, t0: int, t1: int, dt: int) -> dict:
         np.count_nonzero(~np.isin(cmd["stamp"][csel], state["stamp"]))
     )
     out["command_repeats"] = cmd["repeats"]
+    # commanded jumps: length steps from one command stamp to the next beyond v_max
+    if cmd["lengths"].size:
+        out["command_step_ratio"], out["command_jumps"] = length_steps(
+            cmd["stamp"][csel], cmd["lengths"][csel], v_max
+        )
     # latency state(t_k) -> command(t_k), publish_time to publish_time
     ci = np.searchsorted(cmd["stamp"], st[has])
     lat = (cmd["pub"][ci] - st_pub[has]) * 1e-6
@@ -351,6 +367,10 @@ def analyze(bag_dir, windows: Sequence[dict] | None = None) -> dict:
          "topics": {topic: {"count": n, "metadata_count": m}},
          "recorder_drops": "0", "lost_total": n}
     """
+    from ckcm_ros.model import CkcmParams
+    from ckcm_ros.tools.procs import config_dir
+
+    v_max = CkcmParams.from_yaml(config_dir() / "ckcm_params.yaml").v_max
     bags = bags_of(bag_dir)
     ser, counts, pubs = read_bag(bags)
     mds = [_metadata(b) or {} for b in bags]
@@ -379,7 +399,7 @@ def analyze(bag_dir, windows: Sequence[dict] | None = None) -> dict:
             ]
         for w in wins:
             arm["windows"][w["task"]] = _window_figures(
-                ns, ser, int(w["t0_ns"]), int(w["t1_ns"]), dt
+                ns, ser, int(w["t0_ns"]), int(w["t1_ns"]), dt, v_max
             )
         for rel in EVERY_STEP:
             topic = f"{ns}/{rel}"
@@ -870,6 +890,13 @@ def markdown(res: dict, cpu: dict, meta: dict) -> str:
                     None
                     if "tracking_rms_um" not in w
                     else w["tracking_rms_um"] <= TARGETS["tracking_rms_um"],
+                ),
+                (
+                    "commanded jumps (length step beyond 1.05 x v_max over its interval); peak "
+                    "step / (v_max x interval)",
+                    "0",
+                    f"{w.get('command_jumps', 'n/a')}; {_f(w.get('command_step_ratio'))}",
+                    None if "command_jumps" not in w else w["command_jumps"] == 0,
                 ),
             ]
             row_cpu = cpu.get(task, {})

@@ -43,8 +43,12 @@ def _status(name, event, level=0, **values):
     )
 
 
-def write_run(bag: Path, namespaces=("/left",), steps=300, overspeed=False) -> dict:
-    """A recorded run per arm namespace; returns what was injected."""
+def write_run(bag: Path, namespaces=("/left",), steps=300, overspeed=False, jump=False) -> dict:
+    """A recorded run per arm namespace; returns what was injected.
+
+    ``overspeed``: one commanded speed over v_max; ``jump``: one commanded length off the path by
+    twice what v_max covers in a step (a jump there and one back).
+    """
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
     model = CkcmModel(CkcmParams.paper())
@@ -56,6 +60,9 @@ def write_run(bag: Path, namespaces=("/left",), steps=300, overspeed=False) -> d
     if overspeed:
         speeds = speeds.copy()
         speeds[steps // 2, 2] = 0.5  # one command over v_max on act3
+    if jump:
+        lengths = lengths.copy()
+        lengths[steps // 3, 4] += 2.0 * model.params.v_max * (t[1] - t[0])
     split = model.actuator_forces(phi, phid, phidd)
     # measured pose: setpoint shifted by POS_ERR along (1,1,1)/sqrt3, rotated by ANG_ERR about base
     # z
@@ -140,6 +147,7 @@ def test_tracking_limits_forces_events_timing(tmp_path):
     assert cmd["length_max_m"] == pytest.approx(inj["lengths"].max())
     assert cmd["speed_peak_mps"] == pytest.approx(np.abs(inj["speeds"]).max())
     assert cmd["speed_violations"] == 0 and cmd["stroke_violations"] == 0
+    assert cmd["length_jumps"] == 0 and 0.0 < cmd["length_step_ratio"] < 1.0
     fs = arm["forces"]
     assert len(fs["table"]) == 5
     first = fs["table"][0]
@@ -174,11 +182,14 @@ def test_tracking_limits_forces_events_timing(tmp_path):
 
 
 def test_two_arms_and_violation(tmp_path):
-    write_run(tmp_path / "run", namespaces=("/left", "/right"), steps=120, overspeed=True)
+    write_run(
+        tmp_path / "run", namespaces=("/left", "/right"), steps=120, overspeed=True, jump=True
+    )
     out = analyze_bag(tmp_path / "run", tmp_path / "out", plots=False)
     assert sorted(out["arms"]) == ["/left", "/right"]
     for arm in out["arms"].values():
         assert arm["actuators"]["command"]["speed_violations"] == 1
+        assert arm["actuators"]["command"]["length_jumps"] == 2  # there and back
         assert arm["actuators"]["command"]["speed_peak_mps"] == pytest.approx(0.5)
     assert not list((tmp_path / "out").glob("*.png"))
 

@@ -57,7 +57,7 @@ def _write_bag(path: Path, split: bool = False) -> None:
 
     * actuator/state for every step except k = 50 (a loss), published at T0 + 2 ms k;
     * actuator/command for even k, published 0.3 ms after its state (k = 10 twice, the repeat 1 ms
-      later);
+      later), every length 0.8 m but act1's for k = 30, 1 mm longer (so is that state's);
     * setpoint at x = 0.1 for every k, platform/pose at x = 0.1 + 1 um, for every k (even 50).
     """
     from mcap_ros2.writer import Writer
@@ -95,7 +95,7 @@ def _write_bag(path: Path, split: bool = False) -> None:
         return {
             "header": hdr(k),
             "name": [f"act{i}" for i in range(1, 7)],
-            "position": [0.8] * 6,
+            "position": [0.8 + (1e-3 if k == 30 else 0.0)] + [0.8] * 5,  # 30: a jump
             "velocity": [0.0] * 6,
             "effort": [0.0] * 6,
         }
@@ -193,6 +193,10 @@ def test_analyze_synthetic_bag(tmp_path, split):
     assert w["tracking_pairs"] == 99  # pose 50 has no state in the window
     assert w["tracking_rms_um"] == pytest.approx(1.0, rel=1e-6)
     assert w["tracking_peak_um"] == pytest.approx(1.0, rel=1e-6)
+    # the command for k = 30 1 mm off: a jump there and one back, each 1 mm over the 2 ms between
+    # the command stamps (v_max 0.17 m/s in config/ckcm_params.yaml)
+    assert w["command_jumps"] == 2
+    assert w["command_step_ratio"] == pytest.approx(1e-3 / (0.17 * 2e-3))
     assert w["skipped_steps"] == 1
     assert arm["losses"]["actuator/state"]["missing_stamps"] == 1
     assert arm["losses"]["platform/pose"]["missing_stamps"] == 0

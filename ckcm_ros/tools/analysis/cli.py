@@ -187,16 +187,18 @@ def _markdown(
         if rows:
             lines += [
                 "| topic | length min..max [m] | stroke margin [mm] | peak speed [m/s] (of limit) "
-                "| peak force [N] | violations stroke/speed/force |",
-                "|---|---|---|---|---|---|",
+                "| peak length step (of v_max x interval) | peak force [N] "
+                "| violations stroke/speed/force/jump |",
+                "|---|---|---|---|---|---|---|",
             ]
             for k in rows:
                 a = act[k]
                 lines.append(
                     f"| actuator/{k} | {a['length_min_m']:.4f}..{a['length_max_m']:.4f} | "
                     f"{a['stroke_margin_m'] * 1e3:.1f} | {a['speed_peak_mps']:.4f} "
-                    f"({a['speed_ratio']:.0%}) | {a['force_peak_N']:.1f} | "
-                    f"{a['stroke_violations']}/{a['speed_violations']}/{a['force_violations']} |"
+                    f"({a['speed_ratio']:.0%}) | {a['length_step_ratio']:.0%} | "
+                    f"{a['force_peak_N']:.1f} | {a['stroke_violations']}/{a['speed_violations']}/"
+                    f"{a['force_violations']}/{a['length_jumps']} |"
                 )
             lines.append("")
         else:

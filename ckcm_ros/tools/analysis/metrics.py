@@ -146,11 +146,33 @@ def tracking_by_mode(track: dict | None, modes: list, first_mode: str | None) ->
     return out
 
 
+#: A length may step by at most this times v_max over the interval of two stamps: the plant's own
+#: speed margin (``actuator_sim_node`` ``speed_margin``); beyond it the step is a jump.
+JUMP_MARGIN = 1.05
+
+
+def length_steps(stamp: np.ndarray, lengths: np.ndarray, v_max: float) -> tuple[float, int]:
+    """The peak of |length step| / (v_max x stamp interval) and the number of jumps.
+
+    Over consecutive samples whose stamps advance (a repeated stamp or a restarted clock gives no
+    interval). A jump is a step beyond JUMP_MARGIN x v_max over its interval (+ 1 nm).
+    """
+    dt = np.diff(stamp) * 1e-9
+    step = np.abs(np.diff(lengths, axis=0)).max(axis=1) if len(lengths) > 1 else np.zeros(0)
+    forward = dt > 0.0
+    if not np.any(forward):
+        return 0.0, 0
+    dt, step = dt[forward], step[forward]
+    jumps = int(np.count_nonzero(step > JUMP_MARGIN * v_max * dt + 1e-9))
+    return float(np.max(step / (v_max * dt))), jumps
+
+
 def limits(arm: ArmData, params: CkcmParams) -> dict:
     """Actuator lengths, speeds and forces against their limits.
 
     Those of ``actuator/command`` and ``actuator/state`` against the stroke [l_min, l_max], the
-    speed limit v_max and the force limit f_max.
+    speed limit v_max and the force limit f_max; and their length steps from one stamp to the next
+    against v_max (`length_steps`: a commanded jump).
     """
     out = {}
     for key in ("command", "state"):
@@ -158,6 +180,7 @@ def limits(arm: ArmData, params: CkcmParams) -> dict:
         if s is None:
             continue
         pos, vel, eff = s.values["position"], s.values["velocity"], s.values["effort"]
+        step_ratio, jumps = length_steps(s.stamp, pos, params.v_max)
         out[key] = {
             "samples": len(s),
             "length_min_m": float(pos.min()),
@@ -171,6 +194,8 @@ def limits(arm: ArmData, params: CkcmParams) -> dict:
             "speed_violations": int(
                 np.count_nonzero((np.abs(vel) > params.v_max * (1 + 1e-9)).any(axis=1))
             ),
+            "length_step_ratio": step_ratio,
+            "length_jumps": jumps,
             "force_peak_N": float(np.abs(eff).max()),
             "force_violations": int(
                 np.count_nonzero((np.abs(eff) > params.f_max * (1 + 1e-9)).any(axis=1))
