@@ -54,6 +54,16 @@ _ZERO6 = np.zeros(6)
 STABILITY_MARGIN = 0.5
 #: no mid-step prediction over control periods longer than this (a stalled or jumping stream)
 MAX_PREDICTION_NS = 100_000_000
+#: a blend's own peak actuator speed and acceleration, as fractions of v_max and a_max (`Blend`)
+BLEND_SPEED = 0.1
+BLEND_ACCEL = 0.5
+#: a blend ends this many of its time constants after the switch (offset below 1e-7 of its start)
+BLEND_SPAN = 20.0
+#: an answer is carried forward to the next one only over this gap (longer: no command between)
+MAX_CARRY_NS = 20_000_000
+#: consecutive answers h apart may differ from the carried one by this x a_max h^2 in pose and
+#: x a_max h in rate (pose units: m and rad) before the new one is blended in
+CARRY_TOLERANCE = 4.0
 #: a measured actuator length may lie this far beyond a stroke end (a length sensor's error at an
 #: end-stop) [m]; the other workspace limits of a measured pose are strict
 STROKE_SLACK = 1e-4
@@ -114,6 +124,66 @@ class Brake:
         return Setpoint(p0 + v0 * s + 0.5 * decel * s * s, v0 + decel * s, decel)
 
 
+@dataclass(frozen=True)
+class Blend:
+    """The offset of a stream's answers from the answer carried over its switch, decaying to 0.
+
+    When the setpoint for a time comes from another source than the answer before it (a stream
+    that resumes after the buffer extrapolated or braked, one that restarted), the two disagree,
+    and switching at once would command a jump. The answer is the new one plus an offset that
+    starts at the difference (pose ``o`` and rate ``v``) and decays critically damped:
+
+        offset(s) = (o + (v + o / tau) s) exp(-s / tau),
+
+    so that pose and rate stay continuous. ``tau`` keeps the offset's own peak actuator speed
+    (``o / (tau e)`` in length, eq 26) within BLEND_SPEED x v_max and its acceleration (at most
+    ``o / tau^2 + 2 v / tau``, o and v in actuator lengths and rates) within BLEND_ACCEL x a_max.
+    A stall of 30 ms in a move at 0.9 a_max leaves the answers 0.8 mm and 0.05 m/s behind the
+    stream: tau is then about 0.1 s, and the answers are back on it within about 1.5 s.
+    """
+
+    t0_ns: int
+    o: Array
+    v: Array
+    tau: float
+
+    @classmethod
+    def of(
+        cls,
+        model: CkcmModel,
+        t0_ns: int,
+        carried: Setpoint,
+        new: Setpoint,
+        v_max: float,
+        a_max: float,
+    ) -> Blend:
+        """The blend at t0_ns from the answer ``new`` back to ``carried`` (both for t0_ns)."""
+        o = carried.phi - new.phi
+        o[3:] = wrap_angle(o[3:])
+        l_c, ld_c = model.actuator_state(carried.phi, carried.phid)
+        l_n, ld_n = model.actuator_state(new.phi, new.phid)
+        dl, dld = float(np.max(np.abs(l_c - l_n))), float(np.max(np.abs(ld_c - ld_n)))
+        k = BLEND_ACCEL * a_max  # o / tau^2 + 2 v / tau <= k:
+        tau = max(dl / (BLEND_SPEED * v_max * np.e), (dld + np.sqrt(dld * dld + k * dl)) / k, 1e-3)
+        return cls(t0_ns, o, carried.phid - new.phid, float(tau))
+
+    def done(self, t_ns: int) -> bool:
+        """True once the offset is negligible (BLEND_SPAN time constants after the switch)."""
+        return (t_ns - self.t0_ns) * 1e-9 > BLEND_SPAN * self.tau
+
+    def apply(self, t_ns: int, sp: Setpoint) -> Setpoint:
+        """The setpoint ``sp`` for t_ns with the offset added (pose, rate and acceleration)."""
+        s = (t_ns - self.t0_ns) * 1e-9
+        k = 1.0 / self.tau
+        c = self.v + self.o * k
+        e = np.exp(-s * k)
+        return Setpoint(
+            sp.phi + (self.o + c * s) * e,
+            sp.phid + (self.v - c * (s * k)) * e,
+            sp.phidd + (c * (s * k * k) - (c + self.v) * k) * e,
+        )
+
+
 @dataclass(slots=True)
 class Lookup:
     """What `SetpointBuffer.lookup` found for a time.
@@ -137,16 +207,28 @@ class SetpointBuffer:
     (its node stalled, its messages were dropped) keeps its own period. Taken from the last gap
     alone, the period after a 50 ms stall would carry the latest setpoint's acceleration on for
     50 ms, to 0.1 m/s beyond its speed.
+
+    Consecutive answers never jump: the last answer, carried forward at its acceleration, is what
+    the next one must agree with (to CARRY_TOLERANCE x a_max x dt^2 in pose, x a_max x dt in
+    rate). One that does not (the stream resumed after the buffer extrapolated through a stall,
+    or braked) is blended in from the carried answer (`Blend`). From one of the stream's own
+    setpoints to the next nothing is checked: the stream's continuity is its node's.
     """
 
-    def __init__(self, model: CkcmModel, a_max: float, keep: int = 16) -> None:
+    def __init__(
+        self, model: CkcmModel, a_max: float, keep: int = 16, v_max: float | None = None
+    ) -> None:
         self.model, self.a_max, self.keep = model, a_max, keep
+        self.v_max = model.params.v_max if v_max is None else v_max
         self.setpoints: dict[int, Setpoint] = {}  # in stamp order (see `add`)
         self._gaps: deque[int] = deque(maxlen=keep - 1)  # between consecutive buffered stamps
         self.period_ns: int | None = None
         self._brake: tuple[int, Brake] | None = (
             None  # (stamp of the setpoint it starts from, brake)
         )
+        self._answer: tuple[int, Setpoint] | None = None  # the last answer and its time
+        self._exact = False  # the last answer was the stream's own setpoint, unblended
+        self.blend: Blend | None = None
 
     def __bool__(self) -> bool:
         return bool(self.setpoints)
@@ -156,10 +238,13 @@ class SetpointBuffer:
         return self.setpoints[max(self.setpoints)] if self.setpoints else None
 
     def clear(self) -> None:
-        """Forget every setpoint and the braking stop (the period stays)."""
+        """Forget the setpoints, the brake, the last answer and its blend (not the period)."""
         self.setpoints.clear()
         self._gaps.clear()
         self._brake = None
+        self._answer = None
+        self._exact = False
+        self.blend = None
 
     def add(self, t: int, sp: Setpoint) -> bool:
         """Store the setpoint stamped t; False if t is older than the latest.
@@ -181,7 +266,7 @@ class SetpointBuffer:
         return forward
 
     def lookup(self, t: int, timeout_ns: int, wait: bool = True) -> Lookup:
-        """The setpoint for time t.
+        """The setpoint for time t, blended in from the last answer if the two disagree.
 
         ``wait``: return None while the setpoint stamped t is due (a full period after the latest),
         rather than extrapolate. A time before every setpoint (the stream is ahead of the measured
@@ -189,6 +274,52 @@ class SetpointBuffer:
         back; further back none (``wait``) or the earliest setpoint as it is: extrapolated back
         over a long gap, a setpoint leaves the workspace or overflows.
         """
+        found = self._find(t, timeout_ns, wait)
+        raw = found.setpoint
+        if raw is None:
+            return found
+        exact = raw is self.setpoints.get(t)
+        if exact and self._exact:  # the stream from one of its setpoints to the next: its own
+            self._answer = (t, raw)
+            return found
+        sp = raw
+        if self.blend is not None:
+            if self.blend.done(t):
+                self.blend = None
+            else:
+                sp = self.blend.apply(t, raw)
+        carried = self._carried(t)
+        if carried is not None and self._disagree(*carried, sp):
+            self.blend = Blend.of(self.model, t, carried[0], raw, self.v_max, self.a_max)
+            sp = self.blend.apply(t, raw)  # the carried pose and rate
+        self._answer = (t, sp)
+        self._exact = exact and self.blend is None
+        return Lookup(sp, found.stale)
+
+    def _carried(self, t: int) -> tuple[Setpoint, float] | None:
+        """The last answer carried forward to t at its acceleration, and over how long [s].
+
+        None if there is no answer within MAX_CARRY_NS before t.
+        """
+        if self._answer is None:
+            return None
+        t1, sp = self._answer
+        if not 0 < t - t1 <= MAX_CARRY_NS:
+            return None
+        h = (t - t1) * 1e-9
+        return sp.extrapolate(h), h
+
+    def _disagree(self, carried: Setpoint, h: float, sp: Setpoint) -> bool:
+        """True if ``sp`` is not what the carried answer explains h [s] on (see the class)."""
+        d = carried.phi - sp.phi
+        d[3:] = wrap_angle(d[3:])
+        tol = CARRY_TOLERANCE * self.a_max * h
+        return bool(
+            np.max(np.abs(d)) > tol * h + 1e-12 or np.max(np.abs(carried.phid - sp.phid)) > tol
+        )
+
+    def _find(self, t: int, timeout_ns: int, wait: bool) -> Lookup:
+        """The stream's own setpoint for t (`lookup` without the blend)."""
         sp = self.setpoints.get(t)
         if sp is not None:
             return Lookup(sp)

@@ -213,7 +213,9 @@ class InverseDynamicsNode(CkcmNode):
         if reason is not None:
             self.config_error(reason)
         self._build_model()
-        self.setpoints = SetpointBuffer(self.model, self.machine.a_max, _KEEP_SETPOINTS)
+        self.setpoints = SetpointBuffer(
+            self.model, self.machine.a_max, _KEEP_SETPOINTS, self.machine.v_max
+        )
         self.sp_stale = False
         self.no_wait = False  # a setpoint went missing: stop waiting until one arrives
         self.measured: Measured | None = None
@@ -286,7 +288,8 @@ class InverseDynamicsNode(CkcmNode):
     def apply_parameters(self, changes: Mapping[str, Any], machine_changed: bool) -> None:
         """Rebuild model, gains and payload identification from the new parameters."""
         self._build_model()
-        self.setpoints.model = self.model
+        buf = self.setpoints
+        buf.model, buf.a_max, buf.v_max = self.model, self.machine.a_max, self.machine.v_max
 
     def summary(self) -> dict:
         """Loop state (stale, feedback, feedforward), setpoint staleness, clipping, payload."""
@@ -491,9 +494,12 @@ class InverseDynamicsNode(CkcmNode):
     # -- the control law --------------------------------------------------------------------------
     def _setpoint_for(self, t: int) -> Setpoint | None:
         """The setpoint for t (see `SetpointBuffer.lookup`); a stale stream is reported once."""
+        before = self.setpoints.blend
         found = self.setpoints.lookup(
             t, int(self.cfg["setpoint_timeout"] * 1e9), wait=not self.no_wait
         )
+        if self.setpoints.blend is not before and self.setpoints.blend is not None:
+            self.report.count("setpoint_blends")  # the stream disagreed with the last answer
         if found.stale and not self.sp_stale:
             self._setpoint_stale(
                 f"setpoint stream stale (none for {self.cfg['setpoint_timeout']:g} s)"

@@ -211,6 +211,65 @@ def test_a_stream_that_resumes_after_a_gap_keeps_its_period(model):
     assert rates[-1].max() < 1e-9  # braked to rest
 
 
+def _accelerating(model, a: float, v_top: float):
+    """Setpoint at time x [s] of a move along base x from home: a [m/s^2] up to v_top [m/s]."""
+    t_top = v_top / a
+
+    def at(x: float) -> law.Setpoint:
+        ta = min(x, t_top)
+        phi = model.home_pose().copy()
+        phi[0] += 0.5 * a * ta * ta + v_top * max(0.0, x - t_top)
+        acc = a if x < t_top else 0.0
+        return law.Setpoint(
+            phi, np.array([a * ta, 0, 0, 0, 0, 0.0]), np.array([acc, 0, 0, 0, 0, 0.0])
+        )
+
+    return at
+
+
+def test_a_stream_that_resumes_after_a_stall_is_blended_in_without_a_jump(model):
+    """The stream stalls for 30 ms while the buffer answers each 1 ms step, then catches up.
+
+    The move accelerates at 1.8 m/s^2 (0.9 a_max) to 0.15 m/s; the answers through the stall
+    extrapolate at its last speed and fall 0.8 mm behind. Switching back to the stream at once
+    would command that as one step; blended, the commanded lengths step by at most 1.05 x v_max
+    per step, their acceleration stays within 1.5 x a_max, and the answers are back on the stream
+    to 1 um within 2.5 s.
+    """
+    p = model.params
+    at = _accelerating(model, 1.8, 0.15)
+    buf = law.SetpointBuffer(model, p.a_max)
+    ms = 1_000_000
+    answers = []
+    for k in range(3000):
+        if not 40 <= k < 70:  # stalled: nothing arrives
+            for j in range(70 if k == 70 else k, k + 1):  # at k = 70 the stalled ones catch up
+                buf.add(j * ms, at(j * 1e-3))
+        answers.append(buf.lookup(k * ms, 100 * ms, wait=False).setpoint)
+    lengths = np.array([model.inverse_kinematics(sp.phi) for sp in answers])
+    rates = np.diff(lengths, axis=0) / 1e-3
+    acc = np.diff(rates, axis=0) / 1e-3
+    assert np.abs(rates).max() <= 1.05 * p.v_max, np.abs(rates).max() / p.v_max
+    assert np.abs(acc).max() <= 1.5 * p.a_max, np.abs(acc).max() / p.a_max
+    behind = at(0.069).phi[0] - answers[69].phi[0]
+    assert behind > 5e-4  # the stall is one the blend has to bridge
+    end = [np.abs(answers[k].phi - at(k * 1e-3).phi).max() for k in range(2500, 3000)]
+    assert max(end) < 1e-6
+    assert buf.blend is None  # over
+
+
+def test_the_stream_itself_is_never_blended(model):
+    """A stream that arrives on time is answered exactly, whatever its acceleration changes."""
+    at = _accelerating(model, 1.8, 0.15)
+    buf = law.SetpointBuffer(model, model.params.a_max)
+    ms = 1_000_000
+    for k in range(300):
+        buf.add(k * ms, at(k * 1e-3))
+        got = buf.lookup(k * ms, 100 * ms)
+        assert got.setpoint is buf.setpoints[k * ms]
+    assert buf.blend is None
+
+
 def test_a_time_before_every_setpoint_is_not_extrapolated_far_back(model):
     """A measured state older than the whole setpoint stream (the stream is ahead of it).
 
