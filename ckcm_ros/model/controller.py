@@ -1,7 +1,7 @@
 """The control law of ``inverse_dynamics_node``.
 
-Computed torque at the mid-step state, the setpoint buffer with its extrapolation, and the braking
-setpoint of a silent setpoint stream.
+Computed torque at the mid-step state, the setpoint buffer with its extrapolation, the braking
+setpoint of a silent setpoint stream, and the blend back onto a stream that resumes.
 
 | piece | paper |
 |---|---|
@@ -9,6 +9,7 @@ setpoint of a silent setpoint stream.
 | | a = phidd_d + Kd e' + Kp e, e = phi_d - phi (computed torque) |
 | `hold` | tau = J^-T G at the measured pose (gravity compensation, eq 43) |
 | `Brake` | phidd = -phid / T with T = max_i abs(ldot_i) / a_max (ldot = J phid, eq 26) |
+| `Blend` | a resumed stream + (o + (v + o / tau) s) exp(-s / tau): no jump back onto it |
 | `stable_gains` | Jury criterion of the sampled double integrator under zero-order hold |
 | `outside_workspace` | a measured pose the machine cannot take (`check_workspace`, eqs 11, 29) |
 
