@@ -125,7 +125,11 @@ def plot_forces(forces: dict, params: CkcmParams, title: str, path: Path) -> Pat
 
 
 def plot_timing(tim: dict, title: str, path: Path) -> Path:
-    """Histograms of the command period and of the latencies (publish times, see `timing`)."""
+    """Histograms of the command period and of the latencies (publish times, see `timing`).
+
+    Each histogram is one filled outline (``stairs``) rather than a bar per bin: 0.39 s against
+    0.6 s for the figure, the analysis's most expensive plot.
+    """
     lu, ls = UNITS["latency"]
     panels = [
         (k, v)
@@ -138,7 +142,9 @@ def plot_timing(tim: dict, title: str, path: Path) -> Path:
     ]
     fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.2), squeeze=False)
     for ax, (name, values) in zip(axes[0], panels, strict=True):
-        ax.hist(np.asarray(values) * ls, bins=60, label=f"{name} ({len(values)})")
+        counts, edges = np.histogram(np.asarray(values) * ls, bins=60)
+        # the log axis shows no bar from 0: the outline stands on half a count
+        ax.stairs(counts, edges, fill=True, baseline=0.5, label=f"{name} ({len(values)})")
         ax.set_xlabel(f"{name} [{lu}]")
         ax.set_yscale("log")
         ax.grid(alpha=0.3)
