@@ -3,6 +3,8 @@
 * every node exits 0, within 2 s and without a traceback, on SIGINT or SIGTERM at random moments
   while messages flow through it and at random moments of its start-up (its imports); so does
   ``ckcm_arm``, and the recorder, which leaves no bag or a complete one;
+* the setpoint stream stalls (kinematics_node stopped, SIGSTOP) while free-running and comes back:
+  no commanded jump (the blend);
 * the setpoint stream stops (kinematics_node killed) while free-running: inverse_dynamics_node
   brakes to rest (no commanded-length step, no command at f_max) and blames the setpoint stream;
   in lockstep it reports setpoint staleness, never actuator/state;
@@ -316,6 +318,55 @@ def test_setpoint_stream_stops_while_free_running(rig):
     assert not [
         e for e in events(probe.box[IDN], Event.STALE) if e.get("input") == "actuator/state"
     ]
+
+
+def test_a_stalled_setpoint_stream_comes_back_without_a_commanded_jump(rig):
+    """The kinematics node stops (SIGSTOP) for 30 steps mid-move, free-running at 0.2 x.
+
+    The inverse-dynamics node answers those states without their setpoints; when the node goes
+    on, the stream comes back where the move got to and is blended in (counter
+    ``setpoint_blends``): no commanded length steps by more than 1.05 x v_max over its interval
+    (without the blend: one step of 4.6-5.2 x), and no command is at f_max. On a loaded machine
+    the stall can outlast what the kinematics node's reader holds, and the node restarts from the
+    measured pose (``time_jump``): then no blend need be counted, and still no jump commanded.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from ckcm_ros.tools.analysis.metrics import length_steps
+
+    probe, start, _, _ = rig
+    diagnostics = probe.watch("/diagnostics", DiagnosticArray, qos.DIAGNOSTICS)
+    arm = start(sim=["-p", "lockstep:=false", "-p", "realtime_factor:=0.2"])
+    _start_move(probe, [0.06, 0.0, 0.0, 0.0, 0.0, 0.0])
+    paused = time.monotonic()
+    kin = arm["kinematics_node"]
+    kin.pause()
+    try:
+        n = len(_commands_after(probe, paused))
+        probe.wait_for(lambda: len(_commands_after(probe, paused)) > n + 30, 30, "30 commands")
+    finally:
+        kin.resume()
+    probe.wait_for(lambda: len(_commands_after(probe, paused)) > n + 600, 60, "600 more commands")
+
+    def blends() -> int:
+        counts = [
+            int(kv.value)
+            for _, a in list(diagnostics)
+            for st in a.status
+            if st.name.endswith("inverse_dynamics_node")
+            for kv in st.values
+            if kv.key == "setpoint_blends"
+        ]
+        return max(counts, default=0)
+
+    cmds = sorted(_commands_after(probe, paused), key=lambda c: c[0])
+    ratio, jumps = length_steps(
+        np.array([c[0] for c in cmds]), np.array([c[1] for c in cmds]), MODEL.params.v_max
+    )
+    assert jumps == 0, f"{jumps} commanded jumps, the largest {ratio:.2f} x v_max x dt"
+    assert np.max(np.abs([c[2] for c in cmds])) < MODEL.params.f_max
+    if not events(probe.box[KIN], Event.TIME_JUMP):  # else it restarted from the measured pose
+        probe.wait_for(lambda: blends() > 0, 30, "a blend counted in /diagnostics")
 
 
 def test_setpoint_stream_stops_in_lockstep(rig):
