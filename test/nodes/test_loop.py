@@ -125,10 +125,18 @@ def set_mode(probe, mode):
     assert res[0].successful, res[0].reason
 
 
+#: the share of steps whose setpoint or command the probe may miss (see `assert_one_per_step`)
+PROBE_LOSS = 0.01
+
+
 def assert_one_per_step(probe):
     """Lockstep: one setpoint and one command per simulation step.
 
-    With the same stamps as the states.
+    With the same stamps as the states. The probe, one rclpy executor on six 1 kHz topics, can
+    miss a few on a loaded machine (a datagram dropped while it lagged, and resent too late for
+    the publisher's 1000 kept messages); a fresh-clone run lost a command and setpoint burst of
+    about 20 ms that way. So up to PROBE_LOSS of the steps may lack theirs in the probe's view;
+    a node that skipped steps (every other one, say) fails, and no step has two.
     """
     states = [stamp(m) for _, m in list(probe.box["actuator/state"])]
     cmds = [stamp(m) for _, m in list(probe.box["actuator/command"])]
@@ -141,7 +149,11 @@ def assert_one_per_step(probe):
     t0 = max(min(states), min(cmds), min(sps))
     steps = [t for t in states[:-2] if t >= t0]
     assert len(steps) > 100
-    assert set(steps) <= set(cmds) and set(steps) <= set(sps)
+    missing = sorted(set(steps) - (set(cmds) & set(sps)))
+    assert len(missing) <= PROBE_LOSS * len(steps), (
+        f"{len(missing)} of {len(steps)} steps without a setpoint or command in the probe's "
+        f"view: {missing[:20]}"
+    )
     # step 0 is re-published until the first command arrives; after that every step once, 1 ms
     # apart
     assert np.all(np.diff([t for t in states if t > 0]) == 1_000_000)
