@@ -395,7 +395,23 @@ class Demo:
         ):
             self.check_alive()
             if time.monotonic() >= deadline:
-                raise TimeoutError(f"timed out after {timeout:g} s waiting for {what}")
+                raise TimeoutError(
+                    f"timed out after {timeout:g} s waiting for {what}; {self.recent_events()}"
+                )
+
+    def recent_events(self, n: int = 3) -> str:
+        """The last ``n`` status events of each node and the arms' clocks: what a timeout saw."""
+        if self.status is None:
+            return "no status yet"
+        by_node: dict[str, list] = {}
+        for e in self.status.events:
+            by_node.setdefault(e.node, []).append(e)
+        parts = [
+            f"{node}: " + "; ".join(f"{e.kind} '{e.message}'" for e in events[-n:])
+            for node, events in sorted(by_node.items())
+        ]
+        clocks = ", ".join(f"/{a} {(self.clock(a) or 0) * 1e-9:.3f} s" for a in self.clocks)
+        return "last events: " + " | ".join(parts) + f"; clocks: {clocks}"
 
     def wait_ready(self) -> None:
         """Wait until the graph is up.

@@ -25,6 +25,26 @@ from ckcm_ros.tools.procs import config_dir
 DEMO = Path(sys.executable).parent / "ckcm_demo"
 
 
+def test_a_timeout_names_each_nodes_last_events():
+    """What a timed-out wait of the demo says: the last events of every node, newest last."""
+    from types import SimpleNamespace
+
+    from ckcm_ros.tools.client import Event as StatusEvent
+    from ckcm_ros.tools.demo import Demo
+
+    demo = Demo.__new__(Demo)  # no processes: only what the wait reports
+    demo.clocks, demo.status = {}, None
+    assert demo.recent_events() == "no status yet"
+    kin = "/left/kinematics_node"
+    events = [StatusEvent(kin, 0, f"event {k}", {"event": Event.MODE}) for k in range(4)] + [
+        StatusEvent(kin, 1, "master pose is stale (0.2 s old)", {"event": Event.REJECTED})
+    ]
+    demo.status = SimpleNamespace(events=events)
+    text = demo.recent_events(2)
+    assert f"{kin}: {Event.MODE} 'event 3'; {Event.REJECTED} 'master pose is stale" in text
+    assert "event 2" not in text
+
+
 @pytest.mark.parametrize(
     "argv",
     [
