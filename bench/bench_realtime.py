@@ -173,7 +173,9 @@ def _first_by_stamp(s: dict) -> dict:
     out = {"stamp": s["stamp"][idx], "pub": s["pub"][idx], "repeats": int(st.size - idx.size)}
     out["xyz"] = s["xyz"][idx] if len(s["xyz"]) == len(s["stamp"]) else np.zeros((0, 3))
     out["quat"] = s["quat"][idx] if len(s["quat"]) == len(s["stamp"]) else np.zeros((0, 4))
-    out["lengths"] = s["lengths"][idx] if len(s["lengths"]) == len(s["stamp"]) else np.zeros(0)
+    out["lengths"] = (
+        s["lengths"][idx] if len(s["lengths"]) == len(s["stamp"]) else np.zeros((0, 6))
+    )
     return out
 
 
@@ -279,7 +281,7 @@ def _window_figures(ns: str, ser: dict, t0: int, t1: int, dt: int, v_max: float)
         "pub": np.zeros(0, np.int64),
         "xyz": np.zeros((0, 3)),
         "quat": np.zeros((0, 4)),
-        "lengths": np.zeros(0),
+        "lengths": np.zeros((0, 6)),
         "log": np.zeros(0, np.int64),
     }
     state = _first_by_stamp(ser.get(f"{ns}/actuator/state", empty))
