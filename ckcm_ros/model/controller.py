@@ -83,18 +83,28 @@ class Setpoint:
         """The setpoint standing still at pose phi."""
         return cls(phi, _ZERO6, _ZERO6)
 
-    def extrapolate(self, h: float, accel_time: float | None = None) -> Setpoint:
-        """The state h [s] later, accelerating for ``accel_time`` [s] and then at constant speed.
+    def extrapolate(
+        self, h: float, accel_time: float | None = None, ramp: float = 0.0
+    ) -> Setpoint:
+        """The state h [s] later: accelerating for ``accel_time`` [s], then at constant speed.
 
         All of h accelerates if ``accel_time`` is None. A setpoint's acceleration holds for its
         own period only: carried on for longer it would drive the rates past the actuator limits.
+        It then ends over ``ramp`` [s], linearly (constant jerk), rather than at once: a step of
+        the acceleration is a step of the commanded force (the inertial term D phidd, eq 45).
         """
+        a = self.phidd
         ta = h if accel_time is None else min(h, accel_time)
-        return Setpoint(
-            self.phi + self.phid * h + self.phidd * ta * (h - 0.5 * ta),
-            self.phid + self.phidd * ta,
-            self.phidd if ta >= h else _ZERO6,
-        )
+        w = min(h - ta, ramp)  # on the ramp, where the acceleration falls from a to 0
+        if w <= 0.0:  # gains per unit acceleration of the rate (dv) and of the pose (dx)
+            dv, dx, now = ta, ta * (h - 0.5 * ta), 1.0 if ta >= h else 0.0
+        else:
+            k = w / ramp
+            dv = ta + w * (1.0 - 0.5 * k)
+            dx = ta * (0.5 * ta + w) + w * w * (0.5 - k / 6.0) + dv * (h - ta - w)
+            now = 1.0 - k
+        acc = a if now >= 1.0 else (a * now if now > 0.0 else _ZERO6)
+        return Setpoint(self.phi + self.phid * h + a * dx, self.phid + a * dv, acc)
 
 
 @dataclass(frozen=True)
@@ -139,8 +149,8 @@ class Blend:
     so that pose and rate stay continuous. ``tau`` keeps the offset's own peak actuator speed
     (``o / (tau e)`` in length, eq 26) within BLEND_SPEED x v_max and its acceleration (at most
     ``o / tau^2 + 2 v / tau``, o and v in actuator lengths and rates) within BLEND_ACCEL x a_max.
-    A stall of 30 ms in a move at 0.9 a_max leaves the answers 0.8 mm and 0.05 m/s behind the
-    stream: tau is then about 0.1 s, and the answers are back on it within about 1.5 s.
+    A stall of 60 ms in a move at 0.9 a_max leaves the answers 0.75 mm and 0.02 m/s behind the
+    stream: tau is then about 0.04 s, and the answers are back on it to 1 um within about 0.4 s.
     """
 
     t0_ns: int
@@ -200,9 +210,14 @@ class Lookup:
 class SetpointBuffer:
     """The latest ``keep`` setpoints by stamp [ns], the stream's period, and a time's setpoint.
 
-    The setpoint for a time is exact, extrapolated (constant acceleration for one period, then
-    constant velocity) from the latest older one, a braking stop once the stream is older than the
-    timeout, or None while the setpoint for that time is still due.
+    The setpoint for a time is exact, extrapolated from the latest older one, a braking stop once
+    the stream is older than the timeout, or None while the setpoint for that time is still due.
+    The extrapolation keeps the latest setpoint's acceleration for one period, ends it at the
+    actuator jerk limit j_max (over max_i abs(J phidd)_i / j_max, eq 26, to first order in the
+    motion), then keeps the speed. A stream that is one period late then changes the commanded
+    force by the jerk of one period, not by its whole inertial term; and the speed stays below
+    that of any plan that keeps within j_max, a_max and v_max (such a plan ends its acceleration
+    no faster).
 
     The period is the shortest gap between the buffered stamps: a stream that resumes after a gap
     (its node stalled, its messages were dropped) keeps its own period. Taken from the last gap
@@ -217,16 +232,23 @@ class SetpointBuffer:
     """
 
     def __init__(
-        self, model: CkcmModel, a_max: float, keep: int = 16, v_max: float | None = None
+        self,
+        model: CkcmModel,
+        a_max: float,
+        keep: int = 16,
+        v_max: float | None = None,
+        j_max: float | None = None,
     ) -> None:
         self.model, self.a_max, self.keep = model, a_max, keep
         self.v_max = model.params.v_max if v_max is None else v_max
+        self.j_max = model.params.j_max if j_max is None else j_max
         self.setpoints: dict[int, Setpoint] = {}  # in stamp order (see `add`)
         self._gaps: deque[int] = deque(maxlen=keep - 1)  # between consecutive buffered stamps
         self.period_ns: int | None = None
         self._brake: tuple[int, Brake] | None = (
             None  # (stamp of the setpoint it starts from, brake)
         )
+        self._ramp: tuple[int, float] | None = None  # (stamp, its acceleration's ramp-down [s])
         self._answer: tuple[int, Setpoint] | None = None  # the last answer and its time
         self._exact = False  # the last answer was the stream's own setpoint, unblended
         self.blend: Blend | None = None
@@ -243,6 +265,7 @@ class SetpointBuffer:
         self.setpoints.clear()
         self._gaps.clear()
         self._brake = None
+        self._ramp = None
         self._answer = None
         self._exact = False
         self.blend = None
@@ -338,12 +361,22 @@ class SetpointBuffer:
         hold = (p or 0) * 1e-9  # a setpoint's acceleration lasts its period
         if age > timeout_ns:  # the stream stopped: brake to rest from where it was
             if self._brake is None or self._brake[0] != latest:
-                start = self.setpoints[latest].extrapolate(timeout_ns * 1e-9, hold)
+                start = self._extrapolate(latest, timeout_ns * 1e-9, hold)
                 self._brake = (latest, Brake.of(self.model, start, self.a_max))
             return Lookup(self._brake[1].sample((age - timeout_ns) * 1e-9), stale=True)
         if wait and p is not None and age > 0 and age >= p - p // 100:
             return Lookup(None)  # the setpoint for t is still on its way
-        return Lookup(self.setpoints[latest].extrapolate(age * 1e-9, hold))
+        return Lookup(self._extrapolate(latest, age * 1e-9, hold))
+
+    def _extrapolate(self, stamp: int, h: float, accel_time: float) -> Setpoint:
+        """The setpoint stamped ``stamp`` h [s] on (see the class), its ramp-down computed once."""
+        sp = self.setpoints[stamp]
+        if h <= accel_time:
+            return sp.extrapolate(h)
+        if self._ramp is None or self._ramp[0] != stamp:
+            lddot = self.model.actuator_velocities(sp.phi, sp.phidd)  # J phidd
+            self._ramp = (stamp, float(np.max(np.abs(lddot))) / self.j_max)
+        return sp.extrapolate(h, accel_time, self._ramp[1])
 
 
 @dataclass(slots=True)

@@ -213,9 +213,8 @@ class InverseDynamicsNode(CkcmNode):
         if reason is not None:
             self.config_error(reason)
         self._build_model()
-        self.setpoints = SetpointBuffer(
-            self.model, self.machine.a_max, _KEEP_SETPOINTS, self.machine.v_max
-        )
+        m = self.machine
+        self.setpoints = SetpointBuffer(self.model, m.a_max, _KEEP_SETPOINTS, m.v_max, m.j_max)
         self.sp_stale = False
         self.no_wait = False  # a setpoint went missing: stop waiting until one arrives
         self.measured: Measured | None = None
@@ -289,7 +288,8 @@ class InverseDynamicsNode(CkcmNode):
         """Rebuild model, gains and payload identification from the new parameters."""
         self._build_model()
         buf = self.setpoints
-        buf.model, buf.a_max, buf.v_max = self.model, self.machine.a_max, self.machine.v_max
+        m = self.machine
+        buf.model, buf.a_max, buf.v_max, buf.j_max = self.model, m.a_max, m.v_max, m.j_max
 
     def summary(self) -> dict:
         """Loop state (stale, feedback, feedforward), setpoint staleness, clipping, payload."""

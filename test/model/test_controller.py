@@ -166,51 +166,6 @@ def test_pose_jump_refuses_another_assembly_mode(model):
     )
 
 
-def test_extrapolation_accelerates_for_one_period_only(model):
-    """A missing setpoint carries the last one's acceleration for its period, then its speed.
-
-    A long gap does not drive the rates past the actuator limits (a 0.1 s gap at 2 m/s^2 used to
-    add 0.2 m/s).
-    """
-    buf = law.SetpointBuffer(model, model.params.a_max)
-    ms = 1_000_000
-    a = np.full(6, 2.0)
-    first = law.Setpoint(model.home_pose(), np.zeros(6), a)
-    assert buf.add(0, first) and buf.add(ms, first.extrapolate(1e-3))
-    got = buf.lookup(ms + 50 * ms, 100 * ms, wait=False).setpoint
-    np.testing.assert_allclose(got.phid, a * 2e-3)  # the acceleration of the period, no more
-    assert not np.any(got.phidd)
-    # the position integrates that rate profile from the latest setpoint: 1 ms accelerating, then
-    # coasting (50 ms in all)
-    phi1, v1 = model.home_pose() + 0.5 * a * 1e-6, a * 1e-3
-    np.testing.assert_allclose(got.phi, phi1 + v1 * 0.05 + a * 1e-3 * (0.05 - 0.5e-3), atol=1e-12)
-
-
-def test_a_stream_that_resumes_after_a_gap_keeps_its_period(model):
-    """A 1 kHz stream that stalls for 50 ms, sends one more (accelerating) setpoint and stops.
-
-    The gap is not the stream's period: the extrapolation from that last setpoint accelerates for
-    1 ms, and the actuator rates of what follows (extrapolation, then the brake) stay within the
-    last setpoint's rates plus a_max x 1 ms, measured on the lengths themselves.
-    """
-    buf = law.SetpointBuffer(model, model.params.a_max)
-    ms = 1_000_000
-    a = np.array([2.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-    start = law.Setpoint(model.home_pose(), np.zeros(6), a)
-    for k in range(10):
-        assert buf.add(k * ms, start.extrapolate(k * 1e-3))
-    last = start.extrapolate(0.059)
-    assert buf.add(59 * ms, last)
-    assert buf.period_ns == ms
-    found = [buf.lookup(t, 100 * ms, wait=False).setpoint for t in range(59 * ms, 459 * ms, ms)]
-    lengths = np.array([model.inverse_kinematics(sp.phi) for sp in found])
-    rates = np.abs(np.diff(lengths, axis=0)) / 1e-3
-    last_rates = np.abs(model.actuator_velocities(last.phi, last.phid))
-    bound = last_rates.max() + model.params.a_max * 1e-3
-    assert rates.max() <= bound * 1.01, (rates.max(), bound)
-    assert rates[-1].max() < 1e-9  # braked to rest
-
-
 def _accelerating(model, a: float, v_top: float):
     """Setpoint at time x [s] of a move along base x from home: a [m/s^2] up to v_top [m/s]."""
     t_top = v_top / a
@@ -227,14 +182,76 @@ def _accelerating(model, a: float, v_top: float):
     return at
 
 
-def test_a_stream_that_resumes_after_a_stall_is_blended_in_without_a_jump(model):
-    """The stream stalls for 30 ms while the buffer answers each 1 ms step, then catches up.
+def test_extrapolation_ends_the_acceleration_at_the_jerk_limit(model):
+    """A silent stream: the last setpoint's acceleration for its period, then down at j_max.
 
-    The move accelerates at 1.8 m/s^2 (0.9 a_max) to 0.15 m/s; the answers through the stall
-    extrapolate at its last speed and fall 0.8 mm behind. Switching back to the stream at once
-    would command that as one step; blended, the commanded lengths step by at most 1.05 x v_max
-    per step, their acceleration stays within 1.5 x a_max, and the answers are back on the stream
-    to 1 um within 2.5 s.
+    Measured on the actuator lengths (inverse kinematics of the answers, finite differences):
+    the jerk stays within j_max, so no answer steps the acceleration (and with it the commanded
+    force) by more than j_max x 1 ms; the acceleration ends, and the fastest leg's speed gains at
+    most lddot p + lddot^2 / (2 j_max) on the last setpoint's. Ending it at once (as before)
+    stepped the acceleration from 1.8 m/s^2 to 0 in one period; carried on, the 0.3 s gap would
+    add 0.54 m/s.
+    """
+    p = model.params
+    at = _accelerating(model, 1.8, 0.15)
+    buf = law.SetpointBuffer(model, p.a_max)
+    ms = 1_000_000
+    for k in range(10):
+        assert buf.add(k * ms, at(k * 1e-3))
+    found = [buf.lookup(t, 1000 * ms, wait=False).setpoint for t in range(9 * ms, 309 * ms, ms)]
+    lengths = np.array([model.inverse_kinematics(sp.phi) for sp in found])
+    rates = np.diff(lengths, axis=0) / 1e-3
+    acc = np.diff(rates, axis=0) / 1e-3
+    jerk = np.diff(acc, axis=0) / 1e-3
+    assert np.abs(jerk).max() <= 1.05 * p.j_max, np.abs(jerk).max() / p.j_max
+    last = at(9e-3)
+    ldot, lddot = model.actuator_rates(last.phi, last.phid, last.phidd)
+    assert np.abs(lddot).max() > 1.0  # a move at 1.8 m/s^2 along base x
+    assert np.abs(acc[0] - lddot).max() < 0.05  # it starts at the setpoint's acceleration
+    coasting = model.actuator_rates(found[-1].phi, found[-1].phid, np.zeros(6))[1]  # Jdot phid
+    assert np.abs(acc[-50:] - coasting).max() < 1e-3  # and ends it: constant pose rates
+    # the fastest leg's acceleration sets the ramp (tau = 65 ms): just after it, at 89 ms
+    top = np.abs(lddot).max()
+    bound = np.abs(ldot).max() + top * 1e-3 + top**2 / (2 * p.j_max)
+    assert np.abs(rates[80]).max() <= 1.02 * bound, (np.abs(rates[80]).max(), bound)
+
+
+def test_a_stream_that_resumes_after_a_gap_keeps_its_period(model):
+    """A 1 kHz stream that stalls for 50 ms, sends one more (accelerating) setpoint and stops.
+
+    The gap is not the stream's period: the extrapolation from that last setpoint accelerates for
+    1 ms and then ends its acceleration at j_max, and the actuator rates of what follows
+    (extrapolation, then the brake) stay within the last setpoint's plus lddot x 1 ms +
+    lddot^2 / (2 j_max), measured on the lengths themselves. With the gap as the period they
+    would gain another 59 ms of lddot (0.08 m/s).
+    """
+    buf = law.SetpointBuffer(model, model.params.a_max)
+    ms = 1_000_000
+    a = np.array([2.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    start = law.Setpoint(model.home_pose(), np.zeros(6), a)
+    for k in range(10):
+        assert buf.add(k * ms, start.extrapolate(k * 1e-3))
+    last = start.extrapolate(0.059)
+    assert buf.add(59 * ms, last)
+    assert buf.period_ns == ms
+    found = [buf.lookup(t, 100 * ms, wait=False).setpoint for t in range(59 * ms, 459 * ms, ms)]
+    lengths = np.array([model.inverse_kinematics(sp.phi) for sp in found])
+    rates = np.abs(np.diff(lengths, axis=0)) / 1e-3
+    ldot, lddot = model.actuator_rates(last.phi, last.phid, last.phidd)
+    top = np.abs(lddot).max()
+    bound = np.abs(ldot).max() + top * 1e-3 + top**2 / (2 * model.params.j_max)
+    assert rates.max() <= bound * 1.01, (rates.max(), bound)
+    assert rates[-1].max() < 1e-9  # braked to rest
+
+
+def test_a_stream_that_resumes_after_a_stall_is_blended_in_without_a_jump(model):
+    """The stream stalls for 60 ms while the buffer answers each 1 ms step, then catches up.
+
+    The move accelerates at 1.8 m/s^2 (0.9 a_max) to 0.15 m/s; the answers through the stall end
+    the acceleration at j_max and fall 0.75 mm behind. Switching back to the stream at once would
+    command that as one step; blended, the commanded lengths step by at most 1.05 x v_max per
+    step, their acceleration stays within 1.5 x a_max, and the answers are back on the stream to
+    1 um within 2.5 s.
     """
     p = model.params
     at = _accelerating(model, 1.8, 0.15)
@@ -242,8 +259,8 @@ def test_a_stream_that_resumes_after_a_stall_is_blended_in_without_a_jump(model)
     ms = 1_000_000
     answers = []
     for k in range(3000):
-        if not 40 <= k < 70:  # stalled: nothing arrives
-            for j in range(70 if k == 70 else k, k + 1):  # at k = 70 the stalled ones catch up
+        if not 40 <= k < 100:  # stalled: nothing arrives
+            for j in range(100 if k == 100 else k, k + 1):  # at k = 100 the stalled ones catch up
                 buf.add(j * ms, at(j * 1e-3))
         answers.append(buf.lookup(k * ms, 100 * ms, wait=False).setpoint)
     lengths = np.array([model.inverse_kinematics(sp.phi) for sp in answers])
@@ -251,7 +268,7 @@ def test_a_stream_that_resumes_after_a_stall_is_blended_in_without_a_jump(model)
     acc = np.diff(rates, axis=0) / 1e-3
     assert np.abs(rates).max() <= 1.05 * p.v_max, np.abs(rates).max() / p.v_max
     assert np.abs(acc).max() <= 1.5 * p.a_max, np.abs(acc).max() / p.a_max
-    behind = at(0.069).phi[0] - answers[69].phi[0]
+    behind = at(0.099).phi[0] - answers[99].phi[0]
     assert behind > 5e-4  # the stall is one the blend has to bridge
     end = [np.abs(answers[k].phi - at(k * 1e-3).phi).max() for k in range(2500, 3000)]
     assert max(end) < 1e-6

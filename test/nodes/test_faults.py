@@ -132,6 +132,52 @@ def test_pose_stamped_far_ahead_does_not_finish_a_goal(make):
     assert not kin.plan.done
 
 
+def test_a_late_setpoint_does_not_step_the_commanded_force(make):
+    """Free-running: a state's setpoint is late, and the next state comes before it.
+
+    The node answers that state without waiting, from the latest setpoint extrapolated two periods
+    on. The move accelerates at 1.8 m/s^2 along base y. Ending the setpoint's acceleration after
+    its period at once stepped the commanded force by the whole inertial term, twice (out and
+    back); ended at j_max (over about 60 ms here), each step stays within 5 % of that term.
+    """
+    node = make(InverseDynamicsNode, "-p", "use_sim_time:=true")
+    acc = np.array([0.0, 1.8, 0.0, 0.0, 0.0, 0.0])
+
+    def motion(k):
+        x = k * 1e-3
+        return HOME + 0.5 * acc * x * x, acc * x
+
+    def setpoint(k):
+        phi, phid = motion(k)
+        return cv.setpoint_to_msg(k * MS, "ckcm_base", "ckcm_payload", phi, phid, acc)
+
+    def answer():
+        t, d = node.joints_wire.decode(node.last_cmd[1])
+        return t, d["effort"]
+
+    answers = []
+    for k in range(30):
+        node.on_setpoint(setpoint(k))
+        node.on_state(_state(k * MS, *motion(k)))
+        answers.append(answer())
+    node.on_state(_state(30 * MS, *motion(30)))  # its setpoint is late: the node waits
+    assert answer()[0] == 29 * MS
+    node.on_state(_state(31 * MS, *motion(31)))  # the next state comes first: answered at once
+    assert node.report.counters["missed_cycles"] == 1
+    answers.append(answer())
+    for k in (30, 31, 32):  # the late setpoints arrive, then the next state
+        node.on_setpoint(setpoint(k))
+    node.on_state(_state(32 * MS, *motion(32)))
+    answers.append(answer())
+    assert [t for t, _ in answers] == [k * MS for k in [*range(30), 31, 32]]
+    steps = np.abs(np.diff([e for _, e in answers], axis=0)).max(axis=1)
+    phi, phid = motion(29)
+    inertial = (
+        MODEL.actuator_forces(phi, phid, acc).total - MODEL.actuator_forces(phi, phid, ZERO6).total
+    )
+    assert steps[-2:].max() <= 0.05 * np.abs(inertial).max(), (steps[-2:], inertial)
+
+
 # -- parameters -----------------------------------------------------------------------------------
 def test_integer_for_a_double_at_start_up_and_at_run_time(make):
     node = make(InverseDynamicsNode, "-p", "kp_linear:=100", "-p", "kd_linear:=20")
