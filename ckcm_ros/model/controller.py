@@ -9,7 +9,7 @@ setpoint of a silent setpoint stream, and the blend back onto a stream that resu
 | | a = phidd_d + Kd e' + Kp e, e = phi_d - phi (computed torque) |
 | `hold` | tau = J^-T G at the measured pose (gravity compensation, eq 43) |
 | `Brake` | phidd = -phid / T with T = max_i abs(ldot_i) / a_max (ldot = J phid, eq 26) |
-| `Blend` | a resumed stream + (o + (v + o / tau) s) exp(-s / tau): no jump back onto it |
+| `Blend` | a resumed stream + (o + b1 s + b2 s^2) exp(-s / tau): no jump back onto it |
 | `stable_gains` | Jury criterion of the sampled double integrator under zero-order hold |
 | `outside_workspace` | a measured pose the machine cannot take (`check_workspace`, eqs 11, 29) |
 
@@ -58,7 +58,7 @@ MAX_PREDICTION_NS = 100_000_000
 #: a blend's own peak actuator speed and acceleration, as fractions of v_max and a_max (`Blend`)
 BLEND_SPEED = 0.1
 BLEND_ACCEL = 0.5
-#: a blend ends this many of its time constants after the switch (offset below 1e-7 of its start)
+#: a blend ends this many of its time constants after the switch (the offset then about 1e-6 of o)
 BLEND_SPAN = 20.0
 #: an answer is carried forward to the next one only over this gap (longer: no command between)
 MAX_CARRY_NS = 20_000_000
@@ -142,20 +142,25 @@ class Blend:
     When the setpoint for a time comes from another source than the answer before it (a stream
     that resumes after the buffer extrapolated or braked, one that restarted), the two disagree,
     and switching at once would command a jump. The answer is the new one plus an offset that
-    starts at the difference (pose ``o`` and rate ``v``) and decays critically damped:
+    starts at the difference (pose ``o``, rate ``v``, acceleration ``a``) and decays critically
+    damped:
 
-        offset(s) = (o + (v + o / tau) s) exp(-s / tau),
+        offset(s) = (o + b1 s + b2 s^2) exp(-s / tau),
+        b1 = v + o / tau,  b2 = (a + 2 b1 / tau - o / tau^2) / 2,
 
-    so that pose and rate stay continuous. ``tau`` keeps the offset's own peak actuator speed
-    (``o / (tau e)`` in length, eq 26) within BLEND_SPEED x v_max and its acceleration (at most
-    ``o / tau^2 + 2 v / tau``, o and v in actuator lengths and rates) within BLEND_ACCEL x a_max.
-    A stall of 60 ms in a move at 0.9 a_max leaves the answers 0.75 mm and 0.02 m/s behind the
-    stream: tau is then about 0.04 s, and the answers are back on it to 1 um within about 0.4 s.
+    so that pose, rate and acceleration stay continuous: the commanded force (eq 45) does not step
+    either. ``tau`` keeps the offset's own peak actuator speed from o (``o / (tau e)`` in length,
+    eq 26) within BLEND_SPEED x v_max and its acceleration from o and v (``o / tau^2 + 2 v /
+    tau``, in actuator lengths and rates) within BLEND_ACCEL x a_max; the acceleration from ``a``
+    starts where the carried answer's was. A stall of 60 ms in a move at 0.9 a_max leaves the
+    answers 0.75 mm and 0.02 m/s behind the stream: tau is then about 0.04 s, and the answers are
+    back on it to 1 um within about 0.5 s.
     """
 
     t0_ns: int
     o: Array
-    v: Array
+    b1: Array
+    b2: Array
     tau: float
 
     @classmethod
@@ -176,7 +181,9 @@ class Blend:
         dl, dld = float(np.max(np.abs(l_c - l_n))), float(np.max(np.abs(ld_c - ld_n)))
         k = BLEND_ACCEL * a_max  # o / tau^2 + 2 v / tau <= k:
         tau = max(dl / (BLEND_SPEED * v_max * np.e), (dld + np.sqrt(dld * dld + k * dl)) / k, 1e-3)
-        return cls(t0_ns, o, carried.phid - new.phid, float(tau))
+        b1 = carried.phid - new.phid + o / tau
+        b2 = 0.5 * (carried.phidd - new.phidd + 2.0 * b1 / tau - o / (tau * tau))
+        return cls(t0_ns, o, b1, b2, float(tau))
 
     def done(self, t_ns: int) -> bool:
         """True once the offset is negligible (BLEND_SPAN time constants after the switch)."""
@@ -186,12 +193,13 @@ class Blend:
         """The setpoint ``sp`` for t_ns with the offset added (pose, rate and acceleration)."""
         s = (t_ns - self.t0_ns) * 1e-9
         k = 1.0 / self.tau
-        c = self.v + self.o * k
+        q = self.o + (self.b1 + self.b2 * s) * s
+        dq = self.b1 + (2.0 * s) * self.b2
         e = np.exp(-s * k)
         return Setpoint(
-            sp.phi + (self.o + c * s) * e,
-            sp.phid + (self.v - c * (s * k)) * e,
-            sp.phidd + (c * (s * k * k) - (c + self.v) * k) * e,
+            sp.phi + q * e,
+            sp.phid + (dq - k * q) * e,
+            sp.phidd + (2.0 * self.b2 - (2.0 * k) * dq + (k * k) * q) * e,
         )
 
 

@@ -250,8 +250,10 @@ def test_a_stream_that_resumes_after_a_stall_is_blended_in_without_a_jump(model)
     The move accelerates at 1.8 m/s^2 (0.9 a_max) to 0.15 m/s; the answers through the stall end
     the acceleration at j_max and fall 0.75 mm behind. Switching back to the stream at once would
     command that as one step; blended, the commanded lengths step by at most 1.05 x v_max per
-    step, their acceleration stays within 1.5 x a_max, and the answers are back on the stream to
-    1 um within 2.5 s.
+    step, their acceleration stays within 1.5 x a_max and, around the switch, steps by at most
+    0.1 x a_max from one answer to the next (the commanded force does not step: 0.43 m/s^2 with
+    a blend that kept pose and rate only), and the answers are back on the stream to 1 um within
+    2.5 s.
     """
     p = model.params
     at = _accelerating(model, 1.8, 0.15)
@@ -268,6 +270,8 @@ def test_a_stream_that_resumes_after_a_stall_is_blended_in_without_a_jump(model)
     acc = np.diff(rates, axis=0) / 1e-3
     assert np.abs(rates).max() <= 1.05 * p.v_max, np.abs(rates).max() / p.v_max
     assert np.abs(acc).max() <= 1.5 * p.a_max, np.abs(acc).max() / p.a_max
+    switch = np.abs(np.diff(acc[95:110], axis=0)).max()
+    assert switch <= 0.1 * p.a_max, switch
     behind = at(0.099).phi[0] - answers[99].phi[0]
     assert behind > 5e-4  # the stall is one the blend has to bridge
     end = [np.abs(answers[k].phi - at(k * 1e-3).phi).max() for k in range(2500, 3000)]
