@@ -8,7 +8,7 @@ setpoint of a silent setpoint stream, and the blend back onto a stream that resu
 | `computed_torque` | tau = J^-T (D a + h + G) (eqs 45, 56; eq 57 drops h) at the mid-step state |
 | | a = phidd_d + Kd e' + Kp e, e = phi_d - phi (computed torque) |
 | `hold` | tau = J^-T G at the measured pose (gravity compensation, eq 43) |
-| `Brake` | phidd = -phid / T with T = max_i abs(ldot_i) / a_max (ldot = J phid, eq 26) |
+| `Brake` | phid = phid0 g(s), the fastest actuator (ldot = J phid, eq 26) within a_max and j_max |
 | `Blend` | a resumed stream + (o + b1 s + b2 s^2) exp(-s / tau): no jump back onto it |
 | `stable_gains` | Jury criterion of the sampled double integrator under zero-order hold |
 | `outside_workspace` | a measured pose the machine cannot take (`check_workspace`, eqs 11, 29) |
@@ -109,30 +109,52 @@ class Setpoint:
 
 @dataclass(frozen=True)
 class Brake:
-    """A stop to rest from ``start`` at constant Euler-angle deceleration -phid / duration.
+    """A jerk-limited stop to rest from ``start`` (at rest in acceleration) along its rate.
 
-    The duration makes the fastest actuator decelerate at ``a_max`` (ldot = J phid, eq 26).
+    phid(s) = phid0 g(s): g falls from 1 to 0 with the fastest actuator (L = max_i abs(ldot_i),
+    ldot = J phid0, eq 26) decelerating at most at ``a_max`` and changing its deceleration at most
+    at ``j_max``: the deceleration ramps in over ``ramp``, holds for ``hold`` (a stop long enough
+    to reach a_max) and ramps out, so neither the commanded rate nor the force steps. The stop
+    lasts ``duration`` = 2 ramp + hold and covers phid0 x duration / 2.
     """
 
     start: Setpoint
-    duration: float
+    ramp: float
+    hold: float
 
     @classmethod
-    def of(cls, model: CkcmModel, start: Setpoint, a_max: float) -> Brake:
-        """The stop from ``start`` whose fastest actuator decelerates at ``a_max``."""
-        ldot = model.actuator_velocities(start.phi, start.phid)
-        return cls(start, float(np.max(np.abs(ldot))) / a_max)
+    def of(cls, model: CkcmModel, start: Setpoint, a_max: float, j_max: float) -> Brake:
+        """The time-optimal such stop from ``start`` within ``a_max`` and ``j_max``."""
+        top = float(np.max(np.abs(model.actuator_velocities(start.phi, start.phid))))
+        if top <= 0.0:
+            return cls(start, 0.0, 0.0)
+        a, j = a_max / top, j_max / top  # in units of g: g' >= -a, abs(g'') <= j
+        ramp = min(a / j, 1.0 / np.sqrt(j))
+        return cls(start, float(ramp), max(0.0, 1.0 / a - ramp))
+
+    @property
+    def duration(self) -> float:
+        """The stop's length [s]."""
+        return 2.0 * self.ramp + self.hold
 
     def sample(self, s: float) -> Setpoint:
         """The braking setpoint s [s] after its start (at rest from ``duration`` on)."""
         p0, v0 = self.start.phi, self.start.phid
-        if self.duration <= 0.0:
-            return Setpoint.at_rest(p0)
-        s = min(max(s, 0.0), self.duration)
-        decel = -v0 / self.duration
-        if s >= self.duration:
-            return Setpoint.at_rest(p0 + 0.5 * v0 * self.duration)
-        return Setpoint(p0 + v0 * s + 0.5 * decel * s * s, v0 + decel * s, decel)
+        tr, th, end = self.ramp, self.hold, self.duration
+        if s >= end or end <= 0.0:
+            return Setpoint.at_rest(p0 + v0 * (0.5 * end))
+        s = max(s, 0.0)
+        j = 1.0 / (tr * (tr + th))  # g's jerk on the ramps: they and the hold take 1 off g
+        if s < tr:  # g, its integral G and g'
+            g, big, dg = 1.0 - 0.5 * j * s * s, s - j * s**3 / 6.0, -j * s
+        elif s < tr + th:
+            u, g1 = s - tr, 1.0 - 0.5 * j * tr * tr
+            g, dg = g1 - j * tr * u, -j * tr
+            big = tr - j * tr**3 / 6.0 + g1 * u - 0.5 * j * tr * u * u
+        else:
+            w = end - s
+            g, big, dg = 0.5 * j * w * w, 0.5 * end - j * w**3 / 6.0, -j * w
+        return Setpoint(p0 + v0 * big, v0 * g, v0 * dg)
 
 
 @dataclass(frozen=True)
@@ -219,7 +241,8 @@ class SetpointBuffer:
     """The latest ``keep`` setpoints by stamp [ns], the stream's period, and a time's setpoint.
 
     The setpoint for a time is exact, extrapolated from the latest older one, a braking stop once
-    the stream is older than the timeout, or None while the setpoint for that time is still due.
+    the stream is older than the timeout (and the extrapolation has ended its acceleration), or
+    None while the setpoint for that time is still due.
     The extrapolation keeps the latest setpoint's acceleration for one period, ends it at the
     actuator jerk limit j_max (over max_i abs(J phidd)_i / j_max, eq 26, to first order in the
     motion), then keeps the speed. A stream that is one period late then changes the commanded
@@ -368,23 +391,35 @@ class SetpointBuffer:
         p = self.period_ns
         hold = (p or 0) * 1e-9  # a setpoint's acceleration lasts its period
         if age > timeout_ns:  # the stream stopped: brake to rest from where it was
+            # once the extrapolation has ended the acceleration (the brake starts at rest in it)
+            begin = max(timeout_ns * 1e-9, hold + self._ramp_of(latest))
+            if age * 1e-9 <= begin:
+                return Lookup(self._extrapolate(latest, age * 1e-9, hold), stale=True)
             if self._brake is None or self._brake[0] != latest:
-                start = self._extrapolate(latest, timeout_ns * 1e-9, hold)
-                self._brake = (latest, Brake.of(self.model, start, self.a_max))
-            return Lookup(self._brake[1].sample((age - timeout_ns) * 1e-9), stale=True)
+                start = self._extrapolate(latest, begin, hold)
+                self._brake = (latest, Brake.of(self.model, start, self.a_max, self.j_max))
+            return Lookup(self._brake[1].sample(age * 1e-9 - begin), stale=True)
         if wait and p is not None and age > 0 and age >= p - p // 100:
             return Lookup(None)  # the setpoint for t is still on its way
         return Lookup(self._extrapolate(latest, age * 1e-9, hold))
 
     def _extrapolate(self, stamp: int, h: float, accel_time: float) -> Setpoint:
-        """The setpoint stamped ``stamp`` h [s] on (see the class), its ramp-down computed once."""
+        """The setpoint stamped ``stamp`` h [s] on (see the class)."""
         sp = self.setpoints[stamp]
         if h <= accel_time:
             return sp.extrapolate(h)
+        return sp.extrapolate(h, accel_time, self._ramp_of(stamp))
+
+    def _ramp_of(self, stamp: int) -> float:
+        """How long the setpoint stamped ``stamp`` takes to end its acceleration at j_max [s].
+
+        max_i abs(J phidd)_i / j_max (eq 26), computed once per setpoint.
+        """
         if self._ramp is None or self._ramp[0] != stamp:
+            sp = self.setpoints[stamp]
             lddot = self.model.actuator_velocities(sp.phi, sp.phidd)  # J phidd
             self._ramp = (stamp, float(np.max(np.abs(lddot))) / self.j_max)
-        return sp.extrapolate(h, accel_time, self._ramp[1])
+        return self._ramp[1]
 
 
 @dataclass(slots=True)

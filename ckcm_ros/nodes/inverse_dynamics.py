@@ -24,7 +24,8 @@ publishes the safe hold command (gravity compensation at the last measured pose)
 ``stale``; when states return it reports ``resumed`` and ramps the feedback back in over
 ``resume_ramp``. A silent setpoint stream (older than ``setpoint_timeout`` in node time; in
 lockstep also a state that waits ``state_timeout`` on the wall clock for its setpoint) -> the
-setpoint brakes to rest at ckcm.a_max from where the stream left it (`controller.Brake`),
+setpoint brakes to rest from where the stream left it, jerk-limited within ckcm.a_max and
+ckcm.j_max (`controller.Brake`),
 reported as ``stale`` of ``setpoint``. A measured state no actuator can produce (a length step
 beyond _IMPLAUSIBLE x v_max over the step, a pose step that the measured rates do not explain: an
 assembly-mode change of the forward kinematics; a pose outside the workspace,

@@ -99,27 +99,43 @@ def test_zero_error_command_is_the_feedforward(model):
     assert np.allclose(cmd.length, model.inverse_kinematics(phi))
 
 
-def test_brake_is_continuous_and_at_the_acceleration_limit(model):
-    a_max = model.params.a_max
+@pytest.mark.parametrize("speed", [0.3, 0.05])
+def test_brake_is_jerk_limited_and_time_optimal(model, speed):
+    """The stop measured on the IK lengths (finite differences at 0.1 ms).
+
+    The rate does not step, nor does the acceleration (it starts at 0); the fastest actuator's
+    jerk stays within j_max and its deceleration within a_max, reaching it on a stop long enough
+    (L > a_max^2 / j_max: then T = L / a_max + a_max / j_max) and peaking at sqrt(L j_max) on a
+    short one (T = 2 sqrt(L / j_max)), L the fastest actuator's speed at the start.
+    """
+    p = model.params
     start = law.Setpoint(
-        model.home_pose(), np.array([0.1, -0.05, 0.03, 0.0, 0.1, 0.0]), np.zeros(6)
+        model.home_pose(), speed * np.array([1.0, -0.5, 0.3, 0.0, 1.0, 0.0]), np.zeros(6)
     )
-    brake = law.Brake.of(model, start, a_max)
-    assert brake.duration > 0
-    assert np.array_equal(brake.sample(0.0).phid, start.phid)  # no velocity jump
+    brake = law.Brake.of(model, start, p.a_max, p.j_max)
+    top = np.abs(model.actuator_velocities(start.phi, start.phid)).max()
     h = 1e-4
     s = np.arange(0.0, brake.duration + 5 * h, h)
     lengths = np.array([model.inverse_kinematics(brake.sample(x).phi) for x in s])
     rate = np.diff(lengths, axis=0) / h
     acc = np.diff(rate, axis=0) / h
-    inside = s[1:-1] < brake.duration - 2 * h
-    assert np.max(np.abs(acc[inside])) == pytest.approx(
-        a_max, rel=0.05
-    )  # the fastest leg at a_max
+    jerk = np.diff(acc, axis=0) / h
+    ldot0 = model.actuator_velocities(start.phi, start.phid)
+    assert np.abs(rate[0] - ldot0).max() < 1e-3 * top  # no rate step
+    lddot0 = model.actuator_rates(start.phi, start.phid, start.phidd)[1]  # Jdot phid
+    assert np.abs(acc[0] - lddot0).max() < 2 * h * p.j_max  # no acceleration (force) step
+    assert np.abs(jerk).max() <= 1.03 * p.j_max, np.abs(jerk).max() / p.j_max
     assert np.abs(rate[-1]).max() < 1e-9  # at rest
+    if top > p.a_max**2 / p.j_max:
+        assert np.abs(acc).max() == pytest.approx(p.a_max, rel=0.03)
+        assert brake.duration == pytest.approx(top / p.a_max + p.a_max / p.j_max, rel=1e-12)
+    else:
+        peak = np.sqrt(top * p.j_max)
+        assert peak < p.a_max and np.abs(acc).max() == pytest.approx(peak, rel=0.03)
+        assert brake.duration == pytest.approx(2 * np.sqrt(top / p.j_max), rel=1e-12)
     end = brake.sample(brake.duration + 1.0)
-    assert np.allclose(end.phi, start.phi + 0.5 * start.phid * brake.duration)
     assert not np.any(end.phid) and not np.any(end.phidd)
+    assert np.abs(model.inverse_kinematics(end.phi) - lengths[-1]).max() < 1e-12
 
 
 def test_buffer_extrapolates_waits_and_brakes(model):
