@@ -321,12 +321,15 @@ def test_setpoint_stream_stops_while_free_running(rig):
 
 
 def test_a_stalled_setpoint_stream_comes_back_without_a_commanded_jump(rig):
-    """The kinematics node stops (SIGSTOP) for 30 steps mid-move, free-running at 0.2 x.
+    """The kinematics node stops (SIGSTOP) for 100 steps mid-move, free-running at 0.2 x.
 
-    The inverse-dynamics node answers those states without their setpoints; when the node goes
-    on, the stream comes back where the move got to and is blended in (counter
+    The inverse-dynamics node answers those states without their setpoints, extrapolating; when
+    the node goes on, the stream comes back where the move got to and is blended in (counter
     ``setpoint_blends``): no commanded length steps by more than 1.05 x v_max over its interval
-    (without the blend: one step of 4.6-5.2 x), and no command is at f_max. On a loaded machine
+    (0.42 x; without the blend: one or two steps of 15-16 x), and no command is at f_max. The
+    stall is long enough that the move's acceleration changes within it: over a shorter one
+    the extrapolation, which ends the acceleration at j_max, can agree with the stream, and
+    nothing need be blended. On a loaded machine
     the stall can outlast what the kinematics node's reader holds, and the node restarts from the
     measured pose (``time_jump``): then no blend need be counted, and still no jump commanded.
     """
@@ -343,7 +346,7 @@ def test_a_stalled_setpoint_stream_comes_back_without_a_commanded_jump(rig):
     kin.pause()
     try:
         n = len(_commands_after(probe, paused))
-        probe.wait_for(lambda: len(_commands_after(probe, paused)) > n + 30, 30, "30 commands")
+        probe.wait_for(lambda: len(_commands_after(probe, paused)) > n + 100, 30, "100 commands")
     finally:
         kin.resume()
     probe.wait_for(lambda: len(_commands_after(probe, paused)) > n + 600, 60, "600 more commands")
@@ -367,6 +370,7 @@ def test_a_stalled_setpoint_stream_comes_back_without_a_commanded_jump(rig):
     assert np.max(np.abs([c[2] for c in cmds])) < MODEL.params.f_max
     if not events(probe.box[KIN], Event.TIME_JUMP):  # else it restarted from the measured pose
         probe.wait_for(lambda: blends() > 0, 30, "a blend counted in /diagnostics")
+    print(f"largest commanded step {ratio:.3g} x v_max x dt, {blends()} blends")
 
 
 def test_setpoint_stream_stops_in_lockstep(rig):
