@@ -109,7 +109,7 @@ class Setpoint:
 
 @dataclass(frozen=True)
 class Brake:
-    """A jerk-limited stop to rest from ``start`` (at rest in acceleration) along its rate.
+    """A jerk-limited stop to rest along the rate of ``start`` (its acceleration taken as ended).
 
     phid(s) = phid0 g(s): g falls from 1 to 0 with the fastest actuator (L = max_i abs(ldot_i),
     ldot = J phid0, eq 26) decelerating at most at ``a_max`` and changing its deceleration at most

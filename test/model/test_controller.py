@@ -103,10 +103,11 @@ def test_zero_error_command_is_the_feedforward(model):
 def test_brake_is_jerk_limited_and_time_optimal(model, speed):
     """The stop measured on the IK lengths (finite differences at 0.1 ms).
 
-    The rate does not step, nor does the acceleration (it starts at 0); the fastest actuator's
-    jerk stays within j_max and its deceleration within a_max, reaching it on a stop long enough
-    (L > a_max^2 / j_max: then T = L / a_max + a_max / j_max) and peaking at sqrt(L j_max) on a
-    short one (T = 2 sqrt(L / j_max)), L the fastest actuator's speed at the start.
+    Neither the rate nor the acceleration steps (it starts at the start's, Jdot phid); the
+    fastest actuator's jerk stays within j_max and its deceleration within a_max, reaching it on a
+    stop long enough (L > a_max^2 / j_max: then T = L / a_max + a_max / j_max) and peaking at
+    sqrt(L j_max) on a short one (T = 2 sqrt(L / j_max)), L the fastest actuator's speed at the
+    start.
     """
     p = model.params
     start = law.Setpoint(
