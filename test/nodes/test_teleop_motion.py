@@ -9,8 +9,6 @@ node's callbacks just before the step they arrive at, so every run repeats exact
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +19,8 @@ from ckcm_ros.model import CkcmModel, CkcmParams
 from ckcm_ros.ros import convert as cv
 from ckcm_ros.ros.vocabulary import Event, Mode
 
+from ..bench_scripts import load
+
 ROOT = Path(__file__).resolve().parents[2]
 MODEL = CkcmModel(CkcmParams.from_yaml(ROOT / "config" / "ckcm_params.yaml"))
 P = MODEL.params
@@ -28,17 +28,7 @@ HOME = MODEL.home_pose()
 MS = 1_000_000
 
 
-def _bench():
-    spec = importlib.util.spec_from_file_location(
-        "bench_teleop", ROOT / "bench" / "bench_teleop.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # (its dataclasses look their module up)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-bench = _bench()
+bench = load("bench_teleop")
 
 
 def arrays(run):

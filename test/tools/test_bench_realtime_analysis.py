@@ -5,25 +5,15 @@ The bag is written with mcap_ros2's writer (no ROS, no ckcm_ros.bag).
 
 from __future__ import annotations
 
-import importlib.util
 import re
 from pathlib import Path
 
 import pytest
 
+from ..bench_scripts import load
+
 pytest.importorskip("mcap_ros2")
 pytest.importorskip("rosbags")
-
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def _bench():
-    spec = importlib.util.spec_from_file_location(
-        "bench_realtime", ROOT / "bench" / "bench_realtime.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 T0 = 1_700_000_000_000_000_000  # wall ns of the first state
@@ -174,7 +164,7 @@ def _write_bag(path: Path, split: bool = False) -> None:
 
 @pytest.mark.parametrize("split", [False, True], ids=["one bag", "two bags"])
 def test_analyze_synthetic_bag(tmp_path, split):
-    bench = _bench()
+    bench = load("bench_realtime")
     bag = tmp_path / "bag"
     _write_bag(bag, split)
     windows = [{"arm": "/t", "task": "w", "t0_ns": T0, "t1_ns": T0 + 200 * MS - 1}]
@@ -205,7 +195,7 @@ def test_analyze_synthetic_bag(tmp_path, split):
 
 
 def test_analyze_whole_bag_default_window(tmp_path):
-    bench = _bench()
+    bench = load("bench_realtime")
     bag = tmp_path / "bag"
     _write_bag(bag)
     w = bench.analyze(bag)["arms"]["/t"]["windows"]["all"]

@@ -2,26 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 
 from ckcm_ros.model import CkcmModel
 from ckcm_ros.model import controller as law
 
-ROOT = Path(__file__).resolve().parents[2]
+from ..bench_scripts import load
+
 MS = 1_000_000
 MODEL = CkcmModel()
-
-
-def _bench():
-    spec = importlib.util.spec_from_file_location(
-        "replay_setpoint_buffer", ROOT / "bench" / "replay_setpoint_buffer.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _setpoint(k: int) -> law.Setpoint:
@@ -50,7 +39,7 @@ def _stream(stall: range = range(0)) -> list:
 
 
 def test_a_stream_on_time_is_answered_with_itself():
-    result = _bench().replay(MODEL, _stream())
+    result = load("replay_setpoint_buffer").replay(MODEL, _stream())
     assert result["answers"] == 300 and result["blends"] == 0
     assert result["off_stream_max_mm"] == 0.0 and result["commanded_jumps"] == 0
     assert result["accel_step_max"] == result["stream_accel_step_max"]
@@ -58,7 +47,7 @@ def test_a_stream_on_time_is_answered_with_itself():
 
 def test_a_stall_is_answered_by_extrapolation_and_counted():
     """60 steps whose setpoints come late: the answers extrapolate, then rejoin the stream."""
-    result = _bench().replay(MODEL, _stream(range(100, 160)))
+    result = load("replay_setpoint_buffer").replay(MODEL, _stream(range(100, 160)))
     assert result["answers"] == 300 and result["commanded_jumps"] == 0
     assert result["blends"] == 1 and result["tau_max_ms"] > 0
     # they lag the stream: by 0.9 mm at the end of the stall (0.5 a T^2), and the blend's offset
