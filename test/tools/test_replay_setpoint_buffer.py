@@ -20,11 +20,12 @@ def _setpoint(k: int) -> law.Setpoint:
     return law.Setpoint(phi, np.array([0.0, a * x, 0, 0, 0, 0]), np.array([0.0, a, 0, 0, 0, 0]))
 
 
-def _stream(stall: range = range(0)) -> list:
+def _stream(first: int = 0, n: int = 0) -> list:
     """(publish time, kind, stamp, setpoint): each step's setpoint, then its state.
 
-    The setpoints of ``stall`` come late, after the state of its last step.
+    The setpoints of the ``n`` steps from ``first`` on come late, after the state of the last.
     """
+    stall = range(first, first + n)
     out, late = [], []
     for k in range(300):
         if k in stall:
@@ -47,7 +48,7 @@ def test_a_stream_on_time_is_answered_with_itself():
 
 def test_a_stall_is_answered_by_extrapolation_and_counted():
     """60 steps whose setpoints come late: the answers extrapolate, then rejoin the stream."""
-    result = load("replay_setpoint_buffer").replay(MODEL, _stream(range(100, 160)))
+    result = load("replay_setpoint_buffer").replay(MODEL, _stream(100, 60))
     assert result["answers"] == 300 and result["commanded_jumps"] == 0
     assert result["blends"] == 1 and result["tau_max_ms"] > 0
     # they lag the stream: by 0.9 mm at the end of the stall (0.5 a T^2), and the blend's offset
