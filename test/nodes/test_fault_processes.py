@@ -327,11 +327,11 @@ def test_a_stalled_setpoint_stream_comes_back_without_a_commanded_jump(rig):
     the node goes on, the stream comes back where the move got to and is blended in (counter
     ``setpoint_blends``): no commanded length steps by more than 1.05 x v_max over its interval
     (0.42 x; without the blend: one or two steps of 15-16 x), and no command is at f_max. The
-    stall is long enough that the move's acceleration changes within it: over a shorter one
-    the extrapolation, which ends the acceleration at j_max, can agree with the stream, and
-    nothing need be blended. On a loaded machine
-    the stall can outlast what the kinematics node's reader holds, and the node restarts from the
-    measured pose (``time_jump``): then no blend need be counted, and still no jump commanded.
+    stall is long enough that the move's acceleration changes within it: over a shorter one the
+    extrapolation, which ends the acceleration at j_max, can agree with the stream, and nothing
+    need be blended. On a loaded machine the stall can outlast what the kinematics node's reader
+    holds, and the node restarts from the measured pose (``time_jump``): then no blend need be
+    counted, and still no jump commanded.
     """
     from diagnostic_msgs.msg import DiagnosticArray
 
