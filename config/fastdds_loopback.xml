@@ -7,6 +7,10 @@
     the builtin transports (UDP on every interface) are off.
   - Discovery by unicast to 127.0.0.1 only: no multicast sockets; every participant of the domain
     on this host is probed (participant ids 0 .. maxInitialPeersRange-1).
+  - Initial announcements for 3 s after a participant starts (30 every 0.1 s; Fast DDS's default is
+    5 in 0.5 s, then one every 3 s): processes started together, each a second or two into its
+    imports, find each other within the first announcements rather than at the 3 s one
+    (docs/networking.md, "Discovery at start-up").
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -38,6 +42,12 @@
           <metatrafficUnicastLocatorList>
             <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
           </metatrafficUnicastLocatorList>
+          <discovery_config>
+            <initialAnnouncements>
+              <count>30</count>
+              <period><nanosec>100000000</nanosec></period>
+            </initialAnnouncements>
+          </discovery_config>
           <initialPeersList>
             <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
           </initialPeersList>
