@@ -14,14 +14,18 @@ recovers a damaged bag: it rewrites every unfinished file from its complete chun
 from __future__ import annotations
 
 import heapq
+import io
 import itertools
 import os
+import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.stream_reader import StreamReader
 
 from .metadata import METADATA_FILE, BagError, BagMetadata, FileInfo, TopicInfo, parse_qos_profiles
 
@@ -97,18 +101,54 @@ def _chunk_records(chunk: Chunk, path: Path) -> list:
         # corrupt compressed data: the decompressors raise their own types
         except Exception as exc:
             raise BagError(f"{path}: corrupt {chunk.compression} chunk ({exc})") from None
-        chunk = Chunk(
-            compression="",
-            data=data,
-            message_start_time=chunk.message_start_time,
-            message_end_time=chunk.message_end_time,
-            uncompressed_crc=chunk.uncompressed_crc,
-            uncompressed_size=len(data),
-        )
+    else:
+        data = chunk.data
     try:
-        return breakup_chunk(chunk)
+        return _records_of(data)
     except Exception as exc:  # noqa: BLE001 - any parser failure here means a corrupt chunk
         raise BagError(f"{path}: corrupt chunk ({type(exc).__name__})") from None
+
+
+_RECORD_HEAD = struct.Struct("<BQ")  # opcode, length of the record's content
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+
+
+def _records_of(data: bytes) -> list:
+    """The Schema, Channel and Message records of a chunk's uncompressed ``data``, in order.
+
+    What ``mcap``'s ``breakup_chunk`` gives, but each Message record (nearly every record of a
+    chunk) is unpacked with one struct call: mcap's stream reader reads its fields one by one,
+    and that was 40 % of the time to read a demo bag. Schema and Channel records go to mcap's
+    own readers; records of other opcodes are skipped. ValueError or struct.error for a record
+    that runs past the end of the chunk.
+    """
+    records: list = []
+    pos, end = 0, len(data)
+    while pos < end:
+        opcode, length = _RECORD_HEAD.unpack_from(data, pos)
+        pos += _RECORD_HEAD.size
+        stop = pos + length
+        if stop > end:
+            raise ValueError(f"record of {length} bytes at {pos} runs past the chunk's {end}")
+        if opcode == Opcode.MESSAGE:
+            channel_id, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(data, pos)
+            body = pos + _MESSAGE_HEAD.size
+            if body > stop:
+                raise ValueError(f"message record of {length} bytes at {pos}: too short")
+            records.append(
+                Message(
+                    channel_id=channel_id,
+                    log_time=log_time,
+                    data=data[body:stop],
+                    publish_time=publish_time,
+                    sequence=sequence,
+                )
+            )
+        elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
+            kind = Schema if opcode == Opcode.SCHEMA else Channel
+            records.append(kind.read(ReadDataStream(io.BytesIO(data[pos:stop]))))
+        pos = stop
+    return records
 
 
 def scan_mcap(

@@ -404,6 +404,8 @@ def analyze_bag(
         if workers <= 1:
             done = [job(None, progress)]
         else:  # forked: the children have every module already and send back the summaries only
+            if plots:  # matplotlib too: imported once here, not once per worker (0.5 s of CPU)
+                from . import plots as _  # noqa: F401
             pool = multiprocessing.get_context("fork").Pool(workers, _worker_signals)
             try:
                 done = pool.starmap(job, [([ns], False) for ns in namespaces], chunksize=1)
