@@ -44,6 +44,7 @@ import json
 import os
 import shutil
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -582,7 +583,12 @@ class Demo:
         self.check_alive()
 
     def shutdown(self) -> dict[str, int]:
-        """Stop every process (the recorder last); returns the exit codes by name."""
+        """Stop every process (the recorder last); returns the exit codes by name.
+
+        While they stop, a thread imports what the report needs (`preload_analysis`).
+        """
+        if not self.args.no_record:
+            preload_analysis(plots=not self.args.no_plots)
         if self.probe is not None:
             self.probe.close()
         # the arms first; then the recorder, which writes what DDS still holds for it (a lockstep
@@ -597,6 +603,23 @@ class Demo:
             + (f"; non-zero exit codes: {bad}" if bad else " (all exit codes 0)")
         )
         return codes
+
+
+def preload_analysis(plots: bool) -> None:
+    """Import the analysis (with matplotlib if ``plots``) in a thread of its own.
+
+    Stopping the processes keeps the CPU nearly idle for about half a second (each one writes the
+    end of its bag and exits), and the imports take about 1.5 s of CPU; the report's own import of
+    the same modules then waits for this one to finish rather than starting over.
+    """
+
+    def load() -> None:
+        import ckcm_ros.tools.analysis.cli  # noqa: F401
+
+        if plots:
+            import ckcm_ros.tools.analysis.plots  # noqa: F401
+
+    threading.Thread(target=load, name="preload_analysis", daemon=True).start()
 
 
 def master_streams(node, args: argparse.Namespace) -> dict:
