@@ -610,7 +610,9 @@ def preload_analysis(plots: bool) -> None:
 
     Stopping the processes keeps the CPU nearly idle for about half a second (each one writes the
     end of its bag and exits), and the imports take about 1.5 s of CPU; the report's own import of
-    the same modules then waits for this one to finish rather than starting over.
+    the same modules then waits for this one to finish rather than starting over. Not a daemon:
+    a run that ends without a report waits for the imports at its exit instead of tearing the
+    interpreter down under them.
     """
 
     def load() -> None:
@@ -619,7 +621,7 @@ def preload_analysis(plots: bool) -> None:
         if plots:
             import ckcm_ros.tools.analysis.plots  # noqa: F401
 
-    threading.Thread(target=load, name="preload_analysis", daemon=True).start()
+    threading.Thread(target=load, name="preload_analysis").start()
 
 
 def master_streams(node, args: argparse.Namespace) -> dict:
