@@ -21,19 +21,20 @@ COMPRESSION = {"none": CompressionType.NONE, "zstd": CompressionType.ZSTD}
 def _file(path: Path, compression: str) -> Path:
     """An MCAP file written by the mcap library: two schemas and channels, 400 messages.
 
-    The small chunks put Schema and Channel records between the messages of later chunks too; the
-    message payloads vary in length, one is empty.
+    The second schema and channel are registered after 150 messages, so that their records come
+    between messages in a later chunk than the first; the payloads vary in length, some are empty.
     """
     with open(path, "wb") as f:
         w = Writer(f, chunk_size=2048, compression=COMPRESSION[compression])
         w.start(profile="ros2", library="test")
         channels = []
-        for k in range(2):
-            schema = w.register_schema(f"pkg/msg/T{k}", "ros2msg", b"float64 x\n")
-            channels.append(w.register_channel(f"/t{k}", "cdr", schema, {"k": str(k)}))
         for i in range(400):
+            if i in (0, 150):
+                k = len(channels)
+                schema = w.register_schema(f"pkg/msg/T{k}", "ros2msg", b"float64 x\n")
+                channels.append(w.register_channel(f"/t{k}", "cdr", schema, {"k": str(k)}))
             w.add_message(
-                channels[i % 2],
+                channels[i % len(channels)],
                 log_time=1_000 + i,
                 data=bytes(range(i % 37)),
                 publish_time=2_000 + 3 * i,
@@ -55,7 +56,9 @@ def test_chunk_records_are_those_of_the_mcap_library(tmp_path, compression):
     chunks = _chunks(_file(tmp_path / "f.mcap", compression))
     assert len(chunks) > 3
     ours = [r for c in chunks for r in _chunk_records(c, tmp_path)]
-    if compression == "none":
+    later = [[type(r).__name__ for r in _chunk_records(c, tmp_path)] for c in chunks[1:]]
+    assert any("Channel" in kinds[1:-1] for kinds in later)  # a channel between messages
+    if compression == "none":  # mcap's breakup_chunk needs mcap's own zstd support
         theirs = [r for c in chunks for r in breakup_chunk(c)]
         assert ours == theirs
     kinds = [type(r).__name__ for r in ours]
