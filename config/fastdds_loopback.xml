@@ -7,9 +7,9 @@
     the builtin transports (UDP on every interface) are off.
   - Discovery by unicast to 127.0.0.1 only: no multicast sockets; every participant of the domain
     on this host is probed (participant ids 0 .. maxInitialPeersRange-1).
-  - Initial announcements for 3 s after a participant starts (30 every 0.1 s; Fast DDS's default is
-    5 in 0.5 s, then one every 3 s): processes started together, each a second or two into its
-    imports, find each other within the first announcements rather than at the 3 s one
+  - Announcements every 0.1 s for the first 3 s of a participant, then every 1 s (Fast DDS's
+    default: 5 in 0.5 s, then one every 3 s). A participant that starts later than another's
+    early announcements is found at that one's next announcement: within 1 s, not 3 s
     (docs/networking.md, "Discovery at start-up").
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
@@ -47,6 +47,7 @@
               <count>30</count>
               <period><nanosec>100000000</nanosec></period>
             </initialAnnouncements>
+            <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
           </discovery_config>
           <initialPeersList>
             <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
