@@ -1,6 +1,8 @@
 """Imports point down: model < ros < bag, nodes < tools; the model imports no ROS at all."""
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -54,3 +56,41 @@ def test_the_launch_file_uses_no_tools():
         assert not tools, (
             f"{path.name} imports {tools}: its start-up belongs in ckcm_ros.ros.startup"
         )
+
+
+def test_the_demo_checks_its_command_line_before_loading_the_model():
+    """``ckcm_demo`` validates its arguments, then starts its children; rclpy and numba after.
+
+    Its argument check once imported the master node's module, and with it rclpy, numba and every
+    compiled kernel (0.8 s of CPU), before any child started. In a fresh interpreter: the check
+    runs (a bad rate is refused, a good one passes) with neither loaded.
+    """
+    code = (
+        "import sys\n"
+        "from ckcm_ros.tools.demo import parse_args\n"
+        "parse_args(['--out', 'x', '--master-rate', '250'])\n"
+        "try:\n"
+        "    parse_args(['--out', 'x', '--master-rate', '0'])\n"
+        "except SystemExit as e:\n"
+        "    assert e.code == 2\n"
+        "else:\n"
+        "    raise AssertionError('a rate of 0 Hz passed')\n"
+        "heavy = ('numba', 'rclpy', 'ckcm_ros.model.kernels')\n"
+        "print(sorted(m for m in heavy if m in sys.modules))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO
+    )
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
+def test_the_model_package_exports_resolve_to_their_modules():
+    """Every name of ``ckcm_ros.model.__all__`` comes from the module it is listed under."""
+    import ckcm_ros.model as model
+
+    for name in model.__all__:
+        value = getattr(model, name)
+        assert value.__module__ == f"ckcm_ros.model.{model._EXPORTS[name]}", name
+    assert sorted(model._EXPORTS) == sorted(model.__all__)
+    with pytest.raises(AttributeError):
+        model.no_such_name  # noqa: B018

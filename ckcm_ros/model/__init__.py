@@ -28,11 +28,30 @@ Built on them:
 * `excitation` -- a motion that excites the 10 parameters within the actuator limits
 """
 
-from .ckcm import CkcmModel, MeasuredState
-from .dynamics import ForceSplit
-from .geometry import canonical_euler, wrap_angle
-from .kinematics import FKResult, WorkspaceReport
-from .params import CkcmParams
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .ckcm import CkcmModel, MeasuredState
+    from .dynamics import ForceSplit
+    from .geometry import canonical_euler, wrap_angle
+    from .kinematics import FKResult, WorkspaceReport
+    from .params import CkcmParams
+
+#: the names this package exports, each with its module: imported on first use (PEP 562), so that
+#: a tool that needs only `CkcmParams` does not load numba and every compiled kernel (0.8 s)
+_EXPORTS = {
+    "CkcmModel": "ckcm",
+    "MeasuredState": "ckcm",
+    "ForceSplit": "dynamics",
+    "canonical_euler": "geometry",
+    "wrap_angle": "geometry",
+    "FKResult": "kinematics",
+    "WorkspaceReport": "kinematics",
+    "CkcmParams": "params",
+}
 
 __all__ = [
     "CkcmModel",
@@ -44,3 +63,12 @@ __all__ = [
     "canonical_euler",
     "wrap_angle",
 ]
+
+
+def __getattr__(name: str):
+    """An exported name, imported from its module on first use."""
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    globals()[name] = value
+    return value

@@ -43,6 +43,7 @@ import argparse
 import json
 import os
 import shutil
+import signal
 import sys
 import threading
 import time
@@ -59,6 +60,7 @@ from ckcm_ros.tools.procs import (
     confine_to_loopback,
     rest_of_graph,
     ros_env,
+    signal_and_wait,
 )
 
 #: Wall-clock period of the demo's look at the arms' clocks for due master samples [s]: a
@@ -89,6 +91,8 @@ REALISTIC_CONTROLLER = {"link_model": "paper", "platform_inertia": "paper"}
 NOMINAL_PLANT: dict = {}
 #: namespace of the exact-model check arm that runs the ellipse beside the realistic arms
 CHECK_ARM = "nominal"
+#: how much of its own time the check arm runs on after its ellipse before it is stopped [s]
+CHECK_TAIL = 0.2
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -148,7 +152,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         ap.error("--vmax must be in (0, 1] m/s")
     if not 0.0 < args.duration <= 600.0:
         ap.error("--duration must be in (0, 600] s")
-    from ckcm_ros.tools.master_sim import PARAMS as MASTER_PARAMS
+    from ckcm_ros.tools.master_params import PARAMS as MASTER_PARAMS
 
     why = next(p for p in MASTER_PARAMS if p.name == "rate").validate(args.master_rate)
     if why is not None:
@@ -531,12 +535,27 @@ class Demo:
         )
         self.log(f"ellipse reached on every arm ({time.monotonic() - t_wall:.1f} s wall)")
         if CHECK_ARM in self.arms:  # the check is done: its lockstep loop would only cost CPU
-            self.sleep_sim(0.2, timeout=60.0, arms=[CHECK_ARM])
-            check = self.arm_children[CHECK_ARM]
-            self.retired += check
-            codes = self.group.stop(check)
-            self.arms.remove(CHECK_ARM)
-            self.log(f"/{CHECK_ARM} (exact-model check) stopped after its ellipse ({codes})")
+            self.retire_check_arm()
+
+    def retire_check_arm(self) -> None:
+        """Stop the check arm once it has run `CHECK_TAIL` more of its time, without waiting.
+
+        A timer of the demo's node sends the SIGINT; the next task starts at once (waiting for the
+        tail and the exit held the realistic arms for about 0.6 s of wall time, about 1 s of
+        theirs), and the exit code is collected with the others at the end.
+        """
+        check = self.arm_children[CHECK_ARM]
+        self.retired += check
+        self.arms.remove(CHECK_ARM)
+        due = (self.clock(CHECK_ARM) or 0) + int(CHECK_TAIL * 1e9)
+
+        def tick() -> None:
+            if (self.clock(CHECK_ARM) or 0) >= due or not all(c.alive for c in check):
+                self.node.destroy_timer(timer)
+                signal_and_wait([c.proc for c in check], signal.SIGINT, 0.0)
+                self.log(f"/{CHECK_ARM} (exact-model check) stopping after its ellipse")
+
+        timer = self.node.create_timer(MASTER_TICK, tick)
 
     def teleop(self) -> None:
         """Task teleop: follow simulated masters, stop them, wait for the stale stream, hold."""
@@ -630,7 +649,8 @@ def master_streams(node, args: argparse.Namespace) -> dict:
 
     from ckcm_ros.model import CkcmModel, CkcmParams
     from ckcm_ros.ros import qos
-    from ckcm_ros.tools.master_sim import MasterStream, stream_config
+    from ckcm_ros.tools.master_params import stream_config
+    from ckcm_ros.tools.master_sim import MasterStream
 
     home = CkcmModel(CkcmParams.from_yaml(config_dir() / "ckcm_params.yaml")).home_pose()
     cfg = stream_config(rate=args.master_rate)

@@ -30,7 +30,7 @@ from ckcm_ros.model.trajectory import quintic
 from ckcm_ros.ros import qos
 from ckcm_ros.ros.convert import pose_stamped_to_msg
 from ckcm_ros.ros.node import CkcmNode, guarded, run
-from ckcm_ros.ros.parameters import Param
+from ckcm_ros.tools.master_params import PARAMS
 
 #: Default path amplitudes: position [m], rotation [rad]; a few centimetres and degrees around
 #: home.
@@ -62,29 +62,6 @@ def master_path(
         axis=-1,
     )
     return np.asarray(center, dtype=float) + s[..., None] * waves
-
-
-def _pose_or_empty(value) -> str | None:
-    return None if len(value) in (0, 6) else "center needs 6 values (x, y, z, alpha, beta, gamma)"
-
-
-PARAMS: tuple[Param, ...] = (
-    Param(
-        "rate", float, 500.0, "master/pose rate (node clock)", "Hz", 1.0, 10_000.0, read_only=True
-    ),
-    Param("frequency", float, 0.2, "base frequency of the path", "Hz", 0.0, 10.0, read_only=True),
-    Param("fade", float, 1.0, "fade-in time from rest (0: none)", "s", 0.0, 60.0, read_only=True),
-    Param("scale", float, 1.0, "scale of the path's amplitudes", "", 0.0, 10.0, read_only=True),
-    Param(
-        "center",
-        list,
-        [],
-        "centre of the path (x, y, z, alpha, beta, gamma); empty = the machine's home pose",
-        "m, rad",
-        read_only=True,
-        check=_pose_or_empty,
-    ),
-)
 
 
 class MasterStream:
@@ -134,11 +111,6 @@ class MasterStream:
             c["scale"] * AMPLITUDE_ROTATION,
         )
         return list(zip(stamps.tolist(), path, strict=True))
-
-
-def stream_config(**values) -> dict:
-    """The stream's parameters: the defaults of ``PARAMS``, then ``values``."""
-    return {p.name: p.default for p in PARAMS} | values
 
 
 class MasterSimNode(CkcmNode):

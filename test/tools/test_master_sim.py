@@ -38,7 +38,8 @@ def test_stays_in_the_workspace_and_within_the_actuator_speed_limit():
 
 def test_the_stream_keeps_its_cadence_on_a_clock_read_now_and_then():
     """Samples every 1 / rate of the clock, at t0 + k / rate, however the clock is looked at."""
-    from ckcm_ros.tools.master_sim import MasterStream, stream_config
+    from ckcm_ros.tools.master_params import stream_config
+    from ckcm_ros.tools.master_sim import MasterStream
 
     home = MODEL.home_pose()
     stream = MasterStream(home, stream_config(rate=250.0))  # every 4 ms
@@ -53,7 +54,8 @@ def test_the_stream_keeps_its_cadence_on_a_clock_read_now_and_then():
 
 
 def test_after_a_long_gap_only_the_newest_samples_go_out():
-    from ckcm_ros.tools.master_sim import MasterStream, stream_config
+    from ckcm_ros.tools.master_params import stream_config
+    from ckcm_ros.tools.master_sim import MasterStream
 
     stream = MasterStream(MODEL.home_pose(), stream_config(rate=1000.0))
     stream.samples(1_000_000_000)
