@@ -29,12 +29,16 @@ one period later.
 
 from __future__ import annotations
 
+import os
+import sys
 import time
 from collections import Counter
 from collections.abc import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 
 from ckcm_ros.ros import qos
@@ -171,11 +175,8 @@ class Reporter:
             values=_kv({"event": event, **values}),
         )
         self._status_pub.publish(msg)
-        log = self.node.get_logger()
-        if level >= WARN:  # two call sites: rclpy fixes the severity of each logging call site
-            log.warning(f"[{event}] {message}")
-        else:
-            log.info(f"[{event}] {message}")
+        severity = LoggingSeverity.WARN if level >= WARN else LoggingSeverity.INFO
+        log(self.node.get_logger(), severity, f"[{event}] {message}")
 
     def rejected(self, topic: str, reason: str, **values) -> None:
         """An input was rejected: WARN log, ``rejected/<topic>`` counter, ``rejected`` event."""
@@ -211,3 +212,27 @@ class Reporter:
         arr = DiagnosticArray(status=[status])
         arr.header.stamp = self.node.get_clock().now().to_msg()
         self._diag_pub.publish(arr)
+
+
+def log(logger, severity: LoggingSeverity, message: str) -> None:
+    """``logger``'s line at ``severity``, from the caller's call site: console, /rosout, log file.
+
+    What rclpy's ``RcutilsLogger.log`` does at its end (the same rcutils call, with the function,
+    file and line of the calling frame), without the caller lookup it runs first on every call:
+    three ``inspect.getframeinfo``, each of which reads the source file and walks ``sys.modules``
+    with a ``realpath`` per module file it has not seen. Measured in a node process of 950
+    modules: the first call 47 ms (100 ms under cProfile, a third of building an arm's nodes), each
+    later one 0.45 ms, on every event of a control loop. No filter (``once``, ``throttle``) is
+    offered here.
+    """
+    if logger.is_enabled_for(severity):
+        caller = sys._getframe(1)
+        code = caller.f_code
+        _rclpy.rclpy_logging_rcutils_log(
+            severity,
+            logger.name,
+            message,
+            code.co_name,
+            os.path.abspath(code.co_filename),
+            caller.f_lineno,
+        )
