@@ -550,8 +550,11 @@ class Demo:
         due = (self.clock(CHECK_ARM) or 0) + int(CHECK_TAIL * 1e9)
 
         def tick() -> None:
-            if (self.clock(CHECK_ARM) or 0) >= due or not all(c.alive for c in check):
-                self.node.destroy_timer(timer)
+            alive = all(c.alive for c in check)  # a check arm that died: `check_alive` says so
+            if alive and (self.clock(CHECK_ARM) or 0) < due:
+                return
+            self.node.destroy_timer(timer)
+            if alive:
                 signal_and_wait([c.proc for c in check], signal.SIGINT, 0.0)
                 self.log(f"/{CHECK_ARM} (exact-model check) stopping after its ellipse")
 
