@@ -53,6 +53,8 @@ _EXPORTS = {
     "CkcmParams": "params",
 }
 
+# a literal list, as flake8 and ruff need to see the imports above as exports; `test_layers` checks
+# that it names the keys of _EXPORTS
 __all__ = [
     "CkcmModel",
     "CkcmParams",
