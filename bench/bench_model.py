@@ -20,7 +20,8 @@ Measures, on this machine and in the same run:
   ``model.check_workspace(phi)``
 * a node's start up to its constructor: a fresh interpreter that imports the inverse-dynamics and
   the kinematics nodes (rclpy, the model and everything numba compiles), timed from outside, cold
-  (``NUMBA_CACHE_DIR`` a new empty directory: everything compiles) and with that cache warm
+  (``NUMBA_CACHE_DIR`` a new empty directory: everything compiles, with the compile partner of
+  `ckcm_ros.model.compiling` and, for comparison, in one process) and with that cache warm
 * the same figures for a 6x6 ``numpy.linalg.solve`` (single call and batched), and the ratios.
 
 Every time is the median over repeats (after a warm-up) of the mean of several calls, timed with
@@ -28,6 +29,7 @@ Every time is the median over repeats (after a warm-up) of the mean of several c
 minimum shows the cost without interference from other processes. Targets are judged on the median.
 
     python bench/bench_model.py [--quick] [--json OUT] [--markdown OUT]
+    python bench/bench_model.py --imports N [--json OUT]   # only the starts, N alternated rounds
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import statistics
 import subprocess
 import sys
@@ -93,19 +96,40 @@ def valid_states(model: CkcmModel, n: int, rng: np.random.Generator):
 NODE_MODULE = "ckcm_ros.nodes.inverse_dynamics, ckcm_ros.nodes.kinematics"
 
 
-def import_times() -> dict:
-    """Wall seconds of a fresh interpreter that imports NODE_MODULE, timed from outside.
+def _timed_import(env: dict) -> tuple[float, float]:
+    """Wall and CPU seconds (the child's, with the compile partner it reaped) of one import."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    subprocess.run([sys.executable, "-c", f"import {NODE_MODULE}"], env=env, check=True)
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
 
-    Cold (a new empty numba cache), then warm (the same cache). The import is a node's start up
-    to its constructor: rclpy, the model and everything numba compiles.
+
+def import_times(rounds: int = 1) -> dict:
+    """Seconds of a fresh interpreter that imports NODE_MODULE, timed from outside.
+
+    Per round: cold (a new empty numba cache) as a user gets it, with the compile partner of
+    `ckcm_ros.model.compiling`; cold with ``CKCM_COMPILE_JOBS=1`` (one process compiles all);
+    then warm (the cache of the first). Rounds alternate the two cold imports, so a comparison
+    sees the same minutes of this shared machine. The figures are the medians over the rounds,
+    and every round's wall and CPU seconds are kept. The import is a node's start up to its
+    constructor: rclpy, the model and everything numba compiles.
     """
-    out = {}
-    with tempfile.TemporaryDirectory(prefix="ckcm_numba_cache_") as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        for name in ("cold", "warm"):
-            t = time.perf_counter()
-            subprocess.run([sys.executable, "-c", f"import {NODE_MODULE}"], env=env, check=True)
-            out[f"import_{name}_s"] = time.perf_counter() - t
+    runs: dict[str, list] = {"cold": [], "cold_alone": [], "warm": []}
+    for _ in range(rounds):
+        with tempfile.TemporaryDirectory(prefix="ckcm_numba_cache_") as cache:
+            env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+            runs["cold"].append(_timed_import(env))
+            runs["warm"].append(_timed_import(env))
+        with tempfile.TemporaryDirectory(prefix="ckcm_numba_cache_") as cache:
+            env = dict(os.environ, NUMBA_CACHE_DIR=cache, CKCM_COMPILE_JOBS="1")
+            runs["cold_alone"].append(_timed_import(env))
+    out: dict = {}
+    for name, values in runs.items():
+        out[f"import_{name}_s"] = statistics.median(wall for wall, _ in values)
+        out[f"import_{name}_cpu_s"] = statistics.median(cpu for _, cpu in values)
+        out[f"import_{name}_runs"] = [[round(v, 2) for v in run] for run in values]
     return out
 
 
@@ -283,7 +307,9 @@ def report(r: dict) -> str:
         )
     f, k = r["fk"], r["kernels"]
     lines += [
-        f"import of {NODE_MODULE}: cold {k['import_cold_s']:.1f} s, "
+        f"import of {NODE_MODULE}: cold {k['import_cold_s']:.1f} s "
+        f"({k['import_cold_cpu_s']:.1f} s CPU), compiled in one process "
+        f"{k['import_cold_alone_s']:.1f} s ({k['import_cold_alone_cpu_s']:.1f} s CPU), "
         f"warm cache {k['import_warm_s']:.2f} s",
         f"forward kinematics from a neighbouring pose (+-{f['neighbour_offset'][0]} m, "
         f"+-{f['neighbour_offset'][3]} rad):",
@@ -358,8 +384,11 @@ def markdown(r: dict, command: str) -> str:
             _call_rows(name, r[name], r["n_batch"])
             for name in ("measured_state", "check_workspace")
         ),
-        f"| a node's imports (`{NODE_MODULE}`), cold cache | {k['import_cold_s']:.1f} s | - | "
+        f"| a node's imports (`{NODE_MODULE}`), cold cache | {k['import_cold_s']:.1f} s "
+        f"({k['import_cold_cpu_s']:.1f} s CPU with the compile partner) | - | "
         f"<= 20 s: {ok('import_cold<=20s')} |",
+        f"| the same, compiled in one process (`CKCM_COMPILE_JOBS=1`) | "
+        f"{k['import_cold_alone_s']:.1f} s ({k['import_cold_alone_cpu_s']:.1f} s CPU) | - | - |",
         f"| a node's imports, warm cache | {k['import_warm_s']:.2f} s | - | "
         f"<= 2 s: {ok('import_warm<=2s')} |",
     ]
@@ -397,7 +426,24 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--markdown", metavar="OUT", help="also write the figures as a markdown table to OUT"
     )
+    ap.add_argument(
+        "--imports",
+        type=int,
+        metavar="N",
+        help="only a node's start: N rounds of the cold, one-process cold and warm imports",
+    )
     args = ap.parse_args(argv)
+    if args.imports is not None:
+        if args.imports < 1:
+            ap.error("--imports needs at least 1 round")
+        load = os.getloadavg()[0]
+        k = import_times(args.imports)
+        k["load_average_1min_before"], k["load_average_1min_after"] = load, os.getloadavg()[0]
+        print(json.dumps(k, indent=2))
+        if args.json:
+            with open(args.json, "w", encoding="utf-8") as fh:
+                json.dump(k, fh, indent=2)
+        return 0
     r = run(args.quick)
     print(report(r))
     if args.json:

@@ -23,12 +23,13 @@ it broadcasts the leading dimensions of its arguments as numpy does, flattens th
 pose (6,) is N = 1) and gives the outputs that leading shape back. A singular matrix never raises:
 that pose gets non-finite values and ``ok = False``; the rest of the batch is computed.
 
-Compilation is eager: the signatures are explicit, so importing this module compiles every kernel
-(about 13 s of CPU) or loads it from numba's cache (``cache=True`` on every function; 0.5 s). The
-cache lives in ``__pycache__`` next to this file, in ``NUMBA_CACHE_DIR`` if set, or in the
-user-wide cache directory (``~/.cache/numba``...) when the package directory is read-only; an
-entry is keyed by this file's modification time, so editing any function here recompiles all of
-them. The first call after import does not compile, so no warm-up call is needed.
+Compilation is eager (`compiling.eager`): the signatures are explicit, so importing this module
+compiles every kernel (about 15-20 s of CPU) or loads it from numba's cache (``cache=True`` on
+every function; 0.5 s). With a cold cache a partner process compiles some of them in parallel
+(`compiling`). The cache lives in ``__pycache__`` next to this file, in ``NUMBA_CACHE_DIR`` if set,
+or in the user-wide cache directory (``~/.cache/numba``...) when the package directory is read-
+only; an entry is keyed by this file's modification time, so editing any function here recompiles
+all of them. The first call after import does not compile, so no warm-up call is needed.
 
 Each kernel is serial (no ``parallel=True``, whose thread pool a single pose would wake) and holds
 the GIL. `apply` splits a batch of at least `SPLIT_MIN` poses into one contiguous share per core
@@ -49,6 +50,8 @@ from typing import Any
 import numpy as np
 from numba import njit
 from numba import types as nt
+
+from .compiling import eager
 
 #: batches of at least this many poses are split across the cores (`_run`)
 SPLIT_MIN = 2048
@@ -931,7 +934,7 @@ _I1, _B1 = nt.int64[::1], nt.boolean[::1]
 
 def _kernel(signature):
     """An eagerly compiled, cached batch kernel (see the module docstring); it holds the GIL."""
-    return njit(signature, **_KERNEL)
+    return eager(signature, **_KERNEL)
 
 
 #: the options of every kernel and of its twin

@@ -41,9 +41,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 from numba import types as nt
 
+from .compiling import eager
 from .geometry import Orientation
 from .kernels import _F1, _F2, _orientation, _zero, helper
 
@@ -231,7 +231,7 @@ def _project(pi, floor, out):
     return smallest
 
 
-@njit(nt.Tuple((_F2, _F1))(_F2, nt.float64), error_model="numpy", cache=True)
+@eager(nt.Tuple((_F2, _F1))(_F2, nt.float64), error_model="numpy")
 def _batch_project(pis, floor):
     """Every row of pis (N, 10) projected by `_project`, and the smallest eigenvalues (N,)."""
     out = np.empty((pis.shape[0], pis.shape[1]))
@@ -251,7 +251,7 @@ def _inertia_columns(v0, v1, v2, L):
     L[2, 2], L[2, 4], L[2, 5] = v0, v1, v2
 
 
-@njit(nt.float64[:, :, ::1](_F2, _F2, _F2, _F1), error_model="numpy", cache=True)
+@eager(nt.float64[:, :, ::1](_F2, _F2, _F2, _F1), error_model="numpy")
 def _regressor(phi, phid, phidd, g):
     """Y (N, 6, 10) for poses phi, rates phid, accelerations phidd (N, 6) and gravity g (3,)."""
     n = phi.shape[0]

@@ -46,9 +46,9 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 from numba import types as nt
 
+from .compiling import eager
 from .kernels import _F1, _F2, _copy, _lu, _lu_solve
 from .payload import N_PARAMETERS, _project, project_physical, regressor
 
@@ -215,10 +215,9 @@ class PayloadEstimator:
         return Update(code == 0, _REASONS[code], changed, float(self._scalars[_NIS]))
 
 
-@njit(
+@eager(
     nt.int64(_F1, _F2, _F2, _F1, _F1, _F2, _F1, _F2, nt.float64, _F1, _F1),
     error_model="numpy",
-    cache=True,
 )
 def _kalman_step(theta, P, info, sc, estimate, Y, y, J, dt, s, cfg):
     """The filter step of `PayloadEstimator.update`, in place; returns the index into _REASONS."""

@@ -23,10 +23,10 @@ pose (which is inside) to the target, to the last pose that passes ``CkcmModel.c
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 from numba import types as nt
 
 from .ckcm import CkcmModel
+from .compiling import eager
 from .motion import (
     Limits,
     Motion,
@@ -134,11 +134,10 @@ class MasterEstimate:
         return p + v * age, v
 
 
-@njit(
+@eager(
     nt.Tuple((nt.float64[::1], nt.boolean))(
         nt.int64[::1], nt.float64[:, ::1], nt.float64[::1], nt.float64
     ),
-    cache=True,
     error_model="numpy",
 )
 def _line_fit(t_ns, p, weights, jump):

@@ -24,9 +24,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 from numba import types as nt
 
+from .compiling import eager
 from .kernels import _copy, helper
 
 #: status codes of the ``*_from_wire`` kernels and what they mean
@@ -43,13 +43,12 @@ _COS_BETA_MIN = 1e-9
 _IN, _OUT = nt.Array(nt.float64, 1, "A", readonly=True), nt.float64[::1]
 
 
-@njit(nt.Tuple((_OUT, nt.int64))(_IN, nt.float64), cache=True)
-def pose_from_wire(w, unit_tolerance):
-    """Position and quaternion w[0:7] -> (phi (6,), status).
-
-    Within ``unit_tolerance`` of unit length the quaternion is normalised first (eq 19 inverted:
-    alpha = atan2(r21, r11), beta = -asin(r31), gamma = atan2(r32, r33)).
-    """
+# The state kernels call these helpers, not the entries: a call from compiled code compiles an
+# entry for the call site's types, and the cache would then miss its declared signature (a cold
+# start would compile it twice, see `compiling`).
+@helper
+def _pose_from_wire(w, unit_tolerance):
+    """`pose_from_wire` for compiled callers."""
     phi = np.zeros(6)
     for k in range(7):
         if not math.isfinite(w[k]):
@@ -65,9 +64,9 @@ def pose_from_wire(w, unit_tolerance):
     return phi, OK
 
 
-@njit(_OUT(_IN), cache=True)
-def pose_to_wire(phi):
-    """Phi (6,) -> position and the unit quaternion (x, y, z, w) of R = Rz Ry Rx (eq 19), (7,)."""
+@helper
+def _pose_to_wire(phi):
+    """`pose_to_wire` for compiled callers."""
     out = np.empty(7)
     out[0], out[1], out[2] = phi[0], phi[1], phi[2]
     ca, sa = math.cos(0.5 * phi[3]), math.sin(0.5 * phi[3])
@@ -78,6 +77,22 @@ def pose_to_wire(phi):
     out[5] = sa * cb * cg - ca * sb * sg
     out[6] = ca * cb * cg + sa * sb * sg
     return out
+
+
+@eager(nt.Tuple((_OUT, nt.int64))(_IN, nt.float64))
+def pose_from_wire(w, unit_tolerance):
+    """Position and quaternion w[0:7] -> (phi (6,), status).
+
+    Within ``unit_tolerance`` of unit length the quaternion is normalised first (eq 19 inverted:
+    alpha = atan2(r21, r11), beta = -asin(r31), gamma = atan2(r32, r33)).
+    """
+    return _pose_from_wire(w, unit_tolerance)
+
+
+@eager(_OUT(_IN))
+def pose_to_wire(phi):
+    """Phi (6,) -> position and the unit quaternion (x, y, z, w) of R = Rz Ry Rx (eq 19), (7,)."""
+    return _pose_to_wire(phi)
 
 
 @helper
@@ -93,7 +108,7 @@ def _omega_bias(eta, etad):
     )
 
 
-@njit(nt.Tuple((_OUT, _OUT, _OUT, nt.int64))(_IN, nt.float64), cache=True)
+@eager(nt.Tuple((_OUT, _OUT, _OUT, nt.int64))(_IN, nt.float64))
 def state_from_wire(w, unit_tolerance):
     """Wire state w (19,) -> (phi, phid, phidd, status).
 
@@ -101,7 +116,7 @@ def state_from_wire(w, unit_tolerance):
     each (6,).
     """
     phid, phidd = np.zeros(6), np.zeros(6)
-    phi, status = pose_from_wire(w, unit_tolerance)
+    phi, status = _pose_from_wire(w, unit_tolerance)
     if status != OK:
         return phi, phid, phidd, status
     for k in range(7, 19):
@@ -140,14 +155,14 @@ def _rates_to_wire(ca, sa, cb, sb, rates, b0, b1, b2, out, base):
     out[base + 5] = ad - gd * sb + b2
 
 
-@njit(_OUT(_IN, _IN, _IN), cache=True)
+@eager(_OUT(_IN, _IN, _IN))
 def state_to_wire(phi, phid, phidd):
     """(phi, phid, phidd) -> wire state (19,).
 
     omega = V etadot (eq 32), omegadot = V etaddot + Vdot etadot (eq 35).
     """
     out = np.empty(19)
-    _copy(pose_to_wire(phi), out[0:7])
+    _copy(_pose_to_wire(phi), out[0:7])
     ca, sa = math.cos(phi[3]), math.sin(phi[3])
     cb, sb = math.cos(phi[4]), math.sin(phi[4])
     b0, b1, b2 = _omega_bias(phi[3:6], phid[3:6])

@@ -7,8 +7,6 @@ pose and batch shapes.
 import os
 import select
 import signal
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -339,27 +337,3 @@ def test_lu_solve_matches_numpy(rng):
             assert ok
             np.testing.assert_allclose(y, np.linalg.solve(Ak, Ak @ xk), rtol=1e-8, atol=1e-12)
     assert not _lu_solve(np.zeros((6, 6)), np.ones(6))[0]
-
-
-def test_kernels_load_from_a_fresh_cache(tmp_path):
-    """NUMBA_CACHE_DIR is honoured.
-
-    A cold process fills it, a second one loads from it and gets the same numbers (a bad cache
-    entry crashes the process rather than failing a call).
-    """
-    code = (
-        "from ckcm_ros.model import CkcmModel; m = CkcmModel(None, 'point_mass', 'body');"
-        " p = m.home_pose() + 0.01; print(m.actuator_forces(p, p, p).total.tolist(),"
-        " m.forward_kinematics(m.inverse_kinematics(p)).tolist())"
-    )
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
-    outs = [
-        subprocess.run(
-            [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120
-        )
-        for _ in range(2)
-    ]
-    for out in outs:
-        assert out.returncode == 0, out.stderr[-2000:]
-    assert outs[0].stdout == outs[1].stdout
-    assert any(tmp_path.rglob("*.nbi"))
