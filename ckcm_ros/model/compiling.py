@@ -61,15 +61,22 @@ _PARTNER_OF = os.environ.get(CLAIMS_ENV)
 _pending: list[tuple[str, Any, tuple]] = []
 
 
+_SERVE = "import sys; from ckcm_ros.model import compiling; compiling.serve(sys.argv[1])"
+
+
 class _Partner:
     """The partner process of this one, and the directory of claims the two share."""
 
     def __init__(self, first: str) -> None:
         self.dir = tempfile.TemporaryDirectory(prefix="ckcm_compile_")
         claim(self.dir.name, first)
+        # the same interpreter and the same copy of this package: its root first on the path,
+        # and -P keeps the working directory off it
+        root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+        path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
         self.process = subprocess.Popen(
-            [sys.executable, "-c", "from ckcm_ros.model import compiling; compiling.serve()"],
-            env=dict(os.environ, **{CLAIMS_ENV: self.dir.name}),
+            [sys.executable, "-P", "-c", _SERVE, os.path.abspath(__file__)],
+            env=dict(os.environ, PYTHONPATH=path, **{CLAIMS_ENV: self.dir.name}),
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
         )
@@ -178,11 +185,17 @@ def wait_done(directory: str, name: str, running: Callable[[], bool]) -> None:
         time.sleep(_POLL_S)
 
 
-def serve() -> None:
-    """The partner's main: import `MODULES`, then compile their functions from the last back."""
+def serve(expected: str) -> None:
+    """The partner's main: import `MODULES`, then compile their functions from the last back.
+
+    ``expected`` is this module's file in the importing process; any other copy exits at once.
+    """
     signal.signal(signal.SIGINT, signal.SIG_DFL)  # a Ctrl-C to the group ends it without a trace
     directory = _PARTNER_OF
-    assert directory is not None, f"{CLAIMS_ENV} is not set"
+    if directory is None:
+        sys.exit(f"ckcm_ros compile partner: {CLAIMS_ENV} is not set")
+    if os.path.realpath(expected) != os.path.realpath(__file__):
+        sys.exit(f"ckcm_ros compile partner: imported {__file__}, not {expected}")
     parent = os.getppid()
     for module in MODULES:
         importlib.import_module(module)

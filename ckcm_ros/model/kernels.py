@@ -27,9 +27,9 @@ Compilation is eager (`compiling.eager`): the signatures are explicit, so import
 compiles every kernel (about 15-20 s of CPU) or loads it from numba's cache (``cache=True`` on
 every function; 0.5 s). With a cold cache a partner process compiles some of them in parallel
 (`compiling`). The cache lives in ``__pycache__`` next to this file, in ``NUMBA_CACHE_DIR`` if set,
-or in the user-wide cache directory (``~/.cache/numba``...) when the package directory is read-
-only; an entry is keyed by this file's modification time, so editing any function here recompiles
-all of them. The first call after import does not compile, so no warm-up call is needed.
+or in the user-wide cache directory (``~/.cache/numba``...) when the package directory is
+read-only; an entry is keyed by this file's modification time, so editing any function here
+recompiles all of them. The first call after import does not compile, so no warm-up call is needed.
 
 Each kernel is serial (no ``parallel=True``, whose thread pool a single pose would wake) and holds
 the GIL. `apply` splits a batch of at least `SPLIT_MIN` poses into one contiguous share per core

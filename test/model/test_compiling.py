@@ -130,3 +130,16 @@ def test_compile_jobs(monkeypatch, value, jobs):
             compiling._jobs()
     else:
         assert compiling._jobs() == jobs
+
+
+@pytest.mark.process
+def test_a_partner_that_imported_another_copy_of_the_package_claims_nothing(tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-P", "-c", compiling._SERVE, str(tmp_path / "compiling.py")],
+        env=dict(os.environ, **{compiling.CLAIMS_ENV: str(tmp_path)}),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 1 and "not " + str(tmp_path) in out.stderr
+    assert list(tmp_path.iterdir()) == []
