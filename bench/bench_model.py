@@ -106,17 +106,39 @@ def _timed_import(env: dict) -> tuple[float, float]:
     return wall, after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
 
 
-def import_times(rounds: int = 1) -> dict:
+def _timed_imports_together(env: dict, n: int) -> tuple[float, float]:
+    """Wall seconds until all of ``n`` imports started at once are done, and their CPU seconds.
+
+    The nodes of a launch start together: on a cold cache they share it through the locks of
+    `ckcm_ros.model.compiling`.
+    """
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    cmd = [sys.executable, "-c", f"import {NODE_MODULE}"]
+    processes = [subprocess.Popen(cmd, env=env) for _ in range(n)]
+    if any(p.wait() for p in processes):
+        raise RuntimeError(f"an import of {NODE_MODULE} failed")
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+
+
+#: imports started at once in `import_times`: the three nodes of one arm
+TOGETHER = 3
+
+
+def import_times(rounds: int = 1, together: bool = False) -> dict:
     """Seconds of a fresh interpreter that imports NODE_MODULE, timed from outside.
 
     Per round: cold (a new empty numba cache) as a user gets it, with the compile partner of
     `ckcm_ros.model.compiling`; cold with ``CKCM_COMPILE_JOBS=1`` (one process compiles all);
-    then warm (the cache of the first). Rounds alternate the two cold imports, so a comparison
-    sees the same minutes of this shared machine. The figures are the medians over the rounds,
-    and every round's wall and CPU seconds are kept. The import is a node's start up to its
+    then warm (the cache of the first); with ``together``, also `TOGETHER` cold imports started at
+    once on one new cache (wall until the last is done). Rounds alternate the cold imports, so a
+    comparison sees the same minutes of this shared machine. The figures are the medians over the
+    rounds, and every round's wall and CPU seconds are kept. The import is a node's start up to its
     constructor: rclpy, the model and everything numba compiles.
     """
-    runs: dict[str, list] = {"cold": [], "cold_alone": [], "warm": []}
+    runs: dict[str, list] = {"cold": [], "cold_alone": [], "warm": [], "cold_together": []}
     for _ in range(rounds):
         with tempfile.TemporaryDirectory(prefix="ckcm_numba_cache_") as cache:
             env = dict(os.environ, NUMBA_CACHE_DIR=cache)
@@ -125,6 +147,12 @@ def import_times(rounds: int = 1) -> dict:
         with tempfile.TemporaryDirectory(prefix="ckcm_numba_cache_") as cache:
             env = dict(os.environ, NUMBA_CACHE_DIR=cache, CKCM_COMPILE_JOBS="1")
             runs["cold_alone"].append(_timed_import(env))
+        if together:
+            with tempfile.TemporaryDirectory(prefix="ckcm_numba_cache_") as cache:
+                env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+                runs["cold_together"].append(_timed_imports_together(env, TOGETHER))
+    if not together:
+        del runs["cold_together"]
     out: dict = {}
     for name, values in runs.items():
         out[f"import_{name}_s"] = statistics.median(wall for wall, _ in values)
@@ -430,14 +458,15 @@ def main(argv=None) -> int:
         "--imports",
         type=int,
         metavar="N",
-        help="only a node's start: N rounds of the cold, one-process cold and warm imports",
+        help="only a node's start: N rounds of the cold, one-process cold, warm and "
+        f"{TOGETHER}-at-once cold imports",
     )
     args = ap.parse_args(argv)
     if args.imports is not None:
         if args.imports < 1:
             ap.error("--imports needs at least 1 round")
         load = os.getloadavg()[0]
-        k = import_times(args.imports)
+        k = import_times(args.imports, together=True)
         k["load_average_1min_before"], k["load_average_1min_after"] = load, os.getloadavg()[0]
         print(json.dumps(k, indent=2))
         if args.json:

@@ -1,4 +1,4 @@
-"""Eager compilation at import, shared with a second process when numba's cache is cold.
+"""Eager compilation at import, shared with other processes when numba's cache is cold.
 
 Every Python entry point of the model's compiled code (the kernels of `kernels`, `wire`, `payload`,
 `payload_estimator` and `teleop`: 14 functions) is declared with `eager`. Each compiles for its
@@ -6,32 +6,35 @@ explicit signatures when its module is imported, or loads from numba's cache, an
 any other signature, so no control step ever compiles (``njit(signature)`` does the same).
 
 With a cold cache, one process compiles these functions one after another: about 30 s of CPU at
-this machine's slow hours, against the 20 s a node may take to start. So when the first of them
-misses the cache (numba's ``numba:compile`` event fires only on a miss) and this process may use
-two cores, it starts one partner process. The partner imports `MODULES` without compiling and then
-compiles the functions in the reverse order, each into the cache. Each function is claimed by the
-first process that reaches it, with a file created exclusively (``O_EXCL``) in a temporary
-directory that the two share. A process that finds a function claimed by the other waits until
-it is done, then loads it from the cache. So the two meet in the middle, and each function is
-compiled once.
+this machine's slow hours, against the 20 s a node may take to start. Two things share the work:
 
-The partner is only an accelerator. If it cannot start, dies, or its directory is gone, the
-importing process compiles the rest itself. The partner stops when its list ends; it is stopped
-when the process that started it exits (numba writes a cache entry to a temporary file and then
-renames it, so a stopped partner leaves at most a stray temporary file, never a half-written
-entry), and it stops by itself before its next function if that process was killed.
-``CKCM_COMPILE_JOBS=1`` turns the partner off.
+* **One lock per function**, an exclusive ``flock`` on a file in the function's cache directory,
+  held while the function compiles or loads. Processes that start together on a cold cache (the
+  nodes of a launch, say) compile each function once between them; the others wait for the lock
+  and load it from the cache. The kernel releases a lock when its process dies, so no lock is left
+  behind.
+* **A partner process.** When the first function of a process misses the cache (numba's
+  ``numba:compile`` event fires only on a miss) and the process may use two cores, it starts one
+  partner. The partner imports `MODULES` without compiling and then compiles the functions in the
+  reverse order, skipping any that another process holds. So the two meet in the middle.
+
+The partner is only an accelerator. If it cannot start or dies, the importing process compiles the
+rest itself; if it imported another copy of the package, it exits at once. It is stopped when the
+process that started it exits (numba writes a cache entry to a temporary file and then renames it,
+so a stopped partner leaves at most a stray temporary file, never a half-written entry), and it
+stops by itself before its next function if that process was killed. ``CKCM_COMPILE_JOBS=1``
+turns the partner off; the locks stay.
 """
 
 from __future__ import annotations
 
 import atexit
+import fcntl
 import importlib
 import os
 import signal
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from collections.abc import Callable
@@ -48,54 +51,46 @@ MODULES = (
     "ckcm_ros.model.wire",
     "ckcm_ros.model.teleop",
 )
-#: set in the partner's environment: the directory of the claims
-CLAIMS_ENV = "CKCM_COMPILE_CLAIMS"
-#: "1": compile in this process only
+#: "1" in the partner's environment
+PARTNER_ENV = "CKCM_COMPILE_PARTNER"
+#: "1": no partner process
 JOBS_ENV = "CKCM_COMPILE_JOBS"
-_DONE = ".done"
 _POLL_S = 0.01
+#: the longest wait for another process's compile of one function before compiling it here too
+_WAIT_S = 300.0
 
-#: the partner's directory of claims, if this process is the partner
-_PARTNER_OF = os.environ.get(CLAIMS_ENV)
+#: True in the partner process
+_IS_PARTNER = os.environ.get(PARTNER_ENV) == "1"
 #: the partner: its functions, in import order, to compile when all of MODULES are imported
 _pending: list[tuple[str, Any, tuple]] = []
-
-
 _SERVE = "import sys; from ckcm_ros.model import compiling; compiling.serve(sys.argv[1])"
 
 
 class _Partner:
-    """The partner process of this one, and the directory of claims the two share."""
+    """The partner process of this one."""
 
-    def __init__(self, first: str) -> None:
-        self.dir = tempfile.TemporaryDirectory(prefix="ckcm_compile_")
-        claim(self.dir.name, first)
+    def __init__(self) -> None:
         # the same interpreter and the same copy of this package: its root first on the path,
         # and -P keeps the working directory off it
         root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
         path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
         self.process = subprocess.Popen(
             [sys.executable, "-P", "-c", _SERVE, os.path.abspath(__file__)],
-            env=dict(os.environ, PYTHONPATH=path, **{CLAIMS_ENV: self.dir.name}),
+            env=dict(os.environ, PYTHONPATH=path, **{PARTNER_ENV: "1"}),
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
         )
-        threading.Thread(target=self._reap, name="ckcm-compile-partner", daemon=True).start()
+        # collect its exit status as soon as it ends: no zombie beside a long-running node
+        threading.Thread(
+            target=self.process.wait, name="ckcm-compile-partner", daemon=True
+        ).start()
         atexit.register(self._stop, os.getpid())
-
-    def _reap(self) -> None:
-        """Collect the partner's exit status, then remove the claims (no zombie, no leftover)."""
-        self.process.wait()
-        self.dir.cleanup()
 
     def _stop(self, pid: int) -> None:
         """At this process's exit (not a forked child's), stop a partner still compiling."""
-        if os.getpid() == pid and self.running():
+        if os.getpid() == pid and self.process.poll() is None:
             self.process.terminate()
             self.process.wait()
-
-    def running(self) -> bool:
-        return self.process.poll() is None
 
 
 #: this process's partner, once started
@@ -111,7 +106,7 @@ def eager(*signatures: Any, **options: Any) -> Callable:
     def decorate(f):
         dispatcher = njit(**options)(f)
         name = f"{f.__module__}.{f.__qualname__}"
-        if _PARTNER_OF is not None:
+        if _IS_PARTNER:
             _pending.append((name, dispatcher, signatures))
         else:
             _compile_here(name, dispatcher, signatures)
@@ -129,14 +124,11 @@ def _compile(dispatcher, signatures: tuple) -> None:
 class _StartPartnerOnMiss(event.Listener):
     """Starts the partner at the first cache miss (``numba:compile``) of the first function."""
 
-    def __init__(self, name: str) -> None:
-        self.name = name
-
     def on_start(self, event) -> None:
         global _partner
         if _partner is None:
             try:
-                _partner = _Partner(self.name)
+                _partner = _Partner()
             except OSError:
                 return
 
@@ -152,48 +144,60 @@ def _jobs() -> int:
     return min(int(value), len(os.sched_getaffinity(0)))
 
 
-def _compile_here(name: str, dispatcher, signatures: tuple) -> None:
-    """Compile or load one function in the importing process, with the partner if there is one."""
-    global _first
-    if _first:
-        _first = False
-        if _jobs() >= 2:
-            with event.install_listener("numba:compile", _StartPartnerOnMiss(name)):
-                _compile(dispatcher, signatures)
-            return
-    partner = _partner
-    if partner is not None and partner.running() and claim(partner.dir.name, name) is False:
-        wait_done(partner.dir.name, name, partner.running)
-    _compile(dispatcher, signatures)
+def lock_path(dispatcher, name: str) -> str:
+    """The lock file of function ``name``: in its numba cache directory, one per cache."""
+    return os.path.join(dispatcher.stats.cache_path, f"{name}.ckcm-lock")
 
 
-def claim(directory: str, name: str) -> bool | None:
-    """True if this process claimed ``name`` first, False if the other did, None: no directory."""
+def lock(path: str, wait: bool) -> int | None:
+    """The descriptor of ``path`` with an exclusive ``flock`` on it (closing it unlocks).
+
+    None if the file cannot be opened, or if another process holds the lock and ``wait`` is
+    False, or still holds it after `_WAIT_S`.
+    """
     try:
-        os.close(os.open(os.path.join(directory, name), os.O_CREAT | os.O_EXCL | os.O_WRONLY))
-    except FileExistsError:
-        return False
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
     except OSError:
         return None
-    return True
+    deadline = time.monotonic() + _WAIT_S
+    while True:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return fd
+        except BlockingIOError:
+            if not wait or time.monotonic() > deadline:
+                os.close(fd)
+                return None
+            time.sleep(_POLL_S)
 
 
-def wait_done(directory: str, name: str, running: Callable[[], bool]) -> None:
-    """Return when the other process has compiled ``name``, or is no longer ``running()``."""
-    done = os.path.join(directory, name + _DONE)
-    while not os.path.exists(done) and running():
-        time.sleep(_POLL_S)
+def _compile_here(name: str, dispatcher, signatures: tuple) -> None:
+    """Compile or load one function in the importing process, under its lock."""
+    global _first
+    fd = lock(lock_path(dispatcher, name), wait=True)
+    try:
+        if _first:
+            _first = False
+            if _jobs() >= 2:
+                with event.install_listener("numba:compile", _StartPartnerOnMiss()):
+                    _compile(dispatcher, signatures)
+                return
+        _compile(dispatcher, signatures)
+    finally:
+        if fd is not None:
+            os.close(fd)
 
 
 def serve(expected: str) -> None:
     """The partner's main: import `MODULES`, then compile their functions from the last back.
 
-    ``expected`` is this module's file in the importing process; any other copy exits at once.
+    ``expected`` is this module's file in the importing process; any other copy exits at once. A
+    function that another process holds is skipped; one that is in the cache by now is loaded.
     """
     signal.signal(signal.SIGINT, signal.SIG_DFL)  # a Ctrl-C to the group ends it without a trace
-    directory = _PARTNER_OF
-    if directory is None:
-        sys.exit(f"ckcm_ros compile partner: {CLAIMS_ENV} is not set")
+    if not _IS_PARTNER:
+        sys.exit(f"ckcm_ros compile partner: {PARTNER_ENV} is not set")
     if os.path.realpath(expected) != os.path.realpath(__file__):
         sys.exit(f"ckcm_ros compile partner: imported {__file__}, not {expected}")
     parent = os.getppid()
@@ -202,9 +206,10 @@ def serve(expected: str) -> None:
     for name, dispatcher, signatures in reversed(_pending):
         if os.getppid() != parent:
             return  # the importing process has exited
-        claimed = claim(directory, name)
-        if claimed is None:
-            return
-        if claimed:
+        fd = lock(lock_path(dispatcher, name), wait=False)
+        if fd is None:
+            continue
+        try:
             _compile(dispatcher, signatures)
-            claim(directory, name + _DONE)
+        finally:
+            os.close(fd)

@@ -1,16 +1,19 @@
-"""The eager compile and its partner process on a cold cache (`ckcm_ros.model.compiling`).
+"""The eager compile, its locks and its partner process on a cold cache (`compiling`).
 
-A cold import in a fresh interpreter starts one partner, which compiles functions into the
-shared cache; the importing process then loads them. A warm import starts no partner. Both give
-the same numbers, and every function is compiled or loaded exactly once in the importing process.
+Two fresh interpreters import the model's compiled modules at the same time on one cold cache:
+between them each function compiles once, and the one that started a partner loads what the
+partner compiled. A warm import then loads everything and starts no partner. All give the same
+numbers.
 """
 
+import fcntl
 import importlib
 import json
 import os
 import pkgutil
 import subprocess
 import sys
+import threading
 
 import numba
 import pytest
@@ -19,27 +22,18 @@ import ckcm_ros.model
 from ckcm_ros.model import compiling
 
 #: a fresh interpreter: import the model's compiled modules, report the partner and each
-#: function's cache hits and misses. With WAIT_FOR set, it imports teleop (the last module) only
-#: once the partner has claimed teleop's function: that function must then come from the cache.
+#: function's cache hits and misses. A process with a partner imports teleop (the last module)
+#: only once the partner has exited: the partner took teleop's function first, so it must then
+#: come from the cache.
 _SCRIPT = """
-import importlib, json, os, sys, threading, time
+import importlib, json, os
 import numba
 from ckcm_ros.model import compiling
 *first, last = compiling.MODULES
 modules = [importlib.import_module(m) for m in first]
 partner = compiling._partner
-if partner is not None:
-    claim = os.path.join(partner.dir.name, os.environ["WAIT_FOR"])
-    deadline = time.monotonic() + 600
-    while not os.path.exists(claim) and partner.running() and time.monotonic() < deadline:
-        time.sleep(0.01)
+rc = partner.process.wait(timeout=600) if partner is not None else None
 modules.append(importlib.import_module(last))
-rc = None
-if partner is not None:
-    rc = partner.process.wait(timeout=600)
-    for t in threading.enumerate():
-        if t.name == "ckcm-compile-partner":
-            t.join(timeout=60)
 units = {}
 for m in modules:
     for name, f in vars(m).items():
@@ -54,41 +48,48 @@ model = CkcmModel(None, "point_mass", "body")
 p = model.home_pose() + 0.01
 numbers = [model.actuator_forces(p, p, p).total.tolist(),
            model.forward_kinematics(model.inverse_kinematics(p)).tolist()]
-left = partner is not None and os.path.exists(partner.dir.name)
-print(json.dumps(dict(partner=partner is not None, rc=rc, dir_left=left, units=units,
-                      numbers=numbers)))
+print(json.dumps(dict(partner=partner is not None, rc=rc, units=units, numbers=numbers)))
 """
 _LAST = "ckcm_ros.model.teleop._line_fit"
 
 
-def _import(cache, **env) -> dict:
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), WAIT_FOR=_LAST, **env)
-    env.pop(compiling.CLAIMS_ENV, None)
-    out = subprocess.run(
-        [sys.executable, "-c", _SCRIPT], env=env, capture_output=True, text=True, timeout=900
+def _start(cache) -> subprocess.Popen:
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+    env.pop(compiling.PARTNER_ENV, None)
+    env.pop(compiling.JOBS_ENV, None)
+    return subprocess.Popen(
+        [sys.executable, "-c", _SCRIPT], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE
     )
-    assert out.returncode == 0, out.stderr[-3000:]
-    return json.loads(out.stdout.splitlines()[-1])
+
+
+def _result(process: subprocess.Popen) -> dict:
+    out, err = process.communicate(timeout=900)
+    assert process.returncode == 0, err.decode()[-3000:]
+    return json.loads(out.decode().splitlines()[-1])
 
 
 @pytest.mark.process
 @pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="the partner needs two cores")
-def test_a_cold_import_shares_the_compile_and_a_warm_one_loads_it_all(tmp_path):
-    cold = _import(tmp_path)
-    assert cold["partner"] and cold["rc"] == 0
-    assert not cold["dir_left"], "the claims directory outlived the partner"
-    units = cold["units"]
+def test_cold_imports_share_the_compile_and_a_warm_one_loads_it_all(tmp_path):
+    first, second = _start(tmp_path), _start(tmp_path)  # at the same time, one cache
+    cold = [_result(first), _result(second)]
+    with_partner = [r for r in cold if r["partner"]]
+    assert len(with_partner) == 1, "one partner between the two (the other waited for a lock)"
+    assert with_partner[0]["rc"] == 0
+    assert with_partner[0]["units"][_LAST][1] == 1, "teleop's function did not come from the cache"
+    units = cold[0]["units"]
     assert {name.rsplit(".", 1)[0] for name in units} == set(compiling.MODULES)
     for name, (signatures, hits, misses) in units.items():
-        assert hits + misses == signatures, f"{name} was loaded or compiled more than once"
-    assert units[_LAST][1] == 1, "teleop's function was claimed by the partner, not loaded from it"
-    assert sum(misses for _, _, misses in units.values()) >= 1  # and this process compiled too
+        other = cold[1]["units"][name]
+        assert hits + misses == signatures == other[1] + other[2], f"{name}: loaded twice"
+        assert misses + other[2] <= 1, f"{name} compiled in both processes"
+    assert sum(misses for r in cold for _, _, misses in r["units"].values()) >= 1
     assert any(tmp_path.rglob("*.nbi"))  # NUMBA_CACHE_DIR is honoured
 
-    warm = _import(tmp_path)
+    warm = _result(_start(tmp_path))
     assert not warm["partner"], "a warm cache started a partner"
     assert all(misses == 0 for _, _, misses in warm["units"].values())
-    assert warm["numbers"] == cold["numbers"]
+    assert warm["numbers"] == cold[0]["numbers"] == cold[1]["numbers"]
 
 
 def test_every_module_with_eager_functions_is_in_the_partners_list():
@@ -103,19 +104,21 @@ def test_every_module_with_eager_functions_is_in_the_partners_list():
     assert found == set(compiling.MODULES)
 
 
-def test_claims_are_exclusive_and_a_missing_directory_is_said(tmp_path):
-    assert compiling.claim(str(tmp_path), "f") is True
-    assert compiling.claim(str(tmp_path), "f") is False
-    assert compiling.claim(str(tmp_path / "gone"), "f") is None
-
-
-@pytest.mark.process
-def test_waiting_ends_when_the_function_is_done_or_the_other_process_is_gone(tmp_path):
-    compiling.claim(str(tmp_path), "f.done")
-    compiling.wait_done(str(tmp_path), "f", lambda: True)  # done: returns at once
-    other = subprocess.Popen([sys.executable, "-c", "pass"])
-    compiling.wait_done(str(tmp_path), "g", lambda: other.poll() is None)  # never done
-    assert other.returncode == 0
+def test_a_held_lock_is_refused_or_waited_for_and_released_on_close(tmp_path):
+    path = str(tmp_path / "cache" / "f.ckcm-lock")
+    held = compiling.lock(path, wait=False)
+    assert held is not None  # the cache directory is made if missing
+    assert compiling.lock(path, wait=False) is None  # another open file: refused at once
+    os.close(held)
+    again = compiling.lock(path, wait=True)
+    assert again is not None
+    other = os.open(path, os.O_RDWR)
+    with pytest.raises(BlockingIOError):  # a real flock, which other processes see
+        fcntl.flock(other, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    os.close(other)
+    os.close(again)
+    (tmp_path / "blocked").write_text("")  # a file where the directory should be
+    assert compiling.lock(str(tmp_path / "blocked" / "f.lock"), wait=True) is None
 
 
 @pytest.mark.parametrize(
@@ -133,13 +136,26 @@ def test_compile_jobs(monkeypatch, value, jobs):
 
 
 @pytest.mark.process
-def test_a_partner_that_imported_another_copy_of_the_package_claims_nothing(tmp_path):
+def test_a_partner_that_imported_another_copy_of_the_package_compiles_nothing(tmp_path):
     out = subprocess.run(
         [sys.executable, "-P", "-c", compiling._SERVE, str(tmp_path / "compiling.py")],
-        env=dict(os.environ, **{compiling.CLAIMS_ENV: str(tmp_path)}),
+        env=dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), **{compiling.PARTNER_ENV: "1"}),
         capture_output=True,
         text=True,
         timeout=120,
     )
     assert out.returncode == 1 and "not " + str(tmp_path) in out.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_waiter_gets_the_lock_once_it_is_released_or_gives_up(tmp_path, monkeypatch):
+    path = str(tmp_path / "f.ckcm-lock")
+    held = compiling.lock(path, wait=False)
+    release = threading.Timer(0.05, os.close, (held,))
+    release.start()
+    got = compiling.lock(path, wait=True)  # returns once the holder has closed it
+    release.join()
+    assert got is not None
+    monkeypatch.setattr(compiling, "_WAIT_S", 0.05)
+    assert compiling.lock(path, wait=True) is None  # held for longer than _WAIT_S
+    os.close(got)
