@@ -96,27 +96,17 @@ def valid_states(model: CkcmModel, n: int, rng: np.random.Generator):
 NODE_MODULE = "ckcm_ros.nodes.inverse_dynamics, ckcm_ros.nodes.kinematics"
 
 
-def _timed_import(env: dict) -> tuple[float, float]:
-    """Wall and CPU seconds (the child's, with the compile partner it reaped) of one import."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t = time.perf_counter()
-    subprocess.run([sys.executable, "-c", f"import {NODE_MODULE}"], env=env, check=True)
-    wall = time.perf_counter() - t
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return wall, after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+def _timed_imports(env: dict, n: int = 1) -> tuple[float, float]:
+    """Wall seconds until ``n`` imports started at once are all done, and their CPU seconds.
 
-
-def _timed_imports_together(env: dict, n: int) -> tuple[float, float]:
-    """Wall seconds until all of ``n`` imports started at once are done, and their CPU seconds.
-
-    The nodes of a launch start together: on a cold cache they share it through the locks of
-    `ckcm_ros.model.compiling`.
+    The CPU is the children's, with the compile partner each one reaped. The nodes of a launch
+    start together: on a cold cache they share it through the locks of `ckcm_ros.model.compiling`.
     """
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     cmd = [sys.executable, "-c", f"import {NODE_MODULE}"]
     processes = [subprocess.Popen(cmd, env=env) for _ in range(n)]
-    if any(p.wait() for p in processes):
+    if any([p.wait() for p in processes]):
         raise RuntimeError(f"an import of {NODE_MODULE} failed")
     wall = time.perf_counter() - t
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -142,15 +132,15 @@ def import_times(rounds: int = 1, together: bool = False) -> dict:
     for _ in range(rounds):
         with tempfile.TemporaryDirectory(prefix="ckcm_numba_cache_") as cache:
             env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-            runs["cold"].append(_timed_import(env))
-            runs["warm"].append(_timed_import(env))
+            runs["cold"].append(_timed_imports(env))
+            runs["warm"].append(_timed_imports(env))
         with tempfile.TemporaryDirectory(prefix="ckcm_numba_cache_") as cache:
             env = dict(os.environ, NUMBA_CACHE_DIR=cache, CKCM_COMPILE_JOBS="1")
-            runs["cold_alone"].append(_timed_import(env))
+            runs["cold_alone"].append(_timed_imports(env))
         if together:
             with tempfile.TemporaryDirectory(prefix="ckcm_numba_cache_") as cache:
                 env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-                runs["cold_together"].append(_timed_imports_together(env, TOGETHER))
+                runs["cold_together"].append(_timed_imports(env, TOGETHER))
     if not together:
         del runs["cold_together"]
     out: dict = {}
