@@ -38,6 +38,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from contextlib import nullcontext
 from typing import Any
 
 from numba import njit
@@ -129,8 +130,8 @@ class _StartPartnerOnMiss(event.Listener):
         if _partner is None:
             try:
                 _partner = _Partner()
-            except OSError:
-                return
+            except OSError:  # no partner: this process compiles everything itself
+                pass
 
     def on_end(self, event) -> None:
         pass
@@ -175,15 +176,12 @@ def lock(path: str, wait: bool) -> int | None:
 def _compile_here(name: str, dispatcher, signatures: tuple) -> None:
     """Compile or load one function in the importing process, under its lock."""
     global _first
+    first, _first = _first, False
     fd = lock(lock_path(dispatcher, name), wait=True)
     try:
-        if _first:
-            _first = False
-            if _jobs() >= 2:
-                with event.install_listener("numba:compile", _StartPartnerOnMiss()):
-                    _compile(dispatcher, signatures)
-                return
-        _compile(dispatcher, signatures)
+        on_miss = event.install_listener("numba:compile", _StartPartnerOnMiss())
+        with on_miss if first and _jobs() >= 2 else nullcontext():
+            _compile(dispatcher, signatures)
     finally:
         if fd is not None:
             os.close(fd)
