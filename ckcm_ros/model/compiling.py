@@ -11,8 +11,8 @@ this machine's slow hours, against the 20 s a node may take to start. Two things
 * **One lock per function**, an exclusive ``flock`` on a file in the function's cache directory,
   held while the function compiles or loads. Processes that start together on a cold cache (the
   nodes of a launch, say) compile each function once between them; the others wait for the lock
-  and load it from the cache. The kernel releases a lock when its process dies, so no lock is left
-  behind.
+  and load it from the cache. The operating system releases a lock when its process dies, so no
+  lock is left behind.
 * **A partner process.** When the first function of a process misses the cache (numba's
   ``numba:compile`` event fires only on a miss) and the process may use two cores, it starts one
   partner. The partner imports `MODULES` without compiling and then compiles the functions in the
