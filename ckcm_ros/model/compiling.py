@@ -63,7 +63,7 @@ _WAIT_S = 300.0
 #: True in the partner process
 _IS_PARTNER = os.environ.get(PARTNER_ENV) == "1"
 #: the partner: its functions, in import order, to compile when all of MODULES are imported
-_pending: list[tuple[str, Any, tuple]] = []
+_pending: list[tuple[Any, tuple]] = []
 _SERVE = "import sys; from ckcm_ros.model import compiling; compiling.serve(sys.argv[1])"
 
 
@@ -106,11 +106,10 @@ def eager(*signatures: Any, **options: Any) -> Callable:
 
     def decorate(f):
         dispatcher = njit(**options)(f)
-        name = f"{f.__module__}.{f.__qualname__}"
         if _IS_PARTNER:
-            _pending.append((name, dispatcher, signatures))
+            _pending.append((dispatcher, signatures))
         else:
-            _compile_here(name, dispatcher, signatures)
+            _compile_here(dispatcher, signatures)
         return dispatcher
 
     return decorate
@@ -145,9 +144,10 @@ def _jobs() -> int:
     return min(int(value), len(os.sched_getaffinity(0)))
 
 
-def lock_path(dispatcher, name: str) -> str:
-    """The lock file of function ``name``: in its numba cache directory, one per cache."""
-    return os.path.join(dispatcher.stats.cache_path, f"{name}.ckcm-lock")
+def lock_path(dispatcher) -> str:
+    """The lock file of a compiled function: in its numba cache directory, one per cache."""
+    f = dispatcher.py_func
+    return os.path.join(dispatcher.stats.cache_path, f"{f.__module__}.{f.__qualname__}.ckcm-lock")
 
 
 def lock(path: str, wait: bool) -> int | None:
@@ -173,11 +173,11 @@ def lock(path: str, wait: bool) -> int | None:
             time.sleep(_POLL_S)
 
 
-def _compile_here(name: str, dispatcher, signatures: tuple) -> None:
+def _compile_here(dispatcher, signatures: tuple) -> None:
     """Compile or load one function in the importing process, under its lock."""
     global _first
     first, _first = _first, False
-    fd = lock(lock_path(dispatcher, name), wait=True)
+    fd = lock(lock_path(dispatcher), wait=True)
     try:
         on_miss = event.install_listener("numba:compile", _StartPartnerOnMiss())
         with on_miss if first and _jobs() >= 2 else nullcontext():
@@ -201,10 +201,10 @@ def serve(expected: str) -> None:
     parent = os.getppid()
     for module in MODULES:
         importlib.import_module(module)
-    for name, dispatcher, signatures in reversed(_pending):
+    for dispatcher, signatures in reversed(_pending):
         if os.getppid() != parent:
             return  # the importing process has exited
-        fd = lock(lock_path(dispatcher, name), wait=False)
+        fd = lock(lock_path(dispatcher), wait=False)
         if fd is None:
             continue
         try:

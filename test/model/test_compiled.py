@@ -7,13 +7,16 @@ The one exception are the kernels' twins that release the GIL: they compile at t
 that `kernels.apply` splits across threads, which no control step makes.
 """
 
+import importlib
+
 import numba
 import numpy as np
 import pytest
 
-from ckcm_ros.model import kernels, payload, payload_estimator, teleop, wire
+from ckcm_ros.model import compiling, kernels, wire
 
-MODULES = (kernels, payload, payload_estimator, teleop, wire)
+#: every module with compiled entry points (test_compiling checks that the list is complete)
+MODULES = [importlib.import_module(name) for name in compiling.MODULES]
 
 
 def _dispatchers():
