@@ -37,9 +37,11 @@ lint: $(STAMP)
 	$(BIN)/mypy
 	$(BIN)/python -m pytest -q -m linter test
 
-# Everything: the gate first, then every test but the lint tests it ran (docs/testing.md).
+# Everything: the gate first, then every test but the lint tests it ran (docs/testing.md), in
+# TEST_WORKERS processes (pytest-xdist; a test file stays in one of them; 0: in pytest's own).
+TEST_WORKERS ?= 2
 test: lint
-	$(BIN)/python -m pytest -q -m "not linter" test
+	$(BIN)/python -m pytest -q -m "not linter" -n $(TEST_WORKERS) --dist loadfile test
 
 # The pure model and conversion tests only (marker unit): under 30 s.
 test-fast: $(STAMP)

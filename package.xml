@@ -36,6 +36,7 @@
   <test_depend>ament_pep257</test_depend>
   <test_depend>ament_xmllint</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-pytest-xdist</test_depend>
   <test_depend>python3-catkin-pkg-modules</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>
   <test_depend>mcap-ros2-support</test_depend>

@@ -18,14 +18,28 @@ confine_to_loopback(os.environ, force=True)
 os.environ.setdefault("ROS_DOMAIN_ID", "57")
 
 # Tests that start ROS processes take a fresh domain each, so a straggler from one test
-# can never talk to the next. CKCM_TEST_DOMAIN_BASE lets parallel runs stay apart.
-_BASE = int(os.environ.get("CKCM_TEST_DOMAIN_BASE", "100"))
-_domains = itertools.cycle(range(_BASE, min(_BASE + 30, 233)))  # ids above 232 do not work
+# can never talk to the next. CKCM_TEST_DOMAIN_BASE lets parallel runs stay apart; the workers of
+# one run (pytest-xdist, ``gw0``, ``gw1``...) take DOMAINS_PER_WORKER ids each from it.
+DOMAINS_PER_WORKER = 30
+_WORKER = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw"))
+_BASE = int(os.environ.get("CKCM_TEST_DOMAIN_BASE", "100")) + DOMAINS_PER_WORKER * _WORKER
+if _BASE + DOMAINS_PER_WORKER > 233:  # ids above 232 do not work
+    raise pytest.UsageError(
+        f"ROS domains {_BASE}-{_BASE + DOMAINS_PER_WORKER - 1} of worker {_WORKER} exceed 232: "
+        "lower CKCM_TEST_DOMAIN_BASE or the number of workers"
+    )
+_domains = itertools.cycle(range(_BASE, _BASE + DOMAINS_PER_WORKER))
 
 
 @pytest.fixture
 def ros_domain() -> int:
     """A ROS domain id of this test's own."""
+    return next(_domains)
+
+
+@pytest.fixture(scope="module")
+def module_ros_domain() -> int:
+    """A ROS domain id of this module's own, for a module-wide fixture."""
     return next(_domains)
 
 
@@ -53,7 +67,7 @@ def ros_env(ros_domain) -> dict:
 KINDS = ("unit", "ros", "process")
 #: Fixtures that decide the kind: child processes get ``ros_env``, rclpy in-process a context.
 PROCESS_FIXTURES = {"ros_env"}
-ROS_FIXTURES = {"context", "ros_domain"}
+ROS_FIXTURES = {"context", "ros_domain", "module_ros_domain"}
 #: Words in the source of a test (or of its fixtures) that start a child process or use rclpy.
 PROCESS_WORDS = re.compile(
     r"\b(subprocess|Popen|ProcessGroup|Arm|run_cli|start_arm|wait_for_line)\b"

@@ -29,6 +29,7 @@ ROSDEP_KEYS = {
     "zstandard": None,
     "ruckig": None,
     "pytest": "python3-pytest",
+    "pytest-xdist": "python3-pytest-xdist",
     "rosbags": "python3-rosbags-pip",
     "mcap-ros2-support": "mcap-ros2-support",
 }
@@ -107,7 +108,7 @@ def test_test_dependencies_are_test_only():
         requirements("requirements-dev.txt"),
         install_requires() | requirements("requirements.txt"),
     )
-    test_only = {"pytest", "rosbags", "mcap-ros2-support"}
+    test_only = {"pytest", "pytest-xdist", "rosbags", "mcap-ros2-support"}
     assert test_only <= dev and not test_only & runtime
     test_depends = package_xml("test_depend")
     assert {ROSDEP_KEYS[d] for d in test_only} <= test_depends

@@ -38,10 +38,10 @@ MARK = 4242 * 1_000_000_000
 
 
 @pytest.fixture(scope="module")
-def arm():
+def arm(module_ros_domain):
     import os
 
-    domain = int(os.environ.get("CKCM_TEST_DOMAIN_BASE", "100")) + 20  # one of our 40, module-wide
+    domain = module_ros_domain
     env = dict(
         os.environ,
         ROS_DOMAIN_ID=str(domain),
