@@ -38,10 +38,12 @@ lint: $(STAMP)
 	$(BIN)/python -m pytest -q -m linter test
 
 # Everything: the gate first, then every test but the lint tests it ran (docs/testing.md), in
-# TEST_WORKERS processes (pytest-xdist; a test file stays in one of them; 0: in pytest's own).
+# TEST_WORKERS processes (pytest-xdist; a test file stays in one of them; 0: in pytest's own);
+# then the tests that judge wall-clock timing, one at a time.
 TEST_WORKERS ?= 2
 test: lint
-	$(BIN)/python -m pytest -q -m "not linter" -n $(TEST_WORKERS) --dist loadfile test
+	$(BIN)/python -m pytest -q -m "not linter and not timing" -n $(TEST_WORKERS) --dist loadfile test
+	$(BIN)/python -m pytest -q -m timing test
 
 # The pure model and conversion tests only (marker unit): under 30 s.
 test-fast: $(STAMP)

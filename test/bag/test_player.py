@@ -178,6 +178,7 @@ def _types():
     return PoseStamped, String, Clock
 
 
+@pytest.mark.timing
 def test_plays_a_rosbags_bag_with_timing_qos_remap_and_clock(tmp_path, ros_env, listener_factory):
     sent = write_rosbags_bag(tmp_path / "bag")
     PoseStamped, String, Clock = _types()

@@ -480,17 +480,17 @@ def test_lockstep_runs_repeat_bit_for_bit(rig):
     assert np.ptp(lengths, axis=0).max() > 1e-7  # the mismatch and the noise did move things
 
 
+@pytest.mark.timing
 @pytest.mark.parametrize("composed", [False, True], ids=["separate", "composed"])
 def test_free_running_mode_tracks(rig, composed):
     """lockstep:=false.
 
-    The simulation steps on a wall timer (here at 0.1 x real time, which this machine sustains
-    with both cores busy beside the test: three separate processes need about 2.5 ms of CPU per
-    step) with the newest command; the loop still closes and reaches the goal. At 0.2 x, beside
-    two busy loops and another test, the separate processes fell behind: 5.2 mm peak.
+    The simulation steps on a wall timer (here at 0.2 x real time, which this machine sustains)
+    with the newest command; the loop still closes and reaches the goal. Marked ``timing``: beside
+    two busy loops and another test, the separate processes fell behind (5.2 mm peak).
     """
     probe, start = rig
-    start(sim=["-p", "lockstep:=false", "-p", "realtime_factor:=0.1"], composed=composed)
+    start(sim=["-p", "lockstep:=false", "-p", "realtime_factor:=0.2"], composed=composed)
     set_mode(probe, Mode.AUTONOMOUS)
     goal = MODEL.home_pose() + np.array([0.02, 0.0, 0.01, 0.0, 0.0, 0.0])
     probe.publish("goal_pose", cv.pose_stamped_to_msg(0, "ckcm_base", goal))
