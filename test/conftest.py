@@ -19,15 +19,20 @@ os.environ.setdefault("ROS_DOMAIN_ID", "57")
 
 # Tests that start ROS processes take a fresh domain each, so a straggler from one test
 # can never talk to the next. CKCM_TEST_DOMAIN_BASE lets parallel runs stay apart; the workers of
-# one run (pytest-xdist, ``gw0``, ``gw1``...) take DOMAINS_PER_WORKER ids each from it.
+# one run (pytest-xdist: ``gw0``, ``gw1``...) take DOMAINS_PER_WORKER ids each from it. A worker
+# that replaces a crashed one gets the next number, and so the ids of a live worker; a crash has
+# failed the run already.
 DOMAINS_PER_WORKER = 30
-_WORKER = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw"))
-_BASE = int(os.environ.get("CKCM_TEST_DOMAIN_BASE", "100")) + DOMAINS_PER_WORKER * _WORKER
-if _BASE + DOMAINS_PER_WORKER > 233:  # ids above 232 do not work
+_WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+_FIRST = int(os.environ.get("CKCM_TEST_DOMAIN_BASE", "100"))
+if _FIRST + DOMAINS_PER_WORKER * _WORKERS > 233:  # ids above 232 do not work
     raise pytest.UsageError(
-        f"ROS domains {_BASE}-{_BASE + DOMAINS_PER_WORKER - 1} of worker {_WORKER} exceed 232: "
-        "lower CKCM_TEST_DOMAIN_BASE or the number of workers"
+        f"{_WORKERS} test workers from CKCM_TEST_DOMAIN_BASE={_FIRST} need ROS domains up to "
+        f"{_FIRST + DOMAINS_PER_WORKER * _WORKERS - 1}, and 232 is the last: lower the base or "
+        "the number of workers"
     )
+_WORKER = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw")) % _WORKERS
+_BASE = _FIRST + DOMAINS_PER_WORKER * _WORKER
 _domains = itertools.cycle(range(_BASE, _BASE + DOMAINS_PER_WORKER))
 
 
