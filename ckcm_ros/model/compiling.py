@@ -179,8 +179,11 @@ def _compile_here(dispatcher, signatures: tuple) -> None:
     first, _first = _first, False
     fd = lock(lock_path(dispatcher), wait=True)
     try:
-        on_miss = event.install_listener("numba:compile", _StartPartnerOnMiss())
-        with on_miss if first and _jobs() >= 2 else nullcontext():
+        with (
+            event.install_listener("numba:compile", _StartPartnerOnMiss())
+            if first and _jobs() >= 2
+            else nullcontext()
+        ):
             _compile(dispatcher, signatures)
     finally:
         if fd is not None:
