@@ -9,7 +9,7 @@ target state.
 Ruckig limits each coordinate separately; the machine limits the actuators (``v_max``, ``a_max``,
 ``j_max`` on ldot, lddot, and their rate). Through the Jacobian of eq (26), ldot = J phidot:
 
-* :func:`box_limits` gives per-coordinate limits b (a box) such that every phidot with
+* :func:`~.teleop.box_limits` gives per-coordinate limits b (a box) such that every phidot with
   abs(phidot_j) <= b_j keeps every actuator within the limit at the pose where J was evaluated:
   abs(J phidot)_i <= sum_j abs(J_ij) b_j <= limit. The box is shaped along the motion (the error to
   the target and the velocities) so that the coordinates that have to move get the budget; the same
@@ -92,29 +92,6 @@ def pose_error(target: Array, current: Array) -> Array:
     e = np.asarray(target, dtype=float) - np.asarray(current, dtype=float)
     e[..., 3:] = wrap_angle(e[..., 3:])
     return e
-
-
-def box_limits(J: Array, limit, shape: Array) -> Array:
-    """Per-coordinate bounds b = c shape with max_i sum_j abs(J_ij) b_j = limit (eq 26 row sums).
-
-    Any rate vector inside the box keeps every actuator rate within ``limit`` at the pose of J.
-    ``limit`` may be a sequence (e.g. `Limits`): one box per limit, rows of the result.
-    """
-    shape = np.asarray(shape, dtype=float)
-    unit = shape / float(np.max(np.abs(J) @ shape))
-    return np.multiply.outer(np.asarray(limit, dtype=float), unit)
-
-
-def motion_shape(weights: Array, *directions: Array, floor: float = 0.05) -> Array:
-    """A box shape along the given directions (each scaled to a largest weighted component of 1).
-
-    ``weights`` converts the coordinates to one scale (1 for metres, a radius for radians);
-    ``floor`` keeps a share of the budget for every coordinate, so that none has a zero limit.
-    """
-    dw = np.abs(np.array(directions, dtype=float)) * weights
-    peak = np.max(dw, axis=1, keepdims=True)
-    dw = np.divide(dw, peak, out=np.zeros_like(dw), where=peak > 1e-12)
-    return (floor + dw.sum(axis=0)) / weights
 
 
 def line_limits(

@@ -1,6 +1,7 @@
 """Teleoperation: the master stream as a moving target, followed with jerk-limited motion.
 
-Numpy, and one compiled function: the master's line fit (`_line_fit`, numba, compiled at import).
+Numpy, and three compiled functions (numba, compiled at import): the master's line fit
+(`_line_fit`) and the follower's limits (`motion_shape`, `box_limits`).
 
 The master arm's pose stream is a target, not a setpoint: it may jump, stall, jitter or leave the
 workspace. :class:`MasterEstimate` keeps the samples of the last ``window`` seconds and estimates
@@ -22,6 +23,8 @@ pose (which is inside) to the target, to the last pose that passes ``CkcmModel.c
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import types as nt
 
@@ -33,12 +36,12 @@ from .motion import (
     MotionState,
     Planner,
     Rest,
-    box_limits,
-    motion_shape,
     pose_error,
 )
 
 Array = np.ndarray
+#: the share of the box that `motion_shape` gives every coordinate, moving or not
+SHAPE_FLOOR = 0.05
 
 
 def pose_weights(model: CkcmModel) -> Array:
@@ -177,25 +180,73 @@ def _line_fit(t_ns, p, weights, jump):
     return v, on_line
 
 
+@eager(nt.float64[::1](nt.float64[::1], nt.float64[:, ::1], nt.float64), error_model="numpy")
+def motion_shape(weights, directions, floor):
+    """A box shape along the rows of ``directions``, each scaled to a largest weighted part of 1.
+
+    ``weights`` converts the coordinates to one scale (1 for metres, a radius for radians);
+    ``floor`` keeps a share of the budget for every coordinate, so that none has a zero limit. A
+    row that is zero (within 1e-12) or not finite adds nothing. Compiled: in numpy it cost 15 us a
+    step (`timeit`).
+    """
+    shape = np.full(6, floor)
+    for r in range(directions.shape[0]):
+        peak, finite = 0.0, True
+        for k in range(6):
+            w = abs(directions[r, k]) * weights[k]
+            finite &= math.isfinite(w)
+            peak = max(peak, w)
+        if finite and peak > 1e-12:
+            for k in range(6):
+                shape[k] += abs(directions[r, k]) * weights[k] / peak
+    return shape / weights
+
+
+@eager(
+    nt.float64[:, ::1](nt.float64[:, ::1], nt.float64[::1], nt.float64[::1]), error_model="numpy"
+)
+def box_limits(J, limits, shape):
+    """Per-coordinate bounds b = c shape with max_i sum_j abs(J_ij) b_j = limit.
+
+    The row sums of eq (26), ldot = J phidot: any rate vector inside the box keeps every
+    actuator rate within the limit at the pose of J. One box per limit (e.g. the speed,
+    acceleration and jerk of `Limits`), rows of the result; all NaN if J or the shape holds a
+    NaN. Compiled: in numpy it cost 10 us a step (`timeit`).
+    """
+    peak = 0.0
+    for i in range(6):
+        row = 0.0
+        for j in range(6):
+            row += abs(J[i, j]) * shape[j]
+        if row > peak or row != row:  # a larger row, or NaN (which then stays)
+            peak = row
+    out = np.empty((limits.shape[0], 6))
+    for k in range(limits.shape[0]):
+        for j in range(6):
+            out[k, j] = limits[k] * (shape[j] / peak)
+    return out
+
+
 class TeleopFollower:
     """Jerk-limited following of a moving target, and braking, within actuator limits through J.
 
     Every call plans from the current setpoint state (so a mode change or a new target never
-    jumps): the per-coordinate limits are :func:`~.motion.box_limits` at the current pose, shaped
+    jumps): the per-coordinate limits are :func:`box_limits` at the current pose, shaped
     along the error to the target, the target velocity and the current velocity
-    (:func:`~.motion.motion_shape`).
+    (:func:`motion_shape`).
     """
 
     def __init__(self, model: CkcmModel, limits: Limits) -> None:
         self.model, self.limits = model, limits
         self.weights = pose_weights(model)
+        self._limits = np.array(limits, dtype=np.float64)
         self.planner = Planner()
 
     def box(self, state: MotionState, *directions: Array) -> tuple[Array, Array, Array]:
         """Per-coordinate (speed, acceleration, jerk) limits at the state's pose."""
         J = self.model.jacobian(state.phi)
-        shape = motion_shape(self.weights, *directions)
-        return tuple(box_limits(J, self.limits, shape))
+        shape = motion_shape(self.weights, np.array(directions, dtype=np.float64), SHAPE_FLOOR)
+        return tuple(box_limits(J, self._limits, shape))
 
     def follow(self, state: MotionState, target: Array, target_velocity: Array) -> Motion:
         """The time-optimal trajectory to ``target`` arriving at ``target_velocity``.

@@ -12,8 +12,14 @@ import numpy as np
 import pytest
 
 from ckcm_ros.model import CkcmModel
-from ckcm_ros.model.motion import JerkLimitedMove, Limits, MotionState, box_limits, pose_error
-from ckcm_ros.model.teleop import MasterEstimate, TeleopFollower, pose_weights
+from ckcm_ros.model.motion import JerkLimitedMove, Limits, MotionState, pose_error
+from ckcm_ros.model.teleop import (
+    MasterEstimate,
+    TeleopFollower,
+    box_limits,
+    motion_shape,
+    pose_weights,
+)
 
 MODEL = CkcmModel()
 P = MODEL.params
@@ -47,13 +53,34 @@ def test_box_limits_bound_every_actuator_and_are_tight():
         phi = HOME + rng.uniform(-1, 1, 6) * np.array([0.05, 0.05, 0.05, 0.1, 0.1, 0.1])
         J = MODEL.jacobian(phi)
         shape = rng.uniform(0.05, 1.0, 6)
-        box = box_limits(J, 0.15, shape)
+        (box,) = box_limits(J, np.array([0.15]), shape)
         corners = rng.choice([-1.0, 1.0], (500, 6)) * box
         inside = rng.uniform(-1, 1, (500, 6)) * box
         assert np.abs(corners @ J.T).max() <= 0.15 * (1 + 1e-12)
         assert np.abs(inside @ J.T).max() <= 0.15 * (1 + 1e-12)
         worst = np.sign(J[np.argmax(np.abs(J) @ box)]) * box  # the corner that attains it
         assert np.abs(J @ worst).max() == pytest.approx(0.15)
+    for row in range(6):  # a NaN in any row of J gives no box at all
+        bad = J.copy()
+        bad[row, 5 - row] = np.nan
+        assert np.isnan(box_limits(bad, np.array([0.15, 1.0]), shape)).all()
+
+
+def test_motion_shape_gives_the_moving_coordinates_the_budget_and_every_one_its_floor():
+    w = pose_weights(MODEL)
+    floor = 0.05
+    assert np.allclose(motion_shape(w, np.zeros((2, 6)), floor) * w, floor)
+    d = np.array([0.02, -0.01, 0.0, 0.0, 0.3, 0.0])
+    shape = motion_shape(w, d[None, :], floor)
+    dw = np.abs(d) * w
+    assert np.allclose(shape * w, floor + dw / dw.max())  # the largest weighted one gets 1
+    for scale in (1e-6, -3.0):  # only the direction counts, not its length or sign
+        assert np.allclose(motion_shape(w, scale * d[None, :], floor), shape)
+    for bad in (np.nan, np.inf):  # a non-finite direction adds nothing
+        rows = np.stack([d, np.full(6, bad)])
+        assert np.array_equal(motion_shape(w, rows, floor), shape)
+    both = motion_shape(w, np.stack([d, np.eye(6)[2]]), floor)
+    assert np.allclose(both * w, shape * w + np.eye(6)[2])
 
 
 @pytest.mark.parametrize(
