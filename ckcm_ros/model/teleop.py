@@ -1,7 +1,7 @@
 """Teleoperation: the master stream as a moving target, followed with jerk-limited motion.
 
-Numpy, and three compiled functions (numba, compiled at import): the master's line fit
-(`_line_fit`) and the follower's limits (`motion_shape`, `box_limits`).
+Numpy, and two compiled functions (numba, compiled at import): the master's line fit
+(`_line_fit`) and the follower's limits (`box_limits`).
 
 The master arm's pose stream is a target, not a setpoint: it may jump, stall, jitter or leave the
 workspace. :class:`MasterEstimate` keeps the samples of the last ``window`` seconds and estimates
@@ -40,7 +40,7 @@ from .motion import (
 )
 
 Array = np.ndarray
-#: the share of the box that `motion_shape` gives every coordinate, moving or not
+#: the share of the box that `box_limits` gives every coordinate, moving or not
 SHAPE_FLOOR = 0.05
 
 
@@ -180,14 +180,26 @@ def _line_fit(t_ns, p, weights, jump):
     return v, on_line
 
 
-@eager(nt.float64[::1](nt.float64[::1], nt.float64[:, ::1], nt.float64), error_model="numpy")
-def motion_shape(weights, directions, floor):
-    """A box shape along the rows of ``directions``, each scaled to a largest weighted part of 1.
+@eager(
+    nt.float64[:, ::1](
+        nt.float64[:, ::1], nt.float64[::1], nt.float64[::1], nt.float64[:, ::1], nt.float64
+    ),
+    error_model="numpy",
+)
+def box_limits(J, limits, weights, directions, floor):
+    """Per-coordinate bounds b = c shape with max_i sum_j abs(J_ij) b_j = limit, one per limit.
 
-    ``weights`` converts the coordinates to one scale (1 for metres, a radius for radians);
+    The row sums of eq (26), ldot = J phidot: any rate vector inside the box keeps every
+    actuator rate within the limit at the pose of J. One box per limit (e.g. the speed,
+    acceleration and jerk of `Limits`), rows of the result; all NaN if J holds a NaN.
+
+    The shape goes along the rows of ``directions``, each scaled to a largest weighted part of 1:
+    ``weights`` converts the coordinates to one scale (1 for metres, a radius for radians), and
     ``floor`` keeps a share of the budget for every coordinate, so that none has a zero limit. A
-    row that is zero (within 1e-12) or not finite adds nothing. Compiled: in numpy it cost 15 us a
-    step (`timeit`).
+    row that is zero (within 1e-12) or not finite adds nothing.
+
+    Compiled, as one function (each compiled function adds about 0.4 s to a cold start): in numpy
+    the shape and the box cost 25 us a step (`timeit`).
     """
     shape = np.full(6, floor)
     for r in range(directions.shape[0]):
@@ -199,20 +211,8 @@ def motion_shape(weights, directions, floor):
         if finite and peak > 1e-12:
             for k in range(6):
                 shape[k] += abs(directions[r, k]) * weights[k] / peak
-    return shape / weights
-
-
-@eager(
-    nt.float64[:, ::1](nt.float64[:, ::1], nt.float64[::1], nt.float64[::1]), error_model="numpy"
-)
-def box_limits(J, limits, shape):
-    """Per-coordinate bounds b = c shape with max_i sum_j abs(J_ij) b_j = limit.
-
-    The row sums of eq (26), ldot = J phidot: any rate vector inside the box keeps every
-    actuator rate within the limit at the pose of J. One box per limit (e.g. the speed,
-    acceleration and jerk of `Limits`), rows of the result; all NaN if J or the shape holds a
-    NaN. Compiled: in numpy it cost 10 us a step (`timeit`).
-    """
+    for k in range(6):
+        shape[k] /= weights[k]
     peak = 0.0
     for i in range(6):
         row = 0.0
@@ -232,8 +232,7 @@ class TeleopFollower:
 
     Every call plans from the current setpoint state (so a mode change or a new target never
     jumps): the per-coordinate limits are :func:`box_limits` at the current pose, shaped
-    along the error to the target, the target velocity and the current velocity
-    (:func:`motion_shape`).
+    along the error to the target, the target velocity and the current velocity.
     """
 
     def __init__(self, model: CkcmModel, limits: Limits) -> None:
@@ -245,8 +244,8 @@ class TeleopFollower:
     def box(self, state: MotionState, *directions: Array) -> tuple[Array, Array, Array]:
         """Per-coordinate (speed, acceleration, jerk) limits at the state's pose."""
         J = self.model.jacobian(state.phi)
-        shape = motion_shape(self.weights, np.array(directions, dtype=np.float64), SHAPE_FLOOR)
-        return tuple(box_limits(J, self._limits, shape))
+        rows = np.array(directions, dtype=np.float64)
+        return tuple(box_limits(J, self._limits, self.weights, rows, SHAPE_FLOOR))
 
     def follow(self, state: MotionState, target: Array, target_velocity: Array) -> Motion:
         """The time-optimal trajectory to ``target`` arriving at ``target_velocity``.

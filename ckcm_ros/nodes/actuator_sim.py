@@ -44,7 +44,7 @@ from ckcm_ros.ros.convert import (
 )
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
 from ckcm_ros.ros.markers import MarkerWire
-from ckcm_ros.ros.node import CkcmNode, Ticker, guarded, run
+from ckcm_ros.ros.node import CkcmNode, Ticker, clock_ns, guarded, run
 from ckcm_ros.ros.parameters import Param
 from ckcm_ros.ros.vocabulary import Event
 
@@ -217,7 +217,7 @@ class ActuatorSimNode(CkcmNode):
         self.limits = {Event.ENDSTOP: False, Event.SPEED_LIMIT: False, Event.SATURATED: False}
         self.next_marker = 0
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.last_watchdog = self.steady.now().nanoseconds
+        self.last_watchdog = clock_ns(self.steady)
 
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", qos.CONTROL_OUT)
         # the per-step messages as CDR bytes (ckcm_ros.ros.cdr)
@@ -306,7 +306,7 @@ class ActuatorSimNode(CkcmNode):
         Without the awaited command for ``lockstep_timeout``, that is reported and the simulation
         steps with the last command.
         """
-        now = self.steady.now().nanoseconds
+        now = clock_ns(self.steady)
         if now - self.last_watchdog > 10 * _WATCHDOG_PERIOD * 1e9:
             # this process itself was stalled (paused, swapped): not the controller
             self.wait_since = now
@@ -339,7 +339,7 @@ class ActuatorSimNode(CkcmNode):
         """
         if self.started:
             self.step(self.latest_cmd)
-        elif self.steady.now().nanoseconds - self.wait_since > 200_000_000:
+        elif clock_ns(self.steady) - self.wait_since > 200_000_000:
             self.publish_step()  # nobody answering yet: say step 0 again
 
     def on_fault(self) -> None:
@@ -347,7 +347,7 @@ class ActuatorSimNode(CkcmNode):
         self.phid = np.zeros(6)
         if self.cfg["lockstep"]:
             self.awaiting = self.t_ns
-            self.wait_since = self.steady.now().nanoseconds
+            self.wait_since = clock_ns(self.steady)
 
     # -- physics ----------------------------------------------------------------------------------
     def step(self, command: np.ndarray) -> None:
@@ -440,7 +440,7 @@ class ActuatorSimNode(CkcmNode):
             self.handover.set_time(t)
         self.state_pub.publish(self.joints_wire.encode(t, length, rate, effort))
         self.pose_pub.publish(self.pose_wire.encode(t, self.phi))
-        self.wait_since = self.steady.now().nanoseconds
+        self.wait_since = clock_ns(self.steady)
         if c["lockstep"]:
             self.awaiting = t
 

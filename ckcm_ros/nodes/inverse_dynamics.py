@@ -67,7 +67,7 @@ from ckcm_ros.ros.convert import (
     require_in_workspace,
 )
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
-from ckcm_ros.ros.node import CkcmNode, guarded, run
+from ckcm_ros.ros.node import CkcmNode, clock_ns, guarded, run
 from ckcm_ros.ros.parameters import Param
 from ckcm_ros.ros.vocabulary import Event, PayloadAdapt
 
@@ -395,7 +395,7 @@ class InverseDynamicsNode(CkcmNode):
         t, d = self.joints_wire.decode(msg)
         last = self.measured
         if last is not None and t == last.t_ns:
-            self.last_state_wall = self.steady.now().nanoseconds
+            self.last_state_wall = clock_ns(self.steady)
             if self.last_cmd is not None and self.last_cmd[0] == t:
                 self.cmd_pub.publish(self.last_cmd[1])  # a repeated state: repeat the answer
             return
@@ -459,7 +459,7 @@ class InverseDynamicsNode(CkcmNode):
             self.no_wait = True
         self.measured = Measured(t, lengths, phi, phid)
         self._identify(t, phi, phid, d["effort"])
-        now = self.steady.now().nanoseconds
+        now = clock_ns(self.steady)
         self.last_state_wall = now
         if self.stale:
             self.stale = False
@@ -584,7 +584,7 @@ class InverseDynamicsNode(CkcmNode):
         """
         if self.last_state_wall is None or self.measured is None or self.last_cmd is None:
             return  # not running yet (the simulation waits for us)
-        now = self.steady.now().nanoseconds
+        now = clock_ns(self.steady)
         if self.pending is not None:
             # a state waits for its setpoint: the loop waits on the setpoint stream, not on states
             if (now - self.pending_wall) * 1e-9 > self.cfg["state_timeout"]:

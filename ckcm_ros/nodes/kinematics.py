@@ -76,7 +76,7 @@ from ckcm_ros.ros.convert import (
     require_in_workspace,
 )
 from ckcm_ros.ros.diagnostics import ERROR, OK, WARN
-from ckcm_ros.ros.node import CkcmNode, guarded, run
+from ckcm_ros.ros.node import CkcmNode, clock_ns, guarded, run
 from ckcm_ros.ros.parameters import Param
 from ckcm_ros.ros.vocabulary import Event, Mode
 
@@ -416,7 +416,7 @@ class KinematicsNode(CkcmNode):
     def on_timer(self) -> None:
         """Wall-timer tick (without sim time), unless the master stream drives the ticks."""
         if self.state is not None and not self._master_ticks():
-            self.tick(self.get_clock().now().nanoseconds)
+            self.tick(clock_ns(self.get_clock()))
 
     def _master_ticks(self) -> bool:
         """True while a fresh master stream drives the ticks (``tick_on_master`` in teleop)."""
@@ -562,9 +562,9 @@ class KinematicsNode(CkcmNode):
     # -- the cycle --------------------------------------------------------------------------------
     def _now(self) -> int:
         return (
-            self.get_clock().now().nanoseconds
+            clock_ns(self.get_clock())
             if self.t_last is None
-            else max(self.t_last, self.get_clock().now().nanoseconds)
+            else max(self.t_last, clock_ns(self.get_clock()))
         )
 
     def tick(self, t: int) -> None:

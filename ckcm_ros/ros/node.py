@@ -182,9 +182,7 @@ class CkcmNode(Node):
 
         Not before the clock runs: a simulated clock at 0 has not started.
         """
-        clock = self.get_clock().handle  # (Clock.now() builds a Time: 3 x the cost)
-        with clock:
-            now = clock.get_now().nanoseconds
+        now = clock_ns(self.get_clock())
         window = int(self.cfg["stamp_window"] * 1e9)
         if now > 0 and abs(t_ns - now) > window:
             raise ImplausibleInputError(
@@ -293,6 +291,16 @@ class CkcmNode(Node):
         if ours:
             self.apply_parameters(ours, machine_changed)
         return SetParametersResult(successful=True)
+
+
+def clock_ns(clock) -> int:
+    """``clock.now().nanoseconds`` of an rclpy ``Clock``, without building a ``Time``.
+
+    1.4 us against 3.5 us (`timeit`); the control step reads a clock three to four times.
+    """
+    handle = clock.handle
+    with handle:
+        return handle.get_now().nanoseconds
 
 
 def guarded(topic: str):

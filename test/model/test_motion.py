@@ -17,7 +17,6 @@ from ckcm_ros.model.teleop import (
     MasterEstimate,
     TeleopFollower,
     box_limits,
-    motion_shape,
     pose_weights,
 )
 
@@ -47,40 +46,49 @@ def test_pose_error_wraps_angles():
     assert np.allclose(pose_error(b, a), [0, 0, 0, 0.02, 0, -0.04])
 
 
+W = pose_weights(MODEL)
+FLOOR = 0.05
+
+
 def test_box_limits_bound_every_actuator_and_are_tight():
     rng = np.random.default_rng(3)
     for _ in range(20):
         phi = HOME + rng.uniform(-1, 1, 6) * np.array([0.05, 0.05, 0.05, 0.1, 0.1, 0.1])
         J = MODEL.jacobian(phi)
-        shape = rng.uniform(0.05, 1.0, 6)
-        (box,) = box_limits(J, np.array([0.15]), shape)
+        directions = rng.normal(size=(3, 6))
+        (box,) = box_limits(J, np.array([0.15]), W, directions, FLOOR)
         corners = rng.choice([-1.0, 1.0], (500, 6)) * box
         inside = rng.uniform(-1, 1, (500, 6)) * box
         assert np.abs(corners @ J.T).max() <= 0.15 * (1 + 1e-12)
         assert np.abs(inside @ J.T).max() <= 0.15 * (1 + 1e-12)
         worst = np.sign(J[np.argmax(np.abs(J) @ box)]) * box  # the corner that attains it
         assert np.abs(J @ worst).max() == pytest.approx(0.15)
+        speed, accel = box_limits(J, np.array([0.15, 1.5]), W, directions, FLOOR)
+        assert np.allclose(accel, 10.0 * speed)  # one shape, scaled per limit
     for row in range(6):  # a NaN in any row of J gives no box at all
         bad = J.copy()
         bad[row, 5 - row] = np.nan
-        assert np.isnan(box_limits(bad, np.array([0.15, 1.0]), shape)).all()
+        assert np.isnan(box_limits(bad, np.array([0.15, 1.0]), W, directions, FLOOR)).all()
 
 
-def test_motion_shape_gives_the_moving_coordinates_the_budget_and_every_one_its_floor():
-    w = pose_weights(MODEL)
-    floor = 0.05
-    assert np.allclose(motion_shape(w, np.zeros((2, 6)), floor) * w, floor)
+def _shape(directions):
+    """The box's shape in weighted coordinates, summing to 1 (the box is c shape for some c)."""
+    (box,) = box_limits(MODEL.jacobian(HOME), np.array([1.0]), W, np.array(directions), FLOOR)
+    return box * W / np.sum(box * W)
+
+
+def test_box_shape_gives_the_moving_coordinates_the_budget_and_every_one_its_floor():
+    assert np.allclose(_shape(np.zeros((2, 6))), 1 / 6)  # at rest: every coordinate alike
     d = np.array([0.02, -0.01, 0.0, 0.0, 0.3, 0.0])
-    shape = motion_shape(w, d[None, :], floor)
-    dw = np.abs(d) * w
-    assert np.allclose(shape * w, floor + dw / dw.max())  # the largest weighted one gets 1
+    dw = np.abs(d) * W
+    expected = FLOOR + dw / dw.max()  # the largest weighted one gets 1, every one the floor
+    assert np.allclose(_shape([d]), expected / expected.sum())
     for scale in (1e-6, -3.0):  # only the direction counts, not its length or sign
-        assert np.allclose(motion_shape(w, scale * d[None, :], floor), shape)
+        assert np.allclose(_shape([scale * d]), _shape([d]))
     for bad in (np.nan, np.inf):  # a non-finite direction adds nothing
-        rows = np.stack([d, np.full(6, bad)])
-        assert np.array_equal(motion_shape(w, rows, floor), shape)
-    both = motion_shape(w, np.stack([d, np.eye(6)[2]]), floor)
-    assert np.allclose(both * w, shape * w + np.eye(6)[2])
+        assert np.array_equal(_shape([d, np.full(6, bad)]), _shape([d]))
+    both = expected + np.eye(6)[2]
+    assert np.allclose(_shape([d, np.eye(6)[2]]), both / both.sum())
 
 
 @pytest.mark.parametrize(
