@@ -558,16 +558,16 @@ def computed_torque(
     # one batched model call: [0] the command (computed torque), [1] the feedforward at the
     # setpoint
     both = model.actuator_forces(
-        np.stack([phi_c, sp.phi]),
-        np.stack([phid_c, sp.phid]),
-        np.stack([a, sp.phidd]),
+        np.array([phi_c, sp.phi]),
+        np.array([phid_c, sp.phid]),
+        np.array([a, sp.phidd]),
         simplified=simplified,
     )
     if not both.ok[0]:  # the predicted mid-step state is singular: use the measured
         both = model.actuator_forces(
-            np.stack([phi, sp.phi]),
-            np.stack([phid, sp.phid]),
-            np.stack([a, sp.phidd]),
+            np.array([phi, sp.phi]),
+            np.array([phid, sp.phid]),
+            np.array([a, sp.phidd]),
             simplified=simplified,
         )
         if not both.ok[0]:

@@ -75,7 +75,7 @@ class ForceSplit(NamedTuple):
     @property
     def ok(self) -> Array:
         """(...,) bool: True where every term of the pose is finite."""
-        return np.all(np.isfinite(self.total), axis=-1)
+        return np.isfinite(self.total).all(axis=-1)
 
 
 @dataclass(frozen=True)

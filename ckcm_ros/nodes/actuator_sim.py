@@ -273,7 +273,7 @@ class ActuatorSimNode(CkcmNode):
         """Take the commanded forces; in lockstep, the one stamped with the awaited time steps."""
         t, d = self.joints_wire.decode(msg)
         f_max = self.model.params.f_max
-        worst = float(np.max(np.abs(d["effort"])))
+        worst = float(np.abs(d["effort"]).max())
         if worst > _IMPLAUSIBLE * f_max:
             raise ImplausibleInputError(
                 f"commanded force {worst:.6g} N is beyond {_IMPLAUSIBLE:g} x "
@@ -363,7 +363,7 @@ class ActuatorSimNode(CkcmNode):
         f_max = self.model.params.f_max
         self._flag(
             Event.SATURATED,
-            bool(np.any(np.abs(tau) > f_max)),
+            bool((np.abs(tau) > f_max).any()),
             f"actuator force saturated at {f_max:g} N",
         )
         self.tau = np.clip(tau, -f_max, f_max)

@@ -475,8 +475,8 @@ class InverseDynamicsNode(CkcmNode):
     ) -> None:
         """Reject actuator rates no ball-screw actuator has (_IMPLAUSIBLE times the limits)."""
         p = self.machine
-        if np.max(np.abs(ldot)) > _IMPLAUSIBLE * p.v_max or (
-            lddot is not None and np.max(np.abs(lddot)) > _IMPLAUSIBLE * p.a_max
+        if np.abs(ldot).max() > _IMPLAUSIBLE * p.v_max or (
+            lddot is not None and np.abs(lddot).max() > _IMPLAUSIBLE * p.a_max
         ):
             raise ImplausibleInputError(
                 f"{what} beyond {_IMPLAUSIBLE:g} x the actuator limits "
@@ -556,7 +556,7 @@ class InverseDynamicsNode(CkcmNode):
             self.report.event(Event.ERROR, "non-finite command suppressed", ERROR)
             return
         f_max = self.machine.f_max
-        clipped = bool(np.any(np.abs(tau) > f_max))
+        clipped = bool((np.abs(tau) > f_max).any())
         if clipped:
             self.report.count("clipped_commands")
             tau = np.clip(tau, -f_max, f_max)

@@ -424,6 +424,8 @@ class JointStateWire(_Wire):
         (stamp,), values = parsed
         n = len(self.names)
         rows = {f: values[k * n : (k + 1) * n] for k, f in enumerate(self.FIELDS)}
+        if np.isfinite(values).all():  # one check for all three fields: the control step's case
+            return stamp, {f: rows[f] for f in fields}
         return stamp, {f: _finite(f, rows[f]) for f in fields}
 
 
