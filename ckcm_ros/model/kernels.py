@@ -59,6 +59,7 @@ SPLIT_MIN = 2048
 #: 1 runs every batch in the calling thread
 THREADS = len(os.sched_getaffinity(0))
 _POOL: ThreadPoolExecutor | None = None
+_FLOAT64 = np.dtype(np.float64)
 
 # layout of the constants vector c
 _A, _B, _M_LINK, _M_PAY, _D0, _D1, _INERTIA, _G, _PAYLOAD = 0, 18, 36, 37, 38, 39, 40, 43, 46
@@ -192,11 +193,20 @@ os.register_at_fork(after_in_child=_forget_pool)
 
 
 def _one_pose(vectors, c) -> bool:
-    """True if every vector is one writeable float64 (6,) array and c one constants vector."""
+    """True if every vector is one writeable float64 (6,) array and c one constants vector.
+
+    A float64 array of native byte order has numpy's one float64 dtype object (an ``is`` test:
+    1.1 against 1.7 us for three vectors, `timeit`); any other takes the general path.
+    """
     for v in (*vectors, c):
-        if type(v) is not np.ndarray or v.dtype != np.float64 or not v.flags.writeable:
+        if type(v) is not np.ndarray or v.dtype is not _FLOAT64 or not v.flags.writeable:
             return False
-    return c.shape == (N_CONSTANTS,) and all(v.shape == (6,) for v in vectors)
+    if c.shape != (N_CONSTANTS,):
+        return False
+    for v in vectors:
+        if v.shape != (6,):
+            return False
+    return True
 
 
 # --------------------------------------------------------------------------- single-pose helpers
