@@ -30,14 +30,7 @@ from numba import types as nt
 
 from .ckcm import CkcmModel
 from .compiling import eager
-from .motion import (
-    Limits,
-    Motion,
-    MotionState,
-    Planner,
-    Rest,
-    pose_error,
-)
+from .motion import Limits, Motion, MotionState, Planner, Rest, pose_error
 
 Array = np.ndarray
 #: the share of the box that `box_limits` gives every coordinate, moving or not
