@@ -3,6 +3,7 @@
 Every test carries one of the markers ``unit``, ``ros`` or ``process`` (see docs/testing.md).
 """
 
+import functools
 import inspect
 import itertools
 import os
@@ -127,11 +128,22 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(getattr(pytest.mark, kind_of(item)))
 
 
+@functools.cache
+def _fonts_listed() -> None:
+    """Load (or build) matplotlib's font list once per process, before a guard is set.
+
+    On a machine without matplotlib's cache (a fresh CI machine) its first import lists the
+    system's fonts with ``fc-list``: a child process of matplotlib's, not of the test.
+    """
+    import matplotlib.font_manager  # noqa: F401  (the import builds the list)
+
+
 @pytest.fixture(autouse=True)
 def _unit_tests_stay_in_process(request, monkeypatch):
     """A ``unit`` test that starts a process or an rclpy context fails: its marker is wrong."""
     if request.node.get_closest_marker("unit") is None:
         return
+    _fonts_listed()
 
     def refuse(what):
         def guard(*args, **kwargs):
