@@ -14,6 +14,7 @@
 
 import os
 import random
+import re
 import shutil
 import signal
 import subprocess
@@ -196,10 +197,17 @@ def test_stop_signal_at_random_moments_of_start_up(name, ros_env, tmp_path):
             shutil.rmtree(bag)
 
 
+#: faulthandler's line for the frame of the take loop's thread function
+_TAKE_LOOP_FRAME = re.compile(r'take_loop\.py", line \d+ in _guarded$', re.M)
+
+
 def test_the_stacks_signal_writes_every_threads_stack_and_the_node_goes_on(ros_env, tmp_path):
     """SIGUSR1 (what a stop that hangs gets before SIGKILL): the stacks in the log, no exit.
 
-    Sent until the stacks show the thread of the take loop, which the node starts once it spins.
+    Sent until the stacks show the thread of the take loop running (its ``_guarded`` frame), which
+    the node starts once it spins. Which thread's header says "Current thread" depends on the
+    thread the kernel hands the signal to (none, if it is a DDS thread), so only the headers of
+    two threads or more are required.
     """
     from ckcm_ros.ros.signals import STACKS_SIGNAL
 
@@ -218,11 +226,11 @@ def test_the_stacks_signal_writes_every_threads_stack_and_the_node_goes_on(ros_e
             def dumped() -> bool:
                 assert popen.poll() is None, log.read_text()[-2000:]
                 popen.send_signal(STACKS_SIGNAL)
-                return "take_loop.py" in log.read_text()
+                return _TAKE_LOOP_FRAME.search(log.read_text()) is not None
 
             wait_until(dumped, 30, "the take loop's stack in the log", poll=0.2)
             text = log.read_text()
-            assert "Current thread 0x" in text and "Thread 0x" in text, text[-2000:]
+            assert len(re.findall(r"^(?:Current thread|Thread) 0x", text, re.M)) >= 2, text[-2000:]
             assert popen.poll() is None, text[-2000:]
             popen.send_signal(signal.SIGINT)
             assert popen.wait(10) == 0, log.read_text()[-2000:]
