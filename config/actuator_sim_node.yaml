@@ -6,7 +6,6 @@
     lockstep: true            # wait for the command of each step (false: free-running)
     lockstep_timeout: 2.0     # [s, wall] longest wait for a command
     realtime_factor: 1.0      # free-running speed relative to the wall clock
-    catch_up: 10              # free-running: steps up to this many periods late run back to back
     link_model: point_mass    # plant: point_mass (exact) | paper (eq 39: singular at a vertical link)
     platform_inertia: body    # plant: body (exact) | paper (base-frame omega, diagonal inertia)
     plant_mass_scale: 1.0     # scales the plant's masses and inertias (model mismatch)

@@ -16,7 +16,7 @@ stamped t_k and integrates to t_{k+1}; if it does not arrive within ``lockstep_t
 clock) that is reported and the last command is used. Time starts once the first command has
 arrived (until then step 0 is re-published), so a run does not depend on start-up order.
 ``lockstep: false`` steps on a wall timer at ``realtime_factor`` x real time with whatever command
-is latest; steps up to ``catch_up`` periods late run back to back (`ckcm_ros.ros.node.Ticker`).
+is latest.
 """
 
 from __future__ import annotations
@@ -88,17 +88,6 @@ PARAMS: tuple[Param, ...] = (
         "1",
         0.001,
         100.0,
-        read_only=True,
-    ),
-    Param(
-        "catch_up",
-        int,
-        10,
-        "free-running: steps up to this many periods late run back to back (simulated time keeps "
-        "to the wall clock); later ones resume from now (skipped_ticks)",
-        "1",
-        0,
-        1000,
         read_only=True,
     ),
     Param(
@@ -245,9 +234,7 @@ class ActuatorSimNode(CkcmNode):
         else:
             # stepped by the spin loop between executor turns, not by an rcl timer
             # (ckcm_ros.ros.node.Ticker)
-            self.tickers.append(
-                Ticker(c["dt"] / c["realtime_factor"], self.free_run, c["catch_up"])
-            )
+            self.tickers.append(Ticker(c["dt"] / c["realtime_factor"], self.free_run))
         self.publish_step()
 
     def check_parameters(self, new_cfg, changes) -> str | None:
@@ -272,12 +259,11 @@ class ActuatorSimNode(CkcmNode):
             )
 
     def summary(self) -> dict:
-        """Simulated time, whether it started, late ticks and the active actuator limits."""
+        """Simulated time, whether it started, skipped ticks and the active actuator limits."""
         return {
             "sim_time": f"{self.t_ns * 1e-9:.6f}",
             "started": self.started,
             "skipped_ticks": sum(t.skipped for t in self.tickers),
-            "caught_up_ticks": sum(t.caught_up for t in self.tickers),
             **{k: v for k, v in self.limits.items()},
         }
 

@@ -381,38 +381,29 @@ class Ticker:
 
     An rcl timer that is due again as soon as its callback returns (a step that takes about its
     period) keeps the events executor busy with it and starves services and subscriptions. The spin
-    loop instead alternates: one executor turn, then the tick if it is due.
-
-    A tick that falls behind by at most ``catch_up`` whole periods keeps its schedule: the ticks it
-    missed run back to back, one per turn, and are counted in ``caught_up`` (a stall of a few
-    periods, e.g. a garbage collection, then leaves the tick count and the wall clock in step).
-    A tick further behind resumes from now and the missed ones are counted in ``skipped``, so an
+    loop instead alternates: one executor turn, then the tick if it is due. A tick that falls more
+    than one period behind resumes from now (the missed ones are counted in ``skipped``), so an
     overloaded process runs slower and stays responsive.
     """
 
-    def __init__(self, period_s: float, callback: Callable[[], None], catch_up: int = 0) -> None:
+    def __init__(self, period_s: float, callback: Callable[[], None]) -> None:
         self.period_ns = int(period_s * 1e9)
         self.callback = callback
-        self.catch_up = catch_up
         self.next_ns = time.monotonic_ns() + self.period_ns
         self.skipped = 0
-        self.caught_up = 0
 
     def due_in(self, now_ns: int) -> float:
         """Seconds until the next tick (0 if due)."""
         return max(0.0, (self.next_ns - now_ns) * 1e-9)
 
     def run_if_due(self, now_ns: int) -> None:
-        """Run the callback if it is due; catch up or skip the ticks it is late by (see above)."""
+        """Run the callback if it is due; ticks missed by more than a period are skipped."""
         if now_ns < self.next_ns:
             return
         late = (now_ns - self.next_ns) // self.period_ns
-        if late > self.catch_up:
+        if late:
             self.skipped += late
-            self.next_ns += (late + 1) * self.period_ns
-        else:
-            self.caught_up += late > 0
-            self.next_ns += self.period_ns
+        self.next_ns += (late + 1) * self.period_ns
         self.callback()
 
 
