@@ -37,6 +37,9 @@ last ``reached`` event; teleop = the ``--seconds`` after a 1.5 s warm-up):
 
 * steps per wall second: distinct ``actuator/state`` stamps whose first publication falls in the
   window, divided by its length (also the slowest full second);
+* state behind its wall schedule: each state's first publication minus its stamp (simulated time
+  runs at 1 x), less the smallest such offset of the window, p50 / p99 / max: the stalls that
+  delayed steps, added up (a step skipped after a stall moves all later ones); reported;
 * own-command fraction: share of those steps for which some ``actuator/command`` carries the same
   stamp;
 * latency state -> command: publish_time of the first command stamped t_k minus publish_time of the
@@ -300,6 +303,11 @@ def _window_figures(ns: str, ser: dict, t0: int, t1: int, dt: int, v_max: float)
         ]
         out["steps_per_s_min_1s"] = int(bins.min())
         out["steps_per_s_max_1s"] = int(bins.max())
+    # each state's publication against the wall schedule of its stamp (at 1 x, the window's
+    # earliest as the reference): bounded while late steps are caught up, growing while skipped
+    if st.size:
+        off = st_pub - st
+        out["state_lag_ms"] = _pct((off - off.min()) * 1e-6)
     out["sim_s"] = float((st.max() - st.min()) * 1e-9) if st.size else 0.0
     out["realtime_factor"] = out["sim_s"] / seconds
     # state stamps missing between recorded ones: published and not recorded (the simulation steps
@@ -849,7 +857,7 @@ def markdown(res: dict, cpu: dict, meta: dict) -> str:
     ]
     for ns, arm in res["arms"].items():
         for task, w in arm["windows"].items():
-            lat = w["latency_ms"]
+            lat, behind = w["latency_ms"], w.get("state_lag_ms", {})
             gap = (
                 (
                     f"; **{w['skipped_steps']} state stamps missing in the bag in this window**: "
@@ -874,6 +882,12 @@ def markdown(res: dict, cpu: dict, meta: dict) -> str:
                     f"{w['own_command_fraction']:.2%} ({w['steps_with_own_command']} of "
                     f"{w['steps']})",
                     w["own_command_fraction"] >= TARGETS["own_command_fraction"],
+                ),
+                (
+                    "state published behind its wall schedule p50 / p99 / max [ms]",
+                    "",
+                    f"{_f(behind.get('p50'))} / {_f(behind.get('p99'))} / {_f(behind.get('max'))}",
+                    None,
                 ),
                 (
                     "state -> command latency p50 / p99 / max [ms]",

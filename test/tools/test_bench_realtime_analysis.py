@@ -173,6 +173,9 @@ def test_analyze_synthetic_bag(tmp_path, split):
     assert arm["dt_ns"] == MS
     w = arm["windows"]["w"]
     assert w["steps"] == 99 and w["steps_per_s"] == pytest.approx(99 / 0.2, rel=1e-6)
+    # a state every 2 ms of wall time for 1 ms of stamps: each one 1 ms further behind schedule
+    behind = w["state_lag_ms"]
+    assert behind["min"] == 0 and behind["max"] == pytest.approx(99.0)
     assert w["steps_with_own_command"] == 49  # even k without k = 50
     assert w["own_command_fraction"] == pytest.approx(49 / 99)
     assert w["commands_without_state"] == 1  # the command stamped 50
