@@ -304,7 +304,7 @@ def _window_figures(ns: str, ser: dict, t0: int, t1: int, dt: int, v_max: float)
         out["steps_per_s_min_1s"] = int(bins.min())
         out["steps_per_s_max_1s"] = int(bins.max())
     # each state's publication against the wall schedule of its stamp (at 1 x, the window's
-    # earliest as the reference): bounded while late steps are caught up, growing while skipped
+    # earliest as the reference): every period the simulation skips adds to all later steps
     if st.size:
         off = st_pub - st
         out["state_lag_ms"] = _pct((off - off.min()) * 1e-6)
