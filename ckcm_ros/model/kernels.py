@@ -195,11 +195,12 @@ os.register_at_fork(after_in_child=_forget_pool)
 def _one_pose(vectors, c) -> bool:
     """True if every vector is one writeable float64 (6,) array and c one constants vector.
 
-    A float64 array of native byte order has numpy's one float64 dtype object (an ``is`` test:
-    1.1 against 1.7 us for three vectors, `timeit`); any other takes the general path.
+    The dtype is compared by equality: the kernels' own outputs, which the nodes pass back in
+    (a pose from the plant, lengths from the legs), carry a float64 dtype object of numba's, not
+    numpy's singleton, and an identity test sent them down the general path.
     """
     for v in (*vectors, c):
-        if type(v) is not np.ndarray or v.dtype is not _FLOAT64 or not v.flags.writeable:
+        if type(v) is not np.ndarray or v.dtype != _FLOAT64 or not v.flags.writeable:
             return False
     if c.shape != (N_CONSTANTS,):
         return False

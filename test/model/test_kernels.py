@@ -235,6 +235,28 @@ def test_apply_broadcasts_and_checks_shapes(model, rng):
         kernels.apply(kernels.legs, (phi, zero, zero), model._c[:45])
 
 
+def test_single_poses_from_the_kernels_take_the_single_pose_path(model, rng, monkeypatch):
+    """A control step passes the kernels' own outputs back in: they skip the general path.
+
+    The general path (`kernels._run`) is made to fail, so any single-pose call that reaches it
+    raises. The outputs carry numba's float64 dtype object, not numpy's singleton.
+    """
+    phi = random_poses(model, rng, 1, pos=0.1, ang=0.2)[0]
+    step, _ = Plant(model, v_limit=0.5).step(PlantState(phi, np.zeros(6)), np.full(6, 10.0), 1e-3)
+    lengths, rates = model.actuator_state(step.phi, step.phid)
+
+    def general(*args):
+        raise AssertionError("a single pose took the general path")
+
+    monkeypatch.setattr(kernels, "_run", general)
+    model.actuator_state(step.phi, step.phid)
+    model.measured_state(lengths, rates, step.phi)
+    model.check_workspace(step.phi)
+    model.actuator_forces(step.phi, step.phid, np.zeros(6))
+    with pytest.raises(AssertionError, match="general path"):  # a batch still goes there
+        model.actuator_state(np.stack([step.phi] * 2), np.stack([step.phid] * 2))
+
+
 def _every_call(model, phi, phid, tau):
     """The outputs of every model call that goes through `kernels.apply`, for a batch."""
     return [
