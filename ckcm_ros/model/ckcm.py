@@ -231,6 +231,10 @@ class CkcmModel:
         )
         return WorkspaceReport(*out)
 
+    def in_workspace(self, phi: Array) -> Array:
+        """``check_workspace(phi).ok`` (...,) alone, from the smaller `kernels.in_workspace`."""
+        return kernels.apply(kernels.in_workspace, (phi,), self._c, self._ws_bounds, self._side)
+
     def measured_state(
         self, lengths: Array, rates: Array, guess: Array, tol: float = 1e-12, max_iter: int = 30
     ) -> MeasuredState:

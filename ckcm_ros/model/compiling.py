@@ -1,7 +1,7 @@
 """Eager compilation at import, shared with other processes when numba's cache is cold.
 
 Every Python entry point of the model's compiled code (the kernels of `kernels`, `wire`, `payload`,
-`payload_estimator` and `teleop`: 15 functions) is declared with `eager`. Each compiles for its
+`payload_estimator` and `teleop`: 16 functions) is declared with `eager`. Each compiles for its
 explicit signatures when its module is imported, or loads from numba's cache, and then refuses
 any other signature, so no control step ever compiles (``njit(signature)`` does the same).
 

@@ -11,6 +11,7 @@ the tests compare these kernels against); `CkcmModel` calls the kernels below th
 | | corrected); eq (57) if simplified. D itself is the inertial term at phiddot = e_k, column k |
 | `forward_dynamics` | phiddot = D^-1 (J^T tau - h - G) |
 | `workspace` | eqs (9)-(11) l, joint angles, kappa, cond(V) of eq (34), link tilts (eq 29) |
+| `in_workspace` | the verdict of `workspace` alone |
 | `measured_state` | FK: Newton-Raphson on l(phi) = l* (the paper's ref [3]), then the |
 | | `workspace` verdict, kappa and eq (26) solved (phidot = J^-1 ldot) |
 | `plant_step` | RK4 of (phi, phidot)' = (phidot, phiddot), actuator end-stops and speed limit |
@@ -1170,6 +1171,35 @@ def workspace(phi, c, home, bounds, side):
         tilts,
         euler_cond,
     )
+
+
+@_kernel(_B1(_F2, _F2, _F1, nt.float64))
+def in_workspace(phi, c, bounds, side):
+    """The verdict of `workspace` alone: True where the pose is finite and violates no limit.
+
+    The same legs (`_legs`) and judgement (`_judge`) without its figures: one array out instead
+    of eleven, for the checks that need only the verdict (a teleop target, a setpoint).
+    """
+    n = phi.shape[0]
+    inside = np.empty(n, np.bool_)
+    R, V, dV, _, Ra, _, u, J, T, D, _ = _scratch()
+    lengths, angles, tilts, factor = np.empty(6), np.empty((6, 2)), np.empty(6), np.empty((6, 6))
+    factored = _twist_factor(c[0], factor)
+    for p in range(n):
+        finite = True
+        for k in range(6):
+            finite &= math.isfinite(phi[p, k])
+        cp = _row(c, p)
+        if c.shape[0] > 1 and p > 0:
+            factored = _twist_factor(cp, factor)
+        inside[p] = finite
+        if finite:
+            _legs(cp, phi[p], R, V, dV, Ra, lengths, u, J)
+            flags = _judge(
+                cp, phi[p], bounds, side, 0.0, R, u, lengths, factor, factored, T, D, angles, tilts
+            )
+            inside[p] = not (flags[0] or flags[1] or flags[2] or flags[3] or flags[4])
+    return inside
 
 
 @_kernel(

@@ -18,7 +18,7 @@ pose. With no target it brakes to rest at the same limits: a stale master stream
 ends in a smooth stop.
 
 :func:`clamp_to_workspace` moves an out-of-workspace target back onto the segment from the current
-pose (which is inside) to the target, to the last pose that passes ``CkcmModel.check_workspace``.
+pose (which is inside) to the target, to the last pose that passes ``CkcmModel.in_workspace``.
 """
 
 from __future__ import annotations
@@ -270,16 +270,16 @@ def clamp_to_workspace(
     and the first crossing refined by bisection.
     """
     target = np.asarray(target, dtype=float)
-    if bool(model.check_workspace(target).ok):
+    if bool(model.in_workspace(target)):
         return target, False
     current = np.asarray(current, dtype=float)
     s = np.linspace(0.0, 1.0, samples + 1)[1:]
-    ok = model.check_workspace(current + s[:, None] * (target - current)).ok
+    ok = model.in_workspace(current + s[:, None] * (target - current))
     bad = int(np.argmin(ok))  # first failing sample (the last one fails for sure)
     lo, hi = (s[bad - 1] if bad > 0 else 0.0), s[bad]
     for _ in range(refine):
         mid = 0.5 * (lo + hi)
-        if bool(model.check_workspace(current + mid * (target - current)).ok):
+        if bool(model.in_workspace(current + mid * (target - current))):
             lo = mid
         else:
             hi = mid

@@ -501,7 +501,7 @@ class KinematicsNode(CkcmNode):
             poses[i] + s * pose_error(poses[i + 1], poses[i]) for i in range(len(poses) - 1)
         ]
         pts = np.concatenate(pts)
-        ok = self.model.check_workspace(pts).ok
+        ok = self.model.in_workspace(pts)
         if not bool(np.all(ok)):
             first = int(np.argmin(ok))
             require_in_workspace(

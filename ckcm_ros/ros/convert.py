@@ -358,9 +358,10 @@ def require_in_workspace(model, phi: np.ndarray, what: str) -> None:
 
     The limits are stroke, joint angle and near-singularity.
     """
+    if bool(model.in_workspace(phi)):
+        return
     reasons = model.workspace_reasons(phi)
-    if reasons:
-        raise InputError(f"{what} outside the workspace: " + "; ".join(reasons))
+    raise InputError(f"{what} outside the workspace: " + "; ".join(reasons))
 
 
 def all_finite(*arrays: np.ndarray | None) -> bool:

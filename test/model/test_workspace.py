@@ -2,7 +2,8 @@
 
 The compiled `kernels.workspace` (kappa by one-sided Jacobi) against the numpy reference
 (np.linalg.cond): random poses in and out of the workspace, batch shapes, near-singular, singular
-and non-finite poses, both link models.
+and non-finite poses, both link models. The verdict alone (`CkcmModel.in_workspace`,
+`kernels.in_workspace`) against the reference's ``ok`` on the same poses.
 """
 
 import numpy as np
@@ -74,6 +75,7 @@ def test_random_poses_in_and_out_of_the_workspace(wmodel, rng):
     phi = wmodel.home_pose() + rng.uniform(-1.0, 1.0, (4000, 6)) * np.array([0.3] * 3 + [1.2] * 3)
     got, want = wmodel.check_workspace(phi), _reference(wmodel, phi)
     _agree(got, want)
+    np.testing.assert_array_equal(wmodel.in_workspace(phi), want.ok)
     for f in FIELDS[1:4]:  # every flag occurs, and so do valid poses
         assert 0 < np.count_nonzero(getattr(got, f)) < len(phi), f
     assert np.any(got.leg_vertical) == (wmodel.link_model == "paper")
@@ -87,6 +89,7 @@ def test_near_singular_poses(wmodel):
     got, want = wmodel.check_workspace(phi), _reference(wmodel, phi)
     assert want.cond.max() > 1e5 and np.count_nonzero(want.singular) > 100
     _agree(got, want)
+    np.testing.assert_array_equal(wmodel.in_workspace(phi), want.ok)
 
 
 @pytest.mark.parametrize("lead", [(), (7,), (2, 3)], ids=str)
@@ -101,6 +104,22 @@ def test_batch_shapes_and_non_finite_poses(params, rng, lead):
         assert np.shape(getattr(got, f)) == np.shape(getattr(want, f)), f
     _agree(got, want)
     assert np.all(np.isinf(np.asarray(got.cond)[~np.asarray(got.finite)]))
+    inside = model.in_workspace(phi)
+    assert np.shape(inside) == np.shape(want.ok)
+    np.testing.assert_array_equal(inside, want.ok)
+
+
+def test_the_verdict_with_constants_per_pose(params, rng):
+    """`kernels.in_workspace` with one machine per pose: each pose judged by its own machine."""
+    models = [CkcmModel(params), CkcmModel(params.replace(r_B=1.15 * params.r_B))]
+    scale = np.array([0.2] * 3 + [0.8] * 3)
+    phi = models[0].home_pose() + rng.uniform(-1.0, 1.0, (600, 6)) * scale
+    which = rng.integers(2, size=len(phi))
+    c = np.stack([models[k]._c for k in which])
+    got = kernels.apply(kernels.in_workspace, (phi,), c, models[0]._ws_bounds, models[0]._side)
+    want = np.where(which == 0, _reference(models[0], phi).ok, _reference(models[1], phi).ok)
+    np.testing.assert_array_equal(got, want)
+    assert np.any(_reference(models[0], phi).ok != _reference(models[1], phi).ok)
 
 
 def test_reasons_unchanged(params):
