@@ -122,7 +122,7 @@ def apply(kernel, vectors, c: np.ndarray, *rest):
     ((2, 3, 6), (2, 3, 6, 6))
     """
     if _one_pose(vectors, c):  # the control step's case, without the general checks
-        out = kernel(*[v.reshape(1, 6) for v in vectors], c.reshape(1, N_CONSTANTS), *rest)
+        out = kernel(*[v[None] for v in vectors], c[None], *rest)  # views (1, 6), (1, 46)
         return tuple([o[0] for o in out]) if type(out) is tuple else out[0]
     vs = [np.asarray(v, dtype=np.float64) for v in vectors]
     c = np.asarray(c, dtype=np.float64)

@@ -191,7 +191,7 @@ class ActuatorSimNode(CkcmNode):
         self.plant = Plant(self.model, self._v_limit())
         self.dt_ns = int(round(c["dt"] * 1e9))
         self.rng = np.random.default_rng(c["noise_seed"])
-        self.noise_t: int | None = None
+        self.noise_t: int | None = None  # the step of the last draw
         self.noise = np.zeros((3, 6))
         phi0 = (
             np.array(c["initial_pose"], dtype=float)
@@ -419,16 +419,17 @@ class ActuatorSimNode(CkcmNode):
         t = self.t_ns
         length, rate = self.model.actuator_state(self.phi, self.phid)
         c = self.cfg
-        if self.noise_t != t:  # one draw per step, however often it is published
-            self.noise_t = t
-            self.noise = self.rng.normal(0.0, 1.0, (3, 6)) * np.array(
-                [[c["noise_position"]], [c["noise_velocity"]], [c["noise_force"]]]
+        effort = self.tau
+        std = (c["noise_position"], c["noise_velocity"], c["noise_force"])
+        if any(std):  # without noise (the default) no draw: the generator is left as it is
+            if self.noise_t != t:  # one draw per step, however often it is published
+                self.noise_t = t
+                self.noise = self.rng.normal(0.0, 1.0, (3, 6)) * np.array(std)[:, None]
+            length, rate, effort = (
+                length + self.noise[0],
+                rate + self.noise[1],
+                effort + self.noise[2],
             )
-        length, rate, effort = (
-            length + self.noise[0],
-            rate + self.noise[1],
-            self.tau + self.noise[2],
-        )
         if not all_finite(length, rate, self.phi):
             self.report.event(Event.ERROR, "simulation state is not finite: not published", WARN)
             return
