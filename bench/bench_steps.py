@@ -110,11 +110,17 @@ def measure(task: str, steps: int) -> float:
     )
 
     def run_until(t_ns: int) -> None:
+        """Step to ``t_ns``: each step's chain (four messages), then two executor turns.
+
+        The turns take the step's master sample and any timer; with fewer, the master samples
+        queued up behind the lockstep chain and the oldest were dropped (keep-last 10).
+        """
         while sim.t_ns < t_ns:
             while samples and samples[0][0] <= sim.t_ns:
                 pub.publish(samples.popleft()[1])
-            executor.spin_once(timeout_sec=0.0 if handover.pending else 0.1)
-            handover.deliver()
+            handover.deliver(limit=4)
+            for _ in range(2):
+                executor.spin_once(timeout_sec=0.0 if handover.pending else 0.1)
 
     run_until(100_000_000)
     if task == "teleop":
