@@ -1,7 +1,7 @@
 """Work per control step of one composed arm, as CPU time or as instructions (valgrind).
 
-    python bench/bench_steps.py [--task hold|teleop|ellipse] [--steps 300]
-    python bench/bench_steps.py --callgrind [--task teleop] [--steps 300] [--keep DIR]
+    python bench/bench_steps.py [--task hold|teleop|ellipse] [--steps 300] [--quick] [--json OUT]
+    python bench/bench_steps.py --callgrind [--task teleop] [--steps 300] [--keep DIR] [--json OUT]
 
 The three nodes are built on one handover as ``ckcm_arm`` builds them (config/*.yaml, sim time,
 lockstep) and spun in this process with the events executor, as `bench/profile_arm.py` does. A
@@ -36,7 +36,9 @@ from __future__ import annotations
 
 import argparse
 import glob
+import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -149,6 +151,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", choices=TASKS, default="teleop")
     ap.add_argument("--steps", type=int, default=300)
+    ap.add_argument("--quick", action="store_true", help="100 steps")
+    ap.add_argument("--json", type=Path, metavar="OUT", help="also write the figure as JSON")
     ap.add_argument("--callgrind", action="store_true", help="count instructions (valgrind)")
     ap.add_argument(
         "--keep",
@@ -159,12 +163,19 @@ def main() -> None:
     args = ap.parse_args()
     confine_to_loopback(os.environ)  # the valgrind child inherits it
     os.environ.setdefault("ROS_DOMAIN_ID", "88")
+    if args.quick:
+        args.steps = 100
     load = os.getloadavg()[0]
+    report = {"task": args.task, "steps": args.steps, "load": load}
     if os.environ.get(CALLGRIND_ENV) or not args.callgrind:
         cpu = measure(args.task, args.steps)
         print(f"{args.task}: {args.steps} lockstep steps, main thread {cpu * 1e6:.0f} us CPU/step")
+        if args.json and not os.environ.get(CALLGRIND_ENV):
+            args.json.write_text(json.dumps(report | {"cpu_us_per_step": cpu * 1e6}, indent=1))
         sys.stdout.flush()
         os._exit(0)  # the executor and the DDS threads need no orderly stop here
+    if shutil.which("valgrind") is None or shutil.which("callgrind_control") is None:
+        raise SystemExit("--callgrind needs valgrind (with callgrind_control) on the PATH")
     with tempfile.TemporaryDirectory(prefix="bench-steps-") as scratch:
         tmp = str(args.keep) if args.keep else scratch
         os.makedirs(tmp, exist_ok=True)
@@ -190,10 +201,14 @@ def main() -> None:
         ir = callgrind_summary(main_thread_dump(Path(tmp)))
     import ckcm_ros
 
+    tree = Path(ckcm_ros.__file__).parent.parent.name
     print(
         f"| {args.task} | {args.steps} | {ir / args.steps / 1e6:.3f} M instructions per step "
-        f"(main thread) | load {load:.2f} | {Path(ckcm_ros.__file__).parent.parent.name} |"
+        f"(main thread) | load {load:.2f} | {tree} |"
     )
+    if args.json:
+        report |= {"instructions_per_step": ir / args.steps, "ckcm_ros": tree}
+        args.json.write_text(json.dumps(report, indent=1))
 
 
 if __name__ == "__main__":
