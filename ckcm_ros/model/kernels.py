@@ -17,7 +17,7 @@ the tests compare these kernels against); `CkcmModel` calls the kernels below th
 | `plant_step` | RK4 of (phi, phidot)' = (phidot, phiddot), actuator end-stops and speed limit |
 
 Every kernel takes C-contiguous batches: vectors (N, 6), the machine constants ``c`` of `constants`
-as (1, 46) (one machine) or (N, 46) (one per pose) and, for the dynamics, the integer options
+as (1, 56) (one machine) or (N, 56) (one per pose) and, for the dynamics, the integer options
 ``opt`` of `options`. It loops over the N poses with work arrays allocated once per call and
 returns new arrays (N, 6), (N, 6, 6) or (N,). `apply` is the only entry point for any other shape:
 it broadcasts the leading dimensions of its arguments as numpy does, flattens them to N (a single
@@ -109,7 +109,7 @@ def options(
 
 
 def apply(kernel, vectors, c: np.ndarray, *rest):
-    """``kernel(*vectors, c, *rest)`` for vectors (..., 6) and constants c (..., 46).
+    """``kernel(*vectors, c, *rest)`` for vectors (..., 6) and constants c (..., 56).
 
     Their leading shapes broadcast together; every output gets that leading shape (none for one
     pose).
@@ -122,7 +122,7 @@ def apply(kernel, vectors, c: np.ndarray, *rest):
     ((2, 3, 6), (2, 3, 6, 6))
     """
     if _one_pose(vectors, c):  # the control step's case, without the general checks
-        out = kernel(*[v[None] for v in vectors], c[None], *rest)  # views (1, 6), (1, 46)
+        out = kernel(*[v[None] for v in vectors], c[None], *rest)  # views (1, 6), (1, 56)
         return tuple([o[0] for o in out]) if type(out) is tuple else out[0]
     vs = [np.asarray(v, dtype=np.float64) for v in vectors]
     c = np.asarray(c, dtype=np.float64)
@@ -974,7 +974,7 @@ def _releasing(kernel):
 
 @helper
 def _row(c, p):
-    """The constants of pose p: c is (1, 46) for one machine or (N, 46) for one per pose."""
+    """The constants of pose p: c is (1, 56) for one machine or (N, 56) for one per pose."""
     return c[p if c.shape[0] > 1 else 0]
 
 
