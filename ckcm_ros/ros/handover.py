@@ -81,9 +81,11 @@ class Handover:
         Delivery stops when none is left or ``limit`` were delivered: a lockstep loop never empties
         the queue, and the executor must get its turns (`ckcm_ros.ros.node.spin` gives it two
         after each delivery). A step is four messages, so the default gives the executor a turn
-        per step: its events (``master/pose`` at up to 1 kHz, service requests) keep up with a
-        lockstep arm. With 64 (16 steps) a 250 Hz master stream outran the turns, and a service
-        request waited behind hundreds of its events for seconds. Then what the delivered
+        per step: its events (a 250 Hz ``master/pose`` stream, as the demo's, service requests)
+        keep up with a lockstep arm. A 1 kHz master stream in lockstep does not: about half of
+        its samples were dropped from the subscription's queue (keep-last 10), 694 of 1364 taken
+        (docs/loop_bench.md). With 64 (16 steps) a 250 Hz master stream outran the turns, and a
+        service request waited behind hundreds of its events for seconds. Then what the delivered
         callbacks published goes to the recording, if the arm records (without waiting, in batches:
         `ckcm_ros.bag.feed.Feed.send`).
         """
