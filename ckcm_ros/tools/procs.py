@@ -13,6 +13,7 @@ No rclpy import here: this module only builds command lines and manages child pr
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -21,7 +22,7 @@ from collections.abc import Iterable, Mapping, MutableMapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ckcm_ros.ros.signals import STACKS_SIGNAL
+from ckcm_ros.ros.signals import STACKS_SIGNAL, STOP_DEADLINE
 from ckcm_ros.ros.startup import (
     ARM_EXECUTABLE,
     EXECUTABLES,
@@ -49,6 +50,7 @@ __all__ = [
     "composed_spec",
     "config_dir",
     "kill_hung",
+    "native_stacks",
     "node_command",
     "node_spec",
     "rest_of_graph",
@@ -169,6 +171,7 @@ class Child:
     cmd: list[str]
     proc: subprocess.Popen
     log: Path | None = None
+    native_stacks: str | None = None
 
     @property
     def alive(self) -> bool:
@@ -176,30 +179,110 @@ class Child:
         return self.proc.poll() is None
 
     def log_tail(self, lines: int = 20) -> str:
-        """The last ``lines`` lines of the process's log file (empty without one)."""
-        if self.log is None or not self.log.is_file():
-            return ""
-        return "\n".join(self.log.read_text(errors="replace").splitlines()[-lines:])
+        """The last ``lines`` lines of the process's log file (empty without one).
+
+        After them, the native stack of the main thread if a stop took the native stacks
+        (`keep_native_stacks`): the Python stacks that the process writes at its own stop deadline
+        end in one line inside rclpy when the hang is in its C code or in DDS.
+        """
+        tail = ""
+        if self.log is not None and self.log.is_file():
+            tail = "\n".join(self.log.read_text(errors="replace").splitlines()[-lines:])
+        if self.native_stacks:
+            tail += "\n[native stack of the main thread, taken while the stop hung]\n"
+            tail += main_thread_stack(self.native_stacks, self.proc.pid)
+        return tail
+
+    def keep_native_stacks(self, stacks: str) -> None:
+        """Keep the native stacks a stop took, and append them to the log (else to stderr)."""
+        self.native_stacks = stacks
+        text = f"\n[native stacks of {self.name} (pid {self.proc.pid}), taken while its stop hung]"
+        text += "\n" + stacks
+        if self.log is None:
+            print(text, file=sys.stderr)
+            return
+        with open(self.log, "a", errors="replace") as log:  # the child's own writes append too
+            log.write(text)
 
 
 #: How long a hung child gets to write its stacks (`STACKS_SIGNAL`) before it is killed.
 STACKS_GRACE = 1.0
 
 
-def signal_and_wait(procs: Iterable[subprocess.Popen], sig: int, wait: float) -> None:
-    """Send ``sig`` to those of ``procs`` still running; wait up to ``wait`` s for them to end."""
+#: A child still running this long after its stop signal is one second from its own stop deadline
+#: (`STOP_DEADLINE`: it then writes its Python stacks and ends with status 1). ``trace`` takes its
+#: native stacks first, because a hang in rclpy's C code or in DDS shows in Python as one line.
+NATIVE_STACKS_AFTER = STOP_DEADLINE - 1.0
+#: Longest gdb may take to read a process's native stacks (2-3 s on this machine) [s].
+NATIVE_STACKS_TIMEOUT = 60.0
+
+
+def signal_and_wait(
+    procs: Iterable[subprocess.Popen], sig: int, wait: float, trace: bool = False
+) -> dict[subprocess.Popen, str]:
+    """Send ``sig`` to those of ``procs`` still running; wait up to ``wait`` s for them to end.
+
+    ``trace``: those still running `NATIVE_STACKS_AFTER` s after the signal (if ``wait`` is
+    longer) get their native stacks taken (`native_stacks`); returned by process.
+    """
     running = [p for p in procs if p.poll() is None]
     for p in running:
         try:
             p.send_signal(sig)
         except ProcessLookupError:  # ended in between
             pass
-    deadline = time.monotonic() + wait
-    for p in running:
+    start = time.monotonic()
+    traces: dict[subprocess.Popen, str] = {}
+    if trace and wait > NATIVE_STACKS_AFTER:
+        _wait_until(running, start + NATIVE_STACKS_AFTER)
+        for p in running:
+            stacks = native_stacks(p.pid) if p.poll() is None else None
+            if stacks:
+                traces[p] = stacks
+    _wait_until(running, start + wait)
+    return traces
+
+
+def _wait_until(procs: Sequence[subprocess.Popen], deadline: float) -> None:
+    """Wait until every one of ``procs`` has ended or ``deadline`` (`time.monotonic`) passed."""
+    for p in procs:
         try:
             p.wait(max(0.0, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
             pass
+
+
+def native_stacks(pid: int) -> str | None:
+    """The native stack of every thread of process ``pid``, read by gdb; None if gdb cannot.
+
+    gdb (when installed) stops the process while it reads them, then lets it go on. None without
+    gdb, when it may not attach (ptrace), or when the process ended first.
+    """
+    gdb = shutil.which("gdb")
+    if gdb is None:
+        return None
+    try:
+        done = subprocess.run(
+            [gdb, "-p", str(pid), "-batch", "-nx", "-ex", "thread apply all bt"],
+            stdin=subprocess.DEVNULL,
+            capture_output=True,
+            text=True,
+            errors="replace",
+            timeout=NATIVE_STACKS_TIMEOUT,
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return done.stdout if f"(LWP {pid})" in done.stdout else None
+
+
+def main_thread_stack(stacks: str, pid: int) -> str:
+    """The main thread's part of gdb's ``thread apply all bt`` for process ``pid``."""
+    lines = [line for line in stacks.splitlines() if not line.startswith("[Inferior ")]
+    head = [k for k, line in enumerate(lines) if line.startswith("Thread ")]
+    for start, end in zip(head, [*head[1:], len(lines)], strict=True):
+        if f"(LWP {pid})" in lines[start]:
+            return "\n".join(lines[start:end]).rstrip()
+    return ""
 
 
 def kill_hung(procs: Iterable[subprocess.Popen]) -> None:
@@ -228,7 +311,8 @@ class ProcessGroup:
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             log = self.log_dir / f"{name}.log"
-            out = open(log, "wb")
+            log.write_bytes(b"")
+            out = open(log, "ab")  # appending: `Child.keep_native_stacks` is not overwritten
         try:
             proc = subprocess.Popen(
                 list(cmd),
@@ -285,12 +369,17 @@ class ProcessGroup:
     ) -> dict[str, int]:
         """Stop children (default: all, in reverse start order): SIGINT, wait, escalate.
 
-        Returns their exit codes.
+        A child still running `NATIVE_STACKS_AFTER` s after its SIGINT gets its native stacks
+        taken into its log (`Child.keep_native_stacks`). Returns the exit codes.
         """
         todo = list(reversed(self.children)) if children is None else list(children)
-        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0)):
-            signal_and_wait([c.proc for c in todo], sig, wait)
-        kill_hung([c.proc for c in todo])
+        procs = [c.proc for c in todo]
+        traces = signal_and_wait(procs, signal.SIGINT, timeout, trace=True)
+        for child in todo:
+            if child.proc in traces:
+                child.keep_native_stacks(traces[child.proc])
+        signal_and_wait(procs, signal.SIGTERM, 3.0)
+        kill_hung(procs)
         return {c.name: c.proc.returncode for c in todo}
 
     def __enter__(self) -> ProcessGroup:

@@ -27,7 +27,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile
 
 from ckcm_ros.ros import qos
-from ckcm_ros.tools.procs import EXECUTABLES, composed_spec, kill_hung
+from ckcm_ros.tools.procs import EXECUTABLES, composed_spec, kill_hung, signal_and_wait
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -90,11 +90,13 @@ class Proc:
     def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
         if self.popen.poll() is None:
             self.popen.send_signal(signal.SIGCONT)
-            self.popen.send_signal(sig)
-            try:
-                self.popen.wait(timeout)
-            except subprocess.TimeoutExpired:
-                kill_hung([self.popen])  # its stacks in the log, then SIGKILL
+            # native stacks in the log if it nears its own stop deadline
+            for stacks in signal_and_wait([self.popen], sig, timeout, trace=True).values():
+                self.log.write(f"\n[native stacks of {self.name}, taken while its stop hung]\n")
+                self.log.write(stacks)
+                self.log.flush()
+            if self.popen.poll() is None:
+                kill_hung([self.popen])  # its Python stacks in the log, then SIGKILL
         self.log.close()
         return self.popen.returncode
 

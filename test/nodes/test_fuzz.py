@@ -491,4 +491,5 @@ def test_fuzz_every_input_of_every_node(ros_env, ros_domain, tmp_path: Path):
     finally:
         probe.close()
         codes = group.stop()
-    assert all(v == 0 for v in codes.values()), f"exit codes after SIGINT: {codes}"
+    failed = "\n".join(c.log_tail(40) for c in group.children if codes[c.name] != 0)
+    assert all(v == 0 for v in codes.values()), f"exit codes after SIGINT: {codes}\n{failed}"

@@ -9,6 +9,8 @@ import signal
 import sys
 import time
 
+import pytest
+
 from ckcm_ros.tools.procs import ProcessGroup, node_command, ros_env
 
 
@@ -128,3 +130,51 @@ def test_composed_overrides_reach_their_own_node_in_a_namespace(ros_domain):
         controller.destroy_node()
     finally:
         context.try_shutdown()
+
+
+def test_a_stop_that_hangs_leaves_the_native_stacks_in_the_log(tmp_path, monkeypatch):
+    """A child still running near its stop deadline gets its native stacks (gdb) into its log.
+
+    The stacks show where it waits (here in the C sleep under ``time.sleep``); a child that ends
+    on its signal gets none. Without a gdb that may attach, there is nothing to take: skipped.
+    """
+    from ckcm_ros.tools import procs
+
+    group = ProcessGroup(ros_env(), tmp_path)
+    script = (
+        "import signal, time\n"
+        "signal.signal(signal.SIGINT, {})\nprint('up', flush=True)\n"
+        "try:\n time.sleep(60)\nexcept KeyboardInterrupt:\n print('bye')"
+    )
+    # the stuck one writes again after the stacks were taken (at its SIGTERM): it must append
+    stuck = group.start(
+        "stuck",
+        [
+            sys.executable,
+            "-c",
+            "import os\nsignal = __import__('signal')\nsignal.signal(signal.SIGTERM, "
+            "lambda *_: (print('term', flush=True), os._exit(3)))\n"
+            + script.format("signal.SIG_IGN"),
+        ],
+    )
+    polite = group.start(
+        "polite", [sys.executable, "-c", script.format("signal.default_int_handler")]
+    )
+    deadline = time.monotonic() + 60
+    while not all("up" in c.log.read_text() for c in (stuck, polite)):
+        assert time.monotonic() < deadline, "the children did not start within 60 s"
+        time.sleep(0.05)
+    if procs.native_stacks(stuck.proc.pid) is None:
+        group.stop(timeout=0.2)
+        pytest.skip("no gdb here, or gdb may not attach to a child (ptrace)")
+    monkeypatch.setattr(procs, "NATIVE_STACKS_AFTER", 0.3)
+    assert group.stop([polite], timeout=60.0) == {"polite": 0}
+    assert polite.native_stacks is None and "native" not in polite.log_tail()
+    assert group.stop([stuck], timeout=0.5) == {"stuck": 3}
+    main = procs.main_thread_stack(stuck.native_stacks, stuck.proc.pid)
+    assert f"(LWP {stuck.proc.pid})" in main.splitlines()[0]
+    assert "sleep" in main  # clock_nanosleep / select under time.sleep
+    log = stuck.log.read_text()
+    assert log.index("up") < log.index("[native stacks of stuck") < log.index(main.splitlines()[0])
+    assert log.endswith("term\n") and log.index(main.splitlines()[-1]) < log.rindex("term")
+    assert stuck.log_tail(1).startswith("term") and stuck.log_tail(1).endswith(main)
