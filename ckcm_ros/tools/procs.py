@@ -189,14 +189,14 @@ class Child:
         if self.log is not None and self.log.is_file():
             tail = "\n".join(self.log.read_text(errors="replace").splitlines()[-lines:])
         if self.native_stacks:
-            tail += "\n[native stack of the main thread, taken while the stop hung]\n"
+            tail += f"\n[native stack of the main thread, {_LATE}]\n"
             tail += main_thread_stack(self.native_stacks, self.proc.pid)
         return tail
 
     def keep_native_stacks(self, stacks: str) -> None:
         """Keep the native stacks a stop took, and append them to the log (else to stderr)."""
         self.native_stacks = stacks
-        text = f"\n[native stacks of {self.name} (pid {self.proc.pid}), taken while its stop hung]"
+        text = f"\n[native stacks of {self.name} (pid {self.proc.pid}), {_LATE}]"
         text += "\n" + stacks
         if self.log is None:
             print(text, file=sys.stderr)
@@ -213,6 +213,9 @@ STACKS_GRACE = 1.0
 #: (`STOP_DEADLINE`: it then writes its Python stacks and ends with status 1). ``trace`` takes its
 #: native stacks first, because a hang in rclpy's C code or in DDS shows in Python as one line.
 NATIVE_STACKS_AFTER = STOP_DEADLINE - 1.0
+#: What the native stacks in a log are (a process may be slow rather than hung, a recorder
+#: closing a large bag).
+_LATE = f"still running {NATIVE_STACKS_AFTER:.0f} s after its stop signal"
 #: Longest gdb may take to read a process's native stacks (2-3 s on this machine) [s].
 NATIVE_STACKS_TIMEOUT = 60.0
 

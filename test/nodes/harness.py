@@ -92,7 +92,7 @@ class Proc:
             self.popen.send_signal(signal.SIGCONT)
             # native stacks in the log if it nears its own stop deadline
             for stacks in signal_and_wait([self.popen], sig, timeout, trace=True).values():
-                self.log.write(f"\n[native stacks of {self.name}, taken while its stop hung]\n")
+                self.log.write(f"\n[native stacks of {self.name}, still running after its stop]\n")
                 self.log.write(stacks)
                 self.log.flush()
             if self.popen.poll() is None:
