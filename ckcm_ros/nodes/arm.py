@@ -12,11 +12,11 @@ still published over DDS for observers and the recorder. What it costs a user: p
 four topics outside the process are not heard by the arm (the loop is closed inside it), so fault
 injection on them needs the separate executables.
 
-Publication: unless ``RMW_FASTRTPS_PUBLICATION_MODE`` says otherwise, the process publishes
-asynchronously (:data:`PUBLICATION_MODE`): a publish queues the message and a Fast DDS thread sends
-it, so the sends to the recorder and other readers (about 60 us each on a loaded two-core machine,
-six per step) leave the control thread for the other core. The sending then costs more CPU in all
-(measured in docs/loop_bench.md), and the messages leave a few microseconds later.
+Publication: rmw_fastrtps's default, synchronous (the control thread sends each message itself),
+as every other process of the package. ``RMW_FASTRTPS_PUBLICATION_MODE=ASYNCHRONOUS`` hands the
+sends to a Fast DDS thread instead; measured on two cores, that gave fewer steps per second and a
+longer state -> command latency, with the arm recording itself and with a recorder process reading
+its topics (docs/loop_bench.md, "The composed arm publishes synchronously").
 
 Recording: ``ckcm_arm -o BAG [--topics T ...] --ros-args ...`` records the topics the arm's nodes
 publish (all of them, or those named) into the rosbag2 MCAP bag ``BAG``, in-process
@@ -28,7 +28,6 @@ arm's ``master/pose``, ``/rosout``) need ``ckcm_recorder``; the two bags read to
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -53,10 +52,6 @@ def build_arm(handover: Handover) -> list:
     controller = InverseDynamicsNode(handover=handover)
     kinematics = KinematicsNode(handover=handover)
     return [ActuatorSimNode(handover=handover), controller, kinematics]
-
-
-#: rmw_fastrtps's publication mode for the composed arm (the environment variable overrides it)
-PUBLICATION_MODE = ("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS")
 
 
 def parse_options(argv: list[str]) -> argparse.Namespace:
@@ -88,7 +83,6 @@ def main(args: list[str] | None = None) -> None:
     """Run the composed arm (console script ``ckcm_arm``); exits with its status."""
     argv = sys.argv if args is None else args
     opts = parse_options(remove_ros_args(argv)[1:])
-    os.environ.setdefault(*PUBLICATION_MODE)
     recording = None
     if opts.output is not None:
         try:

@@ -33,8 +33,7 @@ together with :func:`ckcm_ros.tools.analysis.cli.analyze_bag` (tracking error, p
 per term, loop timing) plus the demo's own run log (and the figures as JSON in
 ``DIR/summary.json``). All ROS traffic stays on loopback (the Fast DDS profile
 ``config/fastdds_loopback.xml``, docs/networking.md) in the caller's ``ROS_DOMAIN_ID`` (57 if
-unset). The processes publish synchronously (`LOCKSTEP_PUBLICATION`, unless the caller's
-``RMW_FASTRTPS_PUBLICATION_MODE`` says otherwise). Logs of every process are in ``DIR/logs/``.
+unset). Logs of every process are in ``DIR/logs/``.
 """
 
 from __future__ import annotations
@@ -257,14 +256,6 @@ def prepare_bag_dir(bag: Path) -> None:
     shutil.rmtree(bag)
 
 
-#: rmw_fastrtps's publication mode of the demo's processes. Its arms run in lockstep, where a step
-#: waits for its command anyway: a synchronous publish costs less CPU in all than the asynchronous
-#: default of a free-running ``ckcm_arm`` (whose Fast DDS thread takes the sends off its control
-#: thread), and the demo's three arms share two cores (docs/loop_bench.md, "The demo's arms publish
-#: synchronously").
-LOCKSTEP_PUBLICATION = ("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
-
-
 class Demo:
     """One demo run: the processes, the ROS client node, the steps."""
 
@@ -272,7 +263,6 @@ class Demo:
         self.args, self.log = args, log
         self.out: Path = args.out
         env = ros_env()
-        env.setdefault(*LOCKSTEP_PUBLICATION)  # the caller's mode, if it set one, stays
         self.group = ProcessGroup(env, self.out / "logs")
         self.masters: dict = {}  # arm -> (its master/pose publisher, its MasterStream)
         self.master_timer = None
