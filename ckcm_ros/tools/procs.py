@@ -51,6 +51,7 @@ __all__ = [
     "config_dir",
     "kill_hung",
     "native_stacks",
+    "native_stacks_report",
     "node_command",
     "node_spec",
     "rest_of_graph",
@@ -196,8 +197,7 @@ class Child:
     def keep_native_stacks(self, stacks: str) -> None:
         """Keep the native stacks a stop took, and append them to the log (else to stderr)."""
         self.native_stacks = stacks
-        text = f"\n[native stacks of {self.name} (pid {self.proc.pid}), {_LATE}]"
-        text += "\n" + stacks
+        text = native_stacks_report(self.name, self.proc.pid, stacks)
         if self.log is None:
             print(text, file=sys.stderr)
             return
@@ -276,6 +276,11 @@ def native_stacks(pid: int) -> str | None:
     except (OSError, subprocess.TimeoutExpired):
         return None
     return done.stdout if f"(LWP {pid})" in done.stdout else None
+
+
+def native_stacks_report(name: str, pid: int, stacks: str) -> str:
+    """The native stacks of process ``name`` as they go into its log, with a header line."""
+    return f"\n[native stacks of {name} (pid {pid}), {_LATE}]\n{stacks}"
 
 
 def main_thread_stack(stacks: str, pid: int) -> str:

@@ -27,7 +27,13 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile
 
 from ckcm_ros.ros import qos
-from ckcm_ros.tools.procs import EXECUTABLES, composed_spec, kill_hung, signal_and_wait
+from ckcm_ros.tools.procs import (
+    EXECUTABLES,
+    composed_spec,
+    kill_hung,
+    native_stacks_report,
+    signal_and_wait,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -92,8 +98,7 @@ class Proc:
             self.popen.send_signal(signal.SIGCONT)
             # native stacks in the log if it nears its own stop deadline
             for stacks in signal_and_wait([self.popen], sig, timeout, trace=True).values():
-                self.log.write(f"\n[native stacks of {self.name}, still running after its stop]\n")
-                self.log.write(stacks)
+                self.log.write(native_stacks_report(self.name, self.popen.pid, stacks))
                 self.log.flush()
             if self.popen.poll() is None:
                 kill_hung([self.popen])  # its Python stacks in the log, then SIGKILL

@@ -167,9 +167,10 @@ def test_a_stop_that_hangs_leaves_the_native_stacks_in_the_log(tmp_path, monkeyp
     if procs.native_stacks(stuck.proc.pid) is None:
         group.stop(timeout=0.2)
         pytest.skip("no gdb here, or gdb may not attach to a child (ptrace)")
-    monkeypatch.setattr(procs, "NATIVE_STACKS_AFTER", 0.3)
+    # the polite one ends within the default 4 s however loaded the machine: no stacks
     assert group.stop([polite], timeout=60.0) == {"polite": 0}
     assert polite.native_stacks is None and "native" not in polite.log_tail()
+    monkeypatch.setattr(procs, "NATIVE_STACKS_AFTER", 0.3)
     assert group.stop([stuck], timeout=0.5) == {"stuck": 3}
     main = procs.main_thread_stack(stuck.native_stacks, stuck.proc.pid)
     assert f"(LWP {stuck.proc.pid})" in main.splitlines()[0]
