@@ -20,7 +20,10 @@ released, so that closing a bag afterwards is not cut short.
 SIGUSR1 writes the Python stack of every thread to stderr and the process goes on
 (:mod:`faulthandler`, from the signal handler itself, so it works while the main thread is stuck in
 C code): ``ckcm_ros.tools.procs`` sends it to a child that a stop left running, before it kills
-the child, so that the child's log says where it hung.
+the child, so that the child's log says where it hung. faulthandler reads the other threads'
+frames without the GIL: a SIGUSR1 that lands while a thread is being started can crash the process
+(SIGSEGV, seen once on a loaded machine while a node started its take loop's thread), so it is a
+tool for a process that is stuck, not for one that is running well.
 
 What remains uncovered is the interpreter's own start, before the first line of the entry point
 (about 45 ms from the exec on an idle machine, most of it the site packages): Python's default

@@ -201,15 +201,21 @@ def test_stop_signal_at_random_moments_of_start_up(name, ros_env, tmp_path):
 _TAKE_LOOP_FRAME = re.compile(r'take_loop\.py", line \d+ in _guarded$', re.M)
 
 
-def test_the_stacks_signal_writes_every_threads_stack_and_the_node_goes_on(ros_env, tmp_path):
+def test_the_stacks_signal_writes_every_threads_stack_and_the_node_goes_on(
+    ros_env, ros_domain, tmp_path
+):
     """SIGUSR1 (what a stop that hangs gets before SIGKILL): the stacks in the log, no exit.
 
-    Sent until the stacks show the thread of the take loop running (its ``_guarded`` frame), which
-    the node starts once it spins. Which thread's header says "Current thread" depends on the
-    thread the kernel hands the signal to (none, if it is a DDS thread), so only the headers of
-    two threads or more are required.
+    Sent once the node answers a service (its executor spins, and the take loop's thread, started
+    before the spin, runs), until the stacks show that thread (its ``_guarded`` frame). Sent while
+    the thread was being started, faulthandler's walk of the threads crashed the node once on a
+    loaded machine (SIGSEGV; ``ckcm_ros.ros.signals``). Which thread's header says "Current thread"
+    depends on the thread the kernel hands the signal to (none, if it is a DDS thread), so only the
+    headers of two threads or more are required.
     """
     from ckcm_ros.ros.signals import STACKS_SIGNAL
+    from ckcm_ros.tools.client import Probe as ServiceProbe
+    from ckcm_ros.tools.client import set_parameters
 
     name, yaml = "kinematics_node", dict(NODE_YAMLS)["kinematics_node"]
     log = tmp_path / f"{name}.log"
@@ -222,6 +228,9 @@ def test_the_stacks_signal_writes_every_threads_stack_and_the_node_goes_on(ros_e
         )
         try:
             _wait(lambda: "started in mode" in log.read_text(), 30, "the node to start")
+            with ServiceProbe(ros_domain, "stacks_probe") as probe:
+                done = set_parameters(probe.node, f"/{name}", {"mode": Mode.HOLD}, timeout=60.0)
+            assert done[0][0], done
 
             def dumped() -> bool:
                 assert popen.poll() is None, log.read_text()[-2000:]
