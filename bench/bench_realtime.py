@@ -6,12 +6,17 @@
     python bench/bench_realtime.py --arms left --json out/rt.json
     # both arms, every topic recorded, losses
     python bench/bench_realtime.py --arms left right --record all
+    # the transport floor of the three processes (no model), in teleop and in hold
+    python bench/bench_realtime.py --arm-cmd floor --task teleop --seconds 10
+    python bench/bench_realtime.py --arm-cmd floor --task hold --seconds 10
     # only the analysis of an existing bag
     python bench/bench_realtime.py --analyze BAG_DIR [--windows FILE]
 
 What runs: per arm the three nodes as separate processes, started as ``ros2 run`` starts them
 (:mod:`ckcm_ros.tools.procs`; ``--arm-cmd composed``: one ``ckcm_arm`` process per arm with the
-same ``--ros-args``), free-running (``actuator_sim_node`` ``lockstep:=false``, everything else from
+same ``--ros-args``; ``--arm-cmd floor``: the three processes' stand-ins of bench/floor_nodes.py,
+their topics, QoS, take loop and CDR wires without any computing, the deployment's floor),
+free-running (``actuator_sim_node`` ``lockstep:=false``, everything else from
 config/*.yaml), plus one ``ckcm_recorder`` process recording the four loop topics of every arm
 (``--record four``: ``actuator/state``, ``actuator/command``, ``setpoint``, ``platform/pose``) or
 every topic (``--record all``: ``ckcm_recorder -a``). With ``--in-arm`` (composed arms only) each
@@ -94,6 +99,8 @@ DOMAIN = int(os.environ.get("BENCH_RT_DOMAIN", "91"))
 LOOP_TOPICS = ("actuator/state", "actuator/command", "setpoint", "platform/pose")
 #: Topics published exactly once per simulation step (gaps in their stamps are losses).
 EVERY_STEP = ("actuator/state", "platform/pose", "clock")
+#: The stand-ins of ``--arm-cmd floor``.
+FLOOR = Path(__file__).resolve().parent / "floor_nodes.py"
 #: Module of each console script, for --python-m.
 NODE_MODULES = {
     "actuator_sim_node": "ckcm_ros.nodes.actuator_sim",
@@ -487,6 +494,8 @@ def arm_available(arm_cmd: str, python_m: bool) -> str | None:
 
     from ckcm_ros.tools.procs import NODES
 
+    if arm_cmd == "floor":
+        return None
     names = ["ckcm_arm"] if arm_cmd == "composed" else list(NODES)
     for n in names:
         if python_m:
@@ -511,16 +520,19 @@ def start_arm(
 ) -> list:
     """Start one arm as ``ros2 run`` would.
 
-    ``separate``: three node processes; ``composed``: one ``ckcm_arm`` process
+    ``separate``: three node processes; ``floor``: their stand-ins (`FLOOR`) with the same
+    ``--ros-args``; ``composed``: one ``ckcm_arm`` process
     (``ckcm_ros.tools.procs.composed_spec``: every node's params file, each ``-p`` override given
     to its node only), with ``options`` before its ``--ros-args``.
     """
     from ckcm_ros.tools.procs import ARM_EXECUTABLE, NODES, composed_spec, node_spec
 
-    if arm_cmd == "separate":
+    if arm_cmd in ("separate", "floor"):
         return [
             group.start(
-                f"{arm}_{n}", _exe(n, python_m) + node_spec(arm, n, params.get(n)).ros_args()
+                f"{arm}_{n}",
+                (_exe(n, python_m) if arm_cmd == "separate" else [sys.executable, str(FLOOR), n])
+                + node_spec(arm, n, params.get(n)).ros_args(),
             )
             for n in NODES
         ]
@@ -682,16 +694,32 @@ class Bench:
         self.cpu.append({"task": task, "t0_ns": t0, "t1_ns": t1, "cpu0": cpu0, "cpu1": cpu1})
 
     # -- tasks ----------------------------------------------------------------------------------
+    def set_mode(self, mode: str) -> None:
+        """Set every arm's kinematics ``mode``; each must accept it."""
+        from ckcm_ros.tools.client import set_parameters
+
+        for a in self.arms:
+            ok = set_parameters(self.node, f"/{a}/kinematics_node", {"mode": mode})[0]
+            assert ok[0], ok
+
+    def hold(self, seconds: float) -> None:
+        """A window of ``seconds`` in mode hold, after a second of braking to rest."""
+        self.set_mode(Mode.HOLD)
+        self.probe.spin_for(1.0)
+        cpu0, t0 = self.snapshot(), time.time_ns()
+        self.probe.spin_for(seconds)
+        t1, cpu1 = time.time_ns(), self.snapshot()
+        self.window("hold", t0, t1, cpu0, cpu1)
+        self.events.append(f"hold: {(t1 - t0) * 1e-9:.1f} s wall")
+
     def ellipse(self, goal: str = "ellipse") -> None:
         """A goal's window: ``~/run_<goal>`` on every arm until each reports it reached.
 
         ``goal``: ``ellipse`` (the paper's, at ``ellipse_v_max``) or ``excitation``.
         """
-        from ckcm_ros.tools.client import set_parameters, trigger
+        from ckcm_ros.tools.client import trigger
 
-        for a in self.arms:
-            ok = set_parameters(self.node, f"/{a}/kinematics_node", {"mode": Mode.AUTONOMOUS})[0]
-            assert ok[0], ok
+        self.set_mode(Mode.AUTONOMOUS)
         self.probe.spin_for(1.0)  # braking to rest from whatever came before
         since = time.time()
         cpu0, t0 = self.snapshot(), time.time_ns()
@@ -769,9 +797,7 @@ class Bench:
 
         # teleop first, then the stream (an operator switches over, then moves the master arm): the
         # mode change must not wait behind a 1 kHz stream in a saturated arm process
-        for a in self.arms:
-            ok = set_parameters(self.node, f"/{a}/kinematics_node", {"mode": Mode.TELEOP})[0]
-            assert ok[0], ok
+        self.set_mode(Mode.TELEOP)
         thread = threading.Thread(target=publisher, daemon=True)
         thread.start()
         self.probe.spin_for(0.3)
@@ -1030,8 +1056,15 @@ def main(argv: list[str] | None = None) -> int:
         default="four",
         help="four: the loop topics of each arm; all: every topic (ckcm_recorder -a)",
     )
-    ap.add_argument("--task", choices=("ellipse", "teleop", "both"), default="both")
-    ap.add_argument("--seconds", type=float, help="teleop window length (default 60, --quick 5)")
+    ap.add_argument(
+        "--task",
+        choices=("ellipse", "teleop", "both", "hold"),
+        default="both",
+        help="both: ellipse, then teleop; hold: a window of --seconds in mode hold",
+    )
+    ap.add_argument(
+        "--seconds", type=float, help="teleop or hold window length (default 60, --quick 5)"
+    )
     ap.add_argument("--quick", action="store_true", help="short teleop window (development)")
     ap.add_argument("--json", type=Path, help="write every figure to this JSON file")
     ap.add_argument("--markdown", type=Path, help="write the table to this file")
@@ -1043,9 +1076,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument(
         "--arm-cmd",
-        choices=("separate", "composed"),
+        choices=("separate", "composed", "floor"),
         default="separate",
-        help="separate: three node processes per arm; composed: one ckcm_arm process per arm",
+        help="separate: three node processes per arm; composed: one ckcm_arm process per arm; "
+        "floor: the three processes' transport alone (bench/floor_nodes.py; --task hold|teleop)",
     )
     ap.add_argument(
         "--in-arm",
@@ -1080,6 +1114,9 @@ def main(argv: list[str] | None = None) -> int:
         print(markdown(res, {}, meta))
         return 0
 
+    if args.arm_cmd == "floor" and args.task not in ("hold", "teleop"):
+        print("bench_realtime: --arm-cmd floor has no goals: --task hold|teleop", file=sys.stderr)
+        return 2
     if args.in_arm and args.arm_cmd != "composed":
         print("bench_realtime: --in-arm needs --arm-cmd composed", file=sys.stderr)
         return 2
@@ -1129,6 +1166,9 @@ def main(argv: list[str] | None = None) -> int:
             print("bench_realtime: " + bench.events[-1], flush=True)
         if args.task in ("teleop", "both"):
             bench.teleop(seconds)
+            print("bench_realtime: " + bench.events[-1], flush=True)
+        if args.task == "hold":
+            bench.hold(seconds)
             print("bench_realtime: " + bench.events[-1], flush=True)
         dead = [c.name for c in bench.group.dead()]
     finally:
