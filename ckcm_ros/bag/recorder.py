@@ -15,7 +15,8 @@ Usage::
 How nothing gets lost: every topic has a serialized (raw) subscription; a take thread
 (:class:`~ckcm_ros.ros.take_loop.TakeLoop`) waits on them and puts ``(topic, CDR bytes, receive
 time, source time, sequence number)`` on an unbounded queue; a writer thread drains the queue into
-:class:`~ckcm_ros.bag.mcap_writer.BagWriter`. The subscription requests the QoS its publishers
+:class:`~ckcm_ros.bag.mcap_writer.BagWriter`. Both let messages gather for `GATHER_S` after each
+batch: one wake-up per batch, not per message. The subscription requests the QoS its publishers
 offer (reliable if all are, transient-local if all are, as rosbag2 does) with a deep history, so
 DDS never discards a sample while the take thread catches up. Possible losses are counted, not
 hidden: DDS "message lost" events and gaps in a single publisher's sequence numbers are reported
@@ -45,6 +46,9 @@ from .metadata import BagError, qos_to_dict
 
 DEFAULT_DEPTH = 2000
 BURST = 256  # messages taken per callback at most (keeps the topics served in turn)
+#: [s] how long the take and writer threads let messages gather before they wake again: one
+#: wake-up for a batch instead of one per message (see docs/loop_bench.md)
+GATHER_S = 0.005
 
 
 @dataclass
@@ -119,10 +123,14 @@ def _write_all(
     n = 0
     while True:
         try:
-            item = q.get(timeout=0.05)
+            item = q.get_nowait()
         except queue.Empty:
             writer.tick()
-            continue
+            time.sleep(GATHER_S)  # a batch gathers; an idle queue blocks below
+            try:
+                item = q.get(timeout=0.05)
+            except queue.Empty:
+                continue
         if item is None:
             break
         if item[0] == -1:  # ("add", ...)
@@ -186,7 +194,7 @@ class Recorder:
             print(f"recorder: taking messages failed: {exc}", file=sys.stderr, flush=True)
             on_error()
 
-        self._taken = TakeLoop(node.context, "bag-take", take_failed)
+        self._taken = TakeLoop(node.context, "bag-take", take_failed, gather_s=GATHER_S)
         self.discover()
         self._timer = node.create_timer(poll_s, self.discover) if discovery else None
 

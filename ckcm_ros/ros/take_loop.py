@@ -63,6 +63,9 @@ class TakeLoop:
         tickers: periodic wall-clock callbacks (``due_in(now_ns)`` in s, ``run_if_due(now_ns)``,
             see `ckcm_ros.ros.node.Ticker`) run by this thread between takes: a free-running
             simulation steps here, beside the command it takes.
+        gather_s: after a turn that found data, let messages gather this long before the next
+            wait, so that one wake-up takes many (for a reader that latency does not matter to,
+            the recorder; DDS holds them meanwhile). 0: wait again at once (the control path).
     """
 
     #: longest wait of one turn: how soon a stop or a new subscription is noticed
@@ -75,8 +78,10 @@ class TakeLoop:
         on_error: Callable[[Exception], None],
         lock: AbstractContextManager | None = None,
         tickers: Sequence = (),
+        gather_s: float = 0.0,
     ) -> None:
         self.group = TakenElsewhere()
+        self._gather_s = gather_s
         self._lock = lock if lock is not None else nullcontext()
         self._tickers = tuple(tickers)
         self._context = context
@@ -159,6 +164,8 @@ class TakeLoop:
                             if taken:
                                 h.callback(taken)
                 self._tick()
+                if ready and self._gather_s:
+                    self._stop.wait(self._gather_s)
 
     def _timeout_ns(self) -> int:
         """How long the next wait may last: until the next tick, WAIT_NS at most."""

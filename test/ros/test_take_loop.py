@@ -62,6 +62,51 @@ def test_take_loop_serves_its_subscriptions_and_the_executor_does_not(context):
     assert not loop._thread.is_alive()
 
 
+def test_a_gathering_loop_takes_a_stream_in_batches_and_misses_nothing(context):
+    """After each turn that found data it waits ``gather_s``: at most one such turn per period."""
+    node = rclpy.create_node("take_loop_gather", context=context)
+    gather_s = 0.05
+    got: list[int] = []
+    turns = [0]
+
+    def take(sub) -> None:
+        turns[0] += 1
+        while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+            got.append(taken[0].data)
+
+    loop = TakeLoop(context, "test-gather", lambda exc: None, gather_s=gather_s)
+    sub = node.create_subscription(
+        Int64, "stream", lambda m: None, qos.CONTROL_OUT, callback_group=loop.group
+    )
+    loop.add(sub, take)
+    pub = node.create_publisher(Int64, "stream", qos.CONTROL_OUT)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        deadline = time.monotonic() + 30
+        while pub.get_subscription_count() < 1:
+            assert time.monotonic() < deadline, "the subscription was never matched"
+            executor.spin_once(timeout_sec=0.01)
+        start = time.monotonic()
+        for k in range(N):  # a stream over at least 0.4 s
+            pub.publish(Int64(data=k))
+            time.sleep(0.002)
+        while len(got) < N:
+            assert time.monotonic() < deadline, f"the take loop took {len(got)} of {N}"
+            time.sleep(0.01)
+        elapsed = time.monotonic() - start
+        assert got == list(range(N))
+        # one turn with data per gather period at most (plus the first and the last)
+        assert 1 <= turns[0] <= elapsed / gather_s + 2, (turns[0], elapsed)
+        stopping = time.monotonic()
+        loop.stop()  # a stop cuts a gathering wait short
+        assert time.monotonic() - stopping < 5 * gather_s + 1.0
+    finally:
+        loop.stop()
+        executor.shutdown()
+        node.destroy_node()
+
+
 def test_adopt_moves_an_existing_subscription_out_of_the_executor(context):
     node = rclpy.create_node("take_loop_adopt", context=context)
     sub = node.create_subscription(Int64, "numbers", lambda _m: None, 10)
