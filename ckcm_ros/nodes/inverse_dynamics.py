@@ -6,7 +6,10 @@ effort = force) and ``actuator/force_terms`` (4 x 6: inertial, velocity products
 of the feedforward, eq 45 or 57, at the setpoint; while the state is stale: of the hold command).
 
 For every measured state stamped t_k the node waits for the setpoint stamped t_k (lockstep: exactly
-one command per step), then
+one command per step) while the states wait for its answers. Once a state comes before the previous
+one got its setpoint, the states do not wait (free-running): from then on each state is answered at
+once, with its setpoint if it is in, else with the latest one extrapolated to t_k
+(`controller.SetpointBuffer`), so that a late setpoint costs no step. Then
 
     phi, phidot <- forward kinematics of the measured lengths (warm-started), J^-1 ldot (eqs 26-27)
     a           =  phidd_d + Kd (phid_d - phid) + Kp (phi_d - phi)             (computed torque)
@@ -218,6 +221,8 @@ class InverseDynamicsNode(CkcmNode):
         self.setpoints = SetpointBuffer(self.model, m.a_max, _KEEP_SETPOINTS, m.v_max, m.j_max)
         self.sp_stale = False
         self.no_wait = False  # a setpoint went missing: stop waiting until one arrives
+        #: the states went on without an answer (free-running): answer each at once, for good
+        self.free_running = False
         self.measured: Measured | None = None
         self.dt_ns = 0
         self.pending: int | None = None
@@ -452,11 +457,12 @@ class InverseDynamicsNode(CkcmNode):
             )
             self.setpoints.clear()
             self.dt_ns = 0
+            self.free_running = False  # a restart: lockstep waits again
         elif last is not None:
             self.dt_ns = t - last.t_ns
         if self.pending is not None and self.pending != t:
             self.report.count("missed_cycles")  # the previous state never got its setpoint
-            self.no_wait = True
+            self.no_wait = self.free_running = True
         self.measured = Measured(t, lengths, phi, phid)
         self._identify(t, phi, phid, d["effort"])
         now = clock_ns(self.steady)
@@ -497,7 +503,9 @@ class InverseDynamicsNode(CkcmNode):
         """The setpoint for t (see `SetpointBuffer.lookup`); a stale stream is reported once."""
         before = self.setpoints.blend
         found = self.setpoints.lookup(
-            t, int(self.cfg["setpoint_timeout"] * 1e9), wait=not self.no_wait
+            t,
+            int(self.cfg["setpoint_timeout"] * 1e9),
+            wait=not (self.no_wait or self.free_running),
         )
         if self.setpoints.blend is not before and self.setpoints.blend is not None:
             self.report.count("setpoint_blends")  # the stream disagreed with the last answer

@@ -178,6 +178,51 @@ def test_a_late_setpoint_does_not_step_the_commanded_force(make):
     assert steps[-2:].max() <= 0.05 * np.abs(inertial).max(), (steps[-2:], inertial)
 
 
+def test_once_the_states_go_on_without_an_answer_each_state_is_answered_at_once(make):
+    """Lockstep waits for each state's setpoint; once a state comes first, the node never waits.
+
+    Free-running, a setpoint one step late would cost its step: after the first missed cycle
+    each state is answered when it arrives, from the latest setpoint extrapolated to its stamp
+    (exact for this uniform motion), with the command that the exact setpoint gives. A restart
+    (the states go back in time) waits again.
+    """
+    vel = np.array([0.0, 0.05, 0.0, 0.0, 0.0, 0.0])
+
+    def phi(k):
+        return HOME + vel * k * 1e-3
+
+    def setpoint(k):
+        return cv.setpoint_to_msg(k * MS, "ckcm_base", "ckcm_payload", phi(k), vel, ZERO6)
+
+    def answer(node):
+        t, d = node.joints_wire.decode(node.last_cmd[1])
+        return t, np.concatenate([d["position"], d["velocity"], d["effort"]])
+
+    node = make(InverseDynamicsNode, "-p", "use_sim_time:=true")
+    exact = make(InverseDynamicsNode, "-p", "use_sim_time:=true")  # every setpoint in time
+    for k in range(8):
+        exact.on_setpoint(setpoint(k))
+        exact.on_state(_state(k * MS, phi(k), vel))
+    for k in range(3):
+        node.on_setpoint(setpoint(k))
+        node.on_state(_state(k * MS, phi(k), vel))
+    node.on_state(_state(3 * MS, phi(3), vel))  # its setpoint is late: the node waits
+    assert answer(node)[0] == 2 * MS
+    node.on_state(_state(4 * MS, phi(4), vel))  # the next state came first: answered at once
+    assert answer(node)[0] == 4 * MS and node.report.counters["missed_cycles"] == 1
+    for k in (5, 6, 7):  # the setpoints stay a step late: every state answered at once
+        node.on_state(_state(k * MS, phi(k), vel))
+        assert answer(node)[0] == k * MS
+        node.on_setpoint(setpoint(k))
+    assert node.report.counters["missed_cycles"] == 1
+    assert np.allclose(answer(node)[1], answer(exact)[1], rtol=0, atol=1e-9)
+    for k in (1, 2):  # a restart: the states go back in time
+        node.on_state(_state(k * MS, phi(k), vel))
+        node.on_setpoint(setpoint(k))
+    node.on_state(_state(3 * MS, phi(3), vel))  # its setpoint is late: waited for again
+    assert answer(node)[0] == 2 * MS
+
+
 # -- parameters -----------------------------------------------------------------------------------
 def test_integer_for_a_double_at_start_up_and_at_run_time(make):
     node = make(InverseDynamicsNode, "-p", "kp_linear:=100", "-p", "kd_linear:=20")
