@@ -14,6 +14,23 @@ from ckcm_ros.ros.take_loop import TakeLoop
 N = 200
 
 
+def _served(node, loop, executor, topic: str, take, on_executor):
+    """A subscription of ``loop`` on ``topic`` and a publisher it matched (spinning ``executor``).
+
+    ``on_executor`` is the subscription's callback: what an executor would run (it must not).
+    """
+    sub = node.create_subscription(
+        Int64, topic, on_executor, qos.CONTROL_OUT, callback_group=loop.group
+    )
+    loop.add(sub, take)
+    pub = node.create_publisher(Int64, topic, qos.CONTROL_OUT)
+    deadline = time.monotonic() + 30
+    while pub.get_subscription_count() < 1:
+        assert time.monotonic() < deadline, "the subscription was never matched"
+        executor.spin_once(timeout_sec=0.01)
+    return pub
+
+
 def test_take_loop_serves_its_subscriptions_and_the_executor_does_not(context):
     node = rclpy.create_node("take_loop_test", context=context)
     lock = threading.Lock()
@@ -33,18 +50,11 @@ def test_take_loop_serves_its_subscriptions_and_the_executor_does_not(context):
     ticker = Ticker(0.001, ticks.set)
     loop = TakeLoop(context, "test-take", failures.append, lock, [ticker])
     executor_ran: list[object] = []
-    sub = node.create_subscription(
-        Int64, "numbers", executor_ran.append, qos.CONTROL_OUT, callback_group=loop.group
-    )
-    loop.add(sub, take)
-    pub = node.create_publisher(Int64, "numbers", qos.CONTROL_OUT)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     try:
+        pub = _served(node, loop, executor, "numbers", take, executor_ran.append)
         deadline = time.monotonic() + 30
-        while pub.get_subscription_count() < 1:
-            assert time.monotonic() < deadline, "the subscription was never matched"
-            executor.spin_once(timeout_sec=0.01)
         for k in range(N):
             pub.publish(Int64(data=k))
         while not done.is_set():  # the executor spins all along: it must leave them alone
@@ -75,18 +85,11 @@ def test_a_gathering_loop_takes_a_stream_in_batches_and_misses_nothing(context):
             got.append(taken[0].data)
 
     loop = TakeLoop(context, "test-gather", lambda exc: None, gather_s=gather_s)
-    sub = node.create_subscription(
-        Int64, "stream", lambda m: None, qos.CONTROL_OUT, callback_group=loop.group
-    )
-    loop.add(sub, take)
-    pub = node.create_publisher(Int64, "stream", qos.CONTROL_OUT)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     try:
+        pub = _served(node, loop, executor, "stream", take, lambda m: None)
         deadline = time.monotonic() + 30
-        while pub.get_subscription_count() < 1:
-            assert time.monotonic() < deadline, "the subscription was never matched"
-            executor.spin_once(timeout_sec=0.01)
         start = time.monotonic()
         for k in range(N):  # a stream over at least 0.4 s
             pub.publish(Int64(data=k))
