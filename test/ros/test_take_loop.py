@@ -100,7 +100,8 @@ def test_a_gathering_loop_takes_a_stream_in_batches_and_misses_nothing(context):
         elapsed = time.monotonic() - start
         assert got == list(range(N))
         # one turn with data per gather period at most (plus the first and the last)
-        assert 1 <= turns[0] <= elapsed / gather_s + 2, (turns[0], elapsed)
+        assert turns[0] >= 1
+        assert turns[0] <= elapsed / gather_s + 2, (turns[0], elapsed)
         stopping = time.monotonic()
         loop.stop()  # a stop cuts a gathering wait short
         assert time.monotonic() - stopping < 5 * gather_s + 1.0
